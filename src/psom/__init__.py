@@ -1,0 +1,21 @@
+"""psom: Parameterized Self-Organizing Maps for rapid learning of smooth mappings.
+
+The core is :class:`PSOM`: a smooth m-dimensional manifold through a lattice of
+reference vectors, used as a continuous associative memory that completes any
+subset of known components (Walter & Ritter; J. Walter, *Rapid Learning in Robotics*).
+"""
+
+from . import nodes
+from .basis import LagrangeBasis, lagrange_basis
+from .errors import (ConvergenceWarning, MetricError, ModelFileError, NameMismatchError,
+                     NodeSetError, NonFiniteError, PSOMError, ShapeError)
+from .manifold import PSOM
+from .search import Completion, SearchOptions
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "PSOM", "Completion", "SearchOptions", "LagrangeBasis", "lagrange_basis", "nodes",
+    "PSOMError", "ShapeError", "NonFiniteError", "NodeSetError", "MetricError",
+    "NameMismatchError", "ModelFileError", "ConvergenceWarning",
+]

@@ -1,0 +1,114 @@
+"""One-dimensional Lagrange basis in barycentric form.
+
+For nodes x_0 < ... < x_{n-1} the Lagrange polynomials are evaluated with the
+second (true) barycentric formula
+
+    l_j(x) = (w_j / (x - x_j)) / sum_i w_i / (x - x_i),
+
+which is exact at the nodes (where it returns the Kronecker vector) and stable
+arbitrarily close to them. Derivatives use the barycentric differentiation
+matrix D, which maps the node values of any polynomial of degree < n to the node
+values of its derivative; hence l'(x) = D^T l(x) and l''(x) = (D^2)^T l(x),
+exact and free of the cancellation of the product-rule formulas (Eq. 4.19-4.23).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .nodes import as_axis
+
+__all__ = ["LagrangeBasis", "lagrange_basis"]
+
+
+class LagrangeBasis:
+    """The n Lagrange polynomials of one node axis, with derivatives.
+
+    Parameters
+    ----------
+    nodes : array_like, shape (n,)
+        Strictly increasing, finite node positions.
+
+    Examples
+    --------
+    >>> b = LagrangeBasis([-1.0, 0.0, 1.0])
+    >>> b(np.array([0.5]))[0]
+    array([-0.125,  0.75 ,  0.375])
+    """
+
+    def __init__(self, nodes) -> None:
+        self.nodes = as_axis(nodes, name="nodes")
+        x = self.nodes
+        n = x.size
+        diff = x[:, None] - x[None, :]
+        np.fill_diagonal(diff, 1.0)
+        # Scale each factor by 4/(b-a) so the product neither overflows nor underflows.
+        scale = 4.0 / (x[-1] - x[0])
+        w = 1.0 / np.prod(diff * scale, axis=1)
+        self.bary_weights = w / np.max(np.abs(w))
+        off = (w[None, :] / w[:, None]) / diff
+        np.fill_diagonal(off, 0.0)
+        D = off - np.diag(off.sum(axis=1))
+        # With l as a row vector, l'(x)^T = l(x)^T D and l''(x)^T = l(x)^T D^2.
+        self._derivative_maps = (D, D @ D)
+        self.n = n
+
+    def __call__(self, x: np.ndarray, order: int = 0) -> np.ndarray:
+        """Evaluate the basis and its derivatives up to ``order`` (0, 1 or 2).
+
+        Parameters
+        ----------
+        x : ndarray, shape (B,)
+            Evaluation points.
+        order : int
+            Highest derivative order returned.
+
+        Returns
+        -------
+        ndarray, shape (order + 1, B, n)
+            ``out[r, b, j]`` is the r-th derivative of l_j at ``x[b]``.
+        """
+        if order not in (0, 1, 2):
+            raise ValueError(f"order must be 0, 1 or 2, got {order!r}")
+        x = np.asarray(x, dtype=float).reshape(-1)
+        out = np.empty((order + 1, x.size, self.n))
+        d = x[:, None] - self.nodes[None, :]
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            t = self.bary_weights / d
+            l = t / t.sum(axis=1, keepdims=True)
+        # At (or within underflow of) a node the formula is 0/0 or inf/inf: use Kronecker.
+        hit = ~np.all(np.isfinite(l), axis=1)
+        if np.any(hit):
+            nearest = np.argmin(np.abs(d[hit]), axis=1)
+            l[hit] = 0.0
+            l[np.flatnonzero(hit), nearest] = 1.0
+        out[0] = l
+        for r in range(1, order + 1):
+            np.matmul(l, self._derivative_maps[r - 1], out=out[r])
+        return out
+
+
+def lagrange_basis(nodes, x, order: int = 0) -> np.ndarray:
+    """Values (and derivatives) of all Lagrange polynomials of ``nodes`` at ``x``.
+
+    Parameters
+    ----------
+    nodes : array_like, shape (n,)
+        Strictly increasing node positions.
+    x : array_like, shape (...)
+        Evaluation points (any shape).
+    order : int, optional
+        0 returns values only; 1 and 2 add first and second derivatives.
+
+    Returns
+    -------
+    ndarray, shape (order + 1, ..., n)
+
+    Examples
+    --------
+    >>> lagrange_basis([0.0, 1.0], [0.25])[0]
+    array([[0.75, 0.25]])
+    """
+    xa = np.asarray(x, dtype=float)
+    basis = LagrangeBasis(nodes)
+    return basis(xa.reshape(-1), order).reshape((order + 1,) + xa.shape + (basis.n,))

@@ -1,0 +1,51 @@
+"""Exception and warning types raised by psom.
+
+Every error about bad input is a subclass of :class:`ValueError`, so callers that
+already catch ``ValueError`` keep working, while those who want to tell the cases
+apart can catch the specific type.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "PSOMError",
+    "ShapeError",
+    "NonFiniteError",
+    "NodeSetError",
+    "MetricError",
+    "NameMismatchError",
+    "ModelFileError",
+    "ConvergenceWarning",
+]
+
+
+class PSOMError(ValueError):
+    """Base class of every input error raised by psom."""
+
+
+class ShapeError(PSOMError):
+    """An array has the wrong rank or length."""
+
+
+class NonFiniteError(PSOMError):
+    """An array holds NaN or infinity where only finite values are allowed."""
+
+
+class NodeSetError(PSOMError):
+    """A node axis is too short, not strictly increasing or not finite."""
+
+
+class MetricError(PSOMError):
+    """Metric weights (the diagonal of P) are negative, non-finite or select nothing."""
+
+
+class NameMismatchError(PSOMError):
+    """Component names are of the wrong count, duplicated or unknown."""
+
+
+class ModelFileError(PSOMError):
+    """A persisted model file is corrupt, truncated, tampered with or of an unknown version."""
+
+
+class ConvergenceWarning(UserWarning):
+    """Some queries of a completion did not converge (see ``Completion.converged``)."""

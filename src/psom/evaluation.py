@@ -1,0 +1,127 @@
+"""Batched evaluation of w(s), its Jacobian and Hessian for chosen components.
+
+w(s) = sum_a H(a, s) w_a with the tensor-product basis H(a, s) = prod_v l_{a_v}(s_v).
+Forming H (B x N) and its m derivatives explicitly costs (m + 1) B N memory
+traffic. Instead the axes are split into two groups G1 (first p axes) and G2 (the
+rest). With U_g the stacked tensor bases of group g and their derivatives (one
+row per derivative multi-index),
+
+    R[b, c2, k, a1] = sum_{a2} U2[b, c2, a2] W[a1, a2, k]     (one GEMM over all b)
+    out[b, c2, k, c1] = sum_{a1} R[b, c2, k, a1] U1[b, c1, a1] (a small matmul per b)
+
+and out holds every mixed derivative d^{c1+c2} w_k / ds^{c1} ds^{c2} needed by a
+Gauss-Newton (order 1) or full-Hessian (order 2) Levenberg-Marquardt step.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations_with_replacement
+
+import numpy as np
+
+from .basis import LagrangeBasis
+
+__all__ = ["ManifoldEvaluator"]
+
+
+def _multi_indices(p: int, order: int) -> list[tuple[int, ...]]:
+    """Derivative multi-indices (tuples of axis positions) up to ``order``, value first."""
+    out: list[tuple[int, ...]] = [()]
+    for r in range(1, order + 1):
+        out.extend(combinations_with_replacement(range(p), r))
+    return out
+
+
+class _AxisGroup:
+    """Tensor basis of a group of axes with the derivative stacks it needs."""
+
+    def __init__(self, bases: list[LagrangeBasis], axes: list[int]) -> None:
+        self.bases = bases
+        self.axes = axes
+        self.size = int(np.prod([b.n for b in bases])) if bases else 1
+
+    def stack(self, s: np.ndarray, order: int) -> np.ndarray:
+        """Return U with shape (B, C, size): rows ordered as ``_multi_indices``."""
+        B = s.shape[0]
+        combos = _multi_indices(len(self.axes), order)
+        if not self.axes:
+            return np.ones((B, 1, 1))
+        per_axis = [b(s[:, v], order) for b, v in zip(self.bases, self.axes)]
+        U = np.empty((B, len(combos), self.size))
+        for c, combo in enumerate(combos):
+            counts = [combo.count(i) for i in range(len(self.axes))]
+            prod = per_axis[0][counts[0]]
+            for i in range(1, len(self.axes)):
+                prod = (prod[:, :, None] * per_axis[i][counts[i]][:, None, :]).reshape(B, -1)
+            U[:, c, :] = prod
+        return U
+
+
+class ManifoldEvaluator:
+    """Evaluate selected components of a PSOM manifold and their derivatives.
+
+    Parameters
+    ----------
+    bases : list of LagrangeBasis
+        One basis per parameter axis (m of them).
+    weights : ndarray, shape (n_1, ..., n_m, d)
+        Reference vectors.
+    columns : array_like of int
+        The components k to evaluate (the others are never touched).
+    """
+
+    def __init__(self, bases: list[LagrangeBasis], weights: np.ndarray, columns) -> None:
+        self.m = len(bases)
+        self.columns = np.asarray(columns, dtype=np.intp)
+        self.k = self.columns.size
+        p = (self.m + 1) // 2
+        self.g1 = _AxisGroup(bases[:p], list(range(p)))
+        self.g2 = _AxisGroup(bases[p:], list(range(p, self.m)))
+        W = weights[..., self.columns].reshape(self.g1.size, self.g2.size, self.k)
+        # W2[a2, k * N1 + a1] = W[a1, a2, k]
+        self._w2 = np.ascontiguousarray(W.transpose(1, 2, 0).reshape(self.g2.size, -1))
+
+    def _contract(self, s: np.ndarray, order: int) -> np.ndarray:
+        B = s.shape[0]
+        U1 = self.g1.stack(s, order)
+        U2 = self.g2.stack(s, order)
+        C1, C2 = U1.shape[1], U2.shape[1]
+        R = (U2.reshape(B * C2, -1) @ self._w2).reshape(B, C2 * self.k, self.g1.size)
+        out = np.matmul(R, U1.transpose(0, 2, 1))
+        return out.reshape(B, C2, self.k, C1)
+
+    def value(self, s: np.ndarray) -> np.ndarray:
+        """w(s) for the selected components: ``s`` (B, m) -> (B, k)."""
+        return self._contract(s, 0)[:, 0, :, 0]
+
+    def value_and_jacobian(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """w(s) (B, k) and the Jacobian dw/ds (B, k, m)."""
+        out = self._contract(s, 1)
+        p = len(self.g1.axes)
+        J = np.empty((s.shape[0], self.k, self.m))
+        J[:, :, :p] = out[:, 0, :, 1:]
+        J[:, :, p:] = out[:, 1:, :, 0].transpose(0, 2, 1)
+        return out[:, 0, :, 0], J
+
+    def value_jacobian_hessian(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """w(s) (B, k), Jacobian (B, k, m) and Hessian d2w/ds ds (B, k, m, m)."""
+        out = self._contract(s, 2)
+        B, m = s.shape[0], self.m
+        p = len(self.g1.axes)
+        idx1 = _multi_indices(p, 2)
+        idx2 = _multi_indices(m - p, 2)
+        # position of each derivative multi-index (global axes) in the (c2, c1) table
+        where: dict[tuple[int, ...], tuple[int, int]] = {}
+        for c2, a2 in enumerate(idx2):
+            for c1, a1 in enumerate(idx1):
+                key = tuple(sorted(a1 + tuple(p + v for v in a2)))
+                if len(key) <= 2:
+                    where[key] = (c2, c1)
+        J = np.empty((B, self.k, m))
+        H = np.empty((B, self.k, m, m))
+        for u in range(m):
+            J[:, :, u] = out[:, where[(u,)][0], :, where[(u,)][1]]
+            for v in range(u, m):
+                c2, c1 = where[(u, v)]
+                H[:, :, u, v] = H[:, :, v, u] = out[:, c2, :, c1]
+        return out[:, 0, :, 0], J, H

@@ -1,0 +1,352 @@
+"""The PSOM manifold w(s) = sum_a H(a, s) w_a and its associative completion."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+
+import numpy as np
+
+from .basis import LagrangeBasis
+from .errors import (ConvergenceWarning, MetricError, NameMismatchError, NonFiniteError,
+                     ShapeError)
+from .evaluation import ManifoldEvaluator
+from .nodes import chebyshev, equidistant, resolve_nodes
+from .search import Completion, SearchOptions, levenberg_marquardt, start_points
+
+__all__ = ["PSOM"]
+
+
+def _check_names(names, d: int) -> tuple[str, ...] | None:
+    if names is None:
+        return None
+    names = tuple(str(n) for n in names)
+    if len(names) != d:
+        raise NameMismatchError(f"got {len(names)} names for {d} components; expected {d}")
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise NameMismatchError(f"component names must be unique; repeated: {dup}")
+    return names
+
+
+class PSOM:
+    """A Parameterized Self-Organizing Map over a rectangular node lattice.
+
+    Parameters
+    ----------
+    weights : array_like, shape (n_1, ..., n_m, d)
+        One reference vector w_a in the d-dimensional embedding space per node.
+    nodes : None, "equidistant", "chebyshev" or sequence of m arrays, optional
+        Node positions per axis (see :func:`psom.nodes.resolve_nodes`); None means
+        equidistant on [-1, 1].
+    names : sequence of d str, optional
+        Component names, for :meth:`complete` with mappings and :meth:`mapping`.
+
+    Attributes
+    ----------
+    m : int
+        Dimension of the parameter manifold S.
+    d : int
+        Dimension of the embedding space X.
+    shape : tuple of int
+        Lattice shape (n_1, ..., n_m).
+    nodes : tuple of ndarray
+        The node axes.
+    weights : ndarray, shape (n_1, ..., n_m, d)
+    names : tuple of str or None
+
+    Examples
+    --------
+    A 3-node PSOM of the parabola x2 = x1^2, used in both directions:
+
+    >>> model = PSOM([[-1.0, 1.0], [0.0, 0.0], [1.0, 1.0]], names=["x1", "x2"])
+    >>> float(model.complete({"x1": 0.5}).x[1])
+    0.25
+    """
+
+    def __init__(self, weights, nodes=None, *, names: Sequence[str] | None = None) -> None:
+        W = np.array(weights, dtype=float)
+        if W.ndim < 2:
+            raise ShapeError(
+                f"weights must have shape (n_1, ..., n_m, d) with m >= 1, got shape {W.shape}")
+        if not np.all(np.isfinite(W)):
+            raise NonFiniteError("weights hold NaN or infinity; every reference vector must be finite")
+        self.weights = W
+        self.weights.setflags(write=False)
+        self.shape = W.shape[:-1]
+        self.m = len(self.shape)
+        self.d = W.shape[-1]
+        self.nodes = resolve_nodes(nodes, self.shape)
+        self.names = _check_names(names, self.d)
+        self._bases = [LagrangeBasis(a) for a in self.nodes]
+        self._flat = W.reshape(-1, self.d)
+        self._evaluators: dict[tuple[int, ...], ManifoldEvaluator] = {}
+        self._lower = np.array([a[0] for a in self.nodes])
+        self._upper = np.array([a[-1] for a in self.nodes])
+        span = self._flat.max(axis=0) - self._flat.min(axis=0)
+        self.metric_weights = np.where(span > 0, 1.0 / np.where(span > 0, span, 1.0) ** 2, 1.0)
+        """Default metric p_k = (max_a w_ka - min_a w_ka)^-2 (Eq. 8.3); 1 for constant components."""
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_function(cls, f: Callable[[np.ndarray], np.ndarray], ranges, shape, *,
+                      spacing: str = "equidistant", names: Sequence[str] | None = None) -> "PSOM":
+        """Build a PSOM by active sampling of ``f`` on a parameter grid.
+
+        Parameters
+        ----------
+        f : callable
+            Maps an (N, m) array of parameter values to an (N, k) array.
+        ranges : sequence of m (lo, hi) pairs
+            Working interval of each parameter.
+        shape : sequence of m int
+            Samples per axis.
+        spacing : {"equidistant", "chebyshev"}
+            Equidistant samples including the borders, or the Chebyshev zeros of
+            T_n scaled to each range (Sect. 6.4, 8.2). The nodes are the sample
+            positions, so the parameters themselves are the first m components.
+        names : sequence of m + k str, optional
+
+        Returns
+        -------
+        PSOM
+            With d = m + k: components [parameters, f(parameters)].
+
+        Examples
+        --------
+        >>> model = PSOM.from_function(lambda q: q ** 2, [(0.0, 2.0)], [3])
+        >>> model.weights[:, 1]
+        array([0., 1., 4.])
+        """
+        shape = tuple(int(n) for n in np.atleast_1d(shape))
+        ranges = np.asarray(ranges, dtype=float)
+        if ranges.shape != (len(shape), 2):
+            raise ShapeError(f"ranges must have shape ({len(shape)}, 2) for shape {shape}, "
+                             f"got {ranges.shape}")
+        make = {"equidistant": equidistant, "chebyshev": chebyshev}.get(spacing)
+        if make is None:
+            raise ValueError(f"spacing must be 'equidistant' or 'chebyshev', got {spacing!r}")
+        axes = [make(n, lo, hi) for n, (lo, hi) in zip(shape, ranges)]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(shape))
+        values = np.asarray(f(grid), dtype=float)
+        if values.ndim == 1:
+            values = values[:, None]
+        if values.shape[0] != grid.shape[0]:
+            raise ShapeError(f"f returned {values.shape[0]} rows for {grid.shape[0]} parameter "
+                             "points; expected one row per point")
+        W = np.concatenate([grid, values], axis=1).reshape(shape + (-1,))
+        return cls(W, axes, names=names)
+
+    # ------------------------------------------------------------------ evaluation
+    def _evaluator(self, columns) -> ManifoldEvaluator:
+        key = tuple(int(c) for c in columns)
+        ev = self._evaluators.get(key)
+        if ev is None:
+            if len(self._evaluators) > 64:
+                self._evaluators.clear()
+            ev = self._evaluators[key] = ManifoldEvaluator(self._bases, self.weights, key)
+        return ev
+
+    def _columns(self, components) -> np.ndarray:
+        if components is None:
+            return np.arange(self.d)
+        cols = np.atleast_1d(np.asarray([self._index(c) for c in np.atleast_1d(components)]))
+        return cols.astype(np.intp)
+
+    def _index(self, c) -> int:
+        if isinstance(c, str):
+            if self.names is None or c not in self.names:
+                raise NameMismatchError(f"unknown component name {c!r}; known: {self.names}")
+            return self.names.index(c)
+        c = int(c)
+        if not 0 <= c < self.d:
+            raise ShapeError(f"component index {c} out of range for d = {self.d}")
+        return c
+
+    def _points(self, s) -> tuple[np.ndarray, tuple[int, ...]]:
+        s = np.asarray(s, dtype=float)
+        if s.ndim == 0 or s.shape[-1] != self.m:
+            raise ShapeError(f"parameter points must have shape (..., {self.m}), got {s.shape}")
+        if not np.all(np.isfinite(s)):
+            raise NonFiniteError("parameter points hold NaN or infinity")
+        return s.reshape(-1, self.m), s.shape[:-1]
+
+    def __call__(self, s, components=None) -> np.ndarray:
+        """w(s): ``s`` of shape (..., m) to (..., k) for the requested components (all d by default)."""
+        pts, lead = self._points(s)
+        cols = self._columns(components)
+        return self._evaluator(cols).value(pts).reshape(lead + (cols.size,))
+
+    def jacobian(self, s, components=None) -> np.ndarray:
+        """dw/ds: ``s`` of shape (..., m) to (..., k, m)."""
+        pts, lead = self._points(s)
+        cols = self._columns(components)
+        return self._evaluator(cols).value_and_jacobian(pts)[1].reshape(lead + (cols.size, self.m))
+
+    def hessian(self, s, components=None) -> np.ndarray:
+        """d^2 w / ds ds: ``s`` of shape (..., m) to (..., k, m, m)."""
+        pts, lead = self._points(s)
+        cols = self._columns(components)
+        H = self._evaluator(cols).value_jacobian_hessian(pts)[2]
+        return H.reshape(lead + (cols.size, self.m, self.m))
+
+    # ------------------------------------------------------------------ completion
+    def _query(self, x, weights) -> tuple[np.ndarray, np.ndarray, bool]:
+        if isinstance(x, Mapping):
+            x = self._from_mapping(x)
+        x = np.array(x, dtype=float)
+        single = x.ndim == 1
+        X = np.atleast_2d(x)
+        if X.ndim != 2 or X.shape[1] != self.d:
+            raise ShapeError(f"x must have shape ({self.d},) or (B, {self.d}), got {x.shape}")
+        if np.any(np.isinf(X)):
+            raise NonFiniteError("x holds infinity; mark unknown components with NaN")
+        known = ~np.isnan(X)
+        if weights is None:
+            P = np.where(known, self.metric_weights, 0.0)
+        else:
+            P = np.array(weights, dtype=float)
+            if P.ndim not in (1, 2) or P.shape[-1] != self.d or (P.ndim == 2 and
+                                                                 P.shape[0] != X.shape[0]):
+                raise ShapeError(f"weights must have shape ({self.d},) or ({X.shape[0]}, "
+                                 f"{self.d}), got {P.shape}")
+            if not np.all(np.isfinite(P)) or np.any(P < 0):
+                raise MetricError("metric weights must be finite and >= 0")
+            P = np.broadcast_to(P, X.shape).copy()
+            if np.any((P > 0) & ~known):
+                b, k = np.argwhere((P > 0) & ~known)[0]
+                raise MetricError(f"query {b}: component {k} has weight {P[b, k]} but is NaN "
+                                  "(unknown); give its value or set its weight to 0")
+        empty = ~np.any(P > 0, axis=1)
+        if np.any(empty):
+            raise MetricError(f"{int(empty.sum())} queries (first: {int(np.argmax(empty))}) have "
+                              "no known component with positive weight; nothing to complete from")
+        return X, P, single
+
+    def _from_mapping(self, values: Mapping) -> np.ndarray:
+        if self.names is None:
+            raise NameMismatchError("this PSOM has no component names; pass an array instead")
+        unknown = [k for k in values if k not in self.names]
+        if unknown:
+            raise NameMismatchError(f"unknown component names {unknown}; known: {list(self.names)}")
+        arrays = {k: np.asarray(v, dtype=float) for k, v in values.items()}
+        if not arrays:
+            raise MetricError("no known component given")
+        lead = np.broadcast_shapes(*(a.shape for a in arrays.values()))
+        if len(lead) > 1:
+            raise ShapeError(f"mapping values must be scalars or 1-D arrays, got shape {lead}")
+        x = np.full(lead + (self.d,), np.nan)
+        for k, a in arrays.items():
+            x[..., self.names.index(k)] = a
+        return x
+
+    def complete(self, x, weights=None, *, s0=None, **options) -> Completion:
+        """Associative completion (Eq. 4.4-4.13): fill in the unknown components of x.
+
+        Parameters
+        ----------
+        x : array_like, shape (d,) or (B, d), or mapping {name: value(s)}
+            Queries; NaN marks an unknown component.
+        weights : array_like, shape (d,) or (B, d), optional
+            Diagonal of the metric P. None: p_k of Eq. 8.3 on the known components
+            and 0 elsewhere. Components with positive weight must be known.
+        s0 : array_like, shape (m,) or (B, m), optional
+            Start points; by default the nearest node in the weighted metric,
+            shifted inward from the border (Eq. 5.2).
+        **options
+            Fields of :class:`psom.search.SearchOptions` (``max_iter``, ``xtol``,
+            ``ftol``, ``lambda0``, ``hessian``, ``margin``, ``border_shift``, ``chunk_size``).
+
+        Returns
+        -------
+        Completion
+            Batched fields for (B, d) input, single-query fields for (d,) input.
+
+        Examples
+        --------
+        >>> model = PSOM.from_function(lambda q: np.sin(q), [(0.0, 1.5)], [5])
+        >>> r = model.complete([np.nan, 0.5])      # inverse: arcsin(0.5)
+        >>> bool(r.converged), round(float(r.x[0]), 3)
+        (True, 0.524)
+        """
+        X, P, single = self._query(x, weights)
+        opts = SearchOptions(**options).validate()
+        inputs = np.flatnonzero(np.any(P > 0, axis=0))
+        Xin = np.nan_to_num(X[:, inputs])
+        Pin = P[:, inputs]
+        if s0 is None:
+            start = start_points(self._flat[:, inputs], Xin, Pin, self.nodes,
+                                 border_shift=opts.border_shift)
+        else:
+            start = np.array(np.broadcast_to(np.asarray(s0, dtype=float), (X.shape[0], self.m)))
+            if not np.all(np.isfinite(start)):
+                raise NonFiniteError("s0 holds NaN or infinity")
+        return self._search(X, P, inputs, start, opts, single)
+
+    def _search(self, X, P, inputs, start, opts: SearchOptions, single: bool) -> Completion:
+        spans = self._upper - self._lower
+        if opts.margin is None:
+            lower, upper = np.full(self.m, -np.inf), np.full(self.m, np.inf)
+        else:
+            lower, upper = self._lower - opts.margin * spans, self._upper + opts.margin * spans
+        s, cost, its, conv = levenberg_marquardt(
+            self._evaluator(inputs), np.nan_to_num(X[:, inputs]), P[:, inputs], start, spans,
+            lower, upper, opts)
+        w = self._evaluator(np.arange(self.d)).value(s)
+        xout = np.where(P > 0, X, w)
+        tol = 1e-9 * spans
+        extrap = np.any((s < self._lower - tol) | (s > self._upper + tol), axis=1)
+        result = Completion(xout, s, w, cost, its, conv, extrap)
+        return result.single() if single else result
+
+    def mapping(self, inputs: Sequence[str], outputs: Sequence[str], **options) -> Callable:
+        """A function from an (B, len(inputs)) array to (B, len(outputs)).
+
+        The returned function completes with the default metric on ``inputs`` and
+        warns with :class:`ConvergenceWarning` when a query did not converge; call it
+        with ``full_output=True`` to get ``(values, Completion)``.
+
+        Examples
+        --------
+        >>> model = PSOM.from_function(lambda q: 2 * q, [(0.0, 1.0)], [3], names=["q", "y"])
+        >>> inverse = model.mapping(["y"], ["q"])
+        >>> inverse([[1.0]])
+        array([[0.5]])
+        """
+        cols_in = [self._index(n) for n in inputs]
+        cols_out = [self._index(n) for n in outputs]
+        if not cols_in:
+            raise MetricError("a mapping needs at least one input component")
+
+        def apply(values, full_output: bool = False):
+            V = np.asarray(values, dtype=float)
+            single = V.ndim == 1
+            V = np.atleast_2d(V)
+            if V.ndim != 2 or V.shape[1] != len(cols_in):
+                raise ShapeError(f"expected shape (B, {len(cols_in)}) for inputs {list(inputs)}, "
+                                 f"got {np.shape(values)}")
+            if not np.all(np.isfinite(V)):
+                raise NonFiniteError("mapping inputs hold NaN or infinity")
+            X = np.full((V.shape[0], self.d), np.nan)
+            X[:, cols_in] = V
+            result = self.complete(X, **options)
+            out = result.x[:, cols_out]
+            if not full_output and not result.all_converged:
+                warnings.warn(f"{int((~result.converged).sum())} of {len(result)} queries did "
+                              "not converge; use full_output=True to inspect them",
+                              ConvergenceWarning, stacklevel=2)
+            if single:
+                out, result = out[0], result.single()
+            return (out, result) if full_output else out
+
+        apply.__name__ = f"map_{'_'.join(map(str, inputs))}_to_{'_'.join(map(str, outputs))}"
+        return apply
+
+    # ------------------------------------------------------------------ helpers
+    def node_points(self) -> np.ndarray:
+        """Node locations a as an array of shape (n_1, ..., n_m, m)."""
+        return np.stack(np.meshgrid(*self.nodes, indexing="ij"), axis=-1)
+
+    def __repr__(self) -> str:
+        names = "" if self.names is None else f", names={list(self.names)}"
+        return f"PSOM(shape={self.shape}, d={self.d}{names})"

@@ -1,0 +1,278 @@
+"""Best-match search: batched Levenberg-Marquardt minimisation of Eq. 4.10.
+
+E(s) = 1/2 sum_k p_k (x_k - w_k(s))^2 is minimised for B queries at once, each
+with its own metric p, damping lambda and convergence state (Eq. 4.13: lambda
+starts at 1e-2, is divided by 10 after a successful step and multiplied by 10
+after a failed one). Converged queries leave the working set, so late
+iterations cost only what the slow queries need.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .evaluation import ManifoldEvaluator
+
+__all__ = ["Completion", "SearchOptions", "levenberg_marquardt", "start_points"]
+
+
+@dataclass
+class SearchOptions:
+    """Options of the best-match search (all have defaults that suit the book's tasks).
+
+    Attributes
+    ----------
+    max_iter : int
+        Largest number of LM trial steps per query.
+    xtol : float
+        Convergence when an accepted step moves every axis by less than
+        ``xtol`` times that axis' node span.
+    ftol : float
+        Convergence when an accepted step lowers the cost by less than ``ftol`` times it.
+    lambda0 : float
+        Initial Levenberg-Marquardt damping.
+    hessian : {"gauss-newton", "full"}
+        Gauss-Newton approximation J^T P J, or the full Hessian of Eq. 4.28.
+    margin : float or None
+        s may leave the node box by this fraction of each axis' span (None: unbounded).
+    border_shift : bool
+        Shift a start node lying on the lattice border inward (Eq. 5.2).
+    chunk_size : int
+        Queries are processed in chunks of this size (keeps the working set in cache).
+    """
+
+    max_iter: int = 50
+    xtol: float = 1e-4
+    ftol: float = 1e-10
+    lambda0: float = 1e-2
+    hessian: str = "gauss-newton"
+    margin: float | None = 0.5
+    border_shift: bool = True
+    chunk_size: int = 2048
+
+    def validate(self) -> "SearchOptions":
+        if self.hessian not in ("gauss-newton", "full"):
+            raise ValueError(f"hessian must be 'gauss-newton' or 'full', got {self.hessian!r}")
+        if int(self.max_iter) != self.max_iter or self.max_iter < 1:
+            raise ValueError(f"max_iter must be a positive integer, got {self.max_iter!r}")
+        for name in ("xtol", "ftol", "lambda0"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        if self.margin is not None and not (np.isfinite(self.margin) and self.margin >= 0):
+            raise ValueError(f"margin must be None or a finite number >= 0, got {self.margin!r}")
+        if int(self.chunk_size) != self.chunk_size or self.chunk_size < 1:
+            raise ValueError(f"chunk_size must be a positive integer, got {self.chunk_size!r}")
+        return self
+
+
+@dataclass
+class Completion:
+    """The outcome of an associative completion, one entry per query.
+
+    Attributes
+    ----------
+    x : ndarray, shape (B, d) or (d,)
+        Completed vectors: input components (weight > 0) as given, the others w(s*).
+    s : ndarray, shape (B, m) or (m,)
+        Best-match parameters s*.
+    w : ndarray, shape (B, d) or (d,)
+        The manifold point w(s*) in all components.
+    cost : ndarray, shape (B,) or scalar
+        E(s*) = 1/2 sum_k p_k (x_k - w_k(s*))^2.
+    iterations : ndarray of int, shape (B,) or scalar
+        Levenberg-Marquardt trial steps taken.
+    converged : ndarray of bool, shape (B,) or scalar
+        True where a convergence criterion was met within ``max_iter``.
+    extrapolated : ndarray of bool, shape (B,) or scalar
+        True where s* lies outside the node box (beyond 1e-9 of a span).
+    """
+
+    x: np.ndarray
+    s: np.ndarray
+    w: np.ndarray
+    cost: np.ndarray
+    iterations: np.ndarray
+    converged: np.ndarray
+    extrapolated: np.ndarray
+    _fields: tuple = field(default=("x", "s", "w", "cost", "iterations", "converged",
+                                    "extrapolated"), repr=False)
+
+    def __len__(self) -> int:
+        return 1 if np.ndim(self.cost) == 0 else len(self.cost)
+
+    def single(self) -> "Completion":
+        """The same fields for a batch of one, without the batch axis."""
+        return Completion(*(getattr(self, f)[0] for f in self._fields))
+
+    def __getitem__(self, index) -> "Completion":
+        """Select queries: ``result[mask]`` or ``result[3:7]``."""
+        return Completion(*(getattr(self, f)[index] for f in self._fields))
+
+    @property
+    def all_converged(self) -> bool:
+        return bool(np.all(self.converged))
+
+    def summary(self) -> str:
+        """One line: how many queries converged, extrapolated, and the cost range."""
+        conv = np.atleast_1d(self.converged)
+        cost = np.atleast_1d(self.cost)
+        return (f"{conv.sum()}/{conv.size} converged, {np.sum(self.extrapolated)} extrapolated, "
+                f"cost max {cost.max():.3g}, mean iterations {np.mean(self.iterations):.2f}")
+
+
+def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *,
+                 border_shift: bool = True, rank: int = 0) -> np.ndarray:
+    """Start locations: the node nearest in the weighted metric (Eq. 4.7), shifted inward.
+
+    Parameters
+    ----------
+    node_weights : ndarray, shape (N, k)
+        Reference vectors restricted to the searched components, lattice in C order.
+    x, p : ndarray, shape (B, k)
+        Query values and metric weights of those components (NaN-free).
+    axes : sequence of m node arrays
+    border_shift : bool
+        Apply Eq. 5.2: a start node on the lattice border moves inward by one third
+        of the axis span, at most one inter-node distance.
+    rank : int
+        0 for the nearest node, 1 for the second nearest, and so on (multi-start).
+
+    Returns
+    -------
+    ndarray, shape (B, m)
+    """
+    dist = _weighted_sq_distances(node_weights, x, p)
+    if rank == 0:
+        best = np.argmin(dist, axis=1)
+    else:
+        best = np.argpartition(dist, rank, axis=1)[:, rank]
+    shape = tuple(a.size for a in axes)
+    index = np.unravel_index(best, shape)
+    s0 = np.stack([a[i] for a, i in zip(axes, index)], axis=1)
+    if border_shift:
+        for v, (a, i) in enumerate(zip(axes, index)):
+            span = a[-1] - a[0]
+            low = min(span / 3.0, a[1] - a[0])
+            high = min(span / 3.0, a[-1] - a[-2])
+            s0[i == 0, v] += low
+            s0[i == a.size - 1, v] -= high
+    return s0
+
+
+def _weighted_sq_distances(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(B, N) distances sum_k p_bk (x_bk - w_ak)^2 by two GEMMs (per-query metrics allowed)."""
+    px = p * x
+    d = np.sum(px * x, axis=1)[:, None] - 2.0 * (px @ node_weights.T)
+    d += p @ (node_weights * node_weights).T
+    return d
+
+
+def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarray,
+                        s0: np.ndarray, spans: np.ndarray, lower: np.ndarray,
+                        upper: np.ndarray, options: SearchOptions):
+    """Minimise E(s) for a batch of queries.
+
+    Parameters
+    ----------
+    evaluator : ManifoldEvaluator
+        Evaluates the k searched components.
+    x, p : ndarray, shape (B, k)
+        Targets and metric weights of the searched components.
+    s0 : ndarray, shape (B, m)
+        Start points.
+    spans, lower, upper : ndarray, shape (m,)
+        Node span per axis (for the step tolerance) and the box s is kept in.
+
+    Returns
+    -------
+    s : (B, m), cost : (B,), iterations : (B,) int, converged : (B,) bool
+    """
+    B, m = s0.shape
+    s_out = np.empty((B, m))
+    cost_out = np.empty(B)
+    it_out = np.zeros(B, dtype=np.intp)
+    conv_out = np.zeros(B, dtype=bool)
+    for start in range(0, B, options.chunk_size):
+        sl = slice(start, min(B, start + options.chunk_size))
+        s_out[sl], cost_out[sl], it_out[sl], conv_out[sl] = _lm_chunk(
+            evaluator, x[sl], p[sl], s0[sl], spans, lower, upper, options)
+    return s_out, cost_out, it_out, conv_out
+
+
+def _derivatives(evaluator: ManifoldEvaluator, s: np.ndarray, full: bool):
+    if full:
+        return evaluator.value_jacobian_hessian(s)
+    w, J = evaluator.value_and_jacobian(s)
+    return w, J, None
+
+
+def _normal_equations(J, H, r, p):
+    """Gradient-side vector g = J^T P r and the (Gauss-Newton or full) Hessian A of E."""
+    Jp = J * p[:, :, None]
+    g = np.einsum("bkm,bk->bm", Jp, r)
+    A = np.matmul(Jp.transpose(0, 2, 1), J)
+    if H is not None:
+        A -= np.einsum("bk,bkuv->buv", p * r, H)
+    return A, g
+
+
+def _lm_chunk(evaluator, x, p, s0, spans, lower, upper, options):
+    B, m = s0.shape
+    full = options.hessian == "full"
+    s = np.clip(s0, lower, upper)
+    lam = np.full(B, options.lambda0)
+    iterations = np.zeros(B, dtype=np.intp)
+    converged = np.zeros(B, dtype=bool)
+    w, J, H = _derivatives(evaluator, s, full)
+    r = x - w
+    cost = 0.5 * np.sum(p * r * r, axis=1)
+    A, g = _normal_equations(J, H, r, p)
+    active = np.arange(B)
+    eye = np.eye(m)
+    for _ in range(options.max_iter):
+        if active.size == 0:
+            break
+        a = active
+        Aa = A[a]
+        diag = np.abs(np.diagonal(Aa, axis1=1, axis2=2))
+        floor = 1e-12 * np.maximum(diag.max(axis=1, keepdims=True), 1e-300)
+        damping = lam[a, None] * np.maximum(diag, floor)
+        M = Aa + damping[:, :, None] * eye
+        try:
+            delta = np.linalg.solve(M, g[a][:, :, None])[:, :, 0]
+        except np.linalg.LinAlgError:
+            delta = np.einsum("buv,bv->bu", np.linalg.pinv(M), g[a])
+        s_trial = np.clip(s[a] + delta, lower, upper)
+        step = s_trial - s[a]
+        w_t, J_t, H_t = _derivatives(evaluator, s_trial, full)
+        r_t = x[a] - w_t
+        cost_t = 0.5 * np.sum(p[a] * r_t * r_t, axis=1)
+        iterations[a] += 1
+        ok = cost_t < cost[a]
+        ok_idx = a[ok]
+        reduction = cost[ok_idx] - cost_t[ok]
+        s[ok_idx] = s_trial[ok]
+        r[ok_idx] = r_t[ok]
+        J[ok_idx] = J_t[ok]
+        if full:
+            H[ok_idx] = H_t[ok]
+        if ok.any():
+            A[ok_idx], g[ok_idx] = _normal_equations(J_t[ok], None if H_t is None else H_t[ok],
+                                                     r_t[ok], p[ok_idx])
+        small_step = np.max(np.abs(step[ok]) / spans, axis=1) < options.xtol
+        small_gain = reduction <= options.ftol * cost[ok_idx]
+        cost[ok_idx] = cost_t[ok]
+        lam[ok_idx] = np.maximum(lam[ok_idx] / 10.0, 1e-15)
+        bad_idx = a[~ok]
+        lam[bad_idx] *= 10.0
+        # A failed step can only keep failing once the damping has turned it into a
+        # vanishing gradient step, or the cost is already at rounding level: a minimum.
+        stuck = (lam[bad_idx] > 1e12) | (cost[bad_idx] <= 1e-30)
+        done_ok = ok_idx[small_step | small_gain | (cost[ok_idx] <= 1e-30)]
+        converged[done_ok] = True
+        converged[bad_idx[stuck]] = True
+        active = active[~converged[active]]
+    return s, cost, iterations, converged
