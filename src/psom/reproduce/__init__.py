@@ -1,0 +1,138 @@
+"""Reproductions of the book's experiments: a registry of runnable tables and figures.
+
+Each experiment is a function ``run(ctx) -> Result`` registered with
+:func:`experiment` in a module of this package; :func:`load_all` imports every
+module here, so adding a file is enough to add experiments. Every number is
+computed when the experiment runs (fixed seeds), nothing is stored.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+import pkgutil
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+__all__ = ["Row", "Result", "Context", "Experiment", "experiment", "registry", "load_all",
+           "format_result", "rows_json"]
+
+
+@dataclass
+class Row:
+    """One reported number: the book's value (None where the book gives none) beside ours."""
+
+    label: str
+    quantity: str
+    book: float | None
+    measured: float
+    unit: str = ""
+
+
+@dataclass
+class Result:
+    """What an experiment reports: rows, notes and the figure files it wrote."""
+
+    rows: list[Row] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    figures: list[Path] = field(default_factory=list)
+
+    def add(self, label: str, quantity: str, book: float | None, measured: float,
+            unit: str = "") -> None:
+        self.rows.append(Row(label, quantity, None if book is None else float(book),
+                             float(measured), unit))
+
+
+@dataclass
+class Context:
+    """How an experiment is run.
+
+    Attributes
+    ----------
+    quick : bool
+        A small configuration for smoke tests (fewer test points, smaller grids).
+    plots_dir : Path or None
+        Where to write the regenerated figures (PNG), None for no plots.
+    seed : int
+        Base seed; experiments derive their generators from it.
+    """
+
+    quick: bool = False
+    plots_dir: Path | None = None
+    seed: int = 0
+
+    def savefig(self, fig, name: str, result: Result) -> None:
+        """Write a matplotlib figure as ``plots_dir / (name + '.png')`` and record it."""
+        if self.plots_dir is None:
+            return
+        path = Path(self.plots_dir) / f"{name}.png"
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        result.figures.append(path)
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+
+
+@dataclass
+class Experiment:
+    name: str
+    section: str
+    title: str
+    run: Callable[[Context], Result]
+    has_plots: bool = False
+
+
+_REGISTRY: dict[str, Experiment] = {}
+
+
+def experiment(name: str, *, section: str, title: str, plots: bool = False):
+    """Register ``run(ctx) -> Result`` as the experiment ``name`` (e.g. "table-8.3")."""
+
+    def register(run: Callable[[Context], Result]):
+        if name in _REGISTRY:
+            raise ValueError(f"experiment {name!r} registered twice")
+        _REGISTRY[name] = Experiment(name, section, title, run, plots)
+        return run
+
+    return register
+
+
+def load_all() -> dict[str, Experiment]:
+    """Import every experiment module of this package and return the registry."""
+    for info in pkgutil.iter_modules(__path__):
+        if not info.name.startswith("_"):
+            importlib.import_module(f"{__name__}.{info.name}")
+    return _REGISTRY
+
+
+def registry() -> dict[str, Experiment]:
+    """All experiments, sorted by name."""
+    return dict(sorted(load_all().items()))
+
+
+def _fmt(value: float | None) -> str:
+    if value is None:
+        return "-"
+    if value == 0 or math.isnan(value):
+        return f"{value:g}"
+    return f"{value:.4g}" if 1e-3 <= abs(value) < 1e5 else f"{value:.3e}"
+
+
+def format_result(exp: Experiment, result: Result) -> str:
+    """Plain-text table: label, quantity, book, measured, unit."""
+    header = ("label", "quantity", "book", "measured", "unit")
+    body = [(r.label, r.quantity, _fmt(r.book), _fmt(r.measured), r.unit) for r in result.rows]
+    widths = [max(len(str(c)) for c in col) for col in zip(header, *body)]
+    line = "  ".join("{:<%d}" % w for w in widths)
+    out = [f"{exp.name}: {exp.title} (Sect. {exp.section})", line.format(*header),
+           line.format(*("-" * w for w in widths))]
+    out += [line.format(*row) for row in body]
+    out += [f"note: {n}" for n in result.notes]
+    return "\n".join(out)
+
+
+def rows_json(result: Result) -> str:
+    """``{"rows": [{"label", "quantity", "book", "measured", "unit"}]}``."""
+    return json.dumps({"rows": [asdict(r) for r in result.rows]}, indent=1)
