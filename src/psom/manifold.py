@@ -69,23 +69,34 @@ class PSOM:
         if W.ndim < 2:
             raise ShapeError(
                 f"weights must have shape (n_1, ..., n_m, d) with m >= 1, got shape {W.shape}")
-        if not np.all(np.isfinite(W)):
-            raise NonFiniteError("weights hold NaN or infinity; every reference vector must be finite")
-        self.weights = W
-        self.weights.setflags(write=False)
         self.shape = W.shape[:-1]
         self.m = len(self.shape)
         self.d = W.shape[-1]
         self.nodes = resolve_nodes(nodes, self.shape)
         self.names = _check_names(names, self.d)
         self._bases = [LagrangeBasis(a) for a in self.nodes]
-        self._flat = W.reshape(-1, self.d)
-        self._evaluators: dict[tuple[int, ...], ManifoldEvaluator] = {}
         self._lower = np.array([a[0] for a in self.nodes])
         self._upper = np.array([a[-1] for a in self.nodes])
+        self._set_weights(W)
+
+    def _set_weights(self, W: np.ndarray) -> None:
+        """Install new reference vectors (same shape) and drop everything derived from the old ones.
+
+        Learning rules call this instead of writing into ``weights``, which is read-only so
+        that cached evaluators can never go stale.
+        """
+        W = np.array(W, dtype=float)
+        if hasattr(self, "weights") and W.shape != self.weights.shape:
+            raise ShapeError(f"new weights must have shape {self.weights.shape}, got {W.shape}")
+        if not np.all(np.isfinite(W)):
+            raise NonFiniteError("weights hold NaN or infinity; every reference vector must be finite")
+        W.setflags(write=False)
+        self.weights = W
+        self._flat = W.reshape(-1, self.d)
+        self._evaluators: dict[tuple[int, ...], ManifoldEvaluator] = {}
         span = self._flat.max(axis=0) - self._flat.min(axis=0)
+        #: Default metric p_k = (max_a w_ka - min_a w_ka)^-2 (Eq. 8.3); 1 for constant components.
         self.metric_weights = np.where(span > 0, 1.0 / np.where(span > 0, span, 1.0) ** 2, 1.0)
-        """Default metric p_k = (max_a w_ka - min_a w_ka)^-2 (Eq. 8.3); 1 for constant components."""
 
     # ------------------------------------------------------------------ construction
     @classmethod
