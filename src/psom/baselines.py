@@ -1,0 +1,197 @@
+"""What a user would reach for instead of a PSOM, trained on exactly the same samples.
+
+The reproduction tables put these one-way regressors beside the PSOM:
+
+- ``RBF``: :class:`scipy.interpolate.RBFInterpolator`, thin-plate spline kernel with a
+  linear polynomial tail (exact interpolation of the samples);
+- ``RGI``: :class:`scipy.interpolate.RegularGridInterpolator` on the sample lattice,
+  cubic where every axis has at least 4 samples, linear otherwise (only when the
+  inputs lie on a grid, i.e. forward mappings from a parameter lattice);
+- ``GP``: scikit-learn :class:`~sklearn.gaussian_process.GaussianProcessRegressor`
+  with a constant times anisotropic RBF kernel (one fitted length scale per input)
+  plus a white-noise term;
+- ``MLP``: scikit-learn :class:`~sklearn.neural_network.MLPRegressor`, one tanh hidden
+  layer trained with L-BFGS.
+
+Inputs and outputs are standardised with the training statistics before fitting
+(all four are sensitive to badly scaled axes, the PSOM is not thanks to Eq. 8.3).
+For inverse mappings (e.g. Cartesian position to joint angles) the regressors are
+trained on the inverted pairs, since they cannot invert a forward model.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from contextlib import contextmanager
+
+import numpy as np
+
+from .errors import ShapeError
+
+__all__ = ["BASELINES", "baseline_predictions", "nrms"]
+
+#: Names of the baselines, in table order.
+BASELINES = ("RBF", "RGI", "GP", "MLP")
+
+
+def _require_sklearn():
+    try:
+        import sklearn  # noqa: F401
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("the GP and MLP baselines need scikit-learn: "
+                          "pip install 'psom[sklearn]'") from exc
+
+
+def nrms(predicted, target) -> float:
+    """Normalised root mean square error: RMS of the error over the RMS spread of the target.
+
+    For vector outputs the error and the spread are Euclidean norms, i.e.
+    ``sqrt(mean |p - t|^2) / sqrt(mean |t - mean(t)|^2)``.
+
+    Examples
+    --------
+    >>> nrms([[0.0], [2.0]], [[0.0], [2.0]])
+    0.0
+    """
+    p = np.asarray(predicted, dtype=float)
+    t = np.asarray(target, dtype=float)
+    if p.shape != t.shape:
+        raise ShapeError(f"predicted {p.shape} and target {t.shape} must have the same shape")
+    t2 = t.reshape(len(t), -1)
+    err = np.mean(np.sum((p.reshape(len(p), -1) - t2) ** 2, axis=1))
+    spread = np.mean(np.sum((t2 - t2.mean(axis=0)) ** 2, axis=1))
+    return float(np.sqrt(err / spread)) if spread > 0 else float("nan")
+
+
+@contextmanager
+def _quiet_sklearn():
+    # A noise level at its lower bound (exact data) or an L-BFGS iteration cap is the
+    # expected outcome on these tiny noise-free sets, not something a table reader can act on.
+    from sklearn.exceptions import ConvergenceWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        yield
+
+
+def _standardise(train: np.ndarray):
+    mean = train.mean(axis=0)
+    scale = train.std(axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    return mean, scale
+
+
+def _rbf(Xs, Ys, Ts):
+    from scipy.interpolate import RBFInterpolator
+
+    return RBFInterpolator(Xs, Ys, kernel="thin_plate_spline")(Ts)
+
+
+def _rgi(grid, Ys, Ts, mean, scale):
+    from scipy.interpolate import RegularGridInterpolator
+
+    axes = [(np.asarray(a, dtype=float) - mu) / sd for a, mu, sd in zip(grid, mean, scale)]
+    shape = tuple(len(a) for a in axes)
+    method = "cubic" if min(shape) >= 4 else "linear"
+    values = Ys.reshape(shape + (Ys.shape[1],))
+    return RegularGridInterpolator(axes, values, method=method, bounds_error=False,
+                                   fill_value=None)(Ts)
+
+
+def _gp(Xs, Ys, Ts, seed):
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+
+    kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * RBF(np.ones(Xs.shape[1]), (1e-2, 1e3))
+              + WhiteKernel(1e-6, (1e-10, 1e0)))
+    gp = GaussianProcessRegressor(kernel, normalize_y=False, n_restarts_optimizer=2,
+                                  random_state=seed)
+    with _quiet_sklearn():
+        gp.fit(Xs, Ys)
+    return gp.predict(Ts).reshape(len(Ts), -1)
+
+
+def _mlp(Xs, Ys, Ts, seed, hidden):
+    from sklearn.neural_network import MLPRegressor
+
+    mlp = MLPRegressor(hidden_layer_sizes=tuple(hidden), activation="tanh", solver="lbfgs",
+                       max_iter=5000, tol=1e-9, alpha=1e-5, random_state=seed)
+    with _quiet_sklearn():
+        mlp.fit(Xs, Ys.ravel() if Ys.shape[1] == 1 else Ys)
+    return mlp.predict(Ts).reshape(len(Ts), -1)
+
+
+def baseline_predictions(train_in, train_out, test_in, *, grid: Sequence | None = None,
+                         seed: int = 0, methods: Sequence[str] = BASELINES,
+                         mlp_hidden: Sequence[int] = (50,)) -> dict[str, np.ndarray]:
+    """Fit each baseline on ``(train_in, train_out)`` and predict at ``test_in``.
+
+    Parameters
+    ----------
+    train_in : array_like, shape (N, k)
+        Training inputs.
+    train_out : array_like, shape (N, l)
+        Training targets.
+    test_in : array_like, shape (T, k)
+        Query inputs.
+    grid : sequence of k 1-D arrays, optional
+        When the training inputs are the lattice ``grid[0] x ... x grid[k-1]`` in C
+        order (as ``PSOM.from_function`` samples), ``RGI`` is fitted on it; without
+        a grid ``RGI`` is left out (scattered inputs, e.g. inverse mappings).
+    seed : int
+        Random state of the GP optimiser restarts and the MLP initialisation.
+    methods : sequence of str
+        A subset of :data:`BASELINES`.
+    mlp_hidden : sequence of int
+        Hidden layer sizes of the MLP.
+
+    Returns
+    -------
+    dict
+        ``{name: predictions of shape (T, l)}`` in the order of ``methods``; a method
+        that cannot be fitted to these samples (``RGI`` without a grid, ``RBF`` with
+        fewer than k + 2 samples) is absent.
+
+    Examples
+    --------
+    >>> x = np.linspace(0, 1, 5)[:, None]
+    >>> out = baseline_predictions(x, x ** 2, [[0.5]], grid=[x[:, 0]], methods=["RBF", "RGI"])
+    >>> {k: round(float(v[0, 0]), 3) for k, v in out.items()}
+    {'RBF': 0.25, 'RGI': 0.25}
+    """
+    X = np.asarray(train_in, dtype=float)
+    Y = np.asarray(train_out, dtype=float)
+    T = np.asarray(test_in, dtype=float)
+    if Y.ndim == 1:
+        Y = Y[:, None]
+    if X.ndim != 2 or T.ndim != 2 or X.shape[1] != T.shape[1] or len(X) != len(Y):
+        raise ShapeError(f"expected train_in (N, k), train_out (N, l), test_in (T, k); got "
+                         f"{X.shape}, {Y.shape}, {T.shape}")
+    unknown = [m for m in methods if m not in BASELINES]
+    if unknown:
+        raise ValueError(f"unknown baseline(s) {unknown}; known: {list(BASELINES)}")
+    if any(m in ("GP", "MLP") for m in methods):
+        _require_sklearn()
+    xm, xs = _standardise(X)
+    ym, ys = _standardise(Y)
+    Xs, Ts, Ys = (X - xm) / xs, (T - xm) / xs, (Y - ym) / ys
+    out: dict[str, np.ndarray] = {}
+    for name in methods:
+        if name == "RBF":
+            if len(X) < X.shape[1] + 2:
+                continue
+            pred = _rbf(Xs, Ys, Ts)
+        elif name == "RGI":
+            if grid is None:
+                continue
+            if int(np.prod([len(a) for a in grid])) != len(X) or len(grid) != X.shape[1]:
+                raise ShapeError(f"grid of {[len(a) for a in grid]} nodes does not match "
+                                 f"{len(X)} samples with {X.shape[1]} inputs")
+            pred = _rgi(grid, Ys, Ts, xm, xs)
+        elif name == "GP":
+            pred = _gp(Xs, Ys, Ts, seed)
+        else:
+            pred = _mlp(Xs, Ys, Ts, seed, mlp_hidden)
+        out[name] = pred * ys + ym
+    return out
