@@ -10,6 +10,7 @@ from .basis import LagrangeBasis, lagrange_basis
 from .errors import (ConvergenceWarning, MetricError, ModelFileError, NameMismatchError,
                      NodeSetError, NonFiniteError, PSOMError, ShapeError)
 from .manifold import PSOM
+from .persistence import load, save
 from .search import Completion, SearchOptions
 
 __version__ = "0.1.0"
@@ -18,4 +19,5 @@ __all__ = [
     "PSOM", "Completion", "SearchOptions", "LagrangeBasis", "lagrange_basis", "nodes",
     "PSOMError", "ShapeError", "NonFiniteError", "NodeSetError", "MetricError",
     "NameMismatchError", "ModelFileError", "ConvergenceWarning",
+    "load", "save",
 ]

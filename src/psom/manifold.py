@@ -358,6 +358,22 @@ class PSOM:
         """Node locations a as an array of shape (n_1, ..., n_m, m)."""
         return np.stack(np.meshgrid(*self.nodes, indexing="ij"), axis=-1)
 
+    def save(self, path):
+        """Write this model to one ``.npz`` file (no pickle); see :func:`psom.persistence.save`.
+
+        Examples
+        --------
+        >>> import os, tempfile
+        >>> from psom import load
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     path = PSOM([[0.0], [1.0]]).save(os.path.join(tmp, "model.npz"))
+        ...     load(path).shape
+        (2,)
+        """
+        from .persistence import save
+
+        return save(self, path)
+
     def __repr__(self) -> str:
         names = "" if self.names is None else f", names={list(self.names)}"
         return f"PSOM(shape={self.shape}, d={self.d}{names})"
