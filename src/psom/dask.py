@@ -1,0 +1,124 @@
+"""Associative completion of very large query sets with Dask (the ``[dask]`` extra).
+
+The queries are a ``dask.array`` of shape (B, d) chunked along the rows; every chunk
+is completed independently with :meth:`PSOM.complete`, so the result equals an
+in-process completion bit for bit. The model travels as its persistence state
+(JSON-able dict plus numeric arrays, see :mod:`psom.persistence`): one graph key
+that every chunk depends on, so the scheduler ships it to each worker once rather
+than with every chunk, and each worker process rebuilds the model once.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+
+from .errors import ShapeError
+from .search import Completion, SearchOptions
+
+__all__ = ["complete"]
+
+#: Models rebuilt in this (worker) process, by the token of their state.
+_MODELS: OrderedDict = OrderedDict()
+_KEEP = 4
+
+
+def _dask():
+    try:
+        import dask
+        import dask.array as da
+    except ImportError as exc:  # pragma: no cover - the extra is installed in CI
+        raise ImportError("psom.dask needs Dask: pip install 'psom[dask]'") from exc
+    return dask, da
+
+
+def _model_from(payload):
+    token, cls, state, arrays = payload
+    model = _MODELS.get(token)
+    if model is None:
+        from .persistence import _CODECS
+
+        model = _MODELS[token] = _CODECS[cls].from_state(state, arrays)
+        while len(_MODELS) > _KEEP:
+            _MODELS.popitem(last=False)
+    return model
+
+
+def _complete_block(X, P, payload, options):
+    """Complete one chunk and pack every field into one float64 block (B, d + m + d + 4)."""
+    model = _model_from(payload)
+    r = model.complete(X, P, **options)
+    cols = [r.x, r.s, r.w, r.cost[:, None], r.iterations[:, None], r.converged[:, None],
+            r.extrapolated[:, None]]
+    return np.concatenate([np.asarray(c, dtype=float) for c in cols], axis=1)
+
+
+def complete(model, X, weights=None, **options) -> Completion:
+    """Lazily complete a Dask array of queries, chunk by chunk.
+
+    Parameters
+    ----------
+    model : PSOM or another persistable model class with ``complete``
+    X : dask.array.Array or array_like, shape (B, d)
+        Queries, NaN marking unknown components; chunked along the rows (the
+        columns are merged into one chunk).
+    weights : array_like of shape (d,), or dask/array_like of shape (B, d), optional
+        Metric diagonal as in :meth:`PSOM.complete`; a (B, d) array is chunked
+        like ``X``.
+    **options
+        Fields of :class:`psom.search.SearchOptions`, validated here.
+
+    Returns
+    -------
+    Completion
+        The same fields as :meth:`PSOM.complete`, each a lazy dask array with
+        X's row chunks: x (B, d), s (B, m), w (B, d), cost, iterations (int64),
+        converged and extrapolated (bool), all (B,). Compute the fields you need
+        in one ``dask.compute`` call so the completion runs once.
+
+    Examples
+    --------
+    >>> import dask, dask.array as da
+    >>> from psom import PSOM
+    >>> model = PSOM.from_function(np.sin, [(0.0, 1.5)], [5])
+    >>> X = da.from_array(np.array([[np.nan, 0.5], [np.nan, 0.9]]), chunks=(1, 2))
+    >>> r = complete(model, X)
+    >>> x, ok = dask.compute(r.x, r.converged)
+    >>> np.round(x[:, 0], 3), ok
+    (array([0.524, 1.12 ]), array([ True,  True]))
+    """
+    dask, da = _dask()
+    from .persistence import _CODECS
+
+    SearchOptions(**options).validate()
+    codec = _CODECS.get(type(model).__name__)
+    if codec is None or codec.cls is not type(model):
+        raise TypeError(f"cannot distribute a {type(model).__name__}: it has no persistence "
+                        "codec (see psom.persistence.register)")
+    X = da.asarray(X)
+    if X.ndim != 2 or X.shape[1] != model.d:
+        raise ShapeError(f"X must have shape (B, {model.d}), got {X.shape}")
+    X = X.astype(float).rechunk({1: -1})
+    state, arrays = codec.to_state(model)
+    cls = type(model).__name__
+    token = dask.base.tokenize(cls, state, arrays)
+    payload = dask.delayed((token, cls, state, arrays), pure=True)
+    width = 2 * model.d + model.m + 4
+    meta = np.empty((0, width))
+    chunks = (X.chunks[0], (width,))
+    if weights is not None and np.ndim(weights) == 2:
+        P = da.asarray(weights).astype(float)
+        if P.shape != X.shape:
+            raise ShapeError(f"weights must have shape ({model.d},) or {X.shape}, got {P.shape}")
+        P = P.rechunk(X.chunks)
+    else:
+        P = None if weights is None else np.asarray(weights, dtype=float)
+    packed = da.map_blocks(_complete_block, X, P, payload, options, chunks=chunks, meta=meta,
+                           dtype=float)
+    d, m = model.d, model.m
+    bounds = np.cumsum([0, d, m, d, 1, 1, 1, 1])
+    parts = [packed[:, bounds[i]:bounds[i + 1]] for i in range(7)]
+    return Completion(parts[0], parts[1], parts[2], parts[3][:, 0],
+                      parts[4][:, 0].astype(np.int64), parts[5][:, 0].astype(bool),
+                      parts[6][:, 0].astype(bool))

@@ -1,0 +1,84 @@
+import numpy as np
+import pytest
+
+da = pytest.importorskip("dask.array")
+dask = pytest.importorskip("dask")
+distributed = pytest.importorskip("distributed")
+
+import psom.dask  # noqa: E402
+from psom import PSOM, ShapeError  # noqa: E402
+
+FIELDS = ("x", "s", "w", "cost", "iterations", "converged", "extrapolated")
+
+
+def arm(q):
+    a, b = q[:, 0], q[:, 0] + q[:, 1]
+    return np.c_[np.cos(a) + 0.8 * np.cos(b), np.sin(a) + 0.8 * np.sin(b)]
+
+
+@pytest.fixture(scope="module")
+def model():
+    return PSOM.from_function(arm, [(0.0, 1.5), (0.3, 2.0)], (4, 4), spacing="chebyshev",
+                              names=["q1", "q2", "x", "y"])
+
+
+@pytest.fixture(scope="module")
+def queries(model):
+    rng = np.random.default_rng(7)
+    xy = model(rng.uniform([0.0, 0.3], [1.5, 2.0], (600, 2)))[:, 2:]
+    X = np.c_[np.full((600, 2), np.nan), xy]
+    X[::5] = np.c_[rng.uniform(0.0, 1.5, 120), np.full((120, 3), np.nan)]  # some mixed queries
+    X[::5, 1] = rng.uniform(0.3, 2.0, 120)
+    return X
+
+
+def assert_bit_equal(lazy, ref):
+    got = dask.compute(*(getattr(lazy, f) for f in FIELDS))
+    for name, value in zip(FIELDS, got):
+        expected = getattr(ref, name)
+        assert value.dtype == expected.dtype, name
+        assert value.tobytes() == expected.tobytes(), name
+
+
+def test_local_scheduler_equals_in_process(model, queries):
+    ref = model.complete(queries, max_iter=30)
+    assert_bit_equal(psom.dask.complete(model, da.from_array(queries, chunks=(97, 2)),
+                                        max_iter=30), ref)
+
+
+def test_per_query_weights_are_chunked_like_x(model, queries):
+    P = np.where(np.isnan(queries), 0.0, 1.0)
+    ref = model.complete(queries, P)
+    lazy = psom.dask.complete(model, da.from_array(queries, chunks=150),
+                              da.from_array(P, chunks=70))
+    assert_bit_equal(lazy, ref)
+
+
+def test_model_state_is_one_key_shared_by_every_chunk(model, queries):
+    lazy = psom.dask.complete(model, da.from_array(queries, chunks=50))
+    graph = dict(lazy.x.__dask_graph__())
+    holders = [k for k, v in graph.items() if "weights" in repr(v) and "array(" in repr(v)]
+    assert len(holders) == 1
+
+
+def test_bad_shapes_are_rejected(model, queries):
+    with pytest.raises(ShapeError, match=r"shape \(B, 4\)"):
+        psom.dask.complete(model, da.zeros((10, 3)))
+    with pytest.raises(ShapeError, match="weights"):
+        psom.dask.complete(model, da.from_array(queries), np.ones((5, 4)))
+    with pytest.raises(ValueError, match="max_iter"):
+        psom.dask.complete(model, da.from_array(queries), max_iter=0)
+
+
+def test_two_worker_processes_equal_in_process(model, queries):
+    ref = model.complete(queries)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        lazy = psom.dask.complete(model, da.from_array(queries, chunks=100))
+        got = client.compute([getattr(lazy, f) for f in FIELDS], sync=True)
+        rebuilt = client.run(lambda: len(psom.dask._MODELS))
+    for name, value in zip(FIELDS, got):
+        assert value.tobytes() == getattr(ref, name).tobytes(), name
+    # each worker process that ran chunks rebuilt the model from its state exactly once
+    assert sum(rebuilt.values()) >= 1 and max(rebuilt.values()) == 1
