@@ -1,0 +1,154 @@
+"""Tables 8.2 and 8.3 (and Fig. 8.7): inverse Puma 560 kinematics with a PSOM (Sect. 8.2).
+
+The PSOM is built from the forward kinematics on a joint-angle grid, then asked for
+the angles of random goal poses; the error is the deviation of the pose attained by
+the true forward kinematics of those angles from the goal.
+
+NRMS of a vector quantity v over the test set is RMS|Delta v| / RMS|v - mean v|
+(see :func:`psom.tasks.puma.nrms`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..tasks import puma
+from . import Context, Result, experiment
+
+#: s* may leave the node box by this fraction of each axis' node span. The test points
+#: fill the sampled range, which reaches 1/cos(pi/2n) - 1 (7.7 % for n = 3) of the
+#: half-span beyond the outer Chebyshev nodes; 10 % covers that with some slack.
+MARGIN = 0.1
+#: Starts for the multi-start check: the 5 nearest nodes.
+N_STARTS = 5
+#: A position error above this is a gross failure: far above the approximation error of
+#: a 3^6 PSOM (at most about 50 mm here), below the 130-250 mm of a wrong minimum.
+GROSS_MM = 100.0
+
+_FGL_NOTE = ("Puma 560 with the Fu, Gonzalez & Lee (1987) DH parameters (psom.kinematics."
+             "puma560('fgl')); with Corke's Puma560 set the book's joint ranges put the wrist "
+             "almost over the base axis and the numbers do not compare.")
+_NRMS_NOTE = "NRMS = RMS |error vector| / RMS |goal - mean goal| over the test set."
+_MARGIN_NOTE = (f"search margin {MARGIN} (s* may leave the node box by 10% of the node span, "
+                "needed by Chebyshev PSOMs whose outer nodes lie inside the test range); "
+                "'extrapolated' counts queries that used it.")
+
+
+def _rng(ctx: Context, salt: int) -> np.random.Generator:
+    return np.random.default_rng([ctx.seed, salt])
+
+
+@experiment("table-8.3", section="8.2", title="3-DOF inverse Puma kinematics (PSOM, C-PSOM)")
+def table_8_3(ctx: Context) -> Result:
+    book = {(3, "equidistant"): (17, 0.041), (3, "chebyshev"): (11, 0.027),
+            (4, "equidistant"): (2.4, 0.0061), (4, "chebyshev"): (1.7, 0.0042),
+            (5, "equidistant"): (0.11, 0.00027), (5, "chebyshev"): (0.091, 0.00023)}
+    n_test = 50 if ctx.quick else 500
+    res = Result()
+    problem = puma.puma_problem(3)
+    q_test = problem.sample_angles(n_test, _rng(ctx, 83))
+    X = problem.queries(q_test)
+    for (n, spacing), (mean_book, nrms_book) in book.items():
+        model = problem.build(n, spacing)
+        out = model.complete(X, margin=MARGIN)
+        delta = problem.deviations(problem.angles(out.x), X)["position"]
+        err = np.linalg.norm(delta, axis=1)
+        label = f"{n}x{n}x{n} {'C-PSOM' if spacing == 'chebyshev' else 'PSOM'}"
+        res.add(label, "mean position error", mean_book, err.mean(), "mm")
+        res.add(label, "NRMS", nrms_book, puma.nrms(delta, X[:, 3:]))
+        res.add(label, "max position error", None, err.max(), "mm")
+        res.add(label, "converged", None, out.converged.mean(), "fraction")
+        res.add(label, "extrapolated", None, out.extrapolated.mean(), "fraction")
+    res.notes += [
+        (f"{n_test} random test points, joint angles uniform in the book's ranges, wrist fixed "
+         "at mid range (0, -45, 90) deg, l_z = 0; inputs (rx, ry, rz), outputs (q1, q2, q3); "
+         "the same test set for every row."),
+        _FGL_NOTE, _NRMS_NOTE, _MARGIN_NOTE,
+        "the L-PSOM rows of the table are not part of this experiment."]
+    return res
+
+
+@experiment("table-8.2", section="8.2", title="6-DOF inverse Puma kinematics, 3^6 PSOM in 15-D",
+            plots=True)
+def table_8_2(ctx: Context) -> Result:
+    book = {(0, "equidistant"): (19, 0.055, 0.035, 0.055, 0.034, 0.057),
+            (200, "equidistant"): (23, 0.053, 0.035, 0.055, 0.034, 0.057),
+            (0, "chebyshev"): (12, 0.033, 0.022, 0.035, 0.020, 0.035),
+            (200, "chebyshev"): (14, 0.034, 0.022, 0.035, 0.021, 0.035)}
+    n_test = 50 if ctx.quick else 1000
+    res = Result()
+    q_test = puma.puma_problem(6).sample_angles(n_test, _rng(ctx, 82))
+    figure_data = None
+    for (lz, spacing), values in book.items():
+        model, problem = puma.inverse_6dof_problem(3, spacing, tool_lz=float(lz))
+        X = problem.queries(q_test)
+        out = model.complete(X, margin=MARGIN)
+        dev = problem.deviations(problem.angles(out.x), X)
+        label = f"l_z={lz} {'Chebyshev' if spacing == 'chebyshev' else 'bounded'}"
+        for i, key in enumerate(("position", "approach", "normal")):
+            unit = "mm" if key == "position" else ""
+            goal = X[:, 6 + 3 * i:9 + 3 * i]
+            res.add(label, f"mean {key} deviation", values[2 * i],
+                    np.linalg.norm(dev[key], axis=1).mean(), unit)
+            res.add(label, f"{key} NRMS", values[2 * i + 1], puma.nrms(dev[key], goal))
+        err = np.linalg.norm(dev["position"], axis=1)
+        res.add(label, "max position error", None, err.max(), "mm")
+        res.add(label, "converged", None, out.converged.mean(), "fraction")
+        res.add(label, "extrapolated", None, out.extrapolated.mean(), "fraction")
+        res.add(label, f"gross failures (error > {GROSS_MM:g} mm)", None,
+                np.mean(err > GROSS_MM), "fraction")
+        best, costs = puma.best_of_starts(model, X, N_STARTS, margin=MARGIN)
+        res.add(label, f"better minimum from {N_STARTS} nearest starts (cost < 1/2)", None,
+                np.mean(costs.min(axis=0) < 0.5 * costs[0]), "fraction")
+        err_best = problem.position_error(problem.angles(best.x), X)
+        res.add(label, f"mean position error, best of {N_STARTS} starts", None,
+                err_best.mean(), "mm")
+        plain = model.complete(X, margin=MARGIN, border_shift=False)
+        err_plain = problem.position_error(problem.angles(plain.x), X)
+        res.add(label, "mean position error, start not shifted (no Eq. 5.2)", None,
+                err_plain.mean(), "mm")
+        res.add(label, f"gross failures (error > {GROSS_MM:g} mm), not shifted", None,
+                np.mean(err_plain > GROSS_MM), "fraction")
+        res.add(label, "max position error, not shifted", None, err_plain.max(), "mm")
+        if (lz, spacing) == (0, "chebyshev"):
+            figure_data = (problem, X[:, 6:9], err, dev["position"])
+    res.notes += [
+        (f"{n_test} random test poses (the book used 200), joint angles uniform in the book's "
+         "ranges; inputs r + a + n (9 of 15 components, default metric Eq. 8.3), outputs "
+         "q1..q6; the same joint angles for every row."),
+        _FGL_NOTE, _NRMS_NOTE, _MARGIN_NOTE,
+        ("start: the nearest node in the input metric, shifted inward on the lattice border "
+         "(Eq. 5.2); the 'not shifted' rows start at that node itself, to show how often such "
+         "a start ends in a wrong local minimum (gross failures)."),
+        ("'better minimum' marks queries where one of the 5 nearest starts reaches less than "
+         "half the cost; they lie near the theta5 = 0 wrist singularity (border of the range), "
+         "where only theta4 + theta6 is determined; both minima keep the error within the usual "
+         "approximation error (compare 'best of 5 starts').")]
+    if ctx.plots_dir is not None and figure_data is not None:
+        _figure_8_7(ctx, res, *figure_data)
+    return res
+
+
+def _figure_8_7(ctx: Context, res: Result, problem, goal, err, delta) -> None:
+    """Fig. 8.7: test positions with their deviations (double size) and the arm at mid range."""
+    try:
+        import matplotlib.pyplot as plt
+    except ImportError as exc:  # pragma: no cover - the CLI checks this first
+        raise ImportError("Fig. 8.7 needs matplotlib: pip install 'psom[plots]'") from exc
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    tips = goal + 2.0 * delta
+    for g, t in zip(goal, tips):
+        ax.plot(*np.stack([g, t]).T, color="tab:red", lw=0.8)
+    sc = ax.scatter(*goal.T, c=err, s=6, cmap="viridis")
+    mid = problem.ranges.mean(axis=1)
+    joints = 1000.0 * problem.chain.frames(mid)[:, :3, 3]
+    ax.plot(*joints.T, "-o", color="0.3", lw=3, ms=4, label="arm at mid range")
+    ax.set_box_aspect(np.ptp(np.vstack([goal, joints]), axis=0))
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_zlabel("z [mm]")
+    ax.set_title("Position deviations (x2), 3^6 C-PSOM, l_z = 0")
+    fig.colorbar(sc, ax=ax, shrink=0.6, label="|Δr| [mm]")
+    ax.legend(loc="upper left")
+    ctx.savefig(fig, "fig-8.7", res)
