@@ -64,6 +64,9 @@ def table_8_3(ctx: Context) -> Result:
          "at mid range (0, -45, 90) deg, l_z = 0; inputs (rx, ry, rz), outputs (q1, q2, q3); "
          "the same test set for every row."),
         _FGL_NOTE, _NRMS_NOTE, _MARGIN_NOTE,
+        (f"RMS |goal - mean goal| of this test set: {puma.spread(X[:, 3:]):.0f} mm; the book's "
+         "mean / NRMS ratios in this table are 390-415 mm, so its NRMS here may be mean error "
+         "/ spread rather than RMS error / spread (Table 8.2 fits the RMS form)."),
         "the L-PSOM rows of the table are not part of this experiment."]
     return res
 
