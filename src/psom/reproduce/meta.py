@@ -1,0 +1,185 @@
+"""Tables 9.1-9.3: investment learning with Meta-PSOMs (Sect. 9.3).
+
+Every set-up is simulated (exact pinhole cameras, the Puma's forward kinematics);
+the notes of each experiment say what differs from the book's real set-up.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..baselines import nrms
+from ..manifold import PSOM
+from ..meta import MetaPSOM
+from ..tasks import cube
+from ..tasks.camera import pose, transform
+from ..tasks.visuomotor import MonocularSetup
+from ..tbox import FunctionTBox, PSOMTBox
+from . import Context, Result, experiment
+
+
+def _rng(ctx: Context, salt: int) -> np.random.Generator:
+    return np.random.default_rng([ctx.seed, salt])
+
+
+def _nan(n: int, k: int) -> np.ndarray:
+    return np.full((n, k), np.nan)
+
+
+# ---------------------------------------------------------------------- Table 9.1
+#: Context lattice of Table 9.1: roll, pitch, yaw over 150 degrees, depth 2..4 L (as Table 7.1).
+_ANGLE = np.radians(75.0)
+_DEPTH = (2.0, 4.0)
+#: The test contexts lie inside the prototype lattice; depth is weakly determined by the
+#: corner images, and a search free to leave the lattice by half a span (the default)
+#: trades depth for a slightly lower context cost. 10 % keeps it near the lattice.
+_SEARCH = {"margin": 0.1, "max_iter": 200}
+
+
+def _chain(x2: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """T-Box (i): four homogeneous transforms Trans(z) Rz(phi) Ry(theta) Rx(psi)."""
+    return transform(pose(*omega), x2)
+
+
+def _matrix(x2: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """T-Box (ii): x1 = A x2 + b with the 12 coefficients of the 3 x 4 matrix [A | b]."""
+    A = omega.reshape(3, 4)
+    return x2 @ A[:, :3].T + A[:, 3]
+
+
+@experiment("table-9.1", section="9.3.1",
+            title="camera-to-object coordinate transform: three T-Boxes under one Meta-PSOM")
+def table_9_1(ctx: Context) -> Result:
+    n_contexts, n_points = (10, 30) if ctx.quick else (50, 100)
+    axes = [np.linspace(-_ANGLE, _ANGLE, 3)] * 3 + [np.linspace(*_DEPTH, 3)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 4)
+    contexts = cube.corner_images(grid).reshape(len(grid), 16)
+    frames = pose(*grid.T)                                      # (81, 4, 4)
+    corners_x1 = transform(frames[:, None], cube.CORNERS)       # (81, 8, 3)
+    # the 2x2x2 T-PSOM lattice holds the corners in C order of (x, y, z) = (-,+) per axis
+    lattice = np.stack(np.meshgrid(*[[-0.5, 0.5]] * 3, indexing="ij"), -1).reshape(8, 3)
+    order = [int(np.flatnonzero(np.all(cube.CORNERS == c, axis=1))[0]) for c in lattice]
+    t_psom = PSOM(np.concatenate([lattice, lattice], 1).reshape(2, 2, 2, 6),
+                  [np.array([-0.5, 0.5])] * 3)
+    variants = {
+        "(i) (phi, theta, psi, z)": (FunctionTBox(_chain, grid[0]), grid),
+        "(ii) {A_ij}": (FunctionTBox(_matrix, frames[0, :3].ravel()),
+                        frames[:, :3].reshape(len(grid), 12)),
+        "(iii) PSOM": (PSOMTBox(t_psom, [3, 4, 5]),
+                       corners_x1[:, order].transpose(0, 2, 1).reshape(len(grid), 24)),
+    }
+    book = {"(i) (phi, theta, psi, z)": (0.025, 0.023, 0.14), "(ii) {A_ij}": (0.016, 0.015, 0.14),
+            "(iii) PSOM": (0.015, 0.014, 0.12)}
+    rng = _rng(ctx, 91)
+    test = np.column_stack([rng.uniform(-_ANGLE, _ANGLE, (n_contexts, 3)),
+                            rng.uniform(*_DEPTH, n_contexts)])
+    x2 = rng.uniform(-0.5, 0.5, (n_points, 3))
+    observed = cube.corner_images(test).reshape(n_contexts, 16)
+    res = Result()
+    for label, (tbox, omegas) in variants.items():
+        meta = MetaPSOM.invest(contexts.reshape(3, 3, 3, 3, 16), omegas, shape=(3, 3, 3, 3),
+                               nodes=axes)
+        errors, converged = [], 0
+        for params, c in zip(test, observed):
+            result = meta.adapt(tbox, c, **_SEARCH)
+            converged += bool(result.converged)
+            if isinstance(tbox, PSOMTBox):
+                x1 = tbox.psom.complete(np.column_stack([x2, _nan(n_points, 3)])).x[:, 3:]
+            else:
+                x1 = tbox(x2)
+            errors.append(x1 - transform(pose(*params), x2))
+        rms = np.sqrt(np.mean(np.concatenate(errors) ** 2, axis=0))
+        for axis, value, ref in zip("xyz", rms, book[label]):
+            res.add(label, f"{axis}-RMS", ref, value, "L")
+        res.add(label, "Meta-PSOM converged", None, converged / n_contexts, "fraction")
+    res.notes += [
+        f"Simulated: cube of edge L, pinhole camera (focal length L) at the origin; contexts on a "
+        f"3x3x3x3 Meta-PSOM lattice over phi, theta, psi in +-75 deg and z in {_DEPTH} L (the "
+        "150 deg / 2 L case of Table 7.1); context observation = the 8 corner images (16 values); "
+        f"{n_contexts} random contexts x {n_points} points uniform in the cube volume.",
+        "The book does not state its lattice, ranges or focal length for Table 9.1; these are "
+        "our choice, so only the pattern (z error much larger than x, y; (ii), (iii) <= (i)) "
+        "compares.",
+        "(ii) and (iii) give the same numbers here: with exact data the corners of the 2x2x2 "
+        "T-PSOM are an affine image of [A | b], and the trilinear T-PSOM reproduces affine maps, "
+        "so both interpolate the same quantity. The book's small difference comes from its data.",
+        "All three share the Meta-PSOM search (on the 16 context components only), so the pose "
+        "error of that search dominates; our angle errors (about 4-5 deg mean) are larger than "
+        "Table 7.1's 2.6-3.2 deg and the depth error (RMS about 0.25 L) is twice Table 7.1's, "
+        "hence the larger RMS than the book. Search margin 0.1 (default 0.5 doubles the z-RMS "
+        "through depth extrapolation on a few contexts).",
+    ]
+    return res
+
+
+# ---------------------------------------------------------------------- Table 9.2
+def _t_psom_errors(model: PSOM, X: np.ndarray, U: np.ndarray, U_seen: np.ndarray):
+    """Cartesian error of u -> x and pixel error of x -> u for one T-PSOM (mm, pixel)."""
+    n = len(X)
+    x = model.complete(np.column_stack([_nan(n, 2), U_seen])).x[:, :2]
+    u = model.complete(np.column_stack([X[:, :2], _nan(n, 2)])).x[:, 2:]
+    return x - X[:, :2], u - U
+
+
+@experiment("table-9.2", section="9.3.2",
+            title="monocular visuo-motor coordination: direct T-PSOM vs. Meta-PSOM one-shot")
+def table_9_2(ctx: Context) -> Result:
+    n_cameras, n_points = (3, 30) if ctx.quick else (10, 100)
+    setup = MonocularSetup()
+    res = Result()
+    book = {("direct", "ux"): (2.2, 0.021), ("meta", "ux"): (3.8, 0.036),
+            ("direct", "xu"): (1.2, 0.016), ("meta", "xu"): (2.2, 0.028)}
+    for noise in (0.0, 1.0):
+        rng = _rng(ctx, 92)
+        protos = [setup.camera(r, a) for r, a in setup.prototype_positions().reshape(-1, 2)]
+        tboxes = [PSOMTBox(setup.t_psom(c, noise, rng), ["u", "v"]) for c in protos]
+        u_ref = np.array([setup.observe(c, setup.reference, noise, rng) for c in protos])
+        meta = MetaPSOM.invest(u_ref, tboxes, shape=(3, 3))
+        tbox = PSOMTBox(setup.t_psom(protos[4]), ["u", "v"])
+        errs = {key: [] for key in ("direct", "meta", "nearest")}
+        targets = {"ux": [], "xu": []}
+        converged = 0
+        for r, a in setup.random_positions(n_cameras, rng):
+            cam = setup.camera(r, a)
+            X = setup.random_points(n_points, rng)
+            U = cam.project(X)
+            U_seen = setup.observe(cam, X, noise, rng)
+            c = setup.observe(cam, setup.reference, noise, rng)
+            converged += bool(meta.adapt(tbox, c).converged)
+            nearest = tboxes[int(np.argmin(np.linalg.norm(u_ref - c, axis=1)))].psom
+            # the pixel "truth" of x -> u is itself a detection, as in the real set-up
+            for key, model in (("direct", setup.t_psom(cam, noise, rng)), ("meta", tbox.psom),
+                               ("nearest", nearest)):
+                errs[key].append(_t_psom_errors(model, X, U_seen if noise else U, U_seen))
+            targets["ux"].append(X[:, :2])
+            targets["xu"].append(U)
+        tag = "+-1 pixel noise" if noise else "noise-free"
+        for key, name in (("direct", "directly trained T-PSOM"), ("meta", "T-PSOM with Meta-PSOM"),
+                          ("nearest", "nearest prototype T-PSOM")):
+            for j, (direction, what, unit) in enumerate((("ux", "pixel u -> x: Cartesian error",
+                                                          "mm"),
+                                                         ("xu", "Cartesian x -> u: pixel error",
+                                                          "pixel"))):
+                delta = np.concatenate([e[j] for e in errs[key]])
+                target = np.concatenate(targets[direction])
+                ref = book.get((key, direction), (None, None)) if noise else (None, None)
+                res.add(f"{name}, {tag}", f"{what} (mean)", ref[0],
+                        np.linalg.norm(delta, axis=1).mean(), unit)
+                res.add(f"{name}, {tag}", f"{what} (NRMS)", ref[1], nrms(target + delta, target))
+        res.add(f"Meta-PSOM, {tag}", "converged", None, converged / n_cameras, "fraction")
+    res.notes += [
+        "Simulated: exact pinhole camera (f = 800 pixel, no lens distortion) at 800 mm tripod "
+        "height, re-aimed at the work-space centre on the table, zero roll; 3x3 radial grid of "
+        "training positions at 650-1650 mm horizontal distance over a 50 deg sector; reference "
+        "point u_ref = image of a fixed point 150 mm above the table beside the work space; "
+        f"T-PSOM 3x3 over a 300x300 mm square on the table; {n_cameras} random camera positions "
+        f"x {n_points} random table points.",
+        "Book values are printed beside the '+-1 pixel noise' rows (uniform +-1 pixel on every "
+        "detected image point: training images, u_ref, test inputs and the pixel truth of "
+        "x -> u). The real set-up also has lens distortion and hand-placed tripods, which the "
+        "simulation lacks; that is why our noise-free direct T-PSOM is far better than 2.2 mm.",
+        "NRMS = RMS |error vector| / RMS |target - mean target| (mm or pixel).",
+        "'nearest prototype' = the T-PSOM of the training camera position whose u_ref is "
+        "nearest, without adaptation: what one-shot adaptation improves on.",
+    ]
+    return res

@@ -1,0 +1,165 @@
+"""Simulated visuo-motor set-ups of Sect. 9.3.2 (one camera) and 9.3.3 (two cameras).
+
+World frame in millimetres: the table is the plane z = 0 and the centre of the
+robot's work space is the origin. A camera stands at a fixed height on a tripod
+at horizontal distance ``radius`` from the work-space centre, in direction
+``azimuth`` (radians, 0 is the -y side of the table), and is re-aimed after every
+move so that a fixation point stays at the principal point of the image (fixed
+focal length and zero roll). One observation of an auxiliary reference point,
+``u_ref``, then encodes the camera position (the context of the Meta-PSOM).
+
+The T-PSOM of a camera position is the PSOM through a lattice of end-effector
+positions xi_i (shared by all camera positions) and their images u_i:
+
+- monocular: a 3 x 3 grid on the table, components ``[x, y, u, v]``;
+- stereo: a 3 x 3 x 3 grid in space, components ``[x, y, z, theta1..theta6, uL, vL,
+  uR, vR]`` with the Puma joint angles that put the gripper there (pointing down).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..manifold import PSOM
+from .camera import PinholeCamera
+
+__all__ = ["MonocularSetup", "StereoSetup", "lattice"]
+
+
+def lattice(sizes, shape) -> np.ndarray:
+    """Centred rectangular grid of points: sizes (k,) mm, shape (k,) -> (*shape, k)."""
+    axes = [np.linspace(-s / 2, s / 2, n) for s, n in zip(sizes, shape)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+
+
+@dataclass
+class MonocularSetup:
+    """One camera watching the table (Sect. 9.3.2, Fig. 9.6).
+
+    Attributes
+    ----------
+    height : float
+        Tripod height of the centre of projection above the table (mm).
+    radii : (float, float)
+        Range of horizontal distances from the work-space centre (mm).
+    sector : float
+        Azimuth range of the camera positions, centred on 0 (radians).
+    fixation : ndarray, shape (3,)
+        Point kept at the principal point of the image.
+    reference : ndarray, shape (3,)
+        Auxiliary reference point whose image is the context observation.
+    focal : float
+        Focal length (pixels); the principal point is ``center``.
+    workspace : float
+        Side of the square of end-effector positions on the table (mm).
+    grid : int
+        T-PSOM nodes per side.
+    """
+
+    height: float = 800.0
+    radii: tuple[float, float] = (650.0, 1650.0)
+    sector: float = np.radians(50.0)
+    fixation: np.ndarray = None  # type: ignore[assignment]
+    reference: np.ndarray = None  # type: ignore[assignment]
+    focal: float = 800.0
+    center: tuple[float, float] = (320.0, 240.0)
+    workspace: float = 300.0
+    grid: int = 3
+
+    def __post_init__(self) -> None:
+        self.fixation = np.zeros(3) if self.fixation is None else np.asarray(self.fixation, float)
+        # a cone tip beside the work space: its image moves with both radius and azimuth
+        self.reference = (np.array([120.0, -100.0, 150.0]) if self.reference is None
+                          else np.asarray(self.reference, float))
+
+    def camera(self, radius: float, azimuth: float) -> PinholeCamera:
+        """The camera at horizontal distance ``radius`` and ``azimuth``, aimed at the fixation point."""
+        pos = self.fixation + [radius * np.sin(azimuth), -radius * np.cos(azimuth), self.height]
+        pos[2] = self.height
+        return PinholeCamera.aimed(pos, self.fixation, focal=self.focal, center=self.center)
+
+    def prototype_positions(self, n: int = 3) -> np.ndarray:
+        """(radius, azimuth) of the n x n radial grid of training positions -> (n, n, 2)."""
+        r = np.linspace(*self.radii, n)
+        a = np.linspace(-self.sector / 2, self.sector / 2, n)
+        return np.stack(np.meshgrid(r, a, indexing="ij"), axis=-1)
+
+    def random_positions(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        """(count, 2) random (radius, azimuth) within the range of the training grid."""
+        return np.column_stack([rng.uniform(*self.radii, count),
+                                rng.uniform(-self.sector / 2, self.sector / 2, count)])
+
+    def nodes(self) -> np.ndarray:
+        """End-effector positions xi_i of the T-PSOM lattice on the table -> (grid, grid, 3)."""
+        xy = lattice([self.workspace] * 2, [self.grid] * 2)
+        return np.concatenate([xy, np.zeros(xy.shape[:-1] + (1,))], axis=-1) + self.fixation
+
+    def random_points(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        """(count, 3) random end-effector positions on the table within the lattice square."""
+        xy = rng.uniform(-self.workspace / 2, self.workspace / 2, (count, 2))
+        return np.column_stack([xy, np.zeros(count)]) + self.fixation
+
+    def observe(self, camera: PinholeCamera, points, noise: float = 0.0,
+                rng: np.random.Generator | None = None) -> np.ndarray:
+        """Images of points (..., 3) -> (..., 2), with uniform +-``noise`` pixel detection error."""
+        u = camera.project(points)
+        if noise > 0:
+            u = u + rng.uniform(-noise, noise, u.shape)
+        return u
+
+    def t_psom(self, camera: PinholeCamera, noise: float = 0.0,
+               rng: np.random.Generator | None = None) -> PSOM:
+        """T-PSOM trained by visiting the lattice: components [x, y, u, v]."""
+        xi = self.nodes()
+        W = np.concatenate([xi[..., :2], self.observe(camera, xi, noise, rng)], axis=-1)
+        return PSOM(W, names=["x", "y", "u", "v"])
+
+
+@dataclass
+class StereoSetup:
+    """Two independently placed cameras and the Puma 560 (Sect. 9.3.3, Fig. 9.7).
+
+    Each camera moves on its own n x n square grid of tripod positions (side
+    ``square`` mm, centred at horizontal distance ``distance`` from the work-space
+    centre, in direction ``azimuths[0]`` resp. ``[1]``) at fixed height, re-aimed at
+    the fixation point; each has its own reference point.
+
+    Attributes
+    ----------
+    workspace : (float, float, float)
+        Size of the lattice of end-effector positions (mm).
+    centre : ndarray, shape (3,)
+        Work-space centre in the robot base frame (mm), for the joint angles.
+    """
+
+    height: float = 500.0
+    distance: float = 1250.0
+    square: float = 1000.0
+    azimuths: tuple[float, float] = (np.radians(-45.0), np.radians(45.0))
+    focal: float = 800.0
+    center: tuple[float, float] = (320.0, 240.0)
+    workspace: tuple[float, float, float] = (400.0, 400.0, 300.0)
+    grid: int = 3
+    references: np.ndarray = None  # type: ignore[assignment]
+    centre: np.ndarray = None  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        self.references = (np.array([[-150.0, -250.0, 200.0], [150.0, -250.0, 200.0]])
+                           if self.references is None else np.asarray(self.references, float))
+        self.centre = (np.array([500.0, 150.0, -350.0]) if self.centre is None
+                       else np.asarray(self.centre, float))
+
+    def camera(self, side: int, a: float, b: float) -> PinholeCamera:
+        """Camera ``side`` (0 left, 1 right) at square coordinates (a, b) in [-1, 1]^2.
+
+        a moves along the viewing direction (towards or away from the work space),
+        b across it.
+        """
+        az = self.azimuths[side]
+        radial = np.array([np.sin(az), -np.cos(az), 0.0])
+        across = np.array([np.cos(az), np.sin(az), 0.0])
+        pos = (self.distance + a * self.square / 2) * radial + b * self.square / 2 * across
+        pos[2] = self.height
+        return PinholeCamera.aimed(pos, np.zeros(3), focal=self.focal, center=self.center)
