@@ -7,7 +7,7 @@ rest). With U_g the stacked tensor bases of group g and their derivatives (one
 row per derivative multi-index),
 
     R[b, c2, k, a1] = sum_{a2} U2[b, c2, a2] W[a1, a2, k]     (one GEMM over all b)
-    out[b, c2, k, c1] = sum_{a1} R[b, c2, k, a1] U1[b, c1, a1] (a small matmul per b)
+    out[b, c2, k, c1] = sum_{a1} R[b, c2, k, a1] U1[b, a1, c1] (a small matmul per b)
 
 and out holds every mixed derivative d^{c1+c2} w_k / ds^{c1} ds^{c2} needed by a
 Gauss-Newton (order 1) or full-Hessian (order 2) Levenberg-Marquardt step.
@@ -40,21 +40,32 @@ class _AxisGroup:
         self.axes = axes
         self.size = int(np.prod([b.n for b in bases])) if bases else 1
 
-    def stack(self, s: np.ndarray, order: int) -> np.ndarray:
-        """Return U with shape (B, C, size): rows ordered as ``_multi_indices``."""
+    def stack(self, s: np.ndarray, order: int, derivatives_last: bool) -> np.ndarray:
+        """Tensor bases and derivatives, ordered as ``_multi_indices``.
+
+        Returns shape (B, size, C) with ``derivatives_last``, else (B, C, size): the
+        layouts in which the GEMM (rows of U2) and the per-query product R @ U1 read
+        their operands contiguously.
+        """
         B = s.shape[0]
         combos = _multi_indices(len(self.axes), order)
         if not self.axes:
             return np.ones((B, 1, 1))
-        per_axis = [b(s[:, v], order) for b, v in zip(self.bases, self.axes)]
-        U = np.empty((B, len(combos), self.size))
-        for c, combo in enumerate(combos):
-            counts = [combo.count(i) for i in range(len(self.axes))]
-            prod = per_axis[0][counts[0]]
-            for i in range(1, len(self.axes)):
-                prod = (prod[:, :, None] * per_axis[i][counts[i]][:, None, :]).reshape(B, -1)
-            U[:, c, :] = prod
-        return U
+        # counts[c, i]: derivative order of axis i in combination c
+        counts = np.array([[combo.count(i) for i in range(len(self.axes))] for combo in combos])
+        p, C = len(self.axes), len(combos)
+        prod = None
+        for i, (basis, v) in enumerate(zip(self.bases, self.axes)):
+            factor = basis(s[:, v], order)[counts[:, i]]  # (C, B, n_i)
+            # broadcast axis i to position i of the node block, batch first
+            if derivatives_last:
+                shape = (B,) + (1,) * i + (basis.n,) + (1,) * (p - 1 - i) + (C,)
+                factor = factor.transpose(1, 2, 0).reshape(shape)
+            else:
+                shape = (B, C) + (1,) * i + (basis.n,) + (1,) * (p - 1 - i)
+                factor = factor.transpose(1, 0, 2).reshape(shape)
+            prod = factor if prod is None else prod * factor
+        return prod.reshape((B, self.size, C) if derivatives_last else (B, C, self.size))
 
 
 class ManifoldEvaluator:
@@ -83,12 +94,11 @@ class ManifoldEvaluator:
 
     def _contract(self, s: np.ndarray, order: int) -> np.ndarray:
         B = s.shape[0]
-        U1 = self.g1.stack(s, order)
-        U2 = self.g2.stack(s, order)
-        C1, C2 = U1.shape[1], U2.shape[1]
+        U1 = self.g1.stack(s, order, derivatives_last=True)
+        U2 = self.g2.stack(s, order, derivatives_last=False)
+        C1, C2 = U1.shape[2], U2.shape[1]
         R = (U2.reshape(B * C2, -1) @ self._w2).reshape(B, C2 * self.k, self.g1.size)
-        out = np.matmul(R, U1.transpose(0, 2, 1))
-        return out.reshape(B, C2, self.k, C1)
+        return np.matmul(R, U1).reshape(B, C2, self.k, C1)
 
     def value(self, s: np.ndarray) -> np.ndarray:
         """w(s) for the selected components: ``s`` (B, m) -> (B, k)."""

@@ -251,7 +251,8 @@ class PSOM:
             x[..., self.names.index(k)] = a
         return x
 
-    def complete(self, x, weights=None, *, s0=None, **options) -> Completion:
+    def complete(self, x, weights=None, *, s0=None, restarts: int = 0,
+                 restart_tol: float = 1e-6, **options) -> Completion:
         """Associative completion (Eq. 4.4-4.13): fill in the unknown components of x.
 
         Parameters
@@ -264,6 +265,12 @@ class PSOM:
         s0 : array_like, shape (m,) or (B, m), optional
             Start points; by default the nearest node in the weighted metric,
             shifted inward from the border (Eq. 5.2).
+        restarts : int, optional
+            Multi-start (Sect. 6.1): queries whose cost stays above ``restart_tol``
+            are re-run from the next nodes of the distance-ranked list, up to
+            ``restarts`` extra trials (see :mod:`psom.multistart`).
+        restart_tol : float, optional
+            The cost E(s*) that satisfies a query when ``restarts`` > 0.
         **options
             Fields of :class:`psom.search.SearchOptions` (``max_iter``, ``xtol``,
             ``ftol``, ``lambda0``, ``hessian``, ``margin``, ``border_shift``, ``chunk_size``).
@@ -282,28 +289,62 @@ class PSOM:
         """
         X, P, single = self._query(x, weights)
         opts = SearchOptions(**options).validate()
-        inputs = np.flatnonzero(np.any(P > 0, axis=0))
-        Xin = np.nan_to_num(X[:, inputs])
-        Pin = P[:, inputs]
-        if s0 is None:
-            start = start_points(self._flat[:, inputs], Xin, Pin, self.nodes,
-                                 border_shift=opts.border_shift)
-        else:
-            start = np.array(np.broadcast_to(np.asarray(s0, dtype=float), (X.shape[0], self.m)))
-            if not np.all(np.isfinite(start)):
+        start = None
+        if s0 is not None:
+            s0 = np.asarray(s0, dtype=float)
+            if s0.shape not in ((self.m,), (X.shape[0], self.m)):
+                raise ShapeError(f"s0 must have shape ({self.m},) or ({X.shape[0]}, {self.m}), "
+                                 f"got {s0.shape}")
+            if not np.all(np.isfinite(s0)):
                 raise NonFiniteError("s0 holds NaN or infinity")
-        return self._search(X, P, inputs, start, opts, single)
+            start = np.broadcast_to(s0, (X.shape[0], self.m))
+        if restarts != 0:
+            from .multistart import complete_with_restarts
 
-    def _search(self, X, P, inputs, start, opts: SearchOptions, single: bool) -> Completion:
+            return complete_with_restarts(self, X, P, start, opts, single, restarts, restart_tol)
+        return self._search(X, P, start, opts, single)
+
+    def _ranked_starts(self, X, P, rank: int, opts: SearchOptions) -> np.ndarray:
+        """Start points at the rank-th nearest node, shifted inward (multi-start hook)."""
+        inputs = np.flatnonzero(np.any(P > 0, axis=0))
+        return start_points(self._flat[:, inputs], np.nan_to_num(X[:, inputs]), P[:, inputs],
+                            self.nodes, border_shift=opts.border_shift, rank=rank)
+
+    def solutions(self, x, weights=None, *, max_solutions: int | None = None,
+                  tol: float = 1e-6, **options):
+        """All distinct compatible solutions of each query; see :func:`psom.multistart.solutions`.
+
+        Examples
+        --------
+        >>> curve = PSOM([[0.0, 0.0], [2.0, 1.0], [-1.0, 2.0], [1.0, 3.0]])
+        >>> len(curve.solutions([0.5, np.nan]))
+        3
+        """
+        from .multistart import solutions
+
+        return solutions(self, x, weights, max_solutions=max_solutions, tol=tol, **options)
+
+    def _search(self, X, P, start, opts: SearchOptions, single: bool) -> Completion:
+        """Chunk by chunk: start nodes (unless given), LM on the input columns, then all of w(s*)."""
+        inputs = np.flatnonzero(np.any(P > 0, axis=0))
         spans = self._upper - self._lower
         if opts.margin is None:
             lower, upper = np.full(self.m, -np.inf), np.full(self.m, np.inf)
         else:
             lower, upper = self._lower - opts.margin * spans, self._upper + opts.margin * spans
-        s, cost, its, conv = levenberg_marquardt(
-            self._evaluator(inputs), np.nan_to_num(X[:, inputs]), P[:, inputs], start, spans,
-            lower, upper, opts)
-        w = self._evaluator(np.arange(self.d)).value(s)
+        search_ev, output_ev = self._evaluator(inputs), self._evaluator(np.arange(self.d))
+        node_in = self._flat[:, inputs]
+        B = X.shape[0]
+        s, w = np.empty((B, self.m)), np.empty((B, self.d))
+        cost, its, conv = np.empty(B), np.empty(B, dtype=np.intp), np.empty(B, dtype=bool)
+        for lo in range(0, B, opts.chunk_size):
+            sl = slice(lo, min(B, lo + opts.chunk_size))
+            Xin, Pin = np.nan_to_num(X[sl, inputs]), P[sl, inputs]
+            s0 = (start_points(node_in, Xin, Pin, self.nodes, border_shift=opts.border_shift)
+                  if start is None else start[sl])
+            s[sl], cost[sl], its[sl], conv[sl] = levenberg_marquardt(
+                search_ev, Xin, Pin, s0, spans, lower, upper, opts)
+            w[sl] = output_ev.value(s[sl])
         xout = np.where(P > 0, X, w)
         tol = 1e-9 * spans
         extrap = np.any((s < self._lower - tol) | (s > self._upper + tol), axis=1)
@@ -352,6 +393,21 @@ class PSOM:
 
         apply.__name__ = f"map_{'_'.join(map(str, inputs))}_to_{'_'.join(map(str, outputs))}"
         return apply
+
+    # ------------------------------------------------------------------ learning
+    def adapt(self, x, weights=None, *, rate, rule: str = "walter", **options):
+        """On-line supervised adaptation (Eq. 4.14), in place; see :func:`psom.learning.adapt`.
+
+        Examples
+        --------
+        >>> model = PSOM([[-1.0, 0.0], [0.0, 0.0], [1.0, 0.0]])
+        >>> res = model.adapt([[1.0, 1.0]], [1.0, 0.0], rate=1.0)
+        >>> bool(np.allclose(model.weights[:, 1], [0.0, 0.0, 1.0], atol=1e-6))
+        True
+        """
+        from .learning import adapt
+
+        return adapt(self, x, weights, rate=rate, rule=rule, **options)
 
     # ------------------------------------------------------------------ helpers
     def node_points(self) -> np.ndarray:

@@ -12,10 +12,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .evaluation import ManifoldEvaluator
 
-__all__ = ["Completion", "SearchOptions", "levenberg_marquardt", "start_points"]
+__all__ = ["Completion", "SearchOptions", "levenberg_marquardt", "ranked_nodes", "start_points"]
 
 
 @dataclass
@@ -144,11 +145,10 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *
     -------
     ndarray, shape (B, m)
     """
-    dist = _weighted_sq_distances(node_weights, x, p)
-    if rank == 0:
-        best = np.argmin(dist, axis=1)
-    else:
-        best = np.argpartition(dist, rank, axis=1)[:, rank]
+    index, dist = ranked_nodes(node_weights, x, p, rank + 1)
+    best = index[:, rank]
+    # A query that matches a node exactly starts there: shifting it would only cost iterations.
+    exact = dist[:, rank] <= 1e-24 * (1.0 + np.sum(p * x * x, axis=1))
     shape = tuple(a.size for a in axes)
     index = np.unravel_index(best, shape)
     s0 = np.stack([a[i] for a, i in zip(axes, index)], axis=1)
@@ -157,17 +157,53 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *
             span = a[-1] - a[0]
             low = min(span / 3.0, a[1] - a[0])
             high = min(span / 3.0, a[-1] - a[-2])
-            s0[i == 0, v] += low
-            s0[i == a.size - 1, v] -= high
+            s0[(i == 0) & ~exact, v] += low
+            s0[(i == a.size - 1) & ~exact, v] -= high
     return s0
 
 
-def _weighted_sq_distances(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """(B, N) distances sum_k p_bk (x_bk - w_ak)^2 by two GEMMs (per-query metrics allowed)."""
-    px = p * x
-    d = np.sum(px * x, axis=1)[:, None] - 2.0 * (px @ node_weights.T)
-    d += p @ (node_weights * node_weights).T
-    return d
+def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: int) -> np.ndarray:
+    """Indices of the ``count`` nodes nearest to each query in the weighted metric (Eq. 4.7).
+
+    Parameters
+    ----------
+    node_weights : ndarray, shape (N, k)
+    x, p : ndarray, shape (B, k)
+    count : int
+
+    Returns
+    -------
+    index : ndarray of int, shape (B, count)
+        Node indices, nearest first.
+    dist : ndarray, shape (B, count)
+        Their weighted squared distances.
+
+    Notes
+    -----
+    When all queries share one metric (the usual case) the nodes are scaled by
+    sqrt(p) once and a k-d tree answers the queries; per-query metrics fall back to
+    a dense (B, N) distance table from two GEMMs.
+    """
+    N = node_weights.shape[0]
+    if not 1 <= count <= N:
+        raise ValueError(f"count must be between 1 and the number of nodes {N}, got {count}")
+    if np.all(p == p[:1]):
+        root = np.sqrt(p[0])
+        tree = cKDTree(node_weights * root)
+        dist, index = tree.query(x * root, k=count)
+        B = x.shape[0]
+        return index.reshape(B, count), dist.reshape(B, count) ** 2
+    # sum_k p_bk (x_bk - w_ak)^2 up to the per-query constant sum_k p_bk x_bk^2
+    dist = (p * x) @ (-2.0 * node_weights.T)
+    dist += p @ (node_weights * node_weights).T
+    if count == 1:
+        index = np.argmin(dist, axis=1)[:, None]
+    else:
+        part = np.argpartition(dist, count - 1, axis=1)[:, :count]
+        order = np.argsort(np.take_along_axis(dist, part, axis=1), axis=1)
+        index = np.take_along_axis(part, order, axis=1)
+    nearest = np.take_along_axis(dist, index, axis=1) + np.sum(p * x * x, axis=1)[:, None]
+    return index, np.maximum(nearest, 0.0)
 
 
 def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarray,
@@ -230,6 +266,8 @@ def _lm_chunk(evaluator, x, p, s0, spans, lower, upper, options):
     r = x - w
     cost = 0.5 * np.sum(p * r * r, axis=1)
     A, g = _normal_equations(J, H, r, p)
+    # cost at rounding level of the targets: an exact match, nothing left to gain
+    exact = 1e-30 * (1.0 + np.sum(p * x * x, axis=1))
     active = np.arange(B)
     eye = np.eye(m)
     for _ in range(options.max_iter):
@@ -270,8 +308,8 @@ def _lm_chunk(evaluator, x, p, s0, spans, lower, upper, options):
         lam[bad_idx] *= 10.0
         # A failed step can only keep failing once the damping has turned it into a
         # vanishing gradient step, or the cost is already at rounding level: a minimum.
-        stuck = (lam[bad_idx] > 1e12) | (cost[bad_idx] <= 1e-30)
-        done_ok = ok_idx[small_step | small_gain | (cost[ok_idx] <= 1e-30)]
+        stuck = (lam[bad_idx] > 1e12) | (cost[bad_idx] <= exact[bad_idx])
+        done_ok = ok_idx[small_step | small_gain | (cost[ok_idx] <= exact[ok_idx])]
         converged[done_ok] = True
         converged[bad_idx[stuck]] = True
         active = active[~converged[active]]
