@@ -18,7 +18,7 @@ import numpy as np
 
 from .nodes import as_axis
 
-__all__ = ["LagrangeBasis", "lagrange_basis"]
+__all__ = ["LagrangeBasis", "SlidingLagrangeBasis", "lagrange_basis"]
 
 
 class LagrangeBasis:
@@ -112,3 +112,75 @@ def lagrange_basis(nodes, x, order: int = 0) -> np.ndarray:
     xa = np.asarray(x, dtype=float)
     basis = LagrangeBasis(nodes)
     return basis(xa.reshape(-1), order).reshape((order + 1,) + xa.shape + (basis.n,))
+
+
+class SlidingLagrangeBasis:
+    """Lagrange bases of every window of ``width`` consecutive nodes of one axis.
+
+    Each query picks its own window (its start index), as the Local-PSOM does
+    (Sect. 6.3); the barycentric weights and differentiation matrices of all
+    windows are those of :class:`LagrangeBasis`, tabulated once, so a batch of
+    queries with different windows is evaluated without a loop over queries.
+
+    Parameters
+    ----------
+    nodes : array_like, shape (n,)
+        Strictly increasing node positions of the whole axis.
+    width : int
+        Nodes per window, 2 <= width <= n.
+
+    Examples
+    --------
+    >>> b = SlidingLagrangeBasis([0.0, 1.0, 2.0, 3.0], 2)
+    >>> b(np.array([0.5, 2.5]), np.array([0, 2]))[0]
+    array([[0.5, 0.5],
+           [0.5, 0.5]])
+    """
+
+    def __init__(self, nodes, width: int) -> None:
+        self.nodes = as_axis(nodes, name="nodes")
+        if isinstance(width, bool) or int(width) != width or not 2 <= width <= self.nodes.size:
+            raise ValueError(f"window width must be an integer in [2, {self.nodes.size}], "
+                             f"got {width!r}")
+        self.n = int(width)
+        self.count = self.nodes.size - self.n + 1
+        windows = [LagrangeBasis(self.nodes[o:o + self.n]) for o in range(self.count)]
+        self.window_nodes = np.stack([b.nodes for b in windows])
+        self.bary_weights = np.stack([b.bary_weights for b in windows])
+        self._derivative_maps = tuple(np.stack([b._derivative_maps[r] for b in windows])
+                                      for r in range(2))
+
+    def __call__(self, x: np.ndarray, start: np.ndarray, order: int = 0) -> np.ndarray:
+        """Evaluate each query's window basis and its derivatives up to ``order``.
+
+        Parameters
+        ----------
+        x : ndarray, shape (B,)
+            Evaluation points.
+        start : ndarray of int, shape (B,)
+            Index of the first node of each query's window, in [0, n - width].
+        order : int
+            Highest derivative order returned (0, 1 or 2).
+
+        Returns
+        -------
+        ndarray, shape (order + 1, B, width)
+        """
+        if order not in (0, 1, 2):
+            raise ValueError(f"order must be 0, 1 or 2, got {order!r}")
+        x = np.asarray(x, dtype=float).reshape(-1)
+        start = np.asarray(start, dtype=np.intp).reshape(-1)
+        out = np.empty((order + 1, x.size, self.n))
+        d = x[:, None] - self.window_nodes[start]
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            t = self.bary_weights[start] / d
+            l = t / t.sum(axis=1, keepdims=True)
+        hit = ~np.all(np.isfinite(l), axis=1)
+        if np.any(hit):
+            nearest = np.argmin(np.abs(d[hit]), axis=1)
+            l[hit] = 0.0
+            l[np.flatnonzero(hit), nearest] = 1.0
+        out[0] = l
+        for r in range(1, order + 1):
+            out[r] = np.matmul(l[:, None, :], self._derivative_maps[r - 1][start])[:, 0, :]
+        return out

@@ -316,8 +316,8 @@ class PSOM:
 
         Examples
         --------
-        >>> curve = PSOM([[0.0, 0.0], [2.0, 1.0], [-1.0, 2.0], [1.0, 3.0]])
-        >>> len(curve.solutions([0.5, np.nan]))
+        >>> curve = PSOM([[0.0, 0.0], [2.0, 1.0], [1.0, 2.0], [3.0, 3.0]])
+        >>> len(curve.solutions([1.5, np.nan]))
         3
         """
         from .multistart import solutions

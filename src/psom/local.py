@@ -1,0 +1,331 @@
+"""The Local-PSOM (Sect. 6.3): each query completes on an n'^m sub-grid of the lattice.
+
+The sub-grid of a query is a window of n' consecutive nodes per axis. It is
+chosen around the node a* whose reference vector is nearest to the input (the
+"primary start node"), and the search runs on the low-degree PSOM of that window
+only, so a completion costs the same for any lattice size; only the nearest-node
+look-up grows with the number of nodes (:func:`psom.search.ranked_nodes`, a k-d
+tree when all queries share one metric).
+
+Window selection (per axis, ``selection``):
+
+* ``"centred"`` (odd n', Fig. 6.4a): the window is centred on a* and fixed during
+  the search; the mapping jumps where the nearest node changes.
+* ``"shift"`` (even n', Fig. 6.3d): the window is centred on the node interval
+  that holds s*; when s* ends outside that interval the window moves and the
+  search continues from s*, so the mapping is continuous.
+* ``"lower"`` / ``"upper"`` (odd n', Fig. 6.4b/c): as "shift", but the odd window
+  has two centre intervals; s* is kept in the upper one ("lower": the window
+  reaches one node further below s*) or in the lower one ("upper"). Both are
+  continuous, with selection changes on the node lines, and mirror each other.
+
+Different queries use different windows in one batched search: the weights of
+each query's window are gathered into a (B, n'^m, k) stack and evaluated with the
+per-query 1-D bases of :class:`psom.basis.SlidingLagrangeBasis`. The window starts
+ride through the shared Levenberg-Marquardt loop as m extra coordinates with zero
+derivative, which that loop therefore never moves.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from .basis import SlidingLagrangeBasis
+from .errors import NodeSetError
+from .evaluation import _multi_indices
+from .manifold import PSOM
+from .search import Completion, SearchOptions, levenberg_marquardt, ranked_nodes
+
+__all__ = ["LocalPSOM", "SELECTIONS"]
+
+#: Window selection rules, see the module docstring.
+SELECTIONS = ("auto", "centred", "shift", "lower", "upper")
+
+
+class LocalPSOM(PSOM):
+    """A PSOM that completes each query on the n'^m sub-grid around its nearest node.
+
+    Parameters
+    ----------
+    weights : array_like, shape (n_1, ..., n_m, d)
+        Reference vectors of the whole lattice.
+    nodes : None, "equidistant", "chebyshev" or sequence of m arrays, optional
+        Node positions per axis, as for :class:`psom.PSOM`.
+    subgrid : int or sequence of m int
+        Sub-grid size n' per axis, 2 <= n' <= n.
+    selection : {"auto", "centred", "shift", "lower", "upper"}
+        Window selection rule (module docstring). "auto": "centred" for odd n',
+        "shift" for even n'.
+    names : sequence of d str, optional
+
+    Examples
+    --------
+    A 3-of-7 Local-PSOM of a parabola, used inversely:
+
+    >>> f = lambda q: q ** 2
+    >>> model = LocalPSOM.from_function(f, [(0.0, 3.0)], [7], subgrid=3)
+    >>> round(float(model.complete([np.nan, 4.0]).x[0]), 6)
+    2.0
+    """
+
+    def __init__(self, weights, nodes=None, *, subgrid: int | Sequence[int] = 3,
+                 selection: str = "auto", names: Sequence[str] | None = None) -> None:
+        super().__init__(weights, nodes, names=names)
+        self.subgrid = _check_subgrid(subgrid, self.shape)
+        self.selection = _check_selection(selection, self.subgrid)
+        self._window_bases = [SlidingLagrangeBasis(a, w) for a, w in zip(self.nodes, self.subgrid)]
+        self._strides = np.array([int(np.prod(self.shape[v + 1:])) for v in range(self.m)],
+                                 dtype=np.intp)
+        local = np.stack(np.meshgrid(*[np.arange(w) for w in self.subgrid], indexing="ij"),
+                         axis=-1).reshape(-1, self.m)
+        #: flat lattice offsets of the sub-grid nodes from the window's first node, C order
+        self._window_offsets = local @ self._strides
+
+    @classmethod
+    def from_function(cls, f: Callable[[np.ndarray], np.ndarray], ranges, shape, *,
+                      subgrid: int | Sequence[int] = 3, selection: str = "auto",
+                      spacing: str = "equidistant",
+                      names: Sequence[str] | None = None) -> "LocalPSOM":
+        """Sample ``f`` on a grid (see :meth:`psom.PSOM.from_function`) and wrap it as a Local-PSOM.
+
+        Examples
+        --------
+        >>> LocalPSOM.from_function(np.sin, [(0.0, 3.0)], [5], subgrid=2).subgrid
+        (2,)
+        """
+        base = PSOM.from_function(f, ranges, shape, spacing=spacing, names=names)
+        return cls(base.weights, base.nodes, subgrid=subgrid, selection=selection,
+                   names=base.names)
+
+    @property
+    def _config(self) -> dict:
+        """Constructor keywords beyond weights, nodes and names (to rebuild a variant)."""
+        return {"subgrid": self.subgrid, "selection": self.selection}
+
+    # ------------------------------------------------------------------ windows
+    def _windows_from_nodes(self, index: np.ndarray) -> np.ndarray:
+        """Window starts (B, m) of sub-grids centred on the node multi-indices ``index`` (B, m)."""
+        width = np.array(self.subgrid)
+        starts = index - (width - 1) // 2
+        return np.clip(starts, 0, np.array(self.shape) - width)
+
+    def _windows_from_s(self, s: np.ndarray) -> np.ndarray:
+        """Window starts (B, m) that the selection rule assigns to parameter points s (B, m)."""
+        starts = np.empty(s.shape, dtype=np.intp)
+        for v, (axis, w) in enumerate(zip(self.nodes, self.subgrid)):
+            n = axis.size
+            if self.selection == "centred":
+                j = np.clip(np.searchsorted(axis, s[:, v]), 1, n - 1)
+                nearest = j - (s[:, v] - axis[j - 1] < axis[j] - s[:, v])
+                start = nearest - (w - 1) // 2
+            else:
+                interval = np.clip(np.searchsorted(axis, s[:, v], side="right") - 1, 0, n - 2)
+                below = {"shift": w // 2 - 1, "lower": (w - 1) // 2, "upper": (w - 3) // 2}
+                start = interval - below[self.selection]
+            starts[:, v] = np.clip(start, 0, n - w)
+        return starts
+
+    def _nearest_nodes(self, Xin: np.ndarray, Pin: np.ndarray, inputs, rank: int = 0) -> np.ndarray:
+        """Flat index (B,) of the rank-th nearest reference vector in the weighted input metric."""
+        index, _ = ranked_nodes(self._flat[:, inputs], Xin, Pin, rank + 1)
+        return index[:, rank]
+
+    def _node_coordinates(self, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        index = np.stack(np.unravel_index(flat, self.shape), axis=1)
+        s = np.stack([a[i] for a, i in zip(self.nodes, index.T)], axis=1)
+        return s, index
+
+    def _ranked_starts(self, X, P, rank: int, opts: SearchOptions) -> np.ndarray:
+        """Multi-start hook: the rank-th nearest node itself (the window is centred on it)."""
+        inputs = np.flatnonzero(np.any(P > 0, axis=0))
+        flat = self._nearest_nodes(np.nan_to_num(X[:, inputs]), P[:, inputs], inputs, rank)
+        return self._node_coordinates(flat)[0]
+
+    # ------------------------------------------------------------------ evaluation
+    def _evaluator(self, columns) -> "_LocalEvaluator":
+        key = tuple(int(c) for c in columns)
+        ev = self._evaluators.get(key)
+        if ev is None:
+            if len(self._evaluators) > 64:
+                self._evaluators.clear()
+            ev = self._evaluators[key] = _LocalEvaluator(self, key)
+        return ev
+
+    def _search(self, X, P, start, opts: SearchOptions, single: bool) -> Completion:
+        """Batched search on per-query windows; interval rules re-select and continue."""
+        inputs = np.flatnonzero(np.any(P > 0, axis=0))
+        Xin, Pin = np.nan_to_num(X[:, inputs]), P[:, inputs]
+        B, m = X.shape[0], self.m
+        if start is None:
+            s, index = self._node_coordinates(self._nearest_nodes(Xin, Pin, inputs))
+            windows = self._windows_from_nodes(index)
+        else:
+            s = np.array(start, dtype=float)
+            windows = self._windows_from_s(s)
+        spans = self._upper - self._lower
+        if opts.margin is None:
+            lower, upper = np.full(m, -np.inf), np.full(m, np.inf)
+        else:
+            lower, upper = self._lower - opts.margin * spans, self._upper + opts.margin * spans
+        last_start = np.array(self.shape) - np.array(self.subgrid)
+        # The window starts are frozen coordinates: zero derivative, unit "span".
+        lower2, upper2 = np.concatenate([lower, np.zeros(m)]), np.concatenate([upper, last_start])
+        spans2 = np.concatenate([spans, np.ones(m)])
+        framed = _FrozenWindows(self._evaluator(inputs))
+        cost, its = np.empty(B), np.zeros(B, dtype=np.intp)
+        conv = np.zeros(B, dtype=bool)
+        active = np.arange(B)
+        # A window move is followed by a new search; s* crosses at most every interval once.
+        rounds = 1 if self.selection == "centred" else max(self.shape)
+        for _ in range(rounds):
+            a = active
+            s2 = np.concatenate([s[a], windows[a].astype(float)], axis=1)
+            s2, cost[a], it, conv[a] = levenberg_marquardt(framed, Xin[a], Pin[a], s2, spans2,
+                                                           lower2, upper2, opts)
+            s[a], its[a] = s2[:, :m], its[a] + it
+            if self.selection == "centred":
+                active = a[:0]
+                break
+            new = self._windows_from_s(s[a])
+            moved = np.any(new != windows[a], axis=1)
+            windows[a[moved]] = new[moved]
+            active = a[moved]
+            if active.size == 0:
+                break
+        # Queries whose window still moved after the last round never settled.
+        conv[active] = False
+        w = self._evaluator(np.arange(self.d)).value(s, windows)
+        xout = np.where(P > 0, X, w)
+        tol = 1e-9 * spans
+        extrap = np.any((s < self._lower - tol) | (s > self._upper + tol), axis=1)
+        result = Completion(xout, s, w, cost, its, conv, extrap)
+        return result.single() if single else result
+
+    def __repr__(self) -> str:
+        names = "" if self.names is None else f", names={list(self.names)}"
+        return (f"LocalPSOM(shape={self.shape}, d={self.d}, subgrid={self.subgrid}, "
+                f"selection={self.selection!r}{names})")
+
+
+class _LocalEvaluator:
+    """w(s) and derivatives of selected components on per-query windows.
+
+    Without explicit window starts each point uses the window its own location
+    selects (so ``model(s)`` is the piecewise-polynomial L-PSOM manifold).
+    """
+
+    def __init__(self, model: LocalPSOM, columns) -> None:
+        self.columns = np.asarray(columns, dtype=np.intp)
+        self.k = self.columns.size
+        self.m = model.m
+        self._flat = np.ascontiguousarray(model._flat[:, self.columns])
+        self._bases = model._window_bases
+        self._strides = model._strides
+        self._offsets = model._window_offsets
+        self._select = model._windows_from_s
+        self._size = self._offsets.size
+
+    def _contract(self, s: np.ndarray, starts, order: int) -> np.ndarray:
+        """(B, C, k): every derivative multi-index up to ``order`` (as ``_multi_indices``)."""
+        B, m = s.shape
+        if starts is None:
+            starts = self._select(s)
+        combos = _multi_indices(m, order)
+        counts = np.array([[combo.count(v) for v in range(m)] for combo in combos])
+        C = len(combos)
+        U = None
+        for v, basis in enumerate(self._bases):
+            factor = basis(s[:, v], starts[:, v], order)[counts[:, v]]  # (C, B, n'_v)
+            shape = (B, C) + (1,) * v + (basis.n,) + (1,) * (m - 1 - v)
+            factor = factor.transpose(1, 0, 2).reshape(shape)
+            U = factor if U is None else U * factor
+        first = starts @ self._strides
+        Wb = self._flat[first[:, None] + self._offsets[None, :]]  # (B, n'^m, k)
+        return np.matmul(U.reshape(B, C, self._size), Wb)
+
+    def value(self, s: np.ndarray, starts=None) -> np.ndarray:
+        """w(s): (B, m) -> (B, k)."""
+        return self._contract(s, starts, 0)[:, 0, :]
+
+    def value_and_jacobian(self, s: np.ndarray, starts=None):
+        """w(s) (B, k) and dw/ds (B, k, m)."""
+        out = self._contract(s, starts, 1)
+        return out[:, 0, :], out[:, 1:, :].transpose(0, 2, 1)
+
+    def value_jacobian_hessian(self, s: np.ndarray, starts=None):
+        """w(s) (B, k), Jacobian (B, k, m) and Hessian (B, k, m, m)."""
+        out = self._contract(s, starts, 2)
+        m = self.m
+        pos = {combo: c for c, combo in enumerate(_multi_indices(m, 2))}
+        H = np.empty((s.shape[0], self.k, m, m))
+        for u in range(m):
+            for v in range(u, m):
+                H[:, :, u, v] = H[:, :, v, u] = out[:, pos[(u, v)], :]
+        return out[:, 0, :], out[:, 1:m + 1, :].transpose(0, 2, 1), H
+
+
+class _FrozenWindows:
+    """The evaluator seen by the LM loop: s = (parameters, window starts), shape (B, 2m).
+
+    The start columns have zero Jacobian (and Hessian) entries, so the LM normal
+    equations decouple them and every step leaves them exactly where they are.
+    """
+
+    def __init__(self, local: _LocalEvaluator) -> None:
+        self.local = local
+        self.m = local.m
+
+    def _split(self, s2: np.ndarray):
+        return s2[:, :self.m], np.rint(s2[:, self.m:]).astype(np.intp)
+
+    def value(self, s2: np.ndarray) -> np.ndarray:
+        return self.local.value(*self._split(s2))
+
+    def value_and_jacobian(self, s2: np.ndarray):
+        w, J = self.local.value_and_jacobian(*self._split(s2))
+        J2 = np.zeros(J.shape[:2] + (2 * self.m,))
+        J2[:, :, :self.m] = J
+        return w, J2
+
+    def value_jacobian_hessian(self, s2: np.ndarray):
+        w, J, H = self.local.value_jacobian_hessian(*self._split(s2))
+        m = self.m
+        J2 = np.zeros(J.shape[:2] + (2 * m,))
+        J2[:, :, :m] = J
+        H2 = np.zeros(H.shape[:2] + (2 * m, 2 * m))
+        H2[:, :, :m, :m] = H
+        return w, J2, H2
+
+
+def _check_subgrid(subgrid, shape: tuple[int, ...]) -> tuple[int, ...]:
+    values = np.atleast_1d(np.asarray(subgrid))
+    if values.ndim != 1 or values.size not in (1, len(shape)):
+        raise NodeSetError(f"subgrid must be an int or {len(shape)} ints, got {subgrid!r}")
+    if values.dtype.kind not in "iu" and not np.all(np.mod(values, 1) == 0):
+        raise NodeSetError(f"subgrid sizes must be integers, got {subgrid!r}")
+    out = tuple(int(w) for w in np.broadcast_to(values, (len(shape),)))
+    for v, (w, n) in enumerate(zip(out, shape)):
+        if not 2 <= w <= n:
+            raise NodeSetError(f"subgrid size {w} on axis {v} must lie in [2, {n}] "
+                               f"(the lattice has {n} nodes there)")
+    return out
+
+
+def _check_selection(selection: str, subgrid: tuple[int, ...]) -> str:
+    if selection not in SELECTIONS:
+        raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
+    odd = {w % 2 == 1 for w in subgrid}
+    if selection == "auto":
+        if len(odd) > 1:
+            raise NodeSetError(f"subgrid {subgrid} mixes odd and even sizes; 'auto' needs "
+                               "one parity (give equal parities or choose a rule)")
+        return "centred" if odd.pop() else "shift"
+    if selection == "shift" and True in odd:
+        raise NodeSetError(f"selection 'shift' needs even subgrid sizes, got {subgrid}; odd "
+                           "sizes use 'centred', 'lower' or 'upper'")
+    if selection != "shift" and False in odd:
+        raise NodeSetError(f"selection {selection!r} needs odd subgrid sizes, got {subgrid}; "
+                           "even sizes use 'shift'")
+    return selection

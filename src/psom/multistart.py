@@ -1,0 +1,178 @@
+"""The multi-start technique (Sect. 6.1): restarts for trapped queries, and all solutions.
+
+A best-match search from the nearest node can end in a local minimum (the
+S-shaped manifold of Fig. 5.10 / 6.1). The cost E(s*) reveals it; the remedy is
+to restart from the next node of the distance-ranked node list until the cost is
+satisfying or the trials are spent. Only the unsatisfied queries are re-run, as
+one batch per trial. A given start point (e.g. the previous s* of a sequence) is
+tried first.
+
+:func:`solutions` enumerates the distinct compatible solutions of a query by
+searching from many start points at once and merging duplicates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import PSOMError
+from .search import Completion, SearchOptions
+
+__all__ = ["complete_with_restarts", "solutions"]
+
+
+def _check_restarts(restarts, restart_tol) -> tuple[int, float]:
+    if isinstance(restarts, bool) or int(restarts) != restarts or restarts < 0:
+        raise PSOMError(f"restarts must be an integer >= 0 (extra start trials), got {restarts!r}")
+    tol = float(restart_tol)
+    if not (np.isfinite(tol) and tol >= 0):
+        raise PSOMError(f"restart_tol must be a finite cost >= 0, got {restart_tol!r}")
+    return int(restarts), tol
+
+
+def _fields(result: Completion) -> dict:
+    return {f: np.array(getattr(result, f)) for f in result._fields}
+
+
+def complete_with_restarts(model, X: np.ndarray, P: np.ndarray, start, opts: SearchOptions,
+                           single: bool, restarts: int, restart_tol: float) -> Completion:
+    """Complete, then restart the queries whose cost stays above ``restart_tol``.
+
+    Parameters
+    ----------
+    model : PSOM or LocalPSOM
+    X, P : ndarray, shape (B, d)
+        Validated queries and metric weights.
+    start : ndarray, shape (B, m) or None
+        Start points tried first; None starts at the nearest node.
+    opts : SearchOptions
+    single : bool
+        Return single-query fields.
+    restarts : int
+        Extra trials, from the 2nd, 3rd, ... nearest node (the nearest one when
+        ``start`` was given), at most the number of remaining nodes.
+    restart_tol : float
+        A query is satisfied when its cost E(s*) <= restart_tol.
+
+    Returns
+    -------
+    Completion
+        Per query the lowest-cost trial; ``iterations`` counts all trials, and
+        ``converged`` is False where no trial reached ``restart_tol``.
+
+    Examples
+    --------
+    The S-curve of Fig. 6.1: from the nearest node w3 the search is trapped.
+
+    >>> from psom import PSOM
+    >>> curve = PSOM([[0.0, 0.0], [2.0, 1.0], [1.0, 2.0], [3.0, 3.0]])
+    >>> float(curve.complete([0.7, np.nan], border_shift=False).cost) > 1e-3
+    True
+    >>> r = curve.complete([0.7, np.nan], restarts=3, border_shift=False)
+    >>> bool(r.converged), float(r.cost) < 1e-12
+    (True, True)
+    """
+    restarts, tol = _check_restarts(restarts, restart_tol)
+    first = model._search(X, P, start, opts, False)
+    best = _fields(first)
+    todo = np.flatnonzero(best["cost"] > tol)
+    rank = 0 if start is not None else 1
+    n_nodes = int(np.prod(model.shape))
+    for _ in range(restarts):
+        if todo.size == 0 or rank >= n_nodes:
+            break
+        s0 = model._ranked_starts(X[todo], P[todo], rank, opts)
+        trial = model._search(X[todo], P[todo], s0, opts, False)
+        best["iterations"][todo] += trial.iterations
+        better = trial.cost < best["cost"][todo]
+        for f in trial._fields:
+            if f != "iterations":
+                best[f][todo[better]] = getattr(trial, f)[better]
+        todo = todo[best["cost"][todo] > tol]
+        rank += 1
+    best["converged"] &= best["cost"] <= tol
+    result = Completion(*(best[f] for f in first._fields))
+    return result.single() if single else result
+
+
+def _candidate_starts(model) -> np.ndarray:
+    """The nodes and the midpoints between neighbouring nodes, as (S, m) parameter points."""
+    axes = []
+    for a in model.nodes:
+        fine = np.empty(2 * a.size - 1)
+        fine[0::2] = a
+        fine[1::2] = 0.5 * (a[:-1] + a[1:])
+        axes.append(fine)
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, model.m)
+
+
+def solutions(model, x, weights=None, *, max_solutions: int | None = None, tol: float = 1e-6,
+              starts: int = 64, merge_tol: float = 1e-3, **options):
+    """All distinct compatible solutions s* of each query (Sect. 6.1, Fig. 6.1b).
+
+    Parameters
+    ----------
+    model : PSOM or LocalPSOM
+    x : array_like, shape (d,) or (B, d), or mapping
+        Queries, NaN = unknown (as for :meth:`psom.PSOM.complete`).
+    weights : array_like, optional
+        Metric diagonal, as for :meth:`psom.PSOM.complete`.
+    max_solutions : int, optional
+        Keep at most this many (lowest cost first); None keeps all.
+    tol : float
+        A search result is a solution when its cost E(s*) <= tol.
+    starts : int
+        Start points per query: the nodes and the midpoints between neighbouring
+        nodes whose manifold points lie nearest to the query (in its metric).
+    merge_tol : float
+        Solutions whose s* differ by less than this fraction of every axis span are
+        one solution (the lowest-cost one is kept).
+    **options
+        Fields of :class:`psom.search.SearchOptions`.
+
+    Returns
+    -------
+    Completion or list of Completion
+        For a single query a Completion whose batch holds its distinct solutions
+        (possibly none), ordered by cost; for (B, d) input a list of B of them.
+
+    Examples
+    --------
+    >>> from psom import PSOM
+    >>> curve = PSOM([[0.0, 0.0], [2.0, 1.0], [1.0, 2.0], [3.0, 3.0]])
+    >>> len(curve.solutions([1.5, np.nan]))
+    3
+    """
+    X, P, single = model._query(x, weights)
+    opts = SearchOptions(**options).validate()
+    if max_solutions is not None and (int(max_solutions) != max_solutions or max_solutions < 1):
+        raise PSOMError(f"max_solutions must be None or an integer >= 1, got {max_solutions!r}")
+    if not (np.isfinite(tol) and tol >= 0):
+        raise PSOMError(f"tol must be a finite cost >= 0, got {tol!r}")
+    if int(starts) != starts or starts < 1:
+        raise PSOMError(f"starts must be an integer >= 1, got {starts!r}")
+    B = X.shape[0]
+    cand = _candidate_starts(model)
+    S = min(int(starts), cand.shape[0])
+    inputs = np.flatnonzero(np.any(P > 0, axis=0))
+    w_cand = model(cand, inputs)
+    Xin, Pin = np.nan_to_num(X[:, inputs]), P[:, inputs]
+    dist = (Pin[:, None, :] * (w_cand[None, :, :] - Xin[:, None, :]) ** 2).sum(axis=2)
+    pick = np.argsort(dist, axis=1, kind="stable")[:, :S]  # (B, S)
+    s0 = cand[pick].reshape(B * S, model.m)
+    run = model._search(np.repeat(X, S, axis=0), np.repeat(P, S, axis=0), s0, opts, False)
+    cost = run.cost.reshape(B, S)
+    order = np.argsort(np.where(cost <= tol, cost, np.inf), axis=1, kind="stable")
+    rows = np.arange(B)[:, None] * S + order  # flat run indices, best first
+    ok = np.take_along_axis(cost, order, axis=1) <= tol
+    spans = model._upper - model._lower
+    s = run.s[rows]  # (B, S, m)
+    close = np.all(np.abs(s[:, :, None, :] - s[:, None, :, :]) < merge_tol * spans, axis=3)
+    earlier = np.tril(np.ones((S, S), dtype=bool), k=-1)
+    duplicate = np.any(close & earlier & ok[:, None, :], axis=2)
+    keep = ok & ~duplicate
+    out = []
+    for b in range(B):
+        idx = rows[b][keep[b]][:max_solutions]
+        out.append(run[idx])
+    return out[0] if single else out
