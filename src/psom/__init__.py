@@ -10,6 +10,11 @@ from .basis import LagrangeBasis, lagrange_basis
 from .errors import (ConvergenceWarning, MetricError, ModelFileError, NameMismatchError,
                      NodeSetError, NonFiniteError, PSOMError, ShapeError)
 from .manifold import PSOM
+from .fitting import fit
+from .learning import Adaptation, SelfOrganized, adapt, self_organize
+from .llm import LocalLinearMap
+from .topology import (fold_fraction, quantization_error, topographic_error,
+                       topographic_product)
 from .persistence import load, save
 from .search import Completion, SearchOptions
 
@@ -20,4 +25,6 @@ __all__ = [
     "PSOMError", "ShapeError", "NonFiniteError", "NodeSetError", "MetricError",
     "NameMismatchError", "ModelFileError", "ConvergenceWarning",
     "load", "save",
+    "self_organize", "SelfOrganized", "adapt", "Adaptation", "fit", "LocalLinearMap",
+    "topographic_product", "quantization_error", "topographic_error", "fold_fraction",
 ]
