@@ -150,6 +150,15 @@ def test_state_round_trip(mono):
     assert np.array_equal(again.predict(u_ref[2])[0], meta.predict(u_ref[2])[0])
 
 
+def test_save_and_load(mono, tmp_path):
+    import psom
+
+    *_, u_ref, meta = mono
+    again = psom.load(psom.save(meta, tmp_path / "meta.npz"))
+    assert isinstance(again, MetaPSOM) and again.n_context == 2
+    assert np.array_equal(again.psom.weights, meta.psom.weights)
+
+
 def test_bad_input(mono):
     _, _, tboxes, u_ref, meta = mono
     with pytest.raises(ShapeError, match="8 T-Boxes for 9"):

@@ -16,6 +16,8 @@ from .llm import LocalLinearMap
 from .topology import (fold_fraction, quantization_error, topographic_error,
                        topographic_product)
 from .persistence import load, save
+from .meta import FactorizedMetaPSOM, MetaPSOM
+from .tbox import FunctionTBox, PSOMTBox, TBox
 from .search import Completion, SearchOptions
 
 __version__ = "0.1.0"
@@ -27,4 +29,5 @@ __all__ = [
     "load", "save",
     "self_organize", "SelfOrganized", "adapt", "Adaptation", "fit", "LocalLinearMap",
     "topographic_product", "quantization_error", "topographic_error", "fold_fraction",
+    "MetaPSOM", "FactorizedMetaPSOM", "TBox", "PSOMTBox", "FunctionTBox",
 ]

@@ -28,6 +28,7 @@ import numpy as np
 
 from .errors import ConvergenceWarning, ShapeError
 from .manifold import PSOM
+from .persistence import register
 from .search import Completion
 from .tbox import TBox, as_omega
 
@@ -231,7 +232,7 @@ class MetaPSOM:
 
     # ------------------------------------------------------------------ persistence
     def to_state(self) -> tuple[dict, dict[str, np.ndarray]]:
-        """JSON-able header and arrays that determine this Meta-PSOM exactly.
+        """JSON-able header and arrays that determine this Meta-PSOM exactly (for :func:`psom.save`).
 
         ``({"n_context": c, "shape": [...]}, {"weights": (n_1..n_k, d), "node0": ..., ...})``.
         """
@@ -317,3 +318,6 @@ class FactorizedMetaPSOM:
 
     def __repr__(self) -> str:
         return f"FactorizedMetaPSOM({self.parts!r})"
+
+
+register(MetaPSOM, MetaPSOM.to_state, MetaPSOM.from_state)

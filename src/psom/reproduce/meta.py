@@ -10,10 +10,10 @@ import numpy as np
 
 from ..baselines import nrms
 from ..manifold import PSOM
-from ..meta import MetaPSOM
+from ..meta import FactorizedMetaPSOM, MetaPSOM
 from ..tasks import cube
 from ..tasks.camera import pose, transform
-from ..tasks.visuomotor import MonocularSetup
+from ..tasks.visuomotor import MonocularSetup, StereoSetup, observe
 from ..tbox import FunctionTBox, PSOMTBox
 from . import Context, Result, experiment
 
@@ -133,7 +133,7 @@ def table_9_2(ctx: Context) -> Result:
         rng = _rng(ctx, 92)
         protos = [setup.camera(r, a) for r, a in setup.prototype_positions().reshape(-1, 2)]
         tboxes = [PSOMTBox(setup.t_psom(c, noise, rng), ["u", "v"]) for c in protos]
-        u_ref = np.array([setup.observe(c, setup.reference, noise, rng) for c in protos])
+        u_ref = np.array([observe(c, setup.reference, noise, rng) for c in protos])
         meta = MetaPSOM.invest(u_ref, tboxes, shape=(3, 3))
         tbox = PSOMTBox(setup.t_psom(protos[4]), ["u", "v"])
         errs = {key: [] for key in ("direct", "meta", "nearest")}
@@ -143,8 +143,8 @@ def table_9_2(ctx: Context) -> Result:
             cam = setup.camera(r, a)
             X = setup.random_points(n_points, rng)
             U = cam.project(X)
-            U_seen = setup.observe(cam, X, noise, rng)
-            c = setup.observe(cam, setup.reference, noise, rng)
+            U_seen = observe(cam, X, noise, rng)
+            c = observe(cam, setup.reference, noise, rng)
             converged += bool(meta.adapt(tbox, c).converged)
             nearest = tboxes[int(np.argmin(np.linalg.norm(u_ref - c, axis=1)))].psom
             # the pixel "truth" of x -> u is itself a detection, as in the real set-up
@@ -181,5 +181,102 @@ def table_9_2(ctx: Context) -> Result:
         "NRMS = RMS |error vector| / RMS |target - mean target| (mm or pixel).",
         "'nearest prototype' = the T-PSOM of the training camera position whose u_ref is "
         "nearest, without adaptation: what one-shot adaptation improves on.",
+    ]
+    return res
+
+
+# ---------------------------------------------------------------------- Table 9.3
+_X, _THETA, _U = slice(0, 3), slice(3, 9), slice(9, 13)
+
+
+def _stereo_errors(setup: StereoSetup, model: PSOM, X: np.ndarray, U: np.ndarray,
+                   U_seen: np.ndarray) -> dict[str, np.ndarray]:
+    """Error vectors of u -> x (mm), x -> u (pixel, both cameras) and u -> theta -> x (mm)."""
+    n = len(X)
+    q = np.full((n, model.d), np.nan)
+    q[:, _U] = U_seen
+    out = model.complete(q).x
+    q = np.full((n, model.d), np.nan)
+    q[:, _X] = X
+    u = model.complete(q).x[:, _U]
+    return {"ux": out[:, _X] - X, "xu": u - U, "ut": setup.position(out[:, _THETA]) - X}
+
+
+@experiment("table-9.3", section="9.3.3",
+            title="stereo visuo-motor coordination with two factorized Meta-PSOMs")
+def table_9_3(ctx: Context) -> Result:
+    n_setups, n_points = (3, 30) if ctx.quick else (10, 100)
+    setup = StereoSetup()
+    book = {("direct", "ux"): (1.4, 0.008), ("meta", "ux"): (4.4, 0.025),
+            ("direct", "xu"): (1.2, 0.010), ("meta", "xu"): (3.3, 0.025),
+            ("direct", "ut"): (3.8, 0.023), ("meta", "ut"): (5.4, 0.030)}
+    directions = (("ux", "pixel u -> x: Cartesian error", "mm"),
+                  ("xu", "Cartesian x -> u: pixel error", "pixel"),
+                  ("ut", "pixel u -> theta: Cartesian error", "mm"))
+    grid = setup.prototype_positions().reshape(-1, 2)
+    res = Result()
+    for noise in (0.0, 1.0):
+        rng = _rng(ctx, 93)
+        parts = []
+        for side in (0, 1):
+            cams = [setup.camera(side, a, b) for a, b in grid]
+            # one camera's part of the T-PSOM weights does not depend on the other camera
+            omegas = [PSOMTBox(setup.t_psom([c, c], noise, rng), [9, 10]).omega for c in cams]
+            u_ref = np.array([observe(c, setup.reference, noise, rng) for c in cams])
+            parts.append(MetaPSOM.invest(u_ref, omegas, shape=(3, 3)))
+        meta = FactorizedMetaPSOM(parts)
+        tbox = PSOMTBox(setup.t_psom([setup.camera(0, 0, 0), setup.camera(1, 0, 0)]),
+                        ["uL", "vL", "uR", "vR"])
+        errs = {"direct": [], "meta": []}
+        targets = {"ux": [], "xu": [], "ut": []}
+        converged = 0
+        for _ in range(n_setups):
+            cams = [setup.camera(side, *rng.uniform(-1, 1, 2)) for side in (0, 1)]
+            X = setup.random_points(n_points, rng)
+            U = np.concatenate([c.project(X) for c in cams], axis=1)
+            U_seen = U + (rng.uniform(-noise, noise, U.shape) if noise else 0.0)
+            results = meta.adapt(tbox, [observe(c, setup.reference, noise, rng) for c in cams])
+            converged += all(bool(r.converged) for r in results)
+            # the pixel "truth" of x -> u is itself a detection, as in the real set-up
+            truth = U_seen if noise else U
+            direct = setup.t_psom(cams, noise, rng)
+            errs["direct"].append(_stereo_errors(setup, direct, X, truth, U_seen))
+            errs["meta"].append(_stereo_errors(setup, tbox.psom, X, truth, U_seen))
+            targets["ux"].append(X)
+            targets["ut"].append(X)
+            targets["xu"].append(U)
+        tag = "+-1 pixel noise" if noise else "noise-free"
+        for key, name in (("direct", "directly trained T-PSOM"),
+                          ("meta", "T-PSOM with Meta-PSOMs")):
+            for direction, what, unit in directions:
+                delta = np.concatenate([e[direction] for e in errs[key]])
+                target = np.concatenate(targets[direction])
+                if direction == "xu":       # mean over both cameras of the 2-D pixel error
+                    mean = np.linalg.norm(delta.reshape(-1, 2, 2), axis=2).mean()
+                else:
+                    mean = np.linalg.norm(delta, axis=1).mean()
+                ref = book[(key, direction)] if noise else (None, None)
+                res.add(f"{name}, {tag}", f"{what} (mean)", ref[0], mean, unit)
+                res.add(f"{name}, {tag}", f"{what} (NRMS)", ref[1], nrms(target + delta, target))
+        res.add(f"Meta-PSOMs, {tag}", "converged", None, converged / n_setups, "fraction")
+    res.notes += [
+        "Simulated: Puma 560 (FGL parameters, psom.kinematics) with the gripper pointing down; "
+        "T-PSOM 3x3x3 over a 400x400x300 mm box centred at (100, 450, -150) mm in the base "
+        "frame, components (x, theta1..6, uL, vL, uR, vR), the joint angles by exact inverse "
+        "kinematics of the 27 lattice points; two exact pinhole cameras (f = 800 pixel) each on "
+        "its own 3x3 square grid of 1x1 m at 1250 mm from the work-space centre, 45 deg left and "
+        "right of the robot's line of sight, 500 mm above the centre, re-aimed at it; "
+        "context = image of one reference point per camera; two 3x3 Meta-PSOMs (left, right) "
+        f"each learn 54 weights; {n_setups} random camera pairs x {n_points} random points.",
+        "Book values beside the '+-1 pixel noise' rows (uniform +-1 pixel on every detection). "
+        "The real set-up has lens distortion and hand-placed tripods; the simulation has none.",
+        "x -> u pixel error: mean of the 2-D image error over both cameras; NRMS over the "
+        "4-vector (uL, vL, uR, vR). u -> theta: Cartesian error of the Puma's forward "
+        "kinematics at the completed joint angles; it is dominated by the 3x3x3 interpolation "
+        "of the joint angles (about 5.7 mm even noise-free), as the book's 3.8 vs 1.4 mm shows too.",
+        "Our one-shot errors are below the book's: the simulated geometry is exact and smooth, "
+        "so the weights interpolate well between prototype camera positions; the reference "
+        "point (250 mm towards the robot, 150 mm above the centre) was chosen so that its "
+        "image changes well-conditioned with both tripod coordinates of either camera.",
     ]
     return res

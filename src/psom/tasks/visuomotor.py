@@ -22,10 +22,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import PSOMError
 from ..manifold import PSOM
 from .camera import PinholeCamera
 
-__all__ = ["MonocularSetup", "StereoSetup", "lattice"]
+__all__ = ["MonocularSetup", "StereoSetup", "STEREO_NAMES", "lattice", "observe", "puma_angles"]
+
+
+def observe(camera: PinholeCamera, points, noise: float = 0.0,
+            rng: np.random.Generator | None = None) -> np.ndarray:
+    """Detected images of points (..., 3) -> (..., 2): uniform +-``noise`` pixel error.
+
+    Examples
+    --------
+    >>> cam = PinholeCamera.aimed([0.0, -1000.0, 500.0], [0.0, 0.0, 0.0], focal=800.0)
+    >>> observe(cam, np.zeros(3)).round(9) + 0.0
+    array([0., 0.])
+    """
+    u = camera.project(points)
+    if noise > 0:
+        u = u + rng.uniform(-noise, noise, u.shape)
+    return u
 
 
 def lattice(sizes, shape) -> np.ndarray:
@@ -101,37 +118,58 @@ class MonocularSetup:
         xy = rng.uniform(-self.workspace / 2, self.workspace / 2, (count, 2))
         return np.column_stack([xy, np.zeros(count)]) + self.fixation
 
-    def observe(self, camera: PinholeCamera, points, noise: float = 0.0,
-                rng: np.random.Generator | None = None) -> np.ndarray:
-        """Images of points (..., 3) -> (..., 2), with uniform +-``noise`` pixel detection error."""
-        u = camera.project(points)
-        if noise > 0:
-            u = u + rng.uniform(-noise, noise, u.shape)
-        return u
-
     def t_psom(self, camera: PinholeCamera, noise: float = 0.0,
                rng: np.random.Generator | None = None) -> PSOM:
         """T-PSOM trained by visiting the lattice: components [x, y, u, v]."""
         xi = self.nodes()
-        W = np.concatenate([xi[..., :2], self.observe(camera, xi, noise, rng)], axis=-1)
+        W = np.concatenate([xi[..., :2], observe(camera, xi, noise, rng)], axis=-1)
         return PSOM(W, names=["x", "y", "u", "v"])
+
+
+def puma_angles(chain, positions, rotation, q0) -> np.ndarray:
+    """Joint angles that put the tool at ``positions`` (N, 3) (metres) with a fixed ``rotation``.
+
+    Damped least squares (scipy) from ``q0`` (6,) for each point in turn, each starting
+    from the previous solution so that all stay on one solution branch; raises
+    :class:`psom.errors.PSOMError` when a point is not reached (to 1e-9 m).
+    """
+    from scipy.optimize import least_squares
+
+    R = np.asarray(rotation, dtype=float)
+    out = []
+    q = np.asarray(q0, dtype=float)
+    for p in np.asarray(positions, dtype=float).reshape(-1, 3):
+        def residual(qq, p=p):
+            T = chain.fk(qq)
+            return np.concatenate([T[:3, 3] - p, 0.1 * (T[:3, :3] - R)[:, [0, 2]].T.ravel()])
+
+        sol = least_squares(residual, q, xtol=1e-14, ftol=1e-14, gtol=1e-14)
+        if np.max(np.abs(sol.fun)) > 1e-9:
+            raise PSOMError(f"the tool cannot reach {p} m with the requested orientation "
+                            f"(residual {np.max(np.abs(sol.fun)):.2g})")
+        q = sol.x
+        out.append(q)
+    return np.array(out)
 
 
 @dataclass
 class StereoSetup:
     """Two independently placed cameras and the Puma 560 (Sect. 9.3.3, Fig. 9.7).
 
-    Each camera moves on its own n x n square grid of tripod positions (side
-    ``square`` mm, centred at horizontal distance ``distance`` from the work-space
-    centre, in direction ``azimuths[0]`` resp. ``[1]``) at fixed height, re-aimed at
-    the fixation point; each has its own reference point.
+    Coordinates are those of the Puma base frame (FGL parameters, z up) in mm. The
+    gripper points straight down at every end-effector position. Each camera moves on
+    its own n x n square grid of tripod positions (side ``square``, centred at
+    horizontal distance ``distance`` from the work-space centre, in direction
+    ``azimuths[side]`` measured from the line robot -> work space), at fixed height
+    ``height`` above the work-space centre, re-aimed at the centre. Both cameras
+    observe the same reference point for their context.
 
     Attributes
     ----------
+    centre : ndarray, shape (3,)
+        Work-space centre (mm).
     workspace : (float, float, float)
         Size of the lattice of end-effector positions (mm).
-    centre : ndarray, shape (3,)
-        Work-space centre in the robot base frame (mm), for the joint angles.
     """
 
     height: float = 500.0
@@ -142,24 +180,72 @@ class StereoSetup:
     center: tuple[float, float] = (320.0, 240.0)
     workspace: tuple[float, float, float] = (400.0, 400.0, 300.0)
     grid: int = 3
-    references: np.ndarray = None  # type: ignore[assignment]
     centre: np.ndarray = None  # type: ignore[assignment]
+    reference: np.ndarray = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
-        self.references = (np.array([[-150.0, -250.0, 200.0], [150.0, -250.0, 200.0]])
-                           if self.references is None else np.asarray(self.references, float))
-        self.centre = (np.array([500.0, 150.0, -350.0]) if self.centre is None
+        self.centre = (np.array([100.0, 450.0, -150.0]) if self.centre is None
                        else np.asarray(self.centre, float))
+        self.reference = (self.centre + [0.0, -250.0, 150.0] if self.reference is None
+                          else np.asarray(self.reference, float))
+        from ..kinematics import puma560
+
+        self.robot = puma560("fgl")
+        # gripper straight down: approach -z, normal +x
+        self.tool_rotation = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+        self._angles = None
 
     def camera(self, side: int, a: float, b: float) -> PinholeCamera:
         """Camera ``side`` (0 left, 1 right) at square coordinates (a, b) in [-1, 1]^2.
 
-        a moves along the viewing direction (towards or away from the work space),
-        b across it.
+        ``a`` moves along the viewing direction (away from the work space for a > 0),
+        ``b`` across it.
         """
+        away = self.centre[:2] / np.linalg.norm(self.centre[:2])
         az = self.azimuths[side]
-        radial = np.array([np.sin(az), -np.cos(az), 0.0])
-        across = np.array([np.cos(az), np.sin(az), 0.0])
-        pos = (self.distance + a * self.square / 2) * radial + b * self.square / 2 * across
-        pos[2] = self.height
-        return PinholeCamera.aimed(pos, np.zeros(3), focal=self.focal, center=self.center)
+        c, s = np.cos(az), np.sin(az)
+        radial = np.array([c * away[0] - s * away[1], s * away[0] + c * away[1], 0.0])
+        across = np.array([-radial[1], radial[0], 0.0])
+        pos = (self.centre + (self.distance + a * self.square / 2) * radial
+               + b * self.square / 2 * across)
+        pos[2] = self.centre[2] + self.height
+        return PinholeCamera.aimed(pos, self.centre, focal=self.focal, center=self.center)
+
+    def prototype_positions(self, n: int = 3) -> np.ndarray:
+        """Square-grid coordinates (a, b) of the n x n training positions -> (n, n, 2)."""
+        g = np.linspace(-1.0, 1.0, n)
+        return np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1)
+
+    def nodes(self) -> np.ndarray:
+        """End-effector positions xi_i of the T-PSOM lattice -> (grid, grid, grid, 3), mm."""
+        return lattice(self.workspace, [self.grid] * 3) + self.centre
+
+    def random_points(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        """(count, 3) random end-effector positions inside the lattice box (mm)."""
+        half = np.asarray(self.workspace) / 2
+        return rng.uniform(-half, half, (count, 3)) + self.centre
+
+    def node_angles(self) -> np.ndarray:
+        """Puma joint angles (radians) of the lattice positions -> (grid, grid, grid, 6)."""
+        if self._angles is None:
+            q0 = np.radians([-90.0, -140.0, 10.0, 0.0, -45.0, 90.0])
+            q = puma_angles(self.robot, self.nodes().reshape(-1, 3) / 1000.0,
+                            self.tool_rotation, q0)
+            self._angles = q.reshape(self.nodes().shape[:-1] + (6,))
+        return self._angles
+
+    def position(self, q) -> np.ndarray:
+        """Tool positions (mm) for joint angles (..., 6)."""
+        return 1000.0 * self.robot.position(q)
+
+    def t_psom(self, cameras, noise: float = 0.0,
+               rng: np.random.Generator | None = None) -> PSOM:
+        """T-PSOM over the lattice: components [x, y, z, theta1..6, uL, vL, uR, vR]."""
+        xi = self.nodes()
+        images = [observe(cam, xi, noise, rng) for cam in cameras]
+        W = np.concatenate([xi, self.node_angles()] + images, axis=-1)
+        return PSOM(W, names=STEREO_NAMES)
+
+
+#: Component names of the stereo T-PSOM.
+STEREO_NAMES = ("x", "y", "z") + tuple(f"theta{i}" for i in range(1, 7)) + ("uL", "vL", "uR", "vR")
