@@ -11,7 +11,6 @@ import numpy as np
 from ..baselines import nrms
 from ..manifold import PSOM
 from ..meta import FactorizedMetaPSOM, MetaPSOM
-from ..tasks import cube
 from ..tasks.camera import pose, transform
 from ..tasks.visuomotor import MonocularSetup, StereoSetup, observe
 from ..tbox import FunctionTBox, PSOMTBox
@@ -50,6 +49,8 @@ def _matrix(x2: np.ndarray, omega: np.ndarray) -> np.ndarray:
 @experiment("table-9.1", section="9.3.1",
             title="camera-to-object coordinate transform: three T-Boxes under one Meta-PSOM")
 def table_9_1(ctx: Context) -> Result:
+    from ..tasks import cube        # the Sect. 7.2 cube of the chapter-7 task library
+
     n_contexts, n_points = (10, 30) if ctx.quick else (50, 100)
     axes = [np.linspace(-_ANGLE, _ANGLE, 3)] * 3 + [np.linspace(*_DEPTH, 3)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 4)
