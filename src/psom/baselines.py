@@ -105,7 +105,7 @@ def _gp(Xs, Ys, Ts, seed):
 
     kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * RBF(np.ones(Xs.shape[1]), (1e-2, 1e3))
               + WhiteKernel(1e-6, (1e-10, 1e0)))
-    gp = GaussianProcessRegressor(kernel, normalize_y=False, n_restarts_optimizer=2,
+    gp = GaussianProcessRegressor(kernel, normalize_y=False, n_restarts_optimizer=1,
                                   random_state=seed)
     with _quiet_sklearn():
         gp.fit(Xs, Ys)
@@ -116,7 +116,7 @@ def _mlp(Xs, Ys, Ts, seed, hidden):
     from sklearn.neural_network import MLPRegressor
 
     mlp = MLPRegressor(hidden_layer_sizes=tuple(hidden), activation="tanh", solver="lbfgs",
-                       max_iter=5000, tol=1e-9, alpha=1e-5, random_state=seed)
+                       max_iter=1000, tol=1e-8, alpha=1e-5, random_state=seed)
     with _quiet_sklearn():
         mlp.fit(Xs, Ys.ravel() if Ys.shape[1] == 1 else Ys)
     return mlp.predict(Ts).reshape(len(Ts), -1)

@@ -1,0 +1,42 @@
+"""Helpers shared by the reproduction modules (not an experiment module: the name starts with _)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ..baselines import BASELINES, baseline_predictions
+from . import Result
+
+__all__ = ["add_baselines", "mean_norm", "plt_or_none"]
+
+
+def add_baselines(res: Result, label: str, quantity: str,
+                  score: Callable[[np.ndarray], float], train_in, train_out, test_in, *,
+                  grid=None, seed: int = 0, unit: str = "",
+                  methods: Sequence[str] = BASELINES, mlp_hidden=(50,)) -> dict[str, np.ndarray]:
+    """Fit the baselines on the PSOM's training samples and add one row per method.
+
+    ``score`` turns a (T, l) prediction into the table's quantity; the rows read
+    ``"{label} {method}"`` with book value None. Returns the predictions.
+    """
+    preds = baseline_predictions(train_in, train_out, test_in, grid=grid, seed=seed,
+                                 methods=methods, mlp_hidden=mlp_hidden)
+    for name, pred in preds.items():
+        res.add(f"{label} {name}", quantity, None, score(pred), unit)
+    return preds
+
+
+def mean_norm(a, axis=-1) -> float:
+    """Mean Euclidean norm along ``axis``."""
+    return float(np.mean(np.linalg.norm(np.asarray(a, dtype=float), axis=axis)))
+
+
+def plt_or_none(ctx):
+    """matplotlib.pyplot when ``ctx.plots_dir`` is set, else None."""
+    if ctx.plots_dir is None:
+        return None
+    import matplotlib.pyplot as plt
+
+    return plt

@@ -1,0 +1,129 @@
+"""Chapter 4 examples: the tilted plane (Fig. 4.5, 4.6) and the sphere octant (Fig. 4.7)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..manifold import PSOM
+from ..tasks import surfaces
+from . import Context, Result, experiment
+from ._common import add_baselines, plt_or_none
+
+
+def _plane() -> PSOM:
+    return PSOM(surfaces.tilted_plane(), [surfaces.NODES] * 2, names=["x1", "x2", "x3"])
+
+
+def _grid(k: int) -> tuple[np.ndarray, np.ndarray]:
+    a = np.linspace(0.0, 1.0, k)
+    g1, g2 = np.meshgrid(a, a, indexing="ij")
+    return g1.ravel(), g2.ravel()
+
+
+def _plane_figure(ctx, res, name, model, X, comp, inputs):
+    plt = plt_or_none(ctx)
+    if plt is None:
+        return
+    W = model.weights.reshape(-1, 3)
+    fig = plt.figure(figsize=(12, 3))
+    ax = fig.add_subplot(141, projection="3d")
+    ax.scatter(*X.T, s=4)
+    ax.scatter(*W.T, c="k")
+    ax.set_title("(a) input grid")
+    ax = fig.add_subplot(142)
+    ax.plot(*comp.s.T, ".", ms=3)
+    ax.set_title("(b) best match s*")
+    ax = fig.add_subplot(143, projection="3d")
+    ax.scatter(*comp.x.T, s=4)
+    ax.scatter(*W.T, c="k")
+    ax.set_title("(c) completion")
+    ax = fig.add_subplot(144)
+    out = [k for k in range(3) if k != inputs[0]]
+    ax.plot(comp.x[:, out[0]], comp.x[:, out[1]], ".", ms=3)
+    ax.set_title(f"(d) x{out[0] + 1}-x{out[1] + 1} projection")
+    ctx.savefig(fig, name, res)
+
+
+def _plane_completion(ctx: Context, name: str, given: tuple[int, int], free: int) -> Result:
+    res = Result()
+    model = _plane()
+    g1, g2 = _grid(10)
+    X = np.full((g1.size, 3), np.nan)
+    X[:, given[0]], X[:, given[1]] = g1, g2
+    comp = model.complete(X)
+    truth = 1.0 - X[:, 3 - free]          # on x2 + x3 = 1 the free one is 1 - the other
+    err = np.abs(comp.x[:, free] - truth)
+    res.add(f"10x10 grid, I = {{{given[0] + 1},{given[1] + 1}}}", f"max |dx{free + 1}|", None,
+            err.max())
+    res.add("best match s* vs rectangular grid", "max |ds*|", None,
+            np.abs(comp.s - np.stack([g1, X[:, 2] if free == 1 else 1.0 - X[:, 1]], 1)).max())
+    res.add("converged", "fraction", None, np.mean(comp.converged))
+    res.notes.append("Nine reference vectors on the plane x2 + x3 = 1 (ours; the book shows a tilted "
+                     "plane without coordinates). Quadratic Lagrange bases through equidistant "
+                     "collinear points are linear, so the PSOM represents the plane exactly: the "
+                     "remaining errors are the search's stopping tolerance (xtol = 1e-4 on the "
+                     "step; the last step is quadratically smaller).")
+    _plane_figure(ctx, res, name, model, np.nan_to_num(X), comp, [free])
+    return res
+
+
+@experiment("fig-4.5", section="4.2", title="Tilted plane: completion of (x1, x3) -> x2", plots=True)
+def fig_4_5(ctx: Context) -> Result:
+    return _plane_completion(ctx, "fig-4.5", (0, 2), 1)
+
+
+@experiment("fig-4.6", section="4.2", title="Tilted plane: completion of (x1, x2) -> x3", plots=True)
+def fig_4_6(ctx: Context) -> Result:
+    return _plane_completion(ctx, "fig-4.6", (0, 1), 2)
+
+
+@experiment("fig-4.7", section="4.2", title="3x3 PSOM of the unit-sphere octant", plots=True)
+def fig_4_7(ctx: Context) -> Result:
+    res = Result()
+    W = surfaces.sphere_octant()
+    model = PSOM(W, [surfaces.NODES] * 2, names=["x1", "x2", "x3"])
+    k = 7 if ctx.quick else 15
+    a = np.linspace(0.0, 1.0, k)
+    S = np.stack(np.meshgrid(a, a, indexing="ij"), -1).reshape(-1, 2)
+    radius = np.linalg.norm(model(S), axis=1)
+    res.add(f"{k}x{k} grid in S", "max ||w(s)| - 1|", None, np.abs(radius - 1).max())
+    # Test points on the sphere patch the mesh covers (azimuth 0..90, polar 30..90 degrees).
+    rng = np.random.default_rng(ctx.seed)
+    n = 100 if ctx.quick else 400
+    az = rng.uniform(*surfaces.SPHERE_AZIMUTH[[0, -1]], n)
+    po = rng.uniform(*surfaces.SPHERE_POLAR[[0, -1]], n)
+    T = np.stack([np.sin(po) * np.cos(az), np.sin(po) * np.sin(az), np.cos(po)], -1)
+    flat = W.reshape(-1, 3)
+    for free, given, pname in ((2, [0, 1], "P = diag(1,1,0)"), (0, [1, 2], "P = diag(0,1,1)")):
+        Q = T.copy()
+        Q[:, free] = np.nan
+        comp = model.complete(Q)
+        rms = lambda p: float(np.sqrt(np.mean((np.ravel(p) - T[:, free]) ** 2)))  # noqa: E731
+        label = f"x{free + 1}(x{given[0] + 1}, x{given[1] + 1})"
+        res.add(f"{label} PSOM, {pname}", f"RMS dx{free + 1}", None, rms(comp.x[:, free]))
+        nearest = np.argmin(((T[:, None, given] - flat[None, :, given]) ** 2).sum(-1), axis=1)
+        res.add(f"{label} 3x3 SOM (nearest node)", f"RMS dx{free + 1}", None,
+                rms(flat[nearest, free]))
+        add_baselines(res, label, f"RMS dx{free + 1}", rms, flat[:, given], flat[:, free],
+                      T[:, given], seed=ctx.seed, methods=("RBF", "GP", "MLP"))
+    res.notes.append("Mesh nodes at azimuth 0/45/90 and polar angle 30/60/90 degrees (ours); test "
+                     "points uniform in those angles. The SOM row is the discrete 3x3 map, the "
+                     "baselines are trained on the same nine points (RGI does not apply: the "
+                     "inputs are not on a grid).")
+    plt = plt_or_none(ctx)
+    if plt is not None:
+        fig = plt.figure(figsize=(9, 3))
+        ax = fig.add_subplot(131, projection="3d")
+        ax.plot_wireframe(*np.moveaxis(W, -1, 0), color="k")
+        ax.set_title("(a) 3x3 reference vectors")
+        ax = fig.add_subplot(132, projection="3d")
+        ax.plot_wireframe(*np.moveaxis(model(S).reshape(k, k, 3), -1, 0), lw=0.5)
+        ax.set_title("(b) manifold M")
+        ax = fig.add_subplot(133)
+        im = ax.imshow((radius - 1).reshape(k, k).T, origin="lower", extent=(0, 1, 0, 1))
+        fig.colorbar(im, ax=ax)
+        ax.set_xlabel("s1")
+        ax.set_ylabel("s2")
+        ax.set_title("(c) |w(s)| - 1")
+        ctx.savefig(fig, "fig-4.7", res)
+    return res

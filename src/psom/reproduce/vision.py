@@ -1,0 +1,289 @@
+"""Chapter 7 vision examples: Big Dipper (Sect. 7.1), cube pose (Table 7.1, Fig. 7.4),
+finger-tip finder (Sect. 7.3)."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from ..baselines import nrms
+from ..manifold import PSOM
+from ..tasks import bigdipper, cube, hand
+from . import Context, Result, experiment
+from ._common import add_baselines, mean_norm, plt_or_none
+
+# ---------------------------------------------------------------------- Sect. 7.1
+_DIPPER_RANGES = np.array([[-5.0, 5.0], [-5.0, 5.0], [-np.pi / 2, np.pi / 2]])
+_DIPPER_SHAPE = (2, 2, 5)
+
+
+@experiment("sect-7.1", section="7.1", title="Big Dipper: completion from two or more stars",
+            plots=True)
+def sect_7_1(ctx: Context) -> Result:
+    res = Result()
+    model = PSOM.from_function(lambda p: bigdipper.embedding(p)[:, 3:], _DIPPER_RANGES,
+                               _DIPPER_SHAPE, names=bigdipper.NAMES)
+    rng = np.random.default_rng(ctx.seed)
+    n = 20 if ctx.quick else 100
+    P = rng.uniform(_DIPPER_RANGES[:, 0], _DIPPER_RANGES[:, 1], (n, 3))
+    X = bigdipper.embedding(P)
+    size = np.ptp(bigdipper.star_chart(), axis=0).max()
+    pairs = list(itertools.combinations(range(7), 2))
+    Q = np.full((len(pairs) * n, 17), np.nan)
+    for i, (a, b) in enumerate(pairs):
+        cols = [3 + 2 * a, 4 + 2 * a, 3 + 2 * b, 4 + 2 * b]
+        Q[i * n:(i + 1) * n, cols] = X[:, cols]
+    T = np.tile(X, (len(pairs), 1))
+    comp = model.complete(Q)
+    stars = (comp.x[:, 3:] - T[:, 3:]).reshape(-1, 7, 2)
+    res.add("any 2 of 7 stars (all 21 pairs)", "mean star position error", None,
+            mean_norm(stars) / size, "asterism size")
+    res.add("any 2 of 7 stars", "mean |d(xc, yc)|", None, mean_norm(comp.x[:, :2] - T[:, :2]) / size,
+            "asterism size")
+    res.add("any 2 of 7 stars", "mean |dphi|", None,
+            np.degrees(np.mean(np.abs(comp.x[:, 2] - T[:, 2]))), "deg")
+    res.add("any 2 of 7 stars", "converged", None, np.mean(comp.converged))
+    sigma = 0.02 * size
+    for k in (2, 3, 5, 7):
+        cols = np.arange(3, 3 + 2 * k)
+        Q = np.full_like(X, np.nan)
+        Q[:, cols] = X[:, cols] + rng.normal(0.0, sigma, (n, cols.size))
+        c = model.complete(Q)
+        res.add(f"{k} noisy stars (sigma 2 % of size)", "mean |dphi|", None,
+                np.degrees(np.mean(np.abs(c.x[:, 2] - X[:, 2]))), "deg")
+    res.notes.append(f"PSOM {'x'.join(map(str, _DIPPER_SHAPE))} over (xc, yc, phi) in "
+                     "[-5, 5]^2 x [-90, 90] deg; star positions from the catalogue (gnomonic "
+                     f"projection, asterism size {size:.2f} units). The book shows Fig. 7.1 only.")
+    plt = plt_or_none(ctx)
+    if plt is not None:
+        fig, axes = plt.subplots(1, 4, figsize=(12, 3))
+        axes[0].plot(*bigdipper.star_chart().T, "k*-")
+        axes[0].set_title("training view")
+        for ax, j in zip(axes[1:], range(3)):
+            i = j * (len(pairs) // 3) * n + j
+            ax.plot(*T[i, 3:].reshape(7, 2).T, "ko", mfc="none")
+            ax.plot(*comp.x[i, 3:].reshape(7, 2).T, "r+-")
+            a, b = pairs[i // n]
+            ax.plot(*T[i, 3:].reshape(7, 2)[[a, b]].T, "b*", ms=12)
+            ax.set_title(f"from stars {bigdipper.STARS[a]}, {bigdipper.STARS[b]}")
+            ax.set_aspect("equal")
+        ctx.savefig(fig, "fig-7.1", res)
+    return res
+
+
+# ---------------------------------------------------------------------- Sect. 7.2
+def _cube_model(shape, span_deg, z_range, fixed_z):
+    half = np.radians(span_deg) / 2
+    ranges = [(-half, half)] * 3
+    if len(shape) == 4:
+        ranges.append(z_range)
+        return PSOM.from_function(lambda p: cube.embedding(p)[:, 4:], ranges, shape)
+    f = lambda p: cube.embedding(np.c_[p, np.full(len(p), fixed_z)])[:, 4:]  # noqa: E731
+    W = PSOM.from_function(f, ranges, shape).weights
+    # Keep the 26-column layout with a constant depth column, so every model reads alike.
+    W = np.concatenate([W[..., :3], np.full(W.shape[:-1] + (1,), fixed_z), W[..., 3:]], -1)
+    return PSOM(W, PSOM.from_function(f, ranges, shape).nodes)
+
+
+def _cube_poses(rng, n, span_deg, z_range, fixed_z):
+    half = np.radians(span_deg) / 2
+    P = rng.uniform([-half] * 3 + [z_range[0]], [half] * 3 + [z_range[1]], (n, 4))
+    if fixed_z is not None:
+        P[:, 3] = fixed_z
+    return P
+
+
+def _points_query(X, points):
+    cols = np.concatenate([[4 + 2 * i, 5 + 2 * i] for i in points])
+    Q = np.full_like(X, np.nan)
+    Q[:, cols] = X[:, cols]
+    return Q, cols
+
+
+def _pose_errors(comp_x, X):
+    ang = np.degrees(np.mean(np.abs(comp_x[:, :3] - X[:, :3]), axis=0))
+    n, o = comp_x[:, cube.N_COLUMNS], comp_x[:, cube.O_COLUMNS]
+    u = (comp_x[:, cube.U_COLUMNS] - X[:, cube.U_COLUMNS]).reshape(-1, 8, 2)
+    return dict(dphi=ang[0], dtheta=ang[1], dpsi=ang[2],
+                dz=np.mean(np.abs(comp_x[:, 3] - X[:, 3])),
+                dn=mean_norm(n - X[:, cube.N_COLUMNS]), do=mean_norm(o - X[:, cube.O_COLUMNS]),
+                no=np.mean(np.abs(np.sum(n * o, axis=1))),
+                du5=mean_norm(u[:, 4]), du6=mean_norm(u[:, 5]))
+
+
+_COLS = ("dphi", "dtheta", "dpsi", "dz", "dn", "do", "no", "du5", "du6")
+_QUANT = {"dphi": ("<|dphi|>", "deg"), "dtheta": ("<|dtheta|>", "deg"),
+          "dpsi": ("<|dpsi|>", "deg"), "dz": ("<|dz|>", "L"), "dn": ("<|dn|>", ""),
+          "do": ("<|do|>", ""), "no": ("<|n.o|>", ""), "du5": ("<|du_P5|>", "L"),
+          "du6": ("<|du_P6|>", "L")}
+
+# Table 7.1: group, shape, span (deg), z range (in L), inputs, book values (None = blank).
+_T = None
+_TABLE_7_1 = [
+    ("8 points", (3, 3, 3, 2), 150, (2, 4), 8,
+     (2.6, 3.1, 2.9, 0.11, 0.039, 0.046, 0.0084, _T, _T)),
+    ("4 points", (3, 3, 3, 2), 150, (2, 4), 4,
+     (2.7, 3.2, 2.8, 0.12, 0.043, 0.048, 0.0084, 0.010, 0.0081)),
+    ("rotation only", (3, 3, 3), 150, (3, 3), 4,
+     (2.6, 3.0, 2.5, _T, 0.046, 0.048, 0.0074, 0.018, 0.012)),
+    ("rotation only", (4, 4, 4), 150, (3, 3), 4,
+     (0.63, 1.2, 0.93, _T, 0.021, 0.019, 0.0027, 0.013, 0.0063)),
+    ("rotation only", (5, 5, 5), 150, (3, 3), 4,
+     (0.12, 0.12, 0.094, _T, 0.0034, 0.0027, 0.00042, 0.0017, 0.00089)),
+    ("rotational range", (3, 3, 3, 2), 90, (2, 3), 4,
+     (0.64, 0.56, 0.53, 0.034, 0.0085, 0.0082, 0.00082, 0.0036, 0.0021)),
+    ("rotational range", (3, 3, 3, 2), 120, (2, 3), 4,
+     (1.5, 1.5, 1.4, 0.037, 0.021, 0.021, 0.0032, 0.0079, 0.0049)),
+    ("rotational range", (3, 3, 3, 2), 150, (2, 3), 4,
+     (2.7, 3.2, 2.8, 0.077, 0.044, 0.048, 0.0084, 0.013, 0.010)),
+    ("rotational range", (3, 3, 3, 2), 180, (2, 3), 4,
+     (6.5, 5.4, 7.0, 0.19, 0.079, 0.098, 0.014, 0.019, 0.016)),
+    ("training set size", (3, 3, 3, 3), 150, (2, 4), 4,
+     (2.6, 3.2, 2.8, 0.11, 0.043, 0.048, 0.0084, 0.0097, 0.0077)),
+    ("training set size", (4, 4, 4, 2), 150, (2, 4), 4,
+     (0.49, 0.97, 0.73, 0.12, 0.018, 0.016, 0.0030, 0.0089, 0.0059)),
+    ("training set size", (4, 4, 4, 3), 150, (2, 4), 4,
+     (0.52, 0.98, 0.71, 0.035, 0.017, 0.014, 0.0026, 0.0082, 0.0053)),
+    ("training set size", (5, 5, 5, 3), 150, (2, 4), 4,
+     (0.14, 0.13, 0.14, 0.024, 0.0033, 0.0030, 0.00043, 0.0018, 0.0011)),
+    ("depth range", (3, 3, 3, 3), 150, (1, 3), 4,
+     (_T, _T, _T, 0.12, 0.061, 0.064, 0.0083, _T, 0.025)),
+    ("depth range", (3, 3, 3, 3), 150, (3, 5), 4,
+     (2.6, 3.2, 2.9, 0.15, 0.042, 0.047, 0.0084, 0.0050, 0.0045)),
+    ("distance range", (3, 3, 3, 3), 150, (2, 6), 4,
+     (2.6, 3.2, 2.8, 0.20, 0.042, 0.047, 0.0084, 0.0068, 0.0059)),
+    ("distance range", (3, 3, 3, 3), 150, (2, 8), 4,
+     (2.6, 3.2, 2.9, 0.36, 0.043, 0.048, 0.0084, 0.0057, 0.0052)),
+    ("distance range", (5, 5, 5, 3), 150, (2, 8), 4,
+     (0.65, 0.73, 0.93, 0.39, 0.016, 0.013, 0.00047, 0.0070, 0.0051)),
+    ("distance range", (4, 4, 4, 4), 150, (2, 8), 4,
+     (0.44, 0.43, 0.60, 0.14, 0.0097, 0.0083, 0.00042, 0.0043, 0.0029)),
+]
+_QUICK_ROWS = (0, 1, 2)
+
+
+@experiment("table-7.1", section="7.2.1", title="Cube pose (roll, pitch, yaw, depth) from corners")
+def table_7_1(ctx: Context) -> Result:
+    res = Result()
+    n = 60 if ctx.quick else 500
+    rows = [_TABLE_7_1[i] for i in _QUICK_ROWS] if ctx.quick else _TABLE_7_1
+    for r, (group, shape, span, zr, k, book) in enumerate(rows):
+        fixed = zr[0] if zr[0] == zr[1] else None
+        model = _cube_model(shape, span, zr, fixed)
+        rng = np.random.default_rng(ctx.seed + r)
+        X = cube.embedding(_cube_poses(rng, n, span, zr, fixed))
+        Q, cols = _points_query(X, range(k))
+        comp = model.complete(Q)
+        err = _pose_errors(comp.x, X)
+        zlabel = f"z={zr[0]}L" if fixed else f"z {zr[0]}..{zr[1]}L"
+        label = f"{group}: {'x'.join(map(str, shape))} {span}deg {zlabel}"
+        for key, b in zip(_COLS, book):
+            if key == "dz" and fixed:
+                continue
+            if k == 8 and key in ("du5", "du6"):
+                continue
+            quantity, unit = _QUANT[key]
+            res.add(label, quantity, b, err[key], unit)
+        if r < 2:
+            W = model.weights.reshape(-1, model.d)
+            add_baselines(res, f"{label}", "<|dphi|>, <|dtheta|>, <|dpsi|> mean",
+                          lambda p: float(np.degrees(np.mean(np.abs(p - X[:, :4])[:, :3]))),
+                          W[:, cols], W[:, :4], X[:, cols], seed=ctx.seed)
+            res.add(f"{label} PSOM", "<|dphi|>, <|dtheta|>, <|dpsi|> mean", None,
+                    np.mean([err["dphi"], err["dtheta"], err["dpsi"]]))
+    res.notes.append(f"{n} random poses per row, uniform in the ranges; pinhole focal length = "
+                     "cube edge L; inputs P1..P4 = one corner and its three neighbours "
+                     "(non-coplanar); rotation-only rows fix z = 3L (the book does not say "
+                     "which depth; with z = 2L..4L the centre). The book's 'distance range' "
+                     "rows read as z from 2L over a range of 4 and 6 L (its first such row, "
+                     "blank in the book, duplicates the 2..4 L row and is omitted).")
+    res.notes.append("Baselines (same training vectors, inverted pairs image points -> pose) for "
+                     "the first two rows: mean of the three angle errors.")
+    return res
+
+
+@experiment("fig-7.4", section="7.2.2", title="Noise rejection by sensor fusion (cube pose)",
+            plots=True)
+def fig_7_4(ctx: Context) -> Result:
+    res = Result()
+    # A fine lattice, so that the noise and not the interpolation error dominates.
+    shape, span, zr = ((3, 3, 3, 2) if ctx.quick else (5, 5, 5, 3)), 150, (2, 4)
+    model = _cube_model(shape, span, zr, None)
+    n = 60 if ctx.quick else 300
+    rng = np.random.default_rng(ctx.seed)
+    X = cube.embedding(_cube_poses(rng, n, span, zr, None))
+    u = X[:, cube.U_COLUMNS].reshape(n, 8, 2)
+    size = np.mean(np.ptp(u, axis=1).max(axis=1))
+    levels = (0.0, 0.05, 0.10) if ctx.quick else (0.0, 0.02, 0.04, 0.06, 0.08, 0.10)
+    counts = (4, 8) if ctx.quick else (3, 4, 5, 6, 7, 8)
+    table = np.zeros((len(levels), len(counts)))
+    for i, level in enumerate(levels):
+        noisy = X.copy()
+        noisy[:, cube.U_COLUMNS] += rng.normal(0.0, level * size, (n, 16))
+        for j, k in enumerate(counts):
+            Q, _ = _points_query(noisy, range(k))
+            comp = model.complete(Q)
+            table[i, j] = np.degrees(mean_norm(comp.x[:, :3] - X[:, :3]))
+            res.add(f"sigma {100 * level:g} % of image size, {k} points",
+                    "<|d(phi, theta, psi)|>", None, table[i, j], "deg")
+    res.notes.append(f"{'x'.join(map(str, shape))} PSOM (our choice), 150 deg, z 2..4 L; Gaussian noise on "
+                     f"every image coordinate, sigma relative to the mean image extent "
+                     f"({size:.3f} L); the first k corners are fused. The book gives the curves "
+                     "only (Fig. 7.4): no values to compare.")
+    plt = plt_or_none(ctx)
+    if plt is not None:
+        fig, ax = plt.subplots(figsize=(5, 4))
+        for j, k in enumerate(counts):
+            ax.plot(100 * np.array(levels), table[:, j], "o-", label=f"{k} points")
+        ax.set_xlabel("noise sigma [% of image size]")
+        ax.set_ylabel("mean orientation error [deg]")
+        ax.legend()
+        ctx.savefig(fig, "fig-7.4", res)
+    return res
+
+
+# ---------------------------------------------------------------------- Sect. 7.3
+@experiment("sect-7.3", section="7.3", title="Finger-tip finder on a rendered hand ensemble",
+            plots=True)
+def sect_7_3(ctx: Context) -> Result:
+    res = Result()
+    images, feats, tips = hand.ensemble()
+    train, test = [0, 2, 4, 6], [1, 3, 5]            # +-90, +-30 degrees | 0, +-60 degrees
+    W = np.concatenate([feats[:, train], tips[:, train]], axis=-1)
+    model = PSOM(W, [hand.CLOSURES, hand.VIEWS[train]])
+    X = np.concatenate([feats[:, test], tips[:, test]], axis=-1).reshape(-1, 11)
+    Q = X.copy()
+    Q[:, 9:] = np.nan
+    comp = model.complete(Q)
+    truth = X[:, 9:]
+
+    def score(axis):
+        return lambda p: nrms(p[:, axis:axis + 1], truth[:, axis:axis + 1])
+
+    for axis, name, book in ((0, "x (horizontal)", 0.11), (1, "y (vertical)", 0.23)):
+        res.add(f"PSOM 4x4, {name}", "NRMS", book, score(axis)(comp.x[:, 9:]))
+    for axis, name, book in ((0, "x", 2.0), (1, "y", 2.4)):
+        res.add(f"PSOM 4x4, {name}", "RMS", book,
+                np.sqrt(np.mean((comp.x[:, 9 + axis] - truth[:, axis]) ** 2)), "pixel")
+    Wf = W.reshape(-1, 11)
+    for axis, name in ((0, "x"), (1, "y")):
+        add_baselines(res, f"{name}:", "NRMS", score(axis), Wf[:, :9], Wf[:, 9:], X[:, :9],
+                      seed=ctx.seed)
+    res.notes.append("Synthetic renderings of our articulated hand model (not the book's wooden "
+                     "hand photographs): trained on the 16 views at +-30 and +-90 deg, tested on "
+                     "the 12 at 0 and +-60 deg. Labels come from the model, so there is no "
+                     "labelling noise; binarisation and the Gaussian masks are as in the book.")
+    plt = plt_or_none(ctx)
+    if plt is not None:
+        worst = np.argsort(np.linalg.norm(comp.x[:, 9:] - truth, axis=1))[::-1]
+        picks = [worst[len(worst) // 2]] + list(worst[:3])
+        timgs = images[:, test].reshape(-1, hand.SIZE, hand.SIZE)
+        fig, axes = plt.subplots(1, 4, figsize=(10, 3))
+        for ax, i in zip(axes, picks):
+            ax.imshow(timgs[i], cmap="gray")
+            ax.plot(*truth[i], "gx", ms=10)
+            ax.plot(*comp.x[i, 9:], "r+", ms=10)
+            ax.axis("off")
+        ctx.savefig(fig, "fig-7.6", res)
+    return res
