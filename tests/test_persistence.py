@@ -82,6 +82,29 @@ def test_round_trip_without_names_and_one_axis(tmp_path):
     assert back.names is None and same(back, m)
 
 
+def test_local_psom_round_trip_keeps_its_window_rule(tmp_path):
+    from psom.local import LocalPSOM
+
+    m = LocalPSOM.from_function(lambda q: np.c_[np.sin(q[:, 0]) + q[:, 1] ** 2],
+                                [(0.0, 3.0), (-1.0, 1.0)], (6, 5), subgrid=(4, 2),
+                                selection="shift", spacing="chebyshev", names=["a", "b", "y"])
+    back = psom.load(m.save(tmp_path / "local.npz"))
+    assert type(back) is LocalPSOM and same(back, m)
+    assert back.subgrid == (4, 2) and back.selection == "shift"
+    q = np.array([[np.nan, 0.2, 1.1], [2.5, np.nan, 0.4]])
+    assert back.complete(q).x.tobytes() == m.complete(q).x.tobytes()
+
+
+def test_meta_psom_round_trip(tmp_path):
+    from psom.meta import MetaPSOM
+
+    c = np.array([[0.0], [1.0], [2.0]])
+    meta = MetaPSOM.invest(c, np.hstack([1 + c, c ** 2]))
+    back = psom.load(psom.save(meta, tmp_path / "meta.npz"))
+    assert type(back) is MetaPSOM and back.n_context == 1 and same(back.psom, meta.psom)
+    assert np.array_equal(back.predict([0.5])[0], meta.predict([0.5])[0])
+
+
 def test_save_writes_no_pickle_and_numpy_reads_it_safely(model, blob):
     with np.load(io.BytesIO(blob), allow_pickle=False) as z:
         assert set(z.files) == {"header", "weights", "node0", "node1"}

@@ -36,7 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ModelFileError, PSOMError
+from .errors import ModelFileError
+from .local import LocalPSOM
 from .manifold import PSOM
 
 __all__ = ["save", "load", "register", "FORMAT", "FORMAT_VERSION"]
@@ -73,9 +74,11 @@ def register(cls: type, to_state: Callable[[object], State],
         ``model -> (state, arrays)``: a JSON-serialisable dict and a dict of numeric
         ndarrays (float64, int64 or bool) that together determine the model exactly.
     from_state : callable
-        ``(state, arrays) -> model``; raise any :class:`psom.errors.PSOMError`,
-        ``KeyError`` or ``TypeError`` for inconsistent content (reported as
-        :class:`~psom.errors.ModelFileError`).
+        ``(state, arrays) -> model``, validating like a fresh construction; raise
+        ``ValueError`` (every :class:`psom.errors.PSOMError` is one), ``KeyError`` or
+        ``TypeError`` for inconsistent content (reported as
+        :class:`~psom.errors.ModelFileError`). It must never execute anything the
+        file names.
 
     Examples
     --------
@@ -86,7 +89,7 @@ def register(cls: type, to_state: Callable[[object], State],
     _CODECS[cls.__name__] = _Codec(cls, to_state, from_state)
 
 
-# ---------------------------------------------------------------------- PSOM codec
+# ---------------------------------------------------------------------- PSOM codecs
 def _psom_to_state(model: PSOM) -> State:
     arrays = {"weights": model.weights}
     arrays.update({f"node{v}": axis for v, axis in enumerate(model.nodes)})
@@ -95,7 +98,7 @@ def _psom_to_state(model: PSOM) -> State:
     return state, arrays
 
 
-def _psom_from_state(state: dict, arrays: dict[str, np.ndarray]) -> PSOM:
+def _psom_args(state: dict, arrays: dict[str, np.ndarray]) -> tuple:
     m, d = _int(state["m"], "m"), _int(state["d"], "d")
     W = arrays["weights"]
     if W.shape[-1:] != (d,) or W.ndim != m + 1:
@@ -104,10 +107,30 @@ def _psom_from_state(state: dict, arrays: dict[str, np.ndarray]) -> PSOM:
     if names is not None and not (isinstance(names, list)
                                   and all(isinstance(n, str) for n in names)):
         raise ModelFileError("component names must be a list of strings or null")
-    return PSOM(W, [arrays[f"node{v}"] for v in range(m)], names=names)
+    return W, [arrays[f"node{v}"] for v in range(m)], names
+
+
+def _psom_from_state(state: dict, arrays: dict[str, np.ndarray]) -> PSOM:
+    W, nodes, names = _psom_args(state, arrays)
+    return PSOM(W, nodes, names=names)
+
+
+def _local_to_state(model: LocalPSOM) -> State:
+    state, arrays = _psom_to_state(model)
+    state.update(subgrid=list(model.subgrid), selection=model.selection)
+    return state, arrays
+
+
+def _local_from_state(state: dict, arrays: dict[str, np.ndarray]) -> LocalPSOM:
+    W, nodes, names = _psom_args(state, arrays)
+    subgrid = [_int(n, "subgrid size") for n in state["subgrid"]]
+    if not isinstance(state["selection"], str):
+        raise ModelFileError(f"selection must be a string, got {state['selection']!r}")
+    return LocalPSOM(W, nodes, subgrid=subgrid, selection=state["selection"], names=names)
 
 
 register(PSOM, _psom_to_state, _psom_from_state)
+register(LocalPSOM, _local_to_state, _local_from_state)
 
 
 def _int(value, what: str) -> int:
@@ -224,7 +247,7 @@ def load(path: str | os.PathLike):
         model = codec.from_state(header["state"], arrays)
     except ModelFileError as exc:
         raise ModelFileError(f"{where}: {exc}") from exc
-    except (PSOMError, KeyError, TypeError, IndexError) as exc:
+    except (ValueError, KeyError, TypeError, IndexError) as exc:
         raise ModelFileError(f"{where} holds an inconsistent {header['class']} "
                              f"({type(exc).__name__}: {exc})") from exc
     if not isinstance(model, codec.cls):
