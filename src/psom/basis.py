@@ -18,7 +18,7 @@ import numpy as np
 
 from .nodes import as_axis
 
-__all__ = ["LagrangeBasis", "SlidingLagrangeBasis", "lagrange_basis"]
+__all__ = ["LagrangeBasis", "SlidingLagrangeBasis", "barycentric", "lagrange_basis"]
 
 
 class LagrangeBasis:
@@ -68,24 +68,51 @@ class LagrangeBasis:
         ndarray, shape (order + 1, B, n)
             ``out[r, b, j]`` is the r-th derivative of l_j at ``x[b]``.
         """
-        if order not in (0, 1, 2):
-            raise ValueError(f"order must be 0, 1 or 2, got {order!r}")
         x = np.asarray(x, dtype=float).reshape(-1)
-        out = np.empty((order + 1, x.size, self.n))
-        d = x[:, None] - self.nodes[None, :]
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            t = self.bary_weights / d
-            l = t / t.sum(axis=1, keepdims=True)
-        # At (or within underflow of) a node the formula is 0/0 or inf/inf: use Kronecker.
-        hit = ~np.all(np.isfinite(l), axis=1)
-        if np.any(hit):
-            nearest = np.argmin(np.abs(d[hit]), axis=1)
-            l[hit] = 0.0
-            l[np.flatnonzero(hit), nearest] = 1.0
-        out[0] = l
-        for r in range(1, order + 1):
-            np.matmul(l, self._derivative_maps[r - 1], out=out[r])
-        return out
+        return barycentric(x, self.nodes, self.bary_weights, self._derivative_maps, order)
+
+
+def barycentric(x: np.ndarray, nodes: np.ndarray, weights: np.ndarray, maps, order: int) -> np.ndarray:
+    """The barycentric kernel shared by every basis class: broadcasting over leading axes.
+
+    Parameters
+    ----------
+    x : ndarray, shape (...)
+        Evaluation points.
+    nodes, weights : ndarray, shape (..., n)
+        Node positions and barycentric weights, broadcastable against ``x[..., None]``
+        (one node set for all points, one per axis, or one per query).
+    maps : pair of ndarray, shape (..., n, n)
+        Differentiation matrices D and D^2 (row-vector convention l'^T = l^T D).
+    order : int
+        0, 1 or 2.
+
+    Returns
+    -------
+    ndarray, shape (order + 1, ..., n)
+    """
+    if order not in (0, 1, 2):
+        raise ValueError(f"order must be 0, 1 or 2, got {order!r}")
+    d = x[..., None] - nodes
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        t = weights / d
+        l = t / t.sum(axis=-1, keepdims=True)
+    # At (or within underflow of) a node the formula is 0/0 or inf/inf: use Kronecker.
+    hit = ~np.all(np.isfinite(l), axis=-1)
+    if np.any(hit):
+        near = d[hit]
+        rows = np.zeros_like(near)
+        rows[np.arange(near.shape[0]), np.argmin(np.abs(near), axis=-1)] = 1.0
+        l[hit] = rows
+    out = np.empty((order + 1,) + l.shape)
+    out[0] = l
+    for r in range(1, order + 1):
+        M = maps[r - 1]
+        if M.ndim == 2:
+            np.matmul(l, M, out=out[r])
+        else:
+            np.einsum("...i,...ij->...j", l, M, out=out[r])
+    return out
 
 
 def lagrange_basis(nodes, x, order: int = 0) -> np.ndarray:
@@ -166,21 +193,7 @@ class SlidingLagrangeBasis:
         -------
         ndarray, shape (order + 1, B, width)
         """
-        if order not in (0, 1, 2):
-            raise ValueError(f"order must be 0, 1 or 2, got {order!r}")
         x = np.asarray(x, dtype=float).reshape(-1)
         start = np.asarray(start, dtype=np.intp).reshape(-1)
-        out = np.empty((order + 1, x.size, self.n))
-        d = x[:, None] - self.window_nodes[start]
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            t = self.bary_weights[start] / d
-            l = t / t.sum(axis=1, keepdims=True)
-        hit = ~np.all(np.isfinite(l), axis=1)
-        if np.any(hit):
-            nearest = np.argmin(np.abs(d[hit]), axis=1)
-            l[hit] = 0.0
-            l[np.flatnonzero(hit), nearest] = 1.0
-        out[0] = l
-        for r in range(1, order + 1):
-            out[r] = np.matmul(l[:, None, :], self._derivative_maps[r - 1][start])[:, 0, :]
-        return out
+        maps = tuple(M[start] for M in self._derivative_maps[:order])
+        return barycentric(x, self.window_nodes[start], self.bary_weights[start], maps, order)

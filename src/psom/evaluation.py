@@ -19,7 +19,7 @@ from itertools import combinations_with_replacement
 
 import numpy as np
 
-from .basis import LagrangeBasis
+from .basis import LagrangeBasis, barycentric
 
 __all__ = ["ManifoldEvaluator"]
 
@@ -39,6 +39,20 @@ class _AxisGroup:
         self.bases = bases
         self.axes = axes
         self.size = int(np.prod([b.n for b in bases])) if bases else 1
+        # Axes with equally many nodes are evaluated in one barycentric call.
+        self._stacked = None
+        if bases and len({b.n for b in bases}) == 1:
+            self._stacked = (np.stack([b.nodes for b in bases]),
+                             np.stack([b.bary_weights for b in bases]),
+                             tuple(np.stack([b._derivative_maps[r] for b in bases]) for r in (0, 1)))
+
+    def _per_axis(self, s: np.ndarray, order: int) -> list[np.ndarray]:
+        """Basis values and derivatives of each axis of the group, each (order + 1, B, n_i)."""
+        if self._stacked is None:
+            return [b(s[:, v], order) for b, v in zip(self.bases, self.axes)]
+        nodes, weights, maps = self._stacked
+        values = barycentric(s[:, self.axes], nodes, weights, maps, order)
+        return [values[:, :, i, :] for i in range(len(self.axes))]
 
     def stack(self, s: np.ndarray, order: int, derivatives_last: bool) -> np.ndarray:
         """Tensor bases and derivatives, ordered as ``_multi_indices``.
@@ -55,14 +69,15 @@ class _AxisGroup:
         counts = np.array([[combo.count(i) for i in range(len(self.axes))] for combo in combos])
         p, C = len(self.axes), len(combos)
         prod = None
-        for i, (basis, v) in enumerate(zip(self.bases, self.axes)):
-            factor = basis(s[:, v], order)[counts[:, i]]  # (C, B, n_i)
+        for i, values in enumerate(self._per_axis(s, order)):
+            factor = values[counts[:, i]]  # (C, B, n_i)
+            n = factor.shape[2]
             # broadcast axis i to position i of the node block, batch first
             if derivatives_last:
-                shape = (B,) + (1,) * i + (basis.n,) + (1,) * (p - 1 - i) + (C,)
+                shape = (B,) + (1,) * i + (n,) + (1,) * (p - 1 - i) + (C,)
                 factor = factor.transpose(1, 2, 0).reshape(shape)
             else:
-                shape = (B, C) + (1,) * i + (basis.n,) + (1,) * (p - 1 - i)
+                shape = (B, C) + (1,) * i + (n,) + (1,) * (p - 1 - i)
                 factor = factor.transpose(1, 0, 2).reshape(shape)
             prod = factor if prod is None else prod * factor
         return prod.reshape((B, self.size, C) if derivatives_last else (B, C, self.size))

@@ -335,15 +335,18 @@ class PSOM:
         search_ev, output_ev = self._evaluator(inputs), self._evaluator(np.arange(self.d))
         node_in = self._flat[:, inputs]
         B = X.shape[0]
-        s, w = np.empty((B, self.m)), np.empty((B, self.d))
-        cost, its, conv = np.empty(B), np.empty(B, dtype=np.intp), np.empty(B, dtype=bool)
+        Xin, Pin = np.nan_to_num(X[:, inputs]), P[:, inputs]
+        if start is None:
+            start = np.empty((B, self.m))
+            for lo in range(0, B, opts.chunk_size):
+                sl = slice(lo, lo + opts.chunk_size)
+                start[sl] = start_points(node_in, Xin[sl], Pin[sl], self.nodes,
+                                         border_shift=opts.border_shift)
+        s, cost, its, conv = levenberg_marquardt(search_ev, Xin, Pin, start, spans, lower, upper,
+                                                 opts)
+        w = np.empty((B, self.d))
         for lo in range(0, B, opts.chunk_size):
-            sl = slice(lo, min(B, lo + opts.chunk_size))
-            Xin, Pin = np.nan_to_num(X[sl, inputs]), P[sl, inputs]
-            s0 = (start_points(node_in, Xin, Pin, self.nodes, border_shift=opts.border_shift)
-                  if start is None else start[sl])
-            s[sl], cost[sl], its[sl], conv[sl] = levenberg_marquardt(
-                search_ev, Xin, Pin, s0, spans, lower, upper, opts)
+            sl = slice(lo, lo + opts.chunk_size)
             w[sl] = output_ev.value(s[sl])
         xout = np.where(P > 0, X, w)
         tol = 1e-9 * spans

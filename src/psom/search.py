@@ -211,6 +211,11 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
                         upper: np.ndarray, options: SearchOptions):
     """Minimise E(s) for a batch of queries.
 
+    Queries stream through a working set of ``options.chunk_size`` slots: a query
+    that converges (or exhausts ``max_iter``) leaves, and the next waiting query takes
+    its slot. Every iteration is therefore one evaluation of a full working set, and
+    a few slow queries never cost a run of nearly empty iterations.
+
     Parameters
     ----------
     evaluator : ManifoldEvaluator
@@ -227,15 +232,101 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
     s : (B, m), cost : (B,), iterations : (B,) int, converged : (B,) bool
     """
     B, m = s0.shape
-    s_out = np.empty((B, m))
-    cost_out = np.empty(B)
-    it_out = np.zeros(B, dtype=np.intp)
-    conv_out = np.zeros(B, dtype=bool)
-    for start in range(0, B, options.chunk_size):
-        sl = slice(start, min(B, start + options.chunk_size))
-        s_out[sl], cost_out[sl], it_out[sl], conv_out[sl] = _lm_chunk(
-            evaluator, x[sl], p[sl], s0[sl], spans, lower, upper, options)
-    return s_out, cost_out, it_out, conv_out
+    full = options.hessian == "full"
+    s = np.clip(s0, lower, upper)
+    cost = np.full(B, np.inf)  # a query not yet evaluated accepts its start point
+    lam = np.full(B, float(options.lambda0))
+    A = np.zeros((B, m, m))
+    g = np.zeros((B, m))
+    iterations = np.zeros(B, dtype=np.intp)
+    converged = np.zeros(B, dtype=bool)
+    # cost at rounding level of the targets: an exact match, nothing left to gain
+    exact = 1e-30 * (1.0 + np.sum(p * x * x, axis=1))
+    eye = np.eye(m)
+    final_step = np.zeros((B, m))
+    admitted = min(B, options.chunk_size)
+    active = np.arange(admitted)
+    while active.size:
+        a = active
+        stepping = np.isfinite(cost[a])  # False for queries just admitted
+        st = a[stepping]
+        trial = s[a]
+        if st.size:
+            trial[stepping] = np.clip(s[st] + _lm_step(A[st], g[st], lam[st], eye), lower, upper)
+            # A lightly damped step that moves less than xtol: take it, and leave its
+            # Jacobian unevaluated; only the cost there is computed, after the loop, in one
+            # cheap value-only pass (saves about one full evaluation per query).
+            settled = np.zeros(a.size, dtype=bool)
+            settled[stepping] = ((np.max(np.abs(trial[stepping] - s[st]) / spans, axis=1)
+                                  < options.xtol) & (lam[st] <= options.lambda0))
+            if settled.any():
+                idx = a[settled]
+                converged[idx] = True
+                final_step[idx] = trial[settled] - s[idx]
+                a, trial, stepping = a[~settled], trial[~settled], stepping[~settled]
+                st = a[stepping]
+                if a.size == 0:
+                    active = _refill(a, admitted, B, options.chunk_size)
+                    admitted += active.size
+                    continue
+        w_t, J_t, H_t = _derivatives(evaluator, trial, full)
+        r_t = x[a] - w_t
+        cost_t = 0.5 * np.sum(p[a] * r_t * r_t, axis=1)
+        iterations[st] += 1
+        ok = cost_t < cost[a]
+        ok_idx = a[ok]
+        if ok_idx.size:
+            A[ok_idx], g[ok_idx] = _normal_equations(J_t[ok], None if H_t is None else H_t[ok],
+                                                     r_t[ok], p[ok_idx])
+        moved = np.max(np.abs(trial - s[a]) / spans, axis=1)
+        gain = cost[a] - cost_t
+        s[ok_idx] = trial[ok]
+        cost[ok_idx] = cost_t[ok]
+        stepped_ok = ok & stepping
+        lam[a[stepped_ok]] = np.maximum(lam[a[stepped_ok]] / 10.0, 1e-15)
+        bad_idx = a[~ok]
+        lam[bad_idx] *= 10.0
+        done = cost[a] <= exact[a]
+        done |= stepped_ok & ((moved < options.xtol) | (gain <= options.ftol * cost_t))
+        # A failed step can only keep failing once the damping has turned it into a
+        # vanishing gradient step: a minimum to working precision.
+        done |= ~ok & (lam[a] > 1e12)
+        converged[a[done]] = True
+        done |= iterations[a] >= options.max_iter
+        active = _refill(a[~done], admitted, B, options.chunk_size)
+        admitted += active.size - np.count_nonzero(~done)
+    _take_final_steps(evaluator, x, p, s, cost, final_step, options.chunk_size)
+    return s, cost, iterations, converged
+
+
+def _take_final_steps(evaluator, x, p, s, cost, final_step, chunk_size: int) -> None:
+    """Apply the unevaluated last steps where they do not raise the cost (in place)."""
+    idx = np.flatnonzero(np.any(final_step != 0.0, axis=1))
+    for lo in range(0, idx.size, chunk_size):
+        i = idx[lo:lo + chunk_size]
+        trial = s[i] + final_step[i]
+        r = x[i] - evaluator.value(trial)
+        new_cost = 0.5 * np.sum(p[i] * r * r, axis=1)
+        better = new_cost <= cost[i]
+        s[i[better]] = trial[better]
+        cost[i[better]] = new_cost[better]
+
+
+def _refill(active: np.ndarray, admitted: int, total: int, capacity: int) -> np.ndarray:
+    """Top the working set up to ``capacity`` with the next waiting queries."""
+    extra = min(total, admitted + max(0, capacity - active.size))
+    return np.concatenate([active, np.arange(admitted, extra)]) if extra > admitted else active
+
+
+def _lm_step(A, g, lam, eye):
+    """Solve (A + lambda max(|diag A|, floor)) delta = g for a stack of queries (Eq. 4.13)."""
+    diag = np.abs(np.diagonal(A, axis1=1, axis2=2))
+    floor = 1e-12 * np.maximum(diag.max(axis=1, keepdims=True), 1e-300)
+    M = A + (lam[:, None] * np.maximum(diag, floor))[:, :, None] * eye
+    try:
+        return np.linalg.solve(M, g[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:
+        return np.einsum("buv,bv->bu", np.linalg.pinv(M), g)
 
 
 def _derivatives(evaluator: ManifoldEvaluator, s: np.ndarray, full: bool):
@@ -253,64 +344,3 @@ def _normal_equations(J, H, r, p):
     if H is not None:
         A -= np.einsum("bk,bkuv->buv", p * r, H)
     return A, g
-
-
-def _lm_chunk(evaluator, x, p, s0, spans, lower, upper, options):
-    B, m = s0.shape
-    full = options.hessian == "full"
-    s = np.clip(s0, lower, upper)
-    lam = np.full(B, options.lambda0)
-    iterations = np.zeros(B, dtype=np.intp)
-    converged = np.zeros(B, dtype=bool)
-    w, J, H = _derivatives(evaluator, s, full)
-    r = x - w
-    cost = 0.5 * np.sum(p * r * r, axis=1)
-    A, g = _normal_equations(J, H, r, p)
-    # cost at rounding level of the targets: an exact match, nothing left to gain
-    exact = 1e-30 * (1.0 + np.sum(p * x * x, axis=1))
-    active = np.arange(B)
-    eye = np.eye(m)
-    for _ in range(options.max_iter):
-        if active.size == 0:
-            break
-        a = active
-        Aa = A[a]
-        diag = np.abs(np.diagonal(Aa, axis1=1, axis2=2))
-        floor = 1e-12 * np.maximum(diag.max(axis=1, keepdims=True), 1e-300)
-        damping = lam[a, None] * np.maximum(diag, floor)
-        M = Aa + damping[:, :, None] * eye
-        try:
-            delta = np.linalg.solve(M, g[a][:, :, None])[:, :, 0]
-        except np.linalg.LinAlgError:
-            delta = np.einsum("buv,bv->bu", np.linalg.pinv(M), g[a])
-        s_trial = np.clip(s[a] + delta, lower, upper)
-        step = s_trial - s[a]
-        w_t, J_t, H_t = _derivatives(evaluator, s_trial, full)
-        r_t = x[a] - w_t
-        cost_t = 0.5 * np.sum(p[a] * r_t * r_t, axis=1)
-        iterations[a] += 1
-        ok = cost_t < cost[a]
-        ok_idx = a[ok]
-        reduction = cost[ok_idx] - cost_t[ok]
-        s[ok_idx] = s_trial[ok]
-        r[ok_idx] = r_t[ok]
-        J[ok_idx] = J_t[ok]
-        if full:
-            H[ok_idx] = H_t[ok]
-        if ok.any():
-            A[ok_idx], g[ok_idx] = _normal_equations(J_t[ok], None if H_t is None else H_t[ok],
-                                                     r_t[ok], p[ok_idx])
-        small_step = np.max(np.abs(step[ok]) / spans, axis=1) < options.xtol
-        small_gain = reduction <= options.ftol * cost[ok_idx]
-        cost[ok_idx] = cost_t[ok]
-        lam[ok_idx] = np.maximum(lam[ok_idx] / 10.0, 1e-15)
-        bad_idx = a[~ok]
-        lam[bad_idx] *= 10.0
-        # A failed step can only keep failing once the damping has turned it into a
-        # vanishing gradient step, or the cost is already at rounding level: a minimum.
-        stuck = (lam[bad_idx] > 1e12) | (cost[bad_idx] <= exact[bad_idx])
-        done_ok = ok_idx[small_step | small_gain | (cost[ok_idx] <= exact[ok_idx])]
-        converged[done_ok] = True
-        converged[bad_idx[stuck]] = True
-        active = active[~converged[active]]
-    return s, cost, iterations, converged
