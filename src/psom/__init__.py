@@ -10,6 +10,7 @@ from .basis import LagrangeBasis, lagrange_basis
 from .errors import (ConvergenceWarning, MetricError, ModelFileError, NameMismatchError,
                      NodeSetError, NonFiniteError, PSOMError, ShapeError)
 from .manifold import PSOM
+from .local import LocalPSOM
 from .fitting import fit
 from .learning import Adaptation, SelfOrganized, adapt, self_organize
 from .llm import LocalLinearMap
@@ -23,7 +24,7 @@ from .search import Completion, SearchOptions
 __version__ = "0.1.0"
 
 __all__ = [
-    "PSOM", "Completion", "SearchOptions", "LagrangeBasis", "lagrange_basis", "nodes",
+    "PSOM", "LocalPSOM", "Completion", "SearchOptions", "LagrangeBasis", "lagrange_basis", "nodes",
     "PSOMError", "ShapeError", "NonFiniteError", "NodeSetError", "MetricError",
     "NameMismatchError", "ModelFileError", "ConvergenceWarning",
     "load", "save",

@@ -12,8 +12,9 @@ Window selection (per axis, ``selection``):
 * ``"centred"`` (odd n', Fig. 6.4a): the window is centred on a* and fixed during
   the search; the mapping jumps where the nearest node changes.
 * ``"shift"`` (even n', Fig. 6.3d): the window is centred on the node interval
-  that holds s*; when s* ends outside that interval the window moves and the
-  search continues from s*, so the mapping is continuous.
+  that holds s*; when s* ends outside that interval the window moves one node
+  towards it and the search continues from s* (clipped into the new window),
+  until the window holds s*; the mapping is continuous.
 * ``"lower"`` / ``"upper"`` (odd n', Fig. 6.4b/c): as "shift", but the odd window
   has two centre intervals; s* is kept in the upper one ("lower": the window
   reaches one node further below s*) or in the lower one ("upper"). Both are
@@ -127,6 +128,13 @@ class LocalPSOM(PSOM):
             starts[:, v] = np.clip(start, 0, n - w)
         return starts
 
+    def _window_box(self, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """First and last node positions (B, m) of the windows with the given starts."""
+        lo = np.stack([a[starts[:, v]] for v, a in enumerate(self.nodes)], axis=1)
+        hi = np.stack([a[starts[:, v] + w - 1] for v, (a, w) in
+                       enumerate(zip(self.nodes, self.subgrid))], axis=1)
+        return lo, hi
+
     def _nearest_nodes(self, Xin: np.ndarray, Pin: np.ndarray, inputs, rank: int = 0) -> np.ndarray:
         """Flat index (B,) of the rank-th nearest reference vector in the weighted input metric."""
         index, _ = ranked_nodes(self._flat[:, inputs], Xin, Pin, rank + 1)
@@ -177,8 +185,8 @@ class LocalPSOM(PSOM):
         cost, its = np.empty(B), np.zeros(B, dtype=np.intp)
         conv = np.zeros(B, dtype=bool)
         active = np.arange(B)
-        # A window move is followed by a new search; s* crosses at most every interval once.
-        rounds = 1 if self.selection == "centred" else max(self.shape)
+        # A window move is followed by a new search; the window walks at most across the grid.
+        rounds = 1 if self.selection == "centred" else max(self.shape) + 1
         for _ in range(rounds):
             a = active
             s2 = np.concatenate([s[a], windows[a].astype(float)], axis=1)
@@ -190,8 +198,12 @@ class LocalPSOM(PSOM):
                 break
             new = self._windows_from_s(s[a])
             moved = np.any(new != windows[a], axis=1)
-            windows[a[moved]] = new[moved]
-            active = a[moved]
+            # Walk one node per round towards s* and continue from s* clipped into the new
+            # window: a far extrapolation of one window must not decide the next one.
+            idx = a[moved]
+            windows[idx] += np.clip(new[moved] - windows[idx], -1, 1)
+            s[idx] = np.clip(s[idx], *self._window_box(windows[idx]))
+            active = idx
             if active.size == 0:
                 break
         # Queries whose window still moved after the last round never settled.
