@@ -45,6 +45,10 @@ class _AxisGroup:
             self._stacked = (np.stack([b.nodes for b in bases]),
                              np.stack([b.bary_weights for b in bases]),
                              tuple(np.stack([b._derivative_maps[r] for b in bases]) for r in (0, 1)))
+        # counts[order][c, i]: derivative order of axis i in combination c
+        self._counts = [np.array([[combo.count(i) for i in range(len(axes))]
+                                  for combo in _multi_indices(len(axes), order)], dtype=np.intp)
+                        for order in (0, 1, 2)]
 
     def _per_axis(self, s: np.ndarray, order: int) -> list[np.ndarray]:
         """Basis values and derivatives of each axis of the group, each (order + 1, B, n_i)."""
@@ -62,12 +66,10 @@ class _AxisGroup:
         their operands contiguously.
         """
         B = s.shape[0]
-        combos = _multi_indices(len(self.axes), order)
         if not self.axes:
             return np.ones((B, 1, 1))
-        # counts[c, i]: derivative order of axis i in combination c
-        counts = np.array([[combo.count(i) for i in range(len(self.axes))] for combo in combos])
-        p, C = len(self.axes), len(combos)
+        counts = self._counts[order]
+        p, C = counts.shape[1], counts.shape[0]
         prod = None
         for i, values in enumerate(self._per_axis(s, order)):
             factor = values[counts[:, i]]  # (C, B, n_i)

@@ -180,14 +180,14 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
 
     Notes
     -----
-    When all queries share one metric (the usual case) the nodes are scaled by
-    sqrt(p) once and a k-d tree answers the queries; per-query metrics fall back to
-    a dense (B, N) distance table from two GEMMs.
+    For large batches sharing one metric (the usual case) the nodes are scaled by
+    sqrt(p) once and a k-d tree answers the queries; small batches and per-query
+    metrics use a dense (B, N) distance table from two GEMMs.
     """
     N = node_weights.shape[0]
     if not 1 <= count <= N:
         raise ValueError(f"count must be between 1 and the number of nodes {N}, got {count}")
-    if np.all(p == p[:1]):
+    if x.shape[0] * N > 50_000 and np.all(p == p[:1]):
         root = np.sqrt(p[0])
         tree = cKDTree(node_weights * root)
         dist, index = tree.query(x * root, k=count)
