@@ -1,0 +1,45 @@
+"""mkdocs hooks: fill the gallery from the regenerated figures, keep the build green without them.
+
+The figures are produced by ``psom reproduce --all --plots docs/figures`` and are not
+committed, so the gallery lists whichever PNGs exist at build time; the reproduction
+report ``docs/reproduction.md`` is generated too, and a placeholder page stands in for it
+in a checkout that has not generated it yet.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mkdocs.structure.files import File
+
+MARKER = "<!-- gallery -->"
+PLACEHOLDER = """# Reproduction report
+
+This checkout has no generated report yet. `docs/reproduction.md` is written by the
+reproduction suite (`psom reproduce --all --report ...`, see the README): every table of
+the book beside the numbers measured when it runs, and every regenerated figure.
+"""
+
+
+def on_files(files, config):
+    if files.get_file_from_path("reproduction.md") is None:
+        files.append(File.generated(config, "reproduction.md", content=PLACEHOLDER))
+    return files
+
+
+def on_page_markdown(markdown: str, page, config, files):
+    if MARKER not in markdown:
+        return markdown
+    figures = sorted(Path(config["docs_dir"], "figures").glob("*.png"))
+    if not figures:
+        body = ("!!! note \"No figures in this build\"\n"
+                "    Regenerate them with `psom reproduce --all --plots docs/figures` "
+                "and rebuild the docs.\n")
+    else:
+        from psom.reproduce import registry
+
+        titles = {name: f"{name}: {exp.title} (Sect. {exp.section})"
+                  for name, exp in registry().items()}
+        body = "\n".join(f"### {titles.get(p.stem, p.stem)}\n\n![{p.stem}](figures/{p.name})\n"
+                         for p in figures)
+    return markdown.replace(MARKER, body)
