@@ -1,16 +1,86 @@
-"""Command line: ``psom reproduce ...``."""
+"""Command line: ``psom reproduce ...``.
+
+``psom reproduce --list`` names every experiment, ``psom reproduce NAME ...`` runs some,
+``psom reproduce --all`` runs them all with a progress bar and a summary table;
+``--report DIR`` writes the Markdown/HTML report with the figures (``docs/reproduction.md``
+is ``psom reproduce --all --report docs``).
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+import time
+from dataclasses import asdict
 from pathlib import Path
 
 __all__ = ["main"]
 
+# Optional extras an experiment may import, and what to install for them.
+_EXTRAS = {"matplotlib": "plots", "sklearn": "sklearn", "dask": "dask", "distributed": "dask",
+           "roboticstoolbox": "robotics", "numba": "numba"}
 
-def _reproduce(args: argparse.Namespace) -> int:
+
+def _err(message: str) -> None:
+    print(f"psom: {message}", file=sys.stderr)
+
+
+def _writable_dir(path: Path, what: str) -> bool:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".psom-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        _err(f"cannot write {what} to {path}: {exc.strerror or exc}")
+        return False
+    return True
+
+
+def _missing_extra(exc: ImportError) -> str:
+    """A one-line hint naming the extra to install for a failed optional import."""
+    module = (getattr(exc, "name", None) or "").split(".")[0]
+    extra = _EXTRAS.get(module)
+    if extra is None:
+        return str(exc)
+    return f"needs {module}: pip install 'psom[{extra}]'"
+
+
+def _progress(items, enabled: bool):
+    """tqdm over ``items`` when installed (the [progress] extra), else plain lines on stderr."""
+    if not enabled:
+        return items, lambda name: None
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        total = len(items)
+
+        def plain(name, _i=[0]):  # noqa: B006 - a counter private to this bar
+            _i[0] += 1
+            print(f"[{_i[0]}/{total}] {name}", file=sys.stderr, flush=True)
+
+        return items, plain
+    bar = tqdm(items, unit="exp", file=sys.stderr, dynamic_ncols=True)
+    return bar, lambda name: bar.set_description(name)
+
+
+def _summary_table(runs) -> str:
+    from .reproduce.report import _SUMMARY_HEADER, _summary
+
+    body = _summary(runs)
+    widths = [max(len(str(c)) for c in col) for col in zip(_SUMMARY_HEADER, *body)]
+    line = "  ".join("{:<%d}" % w for w in widths)
+    out = [line.format(*_SUMMARY_HEADER), line.format(*("-" * w for w in widths))]
+    out += [line.format(*row) for row in body]
+    out.append(f"total {sum(r.seconds for r in runs):.1f} s, "
+               f"{sum(r.result is None for r in runs)} failed")
+    return "\n".join(out)
+
+
+def _reproduce(args: argparse.Namespace, argv: list[str]) -> int:
     from .reproduce import Context, format_result, registry, rows_json
+    from .reproduce.report import Run, write_report
 
     experiments = registry()
     if args.list:
@@ -19,53 +89,86 @@ def _reproduce(args: argparse.Namespace) -> int:
         return 0
     names = list(experiments) if args.all else args.names
     if not names:
-        print("name an experiment, or use --all / --list", file=sys.stderr)
+        _err("name an experiment, or use --all / --list")
         return 2
     unknown = [n for n in names if n not in experiments]
     if unknown:
-        print(f"unknown experiment(s) {', '.join(unknown)}; known: {', '.join(experiments)}",
-              file=sys.stderr)
+        _err(f"unknown experiment(s) {', '.join(unknown)}; known: {', '.join(experiments)}")
         return 2
-    plots = None
-    if args.plots is not None:
-        plots = Path(args.plots)
-        try:
-            plots.mkdir(parents=True, exist_ok=True)
-            probe = plots / ".psom-write-test"
-            probe.write_text("")
-            probe.unlink()
-        except OSError as exc:
-            print(f"cannot write plots to {plots}: {exc.strerror}", file=sys.stderr)
+    plots = Path(args.plots) if args.plots is not None else None
+    report = Path(args.report) if args.report is not None else None
+    if report is not None:
+        if not _writable_dir(report, "the report"):
+            return 2
+        plots = plots or report / "figures"
+    if plots is not None:
+        if not _writable_dir(plots, "plots"):
             return 2
         try:
             import matplotlib
-
-            matplotlib.use("Agg")
         except ImportError:
-            print("--plots needs matplotlib: pip install 'psom[plots]'", file=sys.stderr)
+            _err("--plots/--report need matplotlib: pip install 'psom[plots]'")
             return 2
+        matplotlib.use("Agg")
     ctx = Context(quick=args.quick, plots_dir=plots, seed=args.seed)
-    for name in names:
+    many = len(names) > 1
+    items, describe = _progress(names, enabled=many and not args.no_progress)
+    runs = []
+    for name in items:
+        describe(name)
         exp = experiments[name]
-        result = exp.run(ctx)
-        print(rows_json(result) if args.json else format_result(exp, result) + "\n")
-    return 0
+        start = time.perf_counter()
+        try:
+            result, error = exp.run(ctx), ""
+        except ImportError as exc:
+            result, error = None, _missing_extra(exc)
+        except Exception as exc:  # noqa: BLE001 - one failing experiment must not stop --all
+            if not many:
+                raise
+            result, error = None, f"{type(exc).__name__}: {exc}"
+        runs.append(Run(exp, result, time.perf_counter() - start, error))
+        if result is None:
+            _err(f"{name}: {error}")
+        elif not args.json:
+            print(format_result(exp, result) + "\n", flush=True)
+        elif not many:
+            print(rows_json(result))
+    if args.json and many:
+        print(json.dumps({"experiments": [
+            {"name": r.experiment.name, "section": r.experiment.section,
+             "title": r.experiment.title, "seconds": round(r.seconds, 3), "error": r.error or None,
+             "rows": [asdict(row) for row in r.result.rows] if r.result else [],
+             "notes": r.result.notes if r.result else [],
+             "figures": [str(f) for f in r.result.figures] if r.result else []}
+            for r in runs]}, indent=1))
+    if many and not args.json:
+        print(_summary_table(runs))
+    if report is not None:
+        md, page = write_report(runs, report, quick=args.quick,
+                                command="psom reproduce " + " ".join(argv))
+        print(f"report written to {md} and {page}", file=sys.stderr)
+    return 1 if any(r.result is None for r in runs) else 0
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="psom", description="Parameterized Self-Organizing Maps")
     sub = parser.add_subparsers(dest="command", required=True)
     rep = sub.add_parser("reproduce", help="run the book's experiments")
     rep.add_argument("names", nargs="*", help="experiment names (see --list)")
     rep.add_argument("--list", action="store_true", help="list the experiments")
     rep.add_argument("--all", action="store_true", help="run every experiment")
-    rep.add_argument("--json", action="store_true", help="print machine-readable rows")
+    rep.add_argument("--json", action="store_true",
+                     help="print machine-readable rows (one document for several experiments)")
     rep.add_argument("--quick", action="store_true", help="small configurations (smoke test)")
     rep.add_argument("--plots", metavar="DIR", help="write the regenerated figures as PNG")
+    rep.add_argument("--report", metavar="DIR",
+                     help="write reproduction.md and reproduction.html (figures in DIR/figures)")
+    rep.add_argument("--no-progress", action="store_true", help="no progress bar")
     rep.add_argument("--seed", type=int, default=0, help="base random seed (default 0)")
     args = parser.parse_args(argv)
     if args.command == "reproduce":
-        return _reproduce(args)
+        return _reproduce(args, argv[1:])
     return 2
 
 

@@ -7,21 +7,24 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from ..baselines import BASELINES, baseline_predictions
-from . import Result
+from . import Context, Result
 
 __all__ = ["add_baselines", "mean_norm", "plt_or_none"]
 
 
-def add_baselines(res: Result, label: str, quantity: str,
+def add_baselines(res: Result, ctx: Context, label: str, quantity: str,
                   score: Callable[[np.ndarray], float], train_in, train_out, test_in, *,
-                  grid=None, seed: int = 0, unit: str = "",
-                  methods: Sequence[str] = BASELINES, mlp_hidden=(50,)) -> dict[str, np.ndarray]:
+                  grid=None, unit: str = "", methods: Sequence[str] = BASELINES,
+                  mlp_hidden=(50,)) -> dict[str, np.ndarray]:
     """Fit the baselines on the PSOM's training samples and add one row per method.
 
     ``score`` turns a (T, l) prediction into the table's quantity; the rows read
-    ``"{label} {method}"`` with book value None. Returns the predictions.
+    ``"{label} {method}"`` with book value None. With ``ctx.quick`` only the fast
+    scipy baselines (RBF, RGI) run. Returns the predictions.
     """
-    preds = baseline_predictions(train_in, train_out, test_in, grid=grid, seed=seed,
+    if ctx.quick:
+        methods = [m for m in methods if m in ("RBF", "RGI")]
+    preds = baseline_predictions(train_in, train_out, test_in, grid=grid, seed=ctx.seed,
                                  methods=methods, mlp_hidden=mlp_hidden)
     for name, pred in preds.items():
         res.add(f"{label} {name}", quantity, None, score(pred), unit)

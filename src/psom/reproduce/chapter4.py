@@ -104,8 +104,8 @@ def fig_4_7(ctx: Context) -> Result:
         nearest = np.argmin(((T[:, None, given] - flat[None, :, given]) ** 2).sum(-1), axis=1)
         res.add(f"{label} 3x3 SOM (nearest node)", f"RMS dx{free + 1}", None,
                 rms(flat[nearest, free]))
-        add_baselines(res, label, f"RMS dx{free + 1}", rms, flat[:, given], flat[:, free],
-                      T[:, given], seed=ctx.seed, methods=("RBF", "GP", "MLP"))
+        add_baselines(res, ctx, label, f"RMS dx{free + 1}", rms, flat[:, given], flat[:, free],
+                      T[:, given], methods=("RBF", "GP", "MLP"))
     res.notes.append("Mesh nodes at azimuth 0/45/90 and polar angle 30/60/90 degrees (ours); test "
                      "points uniform in those angles. The SOM row is the discrete 3x3 map, the "
                      "baselines are trained on the same nine points (RGI does not apply: the "

@@ -42,17 +42,17 @@ def _multiple_solutions(model: PSOM, targets: np.ndarray) -> tuple[float, np.nda
     return float(np.mean(np.any(pair, axis=(1, 2)))), s
 
 
-def _grid_figure(ctx, res, name, models, titles, k=15, scale=1.0):
+def _grid_figure(ctx, res, name, models, titles, k=15, scales=(1.0,)):
     plt = plt_or_none(ctx)
     if plt is None:
         return
     fig, axes = plt.subplots(1, len(models), figsize=(4 * len(models), 4), squeeze=False)
-    S = toymaps.s_grid(k, scale).reshape(k, k, 2)
     for ax, model, title in zip(axes[0], models, titles):
-        G = model(S)
-        for i in range(k):
-            ax.plot(G[i, :, 2], G[i, :, 3], "b-", lw=0.6)
-            ax.plot(G[:, i, 2], G[:, i, 3], "b-", lw=0.6)
+        for scale, color in zip(scales, "br"):
+            G = model(toymaps.s_grid(k, scale).reshape(k, k, 2))
+            for i in range(k):
+                ax.plot(G[i, :, 2], G[i, :, 3], "-", color=color, lw=0.6)
+                ax.plot(G[:, i, 2], G[:, i, 3], "-", color=color, lw=0.6)
         W = model.weights
         for i in range(W.shape[0]):
             ax.plot(W[i, :, 2], W[i, :, 3], "ko-", lw=1.5)
@@ -69,8 +69,8 @@ def _fit_rows(res: Result, ctx: Context, n: int) -> PSOM:
     truth = toymaps.annulus(S)
     res.add(f"{n}x{n} PSOM, {k}x{k} test grid", "RMS |dX34|", None, _rms(model(S)[:, 2:], truth))
     W = model.weights.reshape(-1, 4)
-    add_baselines(res, f"{n}x{n} samples", "RMS |dX34|", lambda p: _rms(p, truth), W[:, :2],
-                  W[:, 2:], S, grid=model.nodes, seed=ctx.seed)
+    add_baselines(res, ctx, f"{n}x{n} samples", "RMS |dX34|", lambda p: _rms(p, truth), W[:, :2],
+                  W[:, 2:], S, grid=model.nodes)
     return model
 
 
@@ -192,5 +192,5 @@ def fig_5_8(ctx: Context) -> Result:
             np.mean(flipped[~inside]))
     res.notes.append("Folded orientation: det(dX34/ds) has the opposite sign of the target's, "
                      "i.e. the manifold has folded over (Sect. 5.5: multiple solutions).")
-    _grid_figure(ctx, res, "fig-5.8", [model], ["3x3 PSOM, 100 % and 190 % grids"], k, 1.9)
+    _grid_figure(ctx, res, "fig-5.8", [model], ["3x3 PSOM, 100 % and 190 % grids"], 15, (1.9, 1.0))
     return res

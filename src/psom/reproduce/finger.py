@@ -52,13 +52,14 @@ def table_8_1(ctx: Context) -> Result:
         e, _ = _cartesian(_psom_inverse(model, r), r)
         res.add(f"PSOM n={n}", "NRMS Cartesian", _BOOK_8_1["PSOM"][j], e)
         W = model.weights.reshape(-1, 9)
-        for hidden in (50, 100):
+        for hidden in () if ctx.quick else (50, 100):
             pred = baseline_predictions(W[:, 6:], W[:, :3], r, seed=ctx.seed, methods=["MLP"],
                                         mlp_hidden=(hidden,))["MLP"]
             name = f"MLP 3-{hidden}-3"
             res.add(f"{name} n={n}", "NRMS Cartesian", _BOOK_8_1[name][j], _cartesian(pred, r)[0])
+        others = ["RBF"] if ctx.quick else ["RBF", "GP"]
         for name, pred in baseline_predictions(W[:, 6:], W[:, :3], r, seed=ctx.seed,
-                                               methods=["RBF", "GP"]).items():
+                                               methods=others).items():
             res.add(f"{name} n={n}", "NRMS Cartesian", None, _cartesian(pred, r)[0])
     res.notes.append(f"Our finger geometry (workspace length {finger.workspace_length():.0f} mm, "
                      "book 160 mm); test set of random joint angles, uniform. NRMS = RMS of the "

@@ -187,9 +187,9 @@ def table_7_1(ctx: Context) -> Result:
             res.add(label, quantity, b, err[key], unit)
         if r < 2:
             W = model.weights.reshape(-1, model.d)
-            add_baselines(res, f"{label}", "<|dphi|>, <|dtheta|>, <|dpsi|> mean",
+            add_baselines(res, ctx, f"{label}", "<|dphi|>, <|dtheta|>, <|dpsi|> mean",
                           lambda p: float(np.degrees(np.mean(np.abs(p - X[:, :4])[:, :3]))),
-                          W[:, cols], W[:, :4], X[:, cols], seed=ctx.seed)
+                          W[:, cols], W[:, :4], X[:, cols])
             res.add(f"{label} PSOM", "<|dphi|>, <|dtheta|>, <|dpsi|> mean", None,
                     np.mean([err["dphi"], err["dtheta"], err["dpsi"]]))
     res.notes.append(f"{n} random poses per row, uniform in the ranges; pinhole focal length = "
@@ -268,8 +268,7 @@ def sect_7_3(ctx: Context) -> Result:
                 np.sqrt(np.mean((comp.x[:, 9 + axis] - truth[:, axis]) ** 2)), "pixel")
     Wf = W.reshape(-1, 11)
     for axis, name in ((0, "x"), (1, "y")):
-        add_baselines(res, f"{name}:", "NRMS", score(axis), Wf[:, :9], Wf[:, 9:], X[:, :9],
-                      seed=ctx.seed)
+        add_baselines(res, ctx, f"{name}:", "NRMS", score(axis), Wf[:, :9], Wf[:, 9:], X[:, :9])
     res.notes.append("Synthetic renderings of our articulated hand model (not the book's wooden "
                      "hand photographs): trained on the 16 views at +-30 and +-90 deg, tested on "
                      "the 12 at 0 and +-60 deg. Labels come from the model, so there is no "
