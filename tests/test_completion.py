@@ -172,3 +172,13 @@ def test_weights_are_read_only_and_default_metric_is_eq_8_3():
     with pytest.raises(ValueError):
         model.weights[0, 0] = 1.0
     np.testing.assert_allclose(model.metric_weights, [1 / 4, 1 / 400])
+
+
+def test_threaded_workers_give_identical_results(model):
+    rng = np.random.default_rng(5)
+    q = rng.uniform(0.1, 0.9, (300, 3))
+    X = np.concatenate([np.full((300, 3), np.nan), smooth_map(q)], axis=1)
+    serial = model.complete(X, chunk_size=64)
+    threaded = model.complete(X, chunk_size=64, workers=2)
+    for field in ("x", "s", "cost", "iterations", "converged", "extrapolated"):
+        np.testing.assert_array_equal(getattr(threaded, field), getattr(serial, field))

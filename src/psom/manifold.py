@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import os
 import warnings
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -27,6 +31,15 @@ def _check_names(names, d: int) -> tuple[str, ...] | None:
     if dup:
         raise NameMismatchError(f"component names must be unique; repeated: {dup}")
     return names
+
+
+def _single_threaded_blas():
+    """Keep BLAS to one thread while our own threads share the cores (needs threadpoolctl)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return contextlib.nullcontext()
+    return threadpool_limits(1, user_api="blas")
 
 
 class PSOM:
@@ -325,7 +338,18 @@ class PSOM:
         return solutions(self, x, weights, max_solutions=max_solutions, tol=tol, **options)
 
     def _search(self, X, P, start, opts: SearchOptions, single: bool) -> Completion:
-        """Chunk by chunk: start nodes (unless given), LM on the input columns, then all of w(s*)."""
+        """Start nodes (unless given), LM on the input columns, then all of w(s*)."""
+        workers = (os.cpu_count() or 1) if opts.workers == -1 else opts.workers
+        if workers > 1 and X.shape[0] >= 2 * opts.chunk_size:
+            parts = np.array_split(np.arange(X.shape[0]), workers)
+            serial = dataclasses.replace(opts, workers=1)
+
+            def run(i):
+                return self._search(X[i], P[i], None if start is None else start[i], serial,
+                                    False)
+
+            with _single_threaded_blas(), ThreadPoolExecutor(workers) as pool:
+                return Completion.concatenate(list(pool.map(run, parts)))
         inputs = np.flatnonzero(np.any(P > 0, axis=0))
         spans = self._upper - self._lower
         if opts.margin is None:

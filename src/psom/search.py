@@ -42,6 +42,10 @@ class SearchOptions:
         Shift a start node lying on the lattice border inward (Eq. 5.2).
     chunk_size : int
         Queries are processed in chunks of this size (keeps the working set in cache).
+    workers : int
+        Threads that share a large batch (-1: one per CPU core). NumPy releases the
+        GIL in the array work, so threads scale on multi-core machines; with
+        threadpoolctl installed, BLAS is kept single-threaded inside each worker.
     """
 
     max_iter: int = 50
@@ -52,6 +56,7 @@ class SearchOptions:
     margin: float | None = 0.5
     border_shift: bool = True
     chunk_size: int = 2048
+    workers: int = 1
 
     def validate(self) -> "SearchOptions":
         if self.hessian not in ("gauss-newton", "full"):
@@ -66,6 +71,8 @@ class SearchOptions:
             raise ValueError(f"margin must be None or a finite number >= 0, got {self.margin!r}")
         if int(self.chunk_size) != self.chunk_size or self.chunk_size < 1:
             raise ValueError(f"chunk_size must be a positive integer, got {self.chunk_size!r}")
+        if int(self.workers) != self.workers or not (self.workers >= 1 or self.workers == -1):
+            raise ValueError(f"workers must be a positive integer or -1, got {self.workers!r}")
         return self
 
 
@@ -111,6 +118,12 @@ class Completion:
     def __getitem__(self, index) -> "Completion":
         """Select queries: ``result[mask]`` or ``result[3:7]``."""
         return Completion(*(getattr(self, f)[index] for f in self._fields))
+
+    @classmethod
+    def concatenate(cls, parts: "list[Completion]") -> "Completion":
+        """Join batched results in order."""
+        fields = cls.__dataclass_fields__["_fields"].default
+        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in fields))
 
     @property
     def all_converged(self) -> bool:
