@@ -32,7 +32,7 @@ class LagrangeBasis:
     Examples
     --------
     >>> b = LagrangeBasis([-1.0, 0.0, 1.0])
-    >>> b(np.array([0.5]))[0]
+    >>> b(np.array([0.5]))[0, 0]
     array([-0.125,  0.75 ,  0.375])
     """
 

@@ -73,7 +73,7 @@ class PSOM:
     A 3-node PSOM of the parabola x2 = x1^2, used in both directions:
 
     >>> model = PSOM([[-1.0, 1.0], [0.0, 0.0], [1.0, 1.0]], names=["x1", "x2"])
-    >>> float(model.complete({"x1": 0.5}).x[1])
+    >>> round(float(model.complete({"x1": 0.5}).x[1]), 6)
     0.25
     """
 

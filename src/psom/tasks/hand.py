@@ -87,7 +87,7 @@ def fingertip(closure: float, rotation_deg: float) -> np.ndarray:
     Examples
     --------
     >>> np.round(fingertip(0.0, 0.0), 6)     # open hand, palm view: straight up
-    array([ 32.5,   9. ])
+    array([32.5,  9. ])
     """
     starts, ends, _ = _skeleton(closure)
     return _to_image(ends[1 + 4 + 2], rotation_deg)
