@@ -50,6 +50,10 @@ _MAX_HEADER_BYTES = 1 << 20
 _DTYPES = {"<f8": np.dtype("<f8"), "<i8": np.dtype("<i8"), "|b1": np.dtype("|b1")}
 
 State = tuple[dict, dict[str, np.ndarray]]
+#: What zipfile and the .npy header parser raise on damaged bytes (found by fuzzing: a
+#: flipped "version needed" byte gives NotImplementedError, a flipped flag RuntimeError).
+_ZIP_ERRORS = (zipfile.BadZipFile, OSError, EOFError, ValueError, KeyError, struct.error,
+               NotImplementedError, RuntimeError, OverflowError, zlib.error)
 
 
 @dataclass(frozen=True)
@@ -232,15 +236,14 @@ def load(path: str | os.PathLike):
     where = str(path)
     try:
         archive = zipfile.ZipFile(io.BytesIO(data))
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError, struct.error) as exc:
+    except _ZIP_ERRORS as exc:
         raise ModelFileError(f"{where} is not a psom model file (not an .npz archive)") from exc
     try:
         with archive:
             header, arrays = _read_archive(archive, len(data), where)
     except ModelFileError:
         raise
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError, struct.error,
-            NotImplementedError, RuntimeError, OverflowError, zlib.error) as exc:
+    except _ZIP_ERRORS as exc:
         raise ModelFileError(f"{where} is corrupt or truncated: {exc}") from exc
     codec = _CODECS[header["class"]]
     try:

@@ -173,6 +173,16 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
         Returns
         -------
         self
+
+        Examples
+        --------
+        >>> rng = np.random.default_rng(0)
+        >>> reg = PSOMRegressor(grid_shape=(3,), learning_rate=0.9)
+        >>> for _ in range(3):
+        ...     x = rng.uniform(-1.0, 1.0, (50, 1))
+        ...     reg = reg.partial_fit(x, 2.0 * x[:, 0] + 1.0)
+        >>> bool(abs(reg.predict([[0.3]])[0] - 1.6) < 0.01)
+        True
         """
         first = not hasattr(self, "model_")
         X, Y = self._validate(X, y, reset=first)
@@ -237,6 +247,13 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
         Returns
         -------
         ndarray, shape (N, n_features)
+
+        Examples
+        --------
+        >>> X = np.linspace(0.0, 1.0, 4)[:, None]
+        >>> reg = PSOMRegressor(grid_shape=(4,)).fit(X, np.exp(X[:, 0]))
+        >>> np.round(reg.inverse([np.e ** 0.5]), 3)    # the logarithm, by completion
+        array([[0.5]])
         """
         check_is_fitted(self)
         Y = np.asarray(y, dtype=float)
@@ -264,6 +281,15 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
         Returns
         -------
         Completion
+
+        Examples
+        --------
+        >>> g = np.linspace(0.0, 1.0, 3)
+        >>> X = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
+        >>> reg = PSOMRegressor(grid_shape=(3, 3)).fit(X, X.sum(axis=1))
+        >>> r = reg.complete([[0.25, np.nan, 1.0]])            # x2 from x1 and y
+        >>> round(float(r.x[0, 1]), 6), bool(r.converged[0])
+        (0.75, True)
         """
         check_is_fitted(self)
         return self.model_.complete(Z, weights, **{**self._options(), **options})
