@@ -9,7 +9,9 @@ The reproduction tables put these one-way regressors beside the PSOM:
   inputs lie on a grid, i.e. forward mappings from a parameter lattice);
 - ``GP``: scikit-learn :class:`~sklearn.gaussian_process.GaussianProcessRegressor`
   with a constant times anisotropic RBF kernel (one fitted length scale per input)
-  plus a white-noise term;
+  plus a white-noise term (on 9-27 noise-free samples the maximum-likelihood length
+  scales may collapse to their lower bound, and the GP then predicts little more
+  than the mean: that is what the fitted GP does, and the tables show it);
 - ``MLP``: scikit-learn :class:`~sklearn.neural_network.MLPRegressor`, one tanh hidden
   layer trained with L-BFGS.
 

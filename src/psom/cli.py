@@ -9,6 +9,7 @@ is ``psom reproduce --all --report docs``).
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 import time
@@ -54,11 +55,10 @@ def _progress(items, enabled: bool):
     try:
         from tqdm import tqdm
     except ImportError:
-        total = len(items)
+        counter = itertools.count(1)
 
-        def plain(name, _i=[0]):  # noqa: B006 - a counter private to this bar
-            _i[0] += 1
-            print(f"[{_i[0]}/{total}] {name}", file=sys.stderr, flush=True)
+        def plain(name):
+            print(f"[{next(counter)}/{len(items)}] {name}", file=sys.stderr, flush=True)
 
         return items, plain
     bar = tqdm(items, unit="exp", file=sys.stderr, dynamic_ncols=True)
@@ -70,7 +70,7 @@ def _summary_table(runs) -> str:
 
     body = _summary(runs)
     widths = [max(len(str(c)) for c in col) for col in zip(_SUMMARY_HEADER, *body)]
-    line = "  ".join("{:<%d}" % w for w in widths)
+    line = "  ".join(f"{{:<{w}}}" for w in widths)
     out = [line.format(*_SUMMARY_HEADER), line.format(*("-" * w for w in widths))]
     out += [line.format(*row) for row in body]
     out.append(f"total {sum(r.seconds for r in runs):.1f} s, "
@@ -78,11 +78,17 @@ def _summary_table(runs) -> str:
     return "\n".join(out)
 
 
+def _book_order(exp) -> tuple:
+    """Sort key: the book's section numbers, then the name (tables before figures within one)."""
+    parts = tuple(int(p) if p.isdigit() else 0 for p in exp.section.split("."))
+    return parts, exp.name
+
+
 def _reproduce(args: argparse.Namespace, argv: list[str]) -> int:
     from .reproduce import Context, format_result, registry, rows_json
     from .reproduce.report import Run, write_report
 
-    experiments = registry()
+    experiments = {e.name: e for e in sorted(registry().values(), key=_book_order)}
     if args.list:
         for exp in experiments.values():
             print(f"{exp.name:<22} Sect. {exp.section:<8} {exp.title}")
@@ -122,7 +128,7 @@ def _reproduce(args: argparse.Namespace, argv: list[str]) -> int:
             result, error = exp.run(ctx), ""
         except ImportError as exc:
             result, error = None, _missing_extra(exc)
-        except Exception as exc:  # noqa: BLE001 - one failing experiment must not stop --all
+        except Exception as exc:
             if not many:
                 raise
             result, error = None, f"{type(exc).__name__}: {exc}"

@@ -98,7 +98,10 @@ def fig_4_7(ctx: Context) -> Result:
         Q = T.copy()
         Q[:, free] = np.nan
         comp = model.complete(Q)
-        rms = lambda p: float(np.sqrt(np.mean((np.ravel(p) - T[:, free]) ** 2)))  # noqa: E731
+
+        def rms(p, target=T[:, free]):
+            return float(np.sqrt(np.mean((np.ravel(p) - target) ** 2)))
+
         label = f"x{free + 1}(x{given[0] + 1}, x{given[1] + 1})"
         res.add(f"{label} PSOM, {pname}", f"RMS dx{free + 1}", None, rms(comp.x[:, free]))
         nearest = np.argmin(((T[:, None, given] - flat[None, :, given]) ** 2).sum(-1), axis=1)

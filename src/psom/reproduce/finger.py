@@ -45,7 +45,7 @@ _BOOK_8_1 = {"MLP 3-50-3": (0.72, 0.57, 0.54), "MLP 3-100-3": (0.86, 0.64, 0.51)
 @experiment("table-8.1", section="8.1", title="TUM-like finger: inverse kinematics r -> theta")
 def table_8_1(ctx: Context) -> Result:
     res = Result()
-    theta, r = _test_set(ctx.seed, 100 if ctx.quick else 500)
+    _theta, r = _test_set(ctx.seed, 100 if ctx.quick else 500)
     sizes = (3,) if ctx.quick else (3, 4, 5)
     for j, n in enumerate(sizes):
         model = _model(n)
@@ -68,7 +68,11 @@ def table_8_1(ctx: Context) -> Result:
     res.notes.append("The MLPs (tanh hidden layer, linear outputs) are trained with L-BFGS on "
                      "standardised inverted pairs (r -> theta), not with the book's 100,000 "
                      "steepest-descent steps, so they are much better than the book's. RGI does "
-                     "not apply (the inputs r are not on a grid).")
+                     "not apply (the inputs r are not on a grid). At the banana tip several "
+                     "training samples share one position r with different theta3, so the exact "
+                     "interpolants (RBF, and the GP, whose maximum-likelihood length scales "
+                     "collapse to their lower bound) are ill-posed: the PSOM's lattice resolves this, a one-way "
+                     "regressor cannot.")
     return res
 
 
@@ -76,7 +80,7 @@ def table_8_1(ctx: Context) -> Result:
             plots=True)
 def fig_8_3(ctx: Context) -> Result:
     res = Result()
-    theta, r = _test_set(ctx.seed, 100 if ctx.quick else 500)
+    _theta, r = _test_set(ctx.seed, 100 if ctx.quick else 500)
     sizes = (3, 4) if ctx.quick else tuple(range(3, 9))
     errors = []
     for n in sizes:

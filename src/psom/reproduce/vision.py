@@ -79,7 +79,7 @@ def _cube_model(shape, span_deg, z_range, fixed_z):
     if len(shape) == 4:
         ranges.append(z_range)
         return PSOM.from_function(lambda p: cube.embedding(p)[:, 4:], ranges, shape)
-    f = lambda p: cube.embedding(np.c_[p, np.full(len(p), fixed_z)])[:, 4:]  # noqa: E731
+    f = lambda p: cube.embedding(np.c_[p, np.full(len(p), fixed_z)])[:, 4:]
     W = PSOM.from_function(f, ranges, shape).weights
     # Keep the 26-column layout with a constant depth column, so every model reads alike.
     W = np.concatenate([W[..., :3], np.full(W.shape[:-1] + (1,), fixed_z), W[..., 3:]], -1)
@@ -105,11 +105,11 @@ def _pose_errors(comp_x, X):
     ang = np.degrees(np.mean(np.abs(comp_x[:, :3] - X[:, :3]), axis=0))
     n, o = comp_x[:, cube.N_COLUMNS], comp_x[:, cube.O_COLUMNS]
     u = (comp_x[:, cube.U_COLUMNS] - X[:, cube.U_COLUMNS]).reshape(-1, 8, 2)
-    return dict(dphi=ang[0], dtheta=ang[1], dpsi=ang[2],
-                dz=np.mean(np.abs(comp_x[:, 3] - X[:, 3])),
-                dn=mean_norm(n - X[:, cube.N_COLUMNS]), do=mean_norm(o - X[:, cube.O_COLUMNS]),
-                no=np.mean(np.abs(np.sum(n * o, axis=1))),
-                du5=mean_norm(u[:, 4]), du6=mean_norm(u[:, 5]))
+    return {"dphi": ang[0], "dtheta": ang[1], "dpsi": ang[2],
+                "dz": np.mean(np.abs(comp_x[:, 3] - X[:, 3])),
+                "dn": mean_norm(n - X[:, cube.N_COLUMNS]), "do": mean_norm(o - X[:, cube.O_COLUMNS]),
+                "no": np.mean(np.abs(np.sum(n * o, axis=1))),
+                "du5": mean_norm(u[:, 4]), "du6": mean_norm(u[:, 5])}
 
 
 _COLS = ("dphi", "dtheta", "dpsi", "dz", "dn", "do", "no", "du5", "du6")
@@ -188,7 +188,7 @@ def table_7_1(ctx: Context) -> Result:
         if r < 2:
             W = model.weights.reshape(-1, model.d)
             add_baselines(res, ctx, f"{label}", "<|dphi|>, <|dtheta|>, <|dpsi|> mean",
-                          lambda p: float(np.degrees(np.mean(np.abs(p - X[:, :4])[:, :3]))),
+                          lambda p, X=X: float(np.degrees(np.mean(np.abs(p - X[:, :4])[:, :3]))),
                           W[:, cols], W[:, :4], X[:, cols])
             res.add(f"{label} PSOM", "<|dphi|>, <|dtheta|>, <|dpsi|> mean", None,
                     np.mean([err["dphi"], err["dtheta"], err["dpsi"]]))
@@ -198,6 +198,10 @@ def table_7_1(ctx: Context) -> Result:
                      "which depth; with z = 2L..4L the centre). The book's 'distance range' "
                      "rows read as z from 2L over a range of 4 and 6 L (its first such row, "
                      "blank in the book, duplicates the 2..4 L row and is omitted).")
+    res.notes.append("Our 3-node rows come out about 1.5-1.8 times the book's angle errors, the "
+                     "4- and 5-node rows within about 1.3 times: the book does not say how its "
+                     "test poses were drawn (we use uniform random poses over the full ranges, "
+                     "corners of the range included, where a 3-node quadratic fits worst).")
     res.notes.append("Baselines (same training vectors, inverted pairs image points -> pose) for "
                      "the first two rows: mean of the three angle errors.")
     return res

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["STARS", "RA_DEC", "SCALE", "star_chart", "view", "embedding", "NAMES"]
+__all__ = ["NAMES", "RA_DEC", "SCALE", "STARS", "embedding", "star_chart", "view"]
 
 STARS = ("alpha", "beta", "gamma", "delta", "epsilon", "zeta", "eta")
 

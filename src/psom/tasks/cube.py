@@ -23,8 +23,19 @@ import numpy as np
 
 from .camera import pose, project, rpy, transform
 
-__all__ = ["CORNERS", "FOCAL", "EDGE", "corner_images", "embedding", "NAMES", "ANGLES", "DEPTH",
-           "U_COLUMNS", "N_COLUMNS", "O_COLUMNS"]
+__all__ = [
+    "ANGLES",
+    "CORNERS",
+    "DEPTH",
+    "EDGE",
+    "FOCAL",
+    "NAMES",
+    "N_COLUMNS",
+    "O_COLUMNS",
+    "U_COLUMNS",
+    "corner_images",
+    "embedding",
+]
 
 EDGE = 1.0
 FOCAL = EDGE

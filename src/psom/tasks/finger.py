@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["LINKS", "RANGES", "forward", "pistons", "embedding", "NAMES", "workspace_length"]
+__all__ = ["LINKS", "NAMES", "RANGES", "embedding", "forward", "pistons", "workspace_length"]
 
 #: Link lengths l1, l2, l3 in mm.
 LINKS = (48.0, 30.0, 22.0)

@@ -25,8 +25,17 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SIZE", "CLOSURES", "VIEWS", "render", "features", "fingertip", "ensemble",
-           "MASK_CENTRES", "MASK_SIGMA"]
+__all__ = [
+    "CLOSURES",
+    "MASK_CENTRES",
+    "MASK_SIGMA",
+    "SIZE",
+    "VIEWS",
+    "ensemble",
+    "features",
+    "fingertip",
+    "render",
+]
 
 SIZE = 80
 #: Four hand postures (fully open ... fully closed) and seven views 30 degrees apart (Sect. 7.3).
@@ -89,7 +98,7 @@ def fingertip(closure: float, rotation_deg: float) -> np.ndarray:
     >>> np.round(fingertip(0.0, 0.0), 6)     # open hand, palm view: straight up
     array([32.5,  9. ])
     """
-    starts, ends, _ = _skeleton(closure)
+    _starts, ends, _ = _skeleton(closure)
     return _to_image(ends[1 + 4 + 2], rotation_deg)
 
 

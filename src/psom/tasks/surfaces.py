@@ -9,8 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["NODES", "tilted_plane", "plane_x2", "plane_x3", "sphere_octant", "SPHERE_AZIMUTH",
-           "SPHERE_POLAR"]
+__all__ = [
+    "NODES",
+    "SPHERE_AZIMUTH",
+    "SPHERE_POLAR",
+    "plane_x2",
+    "plane_x3",
+    "sphere_octant",
+    "tilted_plane",
+]
 
 #: Node positions of both 3x3 examples, per axis (Fig. 4.3).
 NODES = np.array([0.0, 0.5, 1.0])

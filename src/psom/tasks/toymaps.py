@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["annulus", "grid_4d", "corners_3d", "cube_corners_3d", "swap_nodes", "s_grid"]
+__all__ = ["annulus", "corners_3d", "cube_corners_3d", "grid_4d", "s_grid", "swap_nodes"]
 
 
 def annulus(s) -> np.ndarray:
