@@ -68,6 +68,14 @@ def test_bad_shapes_are_rejected(model, queries):
         psom.dask.complete(model, da.from_array(queries), np.ones((5, 4)))
     with pytest.raises(ValueError, match="max_iter"):
         psom.dask.complete(model, da.from_array(queries), max_iter=0)
+    with pytest.raises(TypeError, match="s0"):
+        psom.dask.complete(model, da.from_array(queries), s0=np.zeros(2))
+
+
+def test_per_call_options_of_complete_pass_through(model, queries):
+    ref = model.complete(queries[:100], restarts=2)
+    lazy = psom.dask.complete(model, da.from_array(queries[:100], chunks=40), restarts=2)
+    assert_bit_equal(lazy, ref)
 
 
 def test_two_worker_processes_equal_in_process(model, queries):

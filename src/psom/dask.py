@@ -10,7 +10,9 @@ than with every chunk, and each worker process rebuilds the model once.
 
 from __future__ import annotations
 
+import inspect
 from collections import OrderedDict
+from dataclasses import fields
 
 import numpy as np
 
@@ -54,6 +56,18 @@ def _complete_block(X, P, payload, options):
     return np.concatenate([np.asarray(c, dtype=float) for c in cols], axis=1)
 
 
+def _check_options(model, options: dict) -> None:
+    """Fail now, not on a worker: search options are validated, other keywords must be
+    per-call options of ``model.complete`` (``s0`` is per query and so not supported)."""
+    search = {f.name for f in fields(SearchOptions)}
+    accepted = set(inspect.signature(model.complete).parameters) - {"x", "weights", "s0"}
+    unknown = sorted(set(options) - search - accepted)
+    if unknown:
+        raise TypeError(f"unsupported options {unknown}; expected SearchOptions fields or "
+                        f"{sorted(accepted - {'options'})}")
+    SearchOptions(**{k: v for k, v in options.items() if k in search}).validate()
+
+
 def complete(model, X, weights=None, **options) -> Completion:
     """Lazily complete a Dask array of queries, chunk by chunk.
 
@@ -67,7 +81,8 @@ def complete(model, X, weights=None, **options) -> Completion:
         Metric diagonal as in :meth:`PSOM.complete`; a (B, d) array is chunked
         like ``X``.
     **options
-        Fields of :class:`psom.search.SearchOptions`, validated here.
+        Fields of :class:`psom.search.SearchOptions` and the other keywords of
+        ``model.complete`` (e.g. ``restarts``), validated here, before any work is sent.
 
     Returns
     -------
@@ -91,7 +106,7 @@ def complete(model, X, weights=None, **options) -> Completion:
     dask, da = _dask()
     from .persistence import _CODECS
 
-    SearchOptions(**options).validate()
+    _check_options(model, options)
     codec = _CODECS.get(type(model).__name__)
     if codec is None or codec.cls is not type(model):
         raise TypeError(f"cannot distribute a {type(model).__name__}: it has no persistence "
