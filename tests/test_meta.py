@@ -70,6 +70,40 @@ def test_one_shot_adaptation_beats_the_nearest_prototype(mono):
         assert np.linalg.norm(tbox.psom.complete(q).x[:, 2:] - cam.project(X), axis=1).mean() < 6
 
 
+def test_fine_tuning_after_one_shot_lowers_the_error(mono):
+    setup, cams, *_, meta = mono
+    rng = np.random.default_rng(7)
+    X_test = setup.random_points(100, rng)
+    cam = setup.camera(900.0, 0.2)                                  # between the prototypes
+    tbox = PSOMTBox(setup.t_psom(cams[0]), ["u", "v"])
+    meta.adapt(tbox, cam.project(setup.reference))
+    one_shot = _pixel_to_table_error(tbox.psom, cam, X_test)
+    positions = tbox.psom.weights[..., :2].copy()
+    X = setup.random_points(50, rng)                                # the robot moves, the camera sees
+    res = tbox.fine_tune(np.column_stack([X[:, :2], cam.project(X)]), rate=0.3)
+    assert res.converged.all()
+    tuned = _pixel_to_table_error(tbox.psom, cam, X_test)
+    assert tuned < 0.5 * one_shot
+    assert res.error[-10:].mean() < 0.5 * res.error[:10].mean()     # the on-line error falls too
+    assert np.array_equal(tbox.psom.weights[..., :2], positions)    # only omega learns
+    # observations located by the non-omega components: the same search as explicit weights
+    again = PSOMTBox(setup.t_psom(cams[0]), ["u", "v"])
+    meta.adapt(again, cam.project(setup.reference))
+    p = np.r_[tbox.psom.metric_weights[:2], 0.0, 0.0]
+    again.fine_tune(np.column_stack([X[:, :2], cam.project(X)]), p, rate=0.3)
+    assert np.allclose(again.omega, tbox.omega)
+
+
+def test_fine_tune_bad_input(mono):
+    *_, tboxes, _, _ = mono
+    with pytest.raises(ShapeError, match="rate"):
+        tboxes[0].fine_tune(np.zeros((2, 4)), rate=np.ones(3))
+    with pytest.raises(ValueError):
+        tboxes[0].fine_tune(np.zeros((2, 4)), rate=1.5)
+    with pytest.raises(ValueError):                              # no known non-omega component
+        tboxes[0].fine_tune([np.nan, np.nan, 1.0, 2.0], rate=0.5)
+
+
 def test_unavailable_context_sensors_are_completed_too(mono):
     # redundant context: the images of two reference points; either one alone suffices
     setup, cams, tboxes, _, _ = mono

@@ -15,8 +15,12 @@ hundreds of components it has, is evaluated once at s*. When omega splits into
 parts that depend on independent contexts (two independently placed cameras),
 :class:`FactorizedMetaPSOM` learns each part by its own Meta-PSOM (Sect. 9.3.3).
 
-After the one-shot step a T-PSOM can be fine-tuned with further observations by the
-on-line learning rule of :mod:`psom.learning` applied to ``tbox.psom``.
+After the one-shot step a T-PSOM keeps learning from further observations of the
+same context: :meth:`psom.PSOMTBox.fine_tune` applies the on-line rule Eq. 4.14
+(:func:`psom.learning.adapt`) to the omega components only::
+
+    meta.adapt(tbox, c_new)                        # one shot
+    tbox.fine_tune(observations, rate=0.3)         # then on-line, (B, d) observations
 """
 
 from __future__ import annotations
@@ -199,6 +203,10 @@ class MetaPSOM:
         Completion
             The Meta-PSOM's single-query completion. A :class:`ConvergenceWarning` is
             issued when it did not converge (omega is installed all the same).
+
+        See Also
+        --------
+        psom.PSOMTBox.fine_tune : refine the adapted T-PSOM with further observations.
         """
         c = np.asarray(context, dtype=float)
         if c.shape != (self.n_context,):

@@ -161,7 +161,8 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *
     index, dist = ranked_nodes(node_weights, x, p, rank + 1)
     best = index[:, rank]
     # A query that matches a node exactly starts there: shifting it would only cost iterations.
-    exact = dist[:, rank] <= 1e-24 * (1.0 + np.sum(p * x * x, axis=1))
+    # The dense distance table (|x|^2 - 2 x.w + |w|^2) carries roundoff of a few ulps of |x|^2.
+    exact = dist[:, rank] <= 1e-13 * (1.0 + np.sum(p * x * x, axis=1))
     shape = tuple(a.size for a in axes)
     index = np.unravel_index(best, shape)
     s0 = np.stack([a[i] for a, i in zip(axes, index)], axis=1)

@@ -6,7 +6,8 @@ omega as a function of the context and re-parameterizes a T-Box in place.
 
 - :class:`PSOMTBox`: a PSOM (the "T-PSOM") whose reference vectors, or a chosen
   subset of their components, are omega. After re-parameterization it maps in
-  every direction the PSOM allows (``tbox.psom.complete`` / ``mapping``).
+  every direction the PSOM allows (``tbox.psom.complete`` / ``mapping``), and
+  :meth:`PSOMTBox.fine_tune` refines omega on-line with further observations.
 - :class:`FunctionTBox`: a user-supplied parametric function ``f(x, omega)``, e.g. a
   chain of homogeneous transforms.
 """
@@ -14,12 +15,15 @@ omega as a function of the context and re-parameterizes a T-Box in place.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
 from .errors import NonFiniteError, ShapeError
 from .manifold import PSOM
+
+if TYPE_CHECKING:
+    from .learning import Adaptation
 
 __all__ = ["TBox", "PSOMTBox", "FunctionTBox", "as_omega"]
 
@@ -100,6 +104,61 @@ class PSOMTBox:
         flat = self.psom._flat.copy()
         flat[:, self.components] = w.reshape(self.components.size, self.n_nodes).T
         self.psom._set_weights(flat.reshape(self.psom.weights.shape))
+
+    def fine_tune(self, x, weights=None, *, rate, rule: str = "walter",
+                  **options) -> "Adaptation":
+        """On-line fine-tuning of omega with further observations (Eq. 4.14), in place.
+
+        After one-shot adaptation (:meth:`psom.MetaPSOM.adapt`) the T-PSOM keeps
+        learning from each new observation of the same context: find the best match
+        s* and move every reference vector by ``eps H(a, s*) (x - w(s*))``
+        (:func:`psom.learning.adapt`), but only in the omega components; the others
+        (e.g. the robot positions shared by every context) stay fixed.
+
+        Parameters
+        ----------
+        x : array_like, shape (d,) or (B, d)
+            Observations of all T-PSOM components, applied in order (NaN: not measured).
+        weights : array_like, shape (d,) or (B, d), optional
+            Metric of the best-match search. By default p_k of Eq. 8.3 on the known
+            components that are *not* part of omega (they locate the observation, the
+            omega components are what is learnt); on all known components when omega
+            covers every component.
+        rate : float or array_like
+            Learning rate in (0, 1]: a scalar, or per step of shape (B, 1), applied to
+            the omega components; a (d,) or (B, d) rate is masked to them likewise.
+        rule : {"walter", "ritter"}
+            Eq. 4.14 (stable, default) or Eq. 4.15 (for comparison only).
+        **options
+            :class:`psom.SearchOptions` fields.
+
+        Returns
+        -------
+        psom.learning.Adaptation
+            Per observation: best match, error before and after its step.
+
+        Examples
+        --------
+        The image of a 1-D T-PSOM (position p -> pixel u) after the camera moved:
+
+        >>> t = PSOMTBox(PSOM([[0.0, 0.0], [1.0, 10.0], [2.0, 20.0]]), components=[1])
+        >>> p = np.random.default_rng(0).uniform(0.0, 2.0, 200)
+        >>> res = t.fine_tune(np.column_stack([p, 10.0 * p + 3.0]), rate=0.5)
+        >>> np.round(t.omega, 2), t.psom.weights[:, 0]
+        (array([ 3., 13., 23.]), array([0., 1., 2.]))
+        """
+        d = self.psom.d
+        R = np.asarray(rate, dtype=float)
+        if R.ndim > 2 or (R.ndim >= 1 and R.shape[-1] not in (1, d)):
+            raise ShapeError(f"rate must be a scalar, per step (B, 1), or per component ({d},) "
+                             f"/ (B, {d}); got shape {R.shape}")
+        mask = np.zeros(d)
+        mask[self.components] = 1.0
+        if weights is None and self.components.size < d:
+            X, P, _ = self.psom._query(x, None)
+            weights = np.where(mask > 0, 0.0, P)
+            x = X
+        return self.psom.adapt(x, weights, rate=R * mask, rule=rule, **options)
 
     def part(self, components: Sequence[int | str]) -> "PSOMTBox":
         """A T-Box over some components of the same PSOM (one factor of omega)."""
