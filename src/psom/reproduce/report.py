@@ -6,7 +6,7 @@ from __future__ import annotations
 import html
 import os
 import platform
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from . import Experiment, Result, _fmt
@@ -22,7 +22,6 @@ class Run:
     result: Result | None
     seconds: float
     error: str = ""
-    figures: list[Path] = field(default_factory=list)
 
 
 def _ratio(book: float | None, measured: float) -> str:
