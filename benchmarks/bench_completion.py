@@ -76,16 +76,21 @@ def main() -> None:
     inputs = np.flatnonzero(P[0] > 0)
 
     model.complete(X[:256])  # warm caches
-    times = []
+    times = {1: [], 2: []}
     for _ in range(args.repeat):
-        t = time.perf_counter()
-        result = model.complete(X)
-        times.append(time.perf_counter() - t)
-    best = min(times)
+        for workers in times:
+            t = time.perf_counter()
+            result = model.complete(X, workers=workers)
+            times[workers].append(time.perf_counter() - t)
+    best = min(times[1])
     rate = args.batch / best
+    rate2 = args.batch / min(times[2])
     iters = result.iterations.mean()
-    evaluations = result.iterations.sum() + args.batch  # one per trial step + the start
+    # one Jacobian evaluation per trial step and one at the start; at most one value-only
+    # evaluation of the inputs for the final (unevaluated) step; all d components at the end
+    evaluations = result.iterations.sum() + args.batch
     flops = (evaluations * flops_per_evaluation(model, inputs.size, 1)
+             + args.batch * flops_per_evaluation(model, inputs.size, 0)
              + args.batch * flops_per_evaluation(model, model.d, 0))
     peak = gemm_rate()
     achieved = flops / best
@@ -104,14 +109,17 @@ def main() -> None:
 
     err = problem.position_error(problem.angles(result.x), X)
     print(f"model: 3^6 Chebyshev Puma PSOM, d = {model.d}, {inputs.size} input components")
-    print(f"batch {args.batch}: {rate:,.0f} completions/s (best of {args.repeat}: "
-          f"{', '.join(f'{t:.3f}' for t in times)} s)")
+    print(f"batch {args.batch}: {rate:,.0f} completions/s with workers=1 (best of {args.repeat}: "
+          f"{', '.join(f'{t:.3f}' for t in times[1])} s)")
+    print(f"  workers=2: {rate2:,.0f} completions/s ({rate2 / rate:.2f}x)")
     print(f"  mean LM iterations {iters:.2f}, converged {result.converged.mean():.2%}, "
           f"mean position error {err.mean():.1f} mm")
     print(f"  {flops / args.batch / 1e6:.3f} MFLOP per completion, {achieved / 1e9:.1f} GFLOP/s")
-    print(f"float64 GEMM 2000x2000: {peak / 1e9:.1f} GFLOP/s -> ratio {achieved / peak:.1%}")
+    print(f"float64 GEMM 2000x2000: {peak / 1e9:.1f} GFLOP/s -> ratio {achieved / peak:.1%} "
+          f"(workers=2: {achieved * rate2 / rate / peak:.1%})")
     print(f"naive per-query least_squares: {naive_rate:,.0f} completions/s "
-          f"-> speed-up {rate / naive_rate:,.0f}x (max |s difference| {agree:.1e})")
+          f"-> speed-up {rate / naive_rate:,.0f}x, workers=2 {rate2 / naive_rate:,.0f}x "
+          f"(max |s difference| {agree:.1e})")
     print(f"single-query latency (median of 200): {latency * 1e3:.2f} ms")
 
 
