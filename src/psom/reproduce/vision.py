@@ -189,9 +189,9 @@ def table_7_1(ctx: Context) -> Result:
             W = model.weights.reshape(-1, model.d)
             add_baselines(res, ctx, f"{label}", "<|dphi|>, <|dtheta|>, <|dpsi|> mean",
                           lambda p, X=X: float(np.degrees(np.mean(np.abs(p - X[:, :4])[:, :3]))),
-                          W[:, cols], W[:, :4], X[:, cols])
+                          W[:, cols], W[:, :4], X[:, cols], unit="deg")
             res.add(f"{label} PSOM", "<|dphi|>, <|dtheta|>, <|dpsi|> mean", None,
-                    np.mean([err["dphi"], err["dtheta"], err["dpsi"]]))
+                    np.mean([err["dphi"], err["dtheta"], err["dpsi"]]), "deg")
     res.notes.append(f"{n} random poses per row, uniform in the ranges; pinhole focal length = "
                      "cube edge L; inputs P1..P4 = one corner and its three neighbours "
                      "(non-coplanar); rotation-only rows fix z = 3L (the book does not say "
@@ -199,9 +199,11 @@ def table_7_1(ctx: Context) -> Result:
                      "rows read as z from 2L over a range of 4 and 6 L (its first such row, "
                      "blank in the book, duplicates the 2..4 L row and is omitted).")
     res.notes.append("Our 3-node rows come out about 1.5-1.8 times the book's angle errors, the "
-                     "4- and 5-node rows within about 1.3 times: the book does not say how its "
-                     "test poses were drawn (we use uniform random poses over the full ranges, "
-                     "corners of the range included, where a 3-node quadratic fits worst).")
+                     "4- and 5-node rows within about 1.3 times. It is not a border effect: test "
+                     "poses from the inner 80 % of the ranges give slightly larger errors "
+                     "(8-point row: 4.9/5.9/4.9 deg). The book does not say how its test poses "
+                     "were drawn nor fix every convention (e.g. which image axis each angle "
+                     "tilts), so we report the difference rather than explain it.")
     res.notes.append("Baselines (same training vectors, inverted pairs image points -> pose) for "
                      "the first two rows: mean of the three angle errors.")
     return res
