@@ -1,18 +1,23 @@
-"""Local-PSOM accuracy: Fig. 6.6 (Gaussian bell), Table 6.1 (RLC circuit), Table 8.3 L-PSOM rows.
+"""Local-PSOM accuracy: Fig. 6.6 (Gaussian bell), Fig. 6.8 (the bell with LLM networks),
+Table 6.1 (RLC circuit), Table 8.3 L-PSOM rows.
 
 Every model is built from the task's samples when the experiment runs; errors are
-measured on fixed-seed uniform random test points.
+measured on fixed-seed uniform random test points. Beside the PSOM rows sit the
+baselines of :mod:`psom.baselines`, fitted on exactly the PSOM's samples.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..baselines import nrms
+from ..llm import LocalLinearMap
 from ..local import LocalPSOM
 from ..manifold import PSOM
-from ..nodes import chebyshev
+from ..nodes import chebyshev, equidistant
 from ..tasks import bell, rlc
 from . import Context, Result, experiment
+from ._common import add_baselines, plt_or_none
 
 #: s* may leave the node box by this fraction of the span: Chebyshev-sampled data put the
 #: outer nodes inside the test range (the RLC test points need up to 1/cos(pi/2n) - 1 =
@@ -48,12 +53,22 @@ def fig_6_6(ctx: Context) -> Result:
     curves: dict[tuple[float, str], list[tuple[int, float]]] = {}
     for lam in (0.3, 0.5):
         goal = bell.bell(T, lam)[:, 0]
+
+        def score(pred, goal=goal):
+            return float(np.sqrt(np.mean((pred[:, 0] - goal) ** 2)))
+
         for n in ns:
-            for name, model in _bell_models(n, lam, (2, 3, 4)).items():
+            models = _bell_models(n, lam, (2, 3, 4))
+            for name, model in models.items():
                 out = model.complete(X)
-                rms = float(np.sqrt(np.mean((out.x[:, 2] - goal) ** 2)))
+                rms = score(out.x[:, 2:])
                 res.add(f"lambda={lam} {name} n={n}", "RMS", None, rms)
                 curves.setdefault((lam, name), []).append((n, rms))
+            W = models["PSOM"].weights.reshape(-1, 3)
+            preds = add_baselines(res, ctx, f"lambda={lam} n={n}", "RMS", score, W[:, :2],
+                                  W[:, 2:], T, grid=[equidistant(n, *bell.RANGE)] * 2)
+            for name, pred in preds.items():
+                curves.setdefault((lam, name), []).append((n, score(pred)))
     rms = {(lam, name, n): v for (lam, name), pts in curves.items() for n, v in pts}
     for lam in (0.3, 0.5):
         same3 = abs(rms[(lam, "PSOM", 3)] - rms[(lam, "C-PSOM", 3)])
@@ -67,23 +82,116 @@ def fig_6_6(ctx: Context) -> Result:
         "L-PSOM: n' = 2 and 4 shift the window to the interval of s*, n' = 3 uses the fixed "
         "window centred on the nearest node (Fig. 6.4a); rows only for n' < n.",
         "The book shows Fig. 6.6 as curves without numbers; compare shapes, not values.",
+        "Baselines (rows 'lambda=.. n=.. RBF/RGI/GP/MLP', dashed in the plot): fitted on the "
+        "same n x n samples, (x1, x2) -> x3; RGI is cubic from n = 4 on, linear for n = 3"
+        + ("; quick mode runs RBF and RGI only." if ctx.quick else "."),
     ]
-    if ctx.plots_dir is not None:
-        import matplotlib.pyplot as plt
-
-        fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    plt = plt_or_none(ctx)
+    if plt is not None:
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), sharey=True)
         for ax, lam in zip(axes, (0.3, 0.5)):
             for (lam_c, name), pts in curves.items():
                 if lam_c == lam:
                     n_vals, values = zip(*pts)
-                    ax.semilogy(n_vals, values, "o-", label=name)
+                    style = "o-" if "PSOM" in name else "x--"
+                    ax.semilogy(n_vals, values, style, label=name, lw=1.5 if "PSOM" in name else 1)
             ax.set_xlabel("n (nodes per axis)")
             ax.set_title(f"Gaussian bell, lambda = {lam}")
             ax.grid(True, which="both", alpha=0.3)
         axes[0].set_ylabel("RMS error of x3")
-        axes[1].legend()
+        axes[1].legend(fontsize="small", ncol=2)
         ctx.savefig(fig, "fig-6.6", res)
     return res
+
+
+#: Fig. 6.8: the LLM networks of Fritzke (1995) with 3, 15 and 65 units, here on SOM
+#: lattices of those sizes (the book's units were placed by Growing Neural Gas).
+LLM_LATTICES = ((3,), (5, 3), (13, 5))
+
+
+def _llm_variants(shape, train_in, train_out, seed: int) -> dict[str, np.ndarray]:
+    """Winner-takes-all LLM and its two soft-max blends, fitted on the same samples."""
+    # Soft-max widths: half a unit's share of the square (input blend), half a lattice
+    # step (lattice blend, Eq. 3.6 in the index space as Sect. 3.8 describes it).
+    units = int(np.prod(shape))
+    width = 0.5 * (bell.RANGE[1] - bell.RANGE[0]) / np.sqrt(units)
+    return {"LLM": LocalLinearMap(shape, random_state=seed).fit(train_in, train_out),
+            "LLM soft-max (lattice)": LocalLinearMap(shape, softmax=0.5, random_state=seed
+                                                     ).fit(train_in, train_out),
+            "LLM soft-max (input)": LocalLinearMap(shape, softmax=width, blend="input",
+                                                   random_state=seed).fit(train_in, train_out)}
+
+
+@experiment("fig-6.8", section="6.5.2", title="Gaussian bell: LLM networks (3, 15, 65 units) "
+            "beside the 5x5 PSOMs", plots=True)
+def fig_6_8(ctx: Context) -> Result:
+    lam, n, many = 0.5, 5, 100
+    n_test = 100 if ctx.quick else 500
+    res = Result()
+    T = bell.random_points(n_test, _rng(ctx, 66))
+    goal = bell.bell(T, lam)
+    score = lambda pred: float(np.sqrt(np.mean((pred[:, :1] - goal) ** 2)))  # noqa: E731
+    models = _bell_models(n, lam, (2,))
+    surfaces = {}
+    for name, model in models.items():
+        out = model.complete(np.c_[T, np.full(n_test, np.nan)])
+        res.add(f"{name} {n}x{n} ({n * n} samples)", "RMS", None, score(out.x[:, 2:]))
+        surfaces[f"{name} {n}x{n}"] = model
+    W = models["PSOM"].weights.reshape(-1, 3)
+    dense = bell.random_points(many * n * n, _rng(ctx, 68))
+    sample_sets = {f"{n * n} samples": (W[:, :2], W[:, 2:]),
+                   f"{many * n * n} samples": (dense, bell.bell(dense, lam))}
+    for shape in LLM_LATTICES:
+        units = int(np.prod(shape))
+        for set_name, (train_in, train_out) in sample_sets.items():
+            for name, llm in _llm_variants(shape, train_in, train_out, ctx.seed).items():
+                res.add(f"{name} {units} units ({set_name})", "RMS", None,
+                        score(llm.predict(T)))
+                dense_set = set_name != f"{n * n} samples"
+                if dense_set and (name == "LLM" or (units == 65 and "input" in name)):
+                    surfaces[f"{name} {units} units, {set_name}"] = llm
+    res.notes += [
+        f"lambda = {lam} (Sect. 6.5.1, the bell of Fig. 6.7); {n_test} uniform random test "
+        "points in [-1, 1]^2 (the same seed as fig-6.6); inputs (x1, x2), output x3.",
+        "The book's Fig. 6.8 is reprinted from Fritzke (1995): LLM networks with 3, 15 and 65 "
+        f"units trained on {many * n * n} points (100 times the 25 of the 5x5 PSOM), shown as "
+        "surfaces without error values, so every book value here is None.",
+        "Our LLM (psom.LocalLinearMap, Eq. 3.12) places its units by a SOM on lattices of "
+        f"{', '.join('x'.join(map(str, s)) for s in LLM_LATTICES)} (not Growing Neural Gas); "
+        "per unit 2 + 3 adaptable values as in the book (15, 75, 325 parameters; the 5x5 "
+        "PSOM has 75). Trained on the PSOM's 25 samples and on the 100-times larger set.",
+        "Soft-max: 'lattice' blends the units' maps with a Gaussian of width 0.5 lattice steps "
+        "around the winner (Eq. 3.6 in index space, Sect. 3.8); 'input' with a Gaussian in "
+        "input space of half a unit's share of the square (2 / sqrt(units) / 2); only the "
+        "input blend removes the jumps at the cell borders.",
+    ]
+    plt = plt_or_none(ctx)
+    if plt is not None:
+        _figure_6_8(ctx, res, plt, lam, surfaces)
+    return res
+
+
+def _figure_6_8(ctx: Context, res: Result, plt, lam: float, surfaces: dict) -> None:
+    """Surface plots: the goal, the 5x5 PSOMs and the winner-takes-all LLMs (Fig. 6.7-6.8)."""
+    g = np.linspace(*bell.RANGE, 41)
+    G = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
+    panels = {"goal (Eq. 6.1)": bell.bell(G, lam)[:, 0]}
+    for name, model in surfaces.items():
+        if isinstance(model, LocalLinearMap):
+            panels[name] = model.predict(G)[:, 0]
+        else:
+            panels[name] = model.complete(np.c_[G, np.full(len(G), np.nan)]).x[:, 2]
+    cols = 4
+    rows = -(-len(panels) // cols)
+    fig = plt.figure(figsize=(3.6 * cols, 3.2 * rows))
+    for i, (name, z) in enumerate(panels.items()):
+        ax = fig.add_subplot(rows, cols, i + 1, projection="3d")
+        ax.plot_surface(G[:, 0].reshape(41, 41), G[:, 1].reshape(41, 41), z.reshape(41, 41),
+                        cmap="viridis", rstride=1, cstride=1, linewidth=0)
+        ax.set_zlim(-0.2, 1.1)
+        ax.set_title(name, fontsize="small")
+    fig.suptitle(f"Gaussian bell, lambda = {lam}: PSOMs from 25 samples, LLMs from 2500")
+    ctx.savefig(fig, "fig-6.8", res)
 
 
 def _rlc_model(n: int, subgrid: int | None, coordinates: str):
@@ -118,6 +226,8 @@ def table_6_1(ctx: Context) -> Result:
             res.add(label, "Z-NRMS", values[2], rms[0] / spread[0])
             res.add(label, "Phi-NRMS", values[3], rms[1] / spread[1])
             res.add(label, "converged", None, out.converged.mean(), "fraction")
+    for n in sorted({k[1] for k in book}):
+        _rlc_baselines(res, ctx, n, T, goal)
     res.add("MARS (Friedman 1991, 400 points)", "Z-NRMS", 0.069, float("nan"))
     res.notes += [
         f"{n_test} uniform random test points in R [0, 100] ohm, L [0, 1] H, C [1, 11] uF, "
@@ -130,14 +240,39 @@ def table_6_1(ctx: Context) -> Result:
         "first, its L-PSOM rows the second.",
         f"search margin {RLC_MARGIN} (outer samples lie inside the test range).",
         "MARS row: the book's reference value only; MARS is not run here (measured = nan).",
+        "Baselines ('n^4 samples RBF/RGI/GP/MLP'): fitted on the n^4 Chebyshev samples of the "
+        "PSOM rows with that n, (R, L, C, f) -> (Z, Phi); RGI cubic from n = 4 on; GP only up "
+        f"to {RLC_GP_MAX} samples (its O(N^3) fit of 7^4 = 2401 would take minutes). The GP's "
+        "NRMS near 1 is a real failure of a stationary kernel here: Phi jumps by 180 deg across "
+        "the resonance, the fitted length scales collapse and between the samples it predicts "
+        "about the mean (fitting Z alone gives 0.4-0.66, Phi alone stays near 1)"
+        + ("; quick mode runs RBF and RGI only." if ctx.quick else "."),
     ]
     return res
+
+
+#: The GP baseline is left out above this many training samples (cubic cost).
+RLC_GP_MAX = 700
+
+
+def _rlc_baselines(res: Result, ctx: Context, n: int, T, goal) -> None:
+    """Baseline rows on the n^4 Chebyshev samples that the PSOM rows with this n use."""
+    W = PSOM.from_function(rlc.impedance, rlc.RANGES, [n] * 4, spacing="chebyshev").weights
+    W = W.reshape(-1, 6)
+    grid = [chebyshev(n, lo, hi) for lo, hi in rlc.RANGES]
+    methods = [m for m in ("RBF", "RGI", "GP", "MLP") if m != "GP" or len(W) <= RLC_GP_MAX]
+    label = f"{n}^4 samples"
+    preds = add_baselines(res, ctx, label, "Z-NRMS", lambda p: nrms(p[:, 0], goal[:, 0]),
+                          W[:, :4], W[:, 4:], T, grid=grid, methods=methods)
+    for name, pred in preds.items():
+        res.add(f"{label} {name}", "Phi-NRMS", None, nrms(pred[:, 1], goal[:, 1]))
 
 
 @experiment("table-8.3-local", section="8.2",
             title="3-DOF inverse Puma kinematics, L-PSOM rows of Table 8.3")
 def table_8_3_local(ctx: Context) -> Result:
     from ..tasks import puma
+    from .puma import _BASELINE_NOTE, _baselines
 
     book = {4: (6.7, 0.041), 5: (2.4, 0.0059), 7: (1.3, 0.018)}
     if ctx.quick:
@@ -146,18 +281,26 @@ def table_8_3_local(ctx: Context) -> Result:
     res = Result()
     problem = puma.puma_problem(3)
     X = problem.queries(problem.sample_angles(n_test, _rng(ctx, 83)))
-    for n, (mean_book, nrms_book) in book.items():
+    goal = X[:, 3:]
+
+    def add_rows(label, q_pred, book_values=(None, None)):
+        delta = problem.deviations(q_pred, X)["position"]
+        err = np.linalg.norm(delta, axis=1)
+        res.add(label, "mean position error", book_values[0], err.mean(), "mm")
+        res.add(label, "NRMS", book_values[1], nrms(goal + delta, goal))
+        res.add(label, "max position error", None, err.max(), "mm")
+
+    for n, values in book.items():
         full = problem.build(n)
         for sub in (3,):
             model = LocalPSOM(full.weights, full.nodes, subgrid=sub, names=full.names)
             out = model.complete(X, margin=0.1)
-            delta = problem.deviations(problem.angles(out.x), X)["position"]
-            err = np.linalg.norm(delta, axis=1)
             label = f"{sub}x{sub}x{sub} L-PSOM of {n}x{n}x{n}"
-            res.add(label, "mean position error", mean_book, err.mean(), "mm")
-            res.add(label, "NRMS", nrms_book, puma.nrms(delta, X[:, 3:]))
-            res.add(label, "max position error", None, err.max(), "mm")
+            add_rows(label, problem.angles(out.x), values)
             res.add(label, "converged", None, out.converged.mean(), "fraction")
+        # The L-PSOM's samples are the full grid's: the baselines learn pose -> angles from them.
+        for name, q_pred in _baselines(ctx, full, problem, X).items():
+            add_rows(f"{n}x{n}x{n} samples, {name}", q_pred)
     res.notes += [
         f"{n_test} random test points (joint angles uniform in the book's ranges, wrist at mid "
         "range, l_z = 0, FGL parameters), the same seed as table-8.3; border-inclusive "
@@ -165,5 +308,7 @@ def table_8_3_local(ctx: Context) -> Result:
         "NRMS = RMS |error| / RMS |goal - mean goal|; the book's NRMS column is not "
         "consistent with its mean errors for these rows (e.g. 1.3 mm with NRMS 0.018, "
         "6.7 mm with 0.041), so compare the mean errors.",
+        _BASELINE_NOTE.split(" RGI needs")[0] + " (RGI cannot learn the inverse map from "
+        "scattered poses.)" + (" --quick runs the RBF baseline only." if ctx.quick else ""),
     ]
     return res
