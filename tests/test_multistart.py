@@ -3,6 +3,8 @@ import pytest
 
 from psom import PSOM
 from psom.errors import PSOMError
+from psom.multistart import _restart_sequence
+from psom.search import SearchOptions
 
 # Fig. 5.10 / 6.1: the middle reference vectors of a straight 4-node line shifted in
 # opposite directions past the vertical tangent -> an S-curve with three branches.
@@ -13,12 +15,13 @@ def _queries(x1):
     return np.c_[x1, np.full(len(x1), np.nan)]
 
 
-def test_single_start_is_trapped_and_multistart_completes_every_input():
+@pytest.mark.parametrize("border_shift", [True, False])
+def test_single_start_is_trapped_and_multistart_completes_every_input(border_shift):
     curve = PSOM(S_CURVE)
     X = _queries(np.linspace(0.0, 3.0, 31))
-    single = curve.complete(X, border_shift=False)
+    single = curve.complete(X, border_shift=border_shift)
     assert np.sum(single.cost > 1e-4) >= 6  # trapped near the turning points
-    multi = curve.complete(X, restarts=3, border_shift=False)
+    multi = curve.complete(X, restarts=3, border_shift=border_shift)
     assert multi.converged.all()
     assert multi.cost.max() < 1e-10
     np.testing.assert_allclose(multi.x[:, 0], X[:, 0])
@@ -26,6 +29,23 @@ def test_single_start_is_trapped_and_multistart_completes_every_input():
     # only trapped queries re-ran: the others kept their single-start iteration counts
     ok = single.cost <= 1e-6
     np.testing.assert_array_equal(multi.iterations[ok], single.iterations[ok])
+
+
+def test_restart_sequence_tries_the_unshifted_border_node_and_skips_repeats():
+    # Eq. 5.2 shifts the border nodes of this 4-node grid exactly onto the inner nodes, so
+    # the shifted starts alone are {inner nodes}; the unshifted border nodes must follow.
+    curve = PSOM(S_CURVE)
+    X = _queries([0.2])  # nearest node w1 (border), then w3, w2, w4
+    X, P, _ = curve._query(X, None)
+    opts = SearchOptions().validate()
+    first = curve._ranked_starts(X, P, 0, opts)
+    seq, valid = _restart_sequence(curve, X, P, None, opts, 5)
+    a = curve.nodes[0]
+    np.testing.assert_allclose(first[:, 0], [a[1]])  # w1 shifted onto the node of w2
+    # then: w1 itself, w3; w2 (the first start's node) and w4 shifted (w3's node) are
+    # skipped as repeats; w4 itself
+    np.testing.assert_allclose(seq[0, valid[0], 0], [a[0], a[2], a[3]])
+    assert valid[0].sum() == 3
 
 
 def test_warm_start_is_tried_first():

@@ -7,11 +7,21 @@ satisfying or the trials are spent. Only the unsatisfied queries are re-run, as
 one batch per trial. A given start point (e.g. the previous s* of a sequence) is
 tried first.
 
+Eq. 5.2 moves a start on the lattice border inward, by up to one node spacing, so
+on a small grid the shifted border nodes coincide with inner nodes (on the four
+nodes of Fig. 6.1 every shifted start is an inner node) and a ranked restart list
+of shifted nodes never leaves the trapping basins. The restart sequence of each
+query is therefore: for every node in rank order its shifted start, then the node
+itself; a start point already tried by that query is skipped, since the search is
+deterministic and would end where it ended before.
+
 :func:`solutions` enumerates the distinct compatible solutions of a query by
 searching from many start points at once and merging duplicates.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -49,8 +59,10 @@ def complete_with_restarts(model, X: np.ndarray, P: np.ndarray, start, opts: Sea
     single : bool
         Return single-query fields.
     restarts : int
-        Extra trials, from the 2nd, 3rd, ... nearest node (the nearest one when
-        ``start`` was given), at most the number of remaining nodes.
+        Extra trials, from the distinct start points of the restart sequence (see
+        the module notes): the nearest node unshifted, then the 2nd nearest node
+        shifted and unshifted, ... (from the nearest node on when ``start`` was
+        given); fewer when the sequence runs out.
     restart_tol : float
         A query is satisfied when its cost E(s*) <= restart_tol.
 
@@ -66,9 +78,9 @@ def complete_with_restarts(model, X: np.ndarray, P: np.ndarray, start, opts: Sea
 
     >>> from psom import PSOM
     >>> curve = PSOM([[0.0, 0.0], [2.0, 1.0], [1.0, 2.0], [3.0, 3.0]])
-    >>> float(curve.complete([0.7, np.nan], border_shift=False).cost) > 1e-3
+    >>> float(curve.complete([0.7, np.nan]).cost) > 1e-3
     True
-    >>> r = curve.complete([0.7, np.nan], restarts=3, border_shift=False)
+    >>> r = curve.complete([0.7, np.nan], restarts=3)
     >>> bool(r.converged), float(r.cost) < 1e-12
     (True, True)
     """
@@ -76,23 +88,59 @@ def complete_with_restarts(model, X: np.ndarray, P: np.ndarray, start, opts: Sea
     first = model._search(X, P, start, opts, False)
     best = _fields(first)
     todo = np.flatnonzero(best["cost"] > tol)
-    rank = 0 if start is not None else 1
-    n_nodes = int(np.prod(model.shape))
-    for _ in range(restarts):
-        if todo.size == 0 or rank >= n_nodes:
+    if restarts == 0 or todo.size == 0:
+        return first.single() if single else first
+    seq, valid = _restart_sequence(model, X[todo], P[todo],
+                                   None if start is None else start[todo], opts, restarts)
+    for k in range(seq.shape[1]):
+        run = valid[:, k] & (best["cost"][todo] > tol)
+        if not run.any():
             break
-        s0 = model._ranked_starts(X[todo], P[todo], rank, opts)
-        trial = model._search(X[todo], P[todo], s0, opts, False)
-        best["iterations"][todo] += trial.iterations
-        better = trial.cost < best["cost"][todo]
+        idx = todo[run]
+        trial = model._search(X[idx], P[idx], seq[run, k], opts, False)
+        best["iterations"][idx] += trial.iterations
+        better = trial.cost < best["cost"][idx]
         for f in trial._fields:
             if f != "iterations":
-                best[f][todo[better]] = getattr(trial, f)[better]
-        todo = todo[best["cost"][todo] > tol]
-        rank += 1
+                best[f][idx[better]] = getattr(trial, f)[better]
     best["converged"] &= best["cost"] <= tol
     result = Completion(*(best[f] for f in first._fields))
     return result.single() if single else result
+
+
+def _restart_sequence(model, X, P, start, opts: SearchOptions, restarts: int):
+    """The next ``restarts`` distinct start points of each query, after its first start.
+
+    Returns
+    -------
+    seq : ndarray, shape (B, restarts, m)
+        Per query, in trial order: for each node in rank order the shifted start
+        (Eq. 5.2, when ``opts.border_shift``), then the node itself.
+    valid : ndarray of bool, shape (B, restarts)
+        False where a query's sequence ran out (fewer distinct start points).
+    """
+    plain = dataclasses.replace(opts, border_shift=False)
+    ranks = min(restarts + 1, int(np.prod(model.shape)))
+    cand = [model._ranked_starts(X, P, 0, opts) if start is None else np.asarray(start)]
+    for r in range(ranks):
+        if r or start is not None:
+            cand.append(model._ranked_starts(X, P, r, opts))
+        if opts.border_shift:
+            cand.append(model._ranked_starts(X, P, r, plain))
+    cand = np.stack(cand, axis=1)  # (B, C, m), column 0 = the first trial's start
+    tol = 1e-9 * (model._upper - model._lower)
+    B, C, m = cand.shape
+    fresh = np.empty((B, C), dtype=bool)
+    earlier = np.tril(np.ones((C, C), dtype=bool), k=-1)
+    step = max(1, 2 ** 22 // (C * C * m))  # bounds the (chunk, C, C, m) comparison
+    for lo in range(0, B, step):
+        c = cand[lo:lo + step]
+        same = np.all(np.abs(c[:, :, None, :] - c[:, None, :, :]) <= tol, axis=3)
+        fresh[lo:lo + step] = ~np.any(same & earlier, axis=2)  # unlike every earlier one
+    fresh[:, 0] = False
+    order = np.argsort(~fresh, axis=1, kind="stable")[:, :restarts]
+    seq = np.take_along_axis(cand, order[:, :, None], axis=1)
+    return seq, np.take_along_axis(fresh, order, axis=1)
 
 
 def _candidate_starts(model) -> np.ndarray:
