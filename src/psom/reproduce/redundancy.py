@@ -113,18 +113,43 @@ def _position_error(problem, q, goal) -> np.ndarray:
 
 
 def _plot(ctx: Context, res: Result, problem, qs: np.ndarray) -> None:
-    """Stroboscopic side view of the arm along the stages (like Fig. 8.11d)."""
+    """Fig. 8.11d: the arm at every stage, equal axes, plus the joint angles per stage."""
     import matplotlib.pyplot as plt
 
-    frames = problem.chain.frames(problem.full_angles(qs))  # (T, links + 1, 4, 4)
+    frames = problem.chain.frames(problem.full_angles(qs))  # (T, links + 2, 4, 4)
     pts = 1000.0 * frames[..., :3, 3]
-    fig = plt.figure(figsize=(6, 6))
-    ax = fig.add_subplot(projection="3d")
-    for t, arm in enumerate(pts):
-        shade = 0.25 + 0.75 * t / max(1, len(pts) - 1)
-        ax.plot(arm[:, 0], arm[:, 1], arm[:, 2], "o-", color=(0.1, 0.2, shade), alpha=shade)
+    colours = plt.cm.viridis(np.linspace(0.0, 1.0, len(pts)))
+    fig = plt.figure(figsize=(12, 5.5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    for t, (arm, c) in enumerate(zip(pts, colours)):
+        label = "start" if t == 0 else ("end" if t == len(pts) - 1 else None)
+        ax.plot(*arm.T, "-", color=c, lw=3 if label else 1.2, alpha=1.0 if label else 0.7,
+                label=label)
+        ax.plot(*arm[1:-1].T, "o", color=c, ms=4)
+    ax.plot(*pts[:, -1].T, "*", color="tab:red", ms=12, label="tool centre point")
+    # Equal scale on all axes: a cube around the drawn points.
+    centre = 0.5 * (pts.reshape(-1, 3).max(axis=0) + pts.reshape(-1, 3).min(axis=0))
+    half = 0.5 * np.ptp(pts.reshape(-1, 3), axis=0).max()
+    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
+        setter(c - half, c + half)
+    ax.set_box_aspect((1, 1, 1))
+    ax.view_init(elev=20, azim=-60)
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
     ax.set_zlabel("z [mm]")
-    ax.set_title("Sect. 8.4: arm configurations along the stages (start light, end dark)")
+    ax.legend(loc="upper left", fontsize="small")
+    ax.set_title("arm at each stage (colour: stage, dark = start)")
+    sm = plt.cm.ScalarMappable(cmap="viridis", norm=plt.Normalize(0, len(pts) - 1))
+    fig.colorbar(sm, ax=ax, shrink=0.6, pad=0.12, label="stage (0 = start)")
+    bx = fig.add_subplot(1, 2, 2)
+    stages = np.arange(len(qs))
+    for j in range(qs.shape[1]):
+        bx.plot(stages, np.degrees(qs[:, j]), "o-", label=f"theta{j + 1}")
+    bx.set_xlabel("stage (0 = start; the last stage uses the position weights only)")
+    bx.set_ylabel("joint angle [deg]")
+    tcp = np.linalg.norm(pts[:, -1] - pts[0, -1], axis=1).max()
+    bx.set_title(f"joint angles per stage (true tool point moves <= {tcp:.1f} mm)")
+    bx.grid(True, alpha=0.3)
+    bx.legend(fontsize="small", ncol=3)
+    fig.suptitle("Sect. 8.4 / Fig. 8.11: discomfort-modulated redundancy resolution, start 1")
     ctx.savefig(fig, "fig-8.11", res)
