@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from psom.baselines import nrms, spread
 from psom.errors import PSOMError, ShapeError
 from psom.reproduce import Context, registry, rows_json
 from psom.tasks import puma
@@ -27,7 +28,7 @@ def table_8_2():
 def test_table_8_3_quick_error_ranges(table_8_3):
     rows = _rows(table_8_3)
     mean = {label: rows[(label, "mean position error")] for label, q in rows
-            if q == "mean position error"}
+            if q == "mean position error" and "samples" not in label}
     assert len(mean) == 6
     assert 3.0 < mean["3x3x3 C-PSOM"] < 40.0
     assert 3.0 < mean["3x3x3 PSOM"] < 40.0
@@ -64,6 +65,58 @@ def test_table_8_2_quick_error_ranges(table_8_2):
     parsed = json.loads(rows_json(table_8_2))
     assert set(parsed["rows"][0]) == {"label", "quantity", "book", "measured", "unit"}
     assert parsed["rows"][0]["book"] == 19
+
+
+def test_table_8_3_quick_baseline_rows(table_8_3):
+    rows = _rows(table_8_3)
+    book = {(r.label, r.quantity): r.book for r in table_8_3.rows}
+    for n in (3, 4, 5):
+        for kind in ("PSOM", "C-PSOM"):
+            label = f"{n}x{n}x{n} {kind}"
+            base = f"{label} samples, RBF"
+            for quantity in ("mean position error", "NRMS", "max position error"):
+                assert np.isfinite(rows[(base, quantity)]) and book[(base, quantity)] is None
+            # Trained on the same samples, the thin-plate RBF stays behind the PSOM.
+            assert rows[(label, "mean position error")] < 0.6 * rows[(base, "mean position error")]
+            forward = "forward q -> r: mean position error"
+            assert np.isfinite(rows[(f"{label} samples, RGI", forward)])
+    # quick mode leaves out the slow baselines
+    assert not any(label.endswith(("GP", "MLP")) for label, _ in rows)
+    # RGI's not-a-knot cubic spline through 4 nodes per axis is the PSOM's cubic Lagrange
+    # polynomial, so the forward maps agree (to the tolerance of scipy's iterative spline
+    # solver); at 3 nodes RGI is linear and far worse.
+    for kind in ("PSOM", "C-PSOM"):
+        forward = "forward q -> r: mean position error"
+        assert rows[(f"4x4x4 {kind} samples, RGI", forward)] == pytest.approx(
+            rows[(f"4x4x4 {kind}", forward)], rel=1e-4)
+        assert rows[(f"3x3x3 {kind} samples, RGI", forward)] > 2 * rows[(f"3x3x3 {kind}", forward)]
+
+
+def test_table_8_2_quick_baseline_rows(table_8_2):
+    rows = _rows(table_8_2)
+    for label in ["l_z=0 bounded", "l_z=200 bounded", "l_z=0 Chebyshev", "l_z=200 Chebyshev"]:
+        base = f"{label} samples, RBF"
+        for key in ("position", "approach", "normal"):
+            assert np.isfinite(rows[(base, f"mean {key} deviation")])
+            assert np.isfinite(rows[(base, f"{key} NRMS")])
+        assert (rows[(label, "mean position deviation")]
+                < 0.8 * rows[(base, "mean position deviation")])
+
+
+def test_5x5x5_psom_beats_every_baseline_on_its_125_samples():
+    from psom.reproduce.puma import MARGIN, _baselines
+
+    problem = puma.puma_problem(3)
+    model = problem.build(5, "equidistant")
+    X = problem.queries(problem.sample_angles(50, np.random.default_rng(5)))
+    psom_err = problem.position_error(problem.angles(model.complete(X, margin=MARGIN).x), X)
+    preds = _baselines(Context(), model, problem, X)
+    assert set(preds) == {"RBF", "GP", "MLP"}
+    for name, q_pred in preds.items():
+        err = problem.position_error(q_pred, X)
+        assert np.all(np.isfinite(err))
+        # ~0.1 mm against a few mm (RBF, GP) to tens of mm (MLP)
+        assert psom_err.mean() < 0.1 * err.mean(), name
 
 
 def test_figure_8_7(tmp_path):
@@ -119,10 +172,12 @@ def test_problem_layout_and_units():
 
 
 def test_nrms_definition():
+    # The tables' NRMS: RMS |error vector| over RMS |goal - mean goal|.
     rng = np.random.default_rng(3)
     target = rng.normal(size=(200, 3)) * [1.0, 2.0, 3.0] + 10.0
     delta = 0.1 * (target - target.mean(axis=0))
-    assert puma.nrms(delta, target) == pytest.approx(0.1)
+    assert nrms(target + delta, target) == pytest.approx(0.1)
+    assert spread(target) == pytest.approx(np.sqrt(np.sum(target.var(axis=0))))
 
 
 def test_best_of_starts_never_worse_than_the_nearest_start():

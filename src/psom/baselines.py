@@ -30,8 +30,9 @@ from contextlib import contextmanager
 import numpy as np
 
 from .errors import ShapeError
+from .manifold import _single_threaded_blas
 
-__all__ = ["BASELINES", "baseline_predictions", "nrms"]
+__all__ = ["BASELINES", "baseline_predictions", "nrms", "spread"]
 
 #: Names of the baselines, in table order.
 BASELINES = ("RBF", "RGI", "GP", "MLP")
@@ -49,30 +50,59 @@ def nrms(predicted, target) -> float:
     """Normalised root mean square error: RMS of the error over the RMS spread of the target.
 
     For vector outputs the error and the spread are Euclidean norms, i.e.
-    ``sqrt(mean |p - t|^2) / sqrt(mean |t - mean(t)|^2)``.
+    ``sqrt(mean |p - t|^2) / spread(t)`` with :func:`spread`; NaN when the
+    target does not vary. With errors ``delta`` (attained minus goal) at hand,
+    ``nrms(goal + delta, goal)`` is the book's NRMS of that quantity.
+
+    Parameters
+    ----------
+    predicted, target : array_like, shape (B,) or (B, ...)
+        Predictions and targets over the same B samples; trailing axes are one vector.
 
     Examples
     --------
     >>> nrms([[0.0], [2.0]], [[0.0], [2.0]])
     0.0
+    >>> round(nrms([[1.0], [9.0]], [[0.0], [10.0]]), 3)
+    0.2
     """
     p = np.asarray(predicted, dtype=float)
     t = np.asarray(target, dtype=float)
     if p.shape != t.shape:
         raise ShapeError(f"predicted {p.shape} and target {t.shape} must have the same shape")
-    t2 = t.reshape(len(t), -1)
-    err = np.mean(np.sum((p.reshape(len(p), -1) - t2) ** 2, axis=1))
-    spread = np.mean(np.sum((t2 - t2.mean(axis=0)) ** 2, axis=1))
-    return float(np.sqrt(err / spread)) if spread > 0 else float("nan")
+    err = np.sqrt(np.mean(np.sum((p - t).reshape(len(t), -1) ** 2, axis=1)))
+    scale = spread(t)
+    return float(err / scale) if scale > 0 else float("nan")
+
+
+def spread(values) -> float:
+    """RMS distance of vectors from their mean, ``sqrt(mean |v - mean v|^2)``.
+
+    Parameters
+    ----------
+    values : array_like, shape (B,) or (B, ...)
+        B samples; trailing axes are one vector.
+
+    Examples
+    --------
+    >>> spread([[0.0, 0.0], [2.0, 0.0]])
+    1.0
+    """
+    v = np.asarray(values, dtype=float)
+    v = v.reshape(len(v), -1)
+    return float(np.sqrt(np.mean(np.sum((v - v.mean(axis=0)) ** 2, axis=1))))
 
 
 @contextmanager
 def _quiet_sklearn():
     # A noise level at its lower bound (exact data) or an L-BFGS iteration cap is the
     # expected outcome on these tiny noise-free sets, not something a table reader can act on.
+    # The fits' matrices are small (at most ~1000 samples), where threaded BLAS loses more
+    # to start-up and oversubscription than it gains: an MLP on 125 samples took 15.6 s
+    # with 2 BLAS threads on a busy 2-core machine, 0.7 s with one.
     from sklearn.exceptions import ConvergenceWarning
 
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _single_threaded_blas():
         warnings.simplefilter("ignore", ConvergenceWarning)
         yield
 
@@ -101,13 +131,13 @@ def _rgi(grid, Ys, Ts, mean, scale):
                                    fill_value=None)(Ts)
 
 
-def _gp(Xs, Ys, Ts, seed):
+def _gp(Xs, Ys, Ts, seed, restarts):
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
     kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * RBF(np.ones(Xs.shape[1]), (1e-2, 1e3))
               + WhiteKernel(1e-6, (1e-10, 1e0)))
-    gp = GaussianProcessRegressor(kernel, normalize_y=False, n_restarts_optimizer=1,
+    gp = GaussianProcessRegressor(kernel, normalize_y=False, n_restarts_optimizer=restarts,
                                   random_state=seed)
     with _quiet_sklearn():
         gp.fit(Xs, Ys)
@@ -126,7 +156,8 @@ def _mlp(Xs, Ys, Ts, seed, hidden):
 
 def baseline_predictions(train_in, train_out, test_in, *, grid: Sequence | None = None,
                          seed: int = 0, methods: Sequence[str] = BASELINES,
-                         mlp_hidden: Sequence[int] = (50,)) -> dict[str, np.ndarray]:
+                         mlp_hidden: Sequence[int] = (50,),
+                         gp_restarts: int = 1) -> dict[str, np.ndarray]:
     """Fit each baseline on ``(train_in, train_out)`` and predict at ``test_in``.
 
     Parameters
@@ -147,6 +178,9 @@ def baseline_predictions(train_in, train_out, test_in, *, grid: Sequence | None 
         A subset of :data:`BASELINES`.
     mlp_hidden : sequence of int
         Hidden layer sizes of the MLP.
+    gp_restarts : int
+        GP optimiser runs from random length scales beyond the one from unit length
+        scales; each is a full fit (O(N^3) per step: tens of seconds at N = 729).
 
     Returns
     -------
@@ -192,7 +226,7 @@ def baseline_predictions(train_in, train_out, test_in, *, grid: Sequence | None 
                                  f"{len(X)} samples with {X.shape[1]} inputs")
             pred = _rgi(grid, Ys, Ts, xm, xs)
         elif name == "GP":
-            pred = _gp(Xs, Ys, Ts, seed)
+            pred = _gp(Xs, Ys, Ts, seed, int(gp_restarts))
         else:
             pred = _mlp(Xs, Ys, Ts, seed, mlp_hidden)
         out[name] = pred * ys + ym

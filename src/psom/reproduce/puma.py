@@ -5,13 +5,17 @@ the angles of random goal poses; the error is the deviation of the pose attained
 the true forward kinematics of those angles from the goal.
 
 NRMS of a vector quantity v over the test set is RMS|Delta v| / RMS|v - mean v|
-(see :func:`psom.tasks.puma.nrms`).
+(see :func:`psom.baselines.nrms`).
+
+Beside each PSOM, the baselines of :mod:`psom.baselines` are trained on exactly its
+grid samples, inverted (pose -> angles), and scored the same way.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..baselines import baseline_predictions, nrms, spread
 from ..tasks import puma
 from . import Context, Result, experiment
 
@@ -24,6 +28,9 @@ N_STARTS = 5
 #: A position error above this is a gross failure: far above the approximation error of
 #: a 3^6 PSOM (at most about 50 mm here), below the 130-250 mm of a wrong minimum.
 GROSS_MM = 100.0
+#: Baselines of the inverse rows. RGI needs inputs on a grid, which only the forward
+#: direction (angles -> pose) has; it gets the forward rows instead.
+INVERSE_BASELINES = ("RBF", "GP", "MLP")
 
 _FGL_NOTE = ("Puma 560 with the Fu, Gonzalez & Lee (1987) DH parameters (psom.kinematics."
              "puma560('fgl')); with Corke's Puma560 set the book's joint ranges put the wrist "
@@ -32,6 +39,67 @@ _NRMS_NOTE = "NRMS = RMS |error vector| / RMS |goal - mean goal| over the test s
 _MARGIN_NOTE = (f"search margin {MARGIN} (s* may leave the node box by 10% of the node span, "
                 "needed by Chebyshev PSOMs whose outer nodes lie inside the test range); "
                 "'extrapolated' counts queries that used it.")
+_BASELINE_NOTE = ("'<grid> samples, RBF/GP/MLP' rows: psom.baselines fitted to exactly that "
+                  "PSOM's grid samples inverted (pose -> angles; inputs and outputs "
+                  "standardised), scored like the PSOM after the true forward kinematics. RBF: "
+                  "thin-plate spline; GP: anisotropic RBF kernel, fitted length scales; MLP: one "
+                  "tanh layer of 50 (the book's Table 8.1 size), L-BFGS, fixed seed. RGI needs "
+                  "inputs on a grid, which the inverse map lacks; the 'forward' rows compare it "
+                  "with the PSOM's own forward map w(q) on the same grid (RGI cubic from 4 nodes "
+                  "per axis, linear at 3). --quick runs the RBF baseline only.")
+
+
+def _baselines(ctx: Context, model, problem, X, **options) -> dict[str, np.ndarray]:
+    """Angles for the goal poses of ``X`` (B, d) from each baseline, trained pose -> angles
+    on the PSOM's own samples."""
+    samples = model.weights.reshape(-1, model.d)
+    k = problem.dof
+    methods = ("RBF",) if ctx.quick else INVERSE_BASELINES
+    return baseline_predictions(samples[:, k:], samples[:, :k], X[:, k:], seed=ctx.seed,
+                                methods=methods, **options)
+
+
+def _add_position_rows(res: Result, label: str, problem, q_pred, X,
+                       book=(None, None)) -> None:
+    """Table 8.3's quantities for predicted angles (B, 3): mean, NRMS, max position error."""
+    goal = X[:, -3:]
+    delta = problem.deviations(q_pred, X)["position"]
+    err = np.linalg.norm(delta, axis=1)
+    res.add(label, "mean position error", book[0], err.mean(), "mm")
+    res.add(label, "NRMS", book[1], nrms(goal + delta, goal))
+    res.add(label, "max position error", None, err.max(), "mm")
+
+
+def _add_pose_rows(res: Result, label: str, problem, q_pred, X, book=(None,) * 6):
+    """Table 8.2's quantities for predicted angles (B, 6): mean and NRMS deviation of
+    position, approach and normal, max position error, gross failures.
+
+    Returns the deviations (see ``PumaProblem.deviations``) and the position errors (B,).
+    """
+    dev = problem.deviations(q_pred, X)
+    for i, key in enumerate(("position", "approach", "normal")):
+        goal = X[:, 6 + 3 * i:9 + 3 * i]
+        res.add(label, f"mean {key} deviation", book[2 * i],
+                np.linalg.norm(dev[key], axis=1).mean(), "mm" if key == "position" else "")
+        res.add(label, f"{key} NRMS", book[2 * i + 1], nrms(goal + dev[key], goal))
+    err = np.linalg.norm(dev["position"], axis=1)
+    res.add(label, "max position error", None, err.max(), "mm")
+    res.add(label, f"gross failures (error > {GROSS_MM:g} mm)", None, np.mean(err > GROSS_MM),
+            "fraction")
+    return dev, err
+
+
+def _add_forward_rows(res: Result, label: str, model, problem, q) -> None:
+    """Forward direction q -> r on the same grid: the PSOM's w(q) beside RGI."""
+    samples = model.weights.reshape(-1, model.d)
+    k = problem.dof
+    truth = problem.features(q)[:, :3]
+    psom_r = model(q)[:, k:k + 3]
+    rgi_r = baseline_predictions(samples[:, :k], samples[:, k:k + 3], q, grid=model.nodes,
+                                 methods=("RGI",))["RGI"]
+    for name, r in ((label, psom_r), (f"{label} samples, RGI", rgi_r)):
+        res.add(name, "forward q -> r: mean position error", None,
+                np.linalg.norm(r - truth, axis=1).mean(), "mm")
 
 
 def _rng(ctx: Context, salt: int) -> np.random.Generator:
@@ -48,23 +116,22 @@ def table_8_3(ctx: Context) -> Result:
     problem = puma.puma_problem(3)
     q_test = problem.sample_angles(n_test, _rng(ctx, 83))
     X = problem.queries(q_test)
-    for (n, spacing), (mean_book, nrms_book) in book.items():
+    for (n, spacing), values in book.items():
         model = problem.build(n, spacing)
         out = model.complete(X, margin=MARGIN)
-        delta = problem.deviations(problem.angles(out.x), X)["position"]
-        err = np.linalg.norm(delta, axis=1)
         label = f"{n}x{n}x{n} {'C-PSOM' if spacing == 'chebyshev' else 'PSOM'}"
-        res.add(label, "mean position error", mean_book, err.mean(), "mm")
-        res.add(label, "NRMS", nrms_book, puma.nrms(delta, X[:, 3:]))
-        res.add(label, "max position error", None, err.max(), "mm")
+        _add_position_rows(res, label, problem, problem.angles(out.x), X, values)
         res.add(label, "converged", None, out.converged.mean(), "fraction")
         res.add(label, "extrapolated", None, out.extrapolated.mean(), "fraction")
+        for name, q_pred in _baselines(ctx, model, problem, X).items():
+            _add_position_rows(res, f"{label} samples, {name}", problem, q_pred, X)
+        _add_forward_rows(res, label, model, problem, q_test)
     res.notes += [
         (f"{n_test} random test points, joint angles uniform in the book's ranges, wrist fixed "
          "at mid range (0, -45, 90) deg, l_z = 0; inputs (rx, ry, rz), outputs (q1, q2, q3); "
          "the same test set for every row."),
-        _FGL_NOTE, _NRMS_NOTE, _MARGIN_NOTE,
-        (f"RMS |goal - mean goal| of this test set: {puma.spread(X[:, 3:]):.0f} mm; the book's "
+        _FGL_NOTE, _NRMS_NOTE, _MARGIN_NOTE, _BASELINE_NOTE,
+        (f"RMS |goal - mean goal| of this test set: {spread(X[:, 3:]):.0f} mm; the book's "
          "mean / NRMS ratios in this table are 390-415 mm, so its NRMS here may be mean error "
          "/ spread rather than RMS error / spread (Table 8.2 fits the RMS form)."),
         "the L-PSOM rows of the table are not part of this experiment."]
@@ -86,20 +153,10 @@ def table_8_2(ctx: Context) -> Result:
         model, problem = puma.inverse_6dof_problem(3, spacing, tool_lz=float(lz))
         X = problem.queries(q_test)
         out = model.complete(X, margin=MARGIN)
-        dev = problem.deviations(problem.angles(out.x), X)
         label = f"l_z={lz} {'Chebyshev' if spacing == 'chebyshev' else 'bounded'}"
-        for i, key in enumerate(("position", "approach", "normal")):
-            unit = "mm" if key == "position" else ""
-            goal = X[:, 6 + 3 * i:9 + 3 * i]
-            res.add(label, f"mean {key} deviation", values[2 * i],
-                    np.linalg.norm(dev[key], axis=1).mean(), unit)
-            res.add(label, f"{key} NRMS", values[2 * i + 1], puma.nrms(dev[key], goal))
-        err = np.linalg.norm(dev["position"], axis=1)
-        res.add(label, "max position error", None, err.max(), "mm")
+        dev, err = _add_pose_rows(res, label, problem, problem.angles(out.x), X, values)
         res.add(label, "converged", None, out.converged.mean(), "fraction")
         res.add(label, "extrapolated", None, out.extrapolated.mean(), "fraction")
-        res.add(label, f"gross failures (error > {GROSS_MM:g} mm)", None,
-                np.mean(err > GROSS_MM), "fraction")
         best, costs = puma.best_of_starts(model, X, N_STARTS, margin=MARGIN)
         res.add(label, f"better minimum from {N_STARTS} nearest starts (cost < 1/2)", None,
                 np.mean(costs.min(axis=0) < 0.5 * costs[0]), "fraction")
@@ -113,6 +170,10 @@ def table_8_2(ctx: Context) -> Result:
         res.add(label, f"gross failures (error > {GROSS_MM:g} mm), not shifted", None,
                 np.mean(err_plain > GROSS_MM), "fraction")
         res.add(label, "max position error, not shifted", None, err_plain.max(), "mm")
+        # A single GP optimiser run: each is a 729-sample fit of half a minute.
+        for name, q_pred in _baselines(ctx, model, problem, X, gp_restarts=0).items():
+            _add_pose_rows(res, f"{label} samples, {name}", problem, q_pred, X)
+        _add_forward_rows(res, label, model, problem, q_test)
         if (lz, spacing) == (0, "chebyshev"):
             figure_data = (problem, X[:, 6:9], err, dev["position"])
     res.notes += [
@@ -120,6 +181,8 @@ def table_8_2(ctx: Context) -> Result:
          "ranges; inputs r + a + n (9 of 15 components, default metric Eq. 8.3), outputs "
          "q1..q6; the same joint angles for every row."),
         _FGL_NOTE, _NRMS_NOTE, _MARGIN_NOTE,
+        _BASELINE_NOTE + " The GP here runs its optimiser once (no restarts): one 729-sample "
+        "fit takes half a minute.",
         ("start: the nearest node in the input metric, shifted inward on the lattice border "
          "(Eq. 5.2); the 'not shifted' rows start at that node itself, to show how often such "
          "a start ends in a wrong local minimum (gross failures)."),

@@ -37,7 +37,7 @@ from ..manifold import PSOM
 from ..search import Completion, SearchOptions, start_points
 
 __all__ = ["ANGLE_NAMES", "POSE_NAMES", "PumaProblem", "best_of_starts", "inverse_3dof_problem",
-           "inverse_6dof_problem", "nrms", "puma_problem", "spread"]
+           "inverse_6dof_problem", "puma_problem"]
 
 ANGLE_NAMES = ("q1", "q2", "q3", "q4", "q5", "q6")
 #: Names of the pose components: position r (mm), approach a, normal n.
@@ -233,37 +233,6 @@ def inverse_6dof_problem(n: int = 3, spacing: str = "equidistant", *, tool_lz: f
     """
     problem = puma_problem(6, tool_lz=tool_lz, variant=variant)
     return problem.build(n, spacing), problem
-
-
-def nrms(delta, target) -> float:
-    """Normalized RMS error of vector quantities: RMS |delta| / RMS |target - mean target|.
-
-    Parameters
-    ----------
-    delta : array_like, shape (B, k)
-        Errors (attained minus goal).
-    target : array_like, shape (B, k)
-        The goal values over the same test set.
-
-    Examples
-    --------
-    >>> round(nrms([[1.0], [-1.0]], [[0.0], [10.0]]), 3)
-    0.2
-    """
-    delta = np.asarray(delta, dtype=float)
-    return float(np.sqrt(np.mean(np.sum(delta ** 2, axis=-1))) / spread(target))
-
-
-def spread(values) -> float:
-    """RMS distance of vectors from their mean, RMS |v - mean v|, for values of shape (B, k).
-
-    Examples
-    --------
-    >>> spread([[0.0, 0.0], [2.0, 0.0]])
-    1.0
-    """
-    values = np.asarray(values, dtype=float)
-    return float(np.sqrt(np.mean(np.sum((values - values.mean(axis=0)) ** 2, axis=-1))))
 
 
 def best_of_starts(model: PSOM, x, n_starts: int, **options) -> tuple[Completion, np.ndarray]:
