@@ -79,7 +79,7 @@ def test_fine_tuning_after_one_shot_lowers_the_error(mono):
     meta.adapt(tbox, cam.project(setup.reference))
     one_shot = _pixel_to_table_error(tbox.psom, cam, X_test)
     positions = tbox.psom.weights[..., :2].copy()
-    X = setup.random_points(50, rng)                                # the robot moves, the camera sees
+    X = setup.random_points(50, rng)                    # the robot moves, the camera sees
     res = tbox.fine_tune(np.column_stack([X[:, :2], cam.project(X)]), rate=0.3)
     assert res.converged.all()
     tuned = _pixel_to_table_error(tbox.psom, cam, X_test)

@@ -18,6 +18,10 @@ def test_table_9_1_quick():
         assert rows[(variant, "Meta-PSOM converged")] == 1.0
     # (ii) and (iii) interpolate the same affine map
     assert np.isclose(rows[("(ii) {A_ij}", "x-RMS")], rows[("(iii) PSOM", "x-RMS")], rtol=1e-4)
+    for label in ("(i) with RBF: c -> (phi, theta, psi, z)",
+                  "RBF: (c, x2) -> x1 on the 81 x 8 corner samples"):
+        assert all(0 < rows[(label, f"{a}-RMS")] < 1.0 for a in "xyz")
+        assert next(r for r in res.rows if r.label == label).book is None
     assert res.notes
 
 
@@ -32,11 +36,26 @@ def test_visuomotor_tables_quick(name):
         pix = rows[(f"{meta_label}, {tag}", "Cartesian x -> u: pixel error (mean)")]
         assert 0 < pix < 6.0
     if name == "table-9.2":
-        nearest = rows[("nearest prototype T-PSOM, noise-free",
-                        "pixel u -> x: Cartesian error (mean)")]
-        assert nearest > 2 * rows[("T-PSOM with Meta-PSOM, noise-free",
-                                   "pixel u -> x: Cartesian error (mean)")]
+        ux = "pixel u -> x: Cartesian error (mean)"
+        nearest = rows[("nearest prototype T-PSOM, noise-free", ux)]
+        assert nearest > 2 * rows[("T-PSOM with Meta-PSOM, noise-free", ux)]
+        for tag in ("noise-free", "+-1 pixel noise"):
+            # on-line fine-tuning after the one shot approaches the directly trained T-PSOM
+            one_shot = rows[(f"T-PSOM with Meta-PSOM, {tag}", ux)]
+            tuned = rows[(f"T-PSOM with Meta-PSOM + 50 on-line steps, {tag}", ux)]
+            assert tuned < 0.8 * one_shot
+            assert tuned < 2 * rows[(f"directly trained T-PSOM, {tag}", ux)] + 1.0
+            assert 0 < rows[(f"RBF on the same 9 samples, {tag}", ux)] < 15.0
+            assert 0 < rows[(f"RBF on the 81 prototype samples, u_ref as input, {tag}", ux)]
     else:
         assert 0 < rows[("T-PSOM with Meta-PSOMs, noise-free",
                          "pixel u -> theta: Cartesian error (mean)")] < 15.0
+        for tag in ("noise-free", "+-1 pixel noise"):
+            for label in (f"RBF on the same 27 samples, {tag}",
+                          f"RBF on the 9 x 27 prototype samples, u_ref as input, {tag}"):
+                assert all(rows[(label, f"{q} (mean)")] > 0 for q in (
+                    "pixel u -> x: Cartesian error", "Cartesian x -> u: pixel error",
+                    "pixel u -> theta: Cartesian error"))
+            assert (f"RGI on the same 27 samples, {tag}",
+                    "Cartesian x -> u: pixel error (mean)") in rows
     assert any(r.book is not None for r in res.rows)

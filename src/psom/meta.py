@@ -129,7 +129,8 @@ class MetaPSOM:
         """
         C = np.asarray(contexts, dtype=float)
         if C.ndim < 2:
-            raise ShapeError(f"contexts must have shape (n_1, ..., n_k, c) or (J, c), got {C.shape}")
+            raise ShapeError(f"contexts must have shape (n_1, ..., n_k, c) or (J, c), "
+                             f"got {C.shape}")
         if shape is not None:
             shape = tuple(int(n) for n in np.atleast_1d(shape))
             J = int(np.prod(C.shape[:-1]))
@@ -240,7 +241,7 @@ class MetaPSOM:
 
     # ------------------------------------------------------------------ persistence
     def to_state(self) -> tuple[dict, dict[str, np.ndarray]]:
-        """JSON-able header and arrays that determine this Meta-PSOM exactly (for :func:`psom.save`).
+        """JSON-able header and arrays that determine this Meta-PSOM exactly (:func:`psom.save`).
 
         ``({"n_context": c, "shape": [...]}, {"weights": (n_1..n_k, d), "node0": ..., ...})``.
         """

@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..baselines import nrms
+from ..baselines import BASELINES, baseline_predictions, nrms
 from ..manifold import PSOM
 from ..meta import FactorizedMetaPSOM, MetaPSOM
+from ..tasks import cube
 from ..tasks.camera import pose, transform
 from ..tasks.visuomotor import MonocularSetup, StereoSetup, observe
 from ..tbox import FunctionTBox, PSOMTBox
@@ -49,8 +50,6 @@ def _matrix(x2: np.ndarray, omega: np.ndarray) -> np.ndarray:
 @experiment("table-9.1", section="9.3.1",
             title="camera-to-object coordinate transform: three T-Boxes under one Meta-PSOM")
 def table_9_1(ctx: Context) -> Result:
-    from ..tasks import cube        # the Sect. 7.2 cube of the chapter-7 task library
-
     n_contexts, n_points = (10, 30) if ctx.quick else (50, 100)
     axes = [np.linspace(-_ANGLE, _ANGLE, 3)] * 3 + [np.linspace(*_DEPTH, 3)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 4)
@@ -93,6 +92,25 @@ def table_9_1(ctx: Context) -> Result:
         for axis, value, ref in zip("xyz", rms, book[label]):
             res.add(label, f"{axis}-RMS", ref, value, "L")
         res.add(label, "Meta-PSOM converged", None, converged / n_contexts, "fraction")
+    # baselines from the same investment data: the Meta-PSOM of (i) replaced by a regressor
+    # c -> pose, and one regressor (c, x2) -> x1 for the whole task (the samples of (iii))
+    truth = np.concatenate([transform(pose(*p), x2) for p in test])
+    methods = _baseline_methods(ctx)
+    poses = baseline_predictions(contexts, grid, observed, seed=ctx.seed, methods=methods)
+    n_corners = len(cube.CORNERS)
+    joint = baseline_predictions(
+        np.hstack([np.repeat(contexts, n_corners, axis=0), np.tile(cube.CORNERS, (len(grid), 1))]),
+        corners_x1.reshape(-1, 3),
+        np.hstack([np.repeat(observed, n_points, axis=0), np.tile(x2, (n_contexts, 1))]),
+        seed=ctx.seed, methods=methods)
+    for label, preds in (("(i) with {}: c -> (phi, theta, psi, z)", poses),
+                         ("{}: (c, x2) -> x1 on the 81 x 8 corner samples", joint)):
+        for name, pred in preds.items():
+            x1 = (np.concatenate([transform(pose(*p), x2) for p in pred])
+                  if pred.shape[1] == 4 else pred)
+            rms = np.sqrt(np.mean((x1 - truth) ** 2, axis=0))
+            for axis, value in zip("xyz", rms):
+                res.add(label.format(name), f"{axis}-RMS", None, value, "L")
     res.notes += [
         f"Simulated: cube of edge L, pinhole camera (focal length L) at the origin; contexts on a "
         f"3x3x3x3 Meta-PSOM lattice over phi, theta, psi in +-75 deg and z in {_DEPTH} L (the "
@@ -109,17 +127,64 @@ def table_9_1(ctx: Context) -> Result:
         "Table 7.1's 2.6-3.2 deg and the depth error (RMS about 0.25 L) is twice Table 7.1's, "
         "hence the larger RMS than the book. Search margin 0.1 (default 0.5 doubles the z-RMS "
         "through depth extrapolation on a few contexts).",
+        "The same factor appears in table-7.1 (the Sect. 7.2 pose PSOM on its own: about 4.5, "
+        "5.1, 4.5 deg against 2.6, 3.2, 2.8), so it is not the Meta-PSOM's doing. The depth "
+        "estimate of the 3x3x3x3 lattice is biased low (mean signed error about -0.2 L, "
+        "growing with z): at the true pose the interpolated corner images are about 7 % too "
+        "small (3 nodes over +-75 deg, worst at large angles), and the search makes up the "
+        "image size with a smaller depth. A 3x3x3x2 lattice, whose linear depth interpolation "
+        "enlarges the images between its nodes, cancels part of it (mean |dz| 0.12 L).",
+        "Baselines (book: none), trained on the same investment data: '(i) with X' replaces "
+        "the Meta-PSOM of (i) by a regressor from the 16 corner-image coordinates to the pose, "
+        "trained on the 81 prototype contexts, then applies the same chain of transforms; "
+        "'X: (c, x2) -> x1' is one regressor for the whole task over the 81 x 8 corner "
+        "correspondences the 2x2x2 T-PSOMs of (iii) are built from (context observation as "
+        "extra input). RGI does not apply (the inputs are images, not a grid). "
+        + ("Quick mode: RBF only." if ctx.quick else ""),
     ]
     return res
 
 
 # ---------------------------------------------------------------------- Table 9.2
+#: On-line fine-tuning after the one-shot step: learning rate of Eq. 4.14 and the counts
+#: of further observations after which the error is reported (cumulative).
+_FINE_RATE = 0.3
+_FINE_STEPS = (10, 50)
+
+
+def _baseline_methods(ctx: Context) -> tuple[str, ...]:
+    # quick mode keeps to the fast scipy interpolators, as every other reproduction does
+    return ("RBF", "RGI") if ctx.quick else BASELINES
+
+
 def _t_psom_errors(model: PSOM, X: np.ndarray, U: np.ndarray, U_seen: np.ndarray):
     """Cartesian error of u -> x and pixel error of x -> u for one T-PSOM (mm, pixel)."""
     n = len(X)
     x = model.complete(np.column_stack([_nan(n, 2), U_seen])).x[:, :2]
     u = model.complete(np.column_stack([X[:, :2], _nan(n, 2)])).x[:, 2:]
     return x - X[:, :2], u - U
+
+
+def _minus(pred: np.ndarray | None, truth: np.ndarray) -> np.ndarray | None:
+    """Error vectors of a baseline's predictions (None where the method did not apply)."""
+    return None if pred is None else pred - truth
+
+
+def _pair_baselines(ctx: Context, samples: np.ndarray, queries_x: np.ndarray,
+                    queries_u: np.ndarray, *, grid=None, context=None, context_q=None):
+    """Baseline (u -> x, x -> u) predictions from [x, y, u, v] samples (N, 4).
+
+    With ``context`` (N, c) / ``context_q`` (T, c) the context is an extra input.
+    Returns ``{name: (x_pred or None, u_pred or None)}``.
+    """
+    extra = (lambda a, c: a) if context is None else (lambda a, c: np.hstack([c, a]))
+    methods = _baseline_methods(ctx)
+    ux = baseline_predictions(extra(samples[:, 2:], context), samples[:, :2],
+                              extra(queries_u, context_q), seed=ctx.seed, methods=methods)
+    xu = baseline_predictions(extra(samples[:, :2], context), samples[:, 2:],
+                              extra(queries_x, context_q), grid=grid, seed=ctx.seed,
+                              methods=methods)
+    return {m: (ux.get(m), xu.get(m)) for m in methods if m in ux or m in xu}
 
 
 @experiment("table-9.2", section="9.3.2",
@@ -130,15 +195,28 @@ def table_9_2(ctx: Context) -> Result:
     res = Result()
     book = {("direct", "ux"): (2.2, 0.021), ("meta", "ux"): (3.8, 0.036),
             ("direct", "xu"): (1.2, 0.016), ("meta", "xu"): (2.2, 0.028)}
+    directions = (("ux", "pixel u -> x: Cartesian error", "mm"),
+                  ("xu", "Cartesian x -> u: pixel error", "pixel"))
+    half = setup.workspace / 2
+    grid = [np.linspace(-half, half, setup.grid) + setup.fixation[v] for v in (0, 1)]
     for noise in (0.0, 1.0):
         rng = _rng(ctx, 92)
+        tune_rng = _rng(ctx, 94)             # its own stream: the one-shot rows stay comparable
         protos = [setup.camera(r, a) for r, a in setup.prototype_positions().reshape(-1, 2)]
         tboxes = [PSOMTBox(setup.t_psom(c, noise, rng), ["u", "v"]) for c in protos]
         u_ref = np.array([observe(c, setup.reference, noise, rng) for c in protos])
         meta = MetaPSOM.invest(u_ref, tboxes, shape=(3, 3))
         tbox = PSOMTBox(setup.t_psom(protos[4]), ["u", "v"])
-        errs = {key: [] for key in ("direct", "meta", "nearest")}
+        tag = "+-1 pixel noise" if noise else "noise-free"
+        rows = {"direct": f"directly trained T-PSOM, {tag}",
+                "meta": f"T-PSOM with Meta-PSOM, {tag}"}
+        rows.update({f"tuned{k}": f"T-PSOM with Meta-PSOM + {k} on-line steps, {tag}"
+                     for k in _FINE_STEPS})
+        rows["nearest"] = f"nearest prototype T-PSOM, {tag}"
+        errs = {key: [] for key in rows}
+        base = {}                             # (label) -> list of (ux, xu) error pairs
         targets = {"ux": [], "xu": []}
+        queries = {"x": [], "u": [], "c": []}
         converged = 0
         for r, a in setup.random_positions(n_cameras, rng):
             cam = setup.camera(r, a)
@@ -148,25 +226,49 @@ def table_9_2(ctx: Context) -> Result:
             c = observe(cam, setup.reference, noise, rng)
             converged += bool(meta.adapt(tbox, c).converged)
             nearest = tboxes[int(np.argmin(np.linalg.norm(u_ref - c, axis=1)))].psom
+            direct = setup.t_psom(cam, noise, rng)
             # the pixel "truth" of x -> u is itself a detection, as in the real set-up
-            for key, model in (("direct", setup.t_psom(cam, noise, rng)), ("meta", tbox.psom),
-                               ("nearest", nearest)):
-                errs[key].append(_t_psom_errors(model, X, U_seen if noise else U, U_seen))
+            truth = U_seen if noise else U
+            for key, model in (("direct", direct), ("meta", tbox.psom), ("nearest", nearest)):
+                errs[key].append(_t_psom_errors(model, X, truth, U_seen))
+            # further observations of the same camera position: the robot visits random
+            # table points and the camera detects the tip (with the same noise)
+            X_more = setup.random_points(_FINE_STEPS[-1], tune_rng)
+            more = np.column_stack([X_more[:, :2], observe(cam, X_more, noise, tune_rng)])
+            done = 0
+            for k in _FINE_STEPS:
+                tbox.fine_tune(more[done:k], rate=_FINE_RATE)
+                done = k
+                errs[f"tuned{k}"].append(_t_psom_errors(tbox.psom, X, truth, U_seen))
+            for name, (x_pred, u_pred) in _pair_baselines(
+                    ctx, direct.weights.reshape(-1, 4), X[:, :2], U_seen, grid=grid).items():
+                base.setdefault(f"{name} on the same 9 samples, {tag}", []).append(
+                    (_minus(x_pred, X[:, :2]), _minus(u_pred, truth)))
             targets["ux"].append(X[:, :2])
             targets["xu"].append(U)
-        tag = "+-1 pixel noise" if noise else "noise-free"
-        for key, name in (("direct", "directly trained T-PSOM"), ("meta", "T-PSOM with Meta-PSOM"),
-                          ("nearest", "nearest prototype T-PSOM")):
-            for j, (direction, what, unit) in enumerate((("ux", "pixel u -> x: Cartesian error",
-                                                          "mm"),
-                                                         ("xu", "Cartesian x -> u: pixel error",
-                                                          "pixel"))):
-                delta = np.concatenate([e[j] for e in errs[key]])
+            queries["x"].append(X[:, :2])
+            queries["u"].append(U_seen)
+            queries["c"].append(np.repeat(c[None], n_points, axis=0))
+        # one regressor for all camera positions: the 9 prototypes' samples, u_ref as input
+        samples = np.concatenate([t.psom.weights.reshape(-1, 4) for t in tboxes])
+        context = np.repeat(u_ref, samples.shape[0] // len(u_ref), axis=0)
+        Xq, Uq, Cq = (np.concatenate(queries[k]) for k in "xuc")
+        truth_all = np.concatenate(queries["u"]) if noise else np.concatenate(targets["xu"])
+        for name, (x_pred, u_pred) in _pair_baselines(ctx, samples, Xq, Uq, context=context,
+                                                      context_q=Cq).items():
+            base[f"{name} on the 81 prototype samples, u_ref as input, {tag}"] = [
+                (_minus(x_pred, Xq), _minus(u_pred, truth_all))]
+        labelled = [(rows[k], errs[k], k) for k in rows] + [(k, v, None) for k, v in base.items()]
+        for label, err_list, key in labelled:
+            for j, (direction, what, unit) in enumerate(directions):
+                if err_list[0][j] is None:
+                    continue
+                delta = np.concatenate([e[j] for e in err_list])
                 target = np.concatenate(targets[direction])
                 ref = book.get((key, direction), (None, None)) if noise else (None, None)
-                res.add(f"{name}, {tag}", f"{what} (mean)", ref[0],
-                        np.linalg.norm(delta, axis=1).mean(), unit)
-                res.add(f"{name}, {tag}", f"{what} (NRMS)", ref[1], nrms(target + delta, target))
+                res.add(label, f"{what} (mean)", ref[0], np.linalg.norm(delta, axis=1).mean(),
+                        unit)
+                res.add(label, f"{what} (NRMS)", ref[1], nrms(target + delta, target))
         res.add(f"Meta-PSOM, {tag}", "converged", None, converged / n_cameras, "fraction")
     res.notes += [
         "Simulated: exact pinhole camera (f = 800 pixel, no lens distortion) at 800 mm tripod "
@@ -182,6 +284,18 @@ def table_9_2(ctx: Context) -> Result:
         "NRMS = RMS |error vector| / RMS |target - mean target| (mm or pixel).",
         "'nearest prototype' = the T-PSOM of the training camera position whose u_ref is "
         "nearest, without adaptation: what one-shot adaptation improves on.",
+        f"'+ k on-line steps': after the one-shot step the robot visits k random table points "
+        f"and the camera detects them (same noise); PSOMTBox.fine_tune applies Eq. 4.14 to the "
+        f"pixel components (best match located by the robot position), constant rate "
+        f"{_FINE_RATE} (0.1 learns slower, 0.5 follows the +-1 pixel noise more; not tuned "
+        f"further). The book only says the T-PSOM 'can certainly be fine-tuned' (no numbers).",
+        "Baselines (book: none): 'on the same 9 samples' = a regressor trained, after each "
+        "camera move, on the 9 samples of the directly trained T-PSOM, u -> x and x -> u "
+        "separately (RGI: bilinear on the 3x3 lattice, x -> u only); 'on the 81 prototype "
+        "samples, u_ref as input' = the one-shot alternative a user would build from the "
+        "investment data: one regressor (u_ref, u) -> x and one (u_ref, x) -> u over all 9 "
+        "prototype positions x 9 samples, queried with the one new u_ref. "
+        + ("Quick mode: RBF and RGI only." if ctx.quick else ""),
     ]
     return res
 
@@ -215,50 +329,94 @@ def table_9_3(ctx: Context) -> Result:
                   ("xu", "Cartesian x -> u: pixel error", "pixel"),
                   ("ut", "pixel u -> theta: Cartesian error", "mm"))
     grid = setup.prototype_positions().reshape(-1, 2)
+    lattice_x = setup.nodes().reshape(-1, 3)
+    lattice_theta = setup.node_angles().reshape(-1, 6)
+    axes = [np.unique(lattice_x[:, v]) for v in range(3)]
+    methods = _baseline_methods(ctx)
     res = Result()
     for noise in (0.0, 1.0):
         rng = _rng(ctx, 93)
-        parts = []
+        parts, images, refs = [], [], []
         for side in (0, 1):
             cams = [setup.camera(side, a, b) for a, b in grid]
             # one camera's part of the T-PSOM weights does not depend on the other camera
             omegas = [PSOMTBox(setup.t_psom([c, c], noise, rng), [9, 10]).omega for c in cams]
             u_ref = np.array([observe(c, setup.reference, noise, rng) for c in cams])
             parts.append(MetaPSOM.invest(u_ref, omegas, shape=(3, 3)))
+            images.append(np.array(omegas).reshape(len(cams), 2, -1).transpose(0, 2, 1))
+            refs.append(u_ref)
         meta = FactorizedMetaPSOM(parts)
         tbox = PSOMTBox(setup.t_psom([setup.camera(0, 0, 0), setup.camera(1, 0, 0)]),
                         ["uL", "vL", "uR", "vR"])
+        tag = "+-1 pixel noise" if noise else "noise-free"
         errs = {"direct": [], "meta": []}
+        base: dict[str, list] = {}
         targets = {"ux": [], "xu": [], "ut": []}
+        queries = {"x": [], "u": [], "c": [], "truth": []}
         converged = 0
         for _ in range(n_setups):
             cams = [setup.camera(side, *rng.uniform(-1, 1, 2)) for side in (0, 1)]
             X = setup.random_points(n_points, rng)
             U = np.concatenate([c.project(X) for c in cams], axis=1)
             U_seen = U + (rng.uniform(-noise, noise, U.shape) if noise else 0.0)
-            results = meta.adapt(tbox, [observe(c, setup.reference, noise, rng) for c in cams])
+            c = np.concatenate([observe(c, setup.reference, noise, rng) for c in cams])
+            results = meta.adapt(tbox, [c[:2], c[2:]])
             converged += all(bool(r.converged) for r in results)
             # the pixel "truth" of x -> u is itself a detection, as in the real set-up
             truth = U_seen if noise else U
             direct = setup.t_psom(cams, noise, rng)
             errs["direct"].append(_stereo_errors(setup, direct, X, truth, U_seen))
             errs["meta"].append(_stereo_errors(setup, tbox.psom, X, truth, U_seen))
+            W = direct.weights.reshape(-1, direct.d)
+            fits = {"ux": baseline_predictions(W[:, _U], W[:, _X], U_seen, seed=ctx.seed,
+                                               methods=methods),
+                    "xu": baseline_predictions(W[:, _X], W[:, _U], X, grid=axes, seed=ctx.seed,
+                                               methods=methods),
+                    "ut": baseline_predictions(W[:, _U], W[:, _THETA], U_seen, seed=ctx.seed,
+                                               methods=methods)}
+            for name in methods:
+                base.setdefault(f"{name} on the same 27 samples, {tag}", []).append(
+                    _stereo_baseline_errors(setup, fits, name, X, truth))
+            for key, value in (("x", X), ("u", U_seen), ("truth", truth),
+                               ("c", np.repeat(c[None], n_points, axis=0))):
+                queries[key].append(value)
             targets["ux"].append(X)
             targets["ut"].append(X)
             targets["xu"].append(U)
-        tag = "+-1 pixel noise" if noise else "noise-free"
-        for key, name in (("direct", "directly trained T-PSOM"),
-                          ("meta", "T-PSOM with Meta-PSOMs")):
+        # one-shot alternative from the investment data: the nine recordings j (left camera
+        # at its grid position j, right camera at its grid position j), context as input
+        n_lat = len(lattice_x)
+        C = np.repeat(np.hstack(refs), n_lat, axis=0)                     # (9 * 27, 4)
+        UL, UR = (im.reshape(-1, 2) for im in images)
+        Xs, Ts = np.tile(lattice_x, (len(grid), 1)), np.tile(lattice_theta, (len(grid), 1))
+        Xq, Uq, Cq, truth_q = (np.concatenate(queries[k]) for k in ("x", "u", "c", "truth"))
+        inputs, q_inputs = np.hstack([C, UL, UR]), np.hstack([Cq, Uq])
+        fits = {"ux": baseline_predictions(inputs, Xs, q_inputs, seed=ctx.seed, methods=methods),
+                "ut": baseline_predictions(inputs, Ts, q_inputs, seed=ctx.seed, methods=methods)}
+        # x -> u factorizes by camera: (u_ref of that camera, x) -> its image
+        sides = [baseline_predictions(np.hstack([C[:, 2 * i:2 * i + 2], Xs]), im,
+                                      np.hstack([Cq[:, 2 * i:2 * i + 2], Xq]), seed=ctx.seed,
+                                      methods=methods) for i, im in enumerate((UL, UR))]
+        fits["xu"] = {m: np.hstack([sd[m] for sd in sides]) for m in sides[0] if m in sides[1]}
+        for name in methods:
+            base[f"{name} on the 9 x 27 prototype samples, u_ref as input, {tag}"] = [
+                _stereo_baseline_errors(setup, fits, name, Xq, truth_q)]
+        labelled = ([(f"directly trained T-PSOM, {tag}", errs["direct"], "direct"),
+                     (f"T-PSOM with Meta-PSOMs, {tag}", errs["meta"], "meta")]
+                    + [(k, v, None) for k, v in base.items()])
+        for label, err_list, key in labelled:
             for direction, what, unit in directions:
-                delta = np.concatenate([e[direction] for e in errs[key]])
+                if err_list[0].get(direction) is None:
+                    continue
+                delta = np.concatenate([e[direction] for e in err_list])
                 target = np.concatenate(targets[direction])
                 if direction == "xu":       # mean over both cameras of the 2-D pixel error
                     mean = np.linalg.norm(delta.reshape(-1, 2, 2), axis=2).mean()
                 else:
                     mean = np.linalg.norm(delta, axis=1).mean()
-                ref = book[(key, direction)] if noise else (None, None)
-                res.add(f"{name}, {tag}", f"{what} (mean)", ref[0], mean, unit)
-                res.add(f"{name}, {tag}", f"{what} (NRMS)", ref[1], nrms(target + delta, target))
+                ref = book[(key, direction)] if noise and key else (None, None)
+                res.add(label, f"{what} (mean)", ref[0], mean, unit)
+                res.add(label, f"{what} (NRMS)", ref[1], nrms(target + delta, target))
         res.add(f"Meta-PSOMs, {tag}", "converged", None, converged / n_setups, "fraction")
     res.notes += [
         "Simulated: Puma 560 (FGL parameters, psom.kinematics) with the gripper pointing down; "
@@ -274,10 +432,29 @@ def table_9_3(ctx: Context) -> Result:
         "x -> u pixel error: mean of the 2-D image error over both cameras; NRMS over the "
         "4-vector (uL, vL, uR, vR). u -> theta: Cartesian error of the Puma's forward "
         "kinematics at the completed joint angles; it is dominated by the 3x3x3 interpolation "
-        "of the joint angles (about 5.7 mm even noise-free), as the book's 3.8 vs 1.4 mm shows too.",
+        "of the joint angles (about 5.7 mm even noise-free), as the book's 3.8 vs 1.4 mm shows "
+        "too.",
         "Our one-shot errors are below the book's: the simulated geometry is exact and smooth, "
         "so the weights interpolate well between prototype camera positions; the reference "
         "point (250 mm towards the robot, 150 mm above the centre) was chosen so that its "
         "image changes well-conditioned with both tripod coordinates of either camera.",
+        "Baselines (book: none): 'on the same 27 samples' = regressors trained after each camera "
+        "move on the 27 samples of the directly trained T-PSOM, one per direction (u -> x, "
+        "x -> u, u -> theta, the last scored through the forward kinematics; RGI: trilinear on "
+        "the lattice, x -> u only). 'on the 9 x 27 prototype samples, u_ref as input' = the "
+        "one-shot alternative from the same investment data, read as the book's nine "
+        "recordings (both cameras at their grid position j together): (u_ref^L, u_ref^R, u) -> x "
+        "and -> theta over 243 samples, and per camera (u_ref, x) -> its image for x -> u. The "
+        "context inputs of u -> x only cover the 9 recorded pairs, not the independent moves "
+        "of the test pairs: the factorization the Meta-PSOMs exploit is not available to "
+        "them. " + ("Quick mode: RBF and RGI only." if ctx.quick else ""),
     ]
     return res
+
+
+def _stereo_baseline_errors(setup: StereoSetup, fits: dict, name: str, X: np.ndarray,
+                            truth: np.ndarray) -> dict[str, np.ndarray | None]:
+    """Error vectors of one baseline in the three directions (None where it did not apply)."""
+    theta = fits["ut"].get(name)
+    return {"ux": _minus(fits["ux"].get(name), X), "xu": _minus(fits["xu"].get(name), truth),
+            "ut": None if theta is None else setup.position(theta) - X}
