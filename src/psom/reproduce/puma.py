@@ -134,7 +134,10 @@ def table_8_3(ctx: Context) -> Result:
         (f"RMS |goal - mean goal| of this test set: {spread(X[:, 3:]):.0f} mm; the book's "
          "mean / NRMS ratios in this table are 390-415 mm, so its NRMS here may be mean error "
          "/ spread rather than RMS error / spread (Table 8.2 fits the RMS form)."),
-        "the L-PSOM rows of the table are not part of this experiment."]
+        ("forward rows: with 4 nodes per axis RGI's not-a-knot cubic spline is the cubic "
+         "Lagrange polynomial, i.e. the PSOM's own w(q), and the two agree; at 3 nodes RGI is "
+         "linear, at 5 piecewise cubic, and the PSOM's higher-degree polynomial is better."),
+        "the L-PSOM rows of the table are not part of this experiment (see table-8.3-local)."]
     return res
 
 
@@ -183,6 +186,14 @@ def table_8_2(ctx: Context) -> Result:
         _FGL_NOTE, _NRMS_NOTE, _MARGIN_NOTE,
         _BASELINE_NOTE + " The GP here runs its optimiser once (no restarts): one 729-sample "
         "fit takes half a minute.",
+        ("the bounded grid puts 243 of its 729 samples at theta5 = 0 (the end of the "
+         "[-90, 0] deg range), the wrist singularity where the pose fixes only theta4 + "
+         "theta6: 108 samples repeat another sample's pose with other angles (621 distinct "
+         "poses). The PSOM keeps them apart by their lattice position; for the regressors "
+         "trained pose -> angles they are contradictory targets at one input, which the "
+         "interpolating RBF is forced through (its orientation deviations on bounded samples "
+         "are 10x those on Chebyshev samples). The Chebyshev nodes avoid theta5 = 0 (729 "
+         "distinct poses)."),
         ("start: the nearest node in the input metric, shifted inward on the lattice border "
          "(Eq. 5.2); the 'not shifted' rows start at that node itself, to show how often such "
          "a start ends in a wrong local minimum (gross failures)."),
