@@ -135,7 +135,14 @@ def _gp(Xs, Ys, Ts, seed, restarts):
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
-    kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * RBF(np.ones(Xs.shape[1]), (1e-2, 1e3))
+    from scipy.spatial import cKDTree
+
+    # Start the length scales at the typical sample spacing: started at 1 (the data's own
+    # spread) the marginal-likelihood search on noise-free samples falls into the degenerate
+    # optimum at the lower bound, where the GP predicts the mean between the samples.
+    spacing = float(np.median(cKDTree(Xs).query(Xs, k=2)[0][:, 1]))
+    start = np.full(Xs.shape[1], np.clip(spacing, 2e-2, 1e2))
+    kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * RBF(start, (1e-2, 1e3))
               + WhiteKernel(1e-6, (1e-10, 1e0)))
     gp = GaussianProcessRegressor(kernel, normalize_y=False, n_restarts_optimizer=restarts,
                                   random_state=seed)
