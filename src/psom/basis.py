@@ -96,9 +96,12 @@ def barycentric(x: np.ndarray, nodes: np.ndarray, weights: np.ndarray, maps, ord
     d = x[..., None] - nodes
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         t = weights / d
-        l = t / t.sum(axis=-1, keepdims=True)
-    # At (or within underflow of) a node the formula is 0/0 or inf/inf: use Kronecker.
-    hit = ~np.all(np.isfinite(l), axis=-1)
+        total = t.sum(axis=-1, keepdims=True)
+        l = t / total
+    # At (or within underflow of) a node the denominator overflows (inf/inf, or 0/0 on the
+    # node itself): use the Kronecker vector there. It never vanishes for finite x, since
+    # it is 1 / prod_i (x - x_i) up to a constant, unless that underflows far outside.
+    hit = ~np.isfinite(total[..., 0]) | (total[..., 0] == 0.0)
     if np.any(hit):
         near = d[hit]
         rows = np.zeros_like(near)
@@ -108,9 +111,11 @@ def barycentric(x: np.ndarray, nodes: np.ndarray, weights: np.ndarray, maps, ord
     out[0] = l
     for r in range(1, order + 1):
         M = maps[r - 1]
-        if M.ndim == 2:
+        if M.ndim == 2:  # one node set
             np.matmul(l, M, out=out[r])
-        else:
+        elif l.ndim == 3 and M.shape[0] == l.shape[1]:  # one node set per axis: (B, p, n)
+            out[r] = np.matmul(l.transpose(1, 0, 2), M).transpose(1, 0, 2)
+        else:  # one node set per query
             np.einsum("...i,...ij->...j", l, M, out=out[r])
     return out
 

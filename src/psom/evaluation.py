@@ -58,31 +58,26 @@ class _AxisGroup:
         values = barycentric(s[:, self.axes], nodes, weights, maps, order)
         return [values[:, :, i, :] for i in range(len(self.axes))]
 
-    def stack(self, s: np.ndarray, order: int, derivatives_last: bool) -> np.ndarray:
-        """Tensor bases and derivatives, ordered as ``_multi_indices``.
+    def stack(self, s: np.ndarray, order: int) -> np.ndarray:
+        """Tensor bases and their derivatives, batch last: shape (size, B, C).
 
-        Returns shape (B, size, C) with ``derivatives_last``, else (B, C, size): the
-        layouts in which the GEMM (rows of U2) and the per-query product R @ U1 read
-        their operands contiguously.
+        ``U[a, b, c]`` is the derivative ``_multi_indices[c]`` of H(a, s_b) over this
+        group's axes. Batch-last keeps the inner loops of the outer products long; the
+        GEMM and the per-query product read the result through transposed views.
         """
         B = s.shape[0]
         if not self.axes:
-            return np.ones((B, 1, 1))
+            return np.ones((1, B, 1))
         counts = self._counts[order]
         p, C = counts.shape[1], counts.shape[0]
         prod = None
         for i, values in enumerate(self._per_axis(s, order)):
-            factor = values[counts[:, i]]  # (C, B, n_i)
-            n = factor.shape[2]
-            # broadcast axis i to position i of the node block, batch first
-            if derivatives_last:
-                shape = (B,) + (1,) * i + (n,) + (1,) * (p - 1 - i) + (C,)
-                factor = factor.transpose(1, 2, 0).reshape(shape)
-            else:
-                shape = (B, C) + (1,) * i + (n,) + (1,) * (p - 1 - i)
-                factor = factor.transpose(1, 0, 2).reshape(shape)
+            # (n_i, B, C), broadcast to position i of the node block
+            factor = np.ascontiguousarray(values[counts[:, i]].transpose(2, 1, 0))
+            n = factor.shape[0]
+            factor = factor.reshape((1,) * i + (n,) + (1,) * (p - 1 - i) + (B * C,))
             prod = factor if prod is None else prod * factor
-        return prod.reshape((B, self.size, C) if derivatives_last else (B, C, self.size))
+        return prod.reshape(self.size, B, C)
 
 
 class ManifoldEvaluator:
@@ -111,11 +106,12 @@ class ManifoldEvaluator:
 
     def _contract(self, s: np.ndarray, order: int) -> np.ndarray:
         B = s.shape[0]
-        U1 = self.g1.stack(s, order, derivatives_last=True)
-        U2 = self.g2.stack(s, order, derivatives_last=False)
-        C1, C2 = U1.shape[2], U2.shape[1]
-        R = (U2.reshape(B * C2, -1) @ self._w2).reshape(B, C2 * self.k, self.g1.size)
-        return np.matmul(R, U1).reshape(B, C2, self.k, C1)
+        U1 = self.g1.stack(s, order)  # (N1, B, C1)
+        U2 = self.g2.stack(s, order)  # (N2, B, C2)
+        C1, C2 = U1.shape[2], U2.shape[2]
+        # rows (b, c2) of U2 against the weights: one GEMM for the whole batch
+        R = (U2.reshape(self.g2.size, B * C2).T @ self._w2).reshape(B, C2 * self.k, -1)
+        return np.matmul(R, U1.transpose(1, 0, 2)).reshape(B, C2, self.k, C1)
 
     def value(self, s: np.ndarray) -> np.ndarray:
         """w(s) for the selected components: ``s`` (B, m) -> (B, k)."""

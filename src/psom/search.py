@@ -55,7 +55,7 @@ class SearchOptions:
     hessian: str = "gauss-newton"
     margin: float | None = 0.5
     border_shift: bool = True
-    chunk_size: int = 2048
+    chunk_size: int = 1024
     workers: int = 1
 
     def validate(self) -> "SearchOptions":
@@ -247,89 +247,139 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
     """
     B, m = s0.shape
     full = options.hessian == "full"
-    s = np.clip(s0, lower, upper)
-    cost = np.full(B, np.inf)  # a query not yet evaluated accepts its start point
-    lam = np.full(B, float(options.lambda0))
-    A = np.zeros((B, m, m))
-    g = np.zeros((B, m))
-    iterations = np.zeros(B, dtype=np.intp)
-    converged = np.zeros(B, dtype=bool)
-    # cost at rounding level of the targets: an exact match, nothing left to gain
-    exact = 1e-30 * (1.0 + np.sum(p * x * x, axis=1))
+    out = _Results(np.clip(s0, lower, upper))
+    ws = _WorkingSet(x, p, out, min(B, options.chunk_size), options.lambda0)
     eye = np.eye(m)
-    final_step = np.zeros((B, m))
-    admitted = min(B, options.chunk_size)
-    active = np.arange(admitted)
-    while active.size:
-        a = active
-        stepping = np.isfinite(cost[a])  # False for queries just admitted
-        st = a[stepping]
-        trial = s[a]
-        if st.size:
-            trial[stepping] = np.clip(s[st] + _lm_step(A[st], g[st], lam[st], eye), lower, upper)
+    while ws.size:
+        stepping = np.isfinite(ws.cost)  # False in slots just (re)filled
+        trial = ws.s.copy()
+        if stepping.any():
+            trial[stepping] = np.clip(
+                ws.s[stepping] + _lm_step(ws.A[stepping], ws.g[stepping], ws.lam[stepping], eye),
+                lower, upper)
             # A lightly damped step that moves less than xtol: take it, and leave its
             # Jacobian unevaluated; only the cost there is computed, after the loop, in one
             # cheap value-only pass (saves about one full evaluation per query).
-            settled = np.zeros(a.size, dtype=bool)
-            settled[stepping] = ((np.max(np.abs(trial[stepping] - s[st]) / spans, axis=1)
-                                  < options.xtol) & (lam[st] <= options.lambda0))
+            settled = stepping & (np.max(np.abs(trial - ws.s) / spans, axis=1) < options.xtol)
+            settled &= ws.lam <= options.lambda0
             if settled.any():
-                idx = a[settled]
-                converged[idx] = True
-                final_step[idx] = trial[settled] - s[idx]
-                a, trial, stepping = a[~settled], trial[~settled], stepping[~settled]
-                st = a[stepping]
-                if a.size == 0:
-                    active = _refill(a, admitted, B, options.chunk_size)
-                    admitted += active.size
-                    continue
+                out.converged[ws.q[settled]] = True
+                out.final_step[ws.q[settled]] = trial[settled] - ws.s[settled]
+                trial = ws.replace(settled, trial)
+                if not ws.size:
+                    break
+                stepping = np.isfinite(ws.cost)
         w_t, J_t, H_t = _derivatives(evaluator, trial, full)
-        r_t = x[a] - w_t
-        cost_t = 0.5 * np.sum(p[a] * r_t * r_t, axis=1)
-        iterations[st] += 1
-        ok = cost_t < cost[a]
-        ok_idx = a[ok]
-        if ok_idx.size:
-            A[ok_idx], g[ok_idx] = _normal_equations(J_t[ok], None if H_t is None else H_t[ok],
-                                                     r_t[ok], p[ok_idx])
-        moved = np.max(np.abs(trial - s[a]) / spans, axis=1)
-        gain = cost[a] - cost_t
-        s[ok_idx] = trial[ok]
-        cost[ok_idx] = cost_t[ok]
+        r_t = ws.x - w_t
+        cost_t = 0.5 * np.sum(ws.p * r_t * r_t, axis=1)
+        ws.iterations += stepping
+        ok = cost_t < ws.cost
+        A_t, g_t = _normal_equations(J_t, H_t, r_t, ws.p)
+        moved = np.max(np.abs(trial - ws.s) / spans, axis=1)
+        gain = ws.cost - cost_t
+        if ok.all():
+            ws.A, ws.g, ws.s, ws.cost = A_t, g_t, trial, cost_t
+        else:
+            ws.A[ok], ws.g[ok], ws.s[ok], ws.cost[ok] = A_t[ok], g_t[ok], trial[ok], cost_t[ok]
         stepped_ok = ok & stepping
-        lam[a[stepped_ok]] = np.maximum(lam[a[stepped_ok]] / 10.0, 1e-15)
-        bad_idx = a[~ok]
-        lam[bad_idx] *= 10.0
-        done = cost[a] <= exact[a]
+        ws.lam = np.where(stepped_ok, np.maximum(ws.lam / 10.0, 1e-15),
+                          np.where(ok, ws.lam, ws.lam * 10.0))
+        done = ws.cost <= ws.exact
         done |= stepped_ok & ((moved < options.xtol) | (gain <= options.ftol * cost_t))
         # A failed step can only keep failing once the damping has turned it into a
         # vanishing gradient step: a minimum to working precision.
-        done |= ~ok & (lam[a] > 1e12)
-        converged[a[done]] = True
-        done |= iterations[a] >= options.max_iter
-        active = _refill(a[~done], admitted, B, options.chunk_size)
-        admitted += active.size - np.count_nonzero(~done)
-    _take_final_steps(evaluator, x, p, s, cost, final_step, options.chunk_size)
-    return s, cost, iterations, converged
+        done |= ~ok & (ws.lam > 1e12)
+        out.converged[ws.q[done]] = True
+        done |= ws.iterations >= options.max_iter
+        if done.any():
+            ws.replace(done)
+    _take_final_steps(evaluator, x, p, out, options.chunk_size)
+    return out.s, out.cost, out.iterations, out.converged
 
 
-def _take_final_steps(evaluator, x, p, s, cost, final_step, chunk_size: int) -> None:
+class _Results:
+    """Per-query outcome of the search, written as queries leave the working set."""
+
+    def __init__(self, s0: np.ndarray) -> None:
+        B, m = s0.shape
+        self.s = s0
+        self.cost = np.full(B, np.inf)
+        self.iterations = np.zeros(B, dtype=np.intp)
+        self.converged = np.zeros(B, dtype=bool)
+        self.final_step = np.zeros((B, m))
+
+
+class _WorkingSet:
+    """The queries under search, one slot each, with their LM state held contiguously.
+
+    Keeping the state in slots (instead of indexing full-batch arrays every iteration)
+    means an iteration touches only the working set; finished queries are swapped out
+    for waiting ones in :meth:`replace`.
+    """
+
+    _STATE = ("q", "x", "p", "exact", "s", "cost", "lam", "A", "g", "iterations")
+
+    def __init__(self, x, p, results: _Results, capacity: int, lambda0: float) -> None:
+        self._x, self._p, self._out, self._lambda0 = x, p, results, float(lambda0)
+        self._exact = 1e-30 * (1.0 + np.sum(p * x * x, axis=1))  # cost at rounding level
+        self._next = capacity
+        m = results.s.shape[1]
+        self.q = np.arange(capacity)
+        self.x, self.p = x[:capacity].copy(), p[:capacity].copy()
+        self.exact = self._exact[:capacity].copy()
+        self.s = results.s[:capacity].copy()
+        self.cost = np.full(capacity, np.inf)  # a fresh query accepts its start point
+        self.lam = np.full(capacity, self._lambda0)
+        self.A = np.zeros((capacity, m, m))
+        self.g = np.zeros((capacity, m))
+        self.iterations = np.zeros(capacity, dtype=np.intp)
+
+    @property
+    def size(self) -> int:
+        return self.q.size
+
+    def replace(self, leaving: np.ndarray, trial: np.ndarray | None = None):
+        """Record the queries in the ``leaving`` slots and refill them with waiting ones.
+
+        Slots that find no waiting query are dropped. ``trial`` (points about to be
+        evaluated) is returned rearranged the same way, refilled slots at their start.
+        """
+        out, q = self._out, self.q[leaving]
+        out.s[q], out.cost[q] = self.s[leaving], self.cost[leaving]
+        out.iterations[q] = self.iterations[leaving]
+        slots = np.flatnonzero(leaving)
+        new = np.arange(self._next, min(self._x.shape[0], self._next + slots.size))
+        self._next += new.size
+        fill, drop = slots[:new.size], slots[new.size:]
+        if fill.size:
+            self.q[fill] = new
+            self.x[fill], self.p[fill] = self._x[new], self._p[new]
+            self.exact[fill], self.s[fill] = self._exact[new], out.s[new]
+            self.cost[fill], self.lam[fill], self.iterations[fill] = np.inf, self._lambda0, 0
+            self.A[fill], self.g[fill] = 0.0, 0.0
+            if trial is not None:
+                trial[fill] = out.s[new]
+        if drop.size:
+            keep = np.ones(self.q.size, dtype=bool)
+            keep[drop] = False
+            for name in self._STATE:
+                setattr(self, name, getattr(self, name)[keep])
+            if trial is not None:
+                trial = trial[keep]
+        return trial
+
+
+def _take_final_steps(evaluator, x, p, out: _Results, chunk_size: int) -> None:
     """Apply the unevaluated last steps where they do not raise the cost (in place)."""
-    idx = np.flatnonzero(np.any(final_step != 0.0, axis=1))
+    idx = np.flatnonzero(np.any(out.final_step != 0.0, axis=1))
     for lo in range(0, idx.size, chunk_size):
         i = idx[lo:lo + chunk_size]
-        trial = s[i] + final_step[i]
+        trial = out.s[i] + out.final_step[i]
         r = x[i] - evaluator.value(trial)
         new_cost = 0.5 * np.sum(p[i] * r * r, axis=1)
-        better = new_cost <= cost[i]
-        s[i[better]] = trial[better]
-        cost[i[better]] = new_cost[better]
-
-
-def _refill(active: np.ndarray, admitted: int, total: int, capacity: int) -> np.ndarray:
-    """Top the working set up to ``capacity`` with the next waiting queries."""
-    extra = min(total, admitted + max(0, capacity - active.size))
-    return np.concatenate([active, np.arange(admitted, extra)]) if extra > admitted else active
+        better = new_cost <= out.cost[i]
+        out.s[i[better]] = trial[better]
+        out.cost[i[better]] = new_cost[better]
 
 
 def _lm_step(A, g, lam, eye):
