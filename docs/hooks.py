@@ -1,9 +1,9 @@
 """mkdocs hooks: fill the gallery from the regenerated figures, keep the build green without them.
 
-The figures are produced by ``psom reproduce --all --plots docs/figures`` and are not
-committed, so the gallery lists whichever PNGs exist at build time; the reproduction
-report ``docs/reproduction.md`` is generated too, and a placeholder page stands in for it
-in a checkout that has not generated it yet.
+The figures and the report ``docs/reproduction.md`` are written by
+``psom reproduce --all --report docs`` (committed as last generated); the gallery lists
+whichever PNGs exist at build time, and a placeholder page stands in for the report in a
+checkout that lacks it.
 """
 
 from __future__ import annotations
