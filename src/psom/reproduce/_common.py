@@ -9,7 +9,7 @@ import numpy as np
 from ..baselines import BASELINES, baseline_predictions
 from . import Context, Result
 
-__all__ = ["add_baselines", "mean_norm", "plt_or_none"]
+__all__ = ["add_baselines", "mean_norm", "plt_or_none", "rng"]
 
 
 def add_baselines(res: Result, ctx: Context, label: str, quantity: str,
@@ -36,10 +36,20 @@ def mean_norm(a, axis=-1) -> float:
     return float(np.mean(np.linalg.norm(np.asarray(a, dtype=float), axis=axis)))
 
 
-def plt_or_none(ctx):
+def plt_or_none(ctx: Context):
     """matplotlib.pyplot when ``ctx.plots_dir`` is set, else None."""
     if ctx.plots_dir is None:
         return None
-    import matplotlib.pyplot as plt
-
+    try:
+        import matplotlib.pyplot as plt
+    except ImportError as exc:  # pragma: no cover - the CLI checks this first
+        raise ImportError("figures need matplotlib: pip install 'psom[plots]'") from exc
     return plt
+
+
+def rng(ctx: Context, salt: int) -> np.random.Generator:
+    """The generator of one test set: seeded by ``ctx.seed`` and a fixed per-set ``salt``.
+
+    Experiments that share a salt draw the same points (e.g. table-8.3 and table-8.3-local).
+    """
+    return np.random.default_rng([ctx.seed, salt])

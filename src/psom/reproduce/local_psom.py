@@ -1,5 +1,5 @@
 """Local-PSOM accuracy: Fig. 6.6 (Gaussian bell), Fig. 6.8 (the bell with LLM networks),
-Table 6.1 (RLC circuit), Table 8.3 L-PSOM rows.
+Table 6.1 (RLC circuit). The L-PSOM rows of Table 8.3 are in :mod:`psom.reproduce.puma`.
 
 Every model is built from the task's samples when the experiment runs; errors are
 measured on fixed-seed uniform random test points. Beside the PSOM rows sit the
@@ -10,23 +10,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..baselines import nrms
+from ..baselines import BASELINES, nrms
 from ..llm import LocalLinearMap
 from ..local import LocalPSOM
 from ..manifold import PSOM
 from ..nodes import chebyshev, equidistant
 from ..tasks import bell, rlc
 from . import Context, Result, experiment
-from ._common import add_baselines, plt_or_none
+from ._common import add_baselines, plt_or_none, rng
 
 #: s* may leave the node box by this fraction of the span: Chebyshev-sampled data put the
 #: outer nodes inside the test range (the RLC test points need up to 1/cos(pi/2n) - 1 =
 #: 15% of the half-span for n = 3; index coordinates of a local window need more).
 RLC_MARGIN = 1.0
-
-
-def _rng(ctx: Context, salt: int) -> np.random.Generator:
-    return np.random.default_rng([ctx.seed, salt])
+#: The GP baseline is left out above this many training samples (cubic cost).
+RLC_GP_MAX = 700
 
 
 def _bell_models(n: int, lam: float, subgrids):
@@ -48,7 +46,7 @@ def fig_6_6(ctx: Context) -> Result:
     ns = (3, 5) if ctx.quick else tuple(range(3, 11))
     n_test = 100 if ctx.quick else 500
     res = Result()
-    T = bell.random_points(n_test, _rng(ctx, 66))
+    T = bell.random_points(n_test, rng(ctx, 66))
     X = np.c_[T, np.full(n_test, np.nan)]
     curves: dict[tuple[float, str], list[tuple[int, float]]] = {}
     for lam in (0.3, 0.5):
@@ -69,9 +67,9 @@ def fig_6_6(ctx: Context) -> Result:
                                   W[:, 2:], T, grid=[equidistant(n, *bell.RANGE)] * 2)
             for name, pred in preds.items():
                 curves.setdefault((lam, name), []).append((n, score(pred)))
-    rms = {(lam, name, n): v for (lam, name), pts in curves.items() for n, v in pts}
+    rms_at = {(lam, name, n): v for (lam, name), pts in curves.items() for n, v in pts}
     for lam in (0.3, 0.5):
-        same3 = abs(rms[(lam, "PSOM", 3)] - rms[(lam, "C-PSOM", 3)])
+        same3 = abs(rms_at[(lam, "PSOM", 3)] - rms_at[(lam, "C-PSOM", 3)])
         res.notes.append(f"lambda={lam}: |RMS(PSOM) - RMS(C-PSOM)| at n=3 is {same3:.2g} (the "
                          "book: they coincide, both node sets are affine images of each other).")
     res.notes += [
@@ -128,7 +126,7 @@ def fig_6_8(ctx: Context) -> Result:
     lam, n, many = 0.5, 5, 100
     n_test = 100 if ctx.quick else 500
     res = Result()
-    T = bell.random_points(n_test, _rng(ctx, 66))
+    T = bell.random_points(n_test, rng(ctx, 66))
     goal = bell.bell(T, lam)
     score = lambda pred: float(np.sqrt(np.mean((pred[:, :1] - goal) ** 2)))  # noqa: E731
     models = _bell_models(n, lam, (2,))
@@ -138,7 +136,7 @@ def fig_6_8(ctx: Context) -> Result:
         res.add(f"{name} {n}x{n} ({n * n} samples)", "RMS", None, score(out.x[:, 2:]))
         surfaces[f"{name} {n}x{n}"] = model
     W = models["PSOM"].weights.reshape(-1, 3)
-    dense = bell.random_points(many * n * n, _rng(ctx, 68))
+    dense = bell.random_points(many * n * n, rng(ctx, 68))
     sample_sets = {f"{n * n} samples": (W[:, :2], W[:, 2:]),
                    f"{many * n * n} samples": (dense, bell.bell(dense, lam))}
     for shape in LLM_LATTICES:
@@ -211,7 +209,7 @@ def table_6_1(ctx: Context) -> Result:
         book = {k: v for k, v in book.items() if k[1] <= 5}
     n_test = 200 if ctx.quick else 1000
     res = Result()
-    T = rlc.sample_inputs(n_test, _rng(ctx, 61))
+    T = rlc.sample_inputs(n_test, rng(ctx, 61))
     goal = rlc.impedance(T)
     X = np.c_[T, np.full((n_test, 2), np.nan)]
     spread = goal.std(axis=0)
@@ -251,64 +249,14 @@ def table_6_1(ctx: Context) -> Result:
     return res
 
 
-#: The GP baseline is left out above this many training samples (cubic cost).
-RLC_GP_MAX = 700
-
-
 def _rlc_baselines(res: Result, ctx: Context, n: int, T, goal) -> None:
     """Baseline rows on the n^4 Chebyshev samples that the PSOM rows with this n use."""
     W = PSOM.from_function(rlc.impedance, rlc.RANGES, [n] * 4, spacing="chebyshev").weights
     W = W.reshape(-1, 6)
     grid = [chebyshev(n, lo, hi) for lo, hi in rlc.RANGES]
-    methods = [m for m in ("RBF", "RGI", "GP", "MLP") if m != "GP" or len(W) <= RLC_GP_MAX]
+    methods = [m for m in BASELINES if m != "GP" or len(W) <= RLC_GP_MAX]
     label = f"{n}^4 samples"
     preds = add_baselines(res, ctx, label, "Z-NRMS", lambda p: nrms(p[:, 0], goal[:, 0]),
                           W[:, :4], W[:, 4:], T, grid=grid, methods=methods)
     for name, pred in preds.items():
         res.add(f"{label} {name}", "Phi-NRMS", None, nrms(pred[:, 1], goal[:, 1]))
-
-
-@experiment("table-8.3-local", section="8.2",
-            title="3-DOF inverse Puma kinematics, L-PSOM rows of Table 8.3")
-def table_8_3_local(ctx: Context) -> Result:
-    from ..tasks import puma
-    from .puma import _BASELINE_NOTE, _baselines
-
-    book = {4: (6.7, 0.041), 5: (2.4, 0.0059), 7: (1.3, 0.018)}
-    if ctx.quick:
-        book = {4: book[4]}
-    n_test = 50 if ctx.quick else 500
-    res = Result()
-    problem = puma.puma_problem(3)
-    X = problem.queries(problem.sample_angles(n_test, _rng(ctx, 83)))
-    goal = X[:, 3:]
-
-    def add_rows(label, q_pred, book_values=(None, None)):
-        delta = problem.deviations(q_pred, X)["position"]
-        err = np.linalg.norm(delta, axis=1)
-        res.add(label, "mean position error", book_values[0], err.mean(), "mm")
-        res.add(label, "NRMS", book_values[1], nrms(goal + delta, goal))
-        res.add(label, "max position error", None, err.max(), "mm")
-
-    for n, values in book.items():
-        full = problem.build(n)
-        for sub in (3,):
-            model = LocalPSOM(full.weights, full.nodes, subgrid=sub, names=full.names)
-            out = model.complete(X, margin=0.1)
-            label = f"{sub}x{sub}x{sub} L-PSOM of {n}x{n}x{n}"
-            add_rows(label, problem.angles(out.x), values)
-            res.add(label, "converged", None, out.converged.mean(), "fraction")
-        # The L-PSOM's samples are the full grid's: the baselines learn pose -> angles from them.
-        for name, q_pred in _baselines(ctx, full, problem, X).items():
-            add_rows(f"{n}x{n}x{n} samples, {name}", q_pred)
-    res.notes += [
-        f"{n_test} random test points (joint angles uniform in the book's ranges, wrist at mid "
-        "range, l_z = 0, FGL parameters), the same seed as table-8.3; border-inclusive "
-        "equidistant samples; centred 3x3x3 window on the nearest node (Fig. 6.4a).",
-        "NRMS = RMS |error| / RMS |goal - mean goal|; the book's NRMS column is not "
-        "consistent with its mean errors for these rows (e.g. 1.3 mm with NRMS 0.018, "
-        "6.7 mm with 0.041), so compare the mean errors.",
-        _BASELINE_NOTE.split(" RGI needs")[0] + " (RGI cannot learn the inverse map from "
-        "scattered poses.)" + (" --quick runs the RBF baseline only." if ctx.quick else ""),
-    ]
-    return res

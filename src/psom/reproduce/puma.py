@@ -1,7 +1,7 @@
 """Tables 8.2 and 8.3 (and Fig. 8.7): inverse Puma 560 kinematics with a PSOM (Sect. 8.2).
 
-The PSOM is built from the forward kinematics on a joint-angle grid, then asked for
-the angles of random goal poses; the error is the deviation of the pose attained by
+The PSOM (and the L-PSOM of Table 8.3's last rows) is built from the forward kinematics
+on a joint-angle grid, then asked for the angles of random goal poses; the error is the deviation of the pose attained by
 the true forward kinematics of those angles from the goal.
 
 NRMS of a vector quantity v over the test set is RMS|Delta v| / RMS|v - mean v|
@@ -16,8 +16,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..baselines import baseline_predictions, nrms, spread
+from ..local import LocalPSOM
 from ..tasks import puma
 from . import Context, Result, experiment
+from ._common import plt_or_none, rng
 
 #: s* may leave the node box by this fraction of each axis' node span. The test points
 #: fill the sampled range, which reaches 1/cos(pi/2n) - 1 (7.7 % for n = 3) of the
@@ -102,10 +104,6 @@ def _add_forward_rows(res: Result, label: str, model, problem, q) -> None:
                 np.linalg.norm(r - truth, axis=1).mean(), "mm")
 
 
-def _rng(ctx: Context, salt: int) -> np.random.Generator:
-    return np.random.default_rng([ctx.seed, salt])
-
-
 @experiment("table-8.3", section="8.2", title="3-DOF inverse Puma kinematics (PSOM, C-PSOM)")
 def table_8_3(ctx: Context) -> Result:
     book = {(3, "equidistant"): (17, 0.041), (3, "chebyshev"): (11, 0.027),
@@ -114,7 +112,7 @@ def table_8_3(ctx: Context) -> Result:
     n_test = 50 if ctx.quick else 500
     res = Result()
     problem = puma.puma_problem(3)
-    q_test = problem.sample_angles(n_test, _rng(ctx, 83))
+    q_test = problem.sample_angles(n_test, rng(ctx, 83))
     X = problem.queries(q_test)
     for (n, spacing), values in book.items():
         model = problem.build(n, spacing)
@@ -141,6 +139,44 @@ def table_8_3(ctx: Context) -> Result:
     return res
 
 
+#: Window of the L-PSOM rows of Table 8.3: 3 nodes per axis out of the full grid.
+LOCAL_SUBGRID = 3
+
+
+@experiment("table-8.3-local", section="8.2",
+            title="3-DOF inverse Puma kinematics, L-PSOM rows of Table 8.3")
+def table_8_3_local(ctx: Context) -> Result:
+    book = {4: (6.7, 0.041), 5: (2.4, 0.0059), 7: (1.3, 0.018)}
+    if ctx.quick:
+        book = {4: book[4]}
+    n_test = 50 if ctx.quick else 500
+    res = Result()
+    problem = puma.puma_problem(3)
+    X = problem.queries(problem.sample_angles(n_test, rng(ctx, 83)))
+    sub = LOCAL_SUBGRID
+    for n, values in book.items():
+        full = problem.build(n)
+        model = LocalPSOM(full.weights, full.nodes, subgrid=sub, names=full.names)
+        out = model.complete(X, margin=MARGIN)
+        label = f"{sub}x{sub}x{sub} L-PSOM of {n}x{n}x{n}"
+        _add_position_rows(res, label, problem, problem.angles(out.x), X, values)
+        res.add(label, "converged", None, out.converged.mean(), "fraction")
+        # The L-PSOM's samples are the full grid's: the baselines learn pose -> angles from them.
+        for name, q_pred in _baselines(ctx, full, problem, X).items():
+            _add_position_rows(res, f"{n}x{n}x{n} samples, {name}", problem, q_pred, X)
+    res.notes += [
+        f"{n_test} random test points (joint angles uniform in the book's ranges, wrist at mid "
+        "range, l_z = 0, FGL parameters), the same seed as table-8.3; border-inclusive "
+        "equidistant samples; centred 3x3x3 window on the nearest node (Fig. 6.4a).",
+        "NRMS = RMS |error| / RMS |goal - mean goal|; the book's NRMS column is not "
+        "consistent with its mean errors for these rows (e.g. 1.3 mm with NRMS 0.018, "
+        "6.7 mm with 0.041), so compare the mean errors.",
+        _BASELINE_NOTE.split(" RGI needs")[0] + " (RGI cannot learn the inverse map from "
+        "scattered poses.)" + (" --quick runs the RBF baseline only." if ctx.quick else ""),
+    ]
+    return res
+
+
 @experiment("table-8.2", section="8.2", title="6-DOF inverse Puma kinematics, 3^6 PSOM in 15-D",
             plots=True)
 def table_8_2(ctx: Context) -> Result:
@@ -150,7 +186,7 @@ def table_8_2(ctx: Context) -> Result:
             (200, "chebyshev"): (14, 0.034, 0.022, 0.035, 0.021, 0.035)}
     n_test = 50 if ctx.quick else 1000
     res = Result()
-    q_test = puma.puma_problem(6).sample_angles(n_test, _rng(ctx, 82))
+    q_test = puma.puma_problem(6).sample_angles(n_test, rng(ctx, 82))
     figure_data = None
     for (lz, spacing), values in book.items():
         model, problem = puma.inverse_6dof_problem(3, spacing, tool_lz=float(lz))
@@ -201,17 +237,14 @@ def table_8_2(ctx: Context) -> Result:
          "half the cost; they lie near the theta5 = 0 wrist singularity (border of the range), "
          "where only theta4 + theta6 is determined; both minima keep the error within the usual "
          "approximation error (compare 'best of 5 starts').")]
-    if ctx.plots_dir is not None and figure_data is not None:
-        _figure_8_7(ctx, res, *figure_data)
+    plt = plt_or_none(ctx)
+    if plt is not None and figure_data is not None:
+        _figure_8_7(ctx, res, plt, *figure_data)
     return res
 
 
-def _figure_8_7(ctx: Context, res: Result, problem, goal, err, delta) -> None:
+def _figure_8_7(ctx: Context, res: Result, plt, problem, goal, err, delta) -> None:
     """Fig. 8.7: test positions with their deviations (double size) and the arm at mid range."""
-    try:
-        import matplotlib.pyplot as plt
-    except ImportError as exc:  # pragma: no cover - the CLI checks this first
-        raise ImportError("Fig. 8.7 needs matplotlib: pip install 'psom[plots]'") from exc
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     tips = goal + 2.0 * delta

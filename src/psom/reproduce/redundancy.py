@@ -15,6 +15,7 @@ import numpy as np
 from ..modulation import WeightSchedule, augment, complete_modulated, discomfort
 from ..tasks import puma
 from . import Context, Result, experiment
+from ._common import plt_or_none, rng
 
 RATIO = np.array([0.0, 0.04, 0.06, 1.0, 1.0, 0.04])
 FRACTION = 0.005
@@ -72,10 +73,10 @@ def sect_8_4(ctx: Context) -> Result:
     res.add("all starts", "mean iterations (all stages)", None, out.iterations.mean())
 
     # The lazy robot: from the current s*, a nearby goal is reached with small joint motion.
-    rng = np.random.default_rng([ctx.seed, 84])
+    gen = rng(ctx, 84)
     n_lazy = 10 if ctx.quick else 100
-    q_cur = problem.sample_angles(n_lazy, rng)
-    q_next = np.clip(q_cur + np.radians(5.0) * rng.standard_normal(q_cur.shape), lo, hi)
+    q_cur = problem.sample_angles(n_lazy, gen)
+    q_next = np.clip(q_cur + np.radians(5.0) * gen.standard_normal(q_cur.shape), lo, hi)
     Xl = np.full((n_lazy, aug.d), np.nan)
     Xl[:, pos] = problem.features(q_next)[:, :3]
     lazy = aug.complete(Xl, s0=q_cur, margin=0.1)
@@ -102,8 +103,9 @@ def sect_8_4(ctx: Context) -> Result:
         f"lazy robot: {n_lazy} random current configurations, goals 5 deg (normal per joint) "
         "away; |dq| = joint distance between current and completed configuration.",
     ]
-    if ctx.plots_dir is not None:
-        _plot(ctx, res, problem, path[:, 0])
+    plt = plt_or_none(ctx)
+    if plt is not None:
+        _plot(ctx, res, plt, problem, path[:, 0])
     return res
 
 
@@ -112,10 +114,8 @@ def _position_error(problem, q, goal) -> np.ndarray:
     return np.linalg.norm(problem.features(q)[:, :3] - goal, axis=1)
 
 
-def _plot(ctx: Context, res: Result, problem, qs: np.ndarray) -> None:
+def _plot(ctx: Context, res: Result, plt, problem, qs: np.ndarray) -> None:
     """Fig. 8.11d: the arm at every stage, equal axes, plus the joint angles per stage."""
-    import matplotlib.pyplot as plt
-
     frames = problem.chain.frames(problem.full_angles(qs))  # (T, links + 2, 4, 4)
     pts = 1000.0 * frames[..., :3, 3]
     colours = plt.cm.viridis(np.linspace(0.0, 1.0, len(pts)))
