@@ -14,13 +14,13 @@ def _plane() -> PSOM:
     return PSOM(surfaces.tilted_plane(), [surfaces.NODES] * 2, names=["x1", "x2", "x3"])
 
 
-def _grid(k: int) -> tuple[np.ndarray, np.ndarray]:
+def _grid(k: int) -> np.ndarray:
+    """The k x k grid of [0, 1]^2 as (k*k, 2) points, first coordinate slowest."""
     a = np.linspace(0.0, 1.0, k)
-    g1, g2 = np.meshgrid(a, a, indexing="ij")
-    return g1.ravel(), g2.ravel()
+    return np.stack(np.meshgrid(a, a, indexing="ij"), -1).reshape(-1, 2)
 
 
-def _plane_figure(ctx, res, name, model, X, comp, inputs):
+def _plane_figure(ctx, res, name, model, X, comp, free: int):
     plt = plt_or_none(ctx)
     if plt is None:
         return
@@ -38,7 +38,7 @@ def _plane_figure(ctx, res, name, model, X, comp, inputs):
     ax.scatter(*W.T, c="k")
     ax.set_title("(c) completion")
     ax = fig.add_subplot(144)
-    out = [k for k in range(3) if k != inputs[0]]
+    out = [k for k in range(3) if k != free]
     ax.plot(comp.x[:, out[0]], comp.x[:, out[1]], ".", ms=3)
     ax.set_title(f"(d) x{out[0] + 1}-x{out[1] + 1} projection")
     ctx.savefig(fig, name, res)
@@ -47,23 +47,25 @@ def _plane_figure(ctx, res, name, model, X, comp, inputs):
 def _plane_completion(ctx: Context, name: str, given: tuple[int, int], free: int) -> Result:
     res = Result()
     model = _plane()
-    g1, g2 = _grid(10)
-    X = np.full((g1.size, 3), np.nan)
-    X[:, given[0]], X[:, given[1]] = g1, g2
+    G = _grid(10)
+    X = np.full((len(G), 3), np.nan)
+    X[:, given] = G
     comp = model.complete(X)
-    truth = 1.0 - X[:, 3 - free]          # on x2 + x3 = 1 the free one is 1 - the other
+    truth = (surfaces.plane_x2 if free == 1 else surfaces.plane_x3)(X[:, 0], X[:, 3 - free])
     err = np.abs(comp.x[:, free] - truth)
     res.add(f"10x10 grid, I = {{{given[0] + 1},{given[1] + 1}}}", f"max |dx{free + 1}|", None,
             err.max())
+    # The lattice coordinates of a point on the plane are (x1, x3) (see tilted_plane).
+    x3 = X[:, 2] if free == 1 else truth
     res.add("best match s* vs rectangular grid", "max |ds*|", None,
-            np.abs(comp.s - np.stack([g1, X[:, 2] if free == 1 else 1.0 - X[:, 1]], 1)).max())
+            np.abs(comp.s - np.stack([X[:, 0], x3], 1)).max())
     res.add("converged", "fraction", None, np.mean(comp.converged))
     res.notes.append("Nine reference vectors on the plane x2 + x3 = 1 (ours; the book shows a tilted "
                      "plane without coordinates). Quadratic Lagrange bases through equidistant "
                      "collinear points are linear, so the PSOM represents the plane exactly: the "
                      "remaining errors are the search's stopping tolerance (xtol = 1e-4 on the "
                      "step; the last step is quadratically smaller).")
-    _plane_figure(ctx, res, name, model, np.nan_to_num(X), comp, [free])
+    _plane_figure(ctx, res, name, model, np.nan_to_num(X), comp, free)
     return res
 
 
@@ -83,8 +85,7 @@ def fig_4_7(ctx: Context) -> Result:
     W = surfaces.sphere_octant()
     model = PSOM(W, [surfaces.NODES] * 2, names=["x1", "x2", "x3"])
     k = 7 if ctx.quick else 15
-    a = np.linspace(0.0, 1.0, k)
-    S = np.stack(np.meshgrid(a, a, indexing="ij"), -1).reshape(-1, 2)
+    S = _grid(k)
     radius = np.linalg.norm(model(S), axis=1)
     res.add(f"{k}x{k} grid in S", "max ||w(s)| - 1|", None, np.abs(radius - 1).max())
     # Test points on the sphere patch the mesh covers (azimuth 0..90, polar 30..90 degrees).

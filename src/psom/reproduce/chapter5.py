@@ -27,7 +27,7 @@ def _rms(pred, truth) -> float:
     return float(np.sqrt(np.mean(np.sum((pred - truth) ** 2, axis=-1))))
 
 
-def _multiple_solutions(model: PSOM, targets: np.ndarray) -> tuple[float, np.ndarray]:
+def _multiple_solutions(model: PSOM, targets: np.ndarray) -> float:
     """Fraction of X_34 targets with more than one exact best match s* (from 4x4 starts)."""
     starts = toymaps.s_grid(4)
     B, K = len(targets), len(starts)
@@ -39,7 +39,7 @@ def _multiple_solutions(model: PSOM, targets: np.ndarray) -> tuple[float, np.nda
     exact = (comp.cost < 1e-12).reshape(B, K) & box.reshape(B, K)
     gap = np.linalg.norm(s[:, :, None] - s[:, None, :], axis=-1)
     pair = exact[:, :, None] & exact[:, None, :] & (gap > 1e-3)
-    return float(np.mean(np.any(pair, axis=(1, 2)))), s
+    return float(np.mean(np.any(pair, axis=(1, 2))))
 
 
 def _grid_figure(ctx, res, name, models, titles, k=15, scales=(1.0,)):
@@ -62,7 +62,9 @@ def _grid_figure(ctx, res, name, models, titles, k=15, scales=(1.0,)):
     ctx.savefig(fig, name, res)
 
 
-def _fit_rows(res: Result, ctx: Context, n: int) -> PSOM:
+def _annulus_fit(ctx: Context, name: str, n: int, note: str) -> Result:
+    """Fig. 5.1 / 5.2: an n x n PSOM of the quarter annulus against the target and baselines."""
+    res = Result()
     model = _model(toymaps.grid_4d(n))
     k = 8 if ctx.quick else 15
     S = toymaps.s_grid(k)
@@ -71,27 +73,25 @@ def _fit_rows(res: Result, ctx: Context, n: int) -> PSOM:
     W = model.weights.reshape(-1, 4)
     add_baselines(res, ctx, f"{n}x{n} samples", "RMS |dX34|", lambda p: _rms(p, truth), W[:, :2],
                   W[:, 2:], S, grid=model.nodes)
-    return model
+    res.notes.append(note)
+    _grid_figure(ctx, res, name, [model], [f"{n}x{n} PSOM, X34 projection"])
+    return res
 
 
 @experiment("fig-5.1", section="5.1", title="3x3 PSOM in a 4-D embedding space", plots=True)
 def fig_5_1(ctx: Context) -> Result:
-    res = Result()
-    model = _fit_rows(res, ctx, 3)
-    res.notes.append("Target X34 = quarter annulus (1 + s2)(cos, sin)(pi s1 / 2), X12 = s (ours). "
-                     "Baselines get the same nine (X12, X34) samples; RGI is linear (3 nodes).")
-    _grid_figure(ctx, res, "fig-5.1", [model], ["3x3 PSOM, X34 projection"])
-    return res
+    return _annulus_fit(ctx, "fig-5.1", 3,
+                        "Target X34 = quarter annulus (1 + s2)(cos, sin)(pi s1 / 2), X12 = s "
+                        "(ours). Baselines get the same nine (X12, X34) samples; RGI is linear "
+                        "(3 nodes).")
 
 
 @experiment("fig-5.2", section="5.1", title="2x2 PSOM in a 4-D embedding space", plots=True)
 def fig_5_2(ctx: Context) -> Result:
-    res = Result()
-    model = _fit_rows(res, ctx, 2)
-    res.notes.append("Same corners as fig-5.1: with two nodes per axis the bending is lost, the "
-                     "error is the annulus' curvature; the RBF baseline needs >= 4 samples.")
-    _grid_figure(ctx, res, "fig-5.2", [model], ["2x2 PSOM, X34 projection"])
-    return res
+    return _annulus_fit(ctx, "fig-5.2", 2,
+                        "Same corners as fig-5.1: with two nodes per axis the bending is lost, "
+                        "the error is the annulus' curvature; the RBF baseline needs >= 4 "
+                        "samples.")
 
 
 def _soap_film_rows(res: Result, W: np.ndarray, label: str, k: int) -> PSOM:
@@ -154,17 +154,15 @@ def fig_5_7(ctx: Context) -> Result:
     for n, (a, b) in ((2, ((0, 0), (1, 0))), (3, ((2, 1), (2, 2)))):
         good = _model(toymaps.grid_4d(n))
         bad = _model(toymaps.swap_nodes(good.weights, a, b))
-        models += [bad]
+        models.append(bad)
         nodes = bad.node_points().reshape(-1, 2)
         res.add(f"{n}x{n} swapped {a}<->{b}", "max |w(a) - w_a|", None,
                 np.abs(bad(nodes) - bad.weights.reshape(-1, 4)).max())
         res.add(f"{n}x{n} swapped", "RMS |dX34| vs target", None, _rms(bad(S)[:, 2:], truth))
         res.add(f"{n}x{n} correct", "RMS |dX34| vs target", None, _rms(good(S)[:, 2:], truth))
-        targets = bad(toymaps.s_grid(k))[:, 2:]
-        frac, _ = _multiple_solutions(bad, targets)
-        res.add(f"{n}x{n} swapped, inverse X34 -> s", "fraction with > 1 best match", None, frac)
-        frac, _ = _multiple_solutions(good, good(toymaps.s_grid(k))[:, 2:])
-        res.add(f"{n}x{n} correct, inverse X34 -> s", "fraction with > 1 best match", None, frac)
+        for kind, model in (("swapped", bad), ("correct", good)):
+            res.add(f"{n}x{n} {kind}, inverse X34 -> s", "fraction with > 1 best match", None,
+                    _multiple_solutions(model, model(S)[:, 2:]))
     res.notes.append("Inverse completions are started from a 4x4 grid of points in S; a target counts as "
                      "ambiguous when two exact (cost < 1e-12) solutions inside the node box "
                      "differ by more than 1e-3 in s.")
