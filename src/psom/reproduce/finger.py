@@ -20,10 +20,10 @@ def _model(n: int) -> PSOM:
                               finger.RANGES, [n] * 3, names=finger.NAMES)
 
 
-def _test_set(seed: int, size: int) -> tuple[np.ndarray, np.ndarray]:
+def _test_targets(seed: int, size: int) -> np.ndarray:
+    """Tip positions (size, 3) of joint angles drawn uniformly in the finger's ranges."""
     rng = np.random.default_rng(seed)
-    theta = rng.uniform(finger.RANGES[:, 0], finger.RANGES[:, 1], (size, 3))
-    return theta, finger.forward(theta)
+    return finger.forward(rng.uniform(finger.RANGES[:, 0], finger.RANGES[:, 1], (size, 3)))
 
 
 def _psom_inverse(model: PSOM, r: np.ndarray) -> np.ndarray:
@@ -45,7 +45,7 @@ _BOOK_8_1 = {"MLP 3-50-3": (0.72, 0.57, 0.54), "MLP 3-100-3": (0.86, 0.64, 0.51)
 @experiment("table-8.1", section="8.1", title="TUM-like finger: inverse kinematics r -> theta")
 def table_8_1(ctx: Context) -> Result:
     res = Result()
-    _theta, r = _test_set(ctx.seed, 100 if ctx.quick else 500)
+    r = _test_targets(ctx.seed, 100 if ctx.quick else 500)
     sizes = (3,) if ctx.quick else (3, 4, 5)
     for j, n in enumerate(sizes):
         model = _model(n)
@@ -71,8 +71,8 @@ def table_8_1(ctx: Context) -> Result:
                      "not apply (the inputs r are not on a grid). At the banana tip several "
                      "training samples share one position r with different theta3, so the exact "
                      "interpolants (RBF, and the GP, whose maximum-likelihood length scales "
-                     "collapse to their lower bound) are ill-posed: the PSOM's lattice resolves this, a one-way "
-                     "regressor cannot.")
+                     "collapse to their lower bound) are ill-posed: the PSOM's lattice resolves "
+                     "this, a one-way regressor cannot.")
     return res
 
 
@@ -80,7 +80,7 @@ def table_8_1(ctx: Context) -> Result:
             plots=True)
 def fig_8_3(ctx: Context) -> Result:
     res = Result()
-    _theta, r = _test_set(ctx.seed, 100 if ctx.quick else 500)
+    r = _test_targets(ctx.seed, 100 if ctx.quick else 500)
     sizes = (3, 4) if ctx.quick else tuple(range(3, 9))
     errors = []
     for n in sizes:

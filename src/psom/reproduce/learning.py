@@ -7,6 +7,7 @@ import numpy as np
 from ..fitting import fit
 from ..manifold import PSOM
 from ..tasks.barrel import barrel, barrel_grid, barrel_samples
+from ..tasks.puma import puma_problem
 from . import Context, Result, experiment
 from ._common import plt_or_none
 
@@ -69,10 +70,10 @@ def fig_4_9(ctx: Context) -> Result:
     curves = {}
     for rule in ("ritter", "walter"):
         model = PSOM([[-1.0, 1.0], [0.0, 0.0], [1.0, 1.0]])
-        curves[rule] = [model(np.linspace(-1, 1, 101)[:, None])]
+        curves[rule] = [model(_GRID[:, None])]
         for e in range(epochs):
             model.adapt(X[e * per_epoch:(e + 1) * per_epoch], [1.0, 0.0], rate=0.15, rule=rule)
-            curves[rule].append(model(np.linspace(-1, 1, 101)[:, None]))
+            curves[rule].append(model(_GRID[:, None]))
             dev = float(np.max(np.abs(_parabola_curve(model) - _GRID ** 2)))
             if rule == "ritter" or e == epochs - 1:
                 res.add(f"Eq. {'4.15' if rule == 'ritter' else '4.14'}, epoch {e + 1}",
@@ -153,11 +154,18 @@ def fig_5_5(ctx: Context) -> Result:
     return res
 
 
+def _puma_errors(model: PSOM, arm, q, weights=None) -> tuple[float, float]:
+    """Mean position error (mm) and joint-angle error (deg) of completing the angles of the
+    poses of ``q`` (B, 3) on ``arm``, with metric ``weights`` (None: the model's default)."""
+    goal = arm.queries(q)
+    pred = arm.angles(model.complete(goal, weights, margin=0.1).x)
+    return (arm.position_error(pred, goal).mean(),
+            np.degrees(np.linalg.norm(pred - q, axis=1)).mean())
+
+
 @experiment("fig-8.8", section="8.3",
             title="3-DOF Puma C-PSOM: adaptation from noisy data and to a longer tool", plots=True)
 def fig_8_8(ctx: Context) -> Result:
-    from ..tasks.puma import puma_problem
-
     res = Result()
     half = 150 if ctx.quick else 400
     every = 25 if ctx.quick else 10
@@ -169,9 +177,9 @@ def fig_8_8(ctx: Context) -> Result:
     cart = np.zeros((seeds, marks.size))
     ang = np.zeros((seeds, marks.size))
     jump = np.zeros((seeds, 2))
+    clean = arms[0].build(3, "chebyshev")
     for k in range(seeds):
         rng = np.random.default_rng(ctx.seed + k)
-        clean = arms[0].build(3, "chebyshev")
         W = clean.weights.copy()
         W[..., 3:] += rng.normal(0.0, 50.0, W[..., 3:].shape)
         model = PSOM(W, clean.nodes, names=clean.names)
@@ -181,13 +189,6 @@ def fig_8_8(ctx: Context) -> Result:
         inputs = np.r_[np.zeros(3), full[3:]]
         train = [arm.embed(arm.sample_angles(half, rng)) for arm in arms]
         tests = [arm.sample_angles(n_test, rng) for arm in arms]
-
-        def evaluate(arm, q):
-            goal = arm.queries(q)
-            pred = arm.angles(model.complete(goal, inputs, margin=0.1).x)
-            return (arm.position_error(pred, goal).mean(),
-                    np.degrees(np.linalg.norm(pred - q, axis=1)).mean())
-
         for i, t in enumerate(marks):
             phase = 0 if t < half else 1
             if i > 0:
@@ -195,8 +196,8 @@ def fig_8_8(ctx: Context) -> Result:
                 chunk = np.concatenate(train)[lo:t]
                 model.adapt(chunk, full, rate=eps[lo:t, None], margin=0.1)
             if t == half:
-                jump[k] = evaluate(arms[0], tests[0])
-            cart[k, i], ang[k, i] = evaluate(arms[phase], tests[phase])
+                jump[k] = _puma_errors(model, arms[0], tests[0], inputs)
+            cart[k, i], ang[k, i] = _puma_errors(model, arms[phase], tests[phase], inputs)
     c, a = cart.mean(axis=0), ang.mean(axis=0)
 
     def at(t):
@@ -215,12 +216,9 @@ def fig_8_8(ctx: Context) -> Result:
     for t in (half + 100, 2 * half):
         res.add(label(t) + ", l_z = 350 mm", "mean |dr|", None, c[at(t)], "mm")
         res.add(label(t) + ", l_z = 350 mm", "mean |dtheta|", None, a[at(t)], "deg")
-    reference = arms[0].build(3, "chebyshev")
     q = arms[0].sample_angles(n_test, np.random.default_rng(ctx.seed + 99))
-    goal = arms[0].queries(q)
-    pred = arms[0].angles(reference.complete(goal, margin=0.1).x)
     res.add("noise-free 3x3x3 C-PSOM, l_z = 200 mm (no learning)", "mean |dr|", None,
-            arms[0].position_error(pred, goal).mean(), "mm")
+            _puma_errors(clean, arms[0], q)[0], "mm")
     res.notes.append(
         f"Mean over {seeds} noise draws; {n_test} test configurations per arm, tested by "
         "completing theta from r (metric Eq. 8.3 of the noisy map) and moving the true arm. "
