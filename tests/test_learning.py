@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from psom import PSOM, PSOMError, ShapeError, NonFiniteError, MetricError, adapt, self_organize
+from psom import PSOM, PSOMError, ShapeError, NonFiniteError, MetricError, self_organize
 from psom.learning import lattice_coordinates, tensor_basis
 from psom.tasks.barrel import barrel, barrel_grid
 

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..errors import NonFiniteError, ShapeError
+from ..errors import NonFiniteError, PSOMError, ShapeError
 from ..nodes import equidistant
 
 __all__ = ["BARREL_NAMES", "barrel", "barrel_samples", "barrel_grid"]
@@ -103,7 +103,7 @@ def barrel_samples(shape: Sequence[int] = (3, 3, 3), jitter: float = 0.0,
     Returns
     -------
     grid : ndarray, shape (n1, n2, n3, 3)
-        The nominal grid positions (the node locations a a PSOM would assign).
+        The nominal grid positions (the node locations a PSOM would assign).
     samples : ndarray, shape (n1, n2, n3, 6)
         The samples (x1..x6) at the jittered positions, in grid order.
 
@@ -116,7 +116,7 @@ def barrel_samples(shape: Sequence[int] = (3, 3, 3), jitter: float = 0.0,
     W, axes = barrel_grid(shape)
     jitter = float(jitter)
     if not (np.isfinite(jitter) and 0.0 <= jitter <= 0.5):
-        raise ValueError(f"jitter must lie in [0, 0.5] (fraction of the node spacing), got {jitter}")
+        raise PSOMError(f"jitter must lie in [0, 0.5] (fraction of the node spacing), got {jitter}")
     grid = W[..., :3]
     spacing = np.array([a[1] - a[0] for a in axes])
     rng = np.random.default_rng(random_state)

@@ -6,8 +6,8 @@ our own (numbers comparable in kind, not digit for digit):
 - a cardanic base joint: sideways gyring theta3 in [-15, 15] degrees about the palm
   normal z, then adduction (flexion) theta4 in [0, 90] degrees about the rotated x axis;
 - two coupled joints theta5 = theta6 in [0, 90] degrees about parallel x axes;
-- links l1 = 48, l2 = 30, l3 = 22 mm (a workspace about 160 mm long, as the book's); the straight finger points along +y and flexes
-  towards -z (the palm side).
+- links l1 = 48, l2 = 30, l3 = 22 mm (a workspace about 160 mm long, as the book's);
+  the straight finger points along +y and flexes towards -z (the palm side).
 
 At full adduction with the distal joints straight (theta4 = 90, theta5 = 0) the finger
 points along the theta3 axis, so the sideways edge of the workspace contracts to a

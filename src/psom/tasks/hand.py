@@ -60,9 +60,12 @@ _THUMB_CLOSED = np.array([[-9.0, -4.0, -2.0], [-12.0, 2.0, -8.0], [-4.0, 6.0, -1
 
 
 def _skeleton(closure: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Capsules of the posture: start points (S, 3), end points (S, 3), radii (S,)."""
+    """Capsules of the posture: start points (S, 3), end points (S, 3), radii (S,).
+
+    Order: the arm, four palm capsules, three phalanges per finger (index first), the thumb.
+    """
     starts, ends, radii = [[0.0, -45.0, 0.0]], [[0.0, -12.0, 0.0]], [7.0]   # the arm
-    for x in (-7.5, -2.5, 2.5, 7.5):                                           # the palm
+    for x, _lengths, _r in _FINGERS:                                           # the palm
         starts.append([x, -10.0, 0.0])
         ends.append([x, _KNUCKLE_Y, 0.0])
         radii.append(3.6)
@@ -98,8 +101,8 @@ def fingertip(closure: float, rotation_deg: float) -> np.ndarray:
     >>> np.round(fingertip(0.0, 0.0), 6)     # open hand, palm view: straight up
     array([32.5,  9. ])
     """
-    _starts, ends, _ = _skeleton(closure)
-    return _to_image(ends[1 + 4 + 2], rotation_deg)
+    _, ends, _ = _skeleton(closure)
+    return _to_image(ends[1 + 4 + 2], rotation_deg)    # after the arm and the palm
 
 
 def render(closure: float, rotation_deg: float) -> np.ndarray:

@@ -93,7 +93,8 @@ class MonocularSetup:
 
     def camera(self, radius: float, azimuth: float) -> PinholeCamera:
         """The camera at horizontal distance ``radius`` and ``azimuth``, aimed at the fixation point."""
-        pos = self.fixation + [radius * np.sin(azimuth), -radius * np.cos(azimuth), self.height]
+        # the tripod height is measured from the table, not from the fixation point
+        pos = self.fixation + [radius * np.sin(azimuth), -radius * np.cos(azimuth), 0.0]
         pos[2] = self.height
         return PinholeCamera.aimed(pos, self.fixation, focal=self.focal, center=self.center)
 
