@@ -97,3 +97,15 @@ def test_finger_inverse_kinematics():
     mm = _rows("fig-8.3")
     assert (mm[("PSOM n=4", "mean Cartesian deviation")].measured
             < mm[("PSOM n=3", "mean Cartesian deviation")].measured < 8.0)
+
+
+def test_cube_table_chebyshev_sampling_closes_the_three_node_gap():
+    # Sampling the training poses at the T_3 zeros (Sect. 6.4 / 8.2) instead of the borders
+    # cuts the 3-node interpolation error by about 1.7 (the gap between bounded rows and book).
+    rows = _rows("table-7.1")
+    pairs = [(r, rows[(r.label.replace("bounded", "C-sampled"), r.quantity)])
+             for r in rows.values() if r.label.endswith(", bounded") and r.unit == "deg"]
+    assert len(pairs) >= 9
+    for bounded, chebyshev in pairs:
+        assert chebyshev.measured < bounded.measured / 1.3, bounded.label
+        assert chebyshev.book / 1.5 < chebyshev.measured < 1.5 * chebyshev.book, chebyshev.label

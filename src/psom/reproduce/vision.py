@@ -73,17 +73,19 @@ def sect_7_1(ctx: Context) -> Result:
 
 
 # ---------------------------------------------------------------------- Sect. 7.2
-def _cube_model(shape, span_deg, z_range, fixed_z):
+def _cube_model(shape, span_deg, z_range, fixed_z, spacing="equidistant"):
     half = np.radians(span_deg) / 2
     ranges = [(-half, half)] * 3
     if len(shape) == 4:
         ranges.append(z_range)
-        return PSOM.from_function(lambda p: cube.embedding(p)[:, 4:], ranges, shape)
+        return PSOM.from_function(lambda p: cube.embedding(p)[:, 4:], ranges, shape,
+                                  spacing=spacing)
     f = lambda p: cube.embedding(np.c_[p, np.full(len(p), fixed_z)])[:, 4:]
-    W = PSOM.from_function(f, ranges, shape).weights
+    rot = PSOM.from_function(f, ranges, shape, spacing=spacing)
+    W = rot.weights
     # Keep the 26-column layout with a constant depth column, so every model reads alike.
     W = np.concatenate([W[..., :3], np.full(W.shape[:-1] + (1,), fixed_z), W[..., 3:]], -1)
-    return PSOM(W, PSOM.from_function(f, ranges, shape).nodes)
+    return PSOM(W, rot.nodes)
 
 
 def _cube_poses(rng, n, span_deg, z_range, fixed_z):
@@ -161,6 +163,10 @@ _TABLE_7_1 = [
      (0.44, 0.43, 0.60, 0.14, 0.0097, 0.0083, 0.00042, 0.0043, 0.0029)),
 ]
 _QUICK_ROWS = (0, 1, 2)
+#: How the training poses sample each working interval. Sect. 7.2 does not say, so both are
+#: run: borders included (the construction of Ch. 4) and the zeros of T_n scaled to the
+#: interval, which contracts the border samples inwards (the sampling of Sect. 6.4 / 8.2).
+_SAMPLINGS = (("bounded", "equidistant"), ("C-sampled", "chebyshev"))
 
 
 @experiment("table-7.1", section="7.2.1", title="Cube pose (roll, pitch, yaw, depth) from corners")
@@ -168,16 +174,18 @@ def table_7_1(ctx: Context) -> Result:
     res = Result()
     n = 60 if ctx.quick else 500
     rows = [_TABLE_7_1[i] for i in _QUICK_ROWS] if ctx.quick else _TABLE_7_1
-    for r, (group, shape, span, zr, k, book) in enumerate(rows):
+    for (r, (group, shape, span, zr, k, book)), (tag, spacing) in itertools.product(
+            enumerate(rows), _SAMPLINGS):
         fixed = zr[0] if zr[0] == zr[1] else None
-        model = _cube_model(shape, span, zr, fixed)
+        model = _cube_model(shape, span, zr, fixed, spacing)
+        # Both samplings of a row meet the same test poses.
         rng = np.random.default_rng(ctx.seed + r)
         X = cube.embedding(_cube_poses(rng, n, span, zr, fixed))
         Q, cols = _points_query(X, range(k))
         comp = model.complete(Q)
         err = _pose_errors(comp.x, X)
         zlabel = f"z={zr[0]}L" if fixed else f"z {zr[0]}..{zr[1]}L"
-        label = f"{group}: {'x'.join(map(str, shape))} {span}deg {zlabel}"
+        label = f"{group}: {'x'.join(map(str, shape))} {span}deg {zlabel}, {tag}"
         for key, b in zip(_COLS, book):
             if key == "dz" and fixed:
                 continue
@@ -185,7 +193,7 @@ def table_7_1(ctx: Context) -> Result:
                 continue
             quantity, unit = _QUANT[key]
             res.add(label, quantity, b, err[key], unit)
-        if r < 2:
+        if r < 2 and spacing == "equidistant":
             W = model.weights.reshape(-1, model.d)
             add_baselines(res, ctx, f"{label}", "<|dphi|>, <|dtheta|>, <|dpsi|> mean",
                           lambda p, X=X: float(np.degrees(np.mean(np.abs(p - X[:, :4])[:, :3]))),
@@ -198,12 +206,32 @@ def table_7_1(ctx: Context) -> Result:
                      "which depth; with z = 2L..4L the centre). The book's 'distance range' "
                      "rows read as z from 2L over a range of 4 and 6 L (its first such row, "
                      "blank in the book, duplicates the 2..4 L row and is omitted).")
-    res.notes.append("Our 3-node rows come out about 1.5-1.8 times the book's angle errors, the "
-                     "4- and 5-node rows within about 1.3 times. It is not a border effect: test "
-                     "poses from the inner 80 % of the ranges give slightly larger errors "
-                     "(8-point row: 4.9/5.9/4.9 deg). The book does not say how its test poses "
-                     "were drawn nor fix every convention (e.g. which image axis each angle "
-                     "tilts), so we report the difference rather than explain it.")
+    res.notes.append("Each row is run twice on the same test poses: 'bounded' samples the "
+                     "training poses equidistantly with the borders included (Ch. 4's "
+                     "construction); 'C-sampled' at the zeros of T_n scaled to each working "
+                     "interval, angles and depth alike (the sampling of Sect. 6.4 and 8.2: for "
+                     "n = 3 the border samples move 13.4 % of the half-range inwards, e.g. "
+                     "+-65 instead of +-75 deg; the PSOM then extrapolates near the borders). "
+                     "Sect. 7.2 does not say which it used.")
+    res.notes.append("The bounded 3-node rows come out about 1.7 times the book in every "
+                     "quantity (angles, depth, n, o, n.o, P5, P6) and the 4- and 5-node rows "
+                     "about 1.1-1.5 times. The C-sampled 3-node rows agree with the book within "
+                     "about 15 % in nearly every entry, the 4-node rows on average (ratio 0.7-"
+                     "1.5), the 5-node rows fall below it (0.4-1.0 times). The "
+                     "book's Table 8.2 (3^6 Puma PSOM) shows the same 1.6x between bounded and "
+                     "Chebyshev sampling, so the book's Table 7.1 was most likely C-sampled; we "
+                     "keep both because the text does not state it.")
+    res.notes.append("Ruled out as causes of the 3-node gap (bounded sampling): the rotation "
+                     "order (all six axis orders and two Euler conventions give 4.2-7.3 deg on "
+                     "the 8-point row); the camera model and depth (the angle errors, ours and "
+                     "the book's, do not change with the depth range or at fixed depth, so they "
+                     "are set by the rotational interpolation alone); outliers (3-node medians "
+                     "equal the means; the 4- and 5-node means do include a few false minima); "
+                     "the metric (unit weights instead of Eq. 8.3 change the 3-node angles by "
+                     "< 3 %); "
+                     "test poses from the inner 80 % of the ranges (slightly larger errors); "
+                     "the error measure (mean absolute deviation per angle; n.o as mean |n.o|, "
+                     "which C-sampling reproduces at 0.0086 against 0.0084).")
     res.notes.append("Baselines (same training vectors, inverted pairs image points -> pose) for "
                      "the first two rows: mean of the three angle errors.")
     return res
