@@ -302,20 +302,21 @@ class PSOM:
         """
         X, P, single = self._query(x, weights)
         opts = SearchOptions(**options).validate()
-        start = None
-        if s0 is not None:
-            s0 = np.asarray(s0, dtype=float)
-            if s0.shape not in ((self.m,), (X.shape[0], self.m)):
-                raise ShapeError(f"s0 must have shape ({self.m},) or ({X.shape[0]}, {self.m}), "
-                                 f"got {s0.shape}")
-            if not np.all(np.isfinite(s0)):
-                raise NonFiniteError("s0 holds NaN or infinity")
-            start = np.broadcast_to(s0, (X.shape[0], self.m))
+        start = None if s0 is None else self._start_points(s0, X.shape[0])
         if restarts != 0:
             from .multistart import complete_with_restarts
 
             return complete_with_restarts(self, X, P, start, opts, single, restarts, restart_tol)
         return self._search(X, P, start, opts, single)
+
+    def _start_points(self, s0, B: int) -> np.ndarray:
+        """Validate user start points of shape (m,) or (B, m); return them as (B, m)."""
+        s0 = np.asarray(s0, dtype=float)
+        if s0.shape not in ((self.m,), (B, self.m)):
+            raise ShapeError(f"s0 must have shape ({self.m},) or ({B}, {self.m}), got {s0.shape}")
+        if not np.all(np.isfinite(s0)):
+            raise NonFiniteError("s0 holds NaN or infinity")
+        return np.array(np.broadcast_to(s0, (B, self.m)))
 
     def _ranked_starts(self, X, P, rank: int, opts: SearchOptions) -> np.ndarray:
         """Start points at the rank-th nearest node, shifted inward (multi-start hook)."""

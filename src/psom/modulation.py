@@ -19,7 +19,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from .errors import MetricError, NameMismatchError, NonFiniteError, PSOMError, ShapeError
+from .errors import MetricError, NameMismatchError, PSOMError, ShapeError
 from .search import Completion, SearchOptions
 
 __all__ = ["discomfort", "augment", "WeightSchedule", "complete_modulated"]
@@ -216,13 +216,7 @@ def complete_modulated(model, x, weights=None, *, auxiliary, schedule: WeightSch
         opts = SearchOptions(**options).validate()
         s = model._ranked_starts(X, P + schedule.factors[0] * q, 0, opts)
     else:
-        s = np.asarray(s0, dtype=float)
-        if s.shape not in ((model.m,), (X.shape[0], model.m)):
-            raise ShapeError(f"s0 must have shape ({model.m},) or ({X.shape[0]}, {model.m}), "
-                             f"got {s.shape}")
-        if not np.all(np.isfinite(s)):
-            raise NonFiniteError("s0 holds NaN or infinity")
-        s = np.array(np.broadcast_to(s, (X.shape[0], model.m)))
+        s = model._start_points(s0, X.shape[0])
     path = [s]
     its = np.zeros(X.shape[0], dtype=np.intp)
     for t, factor in enumerate(schedule.factors):
