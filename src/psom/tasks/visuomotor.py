@@ -40,11 +40,11 @@ def observe(camera: PinholeCamera, points, noise: float = 0.0,
     array([0., 0.])
     """
     if noise < 0 or not np.isfinite(noise):
-        raise ValueError(f"noise must be a finite number >= 0, got {noise!r}")
+        raise PSOMError(f"noise must be a finite number >= 0, got {noise!r}")
     u = camera.project(points)
     if noise > 0:
         if rng is None:
-            raise ValueError("noise > 0 needs a random generator: pass rng=np.random.default_rng(seed)")
+            raise PSOMError("noise > 0 needs a random generator: pass rng=np.random.default_rng(seed)")
         u = u + rng.uniform(-noise, noise, u.shape)
     return u
 
