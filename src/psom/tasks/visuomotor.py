@@ -44,7 +44,8 @@ def observe(camera: PinholeCamera, points, noise: float = 0.0,
     u = camera.project(points)
     if noise > 0:
         if rng is None:
-            raise PSOMError("noise > 0 needs a random generator: pass rng=np.random.default_rng(seed)")
+            raise PSOMError("noise > 0 needs a random generator: "
+                            "pass rng=np.random.default_rng(seed)")
         u = u + rng.uniform(-noise, noise, u.shape)
     return u
 
