@@ -23,6 +23,10 @@ def test_table_9_1_quick():
         assert all(0 < rows[(label, f"{a}-RMS")] < 1.0 for a in "xyz")
         assert next(r for r in res.rows if r.label == label).book is None
     assert res.notes
+    # prototype contexts at the T_3 zeros (as table-7.1's C-sampled rows) halve the errors
+    for variant in ("(i) (phi, theta, psi, z)", "(iii) PSOM"):
+        for a in "xyz":
+            assert rows[(variant + ", C-sampled", f"{a}-RMS")] < 0.8 * rows[(variant, f"{a}-RMS")]
 
 
 @pytest.mark.parametrize("name", ["table-9.2", "table-9.3"])

@@ -11,6 +11,7 @@ import numpy as np
 from ..baselines import BASELINES, baseline_predictions, nrms
 from ..manifold import PSOM
 from ..meta import FactorizedMetaPSOM, MetaPSOM
+from ..nodes import chebyshev
 from ..tasks import cube
 from ..tasks.camera import pose, transform
 from ..tasks.visuomotor import MonocularSetup, StereoSetup, observe
@@ -47,35 +48,17 @@ def _matrix(x2: np.ndarray, omega: np.ndarray) -> np.ndarray:
     return x2 @ A[:, :3].T + A[:, 3]
 
 
-@experiment("table-9.1", section="9.3.1",
-            title="camera-to-object coordinate transform: three T-Boxes under one Meta-PSOM")
-def table_9_1(ctx: Context) -> Result:
-    n_contexts, n_points = (10, 30) if ctx.quick else (50, 100)
-    axes = [np.linspace(-_ANGLE, _ANGLE, 3)] * 3 + [np.linspace(*_DEPTH, 3)]
+def _context_lattice(axes):
+    """Prototype poses (81, 4), their corner images (81, 16), frames (81, 4, 4), corners (81, 8, 3)."""
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 4)
-    contexts = cube.corner_images(grid).reshape(len(grid), 16)
-    frames = pose(*grid.T)                                      # (81, 4, 4)
-    corners_x1 = transform(frames[:, None], cube.CORNERS)       # (81, 8, 3)
-    # the 2x2x2 T-PSOM lattice holds the corners in C order of (x, y, z) = (-,+) per axis
-    lattice = np.stack(np.meshgrid(*[[-0.5, 0.5]] * 3, indexing="ij"), -1).reshape(8, 3)
-    order = [int(np.flatnonzero(np.all(cube.CORNERS == c, axis=1))[0]) for c in lattice]
-    t_psom = PSOM(np.concatenate([lattice, lattice], 1).reshape(2, 2, 2, 6),
-                  [np.array([-0.5, 0.5])] * 3)
-    variants = {
-        "(i) (phi, theta, psi, z)": (FunctionTBox(_chain, grid[0]), grid),
-        "(ii) {A_ij}": (FunctionTBox(_matrix, frames[0, :3].ravel()),
-                        frames[:, :3].reshape(len(grid), 12)),
-        "(iii) PSOM": (PSOMTBox(t_psom, [3, 4, 5]),
-                       corners_x1[:, order].transpose(0, 2, 1).reshape(len(grid), 24)),
-    }
-    book = {"(i) (phi, theta, psi, z)": (0.025, 0.023, 0.14), "(ii) {A_ij}": (0.016, 0.015, 0.14),
-            "(iii) PSOM": (0.015, 0.014, 0.12)}
-    rng = _rng(ctx, 91)
-    test = np.column_stack([rng.uniform(-_ANGLE, _ANGLE, (n_contexts, 3)),
-                            rng.uniform(*_DEPTH, n_contexts)])
-    x2 = rng.uniform(-0.5, 0.5, (n_points, 3))
-    observed = cube.corner_images(test).reshape(n_contexts, 16)
-    res = Result()
+    frames = pose(*grid.T)
+    return (grid, cube.corner_images(grid).reshape(len(grid), 16), frames,
+            transform(frames[:, None], cube.CORNERS))
+
+
+def _table_9_1_rows(res, variants, book, tag, contexts, axes, test, observed, x2) -> None:
+    """Invest one Meta-PSOM per T-Box on the prototype lattice ``axes``; add the RMS rows."""
+    n_points = len(x2)
     for label, (tbox, omegas) in variants.items():
         meta = MetaPSOM.invest(contexts.reshape(3, 3, 3, 3, 16), omegas, shape=(3, 3, 3, 3),
                                nodes=axes)
@@ -90,8 +73,42 @@ def table_9_1(ctx: Context) -> Result:
             errors.append(x1 - transform(pose(*params), x2))
         rms = np.sqrt(np.mean(np.concatenate(errors) ** 2, axis=0))
         for axis, value, ref in zip("xyz", rms, book[label]):
-            res.add(label, f"{axis}-RMS", ref, value, "L")
-        res.add(label, "Meta-PSOM converged", None, converged / n_contexts, "fraction")
+            res.add(label + tag, f"{axis}-RMS", ref, value, "L")
+        res.add(label + tag, "Meta-PSOM converged", None, converged / len(test), "fraction")
+
+
+@experiment("table-9.1", section="9.3.1",
+            title="camera-to-object coordinate transform: three T-Boxes under one Meta-PSOM")
+def table_9_1(ctx: Context) -> Result:
+    n_contexts, n_points = (10, 30) if ctx.quick else (50, 100)
+    # the 2x2x2 T-PSOM lattice holds the corners in C order of (x, y, z) = (-,+) per axis
+    lattice = np.stack(np.meshgrid(*[[-0.5, 0.5]] * 3, indexing="ij"), -1).reshape(8, 3)
+    order = [int(np.flatnonzero(np.all(cube.CORNERS == c, axis=1))[0]) for c in lattice]
+    t_psom = PSOM(np.concatenate([lattice, lattice], 1).reshape(2, 2, 2, 6),
+                  [np.array([-0.5, 0.5])] * 3)
+    book = {"(i) (phi, theta, psi, z)": (0.025, 0.023, 0.14), "(ii) {A_ij}": (0.016, 0.015, 0.14),
+            "(iii) PSOM": (0.015, 0.014, 0.12)}
+    rng = _rng(ctx, 91)
+    test = np.column_stack([rng.uniform(-_ANGLE, _ANGLE, (n_contexts, 3)),
+                            rng.uniform(*_DEPTH, n_contexts)])
+    x2 = rng.uniform(-0.5, 0.5, (n_points, 3))
+    observed = cube.corner_images(test).reshape(n_contexts, 16)
+    res = Result()
+    # The prototype contexts sample the ranges with the borders included, and (rows tagged
+    # "C-sampled") at the T_3 zeros as in table-7.1, whose C-sampled rows match the book.
+    lattices = {"": [np.linspace(-_ANGLE, _ANGLE, 3)] * 3 + [np.linspace(*_DEPTH, 3)],
+                ", C-sampled": [chebyshev(3, -_ANGLE, _ANGLE)] * 3 + [chebyshev(3, *_DEPTH)]}
+    for tag, axes in lattices.items():
+        grid, contexts, frames, corners_x1 = _context_lattice(axes)
+        variants = {
+            "(i) (phi, theta, psi, z)": (FunctionTBox(_chain, grid[0]), grid),
+            "(ii) {A_ij}": (FunctionTBox(_matrix, frames[0, :3].ravel()),
+                            frames[:, :3].reshape(len(grid), 12)),
+            "(iii) PSOM": (PSOMTBox(t_psom, [3, 4, 5]),
+                           corners_x1[:, order].transpose(0, 2, 1).reshape(len(grid), 24)),
+        }
+        _table_9_1_rows(res, variants, book, tag, contexts, axes, test, observed, x2)
+    grid, contexts, frames, corners_x1 = _context_lattice(lattices[""])
     # baselines from the same investment data: the Meta-PSOM of (i) replaced by a regressor
     # c -> pose, and one regressor (c, x2) -> x1 for the whole task (the samples of (iii))
     truth = np.concatenate([transform(pose(*p), x2) for p in test])
@@ -123,17 +140,17 @@ def table_9_1(ctx: Context) -> Result:
         "T-PSOM are an affine image of [A | b], and the trilinear T-PSOM reproduces affine maps, "
         "so both interpolate the same quantity. The book's small difference comes from its data.",
         "All three share the Meta-PSOM search (on the 16 context components only), so the pose "
-        "error of that search dominates; our angle errors (about 4-5 deg mean) are larger than "
-        "Table 7.1's 2.6-3.2 deg and the depth error (RMS about 0.25 L) is twice Table 7.1's, "
-        "hence the larger RMS than the book. Search margin 0.1 (default 0.5 doubles the z-RMS "
+        "error of that search dominates. Search margin 0.1 (default 0.5 doubles the z-RMS "
         "through depth extrapolation on a few contexts).",
-        "The same factor appears in table-7.1 (the Sect. 7.2 pose PSOM on its own: about 4.5, "
-        "5.1, 4.5 deg against 2.6, 3.2, 2.8), so it is not the Meta-PSOM's doing. The depth "
-        "estimate of the 3x3x3x3 lattice is biased low (mean signed error about -0.2 L, "
-        "growing with z): at the true pose the interpolated corner images are about 7 % too "
-        "small (3 nodes over +-75 deg, worst at large angles), and the search makes up the "
-        "image size with a smaller depth. A 3x3x3x2 lattice, whose linear depth interpolation "
-        "enlarges the images between its nodes, cancels part of it (mean |dz| 0.12 L).",
+        "Rows without a tag: prototype contexts with the borders of the ranges included; their "
+        "RMS is about 1.6-2.1 times the book's, the factor of table-7.1's bounded 3-node rows "
+        "(mean angle errors about 4.5 deg against 2.6-3.2). With the bounded lattice the depth "
+        "is biased low: at the true pose the interpolated corner images are too small (3 nodes "
+        "over +-75 deg, worst at large angles) and the search makes up the image size with a "
+        "smaller depth. 'C-sampled' rows take the prototype contexts at the T_3 zeros of each "
+        "range (border samples 13.4 % of the half-range inwards, Sect. 6.4 / 8.2), as table-7.1's "
+        "C-sampled rows, which match that table; the test contexts still cover the full ranges. "
+        "Neither Sect. 7.2 nor 9.3.1 states the sampling.",
         "Baselines (book: none), trained on the same investment data: '(i) with X' replaces "
         "the Meta-PSOM of (i) by a regressor from the 16 corner-image coordinates to the pose, "
         "trained on the 81 prototype contexts, then applies the same chain of transforms; "
