@@ -17,10 +17,7 @@ from ..tasks.camera import pose, transform
 from ..tasks.visuomotor import MonocularSetup, StereoSetup, observe
 from ..tbox import FunctionTBox, PSOMTBox
 from . import Context, Result, experiment
-
-
-def _rng(ctx: Context, salt: int) -> np.random.Generator:
-    return np.random.default_rng([ctx.seed, salt])
+from ._common import rng as seeded_rng
 
 
 def _nan(n: int, k: int) -> np.ndarray:
@@ -88,7 +85,7 @@ def table_9_1(ctx: Context) -> Result:
                   [np.array([-0.5, 0.5])] * 3)
     book = {"(i) (phi, theta, psi, z)": (0.025, 0.023, 0.14), "(ii) {A_ij}": (0.016, 0.015, 0.14),
             "(iii) PSOM": (0.015, 0.014, 0.12)}
-    rng = _rng(ctx, 91)
+    rng = seeded_rng(ctx, 91)
     test = np.column_stack([rng.uniform(-_ANGLE, _ANGLE, (n_contexts, 3)),
                             rng.uniform(*_DEPTH, n_contexts)])
     x2 = rng.uniform(-0.5, 0.5, (n_points, 3))
@@ -217,8 +214,8 @@ def table_9_2(ctx: Context) -> Result:
     half = setup.workspace / 2
     grid = [np.linspace(-half, half, setup.grid) + setup.fixation[v] for v in (0, 1)]
     for noise in (0.0, 1.0):
-        rng = _rng(ctx, 92)
-        tune_rng = _rng(ctx, 94)             # its own stream: the one-shot rows stay comparable
+        rng = seeded_rng(ctx, 92)
+        tune_rng = seeded_rng(ctx, 94)  # its own stream: the one-shot rows stay comparable
         protos = [setup.camera(r, a) for r, a in setup.prototype_positions().reshape(-1, 2)]
         tboxes = [PSOMTBox(setup.t_psom(c, noise, rng), ["u", "v"]) for c in protos]
         u_ref = np.array([observe(c, setup.reference, noise, rng) for c in protos])
@@ -352,7 +349,7 @@ def table_9_3(ctx: Context) -> Result:
     methods = _baseline_methods(ctx)
     res = Result()
     for noise in (0.0, 1.0):
-        rng = _rng(ctx, 93)
+        rng = seeded_rng(ctx, 93)
         parts, images, refs = [], [], []
         for side in (0, 1):
             cams = [setup.camera(side, a, b) for a, b in grid]
