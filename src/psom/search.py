@@ -9,7 +9,8 @@ iterations cost only what the slow queries need.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -105,8 +106,9 @@ class Completion:
     iterations: np.ndarray
     converged: np.ndarray
     extrapolated: np.ndarray
-    _fields: tuple = field(default=("x", "s", "w", "cost", "iterations", "converged",
-                                    "extrapolated"), repr=False)
+    #: Field names in order, as for a named tuple.
+    _fields: ClassVar[tuple[str, ...]] = ("x", "s", "w", "cost", "iterations", "converged",
+                                          "extrapolated")
 
     def __len__(self) -> int:
         return 1 if np.ndim(self.cost) == 0 else len(self.cost)
@@ -122,8 +124,7 @@ class Completion:
     @classmethod
     def concatenate(cls, parts: "list[Completion]") -> "Completion":
         """Join batched results in order."""
-        fields = cls.__dataclass_fields__["_fields"].default
-        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in fields))
+        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in cls._fields))
 
     @property
     def all_converged(self) -> bool:
