@@ -27,3 +27,17 @@ def test_tutorial_runs_and_its_claims_hold(capsys):
     assert inv.converged and np.max(np.abs(np.degrees(inv.x[:3] - arm_q))) < 3.0
     # "about a centimetre" over the workspace
     assert 3.0 < ns["err_mm"].mean() < 20.0
+
+
+def test_readme_example_runs_and_maps_both_ways():
+    readme = (DOCS.parent / "README.md").read_text()
+    (code,) = re.findall(r"```python\n(.*?)```", readme, flags=re.S)
+    ns: dict = {}
+    exec(compile(code, "README.md", "exec"), ns)
+    q = np.radians([[-100.0, -140.0, 10.0], [-60.0, -120.0, 30.0]])
+    r_true = ns["position"](q)
+    assert np.linalg.norm(ns["fk"](q) - r_true, axis=1).max() < 0.03      # 27 samples: cm level
+    q_back = ns["ik"](r_true)
+    assert np.linalg.norm(ns["position"](q_back) - r_true, axis=1).max() < 0.03
+    mixed = ns["r"]
+    assert mixed.converged and mixed.cost < 1e-12 and mixed.x[1] == -2.4
