@@ -72,7 +72,8 @@ class LagrangeBasis:
         return barycentric(x, self.nodes, self.bary_weights, self._derivative_maps, order)
 
 
-def barycentric(x: np.ndarray, nodes: np.ndarray, weights: np.ndarray, maps, order: int) -> np.ndarray:
+def barycentric(x: np.ndarray, nodes: np.ndarray, weights: np.ndarray, maps,
+                order: int) -> np.ndarray:
     """The barycentric kernel shared by every basis class: broadcasting over leading axes.
 
     Parameters

@@ -44,7 +44,8 @@ class _AxisGroup:
         if bases and len({b.n for b in bases}) == 1:
             self._stacked = (np.stack([b.nodes for b in bases]),
                              np.stack([b.bary_weights for b in bases]),
-                             tuple(np.stack([b._derivative_maps[r] for b in bases]) for r in (0, 1)))
+                             tuple(np.stack([b._derivative_maps[r] for b in bases])
+                                   for r in (0, 1)))
         # counts[order][c, i]: derivative order of axis i in combination c
         self._counts = [np.array([[combo.count(i) for i in range(len(axes))]
                                   for combo in _multi_indices(len(axes), order)], dtype=np.intp)

@@ -102,7 +102,8 @@ class PSOM:
         if hasattr(self, "weights") and W.shape != self.weights.shape:
             raise ShapeError(f"new weights must have shape {self.weights.shape}, got {W.shape}")
         if not np.all(np.isfinite(W)):
-            raise NonFiniteError("weights hold NaN or infinity; every reference vector must be finite")
+            raise NonFiniteError("weights hold NaN or infinity; every reference vector must be "
+                                 "finite")
         W.setflags(write=False)
         self.weights = W
         self._flat = W.reshape(-1, self.d)
@@ -196,7 +197,7 @@ class PSOM:
         return s.reshape(-1, self.m), s.shape[:-1]
 
     def __call__(self, s, components=None) -> np.ndarray:
-        """w(s): ``s`` of shape (..., m) to (..., k) for the requested components (all d by default)."""
+        """w(s): ``s`` (..., m) to (..., k) for the requested components (all d by default)."""
         pts, lead = self._points(s)
         cols = self._columns(components)
         return self._evaluator(cols).value(pts).reshape(lead + (cols.size,))
