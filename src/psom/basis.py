@@ -98,7 +98,7 @@ def barycentric(x: np.ndarray, nodes: np.ndarray, weights: np.ndarray, maps,
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         t = weights / d
         total = t.sum(axis=-1, keepdims=True)
-        l = t / total
+        values = t / total
     # At (or within underflow of) a node the denominator overflows (inf/inf, or 0/0 on the
     # node itself): use the Kronecker vector there. It never vanishes for finite x, since
     # it is 1 / prod_i (x - x_i) up to a constant, unless that underflows far outside.
@@ -107,17 +107,17 @@ def barycentric(x: np.ndarray, nodes: np.ndarray, weights: np.ndarray, maps,
         near = d[hit]
         rows = np.zeros_like(near)
         rows[np.arange(near.shape[0]), np.argmin(np.abs(near), axis=-1)] = 1.0
-        l[hit] = rows
-    out = np.empty((order + 1,) + l.shape)
-    out[0] = l
+        values[hit] = rows
+    out = np.empty((order + 1,) + values.shape)
+    out[0] = values
     for r in range(1, order + 1):
         M = maps[r - 1]
         if M.ndim == 2:  # one node set
-            np.matmul(l, M, out=out[r])
-        elif l.ndim == 3 and M.shape[0] == l.shape[1]:  # one node set per axis: (B, p, n)
-            out[r] = np.matmul(l.transpose(1, 0, 2), M).transpose(1, 0, 2)
+            np.matmul(values, M, out=out[r])
+        elif values.ndim == 3 and M.shape[0] == values.shape[1]:  # one set per axis (B, p, n)
+            out[r] = np.matmul(values.transpose(1, 0, 2), M).transpose(1, 0, 2)
         else:  # one node set per query
-            np.einsum("...i,...ij->...j", l, M, out=out[r])
+            np.einsum("...i,...ij->...j", values, M, out=out[r])
     return out
 
 
