@@ -287,7 +287,8 @@ class PSOM:
             The cost E(s*) that satisfies a query when ``restarts`` > 0.
         **options
             Fields of :class:`psom.search.SearchOptions` (``max_iter``, ``xtol``,
-            ``ftol``, ``lambda0``, ``hessian``, ``margin``, ``border_shift``, ``chunk_size``).
+            ``ftol``, ``lambda0``, ``hessian``, ``margin``, ``border_shift``, ``chunk_size``,
+            ``workers``).
 
         Returns
         -------
