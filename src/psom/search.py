@@ -34,7 +34,11 @@ class SearchOptions:
     ftol : float
         Convergence when an accepted step lowers the cost by less than ``ftol`` times it.
     lambda0 : float
-        Initial Levenberg-Marquardt damping.
+        Initial Levenberg-Marquardt damping (Eq. 4.13: divided by 10 after a step that
+        lowers the cost, multiplied by 10 after one that does not). The damping term is
+        lambda times the diagonal of the Hessian (Marquardt's scaling) rather than the
+        book's lambda times the identity, so that the search does not depend on the units
+        of the parameter axes.
     hessian : {"gauss-newton", "full"}
         Gauss-Newton approximation J^T P J, or the full Hessian of Eq. 4.28.
     margin : float or None
@@ -42,7 +46,8 @@ class SearchOptions:
     border_shift : bool
         Shift a start node lying on the lattice border inward (Eq. 5.2).
     chunk_size : int
-        Queries are processed in chunks of this size (keeps the working set in cache).
+        Size of the working set: queries stream through this many slots (keeps the
+        per-iteration arrays in cache).
     workers : int
         Threads that share a large batch (-1: one per CPU core). NumPy releases the
         GIL in the array work, so threads scale on multi-core machines; with
@@ -151,7 +156,8 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *
     axes : sequence of m node arrays
     border_shift : bool
         Apply Eq. 5.2: a start node on the lattice border moves inward by one third
-        of the axis span, at most one inter-node distance.
+        of the axis span, at most one inter-node distance. A query that matches its
+        start node exactly is not shifted.
     rank : int
         0 for the nearest node, 1 for the second nearest, and so on (multi-start).
 
