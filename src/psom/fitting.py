@@ -132,9 +132,11 @@ def fit(S, X, shape, nodes=None, *, smoothing: float = 0.0, names=None) -> PSOM:
     if S.ndim == 1 and m == 1:
         S = S[:, None]
     if S.ndim != 2 or S.shape[1] != m:
-        raise ShapeError(f"S must have shape (N, {m}) for a lattice of shape {shape}, got {S.shape}")
+        raise ShapeError(f"S must have shape (N, {m}) for a lattice of shape {shape}, "
+                         f"got {S.shape}")
     if X.ndim != 2 or X.shape[0] != S.shape[0]:
-        raise ShapeError(f"X must have shape ({S.shape[0]}, d), one row per row of S; got {X.shape}")
+        raise ShapeError(f"X must have shape ({S.shape[0]}, d), one row per row of S; "
+                         f"got {X.shape}")
     if not (np.all(np.isfinite(S)) and np.all(np.isfinite(X))):
         raise NonFiniteError("S and X must be finite; drop or impute samples with NaN or infinity")
     smoothing = float(smoothing)

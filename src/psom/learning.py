@@ -253,7 +253,8 @@ def _rates(rate, B: int, d: int) -> np.ndarray:
     if not np.all(np.isfinite(R)) or np.any(R < 0) or np.any(R > 1):
         raise PSOMError("rates must lie in [0, 1] per component (and in (0, 1] overall)")
     if np.any(np.all(R == 0, axis=1)):
-        raise PSOMError("every step needs a rate > 0 in at least one component; rates lie in (0, 1]")
+        raise PSOMError("every step needs a rate > 0 in at least one component; "
+                        "rates lie in (0, 1]")
     return R
 
 

@@ -60,21 +60,23 @@ def _plane_completion(ctx: Context, name: str, given: tuple[int, int], free: int
     res.add("best match s* vs rectangular grid", "max |ds*|", None,
             np.abs(comp.s - np.stack([X[:, 0], x3], 1)).max())
     res.add("converged", "fraction", None, np.mean(comp.converged))
-    res.notes.append("Nine reference vectors on the plane x2 + x3 = 1 (ours; the book shows a tilted "
-                     "plane without coordinates). Quadratic Lagrange bases through equidistant "
-                     "collinear points are linear, so the PSOM represents the plane exactly: the "
-                     "remaining errors are the search's stopping tolerance (xtol = 1e-4 on the "
-                     "step; the last step is quadratically smaller).")
+    res.notes.append("Nine reference vectors on the plane x2 + x3 = 1 (ours; the book shows a "
+                     "tilted plane without coordinates). Quadratic Lagrange bases through "
+                     "equidistant collinear points are linear, so the PSOM represents the plane "
+                     "exactly: the remaining errors are the search's stopping tolerance "
+                     "(xtol = 1e-4 on the step; the last step is quadratically smaller).")
     _plane_figure(ctx, res, name, model, np.nan_to_num(X), comp, free)
     return res
 
 
-@experiment("fig-4.5", section="4.2", title="Tilted plane: completion of (x1, x3) -> x2", plots=True)
+@experiment("fig-4.5", section="4.2", title="Tilted plane: completion of (x1, x3) -> x2",
+            plots=True)
 def fig_4_5(ctx: Context) -> Result:
     return _plane_completion(ctx, "fig-4.5", (0, 2), 1)
 
 
-@experiment("fig-4.6", section="4.2", title="Tilted plane: completion of (x1, x2) -> x3", plots=True)
+@experiment("fig-4.6", section="4.2", title="Tilted plane: completion of (x1, x2) -> x3",
+            plots=True)
 def fig_4_6(ctx: Context) -> Result:
     return _plane_completion(ctx, "fig-4.6", (0, 1), 2)
 

@@ -130,8 +130,8 @@ def fig_5_3(ctx: Context) -> Result:
 def fig_5_4(ctx: Context) -> Result:
     res = Result()
     model = _soap_film_rows(res, toymaps.cube_corners_3d(0.5), "2x2x2, top twisted 0.5 rad", 6)
-    res.notes.append("Eight corners of a cube whose top face is turned by 0.5 rad (ours): trilinear, "
-                     "so again only mixed second derivatives.")
+    res.notes.append("Eight corners of a cube whose top face is turned by 0.5 rad (ours): "
+                     "trilinear, so again only mixed second derivatives.")
     plt = plt_or_none(ctx)
     if plt is not None:
         a = np.linspace(0, 1, 6)
@@ -163,9 +163,9 @@ def fig_5_7(ctx: Context) -> Result:
         for kind, model in (("swapped", bad), ("correct", good)):
             res.add(f"{n}x{n} {kind}, inverse X34 -> s", "fraction with > 1 best match", None,
                     _multiple_solutions(model, model(S)[:, 2:]))
-    res.notes.append("Inverse completions are started from a 4x4 grid of points in S; a target counts as "
-                     "ambiguous when two exact (cost < 1e-12) solutions inside the node box "
-                     "differ by more than 1e-3 in s.")
+    res.notes.append("Inverse completions are started from a 4x4 grid of points in S; a target "
+                     "counts as ambiguous when two exact (cost < 1e-12) solutions inside the "
+                     "node box differ by more than 1e-3 in s.")
     _grid_figure(ctx, res, "fig-5.7", models, ["2x2 swapped", "3x3 swapped"])
     return res
 

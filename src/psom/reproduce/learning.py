@@ -1,4 +1,7 @@
-"""Reproductions of the learning experiments: Fig. 4.8, 4.9 (Sect. 4.4), 5.5 (Sect. 5.2), 8.8 (8.3)."""
+"""Reproductions of the learning experiments.
+
+Fig. 4.8 and 4.9 (Sect. 4.4), 5.5 (Sect. 5.2) and 8.8 (Sect. 8.3).
+"""
 
 from __future__ import annotations
 
@@ -59,8 +62,8 @@ def fig_4_8(ctx: Context) -> Result:
     return res
 
 
-@experiment("fig-4.9", section="4.4", title="Eq. 4.15 distorts a correct parabola (Eq. 4.14 keeps it)",
-            plots=True)
+@experiment("fig-4.9", section="4.4",
+            title="Eq. 4.15 distorts a correct parabola (Eq. 4.14 keeps it)", plots=True)
 def fig_4_9(ctx: Context) -> Result:
     res = Result()
     rng = np.random.default_rng(ctx.seed)

@@ -46,7 +46,7 @@ def _matrix(x2: np.ndarray, omega: np.ndarray) -> np.ndarray:
 
 
 def _context_lattice(axes):
-    """Prototype poses (81, 4), their corner images (81, 16), frames (81, 4, 4), corners (81, 8, 3)."""
+    """Prototype poses (81, 4), corner images (81, 16), frames (81, 4, 4), corners (81, 8, 3)."""
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 4)
     frames = pose(*grid.T)
     return (grid, cube.corner_images(grid).reshape(len(grid), 16), frames,

@@ -39,8 +39,8 @@ def sect_7_1(ctx: Context) -> Result:
     stars = (comp.x[:, 3:] - T[:, 3:]).reshape(-1, 7, 2)
     res.add("any 2 of 7 stars (all 21 pairs)", "mean star position error", None,
             mean_norm(stars) / size, "asterism size")
-    res.add("any 2 of 7 stars", "mean |d(xc, yc)|", None, mean_norm(comp.x[:, :2] - T[:, :2]) / size,
-            "asterism size")
+    res.add("any 2 of 7 stars", "mean |d(xc, yc)|", None,
+            mean_norm(comp.x[:, :2] - T[:, :2]) / size, "asterism size")
     res.add("any 2 of 7 stars", "mean |dphi|", None,
             np.degrees(np.mean(np.abs(comp.x[:, 2] - T[:, 2]))), "deg")
     res.add("any 2 of 7 stars", "converged", None, np.mean(comp.converged))
@@ -109,7 +109,8 @@ def _pose_errors(comp_x, X):
     u = (comp_x[:, cube.U_COLUMNS] - X[:, cube.U_COLUMNS]).reshape(-1, 8, 2)
     return {"dphi": ang[0], "dtheta": ang[1], "dpsi": ang[2],
                 "dz": np.mean(np.abs(comp_x[:, 3] - X[:, 3])),
-                "dn": mean_norm(n - X[:, cube.N_COLUMNS]), "do": mean_norm(o - X[:, cube.O_COLUMNS]),
+                "dn": mean_norm(n - X[:, cube.N_COLUMNS]),
+                "do": mean_norm(o - X[:, cube.O_COLUMNS]),
                 "no": np.mean(np.abs(np.sum(n * o, axis=1))),
                 "du5": mean_norm(u[:, 4]), "du6": mean_norm(u[:, 5])}
 
@@ -261,10 +262,10 @@ def fig_7_4(ctx: Context) -> Result:
             table[i, j] = np.degrees(mean_norm(comp.x[:, :3] - X[:, :3]))
             res.add(f"sigma {100 * level:g} % of image size, {k} points",
                     "<|d(phi, theta, psi)|>", None, table[i, j], "deg")
-    res.notes.append(f"{'x'.join(map(str, shape))} PSOM (our choice), 150 deg, z 2..4 L; Gaussian noise on "
-                     f"every image coordinate, sigma relative to the mean image extent "
-                     f"({size:.3f} L); the first k corners are fused. The book gives the curves "
-                     "only (Fig. 7.4): no values to compare.")
+    res.notes.append(f"{'x'.join(map(str, shape))} PSOM (our choice), 150 deg, z 2..4 L; "
+                     f"Gaussian noise on every image coordinate, sigma relative to the mean image "
+                     f"extent ({size:.3f} L); the first k corners are fused. The book gives the "
+                     "curves only (Fig. 7.4): no values to compare.")
     plt = plt_or_none(ctx)
     if plt is not None:
         fig, ax = plt.subplots(figsize=(5, 4))

@@ -68,7 +68,7 @@ def rpy(phi, theta, psi) -> np.ndarray:
 
 
 def homogeneous(R, t) -> np.ndarray:
-    """Homogeneous transforms from rotations (..., 3, 3) and translations (..., 3) -> (..., 4, 4)."""
+    """Homogeneous transforms: rotations (..., 3, 3) and translations (..., 3) -> (..., 4, 4)."""
     R = np.asarray(R, dtype=float)
     t = np.asarray(t, dtype=float)
     if R.shape[-2:] != (3, 3) or t.shape[-1:] != (3,):
@@ -208,7 +208,8 @@ class PinholeCamera:
         self.rotation = np.asarray(self.rotation, dtype=float)
         self.center = np.asarray(self.center, dtype=float)
         self.focal = float(self.focal)
-        if self.position.shape != (3,) or self.rotation.shape != (3, 3) or self.center.shape != (2,):
+        shapes = (self.position.shape, self.rotation.shape, self.center.shape)
+        if shapes != ((3,), (3, 3), (2,)):
             raise ShapeError(f"need position (3,), rotation (3, 3) and center (2,), got "
                              f"{self.position.shape}, {self.rotation.shape}, {self.center.shape}")
         if not (np.all(np.isfinite(self.position)) and np.all(np.isfinite(self.rotation))
@@ -218,7 +219,7 @@ class PinholeCamera:
     @classmethod
     def aimed(cls, position, target, *, focal: float = 1.0, center=(0.0, 0.0),
               up=(0.0, 0.0, 1.0), roll: float = 0.0) -> "PinholeCamera":
-        """A camera at ``position`` whose optical axis passes through ``target`` (see :func:`look_at`)."""
+        """A camera at ``position``, its optical axis through ``target`` (see :func:`look_at`)."""
         return cls(np.asarray(position, dtype=float), look_at(position, target, up, roll),
                    focal, np.asarray(center, dtype=float))
 

@@ -45,7 +45,7 @@ def corners_3d() -> np.ndarray:
 
 
 def cube_corners_3d(twist: float = 0.5) -> np.ndarray:
-    """Eight corners (2, 2, 2, 3) of a unit cube whose top face is twisted by ``twist`` rad (Fig. 5.4).
+    """Eight corners (2, 2, 2, 3) of a unit cube, its top face twisted by ``twist`` rad (Fig. 5.4).
 
     The twist makes the trilinear 2x2x2 manifold visibly curved.
     """

@@ -97,7 +97,7 @@ class MonocularSetup:
                           else np.asarray(self.reference, float))
 
     def camera(self, radius: float, azimuth: float) -> PinholeCamera:
-        """The camera at horizontal distance ``radius`` and ``azimuth``, aimed at the fixation point."""
+        """The camera at horizontal distance ``radius`` and ``azimuth``, aimed at the fixation."""
         # the tripod height is measured from the table, not from the fixation point
         pos = self.fixation + [radius * np.sin(azimuth), -radius * np.cos(azimuth), 0.0]
         pos[2] = self.height
