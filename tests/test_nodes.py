@@ -30,7 +30,8 @@ def test_bad_axes_are_rejected(bad):
 
 
 @pytest.mark.parametrize("call", [lambda: equidistant(1), lambda: chebyshev(2.5),
-                                  lambda: equidistant(3, 1.0, 0.0), lambda: chebyshev(3, 0, np.inf)])
+                                  lambda: equidistant(3, 1.0, 0.0),
+                                  lambda: chebyshev(3, 0, np.inf)])
 def test_bad_counts_and_intervals(call):
     with pytest.raises(NodeSetError):
         call()
