@@ -47,6 +47,18 @@ def test_table_8_3_quick_error_ranges(table_8_3):
     assert book[("3x3x3 PSOM", "converged")] is None
 
 
+def test_table_8_3_four_node_rows_follow_the_3_and_5_node_trend(table_8_3):
+    # The book's 4^3 rows lie ~1.7x above the log-linear interpolation of its 3^3 and 5^3
+    # rows; ours follow the trend of the neighbouring grids (the note lists what was checked).
+    quantity = "mean error / sqrt(3^3 mean * 5^3 mean)"
+    rows = {(r.label, r.quantity): r for r in table_8_3.rows}
+    for label in ("4x4x4 PSOM", "4x4x4 C-PSOM"):
+        row = rows[(label, quantity)]
+        assert 1.6 < row.book < 1.8
+        assert 0.7 < row.measured < 1.4
+    assert any(note.startswith("4x4x4 rows:") for note in table_8_3.notes)
+
+
 def test_table_8_2_quick_error_ranges(table_8_2):
     rows = _rows(table_8_2)
     labels = ["l_z=0 bounded", "l_z=200 bounded", "l_z=0 Chebyshev", "l_z=200 Chebyshev"]

@@ -114,16 +114,19 @@ def table_8_3(ctx: Context) -> Result:
     problem = puma.puma_problem(3)
     q_test = problem.sample_angles(n_test, rng(ctx, 83))
     X = problem.queries(q_test)
+    means = {}
     for (n, spacing), values in book.items():
         model = problem.build(n, spacing)
         out = model.complete(X, margin=MARGIN)
         label = f"{n}x{n}x{n} {'C-PSOM' if spacing == 'chebyshev' else 'PSOM'}"
         _add_position_rows(res, label, problem, problem.angles(out.x), X, values)
+        means[n, spacing] = problem.position_error(problem.angles(out.x), X).mean()
         res.add(label, "converged", None, out.converged.mean(), "fraction")
         res.add(label, "extrapolated", None, out.extrapolated.mean(), "fraction")
         for name, q_pred in _baselines(ctx, model, problem, X).items():
             _add_position_rows(res, f"{label} samples, {name}", problem, q_pred, X)
         _add_forward_rows(res, label, model, problem, q_test)
+    _add_smoothness_rows(res, book, means)
     res.notes += [
         (f"{n_test} random test points, joint angles uniform in the book's ranges, wrist fixed "
          "at mid range (0, -45, 90) deg, l_z = 0; inputs (rx, ry, rz), outputs (q1, q2, q3); "
@@ -135,8 +138,41 @@ def table_8_3(ctx: Context) -> Result:
         ("forward rows: with 4 nodes per axis RGI's not-a-knot cubic spline is the cubic "
          "Lagrange polynomial, i.e. the PSOM's own w(q), and the two agree; at 3 nodes RGI is "
          "linear, at 5 piecewise cubic, and the PSOM's higher-degree polynomial is better."),
-        "the L-PSOM rows of the table are not part of this experiment (see table-8.3-local)."]
+        "the L-PSOM rows of the table are not part of this experiment (see table-8.3-local).",
+        _FOUR_NODE_NOTE]
     return res
+
+
+def _add_smoothness_rows(res: Result, book, means) -> None:
+    """How far the 4^3 mean error lies above the log-linear interpolation of the 3^3 and
+    5^3 rows, in the book's numbers and in ours: the book's 4^3 rows are off ours while
+    its 3^3 and 5^3 rows agree, and this ratio shows the kink is in the book's own table."""
+    def ratio(mean, spacing):
+        return mean[4, spacing] / np.sqrt(mean[3, spacing] * mean[5, spacing])
+
+    book_means = {key: values[0] for key, values in book.items()}
+    for spacing, name in (("equidistant", "PSOM"), ("chebyshev", "C-PSOM")):
+        res.add(f"4x4x4 {name}", "mean error / sqrt(3^3 mean * 5^3 mean)",
+                ratio(book_means, spacing), ratio(means, spacing))
+
+
+_FOUR_NODE_NOTE = (
+    "4x4x4 rows: ours are about 2/3 of the book's (both spacings) while the 3^3 and 5^3 rows "
+    "agree. With 3 position inputs and 3 unknown angles the completion is an exact solve, so "
+    "the error is the manifold's interpolation error alone; search choices were checked and "
+    "change nothing (margin 0.1 vs 0.3, Eq. 5.2 start shift off; margin 0 only hurts the "
+    "C-PSOMs). Checked and ruled out as the cause, since each moves all rows alike or moves "
+    "the 4^3 rows the wrong way: equidistant (index) node coordinates over Chebyshev samples "
+    "(4^3 about 16 mm, 5^3 about 3.5 mm) and Chebyshev coordinates over equidistant samples "
+    "(about 12 mm); tool l_z = 200 mm with the wrist at mid range or at 0 (all rows up about "
+    "17-30 %); a3 = +20.32 mm (Paul's sign, all rows up 3 %); test points on a 10^3 "
+    "border-inclusive grid, at cell centres, or in the central 80 % of the range; theta2 "
+    "over 90 deg instead of 80 deg; 200-point test sets (4^3 PSOM 1.45-1.72 mm over 20 "
+    "seeds). Only a range about 12 % wider for the 4^3 rows alone would match them, which "
+    "the text does not support. The book's NRMS column agrees with its means, and the "
+    "'mean error / sqrt(...)' rows show the book's 4^3 rows lie about 1.7x above the "
+    "log-linear interpolation of its own 3^3 and 5^3 rows, ours about 1.1x: no stated set-up "
+    "choice found explains the book's 4^3 rows.")
 
 
 #: Window of the L-PSOM rows of Table 8.3: 3 nodes per axis out of the full grid.
@@ -165,12 +201,12 @@ def table_8_3_local(ctx: Context) -> Result:
         for name, q_pred in _baselines(ctx, full, problem, X).items():
             _add_position_rows(res, f"{n}x{n}x{n} samples, {name}", problem, q_pred, X)
     res.notes += [
-        f"{n_test} random test points (joint angles uniform in the book's ranges, wrist at mid "
-        "range, l_z = 0, FGL parameters), the same seed as table-8.3; border-inclusive "
-        "equidistant samples; centred 3x3x3 window on the nearest node (Fig. 6.4a).",
-        "NRMS = RMS |error| / RMS |goal - mean goal|; the book's NRMS column is not "
-        "consistent with its mean errors for these rows (e.g. 1.3 mm with NRMS 0.018, "
-        "6.7 mm with 0.041), so compare the mean errors.",
+        (f"{n_test} random test points (joint angles uniform in the book's ranges, wrist at mid "
+         "range, l_z = 0, FGL parameters), the same seed as table-8.3; border-inclusive "
+         "equidistant samples; centred 3x3x3 window on the nearest node (Fig. 6.4a)."),
+        ("NRMS = RMS |error| / RMS |goal - mean goal|; the book's NRMS column is not "
+         "consistent with its mean errors for these rows (e.g. 1.3 mm with NRMS 0.018, "
+         "6.7 mm with 0.041), so compare the mean errors."),
         _BASELINE_NOTE.split(" RGI needs")[0] + " (RGI cannot learn the inverse map from "
         "scattered poses.)" + (" --quick runs the RBF baseline only." if ctx.quick else ""),
     ]
