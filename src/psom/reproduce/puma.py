@@ -1,8 +1,8 @@
 """Tables 8.2 and 8.3 (and Fig. 8.7): inverse Puma 560 kinematics with a PSOM (Sect. 8.2).
 
 The PSOM (and the L-PSOM of Table 8.3's last rows) is built from the forward kinematics
-on a joint-angle grid, then asked for the angles of random goal poses; the error is the deviation of the pose attained by
-the true forward kinematics of those angles from the goal.
+on a joint-angle grid, then asked for the angles of random goal poses; the error is the
+deviation of the pose attained by the true forward kinematics of those angles from the goal.
 
 NRMS of a vector quantity v over the test set is RMS|Delta v| / RMS|v - mean v|
 (see :func:`psom.baselines.nrms`).
@@ -159,20 +159,16 @@ def _add_smoothness_rows(res: Result, book, means) -> None:
 _FOUR_NODE_NOTE = (
     "4x4x4 rows: ours are about 2/3 of the book's (both spacings) while the 3^3 and 5^3 rows "
     "agree. With 3 position inputs and 3 unknown angles the completion is an exact solve, so "
-    "the error is the manifold's interpolation error alone; search choices were checked and "
-    "change nothing (margin 0.1 vs 0.3, Eq. 5.2 start shift off; margin 0 only hurts the "
-    "C-PSOMs). Checked and ruled out as the cause, since each moves all rows alike or moves "
-    "the 4^3 rows the wrong way: equidistant (index) node coordinates over Chebyshev samples "
-    "(4^3 about 16 mm, 5^3 about 3.5 mm) and Chebyshev coordinates over equidistant samples "
-    "(about 12 mm); tool l_z = 200 mm with the wrist at mid range or at 0 (all rows up about "
-    "17-30 %); a3 = +20.32 mm (Paul's sign, all rows up 3 %); test points on a 10^3 "
-    "border-inclusive grid, at cell centres, or in the central 80 % of the range; theta2 "
-    "over 90 deg instead of 80 deg; 200-point test sets (4^3 PSOM 1.45-1.72 mm over 20 "
-    "seeds). Only a range about 12 % wider for the 4^3 rows alone would match them, which "
-    "the text does not support. The book's NRMS column agrees with its means, and the "
-    "'mean error / sqrt(...)' rows show the book's 4^3 rows lie about 1.7x above the "
-    "log-linear interpolation of its own 3^3 and 5^3 rows, ours about 1.1x: no stated set-up "
-    "choice found explains the book's 4^3 rows.")
+    "the error is the manifold's interpolation error alone (all queries converge; the search "
+    "margin and the Eq. 5.2 start shift do not change these rows). Checked during development "
+    "and ruled out, since each moves all rows alike or moves the 4^3 rows the wrong way: "
+    "equidistant (index) node coordinates over Chebyshev samples and the converse; a tool of "
+    "l_z = 200 mm with the wrist at mid range or at 0; a3 = +20.32 mm (Paul's sign); test "
+    "points on a border-inclusive grid, at cell centres or in the central 80 % of the range; "
+    "theta2 over 90 instead of 80 deg; 200-point test sets. The 'mean error / sqrt(...)' rows "
+    "show that the book's 4^3 rows lie well above the log-linear interpolation of its own 3^3 "
+    "and 5^3 rows, while ours follow it: no stated set-up choice found explains the book's "
+    "4^3 rows.")
 
 
 #: Window of the L-PSOM rows of Table 8.3: 3 nodes per axis out of the full grid.
