@@ -3,11 +3,11 @@
 w(s) = sum_a H(a, s) w_a with the tensor-product basis H(a, s) = prod_v l_{a_v}(s_v).
 Forming H (B x N) and its m derivatives explicitly costs (m + 1) B N memory
 traffic. Instead the axes are split into two groups G1 (first p axes) and G2 (the
-rest). With U_g the stacked tensor bases of group g and their derivatives (one
-row per derivative multi-index),
+rest). With U_g[a, b, c] the tensor bases of group g and their derivatives (node a,
+query b, derivative multi-index c; stored batch-last, read through transposed views),
 
-    R[b, c2, k, a1] = sum_{a2} U2[b, c2, a2] W[a1, a2, k]     (one GEMM over all b)
-    out[b, c2, k, c1] = sum_{a1} R[b, c2, k, a1] U1[b, a1, c1] (a small matmul per b)
+    R[b, c2, k, a1] = sum_{a2} U2[a2, b, c2] W[a1, a2, k]     (one GEMM over all b)
+    out[b, c2, k, c1] = sum_{a1} R[b, c2, k, a1] U1[a1, b, c1] (a small matmul per b)
 
 and out holds every mixed derivative d^{c1+c2} w_k / ds^{c1} ds^{c2} needed by a
 Gauss-Newton (order 1) or full-Hessian (order 2) Levenberg-Marquardt step.
