@@ -330,8 +330,9 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
     for t in range(B):
         xt, pt = Xz[t:t + 1, inputs], Pin[t:t + 1]
         ev = ManifoldEvaluator(model._bases, W.reshape(grid_shape), inputs)
-        s0 = start_points(W[:, inputs], xt, pt, model.nodes, border_shift=opts.border_shift)
-        s, _, _, ok = levenberg_marquardt(ev, xt, pt, s0, spans, lower, upper, opts)
+        s0 = start_points(W[:, inputs], xt, pt, model.nodes, border_shift=opts.border_shift,
+                          engine=opts.engine)
+        s, _, _, ok, _ = levenberg_marquardt(ev, xt, pt, s0, spans, lower, upper, opts)
         h = tensor_basis(model._bases, s)[0]
         r = np.where(known[t], Xz[t] - h @ W, 0.0)
         step = R[t] * r

@@ -324,7 +324,8 @@ class PSOM:
         """Start points at the rank-th nearest node, shifted inward (multi-start hook)."""
         inputs = np.flatnonzero(np.any(P > 0, axis=0))
         return start_points(self._flat[:, inputs], np.nan_to_num(X[:, inputs]), P[:, inputs],
-                            self.nodes, border_shift=opts.border_shift, rank=rank)
+                            self.nodes, border_shift=opts.border_shift, rank=rank,
+                            engine=opts.engine)
 
     def solutions(self, x, weights=None, *, max_solutions: int | None = None,
                   tol: float = 1e-6, **options):
@@ -368,13 +369,9 @@ class PSOM:
             for lo in range(0, B, opts.chunk_size):
                 sl = slice(lo, lo + opts.chunk_size)
                 start[sl] = start_points(node_in, Xin[sl], Pin[sl], self.nodes,
-                                         border_shift=opts.border_shift)
-        s, cost, its, conv = levenberg_marquardt(search_ev, Xin, Pin, start, spans, lower, upper,
-                                                 opts)
-        w = np.empty((B, self.d))
-        for lo in range(0, B, opts.chunk_size):
-            sl = slice(lo, lo + opts.chunk_size)
-            w[sl] = output_ev.value(s[sl])
+                                         border_shift=opts.border_shift, engine=opts.engine)
+        s, cost, its, conv, w = levenberg_marquardt(search_ev, Xin, Pin, start, spans, lower,
+                                                    upper, opts, output_ev)
         xout = np.where(P > 0, X, w)
         tol = 1e-9 * spans
         extrap = np.any((s < self._lower - tol) | (s > self._upper + tol), axis=1)

@@ -17,7 +17,8 @@ from scipy.spatial import cKDTree
 
 from .evaluation import ManifoldEvaluator
 
-__all__ = ["Completion", "SearchOptions", "levenberg_marquardt", "ranked_nodes", "start_points"]
+__all__ = ["Completion", "SearchOptions", "compiled_engine", "levenberg_marquardt", "ranked_nodes",
+           "start_points"]
 
 
 @dataclass
@@ -49,9 +50,15 @@ class SearchOptions:
         Size of the working set: queries stream through this many slots (keeps the
         per-iteration arrays in cache).
     workers : int
-        Threads that share a large batch (-1: one per CPU core). NumPy releases the
-        GIL in the array work, so threads scale on multi-core machines; with
+        Threads that share a large batch (-1: one per CPU core). Both engines release
+        the GIL (NumPy in its array work, the compiled engine throughout); with
         threadpoolctl installed, BLAS is kept single-threaded inside each worker.
+    engine : {"auto", "numpy", "compiled"}
+        "compiled" runs each query's whole search as one fused loop compiled with
+        numba (optional extra ``psom[fast]``; Gauss-Newton only, several times faster);
+        "numpy" is the batched NumPy implementation in this module. "auto" picks
+        "compiled" when numba is installed and the search is Gauss-Newton on a plain
+        PSOM. The two agree to rounding: same steps, same convergence decisions.
     """
 
     max_iter: int = 50
@@ -63,10 +70,16 @@ class SearchOptions:
     border_shift: bool = True
     chunk_size: int = 1024
     workers: int = 1
+    engine: str = "auto"
 
     def validate(self) -> "SearchOptions":
         if self.hessian not in ("gauss-newton", "full"):
             raise ValueError(f"hessian must be 'gauss-newton' or 'full', got {self.hessian!r}")
+        if self.engine not in ("auto", "numpy", "compiled"):
+            raise ValueError(f"engine must be 'auto', 'numpy' or 'compiled', got {self.engine!r}")
+        if self.engine == "compiled" and self.hessian != "gauss-newton":
+            raise ValueError("the compiled engine implements the Gauss-Newton search only; use "
+                             "engine='numpy' (or 'auto') with hessian='full'")
         if int(self.max_iter) != self.max_iter or self.max_iter < 1:
             raise ValueError(f"max_iter must be a positive integer, got {self.max_iter!r}")
         for name in ("xtol", "ftol", "lambda0"):
@@ -144,7 +157,7 @@ class Completion:
 
 
 def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *,
-                 border_shift: bool = True, rank: int = 0) -> np.ndarray:
+                 border_shift: bool = True, rank: int = 0, engine: str = "numpy") -> np.ndarray:
     """Start locations: the node nearest in the weighted metric (Eq. 4.7), shifted inward.
 
     Parameters
@@ -160,12 +173,17 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *
         start node exactly is not shifted.
     rank : int
         0 for the nearest node, 1 for the second nearest, and so on (multi-start).
+    engine : {"numpy", "auto", "compiled"}
+        Which implementation of :func:`ranked_nodes` ranks the nodes (see
+        :class:`SearchOptions`); they can differ only in how exact ties are broken.
 
     Returns
     -------
     ndarray, shape (B, m)
     """
-    index, dist = ranked_nodes(node_weights, x, p, rank + 1)
+    compiled = _compiled_module(engine)
+    rank_nodes = ranked_nodes if compiled is None else compiled.ranked_nodes
+    index, dist = rank_nodes(node_weights, x, p, rank + 1)
     best = index[:, rank]
     # A query that matches a node exactly starts there: shifting it would only cost iterations.
     # The dense distance table (|x|^2 - 2 x.w + |w|^2) carries roundoff of a few ulps of |x|^2.
@@ -229,7 +247,8 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
 
 def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarray,
                         s0: np.ndarray, spans: np.ndarray, lower: np.ndarray,
-                        upper: np.ndarray, options: SearchOptions):
+                        upper: np.ndarray, options: SearchOptions,
+                        output: ManifoldEvaluator | None = None):
     """Minimise E(s) for a batch of queries.
 
     Queries stream through a working set of ``options.chunk_size`` slots: a query
@@ -247,11 +266,19 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
         Start points.
     spans, lower, upper : ndarray, shape (m,)
         Node span per axis (for the step tolerance) and the box s is kept in.
+    output : ManifoldEvaluator, optional
+        Components to evaluate at s* once the search ends (they must include the
+        searched ones).
 
     Returns
     -------
-    s : (B, m), cost : (B,), iterations : (B,) int, converged : (B,) bool
+    s : (B, m), cost : (B,), iterations : (B,) int, converged : (B,) bool, and
+    w : (B, len(output.columns)) w(s*) in the output components (None without ``output``)
     """
+    compiled = compiled_engine(evaluator, options)
+    if compiled is not None:
+        return compiled.levenberg_marquardt(evaluator, x, p, s0, spans, lower, upper, options,
+                                            output)
     B, m = s0.shape
     full = options.hessian == "full"
     out = _Results(np.clip(s0, lower, upper))
@@ -301,7 +328,41 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
         if done.any():
             ws.replace(done)
     _take_final_steps(evaluator, x, p, out, options.chunk_size)
-    return out.s, out.cost, out.iterations, out.converged
+    w = None
+    if output is not None:
+        w = np.empty((B, output.k))
+        for lo in range(0, B, options.chunk_size):
+            w[lo:lo + options.chunk_size] = output.value(out.s[lo:lo + options.chunk_size])
+    return out.s, out.cost, out.iterations, out.converged, w
+
+
+def _compiled_module(engine: str):
+    """:mod:`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) numba is missing."""
+    if engine == "numpy":
+        return None
+    try:
+        from . import compiled
+    except ImportError as exc:
+        if engine == "compiled":
+            raise ImportError("engine='compiled' needs numba: pip install 'psom[fast]'") from exc
+        return None
+    return compiled
+
+
+def compiled_engine(evaluator, options: SearchOptions):
+    """The :mod:`psom.compiled` module when it should run this search, else None.
+
+    Raises ImportError or ValueError when ``options.engine == "compiled"`` cannot be met.
+    """
+    compiled = _compiled_module(options.engine)
+    if compiled is None:
+        return None
+    if compiled.supports(evaluator, options):
+        return compiled
+    if options.engine == "compiled":
+        raise ValueError(f"the compiled engine does not handle {type(evaluator).__name__} "
+                         "searches; use engine='numpy' or 'auto'")
+    return None
 
 
 class _Results:

@@ -34,7 +34,7 @@ import numpy as np
 from ..errors import PSOMError, ShapeError
 from ..kinematics import PUMA_BOOK_RANGES_DEG, DHChain, puma560
 from ..manifold import PSOM
-from ..search import Completion, SearchOptions, start_points
+from ..search import Completion, SearchOptions
 
 __all__ = ["ANGLE_NAMES", "POSE_NAMES", "PumaProblem", "best_of_starts", "inverse_3dof_problem",
            "inverse_6dof_problem", "puma_problem"]
@@ -256,14 +256,11 @@ def best_of_starts(model: PSOM, x, n_starts: int, **options) -> tuple[Completion
         The final cost from each start (row 0: the single nearest start).
     """
     X = np.atleast_2d(np.asarray(x, dtype=float))
-    known = ~np.isnan(X)
-    inputs = np.flatnonzero(known.any(axis=0))
-    P = np.where(known, model.metric_weights, 0.0)[:, inputs]
-    shift = SearchOptions(**options).validate().border_shift
+    P = np.where(np.isnan(X), 0.0, model.metric_weights)
+    opts = SearchOptions(**options).validate()
     runs = []
     for rank in range(int(n_starts)):
-        s0 = start_points(model._flat[:, inputs], np.nan_to_num(X[:, inputs]), P, model.nodes,
-                          border_shift=shift, rank=rank)
+        s0 = model._ranked_starts(X, P, rank, opts)
         runs.append(model.complete(X, s0=s0, **options))
     costs = np.stack([r.cost for r in runs])
     pick = np.argmin(costs, axis=0)

@@ -1,0 +1,162 @@
+"""The compiled (numba) search engine against the NumPy engine it must reproduce."""
+
+import sys
+
+import numpy as np
+import pytest
+
+import psom
+from psom import PSOM
+from psom.search import SearchOptions, ranked_nodes
+
+numba = pytest.importorskip("numba")
+from psom import compiled  # after the importorskip: needs numba
+
+
+def agree(model, X, weights=None, rtol=1e-9, **options):
+    """Complete with both engines; same steps, same decisions, values equal to rounding."""
+    a = model.complete(X, weights, engine="numpy", **options)
+    b = model.complete(X, weights, engine="compiled", **options)
+    np.testing.assert_array_equal(b.iterations, a.iterations)
+    np.testing.assert_array_equal(b.converged, a.converged)
+    np.testing.assert_array_equal(b.extrapolated, a.extrapolated)
+    np.testing.assert_allclose(b.s, a.s, rtol=rtol, atol=1e-10)
+    np.testing.assert_allclose(b.x, a.x, rtol=rtol, atol=1e-10)
+    np.testing.assert_allclose(b.w, a.w, rtol=rtol, atol=1e-10)
+    np.testing.assert_allclose(b.cost, a.cost, rtol=1e-6, atol=1e-20)
+    return a, b
+
+
+def random_model(shape, d, seed):
+    """A smooth random manifold on unequal, partly Chebyshev axes."""
+    rng = np.random.default_rng(seed)
+    axes = [psom.nodes.chebyshev(n) if i % 2 else psom.nodes.equidistant(n, 0.0, 2.0)
+            for i, n in enumerate(shape)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+    mix = rng.normal(size=(len(shape), d))
+    W = np.tanh(grid @ mix) + 0.1 * rng.normal(size=tuple(shape) + (d,))
+    return PSOM(W, axes)
+
+
+@pytest.mark.parametrize("shape", [(5,), (4, 6), (3, 4, 5), (3, 3, 2, 4)])
+def test_engines_agree_on_random_manifolds_with_per_query_inputs(shape):
+    d = len(shape) + 3
+    model = random_model(shape, d, seed=len(shape))
+    rng = np.random.default_rng(7)
+    S = np.stack([rng.uniform(a[0], a[-1], 120) for a in model.nodes], axis=1)
+    full = model(S)
+    weights = (rng.random((120, d)) < 0.6) * rng.uniform(0.5, 2.0, (120, d))
+    weights[np.arange(120), rng.integers(0, d, 120)] = 1.0  # at least one input each
+    X = np.where(weights > 0, full + 0.01 * rng.normal(size=full.shape), np.nan)
+    a, _ = agree(model, X, weights)
+    assert a.converged.mean() > 0.9
+
+
+def test_engines_agree_on_the_puma_6dof_with_and_without_the_start_table():
+    from psom.tasks.puma import inverse_6dof_problem
+
+    model, problem = inverse_6dof_problem(3, "equidistant")
+    X = problem.queries(problem.sample_angles(800, np.random.default_rng(3)))
+    # The bounded Puma lattice has equidistant twin nodes (theta5 = 0 makes theta4 and theta6
+    # interchangeable), which the two rankings may break differently: start both engines
+    # from the NumPy ranking's default start points.
+    s0 = model._ranked_starts(X, np.where(np.isnan(X), 0.0, model.metric_weights), 0,
+                              SearchOptions(engine="numpy"))
+    small = model.complete(X[:40], s0=s0[:40], engine="compiled")  # fewer than 729: no table
+    a, b = agree(model, X, s0=s0)  # 800 >= 729 queries: first evaluations from the table
+    searched = model._evaluator(np.flatnonzero(~np.isnan(X[0])))
+    assert True in compiled._start_tables[searched]
+    for field in small._fields:
+        np.testing.assert_array_equal(getattr(b, field)[:40], getattr(small, field))
+    assert not a.converged.all()  # the theta5 = 0 border: some queries hit max_iter
+
+
+@pytest.mark.parametrize("options", [{"max_iter": 1}, {"max_iter": 2}, {"margin": None},
+                                     {"xtol": 1e-8, "ftol": 1e-14}, {"border_shift": False},
+                                     {"lambda0": 1.0}])
+def test_engines_agree_under_each_search_option(options):
+    model = random_model((4, 5, 3), 6, seed=11)
+    rng = np.random.default_rng(12)
+    S = np.stack([rng.uniform(a[0], a[-1], 60) for a in model.nodes], axis=1)
+    X = np.concatenate([np.full((60, 3), np.nan), model(S)[:, 3:]], axis=1)
+    agree(model, X, **options)
+
+
+def test_engines_agree_from_explicit_start_points_outside_the_box():
+    model = random_model((4, 4), 4, seed=5)
+    rng = np.random.default_rng(6)
+    X = np.concatenate([np.full((30, 2), np.nan), rng.normal(size=(30, 2))], axis=1)
+    agree(model, X, s0=rng.uniform(-3, 3, (30, 2)), margin=1.0)
+
+
+def test_exact_node_queries_stop_at_their_node():
+    model = random_model((3, 4, 5), 5, seed=2)
+    X = model._flat.copy()
+    X[:, :3] = np.nan
+    r = model.complete(X, engine="compiled")
+    assert r.converged.all() and (r.iterations == 0).all()
+    np.testing.assert_allclose(r.w, model._flat, atol=1e-12)
+
+
+def test_threads_give_identical_results():
+    model = random_model((3, 4, 5), 6, seed=8)
+    rng = np.random.default_rng(9)
+    S = np.stack([rng.uniform(a[0], a[-1], 500) for a in model.nodes], axis=1)
+    X = np.concatenate([np.full((500, 3), np.nan), model(S)[:, 3:]], axis=1)
+    one = model.complete(X, engine="compiled", chunk_size=100)
+    two = model.complete(X, engine="compiled", chunk_size=100, workers=2)
+    for field in one._fields:
+        np.testing.assert_array_equal(getattr(two, field), getattr(one, field))
+
+
+def test_ranked_nodes_match_the_numpy_ranking_and_break_ties_by_index():
+    rng = np.random.default_rng(4)
+    nodes, x = rng.normal(size=(60, 4)), rng.normal(size=(9, 4))
+    p = rng.uniform(0.5, 2.0, (9, 4))
+    want, want_dist = ranked_nodes(nodes, x, p, 5)
+    got, dist = compiled.ranked_nodes(nodes, x, p, 5)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_allclose(dist, want_dist, rtol=1e-10)
+    twins = np.repeat(nodes[:3], 2, axis=0)  # nodes 2j and 2j + 1 coincide
+    index, _ = compiled.ranked_nodes(twins, twins[[5, 2]], np.ones((2, 4)), 2)
+    np.testing.assert_array_equal(index, [[4, 5], [2, 3]])
+    with pytest.raises(ValueError, match="count"):
+        compiled.ranked_nodes(nodes, x, p, 61)
+
+
+@pytest.mark.parametrize("A, g", [
+    (np.zeros((3, 3)), np.array([1.0, -2.0, 0.5])),  # nothing depends on s
+    # s_2 moves nothing and the damping of its zero row underflows
+    (1e-300 * np.array([[2.0, 1.0, 0.0], [1.0, 3.0, 0.0], [0.0, 0.0, 0.0]]),
+     1e-300 * np.array([1.0, 2.0, 0.0]))])
+def test_singular_step_is_the_minimum_norm_solution(A, g):
+    from psom.search import _lm_step
+
+    delta = np.empty(3)
+    compiled._lm_step(A, g, 1e-15, np.empty((3, 3)), delta)
+    want = _lm_step(A[None], g[None], np.array([1e-15]), np.eye(3))[0]  # NumPy: pinv
+    np.testing.assert_allclose(delta, want, rtol=1e-12, atol=0)
+
+
+def test_engine_option_is_validated():
+    with pytest.raises(ValueError, match="engine must be"):
+        SearchOptions(engine="fortran").validate()
+    with pytest.raises(ValueError, match="Gauss-Newton search only"):
+        SearchOptions(engine="compiled", hessian="full").validate()
+    local = psom.LocalPSOM(random_model((5, 5), 3, seed=1).weights, subgrid=3)
+    with pytest.raises(ValueError, match="does not handle"):
+        local.complete([0.5, 0.5, np.nan], engine="compiled")
+    # "auto" falls back to NumPy where the compiled engine does not apply
+    local.complete([0.5, 0.5, np.nan])
+
+
+def test_auto_falls_back_to_numpy_without_numba(monkeypatch):
+    model = random_model((4, 4), 3, seed=3)
+    x = np.array([np.nan, np.nan, 0.3])
+    want = model.complete(x, engine="numpy")
+    monkeypatch.setitem(sys.modules, "psom.compiled", None)  # import now fails
+    monkeypatch.delattr(psom, "compiled")
+    got = model.complete(x)
+    np.testing.assert_array_equal(got.s, want.s)
+    with pytest.raises(ImportError, match=r"psom\[fast\]"):
+        model.complete(x, engine="compiled")
