@@ -1,10 +1,11 @@
 """Batched completion speed on the 6-DOF Puma 3^6 Chebyshev PSOM (issue 2, Performance).
 
-Prints, measured side by side in one run:
+Prints, measured side by side in one run, for the NumPy engine and (when numba is
+installed) the compiled engine:
 - completions per second for a batch of 10,000 inverse-kinematics queries
   (9 input components: position, approach and normal vectors), mean LM iterations;
 - the flop rate those completions achieve, as a fraction of this machine's float64 GEMM
-  rate (2000 x 2000 matmul) measured in the same run;
+  rate (2000 x 2000 matmul, all cores) measured in the same run;
 - the speed-up over a naive per-query ``scipy.optimize.least_squares`` completion on the
   same PSOM (same residuals, same Jacobian from the model);
 - the single-query latency.
@@ -46,6 +47,14 @@ def flops_per_evaluation(model, columns: int, order: int) -> float:
     return 2.0 * c2 * n2 * columns * n1 + 2.0 * c2 * columns * n1 * c1
 
 
+def flops_needed(model, result, inputs: int) -> float:
+    """Flops the search needs: value and Jacobian of the inputs at the start and at every
+    trial step, and w(s*) in all d components once (whichever engine, however computed)."""
+    jacobians = result.iterations.sum() + len(result)
+    return (jacobians * flops_per_evaluation(model, inputs, 1)
+            + len(result) * flops_per_evaluation(model, model.d, 0))
+
+
 def naive_completion(model, x, p, inputs):
     """Per-query scipy least_squares from the same start node: the baseline."""
     root = np.sqrt(p[inputs])
@@ -75,52 +84,61 @@ def main() -> None:
     P = np.where(np.isnan(X), 0.0, model.metric_weights)
     inputs = np.flatnonzero(P[0] > 0)
 
-    model.complete(X[:256])  # warm caches
-    times = {1: [], 2: []}
-    for _ in range(args.repeat):
-        for workers in times:
-            t = time.perf_counter()
-            result = model.complete(X, workers=workers)
-            times[workers].append(time.perf_counter() - t)
-    best = min(times[1])
-    rate = args.batch / best
-    rate2 = args.batch / min(times[2])
-    iters = result.iterations.mean()
-    # one Jacobian evaluation per trial step and one at the start; at most one value-only
-    # evaluation of the inputs for the final (unevaluated) step; all d components at the end
-    evaluations = result.iterations.sum() + args.batch
-    flops = (evaluations * flops_per_evaluation(model, inputs.size, 1)
-             + args.batch * flops_per_evaluation(model, inputs.size, 0)
-             + args.batch * flops_per_evaluation(model, model.d, 0))
-    peak = gemm_rate()
-    achieved = flops / best
+    try:
+        import numba  # noqa: F401
 
-    singles = []
-    for b in range(200):
-        t = time.perf_counter()
-        model.complete(X[b])
-        singles.append(time.perf_counter() - t)
-    latency = float(np.median(singles))
+        engines = ["numpy", "compiled"]
+    except ImportError:
+        engines = ["numpy"]
+    runs = [(engine, workers) for engine in engines for workers in (1, 2)]
+    times: dict = {run: [] for run in runs}
+    results = {}
+    for engine in engines:
+        model.complete(X, engine=engine)  # warm caches (and the compiled kernels)
+    for _ in range(args.repeat):
+        for engine, workers in runs:
+            t = time.perf_counter()
+            results[engine] = model.complete(X, engine=engine, workers=workers)
+            times[engine, workers].append(time.perf_counter() - t)
+    peak = gemm_rate()
+
+    latency = {}
+    for engine in engines:
+        singles = []
+        for b in range(200):
+            t = time.perf_counter()
+            model.complete(X[b], engine=engine)
+            singles.append(time.perf_counter() - t)
+        latency[engine] = float(np.median(singles))
 
     t = time.perf_counter()
     naive_s = np.array([naive_completion(model, X[b], P[b], inputs) for b in range(args.naive)])
     naive_rate = args.naive / (time.perf_counter() - t)
-    agree = np.abs(naive_s - result.s[:args.naive]).max()
 
-    err = problem.position_error(problem.angles(result.x), X)
-    print(f"model: 3^6 Chebyshev Puma PSOM, d = {model.d}, {inputs.size} input components")
-    print(f"batch {args.batch}: {rate:,.0f} completions/s with workers=1 (best of {args.repeat}: "
-          f"{', '.join(f'{t:.3f}' for t in times[1])} s)")
-    print(f"  workers=2: {rate2:,.0f} completions/s ({rate2 / rate:.2f}x)")
-    print(f"  mean LM iterations {iters:.2f}, converged {result.converged.mean():.2%}, "
-          f"mean position error {err.mean():.1f} mm")
-    print(f"  {flops / args.batch / 1e6:.3f} MFLOP per completion, {achieved / 1e9:.1f} GFLOP/s")
-    print(f"float64 GEMM 2000x2000: {peak / 1e9:.1f} GFLOP/s -> ratio {achieved / peak:.1%} "
-          f"(workers=2: {achieved * rate2 / rate / peak:.1%})")
-    print(f"naive per-query least_squares: {naive_rate:,.0f} completions/s "
-          f"-> speed-up {rate / naive_rate:,.0f}x, workers=2 {rate2 / naive_rate:,.0f}x "
-          f"(max |s difference| {agree:.1e})")
-    print(f"single-query latency (median of 200): {latency * 1e3:.2f} ms")
+    print(f"model: 3^6 Chebyshev Puma PSOM, d = {model.d}, {inputs.size} input components, "
+          f"batch {args.batch}, best of {args.repeat}")
+    print(f"float64 GEMM 2000x2000: {peak / 1e9:.1f} GFLOP/s; naive per-query least_squares: "
+          f"{naive_rate:,.0f} completions/s")
+    for engine in engines:
+        result = results[engine]
+        err = problem.position_error(problem.angles(result.x), X)
+        flops = flops_needed(model, result, inputs.size)
+        agree = np.abs(naive_s - result.s[:args.naive]).max()
+        print(f"{engine} engine: mean LM iterations {result.iterations.mean():.2f}, converged "
+              f"{result.converged.mean():.2%}, mean position error {err.mean():.1f} mm, "
+              f"{flops / args.batch / 1e6:.3f} MFLOP per completion, "
+              f"max |s - s_naive| {agree:.1e}")
+        for workers in (1, 2):
+            best = min(times[engine, workers])
+            rate = args.batch / best
+            print(f"  workers={workers}: {rate:,.0f} completions/s "
+                  f"({', '.join(f'{t:.3f}' for t in times[engine, workers])} s), "
+                  f"{flops / best / 1e9:.1f} GFLOP/s = {flops / best / peak:.1%} of GEMM, "
+                  f"{rate / naive_rate:,.0f}x naive")
+        print(f"  single-query latency (median of 200): {latency[engine] * 1e3:.3f} ms")
+    if len(engines) == 2:
+        ratio = min(times["numpy", 1]) / min(times["compiled", 1])
+        print(f"compiled / numpy engine, workers=1: {ratio:.2f}x")
 
 
 if __name__ == "__main__":

@@ -39,7 +39,7 @@ def main() -> None:
 
     t = time.perf_counter()
     ref = model.complete(X)
-    rates = {"in-process (numpy, all BLAS threads)": n / (time.perf_counter() - t)}
+    rates = {"in-process, workers=1": n / (time.perf_counter() - t)}
     for workers in (1, 2):
         with distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                       host="127.0.0.1", dashboard_address=None) as cluster, \
