@@ -23,6 +23,7 @@ import numba
 import numpy as np
 
 from .evaluation import ManifoldEvaluator
+from .search import border_shifts
 
 __all__ = ["levenberg_marquardt", "ranked_nodes", "supports"]
 
@@ -98,10 +99,10 @@ def _start_table(evaluator: ManifoldEvaluator, border_shift: bool, build: bool):
         for v, b in enumerate(evaluator.g1.bases + evaluator.g2.bases):
             coords[v, :b.n] = b.nodes
             a = coords[v, :b.n]
-            if border_shift:
-                span = a[-1] - a[0]
-                a[0] += min(span / 3.0, a[1] - a[0])
-                a[-1] -= min(span / 3.0, a[-1] - a[-2])
+            if border_shift:  # the same arithmetic as search.start_points, to the bit
+                low, high = border_shifts(b.nodes)
+                a[0] += low
+                a[-1] -= high
         grid = np.stack(np.meshgrid(*(coords[v, :counts[v]] for v in range(m)), indexing="ij"),
                         axis=-1).reshape(-1, m)
         w, Jt = np.empty((grid.shape[0], k)), np.empty((grid.shape[0], m, k))

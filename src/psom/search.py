@@ -17,8 +17,8 @@ from scipy.spatial import cKDTree
 
 from .evaluation import ManifoldEvaluator
 
-__all__ = ["Completion", "SearchOptions", "compiled_engine", "levenberg_marquardt", "ranked_nodes",
-           "start_points"]
+__all__ = ["Completion", "SearchOptions", "border_shifts", "compiled_engine", "levenberg_marquardt",
+           "ranked_nodes", "start_points"]
 
 
 @dataclass
@@ -168,9 +168,8 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *
         Query values and metric weights of those components (NaN-free).
     axes : sequence of m node arrays
     border_shift : bool
-        Apply Eq. 5.2: a start node on the lattice border moves inward by one third
-        of the axis span, at most one inter-node distance. A query that matches its
-        start node exactly is not shifted.
+        Apply Eq. 5.2: a start node on the lattice border moves inward by
+        :func:`border_shifts`. A query that matches its start node exactly is not shifted.
     rank : int
         0 for the nearest node, 1 for the second nearest, and so on (multi-start).
     engine : {"numpy", "auto", "compiled"}
@@ -193,12 +192,19 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *
     s0 = np.stack([a[i] for a, i in zip(axes, index)], axis=1)
     if border_shift:
         for v, (a, i) in enumerate(zip(axes, index)):
-            span = a[-1] - a[0]
-            low = min(span / 3.0, a[1] - a[0])
-            high = min(span / 3.0, a[-1] - a[-2])
+            low, high = border_shifts(a)
             s0[(i == 0) & ~exact, v] += low
             s0[(i == a.size - 1) & ~exact, v] -= high
     return s0
+
+
+def border_shifts(axis: np.ndarray) -> tuple[float, float]:
+    """How far Eq. 5.2 moves a start on the first / last node of ``axis`` inward.
+
+    One third of the axis span, at most one inter-node distance.
+    """
+    span = axis[-1] - axis[0]
+    return min(span / 3.0, axis[1] - axis[0]), min(span / 3.0, axis[-1] - axis[-2])
 
 
 def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: int) -> np.ndarray:
