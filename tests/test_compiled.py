@@ -121,7 +121,7 @@ def test_ranked_nodes_match_the_numpy_ranking_and_break_ties_by_index():
     index, _ = compiled.ranked_nodes(twins, twins[[5, 2]], np.ones((2, 4)), 2)
     np.testing.assert_array_equal(index, [[4, 5], [2, 3]])
     with pytest.raises(ValueError, match="count"):
-        compiled.ranked_nodes(nodes, x, p, 61)
+        ranked_nodes(nodes, x, p, 61, engine="compiled")
 
 
 @pytest.mark.parametrize("A, g", [

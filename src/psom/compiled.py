@@ -35,14 +35,11 @@ def supports(evaluator, options) -> bool:
 
 def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
                  count: int) -> tuple[np.ndarray, np.ndarray]:
-    """Compiled :func:`psom.search.ranked_nodes`: same arguments and results.
+    """The compiled ranking behind :func:`psom.search.ranked_nodes` (which validates count).
 
     Distances are summed directly (no |x|^2 - 2 x.w + |w|^2 cancellation), and of
     equally distant nodes the lower index ranks first.
     """
-    N = node_weights.shape[0]
-    if not 1 <= count <= N:
-        raise ValueError(f"count must be between 1 and the number of nodes {N}, got {count}")
     index = np.empty((x.shape[0], count), dtype=np.int64)
     dist = np.empty((x.shape[0], count))
     _rank(_c(node_weights.T), _c(x), _c(p), index, dist)

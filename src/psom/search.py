@@ -173,16 +173,13 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *
     rank : int
         0 for the nearest node, 1 for the second nearest, and so on (multi-start).
     engine : {"numpy", "auto", "compiled"}
-        Which implementation of :func:`ranked_nodes` ranks the nodes (see
-        :class:`SearchOptions`); they can differ only in how exact ties are broken.
+        Passed to :func:`ranked_nodes`.
 
     Returns
     -------
     ndarray, shape (B, m)
     """
-    compiled = _compiled_module(engine)
-    rank_nodes = ranked_nodes if compiled is None else compiled.ranked_nodes
-    index, dist = rank_nodes(node_weights, x, p, rank + 1)
+    index, dist = ranked_nodes(node_weights, x, p, rank + 1, engine=engine)
     best = index[:, rank]
     # A query that matches a node exactly starts there: shifting it would only cost iterations.
     # The dense distance table (|x|^2 - 2 x.w + |w|^2) carries roundoff of a few ulps of |x|^2.
@@ -207,7 +204,8 @@ def border_shifts(axis: np.ndarray) -> tuple[float, float]:
     return min(span / 3.0, axis[1] - axis[0]), min(span / 3.0, axis[-1] - axis[-2])
 
 
-def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: int) -> np.ndarray:
+def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: int, *,
+                 engine: str = "numpy") -> tuple[np.ndarray, np.ndarray]:
     """Indices of the ``count`` nodes nearest to each query in the weighted metric (Eq. 4.7).
 
     Parameters
@@ -215,6 +213,9 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
     node_weights : ndarray, shape (N, k)
     x, p : ndarray, shape (B, k)
     count : int
+    engine : {"numpy", "auto", "compiled"}
+        As in :class:`SearchOptions`: the compiled ranking sums the distances directly and
+        ranks equally distant nodes by index; the NumPy one breaks exact ties by roundoff.
 
     Returns
     -------
@@ -232,6 +233,9 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
     N = node_weights.shape[0]
     if not 1 <= count <= N:
         raise ValueError(f"count must be between 1 and the number of nodes {N}, got {count}")
+    compiled = _compiled_module(engine)
+    if compiled is not None:
+        return compiled.ranked_nodes(node_weights, x, p, count)
     if x.shape[0] * N > 50_000 and np.all(p == p[:1]):
         root = np.sqrt(p[0])
         tree = cKDTree(node_weights * root)
