@@ -13,7 +13,7 @@ import numpy as np
 
 from .errors import NonFiniteError, PSOMError, ShapeError
 
-__all__ = ["PUMA_BOOK_RANGES_DEG", "DHChain", "puma560"]
+__all__ = ["PUMA_BOOK_RANGES_DEG", "DHChain", "pose_vectors", "puma560"]
 
 #: Joint ranges of the book's Puma experiments in degrees, one (lo, hi) row per joint
 #: (Sect. 8.2): theta1 in [-135, -45], theta2 in [-180, -100], theta3 in [-35, 55],
@@ -32,6 +32,31 @@ _PUMA560 = {
               "d": (0.67183, 0.0, 0.15005, 0.4318, 0.0, 0.0),
               "alpha_deg": (90.0, 0.0, -90.0, 90.0, -90.0, 0.0)},
 }
+
+
+def pose_vectors(T) -> np.ndarray:
+    """The nine pose components (r, a, n) of homogeneous transforms, the book's pose space.
+
+    r is the origin (fourth column), a the approach (third) and n the normal (first)
+    column of T (Eq. 8.1); o = a x n carries no further information (Sect. 8.2).
+
+    Parameters
+    ----------
+    T : array_like, shape (..., 4, 4)
+
+    Returns
+    -------
+    ndarray, shape (..., 9)
+
+    Examples
+    --------
+    >>> pose_vectors(np.eye(4))
+    array([0., 0., 0., 0., 0., 1., 1., 0., 0.])
+    """
+    T = np.asarray(T, dtype=float)
+    if T.shape[-2:] != (4, 4):
+        raise ShapeError(f"transforms must have shape (..., 4, 4), got {T.shape}")
+    return np.concatenate([T[..., :3, 3], T[..., :3, 2], T[..., :3, 0]], axis=-1)
 
 
 def _vector(values, name: str, n: int | None = None) -> np.ndarray:
@@ -162,16 +187,15 @@ class DHChain:
     def pose(self, q) -> np.ndarray:
         """The nine pose components (r, a, n) of the book's 15-D embedding, shape (..., 9).
 
-        r is the tool position (metres), a the approach (third) and n the normal (first)
-        column of T (Eq. 8.1); o = a x n carries no further information.
+        r is the tool position (metres), a the approach and n the normal vector (see
+        `pose_vectors`).
 
         Examples
         --------
         >>> puma560().pose(np.zeros((2, 6))).shape
         (2, 9)
         """
-        T = self.fk(q)
-        return np.concatenate([T[..., :3, 3], T[..., :3, 2], T[..., :3, 0]], axis=-1)
+        return pose_vectors(self.fk(q))
 
     def embedding(self, q, *, orientation: bool = True) -> np.ndarray:
         """The book's embedding vectors x = (q, r, a, n), or (q, r) without orientation.

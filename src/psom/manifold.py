@@ -67,6 +67,9 @@ class PSOM:
         The node axes.
     weights : ndarray, shape (n_1, ..., n_m, d)
     names : tuple of str or None
+    metadata : dict
+        Free-form JSON-serialisable facts about the model (what it was built from, units),
+        empty by default; `psom.save` stores it and `psom.load` restores it.
 
     Examples
     --------
@@ -90,6 +93,7 @@ class PSOM:
         self._bases = [LagrangeBasis(a) for a in self.nodes]
         self._lower = np.array([a[0] for a in self.nodes])
         self._upper = np.array([a[-1] for a in self.nodes])
+        self.metadata: dict = {}
         self._set_weights(W)
 
     def _set_weights(self, W: np.ndarray) -> None:

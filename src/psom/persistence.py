@@ -5,7 +5,8 @@ Layout of a model file (a zip archive, members stored uncompressed):
 ``header.npy``
     A 1-D uint8 array holding UTF-8 JSON: ``{"format": "psom-model", "version": 1,
     "class": "PSOM", "state": {...}, "arrays": {name: {"dtype", "shape", "sha256"}}}``.
-    ``state`` holds the class's scalars, names and options.
+    ``state`` holds the class's scalars, names and options, and ``metadata``: the
+    model's JSON ``metadata`` dict (omitted when empty; files without it load with {}).
 ``<name>.npy``
     One member per array listed in the header (weights, node axes, ...).
 
@@ -99,6 +100,12 @@ def _psom_to_state(model: PSOM) -> State:
     arrays.update({f"node{v}": axis for v, axis in enumerate(model.nodes)})
     state = {"m": model.m, "d": model.d,
              "names": None if model.names is None else list(model.names)}
+    if model.metadata:
+        try:
+            state["metadata"] = json.loads(json.dumps(model.metadata, allow_nan=False))
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"model.metadata must be a JSON-serialisable dict, got "
+                            f"{model.metadata!r} ({exc})") from exc
     return state, arrays
 
 
@@ -114,9 +121,18 @@ def _psom_args(state: dict, arrays: dict[str, np.ndarray]) -> tuple:
     return W, [arrays[f"node{v}"] for v in range(m)], names
 
 
+def _metadata(state: dict) -> dict:
+    metadata = state.get("metadata", {})
+    if not isinstance(metadata, dict):
+        raise ModelFileError(f"metadata must be a JSON object, got {metadata!r}")
+    return metadata
+
+
 def _psom_from_state(state: dict, arrays: dict[str, np.ndarray]) -> PSOM:
     W, nodes, names = _psom_args(state, arrays)
-    return PSOM(W, nodes, names=names)
+    model = PSOM(W, nodes, names=names)
+    model.metadata = _metadata(state)
+    return model
 
 
 def _local_to_state(model: LocalPSOM) -> State:
@@ -130,7 +146,9 @@ def _local_from_state(state: dict, arrays: dict[str, np.ndarray]) -> LocalPSOM:
     subgrid = [_int(n, "subgrid size") for n in state["subgrid"]]
     if not isinstance(state["selection"], str):
         raise ModelFileError(f"selection must be a string, got {state['selection']!r}")
-    return LocalPSOM(W, nodes, subgrid=subgrid, selection=state["selection"], names=names)
+    model = LocalPSOM(W, nodes, subgrid=subgrid, selection=state["selection"], names=names)
+    model.metadata = _metadata(state)
+    return model
 
 
 register(PSOM, _psom_to_state, _psom_from_state)

@@ -1,0 +1,576 @@
+"""Learned inverse kinematics for any Robotics Toolbox robot, refined to the exact model.
+
+`from_robot` samples a robot of roboticstoolbox-python (standard- or modified-DH
+``DHRobot``, ETS or URDF ``Robot``) on a joint-angle grid and builds a PSOM in the
+book's pose space (Sect. 8.2): joint angles ``q<j>`` (j the robot's joint index, from 0),
+the tool position ``x y z`` (metres), the approach vector ``ax ay az`` and the normal
+vector ``nx ny nz`` (third and first column of the tool frame). Joints left out of the
+model stay at fixed values; the model remembers which joints it covers in its
+``metadata`` (saved with it, see `layout`).
+
+`ik` completes goal frames to joint angles with the PSOM, searching inside the robot's
+joint limits, and (``refine=True``) finishes with the toolbox's compiled
+Levenberg-Marquardt solver ``ETS.ik_LM`` started from the PSOM's answer: one or two
+exact iterations instead of the tens of a cold start, and the same pose always gives the
+same arm configuration. `ik_path` follows a Cartesian path with a redundant arm,
+warm-starting each step from the last and pulling the free joints towards mid range by
+the book's cost-function modulation (Sect. 6.2, 8.4).
+
+The toolbox is the optional extra ``robotics`` (``pip install 'psom[robotics]'``).
+
+Examples
+--------
+>>> import roboticstoolbox as rtb
+>>> puma = rtb.models.DH.Puma560()
+>>> model = from_robot(puma, 3, joints=[0, 1, 2], outputs="position")
+>>> model.names
+('q0', 'q1', 'q2', 'x', 'y', 'z')
+>>> T = puma.fkine([0.3, 0.5, -0.4, 0.0, 0.0, 0.0])
+>>> result = ik(model, puma, T)
+>>> bool(result.success), bool(result.position_error < 1e-9)
+(True, True)
+"""
+
+from __future__ import annotations
+
+import copy
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+
+try:
+    import roboticstoolbox as rtb
+    from spatialmath import SE3
+except ImportError as exc:  # pragma: no cover - exercised only without the extra
+    raise ImportError("psom.robotics needs the Robotics Toolbox for Python; install the extra: "
+                      "pip install 'psom[robotics]'") from exc
+
+from .errors import NameMismatchError, NonFiniteError, PSOMError, ShapeError
+from .kinematics import pose_vectors
+from .manifold import PSOM
+from .modulation import WeightSchedule, augment, complete_modulated, discomfort
+from .search import Completion
+
+__all__ = ["IKResult", "Layout", "from_robot", "ik", "ik_path", "layout"]
+
+POSITION_NAMES = ("x", "y", "z")
+#: Position, approach vector, normal vector: the pose space of Sect. 8.2.
+POSE_NAMES = POSITION_NAMES + ("ax", "ay", "az", "nx", "ny", "nz")
+#: The metadata key under which a model built by `from_robot` records its layout.
+METADATA_KEY = "psom.robotics"
+#: Tolerance of the rigid-transform check of goal frames and tools.
+RIGID_TOL = 1e-6
+
+
+# ---------------------------------------------------------------------- validation helpers
+def _check_robot(robot) -> None:
+    if not isinstance(robot, rtb.BaseRobot):
+        raise PSOMError(f"robot must be a Robotics Toolbox robot (DHRobot, ETS or URDF Robot), "
+                        f"got {type(robot).__name__}")
+    if not all(j == "R" for j in robot.structure):
+        raise PSOMError(f"robot {robot.name!r} has joint structure {robot.structure!r}; "
+                        "psom.robotics supports revolute joints only")
+
+
+def _joint_indices(joints, n: int) -> np.ndarray:
+    if joints is None:
+        return np.arange(n)
+    arr = np.asarray(joints)
+    if arr.ndim != 1 or arr.size == 0 or not np.issubdtype(arr.dtype, np.integer):
+        raise ShapeError(f"joints must be a non-empty sequence of joint indices, got {joints!r}")
+    if np.any((arr < 0) | (arr >= n)):
+        raise ShapeError(f"joints {arr.tolist()} out of range: the robot has joints 0 .. {n - 1}")
+    if np.unique(arr).size != arr.size:
+        raise ShapeError(f"joints must not repeat, got {arr.tolist()}")
+    return arr.astype(np.intp)
+
+
+def _joint_ranges(ranges, qlim: np.ndarray, what: str) -> np.ndarray:
+    """(k, 2) working ranges, checked to lie inside the limits ``qlim`` (k, 2)."""
+    if ranges is None:
+        return qlim.copy()
+    r = np.asarray(ranges, dtype=float)
+    if r.shape != qlim.shape:
+        raise ShapeError(f"{what} must have shape {qlim.shape} (one (lo, hi) per model joint), "
+                         f"got {r.shape}")
+    if not np.all(np.isfinite(r)):
+        raise NonFiniteError(f"{what} hold NaN or infinity: {r.tolist()}")
+    if np.any(r[:, 0] >= r[:, 1]):
+        raise PSOMError(f"{what} need lo < hi per joint, got {r.tolist()}")
+    outside = (r[:, 0] < qlim[:, 0] - 1e-12) | (r[:, 1] > qlim[:, 1] + 1e-12)
+    if np.any(outside):
+        i = int(np.argmax(outside))
+        raise PSOMError(f"{what} row {i} = {r[i].tolist()} lies outside the joint limit "
+                        f"qlim = {qlim[i].tolist()}")
+    return r
+
+
+def _rigid(T, what: str) -> np.ndarray:
+    """Goal frames as a C-contiguous (N, 4, 4) float64 array, checked to be rigid transforms."""
+    if isinstance(T, SE3):
+        T = T.A
+    try:
+        A = np.array(T, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"{what} must be a (4, 4) or (N, 4, 4) array or an SE3, got "
+                         f"{type(T).__name__}") from exc
+    if A.ndim == 2:
+        A = A[None]
+    if A.ndim != 3 or A.shape[1:] != (4, 4) or A.shape[0] == 0:
+        raise ShapeError(f"{what} must have shape (4, 4) or (N, 4, 4), got {np.shape(T)}")
+    if not np.all(np.isfinite(A)):
+        bad = int(np.argmax(~np.all(np.isfinite(A), axis=(1, 2))))
+        raise NonFiniteError(f"{what} holds NaN or infinity (first in transform {bad})")
+    R = A[:, :3, :3]
+    gram = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
+    bottom = np.abs(A[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1)
+    bad = (gram > RIGID_TOL) | (bottom > RIGID_TOL) | (np.linalg.det(R) < 0)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise PSOMError(f"{what}[{i}] is not a rigid transform (rotation orthonormal with det +1 "
+                        f"and bottom row [0 0 0 1], to {RIGID_TOL}): |R^T R - I| = {gram[i]:.3g}, "
+                        f"bottom row {A[i, 3].tolist()}")
+    return A
+
+
+# ---------------------------------------------------------------------- the robot's chain
+_CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _chain(robot, fixed: dict[int, float], tool: np.ndarray):
+    """The robot's ETS with the ``fixed`` joints frozen and ``tool`` appended (cached).
+
+    The toolbox builds ``robot.ets()`` in milliseconds, so every robot's chains are kept
+    (weakly, they go with the robot); a robot changed after its first use keeps its old
+    chain here.
+    """
+    key = (tuple(sorted(fixed.items())), tool.tobytes())
+    per_robot = _CHAINS.setdefault(robot, {})
+    chain = per_robot.get(key)
+    if chain is None:
+        links, k = [], 0
+        for et in robot.ets():
+            if et.isjoint and et.jindex in fixed:
+                links.append(rtb.ET.SE3(et.A(fixed[et.jindex])))
+            elif et.isjoint:
+                moving = copy.deepcopy(et)      # renumber a copy, never the robot's own ET
+                moving.jindex = k
+                k += 1
+                links.append(moving)
+            else:
+                links.append(et)
+        if not np.allclose(tool, np.eye(4)):
+            links.append(rtb.ET.SE3(SE3(tool, check=False)))
+        chain = per_robot[key] = rtb.ETS(links)
+    return chain
+
+
+# ---------------------------------------------------------------------- the model's layout
+@dataclass(frozen=True)
+class Layout:
+    """What a robot PSOM covers: recorded by `from_robot` in ``model.metadata``.
+
+    Attributes
+    ----------
+    robot : str
+        The robot's name when the model was built.
+    n : int
+        The robot's number of joints.
+    joints : tuple of int
+        The robot joints the model varies, in the order of its parameter axes.
+    fixed : dict {int: float}
+        The values (radians) of the other joints.
+    outputs : {"pose", "position"}
+        Whether the model holds approach and normal vectors besides the position.
+    tool : ndarray, shape (4, 4)
+        The tool transform appended to the robot's end effector.
+    """
+
+    robot: str
+    n: int
+    joints: tuple[int, ...]
+    fixed: dict
+    outputs: str
+    tool: np.ndarray
+
+    @property
+    def feature_names(self) -> tuple[str, ...]:
+        return POSE_NAMES if self.outputs == "pose" else POSITION_NAMES
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(f"q{j}" for j in self.joints) + self.feature_names
+
+    def configuration(self, q_model) -> np.ndarray:
+        """Model joint values (..., k) to whole-robot configurations (..., n)."""
+        q_model = np.asarray(q_model, dtype=float)
+        full = np.empty(q_model.shape[:-1] + (self.n,))
+        for j, value in self.fixed.items():
+            full[..., j] = value
+        full[..., list(self.joints)] = q_model
+        return full
+
+    def to_metadata(self) -> dict:
+        return {"robot": self.robot, "n": self.n, "joints": list(self.joints),
+                "fixed": {str(j): v for j, v in self.fixed.items()}, "outputs": self.outputs,
+                "tool": self.tool.tolist()}
+
+
+def layout(model) -> Layout:
+    """The `Layout` a model built by `from_robot` recorded (it survives `psom.save`/`psom.load`).
+
+    Examples
+    --------
+    >>> import roboticstoolbox as rtb
+    >>> model = from_robot(rtb.models.DH.UR5(), 3, joints=[0, 1, 2], outputs="position")
+    >>> layout(model).joints, layout(model).fixed
+    ((0, 1, 2), {3: 0.0, 4: 0.0, 5: 0.0})
+    """
+    meta = getattr(model, "metadata", {}).get(METADATA_KEY)
+    if meta is None:
+        raise PSOMError("model was not built by psom.robotics.from_robot (its metadata has no "
+                        f"{METADATA_KEY!r} entry)")
+    try:
+        found = Layout(robot=str(meta["robot"]), n=int(meta["n"]),
+                       joints=tuple(int(j) for j in meta["joints"]),
+                       fixed={int(j): float(v) for j, v in meta["fixed"].items()},
+                       outputs=str(meta["outputs"]), tool=np.array(meta["tool"], dtype=float))
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise PSOMError(f"model.metadata[{METADATA_KEY!r}] is malformed: {exc}") from exc
+    if found.names != model.names:
+        raise NameMismatchError(f"model components {model.names} do not match its recorded "
+                                f"robot layout {found.names}")
+    return found
+
+
+# ---------------------------------------------------------------------- building
+def from_robot(robot, shape, *, joints=None, ranges=None, fixed=None, outputs: str = "pose",
+               spacing: str = "chebyshev", tool=None) -> PSOM:
+    """A PSOM of a robot's kinematics, sampled on a joint-angle grid (Sect. 8.2).
+
+    Parameters
+    ----------
+    robot : roboticstoolbox robot
+        A ``DHRobot`` (standard or modified DH), an ETS ``Robot`` or a URDF robot with
+        revolute joints.
+    shape : int or sequence of int
+        Nodes per model joint (an int: the same on every axis).
+    joints : sequence of int, optional
+        Robot joint indices (from 0) the model varies, in the order of its axes; default all.
+    ranges : array_like, shape (len(joints), 2), optional
+        Working range (lo, hi) per model joint in radians; default the robot's ``qlim``.
+        Must lie inside ``qlim``.
+    fixed : array_like, shape (robot.n - len(joints),), optional
+        Values of the other joints, in increasing joint order; default the robot's ``qz``
+        (the mid of the limits for a joint whose ``qz`` lies outside them).
+    outputs : {"pose", "position"}
+        "pose": position, approach and normal vector (9 components, Sect. 8.2);
+        "position": x, y, z only.
+    spacing : {"chebyshev", "equidistant"}
+        The Chebyshev zeros of T_n scaled to each range (the book's C-PSOM, more accurate)
+        or border-inclusive equidistant samples.
+    tool : SE3 or array_like (4, 4), optional
+        A tool frame appended to the robot's end effector (its own ``tool`` is already in).
+
+    Returns
+    -------
+    PSOM
+        Components ``q<j>`` for the model joints, then ``x y z [ax ay az nx ny nz]``;
+        ``model.metadata`` records the `Layout`.
+
+    Examples
+    --------
+    >>> import roboticstoolbox as rtb
+    >>> panda = rtb.models.ETS.Panda()
+    >>> model = from_robot(panda, 2, joints=[0, 1, 2, 3, 4, 5], fixed=[0.7])
+    >>> model.shape, model.names[:7]
+    ((2, 2, 2, 2, 2, 2), ('q0', 'q1', 'q2', 'q3', 'q4', 'q5', 'x'))
+    """
+    _check_robot(robot)
+    n = robot.n
+    qlim = np.asarray(robot.qlim, dtype=float).T
+    idx = _joint_indices(joints, n)
+    work = _joint_ranges(ranges, qlim[idx], "ranges")
+    others = np.setdiff1d(np.arange(n), idx)
+    if fixed is None:
+        qz = np.asarray(robot.qz, dtype=float)[others]
+        lo, hi = qlim[others, 0], qlim[others, 1]
+        values = np.where((qz >= lo) & (qz <= hi), qz, 0.5 * (lo + hi))
+    else:
+        values = np.asarray(fixed, dtype=float)
+        if values.shape != others.shape:
+            raise ShapeError(f"fixed must hold {others.size} values (joints "
+                             f"{others.tolist()}, the ones not in the model), got shape "
+                             f"{values.shape}")
+        if not np.all(np.isfinite(values)):
+            raise NonFiniteError(f"fixed holds NaN or infinity: {values.tolist()}")
+        outside = (values < qlim[others, 0]) | (values > qlim[others, 1])
+        if np.any(outside):
+            j = int(others[np.argmax(outside)])
+            raise PSOMError(f"fixed value {values[np.argmax(outside)]!r} of joint {j} lies "
+                            f"outside its limit qlim = {qlim[j].tolist()}")
+    if outputs not in ("pose", "position"):
+        raise PSOMError(f"outputs must be 'pose' or 'position', got {outputs!r}")
+    tool_T = np.eye(4) if tool is None else _rigid(tool, "tool")[0]
+    found = Layout(robot=str(robot.name), n=n, joints=tuple(int(j) for j in idx),
+                   fixed={int(j): float(v) for j, v in zip(others, values)}, outputs=outputs,
+                   tool=tool_T)
+    chain = _chain(robot, {}, tool_T)
+    shape = tuple(np.broadcast_to(np.asarray(shape, dtype=int), (idx.size,)))
+
+    def features(q_model: np.ndarray) -> np.ndarray:
+        # One compiled call for the whole grid: the toolbox evaluates the batch in C++.
+        frames = chain.eval(np.ascontiguousarray(found.configuration(q_model)))
+        feats = pose_vectors(frames.reshape(-1, 4, 4))
+        return feats if outputs == "pose" else feats[:, :3]
+
+    model = PSOM.from_function(features, work, shape, spacing=spacing, names=found.names)
+    model.metadata = {METADATA_KEY: found.to_metadata()}
+    return model
+
+
+# ---------------------------------------------------------------------- solving
+@dataclass
+class IKResult:
+    """Joint angles for goal frames, one entry per target.
+
+    Attributes
+    ----------
+    q : ndarray, shape (N, robot.n) or (robot.n,)
+        Whole-robot configurations (fixed joints filled in).
+    success : ndarray of bool, shape (N,) or scalar
+        Refined: the exact solve met ``tol`` in position (m) and, for pose models,
+        orientation (rad), inside the joint limits. Unrefined: the PSOM's status is
+        MATCHED (converged on the manifold, inside its domain).
+    position_error : ndarray, shape (N,) or scalar
+        |r(q) - r_goal| in metres, after the robot's own forward kinematics.
+    orientation_error : ndarray, shape (N,) or scalar
+        Rotation angle between attained and goal frame (radians).
+    iterations : ndarray of int, shape (N,) or scalar
+        PSOM search steps plus refinement iterations.
+    status : ndarray of int, shape (N,) or scalar
+        The PSOM completion's own status (see ``psom.Status``).
+    completion : Completion
+        The PSOM completion the answer started from.
+    """
+
+    q: np.ndarray
+    success: np.ndarray
+    position_error: np.ndarray
+    orientation_error: np.ndarray
+    iterations: np.ndarray
+    status: np.ndarray
+    completion: Completion
+
+    def single(self) -> "IKResult":
+        fields = {name: getattr(self, name)[0] for name in ("q", "success", "position_error",
+                                                            "orientation_error", "iterations",
+                                                            "status")}
+        return IKResult(**fields, completion=self.completion.single())
+
+    def __len__(self) -> int:
+        return int(np.shape(self.success)[0]) if np.ndim(self.success) else 1
+
+
+def _frame_errors(frames: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position distance and rotation angle between attained and goal frames, (N,) each."""
+    position = np.linalg.norm(frames[:, :3, 3] - goals[:, :3, 3], axis=1)
+    R = np.swapaxes(goals[:, :3, :3], 1, 2) @ frames[:, :3, :3]
+    # atan2 of sine and cosine stays accurate for small angles, where arccos does not.
+    skew = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]],
+                    axis=1)
+    angle = np.arctan2(0.5 * np.linalg.norm(skew, axis=1),
+                       0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0))
+    return position, angle
+
+
+def _prepare(model, robot, bounds) -> tuple[Layout, np.ndarray]:
+    """The model's layout, checked against ``robot``, and the (k, 2) search bounds."""
+    if not isinstance(model, PSOM):
+        raise PSOMError(f"model must be a PSOM built by from_robot, got {type(model).__name__}")
+    _check_robot(robot)
+    found = layout(model)
+    if robot.n != found.n:
+        raise PSOMError(f"model was built for {found.robot!r} with {found.n} joints; robot "
+                        f"{robot.name!r} has {robot.n}")
+    qlim = np.asarray(robot.qlim, dtype=float).T[list(found.joints)]
+    return found, _joint_ranges(bounds, qlim, "bounds")
+
+
+def _queries(model, found: Layout, goals: np.ndarray) -> np.ndarray:
+    X = np.full((goals.shape[0], model.d), np.nan)
+    feats = pose_vectors(goals)
+    k = len(found.joints)
+    X[:, k:] = feats if found.outputs == "pose" else feats[:, :3]
+    return X
+
+
+def ik(model, robot, T, *, refine: bool = True, tol: float = 1e-9, max_iter: int = 30,
+       bounds=None) -> IKResult:
+    """Inverse kinematics: joint angles that put the tool at the goal frames ``T``.
+
+    Parameters
+    ----------
+    model : PSOM
+        Built by `from_robot` for this robot (or loaded from its file).
+    robot : roboticstoolbox robot
+        The robot whose exact kinematics refine the answer and measure its errors.
+    T : array_like, shape (4, 4) or (N, 4, 4), or SE3
+        Goal tool frames (rigid transforms, checked to 1e-6).
+    refine : bool
+        True: finish with the toolbox's exact Levenberg-Marquardt solver (``ETS.ik_LM``,
+        one search, no random restarts) from the PSOM's answer, rejecting answers outside
+        the joint limits. False: the PSOM's answer as it is.
+    tol : float
+        Success of a refined answer: position error (m) and, for pose models, orientation
+        error (rad) at most ``tol``.
+    max_iter : int
+        Iteration limit of the refinement.
+    bounds : array_like, shape (len(joints), 2), optional
+        Limits of the model joints for the search and the answer; default and outermost
+        the robot's ``qlim``.
+
+    Returns
+    -------
+    IKResult
+        Single-target fields for a single (4, 4) or one-element SE3 ``T``.
+
+    Examples
+    --------
+    >>> import roboticstoolbox as rtb
+    >>> ur5 = rtb.models.DH.UR5()
+    >>> model = from_robot(ur5, 3, joints=[0, 1, 2], outputs="position")
+    >>> r = ik(model, ur5, ur5.fkine([0.2, -1.0, 1.2, 0.0, 0.0, 0.0]), refine=False)
+    >>> bool(r.position_error < 0.05)
+    True
+    """
+    found, limits = _prepare(model, robot, bounds)
+    single = (isinstance(T, SE3) and len(T) == 1) or np.ndim(T) == 2
+    goals = _rigid(T, "T")
+    _check_solver_options(tol, max_iter)
+    completion = model.complete(_queries(model, found, goals))
+    result = _answer(robot, found, goals, completion, limits, refine, tol, max_iter)
+    return result.single() if single else result
+
+
+def _check_solver_options(tol, max_iter) -> None:
+    if not (np.isfinite(tol) and tol > 0):
+        raise PSOMError(f"tol must be a positive finite number, got {tol!r}")
+    if isinstance(max_iter, bool) or int(max_iter) != max_iter or max_iter < 1:
+        raise PSOMError(f"max_iter must be a positive integer, got {max_iter!r}")
+
+
+def _answer(robot, found: Layout, goals, completion: Completion, limits, refine: bool, tol,
+            max_iter) -> IKResult:
+    """The IK result of a PSOM completion: refined or not, errors after the exact kinematics."""
+    k = len(found.joints)
+    q_model = np.clip(completion.x[:, :k], limits[:, 0], limits[:, 1])
+    iterations = np.asarray(completion.iterations, dtype=np.intp).copy()
+    status = np.where(completion.converged & ~completion.extrapolated, 0, 1)
+    if refine:
+        q_model, solved, steps = _refine(robot, found, goals, q_model, limits, tol, max_iter)
+        iterations += steps
+    q = found.configuration(q_model)
+    frames = _chain(robot, {}, found.tool).eval(np.ascontiguousarray(q)).reshape(-1, 4, 4)
+    position, angle = _frame_errors(frames, goals)
+    if refine:
+        met = position <= tol
+        if found.outputs == "pose":
+            met &= angle <= tol
+        success = solved & met
+    else:
+        success = status == 0
+    return IKResult(q, success, position, angle, iterations, status, completion)
+
+
+def _refine(robot, found: Layout, goals, q_model, limits, tol, max_iter):
+    """Exact Levenberg-Marquardt from the PSOM answer, one toolbox call per target.
+
+    ``ik_LM`` runs in compiled code; from a PSOM start it needs one or two iterations,
+    so the per-target call costs little next to a cold start (bench_robotics measures it).
+    """
+    chain = _chain(robot, found.fixed, found.tool)
+    # The chain numbers its moving joints in increasing robot order.
+    order = np.argsort(found.joints)
+    start = np.ascontiguousarray(q_model[:, order], dtype=np.float64)
+    mask = None if found.outputs == "pose" else np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+    # ik_LM stops when E = 1/2 |e|^2 < its tol, e the 6-vector of position and rotation
+    # errors; |e| <= tol bounds both.
+    residual_tol = 0.5 * tol * tol
+    out = np.empty_like(start)
+    solved = np.zeros(start.shape[0], dtype=bool)
+    steps = np.zeros(start.shape[0], dtype=np.intp)
+    for i in range(start.shape[0]):
+        # Rows of a C-contiguous array: ik_LM misreads strided q0 views.
+        sol = chain.ik_LM(goals[i], q0=start[i], ilimit=int(max_iter), slimit=1,
+                          tol=residual_tol, mask=mask, joint_limits=True)
+        out[i], solved[i], steps[i] = sol.q, sol.success, sol.iterations
+    q_refined = np.empty_like(out)
+    q_refined[:, order] = out
+    inside = np.all((q_refined >= limits[:, 0]) & (q_refined <= limits[:, 1]), axis=1)
+    good = solved & inside
+    return np.where(good[:, None], q_refined, q_model), good, steps
+
+
+# ---------------------------------------------------------------------- redundancy
+def ik_path(model, robot, path, *, comfort: float = 0.005, q_start=None, refine: bool = True,
+            tol: float = 1e-9, max_iter: int = 30, bounds=None) -> IKResult:
+    """Follow a Cartesian path with one consistent arm configuration (Sect. 8.4).
+
+    For a redundant arm (more model joints than the goal constrains) the solutions of
+    one pose form a continuous family. Each step starts the PSOM search at the previous
+    step's answer (the "lazy robot": least joint motion) and adds the book's discomfort
+    terms c_j = (2 (q_j - mid_j) / (hi_j - lo_j))^2 with target 0, weighted by ``comfort``
+    relative to the pose components and decaying to 0 over the search stages (Sect. 6.2),
+    so the final answer meets the pose without compromise while the free joints drift
+    towards mid range instead of towards a limit.
+
+    Parameters
+    ----------
+    model, robot, refine, tol, max_iter, bounds
+        As for `ik`.
+    path : array_like, shape (N, 4, 4), or SE3
+        Goal frames along the path, in order.
+    comfort : float
+        Initial weight of each discomfort term relative to the Eq. 8.3 weight of a pose
+        component (the book used 0.5 %).
+    q_start : array_like, shape (len(joints),), optional
+        Model-joint angles to start from; default the PSOM's own answer for the first frame.
+
+    Returns
+    -------
+    IKResult
+    """
+    found, limits = _prepare(model, robot, bounds)
+    goals = _rigid(path, "path")
+    _check_solver_options(tol, max_iter)
+    if not (np.isfinite(comfort) and comfort >= 0):
+        raise PSOMError(f"comfort must be a finite number >= 0, got {comfort!r}")
+    k = len(found.joints)
+    comfy = augment(model, {f"c{j}": _discomfort_of(v, limits[v]) for v, j in
+                            enumerate(found.joints)})
+    X = np.concatenate([_queries(model, found, goals), np.zeros((goals.shape[0], k))], axis=1)
+    aux = np.zeros(comfy.d)
+    aux[model.d:] = comfort * np.max(model.metric_weights[k:])
+    schedule = WeightSchedule.geometric(8)
+    if q_start is None:
+        s = np.asarray(model.complete(X[0, :model.d]).s, dtype=float)
+    else:
+        s = np.asarray(q_start, dtype=float)
+        if s.shape != (k,):
+            raise ShapeError(f"q_start must have shape ({k},), got {s.shape}")
+        if not np.all(np.isfinite(s)):
+            raise NonFiniteError(f"q_start holds NaN or infinity: {s.tolist()}")
+    steps = []
+    for x in X:     # a path is sequential: each step starts where the last one ended
+        step = complete_modulated(comfy, x[None], auxiliary=aux, schedule=schedule, s0=s[None])
+        s = np.clip(step.s[0], limits[:, 0], limits[:, 1])
+        steps.append(step)
+    return _answer(robot, found, goals, Completion.concatenate(steps), limits, refine, tol,
+                   max_iter)
+
+
+def _discomfort_of(axis: int, limit: np.ndarray):
+    """The discomfort of model axis ``axis`` over the training vectors (Fig. 8.9)."""
+    return lambda w: discomfort(w[:, axis], limit[0], limit[1])
