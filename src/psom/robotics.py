@@ -47,12 +47,12 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
                       "pip install 'psom[robotics]'") from exc
 
 from .errors import NameMismatchError, NonFiniteError, PSOMError, ShapeError
-from .kinematics import pose_vectors
+from .kinematics import DHChain, pose_vectors
 from .manifold import PSOM
 from .modulation import WeightSchedule, augment, complete_modulated, discomfort
 from .search import Completion
 
-__all__ = ["IKResult", "Layout", "from_robot", "ik", "ik_path", "layout"]
+__all__ = ["IKResult", "Layout", "dh_robot", "from_robot", "ik", "ik_path", "layout"]
 
 POSITION_NAMES = ("x", "y", "z")
 #: Position, approach vector, normal vector: the pose space of Sect. 8.2.
@@ -166,6 +166,37 @@ def _chain(robot, fixed: dict[int, float], tool: np.ndarray):
     return chain
 
 
+def dh_robot(chain: DHChain, *, qlim=None, name: str = "DH chain") -> "rtb.DHRobot":
+    """The toolbox ``DHRobot`` of a psom `DHChain` (standard DH, its tool length included).
+
+    Parameters
+    ----------
+    chain : DHChain
+        E.g. ``psom.kinematics.puma560("fgl")``, the parameter set of the book's tables.
+    qlim : array_like, shape (2, n), optional
+        Joint limits (lower row, upper row) in radians; default [-pi, pi] per joint.
+    name : str
+
+    Examples
+    --------
+    >>> from psom.kinematics import puma560
+    >>> arm = puma560("fgl", tool_lz=0.2)
+    >>> robot = dh_robot(arm, name="Puma 560 (FGL)")
+    >>> q = np.array([-1.5, -2.4, 0.3, 0.2, -0.7, 1.6])
+    >>> bool(np.allclose(robot.fkine(q).A, arm.fk(q)))
+    True
+    """
+    if not isinstance(chain, DHChain):
+        raise PSOMError(f"chain must be a psom.kinematics.DHChain, got {type(chain).__name__}")
+    limits = np.tile([[-np.pi], [np.pi]], chain.n) if qlim is None else np.asarray(qlim, float)
+    if limits.shape != (2, chain.n) or not np.all(np.isfinite(limits)):
+        raise ShapeError(f"qlim must be a finite (2, {chain.n}) array, got {np.shape(qlim)}")
+    links = [rtb.RevoluteDH(a=a, d=d, alpha=alpha, offset=offset, qlim=limits[:, i])
+             for i, (a, d, alpha, offset) in enumerate(zip(chain.a, chain.d, chain.alpha,
+                                                           chain.offset))]
+    return rtb.DHRobot(links, name=name, tool=SE3.Tz(chain.tool_lz))
+
+
 # ---------------------------------------------------------------------- the model's layout
 @dataclass(frozen=True)
 class Layout:
@@ -263,7 +294,8 @@ def from_robot(robot, shape, *, joints=None, ranges=None, fixed=None, outputs: s
         Must lie inside ``qlim``.
     fixed : array_like, shape (robot.n - len(joints),), optional
         Values of the other joints, in increasing joint order; default the robot's ``qz``
-        (the mid of the limits for a joint whose ``qz`` lies outside them).
+        (zeros where it has none; the mid of the limits for a joint whose ``qz`` lies
+        outside them).
     outputs : {"pose", "position"}
         "pose": position, approach and normal vector (9 components, Sect. 8.2);
         "position": x, y, z only.
@@ -294,7 +326,7 @@ def from_robot(robot, shape, *, joints=None, ranges=None, fixed=None, outputs: s
     work = _joint_ranges(ranges, qlim[idx], "ranges")
     others = np.setdiff1d(np.arange(n), idx)
     if fixed is None:
-        qz = np.asarray(robot.qz, dtype=float)[others]
+        qz = np.asarray(getattr(robot, "qz", np.zeros(n)), dtype=float)[others]
         lo, hi = qlim[others, 0], qlim[others, 1]
         values = np.where((qz >= lo) & (qz <= hi), qz, 0.5 * (lo + hi))
     else:
@@ -463,24 +495,31 @@ def _check_solver_options(tol, max_iter) -> None:
 
 def _answer(robot, found: Layout, goals, completion: Completion, limits, refine: bool, tol,
             max_iter) -> IKResult:
-    """The IK result of a PSOM completion: refined or not, errors after the exact kinematics."""
+    """The IK result of a PSOM completion, refined or not."""
     k = len(found.joints)
     q_model = np.clip(completion.x[:, :k], limits[:, 0], limits[:, 1])
     iterations = np.asarray(completion.iterations, dtype=np.intp).copy()
-    status = np.where(completion.converged & ~completion.extrapolated, 0, 1)
+    solved = None
     if refine:
         q_model, solved, steps = _refine(robot, found, goals, q_model, limits, tol, max_iter)
         iterations += steps
+    return _result(robot, found, goals, completion, q_model, solved, iterations, tol)
+
+
+def _result(robot, found: Layout, goals, completion: Completion, q_model, solved, iterations,
+            tol) -> IKResult:
+    """Errors after the robot's exact kinematics; ``solved`` None for an unrefined answer."""
     q = found.configuration(q_model)
     frames = _chain(robot, {}, found.tool).eval(np.ascontiguousarray(q)).reshape(-1, 4, 4)
     position, angle = _frame_errors(frames, goals)
-    if refine:
+    status = np.where(completion.converged & ~completion.extrapolated, 0, 1)
+    if solved is None:
+        success = status == 0
+    else:
         met = position <= tol
         if found.outputs == "pose":
             met &= angle <= tol
         success = solved & met
-    else:
-        success = status == 0
     return IKResult(q, success, position, angle, iterations, status, completion)
 
 
@@ -514,17 +553,21 @@ def _refine(robot, found: Layout, goals, q_model, limits, tol, max_iter):
 
 
 # ---------------------------------------------------------------------- redundancy
-def ik_path(model, robot, path, *, comfort: float = 0.005, q_start=None, refine: bool = True,
-            tol: float = 1e-9, max_iter: int = 30, bounds=None) -> IKResult:
-    """Follow a Cartesian path with one consistent arm configuration (Sect. 8.4).
+def ik_path(model, robot, path, *, comfort: float = 0.005, lazy: float = 1.0, q_start=None,
+            refine: bool = True, tol: float = 1e-9, max_iter: int = 30, bounds=None) -> IKResult:
+    """Follow a Cartesian path with one consistent arm configuration (Sect. 6.2, 8.4).
 
     For a redundant arm (more model joints than the goal constrains) the solutions of
-    one pose form a continuous family. Each step starts the PSOM search at the previous
-    step's answer (the "lazy robot": least joint motion) and adds the book's discomfort
-    terms c_j = (2 (q_j - mid_j) / (hi_j - lo_j))^2 with target 0, weighted by ``comfort``
-    relative to the pose components and decaying to 0 over the search stages (Sect. 6.2),
-    so the final answer meets the pose without compromise while the free joints drift
-    towards mid range instead of towards a limit.
+    one pose form a continuous family, along which the PSOM's approximate cost is almost
+    flat: a plain search slides far along it, and neighbouring path points can get
+    configurations far apart. Each step here modulates the cost (Sect. 6.2) with two
+    auxiliary goals whose weights decay over the search stages: the "lazy robot" (the
+    joint angles of the previous step, weight ``lazy`` times their Eq. 8.3 weight) and the
+    "comfortable configuration" (the book's discomfort terms
+    c_j = (2 (q_j - mid_j) / (hi_j - lo_j))^2 with target 0, weight ``comfort`` relative to
+    the pose components), and starts where the previous step ended. With ``refine`` the
+    last stage, the one without auxiliary terms, is the exact solve on the robot's own
+    kinematics; without it the PSOM's own last stage.
 
     Parameters
     ----------
@@ -533,42 +576,62 @@ def ik_path(model, robot, path, *, comfort: float = 0.005, q_start=None, refine:
     path : array_like, shape (N, 4, 4), or SE3
         Goal frames along the path, in order.
     comfort : float
-        Initial weight of each discomfort term relative to the Eq. 8.3 weight of a pose
-        component (the book used 0.5 %).
+        Initial weight of each discomfort term relative to the largest Eq. 8.3 weight of a
+        pose component (the book used 0.5 %).
+    lazy : float
+        Initial weight of the previous joint angles relative to their Eq. 8.3 weights.
     q_start : array_like, shape (len(joints),), optional
-        Model-joint angles to start from; default the PSOM's own answer for the first frame.
+        Model-joint angles of the arm before the path; default the PSOM's answer for the
+        first frame.
 
     Returns
     -------
     IKResult
+        One entry per path frame.
     """
     found, limits = _prepare(model, robot, bounds)
     goals = _rigid(path, "path")
     _check_solver_options(tol, max_iter)
-    if not (np.isfinite(comfort) and comfort >= 0):
-        raise PSOMError(f"comfort must be a finite number >= 0, got {comfort!r}")
+    for name, value in (("comfort", comfort), ("lazy", lazy)):
+        if not (np.isfinite(value) and value >= 0):
+            raise PSOMError(f"{name} must be a finite number >= 0, got {value!r}")
     k = len(found.joints)
     comfy = augment(model, {f"c{j}": _discomfort_of(v, limits[v]) for v, j in
                             enumerate(found.joints)})
     X = np.concatenate([_queries(model, found, goals), np.zeros((goals.shape[0], k))], axis=1)
     aux = np.zeros(comfy.d)
+    aux[:k] = lazy * model.metric_weights[:k]
     aux[model.d:] = comfort * np.max(model.metric_weights[k:])
-    schedule = WeightSchedule.geometric(8)
     if q_start is None:
-        s = np.asarray(model.complete(X[0, :model.d]).s, dtype=float)
+        s = np.clip(model.complete(X[0, :model.d]).s, limits[:, 0], limits[:, 1])
     else:
         s = np.asarray(q_start, dtype=float)
         if s.shape != (k,):
             raise ShapeError(f"q_start must have shape ({k},), got {s.shape}")
         if not np.all(np.isfinite(s)):
             raise NonFiniteError(f"q_start holds NaN or infinity: {s.tolist()}")
-    steps = []
-    for x in X:     # a path is sequential: each step starts where the last one ended
-        step = complete_modulated(comfy, x[None], auxiliary=aux, schedule=schedule, s0=s[None])
-        s = np.clip(step.s[0], limits[:, 0], limits[:, 1])
-        steps.append(step)
-    return _answer(robot, found, goals, Completion.concatenate(steps), limits, refine, tol,
-                   max_iter)
+    completions, answers = [], []
+    solved = np.zeros(goals.shape[0], dtype=bool)
+    iterations = np.zeros(goals.shape[0], dtype=np.intp)
+    for i, x in enumerate(X):   # a path is sequential: each step starts where the last ended
+        x = x.copy()
+        x[:k] = s
+        step, stages = complete_modulated(comfy, x[None], auxiliary=aux, s0=s[None],
+                                          return_path=True)
+        iterations[i] = step.iterations[0]
+        # The exact solve replaces the PSOM's aux-free last stage, which slides along
+        # the flat valley of the approximate cost.
+        q_model = np.clip(stages[-2 if refine else -1, 0], limits[:, 0], limits[:, 1])[None]
+        if refine:
+            q_model, good, steps = _refine(robot, found, goals[i:i + 1], q_model, limits, tol,
+                                           max_iter)
+            solved[i], iterations[i] = good[0], iterations[i] + steps[0]
+        s = q_model[0]
+        completions.append(step)
+        answers.append(s)
+    completion = Completion.concatenate(completions)
+    return _result(robot, found, goals, completion, np.array(answers),
+                   solved if refine else None, iterations, tol)
 
 
 def _discomfort_of(axis: int, limit: np.ndarray):
