@@ -60,17 +60,17 @@ def test_query_with_no_known_component(model):
 @pytest.mark.parametrize("weights", [[-1.0, 1, 0, 0], [np.nan, 1, 0, 0], [np.inf, 1, 0, 0]])
 def test_negative_or_non_finite_metric_weights(model, weights):
     with pytest.raises(MetricError, match="finite and >= 0"):
-        model.complete([0.1, 0.2, 0.3, 0.4], weights=weights)
+        model.complete([0.1, 0.2, 0.3, 0.4], metric=weights)
 
 
 def test_positive_weight_on_unknown_component(model):
     with pytest.raises(MetricError, match="component 3 has weight"):
-        model.complete([0.1, 0.2, np.nan, np.nan], weights=[1, 1, 0, 1])
+        model.complete([0.1, 0.2, np.nan, np.nan], metric=[1, 1, 0, 1])
 
 
 def test_metric_weights_of_wrong_shape(model):
     with pytest.raises(ShapeError, match="weights must have shape"):
-        model.complete([0.1, 0.2, np.nan, np.nan], weights=[1, 1])
+        model.complete([0.1, 0.2, np.nan, np.nan], metric=[1, 1])
 
 
 def test_names_of_wrong_count():

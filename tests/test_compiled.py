@@ -48,7 +48,7 @@ def test_engines_agree_on_random_manifolds_with_per_query_inputs(shape):
     weights = (rng.random((120, d)) < 0.6) * rng.uniform(0.5, 2.0, (120, d))
     weights[np.arange(120), rng.integers(0, d, 120)] = 1.0  # at least one input each
     X = np.where(weights > 0, full + 0.01 * rng.normal(size=full.shape), np.nan)
-    a, _ = agree(model, X, weights)
+    a, _ = agree(model, X, weights, margin=0.5)  # few queries pinned at a box face
     assert a.converged.mean() > 0.9
 
 

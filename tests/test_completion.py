@@ -85,7 +85,7 @@ def test_each_query_may_use_its_own_input_subset(model, engine):
 
 def test_explicit_weights_and_start_points(model, engine):
     x = np.array([np.nan, np.nan, np.nan, *smooth_map(np.array([[0.3, 0.6, 0.2]]))[0]])
-    r1 = model.complete(x, weights=[0, 0, 0, 1, 1, 1], engine=engine)
+    r1 = model.complete(x, metric=[0, 0, 0, 1, 1, 1], engine=engine)
     r2 = model.complete(x, s0=[0.5, 0.5, 0.5], engine=engine)
     np.testing.assert_allclose(r1.s, [0.3, 0.6, 0.2], atol=1e-3)
     np.testing.assert_allclose(r2.s, r1.s, atol=1e-7)
@@ -109,7 +109,7 @@ def test_result_fields_and_single_query_shapes(model, engine):
     rb = model.complete(np.array([[0.5, 0.5, 0.5, np.nan, np.nan, np.nan]] * 3), engine=engine)
     assert rb.x.shape == (3, 6) and rb.iterations.shape == (3,) and len(rb) == 3
     assert len(rb[1:]) == 2
-    assert "3/3 converged" in rb.summary()
+    assert "3/3 matched" in rb.summary()
 
 
 def test_unreachable_query_is_flagged_not_hidden(model, engine):
@@ -165,7 +165,7 @@ def test_names_mapping_and_dict_queries(model, engine):
 def test_mapping_warns_when_a_query_does_not_converge(model, engine):
     from psom import ConvergenceWarning
     ik = model.mapping(["x", "y", "z"], ["a"], max_iter=1, engine=engine)
-    with pytest.warns(ConvergenceWarning, match="did not converge"):
+    with pytest.warns(ConvergenceWarning, match="1 of 1 queries did not match .1 NOT_CONVERGED"):
         ik([[0.7, 0.4, 1.3]])
 
 

@@ -57,7 +57,7 @@ def test_warm_start_is_tried_first():
 
 def test_no_satisfying_solution_returns_best_unconverged():
     curve = PSOM(S_CURVE)
-    r = curve.complete([10.0, 1.0], weights=[1.0, 1.0], restarts=3, margin=0.0)
+    r = curve.complete([10.0, 1.0], metric=[1.0, 1.0], restarts=3, margin=0.0)
     assert not r.converged
     assert r.cost > 1.0
 

@@ -107,7 +107,7 @@ def test_meta_psom_round_trip(tmp_path):
 
 def test_save_writes_no_pickle_and_numpy_reads_it_safely(model, blob):
     with np.load(io.BytesIO(blob), allow_pickle=False) as z:
-        assert set(z.files) == {"header", "weights", "node0", "node1"}
+        assert set(z.files) == {"header", "weights", "domain", "node0", "node1"}
         assert np.array_equal(z["weights"], model.weights)
     head = header_of(blob)
     assert head["version"] == FORMAT_VERSION and head["class"] == "PSOM"

@@ -40,8 +40,9 @@ def test_table_8_3_quick_error_ranges(table_8_3):
         assert rows[(label, "converged")] == 1.0
         assert 0.0 < rows[(label, "NRMS")] < 0.1
         assert rows[(label, "max position error")] >= value
-    # Chebyshev nodes lie inside the test range, so some queries must extrapolate.
-    assert rows[("3x3x3 C-PSOM", "extrapolated")] > 0.0
+    # In-range targets: s* stays inside the sampled ranges (the domain), although the
+    # Chebyshev nodes lie inside them.
+    assert rows[("3x3x3 C-PSOM", "extrapolated")] <= 0.01
     book = {(r.label, r.quantity): r.book for r in table_8_3.rows}
     assert book[("3x3x3 PSOM", "mean position error")] == 17
     assert book[("3x3x3 PSOM", "converged")] is None

@@ -7,8 +7,8 @@ subset of known components (Walter & Ritter; J. Walter, *Rapid Learning in Robot
 
 from . import nodes
 from .basis import LagrangeBasis, lagrange_basis
-from .errors import (ConvergenceWarning, MetricError, ModelFileError, NameMismatchError,
-                     NodeSetError, NonFiniteError, PSOMError, ShapeError)
+from .errors import (CompletionError, ConvergenceWarning, MetricError, ModelFileError,
+                     NameMismatchError, NodeSetError, NonFiniteError, PSOMError, ShapeError)
 from .manifold import PSOM
 from .local import LocalPSOM
 from .fitting import fit
@@ -19,14 +19,15 @@ from .topology import (fold_fraction, quantization_error, topographic_error,
 from .persistence import load, save
 from .meta import FactorizedMetaPSOM, MetaPSOM
 from .tbox import FunctionTBox, PSOMTBox, TBox
-from .search import Completion, SearchOptions
+from .search import Completion, SearchOptions, Status
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "PSOM", "LocalPSOM", "Completion", "SearchOptions", "LagrangeBasis", "lagrange_basis", "nodes",
+    "PSOM", "LocalPSOM", "Completion", "SearchOptions", "Status", "LagrangeBasis",
+    "lagrange_basis", "nodes",
     "PSOMError", "ShapeError", "NonFiniteError", "NodeSetError", "MetricError",
-    "NameMismatchError", "ModelFileError", "ConvergenceWarning",
+    "NameMismatchError", "ModelFileError", "CompletionError", "ConvergenceWarning",
     "load", "save",
     "self_organize", "SelfOrganized", "adapt", "Adaptation", "fit", "LocalLinearMap",
     "topographic_product", "quantization_error", "topographic_error", "fold_fraction",

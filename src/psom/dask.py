@@ -48,11 +48,11 @@ def _model_from(payload):
 
 
 def _complete_block(X, P, payload, options):
-    """Complete one chunk and pack every field into one float64 block (B, d + m + d + 4)."""
+    """Complete one chunk and pack every field into one float64 block (B, d + m + d + 6)."""
     model = _model_from(payload)
     r = model.complete(X, P, **options)
     cols = [r.x, r.s, r.w, r.cost[:, None], r.iterations[:, None], r.converged[:, None],
-            r.extrapolated[:, None]]
+            r.extrapolated[:, None], r.residual[:, None], r.status[:, None]]
     return np.concatenate([np.asarray(c, dtype=float) for c in cols], axis=1)
 
 
@@ -60,7 +60,7 @@ def _check_options(model, options: dict) -> None:
     """Fail now, not on a worker: search options are validated, other keywords must be
     per-call options of ``model.complete`` (``s0`` is per query and so not supported)."""
     search = {f.name for f in fields(SearchOptions)}
-    accepted = set(inspect.signature(model.complete).parameters) - {"x", "weights", "s0"}
+    accepted = set(inspect.signature(model.complete).parameters) - {"x", "metric", "weights", "s0"}
     unknown = sorted(set(options) - search - accepted)
     if unknown:
         raise TypeError(f"unsupported options {unknown}; expected SearchOptions fields or "
@@ -119,7 +119,7 @@ def complete(model, X, weights=None, **options) -> Completion:
     cls = type(model).__name__
     token = dask.base.tokenize(cls, state, arrays)
     payload = dask.delayed((token, cls, state, arrays), pure=True)
-    width = 2 * model.d + model.m + 4
+    width = 2 * model.d + model.m + 6
     meta = np.empty((0, width))
     chunks = (X.chunks[0], (width,))
     if weights is not None and np.ndim(weights) == 2:
@@ -132,8 +132,9 @@ def complete(model, X, weights=None, **options) -> Completion:
     packed = da.map_blocks(_complete_block, X, P, payload, options, chunks=chunks, meta=meta,
                            dtype=float)
     d, m = model.d, model.m
-    bounds = np.cumsum([0, d, m, d, 1, 1, 1, 1])
-    parts = [packed[:, bounds[i]:bounds[i + 1]] for i in range(7)]
+    edges = np.cumsum([0, d, m, d, 1, 1, 1, 1, 1, 1])
+    parts = [packed[:, edges[i]:edges[i + 1]] for i in range(9)]
     return Completion(parts[0], parts[1], parts[2], parts[3][:, 0],
                       parts[4][:, 0].astype(np.int64), parts[5][:, 0].astype(bool),
-                      parts[6][:, 0].astype(bool))
+                      parts[6][:, 0].astype(bool), parts[7][:, 0],
+                      parts[8][:, 0].astype(np.int8))

@@ -15,6 +15,7 @@ __all__ = [
     "MetricError",
     "NameMismatchError",
     "ModelFileError",
+    "CompletionError",
     "ConvergenceWarning",
 ]
 
@@ -49,3 +50,7 @@ class ModelFileError(PSOMError):
 
 class ConvergenceWarning(UserWarning):
     """Some queries of a completion did not converge (see ``Completion.converged``)."""
+
+
+class CompletionError(PSOMError):
+    """A strict mapping met queries that did not match (see ``Completion.status``)."""

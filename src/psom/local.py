@@ -60,6 +60,8 @@ class LocalPSOM(PSOM):
         Window selection rule (module docstring). "auto": "centred" for odd n',
         "shift" for even n'.
     names : sequence of d str, optional
+    domain : array_like, shape (m, 2), optional
+        Working range per axis, as for :class:`psom.PSOM`.
 
     Examples
     --------
@@ -72,8 +74,9 @@ class LocalPSOM(PSOM):
     """
 
     def __init__(self, weights, nodes=None, *, subgrid: int | Sequence[int] = 3,
-                 selection: str = "auto", names: Sequence[str] | None = None) -> None:
-        super().__init__(weights, nodes, names=names)
+                 selection: str = "auto", names: Sequence[str] | None = None,
+                 domain=None) -> None:
+        super().__init__(weights, nodes, names=names, domain=domain)
         self.subgrid = _check_subgrid(subgrid, self.shape)
         self.selection = _check_selection(selection, self.subgrid)
         self._window_bases = [SlidingLagrangeBasis(a, w) for a, w in zip(self.nodes, self.subgrid)]
@@ -98,12 +101,12 @@ class LocalPSOM(PSOM):
         """
         base = PSOM.from_function(f, ranges, shape, spacing=spacing, names=names)
         return cls(base.weights, base.nodes, subgrid=subgrid, selection=selection,
-                   names=base.names)
+                   names=base.names, domain=base.domain)
 
     @property
     def _config(self) -> dict:
         """Constructor keywords beyond weights, nodes and names (to rebuild a variant)."""
-        return {"subgrid": self.subgrid, "selection": self.selection}
+        return {**super()._config, "subgrid": self.subgrid, "selection": self.selection}
 
     # ------------------------------------------------------------------ windows
     def _windows_from_nodes(self, index: np.ndarray) -> np.ndarray:
@@ -173,10 +176,7 @@ class LocalPSOM(PSOM):
             s = np.array(start, dtype=float)
             windows = self._windows_from_s(s)
         spans = self._upper - self._lower
-        if opts.margin is None:
-            lower, upper = np.full(m, -np.inf), np.full(m, np.inf)
-        else:
-            lower, upper = self._lower - opts.margin * spans, self._upper + opts.margin * spans
+        lower, upper = self.search_box(opts)
         last_start = np.array(self.shape) - np.array(self.subgrid)
         # The window starts are frozen coordinates: zero derivative, unit "span".
         lower2, upper2 = np.concatenate([lower, np.zeros(m)]), np.concatenate([upper, last_start])
@@ -209,11 +209,7 @@ class LocalPSOM(PSOM):
         # Queries whose window still moved after the last round never settled.
         conv[active] = False
         w = self._evaluator(np.arange(self.d)).value(s, windows)
-        xout = np.where(P > 0, X, w)
-        tol = 1e-9 * spans
-        extrap = np.any((s < self._lower - tol) | (s > self._upper + tol), axis=1)
-        result = Completion(xout, s, w, cost, its, conv, extrap)
-        return result.single() if single else result
+        return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
 
     def __repr__(self) -> str:
         names = "" if self.names is None else f", names={list(self.names)}"

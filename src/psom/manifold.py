@@ -12,11 +12,12 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from .basis import LagrangeBasis
-from .errors import (ConvergenceWarning, MetricError, NameMismatchError, NonFiniteError,
-                     ShapeError)
+from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMismatchError,
+                     NonFiniteError, ShapeError)
 from .evaluation import ManifoldEvaluator
 from .nodes import chebyshev, equidistant, resolve_nodes
-from .search import Completion, SearchOptions, levenberg_marquardt, start_points
+from .search import (Completion, SearchOptions, Status, assess, levenberg_marquardt,
+                     pinned_at_bounds, start_points)
 
 __all__ = ["PSOM"]
 
@@ -31,6 +32,22 @@ def _check_names(names, d: int) -> tuple[str, ...] | None:
     if dup:
         raise NameMismatchError(f"component names must be unique; repeated: {dup}")
     return names
+
+
+def _check_domain(domain, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """The (m, 2) working range, read-only; default the node box."""
+    if domain is None:
+        box = np.stack([lower, upper], axis=1)
+    else:
+        box = np.array(domain, dtype=float)
+        if box.shape != (lower.size, 2):
+            raise ShapeError(f"domain must have shape ({lower.size}, 2), one (lo, hi) per axis, "
+                             f"got shape {box.shape}")
+        if not np.all(np.isfinite(box)) or np.any(box[:, 0] >= box[:, 1]):
+            raise ShapeError(f"domain must hold finite (lo, hi) pairs with lo < hi, got "
+                             f"{box.tolist()}")
+    box.setflags(write=False)
+    return box
 
 
 def _single_threaded_blas():
@@ -54,6 +71,12 @@ class PSOM:
         equidistant on [-1, 1].
     names : sequence of d str, optional
         Component names, for :meth:`complete` with mappings and :meth:`mapping`.
+    domain : array_like, shape (m, 2), optional
+        The working range of each parameter axis, (lo, hi): where the model is meant to
+        answer. Queries whose best match lies outside it are reported
+        ``Status.EXTRAPOLATED``, and the search box is the domain widened by
+        ``SearchOptions.margin``. Default: the node box (first to last node per axis);
+        :meth:`from_function` uses its sampling ``ranges``.
 
     Attributes
     ----------
@@ -67,6 +90,11 @@ class PSOM:
         The node axes.
     weights : ndarray, shape (n_1, ..., n_m, d)
     names : tuple of str or None
+    domain : ndarray, shape (m, 2)
+        Read-only working range per axis.
+    parameter_components : tuple of m (int or None)
+        For each axis the component whose reference values are that axis' node coordinates
+        (the parameter itself, as in every :meth:`from_function` model), or None.
 
     Examples
     --------
@@ -77,7 +105,8 @@ class PSOM:
     0.25
     """
 
-    def __init__(self, weights, nodes=None, *, names: Sequence[str] | None = None) -> None:
+    def __init__(self, weights, nodes=None, *, names: Sequence[str] | None = None,
+                 domain=None) -> None:
         W = np.array(weights, dtype=float)
         if W.ndim < 2:
             raise ShapeError(
@@ -90,7 +119,23 @@ class PSOM:
         self._bases = [LagrangeBasis(a) for a in self.nodes]
         self._lower = np.array([a[0] for a in self.nodes])
         self._upper = np.array([a[-1] for a in self.nodes])
+        self.domain = _check_domain(domain, self._lower, self._upper)
         self._set_weights(W)
+        self.parameter_components = self._find_parameter_components()
+
+    @property
+    def _config(self) -> dict:
+        """Constructor keywords beyond weights, nodes and names (to rebuild a variant)."""
+        return {"domain": self.domain}
+
+    def _find_parameter_components(self) -> tuple[int | None, ...]:
+        """Per axis the first component equal to the node coordinate of every node, or None."""
+        grid = self.node_points().reshape(-1, self.m)
+        found = []
+        for v in range(self.m):
+            same = np.all(self._flat == grid[:, v:v + 1], axis=0)
+            found.append(int(np.argmax(same)) if same.any() else None)
+        return tuple(found)
 
     def _set_weights(self, W: np.ndarray) -> None:
         """Install new reference vectors (same shape) and drop everything derived from the old ones.
@@ -160,7 +205,7 @@ class PSOM:
             raise ShapeError(f"f returned {values.shape[0]} rows for {grid.shape[0]} parameter "
                              "points; expected one row per point")
         W = np.concatenate([grid, values], axis=1).reshape(shape + (-1,))
-        return cls(W, axes, names=names)
+        return cls(W, axes, names=names, domain=ranges)
 
     # ------------------------------------------------------------------ evaluation
     def _evaluator(self, columns) -> ManifoldEvaluator:
@@ -265,20 +310,23 @@ class PSOM:
             x[..., self.names.index(k)] = a
         return x
 
-    def complete(self, x, weights=None, *, s0=None, restarts: int = 0,
-                 restart_tol: float = 1e-6, **options) -> Completion:
+    def complete(self, x, metric=None, *, s0=None, bounds=None, restarts: int = 0,
+                 restart_tol: float = 1e-6, weights=None, **options) -> Completion:
         """Associative completion (Eq. 4.4-4.13): fill in the unknown components of x.
 
         Parameters
         ----------
         x : array_like, shape (d,) or (B, d), or mapping {name: value(s)}
             Queries; NaN marks an unknown component.
-        weights : array_like, shape (d,) or (B, d), optional
+        metric : array_like, shape (d,) or (B, d), optional
             Diagonal of the metric P. None: p_k of Eq. 8.3 on the known components
             and 0 elsewhere. Components with positive weight must be known.
         s0 : array_like, shape (m,) or (B, m), optional
             Start points; by default the nearest node in the weighted metric,
             shifted inward from the border (Eq. 5.2).
+        bounds : array_like, shape (m, 2), or mapping {name: (lo, hi)}, optional
+            Hard limits of s per axis (e.g. joint limits); a mapping names parameter
+            components (see ``parameter_components``); -inf / inf for no limit.
         restarts : int, optional
             Multi-start (Sect. 6.1): queries whose cost stays above ``restart_tol``
             are re-run from the next nodes of the distance-ranked list, up to
@@ -290,19 +338,33 @@ class PSOM:
             ``ftol``, ``lambda0``, ``hessian``, ``margin``, ``border_shift``, ``chunk_size``,
             ``workers``).
 
+        weights : array_like, optional
+            Deprecated name of ``metric``.
+
         Returns
         -------
         Completion
-            Batched fields for (B, d) input, single-query fields for (d,) input.
+            Batched fields for (B, d) input, single-query fields for (d,) input. Its
+            ``status`` tells each query's fate (:class:`psom.Status`).
 
         Examples
         --------
         >>> model = PSOM.from_function(lambda q: np.sin(q), [(0.0, 1.5)], [5])
         >>> r = model.complete([np.nan, 0.5])      # inverse: arcsin(0.5)
-        >>> bool(r.converged), round(float(r.x[0]), 3)
-        (True, 0.524)
+        >>> r.status.name, round(float(r.x[0]), 3)
+        ('MATCHED', 0.524)
+        >>> model.complete([np.nan, 3.0]).status.name   # sin never reaches 3
+        'NEAREST'
         """
-        X, P, single = self._query(x, weights)
+        if weights is not None:
+            if metric is not None:
+                raise MetricError("give the metric as metric= only (weights= is its old name)")
+            warnings.warn("complete(weights=...) is deprecated; use metric=", DeprecationWarning,
+                          stacklevel=2)
+            metric = weights
+        X, P, single = self._query(x, metric)
+        if bounds is not None:
+            options["bounds"] = self._bounds_array(bounds)
         opts = SearchOptions(**options).validate()
         start = None if s0 is None else self._start_points(s0, X.shape[0])
         if restarts != 0:
@@ -310,6 +372,65 @@ class PSOM:
 
             return complete_with_restarts(self, X, P, start, opts, single, restarts, restart_tol)
         return self._search(X, P, start, opts, single)
+
+    def _bounds_array(self, bounds) -> np.ndarray:
+        """``bounds`` as an (m, 2) array; a mapping names parameter components."""
+        if isinstance(bounds, Mapping):
+            array = np.tile([-np.inf, np.inf], (self.m, 1))
+            for name, limits in bounds.items():
+                k = self._index(name)
+                if k not in self.parameter_components:
+                    raise NameMismatchError(
+                        f"bounds: component {name!r} is not a parameter of this model; "
+                        f"parameter components: {self._parameter_names()}")
+                array[self.parameter_components.index(k)] = np.asarray(limits, dtype=float)
+            return array
+        array = np.array(bounds, dtype=float)
+        if array.shape != (self.m, 2):
+            raise ShapeError(f"bounds must have shape ({self.m}, 2) or be a mapping "
+                             f"{{name: (lo, hi)}}, got shape {array.shape}")
+        return array
+
+    def _parameter_names(self) -> list:
+        return [k if self.names is None or k is None else self.names[k]
+                for k in self.parameter_components]
+
+    def search_box(self, options: SearchOptions) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper limits (m,) of s in a search: the domain widened by the margin,
+        intersected with the bounds."""
+        if options.margin is None:
+            lower, upper = np.full(self.m, -np.inf), np.full(self.m, np.inf)
+        else:
+            span = self.domain[:, 1] - self.domain[:, 0]
+            lower = self.domain[:, 0] - options.margin * span
+            upper = self.domain[:, 1] + options.margin * span
+        if options.bounds is not None:
+            lower = np.maximum(lower, options.bounds[:, 0])
+            upper = np.minimum(upper, options.bounds[:, 1])
+            if np.any(lower > upper):
+                v = int(np.argmax(lower > upper))
+                raise MetricError(f"bounds of axis {v} {tuple(options.bounds[v])} do not "
+                                  f"overlap the search box around the domain "
+                                  f"{tuple(self.domain[v])}")
+        return lower, upper
+
+    def _result(self, X, P, s, cost, its, conv, w, opts: SearchOptions, single: bool,
+                box: tuple[np.ndarray, np.ndarray]) -> Completion:
+        """Assemble a Completion: inputs as given, the rest from w(s*), with each fate."""
+        lower, upper = box
+        on_face = np.flatnonzero(np.any((s <= lower) | (s >= upper), axis=1))
+        pinned = np.zeros(s.shape[0], dtype=bool)
+        if on_face.size:
+            inputs = np.flatnonzero(np.any(P > 0, axis=0))
+            Xin, Pin = np.nan_to_num(X[on_face][:, inputs]), P[on_face][:, inputs]
+            J = self._evaluator(inputs).value_and_jacobian(s[on_face])[1]
+            pinned[on_face] = pinned_at_bounds(s[on_face], J, Xin - w[on_face][:, inputs], Pin,
+                                               lower, upper, opts.xtol)
+        residual, status, extrap = assess(s, cost, conv, P, self.domain, opts.residual_tol,
+                                          pinned)
+        xout = np.where(P > 0, X, w)
+        result = Completion(xout, s, w, cost, its, conv, extrap, residual, status)
+        return result.single() if single else result
 
     def _start_points(self, s0, B: int) -> np.ndarray:
         """Validate user start points of shape (m,) or (B, m); return them as (B, m)."""
@@ -356,10 +477,7 @@ class PSOM:
                 return Completion.concatenate(list(pool.map(run, parts)))
         inputs = np.flatnonzero(np.any(P > 0, axis=0))
         spans = self._upper - self._lower
-        if opts.margin is None:
-            lower, upper = np.full(self.m, -np.inf), np.full(self.m, np.inf)
-        else:
-            lower, upper = self._lower - opts.margin * spans, self._upper + opts.margin * spans
+        lower, upper = self.search_box(opts)
         search_ev, output_ev = self._evaluator(inputs), self._evaluator(np.arange(self.d))
         node_in = self._flat[:, inputs]
         B = X.shape[0]
@@ -372,18 +490,18 @@ class PSOM:
                                          border_shift=opts.border_shift, engine=opts.engine)
         s, cost, its, conv, w = levenberg_marquardt(search_ev, Xin, Pin, start, spans, lower,
                                                     upper, opts, output_ev)
-        xout = np.where(P > 0, X, w)
-        tol = 1e-9 * spans
-        extrap = np.any((s < self._lower - tol) | (s > self._upper + tol), axis=1)
-        result = Completion(xout, s, w, cost, its, conv, extrap)
-        return result.single() if single else result
+        return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
 
-    def mapping(self, inputs: Sequence[str], outputs: Sequence[str], **options) -> Callable:
+    def mapping(self, inputs: Sequence[str], outputs: Sequence[str], *, strict: bool = False,
+                **options) -> Callable:
         """A function from an (B, len(inputs)) array to (B, len(outputs)).
 
-        The returned function completes with the default metric on ``inputs`` and
-        warns with :class:`ConvergenceWarning` when a query did not converge; call it
-        with ``full_output=True`` to get ``(values, Completion)``.
+        The returned function completes with the default metric on ``inputs``. When some
+        queries do not match (any status but ``Status.MATCHED``) it warns once per call
+        with :class:`ConvergenceWarning`, giving the count of each status, or raises
+        :class:`psom.errors.CompletionError` with ``strict=True``; call it with
+        ``full_output=True`` to get ``(values, Completion)`` (no warning then). The
+        returned arrays are C-contiguous.
 
         Examples
         --------
@@ -409,11 +527,16 @@ class PSOM:
             X = np.full((V.shape[0], self.d), np.nan)
             X[:, cols_in] = V
             result = self.complete(X, **options)
-            out = result.x[:, cols_out]
-            if not full_output and not result.all_converged:
-                warnings.warn(f"{int((~result.converged).sum())} of {len(result)} queries did "
-                              "not converge; use full_output=True to inspect them",
-                              ConvergenceWarning, stacklevel=2)
+            out = np.ascontiguousarray(result.x[:, cols_out])
+            failed = {st.name: n for st, n in result.status_counts().items()
+                      if st != Status.MATCHED and n}
+            if failed and (strict or not full_output):
+                message = (f"{sum(failed.values())} of {len(result)} queries did not match ("
+                           + ", ".join(f"{n} {name}" for name, n in failed.items())
+                           + "); call with full_output=True to inspect their status")
+                if strict:
+                    raise CompletionError(message)
+                warnings.warn(message, ConvergenceWarning, stacklevel=2)
             if single:
                 out, result = out[0], result.single()
             return (out, result) if full_output else out

@@ -84,8 +84,7 @@ def augment(model, functions: Mapping[str, Callable[[np.ndarray], np.ndarray]]):
                              f"values, one per training vector, got shape {values.shape}")
         extra.append(values.reshape(-1))
     W = np.concatenate([flat, np.stack(extra, axis=1)], axis=1).reshape(model.shape + (-1,))
-    config = getattr(model, "_config", {})
-    return type(model)(W, model.nodes, names=model.names + tuple(new), **config)
+    return type(model)(W, model.nodes, names=model.names + tuple(new), **model._config)
 
 
 class WeightSchedule:

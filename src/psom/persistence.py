@@ -95,7 +95,7 @@ def register(cls: type, to_state: Callable[[object], State],
 
 # ---------------------------------------------------------------------- PSOM codecs
 def _psom_to_state(model: PSOM) -> State:
-    arrays = {"weights": model.weights}
+    arrays = {"weights": model.weights, "domain": model.domain}
     arrays.update({f"node{v}": axis for v, axis in enumerate(model.nodes)})
     state = {"m": model.m, "d": model.d,
              "names": None if model.names is None else list(model.names)}
@@ -111,12 +111,13 @@ def _psom_args(state: dict, arrays: dict[str, np.ndarray]) -> tuple:
     if names is not None and not (isinstance(names, list)
                                   and all(isinstance(n, str) for n in names)):
         raise ModelFileError("component names must be a list of strings or null")
-    return W, [arrays[f"node{v}"] for v in range(m)], names
+    # files written before the domain was persisted: the node box, the default
+    return W, [arrays[f"node{v}"] for v in range(m)], names, arrays.get("domain")
 
 
 def _psom_from_state(state: dict, arrays: dict[str, np.ndarray]) -> PSOM:
-    W, nodes, names = _psom_args(state, arrays)
-    return PSOM(W, nodes, names=names)
+    W, nodes, names, domain = _psom_args(state, arrays)
+    return PSOM(W, nodes, names=names, domain=domain)
 
 
 def _local_to_state(model: LocalPSOM) -> State:
@@ -126,11 +127,12 @@ def _local_to_state(model: LocalPSOM) -> State:
 
 
 def _local_from_state(state: dict, arrays: dict[str, np.ndarray]) -> LocalPSOM:
-    W, nodes, names = _psom_args(state, arrays)
+    W, nodes, names, domain = _psom_args(state, arrays)
     subgrid = [_int(n, "subgrid size") for n in state["subgrid"]]
     if not isinstance(state["selection"], str):
         raise ModelFileError(f"selection must be a string, got {state['selection']!r}")
-    return LocalPSOM(W, nodes, subgrid=subgrid, selection=state["selection"], names=names)
+    return LocalPSOM(W, nodes, subgrid=subgrid, selection=state["selection"], names=names,
+                     domain=domain)
 
 
 register(PSOM, _psom_to_state, _psom_from_state)

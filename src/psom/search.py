@@ -10,6 +10,7 @@ iterations cost only what the slow queries need.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 from typing import ClassVar
 
 import numpy as np
@@ -17,8 +18,35 @@ from scipy.spatial import cKDTree
 
 from .evaluation import ManifoldEvaluator
 
-__all__ = ["Completion", "SearchOptions", "border_shifts", "compiled_engine", "levenberg_marquardt",
-           "ranked_nodes", "start_points"]
+__all__ = ["Completion", "SearchOptions", "Status", "assess", "border_shifts", "compiled_engine",
+           "levenberg_marquardt", "pinned_at_bounds", "ranked_nodes", "start_points"]
+
+#: How far (a fraction of the domain span) s* may lie outside the domain and still count as
+#: inside: the search stops within its step tolerance of a target on the domain border.
+DOMAIN_TOLERANCE = 0.05
+
+
+class Status(IntEnum):
+    """The fate of one query of a completion.
+
+    MATCHED
+        The search stopped with a residual within ``residual_tol`` and s* inside the domain:
+        the given components are reproduced and the completed ones interpolate the samples.
+    EXTRAPOLATED
+        Matched, but s* lies outside the domain (by more than ``DOMAIN_TOLERANCE`` of a
+        span): the answer extrapolates the sampled ranges and may be far off.
+    NEAREST
+        The search stopped with a residual above ``residual_tol``: the target is off the
+        manifold (unreachable, or out of the search box or bounds), and x is the nearest
+        point of the manifold that the search found (the book's closest-approach answer).
+    NOT_CONVERGED
+        No stopping rule fired within ``max_iter`` trial steps, or the cost is not finite.
+    """
+
+    MATCHED = 0
+    EXTRAPOLATED = 1
+    NEAREST = 2
+    NOT_CONVERGED = 3
 
 
 @dataclass
@@ -43,7 +71,17 @@ class SearchOptions:
     hessian : {"gauss-newton", "full"}
         Gauss-Newton approximation J^T P J, or the full Hessian of Eq. 4.28.
     margin : float or None
-        s may leave the node box by this fraction of each axis' span (None: unbounded).
+        s may leave the domain (``PSOM.domain``, the sampled ranges) by this fraction of each
+        axis' span (None: unbounded). Beyond the sampled ranges a polynomial manifold can
+        fold back and match a target with a wrong branch, so the box is kept tight.
+    bounds : ndarray, shape (m, 2), or None
+        Hard limits of the search per parameter axis (e.g. joint limits), intersected with
+        the margin box; ``complete(..., bounds=...)`` also takes ``{name: (lo, hi)}`` naming
+        parameter components (``PSOM.parameter_components``).
+    residual_tol : float
+        A stopped search whose residual sqrt(E(s*) / sum_k p_k) exceeds this is
+        ``Status.NEAREST``, not a match. With the default metric (Eq. 8.3) the residual is a
+        fraction of the components' spans (the RMS mismatch over sqrt(2)).
     border_shift : bool
         Shift a start node lying on the lattice border inward (Eq. 5.2).
     chunk_size : int
@@ -66,7 +104,9 @@ class SearchOptions:
     ftol: float = 1e-10
     lambda0: float = 1e-2
     hessian: str = "gauss-newton"
-    margin: float | None = 0.5
+    margin: float | None = 0.1
+    bounds: np.ndarray | None = None
+    residual_tol: float = 0.05
     border_shift: bool = True
     chunk_size: int = 1024
     workers: int = 1
@@ -82,12 +122,17 @@ class SearchOptions:
                              "engine='numpy' (or 'auto') with hessian='full'")
         if int(self.max_iter) != self.max_iter or self.max_iter < 1:
             raise ValueError(f"max_iter must be a positive integer, got {self.max_iter!r}")
-        for name in ("xtol", "ftol", "lambda0"):
+        for name in ("xtol", "ftol", "lambda0", "residual_tol"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
         if self.margin is not None and not (np.isfinite(self.margin) and self.margin >= 0):
             raise ValueError(f"margin must be None or a finite number >= 0, got {self.margin!r}")
+        if self.bounds is not None:
+            b = np.asarray(self.bounds, dtype=float)
+            if b.ndim != 2 or b.shape[1] != 2 or np.any(np.isnan(b)) or np.any(b[:, 0] > b[:, 1]):
+                raise ValueError("bounds must be an (m, 2) array of (lo, hi) with lo <= hi, no "
+                                 f"NaN (use -inf / inf for no limit), got {self.bounds!r}")
         if int(self.chunk_size) != self.chunk_size or self.chunk_size < 1:
             raise ValueError(f"chunk_size must be a positive integer, got {self.chunk_size!r}")
         if int(self.workers) != self.workers or not (self.workers >= 1 or self.workers == -1):
@@ -112,9 +157,17 @@ class Completion:
     iterations : ndarray of int, shape (B,) or scalar
         Levenberg-Marquardt trial steps taken.
     converged : ndarray of bool, shape (B,) or scalar
-        True where a convergence criterion was met within ``max_iter``.
+        True where a stopping rule fired within ``max_iter`` (the search settled). It says
+        nothing about the quality of the answer: see ``status``.
     extrapolated : ndarray of bool, shape (B,) or scalar
-        True where s* lies outside the node box (beyond 1e-9 of a span).
+        True where s* lies outside the domain (by more than ``DOMAIN_TOLERANCE`` of a span).
+    residual : ndarray, shape (B,) or scalar
+        sqrt(E(s*) / sum_k p_k): the mismatch of the given components in the metric (for
+        the default metric a fraction of each component's span; the RMS mismatch / sqrt 2).
+    status : ndarray of int, shape (B,), or Status
+        The fate of each query, a :class:`Status` value. A search stopped by a face of
+        the search box (the margin around the domain, or ``bounds``) while the cost
+        still falls beyond it is ``NEAREST`` whatever its residual.
     """
 
     x: np.ndarray
@@ -124,16 +177,30 @@ class Completion:
     iterations: np.ndarray
     converged: np.ndarray
     extrapolated: np.ndarray
+    residual: np.ndarray
+    status: np.ndarray
     #: Field names in order, as for a named tuple.
     _fields: ClassVar[tuple[str, ...]] = ("x", "s", "w", "cost", "iterations", "converged",
-                                          "extrapolated")
+                                          "extrapolated", "residual", "status")
 
     def __len__(self) -> int:
         return 1 if np.ndim(self.cost) == 0 else len(self.cost)
 
     def single(self) -> "Completion":
         """The same fields for a batch of one, without the batch axis."""
-        return Completion(*(getattr(self, f)[0] for f in self._fields))
+        fields = {f: getattr(self, f)[0] for f in self._fields}
+        fields["status"] = Status(int(fields["status"]))
+        return Completion(**fields)
+
+    @property
+    def success(self):
+        """True where the query matched: ``status == Status.MATCHED``."""
+        return self.status == Status.MATCHED
+
+    def status_counts(self) -> dict[Status, int]:
+        """How many queries ended in each status (all four keys)."""
+        status = np.atleast_1d(self.status)
+        return {st: int(np.count_nonzero(status == st)) for st in Status}
 
     def __getitem__(self, index) -> "Completion":
         """Select queries: ``result[mask]`` or ``result[3:7]``."""
@@ -149,11 +216,85 @@ class Completion:
         return bool(np.all(self.converged))
 
     def summary(self) -> str:
-        """One line: how many queries converged, extrapolated, and the cost range."""
-        conv = np.atleast_1d(self.converged)
-        cost = np.atleast_1d(self.cost)
-        return (f"{conv.sum()}/{conv.size} converged, {np.sum(self.extrapolated)} extrapolated, "
-                f"cost max {cost.max():.3g}, mean iterations {np.mean(self.iterations):.2f}")
+        """One line: how many queries matched, the count of every other status, iterations."""
+        counts = self.status_counts()
+        total = sum(counts.values())
+        others = ", ".join(f"{n} {st.name.lower()}" for st, n in counts.items()
+                           if st != Status.MATCHED and n)
+        its = np.atleast_1d(self.iterations)
+        mean = f"{its.mean():.2f}" if its.size else "-"
+        return (f"{counts[Status.MATCHED]}/{total} matched" + (f" ({others})" if others else "")
+                + f", mean iterations {mean}")
+
+
+def pinned_at_bounds(s: np.ndarray, J: np.ndarray, r: np.ndarray, p: np.ndarray,
+                     lower: np.ndarray, upper: np.ndarray, xtol: float) -> np.ndarray:
+    """Which searches a face of the search box stopped: the cost still falls beyond it.
+
+    A query is pinned where s* lies on a face and the Gauss-Newton step along that axis
+    alone, -g_v / A_vv with g = -J^T P r and A = J^T P J, points out of the box by more
+    than the step tolerance: without the face the search would have gone on.
+
+    Parameters
+    ----------
+    s : ndarray, shape (B, m)
+    J : ndarray, shape (B, k, m)
+        Jacobian of the searched components at s.
+    r, p : ndarray, shape (B, k)
+        Residual x - w(s) and metric weights of the searched components.
+    lower, upper : ndarray, shape (m,)
+        The search box.
+    xtol : float
+        Step tolerance as a fraction of the box span (the search's own stopping rule).
+    """
+    Jp = J * p[:, :, None]
+    descent = np.einsum("bkm,bk->bm", Jp, r)  # -dE/ds
+    curvature = np.einsum("bkm,bkm->bm", Jp, J)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        step = descent / curvature
+    span = np.where(np.isfinite(upper - lower), upper - lower, 1.0)
+    reach = xtol * span
+    at_lower = (s <= lower) & (step < -reach)
+    at_upper = (s >= upper) & (step > reach)
+    return np.any(at_lower | at_upper, axis=1)
+
+
+def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray,
+           domain: np.ndarray, residual_tol: float, pinned: np.ndarray | None = None):
+    """The residual, status and extrapolation flag of finished searches (one rule for all).
+
+    Parameters
+    ----------
+    s : ndarray, shape (B, m)
+        Best-match parameters.
+    cost : ndarray, shape (B,)
+        E(s*).
+    converged : ndarray of bool, shape (B,)
+        Whether a stopping rule fired.
+    p : ndarray, shape (B, k)
+        Metric weights of the given components.
+    domain : ndarray, shape (m, 2)
+        The model's working range.
+    residual_tol : float
+    pinned : ndarray of bool, shape (B,), optional
+        Searches stopped by a face of the search box (:func:`pinned_at_bounds`): their
+        answer is the nearest point inside the box, not a match.
+
+    Returns
+    -------
+    residual : (B,), status : (B,) int8 of :class:`Status`, extrapolated : (B,) bool
+    """
+    with np.errstate(invalid="ignore", over="ignore"):
+        residual = np.sqrt(cost / np.sum(p, axis=1))
+    tol = DOMAIN_TOLERANCE * (domain[:, 1] - domain[:, 0])
+    extrapolated = np.any((s < domain[:, 0] - tol) | (s > domain[:, 1] + tol), axis=1)
+    status = np.where(extrapolated, Status.EXTRAPOLATED, Status.MATCHED).astype(np.int8)
+    status[~(residual <= residual_tol)] = Status.NEAREST
+    if pinned is not None:
+        status[pinned] = Status.NEAREST
+    status[~converged | ~np.isfinite(cost) | ~np.all(np.isfinite(s), axis=1)] = \
+        Status.NOT_CONVERGED
+    return residual, status, extrapolated
 
 
 def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *,

@@ -20,7 +20,7 @@ _GRID = np.linspace(-1.0, 1.0, 101)
 def _parabola_curve(model: PSOM) -> np.ndarray:
     """Completion x1 -> x2 of a 1-D PSOM on a grid of x1 in [-1, 1]."""
     q = np.stack([_GRID, np.full_like(_GRID, np.nan)], axis=1)
-    return model.complete(q, weights=[1.0, 0.0]).x[:, 1]
+    return model.complete(q, metric=[1.0, 0.0]).x[:, 1]
 
 
 @experiment("fig-4.8", section="4.4", title="Eq. 4.14: a three-node PSOM learns x2 = x1^2 + noise",
