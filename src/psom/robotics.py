@@ -50,7 +50,7 @@ from .errors import NameMismatchError, NonFiniteError, PSOMError, ShapeError
 from .kinematics import DHChain, pose_vectors
 from .manifold import PSOM
 from .modulation import WeightSchedule, augment, complete_modulated, discomfort
-from .search import Completion
+from .search import Completion, Status
 
 __all__ = ["IKResult", "Layout", "dh_robot", "from_robot", "ik", "ik_path", "layout"]
 
@@ -61,6 +61,8 @@ POSE_NAMES = POSITION_NAMES + ("ax", "ay", "az", "nx", "ny", "nz")
 METADATA_KEY = "psom.robotics"
 #: Tolerance of the rigid-transform check of goal frames and tools.
 RIGID_TOL = 1e-6
+#: Search stages of each `ik_path` step and the decay of the auxiliary weights per stage.
+PATH_STAGES, PATH_RATIO = 4, 1.0
 
 
 # ---------------------------------------------------------------------- validation helpers
@@ -481,7 +483,7 @@ def ik(model, robot, T, *, refine: bool = True, tol: float = 1e-9, max_iter: int
     single = (isinstance(T, SE3) and len(T) == 1) or np.ndim(T) == 2
     goals = _rigid(T, "T")
     _check_solver_options(tol, max_iter)
-    completion = model.complete(_queries(model, found, goals))
+    completion = model.complete(_queries(model, found, goals), bounds=limits)
     result = _answer(robot, found, goals, completion, limits, refine, tol, max_iter)
     return result.single() if single else result
 
@@ -512,9 +514,9 @@ def _result(robot, found: Layout, goals, completion: Completion, q_model, solved
     q = found.configuration(q_model)
     frames = _chain(robot, {}, found.tool).eval(np.ascontiguousarray(q)).reshape(-1, 4, 4)
     position, angle = _frame_errors(frames, goals)
-    status = np.where(completion.converged & ~completion.extrapolated, 0, 1)
+    status = np.asarray(completion.status)
     if solved is None:
-        success = status == 0
+        success = status == Status.MATCHED
     else:
         met = position <= tol
         if found.outputs == "pose":
@@ -535,8 +537,8 @@ def _refine(robot, found: Layout, goals, q_model, limits, tol, max_iter):
     start = np.ascontiguousarray(q_model[:, order], dtype=np.float64)
     mask = None if found.outputs == "pose" else np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
     # ik_LM stops when E = 1/2 |e|^2 < its tol, e the 6-vector of position and rotation
-    # errors; |e| <= tol bounds both.
-    residual_tol = 0.5 * tol * tol
+    # errors; aiming at |e| <= tol / 2 leaves room for rounding in the check after it.
+    residual_tol = 0.125 * tol * tol
     out = np.empty_like(start)
     solved = np.zeros(start.shape[0], dtype=bool)
     steps = np.zeros(start.shape[0], dtype=np.intp)
@@ -602,8 +604,9 @@ def ik_path(model, robot, path, *, comfort: float = 0.005, lazy: float = 1.0, q_
     aux = np.zeros(comfy.d)
     aux[:k] = lazy * model.metric_weights[:k]
     aux[model.d:] = comfort * np.max(model.metric_weights[k:])
+    schedule = WeightSchedule.geometric(PATH_STAGES, PATH_RATIO)
     if q_start is None:
-        s = np.clip(model.complete(X[0, :model.d]).s, limits[:, 0], limits[:, 1])
+        s = model.complete(X[0, :model.d], bounds=limits).s
     else:
         s = np.asarray(q_start, dtype=float)
         if s.shape != (k,):
@@ -617,7 +620,7 @@ def ik_path(model, robot, path, *, comfort: float = 0.005, lazy: float = 1.0, q_
         x = x.copy()
         x[:k] = s
         step, stages = complete_modulated(comfy, x[None], auxiliary=aux, s0=s[None],
-                                          return_path=True)
+                                          schedule=schedule, bounds=limits, return_path=True)
         iterations[i] = step.iterations[0]
         # The exact solve replaces the PSOM's aux-free last stage, which slides along
         # the flat valley of the approximate cost.
@@ -626,9 +629,12 @@ def ik_path(model, robot, path, *, comfort: float = 0.005, lazy: float = 1.0, q_
             q_model, good, steps = _refine(robot, found, goals[i:i + 1], q_model, limits, tol,
                                            max_iter)
             solved[i], iterations[i] = good[0], iterations[i] + steps[0]
-        s = q_model[0]
+        # A step the exact solve missed does not become the next start: its PSOM answer
+        # is off by the approximation error, so the path continues from the last exact one.
+        if not refine or solved[i]:
+            s = q_model[0]
         completions.append(step)
-        answers.append(s)
+        answers.append(q_model[0])
     completion = Completion.concatenate(completions)
     return _result(robot, found, goals, completion, np.array(answers),
                    solved if refine else None, iterations, tol)
