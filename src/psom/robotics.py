@@ -440,7 +440,7 @@ def _queries(model, found: Layout, goals: np.ndarray) -> np.ndarray:
     return X
 
 
-def ik(model, robot, T, *, refine: bool = True, tol: float = 1e-9, max_iter: int = 30,
+def ik(model, robot, T, *, refine: bool = True, tol: float = 1e-9, max_iter: int = 100,
        bounds=None) -> IKResult:
     """Inverse kinematics: joint angles that put the tool at the goal frames ``T``.
 
@@ -556,7 +556,7 @@ def _refine(robot, found: Layout, goals, q_model, limits, tol, max_iter):
 
 # ---------------------------------------------------------------------- redundancy
 def ik_path(model, robot, path, *, comfort: float = 0.005, lazy: float = 1.0, q_start=None,
-            refine: bool = True, tol: float = 1e-9, max_iter: int = 30, bounds=None) -> IKResult:
+            refine: bool = True, tol: float = 1e-9, max_iter: int = 100, bounds=None) -> IKResult:
     """Follow a Cartesian path with one consistent arm configuration (Sect. 6.2, 8.4).
 
     For a redundant arm (more model joints than the goal constrains) the solutions of

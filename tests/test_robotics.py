@@ -1,0 +1,222 @@
+"""psom.robotics: learned inverse kinematics of Robotics Toolbox robots, refined exactly."""
+
+import importlib
+import re
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rtb = pytest.importorskip("roboticstoolbox")
+from spatialmath import SE3  # noqa: E402
+
+import psom  # noqa: E402
+from psom import robotics  # noqa: E402
+from psom.errors import NonFiniteError, PSOMError, ShapeError  # noqa: E402
+from psom.kinematics import PUMA_BOOK_RANGES_DEG, puma560  # noqa: E402
+from psom.tasks import puma  # noqa: E402
+
+warnings.filterwarnings("ignore", message="multiple end-effectors")
+UR5_RANGES = np.radians([[-45, 45], [-135, -45], [45, 135], [-135, -45], [-135, -45], [-45, 45]])
+PANDA_RANGES = np.radians([[-45, 45], [-45, 45], [-45, 45], [-135, -45], [-45, 45], [45, 135],
+                           [0, 90]])
+
+
+def targets(model, robot, n, seed=0):
+    """Goal frames of joint angles drawn uniformly in the model's ranges."""
+    layout = robotics.layout(model)
+    q_model = np.random.default_rng(seed).uniform(model.domain[:, 0], model.domain[:, 1],
+                                                  (n, model.m))
+    return robot.ets().eval(layout.configuration(q_model)).reshape(-1, 4, 4), q_model
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    robot = rtb.models.DH.UR5()
+    return robot, robotics.from_robot(robot, 3, ranges=UR5_RANGES)
+
+
+def test_import_without_the_toolbox_names_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "roboticstoolbox", None)
+    monkeypatch.delitem(sys.modules, "psom.robotics")
+    with pytest.raises(ImportError, match=re.escape("pip install 'psom[robotics]'")):
+        importlib.import_module("psom.robotics")
+    monkeypatch.undo()
+    importlib.import_module("psom.robotics")
+
+
+@pytest.mark.parametrize("make", [rtb.models.DH.UR5, rtb.models.DH.Panda, rtb.models.ETS.Panda,
+                                  rtb.models.URDF.Panda, rtb.models.ETS.Puma560])
+def test_nodes_hold_the_robots_own_pose_vectors(make):
+    """Standard DH, modified DH (DH Panda), ETS and URDF robots: the samples are the fkine."""
+    robot = make()
+    joints = list(range(min(robot.n, 6)))
+    fixed = [0.3] * (robot.n - len(joints))
+    model = robotics.from_robot(robot, 2, joints=joints, fixed=fixed, outputs="pose")
+    assert model.names == tuple(f"q{j}" for j in joints) + (
+        "x", "y", "z", "ax", "ay", "az", "nx", "ny", "nz")
+    flat = model.weights.reshape(-1, model.d)
+    q = np.zeros((flat.shape[0], robot.n))
+    q[:, joints] = flat[:, :len(joints)]
+    q[:, len(joints):] = 0.3
+    T = np.array(robot.fkine(q).A)
+    np.testing.assert_allclose(flat[:, len(joints):9 + len(joints)],
+                               np.concatenate([T[:, :3, 3], T[:, :3, 2], T[:, :3, 0]], axis=1),
+                               atol=1e-12)
+    np.testing.assert_allclose(model.domain, robot.qlim.T[joints])
+
+
+def test_layout_survives_save_and_load(tmp_path, ur5):
+    robot = ur5[0]
+    model = robotics.from_robot(robot, 2, joints=[0, 2, 1], fixed=[0.1, -0.2, 0.3],
+                                outputs="position", tool=SE3.Tz(0.1))
+    back = psom.load(psom.save(model, tmp_path / "ur5.npz"))
+    a, b = robotics.layout(model), robotics.layout(back)
+    assert (b.joints, b.fixed, b.outputs, b.n) == ((0, 2, 1), {3: 0.1, 4: -0.2, 5: 0.3},
+                                                   "position", 6)
+    np.testing.assert_array_equal(a.tool, b.tool)
+    T = robot.fkine([0.2, -1.0, 1.2, 0.1, -0.2, 0.3]).A @ SE3.Tz(0.1).A
+    r = robotics.ik(back, robot, T)
+    assert r.success and r.position_error <= 1e-9
+    np.testing.assert_allclose(r.q[3:], [0.1, -0.2, 0.3])
+
+
+def test_refined_ik_is_exact_and_inside_the_limits(ur5):
+    robot, model = ur5
+    T, _ = targets(model, robot, 300)
+    r = robotics.ik(model, robot, T)
+    qlim = robot.qlim
+    assert r.q.shape == (300, 6)
+    assert r.success.mean() >= 0.998
+    assert r.position_error[r.success].max() <= 1e-9
+    assert r.orientation_error[r.success].max() <= 1e-9
+    assert np.all((r.q >= qlim[0]) & (r.q <= qlim[1]))
+    plain = robotics.ik(model, robot, T, refine=False)
+    # The PSOM alone: cm-level answers from 729 samples, refined to exact in a few steps.
+    assert 1e-4 < np.median(plain.position_error) < 0.05
+    np.testing.assert_array_equal(plain.status, r.status)
+
+
+def test_single_target_forms(ur5):
+    robot, model = ur5
+    T, _ = targets(model, robot, 1, seed=3)
+    for goal in (T[0], SE3(T[0]), T[0].tolist()):
+        r = robotics.ik(model, robot, goal)
+        assert r.q.shape == (6,) and np.ndim(r.success) == 0 and bool(r.success)
+    batch = robotics.ik(model, robot, SE3(np.stack([T[0], T[0]])))
+    assert batch.q.shape == (2, 6)
+    np.testing.assert_array_equal(batch.q[0], batch.q[1])      # repeatable
+
+
+def test_unreachable_target_is_never_a_plain_success(ur5):
+    robot, model = ur5
+    far = np.eye(4)
+    far[:3, 3] = [3.0, 0.0, 0.0]                         # 3 m away: out of the UR5's reach
+    r = robotics.ik(model, robot, far, refine=False)
+    assert not r.success and r.status != psom.Status.MATCHED
+    assert not robotics.ik(model, robot, far).success
+
+
+def test_user_bounds_narrow_the_joint_limits(ur5):
+    robot, model = ur5
+    T, q = targets(model, robot, 40, seed=4)
+    bounds = np.array(UR5_RANGES)
+    r = robotics.ik(model, robot, T, bounds=bounds)
+    assert np.all((r.q >= bounds[:, 0] - 1e-12) & (r.q <= bounds[:, 1] + 1e-12))
+    assert r.success.mean() >= 0.95
+
+
+def test_six_of_seven_joints_keep_the_fixed_joint():
+    robot = rtb.models.ETS.Panda()
+    model = robotics.from_robot(robot, 3, joints=range(6), ranges=PANDA_RANGES[:6], fixed=[0.7])
+    T, _ = targets(model, robot, 100, seed=5)
+    r = robotics.ik(model, robot, T)
+    assert r.success.mean() >= 0.99
+    np.testing.assert_array_equal(r.q[:, 6], 0.7)
+    assert r.position_error[r.success].max() <= 1e-9
+
+
+def test_table_8_2_through_from_robot_equals_the_task_layer():
+    """The book's set-up built from a toolbox DHRobot with the FGL parameters: same rows.
+
+    Chebyshev sampling: the bounded grid has samples of equal pose at theta5 = 0, whose
+    exact ties in the start-node choice fall either way with the last bit of a target.
+    """
+    ranges = np.radians(PUMA_BOOK_RANGES_DEG)
+    q = puma.puma_problem(6).sample_angles(50, np.random.default_rng(82))
+    for lz, spacing in ((0.0, "chebyshev"), (200.0, "chebyshev")):
+        # Limits far outside the book's ranges: the search box is the domain + margin alone.
+        robot = robotics.dh_robot(puma560("fgl", tool_lz=lz / 1000.0),
+                                  qlim=np.tile([[-2 * np.pi], [2 * np.pi]], 6))
+        model = robotics.from_robot(robot, 3, ranges=ranges, spacing=spacing)
+        old, problem = puma.inverse_6dof_problem(3, spacing, tool_lz=lz)
+        X = problem.queries(q)
+        expected = problem.deviations(problem.angles(old.complete(X).x), X)
+        r = robotics.ik(model, robot, np.array(robot.fkine(q).A), refine=False)
+        got = problem.deviations(r.q, X)
+        for key in ("position", "approach", "normal"):
+            np.testing.assert_allclose(np.linalg.norm(got[key], axis=1).mean(),
+                                       np.linalg.norm(expected[key], axis=1).mean(), rtol=1e-6)
+        np.testing.assert_allclose(r.position_error * 1000.0,
+                                   np.linalg.norm(expected["position"], axis=1), atol=1e-6)
+
+
+def test_redundant_arm_moves_smoothly_along_a_path():
+    """All 7 Panda joints in the model: cost modulation keeps one consistent solution."""
+    robot = rtb.models.DH.Panda()
+    model = robotics.from_robot(robot, 3, ranges=PANDA_RANGES)
+    T0 = robot.fkine(PANDA_RANGES.mean(axis=1))
+    t = np.linspace(0.0, 1.0, 60)
+    path = np.stack([(T0 * SE3.Trans(0.15 * np.cos(2 * np.pi * u) - 0.15,
+                                     0.15 * np.sin(2 * np.pi * u),
+                                     0.05 * np.sin(4 * np.pi * u))).A for u in t])
+    r = robotics.ik_path(model, robot, path)
+    assert r.success.mean() >= 0.95
+    ok = np.flatnonzero(r.success[:-1] & r.success[1:])
+    jumps = np.abs(np.diff(r.q, axis=0))[ok].max(axis=1)
+    step = np.linalg.norm(np.diff(path[:, :3, 3], axis=0), axis=1).max()   # about 2 cm
+    cold = np.array([robot.ets().ik_LM(T).q for T in path])
+    cold_jump = np.abs(np.diff(cold, axis=0)).max()
+    # No branch flip: every joint moves by less than 10x the step in metres (radians).
+    assert jumps.max() < 10 * step < cold_jump
+
+
+@pytest.mark.parametrize("call, error, match", [
+    (lambda m, r: robotics.from_robot("puma", 3), PSOMError, "robot must be"),
+    (lambda m, r: robotics.from_robot(r, 2, joints=[0, 6]), ShapeError, "joints"),
+    (lambda m, r: robotics.from_robot(r, 2, joints=[1, 1]), ShapeError, "repeat"),
+    (lambda m, r: robotics.from_robot(r, 2, joints=[0], ranges=[[-9.0, 0.0]]), PSOMError,
+     "ranges row 0"),
+    (lambda m, r: robotics.from_robot(r, 2, joints=[0, 1], fixed=[0.0]), ShapeError, "fixed"),
+    (lambda m, r: robotics.from_robot(r, 2, outputs="angles"), PSOMError, "outputs"),
+    (lambda m, r: robotics.ik(m, r, np.diag([2.0, 1.0, 1.0, 1.0])), PSOMError,
+     "T\\[0\\] is not a rigid"),
+    (lambda m, r: robotics.ik(m, r, np.full((4, 4), np.nan)), NonFiniteError, "T holds NaN"),
+    (lambda m, r: robotics.ik(m, r, np.eye(3)), ShapeError, "T must have shape"),
+    (lambda m, r: robotics.ik(m, rtb.models.DH.Panda(), np.eye(4)), PSOMError, "6 joints"),
+    (lambda m, r: robotics.ik(psom.PSOM([[0.0, 1.0], [1.0, 2.0]]), r, np.eye(4)), PSOMError,
+     "from_robot"),
+    (lambda m, r: robotics.ik(m, r, np.eye(4), tol=0.0), PSOMError, "tol"),
+    (lambda m, r: robotics.ik(m, r, np.eye(4), bounds=[[0, 1]]), ShapeError, "bounds"),
+])
+def test_bad_input_raises_typed_errors(ur5, call, error, match):
+    robot, model = ur5
+    with pytest.raises(error, match=match):
+        call(model, robot)
+
+
+def test_dh_robot_matches_the_psom_chain():
+    chain = puma560("fgl", tool_lz=0.2)
+    robot = robotics.dh_robot(chain)
+    q = np.random.default_rng(1).uniform(-np.pi, np.pi, (20, 6))
+    np.testing.assert_allclose(robot.fkine(q).A, chain.fk(q), atol=1e-12)
+
+
+def test_docs_page_runs():
+    page = (Path(__file__).resolve().parents[1] / "docs" / "robotics.md").read_text()
+    ns: dict = {}
+    for code in re.findall(r"```python\n(.*?)```", page, flags=re.S):
+        exec(compile(code, "robotics.md", "exec"), ns)
+    assert ns["result"].success.all()
