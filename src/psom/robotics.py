@@ -480,7 +480,7 @@ def ik(model, robot, T, *, refine: bool = True, tol: float = 1e-9, max_iter: int
     True
     """
     found, limits = _prepare(model, robot, bounds)
-    single = (isinstance(T, SE3) and len(T) == 1) or np.ndim(T) == 2
+    single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
     goals = _rigid(T, "T")
     _check_solver_options(tol, max_iter)
     completion = model.complete(_queries(model, found, goals), bounds=limits)
