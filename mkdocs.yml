@@ -17,6 +17,7 @@ nav:
   - Home: index.md
   - 5-minute tutorial: tutorial.md
   - Example gallery: gallery.md
+  - Learned IK for your robot: robotics.md
   - Reproduction report: reproduction.md
   - API reference:
       - Core (PSOM, completion): api/core.md

@@ -1,0 +1,164 @@
+"""Learned IK (psom.robotics) against the Robotics Toolbox's exact solver, side by side.
+
+Three robots, 1000 goal frames each from joint angles drawn uniformly in the model's
+working ranges (every target reachable inside the joint limits):
+
+* Puma 560: the book's arm (Fu, Gonzalez & Lee DH parameters, as a toolbox DHRobot), the
+  book's joint ranges (Sect. 8.2), joint limits 30 degrees beyond them;
+* UR5 (6 of 6 joints, the toolbox's DH model);
+* Panda (6 of 7 joints, the toolbox's modified-DH model, joint 6 fixed at 0.7 rad).
+
+Each robot gets a 4^6 Chebyshev PSOM in the pose space (position, approach, normal).
+Methods: the PSOM alone (``ik(refine=False)``), PSOM + refine (``ik``), the toolbox's
+``ETS.ik_LM`` from a cold start (its defaults: random restarts, up to 100 searches) and
+``ik_LM`` started from the PSOM's answer. Success: position error <= 1e-9 m, orientation
+error <= 1e-9 rad, every joint inside its limit (the PSOM alone: its status MATCHED).
+Times: per single target (one call per target, best of REPEATS over SINGLE targets) and
+per target of one batch call over all 1000. Ratios printed against ik_LM cold.
+
+Run: python benchmarks/bench_robotics.py
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+import roboticstoolbox as rtb
+
+from psom.kinematics import PUMA_BOOK_RANGES_DEG, puma560
+from psom.robotics import dh_robot, from_robot, ik, layout
+
+N_TARGETS = 1000
+SINGLE = 200
+REPEATS = 3
+SHAPE = 4
+TOL = 1e-9
+
+
+def robots():
+    book = np.radians(PUMA_BOOK_RANGES_DEG)
+    margin = np.radians(30.0)
+    puma = dh_robot(puma560("fgl"), qlim=np.stack([book[:, 0] - margin, book[:, 1] + margin]),
+                    name="Puma 560 (FGL)")
+    yield "Puma 560 (book ranges)", puma, dict(ranges=book)
+    ur5_ranges = np.radians([[-45, 45], [-135, -45], [45, 135], [-135, -45], [-135, -45],
+                             [-45, 45]])
+    yield "UR5, 6 of 6", rtb.models.DH.UR5(), dict(ranges=ur5_ranges)
+    panda_ranges = np.radians([[-45, 45], [-45, 45], [-45, 45], [-135, -45], [-45, 45],
+                               [45, 135]])
+    yield "Panda, 6 of 7", rtb.models.DH.Panda(), dict(joints=range(6), ranges=panda_ranges,
+                                                       fixed=[0.7])
+
+
+def best_time(run, repeats=REPEATS) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        run()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def frame_errors(chain, q, T):
+    F = chain.eval(np.ascontiguousarray(q)).reshape(-1, 4, 4)
+    pos = np.linalg.norm(F[:, :3, 3] - T[:, :3, 3], axis=1)
+    R = np.swapaxes(T[:, :3, :3], 1, 2) @ F[:, :3, :3]
+    skew = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
+    ang = np.arctan2(0.5 * np.linalg.norm(skew, axis=1), 0.5 * (np.trace(R, axis1=1, axis2=2) - 1))
+    return pos, ang
+
+
+def report(label, success, pos, ang, single_us, batch_us, cold_single_us, cold_batch_us):
+    print(f"  {label:22s} success {100 * success.mean():6.2f} %  pos err median {np.median(pos):8.2e}"
+          f" max {pos.max():8.2e} m  orient max {ang.max():8.2e} rad  single {single_us:7.1f} us"
+          f" ({single_us / cold_single_us:5.2f}x cold)  batch {batch_us:7.1f} us/target"
+          f" ({batch_us / cold_batch_us:5.2f}x cold)")
+
+
+def bench(label, robot, options) -> None:
+    model = from_robot(robot, SHAPE, **options)
+    lay = layout(model)
+    rng = np.random.default_rng(12)
+    q_model = rng.uniform(model.domain[:, 0], model.domain[:, 1], (N_TARGETS, model.m))
+    full = robot.ets()
+    T = full.eval(lay.configuration(q_model)).reshape(-1, 4, 4)
+    qlim = np.asarray(robot.qlim)
+    # The solver's chain for the model joints: the fixed joints frozen, as ik refines on.
+    sub = rtb.ETS([rtb.ET.SE3(et.A(lay.fixed[et.jindex])) if et.isjoint and et.jindex in lay.fixed
+                   else et for et in full])
+    sub_limits = qlim[:, sorted(lay.joints)]
+    residual = 0.125 * TOL ** 2
+    ik(model, robot, T[:10])                                    # compile and cache once
+
+    def inside(q, lim):
+        return np.all((q >= lim[0]) & (q <= lim[1]), axis=1)
+
+    def full_q(q_sub):
+        q = np.empty((q_sub.shape[0], robot.n))
+        for j, v in lay.fixed.items():
+            q[:, j] = v
+        q[:, sorted(lay.joints)] = q_sub
+        return q
+
+    def cold(targets):
+        return [sub.ik_LM(t, tol=residual) for t in targets]
+
+    def warm(targets, starts):
+        return [sub.ik_LM(t, q0=s, tol=residual, slimit=1) for t, s in zip(targets, starts)]
+
+    def solutions(sols):
+        q = full_q(np.array([s.q for s in sols]))
+        ok = np.array([s.success for s in sols])
+        return q, ok
+
+    # ---- accuracy over all targets
+    plain = ik(model, robot, T, refine=False)
+    refined = ik(model, robot, T, tol=TOL)
+    q_cold, ok_cold = solutions(cold(T))
+    starts = np.ascontiguousarray(plain.q[:, sorted(lay.joints)])
+    q_warm, ok_warm = solutions(warm(T, starts))
+    # ---- timings
+    Ts = T[:SINGLE]
+    t_plain_1 = best_time(lambda: [ik(model, robot, t, refine=False) for t in Ts]) / SINGLE
+    t_ref_1 = best_time(lambda: [ik(model, robot, t, tol=TOL) for t in Ts]) / SINGLE
+    t_cold_1 = best_time(lambda: cold(Ts)) / SINGLE
+    t_warm_1 = best_time(lambda: warm(Ts, starts[:SINGLE])) / SINGLE
+    t_plain_b = best_time(lambda: ik(model, robot, T, refine=False)) / N_TARGETS
+    t_ref_b = best_time(lambda: ik(model, robot, T, tol=TOL)) / N_TARGETS
+    t_cold_b = best_time(lambda: cold(T), 1) / N_TARGETS
+    t_warm_b = t_plain_b + best_time(lambda: warm(T, starts)) / N_TARGETS
+
+    print(f"{label}: {robot.name}, {SHAPE}^{model.m} Chebyshev PSOM over joints "
+          f"{list(lay.joints)}, fixed {lay.fixed}, {N_TARGETS} in-range targets")
+    us = 1e6
+    c1, cb = us * t_cold_1, us * t_cold_b
+    report("PSOM alone", plain.success, plain.position_error, plain.orientation_error,
+           us * t_plain_1, us * t_plain_b, c1, cb)
+    ok = refined.success & inside(refined.q, qlim)
+    report("PSOM + refine", ok, refined.position_error, refined.orientation_error,
+           us * t_ref_1, us * t_ref_b, c1, cb)
+    for name, q, solved, t1, tb in (("ik_LM cold", q_cold, ok_cold, t_cold_1, t_cold_b),
+                                    ("ik_LM from the PSOM", q_warm, ok_warm, t_warm_1 + t_plain_1,
+                                     t_warm_b)):
+        pos, ang = frame_errors(full, q, T)
+        good = solved & (pos <= TOL) & (ang <= TOL) & inside(q, qlim)
+        report(name, good, pos, ang, us * t1, us * tb, c1, cb)
+    iters = refined.iterations - plain.iterations
+    print(f"  refinement iterations: mean {iters.mean():.2f}, max {iters.max()}; PSOM search "
+          f"steps mean {plain.iterations.mean():.2f}; refined joints all inside the limits: "
+          f"{bool(inside(refined.q, qlim).all())}")
+
+
+def main() -> None:
+    warnings.filterwarnings("ignore", message="multiple end-effectors")
+    print(f"psom.robotics vs roboticstoolbox {rtb.__version__} ik_LM; tol {TOL:g} (m, rad); "
+          f"single: best of {REPEATS} over {SINGLE} targets; batch: one call, {N_TARGETS} "
+          "targets")
+    for label, robot, options in robots():
+        bench(label, robot, options)
+
+
+if __name__ == "__main__":
+    main()
