@@ -185,6 +185,7 @@ def test_redundant_arm_moves_smoothly_along_a_path():
 
 @pytest.mark.parametrize("call, error, match", [
     (lambda m, r: robotics.from_robot("puma", 3), PSOMError, "robot must be"),
+    (lambda m, r: robotics.ik(m, "puma", np.eye(4)), PSOMError, "robot must be"),
     (lambda m, r: robotics.from_robot(r, 2, joints=[0, 6]), ShapeError, "joints"),
     (lambda m, r: robotics.from_robot(r, 2, joints=[1, 1]), ShapeError, "repeat"),
     (lambda m, r: robotics.from_robot(r, 2, joints=[0], ranges=[[-9.0, 0.0]]), PSOMError,

@@ -419,17 +419,37 @@ def _frame_errors(frames: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, np
     return position, angle
 
 
+_LAYOUTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def _prepare(model, robot, bounds) -> tuple[Layout, np.ndarray]:
-    """The model's layout, checked against ``robot``, and the (k, 2) search bounds."""
+    """The model's layout, checked against ``robot``, and the (k, 2) search bounds.
+
+    Both are cached (the robot's limits with its chains, the layout while the model's
+    metadata entry is the same object): a single-target call should cost little more
+    than its search.
+    """
     if not isinstance(model, PSOM):
         raise PSOMError(f"model must be a PSOM built by from_robot, got {type(model).__name__}")
-    _check_robot(robot)
-    found = layout(model)
-    if robot.n != found.n:
+    per_robot = _CHAINS.get(robot) if isinstance(robot, rtb.BaseRobot) else None
+    if per_robot is None:
+        _check_robot(robot)
+        per_robot = _CHAINS.setdefault(robot, {})
+    qlim = per_robot.get("qlim")
+    if qlim is None:
+        qlim = per_robot["qlim"] = np.asarray(robot.qlim, dtype=float).T
+    entry = model.metadata.get(METADATA_KEY)
+    cached = _LAYOUTS.get(model)
+    if cached is not None and cached[0] is entry:
+        found = cached[1]
+    else:
+        found = layout(model)
+        _LAYOUTS[model] = (entry, found)
+    if qlim.shape[0] != found.n:
         raise PSOMError(f"model was built for {found.robot!r} with {found.n} joints; robot "
-                        f"{robot.name!r} has {robot.n}")
-    qlim = np.asarray(robot.qlim, dtype=float).T[list(found.joints)]
-    return found, _joint_ranges(bounds, qlim, "bounds")
+                        f"{robot.name!r} has {qlim.shape[0]}")
+    limits = qlim[list(found.joints)]
+    return found, limits if bounds is None else _joint_ranges(bounds, limits, "bounds")
 
 
 def _queries(model, found: Layout, goals: np.ndarray) -> np.ndarray:
