@@ -9,7 +9,7 @@ import pytest
 
 import psom
 
-OPTIONAL = {"psom.dask": "dask", "psom.sklearn": "sklearn"}
+OPTIONAL = {"psom.dask": "dask", "psom.sklearn": "sklearn", "psom.robotics": "roboticstoolbox"}
 
 
 def _modules():

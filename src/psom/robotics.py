@@ -138,6 +138,7 @@ def _rigid(T, what: str) -> np.ndarray:
 
 # ---------------------------------------------------------------------- the robot's chain
 _CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_LAYOUTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _chain(robot, fixed: dict[int, float], tool: np.ndarray):
@@ -419,9 +420,6 @@ def _frame_errors(frames: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, np
     return position, angle
 
 
-_LAYOUTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
 def _prepare(model, robot, bounds) -> tuple[Layout, np.ndarray]:
     """The model's layout, checked against ``robot``, and the (k, 2) search bounds.
 
@@ -494,10 +492,12 @@ def ik(model, robot, T, *, refine: bool = True, tol: float = 1e-9, max_iter: int
     --------
     >>> import roboticstoolbox as rtb
     >>> ur5 = rtb.models.DH.UR5()
-    >>> model = from_robot(ur5, 3, joints=[0, 1, 2], outputs="position")
-    >>> r = ik(model, ur5, ur5.fkine([0.2, -1.0, 1.2, 0.0, 0.0, 0.0]), refine=False)
-    >>> bool(r.position_error < 0.05)
-    True
+    >>> ranges = np.radians([[-45, 45], [-135, -45], [45, 135]])
+    >>> model = from_robot(ur5, 4, joints=[0, 1, 2], ranges=ranges, outputs="position")
+    >>> T = ur5.fkine([0.2, -1.0, 1.2, 0.0, 0.0, 0.0])
+    >>> plain, exact = ik(model, ur5, T, refine=False), ik(model, ur5, T)
+    >>> bool(plain.position_error < 0.01), bool(exact.position_error < 1e-9)
+    (True, True)
     """
     found, limits = _prepare(model, robot, bounds)
     single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
