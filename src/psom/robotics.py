@@ -61,6 +61,12 @@ POSE_NAMES = POSITION_NAMES + ("ax", "ay", "az", "nx", "ny", "nz")
 METADATA_KEY = "psom.robotics"
 #: Tolerance of the rigid-transform check of goal frames and tools.
 RIGID_TOL = 1e-6
+#: Constant damping of the refinement of a redundant arm (ik_LM's "wampler" method). The
+#: default ("chan") damping, proportional to the error, vanishes near the solution, where
+#: J^T J of a redundant arm is singular: its steps then amplify rounding along the
+#: self-motion, and the solve ends in NaN or a jump (measured on a 7-joint Panda at tol
+#: 1e-9). For non-redundant arms "chan" converged in fewer iterations.
+REDUNDANT_DAMPING = 1e-4
 #: Search stages of each `ik_path` step and the decay of the auxiliary weights per stage.
 PATH_STAGES, PATH_RATIO = 4, 1.0
 
@@ -559,13 +565,15 @@ def _refine(robot, found: Layout, goals, q_model, limits, tol, max_iter):
     # ik_LM stops when E = 1/2 |e|^2 < its tol, e the 6-vector of position and rotation
     # errors; aiming at |e| <= tol / 2 leaves room for rounding in the check after it.
     residual_tol = 0.125 * tol * tol
+    redundant = start.shape[1] > (6 if mask is None else 3)
+    damping = {"method": "wampler", "k": REDUNDANT_DAMPING} if redundant else {}
     out = np.empty_like(start)
     solved = np.zeros(start.shape[0], dtype=bool)
     steps = np.zeros(start.shape[0], dtype=np.intp)
     for i in range(start.shape[0]):
         # Rows of a C-contiguous array: ik_LM misreads strided q0 views.
         sol = chain.ik_LM(goals[i], q0=start[i], ilimit=int(max_iter), slimit=1,
-                          tol=residual_tol, mask=mask, joint_limits=True)
+                          tol=residual_tol, mask=mask, joint_limits=True, **damping)
         out[i], solved[i], steps[i] = sol.q, sol.success, sol.iterations
     q_refined = np.empty_like(out)
     q_refined[:, order] = out
