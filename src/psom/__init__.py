@@ -1,6 +1,6 @@
 """psom: Parameterized Self-Organizing Maps for rapid learning of smooth mappings.
 
-The core is :class:`PSOM`: a smooth m-dimensional manifold through a lattice of
+The core is [`PSOM`][psom.PSOM]: a smooth m-dimensional manifold through a lattice of
 reference vectors, used as a continuous associative memory that completes any
 subset of known components (Walter & Ritter; J. Walter, *Rapid Learning in Robotics*).
 """

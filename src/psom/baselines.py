@@ -2,17 +2,17 @@
 
 The reproduction tables put these one-way regressors beside the PSOM:
 
-- ``RBF``: :class:`scipy.interpolate.RBFInterpolator`, thin-plate spline kernel with a
+- ``RBF``: `scipy.interpolate.RBFInterpolator`, thin-plate spline kernel with a
   linear polynomial tail (exact interpolation of the samples);
-- ``RGI``: :class:`scipy.interpolate.RegularGridInterpolator` on the sample lattice,
+- ``RGI``: `scipy.interpolate.RegularGridInterpolator` on the sample lattice,
   cubic where every axis has at least 4 samples, linear otherwise (only when the
   inputs lie on a grid, i.e. forward mappings from a parameter lattice);
-- ``GP``: scikit-learn :class:`~sklearn.gaussian_process.GaussianProcessRegressor`
+- ``GP``: scikit-learn `GaussianProcessRegressor`
   with a constant times anisotropic RBF kernel (one fitted length scale per input)
   plus a white-noise term (on 9-27 noise-free samples the maximum-likelihood length
   scales may collapse to their lower bound, and the GP then predicts little more
   than the mean: that is what the fitted GP does, and the tables show it);
-- ``MLP``: scikit-learn :class:`~sklearn.neural_network.MLPRegressor`, one tanh hidden
+- ``MLP``: scikit-learn `MLPRegressor`, one tanh hidden
   layer trained with L-BFGS.
 
 Inputs and outputs are standardised with the training statistics before fitting
@@ -50,7 +50,7 @@ def nrms(predicted, target) -> float:
     """Normalised root mean square error: RMS of the error over the RMS spread of the target.
 
     For vector outputs the error and the spread are Euclidean norms, i.e.
-    ``sqrt(mean |p - t|^2) / spread(t)`` with :func:`spread`; NaN when the
+    ``sqrt(mean |p - t|^2) / spread(t)`` with `spread`; NaN when the
     target does not vary. With errors ``delta`` (attained minus goal) at hand,
     ``nrms(goal + delta, goal)`` is the book's NRMS of that quantity.
 
@@ -182,7 +182,7 @@ def baseline_predictions(train_in, train_out, test_in, *, grid: Sequence | None 
     seed : int
         Random state of the GP optimiser restarts and the MLP initialisation.
     methods : sequence of str
-        A subset of :data:`BASELINES`.
+        A subset of `BASELINES`.
     mlp_hidden : sequence of int
         Hidden layer sizes of the MLP.
     gp_restarts : int

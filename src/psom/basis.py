@@ -152,7 +152,7 @@ class SlidingLagrangeBasis:
 
     Each query picks its own window (its start index), as the Local-PSOM does
     (Sect. 6.3); the barycentric weights and differentiation matrices of all
-    windows are those of :class:`LagrangeBasis`, tabulated once, so a batch of
+    windows are those of [`LagrangeBasis`][psom.LagrangeBasis], tabulated once, so a batch of
     queries with different windows is evaluated without a loop over queries.
 
     Parameters

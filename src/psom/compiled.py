@@ -1,12 +1,12 @@
 """The best-match search compiled with numba: one fused loop per query.
 
-The NumPy engine (:func:`psom.search.levenberg_marquardt`) spends most of its time
+The NumPy engine (`psom.search.levenberg_marquardt`) spends most of its time
 in call overhead and in the memory traffic of its batch-wide intermediates. Here
 each query runs its whole search in compiled code (Levenberg-Marquardt on the
 searched components, then w(s*) in all output components), with every
 intermediate (basis values, the group-2 contraction, Jacobian, normal equations)
 in a few kilobytes of scratch that stay in cache. The arithmetic is the two-group contraction of
-:mod:`psom.evaluation` (its one GEMM per evaluation is a small BLAS call here) and
+`psom.evaluation` (its one GEMM per evaluation is a small BLAS call here) and
 the accept/reject, damping and convergence rules are those of the NumPy engine,
 so the two agree to rounding. The nearest-node ranking of the start points is
 compiled too. The loops release the GIL, so threads share a batch.
@@ -35,7 +35,7 @@ def supports(evaluator, options) -> bool:
 
 def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
                  count: int) -> tuple[np.ndarray, np.ndarray]:
-    """The compiled ranking behind :func:`psom.search.ranked_nodes` (which validates count).
+    """The compiled ranking behind `psom.search.ranked_nodes` (which validates count).
 
     Distances are summed directly (no |x|^2 - 2 x.w + |w|^2 cancellation), and of
     equally distant nodes the lower index ranks first.
@@ -49,7 +49,7 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
 def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarray,
                         s0: np.ndarray, spans: np.ndarray, lower: np.ndarray,
                         upper: np.ndarray, options, output: ManifoldEvaluator | None = None):
-    """Same contract as :func:`psom.search.levenberg_marquardt` (Gauss-Newton only)."""
+    """Same contract as `psom.search.levenberg_marquardt` (Gauss-Newton only)."""
     nodes, bary, diff, counts, split = _basis_tables(evaluator)
     B = s0.shape[0]
     s = np.clip(s0, lower, upper)
@@ -80,7 +80,7 @@ _start_tables: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 def _start_table(evaluator: ManifoldEvaluator, border_shift: bool, build: bool):
     """w and Jacobian at every node's default start point (Eq. 5.2 shift included).
 
-    Most searches start there (:func:`psom.search.start_points`), so a large batch
+    Most searches start there (`psom.search.start_points`), so a large batch
     looks its first evaluation up instead of computing it. Built once per evaluator
     and shift rule when a batch has at least as many queries as the lattice has
     nodes; otherwise (and until then) an empty table that matches nothing.
@@ -255,7 +255,7 @@ def _dot(a, b):
 
 @_jit
 def _scratch(m, n_max, split, N1, N2, k):
-    """Work arrays of one query's evaluation (see :func:`_evaluate`)."""
+    """Work arrays of one query's evaluation (see `_evaluate`)."""
     C1, C2 = 1 + split, 1 + m - split
     R3 = np.empty((C2, k, N1))
     return (np.empty((m, n_max)), np.empty((m, n_max)), np.empty((C1, N1)), np.empty((C2, N2)),
@@ -386,7 +386,7 @@ def _search(nodes, bary, diff, counts, split, W, W_out, position, starts, X, P, 
 
     With ``w_out`` of B rows, w(s*) in the output components (``W_out``) goes there;
     ``position[kk]`` is searched component kk's place among them. ``starts`` is the
-    table of :func:`_start_table`.
+    table of `_start_table`.
     """
     coords, start_w, start_Jt = starts
     B, m = S.shape

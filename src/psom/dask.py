@@ -1,9 +1,9 @@
 """Associative completion of very large query sets with Dask (the ``[dask]`` extra).
 
 The queries are a ``dask.array`` of shape (B, d) chunked along the rows; every chunk
-is completed independently with :meth:`PSOM.complete`, so the result equals an
+is completed independently with [`PSOM.complete`][psom.PSOM.complete], so the result equals an
 in-process completion bit for bit. The model travels as its persistence state
-(JSON-able dict plus numeric arrays, see :mod:`psom.persistence`): one graph key
+(JSON-able dict plus numeric arrays, see [`psom.persistence`][]): one graph key
 that every chunk depends on, so the scheduler ships it to each worker once rather
 than with every chunk, and each worker process rebuilds the model once.
 """
@@ -78,16 +78,16 @@ def complete(model, X, weights=None, **options) -> Completion:
         Queries, NaN marking unknown components; chunked along the rows (the
         columns are merged into one chunk).
     weights : array_like of shape (d,), or dask/array_like of shape (B, d), optional
-        Metric diagonal as in :meth:`PSOM.complete`; a (B, d) array is chunked
+        Metric diagonal as in [`PSOM.complete`][psom.PSOM.complete]; a (B, d) array is chunked
         like ``X``.
     **options
-        Fields of :class:`psom.search.SearchOptions` and the other keywords of
+        Fields of [`psom.search.SearchOptions`][] and the other keywords of
         ``model.complete`` (e.g. ``restarts``), validated here, before any work is sent.
 
     Returns
     -------
     Completion
-        The same fields as :meth:`PSOM.complete`, each a lazy dask array with
+        The same fields as [`PSOM.complete`][psom.PSOM.complete], each a lazy dask array with
         X's row chunks: x (B, d), s (B, m), w (B, d), cost, iterations (int64),
         converged and extrapolated (bool), all (B,). Compute the fields you need
         in one ``dask.compute`` call so the completion runs once.

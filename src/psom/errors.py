@@ -1,6 +1,6 @@
 """Exception and warning types raised by psom.
 
-Every error about bad input is a subclass of :class:`ValueError`, so callers that
+Every error about bad input is a subclass of `ValueError`, so callers that
 already catch ``ValueError`` keep working, while those who want to tell the cases
 apart can catch the specific type.
 """

@@ -2,7 +2,7 @@
 
 The book assigns each training vector to a node (Sect. 4.4); measured data rarely sit
 exactly on a grid (Sect. 5.2). Given samples x_j at known parameter locations s_j,
-:func:`fit` solves the linear least-squares problem
+[`fit`][psom.fit] solves the linear least-squares problem
 
     min_W  sum_j |sum_a H(a, s_j) w_a - x_j|^2 + smoothing * sum_v |D_v W|^2
 

@@ -2,10 +2,10 @@
 
 Two learning phases of Sect. 4.4:
 
-* :func:`self_organize` finds a topologically ordered lattice of reference vectors for
-  data whose order is unknown, with Kohonen's rule Eq. 3.10 (on-line) or its batch
+* [`self_organize`][psom.self_organize] finds a topologically ordered lattice of reference vectors
+  for data whose order is unknown, with Kohonen's rule Eq. 3.10 (on-line) or its batch
   fixed-point form (all samples at once, fully vectorised).
-* :func:`adapt` fine-tunes a PSOM with a sequence of training vectors: the best match
+* [`adapt`][psom.adapt] fine-tunes a PSOM with a sequence of training vectors: the best match
   s* is found under the input metric and every node moves by
   ``eps H(a, s*) (x - w(s*))`` (Eq. 4.14). The rule of Eq. 4.15 (``x - w_a`` instead of
   ``x - w(s*)``) is available for comparison; it is unstable (Fig. 4.9).
@@ -74,7 +74,7 @@ def _schedule(pair, steps: int, name: str, *, upper: float | None = None) -> np.
 
 @dataclass
 class SelfOrganized:
-    """The outcome of :func:`self_organize`.
+    """The outcome of [`self_organize`][psom.self_organize].
 
     Attributes
     ----------
@@ -135,7 +135,7 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
     shape : sequence of m int
         Lattice shape (n_1, ..., n_m).
     nodes : optional
-        Node axes of the resulting PSOM (see :class:`psom.PSOM`); equidistant on [-1, 1]
+        Node axes of the resulting PSOM (see [`psom.PSOM`][]); equidistant on [-1, 1]
         by default. The neighbourhood always uses integer lattice distances.
     method : {"batch", "online"}
         "online": Eq. 3.10 one sample at a time, w_a += eps h(a, a*) (x - w_a), each step
@@ -216,7 +216,7 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
 
 @dataclass
 class Adaptation:
-    """What :func:`adapt` did, one entry per training vector (in the order applied).
+    """What [`adapt`][psom.adapt] did, one entry per training vector (in the order applied).
 
     Attributes
     ----------
@@ -279,8 +279,8 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
         example: it is neither used in the search nor adapted.
     weights : array_like, shape (d,) or (B, d), optional
         Input metric (diagonal of P) of the best-match search, as in
-        :meth:`PSOM.complete`; by default p_k of Eq. 8.3 (of the weights at the time of
-        the call) on all known components. To learn output components from scratch,
+        [`PSOM.complete`][psom.PSOM.complete]; by default p_k of Eq. 8.3 (of the weights at the time
+        of the call) on all known components. To learn output components from scratch,
         give positive weights on the inputs only.
     rate : float or array_like
         Learning rate eps in (0, 1]: a scalar, a per-component diagonal of shape (d,)
@@ -289,7 +289,7 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
     rule : {"walter", "ritter"}
         Eq. 4.14 (stable) or Eq. 4.15 (unstable, for comparison).
     **options
-        :class:`psom.search.SearchOptions` fields for the best-match search.
+        [`psom.search.SearchOptions`][] fields for the best-match search.
 
     Returns
     -------

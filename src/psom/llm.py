@@ -8,7 +8,7 @@ the input distance |x - w_a| ("input"). Only the input-space blend is continuous
 lattice blend still jumps wherever the winner changes, as the plain LLM does.
 
 Training, in batch form: the prototypes self-organise on the inputs
-(:func:`psom.learning.self_organize`); then (y_a, B_a) solve, for every node at once,
+([`psom.learning.self_organize`][]); then (y_a, B_a) solve, for every node at once,
 the least-squares problem weighted by the lattice neighbourhood of each sample's
 winner, the fixed point of the on-line LLM output rule of Ritter, Martinetz &
 Schulten (1989).
@@ -42,7 +42,7 @@ class LocalLinearMap:
     ridge : float
         Tikhonov term on the B_a (keeps units with few samples well-posed).
     **som_options
-        Passed to :func:`psom.learning.self_organize` (``steps``, ``sigma``, ``init``, ...).
+        Passed to [`psom.learning.self_organize`][] (``steps``, ``sigma``, ``init``, ...).
 
     Examples
     --------

@@ -4,7 +4,7 @@ The sub-grid of a query is a window of n' consecutive nodes per axis. It is
 chosen around the node a* whose reference vector is nearest to the input (the
 "primary start node"), and the search runs on the low-degree PSOM of that window
 only, so a completion costs the same for any lattice size; only the nearest-node
-look-up grows with the number of nodes (:func:`psom.search.ranked_nodes`, a k-d
+look-up grows with the number of nodes (`psom.search.ranked_nodes`, a k-d
 tree when all queries share one metric).
 
 Window selection (per axis, ``selection``):
@@ -22,7 +22,7 @@ Window selection (per axis, ``selection``):
 
 Different queries use different windows in one batched search: the weights of
 each query's window are gathered into a (B, n'^m, k) stack and evaluated with the
-per-query 1-D bases of :class:`psom.basis.SlidingLagrangeBasis`. The window starts
+per-query 1-D bases of `psom.basis.SlidingLagrangeBasis`. The window starts
 ride through the shared Levenberg-Marquardt loop as m extra coordinates with zero
 derivative, which that loop therefore never moves.
 """
@@ -53,7 +53,7 @@ class LocalPSOM(PSOM):
     weights : array_like, shape (n_1, ..., n_m, d)
         Reference vectors of the whole lattice.
     nodes : None, "equidistant", "chebyshev" or sequence of m arrays, optional
-        Node positions per axis, as for :class:`psom.PSOM`.
+        Node positions per axis, as for [`psom.PSOM`][].
     subgrid : int or sequence of m int
         Sub-grid size n' per axis, 2 <= n' <= n.
     selection : {"auto", "centred", "shift", "lower", "upper"}
@@ -89,7 +89,7 @@ class LocalPSOM(PSOM):
                       subgrid: int | Sequence[int] = 3, selection: str = "auto",
                       spacing: str = "equidistant",
                       names: Sequence[str] | None = None) -> "LocalPSOM":
-        """Sample ``f`` on a grid (see :meth:`psom.PSOM.from_function`) and wrap it as a Local-PSOM.
+        """Sample ``f`` on a grid (see [`psom.PSOM.from_function`][]) and wrap it as a Local-PSOM.
 
         Examples
         --------

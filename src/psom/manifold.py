@@ -50,10 +50,11 @@ class PSOM:
     weights : array_like, shape (n_1, ..., n_m, d)
         One reference vector w_a in the d-dimensional embedding space per node.
     nodes : None, "equidistant", "chebyshev" or sequence of m arrays, optional
-        Node positions per axis (see :func:`psom.nodes.resolve_nodes`); None means
+        Node positions per axis (see [`psom.nodes.resolve_nodes`][]); None means
         equidistant on [-1, 1].
     names : sequence of d str, optional
-        Component names, for :meth:`complete` with mappings and :meth:`mapping`.
+        Component names, for [`complete`][psom.manifold.PSOM.complete] with mappings and
+        [`mapping`][psom.manifold.PSOM.mapping].
 
     Attributes
     ----------
@@ -282,11 +283,11 @@ class PSOM:
         restarts : int, optional
             Multi-start (Sect. 6.1): queries whose cost stays above ``restart_tol``
             are re-run from the next nodes of the distance-ranked list, up to
-            ``restarts`` extra trials (see :mod:`psom.multistart`).
+            ``restarts`` extra trials (see `psom.multistart`).
         restart_tol : float, optional
             The cost E(s*) that satisfies a query when ``restarts`` > 0.
         **options
-            Fields of :class:`psom.search.SearchOptions` (``max_iter``, ``xtol``,
+            Fields of [`psom.search.SearchOptions`][] (``max_iter``, ``xtol``,
             ``ftol``, ``lambda0``, ``hessian``, ``margin``, ``border_shift``, ``chunk_size``,
             ``workers``).
 
@@ -329,7 +330,7 @@ class PSOM:
 
     def solutions(self, x, weights=None, *, max_solutions: int | None = None,
                   tol: float = 1e-6, **options):
-        """All distinct compatible solutions of each query; see :func:`psom.multistart.solutions`.
+        """All distinct compatible solutions of each query; see `psom.multistart.solutions`.
 
         Examples
         --------
@@ -382,8 +383,8 @@ class PSOM:
         """A function from an (B, len(inputs)) array to (B, len(outputs)).
 
         The returned function completes with the default metric on ``inputs`` and
-        warns with :class:`ConvergenceWarning` when a query did not converge; call it
-        with ``full_output=True`` to get ``(values, Completion)``.
+        warns with [`ConvergenceWarning`][psom.ConvergenceWarning] when a query did not converge;
+        call it with ``full_output=True`` to get ``(values, Completion)``.
 
         Examples
         --------
@@ -423,7 +424,7 @@ class PSOM:
 
     # ------------------------------------------------------------------ learning
     def adapt(self, x, weights=None, *, rate, rule: str = "walter", **options):
-        """On-line supervised adaptation (Eq. 4.14), in place; see :func:`psom.learning.adapt`.
+        """On-line supervised adaptation (Eq. 4.14), in place; see [`psom.learning.adapt`][].
 
         Examples
         --------
@@ -442,7 +443,7 @@ class PSOM:
         return np.stack(np.meshgrid(*self.nodes, indexing="ij"), axis=-1)
 
     def save(self, path):
-        """Write this model to one ``.npz`` file (no pickle); see :func:`psom.persistence.save`.
+        """Write this model to one ``.npz`` file (no pickle); see [`psom.persistence.save`][].
 
         Examples
         --------

@@ -2,22 +2,22 @@
 
 Two phases (Sect. 9.2):
 
-1. **Investment** (:meth:`MetaPSOM.invest`): in each of a lattice of prototypical
-   contexts j a T-Box (:mod:`psom.tbox`) has been trained; its parameters omega_j and
+1. **Investment** ([`MetaPSOM.invest`][psom.meta.MetaPSOM.invest]): in each of a lattice of
+   prototypical contexts j a T-Box ([`psom.tbox`][]) has been trained; its parameters omega_j and
    the context observation c_j form the reference vector [c_j, omega_j] of one node
    of the Meta-PSOM.
-2. **One-shot adaptation** (:meth:`MetaPSOM.adapt`): one observation c_new of a new
-   context is completed to omega_new = w_omega(s*) (Eq. 9.3, 9.7) and installed in
+2. **One-shot adaptation** ([`MetaPSOM.adapt`][psom.meta.MetaPSOM.adapt]): one observation c_new of
+   a new context is completed to omega_new = w_omega(s*) (Eq. 9.3, 9.7) and installed in
    the T-Box, which then maps in every direction it supports (Eq. 9.1-9.2, 9.4-9.6).
 
 The best-match search runs on the context components only; omega, however many
 hundreds of components it has, is evaluated once at s*. When omega splits into
 parts that depend on independent contexts (two independently placed cameras),
-:class:`FactorizedMetaPSOM` learns each part by its own Meta-PSOM (Sect. 9.3.3).
+[`FactorizedMetaPSOM`][psom.FactorizedMetaPSOM] learns each part by its own Meta-PSOM (Sect. 9.3.3).
 
 After the one-shot step a T-PSOM keeps learning from further observations of the
-same context: :meth:`psom.PSOMTBox.fine_tune` applies the on-line rule Eq. 4.14
-(:func:`psom.learning.adapt`) to the omega components only::
+same context: [`psom.PSOMTBox.fine_tune`][psom.tbox.PSOMTBox.fine_tune] applies the on-line
+rule Eq. 4.14 ([`psom.learning.adapt`][]) to the omega components only::
 
     meta.adapt(tbox, c_new)                        # one shot
     tbox.fine_tune(observations, rate=0.3)         # then on-line, (B, d) observations
@@ -114,7 +114,7 @@ class MetaPSOM:
         shape : sequence of int, optional
             Lattice shape for flat (J, c) contexts; prod(shape) must be J.
         nodes : optional
-            Node axes of the Meta-PSOM (see :class:`psom.PSOM`); default equidistant.
+            Node axes of the Meta-PSOM (see [`psom.PSOM`][]); default equidistant.
 
         Returns
         -------
@@ -175,7 +175,7 @@ class MetaPSOM:
         weights : array_like, shape (n_context,) or (B, n_context), optional
             Metric on the context components (default: Eq. 8.3 on the known ones).
         **options
-            :class:`psom.SearchOptions` fields.
+            [`psom.SearchOptions`][] fields.
 
         Returns
         -------
@@ -197,13 +197,14 @@ class MetaPSOM:
         context : array_like, shape (n_context,)
             The single observation of the new context (NaN: unavailable).
         weights, **options
-            As for :meth:`predict`.
+            As for [`predict`][psom.meta.MetaPSOM.predict].
 
         Returns
         -------
         Completion
-            The Meta-PSOM's single-query completion. A :class:`ConvergenceWarning` is
-            issued when it did not converge (omega is installed all the same).
+            The Meta-PSOM's single-query completion. A
+            [`ConvergenceWarning`][psom.ConvergenceWarning] is issued when it did not converge
+            (omega is installed all the same).
 
         See Also
         --------
@@ -241,7 +242,7 @@ class MetaPSOM:
 
     # ------------------------------------------------------------------ persistence
     def to_state(self) -> tuple[dict, dict[str, np.ndarray]]:
-        """JSON-able header and arrays that determine this Meta-PSOM exactly (:func:`psom.save`).
+        """JSON-able header and arrays that determine this Meta-PSOM exactly ([`psom.save`][]).
 
         ``({"n_context": c, "shape": [...]}, {"weights": (n_1..n_k, d), "node0": ..., ...})``.
         """
@@ -251,7 +252,8 @@ class MetaPSOM:
 
     @classmethod
     def from_state(cls, state: dict, arrays: dict[str, np.ndarray]) -> "MetaPSOM":
-        """Rebuild from :meth:`to_state` output (validated like a fresh construction)."""
+        """Rebuild from [`to_state`][psom.meta.MetaPSOM.to_state] output (validated like a fresh
+        construction)."""
         W = np.asarray(arrays["weights"], dtype=float)
         if list(W.shape[:-1]) != list(state["shape"]):
             raise ShapeError(f"weights of shape {W.shape} do not match lattice {state['shape']}")

@@ -174,7 +174,7 @@ def complete_modulated(model, x, weights=None, *, auxiliary, schedule: WeightSch
     return_path : bool
         Also return s after each stage.
     **options
-        Fields of :class:`psom.search.SearchOptions`.
+        Fields of [`psom.search.SearchOptions`][].
 
     Returns
     -------

@@ -15,7 +15,7 @@ query is therefore: for every node in rank order its shifted start, then the nod
 itself; a start point already tried by that query is skipped, since the search is
 deterministic and would end where it ended before.
 
-:func:`solutions` enumerates the distinct compatible solutions of a query by
+`solutions` enumerates the distinct compatible solutions of a query by
 searching from many start points at once and merging duplicates.
 """
 
@@ -162,9 +162,9 @@ def solutions(model, x, weights=None, *, max_solutions: int | None = None, tol: 
     ----------
     model : PSOM or LocalPSOM
     x : array_like, shape (d,) or (B, d), or mapping
-        Queries, NaN = unknown (as for :meth:`psom.PSOM.complete`).
+        Queries, NaN = unknown (as for [`psom.PSOM.complete`][]).
     weights : array_like, optional
-        Metric diagonal, as for :meth:`psom.PSOM.complete`.
+        Metric diagonal, as for [`psom.PSOM.complete`][].
     max_solutions : int, optional
         Keep at most this many (lowest cost first); None keeps all.
     tol : float
@@ -176,7 +176,7 @@ def solutions(model, x, weights=None, *, max_solutions: int | None = None, tol: 
         Solutions whose s* differ by less than this fraction of every axis span are
         one solution (the lowest-cost one is kept).
     **options
-        Fields of :class:`psom.search.SearchOptions`.
+        Fields of [`psom.search.SearchOptions`][].
 
     Returns
     -------

@@ -1,8 +1,8 @@
 """Node sets: the per-axis positions a_i of the PSOM lattice.
 
 An axis is any strictly increasing, finite 1-D array of at least two values.
-:func:`equidistant` and :func:`chebyshev` build the two spacings of the book
-(Sect. 4.5 and 6.4).
+[`equidistant`][psom.nodes.equidistant] and [`chebyshev`][psom.nodes.chebyshev] build the two
+spacings of the book (Sect. 4.5 and 6.4).
 """
 
 from __future__ import annotations

@@ -13,11 +13,11 @@ Loading trusts nothing: the archive must hold exactly the members the header lis
 each of the declared dtype (plain numeric only, so no object arrays) and shape, whose
 byte count is checked against the member size before anything is allocated; every
 array's SHA-256 must match the header, and the class's own validation runs last.
-Any failure raises :class:`psom.errors.ModelFileError`. Nothing in the file is ever
+Any failure raises [`psom.errors.ModelFileError`][]. Nothing in the file is ever
 executed or unpickled.
 
 Each model class contributes a codec (``to_state``/``from_state``) to a small registry
-keyed by class name, so new classes are added with :func:`register`.
+keyed by class name, so new classes are added with [`register`][psom.persistence.register].
 """
 
 from __future__ import annotations
@@ -79,9 +79,9 @@ def register(cls: type, to_state: Callable[[object], State],
         ndarrays (float64, int64 or bool) that together determine the model exactly.
     from_state : callable
         ``(state, arrays) -> model``, validating like a fresh construction; raise
-        ``ValueError`` (every :class:`psom.errors.PSOMError` is one), ``KeyError`` or
+        ``ValueError`` (every [`psom.errors.PSOMError`][] is one), ``KeyError`` or
         ``TypeError`` for inconsistent content (reported as
-        :class:`~psom.errors.ModelFileError`). It must never execute anything the
+        [`ModelFileError`][psom.errors.ModelFileError]). It must never execute anything the
         file names.
 
     Examples
@@ -202,7 +202,7 @@ def save(model, path: str | os.PathLike) -> Path:
 
 # ---------------------------------------------------------------------- reading
 def load(path: str | os.PathLike):
-    """Read a model written by :func:`save`, validating every byte that matters.
+    """Read a model written by [`save`][psom.save], validating every byte that matters.
 
     Parameters
     ----------

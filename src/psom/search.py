@@ -169,11 +169,11 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *
     axes : sequence of m node arrays
     border_shift : bool
         Apply Eq. 5.2: a start node on the lattice border moves inward by
-        :func:`border_shifts`. A query that matches its start node exactly is not shifted.
+        `border_shifts`. A query that matches its start node exactly is not shifted.
     rank : int
         0 for the nearest node, 1 for the second nearest, and so on (multi-start).
     engine : {"numpy", "auto", "compiled"}
-        Passed to :func:`ranked_nodes`.
+        Passed to `ranked_nodes`.
 
     Returns
     -------
@@ -214,8 +214,9 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
     x, p : ndarray, shape (B, k)
     count : int
     engine : {"numpy", "auto", "compiled"}
-        As in :class:`SearchOptions`: the compiled ranking sums the distances directly and
-        ranks equally distant nodes by index; the NumPy one breaks exact ties by roundoff.
+        As in [`SearchOptions`][psom.SearchOptions]: the compiled ranking sums the distances
+        directly and ranks equally distant nodes by index; the NumPy one breaks exact ties by
+        roundoff.
 
     Returns
     -------
@@ -347,7 +348,7 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
 
 
 def _compiled_module(engine: str):
-    """:mod:`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) numba is missing."""
+    """`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) numba is missing."""
     if engine == "numpy":
         return None
     try:
@@ -360,7 +361,7 @@ def _compiled_module(engine: str):
 
 
 def compiled_engine(evaluator, options: SearchOptions):
-    """The :mod:`psom.compiled` module when it should run this search, else None.
+    """The `psom.compiled` module when it should run this search, else None.
 
     Raises ImportError or ValueError when ``options.engine == "compiled"`` cannot be met.
     """
@@ -392,7 +393,7 @@ class _WorkingSet:
 
     Keeping the state in slots (instead of indexing full-batch arrays every iteration)
     means an iteration touches only the working set; finished queries are swapped out
-    for waiting ones in :meth:`replace`.
+    for waiting ones in `replace`.
     """
 
     _STATE = ("q", "x", "p", "exact", "s", "cost", "lam", "A", "g", "iterations")

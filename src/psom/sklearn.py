@@ -2,8 +2,9 @@
 
 The PSOM's embedding space is ``[X columns, y columns]``: ``predict`` completes y
 from X, and because the same fitted manifold maps in every direction,
-:meth:`PSOMRegressor.inverse` completes X from y and :meth:`PSOMRegressor.complete`
-accepts any pattern of known and unknown components.
+[`PSOMRegressor.inverse`][psom.sklearn.PSOMRegressor.inverse] completes X from y and
+[`PSOMRegressor.complete`][psom.sklearn.PSOMRegressor.complete] accepts any pattern of known and
+unknown components.
 
 Three ways to build the lattice (``layout``):
 
@@ -12,11 +13,11 @@ Three ways to build the lattice (``layout``):
     order (the book's actively sampled training sets: 27 samples for a 3x3x3 PSOM).
 ``"scattered"``
     The rows are scattered samples and X holds their parameter locations: the
-    reference vectors come from the least-squares fit :func:`psom.fitting.fit`, with
+    reference vectors come from the least-squares fit [`psom.fitting.fit`][], with
     an optional second-difference penalty (``smoothing``).
 ``"self-organize"``
     The rows are unordered and their parameter locations unknown: Kohonen's rule
-    (:func:`psom.learning.self_organize`) orders the lattice first.
+    ([`psom.learning.self_organize`][]) orders the lattice first.
 """
 
 from __future__ import annotations
@@ -65,10 +66,11 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
         Second-difference penalty of the scattered fit (>= 0); the small default keeps
         the fit well posed with fewer samples than nodes.
     learning_rate : float
-        Rate in (0, 1] of the on-line adaptation (Eq. 4.14) in :meth:`partial_fit`.
+        Rate in (0, 1] of the on-line adaptation (Eq. 4.14) in
+        [`partial_fit`][psom.sklearn.PSOMRegressor.partial_fit].
     max_search_iter : int
         Largest number of Levenberg-Marquardt steps per completion (``max_iter`` of
-        :class:`psom.search.SearchOptions`; named apart from a fitting iteration count).
+        [`psom.search.SearchOptions`][]; named apart from a fitting iteration count).
     margin : float or None
         How far (fraction of each axis span) a best match may leave the node box.
     random_state : None, int or numpy.random.Generator
@@ -82,7 +84,7 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
     n_outputs_ : int
     layout_ : str
         The layout used ("grid", "scattered", "self-organize", or "online" when
-        :meth:`partial_fit` started from a blank lattice).
+        [`partial_fit`][psom.sklearn.PSOMRegressor.partial_fit] started from a blank lattice).
 
     Examples
     --------
@@ -162,7 +164,8 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
         On the first call, the lattice (``grid_shape``, default ``n_nodes`` per feature)
         is laid over the bounding box of this batch's X with zero outputs, and the
         outputs are learned from there; with ``layout="self-organize"`` (parameter
-        locations unknown) the first batch is self-organized instead, as in :meth:`fit`.
+        locations unknown) the first batch is self-organized instead, as in
+        [`fit`][psom.sklearn.PSOMRegressor.fit].
         Later calls adapt the fitted model in place.
 
         Parameters
@@ -274,7 +277,7 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
         Z : array_like, shape (N, n_features + n_outputs)
             NaN marks the unknown components.
         weights : array_like, shape (n_features + n_outputs,) or (N, ...), optional
-            Metric diagonal, as in :meth:`psom.PSOM.complete`.
+            Metric diagonal, as in [`psom.PSOM.complete`][].
         **options
             Search options overriding the estimator's ``max_search_iter`` and ``margin``.
 

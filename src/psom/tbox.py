@@ -1,14 +1,15 @@
 """Transformation boxes (T-Boxes, Sect. 9.1): mappings whose parameter vector omega is exposed.
 
 A T-Box is anything with a flat parameter vector ``omega`` that can be read and
-replaced from outside (:class:`TBox`). The Meta-PSOM of :mod:`psom.meta` learns
+replaced from outside ([`TBox`][psom.TBox]). The Meta-PSOM of `psom.meta` learns
 omega as a function of the context and re-parameterizes a T-Box in place.
 
-- :class:`PSOMTBox`: a PSOM (the "T-PSOM") whose reference vectors, or a chosen
+- [`PSOMTBox`][psom.PSOMTBox]: a PSOM (the "T-PSOM") whose reference vectors, or a chosen
   subset of their components, are omega. After re-parameterization it maps in
   every direction the PSOM allows (``tbox.psom.complete`` / ``mapping``), and
-  :meth:`PSOMTBox.fine_tune` refines omega on-line with further observations.
-- :class:`FunctionTBox`: a user-supplied parametric function ``f(x, omega)``, e.g. a
+  [`PSOMTBox.fine_tune`][psom.tbox.PSOMTBox.fine_tune] refines omega on-line with further
+  observations.
+- [`FunctionTBox`][psom.FunctionTBox]: a user-supplied parametric function ``f(x, omega)``, e.g. a
   chain of homogeneous transforms.
 """
 
@@ -109,10 +110,10 @@ class PSOMTBox:
                   **options) -> "Adaptation":
         """On-line fine-tuning of omega with further observations (Eq. 4.14), in place.
 
-        After one-shot adaptation (:meth:`psom.MetaPSOM.adapt`) the T-PSOM keeps
-        learning from each new observation of the same context: find the best match
+        After one-shot adaptation ([`psom.MetaPSOM.adapt`][psom.meta.MetaPSOM.adapt]) the T-PSOM
+        keeps learning from each new observation of the same context: find the best match
         s* and move every reference vector by ``eps H(a, s*) (x - w(s*))``
-        (:func:`psom.learning.adapt`), but only in the omega components; the others
+        ([`psom.learning.adapt`][]), but only in the omega components; the others
         (e.g. the robot positions shared by every context) stay fixed.
 
         Parameters
@@ -130,7 +131,7 @@ class PSOMTBox:
         rule : {"walter", "ritter"}
             Eq. 4.14 (stable, default) or Eq. 4.15 (for comparison only).
         **options
-            :class:`psom.SearchOptions` fields.
+            [`psom.SearchOptions`][] fields.
 
         Returns
         -------

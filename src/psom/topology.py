@@ -1,18 +1,19 @@
 """Topology diagnostics of a node lattice in its embedding space (Sect. 5.4).
 
-* :func:`topographic_product` (Bauer & Pawelzik 1991): near 0 for a faithful map,
-  negative when the lattice dimension is too small for the data (the lattice folds),
+* [`topographic_product`][psom.topographic_product] (Bauer & Pawelzik 1991): near 0 for a faithful
+  map, negative when the lattice dimension is too small for the data (the lattice folds),
   positive when it is too large; defects such as swapped reference vectors move it away
   from 0.
-* :func:`quantization_error`: mean distance of samples to their best-matching node.
-* :func:`topographic_error`: fraction of samples whose best and second-best nodes are
-  not lattice neighbours, with adjacency taken on the integer lattice (so Chebyshev or
+* [`quantization_error`][psom.quantization_error]: mean distance of samples to their best-matching
+  node.
+* [`topographic_error`][psom.topographic_error]: fraction of samples whose best and second-best
+  nodes are not lattice neighbours, with adjacency taken on the integer lattice (so Chebyshev or
   other non-uniform node spacings do not change who is a neighbour).
-* :func:`fold_fraction`: for a PSOM, the share of the parameter box where the manifold,
-  projected onto m components, is folded against the majority orientation (the
+* [`fold_fraction`][psom.fold_fraction]: for a PSOM, the share of the parameter box where the
+  manifold, projected onto m components, is folded against the majority orientation (the
   "twist" of Fig. 5.7), i.e. where the best match of Eq. 4.4 is not unique.
 
-All functions take a :class:`psom.PSOM` or a reference-vector array of shape
+All functions take a [`psom.PSOM`][] or a reference-vector array of shape
 (n_1, ..., n_m, d); distances use the integer lattice indices, never node positions.
 """
 

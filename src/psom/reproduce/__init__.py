@@ -1,7 +1,7 @@
 """Reproductions of the book's experiments: a registry of runnable tables and figures.
 
 Each experiment is a function ``run(ctx) -> Result`` registered with
-:func:`experiment` in a module of this package; :func:`load_all` imports every
+`experiment` in a module of this package; `load_all` imports every
 module here, so adding a file is enough to add experiments. Every number is
 computed when the experiment runs (fixed seeds), nothing is stored.
 """

@@ -1,6 +1,6 @@
 """Chapter 5 illustrations: small PSOMs in 3-D and 4-D, topological defects, extrapolation.
 
-Fig. 5.1-5.4, 5.7, 5.8 on the task maps of :mod:`psom.tasks.toymaps` (our coordinates:
+Fig. 5.1-5.4, 5.7, 5.8 on the task maps of `psom.tasks.toymaps` (our coordinates:
 the book draws these maps without listing them). The quantities are the ones the
 figures illustrate: how well the manifold follows the target map, that a 2x2 lattice
 is a "soap film" (zero pure second derivatives), that swapped nodes are still

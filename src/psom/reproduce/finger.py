@@ -1,6 +1,6 @@
 """Sect. 8.1: inverse kinematics of a TUM-like robot finger (Table 8.1, Fig. 8.3).
 
-The finger geometry is ours (:mod:`psom.tasks.finger`): the numbers are comparable in
+The finger geometry is ours (`psom.tasks.finger`): the numbers are comparable in
 kind to the book's, not digit for digit.
 """
 

@@ -1,9 +1,9 @@
 """Local-PSOM accuracy: Fig. 6.6 (Gaussian bell), Fig. 6.8 (the bell with LLM networks),
-Table 6.1 (RLC circuit). The L-PSOM rows of Table 8.3 are in :mod:`psom.reproduce.puma`.
+Table 6.1 (RLC circuit). The L-PSOM rows of Table 8.3 are in `psom.reproduce.puma`.
 
 Every model is built from the task's samples when the experiment runs; errors are
 measured on fixed-seed uniform random test points. Beside the PSOM rows sit the
-baselines of :mod:`psom.baselines`, fitted on exactly the PSOM's samples.
+baselines of `psom.baselines`, fitted on exactly the PSOM's samples.
 """
 
 from __future__ import annotations

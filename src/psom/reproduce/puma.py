@@ -5,9 +5,9 @@ on a joint-angle grid, then asked for the angles of random goal poses; the error
 deviation of the pose attained by the true forward kinematics of those angles from the goal.
 
 NRMS of a vector quantity v over the test set is RMS|Delta v| / RMS|v - mean v|
-(see :func:`psom.baselines.nrms`).
+(see `psom.baselines.nrms`).
 
-Beside each PSOM, the baselines of :mod:`psom.baselines` are trained on exactly its
+Beside each PSOM, the baselines of `psom.baselines` are trained on exactly its
 grid samples, inverted (pose -> angles), and scored the same way.
 """
 

@@ -6,7 +6,7 @@ Eq. 5.1 maps the cube [-1, 1]^3 onto a barrel-shaped region of R^3:
     kappa = sqrt(1 - x3^2 / 4 - sqrt(x1^2 + x2^2) / 3).
 
 The embedding space is X = (x1, ..., x6): the inputs x1..x3 followed by the outputs
-x4..x6. The book does not state the amount of jitter of Fig. 5.5; :func:`barrel_samples`
+x4..x6. The book does not state the amount of jitter of Fig. 5.5; `barrel_samples`
 takes it as a parameter.
 """
 

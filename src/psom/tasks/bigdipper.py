@@ -3,7 +3,7 @@
 The seven stars alpha ... eta of Ursa Major (Dubhe, Merak, Phecda, Megrez, Alioth,
 Mizar, Alkaid) are placed by a gnomonic projection of their J2000 right ascension and
 declination about the constellation's centre (our "large photograph"; 1 unit = 1 rad
-on the sky, roughly 10 units span the asterism after scaling by :data:`SCALE`).
+on the sky, roughly 10 units span the asterism after scaling by `SCALE`).
 
 A view is a shift (xc, yc) of the centre of gravity and a rotation phi of the image;
 the embedding space is x = (xc, yc, phi, x_alpha, y_alpha, ..., x_eta, y_eta), d = 17.
@@ -41,7 +41,7 @@ def star_chart() -> np.ndarray:
     """Star positions (7, 2) relative to their centre of gravity, east to the left as on the sky.
 
     Gnomonic (tangent-plane) projection about the mean RA/Dec, then centred on the
-    centre of gravity and scaled by :data:`SCALE`.
+    centre of gravity and scaled by `SCALE`.
 
     Examples
     --------

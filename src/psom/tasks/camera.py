@@ -10,7 +10,7 @@ Conventions (Fu, Gonzalez & Lee 1987, as used in Sect. 7.2 and 9.3):
 - A camera frame has its optical axis along +z, image x (columns, u) to the right and
   image y (rows, v) downwards. ``project`` maps camera-frame points to pixels
   ``u = f x / z + cu``, ``v = f y / z + cv``.
-- :class:`PinholeCamera` stores the camera-to-world rotation (its columns are the
+- `PinholeCamera` stores the camera-to-world rotation (its columns are the
   camera axes in world coordinates) and the centre of projection in world coordinates.
 
 Every function is batched: leading dimensions broadcast.
@@ -165,7 +165,7 @@ def project(points_camera, focal, center=(0.0, 0.0)) -> np.ndarray:
     """Pinhole projection of camera-frame points (..., 3) to pixels (..., 2).
 
     ``u = focal * x / z + center[0]``, ``v = focal * y / z + center[1]``. Points at or
-    behind the centre of projection (z <= 0) raise :class:`NonFiniteError`.
+    behind the centre of projection (z <= 0) raise [`NonFiniteError`][psom.NonFiniteError].
     """
     p = np.asarray(points_camera, dtype=float)
     if p.shape[-1:] != (3,):
@@ -219,7 +219,7 @@ class PinholeCamera:
     @classmethod
     def aimed(cls, position, target, *, focal: float = 1.0, center=(0.0, 0.0),
               up=(0.0, 0.0, 1.0), roll: float = 0.0) -> "PinholeCamera":
-        """A camera at ``position``, its optical axis through ``target`` (see :func:`look_at`)."""
+        """A camera at ``position``, its optical axis through ``target`` (see `look_at`)."""
         return cls(np.asarray(position, dtype=float), look_at(position, target, up, roll),
                    focal, np.asarray(center, dtype=float))
 

@@ -12,7 +12,7 @@ Two problems:
 * the 6-DOF problem: all six joints, embedding x = (q1..q6, r, a, n), 15-D, with
   inputs r + a + n (Table 8.2).
 
-A :class:`PumaProblem` generates training data (``build``), random test sets
+A `PumaProblem` generates training data (``build``), random test sets
 (``sample_angles``, ``queries``) and measures the pose deviations of predicted
 angles after the true forward kinematics (``deviations``, ``position_error``).
 
@@ -191,7 +191,7 @@ def puma_problem(dof: int = 6, *, tool_lz: float = 0.0, variant: str = "fgl") ->
     tool_lz : float
         Tool length along the last z axis in mm (the book uses 0 and 200).
     variant : {"fgl", "corke"}
-        The parameter set of :func:`psom.kinematics.puma560`; the book's numbers are
+        The parameter set of [`psom.kinematics.puma560`][]; the book's numbers are
         reproduced with "fgl".
 
     Examples
@@ -246,7 +246,7 @@ def best_of_starts(model: PSOM, x, n_starts: int, **options) -> tuple[Completion
     n_starts : int
         Start from the nearest, second nearest, ... node (each shifted inward, Eq. 5.2).
     **options
-        Fields of :class:`psom.search.SearchOptions`.
+        Fields of [`psom.search.SearchOptions`][].
 
     Returns
     -------

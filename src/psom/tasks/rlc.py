@@ -40,6 +40,6 @@ def impedance(rlcf) -> np.ndarray:
 
 
 def sample_inputs(n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` uniform random (R, L, C, f) rows in :data:`RANGES`, shape (n, 4)."""
+    """``n`` uniform random (R, L, C, f) rows in `RANGES`, shape (n, 4)."""
     lo, hi = RANGES[:, 0], RANGES[:, 1]
     return lo + (hi - lo) * rng.random((int(n), 4))

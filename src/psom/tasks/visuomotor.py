@@ -137,7 +137,7 @@ def puma_angles(chain, positions, rotation, q0) -> np.ndarray:
 
     Damped least squares (scipy) from ``q0`` (6,) for each point in turn, each starting
     from the previous solution so that all stay on one solution branch; raises
-    :class:`psom.errors.PSOMError` when a point is not reached (to 1e-9 m).
+    [`psom.errors.PSOMError`][] when a point is not reached (to 1e-9 m).
     """
     from scipy.optimize import least_squares
 
