@@ -10,6 +10,7 @@ in radians.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import NonFiniteError, PSOMError, ShapeError
 
@@ -34,7 +35,7 @@ _PUMA560 = {
 }
 
 
-def _vector(values, name: str, n: int | None = None) -> np.ndarray:
+def _vector(values: ArrayLike, name: str, n: int | None = None) -> NDArray[np.float64]:
     arr = np.asarray(values, dtype=float)
     if arr.ndim != 1 or (n is not None and arr.size != n):
         want = f"({n},)" if n is not None else "(n,)"
@@ -65,7 +66,8 @@ class DHChain:
     array([2., 0., 0.])
     """
 
-    def __init__(self, a, d, alpha, offset=None, tool_lz: float = 0.0) -> None:
+    def __init__(self, a: ArrayLike, d: ArrayLike, alpha: ArrayLike,
+                 offset: ArrayLike | None = None, tool_lz: float = 0.0) -> None:
         self.a = _vector(a, "a")
         n = self.a.size
         if n == 0:
@@ -84,7 +86,7 @@ class DHChain:
         """Number of joints."""
         return self.a.size
 
-    def _angles(self, q) -> np.ndarray:
+    def _angles(self, q: ArrayLike) -> NDArray[np.float64]:
         q = np.asarray(q, dtype=float)
         if q.ndim == 0 or q.shape[-1] != self.n:
             raise ShapeError(f"joint angles must have shape (..., {self.n}), got {q.shape}")
@@ -92,7 +94,7 @@ class DHChain:
             raise NonFiniteError("joint angles hold NaN or infinity")
         return q
 
-    def frames(self, q) -> np.ndarray:
+    def frames(self, q: ArrayLike) -> NDArray[np.float64]:
         """All link frames from the base to the tool, T_0 = I, T_i = A_1 ... A_i, tool last.
 
         Parameters
@@ -128,7 +130,7 @@ class DHChain:
         out[..., -1, :3, 3] += self.tool_lz * out[..., -2, :3, 2]
         return out
 
-    def fk(self, q) -> np.ndarray:
+    def fk(self, q: ArrayLike) -> NDArray[np.float64]:
         """Tool frames T = A_1 ... A_n Tz(tool_lz).
 
         Parameters
@@ -149,7 +151,7 @@ class DHChain:
         """
         return self.frames(q)[..., -1, :, :]
 
-    def position(self, q) -> np.ndarray:
+    def position(self, q: ArrayLike) -> NDArray[np.float64]:
         """Tool-point positions r, shape (..., 3), for angles of shape (..., n).
 
         Examples
@@ -159,7 +161,7 @@ class DHChain:
         """
         return self.fk(q)[..., :3, 3]
 
-    def pose(self, q) -> np.ndarray:
+    def pose(self, q: ArrayLike) -> NDArray[np.float64]:
         """The nine pose components (r, a, n) of the book's 15-D embedding, shape (..., 9).
 
         r is the tool position (metres), a the approach (third) and n the normal (first)
@@ -173,7 +175,7 @@ class DHChain:
         T = self.fk(q)
         return np.concatenate([T[..., :3, 3], T[..., :3, 2], T[..., :3, 0]], axis=-1)
 
-    def embedding(self, q, *, orientation: bool = True) -> np.ndarray:
+    def embedding(self, q: ArrayLike, *, orientation: bool = True) -> NDArray[np.float64]:
         """The book's embedding vectors x = (q, r, a, n), or (q, r) without orientation.
 
         Parameters

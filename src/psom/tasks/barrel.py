@@ -15,7 +15,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
+from .._typing import Seed
 from ..errors import NonFiniteError, PSOMError, ShapeError
 from ..nodes import equidistant
 
@@ -25,7 +27,7 @@ __all__ = ["BARREL_NAMES", "barrel", "barrel_samples", "barrel_grid"]
 BARREL_NAMES = ("x1", "x2", "x3", "x4", "x5", "x6")
 
 
-def barrel(x) -> np.ndarray:
+def barrel(x: ArrayLike) -> NDArray[np.float64]:
     """The barrel mapping of Eq. 5.1: inputs (..., 3) to outputs (..., 3).
 
     Parameters
@@ -59,7 +61,8 @@ def barrel(x) -> np.ndarray:
     return np.stack([kappa * x1 - x3 / 4.0, kappa * x2, x3], axis=-1)
 
 
-def barrel_grid(shape: Sequence[int] = (3, 3, 3)) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+def barrel_grid(shape: Sequence[int] = (3, 3, 3)
+                ) -> tuple[NDArray[np.float64], tuple[NDArray[np.float64], ...]]:
     """Regular training set on an equidistant grid of [-1, 1]^3 (Fig. 5.5a-d).
 
     Returns
@@ -84,7 +87,7 @@ def barrel_grid(shape: Sequence[int] = (3, 3, 3)) -> tuple[np.ndarray, tuple[np.
 
 
 def barrel_samples(shape: Sequence[int] = (3, 3, 3), jitter: float = 0.0,
-                   random_state=None) -> tuple[np.ndarray, np.ndarray]:
+                   random_state: Seed = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Training samples of Eq. 5.1 taken near a regular grid, with optional jitter (Sect. 5.2).
 
     Each sample is taken at a grid point of [-1, 1]^3 shifted by independent uniform

@@ -12,6 +12,7 @@ Examples
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import PSOMError, ShapeError
 
@@ -21,7 +22,7 @@ __all__ = ["bell", "RANGE", "random_points"]
 RANGE = (-1.0, 1.0)
 
 
-def bell(x12, lam: float) -> np.ndarray:
+def bell(x12: ArrayLike, lam: float) -> NDArray[np.float64]:
     """Eq. 6.1: (N, 2) points (x1, x2) to (N, 1) values x3."""
     x12 = np.asarray(x12, dtype=float)
     if x12.ndim != 2 or x12.shape[1] != 2:
@@ -31,6 +32,6 @@ def bell(x12, lam: float) -> np.ndarray:
     return np.exp(-(x12[:, 0] ** 2 + x12[:, 1] ** 2) / lam ** 2)[:, None]
 
 
-def random_points(n: int, rng: np.random.Generator) -> np.ndarray:
+def random_points(n: int, rng: np.random.Generator) -> NDArray[np.float64]:
     """``n`` points drawn uniformly in the square, shape (n, 2)."""
     return rng.uniform(RANGE[0], RANGE[1], (int(n), 2))

@@ -14,6 +14,7 @@ The rotation angle phi is measured against the training view's major axis
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["NAMES", "RA_DEC", "SCALE", "STARS", "embedding", "star_chart", "view"]
 
@@ -37,7 +38,7 @@ SCALE = 18.0
 NAMES = ("xc", "yc", "phi") + tuple(f"{c}_{s}" for s in STARS for c in ("x", "y"))
 
 
-def star_chart() -> np.ndarray:
+def star_chart() -> NDArray[np.float64]:
     """Star positions (7, 2) relative to their centre of gravity, east to the left as on the sky.
 
     Gnomonic (tangent-plane) projection about the mean RA/Dec, then centred on the
@@ -57,7 +58,7 @@ def star_chart() -> np.ndarray:
     return p - p.mean(axis=0)
 
 
-def view(xc, yc, phi) -> np.ndarray:
+def view(xc: ArrayLike, yc: ArrayLike, phi: ArrayLike) -> NDArray[np.float64]:
     """Star images for views (xc, yc, phi): arrays broadcasting to (...) -> (..., 7, 2).
 
     Stars are rotated by phi (radians, counter-clockwise) about the centre of gravity,
@@ -71,7 +72,7 @@ def view(xc, yc, phi) -> np.ndarray:
     return np.stack([x, y], axis=-1)
 
 
-def embedding(params) -> np.ndarray:
+def embedding(params: ArrayLike) -> NDArray[np.float64]:
     """Full vectors x (N, 17) from view parameters (N, 3) = (xc, yc, phi)."""
     params = np.asarray(params, dtype=float)
     stars = view(params[:, 0], params[:, 1], params[:, 2]).reshape(len(params), -1)

@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import NonFiniteError, ShapeError
 
@@ -28,7 +29,7 @@ __all__ = ["rot_x", "rot_y", "rot_z", "rpy", "homogeneous", "translation", "pose
            "transform", "look_at", "project", "PinholeCamera"]
 
 
-def _axis_rotation(angle, i: int, j: int) -> np.ndarray:
+def _axis_rotation(angle: ArrayLike, i: int, j: int) -> NDArray[np.float64]:
     a = np.asarray(angle, dtype=float)
     c, s = np.cos(a), np.sin(a)
     R = np.zeros(a.shape + (3, 3))
@@ -40,22 +41,22 @@ def _axis_rotation(angle, i: int, j: int) -> np.ndarray:
     return R
 
 
-def rot_x(angle) -> np.ndarray:
+def rot_x(angle: ArrayLike) -> NDArray[np.float64]:
     """Rotation about x by ``angle`` (radians): shape (...) -> (..., 3, 3)."""
     return _axis_rotation(angle, 1, 2)
 
 
-def rot_y(angle) -> np.ndarray:
+def rot_y(angle: ArrayLike) -> NDArray[np.float64]:
     """Rotation about y by ``angle`` (radians): shape (...) -> (..., 3, 3)."""
     return _axis_rotation(angle, 2, 0)
 
 
-def rot_z(angle) -> np.ndarray:
+def rot_z(angle: ArrayLike) -> NDArray[np.float64]:
     """Rotation about z by ``angle`` (radians): shape (...) -> (..., 3, 3)."""
     return _axis_rotation(angle, 0, 1)
 
 
-def rpy(phi, theta, psi) -> np.ndarray:
+def rpy(phi: ArrayLike, theta: ArrayLike, psi: ArrayLike) -> NDArray[np.float64]:
     """Roll-pitch-yaw rotation ``Rz(phi) Ry(theta) Rx(psi)`` (radians), broadcast to (..., 3, 3).
 
     Examples
@@ -67,7 +68,7 @@ def rpy(phi, theta, psi) -> np.ndarray:
     return rot_z(phi) @ rot_y(theta) @ rot_x(psi)
 
 
-def homogeneous(R, t) -> np.ndarray:
+def homogeneous(R: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
     """Homogeneous transforms: rotations (..., 3, 3) and translations (..., 3) -> (..., 4, 4)."""
     R = np.asarray(R, dtype=float)
     t = np.asarray(t, dtype=float)
@@ -82,13 +83,13 @@ def homogeneous(R, t) -> np.ndarray:
     return T
 
 
-def translation(t) -> np.ndarray:
+def translation(t: ArrayLike) -> NDArray[np.float64]:
     """Pure translations (..., 3) -> (..., 4, 4)."""
     t = np.asarray(t, dtype=float)
     return homogeneous(np.broadcast_to(np.eye(3), t.shape[:-1] + (3, 3)), t)
 
 
-def pose(phi, theta, psi, z) -> np.ndarray:
+def pose(phi: ArrayLike, theta: ArrayLike, psi: ArrayLike, z: ArrayLike) -> NDArray[np.float64]:
     """Object pose of Sect. 7.2: ``Trans(0, 0, z) Rz(phi) Ry(theta) Rx(psi)`` -> (..., 4, 4).
 
     Maps object-frame points to camera-frame points (radians, z in length units).
@@ -106,7 +107,7 @@ def pose(phi, theta, psi, z) -> np.ndarray:
     return homogeneous(R, t)
 
 
-def transform(T, points) -> np.ndarray:
+def transform(T: ArrayLike, points: ArrayLike) -> NDArray[np.float64]:
     """Apply homogeneous transforms (..., 4, 4) to points (..., 3) -> (..., 3).
 
     Leading dimensions broadcast, so one transform (4, 4) maps a batch (N, 3) and a
@@ -120,7 +121,8 @@ def transform(T, points) -> np.ndarray:
     return np.einsum("...ij,...j->...i", T[..., :3, :3], p) + T[..., :3, 3]
 
 
-def look_at(position, target, up=(0.0, 0.0, 1.0), roll=0.0) -> np.ndarray:
+def look_at(position: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0),
+            roll: ArrayLike = 0.0) -> NDArray[np.float64]:
     """Camera-to-world rotation of a camera at ``position`` aimed at ``target``.
 
     Parameters
@@ -161,7 +163,7 @@ def look_at(position, target, up=(0.0, 0.0, 1.0), roll=0.0) -> np.ndarray:
     return R @ rot_z(roll)
 
 
-def project(points_camera, focal, center=(0.0, 0.0)) -> np.ndarray:
+def project(points_camera: ArrayLike, focal: float, center: ArrayLike = (0.0, 0.0)) -> NDArray[np.float64]:
     """Pinhole projection of camera-frame points (..., 3) to pixels (..., 2).
 
     ``u = focal * x / z + center[0]``, ``v = focal * y / z + center[1]``. Points at or
@@ -198,10 +200,10 @@ class PinholeCamera:
     array([0., 0.])
     """
 
-    position: np.ndarray
-    rotation: np.ndarray
+    position: NDArray[np.float64]
+    rotation: NDArray[np.float64]
     focal: float = 1.0
-    center: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    center: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
 
     def __post_init__(self) -> None:
         self.position = np.asarray(self.position, dtype=float)
@@ -217,31 +219,32 @@ class PinholeCamera:
             raise NonFiniteError("camera position/rotation must be finite and focal > 0")
 
     @classmethod
-    def aimed(cls, position, target, *, focal: float = 1.0, center=(0.0, 0.0),
-              up=(0.0, 0.0, 1.0), roll: float = 0.0) -> "PinholeCamera":
+    def aimed(cls, position: ArrayLike, target: ArrayLike, *, focal: float = 1.0,
+              center: ArrayLike = (0.0, 0.0), up: ArrayLike = (0.0, 0.0, 1.0),
+              roll: float = 0.0) -> "PinholeCamera":
         """A camera at ``position``, its optical axis through ``target`` (see `look_at`)."""
         return cls(np.asarray(position, dtype=float), look_at(position, target, up, roll),
                    focal, np.asarray(center, dtype=float))
 
-    def to_camera(self, points_world) -> np.ndarray:
+    def to_camera(self, points_world: ArrayLike) -> NDArray[np.float64]:
         """World points (..., 3) -> camera-frame points (..., 3)."""
         return (np.asarray(points_world, dtype=float) - self.position) @ self.rotation
 
-    def to_world(self, points_camera) -> np.ndarray:
+    def to_world(self, points_camera: ArrayLike) -> NDArray[np.float64]:
         """Camera-frame points (..., 3) -> world points (..., 3)."""
         return np.asarray(points_camera, dtype=float) @ self.rotation.T + self.position
 
-    def project(self, points_world) -> np.ndarray:
+    def project(self, points_world: ArrayLike) -> NDArray[np.float64]:
         """World points (..., 3) -> pixel coordinates (..., 2)."""
         return project(self.to_camera(points_world), self.focal, self.center)
 
-    def ray(self, pixels) -> np.ndarray:
+    def ray(self, pixels: ArrayLike) -> NDArray[np.float64]:
         """Unit viewing directions (world frame) through pixels (..., 2) -> (..., 3)."""
         uv = (np.asarray(pixels, dtype=float) - self.center) / self.focal
         d = np.concatenate([uv, np.ones(uv.shape[:-1] + (1,))], axis=-1) @ self.rotation.T
         return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
     @property
-    def matrix(self) -> np.ndarray:
+    def matrix(self) -> NDArray[np.float64]:
         """Camera-to-world homogeneous transform (4, 4)."""
         return homogeneous(self.rotation, self.position)

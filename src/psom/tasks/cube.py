@@ -20,6 +20,7 @@ P5, P6 are two of the predicted corners.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .camera import pose, project, rpy, transform
 
@@ -54,7 +55,7 @@ N_COLUMNS = slice(20, 23)
 O_COLUMNS = slice(23, 26)
 
 
-def corner_images(params) -> np.ndarray:
+def corner_images(params: ArrayLike) -> NDArray[np.float64]:
     """Image points (N, 8, 2) of the corners for poses (N, 4) = (phi, theta, psi, z), radians.
 
     Examples
@@ -69,7 +70,7 @@ def corner_images(params) -> np.ndarray:
     return project(pts, FOCAL)
 
 
-def embedding(params) -> np.ndarray:
+def embedding(params: ArrayLike) -> NDArray[np.float64]:
     """Full vectors (N, 26) for poses (N, 4) = (phi, theta, psi, z); see the module docstring."""
     p = np.atleast_2d(np.asarray(params, dtype=float))
     R = rpy(p[:, 0], p[:, 1], p[:, 2])

@@ -22,6 +22,7 @@ measured from the stroke at the lower joint limit. theta5 and theta6 share one c
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["LINKS", "NAMES", "RANGES", "embedding", "forward", "pistons", "workspace_length"]
 
@@ -35,7 +36,7 @@ _LINKAGE = np.array([[8.0, 12.0, 90.0], [9.0, 20.0, 45.0], [6.0, 14.0, 40.0]])
 NAMES = ("theta3", "theta4", "theta5", "c3", "c4", "c5", "x", "y", "z")
 
 
-def forward(theta_deg) -> np.ndarray:
+def forward(theta_deg: ArrayLike) -> NDArray[np.float64]:
     """Finger tip position r (..., 3) in mm for joint angles (..., 3) = (theta3, theta4, theta5).
 
     Examples
@@ -54,19 +55,19 @@ def forward(theta_deg) -> np.ndarray:
     return np.stack([-along * np.sin(t3), along * np.cos(t3), -down], axis=-1)
 
 
-def pistons(theta_deg) -> np.ndarray:
+def pistons(theta_deg: ArrayLike) -> NDArray[np.float64]:
     """Piston displacements c (..., 3) in mm for joint angles (..., 3) in degrees."""
     t = np.radians(np.asarray(theta_deg, dtype=float))
     a, b, alpha0 = _LINKAGE[:, 0], _LINKAGE[:, 1], np.radians(_LINKAGE[:, 2])
     lo = np.radians(RANGES[:, 0])
 
-    def stroke(angle):
+    def stroke(angle: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.sqrt(a ** 2 + b ** 2 - 2 * a * b * np.cos(alpha0 + angle))
 
     return stroke(t) - stroke(lo)
 
 
-def embedding(theta_deg) -> np.ndarray:
+def embedding(theta_deg: ArrayLike) -> NDArray[np.float64]:
     """Nine-dimensional tuples (theta, c, r) (N, 9) for joint angles (N, 3) in degrees."""
     t = np.asarray(theta_deg, dtype=float)
     return np.concatenate([t, pistons(t), forward(t)], axis=-1)

@@ -23,7 +23,10 @@ computed from the model instead of marked by a human observer.
 
 from __future__ import annotations
 
+from collections.abc import Collection
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "CLOSURES",
@@ -59,11 +62,14 @@ _THUMB_OPEN = np.array([[-9.0, -4.0, -2.0], [-16.0, 3.0, -4.0], [-19.0, 10.0, -5
 _THUMB_CLOSED = np.array([[-9.0, -4.0, -2.0], [-12.0, 2.0, -8.0], [-4.0, 6.0, -11.0]])
 
 
-def _skeleton(closure: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _skeleton(closure: float
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Capsules of the posture: start points (S, 3), end points (S, 3), radii (S,).
 
     Order: the arm, four palm capsules, three phalanges per finger (index first), the thumb.
     """
+    starts: list[ArrayLike]
+    ends: list[ArrayLike]
     starts, ends, radii = [[0.0, -45.0, 0.0]], [[0.0, -12.0, 0.0]], [7.0]   # the arm
     for x, _lengths, _r in _FINGERS:                                           # the palm
         starts.append([x, -10.0, 0.0])
@@ -86,14 +92,14 @@ def _skeleton(closure: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(starts, float), np.array(ends, float), np.array(radii, float)
 
 
-def _to_image(points: np.ndarray, rotation_deg: float) -> np.ndarray:
+def _to_image(points: np.ndarray, rotation_deg: float) -> NDArray[np.float64]:
     """Hand-frame points (..., 3) -> image (u, v) after turning about the arm (y) axis."""
     w = np.radians(rotation_deg)
     x = np.cos(w) * points[..., 0] + np.sin(w) * points[..., 2]
     return np.stack([_ORIGIN[0] + x, _ORIGIN[1] - points[..., 1]], axis=-1)
 
 
-def fingertip(closure: float, rotation_deg: float) -> np.ndarray:
+def fingertip(closure: float, rotation_deg: float) -> NDArray[np.float64]:
     """Image position (u, v) of the index finger tip (the end of its distal phalanx).
 
     Examples
@@ -105,7 +111,7 @@ def fingertip(closure: float, rotation_deg: float) -> np.ndarray:
     return _to_image(ends[1 + 4 + 2], rotation_deg)    # after the arm and the palm
 
 
-def render(closure: float, rotation_deg: float) -> np.ndarray:
+def render(closure: float, rotation_deg: float) -> NDArray[np.bool_]:
     """Binary 80x80 image (bool, rows = v, columns = u) of the hand posture.
 
     Each pixel's 8-bit intensity is 255 times the covered fraction of its 4x4
@@ -124,7 +130,7 @@ def render(closure: float, rotation_deg: float) -> np.ndarray:
     return np.floor(255.0 * cover) > _THRESHOLD
 
 
-def _masks() -> np.ndarray:
+def _masks() -> NDArray[np.float64]:
     c = np.arange(SIZE) + 0.5
     uu, vv = np.meshgrid(c, c)
     g = np.exp(-((uu[None] - MASK_CENTRES[:, 0, None, None]) ** 2
@@ -132,12 +138,13 @@ def _masks() -> np.ndarray:
     return g / g.sum(axis=(1, 2), keepdims=True)
 
 
-def features(images) -> np.ndarray:
+def features(images: ArrayLike) -> NDArray[np.float64]:
     """Nine Gaussian-mask features (..., 9) of binary images (..., 80, 80)."""
     return np.einsum("...ij,kij->...k", np.asarray(images, dtype=float), _masks())
 
 
-def ensemble(closures=CLOSURES, views=VIEWS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def ensemble(closures: Collection[float] = CLOSURES, views: Collection[float] = VIEWS
+             ) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
     """Render the image ensemble on the closure x view lattice.
 
     Returns

@@ -28,8 +28,10 @@ True
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import PSOMError, ShapeError
 from ..kinematics import PUMA_BOOK_RANGES_DEG, DHChain, puma560
@@ -65,8 +67,8 @@ class PumaProblem:
     chain: DHChain
     dof: int
     orientation: bool
-    wrist: np.ndarray
-    ranges: np.ndarray
+    wrist: NDArray[np.float64]
+    ranges: NDArray[np.float64]
 
     @property
     def angle_names(self) -> tuple[str, ...]:
@@ -85,13 +87,13 @@ class PumaProblem:
     def d(self) -> int:
         return len(self.names)
 
-    def full_angles(self, q) -> np.ndarray:
+    def full_angles(self, q: ArrayLike) -> NDArray[np.float64]:
         """(..., dof) moving-joint angles to the (..., 6) angles of the whole arm."""
         q = self._check_angles(q)
         wrist = np.broadcast_to(self.wrist, q.shape[:-1] + self.wrist.shape)
         return np.concatenate([q, wrist], axis=-1)
 
-    def features(self, q) -> np.ndarray:
+    def features(self, q: ArrayLike) -> NDArray[np.float64]:
         """Pose features (r in mm[, a, n]) of angles q, shape (..., dof) to (..., 3 or 9)."""
         full = self.full_angles(q)
         if self.orientation:
@@ -100,12 +102,12 @@ class PumaProblem:
             return pose
         return 1000.0 * self.chain.position(full)
 
-    def embed(self, q) -> np.ndarray:
+    def embed(self, q: ArrayLike) -> NDArray[np.float64]:
         """Embedding vectors x = (q, features(q)), shape (..., d)."""
         q = self._check_angles(q)
         return np.concatenate([q, self.features(q)], axis=-1)
 
-    def build(self, shape, spacing: str = "equidistant") -> PSOM:
+    def build(self, shape: ArrayLike, spacing: str = "equidistant") -> PSOM:
         """A PSOM sampled on a joint-angle grid over ``ranges`` (Sect. 8.2).
 
         Parameters
@@ -119,12 +121,12 @@ class PumaProblem:
         return PSOM.from_function(self.features, self.ranges, tuple(shape), spacing=spacing,
                                   names=self.names)
 
-    def sample_angles(self, n: int, rng: np.random.Generator) -> np.ndarray:
+    def sample_angles(self, n: int, rng: np.random.Generator) -> NDArray[np.float64]:
         """``n`` angle vectors drawn uniformly in ``ranges``, shape (n, dof)."""
         lo, hi = self.ranges[:, 0], self.ranges[:, 1]
         return lo + (hi - lo) * rng.random((int(n), self.dof))
 
-    def queries(self, q) -> np.ndarray:
+    def queries(self, q: ArrayLike) -> NDArray[np.float64]:
         """Completion queries for the poses of ``q``: angles NaN (unknown), features given.
 
         Returns
@@ -135,14 +137,14 @@ class PumaProblem:
         X[:, :self.dof] = np.nan
         return X
 
-    def angles(self, x) -> np.ndarray:
+    def angles(self, x: ArrayLike) -> NDArray[np.float64]:
         """The angle components of completed vectors, shape (B, d) to (B, dof)."""
         x = np.atleast_2d(np.asarray(x, dtype=float))
         if x.shape[-1] != self.d:
             raise ShapeError(f"vectors must have {self.d} components {self.names}, got {x.shape}")
         return x[:, :self.dof]
 
-    def deviations(self, q_pred, targets) -> dict[str, np.ndarray]:
+    def deviations(self, q_pred: ArrayLike, targets: ArrayLike) -> dict[str, NDArray[np.float64]]:
         """Pose deviations of predicted angles, after the true forward kinematics.
 
         Parameters
@@ -168,11 +170,11 @@ class PumaProblem:
         keys = ("position", "approach", "normal")[:k // 3]
         return {key: diff[:, 3 * i:3 * i + 3] for i, key in enumerate(keys)}
 
-    def position_error(self, q_pred, targets) -> np.ndarray:
+    def position_error(self, q_pred: ArrayLike, targets: ArrayLike) -> NDArray[np.float64]:
         """Cartesian distance |r(q_pred) - r_goal| in mm, shape (B,)."""
         return np.linalg.norm(self.deviations(q_pred, targets)["position"], axis=1)
 
-    def _check_angles(self, q) -> np.ndarray:
+    def _check_angles(self, q: ArrayLike) -> NDArray[np.float64]:
         q = np.asarray(q, dtype=float)
         if q.ndim == 0 or q.shape[-1] != self.dof:
             raise ShapeError(f"angles must have shape (..., {self.dof}), got {q.shape}")
@@ -235,7 +237,8 @@ def inverse_6dof_problem(n: int = 3, spacing: str = "equidistant", *, tool_lz: f
     return problem.build(n, spacing), problem
 
 
-def best_of_starts(model: PSOM, x, n_starts: int, **options) -> tuple[Completion, np.ndarray]:
+def best_of_starts(model: PSOM, x: ArrayLike, n_starts: int, **options: Any
+                   ) -> tuple[Completion, NDArray[np.float64]]:
     """Complete from each of the ``n_starts`` nearest nodes and keep the lowest cost.
 
     Parameters

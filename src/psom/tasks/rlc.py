@@ -15,6 +15,7 @@ Examples
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ShapeError
 
@@ -26,7 +27,7 @@ RANGES.setflags(write=False)
 NAMES = ("R", "L", "C", "f", "Z", "Phi")
 
 
-def impedance(rlcf) -> np.ndarray:
+def impedance(rlcf: ArrayLike) -> NDArray[np.float64]:
     """Eq. 6.4-6.5: (N, 4) rows (R, L, C [uF], f) to (N, 2) rows (Z [ohm], Phi [deg])."""
     v = np.asarray(rlcf, dtype=float)
     if v.ndim != 2 or v.shape[1] != 4:
@@ -39,7 +40,7 @@ def impedance(rlcf) -> np.ndarray:
     return np.stack([Z, phi], axis=1)
 
 
-def sample_inputs(n: int, rng: np.random.Generator) -> np.ndarray:
+def sample_inputs(n: int, rng: np.random.Generator) -> NDArray[np.float64]:
     """``n`` uniform random (R, L, C, f) rows in `RANGES`, shape (n, 4)."""
     lo, hi = RANGES[:, 0], RANGES[:, 1]
     return lo + (hi - lo) * rng.random((int(n), 4))

@@ -8,6 +8,7 @@ book does not list its coordinates; ours are described in each function.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "NODES",
@@ -23,7 +24,7 @@ __all__ = [
 NODES = np.array([0.0, 0.5, 1.0])
 
 
-def tilted_plane() -> np.ndarray:
+def tilted_plane() -> NDArray[np.float64]:
     """Nine reference vectors in the tilted plane x2 + x3 = 1 inside the unit cube.
 
     ``w[i, j] = (a_i, 1 - a_j, a_j)``: node axis 0 runs along x1, axis 1 climbs the
@@ -43,12 +44,12 @@ def tilted_plane() -> np.ndarray:
     return np.stack([a1, 1.0 - a2, a2], axis=-1)
 
 
-def plane_x2(x1, x3) -> np.ndarray:
+def plane_x2(x1: ArrayLike, x3: ArrayLike) -> NDArray[np.float64]:
     """The true x2 on the plane for given (x1, x3) (x1 is free)."""
     return 1.0 - np.asarray(x3, dtype=float) + 0.0 * np.asarray(x1, dtype=float)
 
 
-def plane_x3(x1, x2) -> np.ndarray:
+def plane_x3(x1: ArrayLike, x2: ArrayLike) -> NDArray[np.float64]:
     """The true x3 on the plane for given (x1, x2)."""
     return 1.0 - np.asarray(x2, dtype=float) + 0.0 * np.asarray(x1, dtype=float)
 
@@ -58,7 +59,7 @@ SPHERE_AZIMUTH = np.radians([0.0, 45.0, 90.0])
 SPHERE_POLAR = np.radians([30.0, 60.0, 90.0])
 
 
-def sphere_octant(azimuth=SPHERE_AZIMUTH, polar=SPHERE_POLAR) -> np.ndarray:
+def sphere_octant(azimuth: ArrayLike = SPHERE_AZIMUTH, polar: ArrayLike = SPHERE_POLAR) -> NDArray[np.float64]:
     """A 3x3 SOM-like mesh on the unit sphere in the octant x1, x2, x3 >= 0 (Fig. 4.7a).
 
     Node (i, j) sits at azimuth ``azimuth[i]`` and polar angle ``polar[j]``: a mesh

@@ -12,12 +12,15 @@ the corners (Fig. 5.2: bilinear, "any bending has disappeared").
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["annulus", "corners_3d", "cube_corners_3d", "grid_4d", "s_grid", "swap_nodes"]
 
 
-def annulus(s) -> np.ndarray:
+def annulus(s: ArrayLike) -> NDArray[np.float64]:
     """The target X_34 = f(s) of the 4-D example: (..., 2) -> (..., 2).
 
     Examples
@@ -31,20 +34,20 @@ def annulus(s) -> np.ndarray:
     return np.stack([r * np.cos(a), r * np.sin(a)], axis=-1)
 
 
-def grid_4d(n: int) -> np.ndarray:
+def grid_4d(n: int) -> NDArray[np.float64]:
     """Reference vectors (n, n, 4) of the 4-D example: (s1, s2, f(s)) on an n x n lattice."""
     a = np.linspace(0.0, 1.0, n)
     s = np.stack(np.meshgrid(a, a, indexing="ij"), axis=-1)
     return np.concatenate([s, annulus(s)], axis=-1)
 
 
-def corners_3d() -> np.ndarray:
+def corners_3d() -> NDArray[np.float64]:
     """Four non-coplanar corners (2, 2, 3) spanning the soap film of Fig. 5.3."""
     return np.array([[[0.0, 0.0, 0.0], [0.0, 1.0, 1.0]],
                      [[1.0, 0.0, 1.0], [1.0, 1.0, 0.0]]])
 
 
-def cube_corners_3d(twist: float = 0.5) -> np.ndarray:
+def cube_corners_3d(twist: float = 0.5) -> NDArray[np.float64]:
     """Eight corners (2, 2, 2, 3) of a unit cube, its top face twisted by ``twist`` rad (Fig. 5.4).
 
     The twist makes the trilinear 2x2x2 manifold visibly curved.
@@ -58,7 +61,7 @@ def cube_corners_3d(twist: float = 0.5) -> np.ndarray:
     return c
 
 
-def swap_nodes(weights, a, b) -> np.ndarray:
+def swap_nodes(weights: ArrayLike, a: Iterable[int], b: Iterable[int]) -> NDArray[np.float64]:
     """A "topological defect" (Sect. 5.4): swap the reference vectors of nodes ``a`` and ``b``.
 
     Only the output components X_34 are swapped (columns 2 and 3 of the 4-D example), the
@@ -71,7 +74,7 @@ def swap_nodes(weights, a, b) -> np.ndarray:
     return W
 
 
-def s_grid(k: int = 15, scale: float = 1.0) -> np.ndarray:
+def s_grid(k: int = 15, scale: float = 1.0) -> NDArray[np.float64]:
     """A k x k test grid in S = [0, 1]^2 enlarged by ``scale`` about its centre: (k*k, 2)."""
     a = 0.5 + scale * (np.linspace(0.0, 1.0, k) - 0.5)
     return np.stack(np.meshgrid(a, a, indexing="ij"), axis=-1).reshape(-1, 2)

@@ -18,19 +18,25 @@ positions xi_i (shared by all camera positions) and their images u_i:
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import PSOMError
 from ..manifold import PSOM
 from .camera import PinholeCamera
 
+if TYPE_CHECKING:
+    from ..kinematics import DHChain
+
 __all__ = ["MonocularSetup", "StereoSetup", "STEREO_NAMES", "lattice", "observe", "puma_angles"]
 
 
-def observe(camera: PinholeCamera, points, noise: float = 0.0,
-            rng: np.random.Generator | None = None) -> np.ndarray:
+def observe(camera: PinholeCamera, points: ArrayLike, noise: float = 0.0,
+            rng: np.random.Generator | None = None) -> NDArray[np.float64]:
     """Detected images of points (..., 3) -> (..., 2): uniform +-``noise`` pixel error.
 
     Examples
@@ -50,7 +56,7 @@ def observe(camera: PinholeCamera, points, noise: float = 0.0,
     return u
 
 
-def lattice(sizes, shape) -> np.ndarray:
+def lattice(sizes: Iterable[float], shape: Iterable[int]) -> NDArray[np.float64]:
     """Centred rectangular grid of points: sizes (k,) mm, shape (k,) -> (*shape, k)."""
     axes = [np.linspace(-s / 2, s / 2, n) for s, n in zip(sizes, shape)]
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
@@ -103,23 +109,23 @@ class MonocularSetup:
         pos[2] = self.height
         return PinholeCamera.aimed(pos, self.fixation, focal=self.focal, center=self.center)
 
-    def prototype_positions(self, n: int = 3) -> np.ndarray:
+    def prototype_positions(self, n: int = 3) -> NDArray[np.float64]:
         """(radius, azimuth) of the n x n radial grid of training positions -> (n, n, 2)."""
         r = np.linspace(*self.radii, n)
         a = np.linspace(-self.sector / 2, self.sector / 2, n)
         return np.stack(np.meshgrid(r, a, indexing="ij"), axis=-1)
 
-    def random_positions(self, count: int, rng: np.random.Generator) -> np.ndarray:
+    def random_positions(self, count: int, rng: np.random.Generator) -> NDArray[np.float64]:
         """(count, 2) random (radius, azimuth) within the range of the training grid."""
         return np.column_stack([rng.uniform(*self.radii, count),
                                 rng.uniform(-self.sector / 2, self.sector / 2, count)])
 
-    def nodes(self) -> np.ndarray:
+    def nodes(self) -> NDArray[np.float64]:
         """End-effector positions xi_i of the T-PSOM lattice on the table -> (grid, grid, 3)."""
         xy = lattice([self.workspace] * 2, [self.grid] * 2)
         return np.concatenate([xy, np.zeros(xy.shape[:-1] + (1,))], axis=-1) + self.fixation
 
-    def random_points(self, count: int, rng: np.random.Generator) -> np.ndarray:
+    def random_points(self, count: int, rng: np.random.Generator) -> NDArray[np.float64]:
         """(count, 3) random end-effector positions on the table within the lattice square."""
         xy = rng.uniform(-self.workspace / 2, self.workspace / 2, (count, 2))
         return np.column_stack([xy, np.zeros(count)]) + self.fixation
@@ -132,7 +138,7 @@ class MonocularSetup:
         return PSOM(W, names=["x", "y", "u", "v"])
 
 
-def puma_angles(chain, positions, rotation, q0) -> np.ndarray:
+def puma_angles(chain: DHChain, positions: ArrayLike, rotation: ArrayLike, q0: ArrayLike) -> NDArray[np.float64]:
     """Joint angles that put the tool at ``positions`` (N, 3) (metres) with a fixed ``rotation``.
 
     Damped least squares (scipy) from ``q0`` (6,) for each point in turn, each starting
@@ -145,7 +151,8 @@ def puma_angles(chain, positions, rotation, q0) -> np.ndarray:
     out = []
     q = np.asarray(q0, dtype=float)
     for p in np.asarray(positions, dtype=float).reshape(-1, 3):
-        def residual(qq, p=p):
+        def residual(qq: NDArray[np.float64], p: NDArray[np.float64] = p
+                     ) -> NDArray[np.float64]:
             T = chain.fk(qq)
             return np.concatenate([T[:3, 3] - p, 0.1 * (T[:3, :3] - R)[:, [0, 2]].T.ravel()])
 
@@ -199,7 +206,7 @@ class StereoSetup:
         self.robot = puma560("fgl")
         # gripper straight down: approach -z, normal +x
         self.tool_rotation = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
-        self._angles = None
+        self._angles: NDArray[np.float64] | None = None
 
     def camera(self, side: int, a: float, b: float) -> PinholeCamera:
         """Camera ``side`` (0 left, 1 right) at square coordinates (a, b) in [-1, 1]^2.
@@ -217,21 +224,21 @@ class StereoSetup:
         pos[2] = self.centre[2] + self.height
         return PinholeCamera.aimed(pos, self.centre, focal=self.focal, center=self.center)
 
-    def prototype_positions(self, n: int = 3) -> np.ndarray:
+    def prototype_positions(self, n: int = 3) -> NDArray[np.float64]:
         """Square-grid coordinates (a, b) of the n x n training positions -> (n, n, 2)."""
         g = np.linspace(-1.0, 1.0, n)
         return np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1)
 
-    def nodes(self) -> np.ndarray:
+    def nodes(self) -> NDArray[np.float64]:
         """End-effector positions xi_i of the T-PSOM lattice -> (grid, grid, grid, 3), mm."""
         return lattice(self.workspace, [self.grid] * 3) + self.centre
 
-    def random_points(self, count: int, rng: np.random.Generator) -> np.ndarray:
+    def random_points(self, count: int, rng: np.random.Generator) -> NDArray[np.float64]:
         """(count, 3) random end-effector positions inside the lattice box (mm)."""
         half = np.asarray(self.workspace) / 2
         return rng.uniform(-half, half, (count, 3)) + self.centre
 
-    def node_angles(self) -> np.ndarray:
+    def node_angles(self) -> NDArray[np.float64]:
         """Puma joint angles (radians) of the lattice positions -> (grid, grid, grid, 6)."""
         if self._angles is None:
             q0 = np.radians([-90.0, -140.0, 10.0, 0.0, -45.0, 90.0])
@@ -240,11 +247,11 @@ class StereoSetup:
             self._angles = q.reshape(self.nodes().shape[:-1] + (6,))
         return self._angles
 
-    def position(self, q) -> np.ndarray:
+    def position(self, q: ArrayLike) -> NDArray[np.float64]:
         """Tool positions (mm) for joint angles (..., 6)."""
         return 1000.0 * self.robot.position(q)
 
-    def t_psom(self, cameras, noise: float = 0.0,
+    def t_psom(self, cameras: Iterable[PinholeCamera], noise: float = 0.0,
                rng: np.random.Generator | None = None) -> PSOM:
         """T-PSOM over the lattice: components [x, y, z, theta1..6, uL, vL, uR, vR]."""
         xi = self.nodes()
