@@ -24,10 +24,11 @@ trained on the inverted pairs, since they cannot invert a forward model.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import ShapeError
 from .manifold import _single_threaded_blas
@@ -38,7 +39,7 @@ __all__ = ["BASELINES", "baseline_predictions", "nrms", "spread"]
 BASELINES = ("RBF", "RGI", "GP", "MLP")
 
 
-def _require_sklearn():
+def _require_sklearn() -> None:
     try:
         import sklearn  # noqa: F401
     except ImportError as exc:  # pragma: no cover - depends on the environment
@@ -46,7 +47,7 @@ def _require_sklearn():
                           "pip install 'psom[sklearn]'") from exc
 
 
-def nrms(predicted, target) -> float:
+def nrms(predicted: ArrayLike, target: ArrayLike) -> float:
     """Normalised root mean square error: RMS of the error over the RMS spread of the target.
 
     For vector outputs the error and the spread are Euclidean norms, i.e.
@@ -75,7 +76,7 @@ def nrms(predicted, target) -> float:
     return float(err / scale) if scale > 0 else float("nan")
 
 
-def spread(values) -> float:
+def spread(values: ArrayLike) -> float:
     """RMS distance of vectors from their mean, ``sqrt(mean |v - mean v|^2)``.
 
     Parameters
@@ -94,7 +95,7 @@ def spread(values) -> float:
 
 
 @contextmanager
-def _quiet_sklearn():
+def _quiet_sklearn() -> Iterator[None]:
     # A noise level at its lower bound (exact data) or an L-BFGS iteration cap is the
     # expected outcome on these tiny noise-free sets, not something a table reader can act on.
     # The fits' matrices are small (at most ~1000 samples), where threaded BLAS loses more
@@ -107,20 +108,24 @@ def _quiet_sklearn():
         yield
 
 
-def _standardise(train: np.ndarray):
+def _standardise(train: NDArray[np.float64]
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     mean = train.mean(axis=0)
     scale = train.std(axis=0)
     scale = np.where(scale > 0, scale, 1.0)
     return mean, scale
 
 
-def _rbf(Xs, Ys, Ts):
+def _rbf(Xs: NDArray[np.float64], Ys: NDArray[np.float64],
+         Ts: NDArray[np.float64]) -> NDArray[np.float64]:
     from scipy.interpolate import RBFInterpolator
 
     return RBFInterpolator(Xs, Ys, kernel="thin_plate_spline")(Ts)
 
 
-def _rgi(grid, Ys, Ts, mean, scale):
+def _rgi(grid: Sequence[Sequence[float] | NDArray[np.float64]], Ys: NDArray[np.float64],
+         Ts: NDArray[np.float64], mean: NDArray[np.float64],
+         scale: NDArray[np.float64]) -> NDArray[np.float64]:
     from scipy.interpolate import RegularGridInterpolator
 
     axes = [(np.asarray(a, dtype=float) - mu) / sd for a, mu, sd in zip(grid, mean, scale)]
@@ -131,7 +136,8 @@ def _rgi(grid, Ys, Ts, mean, scale):
                                    fill_value=None)(Ts)
 
 
-def _gp(Xs, Ys, Ts, seed, restarts):
+def _gp(Xs: NDArray[np.float64], Ys: NDArray[np.float64], Ts: NDArray[np.float64], seed: int,
+        restarts: int) -> NDArray[np.float64]:
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
@@ -151,7 +157,8 @@ def _gp(Xs, Ys, Ts, seed, restarts):
     return gp.predict(Ts).reshape(len(Ts), -1)
 
 
-def _mlp(Xs, Ys, Ts, seed, hidden):
+def _mlp(Xs: NDArray[np.float64], Ys: NDArray[np.float64], Ts: NDArray[np.float64], seed: int,
+         hidden: Sequence[int]) -> NDArray[np.float64]:
     from sklearn.neural_network import MLPRegressor
 
     mlp = MLPRegressor(hidden_layer_sizes=tuple(hidden), activation="tanh", solver="lbfgs",
@@ -161,10 +168,11 @@ def _mlp(Xs, Ys, Ts, seed, hidden):
     return mlp.predict(Ts).reshape(len(Ts), -1)
 
 
-def baseline_predictions(train_in, train_out, test_in, *, grid: Sequence | None = None,
+def baseline_predictions(train_in: ArrayLike, train_out: ArrayLike, test_in: ArrayLike, *,
+                         grid: Sequence[Sequence[float] | NDArray[np.float64]] | None = None,
                          seed: int = 0, methods: Sequence[str] = BASELINES,
                          mlp_hidden: Sequence[int] = (50,),
-                         gp_restarts: int = 1) -> dict[str, np.ndarray]:
+                         gp_restarts: int = 1) -> dict[str, NDArray[np.float64]]:
     """Fit each baseline on ``(train_in, train_out)`` and predict at ``test_in``.
 
     Parameters

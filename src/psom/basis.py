@@ -14,7 +14,10 @@ exact and free of the cancellation of the product-rule formulas (Eq. 4.19-4.23).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .nodes import as_axis
 
@@ -36,7 +39,7 @@ class LagrangeBasis:
     array([-0.125,  0.75 ,  0.375])
     """
 
-    def __init__(self, nodes) -> None:
+    def __init__(self, nodes: ArrayLike) -> None:
         self.nodes = as_axis(nodes, name="nodes")
         x = self.nodes
         n = x.size
@@ -53,7 +56,7 @@ class LagrangeBasis:
         self._derivative_maps = (D, D @ D)
         self.n = n
 
-    def __call__(self, x: np.ndarray, order: int = 0) -> np.ndarray:
+    def __call__(self, x: ArrayLike, order: int = 0) -> NDArray[np.float64]:
         """Evaluate the basis and its derivatives up to ``order`` (0, 1 or 2).
 
         Parameters
@@ -72,8 +75,9 @@ class LagrangeBasis:
         return barycentric(x, self.nodes, self.bary_weights, self._derivative_maps, order)
 
 
-def barycentric(x: np.ndarray, nodes: np.ndarray, weights: np.ndarray, maps,
-                order: int) -> np.ndarray:
+def barycentric(x: NDArray[np.float64], nodes: NDArray[np.float64],
+                weights: NDArray[np.float64], maps: Sequence[NDArray[np.float64]],
+                order: int) -> NDArray[np.float64]:
     """The barycentric kernel shared by every basis class: broadcasting over leading axes.
 
     Parameters
@@ -121,7 +125,7 @@ def barycentric(x: np.ndarray, nodes: np.ndarray, weights: np.ndarray, maps,
     return out
 
 
-def lagrange_basis(nodes, x, order: int = 0) -> np.ndarray:
+def lagrange_basis(nodes: ArrayLike, x: ArrayLike, order: int = 0) -> NDArray[np.float64]:
     """Values (and derivatives) of all Lagrange polynomials of ``nodes`` at ``x``.
 
     Parameters
@@ -170,7 +174,7 @@ class SlidingLagrangeBasis:
            [0.5, 0.5]])
     """
 
-    def __init__(self, nodes, width: int) -> None:
+    def __init__(self, nodes: ArrayLike, width: int) -> None:
         self.nodes = as_axis(nodes, name="nodes")
         if isinstance(width, bool) or int(width) != width or not 2 <= width <= self.nodes.size:
             raise ValueError(f"window width must be an integer in [2, {self.nodes.size}], "
@@ -183,7 +187,7 @@ class SlidingLagrangeBasis:
         self._derivative_maps = tuple(np.stack([b._derivative_maps[r] for b in windows])
                                       for r in range(2))
 
-    def __call__(self, x: np.ndarray, start: np.ndarray, order: int = 0) -> np.ndarray:
+    def __call__(self, x: ArrayLike, start: ArrayLike, order: int = 0) -> NDArray[np.float64]:
         """Evaluate each query's window basis and its derivatives up to ``order``.
 
         Parameters

@@ -18,6 +18,7 @@ from __future__ import annotations
 from itertools import combinations_with_replacement
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .basis import LagrangeBasis, barycentric
 
@@ -51,7 +52,7 @@ class _AxisGroup:
                                   for combo in _multi_indices(len(axes), order)], dtype=np.intp)
                         for order in (0, 1, 2)]
 
-    def _per_axis(self, s: np.ndarray, order: int) -> list[np.ndarray]:
+    def _per_axis(self, s: np.ndarray, order: int) -> list[NDArray[np.float64]]:
         """Basis values and derivatives of each axis of the group, each (order + 1, B, n_i)."""
         if self._stacked is None:
             return [b(s[:, v], order) for b, v in zip(self.bases, self.axes)]
@@ -59,7 +60,7 @@ class _AxisGroup:
         values = barycentric(s[:, self.axes], nodes, weights, maps, order)
         return [values[:, :, i, :] for i in range(len(self.axes))]
 
-    def stack(self, s: np.ndarray, order: int) -> np.ndarray:
+    def stack(self, s: np.ndarray, order: int) -> NDArray[np.float64]:
         """Tensor bases and their derivatives, batch last: shape (size, B, C).
 
         ``U[a, b, c]`` is the derivative ``_multi_indices[c]`` of H(a, s_b) over this
@@ -71,13 +72,14 @@ class _AxisGroup:
             return np.ones((1, B, 1))
         counts = self._counts[order]
         p, C = counts.shape[1], counts.shape[0]
-        prod = None
+        prod: NDArray[np.float64] | None = None
         for i, values in enumerate(self._per_axis(s, order)):
             # (n_i, B, C), broadcast to position i of the node block
             factor = np.ascontiguousarray(values[counts[:, i]].transpose(2, 1, 0))
             n = factor.shape[0]
             factor = factor.reshape((1,) * i + (n,) + (1,) * (p - 1 - i) + (B * C,))
             prod = factor if prod is None else prod * factor
+        assert prod is not None  # the group has at least one axis here
         return prod.reshape(self.size, B, C)
 
 
@@ -94,7 +96,8 @@ class ManifoldEvaluator:
         The components k to evaluate (the others are never touched).
     """
 
-    def __init__(self, bases: list[LagrangeBasis], weights: np.ndarray, columns) -> None:
+    def __init__(self, bases: list[LagrangeBasis], weights: NDArray[np.float64],
+                 columns: ArrayLike) -> None:
         self.m = len(bases)
         self.columns = np.asarray(columns, dtype=np.intp)
         self.k = self.columns.size
@@ -105,7 +108,7 @@ class ManifoldEvaluator:
         # W2[a2, k * N1 + a1] = W[a1, a2, k]
         self._w2 = np.ascontiguousarray(W.transpose(1, 2, 0).reshape(self.g2.size, -1))
 
-    def _contract(self, s: np.ndarray, order: int) -> np.ndarray:
+    def _contract(self, s: np.ndarray, order: int) -> NDArray[np.float64]:
         B = s.shape[0]
         U1 = self.g1.stack(s, order)  # (N1, B, C1)
         U2 = self.g2.stack(s, order)  # (N2, B, C2)
@@ -114,11 +117,11 @@ class ManifoldEvaluator:
         R = (U2.reshape(self.g2.size, B * C2).T @ self._w2).reshape(B, C2 * self.k, -1)
         return np.matmul(R, U1.transpose(1, 0, 2)).reshape(B, C2, self.k, C1)
 
-    def value(self, s: np.ndarray) -> np.ndarray:
+    def value(self, s: np.ndarray) -> NDArray[np.float64]:
         """w(s) for the selected components: ``s`` (B, m) -> (B, k)."""
         return self._contract(s, 0)[:, 0, :, 0]
 
-    def value_and_jacobian(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def value_and_jacobian(self, s: np.ndarray) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """w(s) (B, k) and the Jacobian dw/ds (B, k, m)."""
         out = self._contract(s, 1)
         p = len(self.g1.axes)
@@ -127,7 +130,9 @@ class ManifoldEvaluator:
         J[:, :, p:] = out[:, 1:, :, 0].transpose(0, 2, 1)
         return out[:, 0, :, 0], J
 
-    def value_jacobian_hessian(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def value_jacobian_hessian(self, s: np.ndarray
+                               ) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                          NDArray[np.float64]]:
         """w(s) (B, k), Jacobian (B, k, m) and Hessian d2w/ds ds (B, k, m, m)."""
         out = self._contract(s, 2)
         B, m = s.shape[0], self.m

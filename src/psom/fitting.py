@@ -14,7 +14,10 @@ so with smoothing > 0 noisy or incomplete data still give a well-posed fit.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .basis import LagrangeBasis
 from .errors import NonFiniteError, PSOMError, ShapeError
@@ -25,7 +28,7 @@ from .nodes import chebyshev, equidistant, resolve_nodes
 __all__ = ["fit", "second_difference_matrix"]
 
 
-def _axis_second_differences(axis: np.ndarray) -> np.ndarray:
+def _axis_second_differences(axis: np.ndarray) -> NDArray[np.float64]:
     """(n - 2, n) second divided differences times the squared mean spacing."""
     n = axis.size
     h = np.diff(axis)
@@ -38,7 +41,7 @@ def _axis_second_differences(axis: np.ndarray) -> np.ndarray:
     return D * np.mean(h) ** 2
 
 
-def second_difference_matrix(nodes) -> np.ndarray:
+def second_difference_matrix(nodes: Iterable[ArrayLike]) -> NDArray[np.float64]:
     """Stacked second-difference operators of all axes, acting on C-order node values.
 
     Parameters
@@ -62,7 +65,7 @@ def second_difference_matrix(nodes) -> np.ndarray:
     for v, a in enumerate(axes):
         if a.size < 3:
             continue
-        op = np.ones((1, 1))
+        op: NDArray[np.floating] = np.ones((1, 1))
         for u, n in enumerate(sizes):
             op = np.kron(op, _axis_second_differences(a) if u == v else np.eye(n))
         blocks.append(op)
@@ -71,7 +74,8 @@ def second_difference_matrix(nodes) -> np.ndarray:
     return np.concatenate(blocks, axis=0)
 
 
-def _resolve(nodes, S: np.ndarray, shape: tuple[int, ...]) -> tuple[np.ndarray, ...]:
+def _resolve(nodes: str | Sequence[ArrayLike] | None, S: NDArray[np.float64],
+             shape: tuple[int, ...]) -> tuple[NDArray[np.float64], ...]:
     if nodes is None or isinstance(nodes, str):
         make = {None: equidistant, "equidistant": equidistant, "chebyshev": chebyshev}.get(nodes)
         if make is None:
@@ -86,7 +90,9 @@ def _resolve(nodes, S: np.ndarray, shape: tuple[int, ...]) -> tuple[np.ndarray, 
     return resolve_nodes(nodes, shape)
 
 
-def fit(S, X, shape, nodes=None, *, smoothing: float = 0.0, names=None) -> PSOM:
+def fit(S: ArrayLike, X: ArrayLike, shape: int | Sequence[int],
+        nodes: str | Sequence[ArrayLike] | None = None, *, smoothing: float = 0.0,
+        names: Sequence[str] | None = None) -> PSOM:
     """Least-squares PSOM from scattered samples at known parameter locations.
 
     Parameters

@@ -13,20 +13,27 @@ Two learning phases of Sect. 4.4:
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
+from ._typing import Seed
 from .errors import NonFiniteError, PSOMError, ShapeError
 from .evaluation import ManifoldEvaluator
 from .manifold import PSOM
 from .search import SearchOptions, levenberg_marquardt, start_points
 
+if TYPE_CHECKING:
+    from .basis import LagrangeBasis
+
 __all__ = ["SelfOrganized", "Adaptation", "self_organize", "adapt", "lattice_coordinates",
            "tensor_basis"]
 
 
-def lattice_coordinates(shape) -> np.ndarray:
+def lattice_coordinates(shape: Iterable[int]) -> NDArray[np.intp]:
     """Integer lattice indices of all nodes in C order: shape (N, m).
 
     Examples
@@ -41,7 +48,7 @@ def lattice_coordinates(shape) -> np.ndarray:
     return np.stack(np.unravel_index(np.arange(int(np.prod(shape))), shape), axis=1)
 
 
-def tensor_basis(bases, s: np.ndarray) -> np.ndarray:
+def tensor_basis(bases: Sequence[LagrangeBasis], s: ArrayLike) -> NDArray[np.float64]:
     """H(a, s) = prod_v l_{a_v}(s_v) for all nodes a: ``s`` (B, m) -> (B, N) in C order."""
     s = np.atleast_2d(s)
     H = np.ones((s.shape[0], 1))
@@ -50,7 +57,7 @@ def tensor_basis(bases, s: np.ndarray) -> np.ndarray:
     return H
 
 
-def _check_data(X, name: str = "X") -> np.ndarray:
+def _check_data(X: ArrayLike, name: str = "X") -> NDArray[np.float64]:
     X = np.asarray(X, dtype=float)
     if X.ndim != 2 or X.shape[0] < 1:
         raise ShapeError(f"{name} must have shape (N, d) with N >= 1, got {X.shape}")
@@ -59,9 +66,10 @@ def _check_data(X, name: str = "X") -> np.ndarray:
     return X
 
 
-def _schedule(pair, steps: int, name: str, *, upper: float | None = None) -> np.ndarray:
+def _schedule(pair: float | tuple[float, float], steps: int, name: str, *,
+              upper: float | None = None) -> NDArray[np.float64]:
     """Exponential decay from pair[0] to pair[1] over ``steps`` values (a constant if scalar)."""
-    start, end = (pair, pair) if np.ndim(pair) == 0 else pair
+    start, end = cast("tuple[float, float]", (pair, pair) if np.ndim(pair) == 0 else pair)
     start, end = float(start), float(end)
     for v in (start, end):
         if not (np.isfinite(v) and v > 0 and (upper is None or v <= upper)):
@@ -89,17 +97,18 @@ class SelfOrganized:
     """
 
     model: PSOM
-    weights: np.ndarray
-    winners: np.ndarray
+    weights: NDArray[np.float64]
+    winners: NDArray[np.intp]
     quantization_error: float
 
 
-def _sq_distances(X: np.ndarray, W: np.ndarray) -> np.ndarray:
+def _sq_distances(X: np.ndarray, W: np.ndarray) -> NDArray[np.float64]:
     d = np.sum(X * X, axis=1)[:, None] - 2.0 * (X @ W.T) + np.sum(W * W, axis=1)[None, :]
     return np.maximum(d, 0.0)
 
 
-def _initial_weights(X: np.ndarray, shape, init: str, rng: np.random.Generator) -> np.ndarray:
+def _initial_weights(X: np.ndarray, shape: tuple[int, ...], init: str,
+                     rng: np.random.Generator) -> NDArray[np.float64]:
     N = int(np.prod(shape))
     if init == "random":
         pick = rng.choice(X.shape[0], size=N, replace=X.shape[0] < N)
@@ -123,9 +132,12 @@ def _initial_weights(X: np.ndarray, shape, init: str, rng: np.random.Generator) 
     return W
 
 
-def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | None = None,
-                  rate=(0.5, 0.01), sigma=None, init: str = "pca", random_state=None,
-                  names=None) -> SelfOrganized:
+def self_organize(X: ArrayLike, shape: int | Sequence[int], *,
+                  nodes: str | Sequence[ArrayLike] | None = None, method: str = "batch",
+                  steps: int | None = None, rate: float | tuple[float, float] = (0.5, 0.01),
+                  sigma: float | tuple[float, float] | None = None, init: str = "pca",
+                  random_state: Seed = None, names: Sequence[str] | None = None
+                  ) -> SelfOrganized:
     """Order a lattice of reference vectors on data of unknown topology (Kohonen, Eq. 3.10).
 
     Parameters
@@ -230,13 +242,13 @@ class Adaptation:
         Whether each best-match search converged.
     """
 
-    s: np.ndarray
-    error: np.ndarray
-    error_after: np.ndarray
-    converged: np.ndarray
+    s: NDArray[np.float64]
+    error: NDArray[np.float64]
+    error_after: NDArray[np.float64]
+    converged: NDArray[np.bool_]
 
 
-def _rates(rate, B: int, d: int) -> np.ndarray:
+def _rates(rate: ArrayLike, B: int, d: int) -> NDArray[np.float64]:
     """Learning rates as a (B, d) array: scalar, per-component (d,), or per step (B, 1)/(B, d)."""
     R = np.asarray(rate, dtype=float)
     if R.ndim == 0:
@@ -258,8 +270,8 @@ def _rates(rate, B: int, d: int) -> np.ndarray:
     return R
 
 
-def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
-          **options) -> Adaptation:
+def adapt(model: PSOM, x: ArrayLike, weights: ArrayLike | None = None, *, rate: ArrayLike,
+          rule: str = "walter", **options: Any) -> Adaptation:
     """Supervised on-line adaptation of the reference vectors (Eq. 4.14), in place.
 
     For each training vector in turn: find the best match s* under the input metric,

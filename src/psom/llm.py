@@ -16,8 +16,13 @@ Schulten (1989).
 
 from __future__ import annotations
 
-import numpy as np
+from collections.abc import Sequence
+from typing import Any
 
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._typing import Seed
 from .errors import NonFiniteError, PSOMError, ShapeError
 from .learning import _sq_distances, lattice_coordinates, self_organize
 
@@ -52,9 +57,9 @@ class LocalLinearMap:
     True
     """
 
-    def __init__(self, shape, *, softmax: float | None = None, blend: str = "lattice",
-                 sigma_fit: float = 0.5, ridge: float = 1e-8, random_state=None,
-                 **som_options) -> None:
+    def __init__(self, shape: int | Sequence[int], *, softmax: float | None = None,
+                 blend: str = "lattice", sigma_fit: float = 0.5, ridge: float = 1e-8,
+                 random_state: Seed = None, **som_options: Any) -> None:
         self.shape = tuple(int(n) for n in np.atleast_1d(shape))
         if blend not in ("lattice", "input"):
             raise ValueError(f"blend must be 'lattice' or 'input', got {blend!r}")
@@ -75,7 +80,7 @@ class LocalLinearMap:
     def n_units(self) -> int:
         return int(np.prod(self.shape))
 
-    def _check(self, X, name: str, k: int | None = None) -> np.ndarray:
+    def _check(self, X: ArrayLike, name: str, k: int | None = None) -> NDArray[np.float64]:
         X = np.asarray(X, dtype=float)
         if X.ndim == 1:
             X = X[:, None]
@@ -86,7 +91,7 @@ class LocalLinearMap:
             raise NonFiniteError(f"{name} holds NaN or infinity")
         return X
 
-    def fit(self, X, Y) -> "LocalLinearMap":
+    def fit(self, X: ArrayLike, Y: ArrayLike) -> "LocalLinearMap":
         """Learn prototypes, outputs and Jacobians from inputs X (N, p) and targets Y (N, q)."""
         X = self._check(X, "X")
         Y = self._check(Y, "Y")
@@ -118,7 +123,7 @@ class LocalLinearMap:
         self.quantization_error_ = som.quantization_error
         return self
 
-    def predict(self, X) -> np.ndarray:
+    def predict(self, X: ArrayLike) -> NDArray[np.float64]:
         """F(x) of Eq. 3.12 (or its soft-max blend) for X (B, p); returns (B, q)."""
         if not hasattr(self, "prototypes_"):
             raise PSOMError("this LocalLinearMap is not fitted yet; call fit(X, Y) first")

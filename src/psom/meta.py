@@ -27,8 +27,10 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import ConvergenceWarning, ShapeError
 from .manifold import PSOM
@@ -39,7 +41,7 @@ from .tbox import TBox, as_omega
 __all__ = ["MetaPSOM", "FactorizedMetaPSOM"]
 
 
-def _omegas_of(tboxes, count: int) -> np.ndarray:
+def _omegas_of(tboxes: Any, count: int) -> NDArray[np.float64]:
     """(count, p) parameter matrix from T-Boxes or from an array of omegas."""
     if isinstance(tboxes, np.ndarray) or not all(isinstance(t, TBox) for t in tboxes):
         W = np.asarray(tboxes, dtype=float)
@@ -98,8 +100,9 @@ class MetaPSOM:
 
     # ------------------------------------------------------------------ investment
     @classmethod
-    def invest(cls, contexts, tboxes, *, shape: Sequence[int] | None = None,
-               nodes=None) -> "MetaPSOM":
+    def invest(cls, contexts: ArrayLike, tboxes: Sequence[TBox] | ArrayLike, *,
+               shape: Sequence[int] | None = None,
+               nodes: str | Sequence[ArrayLike] | None = None) -> "MetaPSOM":
         """Investment phase: build the Meta-PSOM from prototype contexts and their T-Boxes.
 
         Parameters
@@ -154,17 +157,18 @@ class MetaPSOM:
         return self.psom.shape
 
     @property
-    def contexts(self) -> np.ndarray:
+    def contexts(self) -> NDArray[np.float64]:
         """Prototype context observations, shape (n_1, ..., n_k, n_context)."""
         return self.psom.weights[..., :self.n_context]
 
     @property
-    def omegas(self) -> np.ndarray:
+    def omegas(self) -> NDArray[np.float64]:
         """Prototype parameter vectors, shape (n_1, ..., n_k, n_omega)."""
         return self.psom.weights[..., self.n_context:]
 
     # ------------------------------------------------------------------ one-shot adaptation
-    def predict(self, context, weights=None, **options) -> tuple[np.ndarray, Completion]:
+    def predict(self, context: ArrayLike, weights: ArrayLike | None = None,
+                **options: Any) -> tuple[NDArray[np.float64], Completion]:
         """omega for context observations (Eq. 9.3): the search uses the context only.
 
         Parameters
@@ -187,7 +191,8 @@ class MetaPSOM:
         result = self.psom.complete(X, P, **options)
         return result.x[..., self.n_context:], result
 
-    def adapt(self, tbox: TBox, context, weights=None, **options) -> Completion:
+    def adapt(self, tbox: TBox, context: ArrayLike, weights: ArrayLike | None = None,
+              **options: Any) -> Completion:
         """One-shot adaptation: re-parameterize ``tbox`` in place for one observed context.
 
         Parameters
@@ -225,7 +230,8 @@ class MetaPSOM:
         tbox.set_omega(as_omega(omega, self.n_omega))
         return result
 
-    def _query(self, context, weights) -> tuple[np.ndarray, np.ndarray | None]:
+    def _query(self, context: ArrayLike, weights: ArrayLike | None
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
         c = np.asarray(context, dtype=float)
         if c.ndim not in (1, 2) or c.shape[-1] != self.n_context:
             raise ShapeError(f"context must have shape ({self.n_context},) or (B, "
@@ -241,7 +247,7 @@ class MetaPSOM:
         return X, P
 
     # ------------------------------------------------------------------ persistence
-    def to_state(self) -> tuple[dict, dict[str, np.ndarray]]:
+    def to_state(self) -> tuple[dict[str, Any], dict[str, NDArray[np.float64]]]:
         """JSON-able header and arrays that determine this Meta-PSOM exactly ([`psom.save`][]).
 
         ``({"n_context": c, "shape": [...]}, {"weights": (n_1..n_k, d), "node0": ..., ...})``.
@@ -251,7 +257,7 @@ class MetaPSOM:
         return {"n_context": self.n_context, "shape": list(self.shape)}, arrays
 
     @classmethod
-    def from_state(cls, state: dict, arrays: dict[str, np.ndarray]) -> "MetaPSOM":
+    def from_state(cls, state: dict[str, Any], arrays: dict[str, np.ndarray]) -> "MetaPSOM":
         """Rebuild from [`to_state`][psom.meta.MetaPSOM.to_state] output (validated like a fresh
         construction)."""
         W = np.asarray(arrays["weights"], dtype=float)
@@ -292,7 +298,8 @@ class FactorizedMetaPSOM:
     def n_omega(self) -> int:
         return sum(p.n_omega for p in self.parts)
 
-    def predict(self, contexts: Sequence, **options) -> tuple[np.ndarray, list[Completion]]:
+    def predict(self, contexts: Sequence[ArrayLike], **options: Any
+                ) -> tuple[NDArray[np.float64], list[Completion]]:
         """Concatenated omega from one context observation (or batch) per part.
 
         Parameters
@@ -311,7 +318,8 @@ class FactorizedMetaPSOM:
         out = [p.predict(c, **options) for p, c in zip(self.parts, contexts)]
         return np.concatenate([o for o, _ in out], axis=-1), [r for _, r in out]
 
-    def adapt(self, tbox: TBox, contexts: Sequence, **options) -> list[Completion]:
+    def adapt(self, tbox: TBox, contexts: Sequence[ArrayLike], **options: Any
+              ) -> list[Completion]:
         """One-shot adaptation of ``tbox`` whose omega is the concatenation of the parts."""
         size = np.size(tbox.omega)
         if size != self.n_omega:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import NodeSetError
 
@@ -29,7 +30,7 @@ def _check_interval(lo: float, hi: float) -> tuple[float, float]:
     return lo, hi
 
 
-def equidistant(n: int, lo: float = -1.0, hi: float = 1.0) -> np.ndarray:
+def equidistant(n: int, lo: float = -1.0, hi: float = 1.0) -> NDArray[np.float64]:
     """Return ``n`` equidistant nodes on ``[lo, hi]``, borders included.
 
     Examples
@@ -42,7 +43,7 @@ def equidistant(n: int, lo: float = -1.0, hi: float = 1.0) -> np.ndarray:
     return np.linspace(lo, hi, n)
 
 
-def chebyshev(n: int, lo: float = -1.0, hi: float = 1.0) -> np.ndarray:
+def chebyshev(n: int, lo: float = -1.0, hi: float = 1.0) -> NDArray[np.float64]:
     """Return the ``n`` zeros of the Chebyshev polynomial T_n (Eq. 6.3), ascending.
 
     The zeros ``cos((j - 1/2) pi / n)``, j = 1..n, lie inside ``(-1, 1)``; they are
@@ -63,7 +64,7 @@ def chebyshev(n: int, lo: float = -1.0, hi: float = 1.0) -> np.ndarray:
     return 0.5 * (lo + hi) + 0.5 * (hi - lo) * zeros
 
 
-def as_axis(values: Sequence[float] | np.ndarray, name: str = "axis") -> np.ndarray:
+def as_axis(values: ArrayLike, name: str = "axis") -> NDArray[np.float64]:
     """Validate one node axis and return it as a float64 array of shape ``(n,)``."""
     arr = np.asarray(values, dtype=float)
     if arr.ndim != 1:
@@ -82,7 +83,7 @@ def as_axis(values: Sequence[float] | np.ndarray, name: str = "axis") -> np.ndar
     return arr
 
 
-def resolve_nodes(nodes, shape: tuple[int, ...]) -> tuple[np.ndarray, ...]:
+def resolve_nodes(nodes: str | Sequence[ArrayLike] | None, shape: tuple[int, ...]) -> tuple[NDArray[np.float64], ...]:
     """Turn the ``nodes`` argument of a PSOM into a tuple of validated axes.
 
     Parameters

@@ -16,9 +16,10 @@ omega as a function of the context and re-parameterizes a T-Box in place.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import NonFiniteError, ShapeError
 from .manifold import PSOM
@@ -34,16 +35,16 @@ class TBox(Protocol):
     """What a Meta-PSOM needs from a T-Box: a readable and replaceable flat omega."""
 
     @property
-    def omega(self) -> np.ndarray:
+    def omega(self) -> NDArray[np.float64]:
         """The current parameter vector, shape (n_omega,) (a copy or read-only view)."""
         ...
 
-    def set_omega(self, omega) -> None:
+    def set_omega(self, omega: ArrayLike) -> None:
         """Install a new parameter vector of the same size."""
         ...
 
 
-def as_omega(omega, size: int | None = None) -> np.ndarray:
+def as_omega(omega: ArrayLike, size: int | None = None) -> NDArray[np.float64]:
     """Check and copy a parameter vector: 1-D, finite and (if given) of length ``size``."""
     w = np.array(omega, dtype=float)
     if w.ndim != 1:
@@ -97,17 +98,17 @@ class PSOMTBox:
         return self.n_nodes * self.components.size
 
     @property
-    def omega(self) -> np.ndarray:
+    def omega(self) -> NDArray[np.float64]:
         return np.ascontiguousarray(self.psom._flat[:, self.components].T).ravel()
 
-    def set_omega(self, omega) -> None:
+    def set_omega(self, omega: ArrayLike) -> None:
         w = as_omega(omega, self.n_omega)
         flat = self.psom._flat.copy()
         flat[:, self.components] = w.reshape(self.components.size, self.n_nodes).T
         self.psom._set_weights(flat.reshape(self.psom.weights.shape))
 
-    def fine_tune(self, x, weights=None, *, rate, rule: str = "walter",
-                  **options) -> "Adaptation":
+    def fine_tune(self, x: ArrayLike, weights: ArrayLike | None = None, *, rate: ArrayLike,
+                  rule: str = "walter", **options: Any) -> "Adaptation":
         """On-line fine-tuning of omega with further observations (Eq. 4.14), in place.
 
         After one-shot adaptation ([`psom.MetaPSOM.adapt`][psom.meta.MetaPSOM.adapt]) the T-PSOM
@@ -186,7 +187,8 @@ class FunctionTBox:
     array([1., 3.])
     """
 
-    def __init__(self, f: Callable[[np.ndarray, np.ndarray], np.ndarray], omega) -> None:
+    def __init__(self, f: Callable[[NDArray[np.float64], NDArray[np.float64]], ArrayLike],
+                 omega: ArrayLike) -> None:
         self.f = f
         self._omega = as_omega(omega)
 
@@ -195,13 +197,13 @@ class FunctionTBox:
         return self._omega.size
 
     @property
-    def omega(self) -> np.ndarray:
+    def omega(self) -> NDArray[np.float64]:
         return self._omega.copy()
 
-    def set_omega(self, omega) -> None:
+    def set_omega(self, omega: ArrayLike) -> None:
         self._omega = as_omega(omega, self.n_omega)
 
-    def __call__(self, x) -> np.ndarray:
+    def __call__(self, x: ArrayLike) -> NDArray[np.float64]:
         return np.asarray(self.f(np.asarray(x, dtype=float), self._omega))
 
     def __repr__(self) -> str:

@@ -20,7 +20,9 @@ All functions take a [`psom.PSOM`][] or a reference-vector array of shape
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
+from ._typing import Components
 from .errors import NonFiniteError, ShapeError
 from .learning import lattice_coordinates
 from .manifold import PSOM
@@ -28,7 +30,7 @@ from .manifold import PSOM
 __all__ = ["topographic_product", "quantization_error", "topographic_error", "fold_fraction"]
 
 
-def _grid(weights, components=None) -> tuple[np.ndarray, tuple[int, ...]]:
+def _grid(weights: PSOM | ArrayLike, components: Components = None) -> tuple[NDArray[np.float64], tuple[int, ...]]:
     """Flat (N, k) reference vectors and the lattice shape."""
     if isinstance(weights, PSOM):
         W = weights.weights
@@ -44,7 +46,7 @@ def _grid(weights, components=None) -> tuple[np.ndarray, tuple[int, ...]]:
     return W.reshape(-1, W.shape[-1])[:, cols], shape
 
 
-def _samples(X, k: int) -> np.ndarray:
+def _samples(X: ArrayLike, k: int) -> NDArray[np.float64]:
     X = np.asarray(X, dtype=float)
     if X.ndim != 2 or X.shape[1] != k or X.shape[0] < 1:
         raise ShapeError(f"X must have shape (N, {k}) with N >= 1, got {X.shape}")
@@ -53,12 +55,12 @@ def _samples(X, k: int) -> np.ndarray:
     return X
 
 
-def _pairwise(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+def _pairwise(A: np.ndarray, B: np.ndarray) -> NDArray[np.float64]:
     d = np.sum(A * A, axis=1)[:, None] - 2.0 * (A @ B.T) + np.sum(B * B, axis=1)[None, :]
     return np.sqrt(np.maximum(d, 0.0))
 
 
-def topographic_product(weights, components=None) -> float:
+def topographic_product(weights: PSOM | ArrayLike, components: Components = None) -> float:
     """Topographic product P of Bauer & Pawelzik (1991).
 
     For each node j, n_k^A(j) is its k-th nearest node on the lattice and n_k^V(j) its
@@ -109,7 +111,8 @@ def topographic_product(weights, components=None) -> float:
     return float(log_p3.sum() / (N * (N - 1)))
 
 
-def quantization_error(weights, X, components=None) -> float:
+def quantization_error(weights: PSOM | ArrayLike, X: ArrayLike,
+                       components: Components = None) -> float:
     """Mean Euclidean distance of the samples ``X`` (N, k) to their nearest reference vector.
 
     Examples
@@ -122,7 +125,8 @@ def quantization_error(weights, X, components=None) -> float:
     return float(np.mean(np.min(_pairwise(X, W), axis=1)))
 
 
-def topographic_error(weights, X, components=None, *, connectivity: str = "face") -> float:
+def topographic_error(weights: PSOM | ArrayLike, X: ArrayLike, components: Components = None,
+                      *, connectivity: str = "face") -> float:
     """Fraction of samples whose two nearest reference vectors are not lattice neighbours.
 
     Parameters
@@ -162,7 +166,7 @@ def topographic_error(weights, X, components=None, *, connectivity: str = "face"
     return float(np.mean(~adjacent))
 
 
-def fold_fraction(model: PSOM, components, points_per_axis: int = 15) -> float:
+def fold_fraction(model: PSOM, components: Components, points_per_axis: int = 15) -> float:
     """Share of a test grid in the node box where det(d w_I / d s) has the minority sign.
 
     A lattice whose reference vectors are in topological order spans the projection
