@@ -83,7 +83,8 @@ def as_axis(values: ArrayLike, name: str = "axis") -> NDArray[np.float64]:
     return arr
 
 
-def resolve_nodes(nodes: str | Sequence[ArrayLike] | None, shape: tuple[int, ...]) -> tuple[NDArray[np.float64], ...]:
+def resolve_nodes(nodes: str | Sequence[ArrayLike] | None,
+                  shape: tuple[int, ...]) -> tuple[NDArray[np.float64], ...]:
     """Turn the ``nodes`` argument of a PSOM into a tuple of validated axes.
 
     Parameters

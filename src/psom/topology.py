@@ -30,7 +30,8 @@ from .manifold import PSOM
 __all__ = ["topographic_product", "quantization_error", "topographic_error", "fold_fraction"]
 
 
-def _grid(weights: PSOM | ArrayLike, components: Components = None) -> tuple[NDArray[np.float64], tuple[int, ...]]:
+def _grid(weights: PSOM | ArrayLike, components: Components = None
+          ) -> tuple[NDArray[np.float64], tuple[int, ...]]:
     """Flat (N, k) reference vectors and the lattice shape."""
     if isinstance(weights, PSOM):
         W = weights.weights

@@ -15,6 +15,10 @@ import pkgutil
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, SupportsFloat
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["Row", "Result", "Context", "Experiment", "experiment", "registry", "load_all",
            "format_result", "rows_json"]
@@ -39,8 +43,8 @@ class Result:
     notes: list[str] = field(default_factory=list)
     figures: list[Path] = field(default_factory=list)
 
-    def add(self, label: str, quantity: str, book: float | None, measured: float,
-            unit: str = "") -> None:
+    def add(self, label: str, quantity: str, book: SupportsFloat | None,
+            measured: SupportsFloat, unit: str = "") -> None:
         self.rows.append(Row(label, quantity, None if book is None else float(book),
                              float(measured), unit))
 
@@ -63,7 +67,7 @@ class Context:
     plots_dir: Path | None = None
     seed: int = 0
 
-    def savefig(self, fig, name: str, result: Result) -> None:
+    def savefig(self, fig: Figure, name: str, result: Result) -> None:
         """Write a matplotlib figure as ``plots_dir / (name + '.png')`` and record it."""
         if self.plots_dir is None:
             return
@@ -87,10 +91,11 @@ class Experiment:
 _REGISTRY: dict[str, Experiment] = {}
 
 
-def experiment(name: str, *, section: str, title: str, plots: bool = False):
+def experiment(name: str, *, section: str, title: str, plots: bool = False
+               ) -> Callable[[Callable[[Context], Result]], Callable[[Context], Result]]:
     """Register ``run(ctx) -> Result`` as the experiment ``name`` (e.g. "table-8.3")."""
 
-    def register(run: Callable[[Context], Result]):
+    def register(run: Callable[[Context], Result]) -> Callable[[Context], Result]:
         if name in _REGISTRY:
             raise ValueError(f"experiment {name!r} registered twice")
         _REGISTRY[name] = Experiment(name, section, title, run, plots)

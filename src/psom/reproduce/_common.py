@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from types import ModuleType
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..baselines import BASELINES, baseline_predictions
 from . import Context, Result
@@ -13,9 +15,11 @@ __all__ = ["add_baselines", "mean_norm", "plt_or_none", "rng"]
 
 
 def add_baselines(res: Result, ctx: Context, label: str, quantity: str,
-                  score: Callable[[np.ndarray], float], train_in, train_out, test_in, *,
-                  grid=None, unit: str = "", methods: Sequence[str] = BASELINES,
-                  mlp_hidden=(50,)) -> dict[str, np.ndarray]:
+                  score: Callable[[NDArray[np.float64]], float], train_in: ArrayLike,
+                  train_out: ArrayLike, test_in: ArrayLike, *,
+                  grid: Sequence[Sequence[float] | NDArray[np.float64]] | None = None,
+                  unit: str = "", methods: Sequence[str] = BASELINES,
+                  mlp_hidden: Sequence[int] = (50,)) -> dict[str, NDArray[np.float64]]:
     """Fit the baselines on the PSOM's training samples and add one row per method.
 
     ``score`` turns a (T, l) prediction into the table's quantity; the rows read
@@ -31,12 +35,12 @@ def add_baselines(res: Result, ctx: Context, label: str, quantity: str,
     return preds
 
 
-def mean_norm(a, axis=-1) -> float:
+def mean_norm(a: ArrayLike, axis: int = -1) -> float:
     """Mean Euclidean norm along ``axis``."""
     return float(np.mean(np.linalg.norm(np.asarray(a, dtype=float), axis=axis)))
 
 
-def plt_or_none(ctx: Context):
+def plt_or_none(ctx: Context) -> ModuleType | None:
     """matplotlib.pyplot when ``ctx.plots_dir`` is set, else None."""
     if ctx.plots_dir is None:
         return None

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..manifold import PSOM
+from ..search import Completion
 from ..tasks import surfaces
 from . import Context, Result, experiment
 from ._common import add_baselines, plt_or_none
@@ -14,13 +16,14 @@ def _plane() -> PSOM:
     return PSOM(surfaces.tilted_plane(), [surfaces.NODES] * 2, names=["x1", "x2", "x3"])
 
 
-def _grid(k: int) -> np.ndarray:
+def _grid(k: int) -> NDArray[np.float64]:
     """The k x k grid of [0, 1]^2 as (k*k, 2) points, first coordinate slowest."""
     a = np.linspace(0.0, 1.0, k)
     return np.stack(np.meshgrid(a, a, indexing="ij"), -1).reshape(-1, 2)
 
 
-def _plane_figure(ctx, res, name, model, X, comp, free: int):
+def _plane_figure(ctx: Context, res: Result, name: str, model: PSOM, X: NDArray[np.float64],
+                  comp: Completion, free: int) -> None:
     plt = plt_or_none(ctx)
     if plt is None:
         return
@@ -93,8 +96,8 @@ def fig_4_7(ctx: Context) -> Result:
     # Test points on the sphere patch the mesh covers (azimuth 0..90, polar 30..90 degrees).
     rng = np.random.default_rng(ctx.seed)
     n = 100 if ctx.quick else 400
-    az = rng.uniform(*surfaces.SPHERE_AZIMUTH[[0, -1]], n)
-    po = rng.uniform(*surfaces.SPHERE_POLAR[[0, -1]], n)
+    az = rng.uniform(surfaces.SPHERE_AZIMUTH[0], surfaces.SPHERE_AZIMUTH[-1], n)
+    po = rng.uniform(surfaces.SPHERE_POLAR[0], surfaces.SPHERE_POLAR[-1], n)
     T = np.stack([np.sin(po) * np.cos(az), np.sin(po) * np.sin(az), np.cos(po)], -1)
     flat = W.reshape(-1, 3)
     for free, given, pname in ((2, [0, 1], "P = diag(1,1,0)"), (0, [1, 2], "P = diag(0,1,1)")):
@@ -102,7 +105,7 @@ def fig_4_7(ctx: Context) -> Result:
         Q[:, free] = np.nan
         comp = model.complete(Q)
 
-        def rms(p, target=T[:, free]):
+        def rms(p: ArrayLike, target: NDArray[np.float64] = T[:, free]) -> float:
             return float(np.sqrt(np.mean((np.ravel(p) - target) ** 2)))
 
         label = f"x{free + 1}(x{given[0] + 1}, x{given[1] + 1})"

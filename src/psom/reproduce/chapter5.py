@@ -10,7 +10,10 @@ polynomial manifold bends beyond the training range.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import NDArray
 
 from ..manifold import PSOM
 from ..tasks import toymaps
@@ -18,12 +21,12 @@ from . import Context, Result, experiment
 from ._common import add_baselines, plt_or_none
 
 
-def _model(W) -> PSOM:
+def _model(W: NDArray[np.float64]) -> PSOM:
     n = W.shape[0]
     return PSOM(W, [np.linspace(0.0, 1.0, n)] * (W.ndim - 1))
 
 
-def _rms(pred, truth) -> float:
+def _rms(pred: NDArray[np.float64], truth: NDArray[np.float64]) -> float:
     return float(np.sqrt(np.mean(np.sum((pred - truth) ** 2, axis=-1))))
 
 
@@ -42,7 +45,8 @@ def _multiple_solutions(model: PSOM, targets: np.ndarray) -> float:
     return float(np.mean(np.any(pair, axis=(1, 2))))
 
 
-def _grid_figure(ctx, res, name, models, titles, k=15, scales=(1.0,)):
+def _grid_figure(ctx: Context, res: Result, name: str, models: Sequence[PSOM],
+                 titles: Sequence[str], k: int = 15, scales: Sequence[float] = (1.0,)) -> None:
     plt = plt_or_none(ctx)
     if plt is None:
         return

@@ -7,6 +7,7 @@ kind to the book's, not digit for digit.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..baselines import baseline_predictions, nrms
 from ..manifold import PSOM
@@ -20,13 +21,13 @@ def _model(n: int) -> PSOM:
                               finger.RANGES, [n] * 3, names=finger.NAMES)
 
 
-def _test_targets(seed: int, size: int) -> np.ndarray:
+def _test_targets(seed: int, size: int) -> NDArray[np.float64]:
     """Tip positions (size, 3) of joint angles drawn uniformly in the finger's ranges."""
     rng = np.random.default_rng(seed)
     return finger.forward(rng.uniform(finger.RANGES[:, 0], finger.RANGES[:, 1], (size, 3)))
 
 
-def _psom_inverse(model: PSOM, r: np.ndarray) -> np.ndarray:
+def _psom_inverse(model: PSOM, r: np.ndarray) -> NDArray[np.float64]:
     X = np.full((len(r), 9), np.nan)
     X[:, 6:] = r
     return model.complete(X).x[:, :3]

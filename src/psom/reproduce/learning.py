@@ -6,18 +6,19 @@ Fig. 4.8 and 4.9 (Sect. 4.4), 5.5 (Sect. 5.2) and 8.8 (Sect. 8.3).
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..fitting import fit
 from ..manifold import PSOM
 from ..tasks.barrel import barrel, barrel_grid, barrel_samples
-from ..tasks.puma import puma_problem
+from ..tasks.puma import PumaProblem, puma_problem
 from . import Context, Result, experiment
 from ._common import plt_or_none
 
 _GRID = np.linspace(-1.0, 1.0, 101)
 
 
-def _parabola_curve(model: PSOM) -> np.ndarray:
+def _parabola_curve(model: PSOM) -> NDArray[np.float64]:
     """Completion x1 -> x2 of a 1-D PSOM on a grid of x1 in [-1, 1]."""
     q = np.stack([_GRID, np.full_like(_GRID, np.nan)], axis=1)
     return model.complete(q, weights=[1.0, 0.0]).x[:, 1]
@@ -111,12 +112,12 @@ def fig_5_5(ctx: Context) -> Result:
     query = np.hstack([xin, np.full_like(xin, np.nan)])
     W, nodes = barrel_grid((3, 3, 3))
 
-    def error(model):
+    def error(model: PSOM) -> NDArray[np.float64]:
         out = model.complete(query).x[:, 3:]
         return np.linalg.norm(out - target, axis=1)
 
     regular = error(PSOM(W, nodes))
-    errs = {"direct": [], "fit": [], "fit 5^3 samples": []}
+    errs: dict[str, list[NDArray[np.float64]]] = {"direct": [], "fit": [], "fit 5^3 samples": []}
     for k in range(seeds):
         _, X = barrel_samples((3, 3, 3), jitter, random_state=ctx.seed + 1 + k)
         errs["direct"].append(error(PSOM(X, nodes)))
@@ -157,7 +158,8 @@ def fig_5_5(ctx: Context) -> Result:
     return res
 
 
-def _puma_errors(model: PSOM, arm, q, weights=None) -> tuple[float, float]:
+def _puma_errors(model: PSOM, arm: PumaProblem, q: NDArray[np.float64],
+                 weights: ArrayLike | None = None) -> tuple[float, float]:
     """Mean position error (mm) and joint-angle error (deg) of completing the angles of the
     poses of ``q`` (B, 3) on ``arm``, with metric ``weights`` (None: the model's default)."""
     goal = arm.queries(q)
@@ -203,22 +205,22 @@ def fig_8_8(ctx: Context) -> Result:
             cart[k, i], ang[k, i] = _puma_errors(model, arms[phase], tests[phase], inputs)
     c, a = cart.mean(axis=0), ang.mean(axis=0)
 
-    def at(t):
+    def at(t: int) -> int:
         return int(np.flatnonzero(marks == t)[0])
 
     label = lambda t: f"after {t} steps"  # noqa: E731
     res.add("noisy construction (0 steps)", "mean |dr|", None, c[0], "mm")
     res.add("noisy construction (0 steps)", "mean |dtheta|", None, a[0], "deg")
-    for t in sorted({min(50, half), min(100, half), half}):
-        res.add(label(t) + ", l_z = 200 mm", "mean |dr|", None, c[at(t)] if t < half else
-                jump[:, 0].mean(), "mm")
-        res.add(label(t) + ", l_z = 200 mm", "mean |dtheta|", None, a[at(t)] if t < half else
-                jump[:, 1].mean(), "deg")
+    for steps in sorted({min(50, half), min(100, half), half}):
+        res.add(label(steps) + ", l_z = 200 mm", "mean |dr|", None,
+                c[at(steps)] if steps < half else jump[:, 0].mean(), "mm")
+        res.add(label(steps) + ", l_z = 200 mm", "mean |dtheta|", None,
+                a[at(steps)] if steps < half else jump[:, 1].mean(), "deg")
     res.add(f"tool +150 mm, right after the change ({half} steps)", "mean |dr|", None,
             c[at(half)], "mm")
-    for t in (half + 100, 2 * half):
-        res.add(label(t) + ", l_z = 350 mm", "mean |dr|", None, c[at(t)], "mm")
-        res.add(label(t) + ", l_z = 350 mm", "mean |dtheta|", None, a[at(t)], "deg")
+    for steps in (half + 100, 2 * half):
+        res.add(label(steps) + ", l_z = 350 mm", "mean |dr|", None, c[at(steps)], "mm")
+        res.add(label(steps) + ", l_z = 350 mm", "mean |dtheta|", None, a[at(steps)], "deg")
     q = arms[0].sample_angles(n_test, np.random.default_rng(ctx.seed + 99))
     res.add("noise-free 3x3x3 C-PSOM, l_z = 200 mm (no learning)", "mean |dr|", None,
             _puma_errors(clean, arms[0], q)[0], "mm")

@@ -8,7 +8,11 @@ baselines of `psom.baselines`, fitted on exactly the PSOM's samples.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from types import ModuleType
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..baselines import BASELINES, nrms
 from ..llm import LocalLinearMap
@@ -27,7 +31,7 @@ RLC_MARGIN = 1.0
 RLC_GP_MAX = 700
 
 
-def _bell_models(n: int, lam: float, subgrids):
+def _bell_models(n: int, lam: float, subgrids: Iterable[int]) -> dict[str, PSOM]:
     """PSOM, C-PSOM and L-PSOMs on the same n x n equidistant samples of Eq. 6.1."""
     f = lambda q: bell.bell(q, lam)  # noqa: E731
     base = PSOM.from_function(f, [bell.RANGE] * 2, [n, n])
@@ -52,7 +56,7 @@ def fig_6_6(ctx: Context) -> Result:
     for lam in (0.3, 0.5):
         goal = bell.bell(T, lam)[:, 0]
 
-        def score(pred, goal=goal):
+        def score(pred: NDArray[np.float64], goal: NDArray[np.float64] = goal) -> float:
             return float(np.sqrt(np.mean((pred[:, 0] - goal) ** 2)))
 
         for n in ns:
@@ -107,7 +111,8 @@ def fig_6_6(ctx: Context) -> Result:
 LLM_LATTICES = ((3,), (5, 3), (13, 5))
 
 
-def _llm_variants(shape, train_in, train_out, seed: int) -> dict[str, np.ndarray]:
+def _llm_variants(shape: tuple[int, ...], train_in: ArrayLike, train_out: ArrayLike,
+                  seed: int) -> dict[str, LocalLinearMap]:
     """Winner-takes-all LLM and its two soft-max blends, fitted on the same samples."""
     # Soft-max widths: half a unit's share of the square (input blend), half a lattice
     # step (lattice blend, Eq. 3.6 in the index space as Sect. 3.8 describes it).
@@ -130,7 +135,7 @@ def fig_6_8(ctx: Context) -> Result:
     goal = bell.bell(T, lam)
     score = lambda pred: float(np.sqrt(np.mean((pred[:, :1] - goal) ** 2)))  # noqa: E731
     models = _bell_models(n, lam, (2,))
-    surfaces = {}
+    surfaces: dict[str, PSOM | LocalLinearMap] = {}
     for name, model in models.items():
         out = model.complete(np.c_[T, np.full(n_test, np.nan)])
         res.add(f"{name} {n}x{n} ({n * n} samples)", "RMS", None, score(out.x[:, 2:]))
@@ -169,7 +174,8 @@ def fig_6_8(ctx: Context) -> Result:
     return res
 
 
-def _figure_6_8(ctx: Context, res: Result, plt, lam: float, surfaces: dict) -> None:
+def _figure_6_8(ctx: Context, res: Result, plt: ModuleType, lam: float,
+                surfaces: dict[str, PSOM | LocalLinearMap]) -> None:
     """Surface plots: the goal, the 5x5 PSOMs and the winner-takes-all LLMs (Fig. 6.7-6.8)."""
     g = np.linspace(*bell.RANGE, 41)
     G = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
@@ -192,7 +198,7 @@ def _figure_6_8(ctx: Context, res: Result, plt, lam: float, surfaces: dict) -> N
     ctx.savefig(fig, "fig-6.8", res)
 
 
-def _rlc_model(n: int, subgrid: int | None, coordinates: str):
+def _rlc_model(n: int, subgrid: int | None, coordinates: str) -> PSOM:
     base = PSOM.from_function(rlc.impedance, rlc.RANGES, [n] * 4, spacing="chebyshev",
                               names=rlc.NAMES)
     nodes = base.nodes if coordinates == "chebyshev" else None
@@ -249,7 +255,8 @@ def table_6_1(ctx: Context) -> Result:
     return res
 
 
-def _rlc_baselines(res: Result, ctx: Context, n: int, T, goal) -> None:
+def _rlc_baselines(res: Result, ctx: Context, n: int, T: NDArray[np.float64],
+                   goal: NDArray[np.float64]) -> None:
     """Baseline rows on the n^4 Chebyshev samples that the PSOM rows with this n use."""
     W = PSOM.from_function(rlc.impedance, rlc.RANGES, [n] * 4, spacing="chebyshev").weights
     W = W.reshape(-1, 6)

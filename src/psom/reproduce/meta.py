@@ -6,7 +6,11 @@ the notes of each experiment say what differs from the book's real set-up.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..baselines import BASELINES, baseline_predictions, nrms
 from ..manifold import PSOM
@@ -20,7 +24,7 @@ from . import Context, Result, experiment
 from ._common import rng as seeded_rng
 
 
-def _nan(n: int, k: int) -> np.ndarray:
+def _nan(n: int, k: int) -> NDArray[np.float64]:
     return np.full((n, k), np.nan)
 
 
@@ -34,18 +38,20 @@ _DEPTH = (2.0, 4.0)
 _SEARCH = {"margin": 0.1, "max_iter": 200}
 
 
-def _chain(x2: np.ndarray, omega: np.ndarray) -> np.ndarray:
+def _chain(x2: np.ndarray, omega: np.ndarray) -> NDArray[np.float64]:
     """T-Box (i): four homogeneous transforms Trans(z) Rz(phi) Ry(theta) Rx(psi)."""
     return transform(pose(*omega), x2)
 
 
-def _matrix(x2: np.ndarray, omega: np.ndarray) -> np.ndarray:
+def _matrix(x2: np.ndarray, omega: np.ndarray) -> NDArray[np.float64]:
     """T-Box (ii): x1 = A x2 + b with the 12 coefficients of the 3 x 4 matrix [A | b]."""
     A = omega.reshape(3, 4)
     return x2 @ A[:, :3].T + A[:, 3]
 
 
-def _context_lattice(axes):
+def _context_lattice(axes: Sequence[ArrayLike]
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                                NDArray[np.float64]]:
     """Prototype poses (81, 4), corner images (81, 16), frames (81, 4, 4), corners (81, 8, 3)."""
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 4)
     frames = pose(*grid.T)
@@ -53,7 +59,11 @@ def _context_lattice(axes):
             transform(frames[:, None], cube.CORNERS))
 
 
-def _table_9_1_rows(res, variants, book, tag, contexts, axes, test, observed, x2) -> None:
+def _table_9_1_rows(res: Result,
+                    variants: dict[str, tuple[PSOMTBox | FunctionTBox, NDArray[np.float64]]],
+                    book: Mapping[str, Sequence[float]], tag: str, contexts: NDArray[np.float64],
+                    axes: Sequence[ArrayLike], test: NDArray[np.float64],
+                    observed: NDArray[np.float64], x2: NDArray[np.float64]) -> None:
     """Invest one Meta-PSOM per T-Box on the prototype lattice ``axes``; add the RMS rows."""
     n_points = len(x2)
     for label, (tbox, omegas) in variants.items():
@@ -97,7 +107,7 @@ def table_9_1(ctx: Context) -> Result:
                 ", C-sampled": [chebyshev(3, -_ANGLE, _ANGLE)] * 3 + [chebyshev(3, *_DEPTH)]}
     for tag, axes in lattices.items():
         grid, contexts, frames, corners_x1 = _context_lattice(axes)
-        variants = {
+        variants: dict[str, tuple[PSOMTBox | FunctionTBox, NDArray[np.float64]]] = {
             "(i) (phi, theta, psi, z)": (FunctionTBox(_chain, grid[0]), grid),
             "(ii) {A_ij}": (FunctionTBox(_matrix, frames[0, :3].ravel()),
                             frames[:, :3].reshape(len(grid), 12)),
@@ -171,7 +181,8 @@ def _baseline_methods(ctx: Context) -> tuple[str, ...]:
     return ("RBF", "RGI") if ctx.quick else BASELINES
 
 
-def _t_psom_errors(model: PSOM, X: np.ndarray, U: np.ndarray, U_seen: np.ndarray):
+def _t_psom_errors(model: PSOM, X: np.ndarray, U: np.ndarray, U_seen: np.ndarray
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Cartesian error of u -> x and pixel error of x -> u for one T-PSOM (mm, pixel)."""
     n = len(X)
     x = model.complete(np.column_stack([_nan(n, 2), U_seen])).x[:, :2]
@@ -179,13 +190,17 @@ def _t_psom_errors(model: PSOM, X: np.ndarray, U: np.ndarray, U_seen: np.ndarray
     return x - X[:, :2], u - U
 
 
-def _minus(pred: np.ndarray | None, truth: np.ndarray) -> np.ndarray | None:
+def _minus(pred: np.ndarray | None, truth: np.ndarray) -> NDArray[np.float64] | None:
     """Error vectors of a baseline's predictions (None where the method did not apply)."""
     return None if pred is None else pred - truth
 
 
 def _pair_baselines(ctx: Context, samples: np.ndarray, queries_x: np.ndarray,
-                    queries_u: np.ndarray, *, grid=None, context=None, context_q=None):
+                    queries_u: np.ndarray, *,
+                    grid: Sequence[Sequence[float] | NDArray[np.float64]] | None = None,
+                    context: NDArray[np.float64] | None = None,
+                    context_q: NDArray[np.float64] | None = None
+                    ) -> dict[str, tuple[NDArray[np.float64] | None, NDArray[np.float64] | None]]:
     """Baseline (u -> x, x -> u) predictions from [x, y, u, v] samples (N, 4).
 
     With ``context`` (N, c) / ``context_q`` (T, c) the context is an extra input.
@@ -207,6 +222,7 @@ def table_9_2(ctx: Context) -> Result:
     n_cameras, n_points = (3, 30) if ctx.quick else (10, 100)
     setup = MonocularSetup()
     res = Result()
+    book: dict[tuple[str | None, str], tuple[float | None, float | None]]
     book = {("direct", "ux"): (2.2, 0.021), ("meta", "ux"): (3.8, 0.036),
             ("direct", "xu"): (1.2, 0.016), ("meta", "xu"): (2.2, 0.028)}
     directions = (("ux", "pixel u -> x: Cartesian error", "mm"),
@@ -227,10 +243,10 @@ def table_9_2(ctx: Context) -> Result:
         rows.update({f"tuned{k}": f"T-PSOM with Meta-PSOM + {k} on-line steps, {tag}"
                      for k in _FINE_STEPS})
         rows["nearest"] = f"nearest prototype T-PSOM, {tag}"
-        errs = {key: [] for key in rows}
-        base = {}                             # (label) -> list of (ux, xu) error pairs
-        targets = {"ux": [], "xu": []}
-        queries = {"x": [], "u": [], "c": []}
+        errs: dict[str, list[tuple[Any, Any]]] = {key: [] for key in rows}
+        base: dict[str, list[tuple[Any, Any]]] = {}  # (label) -> list of (ux, xu) error pairs
+        targets: dict[str, list[NDArray[np.float64]]] = {"ux": [], "xu": []}
+        queries: dict[str, list[NDArray[np.float64]]] = {"x": [], "u": [], "c": []}
         converged = 0
         for r, a in setup.random_positions(n_cameras, rng):
             cam = setup.camera(r, a)
@@ -243,8 +259,8 @@ def table_9_2(ctx: Context) -> Result:
             direct = setup.t_psom(cam, noise, rng)
             # the pixel "truth" of x -> u is itself a detection, as in the real set-up
             truth = U_seen if noise else U
-            for key, model in (("direct", direct), ("meta", tbox.psom), ("nearest", nearest)):
-                errs[key].append(_t_psom_errors(model, X, truth, U_seen))
+            for kind, model in (("direct", direct), ("meta", tbox.psom), ("nearest", nearest)):
+                errs[kind].append(_t_psom_errors(model, X, truth, U_seen))
             # further observations of the same camera position: the robot visits random
             # table points and the camera detects the tip (with the same noise)
             X_more = setup.random_points(_FINE_STEPS[-1], tune_rng)
@@ -272,7 +288,8 @@ def table_9_2(ctx: Context) -> Result:
                                                       context_q=Cq).items():
             base[f"{name} on the 81 prototype samples, u_ref as input, {tag}"] = [
                 (_minus(x_pred, Xq), _minus(u_pred, truth_all))]
-        labelled = [(rows[k], errs[k], k) for k in rows] + [(k, v, None) for k, v in base.items()]
+        labelled: list[tuple[str, list[tuple[Any, Any]], str | None]] = (
+            [(rows[k], errs[k], k) for k in rows] + [(k, v, None) for k, v in base.items()])
         for label, err_list, key in labelled:
             for j, (direction, what, unit) in enumerate(directions):
                 if err_list[0][j] is None:
@@ -319,7 +336,7 @@ _X, _THETA, _U = slice(0, 3), slice(3, 9), slice(9, 13)
 
 
 def _stereo_errors(setup: StereoSetup, model: PSOM, X: np.ndarray, U: np.ndarray,
-                   U_seen: np.ndarray) -> dict[str, np.ndarray]:
+                   U_seen: np.ndarray) -> dict[str, NDArray[np.float64]]:
     """Error vectors of u -> x (mm), x -> u (pixel, both cameras) and u -> theta -> x (mm)."""
     n = len(X)
     q = np.full((n, model.d), np.nan)
@@ -363,10 +380,10 @@ def table_9_3(ctx: Context) -> Result:
         tbox = PSOMTBox(setup.t_psom([setup.camera(0, 0, 0), setup.camera(1, 0, 0)]),
                         ["uL", "vL", "uR", "vR"])
         tag = "+-1 pixel noise" if noise else "noise-free"
-        errs = {"direct": [], "meta": []}
-        base: dict[str, list] = {}
-        targets = {"ux": [], "xu": [], "ut": []}
-        queries = {"x": [], "u": [], "c": [], "truth": []}
+        errs: dict[str, list[dict[str, Any]]] = {"direct": [], "meta": []}
+        base: dict[str, list[dict[str, Any]]] = {}
+        targets: dict[str, list[NDArray[np.float64]]] = {"ux": [], "xu": [], "ut": []}
+        queries: dict[str, list[NDArray[np.float64]]] = {"x": [], "u": [], "c": [], "truth": []}
         converged = 0
         for _ in range(n_setups):
             cams = [setup.camera(side, *rng.uniform(-1, 1, 2)) for side in (0, 1)]
@@ -391,9 +408,9 @@ def table_9_3(ctx: Context) -> Result:
             for name in methods:
                 base.setdefault(f"{name} on the same 27 samples, {tag}", []).append(
                     _stereo_baseline_errors(setup, fits, name, X, truth))
-            for key, value in (("x", X), ("u", U_seen), ("truth", truth),
-                               ("c", np.repeat(c[None], n_points, axis=0))):
-                queries[key].append(value)
+            for part, value in (("x", X), ("u", U_seen), ("truth", truth),
+                                ("c", np.repeat(c[None], n_points, axis=0))):
+                queries[part].append(value)
             targets["ux"].append(X)
             targets["ut"].append(X)
             targets["xu"].append(U)
@@ -415,7 +432,8 @@ def table_9_3(ctx: Context) -> Result:
         for name in methods:
             base[f"{name} on the 9 x 27 prototype samples, u_ref as input, {tag}"] = [
                 _stereo_baseline_errors(setup, fits, name, Xq, truth_q)]
-        labelled = ([(f"directly trained T-PSOM, {tag}", errs["direct"], "direct"),
+        labelled: list[tuple[str, list[dict[str, Any]], str | None]] = (
+                    [(f"directly trained T-PSOM, {tag}", errs["direct"], "direct"),
                      (f"T-PSOM with Meta-PSOMs, {tag}", errs["meta"], "meta")]
                     + [(k, v, None) for k, v in base.items()])
         for label, err_list, key in labelled:
@@ -467,7 +485,7 @@ def table_9_3(ctx: Context) -> Result:
 
 
 def _stereo_baseline_errors(setup: StereoSetup, fits: dict, name: str, X: np.ndarray,
-                            truth: np.ndarray) -> dict[str, np.ndarray | None]:
+                            truth: np.ndarray) -> dict[str, NDArray[np.float64] | None]:
     """Error vectors of one baseline in the three directions (None where it did not apply)."""
     theta = fits["ut"].get(name)
     return {"ux": _minus(fits["ux"].get(name), X), "xu": _minus(fits["xu"].get(name), truth),

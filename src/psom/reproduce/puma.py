@@ -13,11 +13,18 @@ grid samples, inverted (pose -> angles), and scored the same way.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from types import ModuleType
+from typing import Any
+
 import numpy as np
+from numpy.typing import NDArray
 
 from ..baselines import baseline_predictions, nrms, spread
 from ..local import LocalPSOM
+from ..manifold import PSOM
 from ..tasks import puma
+from ..tasks.puma import PumaProblem
 from . import Context, Result, experiment
 from ._common import plt_or_none, rng
 
@@ -51,7 +58,8 @@ _BASELINE_NOTE = ("'<grid> samples, RBF/GP/MLP' rows: psom.baselines fitted to e
                   "per axis, linear at 3). --quick runs the RBF baseline only.")
 
 
-def _baselines(ctx: Context, model, problem, X, **options) -> dict[str, np.ndarray]:
+def _baselines(ctx: Context, model: PSOM, problem: PumaProblem, X: NDArray[np.float64],
+               **options: Any) -> dict[str, NDArray[np.float64]]:
     """Angles for the goal poses of ``X`` (B, d) from each baseline, trained pose -> angles
     on the PSOM's own samples."""
     samples = model.weights.reshape(-1, model.d)
@@ -61,8 +69,9 @@ def _baselines(ctx: Context, model, problem, X, **options) -> dict[str, np.ndarr
                                 methods=methods, **options)
 
 
-def _add_position_rows(res: Result, label: str, problem, q_pred, X,
-                       book=(None, None)) -> None:
+def _add_position_rows(res: Result, label: str, problem: PumaProblem,
+                       q_pred: NDArray[np.float64], X: NDArray[np.float64],
+                       book: Sequence[float | None] = (None, None)) -> None:
     """Table 8.3's quantities for predicted angles (B, 3): mean, NRMS, max position error."""
     goal = X[:, -3:]
     delta = problem.deviations(q_pred, X)["position"]
@@ -72,7 +81,9 @@ def _add_position_rows(res: Result, label: str, problem, q_pred, X,
     res.add(label, "max position error", None, err.max(), "mm")
 
 
-def _add_pose_rows(res: Result, label: str, problem, q_pred, X, book=(None,) * 6):
+def _add_pose_rows(res: Result, label: str, problem: PumaProblem, q_pred: NDArray[np.float64],
+                   X: NDArray[np.float64], book: Sequence[float | None] = (None,) * 6
+                   ) -> tuple[dict[str, NDArray[np.float64]], NDArray[np.float64]]:
     """Table 8.2's quantities for predicted angles (B, 6): mean and NRMS deviation of
     position, approach and normal, max position error, gross failures.
 
@@ -91,7 +102,8 @@ def _add_pose_rows(res: Result, label: str, problem, q_pred, X, book=(None,) * 6
     return dev, err
 
 
-def _add_forward_rows(res: Result, label: str, model, problem, q) -> None:
+def _add_forward_rows(res: Result, label: str, model: PSOM, problem: PumaProblem,
+                      q: NDArray[np.float64]) -> None:
     """Forward direction q -> r on the same grid: the PSOM's w(q) beside RGI."""
     samples = model.weights.reshape(-1, model.d)
     k = problem.dof
@@ -143,11 +155,12 @@ def table_8_3(ctx: Context) -> Result:
     return res
 
 
-def _add_smoothness_rows(res: Result, book, means) -> None:
+def _add_smoothness_rows(res: Result, book: Mapping[tuple[int, str], tuple[float, ...]],
+                         means: Mapping[tuple[int, str], float]) -> None:
     """How far the 4^3 mean error lies above the log-linear interpolation of the 3^3 and
     5^3 rows, in the book's numbers and in ours: the book's 4^3 rows are off ours while
     its 3^3 and 5^3 rows agree, and this ratio shows the kink is in the book's own table."""
-    def ratio(mean, spacing):
+    def ratio(mean: Mapping[tuple[int, str], float], spacing: str) -> float:
         return mean[4, spacing] / np.sqrt(mean[3, spacing] * mean[5, spacing])
 
     book_means = {key: values[0] for key, values in book.items()}
@@ -275,7 +288,9 @@ def table_8_2(ctx: Context) -> Result:
     return res
 
 
-def _figure_8_7(ctx: Context, res: Result, plt, problem, goal, err, delta) -> None:
+def _figure_8_7(ctx: Context, res: Result, plt: ModuleType, problem: PumaProblem,
+                goal: NDArray[np.float64], err: NDArray[np.float64],
+                delta: NDArray[np.float64]) -> None:
     """Fig. 8.7: test positions with their deviations (double size) and the arm at mid range."""
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")

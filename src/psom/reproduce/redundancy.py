@@ -10,10 +10,14 @@ reserve; the final stage uses the position weights alone.
 
 from __future__ import annotations
 
+from types import ModuleType
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..modulation import WeightSchedule, augment, complete_modulated, discomfort
 from ..tasks import puma
+from ..tasks.puma import PumaProblem
 from . import Context, Result, experiment
 from ._common import plt_or_none, rng
 
@@ -109,12 +113,14 @@ def sect_8_4(ctx: Context) -> Result:
     return res
 
 
-def _position_error(problem, q, goal) -> np.ndarray:
+def _position_error(problem: PumaProblem, q: ArrayLike,
+                    goal: NDArray[np.float64]) -> NDArray[np.float64]:
     """|r(q) - goal| in mm after the true forward kinematics, shape (B,)."""
     return np.linalg.norm(problem.features(q)[:, :3] - goal, axis=1)
 
 
-def _plot(ctx: Context, res: Result, plt, problem, qs: np.ndarray) -> None:
+def _plot(ctx: Context, res: Result, plt: ModuleType, problem: PumaProblem,
+          qs: NDArray[np.float64]) -> None:
     """Fig. 8.11d: the arm at every stage, equal axes, plus the joint angles per stage."""
     frames = problem.chain.frames(problem.full_angles(qs))  # (T, links + 2, 4, 4)
     pts = 1000.0 * frames[..., :3, 3]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import html
 import os
 import platform
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -89,7 +90,7 @@ def html_page(runs: list[Run], directory: Path, *, command: str, quick: bool) ->
     """The same report as one self-contained HTML page (figures linked, not inlined)."""
     esc = html.escape
 
-    def table(header, rows):
+    def table(header: Sequence[str], rows: Iterable[Sequence[object]]) -> str:
         head = "".join(f"<th>{esc(h)}</th>" for h in header)
         body = "".join("<tr>" + "".join(f"<td>{esc(str(c))}</td>" for c in row) + "</tr>"
                        for row in rows)
@@ -125,7 +126,7 @@ def html_page(runs: list[Run], directory: Path, *, command: str, quick: bool) ->
     return "\n".join(parts) + "\n"
 
 
-def write_report(runs: list[Run], directory, *, command: str, quick: bool = False,
+def write_report(runs: list[Run], directory: str | Path, *, command: str, quick: bool = False,
                  stem: str = "reproduction") -> tuple[Path, Path]:
     """Write ``directory/stem.md`` and ``directory/stem.html``; returns both paths."""
     directory = Path(directory)

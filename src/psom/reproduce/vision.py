@@ -4,8 +4,10 @@ finger-tip finder (Sect. 7.3)."""
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable, Iterable
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..baselines import nrms
 from ..manifold import PSOM
@@ -32,7 +34,7 @@ def sect_7_1(ctx: Context) -> Result:
     pairs = list(itertools.combinations(range(7), 2))
     Q = np.full((len(pairs) * n, 17), np.nan)
     for i, (a, b) in enumerate(pairs):
-        cols = [3 + 2 * a, 4 + 2 * a, 3 + 2 * b, 4 + 2 * b]
+        cols: list[int] | NDArray[np.integer] = [3 + 2 * a, 4 + 2 * a, 3 + 2 * b, 4 + 2 * b]
         Q[i * n:(i + 1) * n, cols] = X[:, cols]
     T = np.tile(X, (len(pairs), 1))
     comp = model.complete(Q)
@@ -73,7 +75,8 @@ def sect_7_1(ctx: Context) -> Result:
 
 
 # ---------------------------------------------------------------------- Sect. 7.2
-def _cube_model(shape, span_deg, z_range, fixed_z, spacing="equidistant"):
+def _cube_model(shape: tuple[int, ...], span_deg: float, z_range: tuple[float, float],
+                fixed_z: float | None, spacing: str = "equidistant") -> PSOM:
     half = np.radians(span_deg) / 2
     ranges = [(-half, half)] * 3
     if len(shape) == 4:
@@ -88,7 +91,8 @@ def _cube_model(shape, span_deg, z_range, fixed_z, spacing="equidistant"):
     return PSOM(W, rot.nodes)
 
 
-def _cube_poses(rng, n, span_deg, z_range, fixed_z):
+def _cube_poses(rng: np.random.Generator, n: int, span_deg: float, z_range: tuple[float, float],
+                fixed_z: float | None) -> NDArray[np.float64]:
     half = np.radians(span_deg) / 2
     P = rng.uniform([-half] * 3 + [z_range[0]], [half] * 3 + [z_range[1]], (n, 4))
     if fixed_z is not None:
@@ -96,14 +100,15 @@ def _cube_poses(rng, n, span_deg, z_range, fixed_z):
     return P
 
 
-def _points_query(X, points):
+def _points_query(X: NDArray[np.float64], points: Iterable[int]
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     cols = np.concatenate([[4 + 2 * i, 5 + 2 * i] for i in points])
     Q = np.full_like(X, np.nan)
     Q[:, cols] = X[:, cols]
     return Q, cols
 
 
-def _pose_errors(comp_x, X):
+def _pose_errors(comp_x: NDArray[np.float64], X: NDArray[np.float64]) -> dict[str, float]:
     ang = np.degrees(np.mean(np.abs(comp_x[:, :3] - X[:, :3]), axis=0))
     n, o = comp_x[:, cube.N_COLUMNS], comp_x[:, cube.O_COLUMNS]
     u = (comp_x[:, cube.U_COLUMNS] - X[:, cube.U_COLUMNS]).reshape(-1, 8, 2)
@@ -196,9 +201,11 @@ def table_7_1(ctx: Context) -> Result:
             res.add(label, quantity, b, err[key], unit)
         if r < 2 and spacing == "equidistant":
             W = model.weights.reshape(-1, model.d)
+            def angle_error(p: NDArray[np.float64], X: NDArray[np.float64] = X) -> float:
+                return float(np.degrees(np.mean(np.abs(p - X[:, :4])[:, :3])))
+
             add_baselines(res, ctx, f"{label}", "<|dphi|>, <|dtheta|>, <|dpsi|> mean",
-                          lambda p, X=X: float(np.degrees(np.mean(np.abs(p - X[:, :4])[:, :3]))),
-                          W[:, cols], W[:, :4], X[:, cols], unit="deg")
+                          angle_error, W[:, cols], W[:, :4], X[:, cols], unit="deg")
             res.add(f"{label} PSOM", "<|dphi|>, <|dtheta|>, <|dpsi|> mean", None,
                     np.mean([err["dphi"], err["dtheta"], err["dpsi"]]), "deg")
     res.notes.append(f"{n} random poses per row, uniform in the ranges; pinhole focal length = "
@@ -293,7 +300,7 @@ def sect_7_3(ctx: Context) -> Result:
     comp = model.complete(Q)
     truth = X[:, 9:]
 
-    def score(axis):
+    def score(axis: int) -> Callable[[NDArray[np.float64]], float]:
         return lambda p: nrms(p[:, axis:axis + 1], truth[:, axis:axis + 1])
 
     for axis, name, book in ((0, "x (horizontal)", 0.11), (1, "y (vertical)", 0.23)):

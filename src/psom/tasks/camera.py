@@ -163,7 +163,8 @@ def look_at(position: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1
     return R @ rot_z(roll)
 
 
-def project(points_camera: ArrayLike, focal: float, center: ArrayLike = (0.0, 0.0)) -> NDArray[np.float64]:
+def project(points_camera: ArrayLike, focal: float,
+            center: ArrayLike = (0.0, 0.0)) -> NDArray[np.float64]:
     """Pinhole projection of camera-frame points (..., 3) to pixels (..., 2).
 
     ``u = focal * x / z + center[0]``, ``v = focal * y / z + center[1]``. Points at or

@@ -59,7 +59,8 @@ SPHERE_AZIMUTH = np.radians([0.0, 45.0, 90.0])
 SPHERE_POLAR = np.radians([30.0, 60.0, 90.0])
 
 
-def sphere_octant(azimuth: ArrayLike = SPHERE_AZIMUTH, polar: ArrayLike = SPHERE_POLAR) -> NDArray[np.float64]:
+def sphere_octant(azimuth: ArrayLike = SPHERE_AZIMUTH,
+                  polar: ArrayLike = SPHERE_POLAR) -> NDArray[np.float64]:
     """A 3x3 SOM-like mesh on the unit sphere in the octant x1, x2, x3 >= 0 (Fig. 4.7a).
 
     Node (i, j) sits at azimuth ``azimuth[i]`` and polar angle ``polar[j]``: a mesh

@@ -138,7 +138,8 @@ class MonocularSetup:
         return PSOM(W, names=["x", "y", "u", "v"])
 
 
-def puma_angles(chain: DHChain, positions: ArrayLike, rotation: ArrayLike, q0: ArrayLike) -> NDArray[np.float64]:
+def puma_angles(chain: DHChain, positions: ArrayLike, rotation: ArrayLike,
+                q0: ArrayLike) -> NDArray[np.float64]:
     """Joint angles that put the tool at ``positions`` (N, 3) (metres) with a fixed ``rotation``.
 
     Damped least squares (scipy) from ``q0`` (6,) for each point in turn, each starting
