@@ -117,11 +117,12 @@ class ManifoldEvaluator:
         R = (U2.reshape(self.g2.size, B * C2).T @ self._w2).reshape(B, C2 * self.k, -1)
         return np.matmul(R, U1.transpose(1, 0, 2)).reshape(B, C2, self.k, C1)
 
-    def value(self, s: np.ndarray) -> NDArray[np.float64]:
+    def value(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
         """w(s) for the selected components: ``s`` (B, m) -> (B, k)."""
         return self._contract(s, 0)[:, 0, :, 0]
 
-    def value_and_jacobian(self, s: np.ndarray) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def value_and_jacobian(self, s: NDArray[np.float64]
+                           ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """w(s) (B, k) and the Jacobian dw/ds (B, k, m)."""
         out = self._contract(s, 1)
         p = len(self.g1.axes)
@@ -130,7 +131,7 @@ class ManifoldEvaluator:
         J[:, :, p:] = out[:, 1:, :, 0].transpose(0, 2, 1)
         return out[:, 0, :, 0], J
 
-    def value_jacobian_hessian(self, s: np.ndarray
+    def value_jacobian_hessian(self, s: NDArray[np.float64]
                                ) -> tuple[NDArray[np.float64], NDArray[np.float64],
                                           NDArray[np.float64]]:
         """w(s) (B, k), Jacobian (B, k, m) and Hessian d2w/ds ds (B, k, m, m)."""
