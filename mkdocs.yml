@@ -27,6 +27,7 @@ nav:
       - scikit-learn estimator: api/sklearn.md
       - Dask completion: api/dask.md
       - Robot kinematics: api/kinematics.md
+      - Plotting: api/plot.md
       - Errors: api/errors.md
 
 hooks:

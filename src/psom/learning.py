@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._progress import progress_bar
 from .errors import NonFiniteError, PSOMError, ShapeError
 from .evaluation import ManifoldEvaluator
 from .manifold import PSOM
@@ -86,12 +87,22 @@ class SelfOrganized:
         Flat (C-order) index of each sample's best-matching node (Eq. 3.9).
     quantization_error : float
         Mean Euclidean distance of the samples to their best-matching reference vector.
+    history : ndarray, shape (T + 1,)
+        The quantization error of the initial lattice and after every update ("batch")
+        or every full pass over the samples ("online"); the last entry is
+        ``quantization_error``. Drawn by [`psom.plot.history`][].
     """
 
     model: PSOM
     weights: np.ndarray
     winners: np.ndarray
     quantization_error: float
+    history: np.ndarray
+
+
+def _mean_distance(sq_dist: np.ndarray, winners: np.ndarray) -> float:
+    """Mean distance of each sample to its winner, from the (samples, nodes) squared table."""
+    return float(np.mean(np.sqrt(sq_dist[np.arange(sq_dist.shape[0]), winners])))
 
 
 def _sq_distances(X: np.ndarray, W: np.ndarray) -> np.ndarray:
@@ -125,7 +136,7 @@ def _initial_weights(X: np.ndarray, shape, init: str, rng: np.random.Generator) 
 
 def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | None = None,
                   rate=(0.5, 0.01), sigma=None, init: str = "pca", random_state=None,
-                  names=None) -> SelfOrganized:
+                  names=None, progress: bool = False) -> SelfOrganized:
     """Order a lattice of reference vectors on data of unknown topology (Kohonen, Eq. 3.10).
 
     Parameters
@@ -157,11 +168,15 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
         Seed of the initialisation and the sample order (``np.random.default_rng``).
     names : sequence of d str, optional
         Component names of the returned PSOM.
+    progress : bool
+        Show a progress bar over the updates (needs tqdm, the ``[progress]`` extra;
+        silent without it).
 
     Returns
     -------
     SelfOrganized
-        ``model`` (the PSOM), ``weights``, ``winners`` and ``quantization_error``.
+        ``model`` (the PSOM), ``weights``, ``winners``, ``quantization_error`` and its
+        ``history``.
 
     Examples
     --------
@@ -188,30 +203,42 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
     lat = lattice_coordinates(shape).astype(float)
     lat_sq = np.sum((lat[:, None, :] - lat[None, :, :]) ** 2, axis=-1)  # (N, N)
     W = _initial_weights(X, shape, init, rng)
+    history = []
+    bar = progress_bar(steps, enabled=progress, desc="self-organize", unit="step")
     if method == "batch":
         for t in range(steps):
-            win = np.argmin(_sq_distances(X, W), axis=1)
+            dist = _sq_distances(X, W)
+            win = np.argmin(dist, axis=1)
+            history.append(_mean_distance(dist, win))
             h = np.exp(-lat_sq[:, win] / (2.0 * sig[t] ** 2))  # (nodes, samples)
             mass = h.sum(axis=1)
             # A node far from every winner (mass underflows) keeps its place.
             hit = mass > 1e-300
             W[hit] = (h[hit] @ X) / mass[hit, None]
+            bar.update()
     else:
         eps = _schedule(rate, steps, "rate", upper=1.0)
         order = np.concatenate([rng.permutation(X.shape[0])
                                 for _ in range(-(-steps // X.shape[0]))])[:steps]
         Wsq = np.sum(W * W, axis=1)
         for t, j in enumerate(order):
+            if t % X.shape[0] == 0:
+                # Once per pass: the full distance table costs as much as one batch step.
+                dist = _sq_distances(X, W)
+                history.append(_mean_distance(dist, np.argmin(dist, axis=1)))
+                bar.update(min(X.shape[0], steps - t))
             x = X[j]
             win = np.argmin(Wsq - 2.0 * (W @ x))
             h = eps[t] * np.exp(-lat_sq[win] / (2.0 * sig[t] ** 2))
             W += h[:, None] * (x - W)
             Wsq = np.sum(W * W, axis=1)
+    bar.close()
     dist = _sq_distances(X, W)
     win = np.argmin(dist, axis=1)
-    qe = float(np.mean(np.sqrt(dist[np.arange(X.shape[0]), win])))
+    qe = _mean_distance(dist, win)
+    history.append(qe)
     model = PSOM(W.reshape(shape + (X.shape[1],)), nodes, names=names)
-    return SelfOrganized(model, model.weights, win, qe)
+    return SelfOrganized(model, model.weights, win, qe, np.array(history))
 
 
 @dataclass
@@ -259,7 +286,7 @@ def _rates(rate, B: int, d: int) -> np.ndarray:
 
 
 def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
-          **options) -> Adaptation:
+          progress: bool = False, **options) -> Adaptation:
     """Supervised on-line adaptation of the reference vectors (Eq. 4.14), in place.
 
     For each training vector in turn: find the best match s* under the input metric,
@@ -288,6 +315,9 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
         for a schedule.
     rule : {"walter", "ritter"}
         Eq. 4.14 (stable) or Eq. 4.15 (unstable, for comparison).
+    progress : bool
+        Show a progress bar over the training vectors (needs tqdm, the ``[progress]``
+        extra; silent without it).
     **options
         [`psom.search.SearchOptions`][] fields for the best-match search.
 
@@ -327,6 +357,7 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
     err = np.empty(B)
     err_after = np.empty(B)
     conv = np.empty(B, dtype=bool)
+    bar = progress_bar(B, enabled=progress, desc="adapt", unit="sample")
     for t in range(B):
         xt, pt = Xz[t:t + 1, inputs], Pin[t:t + 1]
         ev = ManifoldEvaluator(model._bases, W.reshape(grid_shape), inputs)
@@ -346,5 +377,7 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
         S[t], conv[t] = s[0], ok[0]
         err[t] = np.sqrt(r @ r)
         err_after[t] = np.sqrt(r_after @ r_after)
+        bar.update()
+    bar.close()
     model._set_weights(W.reshape(grid_shape))
     return Adaptation(S, err, err_after, conv)

@@ -1,0 +1,286 @@
+"""Figures of PSOMs and their completions (needs matplotlib: ``pip install "psom[plots]"``).
+
+Every function draws on ``ax`` (a new figure's axes when None: 3-D axes for three
+components) and returns the axes, so figures compose with ordinary matplotlib code:
+
+* [`lattice`][psom.plot.lattice]: the manifold's grid lines w(s) along each lattice axis,
+  projected on two or three components, with the reference vectors, as the book draws its
+  PSOMs (works for [`LocalPSOM`][psom.LocalPSOM] too).
+* [`completions`][psom.plot.completions]: a batch's answers, coloured by their
+  [`Status`][psom.Status].
+* [`residuals`][psom.plot.residuals]: the distribution of a batch's residuals, with
+  ``residual_tol`` marked.
+* [`history`][psom.plot.history]: the errors recorded by [`psom.adapt`][] or the
+  quantization errors recorded by [`psom.self_organize`][].
+
+Examples
+--------
+>>> import matplotlib
+>>> matplotlib.use("Agg")
+>>> from psom import PSOM
+>>> from psom.plot import lattice
+>>> model = PSOM.from_function(lambda s: s[:, :1] * s[:, 1:], [(0, 1), (0, 1)], (3, 3))
+>>> ax = lattice(model, [0, 2])
+>>> len(ax.lines)          # 3 grid curves per axis, and the reference vectors
+7
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .errors import PSOMError, ShapeError
+
+__all__ = ["lattice", "completions", "residuals", "history", "STATUS_COLORS"]
+
+#: Colour of each completion status (by ``Status`` value): matched, extrapolated, nearest
+#: point of the manifold, not converged.
+STATUS_COLORS = ("tab:green", "tab:orange", "tab:red", "0.35")
+
+
+def _pyplot():
+    try:
+        import matplotlib.pyplot as plt
+    except ImportError as exc:
+        raise ImportError("psom.plot needs matplotlib: pip install 'psom[plots]'") from exc
+    return plt
+
+
+def _axes(ax, dims: int):
+    """``ax``, or new axes (3-D for three components); refuses 2-D axes for a 3-D plot."""
+    if ax is None:
+        fig = _pyplot().figure()
+        return fig.add_subplot(111, projection="3d" if dims == 3 else None)
+    if dims == 3 and getattr(ax, "name", "") != "3d":
+        raise PSOMError("three components need 3-D axes (projection='3d'); "
+                        f"got {type(ax).__name__} named {getattr(ax, 'name', '?')!r}")
+    return ax
+
+
+def _columns(components, names: Sequence[str] | None, d: int) -> list[int]:
+    """Component indices from names or indices: 2 or 3 distinct components of d."""
+    if isinstance(components, (str, int, np.integer)):
+        components = [components]
+    cols = []
+    for c in components:
+        if isinstance(c, str):
+            if names is None or c not in names:
+                raise PSOMError(f"components: no component named {c!r}; "
+                                f"expected one of {list(names or [])} or an index")
+            cols.append(list(names).index(c))
+        elif isinstance(c, (int, np.integer)) and -d <= c < d:
+            cols.append(int(c) % d)
+        else:
+            raise PSOMError(f"components: got {c!r}; expected a name or an index in [0, {d})")
+    if len(cols) not in (2, 3) or len(set(cols)) != len(cols):
+        raise ShapeError(f"components: need 2 or 3 distinct components, got {list(components)}")
+    return cols
+
+
+def _label(ax, cols: list[int], names: Sequence[str] | None) -> None:
+    labels = [names[c] if names is not None else f"x{c + 1}" for c in cols]
+    setters = (ax.set_xlabel, ax.set_ylabel, getattr(ax, "set_zlabel", None))
+    for setter, text in zip(setters, labels):
+        setter(text)
+
+
+def _draw(ax, points: np.ndarray, fmt: str = "-", **style):
+    """``ax.plot`` of (P, 2 or 3) points."""
+    return ax.plot(*points.T, fmt, **style)
+
+
+def lattice(model, components, ax=None, *, lines: int | None = None, samples: int = 20,
+            extend: float = 0.0, nodes: str | None = "points", **style):
+    """Draw the manifold's grid: w(s) evaluated densely along lines parallel to each axis of S.
+
+    Parameters
+    ----------
+    model : PSOM or LocalPSOM
+    components : sequence of 2 or 3 names or indices
+        The embedding components to project on (x, y[, z]).
+    ax : matplotlib Axes, optional
+        Where to draw; 3-D axes for three components. Default: a new figure.
+    lines : int, optional
+        Grid curves per axis, evenly spaced in s. Default: one through every node, so
+        the curves pass through the reference vectors (as in the book's figures).
+    samples : int
+        Points per curve and node interval (the curves are drawn as polylines).
+    extend : float
+        Widen the drawn parameter range by this fraction of the node span at each end,
+        to show how the manifold extrapolates (0: the node box).
+    nodes : {"points", "lattice", None}
+        Mark the reference vectors w_a, join them by straight lattice lines as well
+        ("lattice"), or draw the manifold only (None).
+    **style
+        Passed to ``ax.plot`` for the grid curves (default: thin, colour "C0").
+
+    Returns
+    -------
+    Axes
+        ``ax.lines`` holds the grid curves first (axis 1's, then axis 2's, ...), then the
+        reference vectors.
+    """
+    cols = _columns(components, model.names, model.d)
+    if nodes not in ("points", "lattice", None):
+        raise PSOMError(f"nodes must be 'points', 'lattice' or None, got {nodes!r}")
+    if int(samples) != samples or samples < 1:
+        raise PSOMError(f"samples must be a positive integer, got {samples!r}")
+    if lines is not None and (int(lines) != lines or lines < 2):
+        raise PSOMError(f"lines must be an integer >= 2 (or None: one per node), got {lines!r}")
+    ax = _axes(ax, len(cols))
+    style = {"color": "C0", "lw": 0.8, **style}
+    lower = np.array([a[0] for a in model.nodes])
+    upper = np.array([a[-1] for a in model.nodes])
+    lower, upper = lower - extend * (upper - lower), upper + extend * (upper - lower)
+    if lines is None:
+        levels = [np.asarray(a, dtype=float) for a in model.nodes]
+        if extend:
+            levels = [np.concatenate([[lo], a, [hi]]) for a, lo, hi in zip(levels, lower, upper)]
+    else:
+        levels = [np.linspace(lo, hi, int(lines)) for lo, hi in zip(lower, upper)]
+    for v in range(model.m):
+        along = np.linspace(lower[v], upper[v], samples * (model.shape[v] - 1) + 1)
+        others = [levels[u] if u != v else along for u in range(model.m)]
+        grid = np.stack(np.meshgrid(*others, indexing="ij"), axis=-1)
+        curves = np.moveaxis(model(grid, cols), v, -2).reshape(-1, along.size, len(cols))
+        for curve in curves:
+            _draw(ax, curve, **style)
+    if nodes is not None:
+        W = model.weights[..., cols]
+        _draw(ax, W.reshape(-1, len(cols)), "o", color="k", ms=3)
+        if nodes == "lattice":
+            for v in range(model.m):
+                for row in np.moveaxis(W, v, -2).reshape(-1, model.shape[v], len(cols)):
+                    _draw(ax, row, "-", color="k", lw=1.2)
+    _label(ax, cols, model.names)
+    return ax
+
+
+def _status(result) -> np.ndarray:
+    return np.atleast_1d(np.asarray(result.status, dtype=int))
+
+
+def completions(result, components, ax=None, *, names: Sequence[str] | None = None, **style):
+    """Scatter a batch's completions x, one colour per status, with a legend of the counts.
+
+    Parameters
+    ----------
+    result : Completion
+        A batch (or single) completion.
+    components : sequence of 2 or 3 names or indices
+        Components of x to project on; names need ``names`` (the model's ``names``).
+    ax : matplotlib Axes, optional
+        Where to draw; 3-D axes for three components. Default: a new figure.
+    names : sequence of str, optional
+        Component names of the model that completed ``result``.
+    **style
+        Passed to ``ax.scatter`` (default marker size 6).
+
+    Returns
+    -------
+    Axes
+        One scatter collection per status present, labelled "matched (n)" and so on.
+    """
+    from .search import Status
+
+    x = np.atleast_2d(result.x)
+    cols = _columns(components, names, x.shape[1])
+    ax = _axes(ax, len(cols))
+    status = _status(result)
+    style = {"s": 6, **style}
+    for st in Status:
+        hit = status == st
+        if np.any(hit):
+            label = f"{st.name.lower().replace('_', ' ')} ({int(hit.sum())})"
+            ax.scatter(*x[hit][:, cols].T, color=STATUS_COLORS[st], label=label, **style)
+    ax.legend(title="status")
+    _label(ax, cols, names)
+    return ax
+
+
+def residuals(result, ax=None, *, residual_tol: float | None = None, bins: int = 40, **style):
+    """Histogram of a batch's residuals on a log scale, with ``residual_tol`` marked.
+
+    Parameters
+    ----------
+    result : Completion
+    ax : matplotlib Axes, optional
+    residual_tol : float, optional
+        The tolerance the batch was completed with (default: the
+        [`SearchOptions`][psom.SearchOptions] default); drawn as a dashed vertical line.
+    bins : int
+        Number of logarithmically spaced bins.
+    **style
+        Passed to ``ax.hist``.
+
+    Returns
+    -------
+    Axes
+        Residuals of exactly zero are counted in the lowest bin.
+    """
+    from .search import SearchOptions
+
+    if residual_tol is None:
+        residual_tol = SearchOptions().residual_tol
+    r = np.atleast_1d(np.asarray(result.residual, dtype=float))
+    r = r[np.isfinite(r)]
+    if r.size == 0:
+        raise PSOMError("residuals: the result holds no finite residual to plot")
+    positive = r[r > 0]
+    floor = min(positive.min() if positive.size else residual_tol, residual_tol) / 10.0
+    top = max(r.max(), residual_tol) * 10.0
+    r = np.maximum(r, floor)
+    ax = _axes(ax, 2)
+    ax.hist(r, bins=np.geomspace(floor, top, int(bins) + 1), **{"color": "C0", **style})
+    ax.set_xscale("log")
+    ax.axvline(residual_tol, color="k", ls="--", label=f"residual_tol = {residual_tol:g}")
+    ax.set_xlabel("residual")
+    ax.set_ylabel("queries")
+    ax.legend()
+    return ax
+
+
+def history(record, ax=None, **style):
+    """Plot a learning history: [`Adaptation`][psom.Adaptation] or
+    [`SelfOrganized`][psom.SelfOrganized].
+
+    Parameters
+    ----------
+    record : Adaptation, SelfOrganized or array_like
+        An ``Adaptation`` draws the error before each step and right after it; a
+        ``SelfOrganized`` its quantization error after every update; an array its values.
+    ax : matplotlib Axes, optional
+    **style
+        Passed to ``ax.plot`` of the main curve.
+
+    Returns
+    -------
+    Axes
+        Log-scaled y axis.
+    """
+    from .learning import Adaptation, SelfOrganized
+
+    ax = _axes(ax, 2)
+    if isinstance(record, Adaptation):
+        steps = np.arange(1, record.error.size + 1)
+        ax.plot(steps, record.error, **{"color": "C0", "lw": 0.8, "label": "before step",
+                                        **style})
+        ax.plot(steps, record.error_after, color="C1", lw=0.8, label="after step")
+        ax.set_xlabel("training vector")
+        ax.set_ylabel("|x - w(s*)|")
+        ax.legend()
+    elif isinstance(record, SelfOrganized):
+        qe = np.asarray(record.history)
+        ax.plot(np.arange(1, qe.size + 1), qe, **{"color": "C0", **style})
+        ax.set_xlabel("update")
+        ax.set_ylabel("quantization error")
+    else:
+        values = np.asarray(record, dtype=float)
+        if values.ndim != 1 or values.size == 0:
+            raise ShapeError(f"history: expected an Adaptation, a SelfOrganized or a 1-D "
+                             f"array, got shape {values.shape}")
+        ax.plot(np.arange(1, values.size + 1), values, **style)
+    ax.set_yscale("log")
+    return ax

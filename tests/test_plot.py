@@ -1,0 +1,144 @@
+"""psom.plot draws what it claims: artists are counted and compared, never pixels."""
+
+import sys
+
+import numpy as np
+import pytest
+
+matplotlib = pytest.importorskip("matplotlib")
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+import psom  # noqa: E402
+from psom import PSOM, LocalPSOM, PSOMError, ShapeError  # noqa: E402
+from psom import plot  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    yield
+    plt.close("all")
+
+
+def saddle(shape=(3, 4)):
+    return PSOM.from_function(lambda s: s[:, :1] * s[:, 1:], [(0.0, 1.0), (0.0, 2.0)], shape,
+                              names=["a", "b", "c"])
+
+
+def test_lattice_draws_one_curve_per_lattice_line_through_the_reference_vectors():
+    model = saddle()
+    ax = plot.lattice(model, ["a", "c"], samples=10)
+    # axis 1 lines: one per node of axis 2 (4), axis 2 lines: one per node of axis 1 (3)
+    assert len(ax.lines) == 4 + 3 + 1
+    first = ax.lines[0].get_xydata()
+    assert first.shape == (10 * 2 + 1, 2)
+    # every `samples`-th point of a curve is a node: the curve passes through w_a
+    np.testing.assert_allclose(first[::10], model.weights[:, 0][:, [0, 2]], atol=1e-12)
+    nodes = ax.lines[-1].get_xydata()
+    np.testing.assert_allclose(nodes, model.weights.reshape(-1, 3)[:, [0, 2]])
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("a", "c")
+
+
+def test_lattice_curves_follow_the_manifold_between_nodes():
+    model = saddle()
+    curve = plot.lattice(model, [1, 2], samples=7).lines[5].get_xydata()   # an axis-2 line
+    s = np.stack([np.full(curve.shape[0], 0.5), curve[:, 0]], axis=1)
+    np.testing.assert_allclose(curve[:, 1], model(s)[:, 2], atol=1e-12)
+
+
+def test_lattice_in_3d_with_lines_extension_and_node_polygons():
+    model = saddle()
+    ax = plot.lattice(model, [0, 1, 2], lines=5, extend=0.25, nodes="lattice")
+    assert ax.name == "3d"
+    assert len(ax.lines) == 5 + 5 + 1 + (4 + 3)
+    xs = np.concatenate([ln.get_data_3d()[0] for ln in ax.lines[:10]])
+    assert xs.min() == pytest.approx(-0.25) and xs.max() == pytest.approx(1.25)
+
+
+def test_lattice_of_a_local_psom_and_given_axes():
+    model = LocalPSOM.from_function(lambda s: np.sin(3 * s[:, :1]) * s[:, 1:],
+                                    [(0.0, 1.0), (0.0, 1.0)], (6, 5), subgrid=3)
+    fig, ax = plt.subplots()
+    assert plot.lattice(model, [0, 2], ax=ax, color="r") is ax
+    assert len(ax.lines) == 5 + 6 + 1
+    assert matplotlib.colors.same_color(ax.lines[0].get_color(), "r")
+    curve = ax.lines[0].get_xydata()
+    s = np.stack([curve[:, 0], np.zeros(curve.shape[0])], axis=1)
+    np.testing.assert_allclose(curve[:, 1], model(s)[:, 2], atol=1e-12)
+
+
+def test_lattice_refuses_bad_components_and_2d_axes_for_3_components():
+    model = saddle()
+    with pytest.raises(PSOMError, match="no component named 'z'"):
+        plot.lattice(model, ["a", "z"])
+    with pytest.raises(ShapeError, match="2 or 3 distinct"):
+        plot.lattice(model, [0, 0])
+    with pytest.raises(PSOMError, match="index in"):
+        plot.lattice(model, [0, 7])
+    fig, ax = plt.subplots()
+    with pytest.raises(PSOMError, match="3-D axes"):
+        plot.lattice(model, [0, 1, 2], ax=ax)
+    with pytest.raises(PSOMError, match="nodes must be"):
+        plot.lattice(model, [0, 1], nodes="stars")
+
+
+def test_history_of_adaptation_self_organization_and_an_array():
+    model = PSOM([[-1.0, 0.0], [0.0, 0.0], [1.0, 0.0]])
+    x1 = np.random.default_rng(0).uniform(-1, 1, 50)
+    record = psom.adapt(model, np.stack([x1, x1 ** 2], axis=1), [1.0, 0.0], rate=0.5)
+    ax = plot.history(record)
+    assert len(ax.lines) == 2 and ax.get_yscale() == "log"
+    np.testing.assert_allclose(ax.lines[0].get_ydata(), record.error)
+    np.testing.assert_allclose(ax.lines[1].get_ydata(), record.error_after)
+
+    X = np.random.default_rng(1).uniform(size=(100, 2))
+    som = psom.self_organize(X, (4, 4), steps=30, random_state=0)
+    assert som.history.shape == (31,) and som.history[-1] == som.quantization_error
+    assert som.history[-1] < som.history[0]
+    ax = plot.history(som)
+    np.testing.assert_allclose(ax.lines[0].get_ydata(), som.history)
+    online = psom.self_organize(X, (4, 4), method="online", steps=250, random_state=0)
+    assert online.history.shape == (3 + 1,)        # passes starting at 0, 100, 200; final
+    assert len(plot.history([3.0, 2.0, 1.0]).lines) == 1
+    with pytest.raises(ShapeError, match="1-D"):
+        plot.history(np.ones((2, 2)))
+
+
+def test_missing_matplotlib_names_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib.pyplot", None)
+    with pytest.raises(ImportError, match=r"psom\[plots\]"):
+        plot.lattice(saddle(), [0, 2])
+
+
+needs_status = pytest.mark.skipif(not hasattr(psom, "Status"),
+                                  reason="Completion.status arrives with the trust API")
+
+
+@needs_status
+def test_completions_are_coloured_by_status_with_counts_in_the_legend():
+    model = saddle()
+    X = np.full((6, 3), np.nan)
+    X[:, :2] = [[0.2, 0.5], [0.8, 1.5], [0.5, 1.0], [1.5, 1.0], [0.1, 0.1], [0.9, 1.9]]
+    X[3, 2] = 5.0                        # off the manifold
+    result = model.complete(X)
+    ax = plot.completions(result, ["a", "c"], names=model.names)
+    status = np.asarray(result.status)
+    present = [st for st in psom.Status if np.any(status == st)]
+    assert len(ax.collections) == len(present)
+    for coll, st in zip(ax.collections, present):
+        assert matplotlib.colors.same_color(coll.get_facecolor()[0], plot.STATUS_COLORS[st])
+        np.testing.assert_allclose(coll.get_offsets(), result.x[status == st][:, [0, 2]])
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels[0] == f"matched ({int(np.sum(status == 0))})"
+
+
+@needs_status
+def test_residuals_histogram_counts_every_query_and_marks_the_tolerance():
+    model = saddle()
+    X = np.random.default_rng(2).uniform(0, 1, (40, 3))
+    X[:, 1] *= 2
+    result = model.complete(X, [1.0, 1.0, 1.0])
+    ax = plot.residuals(result, residual_tol=0.01)
+    assert ax.get_xscale() == "log"
+    assert sum(p.get_height() for p in ax.patches) == 40
+    assert ax.lines[-1].get_xdata()[0] == 0.01
