@@ -7,7 +7,7 @@ components) and returns the axes, so figures compose with ordinary matplotlib co
   projected on two or three components, with the reference vectors, as the book draws its
   PSOMs (works for [`LocalPSOM`][psom.LocalPSOM] too).
 * [`completions`][psom.plot.completions]: a batch's answers, coloured by their
-  [`Status`][psom.Status].
+  `psom.Status`.
 * [`residuals`][psom.plot.residuals]: the distribution of a batch's residuals, with
   ``residual_tol`` marked.
 * [`history`][psom.plot.history]: the errors recorded by [`psom.adapt`][] or the
