@@ -55,6 +55,19 @@ def test_lattice_in_3d_with_lines_extension_and_node_polygons():
     assert xs.min() == pytest.approx(-0.25) and xs.max() == pytest.approx(1.25)
 
 
+def test_lattice_levels_per_axis_and_a_chosen_family_of_curves():
+    model = PSOM.from_function(lambda s: s[:, :1] * s[:, 1:2] + s[:, 2:], [(0.0, 1.0)] * 3,
+                               (2, 2, 2))
+    ax = plot.lattice(model, [0, 1, 3], lines=(6, 6, 3), along=(0, 1), nodes=None)
+    assert len(ax.lines) == 6 * 3 + 6 * 3            # sheets at 3 levels of axis 3
+    z = np.unique(np.round(np.concatenate([ln.get_data_3d()[2] for ln in ax.lines]), 9))
+    assert z.size > 3                                # x4 = s1 s2 + s3 varies along the sheets
+    with pytest.raises(PSOMError, match="along"):
+        plot.lattice(model, [0, 1], along=(3,))
+    with pytest.raises(PSOMError, match="lines must be"):
+        plot.lattice(model, [0, 1], lines=(2, 1, 2))
+
+
 def test_lattice_of_a_local_psom_and_given_axes():
     model = LocalPSOM.from_function(lambda s: np.sin(3 * s[:, :1]) * s[:, 1:],
                                     [(0.0, 1.0), (0.0, 1.0)], (6, 5), subgrid=3)

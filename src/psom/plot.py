@@ -86,13 +86,9 @@ def _label(ax, cols: list[int], names: Sequence[str] | None) -> None:
         setter(text)
 
 
-def _draw(ax, points: np.ndarray, fmt: str = "-", **style):
-    """``ax.plot`` of (P, 2 or 3) points."""
-    return ax.plot(*points.T, fmt, **style)
-
-
-def lattice(model, components, ax=None, *, lines: int | None = None, samples: int = 20,
-            extend: float = 0.0, nodes: str | None = "points", **style):
+def lattice(model, components, ax=None, *, lines=None, along=None, samples: int = 20,
+            extend: float = 0.0, nodes: str | None = "points", node_style: dict | None = None,
+            **style):
     """Draw the manifold's grid: w(s) evaluated densely along lines parallel to each axis of S.
 
     Parameters
@@ -102,9 +98,14 @@ def lattice(model, components, ax=None, *, lines: int | None = None, samples: in
         The embedding components to project on (x, y[, z]).
     ax : matplotlib Axes, optional
         Where to draw; 3-D axes for three components. Default: a new figure.
-    lines : int, optional
-        Grid curves per axis, evenly spaced in s. Default: one through every node, so
-        the curves pass through the reference vectors (as in the book's figures).
+    lines : int or sequence of m int, optional
+        Levels per axis of S at which grid curves run (evenly spaced; one number for
+        every axis or one per axis); 0 draws no curves (the reference vectors only).
+        Default: the node positions, so the curves pass through the reference vectors
+        (as in the book's figures).
+    along : sequence of int, optional
+        The axes of S whose grid curves are drawn (default: all), e.g. ``(0, 1)`` for a
+        3-D lattice drawn as stacked 2-D sheets.
     samples : int
         Points per curve and node interval (the curves are drawn as polylines).
     extend : float
@@ -113,8 +114,11 @@ def lattice(model, components, ax=None, *, lines: int | None = None, samples: in
     nodes : {"points", "lattice", None}
         Mark the reference vectors w_a, join them by straight lattice lines as well
         ("lattice"), or draw the manifold only (None).
+    node_style : dict, optional
+        Passed to ``ax.plot`` for the reference vectors (default: small black dots).
     **style
-        Passed to ``ax.plot`` for the grid curves (default: thin, colour "C0").
+        Passed to ``ax.plot`` for the grid curves (default: thin, colour "C0"); a
+        ``label`` goes on the first curve only, so a legend lists the grid once.
 
     Returns
     -------
@@ -127,33 +131,45 @@ def lattice(model, components, ax=None, *, lines: int | None = None, samples: in
         raise PSOMError(f"nodes must be 'points', 'lattice' or None, got {nodes!r}")
     if int(samples) != samples or samples < 1:
         raise PSOMError(f"samples must be a positive integer, got {samples!r}")
-    if lines is not None and (int(lines) != lines or lines < 2):
-        raise PSOMError(f"lines must be an integer >= 2 (or None: one per node), got {lines!r}")
+    counts = None if lines is None else np.broadcast_to(np.asarray(lines), (model.m,))
+    if counts is not None and (counts.dtype.kind not in "iu" or np.any(counts < 0)
+                               or np.any(counts == 1) or (np.any(counts == 0)
+                                                          and np.any(counts != 0))):
+        raise PSOMError(f"lines must be 0 or integers >= 2, one or {model.m} of them "
+                        f"(or None: one per node), got {lines!r}")
+    along = range(model.m) if along is None else [int(v) for v in along]
+    if any(not 0 <= v < model.m for v in along):
+        raise PSOMError(f"along must list axes of S in [0, {model.m}), got {list(along)}")
+    if not (np.isfinite(extend) and extend >= 0):
+        raise PSOMError(f"extend must be a finite fraction >= 0, got {extend!r}")
     ax = _axes(ax, len(cols))
     style = {"color": "C0", "lw": 0.8, **style}
+    label = style.pop("label", None)
     lower = np.array([a[0] for a in model.nodes])
     upper = np.array([a[-1] for a in model.nodes])
     lower, upper = lower - extend * (upper - lower), upper + extend * (upper - lower)
-    if lines is None:
+    if counts is None:
         levels = [np.asarray(a, dtype=float) for a in model.nodes]
         if extend:
             levels = [np.concatenate([[lo], a, [hi]]) for a, lo, hi in zip(levels, lower, upper)]
     else:
-        levels = [np.linspace(lo, hi, int(lines)) for lo, hi in zip(lower, upper)]
-    for v in range(model.m):
+        levels = [np.linspace(lo, hi, int(n)) for lo, hi, n in zip(lower, upper, counts)]
+    for v in along if counts is None or np.all(counts > 0) else ():
         along = np.linspace(lower[v], upper[v], samples * (model.shape[v] - 1) + 1)
         others = [levels[u] if u != v else along for u in range(model.m)]
         grid = np.stack(np.meshgrid(*others, indexing="ij"), axis=-1)
         curves = np.moveaxis(model(grid, cols), v, -2).reshape(-1, along.size, len(cols))
         for curve in curves:
-            _draw(ax, curve, **style)
+            ax.plot(*curve.T, label=label, **style)
+            label = None
     if nodes is not None:
         W = model.weights[..., cols]
-        _draw(ax, W.reshape(-1, len(cols)), "o", color="k", ms=3)
+        marks = {"ls": "none", "marker": "o", "color": "k", "ms": 3, **(node_style or {})}
+        ax.plot(*W.reshape(-1, len(cols)).T, **marks)
         if nodes == "lattice":
             for v in range(model.m):
                 for row in np.moveaxis(W, v, -2).reshape(-1, model.shape[v], len(cols)):
-                    _draw(ax, row, "-", color="k", lw=1.2)
+                    ax.plot(*row.T, color=marks["color"], lw=1.2)
     _label(ax, cols, model.names)
     return ax
 

@@ -118,12 +118,14 @@ def fig_4_7(ctx: Context) -> Result:
                      "inputs are not on a grid).")
     plt = plt_or_none(ctx)
     if plt is not None:
+        from ..plot import lattice
+
         fig = plt.figure(figsize=(9, 3))
         ax = fig.add_subplot(131, projection="3d")
-        ax.plot_wireframe(*np.moveaxis(W, -1, 0), color="k")
+        lattice(model, [0, 1, 2], ax, lines=0, nodes="lattice")
         ax.set_title("(a) 3x3 reference vectors")
         ax = fig.add_subplot(132, projection="3d")
-        ax.plot_wireframe(*np.moveaxis(model(S).reshape(k, k, 3), -1, 0), lw=0.5)
+        lattice(model, [0, 1, 2], ax, lines=k, nodes=None, lw=0.5)
         ax.set_title("(b) manifold M")
         ax = fig.add_subplot(133)
         im = ax.imshow((radius - 1).reshape(k, k).T, origin="lower", extent=(0, 1, 0, 1))

@@ -46,17 +46,14 @@ def _grid_figure(ctx, res, name, models, titles, k=15, scales=(1.0,)):
     plt = plt_or_none(ctx)
     if plt is None:
         return
+    from ..plot import lattice
+
     fig, axes = plt.subplots(1, len(models), figsize=(4 * len(models), 4), squeeze=False)
     for ax, model, title in zip(axes[0], models, titles):
         for scale, color in zip(scales, "br"):
-            G = model(toymaps.s_grid(k, scale).reshape(k, k, 2))
-            for i in range(k):
-                ax.plot(G[i, :, 2], G[i, :, 3], "-", color=color, lw=0.6)
-                ax.plot(G[:, i, 2], G[:, i, 3], "-", color=color, lw=0.6)
-        W = model.weights
-        for i in range(W.shape[0]):
-            ax.plot(W[i, :, 2], W[i, :, 3], "ko-", lw=1.5)
-            ax.plot(W[:, i, 2], W[:, i, 3], "k-", lw=1.5)
+            lattice(model, [2, 3], ax, lines=k, extend=(scale - 1.0) / 2.0, nodes=None,
+                    color=color, lw=0.6)
+        lattice(model, [2, 3], ax, lines=0, nodes="lattice", node_style={"ms": 6})
         ax.set_title(title)
         ax.set_aspect("equal")
     ctx.savefig(fig, name, res)
@@ -117,11 +114,11 @@ def fig_5_3(ctx: Context) -> Result:
                      "'source free' membrane), curvature only in the mixed term.")
     plt = plt_or_none(ctx)
     if plt is not None:
-        S = toymaps.s_grid(11).reshape(11, 11, 2)
+        from ..plot import lattice
+
         fig = plt.figure(figsize=(4, 4))
         ax = fig.add_subplot(111, projection="3d")
-        ax.plot_wireframe(*np.moveaxis(model(S), -1, 0), lw=0.6)
-        ax.scatter(*model.weights.reshape(-1, 3).T, c="k")
+        lattice(model, [0, 1, 2], ax, lines=11, lw=0.6, node_style={"ms": 6})
         ctx.savefig(fig, "fig-5.3", res)
     return res
 
@@ -134,12 +131,11 @@ def fig_5_4(ctx: Context) -> Result:
                      "trilinear, so again only mixed second derivatives.")
     plt = plt_or_none(ctx)
     if plt is not None:
-        a = np.linspace(0, 1, 6)
+        from ..plot import lattice
+
         fig = plt.figure(figsize=(4, 4))
         ax = fig.add_subplot(111, projection="3d")
-        for z in (0.0, 0.5, 1.0):
-            S = np.stack(np.meshgrid(a, a, [z], indexing="ij"), -1)[:, :, 0]
-            ax.plot_wireframe(*np.moveaxis(model(S), -1, 0), lw=0.6)
+        lattice(model, [0, 1, 2], ax, lines=(6, 6, 3), along=(0, 1), nodes=None, lw=0.6)
         ctx.savefig(fig, "fig-5.4", res)
     return res
 

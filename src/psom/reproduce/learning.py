@@ -51,12 +51,14 @@ def fig_4_8(ctx: Context) -> Result:
                      "caption names Eq. 3.10, the text Eq. 4.14; Eq. 4.14 is used.")
     plt = plt_or_none(ctx)
     if plt:
+        from ..plot import lattice
+
         fig, ax = plt.subplots(figsize=(5, 4))
         ax.plot(X[:, 0], X[:, 1], "+", color="0.6", label="training examples")
-        ax.plot(_GRID, before, "--", label="M before")
-        ax.plot(_GRID, after, "-", label="M after 300 steps")
-        ax.plot(*start.weights.T, "k*", ms=10)
-        ax.plot(*model.weights.T, "r*", ms=10, label="w_a")
+        lattice(start, [0, 1], ax, ls="--", color="C0", lw=1.5, label="M before",
+                node_style={"marker": "*", "ms": 10})
+        lattice(model, [0, 1], ax, color="C1", lw=1.5, label="M after 300 steps",
+                node_style={"marker": "*", "ms": 10, "color": "r", "label": "w_a"})
         ax.set_xlabel("x1"), ax.set_ylabel("x2"), ax.legend()
         ctx.savefig(fig, "fig-4.8", res)
     return res
