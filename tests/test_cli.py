@@ -87,3 +87,47 @@ def test_progress_fallback_without_tqdm(capsys, monkeypatch, flag):
     assert cli.main(args) == 0
     err = capsys.readouterr().err
     assert ("[2/2] fig-5.4" in err) == (flag is None)
+
+
+def test_version_and_python_dash_m_run_the_same_command():
+    import subprocess
+
+    import psom
+
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["--version"])
+    assert exit_info.value.code == 0
+    done = subprocess.run([sys.executable, "-m", "psom", "--version"], capture_output=True,
+                          text=True, check=True)
+    assert done.stdout.strip() == f"psom {psom.__version__}"
+    done = subprocess.run([sys.executable, "-m", "psom", "reproduce", "--list"],
+                          capture_output=True, text=True, check=True)
+    assert "table-8.1" in done.stdout
+
+
+def test_one_summary_line_first_and_notes_wrapped_with_verbose(capsys, monkeypatch):
+    from psom.reproduce import Context, registry
+
+    monkeypatch.setenv("COLUMNS", "60")
+    assert cli.main(["reproduce", "table-8.1", "--quick"]) == 0
+    out = capsys.readouterr().out
+    first = out.splitlines()[0]
+    result = registry()["table-8.1"].run(Context(quick=True))
+    agree, differ = result.agreement()
+    assert agree + differ == sum(r.book is not None for r in result.rows) > 0
+    assert first.startswith(f"table-8.1 (Sect. 8.1): {len(result.rows)} rows, {agree} within "
+                            f"1.2x of the book, {differ} differ, ")
+    assert "note:" not in out and "-v shows them" in out
+    assert cli.main(["reproduce", "table-8.1", "--quick", "-v"]) == 0
+    notes = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith(("note:", "   "))]
+    assert len(notes) > len(result.notes) and max(map(len, notes)) <= 59
+
+
+def test_agreement_counts_rows_within_the_factor_either_way():
+    from psom.reproduce import Result
+
+    res = Result()
+    for book, measured in ((1.0, 1.1), (1.0, 0.85), (2.0, 2.5), (1.0, -1.0), (None, 3.0)):
+        res.add("r", "q", book, measured)
+    assert res.agreement() == (2, 2)
+    assert res.agreement(1.3) == (3, 1)

@@ -21,6 +21,9 @@ class _Silent:
     def close(self) -> None:
         pass
 
+    def write(self, text: str) -> None:
+        print(text, flush=True)
+
     def __enter__(self):
         return self
 
@@ -43,7 +46,8 @@ class _Lines(_Silent):
 
 def progress_bar(total: int, *, enabled: bool, desc: str | None = None, unit: str = "it",
                  fallback: str = "silent", leave: bool = False):
-    """A bar over ``total`` steps with ``update(n)``, ``set_description`` and ``close``.
+    """A bar over ``total`` steps with ``update(n)``, ``set_description``, ``close`` and
+    ``write`` (print a line to stdout without breaking the bar).
 
     ``enabled=False`` gives a silent stand-in; without tqdm ``fallback`` decides between
     silence ("silent") and one stderr line per described step ("lines"); ``leave`` keeps

@@ -1,7 +1,8 @@
 """Command line: ``psom reproduce ...``.
 
-``psom reproduce --list`` names every experiment, ``psom reproduce NAME ...`` runs some,
-``psom reproduce --all`` runs them all with a progress bar and a summary table;
+``psom reproduce --list`` names every experiment, ``psom reproduce NAME ...`` runs some
+(a one-line summary per experiment, then its table; ``-v`` adds the notes, wrapped to the
+terminal), ``psom reproduce --all`` runs them all with a progress bar and a summary table;
 ``--report DIR`` writes the Markdown/HTML report with the figures (``docs/reproduction.md``
 is ``psom reproduce --all --report docs``).
 """
@@ -9,12 +10,14 @@ is ``psom reproduce --all --report docs``).
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
+import shutil
 import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
+
+from . import __version__
 
 __all__ = ["main"]
 
@@ -48,23 +51,6 @@ def _missing_extra(exc: ImportError) -> str:
     return f"needs {module}: pip install 'psom[{extra}]'"
 
 
-def _progress(items, enabled: bool):
-    """tqdm over ``items`` when installed (the [progress] extra), else plain lines on stderr."""
-    if not enabled:
-        return items, lambda name: None
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        counter = itertools.count(1)
-
-        def plain(name):
-            print(f"[{next(counter)}/{len(items)}] {name}", file=sys.stderr, flush=True)
-
-        return items, plain
-    bar = tqdm(items, unit="exp", file=sys.stderr, dynamic_ncols=True)
-    return bar, lambda name: bar.set_description(name)
-
-
 def _summary_table(runs) -> str:
     from .reproduce.report import _SUMMARY_HEADER, _summary
 
@@ -85,6 +71,7 @@ def _book_order(exp) -> tuple:
 
 
 def _reproduce(args: argparse.Namespace, argv: list[str]) -> int:
+    from ._progress import progress_bar
     from .reproduce import Context, format_result, registry, rows_json
     from .reproduce.report import Run, write_report
 
@@ -118,10 +105,13 @@ def _reproduce(args: argparse.Namespace, argv: list[str]) -> int:
         matplotlib.use("Agg")
     ctx = Context(quick=args.quick, plots_dir=plots, seed=args.seed)
     many = len(names) > 1
-    items, describe = _progress(names, enabled=many and not args.no_progress)
+    # One bar over the experiments (tqdm when installed, else a line per experiment).
+    bar = progress_bar(len(names), enabled=many and not args.no_progress, unit="exp",
+                       fallback="lines", leave=True)
+    width = min(shutil.get_terminal_size().columns, 120) - 1
     runs = []
-    for name in items:
-        describe(name)
+    for name in names:
+        bar.set_description(name)
         exp = experiments[name]
         start = time.perf_counter()
         try:
@@ -133,12 +123,15 @@ def _reproduce(args: argparse.Namespace, argv: list[str]) -> int:
                 raise
             result, error = None, f"{type(exc).__name__}: {exc}"
         runs.append(Run(exp, result, time.perf_counter() - start, error))
+        bar.update()
         if result is None:
             _err(f"{name}: {error}")
         elif not args.json:
-            print(format_result(exp, result) + "\n", flush=True)
+            bar.write(format_result(exp, result, seconds=runs[-1].seconds, notes=args.verbose,
+                                    width=width) + "\n")
         elif not many:
             print(rows_json(result))
+    bar.close()
     if args.json and many:
         print(json.dumps({"experiments": [
             {"name": r.experiment.name, "section": r.experiment.section,
@@ -159,6 +152,7 @@ def _reproduce(args: argparse.Namespace, argv: list[str]) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="psom", description="Parameterized Self-Organizing Maps")
+    parser.add_argument("--version", action="version", version=f"psom {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     rep = sub.add_parser("reproduce", help="run the book's experiments")
     rep.add_argument("names", nargs="*", help="experiment names (see --list)")
@@ -170,7 +164,10 @@ def main(argv: list[str] | None = None) -> int:
     rep.add_argument("--plots", metavar="DIR", help="write the regenerated figures as PNG")
     rep.add_argument("--report", metavar="DIR",
                      help="write reproduction.md and reproduction.html (figures in DIR/figures)")
-    rep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    rep.add_argument("-v", "--verbose", action="store_true",
+                     help="print each experiment's notes (wrapped to the terminal width)")
+    rep.add_argument("--no-progress", action="store_true",
+                     help="no progress bar over several experiments (tqdm when installed)")
     rep.add_argument("--seed", type=int, default=0, help="base random seed (default 0)")
     args = parser.parse_args(argv)
     if args.command == "reproduce":

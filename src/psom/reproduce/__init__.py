@@ -11,13 +11,14 @@ from __future__ import annotations
 import importlib
 import json
 import math
+import textwrap
 import pkgutil
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 __all__ = ["Row", "Result", "Context", "Experiment", "experiment", "registry", "load_all",
-           "format_result", "rows_json"]
+           "format_result", "summary_line", "rows_json"]
 
 
 @dataclass
@@ -43,6 +44,13 @@ class Result:
             unit: str = "") -> None:
         self.rows.append(Row(label, quantity, None if book is None else float(book),
                              float(measured), unit))
+
+    def agreement(self, factor: float = 1.2) -> tuple[int, int]:
+        """Rows with a book value that agree with it within ``factor`` (either way), and
+        the rows with a book value that differ by more."""
+        ratios = [r.measured / r.book for r in self.rows if r.book is not None]
+        agree = sum(1.0 / factor <= q <= factor for q in ratios if q > 0)
+        return agree, len(ratios) - agree
 
 
 @dataclass
@@ -120,16 +128,37 @@ def _fmt(value: float | None) -> str:
     return f"{value:.4g}" if 1e-3 <= abs(value) < 1e5 else f"{value:.3e}"
 
 
-def format_result(exp: Experiment, result: Result) -> str:
-    """Plain-text table: label, quantity, book, measured, unit."""
+def summary_line(exp: Experiment, result: Result, seconds: float) -> str:
+    """One line: name, rows, how many agree with the book within 1.2x, how many differ, time."""
+    agree, differ = result.agreement()
+    book = (f"{agree} within 1.2x of the book, {differ} differ" if agree + differ
+            else "no book value")
+    return f"{exp.name} (Sect. {exp.section}): {len(result.rows)} rows, {book}, {seconds:.1f} s"
+
+
+def format_result(exp: Experiment, result: Result, *, seconds: float | None = None,
+                  notes: bool = True, width: int | None = None) -> str:
+    """Plain text: the title (after the `summary_line` when ``seconds`` is given), the table
+    (label, quantity, book, measured, unit), then the notes, wrapped to ``width`` columns when
+    given, or only counted when ``notes`` is False."""
     header = ("label", "quantity", "book", "measured", "unit")
     body = [(r.label, r.quantity, _fmt(r.book), _fmt(r.measured), r.unit) for r in result.rows]
     widths = [max(len(str(c)) for c in col) for col in zip(header, *body)]
     line = "  ".join("{:<%d}" % w for w in widths)
-    out = [f"{exp.name}: {exp.title} (Sect. {exp.section})", line.format(*header),
-           line.format(*("-" * w for w in widths))]
+    if seconds is None:
+        out = [f"{exp.name}: {exp.title} (Sect. {exp.section})"]
+    else:
+        out = [summary_line(exp, result, seconds), exp.title]
+    out += [line.format(*header), line.format(*("-" * w for w in widths))]
     out += [line.format(*row) for row in body]
-    out += [f"note: {n}" for n in result.notes]
+    if not notes:
+        if result.notes:
+            out.append(f"({len(result.notes)} note{'s' * (len(result.notes) > 1)}: -v shows them)")
+    elif width is None:
+        out += [f"note: {n}" for n in result.notes]
+    else:
+        out += [textwrap.fill(n, width, initial_indent="note: ", subsequent_indent="      ")
+                for n in result.notes]
     return "\n".join(out)
 
 
