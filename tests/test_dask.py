@@ -90,3 +90,50 @@ def test_two_worker_processes_equal_in_process(model, queries):
         assert value.tobytes() == getattr(ref, name).tobytes(), name
     # each worker process that ran chunks rebuilt the model from its state exactly once
     assert sum(rebuilt.values()) >= 1 and max(rebuilt.values()) == 1
+
+
+class _CountingBar:
+    def __init__(self):
+        self.total, self.done = None, 0
+
+    def __call__(self, total, **kwargs):
+        self.total = total
+        return self
+
+    def update(self, n=1):
+        self.done += n
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        pass
+
+
+def test_progress_runs_now_and_counts_every_chunk(model, queries, monkeypatch):
+    import psom._progress
+
+    bar = _CountingBar()
+    monkeypatch.setattr(psom._progress, "progress_bar", bar)
+    ref = model.complete(queries)
+    lazy = psom.dask.complete(model, da.from_array(queries, chunks=100), progress=True)
+    assert bar.total == bar.done == 6
+    # persisted: the graph holds the finished chunks, no completion task is left to run
+    blocks = [v for k, v in dict(lazy.cost.__dask_graph__()).items()
+              if k[0].startswith("_complete_block")]
+    assert len(blocks) == 6 and all(isinstance(b, np.ndarray) for b in blocks)
+    assert_bit_equal(lazy, ref)
+
+
+def test_progress_on_a_distributed_client(model, queries, monkeypatch):
+    import psom._progress
+
+    bar = _CountingBar()
+    monkeypatch.setattr(psom._progress, "progress_bar", bar)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        lazy = psom.dask.complete(model, da.from_array(queries, chunks=150), progress=True)
+        assert bar.total == bar.done == 4
+        got = client.compute(lazy.x, sync=True)
+    assert got.tobytes() == model.complete(queries).x.tobytes()

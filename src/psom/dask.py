@@ -56,6 +56,34 @@ def _complete_block(X, P, payload, options):
     return np.concatenate([np.asarray(c, dtype=float) for c in cols], axis=1)
 
 
+def _persist_with_progress(dask, packed):
+    """``packed.persist()`` with one progress step per finished chunk."""
+    from ._progress import progress_bar
+
+    try:
+        from distributed import as_completed, futures_of, get_client
+
+        client = get_client()
+    except (ImportError, ValueError):        # no distributed, or no client running
+        client = None
+    with progress_bar(packed.numblocks[0], enabled=True, desc="complete", unit="chunk") as bar:
+        if client is not None:
+            packed = client.persist(packed)
+            for _ in as_completed(futures_of(packed)):
+                bar.update()
+            return packed
+        from dask.callbacks import Callback
+
+        chunk_keys = set(dask.core.flatten(packed.__dask_keys__()))
+
+        def finished(key, result, dsk, state, worker_id):
+            if key in chunk_keys:
+                bar.update()
+
+        with Callback(posttask=finished):
+            return packed.persist()
+
+
 def _check_options(model, options: dict) -> None:
     """Fail now, not on a worker: search options are validated, other keywords must be
     per-call options of ``model.complete`` (``s0`` is per query and so not supported)."""
@@ -68,7 +96,7 @@ def _check_options(model, options: dict) -> None:
     SearchOptions(**{k: v for k, v in options.items() if k in search}).validate()
 
 
-def complete(model, X, weights=None, **options) -> Completion:
+def complete(model, X, weights=None, *, progress: bool = False, **options) -> Completion:
     """Lazily complete a Dask array of queries, chunk by chunk.
 
     Parameters
@@ -83,6 +111,12 @@ def complete(model, X, weights=None, **options) -> Completion:
     **options
         Fields of [`psom.search.SearchOptions`][] and the other keywords of
         ``model.complete`` (e.g. ``restarts``), validated here, before any work is sent.
+    progress : bool
+        Run the completion now (``persist``, on the current ``distributed`` client if one
+        is active, else on the local scheduler) with a progress bar over the chunks as
+        they finish (tqdm, the ``[progress]`` extra; silent without it). The fields are
+        still dask arrays, backed by the finished chunks. Default: lazy, nothing runs
+        until the fields are computed.
 
     Returns
     -------
@@ -131,6 +165,8 @@ def complete(model, X, weights=None, **options) -> Completion:
         P = None if weights is None else np.asarray(weights, dtype=float)
     packed = da.map_blocks(_complete_block, X, P, payload, options, chunks=chunks, meta=meta,
                            dtype=float)
+    if progress:
+        packed = _persist_with_progress(dask, packed)
     d, m = model.d, model.m
     bounds = np.cumsum([0, d, m, d, 1, 1, 1, 1])
     parts = [packed[:, bounds[i]:bounds[i + 1]] for i in range(7)]
