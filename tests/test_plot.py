@@ -123,11 +123,6 @@ def test_missing_matplotlib_names_the_extra(monkeypatch):
         plot.lattice(saddle(), [0, 2])
 
 
-needs_status = pytest.mark.skipif(not hasattr(psom, "Status"),
-                                  reason="Completion.status arrives with the trust API")
-
-
-@needs_status
 def test_completions_are_coloured_by_status_with_counts_in_the_legend():
     model = saddle()
     X = np.full((6, 3), np.nan)
@@ -136,6 +131,7 @@ def test_completions_are_coloured_by_status_with_counts_in_the_legend():
     result = model.complete(X)
     ax = plot.completions(result, ["a", "c"], names=model.names)
     status = np.asarray(result.status)
+    assert len(set(status.tolist())) >= 2
     present = [st for st in psom.Status if np.any(status == st)]
     assert len(ax.collections) == len(present)
     for coll, st in zip(ax.collections, present):
@@ -145,7 +141,6 @@ def test_completions_are_coloured_by_status_with_counts_in_the_legend():
     assert labels[0] == f"matched ({int(np.sum(status == 0))})"
 
 
-@needs_status
 def test_residuals_histogram_counts_every_query_and_marks_the_tolerance():
     model = saddle()
     X = np.random.default_rng(2).uniform(0, 1, (40, 3))
