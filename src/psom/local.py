@@ -211,11 +211,6 @@ class LocalPSOM(PSOM):
         w = self._evaluator(np.arange(self.d)).value(s, windows)
         return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
 
-    def __repr__(self) -> str:
-        names = "" if self.names is None else f", names={list(self.names)}"
-        return (f"LocalPSOM(shape={self.shape}, d={self.d}, subgrid={self.subgrid}, "
-                f"selection={self.selection!r}{names})")
-
 
 class _LocalEvaluator:
     """w(s) and derivatives of selected components on per-query windows.

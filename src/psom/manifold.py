@@ -11,6 +11,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from . import _summary
 from .basis import LagrangeBasis
 from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMismatchError,
                      NonFiniteError, ShapeError)
@@ -583,5 +584,8 @@ class PSOM:
         return save(self, path)
 
     def __repr__(self) -> str:
-        names = "" if self.names is None else f", names={list(self.names)}"
-        return f"PSOM(shape={self.shape}, d={self.d}{names})"
+        """Lattice, spacing, domain and components in a few lines."""
+        return _summary.text(*_summary.model_summary(self))
+
+    def _repr_html_(self) -> str:
+        return _summary.html_table(*_summary.model_summary(self))

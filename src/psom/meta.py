@@ -30,6 +30,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from . import _summary
 from .errors import ConvergenceWarning, ShapeError
 from .manifold import PSOM
 from .persistence import register
@@ -261,8 +262,10 @@ class MetaPSOM:
         return cls(PSOM(W, nodes), state["n_context"])
 
     def __repr__(self) -> str:
-        return (f"MetaPSOM(shape={self.shape}, n_context={self.n_context}, "
-                f"n_omega={self.n_omega})")
+        return _summary.text(*_summary.meta_summary(self))
+
+    def _repr_html_(self) -> str:
+        return _summary.html_table(*_summary.meta_summary(self))
 
 
 class FactorizedMetaPSOM:
@@ -328,7 +331,10 @@ class FactorizedMetaPSOM:
         return results
 
     def __repr__(self) -> str:
-        return f"FactorizedMetaPSOM({self.parts!r})"
+        return _summary.text(*_summary.factorized_summary(self))
+
+    def _repr_html_(self) -> str:
+        return _summary.html_table(*_summary.factorized_summary(self))
 
 
 register(MetaPSOM, MetaPSOM.to_state, MetaPSOM.from_state)

@@ -16,6 +16,7 @@ from typing import ClassVar
 import numpy as np
 from scipy.spatial import cKDTree
 
+from . import _summary
 from .evaluation import ManifoldEvaluator
 
 __all__ = ["Completion", "SearchOptions", "Status", "assess", "border_shifts", "compiled_engine",
@@ -216,15 +217,27 @@ class Completion:
         return bool(np.all(self.converged))
 
     def summary(self) -> str:
-        """One line: how many queries matched, the count of every other status, iterations."""
-        counts = self.status_counts()
-        total = sum(counts.values())
-        others = ", ".join(f"{n} {st.name.lower()}" for st, n in counts.items()
-                           if st != Status.MATCHED and n)
-        its = np.atleast_1d(self.iterations)
-        mean = f"{its.mean():.2f}" if its.size else "-"
-        return (f"{counts[Status.MATCHED]}/{total} matched" + (f" ({others})" if others else "")
-                + f", mean iterations {mean}")
+        """A few lines, whatever the batch size: matched share, the count of each status,
+        iterations and residual percentiles (for one query: its status, x and s).
+
+        Examples
+        --------
+        >>> from psom import PSOM
+        >>> model = PSOM.from_function(np.sin, [(0.0, 1.5)], [5])
+        >>> print(model.complete([[np.nan, 0.5], [np.nan, 0.9], [np.nan, 3.0]]).summary())
+        Completion of 3 queries: 2/3 matched (66.7 %)
+          status      matched 2, extrapolated 0, nearest 1, not converged 0
+          iterations  mean ...
+          residual    median ...
+          shapes      x (3, 2), s (3, 1)
+        """
+        return _summary.text(*_summary.completion_summary(self))
+
+    def __repr__(self) -> str:
+        return self.summary()
+
+    def _repr_html_(self) -> str:
+        return _summary.html_table(*_summary.completion_summary(self))
 
 
 def pinned_at_bounds(s: np.ndarray, J: np.ndarray, r: np.ndarray, p: np.ndarray,

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
+from . import _summary
 from .errors import NonFiniteError, ShapeError
 from .manifold import PSOM
 
@@ -166,7 +167,8 @@ class PSOMTBox:
         return PSOMTBox(self.psom, components)
 
     def __repr__(self) -> str:
-        return f"PSOMTBox({self.psom!r}, components={self.components.tolist()})"
+        head, _ = _summary.model_summary(self.psom)
+        return f"PSOMTBox({head}, components={self.components.tolist()})"
 
 
 class FunctionTBox:
