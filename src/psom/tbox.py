@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _summary
 from .errors import NonFiniteError, ShapeError
 from .manifold import PSOM
 
@@ -167,7 +168,8 @@ class PSOMTBox:
         return PSOMTBox(self.psom, components)
 
     def __repr__(self) -> str:
-        return f"PSOMTBox({self.psom!r}, components={self.components.tolist()})"
+        head, _ = _summary.model_summary(self.psom)
+        return f"PSOMTBox({head}, components={self.components.tolist()})"
 
 
 class FunctionTBox:
