@@ -288,8 +288,8 @@ def table_9_2(ctx: Context) -> Result:
                                                       context_q=Cq).items():
             base[f"{name} on the 81 prototype samples, u_ref as input, {tag}"] = [
                 (_minus(x_pred, Xq), _minus(u_pred, truth_all))]
-        labelled: list[tuple[str, list[tuple[Any, Any]], str | None]] = (
-            [(rows[k], errs[k], k) for k in rows] + [(k, v, None) for k, v in base.items()])
+        labelled: list[tuple[str, list[tuple[Any, Any]], str | None]]
+        labelled = [(rows[k], errs[k], k) for k in rows] + [(k, v, None) for k, v in base.items()]
         for label, err_list, key in labelled:
             for j, (direction, what, unit) in enumerate(directions):
                 if err_list[0][j] is None:
@@ -432,8 +432,8 @@ def table_9_3(ctx: Context) -> Result:
         for name in methods:
             base[f"{name} on the 9 x 27 prototype samples, u_ref as input, {tag}"] = [
                 _stereo_baseline_errors(setup, fits, name, Xq, truth_q)]
-        labelled: list[tuple[str, list[dict[str, Any]], str | None]] = (
-                    [(f"directly trained T-PSOM, {tag}", errs["direct"], "direct"),
+        labelled: list[tuple[str, list[dict[str, Any]], str | None]]
+        labelled = ([(f"directly trained T-PSOM, {tag}", errs["direct"], "direct"),
                      (f"T-PSOM with Meta-PSOMs, {tag}", errs["meta"], "meta")]
                     + [(k, v, None) for k, v in base.items()])
         for label, err_list, key in labelled:
