@@ -38,8 +38,8 @@ def on_page_markdown(markdown: str, page, config, files):
     else:
         from psom.reproduce import registry
 
-        titles = {name: f"{name}: {exp.title} (Sect. {exp.section})"
-                  for name, exp in registry().items()}
+        titles = {exp.figure: f"{exp.figure}: {exp.title} (Sect. {exp.section})"
+                  for exp in registry().values() if exp.figure}
         body = "\n".join(f"### {titles.get(p.stem, p.stem)}\n\n![{p.stem}](figures/{p.name})\n"
                          for p in figures)
     return markdown.replace(MARKER, body)

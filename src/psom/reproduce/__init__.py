@@ -90,18 +90,25 @@ class Experiment:
     title: str
     run: Callable[[Context], Result]
     has_plots: bool = False
+    #: Name of the figure it writes (the experiment's own name unless declared otherwise).
+    figure: str | None = None
 
 
 _REGISTRY: dict[str, Experiment] = {}
 
 
-def experiment(name: str, *, section: str, title: str, plots: bool = False):
-    """Register ``run(ctx) -> Result`` as the experiment ``name`` (e.g. "table-8.3")."""
+def experiment(name: str, *, section: str, title: str, plots: bool | str = False):
+    """Register ``run(ctx) -> Result`` as the experiment ``name`` (e.g. "table-8.3").
+
+    ``plots`` is True for an experiment that draws the figure of its own name, or the name
+    of the figure it draws (e.g. "fig-7.1" for "sect-7.1"), so the gallery can title it.
+    """
 
     def register(run: Callable[[Context], Result]):
         if name in _REGISTRY:
             raise ValueError(f"experiment {name!r} registered twice")
-        _REGISTRY[name] = Experiment(name, section, title, run, plots)
+        figure = (name if plots is True else plots) or None
+        _REGISTRY[name] = Experiment(name, section, title, run, bool(plots), figure)
         return run
 
     return register

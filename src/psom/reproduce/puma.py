@@ -210,7 +210,7 @@ def table_8_3_local(ctx: Context) -> Result:
 
 
 @experiment("table-8.2", section="8.2", title="6-DOF inverse Puma kinematics, 3^6 PSOM in 15-D",
-            plots=True)
+            plots="fig-8.7")
 def table_8_2(ctx: Context) -> Result:
     book = {(0, "equidistant"): (19, 0.055, 0.035, 0.055, 0.034, 0.057),
             (200, "equidistant"): (23, 0.053, 0.035, 0.055, 0.034, 0.057),

@@ -25,7 +25,7 @@ STARTS = np.array([[0.5, 0.7, 0.3, 0.9, 0.1, 0.5], [0.3, 0.8, 0.2, 0.05, 0.9, 0.
 
 
 @experiment("sect-8.4", section="8.4", title="Puma redundancy resolution: discomfort, lazy robot",
-            plots=True)
+            plots="fig-8.11")
 def sect_8_4(ctx: Context) -> Result:
     lz = 200.0
     model, problem = puma.inverse_6dof_problem(3, "chebyshev", tool_lz=lz)

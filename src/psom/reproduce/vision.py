@@ -19,7 +19,7 @@ _DIPPER_SHAPE = (2, 2, 5)
 
 
 @experiment("sect-7.1", section="7.1", title="Big Dipper: completion from two or more stars",
-            plots=True)
+            plots="fig-7.1")
 def sect_7_1(ctx: Context) -> Result:
     res = Result()
     model = PSOM.from_function(lambda p: bigdipper.embedding(p)[:, 3:], _DIPPER_RANGES,
@@ -280,7 +280,7 @@ def fig_7_4(ctx: Context) -> Result:
 
 # ---------------------------------------------------------------------- Sect. 7.3
 @experiment("sect-7.3", section="7.3", title="Finger-tip finder on a rendered hand ensemble",
-            plots=True)
+            plots="fig-7.6")
 def sect_7_3(ctx: Context) -> Result:
     res = Result()
     images, feats, tips = hand.ensemble()

@@ -1,0 +1,61 @@
+"""The documentation site builds strictly and renders its cross-references (mkdocs extra)."""
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("mkdocs")
+pytest.importorskip("mkdocstrings")
+
+ROOT = Path(__file__).resolve().parents[1]
+SPHINX_ROLE = re.compile(r":(?:py:)?(?:func|meth|class|mod|attr|data|obj|exc|const):`")
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    out = tmp_path_factory.mktemp("site")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"),
+                                                          os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-q", "-d",
+                           str(out)], cwd=ROOT, env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return out
+
+
+def test_api_pages_show_no_sphinx_roles_and_link_their_references(site):
+    pages = sorted((site / "api").glob("*/index.html"))
+    assert len(pages) >= 9
+    for page in pages:
+        text = page.read_text()
+        assert not SPHINX_ROLE.search(text), f"{page.parent.name}: a Sphinx role is shown as text"
+    core = (site / "api" / "core" / "index.html").read_text()
+    # a docstring reference became a link to its target's anchor
+    assert re.search(r'<a class="autorefs[^"]*"[^>]* href="#psom\.PSOM\.complete"', core)
+
+
+def test_every_gallery_figure_has_a_title(site):
+    from psom.reproduce import registry
+
+    page = (site / "gallery" / "index.html").read_text()
+    headings = re.findall(r"<h3[^>]*>(.*?)<a", page, flags=re.S)
+    figures = sorted(p.stem for p in (ROOT / "docs" / "figures").glob("*.png"))
+    assert len(headings) == len(figures)
+    titled = {exp.figure for exp in registry().values() if exp.figure}
+    assert set(figures) <= titled
+    for heading in headings:
+        name, _, title = heading.strip().partition(": ")
+        assert name in figures and title, heading
+
+
+def test_home_page_lists_every_extra(site):
+    import tomllib
+
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"]
+    home = (site / "index.html").read_text()
+    for extra in set(extras) - {"all", "test"}:
+        assert f"<code>{extra}</code>" in home, extra
