@@ -35,9 +35,12 @@ from __future__ import annotations
 
 import copy
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 try:
     import roboticstoolbox as rtb
@@ -72,7 +75,7 @@ PATH_STAGES, PATH_RATIO = 4, 1.0
 
 
 # ---------------------------------------------------------------------- validation helpers
-def _check_robot(robot) -> None:
+def _check_robot(robot: Any) -> None:
     if not isinstance(robot, rtb.BaseRobot):
         raise PSOMError(f"robot must be a Robotics Toolbox robot (DHRobot, ETS or URDF Robot), "
                         f"got {type(robot).__name__}")
@@ -81,7 +84,7 @@ def _check_robot(robot) -> None:
                         "psom.robotics supports revolute joints only")
 
 
-def _joint_indices(joints, n: int) -> np.ndarray:
+def _joint_indices(joints: ArrayLike | None, n: int) -> np.ndarray:
     if joints is None:
         return np.arange(n)
     arr = np.asarray(joints)
@@ -94,7 +97,7 @@ def _joint_indices(joints, n: int) -> np.ndarray:
     return arr.astype(np.intp)
 
 
-def _joint_ranges(ranges, qlim: np.ndarray, what: str) -> np.ndarray:
+def _joint_ranges(ranges: ArrayLike | None, qlim: np.ndarray, what: str) -> np.ndarray:
     """(k, 2) working ranges, checked to lie inside the limits ``qlim`` (k, 2)."""
     if ranges is None:
         return qlim.copy()
@@ -114,7 +117,7 @@ def _joint_ranges(ranges, qlim: np.ndarray, what: str) -> np.ndarray:
     return r
 
 
-def _rigid(T, what: str) -> np.ndarray:
+def _rigid(T: Any, what: str) -> np.ndarray:
     """Goal frames as a C-contiguous (N, 4, 4) float64 array, checked to be rigid transforms."""
     if isinstance(T, SE3):
         T = T.A
@@ -147,7 +150,7 @@ _CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _LAYOUTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _chain(robot, fixed: dict[int, float], tool: np.ndarray):
+def _chain(robot: Any, fixed: dict[int, float], tool: np.ndarray) -> Any:
     """The robot's ETS with the ``fixed`` joints frozen and ``tool`` appended (cached).
 
     The toolbox builds ``robot.ets()`` in milliseconds, so every robot's chains are kept
@@ -170,12 +173,13 @@ def _chain(robot, fixed: dict[int, float], tool: np.ndarray):
             else:
                 links.append(et)
         if not np.allclose(tool, np.eye(4)):
-            links.append(rtb.ET.SE3(SE3(tool, check=False)))
-        chain = per_robot[key] = rtb.ETS(links)
+            links.append(rtb.ET.SE3(tool))
+        # mypy resolves rtb.ETS to the submodule of that name; the package exports the class.
+        chain = per_robot[key] = rtb.ETS(links)  # type: ignore[operator]
     return chain
 
 
-def dh_robot(chain: DHChain, *, qlim=None, name: str = "DH chain") -> "rtb.DHRobot":
+def dh_robot(chain: DHChain, *, qlim: ArrayLike | None = None, name: str = "DH chain") -> Any:
     """The toolbox ``DHRobot`` of a psom `DHChain` (standard DH, its tool length included).
 
     Parameters
@@ -199,7 +203,7 @@ def dh_robot(chain: DHChain, *, qlim=None, name: str = "DH chain") -> "rtb.DHRob
         raise PSOMError(f"chain must be a psom.kinematics.DHChain, got {type(chain).__name__}")
     limits = np.tile([[-np.pi], [np.pi]], chain.n) if qlim is None else np.asarray(qlim, float)
     if limits.shape != (2, chain.n) or not np.all(np.isfinite(limits)):
-        raise ShapeError(f"qlim must be a finite (2, {chain.n}) array, got {np.shape(qlim)}")
+        raise ShapeError(f"qlim must be a finite (2, {chain.n}) array, got shape {limits.shape}")
     links = [rtb.RevoluteDH(a=a, d=d, alpha=alpha, offset=offset, qlim=limits[:, i])
              for i, (a, d, alpha, offset) in enumerate(zip(chain.a, chain.d, chain.alpha,
                                                            chain.offset))]
@@ -242,7 +246,7 @@ class Layout:
     def names(self) -> tuple[str, ...]:
         return tuple(f"q{j}" for j in self.joints) + self.feature_names
 
-    def configuration(self, q_model) -> np.ndarray:
+    def configuration(self, q_model: ArrayLike) -> np.ndarray:
         """Model joint values (..., k) to whole-robot configurations (..., n)."""
         q_model = np.asarray(q_model, dtype=float)
         full = np.empty(q_model.shape[:-1] + (self.n,))
@@ -251,13 +255,13 @@ class Layout:
         full[..., list(self.joints)] = q_model
         return full
 
-    def to_metadata(self) -> dict:
+    def to_metadata(self) -> dict[str, Any]:
         return {"robot": self.robot, "n": self.n, "joints": list(self.joints),
                 "fixed": {str(j): v for j, v in self.fixed.items()}, "outputs": self.outputs,
                 "tool": self.tool.tolist()}
 
 
-def layout(model) -> Layout:
+def layout(model: Any) -> Layout:
     """The `Layout` a model built by `from_robot` recorded (it survives `psom.save`/`psom.load`).
 
     Examples
@@ -285,8 +289,9 @@ def layout(model) -> Layout:
 
 
 # ---------------------------------------------------------------------- building
-def from_robot(robot, shape, *, joints=None, ranges=None, fixed=None, outputs: str = "pose",
-               spacing: str = "chebyshev", tool=None) -> PSOM:
+def from_robot(robot: Any, shape: int | ArrayLike, *, joints: ArrayLike | None = None,
+               ranges: ArrayLike | None = None, fixed: ArrayLike | None = None,
+               outputs: str = "pose", spacing: str = "chebyshev", tool: Any = None) -> PSOM:
     """A PSOM of a robot's kinematics, sampled on a joint-angle grid (Sect. 8.2).
 
     Parameters
@@ -426,7 +431,7 @@ def _frame_errors(frames: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, np
     return position, angle
 
 
-def _prepare(model, robot, bounds) -> tuple[Layout, np.ndarray]:
+def _prepare(model: Any, robot: Any, bounds: ArrayLike | None) -> tuple[Layout, np.ndarray]:
     """The model's layout, checked against ``robot``, and the (k, 2) search bounds.
 
     Both are cached (the robot's limits with its chains, the layout while the model's
@@ -456,7 +461,7 @@ def _prepare(model, robot, bounds) -> tuple[Layout, np.ndarray]:
     return found, limits if bounds is None else _joint_ranges(bounds, limits, "bounds")
 
 
-def _queries(model, found: Layout, goals: np.ndarray) -> np.ndarray:
+def _queries(model: PSOM, found: Layout, goals: np.ndarray) -> np.ndarray:
     X = np.full((goals.shape[0], model.d), np.nan)
     feats = pose_vectors(goals)
     k = len(found.joints)
@@ -464,8 +469,8 @@ def _queries(model, found: Layout, goals: np.ndarray) -> np.ndarray:
     return X
 
 
-def ik(model, robot, T, *, refine: bool = True, tol: float = 1e-9, max_iter: int = 100,
-       bounds=None) -> IKResult:
+def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-9,
+       max_iter: int = 100, bounds: ArrayLike | None = None) -> IKResult:
     """Inverse kinematics: joint angles that put the tool at the goal frames ``T``.
 
     Parameters
@@ -514,15 +519,15 @@ def ik(model, robot, T, *, refine: bool = True, tol: float = 1e-9, max_iter: int
     return result.single() if single else result
 
 
-def _check_solver_options(tol, max_iter) -> None:
+def _check_solver_options(tol: float, max_iter: int) -> None:
     if not (np.isfinite(tol) and tol > 0):
         raise PSOMError(f"tol must be a positive finite number, got {tol!r}")
     if isinstance(max_iter, bool) or int(max_iter) != max_iter or max_iter < 1:
         raise PSOMError(f"max_iter must be a positive integer, got {max_iter!r}")
 
 
-def _answer(robot, found: Layout, goals, completion: Completion, limits, refine: bool, tol,
-            max_iter) -> IKResult:
+def _answer(robot: Any, found: Layout, goals: np.ndarray, completion: Completion,
+            limits: np.ndarray, refine: bool, tol: float, max_iter: int) -> IKResult:
     """The IK result of a PSOM completion, refined or not."""
     k = len(found.joints)
     q_model = np.clip(completion.x[:, :k], limits[:, 0], limits[:, 1])
@@ -534,8 +539,9 @@ def _answer(robot, found: Layout, goals, completion: Completion, limits, refine:
     return _result(robot, found, goals, completion, q_model, solved, iterations, tol)
 
 
-def _result(robot, found: Layout, goals, completion: Completion, q_model, solved, iterations,
-            tol) -> IKResult:
+def _result(robot: Any, found: Layout, goals: np.ndarray, completion: Completion,
+            q_model: np.ndarray, solved: np.ndarray | None, iterations: np.ndarray,
+            tol: float) -> IKResult:
     """Errors after the robot's exact kinematics; ``solved`` None for an unrefined answer."""
     q = found.configuration(q_model)
     frames = _chain(robot, {}, found.tool).eval(np.ascontiguousarray(q)).reshape(-1, 4, 4)
@@ -551,7 +557,9 @@ def _result(robot, found: Layout, goals, completion: Completion, q_model, solved
     return IKResult(q, success, position, angle, iterations, status, completion)
 
 
-def _refine(robot, found: Layout, goals, q_model, limits, tol, max_iter):
+def _refine(robot: Any, found: Layout, goals: np.ndarray, q_model: np.ndarray,
+            limits: np.ndarray, tol: float,
+            max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Exact Levenberg-Marquardt from the PSOM answer, one toolbox call per target.
 
     ``ik_LM`` runs in compiled code; from a PSOM start it needs one or two iterations,
@@ -583,8 +591,9 @@ def _refine(robot, found: Layout, goals, q_model, limits, tol, max_iter):
 
 
 # ---------------------------------------------------------------------- redundancy
-def ik_path(model, robot, path, *, comfort: float = 0.005, lazy: float = 1.0, q_start=None,
-            refine: bool = True, tol: float = 1e-9, max_iter: int = 100, bounds=None) -> IKResult:
+def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy: float = 1.0,
+            q_start: ArrayLike | None = None, refine: bool = True, tol: float = 1e-9,
+            max_iter: int = 100, bounds: ArrayLike | None = None) -> IKResult:
     """Follow a Cartesian path with one consistent arm configuration (Sect. 6.2, 8.4).
 
     For a redundant arm (more model joints than the goal constrains) the solutions of
@@ -668,6 +677,6 @@ def ik_path(model, robot, path, *, comfort: float = 0.005, lazy: float = 1.0, q_
                    solved if refine else None, iterations, tol)
 
 
-def _discomfort_of(axis: int, limit: np.ndarray):
+def _discomfort_of(axis: int, limit: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
     """The discomfort of model axis ``axis`` over the training vectors (Fig. 8.9)."""
     return lambda w: discomfort(w[:, axis], limit[0], limit[1])
