@@ -73,8 +73,8 @@ def frame_errors(chain, q, T):
 def report(label, success, pos, ang, single_us, batch_us, cold_single_us, cold_batch_us):
     print(f"  {label:22s} success {100 * success.mean():6.2f} %  pos err median "
           f"{np.median(pos):8.2e} max {pos.max():8.2e} m  orient max {ang.max():8.2e} rad  "
-          f"single {single_us:7.1f} us ({single_us / cold_single_us:5.2f}x cold)  batch {batch_us:7.1f} us/target"
-          f" ({batch_us / cold_batch_us:5.2f}x cold)")
+          f"single {single_us:7.1f} us ({single_us / cold_single_us:5.2f}x cold)  "
+          f"batch {batch_us:7.1f} us/target ({batch_us / cold_batch_us:5.2f}x cold)")
 
 
 def bench(label, robot, options) -> None:
