@@ -17,6 +17,8 @@ nav:
   - Home: index.md
   - 5-minute tutorial: tutorial.md
   - Example gallery: gallery.md
+  - Choosing and tuning: choosing.md
+  - Parallelism: parallelism.md
   - Reproduction report: reproduction.md
   - API reference:
       - Core (PSOM, completion): api/core.md
