@@ -7,6 +7,7 @@ command line asks for ``fallback="lines"`` so a run without tqdm still says wher
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 
 class _Silent:
@@ -24,10 +25,10 @@ class _Silent:
     def write(self, text: str) -> None:
         print(text, flush=True)
 
-    def __enter__(self):
+    def __enter__(self) -> _Silent:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
@@ -45,7 +46,7 @@ class _Lines(_Silent):
 
 
 def progress_bar(total: int, *, enabled: bool, desc: str | None = None, unit: str = "it",
-                 fallback: str = "silent", leave: bool = False):
+                 fallback: str = "silent", leave: bool = False) -> Any:
     """A bar over ``total`` steps with ``update(n)``, ``set_description``, ``close`` and
     ``write`` (print a line to stdout without breaking the bar).
 

@@ -4,16 +4,26 @@
 from __future__ import annotations
 
 import html
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .nodes import chebyshev, equidistant
+
+if TYPE_CHECKING:
+    from .manifold import PSOM
+    from .meta import FactorizedMetaPSOM, MetaPSOM
+    from .search import Completion
+
+#: A head line and (label, value) lines.
+Summary = tuple[str, list[tuple[str, str]]]
 
 #: Names listed before the list is elided ("a b c ... y z").
 _MAX_NAMES = 10
 
 
-def _g(value) -> str:
+def _g(value: Any) -> str:
     return f"{float(value):.4g}"
 
 
@@ -23,7 +33,7 @@ def _elide(items: list[str], limit: int = _MAX_NAMES) -> str:
     return " ".join(items[:limit - 2] + ["...", f"({len(items) - limit + 1} more)", items[-1]])
 
 
-def spacing(axis, domain=None) -> str:
+def spacing(axis: ArrayLike, domain: ArrayLike | None = None) -> str:
     """"equidistant", "chebyshev" or "custom": the node set an axis is.
 
     Chebyshev nodes of the axis' ``domain`` (lo, hi) come first: with three nodes they
@@ -39,9 +49,10 @@ def spacing(axis, domain=None) -> str:
     """
     a = np.asarray(axis, dtype=float)
     span = a[-1] - a[0]
-    if domain is not None and np.allclose(a, chebyshev(a.size, *domain), rtol=0,
-                                          atol=1e-9 * span):
-        return "chebyshev"
+    if domain is not None:
+        lo, hi = np.asarray(domain, dtype=float)
+        if np.allclose(a, chebyshev(a.size, lo, hi), rtol=0, atol=1e-9 * span):
+            return "chebyshev"
     unit = (a - a[0]) / span
     for name, reference in (("equidistant", equidistant), ("chebyshev", chebyshev)):
         ref = reference(a.size)
@@ -50,7 +61,7 @@ def spacing(axis, domain=None) -> str:
     return "custom"
 
 
-def _axis_names(model) -> list[str]:
+def _axis_names(model: PSOM) -> list[str]:
     """s1, s2, ... or the name of the component that holds each axis' parameter value."""
     out = []
     for v, k in enumerate(model.parameter_components):
@@ -58,15 +69,15 @@ def _axis_names(model) -> list[str]:
     return out
 
 
-def model_summary(model) -> tuple[str, list[tuple[str, str]]]:
+def model_summary(model: PSOM) -> Summary:
     """Head line and (label, text) lines describing a PSOM or LocalPSOM."""
-    names = model.names is not None and len(model.names) <= _MAX_NAMES
-    head = (f"{type(model).__name__}(shape={model.shape}, d={model.d}"
-            + (f", names={list(model.names)})" if names else ")"))
-    return head, _model_fields(model)
+    names = ""
+    if model.names is not None and len(model.names) <= _MAX_NAMES:
+        names = f", names={list(model.names)}"
+    return f"{type(model).__name__}(shape={model.shape}, d={model.d}{names})", _model_fields(model)
 
 
-def _model_fields(model) -> list[tuple[str, str]]:
+def _model_fields(model: PSOM) -> list[tuple[str, str]]:
     kinds = [spacing(a, lim) for a, lim in zip(model.nodes, model.domain)]
     kind = kinds[0] if len(set(kinds)) == 1 else ", ".join(kinds)
     shape = " x ".join(map(str, model.shape))
@@ -80,14 +91,15 @@ def _model_fields(model) -> list[tuple[str, str]]:
     marked = [f"{n}*" if k in params else n for k, n in enumerate(labels)]
     legend = " (* holds a parameter)" if params else " (none holds a parameter)"
     fields.append(("components", f"{model.d}: " + _elide(marked) + legend))
-    subgrid = getattr(model, "subgrid", None)
-    if subgrid is not None:
-        fields.append(("local", f"sub-grid {' x '.join(map(str, subgrid))}, selection "
+    from .local import LocalPSOM
+
+    if isinstance(model, LocalPSOM):
+        fields.append(("local", f"sub-grid {' x '.join(map(str, model.subgrid))}, selection "
                                 f"{model.selection!r}"))
     return fields
 
 
-def meta_summary(meta) -> tuple[str, list[tuple[str, str]]]:
+def meta_summary(meta: MetaPSOM) -> Summary:
     """A MetaPSOM: its lattice of prototype contexts, context and omega sizes."""
     head = f"MetaPSOM(shape={meta.shape}, n_context={meta.n_context}, n_omega={meta.n_omega})"
     fields = [(label, value) for label, value in _model_fields(meta.psom)
@@ -99,7 +111,7 @@ def meta_summary(meta) -> tuple[str, list[tuple[str, str]]]:
     return head, fields
 
 
-def factorized_summary(meta) -> tuple[str, list[tuple[str, str]]]:
+def factorized_summary(meta: FactorizedMetaPSOM) -> Summary:
     """A FactorizedMetaPSOM: one line per part."""
     head = f"FactorizedMetaPSOM({len(meta.parts)} parts, n_omega={meta.n_omega})"
     fields = [(f"part {i + 1}", f"{' x '.join(map(str, p.shape))} prototypes, n_context "
@@ -123,23 +135,23 @@ def html_table(head: str, fields: list[tuple[str, str]]) -> str:
 
 
 # ---------------------------------------------------------------------- completions
-def _lazy(result) -> bool:
+def _lazy(result: Completion) -> bool:
     return hasattr(result.status, "__dask_graph__")
 
 
-def _vector(values) -> str:
+def _vector(values: ArrayLike) -> str:
     return np.array2string(np.asarray(values, dtype=float), precision=4, threshold=8,
                            edgeitems=3, separator=", ", max_line_width=10_000)
 
 
-def completion_summary(result) -> tuple[str, list[tuple[str, str]]]:
+def completion_summary(result: Completion) -> Summary:
     """Head line and (label, text) lines of a Completion: counts, never the arrays."""
     from .search import Status
 
     if _lazy(result):
         shape = tuple(result.x.shape)
         return (f"Completion of {shape[0]} queries (lazy dask arrays; compute the fields "
-                "you need)", [("x", f"{shape}, chunks {result.x.chunksize}")])
+                "you need)", [("x", f"{shape}, chunks {getattr(result.x, 'chunksize')}")])
     if np.ndim(result.status) == 0:
         status = Status(int(result.status))
         head = (f"Completion of one query: {status.name.lower().replace('_', ' ')}, "

@@ -16,8 +16,13 @@ import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from . import __version__
+
+if TYPE_CHECKING:
+    from .reproduce import Experiment
+    from .reproduce.report import Run
 
 __all__ = ["main"]
 
@@ -51,7 +56,7 @@ def _missing_extra(exc: ImportError) -> str:
     return f"needs {module}: pip install 'psom[{extra}]'"
 
 
-def _summary_table(runs) -> str:
+def _summary_table(runs: list[Run]) -> str:
     from .reproduce.report import _SUMMARY_HEADER, _summary
 
     body = _summary(runs)
@@ -64,7 +69,7 @@ def _summary_table(runs) -> str:
     return "\n".join(out)
 
 
-def _book_order(exp) -> tuple:
+def _book_order(exp: Experiment) -> tuple[tuple[int, ...], str]:
     """Sort key: the book's section numbers, then the name (tables before figures within one)."""
     parts = tuple(int(p) if p.isdigit() else 0 for p in exp.section.split("."))
     return parts, exp.name

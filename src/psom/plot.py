@@ -28,10 +28,22 @@ Examples
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import PSOMError, ShapeError
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+    from .learning import Adaptation, SelfOrganized
+    from .manifold import PSOM
+    from .search import Completion
+
+#: A component given by name or by index.
+Component = str | int
 
 __all__ = ["lattice", "completions", "residuals", "history", "STATUS_COLORS"]
 
@@ -40,7 +52,7 @@ __all__ = ["lattice", "completions", "residuals", "history", "STATUS_COLORS"]
 STATUS_COLORS = ("tab:green", "tab:orange", "tab:red", "0.35")
 
 
-def _pyplot():
+def _pyplot() -> Any:
     try:
         import matplotlib.pyplot as plt
     except ImportError as exc:
@@ -48,7 +60,7 @@ def _pyplot():
     return plt
 
 
-def _axes(ax, dims: int):
+def _axes(ax: Axes | None, dims: int) -> Axes:
     """``ax``, or new axes (3-D for three components); refuses 2-D axes for a 3-D plot."""
     if ax is None:
         fig = _pyplot().figure()
@@ -59,7 +71,8 @@ def _axes(ax, dims: int):
     return ax
 
 
-def _columns(components, names: Sequence[str] | None, d: int) -> list[int]:
+def _columns(components: Component | Sequence[Component], names: Sequence[str] | None,
+             d: int) -> list[int]:
     """Component indices from names or indices: 2 or 3 distinct components of d."""
     if isinstance(components, (str, int, np.integer)):
         components = [components]
@@ -79,16 +92,18 @@ def _columns(components, names: Sequence[str] | None, d: int) -> list[int]:
     return cols
 
 
-def _label(ax, cols: list[int], names: Sequence[str] | None) -> None:
+def _label(ax: Axes, cols: list[int], names: Sequence[str] | None) -> None:
     labels = [names[c] if names is not None else f"x{c + 1}" for c in cols]
-    setters = (ax.set_xlabel, ax.set_ylabel, getattr(ax, "set_zlabel", None))
-    for setter, text in zip(setters, labels):
-        setter(text)
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    if len(cols) == 3:
+        getattr(ax, "set_zlabel")(labels[2])
 
 
-def lattice(model, components, ax=None, *, lines=None, along=None, samples: int = 20,
-            extend: float = 0.0, nodes: str | None = "points", node_style: dict | None = None,
-            **style):
+def lattice(model: PSOM, components: Sequence[Component], ax: Axes | None = None, *,
+            lines: int | Sequence[int] | None = None, along: Sequence[int] | None = None,
+            samples: int = 20, extend: float = 0.0, nodes: str | None = "points",
+            node_style: dict[str, Any] | None = None, **style: Any) -> Axes:
     """Draw the manifold's grid: w(s) evaluated densely along lines parallel to each axis of S.
 
     Parameters
@@ -137,9 +152,9 @@ def lattice(model, components, ax=None, *, lines=None, along=None, samples: int 
                                                           and np.any(counts != 0))):
         raise PSOMError(f"lines must be 0 or integers >= 2, one or {model.m} of them "
                         f"(or None: one per node), got {lines!r}")
-    along = range(model.m) if along is None else [int(v) for v in along]
-    if any(not 0 <= v < model.m for v in along):
-        raise PSOMError(f"along must list axes of S in [0, {model.m}), got {list(along)}")
+    families = list(range(model.m)) if along is None else [int(v) for v in along]
+    if any(not 0 <= v < model.m for v in families):
+        raise PSOMError(f"along must list axes of S in [0, {model.m}), got {families}")
     if not (np.isfinite(extend) and extend >= 0):
         raise PSOMError(f"extend must be a finite fraction >= 0, got {extend!r}")
     ax = _axes(ax, len(cols))
@@ -154,11 +169,11 @@ def lattice(model, components, ax=None, *, lines=None, along=None, samples: int 
             levels = [np.concatenate([[lo], a, [hi]]) for a, lo, hi in zip(levels, lower, upper)]
     else:
         levels = [np.linspace(lo, hi, int(n)) for lo, hi, n in zip(lower, upper, counts)]
-    for v in along if counts is None or np.all(counts > 0) else ():
-        along = np.linspace(lower[v], upper[v], samples * (model.shape[v] - 1) + 1)
-        others = [levels[u] if u != v else along for u in range(model.m)]
+    for v in families if counts is None or np.all(counts > 0) else []:
+        path = np.linspace(lower[v], upper[v], samples * (model.shape[v] - 1) + 1)
+        others = [levels[u] if u != v else path for u in range(model.m)]
         grid = np.stack(np.meshgrid(*others, indexing="ij"), axis=-1)
-        curves = np.moveaxis(model(grid, cols), v, -2).reshape(-1, along.size, len(cols))
+        curves = np.moveaxis(model(grid, cols), v, -2).reshape(-1, path.size, len(cols))
         for curve in curves:
             ax.plot(*curve.T, label=label, **style)
             label = None
@@ -174,11 +189,12 @@ def lattice(model, components, ax=None, *, lines=None, along=None, samples: int 
     return ax
 
 
-def _status(result) -> np.ndarray:
+def _status(result: Completion) -> np.ndarray:
     return np.atleast_1d(np.asarray(result.status, dtype=int))
 
 
-def completions(result, components, ax=None, *, names: Sequence[str] | None = None, **style):
+def completions(result: Completion, components: Sequence[Component], ax: Axes | None = None, *,
+                names: Sequence[str] | None = None, **style: Any) -> Axes:
     """Scatter a batch's completions x, one colour per status, with a legend of the counts.
 
     Parameters
@@ -216,7 +232,8 @@ def completions(result, components, ax=None, *, names: Sequence[str] | None = No
     return ax
 
 
-def residuals(result, ax=None, *, residual_tol: float | None = None, bins: int = 40, **style):
+def residuals(result: Completion, ax: Axes | None = None, *, residual_tol: float | None = None,
+              bins: int = 40, **style: Any) -> Axes:
     """Histogram of a batch's residuals on a log scale, with ``residual_tol`` marked.
 
     Parameters
@@ -249,7 +266,7 @@ def residuals(result, ax=None, *, residual_tol: float | None = None, bins: int =
     top = max(r.max(), residual_tol) * 10.0
     r = np.maximum(r, floor)
     ax = _axes(ax, 2)
-    ax.hist(r, bins=np.geomspace(floor, top, int(bins) + 1), **{"color": "C0", **style})
+    ax.hist(r, bins=np.geomspace(floor, top, int(bins) + 1).tolist(), **{"color": "C0", **style})
     ax.set_xscale("log")
     ax.axvline(residual_tol, color="k", ls="--", label=f"residual_tol = {residual_tol:g}")
     ax.set_xlabel("residual")
@@ -258,7 +275,8 @@ def residuals(result, ax=None, *, residual_tol: float | None = None, bins: int =
     return ax
 
 
-def history(record, ax=None, **style):
+def history(record: Adaptation | SelfOrganized | ArrayLike, ax: Axes | None = None,
+            **style: Any) -> Axes:
     """Plot a learning history: [`Adaptation`][psom.Adaptation] or
     [`SelfOrganized`][psom.SelfOrganized].
 
