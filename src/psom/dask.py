@@ -13,6 +13,7 @@ from __future__ import annotations
 import inspect
 from collections import OrderedDict
 from dataclasses import fields
+from typing import Any
 
 import numpy as np
 
@@ -56,7 +57,7 @@ def _complete_block(X, P, payload, options):
     return np.concatenate([np.asarray(c, dtype=float) for c in cols], axis=1)
 
 
-def _persist_with_progress(dask, packed):
+def _persist_with_progress(dask: Any, packed: Any) -> Any:
     """``packed.persist()`` with one progress step per finished chunk."""
     from ._progress import progress_bar
 
@@ -76,7 +77,7 @@ def _persist_with_progress(dask, packed):
 
         chunk_keys = set(dask.core.flatten(packed.__dask_keys__()))
 
-        def finished(key, result, dsk, state, worker_id):
+        def finished(key: Any, result: Any, dsk: Any, state: Any, worker_id: Any) -> None:
             if key in chunk_keys:
                 bar.update()
 
