@@ -8,6 +8,7 @@ checkout that lacks it.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from mkdocs.structure.files import File
@@ -30,7 +31,9 @@ def on_files(files, config):
 def on_page_markdown(markdown: str, page, config, files):
     if MARKER not in markdown:
         return markdown
-    figures = sorted(Path(config["docs_dir"], "figures").glob("*.png"))
+    # In the book's order: fig-8.3 before fig-8.11.
+    figures = sorted(Path(config["docs_dir"], "figures").glob("*.png"),
+                     key=lambda p: [int(n) for n in re.findall(r"\d+", p.stem)])
     if not figures:
         body = ("!!! note \"No figures in this build\"\n"
                 "    Regenerate them with `psom reproduce --all --plots docs/figures` "
