@@ -150,3 +150,21 @@ def test_residuals_histogram_counts_every_query_and_marks_the_tolerance():
     assert ax.get_xscale() == "log"
     assert sum(p.get_height() for p in ax.patches) == 40
     assert ax.lines[-1].get_xdata()[0] == 0.01
+
+
+def test_completions_in_3d_and_of_a_single_query():
+    model = saddle()
+    one = model.complete([0.4, 1.0, np.nan])
+    ax = plot.completions(one, [0, 1, 2])
+    assert ax.name == "3d" and len(ax.collections) == 1
+    assert ax.get_legend().get_texts()[0].get_text() == "matched (1)"
+
+
+def test_residuals_of_exact_matches_land_in_the_lowest_bin():
+    model = saddle()
+    X = np.full((5, 3), np.nan)
+    X[:, :2] = model.node_points().reshape(-1, 2)[:5]          # exactly on nodes: residual 0
+    result = model.complete(X)
+    ax = plot.residuals(result)
+    heights = [p.get_height() for p in ax.patches]
+    assert sum(heights) == 5 and heights[0] == int(np.sum(result.residual <= 1e-12))
