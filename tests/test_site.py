@@ -32,6 +32,10 @@ def test_api_pages_show_no_sphinx_roles_and_link_their_references(site):
     for page in pages:
         text = page.read_text()
         assert not SPHINX_ROLE.search(text), f"{page.parent.name}: a Sphinx role is shown as text"
+        # a formula's s* or a* outside backticks pairs up into emphasis over half a sentence
+        emphasised = [re.sub(r"<[^>]+>", "", e) for e in re.findall(r"<em>(.*?)</em>", text,
+                                                                     flags=re.S)]
+        assert all(len(e.split()) <= 2 for e in emphasised), (page.parent.name, emphasised)
     core = (site / "api" / "core" / "index.html").read_text()
     # a docstring reference became a link to its target's anchor
     assert re.search(r'<a class="autorefs[^"]*"[^>]* href="#psom\.PSOM\.complete"', core)

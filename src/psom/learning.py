@@ -161,9 +161,9 @@ def self_organize(X: ArrayLike, shape: int | Sequence[int], *,
         Node axes of the resulting PSOM (see [`psom.PSOM`][]); equidistant on [-1, 1]
         by default. The neighbourhood always uses integer lattice distances.
     method : {"batch", "online"}
-        "online": Eq. 3.10 one sample at a time, w_a += eps h(a, a*) (x - w_a), each step
-        vectorised over the nodes. "batch": the batch map, the fixed point of Eq. 3.10
-        averaged over all samples, w_a = sum_j h(a, a*_j) x_j / sum_j h(a, a*_j), one
+        "online": Eq. 3.10 one sample at a time, ``w_a += eps h(a, a*) (x - w_a)``, each
+        step vectorised over the nodes. "batch": the batch map, the fixed point of Eq. 3.10
+        averaged over all samples, ``w_a = sum_j h(a, a*_j) x_j / sum_j h(a, a*_j)``, one
         fully vectorised update per step (no learning rate).
     steps : int, optional
         Number of updates: passes over the data ("batch", default 60) or single
@@ -172,7 +172,7 @@ def self_organize(X: ArrayLike, shape: int | Sequence[int], *,
         Learning rate eps of the on-line rule, decaying exponentially from the first
         to the second value; must lie in (0, 1]. Ignored by "batch".
     sigma : float or (float, float), optional
-        Width of the Gaussian neighbourhood h(a, a*) = exp(-|a - a*|^2 / (2 sigma^2)) in
+        Width of the Gaussian neighbourhood ``h(a, a*) = exp(-|a - a*|^2 / (2 sigma^2))`` in
         lattice units, decaying exponentially; default (max(shape) / 2, 0.2).
     init : {"pca", "random"}
         Start on the plane of the m principal components, or at random samples.

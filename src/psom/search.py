@@ -154,7 +154,7 @@ class Completion:
     w : ndarray, shape (B, d) or (d,)
         The manifold point w(s*) in all components.
     cost : ndarray, shape (B,) or scalar
-        E(s*) = 1/2 sum_k p_k (x_k - w_k(s*))^2.
+        ``E(s*) = 1/2 sum_k p_k (x_k - w_k(s*))^2``.
     iterations : ndarray of int, shape (B,) or scalar
         Levenberg-Marquardt trial steps taken.
     converged : ndarray of bool, shape (B,) or scalar
