@@ -16,6 +16,7 @@ __all__ = [
     "NameMismatchError",
     "ModelFileError",
     "ConvergenceWarning",
+    "ExtrapolationWarning",
 ]
 
 
@@ -45,6 +46,10 @@ class NameMismatchError(PSOMError):
 
 class ModelFileError(PSOMError):
     """A persisted model file is corrupt, truncated, tampered with or of an unknown version."""
+
+
+class ExtrapolationWarning(UserWarning):
+    """Queries lie outside the domain the model was trained on, where a PSOM extrapolates."""
 
 
 class ConvergenceWarning(UserWarning):

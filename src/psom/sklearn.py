@@ -21,29 +21,276 @@ Three ways to build the lattice (``layout``):
 
 from __future__ import annotations
 
+import re
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
 
-from .errors import ShapeError
+from .errors import ExtrapolationWarning, PSOMError, ShapeError
 from .manifold import PSOM
+from .nodes import equidistant
 from .search import Completion
 
-try:
-    from sklearn.base import BaseEstimator, RegressorMixin
-    from sklearn.utils.validation import check_is_fitted, validate_data
-except ImportError as exc:  # pragma: no cover - the extra is installed in CI
-    raise ImportError("psom.sklearn needs scikit-learn: pip install 'psom[sklearn]'") from exc
+#: The oldest scikit-learn this module runs on (``validate_data`` and ``__sklearn_tags__``
+#: arrived in 1.6); the ``sklearn`` extra of pyproject.toml asks for the same.
+MIN_SKLEARN_VERSION = (1, 6)
+_NEEDS = "psom.sklearn needs scikit-learn >= {}.{}".format(*MIN_SKLEARN_VERSION)
 
-__all__ = ["PSOMRegressor"]
+
+def _check_sklearn_version() -> None:
+    try:
+        import sklearn
+    except ImportError as exc:  # pragma: no cover - the extra is installed in CI
+        raise ImportError(f"{_NEEDS}, which is not installed: pip install 'psom[sklearn]'") from exc
+    found = tuple(int(part) for part in re.findall(r"\d+", sklearn.__version__)[:2])
+    if found < MIN_SKLEARN_VERSION:
+        raise ImportError(f"{_NEEDS} (validate_data, __sklearn_tags__); found scikit-learn "
+                          f"{sklearn.__version__}: upgrade it, e.g. pip install --upgrade "
+                          "'scikit-learn>={}.{}'".format(*MIN_SKLEARN_VERSION))
+
+
+_check_sklearn_version()
+
+from sklearn.base import BaseEstimator, RegressorMixin  # noqa: E402
+from sklearn.model_selection import GridSearchCV, KFold  # noqa: E402
+from sklearn.utils.validation import check_is_fitted, validate_data  # noqa: E402
+
+__all__ = ["PSOMRegressor", "PSOMRegressorCV"]
 
 _LAYOUTS = ("auto", "grid", "scattered", "self-organize")
+_EXTRAPOLATION = ("warn", "raise", "ignore")
 #: Above this many nodes a lattice is refused: PSOMs are for low-dimensional manifolds, and
 #: the default lattice (``n_nodes`` per feature) grows as n_nodes ** n_features.
 MAX_NODES = 1024
+#: ``n_nodes="auto"``: samples per reference vector, and the most nodes per axis.
+AUTO_SAMPLES_PER_NODE = 2
+AUTO_MAX_NODES_PER_AXIS = 7
+#: Feature values closer than this fraction of the feature's range count as one lattice value.
+LATTICE_TOL = 1e-9
 
 
-class PSOMRegressor(RegressorMixin, BaseEstimator):
+def _distinct_values(column: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted distinct values of a column (within LATTICE_TOL of its range) and each entry's rank."""
+    order = np.argsort(column, kind="stable")
+    ordered = column[order]
+    starts = np.r_[True, np.diff(ordered) > LATTICE_TOL * (ordered[-1] - ordered[0])]
+    ranks = np.empty(column.size, dtype=np.intp)
+    ranks[order] = np.cumsum(starts) - 1
+    return ordered[starts], ranks
+
+
+def _lattice_of(X: np.ndarray, shape: tuple[int, ...]) -> tuple[list[np.ndarray], np.ndarray]:
+    """The values each feature takes and every row's lattice index, for rows on a lattice.
+
+    Rows lie on a lattice of ``shape`` when feature v takes at most ``shape[v]`` distinct
+    values (and at least 2, to span the axis): they are then a subset of the product of
+    those values. An affine map of the features (a StandardScaler) keeps this property.
+    """
+    found = [_distinct_values(X[:, v]) for v in range(X.shape[1])]
+    counts = [values.size for values, _ in found]
+    too_many = [f"feature {v} takes {u} distinct values (> {n})"
+                for v, (u, n) in enumerate(zip(counts, shape)) if u > n]
+    if too_many:
+        raise ShapeError(f"grid_shape {shape}: the {X.shape[0]} rows lie on no lattice of this "
+                         f"shape: {'; '.join(too_many)}. Scattered samples need "
+                         "layout='scattered' (or a grid_shape with that many nodes per axis)")
+    constant = [v for v, u in enumerate(counts) if u < 2]
+    if constant:
+        raise ShapeError(f"grid_shape {shape}: feature {constant[0]} takes a single value, so "
+                         "the rows span no lattice axis there")
+    return [values for values, _ in found], np.stack([rank for _, rank in found], axis=1)
+
+
+def _is_auto(option) -> bool:
+    return isinstance(option, str) and option == "auto"
+
+
+def _default_node_count(n_samples: int, n_features: int) -> int:
+    """Nodes per feature for ``n_nodes="auto"``: the largest lattice the samples determine.
+
+    At least ``AUTO_SAMPLES_PER_NODE`` samples per reference vector, at most
+    ``AUTO_MAX_NODES_PER_AXIS`` nodes per axis (polynomials of higher degree swing between
+    scattered samples) and ``MAX_NODES`` in all; never fewer than 2.
+    """
+    budget = min(n_samples / AUTO_SAMPLES_PER_NODE, MAX_NODES)
+    n = int(np.floor(budget ** (1.0 / n_features) + 1e-9))
+    return int(np.clip(n, 2, AUTO_MAX_NODES_PER_AXIS))
+
+
+def _scattered_model(X: np.ndarray, data: np.ndarray, shape: tuple[int, ...], nodes,
+                     smoothing: float) -> PSOM:
+    from .fitting import fit
+
+    if X.shape[1] != len(shape):
+        raise ShapeError(f"the scattered layout uses X as parameter locations, so it needs one "
+                         f"lattice axis per feature: grid_shape {shape} for {X.shape[1]} "
+                         "features")
+    return fit(X, data, shape, None if _is_auto(nodes) else nodes, smoothing=smoothing)
+
+
+class _PSOMEstimator(RegressorMixin, BaseEstimator):
+    """Prediction and completion shared by `PSOMRegressor` and `PSOMRegressorCV`."""
+
+    def predict(self, X) -> np.ndarray:
+        """Complete the outputs from the inputs.
+
+        Parameters
+        ----------
+        X : array_like, shape (N, n_features)
+
+        Returns
+        -------
+        ndarray, shape (N,) or (N, n_outputs)
+            1-D when the estimator was fitted with a 1-D y.
+
+        Warns
+        -----
+        ExtrapolationWarning
+            Some rows lie outside the training domain (``extrapolation="warn"``).
+        """
+        check_is_fitted(self)
+        X = validate_data(self, X, reset=False)
+        k = self.n_features_in_
+        full = np.full((X.shape[0], self.model_.d), np.nan)
+        full[:, :k] = X
+        result = self.model_.complete(full, **self._options())
+        self._check_domain(result)
+        out = result.x[:, k:]
+        return out[:, 0] if self._y_1d else out
+
+    def inverse(self, y, X=None) -> np.ndarray:
+        """Complete the inputs from the outputs (the mapping run backwards).
+
+        In a pipeline, call it on the last step and map the answer back through the
+        transformers before it: ``pipe[:-1].inverse_transform(pipe[-1].inverse(y))``
+        (scikit-learn transforms X only, so y goes in as it is).
+
+        Parameters
+        ----------
+        y : array_like, shape (N,) or (N, n_outputs)
+        X : array_like, shape (N, n_features), optional
+            Inputs already known (NaN for the unknown ones), used as further
+            constraints of the search.
+
+        Returns
+        -------
+        ndarray, shape (N, n_features)
+
+        Warns
+        -----
+        ExtrapolationWarning
+            The best match of some rows lies outside the training domain.
+
+        Examples
+        --------
+        >>> X = np.linspace(0.0, 1.0, 4)[:, None]
+        >>> reg = PSOMRegressor(grid_shape=(4,)).fit(X, np.exp(X[:, 0]))
+        >>> np.round(reg.inverse([np.e ** 0.5]), 3)    # the logarithm, by completion
+        array([[0.5]])
+
+        From a fitted pipeline (StandardScaler, then a 5x5 PSOM of y = x1 * x2):
+
+        >>> from sklearn.pipeline import make_pipeline
+        >>> from sklearn.preprocessing import StandardScaler
+        >>> g = np.linspace(1.0, 2.0, 5)
+        >>> X = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
+        >>> pipe = make_pipeline(StandardScaler(), PSOMRegressor(grid_shape=(5, 5)))
+        >>> pipe = pipe.fit(X, X[:, 0] * X[:, 1])
+        >>> scaled = pipe[-1].inverse([3.0], X=pipe[:-1].transform([[1.5, np.nan]]))
+        >>> np.round(pipe[:-1].inverse_transform(scaled), 6)    # x2 = 3 / 1.5
+        array([[1.5, 2. ]])
+        """
+        check_is_fitted(self)
+        Y = np.asarray(y, dtype=float)
+        Y = Y.reshape(-1, 1) if Y.ndim == 1 and self.n_outputs_ == 1 else np.atleast_2d(Y)
+        if Y.ndim != 2 or Y.shape[1] != self.n_outputs_:
+            raise ShapeError(f"y must have shape (N, {self.n_outputs_}), got {np.shape(y)}")
+        full = np.full((Y.shape[0], self.model_.d), np.nan)
+        full[:, self.n_features_in_:] = Y
+        if X is not None:
+            full[:, :self.n_features_in_] = np.asarray(X, dtype=float)
+        result = self.model_.complete(full, **self._options())
+        self._check_domain(result)
+        return result.x[:, :self.n_features_in_]
+
+    def complete(self, Z, weights=None, **options) -> Completion:
+        """Associative completion in the joint space [X columns, y columns].
+
+        Parameters
+        ----------
+        Z : array_like, shape (N, n_features + n_outputs)
+            NaN marks the unknown components.
+        weights : array_like, shape (n_features + n_outputs,) or (N, ...), optional
+            Metric diagonal, as in `psom.PSOM.complete`.
+        **options
+            Search options overriding the estimator's ``max_search_iter`` and ``margin``.
+
+        Returns
+        -------
+        Completion
+            Its ``extrapolated`` field flags the answers outside the training domain
+            (no warning: the caller holds the flags).
+
+        Examples
+        --------
+        >>> g = np.linspace(0.0, 1.0, 3)
+        >>> X = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
+        >>> reg = PSOMRegressor(grid_shape=(3, 3)).fit(X, X.sum(axis=1))
+        >>> r = reg.complete([[0.25, np.nan, 1.0]])            # x2 from x1 and y
+        >>> round(float(r.x[0, 1]), 6), bool(r.converged[0])
+        (0.75, True)
+        """
+        check_is_fitted(self)
+        return self.model_.complete(Z, weights, **{**self._options(), **options})
+
+    # ------------------------------------------------------------------ helpers
+    def _validate(self, X, y, *, reset: bool) -> tuple[np.ndarray, np.ndarray]:
+        X, y = validate_data(self, X, y, reset=reset, multi_output=True, y_numeric=True,
+                             dtype=np.float64)
+        if X.shape[0] < 2:
+            raise ValueError(f"a PSOM needs at least 2 samples; got n_samples = {X.shape[0]} "
+                             "(1 sample)")
+        if reset:
+            self._y_1d = y.ndim == 1
+        Y = y.reshape(-1, 1) if y.ndim == 1 else y
+        if reset:
+            self.n_outputs_ = Y.shape[1]
+        return X, Y.astype(float)
+
+    def _extrapolation_policy(self) -> str:
+        if self.extrapolation not in _EXTRAPOLATION:
+            raise PSOMError(f"extrapolation must be one of {_EXTRAPOLATION}, got "
+                            f"{self.extrapolation!r}")
+        return self.extrapolation
+
+    def _check_domain(self, result: Completion) -> None:
+        """Warn about (or refuse) answers whose best match left the training domain."""
+        policy = self._extrapolation_policy()
+        outside = np.flatnonzero(result.extrapolated)
+        if policy == "ignore" or outside.size == 0:
+            return
+        rows = ", ".join(str(i) for i in outside[:5]) + (", ..." if outside.size > 5 else "")
+        message = (f"{outside.size} of {len(result)} queries (rows {rows}) lie outside the "
+                   "training domain: their best match leaves the lattice's domain, where the "
+                   "PSOM extrapolates and its answers are unreliable (extrapolation="
+                   f"{policy!r}; 'ignore' silences this, 'raise' refuses such queries)")
+        if policy == "raise":
+            raise PSOMError(message)
+        warnings.warn(message, ExtrapolationWarning, stacklevel=3)
+
+    def _options(self) -> dict:
+        return {"max_iter": self.max_search_iter, "margin": self.margin}
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.multi_output = True
+        tags.target_tags.single_output = True
+        tags.regressor_tags.poor_score = True
+        return tags
+
+
+class PSOMRegressor(_PSOMEstimator):
     """Regression with a Parameterized Self-Organizing Map.
 
     Parameters
@@ -54,23 +301,33 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
         How the training rows define the lattice (see the module docs); "auto" is
         "grid" when ``grid_shape`` is given and "scattered" otherwise.
     nodes : "auto", "equidistant", "chebyshev" or sequence of m arrays
-        Node axes. "auto": for "grid", read from X when the rows form a tensor grid
-        of the m input features (X[..., v] varies along axis v only), else
+        Node axes. "auto": for "grid" with one feature per lattice axis, the values
+        the features take (equidistant over their range along an axis where the
+        rows miss some lattice values); for "grid" over latent parameters,
         equidistant on [-1, 1]; for "scattered", equidistant over the bounding box
         of X. The strings place nodes over the bounding box ("scattered") or
         on [-1, 1] ("grid", "self-organize").
-    n_nodes : int
-        Nodes per input feature when ``grid_shape`` is None.
+    n_nodes : int or "auto"
+        Nodes per input feature when ``grid_shape`` is None. "auto": the largest
+        count (at most 7) that leaves at least 2 training rows per node (at least 2;
+        in `partial_fit`, counted on the first batch). `PSOMRegressorCV` chooses it
+        by cross-validation instead.
     smoothing : float
-        Second-difference penalty of the scattered fit (>= 0); the small default keeps
+        Second-difference penalty of the least-squares fit (>= 0) of the "scattered"
+        layout and of "grid" rows that miss lattice nodes; the small default keeps
         the fit well posed with fewer samples than nodes.
     learning_rate : float
-        Rate in (0, 1] of the on-line adaptation (Eq. 4.14) in :meth:`partial_fit`.
+        Rate in (0, 1] of the on-line adaptation (Eq. 4.14) in `partial_fit`.
     max_search_iter : int
         Largest number of Levenberg-Marquardt steps per completion (``max_iter`` of
-        :class:`psom.search.SearchOptions`; named apart from a fitting iteration count).
+        `psom.search.SearchOptions`; named apart from a fitting iteration count).
     margin : float or None
         How far (fraction of each axis span) a best match may leave the node box.
+    extrapolation : {"warn", "raise", "ignore"}
+        What `predict` and `inverse` do with rows whose best match lies outside the
+        training domain (``Completion.extrapolated``): warn with an
+        `psom.errors.ExtrapolationWarning`, raise a `psom.errors.PSOMError`, or
+        answer silently.
     random_state : None, int or numpy.random.Generator
         Seed of the self-organization (the other layouts are deterministic).
 
@@ -82,7 +339,7 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
     n_outputs_ : int
     layout_ : str
         The layout used ("grid", "scattered", "self-organize", or "online" when
-        :meth:`partial_fit` started from a blank lattice).
+        `partial_fit` started from a blank lattice).
 
     Examples
     --------
@@ -97,12 +354,19 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
     >>> x1 = reg.complete([[np.nan, 0.5, 0.75]]).x[0, 0]   # x1 from x2 and y
     >>> round(float(x1), 6)
     0.5
+
+    Rows that miss some lattice nodes (a cross-validation fold) are fitted by
+    smoothed least squares on the same lattice:
+
+    >>> reg = PSOMRegressor(grid_shape=(3, 3)).fit(X[1:], y[1:])
+    >>> np.round(reg.predict([[0.5, 0.5]]), 6)
+    array([0.75])
     """
 
     def __init__(self, grid_shape: Sequence[int] | None = None, layout: str = "auto",
-                 nodes="auto", n_nodes: int = 3, smoothing: float = 1e-6,
+                 nodes="auto", n_nodes: int | str = "auto", smoothing: float = 1e-6,
                  learning_rate: float = 0.5, max_search_iter: int = 50, margin: float | None = 0.5,
-                 random_state=None) -> None:
+                 extrapolation: str = "warn", random_state=None) -> None:
         self.grid_shape = grid_shape
         self.layout = layout
         self.nodes = nodes
@@ -111,6 +375,7 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
         self.learning_rate = learning_rate
         self.max_search_iter = max_search_iter
         self.margin = margin
+        self.extrapolation = extrapolation
         self.random_state = random_state
 
     # ------------------------------------------------------------------ fitting
@@ -125,36 +390,54 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
         Returns
         -------
         self
+
+        Raises
+        ------
+        ShapeError
+            With the "grid" layout: rows that lie on no lattice of ``grid_shape``
+            (some feature takes more distinct values than its axis has nodes), or,
+            over latent parameters, not one row per node.
         """
         X, Y = self._validate(X, y, reset=True)
-        shape = self._shape(X.shape[1])
+        self._extrapolation_policy()
         layout = self._layout()
+        shape = self._shape(X)
         data = np.concatenate([X, Y], axis=1)
         if layout == "grid":
-            size = int(np.prod(shape))
-            if X.shape[0] != size:
-                raise ShapeError(f"grid_shape {shape} needs {size} rows (one per node, in C "
-                                 f"order of the grid), got {X.shape[0]}")
-            W = data.reshape(shape + (data.shape[1],))
-            model = PSOM(W, self._grid_nodes(X, shape))
+            model = self._grid_model(X, data, shape)
         elif layout == "scattered":
-            from .fitting import fit
-
-            if X.shape[1] != len(shape):
-                raise ShapeError(f"the scattered layout uses X as parameter locations, so it "
-                                 f"needs one lattice axis per feature: grid_shape {shape} for "
-                                 f"{X.shape[1]} features")
-            nodes = None if isinstance(self.nodes, str) and self.nodes == "auto" else self.nodes
-            model = fit(X, data, shape, nodes, smoothing=self.smoothing)
+            model = _scattered_model(X, data, shape, self.nodes, self.smoothing)
         else:
             from .learning import self_organize
 
-            nodes = None if isinstance(self.nodes, str) and self.nodes == "auto" else self.nodes
+            nodes = None if _is_auto(self.nodes) else self.nodes
             model = self_organize(data, shape, nodes=nodes,
                                   random_state=self.random_state).model
         self.model_ = model
         self.layout_ = layout
         return self
+
+    def _grid_model(self, X: np.ndarray, data: np.ndarray, shape: tuple[int, ...]) -> PSOM:
+        """The rows as reference vectors, or a fit on their lattice when nodes are missing."""
+        size = int(np.prod(shape))
+        auto = _is_auto(self.nodes)
+        if X.shape[1] != len(shape):
+            # latent lattice parameters: only the row order says where a row belongs
+            if X.shape[0] != size:
+                raise ShapeError(f"grid_shape {shape} over latent parameters ({X.shape[1]} "
+                                 f"features for {len(shape)} lattice axes) needs {size} rows "
+                                 f"(one per node, in C order of the grid), got {X.shape[0]}")
+            return PSOM(data.reshape(shape + (data.shape[1],)), None if auto else self.nodes)
+        values, index = _lattice_of(X, shape)
+        flat = np.ravel_multi_index(tuple(index.T), [v.size for v in values])
+        if X.shape[0] == size and np.unique(flat).size == size:
+            W = data[np.argsort(flat)].reshape(shape + (data.shape[1],))
+            return PSOM(W, values if auto else self.nodes)
+        from .fitting import fit
+
+        nodes = ([v if v.size == n else equidistant(n, v[0], v[-1])
+                  for v, n in zip(values, shape)] if auto else self.nodes)
+        return fit(X, data, shape, nodes, smoothing=self.smoothing)
 
     def partial_fit(self, X, y) -> "PSOMRegressor":
         """On-line adaptation (Eq. 4.14) to a batch of examples, applied in order.
@@ -162,7 +445,7 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
         On the first call, the lattice (``grid_shape``, default ``n_nodes`` per feature)
         is laid over the bounding box of this batch's X with zero outputs, and the
         outputs are learned from there; with ``layout="self-organize"`` (parameter
-        locations unknown) the first batch is self-organized instead, as in :meth:`fit`.
+        locations unknown) the first batch is self-organized instead, as in `fit`.
         Later calls adapt the fitted model in place.
 
         Parameters
@@ -192,6 +475,7 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
         if first and self._layout() == "self-organize":
             return self.fit(X, y)
         if first:
+            self._extrapolation_policy()
             self.model_ = self._blank_lattice(X, Y.shape[1])
             self.layout_ = "online"
         k = X.shape[1]
@@ -202,7 +486,7 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
         return self
 
     def _blank_lattice(self, X: np.ndarray, n_outputs: int) -> PSOM:
-        shape = self._shape(X.shape[1])
+        shape = self._shape(X)
         if X.shape[1] != len(shape):
             raise ShapeError(f"partial_fit lays the lattice over X, so it needs one axis per "
                              f"feature: grid_shape {shape} for {X.shape[1]} features")
@@ -213,101 +497,6 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
                                   np.stack([lo - pad, hi + pad], axis=1), shape,
                                   spacing=spacing)
 
-    # ------------------------------------------------------------------ prediction
-    def predict(self, X) -> np.ndarray:
-        """Complete the outputs from the inputs.
-
-        Parameters
-        ----------
-        X : array_like, shape (N, n_features)
-
-        Returns
-        -------
-        ndarray, shape (N,) or (N, n_outputs)
-            1-D when the estimator was fitted with a 1-D y.
-        """
-        check_is_fitted(self)
-        X = validate_data(self, X, reset=False)
-        k = self.n_features_in_
-        full = np.full((X.shape[0], self.model_.d), np.nan)
-        full[:, :k] = X
-        out = self.model_.complete(full, **self._options()).x[:, k:]
-        return out[:, 0] if self._y_1d else out
-
-    def inverse(self, y, X=None) -> np.ndarray:
-        """Complete the inputs from the outputs (the mapping run backwards).
-
-        Parameters
-        ----------
-        y : array_like, shape (N,) or (N, n_outputs)
-        X : array_like, shape (N, n_features), optional
-            Inputs already known (NaN for the unknown ones), used as further
-            constraints of the search.
-
-        Returns
-        -------
-        ndarray, shape (N, n_features)
-
-        Examples
-        --------
-        >>> X = np.linspace(0.0, 1.0, 4)[:, None]
-        >>> reg = PSOMRegressor(grid_shape=(4,)).fit(X, np.exp(X[:, 0]))
-        >>> np.round(reg.inverse([np.e ** 0.5]), 3)    # the logarithm, by completion
-        array([[0.5]])
-        """
-        check_is_fitted(self)
-        Y = np.asarray(y, dtype=float)
-        Y = Y.reshape(-1, 1) if Y.ndim == 1 and self.n_outputs_ == 1 else np.atleast_2d(Y)
-        if Y.ndim != 2 or Y.shape[1] != self.n_outputs_:
-            raise ShapeError(f"y must have shape (N, {self.n_outputs_}), got {np.shape(y)}")
-        full = np.full((Y.shape[0], self.model_.d), np.nan)
-        full[:, self.n_features_in_:] = Y
-        if X is not None:
-            full[:, :self.n_features_in_] = np.asarray(X, dtype=float)
-        return self.model_.complete(full, **self._options()).x[:, :self.n_features_in_]
-
-    def complete(self, Z, weights=None, **options) -> Completion:
-        """Associative completion in the joint space [X columns, y columns].
-
-        Parameters
-        ----------
-        Z : array_like, shape (N, n_features + n_outputs)
-            NaN marks the unknown components.
-        weights : array_like, shape (n_features + n_outputs,) or (N, ...), optional
-            Metric diagonal, as in :meth:`psom.PSOM.complete`.
-        **options
-            Search options overriding the estimator's ``max_search_iter`` and ``margin``.
-
-        Returns
-        -------
-        Completion
-
-        Examples
-        --------
-        >>> g = np.linspace(0.0, 1.0, 3)
-        >>> X = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
-        >>> reg = PSOMRegressor(grid_shape=(3, 3)).fit(X, X.sum(axis=1))
-        >>> r = reg.complete([[0.25, np.nan, 1.0]])            # x2 from x1 and y
-        >>> round(float(r.x[0, 1]), 6), bool(r.converged[0])
-        (0.75, True)
-        """
-        check_is_fitted(self)
-        return self.model_.complete(Z, weights, **{**self._options(), **options})
-
-    # ------------------------------------------------------------------ helpers
-    def _validate(self, X, y, *, reset: bool) -> tuple[np.ndarray, np.ndarray]:
-        X, y = validate_data(self, X, y, reset=reset, multi_output=True, y_numeric=True,
-                             dtype=np.float64)
-        if X.shape[0] < 2:
-            raise ValueError(f"a PSOM needs at least 2 samples; got n_samples = {X.shape[0]} "
-                             "(1 sample)")
-        if reset:
-            self._y_1d = y.ndim == 1
-        Y = y.reshape(-1, 1) if y.ndim == 1 else y
-        if reset:
-            self.n_outputs_ = Y.shape[1]
-        return X, Y.astype(float)
-
     def _layout(self) -> str:
         if self.layout not in _LAYOUTS:
             raise ValueError(f"layout must be one of {_LAYOUTS}, got {self.layout!r}")
@@ -315,11 +504,14 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
             return "grid" if self.grid_shape is not None else "scattered"
         return self.layout
 
-    def _shape(self, n_features: int) -> tuple[int, ...]:
-        if self.grid_shape is None:
-            shape = (int(self.n_nodes),) * n_features
-        else:
+    def _shape(self, X: np.ndarray) -> tuple[int, ...]:
+        n_samples, n_features = X.shape
+        if self.grid_shape is not None:
             shape = tuple(int(n) for n in np.atleast_1d(self.grid_shape))
+        elif _is_auto(self.n_nodes):
+            shape = (_default_node_count(n_samples, n_features),) * n_features
+        else:
+            shape = (int(self.n_nodes),) * n_features
         if any(n < 2 for n in shape) or not shape:
             raise ShapeError(f"every lattice axis needs >= 2 nodes, got {shape}")
         if np.prod(shape, dtype=float) > MAX_NODES:
@@ -328,28 +520,119 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
                              "pass a smaller grid_shape (or reduce the number of features)")
         return shape
 
-    def _grid_nodes(self, X: np.ndarray, shape: tuple[int, ...]):
-        if not (isinstance(self.nodes, str) and self.nodes == "auto"):
-            return self.nodes
-        m = len(shape)
-        if X.shape[1] != m:
-            return None
-        G = X.reshape(shape + (m,))
-        axes = []
-        for v in range(m):
-            axis = G[(0,) * v + (slice(None),) + (0,) * (m - v - 1) + (v,)]
-            tensor = np.all(G[..., v] == axis.reshape((1,) * v + (-1,) + (1,) * (m - v - 1)))
-            if not tensor or np.any(np.diff(axis) <= 0):
-                return None
-            axes.append(axis)
-        return axes
 
-    def _options(self) -> dict:
-        return {"max_iter": self.max_search_iter, "margin": self.margin}
+class PSOMRegressorCV(_PSOMEstimator):
+    """PSOM regression on scattered samples, nodes and smoothing chosen by cross-validation.
 
-    def __sklearn_tags__(self):
-        tags = super().__sklearn_tags__()
-        tags.target_tags.multi_output = True
-        tags.target_tags.single_output = True
-        tags.regressor_tags.poor_score = True
-        return tags
+    Like `sklearn.linear_model.RidgeCV`: every pair of ``n_nodes`` (nodes per input
+    feature) and ``smoothing`` is scored by cross-validation of the "scattered"
+    layout of `PSOMRegressor`, and the best pair is refitted on all rows.
+
+    Parameters
+    ----------
+    n_nodes : sequence of int
+        Candidate node counts per feature; counts whose lattice would exceed
+        ``MAX_NODES`` nodes are left out.
+    smoothing : sequence of float
+        Candidate second-difference penalties (>= 0).
+    cv : None, int, cross-validation generator or iterable
+        As in `sklearn.model_selection.GridSearchCV`. None: 5-fold `KFold` with
+        shuffling, seeded by ``random_state`` (unshuffled folds of sorted data would
+        test extrapolation only).
+    scoring : None, str or callable
+        As in `GridSearchCV`; None scores by R^2.
+    nodes, max_search_iter, margin, extrapolation
+        As in `PSOMRegressor`; the folds are scored without extrapolation warnings.
+    n_jobs : int, optional
+        Parallel fits of the search.
+    random_state : None or int
+        Seed of the default folds.
+
+    Attributes
+    ----------
+    n_nodes_ : int
+        The chosen nodes per feature.
+    smoothing_ : float
+        The chosen penalty.
+    best_score_ : float
+        Its mean cross-validated score.
+    cv_results_ : dict
+        The search's table, as `GridSearchCV.cv_results_`.
+    model_ : PSOM
+        Refitted on all rows over the components [X columns, y columns].
+    n_features_in_, n_outputs_, layout_
+        As in `PSOMRegressor`.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> X = rng.uniform(-1.0, 1.0, (120, 2))
+    >>> y = np.sin(2.0 * X[:, 0]) * np.cos(X[:, 1])
+    >>> reg = PSOMRegressorCV(n_nodes=(3, 5, 7), random_state=0).fit(X, y)
+    >>> reg.n_nodes_, bool(reg.best_score_ > 0.999)
+    (7, True)
+    """
+
+    def __init__(self, n_nodes: Sequence[int] = (2, 3, 4, 5, 6, 7),
+                 smoothing: Sequence[float] = (1e-8, 1e-6, 1e-4, 1e-2, 1.0), *, cv=None,
+                 scoring=None, nodes="auto", max_search_iter: int = 50,
+                 margin: float | None = 0.5, extrapolation: str = "warn", n_jobs=None,
+                 random_state=None) -> None:
+        self.n_nodes = n_nodes
+        self.smoothing = smoothing
+        self.cv = cv
+        self.scoring = scoring
+        self.nodes = nodes
+        self.max_search_iter = max_search_iter
+        self.margin = margin
+        self.extrapolation = extrapolation
+        self.n_jobs = n_jobs
+        self.random_state = random_state
+
+    def fit(self, X, y) -> "PSOMRegressorCV":
+        """Cross-validate every candidate, then refit the best on all rows.
+
+        Parameters
+        ----------
+        X : array_like, shape (N, n_features)
+        y : array_like, shape (N,) or (N, n_outputs)
+
+        Returns
+        -------
+        self
+        """
+        X, Y = self._validate(X, y, reset=True)
+        self._extrapolation_policy()
+        m = X.shape[1]
+        counts = sorted({int(n) for n in np.atleast_1d(self.n_nodes)
+                         if n >= 2 and float(n) ** m <= MAX_NODES})
+        if not counts:
+            raise ShapeError(f"n_nodes {tuple(np.atleast_1d(self.n_nodes))}: no candidate of >= "
+                             f"2 nodes per feature keeps {m} features within {MAX_NODES} nodes")
+        penalties = np.atleast_1d(np.asarray(self.smoothing, dtype=float))
+        if penalties.size == 0 or not np.all(np.isfinite(penalties) & (penalties >= 0)):
+            raise PSOMError(f"smoothing must be a non-empty sequence of finite numbers >= 0, got "
+                            f"{self.smoothing!r}")
+        folds = (KFold(5, shuffle=True, random_state=self.random_state) if self.cv is None
+                 else self.cv)
+        candidate = PSOMRegressor(layout="scattered", nodes=self.nodes,
+                                  max_search_iter=self.max_search_iter, margin=self.margin,
+                                  extrapolation="ignore")
+        search = GridSearchCV(candidate, {"n_nodes": counts, "smoothing": list(penalties)},
+                              scoring=self.scoring, cv=folds, n_jobs=self.n_jobs, refit=False,
+                              error_score=np.nan)
+        search.fit(X, Y[:, 0] if self._y_1d else Y)
+        scores = search.cv_results_["mean_test_score"]
+        if not np.any(np.isfinite(scores)):
+            raise PSOMError(f"every candidate (n_nodes in {counts}, smoothing in "
+                            f"{list(penalties)}) failed to fit in cross-validation; see the "
+                            "FitFailedWarning above")
+        best = search.cv_results_["params"][int(np.nanargmax(scores))]
+        self.n_nodes_ = int(best["n_nodes"])
+        self.smoothing_ = float(best["smoothing"])
+        self.best_score_ = float(np.nanmax(scores))
+        self.cv_results_ = search.cv_results_
+        self.model_ = _scattered_model(X, np.concatenate([X, Y], axis=1), (self.n_nodes_,) * m,
+                                       self.nodes, self.smoothing_)
+        self.layout_ = "scattered"
+        return self
