@@ -2,8 +2,8 @@
 
 Scattered rows of two smooth functions on [-1, 1]^2 (with and without noise) and a 5x5
 grid: PSOMRegressor with the default (n_nodes="auto"), with n_nodes=3 (the former
-default), PSOMRegressorCV, and GaussianProcessRegressor (RBF + white noise kernel, 3 optimizer restarts,
-normalised y). Run: ``python benchmarks/bench_sklearn.py [--seeds 3]``.
+default), PSOMRegressorCV, and GaussianProcessRegressor (RBF + white noise kernel,
+3 optimizer restarts, normalised y). Run: ``python benchmarks/bench_sklearn.py [--seeds 3]``.
 """
 
 from __future__ import annotations
@@ -51,7 +51,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=3)
     args = parser.parse_args()
-    print(f"{'data':44s} {'model':26s} {'test RMSE (range over seeds)':>30s} {'fit+predict s':>14s}")
+    print(f"{'data':44s} {'model':26s} {'test RMSE (range over seeds)':>30s} "
+          f"{'fit+predict s':>14s}")
     for name, f in FUNCTIONS.items():
         for n, noise in ((50, 0.0), (200, 0.0), (200, 0.01)):
             results: dict[str, list[tuple[float, float]]] = {}

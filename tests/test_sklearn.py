@@ -1,3 +1,8 @@
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -5,27 +10,33 @@ pytest.importorskip("sklearn")
 
 from sklearn.base import clone  # noqa: E402
 from sklearn.exceptions import NotFittedError  # noqa: E402
+from sklearn.model_selection import GridSearchCV, KFold  # noqa: E402
+from sklearn.pipeline import make_pipeline  # noqa: E402
+from sklearn.preprocessing import StandardScaler  # noqa: E402
 from sklearn.utils.estimator_checks import parametrize_with_checks  # noqa: E402
 
 import psom  # noqa: E402
-from psom import ShapeError  # noqa: E402
-from psom.sklearn import MAX_NODES, PSOMRegressor  # noqa: E402
+from psom import PSOMError, ShapeError  # noqa: E402
+from psom.errors import ExtrapolationWarning  # noqa: E402
+from psom.sklearn import (AUTO_MAX_NODES_PER_AXIS, MIN_SKLEARN_VERSION,  # noqa: E402
+                          PSOMRegressor, PSOMRegressorCV)
 
-_MANY_FEATURES = (f"the check's data have 10 features: a {3}^10 lattice exceeds MAX_NODES = "
-                  f"{MAX_NODES}; a PSOM is a low-dimensional manifold model")
+_MANY_FEATURES = ("the check's data have 10 features: even the smallest lattice, 2^10 nodes, "
+                  "has more reference vectors than its samples determine; a PSOM is a "
+                  "low-dimensional manifold model")
 _UNDERDETERMINED = ("10-20 random or integer-valued samples in 4-5 dimensions determine fewer "
-                    "reference vectors than the 3^k lattice has; the scattered fit refuses "
+                    "reference vectors than even a 2^k lattice has; the scattered fit refuses "
                     "rather than invent them")
 
 
 def expected_failures(estimator) -> dict[str, str]:
-    """Checks that cannot apply to the default (scattered, 3 nodes per feature) layout.
+    """Checks that cannot apply to the scattered layout (PSOMRegressor(), PSOMRegressorCV).
 
     Each of them passes with the self-organizing layout, the second instance below;
-    the "grid" layout needs prod(grid_shape) rows in lattice order, which generic
-    check data never are, so it is tested directly in this file instead.
+    the "grid" layout needs rows on a lattice of grid_shape, which generic check data
+    are not, so it is tested directly in this file instead.
     """
-    if estimator.get_params()["layout"] == "self-organize":
+    if estimator.get_params().get("layout") == "self-organize":
         return {}
     return {
         "check_dtype_object": _MANY_FEATURES,
@@ -40,7 +51,8 @@ def expected_failures(estimator) -> dict[str, str]:
 
 
 @parametrize_with_checks([PSOMRegressor(),
-                          PSOMRegressor(layout="self-organize", grid_shape=(3, 3), random_state=0)],
+                          PSOMRegressor(layout="self-organize", grid_shape=(3, 3), random_state=0),
+                          PSOMRegressorCV(n_nodes=(2, 3), smoothing=(1e-6, 1e-2))],
                          expected_failed_checks=expected_failures)
 def test_sklearn_estimator_checks(estimator, check):
     check(estimator)
@@ -63,7 +75,8 @@ def grid_samples(n=3, spacing="chebyshev"):
 
 def test_grid_layout_reads_nodes_from_the_data_and_maps_both_ways():
     Q, XY, axes = grid_samples(4)
-    reg = PSOMRegressor(grid_shape=(4, 4)).fit(Q, XY)
+    # Chebyshev samples lie inside RANGES: the border strips of q are extrapolation
+    reg = PSOMRegressor(grid_shape=(4, 4), extrapolation="ignore").fit(Q, XY)
     assert reg.layout_ == "grid" and reg.n_features_in_ == 2 and reg.n_outputs_ == 2
     assert all(np.array_equal(a, b) for a, b in zip(reg.model_.nodes, axes))
     rng = np.random.default_rng(1)
@@ -140,10 +153,14 @@ def test_bad_input_is_reported_clearly():
     Q, XY, _ = grid_samples(3)
     with pytest.raises(ValueError, match="inconsistent numbers of samples"):
         PSOMRegressor(grid_shape=(3, 3)).fit(Q, XY[:-1])
-    with pytest.raises(ShapeError, match=r"grid_shape \(3, 4\) needs 12 rows"):
-        PSOMRegressor(grid_shape=(3, 4)).fit(Q, XY)
+    with pytest.raises(ShapeError, match=r"grid_shape \(12,\) over latent .* needs 12 rows"):
+        PSOMRegressor(grid_shape=(12,)).fit(Q, XY)
     with pytest.raises(ShapeError, match="more than"):
+        PSOMRegressor(n_nodes=3).fit(np.random.default_rng(0).normal(size=(50, 8)), np.zeros(50))
+    with pytest.raises(PSOMError, match="determine only"):   # auto: 2^8 nodes, 50 samples
         PSOMRegressor().fit(np.random.default_rng(0).normal(size=(50, 8)), np.zeros(50))
+    with pytest.raises(PSOMError, match="extrapolation must be"):
+        PSOMRegressor(extrapolation="loud").fit(Q, XY)
     with pytest.raises(ValueError, match="layout must be"):
         PSOMRegressor(layout="magic").fit(Q, XY)
     with pytest.raises(NotFittedError):
@@ -153,3 +170,142 @@ def test_bad_input_is_reported_clearly():
         reg.predict(Q[:, :1])
     with pytest.raises(ShapeError, match=r"shape \(N, 2\)"):
         reg.inverse(np.zeros((3, 3)))
+
+
+def bilinear_grid(n=5, lo=1.0, hi=3.0):
+    """A grid of y = x1 * x2 + 2 x1: linear along every lattice line."""
+    g = np.linspace(lo, hi, n)
+    X = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
+    return X, X[:, 0] * X[:, 1] + 2.0 * X[:, 0]
+
+
+def test_grid_search_cv_on_grid_data_fits_every_fold():
+    X, y = bilinear_grid()
+    pipe = make_pipeline(StandardScaler(), PSOMRegressor(grid_shape=(5, 5)))
+    search = GridSearchCV(pipe, {"psomregressor__smoothing": [1e-6, 1e-3]},
+                          cv=KFold(5, shuffle=True, random_state=0), error_score="raise")
+    search.fit(X, y)
+    scores = np.array([search.cv_results_[f"split{i}_test_score"] for i in range(5)])
+    assert np.all(np.isfinite(scores))
+    # the penalty vanishes on functions linear along each axis: held-out nodes come back exactly
+    assert np.all(scores > 1.0 - 1e-9)
+    assert search.best_estimator_[-1].layout_ == "grid"
+
+
+def test_grid_rows_missing_nodes_fall_back_to_the_smoothed_fit_on_that_lattice():
+    X, y = bilinear_grid()
+    full = PSOMRegressor(grid_shape=(5, 5)).fit(X, y)
+    held_out = np.arange(25) % 6 == 0                      # nodes 0, 6, 12, 18, 24
+    part = PSOMRegressor(grid_shape=(5, 5)).fit(X[~held_out], y[~held_out])
+    assert part.model_.shape == (5, 5)
+    assert all(np.array_equal(a, b) for a, b in zip(part.model_.nodes, full.model_.nodes))
+    assert np.allclose(part.model_.weights, full.model_.weights, atol=1e-6)
+    assert np.allclose(part.predict(X[held_out]), y[held_out], atol=1e-6)
+    # a whole interior lattice line missing: the axis is filled in equidistantly
+    line = X[:, 0] == 2.0
+    gap = PSOMRegressor(grid_shape=(5, 5)).fit(X[~line], y[~line])
+    assert np.allclose(gap.model_.nodes[0], full.model_.nodes[0])
+    assert np.allclose(gap.predict(X[line]), y[line], atol=1e-6)
+    with pytest.raises(ShapeError, match="samples cannot determine"):
+        PSOMRegressor(grid_shape=(5, 5), smoothing=0.0).fit(X[~held_out], y[~held_out])
+
+
+def test_shuffled_grid_rows_give_the_grid_model():
+    X, y = bilinear_grid(4)
+    order = np.random.default_rng(0).permutation(len(y))
+    a = PSOMRegressor(grid_shape=(4, 4)).fit(X, y)
+    b = PSOMRegressor(grid_shape=(4, 4)).fit(X[order], y[order])
+    assert np.array_equal(a.model_.weights, b.model_.weights)
+    assert all(np.array_equal(u, v) for u, v in zip(a.model_.nodes, b.model_.nodes))
+
+
+def test_rows_on_no_lattice_of_the_shape_are_refused():
+    rng = np.random.default_rng(5)
+    S = rng.uniform(-1.0, 1.0, (200, 2))
+    with pytest.raises(ShapeError, match=r"grid_shape \(10, 20\).*feature 0 takes 200 distinct"):
+        PSOMRegressor(grid_shape=(10, 20)).fit(S, np.sin(S[:, 0]))
+    X, y = bilinear_grid(5)
+    with pytest.raises(ShapeError, match=r"feature 1 takes 5 distinct values \(> 4\)"):
+        PSOMRegressor(grid_shape=(5, 4)).fit(X, y)
+    with pytest.raises(ShapeError, match="feature 0 takes a single value"):
+        PSOMRegressor(grid_shape=(2, 5)).fit(np.c_[np.ones(5), np.arange(5.0)], np.arange(5.0))
+
+
+def test_predict_outside_the_training_domain_warns_raises_or_stays_quiet():
+    X, y = bilinear_grid()
+    inside, outside = [[1.5, 2.5], [2.2, 1.1]], [[1.5, 2.5], [9.0, 9.0]]
+    reg = PSOMRegressor(grid_shape=(5, 5)).fit(X, y)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert np.allclose(reg.predict(inside), [6.75, 6.82])       # x1 * x2 + 2 x1
+        assert np.allclose(reg.predict(X), y)           # the border rows are inside
+    with pytest.warns(ExtrapolationWarning, match=r"1 of 2 queries \(rows 1\)"):
+        reg.predict(outside)
+    with pytest.warns(ExtrapolationWarning, match="outside the training domain"):
+        reg.inverse([50.0], X=[[np.nan, 2.0]])           # x1 = 50 / 4: beyond x1 <= 3
+    with pytest.raises(PSOMError, match="outside the training domain"):
+        clone(reg).set_params(extrapolation="raise").fit(X, y).predict(outside)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        clone(reg).set_params(extrapolation="ignore").fit(X, y).predict(outside)
+
+
+def smooth(X):
+    return np.sin(2.0 * X[:, 0]) * np.cos(X[:, 1])
+
+
+def test_default_node_count_follows_the_number_of_samples():
+    rng = np.random.default_rng(6)
+    T = rng.uniform(-0.9, 0.9, (500, 2))
+    errors = {}
+    for n_samples, expected in ((18, 3), (50, 5), (400, AUTO_MAX_NODES_PER_AXIS)):
+        X = rng.uniform(-1.0, 1.0, (n_samples, 2))
+        auto = PSOMRegressor(extrapolation="ignore").fit(X, smooth(X))   # T leaves small boxes
+        assert auto.model_.shape == (expected, expected)
+        errors[n_samples] = np.sqrt(np.mean((auto.predict(T) - smooth(T)) ** 2))
+    three = PSOMRegressor(n_nodes=3).fit(X, smooth(X))
+    assert errors[400] < 0.1 * np.sqrt(np.mean((three.predict(T) - smooth(T)) ** 2))
+    assert errors[400] < errors[50] < errors[18]
+
+
+def test_regressor_cv_picks_the_best_candidate_and_refits_it():
+    rng = np.random.default_rng(7)
+    X = rng.uniform(-1.0, 1.0, (120, 2))
+    y = smooth(X) + 0.01 * rng.standard_normal(120)
+    folds = KFold(4, shuffle=True, random_state=1)
+    reg = PSOMRegressorCV(n_nodes=(2, 4, 6, 40), smoothing=(1e-6, 1e-2), cv=folds).fit(X, y)
+    assert sorted(set(reg.cv_results_["param_n_nodes"])) == [2, 4, 6]    # 40^2 > MAX_NODES
+    search = GridSearchCV(PSOMRegressor(extrapolation="ignore"),
+                          {"n_nodes": [2, 4, 6], "smoothing": [1e-6, 1e-2]}, cv=folds).fit(X, y)
+    assert (reg.n_nodes_, reg.smoothing_) == (search.best_params_["n_nodes"],
+                                              search.best_params_["smoothing"])
+    assert reg.best_score_ == pytest.approx(search.best_score_)
+    assert reg.model_.shape == (reg.n_nodes_,) * 2
+    T = rng.uniform(-0.9, 0.9, (300, 2))
+    assert np.allclose(reg.predict(T), search.best_estimator_.predict(T))
+    assert reg.inverse(reg.predict(T[:5]), X=np.c_[T[:5, 0], np.full(5, np.nan)]).shape == (5, 2)
+    with pytest.raises(ShapeError, match="no candidate"):
+        PSOMRegressorCV(n_nodes=(40,)).fit(X, y)
+    with pytest.raises(PSOMError, match="smoothing must be"):
+        PSOMRegressorCV(smoothing=(-1.0,)).fit(X, y)
+
+
+def test_inverse_from_a_fitted_pipeline():
+    Q, XY, _ = grid_samples(5, "equidistant")
+    pipe = make_pipeline(StandardScaler(), PSOMRegressor(grid_shape=(5, 5))).fit(Q, XY)
+    q = np.array([[0.5, 1.0], [1.1, 0.7]])
+    back = pipe[:-1].inverse_transform(pipe[-1].inverse(arm(q)))
+    assert np.max(np.abs(back - q)) < 0.01
+
+
+def test_scikit_learn_floor_matches_pyproject_and_is_checked():
+    tomllib = pytest.importorskip("tomllib")
+    pyproject = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
+    floor = ".".join(map(str, MIN_SKLEARN_VERSION))
+    assert pyproject["project"]["optional-dependencies"]["sklearn"] == [f"scikit-learn>={floor}"]
+    code = ("import sklearn; sklearn.__version__ = '1.5.2'\n"
+            "try:\n    import psom.sklearn\nexcept ImportError as e:\n    print(e)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert f"scikit-learn >= {floor}" in out and "found scikit-learn 1.5.2" in out
+    assert "install scikit-learn" not in out and "psom[sklearn]" not in out

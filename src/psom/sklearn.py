@@ -1,22 +1,31 @@
-"""A scikit-learn regressor backed by a PSOM (the ``[sklearn]`` extra).
+"""scikit-learn regressors backed by a PSOM (the ``[sklearn]`` extra, scikit-learn >= 1.6).
 
 The PSOM's embedding space is ``[X columns, y columns]``: ``predict`` completes y
 from X, and because the same fitted manifold maps in every direction,
-:meth:`PSOMRegressor.inverse` completes X from y and :meth:`PSOMRegressor.complete`
+`PSOMRegressor.inverse` completes X from y and `PSOMRegressor.complete`
 accepts any pattern of known and unknown components.
 
 Three ways to build the lattice (``layout``):
 
 ``"grid"``
-    The rows of (X, y) are the reference vectors of a ``grid_shape`` lattice in C
-    order (the book's actively sampled training sets: 27 samples for a 3x3x3 PSOM).
+    X holds the lattice coordinates of the rows: the rows of (X, y) are the
+    reference vectors of a ``grid_shape`` lattice, in any order (the book's
+    actively sampled training sets: 27 samples for a 3x3x3 PSOM). Rows that miss
+    some nodes, as a cross-validation fold does, are fitted by the smoothed least
+    squares of `psom.fitting.fit` on the same lattice; rows that lie on no lattice
+    of that shape are refused. With fewer features than lattice axes the
+    parameters are latent and the rows must be one per node in C order.
 ``"scattered"``
     The rows are scattered samples and X holds their parameter locations: the
-    reference vectors come from the least-squares fit :func:`psom.fitting.fit`, with
-    an optional second-difference penalty (``smoothing``).
+    reference vectors come from the least-squares fit `psom.fitting.fit`, with
+    an optional second-difference penalty (``smoothing``). `PSOMRegressorCV`
+    chooses the lattice size and the penalty by cross-validation.
 ``"self-organize"``
     The rows are unordered and their parameter locations unknown: Kohonen's rule
-    (:func:`psom.learning.self_organize`) orders the lattice first.
+    (`psom.learning.self_organize`) orders the lattice first.
+
+`predict` and `inverse` flag answers outside the training domain (an
+`psom.errors.ExtrapolationWarning`, or an error with ``extrapolation="raise"``).
 """
 
 from __future__ import annotations
@@ -71,7 +80,7 @@ LATTICE_TOL = 1e-9
 
 
 def _distinct_values(column: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Sorted distinct values of a column (within LATTICE_TOL of its range) and each entry's rank."""
+    """Sorted distinct values of a column (LATTICE_TOL of its range apart), each entry's rank."""
     order = np.argsort(column, kind="stable")
     ordered = column[order]
     starts = np.r_[True, np.diff(ordered) > LATTICE_TOL * (ordered[-1] - ordered[0])]
@@ -622,11 +631,8 @@ class PSOMRegressorCV(_PSOMEstimator):
                               scoring=self.scoring, cv=folds, n_jobs=self.n_jobs, refit=False,
                               error_score=np.nan)
         search.fit(X, Y[:, 0] if self._y_1d else Y)
+        # GridSearchCV itself raises when every fit failed, so some score is finite
         scores = search.cv_results_["mean_test_score"]
-        if not np.any(np.isfinite(scores)):
-            raise PSOMError(f"every candidate (n_nodes in {counts}, smoothing in "
-                            f"{list(penalties)}) failed to fit in cross-validation; see the "
-                            "FitFailedWarning above")
         best = search.cv_results_["params"][int(np.nanargmax(scores))]
         self.n_nodes_ = int(best["n_nodes"])
         self.smoothing_ = float(best["smoothing"])
