@@ -1,3 +1,4 @@
+import re
 import subprocess
 import sys
 import warnings
@@ -309,3 +310,16 @@ def test_scikit_learn_floor_matches_pyproject_and_is_checked():
                          check=True).stdout
     assert f"scikit-learn >= {floor}" in out and "found scikit-learn 1.5.2" in out
     assert "install scikit-learn" not in out and "psom[sklearn]" not in out
+
+
+def test_api_page_examples_run_and_do_what_they_say():
+    page = (Path(__file__).parents[1] / "docs" / "api" / "sklearn.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", page, flags=re.S)
+    assert len(blocks) == 2
+    ns: dict = {}
+    for code in blocks:
+        exec(compile(code, "sklearn.md", "exec"), ns)
+    search, x = ns["search"], ns["x"]
+    assert all(np.all(np.isfinite(search.cv_results_[f"split{i}_test_score"])) for i in range(5))
+    assert x[0, 1] == pytest.approx(0.5)
+    assert np.sin(2.0 * x[0, 0]) * np.cos(x[0, 1]) == pytest.approx(0.4, abs=0.01)
