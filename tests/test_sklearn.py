@@ -18,7 +18,8 @@ from sklearn.utils.estimator_checks import parametrize_with_checks  # noqa: E402
 
 import psom  # noqa: E402
 from psom import PSOMError, ShapeError  # noqa: E402
-from psom.errors import ExtrapolationWarning  # noqa: E402
+from psom.errors import (CompletionError, ConvergenceWarning,  # noqa: E402
+                         ExtrapolationWarning)
 from psom.sklearn import (AUTO_MAX_NODES_PER_AXIS, MIN_SKLEARN_VERSION,  # noqa: E402
                           PSOMRegressor, PSOMRegressorCV)
 
@@ -121,7 +122,8 @@ def test_scattered_layout_fits_jittered_samples():
 def test_self_organize_orders_unordered_rows_deterministically():
     rng = np.random.default_rng(3)
     t = rng.uniform(0.0, 1.0, 300)
-    a = PSOMRegressor(grid_shape=(6,), layout="self-organize", random_state=5).fit(t[:, None], t ** 2)
+    reg = PSOMRegressor(grid_shape=(6,), layout="self-organize", random_state=5)
+    a = reg.fit(t[:, None], t ** 2)
     b = clone(a).fit(t[:, None], t ** 2)
     assert np.array_equal(a.model_.weights, b.model_.weights)
     assert np.max(np.abs(a.predict([[0.2], [0.5], [0.8]]) - [0.04, 0.25, 0.64])) < 0.03
@@ -244,11 +246,23 @@ def test_predict_outside_the_training_domain_warns_raises_or_stays_quiet():
         reg.predict(outside)
     with pytest.warns(ExtrapolationWarning, match="outside the training domain"):
         reg.inverse([50.0], X=[[np.nan, 2.0]])           # x1 = 50 / 4: beyond x1 <= 3
-    with pytest.raises(PSOMError, match="outside the training domain"):
+    with pytest.raises(CompletionError, match="outside the training domain"):
         clone(reg).set_params(extrapolation="raise").fit(X, y).predict(outside)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         clone(reg).set_params(extrapolation="ignore").fit(X, y).predict(outside)
+
+
+def test_inverse_of_an_unreachable_target_inside_the_domain_warns_as_nearest():
+    x = np.linspace(1.0, 3.0, 5)[:, None]
+    reg = PSOMRegressor(grid_shape=(5,)).fit(x, (x[:, 0] - 2.0) ** 2)
+    with pytest.warns(ConvergenceWarning, match=r"1 of 2 queries \(rows 1\) did not match "
+                                                r"\(1 NEAREST"):
+        back = reg.inverse([0.25, -1.0])                   # (x - 2)^2 never reaches -1
+    assert back[0, 0] == pytest.approx(1.5, abs=1e-6) or back[0, 0] == pytest.approx(2.5, abs=1e-6)
+    assert back[1, 0] == pytest.approx(2.0, abs=1e-3)      # the nearest point: the minimum
+    status = reg.complete(np.c_[np.full(2, np.nan), [0.25, -1.0]]).status
+    assert list(status) == [psom.Status.MATCHED, psom.Status.NEAREST]
 
 
 def smooth(X):

@@ -36,10 +36,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .errors import ExtrapolationWarning, PSOMError, ShapeError
+from .errors import (CompletionError, ConvergenceWarning, ExtrapolationWarning, PSOMError,
+                     ShapeError)
 from .manifold import PSOM
 from .nodes import equidistant
-from .search import Completion
+from .search import Completion, Status
 
 #: The oldest scikit-learn this module runs on (``validate_data`` and ``__sklearn_tags__``
 #: arrived in 1.6); the ``sklearn`` extra of pyproject.toml asks for the same.
@@ -111,6 +112,13 @@ def _lattice_of(X: np.ndarray, shape: tuple[int, ...]) -> tuple[list[np.ndarray]
     return [values for values, _ in found], np.stack([rank for _, rank in found], axis=1)
 
 
+def _rows(mask: np.ndarray, total: int) -> str:
+    """'3 of 20 queries (rows 1, 4, 9)', the first five rows named."""
+    rows = np.flatnonzero(mask)
+    listed = ", ".join(str(i) for i in rows[:5]) + (", ..." if rows.size > 5 else "")
+    return f"{rows.size} of {total} queries (rows {listed})"
+
+
 def _is_auto(option) -> bool:
     return isinstance(option, str) and option == "auto"
 
@@ -157,6 +165,8 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
         -----
         ExtrapolationWarning
             Some rows lie outside the training domain (``extrapolation="warn"``).
+        ConvergenceWarning
+            Some rows inside the domain did not match (see `complete`).
         """
         check_is_fitted(self)
         X = validate_data(self, X, reset=False)
@@ -164,7 +174,7 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
         full = np.full((X.shape[0], self.model_.d), np.nan)
         full[:, :k] = X
         result = self.model_.complete(full, **self._options())
-        self._check_domain(result)
+        self._check_status(result)
         out = result.x[:, k:]
         return out[:, 0] if self._y_1d else out
 
@@ -190,6 +200,9 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
         -----
         ExtrapolationWarning
             The best match of some rows lies outside the training domain.
+        ConvergenceWarning
+            Some targets are off the manifold (status ``NEAREST``: the answer is the
+            input of its nearest point) or their search did not converge.
 
         Examples
         --------
@@ -220,26 +233,28 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
         if X is not None:
             full[:, :self.n_features_in_] = np.asarray(X, dtype=float)
         result = self.model_.complete(full, **self._options())
-        self._check_domain(result)
+        self._check_status(result)
         return result.x[:, :self.n_features_in_]
 
-    def complete(self, Z, weights=None, **options) -> Completion:
+    def complete(self, Z, metric=None, **options) -> Completion:
         """Associative completion in the joint space [X columns, y columns].
 
         Parameters
         ----------
         Z : array_like, shape (N, n_features + n_outputs)
             NaN marks the unknown components.
-        weights : array_like, shape (n_features + n_outputs,) or (N, ...), optional
+        metric : array_like, shape (n_features + n_outputs,) or (N, ...), optional
             Metric diagonal, as in `psom.PSOM.complete`.
         **options
-            Search options overriding the estimator's ``max_search_iter`` and ``margin``.
+            Further arguments of `psom.PSOM.complete` (``s0``, ``bounds``, ``restarts``,
+            search options); search options override the estimator's ``max_search_iter``
+            and ``margin``.
 
         Returns
         -------
         Completion
-            Its ``extrapolated`` field flags the answers outside the training domain
-            (no warning: the caller holds the flags).
+            Its ``status`` and ``extrapolated`` fields flag the answers that did not
+            match or lie outside the training domain (no warning: the caller holds them).
 
         Examples
         --------
@@ -251,7 +266,7 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
         (0.75, True)
         """
         check_is_fitted(self)
-        return self.model_.complete(Z, weights, **{**self._options(), **options})
+        return self.model_.complete(Z, metric, **{**self._options(), **options})
 
     # ------------------------------------------------------------------ helpers
     def _validate(self, X, y, *, reset: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -273,20 +288,31 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
                             f"{self.extrapolation!r}")
         return self.extrapolation
 
-    def _check_domain(self, result: Completion) -> None:
-        """Warn about (or refuse) answers whose best match left the training domain."""
+    def _check_status(self, result: Completion) -> None:
+        """Flag the answers that did not match (Completion.status), by their cause.
+
+        Answers whose best match left the training domain follow ``extrapolation``; the
+        others that did not match (a target off the manifold, a search that did not
+        converge) always warn, as `psom.PSOM.mapping` does.
+        """
         policy = self._extrapolation_policy()
-        outside = np.flatnonzero(result.extrapolated)
-        if policy == "ignore" or outside.size == 0:
-            return
-        rows = ", ".join(str(i) for i in outside[:5]) + (", ..." if outside.size > 5 else "")
-        message = (f"{outside.size} of {len(result)} queries (rows {rows}) lie outside the "
-                   "training domain: their best match leaves the lattice's domain, where the "
-                   "PSOM extrapolates and its answers are unreliable (extrapolation="
-                   f"{policy!r}; 'ignore' silences this, 'raise' refuses such queries)")
-        if policy == "raise":
-            raise PSOMError(message)
-        warnings.warn(message, ExtrapolationWarning, stacklevel=3)
+        outside = np.atleast_1d(result.extrapolated)
+        if policy != "ignore" and outside.any():
+            message = (f"{_rows(outside, len(result))} lie outside the training domain "
+                       "(their best match leaves the model's domain, model_.domain), where the "
+                       "PSOM extrapolates and its answers are unreliable (extrapolation="
+                       f"{policy!r}; 'ignore' silences this, 'raise' refuses such queries)")
+            if policy == "raise":
+                raise CompletionError(message)
+            warnings.warn(message, ExtrapolationWarning, stacklevel=3)
+        status = np.atleast_1d(result.status)
+        unmatched = (status != Status.MATCHED) & ~outside
+        if unmatched.any():
+            counts = {st.name: int(np.count_nonzero(status[unmatched] == st)) for st in Status}
+            causes = ", ".join(f"{n} {name}" for name, n in counts.items() if n)
+            warnings.warn(f"{_rows(unmatched, len(result))} did not match ({causes}: NEAREST "
+                          "targets are off the manifold and get its nearest point); call "
+                          "complete() to inspect their status", ConvergenceWarning, stacklevel=3)
 
     def _options(self) -> dict:
         return {"max_iter": self.max_search_iter, "margin": self.margin}
@@ -334,9 +360,10 @@ class PSOMRegressor(_PSOMEstimator):
         How far (fraction of each axis span) a best match may leave the node box.
     extrapolation : {"warn", "raise", "ignore"}
         What `predict` and `inverse` do with rows whose best match lies outside the
-        training domain (``Completion.extrapolated``): warn with an
-        `psom.errors.ExtrapolationWarning`, raise a `psom.errors.PSOMError`, or
-        answer silently.
+        training domain (``Completion.extrapolated``, status ``EXTRAPOLATED``): warn
+        with an `psom.errors.ExtrapolationWarning`, raise a
+        `psom.errors.CompletionError`, or answer silently. Rows that fail to match for
+        another reason (a target off the manifold) warn with a `ConvergenceWarning`.
     random_state : None, int or numpy.random.Generator
         Seed of the self-organization (the other layouts are deterministic).
 
