@@ -23,12 +23,12 @@ from psom.errors import (CompletionError, ConvergenceWarning,  # noqa: E402
 from psom.sklearn import (AUTO_MAX_NODES_PER_AXIS, MIN_SKLEARN_VERSION,  # noqa: E402
                           PSOMRegressor, PSOMRegressorCV)
 
-_MANY_FEATURES = ("the check's data have 10 features: even the smallest lattice, 2^10 nodes, "
-                  "has more reference vectors than its samples determine; a PSOM is a "
-                  "low-dimensional manifold model")
-_UNDERDETERMINED = ("10-20 random or integer-valued samples in 4-5 dimensions determine fewer "
-                    "reference vectors than even a 2^k lattice has; the scattered fit refuses "
-                    "rather than invent them")
+_MANY_FEATURES = ("the check's data have 10 features: a lattice over them has more reference "
+                  "vectors than the check's samples determine (or than MAX_NODES allows); a "
+                  "PSOM is a low-dimensional manifold model")
+_UNDERDETERMINED = ("10-20 samples in 4-5 dimensions cannot fix the 2^k multilinear functions "
+                    "that the smoothing penalty leaves free; the scattered fit refuses rather "
+                    "than invent them")
 
 
 def expected_failures(estimator) -> dict[str, str]:
@@ -54,7 +54,7 @@ def expected_failures(estimator) -> dict[str, str]:
 
 @parametrize_with_checks([PSOMRegressor(),
                           PSOMRegressor(layout="self-organize", grid_shape=(3, 3), random_state=0),
-                          PSOMRegressorCV(n_nodes=(2, 3), smoothing=(1e-6, 1e-2))],
+                          PSOMRegressorCV(n_nodes=(3, 4), smoothing=(1e-6, 1e-2))],
                          expected_failed_checks=expected_failures)
 def test_sklearn_estimator_checks(estimator, check):
     check(estimator)
@@ -160,7 +160,7 @@ def test_bad_input_is_reported_clearly():
         PSOMRegressor(grid_shape=(12,)).fit(Q, XY)
     with pytest.raises(ShapeError, match="more than"):
         PSOMRegressor(n_nodes=3).fit(np.random.default_rng(0).normal(size=(50, 8)), np.zeros(50))
-    with pytest.raises(PSOMError, match="determine only"):   # auto: 2^8 nodes, 50 samples
+    with pytest.raises(ShapeError, match=r"50 rows cannot determine .* at least 2\^8 rows"):
         PSOMRegressor().fit(np.random.default_rng(0).normal(size=(50, 8)), np.zeros(50))
     with pytest.raises(PSOMError, match="extrapolation must be"):
         PSOMRegressor(extrapolation="loud").fit(Q, XY)
@@ -299,8 +299,10 @@ def test_regressor_cv_picks_the_best_candidate_and_refits_it():
     T = rng.uniform(-0.9, 0.9, (300, 2))
     assert np.allclose(reg.predict(T), search.best_estimator_.predict(T))
     assert reg.inverse(reg.predict(T[:5]), X=np.c_[T[:5, 0], np.full(5, np.nan)]).shape == (5, 2)
-    with pytest.raises(ShapeError, match="no candidate"):
+    with pytest.raises(ShapeError, match=r"n_nodes \[40\]: no candidate"):
         PSOMRegressorCV(n_nodes=(40,)).fit(X, y)
+    with pytest.raises(ShapeError, match=r"at least 2\^3 rows"):
+        PSOMRegressorCV().fit(X[:7, [0, 1, 1]], y[:7])
     with pytest.raises(PSOMError, match="smoothing must be"):
         PSOMRegressorCV(smoothing=(-1.0,)).fit(X, y)
 

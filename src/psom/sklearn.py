@@ -135,6 +135,15 @@ def _default_node_count(n_samples: int, n_features: int) -> int:
     return int(np.clip(n, 2, AUTO_MAX_NODES_PER_AXIS))
 
 
+def _check_enough_rows(n_samples: int, n_features: int, who: str) -> None:
+    """Refuse fewer rows than 2^m: the multilinear part of a lattice is free of the penalty."""
+    if 2.0 ** n_features > n_samples:
+        raise ShapeError(f"{who}: {n_samples} rows cannot determine a lattice over {n_features} "
+                         f"features, which needs at least 2^{n_features} rows (the smoothing "
+                         "penalty leaves functions linear along every axis free); a PSOM models "
+                         "a low-dimensional manifold: reduce the features or add rows")
+
+
 def _scattered_model(X: np.ndarray, data: np.ndarray, shape: tuple[int, ...], nodes,
                      smoothing: float) -> PSOM:
     from .fitting import fit
@@ -545,6 +554,7 @@ class PSOMRegressor(_PSOMEstimator):
         if self.grid_shape is not None:
             shape = tuple(int(n) for n in np.atleast_1d(self.grid_shape))
         elif _is_auto(self.n_nodes):
+            _check_enough_rows(n_samples, n_features, "n_nodes='auto'")
             shape = (_default_node_count(n_samples, n_features),) * n_features
         else:
             shape = (int(self.n_nodes),) * n_features
@@ -640,11 +650,12 @@ class PSOMRegressorCV(_PSOMEstimator):
         X, Y = self._validate(X, y, reset=True)
         self._extrapolation_policy()
         m = X.shape[1]
-        counts = sorted({int(n) for n in np.atleast_1d(self.n_nodes)
-                         if n >= 2 and float(n) ** m <= MAX_NODES})
+        given = [int(n) for n in np.atleast_1d(self.n_nodes)]
+        counts = sorted({n for n in given if n >= 2 and float(n) ** m <= MAX_NODES})
         if not counts:
-            raise ShapeError(f"n_nodes {tuple(np.atleast_1d(self.n_nodes))}: no candidate of >= "
-                             f"2 nodes per feature keeps {m} features within {MAX_NODES} nodes")
+            raise ShapeError(f"n_nodes {given}: no candidate of >= 2 nodes per feature keeps "
+                             f"{m} features within {MAX_NODES} nodes")
+        _check_enough_rows(X.shape[0], m, "PSOMRegressorCV")
         penalties = np.atleast_1d(np.asarray(self.smoothing, dtype=float))
         if penalties.size == 0 or not np.all(np.isfinite(penalties) & (penalties >= 0)):
             raise PSOMError(f"smoothing must be a non-empty sequence of finite numbers >= 0, got "
