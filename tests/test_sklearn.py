@@ -162,6 +162,8 @@ def test_bad_input_is_reported_clearly():
         PSOMRegressor(n_nodes=3).fit(np.random.default_rng(0).normal(size=(50, 8)), np.zeros(50))
     with pytest.raises(ShapeError, match=r"50 rows cannot determine .* at least 2\^8 rows"):
         PSOMRegressor().fit(np.random.default_rng(0).normal(size=(50, 8)), np.zeros(50))
+    with pytest.raises(PSOMError, match="n_nodes must be 'auto' or an int"):
+        PSOMRegressor(n_nodes="many").fit(Q, XY)
     with pytest.raises(PSOMError, match="extrapolation must be"):
         PSOMRegressor(extrapolation="loud").fit(Q, XY)
     with pytest.raises(ValueError, match="layout must be"):

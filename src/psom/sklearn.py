@@ -33,11 +33,15 @@ from __future__ import annotations
 import re
 import warnings
 from collections.abc import Sequence
+from typing import Any, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import (CompletionError, ConvergenceWarning, ExtrapolationWarning, PSOMError,
                      ShapeError)
+from .fitting import fit
+from .learning import self_organize
 from .manifold import PSOM
 from .nodes import equidistant
 from .search import Completion, Status
@@ -64,10 +68,13 @@ _check_sklearn_version()
 
 from sklearn.base import BaseEstimator, RegressorMixin  # noqa: E402
 from sklearn.model_selection import GridSearchCV, KFold  # noqa: E402
+from sklearn.utils import Tags  # noqa: E402
 from sklearn.utils.validation import check_is_fitted, validate_data  # noqa: E402
 
 __all__ = ["PSOMRegressor", "PSOMRegressorCV"]
 
+#: The ``nodes`` argument: "auto", a spacing name, or one array of node values per axis.
+NodesLike = Union[str, Sequence[ArrayLike]]
 _LAYOUTS = ("auto", "grid", "scattered", "self-organize")
 _EXTRAPOLATION = ("warn", "raise", "ignore")
 #: Above this many nodes a lattice is refused: PSOMs are for low-dimensional manifolds, and
@@ -119,7 +126,7 @@ def _rows(mask: np.ndarray, total: int) -> str:
     return f"{rows.size} of {total} queries (rows {listed})"
 
 
-def _is_auto(option) -> bool:
+def _is_auto(option: object) -> bool:
     return isinstance(option, str) and option == "auto"
 
 
@@ -144,10 +151,8 @@ def _check_enough_rows(n_samples: int, n_features: int, who: str) -> None:
                          "a low-dimensional manifold: reduce the features or add rows")
 
 
-def _scattered_model(X: np.ndarray, data: np.ndarray, shape: tuple[int, ...], nodes,
+def _scattered_model(X: np.ndarray, data: np.ndarray, shape: tuple[int, ...], nodes: NodesLike,
                      smoothing: float) -> PSOM:
-    from .fitting import fit
-
     if X.shape[1] != len(shape):
         raise ShapeError(f"the scattered layout uses X as parameter locations, so it needs one "
                          f"lattice axis per feature: grid_shape {shape} for {X.shape[1]} "
@@ -158,7 +163,7 @@ def _scattered_model(X: np.ndarray, data: np.ndarray, shape: tuple[int, ...], no
 class _PSOMEstimator(RegressorMixin, BaseEstimator):
     """Prediction and completion shared by `PSOMRegressor` and `PSOMRegressorCV`."""
 
-    def predict(self, X) -> np.ndarray:
+    def predict(self, X: ArrayLike) -> np.ndarray:
         """Complete the outputs from the inputs.
 
         Parameters
@@ -178,16 +183,16 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
             Some rows inside the domain did not match (see `complete`).
         """
         check_is_fitted(self)
-        X = validate_data(self, X, reset=False)
+        queries = validate_data(self, X, reset=False)
         k = self.n_features_in_
-        full = np.full((X.shape[0], self.model_.d), np.nan)
-        full[:, :k] = X
+        full = np.full((queries.shape[0], self.model_.d), np.nan)
+        full[:, :k] = queries
         result = self.model_.complete(full, **self._options())
         self._check_status(result)
         out = result.x[:, k:]
         return out[:, 0] if self._y_1d else out
 
-    def inverse(self, y, X=None) -> np.ndarray:
+    def inverse(self, y: ArrayLike, X: ArrayLike | None = None) -> np.ndarray:
         """Complete the inputs from the outputs (the mapping run backwards).
 
         In a pipeline, call it on the last step and map the answer back through the
@@ -245,7 +250,8 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
         self._check_status(result)
         return result.x[:, :self.n_features_in_]
 
-    def complete(self, Z, metric=None, **options) -> Completion:
+    def complete(self, Z: ArrayLike, metric: ArrayLike | None = None,
+                 **options: Any) -> Completion:
         """Associative completion in the joint space [X columns, y columns].
 
         Parameters
@@ -278,18 +284,19 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
         return self.model_.complete(Z, metric, **{**self._options(), **options})
 
     # ------------------------------------------------------------------ helpers
-    def _validate(self, X, y, *, reset: bool) -> tuple[np.ndarray, np.ndarray]:
-        X, y = validate_data(self, X, y, reset=reset, multi_output=True, y_numeric=True,
-                             dtype=np.float64)
-        if X.shape[0] < 2:
-            raise ValueError(f"a PSOM needs at least 2 samples; got n_samples = {X.shape[0]} "
-                             "(1 sample)")
+    def _validate(self, X: ArrayLike, y: ArrayLike, *,
+                  reset: bool) -> tuple[np.ndarray, np.ndarray]:
+        inputs, target = validate_data(self, X, y, reset=reset, multi_output=True,
+                                       y_numeric=True, dtype=np.float64)
+        if inputs.shape[0] < 2:
+            raise ValueError(f"a PSOM needs at least 2 samples; got n_samples = "
+                             f"{inputs.shape[0]} (1 sample)")
         if reset:
-            self._y_1d = y.ndim == 1
-        Y = y.reshape(-1, 1) if y.ndim == 1 else y
+            self._y_1d = target.ndim == 1
+        Y = target.reshape(-1, 1) if target.ndim == 1 else target
         if reset:
             self.n_outputs_ = Y.shape[1]
-        return X, Y.astype(float)
+        return inputs, Y.astype(float)
 
     def _extrapolation_policy(self) -> str:
         if self.extrapolation not in _EXTRAPOLATION:
@@ -323,10 +330,10 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
                           "targets are off the manifold and get its nearest point); call "
                           "complete() to inspect their status", ConvergenceWarning, stacklevel=3)
 
-    def _options(self) -> dict:
+    def _options(self) -> dict[str, Any]:
         return {"max_iter": self.max_search_iter, "margin": self.margin}
 
-    def __sklearn_tags__(self):
+    def __sklearn_tags__(self) -> Tags:
         tags = super().__sklearn_tags__()
         tags.target_tags.multi_output = True
         tags.target_tags.single_output = True
@@ -409,9 +416,10 @@ class PSOMRegressor(_PSOMEstimator):
     """
 
     def __init__(self, grid_shape: Sequence[int] | None = None, layout: str = "auto",
-                 nodes="auto", n_nodes: int | str = "auto", smoothing: float = 1e-6,
+                 nodes: NodesLike = "auto", n_nodes: int | str = "auto", smoothing: float = 1e-6,
                  learning_rate: float = 0.5, max_search_iter: int = 50, margin: float | None = 0.5,
-                 extrapolation: str = "warn", random_state=None) -> None:
+                 extrapolation: str = "warn",
+                 random_state: int | np.random.Generator | None = None) -> None:
         self.grid_shape = grid_shape
         self.layout = layout
         self.nodes = nodes
@@ -424,7 +432,7 @@ class PSOMRegressor(_PSOMEstimator):
         self.random_state = random_state
 
     # ------------------------------------------------------------------ fitting
-    def fit(self, X, y) -> "PSOMRegressor":
+    def fit(self, X: ArrayLike, y: ArrayLike) -> "PSOMRegressor":
         """Build the PSOM from training rows.
 
         Parameters
@@ -453,8 +461,6 @@ class PSOMRegressor(_PSOMEstimator):
         elif layout == "scattered":
             model = _scattered_model(X, data, shape, self.nodes, self.smoothing)
         else:
-            from .learning import self_organize
-
             nodes = None if _is_auto(self.nodes) else self.nodes
             model = self_organize(data, shape, nodes=nodes,
                                   random_state=self.random_state).model
@@ -478,13 +484,11 @@ class PSOMRegressor(_PSOMEstimator):
         if X.shape[0] == size and np.unique(flat).size == size:
             W = data[np.argsort(flat)].reshape(shape + (data.shape[1],))
             return PSOM(W, values if auto else self.nodes)
-        from .fitting import fit
-
         nodes = ([v if v.size == n else equidistant(n, v[0], v[-1])
                   for v, n in zip(values, shape)] if auto else self.nodes)
         return fit(X, data, shape, nodes, smoothing=self.smoothing)
 
-    def partial_fit(self, X, y) -> "PSOMRegressor":
+    def partial_fit(self, X: ArrayLike, y: ArrayLike) -> "PSOMRegressor":
         """On-line adaptation (Eq. 4.14) to a batch of examples, applied in order.
 
         On the first call, the lattice (``grid_shape``, default ``n_nodes`` per feature)
@@ -556,8 +560,10 @@ class PSOMRegressor(_PSOMEstimator):
         elif _is_auto(self.n_nodes):
             _check_enough_rows(n_samples, n_features, "n_nodes='auto'")
             shape = (_default_node_count(n_samples, n_features),) * n_features
-        else:
+        elif isinstance(self.n_nodes, (int, np.integer)):
             shape = (int(self.n_nodes),) * n_features
+        else:
+            raise PSOMError(f"n_nodes must be 'auto' or an int >= 2, got {self.n_nodes!r}")
         if any(n < 2 for n in shape) or not shape:
             raise ShapeError(f"every lattice axis needs >= 2 nodes, got {shape}")
         if np.prod(shape, dtype=float) > MAX_NODES:
@@ -620,10 +626,10 @@ class PSOMRegressorCV(_PSOMEstimator):
     """
 
     def __init__(self, n_nodes: Sequence[int] = (2, 3, 4, 5, 6, 7),
-                 smoothing: Sequence[float] = (1e-8, 1e-6, 1e-4, 1e-2, 1.0), *, cv=None,
-                 scoring=None, nodes="auto", max_search_iter: int = 50,
-                 margin: float | None = 0.5, extrapolation: str = "warn", n_jobs=None,
-                 random_state=None) -> None:
+                 smoothing: Sequence[float] = (1e-8, 1e-6, 1e-4, 1e-2, 1.0), *, cv: Any = None,
+                 scoring: Any = None, nodes: NodesLike = "auto", max_search_iter: int = 50,
+                 margin: float | None = 0.5, extrapolation: str = "warn",
+                 n_jobs: int | None = None, random_state: int | None = None) -> None:
         self.n_nodes = n_nodes
         self.smoothing = smoothing
         self.cv = cv
@@ -635,7 +641,7 @@ class PSOMRegressorCV(_PSOMEstimator):
         self.n_jobs = n_jobs
         self.random_state = random_state
 
-    def fit(self, X, y) -> "PSOMRegressorCV":
+    def fit(self, X: ArrayLike, y: ArrayLike) -> "PSOMRegressorCV":
         """Cross-validate every candidate, then refit the best on all rows.
 
         Parameters
