@@ -11,6 +11,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from . import _summary
 from .basis import LagrangeBasis
 from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMismatchError,
                      NonFiniteError, ShapeError)
@@ -67,16 +68,17 @@ class PSOM:
     weights : array_like, shape (n_1, ..., n_m, d)
         One reference vector w_a in the d-dimensional embedding space per node.
     nodes : None, "equidistant", "chebyshev" or sequence of m arrays, optional
-        Node positions per axis (see :func:`psom.nodes.resolve_nodes`); None means
+        Node positions per axis (see [`psom.nodes.resolve_nodes`][]); None means
         equidistant on [-1, 1].
     names : sequence of d str, optional
-        Component names, for :meth:`complete` with mappings and :meth:`mapping`.
+        Component names, for [`complete`][psom.manifold.PSOM.complete] with mappings and
+        [`mapping`][psom.manifold.PSOM.mapping].
     domain : array_like, shape (m, 2), optional
         The working range of each parameter axis, (lo, hi): where the model is meant to
         answer. Queries whose best match lies outside it are reported
         ``Status.EXTRAPOLATED``, and the search box is the domain widened by
         ``SearchOptions.margin``. Default: the node box (first to last node per axis);
-        :meth:`from_function` uses its sampling ``ranges``.
+        [`from_function`][psom.manifold.PSOM.from_function] uses its sampling ``ranges``.
 
     Attributes
     ----------
@@ -94,7 +96,8 @@ class PSOM:
         Read-only working range per axis.
     parameter_components : tuple of m (int or None)
         For each axis the component whose reference values are that axis' node coordinates
-        (the parameter itself, as in every :meth:`from_function` model), or None.
+        (the parameter itself, as in every [`from_function`][psom.manifold.PSOM.from_function]
+        model), or None.
 
     Examples
     --------
@@ -330,11 +333,11 @@ class PSOM:
         restarts : int, optional
             Multi-start (Sect. 6.1): queries whose cost stays above ``restart_tol``
             are re-run from the next nodes of the distance-ranked list, up to
-            ``restarts`` extra trials (see :mod:`psom.multistart`).
+            ``restarts`` extra trials (see `psom.multistart`).
         restart_tol : float, optional
             The cost E(s*) that satisfies a query when ``restarts`` > 0.
         **options
-            Fields of :class:`psom.search.SearchOptions` (``max_iter``, ``xtol``,
+            Fields of [`psom.search.SearchOptions`][] (``max_iter``, ``xtol``,
             ``ftol``, ``lambda0``, ``hessian``, ``margin``, ``border_shift``, ``chunk_size``,
             ``workers``).
 
@@ -345,7 +348,7 @@ class PSOM:
         -------
         Completion
             Batched fields for (B, d) input, single-query fields for (d,) input. Its
-            ``status`` tells each query's fate (:class:`psom.Status`).
+            ``status`` tells each query's fate ([`psom.Status`][]).
 
         Examples
         --------
@@ -450,7 +453,7 @@ class PSOM:
 
     def solutions(self, x, weights=None, *, max_solutions: int | None = None,
                   tol: float = 1e-6, **options):
-        """All distinct compatible solutions of each query; see :func:`psom.multistart.solutions`.
+        """All distinct compatible solutions of each query; see `psom.multistart.solutions`.
 
         Examples
         --------
@@ -498,8 +501,8 @@ class PSOM:
 
         The returned function completes with the default metric on ``inputs``. When some
         queries do not match (any status but ``Status.MATCHED``) it warns once per call
-        with :class:`ConvergenceWarning`, giving the count of each status, or raises
-        :class:`psom.errors.CompletionError` with ``strict=True``; call it with
+        with [`ConvergenceWarning`][psom.ConvergenceWarning], giving the count of each status, or
+        raises [`psom.errors.CompletionError`][] with ``strict=True``; call it with
         ``full_output=True`` to get ``(values, Completion)`` (no warning then). The
         returned arrays are C-contiguous.
 
@@ -546,7 +549,7 @@ class PSOM:
 
     # ------------------------------------------------------------------ learning
     def adapt(self, x, weights=None, *, rate, rule: str = "walter", **options):
-        """On-line supervised adaptation (Eq. 4.14), in place; see :func:`psom.learning.adapt`.
+        """On-line supervised adaptation (Eq. 4.14), in place; see [`psom.learning.adapt`][].
 
         Examples
         --------
@@ -565,7 +568,7 @@ class PSOM:
         return np.stack(np.meshgrid(*self.nodes, indexing="ij"), axis=-1)
 
     def save(self, path):
-        """Write this model to one ``.npz`` file (no pickle); see :func:`psom.persistence.save`.
+        """Write this model to one ``.npz`` file (no pickle); see [`psom.persistence.save`][].
 
         Examples
         --------
@@ -581,5 +584,8 @@ class PSOM:
         return save(self, path)
 
     def __repr__(self) -> str:
-        names = "" if self.names is None else f", names={list(self.names)}"
-        return f"PSOM(shape={self.shape}, d={self.d}{names})"
+        """Lattice, spacing, domain and components in a few lines."""
+        return _summary.text(*_summary.model_summary(self))
+
+    def _repr_html_(self) -> str:
+        return _summary.html_table(*_summary.model_summary(self))

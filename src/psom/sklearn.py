@@ -2,8 +2,9 @@
 
 The PSOM's embedding space is ``[X columns, y columns]``: ``predict`` completes y
 from X, and because the same fitted manifold maps in every direction,
-`PSOMRegressor.inverse` completes X from y and `PSOMRegressor.complete`
-accepts any pattern of known and unknown components.
+[`PSOMRegressor.inverse`][psom.sklearn.PSOMRegressor.inverse] completes X from y and
+[`PSOMRegressor.complete`][psom.sklearn.PSOMRegressor.complete] accepts any pattern of known and
+unknown components.
 
 Three ways to build the lattice (``layout``):
 
@@ -12,20 +13,23 @@ Three ways to build the lattice (``layout``):
     reference vectors of a ``grid_shape`` lattice, in any order (the book's
     actively sampled training sets: 27 samples for a 3x3x3 PSOM). Rows that miss
     some nodes, as a cross-validation fold does, are fitted by the smoothed least
-    squares of `psom.fitting.fit` on the same lattice; rows that lie on no lattice
+    squares of [`psom.fitting.fit`][] on the same lattice; rows that lie on no lattice
     of that shape are refused. With fewer features than lattice axes the
     parameters are latent and the rows must be one per node in C order.
 ``"scattered"``
     The rows are scattered samples and X holds their parameter locations: the
-    reference vectors come from the least-squares fit `psom.fitting.fit`, with
-    an optional second-difference penalty (``smoothing``). `PSOMRegressorCV`
-    chooses the lattice size and the penalty by cross-validation.
+    reference vectors come from the least-squares fit [`psom.fitting.fit`][], with
+    an optional second-difference penalty (``smoothing``).
+    [`PSOMRegressorCV`][psom.sklearn.PSOMRegressorCV] chooses the lattice size and the
+    penalty by cross-validation.
 ``"self-organize"``
     The rows are unordered and their parameter locations unknown: Kohonen's rule
-    (`psom.learning.self_organize`) orders the lattice first.
+    ([`psom.learning.self_organize`][]) orders the lattice first.
 
-`predict` and `inverse` flag answers outside the training domain (an
-`psom.errors.ExtrapolationWarning`, or an error with ``extrapolation="raise"``).
+[`predict`][psom.sklearn.PSOMRegressor.predict] and
+[`inverse`][psom.sklearn.PSOMRegressor.inverse] flag answers outside the training domain (an
+[`ExtrapolationWarning`][psom.errors.ExtrapolationWarning], or an error with
+``extrapolation="raise"``).
 """
 
 from __future__ import annotations
@@ -180,7 +184,8 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
         ExtrapolationWarning
             Some rows lie outside the training domain (``extrapolation="warn"``).
         ConvergenceWarning
-            Some rows inside the domain did not match (see `complete`).
+            Some rows inside the domain did not match (see
+            [`complete`][psom.sklearn.PSOMRegressor.complete]).
         """
         check_is_fitted(self)
         queries = validate_data(self, X, reset=False)
@@ -259,9 +264,9 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
         Z : array_like, shape (N, n_features + n_outputs)
             NaN marks the unknown components.
         metric : array_like, shape (n_features + n_outputs,) or (N, ...), optional
-            Metric diagonal, as in `psom.PSOM.complete`.
+            Metric diagonal, as in [`psom.PSOM.complete`][].
         **options
-            Further arguments of `psom.PSOM.complete` (``s0``, ``bounds``, ``restarts``,
+            Further arguments of [`psom.PSOM.complete`][] (``s0``, ``bounds``, ``restarts``,
             search options); search options override the estimator's ``max_search_iter``
             and ``margin``.
 
@@ -309,7 +314,7 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
 
         Answers whose best match left the training domain follow ``extrapolation``; the
         others that did not match (a target off the manifold, a search that did not
-        converge) always warn, as `psom.PSOM.mapping` does.
+        converge) always warn, as [`psom.PSOM.mapping`][] does.
         """
         policy = self._extrapolation_policy()
         outside = np.atleast_1d(result.extrapolated)
@@ -361,25 +366,30 @@ class PSOMRegressor(_PSOMEstimator):
     n_nodes : int or "auto"
         Nodes per input feature when ``grid_shape`` is None. "auto": the largest
         count (at most 7) that leaves at least 2 training rows per node (at least 2;
-        in `partial_fit`, counted on the first batch). `PSOMRegressorCV` chooses it
-        by cross-validation instead.
+        in [`partial_fit`][psom.sklearn.PSOMRegressor.partial_fit], counted on the first batch).
+        [`PSOMRegressorCV`][psom.sklearn.PSOMRegressorCV] chooses it by cross-validation
+        instead.
     smoothing : float
         Second-difference penalty of the least-squares fit (>= 0) of the "scattered"
         layout and of "grid" rows that miss lattice nodes; the small default keeps
         the fit well posed with fewer samples than nodes.
     learning_rate : float
-        Rate in (0, 1] of the on-line adaptation (Eq. 4.14) in `partial_fit`.
+        Rate in (0, 1] of the on-line adaptation (Eq. 4.14) in
+        [`partial_fit`][psom.sklearn.PSOMRegressor.partial_fit].
     max_search_iter : int
         Largest number of Levenberg-Marquardt steps per completion (``max_iter`` of
-        `psom.search.SearchOptions`; named apart from a fitting iteration count).
+        [`psom.search.SearchOptions`][]; named apart from a fitting iteration count).
     margin : float or None
         How far (fraction of each axis span) a best match may leave the node box.
     extrapolation : {"warn", "raise", "ignore"}
-        What `predict` and `inverse` do with rows whose best match lies outside the
-        training domain (``Completion.extrapolated``, status ``EXTRAPOLATED``): warn
-        with an `psom.errors.ExtrapolationWarning`, raise a
-        `psom.errors.CompletionError`, or answer silently. Rows that fail to match for
-        another reason (a target off the manifold) warn with a `ConvergenceWarning`.
+        What [`predict`][psom.sklearn.PSOMRegressor.predict] and
+        [`inverse`][psom.sklearn.PSOMRegressor.inverse] do with rows whose best match
+        lies outside the training domain (``Completion.extrapolated``, status
+        ``EXTRAPOLATED``): warn with an
+        [`ExtrapolationWarning`][psom.errors.ExtrapolationWarning], raise a
+        [`CompletionError`][psom.errors.CompletionError], or answer silently. Rows that
+        fail to match for another reason (a target off the manifold) warn with a
+        [`ConvergenceWarning`][psom.errors.ConvergenceWarning].
     random_state : None, int or numpy.random.Generator
         Seed of the self-organization (the other layouts are deterministic).
 
@@ -391,7 +401,7 @@ class PSOMRegressor(_PSOMEstimator):
     n_outputs_ : int
     layout_ : str
         The layout used ("grid", "scattered", "self-organize", or "online" when
-        `partial_fit` started from a blank lattice).
+        [`partial_fit`][psom.sklearn.PSOMRegressor.partial_fit] started from a blank lattice).
 
     Examples
     --------
@@ -494,7 +504,8 @@ class PSOMRegressor(_PSOMEstimator):
         On the first call, the lattice (``grid_shape``, default ``n_nodes`` per feature)
         is laid over the bounding box of this batch's X with zero outputs, and the
         outputs are learned from there; with ``layout="self-organize"`` (parameter
-        locations unknown) the first batch is self-organized instead, as in `fit`.
+        locations unknown) the first batch is self-organized instead, as in
+        [`fit`][psom.sklearn.PSOMRegressor.fit].
         Later calls adapt the fitted model in place.
 
         Parameters
@@ -578,7 +589,8 @@ class PSOMRegressorCV(_PSOMEstimator):
 
     Like `sklearn.linear_model.RidgeCV`: every pair of ``n_nodes`` (nodes per input
     feature) and ``smoothing`` is scored by cross-validation of the "scattered"
-    layout of `PSOMRegressor`, and the best pair is refitted on all rows.
+    layout of [`PSOMRegressor`][psom.sklearn.PSOMRegressor], and the best pair is refitted on all
+    rows.
 
     Parameters
     ----------
@@ -594,7 +606,8 @@ class PSOMRegressorCV(_PSOMEstimator):
     scoring : None, str or callable
         As in `GridSearchCV`; None scores by R^2.
     nodes, max_search_iter, margin, extrapolation
-        As in `PSOMRegressor`; the folds are scored without extrapolation warnings.
+        As in [`PSOMRegressor`][psom.sklearn.PSOMRegressor]; the folds are scored without
+        extrapolation warnings.
     n_jobs : int, optional
         Parallel fits of the search.
     random_state : None or int
@@ -613,7 +626,7 @@ class PSOMRegressorCV(_PSOMEstimator):
     model_ : PSOM
         Refitted on all rows over the components [X columns, y columns].
     n_features_in_, n_outputs_, layout_
-        As in `PSOMRegressor`.
+        As in [`PSOMRegressor`][psom.sklearn.PSOMRegressor].
 
     Examples
     --------

@@ -1,6 +1,6 @@
 """Chapter 5 illustrations: small PSOMs in 3-D and 4-D, topological defects, extrapolation.
 
-Fig. 5.1-5.4, 5.7, 5.8 on the task maps of :mod:`psom.tasks.toymaps` (our coordinates:
+Fig. 5.1-5.4, 5.7, 5.8 on the task maps of `psom.tasks.toymaps` (our coordinates:
 the book draws these maps without listing them). The quantities are the ones the
 figures illustrate: how well the manifold follows the target map, that a 2x2 lattice
 is a "soap film" (zero pure second derivatives), that swapped nodes are still
@@ -10,7 +10,10 @@ polynomial manifold bends beyond the training range.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import NDArray
 
 from ..manifold import PSOM
 from ..tasks import toymaps
@@ -18,12 +21,12 @@ from . import Context, Result, experiment
 from ._common import add_baselines, plt_or_none
 
 
-def _model(W) -> PSOM:
+def _model(W: NDArray[np.float64]) -> PSOM:
     n = W.shape[0]
     return PSOM(W, [np.linspace(0.0, 1.0, n)] * (W.ndim - 1))
 
 
-def _rms(pred, truth) -> float:
+def _rms(pred: NDArray[np.float64], truth: NDArray[np.float64]) -> float:
     return float(np.sqrt(np.mean(np.sum((pred - truth) ** 2, axis=-1))))
 
 
@@ -42,21 +45,19 @@ def _multiple_solutions(model: PSOM, targets: np.ndarray) -> float:
     return float(np.mean(np.any(pair, axis=(1, 2))))
 
 
-def _grid_figure(ctx, res, name, models, titles, k=15, scales=(1.0,)):
+def _grid_figure(ctx: Context, res: Result, name: str, models: Sequence[PSOM],
+                 titles: Sequence[str], k: int = 15, scales: Sequence[float] = (1.0,)) -> None:
     plt = plt_or_none(ctx)
     if plt is None:
         return
+    from ..plot import lattice
+
     fig, axes = plt.subplots(1, len(models), figsize=(4 * len(models), 4), squeeze=False)
     for ax, model, title in zip(axes[0], models, titles):
         for scale, color in zip(scales, "br"):
-            G = model(toymaps.s_grid(k, scale).reshape(k, k, 2))
-            for i in range(k):
-                ax.plot(G[i, :, 2], G[i, :, 3], "-", color=color, lw=0.6)
-                ax.plot(G[:, i, 2], G[:, i, 3], "-", color=color, lw=0.6)
-        W = model.weights
-        for i in range(W.shape[0]):
-            ax.plot(W[i, :, 2], W[i, :, 3], "ko-", lw=1.5)
-            ax.plot(W[:, i, 2], W[:, i, 3], "k-", lw=1.5)
+            lattice(model, [2, 3], ax, lines=k, extend=(scale - 1.0) / 2.0, nodes=None,
+                    color=color, lw=0.6)
+        lattice(model, [2, 3], ax, lines=0, nodes="lattice", node_style={"ms": 6})
         ax.set_title(title)
         ax.set_aspect("equal")
     ctx.savefig(fig, name, res)
@@ -117,11 +118,11 @@ def fig_5_3(ctx: Context) -> Result:
                      "'source free' membrane), curvature only in the mixed term.")
     plt = plt_or_none(ctx)
     if plt is not None:
-        S = toymaps.s_grid(11).reshape(11, 11, 2)
+        from ..plot import lattice
+
         fig = plt.figure(figsize=(4, 4))
         ax = fig.add_subplot(111, projection="3d")
-        ax.plot_wireframe(*np.moveaxis(model(S), -1, 0), lw=0.6)
-        ax.scatter(*model.weights.reshape(-1, 3).T, c="k")
+        lattice(model, [0, 1, 2], ax, lines=11, lw=0.6, node_style={"ms": 6})
         ctx.savefig(fig, "fig-5.3", res)
     return res
 
@@ -134,12 +135,11 @@ def fig_5_4(ctx: Context) -> Result:
                      "trilinear, so again only mixed second derivatives.")
     plt = plt_or_none(ctx)
     if plt is not None:
-        a = np.linspace(0, 1, 6)
+        from ..plot import lattice
+
         fig = plt.figure(figsize=(4, 4))
         ax = fig.add_subplot(111, projection="3d")
-        for z in (0.0, 0.5, 1.0):
-            S = np.stack(np.meshgrid(a, a, [z], indexing="ij"), -1)[:, :, 0]
-            ax.plot_wireframe(*np.moveaxis(model(S), -1, 0), lw=0.6)
+        lattice(model, [0, 1, 2], ax, lines=(6, 6, 3), along=(0, 1), nodes=None, lw=0.6)
         ctx.savefig(fig, "fig-5.4", res)
     return res
 
