@@ -215,6 +215,15 @@ def test_grid_rows_missing_nodes_fall_back_to_the_smoothed_fit_on_that_lattice()
         PSOMRegressor(grid_shape=(5, 5), smoothing=0.0).fit(X[~held_out], y[~held_out])
 
 
+def test_grid_layout_without_grid_shape_reads_the_lattice_from_the_rows():
+    X, y = bilinear_grid(4)
+    reg = PSOMRegressor(layout="grid").fit(X[:, [0, 1]], y)
+    assert reg.model_.shape == (4, 4)
+    assert np.array_equal(reg.model_.weights.reshape(16, 3), np.c_[X, y])
+    sub = X[:, 1] <= 2.0                          # 4 x 2 of the 4 x 4 nodes
+    assert PSOMRegressor(layout="grid").fit(X[sub], y[sub]).model_.shape == (4, 2)
+
+
 def test_shuffled_grid_rows_give_the_grid_model():
     X, y = bilinear_grid(4)
     order = np.random.default_rng(0).permutation(len(y))

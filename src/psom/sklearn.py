@@ -364,8 +364,9 @@ class PSOMRegressor(_PSOMEstimator):
         of X. The strings place nodes over the bounding box ("scattered") or
         on [-1, 1] ("grid", "self-organize").
     n_nodes : int or "auto"
-        Nodes per input feature when ``grid_shape`` is None. "auto": the largest
-        count (at most 7) that leaves at least 2 training rows per node (at least 2;
+        Nodes per input feature when ``grid_shape`` is None. "auto": with
+        ``layout="grid"``, as many as the feature takes distinct values; otherwise the
+        largest count (at most 7) that leaves at least 2 training rows per node (at least 2;
         in [`partial_fit`][psom.sklearn.PSOMRegressor.partial_fit], counted on the first batch).
         [`PSOMRegressorCV`][psom.sklearn.PSOMRegressorCV] chooses it by cross-validation
         instead.
@@ -568,6 +569,9 @@ class PSOMRegressor(_PSOMEstimator):
         n_samples, n_features = X.shape
         if self.grid_shape is not None:
             shape = tuple(int(n) for n in np.atleast_1d(self.grid_shape))
+        elif _is_auto(self.n_nodes) and self.layout == "grid":
+            # the rows' own lattice: as many nodes per axis as the feature takes values
+            shape = tuple(_distinct_values(X[:, v])[0].size for v in range(n_features))
         elif _is_auto(self.n_nodes):
             _check_enough_rows(n_samples, n_features, "n_nodes='auto'")
             shape = (_default_node_count(n_samples, n_features),) * n_features
