@@ -7,8 +7,10 @@ subset of known components (Walter & Ritter; J. Walter, *Rapid Learning in Robot
 
 from . import nodes
 from .basis import LagrangeBasis, lagrange_basis
-from .errors import (ConvergenceWarning, MetricError, ModelFileError, NameMismatchError,
-                     NodeSetError, NonFiniteError, PSOMError, ShapeError)
+from ._validation import memory_limit, set_memory_limit
+from .errors import (ConvergenceWarning, DTypeError, MetricError, ModelFileError,
+                     NameMismatchError, NodeSetError, NonFiniteError, OptionError, PSOMError,
+                     ResourceError, ShapeError)
 from .manifold import PSOM
 from .local import LocalPSOM
 from .fitting import fit
@@ -26,7 +28,8 @@ __version__ = "0.1.0"
 __all__ = [
     "PSOM", "LocalPSOM", "Completion", "SearchOptions", "LagrangeBasis", "lagrange_basis", "nodes",
     "PSOMError", "ShapeError", "NonFiniteError", "NodeSetError", "MetricError",
-    "NameMismatchError", "ModelFileError", "ConvergenceWarning",
+    "NameMismatchError", "ModelFileError", "DTypeError", "OptionError", "ResourceError",
+    "ConvergenceWarning", "set_memory_limit", "memory_limit",
     "load", "save",
     "self_organize", "SelfOrganized", "adapt", "Adaptation", "fit", "LocalLinearMap",
     "topographic_product", "quantization_error", "topographic_error", "fold_fraction",

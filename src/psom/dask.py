@@ -16,7 +16,8 @@ from dataclasses import fields
 
 import numpy as np
 
-from .errors import ShapeError
+from . import _validation as check
+from .errors import DTypeError, OptionError, ShapeError
 from .search import Completion, SearchOptions
 
 __all__ = ["complete"]
@@ -57,8 +58,9 @@ def _complete_block(X, P, payload, options):
 
 
 def _check_options(model, options: dict) -> None:
-    """Fail now, not on a worker: search options are validated, other keywords must be
-    per-call options of ``model.complete`` (``s0`` is per query and so not supported)."""
+    """Fail now, not on a worker: search and multi-start options are validated, other
+    keywords must be per-call options of ``model.complete`` (``s0`` is per query and so not
+    supported)."""
     search = {f.name for f in fields(SearchOptions)}
     accepted = set(inspect.signature(model.complete).parameters) - {"x", "weights", "s0"}
     unknown = sorted(set(options) - search - accepted)
@@ -66,6 +68,13 @@ def _check_options(model, options: dict) -> None:
         raise TypeError(f"unsupported options {unknown}; expected SearchOptions fields or "
                         f"{sorted(accepted - {'options'})}")
     SearchOptions(**{k: v for k, v in options.items() if k in search}).validate()
+    check.restart_options(options.get("restarts", 0), options.get("restart_tol", 0.0))
+
+
+def _real_dask_array(A, name: str):
+    if A.dtype.kind not in "biuf":
+        raise DTypeError(f"{name} must hold real numbers, got dtype {A.dtype}")
+    return A.astype(float)
 
 
 def complete(model, X, weights=None, **options) -> Completion:
@@ -106,15 +115,18 @@ def complete(model, X, weights=None, **options) -> Completion:
     dask, da = _dask()
     from .persistence import _CODECS
 
-    _check_options(model, options)
     codec = _CODECS.get(type(model).__name__)
-    if codec is None or codec.cls is not type(model):
-        raise TypeError(f"cannot distribute a {type(model).__name__}: it has no persistence "
-                        "codec (see psom.persistence.register)")
+    if codec is None or codec.cls is not type(model) or not hasattr(model, "complete"):
+        raise OptionError(f"model must be a persistable psom model with complete() (a class "
+                          f"registered with psom.persistence.register: {sorted(_CODECS)}), got "
+                          f"a {type(model).__name__}")
+    _check_options(model, options)
+    if not isinstance(X, da.Array):
+        X = check.real_array(X, "X")
     X = da.asarray(X)
     if X.ndim != 2 or X.shape[1] != model.d:
         raise ShapeError(f"X must have shape (B, {model.d}), got {X.shape}")
-    X = X.astype(float).rechunk({1: -1})
+    X = _real_dask_array(X, "X").rechunk({1: -1})
     state, arrays = codec.to_state(model)
     cls = type(model).__name__
     token = dask.base.tokenize(cls, state, arrays)
@@ -123,12 +135,12 @@ def complete(model, X, weights=None, **options) -> Completion:
     meta = np.empty((0, width))
     chunks = (X.chunks[0], (width,))
     if weights is not None and np.ndim(weights) == 2:
-        P = da.asarray(weights).astype(float)
+        P = _real_dask_array(da.asarray(weights), "weights")
         if P.shape != X.shape:
             raise ShapeError(f"weights must have shape ({model.d},) or {X.shape}, got {P.shape}")
         P = P.rechunk(X.chunks)
     else:
-        P = None if weights is None else np.asarray(weights, dtype=float)
+        P = None if weights is None else check.real_array(weights, "weights")
     packed = da.map_blocks(_complete_block, X, P, payload, options, chunks=chunks, meta=meta,
                            dtype=float)
     d, m = model.d, model.m

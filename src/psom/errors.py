@@ -15,6 +15,9 @@ __all__ = [
     "MetricError",
     "NameMismatchError",
     "ModelFileError",
+    "DTypeError",
+    "OptionError",
+    "ResourceError",
     "ConvergenceWarning",
 ]
 
@@ -44,7 +47,19 @@ class NameMismatchError(PSOMError):
 
 
 class ModelFileError(PSOMError):
-    """A persisted model file is corrupt, truncated, tampered with or of an unknown version."""
+    """A persisted model file is not a regular file, corrupt, truncated or of an unknown version."""
+
+
+class DTypeError(PSOMError):
+    """An array holds no real numbers: complex, datetime64, timedelta64, object or string data."""
+
+
+class OptionError(PSOMError):
+    """An option has the wrong type or value: 2.7 for an integer, "no" for a boolean, ..."""
+
+
+class ResourceError(PSOMError):
+    """An allocation would exceed the memory limit (see `psom.set_memory_limit`)."""
 
 
 class ConvergenceWarning(UserWarning):

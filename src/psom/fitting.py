@@ -14,10 +14,13 @@ so with smoothing > 0 noisy or incomplete data still give a well-posed fit.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from . import _validation as check
 from .basis import LagrangeBasis
-from .errors import NonFiniteError, PSOMError, ShapeError
+from .errors import NodeSetError, NonFiniteError, PSOMError, ShapeError
 from .learning import tensor_basis
 from .manifold import PSOM
 from .nodes import chebyshev, equidistant, resolve_nodes
@@ -75,8 +78,8 @@ def _resolve(nodes, S: np.ndarray, shape: tuple[int, ...]) -> tuple[np.ndarray, 
     if nodes is None or isinstance(nodes, str):
         make = {None: equidistant, "equidistant": equidistant, "chebyshev": chebyshev}.get(nodes)
         if make is None:
-            raise ValueError(f"nodes must be None, 'equidistant', 'chebyshev' or a sequence of "
-                             f"axes, got {nodes!r}")
+            raise NodeSetError(f"nodes must be None, 'equidistant', 'chebyshev' or a sequence "
+                               f"of axes, got {nodes!r}")
         lo, hi = S.min(axis=0), S.max(axis=0)
         flat = np.flatnonzero(hi <= lo)
         if flat.size:
@@ -125,9 +128,9 @@ def fit(S, X, shape, nodes=None, *, smoothing: float = 0.0, names=None) -> PSOM:
     >>> np.round(model.weights[:, 1], 6)
     array([1., 0., 1.])
     """
-    S = np.asarray(S, dtype=float)
-    X = np.asarray(X, dtype=float)
-    shape = tuple(int(n) for n in np.atleast_1d(shape))
+    S = check.real_array(S, "S")
+    X = check.real_array(X, "X")
+    shape = check.lattice_shape(shape)
     m = len(shape)
     if S.ndim == 1 and m == 1:
         S = S[:, None]
@@ -137,12 +140,18 @@ def fit(S, X, shape, nodes=None, *, smoothing: float = 0.0, names=None) -> PSOM:
     if X.ndim != 2 or X.shape[0] != S.shape[0]:
         raise ShapeError(f"X must have shape ({S.shape[0]}, d), one row per row of S; "
                          f"got {X.shape}")
+    if S.shape[0] == 0 or X.shape[1] == 0:
+        raise ShapeError(f"fit needs at least one sample of at least one component; got S of "
+                         f"shape {S.shape} and X of shape {X.shape}")
     if not (np.all(np.isfinite(S)) and np.all(np.isfinite(X))):
         raise NonFiniteError("S and X must be finite; drop or impute samples with NaN or infinity")
-    smoothing = float(smoothing)
-    if not (np.isfinite(smoothing) and smoothing >= 0):
-        raise PSOMError(f"smoothing must be a finite number >= 0, got {smoothing!r}")
-    n_nodes = int(np.prod(shape))
+    smoothing = check.real_number(smoothing, "smoothing", minimum=0)
+    n_nodes = math.prod(shape)
+    # rows of the design matrix: one per sample, about m per node for the penalty; the
+    # matrix, its stacked copy and the least-squares solver's copy are alive at once
+    rows = S.shape[0] + (m * n_nodes if smoothing > 0 else 0)
+    check.check_memory(3 * 8.0 * rows * n_nodes,
+                       f"fit of {S.shape[0]} samples on a lattice of {n_nodes} nodes")
     if smoothing == 0 and S.shape[0] < n_nodes:
         raise ShapeError(f"{S.shape[0]} samples cannot determine {n_nodes} reference vectors "
                          f"(lattice {shape}); give at least {n_nodes} samples or smoothing > 0")

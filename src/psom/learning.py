@@ -17,7 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import NonFiniteError, PSOMError, ShapeError
+from . import _validation as check
+from .errors import NonFiniteError, OptionError, PSOMError, ShapeError
 from .evaluation import ManifoldEvaluator
 from .manifold import PSOM
 from .search import SearchOptions, levenberg_marquardt, start_points
@@ -51,7 +52,7 @@ def tensor_basis(bases, s: np.ndarray) -> np.ndarray:
 
 
 def _check_data(X, name: str = "X") -> np.ndarray:
-    X = np.asarray(X, dtype=float)
+    X = check.real_array(X, name)
     if X.ndim != 2 or X.shape[0] < 1:
         raise ShapeError(f"{name} must have shape (N, d) with N >= 1, got {X.shape}")
     if not np.all(np.isfinite(X)):
@@ -61,12 +62,17 @@ def _check_data(X, name: str = "X") -> np.ndarray:
 
 def _schedule(pair, steps: int, name: str, *, upper: float | None = None) -> np.ndarray:
     """Exponential decay from pair[0] to pair[1] over ``steps`` values (a constant if scalar)."""
-    start, end = (pair, pair) if np.ndim(pair) == 0 else pair
-    start, end = float(start), float(end)
-    for v in (start, end):
-        if not (np.isfinite(v) and v > 0 and (upper is None or v <= upper)):
-            bound = "(0, 1]" if upper == 1.0 else "(0, inf)"
-            raise PSOMError(f"{name} must lie in {bound}, got {pair!r}")
+    bound = "(0, 1]" if upper == 1.0 else "(0, inf)"
+    expected = f"{name} must be a number in {bound} or a (start, end) pair of them"
+    if isinstance(pair, (str, bytes)) or np.ndim(pair) > 1 or np.size(pair) not in (1, 2):
+        raise OptionError(f"{expected}, got {pair!r}")
+    values = [pair] * 2 if np.ndim(pair) == 0 else list(pair)
+    if len(values) == 1:
+        values = values * 2
+    try:
+        start, end = (check.real_number(v, name, positive=True, maximum=upper) for v in values)
+    except OptionError as exc:
+        raise OptionError(f"{expected}, got {pair!r}") from exc
     if steps == 1:
         return np.array([start])
     return start * (end / start) ** (np.arange(steps) / (steps - 1))
@@ -104,8 +110,6 @@ def _initial_weights(X: np.ndarray, shape, init: str, rng: np.random.Generator) 
     if init == "random":
         pick = rng.choice(X.shape[0], size=N, replace=X.shape[0] < N)
         return X[pick] + 1e-9 * rng.standard_normal((N, X.shape[1]))
-    if init != "pca":
-        raise ValueError(f"init must be 'pca' or 'random', got {init!r}")
     m = len(shape)
     if X.shape[1] < m or X.shape[0] <= m:
         raise ShapeError(f"PCA initialisation of an m = {m} lattice needs d >= m and more than "
@@ -173,20 +177,22 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
     True
     """
     X = _check_data(X)
-    shape = tuple(int(n) for n in np.atleast_1d(shape))
-    if len(shape) < 1 or any(n < 2 for n in shape):
-        raise ShapeError(f"shape must list at least one axis of >= 2 nodes, got {shape}")
-    if method not in ("batch", "online"):
-        raise ValueError(f"method must be 'batch' or 'online', got {method!r}")
+    shape = check.lattice_shape(shape)
+    method = check.choice(method, "method", ("batch", "online"))
+    check.choice(init, "init", ("pca", "random"))
     if steps is None:
         steps = 60 if method == "batch" else 50 * X.shape[0]
-    if int(steps) != steps or steps < 1:
-        raise PSOMError(f"steps must be a positive integer, got {steps!r}")
-    steps = int(steps)
+    steps = check.integer(steps, "steps", minimum=1)
+    nodes_count = np.prod(shape, dtype=float)
+    # lattice distances (N, N), sample-node distances and neighbourhoods (N_samples, N) x 2
+    check.check_memory(8.0 * nodes_count * (nodes_count + 2 * X.shape[0] + X.shape[1]),
+                       f"self_organize on a lattice of {int(nodes_count)} nodes")
     rng = np.random.default_rng(random_state)
     sig = _schedule((max(shape) / 2.0, 0.2) if sigma is None else sigma, steps, "sigma")
     lat = lattice_coordinates(shape).astype(float)
-    lat_sq = np.sum((lat[:, None, :] - lat[None, :, :]) ** 2, axis=-1)  # (N, N)
+    lat_sq = np.zeros((lat.shape[0], lat.shape[0]))  # (N, N), summed per axis
+    for v in range(lat.shape[1]):
+        lat_sq += (lat[:, None, v] - lat[None, :, v]) ** 2
     W = _initial_weights(X, shape, init, rng)
     if method == "batch":
         for t in range(steps):
@@ -238,7 +244,7 @@ class Adaptation:
 
 def _rates(rate, B: int, d: int) -> np.ndarray:
     """Learning rates as a (B, d) array: scalar, per-component (d,), or per step (B, 1)/(B, d)."""
-    R = np.asarray(rate, dtype=float)
+    R = check.real_array(rate, "rate")
     if R.ndim == 0:
         if not (np.isfinite(R) and 0.0 < R <= 1.0):
             raise PSOMError(f"rate must lie in (0, 1], got {float(R)!r}")
@@ -306,8 +312,7 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
     >>> np.round(model.weights[:, 1], 3)
     array([1., 0., 1.])
     """
-    if rule not in ("walter", "ritter"):
-        raise ValueError(f"rule must be 'walter' (Eq. 4.14) or 'ritter' (Eq. 4.15), got {rule!r}")
+    check.choice(rule, "rule", ("walter", "ritter"))
     X, P, single = model._query(x, weights)
     B, d = X.shape
     R = _rates(rate, B, d)

@@ -33,6 +33,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from . import _validation as check
 from .basis import SlidingLagrangeBasis
 from .errors import NodeSetError
 from .evaluation import _multi_indices
@@ -312,12 +313,11 @@ class _FrozenWindows:
 
 
 def _check_subgrid(subgrid, shape: tuple[int, ...]) -> tuple[int, ...]:
-    values = np.atleast_1d(np.asarray(subgrid))
-    if values.ndim != 1 or values.size not in (1, len(shape)):
+    items = [subgrid] if np.ndim(subgrid) == 0 else list(np.ravel(subgrid))
+    if np.ndim(subgrid) > 1 or len(items) not in (1, len(shape)):
         raise NodeSetError(f"subgrid must be an int or {len(shape)} ints, got {subgrid!r}")
-    if values.dtype.kind not in "iu" and not np.all(np.mod(values, 1) == 0):
-        raise NodeSetError(f"subgrid sizes must be integers, got {subgrid!r}")
-    out = tuple(int(w) for w in np.broadcast_to(values, (len(shape),)))
+    sizes = [check.integer(w, "subgrid") for w in items]
+    out = tuple(sizes * len(shape) if len(sizes) == 1 else sizes)
     for v, (w, n) in enumerate(zip(out, shape)):
         if not 2 <= w <= n:
             raise NodeSetError(f"subgrid size {w} on axis {v} must lie in [2, {n}] "
@@ -326,8 +326,7 @@ def _check_subgrid(subgrid, shape: tuple[int, ...]) -> tuple[int, ...]:
 
 
 def _check_selection(selection: str, subgrid: tuple[int, ...]) -> str:
-    if selection not in SELECTIONS:
-        raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
+    check.choice(selection, "selection", SELECTIONS)
     odd = {w % 2 == 1 for w in subgrid}
     if selection == "auto":
         if len(odd) > 1:

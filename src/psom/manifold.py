@@ -11,26 +11,15 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from . import _validation as check
 from .basis import LagrangeBasis
 from .errors import (ConvergenceWarning, MetricError, NameMismatchError, NonFiniteError,
-                     ShapeError)
+                     OptionError, ShapeError)
 from .evaluation import ManifoldEvaluator
 from .nodes import chebyshev, equidistant, resolve_nodes
 from .search import Completion, SearchOptions, levenberg_marquardt, start_points
 
 __all__ = ["PSOM"]
-
-
-def _check_names(names, d: int) -> tuple[str, ...] | None:
-    if names is None:
-        return None
-    names = tuple(str(n) for n in names)
-    if len(names) != d:
-        raise NameMismatchError(f"got {len(names)} names for {d} components; expected {d}")
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise NameMismatchError(f"component names must be unique; repeated: {dup}")
-    return names
 
 
 def _single_threaded_blas():
@@ -78,15 +67,19 @@ class PSOM:
     """
 
     def __init__(self, weights, nodes=None, *, names: Sequence[str] | None = None) -> None:
-        W = np.array(weights, dtype=float)
-        if W.ndim < 2:
-            raise ShapeError(
-                f"weights must have shape (n_1, ..., n_m, d) with m >= 1, got shape {W.shape}")
+        W = check.real_array(weights, "weights", budget="the reference vectors (weights)")
+        if W.ndim < 2 or W.shape[-1] < 1:
+            raise ShapeError(f"weights must have shape (n_1, ..., n_m, d) with m >= 1 and "
+                             f"d >= 1, got shape {W.shape}")
+        if W.ndim - 1 > check.MAX_AXES:
+            raise ShapeError(f"weights have {W.ndim - 1} lattice axes; a PSOM has at most "
+                             f"{check.MAX_AXES}")
+        check.check_memory(8.0 * W.size, "the reference vectors (weights)")
         self.shape = W.shape[:-1]
         self.m = len(self.shape)
         self.d = W.shape[-1]
         self.nodes = resolve_nodes(nodes, self.shape)
-        self.names = _check_names(names, self.d)
+        self.names = check.names(names, "names", self.d)
         self._bases = [LagrangeBasis(a) for a in self.nodes]
         self._lower = np.array([a[0] for a in self.nodes])
         self._upper = np.array([a[-1] for a in self.nodes])
@@ -98,7 +91,7 @@ class PSOM:
         Learning rules call this instead of writing into ``weights``, which is read-only so
         that cached evaluators can never go stale.
         """
-        W = np.array(W, dtype=float)
+        W = np.array(check.real_array(W, "weights"), dtype=float)
         if hasattr(self, "weights") and W.shape != self.weights.shape:
             raise ShapeError(f"new weights must have shape {self.weights.shape}, got {W.shape}")
         if not np.all(np.isfinite(W)):
@@ -143,22 +136,27 @@ class PSOM:
         >>> model.weights[:, 1]
         array([0., 1., 4.])
         """
-        shape = tuple(int(n) for n in np.atleast_1d(shape))
-        ranges = np.asarray(ranges, dtype=float)
+        shape = check.lattice_shape(shape)
+        ranges = check.real_array(ranges, "ranges")
         if ranges.shape != (len(shape), 2):
             raise ShapeError(f"ranges must have shape ({len(shape)}, 2) for shape {shape}, "
                              f"got {ranges.shape}")
-        make = {"equidistant": equidistant, "chebyshev": chebyshev}.get(spacing)
-        if make is None:
-            raise ValueError(f"spacing must be 'equidistant' or 'chebyshev', got {spacing!r}")
+        make = {"equidistant": equidistant, "chebyshev": chebyshev}[
+            check.choice(spacing, "spacing", ("equidistant", "chebyshev"))]
+        if not callable(f):
+            raise OptionError(f"f must be a callable, got {type(f).__name__}")
+        # meshgrid and stack hold two copies of the (N, m) grid at once
+        check.check_memory(2 * 8.0 * np.prod(shape, dtype=float) * len(shape),
+                           "the parameter grid of from_function")
         axes = [make(n, lo, hi) for n, (lo, hi) in zip(shape, ranges)]
         grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(shape))
-        values = np.asarray(f(grid), dtype=float)
+        values = check.real_array(f(grid), "the values returned by f")
         if values.ndim == 1:
             values = values[:, None]
-        if values.shape[0] != grid.shape[0]:
-            raise ShapeError(f"f returned {values.shape[0]} rows for {grid.shape[0]} parameter "
-                             "points; expected one row per point")
+        if values.ndim != 2 or values.shape[0] != grid.shape[0]:
+            raise ShapeError(f"f returned an array of shape {values.shape} for "
+                             f"{grid.shape[0]} parameter points; expected one row per point, "
+                             f"shape ({grid.shape[0]}, k) or ({grid.shape[0]},)")
         W = np.concatenate([grid, values], axis=1).reshape(shape + (-1,))
         return cls(W, axes, names=names)
 
@@ -175,21 +173,19 @@ class PSOM:
     def _columns(self, components) -> np.ndarray:
         if components is None:
             return np.arange(self.d)
-        cols = np.atleast_1d(np.asarray([self._index(c) for c in np.atleast_1d(components)]))
-        return cols.astype(np.intp)
+        items = [components] if isinstance(components, str) or np.ndim(components) == 0 \
+            else list(np.asarray(components, dtype=object).ravel())
+        return np.array([self._index(c) for c in items], dtype=np.intp)
 
     def _index(self, c) -> int:
         if isinstance(c, str):
             if self.names is None or c not in self.names:
                 raise NameMismatchError(f"unknown component name {c!r}; known: {self.names}")
             return self.names.index(c)
-        c = int(c)
-        if not 0 <= c < self.d:
-            raise ShapeError(f"component index {c} out of range for d = {self.d}")
-        return c
+        return check.integer(c, "component index", minimum=0, maximum=self.d - 1)
 
     def _points(self, s) -> tuple[np.ndarray, tuple[int, ...]]:
-        s = np.asarray(s, dtype=float)
+        s = check.real_array(s, "parameter points s")
         if s.ndim == 0 or s.shape[-1] != self.m:
             raise ShapeError(f"parameter points must have shape (..., {self.m}), got {s.shape}")
         if not np.all(np.isfinite(s)):
@@ -200,18 +196,24 @@ class PSOM:
         """w(s): ``s`` (..., m) to (..., k) for the requested components (all d by default)."""
         pts, lead = self._points(s)
         cols = self._columns(components)
+        if pts.shape[0] == 0 or cols.size == 0:
+            return np.zeros(lead + (cols.size,))
         return self._evaluator(cols).value(pts).reshape(lead + (cols.size,))
 
     def jacobian(self, s, components=None) -> np.ndarray:
         """dw/ds: ``s`` of shape (..., m) to (..., k, m)."""
         pts, lead = self._points(s)
         cols = self._columns(components)
+        if pts.shape[0] == 0 or cols.size == 0:
+            return np.zeros(lead + (cols.size, self.m))
         return self._evaluator(cols).value_and_jacobian(pts)[1].reshape(lead + (cols.size, self.m))
 
     def hessian(self, s, components=None) -> np.ndarray:
         """d^2 w / ds ds: ``s`` of shape (..., m) to (..., k, m, m)."""
         pts, lead = self._points(s)
         cols = self._columns(components)
+        if pts.shape[0] == 0 or cols.size == 0:
+            return np.zeros(lead + (cols.size, self.m, self.m))
         H = self._evaluator(cols).value_jacobian_hessian(pts)[2]
         return H.reshape(lead + (cols.size, self.m, self.m))
 
@@ -219,7 +221,7 @@ class PSOM:
     def _query(self, x, weights) -> tuple[np.ndarray, np.ndarray, bool]:
         if isinstance(x, Mapping):
             x = self._from_mapping(x)
-        x = np.array(x, dtype=float)
+        x = np.array(check.real_array(x, "x"))
         single = x.ndim == 1
         X = np.atleast_2d(x)
         if X.ndim != 2 or X.shape[1] != self.d:
@@ -230,7 +232,7 @@ class PSOM:
         if weights is None:
             P = np.where(known, self.metric_weights, 0.0)
         else:
-            P = np.array(weights, dtype=float)
+            P = np.array(check.real_array(weights, "weights"))
             if P.ndim not in (1, 2) or P.shape[-1] != self.d or (P.ndim == 2 and
                                                                  P.shape[0] != X.shape[0]):
                 raise ShapeError(f"weights must have shape ({self.d},) or ({X.shape[0]}, "
@@ -254,7 +256,7 @@ class PSOM:
         unknown = [k for k in values if k not in self.names]
         if unknown:
             raise NameMismatchError(f"unknown component names {unknown}; known: {list(self.names)}")
-        arrays = {k: np.asarray(v, dtype=float) for k, v in values.items()}
+        arrays = {k: check.real_array(v, f"x[{k!r}]") for k, v in values.items()}
         if not arrays:
             raise MetricError("no known component given")
         lead = np.broadcast_shapes(*(a.shape for a in arrays.values()))
@@ -313,7 +315,7 @@ class PSOM:
 
     def _start_points(self, s0, B: int) -> np.ndarray:
         """Validate user start points of shape (m,) or (B, m); return them as (B, m)."""
-        s0 = np.asarray(s0, dtype=float)
+        s0 = check.real_array(s0, "s0")
         if s0.shape not in ((self.m,), (B, self.m)):
             raise ShapeError(f"s0 must have shape ({self.m},) or ({B}, {self.m}), got {s0.shape}")
         if not np.all(np.isfinite(s0)):
@@ -392,13 +394,20 @@ class PSOM:
         >>> inverse([[1.0]])
         array([[0.5]])
         """
+        for what, listed in (("inputs", inputs), ("outputs", outputs)):
+            if isinstance(listed, (str, bytes)) or np.ndim(listed) != 1:
+                raise NameMismatchError(f"mapping {what} must be a sequence of component names "
+                                        f"or indices, got {listed!r}")
         cols_in = [self._index(n) for n in inputs]
         cols_out = [self._index(n) for n in outputs]
+        if len(set(cols_in)) != len(cols_in):
+            raise NameMismatchError(f"mapping inputs {list(inputs)} list a component more than "
+                                    "once; expected each input component once")
         if not cols_in:
             raise MetricError("a mapping needs at least one input component")
 
         def apply(values, full_output: bool = False):
-            V = np.asarray(values, dtype=float)
+            V = check.real_array(values, "mapping inputs")
             single = V.ndim == 1
             V = np.atleast_2d(V)
             if V.ndim != 2 or V.shape[1] != len(cols_in):

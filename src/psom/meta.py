@@ -30,6 +30,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from . import _validation as check
 from .errors import ConvergenceWarning, ShapeError
 from .manifold import PSOM
 from .persistence import register
@@ -42,7 +43,7 @@ __all__ = ["MetaPSOM", "FactorizedMetaPSOM"]
 def _omegas_of(tboxes, count: int) -> np.ndarray:
     """(count, p) parameter matrix from T-Boxes or from an array of omegas."""
     if isinstance(tboxes, np.ndarray) or not all(isinstance(t, TBox) for t in tboxes):
-        W = np.asarray(tboxes, dtype=float)
+        W = check.real_array(tboxes, "tboxes (omegas)")
         if W.ndim < 2 or int(np.prod(W.shape[:-1])) != count:
             raise ShapeError(f"expected {count} T-Boxes or an omega array of shape ({count}, p) "
                              f"(or the lattice shape + (p,)), got shape {W.shape}")
@@ -89,7 +90,7 @@ class MetaPSOM:
     def __init__(self, psom: PSOM, n_context: int) -> None:
         if not isinstance(psom, PSOM):
             raise TypeError(f"MetaPSOM needs a PSOM, got {type(psom).__name__}")
-        n_context = int(n_context)
+        n_context = check.integer(n_context, "n_context")
         if not 1 <= n_context < psom.d:
             raise ShapeError(f"n_context must be in [1, {psom.d - 1}] for a Meta-PSOM with "
                              f"d = {psom.d}, got {n_context}")
@@ -127,12 +128,12 @@ class MetaPSOM:
         >>> meta.shape, meta.n_context, meta.n_omega
         ((2, 2), 2, 2)
         """
-        C = np.asarray(contexts, dtype=float)
+        C = check.real_array(contexts, "contexts")
         if C.ndim < 2:
             raise ShapeError(f"contexts must have shape (n_1, ..., n_k, c) or (J, c), "
                              f"got {C.shape}")
         if shape is not None:
-            shape = tuple(int(n) for n in np.atleast_1d(shape))
+            shape = check.lattice_shape(shape)
             J = int(np.prod(C.shape[:-1]))
             if int(np.prod(shape)) != J:
                 raise ShapeError(f"lattice shape {shape} holds {int(np.prod(shape))} prototypes, "
@@ -209,7 +210,7 @@ class MetaPSOM:
         --------
         psom.PSOMTBox.fine_tune : refine the adapted T-PSOM with further observations.
         """
-        c = np.asarray(context, dtype=float)
+        c = check.real_array(context, "context")
         if c.shape != (self.n_context,):
             raise ShapeError(f"adapt takes one context observation of shape ({self.n_context},), "
                              f"got {c.shape}; use predict for batches")
@@ -225,14 +226,14 @@ class MetaPSOM:
         return result
 
     def _query(self, context, weights) -> tuple[np.ndarray, np.ndarray | None]:
-        c = np.asarray(context, dtype=float)
+        c = check.real_array(context, "context")
         if c.ndim not in (1, 2) or c.shape[-1] != self.n_context:
             raise ShapeError(f"context must have shape ({self.n_context},) or (B, "
                              f"{self.n_context}), got {c.shape}")
         X = np.concatenate([c, np.full(c.shape[:-1] + (self.n_omega,), np.nan)], axis=-1)
         if weights is None:
             return X, None
-        p = np.asarray(weights, dtype=float)
+        p = check.real_array(weights, "weights")
         if p.ndim not in (1, 2) or p.shape[-1] != self.n_context:
             raise ShapeError(f"weights must have shape ({self.n_context},) or (B, "
                              f"{self.n_context}), got {p.shape}")

@@ -25,19 +25,10 @@ import dataclasses
 
 import numpy as np
 
-from .errors import PSOMError
+from . import _validation as check
 from .search import Completion, SearchOptions
 
 __all__ = ["complete_with_restarts", "solutions"]
-
-
-def _check_restarts(restarts, restart_tol) -> tuple[int, float]:
-    if isinstance(restarts, bool) or int(restarts) != restarts or restarts < 0:
-        raise PSOMError(f"restarts must be an integer >= 0 (extra start trials), got {restarts!r}")
-    tol = float(restart_tol)
-    if not (np.isfinite(tol) and tol >= 0):
-        raise PSOMError(f"restart_tol must be a finite cost >= 0, got {restart_tol!r}")
-    return int(restarts), tol
 
 
 def _fields(result: Completion) -> dict:
@@ -84,7 +75,7 @@ def complete_with_restarts(model, X: np.ndarray, P: np.ndarray, start, opts: Sea
     >>> bool(r.converged), float(r.cost) < 1e-12
     (True, True)
     """
-    restarts, tol = _check_restarts(restarts, restart_tol)
+    restarts, tol = check.restart_options(restarts, restart_tol)
     first = model._search(X, P, start, opts, False)
     best = _fields(first)
     todo = np.flatnonzero(best["cost"] > tol)
@@ -193,12 +184,10 @@ def solutions(model, x, weights=None, *, max_solutions: int | None = None, tol: 
     """
     X, P, single = model._query(x, weights)
     opts = SearchOptions(**options).validate()
-    if max_solutions is not None and (int(max_solutions) != max_solutions or max_solutions < 1):
-        raise PSOMError(f"max_solutions must be None or an integer >= 1, got {max_solutions!r}")
-    if not (np.isfinite(tol) and tol >= 0):
-        raise PSOMError(f"tol must be a finite cost >= 0, got {tol!r}")
-    if int(starts) != starts or starts < 1:
-        raise PSOMError(f"starts must be an integer >= 1, got {starts!r}")
+    if max_solutions is not None:
+        max_solutions = check.integer(max_solutions, "max_solutions", minimum=1)
+    tol = check.real_number(tol, "tol", minimum=0)
+    starts = check.integer(starts, "starts", minimum=1)
     B = X.shape[0]
     cand = _candidate_starts(model)
     S = min(int(starts), cand.shape[0])

@@ -1,6 +1,7 @@
 """Node sets: the per-axis positions a_i of the PSOM lattice.
 
-An axis is any strictly increasing, finite 1-D array of at least two values.
+An axis is any strictly increasing, finite 1-D array of at least two values whose
+span (last minus first node) is finite too.
 :func:`equidistant` and :func:`chebyshev` build the two spacings of the book
 (Sect. 4.5 and 6.4).
 """
@@ -11,21 +12,28 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .errors import NodeSetError
+from . import _validation as check
+from .errors import NodeSetError, OptionError
 
 __all__ = ["equidistant", "chebyshev", "as_axis", "resolve_nodes"]
 
 
 def _check_count(n: int) -> int:
-    if isinstance(n, bool) or int(n) != n or n < 2:
-        raise NodeSetError(f"a node axis needs an integer count n >= 2, got {n!r}")
-    return int(n)
+    try:
+        return check.integer(n, "n", minimum=2)
+    except OptionError as exc:
+        raise NodeSetError(f"a node axis needs an integer count n >= 2, got {n!r}") from exc
 
 
 def _check_interval(lo: float, hi: float) -> tuple[float, float]:
-    lo, hi = float(lo), float(hi)
-    if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-        raise NodeSetError(f"a node interval needs finite lo < hi, got lo={lo}, hi={hi}")
+    expected = (f"a node interval needs finite numbers lo < hi with a finite span hi - lo, "
+                f"got lo={lo!r}, hi={hi!r}")
+    try:
+        lo, hi = check.real_number(lo, "lo"), check.real_number(hi, "hi")
+    except OptionError as exc:
+        raise NodeSetError(expected) from exc
+    if not (lo < hi and np.isfinite(hi - lo)):
+        raise NodeSetError(expected)
     return lo, hi
 
 
@@ -65,7 +73,7 @@ def chebyshev(n: int, lo: float = -1.0, hi: float = 1.0) -> np.ndarray:
 
 def as_axis(values: Sequence[float] | np.ndarray, name: str = "axis") -> np.ndarray:
     """Validate one node axis and return it as a float64 array of shape ``(n,)``."""
-    arr = np.asarray(values, dtype=float)
+    arr = check.real_array(values, name)
     if arr.ndim != 1:
         raise NodeSetError(f"{name} must be a 1-D array of node positions, got shape {arr.shape}")
     if arr.size < 2:
@@ -79,6 +87,9 @@ def as_axis(values: Sequence[float] | np.ndarray, name: str = "axis") -> np.ndar
             f"{name} must be strictly increasing; nodes {bad} and {bad + 1} are "
             f"{arr[bad]!r} and {arr[bad + 1]!r} (repeated or decreasing)"
         )
+    if not np.isfinite(arr[-1] - arr[0]):
+        raise NodeSetError(f"{name} spans {arr[0]!r} to {arr[-1]!r}; the span overflows, "
+                           "expected a finite span (rescale the parameter axis)")
     return arr
 
 
@@ -102,7 +113,11 @@ def resolve_nodes(nodes, shape: tuple[int, ...]) -> tuple[np.ndarray, ...]:
             f"unknown node spacing {nodes!r}; expected 'equidistant', 'chebyshev' "
             "or a sequence of 1-D arrays"
         )
-    axes = list(nodes)
+    try:
+        axes = list(nodes)
+    except TypeError as exc:
+        raise NodeSetError(f"nodes must be None, 'equidistant', 'chebyshev' or a sequence of "
+                           f"{len(shape)} 1-D arrays, got {nodes!r}") from exc
     if len(axes) != len(shape):
         raise NodeSetError(
             f"got {len(axes)} node axes for a lattice of {len(shape)} dimensions {shape}"

@@ -9,12 +9,14 @@ Layout of a model file (a zip archive, members stored uncompressed):
 ``<name>.npy``
     One member per array listed in the header (weights, node axes, ...).
 
-Loading trusts nothing: the archive must hold exactly the members the header lists,
-each of the declared dtype (plain numeric only, so no object arrays) and shape, whose
-byte count is checked against the member size before anything is allocated; every
-array's SHA-256 must match the header, and the class's own validation runs last.
-Any failure raises :class:`psom.errors.ModelFileError`. Nothing in the file is ever
-executed or unpickled.
+Loading checks the file's integrity: it must be a regular file holding one zip archive
+and nothing else (no data before, between or after the members); the archive must hold
+exactly the members the header lists, each of the declared dtype (plain numeric only, so
+no object arrays) and shape, whose byte count is checked against the member size before
+anything is allocated; every member's CRC-32 and every array's SHA-256 must match, and
+the class's own validation runs last. Any failure raises `psom.errors.ModelFileError`.
+Nothing in the file is ever executed or unpickled. The checksums detect corruption, not
+tampering: whoever can rewrite a file can recompute them (see `load`).
 
 Each model class contributes a codec (``to_state``/``from_state``) to a small registry
 keyed by class name, so new classes are added with :func:`register`.
@@ -23,9 +25,9 @@ keyed by class name, so new classes are added with :func:`register`.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import os
+import stat
 import struct
 import tempfile
 import zipfile
@@ -36,7 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ModelFileError
+from ._validation import check_memory
+from .errors import ModelFileError, ResourceError
 from .local import LocalPSOM
 from .manifold import PSOM
 
@@ -46,6 +49,15 @@ FORMAT = "psom-model"
 FORMAT_VERSION = 1
 _HEADER = "header"
 _MAX_HEADER_BYTES = 1 << 20
+#: A psom file has a few dozen members; their directory is a few kilobytes.
+_MAX_DIRECTORY_BYTES = 1 << 20
+_READ_CHUNK = 1 << 22
+#: Zip records (APPNOTE 4.3): end of central directory, its zip64 form and locator, and
+#: the local file header in front of each member.
+_EOCD = struct.Struct("<4s4H2LH")
+_ZIP64_EOCD = struct.Struct("<4sQ2H2L4Q")
+_ZIP64_LOCATOR = struct.Struct("<4sLQL")
+_LOCAL_HEADER = struct.Struct("<4s2B4HL2L2H")
 #: Plain numeric dtypes only: an object or structured dtype in a file is rejected outright.
 _DTYPES = {"<f8": np.dtype("<f8"), "<i8": np.dtype("<i8"), "|b1": np.dtype("|b1")}
 
@@ -184,7 +196,7 @@ def save(model, path: str | os.PathLike) -> Path:
             raise TypeError(f"array {name!r} has dtype {a.dtype}; expected one of {list(_DTYPES)}")
         clean[name] = a
         table[name] = {"dtype": key, "shape": list(a.shape),
-                       "sha256": hashlib.sha256(a.tobytes()).hexdigest()}
+                       "sha256": hashlib.sha256(_raw_bytes(a)).hexdigest()}
     header = {"format": FORMAT, "version": FORMAT_VERSION, "class": type(model).__name__,
               "state": state, "arrays": table}
     blob = np.frombuffer(json.dumps(header, sort_keys=True).encode("utf-8"), dtype=np.uint8)
@@ -202,7 +214,21 @@ def save(model, path: str | os.PathLike) -> Path:
 
 # ---------------------------------------------------------------------- reading
 def load(path: str | os.PathLike):
-    """Read a model written by :func:`save`, validating every byte that matters.
+    """Read a model written by `save`, validating every byte that matters.
+
+    What loading guarantees: *integrity against corruption*. A file that was truncated,
+    padded, or had bytes changed, inserted or removed either fails with
+    `psom.errors.ModelFileError` or (where the change hit bytes no reader uses, such as
+    a timestamp) loads the identical model; nothing in the file is executed or unpickled,
+    and nothing is allocated beyond what the archive's own sizes justify. Loading does
+    *not* guarantee authenticity: the checksums are stored in the file itself, so someone
+    who rewrites a file can recompute them. Only load files from sources you trust to
+    give you the model they say it is, or verify them by other means (a signature or a
+    hash kept elsewhere).
+
+    The file is read in place, member by member (peak memory about twice the model's
+    arrays, never the whole file at once). It must be a regular file holding exactly one
+    zip archive: nothing before it, nothing after it, no gaps between its members.
 
     Parameters
     ----------
@@ -217,8 +243,11 @@ def load(path: str | os.PathLike):
     FileNotFoundError
         If ``path`` does not exist.
     ModelFileError
-        If the file is not a psom model, is corrupt, truncated or tampered with,
-        or was written by a newer format version.
+        If ``path`` is not a regular file (a directory, FIFO or device), is not a psom
+        model, is corrupt, truncated, has data around the archive, or was written by a
+        newer format version.
+    ResourceError
+        If an array of the file is larger than the memory limit (`psom.set_memory_limit`).
 
     Examples
     --------
@@ -232,24 +261,32 @@ def load(path: str | os.PathLike):
     psom.errors.ModelFileError: ...junk.npz is not a psom model file (not an .npz archive)
     """
     path = Path(path)
-    data = path.read_bytes()
     where = str(path)
-    try:
-        archive = zipfile.ZipFile(io.BytesIO(data))
-    except _ZIP_ERRORS as exc:
-        raise ModelFileError(f"{where} is not a psom model file (not an .npz archive)") from exc
-    try:
-        with archive:
-            header, arrays = _read_archive(archive, len(data), where)
-    except ModelFileError:
-        raise
-    except _ZIP_ERRORS as exc:
-        raise ModelFileError(f"{where} is corrupt or truncated: {exc}") from exc
+    with _open_regular(path, where) as fh:
+        size = os.fstat(fh.fileno()).st_size
+        try:
+            cd_offset = _check_archive_end(fh, size, where)
+            archive = zipfile.ZipFile(fh)
+        except ModelFileError:
+            raise
+        except _ZIP_ERRORS as exc:
+            raise ModelFileError(f"{where} is not a psom model file (not an .npz archive)") \
+                from exc
+        try:
+            with archive:
+                _check_members_tile(fh, archive, cd_offset, where)
+                header, arrays = _read_archive(archive, size, where)
+        except (ModelFileError, ResourceError):
+            raise
+        except _ZIP_ERRORS as exc:
+            raise ModelFileError(f"{where} is corrupt or truncated: {exc}") from exc
     codec = _CODECS[header["class"]]
     try:
         model = codec.from_state(header["state"], arrays)
     except ModelFileError as exc:
         raise ModelFileError(f"{where}: {exc}") from exc
+    except ResourceError:
+        raise
     except (ValueError, KeyError, TypeError, IndexError) as exc:
         raise ModelFileError(f"{where} holds an inconsistent {header['class']} "
                              f"({type(exc).__name__}: {exc})") from exc
@@ -259,14 +296,101 @@ def load(path: str | os.PathLike):
     return model
 
 
+_FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
+               (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+               (stat.S_ISSOCK, "a socket"))
+
+
+def _open_regular(path: Path, where: str):
+    """Open ``path`` for reading, refusing anything but a regular file.
+
+    O_NONBLOCK keeps the open of a FIFO from waiting for a writer; the type is checked on
+    the open descriptor, so the file cannot be swapped between the check and the read.
+    """
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
+    try:
+        fd = os.open(path, flags)
+    except IsADirectoryError as exc:
+        raise ModelFileError(f"{where} is a directory, not a model file; psom reads models "
+                             "from regular files only") from exc
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        kind = next((name for test, name in _FILE_KINDS if test(mode)), "not a regular file")
+        raise ModelFileError(f"{where} is {kind}, not a model file; psom reads models from "
+                             "regular files only")
+    if flags & getattr(os, "O_NONBLOCK", 0):
+        os.set_blocking(fd, True)
+    return os.fdopen(fd, "rb")
+
+
+def _check_archive_end(fh, size: int, where: str) -> int:
+    """Check that the file ends with the archive's end record, right after its central
+    directory (nothing appended, no archive comment); return the directory's offset."""
+    if size < _EOCD.size:
+        raise ModelFileError(f"{where} is not a psom model file (not an .npz archive)")
+    fh.seek(size - _EOCD.size)
+    sig, _, _, _, entries, cd_size, cd_offset, comment = _EOCD.unpack(fh.read(_EOCD.size))
+    end = size - _EOCD.size
+    if sig != b"PK\x05\x06" or comment:
+        fh.seek(0)
+        if fh.read(4) == b"PK\x03\x04":
+            raise ModelFileError(f"{where}: data follows the end of the zip archive (junk "
+                                 "appended, or a truncated file); psom files end with the "
+                                 "archive")
+        raise ModelFileError(f"{where} is not a psom model file (not an .npz archive)")
+    if 0xFFFF in (entries,) or 0xFFFFFFFF in (cd_size, cd_offset):
+        end = size - _EOCD.size - _ZIP64_LOCATOR.size - _ZIP64_EOCD.size
+        if end < 0:
+            raise ModelFileError(f"{where} is corrupt (truncated zip64 end record)")
+        fh.seek(end)
+        record = fh.read(_ZIP64_EOCD.size + _ZIP64_LOCATOR.size)
+        sig64, _, _, _, _, _, _, _, cd_size, cd_offset = _ZIP64_EOCD.unpack(
+            record[:_ZIP64_EOCD.size])
+        loc_sig, _, record_at, _ = _ZIP64_LOCATOR.unpack(record[_ZIP64_EOCD.size:])
+        if sig64 != b"PK\x06\x06" or loc_sig != b"PK\x06\x07" or record_at != end:
+            raise ModelFileError(f"{where} is corrupt (bad zip64 end record)")
+    if cd_offset + cd_size != end or cd_size > _MAX_DIRECTORY_BYTES:
+        raise ModelFileError(f"{where}: the zip archive does not span the file (data before "
+                             f"it, or a damaged directory: directory at {cd_offset} + "
+                             f"{cd_size} bytes, end record at {end})")
+    return cd_offset
+
+
+def _check_members_tile(fh, archive: zipfile.ZipFile, cd_offset: int, where: str) -> None:
+    """The members must fill the file from byte 0 to the central directory, gap-free."""
+    position = 0
+    for info in sorted(archive.infolist(), key=lambda i: i.header_offset):
+        if info.header_offset != position:
+            raise ModelFileError(f"{where}: unexpected data at byte {position} of the archive "
+                                 f"(member {info.filename!r} starts at {info.header_offset})")
+        fh.seek(position)
+        local = fh.read(_LOCAL_HEADER.size)
+        if len(local) != _LOCAL_HEADER.size:
+            raise ModelFileError(f"{where} is truncated (member {info.filename!r})")
+        fields = _LOCAL_HEADER.unpack(local)
+        sig, flags, name_len, extra_len = fields[0], fields[3], fields[-2], fields[-1]
+        if sig != b"PK\x03\x04" or flags & 0x09:
+            raise ModelFileError(f"{where}: member {info.filename!r} has a bad local header "
+                                 "(or is encrypted, or uses a data descriptor psom never "
+                                 "writes)")
+        position += _LOCAL_HEADER.size + name_len + extra_len + info.compress_size
+    if position != cd_offset:
+        raise ModelFileError(f"{where}: {cd_offset - position} bytes of unexpected data "
+                             "between the last member and the archive's directory")
+
+
 def _read_archive(archive: zipfile.ZipFile, file_size: int, where: str) -> State:
     members = {}
     for info in archive.infolist():
         if not info.filename.endswith(".npy"):
             raise ModelFileError(f"{where}: unexpected archive member {info.filename!r}")
-        if info.compress_type != zipfile.ZIP_STORED or info.file_size > file_size:
+        if info.compress_type != zipfile.ZIP_STORED or info.file_size > file_size \
+                or info.compress_size != info.file_size:
             raise ModelFileError(f"{where}: member {info.filename!r} is compressed or larger "
                                  "than the file; psom writes stored members only")
+        if info.filename[:-4] in members:
+            raise ModelFileError(f"{where}: archive member {info.filename!r} appears twice")
         members[info.filename[:-4]] = info
     if _HEADER not in members:
         raise ModelFileError(f"{where} is not a psom model file (no header member)")
@@ -282,9 +406,9 @@ def _read_archive(archive: zipfile.ZipFile, file_size: int, where: str) -> State
     for name, spec in table.items():
         arr = _read_member(archive, members[name], _DTYPES[spec["dtype"]], spec["shape"],
                            where)
-        if hashlib.sha256(arr.tobytes()).hexdigest() != spec["sha256"]:
+        if hashlib.sha256(_raw_bytes(arr)).hexdigest() != spec["sha256"]:
             raise ModelFileError(f"{where}: array {name!r} does not match its checksum "
-                                 "(tampered or corrupt)")
+                                 "(corrupt)")
         arrays[name] = arr
     return header, arrays
 
@@ -343,11 +467,31 @@ def _read_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo, dtype: np.dtyp
         for n in npy_shape:
             count *= n
         nbytes = count * dtype.itemsize
-        if nbytes != info.file_size - fh.tell():
+        held = info.file_size - fh.tell()
+        if nbytes != held:
+            problem = "larger than its header declares" if held > nbytes else "truncated"
             raise ModelFileError(f"{where}: member {info.filename!r} declares {nbytes} bytes of "
-                                 f"data but holds {info.file_size - fh.tell()} (truncated or "
-                                 "tampered)")
-        raw = fh.read(nbytes)
-    if len(raw) != nbytes:
-        raise ModelFileError(f"{where}: member {info.filename!r} is truncated")
-    return np.frombuffer(raw, dtype=dtype).reshape(npy_shape)
+                                 f"data but holds {held} ({problem})")
+        check_memory(nbytes, f"array {info.filename[:-4]!r} of {where}")
+        arr = np.empty(npy_shape, dtype=dtype)
+        _fill(fh, _raw_bytes(arr), where, info.filename)
+    return arr
+
+
+def _fill(fh, target: np.ndarray, where: str, member: str) -> None:
+    """Read ``target.size`` bytes into ``target`` in slices (no second copy of the data)."""
+    view = memoryview(target)
+    position = 0
+    while position < target.size:
+        chunk = fh.read(min(_READ_CHUNK, target.size - position))
+        if not chunk:
+            raise ModelFileError(f"{where}: member {member!r} is truncated")
+        view[position:position + len(chunk)] = chunk
+        position += len(chunk)
+    if fh.read(1):
+        raise ModelFileError(f"{where}: member {member!r} holds more data than it declares")
+
+
+def _raw_bytes(arr: np.ndarray) -> np.ndarray:
+    """The bytes of a C-contiguous array as a flat uint8 view (for hashing and reading)."""
+    return arr.reshape(-1).view(np.uint8)

@@ -15,6 +15,8 @@ from typing import ClassVar
 import numpy as np
 from scipy.spatial import cKDTree
 
+from . import _validation as check
+from .errors import OptionError
 from .evaluation import ManifoldEvaluator
 
 __all__ = ["Completion", "SearchOptions", "border_shifts", "compiled_engine", "levenberg_marquardt",
@@ -73,25 +75,21 @@ class SearchOptions:
     engine: str = "auto"
 
     def validate(self) -> "SearchOptions":
-        if self.hessian not in ("gauss-newton", "full"):
-            raise ValueError(f"hessian must be 'gauss-newton' or 'full', got {self.hessian!r}")
-        if self.engine not in ("auto", "numpy", "compiled"):
-            raise ValueError(f"engine must be 'auto', 'numpy' or 'compiled', got {self.engine!r}")
+        """Check every field (raising `psom.errors.OptionError`) and return self, normalised."""
+        self.hessian = check.choice(self.hessian, "hessian", ("gauss-newton", "full"))
+        self.engine = check.choice(self.engine, "engine", ("auto", "numpy", "compiled"))
         if self.engine == "compiled" and self.hessian != "gauss-newton":
-            raise ValueError("the compiled engine implements the Gauss-Newton search only; use "
-                             "engine='numpy' (or 'auto') with hessian='full'")
-        if int(self.max_iter) != self.max_iter or self.max_iter < 1:
-            raise ValueError(f"max_iter must be a positive integer, got {self.max_iter!r}")
+            raise OptionError("engine='compiled' implements the Gauss-Newton search only, got "
+                              "hessian='full'; use engine='numpy' (or 'auto') with "
+                              "hessian='full'")
+        self.max_iter = check.integer(self.max_iter, "max_iter", minimum=1)
         for name in ("xtol", "ftol", "lambda0"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-        if self.margin is not None and not (np.isfinite(self.margin) and self.margin >= 0):
-            raise ValueError(f"margin must be None or a finite number >= 0, got {self.margin!r}")
-        if int(self.chunk_size) != self.chunk_size or self.chunk_size < 1:
-            raise ValueError(f"chunk_size must be a positive integer, got {self.chunk_size!r}")
-        if int(self.workers) != self.workers or not (self.workers >= 1 or self.workers == -1):
-            raise ValueError(f"workers must be a positive integer or -1, got {self.workers!r}")
+            setattr(self, name, check.real_number(getattr(self, name), name, positive=True))
+        if self.margin is not None:
+            self.margin = check.real_number(self.margin, "margin", minimum=0)
+        self.border_shift = check.boolean(self.border_shift, "border_shift")
+        self.chunk_size = check.integer(self.chunk_size, "chunk_size", minimum=1)
+        self.workers = check.integer(self.workers, "workers", minimum=1, allowed=(-1,))
         return self
 
 
@@ -152,6 +150,8 @@ class Completion:
         """One line: how many queries converged, extrapolated, and the cost range."""
         conv = np.atleast_1d(self.converged)
         cost = np.atleast_1d(self.cost)
+        if conv.size == 0:
+            return "0 queries"
         return (f"{conv.sum()}/{conv.size} converged, {np.sum(self.extrapolated)} extrapolated, "
                 f"cost max {cost.max():.3g}, mean iterations {np.mean(self.iterations):.2f}")
 
