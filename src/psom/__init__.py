@@ -9,8 +9,8 @@ from . import nodes
 from .basis import LagrangeBasis, lagrange_basis
 from ._validation import memory_limit, set_memory_limit
 from .errors import (ConvergenceWarning, DTypeError, MetricError, ModelFileError,
-                     NameMismatchError, NodeSetError, NonFiniteError, OptionError, PSOMError,
-                     ResourceError, ShapeError)
+                     ModelTypeError, NameMismatchError, NodeSetError, NonFiniteError,
+                     OptionError, PSOMError, ResourceError, ShapeError)
 from .manifold import PSOM
 from .local import LocalPSOM
 from .fitting import fit
@@ -29,7 +29,7 @@ __all__ = [
     "PSOM", "LocalPSOM", "Completion", "SearchOptions", "LagrangeBasis", "lagrange_basis", "nodes",
     "PSOMError", "ShapeError", "NonFiniteError", "NodeSetError", "MetricError",
     "NameMismatchError", "ModelFileError", "DTypeError", "OptionError", "ResourceError",
-    "ConvergenceWarning", "set_memory_limit", "memory_limit",
+    "ModelTypeError",     "ConvergenceWarning", "set_memory_limit", "memory_limit",
     "load", "save",
     "self_organize", "SelfOrganized", "adapt", "Adaptation", "fit", "LocalLinearMap",
     "topographic_product", "quantization_error", "topographic_error", "fold_fraction",

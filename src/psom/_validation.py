@@ -56,7 +56,7 @@ def real_array(value, name: str, *, budget: str | None = None) -> np.ndarray:
         arr = np.asarray(value)
     except ValueError as exc:  # ragged nested sequences
         raise ShapeError(f"{name} must be a rectangular array of real numbers, got a ragged "
-                         f"nested sequence ({exc})") from exc
+                         "nested sequence (rows of different lengths)") from exc
     kind = arr.dtype.kind
     if kind not in _REAL_KINDS:
         what = _KIND_NAMES.get(kind, str(arr.dtype))

@@ -17,7 +17,7 @@ from dataclasses import fields
 import numpy as np
 
 from . import _validation as check
-from .errors import DTypeError, OptionError, ShapeError
+from .errors import DTypeError, ModelTypeError, ShapeError
 from .search import Completion, SearchOptions
 
 __all__ = ["complete"]
@@ -117,9 +117,9 @@ def complete(model, X, weights=None, **options) -> Completion:
 
     codec = _CODECS.get(type(model).__name__)
     if codec is None or codec.cls is not type(model) or not hasattr(model, "complete"):
-        raise OptionError(f"model must be a persistable psom model with complete() (a class "
-                          f"registered with psom.persistence.register: {sorted(_CODECS)}), got "
-                          f"a {type(model).__name__}")
+        raise ModelTypeError(f"model must be a persistable psom model with complete() (a "
+                             f"class registered with psom.persistence.register: "
+                             f"{sorted(_CODECS)}), got a value of type {type(model).__name__}")
     _check_options(model, options)
     if not isinstance(X, da.Array):
         X = check.real_array(X, "X")

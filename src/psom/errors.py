@@ -18,6 +18,7 @@ __all__ = [
     "DTypeError",
     "OptionError",
     "ResourceError",
+    "ModelTypeError",
     "ConvergenceWarning",
 ]
 
@@ -55,7 +56,14 @@ class DTypeError(PSOMError):
 
 
 class OptionError(PSOMError):
-    """An option has the wrong type or value: 2.7 for an integer, "no" for a boolean, ..."""
+    """An argument has the wrong type or value: 2.7 for an integer, "no" for a boolean, ..."""
+
+
+class ModelTypeError(PSOMError, TypeError):
+    """An argument that must be a psom model (PSOM, MetaPSOM, ...) is of another type.
+
+    Also a `TypeError`, as Python reports objects of the wrong type.
+    """
 
 
 class ResourceError(PSOMError):

@@ -21,6 +21,7 @@ from . import _validation as check
 from .errors import NonFiniteError, OptionError, PSOMError, ShapeError
 from .evaluation import ManifoldEvaluator
 from .manifold import PSOM
+from .nodes import resolve_nodes
 from .search import SearchOptions, levenberg_marquardt, start_points
 
 __all__ = ["SelfOrganized", "Adaptation", "self_organize", "adapt", "lattice_coordinates",
@@ -187,7 +188,13 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
     # lattice distances (N, N), sample-node distances and neighbourhoods (N_samples, N) x 2
     check.check_memory(8.0 * nodes_count * (nodes_count + 2 * X.shape[0] + X.shape[1]),
                        f"self_organize on a lattice of {int(nodes_count)} nodes")
-    rng = np.random.default_rng(random_state)
+    axes = resolve_nodes(nodes, shape)
+    names = check.names(names, "names", X.shape[1])
+    try:
+        rng = np.random.default_rng(random_state)
+    except (TypeError, ValueError) as exc:
+        raise OptionError(f"random_state must be None, an int >= 0 or a numpy Generator, got "
+                          f"{random_state!r}") from exc
     sig = _schedule((max(shape) / 2.0, 0.2) if sigma is None else sigma, steps, "sigma")
     lat = lattice_coordinates(shape).astype(float)
     lat_sq = np.zeros((lat.shape[0], lat.shape[0]))  # (N, N), summed per axis
@@ -216,7 +223,7 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
     dist = _sq_distances(X, W)
     win = np.argmin(dist, axis=1)
     qe = float(np.mean(np.sqrt(dist[np.arange(X.shape[0]), win])))
-    model = PSOM(W.reshape(shape + (X.shape[1],)), nodes, names=names)
+    model = PSOM(W.reshape(shape + (X.shape[1],)), axes, names=names)
     return SelfOrganized(model, model.weights, win, qe)
 
 

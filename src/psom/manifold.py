@@ -306,6 +306,7 @@ class PSOM:
         """
         X, P, single = self._query(x, weights)
         opts = SearchOptions(**options).validate()
+        restarts, restart_tol = check.restart_options(restarts, restart_tol)
         start = None if s0 is None else self._start_points(s0, X.shape[0])
         if restarts != 0:
             from .multistart import complete_with_restarts

@@ -31,7 +31,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from . import _validation as check
-from .errors import ConvergenceWarning, ShapeError
+from .errors import ConvergenceWarning, ModelTypeError, ShapeError
 from .manifold import PSOM
 from .persistence import register
 from .search import Completion
@@ -89,7 +89,7 @@ class MetaPSOM:
 
     def __init__(self, psom: PSOM, n_context: int) -> None:
         if not isinstance(psom, PSOM):
-            raise TypeError(f"MetaPSOM needs a PSOM, got {type(psom).__name__}")
+            raise ModelTypeError(f"psom must be a PSOM, got a value of type {type(psom).__name__}")
         n_context = check.integer(n_context, "n_context")
         if not 1 <= n_context < psom.d:
             raise ShapeError(f"n_context must be in [1, {psom.d - 1}] for a Meta-PSOM with "
@@ -284,7 +284,8 @@ class FactorizedMetaPSOM:
     def __init__(self, parts: Sequence[MetaPSOM]) -> None:
         parts = list(parts)
         if not parts or not all(isinstance(p, MetaPSOM) for p in parts):
-            raise TypeError("FactorizedMetaPSOM needs a non-empty sequence of MetaPSOM")
+            raise ModelTypeError(f"parts must be a non-empty sequence of MetaPSOM, got "
+                                 f"{[type(p).__name__ for p in parts]}")
         self.parts = parts
 
     @property

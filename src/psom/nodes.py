@@ -80,16 +80,18 @@ def as_axis(values: Sequence[float] | np.ndarray, name: str = "axis") -> np.ndar
         raise NodeSetError(f"{name} needs at least 2 nodes, got {arr.size}")
     if not np.all(np.isfinite(arr)):
         raise NodeSetError(f"{name} holds NaN or infinity: {arr}")
-    steps = np.diff(arr)
+    with np.errstate(over="ignore"):  # an overflowing step or span is refused below
+        steps = np.diff(arr)
+        span = arr[-1] - arr[0]
     if np.any(steps <= 0):
         bad = int(np.argmax(steps <= 0))
         raise NodeSetError(
             f"{name} must be strictly increasing; nodes {bad} and {bad + 1} are "
             f"{arr[bad]!r} and {arr[bad + 1]!r} (repeated or decreasing)"
         )
-    if not np.isfinite(arr[-1] - arr[0]):
-        raise NodeSetError(f"{name} spans {arr[0]!r} to {arr[-1]!r}; the span overflows, "
-                           "expected a finite span (rescale the parameter axis)")
+    if not np.isfinite(span):
+        raise NodeSetError(f"{name} spans {float(arr[0])!r} to {float(arr[-1])!r}; the span "
+                           "overflows, expected a finite span (rescale the parameter axis)")
     return arr
 
 

@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from ._validation import check_memory
-from .errors import ModelFileError, ResourceError
+from .errors import ModelFileError, ModelTypeError, ResourceError
 from .local import LocalPSOM
 from .manifold import PSOM
 
@@ -184,8 +184,8 @@ def save(model, path: str | os.PathLike) -> Path:
     """
     codec = _CODECS.get(type(model).__name__)
     if codec is None or codec.cls is not type(model):
-        raise TypeError(f"cannot save a {type(model).__name__}: no persistence codec is "
-                        f"registered for it (known: {sorted(_CODECS)})")
+        raise ModelTypeError(f"cannot save a {type(model).__name__}: no persistence codec is "
+                             f"registered for it (known: {sorted(_CODECS)})")
     state, arrays = codec.to_state(model)
     table = {}
     clean = {}
