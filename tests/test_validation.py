@@ -177,7 +177,7 @@ CASES = [
     ("complete(object array of lists)",
      lambda: M.complete(np.array([[1.0, NAN], [2.0]], dtype=object)), DTypeError, "x must"),
     ('complete({"q": "a"})', lambda: M.complete({"q": "a"}), DTypeError, "x['q']"),
-    ("complete(x, weights=[1j, 0])", lambda: M.complete([1.0, NAN], [1j, 0]), DTypeError,
+    ("complete(x, metric=[1j, 0])", lambda: M.complete([1.0, NAN], [1j, 0]), DTypeError,
      "weights"),
     ("complete(x, s0=[1j])", lambda: M.complete([1.0, NAN], s0=[1j]), DTypeError, "s0"),
     ("complete(x, restarts=1.5)", lambda: M.complete([1.0, NAN], restarts=1.5), OptionError,
@@ -350,7 +350,7 @@ def test_empty_batches_evaluate_and_complete():
     assert M.hessian([0.5], []).shape == (0, 1, 1)
     empty = M.complete(np.zeros((0, 2)))
     assert len(empty) == 0 and empty.x.shape == (0, 2)
-    assert empty.summary() == "0 queries"
+    assert empty.summary() == "0/0 matched, mean iterations -"
 
 
 def test_integral_floats_are_integers_and_values_are_normalised():

@@ -8,9 +8,9 @@ subset of known components (Walter & Ritter; J. Walter, *Rapid Learning in Robot
 from . import nodes
 from .basis import LagrangeBasis, lagrange_basis
 from ._validation import memory_limit, set_memory_limit
-from .errors import (ConvergenceWarning, DTypeError, MetricError, ModelFileError,
-                     ModelTypeError, NameMismatchError, NodeSetError, NonFiniteError,
-                     OptionError, PSOMError, ResourceError, ShapeError)
+from .errors import (CompletionError, ConvergenceWarning, DTypeError, MetricError,
+                     ModelFileError, ModelTypeError, NameMismatchError, NodeSetError,
+                     NonFiniteError, OptionError, PSOMError, ResourceError, ShapeError)
 from .manifold import PSOM
 from .local import LocalPSOM
 from .fitting import fit
@@ -21,15 +21,17 @@ from .topology import (fold_fraction, quantization_error, topographic_error,
 from .persistence import load, save
 from .meta import FactorizedMetaPSOM, MetaPSOM
 from .tbox import FunctionTBox, PSOMTBox, TBox
-from .search import Completion, SearchOptions
+from .search import Completion, SearchOptions, Status
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "PSOM", "LocalPSOM", "Completion", "SearchOptions", "LagrangeBasis", "lagrange_basis", "nodes",
+    "PSOM", "LocalPSOM", "Completion", "SearchOptions", "Status", "LagrangeBasis",
+    "lagrange_basis", "nodes",
     "PSOMError", "ShapeError", "NonFiniteError", "NodeSetError", "MetricError",
     "NameMismatchError", "ModelFileError", "DTypeError", "OptionError", "ResourceError",
-    "ModelTypeError",     "ConvergenceWarning", "set_memory_limit", "memory_limit",
+    "ModelTypeError", "CompletionError", "ConvergenceWarning", "set_memory_limit",
+    "memory_limit",
     "load", "save",
     "self_organize", "SelfOrganized", "adapt", "Adaptation", "fit", "LocalLinearMap",
     "topographic_product", "quantization_error", "topographic_error", "fold_fraction",

@@ -19,6 +19,7 @@ __all__ = [
     "OptionError",
     "ResourceError",
     "ModelTypeError",
+    "CompletionError",
     "ConvergenceWarning",
 ]
 
@@ -72,3 +73,7 @@ class ResourceError(PSOMError):
 
 class ConvergenceWarning(UserWarning):
     """Some queries of a completion did not converge (see ``Completion.converged``)."""
+
+
+class CompletionError(PSOMError):
+    """A strict mapping met queries that did not match (see ``Completion.status``)."""
