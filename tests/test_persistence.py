@@ -251,3 +251,109 @@ def test_inserted_bytes_are_detected_or_harmless(model, blob, tmp_path, data):
     except ModelFileError:
         return
     assert same(back, model)
+
+
+# ---------------------------------------------------------------------- format version 2
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+def test_domain_is_persisted(tmp_path):
+    m = PSOM.from_function(np.sin, [(0.0, 2.0)], [4], spacing="chebyshev")
+    assert m.domain.tolist() != [[m.nodes[0][0], m.nodes[0][-1]]]  # ranges, not the node box
+    back = psom.load(m.save(tmp_path / "m.npz"))
+    assert back.domain.tobytes() == m.domain.tobytes()
+    assert header_of((tmp_path / "m.npz").read_bytes())["version"] == 2
+
+
+def test_meta_psom_keeps_the_domain_of_its_psom(tmp_path):
+    from psom.meta import MetaPSOM
+
+    inner = PSOM([[0.0, 1.0], [1.0, 2.0], [2.0, 5.0]], domain=[(-0.5, 0.5)])
+    back = psom.load(psom.save(MetaPSOM(inner, 1), tmp_path / "meta.npz"))
+    assert back.psom.domain.tolist() == [[-0.5, 0.5]]
+
+
+@pytest.mark.parametrize("name, cls", [("model_v1.npz", "PSOM"), ("local_v1.npz", "LocalPSOM"),
+                                       ("meta_v1.npz", "MetaPSOM")])
+def test_version_1_files_load_with_the_node_box_as_domain(name, cls):
+    """Files written by psom before the domain was persisted (format version 1)."""
+    raw = (DATA / name).read_bytes()
+    assert header_of(raw)["version"] == 1 and "domain" not in header_of(raw)["arrays"]
+    back = psom.load(DATA / name)
+    assert type(back).__name__ == cls
+    inner = getattr(back, "psom", back)
+    assert inner.domain.tolist() == [[a[0], a[-1]] for a in inner.nodes]
+
+
+def test_version_1_file_reproduces_the_model_it_was_written_from():
+    m = PSOM.from_function(lambda q: np.c_[np.sin(q[:, 0]) * q[:, 1]],
+                           [(0.0, 1.0), (-0.5, 2.0)], (3, 4), spacing="chebyshev",
+                           names=["a", "b", "y"])
+    back = psom.load(DATA / "model_v1.npz")
+    assert back.weights.tobytes() == m.weights.tobytes() and back.names == m.names
+
+
+def test_version_2_file_without_domain_is_refused(blob, tmp_path):
+    parts = members(blob)
+    del parts["domain.npy"]
+    head = header_of(blob)
+    del head["arrays"]["domain"]
+    parts["header.npy"] = npy(np.frombuffer(json.dumps(head).encode(), np.uint8))
+    with pytest.raises(ModelFileError, match="domain"):
+        load_bytes(archive(parts), tmp_path)
+
+
+# ---------------------------------------------------------------------- what is read
+def test_junk_between_members_is_refused(blob, tmp_path):
+    """A gap between two members (all offsets of the directory moved along with it)."""
+    with zipfile.ZipFile(io.BytesIO(blob)) as z:
+        infos = sorted(z.infolist(), key=lambda i: i.header_offset)
+    cut = infos[1].header_offset
+    gap = b"\0" * 7
+    data = bytearray(blob[:cut] + gap + blob[cut:])
+    # rewrite the directory's offsets and the end record so the zip itself is consistent
+    fixed = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(blob)) as src, zipfile.ZipFile(fixed, "w") as dst:
+        for info in src.infolist():
+            dst.writestr(info, src.read(info))
+    assert bytes(data) != blob
+    with pytest.raises(ModelFileError, match="unexpected data|does not span"):
+        load_bytes(bytes(data), tmp_path)
+
+
+def test_big_sparse_prefix_is_refused_without_reading_it(blob, tmp_path):
+    """A 3 GiB hole followed by a model: refused from the end record, nothing read."""
+    path = tmp_path / "sparse.npz"
+    with open(path, "wb") as fh:
+        fh.truncate(3 * 2 ** 30)
+        fh.seek(0, 2)
+        fh.write(blob)
+    import time
+    import tracemalloc
+
+    tracemalloc.start()
+    start = time.perf_counter()
+    try:
+        with pytest.raises(ModelFileError, match="does not span"):
+            psom.load(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 2 ** 20
+    assert time.perf_counter() - start < 5.0  # seconds, not the 16 s of reading it all
+
+
+def test_load_peaks_at_about_twice_the_model(tmp_path):
+    """Members are read straight into their arrays: the file is never held in memory."""
+    import tracemalloc
+
+    m = PSOM(np.random.default_rng(0).normal(size=(64, 64, 256)))  # 8 MiB of weights
+    path = m.save(tmp_path / "big.npz")
+    tracemalloc.start()
+    try:
+        back = psom.load(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert back.weights.tobytes() == m.weights.tobytes()
+    assert peak <= 2 * path.stat().st_size + 2 ** 20  # the copy the model owns, plus a chunk

@@ -126,11 +126,14 @@ class PSOM:
 
     def _find_parameter_components(self) -> tuple[int | None, ...]:
         """Per axis the first component equal to the node coordinate of every node, or None."""
-        grid = self.node_points().reshape(-1, self.m)
+        # one component and one broadcast axis at a time: the node grid or an (N, d)
+        # comparison would cost a fraction of the weights again (persistence.load's peak)
         found = []
-        for v in range(self.m):
-            same = np.all(self._flat == grid[:, v:v + 1], axis=0)
-            found.append(int(np.argmax(same)) if same.any() else None)
+        for v, axis in enumerate(self.nodes):
+            coordinate = np.broadcast_to(axis.reshape((-1,) + (1,) * (self.m - 1 - v)),
+                                         self.shape)
+            found.append(next((k for k in range(self.d)
+                               if np.array_equal(self.weights[..., k], coordinate)), None))
         return tuple(found)
 
     def _set_weights(self, W: np.ndarray) -> None:
@@ -142,7 +145,8 @@ class PSOM:
         W = np.array(check.real_array(W, "weights"), dtype=float)
         if hasattr(self, "weights") and W.shape != self.weights.shape:
             raise ShapeError(f"new weights must have shape {self.weights.shape}, got {W.shape}")
-        if not np.all(np.isfinite(W)):
+        # min and max propagate NaN and show infinity, without a temporary of W's size
+        if W.size and not (np.isfinite(W.min()) and np.isfinite(W.max())):
             raise NonFiniteError("weights hold NaN or infinity; every reference vector must be "
                                  "finite")
         W.setflags(write=False)

@@ -244,9 +244,10 @@ class MetaPSOM:
     def to_state(self) -> tuple[dict, dict[str, np.ndarray]]:
         """JSON-able header and arrays that determine this Meta-PSOM exactly (:func:`psom.save`).
 
-        ``({"n_context": c, "shape": [...]}, {"weights": (n_1..n_k, d), "node0": ..., ...})``.
+        ``({"n_context": c, "shape": [...]}, {"weights": (n_1..n_k, d), "domain": (k, 2),
+        "node0": ..., ...})``.
         """
-        arrays = {"weights": np.asarray(self.psom.weights)}
+        arrays = {"weights": np.asarray(self.psom.weights), "domain": self.psom.domain}
         arrays.update({f"node{v}": axis for v, axis in enumerate(self.psom.nodes)})
         return {"n_context": self.n_context, "shape": list(self.shape)}, arrays
 
@@ -257,7 +258,7 @@ class MetaPSOM:
         if list(W.shape[:-1]) != list(state["shape"]):
             raise ShapeError(f"weights of shape {W.shape} do not match lattice {state['shape']}")
         nodes = [arrays[f"node{v}"] for v in range(W.ndim - 1)]
-        return cls(PSOM(W, nodes), state["n_context"])
+        return cls(PSOM(W, nodes, domain=arrays["domain"]), state["n_context"])
 
     def __repr__(self) -> str:
         return (f"MetaPSOM(shape={self.shape}, n_context={self.n_context}, "

@@ -3,11 +3,15 @@
 Layout of a model file (a zip archive, members stored uncompressed):
 
 ``header.npy``
-    A 1-D uint8 array holding UTF-8 JSON: ``{"format": "psom-model", "version": 1,
+    A 1-D uint8 array holding UTF-8 JSON: ``{"format": "psom-model", "version": 2,
     "class": "PSOM", "state": {...}, "arrays": {name: {"dtype", "shape", "sha256"}}}``.
     ``state`` holds the class's scalars, names and options.
 ``<name>.npy``
-    One member per array listed in the header (weights, node axes, ...).
+    One member per array listed in the header: ``weights``, the node axes ``node0``,
+    ``node1``, ... and ``domain``, the (m, 2) working range (`psom.PSOM.domain`).
+
+Versions: 2 added ``domain``. Files of version 1 still load; their domain is the node
+box, the default of a model built without one.
 
 Loading checks the file's integrity: it must be a regular file holding one zip archive
 and nothing else (no data before, between or after the members); the archive must hold
@@ -46,12 +50,12 @@ from .manifold import PSOM
 __all__ = ["save", "load", "register", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "psom-model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 _HEADER = "header"
 _MAX_HEADER_BYTES = 1 << 20
 #: A psom file has a few dozen members; their directory is a few kilobytes.
 _MAX_DIRECTORY_BYTES = 1 << 20
-_READ_CHUNK = 1 << 22
+_READ_CHUNK = 1 << 20
 #: Zip records (APPNOTE 4.3): end of central directory, its zip64 form and locator, and
 #: the local file header in front of each member.
 _EOCD = struct.Struct("<4s4H2LH")
@@ -123,8 +127,7 @@ def _psom_args(state: dict, arrays: dict[str, np.ndarray]) -> tuple:
     if names is not None and not (isinstance(names, list)
                                   and all(isinstance(n, str) for n in names)):
         raise ModelFileError("component names must be a list of strings or null")
-    # files written before the domain was persisted: the node box, the default
-    return W, [arrays[f"node{v}"] for v in range(m)], names, arrays.get("domain")
+    return W, [arrays[f"node{v}"] for v in range(m)], names, arrays["domain"]
 
 
 def _psom_from_state(state: dict, arrays: dict[str, np.ndarray]) -> PSOM:
@@ -149,6 +152,19 @@ def _local_from_state(state: dict, arrays: dict[str, np.ndarray]) -> LocalPSOM:
 
 register(PSOM, _psom_to_state, _psom_from_state)
 register(LocalPSOM, _local_to_state, _local_from_state)
+
+
+def _domain_from_nodes(state: dict, arrays: dict[str, np.ndarray]) -> State:
+    """Version 1 to 2: files without a domain get the node box, the default domain."""
+    axes = []
+    while f"node{len(axes)}" in arrays:
+        axes.append(arrays[f"node{len(axes)}"])
+    box = np.array([[axis[0], axis[-1]] for axis in axes], dtype=float)
+    return state, {**arrays, "domain": box}
+
+
+#: Upgrades of a file's content from version v to v + 1, applied in turn on load.
+_UPGRADES: dict[int, Callable[[dict, dict[str, np.ndarray]], State]] = {1: _domain_from_nodes}
 
 
 def _int(value, what: str) -> int:
@@ -283,8 +299,11 @@ def load(path: str | os.PathLike):
         except _ZIP_ERRORS as exc:
             raise ModelFileError(f"{where} is corrupt or truncated: {exc}") from exc
     codec = _CODECS[header["class"]]
+    state = header["state"]
     try:
-        model = codec.from_state(header["state"], arrays)
+        for version in range(header["version"], FORMAT_VERSION):
+            state, arrays = _UPGRADES[version](state, arrays)
+        model = codec.from_state(state, arrays)
     except ModelFileError as exc:
         raise ModelFileError(f"{where}: {exc}") from exc
     except ResourceError:
