@@ -305,20 +305,18 @@ def test_version_2_file_without_domain_is_refused(blob, tmp_path):
 
 # ---------------------------------------------------------------------- what is read
 def test_junk_between_members_is_refused(blob, tmp_path):
-    """A gap between two members (all offsets of the directory moved along with it)."""
-    with zipfile.ZipFile(io.BytesIO(blob)) as z:
-        infos = sorted(z.infolist(), key=lambda i: i.header_offset)
-    cut = infos[1].header_offset
-    gap = b"\0" * 7
-    data = bytearray(blob[:cut] + gap + blob[cut:])
-    # rewrite the directory's offsets and the end record so the zip itself is consistent
-    fixed = io.BytesIO()
-    with zipfile.ZipFile(io.BytesIO(blob)) as src, zipfile.ZipFile(fixed, "w") as dst:
-        for info in src.infolist():
-            dst.writestr(info, src.read(info))
-    assert bytes(data) != blob
-    with pytest.raises(ModelFileError, match="unexpected data|does not span"):
-        load_bytes(bytes(data), tmp_path)
+    """A gap between two members of an otherwise consistent zip (its directory knows)."""
+    parts = members(blob)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
+        for i, (name, raw) in enumerate(parts.items()):
+            if i == 1:
+                buf.write(b"junk")
+                z.start_dir = buf.tell()  # the next member starts after the junk
+            z.writestr(name, raw)
+    assert members(buf.getvalue()) == parts
+    with pytest.raises(ModelFileError, match="unexpected data at byte"):
+        load_bytes(buf.getvalue(), tmp_path)
 
 
 def test_big_sparse_prefix_is_refused_without_reading_it(blob, tmp_path):

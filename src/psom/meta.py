@@ -42,7 +42,7 @@ __all__ = ["MetaPSOM", "FactorizedMetaPSOM"]
 
 def _omegas_of(tboxes, count: int) -> np.ndarray:
     """(count, p) parameter matrix from T-Boxes or from an array of omegas."""
-    if isinstance(tboxes, np.ndarray) or not all(isinstance(t, TBox) for t in tboxes):
+    if not isinstance(tboxes, Sequence) or not all(isinstance(t, TBox) for t in tboxes):
         W = check.real_array(tboxes, "tboxes (omegas)")
         if W.ndim < 2 or int(np.prod(W.shape[:-1])) != count:
             raise ShapeError(f"expected {count} T-Boxes or an omega array of shape ({count}, p) "
