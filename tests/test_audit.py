@@ -102,6 +102,11 @@ def _dask(model=MODEL, X=((NAN, 1.0),), **options):
     return psom.dask.complete(model, X, **options)
 
 
+def _axes(shape) -> int:
+    """How many ranges a (bad) shape needs, so that only the shape is wrong."""
+    return 1 if isinstance(shape, str) or shape is None else max(1, np.size(shape))
+
+
 def _search(**options):
     return MODEL.complete(QUERY, **options)
 
@@ -115,8 +120,7 @@ ENTRIES = [
     ("PSOM.from_function", "f", "f", lambda v: PSOM.from_function(v, [(0, 1)], [3])),
     ("PSOM.from_function", "ranges", "array", lambda v: PSOM.from_function(np.sin, v, [3])),
     ("PSOM.from_function", "shape", "shape",
-     lambda v: PSOM.from_function(np.sin, [(0, 1)] * max(1, np.size(v) if not
-                                                         isinstance(v, str) else 1), v)),
+     lambda v: PSOM.from_function(np.sin, [(0, 1)] * _axes(v), v)),
     ("PSOM.from_function", "spacing", "choice",
      lambda v: PSOM.from_function(np.sin, [(0, 1)], [3], spacing=v)),
     ("PSOM.from_function", "names", "names",
@@ -152,7 +156,8 @@ ENTRIES = [
     ("mapping", "inputs", "mapping inputs", lambda v: MODEL.mapping(v, ["y"])),
     ("mapping", "outputs", "mapping outputs", lambda v: MODEL.mapping(["y"], v)),
     ("mapping()", "values", "array", lambda v: MODEL.mapping(["y"], ["q"])(v)),
-    ("solutions", "max_solutions", "int>=1 or None", lambda v: MODEL.solutions(QUERY, max_solutions=v)),
+    ("solutions", "max_solutions", "int>=1 or None",
+     lambda v: MODEL.solutions(QUERY, max_solutions=v)),
     ("solutions", "tol", "nonnegative", lambda v: MODEL.solutions(QUERY, tol=v)),
     ("solutions", "starts", "int>=1", lambda v: MODEL.solutions(QUERY, starts=v)),
     ("fit", "S", "array", lambda v: psom.fit(v, X2, (3,))),

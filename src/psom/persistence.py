@@ -156,7 +156,7 @@ register(LocalPSOM, _local_to_state, _local_from_state)
 
 def _domain_from_nodes(state: dict, arrays: dict[str, np.ndarray]) -> State:
     """Version 1 to 2: files without a domain get the node box, the default domain."""
-    axes = []
+    axes: list[np.ndarray] = []
     while f"node{len(axes)}" in arrays:
         axes.append(arrays[f"node{len(axes)}"])
     box = np.array([[axis[0], axis[-1]] for axis in axes], dtype=float)
@@ -499,12 +499,11 @@ def _read_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo, dtype: np.dtyp
     return arr
 
 
-def _fill(fh, target: np.ndarray, where: str, member: str) -> None:
-    """Read ``target.size`` bytes into ``target`` in slices (no second copy of the data)."""
-    view = memoryview(target)
+def _fill(fh, view: memoryview, where: str, member: str) -> None:
+    """Read ``len(view)`` bytes into ``view`` in slices (no second copy of the data)."""
     position = 0
-    while position < target.size:
-        chunk = fh.read(min(_READ_CHUNK, target.size - position))
+    while position < len(view):
+        chunk = fh.read(min(_READ_CHUNK, len(view) - position))
         if not chunk:
             raise ModelFileError(f"{where}: member {member!r} is truncated")
         view[position:position + len(chunk)] = chunk
@@ -513,6 +512,6 @@ def _fill(fh, target: np.ndarray, where: str, member: str) -> None:
         raise ModelFileError(f"{where}: member {member!r} holds more data than it declares")
 
 
-def _raw_bytes(arr: np.ndarray) -> np.ndarray:
-    """The bytes of a C-contiguous array as a flat uint8 view (for hashing and reading)."""
-    return arr.reshape(-1).view(np.uint8)
+def _raw_bytes(arr: np.ndarray) -> memoryview:
+    """The bytes of a C-contiguous array, without a copy (for hashing and reading)."""
+    return arr.reshape(-1).view(np.uint8).data
