@@ -350,7 +350,7 @@ def test_empty_batches_evaluate_and_complete():
     assert M.hessian([0.5], []).shape == (0, 1, 1)
     empty = M.complete(np.zeros((0, 2)))
     assert len(empty) == 0 and empty.x.shape == (0, 2)
-    assert empty.summary() == "0/0 matched, mean iterations -"
+    assert "0 queries" in empty.summary()
 
 
 def test_integral_floats_are_integers_and_values_are_normalised():

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numbers
 import os
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -29,13 +30,13 @@ _DEFAULT_MEMORY_LIMIT = 4 * 2 ** 30
 _memory_limit: int | None = _DEFAULT_MEMORY_LIMIT
 
 
-def _show(value) -> str:
+def _show(value: Any) -> str:
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
 
 # ---------------------------------------------------------------------- arrays
-def real_array(value, name: str, *, budget: str | None = None) -> np.ndarray:
+def real_array(value: Any, name: str, *, budget: str | None = None) -> np.ndarray:
     """``value`` as a float64 array; complex, datetime, object and string data are refused.
 
     With ``budget`` (what the array is, for the message) its float64 size is checked
@@ -66,7 +67,7 @@ def real_array(value, name: str, *, budget: str | None = None) -> np.ndarray:
     return arr.astype(float, copy=False)
 
 
-def _real_scalar(value, name: str, expected: str) -> float:
+def _real_scalar(value: Any, name: str, expected: str) -> float:
     if isinstance(value, np.ndarray) and value.ndim == 0:
         value = value[()]
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.number)) \
@@ -77,7 +78,7 @@ def _real_scalar(value, name: str, expected: str) -> float:
 
 
 # ---------------------------------------------------------------------- scalars
-def integer(value, name: str, *, minimum: int | None = None, maximum: int | None = None,
+def integer(value: Any, name: str, *, minimum: int | None = None, maximum: int | None = None,
             allowed: Sequence[int] = ()) -> int:
     """An integral real number (3 or 3.0, not 2.7, True, "3", inf or nan) within bounds.
 
@@ -108,7 +109,7 @@ def integer(value, name: str, *, minimum: int | None = None, maximum: int | None
     return n
 
 
-def _integer_bounds(minimum, maximum, allowed) -> str:
+def _integer_bounds(minimum: int | None, maximum: int | None, allowed: Sequence[int]) -> str:
     parts = []
     if minimum is not None and maximum is not None:
         parts.append(f"in [{minimum}, {maximum}]")
@@ -120,7 +121,7 @@ def _integer_bounds(minimum, maximum, allowed) -> str:
     return "" if not parts else " " + " ".join(parts)
 
 
-def real_number(value, name: str, *, minimum: float | None = None, positive: bool = False,
+def real_number(value: Any, name: str, *, minimum: float | None = None, positive: bool = False,
                 maximum: float | None = None) -> float:
     """A finite real number (not a bool or a string), optionally > 0 or within bounds.
 
@@ -139,7 +140,7 @@ def real_number(value, name: str, *, minimum: float | None = None, positive: boo
     return x
 
 
-def boolean(value, name: str) -> bool:
+def boolean(value: Any, name: str) -> bool:
     """True or False (numpy booleans too); "no", 0 or None are refused."""
     if not isinstance(value, (bool, np.bool_)):
         raise OptionError(f"{name} must be True or False, got {_show(value)} "
@@ -147,7 +148,7 @@ def boolean(value, name: str) -> bool:
     return bool(value)
 
 
-def choice(value, name: str, options: Sequence[str]) -> str:
+def choice(value: Any, name: str, options: Sequence[str]) -> str:
     """One of the strings ``options``."""
     if not isinstance(value, str) or value not in options:
         listed = ", ".join(repr(o) for o in options)
@@ -155,14 +156,14 @@ def choice(value, name: str, options: Sequence[str]) -> str:
     return value
 
 
-def restart_options(restarts, restart_tol) -> tuple[int, float]:
+def restart_options(restarts: Any, restart_tol: Any) -> tuple[int, float]:
     """The multi-start options of ``complete``: extra trials (int >= 0) and a cost >= 0."""
     return (integer(restarts, "restarts", minimum=0),
             real_number(restart_tol, "restart_tol", minimum=0))
 
 
 # ---------------------------------------------------------------------- sequences
-def lattice_shape(value, name: str = "shape") -> tuple[int, ...]:
+def lattice_shape(value: Any, name: str = "shape") -> tuple[int, ...]:
     """A lattice shape: one int, or a non-empty sequence of at most 32 ints, each >= 2."""
     if isinstance(value, (str, bytes)) or (np.ndim(value) == 0 and not
                                            isinstance(value, (numbers.Real, np.number))):
@@ -176,7 +177,7 @@ def lattice_shape(value, name: str = "shape") -> tuple[int, ...]:
     return tuple(integer(n, f"{name}[{v}]", minimum=2) for v, n in enumerate(items))
 
 
-def names(value, name: str, count: int) -> tuple[str, ...] | None:
+def names(value: Any, name: str, count: int) -> tuple[str, ...] | None:
     """None, or a sequence (not a single str) of ``count`` distinct str."""
     if value is None:
         return None

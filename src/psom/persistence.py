@@ -18,12 +18,12 @@ and nothing else (no data before, between or after the members); the archive mus
 exactly the members the header lists, each of the declared dtype (plain numeric only, so
 no object arrays) and shape, whose byte count is checked against the member size before
 anything is allocated; every member's CRC-32 and every array's SHA-256 must match, and
-the class's own validation runs last. Any failure raises `psom.errors.ModelFileError`.
+the class's own validation runs last. Any failure raises [`psom.errors.ModelFileError`][].
 Nothing in the file is ever executed or unpickled. The checksums detect corruption, not
-tampering: whoever can rewrite a file can recompute them (see `load`).
+tampering: whoever can rewrite a file can recompute them (see [`load`][psom.persistence.load]).
 
 Each model class contributes a codec (``to_state``/``from_state``) to a small registry
-keyed by class name, so new classes are added with :func:`register`.
+keyed by class name, so new classes are added with [`register`][psom.persistence.register].
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO, BinaryIO
 
 import numpy as np
 
@@ -95,9 +96,9 @@ def register(cls: type, to_state: Callable[[object], State],
         ndarrays (float64, int64 or bool) that together determine the model exactly.
     from_state : callable
         ``(state, arrays) -> model``, validating like a fresh construction; raise
-        ``ValueError`` (every :class:`psom.errors.PSOMError` is one), ``KeyError`` or
+        ``ValueError`` (every [`psom.errors.PSOMError`][] is one), ``KeyError`` or
         ``TypeError`` for inconsistent content (reported as
-        :class:`~psom.errors.ModelFileError`). It must never execute anything the
+        [`ModelFileError`][psom.errors.ModelFileError]). It must never execute anything the
         file names.
 
     Examples
@@ -167,14 +168,14 @@ def _domain_from_nodes(state: dict, arrays: dict[str, np.ndarray]) -> State:
 _UPGRADES: dict[int, Callable[[dict, dict[str, np.ndarray]], State]] = {1: _domain_from_nodes}
 
 
-def _int(value, what: str) -> int:
+def _int(value: object, what: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
         raise ModelFileError(f"{what} must be a non-negative integer, got {value!r}")
     return value
 
 
 # ---------------------------------------------------------------------- writing
-def save(model, path: str | os.PathLike) -> Path:
+def save(model: object, path: str | os.PathLike) -> Path:
     """Write ``model`` to ``path`` as a single ``.npz`` file (no pickle).
 
     The file is written to a temporary name next to ``path`` and renamed, so an
@@ -231,8 +232,8 @@ def save(model, path: str | os.PathLike) -> Path:
 
 
 # ---------------------------------------------------------------------- reading
-def load(path: str | os.PathLike):
-    """Read a model written by `save`, validating every byte that matters.
+def load(path: str | os.PathLike) -> object:
+    """Read a model written by [`save`][psom.save], validating every byte that matters.
 
     What loading guarantees: *integrity against corruption*. A file that was truncated,
     padded, or had bytes changed, inserted or removed either fails with
@@ -322,7 +323,7 @@ _FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pip
                (stat.S_ISSOCK, "a socket"))
 
 
-def _open_regular(path: Path, where: str):
+def _open_regular(path: Path, where: str) -> BinaryIO:
     """Open ``path`` for reading, refusing anything but a regular file.
 
     O_NONBLOCK keeps the open of a FIFO from waiting for a writer; the type is checked on
@@ -345,7 +346,7 @@ def _open_regular(path: Path, where: str):
     return os.fdopen(fd, "rb")
 
 
-def _check_archive_end(fh, size: int, where: str) -> int:
+def _check_archive_end(fh: BinaryIO, size: int, where: str) -> int:
     """Check that the file ends with the archive's end record, right after its central
     directory (nothing appended, no archive comment); return the directory's offset."""
     if size < _EOCD.size:
@@ -378,7 +379,8 @@ def _check_archive_end(fh, size: int, where: str) -> int:
     return cd_offset
 
 
-def _check_members_tile(fh, archive: zipfile.ZipFile, cd_offset: int, where: str) -> None:
+def _check_members_tile(fh: BinaryIO, archive: zipfile.ZipFile, cd_offset: int,
+                        where: str) -> None:
     """The members must fill the file from byte 0 to the central directory, gap-free."""
     position = 0
     for info in sorted(archive.infolist(), key=lambda i: i.header_offset):
@@ -499,7 +501,7 @@ def _read_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo, dtype: np.dtyp
     return arr
 
 
-def _fill(fh, view: memoryview, where: str, member: str) -> None:
+def _fill(fh: IO[bytes], view: memoryview, where: str, member: str) -> None:
     """Read ``len(view)`` bytes into ``view`` in slices (no second copy of the data)."""
     position = 0
     while position < len(view):
