@@ -1,6 +1,7 @@
 import hashlib
 import io
 import json
+import os
 import zipfile
 
 import numpy as np
@@ -319,6 +320,7 @@ def test_junk_between_members_is_refused(blob, tmp_path):
         load_bytes(buf.getvalue(), tmp_path)
 
 
+@pytest.mark.skipif(os.name != "posix", reason="needs sparse files")
 def test_big_sparse_prefix_is_refused_without_reading_it(blob, tmp_path):
     """A 3 GiB hole followed by a model: refused from the end record, nothing read."""
     path = tmp_path / "sparse.npz"

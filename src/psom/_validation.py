@@ -189,6 +189,7 @@ def names(value: Any, name: str, count: int) -> tuple[str, ...] | None:
     if bad:
         raise NameMismatchError(f"{name} must be a sequence of str; got {_show(bad[0])} "
                                 f"({type(bad[0]).__name__})")
+    items = tuple(str(n) for n in items)  # numpy str_ to str
     if len(items) != count:
         raise NameMismatchError(f"got {len(items)} {name} for {count} components; expected "
                                 f"{count}")
