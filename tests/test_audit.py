@@ -70,6 +70,8 @@ BAD = {
     "limit": [0, -1, 2.5, "1e9", True, INF, NAN],
     "query": REQUIRED_ARRAYS + [{"q": "a"}, {"zz": 1.0}, [1.0, 2.0, 3.0], [INF, NAN], [NAN, NAN]],
     "metric": ARRAYS + [[-1.0, 0], [NAN, 0], [1, 1, 1], [1.0, 1.0]],
+    # a weight on a query's unknown component is found on the chunk, when it is computed
+    "dask metric": ARRAYS + [[-1.0, 0], [NAN, 0], [1, 1, 1], [[1.0, 0.0]] * 2],
     "bounds": ARRAYS + [[[1.0, 0.0]], {"zz": (0, 1)}, [[0, 1, 2]], [[NAN, 1.0]]],
     "mapping inputs": ["q", ["q", "q"], [1.7], ["zz"], [], None],
     "mapping outputs": ["q", [1.7], ["zz"], None, [None]],
@@ -192,6 +194,9 @@ ENTRIES = [
     ("psom.dask.complete", "X", "array", lambda v: _dask(X=v)),
     ("psom.dask.complete", "restarts", "int>=0", lambda v: _dask(restarts=v)),
     ("psom.dask.complete", "max_iter", "int>=1", lambda v: _dask(max_iter=v)),
+    ("psom.dask.complete", "weights", "dask metric", lambda v: _dask(X=np.array([[1.0, NAN]]),
+                                                                weights=v)),
+    ("psom.dask.complete", "progress", "bool", lambda v: _dask(progress=v)),
     ("psom.load", "path", "file", _load_file),
     ("set_memory_limit", "limit", "limit", psom.set_memory_limit),
 ]

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from . import _validation as check
-from .errors import DTypeError, ModelTypeError, ShapeError
+from .errors import DTypeError, MetricError, ModelTypeError, ShapeError
 from .search import Completion, SearchOptions
 
 __all__ = ["complete"]
@@ -157,6 +157,7 @@ def complete(model, X, weights=None, *, progress: bool = False, **options) -> Co
                              f"class registered with psom.persistence.register: "
                              f"{sorted(_CODECS)}), got a value of type {type(model).__name__}")
     _check_options(model, options)
+    check.boolean(progress, "progress")
     if not isinstance(X, da.Array):
         X = check.real_array(X, "X")
     X = da.asarray(X)
@@ -170,13 +171,21 @@ def complete(model, X, weights=None, *, progress: bool = False, **options) -> Co
     width = 2 * model.d + model.m + 6
     meta = np.empty((0, width))
     chunks = (X.chunks[0], (width,))
-    if weights is not None and np.ndim(weights) == 2:
+    if weights is not None and not isinstance(weights, da.Array):
+        weights = check.real_array(weights, "weights")
+    if weights is not None and weights.ndim == 2:
         P = _real_dask_array(da.asarray(weights), "weights")
         if P.shape != X.shape:
             raise ShapeError(f"weights must have shape ({model.d},) or {X.shape}, got {P.shape}")
         P = P.rechunk(X.chunks)
     else:
-        P = None if weights is None else check.real_array(weights, "weights")
+        # a (d,) metric is checked now; per-query rules (no weight on an unknown component)
+        # need the queries and are checked by complete on each chunk
+        P = weights
+        if P is not None and (P.shape != (model.d,) or not np.all(np.isfinite(P))
+                              or np.any(P < 0)):
+            raise MetricError(f"weights must be finite, >= 0 and of shape ({model.d},) or "
+                              f"{X.shape}, got {np.array2string(np.asarray(P), threshold=8)}")
     packed = da.map_blocks(_complete_block, X, P, payload, options, chunks=chunks, meta=meta,
                            dtype=float)
     if progress:
