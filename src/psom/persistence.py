@@ -235,12 +235,12 @@ def save(model: object, path: str | os.PathLike) -> Path:
 def load(path: str | os.PathLike) -> object:
     """Read a model written by [`save`][psom.save], validating every byte that matters.
 
-    What loading guarantees: *integrity against corruption*. A file that was truncated,
+    What loading guarantees: **integrity against corruption**. A file that was truncated,
     padded, or had bytes changed, inserted or removed either fails with
     `psom.errors.ModelFileError` or (where the change hit bytes no reader uses, such as
     a timestamp) loads the identical model; nothing in the file is executed or unpickled,
     and nothing is allocated beyond what the archive's own sizes justify. Loading does
-    *not* guarantee authenticity: the checksums are stored in the file itself, so someone
+    **not** guarantee authenticity: the checksums are stored in the file itself, so someone
     who rewrites a file can recompute them. Only load files from sources you trust to
     give you the model they say it is, or verify them by other means (a signature or a
     hash kept elsewhere).
