@@ -21,6 +21,7 @@ __all__ = [
     "ModelTypeError",
     "CompletionError",
     "ConvergenceWarning",
+    "ExtrapolationWarning",
 ]
 
 
@@ -69,6 +70,10 @@ class ModelTypeError(PSOMError, TypeError):
 
 class ResourceError(PSOMError):
     """An allocation would exceed the memory limit (see `psom.set_memory_limit`)."""
+
+
+class ExtrapolationWarning(UserWarning):
+    """Queries lie outside the domain the model was trained on, where a PSOM extrapolates."""
 
 
 class ConvergenceWarning(UserWarning):
