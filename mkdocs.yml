@@ -21,6 +21,7 @@ nav:
   - Parallelism: parallelism.md
   - Learned IK for your robot: robotics.md
   - Reproduction report: reproduction.md
+  - Bad input: bad-input.md
   - API reference:
       - Core (PSOM, completion): api/core.md
       - Learning and fitting: api/learning.md

@@ -7,8 +7,10 @@ subset of known components (Walter & Ritter; J. Walter, *Rapid Learning in Robot
 
 from . import nodes
 from .basis import LagrangeBasis, lagrange_basis
-from .errors import (CompletionError, ConvergenceWarning, MetricError, ModelFileError,
-                     NameMismatchError, NodeSetError, NonFiniteError, PSOMError, ShapeError)
+from ._validation import memory_limit, set_memory_limit
+from .errors import (CompletionError, ConvergenceWarning, DTypeError, MetricError,
+                     ModelFileError, ModelTypeError, NameMismatchError, NodeSetError,
+                     NonFiniteError, OptionError, PSOMError, ResourceError, ShapeError)
 from .manifold import PSOM
 from .local import LocalPSOM
 from .fitting import fit
@@ -27,7 +29,9 @@ __all__ = [
     "PSOM", "LocalPSOM", "Completion", "SearchOptions", "Status", "LagrangeBasis",
     "lagrange_basis", "nodes",
     "PSOMError", "ShapeError", "NonFiniteError", "NodeSetError", "MetricError",
-    "NameMismatchError", "ModelFileError", "CompletionError", "ConvergenceWarning",
+    "NameMismatchError", "ModelFileError", "DTypeError", "OptionError", "ResourceError",
+    "ModelTypeError", "CompletionError", "ConvergenceWarning", "set_memory_limit",
+    "memory_limit",
     "load", "save",
     "self_organize", "SelfOrganized", "adapt", "Adaptation", "fit", "LocalLinearMap",
     "topographic_product", "quantization_error", "topographic_error", "fold_fraction",

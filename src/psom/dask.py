@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ShapeError
+from . import _validation as check
+from .errors import DTypeError, MetricError, ModelTypeError, ShapeError
 from .search import Completion, SearchOptions
 
 __all__ = ["complete"]
@@ -86,8 +87,9 @@ def _persist_with_progress(dask: Any, packed: Any) -> Any:
 
 
 def _check_options(model, options: dict) -> None:
-    """Fail now, not on a worker: search options are validated, other keywords must be
-    per-call options of ``model.complete`` (``s0`` is per query and so not supported)."""
+    """Fail now, not on a worker: search and multi-start options are validated, other
+    keywords must be per-call options of ``model.complete`` (``s0`` is per query and so not
+    supported)."""
     search = {f.name for f in fields(SearchOptions)}
     accepted = set(inspect.signature(model.complete).parameters) - {"x", "metric", "weights", "s0"}
     unknown = sorted(set(options) - search - accepted)
@@ -95,6 +97,14 @@ def _check_options(model, options: dict) -> None:
         raise TypeError(f"unsupported options {unknown}; expected SearchOptions fields or "
                         f"{sorted(accepted - {'options'})}")
     SearchOptions(**{k: v for k, v in options.items() if k in search}).validate()
+    check.restart_options(options.get("restarts", 0), options.get("restart_tol", 0.0))
+
+
+def _real_dask_array(A: Any, name: str) -> Any:
+    """A dask array of real numbers as float64 (complex, datetime, object refused)."""
+    if A.dtype.kind not in "biuf":
+        raise DTypeError(f"{name} must hold real numbers, got dtype {A.dtype}")
+    return A.astype(float)
 
 
 def complete(model, X, weights=None, *, progress: bool = False, **options) -> Completion:
@@ -141,15 +151,19 @@ def complete(model, X, weights=None, *, progress: bool = False, **options) -> Co
     dask, da = _dask()
     from .persistence import _CODECS
 
-    _check_options(model, options)
     codec = _CODECS.get(type(model).__name__)
-    if codec is None or codec.cls is not type(model):
-        raise TypeError(f"cannot distribute a {type(model).__name__}: it has no persistence "
-                        "codec (see psom.persistence.register)")
+    if codec is None or codec.cls is not type(model) or not hasattr(model, "complete"):
+        raise ModelTypeError(f"model must be a persistable psom model with complete() (a "
+                             f"class registered with psom.persistence.register: "
+                             f"{sorted(_CODECS)}), got a value of type {type(model).__name__}")
+    _check_options(model, options)
+    check.boolean(progress, "progress")
+    if not isinstance(X, da.Array):
+        X = check.real_array(X, "X")
     X = da.asarray(X)
     if X.ndim != 2 or X.shape[1] != model.d:
         raise ShapeError(f"X must have shape (B, {model.d}), got {X.shape}")
-    X = X.astype(float).rechunk({1: -1})
+    X = _real_dask_array(X, "X").rechunk({1: -1})
     state, arrays = codec.to_state(model)
     cls = type(model).__name__
     token = dask.base.tokenize(cls, state, arrays)
@@ -157,13 +171,21 @@ def complete(model, X, weights=None, *, progress: bool = False, **options) -> Co
     width = 2 * model.d + model.m + 6
     meta = np.empty((0, width))
     chunks = (X.chunks[0], (width,))
-    if weights is not None and np.ndim(weights) == 2:
-        P = da.asarray(weights).astype(float)
+    if weights is not None and not isinstance(weights, da.Array):
+        weights = check.real_array(weights, "weights")
+    if weights is not None and weights.ndim == 2:
+        P = _real_dask_array(da.asarray(weights), "weights")
         if P.shape != X.shape:
             raise ShapeError(f"weights must have shape ({model.d},) or {X.shape}, got {P.shape}")
         P = P.rechunk(X.chunks)
     else:
-        P = None if weights is None else np.asarray(weights, dtype=float)
+        # a (d,) metric is checked now; per-query rules (no weight on an unknown component)
+        # need the queries and are checked by complete on each chunk
+        P = weights
+        if P is not None and (P.shape != (model.d,) or not np.all(np.isfinite(P))
+                              or np.any(P < 0)):
+            raise MetricError(f"weights must be finite, >= 0 and of shape ({model.d},) or "
+                              f"{X.shape}, got {np.array2string(np.asarray(P), threshold=8)}")
     packed = da.map_blocks(_complete_block, X, P, payload, options, chunks=chunks, meta=meta,
                            dtype=float)
     if progress:

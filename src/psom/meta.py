@@ -33,7 +33,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _summary
-from .errors import ConvergenceWarning, ShapeError
+from . import _validation as check
+from .errors import ConvergenceWarning, ModelTypeError, ShapeError
 from .manifold import PSOM
 from .persistence import register
 from .search import Completion
@@ -44,8 +45,8 @@ __all__ = ["MetaPSOM", "FactorizedMetaPSOM"]
 
 def _omegas_of(tboxes: Any, count: int) -> NDArray[np.float64]:
     """(count, p) parameter matrix from T-Boxes or from an array of omegas."""
-    if isinstance(tboxes, np.ndarray) or not all(isinstance(t, TBox) for t in tboxes):
-        W = np.asarray(tboxes, dtype=float)
+    if not isinstance(tboxes, Sequence) or not all(isinstance(t, TBox) for t in tboxes):
+        W = check.real_array(tboxes, "tboxes (omegas)")
         if W.ndim < 2 or int(np.prod(W.shape[:-1])) != count:
             raise ShapeError(f"expected {count} T-Boxes or an omega array of shape ({count}, p) "
                              f"(or the lattice shape + (p,)), got shape {W.shape}")
@@ -91,8 +92,8 @@ class MetaPSOM:
 
     def __init__(self, psom: PSOM, n_context: int) -> None:
         if not isinstance(psom, PSOM):
-            raise TypeError(f"MetaPSOM needs a PSOM, got {type(psom).__name__}")
-        n_context = int(n_context)
+            raise ModelTypeError(f"psom must be a PSOM, got a value of type {type(psom).__name__}")
+        n_context = check.integer(n_context, "n_context")
         if not 1 <= n_context < psom.d:
             raise ShapeError(f"n_context must be in [1, {psom.d - 1}] for a Meta-PSOM with "
                              f"d = {psom.d}, got {n_context}")
@@ -131,12 +132,12 @@ class MetaPSOM:
         >>> meta.shape, meta.n_context, meta.n_omega
         ((2, 2), 2, 2)
         """
-        C = np.asarray(contexts, dtype=float)
+        C = check.real_array(contexts, "contexts")
         if C.ndim < 2:
             raise ShapeError(f"contexts must have shape (n_1, ..., n_k, c) or (J, c), "
                              f"got {C.shape}")
         if shape is not None:
-            shape = tuple(int(n) for n in np.atleast_1d(shape))
+            shape = check.lattice_shape(shape)
             J = int(np.prod(C.shape[:-1]))
             if int(np.prod(shape)) != J:
                 raise ShapeError(f"lattice shape {shape} holds {int(np.prod(shape))} prototypes, "
@@ -216,7 +217,7 @@ class MetaPSOM:
         --------
         psom.PSOMTBox.fine_tune : refine the adapted T-PSOM with further observations.
         """
-        c = np.asarray(context, dtype=float)
+        c = check.real_array(context, "context")
         if c.shape != (self.n_context,):
             raise ShapeError(f"adapt takes one context observation of shape ({self.n_context},), "
                              f"got {c.shape}; use predict for batches")
@@ -233,14 +234,14 @@ class MetaPSOM:
 
     def _query(self, context: ArrayLike, weights: ArrayLike | None
                ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
-        c = np.asarray(context, dtype=float)
+        c = check.real_array(context, "context")
         if c.ndim not in (1, 2) or c.shape[-1] != self.n_context:
             raise ShapeError(f"context must have shape ({self.n_context},) or (B, "
                              f"{self.n_context}), got {c.shape}")
         X = np.concatenate([c, np.full(c.shape[:-1] + (self.n_omega,), np.nan)], axis=-1)
         if weights is None:
             return X, None
-        p = np.asarray(weights, dtype=float)
+        p = check.real_array(weights, "weights")
         if p.ndim not in (1, 2) or p.shape[-1] != self.n_context:
             raise ShapeError(f"weights must have shape ({self.n_context},) or (B, "
                              f"{self.n_context}), got {p.shape}")
@@ -251,9 +252,10 @@ class MetaPSOM:
     def to_state(self) -> tuple[dict[str, Any], dict[str, NDArray[np.float64]]]:
         """JSON-able header and arrays that determine this Meta-PSOM exactly ([`psom.save`][]).
 
-        ``({"n_context": c, "shape": [...]}, {"weights": (n_1..n_k, d), "node0": ..., ...})``.
+        ``({"n_context": c, "shape": [...]}, {"weights": (n_1..n_k, d), "domain": (k, 2),
+        "node0": ..., ...})``.
         """
-        arrays = {"weights": np.asarray(self.psom.weights)}
+        arrays = {"weights": np.asarray(self.psom.weights), "domain": self.psom.domain}
         arrays.update({f"node{v}": axis for v, axis in enumerate(self.psom.nodes)})
         return {"n_context": self.n_context, "shape": list(self.shape)}, arrays
 
@@ -265,7 +267,7 @@ class MetaPSOM:
         if list(W.shape[:-1]) != list(state["shape"]):
             raise ShapeError(f"weights of shape {W.shape} do not match lattice {state['shape']}")
         nodes = [arrays[f"node{v}"] for v in range(W.ndim - 1)]
-        return cls(PSOM(W, nodes), state["n_context"])
+        return cls(PSOM(W, nodes, domain=arrays["domain"]), state["n_context"])
 
     def __repr__(self) -> str:
         return _summary.text(*_summary.meta_summary(self))
@@ -294,7 +296,8 @@ class FactorizedMetaPSOM:
     def __init__(self, parts: Sequence[MetaPSOM]) -> None:
         parts = list(parts)
         if not parts or not all(isinstance(p, MetaPSOM) for p in parts):
-            raise TypeError("FactorizedMetaPSOM needs a non-empty sequence of MetaPSOM")
+            raise ModelTypeError(f"parts must be a non-empty sequence of MetaPSOM, got "
+                                 f"{[type(p).__name__ for p in parts]}")
         self.parts = parts
 
     @property

@@ -16,6 +16,8 @@ from typing import ClassVar
 import numpy as np
 from scipy.spatial import cKDTree
 
+from . import _validation as check
+from .errors import OptionError
 from . import _summary
 from .evaluation import ManifoldEvaluator
 
@@ -114,30 +116,26 @@ class SearchOptions:
     engine: str = "auto"
 
     def validate(self) -> "SearchOptions":
-        if self.hessian not in ("gauss-newton", "full"):
-            raise ValueError(f"hessian must be 'gauss-newton' or 'full', got {self.hessian!r}")
-        if self.engine not in ("auto", "numpy", "compiled"):
-            raise ValueError(f"engine must be 'auto', 'numpy' or 'compiled', got {self.engine!r}")
+        """Check every field (raising `psom.errors.OptionError`) and return self, normalised."""
+        self.hessian = check.choice(self.hessian, "hessian", ("gauss-newton", "full"))
+        self.engine = check.choice(self.engine, "engine", ("auto", "numpy", "compiled"))
         if self.engine == "compiled" and self.hessian != "gauss-newton":
-            raise ValueError("the compiled engine implements the Gauss-Newton search only; use "
-                             "engine='numpy' (or 'auto') with hessian='full'")
-        if int(self.max_iter) != self.max_iter or self.max_iter < 1:
-            raise ValueError(f"max_iter must be a positive integer, got {self.max_iter!r}")
+            raise OptionError("engine='compiled' implements the Gauss-Newton search only, got "
+                              "hessian='full'; use engine='numpy' (or 'auto') with "
+                              "hessian='full'")
+        self.max_iter = check.integer(self.max_iter, "max_iter", minimum=1)
         for name in ("xtol", "ftol", "lambda0", "residual_tol"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-        if self.margin is not None and not (np.isfinite(self.margin) and self.margin >= 0):
-            raise ValueError(f"margin must be None or a finite number >= 0, got {self.margin!r}")
+            setattr(self, name, check.real_number(getattr(self, name), name, positive=True))
+        if self.margin is not None:
+            self.margin = check.real_number(self.margin, "margin", minimum=0)
         if self.bounds is not None:
-            b = np.asarray(self.bounds, dtype=float)
+            b = check.real_array(self.bounds, "bounds")
             if b.ndim != 2 or b.shape[1] != 2 or np.any(np.isnan(b)) or np.any(b[:, 0] > b[:, 1]):
-                raise ValueError("bounds must be an (m, 2) array of (lo, hi) with lo <= hi, no "
-                                 f"NaN (use -inf / inf for no limit), got {self.bounds!r}")
-        if int(self.chunk_size) != self.chunk_size or self.chunk_size < 1:
-            raise ValueError(f"chunk_size must be a positive integer, got {self.chunk_size!r}")
-        if int(self.workers) != self.workers or not (self.workers >= 1 or self.workers == -1):
-            raise ValueError(f"workers must be a positive integer or -1, got {self.workers!r}")
+                raise OptionError("bounds must be an (m, 2) array of (lo, hi) with lo <= hi, no "
+                                  f"NaN (use -inf / inf for no limit), got {self.bounds!r}")
+        self.border_shift = check.boolean(self.border_shift, "border_shift")
+        self.chunk_size = check.integer(self.chunk_size, "chunk_size", minimum=1)
+        self.workers = check.integer(self.workers, "workers", minimum=1, allowed=(-1,))
         return self
 
 
