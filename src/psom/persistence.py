@@ -40,7 +40,7 @@ import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, BinaryIO
+from typing import IO, Any, BinaryIO
 
 import numpy as np
 
@@ -77,14 +77,14 @@ _ZIP_ERRORS = (zipfile.BadZipFile, OSError, EOFError, ValueError, KeyError, stru
 @dataclass(frozen=True)
 class _Codec:
     cls: type
-    to_state: Callable[[object], State]
+    to_state: Callable[[Any], State]
     from_state: Callable[[dict, dict[str, np.ndarray]], object]
 
 
 _CODECS: dict[str, _Codec] = {}
 
 
-def register(cls: type, to_state: Callable[[object], State],
+def register(cls: type, to_state: Callable[[Any], State],
              from_state: Callable[[dict, dict[str, np.ndarray]], object]) -> None:
     """Make a model class persistable.
 
