@@ -27,7 +27,7 @@ RLC_MARGIN = 1.0
 RLC_GP_MAX = 700
 
 
-def _bell_models(n: int, lam: float, subgrids):
+def bell_models(n: int, lam: float, subgrids):
     """PSOM, C-PSOM and L-PSOMs on the same n x n equidistant samples of Eq. 6.1."""
     f = lambda q: bell.bell(q, lam)  # noqa: E731
     base = PSOM.from_function(f, [bell.RANGE] * 2, [n, n])
@@ -56,7 +56,7 @@ def fig_6_6(ctx: Context) -> Result:
             return float(np.sqrt(np.mean((pred[:, 0] - goal) ** 2)))
 
         for n in ns:
-            models = _bell_models(n, lam, (2, 3, 4))
+            models = bell_models(n, lam, (2, 3, 4))
             for name, model in models.items():
                 out = model.complete(X)
                 rms = score(out.x[:, 2:])
@@ -129,7 +129,7 @@ def fig_6_8(ctx: Context) -> Result:
     T = bell.random_points(n_test, rng(ctx, 66))
     goal = bell.bell(T, lam)
     score = lambda pred: float(np.sqrt(np.mean((pred[:, :1] - goal) ** 2)))  # noqa: E731
-    models = _bell_models(n, lam, (2,))
+    models = bell_models(n, lam, (2,))
     surfaces = {}
     for name, model in models.items():
         out = model.complete(np.c_[T, np.full(n_test, np.nan)])
@@ -192,7 +192,9 @@ def _figure_6_8(ctx: Context, res: Result, plt, lam: float, surfaces: dict) -> N
     ctx.savefig(fig, "fig-6.8", res)
 
 
-def _rlc_model(n: int, subgrid: int | None, coordinates: str):
+def rlc_model(n: int, subgrid: int | None, coordinates: str):
+    """C-PSOM (``subgrid`` None) or L-PSOM on the n^4 Chebyshev samples of the RLC task, node
+    coordinates at the Chebyshev positions ("chebyshev") or equidistant ("equidistant")."""
     base = PSOM.from_function(rlc.impedance, rlc.RANGES, [n] * 4, spacing="chebyshev",
                               names=rlc.NAMES)
     nodes = base.nodes if coordinates == "chebyshev" else None
@@ -215,7 +217,7 @@ def table_6_1(ctx: Context) -> Result:
     spread = goal.std(axis=0)
     for (kind, n, sub), values in book.items():
         for coords in ("chebyshev", "equidistant"):
-            out = _rlc_model(n, sub, coords).complete(X, margin=RLC_MARGIN)
+            out = rlc_model(n, sub, coords).complete(X, margin=RLC_MARGIN)
             rms = np.sqrt(np.mean((out.x[:, 4:] - goal) ** 2, axis=0))
             size = f"{n}" if sub is None else f"{sub} of {n}"
             label = f"{kind} {size} ({coords} node coords)"
