@@ -2,10 +2,10 @@
 
 Two learning phases of Sect. 4.4:
 
-* :func:`self_organize` finds a topologically ordered lattice of reference vectors for
-  data whose order is unknown, with Kohonen's rule Eq. 3.10 (on-line) or its batch
+* [`self_organize`][psom.self_organize] finds a topologically ordered lattice of reference vectors
+  for data whose order is unknown, with Kohonen's rule Eq. 3.10 (on-line) or its batch
   fixed-point form (all samples at once, fully vectorised).
-* :func:`adapt` fine-tunes a PSOM with a sequence of training vectors: the best match
+* [`adapt`][psom.adapt] fine-tunes a PSOM with a sequence of training vectors: the best match
   s* is found under the input metric and every node moves by
   ``eps H(a, s*) (x - w(s*))`` (Eq. 4.14). The rule of Eq. 4.15 (``x - w_a`` instead of
   ``x - w(s*)``) is available for comparison; it is unstable (Fig. 4.9).
@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._progress import progress_bar
 from .errors import NonFiniteError, PSOMError, ShapeError
 from .evaluation import ManifoldEvaluator
 from .manifold import PSOM
@@ -74,7 +75,7 @@ def _schedule(pair, steps: int, name: str, *, upper: float | None = None) -> np.
 
 @dataclass
 class SelfOrganized:
-    """The outcome of :func:`self_organize`.
+    """The outcome of [`self_organize`][psom.self_organize].
 
     Attributes
     ----------
@@ -86,12 +87,22 @@ class SelfOrganized:
         Flat (C-order) index of each sample's best-matching node (Eq. 3.9).
     quantization_error : float
         Mean Euclidean distance of the samples to their best-matching reference vector.
+    history : ndarray, shape (T + 1,)
+        The quantization error of the initial lattice and after every update ("batch")
+        or every full pass over the samples ("online"); the last entry is
+        ``quantization_error``. Drawn by [`psom.plot.history`][].
     """
 
     model: PSOM
     weights: np.ndarray
     winners: np.ndarray
     quantization_error: float
+    history: np.ndarray
+
+
+def _mean_distance(sq_dist: np.ndarray, winners: np.ndarray) -> float:
+    """Mean distance of each sample to its winner, from the (samples, nodes) squared table."""
+    return float(np.mean(np.sqrt(sq_dist[np.arange(sq_dist.shape[0]), winners])))
 
 
 def _sq_distances(X: np.ndarray, W: np.ndarray) -> np.ndarray:
@@ -125,7 +136,7 @@ def _initial_weights(X: np.ndarray, shape, init: str, rng: np.random.Generator) 
 
 def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | None = None,
                   rate=(0.5, 0.01), sigma=None, init: str = "pca", random_state=None,
-                  names=None) -> SelfOrganized:
+                  names=None, progress: bool = False) -> SelfOrganized:
     """Order a lattice of reference vectors on data of unknown topology (Kohonen, Eq. 3.10).
 
     Parameters
@@ -135,7 +146,7 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
     shape : sequence of m int
         Lattice shape (n_1, ..., n_m).
     nodes : optional
-        Node axes of the resulting PSOM (see :class:`psom.PSOM`); equidistant on [-1, 1]
+        Node axes of the resulting PSOM (see [`psom.PSOM`][]); equidistant on [-1, 1]
         by default. The neighbourhood always uses integer lattice distances.
     method : {"batch", "online"}
         "online": Eq. 3.10 one sample at a time, w_a += eps h(a, a*) (x - w_a), each step
@@ -157,11 +168,15 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
         Seed of the initialisation and the sample order (``np.random.default_rng``).
     names : sequence of d str, optional
         Component names of the returned PSOM.
+    progress : bool
+        Show a progress bar over the updates (needs tqdm, the ``[progress]`` extra;
+        silent without it).
 
     Returns
     -------
     SelfOrganized
-        ``model`` (the PSOM), ``weights``, ``winners`` and ``quantization_error``.
+        ``model`` (the PSOM), ``weights``, ``winners``, ``quantization_error`` and its
+        ``history``.
 
     Examples
     --------
@@ -188,35 +203,47 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
     lat = lattice_coordinates(shape).astype(float)
     lat_sq = np.sum((lat[:, None, :] - lat[None, :, :]) ** 2, axis=-1)  # (N, N)
     W = _initial_weights(X, shape, init, rng)
+    history = []
+    bar = progress_bar(steps, enabled=progress, desc="self-organize", unit="step")
     if method == "batch":
         for t in range(steps):
-            win = np.argmin(_sq_distances(X, W), axis=1)
+            dist = _sq_distances(X, W)
+            win = np.argmin(dist, axis=1)
+            history.append(_mean_distance(dist, win))
             h = np.exp(-lat_sq[:, win] / (2.0 * sig[t] ** 2))  # (nodes, samples)
             mass = h.sum(axis=1)
             # A node far from every winner (mass underflows) keeps its place.
             hit = mass > 1e-300
             W[hit] = (h[hit] @ X) / mass[hit, None]
+            bar.update()
     else:
         eps = _schedule(rate, steps, "rate", upper=1.0)
         order = np.concatenate([rng.permutation(X.shape[0])
                                 for _ in range(-(-steps // X.shape[0]))])[:steps]
         Wsq = np.sum(W * W, axis=1)
         for t, j in enumerate(order):
+            if t % X.shape[0] == 0:
+                # Once per pass: the full distance table costs as much as one batch step.
+                dist = _sq_distances(X, W)
+                history.append(_mean_distance(dist, np.argmin(dist, axis=1)))
+                bar.update(min(X.shape[0], steps - t))
             x = X[j]
             win = np.argmin(Wsq - 2.0 * (W @ x))
             h = eps[t] * np.exp(-lat_sq[win] / (2.0 * sig[t] ** 2))
             W += h[:, None] * (x - W)
             Wsq = np.sum(W * W, axis=1)
+    bar.close()
     dist = _sq_distances(X, W)
     win = np.argmin(dist, axis=1)
-    qe = float(np.mean(np.sqrt(dist[np.arange(X.shape[0]), win])))
+    qe = _mean_distance(dist, win)
+    history.append(qe)
     model = PSOM(W.reshape(shape + (X.shape[1],)), nodes, names=names)
-    return SelfOrganized(model, model.weights, win, qe)
+    return SelfOrganized(model, model.weights, win, qe, np.array(history))
 
 
 @dataclass
 class Adaptation:
-    """What :func:`adapt` did, one entry per training vector (in the order applied).
+    """What [`adapt`][psom.adapt] did, one entry per training vector (in the order applied).
 
     Attributes
     ----------
@@ -259,7 +286,7 @@ def _rates(rate, B: int, d: int) -> np.ndarray:
 
 
 def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
-          **options) -> Adaptation:
+          progress: bool = False, **options) -> Adaptation:
     """Supervised on-line adaptation of the reference vectors (Eq. 4.14), in place.
 
     For each training vector in turn: find the best match s* under the input metric,
@@ -279,8 +306,8 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
         example: it is neither used in the search nor adapted.
     weights : array_like, shape (d,) or (B, d), optional
         Input metric (diagonal of P) of the best-match search, as in
-        :meth:`PSOM.complete`; by default p_k of Eq. 8.3 (of the weights at the time of
-        the call) on all known components. To learn output components from scratch,
+        [`PSOM.complete`][psom.PSOM.complete]; by default p_k of Eq. 8.3 (of the weights at the time
+        of the call) on all known components. To learn output components from scratch,
         give positive weights on the inputs only.
     rate : float or array_like
         Learning rate eps in (0, 1]: a scalar, a per-component diagonal of shape (d,)
@@ -288,8 +315,11 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
         for a schedule.
     rule : {"walter", "ritter"}
         Eq. 4.14 (stable) or Eq. 4.15 (unstable, for comparison).
+    progress : bool
+        Show a progress bar over the training vectors (needs tqdm, the ``[progress]``
+        extra; silent without it).
     **options
-        :class:`psom.search.SearchOptions` fields for the best-match search.
+        [`psom.search.SearchOptions`][] fields for the best-match search.
 
     Returns
     -------
@@ -327,6 +357,7 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
     err = np.empty(B)
     err_after = np.empty(B)
     conv = np.empty(B, dtype=bool)
+    bar = progress_bar(B, enabled=progress, desc="adapt", unit="sample")
     for t in range(B):
         xt, pt = Xz[t:t + 1, inputs], Pin[t:t + 1]
         ev = ManifoldEvaluator(model._bases, W.reshape(grid_shape), inputs)
@@ -346,5 +377,7 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
         S[t], conv[t] = s[0], ok[0]
         err[t] = np.sqrt(r @ r)
         err_after[t] = np.sqrt(r_after @ r_after)
+        bar.update()
+    bar.close()
     model._set_weights(W.reshape(grid_shape))
     return Adaptation(S, err, err_after, conv)
