@@ -133,9 +133,11 @@ def _figure_6_2(ctx, res, plt, full, query, a_star, first, comp) -> None:
     ax.set_ylabel("s2")
     ax.set_title("(b-c) a*, 3x3 sub-grid, s*")
     ax = fig.add_subplot(143, projection="3d")
-    lattice(full, [0, 1, 2], ax=ax, color="0.8")
+    lattice(full, [0, 1, 2], ax=ax, color="0.8", nodes=None)
+    ax.scatter(*W.T, color="0.7", s=4)
     lattice(window, [0, 1, 2], ax=ax, nodes="lattice", color="C0")
     ax.scatter(*comp.x, color="r", s=30)
+    ax.view_init(elev=25, azim=30)
     ax.set_title("(d) w(s*) and the sub-grid in X")
     ax = fig.add_subplot(144)
     lattice(window, [0, 2], ax=ax, nodes="lattice", color="C0")
@@ -164,14 +166,22 @@ def _bell_setting(ctx: Context, lam: float):
 
 
 def _surface_panels(ctx, res, plt, name, panels: dict, lam: float) -> None:
-    """One 3-D panel per model: the manifold's grid curves (psom.plot.lattice) and samples."""
+    """One 3-D panel per model: the manifold's grid curves (psom.plot.lattice) with the
+    samples; a panel whose value is None shows the goal (Eq. 6.1) with the samples."""
     lattice = _lattice()
     cols = 4 if len(panels) > 3 else len(panels)
     rows = -(-len(panels) // cols)
     fig = plt.figure(figsize=(3.6 * cols, 3.3 * rows))
+    samples = bell_models(5, lam, ())["PSOM"].weights.reshape(-1, 3)
     for i, (title, model) in enumerate(panels.items()):
         ax = fig.add_subplot(rows, cols, i + 1, projection="3d")
-        lattice(model, [0, 1, 2], ax=ax, lines=21, nodes="points", color="C0", lw=0.5)
+        if model is None:
+            G, a = _bell_grid(21)
+            A, B = np.meshgrid(a, a, indexing="ij")
+            ax.plot_wireframe(A, B, bell.bell(G, lam)[:, 0].reshape(21, 21), lw=0.5)
+            ax.scatter(*samples.T, color="k", s=6)
+        else:
+            lattice(model, [0, 1, 2], ax=ax, lines=21, nodes="points", color="C0", lw=0.5)
         ax.set_zlim(-0.25, 1.1)
         ax.set_title(title, fontsize="small")
     fig.suptitle(f"Gaussian bell, lambda = {lam}, 5x5 equidistant samples")
@@ -202,7 +212,7 @@ def fig_6_3(ctx: Context) -> Result:
     ]
     plt = plt_or_none(ctx)
     if plt is not None:
-        panels = {"PSOM (full 5x5)": models["PSOM"]}
+        panels = {"goal (a), 5x5 samples (b)": None, "PSOM (full 5x5)": models["PSOM"]}
         panels.update({f"L-PSOM {w}x{w} of 5x5": models[f"L-PSOM n'={w}"] for w in (2, 3, 4)})
         _surface_panels(ctx, res, plt, "fig-6.3", panels, lam)
     return res
@@ -280,8 +290,7 @@ def fig_6_7(ctx: Context) -> Result:
     ]
     plt = plt_or_none(ctx)
     if plt is not None:
-        goal = PSOM.from_function(lambda q: bell.bell(q, lam), [bell.RANGE] * 2, [41, 41])
-        panels = {"(a) goal, 5x5 samples": goal, "(b) L-PSOM 2x2 of 5x5": models["L-PSOM n'=2"],
+        panels = {"(a) goal, 5x5 samples": None, "(b) L-PSOM 2x2 of 5x5": models["L-PSOM n'=2"],
                   "(c) PSOM, equidistant nodes": models["PSOM"],
                   "(d) C-PSOM, Chebyshev nodes": models["C-PSOM"]}
         _surface_panels(ctx, res, plt, "fig-6.7", panels, lam)
