@@ -282,7 +282,7 @@ def _continuation(model: PSOM, X: np.ndarray) -> np.ndarray:
 def fig_5_10(ctx: Context) -> Result:
     res = Result()
     n = 121 if ctx.quick else 301
-    shifts = np.round(np.arange(0.0, 1.0001, 0.1 if ctx.quick else 0.05), 10)
+    shifts = np.round(np.arange(0.0, 1.0001, 0.25 if ctx.quick else 0.1), 10)
     x1 = np.linspace(0.0, 3.0, n)
     X = np.c_[x1, np.full(n, np.nan)]
     critical = _critical_shift()
