@@ -392,19 +392,21 @@ def fig_6_1(ctx: Context) -> Result:
     ]
     plt = plt_or_none(ctx)
     if plt is not None:
+        from ..plot import completions
+
         lattice = _plot_lattice()
         multi = model.complete(X, margin=0.5, restarts=7, restart_tol=EXACT_COST)
         fig, axes = plt.subplots(1, 2, figsize=(10, 4.5), sharey=True)
         for ax, comp, title in ((axes[0], single, "(a) single start"),
                                 (axes[1], multi, "(b) multi-start")):
             lattice(model, [0, 1], ax=ax, extend=0.1, nodes="points", color="k")
-            ax.plot(comp.x[:, 0], comp.x[:, 1], "d--", ms=4, lw=0.6, color="C0",
-                    label="x1 -> x2")
+            ax.plot(comp.x[:, 0], comp.x[:, 1], "--", lw=0.6, color="0.5")
+            completions(comp, [0, 1], ax=ax, marker="d", s=14)
             ax.set_title(title)
             ax.set_aspect("equal")
         for xi, sol in zip(x1[several], [f for f, c in zip(found, several) if c]):
             axes[1].plot(np.full(len(sol), xi), sol.w[:, 1], ".", color="C3", ms=3)
         axes[1].plot([], [], ".", color="C3", label="all solutions")
-        axes[1].legend(fontsize="small")
+        axes[1].legend(fontsize="small", title="status")
         ctx.savefig(fig, "fig-6.1", res)
     return res
