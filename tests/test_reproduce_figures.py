@@ -178,3 +178,33 @@ def test_figures_are_drawn(name, run):
     _, result = run(name)
     assert result.figures == [run.plots / f"{name}.png"]
     assert result.figures[0].stat().st_size > 10_000
+
+
+# ---------------------------------------------------------------- set-ups the book leaves open
+
+def test_add_range_reports_the_span_and_whether_the_book_lies_in_it():
+    from psom.reproduce import Result
+    from psom.reproduce._common import add_range
+
+    res = Result()
+    add_range(res, "x", "q", 2.0, [3.0, float("nan"), 1.0], "mm")
+    add_range(res, "y", "q", 5.0, [3.0, 1.0])
+    add_range(res, "z", "q", 5.0, [float("nan")])
+    measured = [r.measured for r in res.rows]
+    assert measured[:4] == [1.0, 3.0, 1.0, 2.0] and measured[4:8] == [1.0, 3.0, 0.0, 2.0]
+    assert np.isnan(measured[8:11]).all() and measured[11] == 0.0
+    assert all(r.book is None for r in res.rows) and res.rows[0].unit == "mm"
+
+
+@pytest.mark.parametrize("name, quantity", [("fig-8.3", "mean Cartesian deviation"),
+                                            ("table-8.1", "NRMS Cartesian")])
+def test_finger_set_up_rows_span_the_variants(name, quantity):
+    result = registry()[name].run(Context(quick=True))
+    rows = {r.quantity: r.measured for r in result.rows if "finger set-ups" in r.label}
+    lo, hi = (rows[f"{quantity}: smallest over the set-ups"],
+              rows[f"{quantity}: largest over the set-ups"])
+    assert 0 < lo < hi < 5 * lo
+    assert rows[f"{quantity}: set-ups with a finite value (of 12)"] == 12
+    book = next(r.book for r in result.rows if r.label == "PSOM n=3")
+    inside = next(v for q, v in rows.items() if "inside the range" in q)
+    assert inside == float(lo <= book <= hi)

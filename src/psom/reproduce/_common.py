@@ -9,7 +9,7 @@ import numpy as np
 from ..baselines import BASELINES, baseline_predictions
 from . import Context, Result
 
-__all__ = ["add_baselines", "mean_norm", "plt_or_none", "rng"]
+__all__ = ["add_baselines", "add_range", "mean_norm", "plt_or_none", "rng"]
 
 
 def add_baselines(res: Result, ctx: Context, label: str, quantity: str,
@@ -53,3 +53,22 @@ def rng(ctx: Context, salt: int) -> np.random.Generator:
     Experiments that share a salt draw the same points (e.g. table-8.3 and table-8.3-local).
     """
     return np.random.default_rng([ctx.seed, salt])
+
+
+def add_range(res: Result, label: str, quantity: str, book: float, values, unit: str = "",
+              ) -> None:
+    """Rows for one quantity measured over set-up variants the book leaves open.
+
+    Four rows: the smallest and the largest finite measured value, whether the book's value
+    lies between them (1) or not (0), and how many variants gave a finite value (NaN marks
+    one that never reached the measured event). They carry no book value themselves, so the
+    report's ratio statistics count only the experiment's own set-up.
+    """
+    v = np.asarray(values, dtype=float).ravel()
+    finite = v[np.isfinite(v)]
+    lo, hi = (finite.min(), finite.max()) if finite.size else (np.nan, np.nan)
+    res.add(label, f"{quantity}: smallest over the set-ups", None, lo, unit)
+    res.add(label, f"{quantity}: largest over the set-ups", None, hi, unit)
+    res.add(label, f"{quantity}: book value {book:g} inside the range", None,
+            float(lo <= book <= hi) if finite.size else np.nan)
+    res.add(label, f"{quantity}: set-ups with a finite value (of {v.size})", None, finite.size)

@@ -12,7 +12,7 @@ from ..manifold import PSOM
 from ..tasks.barrel import barrel, barrel_grid, barrel_samples
 from ..tasks.puma import puma_problem
 from . import Context, Result, experiment
-from ._common import plt_or_none
+from ._common import add_range, plt_or_none
 
 _GRID = np.linspace(-1.0, 1.0, 101)
 
@@ -168,21 +168,18 @@ def _puma_errors(model: PSOM, arm, q, weights=None) -> tuple[float, float]:
             np.degrees(np.linalg.norm(pred - q, axis=1)).mean())
 
 
-@experiment("fig-8.8", section="8.3",
-            title="3-DOF Puma C-PSOM: adaptation from noisy data and to a longer tool", plots=True)
-def fig_8_8(ctx: Context) -> Result:
-    res = Result()
-    half = 150 if ctx.quick else 400
-    every = 25 if ctx.quick else 10
-    seeds = 1 if ctx.quick else 5
-    n_test = 100 if ctx.quick else 300
-    arms = (puma_problem(3, tool_lz=200.0), puma_problem(3, tool_lz=350.0))
-    eps = 0.7 * (0.3 / 0.7) ** (np.arange(2 * half) / (2 * half - 1))
-    marks = np.arange(0, 2 * half + 1, every)
+def _decay(steps: int) -> np.ndarray:
+    """The book's learning rate: 0.7 decreasing exponentially to 0.3 over ``steps`` steps."""
+    return 0.7 * (0.3 / 0.7) ** (np.arange(steps) / (steps - 1))
+
+
+def _adaptation(ctx: Context, arms, clean: PSOM, eps: np.ndarray, marks: np.ndarray, half: int,
+                n_test: int, seeds: int):
+    """Fig. 8.8's learning curves for one learning-rate schedule: mean position and angle
+    errors (seeds, marks) and the errors on the first arm right before the change (seeds, 2)."""
     cart = np.zeros((seeds, marks.size))
     ang = np.zeros((seeds, marks.size))
     jump = np.zeros((seeds, 2))
-    clean = arms[0].build(3, "chebyshev")
     for k in range(seeds):
         rng = np.random.default_rng(ctx.seed + k)
         W = clean.weights.copy()
@@ -203,6 +200,33 @@ def fig_8_8(ctx: Context) -> Result:
             if t == half:
                 jump[k] = _puma_errors(model, arms[0], tests[0], inputs)
             cart[k, i], ang[k, i] = _puma_errors(model, arms[phase], tests[phase], inputs)
+    return cart, ang, jump
+
+
+def _steps_to_regain(curve: np.ndarray, marks: np.ndarray, half: int, level: float) -> float:
+    """Steps after the change until the mean position error is below ``level``."""
+    after = np.flatnonzero((marks >= half) & (curve <= level))
+    return float(marks[after[0]] - half) if after.size else float("nan")
+
+
+#: Fig. 8.8 "regaining the previous positioning accuracy": multiples of the error right
+#: before the change that count as regained (the book does not say how close).
+REGAIN_FACTORS = (1.1, 1.25, 1.5, 2.0)
+
+
+@experiment("fig-8.8", section="8.3",
+            title="3-DOF Puma C-PSOM: adaptation from noisy data and to a longer tool", plots=True)
+def fig_8_8(ctx: Context) -> Result:
+    res = Result()
+    half = 150 if ctx.quick else 400
+    every = 25 if ctx.quick else 10
+    seeds = 1 if ctx.quick else 5
+    n_test = 100 if ctx.quick else 300
+    arms = (puma_problem(3, tool_lz=200.0), puma_problem(3, tool_lz=350.0))
+    eps = _decay(2 * half)
+    marks = np.arange(0, 2 * half + 1, every)
+    clean = arms[0].build(3, "chebyshev")
+    cart, ang, jump = _adaptation(ctx, arms, clean, eps, marks, half, n_test, seeds)
     c, a = cart.mean(axis=0), ang.mean(axis=0)
 
     def at(t):
@@ -234,11 +258,27 @@ def fig_8_8(ctx: Context) -> Result:
         "angles adapt) and plateaus near 30 mm. The book plots the curves only: rapid "
         "improvement within 50-100 examples, re-adaptation to the previous accuracy within about "
         "100 steps (the book value in the last row is that reading of the text).")
+    res.notes.append(
+        "Set-up rows ('steps to regain ..., set-ups'): the book does not say how close to the "
+        "previous accuracy counts as regained, nor whether eps decays once over both phases or "
+        "anew in each; the rows span thresholds of "
+        f"{', '.join(f'{f:g}' for f in REGAIN_FACTORS)} x the error right before the change and "
+        f"both schedules (the restarted one on {max(1, seeds // 2)} noise draws); NaN where a "
+        "threshold is never reached.")
     base = jump[:, 0].mean()
-    after = c[at(half):]
-    back = np.flatnonzero(after <= 1.5 * base)
     res.add("steps after the change until |dr| < 1.5 x its pre-change level", "steps", 100.0,
-            float(marks[at(half) + back[0]] - half) if back.size else float("nan"))
+            _steps_to_regain(c, marks, half, 1.5 * base))
+    # Set-ups the book leaves open: how close "the previous accuracy" is, and whether the
+    # 0.7 -> 0.3 decay runs over all 800 steps or anew in each 400-step phase ("two times
+    # 400 steps"). One more run (on fewer noise draws) for the second schedule; the
+    # thresholds cost nothing.
+    restarted = np.r_[_decay(half), _decay(half)]
+    cart2, _, jump2 = _adaptation(ctx, arms, clean, restarted, marks, half, n_test,
+                                  max(1, seeds // 2))
+    regain = [_steps_to_regain(curve, marks, half, f * level) for curve, level in
+              ((c, base), (cart2.mean(axis=0), jump2[:, 0].mean())) for f in REGAIN_FACTORS]
+    add_range(res, "steps to regain the previous accuracy, set-ups (threshold, eps schedule)",
+              "steps", 100.0, regain)
     plt = plt_or_none(ctx)
     if plt:
         fig, ax = plt.subplots(figsize=(6, 4))

@@ -35,8 +35,11 @@ _LINKAGE = np.array([[8.0, 12.0, 90.0], [9.0, 20.0, 45.0], [6.0, 14.0, 40.0]])
 NAMES = ("theta3", "theta4", "theta5", "c3", "c4", "c5", "x", "y", "z")
 
 
-def forward(theta_deg) -> np.ndarray:
+def forward(theta_deg, links=LINKS) -> np.ndarray:
     """Finger tip position r (..., 3) in mm for joint angles (..., 3) = (theta3, theta4, theta5).
+
+    ``links``: the lengths l1, l2, l3 in mm (default `LINKS`), for fingers of other
+    proportions.
 
     Examples
     --------
@@ -47,7 +50,7 @@ def forward(theta_deg) -> np.ndarray:
     """
     t = np.radians(np.asarray(theta_deg, dtype=float))
     t3, t4, t5 = t[..., 0], t[..., 1], t[..., 2]
-    l1, l2, l3 = LINKS
+    l1, l2, l3 = links
     # Reach in the finger plane: distance along the plane's "straight" axis and towards -z.
     along = l1 * np.cos(t4) + l2 * np.cos(t4 + t5) + l3 * np.cos(t4 + 2 * t5)
     down = l1 * np.sin(t4) + l2 * np.sin(t4 + t5) + l3 * np.sin(t4 + 2 * t5)
@@ -72,10 +75,10 @@ def embedding(theta_deg) -> np.ndarray:
     return np.concatenate([t, pistons(t), forward(t)], axis=-1)
 
 
-def workspace_length(k: int = 21) -> float:
-    """Largest distance between two tip positions on a k^3 joint grid (mm)."""
-    axes = [np.linspace(lo, hi, k) for lo, hi in RANGES]
-    r = forward(np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3))
+def workspace_length(k: int = 21, *, links=LINKS, ranges=RANGES) -> float:
+    """Largest distance between two tip positions on a k^3 joint grid over ``ranges`` (mm)."""
+    axes = [np.linspace(lo, hi, k) for lo, hi in ranges]
+    r = forward(np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3), links)
     hull = r[np.unique(np.r_[np.argmin(r, 0), np.argmax(r, 0)])]
     d = np.linalg.norm(r[:, None, :] - hull[None], axis=-1)
     return float(d.max())
