@@ -191,8 +191,8 @@ def test_add_range_reports_the_span_and_whether_the_book_lies_in_it():
     add_range(res, "y", "q", 5.0, [3.0, 1.0])
     add_range(res, "z", "q", 5.0, [float("nan")])
     measured = [r.measured for r in res.rows]
-    assert measured[:4] == [1.0, 3.0, 1.0, 2.0] and measured[4:8] == [1.0, 3.0, 0.0, 2.0]
-    assert np.isnan(measured[8:11]).all() and measured[11] == 0.0
+    assert measured[:4] == [1.0, 3.0, 1.0, 2.0] and measured[4:7] == [1.0, 3.0, 0.0]
+    assert np.isnan(measured[7:10]).all() and measured[10:] == [0.0]
     assert all(r.book is None for r in res.rows) and res.rows[0].unit == "mm"
 
 
@@ -204,7 +204,20 @@ def test_finger_set_up_rows_span_the_variants(name, quantity):
     lo, hi = (rows[f"{quantity}: smallest over the set-ups"],
               rows[f"{quantity}: largest over the set-ups"])
     assert 0 < lo < hi < 5 * lo
-    assert rows[f"{quantity}: set-ups with a finite value (of 12)"] == 12
+    assert f"{quantity}: set-ups with a finite value (of 12)" not in rows  # all finite
     book = next(r.book for r in result.rows if r.label == "PSOM n=3")
     inside = next(v for q, v in rows.items() if "inside the range" in q)
     assert inside == float(lo <= book <= hi)
+
+
+def test_cube_depth_set_up_rows_span_the_variants():
+    result = registry()["table-7.1"].run(Context(quick=True))
+    rows = {r.quantity: r.measured for r in result.rows if "depth lattice" in r.label}
+    assert rows, "the quick run varies the first far distance-range row"
+    for quantity in ("<|dphi|>", "<|dz|>", "<|n.o|>"):
+        lo = rows[f"{quantity}: smallest over the set-ups"]
+        hi = rows[f"{quantity}: largest over the set-ups"]
+        assert 0 < lo < hi
+    # how the depth is sampled moves the depth error by a large factor
+    dz = rows["<|dz|>: largest over the set-ups"] / rows["<|dz|>: smallest over the set-ups"]
+    assert dz > 1.5

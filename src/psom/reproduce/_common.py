@@ -59,10 +59,11 @@ def add_range(res: Result, label: str, quantity: str, book: float, values, unit:
               ) -> None:
     """Rows for one quantity measured over set-up variants the book leaves open.
 
-    Four rows: the smallest and the largest finite measured value, whether the book's value
-    lies between them (1) or not (0), and how many variants gave a finite value (NaN marks
-    one that never reached the measured event). They carry no book value themselves, so the
-    report's ratio statistics count only the experiment's own set-up.
+    Three rows: the smallest and the largest finite measured value, and whether the book's
+    value lies between them (1) or not (0); a fourth, how many variants gave a finite value,
+    when some did not (NaN marks one that never reached the measured event). They carry no
+    book value themselves, so the report's ratio statistics count only the experiment's own
+    set-up.
     """
     v = np.asarray(values, dtype=float).ravel()
     finite = v[np.isfinite(v)]
@@ -71,4 +72,6 @@ def add_range(res: Result, label: str, quantity: str, book: float, values, unit:
     res.add(label, f"{quantity}: largest over the set-ups", None, hi, unit)
     res.add(label, f"{quantity}: book value {book:g} inside the range", None,
             float(lo <= book <= hi) if finite.size else np.nan)
-    res.add(label, f"{quantity}: set-ups with a finite value (of {v.size})", None, finite.size)
+    if finite.size < v.size:
+        res.add(label, f"{quantity}: set-ups with a finite value (of {v.size})", None,
+                finite.size)

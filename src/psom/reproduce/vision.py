@@ -11,7 +11,7 @@ from ..baselines import nrms
 from ..manifold import PSOM
 from ..tasks import bigdipper, cube, hand
 from . import Context, Result, experiment
-from ._common import add_baselines, mean_norm, plt_or_none
+from ._common import add_baselines, add_range, mean_norm, plt_or_none
 
 # ---------------------------------------------------------------------- Sect. 7.1
 _DIPPER_RANGES = np.array([[-5.0, 5.0], [-5.0, 5.0], [-np.pi / 2, np.pi / 2]])
@@ -86,6 +86,18 @@ def _cube_model(shape, span_deg, z_range, fixed_z, spacing="equidistant"):
     # Keep the 26-column layout with a constant depth column, so every model reads alike.
     W = np.concatenate([W[..., :3], np.full(W.shape[:-1] + (1,), fixed_z), W[..., 3:]], -1)
     return PSOM(W, rot.nodes)
+
+
+def _cube_model_inverse_depth(shape, span_deg, z_range, spacing):
+    """As `_cube_model` with a depth axis, but the depth lattice equidistant (or Chebyshev)
+    in 1/z, the quantity the image scale follows; component 3 still holds z."""
+    half = np.radians(span_deg) / 2
+    ranges = [(-half, half)] * 3 + [(1.0 / z_range[1], 1.0 / z_range[0])]
+    base = PSOM.from_function(lambda p: cube.embedding(np.c_[p[:, :3], 1.0 / p[:, 3]])[:, 4:],
+                              ranges, shape, spacing=spacing)
+    W = base.weights.copy()
+    W[..., 3] = 1.0 / W[..., 3]
+    return PSOM(W, base.nodes)
 
 
 def _cube_poses(rng, n, span_deg, z_range, fixed_z):
@@ -201,6 +213,7 @@ def table_7_1(ctx: Context) -> Result:
                           W[:, cols], W[:, :4], X[:, cols], unit="deg")
             res.add(f"{label} PSOM", "<|dphi|>, <|dtheta|>, <|dpsi|> mean", None,
                     np.mean([err["dphi"], err["dtheta"], err["dpsi"]]), "deg")
+    _depth_setups(res, ctx, n)
     res.notes.append(f"{n} random poses per row, uniform in the ranges; pinhole focal length = "
                      "cube edge L; inputs P1..P4 = one corner and its three neighbours "
                      "(non-coplanar); rotation-only rows fix z = 3L (the book does not say "
@@ -236,6 +249,49 @@ def table_7_1(ctx: Context) -> Result:
     res.notes.append("Baselines (same training vectors, inverted pairs image points -> pose) for "
                      "the first two rows: mean of the three angle errors.")
     return res
+
+
+#: The depth-range rows whose set-ups are varied: the z lattice and the test depths
+#: (uniform in z or in 1/z), each with both samplings.
+_DEPTH_SETUP_GROUP, _DEPTH_SETUP_FAR = "distance range", 8
+
+
+def _depth_setups(res: Result, ctx: Context, n: int) -> None:
+    """Set-up variants of the far 'distance range' rows: how the depth is sampled.
+
+    The book gives the z range, not how its lattice nor its test poses fill it; the image
+    scale goes with 1/z, so a lattice (or a test set) equidistant in 1/z is as plausible as
+    one in z. Rows: the span of each quantity over {bounded, C-sampled} x {lattice in z,
+    in 1/z} x {tests uniform in z, in 1/z}, and whether the book's value lies inside; the
+    test poses are the row's own draw (quick: the first such row only).
+    """
+    far = [(r, row) for r, row in enumerate(_TABLE_7_1)
+           if row[0] == _DEPTH_SETUP_GROUP and row[3][1] == _DEPTH_SETUP_FAR]
+    for r, (group, shape, span, zr, k, book) in far[:1] if ctx.quick else far:
+        values = {key: [] for key in _COLS}
+        for (_, spacing), lattice, tests in itertools.product(
+                _SAMPLINGS, ("z", "1/z"), ("z", "1/z")):
+            model = (_cube_model(shape, span, zr, None, spacing) if lattice == "z" else
+                     _cube_model_inverse_depth(shape, span, zr, spacing))
+            P = _cube_poses(np.random.default_rng(ctx.seed + r), n, span, zr, None)
+            if tests == "1/z":
+                inverse = (P[:, 3] - zr[0]) / (zr[1] - zr[0])  # the same draw, mapped
+                P[:, 3] = 1.0 / (1.0 / zr[0] + inverse * (1.0 / zr[1] - 1.0 / zr[0]))
+            X = cube.embedding(P)
+            comp = model.complete(_points_query(X, range(k))[0])
+            for key, value in _pose_errors(comp.x, X).items():
+                values[key].append(value)
+        label = (f"{group}: {'x'.join(map(str, shape))} {span}deg z {zr[0]}..{zr[1]}L, "
+                 "set-ups (sampling, depth lattice z or 1/z, test depths z or 1/z)")
+        for key, b in zip(_COLS, book):
+            if b is not None and not (k == 8 and key in ("du5", "du6")):
+                quantity, unit = _QUANT[key]
+                add_range(res, label, quantity, b, values[key], unit)
+    res.notes.append("Set-up rows of the far 'distance range' rows: the book gives the depth "
+                     "range but not how the lattice or the test poses fill it; the image scale "
+                     "follows 1/z, so each row is rerun with the depth lattice equidistant (or "
+                     "Chebyshev) in z or in 1/z and the test depths uniform in z or in 1/z, both "
+                     "samplings, on the row's test draw.")
 
 
 @experiment("fig-7.4", section="7.2.2", title="Noise rejection by sensor fusion (cube pose)",
