@@ -221,3 +221,29 @@ def test_cube_depth_set_up_rows_span_the_variants():
     # how the depth is sampled moves the depth error by a large factor
     dz = rows["<|dz|>: largest over the set-ups"] / rows["<|dz|>: smallest over the set-ups"]
     assert dz > 1.5
+
+
+def _varied_row(label, name):
+    """The table row whose set-ups are varied: Meta-PSOM (9.2) or direct T-PSOM (9.3), noisy."""
+    kind = "T-PSOM with Meta-PSOM" if name == "table-9.2" else "directly trained T-PSOM"
+    return label == f"{kind}, +-1 pixel noise"
+
+
+@pytest.mark.parametrize("name, marker", [("table-9.2", "camera set-ups"),
+                                          ("table-9.3", "camera set-ups")])
+def test_visuomotor_set_up_rows_span_the_camera_geometries(name, marker):
+    result = registry()[name].run(Context(quick=True))
+    rows = [r for r in result.rows if marker in r.label]
+    assert rows and all(r.book is None for r in rows)
+    by_quantity = {r.quantity: r.measured for r in rows}
+    smallest = {q.split(": smallest")[0]: v for q, v in by_quantity.items() if ": smallest" in q}
+    assert len(smallest) >= 2
+    for quantity, lo in smallest.items():
+        hi = by_quantity[f"{quantity}: largest over the set-ups"]
+        assert 0 < lo < hi  # the geometry moves every quantity
+        inside_q, inside = next((q, v) for q, v in by_quantity.items()
+                                if q.startswith(quantity) and "inside the range" in q)
+        book = float(inside_q.split("book value ")[1].split()[0])
+        assert book == next(r.book for r in result.rows if r.quantity == quantity
+                            and r.book is not None and _varied_row(r.label, name))
+        assert inside == float(lo <= book <= hi)

@@ -17,6 +17,7 @@ from ..tasks.camera import pose, transform
 from ..tasks.visuomotor import MonocularSetup, StereoSetup, observe
 from ..tbox import FunctionTBox, PSOMTBox
 from . import Context, Result, experiment
+from ._common import add_range
 from ._common import rng as seeded_rng
 
 
@@ -284,6 +285,7 @@ def table_9_2(ctx: Context) -> Result:
                         unit)
                 res.add(label, f"{what} (NRMS)", ref[1], nrms(target + delta, target))
         res.add(f"Meta-PSOM, {tag}", "converged", None, converged / n_cameras, "fraction")
+    _monocular_setups(res, ctx, book, directions)
     res.notes += [
         "Simulated: exact pinhole camera (f = 800 pixel, no lens distortion) at 800 mm tripod "
         "height, re-aimed at the work-space centre on the table, zero roll; 3x3 radial grid of "
@@ -312,6 +314,57 @@ def table_9_2(ctx: Context) -> Result:
         + ("Quick mode: RBF and RGI only." if ctx.quick else ""),
     ]
     return res
+
+
+#: Camera geometries the book leaves open (Sect. 9.3.2 gives a tripod camera and a table):
+#: each varies one field of `MonocularSetup` around our choice.
+MONOCULAR_SETUPS = ({}, {"height": 600.0}, {"height": 1000.0}, {"radii": (500.0, 1300.0)},
+                    {"radii": (800.0, 2000.0)}, {"sector": np.radians(30.0)},
+                    {"sector": np.radians(70.0)}, {"focal": 600.0}, {"focal": 1000.0},
+                    {"reference": np.array([0.0, -150.0, 250.0])},
+                    {"reference": np.array([120.0, -100.0, 50.0])})
+
+
+def _monocular_setups(res: Result, ctx: Context, book, directions) -> None:
+    """Table 9.2's Meta-PSOM rows (+-1 pixel) over the camera geometries: their span."""
+    n_cameras, n_points = (2, 20) if ctx.quick else (6, 60)
+    values: dict[tuple[str, str], list[float]] = {}
+    for fields in MONOCULAR_SETUPS[:3] if ctx.quick else MONOCULAR_SETUPS:
+        setup = MonocularSetup(**fields)
+        rng = seeded_rng(ctx, 95)
+        protos = [setup.camera(r, a) for r, a in setup.prototype_positions().reshape(-1, 2)]
+        tboxes = [PSOMTBox(setup.t_psom(c, 1.0, rng), ["u", "v"]) for c in protos]
+        u_ref = np.array([observe(c, setup.reference, 1.0, rng) for c in protos])
+        meta = MetaPSOM.invest(u_ref, tboxes, shape=(3, 3))
+        tbox = PSOMTBox(setup.t_psom(protos[4]), ["u", "v"])
+        errors, targets = [], {"ux": [], "xu": []}
+        for r, a in setup.random_positions(n_cameras, rng):
+            cam = setup.camera(r, a)
+            X = setup.random_points(n_points, rng)
+            U_seen = observe(cam, X, 1.0, rng)
+            meta.adapt(tbox, observe(cam, setup.reference, 1.0, rng))
+            errors.append(_t_psom_errors(tbox.psom, X, U_seen, U_seen))
+            targets["ux"].append(X[:, :2])
+            targets["xu"].append(cam.project(X))
+        for j, (direction, what, _) in enumerate(directions):
+            delta = np.concatenate([e[j] for e in errors])
+            target = np.concatenate(targets[direction])
+            values.setdefault((direction, "mean"), []).append(
+                np.linalg.norm(delta, axis=1).mean())
+            values.setdefault((direction, "NRMS"), []).append(nrms(target + delta, target))
+    for j, (direction, what, unit) in enumerate(directions):
+        for k, kind in enumerate(("mean", "NRMS")):
+            add_range(res, "T-PSOM with Meta-PSOM, +-1 pixel noise, camera set-ups (height, "
+                      "radii, sector, focal length, reference point)", f"{what} ({kind})",
+                      book[("meta", direction)][k], values[(direction, kind)],
+                      unit if kind == "mean" else "")
+    res.notes.append(
+        "Set-up rows ('camera set-ups'): the Meta-PSOM rows with +-1 pixel noise rerun for "
+        "camera geometries the book does not give, one field of MonocularSetup changed at a "
+        "time: tripod height 600 / 1000 mm, radii 500-1300 / 800-2000 mm, sector 30 / 70 deg, "
+        "focal length 600 / 1000 pixel, reference point (0, -150, 250) / (120, -100, 50) mm, "
+        f"and ours; {n_cameras} random camera positions x {n_points} points each "
+        f"({'quick: the first three set-ups' if ctx.quick else 'fewer than the main rows'}).")
 
 
 # ---------------------------------------------------------------------- Table 9.3
@@ -432,6 +485,7 @@ def table_9_3(ctx: Context) -> Result:
                 res.add(label, f"{what} (mean)", ref[0], mean, unit)
                 res.add(label, f"{what} (NRMS)", ref[1], nrms(target + delta, target))
         res.add(f"Meta-PSOMs, {tag}", "converged", None, converged / n_setups, "fraction")
+    _stereo_setups(res, ctx, book, directions, setup)
     res.notes += [
         "Simulated: Puma 560 (FGL parameters, psom.kinematics) with the gripper pointing down; "
         "T-PSOM 3x3x3 over a 400x400x300 mm box centred at (100, 450, -150) mm in the base "
@@ -464,6 +518,64 @@ def table_9_3(ctx: Context) -> Result:
         "them. " + ("Quick mode: RBF and RGI only." if ctx.quick else ""),
     ]
     return res
+
+
+#: Stereo geometries the book leaves open (Sect. 9.3.3: two tripod cameras and the Puma):
+#: each varies one field of `StereoSetup` around our choice.
+STEREO_SETUPS = ({}, {"distance": 1000.0}, {"distance": 1600.0}, {"height": 300.0},
+                 {"height": 800.0}, {"azimuths": (np.radians(-30.0), np.radians(30.0))},
+                 {"azimuths": (np.radians(-60.0), np.radians(60.0))}, {"focal": 600.0},
+                 {"focal": 1200.0})
+#: The rows whose set-ups are varied: the directly trained T-PSOM's u -> x and u -> theta.
+_STEREO_VARIED = ("ux", "ut")
+
+
+def _stereo_setups(res: Result, ctx: Context, book, directions, setup: StereoSetup) -> None:
+    """Table 9.3's direct T-PSOM rows (+-1 pixel) over the stereo geometries: their span.
+
+    ``setup`` is the experiment's own; only its camera fields change here (and are put back),
+    so the lattice's joint angles (an inverse kinematics solve per node, seconds) are reused.
+    """
+    n_setups, n_points = (2, 20) if ctx.quick else (5, 60)
+    values: dict[tuple[str, str], list[float]] = {}
+    ours = {key: getattr(setup, key) for fields in STEREO_SETUPS for key in fields}
+    for fields in STEREO_SETUPS[:3] if ctx.quick else STEREO_SETUPS:
+        for key, value in ours.items():
+            setattr(setup, key, fields.get(key, value))
+        rng = seeded_rng(ctx, 96)
+        errors, targets = [], []
+        for _ in range(n_setups):
+            cams = [setup.camera(side, *rng.uniform(-1, 1, 2)) for side in (0, 1)]
+            X = setup.random_points(n_points, rng)
+            U_seen = np.concatenate([observe(c, X, 1.0, rng) for c in cams], axis=1)
+            errors.append(_stereo_errors(setup, setup.t_psom(cams, 1.0, rng), X, U_seen,
+                                         U_seen))
+            targets.append(X)
+        target = np.concatenate(targets)
+        for direction in _STEREO_VARIED:
+            delta = np.concatenate([e[direction] for e in errors])
+            values.setdefault((direction, "mean"), []).append(
+                np.linalg.norm(delta, axis=1).mean())
+            values.setdefault((direction, "NRMS"), []).append(nrms(target + delta, target))
+    for key, value in ours.items():
+        setattr(setup, key, value)
+    for direction, what, unit in directions:
+        if direction not in _STEREO_VARIED:
+            continue
+        for k, kind in enumerate(("mean", "NRMS")):
+            add_range(res, "directly trained T-PSOM, +-1 pixel noise, camera set-ups (distance, "
+                      "height, azimuths, focal length)", f"{what} ({kind})",
+                      book[("direct", direction)][k], values[(direction, kind)],
+                      unit if kind == "mean" else "")
+    res.notes.append(
+        "Set-up rows ('camera set-ups'): the directly trained T-PSOM with +-1 pixel noise "
+        "rerun for stereo geometries the book does not give, one field of StereoSetup changed "
+        "at a time: camera distance 1000 / 1600 mm, height 300 / 800 mm, azimuths +-30 / +-60 "
+        "deg, focal length 600 / 1200 pixel, and ours (the work-space size, which sets the "
+        "joint-angle interpolation error of u -> theta, is left at ours: each size needs its "
+        "own inverse kinematics of the lattice, seconds per size); "
+        f"{n_setups} random camera pairs x {n_points} points each "
+        f"({'quick: the first three set-ups' if ctx.quick else 'fewer than the main rows'}).")
 
 
 def _stereo_baseline_errors(setup: StereoSetup, fits: dict, name: str, X: np.ndarray,
