@@ -19,12 +19,6 @@ from ._common import plt_or_none
 EXACT_COST = 1e-10
 
 
-def _plot_lattice():
-    from ..plot import lattice
-
-    return lattice
-
-
 # ---------------------------------------------------------------- Fig. 5.6
 
 #: Six points in X_in = R^2 around a ring (ours): two 3x2 node assignments are compatible.
@@ -109,7 +103,8 @@ def fig_5_6(ctx: Context) -> Result:
     ]
     plt = plt_or_none(ctx)
     if plt is not None:
-        lattice = _plot_lattice()
+        from ..plot import lattice
+
         fig, axes_ = plt.subplots(1, 3, figsize=(13, 4))
         axes_[0].plot(*RING.T, "ko")
         for i, p in enumerate(RING):
@@ -204,7 +199,8 @@ def fig_5_9(ctx: Context) -> Result:
     ]
     plt = plt_or_none(ctx)
     if plt is not None:
-        lattice = _plot_lattice()
+        from ..plot import lattice
+
         fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10, 4))
         lattice(model, [0, 1], ax=ax, extend=0.15)
         h = heights[1]
@@ -329,7 +325,8 @@ def fig_5_10(ctx: Context) -> Result:
     ]
     plt = plt_or_none(ctx)
     if plt is not None:
-        lattice = _plot_lattice()
+        from ..plot import lattice
+
         shown = [shifts[0], shifts[len(shifts) // 2], shifts[-1]]
         fig, axes = plt.subplots(1, len(shown) + 1, figsize=(4 * (len(shown) + 1), 4))
         for ax, shift in zip(axes, shown):
@@ -392,9 +389,8 @@ def fig_6_1(ctx: Context) -> Result:
     ]
     plt = plt_or_none(ctx)
     if plt is not None:
-        from ..plot import completions
+        from ..plot import completions, lattice
 
-        lattice = _plot_lattice()
         multi = model.complete(X, margin=0.5, restarts=7, restart_tol=EXACT_COST)
         fig, axes = plt.subplots(1, 2, figsize=(10, 4.5), sharey=True)
         for ax, comp, title in ((axes[0], single, "(a) single start"),

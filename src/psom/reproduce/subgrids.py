@@ -46,12 +46,6 @@ def _rms(pred: np.ndarray, goal: np.ndarray) -> float:
     return float(np.sqrt(np.mean((pred - goal) ** 2)))
 
 
-def _lattice():
-    from ..plot import lattice
-
-    return lattice
-
-
 # ---------------------------------------------------------------- Fig. 6.2
 
 def _plane_7x7() -> PSOM:
@@ -110,7 +104,8 @@ def fig_6_2(ctx: Context) -> Result:
 
 
 def _figure_6_2(ctx, res, plt, full, query, a_star, first, comp) -> None:
-    lattice = _lattice()
+    from ..plot import lattice
+
     sub = np.s_[first[0]:first[0] + PLANE_SUBGRID, first[1]:first[1] + PLANE_SUBGRID]
     window = PSOM(full.weights[sub], [full.nodes[v][first[v]:first[v] + PLANE_SUBGRID]
                                       for v in range(2)], names=full.names)
@@ -168,7 +163,8 @@ def _bell_setting(ctx: Context, lam: float):
 def _surface_panels(ctx, res, plt, name, panels: dict, lam: float) -> None:
     """One 3-D panel per model: the manifold's grid curves (psom.plot.lattice) with the
     samples; a panel whose value is None shows the goal (Eq. 6.1) with the samples."""
-    lattice = _lattice()
+    from ..plot import lattice
+
     cols = 4 if len(panels) > 3 else len(panels)
     rows = -(-len(panels) // cols)
     fig = plt.figure(figsize=(3.6 * cols, 3.3 * rows))
