@@ -59,8 +59,8 @@ def rng(ctx: Context, salt: int) -> np.random.Generator:
     return np.random.default_rng([ctx.seed, salt])
 
 
-def add_range(res: Result, label: str, quantity: str, book: float, values, unit: str = "",
-              ) -> None:
+def add_range(res: Result, label: str, quantity: str, book: float, values: ArrayLike,
+              unit: str = "") -> None:
     """Rows for one quantity measured over set-up variants the book leaves open.
 
     Three rows: the smallest and the largest finite measured value, and whether the book's

@@ -283,7 +283,7 @@ def fig_5_10(ctx: Context) -> Result:
     X = np.c_[x1, np.full(n, np.nan)]
     critical = _critical_shift()
     res.add("vertical tangent (min dx1/ds = 0)", "critical shift", None, critical)
-    first = {}
+    first: dict[str, float] = {}
     curves = {}
     for shift in shifts:
         model = s_curve(shift)

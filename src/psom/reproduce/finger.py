@@ -6,6 +6,8 @@ kind to the book's, not digit for digit.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -50,7 +52,8 @@ TEST_DISTRIBUTIONS = ("uniform angles", "uniform positions")
 BOOK_WORKSPACE_MM = 160.0
 
 
-def _uniform_positions(links, ranges, size: int, rng: np.random.Generator) -> np.ndarray:
+def _uniform_positions(links: Sequence[float], ranges: NDArray[np.float64], size: int,
+                       rng: np.random.Generator) -> NDArray[np.float64]:
     """Joint angles whose tips are uniform in the workspace: uniform angles resampled with
     weights |det dr/dtheta| (the volume each angle cell maps to)."""
     theta = rng.uniform(ranges[:, 0], ranges[:, 1], (40 * size, 3))
@@ -63,7 +66,7 @@ def _uniform_positions(links, ranges, size: int, rng: np.random.Generator) -> np
 
 def _setup_errors(ctx: Context, size: int) -> dict[str, list[float]]:
     """NRMS and mean deviation (mm) of the n = 3 PSOM for every finger set-up variant."""
-    out = {"NRMS": [], "mean": []}
+    out: dict[str, list[float]] = {"NRMS": [], "mean": []}
     rng = np.random.default_rng([ctx.seed, 81])
     for proportions in LINK_PROPORTIONS:
         for limit in DISTAL_LIMITS:
@@ -71,8 +74,11 @@ def _setup_errors(ctx: Context, size: int) -> dict[str, list[float]]:
             ranges[2, 1] = limit
             unit = finger.workspace_length(links=proportions, ranges=ranges)
             links = tuple(BOOK_WORKSPACE_MM / unit * np.array(proportions))
-            model = PSOM.from_function(lambda q, links=links: finger.forward(q, links), ranges,
-                                       [3] * 3)
+            def tip(q: NDArray[np.float64], links: Sequence[float] = links
+                    ) -> NDArray[np.float64]:
+                return finger.forward(q, links)
+
+            model = PSOM.from_function(tip, ranges, [3] * 3)
             for dist in TEST_DISTRIBUTIONS:
                 theta = (rng.uniform(ranges[:, 0], ranges[:, 1], (size, 3))
                          if dist == "uniform angles" else

@@ -175,8 +175,9 @@ def _decay(steps: int) -> np.ndarray:
     return 0.7 * (0.3 / 0.7) ** (np.arange(steps) / (steps - 1))
 
 
-def _adaptation(ctx: Context, arms, clean: PSOM, eps: np.ndarray, marks: np.ndarray, half: int,
-                n_test: int, seeds: int):
+def _adaptation(ctx: Context, arms: tuple[PumaProblem, PumaProblem], clean: PSOM,
+                eps: NDArray[np.float64], marks: NDArray[np.int_], half: int, n_test: int,
+                seeds: int) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Fig. 8.8's learning curves for one learning-rate schedule: mean position and angle
     errors (seeds, marks) and the errors on the first arm right before the change (seeds, 2)."""
     cart = np.zeros((seeds, marks.size))

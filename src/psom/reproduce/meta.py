@@ -335,14 +335,17 @@ def table_9_2(ctx: Context) -> Result:
 
 #: Camera geometries the book leaves open (Sect. 9.3.2 gives a tripod camera and a table):
 #: each varies one field of `MonocularSetup` around our choice.
-MONOCULAR_SETUPS = ({}, {"height": 600.0}, {"height": 1000.0}, {"radii": (500.0, 1300.0)},
-                    {"radii": (800.0, 2000.0)}, {"sector": np.radians(30.0)},
-                    {"sector": np.radians(70.0)}, {"focal": 600.0}, {"focal": 1000.0},
-                    {"reference": np.array([0.0, -150.0, 250.0])},
-                    {"reference": np.array([120.0, -100.0, 50.0])})
+MONOCULAR_SETUPS: tuple[dict[str, Any], ...] = (
+    {}, {"height": 600.0}, {"height": 1000.0}, {"radii": (500.0, 1300.0)},
+    {"radii": (800.0, 2000.0)}, {"sector": np.radians(30.0)},
+    {"sector": np.radians(70.0)}, {"focal": 600.0}, {"focal": 1000.0},
+    {"reference": np.array([0.0, -150.0, 250.0])},
+    {"reference": np.array([120.0, -100.0, 50.0])})
 
 
-def _monocular_setups(res: Result, ctx: Context, book, directions) -> None:
+def _monocular_setups(res: Result, ctx: Context,
+                      book: Mapping[tuple[str | None, str], Sequence[float | None]],
+                      directions: Sequence[tuple[str, str, str]]) -> None:
     """Table 9.2's Meta-PSOM rows (+-1 pixel) over the camera geometries: their span."""
     n_cameras, n_points = (2, 20) if ctx.quick else (6, 60)
     values: dict[tuple[str, str], list[float]] = {}
@@ -354,7 +357,8 @@ def _monocular_setups(res: Result, ctx: Context, book, directions) -> None:
         u_ref = np.array([observe(c, setup.reference, 1.0, rng) for c in protos])
         meta = MetaPSOM.invest(u_ref, tboxes, shape=(3, 3))
         tbox = PSOMTBox(setup.t_psom(protos[4]), ["u", "v"])
-        errors, targets = [], {"ux": [], "xu": []}
+        errors: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
+        targets: dict[str, list[NDArray[np.float64]]] = {"ux": [], "xu": []}
         for r, a in setup.random_positions(n_cameras, rng):
             cam = setup.camera(r, a)
             X = setup.random_points(n_points, rng)
@@ -371,9 +375,11 @@ def _monocular_setups(res: Result, ctx: Context, book, directions) -> None:
             values.setdefault((direction, "NRMS"), []).append(nrms(target + delta, target))
     for j, (direction, what, unit) in enumerate(directions):
         for k, kind in enumerate(("mean", "NRMS")):
+            ref = book[("meta", direction)][k]
+            assert ref is not None  # the Meta-PSOM rows all have book values
             add_range(res, "T-PSOM with Meta-PSOM, +-1 pixel noise, camera set-ups (height, "
                       "radii, sector, focal length, reference point)", f"{what} ({kind})",
-                      book[("meta", direction)][k], values[(direction, kind)],
+                      ref, values[(direction, kind)],
                       unit if kind == "mean" else "")
     res.notes.append(
         "Set-up rows ('camera set-ups'): the Meta-PSOM rows with +-1 pixel noise rerun for "
@@ -540,15 +546,17 @@ def table_9_3(ctx: Context) -> Result:
 
 #: Stereo geometries the book leaves open (Sect. 9.3.3: two tripod cameras and the Puma):
 #: each varies one field of `StereoSetup` around our choice.
-STEREO_SETUPS = ({}, {"distance": 1000.0}, {"distance": 1600.0}, {"height": 300.0},
-                 {"height": 800.0}, {"azimuths": (np.radians(-30.0), np.radians(30.0))},
-                 {"azimuths": (np.radians(-60.0), np.radians(60.0))}, {"focal": 600.0},
-                 {"focal": 1200.0})
+STEREO_SETUPS: tuple[dict[str, Any], ...] = (
+    {}, {"distance": 1000.0}, {"distance": 1600.0}, {"height": 300.0},
+    {"height": 800.0}, {"azimuths": (np.radians(-30.0), np.radians(30.0))},
+    {"azimuths": (np.radians(-60.0), np.radians(60.0))}, {"focal": 600.0},
+    {"focal": 1200.0})
 #: The rows whose set-ups are varied: the directly trained T-PSOM's u -> x and u -> theta.
 _STEREO_VARIED = ("ux", "ut")
 
 
-def _stereo_setups(res: Result, ctx: Context, book, directions, setup: StereoSetup) -> None:
+def _stereo_setups(res: Result, ctx: Context, book: Mapping[tuple[str, str], Sequence[float]],
+                   directions: Sequence[tuple[str, str, str]], setup: StereoSetup) -> None:
     """Table 9.3's direct T-PSOM rows (+-1 pixel) over the stereo geometries: their span.
 
     ``setup`` is the experiment's own; only its camera fields change here (and are put back),

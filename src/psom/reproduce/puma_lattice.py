@@ -8,7 +8,10 @@ lattice lines reveal the bent "banana" that the PSOM draws its curvature from.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from numpy.typing import NDArray
 from scipy.spatial import ConvexHull
 
 from ..manifold import PSOM
@@ -20,13 +23,13 @@ from ._common import plt_or_none, rng
 SPACINGS = {"bounded": "equidistant", "Chebyshev": "chebyshev"}
 
 
-def _lattice_neighbours(shape) -> np.ndarray:
+def _lattice_neighbours(shape: tuple[int, ...]) -> NDArray[np.bool_]:
     """(N, N) bool: True where two flat node indices differ by one step along one axis."""
     index = np.stack(np.unravel_index(np.arange(int(np.prod(shape))), shape), axis=1)
     return np.abs(index[:, None, :] - index[None, :, :]).sum(axis=2) == 1
 
 
-def _turning_angle(W: np.ndarray, axis: int) -> float:
+def _turning_angle(W: NDArray[np.float64], axis: int) -> float:
     """Mean angle in degrees between consecutive lattice edges along ``axis`` (0 = straight)."""
     edges = np.diff(np.moveaxis(W, axis, 0), axis=0)
     a, b = edges[:-1], edges[1:]
@@ -80,7 +83,8 @@ def fig_8_5(ctx: Context) -> Result:
     return res
 
 
-def _figure_8_5(ctx, res, plt, problem, models) -> None:
+def _figure_8_5(ctx: Context, res: Result, plt: Any, problem: puma.PumaProblem,
+                models: dict[str, PSOM]) -> None:
     from ..plot import lattice
 
     index = np.stack(np.meshgrid(*[np.arange(3.0)] * 3, indexing="ij"), axis=-1)

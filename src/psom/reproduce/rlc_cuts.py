@@ -7,7 +7,12 @@ are those of `table-6.1` (Chebyshev samples), built by the same helper.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from numpy.typing import NDArray
+
+from ..manifold import PSOM
 
 from ..tasks import rlc
 from . import Context, Result, experiment
@@ -31,7 +36,8 @@ NETWORKS_6_11 = (("3^4 PSOM", 3, None, "chebyshev"),
 PLATEAU_DEG = 45.0
 
 
-def _cut(fixed: dict, varied: tuple[str, str], k: int):
+def _cut(fixed: dict[str, float], varied: tuple[str, str], k: int
+         ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Inputs (k*k, 4) of a cut, and its two axes."""
     axes = {}
     for name in varied:
@@ -44,17 +50,18 @@ def _cut(fixed: dict, varied: tuple[str, str], k: int):
     return T, axes[varied[0]], axes[varied[1]]
 
 
-def _cut_name(fixed: dict, varied, quantity: str = "Z") -> str:
+def _cut_name(fixed: dict[str, float], varied: tuple[str, str], quantity: str = "Z") -> str:
     units = {"R": "ohm", "L": "H", "C": "uF", "f": "Hz"}
     where = ", ".join(f"{k} = {v:g} {units[k]}" for k, v in fixed.items())
     return f"{quantity}({varied[0]}, {varied[1]}) at {where}"
 
 
-def _complete(model, T: np.ndarray) -> np.ndarray:
+def _complete(model: PSOM, T: NDArray[np.float64]) -> NDArray[np.float64]:
     return model.complete(np.c_[T, np.full((len(T), 2), np.nan)], margin=RLC_MARGIN).x[:, 4:]
 
 
-def _surface(ax, a, b, Z, varied, zlabel, title) -> None:
+def _surface(ax: Any, a: NDArray[np.float64], b: NDArray[np.float64], Z: NDArray[np.float64],
+             varied: tuple[str, str], zlabel: str, title: str) -> None:
     """A surface grid with its contour lines projected on the base, as the book draws them."""
     A, B = np.meshgrid(a, b, indexing="ij")
     ax.plot_wireframe(A, B, Z, rstride=1, cstride=1, lw=0.4)
@@ -65,8 +72,8 @@ def _surface(ax, a, b, Z, varied, zlabel, title) -> None:
     ax.set_title(title, fontsize="small")
 
 
-def _add_cut_rows(res: Result, label: str, pred: np.ndarray, goal: np.ndarray,
-                  columns=(0,)) -> None:
+def _add_cut_rows(res: Result, label: str, pred: NDArray[np.float64], goal: NDArray[np.float64],
+                  columns: tuple[int, ...] = (0,)) -> None:
     for c in columns:
         quantity, unit = (("Z", "ohm"), ("Phi", "deg"))[c]
         err = pred[:, c] - goal[:, c]

@@ -9,11 +9,14 @@ numbers, so every book value is None.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from numpy.typing import NDArray
 
 from ..local import LocalPSOM
 from ..manifold import PSOM
-from ..search import ranked_nodes
+from ..search import Completion, ranked_nodes
 from ..tasks import bell, surfaces
 from . import Context, Result, experiment
 from ._common import plt_or_none, rng
@@ -31,7 +34,7 @@ def _bell_grid(k: int) -> tuple[np.ndarray, np.ndarray]:
     return np.stack(np.meshgrid(a, a, indexing="ij"), -1).reshape(-1, 2), a
 
 
-def _heights(model, points: np.ndarray) -> np.ndarray:
+def _heights(model: PSOM, points: NDArray[np.float64]) -> NDArray[np.float64]:
     """x3 completed from (x1, x2)."""
     return model.complete(np.c_[points, np.full(len(points), np.nan)]).x[:, 2]
 
@@ -103,7 +106,8 @@ def fig_6_2(ctx: Context) -> Result:
     return res
 
 
-def _figure_6_2(ctx, res, plt, full, query, a_star, first, comp) -> None:
+def _figure_6_2(ctx: Context, res: Result, plt: Any, full: PSOM, query: NDArray[np.float64],
+                a_star: NDArray[np.intp], first: NDArray[np.intp], comp: Completion) -> None:
     from ..plot import lattice
 
     sub = np.s_[first[0]:first[0] + PLANE_SUBGRID, first[1]:first[1] + PLANE_SUBGRID]
@@ -144,7 +148,9 @@ def _figure_6_2(ctx, res, plt, full, query, a_star, first, comp) -> None:
 
 # ---------------------------------------------------------------- Fig. 6.3, 6.4
 
-def _surface_rows(res: Result, label: str, model, T, goal_T, G, goal_G, k: int) -> np.ndarray:
+def _surface_rows(res: Result, label: str, model: PSOM, T: NDArray[np.float64],
+                  goal_T: NDArray[np.float64], G: NDArray[np.float64], goal_G: NDArray[np.float64],
+                  k: int) -> NDArray[np.float64]:
     z = _heights(model, G)
     res.add(label, "RMS", None, _rms(_heights(model, T), goal_T))
     res.add(label, "max |error| on the grid", None, np.abs(z - goal_G).max())
@@ -152,7 +158,9 @@ def _surface_rows(res: Result, label: str, model, T, goal_T, G, goal_G, k: int) 
     return z
 
 
-def _bell_setting(ctx: Context, lam: float):
+def _bell_setting(ctx: Context, lam: float) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                   NDArray[np.float64], NDArray[np.float64], int,
+                                                   NDArray[np.float64]]:
     n_test = 100 if ctx.quick else 500
     k = 41 if ctx.quick else 81
     T = bell.random_points(n_test, rng(ctx, BELL_SALT))
@@ -160,7 +168,8 @@ def _bell_setting(ctx: Context, lam: float):
     return T, bell.bell(T, lam)[:, 0], G, bell.bell(G, lam)[:, 0], k, axis
 
 
-def _surface_panels(ctx, res, plt, name, panels: dict, lam: float) -> None:
+def _surface_panels(ctx: Context, res: Result, plt: Any, name: str,
+                    panels: dict[str, PSOM | None], lam: float) -> None:
     """One 3-D panel per model: the manifold's grid curves (psom.plot.lattice) with the
     samples; a panel whose value is None shows the goal (Eq. 6.1) with the samples."""
     from ..plot import lattice

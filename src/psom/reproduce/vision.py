@@ -276,7 +276,7 @@ def _depth_setups(res: Result, ctx: Context, n: int) -> None:
     far = [(r, row) for r, row in enumerate(_TABLE_7_1)
            if row[0] == _DEPTH_SETUP_GROUP and row[3][1] == _DEPTH_SETUP_FAR]
     for r, (group, shape, span, zr, k, book) in far[:1] if ctx.quick else far:
-        values = {key: [] for key in _COLS}
+        values: dict[str, list[float]] = {key: [] for key in _COLS}
         for (_, spacing), lattice, tests in itertools.product(
                 _SAMPLINGS, ("z", "1/z"), ("z", "1/z")):
             model = (_cube_model(shape, span, zr, None, spacing) if lattice == "z" else

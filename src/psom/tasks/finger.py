@@ -21,6 +21,8 @@ measured from the stroke at the lower joint limit. theta5 and theta6 share one c
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -36,7 +38,8 @@ _LINKAGE = np.array([[8.0, 12.0, 90.0], [9.0, 20.0, 45.0], [6.0, 14.0, 40.0]])
 NAMES = ("theta3", "theta4", "theta5", "c3", "c4", "c5", "x", "y", "z")
 
 
-def forward(theta_deg: ArrayLike, links: ArrayLike = LINKS) -> NDArray[np.float64]:
+def forward(theta_deg: ArrayLike, links: Sequence[float] = LINKS
+            ) -> NDArray[np.float64]:
     """Finger tip position r (..., 3) in mm for joint angles (..., 3) = (theta3, theta4, theta5).
 
     ``links``: the lengths l1, l2, l3 in mm (default `LINKS`), for fingers of other
@@ -76,7 +79,8 @@ def embedding(theta_deg: ArrayLike) -> NDArray[np.float64]:
     return np.concatenate([t, pistons(t), forward(t)], axis=-1)
 
 
-def workspace_length(k: int = 21, *, links: ArrayLike = LINKS, ranges: ArrayLike = RANGES) -> float:
+def workspace_length(k: int = 21, *, links: Sequence[float] = LINKS,
+                     ranges: NDArray[np.float64] = RANGES) -> float:
     """Largest distance between two tip positions on a k^3 joint grid over ``ranges`` (mm)."""
     axes = [np.linspace(lo, hi, k) for lo, hi in ranges]
     r = forward(np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3), links)
