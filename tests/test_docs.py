@@ -4,6 +4,9 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
+
+import psom
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
@@ -31,7 +34,7 @@ def test_tutorial_runs_and_its_claims_hold(capsys):
 
 def test_readme_example_runs_and_maps_both_ways():
     readme = (DOCS.parent / "README.md").read_text()
-    (code,) = re.findall(r"```python\n(.*?)```", readme, flags=re.S)
+    code, unreachable = re.findall(r"```python\n(.*?)```", readme, flags=re.S)
     ns: dict = {}
     exec(compile(code, "README.md", "exec"), ns)
     q = np.radians([[-100.0, -140.0, 10.0], [-60.0, -120.0, 30.0]])
@@ -41,3 +44,9 @@ def test_readme_example_runs_and_maps_both_ways():
     assert np.linalg.norm(ns["position"](q_back) - r_true, axis=1).max() < 0.03
     mixed = ns["r"]
     assert mixed.converged and mixed.cost < 1e-12 and mixed.x[1] == -2.4
+    assert mixed.status == psom.Status.MATCHED
+    # the status section: a target far out of reach stops, but is no match
+    with pytest.warns(psom.ConvergenceWarning, match="1 NEAREST"):
+        exec(compile(unreachable, "README.md", "exec"), ns)
+    assert ns["r"].converged and ns["r"].status == psom.Status.NEAREST
+    assert ns["r"].residual > 0.5
