@@ -379,6 +379,82 @@ def _table_row(s, coords, counts, size):
 
 
 @_jit
+def _workspace(m, n_max, split, N1, N2, k, d):
+    """Scratch of one query's search: two evaluation scratches (searched / output
+    components) and the LM state arrays."""
+    return (_scratch(m, n_max, split, N1, N2, k), _scratch(m, n_max, split, N1, N2, d),
+            np.empty(k), np.empty(d), np.empty((m, k)), np.empty((m, m)), np.empty(m),
+            np.empty((m, m)), np.empty(m), np.empty(m))
+
+
+@_jit
+def _lm_query(x, p, s, nodes, bary, diff, counts, split, W, W_out, position, starts, spans,
+              lower, upper, max_iter, xtol, ftol, lambda0, work, with_output):
+    """Levenberg-Marquardt for one query from s (in place). Returns (cost, iterations,
+    converged); with ``with_output``, w(s*) in the output components ends in ``work[3]``."""
+    coords, start_w, start_Jt = starts
+    scratch, scratch_out, w, w_full, Jt, A, g, M, delta, trial = work
+    m = s.shape[0]
+    k = x.shape[0]
+    exact = 0.0
+    for kk in range(k):
+        exact += p[kk] * x[kk] * x[kk]
+    exact = 1e-30 * (1.0 + exact)
+    row = _table_row(s, coords, counts, start_w.shape[0])
+    if row >= 0:
+        _copy(start_w[row], w)
+        _copy(start_Jt[row].reshape(m * k), Jt.reshape(m * k))
+    else:
+        _evaluate(s, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
+    cost = _cost(x, p, w)
+    _normal_equations(x, p, w, Jt, A, g)
+    lam = lambda0
+    its = 0
+    done = cost <= exact
+    converged = done
+    output_ready = False
+    while not done and its < max_iter:
+        _lm_step(A, g, lam, M, delta)
+        moved = 0.0
+        for v in range(m):
+            trial[v] = min(max(s[v] + delta[v], lower[v]), upper[v])
+            moved = max(moved, abs(trial[v] - s[v]) / spans[v])
+        if moved < xtol and lam <= lambda0:
+            # A lightly damped step below the tolerance: converged. Take it if it does
+            # not raise the cost, which needs values only (no Jacobian); those values
+            # are the output's.
+            _evaluate(trial, nodes, bary, diff, counts, split, W_out, False, scratch_out,
+                      w_full, Jt)
+            for kk in range(k):
+                w[kk] = w_full[position[kk]]
+            new_cost = _cost(x, p, w)
+            if new_cost <= cost:
+                _copy(trial, s)
+                cost = new_cost
+                output_ready = True
+            converged = True
+            break
+        _evaluate(trial, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
+        trial_cost = _cost(x, p, w)
+        its += 1
+        if trial_cost < cost:
+            gain = cost - trial_cost
+            _copy(trial, s)
+            cost = trial_cost
+            _normal_equations(x, p, w, Jt, A, g)
+            lam = max(lam / 10.0, 1e-15)
+            converged = cost <= exact or moved < xtol or gain <= ftol * trial_cost
+        else:
+            lam *= 10.0
+            # the damping has turned the step into a vanishing gradient step
+            converged = lam > 1e12
+        done = converged
+    if with_output and not output_ready:
+        _evaluate(s, nodes, bary, diff, counts, split, W_out, False, scratch_out, w_full, Jt)
+    return cost, its, converged
+
+
+@_jit
 def _search(nodes, bary, diff, counts, split, W, W_out, position, starts, X, P, S, spans, lower,
             upper, max_iter, xtol, ftol, lambda0, cost_out, iterations_out, converged_out,
             w_out):
@@ -388,89 +464,22 @@ def _search(nodes, bary, diff, counts, split, W, W_out, position, starts, X, P, 
     ``position[kk]`` is searched component kk's place among them. ``starts`` is the
     table of :func:`_start_table`.
     """
-    coords, start_w, start_Jt = starts
     B, m = S.shape
-    k = X.shape[1]
-    n_max = nodes.shape[1]
     N1 = 1
     for v in range(split):
         N1 *= counts[v]
-    N2 = W.shape[0]
-    with_output = w_out.shape[0] == B
-    d = W_out.shape[1] // N1
-    scratch = _scratch(m, n_max, split, N1, N2, k)
-    scratch_out = _scratch(m, n_max, split, N1, N2, d)
-    w = np.empty(k)
-    w_full = np.empty(d)
-    Jt = np.empty((m, k))
-    A = np.empty((m, m))
-    g = np.empty(m)
-    M = np.empty((m, m))
-    delta = np.empty(m)
+    work = _workspace(m, nodes.shape[1], split, N1, W.shape[0], X.shape[1],
+                      W_out.shape[1] // N1)
     s = np.empty(m)
-    trial = np.empty(m)
+    with_output = w_out.shape[0] == B
     for b in range(B):
-        x, p = X[b], P[b]
-        exact = 0.0
-        for kk in range(k):
-            exact += p[kk] * x[kk] * x[kk]
-        exact = 1e-30 * (1.0 + exact)
         _copy(S[b], s)
-        row = _table_row(s, coords, counts, start_w.shape[0])
-        if row >= 0:
-            _copy(start_w[row], w)
-            _copy(start_Jt[row].reshape(m * k), Jt.reshape(m * k))
-        else:
-            _evaluate(s, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
-        cost = _cost(x, p, w)
-        _normal_equations(x, p, w, Jt, A, g)
-        lam = lambda0
-        its = 0
-        done = cost <= exact
-        converged = done
-        output_ready = False
-        while not done and its < max_iter:
-            _lm_step(A, g, lam, M, delta)
-            moved = 0.0
-            for v in range(m):
-                trial[v] = min(max(s[v] + delta[v], lower[v]), upper[v])
-                moved = max(moved, abs(trial[v] - s[v]) / spans[v])
-            if moved < xtol and lam <= lambda0:
-                # A lightly damped step below the tolerance: converged. Take it if it does
-                # not raise the cost, which needs values only (no Jacobian); with an
-                # output, those values are the output's.
-                _evaluate(trial, nodes, bary, diff, counts, split, W_out, False, scratch_out,
-                          w_full, Jt)
-                for kk in range(k):
-                    w[kk] = w_full[position[kk]]
-                new_cost = _cost(x, p, w)
-                if new_cost <= cost:
-                    _copy(trial, s)
-                    cost = new_cost
-                    output_ready = True
-                converged = True
-                break
-            _evaluate(trial, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
-            trial_cost = _cost(x, p, w)
-            its += 1
-            if trial_cost < cost:
-                gain = cost - trial_cost
-                _copy(trial, s)
-                cost = trial_cost
-                _normal_equations(x, p, w, Jt, A, g)
-                lam = max(lam / 10.0, 1e-15)
-                converged = cost <= exact or moved < xtol or gain <= ftol * trial_cost
-            else:
-                lam *= 10.0
-                # the damping has turned the step into a vanishing gradient step
-                converged = lam > 1e12
-            done = converged
+        cost, its, converged = _lm_query(X[b], P[b], s, nodes, bary, diff, counts, split, W,
+                                         W_out, position, starts, spans, lower, upper, max_iter,
+                                         xtol, ftol, lambda0, work, with_output)
         _copy(s, S[b])
         cost_out[b] = cost
         iterations_out[b] = its
         converged_out[b] = converged
         if with_output:
-            if not output_ready:
-                _evaluate(s, nodes, bary, diff, counts, split, W_out, False, scratch_out, w_full,
-                          Jt)
-            _copy(w_full, w_out[b])
+            _copy(work[3], w_out[b])
