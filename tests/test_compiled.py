@@ -20,6 +20,8 @@ def agree(model, X, weights=None, rtol=1e-9, **options):
     np.testing.assert_array_equal(b.iterations, a.iterations)
     np.testing.assert_array_equal(b.converged, a.converged)
     np.testing.assert_array_equal(b.extrapolated, a.extrapolated)
+    np.testing.assert_array_equal(b.status, a.status)
+    np.testing.assert_allclose(b.residual, a.residual, rtol=1e-6, atol=1e-12)
     np.testing.assert_allclose(b.s, a.s, rtol=rtol, atol=1e-10)
     np.testing.assert_allclose(b.x, a.x, rtol=rtol, atol=1e-10)
     np.testing.assert_allclose(b.w, a.w, rtol=rtol, atol=1e-10)

@@ -11,6 +11,7 @@ from .errors import (CompletionError, ConvergenceWarning, MetricError, ModelFile
                      NameMismatchError, NodeSetError, NonFiniteError, PSOMError, ShapeError)
 from .manifold import PSOM
 from .local import LocalPSOM
+from .mapping import Mapping
 from .fitting import fit
 from .learning import Adaptation, SelfOrganized, adapt, self_organize
 from .llm import LocalLinearMap
@@ -24,7 +25,7 @@ from .search import Completion, SearchOptions, Status
 __version__ = "0.1.0"
 
 __all__ = [
-    "PSOM", "LocalPSOM", "Completion", "SearchOptions", "Status", "LagrangeBasis",
+    "PSOM", "LocalPSOM", "Mapping", "Completion", "SearchOptions", "Status", "LagrangeBasis",
     "lagrange_basis", "nodes",
     "PSOMError", "ShapeError", "NonFiniteError", "NodeSetError", "MetricError",
     "NameMismatchError", "ModelFileError", "CompletionError", "ConvergenceWarning",

@@ -18,14 +18,15 @@ imported only when the compiled engine runs.
 from __future__ import annotations
 
 import weakref
+from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
 
 from .evaluation import ManifoldEvaluator
-from .search import border_shifts
+from .search import DOMAIN_TOLERANCE, Completion, Status, border_shifts
 
-__all__ = ["levenberg_marquardt", "ranked_nodes", "supports"]
+__all__ = ["PreparedCompletion", "levenberg_marquardt", "ranked_nodes", "supports"]
 
 
 def supports(evaluator, options) -> bool:
@@ -72,6 +73,104 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
             float(options.xtol), float(options.ftol), float(options.lambda0), cost, iterations,
             converged, w)
     return s, cost, iterations.astype(np.intp), converged, (None if output is None else w)
+
+
+class PreparedCompletion:
+    """A completion with everything that does not depend on the query prepared once.
+
+    Holds the searched and output evaluators' tables, the start-point rule (nearest
+    node, Eq. 4.7, shifted inward by Eq. 5.2), the search box, the domain and the
+    options in two flat buffers, so that :meth:`run` answers a batch, or one query,
+    with one compiled call: start, Levenberg-Marquardt search, w(s*) in all
+    components, and each query's fate by the rules of :func:`psom.search.assess` and
+    :func:`psom.search.pinned_at_bounds`. Each query is computed on its own, so its
+    result does not depend on the batch around it or on the number of threads.
+
+    Parameters
+    ----------
+    search, output : ManifoldEvaluator
+        The searched components and all d components (which include them).
+    node_weights : ndarray, shape (N, k)
+        Reference vectors of the searched components, lattice in C order.
+    spans : ndarray, shape (m,)
+        Node span per axis (for the step tolerance).
+    box : pair of ndarray, shape (m,)
+        Lower and upper limits of the search (``PSOM.search_box``).
+    domain : ndarray, shape (m, 2)
+    options : SearchOptions
+    start_table : bool
+        Tabulate w and the Jacobian at every default start point (their first
+        evaluation is then a look-up; results are identical either way).
+    """
+
+    def __init__(self, search: ManifoldEvaluator, output: ManifoldEvaluator,
+                 node_weights: np.ndarray, spans: np.ndarray, box, domain: np.ndarray, options,
+                 start_table: bool) -> None:
+        nodes, bary, diff, counts, split = _basis_tables(search)
+        where = {int(c): i for i, c in enumerate(output.columns)}
+        position = np.array([where[int(c)] for c in search.columns], dtype=np.int64)
+        coords, start_w, start_Jt = _start_table(search, options.border_shift, start_table)
+        shifts = np.array([border_shifts(b.nodes) for b in search.g1.bases + search.g2.bases])
+        self.m, self.k, self.d = counts.size, search.k, output.k
+        self.columns = search.columns
+        scalars = [options.xtol, options.ftol, options.lambda0, options.residual_tol,
+                   DOMAIN_TOLERANCE]
+        arrays = [nodes, bary, diff, search._w2, output._w2, coords, start_w, start_Jt,
+                  node_weights.T, shifts[:, 0], shifts[:, 1], spans, box[0], box[1],
+                  domain[:, 0], domain[:, 1]]
+        # the order of _complete's unpacking
+        self._floats = np.concatenate([np.asarray(scalars, dtype=float)]
+                                      + [np.ravel(a).astype(float) for a in arrays])
+        self._ints = np.concatenate([
+            np.array([self.m, nodes.shape[1], split, self.k, self.d, node_weights.shape[0],
+                      search.g1.size, search.g2.size, start_w.shape[0], int(options.max_iter),
+                      int(bool(options.border_shift))], dtype=np.int64),
+            counts, position])
+
+    @property
+    def width(self) -> int:
+        """Columns of :meth:`run`'s rows: x (d), s (m), w (d), then cost, iterations,
+        converged, extrapolated, residual, status."""
+        return 2 * self.d + self.m + 6
+
+    def run(self, x: np.ndarray, p: np.ndarray, workers: int = 1) -> np.ndarray:
+        """Complete the queries x (B, k) with metric p (B, k), or (1, k) shared by all.
+
+        Both C-contiguous float64, NaN-free. With ``workers`` > 1 that many threads
+        share the batch (the compiled code releases the GIL); the rows are the same.
+        Returns an array (B, ``width``).
+        """
+        B = x.shape[0]
+        out = np.empty((B, self.width))
+        if workers <= 1 or B < 2 * workers:
+            _complete(self._floats, self._ints, x, p, out)
+            return out
+        bounds = np.linspace(0, B, workers + 1).astype(int)
+
+        def part(i):
+            lo, hi = bounds[i], bounds[i + 1]
+            _complete(self._floats, self._ints, x[lo:hi], p if p.shape[0] == 1 else p[lo:hi],
+                      out[lo:hi])
+
+        with ThreadPoolExecutor(workers) as pool:
+            list(pool.map(part, range(workers)))
+        return out
+
+    def completion(self, rows: np.ndarray, single: bool) -> Completion:
+        """The :class:`Completion` of :meth:`run`'s rows (its fields for one query if
+        ``single``)."""
+        d, m = self.d, self.m
+        stats = rows[:, 2 * d + m:]
+        if single:
+            row = rows[0]
+            return Completion(row[:d], row[d:d + m], row[d + m:2 * d + m], stats[0, 0],
+                              np.intp(stats[0, 1]), np.bool_(stats[0, 2] != 0),
+                              np.bool_(stats[0, 3] != 0), stats[0, 4], Status(int(stats[0, 5])))
+        return Completion(np.ascontiguousarray(rows[:, :d]),
+                          np.ascontiguousarray(rows[:, d:d + m]),
+                          np.ascontiguousarray(rows[:, d + m:2 * d + m]), stats[:, 0].copy(),
+                          stats[:, 1].astype(np.intp), stats[:, 2] != 0, stats[:, 3] != 0,
+                          stats[:, 4].copy(), stats[:, 5].astype(np.int8))
 
 
 _start_tables: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -133,17 +232,11 @@ _jit = numba.njit(cache=True, nogil=True)
 @_jit
 def _rank(WT, X, P, index, dist_out):
     """The ``index.shape[1]`` nodes nearest to each query, nearest first."""
-    k, N = WT.shape
+    N = WT.shape[1]
     count = index.shape[1]
     dist = np.empty(N)
     for b in range(X.shape[0]):
-        dist.fill(0.0)
-        for kk in range(k):
-            xk, pk = X[b, kk], P[b, kk]
-            row = WT[kk]
-            for a in range(N):
-                r = xk - row[a]
-                dist[a] += pk * r * r
+        _distances(WT, X[b], P[b], dist)
         # insertion into the sorted list of the best `count` so far; strict < keeps ties in
         # index order
         filled = 0
@@ -156,6 +249,18 @@ def _rank(WT, X, P, index, dist_out):
                 c -= 1
             dist_out[b, c], index[b, c] = dist[a], a
             filled = min(filled + 1, count)
+
+
+@_jit
+def _distances(WT, x, p, dist):
+    """dist[a] = sum_k p_k (x_k - w_ak)^2, summed directly in component order."""
+    dist.fill(0.0)
+    for kk in range(WT.shape[0]):
+        xk, pk = x[kk], p[kk]
+        row = WT[kk]
+        for a in range(dist.shape[0]):
+            r = xk - row[a]
+            dist[a] += pk * r * r
 
 
 @_jit
@@ -483,3 +588,143 @@ def _search(nodes, bary, diff, counts, split, W, W_out, position, starts, X, P, 
         converged_out[b] = converged
         if with_output:
             _copy(work[3], w_out[b])
+
+
+_MATCHED, _EXTRAPOLATED = int(Status.MATCHED), int(Status.EXTRAPOLATED)
+_NEAREST, _NOT_CONVERGED = int(Status.NEAREST), int(Status.NOT_CONVERGED)
+
+
+@_jit
+def _take(F, offset, size):
+    return F[offset:offset + size], offset + size
+
+
+@_jit
+def _complete(F, I, X, P, R):
+    """Start, search, output and fate of every query; the buffers of PreparedCompletion.
+
+    Row b of R: x (d; the given value where p > 0, else w), s* (m), w(s*) (d), cost,
+    iterations, converged, extrapolated, residual, status.
+    """
+    m, n_max, split, k, d, N, N1, N2, T = I[0], I[1], I[2], I[3], I[4], I[5], I[6], I[7], I[8]
+    max_iter, border_shift = I[9], I[10] != 0
+    counts, position = I[11:11 + m], I[11 + m:11 + m + k]
+    xtol, ftol, lambda0, residual_tol, domain_tol = F[0], F[1], F[2], F[3], F[4]
+    o = 5
+    nodes, o = _take(F, o, m * n_max)
+    bary, o = _take(F, o, m * n_max)
+    diff, o = _take(F, o, m * n_max * n_max)
+    W, o = _take(F, o, N2 * k * N1)
+    W_out, o = _take(F, o, N2 * d * N1)
+    coords, o = _take(F, o, m * n_max)
+    start_w, o = _take(F, o, T * k)
+    start_Jt, o = _take(F, o, T * m * k)
+    WT, o = _take(F, o, k * N)
+    low, o = _take(F, o, m)
+    high, o = _take(F, o, m)
+    spans, o = _take(F, o, m)
+    lower, o = _take(F, o, m)
+    upper, o = _take(F, o, m)
+    dom_lo, o = _take(F, o, m)
+    dom_hi, o = _take(F, o, m)
+    nodes, bary = nodes.reshape((m, n_max)), bary.reshape((m, n_max))
+    diff = diff.reshape((m, n_max, n_max))
+    W, W_out = W.reshape((N2, k * N1)), W_out.reshape((N2, d * N1))
+    starts = (coords.reshape((m, n_max)), start_w.reshape((T, k)), start_Jt.reshape((T, m, k)))
+    WT = WT.reshape((k, N))
+    work = _workspace(m, n_max, split, N1, N2, k, d)
+    scratch, w, w_full, Jt = work[0], work[2], work[3], work[4]
+    dist = np.empty(N)
+    s = np.empty(m)
+    shared = P.shape[0] == 1
+    for b in range(X.shape[0]):
+        x, p = X[b], P[0] if shared else P[b]
+        # the start: nearest node (ties to the lower index), shifted off the border
+        # unless the query matches it (psom.search.start_points)
+        _distances(WT, x, p, dist)
+        best = 0
+        for a in range(1, N):
+            if dist[a] < dist[best]:
+                best = a
+        size = 0.0
+        weight = 0.0
+        for kk in range(k):
+            size += p[kk] * x[kk] * x[kk]
+            weight += p[kk]
+        exact = dist[best] <= 1e-13 * (1.0 + size)
+        rest = best
+        for v in range(m - 1, -1, -1):
+            digit = rest % counts[v]
+            rest //= counts[v]
+            t = nodes[v, digit]
+            if border_shift and not exact:
+                if digit == 0:
+                    t += low[v]
+                if digit == counts[v] - 1:
+                    t -= high[v]
+            s[v] = min(max(t, lower[v]), upper[v])
+        cost, its, converged = _lm_query(x, p, s, nodes, bary, diff, counts, split, W, W_out,
+                                         position, starts, spans, lower, upper, max_iter, xtol,
+                                         ftol, lambda0, work, True)
+        # the fate (psom.search.assess, pinned_at_bounds)
+        residual = np.sqrt(cost / weight)
+        extrapolated = False
+        on_face = False
+        finite = True
+        for v in range(m):
+            tol = domain_tol * (dom_hi[v] - dom_lo[v])
+            if s[v] < dom_lo[v] - tol or s[v] > dom_hi[v] + tol:
+                extrapolated = True
+            if s[v] <= lower[v] or s[v] >= upper[v]:
+                on_face = True
+            if not np.isfinite(s[v]):
+                finite = False
+        status = _EXTRAPOLATED if extrapolated else _MATCHED
+        if not residual <= residual_tol:
+            status = _NEAREST
+        if on_face and _pinned(x, p, s, w_full, position, lower, upper, xtol, nodes, bary,
+                               diff, counts, split, W, scratch, w, Jt):
+            status = _NEAREST
+        if not converged or not np.isfinite(cost) or not finite:
+            status = _NOT_CONVERGED
+        row = R[b]
+        for j in range(d):
+            row[j] = w_full[j]
+            row[d + m + j] = w_full[j]
+        for kk in range(k):
+            if p[kk] > 0.0:
+                row[position[kk]] = x[kk]
+        for v in range(m):
+            row[d + v] = s[v]
+        stats = 2 * d + m
+        row[stats] = cost
+        row[stats + 1] = its
+        row[stats + 2] = converged
+        row[stats + 3] = extrapolated
+        row[stats + 4] = residual
+        row[stats + 5] = status
+
+
+@_jit
+def _pinned(x, p, s, w_full, position, lower, upper, xtol, nodes, bary, diff, counts, split, W,
+            scratch, w, Jt):
+    """Whether a face of the search box stopped the search (psom.search.pinned_at_bounds)."""
+    _evaluate(s, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
+    for v in range(s.shape[0]):
+        descent = 0.0
+        curvature = 0.0
+        for kk in range(x.shape[0]):
+            Jp = Jt[v, kk] * p[kk]
+            descent += Jp * (x[kk] - w_full[position[kk]])
+            curvature += Jp * Jt[v, kk]
+        if curvature != 0.0:
+            step = descent / curvature
+        elif descent != 0.0:
+            step = np.inf if descent > 0.0 else -np.inf
+        else:
+            continue  # 0 / 0: no direction
+        span = upper[v] - lower[v]
+        reach = xtol * (span if np.isfinite(span) else 1.0)
+        if (s[v] <= lower[v] and step < -reach) or (s[v] >= upper[v] and step > reach):
+            return True
+    return False

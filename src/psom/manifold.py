@@ -4,20 +4,22 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import os
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .basis import LagrangeBasis
-from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMismatchError,
-                     NonFiniteError, ShapeError)
+from .errors import MetricError, NameMismatchError, NonFiniteError, ShapeError
 from .evaluation import ManifoldEvaluator
 from .nodes import chebyshev, equidistant, resolve_nodes
-from .search import (Completion, SearchOptions, Status, assess, levenberg_marquardt,
-                     pinned_at_bounds, start_points)
+from .search import (Completion, SearchOptions, assess, compiled_engine,
+                     levenberg_marquardt, pinned_at_bounds, start_points, worker_count)
+
+if TYPE_CHECKING:
+    from .mapping import Mapping as PreparedMapping
 
 __all__ = ["PSOM"]
 
@@ -153,6 +155,7 @@ class PSOM:
         self.weights = W
         self._flat = W.reshape(-1, self.d)
         self._evaluators: dict[tuple[int, ...], ManifoldEvaluator] = {}
+        self._prepared: dict[tuple, object] = {}
         span = self._flat.max(axis=0) - self._flat.min(axis=0)
         #: Default metric p_k = (max_a w_ka - min_a w_ka)^-2 (Eq. 8.3); 1 for constant components.
         self.metric_weights = np.where(span > 0, 1.0 / np.where(span > 0, span, 1.0) ** 2, 1.0)
@@ -363,9 +366,7 @@ class PSOM:
                           stacklevel=2)
             metric = weights
         X, P, single = self._query(x, metric)
-        if bounds is not None:
-            options["bounds"] = self._bounds_array(bounds)
-        opts = SearchOptions(**options).validate()
+        opts = self.search_options(bounds=bounds, **options)
         start = None if s0 is None else self._start_points(s0, X.shape[0])
         if restarts != 0:
             from .multistart import complete_with_restarts
@@ -464,7 +465,14 @@ class PSOM:
 
     def _search(self, X, P, start, opts: SearchOptions, single: bool) -> Completion:
         """Start nodes (unless given), LM on the input columns, then all of w(s*)."""
-        workers = (os.cpu_count() or 1) if opts.workers == -1 else opts.workers
+        workers = worker_count(opts.workers)
+        inputs = np.flatnonzero(np.any(P > 0, axis=0))
+        prepared = None if start is not None else self.compiled_completion(inputs, opts)
+        if prepared is not None:
+            Xin = np.ascontiguousarray(np.nan_to_num(X[:, inputs]))
+            Pin = np.ascontiguousarray(P[:, inputs])
+            parallel = workers if X.shape[0] >= 2 * opts.chunk_size else 1
+            return prepared.completion(prepared.run(Xin, Pin, parallel), single)
         if workers > 1 and X.shape[0] >= 2 * opts.chunk_size:
             parts = np.array_split(np.arange(X.shape[0]), workers)
             serial = dataclasses.replace(opts, workers=1)
@@ -475,7 +483,6 @@ class PSOM:
 
             with _single_threaded_blas(), ThreadPoolExecutor(workers) as pool:
                 return Completion.concatenate(list(pool.map(run, parts)))
-        inputs = np.flatnonzero(np.any(P > 0, axis=0))
         spans = self._upper - self._lower
         lower, upper = self.search_box(opts)
         search_ev, output_ev = self._evaluator(inputs), self._evaluator(np.arange(self.d))
@@ -492,16 +499,50 @@ class PSOM:
                                                     upper, opts, output_ev)
         return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
 
-    def mapping(self, inputs: Sequence[str], outputs: Sequence[str], *, strict: bool = False,
-                **options) -> Callable:
-        """A function from an (B, len(inputs)) array to (B, len(outputs)).
+    def compiled_completion(self, inputs, options: SearchOptions):
+        """The completion from the components ``inputs`` prepared for the compiled engine.
 
-        The returned function completes with the default metric on ``inputs``. When some
-        queries do not match (any status but ``Status.MATCHED``) it warns once per call
-        with :class:`ConvergenceWarning`, giving the count of each status, or raises
-        :class:`psom.errors.CompletionError` with ``strict=True``; call it with
-        ``full_output=True`` to get ``(values, Completion)`` (no warning then). The
-        returned arrays are C-contiguous.
+        A :class:`psom.compiled.PreparedCompletion` (cached per component set and options
+        until the weights change), or None where the compiled engine does not run this
+        search (``engine="numpy"``, numba missing, ``hessian="full"``, a subclass with its
+        own evaluation). Part of the internal protocol: :meth:`complete` and
+        :class:`psom.Mapping` use it; subclasses whose search differs return None.
+        """
+        inputs = tuple(int(c) for c in inputs)
+        bounds = None if options.bounds is None else np.asarray(options.bounds, float).tobytes()
+        key = (inputs, options.max_iter, options.xtol, options.ftol, options.lambda0,
+               options.hessian, options.margin, bounds, options.residual_tol,
+               options.border_shift, options.engine)
+        if key in self._prepared:
+            return self._prepared[key]
+        search_ev = self._evaluator(inputs)
+        compiled = compiled_engine(search_ev, options)
+        prepared = None
+        if compiled is not None:
+            node_in = self._flat[:, list(inputs)]
+            # the first evaluation of most queries becomes a look-up; worth its memory
+            # (N (m + 1) k values) for lattices of modest size
+            table = node_in.size * (self.m + 1) <= 2_000_000
+            prepared = compiled.PreparedCompletion(
+                search_ev, self._evaluator(np.arange(self.d)), node_in,
+                self._upper - self._lower, self.search_box(options), self.domain, options,
+                table)
+        if len(self._prepared) > 64:
+            self._prepared.clear()
+        self._prepared[key] = prepared
+        return prepared
+
+    def mapping(self, inputs: Sequence[str], outputs: Sequence[str], *, strict: bool = False,
+                **options) -> "PreparedMapping":
+        """A prepared mapping from values of ``inputs`` to ``outputs``: a :class:`psom.Mapping`.
+
+        It completes with the default metric on ``inputs``, the search options validated
+        and the query-independent work done once, and stays correct when the weights
+        change. When some queries do not match (any status but ``Status.MATCHED``) it
+        warns once per call with :class:`ConvergenceWarning`, giving the count of each
+        status, or raises :class:`psom.errors.CompletionError` with ``strict=True``; call
+        it with ``full_output=True`` to get ``(values, Completion)`` (no warning then).
+        The returned arrays are C-contiguous.
 
         Examples
         --------
@@ -510,39 +551,15 @@ class PSOM:
         >>> inverse([[1.0]])
         array([[0.5]])
         """
-        cols_in = [self._index(n) for n in inputs]
-        cols_out = [self._index(n) for n in outputs]
-        if not cols_in:
-            raise MetricError("a mapping needs at least one input component")
+        from .mapping import Mapping as PreparedMapping
 
-        def apply(values, full_output: bool = False):
-            V = np.asarray(values, dtype=float)
-            single = V.ndim == 1
-            V = np.atleast_2d(V)
-            if V.ndim != 2 or V.shape[1] != len(cols_in):
-                raise ShapeError(f"expected shape (B, {len(cols_in)}) for inputs {list(inputs)}, "
-                                 f"got {np.shape(values)}")
-            if not np.all(np.isfinite(V)):
-                raise NonFiniteError("mapping inputs hold NaN or infinity")
-            X = np.full((V.shape[0], self.d), np.nan)
-            X[:, cols_in] = V
-            result = self.complete(X, **options)
-            out = np.ascontiguousarray(result.x[:, cols_out])
-            failed = {st.name: n for st, n in result.status_counts().items()
-                      if st != Status.MATCHED and n}
-            if failed and (strict or not full_output):
-                message = (f"{sum(failed.values())} of {len(result)} queries did not match ("
-                           + ", ".join(f"{n} {name}" for name, n in failed.items())
-                           + "); call with full_output=True to inspect their status")
-                if strict:
-                    raise CompletionError(message)
-                warnings.warn(message, ConvergenceWarning, stacklevel=2)
-            if single:
-                out, result = out[0], result.single()
-            return (out, result) if full_output else out
+        return PreparedMapping(self, inputs, outputs, strict=strict, **options)
 
-        apply.__name__ = f"map_{'_'.join(map(str, inputs))}_to_{'_'.join(map(str, outputs))}"
-        return apply
+    def search_options(self, *, bounds=None, **options) -> SearchOptions:
+        """Validated :class:`SearchOptions` from keywords; ``bounds`` as for :meth:`complete`."""
+        if bounds is not None:
+            options["bounds"] = self._bounds_array(bounds)
+        return SearchOptions(**options).validate()
 
     # ------------------------------------------------------------------ learning
     def adapt(self, x, weights=None, *, rate, rule: str = "walter", **options):

@@ -9,6 +9,7 @@ iterations cost only what the slow queries need.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import ClassVar
@@ -19,7 +20,8 @@ from scipy.spatial import cKDTree
 from .evaluation import ManifoldEvaluator
 
 __all__ = ["Completion", "SearchOptions", "Status", "assess", "border_shifts", "compiled_engine",
-           "levenberg_marquardt", "pinned_at_bounds", "ranked_nodes", "start_points"]
+           "levenberg_marquardt", "pinned_at_bounds", "ranked_nodes", "start_points",
+           "worker_count"]
 
 #: How far (a fraction of the domain span) s* may lie outside the domain and still count as
 #: inside: the search stops within its step tolerance of a target on the domain border.
@@ -88,9 +90,13 @@ class SearchOptions:
         Size of the working set: queries stream through this many slots (keeps the
         per-iteration arrays in cache).
     workers : int
-        Threads that share a large batch (-1: one per CPU core). Both engines release
-        the GIL (NumPy in its array work, the compiled engine throughout); with
-        threadpoolctl installed, BLAS is kept single-threaded inside each worker.
+        Threads that share a batch of at least ``2 * chunk_size`` queries; -1 (the
+        default): one per CPU core this process may use. Pass 1 where the caller
+        parallelises itself (one completion per process or thread, Dask). Both engines
+        release the GIL (NumPy in its array work, the compiled engine throughout); with
+        threadpoolctl installed, BLAS is kept single-threaded inside each worker. The
+        compiled engine computes every query on its own, so results are bit-identical
+        for any ``workers`` and any batch around a query.
     engine : {"auto", "numpy", "compiled"}
         "compiled" runs each query's whole search as one fused loop compiled with
         numba (optional extra ``psom[fast]``; Gauss-Newton only, several times faster);
@@ -109,7 +115,7 @@ class SearchOptions:
     residual_tol: float = 0.05
     border_shift: bool = True
     chunk_size: int = 1024
-    workers: int = 1
+    workers: int = -1
     engine: str = "auto"
 
     def validate(self) -> "SearchOptions":
@@ -485,6 +491,16 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
         for lo in range(0, B, options.chunk_size):
             w[lo:lo + options.chunk_size] = output.value(out.s[lo:lo + options.chunk_size])
     return out.s, out.cost, out.iterations, out.converged, w
+
+
+def worker_count(workers: int) -> int:
+    """Threads for ``SearchOptions.workers``: -1 is every CPU core this process may use."""
+    if workers != -1:
+        return int(workers)
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on every platform
+        return os.cpu_count() or 1
 
 
 def _compiled_module(engine: str):

@@ -1,0 +1,152 @@
+"""Prepared mappings: a completion from fixed input to fixed output components.
+
+A control loop asks the same question of a model thousands of times: these joint
+angles for that pose. :class:`Mapping` validates the component names and the search
+options once, and keeps the model's prepared completion
+(:meth:`psom.PSOM.compiled_completion`: evaluators, start ranking, search box and the
+compiled entry point), so that answering a query is one compiled call. It follows
+the model: when the weights change (learning, ``adapt``), the next call prepares
+again.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+
+import numpy as np
+
+from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMismatchError,
+                     NonFiniteError, ShapeError)
+from .search import Status, worker_count
+
+__all__ = ["Mapping"]
+
+
+def _check_components(model, names, role: str) -> list[int]:
+    columns = [model._index(n) for n in names]
+    if len(set(columns)) != len(columns):
+        raise NameMismatchError(f"{role} name a component more than once: {list(names)}")
+    return columns
+
+
+class Mapping:
+    """A function from values of ``inputs`` to the completed values of ``outputs``.
+
+    Made by :meth:`psom.PSOM.mapping`. Calling it with an array (B, len(inputs))
+    returns (B, len(outputs)), C-contiguous; one query of shape (len(inputs),) gives
+    (len(outputs),). The completion uses the default metric on the inputs.
+
+    When some queries do not match (any status but ``Status.MATCHED``) a call warns
+    once with :class:`psom.errors.ConvergenceWarning`, giving the count of each
+    status, or raises :class:`psom.errors.CompletionError` with ``strict=True``;
+    ``full_output=True`` returns ``(values, Completion)`` instead (no warning then).
+
+    Parameters
+    ----------
+    model : PSOM
+    inputs, outputs : sequence of str or int
+        Component names (or indices); inputs must not repeat.
+    strict : bool
+        Raise instead of warning when a query does not match.
+    **options
+        Search options as for :meth:`psom.PSOM.complete` (``bounds``, ``max_iter``,
+        ``engine``, ``workers``, ...), validated here once.
+
+    Notes
+    -----
+    With the compiled engine (numba installed, a plain PSOM, Gauss-Newton) a call is
+    one compiled pass over the queries, threads sharing large batches (``workers``);
+    every query is computed on its own, so its answer does not depend on the batch.
+    Otherwise each call runs :meth:`psom.PSOM.complete`.
+
+    Examples
+    --------
+    >>> from psom import PSOM
+    >>> model = PSOM.from_function(lambda q: 2 * q, [(0.0, 1.0)], [3], names=["q", "y"])
+    >>> inverse = model.mapping(["y"], ["q"])
+    >>> inverse([[1.0]])
+    array([[0.5]])
+    >>> inverse([1.5])
+    array([0.75])
+    """
+
+    def __init__(self, model, inputs: Sequence, outputs: Sequence, *, strict: bool = False,
+                 **options) -> None:
+        self.model = model
+        self.inputs, self.outputs = tuple(inputs), tuple(outputs)
+        self._in = _check_components(model, self.inputs, "inputs")
+        self._out = [model._index(n) for n in self.outputs]
+        if not self._in:
+            raise MetricError("a mapping needs at least one input component")
+        self.strict = bool(strict)
+        self._options = options
+        self._opts = model.search_options(**options)
+        self._workers = worker_count(self._opts.workers)
+        # the prepared completion searches the inputs in component order
+        self._order = np.argsort(self._in, kind="stable")
+        self._sorted = not np.any(np.diff(self._in) < 0)
+        self._weights = None
+        self._prepared = None
+        self._metric = None
+
+    def _state(self):
+        """The prepared completion for the model's current weights (None: no compiled path)."""
+        if self._weights is not self.model.weights:
+            columns = np.array(self._in)[self._order]
+            self._prepared = self.model.compiled_completion(columns, self._opts)
+            self._metric = np.ascontiguousarray(self.model.metric_weights[columns][None, :])
+            self._weights = self.model.weights
+        return self._prepared
+
+    def __call__(self, values, full_output: bool = False):
+        V = np.asarray(values, dtype=float)
+        single = V.ndim == 1
+        k = len(self._in)
+        if V.ndim not in (1, 2) or V.shape[-1] != k:
+            raise ShapeError(f"expected shape (B, {k}) or ({k},) for inputs {list(self.inputs)}, "
+                             f"got {np.shape(values)}")
+        if not np.isfinite(V).all():
+            raise NonFiniteError("mapping inputs hold NaN or infinity")
+        V = V.reshape(-1, k)
+        prepared = self._state()
+        if prepared is None:
+            X = np.full((V.shape[0], self.model.d), np.nan)
+            X[:, self._in] = V
+            result = self.model.complete(X, **self._options)
+            out = np.ascontiguousarray(result.x[:, self._out])
+            status = result.status
+        else:
+            x = np.ascontiguousarray(V if self._sorted else V[:, self._order])
+            parallel = self._workers if V.shape[0] >= 2 * self._opts.chunk_size else 1
+            rows = prepared.run(x, self._metric, parallel)
+            out = rows.take(self._out, axis=1)  # a new C-contiguous array
+            status = rows[:, prepared.width - 1]
+            result = None
+        if status.any() and (self.strict or not full_output):
+            self._report(status)
+        if not full_output:
+            return out[0] if single else out
+        if result is None:
+            return (out[0], prepared.completion(rows, True)) if single else \
+                (out, prepared.completion(rows, False))
+        return (out[0], result.single()) if single else (out, result)
+
+    def _report(self, status: np.ndarray) -> None:
+        """Warn (or raise, if strict) with the count of each status but MATCHED."""
+        counts = np.bincount(status.astype(np.intp), minlength=len(Status))
+        failed = {st.name: int(counts[st]) for st in Status if st != Status.MATCHED and counts[st]}
+        message = (f"{sum(failed.values())} of {status.size} queries did not match ("
+                   + ", ".join(f"{n} {name}" for name, n in failed.items())
+                   + "); call with full_output=True to inspect their status")
+        if self.strict:
+            raise CompletionError(message)
+        warnings.warn(message, ConvergenceWarning, stacklevel=3)
+
+    @property
+    def __name__(self) -> str:
+        return (f"map_{'_'.join(map(str, self.inputs))}_to_"
+                f"{'_'.join(map(str, self.outputs))}")
+
+    def __repr__(self) -> str:
+        return f"Mapping({list(self.inputs)} -> {list(self.outputs)}, model={self.model!r})"

@@ -1,0 +1,113 @@
+"""Prepared mappings (psom.Mapping): same answers as complete, one prepared state per weights."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+import psom
+from psom import CompletionError, ConvergenceWarning, Mapping, PSOM, Status
+from psom.errors import NameMismatchError
+
+ENGINES = ["numpy"] + (["compiled"] if psom.search._compiled_module("auto") else [])
+
+
+def arm(q):
+    """A planar two-link arm: joint angles to the hand position."""
+    return np.stack([np.cos(q[:, 0]) + 0.8 * np.cos(q[:, 0] + q[:, 1]),
+                     np.sin(q[:, 0]) + 0.8 * np.sin(q[:, 0] + q[:, 1])], axis=1)
+
+
+@pytest.fixture
+def model():
+    return PSOM.from_function(arm, [(0.2, 1.4), (0.5, 2.0)], [5, 5], spacing="chebyshev",
+                              names=["q1", "q2", "x", "y"])
+
+
+def queries(n, seed=0):
+    rng = np.random.default_rng(seed)
+    q = np.stack([rng.uniform(0.3, 1.3, n), rng.uniform(0.6, 1.9, n)], axis=1)
+    return q, arm(q)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_mapping_answers_what_complete_answers(model, engine):
+    q, xy = queries(300)
+    ik = model.mapping(["x", "y"], ["q2", "q1", "x"], engine=engine)
+    assert isinstance(ik, Mapping)
+    values, result = ik(xy, full_output=True)
+    want = model.complete(np.c_[np.full((300, 2), np.nan), xy], engine=engine)
+    np.testing.assert_array_equal(values, want.x[:, [1, 0, 2]])
+    for field in want._fields:
+        np.testing.assert_array_equal(getattr(result, field), getattr(want, field))
+    np.testing.assert_allclose(values[:, [1, 0]], q, atol=1e-3)
+    assert values.flags["C_CONTIGUOUS"]
+    single, one = ik(xy[7], full_output=True)
+    np.testing.assert_array_equal(single, values[7])
+    assert single.shape == (3,) and one.status is Status.MATCHED
+    assert float(one.cost) == result.cost[7]
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_inputs_in_any_order(model, engine):
+    _, xy = queries(50, seed=1)
+    forward = model.mapping(["x", "y"], ["q1", "q2"], engine=engine)(xy)
+    backward = model.mapping(["y", "x"], ["q1", "q2"], engine=engine)(xy[:, ::-1])
+    np.testing.assert_array_equal(backward, forward)
+
+
+def test_mapping_follows_the_weights_when_they_change(model):
+    q, xy = queries(40, seed=2)
+    ik = model.mapping(["x", "y"], ["q1", "q2"])
+    before = ik(xy)
+    # learning moves every reference vector: the mapping must answer for the new weights
+    model.adapt(np.c_[q, 1.1 * xy], rate=0.5)
+    fresh = model.mapping(["x", "y"], ["q1", "q2"])
+    np.testing.assert_array_equal(ik(xy), fresh(xy))
+    assert not np.array_equal(ik(xy), before)
+
+
+def test_threads_and_batches_do_not_change_an_answer(model):
+    _, xy = queries(5000, seed=3)
+    one = model.mapping(["x", "y"], ["q1", "q2"], workers=1)(xy)
+    every = model.mapping(["x", "y"], ["q1", "q2"])(xy)  # default: all cores
+    two = model.mapping(["x", "y"], ["q1", "q2"], workers=2)(xy)
+    np.testing.assert_array_equal(every, one)
+    np.testing.assert_array_equal(two, one)
+    ik = model.mapping(["x", "y"], ["q1", "q2"])
+    singles = np.array([ik(v) for v in xy[:20]])
+    np.testing.assert_array_equal(singles, one[:20])
+
+
+def test_status_counts_warn_and_strict_raises(model):
+    _, xy = queries(3, seed=4)
+    xy[0] = [5.0, 0.0]  # out of reach
+    ik = model.mapping(["x", "y"], ["q1", "q2"])
+    with pytest.warns(ConvergenceWarning, match="1 of 3 queries did not match .1 NEAREST"):
+        ik(xy)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        values, result = ik(xy, full_output=True)
+    assert list(result.status) == [Status.NEAREST, Status.MATCHED, Status.MATCHED]
+    with pytest.raises(CompletionError, match="1 NEAREST"):
+        model.mapping(["x", "y"], ["q1", "q2"], strict=True)(xy)
+
+
+def test_local_psom_mappings_run_its_own_search():
+    local = psom.LocalPSOM.from_function(arm, [(0.2, 1.4), (0.5, 2.0)], [7, 7], subgrid=3,
+                                         names=["q1", "q2", "x", "y"])
+    q, xy = queries(30, seed=5)
+    got = local.mapping(["x", "y"], ["q1", "q2"])(xy)
+    want = local.complete(np.c_[np.full((30, 2), np.nan), xy]).x[:, :2]
+    np.testing.assert_array_equal(got, want)
+
+
+def test_options_and_components_are_checked_once(model):
+    with pytest.raises(NameMismatchError, match="more than once"):
+        model.mapping(["x", "x"], ["q1"])
+    with pytest.raises(ValueError, match="max_iter"):
+        model.mapping(["x", "y"], ["q1"], max_iter=0)
+    bounded = model.mapping(["x", "y"], ["q1", "q2"], bounds={"q1": (0.2, 0.5)})
+    _, xy = queries(10, seed=6)
+    values, result = bounded(xy, full_output=True)
+    assert np.all(values[:, 0] <= 0.5) and np.any(result.status == Status.NEAREST)
