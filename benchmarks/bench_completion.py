@@ -1,26 +1,36 @@
-"""Batched completion speed on the 6-DOF Puma 3^6 Chebyshev PSOM (issue 2, Performance).
+"""Completion speed on the 6-DOF Puma 3^6 Chebyshev PSOM (issue 15), side by side in one run.
 
-Prints, measured side by side in one run, for the NumPy engine and (when numba is
-installed) the compiled engine:
-- completions per second for a batch of 10,000 inverse-kinematics queries
-  (9 input components: position, approach and normal vectors), mean LM iterations;
+Prints, for the NumPy engine and (when numba is installed) the compiled engine:
+- completions per second for a batch of inverse-kinematics queries (9 input components:
+  position, approach and normal vectors) with ``workers=1`` and with the default (every
+  core), the mean LM iterations, the share of matched queries and the position error
+  after the true forward kinematics (the accuracy must not drop with speed);
 - the flop rate those completions achieve, as a fraction of this machine's float64 GEMM
   rate (2000 x 2000 matmul, all cores) measured in the same run;
-- the speed-up over a naive per-query ``scipy.optimize.least_squares`` completion on the
-  same PSOM (same residuals, same Jacobian from the model);
-- the single-query latency.
+- the single-query latency through ``model.complete`` and through a prepared
+  ``model.mapping`` (median over queries);
+- the Robotics Toolbox's compiled ``ETS.ik_LM`` on Puma 560 poses (its own model, cold
+  start), when roboticstoolbox is installed: latency, iterations, success, error;
+- the speed-up over a naive per-query ``scipy.optimize.least_squares`` completion.
 
-Run: ``python benchmarks/bench_completion.py [--batch 10000] [--repeat 3]``
+Timings on a shared machine are noisy: compare the ratios printed from one run, and run
+it several times. Run: ``python benchmarks/bench_completion.py [--batch 10000] [--repeat 3]``
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
+import sys
+import tempfile
 import time
+import warnings
 
 import numpy as np
 from scipy.optimize import least_squares
 
+from psom.search import start_points, worker_count
 from psom.tasks.puma import inverse_6dof_problem
 
 
@@ -58,7 +68,6 @@ def flops_needed(model, result, inputs: int) -> float:
 def naive_completion(model, x, p, inputs):
     """Per-query scipy least_squares from the same start node: the baseline."""
     root = np.sqrt(p[inputs])
-    from psom.search import start_points
     s0 = start_points(model._flat[:, inputs], x[None, inputs], p[None, inputs], model.nodes)[0]
 
     def residual(s):
@@ -70,12 +79,80 @@ def naive_completion(model, x, p, inputs):
     return least_squares(residual, s0, jac=jac, method="lm", xtol=1e-6).x
 
 
+def median_latency(f, count: int) -> float:
+    times = []
+    for b in range(count):
+        t = time.perf_counter()
+        f(b)
+        times.append(time.perf_counter() - t)
+    return float(np.median(times))
+
+
+def toolbox_ik(problem, count: int, rng):
+    """roboticstoolbox's C++ ETS.ik_LM on Puma 560 poses from the book's joint ranges, or None.
+
+    Returns the median latency (s), mean iterations, success share and the position errors (mm)
+    of its answers after its own forward kinematics."""
+    try:
+        import roboticstoolbox as rtb
+    except ImportError:
+        return None
+    ets = rtb.models.ETS.Puma560().ets()
+    poses = [ets.fkine(q).A for q in problem.sample_angles(count, rng)]
+    ets.ik_LM(poses[0])  # warm
+    answers = []
+    times = []
+    for T in poses:
+        t = time.perf_counter()
+        answers.append(ets.ik_LM(T))
+        times.append(time.perf_counter() - t)
+    errors = np.array([1000.0 * np.linalg.norm(ets.fkine(a[0]).A[:3, 3] - T[:3, 3])
+                       for a, T in zip(answers, poses)])
+    return (float(np.median(times)), float(np.mean([a[2] for a in answers])),
+            float(np.mean([bool(a[1]) for a in answers])), errors)
+
+
+_FIRST_CALL = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+from psom.tasks.puma import inverse_6dof_problem
+model, problem = inverse_6dof_problem(3, "chebyshev")
+x = problem.queries(problem.sample_angles(1, np.random.default_rng(0)))[0]
+t1 = time.perf_counter()
+model.complete(x, engine="compiled")
+t2 = time.perf_counter()
+model.complete(x, engine="compiled")
+print(t2 - t1, time.perf_counter() - t2, t1 - t0)
+"""
+
+
+def cold_start() -> tuple[list[float], list[float]]:
+    """Seconds of the first compiled completion in fresh processes: with an empty numba cache
+    (the compilation), then twice with the cache it wrote (the first call of a process)."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        runs = [subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, check=True,
+                               capture_output=True, text=True).stdout.split()
+                for _ in range(3)]
+    return [float(r[0]) for r in runs[:1]], [float(r[0]) for r in runs[1:]]
+
+
+def accuracy(problem, result, X) -> str:
+    err = problem.position_error(problem.angles(result.x), X)
+    return (f"matched {np.mean(result.success):.2%}, position error mean {err.mean():.2f} / "
+            f"99th pct {np.percentile(err, 99):.1f} / max {err.max():.1f} mm")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batch", type=int, default=10_000)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--singles", type=int, default=500, help="queries for the latencies")
     parser.add_argument("--naive", type=int, default=200, help="queries for the naive baseline")
+    parser.add_argument("--no-cold", action="store_true", help="skip the cold-start runs")
     args = parser.parse_args()
+    warnings.simplefilter("ignore")  # status warnings of single unmatched queries
 
     model, problem = inverse_6dof_problem(3, "chebyshev")
     rng = np.random.default_rng(0)
@@ -83,6 +160,7 @@ def main() -> None:
     X = problem.queries(q)
     P = np.where(np.isnan(X), 0.0, model.metric_weights)
     inputs = np.flatnonzero(P[0] > 0)
+    V = np.ascontiguousarray(X[:, inputs])
 
     try:
         import numba  # noqa: F401
@@ -90,11 +168,12 @@ def main() -> None:
         engines = ["numpy", "compiled"]
     except ImportError:
         engines = ["numpy"]
-    runs = [(engine, workers) for engine in engines for workers in (1, 2)]
+    cores = worker_count(-1)
+    runs = [(engine, workers) for engine in engines for workers in (1, -1)]
     times: dict = {run: [] for run in runs}
     results = {}
     for engine in engines:
-        model.complete(X, engine=engine)  # warm caches (and the compiled kernels)
+        model.complete(X[:3000], engine=engine)  # warm caches (and the compiled kernels)
     for _ in range(args.repeat):
         for engine, workers in runs:
             t = time.perf_counter()
@@ -104,41 +183,57 @@ def main() -> None:
 
     latency = {}
     for engine in engines:
-        singles = []
-        for b in range(200):
-            t = time.perf_counter()
-            model.complete(X[b], engine=engine)
-            singles.append(time.perf_counter() - t)
-        latency[engine] = float(np.median(singles))
+        count = args.singles if engine == "compiled" else args.singles // 5
+        ik = model.mapping(problem.feature_names, problem.angle_names, engine=engine)
+        ik(V[0])
+        model.complete(X[0], engine=engine)
+        latency[engine] = (median_latency(lambda b: model.complete(X[b], engine=engine), count),
+                           median_latency(lambda b: ik(V[b]), count))
+    toolbox = toolbox_ik(problem, min(args.singles, 300), np.random.default_rng(1))
 
     t = time.perf_counter()
     naive_s = np.array([naive_completion(model, X[b], P[b], inputs) for b in range(args.naive)])
     naive_rate = args.naive / (time.perf_counter() - t)
 
     print(f"model: 3^6 Chebyshev Puma PSOM, d = {model.d}, {inputs.size} input components, "
-          f"batch {args.batch}, best of {args.repeat}")
+          f"batch {args.batch}, {cores} cores, runs of {args.repeat}")
     print(f"float64 GEMM 2000x2000: {peak / 1e9:.1f} GFLOP/s; naive per-query least_squares: "
           f"{naive_rate:,.0f} completions/s")
     for engine in engines:
         result = results[engine]
-        err = problem.position_error(problem.angles(result.x), X)
         flops = flops_needed(model, result, inputs.size)
         agree = np.abs(naive_s - result.s[:args.naive]).max()
-        print(f"{engine} engine: mean LM iterations {result.iterations.mean():.2f}, converged "
-              f"{result.converged.mean():.2%}, mean position error {err.mean():.1f} mm, "
-              f"{flops / args.batch / 1e6:.3f} MFLOP per completion, "
-              f"max |s - s_naive| {agree:.1e}")
-        for workers in (1, 2):
+        print(f"{engine} engine: mean LM iterations {result.iterations.mean():.2f}, "
+              f"{accuracy(problem, result, X)}, {flops / args.batch / 1e6:.3f} MFLOP per "
+              f"completion, max |s - s_naive| {agree:.1e}")
+        for workers in (1, -1):
             best = min(times[engine, workers])
             rate = args.batch / best
-            print(f"  workers={workers}: {rate:,.0f} completions/s "
-                  f"({', '.join(f'{t:.3f}' for t in times[engine, workers])} s), "
+            label = "workers=1" if workers == 1 else f"default ({cores} workers)"
+            print(f"  {label}: {rate:,.0f} completions/s "
+                  f"({', '.join(f'{args.batch / t:,.0f}' for t in times[engine, workers])}), "
                   f"{flops / best / 1e9:.1f} GFLOP/s = {flops / best / peak:.1%} of GEMM, "
                   f"{rate / naive_rate:,.0f}x naive")
-        print(f"  single-query latency (median of 200): {latency[engine] * 1e3:.3f} ms")
+        single, mapped = latency[engine]
+        print(f"  single query (median): complete {single * 1e6:.1f} us, "
+              f"prepared mapping {mapped * 1e6:.1f} us")
     if len(engines) == 2:
         ratio = min(times["numpy", 1]) / min(times["compiled", 1])
         print(f"compiled / numpy engine, workers=1: {ratio:.2f}x")
+    if "compiled" in engines and not args.no_cold:
+        compile_s, first_s = cold_start()
+        print(f"cold start (fresh processes): first compiled completion with an empty numba "
+              f"cache {compile_s[0]:.2f} s (compilation); with the cache "
+              f"{', '.join(f'{t:.3f}' for t in first_s)} s")
+    if toolbox is None:
+        print("roboticstoolbox not installed: no ik_LM comparison")
+    else:
+        seconds, iterations, success, errors = toolbox
+        mapped = latency[engines[-1]][1]
+        print(f"roboticstoolbox ETS.ik_LM (Puma 560, exact model, cold start): "
+              f"{seconds * 1e6:.1f} us median, {iterations:.1f} iterations, success "
+              f"{success:.1%}, position error max {errors.max():.2g} mm; prepared mapping / "
+              f"ik_LM = {mapped / seconds:.2f}")
 
 
 if __name__ == "__main__":
