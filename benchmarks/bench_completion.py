@@ -106,10 +106,10 @@ def toolbox_ik(problem, count: int, rng):
         t = time.perf_counter()
         answers.append(ets.ik_LM(T))
         times.append(time.perf_counter() - t)
-    errors = np.array([1000.0 * np.linalg.norm(ets.fkine(a[0]).A[:3, 3] - T[:3, 3])
+    errors = np.array([1000.0 * np.linalg.norm(ets.fkine(a.q).A[:3, 3] - T[:3, 3])
                        for a, T in zip(answers, poses)])
-    return (float(np.median(times)), float(np.mean([a[2] for a in answers])),
-            float(np.mean([bool(a[1]) for a in answers])), errors)
+    return (float(np.median(times)), float(np.mean([a.iterations for a in answers])),
+            float(np.mean([bool(a.success) for a in answers])), errors)
 
 
 _FIRST_CALL = """

@@ -145,11 +145,24 @@ def test_engine_option_is_validated():
         SearchOptions(engine="fortran").validate()
     with pytest.raises(ValueError, match="Gauss-Newton search only"):
         SearchOptions(engine="compiled", hessian="full").validate()
-    local = psom.LocalPSOM(random_model((5, 5), 3, seed=1).weights, subgrid=3)
-    with pytest.raises(ValueError, match="does not handle"):
-        local.complete([0.5, 0.5, np.nan], engine="compiled")
+    model = random_model((4, 4), 3, seed=1)
+    x = np.array([0.5, 0.5, np.nan])
     # "auto" falls back to NumPy where the compiled engine does not apply
-    local.complete([0.5, 0.5, np.nan])
+    np.testing.assert_array_equal(model.complete(x, hessian="full").s,
+                                  model.complete(x, hessian="full", engine="numpy").s)
+
+
+@pytest.mark.parametrize("subgrid, selection", [(3, "centred"), (2, "shift"), (4, "shift"),
+                                                (3, "lower"), (3, "upper")])
+def test_engines_agree_on_local_psoms(subgrid, selection):
+    base = random_model((7, 6, 5), 6, seed=13)
+    local = psom.LocalPSOM(base.weights, base.nodes, subgrid=subgrid, selection=selection)
+    rng = np.random.default_rng(14)
+    S = np.stack([rng.uniform(a[0], a[-1], 150) for a in local.nodes], axis=1)
+    X = np.concatenate([np.full((150, 3), np.nan), base(S)[:, 3:]], axis=1)
+    a, b = agree(local, X, rtol=1e-8)
+    assert a.success.sum() >= 30  # the comparison covers matched answers
+    agree(local, X[:40], s0=S[:40] + 0.05, rtol=1e-8)  # windows selected from s0
 
 
 def test_auto_falls_back_to_numpy_without_numba(monkeypatch):

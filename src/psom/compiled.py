@@ -26,7 +26,8 @@ import numpy as np
 from .evaluation import ManifoldEvaluator
 from .search import DOMAIN_TOLERANCE, Completion, Status, border_shifts
 
-__all__ = ["PreparedCompletion", "levenberg_marquardt", "ranked_nodes", "supports"]
+__all__ = ["PreparedCompletion", "levenberg_marquardt", "local_search", "ranked_nodes",
+           "supports"]
 
 
 def supports(evaluator, options) -> bool:
@@ -51,29 +52,35 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
                         s0: np.ndarray, spans: np.ndarray, lower: np.ndarray,
                         upper: np.ndarray, options, output: ManifoldEvaluator | None = None):
     """Same contract as :func:`psom.search.levenberg_marquardt` (Gauss-Newton only)."""
-    nodes, bary, diff, counts, split = _basis_tables(evaluator)
+    if output is not None and not set(evaluator.columns.tolist()) <= set(output.columns.tolist()):
+        raise ValueError("the output components must include the searched ones")
     B = s0.shape[0]
-    s = np.clip(s0, lower, upper)
-    cost = np.empty(B)
-    iterations = np.zeros(B, dtype=np.int64)
-    converged = np.zeros(B, dtype=np.bool_)
-    if output is None:
-        W_out, position, w = evaluator._w2, np.arange(evaluator.k), np.empty((0, evaluator.k))
-    else:
-        where = {int(c): i for i, c in enumerate(output.columns)}
-        if not all(int(c) in where for c in evaluator.columns):
-            raise ValueError("the output components must include the searched ones")
-        W_out = output._w2
-        position = np.array([where[int(c)] for c in evaluator.columns], dtype=np.int64)
-        w = np.empty((B, output.k))
-    starts = _start_table(evaluator, options.border_shift, build=B >= evaluator.g1.size
-                          * evaluator.g2.size)
-    _search(nodes, bary, diff, counts, split, evaluator._w2, W_out, position, starts, _c(x),
-            _c(p), s, _c(spans), _c(lower), _c(upper), int(options.max_iter),
-            float(options.xtol), float(options.ftol), float(options.lambda0), cost, iterations,
-            converged, w)
-    return s, cost, iterations.astype(np.intp), converged, (None if output is None else w)
+    table = B >= evaluator.g1.size * evaluator.g2.size or \
+        options.border_shift in _start_tables.get(evaluator, {})
+    key = (None if output is None else id(output), _c(spans).tobytes(), _c(lower).tobytes(),
+           _c(upper).tobytes(), int(options.max_iter), float(options.xtol),
+           float(options.ftol), float(options.lambda0), bool(options.border_shift), table)
+    searches = _prepared_searches.setdefault(evaluator, {})
+    found = searches.get(key)
+    if found is None or found[0] is not output:
+        if len(searches) > 16:
+            searches.clear()
+        box = (_c(lower), _c(upper))
+        found = output, PreparedCompletion(evaluator, evaluator if output is None else output,
+                                           np.empty((0, evaluator.k)), _c(spans), box,
+                                           np.stack(box, axis=1), options, table)
+        searches[key] = found
+    prepared = found[1]
+    rows = prepared.run(_c(x), _c(p), s0=s0)
+    d, m = prepared.d, prepared.m
+    stats = rows[:, 2 * d + m:]
+    w = None if output is None else np.ascontiguousarray(rows[:, d + m:2 * d + m])
+    return (np.ascontiguousarray(rows[:, d:d + m]), stats[:, 0].copy(),
+            stats[:, 1].astype(np.intp), stats[:, 2] != 0, w)
 
+
+#: PreparedCompletion of levenberg_marquardt calls, per evaluator
+_prepared_searches: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 class PreparedCompletion:
     """A completion with everything that does not depend on the query prepared once.
@@ -133,15 +140,19 @@ class PreparedCompletion:
         converged, extrapolated, residual, status."""
         return 2 * self.d + self.m + 6
 
-    def run(self, x: np.ndarray, p: np.ndarray, workers: int = 1) -> np.ndarray:
+    def run(self, x: np.ndarray, p: np.ndarray, workers: int = 1,
+            s0: np.ndarray | None = None) -> np.ndarray:
         """Complete the queries x (B, k) with metric p (B, k), or (1, k) shared by all.
 
         Both C-contiguous float64, NaN-free. With ``workers`` > 1 that many threads
         share the batch (the compiled code releases the GIL); the rows are the same.
-        Returns an array (B, ``width``).
+        ``s0`` (B, m): start points, for a completion prepared without node weights
+        (the plain search of :func:`levenberg_marquardt`). Returns an array (B, ``width``).
         """
         B = x.shape[0]
         out = np.empty((B, self.width))
+        if s0 is not None:
+            out[:, self.d:self.d + self.m] = s0
         if workers <= 1 or B < 2 * workers:
             _complete(self._floats, self._ints, x, p, out)
             return out
@@ -171,6 +182,70 @@ class PreparedCompletion:
                           np.ascontiguousarray(rows[:, d + m:2 * d + m]), stats[:, 0].copy(),
                           stats[:, 1].astype(np.intp), stats[:, 2] != 0, stats[:, 3] != 0,
                           stats[:, 4].copy(), stats[:, 5].astype(np.int8))
+
+
+#: Window selection rules of psom.local as codes of the compiled search.
+_SELECTIONS = {"centred": 0, "shift": 1, "lower": 2, "upper": 3}
+
+
+def local_search(node_weights: np.ndarray, window_bases, window_offsets: np.ndarray,
+                 strides: np.ndarray, selection: str, rounds: int, x: np.ndarray, p: np.ndarray,
+                 s0: np.ndarray, windows: np.ndarray, spans: np.ndarray, lower: np.ndarray,
+                 upper: np.ndarray, options):
+    """The Local-PSOM search (psom.local) compiled: each query's window, LM and re-selection.
+
+    Parameters
+    ----------
+    node_weights : ndarray, shape (N, k)
+        Reference vectors of the searched components, whole lattice in C order.
+    window_bases : sequence of m SlidingLagrangeBasis
+    window_offsets : ndarray of int, shape (n'^m,)
+        Flat lattice offsets of the window's nodes from its first node, C order.
+    strides : ndarray of int, shape (m,)
+    selection : {"centred", "shift", "lower", "upper"}
+    rounds : int
+        Searches per query at most (a window move is followed by a new search).
+    x, p : ndarray, shape (B, k)
+    s0 : ndarray, shape (B, m)
+    windows : ndarray of int, shape (B, m)
+        First node of each query's window per axis.
+    spans, lower, upper : ndarray, shape (m,)
+    options : SearchOptions
+
+    Returns
+    -------
+    s (B, m), windows (B, m), cost (B,), iterations (B,), converged (B,): as the NumPy
+    loop of ``LocalPSOM._search`` (converged is False where the window still moved after
+    the last round).
+    """
+    m = len(window_bases)
+    widths = np.array([b.n for b in window_bases], dtype=np.int64)
+    split = (m + 1) // 2  # the axis groups of psom.evaluation
+    n_max, c_max = int(widths.max()), max(b.count for b in window_bases)
+    win_nodes = np.zeros((m, c_max, n_max))
+    win_bary = np.zeros((m, c_max, n_max))
+    win_diff = np.zeros((m, c_max, n_max, n_max))
+    axes = np.full((m, max(b.nodes.size for b in window_bases)), np.inf)
+    for v, b in enumerate(window_bases):
+        win_nodes[v, :b.count, :b.n] = b.window_nodes
+        win_bary[v, :b.count, :b.n] = b.bary_weights
+        win_diff[v, :b.count, :b.n, :b.n] = b._derivative_maps[0]
+        axes[v, :b.nodes.size] = b.nodes
+    sizes = np.array([b.nodes.size for b in window_bases], dtype=np.int64)
+    N1 = int(np.prod(widths[:split]))
+    # offsets2[a2, a1]: group-2 node a2 and group-1 node a1 of the window (C order each)
+    offsets2 = np.ascontiguousarray(window_offsets.reshape(N1, -1).T).astype(np.int64)
+    s = np.array(s0, dtype=float)
+    windows = np.array(windows, dtype=np.int64)
+    B = s.shape[0]
+    cost = np.empty(B)
+    iterations = np.zeros(B, dtype=np.int64)
+    converged = np.zeros(B, dtype=np.bool_)
+    _local(_c(node_weights), offsets2, axes, sizes, widths, win_nodes, win_bary, win_diff, split,
+           strides.astype(np.int64), _SELECTIONS[selection], int(rounds), _c(x), _c(p), s,
+           windows, _c(spans), _c(lower), _c(upper), int(options.max_iter), float(options.xtol),
+           float(options.ftol), float(options.lambda0), cost, iterations, converged)
+    return s, windows.astype(np.intp), cost, iterations.astype(np.intp), converged
 
 
 _start_tables: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -559,36 +634,6 @@ def _lm_query(x, p, s, nodes, bary, diff, counts, split, W, W_out, position, sta
     return cost, its, converged
 
 
-@_jit
-def _search(nodes, bary, diff, counts, split, W, W_out, position, starts, X, P, S, spans, lower,
-            upper, max_iter, xtol, ftol, lambda0, cost_out, iterations_out, converged_out,
-            w_out):
-    """Levenberg-Marquardt for every query in turn; writes S (in place) and the outcome.
-
-    With ``w_out`` of B rows, w(s*) in the output components (``W_out``) goes there;
-    ``position[kk]`` is searched component kk's place among them. ``starts`` is the
-    table of :func:`_start_table`.
-    """
-    B, m = S.shape
-    N1 = 1
-    for v in range(split):
-        N1 *= counts[v]
-    work = _workspace(m, nodes.shape[1], split, N1, W.shape[0], X.shape[1],
-                      W_out.shape[1] // N1)
-    s = np.empty(m)
-    with_output = w_out.shape[0] == B
-    for b in range(B):
-        _copy(S[b], s)
-        cost, its, converged = _lm_query(X[b], P[b], s, nodes, bary, diff, counts, split, W,
-                                         W_out, position, starts, spans, lower, upper, max_iter,
-                                         xtol, ftol, lambda0, work, with_output)
-        _copy(s, S[b])
-        cost_out[b] = cost
-        iterations_out[b] = its
-        converged_out[b] = converged
-        if with_output:
-            _copy(work[3], w_out[b])
-
 
 _MATCHED, _EXTRAPOLATED = int(Status.MATCHED), int(Status.EXTRAPOLATED)
 _NEAREST, _NOT_CONVERGED = int(Status.NEAREST), int(Status.NOT_CONVERGED)
@@ -639,30 +684,14 @@ def _complete(F, I, X, P, R):
     shared = P.shape[0] == 1
     for b in range(X.shape[0]):
         x, p = X[b], P[0] if shared else P[b]
-        # the start: nearest node (ties to the lower index), shifted off the border
-        # unless the query matches it (psom.search.start_points)
-        _distances(WT, x, p, dist)
-        best = 0
-        for a in range(1, N):
-            if dist[a] < dist[best]:
-                best = a
-        size = 0.0
         weight = 0.0
         for kk in range(k):
-            size += p[kk] * x[kk] * x[kk]
             weight += p[kk]
-        exact = dist[best] <= 1e-13 * (1.0 + size)
-        rest = best
-        for v in range(m - 1, -1, -1):
-            digit = rest % counts[v]
-            rest //= counts[v]
-            t = nodes[v, digit]
-            if border_shift and not exact:
-                if digit == 0:
-                    t += low[v]
-                if digit == counts[v] - 1:
-                    t -= high[v]
-            s[v] = min(max(t, lower[v]), upper[v])
+        if N == 0:  # no node weights: the start points are given in the rows
+            for v in range(m):
+                s[v] = min(max(R[b, d + v], lower[v]), upper[v])
+        else:
+            _start(WT, x, p, nodes, counts, low, high, border_shift, lower, upper, dist, s)
         cost, its, converged = _lm_query(x, p, s, nodes, bary, diff, counts, split, W, W_out,
                                          position, starts, spans, lower, upper, max_iter, xtol,
                                          ftol, lambda0, work, True)
@@ -706,6 +735,32 @@ def _complete(F, I, X, P, R):
 
 
 @_jit
+def _start(WT, x, p, nodes, counts, low, high, border_shift, lower, upper, dist, s):
+    """The nearest node (ties to the lower index), shifted off the border unless the query
+    matches it, in the search box (psom.search.start_points)."""
+    _distances(WT, x, p, dist)
+    best = 0
+    for a in range(1, dist.shape[0]):
+        if dist[a] < dist[best]:
+            best = a
+    size = 0.0
+    for kk in range(x.shape[0]):
+        size += p[kk] * x[kk] * x[kk]
+    exact = dist[best] <= 1e-13 * (1.0 + size)
+    rest = best
+    for v in range(s.shape[0] - 1, -1, -1):
+        digit = rest % counts[v]
+        rest //= counts[v]
+        t = nodes[v, digit]
+        if border_shift and not exact:
+            if digit == 0:
+                t += low[v]
+            if digit == counts[v] - 1:
+                t -= high[v]
+        s[v] = min(max(t, lower[v]), upper[v])
+
+
+@_jit
 def _pinned(x, p, s, w_full, position, lower, upper, xtol, nodes, bary, diff, counts, split, W,
             scratch, w, Jt):
     """Whether a face of the search box stopped the search (psom.search.pinned_at_bounds)."""
@@ -728,3 +783,100 @@ def _pinned(x, p, s, w_full, position, lower, upper, xtol, nodes, bary, diff, co
         if (s[v] <= lower[v] and step < -reach) or (s[v] >= upper[v] and step > reach):
             return True
     return False
+
+
+@_jit
+def _window_start(t, axis, n, width, selection):
+    """First node of the window that the selection rule assigns to t on one axis
+    (LocalPSOM._windows_from_s)."""
+    if selection == 0:  # centred on the nearest node
+        j = 0
+        while j < n and axis[j] < t:  # searchsorted, side "left"
+            j += 1
+        j = min(max(j, 1), n - 1)
+        nearest = j - 1 if t - axis[j - 1] < axis[j] - t else j
+        start = nearest - (width - 1) // 2
+    else:  # around the node interval that holds t
+        j = 0
+        while j < n and axis[j] <= t:  # searchsorted, side "right"
+            j += 1
+        interval = min(max(j - 1, 0), n - 2)
+        if selection == 1:
+            below = width // 2 - 1
+        elif selection == 2:
+            below = (width - 1) // 2
+        else:
+            below = (width - 3) // 2
+        start = interval - below
+    return min(max(start, 0), n - width)
+
+
+@_jit
+def _local(flat, offsets2, axes, sizes, widths, win_nodes, win_bary, win_diff, split, strides,
+           selection, rounds, X, P, S, windows, spans, lower, upper, max_iter, xtol, ftol,
+           lambda0, cost_out, iterations_out, converged_out):
+    """LM on each query's window, then (interval rules) move the window one node towards s*
+    and search again from s* clipped into it, until the window holds s*."""
+    B, m = S.shape
+    k = X.shape[1]
+    n_max = win_nodes.shape[2]
+    N2, N1 = offsets2.shape
+    nodes = np.zeros((m, n_max))
+    bary = np.zeros((m, n_max))
+    diff = np.zeros((m, n_max, n_max))
+    W = np.empty((N2, k * N1))
+    position = np.arange(k)
+    starts = (np.full((m, n_max), np.nan), np.empty((0, k)), np.empty((0, m, k)))
+    work = _workspace(m, n_max, split, N1, N2, k, k)
+    s = np.empty(m)
+    window = np.empty(m, dtype=np.int64)
+    for b in range(B):
+        _copy(S[b], s)
+        for v in range(m):
+            window[v] = windows[b, v]
+        its = 0
+        settled = False
+        cost = np.inf
+        converged = False
+        for _ in range(rounds):
+            first = 0
+            for v in range(m):
+                first += window[v] * strides[v]
+                for j in range(widths[v]):
+                    nodes[v, j] = win_nodes[v, window[v], j]
+                    bary[v, j] = win_bary[v, window[v], j]
+                    for i in range(widths[v]):
+                        diff[v, j, i] = win_diff[v, window[v], j, i]
+            for a2 in range(N2):
+                for kk in range(k):
+                    for a1 in range(N1):
+                        W[a2, kk * N1 + a1] = flat[first + offsets2[a2, a1], kk]
+            for v in range(m):
+                s[v] = min(max(s[v], lower[v]), upper[v])
+            cost, round_its, converged = _lm_query(X[b], P[b], s, nodes, bary, diff, widths,
+                                                   split, W, W, position, starts, spans, lower,
+                                                   upper, max_iter, xtol, ftol, lambda0, work,
+                                                   False)
+            its += round_its
+            if selection == 0:
+                settled = True
+                break
+            moved = False
+            for v in range(m):
+                new = _window_start(s[v], axes[v], sizes[v], widths[v], selection)
+                if new != window[v]:
+                    moved = True
+                    window[v] += 1 if new > window[v] else -1
+            if not moved:
+                settled = True
+                break
+            for v in range(m):
+                lo = axes[v, window[v]]
+                hi = axes[v, window[v] + widths[v] - 1]
+                s[v] = min(max(s[v], lo), hi)
+        _copy(s, S[b])
+        for v in range(m):
+            windows[b, v] = window[v]
+        cost_out[b] = cost
+        iterations_out[b] = its
+        converged_out[b] = converged and settled

@@ -37,7 +37,8 @@ from .basis import SlidingLagrangeBasis
 from .errors import NodeSetError
 from .evaluation import _multi_indices
 from .manifold import PSOM
-from .search import Completion, SearchOptions, levenberg_marquardt, ranked_nodes
+from .search import (Completion, SearchOptions, compiled_module, levenberg_marquardt,
+                     ranked_nodes)
 
 __all__ = ["LocalPSOM", "SELECTIONS"]
 
@@ -177,6 +178,15 @@ class LocalPSOM(PSOM):
             windows = self._windows_from_s(s)
         spans = self._upper - self._lower
         lower, upper = self.search_box(opts)
+        # A window move is followed by a new search; the window walks at most across the grid.
+        rounds = 1 if self.selection == "centred" else max(self.shape) + 1
+        compiled = compiled_module(opts)
+        if compiled is not None:
+            s, windows, cost, its, conv = compiled.local_search(
+                self._flat[:, inputs], self._window_bases, self._window_offsets, self._strides,
+                self.selection, rounds, Xin, Pin, s, windows, spans, lower, upper, opts)
+            w = self._evaluator(np.arange(self.d)).value(s, windows)
+            return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
         last_start = np.array(self.shape) - np.array(self.subgrid)
         # The window starts are frozen coordinates: zero derivative, unit "span".
         lower2, upper2 = np.concatenate([lower, np.zeros(m)]), np.concatenate([upper, last_start])
@@ -185,8 +195,6 @@ class LocalPSOM(PSOM):
         cost, its = np.empty(B), np.zeros(B, dtype=np.intp)
         conv = np.zeros(B, dtype=bool)
         active = np.arange(B)
-        # A window move is followed by a new search; the window walks at most across the grid.
-        rounds = 1 if self.selection == "centred" else max(self.shape) + 1
         for _ in range(rounds):
             a = active
             s2 = np.concatenate([s[a], windows[a].astype(float)], axis=1)

@@ -20,8 +20,8 @@ from scipy.spatial import cKDTree
 from .evaluation import ManifoldEvaluator
 
 __all__ = ["Completion", "SearchOptions", "Status", "assess", "border_shifts", "compiled_engine",
-           "levenberg_marquardt", "pinned_at_bounds", "ranked_nodes", "start_points",
-           "worker_count"]
+           "compiled_module", "levenberg_marquardt", "pinned_at_bounds", "ranked_nodes",
+           "start_points", "worker_count"]
 
 #: How far (a fraction of the domain span) s* may lie outside the domain and still count as
 #: inside: the search stops within its step tolerance of a target on the domain border.
@@ -514,6 +514,17 @@ def _compiled_module(engine: str):
             raise ImportError("engine='compiled' needs numba: pip install 'psom[fast]'") from exc
         return None
     return compiled
+
+
+def compiled_module(options: SearchOptions):
+    """:mod:`psom.compiled` when the options ask for a compiled search it implements
+    (Gauss-Newton), else None; for searches that bring their own evaluation (LocalPSOM).
+
+    Raises ImportError when ``options.engine == "compiled"`` and numba is missing.
+    """
+    if options.hessian != "gauss-newton":
+        return None
+    return _compiled_module(options.engine)
 
 
 def compiled_engine(evaluator, options: SearchOptions):
