@@ -120,6 +120,7 @@ class PreparedCompletion:
         shifts = np.array([border_shifts(b.nodes) for b in search.g1.bases + search.g2.bases])
         self.m, self.k, self.d = counts.size, search.k, output.k
         self.columns = search.columns
+        self.start_table = start_w.shape[0] > 0
         scalars = [options.xtol, options.ftol, options.lambda0, options.residual_tol,
                    DOMAIN_TOLERANCE]
         arrays = [nodes, bary, diff, search._w2, output._w2, coords, start_w, start_Jt,

@@ -50,7 +50,8 @@ def _model_from(payload):
 def _complete_block(X, P, payload, options):
     """Complete one chunk and pack every field into one float64 block (B, d + m + d + 6)."""
     model = _model_from(payload)
-    r = model.complete(X, P, **options)
+    # Dask runs the blocks in parallel already: one thread per block unless asked otherwise
+    r = model.complete(X, P, **{"workers": 1, **options})
     cols = [r.x, r.s, r.w, r.cost[:, None], r.iterations[:, None], r.converged[:, None],
             r.extrapolated[:, None], r.residual[:, None], r.status[:, None]]
     return np.concatenate([np.asarray(c, dtype=float) for c in cols], axis=1)

@@ -467,7 +467,8 @@ class PSOM:
         """Start nodes (unless given), LM on the input columns, then all of w(s*)."""
         workers = worker_count(opts.workers)
         inputs = np.flatnonzero(np.any(P > 0, axis=0))
-        prepared = None if start is not None else self.compiled_completion(inputs, opts)
+        prepared = None if start is not None else self.compiled_completion(inputs, opts,
+                                                                            X.shape[0])
         if prepared is not None:
             Xin = np.ascontiguousarray(np.nan_to_num(X[:, inputs]))
             Pin = np.ascontiguousarray(P[:, inputs])
@@ -499,32 +500,34 @@ class PSOM:
                                                     upper, opts, output_ev)
         return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
 
-    def compiled_completion(self, inputs, options: SearchOptions):
+    def compiled_completion(self, inputs, options: SearchOptions, batch: int = 1):
         """The completion from the components ``inputs`` prepared for the compiled engine.
 
         A :class:`psom.compiled.PreparedCompletion` (cached per component set and options
         until the weights change), or None where the compiled engine does not run this
         search (``engine="numpy"``, numba missing, ``hessian="full"``, a subclass with its
-        own evaluation). Part of the internal protocol: :meth:`complete` and
-        :class:`psom.Mapping` use it; subclasses whose search differs return None.
+        own evaluation). ``batch``: the number of queries it is about to answer; from as
+        many queries as the lattice has nodes on it tabulates the first evaluation of every
+        default start (a one-off cost of one evaluation per node). Part of the internal
+        protocol: :meth:`complete` and :class:`psom.Mapping` use it.
         """
         inputs = tuple(int(c) for c in inputs)
         bounds = None if options.bounds is None else np.asarray(options.bounds, float).tobytes()
         key = (inputs, options.max_iter, options.xtol, options.ftol, options.lambda0,
                options.hessian, options.margin, bounds, options.residual_tol,
                options.border_shift, options.engine)
-        if key in self._prepared:
-            return self._prepared[key]
+        found = self._prepared.get(key)
+        # the table holds N (m + 1) k values: only for lattices of modest size
+        table = batch >= self._flat.shape[0] and self._flat.shape[0] * (self.m + 1) * len(
+            inputs) <= 2_000_000
+        if key in self._prepared and (found is None or found.start_table or not table):
+            return found
         search_ev = self._evaluator(inputs)
         compiled = compiled_engine(search_ev, options)
         prepared = None
         if compiled is not None:
-            node_in = self._flat[:, list(inputs)]
-            # the first evaluation of most queries becomes a look-up; worth its memory
-            # (N (m + 1) k values) for lattices of modest size
-            table = node_in.size * (self.m + 1) <= 2_000_000
             prepared = compiled.PreparedCompletion(
-                search_ev, self._evaluator(np.arange(self.d)), node_in,
+                search_ev, self._evaluator(np.arange(self.d)), self._flat[:, list(inputs)],
                 self._upper - self._lower, self.search_box(options), self.domain, options,
                 table)
         if len(self._prepared) > 64:

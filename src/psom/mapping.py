@@ -94,7 +94,8 @@ class Mapping:
         """The prepared completion for the model's current weights (None: no compiled path)."""
         if self._weights is not self.model.weights:
             columns = np.array(self._in)[self._order]
-            self._prepared = self.model.compiled_completion(columns, self._opts)
+            # answering many queries: tabulate the first evaluation of each start
+            self._prepared = self.model.compiled_completion(columns, self._opts, batch=np.inf)
             self._metric = np.ascontiguousarray(self.model.metric_weights[columns][None, :])
             self._weights = self.model.weights
         return self._prepared
