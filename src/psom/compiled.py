@@ -189,16 +189,18 @@ class PreparedCompletion:
 _SELECTIONS = {"centred": 0, "shift": 1, "lower": 2, "upper": 3}
 
 
-def local_search(node_weights: np.ndarray, window_bases, window_offsets: np.ndarray,
-                 strides: np.ndarray, selection: str, rounds: int, x: np.ndarray, p: np.ndarray,
-                 s0: np.ndarray, windows: np.ndarray, spans: np.ndarray, lower: np.ndarray,
-                 upper: np.ndarray, options):
+def local_search(node_weights: np.ndarray, output_weights: np.ndarray, window_bases,
+                 window_offsets: np.ndarray, strides: np.ndarray, selection: str, rounds: int,
+                 x: np.ndarray, p: np.ndarray, s0: np.ndarray, windows: np.ndarray,
+                 spans: np.ndarray, lower: np.ndarray, upper: np.ndarray, options):
     """The Local-PSOM search (psom.local) compiled: each query's window, LM and re-selection.
 
     Parameters
     ----------
     node_weights : ndarray, shape (N, k)
         Reference vectors of the searched components, whole lattice in C order.
+    output_weights : ndarray, shape (N, d)
+        Reference vectors of the components to evaluate at s*.
     window_bases : sequence of m SlidingLagrangeBasis
     window_offsets : ndarray of int, shape (n'^m,)
         Flat lattice offsets of the window's nodes from its first node, C order.
@@ -217,7 +219,7 @@ def local_search(node_weights: np.ndarray, window_bases, window_offsets: np.ndar
     -------
     s (B, m), windows (B, m), cost (B,), iterations (B,), converged (B,): as the NumPy
     loop of ``LocalPSOM._search`` (converged is False where the window still moved after
-    the last round).
+    the last round), and w(s*) (B, d) on the final windows.
     """
     m = len(window_bases)
     widths = np.array([b.n for b in window_bases], dtype=np.int64)
@@ -242,11 +244,13 @@ def local_search(node_weights: np.ndarray, window_bases, window_offsets: np.ndar
     cost = np.empty(B)
     iterations = np.zeros(B, dtype=np.int64)
     converged = np.zeros(B, dtype=np.bool_)
-    _local(_c(node_weights), offsets2, axes, sizes, widths, win_nodes, win_bary, win_diff, split,
-           strides.astype(np.int64), _SELECTIONS[selection], int(rounds), _c(x), _c(p), s,
-           windows, _c(spans), _c(lower), _c(upper), int(options.max_iter), float(options.xtol),
-           float(options.ftol), float(options.lambda0), cost, iterations, converged)
-    return s, windows.astype(np.intp), cost, iterations.astype(np.intp), converged
+    w = np.empty((B, output_weights.shape[1]))
+    _local(_c(node_weights), _c(output_weights), offsets2, axes, sizes, widths, win_nodes,
+           win_bary, win_diff, split, strides.astype(np.int64), _SELECTIONS[selection], int(rounds),
+           _c(x), _c(p), s, windows, _c(spans), _c(lower), _c(upper), int(options.max_iter),
+           float(options.xtol), float(options.ftol), float(options.lambda0), cost, iterations,
+           converged, w)
+    return s, windows.astype(np.intp), cost, iterations.astype(np.intp), converged, w
 
 
 _start_tables: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -813,22 +817,44 @@ def _window_start(t, axis, n, width, selection):
 
 
 @_jit
-def _local(flat, offsets2, axes, sizes, widths, win_nodes, win_bary, win_diff, split, strides,
-           selection, rounds, X, P, S, windows, spans, lower, upper, max_iter, xtol, ftol,
-           lambda0, cost_out, iterations_out, converged_out):
+def _load_window(window, widths, strides, win_nodes, win_bary, win_diff, flat, offsets2, nodes,
+                 bary, diff, W):
+    """The basis tables (nodes, bary, diff) and the weights W (N2, k N1) of one window."""
+    N2, N1 = offsets2.shape
+    first = 0
+    for v in range(window.shape[0]):
+        first += window[v] * strides[v]
+        for j in range(widths[v]):
+            nodes[v, j] = win_nodes[v, window[v], j]
+            bary[v, j] = win_bary[v, window[v], j]
+            for i in range(widths[v]):
+                diff[v, j, i] = win_diff[v, window[v], j, i]
+    for a2 in range(N2):
+        for kk in range(flat.shape[1]):
+            for a1 in range(N1):
+                W[a2, kk * N1 + a1] = flat[first + offsets2[a2, a1], kk]
+
+
+@_jit
+def _local(flat, flat_out, offsets2, axes, sizes, widths, win_nodes, win_bary, win_diff, split,
+           strides, selection, rounds, X, P, S, windows, spans, lower, upper, max_iter, xtol,
+           ftol, lambda0, cost_out, iterations_out, converged_out, w_out):
     """LM on each query's window, then (interval rules) move the window one node towards s*
-    and search again from s* clipped into it, until the window holds s*."""
+    and search again from s* clipped into it, until the window holds s*; w(s*) of the final
+    window in the output components (``flat_out``) goes to ``w_out``."""
     B, m = S.shape
-    k = X.shape[1]
+    k, d = X.shape[1], flat_out.shape[1]
     n_max = win_nodes.shape[2]
     N2, N1 = offsets2.shape
     nodes = np.zeros((m, n_max))
     bary = np.zeros((m, n_max))
     diff = np.zeros((m, n_max, n_max))
     W = np.empty((N2, k * N1))
+    W_out = np.empty((N2, d * N1))
     position = np.arange(k)
     starts = (np.full((m, n_max), np.nan), np.empty((0, k)), np.empty((0, m, k)))
     work = _workspace(m, n_max, split, N1, N2, k, k)
+    scratch_out = _scratch(m, n_max, split, N1, N2, d)
     s = np.empty(m)
     window = np.empty(m, dtype=np.int64)
     for b in range(B):
@@ -840,18 +866,8 @@ def _local(flat, offsets2, axes, sizes, widths, win_nodes, win_bary, win_diff, s
         cost = np.inf
         converged = False
         for _ in range(rounds):
-            first = 0
-            for v in range(m):
-                first += window[v] * strides[v]
-                for j in range(widths[v]):
-                    nodes[v, j] = win_nodes[v, window[v], j]
-                    bary[v, j] = win_bary[v, window[v], j]
-                    for i in range(widths[v]):
-                        diff[v, j, i] = win_diff[v, window[v], j, i]
-            for a2 in range(N2):
-                for kk in range(k):
-                    for a1 in range(N1):
-                        W[a2, kk * N1 + a1] = flat[first + offsets2[a2, a1], kk]
+            _load_window(window, widths, strides, win_nodes, win_bary, win_diff, flat, offsets2,
+                         nodes, bary, diff, W)
             for v in range(m):
                 s[v] = min(max(s[v], lower[v]), upper[v])
             cost, round_its, converged = _lm_query(X[b], P[b], s, nodes, bary, diff, widths,
@@ -875,6 +891,10 @@ def _local(flat, offsets2, axes, sizes, widths, win_nodes, win_bary, win_diff, s
                 lo = axes[v, window[v]]
                 hi = axes[v, window[v] + widths[v] - 1]
                 s[v] = min(max(s[v], lo), hi)
+        _load_window(window, widths, strides, win_nodes, win_bary, win_diff, flat_out, offsets2,
+                     nodes, bary, diff, W_out)
+        _evaluate(s, nodes, bary, diff, widths, split, W_out, False, scratch_out, w_out[b],
+                  work[4])
         _copy(s, S[b])
         for v in range(m):
             windows[b, v] = window[v]

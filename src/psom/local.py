@@ -182,10 +182,10 @@ class LocalPSOM(PSOM):
         rounds = 1 if self.selection == "centred" else max(self.shape) + 1
         compiled = compiled_module(opts)
         if compiled is not None:
-            s, windows, cost, its, conv = compiled.local_search(
-                self._flat[:, inputs], self._window_bases, self._window_offsets, self._strides,
-                self.selection, rounds, Xin, Pin, s, windows, spans, lower, upper, opts)
-            w = self._evaluator(np.arange(self.d)).value(s, windows)
+            s, windows, cost, its, conv, w = compiled.local_search(
+                self._flat[:, inputs], self._flat, self._window_bases, self._window_offsets,
+                self._strides, self.selection, rounds, Xin, Pin, s, windows, spans, lower, upper,
+                opts)
             return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
         last_start = np.array(self.shape) - np.array(self.subgrid)
         # The window starts are frozen coordinates: zero derivative, unit "span".

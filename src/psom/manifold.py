@@ -470,8 +470,8 @@ class PSOM:
         prepared = None if start is not None else self.compiled_completion(inputs, opts,
                                                                             X.shape[0])
         if prepared is not None:
-            Xin = np.ascontiguousarray(np.nan_to_num(X[:, inputs]))
             Pin = np.ascontiguousarray(P[:, inputs])
+            Xin = np.where(Pin > 0, X[:, inputs], 0.0)  # NaN only where the weight is 0
             parallel = workers if X.shape[0] >= 2 * opts.chunk_size else 1
             return prepared.completion(prepared.run(Xin, Pin, parallel), single)
         if workers > 1 and X.shape[0] >= 2 * opts.chunk_size:
