@@ -17,6 +17,8 @@ nav:
   - Home: index.md
   - 5-minute tutorial: tutorial.md
   - Example gallery: gallery.md
+  - Choosing and tuning: choosing.md
+  - Parallelism: parallelism.md
   - Reproduction report: reproduction.md
   - API reference:
       - Core (PSOM, completion): api/core.md
@@ -27,6 +29,7 @@ nav:
       - scikit-learn estimator: api/sklearn.md
       - Dask completion: api/dask.md
       - Robot kinematics: api/kinematics.md
+      - Plotting: api/plot.md
       - Errors: api/errors.md
 
 hooks:

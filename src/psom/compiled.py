@@ -1,12 +1,12 @@
 """The best-match search compiled with numba: one fused loop per query.
 
-The NumPy engine (:func:`psom.search.levenberg_marquardt`) spends most of its time
+The NumPy engine (`psom.search.levenberg_marquardt`) spends most of its time
 in call overhead and in the memory traffic of its batch-wide intermediates. Here
 each query runs its whole search in compiled code (Levenberg-Marquardt on the
 searched components, then w(s*) in all output components), with every
 intermediate (basis values, the group-2 contraction, Jacobian, normal equations)
 in a few kilobytes of scratch that stay in cache. The arithmetic is the two-group contraction of
-:mod:`psom.evaluation` (its one GEMM per evaluation is a small BLAS call here) and
+`psom.evaluation` (its one GEMM per evaluation is a small BLAS call here) and
 the accept/reject, damping and convergence rules are those of the NumPy engine,
 so the two agree to rounding. The nearest-node ranking of the start points is
 compiled too. The loops release the GIL, so threads share a batch.
@@ -37,7 +37,7 @@ def supports(evaluator, options) -> bool:
 
 def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
                  count: int) -> tuple[np.ndarray, np.ndarray]:
-    """The compiled ranking behind :func:`psom.search.ranked_nodes` (which validates count).
+    """The compiled ranking behind `psom.search.ranked_nodes` (which validates count).
 
     Distances are summed directly (no |x|^2 - 2 x.w + |w|^2 cancellation), and of
     equally distant nodes the lower index ranks first.
@@ -51,7 +51,7 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
 def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarray,
                         s0: np.ndarray, spans: np.ndarray, lower: np.ndarray,
                         upper: np.ndarray, options, output: ManifoldEvaluator | None = None):
-    """Same contract as :func:`psom.search.levenberg_marquardt` (Gauss-Newton only)."""
+    """Same contract as `psom.search.levenberg_marquardt` (Gauss-Newton only)."""
     if output is not None and not set(evaluator.columns.tolist()) <= set(output.columns.tolist()):
         raise ValueError("the output components must include the searched ones")
     B = s0.shape[0]
@@ -87,10 +87,10 @@ class PreparedCompletion:
 
     Holds the searched and output evaluators' tables, the start-point rule (nearest
     node, Eq. 4.7, shifted inward by Eq. 5.2), the search box, the domain and the
-    options in two flat buffers, so that :meth:`run` answers a batch, or one query,
+    options in two flat buffers, so that `run` answers a batch, or one query,
     with one compiled call: start, Levenberg-Marquardt search, w(s*) in all
-    components, and each query's fate by the rules of :func:`psom.search.assess` and
-    :func:`psom.search.pinned_at_bounds`. Each query is computed on its own, so its
+    components, and each query's fate by the rules of `psom.search.assess` and
+    `psom.search.pinned_at_bounds`. Each query is computed on its own, so its
     result does not depend on the batch around it or on the number of threads.
 
     Parameters
@@ -137,7 +137,7 @@ class PreparedCompletion:
 
     @property
     def width(self) -> int:
-        """Columns of :meth:`run`'s rows: x (d), s (m), w (d), then cost, iterations,
+        """Columns of `run`'s rows: x (d), s (m), w (d), then cost, iterations,
         converged, extrapolated, residual, status."""
         return 2 * self.d + self.m + 6
 
@@ -148,7 +148,7 @@ class PreparedCompletion:
         Both C-contiguous float64, NaN-free. With ``workers`` > 1 that many threads
         share the batch (the compiled code releases the GIL); the rows are the same.
         ``s0`` (B, m): start points, for a completion prepared without node weights
-        (the plain search of :func:`levenberg_marquardt`). Returns an array (B, ``width``).
+        (the plain search of `levenberg_marquardt`). Returns an array (B, ``width``).
         """
         B = x.shape[0]
         out = np.empty((B, self.width))
@@ -169,7 +169,7 @@ class PreparedCompletion:
         return out
 
     def completion(self, rows: np.ndarray, single: bool) -> Completion:
-        """The :class:`Completion` of :meth:`run`'s rows (its fields for one query if
+        """The `Completion` of `run`'s rows (its fields for one query if
         ``single``)."""
         d, m = self.d, self.m
         stats = rows[:, 2 * d + m:]
@@ -259,7 +259,7 @@ _start_tables: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 def _start_table(evaluator: ManifoldEvaluator, border_shift: bool, build: bool):
     """w and Jacobian at every node's default start point (Eq. 5.2 shift included).
 
-    Most searches start there (:func:`psom.search.start_points`), so a large batch
+    Most searches start there (`psom.search.start_points`), so a large batch
     looks its first evaluation up instead of computing it. Built once per evaluator
     and shift rule when a batch has at least as many queries as the lattice has
     nodes; otherwise (and until then) an empty table that matches nothing.
@@ -440,7 +440,7 @@ def _dot(a, b):
 
 @_jit
 def _scratch(m, n_max, split, N1, N2, k):
-    """Work arrays of one query's evaluation (see :func:`_evaluate`)."""
+    """Work arrays of one query's evaluation (see `_evaluate`)."""
     C1, C2 = 1 + split, 1 + m - split
     R3 = np.empty((C2, k, N1))
     return (np.empty((m, n_max)), np.empty((m, n_max)), np.empty((C1, N1)), np.empty((C2, N2)),

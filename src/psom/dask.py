@@ -1,9 +1,9 @@
 """Associative completion of very large query sets with Dask (the ``[dask]`` extra).
 
 The queries are a ``dask.array`` of shape (B, d) chunked along the rows; every chunk
-is completed independently with :meth:`PSOM.complete`, so the result equals an
+is completed independently with [`PSOM.complete`][psom.PSOM.complete], so the result equals an
 in-process completion bit for bit. The model travels as its persistence state
-(JSON-able dict plus numeric arrays, see :mod:`psom.persistence`): one graph key
+(JSON-able dict plus numeric arrays, see [`psom.persistence`][]): one graph key
 that every chunk depends on, so the scheduler ships it to each worker once rather
 than with every chunk, and each worker process rebuilds the model once.
 """
@@ -13,6 +13,7 @@ from __future__ import annotations
 import inspect
 from collections import OrderedDict
 from dataclasses import fields
+from typing import Any
 
 import numpy as np
 
@@ -57,6 +58,34 @@ def _complete_block(X, P, payload, options):
     return np.concatenate([np.asarray(c, dtype=float) for c in cols], axis=1)
 
 
+def _persist_with_progress(dask: Any, packed: Any) -> Any:
+    """``packed.persist()`` with one progress step per finished chunk."""
+    from ._progress import progress_bar
+
+    try:
+        from distributed import as_completed, futures_of, get_client
+
+        client = get_client()
+    except (ImportError, ValueError):        # no distributed, or no client running
+        client = None
+    with progress_bar(packed.numblocks[0], enabled=True, desc="complete", unit="chunk") as bar:
+        if client is not None:
+            packed = client.persist(packed)
+            for _ in as_completed(futures_of(packed)):
+                bar.update()
+            return packed
+        from dask.callbacks import Callback
+
+        chunk_keys = set(dask.core.flatten(packed.__dask_keys__()))
+
+        def finished(key: Any, result: Any, dsk: Any, state: Any, worker_id: Any) -> None:
+            if key in chunk_keys:
+                bar.update()
+
+        with Callback(posttask=finished):
+            return packed.persist()
+
+
 def _check_options(model, options: dict) -> None:
     """Fail now, not on a worker: search options are validated, other keywords must be
     per-call options of ``model.complete`` (``s0`` is per query and so not supported)."""
@@ -69,7 +98,7 @@ def _check_options(model, options: dict) -> None:
     SearchOptions(**{k: v for k, v in options.items() if k in search}).validate()
 
 
-def complete(model, X, weights=None, **options) -> Completion:
+def complete(model, X, weights=None, *, progress: bool = False, **options) -> Completion:
     """Lazily complete a Dask array of queries, chunk by chunk.
 
     Parameters
@@ -79,16 +108,22 @@ def complete(model, X, weights=None, **options) -> Completion:
         Queries, NaN marking unknown components; chunked along the rows (the
         columns are merged into one chunk).
     weights : array_like of shape (d,), or dask/array_like of shape (B, d), optional
-        Metric diagonal as in :meth:`PSOM.complete`; a (B, d) array is chunked
+        Metric diagonal as in [`PSOM.complete`][psom.PSOM.complete]; a (B, d) array is chunked
         like ``X``.
     **options
-        Fields of :class:`psom.search.SearchOptions` and the other keywords of
+        Fields of [`psom.search.SearchOptions`][] and the other keywords of
         ``model.complete`` (e.g. ``restarts``), validated here, before any work is sent.
+    progress : bool
+        Run the completion now (``persist``, on the current ``distributed`` client if one
+        is active, else on the local scheduler) with a progress bar over the chunks as
+        they finish (tqdm, the ``[progress]`` extra; silent without it). The fields are
+        still dask arrays, backed by the finished chunks. Default: lazy, nothing runs
+        until the fields are computed.
 
     Returns
     -------
     Completion
-        The same fields as :meth:`PSOM.complete`, each a lazy dask array with
+        The same fields as [`PSOM.complete`][psom.PSOM.complete], each a lazy dask array with
         X's row chunks: x (B, d), s (B, m), w (B, d), cost, iterations (int64),
         converged and extrapolated (bool), all (B,). Compute the fields you need
         in one ``dask.compute`` call so the completion runs once.
@@ -132,6 +167,8 @@ def complete(model, X, weights=None, **options) -> Completion:
         P = None if weights is None else np.asarray(weights, dtype=float)
     packed = da.map_blocks(_complete_block, X, P, payload, options, chunks=chunks, meta=meta,
                            dtype=float)
+    if progress:
+        packed = _persist_with_progress(dask, packed)
     d, m = model.d, model.m
     edges = np.cumsum([0, d, m, d, 1, 1, 1, 1, 1, 1])
     parts = [packed[:, edges[i]:edges[i + 1]] for i in range(9)]

@@ -1,6 +1,6 @@
 """Exception and warning types raised by psom.
 
-Every error about bad input is a subclass of :class:`ValueError`, so callers that
+Every error about bad input is a subclass of `ValueError`, so callers that
 already catch ``ValueError`` keep working, while those who want to tell the cases
 apart can catch the specific type.
 """
@@ -17,6 +17,7 @@ __all__ = [
     "ModelFileError",
     "CompletionError",
     "ConvergenceWarning",
+    "ExtrapolationWarning",
 ]
 
 
@@ -46,6 +47,10 @@ class NameMismatchError(PSOMError):
 
 class ModelFileError(PSOMError):
     """A persisted model file is corrupt, truncated, tampered with or of an unknown version."""
+
+
+class ExtrapolationWarning(UserWarning):
+    """Queries lie outside the domain the model was trained on, where a PSOM extrapolates."""
 
 
 class ConvergenceWarning(UserWarning):

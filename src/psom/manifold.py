@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from . import _summary
 from .basis import LagrangeBasis
 from .errors import MetricError, NameMismatchError, NonFiniteError, ShapeError
 from .evaluation import ManifoldEvaluator
@@ -69,16 +70,17 @@ class PSOM:
     weights : array_like, shape (n_1, ..., n_m, d)
         One reference vector w_a in the d-dimensional embedding space per node.
     nodes : None, "equidistant", "chebyshev" or sequence of m arrays, optional
-        Node positions per axis (see :func:`psom.nodes.resolve_nodes`); None means
+        Node positions per axis (see [`psom.nodes.resolve_nodes`][]); None means
         equidistant on [-1, 1].
     names : sequence of d str, optional
-        Component names, for :meth:`complete` with mappings and :meth:`mapping`.
+        Component names, for [`complete`][psom.manifold.PSOM.complete] with mappings and
+        [`mapping`][psom.manifold.PSOM.mapping].
     domain : array_like, shape (m, 2), optional
         The working range of each parameter axis, (lo, hi): where the model is meant to
         answer. Queries whose best match lies outside it are reported
         ``Status.EXTRAPOLATED``, and the search box is the domain widened by
         ``SearchOptions.margin``. Default: the node box (first to last node per axis);
-        :meth:`from_function` uses its sampling ``ranges``.
+        [`from_function`][psom.manifold.PSOM.from_function] uses its sampling ``ranges``.
 
     Attributes
     ----------
@@ -96,7 +98,8 @@ class PSOM:
         Read-only working range per axis.
     parameter_components : tuple of m (int or None)
         For each axis the component whose reference values are that axis' node coordinates
-        (the parameter itself, as in every :meth:`from_function` model), or None.
+        (the parameter itself, as in every [`from_function`][psom.manifold.PSOM.from_function]
+        model), or None.
 
     Examples
     --------
@@ -333,11 +336,11 @@ class PSOM:
         restarts : int, optional
             Multi-start (Sect. 6.1): queries whose cost stays above ``restart_tol``
             are re-run from the next nodes of the distance-ranked list, up to
-            ``restarts`` extra trials (see :mod:`psom.multistart`).
+            ``restarts`` extra trials (see `psom.multistart`).
         restart_tol : float, optional
             The cost E(s*) that satisfies a query when ``restarts`` > 0.
         **options
-            Fields of :class:`psom.search.SearchOptions` (``max_iter``, ``xtol``,
+            Fields of [`psom.search.SearchOptions`][] (``max_iter``, ``xtol``,
             ``ftol``, ``lambda0``, ``hessian``, ``margin``, ``border_shift``, ``chunk_size``,
             ``workers``).
 
@@ -348,7 +351,7 @@ class PSOM:
         -------
         Completion
             Batched fields for (B, d) input, single-query fields for (d,) input. Its
-            ``status`` tells each query's fate (:class:`psom.Status`).
+            ``status`` tells each query's fate ([`psom.Status`][]).
 
         Examples
         --------
@@ -451,7 +454,7 @@ class PSOM:
 
     def solutions(self, x, weights=None, *, max_solutions: int | None = None,
                   tol: float = 1e-6, **options):
-        """All distinct compatible solutions of each query; see :func:`psom.multistart.solutions`.
+        """All distinct compatible solutions of each query; see `psom.multistart.solutions`.
 
         Examples
         --------
@@ -503,13 +506,13 @@ class PSOM:
     def compiled_completion(self, inputs, options: SearchOptions, batch: int = 1):
         """The completion from the components ``inputs`` prepared for the compiled engine.
 
-        A :class:`psom.compiled.PreparedCompletion` (cached per component set and options
+        A `psom.compiled.PreparedCompletion` (cached per component set and options
         until the weights change), or None where the compiled engine does not run this
         search (``engine="numpy"``, numba missing, ``hessian="full"``, a subclass with its
         own evaluation). ``batch``: the number of queries it is about to answer; from as
         many queries as the lattice has nodes on it tabulates the first evaluation of every
         default start (a one-off cost of one evaluation per node). Part of the internal
-        protocol: :meth:`complete` and :class:`psom.Mapping` use it.
+        protocol: `complete` and `psom.Mapping` use it.
         """
         inputs = tuple(int(c) for c in inputs)
         bounds = None if options.bounds is None else np.asarray(options.bounds, float).tobytes()
@@ -537,14 +540,15 @@ class PSOM:
 
     def mapping(self, inputs: Sequence[str], outputs: Sequence[str], *, strict: bool = False,
                 **options) -> "PreparedMapping":
-        """A prepared mapping from values of ``inputs`` to ``outputs``: a :class:`psom.Mapping`.
+        """A prepared mapping from values of ``inputs`` to ``outputs``: a [`psom.Mapping`][].
 
         It completes with the default metric on ``inputs``, the search options validated
         and the query-independent work done once, and stays correct when the weights
         change. When some queries do not match (any status but ``Status.MATCHED``) it
-        warns once per call with :class:`ConvergenceWarning`, giving the count of each
-        status, or raises :class:`psom.errors.CompletionError` with ``strict=True``; call
-        it with ``full_output=True`` to get ``(values, Completion)`` (no warning then).
+        warns once per call with [`ConvergenceWarning`][psom.ConvergenceWarning], giving
+        the count of each status, or raises [`psom.errors.CompletionError`][] with
+        ``strict=True``; call it with ``full_output=True`` to get ``(values, Completion)``
+        (no warning then).
         The returned arrays are C-contiguous.
 
         Examples
@@ -559,14 +563,14 @@ class PSOM:
         return PreparedMapping(self, inputs, outputs, strict=strict, **options)
 
     def search_options(self, *, bounds=None, **options) -> SearchOptions:
-        """Validated :class:`SearchOptions` from keywords; ``bounds`` as for :meth:`complete`."""
+        """Validated `SearchOptions` from keywords; ``bounds`` as for `complete`."""
         if bounds is not None:
             options["bounds"] = self._bounds_array(bounds)
         return SearchOptions(**options).validate()
 
     # ------------------------------------------------------------------ learning
     def adapt(self, x, weights=None, *, rate, rule: str = "walter", **options):
-        """On-line supervised adaptation (Eq. 4.14), in place; see :func:`psom.learning.adapt`.
+        """On-line supervised adaptation (Eq. 4.14), in place; see [`psom.learning.adapt`][].
 
         Examples
         --------
@@ -585,7 +589,7 @@ class PSOM:
         return np.stack(np.meshgrid(*self.nodes, indexing="ij"), axis=-1)
 
     def save(self, path):
-        """Write this model to one ``.npz`` file (no pickle); see :func:`psom.persistence.save`.
+        """Write this model to one ``.npz`` file (no pickle); see [`psom.persistence.save`][].
 
         Examples
         --------
@@ -601,5 +605,8 @@ class PSOM:
         return save(self, path)
 
     def __repr__(self) -> str:
-        names = "" if self.names is None else f", names={list(self.names)}"
-        return f"PSOM(shape={self.shape}, d={self.d}{names})"
+        """Lattice, spacing, domain and components in a few lines."""
+        return _summary.text(*_summary.model_summary(self))
+
+    def _repr_html_(self) -> str:
+        return _summary.html_table(*_summary.model_summary(self))

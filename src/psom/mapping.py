@@ -1,9 +1,9 @@
 """Prepared mappings: a completion from fixed input to fixed output components.
 
 A control loop asks the same question of a model thousands of times: these joint
-angles for that pose. :class:`Mapping` validates the component names and the search
+angles for that pose. `Mapping` validates the component names and the search
 options once, and keeps the model's prepared completion
-(:meth:`psom.PSOM.compiled_completion`: evaluators, start ranking, search box and the
+(`psom.PSOM.compiled_completion`: evaluators, start ranking, search box and the
 compiled entry point), so that answering a query is one compiled call. It follows
 the model: when the weights change (learning, ``adapt``), the next call prepares
 again.
@@ -33,13 +33,13 @@ def _check_components(model, names, role: str) -> list[int]:
 class Mapping:
     """A function from values of ``inputs`` to the completed values of ``outputs``.
 
-    Made by :meth:`psom.PSOM.mapping`. Calling it with an array (B, len(inputs))
+    Made by `psom.PSOM.mapping`. Calling it with an array (B, len(inputs))
     returns (B, len(outputs)), C-contiguous; one query of shape (len(inputs),) gives
     (len(outputs),). The completion uses the default metric on the inputs.
 
     When some queries do not match (any status but ``Status.MATCHED``) a call warns
-    once with :class:`psom.errors.ConvergenceWarning`, giving the count of each
-    status, or raises :class:`psom.errors.CompletionError` with ``strict=True``;
+    once with `psom.errors.ConvergenceWarning`, giving the count of each
+    status, or raises [`psom.errors.CompletionError`][] with ``strict=True``;
     ``full_output=True`` returns ``(values, Completion)`` instead (no warning then).
 
     Parameters
@@ -50,7 +50,7 @@ class Mapping:
     strict : bool
         Raise instead of warning when a query does not match.
     **options
-        Search options as for :meth:`psom.PSOM.complete` (``bounds``, ``max_iter``,
+        Search options as for `psom.PSOM.complete` (``bounds``, ``max_iter``,
         ``engine``, ``workers``, ...), validated here once.
 
     Notes
@@ -58,7 +58,7 @@ class Mapping:
     With the compiled engine (numba installed, a plain PSOM, Gauss-Newton) a call is
     one compiled pass over the queries, threads sharing large batches (``workers``);
     every query is computed on its own, so its answer does not depend on the batch.
-    Otherwise each call runs :meth:`psom.PSOM.complete`.
+    Otherwise each call runs `psom.PSOM.complete`.
 
     Examples
     --------

@@ -17,6 +17,7 @@ from typing import ClassVar
 import numpy as np
 from scipy.spatial import cKDTree
 
+from . import _summary
 from .evaluation import ManifoldEvaluator
 
 __all__ = ["Completion", "SearchOptions", "Status", "assess", "border_shifts", "compiled_engine",
@@ -159,7 +160,7 @@ class Completion:
     w : ndarray, shape (B, d) or (d,)
         The manifold point w(s*) in all components.
     cost : ndarray, shape (B,) or scalar
-        E(s*) = 1/2 sum_k p_k (x_k - w_k(s*))^2.
+        ``E(s*) = 1/2 sum_k p_k (x_k - w_k(s*))^2``.
     iterations : ndarray of int, shape (B,) or scalar
         Levenberg-Marquardt trial steps taken.
     converged : ndarray of bool, shape (B,) or scalar
@@ -171,7 +172,7 @@ class Completion:
         sqrt(E(s*) / sum_k p_k): the mismatch of the given components in the metric (for
         the default metric a fraction of each component's span; the RMS mismatch / sqrt 2).
     status : ndarray of int, shape (B,), or Status
-        The fate of each query, a :class:`Status` value. A search stopped by a face of
+        The fate of each query, a [`Status`][psom.Status] value. A search stopped by a face of
         the search box (the margin around the domain, or ``bounds``) while the cost
         still falls beyond it is ``NEAREST`` whatever its residual.
     """
@@ -222,15 +223,27 @@ class Completion:
         return bool(np.all(self.converged))
 
     def summary(self) -> str:
-        """One line: how many queries matched, the count of every other status, iterations."""
-        counts = self.status_counts()
-        total = sum(counts.values())
-        others = ", ".join(f"{n} {st.name.lower()}" for st, n in counts.items()
-                           if st != Status.MATCHED and n)
-        its = np.atleast_1d(self.iterations)
-        mean = f"{its.mean():.2f}" if its.size else "-"
-        return (f"{counts[Status.MATCHED]}/{total} matched" + (f" ({others})" if others else "")
-                + f", mean iterations {mean}")
+        """A few lines, whatever the batch size: matched share, the count of each status,
+        iterations and residual percentiles (for one query: its status, x and s).
+
+        Examples
+        --------
+        >>> from psom import PSOM
+        >>> model = PSOM.from_function(np.sin, [(0.0, 1.5)], [5])
+        >>> print(model.complete([[np.nan, 0.5], [np.nan, 0.9], [np.nan, 3.0]]).summary())
+        Completion of 3 queries: 2/3 matched (66.7 %)
+          status      matched 2, extrapolated 0, nearest 1, not converged 0
+          iterations  mean ...
+          residual    median ...
+          shapes      x (3, 2), s (3, 1)
+        """
+        return _summary.text(*_summary.completion_summary(self))
+
+    def __repr__(self) -> str:
+        return self.summary()
+
+    def _repr_html_(self) -> str:
+        return _summary.html_table(*_summary.completion_summary(self))
 
 
 def pinned_at_bounds(s: np.ndarray, J: np.ndarray, r: np.ndarray, p: np.ndarray,
@@ -283,12 +296,12 @@ def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray
         The model's working range.
     residual_tol : float
     pinned : ndarray of bool, shape (B,), optional
-        Searches stopped by a face of the search box (:func:`pinned_at_bounds`): their
+        Searches stopped by a face of the search box (`pinned_at_bounds`): their
         answer is the nearest point inside the box, not a match.
 
     Returns
     -------
-    residual : (B,), status : (B,) int8 of :class:`Status`, extrapolated : (B,) bool
+    residual : (B,), status : (B,) int8 of `Status`, extrapolated : (B,) bool
     """
     with np.errstate(invalid="ignore", over="ignore"):
         residual = np.sqrt(cost / np.sum(p, axis=1))
@@ -316,11 +329,11 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *
     axes : sequence of m node arrays
     border_shift : bool
         Apply Eq. 5.2: a start node on the lattice border moves inward by
-        :func:`border_shifts`. A query that matches its start node exactly is not shifted.
+        `border_shifts`. A query that matches its start node exactly is not shifted.
     rank : int
         0 for the nearest node, 1 for the second nearest, and so on (multi-start).
     engine : {"numpy", "auto", "compiled"}
-        Passed to :func:`ranked_nodes`.
+        Passed to `ranked_nodes`.
 
     Returns
     -------
@@ -361,8 +374,9 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
     x, p : ndarray, shape (B, k)
     count : int
     engine : {"numpy", "auto", "compiled"}
-        As in :class:`SearchOptions`: the compiled ranking sums the distances directly and
-        ranks equally distant nodes by index; the NumPy one breaks exact ties by roundoff.
+        As in [`SearchOptions`][psom.SearchOptions]: the compiled ranking sums the distances
+        directly and ranks equally distant nodes by index; the NumPy one breaks exact ties by
+        roundoff.
 
     Returns
     -------
@@ -504,7 +518,7 @@ def worker_count(workers: int) -> int:
 
 
 def _compiled_module(engine: str):
-    """:mod:`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) numba is missing."""
+    """`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) numba is missing."""
     if engine == "numpy":
         return None
     try:
@@ -517,7 +531,7 @@ def _compiled_module(engine: str):
 
 
 def compiled_module(options: SearchOptions):
-    """:mod:`psom.compiled` when the options ask for a compiled search it implements
+    """`psom.compiled` when the options ask for a compiled search it implements
     (Gauss-Newton), else None; for searches that bring their own evaluation (LocalPSOM).
 
     Raises ImportError when ``options.engine == "compiled"`` and numba is missing.
@@ -528,7 +542,7 @@ def compiled_module(options: SearchOptions):
 
 
 def compiled_engine(evaluator, options: SearchOptions):
-    """The :mod:`psom.compiled` module when it should run this search, else None.
+    """The `psom.compiled` module when it should run this search, else None.
 
     Raises ImportError or ValueError when ``options.engine == "compiled"`` cannot be met.
     """
@@ -560,7 +574,7 @@ class _WorkingSet:
 
     Keeping the state in slots (instead of indexing full-batch arrays every iteration)
     means an iteration touches only the working set; finished queries are swapped out
-    for waiting ones in :meth:`replace`.
+    for waiting ones in `replace`.
     """
 
     _STATE = ("q", "x", "p", "exact", "s", "cost", "lam", "A", "g", "iterations")
