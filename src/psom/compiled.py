@@ -307,6 +307,8 @@ def _basis_tables(evaluator: ManifoldEvaluator):
 
 
 _jit = numba.njit(cache=True, nogil=True)
+#: helpers called only from compiled code: no Python entry point to build (shorter compile)
+_inner = numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)
 
 
 @_jit
@@ -331,7 +333,7 @@ def _rank(WT, X, P, index, dist_out):
             filled = min(filled + 1, count)
 
 
-@_jit
+@_inner
 def _distances(WT, x, p, dist):
     """dist[a] = sum_k p_k (x_k - w_ak)^2, summed directly in component order."""
     dist.fill(0.0)
@@ -343,7 +345,7 @@ def _distances(WT, x, p, dist):
             dist[a] += pk * r * r
 
 
-@_jit
+@_inner
 def _axis_basis(t, nodes, bary, diff, counts, v, values, slopes):
     """Barycentric values and first derivatives of axis v's Lagrange polynomials at t."""
     n = counts[v]
@@ -376,7 +378,7 @@ def _axis_basis(t, nodes, bary, diff, counts, v, values, slopes):
         slopes[v, j] = acc
 
 
-@_jit
+@_inner
 def _group_stack(first, count, counts, values, slopes, U, derivatives):
     """U[0, a] = H(a) over axes first..first+count-1 (C order), U[1 + u, a] = dH/ds_u.
 
@@ -406,7 +408,7 @@ def _group_stack(first, count, counts, values, slopes, U, derivatives):
     return size
 
 
-@_jit
+@_inner
 def _evaluate(s, nodes, bary, diff, counts, split, W, derivatives, scratch, w, Jt):
     """w(s) (k,) and, with ``derivatives``, the transposed Jacobian Jt (m, k)."""
     values, slopes, U1, U2, R, R3 = scratch
@@ -438,7 +440,7 @@ def _dot(a, b):
     return acc
 
 
-@_jit
+@_inner
 def _scratch(m, n_max, split, N1, N2, k):
     """Work arrays of one query's evaluation (see `_evaluate`)."""
     C1, C2 = 1 + split, 1 + m - split
@@ -447,14 +449,14 @@ def _scratch(m, n_max, split, N1, N2, k):
             R3.reshape((C2, k * N1)), R3)
 
 
-@_jit
+@_inner
 def _copy(source, target):
     """target[:] = source for 1-D arrays (slice assignment compiles far slower)."""
     for i in range(source.shape[0]):
         target[i] = source[i]
 
 
-@_jit
+@_inner
 def _cost(x, p, w):
     total = 0.0
     for kk in range(x.shape[0]):
@@ -463,7 +465,7 @@ def _cost(x, p, w):
     return 0.5 * total
 
 
-@_jit
+@_inner
 def _normal_equations(x, p, w, Jt, A, g):
     """g = J^T P r and the Gauss-Newton matrix A = J^T P J."""
     m, k = Jt.shape
@@ -523,7 +525,7 @@ def _lm_step(A, g, lam, M, delta):
         delta[c] = acc / M[c, c]
 
 
-@_jit
+@_inner
 def _damped(A, lam, floor, M):
     """M = A + lam max(|diag A|, floor) I."""
     m = A.shape[0]
@@ -545,7 +547,7 @@ def _evaluate_all(nodes, bary, diff, counts, split, W, S, w_out, Jt_out):
         _evaluate(S[b], nodes, bary, diff, counts, split, W, True, scratch, w_out[b], Jt_out[b])
 
 
-@_jit
+@_inner
 def _table_row(s, coords, counts, size):
     """Row of the start table whose point is exactly s, or -1."""
     if size == 0:
@@ -563,7 +565,7 @@ def _table_row(s, coords, counts, size):
     return row
 
 
-@_jit
+@_inner
 def _workspace(m, n_max, split, N1, N2, k, d):
     """Scratch of one query's search: two evaluation scratches (searched / output
     components) and the LM state arrays."""
@@ -572,7 +574,7 @@ def _workspace(m, n_max, split, N1, N2, k, d):
             np.empty((m, m)), np.empty(m), np.empty(m))
 
 
-@_jit
+@_inner
 def _lm_query(x, p, s, nodes, bary, diff, counts, split, W, W_out, position, starts, spans,
               lower, upper, max_iter, xtol, ftol, lambda0, work, with_output):
     """Levenberg-Marquardt for one query from s (in place). Returns (cost, iterations,
@@ -644,7 +646,7 @@ _MATCHED, _EXTRAPOLATED = int(Status.MATCHED), int(Status.EXTRAPOLATED)
 _NEAREST, _NOT_CONVERGED = int(Status.NEAREST), int(Status.NOT_CONVERGED)
 
 
-@_jit
+@_inner
 def _take(F, offset, size):
     return F[offset:offset + size], offset + size
 
@@ -739,7 +741,7 @@ def _complete(F, I, X, P, R):
         row[stats + 5] = status
 
 
-@_jit
+@_inner
 def _start(WT, x, p, nodes, counts, low, high, border_shift, lower, upper, dist, s):
     """The nearest node (ties to the lower index), shifted off the border unless the query
     matches it, in the search box (psom.search.start_points)."""
@@ -765,7 +767,7 @@ def _start(WT, x, p, nodes, counts, low, high, border_shift, lower, upper, dist,
         s[v] = min(max(t, lower[v]), upper[v])
 
 
-@_jit
+@_inner
 def _pinned(x, p, s, w_full, position, lower, upper, xtol, nodes, bary, diff, counts, split, W,
             scratch, w, Jt):
     """Whether a face of the search box stopped the search (psom.search.pinned_at_bounds)."""
@@ -790,7 +792,7 @@ def _pinned(x, p, s, w_full, position, lower, upper, xtol, nodes, bary, diff, co
     return False
 
 
-@_jit
+@_inner
 def _window_start(t, axis, n, width, selection):
     """First node of the window that the selection rule assigns to t on one axis
     (LocalPSOM._windows_from_s)."""
@@ -816,7 +818,7 @@ def _window_start(t, axis, n, width, selection):
     return min(max(start, 0), n - width)
 
 
-@_jit
+@_inner
 def _load_window(window, widths, strides, win_nodes, win_bary, win_diff, flat, offsets2, nodes,
                  bary, diff, W):
     """The basis tables (nodes, bary, diff) and the weights W (N2, k N1) of one window."""
