@@ -18,14 +18,16 @@ imported only when the compiled engine runs.
 from __future__ import annotations
 
 import weakref
+from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
 
 from .evaluation import ManifoldEvaluator
-from .search import border_shifts
+from .search import DOMAIN_TOLERANCE, Completion, Status, border_shifts
 
-__all__ = ["levenberg_marquardt", "ranked_nodes", "supports"]
+__all__ = ["PreparedCompletion", "levenberg_marquardt", "local_search", "ranked_nodes",
+           "supports"]
 
 
 def supports(evaluator, options) -> bool:
@@ -50,28 +52,205 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
                         s0: np.ndarray, spans: np.ndarray, lower: np.ndarray,
                         upper: np.ndarray, options, output: ManifoldEvaluator | None = None):
     """Same contract as `psom.search.levenberg_marquardt` (Gauss-Newton only)."""
-    nodes, bary, diff, counts, split = _basis_tables(evaluator)
+    if output is not None and not set(evaluator.columns.tolist()) <= set(output.columns.tolist()):
+        raise ValueError("the output components must include the searched ones")
     B = s0.shape[0]
-    s = np.clip(s0, lower, upper)
+    table = B >= evaluator.g1.size * evaluator.g2.size or \
+        options.border_shift in _start_tables.get(evaluator, {})
+    key = (None if output is None else id(output), _c(spans).tobytes(), _c(lower).tobytes(),
+           _c(upper).tobytes(), int(options.max_iter), float(options.xtol),
+           float(options.ftol), float(options.lambda0), bool(options.border_shift), table)
+    searches = _prepared_searches.setdefault(evaluator, {})
+    found = searches.get(key)
+    if found is None or found[0] is not output:
+        if len(searches) > 16:
+            searches.clear()
+        box = (_c(lower), _c(upper))
+        found = output, PreparedCompletion(evaluator, evaluator if output is None else output,
+                                           np.empty((0, evaluator.k)), _c(spans), box,
+                                           np.stack(box, axis=1), options, table)
+        searches[key] = found
+    prepared = found[1]
+    rows = prepared.run(_c(x), _c(p), s0=s0)
+    d, m = prepared.d, prepared.m
+    stats = rows[:, 2 * d + m:]
+    w = None if output is None else np.ascontiguousarray(rows[:, d + m:2 * d + m])
+    return (np.ascontiguousarray(rows[:, d:d + m]), stats[:, 0].copy(),
+            stats[:, 1].astype(np.intp), stats[:, 2] != 0, w)
+
+
+#: PreparedCompletion of levenberg_marquardt calls, per evaluator
+_prepared_searches: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+class PreparedCompletion:
+    """A completion with everything that does not depend on the query prepared once.
+
+    Holds the searched and output evaluators' tables, the start-point rule (nearest
+    node, Eq. 4.7, shifted inward by Eq. 5.2), the search box, the domain and the
+    options in two flat buffers, so that `run` answers a batch, or one query,
+    with one compiled call: start, Levenberg-Marquardt search, w(s*) in all
+    components, and each query's fate by the rules of `psom.search.assess` and
+    `psom.search.pinned_at_bounds`. Each query is computed on its own, so its
+    result does not depend on the batch around it or on the number of threads.
+
+    Parameters
+    ----------
+    search, output : ManifoldEvaluator
+        The searched components and all d components (which include them).
+    node_weights : ndarray, shape (N, k)
+        Reference vectors of the searched components, lattice in C order.
+    spans : ndarray, shape (m,)
+        Node span per axis (for the step tolerance).
+    box : pair of ndarray, shape (m,)
+        Lower and upper limits of the search (``PSOM.search_box``).
+    domain : ndarray, shape (m, 2)
+    options : SearchOptions
+    start_table : bool
+        Tabulate w and the Jacobian at every default start point (their first
+        evaluation is then a look-up; results are identical either way).
+    """
+
+    def __init__(self, search: ManifoldEvaluator, output: ManifoldEvaluator,
+                 node_weights: np.ndarray, spans: np.ndarray, box, domain: np.ndarray, options,
+                 start_table: bool) -> None:
+        nodes, bary, diff, counts, split = _basis_tables(search)
+        where = {int(c): i for i, c in enumerate(output.columns)}
+        position = np.array([where[int(c)] for c in search.columns], dtype=np.int64)
+        coords, start_w, start_Jt = _start_table(search, options.border_shift, start_table)
+        shifts = np.array([border_shifts(b.nodes) for b in search.g1.bases + search.g2.bases])
+        self.m, self.k, self.d = counts.size, search.k, output.k
+        self.columns = search.columns
+        self.start_table = start_w.shape[0] > 0
+        scalars = [options.xtol, options.ftol, options.lambda0, options.residual_tol,
+                   DOMAIN_TOLERANCE]
+        arrays = [nodes, bary, diff, search._w2, output._w2, coords, start_w, start_Jt,
+                  node_weights.T, shifts[:, 0], shifts[:, 1], spans, box[0], box[1],
+                  domain[:, 0], domain[:, 1]]
+        # the order of _complete's unpacking
+        self._floats = np.concatenate([np.asarray(scalars, dtype=float)]
+                                      + [np.ravel(a).astype(float) for a in arrays])
+        self._ints = np.concatenate([
+            np.array([self.m, nodes.shape[1], split, self.k, self.d, node_weights.shape[0],
+                      search.g1.size, search.g2.size, start_w.shape[0], int(options.max_iter),
+                      int(bool(options.border_shift))], dtype=np.int64),
+            counts, position])
+
+    @property
+    def width(self) -> int:
+        """Columns of `run`'s rows: x (d), s (m), w (d), then cost, iterations,
+        converged, extrapolated, residual, status."""
+        return 2 * self.d + self.m + 6
+
+    def run(self, x: np.ndarray, p: np.ndarray, workers: int = 1,
+            s0: np.ndarray | None = None) -> np.ndarray:
+        """Complete the queries x (B, k) with metric p (B, k), or (1, k) shared by all.
+
+        Both C-contiguous float64, NaN-free. With ``workers`` > 1 that many threads
+        share the batch (the compiled code releases the GIL); the rows are the same.
+        ``s0`` (B, m): start points, for a completion prepared without node weights
+        (the plain search of `levenberg_marquardt`). Returns an array (B, ``width``).
+        """
+        B = x.shape[0]
+        out = np.empty((B, self.width))
+        if s0 is not None:
+            out[:, self.d:self.d + self.m] = s0
+        if workers <= 1 or B < 2 * workers:
+            _complete(self._floats, self._ints, x, p, out)
+            return out
+        bounds = np.linspace(0, B, workers + 1).astype(int)
+
+        def part(i):
+            lo, hi = bounds[i], bounds[i + 1]
+            _complete(self._floats, self._ints, x[lo:hi], p if p.shape[0] == 1 else p[lo:hi],
+                      out[lo:hi])
+
+        with ThreadPoolExecutor(workers) as pool:
+            list(pool.map(part, range(workers)))
+        return out
+
+    def completion(self, rows: np.ndarray, single: bool) -> Completion:
+        """The `Completion` of `run`'s rows (its fields for one query if
+        ``single``)."""
+        d, m = self.d, self.m
+        stats = rows[:, 2 * d + m:]
+        if single:
+            row = rows[0]
+            return Completion(row[:d], row[d:d + m], row[d + m:2 * d + m], stats[0, 0],
+                              np.intp(stats[0, 1]), np.bool_(stats[0, 2] != 0),
+                              np.bool_(stats[0, 3] != 0), stats[0, 4], Status(int(stats[0, 5])))
+        return Completion(np.ascontiguousarray(rows[:, :d]),
+                          np.ascontiguousarray(rows[:, d:d + m]),
+                          np.ascontiguousarray(rows[:, d + m:2 * d + m]), stats[:, 0].copy(),
+                          stats[:, 1].astype(np.intp), stats[:, 2] != 0, stats[:, 3] != 0,
+                          stats[:, 4].copy(), stats[:, 5].astype(np.int8))
+
+
+#: Window selection rules of psom.local as codes of the compiled search.
+_SELECTIONS = {"centred": 0, "shift": 1, "lower": 2, "upper": 3}
+
+
+def local_search(node_weights: np.ndarray, output_weights: np.ndarray, window_bases,
+                 window_offsets: np.ndarray, strides: np.ndarray, selection: str, rounds: int,
+                 x: np.ndarray, p: np.ndarray, s0: np.ndarray, windows: np.ndarray,
+                 spans: np.ndarray, lower: np.ndarray, upper: np.ndarray, options):
+    """The Local-PSOM search (psom.local) compiled: each query's window, LM and re-selection.
+
+    Parameters
+    ----------
+    node_weights : ndarray, shape (N, k)
+        Reference vectors of the searched components, whole lattice in C order.
+    output_weights : ndarray, shape (N, d)
+        Reference vectors of the components to evaluate at s*.
+    window_bases : sequence of m SlidingLagrangeBasis
+    window_offsets : ndarray of int, shape (n'^m,)
+        Flat lattice offsets of the window's nodes from its first node, C order.
+    strides : ndarray of int, shape (m,)
+    selection : {"centred", "shift", "lower", "upper"}
+    rounds : int
+        Searches per query at most (a window move is followed by a new search).
+    x, p : ndarray, shape (B, k)
+    s0 : ndarray, shape (B, m)
+    windows : ndarray of int, shape (B, m)
+        First node of each query's window per axis.
+    spans, lower, upper : ndarray, shape (m,)
+    options : SearchOptions
+
+    Returns
+    -------
+    s (B, m), windows (B, m), cost (B,), iterations (B,), converged (B,): as the NumPy
+    loop of ``LocalPSOM._search`` (converged is False where the window still moved after
+    the last round), and w(s*) (B, d) on the final windows.
+    """
+    m = len(window_bases)
+    widths = np.array([b.n for b in window_bases], dtype=np.int64)
+    split = (m + 1) // 2  # the axis groups of psom.evaluation
+    n_max, c_max = int(widths.max()), max(b.count for b in window_bases)
+    win_nodes = np.zeros((m, c_max, n_max))
+    win_bary = np.zeros((m, c_max, n_max))
+    win_diff = np.zeros((m, c_max, n_max, n_max))
+    axes = np.full((m, max(b.nodes.size for b in window_bases)), np.inf)
+    for v, b in enumerate(window_bases):
+        win_nodes[v, :b.count, :b.n] = b.window_nodes
+        win_bary[v, :b.count, :b.n] = b.bary_weights
+        win_diff[v, :b.count, :b.n, :b.n] = b._derivative_maps[0]
+        axes[v, :b.nodes.size] = b.nodes
+    sizes = np.array([b.nodes.size for b in window_bases], dtype=np.int64)
+    N1 = int(np.prod(widths[:split]))
+    # offsets2[a2, a1]: group-2 node a2 and group-1 node a1 of the window (C order each)
+    offsets2 = np.ascontiguousarray(window_offsets.reshape(N1, -1).T).astype(np.int64)
+    s = np.array(s0, dtype=float)
+    windows = np.array(windows, dtype=np.int64)
+    B = s.shape[0]
     cost = np.empty(B)
     iterations = np.zeros(B, dtype=np.int64)
     converged = np.zeros(B, dtype=np.bool_)
-    if output is None:
-        W_out, position, w = evaluator._w2, np.arange(evaluator.k), np.empty((0, evaluator.k))
-    else:
-        where = {int(c): i for i, c in enumerate(output.columns)}
-        if not all(int(c) in where for c in evaluator.columns):
-            raise ValueError("the output components must include the searched ones")
-        W_out = output._w2
-        position = np.array([where[int(c)] for c in evaluator.columns], dtype=np.int64)
-        w = np.empty((B, output.k))
-    starts = _start_table(evaluator, options.border_shift, build=B >= evaluator.g1.size
-                          * evaluator.g2.size)
-    _search(nodes, bary, diff, counts, split, evaluator._w2, W_out, position, starts, _c(x),
-            _c(p), s, _c(spans), _c(lower), _c(upper), int(options.max_iter),
-            float(options.xtol), float(options.ftol), float(options.lambda0), cost, iterations,
-            converged, w)
-    return s, cost, iterations.astype(np.intp), converged, (None if output is None else w)
+    w = np.empty((B, output_weights.shape[1]))
+    _local(_c(node_weights), _c(output_weights), offsets2, axes, sizes, widths, win_nodes,
+           win_bary, win_diff, split, strides.astype(np.int64), _SELECTIONS[selection], int(rounds),
+           _c(x), _c(p), s, windows, _c(spans), _c(lower), _c(upper), int(options.max_iter),
+           float(options.xtol), float(options.ftol), float(options.lambda0), cost, iterations,
+           converged, w)
+    return s, windows.astype(np.intp), cost, iterations.astype(np.intp), converged, w
 
 
 _start_tables: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -128,22 +307,18 @@ def _basis_tables(evaluator: ManifoldEvaluator):
 
 
 _jit = numba.njit(cache=True, nogil=True)
+#: helpers called only from compiled code: no Python entry point to build (shorter compile)
+_inner = numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)
 
 
 @_jit
 def _rank(WT, X, P, index, dist_out):
     """The ``index.shape[1]`` nodes nearest to each query, nearest first."""
-    k, N = WT.shape
+    N = WT.shape[1]
     count = index.shape[1]
     dist = np.empty(N)
     for b in range(X.shape[0]):
-        dist.fill(0.0)
-        for kk in range(k):
-            xk, pk = X[b, kk], P[b, kk]
-            row = WT[kk]
-            for a in range(N):
-                r = xk - row[a]
-                dist[a] += pk * r * r
+        _distances(WT, X[b], P[b], dist)
         # insertion into the sorted list of the best `count` so far; strict < keeps ties in
         # index order
         filled = 0
@@ -158,7 +333,19 @@ def _rank(WT, X, P, index, dist_out):
             filled = min(filled + 1, count)
 
 
-@_jit
+@_inner
+def _distances(WT, x, p, dist):
+    """dist[a] = sum_k p_k (x_k - w_ak)^2, summed directly in component order."""
+    dist.fill(0.0)
+    for kk in range(WT.shape[0]):
+        xk, pk = x[kk], p[kk]
+        row = WT[kk]
+        for a in range(dist.shape[0]):
+            r = xk - row[a]
+            dist[a] += pk * r * r
+
+
+@_inner
 def _axis_basis(t, nodes, bary, diff, counts, v, values, slopes):
     """Barycentric values and first derivatives of axis v's Lagrange polynomials at t."""
     n = counts[v]
@@ -191,7 +378,7 @@ def _axis_basis(t, nodes, bary, diff, counts, v, values, slopes):
         slopes[v, j] = acc
 
 
-@_jit
+@_inner
 def _group_stack(first, count, counts, values, slopes, U, derivatives):
     """U[0, a] = H(a) over axes first..first+count-1 (C order), U[1 + u, a] = dH/ds_u.
 
@@ -221,7 +408,7 @@ def _group_stack(first, count, counts, values, slopes, U, derivatives):
     return size
 
 
-@_jit
+@_inner
 def _evaluate(s, nodes, bary, diff, counts, split, W, derivatives, scratch, w, Jt):
     """w(s) (k,) and, with ``derivatives``, the transposed Jacobian Jt (m, k)."""
     values, slopes, U1, U2, R, R3 = scratch
@@ -253,7 +440,7 @@ def _dot(a, b):
     return acc
 
 
-@_jit
+@_inner
 def _scratch(m, n_max, split, N1, N2, k):
     """Work arrays of one query's evaluation (see `_evaluate`)."""
     C1, C2 = 1 + split, 1 + m - split
@@ -262,14 +449,14 @@ def _scratch(m, n_max, split, N1, N2, k):
             R3.reshape((C2, k * N1)), R3)
 
 
-@_jit
+@_inner
 def _copy(source, target):
     """target[:] = source for 1-D arrays (slice assignment compiles far slower)."""
     for i in range(source.shape[0]):
         target[i] = source[i]
 
 
-@_jit
+@_inner
 def _cost(x, p, w):
     total = 0.0
     for kk in range(x.shape[0]):
@@ -278,7 +465,7 @@ def _cost(x, p, w):
     return 0.5 * total
 
 
-@_jit
+@_inner
 def _normal_equations(x, p, w, Jt, A, g):
     """g = J^T P r and the Gauss-Newton matrix A = J^T P J."""
     m, k = Jt.shape
@@ -338,7 +525,7 @@ def _lm_step(A, g, lam, M, delta):
         delta[c] = acc / M[c, c]
 
 
-@_jit
+@_inner
 def _damped(A, lam, floor, M):
     """M = A + lam max(|diag A|, floor) I."""
     m = A.shape[0]
@@ -360,7 +547,7 @@ def _evaluate_all(nodes, bary, diff, counts, split, W, S, w_out, Jt_out):
         _evaluate(S[b], nodes, bary, diff, counts, split, W, True, scratch, w_out[b], Jt_out[b])
 
 
-@_jit
+@_inner
 def _table_row(s, coords, counts, size):
     """Row of the start table whose point is exactly s, or -1."""
     if size == 0:
@@ -378,99 +565,341 @@ def _table_row(s, coords, counts, size):
     return row
 
 
-@_jit
-def _search(nodes, bary, diff, counts, split, W, W_out, position, starts, X, P, S, spans, lower,
-            upper, max_iter, xtol, ftol, lambda0, cost_out, iterations_out, converged_out,
-            w_out):
-    """Levenberg-Marquardt for every query in turn; writes S (in place) and the outcome.
+@_inner
+def _workspace(m, n_max, split, N1, N2, k, d):
+    """Scratch of one query's search: two evaluation scratches (searched / output
+    components) and the LM state arrays."""
+    return (_scratch(m, n_max, split, N1, N2, k), _scratch(m, n_max, split, N1, N2, d),
+            np.empty(k), np.empty(d), np.empty((m, k)), np.empty((m, m)), np.empty(m),
+            np.empty((m, m)), np.empty(m), np.empty(m))
 
-    With ``w_out`` of B rows, w(s*) in the output components (``W_out``) goes there;
-    ``position[kk]`` is searched component kk's place among them. ``starts`` is the
-    table of `_start_table`.
-    """
+
+@_inner
+def _lm_query(x, p, s, nodes, bary, diff, counts, split, W, W_out, position, starts, spans,
+              lower, upper, max_iter, xtol, ftol, lambda0, work, with_output):
+    """Levenberg-Marquardt for one query from s (in place). Returns (cost, iterations,
+    converged); with ``with_output``, w(s*) in the output components ends in ``work[3]``."""
     coords, start_w, start_Jt = starts
-    B, m = S.shape
-    k = X.shape[1]
-    n_max = nodes.shape[1]
-    N1 = 1
-    for v in range(split):
-        N1 *= counts[v]
-    N2 = W.shape[0]
-    with_output = w_out.shape[0] == B
-    d = W_out.shape[1] // N1
-    scratch = _scratch(m, n_max, split, N1, N2, k)
-    scratch_out = _scratch(m, n_max, split, N1, N2, d)
-    w = np.empty(k)
-    w_full = np.empty(d)
-    Jt = np.empty((m, k))
-    A = np.empty((m, m))
-    g = np.empty(m)
-    M = np.empty((m, m))
-    delta = np.empty(m)
-    s = np.empty(m)
-    trial = np.empty(m)
-    for b in range(B):
-        x, p = X[b], P[b]
-        exact = 0.0
-        for kk in range(k):
-            exact += p[kk] * x[kk] * x[kk]
-        exact = 1e-30 * (1.0 + exact)
-        _copy(S[b], s)
-        row = _table_row(s, coords, counts, start_w.shape[0])
-        if row >= 0:
-            _copy(start_w[row], w)
-            _copy(start_Jt[row].reshape(m * k), Jt.reshape(m * k))
-        else:
-            _evaluate(s, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
-        cost = _cost(x, p, w)
-        _normal_equations(x, p, w, Jt, A, g)
-        lam = lambda0
-        its = 0
-        done = cost <= exact
-        converged = done
-        output_ready = False
-        while not done and its < max_iter:
-            _lm_step(A, g, lam, M, delta)
-            moved = 0.0
-            for v in range(m):
-                trial[v] = min(max(s[v] + delta[v], lower[v]), upper[v])
-                moved = max(moved, abs(trial[v] - s[v]) / spans[v])
-            if moved < xtol and lam <= lambda0:
-                # A lightly damped step below the tolerance: converged. Take it if it does
-                # not raise the cost, which needs values only (no Jacobian); with an
-                # output, those values are the output's.
-                _evaluate(trial, nodes, bary, diff, counts, split, W_out, False, scratch_out,
-                          w_full, Jt)
-                for kk in range(k):
-                    w[kk] = w_full[position[kk]]
-                new_cost = _cost(x, p, w)
-                if new_cost <= cost:
-                    _copy(trial, s)
-                    cost = new_cost
-                    output_ready = True
-                converged = True
-                break
-            _evaluate(trial, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
-            trial_cost = _cost(x, p, w)
-            its += 1
-            if trial_cost < cost:
-                gain = cost - trial_cost
+    scratch, scratch_out, w, w_full, Jt, A, g, M, delta, trial = work
+    m = s.shape[0]
+    k = x.shape[0]
+    exact = 0.0
+    for kk in range(k):
+        exact += p[kk] * x[kk] * x[kk]
+    exact = 1e-30 * (1.0 + exact)
+    row = _table_row(s, coords, counts, start_w.shape[0])
+    if row >= 0:
+        _copy(start_w[row], w)
+        _copy(start_Jt[row].reshape(m * k), Jt.reshape(m * k))
+    else:
+        _evaluate(s, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
+    cost = _cost(x, p, w)
+    _normal_equations(x, p, w, Jt, A, g)
+    lam = lambda0
+    its = 0
+    done = cost <= exact
+    converged = done
+    output_ready = False
+    while not done and its < max_iter:
+        _lm_step(A, g, lam, M, delta)
+        moved = 0.0
+        for v in range(m):
+            trial[v] = min(max(s[v] + delta[v], lower[v]), upper[v])
+            moved = max(moved, abs(trial[v] - s[v]) / spans[v])
+        if moved < xtol and lam <= lambda0:
+            # A lightly damped step below the tolerance: converged. Take it if it does
+            # not raise the cost, which needs values only (no Jacobian); those values
+            # are the output's.
+            _evaluate(trial, nodes, bary, diff, counts, split, W_out, False, scratch_out,
+                      w_full, Jt)
+            for kk in range(k):
+                w[kk] = w_full[position[kk]]
+            new_cost = _cost(x, p, w)
+            if new_cost <= cost:
                 _copy(trial, s)
-                cost = trial_cost
-                _normal_equations(x, p, w, Jt, A, g)
-                lam = max(lam / 10.0, 1e-15)
-                converged = cost <= exact or moved < xtol or gain <= ftol * trial_cost
-            else:
-                lam *= 10.0
-                # the damping has turned the step into a vanishing gradient step
-                converged = lam > 1e12
-            done = converged
+                cost = new_cost
+                output_ready = True
+            converged = True
+            break
+        _evaluate(trial, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
+        trial_cost = _cost(x, p, w)
+        its += 1
+        if trial_cost < cost:
+            gain = cost - trial_cost
+            _copy(trial, s)
+            cost = trial_cost
+            _normal_equations(x, p, w, Jt, A, g)
+            lam = max(lam / 10.0, 1e-15)
+            converged = cost <= exact or moved < xtol or gain <= ftol * trial_cost
+        else:
+            lam *= 10.0
+            # the damping has turned the step into a vanishing gradient step
+            converged = lam > 1e12
+        done = converged
+    if with_output and not output_ready:
+        _evaluate(s, nodes, bary, diff, counts, split, W_out, False, scratch_out, w_full, Jt)
+    return cost, its, converged
+
+
+
+_MATCHED, _EXTRAPOLATED = int(Status.MATCHED), int(Status.EXTRAPOLATED)
+_NEAREST, _NOT_CONVERGED = int(Status.NEAREST), int(Status.NOT_CONVERGED)
+
+
+@_inner
+def _take(F, offset, size):
+    return F[offset:offset + size], offset + size
+
+
+@_jit
+def _complete(F, I, X, P, R):
+    """Start, search, output and fate of every query; the buffers of PreparedCompletion.
+
+    Row b of R: x (d; the given value where p > 0, else w), s* (m), w(s*) (d), cost,
+    iterations, converged, extrapolated, residual, status.
+    """
+    m, n_max, split, k, d, N, N1, N2, T = I[0], I[1], I[2], I[3], I[4], I[5], I[6], I[7], I[8]
+    max_iter, border_shift = I[9], I[10] != 0
+    counts, position = I[11:11 + m], I[11 + m:11 + m + k]
+    xtol, ftol, lambda0, residual_tol, domain_tol = F[0], F[1], F[2], F[3], F[4]
+    o = 5
+    nodes, o = _take(F, o, m * n_max)
+    bary, o = _take(F, o, m * n_max)
+    diff, o = _take(F, o, m * n_max * n_max)
+    W, o = _take(F, o, N2 * k * N1)
+    W_out, o = _take(F, o, N2 * d * N1)
+    coords, o = _take(F, o, m * n_max)
+    start_w, o = _take(F, o, T * k)
+    start_Jt, o = _take(F, o, T * m * k)
+    WT, o = _take(F, o, k * N)
+    low, o = _take(F, o, m)
+    high, o = _take(F, o, m)
+    spans, o = _take(F, o, m)
+    lower, o = _take(F, o, m)
+    upper, o = _take(F, o, m)
+    dom_lo, o = _take(F, o, m)
+    dom_hi, o = _take(F, o, m)
+    nodes, bary = nodes.reshape((m, n_max)), bary.reshape((m, n_max))
+    diff = diff.reshape((m, n_max, n_max))
+    W, W_out = W.reshape((N2, k * N1)), W_out.reshape((N2, d * N1))
+    starts = (coords.reshape((m, n_max)), start_w.reshape((T, k)), start_Jt.reshape((T, m, k)))
+    WT = WT.reshape((k, N))
+    work = _workspace(m, n_max, split, N1, N2, k, d)
+    scratch, w, w_full, Jt = work[0], work[2], work[3], work[4]
+    dist = np.empty(N)
+    s = np.empty(m)
+    shared = P.shape[0] == 1
+    for b in range(X.shape[0]):
+        x, p = X[b], P[0] if shared else P[b]
+        weight = 0.0
+        for kk in range(k):
+            weight += p[kk]
+        if N == 0:  # no node weights: the start points are given in the rows
+            for v in range(m):
+                s[v] = min(max(R[b, d + v], lower[v]), upper[v])
+        else:
+            _start(WT, x, p, nodes, counts, low, high, border_shift, lower, upper, dist, s)
+        cost, its, converged = _lm_query(x, p, s, nodes, bary, diff, counts, split, W, W_out,
+                                         position, starts, spans, lower, upper, max_iter, xtol,
+                                         ftol, lambda0, work, True)
+        # the fate (psom.search.assess, pinned_at_bounds)
+        residual = np.sqrt(cost / weight)
+        extrapolated = False
+        on_face = False
+        finite = True
+        for v in range(m):
+            tol = domain_tol * (dom_hi[v] - dom_lo[v])
+            if s[v] < dom_lo[v] - tol or s[v] > dom_hi[v] + tol:
+                extrapolated = True
+            if s[v] <= lower[v] or s[v] >= upper[v]:
+                on_face = True
+            if not np.isfinite(s[v]):
+                finite = False
+        status = _EXTRAPOLATED if extrapolated else _MATCHED
+        if not residual <= residual_tol:
+            status = _NEAREST
+        if on_face and _pinned(x, p, s, w_full, position, lower, upper, xtol, nodes, bary,
+                               diff, counts, split, W, scratch, w, Jt):
+            status = _NEAREST
+        if not converged or not np.isfinite(cost) or not finite:
+            status = _NOT_CONVERGED
+        row = R[b]
+        for j in range(d):
+            row[j] = w_full[j]
+            row[d + m + j] = w_full[j]
+        for kk in range(k):
+            if p[kk] > 0.0:
+                row[position[kk]] = x[kk]
+        for v in range(m):
+            row[d + v] = s[v]
+        stats = 2 * d + m
+        row[stats] = cost
+        row[stats + 1] = its
+        row[stats + 2] = converged
+        row[stats + 3] = extrapolated
+        row[stats + 4] = residual
+        row[stats + 5] = status
+
+
+@_inner
+def _start(WT, x, p, nodes, counts, low, high, border_shift, lower, upper, dist, s):
+    """The nearest node (ties to the lower index), shifted off the border unless the query
+    matches it, in the search box (psom.search.start_points)."""
+    _distances(WT, x, p, dist)
+    best = 0
+    for a in range(1, dist.shape[0]):
+        if dist[a] < dist[best]:
+            best = a
+    size = 0.0
+    for kk in range(x.shape[0]):
+        size += p[kk] * x[kk] * x[kk]
+    exact = dist[best] <= 1e-13 * (1.0 + size)
+    rest = best
+    for v in range(s.shape[0] - 1, -1, -1):
+        digit = rest % counts[v]
+        rest //= counts[v]
+        t = nodes[v, digit]
+        if border_shift and not exact:
+            if digit == 0:
+                t += low[v]
+            if digit == counts[v] - 1:
+                t -= high[v]
+        s[v] = min(max(t, lower[v]), upper[v])
+
+
+@_inner
+def _pinned(x, p, s, w_full, position, lower, upper, xtol, nodes, bary, diff, counts, split, W,
+            scratch, w, Jt):
+    """Whether a face of the search box stopped the search (psom.search.pinned_at_bounds)."""
+    _evaluate(s, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
+    for v in range(s.shape[0]):
+        descent = 0.0
+        curvature = 0.0
+        for kk in range(x.shape[0]):
+            Jp = Jt[v, kk] * p[kk]
+            descent += Jp * (x[kk] - w_full[position[kk]])
+            curvature += Jp * Jt[v, kk]
+        if curvature != 0.0:
+            step = descent / curvature
+        elif descent != 0.0:
+            step = np.inf if descent > 0.0 else -np.inf
+        else:
+            continue  # 0 / 0: no direction
+        span = upper[v] - lower[v]
+        reach = xtol * (span if np.isfinite(span) else 1.0)
+        if (s[v] <= lower[v] and step < -reach) or (s[v] >= upper[v] and step > reach):
+            return True
+    return False
+
+
+@_inner
+def _window_start(t, axis, n, width, selection):
+    """First node of the window that the selection rule assigns to t on one axis
+    (LocalPSOM._windows_from_s)."""
+    if selection == 0:  # centred on the nearest node
+        j = 0
+        while j < n and axis[j] < t:  # searchsorted, side "left"
+            j += 1
+        j = min(max(j, 1), n - 1)
+        nearest = j - 1 if t - axis[j - 1] < axis[j] - t else j
+        start = nearest - (width - 1) // 2
+    else:  # around the node interval that holds t
+        j = 0
+        while j < n and axis[j] <= t:  # searchsorted, side "right"
+            j += 1
+        interval = min(max(j - 1, 0), n - 2)
+        if selection == 1:
+            below = width // 2 - 1
+        elif selection == 2:
+            below = (width - 1) // 2
+        else:
+            below = (width - 3) // 2
+        start = interval - below
+    return min(max(start, 0), n - width)
+
+
+@_inner
+def _load_window(window, widths, strides, win_nodes, win_bary, win_diff, flat, offsets2, nodes,
+                 bary, diff, W):
+    """The basis tables (nodes, bary, diff) and the weights W (N2, k N1) of one window."""
+    N2, N1 = offsets2.shape
+    first = 0
+    for v in range(window.shape[0]):
+        first += window[v] * strides[v]
+        for j in range(widths[v]):
+            nodes[v, j] = win_nodes[v, window[v], j]
+            bary[v, j] = win_bary[v, window[v], j]
+            for i in range(widths[v]):
+                diff[v, j, i] = win_diff[v, window[v], j, i]
+    for a2 in range(N2):
+        for kk in range(flat.shape[1]):
+            for a1 in range(N1):
+                W[a2, kk * N1 + a1] = flat[first + offsets2[a2, a1], kk]
+
+
+@_jit
+def _local(flat, flat_out, offsets2, axes, sizes, widths, win_nodes, win_bary, win_diff, split,
+           strides, selection, rounds, X, P, S, windows, spans, lower, upper, max_iter, xtol,
+           ftol, lambda0, cost_out, iterations_out, converged_out, w_out):
+    """LM on each query's window, then (interval rules) move the window one node towards s*
+    and search again from s* clipped into it, until the window holds s*; w(s*) of the final
+    window in the output components (``flat_out``) goes to ``w_out``."""
+    B, m = S.shape
+    k, d = X.shape[1], flat_out.shape[1]
+    n_max = win_nodes.shape[2]
+    N2, N1 = offsets2.shape
+    nodes = np.zeros((m, n_max))
+    bary = np.zeros((m, n_max))
+    diff = np.zeros((m, n_max, n_max))
+    W = np.empty((N2, k * N1))
+    W_out = np.empty((N2, d * N1))
+    position = np.arange(k)
+    starts = (np.full((m, n_max), np.nan), np.empty((0, k)), np.empty((0, m, k)))
+    work = _workspace(m, n_max, split, N1, N2, k, k)
+    scratch_out = _scratch(m, n_max, split, N1, N2, d)
+    s = np.empty(m)
+    window = np.empty(m, dtype=np.int64)
+    for b in range(B):
+        _copy(S[b], s)
+        for v in range(m):
+            window[v] = windows[b, v]
+        its = 0
+        settled = False
+        cost = np.inf
+        converged = False
+        for _ in range(rounds):
+            _load_window(window, widths, strides, win_nodes, win_bary, win_diff, flat, offsets2,
+                         nodes, bary, diff, W)
+            for v in range(m):
+                s[v] = min(max(s[v], lower[v]), upper[v])
+            cost, round_its, converged = _lm_query(X[b], P[b], s, nodes, bary, diff, widths,
+                                                   split, W, W, position, starts, spans, lower,
+                                                   upper, max_iter, xtol, ftol, lambda0, work,
+                                                   False)
+            its += round_its
+            if selection == 0:
+                settled = True
+                break
+            moved = False
+            for v in range(m):
+                new = _window_start(s[v], axes[v], sizes[v], widths[v], selection)
+                if new != window[v]:
+                    moved = True
+                    window[v] += 1 if new > window[v] else -1
+            if not moved:
+                settled = True
+                break
+            for v in range(m):
+                lo = axes[v, window[v]]
+                hi = axes[v, window[v] + widths[v] - 1]
+                s[v] = min(max(s[v], lo), hi)
+        _load_window(window, widths, strides, win_nodes, win_bary, win_diff, flat_out, offsets2,
+                     nodes, bary, diff, W_out)
+        _evaluate(s, nodes, bary, diff, widths, split, W_out, False, scratch_out, w_out[b],
+                  work[4])
         _copy(s, S[b])
+        for v in range(m):
+            windows[b, v] = window[v]
         cost_out[b] = cost
         iterations_out[b] = its
-        converged_out[b] = converged
-        if with_output:
-            if not output_ready:
-                _evaluate(s, nodes, bary, diff, counts, split, W_out, False, scratch_out, w_full,
-                          Jt)
-            _copy(w_full, w_out[b])
+        converged_out[b] = converged and settled

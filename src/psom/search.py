@@ -9,6 +9,7 @@ iterations cost only what the slow queries need.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import ClassVar
@@ -22,7 +23,8 @@ from . import _summary
 from .evaluation import ManifoldEvaluator
 
 __all__ = ["Completion", "SearchOptions", "Status", "assess", "border_shifts", "compiled_engine",
-           "levenberg_marquardt", "pinned_at_bounds", "ranked_nodes", "start_points"]
+           "compiled_module", "levenberg_marquardt", "pinned_at_bounds", "ranked_nodes",
+           "start_points", "worker_count"]
 
 #: How far (a fraction of the domain span) s* may lie outside the domain and still count as
 #: inside: the search stops within its step tolerance of a target on the domain border.
@@ -91,9 +93,13 @@ class SearchOptions:
         Size of the working set: queries stream through this many slots (keeps the
         per-iteration arrays in cache).
     workers : int
-        Threads that share a large batch (-1: one per CPU core). Both engines release
-        the GIL (NumPy in its array work, the compiled engine throughout); with
-        threadpoolctl installed, BLAS is kept single-threaded inside each worker.
+        Threads that share a batch of at least ``2 * chunk_size`` queries; -1 (the
+        default): one per CPU core this process may use. Pass 1 where the caller
+        parallelises itself (one completion per process or thread, Dask). Both engines
+        release the GIL (NumPy in its array work, the compiled engine throughout); with
+        threadpoolctl installed, BLAS is kept single-threaded inside each worker. The
+        compiled engine computes every query on its own, so results are bit-identical
+        for any ``workers`` and any batch around a query.
     engine : {"auto", "numpy", "compiled"}
         "compiled" runs each query's whole search as one fused loop compiled with
         numba (optional extra ``psom[fast]``; Gauss-Newton only, several times faster);
@@ -112,7 +118,7 @@ class SearchOptions:
     residual_tol: float = 0.05
     border_shift: bool = True
     chunk_size: int = 1024
-    workers: int = 1
+    workers: int = -1
     engine: str = "auto"
 
     def validate(self) -> "SearchOptions":
@@ -499,6 +505,16 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
     return out.s, out.cost, out.iterations, out.converged, w
 
 
+def worker_count(workers: int) -> int:
+    """Threads for ``SearchOptions.workers``: -1 is every CPU core this process may use."""
+    if workers != -1:
+        return int(workers)
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on every platform
+        return os.cpu_count() or 1
+
+
 def _compiled_module(engine: str):
     """`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) numba is missing."""
     if engine == "numpy":
@@ -510,6 +526,17 @@ def _compiled_module(engine: str):
             raise ImportError("engine='compiled' needs numba: pip install 'psom[fast]'") from exc
         return None
     return compiled
+
+
+def compiled_module(options: SearchOptions):
+    """`psom.compiled` when the options ask for a compiled search it implements
+    (Gauss-Newton), else None; for searches that bring their own evaluation (LocalPSOM).
+
+    Raises ImportError when ``options.engine == "compiled"`` and numba is missing.
+    """
+    if options.hessian != "gauss-newton":
+        return None
+    return _compiled_module(options.engine)
 
 
 def compiled_engine(evaluator, options: SearchOptions):
