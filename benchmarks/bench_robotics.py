@@ -88,7 +88,6 @@ def bench(label, robot, options) -> None:
     # The solver's chain for the model joints: the fixed joints frozen, as ik refines on.
     sub = rtb.ETS([rtb.ET.SE3(et.A(lay.fixed[et.jindex])) if et.isjoint and et.jindex in lay.fixed
                    else et for et in full])
-    sub_limits = qlim[:, sorted(lay.joints)]
     residual = 0.125 * TOL ** 2
     ik(model, robot, T[:10])                                    # compile and cache once
 

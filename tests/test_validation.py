@@ -15,7 +15,6 @@ import subprocess
 import sys
 import tempfile
 import tracemalloc
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +25,7 @@ from psom import (PSOM, DTypeError, LocalPSOM, MetricError, ModelFileError, Mode
                   NameMismatchError, NodeSetError, OptionError, PSOMError, ResourceError,
                   SearchOptions, ShapeError)
 from psom.meta import MetaPSOM
+from test_persistence import archive, members
 
 DOCS_PAGE = Path(__file__).resolve().parents[1] / "docs" / "bad-input.md"
 NAN = np.nan
@@ -64,24 +64,11 @@ def _load_bytes(name: str, data: bytes):
         return psom.load(name)
 
 
-def _members(data: bytes) -> dict[str, bytes]:
-    with zipfile.ZipFile(io.BytesIO(data)) as z:
-        return {n: z.read(n) for n in z.namelist()}
-
-
-def _archive(parts: dict[str, bytes]) -> bytes:
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
-        for name, raw in parts.items():
-            z.writestr(name, raw)
-    return buf.getvalue()
-
-
 def _oversized_member() -> bytes:
     """weights.npy with 8 bytes more than its .npy header declares (a consistent zip)."""
-    parts = _members(_model_bytes())
+    parts = members(_model_bytes())
     parts["weights.npy"] += b"\0" * 8
-    return _archive(parts)
+    return archive(parts)
 
 
 def _load_directory():
@@ -99,13 +86,13 @@ def _load_fifo():
 def _meta_file_with(n_context) -> bytes:
     with tempfile.TemporaryDirectory() as tmp:
         raw = psom.save(META, Path(tmp) / "meta.npz").read_bytes()
-    parts = _members(raw)
+    parts = members(raw)
     header = json.loads(np.load(io.BytesIO(parts["header.npy"])).tobytes())
     header["state"]["n_context"] = n_context
     buf = io.BytesIO()
     np.save(buf, np.frombuffer(json.dumps(header).encode(), np.uint8))
     parts["header.npy"] = buf.getvalue()
-    return _archive(parts)
+    return archive(parts)
 
 
 # ------------------------------------------------------------------ the cases
