@@ -18,6 +18,7 @@ nav:
   - 5-minute tutorial: tutorial.md
   - Example gallery: gallery.md
   - Reproduction report: reproduction.md
+  - Architecture: architecture.md
   - API reference:
       - Core (PSOM, completion): api/core.md
       - Learning and fitting: api/learning.md

@@ -149,3 +149,35 @@ def test_requested_components_only():
     np.testing.assert_allclose(model(s, components=[4, 1]), model(s)[:, [4, 1]])
     assert model.jacobian(s, components=[2]).shape == (7, 1, 2)
     assert model(s.reshape(7, 1, 2)).shape == (7, 1, 5)
+
+
+@pytest.mark.parametrize("spacing", [equidistant, chebyshev])
+@pytest.mark.parametrize("n", [2, 3, 5, 7])
+@settings(max_examples=30, deadline=None)
+@given(data=st.data())
+def test_full_degree_polynomials_far_outside_the_node_box(spacing, n, data):
+    """Issue 11: at 1e4 spans the barycentric sum cancelled (m([1e4]) gave 3692 for 1e4)."""
+    nodes = spacing(n, -1.0, 1.0)
+    coef = np.array(data.draw(st.lists(st.floats(0.5, 2.0), min_size=n, max_size=n)))
+    coef *= data.draw(st.sampled_from([-1.0, 1.0]))
+    x = data.draw(st.sampled_from([-1.0, 1.0])) * 2.0 * data.draw(st.floats(10.0, 1e4))
+    out = LagrangeBasis(nodes)(np.array([x]), 2)[:, 0] @ np.polyval(coef, nodes)
+    exact = [np.polyval(np.polyder(coef, r), x) for r in range(3)]
+    for r in range(min(3, n)):  # a polynomial of degree n - 1 has n - 1 nonzero derivatives
+        np.testing.assert_allclose(out[r], exact[r], rtol=1e-10)
+
+
+def test_quadratic_model_far_outside_and_engines_agree():
+    model = PSOM.from_function(lambda q: q ** 2, [(0.0, 2.0)], [3])
+    np.testing.assert_allclose(model([[1e4], [-3e4]]), [[1e4, 1e8], [-3e4, 9e8]], rtol=1e-12)
+    np.testing.assert_allclose(model.jacobian([1e4])[:, 0], [1.0, 2e4], rtol=1e-10)
+    np.testing.assert_allclose(model.hessian([1e4])[:, 0, 0], [0.0, 2.0], atol=1e-6)
+    # the product form takes over just outside the box: continuous to rounding
+    inside, outside = model([[2.0 - 1e-12], [2.0 + 1e-12]])
+    np.testing.assert_allclose(inside, outside, atol=1e-10)
+
+
+def test_issue_reproducer_far_outside():
+    model = PSOM.from_function(lambda q: q ** 2, [(0.0, 2.0)], [5])
+    # q is a line held by 5 nodes: exact to rounding of the quartic basis terms (~1e17)
+    np.testing.assert_allclose(model([1e4]), [1e4, 1e8], rtol=1e-6)

@@ -52,6 +52,34 @@ def test_per_query_weights_are_chunked_like_x(model, queries):
     lazy = psom.dask.complete(model, da.from_array(queries, chunks=150),
                               da.from_array(P, chunks=70))
     assert_bit_equal(lazy, ref)
+    with pytest.warns(DeprecationWarning, match="metric="):
+        old = psom.dask.complete(model, da.from_array(queries, chunks=150), weights=P)
+    assert_bit_equal(old, ref)
+
+
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+@pytest.mark.parametrize("chunks, workers", [(1, 1), (37, 3), (600, 2)])
+def test_any_chunking_and_worker_count_equals_in_process(model, queries, engine, chunks,
+                                                          workers):
+    """The compiled engine bit for bit; the NumPy engine to rounding (BLAS blocking)."""
+    if engine == "compiled":
+        pytest.importorskip("numba")
+    X = queries[:120] if chunks == 1 else queries
+    ref = model.complete(X, engine=engine)
+    lazy = psom.dask.complete(model, da.from_array(X, chunks=(chunks, 4)), engine=engine)
+    got = dict(zip(FIELDS + ("status",), dask.compute(
+        *(getattr(lazy, f) for f in FIELDS + ("status",)), scheduler="threads",
+        num_workers=workers)))
+    if engine == "compiled":
+        for name, value in got.items():
+            assert value.tobytes() == getattr(ref, name).tobytes(), name
+        return
+    for name in ("x", "s", "w"):
+        np.testing.assert_allclose(got[name], getattr(ref, name), rtol=1e-12, atol=1e-14)
+    # the costs at the end are at the rounding level of s; compare their square roots
+    np.testing.assert_allclose(np.sqrt(got["cost"]), np.sqrt(ref.cost), rtol=1e-9, atol=1e-12)
+    for name in ("iterations", "converged", "extrapolated", "status"):
+        np.testing.assert_array_equal(got[name], getattr(ref, name))
 
 
 def test_model_state_is_one_key_shared_by_every_chunk(model, queries):
@@ -64,7 +92,7 @@ def test_model_state_is_one_key_shared_by_every_chunk(model, queries):
 def test_bad_shapes_are_rejected(model, queries):
     with pytest.raises(ShapeError, match=r"shape \(B, 4\)"):
         psom.dask.complete(model, da.zeros((10, 3)))
-    with pytest.raises(ShapeError, match="weights"):
+    with pytest.raises(ShapeError, match="metric"):
         psom.dask.complete(model, da.from_array(queries), np.ones((5, 4)))
     with pytest.raises(ValueError, match="max_iter"):
         psom.dask.complete(model, da.from_array(queries), max_iter=0)

@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from psom import SearchOptions
 from psom.baselines import nrms, spread
 from psom.errors import PSOMError, ShapeError
 from psom.reproduce import Context, registry, rows_json
@@ -202,3 +203,20 @@ def test_best_of_starts_never_worse_than_the_nearest_start():
     np.testing.assert_allclose(costs[0], single.cost)
     np.testing.assert_allclose(best.cost, costs.min(axis=0))
     assert best.x.shape == (60, 15) and best.converged.shape == (60,)
+
+
+def test_in_range_targets_succeed_and_unreachable_ones_never(table_8_3, table_8_2):
+    """Issue 11: success >= 99.5 % in range, 0 % for the targets moved 3x out of reach."""
+    for result, labels in ((table_8_3, ("3x3x3 PSOM", "3x3x3 C-PSOM", "5x5x5 C-PSOM")),
+                           (table_8_2, ("l_z=0 Chebyshev", "l_z=200 Chebyshev"))):
+        rows = _rows(result)
+        for label in labels:
+            assert rows[(label, "success")] >= 0.995, label
+            assert rows[(label, "success, targets 3x out of reach")] == 0.0, label
+            tol = SearchOptions().residual_tol
+            # the residual_tol default separates the two sets
+            assert rows[(label, "residual, 99.9th percentile")] < tol
+            assert rows[(label, "residual, targets 3x out of reach, minimum")] > tol
+    rows = _rows(table_8_2)
+    for label in ("l_z=0 bounded", "l_z=200 bounded"):
+        assert rows[(label, "success, targets 3x out of reach")] == 0.0

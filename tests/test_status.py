@@ -64,7 +64,8 @@ def test_statuses_of_the_four_fates(engine):
     assert list(r.extrapolated) == [False, True, True, False]
     np.testing.assert_allclose(r.x[0, 0], 1.3, atol=1e-6)
     np.testing.assert_allclose(r.s[2], 2.2)  # pinned at the search-box face
-    np.testing.assert_allclose(r.residual, np.sqrt(r.cost / model.metric_weights[1]))
+    # one given component with the default metric: p span^2 = 1, residual = sqrt(E)
+    np.testing.assert_allclose(r.residual, np.sqrt(r.cost))
     capped = model.complete([np.nan, 1.69], engine=engine, max_iter=1, s0=[0.1])
     assert capped.status == Status.NOT_CONVERGED and not capped.converged
 
@@ -145,9 +146,9 @@ def test_a_match_reproduces_its_input_and_an_unreachable_target_never_matches(q,
     r = model.complete([np.nan, *target])
     on_manifold = abs(scale - 1.0) < 1e-9 and 0.0 <= q <= 1.5
     if r.status == Status.MATCHED:
-        p = model.metric_weights[1:]
-        weighted_rms = np.sqrt(np.sum(p * (r.w[1:] - target) ** 2) / np.sum(p))
-        np.testing.assert_allclose(weighted_rms, np.sqrt(2) * r.residual, rtol=1e-9, atol=1e-15)
+        spans = 1.0 / np.sqrt(model.metric_weights[1:])  # the default metric is span^-2
+        relative_rms = np.sqrt(np.mean(((r.w[1:] - target) / spans) ** 2))
+        np.testing.assert_allclose(relative_rms, np.sqrt(2) * r.residual, rtol=1e-9, atol=1e-15)
         assert r.residual <= psom.SearchOptions().residual_tol
         assert 0.0 - 0.05 * 1.5 <= r.s[0] <= 1.5 + 0.05 * 1.5
     # a point at distance |scale - 1| from the arc is off the manifold by that much

@@ -18,7 +18,8 @@ import numpy as np
 
 from .nodes import as_axis
 
-__all__ = ["LagrangeBasis", "SlidingLagrangeBasis", "barycentric", "lagrange_basis"]
+__all__ = ["LagrangeBasis", "SlidingLagrangeBasis", "barycentric", "lagrange_basis",
+           "lagrange_products"]
 
 
 class LagrangeBasis:
@@ -118,6 +119,48 @@ def barycentric(x: np.ndarray, nodes: np.ndarray, weights: np.ndarray, maps,
             out[r] = np.matmul(values.transpose(1, 0, 2), M).transpose(1, 0, 2)
         else:  # one node set per query
             np.einsum("...i,...ij->...j", values, M, out=out[r])
+    # Outside the node box the sum of the second form cancels (its terms share one sign
+    # pattern that sums to ~ 1 / x^n): use the product form there.
+    outside = (x < nodes[..., 0]) | (x > nodes[..., -1])
+    if np.any(outside):
+        far_nodes = np.broadcast_to(nodes, x.shape + (nodes.shape[-1],))[outside]
+        out[(slice(None),) + np.nonzero(outside)] = lagrange_products(x[outside], far_nodes,
+                                                                      order)
+    return out
+
+
+def lagrange_products(x: np.ndarray, nodes: np.ndarray, order: int) -> np.ndarray:
+    """Lagrange polynomials from their product form, for points outside the node box.
+
+    l_j(x) = prod_{i != j} (x - x_i) / (x_j - x_i), l_j' = l_j sum_{i != j} 1 / (x - x_i)
+    and l_j'' = l_j ((sum_{i != j} 1 / (x - x_i))^2 - sum_{i != j} 1 / (x - x_i)^2): products
+    and same-signed sums only, accurate to a few ulps far outside the box (where the
+    barycentric formula loses digits as the distance grows). Not for points on a node.
+
+    Parameters
+    ----------
+    x : ndarray, shape (K,)
+    nodes : ndarray, shape (K, n)
+    order : int
+
+    Returns
+    -------
+    ndarray, shape (order + 1, K, n)
+    """
+    n = nodes.shape[-1]
+    off = ~np.eye(n, dtype=bool)
+    gap = x[:, None] - nodes  # (K, n)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        ratio = gap[:, None, :] / (nodes[:, :, None] - nodes[:, None, :])  # (K, j, i)
+        values = np.prod(np.where(off, ratio, 1.0), axis=-1)
+        out = np.empty((order + 1,) + values.shape)
+        out[0] = values
+        if order >= 1:
+            inverse = np.where(off, 1.0 / gap[:, None, :], 0.0)  # (K, j, i)
+            first = inverse.sum(axis=-1)
+            out[1] = values * first
+            if order == 2:
+                out[2] = values * (first * first - (inverse * inverse).sum(axis=-1))
     return out
 
 

@@ -23,7 +23,8 @@ import numba
 import numpy as np
 
 from .evaluation import ManifoldEvaluator
-from .search import border_shifts
+from .rules import (COST_ROUNDING, DAMPING_FLOOR, LAMBDA_FACTOR, LAMBDA_MAX, LAMBDA_MIN,
+                    border_shifts)
 
 __all__ = ["levenberg_marquardt", "ranked_nodes", "supports"]
 
@@ -160,8 +161,22 @@ def _rank(WT, X, P, index, dist_out):
 
 @_jit
 def _axis_basis(t, nodes, bary, diff, counts, v, values, slopes):
-    """Barycentric values and first derivatives of axis v's Lagrange polynomials at t."""
+    """Barycentric values and first derivatives of axis v's Lagrange polynomials at t.
+
+    Outside the node box the product form instead, as :func:`psom.basis.barycentric`.
+    """
     n = counts[v]
+    if t < nodes[v, 0] or t > nodes[v, n - 1]:
+        for j in range(n):
+            value = 1.0
+            first = 0.0
+            for i in range(n):
+                if i != j:
+                    value *= (t - nodes[v, i]) / (nodes[v, j] - nodes[v, i])
+                    first += 1.0 / (t - nodes[v, i])
+            values[v, j] = value
+            slopes[v, j] = value * first
+        return
     hit = -1
     total = 0.0
     for j in range(n):
@@ -307,7 +322,7 @@ def _lm_step(A, g, lam, M, delta):
     largest = 0.0
     for u in range(m):
         largest = max(largest, abs(A[u, u]))
-    floor = 1e-12 * max(largest, 1e-300)
+    floor = DAMPING_FLOOR * largest
     _damped(A, lam, floor, M)
     _copy(g, delta)
     null = np.zeros(m, dtype=np.bool_)
@@ -414,7 +429,7 @@ def _search(nodes, bary, diff, counts, split, W, W_out, position, starts, X, P, 
         exact = 0.0
         for kk in range(k):
             exact += p[kk] * x[kk] * x[kk]
-        exact = 1e-30 * (1.0 + exact)
+        exact = COST_ROUNDING * exact
         _copy(S[b], s)
         row = _table_row(s, coords, counts, start_w.shape[0])
         if row >= 0:
@@ -426,8 +441,9 @@ def _search(nodes, bary, diff, counts, split, W, W_out, position, starts, X, P, 
         _normal_equations(x, p, w, Jt, A, g)
         lam = lambda0
         its = 0
-        done = cost <= exact
-        converged = done
+        converged = np.isfinite(cost) and cost <= exact
+        # a start whose cost overflows: nothing to descend from, the query stops there
+        done = converged or not np.isfinite(cost)
         output_ready = False
         while not done and its < max_iter:
             _lm_step(A, g, lam, M, delta)
@@ -458,12 +474,12 @@ def _search(nodes, bary, diff, counts, split, W, W_out, position, starts, X, P, 
                 _copy(trial, s)
                 cost = trial_cost
                 _normal_equations(x, p, w, Jt, A, g)
-                lam = max(lam / 10.0, 1e-15)
+                lam = max(lam / LAMBDA_FACTOR, LAMBDA_MIN)
                 converged = cost <= exact or moved < xtol or gain <= ftol * trial_cost
             else:
-                lam *= 10.0
+                lam *= LAMBDA_FACTOR
                 # the damping has turned the step into a vanishing gradient step
-                converged = lam > 1e12
+                converged = lam > LAMBDA_MAX
             done = converged
         _copy(s, S[b])
         cost_out[b] = cost

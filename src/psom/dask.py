@@ -1,8 +1,12 @@
 """Associative completion of very large query sets with Dask (the ``[dask]`` extra).
 
 The queries are a ``dask.array`` of shape (B, d) chunked along the rows; every chunk
-is completed independently with :meth:`PSOM.complete`, so the result equals an
-in-process completion bit for bit. The model travels as its persistence state
+is completed independently with `PSOM.complete`. The result equals an in-process
+completion to rounding, for any chunking and worker count: the compiled engine
+completes each query on its own, bit for bit the same in any batch, while the
+NumPy engine's matrix products (BLAS) round differently for different batch shapes,
+a few ulps in s (measured: up to 9e-15 on a 2-axis arm with chunks of one query).
+The model travels as its persistence state
 (JSON-able dict plus numeric arrays, see :mod:`psom.persistence`): one graph key
 that every chunk depends on, so the scheduler ships it to each worker once rather
 than with every chunk, and each worker process rebuilds the model once.
@@ -17,7 +21,7 @@ from dataclasses import fields
 import numpy as np
 
 from .errors import ShapeError
-from .search import Completion, SearchOptions
+from .search import Completion, SearchOptions, renamed_metric
 
 __all__ = ["complete"]
 
@@ -68,7 +72,7 @@ def _check_options(model, options: dict) -> None:
     SearchOptions(**{k: v for k, v in options.items() if k in search}).validate()
 
 
-def complete(model, X, weights=None, **options) -> Completion:
+def complete(model, X, metric=None, *, weights=None, **options) -> Completion:
     """Lazily complete a Dask array of queries, chunk by chunk.
 
     Parameters
@@ -77,9 +81,10 @@ def complete(model, X, weights=None, **options) -> Completion:
     X : dask.array.Array or array_like, shape (B, d)
         Queries, NaN marking unknown components; chunked along the rows (the
         columns are merged into one chunk).
-    weights : array_like of shape (d,), or dask/array_like of shape (B, d), optional
-        Metric diagonal as in :meth:`PSOM.complete`; a (B, d) array is chunked
-        like ``X``.
+    metric : array_like of shape (d,), or dask/array_like of shape (B, d), optional
+        Metric diagonal as in `PSOM.complete`; a (B, d) array is chunked like ``X``.
+    weights : optional
+        Deprecated name of ``metric``.
     **options
         Fields of :class:`psom.search.SearchOptions` and the other keywords of
         ``model.complete`` (e.g. ``restarts``), validated here, before any work is sent.
@@ -103,6 +108,7 @@ def complete(model, X, weights=None, **options) -> Completion:
     >>> np.round(x[:, 0], 3), ok
     (array([0.524, 1.12 ]), array([ True,  True]))
     """
+    metric = renamed_metric(metric, weights)
     dask, da = _dask()
     from .persistence import _CODECS
 
@@ -122,13 +128,13 @@ def complete(model, X, weights=None, **options) -> Completion:
     width = 2 * model.d + model.m + 6
     meta = np.empty((0, width))
     chunks = (X.chunks[0], (width,))
-    if weights is not None and np.ndim(weights) == 2:
-        P = da.asarray(weights).astype(float)
+    if metric is not None and np.ndim(metric) == 2:
+        P = da.asarray(metric).astype(float)
         if P.shape != X.shape:
-            raise ShapeError(f"weights must have shape ({model.d},) or {X.shape}, got {P.shape}")
+            raise ShapeError(f"metric must have shape ({model.d},) or {X.shape}, got {P.shape}")
         P = P.rechunk(X.chunks)
     else:
-        P = None if weights is None else np.asarray(weights, dtype=float)
+        P = None if metric is None else np.asarray(metric, dtype=float)
     packed = da.map_blocks(_complete_block, X, P, payload, options, chunks=chunks, meta=meta,
                            dtype=float)
     d, m = model.d, model.m

@@ -308,6 +308,11 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
     """
     if rule not in ("walter", "ritter"):
         raise ValueError(f"rule must be 'walter' (Eq. 4.14) or 'ritter' (Eq. 4.15), got {rule!r}")
+    with model._update_lock:  # concurrent adaptations of one model apply one after another
+        return _adapt_locked(model, x, weights, rate, rule, options)
+
+
+def _adapt_locked(model: PSOM, x, weights, rate, rule: str, options: dict) -> "Adaptation":
     X, P, single = model._query(x, weights)
     B, d = X.shape
     R = _rates(rate, B, d)
@@ -332,7 +337,8 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
         ev = ManifoldEvaluator(model._bases, W.reshape(grid_shape), inputs)
         s0 = start_points(W[:, inputs], xt, pt, model.nodes, border_shift=opts.border_shift,
                           engine=opts.engine)
-        s, _, _, ok, _ = levenberg_marquardt(ev, xt, pt, s0, spans, lower, upper, opts)
+        s, _, _, ok, _ = levenberg_marquardt(ev, xt, pt, s0, spans, lower, upper, opts,
+                                             reference=model.metric_weights[inputs])
         h = tensor_basis(model._bases, s)[0]
         r = np.where(known[t], Xz[t] - h @ W, 0.0)
         step = R[t] * r

@@ -190,8 +190,9 @@ class LocalPSOM(PSOM):
         for _ in range(rounds):
             a = active
             s2 = np.concatenate([s[a], windows[a].astype(float)], axis=1)
-            s2, cost[a], it, conv[a], _ = levenberg_marquardt(framed, Xin[a], Pin[a], s2, spans2,
-                                                              lower2, upper2, opts)
+            s2, cost[a], it, conv[a], _ = levenberg_marquardt(
+                framed, Xin[a], Pin[a], s2, spans2, lower2, upper2, opts,
+                reference=self.metric_weights[inputs])
             s[a], its[a] = s2[:, :m], its[a] + it
             if self.selection == "centred":
                 active = a[:0]

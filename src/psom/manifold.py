@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import os
+import threading
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -17,7 +18,7 @@ from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMisma
 from .evaluation import ManifoldEvaluator
 from .nodes import chebyshev, equidistant, resolve_nodes
 from .search import (Completion, SearchOptions, Status, assess, levenberg_marquardt,
-                     pinned_at_bounds, start_points)
+                     pinned_at_bounds, renamed_metric, start_points)
 
 __all__ = ["PSOM"]
 
@@ -57,6 +58,21 @@ def _single_threaded_blas():
     except ImportError:
         return contextlib.nullcontext()
     return threadpool_limits(1, user_api="blas")
+
+
+class _WeightState:
+    """Reference vectors and what derives from them, replaced as a whole (never mutated)."""
+
+    __slots__ = ("weights", "flat", "metric_weights", "evaluators")
+
+    def __init__(self, W: np.ndarray, d: int) -> None:
+        W.setflags(write=False)
+        self.weights = W
+        self.flat = W.reshape(-1, d)
+        self.evaluators: dict[tuple[int, ...], ManifoldEvaluator] = {}
+        span = self.flat.max(axis=0) - self.flat.min(axis=0)
+        self.metric_weights = np.where(span > 0, 1.0 / np.where(span > 0, span, 1.0) ** 2, 1.0)
+        self.metric_weights.setflags(write=False)
 
 
 class PSOM:
@@ -120,6 +136,7 @@ class PSOM:
         self._lower = np.array([a[0] for a in self.nodes])
         self._upper = np.array([a[-1] for a in self.nodes])
         self.domain = _check_domain(domain, self._lower, self._upper)
+        self._update_lock = threading.RLock()
         self._set_weights(W)
         self.parameter_components = self._find_parameter_components()
 
@@ -141,21 +158,54 @@ class PSOM:
         """Install new reference vectors (same shape) and drop everything derived from the old ones.
 
         Learning rules call this instead of writing into ``weights``, which is read-only so
-        that cached evaluators can never go stale.
+        that cached evaluators can never go stale. The weights and everything derived from
+        them (the evaluator cache, the default metric) form one immutable state that is
+        swapped in one assignment, so a concurrent completion sees the old or the new
+        weights, never a mix; read-modify-write updates hold ``_update_lock``.
         """
         W = np.array(W, dtype=float)
-        if hasattr(self, "weights") and W.shape != self.weights.shape:
+        if hasattr(self, "_state") and W.shape != self.weights.shape:
             raise ShapeError(f"new weights must have shape {self.weights.shape}, got {W.shape}")
         if not np.all(np.isfinite(W)):
             raise NonFiniteError("weights hold NaN or infinity; every reference vector must be "
                                  "finite")
-        W.setflags(write=False)
-        self.weights = W
-        self._flat = W.reshape(-1, self.d)
-        self._evaluators: dict[tuple[int, ...], ManifoldEvaluator] = {}
-        span = self._flat.max(axis=0) - self._flat.min(axis=0)
-        #: Default metric p_k = (max_a w_ka - min_a w_ka)^-2 (Eq. 8.3); 1 for constant components.
-        self.metric_weights = np.where(span > 0, 1.0 / np.where(span > 0, span, 1.0) ** 2, 1.0)
+        self._state = _WeightState(W, self.d)
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Reference vectors, shape (n_1, ..., n_m, d), read-only."""
+        return self._state.weights
+
+    @property
+    def metric_weights(self) -> np.ndarray:
+        """Default metric p_k = (max_a w_ka - min_a w_ka)^-2 (Eq. 8.3); 1 for constant ones."""
+        return self._state.metric_weights
+
+    @property
+    def _flat(self) -> np.ndarray:
+        return self._state.flat
+
+    @property
+    def _evaluators(self) -> dict:
+        return self._state.evaluators
+
+    def _snapshot(self) -> "PSOM":
+        """A view of this model that keeps its current weights while the model's change.
+
+        A completion runs on a snapshot, so every evaluator, start table and node ranking
+        of one call comes from one set of weights even while another thread adapts.
+        """
+        view = object.__new__(type(self))
+        view.__dict__.update(self.__dict__)
+        return view
+
+    def __getstate__(self) -> dict:
+        # the lock is not state (copy and the pickling that scikit-learn's clone checks use)
+        return {k: v for k, v in self.__dict__.items() if k != "_update_lock"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._update_lock = threading.RLock()
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -356,12 +406,10 @@ class PSOM:
         >>> model.complete([np.nan, 3.0]).status.name   # sin never reaches 3
         'NEAREST'
         """
-        if weights is not None:
-            if metric is not None:
-                raise MetricError("give the metric as metric= only (weights= is its old name)")
-            warnings.warn("complete(weights=...) is deprecated; use metric=", DeprecationWarning,
-                          stacklevel=2)
-            metric = weights
+        metric = renamed_metric(metric, weights)
+        return self._snapshot()._complete(x, metric, s0, bounds, restarts, restart_tol, options)
+
+    def _complete(self, x, metric, s0, bounds, restarts, restart_tol, options) -> Completion:
         X, P, single = self._query(x, metric)
         if bounds is not None:
             options["bounds"] = self._bounds_array(bounds)
@@ -426,8 +474,8 @@ class PSOM:
             J = self._evaluator(inputs).value_and_jacobian(s[on_face])[1]
             pinned[on_face] = pinned_at_bounds(s[on_face], J, Xin - w[on_face][:, inputs], Pin,
                                                lower, upper, opts.xtol)
-        residual, status, extrap = assess(s, cost, conv, P, self.domain, opts.residual_tol,
-                                          pinned)
+        residual, status, extrap = assess(s, cost, conv, P, self.metric_weights, self.domain,
+                                          opts.residual_tol, pinned)
         xout = np.where(P > 0, X, w)
         result = Completion(xout, s, w, cost, its, conv, extrap, residual, status)
         return result.single() if single else result
@@ -460,7 +508,7 @@ class PSOM:
         """
         from .multistart import solutions
 
-        return solutions(self, x, weights, max_solutions=max_solutions, tol=tol, **options)
+        return solutions(self._snapshot(), x, weights, max_solutions=max_solutions, tol=tol, **options)
 
     def _search(self, X, P, start, opts: SearchOptions, single: bool) -> Completion:
         """Start nodes (unless given), LM on the input columns, then all of w(s*)."""
@@ -489,7 +537,8 @@ class PSOM:
                 start[sl] = start_points(node_in, Xin[sl], Pin[sl], self.nodes,
                                          border_shift=opts.border_shift, engine=opts.engine)
         s, cost, its, conv, w = levenberg_marquardt(search_ev, Xin, Pin, start, spans, lower,
-                                                    upper, opts, output_ev)
+                                                    upper, opts, output_ev,
+                                                    self.metric_weights[inputs])
         return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
 
     def mapping(self, inputs: Sequence[str], outputs: Sequence[str], *, strict: bool = False,

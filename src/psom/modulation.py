@@ -201,6 +201,7 @@ def complete_modulated(model, x, weights=None, *, auxiliary, schedule: WeightSch
         schedule = WeightSchedule(schedule)
     if int(stage_iter) != stage_iter or stage_iter < 1:
         raise PSOMError(f"stage_iter must be an integer >= 1, got {stage_iter!r}")
+    model = model._snapshot()  # every stage on the same weights
     X, P, single = model._query(x, weights)
     q = _auxiliary_weights(model, auxiliary, X)
     if weights is None:

@@ -9,6 +9,7 @@ iterations cost only what the slow queries need.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import ClassVar
@@ -16,14 +17,15 @@ from typing import ClassVar
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .errors import MetricError
 from .evaluation import ManifoldEvaluator
+from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
+                    LAMBDA_MAX, LAMBDA_MIN, border_shifts, distance_scale, metric_scale,
+                    residuals)
 
 __all__ = ["Completion", "SearchOptions", "Status", "assess", "border_shifts", "compiled_engine",
-           "levenberg_marquardt", "pinned_at_bounds", "ranked_nodes", "start_points"]
-
-#: How far (a fraction of the domain span) s* may lie outside the domain and still count as
-#: inside: the search stops within its step tolerance of a target on the domain border.
-DOMAIN_TOLERANCE = 0.05
+           "levenberg_marquardt", "pinned_at_bounds", "ranked_nodes", "renamed_metric",
+           "start_points"]
 
 
 class Status(IntEnum):
@@ -79,9 +81,14 @@ class SearchOptions:
         the margin box; ``complete(..., bounds=...)`` also takes ``{name: (lo, hi)}`` naming
         parameter components (``PSOM.parameter_components``).
     residual_tol : float
-        A stopped search whose residual sqrt(E(s*) / sum_k p_k) exceeds this is
-        ``Status.NEAREST``, not a match. With the default metric (Eq. 8.3) the residual is a
-        fraction of the components' spans (the RMS mismatch over sqrt(2)).
+        A stopped search whose residual sqrt(E(s*) / sum_k p_k span_k^2) exceeds this is
+        ``Status.NEAREST``, not a match. The residual is a fraction of the components'
+        spans (with the default metric of Eq. 8.3 the RMS relative mismatch over sqrt(2)).
+        The default is set by measurement on Table 8.2 (3^6 Puma PSOMs, 1000 in-range
+        poses, 9 of 15 components given): in-range residuals reach 0.012 (bounded
+        nodes; 0.0117 Chebyshev), the same targets with positions moved 3x out of reach
+        stay above 0.030 (l_z = 200 mm; 0.087 at l_z = 0); 0.02 lies between
+        (``psom reproduce table-8.2`` prints both).
     border_shift : bool
         Shift a start node lying on the lattice border inward (Eq. 5.2).
     chunk_size : int
@@ -106,7 +113,7 @@ class SearchOptions:
     hessian: str = "gauss-newton"
     margin: float | None = 0.1
     bounds: np.ndarray | None = None
-    residual_tol: float = 0.05
+    residual_tol: float = 0.02
     border_shift: bool = True
     chunk_size: int = 1024
     workers: int = 1
@@ -162,8 +169,10 @@ class Completion:
     extrapolated : ndarray of bool, shape (B,) or scalar
         True where s* lies outside the domain (by more than ``DOMAIN_TOLERANCE`` of a span).
     residual : ndarray, shape (B,) or scalar
-        sqrt(E(s*) / sum_k p_k): the mismatch of the given components in the metric (for
-        the default metric a fraction of each component's span; the RMS mismatch / sqrt 2).
+        sqrt(E(s*) / sum_k p_k span_k^2): the mismatch of the given components as a
+        fraction of their spans, weighted by the metric (for the default metric the RMS
+        relative mismatch over sqrt 2). Unchanged when the metric, or the components and
+        the data together, are rescaled.
     status : ndarray of int, shape (B,), or Status
         The fate of each query, a :class:`Status` value. A search stopped by a face of
         the search box (the margin around the domain, or ``bounds``) while the cost
@@ -227,6 +236,17 @@ class Completion:
                 + f", mean iterations {mean}")
 
 
+def renamed_metric(metric, weights, stacklevel: int = 3):
+    """The metric given as ``metric=`` or by its deprecated name ``weights=`` (warns)."""
+    if weights is None:
+        return metric
+    if metric is not None:
+        raise MetricError("give the metric as metric= only (weights= is its old name)")
+    warnings.warn("weights= is deprecated as the name of the metric; use metric=",
+                  DeprecationWarning, stacklevel=stacklevel)
+    return weights
+
+
 def pinned_at_bounds(s: np.ndarray, J: np.ndarray, r: np.ndarray, p: np.ndarray,
                      lower: np.ndarray, upper: np.ndarray, xtol: float) -> np.ndarray:
     """Which searches a face of the search box stopped: the cost still falls beyond it.
@@ -260,7 +280,8 @@ def pinned_at_bounds(s: np.ndarray, J: np.ndarray, r: np.ndarray, p: np.ndarray,
 
 
 def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray,
-           domain: np.ndarray, residual_tol: float, pinned: np.ndarray | None = None):
+           reference: np.ndarray, domain: np.ndarray, residual_tol: float,
+           pinned: np.ndarray | None = None):
     """The residual, status and extrapolation flag of finished searches (one rule for all).
 
     Parameters
@@ -271,8 +292,11 @@ def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray
         E(s*).
     converged : ndarray of bool, shape (B,)
         Whether a stopping rule fired.
-    p : ndarray, shape (B, k)
-        Metric weights of the given components.
+    p : ndarray, shape (B, d)
+        Metric weights (0 for the components not given).
+    reference : ndarray, shape (d,)
+        The model's default metric (span^-2 per component, Eq. 8.3): the residual is
+        measured in fractions of the component spans (:func:`psom.rules.residuals`).
     domain : ndarray, shape (m, 2)
         The model's working range.
     residual_tol : float
@@ -284,8 +308,7 @@ def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray
     -------
     residual : (B,), status : (B,) int8 of :class:`Status`, extrapolated : (B,) bool
     """
-    with np.errstate(invalid="ignore", over="ignore"):
-        residual = np.sqrt(cost / np.sum(p, axis=1))
+    residual = residuals(cost, p, reference)
     tol = DOMAIN_TOLERANCE * (domain[:, 1] - domain[:, 0])
     extrapolated = np.any((s < domain[:, 0] - tol) | (s > domain[:, 1] + tol), axis=1)
     status = np.where(extrapolated, Status.EXTRAPOLATED, Status.MATCHED).astype(np.int8)
@@ -323,8 +346,10 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *
     index, dist = ranked_nodes(node_weights, x, p, rank + 1, engine=engine)
     best = index[:, rank]
     # A query that matches a node exactly starts there: shifting it would only cost iterations.
-    # The dense distance table (|x|^2 - 2 x.w + |w|^2) carries roundoff of a few ulps of |x|^2.
-    exact = dist[:, rank] <= 1e-13 * (1.0 + np.sum(p * x * x, axis=1))
+    f = distance_scale(x, p)[:, None]
+    exact = dist[:, rank:rank + 1] / f / f <= EXACT_START * np.sum(p / f / f * x * x, axis=1,
+                                                                  keepdims=True)
+    exact = exact[:, 0]
     shape = tuple(a.size for a in axes)
     index = np.unravel_index(best, shape)
     s0 = np.stack([a[i] for a, i in zip(axes, index)], axis=1)
@@ -334,15 +359,6 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *
             s0[(i == 0) & ~exact, v] += low
             s0[(i == a.size - 1) & ~exact, v] -= high
     return s0
-
-
-def border_shifts(axis: np.ndarray) -> tuple[float, float]:
-    """How far Eq. 5.2 moves a start on the first / last node of ``axis`` inward.
-
-    One third of the axis span, at most one inter-node distance.
-    """
-    span = axis[-1] - axis[0]
-    return min(span / 3.0, axis[1] - axis[0]), min(span / 3.0, axis[-1] - axis[-2])
 
 
 def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: int, *,
@@ -374,6 +390,10 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
     N = node_weights.shape[0]
     if not 1 <= count <= N:
         raise ValueError(f"count must be between 1 and the number of nodes {N}, got {count}")
+    f = distance_scale(x, p)
+    far = f != 1.0
+    if far.any():
+        return _rank_far_targets(node_weights, x, p, count, engine, far, f)
     compiled = _compiled_module(engine)
     if compiled is not None:
         return compiled.ranked_nodes(node_weights, x, p, count)
@@ -396,10 +416,32 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
     return index, np.maximum(nearest, 0.0)
 
 
+def _rank_far_targets(node_weights, x, p, count, engine, far, f):
+    """:func:`ranked_nodes` for a batch with targets whose squared distances overflow.
+
+    Those (rare) queries are ranked in both engines alike: distances summed directly in
+    the metric p / f^2 (:func:`psom.rules.distance_scale`), equal ones in index order.
+    """
+    index = np.empty((x.shape[0], count), dtype=np.intp)
+    dist = np.empty((x.shape[0], count))
+    if not far.all():
+        index[~far], dist[~far] = ranked_nodes(node_weights, x[~far], p[~far], count,
+                                               engine=engine)
+    pf = (p[far] / f[far, None] / f[far, None])[:, None, :]
+    r = x[far][:, None, :] - node_weights[None]
+    table = np.sum(pf * r * r, axis=2)
+    order = np.argsort(table, axis=1, kind="stable")[:, :count]
+    index[far] = order
+    with np.errstate(over="ignore"):
+        dist[far] = np.take_along_axis(table, order, axis=1) * f[far, None] * f[far, None]
+    return index, dist
+
+
 def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarray,
                         s0: np.ndarray, spans: np.ndarray, lower: np.ndarray,
                         upper: np.ndarray, options: SearchOptions,
-                        output: ManifoldEvaluator | None = None):
+                        output: ManifoldEvaluator | None = None,
+                        reference: np.ndarray | None = None):
     """Minimise E(s) for a batch of queries.
 
     Queries stream through a working set of ``options.chunk_size`` slots: a query
@@ -420,16 +462,32 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
     output : ManifoldEvaluator, optional
         Components to evaluate at s* once the search ends (they must include the
         searched ones).
+    reference : ndarray, shape (k,), optional
+        The model's default metric of the searched components: each query's metric is
+        divided by the power of two :func:`psom.rules.metric_scale` before the search (so
+        that no decision depends on the metric's scale) and the cost multiplied back.
+        Default: the largest weight of each query.
 
     Returns
     -------
     s : (B, m), cost : (B,), iterations : (B,) int, converged : (B,) bool, and
-    w : (B, len(output.columns)) w(s*) in the output components (None without ``output``)
+    w : (B, len(output.columns)) w(s*) in the output components (None without ``output``).
+    A query whose cost is not finite at its start stops there, not converged.
     """
+    scale = metric_scale(p, np.ones(p.shape[1]) if reference is None else reference)
+    p = p / scale[:, None]
     compiled = compiled_engine(evaluator, options)
     if compiled is not None:
-        return compiled.levenberg_marquardt(evaluator, x, p, s0, spans, lower, upper, options,
-                                            output)
+        s, cost, its, conv, w = compiled.levenberg_marquardt(evaluator, x, p, s0, spans, lower,
+                                                             upper, options, output)
+    else:
+        s, cost, its, conv, w = _numpy_search(evaluator, x, p, s0, spans, lower, upper, options,
+                                              output)
+    return s, cost * scale, its, conv, w
+
+
+def _numpy_search(evaluator, x, p, s0, spans, lower, upper, options, output):
+    """The batched NumPy engine behind :func:`levenberg_marquardt`."""
     B, m = s0.shape
     full = options.hessian == "full"
     out = _Results(np.clip(s0, lower, upper))
@@ -456,26 +514,32 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
                 stepping = np.isfinite(ws.cost)
         w_t, J_t, H_t = _derivatives(evaluator, trial, full)
         r_t = ws.x - w_t
-        cost_t = 0.5 * np.sum(ws.p * r_t * r_t, axis=1)
+        with np.errstate(over="ignore", invalid="ignore"):
+            cost_t = 0.5 * np.sum(ws.p * r_t * r_t, axis=1)
         ws.iterations += stepping
         ok = cost_t < ws.cost
+        # a start whose cost overflows: nothing to descend from, the query stops there
+        blown = ~stepping & ~np.isfinite(cost_t)
+        if blown.any():
+            ws.s[blown], ws.cost[blown] = trial[blown], cost_t[blown]
         A_t, g_t = _normal_equations(J_t, H_t, r_t, ws.p)
         moved = np.max(np.abs(trial - ws.s) / spans, axis=1)
-        gain = ws.cost - cost_t
+        with np.errstate(invalid="ignore"):
+            gain = ws.cost - cost_t
         if ok.all():
             ws.A, ws.g, ws.s, ws.cost = A_t, g_t, trial, cost_t
         else:
             ws.A[ok], ws.g[ok], ws.s[ok], ws.cost[ok] = A_t[ok], g_t[ok], trial[ok], cost_t[ok]
         stepped_ok = ok & stepping
-        ws.lam = np.where(stepped_ok, np.maximum(ws.lam / 10.0, 1e-15),
-                          np.where(ok, ws.lam, ws.lam * 10.0))
-        done = ws.cost <= ws.exact
+        ws.lam = np.where(stepped_ok, np.maximum(ws.lam / LAMBDA_FACTOR, LAMBDA_MIN),
+                          np.where(ok, ws.lam, ws.lam * LAMBDA_FACTOR))
+        done = (ws.cost <= ws.exact) & ~blown
         done |= stepped_ok & ((moved < options.xtol) | (gain <= options.ftol * cost_t))
         # A failed step can only keep failing once the damping has turned it into a
         # vanishing gradient step: a minimum to working precision.
-        done |= ~ok & (ws.lam > 1e12)
+        done |= ~ok & (ws.lam > LAMBDA_MAX)
         out.converged[ws.q[done]] = True
-        done |= ws.iterations >= options.max_iter
+        done |= (ws.iterations >= options.max_iter) | blown
         if done.any():
             ws.replace(done)
     _take_final_steps(evaluator, x, p, out, options.chunk_size)
@@ -540,7 +604,8 @@ class _WorkingSet:
 
     def __init__(self, x, p, results: _Results, capacity: int, lambda0: float) -> None:
         self._x, self._p, self._out, self._lambda0 = x, p, results, float(lambda0)
-        self._exact = 1e-30 * (1.0 + np.sum(p * x * x, axis=1))  # cost at rounding level
+        with np.errstate(over="ignore"):  # cost at rounding level
+            self._exact = COST_ROUNDING * np.sum(p * x * x, axis=1)
         self._next = capacity
         m = results.s.shape[1]
         self.q = np.arange(capacity)
@@ -604,7 +669,7 @@ def _take_final_steps(evaluator, x, p, out: _Results, chunk_size: int) -> None:
 def _lm_step(A, g, lam, eye):
     """Solve (A + lambda max(|diag A|, floor)) delta = g for a stack of queries (Eq. 4.13)."""
     diag = np.abs(np.diagonal(A, axis1=1, axis2=2))
-    floor = 1e-12 * np.maximum(diag.max(axis=1, keepdims=True), 1e-300)
+    floor = DAMPING_FLOOR * diag.max(axis=1, keepdims=True)
     M = A + (lam[:, None] * np.maximum(diag, floor))[:, :, None] * eye
     try:
         return np.linalg.solve(M, g[:, :, None])[:, :, 0]

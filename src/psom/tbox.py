@@ -101,9 +101,10 @@ class PSOMTBox:
 
     def set_omega(self, omega) -> None:
         w = as_omega(omega, self.n_omega)
-        flat = self.psom._flat.copy()
-        flat[:, self.components] = w.reshape(self.components.size, self.n_nodes).T
-        self.psom._set_weights(flat.reshape(self.psom.weights.shape))
+        with self.psom._update_lock:
+            flat = self.psom._flat.copy()
+            flat[:, self.components] = w.reshape(self.components.size, self.n_nodes).T
+            self.psom._set_weights(flat.reshape(self.psom.weights.shape))
 
     def fine_tune(self, x, weights=None, *, rate, rule: str = "walter",
                   **options) -> "Adaptation":

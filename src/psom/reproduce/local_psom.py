@@ -19,10 +19,6 @@ from ..tasks import bell, rlc
 from . import Context, Result, experiment
 from ._common import add_baselines, plt_or_none, rng
 
-#: s* may leave the node box by this fraction of the span: Chebyshev-sampled data put the
-#: outer nodes inside the test range (the RLC test points need up to 1/cos(pi/2n) - 1 =
-#: 15% of the half-span for n = 3; index coordinates of a local window need more).
-RLC_MARGIN = 1.0
 #: The GP baseline is left out above this many training samples (cubic cost).
 RLC_GP_MAX = 700
 
@@ -195,10 +191,12 @@ def _figure_6_8(ctx: Context, res: Result, plt, lam: float, surfaces: dict) -> N
 def _rlc_model(n: int, subgrid: int | None, coordinates: str):
     base = PSOM.from_function(rlc.impedance, rlc.RANGES, [n] * 4, spacing="chebyshev",
                               names=rlc.NAMES)
-    nodes = base.nodes if coordinates == "chebyshev" else None
+    # With the Chebyshev positions as coordinates the sampled ranges are the domain (the
+    # outer nodes lie inside them); equidistant index coordinates have only the node box.
+    nodes, domain = (base.nodes, rlc.RANGES) if coordinates == "chebyshev" else (None, None)
     if subgrid is None:
-        return PSOM(base.weights, nodes, names=rlc.NAMES)
-    return LocalPSOM(base.weights, nodes, subgrid=subgrid, names=rlc.NAMES)
+        return PSOM(base.weights, nodes, names=rlc.NAMES, domain=domain)
+    return LocalPSOM(base.weights, nodes, subgrid=subgrid, names=rlc.NAMES, domain=domain)
 
 
 @experiment("table-6.1", section="6.6", title="RLC circuit: C-PSOM and L-PSOM, Z and Phi RMS")
@@ -215,7 +213,7 @@ def table_6_1(ctx: Context) -> Result:
     spread = goal.std(axis=0)
     for (kind, n, sub), values in book.items():
         for coords in ("chebyshev", "equidistant"):
-            out = _rlc_model(n, sub, coords).complete(X, margin=RLC_MARGIN)
+            out = _rlc_model(n, sub, coords).complete(X)
             rms = np.sqrt(np.mean((out.x[:, 4:] - goal) ** 2, axis=0))
             size = f"{n}" if sub is None else f"{sub} of {n}"
             label = f"{kind} {size} ({coords} node coords)"
@@ -236,7 +234,9 @@ def table_6_1(ctx: Context) -> Result:
         "coordinate choices: the Chebyshev positions themselves ('chebyshev'), or "
         "equidistant index positions ('equidistant'). The book's C-PSOM rows match the "
         "first, its L-PSOM rows the second.",
-        f"search margin {RLC_MARGIN} (outer samples lie inside the test range).",
+        ("default search margin (0.1 of the domain span): measured against the margin 1.0 used "
+         "before, the same RMS in every row but '4 (equidistant node coords)', which improves "
+         "(Z 88 -> 78); with Chebyshev node coordinates the domain is the sampled ranges."),
         "MARS row: the book's reference value only; MARS is not run here (measured = nan).",
         "Baselines ('n^4 samples RBF/RGI/GP/MLP'): fitted on the n^4 Chebyshev samples of the "
         "PSOM rows with that n, (R, L, C, f) -> (Z, Phi); RGI cubic from n = 4 on; GP only up "

@@ -25,6 +25,8 @@ from ._common import plt_or_none, rng
 #: fill the sampled range, which reaches 1/cos(pi/2n) - 1 (7.7 % for n = 3) of the
 #: half-span beyond the outer Chebyshev nodes; 10 % covers that with some slack.
 MARGIN = 0.1
+#: Goal positions scaled by this factor (from the base) lie beyond the arm's reach.
+OUT_OF_REACH = 3.0
 #: Starts for the multi-start check: the 5 nearest nodes.
 N_STARTS = 5
 #: A position error above this is a gross failure: far above the approximation error of
@@ -91,6 +93,21 @@ def _add_pose_rows(res: Result, label: str, problem, q_pred, X, book=(None,) * 6
     return dev, err
 
 
+def _add_success_rows(res: Result, label: str, model, X, position: slice, out=None) -> None:
+    """Matched fraction and residuals of the test queries, and of the same queries with
+    their goal positions moved 3x as far from the base (out of the arm's reach)."""
+    out = model.complete(X, margin=MARGIN) if out is None else out
+    far = X.copy()
+    far[:, position] *= OUT_OF_REACH
+    away = model.complete(far, margin=MARGIN)
+    res.add(label, "success", None, out.success.mean(), "fraction")
+    res.add(label, "residual, 99.9th percentile", None, np.quantile(out.residual, 0.999))
+    res.add(label, f"success, targets {OUT_OF_REACH:g}x out of reach", None,
+            away.success.mean(), "fraction")
+    res.add(label, f"residual, targets {OUT_OF_REACH:g}x out of reach, minimum", None,
+            away.residual.min())
+
+
 def _add_forward_rows(res: Result, label: str, model, problem, q) -> None:
     """Forward direction q -> r on the same grid: the PSOM's w(q) beside RGI."""
     samples = model.weights.reshape(-1, model.d)
@@ -123,6 +140,7 @@ def table_8_3(ctx: Context) -> Result:
         means[n, spacing] = problem.position_error(problem.angles(out.x), X).mean()
         res.add(label, "converged", None, out.converged.mean(), "fraction")
         res.add(label, "extrapolated", None, out.extrapolated.mean(), "fraction")
+        _add_success_rows(res, label, model, X, slice(-3, None))
         for name, q_pred in _baselines(ctx, model, problem, X).items():
             _add_position_rows(res, f"{label} samples, {name}", problem, q_pred, X)
         _add_forward_rows(res, label, model, problem, q_test)
@@ -228,6 +246,7 @@ def table_8_2(ctx: Context) -> Result:
         dev, err = _add_pose_rows(res, label, problem, problem.angles(out.x), X, values)
         res.add(label, "converged", None, out.converged.mean(), "fraction")
         res.add(label, "extrapolated", None, out.extrapolated.mean(), "fraction")
+        _add_success_rows(res, label, model, X, slice(6, 9), out)
         best, costs = puma.best_of_starts(model, X, N_STARTS, margin=MARGIN)
         res.add(label, f"better minimum from {N_STARTS} nearest starts (cost < 1/2)", None,
                 np.mean(costs.min(axis=0) < 0.5 * costs[0]), "fraction")
