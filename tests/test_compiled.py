@@ -48,7 +48,7 @@ def test_engines_agree_on_random_manifolds_with_per_query_inputs(shape):
     weights = (rng.random((120, d)) < 0.6) * rng.uniform(0.5, 2.0, (120, d))
     weights[np.arange(120), rng.integers(0, d, 120)] = 1.0  # at least one input each
     X = np.where(weights > 0, full + 0.01 * rng.normal(size=full.shape), np.nan)
-    a, _ = agree(model, X, weights, margin=0.5)  # few queries pinned at a box face
+    a, _ = agree(model, X, weights)
     assert a.converged.mean() > 0.9
 
 
@@ -66,7 +66,7 @@ def test_engines_agree_on_the_puma_6dof_with_and_without_the_start_table():
     a, b = agree(model, X, s0=s0)  # 800 >= 729 queries: first evaluations from the table
     searched = model._evaluator(np.flatnonzero(~np.isnan(X[0])))
     assert True in compiled._start_tables[searched]
-    for field in small._fields:
+    for field in small.field_names:
         np.testing.assert_array_equal(getattr(b, field)[:40], getattr(small, field))
     assert not a.converged.all()  # the theta5 = 0 border: some queries hit max_iter
 
@@ -105,7 +105,7 @@ def test_threads_give_identical_results():
     X = np.concatenate([np.full((500, 3), np.nan), model(S)[:, 3:]], axis=1)
     one = model.complete(X, engine="compiled", chunk_size=100)
     two = model.complete(X, engine="compiled", chunk_size=100, workers=2)
-    for field in one._fields:
+    for field in one.field_names:
         np.testing.assert_array_equal(getattr(two, field), getattr(one, field))
 
 
@@ -130,11 +130,11 @@ def test_ranked_nodes_match_the_numpy_ranking_and_break_ties_by_index():
     (1e-300 * np.array([[2.0, 1.0, 0.0], [1.0, 3.0, 0.0], [0.0, 0.0, 0.0]]),
      1e-300 * np.array([1.0, 2.0, 0.0]))])
 def test_singular_step_is_the_minimum_norm_solution(A, g):
-    from psom.search import _lm_step
+    from psom.search import _damped_solve
 
     delta = np.empty(3)
     compiled._lm_step(A, g, 1e-15, np.empty((3, 3)), delta)
-    want = _lm_step(A[None], g[None], np.array([1e-15]), np.eye(3))[0]  # NumPy: pinv
+    want = _damped_solve(A[None], g[None], np.array([1e-15]), np.eye(3))[0]  # NumPy: pinv
     np.testing.assert_allclose(delta, want, rtol=1e-12, atol=0)
 
 

@@ -156,3 +156,25 @@ def test_a_match_reproduces_its_input_and_an_unreachable_target_never_matches(q,
         assert r.status != Status.MATCHED
     if on_manifold:
         assert r.status == Status.MATCHED
+
+
+def test_metric_rename_reaches_modulation_and_the_estimator(arm_model):
+    from psom.modulation import complete_modulated
+
+    X = np.array([0.7, np.nan, 0.5, 1.2])  # q1 = 0.7: the auxiliary goal's target
+    metric = [0, 0, 1.0, 1.0]
+    new = complete_modulated(arm_model, X, metric, auxiliary={"q1": 0.1})
+    with pytest.warns(DeprecationWarning, match="metric="):
+        old = complete_modulated(arm_model, X, weights=metric, auxiliary={"q1": 0.1})
+    np.testing.assert_array_equal(new.x, old.x)
+    sklearn = pytest.importorskip("sklearn")
+    assert sklearn
+    from psom.sklearn import PSOMRegressor
+
+    g = np.linspace(0.0, 1.0, 3)
+    Xg = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
+    reg = PSOMRegressor(grid_shape=(3, 3)).fit(Xg, Xg.sum(axis=1))
+    Z = [[0.25, np.nan, 1.0]]
+    with pytest.warns(DeprecationWarning, match="metric="):
+        old = reg.complete(Z, weights=[1.0, 0.0, 1.0])
+    np.testing.assert_array_equal(reg.complete(Z, [1.0, 0.0, 1.0]).x, old.x)

@@ -30,7 +30,7 @@ from contextlib import contextmanager
 import numpy as np
 
 from .errors import ShapeError
-from .manifold import _single_threaded_blas
+from .utils import single_threaded_blas
 
 __all__ = ["BASELINES", "baseline_predictions", "nrms", "spread"]
 
@@ -102,7 +102,7 @@ def _quiet_sklearn():
     # with 2 BLAS threads on a busy 2-core machine, 0.7 s with one.
     from sklearn.exceptions import ConvergenceWarning
 
-    with warnings.catch_warnings(), _single_threaded_blas():
+    with warnings.catch_warnings(), single_threaded_blas():
         warnings.simplefilter("ignore", ConvergenceWarning)
         yield
 

@@ -52,7 +52,16 @@ class LagrangeBasis:
         D = off - np.diag(off.sum(axis=1))
         # With l as a row vector, l'(x)^T = l(x)^T D and l''(x)^T = l(x)^T D^2.
         self._derivative_maps = (D, D @ D)
+        for M in self._derivative_maps:
+            M.setflags(write=False)
         self.n = n
+
+    @property
+    def derivative_maps(self) -> tuple[np.ndarray, np.ndarray]:
+        """The differentiation matrices (D, D^2), read-only, row-vector convention:
+        l'(x)^T = l(x)^T D for any x; D maps node values of a polynomial of degree < n
+        to the node values of its derivative."""
+        return self._derivative_maps
 
     def __call__(self, x: np.ndarray, order: int = 0) -> np.ndarray:
         """Evaluate the basis and its derivatives up to ``order`` (0, 1 or 2).
@@ -223,7 +232,7 @@ class SlidingLagrangeBasis:
         windows = [LagrangeBasis(self.nodes[o:o + self.n]) for o in range(self.count)]
         self.window_nodes = np.stack([b.nodes for b in windows])
         self.bary_weights = np.stack([b.bary_weights for b in windows])
-        self._derivative_maps = tuple(np.stack([b._derivative_maps[r] for b in windows])
+        self._derivative_maps = tuple(np.stack([b.derivative_maps[r] for b in windows])
                                       for r in range(2))
 
     def __call__(self, x: np.ndarray, start: np.ndarray, order: int = 0) -> np.ndarray:

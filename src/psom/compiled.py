@@ -23,6 +23,7 @@ import numba
 import numpy as np
 
 from .evaluation import ManifoldEvaluator
+from .search import SearchResult
 from .rules import (COST_ROUNDING, DAMPING_FLOOR, LAMBDA_FACTOR, LAMBDA_MAX, LAMBDA_MIN,
                     border_shifts)
 
@@ -58,21 +59,24 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
     iterations = np.zeros(B, dtype=np.int64)
     converged = np.zeros(B, dtype=np.bool_)
     if output is None:
-        W_out, position, w = evaluator._w2, np.arange(evaluator.k), np.empty((0, evaluator.k))
+        W_out = evaluator.packed_weights
+        position, w = np.arange(evaluator.k), np.empty((0, evaluator.k))
     else:
         where = {int(c): i for i, c in enumerate(output.columns)}
         if not all(int(c) in where for c in evaluator.columns):
             raise ValueError("the output components must include the searched ones")
-        W_out = output._w2
+        W_out = output.packed_weights
         position = np.array([where[int(c)] for c in evaluator.columns], dtype=np.int64)
         w = np.empty((B, output.k))
     starts = _start_table(evaluator, options.border_shift, build=B >= evaluator.g1.size
                           * evaluator.g2.size)
-    _search(nodes, bary, diff, counts, split, evaluator._w2, W_out, position, starts, _c(x),
+    _search(nodes, bary, diff, counts, split, evaluator.packed_weights, W_out, position, starts,
+            _c(x),
             _c(p), s, _c(spans), _c(lower), _c(upper), int(options.max_iter),
             float(options.xtol), float(options.ftol), float(options.lambda0), cost, iterations,
             converged, w)
-    return s, cost, iterations.astype(np.intp), converged, (None if output is None else w)
+    return SearchResult(s, cost, iterations.astype(np.intp), converged,
+                        None if output is None else w)
 
 
 _start_tables: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -104,7 +108,7 @@ def _start_table(evaluator: ManifoldEvaluator, border_shift: bool, build: bool):
         grid = np.stack(np.meshgrid(*(coords[v, :counts[v]] for v in range(m)), indexing="ij"),
                         axis=-1).reshape(-1, m)
         w, Jt = np.empty((grid.shape[0], k)), np.empty((grid.shape[0], m, k))
-        _evaluate_all(nodes, bary, diff, counts, split, evaluator._w2, grid, w, Jt)
+        _evaluate_all(nodes, bary, diff, counts, split, evaluator.packed_weights, grid, w, Jt)
         tables[border_shift] = coords, w, Jt
     return tables[border_shift]
 
@@ -123,7 +127,7 @@ def _basis_tables(evaluator: ManifoldEvaluator):
     diff = np.zeros((m, n_max, n_max))
     for v, b in enumerate(bases):
         nodes[v, :b.n], bary[v, :b.n] = b.nodes, b.bary_weights
-        diff[v, :b.n, :b.n] = b._derivative_maps[0]
+        diff[v, :b.n, :b.n] = b.derivative_maps[0]
     counts = np.array([b.n for b in bases], dtype=np.int64)
     return nodes, bary, diff, counts, len(evaluator.g1.axes)
 
@@ -354,6 +358,23 @@ def _lm_step(A, g, lam, M, delta):
 
 
 @_jit
+def _hold_on_faces(A, g, lam, M, delta, s, lower, upper, A_free, g_free, held):
+    """The step again with the axes held on a box face (:func:`psom.rules.held_axes`)."""
+    m = s.shape[0]
+    any_held = False
+    for v in range(m):
+        held[v] = (s[v] <= lower[v] and delta[v] < 0.0) or (s[v] >= upper[v] and delta[v] > 0.0)
+        any_held = any_held or held[v]
+    if not any_held:
+        return
+    for u in range(m):
+        g_free[u] = 0.0 if held[u] else g[u]
+        for v in range(m):
+            A_free[u, v] = 0.0 if (u != v and (held[u] or held[v])) else A[u, v]
+    _lm_step(A_free, g_free, lam, M, delta)
+
+
+@_jit
 def _damped(A, lam, floor, M):
     """M = A + lam max(|diag A|, floor) I."""
     m = A.shape[0]
@@ -422,6 +443,9 @@ def _search(nodes, bary, diff, counts, split, W, W_out, position, starts, X, P, 
     g = np.empty(m)
     M = np.empty((m, m))
     delta = np.empty(m)
+    A_free = np.empty((m, m))
+    g_free = np.empty(m)
+    held = np.zeros(m, dtype=np.bool_)
     s = np.empty(m)
     trial = np.empty(m)
     for b in range(B):
@@ -447,6 +471,7 @@ def _search(nodes, bary, diff, counts, split, W, W_out, position, starts, X, P, 
         output_ready = False
         while not done and its < max_iter:
             _lm_step(A, g, lam, M, delta)
+            _hold_on_faces(A, g, lam, M, delta, s, lower, upper, A_free, g_free, held)
             moved = 0.0
             for v in range(m):
                 trial[v] = min(max(s[v] + delta[v], lower[v]), upper[v])

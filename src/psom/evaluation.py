@@ -44,7 +44,7 @@ class _AxisGroup:
         if bases and len({b.n for b in bases}) == 1:
             self._stacked = (np.stack([b.nodes for b in bases]),
                              np.stack([b.bary_weights for b in bases]),
-                             tuple(np.stack([b._derivative_maps[r] for b in bases])
+                             tuple(np.stack([b.derivative_maps[r] for b in bases])
                                    for r in (0, 1)))
         # counts[order][c, i]: derivative order of axis i in combination c
         self._counts = [np.array([[combo.count(i) for i in range(len(axes))]
@@ -104,6 +104,15 @@ class ManifoldEvaluator:
         W = weights[..., self.columns].reshape(self.g1.size, self.g2.size, self.k)
         # W2[a2, k * N1 + a1] = W[a1, a2, k]
         self._w2 = np.ascontiguousarray(W.transpose(1, 2, 0).reshape(self.g2.size, -1))
+        self._w2.setflags(write=False)
+
+    @property
+    def packed_weights(self) -> np.ndarray:
+        """The weights as the contraction reads them (read-only), shape (N2, k N1):
+        ``packed_weights[a2, kk * N1 + a1]`` is component ``columns[kk]`` of the node with
+        group indices (a1, a2) (group 1 = the first ``len(g1.axes)`` axes, C order).
+        Other engines (`psom.compiled`) contract with this same layout."""
+        return self._w2
 
     def _contract(self, s: np.ndarray, order: int) -> np.ndarray:
         B = s.shape[0]

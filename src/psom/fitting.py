@@ -18,7 +18,7 @@ import numpy as np
 
 from .basis import LagrangeBasis
 from .errors import NonFiniteError, PSOMError, ShapeError
-from .learning import tensor_basis
+from .utils import tensor_basis
 from .manifold import PSOM
 from .nodes import chebyshev, equidistant, resolve_nodes
 

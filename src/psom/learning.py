@@ -20,34 +20,11 @@ import numpy as np
 from .errors import NonFiniteError, PSOMError, ShapeError
 from .evaluation import ManifoldEvaluator
 from .manifold import PSOM
-from .search import SearchOptions, levenberg_marquardt, start_points
+from .search import SearchOptions, levenberg_marquardt, searched_components, start_points
+from .utils import lattice_coordinates, squared_distances, tensor_basis
 
 __all__ = ["SelfOrganized", "Adaptation", "self_organize", "adapt", "lattice_coordinates",
            "tensor_basis"]
-
-
-def lattice_coordinates(shape) -> np.ndarray:
-    """Integer lattice indices of all nodes in C order: shape (N, m).
-
-    Examples
-    --------
-    >>> lattice_coordinates((2, 2))
-    array([[0, 0],
-           [0, 1],
-           [1, 0],
-           [1, 1]])
-    """
-    shape = tuple(int(n) for n in shape)
-    return np.stack(np.unravel_index(np.arange(int(np.prod(shape))), shape), axis=1)
-
-
-def tensor_basis(bases, s: np.ndarray) -> np.ndarray:
-    """H(a, s) = prod_v l_{a_v}(s_v) for all nodes a: ``s`` (B, m) -> (B, N) in C order."""
-    s = np.atleast_2d(s)
-    H = np.ones((s.shape[0], 1))
-    for v, b in enumerate(bases):
-        H = (H[:, :, None] * b(s[:, v], 0)[0][:, None, :]).reshape(s.shape[0], -1)
-    return H
 
 
 def _check_data(X, name: str = "X") -> np.ndarray:
@@ -92,11 +69,6 @@ class SelfOrganized:
     weights: np.ndarray
     winners: np.ndarray
     quantization_error: float
-
-
-def _sq_distances(X: np.ndarray, W: np.ndarray) -> np.ndarray:
-    d = np.sum(X * X, axis=1)[:, None] - 2.0 * (X @ W.T) + np.sum(W * W, axis=1)[None, :]
-    return np.maximum(d, 0.0)
 
 
 def _initial_weights(X: np.ndarray, shape, init: str, rng: np.random.Generator) -> np.ndarray:
@@ -186,11 +158,11 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
     rng = np.random.default_rng(random_state)
     sig = _schedule((max(shape) / 2.0, 0.2) if sigma is None else sigma, steps, "sigma")
     lat = lattice_coordinates(shape).astype(float)
-    lat_sq = np.sum((lat[:, None, :] - lat[None, :, :]) ** 2, axis=-1)  # (N, N)
+    lat_sq = squared_distances(lat, lat)  # (N, N), exact for integer coordinates
     W = _initial_weights(X, shape, init, rng)
     if method == "batch":
         for t in range(steps):
-            win = np.argmin(_sq_distances(X, W), axis=1)
+            win = np.argmin(squared_distances(X, W), axis=1)
             h = np.exp(-lat_sq[:, win] / (2.0 * sig[t] ** 2))  # (nodes, samples)
             mass = h.sum(axis=1)
             # A node far from every winner (mass underflows) keeps its place.
@@ -207,7 +179,7 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
             h = eps[t] * np.exp(-lat_sq[win] / (2.0 * sig[t] ** 2))
             W += h[:, None] * (x - W)
             Wsq = np.sum(W * W, axis=1)
-    dist = _sq_distances(X, W)
+    dist = squared_distances(X, W)
     win = np.argmin(dist, axis=1)
     qe = float(np.mean(np.sqrt(dist[np.arange(X.shape[0]), win])))
     model = PSOM(W.reshape(shape + (X.shape[1],)), nodes, names=names)
@@ -319,14 +291,11 @@ def _adapt_locked(model: PSOM, x, weights, rate, rule: str, options: dict) -> "A
     opts = SearchOptions(**options).validate()
     known = ~np.isnan(X)
     Xz = np.where(known, X, 0.0)
-    inputs = np.flatnonzero(np.any(P > 0, axis=0))
+    inputs = searched_components(P)
     Pin = P[:, inputs]
-    spans = model._upper - model._lower
-    if opts.margin is None:
-        lower, upper = np.full(model.m, -np.inf), np.full(model.m, np.inf)
-    else:
-        lower, upper = model._lower - opts.margin * spans, model._upper + opts.margin * spans
-    W = model._flat.copy()
+    spans = model.node_spans
+    lower, upper = model.search_box(opts)
+    W = model.flat_weights.copy()
     grid_shape = model.shape + (d,)
     S = np.empty((B, model.m))
     err = np.empty(B)
@@ -334,12 +303,13 @@ def _adapt_locked(model: PSOM, x, weights, rate, rule: str, options: dict) -> "A
     conv = np.empty(B, dtype=bool)
     for t in range(B):
         xt, pt = Xz[t:t + 1, inputs], Pin[t:t + 1]
-        ev = ManifoldEvaluator(model._bases, W.reshape(grid_shape), inputs)
+        ev = ManifoldEvaluator(model.bases, W.reshape(grid_shape), inputs)
         s0 = start_points(W[:, inputs], xt, pt, model.nodes, border_shift=opts.border_shift,
                           engine=opts.engine)
-        s, _, _, ok, _ = levenberg_marquardt(ev, xt, pt, s0, spans, lower, upper, opts,
-                                             reference=model.metric_weights[inputs])
-        h = tensor_basis(model._bases, s)[0]
+        found = levenberg_marquardt(ev, xt, pt, s0, spans, lower, upper, opts,
+                                    reference=model.metric_weights[inputs])
+        s, ok = found.s, found.converged
+        h = tensor_basis(model.bases, s)[0]
         r = np.where(known[t], Xz[t] - h @ W, 0.0)
         step = R[t] * r
         if rule == "walter":

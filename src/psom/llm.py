@@ -19,7 +19,8 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import NonFiniteError, PSOMError, ShapeError
-from .learning import _sq_distances, lattice_coordinates, self_organize
+from .learning import self_organize
+from .utils import lattice_coordinates, squared_distances
 
 __all__ = ["LocalLinearMap"]
 
@@ -69,7 +70,7 @@ class LocalLinearMap:
         self.random_state = random_state
         self.som_options = som_options
         lat = lattice_coordinates(self.shape).astype(float)
-        self._lat_sq = np.sum((lat[:, None, :] - lat[None, :, :]) ** 2, axis=-1)
+        self._lat_sq = squared_distances(lat, lat)
 
     @property
     def n_units(self) -> int:
@@ -123,7 +124,7 @@ class LocalLinearMap:
         if not hasattr(self, "prototypes_"):
             raise PSOMError("this LocalLinearMap is not fitted yet; call fit(X, Y) first")
         X = self._check(X, "X", self.prototypes_.shape[1])
-        dist = _sq_distances(X, self.prototypes_)
+        dist = squared_distances(X, self.prototypes_)
         win = np.argmin(dist, axis=1)
         if self.softmax is None:
             dx = X - self.prototypes_[win]

@@ -37,7 +37,8 @@ from .basis import SlidingLagrangeBasis
 from .errors import NodeSetError
 from .evaluation import _multi_indices
 from .manifold import PSOM
-from .search import Completion, SearchOptions, levenberg_marquardt, ranked_nodes
+from .search import (Completion, SearchOptions, levenberg_marquardt, ranked_nodes,
+                     searched_components)
 
 __all__ = ["LocalPSOM", "SELECTIONS"]
 
@@ -150,7 +151,7 @@ class LocalPSOM(PSOM):
 
     def _ranked_starts(self, X, P, rank: int, opts: SearchOptions) -> np.ndarray:
         """Multi-start hook: the rank-th nearest node itself (the window is centred on it)."""
-        inputs = np.flatnonzero(np.any(P > 0, axis=0))
+        inputs = searched_components(P)
         flat = self._nearest_nodes(np.nan_to_num(X[:, inputs]), P[:, inputs], inputs, rank)
         return self._node_coordinates(flat)[0]
 
@@ -166,7 +167,7 @@ class LocalPSOM(PSOM):
 
     def _search(self, X, P, start, opts: SearchOptions, single: bool) -> Completion:
         """Batched search on per-query windows; interval rules re-select and continue."""
-        inputs = np.flatnonzero(np.any(P > 0, axis=0))
+        inputs = searched_components(P)
         Xin, Pin = np.nan_to_num(X[:, inputs]), P[:, inputs]
         B, m = X.shape[0], self.m
         if start is None:
@@ -190,10 +191,10 @@ class LocalPSOM(PSOM):
         for _ in range(rounds):
             a = active
             s2 = np.concatenate([s[a], windows[a].astype(float)], axis=1)
-            s2, cost[a], it, conv[a], _ = levenberg_marquardt(
-                framed, Xin[a], Pin[a], s2, spans2, lower2, upper2, opts,
-                reference=self.metric_weights[inputs])
-            s[a], its[a] = s2[:, :m], its[a] + it
+            found = levenberg_marquardt(framed, Xin[a], Pin[a], s2, spans2, lower2, upper2, opts,
+                                        reference=self.metric_weights[inputs])
+            cost[a], conv[a] = found.cost, found.converged
+            s[a], its[a] = found.s[:, :m], its[a] + found.iterations
             if self.selection == "centred":
                 active = a[:0]
                 break

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import os
 import threading
@@ -17,8 +16,9 @@ from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMisma
                      NonFiniteError, ShapeError)
 from .evaluation import ManifoldEvaluator
 from .nodes import chebyshev, equidistant, resolve_nodes
+from .utils import single_threaded_blas
 from .search import (Completion, SearchOptions, Status, assess, levenberg_marquardt,
-                     pinned_at_bounds, renamed_metric, start_points)
+                     pinned_at_bounds, renamed_metric, searched_components, start_points)
 
 __all__ = ["PSOM"]
 
@@ -49,15 +49,6 @@ def _check_domain(domain, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
                              f"{box.tolist()}")
     box.setflags(write=False)
     return box
-
-
-def _single_threaded_blas():
-    """Keep BLAS to one thread while our own threads share the cores (needs threadpoolctl)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        return contextlib.nullcontext()
-    return threadpool_limits(1, user_api="blas")
 
 
 class _WeightState:
@@ -111,6 +102,23 @@ class PSOM:
     parameter_components : tuple of m (int or None)
         For each axis the component whose reference values are that axis' node coordinates
         (the parameter itself, as in every :meth:`from_function` model), or None.
+
+    Notes
+    -----
+    The internal protocol. `LocalPSOM` overrides ``_evaluator``, ``_ranked_starts`` and
+    ``_search``; `psom.multistart`, `psom.modulation`, `psom.learning`, `psom.tbox` and
+    the tasks use only these members besides the public ones:
+
+    - ``_query(x, metric) -> (X, P, single)``: validated (B, d) queries and metric;
+    - ``_search(X, P, start, options, single) -> Completion``: one search from the given
+      (or the default) starts, the statuses assessed;
+    - ``_ranked_starts(X, P, rank, options)``: start points at the rank-th nearest node;
+    - ``_start_points(s0, B)``: validated user start points;
+    - ``_snapshot()``: a view that keeps the current weights (one call, one weight set);
+    - ``_set_weights(W)`` under ``_update_lock``: install new reference vectors.
+
+    The read-only `flat_weights`, `node_box`, `node_spans`, `bases`, `metric_weights`
+    and `search_box` give the rest.
 
     Examples
     --------
@@ -180,6 +188,28 @@ class PSOM:
     def metric_weights(self) -> np.ndarray:
         """Default metric p_k = (max_a w_ka - min_a w_ka)^-2 (Eq. 8.3); 1 for constant ones."""
         return self._state.metric_weights
+
+    @property
+    def flat_weights(self) -> np.ndarray:
+        """The reference vectors as an (N, d) read-only array, lattice in C order."""
+        return self._state.flat
+
+    @property
+    def node_box(self) -> np.ndarray:
+        """(m, 2) read-only array: the first and last node of each axis."""
+        box = np.stack([self._lower, self._upper], axis=1)
+        box.setflags(write=False)
+        return box
+
+    @property
+    def bases(self) -> tuple:
+        """The 1-D Lagrange bases of the axes (`psom.basis.LagrangeBasis`)."""
+        return tuple(self._bases)
+
+    @property
+    def node_spans(self) -> np.ndarray:
+        """Last minus first node per axis, (m,): the unit of the step tolerance ``xtol``."""
+        return self._upper - self._lower
 
     @property
     def _flat(self) -> np.ndarray:
@@ -469,7 +499,7 @@ class PSOM:
         on_face = np.flatnonzero(np.any((s <= lower) | (s >= upper), axis=1))
         pinned = np.zeros(s.shape[0], dtype=bool)
         if on_face.size:
-            inputs = np.flatnonzero(np.any(P > 0, axis=0))
+            inputs = searched_components(P)
             Xin, Pin = np.nan_to_num(X[on_face][:, inputs]), P[on_face][:, inputs]
             J = self._evaluator(inputs).value_and_jacobian(s[on_face])[1]
             pinned[on_face] = pinned_at_bounds(s[on_face], J, Xin - w[on_face][:, inputs], Pin,
@@ -491,7 +521,7 @@ class PSOM:
 
     def _ranked_starts(self, X, P, rank: int, opts: SearchOptions) -> np.ndarray:
         """Start points at the rank-th nearest node, shifted inward (multi-start hook)."""
-        inputs = np.flatnonzero(np.any(P > 0, axis=0))
+        inputs = searched_components(P)
         return start_points(self._flat[:, inputs], np.nan_to_num(X[:, inputs]), P[:, inputs],
                             self.nodes, border_shift=opts.border_shift, rank=rank,
                             engine=opts.engine)
@@ -508,7 +538,8 @@ class PSOM:
         """
         from .multistart import solutions
 
-        return solutions(self._snapshot(), x, weights, max_solutions=max_solutions, tol=tol, **options)
+        return solutions(self._snapshot(), x, weights, max_solutions=max_solutions, tol=tol,
+                         **options)
 
     def _search(self, X, P, start, opts: SearchOptions, single: bool) -> Completion:
         """Start nodes (unless given), LM on the input columns, then all of w(s*)."""
@@ -521,9 +552,9 @@ class PSOM:
                 return self._search(X[i], P[i], None if start is None else start[i], serial,
                                     False)
 
-            with _single_threaded_blas(), ThreadPoolExecutor(workers) as pool:
+            with single_threaded_blas(), ThreadPoolExecutor(workers) as pool:
                 return Completion.concatenate(list(pool.map(run, parts)))
-        inputs = np.flatnonzero(np.any(P > 0, axis=0))
+        inputs = searched_components(P)
         spans = self._upper - self._lower
         lower, upper = self.search_box(opts)
         search_ev, output_ev = self._evaluator(inputs), self._evaluator(np.arange(self.d))
@@ -536,10 +567,10 @@ class PSOM:
                 sl = slice(lo, lo + opts.chunk_size)
                 start[sl] = start_points(node_in, Xin[sl], Pin[sl], self.nodes,
                                          border_shift=opts.border_shift, engine=opts.engine)
-        s, cost, its, conv, w = levenberg_marquardt(search_ev, Xin, Pin, start, spans, lower,
-                                                    upper, opts, output_ev,
-                                                    self.metric_weights[inputs])
-        return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
+        found = levenberg_marquardt(search_ev, Xin, Pin, start, spans, lower, upper, opts,
+                                    output_ev, self.metric_weights[inputs])
+        return self._result(X, P, found.s, found.cost, found.iterations, found.converged,
+                            found.w, opts, single, (lower, upper))
 
     def mapping(self, inputs: Sequence[str], outputs: Sequence[str], *, strict: bool = False,
                 **options) -> Callable:

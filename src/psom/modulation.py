@@ -15,12 +15,13 @@ weights p + f_t q (p primary, q auxiliary) from the s* of stage t - 1.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
 from .errors import MetricError, NameMismatchError, PSOMError, ShapeError
-from .search import Completion, SearchOptions
+from .search import Completion, SearchOptions, renamed_metric
 
 __all__ = ["discomfort", "augment", "WeightSchedule", "complete_modulated"]
 
@@ -75,7 +76,7 @@ def augment(model, functions: Mapping[str, Callable[[np.ndarray], np.ndarray]]):
     if clash:
         raise NameMismatchError(f"auxiliary component names {clash} clash with the model's "
                                 f"components {list(model.names)}")
-    flat = np.array(model._flat)
+    flat = np.array(model.flat_weights)
     extra = []
     for name, f in functions.items():
         values = np.asarray(f(flat), dtype=float)
@@ -149,8 +150,9 @@ def _auxiliary_weights(model, aux, X: np.ndarray) -> np.ndarray:
     return q
 
 
-def complete_modulated(model, x, weights=None, *, auxiliary, schedule: WeightSchedule | None = None,
-                       s0=None, stage_iter: int = 3, return_path: bool = False, **options):
+def complete_modulated(model, x, metric=None, *, auxiliary,
+                       schedule: WeightSchedule | None = None, s0=None, stage_iter: int = 3,
+                       return_path: bool = False, weights=None, **options):
     """Completion with auxiliary goals whose weights decay to 0 (Sect. 6.2, 8.4).
 
     Parameters
@@ -159,9 +161,9 @@ def complete_modulated(model, x, weights=None, *, auxiliary, schedule: WeightSch
     x : array_like, shape (d,) or (B, d), or mapping
         Queries: the primary inputs and the target values of the auxiliary
         components (e.g. 0 for discomfort); NaN elsewhere.
-    weights : array_like, shape (d,) or (B, d), optional
+    metric : array_like, shape (d,) or (B, d), optional
         Primary metric weights. None: Eq. 8.3 on the known components that are not
-        auxiliary.
+        auxiliary. (``weights=`` is its deprecated name.)
     auxiliary : mapping {name or index: weight} or array_like, shape (d,) or (B, d)
         Auxiliary weights q at schedule factor 1; they must be 0 on primary components.
     schedule : WeightSchedule, optional
@@ -201,10 +203,11 @@ def complete_modulated(model, x, weights=None, *, auxiliary, schedule: WeightSch
         schedule = WeightSchedule(schedule)
     if int(stage_iter) != stage_iter or stage_iter < 1:
         raise PSOMError(f"stage_iter must be an integer >= 1, got {stage_iter!r}")
+    metric = renamed_metric(metric, weights)
     model = model._snapshot()  # every stage on the same weights
-    X, P, single = model._query(x, weights)
+    X, P, single = model._query(x, metric)
     q = _auxiliary_weights(model, auxiliary, X)
-    if weights is None:
+    if metric is None:
         P = np.where(q > 0, 0.0, P)
     elif np.any((P > 0) & (q > 0)):
         k = int(np.argwhere((P > 0) & (q > 0))[0, 1])
@@ -225,9 +228,7 @@ def complete_modulated(model, x, weights=None, *, auxiliary, schedule: WeightSch
         result = model.complete(X, P + factor * q, s0=path[-1], **stage_opts)
         its += result.iterations
         path.append(result.s)
-    fields = {f: getattr(result, f) for f in result._fields}
-    fields["iterations"] = its
-    final = Completion(*(fields[f] for f in result._fields))
+    final = dataclasses.replace(result, iterations=its)
     path = np.stack(path)
     if single:
         final, path = final.single(), path[:, 0]

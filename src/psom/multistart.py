@@ -26,7 +26,7 @@ import dataclasses
 import numpy as np
 
 from .errors import PSOMError
-from .search import Completion, SearchOptions
+from .search import Completion, SearchOptions, searched_components
 
 __all__ = ["complete_with_restarts", "solutions"]
 
@@ -38,10 +38,6 @@ def _check_restarts(restarts, restart_tol) -> tuple[int, float]:
     if not (np.isfinite(tol) and tol >= 0):
         raise PSOMError(f"restart_tol must be a finite cost >= 0, got {restart_tol!r}")
     return int(restarts), tol
-
-
-def _fields(result: Completion) -> dict:
-    return {f: np.array(getattr(result, f)) for f in result._fields}
 
 
 def complete_with_restarts(model, X: np.ndarray, P: np.ndarray, start, opts: SearchOptions,
@@ -86,26 +82,23 @@ def complete_with_restarts(model, X: np.ndarray, P: np.ndarray, start, opts: Sea
     """
     restarts, tol = _check_restarts(restarts, restart_tol)
     first = model._search(X, P, start, opts, False)
-    best = _fields(first)
-    todo = np.flatnonzero(best["cost"] > tol)
+    todo = np.flatnonzero(first.cost > tol)
     if restarts == 0 or todo.size == 0:
         return first.single() if single else first
     seq, valid = _restart_sequence(model, X[todo], P[todo],
                                    None if start is None else start[todo], opts, restarts)
+    best = first  # the better trials overwrite its queries in place
     for k in range(seq.shape[1]):
-        run = valid[:, k] & (best["cost"][todo] > tol)
+        run = valid[:, k] & (best.cost[todo] > tol)
         if not run.any():
             break
         idx = todo[run]
         trial = model._search(X[idx], P[idx], seq[run, k], opts, False)
-        best["iterations"][idx] += trial.iterations
-        better = trial.cost < best["cost"][idx]
-        for f in trial._fields:
-            if f != "iterations":
-                best[f][idx[better]] = getattr(trial, f)[better]
-    best["converged"] &= best["cost"] <= tol
-    result = Completion(*(best[f] for f in first._fields))
-    return result.single() if single else result
+        merged = Completion.lowest_cost([best[idx], trial])
+        merged.iterations = best.iterations[idx] + trial.iterations
+        best.assign(idx, merged)
+    best.converged &= best.cost <= tol
+    return best.single() if single else best
 
 
 def _restart_sequence(model, X, P, start, opts: SearchOptions, restarts: int):
@@ -128,7 +121,7 @@ def _restart_sequence(model, X, P, start, opts: SearchOptions, restarts: int):
         if opts.border_shift:
             cand.append(model._ranked_starts(X, P, r, plain))
     cand = np.stack(cand, axis=1)  # (B, C, m), column 0 = the first trial's start
-    tol = 1e-9 * (model._upper - model._lower)
+    tol = 1e-9 * model.node_spans
     B, C, m = cand.shape
     fresh = np.empty((B, C), dtype=bool)
     earlier = np.tril(np.ones((C, C), dtype=bool), k=-1)
@@ -202,7 +195,7 @@ def solutions(model, x, weights=None, *, max_solutions: int | None = None, tol: 
     B = X.shape[0]
     cand = _candidate_starts(model)
     S = min(int(starts), cand.shape[0])
-    inputs = np.flatnonzero(np.any(P > 0, axis=0))
+    inputs = searched_components(P)
     w_cand = model(cand, inputs)
     Xin, Pin = np.nan_to_num(X[:, inputs]), P[:, inputs]
     dist = (Pin[:, None, :] * (w_cand[None, :, :] - Xin[:, None, :]) ** 2).sum(axis=2)
@@ -213,7 +206,7 @@ def solutions(model, x, weights=None, *, max_solutions: int | None = None, tol: 
     order = np.argsort(np.where(cost <= tol, cost, np.inf), axis=1, kind="stable")
     rows = np.arange(B)[:, None] * S + order  # flat run indices, best first
     ok = np.take_along_axis(cost, order, axis=1) <= tol
-    spans = model._upper - model._lower
+    spans = model.node_spans
     s = run.s[rows]  # (B, S, m)
     close = np.all(np.abs(s[:, :, None, :] - s[:, None, :, :]) < merge_tol * spans, axis=3)
     earlier = np.tril(np.ones((S, S), dtype=bool), k=-1)

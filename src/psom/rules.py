@@ -3,7 +3,9 @@
 The NumPy engine (:mod:`psom.search`) and the compiled one (:mod:`psom.compiled`)
 run the same Levenberg-Marquardt search; every constant and every decision rule that
 they share lives here, so that they cannot drift apart. The compiled kernels read the
-float constants below as compile-time globals.
+float constants below as compile-time globals; numba's on-disk cache keys on the source
+of `psom.compiled` only, so a changed constant needs that cache cleared (or the module
+touched) before it reaches the compiled engine.
 
 Every threshold is relative to the query's own scale, so that a uniform rescaling of
 the metric, or of the components and the data together, changes no decision:
@@ -23,8 +25,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["COST_ROUNDING", "DAMPING_FLOOR", "DOMAIN_TOLERANCE", "EXACT_START", "LAMBDA_FACTOR",
-           "LAMBDA_MAX", "LAMBDA_MIN", "border_shifts", "distance_scale", "metric_scale",
-           "residuals"]
+           "LAMBDA_MAX", "LAMBDA_MIN", "border_shifts", "distance_scale", "held_axes",
+           "metric_scale", "residuals"]
 
 #: A cost E(s) <= COST_ROUNDING * sum_k p_k x_k^2 is an exact match to rounding (the squared
 #: relative precision of the targets is about 5e-32): the search stops there.
@@ -98,6 +100,24 @@ def distance_scale(x: np.ndarray, p: np.ndarray) -> np.ndarray:
     exponent = np.frexp(size)[1]
     exponent[~(np.isfinite(size) & (exponent > 500))] = 0
     return np.ldexp(1.0, exponent)
+
+
+def held_axes(s: np.ndarray, delta: np.ndarray, lower: np.ndarray,
+              upper: np.ndarray) -> np.ndarray:
+    """Axes that lie on a face of the search box while their step points out of it.
+
+    Both engines then solve the damped step again with those axes held on the face (their
+    rows and columns of the normal matrix decoupled, their gradient entries zero), instead
+    of clipping a step whose other components were computed for the move across the face.
+    The search then settles on the face as fast as inside the box.
+
+    Parameters
+    ----------
+    s, delta : ndarray, shape (..., m)
+        Current points and their unconstrained steps.
+    lower, upper : ndarray, shape (m,)
+    """
+    return ((s <= lower) & (delta < 0.0)) | ((s >= upper) & (delta > 0.0))
 
 
 def residuals(cost: np.ndarray, p: np.ndarray, reference: np.ndarray) -> np.ndarray:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import ClassVar
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -20,12 +20,27 @@ from scipy.spatial import cKDTree
 from .errors import MetricError
 from .evaluation import ManifoldEvaluator
 from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
-                    LAMBDA_MAX, LAMBDA_MIN, border_shifts, distance_scale, metric_scale,
-                    residuals)
+                    LAMBDA_MAX, LAMBDA_MIN, border_shifts, distance_scale, held_axes,
+                    metric_scale, residuals)
 
-__all__ = ["Completion", "SearchOptions", "Status", "assess", "border_shifts", "compiled_engine",
-           "levenberg_marquardt", "pinned_at_bounds", "ranked_nodes", "renamed_metric",
-           "start_points"]
+__all__ = ["Completion", "SearchOptions", "SearchResult", "Status", "assess", "border_shifts",
+           "compiled_engine", "levenberg_marquardt", "pinned_at_bounds", "ranked_nodes", "renamed_metric",
+           "searched_components", "start_points"]
+
+
+class SearchResult(NamedTuple):
+    """What a search engine returns for a batch: one row per query."""
+
+    #: Best-match parameters s*, shape (B, m).
+    s: np.ndarray
+    #: E(s*) in the metric given to the search, shape (B,).
+    cost: np.ndarray
+    #: Levenberg-Marquardt trial steps, shape (B,) int.
+    iterations: np.ndarray
+    #: Whether a stopping rule fired, shape (B,) bool.
+    converged: np.ndarray
+    #: w(s*) in the output components, shape (B, k_out), or None without an output.
+    w: np.ndarray | None
 
 
 class Status(IntEnum):
@@ -189,15 +204,15 @@ class Completion:
     residual: np.ndarray
     status: np.ndarray
     #: Field names in order, as for a named tuple.
-    _fields: ClassVar[tuple[str, ...]] = ("x", "s", "w", "cost", "iterations", "converged",
-                                          "extrapolated", "residual", "status")
+    field_names: ClassVar[tuple[str, ...]] = ("x", "s", "w", "cost", "iterations", "converged",
+                                              "extrapolated", "residual", "status")
 
     def __len__(self) -> int:
         return 1 if np.ndim(self.cost) == 0 else len(self.cost)
 
     def single(self) -> "Completion":
         """The same fields for a batch of one, without the batch axis."""
-        fields = {f: getattr(self, f)[0] for f in self._fields}
+        fields = {f: getattr(self, f)[0] for f in self.field_names}
         fields["status"] = Status(int(fields["status"]))
         return Completion(**fields)
 
@@ -213,12 +228,26 @@ class Completion:
 
     def __getitem__(self, index) -> "Completion":
         """Select queries: ``result[mask]`` or ``result[3:7]``."""
-        return Completion(*(getattr(self, f)[index] for f in self._fields))
+        return Completion(*(getattr(self, f)[index] for f in self.field_names))
+
+    def assign(self, index, other: "Completion") -> None:
+        """Overwrite the queries ``index`` of this batch with ``other`` (in place)."""
+        for f in self.field_names:
+            getattr(self, f)[index] = getattr(other, f)
 
     @classmethod
     def concatenate(cls, parts: "list[Completion]") -> "Completion":
         """Join batched results in order."""
-        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in cls._fields))
+        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in cls.field_names))
+
+    @classmethod
+    def lowest_cost(cls, runs: "list[Completion]") -> "Completion":
+        """Per query the run of lowest cost (the earlier run on ties): the best-of-runs merge
+        of multi-start searches. ``iterations`` is that run's own count."""
+        pick = np.argmin(np.stack([r.cost for r in runs]), axis=0)
+        rows = np.arange(pick.size)
+        return cls(*(np.stack([getattr(r, f) for r in runs])[pick, rows]
+                     for f in cls.field_names))
 
     @property
     def all_converged(self) -> bool:
@@ -234,6 +263,12 @@ class Completion:
         mean = f"{its.mean():.2f}" if its.size else "-"
         return (f"{counts[Status.MATCHED]}/{total} matched" + (f" ({others})" if others else "")
                 + f", mean iterations {mean}")
+
+
+def searched_components(P: np.ndarray) -> np.ndarray:
+    """Indices of the components that some query gives with positive weight: the columns
+    the search reads (the others have weight 0 in every query)."""
+    return np.flatnonzero(np.any(P > 0, axis=0))
 
 
 def renamed_metric(metric, weights, stacklevel: int = 3):
@@ -470,20 +505,18 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
 
     Returns
     -------
-    s : (B, m), cost : (B,), iterations : (B,) int, converged : (B,) bool, and
-    w : (B, len(output.columns)) w(s*) in the output components (None without ``output``).
-    A query whose cost is not finite at its start stops there, not converged.
+    SearchResult
+        s (B, m), cost (B,), iterations (B,) int, converged (B,) bool, and w
+        (B, len(output.columns)) w(s*) in the output components (None without
+        ``output``). A query whose cost is not finite at its start stops there, not
+        converged.
     """
     scale = metric_scale(p, np.ones(p.shape[1]) if reference is None else reference)
     p = p / scale[:, None]
     compiled = compiled_engine(evaluator, options)
-    if compiled is not None:
-        s, cost, its, conv, w = compiled.levenberg_marquardt(evaluator, x, p, s0, spans, lower,
-                                                             upper, options, output)
-    else:
-        s, cost, its, conv, w = _numpy_search(evaluator, x, p, s0, spans, lower, upper, options,
-                                              output)
-    return s, cost * scale, its, conv, w
+    engine = _numpy_search if compiled is None else compiled.levenberg_marquardt
+    result = engine(evaluator, x, p, s0, spans, lower, upper, options, output)
+    return result._replace(cost=result.cost * scale)
 
 
 def _numpy_search(evaluator, x, p, s0, spans, lower, upper, options, output):
@@ -497,9 +530,10 @@ def _numpy_search(evaluator, x, p, s0, spans, lower, upper, options, output):
         stepping = np.isfinite(ws.cost)  # False in slots just (re)filled
         trial = ws.s.copy()
         if stepping.any():
+            at = ws.s[stepping]
             trial[stepping] = np.clip(
-                ws.s[stepping] + _lm_step(ws.A[stepping], ws.g[stepping], ws.lam[stepping], eye),
-                lower, upper)
+                at + _lm_step(ws.A[stepping], ws.g[stepping], ws.lam[stepping], eye, at, lower,
+                              upper), lower, upper)
             # A lightly damped step that moves less than xtol: take it, and leave its
             # Jacobian unevaluated; only the cost there is computed, after the loop, in one
             # cheap value-only pass (saves about one full evaluation per query).
@@ -548,7 +582,7 @@ def _numpy_search(evaluator, x, p, s0, spans, lower, upper, options, output):
         w = np.empty((B, output.k))
         for lo in range(0, B, options.chunk_size):
             w[lo:lo + options.chunk_size] = output.value(out.s[lo:lo + options.chunk_size])
-    return out.s, out.cost, out.iterations, out.converged, w
+    return SearchResult(out.s, out.cost, out.iterations, out.converged, w)
 
 
 def _compiled_module(engine: str):
@@ -666,8 +700,24 @@ def _take_final_steps(evaluator, x, p, out: _Results, chunk_size: int) -> None:
         out.cost[i[better]] = new_cost[better]
 
 
-def _lm_step(A, g, lam, eye):
-    """Solve (A + lambda max(|diag A|, floor)) delta = g for a stack of queries (Eq. 4.13)."""
+def _lm_step(A, g, lam, eye, s, lower, upper):
+    """Solve (A + lambda max(|diag A|, floor)) delta = g for a stack of queries (Eq. 4.13).
+
+    An axis that lies on a face of the search box and whose step points out of it is held
+    on the face (:func:`psom.rules.held_axes`): the step is solved again without it.
+    """
+    delta = _damped_solve(A, g, lam, eye)
+    held = held_axes(s, delta, lower, upper)
+    again = np.flatnonzero(held.any(axis=1))
+    if again.size:
+        h = held[again]
+        coupled = (h[:, :, None] | h[:, None, :]) & ~eye.astype(bool)
+        A_free = np.where(coupled, 0.0, A[again])
+        delta[again] = _damped_solve(A_free, np.where(h, 0.0, g[again]), lam[again], eye)
+    return delta
+
+
+def _damped_solve(A, g, lam, eye):
     diag = np.abs(np.diagonal(A, axis1=1, axis2=2))
     floor = DAMPING_FLOOR * diag.max(axis=1, keepdims=True)
     M = A + (lam[:, None] * np.maximum(diag, floor))[:, :, None] * eye

@@ -27,7 +27,7 @@ import numpy as np
 
 from .errors import ShapeError
 from .manifold import PSOM
-from .search import Completion
+from .search import Completion, renamed_metric
 
 try:
     from sklearn.base import BaseEstimator, RegressorMixin
@@ -266,15 +266,16 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
             full[:, :self.n_features_in_] = np.asarray(X, dtype=float)
         return self.model_.complete(full, **self._options()).x[:, :self.n_features_in_]
 
-    def complete(self, Z, weights=None, **options) -> Completion:
+    def complete(self, Z, metric=None, *, weights=None, **options) -> Completion:
         """Associative completion in the joint space [X columns, y columns].
 
         Parameters
         ----------
         Z : array_like, shape (N, n_features + n_outputs)
             NaN marks the unknown components.
-        weights : array_like, shape (n_features + n_outputs,) or (N, ...), optional
-            Metric diagonal, as in :meth:`psom.PSOM.complete`.
+        metric : array_like, shape (n_features + n_outputs,) or (N, ...), optional
+            Metric diagonal, as in `psom.PSOM.complete` (``weights=`` is its deprecated
+            name).
         **options
             Search options overriding the estimator's ``max_search_iter`` and ``margin``.
 
@@ -291,8 +292,9 @@ class PSOMRegressor(RegressorMixin, BaseEstimator):
         >>> round(float(r.x[0, 1]), 6), bool(r.converged[0])
         (0.75, True)
         """
+        metric = renamed_metric(metric, weights)
         check_is_fitted(self)
-        return self.model_.complete(Z, weights, **{**self._options(), **options})
+        return self.model_.complete(Z, metric, **{**self._options(), **options})
 
     # ------------------------------------------------------------------ helpers
     def _validate(self, X, y, *, reset: bool) -> tuple[np.ndarray, np.ndarray]:

@@ -97,12 +97,12 @@ class PSOMTBox:
 
     @property
     def omega(self) -> np.ndarray:
-        return np.ascontiguousarray(self.psom._flat[:, self.components].T).ravel()
+        return np.ascontiguousarray(self.psom.flat_weights[:, self.components].T).ravel()
 
     def set_omega(self, omega) -> None:
         w = as_omega(omega, self.n_omega)
         with self.psom._update_lock:
-            flat = self.psom._flat.copy()
+            flat = self.psom.flat_weights.copy()
             flat[:, self.components] = w.reshape(self.components.size, self.n_nodes).T
             self.psom._set_weights(flat.reshape(self.psom.weights.shape))
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import NonFiniteError, ShapeError
-from .learning import lattice_coordinates
+from .utils import lattice_coordinates
 from .manifold import PSOM
 
 __all__ = ["topographic_product", "quantization_error", "topographic_error", "fold_fraction"]
@@ -195,7 +195,7 @@ def fold_fraction(model: PSOM, components, points_per_axis: int = 15) -> float:
     n = int(points_per_axis)
     if n < 2:
         raise ShapeError(f"points_per_axis must be >= 2, got {points_per_axis!r}")
-    axes = [np.linspace(lo, hi, n) for lo, hi in zip(model._lower, model._upper)]
+    axes = [np.linspace(lo, hi, n) for lo, hi in model.node_box]
     s = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, model.m)
     det = np.linalg.det(model.jacobian(s, cols))
     pos, neg = np.sum(det > 0), np.sum(det < 0)

@@ -35,7 +35,8 @@ def _multiple_solutions(model: PSOM, targets: np.ndarray) -> float:
     X[:, 2:] = np.repeat(targets, K, axis=0)
     comp = model.complete(X, s0=np.tile(starts, (B, 1)), margin=0.5)
     s = comp.s.reshape(B, K, model.m)
-    box = np.all((comp.s > model._lower - 1e-6) & (comp.s < model._upper + 1e-6), axis=1)
+    lower, upper = model.node_box.T
+    box = np.all((comp.s > lower - 1e-6) & (comp.s < upper + 1e-6), axis=1)
     exact = (comp.cost < 1e-12).reshape(B, K) & box.reshape(B, K)
     gap = np.linalg.norm(s[:, :, None] - s[:, None, :], axis=-1)
     pair = exact[:, :, None] & exact[:, None, :] & (gap > 1e-3)

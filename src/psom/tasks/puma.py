@@ -262,8 +262,4 @@ def best_of_starts(model: PSOM, x, n_starts: int, **options) -> tuple[Completion
     for rank in range(int(n_starts)):
         s0 = model._ranked_starts(X, P, rank, opts)
         runs.append(model.complete(X, s0=s0, **options))
-    costs = np.stack([r.cost for r in runs])
-    pick = np.argmin(costs, axis=0)
-    rows = np.arange(X.shape[0])
-    fields = [np.stack([getattr(r, f) for r in runs])[pick, rows] for f in runs[0]._fields]
-    return Completion(*fields), costs
+    return Completion.lowest_cost(runs), np.stack([r.cost for r in runs])
