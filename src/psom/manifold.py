@@ -115,7 +115,9 @@ class PSOM:
     - ``_ranked_starts(X, P, rank, options)``: start points at the rank-th nearest node;
     - ``_start_points(s0, B)``: validated user start points;
     - ``_snapshot()``: a view that keeps the current weights (one call, one weight set);
-    - ``_set_weights(W)`` under ``_update_lock``: install new reference vectors.
+    - ``_set_weights(W)`` under ``_update_lock``: install new reference vectors;
+    - ``_index(c)`` / ``_columns(components)``: component indices from names or indices;
+    - ``_config``: the constructor keywords beyond weights, nodes and names (to rebuild).
 
     The read-only `flat_weights`, `node_box`, `node_spans`, `bases`, `metric_weights`
     and `search_box` give the rest.
