@@ -17,8 +17,12 @@ nav:
   - Home: index.md
   - 5-minute tutorial: tutorial.md
   - Example gallery: gallery.md
+  - Choosing and tuning: choosing.md
+  - Parallelism: parallelism.md
+  - Learned IK for your robot: robotics.md
   - Reproduction report: reproduction.md
   - Architecture: architecture.md
+  - Bad input: bad-input.md
   - API reference:
       - Core (PSOM, completion): api/core.md
       - Learning and fitting: api/learning.md
@@ -28,6 +32,7 @@ nav:
       - scikit-learn estimator: api/sklearn.md
       - Dask completion: api/dask.md
       - Robot kinematics: api/kinematics.md
+      - Plotting: api/plot.md
       - Errors: api/errors.md
 
 hooks:

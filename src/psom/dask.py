@@ -1,13 +1,13 @@
 """Associative completion of very large query sets with Dask (the ``[dask]`` extra).
 
 The queries are a ``dask.array`` of shape (B, d) chunked along the rows; every chunk
-is completed independently with `PSOM.complete`. The result equals an in-process
-completion to rounding, for any chunking and worker count: the compiled engine
-completes each query on its own, bit for bit the same in any batch, while the
-NumPy engine's matrix products (BLAS) round differently for different batch shapes,
-a few ulps in s (measured: up to 9e-15 on a 2-axis arm with chunks of one query).
-The model travels as its persistence state
-(JSON-able dict plus numeric arrays, see :mod:`psom.persistence`): one graph key
+is completed independently with [`PSOM.complete`][psom.PSOM.complete]. The result equals an
+in-process completion to rounding, for any chunking and worker count: the compiled engine
+completes each query on its own, bit for bit the same in any batch, while the NumPy
+engine's matrix products (BLAS) round differently for different batch shapes, a few ulps
+in s (measured: up to 9e-15 on a 2-axis arm with chunks of one query). The model travels
+as its persistence state (JSON-able dict plus numeric arrays, see [`psom.persistence`][]):
+one graph key
 that every chunk depends on, so the scheduler ships it to each worker once rather
 than with every chunk, and each worker process rebuilds the model once.
 """
@@ -17,10 +17,12 @@ from __future__ import annotations
 import inspect
 from collections import OrderedDict
 from dataclasses import fields
+from typing import Any
 
 import numpy as np
 
-from .errors import ShapeError
+from . import _validation as check
+from .errors import DTypeError, MetricError, ModelTypeError, ShapeError
 from .search import Completion, SearchOptions, renamed_metric
 
 __all__ = ["complete"]
@@ -60,9 +62,38 @@ def _complete_block(X, P, payload, options):
     return np.concatenate([np.asarray(c, dtype=float) for c in cols], axis=1)
 
 
+def _persist_with_progress(dask: Any, packed: Any) -> Any:
+    """``packed.persist()`` with one progress step per finished chunk."""
+    from ._progress import progress_bar
+
+    try:
+        from distributed import as_completed, futures_of, get_client
+
+        client = get_client()
+    except (ImportError, ValueError):        # no distributed, or no client running
+        client = None
+    with progress_bar(packed.numblocks[0], enabled=True, desc="complete", unit="chunk") as bar:
+        if client is not None:
+            packed = client.persist(packed)
+            for _ in as_completed(futures_of(packed)):
+                bar.update()
+            return packed
+        from dask.callbacks import Callback
+
+        chunk_keys = set(dask.core.flatten(packed.__dask_keys__()))
+
+        def finished(key: Any, result: Any, dsk: Any, state: Any, worker_id: Any) -> None:
+            if key in chunk_keys:
+                bar.update()
+
+        with Callback(posttask=finished):
+            return packed.persist()
+
+
 def _check_options(model, options: dict) -> None:
-    """Fail now, not on a worker: search options are validated, other keywords must be
-    per-call options of ``model.complete`` (``s0`` is per query and so not supported)."""
+    """Fail now, not on a worker: search and multi-start options are validated, other
+    keywords must be per-call options of ``model.complete`` (``s0`` is per query and so not
+    supported)."""
     search = {f.name for f in fields(SearchOptions)}
     accepted = set(inspect.signature(model.complete).parameters) - {"x", "metric", "weights", "s0"}
     unknown = sorted(set(options) - search - accepted)
@@ -70,9 +101,18 @@ def _check_options(model, options: dict) -> None:
         raise TypeError(f"unsupported options {unknown}; expected SearchOptions fields or "
                         f"{sorted(accepted - {'options'})}")
     SearchOptions(**{k: v for k, v in options.items() if k in search}).validate()
+    check.restart_options(options.get("restarts", 0), options.get("restart_tol", 0.0))
 
 
-def complete(model, X, metric=None, *, weights=None, **options) -> Completion:
+def _real_dask_array(A: Any, name: str) -> Any:
+    """A dask array of real numbers as float64 (complex, datetime, object refused)."""
+    if A.dtype.kind not in "biuf":
+        raise DTypeError(f"{name} must hold real numbers, got dtype {A.dtype}")
+    return A.astype(float)
+
+
+def complete(model, X, metric=None, *, weights=None, progress: bool = False,
+             **options) -> Completion:
     """Lazily complete a Dask array of queries, chunk by chunk.
 
     Parameters
@@ -82,17 +122,24 @@ def complete(model, X, metric=None, *, weights=None, **options) -> Completion:
         Queries, NaN marking unknown components; chunked along the rows (the
         columns are merged into one chunk).
     metric : array_like of shape (d,), or dask/array_like of shape (B, d), optional
-        Metric diagonal as in `PSOM.complete`; a (B, d) array is chunked like ``X``.
+        Metric diagonal as in [`PSOM.complete`][psom.PSOM.complete]; a (B, d) array is
+        chunked like ``X``.
     weights : optional
         Deprecated name of ``metric``.
     **options
-        Fields of :class:`psom.search.SearchOptions` and the other keywords of
+        Fields of [`psom.search.SearchOptions`][] and the other keywords of
         ``model.complete`` (e.g. ``restarts``), validated here, before any work is sent.
+    progress : bool
+        Run the completion now (``persist``, on the current ``distributed`` client if one
+        is active, else on the local scheduler) with a progress bar over the chunks as
+        they finish (tqdm, the ``[progress]`` extra; silent without it). The fields are
+        still dask arrays, backed by the finished chunks. Default: lazy, nothing runs
+        until the fields are computed.
 
     Returns
     -------
     Completion
-        The same fields as :meth:`PSOM.complete`, each a lazy dask array with
+        The same fields as [`PSOM.complete`][psom.PSOM.complete], each a lazy dask array with
         X's row chunks: x (B, d), s (B, m), w (B, d), cost, iterations (int64),
         converged and extrapolated (bool), all (B,). Compute the fields you need
         in one ``dask.compute`` call so the completion runs once.
@@ -112,15 +159,19 @@ def complete(model, X, metric=None, *, weights=None, **options) -> Completion:
     dask, da = _dask()
     from .persistence import _CODECS
 
-    _check_options(model, options)
     codec = _CODECS.get(type(model).__name__)
-    if codec is None or codec.cls is not type(model):
-        raise TypeError(f"cannot distribute a {type(model).__name__}: it has no persistence "
-                        "codec (see psom.persistence.register)")
+    if codec is None or codec.cls is not type(model) or not hasattr(model, "complete"):
+        raise ModelTypeError(f"model must be a persistable psom model with complete() (a "
+                             f"class registered with psom.persistence.register: "
+                             f"{sorted(_CODECS)}), got a value of type {type(model).__name__}")
+    _check_options(model, options)
+    check.boolean(progress, "progress")
+    if not isinstance(X, da.Array):
+        X = check.real_array(X, "X")
     X = da.asarray(X)
     if X.ndim != 2 or X.shape[1] != model.d:
         raise ShapeError(f"X must have shape (B, {model.d}), got {X.shape}")
-    X = X.astype(float).rechunk({1: -1})
+    X = _real_dask_array(X, "X").rechunk({1: -1})
     state, arrays = codec.to_state(model)
     cls = type(model).__name__
     token = dask.base.tokenize(cls, state, arrays)
@@ -128,15 +179,25 @@ def complete(model, X, metric=None, *, weights=None, **options) -> Completion:
     width = 2 * model.d + model.m + 6
     meta = np.empty((0, width))
     chunks = (X.chunks[0], (width,))
-    if metric is not None and np.ndim(metric) == 2:
-        P = da.asarray(metric).astype(float)
+    if metric is not None and not isinstance(metric, da.Array):
+        metric = check.real_array(metric, "metric")
+    if metric is not None and metric.ndim == 2:
+        P = _real_dask_array(da.asarray(metric), "metric")
         if P.shape != X.shape:
             raise ShapeError(f"metric must have shape ({model.d},) or {X.shape}, got {P.shape}")
         P = P.rechunk(X.chunks)
     else:
-        P = None if metric is None else np.asarray(metric, dtype=float)
+        # a (d,) metric is checked now; per-query rules (no weight on an unknown component)
+        # need the queries and are checked by complete on each chunk
+        P = metric
+        if P is not None and (P.shape != (model.d,) or not np.all(np.isfinite(P))
+                              or np.any(P < 0)):
+            raise MetricError(f"metric must be finite, >= 0 and of shape ({model.d},) or "
+                              f"{X.shape}, got {np.array2string(np.asarray(P), threshold=8)}")
     packed = da.map_blocks(_complete_block, X, P, payload, options, chunks=chunks, meta=meta,
                            dtype=float)
+    if progress:
+        packed = _persist_with_progress(dask, packed)
     d, m = model.d, model.m
     edges = np.cumsum([0, d, m, d, 1, 1, 1, 1, 1, 1])
     parts = [packed[:, edges[i]:edges[i + 1]] for i in range(9)]

@@ -1,6 +1,6 @@
 """Exception and warning types raised by psom.
 
-Every error about bad input is a subclass of :class:`ValueError`, so callers that
+Every error about bad input is a subclass of `ValueError`, so callers that
 already catch ``ValueError`` keep working, while those who want to tell the cases
 apart can catch the specific type.
 """
@@ -15,8 +15,13 @@ __all__ = [
     "MetricError",
     "NameMismatchError",
     "ModelFileError",
+    "DTypeError",
+    "OptionError",
+    "ResourceError",
+    "ModelTypeError",
     "CompletionError",
     "ConvergenceWarning",
+    "ExtrapolationWarning",
 ]
 
 
@@ -45,7 +50,30 @@ class NameMismatchError(PSOMError):
 
 
 class ModelFileError(PSOMError):
-    """A persisted model file is corrupt, truncated, tampered with or of an unknown version."""
+    """A persisted model file is not a regular file, corrupt, truncated or of an unknown version."""
+
+
+class DTypeError(PSOMError):
+    """An array holds no real numbers: complex, datetime64, timedelta64, object or string data."""
+
+
+class OptionError(PSOMError):
+    """An argument has the wrong type or value: 2.7 for an integer, "no" for a boolean, ..."""
+
+
+class ModelTypeError(PSOMError, TypeError):
+    """An argument that must be a psom model (PSOM, MetaPSOM, ...) is of another type.
+
+    Also a `TypeError`, as Python reports objects of the wrong type.
+    """
+
+
+class ResourceError(PSOMError):
+    """An allocation would exceed the memory limit (see `psom.set_memory_limit`)."""
+
+
+class ExtrapolationWarning(UserWarning):
+    """Queries lie outside the domain the model was trained on, where a PSOM extrapolates."""
 
 
 class ConvergenceWarning(UserWarning):

@@ -10,10 +10,11 @@ in radians.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import NonFiniteError, PSOMError, ShapeError
 
-__all__ = ["PUMA_BOOK_RANGES_DEG", "DHChain", "puma560"]
+__all__ = ["PUMA_BOOK_RANGES_DEG", "DHChain", "pose_vectors", "puma560"]
 
 #: Joint ranges of the book's Puma experiments in degrees, one (lo, hi) row per joint
 #: (Sect. 8.2): theta1 in [-135, -45], theta2 in [-180, -100], theta3 in [-35, 55],
@@ -34,7 +35,32 @@ _PUMA560 = {
 }
 
 
-def _vector(values, name: str, n: int | None = None) -> np.ndarray:
+def pose_vectors(T: ArrayLike) -> NDArray[np.float64]:
+    """The nine pose components (r, a, n) of homogeneous transforms, the book's pose space.
+
+    r is the origin (fourth column), a the approach (third) and n the normal (first)
+    column of T (Eq. 8.1); o = a x n carries no further information (Sect. 8.2).
+
+    Parameters
+    ----------
+    T : array_like, shape (..., 4, 4)
+
+    Returns
+    -------
+    ndarray, shape (..., 9)
+
+    Examples
+    --------
+    >>> pose_vectors(np.eye(4))
+    array([0., 0., 0., 0., 0., 1., 1., 0., 0.])
+    """
+    T = np.asarray(T, dtype=float)
+    if T.shape[-2:] != (4, 4):
+        raise ShapeError(f"transforms must have shape (..., 4, 4), got {T.shape}")
+    return np.concatenate([T[..., :3, 3], T[..., :3, 2], T[..., :3, 0]], axis=-1)
+
+
+def _vector(values: ArrayLike, name: str, n: int | None = None) -> NDArray[np.float64]:
     arr = np.asarray(values, dtype=float)
     if arr.ndim != 1 or (n is not None and arr.size != n):
         want = f"({n},)" if n is not None else "(n,)"
@@ -65,7 +91,8 @@ class DHChain:
     array([2., 0., 0.])
     """
 
-    def __init__(self, a, d, alpha, offset=None, tool_lz: float = 0.0) -> None:
+    def __init__(self, a: ArrayLike, d: ArrayLike, alpha: ArrayLike,
+                 offset: ArrayLike | None = None, tool_lz: float = 0.0) -> None:
         self.a = _vector(a, "a")
         n = self.a.size
         if n == 0:
@@ -84,7 +111,7 @@ class DHChain:
         """Number of joints."""
         return self.a.size
 
-    def _angles(self, q) -> np.ndarray:
+    def _angles(self, q: ArrayLike) -> NDArray[np.float64]:
         q = np.asarray(q, dtype=float)
         if q.ndim == 0 or q.shape[-1] != self.n:
             raise ShapeError(f"joint angles must have shape (..., {self.n}), got {q.shape}")
@@ -92,7 +119,7 @@ class DHChain:
             raise NonFiniteError("joint angles hold NaN or infinity")
         return q
 
-    def frames(self, q) -> np.ndarray:
+    def frames(self, q: ArrayLike) -> NDArray[np.float64]:
         """All link frames from the base to the tool, T_0 = I, T_i = A_1 ... A_i, tool last.
 
         Parameters
@@ -128,7 +155,7 @@ class DHChain:
         out[..., -1, :3, 3] += self.tool_lz * out[..., -2, :3, 2]
         return out
 
-    def fk(self, q) -> np.ndarray:
+    def fk(self, q: ArrayLike) -> NDArray[np.float64]:
         """Tool frames T = A_1 ... A_n Tz(tool_lz).
 
         Parameters
@@ -149,7 +176,7 @@ class DHChain:
         """
         return self.frames(q)[..., -1, :, :]
 
-    def position(self, q) -> np.ndarray:
+    def position(self, q: ArrayLike) -> NDArray[np.float64]:
         """Tool-point positions r, shape (..., 3), for angles of shape (..., n).
 
         Examples
@@ -159,21 +186,20 @@ class DHChain:
         """
         return self.fk(q)[..., :3, 3]
 
-    def pose(self, q) -> np.ndarray:
+    def pose(self, q: ArrayLike) -> NDArray[np.float64]:
         """The nine pose components (r, a, n) of the book's 15-D embedding, shape (..., 9).
 
-        r is the tool position (metres), a the approach (third) and n the normal (first)
-        column of T (Eq. 8.1); o = a x n carries no further information.
+        r is the tool position (metres), a the approach and n the normal vector (see
+        `pose_vectors`).
 
         Examples
         --------
         >>> puma560().pose(np.zeros((2, 6))).shape
         (2, 9)
         """
-        T = self.fk(q)
-        return np.concatenate([T[..., :3, 3], T[..., :3, 2], T[..., :3, 0]], axis=-1)
+        return pose_vectors(self.fk(q))
 
-    def embedding(self, q, *, orientation: bool = True) -> np.ndarray:
+    def embedding(self, q: ArrayLike, *, orientation: bool = True) -> NDArray[np.float64]:
         """The book's embedding vectors x = (q, r, a, n), or (q, r) without orientation.
 
         Parameters

@@ -2,10 +2,10 @@
 
 Two learning phases of Sect. 4.4:
 
-* :func:`self_organize` finds a topologically ordered lattice of reference vectors for
-  data whose order is unknown, with Kohonen's rule Eq. 3.10 (on-line) or its batch
+* [`self_organize`][psom.self_organize] finds a topologically ordered lattice of reference vectors
+  for data whose order is unknown, with Kohonen's rule Eq. 3.10 (on-line) or its batch
   fixed-point form (all samples at once, fully vectorised).
-* :func:`adapt` fine-tunes a PSOM with a sequence of training vectors: the best match
+* [`adapt`][psom.adapt] fine-tunes a PSOM with a sequence of training vectors: the best match
   s* is found under the input metric and every node moves by
   ``eps H(a, s*) (x - w(s*))`` (Eq. 4.14). The rule of Eq. 4.15 (``x - w_a`` instead of
   ``x - w(s*)``) is available for comparison; it is unstable (Fig. 4.9).
@@ -13,22 +13,32 @@ Two learning phases of Sect. 4.4:
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
-from .errors import NonFiniteError, PSOMError, ShapeError
+from . import _validation as check
+from ._progress import progress_bar
+from ._typing import Seed
+from .errors import NonFiniteError, OptionError, PSOMError, ShapeError
 from .evaluation import ManifoldEvaluator
 from .manifold import PSOM
+from .nodes import resolve_nodes
 from .search import SearchOptions, levenberg_marquardt, searched_components, start_points
 from .utils import lattice_coordinates, squared_distances, tensor_basis
+
+if TYPE_CHECKING:
+    from .basis import LagrangeBasis
 
 __all__ = ["SelfOrganized", "Adaptation", "self_organize", "adapt", "lattice_coordinates",
            "tensor_basis"]
 
 
-def _check_data(X, name: str = "X") -> np.ndarray:
-    X = np.asarray(X, dtype=float)
+def _check_data(X: ArrayLike, name: str = "X") -> NDArray[np.float64]:
+    X = check.real_array(X, name)
     if X.ndim != 2 or X.shape[0] < 1:
         raise ShapeError(f"{name} must have shape (N, d) with N >= 1, got {X.shape}")
     if not np.all(np.isfinite(X)):
@@ -36,14 +46,20 @@ def _check_data(X, name: str = "X") -> np.ndarray:
     return X
 
 
-def _schedule(pair, steps: int, name: str, *, upper: float | None = None) -> np.ndarray:
+def _schedule(pair: float | tuple[float, float], steps: int, name: str, *,
+              upper: float | None = None) -> NDArray[np.float64]:
     """Exponential decay from pair[0] to pair[1] over ``steps`` values (a constant if scalar)."""
-    start, end = (pair, pair) if np.ndim(pair) == 0 else pair
-    start, end = float(start), float(end)
-    for v in (start, end):
-        if not (np.isfinite(v) and v > 0 and (upper is None or v <= upper)):
-            bound = "(0, 1]" if upper == 1.0 else "(0, inf)"
-            raise PSOMError(f"{name} must lie in {bound}, got {pair!r}")
+    bound = "(0, 1]" if upper == 1.0 else "(0, inf)"
+    expected = f"{name} must be a number in {bound} or a (start, end) pair of them"
+    if isinstance(pair, (str, bytes)) or np.ndim(pair) > 1 or np.size(pair) not in (1, 2):
+        raise OptionError(f"{expected}, got {pair!r}")
+    values = [pair] * 2 if np.ndim(pair) == 0 else list(cast("tuple[float, ...]", pair))
+    if len(values) == 1:
+        values = values * 2
+    try:
+        start, end = (check.real_number(v, name, positive=True, maximum=upper) for v in values)
+    except OptionError as exc:
+        raise OptionError(f"{expected}, got {pair!r}") from exc
     if steps == 1:
         return np.array([start])
     return start * (end / start) ** (np.arange(steps) / (steps - 1))
@@ -51,7 +67,7 @@ def _schedule(pair, steps: int, name: str, *, upper: float | None = None) -> np.
 
 @dataclass
 class SelfOrganized:
-    """The outcome of :func:`self_organize`.
+    """The outcome of [`self_organize`][psom.self_organize].
 
     Attributes
     ----------
@@ -63,21 +79,30 @@ class SelfOrganized:
         Flat (C-order) index of each sample's best-matching node (Eq. 3.9).
     quantization_error : float
         Mean Euclidean distance of the samples to their best-matching reference vector.
+    history : ndarray, shape (T + 1,)
+        The quantization error of the initial lattice and after every update ("batch")
+        or every full pass over the samples ("online"); the last entry is
+        ``quantization_error``. Drawn by [`psom.plot.history`][].
     """
 
     model: PSOM
-    weights: np.ndarray
-    winners: np.ndarray
+    weights: NDArray[np.float64]
+    winners: NDArray[np.intp]
     quantization_error: float
+    history: np.ndarray
 
 
-def _initial_weights(X: np.ndarray, shape, init: str, rng: np.random.Generator) -> np.ndarray:
+def _mean_distance(sq_dist: np.ndarray, winners: np.ndarray) -> float:
+    """Mean distance of each sample to its winner, from the (samples, nodes) squared table."""
+    return float(np.mean(np.sqrt(sq_dist[np.arange(sq_dist.shape[0]), winners])))
+
+
+def _initial_weights(X: np.ndarray, shape: tuple[int, ...], init: str,
+                     rng: np.random.Generator) -> NDArray[np.float64]:
     N = int(np.prod(shape))
     if init == "random":
         pick = rng.choice(X.shape[0], size=N, replace=X.shape[0] < N)
         return X[pick] + 1e-9 * rng.standard_normal((N, X.shape[1]))
-    if init != "pca":
-        raise ValueError(f"init must be 'pca' or 'random', got {init!r}")
     m = len(shape)
     if X.shape[1] < m or X.shape[0] <= m:
         raise ShapeError(f"PCA initialisation of an m = {m} lattice needs d >= m and more than "
@@ -95,9 +120,12 @@ def _initial_weights(X: np.ndarray, shape, init: str, rng: np.random.Generator) 
     return W
 
 
-def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | None = None,
-                  rate=(0.5, 0.01), sigma=None, init: str = "pca", random_state=None,
-                  names=None) -> SelfOrganized:
+def self_organize(X: ArrayLike, shape: int | Sequence[int], *,
+                  nodes: str | Sequence[ArrayLike] | None = None, method: str = "batch",
+                  steps: int | None = None, rate: float | tuple[float, float] = (0.5, 0.01),
+                  sigma: float | tuple[float, float] | None = None, init: str = "pca",
+                  random_state: Seed = None, names: Sequence[str] | None = None,
+                  progress: bool = False) -> SelfOrganized:
     """Order a lattice of reference vectors on data of unknown topology (Kohonen, Eq. 3.10).
 
     Parameters
@@ -107,12 +135,12 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
     shape : sequence of m int
         Lattice shape (n_1, ..., n_m).
     nodes : optional
-        Node axes of the resulting PSOM (see :class:`psom.PSOM`); equidistant on [-1, 1]
+        Node axes of the resulting PSOM (see [`psom.PSOM`][]); equidistant on [-1, 1]
         by default. The neighbourhood always uses integer lattice distances.
     method : {"batch", "online"}
-        "online": Eq. 3.10 one sample at a time, w_a += eps h(a, a*) (x - w_a), each step
-        vectorised over the nodes. "batch": the batch map, the fixed point of Eq. 3.10
-        averaged over all samples, w_a = sum_j h(a, a*_j) x_j / sum_j h(a, a*_j), one
+        "online": Eq. 3.10 one sample at a time, ``w_a += eps h(a, a*) (x - w_a)``, each
+        step vectorised over the nodes. "batch": the batch map, the fixed point of Eq. 3.10
+        averaged over all samples, ``w_a = sum_j h(a, a*_j) x_j / sum_j h(a, a*_j)``, one
         fully vectorised update per step (no learning rate).
     steps : int, optional
         Number of updates: passes over the data ("batch", default 60) or single
@@ -121,7 +149,7 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
         Learning rate eps of the on-line rule, decaying exponentially from the first
         to the second value; must lie in (0, 1]. Ignored by "batch".
     sigma : float or (float, float), optional
-        Width of the Gaussian neighbourhood h(a, a*) = exp(-|a - a*|^2 / (2 sigma^2)) in
+        Width of the Gaussian neighbourhood ``h(a, a*) = exp(-|a - a*|^2 / (2 sigma^2))`` in
         lattice units, decaying exponentially; default (max(shape) / 2, 0.2).
     init : {"pca", "random"}
         Start on the plane of the m principal components, or at random samples.
@@ -129,11 +157,15 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
         Seed of the initialisation and the sample order (``np.random.default_rng``).
     names : sequence of d str, optional
         Component names of the returned PSOM.
+    progress : bool
+        Show a progress bar over the updates (needs tqdm, the ``[progress]`` extra;
+        silent without it).
 
     Returns
     -------
     SelfOrganized
-        ``model`` (the PSOM), ``weights``, ``winners`` and ``quantization_error``.
+        ``model`` (the PSOM), ``weights``, ``winners``, ``quantization_error`` and its
+        ``history``.
 
     Examples
     --------
@@ -145,50 +177,71 @@ def self_organize(X, shape, *, nodes=None, method: str = "batch", steps: int | N
     True
     """
     X = _check_data(X)
-    shape = tuple(int(n) for n in np.atleast_1d(shape))
-    if len(shape) < 1 or any(n < 2 for n in shape):
-        raise ShapeError(f"shape must list at least one axis of >= 2 nodes, got {shape}")
-    if method not in ("batch", "online"):
-        raise ValueError(f"method must be 'batch' or 'online', got {method!r}")
+    shape = check.lattice_shape(shape)
+    method = check.choice(method, "method", ("batch", "online"))
+    check.choice(init, "init", ("pca", "random"))
     if steps is None:
         steps = 60 if method == "batch" else 50 * X.shape[0]
-    if int(steps) != steps or steps < 1:
-        raise PSOMError(f"steps must be a positive integer, got {steps!r}")
-    steps = int(steps)
-    rng = np.random.default_rng(random_state)
+    steps = check.integer(steps, "steps", minimum=1)
+    progress = check.boolean(progress, "progress")
+    nodes_count = np.prod(shape, dtype=float)
+    # lattice distances (N, N), sample-node distances and neighbourhoods (N_samples, N) x 2
+    check.check_memory(8.0 * nodes_count * (nodes_count + 2 * X.shape[0] + X.shape[1]),
+                       f"self_organize on a lattice of {int(nodes_count)} nodes")
+    axes = resolve_nodes(nodes, shape)
+    names = check.names(names, "names", X.shape[1])
+    try:
+        rng = np.random.default_rng(random_state)
+    except (TypeError, ValueError) as exc:
+        raise OptionError(f"random_state must be None, an int >= 0 or a numpy Generator, got "
+                          f"{random_state!r}") from exc
     sig = _schedule((max(shape) / 2.0, 0.2) if sigma is None else sigma, steps, "sigma")
     lat = lattice_coordinates(shape).astype(float)
-    lat_sq = squared_distances(lat, lat)  # (N, N), exact for integer coordinates
+    lat_sq = np.zeros((lat.shape[0], lat.shape[0]))  # (N, N), summed per axis
+    for v in range(lat.shape[1]):
+        lat_sq += (lat[:, None, v] - lat[None, :, v]) ** 2
     W = _initial_weights(X, shape, init, rng)
+    history = []
+    bar = progress_bar(steps, enabled=progress, desc="self-organize", unit="step")
     if method == "batch":
         for t in range(steps):
-            win = np.argmin(squared_distances(X, W), axis=1)
+            dist = squared_distances(X, W)
+            win = np.argmin(dist, axis=1)
+            history.append(_mean_distance(dist, win))
             h = np.exp(-lat_sq[:, win] / (2.0 * sig[t] ** 2))  # (nodes, samples)
             mass = h.sum(axis=1)
             # A node far from every winner (mass underflows) keeps its place.
             hit = mass > 1e-300
             W[hit] = (h[hit] @ X) / mass[hit, None]
+            bar.update()
     else:
         eps = _schedule(rate, steps, "rate", upper=1.0)
         order = np.concatenate([rng.permutation(X.shape[0])
                                 for _ in range(-(-steps // X.shape[0]))])[:steps]
         Wsq = np.sum(W * W, axis=1)
         for t, j in enumerate(order):
+            if t % X.shape[0] == 0:
+                # Once per pass: the full distance table costs as much as one batch step.
+                dist = squared_distances(X, W)
+                history.append(_mean_distance(dist, np.argmin(dist, axis=1)))
+                bar.update(min(X.shape[0], steps - t))
             x = X[j]
             win = np.argmin(Wsq - 2.0 * (W @ x))
             h = eps[t] * np.exp(-lat_sq[win] / (2.0 * sig[t] ** 2))
             W += h[:, None] * (x - W)
             Wsq = np.sum(W * W, axis=1)
+    bar.close()
     dist = squared_distances(X, W)
     win = np.argmin(dist, axis=1)
-    qe = float(np.mean(np.sqrt(dist[np.arange(X.shape[0]), win])))
-    model = PSOM(W.reshape(shape + (X.shape[1],)), nodes, names=names)
-    return SelfOrganized(model, model.weights, win, qe)
+    qe = _mean_distance(dist, win)
+    history.append(qe)
+    model = PSOM(W.reshape(shape + (X.shape[1],)), axes, names=names)
+    return SelfOrganized(model, model.weights, win, qe, np.array(history))
 
 
 @dataclass
 class Adaptation:
-    """What :func:`adapt` did, one entry per training vector (in the order applied).
+    """What [`adapt`][psom.adapt] did, one entry per training vector (in the order applied).
 
     Attributes
     ----------
@@ -202,15 +255,15 @@ class Adaptation:
         Whether each best-match search converged.
     """
 
-    s: np.ndarray
-    error: np.ndarray
-    error_after: np.ndarray
-    converged: np.ndarray
+    s: NDArray[np.float64]
+    error: NDArray[np.float64]
+    error_after: NDArray[np.float64]
+    converged: NDArray[np.bool_]
 
 
-def _rates(rate, B: int, d: int) -> np.ndarray:
+def _rates(rate: ArrayLike, B: int, d: int) -> NDArray[np.float64]:
     """Learning rates as a (B, d) array: scalar, per-component (d,), or per step (B, 1)/(B, d)."""
-    R = np.asarray(rate, dtype=float)
+    R = check.real_array(rate, "rate")
     if R.ndim == 0:
         if not (np.isfinite(R) and 0.0 < R <= 1.0):
             raise PSOMError(f"rate must lie in (0, 1], got {float(R)!r}")
@@ -230,8 +283,8 @@ def _rates(rate, B: int, d: int) -> np.ndarray:
     return R
 
 
-def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
-          **options) -> Adaptation:
+def adapt(model: PSOM, x: ArrayLike, weights: ArrayLike | None = None, *, rate: ArrayLike,
+          rule: str = "walter", progress: bool = False, **options: Any) -> Adaptation:
     """Supervised on-line adaptation of the reference vectors (Eq. 4.14), in place.
 
     For each training vector in turn: find the best match s* under the input metric,
@@ -251,8 +304,8 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
         example: it is neither used in the search nor adapted.
     weights : array_like, shape (d,) or (B, d), optional
         Input metric (diagonal of P) of the best-match search, as in
-        :meth:`PSOM.complete`; by default p_k of Eq. 8.3 (of the weights at the time of
-        the call) on all known components. To learn output components from scratch,
+        [`PSOM.complete`][psom.PSOM.complete]; by default p_k of Eq. 8.3 (of the weights at the time
+        of the call) on all known components. To learn output components from scratch,
         give positive weights on the inputs only.
     rate : float or array_like
         Learning rate eps in (0, 1]: a scalar, a per-component diagonal of shape (d,)
@@ -260,8 +313,11 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
         for a schedule.
     rule : {"walter", "ritter"}
         Eq. 4.14 (stable) or Eq. 4.15 (unstable, for comparison).
+    progress : bool
+        Show a progress bar over the training vectors (needs tqdm, the ``[progress]``
+        extra; silent without it).
     **options
-        :class:`psom.search.SearchOptions` fields for the best-match search.
+        [`psom.search.SearchOptions`][] fields for the best-match search.
 
     Returns
     -------
@@ -278,13 +334,13 @@ def adapt(model: PSOM, x, weights=None, *, rate, rule: str = "walter",
     >>> np.round(model.weights[:, 1], 3)
     array([1., 0., 1.])
     """
-    if rule not in ("walter", "ritter"):
-        raise ValueError(f"rule must be 'walter' (Eq. 4.14) or 'ritter' (Eq. 4.15), got {rule!r}")
+    check.choice(rule, "rule", ("walter", "ritter"))
     with model._update_lock:  # concurrent adaptations of one model apply one after another
-        return _adapt_locked(model, x, weights, rate, rule, options)
+        return _adapt_locked(model, x, weights, rate, rule, progress, options)
 
 
-def _adapt_locked(model: PSOM, x, weights, rate, rule: str, options: dict) -> "Adaptation":
+def _adapt_locked(model: PSOM, x, weights, rate, rule: str, progress: bool,
+                  options: dict) -> "Adaptation":
     X, P, single = model._query(x, weights)
     B, d = X.shape
     R = _rates(rate, B, d)
@@ -301,6 +357,7 @@ def _adapt_locked(model: PSOM, x, weights, rate, rule: str, options: dict) -> "A
     err = np.empty(B)
     err_after = np.empty(B)
     conv = np.empty(B, dtype=bool)
+    bar = progress_bar(B, enabled=progress, desc="adapt", unit="sample")
     for t in range(B):
         xt, pt = Xz[t:t + 1, inputs], Pin[t:t + 1]
         ev = ManifoldEvaluator(model.bases, W.reshape(grid_shape), inputs)
@@ -322,5 +379,7 @@ def _adapt_locked(model: PSOM, x, weights, rate, rule: str, options: dict) -> "A
         S[t], conv[t] = s[0], ok[0]
         err[t] = np.sqrt(r @ r)
         err_after[t] = np.sqrt(r_after @ r_after)
+        bar.update()
+    bar.close()
     model._set_weights(W.reshape(grid_shape))
     return Adaptation(S, err, err_after, conv)

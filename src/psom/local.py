@@ -4,7 +4,7 @@ The sub-grid of a query is a window of n' consecutive nodes per axis. It is
 chosen around the node a* whose reference vector is nearest to the input (the
 "primary start node"), and the search runs on the low-degree PSOM of that window
 only, so a completion costs the same for any lattice size; only the nearest-node
-look-up grows with the number of nodes (:func:`psom.search.ranked_nodes`, a k-d
+look-up grows with the number of nodes (`psom.search.ranked_nodes`, a k-d
 tree when all queries share one metric).
 
 Window selection (per axis, ``selection``):
@@ -22,7 +22,7 @@ Window selection (per axis, ``selection``):
 
 Different queries use different windows in one batched search: the weights of
 each query's window are gathered into a (B, n'^m, k) stack and evaluated with the
-per-query 1-D bases of :class:`psom.basis.SlidingLagrangeBasis`. The window starts
+per-query 1-D bases of `psom.basis.SlidingLagrangeBasis`. The window starts
 ride through the shared Levenberg-Marquardt loop as m extra coordinates with zero
 derivative, which that loop therefore never moves.
 """
@@ -33,6 +33,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from . import _validation as check
 from .basis import SlidingLagrangeBasis
 from .errors import NodeSetError
 from .evaluation import _multi_indices
@@ -54,7 +55,7 @@ class LocalPSOM(PSOM):
     weights : array_like, shape (n_1, ..., n_m, d)
         Reference vectors of the whole lattice.
     nodes : None, "equidistant", "chebyshev" or sequence of m arrays, optional
-        Node positions per axis, as for :class:`psom.PSOM`.
+        Node positions per axis, as for [`psom.PSOM`][].
     subgrid : int or sequence of m int
         Sub-grid size n' per axis, 2 <= n' <= n.
     selection : {"auto", "centred", "shift", "lower", "upper"}
@@ -62,7 +63,7 @@ class LocalPSOM(PSOM):
         "shift" for even n'.
     names : sequence of d str, optional
     domain : array_like, shape (m, 2), optional
-        Working range per axis, as for :class:`psom.PSOM`.
+        Working range per axis, as for [`psom.PSOM`][].
 
     Examples
     --------
@@ -93,7 +94,7 @@ class LocalPSOM(PSOM):
                       subgrid: int | Sequence[int] = 3, selection: str = "auto",
                       spacing: str = "equidistant",
                       names: Sequence[str] | None = None) -> "LocalPSOM":
-        """Sample ``f`` on a grid (see :meth:`psom.PSOM.from_function`) and wrap it as a Local-PSOM.
+        """Sample ``f`` on a grid (see [`psom.PSOM.from_function`][]) and wrap it as a Local-PSOM.
 
         Examples
         --------
@@ -213,11 +214,6 @@ class LocalPSOM(PSOM):
         w = self._evaluator(np.arange(self.d)).value(s, windows)
         return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
 
-    def __repr__(self) -> str:
-        names = "" if self.names is None else f", names={list(self.names)}"
-        return (f"LocalPSOM(shape={self.shape}, d={self.d}, subgrid={self.subgrid}, "
-                f"selection={self.selection!r}{names})")
-
 
 class _LocalEvaluator:
     """w(s) and derivatives of selected components on per-query windows.
@@ -310,12 +306,11 @@ class _FrozenWindows:
 
 
 def _check_subgrid(subgrid, shape: tuple[int, ...]) -> tuple[int, ...]:
-    values = np.atleast_1d(np.asarray(subgrid))
-    if values.ndim != 1 or values.size not in (1, len(shape)):
+    items = [subgrid] if np.ndim(subgrid) == 0 else list(np.ravel(subgrid))
+    if np.ndim(subgrid) > 1 or len(items) not in (1, len(shape)):
         raise NodeSetError(f"subgrid must be an int or {len(shape)} ints, got {subgrid!r}")
-    if values.dtype.kind not in "iu" and not np.all(np.mod(values, 1) == 0):
-        raise NodeSetError(f"subgrid sizes must be integers, got {subgrid!r}")
-    out = tuple(int(w) for w in np.broadcast_to(values, (len(shape),)))
+    sizes = [check.integer(w, "subgrid") for w in items]
+    out = tuple(sizes * len(shape) if len(sizes) == 1 else sizes)
     for v, (w, n) in enumerate(zip(out, shape)):
         if not 2 <= w <= n:
             raise NodeSetError(f"subgrid size {w} on axis {v} must lie in [2, {n}] "
@@ -324,8 +319,7 @@ def _check_subgrid(subgrid, shape: tuple[int, ...]) -> tuple[int, ...]:
 
 
 def _check_selection(selection: str, subgrid: tuple[int, ...]) -> str:
-    if selection not in SELECTIONS:
-        raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
+    check.choice(selection, "selection", SELECTIONS)
     odd = {w % 2 == 1 for w in subgrid}
     if selection == "auto":
         if len(odd) > 1:

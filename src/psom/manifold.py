@@ -11,9 +11,11 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from . import _validation as check
+from . import _summary
 from .basis import LagrangeBasis
 from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMismatchError,
-                     NonFiniteError, ShapeError)
+                     NonFiniteError, OptionError, ShapeError)
 from .evaluation import ManifoldEvaluator
 from .nodes import chebyshev, equidistant, resolve_nodes
 from .utils import single_threaded_blas
@@ -23,29 +25,20 @@ from .search import (Completion, SearchOptions, Status, assess, levenberg_marqua
 __all__ = ["PSOM"]
 
 
-def _check_names(names, d: int) -> tuple[str, ...] | None:
-    if names is None:
-        return None
-    names = tuple(str(n) for n in names)
-    if len(names) != d:
-        raise NameMismatchError(f"got {len(names)} names for {d} components; expected {d}")
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise NameMismatchError(f"component names must be unique; repeated: {dup}")
-    return names
-
-
 def _check_domain(domain, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """The (m, 2) working range, read-only; default the node box."""
     if domain is None:
         box = np.stack([lower, upper], axis=1)
     else:
-        box = np.array(domain, dtype=float)
+        box = np.array(check.real_array(domain, "domain"))
         if box.shape != (lower.size, 2):
             raise ShapeError(f"domain must have shape ({lower.size}, 2), one (lo, hi) per axis, "
                              f"got shape {box.shape}")
-        if not np.all(np.isfinite(box)) or np.any(box[:, 0] >= box[:, 1]):
-            raise ShapeError(f"domain must hold finite (lo, hi) pairs with lo < hi, got "
+        with np.errstate(over="ignore"):
+            span = box[:, 1] - box[:, 0]
+        if not np.all(np.isfinite(span)) or np.any(span <= 0):
+            raise ShapeError(f"domain must hold finite (lo, hi) pairs with lo < hi and a finite "
+                             f"span, got "
                              f"{box.tolist()}")
     box.setflags(write=False)
     return box
@@ -74,16 +67,17 @@ class PSOM:
     weights : array_like, shape (n_1, ..., n_m, d)
         One reference vector w_a in the d-dimensional embedding space per node.
     nodes : None, "equidistant", "chebyshev" or sequence of m arrays, optional
-        Node positions per axis (see :func:`psom.nodes.resolve_nodes`); None means
+        Node positions per axis (see [`psom.nodes.resolve_nodes`][]); None means
         equidistant on [-1, 1].
     names : sequence of d str, optional
-        Component names, for :meth:`complete` with mappings and :meth:`mapping`.
+        Component names, for [`complete`][psom.manifold.PSOM.complete] with mappings and
+        [`mapping`][psom.manifold.PSOM.mapping].
     domain : array_like, shape (m, 2), optional
         The working range of each parameter axis, (lo, hi): where the model is meant to
         answer. Queries whose best match lies outside it are reported
         ``Status.EXTRAPOLATED``, and the search box is the domain widened by
         ``SearchOptions.margin``. Default: the node box (first to last node per axis);
-        :meth:`from_function` uses its sampling ``ranges``.
+        [`from_function`][psom.manifold.PSOM.from_function] uses its sampling ``ranges``.
 
     Attributes
     ----------
@@ -101,7 +95,11 @@ class PSOM:
         Read-only working range per axis.
     parameter_components : tuple of m (int or None)
         For each axis the component whose reference values are that axis' node coordinates
-        (the parameter itself, as in every :meth:`from_function` model), or None.
+        (the parameter itself, as in every [`from_function`][psom.manifold.PSOM.from_function]
+        model), or None.
+    metadata : dict
+        Free-form JSON-serialisable facts about the model (what it was built from, units),
+        empty by default; `psom.save` stores it and `psom.load` restores it.
 
     Notes
     -----
@@ -133,20 +131,25 @@ class PSOM:
 
     def __init__(self, weights, nodes=None, *, names: Sequence[str] | None = None,
                  domain=None) -> None:
-        W = np.array(weights, dtype=float)
-        if W.ndim < 2:
-            raise ShapeError(
-                f"weights must have shape (n_1, ..., n_m, d) with m >= 1, got shape {W.shape}")
+        W = check.real_array(weights, "weights", budget="the reference vectors (weights)")
+        if W.ndim < 2 or W.shape[-1] < 1:
+            raise ShapeError(f"weights must have shape (n_1, ..., n_m, d) with m >= 1 and "
+                             f"d >= 1, got shape {W.shape}")
+        if W.ndim - 1 > check.MAX_AXES:
+            raise ShapeError(f"weights have {W.ndim - 1} lattice axes; a PSOM has at most "
+                             f"{check.MAX_AXES}")
+        check.check_memory(8.0 * W.size, "the reference vectors (weights)")
         self.shape = W.shape[:-1]
         self.m = len(self.shape)
         self.d = W.shape[-1]
         self.nodes = resolve_nodes(nodes, self.shape)
-        self.names = _check_names(names, self.d)
+        self.names = check.names(names, "names", self.d)
         self._bases = [LagrangeBasis(a) for a in self.nodes]
         self._lower = np.array([a[0] for a in self.nodes])
         self._upper = np.array([a[-1] for a in self.nodes])
         self.domain = _check_domain(domain, self._lower, self._upper)
         self._update_lock = threading.RLock()
+        self.metadata: dict = {}
         self._set_weights(W)
         self.parameter_components = self._find_parameter_components()
 
@@ -157,11 +160,14 @@ class PSOM:
 
     def _find_parameter_components(self) -> tuple[int | None, ...]:
         """Per axis the first component equal to the node coordinate of every node, or None."""
-        grid = self.node_points().reshape(-1, self.m)
+        # one component and one broadcast axis at a time: the node grid or an (N, d)
+        # comparison would cost a fraction of the weights again (persistence.load's peak)
         found = []
-        for v in range(self.m):
-            same = np.all(self._flat == grid[:, v:v + 1], axis=0)
-            found.append(int(np.argmax(same)) if same.any() else None)
+        for v, axis in enumerate(self.nodes):
+            coordinate = np.broadcast_to(axis.reshape((-1,) + (1,) * (self.m - 1 - v)),
+                                         self.shape)
+            found.append(next((k for k in range(self.d)
+                               if np.array_equal(self.weights[..., k], coordinate)), None))
         return tuple(found)
 
     def _set_weights(self, W: np.ndarray) -> None:
@@ -173,10 +179,11 @@ class PSOM:
         swapped in one assignment, so a concurrent completion sees the old or the new
         weights, never a mix; read-modify-write updates hold ``_update_lock``.
         """
-        W = np.array(W, dtype=float)
+        W = np.array(check.real_array(W, "weights"), dtype=float)
         if hasattr(self, "_state") and W.shape != self.weights.shape:
             raise ShapeError(f"new weights must have shape {self.weights.shape}, got {W.shape}")
-        if not np.all(np.isfinite(W)):
+        # min and max propagate NaN and show infinity, without a temporary of W's size
+        if W.size and not (np.isfinite(W.min()) and np.isfinite(W.max())):
             raise NonFiniteError("weights hold NaN or infinity; every reference vector must be "
                                  "finite")
         self._state = _WeightState(W, self.d)
@@ -270,22 +277,27 @@ class PSOM:
         >>> model.weights[:, 1]
         array([0., 1., 4.])
         """
-        shape = tuple(int(n) for n in np.atleast_1d(shape))
-        ranges = np.asarray(ranges, dtype=float)
+        shape = check.lattice_shape(shape)
+        ranges = check.real_array(ranges, "ranges")
         if ranges.shape != (len(shape), 2):
             raise ShapeError(f"ranges must have shape ({len(shape)}, 2) for shape {shape}, "
                              f"got {ranges.shape}")
-        make = {"equidistant": equidistant, "chebyshev": chebyshev}.get(spacing)
-        if make is None:
-            raise ValueError(f"spacing must be 'equidistant' or 'chebyshev', got {spacing!r}")
+        make = {"equidistant": equidistant, "chebyshev": chebyshev}[
+            check.choice(spacing, "spacing", ("equidistant", "chebyshev"))]
+        if not callable(f):
+            raise OptionError(f"f must be a callable, got {type(f).__name__}")
+        # meshgrid and stack hold two copies of the (N, m) grid at once
+        check.check_memory(2 * 8.0 * np.prod(shape, dtype=float) * len(shape),
+                           "the parameter grid of from_function")
         axes = [make(n, lo, hi) for n, (lo, hi) in zip(shape, ranges)]
         grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(shape))
-        values = np.asarray(f(grid), dtype=float)
+        values = check.real_array(f(grid), "the values returned by f")
         if values.ndim == 1:
             values = values[:, None]
-        if values.shape[0] != grid.shape[0]:
-            raise ShapeError(f"f returned {values.shape[0]} rows for {grid.shape[0]} parameter "
-                             "points; expected one row per point")
+        if values.ndim != 2 or values.shape[0] != grid.shape[0]:
+            raise ShapeError(f"f returned an array of shape {values.shape} for "
+                             f"{grid.shape[0]} parameter points; expected one row per point, "
+                             f"shape ({grid.shape[0]}, k) or ({grid.shape[0]},)")
         W = np.concatenate([grid, values], axis=1).reshape(shape + (-1,))
         return cls(W, axes, names=names, domain=ranges)
 
@@ -302,21 +314,19 @@ class PSOM:
     def _columns(self, components) -> np.ndarray:
         if components is None:
             return np.arange(self.d)
-        cols = np.atleast_1d(np.asarray([self._index(c) for c in np.atleast_1d(components)]))
-        return cols.astype(np.intp)
+        items = [components] if isinstance(components, str) or np.ndim(components) == 0 \
+            else list(np.asarray(components, dtype=object).ravel())
+        return np.array([self._index(c) for c in items], dtype=np.intp)
 
     def _index(self, c) -> int:
         if isinstance(c, str):
             if self.names is None or c not in self.names:
                 raise NameMismatchError(f"unknown component name {c!r}; known: {self.names}")
             return self.names.index(c)
-        c = int(c)
-        if not 0 <= c < self.d:
-            raise ShapeError(f"component index {c} out of range for d = {self.d}")
-        return c
+        return check.integer(c, "component index", minimum=0, maximum=self.d - 1)
 
     def _points(self, s) -> tuple[np.ndarray, tuple[int, ...]]:
-        s = np.asarray(s, dtype=float)
+        s = check.real_array(s, "parameter points s")
         if s.ndim == 0 or s.shape[-1] != self.m:
             raise ShapeError(f"parameter points must have shape (..., {self.m}), got {s.shape}")
         if not np.all(np.isfinite(s)):
@@ -327,18 +337,24 @@ class PSOM:
         """w(s): ``s`` (..., m) to (..., k) for the requested components (all d by default)."""
         pts, lead = self._points(s)
         cols = self._columns(components)
+        if pts.shape[0] == 0 or cols.size == 0:
+            return np.zeros(lead + (cols.size,))
         return self._evaluator(cols).value(pts).reshape(lead + (cols.size,))
 
     def jacobian(self, s, components=None) -> np.ndarray:
         """dw/ds: ``s`` of shape (..., m) to (..., k, m)."""
         pts, lead = self._points(s)
         cols = self._columns(components)
+        if pts.shape[0] == 0 or cols.size == 0:
+            return np.zeros(lead + (cols.size, self.m))
         return self._evaluator(cols).value_and_jacobian(pts)[1].reshape(lead + (cols.size, self.m))
 
     def hessian(self, s, components=None) -> np.ndarray:
         """d^2 w / ds ds: ``s`` of shape (..., m) to (..., k, m, m)."""
         pts, lead = self._points(s)
         cols = self._columns(components)
+        if pts.shape[0] == 0 or cols.size == 0:
+            return np.zeros(lead + (cols.size, self.m, self.m))
         H = self._evaluator(cols).value_jacobian_hessian(pts)[2]
         return H.reshape(lead + (cols.size, self.m, self.m))
 
@@ -346,7 +362,7 @@ class PSOM:
     def _query(self, x, weights) -> tuple[np.ndarray, np.ndarray, bool]:
         if isinstance(x, Mapping):
             x = self._from_mapping(x)
-        x = np.array(x, dtype=float)
+        x = np.array(check.real_array(x, "x"))
         single = x.ndim == 1
         X = np.atleast_2d(x)
         if X.ndim != 2 or X.shape[1] != self.d:
@@ -357,7 +373,7 @@ class PSOM:
         if weights is None:
             P = np.where(known, self.metric_weights, 0.0)
         else:
-            P = np.array(weights, dtype=float)
+            P = np.array(check.real_array(weights, "metric weights"))
             if P.ndim not in (1, 2) or P.shape[-1] != self.d or (P.ndim == 2 and
                                                                  P.shape[0] != X.shape[0]):
                 raise ShapeError(f"weights must have shape ({self.d},) or ({X.shape[0]}, "
@@ -381,7 +397,7 @@ class PSOM:
         unknown = [k for k in values if k not in self.names]
         if unknown:
             raise NameMismatchError(f"unknown component names {unknown}; known: {list(self.names)}")
-        arrays = {k: np.asarray(v, dtype=float) for k, v in values.items()}
+        arrays = {k: check.real_array(v, f"x[{k!r}]") for k, v in values.items()}
         if not arrays:
             raise MetricError("no known component given")
         lead = np.broadcast_shapes(*(a.shape for a in arrays.values()))
@@ -412,11 +428,11 @@ class PSOM:
         restarts : int, optional
             Multi-start (Sect. 6.1): queries whose cost stays above ``restart_tol``
             are re-run from the next nodes of the distance-ranked list, up to
-            ``restarts`` extra trials (see :mod:`psom.multistart`).
+            ``restarts`` extra trials (see `psom.multistart`).
         restart_tol : float, optional
             The cost E(s*) that satisfies a query when ``restarts`` > 0.
         **options
-            Fields of :class:`psom.search.SearchOptions` (``max_iter``, ``xtol``,
+            Fields of [`psom.search.SearchOptions`][] (``max_iter``, ``xtol``,
             ``ftol``, ``lambda0``, ``hessian``, ``margin``, ``border_shift``, ``chunk_size``,
             ``workers``).
 
@@ -427,7 +443,7 @@ class PSOM:
         -------
         Completion
             Batched fields for (B, d) input, single-query fields for (d,) input. Its
-            ``status`` tells each query's fate (:class:`psom.Status`).
+            ``status`` tells each query's fate ([`psom.Status`][]).
 
         Examples
         --------
@@ -446,6 +462,7 @@ class PSOM:
         if bounds is not None:
             options["bounds"] = self._bounds_array(bounds)
         opts = SearchOptions(**options).validate()
+        restarts, restart_tol = check.restart_options(restarts, restart_tol)
         start = None if s0 is None else self._start_points(s0, X.shape[0])
         if restarts != 0:
             from .multistart import complete_with_restarts
@@ -463,9 +480,10 @@ class PSOM:
                     raise NameMismatchError(
                         f"bounds: component {name!r} is not a parameter of this model; "
                         f"parameter components: {self._parameter_names()}")
-                array[self.parameter_components.index(k)] = np.asarray(limits, dtype=float)
+                array[self.parameter_components.index(k)] = check.real_array(limits,
+                                                                             f"bounds[{name!r}]")
             return array
-        array = np.array(bounds, dtype=float)
+        array = np.array(check.real_array(bounds, "bounds"))
         if array.shape != (self.m, 2):
             raise ShapeError(f"bounds must have shape ({self.m}, 2) or be a mapping "
                              f"{{name: (lo, hi)}}, got shape {array.shape}")
@@ -514,7 +532,7 @@ class PSOM:
 
     def _start_points(self, s0, B: int) -> np.ndarray:
         """Validate user start points of shape (m,) or (B, m); return them as (B, m)."""
-        s0 = np.asarray(s0, dtype=float)
+        s0 = check.real_array(s0, "s0")
         if s0.shape not in ((self.m,), (B, self.m)):
             raise ShapeError(f"s0 must have shape ({self.m},) or ({B}, {self.m}), got {s0.shape}")
         if not np.all(np.isfinite(s0)):
@@ -530,7 +548,7 @@ class PSOM:
 
     def solutions(self, x, weights=None, *, max_solutions: int | None = None,
                   tol: float = 1e-6, **options):
-        """All distinct compatible solutions of each query; see :func:`psom.multistart.solutions`.
+        """All distinct compatible solutions of each query; see `psom.multistart.solutions`.
 
         Examples
         --------
@@ -580,8 +598,8 @@ class PSOM:
 
         The returned function completes with the default metric on ``inputs``. When some
         queries do not match (any status but ``Status.MATCHED``) it warns once per call
-        with :class:`ConvergenceWarning`, giving the count of each status, or raises
-        :class:`psom.errors.CompletionError` with ``strict=True``; call it with
+        with [`ConvergenceWarning`][psom.ConvergenceWarning], giving the count of each status, or
+        raises [`psom.errors.CompletionError`][] with ``strict=True``; call it with
         ``full_output=True`` to get ``(values, Completion)`` (no warning then). The
         returned arrays are C-contiguous.
 
@@ -592,13 +610,20 @@ class PSOM:
         >>> inverse([[1.0]])
         array([[0.5]])
         """
+        for what, listed in (("inputs", inputs), ("outputs", outputs)):
+            if isinstance(listed, (str, bytes)) or np.ndim(listed) != 1:
+                raise NameMismatchError(f"mapping {what} must be a sequence of component names "
+                                        f"or indices, got {listed!r}")
         cols_in = [self._index(n) for n in inputs]
         cols_out = [self._index(n) for n in outputs]
+        if len(set(cols_in)) != len(cols_in):
+            raise NameMismatchError(f"mapping inputs {list(inputs)} list a component more than "
+                                    "once; expected each input component once")
         if not cols_in:
             raise MetricError("a mapping needs at least one input component")
 
         def apply(values, full_output: bool = False):
-            V = np.asarray(values, dtype=float)
+            V = check.real_array(values, "mapping inputs")
             single = V.ndim == 1
             V = np.atleast_2d(V)
             if V.ndim != 2 or V.shape[1] != len(cols_in):
@@ -628,7 +653,7 @@ class PSOM:
 
     # ------------------------------------------------------------------ learning
     def adapt(self, x, weights=None, *, rate, rule: str = "walter", **options):
-        """On-line supervised adaptation (Eq. 4.14), in place; see :func:`psom.learning.adapt`.
+        """On-line supervised adaptation (Eq. 4.14), in place; see [`psom.learning.adapt`][].
 
         Examples
         --------
@@ -647,7 +672,7 @@ class PSOM:
         return np.stack(np.meshgrid(*self.nodes, indexing="ij"), axis=-1)
 
     def save(self, path):
-        """Write this model to one ``.npz`` file (no pickle); see :func:`psom.persistence.save`.
+        """Write this model to one ``.npz`` file (no pickle); see [`psom.persistence.save`][].
 
         Examples
         --------
@@ -663,5 +688,8 @@ class PSOM:
         return save(self, path)
 
     def __repr__(self) -> str:
-        names = "" if self.names is None else f", names={list(self.names)}"
-        return f"PSOM(shape={self.shape}, d={self.d}{names})"
+        """Lattice, spacing, domain and components in a few lines."""
+        return _summary.text(*_summary.model_summary(self))
+
+    def _repr_html_(self) -> str:
+        return _summary.html_table(*_summary.model_summary(self))

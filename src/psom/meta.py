@@ -2,22 +2,22 @@
 
 Two phases (Sect. 9.2):
 
-1. **Investment** (:meth:`MetaPSOM.invest`): in each of a lattice of prototypical
-   contexts j a T-Box (:mod:`psom.tbox`) has been trained; its parameters omega_j and
+1. **Investment** ([`MetaPSOM.invest`][psom.meta.MetaPSOM.invest]): in each of a lattice of
+   prototypical contexts j a T-Box ([`psom.tbox`][]) has been trained; its parameters omega_j and
    the context observation c_j form the reference vector [c_j, omega_j] of one node
    of the Meta-PSOM.
-2. **One-shot adaptation** (:meth:`MetaPSOM.adapt`): one observation c_new of a new
-   context is completed to omega_new = w_omega(s*) (Eq. 9.3, 9.7) and installed in
+2. **One-shot adaptation** ([`MetaPSOM.adapt`][psom.meta.MetaPSOM.adapt]): one observation c_new of
+   a new context is completed to omega_new = w_omega(s*) (Eq. 9.3, 9.7) and installed in
    the T-Box, which then maps in every direction it supports (Eq. 9.1-9.2, 9.4-9.6).
 
 The best-match search runs on the context components only; omega, however many
 hundreds of components it has, is evaluated once at s*. When omega splits into
 parts that depend on independent contexts (two independently placed cameras),
-:class:`FactorizedMetaPSOM` learns each part by its own Meta-PSOM (Sect. 9.3.3).
+[`FactorizedMetaPSOM`][psom.FactorizedMetaPSOM] learns each part by its own Meta-PSOM (Sect. 9.3.3).
 
 After the one-shot step a T-PSOM keeps learning from further observations of the
-same context: :meth:`psom.PSOMTBox.fine_tune` applies the on-line rule Eq. 4.14
-(:func:`psom.learning.adapt`) to the omega components only::
+same context: [`psom.PSOMTBox.fine_tune`][psom.tbox.PSOMTBox.fine_tune] applies the on-line
+rule Eq. 4.14 ([`psom.learning.adapt`][]) to the omega components only::
 
     meta.adapt(tbox, c_new)                        # one shot
     tbox.fine_tune(observations, rate=0.3)         # then on-line, (B, d) observations
@@ -27,10 +27,14 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
-from .errors import ConvergenceWarning, ShapeError
+from . import _summary
+from . import _validation as check
+from .errors import ConvergenceWarning, ModelTypeError, ShapeError
 from .manifold import PSOM
 from .persistence import register
 from .search import Completion
@@ -39,10 +43,10 @@ from .tbox import TBox, as_omega
 __all__ = ["MetaPSOM", "FactorizedMetaPSOM"]
 
 
-def _omegas_of(tboxes, count: int) -> np.ndarray:
+def _omegas_of(tboxes: Any, count: int) -> NDArray[np.float64]:
     """(count, p) parameter matrix from T-Boxes or from an array of omegas."""
-    if isinstance(tboxes, np.ndarray) or not all(isinstance(t, TBox) for t in tboxes):
-        W = np.asarray(tboxes, dtype=float)
+    if not isinstance(tboxes, Sequence) or not all(isinstance(t, TBox) for t in tboxes):
+        W = check.real_array(tboxes, "tboxes (omegas)")
         if W.ndim < 2 or int(np.prod(W.shape[:-1])) != count:
             raise ShapeError(f"expected {count} T-Boxes or an omega array of shape ({count}, p) "
                              f"(or the lattice shape + (p,)), got shape {W.shape}")
@@ -88,8 +92,8 @@ class MetaPSOM:
 
     def __init__(self, psom: PSOM, n_context: int) -> None:
         if not isinstance(psom, PSOM):
-            raise TypeError(f"MetaPSOM needs a PSOM, got {type(psom).__name__}")
-        n_context = int(n_context)
+            raise ModelTypeError(f"psom must be a PSOM, got a value of type {type(psom).__name__}")
+        n_context = check.integer(n_context, "n_context")
         if not 1 <= n_context < psom.d:
             raise ShapeError(f"n_context must be in [1, {psom.d - 1}] for a Meta-PSOM with "
                              f"d = {psom.d}, got {n_context}")
@@ -98,8 +102,9 @@ class MetaPSOM:
 
     # ------------------------------------------------------------------ investment
     @classmethod
-    def invest(cls, contexts, tboxes, *, shape: Sequence[int] | None = None,
-               nodes=None) -> "MetaPSOM":
+    def invest(cls, contexts: ArrayLike, tboxes: Sequence[TBox] | ArrayLike, *,
+               shape: Sequence[int] | None = None,
+               nodes: str | Sequence[ArrayLike] | None = None) -> "MetaPSOM":
         """Investment phase: build the Meta-PSOM from prototype contexts and their T-Boxes.
 
         Parameters
@@ -114,7 +119,7 @@ class MetaPSOM:
         shape : sequence of int, optional
             Lattice shape for flat (J, c) contexts; prod(shape) must be J.
         nodes : optional
-            Node axes of the Meta-PSOM (see :class:`psom.PSOM`); default equidistant.
+            Node axes of the Meta-PSOM (see [`psom.PSOM`][]); default equidistant.
 
         Returns
         -------
@@ -127,12 +132,12 @@ class MetaPSOM:
         >>> meta.shape, meta.n_context, meta.n_omega
         ((2, 2), 2, 2)
         """
-        C = np.asarray(contexts, dtype=float)
+        C = check.real_array(contexts, "contexts")
         if C.ndim < 2:
             raise ShapeError(f"contexts must have shape (n_1, ..., n_k, c) or (J, c), "
                              f"got {C.shape}")
         if shape is not None:
-            shape = tuple(int(n) for n in np.atleast_1d(shape))
+            shape = check.lattice_shape(shape)
             J = int(np.prod(C.shape[:-1]))
             if int(np.prod(shape)) != J:
                 raise ShapeError(f"lattice shape {shape} holds {int(np.prod(shape))} prototypes, "
@@ -154,17 +159,18 @@ class MetaPSOM:
         return self.psom.shape
 
     @property
-    def contexts(self) -> np.ndarray:
+    def contexts(self) -> NDArray[np.float64]:
         """Prototype context observations, shape (n_1, ..., n_k, n_context)."""
         return self.psom.weights[..., :self.n_context]
 
     @property
-    def omegas(self) -> np.ndarray:
+    def omegas(self) -> NDArray[np.float64]:
         """Prototype parameter vectors, shape (n_1, ..., n_k, n_omega)."""
         return self.psom.weights[..., self.n_context:]
 
     # ------------------------------------------------------------------ one-shot adaptation
-    def predict(self, context, weights=None, **options) -> tuple[np.ndarray, Completion]:
+    def predict(self, context: ArrayLike, weights: ArrayLike | None = None,
+                **options: Any) -> tuple[NDArray[np.float64], Completion]:
         """omega for context observations (Eq. 9.3): the search uses the context only.
 
         Parameters
@@ -175,7 +181,7 @@ class MetaPSOM:
         weights : array_like, shape (n_context,) or (B, n_context), optional
             Metric on the context components (default: Eq. 8.3 on the known ones).
         **options
-            :class:`psom.SearchOptions` fields.
+            [`psom.SearchOptions`][] fields.
 
         Returns
         -------
@@ -187,7 +193,8 @@ class MetaPSOM:
         result = self.psom.complete(X, P, **options)
         return result.x[..., self.n_context:], result
 
-    def adapt(self, tbox: TBox, context, weights=None, **options) -> Completion:
+    def adapt(self, tbox: TBox, context: ArrayLike, weights: ArrayLike | None = None,
+              **options: Any) -> Completion:
         """One-shot adaptation: re-parameterize ``tbox`` in place for one observed context.
 
         Parameters
@@ -197,19 +204,20 @@ class MetaPSOM:
         context : array_like, shape (n_context,)
             The single observation of the new context (NaN: unavailable).
         weights, **options
-            As for :meth:`predict`.
+            As for [`predict`][psom.meta.MetaPSOM.predict].
 
         Returns
         -------
         Completion
-            The Meta-PSOM's single-query completion. A :class:`ConvergenceWarning` is
-            issued when it did not converge (omega is installed all the same).
+            The Meta-PSOM's single-query completion. A
+            [`ConvergenceWarning`][psom.ConvergenceWarning] is issued when it did not converge
+            (omega is installed all the same).
 
         See Also
         --------
         psom.PSOMTBox.fine_tune : refine the adapted T-PSOM with further observations.
         """
-        c = np.asarray(context, dtype=float)
+        c = check.real_array(context, "context")
         if c.shape != (self.n_context,):
             raise ShapeError(f"adapt takes one context observation of shape ({self.n_context},), "
                              f"got {c.shape}; use predict for batches")
@@ -224,15 +232,16 @@ class MetaPSOM:
         tbox.set_omega(as_omega(omega, self.n_omega))
         return result
 
-    def _query(self, context, weights) -> tuple[np.ndarray, np.ndarray | None]:
-        c = np.asarray(context, dtype=float)
+    def _query(self, context: ArrayLike, weights: ArrayLike | None
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+        c = check.real_array(context, "context")
         if c.ndim not in (1, 2) or c.shape[-1] != self.n_context:
             raise ShapeError(f"context must have shape ({self.n_context},) or (B, "
                              f"{self.n_context}), got {c.shape}")
         X = np.concatenate([c, np.full(c.shape[:-1] + (self.n_omega,), np.nan)], axis=-1)
         if weights is None:
             return X, None
-        p = np.asarray(weights, dtype=float)
+        p = check.real_array(weights, "weights")
         if p.ndim not in (1, 2) or p.shape[-1] != self.n_context:
             raise ShapeError(f"weights must have shape ({self.n_context},) or (B, "
                              f"{self.n_context}), got {p.shape}")
@@ -240,27 +249,31 @@ class MetaPSOM:
         return X, P
 
     # ------------------------------------------------------------------ persistence
-    def to_state(self) -> tuple[dict, dict[str, np.ndarray]]:
-        """JSON-able header and arrays that determine this Meta-PSOM exactly (:func:`psom.save`).
+    def to_state(self) -> tuple[dict[str, Any], dict[str, NDArray[np.float64]]]:
+        """JSON-able header and arrays that determine this Meta-PSOM exactly ([`psom.save`][]).
 
-        ``({"n_context": c, "shape": [...]}, {"weights": (n_1..n_k, d), "node0": ..., ...})``.
+        ``({"n_context": c, "shape": [...]}, {"weights": (n_1..n_k, d), "domain": (k, 2),
+        "node0": ..., ...})``.
         """
-        arrays = {"weights": np.asarray(self.psom.weights)}
+        arrays = {"weights": np.asarray(self.psom.weights), "domain": self.psom.domain}
         arrays.update({f"node{v}": axis for v, axis in enumerate(self.psom.nodes)})
         return {"n_context": self.n_context, "shape": list(self.shape)}, arrays
 
     @classmethod
-    def from_state(cls, state: dict, arrays: dict[str, np.ndarray]) -> "MetaPSOM":
-        """Rebuild from :meth:`to_state` output (validated like a fresh construction)."""
+    def from_state(cls, state: dict[str, Any], arrays: dict[str, np.ndarray]) -> "MetaPSOM":
+        """Rebuild from [`to_state`][psom.meta.MetaPSOM.to_state] output (validated like a fresh
+        construction)."""
         W = np.asarray(arrays["weights"], dtype=float)
         if list(W.shape[:-1]) != list(state["shape"]):
             raise ShapeError(f"weights of shape {W.shape} do not match lattice {state['shape']}")
         nodes = [arrays[f"node{v}"] for v in range(W.ndim - 1)]
-        return cls(PSOM(W, nodes), state["n_context"])
+        return cls(PSOM(W, nodes, domain=arrays["domain"]), state["n_context"])
 
     def __repr__(self) -> str:
-        return (f"MetaPSOM(shape={self.shape}, n_context={self.n_context}, "
-                f"n_omega={self.n_omega})")
+        return _summary.text(*_summary.meta_summary(self))
+
+    def _repr_html_(self) -> str:
+        return _summary.html_table(*_summary.meta_summary(self))
 
 
 class FactorizedMetaPSOM:
@@ -283,14 +296,16 @@ class FactorizedMetaPSOM:
     def __init__(self, parts: Sequence[MetaPSOM]) -> None:
         parts = list(parts)
         if not parts or not all(isinstance(p, MetaPSOM) for p in parts):
-            raise TypeError("FactorizedMetaPSOM needs a non-empty sequence of MetaPSOM")
+            raise ModelTypeError(f"parts must be a non-empty sequence of MetaPSOM, got "
+                                 f"{[type(p).__name__ for p in parts]}")
         self.parts = parts
 
     @property
     def n_omega(self) -> int:
         return sum(p.n_omega for p in self.parts)
 
-    def predict(self, contexts: Sequence, **options) -> tuple[np.ndarray, list[Completion]]:
+    def predict(self, contexts: Sequence[ArrayLike], **options: Any
+                ) -> tuple[NDArray[np.float64], list[Completion]]:
         """Concatenated omega from one context observation (or batch) per part.
 
         Parameters
@@ -309,7 +324,8 @@ class FactorizedMetaPSOM:
         out = [p.predict(c, **options) for p, c in zip(self.parts, contexts)]
         return np.concatenate([o for o, _ in out], axis=-1), [r for _, r in out]
 
-    def adapt(self, tbox: TBox, contexts: Sequence, **options) -> list[Completion]:
+    def adapt(self, tbox: TBox, contexts: Sequence[ArrayLike], **options: Any
+              ) -> list[Completion]:
         """One-shot adaptation of ``tbox`` whose omega is the concatenation of the parts."""
         size = np.size(tbox.omega)
         if size != self.n_omega:
@@ -326,7 +342,10 @@ class FactorizedMetaPSOM:
         return results
 
     def __repr__(self) -> str:
-        return f"FactorizedMetaPSOM({self.parts!r})"
+        return _summary.text(*_summary.factorized_summary(self))
+
+    def _repr_html_(self) -> str:
+        return _summary.html_table(*_summary.factorized_summary(self))
 
 
 register(MetaPSOM, MetaPSOM.to_state, MetaPSOM.from_state)

@@ -175,7 +175,7 @@ def complete_modulated(model, x, metric=None, *, auxiliary,
     return_path : bool
         Also return s after each stage.
     **options
-        Fields of :class:`psom.search.SearchOptions`.
+        Fields of [`psom.search.SearchOptions`][].
 
     Returns
     -------

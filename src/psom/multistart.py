@@ -15,7 +15,7 @@ query is therefore: for every node in rank order its shifted start, then the nod
 itself; a start point already tried by that query is skipped, since the search is
 deterministic and would end where it ended before.
 
-:func:`solutions` enumerates the distinct compatible solutions of a query by
+`solutions` enumerates the distinct compatible solutions of a query by
 searching from many start points at once and merging duplicates.
 """
 
@@ -25,19 +25,12 @@ import dataclasses
 
 import numpy as np
 
-from .errors import PSOMError
+from . import _validation as check
 from .search import Completion, SearchOptions, searched_components
 
 __all__ = ["complete_with_restarts", "solutions"]
 
 
-def _check_restarts(restarts, restart_tol) -> tuple[int, float]:
-    if isinstance(restarts, bool) or int(restarts) != restarts or restarts < 0:
-        raise PSOMError(f"restarts must be an integer >= 0 (extra start trials), got {restarts!r}")
-    tol = float(restart_tol)
-    if not (np.isfinite(tol) and tol >= 0):
-        raise PSOMError(f"restart_tol must be a finite cost >= 0, got {restart_tol!r}")
-    return int(restarts), tol
 
 
 def complete_with_restarts(model, X: np.ndarray, P: np.ndarray, start, opts: SearchOptions,
@@ -80,7 +73,7 @@ def complete_with_restarts(model, X: np.ndarray, P: np.ndarray, start, opts: Sea
     >>> bool(r.converged), float(r.cost) < 1e-12
     (True, True)
     """
-    restarts, tol = _check_restarts(restarts, restart_tol)
+    restarts, tol = check.restart_options(restarts, restart_tol)
     first = model._search(X, P, start, opts, False)
     todo = np.flatnonzero(first.cost > tol)
     if restarts == 0 or todo.size == 0:
@@ -155,9 +148,9 @@ def solutions(model, x, weights=None, *, max_solutions: int | None = None, tol: 
     ----------
     model : PSOM or LocalPSOM
     x : array_like, shape (d,) or (B, d), or mapping
-        Queries, NaN = unknown (as for :meth:`psom.PSOM.complete`).
+        Queries, NaN = unknown (as for [`psom.PSOM.complete`][]).
     weights : array_like, optional
-        Metric diagonal, as for :meth:`psom.PSOM.complete`.
+        Metric diagonal, as for [`psom.PSOM.complete`][].
     max_solutions : int, optional
         Keep at most this many (lowest cost first); None keeps all.
     tol : float
@@ -169,7 +162,7 @@ def solutions(model, x, weights=None, *, max_solutions: int | None = None, tol: 
         Solutions whose s* differ by less than this fraction of every axis span are
         one solution (the lowest-cost one is kept).
     **options
-        Fields of :class:`psom.search.SearchOptions`.
+        Fields of [`psom.search.SearchOptions`][].
 
     Returns
     -------
@@ -186,12 +179,10 @@ def solutions(model, x, weights=None, *, max_solutions: int | None = None, tol: 
     """
     X, P, single = model._query(x, weights)
     opts = SearchOptions(**options).validate()
-    if max_solutions is not None and (int(max_solutions) != max_solutions or max_solutions < 1):
-        raise PSOMError(f"max_solutions must be None or an integer >= 1, got {max_solutions!r}")
-    if not (np.isfinite(tol) and tol >= 0):
-        raise PSOMError(f"tol must be a finite cost >= 0, got {tol!r}")
-    if int(starts) != starts or starts < 1:
-        raise PSOMError(f"starts must be an integer >= 1, got {starts!r}")
+    if max_solutions is not None:
+        max_solutions = check.integer(max_solutions, "max_solutions", minimum=1)
+    tol = check.real_number(tol, "tol", minimum=0)
+    starts = check.integer(starts, "starts", minimum=1)
     B = X.shape[0]
     cand = _candidate_starts(model)
     S = min(int(starts), cand.shape[0])

@@ -77,7 +77,7 @@ def metric_scale(p: np.ndarray, reference: np.ndarray) -> np.ndarray:
         rounding of c itself.
     """
     with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-        ratio = np.max(p / reference, axis=1)
+        ratio = np.max(p / reference, axis=1, initial=0.0)
     exponent = np.frexp(ratio)[1] - 1  # ratio / 2^exponent in [1, 2)
     exponent[~(np.isfinite(ratio) & (ratio > 0))] = 0
     return np.ldexp(1.0, exponent)
@@ -96,7 +96,7 @@ def distance_scale(x: np.ndarray, p: np.ndarray) -> np.ndarray:
     x, p : ndarray, shape (B, k)
     """
     with np.errstate(over="ignore", invalid="ignore"):
-        size = np.max(np.sqrt(p) * np.abs(x), axis=1)
+        size = np.max(np.sqrt(p) * np.abs(x), axis=1, initial=0.0)
     exponent = np.frexp(size)[1]
     exponent[~(np.isfinite(size) & (exponent > 500))] = 0
     return np.ldexp(1.0, exponent)

@@ -17,7 +17,9 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .errors import MetricError
+from . import _summary
+from . import _validation as check
+from .errors import MetricError, OptionError
 from .evaluation import ManifoldEvaluator
 from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
                     LAMBDA_MAX, LAMBDA_MIN, border_shifts, distance_scale, held_axes,
@@ -135,30 +137,26 @@ class SearchOptions:
     engine: str = "auto"
 
     def validate(self) -> "SearchOptions":
-        if self.hessian not in ("gauss-newton", "full"):
-            raise ValueError(f"hessian must be 'gauss-newton' or 'full', got {self.hessian!r}")
-        if self.engine not in ("auto", "numpy", "compiled"):
-            raise ValueError(f"engine must be 'auto', 'numpy' or 'compiled', got {self.engine!r}")
+        """Check every field (raising `psom.errors.OptionError`) and return self, normalised."""
+        self.hessian = check.choice(self.hessian, "hessian", ("gauss-newton", "full"))
+        self.engine = check.choice(self.engine, "engine", ("auto", "numpy", "compiled"))
         if self.engine == "compiled" and self.hessian != "gauss-newton":
-            raise ValueError("the compiled engine implements the Gauss-Newton search only; use "
-                             "engine='numpy' (or 'auto') with hessian='full'")
-        if int(self.max_iter) != self.max_iter or self.max_iter < 1:
-            raise ValueError(f"max_iter must be a positive integer, got {self.max_iter!r}")
+            raise OptionError("engine='compiled' implements the Gauss-Newton search only, got "
+                              "hessian='full'; use engine='numpy' (or 'auto') with "
+                              "hessian='full'")
+        self.max_iter = check.integer(self.max_iter, "max_iter", minimum=1)
         for name in ("xtol", "ftol", "lambda0", "residual_tol"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-        if self.margin is not None and not (np.isfinite(self.margin) and self.margin >= 0):
-            raise ValueError(f"margin must be None or a finite number >= 0, got {self.margin!r}")
+            setattr(self, name, check.real_number(getattr(self, name), name, positive=True))
+        if self.margin is not None:
+            self.margin = check.real_number(self.margin, "margin", minimum=0)
         if self.bounds is not None:
-            b = np.asarray(self.bounds, dtype=float)
+            b = check.real_array(self.bounds, "bounds")
             if b.ndim != 2 or b.shape[1] != 2 or np.any(np.isnan(b)) or np.any(b[:, 0] > b[:, 1]):
-                raise ValueError("bounds must be an (m, 2) array of (lo, hi) with lo <= hi, no "
-                                 f"NaN (use -inf / inf for no limit), got {self.bounds!r}")
-        if int(self.chunk_size) != self.chunk_size or self.chunk_size < 1:
-            raise ValueError(f"chunk_size must be a positive integer, got {self.chunk_size!r}")
-        if int(self.workers) != self.workers or not (self.workers >= 1 or self.workers == -1):
-            raise ValueError(f"workers must be a positive integer or -1, got {self.workers!r}")
+                raise OptionError("bounds must be an (m, 2) array of (lo, hi) with lo <= hi, no "
+                                  f"NaN (use -inf / inf for no limit), got {self.bounds!r}")
+        self.border_shift = check.boolean(self.border_shift, "border_shift")
+        self.chunk_size = check.integer(self.chunk_size, "chunk_size", minimum=1)
+        self.workers = check.integer(self.workers, "workers", minimum=1, allowed=(-1,))
         return self
 
 
@@ -175,7 +173,7 @@ class Completion:
     w : ndarray, shape (B, d) or (d,)
         The manifold point w(s*) in all components.
     cost : ndarray, shape (B,) or scalar
-        E(s*) = 1/2 sum_k p_k (x_k - w_k(s*))^2.
+        ``E(s*) = 1/2 sum_k p_k (x_k - w_k(s*))^2``.
     iterations : ndarray of int, shape (B,) or scalar
         Levenberg-Marquardt trial steps taken.
     converged : ndarray of bool, shape (B,) or scalar
@@ -189,7 +187,7 @@ class Completion:
         relative mismatch over sqrt 2). Unchanged when the metric, or the components and
         the data together, are rescaled.
     status : ndarray of int, shape (B,), or Status
-        The fate of each query, a :class:`Status` value. A search stopped by a face of
+        The fate of each query, a [`Status`][psom.Status] value. A search stopped by a face of
         the search box (the margin around the domain, or ``bounds``) while the cost
         still falls beyond it is ``NEAREST`` whatever its residual.
     """
@@ -254,15 +252,27 @@ class Completion:
         return bool(np.all(self.converged))
 
     def summary(self) -> str:
-        """One line: how many queries matched, the count of every other status, iterations."""
-        counts = self.status_counts()
-        total = sum(counts.values())
-        others = ", ".join(f"{n} {st.name.lower()}" for st, n in counts.items()
-                           if st != Status.MATCHED and n)
-        its = np.atleast_1d(self.iterations)
-        mean = f"{its.mean():.2f}" if its.size else "-"
-        return (f"{counts[Status.MATCHED]}/{total} matched" + (f" ({others})" if others else "")
-                + f", mean iterations {mean}")
+        """A few lines, whatever the batch size: matched share, the count of each status,
+        iterations and residual percentiles (for one query: its status, x and s).
+
+        Examples
+        --------
+        >>> from psom import PSOM
+        >>> model = PSOM.from_function(np.sin, [(0.0, 1.5)], [5])
+        >>> print(model.complete([[np.nan, 0.5], [np.nan, 0.9], [np.nan, 3.0]]).summary())
+        Completion of 3 queries: 2/3 matched (66.7 %)
+          status      matched 2, extrapolated 0, nearest 1, not converged 0
+          iterations  mean ...
+          residual    median ...
+          shapes      x (3, 2), s (3, 1)
+        """
+        return _summary.text(*_summary.completion_summary(self))
+
+    def __repr__(self) -> str:
+        return self.summary()
+
+    def _repr_html_(self) -> str:
+        return _summary.html_table(*_summary.completion_summary(self))
 
 
 def searched_components(P: np.ndarray) -> np.ndarray:
@@ -336,12 +346,12 @@ def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray
         The model's working range.
     residual_tol : float
     pinned : ndarray of bool, shape (B,), optional
-        Searches stopped by a face of the search box (:func:`pinned_at_bounds`): their
+        Searches stopped by a face of the search box (`pinned_at_bounds`): their
         answer is the nearest point inside the box, not a match.
 
     Returns
     -------
-    residual : (B,), status : (B,) int8 of :class:`Status`, extrapolated : (B,) bool
+    residual : (B,), status : (B,) int8 of `Status`, extrapolated : (B,) bool
     """
     residual = residuals(cost, p, reference)
     tol = DOMAIN_TOLERANCE * (domain[:, 1] - domain[:, 0])
@@ -368,11 +378,11 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *
     axes : sequence of m node arrays
     border_shift : bool
         Apply Eq. 5.2: a start node on the lattice border moves inward by
-        :func:`border_shifts`. A query that matches its start node exactly is not shifted.
+        `border_shifts`. A query that matches its start node exactly is not shifted.
     rank : int
         0 for the nearest node, 1 for the second nearest, and so on (multi-start).
     engine : {"numpy", "auto", "compiled"}
-        Passed to :func:`ranked_nodes`.
+        Passed to `ranked_nodes`.
 
     Returns
     -------
@@ -406,8 +416,9 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
     x, p : ndarray, shape (B, k)
     count : int
     engine : {"numpy", "auto", "compiled"}
-        As in :class:`SearchOptions`: the compiled ranking sums the distances directly and
-        ranks equally distant nodes by index; the NumPy one breaks exact ties by roundoff.
+        As in [`SearchOptions`][psom.SearchOptions]: the compiled ranking sums the distances
+        directly and ranks equally distant nodes by index; the NumPy one breaks exact ties by
+        roundoff.
 
     Returns
     -------
@@ -586,7 +597,7 @@ def _numpy_search(evaluator, x, p, s0, spans, lower, upper, options, output):
 
 
 def _compiled_module(engine: str):
-    """:mod:`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) numba is missing."""
+    """`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) numba is missing."""
     if engine == "numpy":
         return None
     try:
@@ -599,7 +610,7 @@ def _compiled_module(engine: str):
 
 
 def compiled_engine(evaluator, options: SearchOptions):
-    """The :mod:`psom.compiled` module when it should run this search, else None.
+    """The `psom.compiled` module when it should run this search, else None.
 
     Raises ImportError or ValueError when ``options.engine == "compiled"`` cannot be met.
     """
@@ -631,7 +642,7 @@ class _WorkingSet:
 
     Keeping the state in slots (instead of indexing full-batch arrays every iteration)
     means an iteration touches only the working set; finished queries are swapped out
-    for waiting ones in :meth:`replace`.
+    for waiting ones in `replace`.
     """
 
     _STATE = ("q", "x", "p", "exact", "s", "cost", "lam", "A", "g", "iterations")

@@ -1,24 +1,27 @@
 """Transformation boxes (T-Boxes, Sect. 9.1): mappings whose parameter vector omega is exposed.
 
 A T-Box is anything with a flat parameter vector ``omega`` that can be read and
-replaced from outside (:class:`TBox`). The Meta-PSOM of :mod:`psom.meta` learns
+replaced from outside ([`TBox`][psom.TBox]). The Meta-PSOM of `psom.meta` learns
 omega as a function of the context and re-parameterizes a T-Box in place.
 
-- :class:`PSOMTBox`: a PSOM (the "T-PSOM") whose reference vectors, or a chosen
+- [`PSOMTBox`][psom.PSOMTBox]: a PSOM (the "T-PSOM") whose reference vectors, or a chosen
   subset of their components, are omega. After re-parameterization it maps in
   every direction the PSOM allows (``tbox.psom.complete`` / ``mapping``), and
-  :meth:`PSOMTBox.fine_tune` refines omega on-line with further observations.
-- :class:`FunctionTBox`: a user-supplied parametric function ``f(x, omega)``, e.g. a
+  [`PSOMTBox.fine_tune`][psom.tbox.PSOMTBox.fine_tune] refines omega on-line with further
+  observations.
+- [`FunctionTBox`][psom.FunctionTBox]: a user-supplied parametric function ``f(x, omega)``, e.g. a
   chain of homogeneous transforms.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
+from . import _summary
 from .errors import NonFiniteError, ShapeError
 from .manifold import PSOM
 
@@ -33,16 +36,16 @@ class TBox(Protocol):
     """What a Meta-PSOM needs from a T-Box: a readable and replaceable flat omega."""
 
     @property
-    def omega(self) -> np.ndarray:
+    def omega(self) -> NDArray[np.float64]:
         """The current parameter vector, shape (n_omega,) (a copy or read-only view)."""
         ...
 
-    def set_omega(self, omega) -> None:
+    def set_omega(self, omega: ArrayLike) -> None:
         """Install a new parameter vector of the same size."""
         ...
 
 
-def as_omega(omega, size: int | None = None) -> np.ndarray:
+def as_omega(omega: ArrayLike, size: int | None = None) -> NDArray[np.float64]:
     """Check and copy a parameter vector: 1-D, finite and (if given) of length ``size``."""
     w = np.array(omega, dtype=float)
     if w.ndim != 1:
@@ -96,24 +99,24 @@ class PSOMTBox:
         return self.n_nodes * self.components.size
 
     @property
-    def omega(self) -> np.ndarray:
+    def omega(self) -> NDArray[np.float64]:
         return np.ascontiguousarray(self.psom.flat_weights[:, self.components].T).ravel()
 
-    def set_omega(self, omega) -> None:
+    def set_omega(self, omega: ArrayLike) -> None:
         w = as_omega(omega, self.n_omega)
         with self.psom._update_lock:
             flat = self.psom.flat_weights.copy()
             flat[:, self.components] = w.reshape(self.components.size, self.n_nodes).T
             self.psom._set_weights(flat.reshape(self.psom.weights.shape))
 
-    def fine_tune(self, x, weights=None, *, rate, rule: str = "walter",
-                  **options) -> "Adaptation":
+    def fine_tune(self, x: ArrayLike, weights: ArrayLike | None = None, *, rate: ArrayLike,
+                  rule: str = "walter", **options: Any) -> "Adaptation":
         """On-line fine-tuning of omega with further observations (Eq. 4.14), in place.
 
-        After one-shot adaptation (:meth:`psom.MetaPSOM.adapt`) the T-PSOM keeps
-        learning from each new observation of the same context: find the best match
+        After one-shot adaptation ([`psom.MetaPSOM.adapt`][psom.meta.MetaPSOM.adapt]) the T-PSOM
+        keeps learning from each new observation of the same context: find the best match
         s* and move every reference vector by ``eps H(a, s*) (x - w(s*))``
-        (:func:`psom.learning.adapt`), but only in the omega components; the others
+        ([`psom.learning.adapt`][]), but only in the omega components; the others
         (e.g. the robot positions shared by every context) stay fixed.
 
         Parameters
@@ -131,7 +134,7 @@ class PSOMTBox:
         rule : {"walter", "ritter"}
             Eq. 4.14 (stable, default) or Eq. 4.15 (for comparison only).
         **options
-            :class:`psom.SearchOptions` fields.
+            [`psom.SearchOptions`][] fields.
 
         Returns
         -------
@@ -166,7 +169,8 @@ class PSOMTBox:
         return PSOMTBox(self.psom, components)
 
     def __repr__(self) -> str:
-        return f"PSOMTBox({self.psom!r}, components={self.components.tolist()})"
+        head, _ = _summary.model_summary(self.psom)
+        return f"PSOMTBox({head}, components={self.components.tolist()})"
 
 
 class FunctionTBox:
@@ -186,7 +190,8 @@ class FunctionTBox:
     array([1., 3.])
     """
 
-    def __init__(self, f: Callable[[np.ndarray, np.ndarray], np.ndarray], omega) -> None:
+    def __init__(self, f: Callable[[NDArray[np.float64], NDArray[np.float64]], ArrayLike],
+                 omega: ArrayLike) -> None:
         self.f = f
         self._omega = as_omega(omega)
 
@@ -195,13 +200,13 @@ class FunctionTBox:
         return self._omega.size
 
     @property
-    def omega(self) -> np.ndarray:
+    def omega(self) -> NDArray[np.float64]:
         return self._omega.copy()
 
-    def set_omega(self, omega) -> None:
+    def set_omega(self, omega: ArrayLike) -> None:
         self._omega = as_omega(omega, self.n_omega)
 
-    def __call__(self, x) -> np.ndarray:
+    def __call__(self, x: ArrayLike) -> NDArray[np.float64]:
         return np.asarray(self.f(np.asarray(x, dtype=float), self._omega))
 
     def __repr__(self) -> str:

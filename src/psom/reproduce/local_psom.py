@@ -1,14 +1,18 @@
 """Local-PSOM accuracy: Fig. 6.6 (Gaussian bell), Fig. 6.8 (the bell with LLM networks),
-Table 6.1 (RLC circuit). The L-PSOM rows of Table 8.3 are in :mod:`psom.reproduce.puma`.
+Table 6.1 (RLC circuit). The L-PSOM rows of Table 8.3 are in `psom.reproduce.puma`.
 
 Every model is built from the task's samples when the experiment runs; errors are
 measured on fixed-seed uniform random test points. Beside the PSOM rows sit the
-baselines of :mod:`psom.baselines`, fitted on exactly the PSOM's samples.
+baselines of `psom.baselines`, fitted on exactly the PSOM's samples.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from types import ModuleType
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..baselines import BASELINES, nrms
 from ..llm import LocalLinearMap
@@ -23,7 +27,7 @@ from ._common import add_baselines, plt_or_none, rng
 RLC_GP_MAX = 700
 
 
-def _bell_models(n: int, lam: float, subgrids):
+def bell_models(n: int, lam: float, subgrids: Iterable[int]) -> dict[str, PSOM]:
     """PSOM, C-PSOM and L-PSOMs on the same n x n equidistant samples of Eq. 6.1."""
     f = lambda q: bell.bell(q, lam)  # noqa: E731
     base = PSOM.from_function(f, [bell.RANGE] * 2, [n, n])
@@ -48,11 +52,11 @@ def fig_6_6(ctx: Context) -> Result:
     for lam in (0.3, 0.5):
         goal = bell.bell(T, lam)[:, 0]
 
-        def score(pred, goal=goal):
+        def score(pred: NDArray[np.float64], goal: NDArray[np.float64] = goal) -> float:
             return float(np.sqrt(np.mean((pred[:, 0] - goal) ** 2)))
 
         for n in ns:
-            models = _bell_models(n, lam, (2, 3, 4))
+            models = bell_models(n, lam, (2, 3, 4))
             for name, model in models.items():
                 out = model.complete(X)
                 rms = score(out.x[:, 2:])
@@ -103,7 +107,8 @@ def fig_6_6(ctx: Context) -> Result:
 LLM_LATTICES = ((3,), (5, 3), (13, 5))
 
 
-def _llm_variants(shape, train_in, train_out, seed: int) -> dict[str, np.ndarray]:
+def _llm_variants(shape: tuple[int, ...], train_in: ArrayLike, train_out: ArrayLike,
+                  seed: int) -> dict[str, LocalLinearMap]:
     """Winner-takes-all LLM and its two soft-max blends, fitted on the same samples."""
     # Soft-max widths: half a unit's share of the square (input blend), half a lattice
     # step (lattice blend, Eq. 3.6 in the index space as Sect. 3.8 describes it).
@@ -125,8 +130,8 @@ def fig_6_8(ctx: Context) -> Result:
     T = bell.random_points(n_test, rng(ctx, 66))
     goal = bell.bell(T, lam)
     score = lambda pred: float(np.sqrt(np.mean((pred[:, :1] - goal) ** 2)))  # noqa: E731
-    models = _bell_models(n, lam, (2,))
-    surfaces = {}
+    models = bell_models(n, lam, (2,))
+    surfaces: dict[str, PSOM | LocalLinearMap] = {}
     for name, model in models.items():
         out = model.complete(np.c_[T, np.full(n_test, np.nan)])
         res.add(f"{name} {n}x{n} ({n * n} samples)", "RMS", None, score(out.x[:, 2:]))
@@ -165,7 +170,8 @@ def fig_6_8(ctx: Context) -> Result:
     return res
 
 
-def _figure_6_8(ctx: Context, res: Result, plt, lam: float, surfaces: dict) -> None:
+def _figure_6_8(ctx: Context, res: Result, plt: ModuleType, lam: float,
+                surfaces: dict[str, PSOM | LocalLinearMap]) -> None:
     """Surface plots: the goal, the 5x5 PSOMs and the winner-takes-all LLMs (Fig. 6.7-6.8)."""
     g = np.linspace(*bell.RANGE, 41)
     G = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
@@ -188,7 +194,9 @@ def _figure_6_8(ctx: Context, res: Result, plt, lam: float, surfaces: dict) -> N
     ctx.savefig(fig, "fig-6.8", res)
 
 
-def _rlc_model(n: int, subgrid: int | None, coordinates: str):
+def rlc_model(n: int, subgrid: int | None, coordinates: str) -> PSOM:
+    """C-PSOM (``subgrid`` None) or L-PSOM on the n^4 Chebyshev samples of the RLC task, node
+    coordinates at the Chebyshev positions ("chebyshev") or equidistant ("equidistant")."""
     base = PSOM.from_function(rlc.impedance, rlc.RANGES, [n] * 4, spacing="chebyshev",
                               names=rlc.NAMES)
     # With the Chebyshev positions as coordinates the sampled ranges are the domain (the
@@ -213,7 +221,7 @@ def table_6_1(ctx: Context) -> Result:
     spread = goal.std(axis=0)
     for (kind, n, sub), values in book.items():
         for coords in ("chebyshev", "equidistant"):
-            out = _rlc_model(n, sub, coords).complete(X)
+            out = rlc_model(n, sub, coords).complete(X)
             rms = np.sqrt(np.mean((out.x[:, 4:] - goal) ** 2, axis=0))
             size = f"{n}" if sub is None else f"{sub} of {n}"
             label = f"{kind} {size} ({coords} node coords)"
@@ -249,7 +257,8 @@ def table_6_1(ctx: Context) -> Result:
     return res
 
 
-def _rlc_baselines(res: Result, ctx: Context, n: int, T, goal) -> None:
+def _rlc_baselines(res: Result, ctx: Context, n: int, T: NDArray[np.float64],
+                   goal: NDArray[np.float64]) -> None:
     """Baseline rows on the n^4 Chebyshev samples that the PSOM rows with this n use."""
     W = PSOM.from_function(rlc.impedance, rlc.RANGES, [n] * 4, spacing="chebyshev").weights
     W = W.reshape(-1, 6)

@@ -4,14 +4,16 @@ finger-tip finder (Sect. 7.3)."""
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable, Iterable
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..baselines import nrms
 from ..manifold import PSOM
 from ..tasks import bigdipper, cube, hand
 from . import Context, Result, experiment
-from ._common import add_baselines, mean_norm, plt_or_none
+from ._common import add_baselines, add_range, mean_norm, plt_or_none
 
 # ---------------------------------------------------------------------- Sect. 7.1
 _DIPPER_RANGES = np.array([[-5.0, 5.0], [-5.0, 5.0], [-np.pi / 2, np.pi / 2]])
@@ -19,7 +21,7 @@ _DIPPER_SHAPE = (2, 2, 5)
 
 
 @experiment("sect-7.1", section="7.1", title="Big Dipper: completion from two or more stars",
-            plots=True)
+            plots="fig-7.1")
 def sect_7_1(ctx: Context) -> Result:
     res = Result()
     model = PSOM.from_function(lambda p: bigdipper.embedding(p)[:, 3:], _DIPPER_RANGES,
@@ -32,7 +34,7 @@ def sect_7_1(ctx: Context) -> Result:
     pairs = list(itertools.combinations(range(7), 2))
     Q = np.full((len(pairs) * n, 17), np.nan)
     for i, (a, b) in enumerate(pairs):
-        cols = [3 + 2 * a, 4 + 2 * a, 3 + 2 * b, 4 + 2 * b]
+        cols: list[int] | NDArray[np.integer] = [3 + 2 * a, 4 + 2 * a, 3 + 2 * b, 4 + 2 * b]
         Q[i * n:(i + 1) * n, cols] = X[:, cols]
     T = np.tile(X, (len(pairs), 1))
     comp = model.complete(Q)
@@ -73,7 +75,8 @@ def sect_7_1(ctx: Context) -> Result:
 
 
 # ---------------------------------------------------------------------- Sect. 7.2
-def _cube_model(shape, span_deg, z_range, fixed_z, spacing="equidistant"):
+def _cube_model(shape: tuple[int, ...], span_deg: float, z_range: tuple[float, float],
+                fixed_z: float | None, spacing: str = "equidistant") -> PSOM:
     half = np.radians(span_deg) / 2
     ranges = [(-half, half)] * 3
     if len(shape) == 4:
@@ -88,7 +91,21 @@ def _cube_model(shape, span_deg, z_range, fixed_z, spacing="equidistant"):
     return PSOM(W, rot.nodes)
 
 
-def _cube_poses(rng, n, span_deg, z_range, fixed_z):
+def _cube_model_inverse_depth(shape: tuple[int, ...], span_deg: float,
+                              z_range: tuple[float, float], spacing: str) -> PSOM:
+    """As `_cube_model` with a depth axis, but the depth lattice equidistant (or Chebyshev)
+    in 1/z, the quantity the image scale follows; component 3 still holds z."""
+    half = np.radians(span_deg) / 2
+    ranges = [(-half, half)] * 3 + [(1.0 / z_range[1], 1.0 / z_range[0])]
+    base = PSOM.from_function(lambda p: cube.embedding(np.c_[p[:, :3], 1.0 / p[:, 3]])[:, 4:],
+                              ranges, shape, spacing=spacing)
+    W = base.weights.copy()
+    W[..., 3] = 1.0 / W[..., 3]
+    return PSOM(W, base.nodes)
+
+
+def _cube_poses(rng: np.random.Generator, n: int, span_deg: float, z_range: tuple[float, float],
+                fixed_z: float | None) -> NDArray[np.float64]:
     half = np.radians(span_deg) / 2
     P = rng.uniform([-half] * 3 + [z_range[0]], [half] * 3 + [z_range[1]], (n, 4))
     if fixed_z is not None:
@@ -96,14 +113,15 @@ def _cube_poses(rng, n, span_deg, z_range, fixed_z):
     return P
 
 
-def _points_query(X, points):
+def _points_query(X: NDArray[np.float64], points: Iterable[int]
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     cols = np.concatenate([[4 + 2 * i, 5 + 2 * i] for i in points])
     Q = np.full_like(X, np.nan)
     Q[:, cols] = X[:, cols]
     return Q, cols
 
 
-def _pose_errors(comp_x, X):
+def _pose_errors(comp_x: NDArray[np.float64], X: NDArray[np.float64]) -> dict[str, float]:
     ang = np.degrees(np.mean(np.abs(comp_x[:, :3] - X[:, :3]), axis=0))
     n, o = comp_x[:, cube.N_COLUMNS], comp_x[:, cube.O_COLUMNS]
     u = (comp_x[:, cube.U_COLUMNS] - X[:, cube.U_COLUMNS]).reshape(-1, 8, 2)
@@ -196,11 +214,14 @@ def table_7_1(ctx: Context) -> Result:
             res.add(label, quantity, b, err[key], unit)
         if r < 2 and spacing == "equidistant":
             W = model.weights.reshape(-1, model.d)
+            def angle_error(p: NDArray[np.float64], X: NDArray[np.float64] = X) -> float:
+                return float(np.degrees(np.mean(np.abs(p - X[:, :4])[:, :3])))
+
             add_baselines(res, ctx, f"{label}", "<|dphi|>, <|dtheta|>, <|dpsi|> mean",
-                          lambda p, X=X: float(np.degrees(np.mean(np.abs(p - X[:, :4])[:, :3]))),
-                          W[:, cols], W[:, :4], X[:, cols], unit="deg")
+                          angle_error, W[:, cols], W[:, :4], X[:, cols], unit="deg")
             res.add(f"{label} PSOM", "<|dphi|>, <|dtheta|>, <|dpsi|> mean", None,
                     np.mean([err["dphi"], err["dtheta"], err["dpsi"]]), "deg")
+    _depth_setups(res, ctx, n)
     res.notes.append(f"{n} random poses per row, uniform in the ranges; pinhole focal length = "
                      "cube edge L; inputs P1..P4 = one corner and its three neighbours "
                      "(non-coplanar); rotation-only rows fix z = 3L (the book does not say "
@@ -236,6 +257,49 @@ def table_7_1(ctx: Context) -> Result:
     res.notes.append("Baselines (same training vectors, inverted pairs image points -> pose) for "
                      "the first two rows: mean of the three angle errors.")
     return res
+
+
+#: The depth-range rows whose set-ups are varied: the z lattice and the test depths
+#: (uniform in z or in 1/z), each with both samplings.
+_DEPTH_SETUP_GROUP, _DEPTH_SETUP_FAR = "distance range", 8
+
+
+def _depth_setups(res: Result, ctx: Context, n: int) -> None:
+    """Set-up variants of the far 'distance range' rows: how the depth is sampled.
+
+    The book gives the z range, not how its lattice nor its test poses fill it; the image
+    scale goes with 1/z, so a lattice (or a test set) equidistant in 1/z is as plausible as
+    one in z. Rows: the span of each quantity over {bounded, C-sampled} x {lattice in z,
+    in 1/z} x {tests uniform in z, in 1/z}, and whether the book's value lies inside; the
+    test poses are the row's own draw (quick: the first such row only).
+    """
+    far = [(r, row) for r, row in enumerate(_TABLE_7_1)
+           if row[0] == _DEPTH_SETUP_GROUP and row[3][1] == _DEPTH_SETUP_FAR]
+    for r, (group, shape, span, zr, k, book) in far[:1] if ctx.quick else far:
+        values: dict[str, list[float]] = {key: [] for key in _COLS}
+        for (_, spacing), lattice, tests in itertools.product(
+                _SAMPLINGS, ("z", "1/z"), ("z", "1/z")):
+            model = (_cube_model(shape, span, zr, None, spacing) if lattice == "z" else
+                     _cube_model_inverse_depth(shape, span, zr, spacing))
+            P = _cube_poses(np.random.default_rng(ctx.seed + r), n, span, zr, None)
+            if tests == "1/z":
+                inverse = (P[:, 3] - zr[0]) / (zr[1] - zr[0])  # the same draw, mapped
+                P[:, 3] = 1.0 / (1.0 / zr[0] + inverse * (1.0 / zr[1] - 1.0 / zr[0]))
+            X = cube.embedding(P)
+            comp = model.complete(_points_query(X, range(k))[0])
+            for key, value in _pose_errors(comp.x, X).items():
+                values[key].append(value)
+        label = (f"{group}: {'x'.join(map(str, shape))} {span}deg z {zr[0]}..{zr[1]}L, "
+                 "set-ups (sampling, depth lattice z or 1/z, test depths z or 1/z)")
+        for key, b in zip(_COLS, book):
+            if b is not None and not (k == 8 and key in ("du5", "du6")):
+                quantity, unit = _QUANT[key]
+                add_range(res, label, quantity, b, values[key], unit)
+    res.notes.append("Set-up rows of the far 'distance range' rows: the book gives the depth "
+                     "range but not how the lattice or the test poses fill it; the image scale "
+                     "follows 1/z, so each row is rerun with the depth lattice equidistant (or "
+                     "Chebyshev) in z or in 1/z and the test depths uniform in z or in 1/z, both "
+                     "samplings, on the row's test draw.")
 
 
 @experiment("fig-7.4", section="7.2.2", title="Noise rejection by sensor fusion (cube pose)",
@@ -280,7 +344,7 @@ def fig_7_4(ctx: Context) -> Result:
 
 # ---------------------------------------------------------------------- Sect. 7.3
 @experiment("sect-7.3", section="7.3", title="Finger-tip finder on a rendered hand ensemble",
-            plots=True)
+            plots="fig-7.6")
 def sect_7_3(ctx: Context) -> Result:
     res = Result()
     images, feats, tips = hand.ensemble()
@@ -293,7 +357,7 @@ def sect_7_3(ctx: Context) -> Result:
     comp = model.complete(Q)
     truth = X[:, 9:]
 
-    def score(axis):
+    def score(axis: int) -> Callable[[NDArray[np.float64]], float]:
         return lambda p: nrms(p[:, axis:axis + 1], truth[:, axis:axis + 1])
 
     for axis, name, book in ((0, "x (horizontal)", 0.11), (1, "y (vertical)", 0.23)):
