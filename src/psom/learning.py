@@ -339,7 +339,7 @@ def adapt(model: PSOM, x: ArrayLike, weights: ArrayLike | None = None, *, rate: 
         return _adapt_locked(model, x, weights, rate, rule, progress, options)
 
 
-def _adapt_locked(model: PSOM, x, weights, rate, rule: str, progress: bool,
+def _adapt_locked(model: PSOM, x: Any, weights: Any, rate: Any, rule: str, progress: bool,
                   options: dict) -> "Adaptation":
     X, P, single = model._query(x, weights)
     B, d = X.shape

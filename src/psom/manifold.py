@@ -211,9 +211,9 @@ class PSOM:
         return box
 
     @property
-    def bases(self) -> tuple:
-        """The 1-D Lagrange bases of the axes (`psom.basis.LagrangeBasis`)."""
-        return tuple(self._bases)
+    def bases(self) -> list[LagrangeBasis]:
+        """The 1-D Lagrange bases of the axes (`psom.basis.LagrangeBasis`), a new list."""
+        return list(self._bases)
 
     @property
     def node_spans(self) -> np.ndarray:

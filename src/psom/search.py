@@ -26,8 +26,8 @@ from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START,
                     metric_scale, residuals)
 
 __all__ = ["Completion", "SearchOptions", "SearchResult", "Status", "assess", "border_shifts",
-           "compiled_engine", "levenberg_marquardt", "pinned_at_bounds", "ranked_nodes", "renamed_metric",
-           "searched_components", "start_points"]
+           "compiled_engine", "levenberg_marquardt", "pinned_at_bounds", "ranked_nodes",
+           "renamed_metric", "searched_components", "start_points"]
 
 
 class SearchResult(NamedTuple):

@@ -4,13 +4,16 @@ and the BLAS thread limit for code that runs its own threads."""
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["lattice_coordinates", "single_threaded_blas", "squared_distances", "tensor_basis"]
 
 
-def lattice_coordinates(shape) -> np.ndarray:
+def lattice_coordinates(shape: Iterable[int]) -> NDArray[np.intp]:
     """Integer lattice indices of all nodes in C order: shape (N, m).
 
     Examples
@@ -25,7 +28,7 @@ def lattice_coordinates(shape) -> np.ndarray:
     return np.stack(np.unravel_index(np.arange(int(np.prod(shape))), shape), axis=1)
 
 
-def tensor_basis(bases, s: np.ndarray) -> np.ndarray:
+def tensor_basis(bases: Sequence[Any], s: ArrayLike) -> NDArray[np.float64]:
     """H(a, s) = prod_v l_{a_v}(s_v) for all nodes a: ``s`` (B, m) -> (B, N) in C order."""
     s = np.atleast_2d(s)
     H = np.ones((s.shape[0], 1))
@@ -34,7 +37,7 @@ def tensor_basis(bases, s: np.ndarray) -> np.ndarray:
     return H
 
 
-def squared_distances(X: np.ndarray, W: np.ndarray) -> np.ndarray:
+def squared_distances(X: np.ndarray, W: np.ndarray) -> NDArray[np.float64]:
     """|x_i - w_j|^2 for all pairs, (N, d) and (M, d) -> (N, M), by one GEMM (clipped at 0).
 
     Examples
@@ -46,7 +49,7 @@ def squared_distances(X: np.ndarray, W: np.ndarray) -> np.ndarray:
     return np.maximum(d, 0.0)
 
 
-def single_threaded_blas():
+def single_threaded_blas() -> Any:
     """Keep BLAS to one thread while our own threads share the cores (needs threadpoolctl)."""
     try:
         from threadpoolctl import threadpool_limits

@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 from ..baselines import baseline_predictions, nrms, spread
 from ..local import LocalPSOM
 from ..manifold import PSOM
+from ..search import Completion
 from ..tasks import puma
 from ..tasks.puma import PumaProblem
 from . import Context, Result, experiment
@@ -104,7 +105,8 @@ def _add_pose_rows(res: Result, label: str, problem: PumaProblem, q_pred: NDArra
     return dev, err
 
 
-def _add_success_rows(res: Result, label: str, model, X, position: slice, out=None) -> None:
+def _add_success_rows(res: Result, label: str, model: PSOM, X: NDArray[np.float64],
+                      position: slice, out: Completion | None = None) -> None:
     """Matched fraction and residuals of the test queries, and of the same queries with
     their goal positions moved 3x as far from the base (out of the arm's reach)."""
     out = model.complete(X, margin=MARGIN) if out is None else out
