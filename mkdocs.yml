@@ -21,6 +21,7 @@ nav:
   - Parallelism: parallelism.md
   - Learned IK for your robot: robotics.md
   - Reproduction report: reproduction.md
+  - Architecture: architecture.md
   - Bad input: bad-input.md
   - API reference:
       - Core (PSOM, completion): api/core.md

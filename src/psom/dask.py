@@ -1,9 +1,13 @@
 """Associative completion of very large query sets with Dask (the ``[dask]`` extra).
 
 The queries are a ``dask.array`` of shape (B, d) chunked along the rows; every chunk
-is completed independently with [`PSOM.complete`][psom.PSOM.complete], so the result equals an
-in-process completion bit for bit. The model travels as its persistence state
-(JSON-able dict plus numeric arrays, see [`psom.persistence`][]): one graph key
+is completed independently with [`PSOM.complete`][psom.PSOM.complete]. The result equals an
+in-process completion to rounding, for any chunking and worker count: the compiled engine
+completes each query on its own, bit for bit the same in any batch, while the NumPy
+engine's matrix products (BLAS) round differently for different batch shapes, a few ulps
+in s (measured: up to 9e-15 on a 2-axis arm with chunks of one query). The model travels
+as its persistence state (JSON-able dict plus numeric arrays, see [`psom.persistence`][]):
+one graph key
 that every chunk depends on, so the scheduler ships it to each worker once rather
 than with every chunk, and each worker process rebuilds the model once.
 """
@@ -19,7 +23,7 @@ import numpy as np
 
 from . import _validation as check
 from .errors import DTypeError, MetricError, ModelTypeError, ShapeError
-from .search import Completion, SearchOptions
+from .search import Completion, SearchOptions, renamed_metric
 
 __all__ = ["complete"]
 
@@ -108,7 +112,8 @@ def _real_dask_array(A: Any, name: str) -> Any:
     return A.astype(float)
 
 
-def complete(model, X, weights=None, *, progress: bool = False, **options) -> Completion:
+def complete(model, X, metric=None, *, weights=None, progress: bool = False,
+             **options) -> Completion:
     """Lazily complete a Dask array of queries, chunk by chunk.
 
     Parameters
@@ -117,9 +122,11 @@ def complete(model, X, weights=None, *, progress: bool = False, **options) -> Co
     X : dask.array.Array or array_like, shape (B, d)
         Queries, NaN marking unknown components; chunked along the rows (the
         columns are merged into one chunk).
-    weights : array_like of shape (d,), or dask/array_like of shape (B, d), optional
-        Metric diagonal as in [`PSOM.complete`][psom.PSOM.complete]; a (B, d) array is chunked
-        like ``X``.
+    metric : array_like of shape (d,), or dask/array_like of shape (B, d), optional
+        Metric diagonal as in [`PSOM.complete`][psom.PSOM.complete]; a (B, d) array is
+        chunked like ``X``.
+    weights : optional
+        Deprecated name of ``metric``.
     **options
         Fields of [`psom.search.SearchOptions`][] and the other keywords of
         ``model.complete`` (e.g. ``restarts``), validated here, before any work is sent.
@@ -149,6 +156,7 @@ def complete(model, X, weights=None, *, progress: bool = False, **options) -> Co
     >>> np.round(x[:, 0], 3), ok
     (array([0.524, 1.12 ]), array([ True,  True]))
     """
+    metric = renamed_metric(metric, weights)
     dask, da = _dask()
     from .persistence import _CODECS
 
@@ -172,20 +180,20 @@ def complete(model, X, weights=None, *, progress: bool = False, **options) -> Co
     width = 2 * model.d + model.m + 6
     meta = np.empty((0, width))
     chunks = (X.chunks[0], (width,))
-    if weights is not None and not isinstance(weights, da.Array):
-        weights = check.real_array(weights, "weights")
-    if weights is not None and weights.ndim == 2:
-        P = _real_dask_array(da.asarray(weights), "weights")
+    if metric is not None and not isinstance(metric, da.Array):
+        metric = check.real_array(metric, "metric")
+    if metric is not None and metric.ndim == 2:
+        P = _real_dask_array(da.asarray(metric), "metric")
         if P.shape != X.shape:
-            raise ShapeError(f"weights must have shape ({model.d},) or {X.shape}, got {P.shape}")
+            raise ShapeError(f"metric must have shape ({model.d},) or {X.shape}, got {P.shape}")
         P = P.rechunk(X.chunks)
     else:
         # a (d,) metric is checked now; per-query rules (no weight on an unknown component)
         # need the queries and are checked by complete on each chunk
-        P = weights
+        P = metric
         if P is not None and (P.shape != (model.d,) or not np.all(np.isfinite(P))
                               or np.any(P < 0)):
-            raise MetricError(f"weights must be finite, >= 0 and of shape ({model.d},) or "
+            raise MetricError(f"metric must be finite, >= 0 and of shape ({model.d},) or "
                               f"{X.shape}, got {np.array2string(np.asarray(P), threshold=8)}")
     packed = da.map_blocks(_complete_block, X, P, payload, options, chunks=chunks, meta=meta,
                            dtype=float)

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
+import threading
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -17,8 +17,10 @@ from .basis import LagrangeBasis
 from .errors import MetricError, NameMismatchError, NonFiniteError, OptionError, ShapeError
 from .evaluation import ManifoldEvaluator
 from .nodes import chebyshev, equidistant, resolve_nodes
-from .search import (Completion, SearchOptions, assess, compiled_engine,
-                     levenberg_marquardt, pinned_at_bounds, start_points, worker_count)
+from .search import (Completion, SearchOptions, assess, compiled_engine, levenberg_marquardt,
+                     pinned_at_bounds, renamed_metric, searched_components, start_points,
+                     worker_count)
+from .utils import single_threaded_blas
 
 if TYPE_CHECKING:
     from .mapping import Mapping as PreparedMapping
@@ -45,13 +47,21 @@ def _check_domain(domain, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     return box
 
 
-def _single_threaded_blas():
-    """Keep BLAS to one thread while our own threads share the cores (needs threadpoolctl)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        return contextlib.nullcontext()
-    return threadpool_limits(1, user_api="blas")
+class _WeightState:
+    """Reference vectors and what derives from them, replaced as a whole (never mutated)."""
+
+    __slots__ = ("weights", "flat", "metric_weights", "evaluators", "prepared")
+
+    def __init__(self, W: np.ndarray, d: int) -> None:
+        W.setflags(write=False)
+        self.weights = W
+        self.flat = W.reshape(-1, d)
+        self.evaluators: dict[tuple[int, ...], ManifoldEvaluator] = {}
+        #: PreparedCompletion per component set and options (PSOM.compiled_completion)
+        self.prepared: dict[tuple, object] = {}
+        span = self.flat.max(axis=0) - self.flat.min(axis=0)
+        self.metric_weights = np.where(span > 0, 1.0 / np.where(span > 0, span, 1.0) ** 2, 1.0)
+        self.metric_weights.setflags(write=False)
 
 
 class PSOM:
@@ -96,6 +106,25 @@ class PSOM:
         Free-form JSON-serialisable facts about the model (what it was built from, units),
         empty by default; `psom.save` stores it and `psom.load` restores it.
 
+    Notes
+    -----
+    The internal protocol. `LocalPSOM` overrides ``_evaluator``, ``_ranked_starts`` and
+    ``_search``; `psom.multistart`, `psom.modulation`, `psom.learning`, `psom.tbox` and
+    the tasks use only these members besides the public ones:
+
+    - ``_query(x, metric) -> (X, P, single)``: validated (B, d) queries and metric;
+    - ``_search(X, P, start, options, single) -> Completion``: one search from the given
+      (or the default) starts, the statuses assessed;
+    - ``_ranked_starts(X, P, rank, options)``: start points at the rank-th nearest node;
+    - ``_start_points(s0, B)``: validated user start points;
+    - ``_snapshot()``: a view that keeps the current weights (one call, one weight set);
+    - ``_set_weights(W)`` under ``_update_lock``: install new reference vectors;
+    - ``_index(c)`` / ``_columns(components)``: component indices from names or indices;
+    - ``_config``: the constructor keywords beyond weights, nodes and names (to rebuild).
+
+    The read-only `flat_weights`, `node_box`, `node_spans`, `bases`, `metric_weights`
+    and `search_box` give the rest.
+
     Examples
     --------
     A 3-node PSOM of the parabola x2 = x1^2, used in both directions:
@@ -124,6 +153,7 @@ class PSOM:
         self._lower = np.array([a[0] for a in self.nodes])
         self._upper = np.array([a[-1] for a in self.nodes])
         self.domain = _check_domain(domain, self._lower, self._upper)
+        self._update_lock = threading.RLock()
         self.metadata: dict = {}
         self._set_weights(W)
         self.parameter_components = self._find_parameter_components()
@@ -149,23 +179,81 @@ class PSOM:
         """Install new reference vectors (same shape) and drop everything derived from the old ones.
 
         Learning rules call this instead of writing into ``weights``, which is read-only so
-        that cached evaluators can never go stale.
+        that cached evaluators can never go stale. The weights and everything derived from
+        them (the evaluator cache, the default metric) form one immutable state that is
+        swapped in one assignment, so a concurrent completion sees the old or the new
+        weights, never a mix; read-modify-write updates hold ``_update_lock``.
         """
         W = np.array(check.real_array(W, "weights"), dtype=float)
-        if hasattr(self, "weights") and W.shape != self.weights.shape:
+        if hasattr(self, "_state") and W.shape != self.weights.shape:
             raise ShapeError(f"new weights must have shape {self.weights.shape}, got {W.shape}")
         # min and max propagate NaN and show infinity, without a temporary of W's size
         if W.size and not (np.isfinite(W.min()) and np.isfinite(W.max())):
             raise NonFiniteError("weights hold NaN or infinity; every reference vector must be "
                                  "finite")
-        W.setflags(write=False)
-        self.weights = W
-        self._flat = W.reshape(-1, self.d)
-        self._evaluators: dict[tuple[int, ...], ManifoldEvaluator] = {}
-        self._prepared: dict[tuple, object] = {}
-        span = self._flat.max(axis=0) - self._flat.min(axis=0)
-        #: Default metric p_k = (max_a w_ka - min_a w_ka)^-2 (Eq. 8.3); 1 for constant components.
-        self.metric_weights = np.where(span > 0, 1.0 / np.where(span > 0, span, 1.0) ** 2, 1.0)
+        self._state = _WeightState(W, self.d)
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Reference vectors, shape (n_1, ..., n_m, d), read-only."""
+        return self._state.weights
+
+    @property
+    def metric_weights(self) -> np.ndarray:
+        """Default metric p_k = (max_a w_ka - min_a w_ka)^-2 (Eq. 8.3); 1 for constant ones."""
+        return self._state.metric_weights
+
+    @property
+    def flat_weights(self) -> np.ndarray:
+        """The reference vectors as an (N, d) read-only array, lattice in C order."""
+        return self._state.flat
+
+    @property
+    def node_box(self) -> np.ndarray:
+        """(m, 2) read-only array: the first and last node of each axis."""
+        box = np.stack([self._lower, self._upper], axis=1)
+        box.setflags(write=False)
+        return box
+
+    @property
+    def bases(self) -> list[LagrangeBasis]:
+        """The 1-D Lagrange bases of the axes (`psom.basis.LagrangeBasis`), a new list."""
+        return list(self._bases)
+
+    @property
+    def node_spans(self) -> np.ndarray:
+        """Last minus first node per axis, (m,): the unit of the step tolerance ``xtol``."""
+        return self._upper - self._lower
+
+    @property
+    def _flat(self) -> np.ndarray:
+        return self._state.flat
+
+    @property
+    def _evaluators(self) -> dict:
+        return self._state.evaluators
+
+    @property
+    def _prepared(self) -> dict:
+        return self._state.prepared
+
+    def _snapshot(self) -> "PSOM":
+        """A view of this model that keeps its current weights while the model's change.
+
+        A completion runs on a snapshot, so every evaluator, start table and node ranking
+        of one call comes from one set of weights even while another thread adapts.
+        """
+        view = object.__new__(type(self))
+        view.__dict__.update(self.__dict__)
+        return view
+
+    def __getstate__(self) -> dict:
+        # the lock is not state (copy and the pickling that scikit-learn's clone checks use)
+        return {k: v for k, v in self.__dict__.items() if k != "_update_lock"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._update_lock = threading.RLock()
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -375,12 +463,10 @@ class PSOM:
         >>> model.complete([np.nan, 3.0]).status.name   # sin never reaches 3
         'NEAREST'
         """
-        if weights is not None:
-            if metric is not None:
-                raise MetricError("give the metric as metric= only (weights= is its old name)")
-            warnings.warn("complete(weights=...) is deprecated; use metric=", DeprecationWarning,
-                          stacklevel=2)
-            metric = weights
+        metric = renamed_metric(metric, weights)
+        return self._snapshot()._complete(x, metric, s0, bounds, restarts, restart_tol, options)
+
+    def _complete(self, x, metric, s0, bounds, restarts, restart_tol, options) -> Completion:
         X, P, single = self._query(x, metric)
         opts = self.search_options(bounds=bounds, **options)
         restarts, restart_tol = check.restart_options(restarts, restart_tol)
@@ -440,13 +526,13 @@ class PSOM:
         on_face = np.flatnonzero(np.any((s <= lower) | (s >= upper), axis=1))
         pinned = np.zeros(s.shape[0], dtype=bool)
         if on_face.size:
-            inputs = np.flatnonzero(np.any(P > 0, axis=0))
+            inputs = searched_components(P)
             Xin, Pin = np.nan_to_num(X[on_face][:, inputs]), P[on_face][:, inputs]
             J = self._evaluator(inputs).value_and_jacobian(s[on_face])[1]
             pinned[on_face] = pinned_at_bounds(s[on_face], J, Xin - w[on_face][:, inputs], Pin,
                                                lower, upper, opts.xtol)
-        residual, status, extrap = assess(s, cost, conv, P, self.domain, opts.residual_tol,
-                                          pinned)
+        residual, status, extrap = assess(s, cost, conv, P, self.metric_weights, self.domain,
+                                          opts.residual_tol, pinned)
         xout = np.where(P > 0, X, w)
         result = Completion(xout, s, w, cost, its, conv, extrap, residual, status)
         return result.single() if single else result
@@ -462,7 +548,7 @@ class PSOM:
 
     def _ranked_starts(self, X, P, rank: int, opts: SearchOptions) -> np.ndarray:
         """Start points at the rank-th nearest node, shifted inward (multi-start hook)."""
-        inputs = np.flatnonzero(np.any(P > 0, axis=0))
+        inputs = searched_components(P)
         return start_points(self._flat[:, inputs], np.nan_to_num(X[:, inputs]), P[:, inputs],
                             self.nodes, border_shift=opts.border_shift, rank=rank,
                             engine=opts.engine)
@@ -479,12 +565,13 @@ class PSOM:
         """
         from .multistart import solutions
 
-        return solutions(self, x, weights, max_solutions=max_solutions, tol=tol, **options)
+        return solutions(self._snapshot(), x, weights, max_solutions=max_solutions, tol=tol,
+                         **options)
 
     def _search(self, X, P, start, opts: SearchOptions, single: bool) -> Completion:
         """Start nodes (unless given), LM on the input columns, then all of w(s*)."""
         workers = worker_count(opts.workers)
-        inputs = np.flatnonzero(np.any(P > 0, axis=0))
+        inputs = searched_components(P)
         prepared = None if start is not None else self.compiled_completion(inputs, opts,
                                                                             X.shape[0])
         if prepared is not None:
@@ -500,7 +587,7 @@ class PSOM:
                 return self._search(X[i], P[i], None if start is None else start[i], serial,
                                     False)
 
-            with _single_threaded_blas(), ThreadPoolExecutor(workers) as pool:
+            with single_threaded_blas(), ThreadPoolExecutor(workers) as pool:
                 return Completion.concatenate(list(pool.map(run, parts)))
         spans = self._upper - self._lower
         lower, upper = self.search_box(opts)
@@ -514,9 +601,10 @@ class PSOM:
                 sl = slice(lo, lo + opts.chunk_size)
                 start[sl] = start_points(node_in, Xin[sl], Pin[sl], self.nodes,
                                          border_shift=opts.border_shift, engine=opts.engine)
-        s, cost, its, conv, w = levenberg_marquardt(search_ev, Xin, Pin, start, spans, lower,
-                                                    upper, opts, output_ev)
-        return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
+        found = levenberg_marquardt(search_ev, Xin, Pin, start, spans, lower, upper, opts,
+                                    output_ev, self.metric_weights[inputs])
+        return self._result(X, P, found.s, found.cost, found.iterations, found.converged,
+                            found.w, opts, single, (lower, upper))
 
     def compiled_completion(self, inputs, options: SearchOptions, batch: int = 1):
         """The completion from the components ``inputs`` prepared for the compiled engine.
@@ -547,7 +635,7 @@ class PSOM:
             prepared = compiled.PreparedCompletion(
                 search_ev, self._evaluator(np.arange(self.d)), self._flat[:, list(inputs)],
                 self._upper - self._lower, self.search_box(options), self.domain, options,
-                table)
+                table, self.metric_weights[list(inputs)])
         if len(self._prepared) > 64:
             self._prepared.clear()
         self._prepared[key] = prepared

@@ -94,19 +94,23 @@ class Mapping:
         # the prepared completion searches the inputs in component order
         self._order = np.argsort(self._in, kind="stable")
         self._sorted = not np.any(np.diff(self._in) < 0)
-        self._weights = None
-        self._prepared = None
-        self._metric = None
+        #: (weights, prepared completion, metric) of the weights last seen, replaced whole
+        self._cache: tuple | None = None
 
     def _state(self):
-        """The prepared completion for the model's current weights (None: no compiled path)."""
-        if self._weights is not self.model.weights:
+        """The prepared completion for the model's current weights (None: no compiled path)
+        and the metric of the inputs."""
+        # a snapshot: one set of weights for the whole preparation, even while the model
+        # adapts in another thread
+        model = self.model._snapshot()
+        cache = self._cache
+        if cache is None or cache[0] is not model.weights:
             columns = np.array(self._in)[self._order]
             # answering many queries: tabulate the first evaluation of each start
-            self._prepared = self.model.compiled_completion(columns, self._opts, batch=np.inf)
-            self._metric = np.ascontiguousarray(self.model.metric_weights[columns][None, :])
-            self._weights = self.model.weights
-        return self._prepared
+            prepared = model.compiled_completion(columns, self._opts, batch=np.inf)
+            metric = np.ascontiguousarray(model.metric_weights[columns][None, :])
+            cache = self._cache = (model.weights, prepared, metric)
+        return cache[1], cache[2]
 
     def __call__(self, values, full_output: bool = False):
         V = check.real_array(values, "mapping inputs")
@@ -118,7 +122,7 @@ class Mapping:
         if not np.isfinite(V).all():
             raise NonFiniteError("mapping inputs hold NaN or infinity")
         V = V.reshape(-1, k)
-        prepared = self._state()
+        prepared, metric = self._state()
         if prepared is None:
             X = np.full((V.shape[0], self.model.d), np.nan)
             X[:, self._in] = V
@@ -128,7 +132,7 @@ class Mapping:
         else:
             x = np.ascontiguousarray(V if self._sorted else V[:, self._order])
             parallel = self._workers if V.shape[0] >= 2 * self._opts.chunk_size else 1
-            rows = prepared.run(x, self._metric, parallel)
+            rows = prepared.run(x, metric, parallel)
             out = rows.take(self._out, axis=1)  # a new C-contiguous array
             status = rows[:, prepared.width - 1]
             result = None

@@ -17,7 +17,7 @@ from ..manifold import PSOM
 from ..tasks import rlc
 from . import Context, Result, experiment
 from ._common import plt_or_none
-from .local_psom import RLC_MARGIN, rlc_model
+from .local_psom import rlc_model
 
 #: Fig. 6.10's cuts of the (3-of-5)^4 L-PSOM: (fixed {name: value}, the two varied names).
 #: The book's second cut reads "Z_{0.5 H, 6 uF}(L, C)"; with L and C fixed, (R, f) vary.
@@ -57,7 +57,7 @@ def _cut_name(fixed: dict[str, float], varied: tuple[str, str], quantity: str = 
 
 
 def _complete(model: PSOM, T: NDArray[np.float64]) -> NDArray[np.float64]:
-    return model.complete(np.c_[T, np.full((len(T), 2), np.nan)], margin=RLC_MARGIN).x[:, 4:]
+    return model.complete(np.c_[T, np.full((len(T), 2), np.nan)]).x[:, 4:]
 
 
 def _surface(ax: Any, a: NDArray[np.float64], b: NDArray[np.float64], Z: NDArray[np.float64],
@@ -98,8 +98,8 @@ def fig_6_10(ctx: Context) -> Result:
     res.notes += [
         "The (3-of-5)^4 L-PSOM of table-6.1 (Chebyshev samples, equidistant node "
         "coordinates: the set-up whose table rows match the book); inputs (R, L, C, f), "
-        f"output Z; each cut on a {k}x{k} grid over the two varied ranges, search margin "
-        f"{RLC_MARGIN}.",
+        f"output Z; each cut on a {k}x{k} grid over the two varied ranges, default search "
+        "margin (0.1 of the domain span).",
         "The book's cuts: Z_{0 ohm, 1 uF}(f, L), Z_{0.5 H, 6 uF}(L, C), Z_{1 H, 280 Hz}(R, C) "
         "and Z_{0 ohm, 0}(f, C). The second names L and C both as fixed and as varied; here "
         "L and C are fixed and (R, f) vary. The fourth's '0' is read as L = 0 H.",
@@ -141,7 +141,7 @@ def fig_6_11(ctx: Context) -> Result:
         f"R = 60 ohm, f = 186 Hz; L and C over their full ranges on a {k}x{k} grid; inputs "
         "(R, L, C, f), outputs (Z, Phi). Networks of table-6.1 on Chebyshev samples: the 3^4 "
         "and 5^4 PSOMs with Chebyshev node coordinates, the L-PSOM with equidistant ones "
-        f"(the rows of that table that match the book); search margin {RLC_MARGIN}.",
+        "(the rows of that table that match the book); default search margin.",
         "NRMS = RMS / standard deviation of the target over the cut. The 'above 90 deg' row: "
         "how far the predicted phase leaves the physically possible +-90 deg (overshoot).",
     ]
