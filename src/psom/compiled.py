@@ -19,21 +19,31 @@ from __future__ import annotations
 
 import math
 import weakref
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numba
 import numpy as np
+from numpy.typing import NDArray
 
 from .evaluation import ManifoldEvaluator
 from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
                     LAMBDA_MAX, LAMBDA_MIN, border_shifts)
 from .search import Completion, SearchResult, Status
 
+if TYPE_CHECKING:
+    from .basis import SlidingLagrangeBasis
+    from .search import SearchOptions
+
+#: The kernels' arrays (float64 or int64, C-contiguous); numba reads no annotation.
+Array: TypeAlias = NDArray[Any]
+
 __all__ = ["PreparedCompletion", "levenberg_marquardt", "local_search", "ranked_nodes",
            "supports"]
 
 
-def supports(evaluator, options) -> bool:
+def supports(evaluator: object, options: SearchOptions) -> bool:
     """Whether this engine can run the search (Gauss-Newton on a plain manifold evaluator)."""
     return type(evaluator) is ManifoldEvaluator and options.hessian == "gauss-newton"
 
@@ -53,7 +63,8 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
 
 def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarray,
                         s0: np.ndarray, spans: np.ndarray, lower: np.ndarray,
-                        upper: np.ndarray, options, output: ManifoldEvaluator | None = None):
+                        upper: np.ndarray, options: SearchOptions,
+                        output: ManifoldEvaluator | None = None) -> SearchResult:
     """Same contract as `psom.search.levenberg_marquardt` (Gauss-Newton only)."""
     if output is not None and not set(evaluator.columns.tolist()) <= set(output.columns.tolist()):
         raise ValueError("the output components must include the searched ones")
@@ -121,7 +132,8 @@ class PreparedCompletion:
     """
 
     def __init__(self, search: ManifoldEvaluator, output: ManifoldEvaluator,
-                 node_weights: np.ndarray, spans: np.ndarray, box, domain: np.ndarray, options,
+                 node_weights: np.ndarray, spans: np.ndarray,
+                 box: tuple[np.ndarray, np.ndarray], domain: np.ndarray, options: SearchOptions,
                  start_table: bool, reference: np.ndarray | None) -> None:
         nodes, bary, diff, counts, split = _basis_tables(search)
         where = {int(c): i for i, c in enumerate(output.columns)}
@@ -171,7 +183,7 @@ class PreparedCompletion:
             return out
         bounds = np.linspace(0, B, workers + 1).astype(int)
 
-        def part(i):
+        def part(i: int) -> None:
             lo, hi = bounds[i], bounds[i + 1]
             _complete(self._floats, self._ints, x[lo:hi], p if p.shape[0] == 1 else p[lo:hi],
                       out[lo:hi])
@@ -187,9 +199,12 @@ class PreparedCompletion:
         stats = rows[:, 2 * d + m:]
         if single:
             row = rows[0]
+            # one query's fields are scalars (as Completion.single gives them)
             return Completion(row[:d], row[d:d + m], row[d + m:2 * d + m], stats[0, 0],
-                              np.intp(stats[0, 1]), np.bool_(stats[0, 2] != 0),
-                              np.bool_(stats[0, 3] != 0), stats[0, 4], Status(int(stats[0, 5])))
+                              np.intp(stats[0, 1]),
+                              np.bool_(stats[0, 2] != 0),  # type: ignore[arg-type]
+                              np.bool_(stats[0, 3] != 0),  # type: ignore[arg-type]
+                              stats[0, 4], Status(int(stats[0, 5])))  # type: ignore[arg-type]
         return Completion(np.ascontiguousarray(rows[:, :d]),
                           np.ascontiguousarray(rows[:, d:d + m]),
                           np.ascontiguousarray(rows[:, d + m:2 * d + m]), stats[:, 0].copy(),
@@ -201,11 +216,13 @@ class PreparedCompletion:
 _SELECTIONS = {"centred": 0, "shift": 1, "lower": 2, "upper": 3}
 
 
-def local_search(node_weights: np.ndarray, output_weights: np.ndarray, window_bases,
+def local_search(node_weights: np.ndarray, output_weights: np.ndarray,
+                 window_bases: Sequence[SlidingLagrangeBasis],
                  window_offsets: np.ndarray, strides: np.ndarray, selection: str, rounds: int,
                  x: np.ndarray, p: np.ndarray, s0: np.ndarray, windows: np.ndarray,
-                 spans: np.ndarray, lower: np.ndarray, upper: np.ndarray, options,
-                 reference: np.ndarray):
+                 spans: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                 options: SearchOptions, reference: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The Local-PSOM search (psom.local) compiled: each query's window, LM and re-selection.
 
     Parameters
@@ -272,7 +289,8 @@ def local_search(node_weights: np.ndarray, output_weights: np.ndarray, window_ba
 _start_tables: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _start_table(evaluator: ManifoldEvaluator, border_shift: bool, build: bool):
+def _start_table(evaluator: ManifoldEvaluator, border_shift: bool,
+                 build: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """w and Jacobian at every node's default start point (Eq. 5.2 shift included).
 
     Most searches start there (`psom.search.start_points`), so a large batch
@@ -307,7 +325,8 @@ def _c(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=float)
 
 
-def _basis_tables(evaluator: ManifoldEvaluator):
+def _basis_tables(evaluator: ManifoldEvaluator
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """Per-axis nodes, barycentric weights and differentiation matrices, padded."""
     bases = evaluator.g1.bases + evaluator.g2.bases
     n_max = max(b.n for b in bases)
@@ -324,11 +343,11 @@ def _basis_tables(evaluator: ManifoldEvaluator):
 
 _jit = numba.njit(cache=True, nogil=True)
 #: helpers called only from compiled code: no Python entry point to build (shorter compile)
-_inner = numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)
+_inner = numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)  # type: ignore[call-overload]
 
 
 @_jit
-def _rank(WT, X, P, index, dist_out):
+def _rank(WT: Array, X: Array, P: Array, index: Array, dist_out: Array) -> None:
     """The ``index.shape[1]`` nodes nearest to each query, nearest first."""
     N = WT.shape[1]
     count = index.shape[1]
@@ -350,7 +369,7 @@ def _rank(WT, X, P, index, dist_out):
 
 
 @_inner
-def _distances(WT, x, p, dist):
+def _distances(WT: Array, x: Array, p: Array, dist: Array) -> None:
     """dist[a] = sum_k p_k (x_k - w_ak)^2, summed directly in component order."""
     dist.fill(0.0)
     for kk in range(WT.shape[0]):
@@ -362,7 +381,8 @@ def _distances(WT, x, p, dist):
 
 
 @_inner
-def _axis_basis(t, nodes, bary, diff, counts, v, values, slopes):
+def _axis_basis(t: float, nodes: Array, bary: Array, diff: Array, counts: Array, v: int,
+                values: Array, slopes: Array) -> None:
     """Barycentric values and first derivatives of axis v's Lagrange polynomials at t.
 
     Outside the node box the product form instead, as `psom.basis.barycentric`.
@@ -409,7 +429,8 @@ def _axis_basis(t, nodes, bary, diff, counts, v, values, slopes):
 
 
 @_inner
-def _group_stack(first, count, counts, values, slopes, U, derivatives):
+def _group_stack(first: int, count: int, counts: Array, values: Array, slopes: Array, U: Array,
+                 derivatives: bool) -> int:
     """U[0, a] = H(a) over axes first..first+count-1 (C order), U[1 + u, a] = dH/ds_u.
 
     Built axis by axis as a growing outer product; returns the number of nodes.
@@ -439,7 +460,8 @@ def _group_stack(first, count, counts, values, slopes, U, derivatives):
 
 
 @_inner
-def _evaluate(s, nodes, bary, diff, counts, split, W, derivatives, scratch, w, Jt):
+def _evaluate(s: Array, nodes: Array, bary: Array, diff: Array, counts: Array, split: int, W: Array,
+              derivatives: bool, scratch: tuple, w: Array, Jt: Array) -> None:
     """w(s) (k,) and, with ``derivatives``, the transposed Jacobian Jt (m, k)."""
     values, slopes, U1, U2, R, R3 = scratch
     m = s.shape[0]
@@ -462,7 +484,7 @@ def _evaluate(s, nodes, bary, diff, counts, split, W, derivatives, scratch, w, J
 
 
 @numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
-def _dot(a, b):
+def _dot(a: Array, b: Array) -> float:
     """a . b, reassociated so that it vectorises."""
     acc = 0.0
     for i in range(a.shape[0]):
@@ -471,7 +493,7 @@ def _dot(a, b):
 
 
 @_inner
-def _scratch(m, n_max, split, N1, N2, k):
+def _scratch(m: int, n_max: int, split: int, N1: int, N2: int, k: int) -> tuple:
     """Work arrays of one query's evaluation (see `_evaluate`)."""
     C1, C2 = 1 + split, 1 + m - split
     R3 = np.empty((C2, k, N1))
@@ -480,14 +502,14 @@ def _scratch(m, n_max, split, N1, N2, k):
 
 
 @_inner
-def _copy(source, target):
+def _copy(source: Array, target: Array) -> None:
     """target[:] = source for 1-D arrays (slice assignment compiles far slower)."""
     for i in range(source.shape[0]):
         target[i] = source[i]
 
 
 @_inner
-def _cost(x, p, w):
+def _cost(x: Array, p: Array, w: Array) -> float:
     total = 0.0
     for kk in range(x.shape[0]):
         r = x[kk] - w[kk]
@@ -496,7 +518,7 @@ def _cost(x, p, w):
 
 
 @_inner
-def _normal_equations(x, p, w, Jt, A, g):
+def _normal_equations(x: Array, p: Array, w: Array, Jt: Array, A: Array, g: Array) -> None:
     """g = J^T P r and the Gauss-Newton matrix A = J^T P J."""
     m, k = Jt.shape
     for u in range(m):
@@ -513,7 +535,7 @@ def _normal_equations(x, p, w, Jt, A, g):
 
 
 @_jit
-def _lm_step(A, g, lam, M, delta):
+def _lm_step(A: Array, g: Array, lam: float, M: Array, delta: Array) -> None:
     """Solve (A + lam max(|diag A|, floor)) delta = g by LU with partial pivoting.
 
     The damped matrix is positive definite unless the damping underflows where A has
@@ -556,7 +578,8 @@ def _lm_step(A, g, lam, M, delta):
 
 
 @_inner
-def _hold_on_faces(A, g, lam, M, delta, s, lower, upper, A_free, g_free, held):
+def _hold_on_faces(A: Array, g: Array, lam: float, M: Array, delta: Array, s: Array, lower: Array,
+                   upper: Array, A_free: Array, g_free: Array, held: Array) -> None:
     """The step again with the axes held on a box face (`psom.rules.held_axes`)."""
     m = s.shape[0]
     any_held = False
@@ -573,7 +596,7 @@ def _hold_on_faces(A, g, lam, M, delta, s, lower, upper, A_free, g_free, held):
 
 
 @_inner
-def _damped(A, lam, floor, M):
+def _damped(A: Array, lam: float, floor: float, M: Array) -> None:
     """M = A + lam max(|diag A|, floor) I."""
     m = A.shape[0]
     for u in range(m):
@@ -583,7 +606,8 @@ def _damped(A, lam, floor, M):
 
 
 @_jit
-def _evaluate_all(nodes, bary, diff, counts, split, W, S, w_out, Jt_out):
+def _evaluate_all(nodes: Array, bary: Array, diff: Array, counts: Array, split: int, W: Array,
+                  S: Array, w_out: Array, Jt_out: Array) -> None:
     """w (B, k) and Jt (B, m, k) at each row of S."""
     B, m = S.shape
     N1 = 1
@@ -595,7 +619,7 @@ def _evaluate_all(nodes, bary, diff, counts, split, W, S, w_out, Jt_out):
 
 
 @_inner
-def _table_row(s, coords, counts, size):
+def _table_row(s: Array, coords: Array, counts: Array, size: int) -> int:
     """Row of the start table whose point is exactly s, or -1."""
     if size == 0:
         return -1
@@ -613,7 +637,7 @@ def _table_row(s, coords, counts, size):
 
 
 @_inner
-def _workspace(m, n_max, split, N1, N2, k, d):
+def _workspace(m: int, n_max: int, split: int, N1: int, N2: int, k: int, d: int) -> tuple:
     """Scratch of one query's search: two evaluation scratches (searched / output
     components), the LM state arrays, the held-axes step's and the scaled metric."""
     return (_scratch(m, n_max, split, N1, N2, k), _scratch(m, n_max, split, N1, N2, d),
@@ -623,8 +647,10 @@ def _workspace(m, n_max, split, N1, N2, k, d):
 
 
 @_inner
-def _lm_query(x, p, s, nodes, bary, diff, counts, split, W, W_out, position, starts, spans,
-              lower, upper, max_iter, xtol, ftol, lambda0, work, with_output):
+def _lm_query(x: Array, p: Array, s: Array, nodes: Array, bary: Array, diff: Array, counts: Array,
+              split: int, W: Array, W_out: Array, position: Array, starts: tuple, spans: Array,
+              lower: Array, upper: Array, max_iter: int, xtol: float, ftol: float, lambda0: float,
+              work: tuple, with_output: bool) -> tuple[float, int, bool]:
     """Levenberg-Marquardt for one query from s (in place). Returns (cost, iterations,
     converged); with ``with_output``, w(s*) in the output components ends in ``work[3]``."""
     coords, start_w, start_Jt = starts
@@ -693,7 +719,7 @@ def _lm_query(x, p, s, nodes, bary, diff, counts, split, W, W_out, position, sta
 
 
 @_inner
-def _metric_scale(p, reference):
+def _metric_scale(p: Array, reference: Array) -> float:
     """psom.rules.metric_scale of one query: 2^e close to max_k p_k / reference_k, else 1."""
     ratio = 0.0
     for kk in range(p.shape[0]):
@@ -704,7 +730,7 @@ def _metric_scale(p, reference):
 
 
 @_inner
-def _scaled(p, scale, out):
+def _scaled(p: Array, scale: float, out: Array) -> None:
     """out = p / scale: the metric the search sees."""
     for kk in range(p.shape[0]):
         out[kk] = p[kk] / scale
@@ -715,12 +741,12 @@ _NEAREST, _NOT_CONVERGED = int(Status.NEAREST), int(Status.NOT_CONVERGED)
 
 
 @_inner
-def _take(F, offset, size):
+def _take(F: Array, offset: int, size: int) -> tuple[Array, int]:
     return F[offset:offset + size], offset + size
 
 
 @_jit
-def _complete(F, I, X, P, R):
+def _complete(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
     """Start, search, output and fate of every query; the buffers of PreparedCompletion.
 
     Row b of R: x (d; the given value where p > 0, else w), s* (m), w(s*) (d), cost,
@@ -816,7 +842,9 @@ def _complete(F, I, X, P, R):
 
 
 @_inner
-def _start(WT, x, p, nodes, counts, low, high, border_shift, lower, upper, dist, pf, s):
+def _start(WT: Array, x: Array, p: Array, nodes: Array, counts: Array, low: Array, high: Array,
+           border_shift: bool, lower: Array, upper: Array, dist: Array, pf: Array,
+           s: Array) -> None:
     """The nearest node (ties to the lower index), shifted off the border unless the query
     matches it, in the search box (psom.search.start_points).
 
@@ -855,8 +883,9 @@ def _start(WT, x, p, nodes, counts, low, high, border_shift, lower, upper, dist,
 
 
 @_inner
-def _pinned(x, p, s, w_full, position, lower, upper, xtol, nodes, bary, diff, counts, split, W,
-            scratch, w, Jt):
+def _pinned(x: Array, p: Array, s: Array, w_full: Array, position: Array, lower: Array,
+            upper: Array, xtol: float, nodes: Array, bary: Array, diff: Array, counts: Array,
+            split: int, W: Array, scratch: tuple, w: Array, Jt: Array) -> bool:
     """Whether a face of the search box stopped the search (psom.search.pinned_at_bounds)."""
     _evaluate(s, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
     for v in range(s.shape[0]):
@@ -880,7 +909,7 @@ def _pinned(x, p, s, w_full, position, lower, upper, xtol, nodes, bary, diff, co
 
 
 @_inner
-def _window_start(t, axis, n, width, selection):
+def _window_start(t: float, axis: Array, n: int, width: int, selection: int) -> int:
     """First node of the window that the selection rule assigns to t on one axis
     (LocalPSOM._windows_from_s)."""
     if selection == 0:  # centred on the nearest node
@@ -906,8 +935,9 @@ def _window_start(t, axis, n, width, selection):
 
 
 @_inner
-def _load_window(window, widths, strides, win_nodes, win_bary, win_diff, flat, offsets2, nodes,
-                 bary, diff, W):
+def _load_window(window: Array, widths: Array, strides: Array, win_nodes: Array, win_bary: Array,
+                 win_diff: Array, flat: Array, offsets2: Array, nodes: Array, bary: Array,
+                 diff: Array, W: Array) -> None:
     """The basis tables (nodes, bary, diff) and the weights W (N2, k N1) of one window."""
     N2, N1 = offsets2.shape
     first = 0
@@ -925,9 +955,12 @@ def _load_window(window, widths, strides, win_nodes, win_bary, win_diff, flat, o
 
 
 @_jit
-def _local(flat, flat_out, offsets2, axes, sizes, widths, win_nodes, win_bary, win_diff, split,
-           strides, selection, rounds, X, P, reference, S, windows, spans, lower, upper, max_iter,
-           xtol, ftol, lambda0, cost_out, iterations_out, converged_out, w_out):
+def _local(flat: Array, flat_out: Array, offsets2: Array, axes: Array, sizes: Array, widths: Array,
+           win_nodes: Array, win_bary: Array, win_diff: Array, split: int, strides: Array,
+           selection: int, rounds: int, X: Array, P: Array, reference: Array, S: Array,
+           windows: Array, spans: Array, lower: Array, upper: Array, max_iter: int, xtol: float,
+           ftol: float, lambda0: float, cost_out: Array, iterations_out: Array,
+           converged_out: Array, w_out: Array) -> None:
     """LM on each query's window, then (interval rules) move the window one node towards s*
     and search again from s* clipped into it, until the window holds s*; w(s*) of the final
     window in the output components (``flat_out``) goes to ``w_out``."""

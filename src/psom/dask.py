@@ -20,6 +20,7 @@ from dataclasses import fields
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _validation as check
 from .errors import DTypeError, MetricError, ModelTypeError, ShapeError
@@ -32,7 +33,7 @@ _MODELS: OrderedDict = OrderedDict()
 _KEEP = 4
 
 
-def _dask():
+def _dask() -> tuple[Any, Any]:
     try:
         import dask
         import dask.array as da
@@ -41,7 +42,7 @@ def _dask():
     return dask, da
 
 
-def _model_from(payload):
+def _model_from(payload: tuple[str, str, dict, dict]) -> Any:
     token, cls, state, arrays = payload
     model = _MODELS.get(token)
     if model is None:
@@ -53,7 +54,8 @@ def _model_from(payload):
     return model
 
 
-def _complete_block(X, P, payload, options):
+def _complete_block(X: np.ndarray, P: np.ndarray | None, payload: tuple[str, str, dict, dict],
+                    options: dict[str, Any]) -> np.ndarray:
     """Complete one chunk and pack every field into one float64 block (B, d + m + d + 6)."""
     model = _model_from(payload)
     # Dask runs the blocks in parallel already: one thread per block unless asked otherwise
@@ -91,7 +93,7 @@ def _persist_with_progress(dask: Any, packed: Any) -> Any:
             return packed.persist()
 
 
-def _check_options(model, options: dict) -> None:
+def _check_options(model: Any, options: dict) -> None:
     """Fail now, not on a worker: search and multi-start options are validated, other
     keywords must be per-call options of ``model.complete`` (``s0`` is per query and so not
     supported)."""
@@ -112,8 +114,9 @@ def _real_dask_array(A: Any, name: str) -> Any:
     return A.astype(float)
 
 
-def complete(model, X, metric=None, *, weights=None, progress: bool = False,
-             **options) -> Completion:
+def complete(model: Any, X: Any, metric: Any = None, *,
+             weights: ArrayLike | None = None, progress: bool = False,
+             **options: Any) -> Completion:
     """Lazily complete a Dask array of queries, chunk by chunk.
 
     Parameters

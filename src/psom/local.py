@@ -30,8 +30,10 @@ derivative, which that loop therefore never moves.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _validation as check
 from .basis import SlidingLagrangeBasis
@@ -75,9 +77,9 @@ class LocalPSOM(PSOM):
     2.0
     """
 
-    def __init__(self, weights, nodes=None, *, subgrid: int | Sequence[int] = 3,
-                 selection: str = "auto", names: Sequence[str] | None = None,
-                 domain=None) -> None:
+    def __init__(self, weights: ArrayLike, nodes: str | Sequence[ArrayLike] | None = None, *,
+                 subgrid: int | Sequence[int] = 3, selection: str = "auto",
+                 names: Sequence[str] | None = None, domain: ArrayLike | None = None) -> None:
         super().__init__(weights, nodes, names=names, domain=domain)
         self.subgrid = _check_subgrid(subgrid, self.shape)
         self.selection = _check_selection(selection, self.subgrid)
@@ -90,7 +92,8 @@ class LocalPSOM(PSOM):
         self._window_offsets = local @ self._strides
 
     @classmethod
-    def from_function(cls, f: Callable[[np.ndarray], np.ndarray], ranges, shape, *,
+    def from_function(cls, f: Callable[[np.ndarray], np.ndarray],
+                      ranges: ArrayLike, shape: Sequence[int], *,
                       subgrid: int | Sequence[int] = 3, selection: str = "auto",
                       spacing: str = "equidistant",
                       names: Sequence[str] | None = None) -> "LocalPSOM":
@@ -140,7 +143,8 @@ class LocalPSOM(PSOM):
                        enumerate(zip(self.nodes, self.subgrid))], axis=1)
         return lo, hi
 
-    def _nearest_nodes(self, Xin: np.ndarray, Pin: np.ndarray, inputs, rank: int = 0) -> np.ndarray:
+    def _nearest_nodes(self, Xin: np.ndarray, Pin: np.ndarray, inputs: np.ndarray,
+                       rank: int = 0) -> np.ndarray:
         """Flat index (B,) of the rank-th nearest reference vector in the weighted input metric."""
         index, _ = ranked_nodes(self._flat[:, inputs], Xin, Pin, rank + 1)
         return index[:, rank]
@@ -150,14 +154,17 @@ class LocalPSOM(PSOM):
         s = np.stack([a[i] for a, i in zip(self.nodes, index.T)], axis=1)
         return s, index
 
-    def _ranked_starts(self, X, P, rank: int, opts: SearchOptions) -> np.ndarray:
+    def _ranked_starts(self, X: np.ndarray, P: np.ndarray, rank: int,
+                       opts: SearchOptions) -> np.ndarray:
         """Multi-start hook: the rank-th nearest node itself (the window is centred on it)."""
         inputs = searched_components(P)
         flat = self._nearest_nodes(np.nan_to_num(X[:, inputs]), P[:, inputs], inputs, rank)
         return self._node_coordinates(flat)[0]
 
     # ------------------------------------------------------------------ evaluation
-    def _evaluator(self, columns) -> "_LocalEvaluator":
+    # the window evaluator stands in for a ManifoldEvaluator wherever LocalPSOM evaluates
+    def _evaluator(self,  # type: ignore[override]
+                   columns: Sequence[int] | np.ndarray) -> "_LocalEvaluator":
         key = tuple(int(c) for c in columns)
         ev = self._evaluators.get(key)
         if ev is None:
@@ -166,7 +173,8 @@ class LocalPSOM(PSOM):
             ev = self._evaluators[key] = _LocalEvaluator(self, key)
         return ev
 
-    def _search(self, X, P, start, opts: SearchOptions, single: bool) -> Completion:
+    def _search(self, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
+                opts: SearchOptions, single: bool) -> Completion:
         """Batched search on per-query windows; interval rules re-select and continue."""
         inputs = searched_components(P)
         Xin, Pin = np.nan_to_num(X[:, inputs]), P[:, inputs]
@@ -229,7 +237,7 @@ class _LocalEvaluator:
     selects (so ``model(s)`` is the piecewise-polynomial L-PSOM manifold).
     """
 
-    def __init__(self, model: LocalPSOM, columns) -> None:
+    def __init__(self, model: LocalPSOM, columns: Sequence[int] | np.ndarray) -> None:
         self.columns = np.asarray(columns, dtype=np.intp)
         self.k = self.columns.size
         self.m = model.m
@@ -240,7 +248,7 @@ class _LocalEvaluator:
         self._select = model._windows_from_s
         self._size = self._offsets.size
 
-    def _contract(self, s: np.ndarray, starts, order: int) -> np.ndarray:
+    def _contract(self, s: np.ndarray, starts: np.ndarray | None, order: int) -> np.ndarray:
         """(B, C, k): every derivative multi-index up to ``order`` (as ``_multi_indices``)."""
         B, m = s.shape
         if starts is None:
@@ -248,7 +256,7 @@ class _LocalEvaluator:
         combos = _multi_indices(m, order)
         counts = np.array([[combo.count(v) for v in range(m)] for combo in combos])
         C = len(combos)
-        U = None
+        U: Any = None
         for v, basis in enumerate(self._bases):
             factor = basis(s[:, v], starts[:, v], order)[counts[:, v]]  # (C, B, n'_v)
             shape = (B, C) + (1,) * v + (basis.n,) + (1,) * (m - 1 - v)
@@ -258,16 +266,18 @@ class _LocalEvaluator:
         Wb = self._flat[first[:, None] + self._offsets[None, :]]  # (B, n'^m, k)
         return np.matmul(U.reshape(B, C, self._size), Wb)
 
-    def value(self, s: np.ndarray, starts=None) -> np.ndarray:
+    def value(self, s: np.ndarray, starts: np.ndarray | None = None) -> np.ndarray:
         """w(s): (B, m) -> (B, k)."""
         return self._contract(s, starts, 0)[:, 0, :]
 
-    def value_and_jacobian(self, s: np.ndarray, starts=None):
+    def value_and_jacobian(self, s: np.ndarray,
+                           starts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """w(s) (B, k) and dw/ds (B, k, m)."""
         out = self._contract(s, starts, 1)
         return out[:, 0, :], out[:, 1:, :].transpose(0, 2, 1)
 
-    def value_jacobian_hessian(self, s: np.ndarray, starts=None):
+    def value_jacobian_hessian(self, s: np.ndarray, starts: np.ndarray | None = None
+                               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """w(s) (B, k), Jacobian (B, k, m) and Hessian (B, k, m, m)."""
         out = self._contract(s, starts, 2)
         m = self.m
@@ -290,19 +300,20 @@ class _FrozenWindows:
         self.local = local
         self.m = local.m
 
-    def _split(self, s2: np.ndarray):
+    def _split(self, s2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return s2[:, :self.m], np.rint(s2[:, self.m:]).astype(np.intp)
 
     def value(self, s2: np.ndarray) -> np.ndarray:
         return self.local.value(*self._split(s2))
 
-    def value_and_jacobian(self, s2: np.ndarray):
+    def value_and_jacobian(self, s2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         w, J = self.local.value_and_jacobian(*self._split(s2))
         J2 = np.zeros(J.shape[:2] + (2 * self.m,))
         J2[:, :, :self.m] = J
         return w, J2
 
-    def value_jacobian_hessian(self, s2: np.ndarray):
+    def value_jacobian_hessian(self,
+                               s2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         w, J, H = self.local.value_jacobian_hessian(*self._split(s2))
         m = self.m
         J2 = np.zeros(J.shape[:2] + (2 * m,))
@@ -312,7 +323,7 @@ class _FrozenWindows:
         return w, J2, H2
 
 
-def _check_subgrid(subgrid, shape: tuple[int, ...]) -> tuple[int, ...]:
+def _check_subgrid(subgrid: int | Sequence[int], shape: tuple[int, ...]) -> tuple[int, ...]:
     items = [subgrid] if np.ndim(subgrid) == 0 else list(np.ravel(subgrid))
     if np.ndim(subgrid) > 1 or len(items) not in (1, len(shape)):
         raise NodeSetError(f"subgrid must be an int or {len(shape)} ints, got {subgrid!r}")

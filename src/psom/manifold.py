@@ -7,9 +7,11 @@ import threading
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _validation as check
 from . import _summary
@@ -20,15 +22,20 @@ from .nodes import chebyshev, equidistant, resolve_nodes
 from .search import (Completion, SearchOptions, assess, compiled_engine, levenberg_marquardt,
                      pinned_at_bounds, renamed_metric, searched_components, start_points,
                      worker_count)
+from ._typing import Components
 from .utils import single_threaded_blas
 
 if TYPE_CHECKING:
+    import os
+
+    from .compiled import PreparedCompletion
+    from .learning import Adaptation
     from .mapping import Mapping as PreparedMapping
 
 __all__ = ["PSOM"]
 
 
-def _check_domain(domain, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+def _check_domain(domain: ArrayLike | None, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """The (m, 2) working range, read-only; default the node box."""
     if domain is None:
         box = np.stack([lower, upper], axis=1)
@@ -134,8 +141,8 @@ class PSOM:
     0.25
     """
 
-    def __init__(self, weights, nodes=None, *, names: Sequence[str] | None = None,
-                 domain=None) -> None:
+    def __init__(self, weights: ArrayLike, nodes: str | Sequence[ArrayLike] | None = None, *,
+                 names: Sequence[str] | None = None, domain: ArrayLike | None = None) -> None:
         W = check.real_array(weights, "weights", budget="the reference vectors (weights)")
         if W.ndim < 2 or W.shape[-1] < 1:
             raise ShapeError(f"weights must have shape (n_1, ..., n_m, d) with m >= 1 and "
@@ -257,7 +264,8 @@ class PSOM:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_function(cls, f: Callable[[np.ndarray], np.ndarray], ranges, shape, *,
+    def from_function(cls, f: Callable[[np.ndarray], np.ndarray],
+                      ranges: ArrayLike, shape: Sequence[int], *,
                       spacing: str = "equidistant", names: Sequence[str] | None = None) -> "PSOM":
         """Build a PSOM by active sampling of ``f`` on a parameter grid.
 
@@ -311,7 +319,7 @@ class PSOM:
         return cls(W, axes, names=names, domain=ranges)
 
     # ------------------------------------------------------------------ evaluation
-    def _evaluator(self, columns) -> ManifoldEvaluator:
+    def _evaluator(self, columns: Sequence[int] | np.ndarray) -> ManifoldEvaluator:
         key = tuple(int(c) for c in columns)
         ev = self._evaluators.get(key)
         if ev is None:
@@ -320,21 +328,21 @@ class PSOM:
             ev = self._evaluators[key] = ManifoldEvaluator(self._bases, self.weights, key)
         return ev
 
-    def _columns(self, components) -> np.ndarray:
+    def _columns(self, components: Components) -> np.ndarray:
         if components is None:
             return np.arange(self.d)
-        items = [components] if isinstance(components, str) or np.ndim(components) == 0 \
+        items: list[Any] = [components] if isinstance(components, str) or np.ndim(components) == 0 \
             else list(np.asarray(components, dtype=object).ravel())
         return np.array([self._index(c) for c in items], dtype=np.intp)
 
-    def _index(self, c) -> int:
+    def _index(self, c: int | str | np.integer) -> int:
         if isinstance(c, str):
             if self.names is None or c not in self.names:
                 raise NameMismatchError(f"unknown component name {c!r}; known: {self.names}")
             return self.names.index(c)
         return check.integer(c, "component index", minimum=0, maximum=self.d - 1)
 
-    def _points(self, s) -> tuple[np.ndarray, tuple[int, ...]]:
+    def _points(self, s: ArrayLike) -> tuple[np.ndarray, tuple[int, ...]]:
         s = check.real_array(s, "parameter points s")
         if s.ndim == 0 or s.shape[-1] != self.m:
             raise ShapeError(f"parameter points must have shape (..., {self.m}), got {s.shape}")
@@ -342,7 +350,7 @@ class PSOM:
             raise NonFiniteError("parameter points hold NaN or infinity")
         return s.reshape(-1, self.m), s.shape[:-1]
 
-    def __call__(self, s, components=None) -> np.ndarray:
+    def __call__(self, s: ArrayLike, components: Components = None) -> np.ndarray:
         """w(s): ``s`` (..., m) to (..., k) for the requested components (all d by default)."""
         pts, lead = self._points(s)
         cols = self._columns(components)
@@ -350,7 +358,7 @@ class PSOM:
             return np.zeros(lead + (cols.size,))
         return self._evaluator(cols).value(pts).reshape(lead + (cols.size,))
 
-    def jacobian(self, s, components=None) -> np.ndarray:
+    def jacobian(self, s: ArrayLike, components: Components = None) -> np.ndarray:
         """dw/ds: ``s`` of shape (..., m) to (..., k, m)."""
         pts, lead = self._points(s)
         cols = self._columns(components)
@@ -358,7 +366,7 @@ class PSOM:
             return np.zeros(lead + (cols.size, self.m))
         return self._evaluator(cols).value_and_jacobian(pts)[1].reshape(lead + (cols.size, self.m))
 
-    def hessian(self, s, components=None) -> np.ndarray:
+    def hessian(self, s: ArrayLike, components: Components = None) -> np.ndarray:
         """d^2 w / ds ds: ``s`` of shape (..., m) to (..., k, m, m)."""
         pts, lead = self._points(s)
         cols = self._columns(components)
@@ -368,7 +376,8 @@ class PSOM:
         return H.reshape(lead + (cols.size, self.m, self.m))
 
     # ------------------------------------------------------------------ completion
-    def _query(self, x, weights) -> tuple[np.ndarray, np.ndarray, bool]:
+    def _query(self, x: ArrayLike | Mapping[str, ArrayLike],
+               weights: ArrayLike | None) -> tuple[np.ndarray, np.ndarray, bool]:
         if isinstance(x, Mapping):
             x = self._from_mapping(x)
         x = np.array(check.real_array(x, "x"))
@@ -417,8 +426,11 @@ class PSOM:
             x[..., self.names.index(k)] = a
         return x
 
-    def complete(self, x, metric=None, *, s0=None, bounds=None, restarts: int = 0,
-                 restart_tol: float = 1e-6, weights=None, **options) -> Completion:
+    def complete(self, x: ArrayLike | Mapping[str, ArrayLike], metric: ArrayLike | None = None,
+                 *, s0: ArrayLike | None = None,
+                 bounds: ArrayLike | Mapping[str, tuple[float, float]] | None = None,
+                 restarts: int = 0, restart_tol: float = 1e-6, weights: ArrayLike | None = None,
+                 **options: Any) -> Completion:
         """Associative completion (Eq. 4.4-4.13): fill in the unknown components of x.
 
         Parameters
@@ -466,7 +478,10 @@ class PSOM:
         metric = renamed_metric(metric, weights)
         return self._snapshot()._complete(x, metric, s0, bounds, restarts, restart_tol, options)
 
-    def _complete(self, x, metric, s0, bounds, restarts, restart_tol, options) -> Completion:
+    def _complete(self, x: ArrayLike | Mapping[str, ArrayLike], metric: ArrayLike | None,
+                  s0: ArrayLike | None,
+                  bounds: ArrayLike | Mapping[str, tuple[float, float]] | None,
+                  restarts: int, restart_tol: float, options: dict[str, Any]) -> Completion:
         X, P, single = self._query(x, metric)
         opts = self.search_options(bounds=bounds, **options)
         restarts, restart_tol = check.restart_options(restarts, restart_tol)
@@ -477,7 +492,7 @@ class PSOM:
             return complete_with_restarts(self, X, P, start, opts, single, restarts, restart_tol)
         return self._search(X, P, start, opts, single)
 
-    def _bounds_array(self, bounds) -> np.ndarray:
+    def _bounds_array(self, bounds: ArrayLike | Mapping[str, tuple[float, float]]) -> np.ndarray:
         """``bounds`` as an (m, 2) array; a mapping names parameter components."""
         if isinstance(bounds, Mapping):
             array = np.tile([-np.inf, np.inf], (self.m, 1))
@@ -519,7 +534,8 @@ class PSOM:
                                   f"{tuple(self.domain[v])}")
         return lower, upper
 
-    def _result(self, X, P, s, cost, its, conv, w, opts: SearchOptions, single: bool,
+    def _result(self, X: np.ndarray, P: np.ndarray, s: np.ndarray, cost: np.ndarray,
+                its: np.ndarray, conv: np.ndarray, w: np.ndarray, opts: SearchOptions, single: bool,
                 box: tuple[np.ndarray, np.ndarray]) -> Completion:
         """Assemble a Completion: inputs as given, the rest from w(s*), with each fate."""
         lower, upper = box
@@ -537,7 +553,7 @@ class PSOM:
         result = Completion(xout, s, w, cost, its, conv, extrap, residual, status)
         return result.single() if single else result
 
-    def _start_points(self, s0, B: int) -> np.ndarray:
+    def _start_points(self, s0: ArrayLike, B: int) -> np.ndarray:
         """Validate user start points of shape (m,) or (B, m); return them as (B, m)."""
         s0 = check.real_array(s0, "s0")
         if s0.shape not in ((self.m,), (B, self.m)):
@@ -546,15 +562,17 @@ class PSOM:
             raise NonFiniteError("s0 holds NaN or infinity")
         return np.array(np.broadcast_to(s0, (B, self.m)))
 
-    def _ranked_starts(self, X, P, rank: int, opts: SearchOptions) -> np.ndarray:
+    def _ranked_starts(self, X: np.ndarray, P: np.ndarray, rank: int,
+                       opts: SearchOptions) -> np.ndarray:
         """Start points at the rank-th nearest node, shifted inward (multi-start hook)."""
         inputs = searched_components(P)
         return start_points(self._flat[:, inputs], np.nan_to_num(X[:, inputs]), P[:, inputs],
                             self.nodes, border_shift=opts.border_shift, rank=rank,
                             engine=opts.engine)
 
-    def solutions(self, x, weights=None, *, max_solutions: int | None = None,
-                  tol: float = 1e-6, **options):
+    def solutions(self, x: ArrayLike | Mapping[str, ArrayLike], weights: ArrayLike | None = None,
+                  *, max_solutions: int | None = None, tol: float = 1e-6,
+                  **options: Any) -> Any:
         """All distinct compatible solutions of each query; see `psom.multistart.solutions`.
 
         Examples
@@ -568,7 +586,8 @@ class PSOM:
         return solutions(self._snapshot(), x, weights, max_solutions=max_solutions, tol=tol,
                          **options)
 
-    def _search(self, X, P, start, opts: SearchOptions, single: bool) -> Completion:
+    def _search(self, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
+                opts: SearchOptions, single: bool) -> Completion:
         """Start nodes (unless given), LM on the input columns, then all of w(s*)."""
         workers = worker_count(opts.workers)
         inputs = searched_components(P)
@@ -583,7 +602,7 @@ class PSOM:
             parts = np.array_split(np.arange(X.shape[0]), workers)
             serial = dataclasses.replace(opts, workers=1)
 
-            def run(i):
+            def run(i: np.ndarray) -> Completion:
                 return self._search(X[i], P[i], None if start is None else start[i], serial,
                                     False)
 
@@ -603,10 +622,12 @@ class PSOM:
                                          border_shift=opts.border_shift, engine=opts.engine)
         found = levenberg_marquardt(search_ev, Xin, Pin, start, spans, lower, upper, opts,
                                     output_ev, self.metric_weights[inputs])
+        assert found.w is not None  # the search had an output evaluator
         return self._result(X, P, found.s, found.cost, found.iterations, found.converged,
                             found.w, opts, single, (lower, upper))
 
-    def compiled_completion(self, inputs, options: SearchOptions, batch: int = 1):
+    def compiled_completion(self, inputs: Sequence[int] | np.ndarray, options: SearchOptions,
+                            batch: float = 1) -> PreparedCompletion | None:
         """The completion from the components ``inputs`` prepared for the compiled engine.
 
         A `psom.compiled.PreparedCompletion` (cached per component set and options
@@ -642,7 +663,7 @@ class PSOM:
         return prepared
 
     def mapping(self, inputs: Sequence[str], outputs: Sequence[str], *, strict: bool = False,
-                **options) -> "PreparedMapping":
+                **options: Any) -> "PreparedMapping":
         """A prepared mapping from values of ``inputs`` to ``outputs``: a [`psom.Mapping`][].
 
         It completes with the default metric on ``inputs``, the search options validated
@@ -665,14 +686,16 @@ class PSOM:
 
         return PreparedMapping(self, inputs, outputs, strict=strict, **options)
 
-    def search_options(self, *, bounds=None, **options) -> SearchOptions:
+    def search_options(self, *, bounds: ArrayLike | Mapping[str, tuple[float, float]] | None = None,
+                       **options: Any) -> SearchOptions:
         """Validated `SearchOptions` from keywords; ``bounds`` as for `complete`."""
         if bounds is not None:
             options["bounds"] = self._bounds_array(bounds)
         return SearchOptions(**options).validate()
 
     # ------------------------------------------------------------------ learning
-    def adapt(self, x, weights=None, *, rate, rule: str = "walter", **options):
+    def adapt(self, x: ArrayLike, weights: ArrayLike | None = None, *, rate: ArrayLike,
+              rule: str = "walter", **options: Any) -> Adaptation:
         """On-line supervised adaptation (Eq. 4.14), in place; see [`psom.learning.adapt`][].
 
         Examples
@@ -691,7 +714,7 @@ class PSOM:
         """Node locations a as an array of shape (n_1, ..., n_m, m)."""
         return np.stack(np.meshgrid(*self.nodes, indexing="ij"), axis=-1)
 
-    def save(self, path):
+    def save(self, path: str | os.PathLike) -> Path:
         """Write this model to one ``.npz`` file (no pickle); see [`psom.persistence.save`][].
 
         Examples

@@ -13,18 +13,24 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _validation as check
 from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMismatchError,
                      NonFiniteError, ShapeError)
-from .search import Status, worker_count
+from .search import Completion, Status, worker_count
+
+if TYPE_CHECKING:
+    from .compiled import PreparedCompletion
+    from .manifold import PSOM
 
 __all__ = ["Mapping"]
 
 
-def _check_components(model, names, role: str) -> list[int]:
+def _check_components(model: PSOM, names: Sequence[str | int], role: str) -> list[int]:
     if isinstance(names, (str, bytes)) or np.ndim(names) != 1:
         raise NameMismatchError(f"mapping {role} must be a sequence of component names "
                                 f"or indices, got {names!r}")
@@ -76,8 +82,8 @@ class Mapping:
     array([0.75])
     """
 
-    def __init__(self, model, inputs: Sequence, outputs: Sequence, *, strict: bool = False,
-                 **options) -> None:
+    def __init__(self, model: PSOM, inputs: Sequence[str | int], outputs: Sequence[str | int], *,
+                 strict: bool = False, **options: Any) -> None:
         self.model = model
         self._in = _check_components(model, inputs, "inputs")
         if isinstance(outputs, (str, bytes)) or np.ndim(outputs) != 1:
@@ -97,7 +103,7 @@ class Mapping:
         #: (weights, prepared completion, metric) of the weights last seen, replaced whole
         self._cache: tuple | None = None
 
-    def _state(self):
+    def _state(self) -> tuple[PreparedCompletion | None, np.ndarray]:
         """The prepared completion for the model's current weights (None: no compiled path)
         and the metric of the inputs."""
         # a snapshot: one set of weights for the whole preparation, even while the model
@@ -112,7 +118,8 @@ class Mapping:
             cache = self._cache = (model.weights, prepared, metric)
         return cache[1], cache[2]
 
-    def __call__(self, values, full_output: bool = False):
+    def __call__(self, values: ArrayLike,
+                 full_output: bool = False) -> np.ndarray | tuple[np.ndarray, Completion]:
         V = check.real_array(values, "mapping inputs")
         single = V.ndim == 1
         k = len(self._in)
@@ -135,12 +142,11 @@ class Mapping:
             rows = prepared.run(x, metric, parallel)
             out = rows.take(self._out, axis=1)  # a new C-contiguous array
             status = rows[:, prepared.width - 1]
-            result = None
         if status.any() and (self.strict or not full_output):
             self._report(status)
         if not full_output:
             return out[0] if single else out
-        if result is None:
+        if prepared is not None:  # the compiled path: no result yet
             return (out[0], prepared.completion(rows, True)) if single else \
                 (out, prepared.completion(rows, False))
         return (out[0], result.single()) if single else (out, result)

@@ -17,16 +17,21 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import MetricError, NameMismatchError, PSOMError, ShapeError
 from .search import Completion, SearchOptions, renamed_metric
 
+if TYPE_CHECKING:
+    from .manifold import PSOM
+
 __all__ = ["discomfort", "augment", "WeightSchedule", "complete_modulated"]
 
 
-def discomfort(theta, lo, hi) -> np.ndarray:
+def discomfort(theta: ArrayLike, lo: ArrayLike, hi: ArrayLike) -> np.ndarray:
     """The discomfort c(theta) = (2 (theta - theta_mid) / (theta_max - theta_min))^2 of Fig. 8.9.
 
     0 at the middle of the range [lo, hi], 1 at its limits.
@@ -43,7 +48,7 @@ def discomfort(theta, lo, hi) -> np.ndarray:
     return (2.0 * (theta - 0.5 * (lo + hi)) / (hi - lo)) ** 2
 
 
-def augment(model, functions: Mapping[str, Callable[[np.ndarray], np.ndarray]]):
+def augment(model: PSOM, functions: Mapping[str, Callable[[np.ndarray], np.ndarray]]) -> PSOM:
     """A copy of ``model`` whose embedding space holds extra components.
 
     Parameters
@@ -130,7 +135,8 @@ class WeightSchedule:
         return f"WeightSchedule({list(self.factors)})"
 
 
-def _auxiliary_weights(model, aux, X: np.ndarray) -> np.ndarray:
+def _auxiliary_weights(model: PSOM, aux: ArrayLike | Mapping[str, float],
+                       X: np.ndarray) -> np.ndarray:
     if isinstance(aux, Mapping):
         q = np.zeros(model.d)
         for name, value in aux.items():
@@ -150,9 +156,13 @@ def _auxiliary_weights(model, aux, X: np.ndarray) -> np.ndarray:
     return q
 
 
-def complete_modulated(model, x, metric=None, *, auxiliary,
-                       schedule: WeightSchedule | None = None, s0=None, stage_iter: int = 3,
-                       return_path: bool = False, weights=None, **options):
+def complete_modulated(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
+                       metric: ArrayLike | None = None, *,
+                       auxiliary: ArrayLike | Mapping[str, float],
+                       schedule: WeightSchedule | None = None, s0: ArrayLike | None = None,
+                       stage_iter: int = 3, return_path: bool = False,
+                       weights: ArrayLike | None = None,
+                       **options: Any) -> Any:
     """Completion with auxiliary goals whose weights decay to 0 (Sect. 6.2, 8.4).
 
     Parameters
@@ -220,16 +230,16 @@ def complete_modulated(model, x, metric=None, *, auxiliary,
         s = model._ranked_starts(X, P + schedule.factors[0] * q, 0, opts)
     else:
         s = model._start_points(s0, X.shape[0])
-    path = [s]
+    steps = [s]
     its = np.zeros(X.shape[0], dtype=np.intp)
     for t, factor in enumerate(schedule.factors):
         last = t == len(schedule) - 1
         stage_opts = dict(options) if last else {**options, "max_iter": int(stage_iter)}
-        result = model.complete(X, P + factor * q, s0=path[-1], **stage_opts)
+        result = model.complete(X, P + factor * q, s0=steps[-1], **stage_opts)
         its += result.iterations
-        path.append(result.s)
+        steps.append(result.s)
     final = dataclasses.replace(result, iterations=its)
-    path = np.stack(path)
+    path = np.stack(steps)
     if single:
         final, path = final.single(), path[:, 0]
     return (final, path) if return_path else final

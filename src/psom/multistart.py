@@ -22,18 +22,25 @@ searching from many start points at once and merging duplicates.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _validation as check
 from .search import Completion, SearchOptions, searched_components
+
+if TYPE_CHECKING:
+    from .manifold import PSOM
 
 __all__ = ["complete_with_restarts", "solutions"]
 
 
 
 
-def complete_with_restarts(model, X: np.ndarray, P: np.ndarray, start, opts: SearchOptions,
+def complete_with_restarts(model: PSOM, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
+                           opts: SearchOptions,
                            single: bool, restarts: int, restart_tol: float) -> Completion:
     """Complete, then restart the queries whose cost stays above ``restart_tol``.
 
@@ -94,7 +101,8 @@ def complete_with_restarts(model, X: np.ndarray, P: np.ndarray, start, opts: Sea
     return best.single() if single else best
 
 
-def _restart_sequence(model, X, P, start, opts: SearchOptions, restarts: int):
+def _restart_sequence(model: PSOM, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
+                      opts: SearchOptions, restarts: int) -> tuple[np.ndarray, np.ndarray]:
     """The next ``restarts`` distinct start points of each query, after its first start.
 
     Returns
@@ -107,13 +115,13 @@ def _restart_sequence(model, X, P, start, opts: SearchOptions, restarts: int):
     """
     plain = dataclasses.replace(opts, border_shift=False)
     ranks = min(restarts + 1, int(np.prod(model.shape)))
-    cand = [model._ranked_starts(X, P, 0, opts) if start is None else np.asarray(start)]
+    found = [model._ranked_starts(X, P, 0, opts) if start is None else np.asarray(start)]
     for r in range(ranks):
         if r or start is not None:
-            cand.append(model._ranked_starts(X, P, r, opts))
+            found.append(model._ranked_starts(X, P, r, opts))
         if opts.border_shift:
-            cand.append(model._ranked_starts(X, P, r, plain))
-    cand = np.stack(cand, axis=1)  # (B, C, m), column 0 = the first trial's start
+            found.append(model._ranked_starts(X, P, r, plain))
+    cand = np.stack(found, axis=1)  # (B, C, m), column 0 = the first trial's start
     tol = 1e-9 * model.node_spans
     B, C, m = cand.shape
     fresh = np.empty((B, C), dtype=bool)
@@ -129,7 +137,7 @@ def _restart_sequence(model, X, P, start, opts: SearchOptions, restarts: int):
     return seq, np.take_along_axis(fresh, order, axis=1)
 
 
-def _candidate_starts(model) -> np.ndarray:
+def _candidate_starts(model: PSOM) -> np.ndarray:
     """The nodes and the midpoints between neighbouring nodes, as (S, m) parameter points."""
     axes = []
     for a in model.nodes:
@@ -140,8 +148,10 @@ def _candidate_starts(model) -> np.ndarray:
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, model.m)
 
 
-def solutions(model, x, weights=None, *, max_solutions: int | None = None, tol: float = 1e-6,
-              starts: int = 64, merge_tol: float = 1e-3, **options):
+def solutions(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
+              weights: ArrayLike | None = None, *, max_solutions: int | None = None,
+              tol: float = 1e-6, starts: int = 64, merge_tol: float = 1e-3,
+              **options: Any) -> Any:
     """All distinct compatible solutions s* of each query (Sect. 6.1, Fig. 6.1b).
 
     Parameters

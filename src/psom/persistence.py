@@ -76,7 +76,7 @@ _ZIP_ERRORS = (zipfile.BadZipFile, OSError, EOFError, ValueError, KeyError, stru
 
 @dataclass(frozen=True)
 class _Codec:
-    cls: type
+    cls: type[Any]
     to_state: Callable[[Any], State]
     from_state: Callable[[dict, dict[str, np.ndarray]], object]
 

@@ -13,9 +13,11 @@ import os
 import warnings
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import ClassVar, NamedTuple
+from types import ModuleType
+from typing import Any, ClassVar, NamedTuple, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
 from . import _summary
@@ -30,6 +32,18 @@ __all__ = ["Completion", "SearchOptions", "SearchResult", "Status", "assess", "b
            "compiled_engine", "compiled_module", "levenberg_marquardt", "pinned_at_bounds",
            "ranked_nodes", "renamed_metric", "searched_components", "start_points",
            "worker_count"]
+
+
+class SearchedEvaluator(Protocol):
+    """What the NumPy search needs of the searched components' evaluator: a
+    `psom.evaluation.ManifoldEvaluator`, or LocalPSOM's window evaluator."""
+
+    def value(self, s: np.ndarray) -> np.ndarray: ...
+
+    def value_and_jacobian(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def value_jacobian_hessian(self,
+                               s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
 
 class SearchResult(NamedTuple):
@@ -221,7 +235,7 @@ class Completion:
         return Completion(**fields)
 
     @property
-    def success(self):
+    def success(self) -> Any:
         """True where the query matched: ``status == Status.MATCHED``."""
         return self.status == Status.MATCHED
 
@@ -230,11 +244,11 @@ class Completion:
         status = np.atleast_1d(self.status)
         return {st: int(np.count_nonzero(status == st)) for st in Status}
 
-    def __getitem__(self, index) -> "Completion":
+    def __getitem__(self, index: Any) -> "Completion":
         """Select queries: ``result[mask]`` or ``result[3:7]``."""
         return Completion(*(getattr(self, f)[index] for f in self.field_names))
 
-    def assign(self, index, other: "Completion") -> None:
+    def assign(self, index: Any, other: "Completion") -> None:
         """Overwrite the queries ``index`` of this batch with ``other`` (in place)."""
         for f in self.field_names:
             getattr(self, f)[index] = getattr(other, f)
@@ -287,7 +301,8 @@ def searched_components(P: np.ndarray) -> np.ndarray:
     return np.flatnonzero(np.any(P > 0, axis=0))
 
 
-def renamed_metric(metric, weights, stacklevel: int = 3):
+def renamed_metric(metric: ArrayLike | None, weights: ArrayLike | None,
+                   stacklevel: int = 3) -> ArrayLike | None:
     """The metric given as ``metric=`` or by its deprecated name ``weights=`` (warns)."""
     if weights is None:
         return metric
@@ -332,7 +347,7 @@ def pinned_at_bounds(s: np.ndarray, J: np.ndarray, r: np.ndarray, p: np.ndarray,
 
 def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray,
            reference: np.ndarray, domain: np.ndarray, residual_tol: float,
-           pinned: np.ndarray | None = None):
+           pinned: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The residual, status and extrapolation flag of finished searches (one rule for all).
 
     Parameters
@@ -371,7 +386,8 @@ def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray
     return residual, status, extrapolated
 
 
-def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *,
+def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
+                 axes: tuple[np.ndarray, ...] | list[np.ndarray], *,
                  border_shift: bool = True, rank: int = 0, engine: str = "numpy") -> np.ndarray:
     """Start locations: the node nearest in the weighted metric (Eq. 4.7), shifted inward.
 
@@ -402,10 +418,10 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *
                                                                   keepdims=True)
     exact = exact[:, 0]
     shape = tuple(a.size for a in axes)
-    index = np.unravel_index(best, shape)
-    s0 = np.stack([a[i] for a, i in zip(axes, index)], axis=1)
+    lattice_index = np.unravel_index(best, shape)
+    s0 = np.stack([a[i] for a, i in zip(axes, lattice_index)], axis=1)
     if border_shift:
-        for v, (a, i) in enumerate(zip(axes, index)):
+        for v, (a, i) in enumerate(zip(axes, lattice_index)):
             low, high = border_shifts(a)
             s0[(i == 0) & ~exact, v] += low
             s0[(i == a.size - 1) & ~exact, v] -= high
@@ -468,7 +484,9 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
     return index, np.maximum(nearest, 0.0)
 
 
-def _rank_far_targets(node_weights, x, p, count, engine, far, f):
+def _rank_far_targets(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: int,
+                      engine: str, far: np.ndarray,
+                      f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:func:`ranked_nodes` for a batch with targets whose squared distances overflow.
 
     Those (rare) queries are ranked in both engines alike: distances summed directly in
@@ -489,11 +507,11 @@ def _rank_far_targets(node_weights, x, p, count, engine, far, f):
     return index, dist
 
 
-def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarray,
+def levenberg_marquardt(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarray,
                         s0: np.ndarray, spans: np.ndarray, lower: np.ndarray,
                         upper: np.ndarray, options: SearchOptions,
                         output: ManifoldEvaluator | None = None,
-                        reference: np.ndarray | None = None):
+                        reference: np.ndarray | None = None) -> SearchResult:
     """Minimise E(s) for a batch of queries.
 
     Queries stream through a working set of ``options.chunk_size`` slots: a query
@@ -536,7 +554,9 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
     return result._replace(cost=result.cost * scale)
 
 
-def _numpy_search(evaluator, x, p, s0, spans, lower, upper, options, output):
+def _numpy_search(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarray, s0: np.ndarray,
+                  spans: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                  options: SearchOptions, output: ManifoldEvaluator | None) -> SearchResult:
     """The batched NumPy engine behind :func:`levenberg_marquardt`."""
     B, m = s0.shape
     full = options.hessian == "full"
@@ -612,7 +632,7 @@ def worker_count(workers: int) -> int:
         return os.cpu_count() or 1
 
 
-def _compiled_module(engine: str):
+def _compiled_module(engine: str) -> ModuleType | None:
     """`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) numba is missing."""
     if engine == "numpy":
         return None
@@ -625,7 +645,7 @@ def _compiled_module(engine: str):
     return compiled
 
 
-def compiled_module(options: SearchOptions):
+def compiled_module(options: SearchOptions) -> ModuleType | None:
     """`psom.compiled` when the options ask for a compiled search it implements
     (Gauss-Newton), else None; for searches that bring their own evaluation (LocalPSOM).
 
@@ -636,7 +656,7 @@ def compiled_module(options: SearchOptions):
     return _compiled_module(options.engine)
 
 
-def compiled_engine(evaluator, options: SearchOptions):
+def compiled_engine(evaluator: object, options: SearchOptions) -> ModuleType | None:
     """The `psom.compiled` module when it should run this search, else None.
 
     Raises ImportError or ValueError when ``options.engine == "compiled"`` cannot be met.
@@ -674,7 +694,8 @@ class _WorkingSet:
 
     _STATE = ("q", "x", "p", "exact", "s", "cost", "lam", "A", "g", "iterations")
 
-    def __init__(self, x, p, results: _Results, capacity: int, lambda0: float) -> None:
+    def __init__(self, x: np.ndarray, p: np.ndarray, results: _Results, capacity: int,
+                 lambda0: float) -> None:
         self._x, self._p, self._out, self._lambda0 = x, p, results, float(lambda0)
         with np.errstate(over="ignore"):  # cost at rounding level
             self._exact = COST_ROUNDING * np.sum(p * x * x, axis=1)
@@ -694,7 +715,8 @@ class _WorkingSet:
     def size(self) -> int:
         return self.q.size
 
-    def replace(self, leaving: np.ndarray, trial: np.ndarray | None = None):
+    def replace(self, leaving: np.ndarray,
+                trial: np.ndarray | None = None) -> np.ndarray | None:
         """Record the queries in the ``leaving`` slots and refill them with waiting ones.
 
         Slots that find no waiting query are dropped. ``trial`` (points about to be
@@ -725,7 +747,8 @@ class _WorkingSet:
         return trial
 
 
-def _take_final_steps(evaluator, x, p, out: _Results, chunk_size: int) -> None:
+def _take_final_steps(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarray, out: _Results,
+                      chunk_size: int) -> None:
     """Apply the unevaluated last steps where they do not raise the cost (in place)."""
     idx = np.flatnonzero(np.any(out.final_step != 0.0, axis=1))
     for lo in range(0, idx.size, chunk_size):
@@ -738,7 +761,8 @@ def _take_final_steps(evaluator, x, p, out: _Results, chunk_size: int) -> None:
         out.cost[i[better]] = new_cost[better]
 
 
-def _lm_step(A, g, lam, eye, s, lower, upper):
+def _lm_step(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray, s: np.ndarray,
+             lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """Solve (A + lambda max(|diag A|, floor)) delta = g for a stack of queries (Eq. 4.13).
 
     An axis that lies on a face of the search box and whose step points out of it is held
@@ -755,7 +779,7 @@ def _lm_step(A, g, lam, eye, s, lower, upper):
     return delta
 
 
-def _damped_solve(A, g, lam, eye):
+def _damped_solve(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray) -> np.ndarray:
     diag = np.abs(np.diagonal(A, axis1=1, axis2=2))
     floor = DAMPING_FLOOR * diag.max(axis=1, keepdims=True)
     M = A + (lam[:, None] * np.maximum(diag, floor))[:, :, None] * eye
@@ -765,14 +789,16 @@ def _damped_solve(A, g, lam, eye):
         return np.einsum("buv,bv->bu", np.linalg.pinv(M), g)
 
 
-def _derivatives(evaluator: ManifoldEvaluator, s: np.ndarray, full: bool):
+def _derivatives(evaluator: SearchedEvaluator, s: np.ndarray,
+                 full: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     if full:
         return evaluator.value_jacobian_hessian(s)
     w, J = evaluator.value_and_jacobian(s)
     return w, J, None
 
 
-def _normal_equations(J, H, r, p):
+def _normal_equations(J: np.ndarray, H: np.ndarray | None, r: np.ndarray,
+                      p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Gradient-side vector g = J^T P r and the (Gauss-Newton or full) Hessian A of E."""
     Jp = J * p[:, :, None]
     g = np.einsum("bkm,bk->bm", Jp, r)
