@@ -38,7 +38,7 @@ def test_mapping_answers_what_complete_answers(model, engine):
     values, result = ik(xy, full_output=True)
     want = model.complete(np.c_[np.full((300, 2), np.nan), xy], engine=engine)
     np.testing.assert_array_equal(values, want.x[:, [1, 0, 2]])
-    for field in want._fields:
+    for field in want.field_names:
         np.testing.assert_array_equal(getattr(result, field), getattr(want, field))
     np.testing.assert_allclose(values[:, [1, 0]], q, atol=1e-3)
     assert values.flags["C_CONTIGUOUS"]

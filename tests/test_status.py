@@ -64,7 +64,8 @@ def test_statuses_of_the_four_fates(engine):
     assert list(r.extrapolated) == [False, True, True, False]
     np.testing.assert_allclose(r.x[0, 0], 1.3, atol=1e-6)
     np.testing.assert_allclose(r.s[2], 2.2)  # pinned at the search-box face
-    np.testing.assert_allclose(r.residual, np.sqrt(r.cost / model.metric_weights[1]))
+    # one given component with the default metric: p span^2 = 1, residual = sqrt(E)
+    np.testing.assert_allclose(r.residual, np.sqrt(r.cost))
     capped = model.complete([np.nan, 1.69], engine=engine, max_iter=1, s0=[0.1])
     assert capped.status == Status.NOT_CONVERGED and not capped.converged
 
@@ -145,9 +146,9 @@ def test_a_match_reproduces_its_input_and_an_unreachable_target_never_matches(q,
     r = model.complete([np.nan, *target])
     on_manifold = abs(scale - 1.0) < 1e-9 and 0.0 <= q <= 1.5
     if r.status == Status.MATCHED:
-        p = model.metric_weights[1:]
-        weighted_rms = np.sqrt(np.sum(p * (r.w[1:] - target) ** 2) / np.sum(p))
-        np.testing.assert_allclose(weighted_rms, np.sqrt(2) * r.residual, rtol=1e-9, atol=1e-15)
+        spans = 1.0 / np.sqrt(model.metric_weights[1:])  # the default metric is span^-2
+        relative_rms = np.sqrt(np.mean(((r.w[1:] - target) / spans) ** 2))
+        np.testing.assert_allclose(relative_rms, np.sqrt(2) * r.residual, rtol=1e-9, atol=1e-15)
         assert r.residual <= psom.SearchOptions().residual_tol
         assert 0.0 - 0.05 * 1.5 <= r.s[0] <= 1.5 + 0.05 * 1.5
     # a point at distance |scale - 1| from the arc is off the manifold by that much
@@ -155,3 +156,25 @@ def test_a_match_reproduces_its_input_and_an_unreachable_target_never_matches(q,
         assert r.status != Status.MATCHED
     if on_manifold:
         assert r.status == Status.MATCHED
+
+
+def test_metric_rename_reaches_modulation_and_the_estimator(arm_model):
+    from psom.modulation import complete_modulated
+
+    X = np.array([0.7, np.nan, 0.5, 1.2])  # q1 = 0.7: the auxiliary goal's target
+    metric = [0, 0, 1.0, 1.0]
+    new = complete_modulated(arm_model, X, metric, auxiliary={"q1": 0.1})
+    with pytest.warns(DeprecationWarning, match="metric="):
+        old = complete_modulated(arm_model, X, weights=metric, auxiliary={"q1": 0.1})
+    np.testing.assert_array_equal(new.x, old.x)
+    sklearn = pytest.importorskip("sklearn")
+    assert sklearn
+    from psom.sklearn import PSOMRegressor
+
+    g = np.linspace(0.0, 1.0, 3)
+    Xg = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
+    reg = PSOMRegressor(grid_shape=(3, 3)).fit(Xg, Xg.sum(axis=1))
+    Z = [[0.25, np.nan, 1.0]]
+    with pytest.warns(DeprecationWarning, match="metric="):
+        old = reg.complete(Z, weights=[1.0, 0.0, 1.0])
+    np.testing.assert_array_equal(reg.complete(Z, [1.0, 0.0, 1.0]).x, old.x)

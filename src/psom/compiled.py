@@ -17,20 +17,33 @@ imported only when the compiled engine runs.
 
 from __future__ import annotations
 
+import math
 import weakref
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numba
 import numpy as np
+from numpy.typing import NDArray
 
 from .evaluation import ManifoldEvaluator
-from .search import DOMAIN_TOLERANCE, Completion, Status, border_shifts
+from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
+                    LAMBDA_MAX, LAMBDA_MIN, border_shifts)
+from .search import Completion, SearchResult, Status
+
+if TYPE_CHECKING:
+    from .basis import SlidingLagrangeBasis
+    from .search import SearchOptions
+
+#: The kernels' arrays (float64 or int64, C-contiguous); numba reads no annotation.
+Array: TypeAlias = NDArray[Any]
 
 __all__ = ["PreparedCompletion", "levenberg_marquardt", "local_search", "ranked_nodes",
            "supports"]
 
 
-def supports(evaluator, options) -> bool:
+def supports(evaluator: object, options: SearchOptions) -> bool:
     """Whether this engine can run the search (Gauss-Newton on a plain manifold evaluator)."""
     return type(evaluator) is ManifoldEvaluator and options.hessian == "gauss-newton"
 
@@ -50,7 +63,8 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
 
 def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarray,
                         s0: np.ndarray, spans: np.ndarray, lower: np.ndarray,
-                        upper: np.ndarray, options, output: ManifoldEvaluator | None = None):
+                        upper: np.ndarray, options: SearchOptions,
+                        output: ManifoldEvaluator | None = None) -> SearchResult:
     """Same contract as `psom.search.levenberg_marquardt` (Gauss-Newton only)."""
     if output is not None and not set(evaluator.columns.tolist()) <= set(output.columns.tolist()):
         raise ValueError("the output components must include the searched ones")
@@ -66,21 +80,23 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
         if len(searches) > 16:
             searches.clear()
         box = (_c(lower), _c(upper))
+        # the caller (psom.search.levenberg_marquardt) has scaled the metric: reference None
         found = output, PreparedCompletion(evaluator, evaluator if output is None else output,
                                            np.empty((0, evaluator.k)), _c(spans), box,
-                                           np.stack(box, axis=1), options, table)
+                                           np.stack(box, axis=1), options, table, None)
         searches[key] = found
     prepared = found[1]
     rows = prepared.run(_c(x), _c(p), s0=s0)
     d, m = prepared.d, prepared.m
     stats = rows[:, 2 * d + m:]
     w = None if output is None else np.ascontiguousarray(rows[:, d + m:2 * d + m])
-    return (np.ascontiguousarray(rows[:, d:d + m]), stats[:, 0].copy(),
-            stats[:, 1].astype(np.intp), stats[:, 2] != 0, w)
+    return SearchResult(np.ascontiguousarray(rows[:, d:d + m]), stats[:, 0].copy(),
+                        stats[:, 1].astype(np.intp), stats[:, 2] != 0, w)
 
 
 #: PreparedCompletion of levenberg_marquardt calls, per evaluator
 _prepared_searches: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
 
 class PreparedCompletion:
     """A completion with everything that does not depend on the query prepared once.
@@ -108,11 +124,17 @@ class PreparedCompletion:
     start_table : bool
         Tabulate w and the Jacobian at every default start point (their first
         evaluation is then a look-up; results are identical either way).
+    reference : ndarray, shape (k,), or None
+        The model's default metric of the searched components (Eq. 8.3): each query's
+        metric is divided by the power of two `psom.rules.metric_scale` for the
+        search, and the residual is `psom.rules.residuals`. None: the caller has
+        scaled the metric already (the residual and status are then not meaningful).
     """
 
     def __init__(self, search: ManifoldEvaluator, output: ManifoldEvaluator,
-                 node_weights: np.ndarray, spans: np.ndarray, box, domain: np.ndarray, options,
-                 start_table: bool) -> None:
+                 node_weights: np.ndarray, spans: np.ndarray,
+                 box: tuple[np.ndarray, np.ndarray], domain: np.ndarray, options: SearchOptions,
+                 start_table: bool, reference: np.ndarray | None) -> None:
         nodes, bary, diff, counts, split = _basis_tables(search)
         where = {int(c): i for i, c in enumerate(output.columns)}
         position = np.array([where[int(c)] for c in search.columns], dtype=np.int64)
@@ -123,16 +145,18 @@ class PreparedCompletion:
         self.start_table = start_w.shape[0] > 0
         scalars = [options.xtol, options.ftol, options.lambda0, options.residual_tol,
                    DOMAIN_TOLERANCE]
-        arrays = [nodes, bary, diff, search._w2, output._w2, coords, start_w, start_Jt,
-                  node_weights.T, shifts[:, 0], shifts[:, 1], spans, box[0], box[1],
-                  domain[:, 0], domain[:, 1]]
+        arrays = [nodes, bary, diff, search.packed_weights, output.packed_weights, coords,
+                  start_w, start_Jt, node_weights.T, shifts[:, 0], shifts[:, 1], spans, box[0],
+                  box[1], domain[:, 0], domain[:, 1],
+                  np.ones(self.k) if reference is None else reference]
         # the order of _complete's unpacking
         self._floats = np.concatenate([np.asarray(scalars, dtype=float)]
                                       + [np.ravel(a).astype(float) for a in arrays])
         self._ints = np.concatenate([
             np.array([self.m, nodes.shape[1], split, self.k, self.d, node_weights.shape[0],
                       search.g1.size, search.g2.size, start_w.shape[0], int(options.max_iter),
-                      int(bool(options.border_shift))], dtype=np.int64),
+                      int(bool(options.border_shift)), int(reference is not None)],
+                     dtype=np.int64),
             counts, position])
 
     @property
@@ -159,7 +183,7 @@ class PreparedCompletion:
             return out
         bounds = np.linspace(0, B, workers + 1).astype(int)
 
-        def part(i):
+        def part(i: int) -> None:
             lo, hi = bounds[i], bounds[i + 1]
             _complete(self._floats, self._ints, x[lo:hi], p if p.shape[0] == 1 else p[lo:hi],
                       out[lo:hi])
@@ -175,9 +199,12 @@ class PreparedCompletion:
         stats = rows[:, 2 * d + m:]
         if single:
             row = rows[0]
+            # one query's fields are scalars (as Completion.single gives them)
             return Completion(row[:d], row[d:d + m], row[d + m:2 * d + m], stats[0, 0],
-                              np.intp(stats[0, 1]), np.bool_(stats[0, 2] != 0),
-                              np.bool_(stats[0, 3] != 0), stats[0, 4], Status(int(stats[0, 5])))
+                              np.intp(stats[0, 1]),
+                              np.bool_(stats[0, 2] != 0),  # type: ignore[arg-type]
+                              np.bool_(stats[0, 3] != 0),  # type: ignore[arg-type]
+                              stats[0, 4], Status(int(stats[0, 5])))  # type: ignore[arg-type]
         return Completion(np.ascontiguousarray(rows[:, :d]),
                           np.ascontiguousarray(rows[:, d:d + m]),
                           np.ascontiguousarray(rows[:, d + m:2 * d + m]), stats[:, 0].copy(),
@@ -189,10 +216,13 @@ class PreparedCompletion:
 _SELECTIONS = {"centred": 0, "shift": 1, "lower": 2, "upper": 3}
 
 
-def local_search(node_weights: np.ndarray, output_weights: np.ndarray, window_bases,
+def local_search(node_weights: np.ndarray, output_weights: np.ndarray,
+                 window_bases: Sequence[SlidingLagrangeBasis],
                  window_offsets: np.ndarray, strides: np.ndarray, selection: str, rounds: int,
                  x: np.ndarray, p: np.ndarray, s0: np.ndarray, windows: np.ndarray,
-                 spans: np.ndarray, lower: np.ndarray, upper: np.ndarray, options):
+                 spans: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                 options: SearchOptions, reference: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The Local-PSOM search (psom.local) compiled: each query's window, LM and re-selection.
 
     Parameters
@@ -214,6 +244,9 @@ def local_search(node_weights: np.ndarray, output_weights: np.ndarray, window_ba
         First node of each query's window per axis.
     spans, lower, upper : ndarray, shape (m,)
     options : SearchOptions
+    reference : ndarray, shape (k,)
+        The default metric of the searched components: each query's metric is divided by
+        `psom.rules.metric_scale` for the search, as in `psom.search.levenberg_marquardt`.
 
     Returns
     -------
@@ -232,7 +265,7 @@ def local_search(node_weights: np.ndarray, output_weights: np.ndarray, window_ba
     for v, b in enumerate(window_bases):
         win_nodes[v, :b.count, :b.n] = b.window_nodes
         win_bary[v, :b.count, :b.n] = b.bary_weights
-        win_diff[v, :b.count, :b.n, :b.n] = b._derivative_maps[0]
+        win_diff[v, :b.count, :b.n, :b.n] = b.derivative_maps[0]
         axes[v, :b.nodes.size] = b.nodes
     sizes = np.array([b.nodes.size for b in window_bases], dtype=np.int64)
     N1 = int(np.prod(widths[:split]))
@@ -247,16 +280,17 @@ def local_search(node_weights: np.ndarray, output_weights: np.ndarray, window_ba
     w = np.empty((B, output_weights.shape[1]))
     _local(_c(node_weights), _c(output_weights), offsets2, axes, sizes, widths, win_nodes,
            win_bary, win_diff, split, strides.astype(np.int64), _SELECTIONS[selection], int(rounds),
-           _c(x), _c(p), s, windows, _c(spans), _c(lower), _c(upper), int(options.max_iter),
-           float(options.xtol), float(options.ftol), float(options.lambda0), cost, iterations,
-           converged, w)
+           _c(x), _c(p), _c(reference), s, windows, _c(spans), _c(lower), _c(upper),
+           int(options.max_iter), float(options.xtol), float(options.ftol),
+           float(options.lambda0), cost, iterations, converged, w)
     return s, windows.astype(np.intp), cost, iterations.astype(np.intp), converged, w
 
 
 _start_tables: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _start_table(evaluator: ManifoldEvaluator, border_shift: bool, build: bool):
+def _start_table(evaluator: ManifoldEvaluator, border_shift: bool,
+                 build: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """w and Jacobian at every node's default start point (Eq. 5.2 shift included).
 
     Most searches start there (`psom.search.start_points`), so a large batch
@@ -282,7 +316,7 @@ def _start_table(evaluator: ManifoldEvaluator, border_shift: bool, build: bool):
         grid = np.stack(np.meshgrid(*(coords[v, :counts[v]] for v in range(m)), indexing="ij"),
                         axis=-1).reshape(-1, m)
         w, Jt = np.empty((grid.shape[0], k)), np.empty((grid.shape[0], m, k))
-        _evaluate_all(nodes, bary, diff, counts, split, evaluator._w2, grid, w, Jt)
+        _evaluate_all(nodes, bary, diff, counts, split, evaluator.packed_weights, grid, w, Jt)
         tables[border_shift] = coords, w, Jt
     return tables[border_shift]
 
@@ -291,7 +325,8 @@ def _c(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=float)
 
 
-def _basis_tables(evaluator: ManifoldEvaluator):
+def _basis_tables(evaluator: ManifoldEvaluator
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """Per-axis nodes, barycentric weights and differentiation matrices, padded."""
     bases = evaluator.g1.bases + evaluator.g2.bases
     n_max = max(b.n for b in bases)
@@ -301,18 +336,18 @@ def _basis_tables(evaluator: ManifoldEvaluator):
     diff = np.zeros((m, n_max, n_max))
     for v, b in enumerate(bases):
         nodes[v, :b.n], bary[v, :b.n] = b.nodes, b.bary_weights
-        diff[v, :b.n, :b.n] = b._derivative_maps[0]
+        diff[v, :b.n, :b.n] = b.derivative_maps[0]
     counts = np.array([b.n for b in bases], dtype=np.int64)
     return nodes, bary, diff, counts, len(evaluator.g1.axes)
 
 
 _jit = numba.njit(cache=True, nogil=True)
 #: helpers called only from compiled code: no Python entry point to build (shorter compile)
-_inner = numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)
+_inner = numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)  # type: ignore[call-overload]
 
 
 @_jit
-def _rank(WT, X, P, index, dist_out):
+def _rank(WT: Array, X: Array, P: Array, index: Array, dist_out: Array) -> None:
     """The ``index.shape[1]`` nodes nearest to each query, nearest first."""
     N = WT.shape[1]
     count = index.shape[1]
@@ -334,7 +369,7 @@ def _rank(WT, X, P, index, dist_out):
 
 
 @_inner
-def _distances(WT, x, p, dist):
+def _distances(WT: Array, x: Array, p: Array, dist: Array) -> None:
     """dist[a] = sum_k p_k (x_k - w_ak)^2, summed directly in component order."""
     dist.fill(0.0)
     for kk in range(WT.shape[0]):
@@ -346,9 +381,24 @@ def _distances(WT, x, p, dist):
 
 
 @_inner
-def _axis_basis(t, nodes, bary, diff, counts, v, values, slopes):
-    """Barycentric values and first derivatives of axis v's Lagrange polynomials at t."""
+def _axis_basis(t: float, nodes: Array, bary: Array, diff: Array, counts: Array, v: int,
+                values: Array, slopes: Array) -> None:
+    """Barycentric values and first derivatives of axis v's Lagrange polynomials at t.
+
+    Outside the node box the product form instead, as `psom.basis.barycentric`.
+    """
     n = counts[v]
+    if t < nodes[v, 0] or t > nodes[v, n - 1]:
+        for j in range(n):
+            value = 1.0
+            first = 0.0
+            for i in range(n):
+                if i != j:
+                    value *= (t - nodes[v, i]) / (nodes[v, j] - nodes[v, i])
+                    first += 1.0 / (t - nodes[v, i])
+            values[v, j] = value
+            slopes[v, j] = value * first
+        return
     hit = -1
     total = 0.0
     for j in range(n):
@@ -379,7 +429,8 @@ def _axis_basis(t, nodes, bary, diff, counts, v, values, slopes):
 
 
 @_inner
-def _group_stack(first, count, counts, values, slopes, U, derivatives):
+def _group_stack(first: int, count: int, counts: Array, values: Array, slopes: Array, U: Array,
+                 derivatives: bool) -> int:
     """U[0, a] = H(a) over axes first..first+count-1 (C order), U[1 + u, a] = dH/ds_u.
 
     Built axis by axis as a growing outer product; returns the number of nodes.
@@ -409,7 +460,8 @@ def _group_stack(first, count, counts, values, slopes, U, derivatives):
 
 
 @_inner
-def _evaluate(s, nodes, bary, diff, counts, split, W, derivatives, scratch, w, Jt):
+def _evaluate(s: Array, nodes: Array, bary: Array, diff: Array, counts: Array, split: int, W: Array,
+              derivatives: bool, scratch: tuple, w: Array, Jt: Array) -> None:
     """w(s) (k,) and, with ``derivatives``, the transposed Jacobian Jt (m, k)."""
     values, slopes, U1, U2, R, R3 = scratch
     m = s.shape[0]
@@ -432,7 +484,7 @@ def _evaluate(s, nodes, bary, diff, counts, split, W, derivatives, scratch, w, J
 
 
 @numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
-def _dot(a, b):
+def _dot(a: Array, b: Array) -> float:
     """a . b, reassociated so that it vectorises."""
     acc = 0.0
     for i in range(a.shape[0]):
@@ -441,7 +493,7 @@ def _dot(a, b):
 
 
 @_inner
-def _scratch(m, n_max, split, N1, N2, k):
+def _scratch(m: int, n_max: int, split: int, N1: int, N2: int, k: int) -> tuple:
     """Work arrays of one query's evaluation (see `_evaluate`)."""
     C1, C2 = 1 + split, 1 + m - split
     R3 = np.empty((C2, k, N1))
@@ -450,14 +502,14 @@ def _scratch(m, n_max, split, N1, N2, k):
 
 
 @_inner
-def _copy(source, target):
+def _copy(source: Array, target: Array) -> None:
     """target[:] = source for 1-D arrays (slice assignment compiles far slower)."""
     for i in range(source.shape[0]):
         target[i] = source[i]
 
 
 @_inner
-def _cost(x, p, w):
+def _cost(x: Array, p: Array, w: Array) -> float:
     total = 0.0
     for kk in range(x.shape[0]):
         r = x[kk] - w[kk]
@@ -466,7 +518,7 @@ def _cost(x, p, w):
 
 
 @_inner
-def _normal_equations(x, p, w, Jt, A, g):
+def _normal_equations(x: Array, p: Array, w: Array, Jt: Array, A: Array, g: Array) -> None:
     """g = J^T P r and the Gauss-Newton matrix A = J^T P J."""
     m, k = Jt.shape
     for u in range(m):
@@ -483,7 +535,7 @@ def _normal_equations(x, p, w, Jt, A, g):
 
 
 @_jit
-def _lm_step(A, g, lam, M, delta):
+def _lm_step(A: Array, g: Array, lam: float, M: Array, delta: Array) -> None:
     """Solve (A + lam max(|diag A|, floor)) delta = g by LU with partial pivoting.
 
     The damped matrix is positive definite unless the damping underflows where A has
@@ -494,7 +546,7 @@ def _lm_step(A, g, lam, M, delta):
     largest = 0.0
     for u in range(m):
         largest = max(largest, abs(A[u, u]))
-    floor = 1e-12 * max(largest, 1e-300)
+    floor = DAMPING_FLOOR * largest
     _damped(A, lam, floor, M)
     _copy(g, delta)
     null = np.zeros(m, dtype=np.bool_)
@@ -526,7 +578,25 @@ def _lm_step(A, g, lam, M, delta):
 
 
 @_inner
-def _damped(A, lam, floor, M):
+def _hold_on_faces(A: Array, g: Array, lam: float, M: Array, delta: Array, s: Array, lower: Array,
+                   upper: Array, A_free: Array, g_free: Array, held: Array) -> None:
+    """The step again with the axes held on a box face (`psom.rules.held_axes`)."""
+    m = s.shape[0]
+    any_held = False
+    for v in range(m):
+        held[v] = (s[v] <= lower[v] and delta[v] < 0.0) or (s[v] >= upper[v] and delta[v] > 0.0)
+        any_held = any_held or held[v]
+    if not any_held:
+        return
+    for u in range(m):
+        g_free[u] = 0.0 if held[u] else g[u]
+        for v in range(m):
+            A_free[u, v] = 0.0 if (u != v and (held[u] or held[v])) else A[u, v]
+    _lm_step(A_free, g_free, lam, M, delta)
+
+
+@_inner
+def _damped(A: Array, lam: float, floor: float, M: Array) -> None:
     """M = A + lam max(|diag A|, floor) I."""
     m = A.shape[0]
     for u in range(m):
@@ -536,7 +606,8 @@ def _damped(A, lam, floor, M):
 
 
 @_jit
-def _evaluate_all(nodes, bary, diff, counts, split, W, S, w_out, Jt_out):
+def _evaluate_all(nodes: Array, bary: Array, diff: Array, counts: Array, split: int, W: Array,
+                  S: Array, w_out: Array, Jt_out: Array) -> None:
     """w (B, k) and Jt (B, m, k) at each row of S."""
     B, m = S.shape
     N1 = 1
@@ -548,7 +619,7 @@ def _evaluate_all(nodes, bary, diff, counts, split, W, S, w_out, Jt_out):
 
 
 @_inner
-def _table_row(s, coords, counts, size):
+def _table_row(s: Array, coords: Array, counts: Array, size: int) -> int:
     """Row of the start table whose point is exactly s, or -1."""
     if size == 0:
         return -1
@@ -566,27 +637,31 @@ def _table_row(s, coords, counts, size):
 
 
 @_inner
-def _workspace(m, n_max, split, N1, N2, k, d):
+def _workspace(m: int, n_max: int, split: int, N1: int, N2: int, k: int, d: int) -> tuple:
     """Scratch of one query's search: two evaluation scratches (searched / output
-    components) and the LM state arrays."""
+    components), the LM state arrays, the held-axes step's and the scaled metric."""
     return (_scratch(m, n_max, split, N1, N2, k), _scratch(m, n_max, split, N1, N2, d),
             np.empty(k), np.empty(d), np.empty((m, k)), np.empty((m, m)), np.empty(m),
-            np.empty((m, m)), np.empty(m), np.empty(m))
+            np.empty((m, m)), np.empty(m), np.empty(m), np.empty((m, m)), np.empty(m),
+            np.zeros(m, dtype=np.bool_), np.empty(k))
 
 
 @_inner
-def _lm_query(x, p, s, nodes, bary, diff, counts, split, W, W_out, position, starts, spans,
-              lower, upper, max_iter, xtol, ftol, lambda0, work, with_output):
+def _lm_query(x: Array, p: Array, s: Array, nodes: Array, bary: Array, diff: Array, counts: Array,
+              split: int, W: Array, W_out: Array, position: Array, starts: tuple, spans: Array,
+              lower: Array, upper: Array, max_iter: int, xtol: float, ftol: float, lambda0: float,
+              work: tuple, with_output: bool) -> tuple[float, int, bool]:
     """Levenberg-Marquardt for one query from s (in place). Returns (cost, iterations,
     converged); with ``with_output``, w(s*) in the output components ends in ``work[3]``."""
     coords, start_w, start_Jt = starts
-    scratch, scratch_out, w, w_full, Jt, A, g, M, delta, trial = work
+    scratch, scratch_out, w, w_full, Jt, A, g, M, delta, trial = work[:10]
+    A_free, g_free, held = work[10], work[11], work[12]
     m = s.shape[0]
     k = x.shape[0]
     exact = 0.0
     for kk in range(k):
         exact += p[kk] * x[kk] * x[kk]
-    exact = 1e-30 * (1.0 + exact)
+    exact = COST_ROUNDING * exact
     row = _table_row(s, coords, counts, start_w.shape[0])
     if row >= 0:
         _copy(start_w[row], w)
@@ -597,11 +672,13 @@ def _lm_query(x, p, s, nodes, bary, diff, counts, split, W, W_out, position, sta
     _normal_equations(x, p, w, Jt, A, g)
     lam = lambda0
     its = 0
-    done = cost <= exact
-    converged = done
+    converged = np.isfinite(cost) and cost <= exact
+    # a start whose cost overflows: nothing to descend from, the query stops there
+    done = converged or not np.isfinite(cost)
     output_ready = False
     while not done and its < max_iter:
         _lm_step(A, g, lam, M, delta)
+        _hold_on_faces(A, g, lam, M, delta, s, lower, upper, A_free, g_free, held)
         moved = 0.0
         for v in range(m):
             trial[v] = min(max(s[v] + delta[v], lower[v]), upper[v])
@@ -629,17 +706,34 @@ def _lm_query(x, p, s, nodes, bary, diff, counts, split, W, W_out, position, sta
             _copy(trial, s)
             cost = trial_cost
             _normal_equations(x, p, w, Jt, A, g)
-            lam = max(lam / 10.0, 1e-15)
+            lam = max(lam / LAMBDA_FACTOR, LAMBDA_MIN)
             converged = cost <= exact or moved < xtol or gain <= ftol * trial_cost
         else:
-            lam *= 10.0
+            lam *= LAMBDA_FACTOR
             # the damping has turned the step into a vanishing gradient step
-            converged = lam > 1e12
+            converged = lam > LAMBDA_MAX
         done = converged
     if with_output and not output_ready:
         _evaluate(s, nodes, bary, diff, counts, split, W_out, False, scratch_out, w_full, Jt)
     return cost, its, converged
 
+
+@_inner
+def _metric_scale(p: Array, reference: Array) -> float:
+    """psom.rules.metric_scale of one query: 2^e close to max_k p_k / reference_k, else 1."""
+    ratio = 0.0
+    for kk in range(p.shape[0]):
+        ratio = max(ratio, p[kk] / reference[kk])
+    if not (np.isfinite(ratio) and ratio > 0.0):
+        return 1.0
+    return math.ldexp(1.0, math.frexp(ratio)[1] - 1)
+
+
+@_inner
+def _scaled(p: Array, scale: float, out: Array) -> None:
+    """out = p / scale: the metric the search sees."""
+    for kk in range(p.shape[0]):
+        out[kk] = p[kk] / scale
 
 
 _MATCHED, _EXTRAPOLATED = int(Status.MATCHED), int(Status.EXTRAPOLATED)
@@ -647,20 +741,20 @@ _NEAREST, _NOT_CONVERGED = int(Status.NEAREST), int(Status.NOT_CONVERGED)
 
 
 @_inner
-def _take(F, offset, size):
+def _take(F: Array, offset: int, size: int) -> tuple[Array, int]:
     return F[offset:offset + size], offset + size
 
 
 @_jit
-def _complete(F, I, X, P, R):
+def _complete(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
     """Start, search, output and fate of every query; the buffers of PreparedCompletion.
 
     Row b of R: x (d; the given value where p > 0, else w), s* (m), w(s*) (d), cost,
     iterations, converged, extrapolated, residual, status.
     """
     m, n_max, split, k, d, N, N1, N2, T = I[0], I[1], I[2], I[3], I[4], I[5], I[6], I[7], I[8]
-    max_iter, border_shift = I[9], I[10] != 0
-    counts, position = I[11:11 + m], I[11 + m:11 + m + k]
+    max_iter, border_shift, scale_metric = I[9], I[10] != 0, I[11] != 0
+    counts, position = I[12:12 + m], I[12 + m:12 + m + k]
     xtol, ftol, lambda0, residual_tol, domain_tol = F[0], F[1], F[2], F[3], F[4]
     o = 5
     nodes, o = _take(F, o, m * n_max)
@@ -679,31 +773,37 @@ def _complete(F, I, X, P, R):
     upper, o = _take(F, o, m)
     dom_lo, o = _take(F, o, m)
     dom_hi, o = _take(F, o, m)
+    reference, o = _take(F, o, k)
     nodes, bary = nodes.reshape((m, n_max)), bary.reshape((m, n_max))
     diff = diff.reshape((m, n_max, n_max))
     W, W_out = W.reshape((N2, k * N1)), W_out.reshape((N2, d * N1))
     starts = (coords.reshape((m, n_max)), start_w.reshape((T, k)), start_Jt.reshape((T, m, k)))
     WT = WT.reshape((k, N))
     work = _workspace(m, n_max, split, N1, N2, k, d)
-    scratch, w, w_full, Jt = work[0], work[2], work[3], work[4]
+    scratch, w, w_full, Jt, ps = work[0], work[2], work[3], work[4], work[13]
     dist = np.empty(N)
+    pf = np.empty(k)
     s = np.empty(m)
     shared = P.shape[0] == 1
     for b in range(X.shape[0]):
         x, p = X[b], P[0] if shared else P[b]
-        weight = 0.0
-        for kk in range(k):
-            weight += p[kk]
+        # the search sees the metric divided by a power of two (psom.rules.metric_scale)
+        scale = _metric_scale(p, reference) if scale_metric else 1.0
+        _scaled(p, scale, ps)
         if N == 0:  # no node weights: the start points are given in the rows
             for v in range(m):
                 s[v] = min(max(R[b, d + v], lower[v]), upper[v])
         else:
-            _start(WT, x, p, nodes, counts, low, high, border_shift, lower, upper, dist, s)
-        cost, its, converged = _lm_query(x, p, s, nodes, bary, diff, counts, split, W, W_out,
+            _start(WT, x, p, nodes, counts, low, high, border_shift, lower, upper, dist, pf, s)
+        cost, its, converged = _lm_query(x, ps, s, nodes, bary, diff, counts, split, W, W_out,
                                          position, starts, spans, lower, upper, max_iter, xtol,
                                          ftol, lambda0, work, True)
-        # the fate (psom.search.assess, pinned_at_bounds)
-        residual = np.sqrt(cost / weight)
+        cost *= scale
+        # the fate (psom.search.assess, pinned_at_bounds); the residual of psom.rules.residuals
+        weight = 0.0
+        for kk in range(k):
+            weight += ps[kk] / reference[kk]
+        residual = np.sqrt((cost / scale) / weight)
         extrapolated = False
         on_face = False
         finite = True
@@ -742,18 +842,33 @@ def _complete(F, I, X, P, R):
 
 
 @_inner
-def _start(WT, x, p, nodes, counts, low, high, border_shift, lower, upper, dist, s):
+def _start(WT: Array, x: Array, p: Array, nodes: Array, counts: Array, low: Array, high: Array,
+           border_shift: bool, lower: Array, upper: Array, dist: Array, pf: Array,
+           s: Array) -> None:
     """The nearest node (ties to the lower index), shifted off the border unless the query
-    matches it, in the search box (psom.search.start_points)."""
-    _distances(WT, x, p, dist)
+    matches it, in the search box (psom.search.start_points).
+
+    A target whose squared distances would overflow is ranked in the metric p / f^2
+    (psom.rules.distance_scale); ``pf`` is scratch for it."""
+    size = 0.0
+    for kk in range(x.shape[0]):
+        size = max(size, np.sqrt(p[kk]) * abs(x[kk]))
+    f = 1.0
+    if np.isfinite(size):
+        exponent = math.frexp(size)[1]
+        if exponent > 500:
+            f = math.ldexp(1.0, exponent)
+    for kk in range(x.shape[0]):
+        pf[kk] = p[kk] / f / f
+    _distances(WT, x, pf, dist)
     best = 0
     for a in range(1, dist.shape[0]):
         if dist[a] < dist[best]:
             best = a
-    size = 0.0
+    total = 0.0
     for kk in range(x.shape[0]):
-        size += p[kk] * x[kk] * x[kk]
-    exact = dist[best] <= 1e-13 * (1.0 + size)
+        total += pf[kk] * x[kk] * x[kk]
+    exact = dist[best] * f * f / f / f <= EXACT_START * total
     rest = best
     for v in range(s.shape[0] - 1, -1, -1):
         digit = rest % counts[v]
@@ -768,8 +883,9 @@ def _start(WT, x, p, nodes, counts, low, high, border_shift, lower, upper, dist,
 
 
 @_inner
-def _pinned(x, p, s, w_full, position, lower, upper, xtol, nodes, bary, diff, counts, split, W,
-            scratch, w, Jt):
+def _pinned(x: Array, p: Array, s: Array, w_full: Array, position: Array, lower: Array,
+            upper: Array, xtol: float, nodes: Array, bary: Array, diff: Array, counts: Array,
+            split: int, W: Array, scratch: tuple, w: Array, Jt: Array) -> bool:
     """Whether a face of the search box stopped the search (psom.search.pinned_at_bounds)."""
     _evaluate(s, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
     for v in range(s.shape[0]):
@@ -793,7 +909,7 @@ def _pinned(x, p, s, w_full, position, lower, upper, xtol, nodes, bary, diff, co
 
 
 @_inner
-def _window_start(t, axis, n, width, selection):
+def _window_start(t: float, axis: Array, n: int, width: int, selection: int) -> int:
     """First node of the window that the selection rule assigns to t on one axis
     (LocalPSOM._windows_from_s)."""
     if selection == 0:  # centred on the nearest node
@@ -819,8 +935,9 @@ def _window_start(t, axis, n, width, selection):
 
 
 @_inner
-def _load_window(window, widths, strides, win_nodes, win_bary, win_diff, flat, offsets2, nodes,
-                 bary, diff, W):
+def _load_window(window: Array, widths: Array, strides: Array, win_nodes: Array, win_bary: Array,
+                 win_diff: Array, flat: Array, offsets2: Array, nodes: Array, bary: Array,
+                 diff: Array, W: Array) -> None:
     """The basis tables (nodes, bary, diff) and the weights W (N2, k N1) of one window."""
     N2, N1 = offsets2.shape
     first = 0
@@ -838,9 +955,12 @@ def _load_window(window, widths, strides, win_nodes, win_bary, win_diff, flat, o
 
 
 @_jit
-def _local(flat, flat_out, offsets2, axes, sizes, widths, win_nodes, win_bary, win_diff, split,
-           strides, selection, rounds, X, P, S, windows, spans, lower, upper, max_iter, xtol,
-           ftol, lambda0, cost_out, iterations_out, converged_out, w_out):
+def _local(flat: Array, flat_out: Array, offsets2: Array, axes: Array, sizes: Array, widths: Array,
+           win_nodes: Array, win_bary: Array, win_diff: Array, split: int, strides: Array,
+           selection: int, rounds: int, X: Array, P: Array, reference: Array, S: Array,
+           windows: Array, spans: Array, lower: Array, upper: Array, max_iter: int, xtol: float,
+           ftol: float, lambda0: float, cost_out: Array, iterations_out: Array,
+           converged_out: Array, w_out: Array) -> None:
     """LM on each query's window, then (interval rules) move the window one node towards s*
     and search again from s* clipped into it, until the window holds s*; w(s*) of the final
     window in the output components (``flat_out``) goes to ``w_out``."""
@@ -859,7 +979,10 @@ def _local(flat, flat_out, offsets2, axes, sizes, widths, win_nodes, win_bary, w
     scratch_out = _scratch(m, n_max, split, N1, N2, d)
     s = np.empty(m)
     window = np.empty(m, dtype=np.int64)
+    ps = work[13]
     for b in range(B):
+        scale = _metric_scale(P[b], reference)
+        _scaled(P[b], scale, ps)
         _copy(S[b], s)
         for v in range(m):
             window[v] = windows[b, v]
@@ -872,7 +995,7 @@ def _local(flat, flat_out, offsets2, axes, sizes, widths, win_nodes, win_bary, w
                          nodes, bary, diff, W)
             for v in range(m):
                 s[v] = min(max(s[v], lower[v]), upper[v])
-            cost, round_its, converged = _lm_query(X[b], P[b], s, nodes, bary, diff, widths,
+            cost, round_its, converged = _lm_query(X[b], ps, s, nodes, bary, diff, widths,
                                                    split, W, W, position, starts, spans, lower,
                                                    upper, max_iter, xtol, ftol, lambda0, work,
                                                    False)
@@ -900,6 +1023,6 @@ def _local(flat, flat_out, offsets2, axes, sizes, widths, win_nodes, win_bary, w
         _copy(s, S[b])
         for v in range(m):
             windows[b, v] = window[v]
-        cost_out[b] = cost
+        cost_out[b] = cost * scale
         iterations_out[b] = its
         converged_out[b] = converged and settled

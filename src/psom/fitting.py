@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import _validation as check
 from .basis import LagrangeBasis
 from .errors import NodeSetError, NonFiniteError, PSOMError, ShapeError
-from .learning import tensor_basis
+from .utils import tensor_basis
 from .manifold import PSOM
 from .nodes import chebyshev, equidistant, resolve_nodes
 

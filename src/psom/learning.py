@@ -27,37 +27,14 @@ from .errors import NonFiniteError, OptionError, PSOMError, ShapeError
 from .evaluation import ManifoldEvaluator
 from .manifold import PSOM
 from .nodes import resolve_nodes
-from .search import SearchOptions, levenberg_marquardt, start_points
+from .search import SearchOptions, levenberg_marquardt, searched_components, start_points
+from .utils import lattice_coordinates, squared_distances, tensor_basis
 
 if TYPE_CHECKING:
     from .basis import LagrangeBasis
 
 __all__ = ["SelfOrganized", "Adaptation", "self_organize", "adapt", "lattice_coordinates",
            "tensor_basis"]
-
-
-def lattice_coordinates(shape: Iterable[int]) -> NDArray[np.intp]:
-    """Integer lattice indices of all nodes in C order: shape (N, m).
-
-    Examples
-    --------
-    >>> lattice_coordinates((2, 2))
-    array([[0, 0],
-           [0, 1],
-           [1, 0],
-           [1, 1]])
-    """
-    shape = tuple(int(n) for n in shape)
-    return np.stack(np.unravel_index(np.arange(int(np.prod(shape))), shape), axis=1)
-
-
-def tensor_basis(bases: Sequence[LagrangeBasis], s: ArrayLike) -> NDArray[np.float64]:
-    """H(a, s) = prod_v l_{a_v}(s_v) for all nodes a: ``s`` (B, m) -> (B, N) in C order."""
-    s = np.atleast_2d(s)
-    H = np.ones((s.shape[0], 1))
-    for v, b in enumerate(bases):
-        H = (H[:, :, None] * b(s[:, v], 0)[0][:, None, :]).reshape(s.shape[0], -1)
-    return H
 
 
 def _check_data(X: ArrayLike, name: str = "X") -> NDArray[np.float64]:
@@ -118,11 +95,6 @@ class SelfOrganized:
 def _mean_distance(sq_dist: np.ndarray, winners: np.ndarray) -> float:
     """Mean distance of each sample to its winner, from the (samples, nodes) squared table."""
     return float(np.mean(np.sqrt(sq_dist[np.arange(sq_dist.shape[0]), winners])))
-
-
-def _sq_distances(X: np.ndarray, W: np.ndarray) -> NDArray[np.float64]:
-    d = np.sum(X * X, axis=1)[:, None] - 2.0 * (X @ W.T) + np.sum(W * W, axis=1)[None, :]
-    return np.maximum(d, 0.0)
 
 
 def _initial_weights(X: np.ndarray, shape: tuple[int, ...], init: str,
@@ -233,7 +205,7 @@ def self_organize(X: ArrayLike, shape: int | Sequence[int], *,
     bar = progress_bar(steps, enabled=progress, desc="self-organize", unit="step")
     if method == "batch":
         for t in range(steps):
-            dist = _sq_distances(X, W)
+            dist = squared_distances(X, W)
             win = np.argmin(dist, axis=1)
             history.append(_mean_distance(dist, win))
             h = np.exp(-lat_sq[:, win] / (2.0 * sig[t] ** 2))  # (nodes, samples)
@@ -250,7 +222,7 @@ def self_organize(X: ArrayLike, shape: int | Sequence[int], *,
         for t, j in enumerate(order):
             if t % X.shape[0] == 0:
                 # Once per pass: the full distance table costs as much as one batch step.
-                dist = _sq_distances(X, W)
+                dist = squared_distances(X, W)
                 history.append(_mean_distance(dist, np.argmin(dist, axis=1)))
                 bar.update(min(X.shape[0], steps - t))
             x = X[j]
@@ -259,7 +231,7 @@ def self_organize(X: ArrayLike, shape: int | Sequence[int], *,
             W += h[:, None] * (x - W)
             Wsq = np.sum(W * W, axis=1)
     bar.close()
-    dist = _sq_distances(X, W)
+    dist = squared_distances(X, W)
     win = np.argmin(dist, axis=1)
     qe = _mean_distance(dist, win)
     history.append(qe)
@@ -363,20 +335,23 @@ def adapt(model: PSOM, x: ArrayLike, weights: ArrayLike | None = None, *, rate: 
     array([1., 0., 1.])
     """
     check.choice(rule, "rule", ("walter", "ritter"))
+    with model._update_lock:  # concurrent adaptations of one model apply one after another
+        return _adapt_locked(model, x, weights, rate, rule, progress, options)
+
+
+def _adapt_locked(model: PSOM, x: Any, weights: Any, rate: Any, rule: str, progress: bool,
+                  options: dict) -> "Adaptation":
     X, P, single = model._query(x, weights)
     B, d = X.shape
     R = _rates(rate, B, d)
     opts = SearchOptions(**options).validate()
     known = ~np.isnan(X)
     Xz = np.where(known, X, 0.0)
-    inputs = np.flatnonzero(np.any(P > 0, axis=0))
+    inputs = searched_components(P)
     Pin = P[:, inputs]
-    spans = model._upper - model._lower
-    if opts.margin is None:
-        lower, upper = np.full(model.m, -np.inf), np.full(model.m, np.inf)
-    else:
-        lower, upper = model._lower - opts.margin * spans, model._upper + opts.margin * spans
-    W = model._flat.copy()
+    spans = model.node_spans
+    lower, upper = model.search_box(opts)
+    W = model.flat_weights.copy()
     grid_shape = model.shape + (d,)
     S = np.empty((B, model.m))
     err = np.empty(B)
@@ -385,11 +360,13 @@ def adapt(model: PSOM, x: ArrayLike, weights: ArrayLike | None = None, *, rate: 
     bar = progress_bar(B, enabled=progress, desc="adapt", unit="sample")
     for t in range(B):
         xt, pt = Xz[t:t + 1, inputs], Pin[t:t + 1]
-        ev = ManifoldEvaluator(model._bases, W.reshape(grid_shape), inputs)
+        ev = ManifoldEvaluator(model.bases, W.reshape(grid_shape), inputs)
         s0 = start_points(W[:, inputs], xt, pt, model.nodes, border_shift=opts.border_shift,
                           engine=opts.engine)
-        s, _, _, ok, _ = levenberg_marquardt(ev, xt, pt, s0, spans, lower, upper, opts)
-        h = tensor_basis(model._bases, s)[0]
+        found = levenberg_marquardt(ev, xt, pt, s0, spans, lower, upper, opts,
+                                    reference=model.metric_weights[inputs])
+        s, ok = found.s, found.converged
+        h = tensor_basis(model.bases, s)[0]
         r = np.where(known[t], Xz[t] - h @ W, 0.0)
         step = R[t] * r
         if rule == "walter":

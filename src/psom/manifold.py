@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
+import threading
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _validation as check
 from . import _summary
@@ -17,16 +19,23 @@ from .basis import LagrangeBasis
 from .errors import MetricError, NameMismatchError, NonFiniteError, OptionError, ShapeError
 from .evaluation import ManifoldEvaluator
 from .nodes import chebyshev, equidistant, resolve_nodes
-from .search import (Completion, SearchOptions, assess, compiled_engine,
-                     levenberg_marquardt, pinned_at_bounds, start_points, worker_count)
+from .search import (Completion, SearchOptions, assess, compiled_engine, levenberg_marquardt,
+                     pinned_at_bounds, renamed_metric, searched_components, start_points,
+                     worker_count)
+from ._typing import Components
+from .utils import single_threaded_blas
 
 if TYPE_CHECKING:
+    import os
+
+    from .compiled import PreparedCompletion
+    from .learning import Adaptation
     from .mapping import Mapping as PreparedMapping
 
 __all__ = ["PSOM"]
 
 
-def _check_domain(domain, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+def _check_domain(domain: ArrayLike | None, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """The (m, 2) working range, read-only; default the node box."""
     if domain is None:
         box = np.stack([lower, upper], axis=1)
@@ -45,13 +54,21 @@ def _check_domain(domain, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     return box
 
 
-def _single_threaded_blas():
-    """Keep BLAS to one thread while our own threads share the cores (needs threadpoolctl)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        return contextlib.nullcontext()
-    return threadpool_limits(1, user_api="blas")
+class _WeightState:
+    """Reference vectors and what derives from them, replaced as a whole (never mutated)."""
+
+    __slots__ = ("weights", "flat", "metric_weights", "evaluators", "prepared")
+
+    def __init__(self, W: np.ndarray, d: int) -> None:
+        W.setflags(write=False)
+        self.weights = W
+        self.flat = W.reshape(-1, d)
+        self.evaluators: dict[tuple[int, ...], ManifoldEvaluator] = {}
+        #: PreparedCompletion per component set and options (PSOM.compiled_completion)
+        self.prepared: dict[tuple, object] = {}
+        span = self.flat.max(axis=0) - self.flat.min(axis=0)
+        self.metric_weights = np.where(span > 0, 1.0 / np.where(span > 0, span, 1.0) ** 2, 1.0)
+        self.metric_weights.setflags(write=False)
 
 
 class PSOM:
@@ -96,6 +113,25 @@ class PSOM:
         Free-form JSON-serialisable facts about the model (what it was built from, units),
         empty by default; `psom.save` stores it and `psom.load` restores it.
 
+    Notes
+    -----
+    The internal protocol. `LocalPSOM` overrides ``_evaluator``, ``_ranked_starts`` and
+    ``_search``; `psom.multistart`, `psom.modulation`, `psom.learning`, `psom.tbox` and
+    the tasks use only these members besides the public ones:
+
+    - ``_query(x, metric) -> (X, P, single)``: validated (B, d) queries and metric;
+    - ``_search(X, P, start, options, single) -> Completion``: one search from the given
+      (or the default) starts, the statuses assessed;
+    - ``_ranked_starts(X, P, rank, options)``: start points at the rank-th nearest node;
+    - ``_start_points(s0, B)``: validated user start points;
+    - ``_snapshot()``: a view that keeps the current weights (one call, one weight set);
+    - ``_set_weights(W)`` under ``_update_lock``: install new reference vectors;
+    - ``_index(c)`` / ``_columns(components)``: component indices from names or indices;
+    - ``_config``: the constructor keywords beyond weights, nodes and names (to rebuild).
+
+    The read-only `flat_weights`, `node_box`, `node_spans`, `bases`, `metric_weights`
+    and `search_box` give the rest.
+
     Examples
     --------
     A 3-node PSOM of the parabola x2 = x1^2, used in both directions:
@@ -105,8 +141,8 @@ class PSOM:
     0.25
     """
 
-    def __init__(self, weights, nodes=None, *, names: Sequence[str] | None = None,
-                 domain=None) -> None:
+    def __init__(self, weights: ArrayLike, nodes: str | Sequence[ArrayLike] | None = None, *,
+                 names: Sequence[str] | None = None, domain: ArrayLike | None = None) -> None:
         W = check.real_array(weights, "weights", budget="the reference vectors (weights)")
         if W.ndim < 2 or W.shape[-1] < 1:
             raise ShapeError(f"weights must have shape (n_1, ..., n_m, d) with m >= 1 and "
@@ -124,6 +160,7 @@ class PSOM:
         self._lower = np.array([a[0] for a in self.nodes])
         self._upper = np.array([a[-1] for a in self.nodes])
         self.domain = _check_domain(domain, self._lower, self._upper)
+        self._update_lock = threading.RLock()
         self.metadata: dict = {}
         self._set_weights(W)
         self.parameter_components = self._find_parameter_components()
@@ -149,27 +186,86 @@ class PSOM:
         """Install new reference vectors (same shape) and drop everything derived from the old ones.
 
         Learning rules call this instead of writing into ``weights``, which is read-only so
-        that cached evaluators can never go stale.
+        that cached evaluators can never go stale. The weights and everything derived from
+        them (the evaluator cache, the default metric) form one immutable state that is
+        swapped in one assignment, so a concurrent completion sees the old or the new
+        weights, never a mix; read-modify-write updates hold ``_update_lock``.
         """
         W = np.array(check.real_array(W, "weights"), dtype=float)
-        if hasattr(self, "weights") and W.shape != self.weights.shape:
+        if hasattr(self, "_state") and W.shape != self.weights.shape:
             raise ShapeError(f"new weights must have shape {self.weights.shape}, got {W.shape}")
         # min and max propagate NaN and show infinity, without a temporary of W's size
         if W.size and not (np.isfinite(W.min()) and np.isfinite(W.max())):
             raise NonFiniteError("weights hold NaN or infinity; every reference vector must be "
                                  "finite")
-        W.setflags(write=False)
-        self.weights = W
-        self._flat = W.reshape(-1, self.d)
-        self._evaluators: dict[tuple[int, ...], ManifoldEvaluator] = {}
-        self._prepared: dict[tuple, object] = {}
-        span = self._flat.max(axis=0) - self._flat.min(axis=0)
-        #: Default metric p_k = (max_a w_ka - min_a w_ka)^-2 (Eq. 8.3); 1 for constant components.
-        self.metric_weights = np.where(span > 0, 1.0 / np.where(span > 0, span, 1.0) ** 2, 1.0)
+        self._state = _WeightState(W, self.d)
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Reference vectors, shape (n_1, ..., n_m, d), read-only."""
+        return self._state.weights
+
+    @property
+    def metric_weights(self) -> np.ndarray:
+        """Default metric p_k = (max_a w_ka - min_a w_ka)^-2 (Eq. 8.3); 1 for constant ones."""
+        return self._state.metric_weights
+
+    @property
+    def flat_weights(self) -> np.ndarray:
+        """The reference vectors as an (N, d) read-only array, lattice in C order."""
+        return self._state.flat
+
+    @property
+    def node_box(self) -> np.ndarray:
+        """(m, 2) read-only array: the first and last node of each axis."""
+        box = np.stack([self._lower, self._upper], axis=1)
+        box.setflags(write=False)
+        return box
+
+    @property
+    def bases(self) -> list[LagrangeBasis]:
+        """The 1-D Lagrange bases of the axes (`psom.basis.LagrangeBasis`), a new list."""
+        return list(self._bases)
+
+    @property
+    def node_spans(self) -> np.ndarray:
+        """Last minus first node per axis, (m,): the unit of the step tolerance ``xtol``."""
+        return self._upper - self._lower
+
+    @property
+    def _flat(self) -> np.ndarray:
+        return self._state.flat
+
+    @property
+    def _evaluators(self) -> dict:
+        return self._state.evaluators
+
+    @property
+    def _prepared(self) -> dict:
+        return self._state.prepared
+
+    def _snapshot(self) -> "PSOM":
+        """A view of this model that keeps its current weights while the model's change.
+
+        A completion runs on a snapshot, so every evaluator, start table and node ranking
+        of one call comes from one set of weights even while another thread adapts.
+        """
+        view = object.__new__(type(self))
+        view.__dict__.update(self.__dict__)
+        return view
+
+    def __getstate__(self) -> dict:
+        # the lock is not state (copy and the pickling that scikit-learn's clone checks use)
+        return {k: v for k, v in self.__dict__.items() if k != "_update_lock"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._update_lock = threading.RLock()
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_function(cls, f: Callable[[np.ndarray], np.ndarray], ranges, shape, *,
+    def from_function(cls, f: Callable[[np.ndarray], np.ndarray],
+                      ranges: ArrayLike, shape: Sequence[int], *,
                       spacing: str = "equidistant", names: Sequence[str] | None = None) -> "PSOM":
         """Build a PSOM by active sampling of ``f`` on a parameter grid.
 
@@ -223,7 +319,7 @@ class PSOM:
         return cls(W, axes, names=names, domain=ranges)
 
     # ------------------------------------------------------------------ evaluation
-    def _evaluator(self, columns) -> ManifoldEvaluator:
+    def _evaluator(self, columns: Sequence[int] | np.ndarray) -> ManifoldEvaluator:
         key = tuple(int(c) for c in columns)
         ev = self._evaluators.get(key)
         if ev is None:
@@ -232,21 +328,21 @@ class PSOM:
             ev = self._evaluators[key] = ManifoldEvaluator(self._bases, self.weights, key)
         return ev
 
-    def _columns(self, components) -> np.ndarray:
+    def _columns(self, components: Components) -> np.ndarray:
         if components is None:
             return np.arange(self.d)
-        items = [components] if isinstance(components, str) or np.ndim(components) == 0 \
+        items: list[Any] = [components] if isinstance(components, str) or np.ndim(components) == 0 \
             else list(np.asarray(components, dtype=object).ravel())
         return np.array([self._index(c) for c in items], dtype=np.intp)
 
-    def _index(self, c) -> int:
+    def _index(self, c: int | str | np.integer) -> int:
         if isinstance(c, str):
             if self.names is None or c not in self.names:
                 raise NameMismatchError(f"unknown component name {c!r}; known: {self.names}")
             return self.names.index(c)
         return check.integer(c, "component index", minimum=0, maximum=self.d - 1)
 
-    def _points(self, s) -> tuple[np.ndarray, tuple[int, ...]]:
+    def _points(self, s: ArrayLike) -> tuple[np.ndarray, tuple[int, ...]]:
         s = check.real_array(s, "parameter points s")
         if s.ndim == 0 or s.shape[-1] != self.m:
             raise ShapeError(f"parameter points must have shape (..., {self.m}), got {s.shape}")
@@ -254,7 +350,7 @@ class PSOM:
             raise NonFiniteError("parameter points hold NaN or infinity")
         return s.reshape(-1, self.m), s.shape[:-1]
 
-    def __call__(self, s, components=None) -> np.ndarray:
+    def __call__(self, s: ArrayLike, components: Components = None) -> np.ndarray:
         """w(s): ``s`` (..., m) to (..., k) for the requested components (all d by default)."""
         pts, lead = self._points(s)
         cols = self._columns(components)
@@ -262,7 +358,7 @@ class PSOM:
             return np.zeros(lead + (cols.size,))
         return self._evaluator(cols).value(pts).reshape(lead + (cols.size,))
 
-    def jacobian(self, s, components=None) -> np.ndarray:
+    def jacobian(self, s: ArrayLike, components: Components = None) -> np.ndarray:
         """dw/ds: ``s`` of shape (..., m) to (..., k, m)."""
         pts, lead = self._points(s)
         cols = self._columns(components)
@@ -270,7 +366,7 @@ class PSOM:
             return np.zeros(lead + (cols.size, self.m))
         return self._evaluator(cols).value_and_jacobian(pts)[1].reshape(lead + (cols.size, self.m))
 
-    def hessian(self, s, components=None) -> np.ndarray:
+    def hessian(self, s: ArrayLike, components: Components = None) -> np.ndarray:
         """d^2 w / ds ds: ``s`` of shape (..., m) to (..., k, m, m)."""
         pts, lead = self._points(s)
         cols = self._columns(components)
@@ -280,7 +376,8 @@ class PSOM:
         return H.reshape(lead + (cols.size, self.m, self.m))
 
     # ------------------------------------------------------------------ completion
-    def _query(self, x, weights) -> tuple[np.ndarray, np.ndarray, bool]:
+    def _query(self, x: ArrayLike | Mapping[str, ArrayLike],
+               weights: ArrayLike | None) -> tuple[np.ndarray, np.ndarray, bool]:
         if isinstance(x, Mapping):
             x = self._from_mapping(x)
         x = np.array(check.real_array(x, "x"))
@@ -329,8 +426,11 @@ class PSOM:
             x[..., self.names.index(k)] = a
         return x
 
-    def complete(self, x, metric=None, *, s0=None, bounds=None, restarts: int = 0,
-                 restart_tol: float = 1e-6, weights=None, **options) -> Completion:
+    def complete(self, x: ArrayLike | Mapping[str, ArrayLike], metric: ArrayLike | None = None,
+                 *, s0: ArrayLike | None = None,
+                 bounds: ArrayLike | Mapping[str, tuple[float, float]] | None = None,
+                 restarts: int = 0, restart_tol: float = 1e-6, weights: ArrayLike | None = None,
+                 **options: Any) -> Completion:
         """Associative completion (Eq. 4.4-4.13): fill in the unknown components of x.
 
         Parameters
@@ -375,12 +475,13 @@ class PSOM:
         >>> model.complete([np.nan, 3.0]).status.name   # sin never reaches 3
         'NEAREST'
         """
-        if weights is not None:
-            if metric is not None:
-                raise MetricError("give the metric as metric= only (weights= is its old name)")
-            warnings.warn("complete(weights=...) is deprecated; use metric=", DeprecationWarning,
-                          stacklevel=2)
-            metric = weights
+        metric = renamed_metric(metric, weights)
+        return self._snapshot()._complete(x, metric, s0, bounds, restarts, restart_tol, options)
+
+    def _complete(self, x: ArrayLike | Mapping[str, ArrayLike], metric: ArrayLike | None,
+                  s0: ArrayLike | None,
+                  bounds: ArrayLike | Mapping[str, tuple[float, float]] | None,
+                  restarts: int, restart_tol: float, options: dict[str, Any]) -> Completion:
         X, P, single = self._query(x, metric)
         opts = self.search_options(bounds=bounds, **options)
         restarts, restart_tol = check.restart_options(restarts, restart_tol)
@@ -391,7 +492,7 @@ class PSOM:
             return complete_with_restarts(self, X, P, start, opts, single, restarts, restart_tol)
         return self._search(X, P, start, opts, single)
 
-    def _bounds_array(self, bounds) -> np.ndarray:
+    def _bounds_array(self, bounds: ArrayLike | Mapping[str, tuple[float, float]]) -> np.ndarray:
         """``bounds`` as an (m, 2) array; a mapping names parameter components."""
         if isinstance(bounds, Mapping):
             array = np.tile([-np.inf, np.inf], (self.m, 1))
@@ -433,25 +534,26 @@ class PSOM:
                                   f"{tuple(self.domain[v])}")
         return lower, upper
 
-    def _result(self, X, P, s, cost, its, conv, w, opts: SearchOptions, single: bool,
+    def _result(self, X: np.ndarray, P: np.ndarray, s: np.ndarray, cost: np.ndarray,
+                its: np.ndarray, conv: np.ndarray, w: np.ndarray, opts: SearchOptions, single: bool,
                 box: tuple[np.ndarray, np.ndarray]) -> Completion:
         """Assemble a Completion: inputs as given, the rest from w(s*), with each fate."""
         lower, upper = box
         on_face = np.flatnonzero(np.any((s <= lower) | (s >= upper), axis=1))
         pinned = np.zeros(s.shape[0], dtype=bool)
         if on_face.size:
-            inputs = np.flatnonzero(np.any(P > 0, axis=0))
+            inputs = searched_components(P)
             Xin, Pin = np.nan_to_num(X[on_face][:, inputs]), P[on_face][:, inputs]
             J = self._evaluator(inputs).value_and_jacobian(s[on_face])[1]
             pinned[on_face] = pinned_at_bounds(s[on_face], J, Xin - w[on_face][:, inputs], Pin,
                                                lower, upper, opts.xtol)
-        residual, status, extrap = assess(s, cost, conv, P, self.domain, opts.residual_tol,
-                                          pinned)
+        residual, status, extrap = assess(s, cost, conv, P, self.metric_weights, self.domain,
+                                          opts.residual_tol, pinned)
         xout = np.where(P > 0, X, w)
         result = Completion(xout, s, w, cost, its, conv, extrap, residual, status)
         return result.single() if single else result
 
-    def _start_points(self, s0, B: int) -> np.ndarray:
+    def _start_points(self, s0: ArrayLike, B: int) -> np.ndarray:
         """Validate user start points of shape (m,) or (B, m); return them as (B, m)."""
         s0 = check.real_array(s0, "s0")
         if s0.shape not in ((self.m,), (B, self.m)):
@@ -460,15 +562,17 @@ class PSOM:
             raise NonFiniteError("s0 holds NaN or infinity")
         return np.array(np.broadcast_to(s0, (B, self.m)))
 
-    def _ranked_starts(self, X, P, rank: int, opts: SearchOptions) -> np.ndarray:
+    def _ranked_starts(self, X: np.ndarray, P: np.ndarray, rank: int,
+                       opts: SearchOptions) -> np.ndarray:
         """Start points at the rank-th nearest node, shifted inward (multi-start hook)."""
-        inputs = np.flatnonzero(np.any(P > 0, axis=0))
+        inputs = searched_components(P)
         return start_points(self._flat[:, inputs], np.nan_to_num(X[:, inputs]), P[:, inputs],
                             self.nodes, border_shift=opts.border_shift, rank=rank,
                             engine=opts.engine)
 
-    def solutions(self, x, weights=None, *, max_solutions: int | None = None,
-                  tol: float = 1e-6, **options):
+    def solutions(self, x: ArrayLike | Mapping[str, ArrayLike], weights: ArrayLike | None = None,
+                  *, max_solutions: int | None = None, tol: float = 1e-6,
+                  **options: Any) -> Any:
         """All distinct compatible solutions of each query; see `psom.multistart.solutions`.
 
         Examples
@@ -479,12 +583,14 @@ class PSOM:
         """
         from .multistart import solutions
 
-        return solutions(self, x, weights, max_solutions=max_solutions, tol=tol, **options)
+        return solutions(self._snapshot(), x, weights, max_solutions=max_solutions, tol=tol,
+                         **options)
 
-    def _search(self, X, P, start, opts: SearchOptions, single: bool) -> Completion:
+    def _search(self, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
+                opts: SearchOptions, single: bool) -> Completion:
         """Start nodes (unless given), LM on the input columns, then all of w(s*)."""
         workers = worker_count(opts.workers)
-        inputs = np.flatnonzero(np.any(P > 0, axis=0))
+        inputs = searched_components(P)
         prepared = None if start is not None else self.compiled_completion(inputs, opts,
                                                                             X.shape[0])
         if prepared is not None:
@@ -496,11 +602,11 @@ class PSOM:
             parts = np.array_split(np.arange(X.shape[0]), workers)
             serial = dataclasses.replace(opts, workers=1)
 
-            def run(i):
+            def run(i: np.ndarray) -> Completion:
                 return self._search(X[i], P[i], None if start is None else start[i], serial,
                                     False)
 
-            with _single_threaded_blas(), ThreadPoolExecutor(workers) as pool:
+            with single_threaded_blas(), ThreadPoolExecutor(workers) as pool:
                 return Completion.concatenate(list(pool.map(run, parts)))
         spans = self._upper - self._lower
         lower, upper = self.search_box(opts)
@@ -514,11 +620,14 @@ class PSOM:
                 sl = slice(lo, lo + opts.chunk_size)
                 start[sl] = start_points(node_in, Xin[sl], Pin[sl], self.nodes,
                                          border_shift=opts.border_shift, engine=opts.engine)
-        s, cost, its, conv, w = levenberg_marquardt(search_ev, Xin, Pin, start, spans, lower,
-                                                    upper, opts, output_ev)
-        return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
+        found = levenberg_marquardt(search_ev, Xin, Pin, start, spans, lower, upper, opts,
+                                    output_ev, self.metric_weights[inputs])
+        assert found.w is not None  # the search had an output evaluator
+        return self._result(X, P, found.s, found.cost, found.iterations, found.converged,
+                            found.w, opts, single, (lower, upper))
 
-    def compiled_completion(self, inputs, options: SearchOptions, batch: int = 1):
+    def compiled_completion(self, inputs: Sequence[int] | np.ndarray, options: SearchOptions,
+                            batch: float = 1) -> PreparedCompletion | None:
         """The completion from the components ``inputs`` prepared for the compiled engine.
 
         A `psom.compiled.PreparedCompletion` (cached per component set and options
@@ -547,14 +656,14 @@ class PSOM:
             prepared = compiled.PreparedCompletion(
                 search_ev, self._evaluator(np.arange(self.d)), self._flat[:, list(inputs)],
                 self._upper - self._lower, self.search_box(options), self.domain, options,
-                table)
+                table, self.metric_weights[list(inputs)])
         if len(self._prepared) > 64:
             self._prepared.clear()
         self._prepared[key] = prepared
         return prepared
 
     def mapping(self, inputs: Sequence[str], outputs: Sequence[str], *, strict: bool = False,
-                **options) -> "PreparedMapping":
+                **options: Any) -> "PreparedMapping":
         """A prepared mapping from values of ``inputs`` to ``outputs``: a [`psom.Mapping`][].
 
         It completes with the default metric on ``inputs``, the search options validated
@@ -577,14 +686,16 @@ class PSOM:
 
         return PreparedMapping(self, inputs, outputs, strict=strict, **options)
 
-    def search_options(self, *, bounds=None, **options) -> SearchOptions:
+    def search_options(self, *, bounds: ArrayLike | Mapping[str, tuple[float, float]] | None = None,
+                       **options: Any) -> SearchOptions:
         """Validated `SearchOptions` from keywords; ``bounds`` as for `complete`."""
         if bounds is not None:
             options["bounds"] = self._bounds_array(bounds)
         return SearchOptions(**options).validate()
 
     # ------------------------------------------------------------------ learning
-    def adapt(self, x, weights=None, *, rate, rule: str = "walter", **options):
+    def adapt(self, x: ArrayLike, weights: ArrayLike | None = None, *, rate: ArrayLike,
+              rule: str = "walter", **options: Any) -> Adaptation:
         """On-line supervised adaptation (Eq. 4.14), in place; see [`psom.learning.adapt`][].
 
         Examples
@@ -603,7 +714,7 @@ class PSOM:
         """Node locations a as an array of shape (n_1, ..., n_m, m)."""
         return np.stack(np.meshgrid(*self.nodes, indexing="ij"), axis=-1)
 
-    def save(self, path):
+    def save(self, path: str | os.PathLike) -> Path:
         """Write this model to one ``.npz`` file (no pickle); see [`psom.persistence.save`][].
 
         Examples

@@ -15,17 +15,23 @@ weights p + f_t q (p primary, q auxiliary) from the s* of stage t - 1.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import MetricError, NameMismatchError, PSOMError, ShapeError
-from .search import Completion, SearchOptions
+from .search import Completion, SearchOptions, renamed_metric
+
+if TYPE_CHECKING:
+    from .manifold import PSOM
 
 __all__ = ["discomfort", "augment", "WeightSchedule", "complete_modulated"]
 
 
-def discomfort(theta, lo, hi) -> np.ndarray:
+def discomfort(theta: ArrayLike, lo: ArrayLike, hi: ArrayLike) -> np.ndarray:
     """The discomfort c(theta) = (2 (theta - theta_mid) / (theta_max - theta_min))^2 of Fig. 8.9.
 
     0 at the middle of the range [lo, hi], 1 at its limits.
@@ -42,7 +48,7 @@ def discomfort(theta, lo, hi) -> np.ndarray:
     return (2.0 * (theta - 0.5 * (lo + hi)) / (hi - lo)) ** 2
 
 
-def augment(model, functions: Mapping[str, Callable[[np.ndarray], np.ndarray]]):
+def augment(model: PSOM, functions: Mapping[str, Callable[[np.ndarray], np.ndarray]]) -> PSOM:
     """A copy of ``model`` whose embedding space holds extra components.
 
     Parameters
@@ -75,7 +81,7 @@ def augment(model, functions: Mapping[str, Callable[[np.ndarray], np.ndarray]]):
     if clash:
         raise NameMismatchError(f"auxiliary component names {clash} clash with the model's "
                                 f"components {list(model.names)}")
-    flat = np.array(model._flat)
+    flat = np.array(model.flat_weights)
     extra = []
     for name, f in functions.items():
         values = np.asarray(f(flat), dtype=float)
@@ -129,7 +135,8 @@ class WeightSchedule:
         return f"WeightSchedule({list(self.factors)})"
 
 
-def _auxiliary_weights(model, aux, X: np.ndarray) -> np.ndarray:
+def _auxiliary_weights(model: PSOM, aux: ArrayLike | Mapping[str, float],
+                       X: np.ndarray) -> np.ndarray:
     if isinstance(aux, Mapping):
         q = np.zeros(model.d)
         for name, value in aux.items():
@@ -149,8 +156,13 @@ def _auxiliary_weights(model, aux, X: np.ndarray) -> np.ndarray:
     return q
 
 
-def complete_modulated(model, x, weights=None, *, auxiliary, schedule: WeightSchedule | None = None,
-                       s0=None, stage_iter: int = 3, return_path: bool = False, **options):
+def complete_modulated(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
+                       metric: ArrayLike | None = None, *,
+                       auxiliary: ArrayLike | Mapping[str, float],
+                       schedule: WeightSchedule | None = None, s0: ArrayLike | None = None,
+                       stage_iter: int = 3, return_path: bool = False,
+                       weights: ArrayLike | None = None,
+                       **options: Any) -> Any:
     """Completion with auxiliary goals whose weights decay to 0 (Sect. 6.2, 8.4).
 
     Parameters
@@ -159,9 +171,9 @@ def complete_modulated(model, x, weights=None, *, auxiliary, schedule: WeightSch
     x : array_like, shape (d,) or (B, d), or mapping
         Queries: the primary inputs and the target values of the auxiliary
         components (e.g. 0 for discomfort); NaN elsewhere.
-    weights : array_like, shape (d,) or (B, d), optional
+    metric : array_like, shape (d,) or (B, d), optional
         Primary metric weights. None: Eq. 8.3 on the known components that are not
-        auxiliary.
+        auxiliary. (``weights=`` is its deprecated name.)
     auxiliary : mapping {name or index: weight} or array_like, shape (d,) or (B, d)
         Auxiliary weights q at schedule factor 1; they must be 0 on primary components.
     schedule : WeightSchedule, optional
@@ -201,9 +213,11 @@ def complete_modulated(model, x, weights=None, *, auxiliary, schedule: WeightSch
         schedule = WeightSchedule(schedule)
     if int(stage_iter) != stage_iter or stage_iter < 1:
         raise PSOMError(f"stage_iter must be an integer >= 1, got {stage_iter!r}")
-    X, P, single = model._query(x, weights)
+    metric = renamed_metric(metric, weights)
+    model = model._snapshot()  # every stage on the same weights
+    X, P, single = model._query(x, metric)
     q = _auxiliary_weights(model, auxiliary, X)
-    if weights is None:
+    if metric is None:
         P = np.where(q > 0, 0.0, P)
     elif np.any((P > 0) & (q > 0)):
         k = int(np.argwhere((P > 0) & (q > 0))[0, 1])
@@ -216,18 +230,16 @@ def complete_modulated(model, x, weights=None, *, auxiliary, schedule: WeightSch
         s = model._ranked_starts(X, P + schedule.factors[0] * q, 0, opts)
     else:
         s = model._start_points(s0, X.shape[0])
-    path = [s]
+    steps = [s]
     its = np.zeros(X.shape[0], dtype=np.intp)
     for t, factor in enumerate(schedule.factors):
         last = t == len(schedule) - 1
         stage_opts = dict(options) if last else {**options, "max_iter": int(stage_iter)}
-        result = model.complete(X, P + factor * q, s0=path[-1], **stage_opts)
+        result = model.complete(X, P + factor * q, s0=steps[-1], **stage_opts)
         its += result.iterations
-        path.append(result.s)
-    fields = {f: getattr(result, f) for f in result._fields}
-    fields["iterations"] = its
-    final = Completion(*(fields[f] for f in result._fields))
-    path = np.stack(path)
+        steps.append(result.s)
+    final = dataclasses.replace(result, iterations=its)
+    path = np.stack(steps)
     if single:
         final, path = final.single(), path[:, 0]
     return (final, path) if return_path else final

@@ -22,20 +22,25 @@ searching from many start points at once and merging duplicates.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _validation as check
-from .search import Completion, SearchOptions
+from .search import Completion, SearchOptions, searched_components
+
+if TYPE_CHECKING:
+    from .manifold import PSOM
 
 __all__ = ["complete_with_restarts", "solutions"]
 
 
-def _fields(result: Completion) -> dict:
-    return {f: np.array(getattr(result, f)) for f in result._fields}
 
 
-def complete_with_restarts(model, X: np.ndarray, P: np.ndarray, start, opts: SearchOptions,
+def complete_with_restarts(model: PSOM, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
+                           opts: SearchOptions,
                            single: bool, restarts: int, restart_tol: float) -> Completion:
     """Complete, then restart the queries whose cost stays above ``restart_tol``.
 
@@ -77,29 +82,27 @@ def complete_with_restarts(model, X: np.ndarray, P: np.ndarray, start, opts: Sea
     """
     restarts, tol = check.restart_options(restarts, restart_tol)
     first = model._search(X, P, start, opts, False)
-    best = _fields(first)
-    todo = np.flatnonzero(best["cost"] > tol)
+    todo = np.flatnonzero(first.cost > tol)
     if restarts == 0 or todo.size == 0:
         return first.single() if single else first
     seq, valid = _restart_sequence(model, X[todo], P[todo],
                                    None if start is None else start[todo], opts, restarts)
+    best = first  # the better trials overwrite its queries in place
     for k in range(seq.shape[1]):
-        run = valid[:, k] & (best["cost"][todo] > tol)
+        run = valid[:, k] & (best.cost[todo] > tol)
         if not run.any():
             break
         idx = todo[run]
         trial = model._search(X[idx], P[idx], seq[run, k], opts, False)
-        best["iterations"][idx] += trial.iterations
-        better = trial.cost < best["cost"][idx]
-        for f in trial._fields:
-            if f != "iterations":
-                best[f][idx[better]] = getattr(trial, f)[better]
-    best["converged"] &= best["cost"] <= tol
-    result = Completion(*(best[f] for f in first._fields))
-    return result.single() if single else result
+        merged = Completion.lowest_cost([best[idx], trial])
+        merged.iterations = best.iterations[idx] + trial.iterations
+        best.assign(idx, merged)
+    best.converged &= best.cost <= tol
+    return best.single() if single else best
 
 
-def _restart_sequence(model, X, P, start, opts: SearchOptions, restarts: int):
+def _restart_sequence(model: PSOM, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
+                      opts: SearchOptions, restarts: int) -> tuple[np.ndarray, np.ndarray]:
     """The next ``restarts`` distinct start points of each query, after its first start.
 
     Returns
@@ -112,14 +115,14 @@ def _restart_sequence(model, X, P, start, opts: SearchOptions, restarts: int):
     """
     plain = dataclasses.replace(opts, border_shift=False)
     ranks = min(restarts + 1, int(np.prod(model.shape)))
-    cand = [model._ranked_starts(X, P, 0, opts) if start is None else np.asarray(start)]
+    found = [model._ranked_starts(X, P, 0, opts) if start is None else np.asarray(start)]
     for r in range(ranks):
         if r or start is not None:
-            cand.append(model._ranked_starts(X, P, r, opts))
+            found.append(model._ranked_starts(X, P, r, opts))
         if opts.border_shift:
-            cand.append(model._ranked_starts(X, P, r, plain))
-    cand = np.stack(cand, axis=1)  # (B, C, m), column 0 = the first trial's start
-    tol = 1e-9 * (model._upper - model._lower)
+            found.append(model._ranked_starts(X, P, r, plain))
+    cand = np.stack(found, axis=1)  # (B, C, m), column 0 = the first trial's start
+    tol = 1e-9 * model.node_spans
     B, C, m = cand.shape
     fresh = np.empty((B, C), dtype=bool)
     earlier = np.tril(np.ones((C, C), dtype=bool), k=-1)
@@ -134,7 +137,7 @@ def _restart_sequence(model, X, P, start, opts: SearchOptions, restarts: int):
     return seq, np.take_along_axis(fresh, order, axis=1)
 
 
-def _candidate_starts(model) -> np.ndarray:
+def _candidate_starts(model: PSOM) -> np.ndarray:
     """The nodes and the midpoints between neighbouring nodes, as (S, m) parameter points."""
     axes = []
     for a in model.nodes:
@@ -145,8 +148,10 @@ def _candidate_starts(model) -> np.ndarray:
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, model.m)
 
 
-def solutions(model, x, weights=None, *, max_solutions: int | None = None, tol: float = 1e-6,
-              starts: int = 64, merge_tol: float = 1e-3, **options):
+def solutions(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
+              weights: ArrayLike | None = None, *, max_solutions: int | None = None,
+              tol: float = 1e-6, starts: int = 64, merge_tol: float = 1e-3,
+              **options: Any) -> Any:
     """All distinct compatible solutions s* of each query (Sect. 6.1, Fig. 6.1b).
 
     Parameters
@@ -191,7 +196,7 @@ def solutions(model, x, weights=None, *, max_solutions: int | None = None, tol: 
     B = X.shape[0]
     cand = _candidate_starts(model)
     S = min(int(starts), cand.shape[0])
-    inputs = np.flatnonzero(np.any(P > 0, axis=0))
+    inputs = searched_components(P)
     w_cand = model(cand, inputs)
     Xin, Pin = np.nan_to_num(X[:, inputs]), P[:, inputs]
     dist = (Pin[:, None, :] * (w_cand[None, :, :] - Xin[:, None, :]) ** 2).sum(axis=2)
@@ -202,7 +207,7 @@ def solutions(model, x, weights=None, *, max_solutions: int | None = None, tol: 
     order = np.argsort(np.where(cost <= tol, cost, np.inf), axis=1, kind="stable")
     rows = np.arange(B)[:, None] * S + order  # flat run indices, best first
     ok = np.take_along_axis(cost, order, axis=1) <= tol
-    spans = model._upper - model._lower
+    spans = model.node_spans
     s = run.s[rows]  # (B, S, m)
     close = np.all(np.abs(s[:, :, None, :] - s[:, None, :, :]) < merge_tol * spans, axis=3)
     earlier = np.tril(np.ones((S, S), dtype=bool), k=-1)

@@ -10,25 +10,55 @@ iterations cost only what the slow queries need.
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import ClassVar
+from types import ModuleType
+from typing import Any, ClassVar, NamedTuple, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
-from . import _validation as check
-from .errors import OptionError
 from . import _summary
+from . import _validation as check
+from .errors import MetricError, OptionError
 from .evaluation import ManifoldEvaluator
+from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
+                    LAMBDA_MAX, LAMBDA_MIN, border_shifts, distance_scale, held_axes,
+                    metric_scale, residuals)
 
-__all__ = ["Completion", "SearchOptions", "Status", "assess", "border_shifts", "compiled_engine",
-           "compiled_module", "levenberg_marquardt", "pinned_at_bounds", "ranked_nodes",
-           "start_points", "worker_count"]
+__all__ = ["Completion", "SearchOptions", "SearchResult", "Status", "assess", "border_shifts",
+           "compiled_engine", "compiled_module", "levenberg_marquardt", "pinned_at_bounds",
+           "ranked_nodes", "renamed_metric", "searched_components", "start_points",
+           "worker_count"]
 
-#: How far (a fraction of the domain span) s* may lie outside the domain and still count as
-#: inside: the search stops within its step tolerance of a target on the domain border.
-DOMAIN_TOLERANCE = 0.05
+
+class SearchedEvaluator(Protocol):
+    """What the NumPy search needs of the searched components' evaluator: a
+    `psom.evaluation.ManifoldEvaluator`, or LocalPSOM's window evaluator."""
+
+    def value(self, s: np.ndarray) -> np.ndarray: ...
+
+    def value_and_jacobian(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def value_jacobian_hessian(self,
+                               s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+
+
+class SearchResult(NamedTuple):
+    """What a search engine returns for a batch: one row per query."""
+
+    #: Best-match parameters s*, shape (B, m).
+    s: np.ndarray
+    #: E(s*) in the metric given to the search, shape (B,).
+    cost: np.ndarray
+    #: Levenberg-Marquardt trial steps, shape (B,) int.
+    iterations: np.ndarray
+    #: Whether a stopping rule fired, shape (B,) bool.
+    converged: np.ndarray
+    #: w(s*) in the output components, shape (B, k_out), or None without an output.
+    w: np.ndarray | None
 
 
 class Status(IntEnum):
@@ -84,9 +114,14 @@ class SearchOptions:
         the margin box; ``complete(..., bounds=...)`` also takes ``{name: (lo, hi)}`` naming
         parameter components (``PSOM.parameter_components``).
     residual_tol : float
-        A stopped search whose residual sqrt(E(s*) / sum_k p_k) exceeds this is
-        ``Status.NEAREST``, not a match. With the default metric (Eq. 8.3) the residual is a
-        fraction of the components' spans (the RMS mismatch over sqrt(2)).
+        A stopped search whose residual sqrt(E(s*) / sum_k p_k span_k^2) exceeds this is
+        ``Status.NEAREST``, not a match. The residual is a fraction of the components'
+        spans (with the default metric of Eq. 8.3 the RMS relative mismatch over sqrt(2)).
+        The default is set by measurement on Table 8.2 (3^6 Puma PSOMs, 1000 in-range
+        poses, 9 of 15 components given): in-range residuals reach 0.012 (bounded
+        nodes; 0.0117 Chebyshev), the same targets with positions moved 3x out of reach
+        stay above 0.030 (l_z = 200 mm; 0.087 at l_z = 0); 0.02 lies between
+        (``psom reproduce table-8.2`` prints both).
     border_shift : bool
         Shift a start node lying on the lattice border inward (Eq. 5.2).
     chunk_size : int
@@ -115,7 +150,7 @@ class SearchOptions:
     hessian: str = "gauss-newton"
     margin: float | None = 0.1
     bounds: np.ndarray | None = None
-    residual_tol: float = 0.05
+    residual_tol: float = 0.02
     border_shift: bool = True
     chunk_size: int = 1024
     workers: int = -1
@@ -167,8 +202,10 @@ class Completion:
     extrapolated : ndarray of bool, shape (B,) or scalar
         True where s* lies outside the domain (by more than ``DOMAIN_TOLERANCE`` of a span).
     residual : ndarray, shape (B,) or scalar
-        sqrt(E(s*) / sum_k p_k): the mismatch of the given components in the metric (for
-        the default metric a fraction of each component's span; the RMS mismatch / sqrt 2).
+        sqrt(E(s*) / sum_k p_k span_k^2): the mismatch of the given components as a
+        fraction of their spans, weighted by the metric (for the default metric the RMS
+        relative mismatch over sqrt 2). Unchanged when the metric, or the components and
+        the data together, are rescaled.
     status : ndarray of int, shape (B,), or Status
         The fate of each query, a [`Status`][psom.Status] value. A search stopped by a face of
         the search box (the margin around the domain, or ``bounds``) while the cost
@@ -185,20 +222,20 @@ class Completion:
     residual: np.ndarray
     status: np.ndarray
     #: Field names in order, as for a named tuple.
-    _fields: ClassVar[tuple[str, ...]] = ("x", "s", "w", "cost", "iterations", "converged",
-                                          "extrapolated", "residual", "status")
+    field_names: ClassVar[tuple[str, ...]] = ("x", "s", "w", "cost", "iterations", "converged",
+                                              "extrapolated", "residual", "status")
 
     def __len__(self) -> int:
         return 1 if np.ndim(self.cost) == 0 else len(self.cost)
 
     def single(self) -> "Completion":
         """The same fields for a batch of one, without the batch axis."""
-        fields = {f: getattr(self, f)[0] for f in self._fields}
+        fields = {f: getattr(self, f)[0] for f in self.field_names}
         fields["status"] = Status(int(fields["status"]))
         return Completion(**fields)
 
     @property
-    def success(self):
+    def success(self) -> Any:
         """True where the query matched: ``status == Status.MATCHED``."""
         return self.status == Status.MATCHED
 
@@ -207,14 +244,28 @@ class Completion:
         status = np.atleast_1d(self.status)
         return {st: int(np.count_nonzero(status == st)) for st in Status}
 
-    def __getitem__(self, index) -> "Completion":
+    def __getitem__(self, index: Any) -> "Completion":
         """Select queries: ``result[mask]`` or ``result[3:7]``."""
-        return Completion(*(getattr(self, f)[index] for f in self._fields))
+        return Completion(*(getattr(self, f)[index] for f in self.field_names))
+
+    def assign(self, index: Any, other: "Completion") -> None:
+        """Overwrite the queries ``index`` of this batch with ``other`` (in place)."""
+        for f in self.field_names:
+            getattr(self, f)[index] = getattr(other, f)
 
     @classmethod
     def concatenate(cls, parts: "list[Completion]") -> "Completion":
         """Join batched results in order."""
-        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in cls._fields))
+        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in cls.field_names))
+
+    @classmethod
+    def lowest_cost(cls, runs: "list[Completion]") -> "Completion":
+        """Per query the run of lowest cost (the earlier run on ties): the best-of-runs merge
+        of multi-start searches. ``iterations`` is that run's own count."""
+        pick = np.argmin(np.stack([r.cost for r in runs]), axis=0)
+        rows = np.arange(pick.size)
+        return cls(*(np.stack([getattr(r, f) for r in runs])[pick, rows]
+                     for f in cls.field_names))
 
     @property
     def all_converged(self) -> bool:
@@ -242,6 +293,24 @@ class Completion:
 
     def _repr_html_(self) -> str:
         return _summary.html_table(*_summary.completion_summary(self))
+
+
+def searched_components(P: np.ndarray) -> np.ndarray:
+    """Indices of the components that some query gives with positive weight: the columns
+    the search reads (the others have weight 0 in every query)."""
+    return np.flatnonzero(np.any(P > 0, axis=0))
+
+
+def renamed_metric(metric: ArrayLike | None, weights: ArrayLike | None,
+                   stacklevel: int = 3) -> ArrayLike | None:
+    """The metric given as ``metric=`` or by its deprecated name ``weights=`` (warns)."""
+    if weights is None:
+        return metric
+    if metric is not None:
+        raise MetricError("give the metric as metric= only (weights= is its old name)")
+    warnings.warn("weights= is deprecated as the name of the metric; use metric=",
+                  DeprecationWarning, stacklevel=stacklevel)
+    return weights
 
 
 def pinned_at_bounds(s: np.ndarray, J: np.ndarray, r: np.ndarray, p: np.ndarray,
@@ -277,7 +346,8 @@ def pinned_at_bounds(s: np.ndarray, J: np.ndarray, r: np.ndarray, p: np.ndarray,
 
 
 def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray,
-           domain: np.ndarray, residual_tol: float, pinned: np.ndarray | None = None):
+           reference: np.ndarray, domain: np.ndarray, residual_tol: float,
+           pinned: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The residual, status and extrapolation flag of finished searches (one rule for all).
 
     Parameters
@@ -288,8 +358,11 @@ def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray
         E(s*).
     converged : ndarray of bool, shape (B,)
         Whether a stopping rule fired.
-    p : ndarray, shape (B, k)
-        Metric weights of the given components.
+    p : ndarray, shape (B, d)
+        Metric weights (0 for the components not given).
+    reference : ndarray, shape (d,)
+        The model's default metric (span^-2 per component, Eq. 8.3): the residual is
+        measured in fractions of the component spans (:func:`psom.rules.residuals`).
     domain : ndarray, shape (m, 2)
         The model's working range.
     residual_tol : float
@@ -301,8 +374,7 @@ def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray
     -------
     residual : (B,), status : (B,) int8 of `Status`, extrapolated : (B,) bool
     """
-    with np.errstate(invalid="ignore", over="ignore"):
-        residual = np.sqrt(cost / np.sum(p, axis=1))
+    residual = residuals(cost, p, reference)
     tol = DOMAIN_TOLERANCE * (domain[:, 1] - domain[:, 0])
     extrapolated = np.any((s < domain[:, 0] - tol) | (s > domain[:, 1] + tol), axis=1)
     status = np.where(extrapolated, Status.EXTRAPOLATED, Status.MATCHED).astype(np.int8)
@@ -314,7 +386,8 @@ def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray
     return residual, status, extrapolated
 
 
-def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *,
+def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
+                 axes: tuple[np.ndarray, ...] | list[np.ndarray], *,
                  border_shift: bool = True, rank: int = 0, engine: str = "numpy") -> np.ndarray:
     """Start locations: the node nearest in the weighted metric (Eq. 4.7), shifted inward.
 
@@ -340,26 +413,19 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, axes, *
     index, dist = ranked_nodes(node_weights, x, p, rank + 1, engine=engine)
     best = index[:, rank]
     # A query that matches a node exactly starts there: shifting it would only cost iterations.
-    # The dense distance table (|x|^2 - 2 x.w + |w|^2) carries roundoff of a few ulps of |x|^2.
-    exact = dist[:, rank] <= 1e-13 * (1.0 + np.sum(p * x * x, axis=1))
+    f = distance_scale(x, p)[:, None]
+    exact = dist[:, rank:rank + 1] / f / f <= EXACT_START * np.sum(p / f / f * x * x, axis=1,
+                                                                  keepdims=True)
+    exact = exact[:, 0]
     shape = tuple(a.size for a in axes)
-    index = np.unravel_index(best, shape)
-    s0 = np.stack([a[i] for a, i in zip(axes, index)], axis=1)
+    lattice_index = np.unravel_index(best, shape)
+    s0 = np.stack([a[i] for a, i in zip(axes, lattice_index)], axis=1)
     if border_shift:
-        for v, (a, i) in enumerate(zip(axes, index)):
+        for v, (a, i) in enumerate(zip(axes, lattice_index)):
             low, high = border_shifts(a)
             s0[(i == 0) & ~exact, v] += low
             s0[(i == a.size - 1) & ~exact, v] -= high
     return s0
-
-
-def border_shifts(axis: np.ndarray) -> tuple[float, float]:
-    """How far Eq. 5.2 moves a start on the first / last node of ``axis`` inward.
-
-    One third of the axis span, at most one inter-node distance.
-    """
-    span = axis[-1] - axis[0]
-    return min(span / 3.0, axis[1] - axis[0]), min(span / 3.0, axis[-1] - axis[-2])
 
 
 def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: int, *,
@@ -392,6 +458,10 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
     N = node_weights.shape[0]
     if not 1 <= count <= N:
         raise ValueError(f"count must be between 1 and the number of nodes {N}, got {count}")
+    f = distance_scale(x, p)
+    far = f != 1.0
+    if far.any():
+        return _rank_far_targets(node_weights, x, p, count, engine, far, f)
     compiled = _compiled_module(engine)
     if compiled is not None:
         return compiled.ranked_nodes(node_weights, x, p, count)
@@ -414,10 +484,34 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
     return index, np.maximum(nearest, 0.0)
 
 
-def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarray,
+def _rank_far_targets(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: int,
+                      engine: str, far: np.ndarray,
+                      f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`ranked_nodes` for a batch with targets whose squared distances overflow.
+
+    Those (rare) queries are ranked in both engines alike: distances summed directly in
+    the metric p / f^2 (:func:`psom.rules.distance_scale`), equal ones in index order.
+    """
+    index = np.empty((x.shape[0], count), dtype=np.intp)
+    dist = np.empty((x.shape[0], count))
+    if not far.all():
+        index[~far], dist[~far] = ranked_nodes(node_weights, x[~far], p[~far], count,
+                                               engine=engine)
+    pf = (p[far] / f[far, None] / f[far, None])[:, None, :]
+    r = x[far][:, None, :] - node_weights[None]
+    table = np.sum(pf * r * r, axis=2)
+    order = np.argsort(table, axis=1, kind="stable")[:, :count]
+    index[far] = order
+    with np.errstate(over="ignore"):
+        dist[far] = np.take_along_axis(table, order, axis=1) * f[far, None] * f[far, None]
+    return index, dist
+
+
+def levenberg_marquardt(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarray,
                         s0: np.ndarray, spans: np.ndarray, lower: np.ndarray,
                         upper: np.ndarray, options: SearchOptions,
-                        output: ManifoldEvaluator | None = None):
+                        output: ManifoldEvaluator | None = None,
+                        reference: np.ndarray | None = None) -> SearchResult:
     """Minimise E(s) for a batch of queries.
 
     Queries stream through a working set of ``options.chunk_size`` slots: a query
@@ -438,16 +532,32 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
     output : ManifoldEvaluator, optional
         Components to evaluate at s* once the search ends (they must include the
         searched ones).
+    reference : ndarray, shape (k,), optional
+        The model's default metric of the searched components: each query's metric is
+        divided by the power of two :func:`psom.rules.metric_scale` before the search (so
+        that no decision depends on the metric's scale) and the cost multiplied back.
+        Default: the largest weight of each query.
 
     Returns
     -------
-    s : (B, m), cost : (B,), iterations : (B,) int, converged : (B,) bool, and
-    w : (B, len(output.columns)) w(s*) in the output components (None without ``output``)
+    SearchResult
+        s (B, m), cost (B,), iterations (B,) int, converged (B,) bool, and w
+        (B, len(output.columns)) w(s*) in the output components (None without
+        ``output``). A query whose cost is not finite at its start stops there, not
+        converged.
     """
+    scale = metric_scale(p, np.ones(p.shape[1]) if reference is None else reference)
+    p = p / scale[:, None]
     compiled = compiled_engine(evaluator, options)
-    if compiled is not None:
-        return compiled.levenberg_marquardt(evaluator, x, p, s0, spans, lower, upper, options,
-                                            output)
+    engine = _numpy_search if compiled is None else compiled.levenberg_marquardt
+    result = engine(evaluator, x, p, s0, spans, lower, upper, options, output)
+    return result._replace(cost=result.cost * scale)
+
+
+def _numpy_search(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarray, s0: np.ndarray,
+                  spans: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                  options: SearchOptions, output: ManifoldEvaluator | None) -> SearchResult:
+    """The batched NumPy engine behind :func:`levenberg_marquardt`."""
     B, m = s0.shape
     full = options.hessian == "full"
     out = _Results(np.clip(s0, lower, upper))
@@ -457,9 +567,10 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
         stepping = np.isfinite(ws.cost)  # False in slots just (re)filled
         trial = ws.s.copy()
         if stepping.any():
+            at = ws.s[stepping]
             trial[stepping] = np.clip(
-                ws.s[stepping] + _lm_step(ws.A[stepping], ws.g[stepping], ws.lam[stepping], eye),
-                lower, upper)
+                at + _lm_step(ws.A[stepping], ws.g[stepping], ws.lam[stepping], eye, at, lower,
+                              upper), lower, upper)
             # A lightly damped step that moves less than xtol: take it, and leave its
             # Jacobian unevaluated; only the cost there is computed, after the loop, in one
             # cheap value-only pass (saves about one full evaluation per query).
@@ -474,26 +585,32 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
                 stepping = np.isfinite(ws.cost)
         w_t, J_t, H_t = _derivatives(evaluator, trial, full)
         r_t = ws.x - w_t
-        cost_t = 0.5 * np.sum(ws.p * r_t * r_t, axis=1)
+        with np.errstate(over="ignore", invalid="ignore"):
+            cost_t = 0.5 * np.sum(ws.p * r_t * r_t, axis=1)
         ws.iterations += stepping
         ok = cost_t < ws.cost
+        # a start whose cost overflows: nothing to descend from, the query stops there
+        blown = ~stepping & ~np.isfinite(cost_t)
+        if blown.any():
+            ws.s[blown], ws.cost[blown] = trial[blown], cost_t[blown]
         A_t, g_t = _normal_equations(J_t, H_t, r_t, ws.p)
         moved = np.max(np.abs(trial - ws.s) / spans, axis=1)
-        gain = ws.cost - cost_t
+        with np.errstate(invalid="ignore"):
+            gain = ws.cost - cost_t
         if ok.all():
             ws.A, ws.g, ws.s, ws.cost = A_t, g_t, trial, cost_t
         else:
             ws.A[ok], ws.g[ok], ws.s[ok], ws.cost[ok] = A_t[ok], g_t[ok], trial[ok], cost_t[ok]
         stepped_ok = ok & stepping
-        ws.lam = np.where(stepped_ok, np.maximum(ws.lam / 10.0, 1e-15),
-                          np.where(ok, ws.lam, ws.lam * 10.0))
-        done = ws.cost <= ws.exact
+        ws.lam = np.where(stepped_ok, np.maximum(ws.lam / LAMBDA_FACTOR, LAMBDA_MIN),
+                          np.where(ok, ws.lam, ws.lam * LAMBDA_FACTOR))
+        done = (ws.cost <= ws.exact) & ~blown
         done |= stepped_ok & ((moved < options.xtol) | (gain <= options.ftol * cost_t))
         # A failed step can only keep failing once the damping has turned it into a
         # vanishing gradient step: a minimum to working precision.
-        done |= ~ok & (ws.lam > 1e12)
+        done |= ~ok & (ws.lam > LAMBDA_MAX)
         out.converged[ws.q[done]] = True
-        done |= ws.iterations >= options.max_iter
+        done |= (ws.iterations >= options.max_iter) | blown
         if done.any():
             ws.replace(done)
     _take_final_steps(evaluator, x, p, out, options.chunk_size)
@@ -502,7 +619,7 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
         w = np.empty((B, output.k))
         for lo in range(0, B, options.chunk_size):
             w[lo:lo + options.chunk_size] = output.value(out.s[lo:lo + options.chunk_size])
-    return out.s, out.cost, out.iterations, out.converged, w
+    return SearchResult(out.s, out.cost, out.iterations, out.converged, w)
 
 
 def worker_count(workers: int) -> int:
@@ -515,7 +632,7 @@ def worker_count(workers: int) -> int:
         return os.cpu_count() or 1
 
 
-def _compiled_module(engine: str):
+def _compiled_module(engine: str) -> ModuleType | None:
     """`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) numba is missing."""
     if engine == "numpy":
         return None
@@ -528,7 +645,7 @@ def _compiled_module(engine: str):
     return compiled
 
 
-def compiled_module(options: SearchOptions):
+def compiled_module(options: SearchOptions) -> ModuleType | None:
     """`psom.compiled` when the options ask for a compiled search it implements
     (Gauss-Newton), else None; for searches that bring their own evaluation (LocalPSOM).
 
@@ -539,7 +656,7 @@ def compiled_module(options: SearchOptions):
     return _compiled_module(options.engine)
 
 
-def compiled_engine(evaluator, options: SearchOptions):
+def compiled_engine(evaluator: object, options: SearchOptions) -> ModuleType | None:
     """The `psom.compiled` module when it should run this search, else None.
 
     Raises ImportError or ValueError when ``options.engine == "compiled"`` cannot be met.
@@ -577,9 +694,11 @@ class _WorkingSet:
 
     _STATE = ("q", "x", "p", "exact", "s", "cost", "lam", "A", "g", "iterations")
 
-    def __init__(self, x, p, results: _Results, capacity: int, lambda0: float) -> None:
+    def __init__(self, x: np.ndarray, p: np.ndarray, results: _Results, capacity: int,
+                 lambda0: float) -> None:
         self._x, self._p, self._out, self._lambda0 = x, p, results, float(lambda0)
-        self._exact = 1e-30 * (1.0 + np.sum(p * x * x, axis=1))  # cost at rounding level
+        with np.errstate(over="ignore"):  # cost at rounding level
+            self._exact = COST_ROUNDING * np.sum(p * x * x, axis=1)
         self._next = capacity
         m = results.s.shape[1]
         self.q = np.arange(capacity)
@@ -596,7 +715,8 @@ class _WorkingSet:
     def size(self) -> int:
         return self.q.size
 
-    def replace(self, leaving: np.ndarray, trial: np.ndarray | None = None):
+    def replace(self, leaving: np.ndarray,
+                trial: np.ndarray | None = None) -> np.ndarray | None:
         """Record the queries in the ``leaving`` slots and refill them with waiting ones.
 
         Slots that find no waiting query are dropped. ``trial`` (points about to be
@@ -627,7 +747,8 @@ class _WorkingSet:
         return trial
 
 
-def _take_final_steps(evaluator, x, p, out: _Results, chunk_size: int) -> None:
+def _take_final_steps(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarray, out: _Results,
+                      chunk_size: int) -> None:
     """Apply the unevaluated last steps where they do not raise the cost (in place)."""
     idx = np.flatnonzero(np.any(out.final_step != 0.0, axis=1))
     for lo in range(0, idx.size, chunk_size):
@@ -640,10 +761,27 @@ def _take_final_steps(evaluator, x, p, out: _Results, chunk_size: int) -> None:
         out.cost[i[better]] = new_cost[better]
 
 
-def _lm_step(A, g, lam, eye):
-    """Solve (A + lambda max(|diag A|, floor)) delta = g for a stack of queries (Eq. 4.13)."""
+def _lm_step(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray, s: np.ndarray,
+             lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Solve (A + lambda max(|diag A|, floor)) delta = g for a stack of queries (Eq. 4.13).
+
+    An axis that lies on a face of the search box and whose step points out of it is held
+    on the face (:func:`psom.rules.held_axes`): the step is solved again without it.
+    """
+    delta = _damped_solve(A, g, lam, eye)
+    held = held_axes(s, delta, lower, upper)
+    again = np.flatnonzero(held.any(axis=1))
+    if again.size:
+        h = held[again]
+        coupled = (h[:, :, None] | h[:, None, :]) & ~eye.astype(bool)
+        A_free = np.where(coupled, 0.0, A[again])
+        delta[again] = _damped_solve(A_free, np.where(h, 0.0, g[again]), lam[again], eye)
+    return delta
+
+
+def _damped_solve(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray) -> np.ndarray:
     diag = np.abs(np.diagonal(A, axis1=1, axis2=2))
-    floor = 1e-12 * np.maximum(diag.max(axis=1, keepdims=True), 1e-300)
+    floor = DAMPING_FLOOR * diag.max(axis=1, keepdims=True)
     M = A + (lam[:, None] * np.maximum(diag, floor))[:, :, None] * eye
     try:
         return np.linalg.solve(M, g[:, :, None])[:, :, 0]
@@ -651,14 +789,16 @@ def _lm_step(A, g, lam, eye):
         return np.einsum("buv,bv->bu", np.linalg.pinv(M), g)
 
 
-def _derivatives(evaluator: ManifoldEvaluator, s: np.ndarray, full: bool):
+def _derivatives(evaluator: SearchedEvaluator, s: np.ndarray,
+                 full: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     if full:
         return evaluator.value_jacobian_hessian(s)
     w, J = evaluator.value_and_jacobian(s)
     return w, J, None
 
 
-def _normal_equations(J, H, r, p):
+def _normal_equations(J: np.ndarray, H: np.ndarray | None, r: np.ndarray,
+                      p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Gradient-side vector g = J^T P r and the (Gauss-Newton or full) Hessian A of E."""
     Jp = J * p[:, :, None]
     g = np.einsum("bkm,bk->bm", Jp, r)

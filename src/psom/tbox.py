@@ -100,13 +100,14 @@ class PSOMTBox:
 
     @property
     def omega(self) -> NDArray[np.float64]:
-        return np.ascontiguousarray(self.psom._flat[:, self.components].T).ravel()
+        return np.ascontiguousarray(self.psom.flat_weights[:, self.components].T).ravel()
 
     def set_omega(self, omega: ArrayLike) -> None:
         w = as_omega(omega, self.n_omega)
-        flat = self.psom._flat.copy()
-        flat[:, self.components] = w.reshape(self.components.size, self.n_nodes).T
-        self.psom._set_weights(flat.reshape(self.psom.weights.shape))
+        with self.psom._update_lock:
+            flat = self.psom.flat_weights.copy()
+            flat[:, self.components] = w.reshape(self.components.size, self.n_nodes).T
+            self.psom._set_weights(flat.reshape(self.psom.weights.shape))
 
     def fine_tune(self, x: ArrayLike, weights: ArrayLike | None = None, *, rate: ArrayLike,
                   rule: str = "walter", **options: Any) -> "Adaptation":
