@@ -40,7 +40,7 @@ import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any, BinaryIO
+from typing import IO, TYPE_CHECKING, Any, BinaryIO
 
 import numpy as np
 
@@ -48,6 +48,9 @@ from ._validation import check_memory
 from .errors import ModelFileError, ModelTypeError, ResourceError
 from .local import LocalPSOM
 from .manifold import PSOM
+
+if TYPE_CHECKING:
+    from .meta import MetaPSOM
 
 __all__ = ["save", "load", "register", "FORMAT", "FORMAT_VERSION"]
 
@@ -250,7 +253,7 @@ def save(model: object, path: str | os.PathLike) -> Path:
 
 
 # ---------------------------------------------------------------------- reading
-def load(path: str | os.PathLike) -> object:
+def load(path: str | os.PathLike) -> PSOM | MetaPSOM | Any:
     """Read a model written by [`save`][psom.save], validating every byte that matters.
 
     What loading guarantees: **integrity against corruption**. A file that was truncated,
@@ -273,7 +276,7 @@ def load(path: str | os.PathLike) -> object:
 
     Returns
     -------
-    PSOM or another registered model class
+    PSOM (or LocalPSOM), MetaPSOM, or another registered model class
 
     Raises
     ------
