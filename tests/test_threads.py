@@ -25,19 +25,21 @@ def _queries(n=40):
     return np.c_[np.full(n, np.nan), np.sin(2 * q), q ** 2]
 
 
-def test_completions_during_adaptation_each_see_one_set_of_weights(engine):
-    model = _model()
-    X = _queries()
+def _adapt_while_answering(model, engine, answer):
+    """Adapt the model 25 times while another thread keeps calling ``answer()``.
+
+    Returns the weight sets the model went through and the answers given meanwhile.
+    """
     rng = np.random.default_rng(0)
     states = [model.weights]
-    results = []
+    answers = []
     stop = threading.Event()
 
-    def complete_until_stopped():
+    def answer_until_stopped():
         while not stop.is_set():
-            results.append(model.complete(X, engine=engine))
+            answers.append(answer())
 
-    worker = threading.Thread(target=complete_until_stopped)
+    worker = threading.Thread(target=answer_until_stopped)
     worker.start()
     try:
         for _ in range(25):
@@ -48,12 +50,25 @@ def test_completions_during_adaptation_each_see_one_set_of_weights(engine):
     finally:
         stop.set()
         worker.join()
-    assert results
+    assert answers
+    return states, answers
+
+
+def _answers_of(model, states, X, engine):
+    """s* of the queries X on a fresh model with each of the weight sets."""
+    return [PSOM(W, model.nodes, domain=model.domain).complete(X, engine=engine).s
+            for W in states]
+
+
+def test_completions_during_adaptation_each_see_one_set_of_weights(engine):
+    model = _model()
+    X = _queries()
+    states, results = _adapt_while_answering(model, engine,
+                                             lambda: model.complete(X, engine=engine).s)
     # every answer given while the weights changed is the answer of one of the weight sets
-    answers = [PSOM(W, model.nodes, domain=model.domain).complete(X, engine=engine).s
-               for W in states]
-    for r in results:
-        assert any(np.array_equal(r.s, a) for a in answers)
+    answers = _answers_of(model, states, X, engine)
+    for s in results:
+        assert any(np.array_equal(s, a) for a in answers)
     # and the idle model answers as a fresh model with its final weights
     np.testing.assert_array_equal(model.complete(X, engine=engine).s, answers[-1])
 
@@ -93,30 +108,9 @@ def test_a_mapping_used_during_adaptation_answers_with_one_set_of_weights(engine
     model = _model()
     inverse = model.mapping([1, 2], [0], engine=engine)
     values = _queries()[:, 1:]
-    rng = np.random.default_rng(1)
-    states = [model.weights]
-    answers = []
-    stop = threading.Event()
-
-    def map_until_stopped():
-        while not stop.is_set():
-            answers.append(inverse(values, full_output=True)[1].s)
-
-    worker = threading.Thread(target=map_until_stopped)
-    worker.start()
-    try:
-        for _ in range(25):
-            q = rng.uniform(0.0, 1.5, 8)
-            model.adapt(np.c_[q, np.sin(2 * q) + 0.05, q ** 2], [1.0, 0.0, 0.0], rate=0.3,
-                        engine=engine)
-            states.append(model.weights)
-    finally:
-        stop.set()
-        worker.join()
-    assert answers
-    X = np.c_[np.full(len(values), np.nan), values]
-    expected = [PSOM(W, model.nodes, domain=model.domain).complete(X, engine=engine).s
-                for W in states]
+    states, answers = _adapt_while_answering(
+        model, engine, lambda: inverse(values, full_output=True)[1].s)
+    expected = _answers_of(model, states, np.c_[np.full(len(values), np.nan), values], engine)
     for s in answers:
         assert any(np.array_equal(s, e) for e in expected)
     np.testing.assert_array_equal(inverse(values, full_output=True)[1].s, expected[-1])
