@@ -7,13 +7,9 @@ distributed = pytest.importorskip("distributed")
 
 import psom.dask  # noqa: E402
 from psom import PSOM, ShapeError  # noqa: E402
+from planar_arm import arm  # noqa: E402
 
 FIELDS = ("x", "s", "w", "cost", "iterations", "converged", "extrapolated")
-
-
-def arm(q):
-    a, b = q[:, 0], q[:, 0] + q[:, 1]
-    return np.c_[np.cos(a) + 0.8 * np.cos(b), np.sin(a) + 0.8 * np.sin(b)]
 
 
 @pytest.fixture(scope="module")

@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 import psom
 from psom import PSOM, Status
 from psom.errors import CompletionError, ConvergenceWarning, NameMismatchError, ShapeError
+from planar_arm import arm
 
 ENGINES = ["numpy", "compiled"]
 
@@ -21,11 +22,6 @@ def engine(request):
 
 def parabola(**kw):
     return PSOM.from_function(lambda q: q ** 2, [(0.0, 2.0)], [5], **kw)
-
-
-def arm(q):
-    a, b = q[:, 0], q[:, 0] + q[:, 1]
-    return np.c_[np.cos(a) + 0.8 * np.cos(b), np.sin(a) + 0.8 * np.sin(b)]
 
 
 @pytest.fixture(scope="module")

@@ -7,11 +7,7 @@ import pytest
 import psom
 from psom import PSOM, FactorizedMetaPSOM, LocalPSOM, MetaPSOM, Status
 from psom._summary import spacing
-
-
-def arm(q):
-    a, b = q[:, 0], q[:, 0] + q[:, 1]
-    return np.c_[np.cos(a) + 0.8 * np.cos(b), np.sin(a) + 0.8 * np.sin(b)]
+from planar_arm import arm
 
 
 @pytest.fixture(scope="module")

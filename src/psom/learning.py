@@ -13,7 +13,7 @@ Two learning phases of Sect. 4.4:
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, cast
 
@@ -31,7 +31,7 @@ from .search import SearchOptions, levenberg_marquardt, searched_components, sta
 from .utils import lattice_coordinates, squared_distances, tensor_basis
 
 if TYPE_CHECKING:
-    from .basis import LagrangeBasis
+    pass
 
 __all__ = ["SelfOrganized", "Adaptation", "self_organize", "adapt", "lattice_coordinates",
            "tensor_basis"]

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import MetricError, NameMismatchError, PSOMError, ShapeError
-from .search import Completion, SearchOptions, renamed_metric
+from .search import SearchOptions, renamed_metric
 
 if TYPE_CHECKING:
     from .manifold import PSOM

@@ -93,9 +93,12 @@ class Experiment:
     section: str
     title: str
     run: Callable[[Context], Result]
-    has_plots: bool = False
     #: Name of the figure it writes (the experiment's own name unless declared otherwise).
     figure: str | None = None
+
+    @property
+    def has_plots(self) -> bool:
+        return self.figure is not None
 
 
 _REGISTRY: dict[str, Experiment] = {}
@@ -113,7 +116,7 @@ def experiment(name: str, *, section: str, title: str, plots: bool | str = False
         if name in _REGISTRY:
             raise ValueError(f"experiment {name!r} registered twice")
         figure = (name if plots is True else plots) or None
-        _REGISTRY[name] = Experiment(name, section, title, run, bool(plots), figure)
+        _REGISTRY[name] = Experiment(name, section, title, run, figure)
         return run
 
     return register

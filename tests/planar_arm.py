@@ -1,0 +1,9 @@
+"""A two-link planar arm (links 1 and 0.8): the small forward map several test modules use."""
+
+import numpy as np
+
+
+def arm(q):
+    """(N, 2) joint angles to (N, 2) tool positions."""
+    a, b = q[:, 0], q[:, 0] + q[:, 1]
+    return np.c_[np.cos(a) + 0.8 * np.cos(b), np.sin(a) + 0.8 * np.sin(b)]
