@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, cast
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -29,9 +29,6 @@ from .manifold import PSOM
 from .nodes import resolve_nodes
 from .search import SearchOptions, levenberg_marquardt, searched_components, start_points
 from .utils import lattice_coordinates, squared_distances, tensor_basis
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = ["SelfOrganized", "Adaptation", "self_organize", "adapt", "lattice_coordinates",
            "tensor_basis"]
