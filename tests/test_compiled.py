@@ -29,6 +29,16 @@ def agree(model, X, weights=None, rtol=1e-9, **options):
     return a, b
 
 
+def same_to_rounding(a, b):
+    """The same decisions (steps, statuses) and values equal to rounding: what a query's
+    result may differ by when the batch around it changes (its GEMMs have other rows)."""
+    for field in ("iterations", "converged", "extrapolated", "status"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    for field in ("x", "s", "w", "cost", "residual"):
+        np.testing.assert_allclose(getattr(a, field), getattr(b, field), rtol=1e-12,
+                                   atol=1e-14)
+
+
 def random_model(shape, d, seed):
     """A smooth random manifold on unequal, partly Chebyshev axes."""
     rng = np.random.default_rng(seed)
@@ -68,8 +78,7 @@ def test_engines_agree_on_the_puma_6dof_with_and_without_the_start_table():
     a, b = agree(model, X, s0=s0)  # 800 >= 729 queries: first evaluations from the table
     searched = model._evaluator(np.flatnonzero(~np.isnan(X[0])))
     assert True in compiled._start_tables[searched]
-    for field in small.field_names:
-        np.testing.assert_array_equal(getattr(b, field)[:40], getattr(small, field))
+    same_to_rounding(b[:40], small)
     assert not a.converged.all()  # the theta5 = 0 border: some queries hit max_iter
 
 
@@ -100,15 +109,28 @@ def test_exact_node_queries_stop_at_their_node():
     np.testing.assert_allclose(r.w, model._flat, atol=1e-12)
 
 
-def test_threads_give_identical_results():
+def test_threads_and_batches_change_results_by_rounding_only():
     model = random_model((3, 4, 5), 6, seed=8)
     rng = np.random.default_rng(9)
     S = np.stack([rng.uniform(a[0], a[-1], 500) for a in model.nodes], axis=1)
     X = np.concatenate([np.full((500, 3), np.nan), model(S)[:, 3:]], axis=1)
     one = model.complete(X, engine="compiled", chunk_size=100)
     two = model.complete(X, engine="compiled", chunk_size=100, workers=2)
-    for field in one.field_names:
-        np.testing.assert_array_equal(getattr(two, field), getattr(one, field))
+    same_to_rounding(two, one)
+    singles = [model.complete(X[i:i + 1], engine="compiled") for i in range(20)]
+    same_to_rounding(psom.Completion.concatenate(singles), one[:20])
+
+
+def test_the_same_batch_gives_the_same_bits():
+    model = random_model((3, 4, 5), 6, seed=8)
+    rng = np.random.default_rng(10)
+    S = np.stack([rng.uniform(a[0], a[-1], 300) for a in model.nodes], axis=1)
+    X = np.concatenate([np.full((300, 3), np.nan), model(S)[:, 3:]], axis=1)
+    for workers in (1, 2):
+        first = model.complete(X, engine="compiled", chunk_size=100, workers=workers)
+        again = model.complete(X, engine="compiled", chunk_size=100, workers=workers)
+        for field in first.field_names:
+            np.testing.assert_array_equal(getattr(again, field), getattr(first, field))
 
 
 def test_ranked_nodes_match_the_numpy_ranking_and_break_ties_by_index():

@@ -28,17 +28,27 @@ def queries(model):
     return X
 
 
-def assert_bit_equal(lazy, ref):
-    got = dask.compute(*(getattr(lazy, f) for f in FIELDS))
-    for name, value in zip(FIELDS, got):
-        expected = getattr(ref, name)
-        assert value.dtype == expected.dtype, name
-        assert value.tobytes() == expected.tobytes(), name
+def assert_equal_to_rounding(got, ref):
+    """The same decisions; values equal to rounding. Chunks are other batches: the GEMMs
+    that evaluate a query have other rows, so its values may differ in the last bits."""
+    for name in ("x", "s", "w"):
+        np.testing.assert_allclose(got[name], getattr(ref, name), rtol=1e-12, atol=1e-14)
+    # the costs at the end are at the rounding level of s; compare their square roots
+    np.testing.assert_allclose(np.sqrt(got["cost"]), np.sqrt(ref.cost), rtol=1e-9, atol=1e-12)
+    for name in ("iterations", "converged", "extrapolated", "status"):
+        if name in got:
+            assert got[name].dtype == getattr(ref, name).dtype, name
+            np.testing.assert_array_equal(got[name], getattr(ref, name))
+
+
+def assert_lazy_equal(lazy, ref):
+    assert_equal_to_rounding(dict(zip(FIELDS, dask.compute(*(getattr(lazy, f)
+                                                              for f in FIELDS)))), ref)
 
 
 def test_local_scheduler_equals_in_process(model, queries):
     ref = model.complete(queries, max_iter=30)
-    assert_bit_equal(psom.dask.complete(model, da.from_array(queries, chunks=(97, 2)),
+    assert_lazy_equal(psom.dask.complete(model, da.from_array(queries, chunks=(97, 2)),
                                         max_iter=30), ref)
 
 
@@ -47,17 +57,17 @@ def test_per_query_weights_are_chunked_like_x(model, queries):
     ref = model.complete(queries, P)
     lazy = psom.dask.complete(model, da.from_array(queries, chunks=150),
                               da.from_array(P, chunks=70))
-    assert_bit_equal(lazy, ref)
+    assert_lazy_equal(lazy, ref)
     with pytest.warns(DeprecationWarning, match="metric="):
         old = psom.dask.complete(model, da.from_array(queries, chunks=150), weights=P)
-    assert_bit_equal(old, ref)
+    assert_lazy_equal(old, ref)
 
 
 @pytest.mark.parametrize("engine", ["numpy", "compiled"])
 @pytest.mark.parametrize("chunks, workers", [(1, 1), (37, 3), (600, 2)])
 def test_any_chunking_and_worker_count_equals_in_process(model, queries, engine, chunks,
                                                           workers):
-    """The compiled engine bit for bit; the NumPy engine to rounding (BLAS blocking)."""
+    """Either engine to rounding (BLAS blocking, GEMMs over other rows), same decisions."""
     if engine == "compiled":
         pytest.importorskip("numba")
     X = queries[:120] if chunks == 1 else queries
@@ -66,16 +76,7 @@ def test_any_chunking_and_worker_count_equals_in_process(model, queries, engine,
     got = dict(zip(FIELDS + ("status",), dask.compute(
         *(getattr(lazy, f) for f in FIELDS + ("status",)), scheduler="threads",
         num_workers=workers)))
-    if engine == "compiled":
-        for name, value in got.items():
-            assert value.tobytes() == getattr(ref, name).tobytes(), name
-        return
-    for name in ("x", "s", "w"):
-        np.testing.assert_allclose(got[name], getattr(ref, name), rtol=1e-12, atol=1e-14)
-    # the costs at the end are at the rounding level of s; compare their square roots
-    np.testing.assert_allclose(np.sqrt(got["cost"]), np.sqrt(ref.cost), rtol=1e-9, atol=1e-12)
-    for name in ("iterations", "converged", "extrapolated", "status"):
-        np.testing.assert_array_equal(got[name], getattr(ref, name))
+    assert_equal_to_rounding(got, ref)
 
 
 def test_model_state_is_one_key_shared_by_every_chunk(model, queries):
@@ -99,7 +100,7 @@ def test_bad_shapes_are_rejected(model, queries):
 def test_per_call_options_of_complete_pass_through(model, queries):
     ref = model.complete(queries[:100], restarts=2)
     lazy = psom.dask.complete(model, da.from_array(queries[:100], chunks=40), restarts=2)
-    assert_bit_equal(lazy, ref)
+    assert_lazy_equal(lazy, ref)
 
 
 def test_two_worker_processes_equal_in_process(model, queries):
@@ -110,8 +111,7 @@ def test_two_worker_processes_equal_in_process(model, queries):
         lazy = psom.dask.complete(model, da.from_array(queries, chunks=100))
         got = client.compute([getattr(lazy, f) for f in FIELDS], sync=True)
         rebuilt = client.run(lambda: len(psom.dask._MODELS))
-    for name, value in zip(FIELDS, got):
-        assert value.tobytes() == getattr(ref, name).tobytes(), name
+    assert_equal_to_rounding(dict(zip(FIELDS, got)), ref)
     # each worker process that ran chunks rebuilt the model from its state exactly once
     assert sum(rebuilt.values()) >= 1 and max(rebuilt.values()) == 1
 
@@ -146,7 +146,7 @@ def test_progress_runs_now_and_counts_every_chunk(model, queries, monkeypatch):
     blocks = [v for k, v in dict(lazy.cost.__dask_graph__()).items()
               if k[0].startswith("_complete_block")]
     assert len(blocks) == 6 and all(isinstance(b, np.ndarray) for b in blocks)
-    assert_bit_equal(lazy, ref)
+    assert_lazy_equal(lazy, ref)
 
 
 def test_progress_on_a_distributed_client(model, queries, monkeypatch):
@@ -160,4 +160,4 @@ def test_progress_on_a_distributed_client(model, queries, monkeypatch):
         lazy = psom.dask.complete(model, da.from_array(queries, chunks=150), progress=True)
         assert bar.total == bar.done == 4
         got = client.compute(lazy.x, sync=True)
-    assert got.tobytes() == model.complete(queries).x.tobytes()
+    np.testing.assert_allclose(got, model.complete(queries).x, rtol=1e-12, atol=1e-14)

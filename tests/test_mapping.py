@@ -67,16 +67,16 @@ def test_mapping_follows_the_weights_when_they_change(model):
     assert not np.array_equal(ik(xy), before)
 
 
-def test_threads_and_batches_do_not_change_an_answer(model):
+def test_threads_and_batches_change_an_answer_by_rounding_only(model):
     _, xy = queries(5000, seed=3)
     one = model.mapping(["x", "y"], ["q1", "q2"], workers=1)(xy)
     every = model.mapping(["x", "y"], ["q1", "q2"])(xy)  # default: all cores
     two = model.mapping(["x", "y"], ["q1", "q2"], workers=2)(xy)
-    np.testing.assert_array_equal(every, one)
-    np.testing.assert_array_equal(two, one)
+    np.testing.assert_allclose(every, one, rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(two, every)  # the same batch and threads: the same bits
     ik = model.mapping(["x", "y"], ["q1", "q2"])
     singles = np.array([ik(v) for v in xy[:20]])
-    np.testing.assert_array_equal(singles, one[:20])
+    np.testing.assert_allclose(singles, one[:20], rtol=1e-12, atol=1e-14)
 
 
 def test_status_counts_warn_and_strict_raises(model):

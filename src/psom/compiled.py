@@ -1,15 +1,22 @@
-"""The best-match search compiled with numba: one fused loop per query.
+"""The best-match search compiled with numba.
 
 The NumPy engine (`psom.search.levenberg_marquardt`) spends most of its time
 in call overhead and in the memory traffic of its batch-wide intermediates. Here
-each query runs its whole search in compiled code (Levenberg-Marquardt on the
+each query's whole search runs in compiled code (Levenberg-Marquardt on the
 searched components, then w(s*) in all output components), with every
 intermediate (basis values, the group-2 contraction, Jacobian, normal equations)
-in a few kilobytes of scratch that stay in cache. The arithmetic is the two-group contraction of
-`psom.evaluation` (its one GEMM per evaluation is a small BLAS call here) and
-the accept/reject, damping and convergence rules are those of the NumPy engine,
-so the two agree to rounding. The nearest-node ranking of the start points is
-compiled too. The loops release the GIL, so threads share a batch.
+in a few kilobytes of scratch that stay in cache. The arithmetic is the two-group
+contraction of `psom.evaluation` and the accept/reject, damping and convergence
+rules are those of the NumPy engine (`psom.rules`), so the two agree to rounding.
+
+A search is a state machine (`_advance`: the phase a query is in says which
+evaluation it waits for). `_complete` runs a block of queries side by side and
+evaluates all that wait in one GEMM per round, so that the weights stream from
+cache once per round rather than once per query; `_local` (Local-PSOM, each query
+with its own window weights) runs the same machine one query at a time. The small
+helpers allocate nothing and are compiled without reference counting (`_kernel`).
+The nearest-node ranking of the start points is compiled too. The loops release
+the GIL, so threads share a batch.
 
 numba is an optional dependency (``pip install "psom[fast]"``); this module is
 imported only when the compiled engine runs.
@@ -106,8 +113,11 @@ class PreparedCompletion:
     options in two flat buffers, so that `run` answers a batch, or one query,
     with one compiled call: start, Levenberg-Marquardt search, w(s*) in all
     components, and each query's fate by the rules of `psom.search.assess` and
-    `psom.search.pinned_at_bounds`. Each query is computed on its own, so its
-    result does not depend on the batch around it or on the number of threads.
+    `psom.search.pinned_at_bounds`. The queries of a block share their GEMMs
+    (`_complete`): a query's result depends on the batch around it and on the number
+    of threads by rounding only (its arithmetic is its own, but a GEMM's rounding may
+    depend on its number of rows), and the same batch with the same threads gives the
+    same bits every time.
 
     Parameters
     ----------
@@ -145,7 +155,7 @@ class PreparedCompletion:
         self.start_table = start_w.shape[0] > 0
         scalars = [options.xtol, options.ftol, options.lambda0, options.residual_tol,
                    DOMAIN_TOLERANCE]
-        arrays = [nodes, bary, diff, search.packed_weights, output.packed_weights, coords,
+        arrays = [nodes, bary, diff, _packed(search), _packed(output), coords,
                   start_w, start_Jt, node_weights.T, shifts[:, 0], shifts[:, 1], spans, box[0],
                   box[1], domain[:, 0], domain[:, 1],
                   np.ones(self.k) if reference is None else reference]
@@ -170,7 +180,8 @@ class PreparedCompletion:
         """Complete the queries x (B, k) with metric p (B, k), or (1, k) shared by all.
 
         Both C-contiguous float64, NaN-free. With ``workers`` > 1 that many threads
-        share the batch (the compiled code releases the GIL); the rows are the same.
+        share the batch (the compiled code releases the GIL); the rows are the same to
+        rounding.
         ``s0`` (B, m): start points, for a completion prepared without node weights
         (the plain search of `levenberg_marquardt`). Returns an array (B, ``width``).
         """
@@ -316,9 +327,19 @@ def _start_table(evaluator: ManifoldEvaluator, border_shift: bool,
         grid = np.stack(np.meshgrid(*(coords[v, :counts[v]] for v in range(m)), indexing="ij"),
                         axis=-1).reshape(-1, m)
         w, Jt = np.empty((grid.shape[0], k)), np.empty((grid.shape[0], m, k))
-        _evaluate_all(nodes, bary, diff, counts, split, evaluator.packed_weights, grid, w, Jt)
+        _evaluate_all(nodes, bary, diff, counts, split, _packed(evaluator), grid, w, Jt)
         tables[border_shift] = coords, w, Jt
     return tables[border_shift]
+
+
+def _packed(evaluator: ManifoldEvaluator) -> np.ndarray:
+    """The weights as the kernels contract them, (N2, N1 k): ``[a2, a1 * k + kk]``.
+
+    Node-major (the transpose of `psom.evaluation.ManifoldEvaluator.packed_weights` within
+    each row), so that the last contraction runs over contiguous components."""
+    N2, k, N1 = evaluator.g2.size, evaluator.k, evaluator.g1.size
+    return np.ascontiguousarray(
+        evaluator.packed_weights.reshape(N2, k, N1).transpose(0, 2, 1).reshape(N2, N1 * k))
 
 
 def _c(a: np.ndarray) -> np.ndarray:
@@ -344,6 +365,11 @@ def _basis_tables(evaluator: ManifoldEvaluator
 _jit = numba.njit(cache=True, nogil=True)
 #: helpers called only from compiled code: no Python entry point to build (shorter compile)
 _inner = numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)  # type: ignore[call-overload]
+#: helpers that allocate nothing: compiled without reference counting. Every array view
+#: and argument of a compiled function otherwise costs an atomic increment and decrement,
+#: which took a quarter of a search's time in these small, often called functions.
+_kernel = numba.njit(cache=True, nogil=True, no_cpython_wrapper=True,  # type: ignore[call-overload]
+                     _nrt=False)
 
 
 @_jit
@@ -368,7 +394,7 @@ def _rank(WT: Array, X: Array, P: Array, index: Array, dist_out: Array) -> None:
             filled = min(filled + 1, count)
 
 
-@_inner
+@_kernel
 def _distances(WT: Array, x: Array, p: Array, dist: Array) -> None:
     """dist[a] = sum_k p_k (x_k - w_ak)^2, summed directly in component order."""
     dist.fill(0.0)
@@ -380,7 +406,7 @@ def _distances(WT: Array, x: Array, p: Array, dist: Array) -> None:
             dist[a] += pk * r * r
 
 
-@_inner
+@_kernel
 def _axis_basis(t: float, nodes: Array, bary: Array, diff: Array, counts: Array, v: int,
                 values: Array, slopes: Array) -> None:
     """Barycentric values and first derivatives of axis v's Lagrange polynomials at t.
@@ -428,87 +454,106 @@ def _axis_basis(t: float, nodes: Array, bary: Array, diff: Array, counts: Array,
         slopes[v, j] = acc
 
 
-@_inner
+@_kernel
 def _group_stack(first: int, count: int, counts: Array, values: Array, slopes: Array, U: Array,
                  derivatives: bool) -> int:
     """U[0, a] = H(a) over axes first..first+count-1 (C order), U[1 + u, a] = dH/ds_u.
 
-    Built axis by axis as a growing outer product; returns the number of nodes.
+    Built axis by axis as a growing outer product, in place (going backwards never
+    overwrites an unread entry); returns the number of nodes.
     """
-    width = 1 + count if derivatives else 1
-    for c in range(width):
-        U[c, 0] = 0.0
     U[0, 0] = 1.0
     size = 1
     for i in range(count):
-        n = counts[first + i]
-        # row a becomes rows a * n + j; going backwards never overwrites an unread row
+        v = first + i
+        n = counts[v]
         for a in range(size - 1, -1, -1):
-            value = U[0, a]
-            for j in range(n - 1, -1, -1):
-                row = a * n + j
-                factor = values[first + i, j]
-                if derivatives:
-                    for u in range(i):
-                        U[1 + u, row] = U[1 + u, a] * factor
-                    U[1 + i, row] = value * slopes[first + i, j]
-                    for u in range(i + 1, count):
-                        U[1 + u, row] = 0.0
-                U[0, row] = value * factor
+            base = a * n
+            x0 = U[0, a]
+            if derivatives:
+                for u in range(i):  # the derivative along an earlier axis
+                    x = U[1 + u, a]
+                    for j in range(n):
+                        U[1 + u, base + j] = x * values[v, j]
+                for j in range(n):  # the derivative along this axis starts here
+                    U[1 + i, base + j] = x0 * slopes[v, j]
+            for j in range(n):
+                U[0, base + j] = x0 * values[v, j]
         size *= n
     return size
+
+
+@_kernel
+def _stacks(s: Array, nodes: Array, bary: Array, diff: Array, counts: Array, split: int,
+            derivatives: bool, values: Array, slopes: Array, U1: Array, U2: Array) -> int:
+    """The group stacks U1, U2 at s (`_group_stack`); returns N1."""
+    for v in range(s.shape[0]):
+        _axis_basis(s[v], nodes, bary, diff, counts, v, values, slopes)
+    _group_stack(split, s.shape[0] - split, counts, values, slopes, U2, derivatives)
+    return _group_stack(0, split, counts, values, slopes, U1, derivatives)
 
 
 @_inner
 def _evaluate(s: Array, nodes: Array, bary: Array, diff: Array, counts: Array, split: int, W: Array,
               derivatives: bool, scratch: tuple, w: Array, Jt: Array) -> None:
     """w(s) (k,) and, with ``derivatives``, the transposed Jacobian Jt (m, k)."""
-    values, slopes, U1, U2, R, R3 = scratch
-    m = s.shape[0]
-    k = w.shape[0]
-    for v in range(m):
-        _axis_basis(s[v], nodes, bary, diff, counts, v, values, slopes)
-    _group_stack(0, split, counts, values, slopes, U1, derivatives)
-    _group_stack(split, m - split, counts, values, slopes, U2, derivatives)
-    C2 = 1 + (m - split) if derivatives else 1
-    # R[c2, (k, a1)] = sum_a2 U2[c2, a2] W[a2, (k, a1)], the one GEMM; R3 is its (c2, k, a1) view
+    values, slopes, U1, U2, R = scratch
+    N1 = _stacks(s, nodes, bary, diff, counts, split, derivatives, values, slopes, U1, U2)
+    C2 = 1 + (s.shape[0] - split) if derivatives else 1
+    # R[c2, (a1, k)] = sum_a2 U2[c2, a2] W[a2, (a1, k)], the one GEMM (np.dot needs the
+    # reference counting that the kernels go without)
     np.dot(U2[:C2], W, R[:C2])
-    # w_k = R3[0, k] . U1[0]; a derivative swaps in one derivative row of U1 or of R3
+    _contract(R, U1, N1, split, derivatives, w, Jt)
+
+
+@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True, _nrt=False,
+            fastmath={"reassoc", "contract"})
+def _contract(R: Array, U1: Array, N1: int, split: int, derivatives: bool, w: Array,
+              Jt: Array) -> None:
+    """w_k = sum_a1 R[0, a1, k] U1[0, a1]; a derivative swaps in one derivative row of U1
+    or of R (R read as (C2, N1, k): the weights are packed node-major, `_packed`).
+
+    The inner loops run over the components, contiguous in R, w and Jt: they vectorise
+    without a reduction."""
+    k = w.shape[0]
+    C1 = 1 + split if derivatives else 1
+    C2 = R.shape[0] if derivatives else 1
     for kk in range(k):
-        w[kk] = _dot(R3[0, kk], U1[0])
-        if derivatives:
-            for u in range(split):
-                Jt[u, kk] = _dot(R3[0, kk], U1[1 + u])
-            for u in range(m - split):
-                Jt[split + u, kk] = _dot(R3[1 + u, kk], U1[0])
-
-
-@numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
-def _dot(a: Array, b: Array) -> float:
-    """a . b, reassociated so that it vectorises."""
-    acc = 0.0
-    for i in range(a.shape[0]):
-        acc += a[i] * b[i]
-    return acc
+        w[kk] = 0.0
+    if derivatives:
+        for u in range(Jt.shape[0]):
+            for kk in range(k):
+                Jt[u, kk] = 0.0
+    for a in range(N1):
+        base = a * k
+        u0 = U1[0, a]
+        for kk in range(k):
+            w[kk] += R[0, base + kk] * u0
+        for c in range(1, C1):
+            u = U1[c, a]
+            for kk in range(k):
+                Jt[c - 1, kk] += R[0, base + kk] * u
+        for c2 in range(1, C2):
+            for kk in range(k):
+                Jt[split + c2 - 1, kk] += R[c2, base + kk] * u0
 
 
 @_inner
 def _scratch(m: int, n_max: int, split: int, N1: int, N2: int, k: int) -> tuple:
     """Work arrays of one query's evaluation (see `_evaluate`)."""
     C1, C2 = 1 + split, 1 + m - split
-    R3 = np.empty((C2, k, N1))
     return (np.empty((m, n_max)), np.empty((m, n_max)), np.empty((C1, N1)), np.empty((C2, N2)),
-            R3.reshape((C2, k * N1)), R3)
+            np.empty((C2, k * N1)))
 
 
-@_inner
+@_kernel
 def _copy(source: Array, target: Array) -> None:
     """target[:] = source for 1-D arrays (slice assignment compiles far slower)."""
     for i in range(source.shape[0]):
         target[i] = source[i]
 
 
-@_inner
+@_kernel
 def _cost(x: Array, p: Array, w: Array) -> float:
     total = 0.0
     for kk in range(x.shape[0]):
@@ -517,7 +562,7 @@ def _cost(x: Array, p: Array, w: Array) -> float:
     return 0.5 * total
 
 
-@_inner
+@_kernel
 def _normal_equations(x: Array, p: Array, w: Array, Jt: Array, A: Array, g: Array) -> None:
     """g = J^T P r and the Gauss-Newton matrix A = J^T P J."""
     m, k = Jt.shape
@@ -534,7 +579,7 @@ def _normal_equations(x: Array, p: Array, w: Array, Jt: Array, A: Array, g: Arra
             A[v, u] = acc
 
 
-@_jit
+@numba.njit(cache=True, nogil=True, _nrt=False)
 def _lm_step(A: Array, g: Array, lam: float, M: Array, delta: Array) -> None:
     """Solve (A + lam max(|diag A|, floor)) delta = g by LU with partial pivoting.
 
@@ -549,14 +594,12 @@ def _lm_step(A: Array, g: Array, lam: float, M: Array, delta: Array) -> None:
     floor = DAMPING_FLOOR * largest
     _damped(A, lam, floor, M)
     _copy(g, delta)
-    null = np.zeros(m, dtype=np.bool_)
     for c in range(m):
         pivot = c
         for r in range(c + 1, m):
             if abs(M[r, c]) > abs(M[pivot, c]):
                 pivot = r
-        if M[pivot, c] == 0.0:
-            null[c] = True
+        if M[pivot, c] == 0.0:  # then M[c, c] stays 0: no step along c
             continue
         if pivot != c:
             for v in range(m):
@@ -568,7 +611,7 @@ def _lm_step(A: Array, g: Array, lam: float, M: Array, delta: Array) -> None:
                 M[r, v] -= f * M[c, v]
             delta[r] -= f * delta[c]
     for c in range(m - 1, -1, -1):
-        if null[c]:
+        if M[c, c] == 0.0:
             delta[c] = 0.0
             continue
         acc = delta[c]
@@ -577,7 +620,7 @@ def _lm_step(A: Array, g: Array, lam: float, M: Array, delta: Array) -> None:
         delta[c] = acc / M[c, c]
 
 
-@_inner
+@_kernel
 def _hold_on_faces(A: Array, g: Array, lam: float, M: Array, delta: Array, s: Array, lower: Array,
                    upper: Array, A_free: Array, g_free: Array, held: Array) -> None:
     """The step again with the axes held on a box face (`psom.rules.held_axes`)."""
@@ -595,7 +638,7 @@ def _hold_on_faces(A: Array, g: Array, lam: float, M: Array, delta: Array, s: Ar
     _lm_step(A_free, g_free, lam, M, delta)
 
 
-@_inner
+@_kernel
 def _damped(A: Array, lam: float, floor: float, M: Array) -> None:
     """M = A + lam max(|diag A|, floor) I."""
     m = A.shape[0]
@@ -618,7 +661,7 @@ def _evaluate_all(nodes: Array, bary: Array, diff: Array, counts: Array, split: 
         _evaluate(S[b], nodes, bary, diff, counts, split, W, True, scratch, w_out[b], Jt_out[b])
 
 
-@_inner
+@_kernel
 def _table_row(s: Array, coords: Array, counts: Array, size: int) -> int:
     """Row of the start table whose point is exactly s, or -1."""
     if size == 0:
@@ -636,89 +679,147 @@ def _table_row(s: Array, coords: Array, counts: Array, size: int) -> int:
     return row
 
 
-@_inner
-def _workspace(m: int, n_max: int, split: int, N1: int, N2: int, k: int, d: int) -> tuple:
-    """Scratch of one query's search: two evaluation scratches (searched / output
-    components), the LM state arrays, the held-axes step's and the scaled metric."""
-    return (_scratch(m, n_max, split, N1, N2, k), _scratch(m, n_max, split, N1, N2, d),
-            np.empty(k), np.empty(d), np.empty((m, k)), np.empty((m, m)), np.empty(m),
-            np.empty((m, m)), np.empty(m), np.empty(m), np.empty((m, m)), np.empty(m),
-            np.zeros(m, dtype=np.bool_), np.empty(k))
+# ------------------------------------------------------------------ the search as a state machine
+# Each query's Levenberg-Marquardt search is a sequence of evaluations; between two, its
+# state (point, trial, cost, damping, ...) advances by the rules below. The drivers
+# evaluate the waiting queries of a block together: one GEMM for all of them (the weights
+# W stream from cache once per round instead of once per query), which is where a
+# single-query search spends its time. A query's arithmetic is its own, but a GEMM's
+# rounding can depend on how many rows it has: results depend on the batch around a
+# query by rounding only, and the same batch gives the same bits every time.
+
+#: Phases of a query: the evaluation it waits for, then _DONE.
+_START, _TRIAL, _CHECK, _OUTPUT, _PINNED, _DONE = 0, 1, 2, 3, 4, 5
+#: Queries searched together by `_complete` at most.
+BLOCK = 16
+#: Multiply-adds of one GEMM at most: OpenBLAS runs larger ones on several threads,
+#: which here would compete with the searches' own threads for the cores.
+GEMM_SIZE = 2**18
+#: Columns of the per-query scalars: cost, damping, exact cost, step size moved, metric scale
+_COST, _LAM, _EXACT, _MOVED, _SCALE = 0, 1, 2, 3, 4
+#: Columns of the per-query counters: phase, iterations, converged, output ready, query row
+_PHASE, _ITS, _CONVERGED, _READY, _ROW = 0, 1, 2, 3, 4
 
 
 @_inner
-def _lm_query(x: Array, p: Array, s: Array, nodes: Array, bary: Array, diff: Array, counts: Array,
-              split: int, W: Array, W_out: Array, position: Array, starts: tuple, spans: Array,
-              lower: Array, upper: Array, max_iter: int, xtol: float, ftol: float, lambda0: float,
-              work: tuple, with_output: bool) -> tuple[float, int, bool]:
-    """Levenberg-Marquardt for one query from s (in place). Returns (cost, iterations,
-    converged); with ``with_output``, w(s*) in the output components ends in ``work[3]``."""
+def _block_state(Q: int, m: int, k: int, d: int) -> tuple:
+    """Per-query state of a block of Q searches: s, trial, w, Jt, w in all output
+    components, A, g, the scaled metric, scalars and counters."""
+    return (np.empty((Q, m)), np.empty((Q, m)), np.empty((Q, k)), np.empty((Q, m, k)),
+            np.empty((Q, d)), np.empty((Q, m, m)), np.empty((Q, m)), np.empty((Q, k)),
+            np.zeros((Q, 5)), np.zeros((Q, 5), dtype=np.int64))
+
+
+@_inner
+def _step_scratch(m: int) -> tuple:
+    """Scratch of one LM step (shared by the queries of a block: steps run one at a time)."""
+    return (np.empty((m, m)), np.empty(m), np.empty((m, m)), np.empty(m),
+            np.zeros(m, dtype=np.bool_))
+
+
+@_kernel
+def _begin(q: int, x: Array, state: tuple, starts: tuple, counts: Array, lambda0: float) -> bool:
+    """Start query q's search from state s[q]; True if its first evaluation is in the
+    start table (copied into w[q], Jt[q]: the caller advances it at once)."""
+    S, w, Jt, ps, scalars, counters = state[0], state[2], state[3], state[7], state[8], state[9]
     coords, start_w, start_Jt = starts
-    scratch, scratch_out, w, w_full, Jt, A, g, M, delta, trial = work[:10]
-    A_free, g_free, held = work[10], work[11], work[12]
-    m = s.shape[0]
-    k = x.shape[0]
+    m, k = S.shape[1], w.shape[1]
     exact = 0.0
     for kk in range(k):
-        exact += p[kk] * x[kk] * x[kk]
-    exact = COST_ROUNDING * exact
-    row = _table_row(s, coords, counts, start_w.shape[0])
-    if row >= 0:
-        _copy(start_w[row], w)
-        _copy(start_Jt[row].reshape(m * k), Jt.reshape(m * k))
-    else:
-        _evaluate(s, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
-    cost = _cost(x, p, w)
-    _normal_equations(x, p, w, Jt, A, g)
-    lam = lambda0
-    its = 0
-    converged = np.isfinite(cost) and cost <= exact
-    # a start whose cost overflows: nothing to descend from, the query stops there
-    done = converged or not np.isfinite(cost)
-    output_ready = False
-    while not done and its < max_iter:
-        _lm_step(A, g, lam, M, delta)
-        _hold_on_faces(A, g, lam, M, delta, s, lower, upper, A_free, g_free, held)
-        moved = 0.0
-        for v in range(m):
-            trial[v] = min(max(s[v] + delta[v], lower[v]), upper[v])
-            moved = max(moved, abs(trial[v] - s[v]) / spans[v])
-        if moved < xtol and lam <= lambda0:
-            # A lightly damped step below the tolerance: converged. Take it if it does
-            # not raise the cost, which needs values only (no Jacobian); those values
-            # are the output's.
-            _evaluate(trial, nodes, bary, diff, counts, split, W_out, False, scratch_out,
-                      w_full, Jt)
-            for kk in range(k):
-                w[kk] = w_full[position[kk]]
-            new_cost = _cost(x, p, w)
-            if new_cost <= cost:
-                _copy(trial, s)
-                cost = new_cost
-                output_ready = True
-            converged = True
-            break
-        _evaluate(trial, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
-        trial_cost = _cost(x, p, w)
-        its += 1
+        exact += ps[q, kk] * x[kk] * x[kk]
+    scalars[q, _EXACT] = COST_ROUNDING * exact
+    scalars[q, _LAM] = lambda0
+    counters[q, _PHASE] = _START
+    counters[q, _ITS] = 0
+    counters[q, _CONVERGED] = 0
+    counters[q, _READY] = 0
+    row = _table_row(S[q], coords, counts, start_w.shape[0])
+    if row < 0:
+        return False
+    _copy(start_w[row], w[q])
+    _copy(start_Jt[row].reshape(m * k), Jt[q].reshape(m * k))
+    return True
+
+
+@_kernel
+def _advance(q: int, x: Array, state: tuple, step: tuple, position: Array, lower: Array,
+             upper: Array, spans: Array, max_iter: int, xtol: float, ftol: float,
+             lambda0: float, with_output: bool) -> None:
+    """Query q's search after the evaluation its phase waited for (the rules of
+    `psom.search.levenberg_marquardt`); sets the next phase. _OUTPUT and _PINNED are
+    the callers' (the fate of a finished search)."""
+    S, T, w, Jt, w_full, A, g, ps, scalars, counters = state
+    p = ps[q]
+    phase = counters[q, _PHASE]
+    cost = scalars[q, _COST]
+    lam = scalars[q, _LAM]
+    converged = False
+    if phase == _START:
+        cost = _cost(x, p, w[q])
+        _normal_equations(x, p, w[q], Jt[q], A[q], g[q])
+        converged = np.isfinite(cost) and cost <= scalars[q, _EXACT]
+        # a start whose cost overflows: nothing to descend from, the query stops there
+        done = converged or not np.isfinite(cost)
+    elif phase == _TRIAL:
+        trial_cost = _cost(x, p, w[q])
+        counters[q, _ITS] += 1
         if trial_cost < cost:
             gain = cost - trial_cost
-            _copy(trial, s)
+            _copy(T[q], S[q])
             cost = trial_cost
-            _normal_equations(x, p, w, Jt, A, g)
+            _normal_equations(x, p, w[q], Jt[q], A[q], g[q])
             lam = max(lam / LAMBDA_FACTOR, LAMBDA_MIN)
-            converged = cost <= exact or moved < xtol or gain <= ftol * trial_cost
+            converged = (cost <= scalars[q, _EXACT] or scalars[q, _MOVED] < xtol
+                         or gain <= ftol * trial_cost)
         else:
             lam *= LAMBDA_FACTOR
             # the damping has turned the step into a vanishing gradient step
             converged = lam > LAMBDA_MAX
         done = converged
-    if with_output and not output_ready:
-        _evaluate(s, nodes, bary, diff, counts, split, W_out, False, scratch_out, w_full, Jt)
-    return cost, its, converged
+    else:  # _CHECK: a lightly damped step below the tolerance, valued in the outputs
+        # Converged. Take the step if it does not raise the cost (values only, no
+        # Jacobian; the values are the output's, so the output is ready if taken).
+        new_cost = 0.0
+        for kk in range(x.shape[0]):
+            r = x[kk] - w_full[q, position[kk]]
+            new_cost += p[kk] * r * r
+        new_cost *= 0.5
+        if new_cost <= cost:
+            _copy(T[q], S[q])
+            cost = new_cost
+            counters[q, _READY] = 1
+        converged = True
+        done = True
+    scalars[q, _COST] = cost
+    scalars[q, _LAM] = lam
+    counters[q, _CONVERGED] = converged
+    if not done and counters[q, _ITS] < max_iter:
+        _next_step(q, state, step, lower, upper, spans, xtol, lambda0)
+    elif with_output and not counters[q, _READY]:
+        counters[q, _PHASE] = _OUTPUT
+    else:
+        counters[q, _PHASE] = _DONE
 
 
-@_inner
+@_kernel
+def _next_step(q: int, state: tuple, step: tuple, lower: Array, upper: Array, spans: Array,
+               xtol: float, lambda0: float) -> None:
+    """The damped step from s[q] into trial[q] (in the box), and the phase that values it."""
+    S, T, A, g, scalars, counters = state[0], state[1], state[5], state[6], state[8], state[9]
+    M, delta, A_free, g_free, held = step
+    s, trial = S[q], T[q]
+    lam = scalars[q, _LAM]
+    _lm_step(A[q], g[q], lam, M, delta)
+    _hold_on_faces(A[q], g[q], lam, M, delta, s, lower, upper, A_free, g_free, held)
+    moved = 0.0
+    for v in range(s.shape[0]):
+        trial[v] = min(max(s[v] + delta[v], lower[v]), upper[v])
+        moved = max(moved, abs(trial[v] - s[v]) / spans[v])
+    scalars[q, _MOVED] = moved
+    counters[q, _PHASE] = _CHECK if moved < xtol and lam <= lambda0 else _TRIAL
+
+
+@_kernel
 def _metric_scale(p: Array, reference: Array) -> float:
     """psom.rules.metric_scale of one query: 2^e close to max_k p_k / reference_k, else 1."""
     ratio = 0.0
@@ -729,15 +830,164 @@ def _metric_scale(p: Array, reference: Array) -> float:
     return math.ldexp(1.0, math.frexp(ratio)[1] - 1)
 
 
-@_inner
+@_kernel
 def _scaled(p: Array, scale: float, out: Array) -> None:
     """out = p / scale: the metric the search sees."""
     for kk in range(p.shape[0]):
         out[kk] = p[kk] / scale
 
 
+@_inner
+def _block_scratch(Q: int, m: int, n_max: int, split: int, N1: int, N2: int, k: int,
+                   d: int) -> tuple:
+    """Work arrays of `_evaluate_block` for up to Q queries: axis values and slopes,
+    group-1 stacks per query, group-2 stacks and GEMM results with derivatives
+    (searched components) and without (output components), the points and slots."""
+    C1, C2 = 1 + split, 1 + m - split
+    return (np.empty((m, n_max)), np.empty((m, n_max)), np.empty((Q, C1, N1)),
+            np.empty((Q * C2, N2)), np.empty((Q * C2, k * N1)), np.empty((Q, N2)),
+            np.empty((Q, d * N1)), np.empty((Q, m)), np.empty(Q, dtype=np.int64))
+
+
+@_inner
+def _evaluate_block(count: int, nodes: Array, bary: Array, diff: Array, counts: Array, split: int,
+                    W: Array, derivatives: bool, scratch: tuple, w: Array, Jt: Array) -> None:
+    """`_evaluate` at ``scratch``'s points of ``count`` queries, into w[q] and Jt[q] of
+    their slots q: one GEMM for all of them."""
+    values, slopes, U1s, U2D, RD, U2O, RO, points, slots = scratch
+    m = points.shape[1]
+    C2 = 1 + m - split if derivatives else 1
+    U2 = U2D if derivatives else U2O
+    R = RD if derivatives else RO
+    N1 = _stack_block(count, nodes, bary, diff, counts, split, derivatives, values, slopes,
+                      U1s, U2, points)
+    np.dot(U2[:count * C2], W, R[:count * C2])
+    _contract_block(count, C2, N1, split, derivatives, R, U1s, slots, w, Jt)
+
+
+@_kernel
+def _stack_block(count: int, nodes: Array, bary: Array, diff: Array, counts: Array, split: int,
+                 derivatives: bool, values: Array, slopes: Array, U1s: Array, U2: Array,
+                 points: Array) -> int:
+    """The group stacks of ``count`` points: U1s[i], and rows i C2 .. (i + 1) C2 of U2."""
+    m = points.shape[1]
+    C2 = 1 + m - split if derivatives else 1
+    N1 = 1
+    for i in range(count):
+        N1 = _stacks(points[i], nodes, bary, diff, counts, split, derivatives, values, slopes,
+                     U1s[i], U2[i * C2:(i + 1) * C2])
+    return N1
+
+
+@_kernel
+def _contract_block(count: int, C2: int, N1: int, split: int, derivatives: bool, R: Array,
+                    U1s: Array, slots: Array, w: Array, Jt: Array) -> None:
+    """`_contract` of each of ``count`` queries into its slot's w and Jt."""
+    for i in range(count):
+        q = slots[i]
+        _contract(R[i * C2:(i + 1) * C2], U1s[i], N1, split, derivatives, w[q], Jt[q])
+
+
+@_kernel
+def _gather(which: int, state: tuple, scratch: tuple) -> int:
+    """Put the queries that wait for an evaluation with derivatives (``which`` 0) or for
+    output values (1) into the slots of ``scratch`` with their points; their count."""
+    S, T, counters = state[0], state[1], state[9]
+    points, slots = scratch[7], scratch[8]
+    count = 0
+    for q in range(counters.shape[0]):
+        phase = counters[q, _PHASE]
+        if which == 0:
+            wanted = phase == _START or phase == _TRIAL or phase == _PINNED
+        else:
+            wanted = phase == _CHECK or phase == _OUTPUT
+        if wanted:
+            _copy(T[q] if phase == _TRIAL or phase == _CHECK else S[q], points[count])
+            slots[count] = q
+            count += 1
+    return count
+
+
 _MATCHED, _EXTRAPOLATED = int(Status.MATCHED), int(Status.EXTRAPOLATED)
 _NEAREST, _NOT_CONVERGED = int(Status.NEAREST), int(Status.NOT_CONVERGED)
+
+
+@_kernel
+def _fate(x: Array, s: Array, cost: float, converged: bool, ps: Array, reference: Array, lower: Array, upper: Array, dom_lo: Array,
+          dom_hi: Array, domain_tol: float, residual_tol: float) -> tuple[int, float, bool, bool]:
+    """(status, residual, extrapolated, whether the box-face rule must still be checked)
+    of a finished search with cost ``cost`` in the metric it saw (``ps``):
+    `psom.search.assess` and `psom.rules.residuals`."""
+    weight = 0.0
+    for kk in range(x.shape[0]):
+        weight += ps[kk] / reference[kk]
+    residual = np.sqrt(cost / weight)
+    extrapolated = False
+    on_face = False
+    finite = True
+    for v in range(s.shape[0]):
+        tol = domain_tol * (dom_hi[v] - dom_lo[v])
+        if s[v] < dom_lo[v] - tol or s[v] > dom_hi[v] + tol:
+            extrapolated = True
+        if s[v] <= lower[v] or s[v] >= upper[v]:
+            on_face = True
+        if not np.isfinite(s[v]):
+            finite = False
+    status = _EXTRAPOLATED if extrapolated else _MATCHED
+    if not residual <= residual_tol:
+        status = _NEAREST
+    if not converged or not np.isfinite(cost) or not finite:
+        return _NOT_CONVERGED, residual, extrapolated, False
+    # the face rule can only turn a match into NEAREST (psom.search.pinned_at_bounds)
+    return status, residual, extrapolated, on_face and status != _NEAREST
+
+
+@_kernel
+def _pinned(x: Array, p: Array, s: Array, w_full: Array, position: Array, lower: Array,
+            upper: Array, xtol: float, Jt: Array) -> bool:
+    """Whether a face of the search box stopped the search (psom.search.pinned_at_bounds),
+    from the Jacobian Jt at s."""
+    for v in range(s.shape[0]):
+        descent = 0.0
+        curvature = 0.0
+        for kk in range(x.shape[0]):
+            Jp = Jt[v, kk] * p[kk]
+            descent += Jp * (x[kk] - w_full[position[kk]])
+            curvature += Jp * Jt[v, kk]
+        if curvature != 0.0:
+            step = descent / curvature
+        elif descent != 0.0:
+            step = np.inf if descent > 0.0 else -np.inf
+        else:
+            continue  # 0 / 0: no direction
+        span = upper[v] - lower[v]
+        reach = xtol * (span if np.isfinite(span) else 1.0)
+        if (s[v] <= lower[v] and step < -reach) or (s[v] >= upper[v] and step > reach):
+            return True
+    return False
+
+
+@_kernel
+def _write_row(row: Array, x: Array, p: Array, s: Array, w_full: Array, position: Array,
+               cost: float, its: int, converged: bool, extrapolated: bool, residual: float,
+               status: int) -> None:
+    """Row of `_complete`'s results: x (given where p > 0, else w), s*, w(s*), the fate."""
+    d, m = w_full.shape[0], s.shape[0]
+    for j in range(d):
+        row[j] = w_full[j]
+        row[d + m + j] = w_full[j]
+    for kk in range(x.shape[0]):
+        if p[kk] > 0.0:
+            row[position[kk]] = x[kk]
+    for v in range(m):
+        row[d + v] = s[v]
+    stats = 2 * d + m
+    row[stats] = cost
+    row[stats + 1] = its
+    row[stats + 2] = converged
+    row[stats + 3] = extrapolated
+    row[stats + 4] = residual
+    row[stats + 5] = status
 
 
 @_inner
@@ -749,6 +999,9 @@ def _take(F: Array, offset: int, size: int) -> tuple[Array, int]:
 def _complete(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
     """Start, search, output and fate of every query; the buffers of PreparedCompletion.
 
+    Queries run in blocks of `BLOCK`: each round evaluates every query of the block that
+    waits for an evaluation, one GEMM per kind (searched components with derivatives,
+    output components without), and a finished query's slot takes the next query.
     Row b of R: x (d; the given value where p > 0, else w), s* (m), w(s*) (d), cost,
     iterations, converged, extrapolated, residual, status.
     """
@@ -779,69 +1032,83 @@ def _complete(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
     W, W_out = W.reshape((N2, k * N1)), W_out.reshape((N2, d * N1))
     starts = (coords.reshape((m, n_max)), start_w.reshape((T, k)), start_Jt.reshape((T, m, k)))
     WT = WT.reshape((k, N))
-    work = _workspace(m, n_max, split, N1, N2, k, d)
-    scratch, w, w_full, Jt, ps = work[0], work[2], work[3], work[4], work[13]
+    B = X.shape[0]
+    per_query = max((1 + m - split) * N2 * k * N1, 1)
+    Q = max(min(BLOCK, B, GEMM_SIZE // per_query), 1)
+    state = _block_state(Q, m, k, d)
+    S, w, Jt, w_full, ps, scalars, counters = (state[0], state[2], state[3], state[4],
+                                               state[7], state[8], state[9])
+    step = _step_scratch(m)
+    scratch = _block_scratch(Q, m, n_max, split, N1, N2, k, d)
     dist = np.empty(N)
     pf = np.empty(k)
-    s = np.empty(m)
     shared = P.shape[0] == 1
-    for b in range(X.shape[0]):
-        x, p = X[b], P[0] if shared else P[b]
-        # the search sees the metric divided by a power of two (psom.rules.metric_scale)
-        scale = _metric_scale(p, reference) if scale_metric else 1.0
-        _scaled(p, scale, ps)
-        if N == 0:  # no node weights: the start points are given in the rows
-            for v in range(m):
-                s[v] = min(max(R[b, d + v], lower[v]), upper[v])
-        else:
-            _start(WT, x, p, nodes, counts, low, high, border_shift, lower, upper, dist, pf, s)
-        cost, its, converged = _lm_query(x, ps, s, nodes, bary, diff, counts, split, W, W_out,
-                                         position, starts, spans, lower, upper, max_iter, xtol,
-                                         ftol, lambda0, work, True)
-        cost *= scale
-        # the fate (psom.search.assess, pinned_at_bounds); the residual of psom.rules.residuals
-        weight = 0.0
-        for kk in range(k):
-            weight += ps[kk] / reference[kk]
-        residual = np.sqrt((cost / scale) / weight)
-        extrapolated = False
-        on_face = False
-        finite = True
-        for v in range(m):
-            tol = domain_tol * (dom_hi[v] - dom_lo[v])
-            if s[v] < dom_lo[v] - tol or s[v] > dom_hi[v] + tol:
-                extrapolated = True
-            if s[v] <= lower[v] or s[v] >= upper[v]:
-                on_face = True
-            if not np.isfinite(s[v]):
-                finite = False
-        status = _EXTRAPOLATED if extrapolated else _MATCHED
-        if not residual <= residual_tol:
-            status = _NEAREST
-        if on_face and _pinned(x, p, s, w_full, position, lower, upper, xtol, nodes, bary,
-                               diff, counts, split, W, scratch, w, Jt):
-            status = _NEAREST
-        if not converged or not np.isfinite(cost) or not finite:
-            status = _NOT_CONVERGED
-        row = R[b]
-        for j in range(d):
-            row[j] = w_full[j]
-            row[d + m + j] = w_full[j]
-        for kk in range(k):
-            if p[kk] > 0.0:
-                row[position[kk]] = x[kk]
-        for v in range(m):
-            row[d + v] = s[v]
-        stats = 2 * d + m
-        row[stats] = cost
-        row[stats + 1] = its
-        row[stats + 2] = converged
-        row[stats + 3] = extrapolated
-        row[stats + 4] = residual
-        row[stats + 5] = status
+    for q in range(Q):
+        counters[q, _PHASE] = _DONE  # a free slot
+    following = 0
+    while True:
+        for q in range(Q):  # a free slot takes the next query
+            if counters[q, _PHASE] != _DONE or following == B:
+                continue
+            b = following
+            following += 1
+            x, p = X[b], P[0] if shared else P[b]
+            counters[q, _ROW] = b
+            # the search sees the metric divided by a power of two (psom.rules.metric_scale)
+            scale = _metric_scale(p, reference) if scale_metric else 1.0
+            scalars[q, _SCALE] = scale
+            _scaled(p, scale, ps[q])
+            if N == 0:  # no node weights: the start points are given in the rows
+                for v in range(m):
+                    S[q, v] = min(max(R[b, d + v], lower[v]), upper[v])
+            else:
+                _start(WT, x, p, nodes, counts, low, high, border_shift, lower, upper, dist, pf,
+                       S[q])
+            if _begin(q, x, state, starts, counts, lambda0):
+                _advance(q, x, state, step, position, lower, upper, spans, max_iter, xtol, ftol,
+                         lambda0, True)
+        busy = False
+        for which in range(2):
+            count = _gather(which, state, scratch)
+            if count == 0:
+                continue
+            busy = True
+            if which == 0:
+                _evaluate_block(count, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
+            else:
+                _evaluate_block(count, nodes, bary, diff, counts, split, W_out, False, scratch,
+                                w_full, Jt)
+            for i in range(count):
+                q = scratch[8][i]
+                b = counters[q, _ROW]
+                x, p = X[b], P[0] if shared else P[b]
+                phase = counters[q, _PHASE]
+                if phase == _OUTPUT:
+                    counters[q, _PHASE] = _DONE
+                elif phase != _PINNED:
+                    _advance(q, x, state, step, position, lower, upper, spans, max_iter, xtol,
+                             ftol, lambda0, True)
+                if counters[q, _PHASE] != _DONE and phase != _PINNED:
+                    continue
+                cost = scalars[q, _COST]
+                converged = counters[q, _CONVERGED] != 0
+                status, residual, extrapolated, face = _fate(
+                    x, S[q], cost, converged, ps[q], reference, lower, upper, dom_lo, dom_hi,
+                    domain_tol, residual_tol)
+                if phase == _PINNED:
+                    if _pinned(x, p, S[q], w_full[q], position, lower, upper, xtol, Jt[q]):
+                        status = _NEAREST
+                elif face:  # the Jacobian at s* decides: one more evaluation
+                    counters[q, _PHASE] = _PINNED
+                    continue
+                _write_row(R[b], x, p, S[q], w_full[q], position, cost * scalars[q, _SCALE],
+                           counters[q, _ITS], converged, extrapolated, residual, status)
+                counters[q, _PHASE] = _DONE
+        if not busy and following == B:
+            break
 
 
-@_inner
+@_kernel
 def _start(WT: Array, x: Array, p: Array, nodes: Array, counts: Array, low: Array, high: Array,
            border_shift: bool, lower: Array, upper: Array, dist: Array, pf: Array,
            s: Array) -> None:
@@ -882,33 +1149,7 @@ def _start(WT: Array, x: Array, p: Array, nodes: Array, counts: Array, low: Arra
         s[v] = min(max(t, lower[v]), upper[v])
 
 
-@_inner
-def _pinned(x: Array, p: Array, s: Array, w_full: Array, position: Array, lower: Array,
-            upper: Array, xtol: float, nodes: Array, bary: Array, diff: Array, counts: Array,
-            split: int, W: Array, scratch: tuple, w: Array, Jt: Array) -> bool:
-    """Whether a face of the search box stopped the search (psom.search.pinned_at_bounds)."""
-    _evaluate(s, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
-    for v in range(s.shape[0]):
-        descent = 0.0
-        curvature = 0.0
-        for kk in range(x.shape[0]):
-            Jp = Jt[v, kk] * p[kk]
-            descent += Jp * (x[kk] - w_full[position[kk]])
-            curvature += Jp * Jt[v, kk]
-        if curvature != 0.0:
-            step = descent / curvature
-        elif descent != 0.0:
-            step = np.inf if descent > 0.0 else -np.inf
-        else:
-            continue  # 0 / 0: no direction
-        span = upper[v] - lower[v]
-        reach = xtol * (span if np.isfinite(span) else 1.0)
-        if (s[v] <= lower[v] and step < -reach) or (s[v] >= upper[v] and step > reach):
-            return True
-    return False
-
-
-@_inner
+@_kernel
 def _window_start(t: float, axis: Array, n: int, width: int, selection: int) -> int:
     """First node of the window that the selection rule assigns to t on one axis
     (LocalPSOM._windows_from_s)."""
@@ -934,11 +1175,12 @@ def _window_start(t: float, axis: Array, n: int, width: int, selection: int) -> 
     return min(max(start, 0), n - width)
 
 
-@_inner
+@_kernel
 def _load_window(window: Array, widths: Array, strides: Array, win_nodes: Array, win_bary: Array,
                  win_diff: Array, flat: Array, offsets2: Array, nodes: Array, bary: Array,
                  diff: Array, W: Array) -> None:
-    """The basis tables (nodes, bary, diff) and the weights W (N2, k N1) of one window."""
+    """The basis tables (nodes, bary, diff) and the weights W (N2, N1 k; `_packed`) of one
+    window."""
     N2, N1 = offsets2.shape
     first = 0
     for v in range(window.shape[0]):
@@ -951,7 +1193,7 @@ def _load_window(window: Array, widths: Array, strides: Array, win_nodes: Array,
     for a2 in range(N2):
         for kk in range(flat.shape[1]):
             for a1 in range(N1):
-                W[a2, kk * N1 + a1] = flat[first + offsets2[a2, a1], kk]
+                W[a2, a1 * flat.shape[1] + kk] = flat[first + offsets2[a2, a1], kk]
 
 
 @_jit
@@ -975,11 +1217,15 @@ def _local(flat: Array, flat_out: Array, offsets2: Array, axes: Array, sizes: Ar
     W_out = np.empty((N2, d * N1))
     position = np.arange(k)
     starts = (np.full((m, n_max), np.nan), np.empty((0, k)), np.empty((0, m, k)))
-    work = _workspace(m, n_max, split, N1, N2, k, k)
+    # one query's search at a time (each has its own window weights): a block of one
+    state = _block_state(1, m, k, k)
+    step = _step_scratch(m)
+    scratch = _scratch(m, n_max, split, N1, N2, k)
     scratch_out = _scratch(m, n_max, split, N1, N2, d)
-    s = np.empty(m)
+    s, trial, w, Jt, w_full, ps = (state[0][0], state[1][0], state[2][0], state[3][0],
+                                   state[4][0], state[7][0])
+    scalars, counters = state[8], state[9]
     window = np.empty(m, dtype=np.int64)
-    ps = work[13]
     for b in range(B):
         scale = _metric_scale(P[b], reference)
         _scaled(P[b], scale, ps)
@@ -995,11 +1241,19 @@ def _local(flat: Array, flat_out: Array, offsets2: Array, axes: Array, sizes: Ar
                          nodes, bary, diff, W)
             for v in range(m):
                 s[v] = min(max(s[v], lower[v]), upper[v])
-            cost, round_its, converged = _lm_query(X[b], ps, s, nodes, bary, diff, widths,
-                                                   split, W, W, position, starts, spans, lower,
-                                                   upper, max_iter, xtol, ftol, lambda0, work,
-                                                   False)
-            its += round_its
+            _begin(0, X[b], state, starts, widths, lambda0)
+            while counters[0, _PHASE] != _DONE:
+                phase = counters[0, _PHASE]
+                if phase == _CHECK:
+                    _evaluate(trial, nodes, bary, diff, widths, split, W, False, scratch, w_full,
+                              Jt)
+                else:
+                    _evaluate(trial if phase == _TRIAL else s, nodes, bary, diff, widths, split,
+                              W, True, scratch, w, Jt)
+                _advance(0, X[b], state, step, position, lower, upper, spans, max_iter, xtol,
+                         ftol, lambda0, False)
+            cost, converged = scalars[0, _COST], counters[0, _CONVERGED] != 0
+            its += counters[0, _ITS]
             if selection == 0:
                 settled = True
                 break
@@ -1018,8 +1272,7 @@ def _local(flat: Array, flat_out: Array, offsets2: Array, axes: Array, sizes: Ar
                 s[v] = min(max(s[v], lo), hi)
         _load_window(window, widths, strides, win_nodes, win_bary, win_diff, flat_out, offsets2,
                      nodes, bary, diff, W_out)
-        _evaluate(s, nodes, bary, diff, widths, split, W_out, False, scratch_out, w_out[b],
-                  work[4])
+        _evaluate(s, nodes, bary, diff, widths, split, W_out, False, scratch_out, w_out[b], Jt)
         _copy(s, S[b])
         for v in range(m):
             windows[b, v] = window[v]

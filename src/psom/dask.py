@@ -2,10 +2,10 @@
 
 The queries are a ``dask.array`` of shape (B, d) chunked along the rows; every chunk
 is completed independently with [`PSOM.complete`][psom.PSOM.complete]. The result equals an
-in-process completion to rounding, for any chunking and worker count: the compiled engine
-completes each query on its own, bit for bit the same in any batch, while the NumPy
-engine's matrix products (BLAS) round differently for different batch shapes, a few ulps
-in s (measured: up to 9e-15 on a 2-axis arm with chunks of one query). The model travels
+in-process completion to rounding, for any chunking and worker count: both engines
+evaluate several queries with one matrix product (BLAS), whose rounding may differ for
+different batch shapes, a few ulps in s (measured: up to 9e-15 on a 2-axis arm with
+chunks of one query); the decisions (iterations, statuses) are the same. The model travels
 as its persistence state (JSON-able dict plus numeric arrays, see [`psom.persistence`][]):
 one graph key
 that every chunk depends on, so the scheduler ships it to each worker once rather

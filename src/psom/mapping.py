@@ -68,7 +68,8 @@ class Mapping:
     -----
     With the compiled engine (numba installed, a plain PSOM, Gauss-Newton) a call is
     one compiled pass over the queries, threads sharing large batches (``workers``);
-    every query is computed on its own, so its answer does not depend on the batch.
+    the queries of a block share their GEMMs, so an answer depends on the batch around it
+    by rounding only (the same batch gives the same bits every time).
     Otherwise each call runs `psom.PSOM.complete`.
 
     Examples

@@ -132,9 +132,11 @@ class SearchOptions:
         default): one per CPU core this process may use. Pass 1 where the caller
         parallelises itself (one completion per process or thread, Dask). Both engines
         release the GIL (NumPy in its array work, the compiled engine throughout); with
-        threadpoolctl installed, BLAS is kept single-threaded inside each worker. The
-        compiled engine computes every query on its own, so results are bit-identical
-        for any ``workers`` and any batch around a query.
+        threadpoolctl installed, BLAS is kept single-threaded inside each worker. Results
+        depend on ``workers`` and on the batch around a query by rounding only (both
+        engines evaluate several queries with one matrix product, whose rounding may
+        depend on its shape); the same batch with the same ``workers`` gives the same
+        bits every time.
     engine : {"auto", "numpy", "compiled"}
         "compiled" runs each query's whole search as one fused loop compiled with
         numba (optional extra ``psom[fast]``; Gauss-Newton only, several times faster);
