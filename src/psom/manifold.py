@@ -33,6 +33,9 @@ if TYPE_CHECKING:
 
 __all__ = ["PSOM"]
 
+#: The search options of a completion called without any (read only: shared by all).
+_DEFAULT_OPTIONS = SearchOptions().validate()
+
 
 def _check_domain(domain: ArrayLike | None, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """The (m, 2) working range, read-only; default the node box."""
@@ -381,12 +384,12 @@ class PSOM:
             x = self._from_mapping(x)
         x = np.array(check.real_array(x, "x"))
         single = x.ndim == 1
-        X = np.atleast_2d(x)
+        X = x.reshape(1, -1) if single else x
         if X.ndim != 2 or X.shape[1] != self.d:
             raise ShapeError(f"x must have shape ({self.d},) or (B, {self.d}), got {x.shape}")
-        if np.any(np.isinf(X)):
+        if np.isinf(X).any():
             raise NonFiniteError("x holds infinity; mark unknown components with NaN")
-        known = ~np.isnan(X)
+        known = X == X  # not NaN
         if weights is None:
             P = np.where(known, self.metric_weights, 0.0)
         else:
@@ -402,8 +405,8 @@ class PSOM:
                 b, k = np.argwhere((P > 0) & ~known)[0]
                 raise MetricError(f"query {b}: component {k} has weight {P[b, k]} but is NaN "
                                   "(unknown); give its value or set its weight to 0")
-        empty = ~np.any(P > 0, axis=1)
-        if np.any(empty):
+        empty = ~(P > 0).any(axis=1)
+        if empty.any():
             raise MetricError(f"{int(empty.sum())} queries (first: {int(np.argmax(empty))}) have "
                               "no known component with positive weight; nothing to complete from")
         return X, P, single
@@ -482,8 +485,13 @@ class PSOM:
                   bounds: ArrayLike | Mapping[str, tuple[float, float]] | None,
                   restarts: int, restart_tol: float, options: dict[str, Any]) -> Completion:
         X, P, single = self._query(x, metric)
-        opts = self.search_options(bounds=bounds, **options)
-        restarts, restart_tol = check.restart_options(restarts, restart_tol)
+        # the default options, validated once (a single query would spend a third of its
+        # time validating them)
+        opts = _DEFAULT_OPTIONS if not options and bounds is None else \
+            self.search_options(bounds=bounds, **options)
+        if type(restarts) is not int or restarts != 0 or type(restart_tol) is not float \
+                or restart_tol != 1e-6:  # not the defaults
+            restarts, restart_tol = check.restart_options(restarts, restart_tol)
         start = None if s0 is None else self._start_points(s0, X.shape[0])
         if restarts != 0:
             from .multistart import complete_with_restarts
@@ -588,16 +596,16 @@ class PSOM:
     def _search(self, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
                 opts: SearchOptions, single: bool) -> Completion:
         """Start nodes (unless given), LM on the input columns, then all of w(s*)."""
-        workers = worker_count(opts.workers)
+        large = X.shape[0] >= 2 * opts.chunk_size
+        workers = worker_count(opts.workers) if large else 1
         inputs = searched_components(P)
         prepared = None if start is not None else self.compiled_completion(inputs, opts,
                                                                             X.shape[0])
         if prepared is not None:
             Pin = np.ascontiguousarray(P[:, inputs])
             Xin = np.where(Pin > 0, X[:, inputs], 0.0)  # NaN only where the weight is 0
-            parallel = workers if X.shape[0] >= 2 * opts.chunk_size else 1
-            return prepared.completion(prepared.run(Xin, Pin, parallel), single)
-        if workers > 1 and X.shape[0] >= 2 * opts.chunk_size:
+            return prepared.completion(prepared.run(Xin, Pin, workers), single)
+        if workers > 1:
             parts = np.array_split(np.arange(X.shape[0]), workers)
             serial = dataclasses.replace(opts, workers=1)
 
@@ -637,7 +645,7 @@ class PSOM:
         default start (a one-off cost of one evaluation per node). Part of the internal
         protocol: `complete` and `psom.Mapping` use it.
         """
-        inputs = tuple(int(c) for c in inputs)
+        inputs = tuple(np.asarray(inputs).tolist())
         bounds = None if options.bounds is None else np.asarray(options.bounds, float).tobytes()
         key = (inputs, options.max_iter, options.xtol, options.ftol, options.lambda0,
                options.hessian, options.margin, bounds, options.residual_tol,

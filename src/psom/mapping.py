@@ -91,7 +91,7 @@ class Mapping:
             raise NameMismatchError(f"mapping outputs must be a sequence of component names "
                                     f"or indices, got {outputs!r}")
         self.inputs, self.outputs = tuple(inputs), tuple(outputs)
-        self._out = [model._index(n) for n in self.outputs]
+        self._out = np.array([model._index(n) for n in self.outputs], dtype=np.intp)
         if not self._in:
             raise MetricError("a mapping needs at least one input component")
         self.strict = check.boolean(strict, "strict")
@@ -107,11 +107,12 @@ class Mapping:
     def _state(self) -> tuple[PreparedCompletion | None, np.ndarray]:
         """The prepared completion for the model's current weights (None: no compiled path)
         and the metric of the inputs."""
-        # a snapshot: one set of weights for the whole preparation, even while the model
-        # adapts in another thread
-        model = self.model._snapshot()
         cache = self._cache
-        if cache is None or cache[0] is not model.weights:
+        # One read of the weights: the prepared completion in the cache was made from
+        # exactly these (or is made now from a snapshot that holds them), even while the
+        # model adapts in another thread.
+        if cache is None or cache[0] is not self.model.weights:
+            model = self.model._snapshot()
             columns = np.array(self._in)[self._order]
             # answering many queries: tabulate the first evaluation of each start
             prepared = model.compiled_completion(columns, self._opts, batch=np.inf)
@@ -121,7 +122,10 @@ class Mapping:
 
     def __call__(self, values: ArrayLike,
                  full_output: bool = False) -> np.ndarray | tuple[np.ndarray, Completion]:
-        V = check.real_array(values, "mapping inputs")
+        if type(values) is np.ndarray and values.dtype == np.float64:
+            V = values  # the control loop's case: no conversion to check
+        else:
+            V = check.real_array(values, "mapping inputs")
         single = V.ndim == 1
         k = len(self._in)
         if V.ndim not in (1, 2) or V.shape[-1] != k:
@@ -143,7 +147,7 @@ class Mapping:
             rows = prepared.run(x, metric, parallel)
             out = rows.take(self._out, axis=1)  # a new C-contiguous array
             status = rows[:, prepared.width - 1]
-        if status.any() and (self.strict or not full_output):
+        if (self.strict or not full_output) and status.any():
             self._report(status)
         if not full_output:
             return out[0] if single else out

@@ -300,7 +300,7 @@ class Completion:
 def searched_components(P: np.ndarray) -> np.ndarray:
     """Indices of the components that some query gives with positive weight: the columns
     the search reads (the others have weight 0 in every query)."""
-    return np.flatnonzero(np.any(P > 0, axis=0))
+    return (P > 0).any(axis=0).nonzero()[0]
 
 
 def renamed_metric(metric: ArrayLike | None, weights: ArrayLike | None,
