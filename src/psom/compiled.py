@@ -744,10 +744,11 @@ def _begin(q: int, x: Array, state: tuple, starts: tuple, counts: Array, lambda0
 @_kernel
 def _advance(q: int, x: Array, state: tuple, step: tuple, position: Array, lower: Array,
              upper: Array, spans: Array, max_iter: int, xtol: float, ftol: float,
-             lambda0: float, with_output: bool) -> None:
+             lambda0: float) -> None:
     """Query q's search after the evaluation its phase waited for (the rules of
-    `psom.search.levenberg_marquardt`); sets the next phase. _OUTPUT and _PINNED are
-    the callers' (the fate of a finished search)."""
+    `psom.search.levenberg_marquardt`); sets the next phase. A finished search is
+    _OUTPUT (w(s*) in the output components still to evaluate) or _DONE (the last
+    check valued s* in them already); _OUTPUT and _PINNED are the callers'."""
     S, T, w, Jt, w_full, A, g, ps, scalars, counters = state
     p = ps[q]
     phase = counters[q, _PHASE]
@@ -795,10 +796,8 @@ def _advance(q: int, x: Array, state: tuple, step: tuple, position: Array, lower
     counters[q, _CONVERGED] = converged
     if not done and counters[q, _ITS] < max_iter:
         _next_step(q, state, step, lower, upper, spans, xtol, lambda0)
-    elif with_output and not counters[q, _READY]:
-        counters[q, _PHASE] = _OUTPUT
     else:
-        counters[q, _PHASE] = _DONE
+        counters[q, _PHASE] = _DONE if counters[q, _READY] else _OUTPUT
 
 
 @_kernel
@@ -1066,18 +1065,18 @@ def _complete(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
                        S[q])
             if _begin(q, x, state, starts, counts, lambda0):
                 _advance(q, x, state, step, position, lower, upper, spans, max_iter, xtol, ftol,
-                         lambda0, True)
+                         lambda0)
         busy = False
         for which in range(2):
             count = _gather(which, state, scratch)
             if count == 0:
                 continue
             busy = True
-            if which == 0:
-                _evaluate_block(count, nodes, bary, diff, counts, split, W, True, scratch, w, Jt)
-            else:
-                _evaluate_block(count, nodes, bary, diff, counts, split, W_out, False, scratch,
-                                w_full, Jt)
+            # one call site with a run-time flag: a literal True / False would compile the
+            # evaluation twice
+            derivatives = which == 0
+            _evaluate_block(count, nodes, bary, diff, counts, split, W if derivatives else W_out,
+                            derivatives, scratch, w if derivatives else w_full, Jt)
             for i in range(count):
                 q = scratch[8][i]
                 b = counters[q, _ROW]
@@ -1087,7 +1086,7 @@ def _complete(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
                     counters[q, _PHASE] = _DONE
                 elif phase != _PINNED:
                     _advance(q, x, state, step, position, lower, upper, spans, max_iter, xtol,
-                             ftol, lambda0, True)
+                             ftol, lambda0)
                 if counters[q, _PHASE] != _DONE and phase != _PINNED:
                     continue
                 cost = scalars[q, _COST]
@@ -1242,16 +1241,15 @@ def _local(flat: Array, flat_out: Array, offsets2: Array, axes: Array, sizes: Ar
             for v in range(m):
                 s[v] = min(max(s[v], lower[v]), upper[v])
             _begin(0, X[b], state, starts, widths, lambda0)
-            while counters[0, _PHASE] != _DONE:
+            # the search ends _DONE or _OUTPUT (this caller evaluates w(s*) after the
+            # window loop)
+            while counters[0, _PHASE] != _DONE and counters[0, _PHASE] != _OUTPUT:
                 phase = counters[0, _PHASE]
-                if phase == _CHECK:
-                    _evaluate(trial, nodes, bary, diff, widths, split, W, False, scratch, w_full,
-                              Jt)
-                else:
-                    _evaluate(trial if phase == _TRIAL else s, nodes, bary, diff, widths, split,
-                              W, True, scratch, w, Jt)
+                search = phase != _CHECK  # else the values at the trial point only
+                _evaluate(s if phase == _START else trial, nodes, bary, diff, widths, split, W,
+                          search, scratch, w if search else w_full, Jt)
                 _advance(0, X[b], state, step, position, lower, upper, spans, max_iter, xtol,
-                         ftol, lambda0, False)
+                         ftol, lambda0)
             cost, converged = scalars[0, _COST], counters[0, _CONVERGED] != 0
             its += counters[0, _ITS]
             if selection == 0:
