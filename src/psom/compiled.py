@@ -506,8 +506,8 @@ def _evaluate(s: Array, nodes: Array, bary: Array, diff: Array, counts: Array, s
     _contract(R, U1, N1, split, derivatives, w, Jt)
 
 
-@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True, _nrt=False,
-            fastmath={"reassoc", "contract"})
+@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True,  # type: ignore[call-overload]
+            _nrt=False, fastmath={"reassoc", "contract"})
 def _contract(R: Array, U1: Array, N1: int, split: int, derivatives: bool, w: Array,
               Jt: Array) -> None:
     """w_k = sum_a1 R[0, a1, k] U1[0, a1]; a derivative swaps in one derivative row of U1
@@ -579,7 +579,7 @@ def _normal_equations(x: Array, p: Array, w: Array, Jt: Array, A: Array, g: Arra
             A[v, u] = acc
 
 
-@numba.njit(cache=True, nogil=True, _nrt=False)
+@numba.njit(cache=True, nogil=True, _nrt=False)  # type: ignore[call-overload]
 def _lm_step(A: Array, g: Array, lam: float, M: Array, delta: Array) -> None:
     """Solve (A + lam max(|diag A|, floor)) delta = g by LU with partial pivoting.
 
