@@ -34,6 +34,7 @@ Examples
 from __future__ import annotations
 
 import copy
+import threading
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -52,6 +53,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
 from .errors import NameMismatchError, NonFiniteError, PSOMError, ShapeError
 from .kinematics import DHChain, pose_vectors
 from .manifold import PSOM
+from .mapping import Mapping
 from .modulation import WeightSchedule, augment, complete_modulated, discomfort
 from .search import Completion, Status
 
@@ -70,6 +72,10 @@ RIGID_TOL = 1e-6
 #: self-motion, and the solve ends in NaN or a jump (measured on a 7-joint Panda at tol
 #: 1e-9). For non-redundant arms "chan" converged in fewer iterations.
 REDUNDANT_DAMPING = 1e-4
+_EYE3 = np.eye(3)
+_BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+#: Prepared completions (`psom.Mapping`) kept for `ik`, the most recently used last.
+MAPPINGS_KEPT = 8
 #: Search stages of each `ik_path` step and the decay of the auxiliary weights per stage.
 PATH_STAGES, PATH_RATIO = 4, 1.0
 
@@ -130,15 +136,17 @@ def _rigid(T: Any, what: str) -> np.ndarray:
         A = A[None]
     if A.ndim != 3 or A.shape[1:] != (4, 4) or A.shape[0] == 0:
         raise ShapeError(f"{what} must have shape (4, 4) or (N, 4, 4), got {np.shape(T)}")
-    if not np.all(np.isfinite(A)):
+    if not np.isfinite(A).all():
         bad = int(np.argmax(~np.all(np.isfinite(A), axis=(1, 2))))
         raise NonFiniteError(f"{what} holds NaN or infinity (first in transform {bad})")
     R = A[:, :3, :3]
-    gram = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
-    bottom = np.abs(A[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1)
-    bad = (gram > RIGID_TOL) | (bottom > RIGID_TOL) | (np.linalg.det(R) < 0)
-    if np.any(bad):
-        i = int(np.argmax(bad))
+    gram = np.abs(np.matmul(R.transpose(0, 2, 1), R) - _EYE3)
+    bottom = np.abs(A[:, 3] - _BOTTOM_ROW)
+    det = np.linalg.det(R)
+    # whole-batch maxima first: the per-transform ones only to name the first bad one
+    if gram.max() > RIGID_TOL or bottom.max() > RIGID_TOL or det.min() < 0:
+        gram, bottom = gram.max(axis=(1, 2)), bottom.max(axis=1)
+        i = int(np.argmax((gram > RIGID_TOL) | (bottom > RIGID_TOL) | (det < 0)))
         raise PSOMError(f"{what}[{i}] is not a rigid transform (rotation orthonormal with det +1 "
                         f"and bottom row [0 0 0 1], to {RIGID_TOL}): |R^T R - I| = {gram[i]:.3g}, "
                         f"bottom row {A[i, 3].tolist()}")
@@ -150,6 +158,10 @@ _CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _LAYOUTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
+def _chain_key(fixed: dict[int, float], tool: np.ndarray) -> tuple:
+    return tuple(sorted(fixed.items())), tool.tobytes()
+
+
 def _chain(robot: Any, fixed: dict[int, float], tool: np.ndarray) -> Any:
     """The robot's ETS with the ``fixed`` joints frozen and ``tool`` appended (cached).
 
@@ -157,7 +169,7 @@ def _chain(robot: Any, fixed: dict[int, float], tool: np.ndarray) -> Any:
     (weakly, they go with the robot); a robot changed after its first use keeps its old
     chain here.
     """
-    key = (tuple(sorted(fixed.items())), tool.tobytes())
+    key = _chain_key(fixed, tool)
     per_robot = _CHAINS.setdefault(robot, {})
     chain = per_robot.get(key)
     if chain is None:
@@ -461,11 +473,39 @@ def _prepare(model: Any, robot: Any, bounds: ArrayLike | None) -> tuple[Layout, 
     return found, limits if bounds is None else _joint_ranges(bounds, limits, "bounds")
 
 
+_MAPPINGS: dict[tuple[int, bytes], Mapping] = {}
+_MAPPINGS_LOCK = threading.Lock()
+
+
+def _mapping(model: PSOM, found: Layout, limits: np.ndarray) -> Mapping:
+    """The prepared completion of the model joints from the pose components, searched
+    inside ``limits`` (cached: it holds the compiled search's tables).
+
+    A `Mapping` refers to its model, so a cache keyed weakly by the model would keep
+    every model alive; the `MAPPINGS_KEPT` most recently used are kept instead. While an
+    entry is kept its model is alive, so the model's ``id`` in the key is its own.
+    """
+    key = (id(model), limits.tobytes())
+    with _MAPPINGS_LOCK:
+        mapping = _MAPPINGS.pop(key, None)
+        if mapping is None:
+            mapping = model.mapping(list(found.feature_names),
+                                    list(model.names[:len(found.joints)]), bounds=limits)
+        _MAPPINGS[key] = mapping
+        while len(_MAPPINGS) > MAPPINGS_KEPT:
+            del _MAPPINGS[next(iter(_MAPPINGS))]
+    return mapping
+
+
+def _features(found: Layout, goals: np.ndarray) -> np.ndarray:
+    """The model's pose components of goal frames (N, 4, 4): (N, 9) or (N, 3)."""
+    feats = pose_vectors(goals)
+    return feats if found.outputs == "pose" else feats[:, :3]
+
+
 def _queries(model: PSOM, found: Layout, goals: np.ndarray) -> np.ndarray:
     X = np.full((goals.shape[0], model.d), np.nan)
-    feats = pose_vectors(goals)
-    k = len(found.joints)
-    X[:, k:] = feats if found.outputs == "pose" else feats[:, :3]
+    X[:, len(found.joints):] = _features(found, goals)
     return X
 
 
@@ -514,7 +554,7 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
     goals = _rigid(T, "T")
     _check_solver_options(tol, max_iter)
-    completion = model.complete(_queries(model, found, goals), bounds=limits)
+    _, completion = _mapping(model, found, limits)(_features(found, goals), full_output=True)
     result = _answer(robot, found, goals, completion, limits, refine, tol, max_iter)
     return result.single() if single else result
 
@@ -529,23 +569,17 @@ def _check_solver_options(tol: float, max_iter: int) -> None:
 def _answer(robot: Any, found: Layout, goals: np.ndarray, completion: Completion,
             limits: np.ndarray, refine: bool, tol: float, max_iter: int) -> IKResult:
     """The IK result of a PSOM completion, refined or not."""
-    k = len(found.joints)
-    q_model = np.clip(completion.x[:, :k], limits[:, 0], limits[:, 1])
-    iterations = np.asarray(completion.iterations, dtype=np.intp).copy()
-    solved = None
-    if refine:
-        q_model, solved, steps = _refine(robot, found, goals, q_model, limits, tol, max_iter)
-        iterations += steps
-    return _result(robot, found, goals, completion, q_model, solved, iterations, tol)
+    q_model = np.clip(completion.x[:, :len(found.joints)], limits[:, 0], limits[:, 1])
+    q_model, solved, steps, position, angle = _solve(robot, found, goals, q_model, limits, tol,
+                                                     max_iter if refine else 0)
+    return _result(found, completion, q_model, solved if refine else None,
+                   completion.iterations + steps, position, angle, tol)
 
 
-def _result(robot: Any, found: Layout, goals: np.ndarray, completion: Completion,
-            q_model: np.ndarray, solved: np.ndarray | None, iterations: np.ndarray,
-            tol: float) -> IKResult:
-    """Errors after the robot's exact kinematics; ``solved`` None for an unrefined answer."""
-    q = found.configuration(q_model)
-    frames = _chain(robot, {}, found.tool).eval(np.ascontiguousarray(q)).reshape(-1, 4, 4)
-    position, angle = _frame_errors(frames, goals)
+def _result(found: Layout, completion: Completion, q_model: np.ndarray,
+            solved: np.ndarray | None, iterations: np.ndarray, position: np.ndarray,
+            angle: np.ndarray, tol: float) -> IKResult:
+    """The IK result of answers and their errors; ``solved`` None for an unrefined answer."""
     status = np.asarray(completion.status)
     if solved is None:
         success = status == Status.MATCHED
@@ -554,40 +588,118 @@ def _result(robot: Any, found: Layout, goals: np.ndarray, completion: Completion
         if found.outputs == "pose":
             met &= angle <= tol
         success = solved & met
-    return IKResult(q, success, position, angle, iterations, status, completion)
+    return IKResult(found.configuration(q_model), success, position, angle,
+                    np.asarray(iterations, dtype=np.intp), status, completion)
 
 
-def _refine(robot: Any, found: Layout, goals: np.ndarray, q_model: np.ndarray,
-            limits: np.ndarray, tol: float,
-            max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Exact Levenberg-Marquardt from the PSOM answer, one toolbox call per target.
+def _solve(robot: Any, found: Layout, goals: np.ndarray, q_model: np.ndarray,
+           limits: np.ndarray, tol: float,
+           max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Exact Levenberg-Marquardt from the PSOM answers ``q_model`` (N, k), inside ``limits``.
 
-    ``ik_LM`` runs in compiled code; from a PSOM start it needs one or two iterations,
-    so the per-target call costs little next to a cold start (bench_robotics measures it).
+    Returns the answers (refined where solved, else as given), whether the solve met its
+    tolerance inside the limits, its iterations, and the answers' position and rotation
+    errors on the robot's own kinematics. ``max_iter`` 0: no refinement, errors only.
+    With numba installed one compiled call does it all; otherwise one toolbox ``ik_LM``
+    per target (bench_robotics measures both).
     """
-    chain = _chain(robot, found.fixed, found.tool)
     # The chain numbers its moving joints in increasing robot order.
     order = np.argsort(found.joints)
     start = np.ascontiguousarray(q_model[:, order], dtype=np.float64)
-    mask = None if found.outputs == "pose" else np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+    lower, upper = np.ascontiguousarray(limits[order, 0]), np.ascontiguousarray(limits[order, 1])
+    pose = found.outputs == "pose"
     # ik_LM stops when E = 1/2 |e|^2 < its tol, e the 6-vector of position and rotation
     # errors; aiming at |e| <= tol / 2 leaves room for rounding in the check after it.
     residual_tol = 0.125 * tol * tol
-    redundant = start.shape[1] > (6 if mask is None else 3)
+    redundant = start.shape[1] > (6 if pose else 3)
+    tables = _compiled_chain(robot, found)
+    if tables is None:
+        q_chain, solved, steps = _refine_toolbox(robot, found, goals, start, lower, upper,
+                                                 residual_tol, max_iter, pose, redundant)
+        frames = _chain(robot, found.fixed, found.tool).eval(q_chain).reshape(-1, 4, 4)
+        position, angle = _frame_errors(frames, goals)
+    else:
+        from . import _robotics_compiled as kernels
+
+        n = start.shape[0]
+        q_chain = np.empty_like(start)
+        solved = np.empty(n, dtype=np.bool_)
+        steps = np.empty(n, dtype=np.int64)
+        position, angle = np.empty(n), np.empty(n)
+        kernels.solve(*tables, goals, start, lower, upper, _MASKS[pose],
+                      REDUNDANT_DAMPING if redundant else 1.0, not redundant, residual_tol,
+                      max_iter, q_chain, solved, steps, position, angle)
+    q_refined = np.empty_like(q_chain)
+    q_refined[:, order] = q_chain
+    return q_refined, solved, steps, position, angle
+
+
+#: Weights of the 6-vector of position and rotation errors: pose models fix both,
+#: position models the position only.
+_MASKS = {True: np.ones(6), False: np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])}
+
+
+def _compiled_chain(robot: Any, found: Layout) -> tuple[np.ndarray, ...] | None:
+    """The refining chain as `psom._robotics_compiled` reads it (cached), or None
+    without numba or for a chain that is not a sequence of constant transforms and
+    revolute joints about x, y or z in joint order.
+
+    (C_0 .. C_n, axis codes, signs): T(q) = C_0 R_0(s_0 q_0) C_1 ... C_n. A joint's
+    offset goes into the constant before it (rotations about one axis commute). The
+    tables are checked once against the toolbox's own forward kinematics.
+    """
+    chain = _chain(robot, found.fixed, found.tool)
+    per_robot = _CHAINS[robot]
+    key = ("compiled",) + _chain_key(found.fixed, found.tool)
+    if key in per_robot:
+        return per_robot[key]
+    try:
+        from . import _robotics_compiled as kernels
+    except ImportError:
+        per_robot[key] = None
+        return None
+    consts, axes, signs = [np.eye(4)], [], []
+    tables: tuple[np.ndarray, ...] | None = None
+    for et in chain:
+        if not et.isjoint:
+            consts[-1] = consts[-1] @ et.A()
+        elif et.kind in ("Rx", "Ry", "Rz") and et.jindex == len(axes):
+            consts[-1] = consts[-1] @ et.A(0.0)
+            axes.append("xyz".index(et.kind[1]))
+            signs.append(-1.0 if et.isflip else 1.0)
+            consts.append(np.eye(4))
+        else:
+            break
+    else:
+        tables = (np.ascontiguousarray(consts), np.array(axes, dtype=np.int64), np.array(signs))
+        q = np.random.default_rng(0).uniform(-np.pi, np.pi, (4, len(axes)))
+        position, angle = kernels.frame_errors(tables, chain.eval(q).reshape(-1, 4, 4), q)
+        if max(position.max(), angle.max()) > 1e-9:
+            tables = None
+    per_robot[key] = tables
+    return tables
+
+
+def _refine_toolbox(robot: Any, found: Layout, goals: np.ndarray, start: np.ndarray,
+                    lower: np.ndarray, upper: np.ndarray, residual_tol: float, max_iter: int,
+                    pose: bool, redundant: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`_solve`'s refinement with the toolbox's ``ik_LM``, one call per target."""
+    n = start.shape[0]
+    solved = np.zeros(n, dtype=bool)
+    steps = np.zeros(n, dtype=np.intp)
+    if max_iter == 0:
+        return start, solved, steps
+    chain = _chain(robot, found.fixed, found.tool)
+    mask = None if pose else _MASKS[False]
     damping = {"method": "wampler", "k": REDUNDANT_DAMPING} if redundant else {}
     out = np.empty_like(start)
-    solved = np.zeros(start.shape[0], dtype=bool)
-    steps = np.zeros(start.shape[0], dtype=np.intp)
-    for i in range(start.shape[0]):
+    for i in range(n):
         # Rows of a C-contiguous array: ik_LM misreads strided q0 views.
         sol = chain.ik_LM(goals[i], q0=start[i], ilimit=int(max_iter), slimit=1,
                           tol=residual_tol, mask=mask, joint_limits=True, **damping)
         out[i], solved[i], steps[i] = sol.q, sol.success, sol.iterations
-    q_refined = np.empty_like(out)
-    q_refined[:, order] = out
-    inside = np.all((q_refined >= limits[:, 0]) & (q_refined <= limits[:, 1]), axis=1)
-    good = solved & inside
-    return np.where(good[:, None], q_refined, q_model), good, steps
+    solved &= np.all((out >= lower) & (out <= upper), axis=1)
+    return np.where(solved[:, None], out, start), solved, steps
 
 
 # ---------------------------------------------------------------------- redundancy
@@ -653,6 +765,7 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
     completions, answers = [], []
     solved = np.zeros(goals.shape[0], dtype=bool)
     iterations = np.zeros(goals.shape[0], dtype=np.intp)
+    position, angle = np.empty(goals.shape[0]), np.empty(goals.shape[0])
     for i, x in enumerate(X):   # a path is sequential: each step starts where the last ended
         x = x.copy()
         x[:k] = s
@@ -662,10 +775,9 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
         # The exact solve replaces the PSOM's aux-free last stage, which slides along
         # the flat valley of the approximate cost.
         q_model = np.clip(stages[-2 if refine else -1, 0], limits[:, 0], limits[:, 1])[None]
-        if refine:
-            q_model, good, steps = _refine(robot, found, goals[i:i + 1], q_model, limits, tol,
-                                           max_iter)
-            solved[i], iterations[i] = good[0], iterations[i] + steps[0]
+        q_model, good, steps, position[i:i + 1], angle[i:i + 1] = _solve(
+            robot, found, goals[i:i + 1], q_model, limits, tol, max_iter if refine else 0)
+        solved[i], iterations[i] = good[0], iterations[i] + steps[0]
         # A step the exact solve missed does not become the next start: its PSOM answer
         # is off by the approximation error, so the path continues from the last exact one.
         if not refine or solved[i]:
@@ -673,8 +785,8 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
         completions.append(step)
         answers.append(q_model[0])
     completion = Completion.concatenate(completions)
-    return _result(robot, found, goals, completion, np.array(answers),
-                   solved if refine else None, iterations, tol)
+    return _result(found, completion, np.array(answers), solved if refine else None,
+                   iterations, position, angle, tol)
 
 
 def _discomfort_of(axis: int, limit: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:

@@ -1,0 +1,248 @@
+"""Exact IK refinement of a serial revolute chain, compiled with numba.
+
+`psom.robotics` describes a robot's chain (its fixed joints frozen, its tool appended)
+as constant transforms between joint rotations: T(q) = C_0 R_0(s_0 q_0) C_1 ... C_n,
+R_i a rotation about the x, y or z axis of its frame, s_i = -1 for a flipped joint.
+`solve` runs, per goal frame and in one compiled loop over the batch, the
+Levenberg-Marquardt iteration of the toolbox's ``ETS.ik_LM`` (the same error vector,
+the same damping rules "chan" and "wampler", the same whole-turn wrapping into the
+limits) from a start configuration, then measures the answer's position and rotation
+errors on the same forward kinematics. From a PSOM start it takes one to three steps, a
+few microseconds, where a call into the toolbox costs tens (its Python wrapper).
+
+numba is an optional dependency (``pip install "psom[fast]"``); this module is imported
+only when it is installed.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, TypeAlias
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+#: The kernels' arrays (float64 or int64, C-contiguous); numba reads no annotation.
+Array: TypeAlias = NDArray[Any]
+
+__all__ = ["frame_errors", "solve"]
+
+#: Below this norm of the rotation error's skew part the angle-axis formula is
+#: ill-conditioned; the toolbox switches there too (to an eigen-decomposition).
+SKEW_SMALL = 1e-6
+
+
+@numba.njit(cache=True, nogil=True)
+def _times(T: Array, C: Array, scratch: Array) -> None:
+    """T := T @ C for rigid transforms (the bottom row stays [0 0 0 1])."""
+    for r in range(3):
+        for c in range(4):
+            scratch[r, c] = T[r, 0] * C[0, c] + T[r, 1] * C[1, c] + T[r, 2] * C[2, c]
+        scratch[r, 3] += T[r, 3]
+    for r in range(3):
+        for c in range(4):
+            T[r, c] = scratch[r, c]
+
+
+@numba.njit(cache=True, nogil=True)
+def _rotate(T: Array, axis: int, angle: float) -> None:
+    """T := T @ R_axis(angle): two of T's rotation columns turn in their plane."""
+    a, b = (1, 2) if axis == 0 else ((2, 0) if axis == 1 else (0, 1))
+    c, s = math.cos(angle), math.sin(angle)
+    for r in range(3):
+        ta, tb = T[r, a], T[r, b]
+        T[r, a] = c * ta + s * tb
+        T[r, b] = c * tb - s * ta
+
+
+@numba.njit(cache=True, nogil=True)
+def _forward(q: Array, consts: Array, axes: Array, signs: Array, T: Array, J: Array,
+             scratch: Array) -> None:
+    """Tool frame T (4, 4) at q and the base-frame Jacobian J (6, n)."""
+    n = axes.size
+    T[:, :] = consts[0]
+    for i in range(n):
+        # joint i turns about its frame's axis: keep axis and origin, cross them below
+        for r in range(3):
+            J[3 + r, i] = signs[i] * T[r, axes[i]]
+            J[r, i] = T[r, 3]
+        _rotate(T, axes[i], signs[i] * q[i])
+        _times(T, consts[i + 1], scratch)
+    for i in range(n):
+        dx, dy, dz = T[0, 3] - J[0, i], T[1, 3] - J[1, i], T[2, 3] - J[2, i]
+        wx, wy, wz = J[3, i], J[4, i], J[5, i]
+        J[0, i] = wy * dz - wz * dy
+        J[1, i] = wz * dx - wx * dz
+        J[2, i] = wx * dy - wy * dx
+
+
+@numba.njit(cache=True, nogil=True)
+def _error(T: Array, G: Array, e: Array) -> None:
+    """The toolbox's error vector of frame T against goal G: position difference and the
+    angle-axis vector of G_R T_R^T."""
+    R = np.empty((3, 3))
+    for r in range(3):
+        e[r] = G[r, 3] - T[r, 3]
+        for c in range(3):
+            R[r, c] = G[r, 0] * T[c, 0] + G[r, 1] * T[c, 1] + G[r, 2] * T[c, 2]
+    lx, ly, lz = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
+    norm = math.sqrt(lx * lx + ly * ly + lz * lz)
+    trace = R[0, 0] + R[1, 1] + R[2, 2]
+    if norm >= SKEW_SMALL:
+        scale = math.atan2(norm, trace - 1.0) / norm
+        e[3], e[4], e[5] = scale * lx, scale * ly, scale * lz
+    elif trace > 0.0:
+        # near the identity the angle-axis vector is half the skew part
+        e[3], e[4], e[5] = 0.5 * lx, 0.5 * ly, 0.5 * lz
+    else:
+        # near a half turn: the axis is the longest column of R + I
+        best, col = -1.0, 0
+        for c in range(3):
+            length = (R[0, c] + (c == 0)) ** 2 + (R[1, c] + (c == 1)) ** 2 \
+                + (R[2, c] + (c == 2)) ** 2
+            if length > best:
+                best, col = length, c
+        scale = math.atan2(norm, trace - 1.0) / math.sqrt(best)
+        for r in range(3):
+            e[3 + r] = scale * (R[r, col] + (r == col))
+
+
+@numba.njit(cache=True, nogil=True)
+def _frame_errors(T: Array, G: Array) -> tuple[float, float]:
+    """Position distance and rotation angle between T and G (as psom.robotics measures)."""
+    dx, dy, dz = T[0, 3] - G[0, 3], T[1, 3] - G[1, 3], T[2, 3] - G[2, 3]
+    R = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            R[r, c] = G[0, r] * T[0, c] + G[1, r] * T[1, c] + G[2, r] * T[2, c]
+    sx, sy, sz = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
+    angle = math.atan2(0.5 * math.sqrt(sx * sx + sy * sy + sz * sz),
+                       0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0))
+    return math.sqrt(dx * dx + dy * dy + dz * dz), angle
+
+
+@numba.njit(cache=True, nogil=True)
+def _linear_solve(A: Array, g: Array, x: Array) -> bool:
+    """x = A^-1 g by Gaussian elimination with partial pivoting (A, g overwritten);
+    False if A is singular."""
+    n = g.size
+    for k in range(n):
+        p = k
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > abs(A[p, k]):
+                p = i
+        if A[p, k] == 0.0:
+            return False
+        if p != k:
+            for c in range(n):
+                A[k, c], A[p, c] = A[p, c], A[k, c]
+            g[k], g[p] = g[p], g[k]
+        for i in range(k + 1, n):
+            f = A[i, k] / A[k, k]
+            for c in range(k, n):
+                A[i, c] -= f * A[k, c]
+            g[i] -= f * g[k]
+    for k in range(n - 1, -1, -1):
+        acc = g[k]
+        for c in range(k + 1, n):
+            acc -= A[k, c] * x[c]
+        x[k] = acc / A[k, k]
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _wrap(q: Array, lower: Array, upper: Array) -> None:
+    """Move revolute angles outside their limits by whole turns where that brings them
+    inside (the pose is unchanged)."""
+    turn = 2.0 * math.pi
+    for j in range(q.size):
+        angle = q[j]
+        if angle < lower[j]:
+            angle += turn * math.ceil((lower[j] - angle) / turn)
+        elif angle > upper[j]:
+            angle -= turn * math.ceil((angle - upper[j]) / turn)
+        if lower[j] <= angle <= upper[j]:
+            q[j] = angle
+
+
+@numba.njit(cache=True, nogil=True)
+def solve(consts: Array, axes: Array, signs: Array, goals: Array, start: Array, lower: Array,
+          upper: Array, weights: Array, damping: float, proportional: bool, tol: float,
+          max_iter: int, q_out: Array, solved: Array, evaluations: Array, position: Array,
+          angle: Array) -> None:
+    """Refine ``start`` (B, n) towards ``goals`` (B, 4, 4); write the answers and errors.
+
+    Per target: up to ``max_iter`` evaluations of E = 1/2 e^T W e (W = diag(weights));
+    E < tol ends the search, which succeeds if the answer, wrapped by whole turns, lies
+    inside [lower, upper]; otherwise a step q += (J^T W J + lambda I)^-1 J^T W e with
+    lambda = damping * E (``proportional``, the toolbox's "chan") or damping ("wampler").
+    ``q_out`` is the refined answer where ``solved``, else the start; ``evaluations`` counts
+    the error evaluations (0 when ``max_iter`` is 0: the errors of the start only), and
+    ``position``, ``angle`` are the errors of ``q_out``.
+    """
+    B, n = start.shape
+    T = np.empty((4, 4))
+    scratch = np.zeros((3, 4))
+    J = np.empty((6, n))
+    e = np.empty(6)
+    A = np.empty((n, n))
+    g = np.empty(n)
+    dq = np.empty(n)
+    q = np.empty(n)
+    for b in range(B):
+        G = goals[b]
+        q[:] = start[b]
+        solved[b] = False
+        evaluations[b] = 0
+        for it in range(1, max_iter + 1):
+            _forward(q, consts, axes, signs, T, J, scratch)
+            _error(T, G, e)
+            E = 0.0
+            for r in range(6):
+                E += 0.5 * weights[r] * e[r] * e[r]
+            evaluations[b] = it
+            if E < tol:
+                _wrap(q, lower, upper)
+                inside = True
+                for j in range(n):
+                    inside &= lower[j] <= q[j] <= upper[j]
+                solved[b] = inside
+                break
+            lam = damping * E if proportional else damping
+            for i in range(n):
+                acc = 0.0
+                for r in range(6):
+                    acc += J[r, i] * weights[r] * e[r]
+                g[i] = acc
+                for c in range(i, n):
+                    acc = 0.0
+                    for r in range(6):
+                        acc += J[r, i] * weights[r] * J[r, c]
+                    A[i, c] = acc
+                    A[c, i] = acc
+                A[i, i] += lam
+            finite = _linear_solve(A, g, dq)
+            for j in range(n):
+                q[j] += dq[j]
+                finite &= math.isfinite(q[j])
+            if not finite:
+                break
+        if not solved[b]:
+            q[:] = start[b]
+        q_out[b] = q
+        _forward(q, consts, axes, signs, T, J, scratch)
+        position[b], angle[b] = _frame_errors(T, G)
+
+
+def frame_errors(tables: tuple[Array, ...], goals: Array,
+                 q: Array) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Position distance and rotation angle (B,) each between the chain's frames at
+    q (B, n) and ``goals`` (B, 4, 4); ``tables`` = (consts, axes, signs) of `solve`."""
+    B, n = q.shape
+    position, angle = np.empty(B), np.empty(B)
+    unused = np.zeros(n)
+    solve(*tables, goals, np.ascontiguousarray(q, dtype=np.float64), unused, unused, np.ones(6),
+          1.0, True, 0.0, 0, np.empty((B, n)), np.empty(B, dtype=np.bool_),
+          np.empty(B, dtype=np.int64), position, angle)
+    return position, angle
