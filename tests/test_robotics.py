@@ -202,10 +202,73 @@ def test_redundant_arm_moves_smoothly_along_a_path():
     (lambda m, r: robotics.ik(m, r, np.eye(4), tol=0.0), PSOMError, "tol"),
     (lambda m, r: robotics.ik(m, r, np.eye(4), bounds=[[0, 1]]), ShapeError, "bounds"),
 ])
-def test_bad_input_raises_typed_errors(ur5, call, error, match):
+@pytest.mark.parametrize("compiled", [True, False])
+def test_bad_input_raises_typed_errors(ur5, monkeypatch, compiled, call, error, match):
+    if not compiled:
+        monkeypatch.setattr(robotics, "_compiled_module", lambda: None)
     robot, model = ur5
     with pytest.raises(error, match=match):
         call(model, robot)
+
+
+def test_ik_searches_as_the_models_own_completion(ur5):
+    """The cached prepared Mapping answers as model.complete with the joint limits does."""
+    robot, model = ur5
+    T, _ = targets(model, robot, 60, seed=8)
+    T[0, :3, 3] = [3.0, 0.0, 0.0]                       # out of reach: an honest non-match
+    plain = robotics.ik(model, robot, T, refine=False)
+    X = np.full((len(T), model.d), np.nan)
+    X[:, 6:] = np.concatenate([T[:, :3, 3], T[:, :3, 2], T[:, :3, 0]], axis=1)
+    expected = model.complete(X, bounds=robot.qlim.T)
+    np.testing.assert_array_equal(plain.status, expected.status)
+    np.testing.assert_array_equal(plain.completion.x, expected.x)
+    np.testing.assert_array_equal(plain.q, np.clip(expected.x[:, :6], *robot.qlim))
+    one = robotics.ik(model, robot, T[1], refine=False)
+    assert one.status == expected.status[1] and isinstance(one.status, psom.Status)
+    np.testing.assert_array_equal(one.q, plain.q[1])
+
+
+def test_prepared_calls_are_kept_for_a_few_models_only(ur5):
+    robot, model = ur5
+    T, _ = targets(model, robot, 1, seed=9)
+    for _ in range(robotics.PLANS_KEPT + 2):
+        other = robotics.from_robot(robot, 2, joints=[0, 1, 2], outputs="position")
+        robotics.ik(other, robot, T[0])
+    assert len(robotics._PLANS) == robotics.PLANS_KEPT
+
+
+@pytest.mark.parametrize("make, joints, outputs", [
+    (rtb.models.DH.UR5, range(6), "pose"),
+    (rtb.models.DH.Panda, range(6), "pose"),            # modified DH, a fixed joint
+    (rtb.models.ETS.Panda, range(7), "pose"),           # redundant: constant damping
+    (rtb.models.URDF.Panda, [0, 1, 3], "position"),     # a position mask, fixed joints between
+    (rtb.models.ETS.Puma560, [2, 0, 1], "position"),    # model axes out of robot order
+])
+def test_compiled_refinement_agrees_with_the_toolbox_solver(monkeypatch, make, joints, outputs):
+    """The compiled solve runs the toolbox's ik_LM iteration on the same kinematics: the
+    same iterations, successes and answers (to rounding) as the toolbox path."""
+    robot = make()
+    joints = list(joints)
+    limits = robot.qlim.T[joints]
+    half = 0.1 * (limits[:, 1] - limits[:, 0])
+    ranges = np.stack([limits.mean(axis=1) - half, limits.mean(axis=1) + half], axis=1)
+    model = robotics.from_robot(robot, 3, joints=joints, ranges=ranges, outputs=outputs)
+    T, _ = targets(model, robot, 60, seed=10)
+    assert robotics._plan(model, robot, None).tables is not None
+    fast = robotics.ik(model, robot, T)
+    plain = robotics.ik(model, robot, T, refine=False)
+    monkeypatch.setattr(robotics, "_compiled_module", lambda: None)
+    slow = robotics.ik(model, robot, T)
+    slow_plain = robotics.ik(model, robot, T, refine=False)
+    assert fast.success.mean() >= 0.95
+    np.testing.assert_array_equal(fast.success, slow.success)
+    # (a solve that runs out of iterations: ik_LM counts one more than it made)
+    np.testing.assert_array_equal(fast.iterations[fast.success], slow.iterations[slow.success])
+    np.testing.assert_allclose(fast.q, slow.q, atol=1e-9)
+    np.testing.assert_allclose(fast.position_error, slow.position_error, atol=1e-12)
+    np.testing.assert_allclose(plain.position_error, slow_plain.position_error, atol=1e-12)
+    np.testing.assert_allclose(plain.orientation_error, slow_plain.orientation_error, atol=1e-9)
+    np.testing.assert_array_equal(plain.success, slow_plain.success)
 
 
 def test_dh_robot_matches_the_psom_chain():

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 #: The kernels' arrays (float64 or int64, C-contiguous); numba reads no annotation.
 Array: TypeAlias = NDArray[Any]
 
-__all__ = ["frame_errors", "solve"]
+__all__ = ["frame_errors", "rigid", "solve"]
 
 #: Below this norm of the rotation error's skew part the angle-axis formula is
 #: ill-conditioned; the toolbox switches there too (to an eigen-decomposition).
@@ -167,17 +167,42 @@ def _wrap(q: Array, lower: Array, upper: Array) -> None:
 
 
 @numba.njit(cache=True, nogil=True)
+def rigid(A: Array, tol: float) -> bool:
+    """True if every transform of A (B, 4, 4) is finite, with |R^T R - I| and
+    |bottom row - [0 0 0 1]| at most ``tol`` element-wise and det R >= 0."""
+    for b in range(A.shape[0]):
+        for r in range(4):
+            for c in range(4):
+                if not math.isfinite(A[b, r, c]):
+                    return False
+        for r in range(3):
+            for c in range(3):
+                dot = A[b, 0, r] * A[b, 0, c] + A[b, 1, r] * A[b, 1, c] + A[b, 2, r] * A[b, 2, c]
+                if abs(dot - (r == c)) > tol:
+                    return False
+        for c in range(4):
+            if abs(A[b, 3, c] - (c == 3)) > tol:
+                return False
+        det = A[b, 0, 0] * (A[b, 1, 1] * A[b, 2, 2] - A[b, 1, 2] * A[b, 2, 1]) \
+            - A[b, 0, 1] * (A[b, 1, 0] * A[b, 2, 2] - A[b, 1, 2] * A[b, 2, 0]) \
+            + A[b, 0, 2] * (A[b, 1, 0] * A[b, 2, 1] - A[b, 1, 1] * A[b, 2, 0])
+        if det < 0.0:
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
 def solve(consts: Array, axes: Array, signs: Array, goals: Array, start: Array, lower: Array,
           upper: Array, weights: Array, damping: float, proportional: bool, tol: float,
           max_iter: int, q_out: Array, solved: Array, evaluations: Array, position: Array,
           angle: Array) -> None:
     """Refine ``start`` (B, n) towards ``goals`` (B, 4, 4); write the answers and errors.
 
-    Per target: up to ``max_iter`` evaluations of E = 1/2 e^T W e (W = diag(weights));
+    Per target, from the start clipped to [lower, upper]: up to ``max_iter`` evaluations of E = 1/2 e^T W e (W = diag(weights));
     E < tol ends the search, which succeeds if the answer, wrapped by whole turns, lies
     inside [lower, upper]; otherwise a step q += (J^T W J + lambda I)^-1 J^T W e with
     lambda = damping * E (``proportional``, the toolbox's "chan") or damping ("wampler").
-    ``q_out`` is the refined answer where ``solved``, else the start; ``evaluations`` counts
+    ``q_out`` is the refined answer where ``solved``, else the clipped start; ``evaluations`` counts
     the error evaluations (0 when ``max_iter`` is 0: the errors of the start only), and
     ``position``, ``angle`` are the errors of ``q_out``.
     """
@@ -192,7 +217,9 @@ def solve(consts: Array, axes: Array, signs: Array, goals: Array, start: Array, 
     q = np.empty(n)
     for b in range(B):
         G = goals[b]
-        q[:] = start[b]
+        for j in range(n):
+            q[j] = min(max(start[b, j], lower[j]), upper[j])
+        q_out[b] = q
         solved[b] = False
         evaluations[b] = 0
         for it in range(1, max_iter + 1):
@@ -228,10 +255,9 @@ def solve(consts: Array, axes: Array, signs: Array, goals: Array, start: Array, 
                 finite &= math.isfinite(q[j])
             if not finite:
                 break
-        if not solved[b]:
-            q[:] = start[b]
-        q_out[b] = q
-        _forward(q, consts, axes, signs, T, J, scratch)
+        if solved[b]:
+            q_out[b] = q
+        _forward(q_out[b], consts, axes, signs, T, J, scratch)
         position[b], angle[b] = _frame_errors(T, G)
 
 
@@ -241,8 +267,8 @@ def frame_errors(tables: tuple[Array, ...], goals: Array,
     q (B, n) and ``goals`` (B, 4, 4); ``tables`` = (consts, axes, signs) of `solve`."""
     B, n = q.shape
     position, angle = np.empty(B), np.empty(B)
-    unused = np.zeros(n)
-    solve(*tables, goals, np.ascontiguousarray(q, dtype=np.float64), unused, unused, np.ones(6),
-          1.0, True, 0.0, 0, np.empty((B, n)), np.empty(B, dtype=np.bool_),
+    unbounded = np.full(n, np.inf)
+    solve(*tables, goals, np.ascontiguousarray(q, dtype=np.float64), -unbounded, unbounded,
+          np.ones(6), 1.0, True, 0.0, 0, np.empty((B, n)), np.empty(B, dtype=np.bool_),
           np.empty(B, dtype=np.int64), position, angle)
     return position, angle

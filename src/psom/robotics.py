@@ -34,10 +34,13 @@ Examples
 from __future__ import annotations
 
 import copy
+import functools
+import math
 import threading
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -74,8 +77,8 @@ RIGID_TOL = 1e-6
 REDUNDANT_DAMPING = 1e-4
 _EYE3 = np.eye(3)
 _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
-#: Prepared completions (`psom.Mapping`) kept for `ik`, the most recently used last.
-MAPPINGS_KEPT = 8
+#: Prepared calls (search, limits, refining chain) of `ik` kept, the most recently used.
+PLANS_KEPT = 8
 #: Search stages of each `ik_path` step and the decay of the auxiliary weights per stage.
 PATH_STAGES, PATH_RATIO = 4, 1.0
 
@@ -136,21 +139,35 @@ def _rigid(T: Any, what: str) -> np.ndarray:
         A = A[None]
     if A.ndim != 3 or A.shape[1:] != (4, 4) or A.shape[0] == 0:
         raise ShapeError(f"{what} must have shape (4, 4) or (N, 4, 4), got {np.shape(T)}")
+    kernels = _compiled_module()
+    if kernels is None or not kernels.rigid(A, RIGID_TOL):
+        _check_rigid(A, what)   # names the first transform that fails
+    return A
+
+
+def _check_rigid(A: np.ndarray, what: str) -> None:
     if not np.isfinite(A).all():
         bad = int(np.argmax(~np.all(np.isfinite(A), axis=(1, 2))))
         raise NonFiniteError(f"{what} holds NaN or infinity (first in transform {bad})")
     R = A[:, :3, :3]
-    gram = np.abs(np.matmul(R.transpose(0, 2, 1), R) - _EYE3)
-    bottom = np.abs(A[:, 3] - _BOTTOM_ROW)
-    det = np.linalg.det(R)
-    # whole-batch maxima first: the per-transform ones only to name the first bad one
-    if gram.max() > RIGID_TOL or bottom.max() > RIGID_TOL or det.min() < 0:
-        gram, bottom = gram.max(axis=(1, 2)), bottom.max(axis=1)
-        i = int(np.argmax((gram > RIGID_TOL) | (bottom > RIGID_TOL) | (det < 0)))
+    gram = np.abs(np.swapaxes(R, 1, 2) @ R - _EYE3).max(axis=(1, 2))
+    bottom = np.abs(A[:, 3] - _BOTTOM_ROW).max(axis=1)
+    bad = (gram > RIGID_TOL) | (bottom > RIGID_TOL) | (np.linalg.det(R) < 0)
+    if np.any(bad):
+        i = int(np.argmax(bad))
         raise PSOMError(f"{what}[{i}] is not a rigid transform (rotation orthonormal with det +1 "
                         f"and bottom row [0 0 0 1], to {RIGID_TOL}): |R^T R - I| = {gram[i]:.3g}, "
                         f"bottom row {A[i, 3].tolist()}")
-    return A
+
+
+@functools.cache
+def _compiled_module() -> ModuleType | None:
+    """`psom._robotics_compiled`, or None without numba (the toolbox and NumPy then)."""
+    try:
+        from . import _robotics_compiled
+    except ImportError:
+        return None
+    return _robotics_compiled
 
 
 # ---------------------------------------------------------------------- the robot's chain
@@ -473,28 +490,73 @@ def _prepare(model: Any, robot: Any, bounds: ArrayLike | None) -> tuple[Layout, 
     return found, limits if bounds is None else _joint_ranges(bounds, limits, "bounds")
 
 
-_MAPPINGS: dict[tuple[int, bytes], Mapping] = {}
-_MAPPINGS_LOCK = threading.Lock()
+@dataclass(frozen=True)
+class _Plan:
+    """What `ik` prepares once per (model, robot, bounds)."""
+
+    robot: Any
+    found: Layout
+    #: the metadata entry the layout was read from (the plan is stale once it changes)
+    entry: Any
+    #: (k, 2) limits of the model joints, in model order
+    limits: np.ndarray
+    #: the prepared PSOM completion of the model joints from the pose components
+    mapping: Mapping
+    #: model axis of each chain joint (the chain numbers them in increasing robot order)
+    order: np.ndarray
+    #: limits of the chain joints
+    lower: np.ndarray
+    upper: np.ndarray
+    #: a whole-robot configuration with the fixed joints set, and the robot joints the
+    #: chain joints fill in
+    template: np.ndarray
+    columns: np.ndarray
+    #: the chain for `psom._robotics_compiled`, None for the toolbox's ik_LM
+    tables: tuple[np.ndarray, ...] | None
+
+    @property
+    def pose(self) -> bool:
+        return self.found.outputs == "pose"
+
+    @property
+    def redundant(self) -> bool:
+        return self.order.size > (6 if self.pose else 3)
 
 
-def _mapping(model: PSOM, found: Layout, limits: np.ndarray) -> Mapping:
-    """The prepared completion of the model joints from the pose components, searched
-    inside ``limits`` (cached: it holds the compiled search's tables).
+_PLANS: dict[tuple, _Plan] = {}
+_PLANS_LOCK = threading.Lock()
 
-    A `Mapping` refers to its model, so a cache keyed weakly by the model would keep
-    every model alive; the `MAPPINGS_KEPT` most recently used are kept instead. While an
-    entry is kept its model is alive, so the model's ``id`` in the key is its own.
+
+def _plan(model: Any, robot: Any, bounds: ArrayLike | None) -> _Plan:
+    """The `_Plan` of a call, validated by `_prepare` when first made (cached).
+
+    A plan refers to its model (through the `Mapping`, which holds the compiled search's
+    tables) and its robot, so a cache keyed weakly by them would keep them all alive;
+    the `PLANS_KEPT` most recently used are kept instead. While a plan is kept its model
+    and robot are alive, so their ``id`` in the key is their own.
     """
-    key = (id(model), limits.tobytes())
-    with _MAPPINGS_LOCK:
-        mapping = _MAPPINGS.pop(key, None)
-        if mapping is None:
-            mapping = model.mapping(list(found.feature_names),
-                                    list(model.names[:len(found.joints)]), bounds=limits)
-        _MAPPINGS[key] = mapping
-        while len(_MAPPINGS) > MAPPINGS_KEPT:
-            del _MAPPINGS[next(iter(_MAPPINGS))]
-    return mapping
+    if bounds is None:
+        key: tuple = (id(model), id(robot))
+    else:
+        b = np.asarray(bounds, dtype=float)
+        key = (id(model), id(robot), b.shape, b.tobytes())
+    with _PLANS_LOCK:
+        plan = _PLANS.pop(key, None)
+    if plan is None or model.metadata.get(METADATA_KEY) is not plan.entry:
+        found, limits = _prepare(model, robot, bounds)
+        order = np.argsort(found.joints)
+        plan = _Plan(robot, found, model.metadata.get(METADATA_KEY), limits,
+                     model.mapping(list(found.feature_names),
+                                   list(model.names[:len(found.joints)]), bounds=limits),
+                     order, np.ascontiguousarray(limits[order, 0]),
+                     np.ascontiguousarray(limits[order, 1]),
+                     found.configuration(np.full(order.size, np.nan)),
+                     np.sort(found.joints), _compiled_chain(robot, found))
+    with _PLANS_LOCK:
+        _PLANS[key] = plan
+        while len(_PLANS) > PLANS_KEPT:
+            del _PLANS[next(iter(_PLANS))]
+    return plan
 
 
 def _features(found: Layout, goals: np.ndarray) -> np.ndarray:
@@ -550,88 +612,89 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     >>> bool(plain.position_error < 0.01), bool(exact.position_error < 1e-9)
     (True, True)
     """
-    found, limits = _prepare(model, robot, bounds)
+    plan = _plan(model, robot, bounds)
     single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
     goals = _rigid(T, "T")
     _check_solver_options(tol, max_iter)
-    _, completion = _mapping(model, found, limits)(_features(found, goals), full_output=True)
-    result = _answer(robot, found, goals, completion, limits, refine, tol, max_iter)
-    return result.single() if single else result
+    features = _features(plan.found, goals)
+    # one query: the Completion's single-query form, without the batch axis
+    _, completion = plan.mapping(features[0] if single else features, full_output=True)
+    return _answer(plan, goals, completion, refine, tol, max_iter, single)
 
 
 def _check_solver_options(tol: float, max_iter: int) -> None:
-    if not (np.isfinite(tol) and tol > 0):
+    if not (math.isfinite(tol) and tol > 0):
         raise PSOMError(f"tol must be a positive finite number, got {tol!r}")
     if isinstance(max_iter, bool) or int(max_iter) != max_iter or max_iter < 1:
         raise PSOMError(f"max_iter must be a positive integer, got {max_iter!r}")
 
 
-def _answer(robot: Any, found: Layout, goals: np.ndarray, completion: Completion,
-            limits: np.ndarray, refine: bool, tol: float, max_iter: int) -> IKResult:
-    """The IK result of a PSOM completion, refined or not."""
-    q_model = np.clip(completion.x[:, :len(found.joints)], limits[:, 0], limits[:, 1])
-    q_model, solved, steps, position, angle = _solve(robot, found, goals, q_model, limits, tol,
+def _answer(plan: _Plan, goals: np.ndarray, completion: Completion, refine: bool, tol: float,
+            max_iter: int, single: bool = False) -> IKResult:
+    """The IK result of a PSOM completion (its single-query form if ``single``)."""
+    x = completion.x
+    # C-contiguous rows: ik_LM misreads strided q0 views (and numba compiles for C order)
+    start = x[plan.order][None] if single else np.ascontiguousarray(x[:, plan.order])
+    q_chain, solved, steps, position, angle = _solve(plan, goals, start, tol,
                                                      max_iter if refine else 0)
-    return _result(found, completion, q_model, solved if refine else None,
-                   completion.iterations + steps, position, angle, tol)
+    result = _result(plan, completion, q_chain, solved if refine else None,
+                     completion.iterations + steps, position, angle, tol)
+    if not single:
+        return result
+    return IKResult(result.q[0], result.success[0], position[0], angle[0],
+                    result.iterations[0], completion.status, completion)
 
 
-def _result(found: Layout, completion: Completion, q_model: np.ndarray,
+def _result(plan: _Plan, completion: Completion, q_chain: np.ndarray,
             solved: np.ndarray | None, iterations: np.ndarray, position: np.ndarray,
             angle: np.ndarray, tol: float) -> IKResult:
-    """The IK result of answers and their errors; ``solved`` None for an unrefined answer."""
-    status = np.asarray(completion.status)
+    """The IK result of answers (N, k) in chain order, their iterations (N,) and errors;
+    ``solved`` None for an unrefined answer."""
+    status = np.atleast_1d(completion.status)
     if solved is None:
         success = status == Status.MATCHED
     else:
         met = position <= tol
-        if found.outputs == "pose":
+        if plan.pose:
             met &= angle <= tol
         success = solved & met
-    return IKResult(found.configuration(q_model), success, position, angle,
-                    np.asarray(iterations, dtype=np.intp), status, completion)
+    q = np.empty((q_chain.shape[0], plan.template.size))
+    q[:] = plan.template
+    q[:, plan.columns] = q_chain
+    return IKResult(q, success, position, angle, iterations, status, completion)
 
 
-def _solve(robot: Any, found: Layout, goals: np.ndarray, q_model: np.ndarray,
-           limits: np.ndarray, tol: float,
+def _solve(plan: _Plan, goals: np.ndarray, start: np.ndarray, tol: float,
            max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Exact Levenberg-Marquardt from the PSOM answers ``q_model`` (N, k), inside ``limits``.
+    """Exact Levenberg-Marquardt towards ``goals`` from the PSOM answers ``start`` (N, k,
+    C-contiguous, in chain order) clipped to the limits.
 
-    Returns the answers (refined where solved, else as given), whether the solve met its
-    tolerance inside the limits, its iterations, and the answers' position and rotation
-    errors on the robot's own kinematics. ``max_iter`` 0: no refinement, errors only.
-    With numba installed one compiled call does it all; otherwise one toolbox ``ik_LM``
-    per target (bench_robotics measures both).
+    Returns the answers (refined where solved, else the clipped start), whether the solve
+    met its tolerance inside the limits, its iterations, and the answers' position and
+    rotation errors on the robot's own kinematics. ``max_iter`` 0: no refinement, errors
+    only. With numba installed one compiled call does it all; otherwise one toolbox
+    ``ik_LM`` per target (bench_robotics measures both).
     """
-    # The chain numbers its moving joints in increasing robot order.
-    order = np.argsort(found.joints)
-    start = np.ascontiguousarray(q_model[:, order], dtype=np.float64)
-    lower, upper = np.ascontiguousarray(limits[order, 0]), np.ascontiguousarray(limits[order, 1])
-    pose = found.outputs == "pose"
     # ik_LM stops when E = 1/2 |e|^2 < its tol, e the 6-vector of position and rotation
     # errors; aiming at |e| <= tol / 2 leaves room for rounding in the check after it.
     residual_tol = 0.125 * tol * tol
-    redundant = start.shape[1] > (6 if pose else 3)
-    tables = _compiled_chain(robot, found)
-    if tables is None:
-        q_chain, solved, steps = _refine_toolbox(robot, found, goals, start, lower, upper,
-                                                 residual_tol, max_iter, pose, redundant)
-        frames = _chain(robot, found.fixed, found.tool).eval(q_chain).reshape(-1, 4, 4)
+    kernels = _compiled_module()
+    if plan.tables is None or kernels is None:
+        start = np.minimum(np.maximum(start, plan.lower), plan.upper)
+        q_chain, solved, steps = _refine_toolbox(plan, goals, start, residual_tol, max_iter)
+        found = plan.found
+        frames = _chain(plan.robot, found.fixed, found.tool).eval(q_chain).reshape(-1, 4, 4)
         position, angle = _frame_errors(frames, goals)
-    else:
-        from . import _robotics_compiled as kernels
-
-        n = start.shape[0]
-        q_chain = np.empty_like(start)
-        solved = np.empty(n, dtype=np.bool_)
-        steps = np.empty(n, dtype=np.int64)
-        position, angle = np.empty(n), np.empty(n)
-        kernels.solve(*tables, goals, start, lower, upper, _MASKS[pose],
-                      REDUNDANT_DAMPING if redundant else 1.0, not redundant, residual_tol,
-                      max_iter, q_chain, solved, steps, position, angle)
-    q_refined = np.empty_like(q_chain)
-    q_refined[:, order] = q_chain
-    return q_refined, solved, steps, position, angle
+        return q_chain, solved, steps, position, angle
+    n = start.shape[0]
+    q_chain = np.empty_like(start)
+    solved = np.empty(n, dtype=np.bool_)
+    steps = np.empty(n, dtype=np.int64)
+    position, angle = np.empty(n), np.empty(n)
+    kernels.solve(*plan.tables, goals, start, plan.lower, plan.upper, _MASKS[plan.pose],
+                  REDUNDANT_DAMPING if plan.redundant else 1.0, not plan.redundant,
+                  residual_tol, max_iter, q_chain, solved, steps, position, angle)
+    return q_chain, solved, steps, position, angle
 
 
 #: Weights of the 6-vector of position and rotation errors: pose models fix both,
@@ -653,9 +716,8 @@ def _compiled_chain(robot: Any, found: Layout) -> tuple[np.ndarray, ...] | None:
     key = ("compiled",) + _chain_key(found.fixed, found.tool)
     if key in per_robot:
         return per_robot[key]
-    try:
-        from . import _robotics_compiled as kernels
-    except ImportError:
+    kernels = _compiled_module()
+    if kernels is None:
         per_robot[key] = None
         return None
     consts, axes, signs = [np.eye(4)], [], []
@@ -680,25 +742,24 @@ def _compiled_chain(robot: Any, found: Layout) -> tuple[np.ndarray, ...] | None:
     return tables
 
 
-def _refine_toolbox(robot: Any, found: Layout, goals: np.ndarray, start: np.ndarray,
-                    lower: np.ndarray, upper: np.ndarray, residual_tol: float, max_iter: int,
-                    pose: bool, redundant: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _refine_toolbox(plan: _Plan, goals: np.ndarray, start: np.ndarray, residual_tol: float,
+                    max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """`_solve`'s refinement with the toolbox's ``ik_LM``, one call per target."""
     n = start.shape[0]
     solved = np.zeros(n, dtype=bool)
     steps = np.zeros(n, dtype=np.intp)
     if max_iter == 0:
         return start, solved, steps
-    chain = _chain(robot, found.fixed, found.tool)
-    mask = None if pose else _MASKS[False]
-    damping = {"method": "wampler", "k": REDUNDANT_DAMPING} if redundant else {}
+    chain = _chain(plan.robot, plan.found.fixed, plan.found.tool)
+    mask = None if plan.pose else _MASKS[False]
+    damping = {"method": "wampler", "k": REDUNDANT_DAMPING} if plan.redundant else {}
     out = np.empty_like(start)
     for i in range(n):
         # Rows of a C-contiguous array: ik_LM misreads strided q0 views.
         sol = chain.ik_LM(goals[i], q0=start[i], ilimit=int(max_iter), slimit=1,
                           tol=residual_tol, mask=mask, joint_limits=True, **damping)
         out[i], solved[i], steps[i] = sol.q, sol.success, sol.iterations
-    solved &= np.all((out >= lower) & (out <= upper), axis=1)
+    solved &= np.all((out >= plan.lower) & (out <= plan.upper), axis=1)
     return np.where(solved[:, None], out, start), solved, steps
 
 
@@ -740,7 +801,8 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
     IKResult
         One entry per path frame.
     """
-    found, limits = _prepare(model, robot, bounds)
+    plan = _plan(model, robot, bounds)
+    found, limits = plan.found, plan.limits
     goals = _rigid(path, "path")
     _check_solver_options(tol, max_iter)
     for name, value in (("comfort", comfort), ("lazy", lazy)):
@@ -774,18 +836,19 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
         iterations[i] = step.iterations[0]
         # The exact solve replaces the PSOM's aux-free last stage, which slides along
         # the flat valley of the approximate cost.
-        q_model = np.clip(stages[-2 if refine else -1, 0], limits[:, 0], limits[:, 1])[None]
-        q_model, good, steps, position[i:i + 1], angle[i:i + 1] = _solve(
-            robot, found, goals[i:i + 1], q_model, limits, tol, max_iter if refine else 0)
+        q_chain, good, steps, position[i:i + 1], angle[i:i + 1] = _solve(
+            plan, goals[i:i + 1], stages[-2 if refine else -1, 0][plan.order][None], tol,
+            max_iter if refine else 0)
         solved[i], iterations[i] = good[0], iterations[i] + steps[0]
         # A step the exact solve missed does not become the next start: its PSOM answer
         # is off by the approximation error, so the path continues from the last exact one.
         if not refine or solved[i]:
-            s = q_model[0]
+            s = np.empty(k)
+            s[plan.order] = q_chain[0]
         completions.append(step)
-        answers.append(q_model[0])
+        answers.append(q_chain[0])
     completion = Completion.concatenate(completions)
-    return _result(found, completion, np.array(answers), solved if refine else None,
+    return _result(plan, completion, np.array(answers), solved if refine else None,
                    iterations, position, angle, tol)
 
 
