@@ -8,19 +8,24 @@ working ranges (every target reachable inside the joint limits):
 * UR5 (6 of 6 joints, the toolbox's DH model);
 * Panda (6 of 7 joints, the toolbox's modified-DH model, joint 6 fixed at 0.7 rad).
 
-Each robot gets a 4^6 Chebyshev PSOM in the pose space (position, approach, normal).
+Each robot gets a 3^6 and a 4^6 Chebyshev PSOM in the pose space (position, approach,
+normal): 729 samples suffice for the refined answer, 4096 give the better answer alone.
 Methods: the PSOM alone (``ik(refine=False)``), PSOM + refine (``ik``), the toolbox's
 ``ETS.ik_LM`` from a cold start (its defaults: random restarts, up to 100 searches) and
 ``ik_LM`` started from the PSOM's answer. Success: position error <= 1e-9 m, orientation
 error <= 1e-9 rad, every joint inside its limit (the PSOM alone: its status MATCHED).
 Times: per single target (one call per target, best of REPEATS over SINGLE targets) and
-per target of one batch call over all 1000. Ratios printed against ik_LM cold.
+per target of one batch call over all 1000, the methods' repeats interleaved so that a
+change of the machine's load hits them alike. Ratios printed against ik_LM cold. With
+numba installed ``ik`` refines in compiled code; "ik_LM from the PSOM" is the refinement
+by the toolbox's solver instead (PSOM alone plus one ik_LM call per target).
 
-Run: python benchmarks/bench_robotics.py
+Run: python benchmarks/bench_robotics.py [shape ...]   (default: 3 4)
 """
 
 from __future__ import annotations
 
+import sys
 import time
 import warnings
 
@@ -32,8 +37,8 @@ from psom.robotics import dh_robot, from_robot, ik, layout
 
 N_TARGETS = 1000
 SINGLE = 200
-REPEATS = 3
-SHAPE = 4
+REPEATS = 5
+SHAPES = (3, 4)
 TOL = 1e-9
 
 
@@ -52,12 +57,14 @@ def robots():
                                                        fixed=[0.7])
 
 
-def best_time(run, repeats=REPEATS) -> float:
-    best = np.inf
+def best_times(runs: dict, repeats=REPEATS) -> dict:
+    """Best wall time of each callable, the repeats of all of them interleaved."""
+    best = dict.fromkeys(runs, np.inf)
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        run()
-        best = min(best, time.perf_counter() - t0)
+        for name, run in runs.items():
+            t0 = time.perf_counter()
+            run()
+            best[name] = min(best[name], time.perf_counter() - t0)
     return best
 
 
@@ -77,8 +84,8 @@ def report(label, success, pos, ang, single_us, batch_us, cold_single_us, cold_b
           f"batch {batch_us:7.1f} us/target ({batch_us / cold_batch_us:5.2f}x cold)")
 
 
-def bench(label, robot, options) -> None:
-    model = from_robot(robot, SHAPE, **options)
+def bench(label, robot, options, shape) -> None:
+    model = from_robot(robot, shape, **options)
     lay = layout(model)
     rng = np.random.default_rng(12)
     q_model = rng.uniform(model.domain[:, 0], model.domain[:, 1], (N_TARGETS, model.m))
@@ -120,16 +127,22 @@ def bench(label, robot, options) -> None:
     q_warm, ok_warm = solutions(warm(T, starts))
     # ---- timings
     Ts = T[:SINGLE]
-    t_plain_1 = best_time(lambda: [ik(model, robot, t, refine=False) for t in Ts]) / SINGLE
-    t_ref_1 = best_time(lambda: [ik(model, robot, t, tol=TOL) for t in Ts]) / SINGLE
-    t_cold_1 = best_time(lambda: cold(Ts)) / SINGLE
-    t_warm_1 = best_time(lambda: warm(Ts, starts[:SINGLE])) / SINGLE
-    t_plain_b = best_time(lambda: ik(model, robot, T, refine=False)) / N_TARGETS
-    t_ref_b = best_time(lambda: ik(model, robot, T, tol=TOL)) / N_TARGETS
-    t_cold_b = best_time(lambda: cold(T), 1) / N_TARGETS
-    t_warm_b = t_plain_b + best_time(lambda: warm(T, starts)) / N_TARGETS
+    single = best_times({
+        "plain": lambda: [ik(model, robot, t, refine=False) for t in Ts],
+        "refined": lambda: [ik(model, robot, t, tol=TOL) for t in Ts],
+        "cold": lambda: cold(Ts),
+        "warm": lambda: warm(Ts, starts[:SINGLE])})
+    batch = best_times({
+        "plain": lambda: ik(model, robot, T, refine=False),
+        "refined": lambda: ik(model, robot, T, tol=TOL),
+        "warm": lambda: warm(T, starts)}, 3)
+    batch["cold"] = best_times({"cold": lambda: cold(T)}, 1)["cold"]
+    t_plain_1, t_ref_1, t_cold_1, t_warm_1 = (single[k] / SINGLE for k in
+                                              ("plain", "refined", "cold", "warm"))
+    t_plain_b, t_ref_b, t_cold_b = (batch[k] / N_TARGETS for k in ("plain", "refined", "cold"))
+    t_warm_b = t_plain_b + batch["warm"] / N_TARGETS
 
-    print(f"{label}: {robot.name}, {SHAPE}^{model.m} Chebyshev PSOM over joints "
+    print(f"{label}: {robot.name}, {shape}^{model.m} Chebyshev PSOM over joints "
           f"{list(lay.joints)}, fixed {lay.fixed}, {N_TARGETS} in-range targets")
     us = 1e6
     c1, cb = us * t_cold_1, us * t_cold_b
@@ -155,8 +168,10 @@ def main() -> None:
     print(f"psom.robotics vs roboticstoolbox {rtb.__version__} ik_LM; tol {TOL:g} (m, rad); "
           f"single: best of {REPEATS} over {SINGLE} targets; batch: one call, {N_TARGETS} "
           "targets")
-    for label, robot, options in robots():
-        bench(label, robot, options)
+    shapes = [int(a) for a in sys.argv[1:]] or SHAPES
+    for shape in shapes:
+        for label, robot, options in robots():
+            bench(label, robot, options, shape)
 
 
 if __name__ == "__main__":

@@ -193,18 +193,21 @@ def rigid(A: Array, tol: float) -> bool:
 
 @numba.njit(cache=True, nogil=True)
 def solve(consts: Array, axes: Array, signs: Array, goals: Array, start: Array, lower: Array,
-          upper: Array, weights: Array, damping: float, proportional: bool, tol: float,
-          max_iter: int, q_out: Array, solved: Array, evaluations: Array, position: Array,
-          angle: Array) -> None:
+          upper: Array, weights: Array, damping: float, proportional: bool, residual_tol: float,
+          max_iter: int, tol: float, template: Array, columns: Array, q_out: Array,
+          success: Array, evaluations: Array, position: Array, angle: Array) -> None:
     """Refine ``start`` (B, n) towards ``goals`` (B, 4, 4); write the answers and errors.
 
-    Per target, from the start clipped to [lower, upper]: up to ``max_iter`` evaluations of E = 1/2 e^T W e (W = diag(weights));
-    E < tol ends the search, which succeeds if the answer, wrapped by whole turns, lies
-    inside [lower, upper]; otherwise a step q += (J^T W J + lambda I)^-1 J^T W e with
-    lambda = damping * E (``proportional``, the toolbox's "chan") or damping ("wampler").
-    ``q_out`` is the refined answer where ``solved``, else the clipped start; ``evaluations`` counts
-    the error evaluations (0 when ``max_iter`` is 0: the errors of the start only), and
-    ``position``, ``angle`` are the errors of ``q_out``.
+    Per target, from the start clipped to [lower, upper]: up to ``max_iter`` evaluations
+    of E = 1/2 e^T W e (W = diag(weights)); E < ``residual_tol`` ends the search, which
+    is solved if the answer, wrapped by whole turns, lies inside [lower, upper]; otherwise
+    a step q += (J^T W J + lambda I)^-1 J^T W e with lambda = damping * E
+    (``proportional``, the toolbox's "chan") or damping ("wampler").
+    ``q_out`` (B, len(template)): ``template`` with ``columns`` set to the refined answer
+    where solved, else to the clipped start. ``success``: solved, with the position error
+    and (if ``weights`` count rotation) the rotation angle at most ``tol``.
+    ``evaluations`` counts the error evaluations (0 when ``max_iter`` is 0: the errors of
+    the start only); ``position``, ``angle`` are the errors of the answer.
     """
     B, n = start.shape
     T = np.empty((4, 4))
@@ -215,12 +218,13 @@ def solve(consts: Array, axes: Array, signs: Array, goals: Array, start: Array, 
     g = np.empty(n)
     dq = np.empty(n)
     q = np.empty(n)
+    answer = np.empty(n)
     for b in range(B):
         G = goals[b]
         for j in range(n):
-            q[j] = min(max(start[b, j], lower[j]), upper[j])
-        q_out[b] = q
-        solved[b] = False
+            answer[j] = min(max(start[b, j], lower[j]), upper[j])
+        q[:] = answer
+        solved = False
         evaluations[b] = 0
         for it in range(1, max_iter + 1):
             _forward(q, consts, axes, signs, T, J, scratch)
@@ -229,12 +233,11 @@ def solve(consts: Array, axes: Array, signs: Array, goals: Array, start: Array, 
             for r in range(6):
                 E += 0.5 * weights[r] * e[r] * e[r]
             evaluations[b] = it
-            if E < tol:
+            if E < residual_tol:
                 _wrap(q, lower, upper)
-                inside = True
+                solved = True
                 for j in range(n):
-                    inside &= lower[j] <= q[j] <= upper[j]
-                solved[b] = inside
+                    solved &= lower[j] <= q[j] <= upper[j]
                 break
             lam = damping * E if proportional else damping
             for i in range(n):
@@ -255,10 +258,14 @@ def solve(consts: Array, axes: Array, signs: Array, goals: Array, start: Array, 
                 finite &= math.isfinite(q[j])
             if not finite:
                 break
-        if solved[b]:
-            q_out[b] = q
-        _forward(q_out[b], consts, axes, signs, T, J, scratch)
+        if solved:
+            answer[:] = q
+        _forward(answer, consts, axes, signs, T, J, scratch)
         position[b], angle[b] = _frame_errors(T, G)
+        success[b] = solved and position[b] <= tol and (weights[3] == 0.0 or angle[b] <= tol)
+        q_out[b] = template
+        for j in range(n):
+            q_out[b, columns[j]] = answer[j]
 
 
 def frame_errors(tables: tuple[Array, ...], goals: Array,
@@ -269,6 +276,6 @@ def frame_errors(tables: tuple[Array, ...], goals: Array,
     position, angle = np.empty(B), np.empty(B)
     unbounded = np.full(n, np.inf)
     solve(*tables, goals, np.ascontiguousarray(q, dtype=np.float64), -unbounded, unbounded,
-          np.ones(6), 1.0, True, 0.0, 0, np.empty((B, n)), np.empty(B, dtype=np.bool_),
-          np.empty(B, dtype=np.int64), position, angle)
+          np.ones(6), 1.0, True, 0.0, 0, 0.0, np.zeros(n), np.arange(n), np.empty((B, n)),
+          np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.int64), position, angle)
     return position, angle

@@ -77,7 +77,7 @@ RIGID_TOL = 1e-6
 REDUNDANT_DAMPING = 1e-4
 _EYE3 = np.eye(3)
 _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
-#: Prepared calls (search, limits, refining chain) of `ik` kept, the most recently used.
+#: Prepared calls (search, limits, refining chain) of `ik` kept, the last ones made.
 PLANS_KEPT = 8
 #: Search stages of each `ik_path` step and the decay of the auxiliary weights per stage.
 PATH_STAGES, PATH_RATIO = 4, 1.0
@@ -511,6 +511,8 @@ class _Plan:
     #: chain joints fill in
     template: np.ndarray
     columns: np.ndarray
+    #: the robot joint of each model axis
+    joints: np.ndarray
     #: the chain for `psom._robotics_compiled`, None for the toolbox's ik_LM
     tables: tuple[np.ndarray, ...] | None
 
@@ -532,27 +534,28 @@ def _plan(model: Any, robot: Any, bounds: ArrayLike | None) -> _Plan:
 
     A plan refers to its model (through the `Mapping`, which holds the compiled search's
     tables) and its robot, so a cache keyed weakly by them would keep them all alive;
-    the `PLANS_KEPT` most recently used are kept instead. While a plan is kept its model
-    and robot are alive, so their ``id`` in the key is their own.
+    the last `PLANS_KEPT` made are kept instead. While a plan is kept its model and
+    robot are alive, so their ``id`` in the key is their own.
     """
     if bounds is None:
         key: tuple = (id(model), id(robot))
     else:
         b = np.asarray(bounds, dtype=float)
         key = (id(model), id(robot), b.shape, b.tobytes())
+    plan = _PLANS.get(key)
+    if plan is not None and model.metadata.get(METADATA_KEY) is plan.entry:
+        return plan
+    found, limits = _prepare(model, robot, bounds)
+    order = np.argsort(found.joints)
+    plan = _Plan(robot, found, model.metadata.get(METADATA_KEY), limits,
+                 model.mapping(list(found.feature_names), list(model.names[:len(found.joints)]),
+                               bounds=limits),
+                 order, np.ascontiguousarray(limits[order, 0]),
+                 np.ascontiguousarray(limits[order, 1]),
+                 found.configuration(np.full(order.size, np.nan)), np.sort(found.joints),
+                 np.array(found.joints), _compiled_chain(robot, found))
     with _PLANS_LOCK:
-        plan = _PLANS.pop(key, None)
-    if plan is None or model.metadata.get(METADATA_KEY) is not plan.entry:
-        found, limits = _prepare(model, robot, bounds)
-        order = np.argsort(found.joints)
-        plan = _Plan(robot, found, model.metadata.get(METADATA_KEY), limits,
-                     model.mapping(list(found.feature_names),
-                                   list(model.names[:len(found.joints)]), bounds=limits),
-                     order, np.ascontiguousarray(limits[order, 0]),
-                     np.ascontiguousarray(limits[order, 1]),
-                     found.configuration(np.full(order.size, np.nan)),
-                     np.sort(found.joints), _compiled_chain(robot, found))
-    with _PLANS_LOCK:
+        _PLANS.pop(key, None)
         _PLANS[key] = plan
         while len(_PLANS) > PLANS_KEPT:
             del _PLANS[next(iter(_PLANS))]
@@ -635,32 +638,15 @@ def _answer(plan: _Plan, goals: np.ndarray, completion: Completion, refine: bool
     x = completion.x
     # C-contiguous rows: ik_LM misreads strided q0 views (and numba compiles for C order)
     start = x[plan.order][None] if single else np.ascontiguousarray(x[:, plan.order])
-    q_chain, solved, steps, position, angle = _solve(plan, goals, start, tol,
-                                                     max_iter if refine else 0)
-    result = _result(plan, completion, q_chain, solved if refine else None,
-                     completion.iterations + steps, position, angle, tol)
-    if not single:
-        return result
-    return IKResult(result.q[0], result.success[0], position[0], angle[0],
-                    result.iterations[0], completion.status, completion)
-
-
-def _result(plan: _Plan, completion: Completion, q_chain: np.ndarray,
-            solved: np.ndarray | None, iterations: np.ndarray, position: np.ndarray,
-            angle: np.ndarray, tol: float) -> IKResult:
-    """The IK result of answers (N, k) in chain order, their iterations (N,) and errors;
-    ``solved`` None for an unrefined answer."""
-    status = np.atleast_1d(completion.status)
-    if solved is None:
-        success = status == Status.MATCHED
-    else:
-        met = position <= tol
-        if plan.pose:
-            met &= angle <= tol
-        success = solved & met
-    q = np.empty((q_chain.shape[0], plan.template.size))
-    q[:] = plan.template
-    q[:, plan.columns] = q_chain
+    q, success, steps, position, angle = _solve(plan, goals, start, tol,
+                                                max_iter if refine else 0)
+    iterations = completion.iterations + steps
+    status = completion.status
+    if not refine:
+        success = np.equal(status, Status.MATCHED)
+    if single:
+        return IKResult(q[0], success[0] if refine else success, position[0], angle[0],
+                        iterations[0], status, completion)
     return IKResult(q, success, position, angle, iterations, status, completion)
 
 
@@ -669,11 +655,12 @@ def _solve(plan: _Plan, goals: np.ndarray, start: np.ndarray, tol: float,
     """Exact Levenberg-Marquardt towards ``goals`` from the PSOM answers ``start`` (N, k,
     C-contiguous, in chain order) clipped to the limits.
 
-    Returns the answers (refined where solved, else the clipped start), whether the solve
-    met its tolerance inside the limits, its iterations, and the answers' position and
-    rotation errors on the robot's own kinematics. ``max_iter`` 0: no refinement, errors
-    only. With numba installed one compiled call does it all; otherwise one toolbox
-    ``ik_LM`` per target (bench_robotics measures both).
+    Returns whole-robot configurations (N, robot.n) (refined where the solve met its
+    residual inside the limits, else the clipped start), success (that, and the answer's
+    errors within ``tol``), the iterations, and the answers' position and rotation errors
+    on the robot's own kinematics. ``max_iter`` 0: no refinement (no success), errors only.
+    With numba installed one compiled call does it all; otherwise one toolbox ``ik_LM``
+    per target (bench_robotics measures both).
     """
     # ik_LM stops when E = 1/2 |e|^2 < its tol, e the 6-vector of position and rotation
     # errors; aiming at |e| <= tol / 2 leaves room for rounding in the check after it.
@@ -681,20 +668,27 @@ def _solve(plan: _Plan, goals: np.ndarray, start: np.ndarray, tol: float,
     kernels = _compiled_module()
     if plan.tables is None or kernels is None:
         start = np.minimum(np.maximum(start, plan.lower), plan.upper)
-        q_chain, solved, steps = _refine_toolbox(plan, goals, start, residual_tol, max_iter)
+        q_chain, success, steps = _refine_toolbox(plan, goals, start, residual_tol, max_iter)
         found = plan.found
         frames = _chain(plan.robot, found.fixed, found.tool).eval(q_chain).reshape(-1, 4, 4)
         position, angle = _frame_errors(frames, goals)
-        return q_chain, solved, steps, position, angle
+        success &= position <= tol
+        if plan.pose:
+            success &= angle <= tol
+        q = np.empty((q_chain.shape[0], plan.template.size))
+        q[:] = plan.template
+        q[:, plan.columns] = q_chain
+        return q, success, steps, position, angle
     n = start.shape[0]
-    q_chain = np.empty_like(start)
-    solved = np.empty(n, dtype=np.bool_)
+    q = np.empty((n, plan.template.size))
+    success = np.empty(n, dtype=np.bool_)
     steps = np.empty(n, dtype=np.int64)
     position, angle = np.empty(n), np.empty(n)
     kernels.solve(*plan.tables, goals, start, plan.lower, plan.upper, _MASKS[plan.pose],
                   REDUNDANT_DAMPING if plan.redundant else 1.0, not plan.redundant,
-                  residual_tol, max_iter, q_chain, solved, steps, position, angle)
-    return q_chain, solved, steps, position, angle
+                  residual_tol, max_iter, tol, plan.template, plan.columns, q, success, steps,
+                  position, angle)
+    return q, success, steps, position, angle
 
 
 #: Weights of the 6-vector of position and rotation errors: pose models fix both,
@@ -836,20 +830,20 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
         iterations[i] = step.iterations[0]
         # The exact solve replaces the PSOM's aux-free last stage, which slides along
         # the flat valley of the approximate cost.
-        q_chain, good, steps, position[i:i + 1], angle[i:i + 1] = _solve(
+        q, good, steps, position[i:i + 1], angle[i:i + 1] = _solve(
             plan, goals[i:i + 1], stages[-2 if refine else -1, 0][plan.order][None], tol,
             max_iter if refine else 0)
         solved[i], iterations[i] = good[0], iterations[i] + steps[0]
         # A step the exact solve missed does not become the next start: its PSOM answer
         # is off by the approximation error, so the path continues from the last exact one.
         if not refine or solved[i]:
-            s = np.empty(k)
-            s[plan.order] = q_chain[0]
+            s = q[0, plan.joints]
         completions.append(step)
-        answers.append(q_chain[0])
+        answers.append(q[0])
     completion = Completion.concatenate(completions)
-    return _result(plan, completion, np.array(answers), solved if refine else None,
-                   iterations, position, angle, tol)
+    success = solved if refine else completion.status == Status.MATCHED
+    return IKResult(np.array(answers), success, position, angle, iterations, completion.status,
+                    completion)
 
 
 def _discomfort_of(axis: int, limit: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
