@@ -211,6 +211,30 @@ def test_bad_input_raises_typed_errors(ur5, monkeypatch, compiled, call, error, 
         call(model, robot)
 
 
+@pytest.mark.parametrize("compiled", [True, False])
+def test_goal_frames_are_checked_to_be_rigid(monkeypatch, compiled):
+    """The compiled screen and the NumPy check accept and reject the same frames."""
+    if not compiled:
+        monkeypatch.setattr(robotics, "_compiled_module", lambda: None)
+    good = SE3.Rx(0.3).A @ SE3.Trans(0.1, 0.2, 0.3).A
+    reflected = good.copy()
+    reflected[:3, 0] *= -1.0
+    robotics._rigid(np.stack([good] * 3), "T")
+    for entry, value, error in (((0, 1), 5e-7, None), ((0, 1), 2e-6, PSOMError),
+                                ((3, 2), 2e-6, PSOMError), ((1, 3), np.nan, NonFiniteError),
+                                (None, reflected, PSOMError)):
+        frames = np.stack([good] * 3)
+        if entry is None:
+            frames[2] = value
+        else:
+            frames[(2, *entry)] += value
+        if error is None:
+            robotics._rigid(frames, "T")
+        else:
+            with pytest.raises(error, match=r"T\[2\] is not|transform 2"):
+                robotics._rigid(frames, "T")
+
+
 def test_ik_searches_as_the_models_own_completion(ur5):
     """The cached prepared Mapping answers as model.complete with the joint limits does."""
     robot, model = ur5

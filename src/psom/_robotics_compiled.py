@@ -268,7 +268,7 @@ def solve(consts: Array, axes: Array, signs: Array, goals: Array, start: Array, 
             q_out[b, columns[j]] = answer[j]
 
 
-def frame_errors(tables: tuple[Array, ...], goals: Array,
+def frame_errors(tables: tuple[Array, Array, Array], goals: Array,
                  q: Array) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Position distance and rotation angle (B,) each between the chain's frames at
     q (B, n) and ``goals`` (B, 4, 4); ``tables`` = (consts, axes, signs) of `solve`."""

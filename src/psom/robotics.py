@@ -9,10 +9,13 @@ model stay at fixed values; the model remembers which joints it covers in its
 ``metadata`` (saved with it, see `layout`).
 
 `ik` completes goal frames to joint angles with the PSOM, searching inside the robot's
-joint limits, and (``refine=True``) finishes with the toolbox's compiled
-Levenberg-Marquardt solver ``ETS.ik_LM`` started from the PSOM's answer: one or two
-exact iterations instead of the tens of a cold start, and the same pose always gives the
-same arm configuration. `ik_path` follows a Cartesian path with a redundant arm,
+joint limits, and (``refine=True``) finishes with the Levenberg-Marquardt iteration of the
+toolbox's ``ETS.ik_LM`` started from the PSOM's answer: a few exact iterations instead of
+the tens of a cold start, and the same pose always gives the same arm configuration.
+With numba installed that iteration runs in psom's own compiled code on the robot's
+chain (the same steps as ``ik_LM``, without the toolbox's per-call overhead); otherwise
+each target is one ``ik_LM`` call. A single target is cheap: the validated layout, the
+prepared search (a `psom.Mapping`) and the chain are kept per (model, robot, bounds). `ik_path` follows a Cartesian path with a redundant arm,
 warm-starting each step from the last and pulling the free joints towards mid range by
 the book's cost-function modulation (Sect. 6.2, 8.4).
 
@@ -490,6 +493,10 @@ def _prepare(model: Any, robot: Any, bounds: ArrayLike | None) -> tuple[Layout, 
     return found, limits if bounds is None else _joint_ranges(bounds, limits, "bounds")
 
 
+#: A chain for `psom._robotics_compiled`: constant transforms, joint axis codes, signs.
+_ChainTables = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
 @dataclass(frozen=True)
 class _Plan:
     """What `ik` prepares once per (model, robot, bounds)."""
@@ -514,7 +521,7 @@ class _Plan:
     #: the robot joint of each model axis
     joints: np.ndarray
     #: the chain for `psom._robotics_compiled`, None for the toolbox's ik_LM
-    tables: tuple[np.ndarray, ...] | None
+    tables: _ChainTables | None
 
     @property
     def pose(self) -> bool:
@@ -587,9 +594,10 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     T : array_like, shape (4, 4) or (N, 4, 4), or SE3
         Goal tool frames (rigid transforms, checked to 1e-6).
     refine : bool
-        True: finish with the toolbox's exact Levenberg-Marquardt solver (``ETS.ik_LM``,
-        one search, no random restarts) from the PSOM's answer, rejecting answers outside
-        the joint limits. False: the PSOM's answer as it is.
+        True: finish with the exact Levenberg-Marquardt iteration of the toolbox's
+        ``ETS.ik_LM`` (one search, no random restarts; compiled by psom when numba is
+        installed) from the PSOM's answer, rejecting answers outside the joint limits.
+        False: the PSOM's answer as it is.
     tol : float
         Success of a refined answer: position error (m) and, for pose models, orientation
         error (rad) at most ``tol``.
@@ -696,7 +704,7 @@ def _solve(plan: _Plan, goals: np.ndarray, start: np.ndarray, tol: float,
 _MASKS = {True: np.ones(6), False: np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])}
 
 
-def _compiled_chain(robot: Any, found: Layout) -> tuple[np.ndarray, ...] | None:
+def _compiled_chain(robot: Any, found: Layout) -> _ChainTables | None:
     """The refining chain as `psom._robotics_compiled` reads it (cached), or None
     without numba or for a chain that is not a sequence of constant transforms and
     revolute joints about x, y or z in joint order.
@@ -714,8 +722,10 @@ def _compiled_chain(robot: Any, found: Layout) -> tuple[np.ndarray, ...] | None:
     if kernels is None:
         per_robot[key] = None
         return None
-    consts, axes, signs = [np.eye(4)], [], []
-    tables: tuple[np.ndarray, ...] | None = None
+    consts: list[np.ndarray] = [np.eye(4)]
+    axes: list[int] = []
+    signs: list[float] = []
+    tables: _ChainTables | None = None
     for et in chain:
         if not et.isjoint:
             consts[-1] = consts[-1] @ et.A()
