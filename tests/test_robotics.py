@@ -211,6 +211,30 @@ def test_bad_input_raises_typed_errors(ur5, monkeypatch, compiled, call, error, 
         call(model, robot)
 
 
+def test_flipped_joints_offsets_and_x_y_axes_refine_exactly():
+    """An ETS arm with joints about x, y and z, a flipped joint and a joint offset (which
+    the toolbox's compiled ik_LM refuses): the compiled chain is its exact kinematics."""
+    pytest.importorskip("numba")
+    ET, lim = rtb.ET, [-2.5, 2.5]
+    flipped, offset = ET.Ry(flip=True, qlim=lim), ET.Rz(qlim=lim)
+    offset.offset = 0.4
+    robot = rtb.Robot(ET.Rz(qlim=lim) * ET.tz(0.3) * flipped * ET.tx(0.4) * ET.Rx(qlim=lim)
+                      * ET.tz(0.1) * offset * ET.tx(0.3) * ET.Ry(qlim=lim) * ET.tz(0.1)
+                      * ET.Rx(qlim=lim) * ET.tx(0.1) * ET.Rz(qlim=lim) * ET.tz(0.05), name="odd")
+    model = robotics.from_robot(robot, 3, joints=range(6), ranges=[[-0.4, 0.4]] * 6, fixed=[0.2])
+    tables = robotics._plan(model, robot, None).tables
+    assert tables is not None
+    np.testing.assert_array_equal(tables[1], [2, 1, 0, 2, 1, 0])        # axis codes z y x ...
+    np.testing.assert_array_equal(tables[2], [1, -1, 1, 1, 1, 1])
+    T, _ = targets(model, robot, 50, seed=11)
+    r = robotics.ik(model, robot, T)
+    assert r.success.mean() >= 0.98
+    assert r.position_error[r.success].max() <= 1e-9
+    assert r.orientation_error[r.success].max() <= 1e-9
+    np.testing.assert_allclose(robot.ets().eval(r.q).reshape(-1, 4, 4)[r.success], T[r.success],
+                               atol=1e-8)
+
+
 @pytest.mark.parametrize("compiled", [True, False])
 def test_goal_frames_are_checked_to_be_rigid(monkeypatch, compiled):
     """The compiled screen and the NumPy check accept and reject the same frames."""
