@@ -651,10 +651,10 @@ def _answer(plan: _Plan, goals: np.ndarray, completion: Completion, refine: bool
     iterations = completion.iterations + steps
     status = completion.status
     if not refine:
-        success = status == Status.MATCHED
+        success = np.atleast_1d(status == Status.MATCHED)
     if single:
-        return IKResult(q[0], success[0] if refine else np.bool_(success), position[0],
-                        angle[0], iterations[0], status, completion)
+        return IKResult(q[0], success[0], position[0], angle[0], iterations[0], status,
+                        completion)
     return IKResult(q, success, position, angle, iterations, status, completion)
 
 
