@@ -273,7 +273,8 @@ def test_ik_searches_as_the_models_own_completion(ur5):
     np.testing.assert_array_equal(plain.q, np.clip(expected.x[:, :6], *robot.qlim))
     one = robotics.ik(model, robot, T[1], refine=False)
     assert one.status == expected.status[1] and isinstance(one.status, psom.Status)
-    np.testing.assert_array_equal(one.q, plain.q[1])
+    # alone or in a batch: the same search, to rounding (the compiled engine's blocks)
+    np.testing.assert_allclose(one.q, plain.q[1], rtol=0, atol=1e-12)
 
 
 def test_prepared_calls_are_kept_for_a_few_models_only(ur5):
