@@ -202,10 +202,122 @@ def test_redundant_arm_moves_smoothly_along_a_path():
     (lambda m, r: robotics.ik(m, r, np.eye(4), tol=0.0), PSOMError, "tol"),
     (lambda m, r: robotics.ik(m, r, np.eye(4), bounds=[[0, 1]]), ShapeError, "bounds"),
 ])
-def test_bad_input_raises_typed_errors(ur5, call, error, match):
+@pytest.mark.parametrize("compiled", [True, False])
+def test_bad_input_raises_typed_errors(ur5, monkeypatch, compiled, call, error, match):
+    if not compiled:
+        monkeypatch.setattr(robotics, "_compiled_module", lambda: None)
     robot, model = ur5
     with pytest.raises(error, match=match):
         call(model, robot)
+
+
+def test_flipped_joints_offsets_and_x_y_axes_refine_exactly():
+    """An ETS arm with joints about x, y and z, a flipped joint and a joint offset (which
+    the toolbox's compiled ik_LM refuses): the compiled chain is its exact kinematics."""
+    pytest.importorskip("numba")
+    ET, lim = rtb.ET, [-2.5, 2.5]
+    flipped, offset = ET.Ry(flip=True, qlim=lim), ET.Rz(qlim=lim)
+    offset.offset = 0.4
+    robot = rtb.Robot(ET.Rz(qlim=lim) * ET.tz(0.3) * flipped * ET.tx(0.4) * ET.Rx(qlim=lim)
+                      * ET.tz(0.1) * offset * ET.tx(0.3) * ET.Ry(qlim=lim) * ET.tz(0.1)
+                      * ET.Rx(qlim=lim) * ET.tx(0.1) * ET.Rz(qlim=lim) * ET.tz(0.05), name="odd")
+    model = robotics.from_robot(robot, 3, joints=range(6), ranges=[[-0.4, 0.4]] * 6, fixed=[0.2])
+    tables = robotics._plan(model, robot, None).tables
+    assert tables is not None
+    np.testing.assert_array_equal(tables[1], [2, 1, 0, 2, 1, 0])        # axis codes z y x ...
+    np.testing.assert_array_equal(tables[2], [1, -1, 1, 1, 1, 1])
+    T, _ = targets(model, robot, 50, seed=11)
+    r = robotics.ik(model, robot, T)
+    assert r.success.mean() >= 0.98
+    assert r.position_error[r.success].max() <= 1e-9
+    assert r.orientation_error[r.success].max() <= 1e-9
+    np.testing.assert_allclose(robot.ets().eval(r.q).reshape(-1, 4, 4)[r.success], T[r.success],
+                               atol=1e-8)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_goal_frames_are_checked_to_be_rigid(monkeypatch, compiled):
+    """The compiled screen and the NumPy check accept and reject the same frames."""
+    if not compiled:
+        monkeypatch.setattr(robotics, "_compiled_module", lambda: None)
+    good = SE3.Rx(0.3).A @ SE3.Trans(0.1, 0.2, 0.3).A
+    reflected = good.copy()
+    reflected[:3, 0] *= -1.0
+    robotics._rigid(np.stack([good] * 3), "T")
+    for entry, value, error in (((0, 1), 5e-7, None), ((0, 1), 2e-6, PSOMError),
+                                ((3, 2), 2e-6, PSOMError), ((1, 3), np.nan, NonFiniteError),
+                                (None, reflected, PSOMError)):
+        frames = np.stack([good] * 3)
+        if entry is None:
+            frames[2] = value
+        else:
+            frames[(2, *entry)] += value
+        if error is None:
+            robotics._rigid(frames, "T")
+        else:
+            with pytest.raises(error, match=r"T\[2\] is not|transform 2"):
+                robotics._rigid(frames, "T")
+
+
+def test_ik_searches_as_the_models_own_completion(ur5):
+    """The cached prepared Mapping answers as model.complete with the joint limits does."""
+    robot, model = ur5
+    T, _ = targets(model, robot, 60, seed=8)
+    T[0, :3, 3] = [3.0, 0.0, 0.0]                       # out of reach: an honest non-match
+    plain = robotics.ik(model, robot, T, refine=False)
+    X = np.full((len(T), model.d), np.nan)
+    X[:, 6:] = np.concatenate([T[:, :3, 3], T[:, :3, 2], T[:, :3, 0]], axis=1)
+    expected = model.complete(X, bounds=robot.qlim.T)
+    np.testing.assert_array_equal(plain.status, expected.status)
+    np.testing.assert_array_equal(plain.completion.x, expected.x)
+    np.testing.assert_array_equal(plain.q, np.clip(expected.x[:, :6], *robot.qlim))
+    one = robotics.ik(model, robot, T[1], refine=False)
+    assert one.status == expected.status[1] and isinstance(one.status, psom.Status)
+    # alone or in a batch: the same search, to rounding (the compiled engine's blocks)
+    np.testing.assert_allclose(one.q, plain.q[1], rtol=0, atol=1e-12)
+
+
+def test_prepared_calls_are_kept_for_a_few_models_only(ur5):
+    robot, model = ur5
+    T, _ = targets(model, robot, 1, seed=9)
+    for _ in range(robotics.PLANS_KEPT + 2):
+        other = robotics.from_robot(robot, 2, joints=[0, 1, 2], outputs="position")
+        robotics.ik(other, robot, T[0])
+    assert len(robotics._PLANS) == robotics.PLANS_KEPT
+
+
+@pytest.mark.parametrize("make, joints, outputs", [
+    (rtb.models.DH.UR5, range(6), "pose"),
+    (rtb.models.DH.Panda, range(6), "pose"),            # modified DH, a fixed joint
+    (rtb.models.ETS.Panda, range(7), "pose"),           # redundant: constant damping
+    (rtb.models.URDF.Panda, [0, 1, 3], "position"),     # a position mask, fixed joints between
+    (rtb.models.ETS.Puma560, [2, 0, 1], "position"),    # model axes out of robot order
+])
+def test_compiled_refinement_agrees_with_the_toolbox_solver(monkeypatch, make, joints, outputs):
+    """The compiled solve runs the toolbox's ik_LM iteration on the same kinematics: the
+    same iterations, successes and answers (to rounding) as the toolbox path."""
+    robot = make()
+    joints = list(joints)
+    limits = robot.qlim.T[joints]
+    half = 0.1 * (limits[:, 1] - limits[:, 0])
+    ranges = np.stack([limits.mean(axis=1) - half, limits.mean(axis=1) + half], axis=1)
+    model = robotics.from_robot(robot, 3, joints=joints, ranges=ranges, outputs=outputs)
+    T, _ = targets(model, robot, 60, seed=10)
+    assert robotics._plan(model, robot, None).tables is not None
+    fast = robotics.ik(model, robot, T)
+    plain = robotics.ik(model, robot, T, refine=False)
+    monkeypatch.setattr(robotics, "_compiled_module", lambda: None)
+    slow = robotics.ik(model, robot, T)
+    slow_plain = robotics.ik(model, robot, T, refine=False)
+    assert fast.success.mean() >= 0.95
+    np.testing.assert_array_equal(fast.success, slow.success)
+    # (a solve that runs out of iterations: ik_LM counts one more than it made)
+    np.testing.assert_array_equal(fast.iterations[fast.success], slow.iterations[slow.success])
+    np.testing.assert_allclose(fast.q, slow.q, atol=1e-9)
+    np.testing.assert_allclose(fast.position_error, slow.position_error, atol=1e-12)
+    np.testing.assert_allclose(plain.position_error, slow_plain.position_error, atol=1e-12)
+    np.testing.assert_allclose(plain.orientation_error, slow_plain.orientation_error, atol=1e-9)
+    np.testing.assert_array_equal(plain.success, slow_plain.success)
 
 
 def test_dh_robot_matches_the_psom_chain():

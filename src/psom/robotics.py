@@ -9,10 +9,13 @@ model stay at fixed values; the model remembers which joints it covers in its
 ``metadata`` (saved with it, see `layout`).
 
 `ik` completes goal frames to joint angles with the PSOM, searching inside the robot's
-joint limits, and (``refine=True``) finishes with the toolbox's compiled
-Levenberg-Marquardt solver ``ETS.ik_LM`` started from the PSOM's answer: one or two
-exact iterations instead of the tens of a cold start, and the same pose always gives the
-same arm configuration. `ik_path` follows a Cartesian path with a redundant arm,
+joint limits, and (``refine=True``) finishes with the Levenberg-Marquardt iteration of the
+toolbox's ``ETS.ik_LM`` started from the PSOM's answer: a few exact iterations instead of
+the tens of a cold start, and the same pose always gives the same arm configuration.
+With numba installed that iteration runs in psom's own compiled code on the robot's
+chain (the same steps as ``ik_LM``, without the toolbox's per-call overhead); otherwise
+each target is one ``ik_LM`` call. A single target is cheap: the validated layout, the
+prepared search (a `psom.Mapping`) and the chain are kept per (model, robot, bounds). `ik_path` follows a Cartesian path with a redundant arm,
 warm-starting each step from the last and pulling the free joints towards mid range by
 the book's cost-function modulation (Sect. 6.2, 8.4).
 
@@ -34,9 +37,13 @@ Examples
 from __future__ import annotations
 
 import copy
+import functools
+import math
+import threading
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -52,6 +59,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
 from .errors import NameMismatchError, NonFiniteError, PSOMError, ShapeError
 from .kinematics import DHChain, pose_vectors
 from .manifold import PSOM
+from .mapping import Mapping
 from .modulation import WeightSchedule, augment, complete_modulated, discomfort
 from .search import Completion, Status
 
@@ -70,6 +78,10 @@ RIGID_TOL = 1e-6
 #: self-motion, and the solve ends in NaN or a jump (measured on a 7-joint Panda at tol
 #: 1e-9). For non-redundant arms "chan" converged in fewer iterations.
 REDUNDANT_DAMPING = 1e-4
+_EYE3 = np.eye(3)
+_BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+#: Prepared calls (search, limits, refining chain) of `ik` kept, the last ones made.
+PLANS_KEPT = 8
 #: Search stages of each `ik_path` step and the decay of the auxiliary weights per stage.
 PATH_STAGES, PATH_RATIO = 4, 1.0
 
@@ -130,24 +142,44 @@ def _rigid(T: Any, what: str) -> np.ndarray:
         A = A[None]
     if A.ndim != 3 or A.shape[1:] != (4, 4) or A.shape[0] == 0:
         raise ShapeError(f"{what} must have shape (4, 4) or (N, 4, 4), got {np.shape(T)}")
-    if not np.all(np.isfinite(A)):
+    kernels = _compiled_module()
+    if kernels is None or not kernels.rigid(A, RIGID_TOL):
+        _check_rigid(A, what)   # names the first transform that fails
+    return A
+
+
+def _check_rigid(A: np.ndarray, what: str) -> None:
+    if not np.isfinite(A).all():
         bad = int(np.argmax(~np.all(np.isfinite(A), axis=(1, 2))))
         raise NonFiniteError(f"{what} holds NaN or infinity (first in transform {bad})")
     R = A[:, :3, :3]
-    gram = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
-    bottom = np.abs(A[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1)
+    gram = np.abs(np.swapaxes(R, 1, 2) @ R - _EYE3).max(axis=(1, 2))
+    bottom = np.abs(A[:, 3] - _BOTTOM_ROW).max(axis=1)
     bad = (gram > RIGID_TOL) | (bottom > RIGID_TOL) | (np.linalg.det(R) < 0)
     if np.any(bad):
         i = int(np.argmax(bad))
         raise PSOMError(f"{what}[{i}] is not a rigid transform (rotation orthonormal with det +1 "
                         f"and bottom row [0 0 0 1], to {RIGID_TOL}): |R^T R - I| = {gram[i]:.3g}, "
                         f"bottom row {A[i, 3].tolist()}")
-    return A
+
+
+@functools.cache
+def _compiled_module() -> ModuleType | None:
+    """`psom._robotics_compiled`, or None without numba (the toolbox and NumPy then)."""
+    try:
+        from . import _robotics_compiled
+    except ImportError:
+        return None
+    return _robotics_compiled
 
 
 # ---------------------------------------------------------------------- the robot's chain
 _CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _LAYOUTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _chain_key(fixed: dict[int, float], tool: np.ndarray) -> tuple:
+    return tuple(sorted(fixed.items())), tool.tobytes()
 
 
 def _chain(robot: Any, fixed: dict[int, float], tool: np.ndarray) -> Any:
@@ -157,7 +189,7 @@ def _chain(robot: Any, fixed: dict[int, float], tool: np.ndarray) -> Any:
     (weakly, they go with the robot); a robot changed after its first use keeps its old
     chain here.
     """
-    key = (tuple(sorted(fixed.items())), tool.tobytes())
+    key = _chain_key(fixed, tool)
     per_robot = _CHAINS.setdefault(robot, {})
     chain = per_robot.get(key)
     if chain is None:
@@ -461,11 +493,91 @@ def _prepare(model: Any, robot: Any, bounds: ArrayLike | None) -> tuple[Layout, 
     return found, limits if bounds is None else _joint_ranges(bounds, limits, "bounds")
 
 
+#: A chain for `psom._robotics_compiled`: constant transforms, joint axis codes, signs.
+_ChainTables = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """What `ik` prepares once per (model, robot, bounds)."""
+
+    robot: Any
+    found: Layout
+    #: the metadata entry the layout was read from (the plan is stale once it changes)
+    entry: Any
+    #: (k, 2) limits of the model joints, in model order
+    limits: np.ndarray
+    #: the prepared PSOM completion of the model joints from the pose components
+    mapping: Mapping
+    #: model axis of each chain joint (the chain numbers them in increasing robot order)
+    order: np.ndarray
+    #: limits of the chain joints
+    lower: np.ndarray
+    upper: np.ndarray
+    #: a whole-robot configuration with the fixed joints set, and the robot joints the
+    #: chain joints fill in
+    template: np.ndarray
+    columns: np.ndarray
+    #: the robot joint of each model axis
+    joints: np.ndarray
+    #: the chain for `psom._robotics_compiled`, None for the toolbox's ik_LM
+    tables: _ChainTables | None
+
+    @property
+    def pose(self) -> bool:
+        return self.found.outputs == "pose"
+
+    @property
+    def redundant(self) -> bool:
+        return self.order.size > (6 if self.pose else 3)
+
+
+_PLANS: dict[tuple, _Plan] = {}
+_PLANS_LOCK = threading.Lock()
+
+
+def _plan(model: Any, robot: Any, bounds: ArrayLike | None) -> _Plan:
+    """The `_Plan` of a call, validated by `_prepare` when first made (cached).
+
+    A plan refers to its model (through the `Mapping`, which holds the compiled search's
+    tables) and its robot, so a cache keyed weakly by them would keep them all alive;
+    the last `PLANS_KEPT` made are kept instead. While a plan is kept its model and
+    robot are alive, so their ``id`` in the key is their own.
+    """
+    if bounds is None:
+        key: tuple = (id(model), id(robot))
+    else:
+        b = np.asarray(bounds, dtype=float)
+        key = (id(model), id(robot), b.shape, b.tobytes())
+    plan = _PLANS.get(key)
+    if plan is not None and model.metadata.get(METADATA_KEY) is plan.entry:
+        return plan
+    found, limits = _prepare(model, robot, bounds)
+    order = np.argsort(found.joints)
+    plan = _Plan(robot, found, model.metadata.get(METADATA_KEY), limits,
+                 model.mapping(list(found.feature_names), list(model.names[:len(found.joints)]),
+                               bounds=limits),
+                 order, np.ascontiguousarray(limits[order, 0]),
+                 np.ascontiguousarray(limits[order, 1]),
+                 found.configuration(np.full(order.size, np.nan)), np.sort(found.joints),
+                 np.array(found.joints), _compiled_chain(robot, found))
+    with _PLANS_LOCK:
+        _PLANS.pop(key, None)
+        _PLANS[key] = plan
+        while len(_PLANS) > PLANS_KEPT:
+            del _PLANS[next(iter(_PLANS))]
+    return plan
+
+
+def _features(found: Layout, goals: np.ndarray) -> np.ndarray:
+    """The model's pose components of goal frames (N, 4, 4): (N, 9) or (N, 3)."""
+    feats = pose_vectors(goals)
+    return feats if found.outputs == "pose" else feats[:, :3]
+
+
 def _queries(model: PSOM, found: Layout, goals: np.ndarray) -> np.ndarray:
     X = np.full((goals.shape[0], model.d), np.nan)
-    feats = pose_vectors(goals)
-    k = len(found.joints)
-    X[:, k:] = feats if found.outputs == "pose" else feats[:, :3]
+    X[:, len(found.joints):] = _features(found, goals)
     return X
 
 
@@ -482,9 +594,10 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     T : array_like, shape (4, 4) or (N, 4, 4), or SE3
         Goal tool frames (rigid transforms, checked to 1e-6).
     refine : bool
-        True: finish with the toolbox's exact Levenberg-Marquardt solver (``ETS.ik_LM``,
-        one search, no random restarts) from the PSOM's answer, rejecting answers outside
-        the joint limits. False: the PSOM's answer as it is.
+        True: finish with the exact Levenberg-Marquardt iteration of the toolbox's
+        ``ETS.ik_LM`` (one search, no random restarts; compiled by psom when numba is
+        installed) from the PSOM's answer, rejecting answers outside the joint limits.
+        False: the PSOM's answer as it is.
     tol : float
         Success of a refined answer: position error (m) and, for pose models, orientation
         error (rad) at most ``tol``.
@@ -510,84 +623,148 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     >>> bool(plain.position_error < 0.01), bool(exact.position_error < 1e-9)
     (True, True)
     """
-    found, limits = _prepare(model, robot, bounds)
+    plan = _plan(model, robot, bounds)
     single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
     goals = _rigid(T, "T")
     _check_solver_options(tol, max_iter)
-    completion = model.complete(_queries(model, found, goals), bounds=limits)
-    result = _answer(robot, found, goals, completion, limits, refine, tol, max_iter)
-    return result.single() if single else result
+    features = _features(plan.found, goals)
+    # one query: the Completion's single-query form, without the batch axis
+    _, completion = plan.mapping(features[0] if single else features, full_output=True)
+    return _answer(plan, goals, completion, refine, tol, max_iter, single)
 
 
 def _check_solver_options(tol: float, max_iter: int) -> None:
-    if not (np.isfinite(tol) and tol > 0):
+    if not (math.isfinite(tol) and tol > 0):
         raise PSOMError(f"tol must be a positive finite number, got {tol!r}")
     if isinstance(max_iter, bool) or int(max_iter) != max_iter or max_iter < 1:
         raise PSOMError(f"max_iter must be a positive integer, got {max_iter!r}")
 
 
-def _answer(robot: Any, found: Layout, goals: np.ndarray, completion: Completion,
-            limits: np.ndarray, refine: bool, tol: float, max_iter: int) -> IKResult:
-    """The IK result of a PSOM completion, refined or not."""
-    k = len(found.joints)
-    q_model = np.clip(completion.x[:, :k], limits[:, 0], limits[:, 1])
-    iterations = np.asarray(completion.iterations, dtype=np.intp).copy()
-    solved = None
-    if refine:
-        q_model, solved, steps = _refine(robot, found, goals, q_model, limits, tol, max_iter)
-        iterations += steps
-    return _result(robot, found, goals, completion, q_model, solved, iterations, tol)
-
-
-def _result(robot: Any, found: Layout, goals: np.ndarray, completion: Completion,
-            q_model: np.ndarray, solved: np.ndarray | None, iterations: np.ndarray,
-            tol: float) -> IKResult:
-    """Errors after the robot's exact kinematics; ``solved`` None for an unrefined answer."""
-    q = found.configuration(q_model)
-    frames = _chain(robot, {}, found.tool).eval(np.ascontiguousarray(q)).reshape(-1, 4, 4)
-    position, angle = _frame_errors(frames, goals)
-    status = np.asarray(completion.status)
-    if solved is None:
-        success = status == Status.MATCHED
-    else:
-        met = position <= tol
-        if found.outputs == "pose":
-            met &= angle <= tol
-        success = solved & met
+def _answer(plan: _Plan, goals: np.ndarray, completion: Completion, refine: bool, tol: float,
+            max_iter: int, single: bool = False) -> IKResult:
+    """The IK result of a PSOM completion (its single-query form if ``single``)."""
+    x = completion.x
+    # C-contiguous rows: ik_LM misreads strided q0 views (and numba compiles for C order)
+    start = x[plan.order][None] if single else np.ascontiguousarray(x[:, plan.order])
+    q, success, steps, position, angle = _solve(plan, goals, start, tol,
+                                                max_iter if refine else 0)
+    iterations = completion.iterations + steps
+    status = completion.status
+    if not refine:
+        success = np.atleast_1d(status == Status.MATCHED)
+    if single:
+        return IKResult(q[0], success[0], position[0], angle[0], iterations[0], status,
+                        completion)
     return IKResult(q, success, position, angle, iterations, status, completion)
 
 
-def _refine(robot: Any, found: Layout, goals: np.ndarray, q_model: np.ndarray,
-            limits: np.ndarray, tol: float,
-            max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Exact Levenberg-Marquardt from the PSOM answer, one toolbox call per target.
+def _solve(plan: _Plan, goals: np.ndarray, start: np.ndarray, tol: float,
+           max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Exact Levenberg-Marquardt towards ``goals`` from the PSOM answers ``start`` (N, k,
+    C-contiguous, in chain order) clipped to the limits.
 
-    ``ik_LM`` runs in compiled code; from a PSOM start it needs one or two iterations,
-    so the per-target call costs little next to a cold start (bench_robotics measures it).
+    Returns whole-robot configurations (N, robot.n) (refined where the solve met its
+    residual inside the limits, else the clipped start), success (that, and the answer's
+    errors within ``tol``), the iterations, and the answers' position and rotation errors
+    on the robot's own kinematics. ``max_iter`` 0: no refinement (no success), errors only.
+    With numba installed one compiled call does it all; otherwise one toolbox ``ik_LM``
+    per target (bench_robotics measures both).
     """
-    chain = _chain(robot, found.fixed, found.tool)
-    # The chain numbers its moving joints in increasing robot order.
-    order = np.argsort(found.joints)
-    start = np.ascontiguousarray(q_model[:, order], dtype=np.float64)
-    mask = None if found.outputs == "pose" else np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
     # ik_LM stops when E = 1/2 |e|^2 < its tol, e the 6-vector of position and rotation
     # errors; aiming at |e| <= tol / 2 leaves room for rounding in the check after it.
     residual_tol = 0.125 * tol * tol
-    redundant = start.shape[1] > (6 if mask is None else 3)
-    damping = {"method": "wampler", "k": REDUNDANT_DAMPING} if redundant else {}
+    kernels = _compiled_module()
+    if plan.tables is None or kernels is None:
+        start = np.minimum(np.maximum(start, plan.lower), plan.upper)
+        q_chain, success, steps = _refine_toolbox(plan, goals, start, residual_tol, max_iter)
+        found = plan.found
+        frames = _chain(plan.robot, found.fixed, found.tool).eval(q_chain).reshape(-1, 4, 4)
+        position, angle = _frame_errors(frames, goals)
+        success &= position <= tol
+        if plan.pose:
+            success &= angle <= tol
+        q = np.empty((q_chain.shape[0], plan.template.size))
+        q[:] = plan.template
+        q[:, plan.columns] = q_chain
+        return q, success, steps, position, angle
+    n = start.shape[0]
+    q = np.empty((n, plan.template.size))
+    success = np.empty(n, dtype=np.bool_)
+    steps = np.empty(n, dtype=np.int64)
+    position, angle = np.empty(n), np.empty(n)
+    kernels.solve(*plan.tables, goals, start, plan.lower, plan.upper, _MASKS[plan.pose],
+                  REDUNDANT_DAMPING if plan.redundant else 1.0, not plan.redundant,
+                  residual_tol, max_iter, tol, plan.template, plan.columns, q, success, steps,
+                  position, angle)
+    return q, success, steps, position, angle
+
+
+#: Weights of the 6-vector of position and rotation errors: pose models fix both,
+#: position models the position only.
+_MASKS = {True: np.ones(6), False: np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])}
+
+
+def _compiled_chain(robot: Any, found: Layout) -> _ChainTables | None:
+    """The refining chain as `psom._robotics_compiled` reads it (cached), or None
+    without numba or for a chain that is not a sequence of constant transforms and
+    revolute joints about x, y or z in joint order.
+
+    (C_0 .. C_n, axis codes, signs): T(q) = C_0 R_0(s_0 q_0) C_1 ... C_n. A joint's
+    offset goes into the constant before it (rotations about one axis commute). The
+    tables are checked once against the toolbox's own forward kinematics.
+    """
+    chain = _chain(robot, found.fixed, found.tool)
+    per_robot = _CHAINS[robot]
+    key = ("compiled",) + _chain_key(found.fixed, found.tool)
+    if key in per_robot:
+        return per_robot[key]
+    kernels = _compiled_module()
+    if kernels is None:
+        per_robot[key] = None
+        return None
+    consts: list[np.ndarray] = [np.eye(4)]
+    axes: list[int] = []
+    signs: list[float] = []
+    tables: _ChainTables | None = None
+    for et in chain:
+        if not et.isjoint:
+            consts[-1] = consts[-1] @ et.A()
+        elif et.kind in ("Rx", "Ry", "Rz") and et.jindex == len(axes):
+            consts[-1] = consts[-1] @ et.A(0.0)
+            axes.append("xyz".index(et.kind[1]))
+            signs.append(-1.0 if et.isflip else 1.0)
+            consts.append(np.eye(4))
+        else:
+            break
+    else:
+        tables = (np.ascontiguousarray(consts), np.array(axes, dtype=np.int64), np.array(signs))
+        q = np.random.default_rng(0).uniform(-np.pi, np.pi, (4, len(axes)))
+        position, angle = kernels.frame_errors(tables, chain.eval(q).reshape(-1, 4, 4), q)
+        if max(position.max(), angle.max()) > 1e-9:
+            tables = None
+    per_robot[key] = tables
+    return tables
+
+
+def _refine_toolbox(plan: _Plan, goals: np.ndarray, start: np.ndarray, residual_tol: float,
+                    max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`_solve`'s refinement with the toolbox's ``ik_LM``, one call per target."""
+    n = start.shape[0]
+    solved = np.zeros(n, dtype=bool)
+    steps = np.zeros(n, dtype=np.intp)
+    if max_iter == 0:
+        return start, solved, steps
+    chain = _chain(plan.robot, plan.found.fixed, plan.found.tool)
+    mask = None if plan.pose else _MASKS[False]
+    damping = {"method": "wampler", "k": REDUNDANT_DAMPING} if plan.redundant else {}
     out = np.empty_like(start)
-    solved = np.zeros(start.shape[0], dtype=bool)
-    steps = np.zeros(start.shape[0], dtype=np.intp)
-    for i in range(start.shape[0]):
+    for i in range(n):
         # Rows of a C-contiguous array: ik_LM misreads strided q0 views.
         sol = chain.ik_LM(goals[i], q0=start[i], ilimit=int(max_iter), slimit=1,
                           tol=residual_tol, mask=mask, joint_limits=True, **damping)
         out[i], solved[i], steps[i] = sol.q, sol.success, sol.iterations
-    q_refined = np.empty_like(out)
-    q_refined[:, order] = out
-    inside = np.all((q_refined >= limits[:, 0]) & (q_refined <= limits[:, 1]), axis=1)
-    good = solved & inside
-    return np.where(good[:, None], q_refined, q_model), good, steps
+    solved &= np.all((out >= plan.lower) & (out <= plan.upper), axis=1)
+    return np.where(solved[:, None], out, start), solved, steps
 
 
 # ---------------------------------------------------------------------- redundancy
@@ -628,7 +805,8 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
     IKResult
         One entry per path frame.
     """
-    found, limits = _prepare(model, robot, bounds)
+    plan = _plan(model, robot, bounds)
+    found, limits = plan.found, plan.limits
     goals = _rigid(path, "path")
     _check_solver_options(tol, max_iter)
     for name, value in (("comfort", comfort), ("lazy", lazy)):
@@ -653,6 +831,7 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
     completions, answers = [], []
     solved = np.zeros(goals.shape[0], dtype=bool)
     iterations = np.zeros(goals.shape[0], dtype=np.intp)
+    position, angle = np.empty(goals.shape[0]), np.empty(goals.shape[0])
     for i, x in enumerate(X):   # a path is sequential: each step starts where the last ended
         x = x.copy()
         x[:k] = s
@@ -661,20 +840,20 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
         iterations[i] = step.iterations[0]
         # The exact solve replaces the PSOM's aux-free last stage, which slides along
         # the flat valley of the approximate cost.
-        q_model = np.clip(stages[-2 if refine else -1, 0], limits[:, 0], limits[:, 1])[None]
-        if refine:
-            q_model, good, steps = _refine(robot, found, goals[i:i + 1], q_model, limits, tol,
-                                           max_iter)
-            solved[i], iterations[i] = good[0], iterations[i] + steps[0]
+        q, good, steps, position[i:i + 1], angle[i:i + 1] = _solve(
+            plan, goals[i:i + 1], stages[-2 if refine else -1, 0][plan.order][None], tol,
+            max_iter if refine else 0)
+        solved[i], iterations[i] = good[0], iterations[i] + steps[0]
         # A step the exact solve missed does not become the next start: its PSOM answer
         # is off by the approximation error, so the path continues from the last exact one.
         if not refine or solved[i]:
-            s = q_model[0]
+            s = q[0, plan.joints]
         completions.append(step)
-        answers.append(q_model[0])
+        answers.append(q[0])
     completion = Completion.concatenate(completions)
-    return _result(robot, found, goals, completion, np.array(answers),
-                   solved if refine else None, iterations, tol)
+    success = solved if refine else completion.status == Status.MATCHED
+    return IKResult(np.array(answers), success, position, angle, iterations, completion.status,
+                    completion)
 
 
 def _discomfort_of(axis: int, limit: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
