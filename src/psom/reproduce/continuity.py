@@ -159,8 +159,11 @@ def _tie_gap(model: PSOM, height: float) -> float:
 def fig_5_9(ctx: Context) -> Result:
     res = Result()
     model = PSOM(ARCH, names=["x1", "x2", "x3"])
-    n = 81 if ctx.quick else 301
+    # an even count: no sweep point on the symmetry axis, where the two branches tie and
+    # rounding would pick the side of the jump
+    n = 80 if ctx.quick else 300
     x1 = np.linspace(-1.5, 1.5, n)
+    x1 = 0.5 * (x1 - x1[::-1])  # exactly symmetric: the step across the axis has midpoint 0
     heights = (0.3, 0.7, 1.1) if ctx.quick else (0.1, 0.3, 0.5, 0.7, 0.9, 1.1)
     # The apex's centre of curvature: below it the nearest point of the arch is not unique on
     # the symmetry axis, so the sweep's best match has to jump there.
@@ -294,8 +297,11 @@ def fig_5_10(ctx: Context) -> Result:
             jumps = _fold_crossings(model, x1, s)
             steps = np.abs(np.diff(s))
             size = float(steps[jumps].max()) if jumps.any() else 0.0
-            where = (float(0.5 * (x1[:-1] + x1[1:])[jumps][np.argmax(steps[jumps])])
-                     if jumps.any() else float("nan"))
+            # the curves are point-symmetric: two jumps can be equally large up to rounding;
+            # the first of them (smallest x1) is reported
+            largest = jumps & (steps >= size * (1.0 - 1e-9))
+            where = (float(0.5 * (x1[:-1] + x1[1:])[largest][0]) if jumps.any()
+                     else float("nan"))
             label = f"shift {shift:.2f}, {kind}"
             res.add(label, "jump of s*", None, size)
             res.add(label, "x1 of the jump", None, where)
