@@ -506,6 +506,35 @@ def _evaluate(s: Array, nodes: Array, bary: Array, diff: Array, counts: Array, s
     _contract(R, U1, N1, split, derivatives, w, Jt)
 
 
+@_kernel
+def _evaluate_small(s: Array, nodes: Array, bary: Array, diff: Array, counts: Array, split: int,
+                    W: Array, derivatives: bool, scratch: tuple, w: Array, Jt: Array) -> None:
+    """`_evaluate` with its GEMM as a loop (`_small_gemm`), for up to `SMALL_GEMM`
+    multiply-adds, where calling BLAS costs more than the arithmetic."""
+    values, slopes, U1, U2, R = scratch
+    N1 = _stacks(s, nodes, bary, diff, counts, split, derivatives, values, slopes, U1, U2)
+    _small_gemm(U2, W, R, 1 + (s.shape[0] - split) if derivatives else 1)
+    _contract(R, U1, N1, split, derivatives, w, Jt)
+
+
+#: GEMMs of at most this many multiply-adds run as a loop (`_small_gemm`): measured here,
+#: 162 multiply-adds take 0.09 us as a loop and 0.25 us through BLAS, 1458 take 0.42 / 0.31.
+SMALL_GEMM = 1024
+
+
+@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True,  # type: ignore[call-overload]
+            _nrt=False, fastmath={"reassoc", "contract"})
+def _small_gemm(U: Array, W: Array, R: Array, rows: int) -> None:
+    """R[:rows] = U[:rows] @ W as a loop (the inner one over W's contiguous rows)."""
+    for c in range(rows):
+        for j in range(W.shape[1]):
+            R[c, j] = 0.0
+        for a in range(W.shape[0]):
+            u = U[c, a]
+            for j in range(W.shape[1]):
+                R[c, j] += u * W[a, j]
+
+
 @numba.njit(cache=True, nogil=True, no_cpython_wrapper=True,  # type: ignore[call-overload]
             _nrt=False, fastmath={"reassoc", "contract"})
 def _contract(R: Array, U1: Array, N1: int, split: int, derivatives: bool, w: Array,
@@ -860,7 +889,10 @@ def _evaluate_block(count: int, nodes: Array, bary: Array, diff: Array, counts: 
     R = RD if derivatives else RO
     N1 = _stack_block(count, nodes, bary, diff, counts, split, derivatives, values, slopes,
                       U1s, U2, points)
-    np.dot(U2[:count * C2], W, R[:count * C2])
+    if C2 * W.shape[0] * W.shape[1] <= SMALL_GEMM:
+        _small_gemm(U2, W, R, count * C2)
+    else:
+        np.dot(U2[:count * C2], W, R[:count * C2])
     _contract_block(count, C2, N1, split, derivatives, R, U1s, slots, w, Jt)
 
 
@@ -1225,7 +1257,12 @@ def _local(flat: Array, flat_out: Array, offsets2: Array, axes: Array, sizes: Ar
                                    state[4][0], state[7][0])
     scalars, counters = state[8], state[9]
     window = np.empty(m, dtype=np.int64)
+    # a window's GEMM is small: a loop unless it exceeds SMALL_GEMM (no call into BLAS then,
+    # and no reference counting in the evaluation)
+    small = (1 + m - split) * N2 * k * N1 <= SMALL_GEMM
+    small_out = N2 * d * N1 <= SMALL_GEMM
     for b in range(B):
+        x = X[b]
         scale = _metric_scale(P[b], reference)
         _scaled(P[b], scale, ps)
         _copy(S[b], s)
@@ -1240,16 +1277,20 @@ def _local(flat: Array, flat_out: Array, offsets2: Array, axes: Array, sizes: Ar
                          nodes, bary, diff, W)
             for v in range(m):
                 s[v] = min(max(s[v], lower[v]), upper[v])
-            _begin(0, X[b], state, starts, widths, lambda0)
+            _begin(0, x, state, starts, widths, lambda0)
             # the search ends _DONE or _OUTPUT (this caller evaluates w(s*) after the
             # window loop)
             while counters[0, _PHASE] != _DONE and counters[0, _PHASE] != _OUTPUT:
                 phase = counters[0, _PHASE]
                 search = phase != _CHECK  # else the values at the trial point only
-                _evaluate(s if phase == _START else trial, nodes, bary, diff, widths, split, W,
-                          search, scratch, w if search else w_full, Jt)
-                _advance(0, X[b], state, step, position, lower, upper, spans, max_iter, xtol,
-                         ftol, lambda0)
+                if small:
+                    _evaluate_small(s if phase == _START else trial, nodes, bary, diff, widths,
+                                    split, W, search, scratch, w if search else w_full, Jt)
+                else:
+                    _evaluate(s if phase == _START else trial, nodes, bary, diff, widths, split,
+                              W, search, scratch, w if search else w_full, Jt)
+                _advance(0, x, state, step, position, lower, upper, spans, max_iter, xtol, ftol,
+                         lambda0)
             cost, converged = scalars[0, _COST], counters[0, _CONVERGED] != 0
             its += counters[0, _ITS]
             if selection == 0:
@@ -1270,7 +1311,15 @@ def _local(flat: Array, flat_out: Array, offsets2: Array, axes: Array, sizes: Ar
                 s[v] = min(max(s[v], lo), hi)
         _load_window(window, widths, strides, win_nodes, win_bary, win_diff, flat_out, offsets2,
                      nodes, bary, diff, W_out)
-        _evaluate(s, nodes, bary, diff, widths, split, W_out, False, scratch_out, w_out[b], Jt)
+        # w(s*) in the output components, values only (the same variable as the flag above:
+        # one specialisation of the evaluation, not one for a literal False)
+        search = False
+        if small_out:
+            _evaluate_small(s, nodes, bary, diff, widths, split, W_out, search, scratch_out,
+                            w_out[b], Jt)
+        else:
+            _evaluate(s, nodes, bary, diff, widths, split, W_out, search, scratch_out, w_out[b],
+                      Jt)
         _copy(s, S[b])
         for v in range(m):
             windows[b, v] = window[v]
