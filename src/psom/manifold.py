@@ -128,7 +128,8 @@ class PSOM:
     - ``_start_points(s0, B)``: validated user start points;
     - ``_snapshot()``: a view that keeps the current weights (one call, one weight set);
     - ``_set_weights(W)`` under ``_update_lock``: install new reference vectors;
-    - ``_index(c)`` / ``_columns(components)``: component indices from names or indices;
+    - ``_columns(components)``: component indices from names or indices (one component:
+      the public `component_index`);
     - ``_config``: the constructor keywords beyond weights, nodes and names (to rebuild).
 
     The read-only `flat_weights`, `node_box`, `node_spans`, `bases`, `metric_weights`
@@ -335,9 +336,17 @@ class PSOM:
             return np.arange(self.d)
         items: list[Any] = [components] if isinstance(components, str) or np.ndim(components) == 0 \
             else list(np.asarray(components, dtype=object).ravel())
-        return np.array([self._index(c) for c in items], dtype=np.intp)
+        return np.array([self.component_index(c) for c in items], dtype=np.intp)
 
-    def _index(self, c: int | str | np.integer) -> int:
+    def component_index(self, c: int | str | np.integer) -> int:
+        """The index of component ``c``, given by its name or its index (checked).
+
+        Examples
+        --------
+        >>> model = PSOM.from_function(lambda q: 2 * q, [(0.0, 1.0)], [3], names=["q", "y"])
+        >>> model.component_index("y"), model.component_index(0)
+        (1, 0)
+        """
         if isinstance(c, str):
             if self.names is None or c not in self.names:
                 raise NameMismatchError(f"unknown component name {c!r}; known: {self.names}")
@@ -504,7 +513,7 @@ class PSOM:
         if isinstance(bounds, Mapping):
             array = np.tile([-np.inf, np.inf], (self.m, 1))
             for name, limits in bounds.items():
-                k = self._index(name)
+                k = self.component_index(name)
                 if k not in self.parameter_components:
                     raise NameMismatchError(
                         f"bounds: component {name!r} is not a parameter of this model; "

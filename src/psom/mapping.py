@@ -34,7 +34,7 @@ def _check_components(model: PSOM, names: Sequence[str | int], role: str) -> lis
     if isinstance(names, (str, bytes)) or np.ndim(names) != 1:
         raise NameMismatchError(f"mapping {role} must be a sequence of component names "
                                 f"or indices, got {names!r}")
-    columns = [model._index(n) for n in names]
+    columns = [model.component_index(n) for n in names]
     if len(set(columns)) != len(columns):
         raise NameMismatchError(f"mapping {role} {list(names)} list a component more than "
                                 "once; expected each component once")
@@ -91,7 +91,7 @@ class Mapping:
             raise NameMismatchError(f"mapping outputs must be a sequence of component names "
                                     f"or indices, got {outputs!r}")
         self.inputs, self.outputs = tuple(inputs), tuple(outputs)
-        self._out = np.array([model._index(n) for n in self.outputs], dtype=np.intp)
+        self._out = np.array([model.component_index(n) for n in self.outputs], dtype=np.intp)
         if not self._in:
             raise MetricError("a mapping needs at least one input component")
         self.strict = check.boolean(strict, "strict")

@@ -140,7 +140,7 @@ def _auxiliary_weights(model: PSOM, aux: ArrayLike | Mapping[str, float],
     if isinstance(aux, Mapping):
         q = np.zeros(model.d)
         for name, value in aux.items():
-            q[model._index(name)] = float(value)
+            q[model.component_index(name)] = float(value)
     else:
         q = np.asarray(aux, dtype=float)
     if q.ndim not in (1, 2) or q.shape[-1] != model.d or (q.ndim == 2 and q.shape[0] != X.shape[0]):
