@@ -23,6 +23,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from .compiled import pivoted_solve
+
 #: The kernels' arrays (float64 or int64, C-contiguous); numba reads no annotation.
 Array: TypeAlias = NDArray[Any]
 
@@ -120,35 +122,6 @@ def _frame_errors(T: Array, G: Array) -> tuple[float, float]:
     angle = math.atan2(0.5 * math.sqrt(sx * sx + sy * sy + sz * sz),
                        0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0))
     return math.sqrt(dx * dx + dy * dy + dz * dz), angle
-
-
-@numba.njit(cache=True, nogil=True)
-def _linear_solve(A: Array, g: Array, x: Array) -> bool:
-    """x = A^-1 g by Gaussian elimination with partial pivoting (A, g overwritten);
-    False if A is singular."""
-    n = g.size
-    for k in range(n):
-        p = k
-        for i in range(k + 1, n):
-            if abs(A[i, k]) > abs(A[p, k]):
-                p = i
-        if A[p, k] == 0.0:
-            return False
-        if p != k:
-            for c in range(n):
-                A[k, c], A[p, c] = A[p, c], A[k, c]
-            g[k], g[p] = g[p], g[k]
-        for i in range(k + 1, n):
-            f = A[i, k] / A[k, k]
-            for c in range(k, n):
-                A[i, c] -= f * A[k, c]
-            g[i] -= f * g[k]
-    for k in range(n - 1, -1, -1):
-        acc = g[k]
-        for c in range(k + 1, n):
-            acc -= A[k, c] * x[c]
-        x[k] = acc / A[k, k]
-    return True
 
 
 @numba.njit(cache=True, nogil=True)
@@ -252,7 +225,8 @@ def solve(consts: Array, axes: Array, signs: Array, goals: Array, start: Array, 
                     A[i, c] = acc
                     A[c, i] = acc
                 A[i, i] += lam
-            finite = _linear_solve(A, g, dq)
+            dq[:] = g
+            finite = pivoted_solve(A, dq)
             for j in range(n):
                 q[j] += dq[j]
                 finite &= math.isfinite(q[j])

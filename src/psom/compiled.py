@@ -46,8 +46,8 @@ if TYPE_CHECKING:
 #: The kernels' arrays (float64 or int64, C-contiguous); numba reads no annotation.
 Array: TypeAlias = NDArray[Any]
 
-__all__ = ["PreparedCompletion", "levenberg_marquardt", "local_search", "ranked_nodes",
-           "supports"]
+__all__ = ["PreparedCompletion", "levenberg_marquardt", "local_search", "pivoted_solve",
+           "ranked_nodes", "supports"]
 
 
 def supports(evaluator: object, options: SearchOptions) -> bool:
@@ -623,30 +623,45 @@ def _lm_step(A: Array, g: Array, lam: float, M: Array, delta: Array) -> None:
     floor = DAMPING_FLOOR * largest
     _damped(A, lam, floor, M)
     _copy(g, delta)
+    pivoted_solve(M, delta)
+
+
+@_kernel
+def pivoted_solve(M: Array, x: Array) -> bool:
+    """x := M^-1 x by Gaussian elimination with partial pivoting (M overwritten).
+
+    A column without a nonzero pivot (M singular) gets x_c = 0, the minimum-norm answer
+    along that null direction; the result is then False. Shared by the compiled search
+    (`_lm_step`) and `psom._robotics_compiled`.
+    """
+    m = x.shape[0]
+    regular = True
     for c in range(m):
         pivot = c
         for r in range(c + 1, m):
             if abs(M[r, c]) > abs(M[pivot, c]):
                 pivot = r
         if M[pivot, c] == 0.0:  # then M[c, c] stays 0: no step along c
+            regular = False
             continue
         if pivot != c:
             for v in range(m):
                 M[c, v], M[pivot, v] = M[pivot, v], M[c, v]
-            delta[c], delta[pivot] = delta[pivot], delta[c]
+            x[c], x[pivot] = x[pivot], x[c]
         for r in range(c + 1, m):
             f = M[r, c] / M[c, c]
             for v in range(c, m):
                 M[r, v] -= f * M[c, v]
-            delta[r] -= f * delta[c]
+            x[r] -= f * x[c]
     for c in range(m - 1, -1, -1):
         if M[c, c] == 0.0:
-            delta[c] = 0.0
+            x[c] = 0.0
             continue
-        acc = delta[c]
+        acc = x[c]
         for v in range(c + 1, m):
-            acc -= M[c, v] * delta[v]
-        delta[c] = acc / M[c, c]
+            acc -= M[c, v] * x[v]
+        x[c] = acc / M[c, c]
+    return regular
 
 
 @_kernel
