@@ -57,12 +57,12 @@ def _missing_extra(exc: ImportError) -> str:
 
 
 def _summary_table(runs: list[Run]) -> str:
-    from .reproduce.report import _SUMMARY_HEADER, _summary
+    from .reproduce.report import SUMMARY_HEADER, summary_rows
 
-    body = _summary(runs)
-    widths = [max(len(str(c)) for c in col) for col in zip(_SUMMARY_HEADER, *body)]
+    body = summary_rows(runs)
+    widths = [max(len(str(c)) for c in col) for col in zip(SUMMARY_HEADER, *body)]
     line = "  ".join(f"{{:<{w}}}" for w in widths)
-    out = [line.format(*_SUMMARY_HEADER), line.format(*("-" * w for w in widths))]
+    out = [line.format(*SUMMARY_HEADER), line.format(*("-" * w for w in widths))]
     out += [line.format(*row) for row in body]
     out.append(f"total {sum(r.seconds for r in runs):.1f} s, "
                f"{sum(r.result is None for r in runs)} failed")

@@ -46,9 +46,9 @@ def _model_from(payload: tuple[str, str, dict, dict]) -> Any:
     token, cls, state, arrays = payload
     model = _MODELS.get(token)
     if model is None:
-        from .persistence import _CODECS
+        from .persistence import CODECS
 
-        model = _MODELS[token] = _CODECS[cls].from_state(state, arrays)
+        model = _MODELS[token] = CODECS[cls].from_state(state, arrays)
         while len(_MODELS) > _KEEP:
             _MODELS.popitem(last=False)
     return model
@@ -161,13 +161,13 @@ def complete(model: Any, X: Any, metric: Any = None, *,
     """
     metric = renamed_metric(metric, weights)
     dask, da = _dask()
-    from .persistence import _CODECS
+    from .persistence import CODECS
 
-    codec = _CODECS.get(type(model).__name__)
+    codec = CODECS.get(type(model).__name__)
     if codec is None or codec.cls is not type(model) or not hasattr(model, "complete"):
         raise ModelTypeError(f"model must be a persistable psom model with complete() (a "
                              f"class registered with psom.persistence.register: "
-                             f"{sorted(_CODECS)}), got a value of type {type(model).__name__}")
+                             f"{sorted(CODECS)}), got a value of type {type(model).__name__}")
     _check_options(model, options)
     check.boolean(progress, "progress")
     if not isinstance(X, da.Array):

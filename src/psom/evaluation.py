@@ -22,10 +22,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from .basis import LagrangeBasis, barycentric
 
-__all__ = ["ManifoldEvaluator"]
+__all__ = ["ManifoldEvaluator", "multi_indices"]
 
 
-def _multi_indices(p: int, order: int) -> list[tuple[int, ...]]:
+def multi_indices(p: int, order: int) -> list[tuple[int, ...]]:
     """Derivative multi-indices (tuples of axis positions) up to ``order``, value first."""
     out: list[tuple[int, ...]] = [()]
     for r in range(1, order + 1):
@@ -49,7 +49,7 @@ class _AxisGroup:
                                    for r in (0, 1)))
         # counts[order][c, i]: derivative order of axis i in combination c
         self._counts = [np.array([[combo.count(i) for i in range(len(axes))]
-                                  for combo in _multi_indices(len(axes), order)], dtype=np.intp)
+                                  for combo in multi_indices(len(axes), order)], dtype=np.intp)
                         for order in (0, 1, 2)]
 
     def _per_axis(self, s: np.ndarray, order: int) -> list[NDArray[np.float64]]:
@@ -63,7 +63,7 @@ class _AxisGroup:
     def stack(self, s: np.ndarray, order: int) -> NDArray[np.float64]:
         """Tensor bases and their derivatives, batch last: shape (size, B, C).
 
-        ``U[a, b, c]`` is the derivative ``_multi_indices[c]`` of H(a, s_b) over this
+        ``U[a, b, c]`` is the derivative ``multi_indices[c]`` of H(a, s_b) over this
         group's axes. Batch-last keeps the inner loops of the outer products long; the
         GEMM and the per-query product read the result through transposed views.
         """
@@ -147,8 +147,8 @@ class ManifoldEvaluator:
         out = self._contract(s, 2)
         B, m = s.shape[0], self.m
         p = len(self.g1.axes)
-        idx1 = _multi_indices(p, 2)
-        idx2 = _multi_indices(m - p, 2)
+        idx1 = multi_indices(p, 2)
+        idx2 = multi_indices(m - p, 2)
         # position of each derivative multi-index (global axes) in the (c2, c1) table
         where: dict[tuple[int, ...], tuple[int, int]] = {}
         for c2, a2 in enumerate(idx2):

@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike
 from . import _validation as check
 from .basis import SlidingLagrangeBasis
 from .errors import NodeSetError
-from .evaluation import _multi_indices
+from .evaluation import multi_indices
 from .manifold import PSOM
 from .search import (Completion, SearchOptions, compiled_module, levenberg_marquardt,
                      ranked_nodes, searched_components)
@@ -249,11 +249,11 @@ class _LocalEvaluator:
         self._size = self._offsets.size
 
     def _contract(self, s: np.ndarray, starts: np.ndarray | None, order: int) -> np.ndarray:
-        """(B, C, k): every derivative multi-index up to ``order`` (as ``_multi_indices``)."""
+        """(B, C, k): every derivative multi-index up to ``order`` (as ``multi_indices``)."""
         B, m = s.shape
         if starts is None:
             starts = self._select(s)
-        combos = _multi_indices(m, order)
+        combos = multi_indices(m, order)
         counts = np.array([[combo.count(v) for v in range(m)] for combo in combos])
         C = len(combos)
         U: Any = None
@@ -281,7 +281,7 @@ class _LocalEvaluator:
         """w(s) (B, k), Jacobian (B, k, m) and Hessian (B, k, m, m)."""
         out = self._contract(s, starts, 2)
         m = self.m
-        pos = {combo: c for c, combo in enumerate(_multi_indices(m, 2))}
+        pos = {combo: c for c, combo in enumerate(multi_indices(m, 2))}
         H = np.empty((s.shape[0], self.k, m, m))
         for u in range(m):
             for v in range(u, m):

@@ -52,7 +52,7 @@ from .manifold import PSOM
 if TYPE_CHECKING:
     from .meta import MetaPSOM
 
-__all__ = ["save", "load", "register", "FORMAT", "FORMAT_VERSION"]
+__all__ = ["save", "load", "register", "CODECS", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "psom-model"
 FORMAT_VERSION = 2
@@ -84,7 +84,8 @@ class _Codec:
     from_state: Callable[[dict, dict[str, np.ndarray]], object]
 
 
-_CODECS: dict[str, _Codec] = {}
+#: The registered model classes by name: how each becomes a state and back (`register`).
+CODECS: dict[str, _Codec] = {}
 
 
 def register(cls: type, to_state: Callable[[Any], State],
@@ -107,11 +108,11 @@ def register(cls: type, to_state: Callable[[Any], State],
 
     Examples
     --------
-    >>> from psom.persistence import _CODECS
-    >>> "PSOM" in _CODECS
+    >>> from psom.persistence import CODECS
+    >>> "PSOM" in CODECS
     True
     """
-    _CODECS[cls.__name__] = _Codec(cls, to_state, from_state)
+    CODECS[cls.__name__] = _Codec(cls, to_state, from_state)
 
 
 # ---------------------------------------------------------------------- PSOM codecs
@@ -222,10 +223,10 @@ def save(model: object, path: str | os.PathLike) -> Path:
     ...     np.array_equal(load(p).weights, model.weights)
     True
     """
-    codec = _CODECS.get(type(model).__name__)
+    codec = CODECS.get(type(model).__name__)
     if codec is None or codec.cls is not type(model):
         raise ModelTypeError(f"cannot save a {type(model).__name__}: no persistence codec is "
-                             f"registered for it (known: {sorted(_CODECS)})")
+                             f"registered for it (known: {sorted(CODECS)})")
     state, arrays = codec.to_state(model)
     table = {}
     clean = {}
@@ -320,7 +321,7 @@ def load(path: str | os.PathLike) -> PSOM | MetaPSOM | Any:
             raise
         except _ZIP_ERRORS as exc:
             raise ModelFileError(f"{where} is corrupt or truncated: {exc}") from exc
-    codec = _CODECS[header["class"]]
+    codec = CODECS[header["class"]]
     state = header["state"]
     try:
         for version in range(header["version"], FORMAT_VERSION):
@@ -472,8 +473,8 @@ def _parse_header(blob: np.ndarray, where: str) -> dict:
         raise ModelFileError(f"{where} uses format version {version}, newer than this psom "
                              f"reads ({FORMAT_VERSION}); upgrade psom to load it")
     cls = header.get("class")
-    if not isinstance(cls, str) or cls not in _CODECS:
-        raise ModelFileError(f"{where}: unknown model class {cls!r}; known: {sorted(_CODECS)}")
+    if not isinstance(cls, str) or cls not in CODECS:
+        raise ModelFileError(f"{where}: unknown model class {cls!r}; known: {sorted(CODECS)}")
     if not isinstance(header.get("state"), dict) or not isinstance(header.get("arrays"), dict):
         raise ModelFileError(f"{where}: header lacks the 'state' or 'arrays' table")
     for name, spec in header["arrays"].items():

@@ -22,7 +22,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 __all__ = ["Row", "Result", "Context", "Experiment", "experiment", "registry", "load_all",
-           "format_result", "summary_line", "rows_json"]
+           "format_result", "format_value", "summary_line", "rows_json"]
 
 
 @dataclass
@@ -135,7 +135,8 @@ def registry() -> dict[str, Experiment]:
     return dict(sorted(load_all().items()))
 
 
-def _fmt(value: float | None) -> str:
+def format_value(value: float | None) -> str:
+    """A table cell for a number: "-" for none, four significant digits otherwise."""
     if value is None:
         return "-"
     if value == 0 or math.isnan(value):
@@ -157,7 +158,7 @@ def format_result(exp: Experiment, result: Result, *, seconds: float | None = No
     (label, quantity, book, measured, unit), then the notes, wrapped to ``width`` columns when
     given, or only counted when ``notes`` is False."""
     header = ("label", "quantity", "book", "measured", "unit")
-    body = [(r.label, r.quantity, _fmt(r.book), _fmt(r.measured), r.unit) for r in result.rows]
+    body = [(r.label, r.quantity, format_value(r.book), format_value(r.measured), r.unit) for r in result.rows]
     widths = [max(len(str(c)) for c in col) for col in zip(header, *body)]
     line = "  ".join("{:<%d}" % w for w in widths)
     if seconds is None:
