@@ -1079,7 +1079,9 @@ def _complete(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
     starts = (coords.reshape((m, n_max)), start_w.reshape((T, k)), start_Jt.reshape((T, m, k)))
     WT = WT.reshape((k, N))
     B = X.shape[0]
-    per_query = max((1 + m - split) * N2 * k * N1, 1)
+    # multiply-adds per query of the larger GEMM: searched components with derivatives,
+    # or all output components without
+    per_query = max((1 + m - split) * N2 * k * N1, N2 * d * N1, 1)
     Q = max(min(BLOCK, B, GEMM_SIZE // per_query), 1)
     state = _block_state(Q, m, k, d)
     S, w, Jt, w_full, ps, scalars, counters = (state[0], state[2], state[3], state[4],
