@@ -13,10 +13,11 @@ A search is a state machine (`_advance`: the phase a query is in says which
 evaluation it waits for). `_complete` runs a block of queries side by side and
 evaluates all that wait in one GEMM per round, so that the weights stream from
 cache once per round rather than once per query; `_local` (Local-PSOM, each query
-with its own window weights) runs the same machine one query at a time. The small
-helpers allocate nothing and are compiled without reference counting (`_kernel`).
-The nearest-node ranking of the start points is compiled too. The loops release
-the GIL, so threads share a batch.
+with its own window weights) runs the same machine one query at a time. The
+evaluation kernels (bases, stacks, GEMM, contraction) are in `psom._numba_evaluation`;
+the small helpers there and here allocate nothing and are compiled without reference
+counting (its `kernel`). The nearest-node ranking of the start points is compiled too.
+The loops release the GIL, so threads share a batch.
 
 numba is an optional dependency (``pip install "psom[fast]"``); this module is
 imported only when the compiled engine runs.
@@ -34,6 +35,9 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from ._numba_evaluation import (SMALL_GEMM, block_scratch, copy_vector, distances, evaluate,
+                                evaluate_all, evaluate_block, evaluate_small, evaluation_scratch,
+                                inner, jit, kernel, nearest_nodes)
 from .evaluation import ManifoldEvaluator
 from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
                     LAMBDA_MAX, LAMBDA_MIN, border_shifts)
@@ -64,7 +68,7 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
     """
     index = np.empty((x.shape[0], count), dtype=np.int64)
     dist = np.empty((x.shape[0], count))
-    _rank(_c(node_weights.T), _c(x), _c(p), index, dist)
+    nearest_nodes(_c(node_weights.T), _c(x), _c(p), index, dist)
     return index.astype(np.intp), dist
 
 
@@ -327,7 +331,7 @@ def _start_table(evaluator: ManifoldEvaluator, border_shift: bool,
         grid = np.stack(np.meshgrid(*(coords[v, :counts[v]] for v in range(m)), indexing="ij"),
                         axis=-1).reshape(-1, m)
         w, Jt = np.empty((grid.shape[0], k)), np.empty((grid.shape[0], m, k))
-        _evaluate_all(nodes, bary, diff, counts, split, _packed(evaluator), grid, w, Jt)
+        evaluate_all(nodes, bary, diff, counts, split, _packed(evaluator), grid, w, Jt)
         tables[border_shift] = coords, w, Jt
     return tables[border_shift]
 
@@ -362,227 +366,7 @@ def _basis_tables(evaluator: ManifoldEvaluator
     return nodes, bary, diff, counts, len(evaluator.g1.axes)
 
 
-_jit = numba.njit(cache=True, nogil=True)
-#: helpers called only from compiled code: no Python entry point to build (shorter compile)
-_inner = numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)  # type: ignore[call-overload]
-#: helpers that allocate nothing: compiled without reference counting. Every array view
-#: and argument of a compiled function otherwise costs an atomic increment and decrement,
-#: which took a quarter of a search's time in these small, often called functions.
-_kernel = numba.njit(cache=True, nogil=True, no_cpython_wrapper=True,  # type: ignore[call-overload]
-                     _nrt=False)
-
-
-@_jit
-def _rank(WT: Array, X: Array, P: Array, index: Array, dist_out: Array) -> None:
-    """The ``index.shape[1]`` nodes nearest to each query, nearest first."""
-    N = WT.shape[1]
-    count = index.shape[1]
-    dist = np.empty(N)
-    for b in range(X.shape[0]):
-        _distances(WT, X[b], P[b], dist)
-        # insertion into the sorted list of the best `count` so far; strict < keeps ties in
-        # index order
-        filled = 0
-        for a in range(N):
-            if filled == count and dist[a] >= dist_out[b, count - 1]:
-                continue
-            c = min(filled, count - 1)
-            while c > 0 and dist[a] < dist_out[b, c - 1]:
-                dist_out[b, c], index[b, c] = dist_out[b, c - 1], index[b, c - 1]
-                c -= 1
-            dist_out[b, c], index[b, c] = dist[a], a
-            filled = min(filled + 1, count)
-
-
-@_kernel
-def _distances(WT: Array, x: Array, p: Array, dist: Array) -> None:
-    """dist[a] = sum_k p_k (x_k - w_ak)^2, summed directly in component order."""
-    dist.fill(0.0)
-    for kk in range(WT.shape[0]):
-        xk, pk = x[kk], p[kk]
-        row = WT[kk]
-        for a in range(dist.shape[0]):
-            r = xk - row[a]
-            dist[a] += pk * r * r
-
-
-@_kernel
-def _axis_basis(t: float, nodes: Array, bary: Array, diff: Array, counts: Array, v: int,
-                values: Array, slopes: Array) -> None:
-    """Barycentric values and first derivatives of axis v's Lagrange polynomials at t.
-
-    Outside the node box the product form instead, as `psom.basis.barycentric`.
-    """
-    n = counts[v]
-    if t < nodes[v, 0] or t > nodes[v, n - 1]:
-        for j in range(n):
-            value = 1.0
-            first = 0.0
-            for i in range(n):
-                if i != j:
-                    value *= (t - nodes[v, i]) / (nodes[v, j] - nodes[v, i])
-                    first += 1.0 / (t - nodes[v, i])
-            values[v, j] = value
-            slopes[v, j] = value * first
-        return
-    hit = -1
-    total = 0.0
-    for j in range(n):
-        gap = t - nodes[v, j]
-        if gap == 0.0:
-            hit = j
-            break
-        values[v, j] = bary[v, j] / gap
-        total += values[v, j]
-    if hit < 0 and (not np.isfinite(total) or total == 0.0):
-        # the denominator over- or underflowed: t sits on a node to working precision
-        hit = 0
-        for j in range(1, n):
-            if abs(t - nodes[v, j]) < abs(t - nodes[v, hit]):
-                hit = j
-    if hit >= 0:
-        for j in range(n):
-            values[v, j] = 0.0
-        values[v, hit] = 1.0
-    else:
-        for j in range(n):
-            values[v, j] /= total
-    for j in range(n):
-        acc = 0.0
-        for i in range(n):
-            acc += values[v, i] * diff[v, i, j]
-        slopes[v, j] = acc
-
-
-@_kernel
-def _group_stack(first: int, count: int, counts: Array, values: Array, slopes: Array, U: Array,
-                 derivatives: bool) -> int:
-    """U[0, a] = H(a) over axes first..first+count-1 (C order), U[1 + u, a] = dH/ds_u.
-
-    Built axis by axis as a growing outer product, in place (going backwards never
-    overwrites an unread entry); returns the number of nodes.
-    """
-    U[0, 0] = 1.0
-    size = 1
-    for i in range(count):
-        v = first + i
-        n = counts[v]
-        for a in range(size - 1, -1, -1):
-            base = a * n
-            x0 = U[0, a]
-            if derivatives:
-                for u in range(i):  # the derivative along an earlier axis
-                    x = U[1 + u, a]
-                    for j in range(n):
-                        U[1 + u, base + j] = x * values[v, j]
-                for j in range(n):  # the derivative along this axis starts here
-                    U[1 + i, base + j] = x0 * slopes[v, j]
-            for j in range(n):
-                U[0, base + j] = x0 * values[v, j]
-        size *= n
-    return size
-
-
-@_kernel
-def _stacks(s: Array, nodes: Array, bary: Array, diff: Array, counts: Array, split: int,
-            derivatives: bool, values: Array, slopes: Array, U1: Array, U2: Array) -> int:
-    """The group stacks U1, U2 at s (`_group_stack`); returns N1."""
-    for v in range(s.shape[0]):
-        _axis_basis(s[v], nodes, bary, diff, counts, v, values, slopes)
-    _group_stack(split, s.shape[0] - split, counts, values, slopes, U2, derivatives)
-    return _group_stack(0, split, counts, values, slopes, U1, derivatives)
-
-
-@_inner
-def _evaluate(s: Array, nodes: Array, bary: Array, diff: Array, counts: Array, split: int, W: Array,
-              derivatives: bool, scratch: tuple, w: Array, Jt: Array) -> None:
-    """w(s) (k,) and, with ``derivatives``, the transposed Jacobian Jt (m, k)."""
-    values, slopes, U1, U2, R = scratch
-    N1 = _stacks(s, nodes, bary, diff, counts, split, derivatives, values, slopes, U1, U2)
-    C2 = 1 + (s.shape[0] - split) if derivatives else 1
-    # R[c2, (a1, k)] = sum_a2 U2[c2, a2] W[a2, (a1, k)], the one GEMM (np.dot needs the
-    # reference counting that the kernels go without)
-    np.dot(U2[:C2], W, R[:C2])
-    _contract(R, U1, N1, split, derivatives, w, Jt)
-
-
-@_kernel
-def _evaluate_small(s: Array, nodes: Array, bary: Array, diff: Array, counts: Array, split: int,
-                    W: Array, derivatives: bool, scratch: tuple, w: Array, Jt: Array) -> None:
-    """`_evaluate` with its GEMM as a loop (`_small_gemm`), for up to `SMALL_GEMM`
-    multiply-adds, where calling BLAS costs more than the arithmetic."""
-    values, slopes, U1, U2, R = scratch
-    N1 = _stacks(s, nodes, bary, diff, counts, split, derivatives, values, slopes, U1, U2)
-    _small_gemm(U2, W, R, 1 + (s.shape[0] - split) if derivatives else 1)
-    _contract(R, U1, N1, split, derivatives, w, Jt)
-
-
-#: GEMMs of at most this many multiply-adds run as a loop (`_small_gemm`): measured here,
-#: 162 multiply-adds take 0.09 us as a loop and 0.25 us through BLAS, 1458 take 0.42 / 0.31.
-SMALL_GEMM = 1024
-
-
-@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True,  # type: ignore[call-overload]
-            _nrt=False, fastmath={"reassoc", "contract"})
-def _small_gemm(U: Array, W: Array, R: Array, rows: int) -> None:
-    """R[:rows] = U[:rows] @ W as a loop (the inner one over W's contiguous rows)."""
-    for c in range(rows):
-        for j in range(W.shape[1]):
-            R[c, j] = 0.0
-        for a in range(W.shape[0]):
-            u = U[c, a]
-            for j in range(W.shape[1]):
-                R[c, j] += u * W[a, j]
-
-
-@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True,  # type: ignore[call-overload]
-            _nrt=False, fastmath={"reassoc", "contract"})
-def _contract(R: Array, U1: Array, N1: int, split: int, derivatives: bool, w: Array,
-              Jt: Array) -> None:
-    """w_k = sum_a1 R[0, a1, k] U1[0, a1]; a derivative swaps in one derivative row of U1
-    or of R (R read as (C2, N1, k): the weights are packed node-major, `_packed`).
-
-    The inner loops run over the components, contiguous in R, w and Jt: they vectorise
-    without a reduction."""
-    k = w.shape[0]
-    C1 = 1 + split if derivatives else 1
-    C2 = R.shape[0] if derivatives else 1
-    for kk in range(k):
-        w[kk] = 0.0
-    if derivatives:
-        for u in range(Jt.shape[0]):
-            for kk in range(k):
-                Jt[u, kk] = 0.0
-    for a in range(N1):
-        base = a * k
-        u0 = U1[0, a]
-        for kk in range(k):
-            w[kk] += R[0, base + kk] * u0
-        for c in range(1, C1):
-            u = U1[c, a]
-            for kk in range(k):
-                Jt[c - 1, kk] += R[0, base + kk] * u
-        for c2 in range(1, C2):
-            for kk in range(k):
-                Jt[split + c2 - 1, kk] += R[c2, base + kk] * u0
-
-
-@_inner
-def _scratch(m: int, n_max: int, split: int, N1: int, N2: int, k: int) -> tuple:
-    """Work arrays of one query's evaluation (see `_evaluate`)."""
-    C1, C2 = 1 + split, 1 + m - split
-    return (np.empty((m, n_max)), np.empty((m, n_max)), np.empty((C1, N1)), np.empty((C2, N2)),
-            np.empty((C2, k * N1)))
-
-
-@_kernel
-def _copy(source: Array, target: Array) -> None:
-    """target[:] = source for 1-D arrays (slice assignment compiles far slower)."""
-    for i in range(source.shape[0]):
-        target[i] = source[i]
-
-
-@_kernel
+@kernel
 def _cost(x: Array, p: Array, w: Array) -> float:
     total = 0.0
     for kk in range(x.shape[0]):
@@ -591,7 +375,7 @@ def _cost(x: Array, p: Array, w: Array) -> float:
     return 0.5 * total
 
 
-@_kernel
+@kernel
 def _normal_equations(x: Array, p: Array, w: Array, Jt: Array, A: Array, g: Array) -> None:
     """g = J^T P r and the Gauss-Newton matrix A = J^T P J."""
     m, k = Jt.shape
@@ -622,11 +406,11 @@ def _lm_step(A: Array, g: Array, lam: float, M: Array, delta: Array) -> None:
         largest = max(largest, abs(A[u, u]))
     floor = DAMPING_FLOOR * largest
     _damped(A, lam, floor, M)
-    _copy(g, delta)
+    copy_vector(g, delta)
     pivoted_solve(M, delta)
 
 
-@_kernel
+@kernel
 def pivoted_solve(M: Array, x: Array) -> bool:
     """x := M^-1 x by Gaussian elimination with partial pivoting (M overwritten).
 
@@ -664,7 +448,7 @@ def pivoted_solve(M: Array, x: Array) -> bool:
     return regular
 
 
-@_kernel
+@kernel
 def _hold_on_faces(A: Array, g: Array, lam: float, M: Array, delta: Array, s: Array, lower: Array,
                    upper: Array, A_free: Array, g_free: Array, held: Array) -> None:
     """The step again with the axes held on a box face (`psom.rules.held_axes`)."""
@@ -682,7 +466,7 @@ def _hold_on_faces(A: Array, g: Array, lam: float, M: Array, delta: Array, s: Ar
     _lm_step(A_free, g_free, lam, M, delta)
 
 
-@_kernel
+@kernel
 def _damped(A: Array, lam: float, floor: float, M: Array) -> None:
     """M = A + lam max(|diag A|, floor) I."""
     m = A.shape[0]
@@ -692,20 +476,7 @@ def _damped(A: Array, lam: float, floor: float, M: Array) -> None:
         M[u, u] += lam * max(abs(A[u, u]), floor)
 
 
-@_jit
-def _evaluate_all(nodes: Array, bary: Array, diff: Array, counts: Array, split: int, W: Array,
-                  S: Array, w_out: Array, Jt_out: Array) -> None:
-    """w (B, k) and Jt (B, m, k) at each row of S."""
-    B, m = S.shape
-    N1 = 1
-    for v in range(split):
-        N1 *= counts[v]
-    scratch = _scratch(m, nodes.shape[1], split, N1, W.shape[0], w_out.shape[1])
-    for b in range(B):
-        _evaluate(S[b], nodes, bary, diff, counts, split, W, True, scratch, w_out[b], Jt_out[b])
-
-
-@_kernel
+@kernel
 def _table_row(s: Array, coords: Array, counts: Array, size: int) -> int:
     """Row of the start table whose point is exactly s, or -1."""
     if size == 0:
@@ -745,7 +516,7 @@ _COST, _LAM, _EXACT, _MOVED, _SCALE = 0, 1, 2, 3, 4
 _PHASE, _ITS, _CONVERGED, _READY, _ROW = 0, 1, 2, 3, 4
 
 
-@_inner
+@inner
 def _block_state(Q: int, m: int, k: int, d: int) -> tuple:
     """Per-query state of a block of Q searches: s, trial, w, Jt, w in all output
     components, A, g, the scaled metric, scalars and counters."""
@@ -754,14 +525,14 @@ def _block_state(Q: int, m: int, k: int, d: int) -> tuple:
             np.zeros((Q, 5)), np.zeros((Q, 5), dtype=np.int64))
 
 
-@_inner
+@inner
 def _step_scratch(m: int) -> tuple:
     """Scratch of one LM step (shared by the queries of a block: steps run one at a time)."""
     return (np.empty((m, m)), np.empty(m), np.empty((m, m)), np.empty(m),
             np.zeros(m, dtype=np.bool_))
 
 
-@_kernel
+@kernel
 def _begin(q: int, x: Array, state: tuple, starts: tuple, counts: Array, lambda0: float) -> bool:
     """Start query q's search from state s[q]; True if its first evaluation is in the
     start table (copied into w[q], Jt[q]: the caller advances it at once)."""
@@ -780,12 +551,12 @@ def _begin(q: int, x: Array, state: tuple, starts: tuple, counts: Array, lambda0
     row = _table_row(S[q], coords, counts, start_w.shape[0])
     if row < 0:
         return False
-    _copy(start_w[row], w[q])
-    _copy(start_Jt[row].reshape(m * k), Jt[q].reshape(m * k))
+    copy_vector(start_w[row], w[q])
+    copy_vector(start_Jt[row].reshape(m * k), Jt[q].reshape(m * k))
     return True
 
 
-@_kernel
+@kernel
 def _advance(q: int, x: Array, state: tuple, step: tuple, position: Array, lower: Array,
              upper: Array, spans: Array, max_iter: int, xtol: float, ftol: float,
              lambda0: float) -> None:
@@ -810,7 +581,7 @@ def _advance(q: int, x: Array, state: tuple, step: tuple, position: Array, lower
         counters[q, _ITS] += 1
         if trial_cost < cost:
             gain = cost - trial_cost
-            _copy(T[q], S[q])
+            copy_vector(T[q], S[q])
             cost = trial_cost
             _normal_equations(x, p, w[q], Jt[q], A[q], g[q])
             lam = max(lam / LAMBDA_FACTOR, LAMBDA_MIN)
@@ -830,7 +601,7 @@ def _advance(q: int, x: Array, state: tuple, step: tuple, position: Array, lower
             new_cost += p[kk] * r * r
         new_cost *= 0.5
         if new_cost <= cost:
-            _copy(T[q], S[q])
+            copy_vector(T[q], S[q])
             cost = new_cost
             counters[q, _READY] = 1
         converged = True
@@ -844,7 +615,7 @@ def _advance(q: int, x: Array, state: tuple, step: tuple, position: Array, lower
         counters[q, _PHASE] = _DONE if counters[q, _READY] else _OUTPUT
 
 
-@_kernel
+@kernel
 def _next_step(q: int, state: tuple, step: tuple, lower: Array, upper: Array, spans: Array,
                xtol: float, lambda0: float) -> None:
     """The damped step from s[q] into trial[q] (in the box), and the phase that values it."""
@@ -862,7 +633,7 @@ def _next_step(q: int, state: tuple, step: tuple, lower: Array, upper: Array, sp
     counters[q, _PHASE] = _CHECK if moved < xtol and lam <= lambda0 else _TRIAL
 
 
-@_kernel
+@kernel
 def _metric_scale(p: Array, reference: Array) -> float:
     """psom.rules.metric_scale of one query: 2^e close to max_k p_k / reference_k, else 1."""
     ratio = 0.0
@@ -873,68 +644,14 @@ def _metric_scale(p: Array, reference: Array) -> float:
     return math.ldexp(1.0, math.frexp(ratio)[1] - 1)
 
 
-@_kernel
+@kernel
 def _scaled(p: Array, scale: float, out: Array) -> None:
     """out = p / scale: the metric the search sees."""
     for kk in range(p.shape[0]):
         out[kk] = p[kk] / scale
 
 
-@_inner
-def _block_scratch(Q: int, m: int, n_max: int, split: int, N1: int, N2: int, k: int,
-                   d: int) -> tuple:
-    """Work arrays of `_evaluate_block` for up to Q queries: axis values and slopes,
-    group-1 stacks per query, group-2 stacks and GEMM results with derivatives
-    (searched components) and without (output components), the points and slots."""
-    C1, C2 = 1 + split, 1 + m - split
-    return (np.empty((m, n_max)), np.empty((m, n_max)), np.empty((Q, C1, N1)),
-            np.empty((Q * C2, N2)), np.empty((Q * C2, k * N1)), np.empty((Q, N2)),
-            np.empty((Q, d * N1)), np.empty((Q, m)), np.empty(Q, dtype=np.int64))
-
-
-@_inner
-def _evaluate_block(count: int, nodes: Array, bary: Array, diff: Array, counts: Array, split: int,
-                    W: Array, derivatives: bool, scratch: tuple, w: Array, Jt: Array) -> None:
-    """`_evaluate` at ``scratch``'s points of ``count`` queries, into w[q] and Jt[q] of
-    their slots q: one GEMM for all of them."""
-    values, slopes, U1s, U2D, RD, U2O, RO, points, slots = scratch
-    m = points.shape[1]
-    C2 = 1 + m - split if derivatives else 1
-    U2 = U2D if derivatives else U2O
-    R = RD if derivatives else RO
-    N1 = _stack_block(count, nodes, bary, diff, counts, split, derivatives, values, slopes,
-                      U1s, U2, points)
-    if C2 * W.shape[0] * W.shape[1] <= SMALL_GEMM:
-        _small_gemm(U2, W, R, count * C2)
-    else:
-        np.dot(U2[:count * C2], W, R[:count * C2])
-    _contract_block(count, C2, N1, split, derivatives, R, U1s, slots, w, Jt)
-
-
-@_kernel
-def _stack_block(count: int, nodes: Array, bary: Array, diff: Array, counts: Array, split: int,
-                 derivatives: bool, values: Array, slopes: Array, U1s: Array, U2: Array,
-                 points: Array) -> int:
-    """The group stacks of ``count`` points: U1s[i], and rows i C2 .. (i + 1) C2 of U2."""
-    m = points.shape[1]
-    C2 = 1 + m - split if derivatives else 1
-    N1 = 1
-    for i in range(count):
-        N1 = _stacks(points[i], nodes, bary, diff, counts, split, derivatives, values, slopes,
-                     U1s[i], U2[i * C2:(i + 1) * C2])
-    return N1
-
-
-@_kernel
-def _contract_block(count: int, C2: int, N1: int, split: int, derivatives: bool, R: Array,
-                    U1s: Array, slots: Array, w: Array, Jt: Array) -> None:
-    """`_contract` of each of ``count`` queries into its slot's w and Jt."""
-    for i in range(count):
-        q = slots[i]
-        _contract(R[i * C2:(i + 1) * C2], U1s[i], N1, split, derivatives, w[q], Jt[q])
-
-
-@_kernel
+@kernel
 def _gather(which: int, state: tuple, scratch: tuple) -> int:
     """Put the queries that wait for an evaluation with derivatives (``which`` 0) or for
     output values (1) into the slots of ``scratch`` with their points; their count."""
@@ -948,7 +665,7 @@ def _gather(which: int, state: tuple, scratch: tuple) -> int:
         else:
             wanted = phase == _CHECK or phase == _OUTPUT
         if wanted:
-            _copy(T[q] if phase == _TRIAL or phase == _CHECK else S[q], points[count])
+            copy_vector(T[q] if phase == _TRIAL or phase == _CHECK else S[q], points[count])
             slots[count] = q
             count += 1
     return count
@@ -958,9 +675,10 @@ _MATCHED, _EXTRAPOLATED = int(Status.MATCHED), int(Status.EXTRAPOLATED)
 _NEAREST, _NOT_CONVERGED = int(Status.NEAREST), int(Status.NOT_CONVERGED)
 
 
-@_kernel
-def _fate(x: Array, s: Array, cost: float, converged: bool, ps: Array, reference: Array, lower: Array, upper: Array, dom_lo: Array,
-          dom_hi: Array, domain_tol: float, residual_tol: float) -> tuple[int, float, bool, bool]:
+@kernel
+def _fate(x: Array, s: Array, cost: float, converged: bool, ps: Array, reference: Array,
+          lower: Array, upper: Array, dom_lo: Array, dom_hi: Array, domain_tol: float,
+          residual_tol: float) -> tuple[int, float, bool, bool]:
     """(status, residual, extrapolated, whether the box-face rule must still be checked)
     of a finished search with cost ``cost`` in the metric it saw (``ps``):
     `psom.search.assess` and `psom.rules.residuals`."""
@@ -988,7 +706,7 @@ def _fate(x: Array, s: Array, cost: float, converged: bool, ps: Array, reference
     return status, residual, extrapolated, on_face and status != _NEAREST
 
 
-@_kernel
+@kernel
 def _pinned(x: Array, p: Array, s: Array, w_full: Array, position: Array, lower: Array,
             upper: Array, xtol: float, Jt: Array) -> bool:
     """Whether a face of the search box stopped the search (psom.search.pinned_at_bounds),
@@ -1013,7 +731,7 @@ def _pinned(x: Array, p: Array, s: Array, w_full: Array, position: Array, lower:
     return False
 
 
-@_kernel
+@kernel
 def _write_row(row: Array, x: Array, p: Array, s: Array, w_full: Array, position: Array,
                cost: float, its: int, converged: bool, extrapolated: bool, residual: float,
                status: int) -> None:
@@ -1036,12 +754,12 @@ def _write_row(row: Array, x: Array, p: Array, s: Array, w_full: Array, position
     row[stats + 5] = status
 
 
-@_inner
+@inner
 def _take(F: Array, offset: int, size: int) -> tuple[Array, int]:
     return F[offset:offset + size], offset + size
 
 
-@_jit
+@jit
 def _complete(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
     """Start, search, output and fate of every query; the buffers of PreparedCompletion.
 
@@ -1087,7 +805,7 @@ def _complete(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
     S, w, Jt, w_full, ps, scalars, counters = (state[0], state[2], state[3], state[4],
                                                state[7], state[8], state[9])
     step = _step_scratch(m)
-    scratch = _block_scratch(Q, m, n_max, split, N1, N2, k, d)
+    scratch = block_scratch(Q, m, n_max, split, N1, N2, k, d)
     dist = np.empty(N)
     pf = np.empty(k)
     shared = P.shape[0] == 1
@@ -1124,7 +842,7 @@ def _complete(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
             # one call site with a run-time flag: a literal True / False would compile the
             # evaluation twice
             derivatives = which == 0
-            _evaluate_block(count, nodes, bary, diff, counts, split, W if derivatives else W_out,
+            evaluate_block(count, nodes, bary, diff, counts, split, W if derivatives else W_out,
                             derivatives, scratch, w if derivatives else w_full, Jt)
             for i in range(count):
                 q = scratch[8][i]
@@ -1156,7 +874,7 @@ def _complete(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
             break
 
 
-@_kernel
+@kernel
 def _start(WT: Array, x: Array, p: Array, nodes: Array, counts: Array, low: Array, high: Array,
            border_shift: bool, lower: Array, upper: Array, dist: Array, pf: Array,
            s: Array) -> None:
@@ -1175,7 +893,7 @@ def _start(WT: Array, x: Array, p: Array, nodes: Array, counts: Array, low: Arra
             f = math.ldexp(1.0, exponent)
     for kk in range(x.shape[0]):
         pf[kk] = p[kk] / f / f
-    _distances(WT, x, pf, dist)
+    distances(WT, x, pf, dist)
     best = 0
     for a in range(1, dist.shape[0]):
         if dist[a] < dist[best]:
@@ -1197,7 +915,7 @@ def _start(WT: Array, x: Array, p: Array, nodes: Array, counts: Array, low: Arra
         s[v] = min(max(t, lower[v]), upper[v])
 
 
-@_kernel
+@kernel
 def _window_start(t: float, axis: Array, n: int, width: int, selection: int) -> int:
     """First node of the window that the selection rule assigns to t on one axis
     (LocalPSOM._windows_from_s)."""
@@ -1223,7 +941,7 @@ def _window_start(t: float, axis: Array, n: int, width: int, selection: int) -> 
     return min(max(start, 0), n - width)
 
 
-@_kernel
+@kernel
 def _load_window(window: Array, widths: Array, strides: Array, win_nodes: Array, win_bary: Array,
                  win_diff: Array, flat: Array, offsets2: Array, nodes: Array, bary: Array,
                  diff: Array, W: Array) -> None:
@@ -1244,7 +962,7 @@ def _load_window(window: Array, widths: Array, strides: Array, win_nodes: Array,
                 W[a2, a1 * flat.shape[1] + kk] = flat[first + offsets2[a2, a1], kk]
 
 
-@_jit
+@jit
 def _local(flat: Array, flat_out: Array, offsets2: Array, axes: Array, sizes: Array, widths: Array,
            win_nodes: Array, win_bary: Array, win_diff: Array, split: int, strides: Array,
            selection: int, rounds: int, X: Array, P: Array, reference: Array, S: Array,
@@ -1268,8 +986,8 @@ def _local(flat: Array, flat_out: Array, offsets2: Array, axes: Array, sizes: Ar
     # one query's search at a time (each has its own window weights): a block of one
     state = _block_state(1, m, k, k)
     step = _step_scratch(m)
-    scratch = _scratch(m, n_max, split, N1, N2, k)
-    scratch_out = _scratch(m, n_max, split, N1, N2, d)
+    scratch = evaluation_scratch(m, n_max, split, N1, N2, k)
+    scratch_out = evaluation_scratch(m, n_max, split, N1, N2, d)
     s, trial, w, Jt, w_full, ps = (state[0][0], state[1][0], state[2][0], state[3][0],
                                    state[4][0], state[7][0])
     scalars, counters = state[8], state[9]
@@ -1282,7 +1000,7 @@ def _local(flat: Array, flat_out: Array, offsets2: Array, axes: Array, sizes: Ar
         x = X[b]
         scale = _metric_scale(P[b], reference)
         _scaled(P[b], scale, ps)
-        _copy(S[b], s)
+        copy_vector(S[b], s)
         for v in range(m):
             window[v] = windows[b, v]
         its = 0
@@ -1301,10 +1019,10 @@ def _local(flat: Array, flat_out: Array, offsets2: Array, axes: Array, sizes: Ar
                 phase = counters[0, _PHASE]
                 search = phase != _CHECK  # else the values at the trial point only
                 if small:
-                    _evaluate_small(s if phase == _START else trial, nodes, bary, diff, widths,
+                    evaluate_small(s if phase == _START else trial, nodes, bary, diff, widths,
                                     split, W, search, scratch, w if search else w_full, Jt)
                 else:
-                    _evaluate(s if phase == _START else trial, nodes, bary, diff, widths, split,
+                    evaluate(s if phase == _START else trial, nodes, bary, diff, widths, split,
                               W, search, scratch, w if search else w_full, Jt)
                 _advance(0, x, state, step, position, lower, upper, spans, max_iter, xtol, ftol,
                          lambda0)
@@ -1332,12 +1050,12 @@ def _local(flat: Array, flat_out: Array, offsets2: Array, axes: Array, sizes: Ar
         # one specialisation of the evaluation, not one for a literal False)
         search = False
         if small_out:
-            _evaluate_small(s, nodes, bary, diff, widths, split, W_out, search, scratch_out,
+            evaluate_small(s, nodes, bary, diff, widths, split, W_out, search, scratch_out,
                             w_out[b], Jt)
         else:
-            _evaluate(s, nodes, bary, diff, widths, split, W_out, search, scratch_out, w_out[b],
+            evaluate(s, nodes, bary, diff, widths, split, W_out, search, scratch_out, w_out[b],
                       Jt)
-        _copy(s, S[b])
+        copy_vector(s, S[b])
         for v in range(m):
             windows[b, v] = window[v]
         cost_out[b] = cost * scale

@@ -15,9 +15,10 @@ the tens of a cold start, and the same pose always gives the same arm configurat
 With numba installed that iteration runs in psom's own compiled code on the robot's
 chain (the same steps as ``ik_LM``, without the toolbox's per-call overhead); otherwise
 each target is one ``ik_LM`` call. A single target is cheap: the validated layout, the
-prepared search (a `psom.Mapping`) and the chain are kept per (model, robot, bounds). `ik_path` follows a Cartesian path with a redundant arm,
-warm-starting each step from the last and pulling the free joints towards mid range by
-the book's cost-function modulation (Sect. 6.2, 8.4).
+prepared search (a `psom.Mapping`) and the chain are kept per (model, robot, bounds).
+`ik_path` follows a Cartesian path with a redundant arm, warm-starting each step from
+the last and pulling the free joints towards mid range by the book's cost-function
+modulation (Sect. 6.2, 8.4).
 
 The toolbox is the optional extra ``robotics`` (``pip install 'psom[robotics]'``).
 

@@ -158,7 +158,8 @@ def format_result(exp: Experiment, result: Result, *, seconds: float | None = No
     (label, quantity, book, measured, unit), then the notes, wrapped to ``width`` columns when
     given, or only counted when ``notes`` is False."""
     header = ("label", "quantity", "book", "measured", "unit")
-    body = [(r.label, r.quantity, format_value(r.book), format_value(r.measured), r.unit) for r in result.rows]
+    body = [(r.label, r.quantity, format_value(r.book), format_value(r.measured), r.unit)
+            for r in result.rows]
     widths = [max(len(str(c)) for c in col) for col in zip(header, *body)]
     line = "  ".join("{:<%d}" % w for w in widths)
     if seconds is None:

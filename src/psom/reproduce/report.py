@@ -78,8 +78,8 @@ def markdown(runs: list[Run], directory: Path, *, command: str, quick: bool) -> 
                   "| " + " | ".join(_ROW_HEADER) + " |", "|" + "---|" * len(_ROW_HEADER)]
         for r in run.result.rows:
             lines.append("| " + " | ".join(_md_cell(c) for c in (
-                r.label, r.quantity, format_value(r.book), format_value(r.measured), _ratio(r.book, r.measured),
-                r.unit)) + " |")
+                r.label, r.quantity, format_value(r.book), format_value(r.measured),
+                _ratio(r.book, r.measured), r.unit)) + " |")
         if run.result.notes:
             lines.append("")
             lines += [f"- {n}" for n in run.result.notes]
@@ -116,8 +116,9 @@ def html_page(runs: list[Run], directory: Path, *, command: str, quick: bool) ->
         if run.result is None:
             parts.append(f"<p><b>Failed:</b> {esc(run.error)}</p>")
             continue
-        parts.append(table(_ROW_HEADER, [(r.label, r.quantity, format_value(r.book), format_value(r.measured),
-                                          _ratio(r.book, r.measured), r.unit)
+        parts.append(table(_ROW_HEADER, [(r.label, r.quantity, format_value(r.book),
+                                          format_value(r.measured), _ratio(r.book, r.measured),
+                                          r.unit)
                                          for r in run.result.rows]))
         if run.result.notes:
             parts.append("<ul>" + "".join(f"<li>{esc(n)}</li>" for n in run.result.notes)
