@@ -498,10 +498,9 @@ def _table_row(s: Array, coords: Array, counts: Array, size: int) -> int:
 # Each query's Levenberg-Marquardt search is a sequence of evaluations; between two, its
 # state (point, trial, cost, damping, ...) advances by the rules below. The drivers
 # evaluate the waiting queries of a block together: one GEMM for all of them (the weights
-# W stream from cache once per round instead of once per query), which is where a
-# single-query search spends its time. A query's arithmetic is its own, but a GEMM's
-# rounding can depend on how many rows it has: results depend on the batch around a
-# query by rounding only, and the same batch gives the same bits every time.
+# W stream from cache once per round instead of once per query). A query's arithmetic is
+# its own, but a GEMM's rounding can depend on how many rows it has: results depend on
+# the batch around a query by rounding only, and the same batch gives the same bits.
 
 #: Phases of a query: the evaluation it waits for, then _DONE.
 _START, _TRIAL, _CHECK, _OUTPUT, _PINNED, _DONE = 0, 1, 2, 3, 4, 5
