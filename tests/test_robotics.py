@@ -15,7 +15,7 @@ from spatialmath import SE3  # noqa: E402
 import psom  # noqa: E402
 from psom import robotics  # noqa: E402
 from psom.errors import NonFiniteError, PSOMError, ShapeError  # noqa: E402
-from psom.kinematics import PUMA_BOOK_RANGES_DEG, puma560  # noqa: E402
+from psom.kinematics import PUMA_BOOK_RANGES_DEG, pose_vectors, puma560  # noqa: E402
 from psom.tasks import puma  # noqa: E402
 
 warnings.filterwarnings("ignore", message="multiple end-effectors")
@@ -96,7 +96,13 @@ def test_refined_ik_is_exact_and_inside_the_limits(ur5):
     plain = robotics.ik(model, robot, T, refine=False)
     # The PSOM alone: cm-level answers from 729 samples, refined to exact in a few steps.
     assert 1e-4 < np.median(plain.position_error) < 0.05
-    np.testing.assert_array_equal(plain.status, r.status)
+    # Each reports its own search's status: the refinement starts from a search to the
+    # coarser step tolerance SEED_XTOL.
+    X = np.full((len(T), model.d), np.nan)
+    X[:, 6:] = pose_vectors(T)
+    for result, xtol in ((r, robotics.SEED_XTOL), (plain, psom.SearchOptions.xtol)):
+        np.testing.assert_array_equal(
+            result.status, model.complete(X, bounds=robot.qlim.T, xtol=xtol).status)
 
 
 def test_single_target_forms(ur5):

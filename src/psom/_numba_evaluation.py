@@ -5,7 +5,8 @@ The kernels of `psom.compiled`'s search. w(s) and its Jacobian for one point
 per-axis barycentric values and slopes (`axis_basis`), the two groups' tensor stacks
 grown axis by axis (`group_stack`), the GEMM with the packed weights, and the
 contraction with group 1 (`contract`), as `psom.evaluation` describes. The weights are
-packed node-major, (N2, N1 k): ``W[a2, a1 * k + kk]`` (`psom.compiled` packs them).
+packed as `psom.evaluation.ManifoldEvaluator.packed_weights`, (N2, k N1):
+``W[a2, kk * N1 + a1]``.
 
 The small helpers allocate nothing and are compiled without numba's reference counting
 (`kernel`); numba is an optional dependency, imported only when the compiled engine runs.
@@ -170,7 +171,7 @@ def evaluate(s: Array, nodes: Array, bary: Array, diff: Array, counts: Array, sp
     values, slopes, U1, U2, R = scratch
     N1 = group_stacks(s, nodes, bary, diff, counts, split, derivatives, values, slopes, U1, U2)
     C2 = 1 + (s.shape[0] - split) if derivatives else 1
-    # R[c2, (a1, k)] = sum_a2 U2[c2, a2] W[a2, (a1, k)], the one GEMM (np.dot needs the
+    # R[c2, (k, a1)] = sum_a2 U2[c2, a2] W[a2, (k, a1)], the one GEMM (np.dot needs the
     # reference counting that the kernels go without)
     np.dot(U2[:C2], W, R[:C2])
     contract(R, U1, N1, split, derivatives, w, Jt)
@@ -204,32 +205,30 @@ def small_gemm(U: Array, W: Array, R: Array, rows: int) -> None:
             _nrt=False, fastmath={"reassoc", "contract"})
 def contract(R: Array, U1: Array, N1: int, split: int, derivatives: bool, w: Array,
               Jt: Array) -> None:
-    """w_k = sum_a1 R[0, a1, k] U1[0, a1]; a derivative swaps in one derivative row of U1
-    or of R (R read as (C2, N1, k): the weights are packed node-major, `_packed`).
+    """w_k = sum_a1 R[0, k, a1] U1[0, a1]; a derivative swaps in one derivative row of U1
+    or of R (R read as (C2, k, N1): the weights are packed component-major).
 
-    The inner loops run over the components, contiguous in R, w and Jt: they vectorise
-    without a reduction."""
+    Each entry is one dot product over contiguous nodes, accumulated in a register
+    (``reassoc`` lets it vectorise)."""
     k = w.shape[0]
     C1 = 1 + split if derivatives else 1
     C2 = R.shape[0] if derivatives else 1
     for kk in range(k):
-        w[kk] = 0.0
-    if derivatives:
-        for u in range(Jt.shape[0]):
-            for kk in range(k):
-                Jt[u, kk] = 0.0
-    for a in range(N1):
-        base = a * k
-        u0 = U1[0, a]
-        for kk in range(k):
-            w[kk] += R[0, base + kk] * u0
+        base = kk * N1
+        acc = 0.0
+        for a in range(N1):
+            acc += R[0, base + a] * U1[0, a]
+        w[kk] = acc
         for c in range(1, C1):
-            u = U1[c, a]
-            for kk in range(k):
-                Jt[c - 1, kk] += R[0, base + kk] * u
+            acc = 0.0
+            for a in range(N1):
+                acc += R[0, base + a] * U1[c, a]
+            Jt[c - 1, kk] = acc
         for c2 in range(1, C2):
-            for kk in range(k):
-                Jt[split + c2 - 1, kk] += R[c2, base + kk] * u0
+            acc = 0.0
+            for a in range(N1):
+                acc += R[c2, base + a] * U1[0, a]
+            Jt[split + c2 - 1, kk] = acc
 
 
 @inner

@@ -10,8 +10,9 @@ limits) from a start configuration, then measures the answer's position and rota
 errors on the same forward kinematics. From a PSOM start it takes one to three steps, a
 few microseconds, where a call into the toolbox costs tens (its Python wrapper).
 
-numba is an optional dependency (``pip install "psom[fast]"``); this module is imported
-only when it is installed.
+The helpers allocate nothing and are compiled without reference counting
+(`psom._numba_evaluation.kernel`). numba is an optional dependency
+(``pip install "psom[fast]"``); this module is imported only when it is installed.
 """
 
 from __future__ import annotations
@@ -23,19 +24,20 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from .compiled import pivoted_solve
+from ._numba_evaluation import kernel
+from .compiled import complete_rows, pivoted_solve
 
 #: The kernels' arrays (float64 or int64, C-contiguous); numba reads no annotation.
 Array: TypeAlias = NDArray[Any]
 
-__all__ = ["frame_errors", "rigid", "solve"]
+__all__ = ["frame_errors", "ik", "pack", "rigid", "solve"]
 
 #: Below this norm of the rotation error's skew part the angle-axis formula is
 #: ill-conditioned; the toolbox switches there too (to an eigen-decomposition).
 SKEW_SMALL = 1e-6
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _times(T: Array, C: Array, scratch: Array) -> None:
     """T := T @ C for rigid transforms (the bottom row stays [0 0 0 1])."""
     for r in range(3):
@@ -47,7 +49,7 @@ def _times(T: Array, C: Array, scratch: Array) -> None:
             T[r, c] = scratch[r, c]
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _rotate(T: Array, axis: int, angle: float) -> None:
     """T := T @ R_axis(angle): two of T's rotation columns turn in their plane."""
     a, b = (1, 2) if axis == 0 else ((2, 0) if axis == 1 else (0, 1))
@@ -58,12 +60,14 @@ def _rotate(T: Array, axis: int, angle: float) -> None:
         T[r, b] = c * tb - s * ta
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _forward(q: Array, consts: Array, axes: Array, signs: Array, T: Array, J: Array,
              scratch: Array) -> None:
     """Tool frame T (4, 4) at q and the base-frame Jacobian J (6, n)."""
     n = axes.size
-    T[:, :] = consts[0]
+    for r in range(4):
+        for c in range(4):
+            T[r, c] = consts[0, r, c]
     for i in range(n):
         # joint i turns about its frame's axis: keep axis and origin, cross them below
         for r in range(3):
@@ -79,11 +83,10 @@ def _forward(q: Array, consts: Array, axes: Array, signs: Array, T: Array, J: Ar
         J[2, i] = wx * dy - wy * dx
 
 
-@numba.njit(cache=True, nogil=True)
-def _error(T: Array, G: Array, e: Array) -> None:
+@kernel
+def _error(T: Array, G: Array, e: Array, R: Array) -> None:
     """The toolbox's error vector of frame T against goal G: position difference and the
-    angle-axis vector of G_R T_R^T."""
-    R = np.empty((3, 3))
+    angle-axis vector of G_R T_R^T (R, 3 x 3: scratch)."""
     for r in range(3):
         e[r] = G[r, 3] - T[r, 3]
         for c in range(3):
@@ -110,11 +113,11 @@ def _error(T: Array, G: Array, e: Array) -> None:
             e[3 + r] = scale * (R[r, col] + (r == col))
 
 
-@numba.njit(cache=True, nogil=True)
-def _frame_errors(T: Array, G: Array) -> tuple[float, float]:
-    """Position distance and rotation angle between T and G (as psom.robotics measures)."""
+@kernel
+def _frame_errors(T: Array, G: Array, R: Array) -> tuple[float, float]:
+    """Position distance and rotation angle between T and G (as psom.robotics measures;
+    R, 3 x 3: scratch)."""
     dx, dy, dz = T[0, 3] - G[0, 3], T[1, 3] - G[1, 3], T[2, 3] - G[2, 3]
-    R = np.empty((3, 3))
     for r in range(3):
         for c in range(3):
             R[r, c] = G[0, r] * T[0, c] + G[1, r] * T[1, c] + G[2, r] * T[2, c]
@@ -124,7 +127,7 @@ def _frame_errors(T: Array, G: Array) -> tuple[float, float]:
     return math.sqrt(dx * dx + dy * dy + dz * dz), angle
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _wrap(q: Array, lower: Array, upper: Array) -> None:
     """Move revolute angles outside their limits by whole turns where that brings them
     inside (the pose is unchanged)."""
@@ -192,6 +195,7 @@ def solve(consts: Array, axes: Array, signs: Array, goals: Array, start: Array, 
     dq = np.empty(n)
     q = np.empty(n)
     answer = np.empty(n)
+    R = np.empty((3, 3))
     for b in range(B):
         G = goals[b]
         for j in range(n):
@@ -201,7 +205,7 @@ def solve(consts: Array, axes: Array, signs: Array, goals: Array, start: Array, 
         evaluations[b] = 0
         for it in range(1, max_iter + 1):
             _forward(q, consts, axes, signs, T, J, scratch)
-            _error(T, G, e)
+            _error(T, G, e, R)
             E = 0.0
             for r in range(6):
                 E += 0.5 * weights[r] * e[r] * e[r]
@@ -235,7 +239,7 @@ def solve(consts: Array, axes: Array, signs: Array, goals: Array, start: Array, 
         if solved:
             answer[:] = q
         _forward(answer, consts, axes, signs, T, J, scratch)
-        position[b], angle[b] = _frame_errors(T, G)
+        position[b], angle[b] = _frame_errors(T, G, R)
         success[b] = solved and position[b] <= tol and (weights[3] == 0.0 or angle[b] <= tol)
         q_out[b] = template
         for j in range(n):
@@ -253,3 +257,64 @@ def frame_errors(tables: tuple[Array, Array, Array], goals: Array,
           np.ones(6), 1.0, True, 0.0, 0, 0.0, np.zeros(n), np.arange(n), np.empty((B, n)),
           np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.int64), position, angle)
     return position, angle
+
+
+def pack(tables: tuple[Array, Array, Array], lower: Array, upper: Array, weights: Array,
+         damping: float, proportional: bool, template: Array, columns: Array,
+         features: Array, joints: Array) -> tuple[Array, Array]:
+    """The chain and the solve's settings as two flat buffers (floats, ints) for `ik`.
+
+    ``tables``, ``lower`` ... ``columns`` as for `solve`; ``features``: the column of the
+    PSOM's queries that takes each pose component (position, approach, normal, as
+    `psom.kinematics.pose_vectors` orders them; 3 or 9); ``joints``: the column of the
+    completion's rows that holds each chain joint's answer.
+    """
+    consts, axes, signs = tables
+    floats = np.concatenate([[float(damping)], consts.ravel(), signs, lower, upper, weights,
+                             template]).astype(np.float64)
+    ints = np.concatenate([[axes.size, template.size, features.size, int(proportional)], axes,
+                           columns, features, joints]).astype(np.int64)
+    return floats, ints
+
+
+@numba.njit(cache=True, nogil=True)
+def ik(F: Array, I: Array, metric: Array, chain_floats: Array, chain_ints: Array, goals: Array,
+       residual_tol: float, max_iter: int, tol: float, rows: Array, q_out: Array,
+       success: Array, evaluations: Array, position: Array, angle: Array) -> None:
+    """PSOM completion of the goal frames (B, 4, 4), then `solve` from its answers: one
+    compiled call for a batch or for a single target.
+
+    F, I: the PSOM's prepared completion (``PreparedCompletion.buffers``), ``metric`` its
+    inputs' metric; ``chain_floats``, ``chain_ints``: `pack`'s buffers. ``rows`` (B,
+    ``PreparedCompletion.width``) receives the completion; the other outputs as for
+    `solve` (``max_iter`` 0: the PSOM's answers, with their errors).
+    """
+    n, n_robot, n_features, proportional = chain_ints[0], chain_ints[1], chain_ints[2], \
+        chain_ints[3] != 0
+    axes = chain_ints[4:4 + n]
+    columns = chain_ints[4 + n:4 + 2 * n]
+    features = chain_ints[4 + 2 * n:4 + 2 * n + n_features]
+    joints = chain_ints[4 + 2 * n + n_features:4 + 3 * n + n_features]
+    damping = chain_floats[0]
+    o = 1 + 16 * (n + 1)
+    consts = chain_floats[1:o].reshape((n + 1, 4, 4))
+    signs, lower, upper = chain_floats[o:o + n], chain_floats[o + n:o + 2 * n], \
+        chain_floats[o + 2 * n:o + 3 * n]
+    weights = chain_floats[o + 3 * n:o + 3 * n + 6]
+    template = chain_floats[o + 3 * n + 6:o + 3 * n + 6 + n_robot]
+    B = goals.shape[0]
+    x = np.empty((B, n_features))
+    for b in range(B):
+        for f in range(n_features):
+            group = f // 3
+            # position (column 3), approach (2), normal (0): the book's pose space
+            column = 3 if group == 0 else (2 if group == 1 else 0)
+            x[b, features[f]] = goals[b, f % 3, column]
+    complete_rows(F, I, x, metric, rows)
+    start = np.empty((B, n))
+    for b in range(B):
+        for j in range(n):
+            start[b, j] = rows[b, joints[j]]
+    solve(consts, axes, signs, goals, start, lower, upper, weights, damping, proportional,
+          residual_tol, max_iter, tol, template, columns, q_out, success, evaluations, position,
+          angle)

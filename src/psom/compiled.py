@@ -10,7 +10,7 @@ contraction of `psom.evaluation` and the accept/reject, damping and convergence
 rules are those of the NumPy engine (`psom.rules`), so the two agree to rounding.
 
 A search is a state machine (`_advance`: the phase a query is in says which
-evaluation it waits for). `_complete` runs a block of queries side by side and
+evaluation it waits for). `complete_rows` runs a block of queries side by side and
 evaluates all that wait in one GEMM per round, so that the weights stream from
 cache once per round rather than once per query; `_local` (Local-PSOM, each query
 with its own window weights) runs the same machine one query at a time. The
@@ -28,7 +28,6 @@ from __future__ import annotations
 import math
 import weakref
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numba
@@ -41,7 +40,7 @@ from ._numba_evaluation import (SMALL_GEMM, block_scratch, copy_vector, distance
 from .evaluation import ManifoldEvaluator
 from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
                     LAMBDA_MAX, LAMBDA_MIN, border_shifts)
-from .search import Completion, SearchResult, Status
+from .search import Completion, SearchResult, Status, split_batch
 
 if TYPE_CHECKING:
     from .basis import SlidingLagrangeBasis
@@ -50,8 +49,8 @@ if TYPE_CHECKING:
 #: The kernels' arrays (float64 or int64, C-contiguous); numba reads no annotation.
 Array: TypeAlias = NDArray[Any]
 
-__all__ = ["PreparedCompletion", "levenberg_marquardt", "local_search", "pivoted_solve",
-           "ranked_nodes", "supports"]
+__all__ = ["PreparedCompletion", "complete_rows", "levenberg_marquardt", "local_search",
+           "pivoted_solve", "ranked_nodes", "supports"]
 
 
 def supports(evaluator: object, options: SearchOptions) -> bool:
@@ -118,7 +117,7 @@ class PreparedCompletion:
     with one compiled call: start, Levenberg-Marquardt search, w(s*) in all
     components, and each query's fate by the rules of `psom.search.assess` and
     `psom.search.pinned_at_bounds`. The queries of a block share their GEMMs
-    (`_complete`): a query's result depends on the batch around it and on the number
+    (`complete_rows`): a query's result depends on the batch around it and on the number
     of threads by rounding only (its arithmetic is its own, but a GEMM's rounding may
     depend on its number of rows), and the same batch with the same threads gives the
     same bits every time.
@@ -159,19 +158,21 @@ class PreparedCompletion:
         self.start_table = start_w.shape[0] > 0
         scalars = [options.xtol, options.ftol, options.lambda0, options.residual_tol,
                    DOMAIN_TOLERANCE]
-        arrays = [nodes, bary, diff, _packed(search), _packed(output), coords,
+        arrays = [nodes, bary, diff, search.packed_weights, output.packed_weights, coords,
                   start_w, start_Jt, node_weights.T, shifts[:, 0], shifts[:, 1], spans, box[0],
                   box[1], domain[:, 0], domain[:, 1],
                   np.ones(self.k) if reference is None else reference]
-        # the order of _complete's unpacking
-        self._floats = np.concatenate([np.asarray(scalars, dtype=float)]
-                                      + [np.ravel(a).astype(float) for a in arrays])
-        self._ints = np.concatenate([
+        # the order of complete_rows' unpacking
+        floats = np.concatenate([np.asarray(scalars, dtype=float)]
+                                + [np.ravel(a).astype(float) for a in arrays])
+        ints = np.concatenate([
             np.array([self.m, nodes.shape[1], split, self.k, self.d, node_weights.shape[0],
                       search.g1.size, search.g2.size, start_w.shape[0], int(options.max_iter),
                       int(bool(options.border_shift)), int(reference is not None)],
                      dtype=np.int64),
             counts, position])
+        #: (floats, ints): the prepared completion as `complete_rows` reads it
+        self.buffers = (floats, ints)
 
     @property
     def width(self) -> int:
@@ -193,18 +194,15 @@ class PreparedCompletion:
         out = np.empty((B, self.width))
         if s0 is not None:
             out[:, self.d:self.d + self.m] = s0
-        if workers <= 1 or B < 2 * workers:
-            _complete(self._floats, self._ints, x, p, out)
+        if workers <= 1:
+            complete_rows(*self.buffers, x, p, out)
             return out
-        bounds = np.linspace(0, B, workers + 1).astype(int)
 
-        def part(i: int) -> None:
-            lo, hi = bounds[i], bounds[i + 1]
-            _complete(self._floats, self._ints, x[lo:hi], p if p.shape[0] == 1 else p[lo:hi],
-                      out[lo:hi])
+        def part(lo: int, hi: int) -> None:
+            complete_rows(*self.buffers, x[lo:hi], p if p.shape[0] == 1 else p[lo:hi],
+                          out[lo:hi])
 
-        with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(part, range(workers)))
+        split_batch(B, workers, part)
         return out
 
     def completion(self, rows: np.ndarray, single: bool) -> Completion:
@@ -331,19 +329,10 @@ def _start_table(evaluator: ManifoldEvaluator, border_shift: bool,
         grid = np.stack(np.meshgrid(*(coords[v, :counts[v]] for v in range(m)), indexing="ij"),
                         axis=-1).reshape(-1, m)
         w, Jt = np.empty((grid.shape[0], k)), np.empty((grid.shape[0], m, k))
-        evaluate_all(nodes, bary, diff, counts, split, _packed(evaluator), grid, w, Jt)
+        evaluate_all(nodes, bary, diff, counts, split, _c(evaluator.packed_weights), grid, w,
+                     Jt)
         tables[border_shift] = coords, w, Jt
     return tables[border_shift]
-
-
-def _packed(evaluator: ManifoldEvaluator) -> np.ndarray:
-    """The weights as the kernels contract them, (N2, N1 k): ``[a2, a1 * k + kk]``.
-
-    Node-major (the transpose of `psom.evaluation.ManifoldEvaluator.packed_weights` within
-    each row), so that the last contraction runs over contiguous components."""
-    N2, k, N1 = evaluator.g2.size, evaluator.k, evaluator.g1.size
-    return np.ascontiguousarray(
-        evaluator.packed_weights.reshape(N2, k, N1).transpose(0, 2, 1).reshape(N2, N1 * k))
 
 
 def _c(a: np.ndarray) -> np.ndarray:
@@ -504,7 +493,7 @@ def _table_row(s: Array, coords: Array, counts: Array, size: int) -> int:
 
 #: Phases of a query: the evaluation it waits for, then _DONE.
 _START, _TRIAL, _CHECK, _OUTPUT, _PINNED, _DONE = 0, 1, 2, 3, 4, 5
-#: Queries searched together by `_complete` at most.
+#: Queries searched together by `complete_rows` at most.
 BLOCK = 16
 #: Multiply-adds of one GEMM at most: OpenBLAS runs larger ones on several threads,
 #: which here would compete with the searches' own threads for the cores.
@@ -734,7 +723,7 @@ def _pinned(x: Array, p: Array, s: Array, w_full: Array, position: Array, lower:
 def _write_row(row: Array, x: Array, p: Array, s: Array, w_full: Array, position: Array,
                cost: float, its: int, converged: bool, extrapolated: bool, residual: float,
                status: int) -> None:
-    """Row of `_complete`'s results: x (given where p > 0, else w), s*, w(s*), the fate."""
+    """Row of `complete_rows`' results: x (given where p > 0, else w), s*, w(s*), the fate."""
     d, m = w_full.shape[0], s.shape[0]
     for j in range(d):
         row[j] = w_full[j]
@@ -759,8 +748,10 @@ def _take(F: Array, offset: int, size: int) -> tuple[Array, int]:
 
 
 @jit
-def _complete(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
-    """Start, search, output and fate of every query; the buffers of PreparedCompletion.
+def complete_rows(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
+    """Start, search, output and fate of every query X (B, k) with metric P (B, k) or
+    (1, k) into the rows R (B, ``PreparedCompletion.width``); F, I are a prepared
+    completion's ``buffers``. The entry point for other compiled code (`run` from Python).
 
     Queries run in blocks of `BLOCK`: each round evaluates every query of the block that
     waits for an evaluation, one GEMM per kind (searched components with derivatives,
@@ -944,8 +935,8 @@ def _window_start(t: float, axis: Array, n: int, width: int, selection: int) -> 
 def _load_window(window: Array, widths: Array, strides: Array, win_nodes: Array, win_bary: Array,
                  win_diff: Array, flat: Array, offsets2: Array, nodes: Array, bary: Array,
                  diff: Array, W: Array) -> None:
-    """The basis tables (nodes, bary, diff) and the weights W (N2, N1 k; `_packed`) of one
-    window."""
+    """The basis tables (nodes, bary, diff) and the weights W (N2, k N1, laid out as
+    ``ManifoldEvaluator.packed_weights``) of one window."""
     N2, N1 = offsets2.shape
     first = 0
     for v in range(window.shape[0]):
@@ -958,7 +949,7 @@ def _load_window(window: Array, widths: Array, strides: Array, win_nodes: Array,
     for a2 in range(N2):
         for kk in range(flat.shape[1]):
             for a1 in range(N1):
-                W[a2, a1 * flat.shape[1] + kk] = flat[first + offsets2[a2, a1], kk]
+                W[a2, kk * N1 + a1] = flat[first + offsets2[a2, a1], kk]
 
 
 @jit

@@ -104,9 +104,12 @@ class Mapping:
         #: (weights, prepared completion, metric) of the weights last seen, replaced whole
         self._cache: tuple | None = None
 
-    def _state(self) -> tuple[PreparedCompletion | None, np.ndarray]:
-        """The prepared completion for the model's current weights (None: no compiled path)
-        and the metric of the inputs."""
+    def prepared(self) -> tuple[PreparedCompletion | None, np.ndarray]:
+        """The prepared completion for the model's current weights and the metric (1, k)
+        of the inputs, for callers that run it themselves (`psom.robotics` in compiled
+        code): its queries hold the inputs in increasing component order, the order of
+        ``PreparedCompletion.columns``. None instead of the completion where calls run
+        `psom.PSOM.complete` (no compiled engine for this model or these options)."""
         cache = self._cache
         # One read of the weights: the prepared completion in the cache was made from
         # exactly these (or is made now from a snapshot that holds them), even while the
@@ -119,6 +122,11 @@ class Mapping:
             metric = np.ascontiguousarray(model.metric_weights[columns][None, :])
             cache = self._cache = (model.weights, prepared, metric)
         return cache[1], cache[2]
+
+    def workers_for(self, batch: int) -> int:
+        """Threads that share a call with ``batch`` queries: ``workers`` from a batch of
+        two working sets (``chunk_size``) on, else 1."""
+        return self._workers if batch >= 2 * self._opts.chunk_size else 1
 
     def __call__(self, values: ArrayLike,
                  full_output: bool = False) -> np.ndarray | tuple[np.ndarray, Completion]:
@@ -134,7 +142,7 @@ class Mapping:
         if not np.isfinite(V).all():
             raise NonFiniteError("mapping inputs hold NaN or infinity")
         V = V.reshape(-1, k)
-        prepared, metric = self._state()
+        prepared, metric = self.prepared()
         if prepared is None:
             X = np.full((V.shape[0], self.model.d), np.nan)
             X[:, self._in] = V
@@ -143,8 +151,7 @@ class Mapping:
             status = result.status
         else:
             x = np.ascontiguousarray(V if self._sorted else V[:, self._order])
-            parallel = self._workers if V.shape[0] >= 2 * self._opts.chunk_size else 1
-            rows = prepared.run(x, metric, parallel)
+            rows = prepared.run(x, metric, self.workers_for(V.shape[0]))
             out = rows.take(self._out, axis=1)  # a new C-contiguous array
             status = rows[:, prepared.width - 1]
         if (self.strict or not full_output) and status.any():

@@ -12,10 +12,11 @@ model stay at fixed values; the model remembers which joints it covers in its
 joint limits, and (``refine=True``) finishes with the Levenberg-Marquardt iteration of the
 toolbox's ``ETS.ik_LM`` started from the PSOM's answer: a few exact iterations instead of
 the tens of a cold start, and the same pose always gives the same arm configuration.
-With numba installed that iteration runs in psom's own compiled code on the robot's
-chain (the same steps as ``ik_LM``, without the toolbox's per-call overhead); otherwise
-each target is one ``ik_LM`` call. A single target is cheap: the validated layout, the
-prepared search (a `psom.Mapping`) and the chain are kept per (model, robot, bounds).
+With numba installed the PSOM search and that iteration run as one compiled call on
+the robot's chain (the same steps as ``ik_LM``, without the toolbox's per-call
+overhead); otherwise each target is one ``ik_LM`` call. A single target is cheap: the
+validated layout, the prepared searches (`psom.Mapping`) and the chain are kept per
+(model, robot, bounds).
 `ik_path` follows a Cartesian path with a redundant arm, warm-starting each step from
 the last and pulling the free joints towards mid range by the book's cost-function
 modulation (Sect. 6.2, 8.4).
@@ -38,12 +39,13 @@ Examples
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
 import math
 import threading
 import weakref
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import ModuleType
 from typing import Any
 
@@ -62,7 +64,7 @@ from .kinematics import DHChain, pose_vectors
 from .manifold import PSOM
 from .mapping import Mapping
 from .modulation import WeightSchedule, augment, complete_modulated, discomfort
-from .search import Completion, Status
+from .search import Completion, Status, split_batch
 
 __all__ = ["IKResult", "Layout", "dh_robot", "from_robot", "ik", "ik_path", "layout"]
 
@@ -81,7 +83,17 @@ RIGID_TOL = 1e-6
 REDUNDANT_DAMPING = 1e-4
 _EYE3 = np.eye(3)
 _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+#: Step tolerance (a fraction of each axis' span, ``SearchOptions.xtol``) of the PSOM
+#: search that starts the exact refinement: its answer only has to lie in the refinement's
+#: basin, and a PSOM step costs several refinement steps. Measured on 1000 in-range
+#: targets each of a 3^6 Puma, UR5 and Panda (bench_robotics): from 1e-4 to 0.1 the
+#: refinement's mean iterations stay at 4.07-4.09 / 4.07-4.08 / 4.54-4.58, every status
+#: stays MATCHED or EXTRAPOLATED, and the PSOM steps fall from 4.6 / 4.5 / 8.4 to 2.0 / 1.9
+#: / 2.6; at 0.3 about 5 % of the searches stop with a residual above ``residual_tol``
+#: (NEAREST), which would misreport reachable targets.
+SEED_XTOL = 0.1
 #: Prepared calls (search, limits, refining chain) of `ik` kept, the last ones made.
+_STATUSES = tuple(sorted(Status))
 PLANS_KEPT = 8
 #: Search stages of each `ik_path` step and the decay of the auxiliary weights per stage.
 PATH_STAGES, PATH_RATIO = 4, 1.0
@@ -428,10 +440,10 @@ class IKResult:
         Rotation angle between attained and goal frame (radians).
     iterations : ndarray of int, shape (N,) or scalar
         PSOM search steps plus refinement iterations.
-    status : ndarray of int, shape (N,) or scalar
+    status : ndarray of int, shape (N,), or Status
         The PSOM completion's own status (see ``psom.Status``).
     completion : Completion
-        The PSOM completion the answer started from.
+        The PSOM completion the answer started from (made when first read).
     """
 
     q: np.ndarray
@@ -440,13 +452,21 @@ class IKResult:
     orientation_error: np.ndarray
     iterations: np.ndarray
     status: np.ndarray
-    completion: Completion
+    #: the completion, or the function that makes it: a single target's answer does not
+    #: wait for a Completion object that few callers read
+    _completion: Completion | Callable[[], Completion] = field(repr=False, compare=False)
+
+    @property
+    def completion(self) -> Completion:
+        if not isinstance(self._completion, Completion):
+            self._completion = self._completion()
+        return self._completion
 
     def single(self) -> "IKResult":
         fields = {name: getattr(self, name)[0] for name in ("q", "success", "position_error",
-                                                            "orientation_error", "iterations",
-                                                            "status")}
-        return IKResult(**fields, completion=self.completion.single())
+                                                            "orientation_error", "iterations")}
+        completion = self.completion.single()
+        return IKResult(**fields, status=completion.status, _completion=completion)
 
     def __len__(self) -> int:
         return int(np.shape(self.success)[0]) if np.ndim(self.success) else 1
@@ -508,8 +528,11 @@ class _Plan:
     entry: Any
     #: (k, 2) limits of the model joints, in model order
     limits: np.ndarray
-    #: the prepared PSOM completion of the model joints from the pose components
+    #: the prepared PSOM completions of the model joints from the pose components: to
+    #: the search's own tolerance (the answer as it is), and to `SEED_XTOL` (the start of
+    #: the exact refinement)
     mapping: Mapping
+    seeding: Mapping
     #: model axis of each chain joint (the chain numbers them in increasing robot order)
     order: np.ndarray
     #: limits of the chain joints
@@ -523,6 +546,9 @@ class _Plan:
     joints: np.ndarray
     #: the chain for `psom._robotics_compiled`, None for the toolbox's ik_LM
     tables: _ChainTables | None
+    #: the chain and the solve's settings packed for `psom._robotics_compiled.ik` (None
+    #: with ``tables``)
+    packed: tuple[np.ndarray, np.ndarray] | None
 
     @property
     def pose(self) -> bool:
@@ -531,6 +557,10 @@ class _Plan:
     @property
     def redundant(self) -> bool:
         return self.order.size > (6 if self.pose else 3)
+
+    @property
+    def damping(self) -> float:
+        return REDUNDANT_DAMPING if self.redundant else 1.0
 
 
 _PLANS: dict[tuple, _Plan] = {}
@@ -555,13 +585,25 @@ def _plan(model: Any, robot: Any, bounds: ArrayLike | None) -> _Plan:
         return plan
     found, limits = _prepare(model, robot, bounds)
     order = np.argsort(found.joints)
+    inputs, outputs = list(found.feature_names), list(model.names[:len(found.joints)])
+    lower = np.ascontiguousarray(limits[order, 0])
+    upper = np.ascontiguousarray(limits[order, 1])
+    template = found.configuration(np.full(order.size, np.nan))
+    columns = np.sort(found.joints)
+    tables = _compiled_chain(robot, found)
     plan = _Plan(robot, found, model.metadata.get(METADATA_KEY), limits,
-                 model.mapping(list(found.feature_names), list(model.names[:len(found.joints)]),
-                               bounds=limits),
-                 order, np.ascontiguousarray(limits[order, 0]),
-                 np.ascontiguousarray(limits[order, 1]),
-                 found.configuration(np.full(order.size, np.nan)), np.sort(found.joints),
-                 np.array(found.joints), _compiled_chain(robot, found))
+                 model.mapping(inputs, outputs, bounds=limits),
+                 model.mapping(inputs, outputs, bounds=limits, xtol=SEED_XTOL),
+                 order, lower, upper, template, columns, np.array(found.joints), tables, None)
+    if tables is not None:
+        kernels = _compiled_module()
+        assert kernels is not None
+        searched = np.array([model.component_index(n) for n in inputs])
+        packed = kernels.pack(
+            tables, lower, upper, _MASKS[plan.pose], plan.damping, not plan.redundant, template,
+            columns, np.argsort(np.argsort(searched)),
+            np.array([model.component_index(outputs[v]) for v in order]))
+        plan = dataclasses.replace(plan, packed=packed)
     with _PLANS_LOCK:
         _PLANS.pop(key, None)
         _PLANS[key] = plan
@@ -598,7 +640,10 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         True: finish with the exact Levenberg-Marquardt iteration of the toolbox's
         ``ETS.ik_LM`` (one search, no random restarts; compiled by psom when numba is
         installed) from the PSOM's answer, rejecting answers outside the joint limits.
-        False: the PSOM's answer as it is.
+        The PSOM search then stops at the step tolerance `SEED_XTOL` (a tenth of each
+        joint's span), enough to start the exact iteration in its basin; ``status``
+        and ``completion`` are that search's. False: the PSOM's answer as it is, searched
+        to the default tolerance.
     tol : float
         Success of a refined answer: position error (m) and, for pose models, orientation
         error (rad) at most ``tol``.
@@ -625,13 +670,77 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     (True, True)
     """
     plan = _plan(model, robot, bounds)
-    single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
-    goals = _rigid(T, "T")
+    goals, single = _goals(T, "T")
     _check_solver_options(tol, max_iter)
-    features = _features(plan.found, goals)
-    # one query: the Completion's single-query form, without the batch axis
-    _, completion = plan.mapping(features[0] if single else features, full_output=True)
-    return _answer(plan, goals, completion, refine, tol, max_iter, single)
+    steps = max_iter if refine else 0
+    mapping = plan.seeding if refine else plan.mapping
+    prepared, metric = mapping.prepared()
+    kernels = _compiled_module()
+    if prepared is None or plan.packed is None or kernels is None:
+        _, completion = mapping(_features(plan.found, goals), full_output=True)
+        # C-contiguous rows: ik_LM misreads strided q0 views
+        start = np.ascontiguousarray(completion.x[:, plan.order])
+        q, success, evaluations, position, angle = _solve(plan, goals, start, tol, steps)
+        if not refine:
+            success = completion.status == Status.MATCHED
+        result = IKResult(q, success, position, angle, completion.iterations + evaluations,
+                          completion.status, completion)
+        return result.single() if single else result
+    rows, q, success, evaluations, position, angle = _ik_compiled(
+        kernels, plan, mapping, prepared, metric, goals, tol, steps)
+    made = functools.partial(prepared.completion, rows, single)
+    if single:  # the control loop's case: as few array operations as will do
+        _, its, _, _, _, code = rows[0, prepared.width - 6:].tolist()
+        state = _STATUSES[int(code)]
+        return IKResult(q[0], success[0] if refine else np.bool_(state == Status.MATCHED),
+                        position[0], angle[0], int(its) + int(evaluations[0]), state, made)
+    stats = rows[:, prepared.width - 6:]
+    status = stats[:, 5].astype(np.int8)
+    if not refine:
+        success = status == Status.MATCHED
+    return IKResult(q, success, position, angle, stats[:, 1].astype(np.intp) + evaluations,
+                    status, made)
+
+
+def _goals(T: Any, what: str) -> tuple[np.ndarray, bool]:
+    """Goal frames as `_rigid` gives them, and whether ``T`` is a single target. A
+    control loop's (4, 4) float64 array is checked in place, without a copy."""
+    if type(T) is np.ndarray and T.dtype == np.float64 and T.flags.c_contiguous \
+            and T.shape[-2:] == (4, 4) and T.ndim in (2, 3) and T.size:
+        A = T[None] if T.ndim == 2 else T
+        kernels = _compiled_module()
+        if kernels is not None and kernels.rigid(A, RIGID_TOL):
+            return A, T.ndim == 2
+    single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
+    return _rigid(T, what), single
+
+
+def _ik_compiled(kernels: ModuleType, plan: _Plan, mapping: Mapping, prepared: Any,
+                 metric: np.ndarray, goals: np.ndarray, tol: float,
+                 steps: int) -> tuple[np.ndarray, ...]:
+    """`psom._robotics_compiled.ik` over the goal frames, threads sharing a large batch:
+    the completion's rows, then `_solve`'s answers and errors."""
+    packed = plan.packed
+    assert packed is not None
+    n = goals.shape[0]
+    rows = np.empty((n, prepared.width))
+    q = np.empty((n, plan.template.size))
+    success = np.empty(n, dtype=np.bool_)
+    evaluations = np.empty(n, dtype=np.int64)
+    position, angle = np.empty(n), np.empty(n)
+    outputs = (rows, q, success, evaluations, position, angle)
+    residual_tol = _residual_tol(tol)
+
+    def part(lo: int, hi: int) -> None:
+        kernels.ik(*prepared.buffers, metric, *packed, goals[lo:hi], residual_tol, steps, tol,
+                   *(a[lo:hi] for a in outputs))
+
+    workers = mapping.workers_for(n)
+    if workers == 1:
+        kernels.ik(*prepared.buffers, metric, *packed, goals, residual_tol, steps, tol, *outputs)
+    else:
+        split_batch(n, workers, part)
+    return outputs
 
 
 def _check_solver_options(tol: float, max_iter: int) -> None:
@@ -641,22 +750,12 @@ def _check_solver_options(tol: float, max_iter: int) -> None:
         raise PSOMError(f"max_iter must be a positive integer, got {max_iter!r}")
 
 
-def _answer(plan: _Plan, goals: np.ndarray, completion: Completion, refine: bool, tol: float,
-            max_iter: int, single: bool = False) -> IKResult:
-    """The IK result of a PSOM completion (its single-query form if ``single``)."""
-    x = completion.x
-    # C-contiguous rows: ik_LM misreads strided q0 views (and numba compiles for C order)
-    start = x[plan.order][None] if single else np.ascontiguousarray(x[:, plan.order])
-    q, success, steps, position, angle = _solve(plan, goals, start, tol,
-                                                max_iter if refine else 0)
-    iterations = completion.iterations + steps
-    status = completion.status
-    if not refine:
-        success = np.atleast_1d(status == Status.MATCHED)
-    if single:
-        return IKResult(q[0], success[0], position[0], angle[0], iterations[0], status,
-                        completion)
-    return IKResult(q, success, position, angle, iterations, status, completion)
+def _residual_tol(tol: float) -> float:
+    """The refinement's stopping threshold on E = 1/2 |e|^2 for errors within ``tol``.
+
+    ik_LM stops when E < its tol, e the 6-vector of position and rotation errors; aiming
+    at |e| <= tol / 2 leaves room for rounding in the check after it."""
+    return 0.125 * tol * tol
 
 
 def _solve(plan: _Plan, goals: np.ndarray, start: np.ndarray, tol: float,
@@ -671,9 +770,7 @@ def _solve(plan: _Plan, goals: np.ndarray, start: np.ndarray, tol: float,
     With numba installed one compiled call does it all; otherwise one toolbox ``ik_LM``
     per target (bench_robotics measures both).
     """
-    # ik_LM stops when E = 1/2 |e|^2 < its tol, e the 6-vector of position and rotation
-    # errors; aiming at |e| <= tol / 2 leaves room for rounding in the check after it.
-    residual_tol = 0.125 * tol * tol
+    residual_tol = _residual_tol(tol)
     kernels = _compiled_module()
     if plan.tables is None or kernels is None:
         start = np.minimum(np.maximum(start, plan.lower), plan.upper)
@@ -694,7 +791,7 @@ def _solve(plan: _Plan, goals: np.ndarray, start: np.ndarray, tol: float,
     steps = np.empty(n, dtype=np.int64)
     position, angle = np.empty(n), np.empty(n)
     kernels.solve(*plan.tables, goals, start, plan.lower, plan.upper, _MASKS[plan.pose],
-                  REDUNDANT_DAMPING if plan.redundant else 1.0, not plan.redundant,
+                  plan.damping, not plan.redundant,
                   residual_tol, max_iter, tol, plan.template, plan.columns, q, success, steps,
                   position, angle)
     return q, success, steps, position, angle

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import os
 import warnings
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from enum import IntEnum
 from types import ModuleType
@@ -30,8 +32,8 @@ from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START,
 
 __all__ = ["Completion", "SearchOptions", "SearchResult", "Status", "assess", "border_shifts",
            "compiled_engine", "compiled_module", "levenberg_marquardt", "pinned_at_bounds",
-           "ranked_nodes", "renamed_metric", "searched_components", "start_points",
-           "worker_count"]
+           "ranked_nodes", "renamed_metric", "searched_components", "split_batch",
+           "start_points", "worker_count"]
 
 
 class SearchedEvaluator(Protocol):
@@ -622,6 +624,18 @@ def _numpy_search(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarray, s0
         for lo in range(0, B, options.chunk_size):
             w[lo:lo + options.chunk_size] = output.value(out.s[lo:lo + options.chunk_size])
     return SearchResult(out.s, out.cost, out.iterations, out.converged, w)
+
+
+def split_batch(B: int, workers: int, part: Callable[[int, int], None]) -> None:
+    """Call ``part(lo, hi)`` on ``workers`` contiguous slices of range(B), each in its own
+    thread (for work that releases the GIL, as the compiled loops do), or once on all of
+    it for a batch of fewer than two queries per worker."""
+    if workers <= 1 or B < 2 * workers:
+        part(0, B)
+        return
+    bounds = np.linspace(0, B, workers + 1).astype(int)
+    with ThreadPoolExecutor(workers) as pool:
+        list(pool.map(lambda i: part(bounds[i], bounds[i + 1]), range(workers)))
 
 
 def worker_count(workers: int) -> int:
