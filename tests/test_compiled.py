@@ -100,6 +100,34 @@ def test_engines_agree_from_explicit_start_points_outside_the_box():
     agree(model, X, s0=rng.uniform(-3, 3, (30, 2)), margin=1.0)
 
 
+@pytest.mark.parametrize("given", [[3, 4], [0, 1, 2], [0, 3, 4], [2, 3, 4]],
+                         ids=["inverse", "forward", "mixed", "one parameter given"])
+def test_parameter_components_are_copied_from_s_only_where_the_weights_hold_them(given):
+    """A parameter component (a node coordinate at every node, as from_function makes
+    them) interpolates its axis exactly: the compiled engine copies s into it instead of
+    evaluating it. Where the weights stop holding the coordinate (one node moved, as
+    on-line learning moves them), it evaluates the component again."""
+    exact = PSOM.from_function(lambda q: np.stack([np.sin(q[:, 0]) * q[:, 2] + q[:, 1],
+                                                   np.cos(q[:, 1]) + q[:, 0] * q[:, 2]], 1),
+                               [(0.0, 2.0), (-1.0, 1.0), (0.5, 1.5)], [4, 3, 5],
+                               spacing="chebyshev")
+    axes = exact.nodes
+    moved = exact.weights.copy()
+    moved[1, 2, 3, 0] += 1e-3
+    rng = np.random.default_rng(21)
+    S = np.stack([rng.uniform(a[0], a[-1], 80) for a in axes], axis=1)
+    for model, copies in ((exact, True), (PSOM(moved, axes), False)):
+        X = np.full((80, 5), np.nan)
+        X[:, given] = model(S)[:, given]
+        a, b = agree(model, X)
+        held = [c for c in range(3) if c not in given]   # parameter components not given
+        if copies:
+            np.testing.assert_array_equal(b.x[:, held], b.s[:, held])
+            np.testing.assert_array_equal(b.w[:, :3], b.s)
+        else:
+            assert np.abs(b.w[:, 0] - b.s[:, 0]).max() > 1e-9
+
+
 def test_exact_node_queries_stop_at_their_node():
     model = random_model((3, 4, 5), 5, seed=2)
     X = model._flat.copy()

@@ -10,6 +10,12 @@ limits) from a start configuration, then measures the answer's position and rota
 errors on the same forward kinematics. From a PSOM start it takes one to three steps, a
 few microseconds, where a call into the toolbox costs tens (its Python wrapper).
 
+`ik` runs the PSOM's compiled completion (`psom.compiled.complete_rows`) and `solve`
+in one call. numba's on-disk cache keys each function on the source of its own module
+only, so after a change to `psom.compiled` or `psom._numba_evaluation` in a working
+copy, clear the cache (``__pycache__/_robotics_compiled.*.nb*``) before running this
+module; an installed release has fresh files and no stale entries.
+
 The helpers allocate nothing and are compiled without reference counting
 (`psom._numba_evaluation.kernel`). numba is an optional dependency
 (``pip install "psom[fast]"``); this module is imported only when it is installed.
@@ -279,16 +285,20 @@ def pack(tables: tuple[Array, Array, Array], lower: Array, upper: Array, weights
 
 @numba.njit(cache=True, nogil=True)
 def ik(F: Array, I: Array, metric: Array, chain_floats: Array, chain_ints: Array, goals: Array,
-       residual_tol: float, max_iter: int, tol: float, rows: Array, q_out: Array,
-       success: Array, evaluations: Array, position: Array, angle: Array) -> None:
+       rigid_tol: float, residual_tol: float, max_iter: int, tol: float, out: Array) -> bool:
     """PSOM completion of the goal frames (B, 4, 4), then `solve` from its answers: one
-    compiled call for a batch or for a single target.
+    compiled call for a batch or for a single target. False (nothing done) if a goal is
+    not a rigid transform to ``rigid_tol`` (see `rigid`).
 
     F, I: the PSOM's prepared completion (``PreparedCompletion.buffers``), ``metric`` its
-    inputs' metric; ``chain_floats``, ``chain_ints``: `pack`'s buffers. ``rows`` (B,
-    ``PreparedCompletion.width``) receives the completion; the other outputs as for
-    `solve` (``max_iter`` 0: the PSOM's answers, with their errors).
+    inputs' metric; ``chain_floats``, ``chain_ints``: `pack`'s buffers. Row b of ``out``
+    (B, width + n_robot + 4, width = ``PreparedCompletion.width``): the completion's row,
+    then as `solve` gives them the whole-robot answer, its position and rotation errors,
+    success (1 or 0) and the refinement's evaluations (``max_iter`` 0: the PSOM's
+    answers, with their errors).
     """
+    if not rigid(goals, rigid_tol):
+        return False
     n, n_robot, n_features, proportional = chain_ints[0], chain_ints[1], chain_ints[2], \
         chain_ints[3] != 0
     axes = chain_ints[4:4 + n]
@@ -303,6 +313,7 @@ def ik(F: Array, I: Array, metric: Array, chain_floats: Array, chain_ints: Array
     weights = chain_floats[o + 3 * n:o + 3 * n + 6]
     template = chain_floats[o + 3 * n + 6:o + 3 * n + 6 + n_robot]
     B = goals.shape[0]
+    width = out.shape[1] - n_robot - 4
     x = np.empty((B, n_features))
     for b in range(B):
         for f in range(n_features):
@@ -310,11 +321,24 @@ def ik(F: Array, I: Array, metric: Array, chain_floats: Array, chain_ints: Array
             # position (column 3), approach (2), normal (0): the book's pose space
             column = 3 if group == 0 else (2 if group == 1 else 0)
             x[b, features[f]] = goals[b, f % 3, column]
+    rows = np.empty((B, width))
     complete_rows(F, I, x, metric, rows)
     start = np.empty((B, n))
     for b in range(B):
         for j in range(n):
             start[b, j] = rows[b, joints[j]]
+    q = np.empty((B, n_robot))
+    success = np.empty(B, dtype=np.bool_)
+    evaluations = np.empty(B, dtype=np.int64)
+    position, angle = np.empty(B), np.empty(B)
     solve(consts, axes, signs, goals, start, lower, upper, weights, damping, proportional,
-          residual_tol, max_iter, tol, template, columns, q_out, success, evaluations, position,
+          residual_tol, max_iter, tol, template, columns, q, success, evaluations, position,
           angle)
+    for b in range(B):
+        out[b, :width] = rows[b]
+        out[b, width:width + n_robot] = q[b]
+        out[b, width + n_robot] = position[b]
+        out[b, width + n_robot + 1] = angle[b]
+        out[b, width + n_robot + 2] = success[b]
+        out[b, width + n_robot + 3] = evaluations[b]
+    return True

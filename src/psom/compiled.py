@@ -3,7 +3,8 @@
 The NumPy engine (`psom.search.levenberg_marquardt`) spends most of its time
 in call overhead and in the memory traffic of its batch-wide intermediates. Here
 each query's whole search runs in compiled code (Levenberg-Marquardt on the
-searched components, then w(s*) in all output components), with every
+searched components, then w(s*) in all output components; a parameter component,
+one that holds its axis' node coordinate at every node, is s* itself), with every
 intermediate (basis values, the group-2 contraction, Jacobian, normal equations)
 in a few kilobytes of scratch that stay in cache. The arithmetic is the two-group
 contraction of `psom.evaluation` and the accept/reject, damping and convergence
@@ -158,7 +159,15 @@ class PreparedCompletion:
         self.start_table = start_w.shape[0] > 0
         scalars = [options.xtol, options.ftol, options.lambda0, options.residual_tol,
                    DOMAIN_TOLERANCE]
-        arrays = [nodes, bary, diff, search.packed_weights, output.packed_weights, coords,
+        parameter = _parameter_axes(output, nodes, counts, split)
+        evaluated = np.flatnonzero(parameter < 0)
+        N1, N2 = search.g1.size, search.g2.size
+        # the searched components, in search order, are often all there is to evaluate:
+        # the search's own weights then serve (one copy less in cache)
+        same = np.array_equal(output.columns[evaluated], search.columns)
+        output_weights = np.empty(0) if same else \
+            output.packed_weights.reshape(N2, self.d, N1)[:, evaluated]
+        arrays = [nodes, bary, diff, search.packed_weights, output_weights, coords,
                   start_w, start_Jt, node_weights.T, shifts[:, 0], shifts[:, 1], spans, box[0],
                   box[1], domain[:, 0], domain[:, 1],
                   np.ones(self.k) if reference is None else reference]
@@ -167,10 +176,10 @@ class PreparedCompletion:
                                 + [np.ravel(a).astype(float) for a in arrays])
         ints = np.concatenate([
             np.array([self.m, nodes.shape[1], split, self.k, self.d, node_weights.shape[0],
-                      search.g1.size, search.g2.size, start_w.shape[0], int(options.max_iter),
-                      int(bool(options.border_shift)), int(reference is not None)],
-                     dtype=np.int64),
-            counts, position])
+                      N1, N2, start_w.shape[0], int(options.max_iter),
+                      int(bool(options.border_shift)), int(reference is not None),
+                      evaluated.size, int(same)], dtype=np.int64),
+            counts, position, evaluated, parameter])
         #: (floats, ints): the prepared completion as `complete_rows` reads it
         self.buffers = (floats, ints)
 
@@ -333,6 +342,27 @@ def _start_table(evaluator: ManifoldEvaluator, border_shift: bool,
                      Jt)
         tables[border_shift] = coords, w, Jt
     return tables[border_shift]
+
+
+def _parameter_axes(output: ManifoldEvaluator, nodes: np.ndarray, counts: np.ndarray,
+                    split: int) -> np.ndarray:
+    """Per output component, the axis whose node coordinate it holds at every node, or -1.
+
+    Such a component (a parameter component: the joint angles of a from_function model)
+    interpolates that coordinate, a polynomial of degree one, so its value at s is s_v
+    exactly; the search copies it instead of evaluating it."""
+    N1, N2, d = output.g1.size, output.g2.size, output.k
+    grid = np.stack(np.meshgrid(*[nodes[v, :counts[v]] for v in range(counts.size)],
+                                indexing="ij"), axis=-1).reshape(N1 * N2, -1)
+    # the lattice in C order over (group 1, group 2): row a1 * N2 + a2
+    values = output.packed_weights.reshape(N2, d, N1).transpose(2, 0, 1).reshape(N1 * N2, d)
+    axes = np.full(d, -1, dtype=np.int64)
+    for j in range(d):
+        for v in range(counts.size):
+            if np.array_equal(values[:, j], grid[:, v]):
+                axes[j] = v
+                break
+    return axes
 
 
 def _c(a: np.ndarray) -> np.ndarray:
@@ -760,15 +790,19 @@ def complete_rows(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
     iterations, converged, extrapolated, residual, status.
     """
     m, n_max, split, k, d, N, N1, N2, T = I[0], I[1], I[2], I[3], I[4], I[5], I[6], I[7], I[8]
-    max_iter, border_shift, scale_metric = I[9], I[10] != 0, I[11] != 0
-    counts, position = I[12:12 + m], I[12 + m:12 + m + k]
+    max_iter, border_shift, scale_metric, d_out = I[9], I[10] != 0, I[11] != 0, I[12]
+    searched_only = I[13] != 0
+    counts, position = I[14:14 + m], I[14 + m:14 + m + k]
+    # the output components evaluated, and the axis each parameter component copies (or -1)
+    evaluated = I[14 + m + k:14 + m + k + d_out]
+    parameter = I[14 + m + k + d_out:14 + m + k + d_out + d]
     xtol, ftol, lambda0, residual_tol, domain_tol = F[0], F[1], F[2], F[3], F[4]
     o = 5
     nodes, o = _take(F, o, m * n_max)
     bary, o = _take(F, o, m * n_max)
     diff, o = _take(F, o, m * n_max * n_max)
     W, o = _take(F, o, N2 * k * N1)
-    W_out, o = _take(F, o, N2 * d * N1)
+    W_out, o = _take(F, o, 0 if searched_only else N2 * d_out * N1)
     coords, o = _take(F, o, m * n_max)
     start_w, o = _take(F, o, T * k)
     start_Jt, o = _take(F, o, T * m * k)
@@ -783,19 +817,21 @@ def complete_rows(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
     reference, o = _take(F, o, k)
     nodes, bary = nodes.reshape((m, n_max)), bary.reshape((m, n_max))
     diff = diff.reshape((m, n_max, n_max))
-    W, W_out = W.reshape((N2, k * N1)), W_out.reshape((N2, d * N1))
+    W = W.reshape((N2, k * N1))
+    W_out = W if searched_only else W_out.reshape((N2, d_out * N1))
     starts = (coords.reshape((m, n_max)), start_w.reshape((T, k)), start_Jt.reshape((T, m, k)))
     WT = WT.reshape((k, N))
     B = X.shape[0]
     # multiply-adds per query of the larger GEMM: searched components with derivatives,
-    # or all output components without
-    per_query = max((1 + m - split) * N2 * k * N1, N2 * d * N1, 1)
+    # or the evaluated output components without
+    per_query = max((1 + m - split) * N2 * k * N1, N2 * d_out * N1, 1)
     Q = max(min(BLOCK, B, GEMM_SIZE // per_query), 1)
     state = _block_state(Q, m, k, d)
     S, w, Jt, w_full, ps, scalars, counters = (state[0], state[2], state[3], state[4],
                                                state[7], state[8], state[9])
     step = _step_scratch(m)
-    scratch = block_scratch(Q, m, n_max, split, N1, N2, k, d)
+    scratch = block_scratch(Q, m, n_max, split, N1, N2, k, d_out)
+    w_out = np.empty((Q, d_out))
     dist = np.empty(N)
     pf = np.empty(k)
     shared = P.shape[0] == 1
@@ -832,8 +868,12 @@ def complete_rows(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
             # one call site with a run-time flag: a literal True / False would compile the
             # evaluation twice
             derivatives = which == 0
-            evaluate_block(count, nodes, bary, diff, counts, split, W if derivatives else W_out,
-                            derivatives, scratch, w if derivatives else w_full, Jt)
+            if derivatives or d_out > 0:
+                evaluate_block(count, nodes, bary, diff, counts, split,
+                                W if derivatives else W_out, derivatives, scratch,
+                                w if derivatives else w_out, Jt)
+            if not derivatives:
+                _fill_outputs(count, scratch[7], scratch[8], w_out, evaluated, parameter, w_full)
             for i in range(count):
                 q = scratch[8][i]
                 b = counters[q, _ROW]
@@ -862,6 +902,20 @@ def complete_rows(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
                 counters[q, _PHASE] = _DONE
         if not busy and following == B:
             break
+
+
+@kernel
+def _fill_outputs(count: int, points: Array, slots: Array, w_out: Array, evaluated: Array,
+                  parameter: Array, w_full: Array) -> None:
+    """w in all output components of the ``count`` evaluated points: the evaluated ones
+    from w_out, each parameter component the coordinate of its axis."""
+    for i in range(count):
+        q = slots[i]
+        for j in range(evaluated.shape[0]):
+            w_full[q, evaluated[j]] = w_out[q, j]
+        for j in range(parameter.shape[0]):
+            if parameter[j] >= 0:
+                w_full[q, j] = points[i, parameter[j]]
 
 
 @kernel

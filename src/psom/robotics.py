@@ -670,13 +670,14 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     (True, True)
     """
     plan = _plan(model, robot, bounds)
-    goals, single = _goals(T, "T")
     _check_solver_options(tol, max_iter)
     steps = max_iter if refine else 0
     mapping = plan.seeding if refine else plan.mapping
     prepared, metric = mapping.prepared()
     kernels = _compiled_module()
     if prepared is None or plan.packed is None or kernels is None:
+        single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
+        goals = _rigid(T, "T")
         _, completion = mapping(_features(plan.found, goals), full_output=True)
         # C-contiguous rows: ik_LM misreads strided q0 views
         start = np.ascontiguousarray(completion.x[:, plan.order])
@@ -686,61 +687,59 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         result = IKResult(q, success, position, angle, completion.iterations + evaluations,
                           completion.status, completion)
         return result.single() if single else result
-    rows, q, success, evaluations, position, angle = _ik_compiled(
-        kernels, plan, mapping, prepared, metric, goals, tol, steps)
-    made = functools.partial(prepared.completion, rows, single)
-    if single:  # the control loop's case: as few array operations as will do
-        _, its, _, _, _, code = rows[0, prepared.width - 6:].tolist()
-        state = _STATUSES[int(code)]
-        return IKResult(q[0], success[0] if refine else np.bool_(state == Status.MATCHED),
-                        position[0], angle[0], int(its) + int(evaluations[0]), state, made)
-    stats = rows[:, prepared.width - 6:]
-    status = stats[:, 5].astype(np.int8)
-    if not refine:
-        success = status == Status.MATCHED
-    return IKResult(q, success, position, angle, stats[:, 1].astype(np.intp) + evaluations,
-                    status, made)
-
-
-def _goals(T: Any, what: str) -> tuple[np.ndarray, bool]:
-    """Goal frames as `_rigid` gives them, and whether ``T`` is a single target. A
-    control loop's (4, 4) float64 array is checked in place, without a copy."""
+    # A control loop's (4, 4) float64 array goes to the compiled call as it is, which
+    # checks it; any other input is converted and checked here.
     if type(T) is np.ndarray and T.dtype == np.float64 and T.flags.c_contiguous \
             and T.shape[-2:] == (4, 4) and T.ndim in (2, 3) and T.size:
-        A = T[None] if T.ndim == 2 else T
-        kernels = _compiled_module()
-        if kernels is not None and kernels.rigid(A, RIGID_TOL):
-            return A, T.ndim == 2
-    single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
-    return _rigid(T, what), single
+        single, goals = T.ndim == 2, T.reshape(-1, 4, 4)
+    else:
+        single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
+        goals = _rigid(T, "T")
+    out = _ik_compiled(kernels, plan, mapping, prepared, metric, goals, tol, steps)
+    if out is None:
+        _rigid(T, "T")  # raises, naming the failing transform
+        raise AssertionError("a goal frame the compiled check refused passed _rigid")
+    W, n = prepared.width, plan.template.size
+    made = functools.partial(prepared.completion, out[:, :W], single)
+    if single:  # as few array operations as will do
+        row = out[0]
+        its, code = int(row[W - 5]), int(row[W - 1])
+        position, angle, solved, evaluations = row[W + n:].tolist()
+        state = _STATUSES[code]
+        success = np.bool_(solved != 0.0 if refine else state == Status.MATCHED)
+        return IKResult(row[W:W + n], success, np.float64(position), np.float64(angle),
+                        its + int(evaluations), state, made)
+    status = out[:, W - 1].astype(np.int8)
+    success = out[:, W + n + 2] != 0.0 if refine else status == Status.MATCHED
+    return IKResult(np.ascontiguousarray(out[:, W:W + n]), success, out[:, W + n].copy(),
+                    out[:, W + n + 1].copy(),
+                    out[:, W - 5].astype(np.intp) + out[:, W + n + 3].astype(np.intp), status,
+                    made)
 
 
 def _ik_compiled(kernels: ModuleType, plan: _Plan, mapping: Mapping, prepared: Any,
                  metric: np.ndarray, goals: np.ndarray, tol: float,
-                 steps: int) -> tuple[np.ndarray, ...]:
+                 steps: int) -> np.ndarray | None:
     """`psom._robotics_compiled.ik` over the goal frames, threads sharing a large batch:
-    the completion's rows, then `_solve`'s answers and errors."""
+    its rows, or None if a goal is not a rigid transform."""
     packed = plan.packed
     assert packed is not None
     n = goals.shape[0]
-    rows = np.empty((n, prepared.width))
-    q = np.empty((n, plan.template.size))
-    success = np.empty(n, dtype=np.bool_)
-    evaluations = np.empty(n, dtype=np.int64)
-    position, angle = np.empty(n), np.empty(n)
-    outputs = (rows, q, success, evaluations, position, angle)
+    out = np.empty((n, prepared.width + plan.template.size + 4))
     residual_tol = _residual_tol(tol)
-
-    def part(lo: int, hi: int) -> None:
-        kernels.ik(*prepared.buffers, metric, *packed, goals[lo:hi], residual_tol, steps, tol,
-                   *(a[lo:hi] for a in outputs))
-
     workers = mapping.workers_for(n)
     if workers == 1:
-        kernels.ik(*prepared.buffers, metric, *packed, goals, residual_tol, steps, tol, *outputs)
-    else:
-        split_batch(n, workers, part)
-    return outputs
+        rigid = kernels.ik(*prepared.buffers, metric, *packed, goals, RIGID_TOL, residual_tol,
+                           steps, tol, out)
+        return out if rigid else None
+    parts: list[bool] = []
+
+    def part(lo: int, hi: int) -> None:
+        parts.append(kernels.ik(*prepared.buffers, metric, *packed, goals[lo:hi], RIGID_TOL,
+                                residual_tol, steps, tol, out[lo:hi]))
+
+    split_batch(n, workers, part)
+    return out if all(parts) else None
 
 
 def _check_solver_options(tol: float, max_iter: int) -> None:
