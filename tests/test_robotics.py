@@ -111,6 +111,12 @@ def test_single_target_forms(ur5):
     for goal in (T[0], SE3(T[0]), T[0].tolist()):
         r = robotics.ik(model, robot, goal)
         assert r.q.shape == (6,) and np.ndim(r.success) == 0 and bool(r.success)
+        # the single form's fields are those of the batch of one, status a Status
+        one = robotics.ik(model, robot, T[:1])
+        np.testing.assert_array_equal(r.q, one.q[0])
+        assert (r.iterations, r.position_error) == (one.iterations[0], one.position_error[0])
+        assert isinstance(r.status, psom.Status) and r.status == r.completion.status
+        np.testing.assert_array_equal(r.completion.x, one.completion.x[0])
     batch = robotics.ik(model, robot, SE3(np.stack([T[0], T[0]])))
     assert batch.q.shape == (2, 6)
     np.testing.assert_array_equal(batch.q[0], batch.q[1])      # repeatable
@@ -242,8 +248,9 @@ def test_flipped_joints_offsets_and_x_y_axes_refine_exactly():
 
 
 @pytest.mark.parametrize("compiled", [True, False])
-def test_goal_frames_are_checked_to_be_rigid(monkeypatch, compiled):
-    """The compiled screen and the NumPy check accept and reject the same frames."""
+def test_goal_frames_are_checked_to_be_rigid(monkeypatch, compiled, ur5):
+    """The compiled screen and the NumPy check accept and reject the same frames, and so
+    does ik (whose compiled call screens float64 arrays itself)."""
     if not compiled:
         monkeypatch.setattr(robotics, "_compiled_module", lambda: None)
     good = SE3.Rx(0.3).A @ SE3.Trans(0.1, 0.2, 0.3).A
@@ -260,9 +267,12 @@ def test_goal_frames_are_checked_to_be_rigid(monkeypatch, compiled):
             frames[(2, *entry)] += value
         if error is None:
             robotics._rigid(frames, "T")
+            assert len(robotics.ik(ur5[1], ur5[0], frames, refine=False)) == 3
         else:
-            with pytest.raises(error, match=r"T\[2\] is not|transform 2"):
-                robotics._rigid(frames, "T")
+            for check in (lambda: robotics._rigid(frames, "T"),
+                          lambda: robotics.ik(ur5[1], ur5[0], frames)):
+                with pytest.raises(error, match=r"T\[2\] is not|transform 2"):
+                    check()
 
 
 def test_ik_searches_as_the_models_own_completion(ur5):

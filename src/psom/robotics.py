@@ -94,6 +94,7 @@ _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 SEED_XTOL = 0.1
 #: Prepared calls (search, limits, refining chain) of `ik` kept, the last ones made.
 _STATUSES = tuple(sorted(Status))
+_FLOAT64 = np.dtype(np.float64)
 PLANS_KEPT = 8
 #: Search stages of each `ik_path` step and the decay of the auxiliary weights per stage.
 PATH_STAGES, PATH_RATIO = 4, 1.0
@@ -689,17 +690,18 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         return result.single() if single else result
     # A control loop's (4, 4) float64 array goes to the compiled call as it is, which
     # checks it; any other input is converted and checked here.
-    if type(T) is np.ndarray and T.dtype == np.float64 and T.flags.c_contiguous \
-            and T.shape[-2:] == (4, 4) and T.ndim in (2, 3) and T.size:
-        single, goals = T.ndim == 2, T.reshape(-1, 4, 4)
+    if type(T) is np.ndarray and T.dtype is _FLOAT64 and T.shape[-2:] == (4, 4) \
+            and T.ndim in (2, 3) and T.size:
+        single = T.ndim == 2
+        goals = np.ascontiguousarray(T[None] if single else T)
     else:
         single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
         goals = _rigid(T, "T")
-    out = _ik_compiled(kernels, plan, mapping, prepared, metric, goals, tol, steps)
-    if out is None:
+    W, n = prepared.width, plan.template.size
+    out = np.empty((goals.shape[0], W + n + 4))
+    if not _ik_compiled(kernels, plan, mapping, prepared, metric, goals, tol, steps, out):
         _rigid(T, "T")  # raises, naming the failing transform
         raise AssertionError("a goal frame the compiled check refused passed _rigid")
-    W, n = prepared.width, plan.template.size
     made = functools.partial(prepared.completion, out[:, :W], single)
     if single:  # as few array operations as will do
         row = out[0]
@@ -718,20 +720,18 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
 
 
 def _ik_compiled(kernels: ModuleType, plan: _Plan, mapping: Mapping, prepared: Any,
-                 metric: np.ndarray, goals: np.ndarray, tol: float,
-                 steps: int) -> np.ndarray | None:
-    """`psom._robotics_compiled.ik` over the goal frames, threads sharing a large batch:
-    its rows, or None if a goal is not a rigid transform."""
+                 metric: np.ndarray, goals: np.ndarray, tol: float, steps: int,
+                 out: np.ndarray) -> bool:
+    """`psom._robotics_compiled.ik` over the goal frames into ``out``, threads sharing a
+    large batch; False if a goal is not a rigid transform."""
     packed = plan.packed
     assert packed is not None
     n = goals.shape[0]
-    out = np.empty((n, prepared.width + plan.template.size + 4))
     residual_tol = _residual_tol(tol)
     workers = mapping.workers_for(n)
     if workers == 1:
-        rigid = kernels.ik(*prepared.buffers, metric, *packed, goals, RIGID_TOL, residual_tol,
-                           steps, tol, out)
-        return out if rigid else None
+        return bool(kernels.ik(*prepared.buffers, metric, *packed, goals, RIGID_TOL,
+                               residual_tol, steps, tol, out))
     parts: list[bool] = []
 
     def part(lo: int, hi: int) -> None:
@@ -739,7 +739,7 @@ def _ik_compiled(kernels: ModuleType, plan: _Plan, mapping: Mapping, prepared: A
                                 residual_tol, steps, tol, out[lo:hi]))
 
     split_batch(n, workers, part)
-    return out if all(parts) else None
+    return all(parts)
 
 
 def _check_solver_options(tol: float, max_iter: int) -> None:
