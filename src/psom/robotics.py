@@ -448,11 +448,12 @@ class IKResult:
     """
 
     q: np.ndarray
-    success: np.ndarray
-    position_error: np.ndarray
-    orientation_error: np.ndarray
-    iterations: np.ndarray
-    status: np.ndarray
+    # arrays for a batch, scalars for a single target
+    success: Any
+    position_error: Any
+    orientation_error: Any
+    iterations: Any
+    status: Any
     #: the completion, or the function that makes it: a single target's answer does not
     #: wait for a Completion object that few callers read
     _completion: Completion | Callable[[], Completion] = field(repr=False, compare=False)
@@ -708,9 +709,10 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         its, code = int(row[W - 5]), int(row[W - 1])
         position, angle, solved, evaluations = row[W + n:].tolist()
         state = _STATUSES[code]
-        success = np.bool_(solved != 0.0 if refine else state == Status.MATCHED)
-        return IKResult(row[W:W + n], success, np.float64(position), np.float64(angle),
-                        its + int(evaluations), state, made)
+        return IKResult(row[W:W + n],
+                        np.bool_(solved != 0.0 if refine else state == Status.MATCHED),
+                        np.float64(position), np.float64(angle), its + int(evaluations),
+                        state, made)
     status = out[:, W - 1].astype(np.int8)
     success = out[:, W + n + 2] != 0.0 if refine else status == Status.MATCHED
     return IKResult(np.ascontiguousarray(out[:, W:W + n]), success, out[:, W + n].copy(),

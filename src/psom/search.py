@@ -635,7 +635,7 @@ def split_batch(B: int, workers: int, part: Callable[[int, int], None]) -> None:
         return
     bounds = np.linspace(0, B, workers + 1).astype(int)
     with ThreadPoolExecutor(workers) as pool:
-        list(pool.map(lambda i: part(bounds[i], bounds[i + 1]), range(workers)))
+        list(pool.map(lambda i: part(int(bounds[i]), int(bounds[i + 1])), range(workers)))
 
 
 def worker_count(workers: int) -> int:
