@@ -86,16 +86,16 @@ _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 #: Step tolerance (a fraction of each axis' span, ``SearchOptions.xtol``) of the PSOM
 #: search that starts the exact refinement: its answer only has to lie in the refinement's
 #: basin, and a PSOM step costs several refinement steps. Measured on 1000 in-range
-#: targets each of a 3^6 Puma, UR5 and Panda (bench_robotics): from 1e-4 to 0.1 the
-#: refinement's mean iterations stay at 4.07-4.09 / 4.07-4.08 / 4.54-4.58, every status
-#: stays MATCHED or EXTRAPOLATED, and the PSOM steps fall from 4.6 / 4.5 / 8.4 to 2.0 / 1.9
-#: / 2.6; at 0.3 about 5 % of the searches stop with a residual above ``residual_tol``
-#: (NEAREST), which would misreport reachable targets.
+#: targets each of a 3^6 Puma, UR5 and Panda (bench_robotics): from the default 1e-4 to
+#: 0.1 the refinement's mean iterations stay at 4.07-4.09 / 4.07-4.08 / 4.54-4.58 and the
+#: PSOM steps fall from 4.6 / 4.5 / 8.4 to 2.0 / 1.9 / 2.6, every search ending MATCHED or
+#: EXTRAPOLATED; at 0.3 about 5 % of the searches stop with a residual above
+#: ``residual_tol`` (NEAREST), which would misreport reachable targets.
 SEED_XTOL = 0.1
 #: Prepared calls (search, limits, refining chain) of `ik` kept, the last ones made.
+PLANS_KEPT = 8
 _STATUSES = tuple(sorted(Status))
 _FLOAT64 = np.dtype(np.float64)
-PLANS_KEPT = 8
 #: Search stages of each `ik_path` step and the decay of the auxiliary weights per stage.
 PATH_STAGES, PATH_RATIO = 4, 1.0
 
@@ -678,17 +678,7 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     prepared, metric = mapping.prepared()
     kernels = _compiled_module()
     if prepared is None or plan.packed is None or kernels is None:
-        single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
-        goals = _rigid(T, "T")
-        _, completion = mapping(_features(plan.found, goals), full_output=True)
-        # C-contiguous rows: ik_LM misreads strided q0 views
-        start = np.ascontiguousarray(completion.x[:, plan.order])
-        q, success, evaluations, position, angle = _solve(plan, goals, start, tol, steps)
-        if not refine:
-            success = completion.status == Status.MATCHED
-        result = IKResult(q, success, position, angle, completion.iterations + evaluations,
-                          completion.status, completion)
-        return result.single() if single else result
+        return _ik_separately(plan, mapping, T, refine, tol, steps)
     # A control loop's (4, 4) float64 array goes to the compiled call as it is, which
     # checks it; any other input is converted and checked here.
     if type(T) is np.ndarray and T.dtype is _FLOAT64 and T.shape[-2:] == (4, 4) \
@@ -698,13 +688,35 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     else:
         single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
         goals = _rigid(T, "T")
-    W, n = prepared.width, plan.template.size
-    out = np.empty((goals.shape[0], W + n + 4))
+    out = np.empty((goals.shape[0], prepared.width + plan.template.size + 4))
     if not _ik_compiled(kernels, plan, mapping, prepared, metric, goals, tol, steps, out):
         _rigid(T, "T")  # raises, naming the failing transform
         raise AssertionError("a goal frame the compiled check refused passed _rigid")
+    return _result(out, prepared, plan.template.size, refine, single)
+
+
+def _ik_separately(plan: _Plan, mapping: Mapping, T: Any, refine: bool, tol: float,
+                   steps: int) -> IKResult:
+    """`ik` as a PSOM completion, then the refinement: without numba, for a chain the
+    compiled refinement does not take, or for a model the compiled engine does not run."""
+    single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
+    goals = _rigid(T, "T")
+    _, completion = mapping(_features(plan.found, goals), full_output=True)
+    # C-contiguous rows: ik_LM misreads strided q0 views
+    start = np.ascontiguousarray(completion.x[:, plan.order])
+    q, success, evaluations, position, angle = _solve(plan, goals, start, tol, steps)
+    if not refine:
+        success = completion.status == Status.MATCHED
+    result = IKResult(q, success, position, angle, completion.iterations + evaluations,
+                      completion.status, completion)
+    return result.single() if single else result
+
+
+def _result(out: np.ndarray, prepared: Any, n: int, refine: bool, single: bool) -> IKResult:
+    """The IKResult of `psom._robotics_compiled.ik`'s rows ``out`` (robot of n joints)."""
+    W = prepared.width
     made = functools.partial(prepared.completion, out[:, :W], single)
-    if single:  # as few array operations as will do
+    if single:  # the control loop's case: as few array operations as will do
         row = out[0]
         its, code = int(row[W - 5]), int(row[W - 1])
         position, angle, solved, evaluations = row[W + n:].tolist()
