@@ -273,14 +273,15 @@ def block_scratch(Q: int, m: int, n_max: int, split: int, N1: int, N2: int, k: i
 
 @inner
 def evaluate_block(count: int, nodes: Array, bary: Array, diff: Array, counts: Array, split: int,
-                    W: Array, derivatives: bool, scratch: tuple, w: Array, Jt: Array) -> None:
-    """`evaluate` at ``scratch``'s points of ``count`` queries, into w[q] and Jt[q] of
-    their slots q: one GEMM for all of them."""
-    values, slopes, U1s, U2D, RD, U2O, RO, points, slots = scratch
+                    W: Array, derivatives: bool, values: Array, slopes: Array, U1s: Array,
+                    U2: Array, R: Array, points: Array, slots: Array, w: Array,
+                    Jt: Array) -> None:
+    """`evaluate` at the first ``count`` points, into w[q] and Jt[q] of their slots q: one
+    GEMM for all of them. The work arrays are `block_scratch`'s (U2, R: those with or
+    without derivatives), passed one by one: taking them out of a tuple here would cost
+    a reference count each, every call."""
     m = points.shape[1]
     C2 = 1 + m - split if derivatives else 1
-    U2 = U2D if derivatives else U2O
-    R = RD if derivatives else RO
     N1 = stack_block(count, nodes, bary, diff, counts, split, derivatives, values, slopes,
                       U1s, U2, points)
     if C2 * W.shape[0] * W.shape[1] <= SMALL_GEMM:

@@ -670,11 +670,10 @@ def _scaled(p: Array, scale: float, out: Array) -> None:
 
 
 @kernel
-def _gather(which: int, state: tuple, scratch: tuple) -> int:
+def _gather(which: int, state: tuple, points: Array, slots: Array) -> int:
     """Put the queries that wait for an evaluation with derivatives (``which`` 0) or for
-    output values (1) into the slots of ``scratch`` with their points; their count."""
+    output values (1) into ``slots`` with their ``points``; their count."""
     S, T, counters = state[0], state[1], state[9]
-    points, slots = scratch[7], scratch[8]
     count = 0
     for q in range(counters.shape[0]):
         phase = counters[q, _PHASE]
@@ -830,7 +829,8 @@ def complete_rows(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
     S, w, Jt, w_full, ps, scalars, counters = (state[0], state[2], state[3], state[4],
                                                state[7], state[8], state[9])
     step = _step_scratch(m)
-    scratch = block_scratch(Q, m, n_max, split, N1, N2, k, d_out)
+    values, slopes, U1s, U2D, RD, U2O, RO, points, slots = block_scratch(
+        Q, m, n_max, split, N1, N2, k, d_out)
     w_out = np.empty((Q, d_out))
     dist = np.empty(N)
     pf = np.empty(k)
@@ -861,21 +861,23 @@ def complete_rows(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
                          lambda0)
         busy = False
         for which in range(2):
-            count = _gather(which, state, scratch)
+            count = _gather(which, state, points, slots)
             if count == 0:
                 continue
             busy = True
-            # one call site with a run-time flag: a literal True / False would compile the
+            # the flag is a run-time value: a literal True / False would compile the
             # evaluation twice
             derivatives = which == 0
-            if derivatives or d_out > 0:
-                evaluate_block(count, nodes, bary, diff, counts, split,
-                                W if derivatives else W_out, derivatives, scratch,
-                                w if derivatives else w_out, Jt)
-            if not derivatives:
-                _fill_outputs(count, scratch[7], scratch[8], w_out, evaluated, parameter, w_full)
+            if derivatives:
+                evaluate_block(count, nodes, bary, diff, counts, split, W, derivatives, values,
+                                slopes, U1s, U2D, RD, points, slots, w, Jt)
+            else:
+                if d_out > 0:
+                    evaluate_block(count, nodes, bary, diff, counts, split, W_out, derivatives,
+                                    values, slopes, U1s, U2O, RO, points, slots, w_out, Jt)
+                _fill_outputs(count, points, slots, w_out, evaluated, parameter, w_full)
             for i in range(count):
-                q = scratch[8][i]
+                q = slots[i]
                 b = counters[q, _ROW]
                 x, p = X[b], P[0] if shared else P[b]
                 phase = counters[q, _PHASE]
