@@ -159,7 +159,7 @@ class PreparedCompletion:
         self.start_table = start_w.shape[0] > 0
         scalars = [options.xtol, options.ftol, options.lambda0, options.residual_tol,
                    DOMAIN_TOLERANCE]
-        parameter = _parameter_axes(output, nodes, counts, split)
+        parameter = _parameter_axes(output, nodes, counts)
         evaluated = np.flatnonzero(parameter < 0)
         N1, N2 = search.g1.size, search.g2.size
         # the searched components, in search order, are often all there is to evaluate:
@@ -344,8 +344,8 @@ def _start_table(evaluator: ManifoldEvaluator, border_shift: bool,
     return tables[border_shift]
 
 
-def _parameter_axes(output: ManifoldEvaluator, nodes: np.ndarray, counts: np.ndarray,
-                    split: int) -> np.ndarray:
+def _parameter_axes(output: ManifoldEvaluator, nodes: np.ndarray,
+                    counts: np.ndarray) -> np.ndarray:
     """Per output component, the axis whose node coordinate it holds at every node, or -1.
 
     Such a component (a parameter component: the joint angles of a from_function model)
@@ -784,7 +784,8 @@ def complete_rows(F: Array, I: Array, X: Array, P: Array, R: Array) -> None:
 
     Queries run in blocks of `BLOCK`: each round evaluates every query of the block that
     waits for an evaluation, one GEMM per kind (searched components with derivatives,
-    output components without), and a finished query's slot takes the next query.
+    output components without; parameter components are copied from the point), and a
+    finished query's slot takes the next query.
     Row b of R: x (d; the given value where p > 0, else w), s* (m), w(s*) (d), cost,
     iterations, converged, extrapolated, residual, status.
     """
