@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from psom import (PSOM, MetricError, NameMismatchError, NodeSetError, NonFiniteError, PSOMError,
-                  ShapeError)
+from psom import (PSOM, MetricError, NameMismatchError, NodeSetError, NonFiniteError, OptionError,
+                  PSOMError, ShapeError)
 
 
 @pytest.fixture
@@ -69,7 +69,7 @@ def test_positive_weight_on_unknown_component(model):
 
 
 def test_metric_weights_of_wrong_shape(model):
-    with pytest.raises(ShapeError, match="weights must have shape"):
+    with pytest.raises(ShapeError, match="metric must have shape"):
         model.complete([0.1, 0.2, np.nan, np.nan], metric=[1, 1])
 
 
@@ -112,7 +112,7 @@ def test_bad_start_points_and_options(model):
         model.complete([0.1, 0.2, np.nan, np.nan], hessian="bfgs")
     with pytest.raises(ValueError, match="max_iter"):
         model.complete([0.1, 0.2, np.nan, np.nan], max_iter=0)
-    with pytest.raises(TypeError):
+    with pytest.raises(OptionError, match="unknown option 'tolerance'"):
         model.complete([0.1, 0.2, np.nan, np.nan], tolerance=1e-3)
 
 

@@ -93,7 +93,7 @@ def test_bad_shapes_are_rejected(model, queries):
         psom.dask.complete(model, da.from_array(queries), np.ones((5, 4)))
     with pytest.raises(ValueError, match="max_iter"):
         psom.dask.complete(model, da.from_array(queries), max_iter=0)
-    with pytest.raises(TypeError, match="s0"):
+    with pytest.raises(psom.OptionError, match="s0"):
         psom.dask.complete(model, da.from_array(queries), s0=np.zeros(2))
 
 

@@ -211,7 +211,7 @@ def test_bad_input(mono):
     with pytest.raises(ShapeError):
         meta.predict(np.zeros(3))
     with pytest.raises(ShapeError):
-        meta.predict(u_ref[0], weights=np.ones(5))
+        meta.predict(u_ref[0], metric=np.ones(5))
     with pytest.raises(ShapeError):
         MetaPSOM(meta.psom, 20)
     with pytest.raises(TypeError):

@@ -23,7 +23,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _validation as check
-from .errors import DTypeError, MetricError, ModelTypeError, ShapeError
+from ._options import check_keywords
+from .errors import DTypeError, MetricError, ModelTypeError, OptionError, ShapeError
 from .search import Completion, SearchOptions, renamed_metric
 
 __all__ = ["complete"]
@@ -98,11 +99,12 @@ def _check_options(model: Any, options: dict) -> None:
     keywords must be per-call options of ``model.complete`` (``s0`` is per query and so not
     supported)."""
     search = {f.name for f in fields(SearchOptions)}
-    accepted = set(inspect.signature(model.complete).parameters) - {"x", "metric", "weights", "s0"}
-    unknown = sorted(set(options) - search - accepted)
-    if unknown:
-        raise TypeError(f"unsupported options {unknown}; expected SearchOptions fields or "
-                        f"{sorted(accepted - {'options'})}")
+    accepted = set(inspect.signature(model.complete).parameters) - {"x", "metric", "weights", "s0",
+                                                                     "options"}
+    if "s0" in options:
+        raise OptionError("psom.dask.complete does not take s0 (start points are per query); "
+                          "complete with the default starts, or call model.complete per chunk")
+    check_keywords(options, search | accepted, complete)
     SearchOptions(**{k: v for k, v in options.items() if k in search}).validate()
     check.restart_options(options.get("restarts", 0), options.get("restart_tol", 0.0))
 

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _validation as check
+from ._options import renamed_metric
 from ._progress import progress_bar
 from ._typing import Seed
 from .errors import NonFiniteError, OptionError, PSOMError, ShapeError
@@ -280,8 +281,9 @@ def _rates(rate: ArrayLike, B: int, d: int) -> NDArray[np.float64]:
     return R
 
 
-def adapt(model: PSOM, x: ArrayLike, weights: ArrayLike | None = None, *, rate: ArrayLike,
-          rule: str = "walter", progress: bool = False, **options: Any) -> Adaptation:
+def adapt(model: PSOM, x: ArrayLike, metric: ArrayLike | None = None, *, rate: ArrayLike,
+          rule: str = "walter", progress: bool = False, weights: ArrayLike | None = None,
+          **options: Any) -> Adaptation:
     """Supervised on-line adaptation of the reference vectors (Eq. 4.14), in place.
 
     For each training vector in turn: find the best match s* under the input metric,
@@ -299,7 +301,7 @@ def adapt(model: PSOM, x: ArrayLike, weights: ArrayLike | None = None, *, rate: 
     x : array_like, shape (d,) or (B, d)
         Training vectors, applied in order. NaN marks a component not measured in that
         example: it is neither used in the search nor adapted.
-    weights : array_like, shape (d,) or (B, d), optional
+    metric : array_like, shape (d,) or (B, d), optional
         Input metric (diagonal of P) of the best-match search, as in
         [`PSOM.complete`][psom.PSOM.complete]; by default p_k of Eq. 8.3 (of the weights at the time
         of the call) on all known components. To learn output components from scratch,
@@ -315,6 +317,8 @@ def adapt(model: PSOM, x: ArrayLike, weights: ArrayLike | None = None, *, rate: 
         extra; silent without it).
     **options
         [`psom.search.SearchOptions`][] fields for the best-match search.
+    weights : array_like, optional
+        Deprecated name of ``metric``.
 
     Returns
     -------
@@ -331,14 +335,16 @@ def adapt(model: PSOM, x: ArrayLike, weights: ArrayLike | None = None, *, rate: 
     >>> np.round(model.weights[:, 1], 3)
     array([1., 0., 1.])
     """
+    metric = renamed_metric(metric, weights)
     check.choice(rule, "rule", ("walter", "ritter"))
+    SearchOptions.check_keywords(options, adapt)
     with model._update_lock:  # concurrent adaptations of one model apply one after another
-        return _adapt_locked(model, x, weights, rate, rule, progress, options)
+        return _adapt_locked(model, x, metric, rate, rule, progress, options)
 
 
-def _adapt_locked(model: PSOM, x: Any, weights: Any, rate: Any, rule: str, progress: bool,
+def _adapt_locked(model: PSOM, x: Any, metric: Any, rate: Any, rule: str, progress: bool,
                   options: dict) -> "Adaptation":
-    X, P, single = model._query(x, weights)
+    X, P, single = model._query(x, metric)
     B, d = X.shape
     R = _rates(rate, B, d)
     opts = SearchOptions(**options).validate()

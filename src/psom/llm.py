@@ -16,12 +16,14 @@ Schulten (1989).
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._options import check_keywords
 from ._typing import Seed
 from .errors import NonFiniteError, PSOMError, ShapeError
 from .learning import self_organize
@@ -73,6 +75,10 @@ class LocalLinearMap:
         self.sigma_fit = float(sigma_fit)
         self.ridge = float(ridge)
         self.random_state = random_state
+        # refused now, not at fit: the keywords of self_organize but its data and seed
+        som_keywords = set(inspect.signature(self_organize).parameters) - {"X", "shape",
+                                                                            "random_state"}
+        check_keywords(som_options, som_keywords, type(self))
         self.som_options = som_options
         lat = lattice_coordinates(self.shape).astype(float)
         self._lat_sq = squared_distances(lat, lat)

@@ -405,7 +405,7 @@ class PSOM:
             P = np.array(check.real_array(weights, "metric weights"))
             if P.ndim not in (1, 2) or P.shape[-1] != self.d or (P.ndim == 2 and
                                                                  P.shape[0] != X.shape[0]):
-                raise ShapeError(f"weights must have shape ({self.d},) or ({X.shape[0]}, "
+                raise ShapeError(f"metric must have shape ({self.d},) or ({X.shape[0]}, "
                                  f"{self.d}), got {P.shape}")
             if not np.all(np.isfinite(P)) or np.any(P < 0):
                 raise MetricError("metric weights must be finite and >= 0")
@@ -487,7 +487,12 @@ class PSOM:
         'NEAREST'
         """
         metric = renamed_metric(metric, weights)
-        return self._snapshot()._complete(x, metric, s0, bounds, restarts, restart_tol, options)
+        if options:
+            SearchOptions.check_keywords(options, self.complete)
+        result = self._snapshot()._complete(x, metric, s0, bounds, restarts, restart_tol,
+                                            options)
+        result.names = self.names
+        return result
 
     def _complete(self, x: ArrayLike | Mapping[str, ArrayLike], metric: ArrayLike | None,
                   s0: ArrayLike | None,
@@ -586,10 +591,11 @@ class PSOM:
                             self.nodes, border_shift=opts.border_shift, rank=rank,
                             engine=opts.engine)
 
-    def solutions(self, x: ArrayLike | Mapping[str, ArrayLike], weights: ArrayLike | None = None,
+    def solutions(self, x: ArrayLike | Mapping[str, ArrayLike], metric: ArrayLike | None = None,
                   *, max_solutions: int | None = None, tol: float = 1e-6,
-                  **options: Any) -> Any:
-        """All distinct compatible solutions of each query; see `psom.multistart.solutions`.
+                  weights: ArrayLike | None = None, **options: Any) -> Any:
+        """All distinct compatible solutions of each query; see `psom.multistart.solutions`
+        (``weights=`` is the deprecated name of ``metric``).
 
         Examples
         --------
@@ -599,7 +605,9 @@ class PSOM:
         """
         from .multistart import solutions
 
-        return solutions(self._snapshot(), x, weights, max_solutions=max_solutions, tol=tol,
+        metric = renamed_metric(metric, weights)
+        # options are checked there (starts, merge_tol and the search options)
+        return solutions(self._snapshot(), x, metric, max_solutions=max_solutions, tol=tol,
                          **options)
 
     def _search(self, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
@@ -700,6 +708,8 @@ class PSOM:
         """
         from .mapping import Mapping as PreparedMapping
 
+        if options:
+            SearchOptions.check_keywords(options, self.mapping)
         return PreparedMapping(self, inputs, outputs, strict=strict, **options)
 
     def search_options(self, *, bounds: ArrayLike | Mapping[str, tuple[float, float]] | None = None,
@@ -707,12 +717,14 @@ class PSOM:
         """Validated `SearchOptions` from keywords; ``bounds`` as for `complete`."""
         if bounds is not None:
             options["bounds"] = self._bounds_array(bounds)
-        return SearchOptions(**options).validate()
+        return SearchOptions.from_keywords(options, self.search_options)
 
     # ------------------------------------------------------------------ learning
-    def adapt(self, x: ArrayLike, weights: ArrayLike | None = None, *, rate: ArrayLike,
-              rule: str = "walter", **options: Any) -> Adaptation:
-        """On-line supervised adaptation (Eq. 4.14), in place; see [`psom.learning.adapt`][].
+    def adapt(self, x: ArrayLike, metric: ArrayLike | None = None, *, rate: ArrayLike,
+              rule: str = "walter", weights: ArrayLike | None = None,
+              **options: Any) -> Adaptation:
+        """On-line supervised adaptation (Eq. 4.14), in place; see [`psom.learning.adapt`][]
+        (``weights=`` is the deprecated name of ``metric``).
 
         Examples
         --------
@@ -723,7 +735,10 @@ class PSOM:
         """
         from .learning import adapt
 
-        return adapt(self, x, weights, rate=rate, rule=rule, **options)
+        metric = renamed_metric(metric, weights)
+        if options:
+            SearchOptions.check_keywords(options, self.adapt)
+        return adapt(self, x, metric, rate=rate, rule=rule, **options)
 
     # ------------------------------------------------------------------ helpers
     def node_points(self) -> np.ndarray:

@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike
 from . import _validation as check
 from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMismatchError,
                      NonFiniteError, ShapeError)
-from .search import Completion, Status, worker_count
+from .search import Completion, SearchOptions, Status, worker_count
 
 if TYPE_CHECKING:
     from .compiled import PreparedCompletion
@@ -95,6 +95,7 @@ class Mapping:
         if not self._in:
             raise MetricError("a mapping needs at least one input component")
         self.strict = check.boolean(strict, "strict")
+        SearchOptions.check_keywords(options, type(self))
         self._options = options
         self._opts = model.search_options(**options)
         self._workers = worker_count(self._opts.workers)
@@ -159,8 +160,9 @@ class Mapping:
         if not full_output:
             return out[0] if single else out
         if prepared is not None:  # the compiled path: no result yet
-            return (out[0], prepared.completion(rows, True)) if single else \
-                (out, prepared.completion(rows, False))
+            result = prepared.completion(rows, single)
+            result.names = self.model.names
+            return (out[0], result) if single else (out, result)
         return (out[0], result.single()) if single else (out, result)
 
     def _report(self, status: np.ndarray) -> None:

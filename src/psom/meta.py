@@ -37,7 +37,8 @@ from . import _validation as check
 from .errors import ConvergenceWarning, ModelTypeError, ShapeError
 from .manifold import PSOM
 from .persistence import register
-from .search import Completion
+from ._options import renamed_metric
+from .search import Completion, SearchOptions
 from .tbox import TBox, as_omega
 
 __all__ = ["MetaPSOM", "FactorizedMetaPSOM"]
@@ -169,7 +170,8 @@ class MetaPSOM:
         return self.psom.weights[..., self.n_context:]
 
     # ------------------------------------------------------------------ one-shot adaptation
-    def predict(self, context: ArrayLike, weights: ArrayLike | None = None,
+    def predict(self, context: ArrayLike, metric: ArrayLike | None = None, *,
+                weights: ArrayLike | None = None,
                 **options: Any) -> tuple[NDArray[np.float64], Completion]:
         """omega for context observations (Eq. 9.3): the search uses the context only.
 
@@ -178,10 +180,12 @@ class MetaPSOM:
         context : array_like, shape (n_context,) or (B, n_context)
             Observations; NaN marks a sensor value that is unavailable (it is then
             completed too, like omega).
-        weights : array_like, shape (n_context,) or (B, n_context), optional
+        metric : array_like, shape (n_context,) or (B, n_context), optional
             Metric on the context components (default: Eq. 8.3 on the known ones).
         **options
             [`psom.SearchOptions`][] fields.
+        weights : array_like, optional
+            Deprecated name of ``metric``.
 
         Returns
         -------
@@ -189,12 +193,15 @@ class MetaPSOM:
         completion : Completion
             Of the Meta-PSOM (``x`` holds [context, omega]); check ``converged``.
         """
-        X, P = self._query(context, weights)
+        metric = renamed_metric(metric, weights)
+        if options:
+            SearchOptions.check_keywords(options, self.predict)
+        X, P = self._query(context, metric)
         result = self.psom.complete(X, P, **options)
         return result.x[..., self.n_context:], result
 
-    def adapt(self, tbox: TBox, context: ArrayLike, weights: ArrayLike | None = None,
-              **options: Any) -> Completion:
+    def adapt(self, tbox: TBox, context: ArrayLike, metric: ArrayLike | None = None, *,
+              weights: ArrayLike | None = None, **options: Any) -> Completion:
         """One-shot adaptation: re-parameterize ``tbox`` in place for one observed context.
 
         Parameters
@@ -203,8 +210,9 @@ class MetaPSOM:
             Its omega must have ``n_omega`` entries.
         context : array_like, shape (n_context,)
             The single observation of the new context (NaN: unavailable).
-        weights, **options
-            As for [`predict`][psom.meta.MetaPSOM.predict].
+        metric, **options
+            As for [`predict`][psom.meta.MetaPSOM.predict] (``weights=``: the deprecated
+            name of ``metric``).
 
         Returns
         -------
@@ -217,6 +225,9 @@ class MetaPSOM:
         --------
         psom.PSOMTBox.fine_tune : refine the adapted T-PSOM with further observations.
         """
+        metric = renamed_metric(metric, weights)
+        if options:
+            SearchOptions.check_keywords(options, self.adapt)
         c = check.real_array(context, "context")
         if c.shape != (self.n_context,):
             raise ShapeError(f"adapt takes one context observation of shape ({self.n_context},), "
@@ -225,25 +236,25 @@ class MetaPSOM:
         if size != self.n_omega:
             raise ShapeError(f"the T-Box has {size} parameters but this Meta-PSOM supplies "
                              f"{self.n_omega}")
-        omega, result = self.predict(c, weights, **options)
+        omega, result = self.predict(c, metric, **options)
         if not result.converged:
             warnings.warn("the Meta-PSOM search did not converge for this context; omega may be "
                           "poor (see the returned Completion)", ConvergenceWarning, stacklevel=2)
         tbox.set_omega(as_omega(omega, self.n_omega))
         return result
 
-    def _query(self, context: ArrayLike, weights: ArrayLike | None
+    def _query(self, context: ArrayLike, metric: ArrayLike | None
                ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
         c = check.real_array(context, "context")
         if c.ndim not in (1, 2) or c.shape[-1] != self.n_context:
             raise ShapeError(f"context must have shape ({self.n_context},) or (B, "
                              f"{self.n_context}), got {c.shape}")
         X = np.concatenate([c, np.full(c.shape[:-1] + (self.n_omega,), np.nan)], axis=-1)
-        if weights is None:
+        if metric is None:
             return X, None
-        p = check.real_array(weights, "weights")
+        p = check.real_array(metric, "metric")
         if p.ndim not in (1, 2) or p.shape[-1] != self.n_context:
-            raise ShapeError(f"weights must have shape ({self.n_context},) or (B, "
+            raise ShapeError(f"metric must have shape ({self.n_context},) or (B, "
                              f"{self.n_context}), got {p.shape}")
         P = np.concatenate([p, np.zeros(p.shape[:-1] + (self.n_omega,))], axis=-1)
         return X, P
@@ -321,6 +332,8 @@ class FactorizedMetaPSOM:
         if len(contexts) != len(self.parts):
             raise ShapeError(f"got {len(contexts)} context observations for {len(self.parts)} "
                              "Meta-PSOM parts")
+        if options:
+            SearchOptions.check_keywords(options, self.predict)
         out = [p.predict(c, **options) for p, c in zip(self.parts, contexts)]
         return np.concatenate([o for o, _ in out], axis=-1), [r for _, r in out]
 

@@ -214,6 +214,7 @@ def complete_modulated(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
     if int(stage_iter) != stage_iter or stage_iter < 1:
         raise PSOMError(f"stage_iter must be an integer >= 1, got {stage_iter!r}")
     metric = renamed_metric(metric, weights)
+    SearchOptions.check_keywords(options, complete_modulated)
     model = model._snapshot()  # every stage on the same weights
     X, P, single = model._query(x, metric)
     q = _auxiliary_weights(model, auxiliary, X)

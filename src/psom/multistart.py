@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _validation as check
+from ._options import renamed_metric
 from .search import Completion, SearchOptions, searched_components
 
 if TYPE_CHECKING:
@@ -149,9 +150,9 @@ def _candidate_starts(model: PSOM) -> np.ndarray:
 
 
 def solutions(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
-              weights: ArrayLike | None = None, *, max_solutions: int | None = None,
+              metric: ArrayLike | None = None, *, max_solutions: int | None = None,
               tol: float = 1e-6, starts: int = 64, merge_tol: float = 1e-3,
-              **options: Any) -> Any:
+              weights: ArrayLike | None = None, **options: Any) -> Any:
     """All distinct compatible solutions s* of each query (Sect. 6.1, Fig. 6.1b).
 
     Parameters
@@ -159,7 +160,7 @@ def solutions(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
     model : PSOM or LocalPSOM
     x : array_like, shape (d,) or (B, d), or mapping
         Queries, NaN = unknown (as for [`psom.PSOM.complete`][]).
-    weights : array_like, optional
+    metric : array_like, optional
         Metric diagonal, as for [`psom.PSOM.complete`][].
     max_solutions : int, optional
         Keep at most this many (lowest cost first); None keeps all.
@@ -173,6 +174,8 @@ def solutions(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
         one solution (the lowest-cost one is kept).
     **options
         Fields of [`psom.search.SearchOptions`][].
+    weights : array_like, optional
+        Deprecated name of ``metric``.
 
     Returns
     -------
@@ -187,8 +190,8 @@ def solutions(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
     >>> len(curve.solutions([1.5, np.nan]))
     3
     """
-    X, P, single = model._query(x, weights)
-    opts = SearchOptions(**options).validate()
+    X, P, single = model._query(x, renamed_metric(metric, weights))
+    opts = SearchOptions.from_keywords(options, solutions)
     if max_solutions is not None:
         max_solutions = check.integer(max_solutions, "max_solutions", minimum=1)
     tol = check.real_number(tol, "tol", minimum=0)

@@ -10,21 +10,20 @@ iterations cost only what the slow queries need.
 from __future__ import annotations
 
 import os
-import warnings
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from enum import IntEnum
 from types import ModuleType
 from typing import Any, ClassVar, NamedTuple, Protocol
 
 import numpy as np
-from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
 from . import _summary
 from . import _validation as check
-from .errors import MetricError, OptionError
+from ._options import check_keywords, renamed_metric
+from .errors import OptionError
 from .evaluation import ManifoldEvaluator
 from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
                     LAMBDA_MAX, LAMBDA_MIN, border_shifts, distance_scale, held_axes,
@@ -160,6 +159,22 @@ class SearchOptions:
     workers: int = -1
     engine: str = "auto"
 
+    @classmethod
+    def check_keywords(cls, options: dict[str, Any],
+                       caller: Callable[..., Any] | None = None) -> None:
+        """Refuse keywords of ``caller``'s ``**options`` that name no field: a
+        `psom.errors.OptionError` naming the closest valid option (a field or a parameter
+        of ``caller``)."""
+        check_keywords(options, _OPTION_NAMES, caller)
+
+    @classmethod
+    def from_keywords(cls, options: dict[str, Any],
+                      caller: Callable[..., Any] | None = None) -> SearchOptions:
+        """Validated options from the ``**options`` of ``caller`` (unknown names refused as
+        by `check_keywords`)."""
+        check_keywords(options, _OPTION_NAMES, caller)
+        return cls(**options).validate()
+
     def validate(self) -> "SearchOptions":
         """Check every field (raising `psom.errors.OptionError`) and return self, normalised."""
         self.hessian = check.choice(self.hessian, "hessian", ("gauss-newton", "full"))
@@ -182,6 +197,10 @@ class SearchOptions:
         self.chunk_size = check.integer(self.chunk_size, "chunk_size", minimum=1)
         self.workers = check.integer(self.workers, "workers", minimum=1, allowed=(-1,))
         return self
+
+
+# the fields of SearchOptions: the names **options accepts
+_OPTION_NAMES = frozenset(f.name for f in fields(SearchOptions))
 
 
 @dataclass
@@ -214,6 +233,9 @@ class Completion:
         The fate of each query, a [`Status`][psom.Status] value. A search stopped by a face of
         the search box (the margin around the domain, or ``bounds``) while the cost
         still falls beyond it is ``NEAREST`` whatever its residual.
+    names : tuple of str or None
+        The component names of the model that answered (the columns of ``x`` and ``w``),
+        or None for a model without names; [`psom.plot.completions`][] reads them.
     """
 
     x: np.ndarray
@@ -225,6 +247,7 @@ class Completion:
     extrapolated: np.ndarray
     residual: np.ndarray
     status: np.ndarray
+    names: tuple[str, ...] | None = None
     #: Field names in order, as for a named tuple.
     field_names: ClassVar[tuple[str, ...]] = ("x", "s", "w", "cost", "iterations", "converged",
                                               "extrapolated", "residual", "status")
@@ -236,7 +259,7 @@ class Completion:
         """The same fields for a batch of one, without the batch axis."""
         fields = {f: getattr(self, f)[0] for f in self.field_names}
         fields["status"] = Status(int(fields["status"]))
-        return Completion(**fields)
+        return Completion(**fields, names=self.names)
 
     @property
     def success(self) -> Any:
@@ -250,7 +273,8 @@ class Completion:
 
     def __getitem__(self, index: Any) -> "Completion":
         """Select queries: ``result[mask]`` or ``result[3:7]``."""
-        return Completion(*(getattr(self, f)[index] for f in self.field_names))
+        return Completion(**{f: getattr(self, f)[index] for f in self.field_names},
+                          names=self.names)
 
     def assign(self, index: Any, other: "Completion") -> None:
         """Overwrite the queries ``index`` of this batch with ``other`` (in place)."""
@@ -259,8 +283,9 @@ class Completion:
 
     @classmethod
     def concatenate(cls, parts: "list[Completion]") -> "Completion":
-        """Join batched results in order."""
-        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in cls.field_names))
+        """Join batched results in order (the names of the first part)."""
+        return cls(**{f: np.concatenate([getattr(p, f) for p in parts]) for f in cls.field_names},
+                   names=parts[0].names if parts else None)
 
     @classmethod
     def lowest_cost(cls, runs: "list[Completion]") -> "Completion":
@@ -268,8 +293,8 @@ class Completion:
         of multi-start searches. ``iterations`` is that run's own count."""
         pick = np.argmin(np.stack([r.cost for r in runs]), axis=0)
         rows = np.arange(pick.size)
-        return cls(*(np.stack([getattr(r, f) for r in runs])[pick, rows]
-                     for f in cls.field_names))
+        return cls(**{f: np.stack([getattr(r, f) for r in runs])[pick, rows]
+                      for f in cls.field_names}, names=runs[0].names)
 
     @property
     def all_converged(self) -> bool:
@@ -303,18 +328,6 @@ def searched_components(P: np.ndarray) -> np.ndarray:
     """Indices of the components that some query gives with positive weight: the columns
     the search reads (the others have weight 0 in every query)."""
     return (P > 0).any(axis=0).nonzero()[0]
-
-
-def renamed_metric(metric: ArrayLike | None, weights: ArrayLike | None,
-                   stacklevel: int = 3) -> ArrayLike | None:
-    """The metric given as ``metric=`` or by its deprecated name ``weights=`` (warns)."""
-    if weights is None:
-        return metric
-    if metric is not None:
-        raise MetricError("give the metric as metric= only (weights= is its old name)")
-    warnings.warn("weights= is deprecated as the name of the metric; use metric=",
-                  DeprecationWarning, stacklevel=stacklevel)
-    return weights
 
 
 def pinned_at_bounds(s: np.ndarray, J: np.ndarray, r: np.ndarray, p: np.ndarray,

@@ -22,8 +22,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _summary
+from ._options import renamed_metric
 from .errors import NonFiniteError, ShapeError
 from .manifold import PSOM
+from .search import SearchOptions
 
 if TYPE_CHECKING:
     from .learning import Adaptation
@@ -109,8 +111,9 @@ class PSOMTBox:
             flat[:, self.components] = w.reshape(self.components.size, self.n_nodes).T
             self.psom._set_weights(flat.reshape(self.psom.weights.shape))
 
-    def fine_tune(self, x: ArrayLike, weights: ArrayLike | None = None, *, rate: ArrayLike,
-                  rule: str = "walter", **options: Any) -> "Adaptation":
+    def fine_tune(self, x: ArrayLike, metric: ArrayLike | None = None, *, rate: ArrayLike,
+                  rule: str = "walter", weights: ArrayLike | None = None,
+                  **options: Any) -> "Adaptation":
         """On-line fine-tuning of omega with further observations (Eq. 4.14), in place.
 
         After one-shot adaptation ([`psom.MetaPSOM.adapt`][psom.meta.MetaPSOM.adapt]) the T-PSOM
@@ -123,7 +126,7 @@ class PSOMTBox:
         ----------
         x : array_like, shape (d,) or (B, d)
             Observations of all T-PSOM components, applied in order (NaN: not measured).
-        weights : array_like, shape (d,) or (B, d), optional
+        metric : array_like, shape (d,) or (B, d), optional
             Metric of the best-match search. By default p_k of Eq. 8.3 on the known
             components that are *not* part of omega (they locate the observation, the
             omega components are what is learnt); on all known components when omega
@@ -135,6 +138,8 @@ class PSOMTBox:
             Eq. 4.14 (stable, default) or Eq. 4.15 (for comparison only).
         **options
             [`psom.SearchOptions`][] fields.
+        weights : array_like, optional
+            Deprecated name of ``metric``.
 
         Returns
         -------
@@ -151,6 +156,9 @@ class PSOMTBox:
         >>> np.round(t.omega, 2), t.psom.weights[:, 0]
         (array([ 3., 13., 23.]), array([0., 1., 2.]))
         """
+        metric = renamed_metric(metric, weights)
+        if options:
+            SearchOptions.check_keywords(options, self.fine_tune)
         d = self.psom.d
         R = np.asarray(rate, dtype=float)
         if R.ndim > 2 or (R.ndim >= 1 and R.shape[-1] not in (1, d)):
@@ -158,11 +166,11 @@ class PSOMTBox:
                              f"/ (B, {d}); got shape {R.shape}")
         mask = np.zeros(d)
         mask[self.components] = 1.0
-        if weights is None and self.components.size < d:
+        if metric is None and self.components.size < d:
             X, P, _ = self.psom._query(x, None)
-            weights = np.where(mask > 0, 0.0, P)
+            metric = np.where(mask > 0, 0.0, P)
             x = X
-        return self.psom.adapt(x, weights, rate=R * mask, rule=rule, **options)
+        return self.psom.adapt(x, metric, rate=R * mask, rule=rule, **options)
 
     def part(self, components: Sequence[int | str]) -> "PSOMTBox":
         """A T-Box over some components of the same PSOM (one factor of omega)."""

@@ -161,11 +161,11 @@ def fig_5_5(ctx: Context) -> Result:
 
 
 def _puma_errors(model: PSOM, arm: PumaProblem, q: NDArray[np.float64],
-                 weights: ArrayLike | None = None) -> tuple[float, float]:
+                 metric: ArrayLike | None = None) -> tuple[float, float]:
     """Mean position error (mm) and joint-angle error (deg) of completing the angles of the
-    poses of ``q`` (B, 3) on ``arm``, with metric ``weights`` (None: the model's default)."""
+    poses of ``q`` (B, 3) on ``arm``, with ``metric`` (None: the model's default)."""
     goal = arm.queries(q)
-    pred = arm.angles(model.complete(goal, weights, margin=0.1).x)
+    pred = arm.angles(model.complete(goal, metric, margin=0.1).x)
     return (arm.position_error(pred, goal).mean(),
             np.degrees(np.linalg.norm(pred - q, axis=1)).mean())
 

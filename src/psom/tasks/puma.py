@@ -260,7 +260,7 @@ def best_of_starts(model: PSOM, x: ArrayLike, n_starts: int, **options: Any
     """
     X = np.atleast_2d(np.asarray(x, dtype=float))
     P = np.where(np.isnan(X), 0.0, model.metric_weights)
-    opts = SearchOptions(**options).validate()
+    opts = SearchOptions.from_keywords(options, best_of_starts)
     runs = []
     for rank in range(int(n_starts)):
         s0 = model._ranked_starts(X, P, rank, opts)
