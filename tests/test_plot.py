@@ -168,3 +168,72 @@ def test_residuals_of_exact_matches_land_in_the_lowest_bin():
     ax = plot.residuals(result)
     heights = [p.get_height() for p in ax.patches]
     assert sum(heights) == 5 and heights[0] == int(np.sum(result.residual <= 1e-12))
+
+
+def _off_and_on_targets():
+    model = saddle()
+    rng = np.random.default_rng(3)
+    S = rng.uniform(0.05, 0.95, (12, 2)) * [1.0, 2.0]
+    truth = np.c_[S, S[:, 0] * S[:, 1]]
+    X = truth.copy()
+    X[:, 0] = np.nan
+    X[::4, 2] += 3.0                         # off the manifold: answers far from the truth
+    return model, model.complete(X), truth
+
+
+def test_completions_read_the_names_the_result_carries_and_draw_answer_to_truth():
+    model, result, truth = _off_and_on_targets()
+    assert result.names == model.names
+    ax = plot.completions(result, ["a", "c"], truth=truth)      # no names= needed
+    status = np.asarray(result.status)
+    present = [st for st in psom.Status if np.any(status == st)]
+    segments, points = ax.collections[len(present)], ax.collections[len(present) + 1]
+    drawn = np.array(segments.get_segments())
+    np.testing.assert_allclose(drawn[:, 0], result.x[:, [0, 2]])     # from each answer
+    np.testing.assert_allclose(drawn[:, 1], truth[:, [0, 2]])        # to its truth
+    np.testing.assert_allclose(points.get_offsets(), truth[:, [0, 2]])
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels[-2:] == ["answer - truth", "truth"]
+
+
+def test_truth_rows_with_nan_get_no_segment_and_wrong_shapes_are_refused():
+    model, result, truth = _off_and_on_targets()
+    truth[2, 0] = np.nan
+    k = len({int(v) for v in np.asarray(result.status)})
+    ax = plot.completions(result, ["a", "c"], truth=truth)
+    assert len(ax.collections[k].get_segments()) == len(truth) - 1
+    ax = plot.completions(result, ["a", "b", "c"], truth=truth)
+    assert ax.name == "3d"
+    assert type(ax.collections[k]).__name__ == "Line3DCollection"
+    with pytest.raises(ShapeError, match="truth must have the shape"):
+        plot.completions(result, ["a", "c"], truth=truth[:, :2])
+    fig, ax2 = plt.subplots()
+    with pytest.raises(PSOMError, match="ax="):
+        plot.completions(result, ["a", "c"], ax2)
+
+
+@pytest.mark.parametrize("draw", [
+    lambda r: plot.completions(r, ["a", "c"]),
+    lambda r: plot.completions(r, ["a", "b", "c"]),
+    lambda r: plot.residuals(r),
+])
+def test_legends_lie_outside_the_data(draw):
+    _, result, truth = _off_and_on_targets()
+    ax = draw(result)
+    fig = ax.figure
+    fig.canvas.draw()
+    legend = ax.get_legend().get_window_extent()
+    axes = ax.get_window_extent()
+    assert legend.x0 >= axes.x1 - 1e-6          # right of the axes: it covers no data
+
+
+def test_3d_lattice_draws_thin_curves_under_the_nodes():
+    model = PSOM.from_function(lambda s: (s[:, :1] * s[:, 1:2] + s[:, 2:] ** 2),
+                               [(0, 1)] * 3, (3, 3, 3), names=["a", "b", "c", "y"])
+    ax = plot.lattice(model, ["a", "b", "y"])
+    curves, nodes = ax.lines[:-1], ax.lines[-1]
+    assert ax.computed_zorder is False          # zorder decides, not mplot3d's depth sort
+    assert all(c.get_zorder() < nodes.get_zorder() for c in curves)
+    assert all(c.get_linewidth() <= 0.5 and c.get_alpha() < 1 for c in curves)
+    flat = plot.lattice(saddle(), ["a", "c"])
+    assert flat.lines[0].get_linewidth() == 0.8  # 2-D keeps the book's line weight

@@ -350,3 +350,84 @@ def test_api_page_examples_run_and_do_what_they_say():
     assert all(np.all(np.isfinite(search.cv_results_[f"split{i}_test_score"])) for i in range(5))
     assert x[0, 1] == pytest.approx(0.5)
     assert np.sin(2.0 * x[0, 0]) * np.cos(x[0, 1]) == pytest.approx(0.4, abs=0.01)
+
+
+def _named_frame():
+    pd = pytest.importorskip("pandas")
+    g = np.linspace(0.5, 1.5, 4)
+    A, phi, k = (a.ravel() for a in np.meshgrid(g, g, g, indexing="ij"))
+    X = pd.DataFrame({"A": A, "phi": phi, "k": k})
+    y = pd.DataFrame({"w": A * k, "zeta": phi + k})
+    return pd, X, y
+
+
+def test_dataframe_names_flow_through_a_pipeline_into_the_model_and_out():
+    pd, X, y = _named_frame()
+    pipe = make_pipeline(StandardScaler(), PSOMRegressor(grid_shape=(4, 4, 4)))
+    pipe.set_output(transform="pandas").fit(X, y)
+    reg = pipe[-1]
+    assert list(reg.feature_names_in_) == ["A", "phi", "k"]
+    assert list(pipe.get_feature_names_out()) == ["w", "zeta"]
+    assert reg.model_.names == ("A", "phi", "k", "w", "zeta")
+    # the fitted model maps by the DataFrame's names, in the pipeline's (scaled) inputs
+    forward = reg.model_.mapping(["A", "phi", "k"], ["w", "zeta"])
+    scaled = pipe[:-1].transform(X.iloc[:5])
+    np.testing.assert_allclose(forward(scaled.to_numpy()), y.iloc[:5].to_numpy(), atol=1e-9)
+    np.testing.assert_allclose(pipe.predict(X.iloc[:5]), y.iloc[:5].to_numpy(), atol=1e-9)
+    # and backwards: A and k from phi, w and zeta
+    inverse = reg.model_.mapping(["phi", "w", "zeta"], ["A", "k"])
+    row = np.c_[scaled.to_numpy()[:, [1]], y.iloc[:5].to_numpy()]
+    np.testing.assert_allclose(inverse(row), scaled.to_numpy()[:, [0, 2]], atol=1e-6)
+    # completions carry the names too
+    assert reg.complete(np.c_[scaled.to_numpy(), np.full((5, 2), np.nan)]).names == \
+        reg.model_.names
+
+
+def test_dataframe_fit_without_pipeline_and_a_named_series():
+    pd, X, y = _named_frame()
+    reg = PSOMRegressor(grid_shape=(4, 4, 4)).fit(X, y["w"])
+    assert reg.model_.names == ("A", "phi", "k", "w")
+    assert list(reg.get_feature_names_out()) == ["w"]
+    assert list(reg.get_feature_names_out(["A", "phi", "k"])) == ["w"]
+    with pytest.raises(psom.NameMismatchError, match="not the feature names"):
+        reg.get_feature_names_out(["A", "k", "phi"])
+    np.testing.assert_allclose(reg.model_.mapping(["A", "phi", "k"], ["w"])([[1.0, 0.5, 1.5]]),
+                               [[1.5]], atol=1e-9)
+    # predict by DataFrame (scikit-learn checks the column names against feature_names_in_)
+    np.testing.assert_allclose(reg.predict(X.iloc[:3]), y["w"].iloc[:3], atol=1e-9)
+
+
+def test_unnamed_data_get_scikit_learn_style_names():
+    X = np.stack(np.meshgrid(np.linspace(0, 1, 3), np.linspace(0, 1, 3), indexing="ij"),
+                 -1).reshape(-1, 2)
+    reg = PSOMRegressor(grid_shape=(3, 3)).fit(X, X.sum(axis=1))
+    assert not hasattr(reg, "feature_names_in_")
+    assert reg.model_.names == ("x0", "x1", "y")
+    assert list(reg.get_feature_names_out()) == ["y"]
+    two = PSOMRegressor(grid_shape=(3, 3)).fit(X, np.c_[X.sum(axis=1), X[:, 0]])
+    assert two.model_.names == ("x0", "x1", "y0", "y1")
+    cv = psom.sklearn.PSOMRegressorCV(n_nodes=(3,), smoothing=(1e-6,), cv=3).fit(X, X[:, 0])
+    assert cv.model_.names == ("x0", "x1", "y")
+
+
+def test_output_names_never_clash_with_feature_names():
+    pd = pytest.importorskip("pandas")
+    g = np.linspace(0, 1, 3)
+    X = pd.DataFrame(np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2),
+                     columns=["y", "x"])
+    reg = PSOMRegressor(grid_shape=(3, 3)).fit(X, X.sum(axis=1).to_numpy())
+    assert reg.model_.names == ("y", "x", "_y")
+    with pytest.raises(psom.NameMismatchError, match="also names of X's features"):
+        PSOMRegressor(grid_shape=(3, 3)).fit(X, pd.Series(X.sum(axis=1), name="x"))
+
+
+def test_cv_model_maps_by_the_dataframe_names():
+    pd = pytest.importorskip("pandas")
+    rng = np.random.default_rng(0)
+    X = pd.DataFrame(rng.uniform(-1, 1, (80, 2)), columns=["A", "phi"])
+    y = pd.DataFrame({"w": X.A + 0.5 * X.phi, "zeta": X.A * X.phi})
+    cv = psom.sklearn.PSOMRegressorCV(n_nodes=(3, 4), smoothing=(1e-6,), random_state=0)
+    cv.fit(X, y)
+    assert cv.model_.names == ("A", "phi", "w", "zeta")
+    out = cv.model_.mapping(["A", "phi"], ["w", "zeta"])([[0.2, -0.4]])
+    np.testing.assert_allclose(out, [[0.0, -0.08]], atol=1e-6)

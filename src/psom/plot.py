@@ -132,8 +132,10 @@ def lattice(model: PSOM, components: Sequence[Component], ax: Axes | None = None
     node_style : dict, optional
         Passed to ``ax.plot`` for the reference vectors (default: small black dots).
     **style
-        Passed to ``ax.plot`` for the grid curves (default: thin, colour "C0"); a
-        ``label`` goes on the first curve only, so a legend lists the grid once.
+        Passed to ``ax.plot`` for the grid curves (default: thin, colour "C0"; thinner
+        and half transparent on 3-D axes, where the reference vectors are drawn on top
+        of every curve); a ``label`` goes on the first curve only, so a legend lists the
+        grid once.
 
     Returns
     -------
@@ -158,7 +160,15 @@ def lattice(model: PSOM, components: Sequence[Component], ax: Axes | None = None
     if not (np.isfinite(extend) and extend >= 0):
         raise PSOMError(f"extend must be a finite fraction >= 0, got {extend!r}")
     ax = _axes(ax, len(cols))
-    style = {"color": "C0", "lw": 0.8, **style}
+    three_d = len(cols) == 3
+    if three_d:
+        # mplot3d sorts artists by depth, which buries nodes under curves in front of
+        # them: draw in zorder instead, so the nodes always lie on top
+        setattr(ax, "computed_zorder", False)
+    # in 3-D many curves overlap in projection: thinner and lighter, so the nodes and the
+    # shape stay readable
+    thin = {"lw": 0.5, "alpha": 0.6} if three_d else {"lw": 0.8}
+    style = {"color": "C0", "zorder": 1, **thin, **style}
     label = style.pop("label", None)
     lower = np.array([a[0] for a in model.nodes])
     upper = np.array([a[-1] for a in model.nodes])
@@ -179,12 +189,14 @@ def lattice(model: PSOM, components: Sequence[Component], ax: Axes | None = None
             label = None
     if nodes is not None:
         W = model.weights[..., cols]
-        marks = {"ls": "none", "marker": "o", "color": "k", "ms": 3, **(node_style or {})}
+        marks = {"ls": "none", "marker": "o", "color": "k", "ms": 3, "zorder": 3,
+                 **(node_style or {})}
         ax.plot(*W.reshape(-1, len(cols)).T, **marks)
         if nodes == "lattice":
             for v in range(model.m):
                 for row in np.moveaxis(W, v, -2).reshape(-1, model.shape[v], len(cols)):
-                    ax.plot(*row.T, color=marks["color"], lw=1.2)
+                    ax.plot(*row.T, color=marks["color"], lw=0.8 if three_d else 1.2,
+                            zorder=2)
     _label(ax, cols, model.names)
     return ax
 
@@ -193,7 +205,8 @@ def _status(result: Completion) -> np.ndarray:
     return np.atleast_1d(np.asarray(result.status, dtype=int))
 
 
-def completions(result: Completion, components: Sequence[Component], ax: Axes | None = None, *,
+def completions(result: Completion, components: Sequence[Component],
+                truth: ArrayLike | None = None, ax: Axes | None = None, *,
                 names: Sequence[str] | None = None, **style: Any) -> Axes:
     """Scatter a batch's completions x, one colour per status, with a legend of the counts.
 
@@ -202,34 +215,91 @@ def completions(result: Completion, components: Sequence[Component], ax: Axes | 
     result : Completion
         A batch (or single) completion.
     components : sequence of 2 or 3 names or indices
-        Components of x to project on; names need ``names`` (the model's ``names``).
+        Components of x to project on; names are those the result carries
+        (``result.names``, the names of the model that answered).
+    truth : array_like, shape (B, d) or (d,), optional
+        The true vectors: each answer is joined to its truth by a thin grey segment (a
+        row holding NaN in the drawn components gets none), the truth marked by an open
+        circle, so each error is seen.
     ax : matplotlib Axes, optional
         Where to draw; 3-D axes for three components. Default: a new figure.
     names : sequence of str, optional
-        Component names of the model that completed ``result``.
+        Component names, for a result that carries none (``result.names`` is None).
     **style
         Passed to ``ax.scatter`` (default marker size 6).
 
     Returns
     -------
     Axes
-        One scatter collection per status present, labelled "matched (n)" and so on.
+        One scatter collection per status present, labelled "matched (n)" and so on,
+        then the truth segments (one collection) and the truth points; the legend lies outside the axes, to
+        the right, clear of the data (save with ``bbox_inches="tight"`` to keep it).
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> from psom import PSOM
+    >>> model = PSOM.from_function(np.sin, [(0.0, 1.5)], [5], names=["q", "y"])
+    >>> q = np.array([0.3, 0.6, 0.9])
+    >>> result = model.complete(np.c_[np.full(3, np.nan), np.sin(q)])
+    >>> ax = completions(result, ["q", "y"], truth=np.c_[q, np.sin(q)])
+    >>> [t.get_text() for t in ax.get_legend().get_texts()]
+    ['matched (3)', 'answer - truth', 'truth']
     """
     from .search import Status
 
     x = np.atleast_2d(result.x)
+    given = getattr(result, "names", None)
+    if names is None:
+        names = given
     cols = _columns(components, names, x.shape[1])
+    target = None
+    if truth is not None and hasattr(truth, "scatter"):
+        raise PSOMError("truth: got matplotlib Axes; pass the axes as ax= (the third "
+                        "argument is the true vectors)")
+    if truth is not None:
+        target = np.atleast_2d(np.asarray(truth, dtype=float))
+        if target.shape != x.shape:
+            raise ShapeError(f"truth must have the shape of result.x, {np.shape(result.x)}, "
+                             f"got {np.shape(truth)}")
     ax = _axes(ax, len(cols))
     status = _status(result)
-    style = {"s": 6, **style}
+    style = {"s": 6, "zorder": 3, **style}
     for st in Status:
         hit = status == st
         if np.any(hit):
             label = f"{st.name.lower().replace('_', ' ')} ({int(hit.sum())})"
             ax.scatter(*x[hit][:, cols].T, color=STATUS_COLORS[st], label=label, **style)
-    ax.legend(title="status")
+    if target is not None:
+        segments = np.stack([x[:, cols], target[:, cols]], axis=1)
+        segments = segments[np.isfinite(segments).all(axis=(1, 2))]
+        if len(cols) == 3:
+            from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+            lines: Any = Line3DCollection(list(segments), colors="0.45", linewidths=0.6,
+                                          label="answer - truth", zorder=2)
+            ax.add_collection(lines)
+        else:
+            from matplotlib.collections import LineCollection
+
+            lines = LineCollection(list(segments), colors="0.45", linewidths=0.6,
+                                   label="answer - truth", zorder=2)
+            ax.add_collection(lines)
+        known = np.isfinite(target[:, cols]).all(axis=1)
+        drawing: Any = ax  # 2-D or 3-D scatter: the points' coordinates as positionals
+        drawing.scatter(*target[known][:, cols].T, s=style["s"] * 2, facecolors="none",
+                        edgecolors="0.3", linewidths=0.6, label="truth", zorder=2)
+        ax.autoscale_view()
+    _legend_outside(ax, title="status")
     _label(ax, cols, names)
     return ax
+
+
+def _legend_outside(ax: Axes, **options: Any) -> None:
+    """The legend to the right of the axes, where it hides no data."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.15 if ax.name == "3d" else 1.02, 1.0),
+              borderaxespad=0.0, **options)
 
 
 def residuals(result: Completion, ax: Axes | None = None, *, residual_tol: float | None = None,
@@ -271,7 +341,7 @@ def residuals(result: Completion, ax: Axes | None = None, *, residual_tol: float
     ax.axvline(residual_tol, color="k", ls="--", label=f"residual_tol = {residual_tol:g}")
     ax.set_xlabel("residual")
     ax.set_ylabel("queries")
-    ax.legend()
+    _legend_outside(ax)
     return ax
 
 
@@ -304,7 +374,7 @@ def history(record: Adaptation | SelfOrganized | ArrayLike, ax: Axes | None = No
         ax.plot(steps, record.error_after, color="C1", lw=0.8, label="after step")
         ax.set_xlabel("training vector")
         ax.set_ylabel("|x - w(s*)|")
-        ax.legend()
+        _legend_outside(ax)
     elif isinstance(record, SelfOrganized):
         qe = np.asarray(record.history)
         ax.plot(np.arange(1, qe.size + 1), qe, **{"color": "C0", **style})

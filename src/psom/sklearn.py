@@ -42,8 +42,8 @@ from typing import Any, Union
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import (CompletionError, ConvergenceWarning, ExtrapolationWarning, PSOMError,
-                     ShapeError)
+from .errors import (CompletionError, ConvergenceWarning, ExtrapolationWarning,
+                     NameMismatchError, PSOMError, ShapeError)
 from .fitting import fit
 from .learning import self_organize
 from .manifold import PSOM
@@ -155,13 +155,27 @@ def _check_enough_rows(n_samples: int, n_features: int, who: str) -> None:
                          "a low-dimensional manifold: reduce the features or add rows")
 
 
+def _given_names(data: Any) -> list[str] | None:
+    """The column names of a DataFrame or the name of a Series (pandas or any library with
+    the same attributes, so pandas is not imported), when they are all strings."""
+    columns = getattr(data, "columns", None)
+    names: list[Any] | None
+    if columns is not None and not isinstance(data, np.ndarray):
+        names = list(columns)
+    else:
+        name = getattr(data, "name", None) if not isinstance(data, np.ndarray) else None
+        names = None if name is None else [name]
+    return names if names and all(isinstance(n, str) for n in names) else None
+
+
 def _scattered_model(X: np.ndarray, data: np.ndarray, shape: tuple[int, ...], nodes: NodesLike,
-                     smoothing: float) -> PSOM:
+                     smoothing: float, names: Sequence[str] | None = None) -> PSOM:
     if X.shape[1] != len(shape):
         raise ShapeError(f"the scattered layout uses X as parameter locations, so it needs one "
                          f"lattice axis per feature: grid_shape {shape} for {X.shape[1]} "
                          "features")
-    return fit(X, data, shape, None if _is_auto(nodes) else nodes, smoothing=smoothing)
+    return fit(X, data, shape, None if _is_auto(nodes) else nodes, smoothing=smoothing,
+               names=names)
 
 
 class _PSOMEstimator(RegressorMixin, BaseEstimator):
@@ -291,6 +305,7 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
     # ------------------------------------------------------------------ helpers
     def _validate(self, X: ArrayLike, y: ArrayLike, *,
                   reset: bool) -> tuple[np.ndarray, np.ndarray]:
+        target_names = _given_names(y)
         inputs, target = validate_data(self, X, y, reset=reset, multi_output=True,
                                        y_numeric=True, dtype=np.float64)
         if inputs.shape[0] < 2:
@@ -301,7 +316,69 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
         Y = target.reshape(-1, 1) if target.ndim == 1 else target
         if reset:
             self.n_outputs_ = Y.shape[1]
+            self._target_names = self._output_names(target_names)
         return inputs, Y.astype(float)
+
+    def _output_names(self, given: list[str] | None) -> tuple[str, ...]:
+        """The outputs' names: y's own (a named Series or DataFrame), else "y" for one
+        output and "y0", "y1", ... for several (underscores prepended where a feature
+        already has that name)."""
+        features = self._feature_names()
+        if given is not None:
+            if len(given) != self.n_outputs_:
+                raise NameMismatchError(f"y has {self.n_outputs_} outputs but {len(given)} "
+                                        f"names {given}")
+            clash = [n for n in given if n in features]
+            if clash:
+                raise NameMismatchError(f"y's names {clash} are also names of X's features; "
+                                        "the model's components need distinct names")
+            return tuple(given)
+        names = ["y"] if self.n_outputs_ == 1 else [f"y{j}" for j in range(self.n_outputs_)]
+        while any(n in features for n in names):
+            names = ["_" + n for n in names]
+        return tuple(names)
+
+    def _feature_names(self) -> tuple[str, ...]:
+        """X's column names (``feature_names_in_``), else "x0", "x1", ... as scikit-learn
+        names unnamed features."""
+        given = getattr(self, "feature_names_in_", None)
+        if given is not None:
+            return tuple(str(n) for n in given)
+        return tuple(f"x{i}" for i in range(self.n_features_in_))
+
+    def _component_names(self) -> tuple[str, ...]:
+        """The fitted model's component names: the features', then the outputs'."""
+        return self._feature_names() + self._target_names
+
+    def get_feature_names_out(self, input_features: ArrayLike | None = None) -> np.ndarray:
+        """Names of the outputs [`predict`][psom.sklearn.PSOMRegressor.predict] returns.
+
+        y's own names when it was fitted with a named pandas Series or DataFrame, else
+        "y" (one output) or "y0", "y1", ...; ``model_`` carries the same names after the
+        features' (``feature_names_in_``, or "x0", "x1", ...), so that
+        ``model_.mapping(feature_names, output_names)`` maps by name.
+
+        Parameters
+        ----------
+        input_features : array_like of str, optional
+            The input feature names, as a Pipeline passes them: checked against
+            ``feature_names_in_`` (or their count against ``n_features_in_``).
+
+        Returns
+        -------
+        ndarray of str objects, shape (n_outputs,)
+        """
+        check_is_fitted(self)
+        if input_features is not None:
+            given = [str(n) for n in np.asarray(input_features, dtype=object).ravel()]
+            known = getattr(self, "feature_names_in_", None)
+            if known is not None and given != [str(n) for n in known]:
+                raise NameMismatchError(f"input_features {given} are not the feature names "
+                                        f"seen in fit, {list(known)}")
+            if len(given) != self.n_features_in_:
+                raise NameMismatchError(f"input_features has {len(given)} names, the estimator "
+                                        f"was fitted with {self.n_features_in_} features")
+        return np.asarray(self._target_names, dtype=object)
 
     def _extrapolation_policy(self) -> str:
         if self.extrapolation not in _EXTRAPOLATION:
@@ -397,8 +474,13 @@ class PSOMRegressor(_PSOMEstimator):
     Attributes
     ----------
     model_ : PSOM
-        The fitted PSOM over the components [X columns, y columns].
+        The fitted PSOM over the components [X columns, y columns], named after them
+        (``feature_names_in_`` or "x0", "x1", ..., then
+        [`get_feature_names_out`][psom.sklearn.PSOMRegressor.get_feature_names_out]), so
+        ``model_.mapping(["A", "phi"], ["w"])`` maps by the DataFrame's column names.
     n_features_in_ : int
+    feature_names_in_ : ndarray of str
+        X's column names, when it was a DataFrame with string column names.
     n_outputs_ : int
     layout_ : str
         The layout used ("grid", "scattered", "self-organize", or "online" when
@@ -467,19 +549,21 @@ class PSOMRegressor(_PSOMEstimator):
         layout = self._layout()
         shape = self._shape(X)
         data = np.concatenate([X, Y], axis=1)
+        names = self._component_names()
         if layout == "grid":
-            model = self._grid_model(X, data, shape)
+            model = self._grid_model(X, data, shape, names)
         elif layout == "scattered":
-            model = _scattered_model(X, data, shape, self.nodes, self.smoothing)
+            model = _scattered_model(X, data, shape, self.nodes, self.smoothing, names)
         else:
             nodes = None if _is_auto(self.nodes) else self.nodes
-            model = self_organize(data, shape, nodes=nodes,
-                                  random_state=self.random_state).model
+            model = self_organize(data, shape, nodes=nodes, random_state=self.random_state,
+                                  names=names).model
         self.model_ = model
         self.layout_ = layout
         return self
 
-    def _grid_model(self, X: np.ndarray, data: np.ndarray, shape: tuple[int, ...]) -> PSOM:
+    def _grid_model(self, X: np.ndarray, data: np.ndarray, shape: tuple[int, ...],
+                    names: Sequence[str]) -> PSOM:
         """The rows as reference vectors, or a fit on their lattice when nodes are missing."""
         size = int(np.prod(shape))
         auto = _is_auto(self.nodes)
@@ -489,15 +573,16 @@ class PSOMRegressor(_PSOMEstimator):
                 raise ShapeError(f"grid_shape {shape} over latent parameters ({X.shape[1]} "
                                  f"features for {len(shape)} lattice axes) needs {size} rows "
                                  f"(one per node, in C order of the grid), got {X.shape[0]}")
-            return PSOM(data.reshape(shape + (data.shape[1],)), None if auto else self.nodes)
+            return PSOM(data.reshape(shape + (data.shape[1],)), None if auto else self.nodes,
+                        names=names)
         values, index = _lattice_of(X, shape)
         flat = np.ravel_multi_index(tuple(index.T), [v.size for v in values])
         if X.shape[0] == size and np.unique(flat).size == size:
             W = data[np.argsort(flat)].reshape(shape + (data.shape[1],))
-            return PSOM(W, values if auto else self.nodes)
+            return PSOM(W, values if auto else self.nodes, names=names)
         nodes = ([v if v.size == n else equidistant(n, v[0], v[-1])
                   for v, n in zip(values, shape)] if auto else self.nodes)
-        return fit(X, data, shape, nodes, smoothing=self.smoothing)
+        return fit(X, data, shape, nodes, smoothing=self.smoothing, names=names)
 
     def partial_fit(self, X: ArrayLike, y: ArrayLike) -> "PSOMRegressor":
         """On-line adaptation (Eq. 4.14) to a batch of examples, applied in order.
@@ -556,7 +641,7 @@ class PSOMRegressor(_PSOMEstimator):
         spacing = self.nodes if self.nodes in ("equidistant", "chebyshev") else "equidistant"
         return PSOM.from_function(lambda s: np.zeros((len(s), n_outputs)),
                                   np.stack([lo - pad, hi + pad], axis=1), shape,
-                                  spacing=spacing)
+                                  spacing=spacing, names=self._component_names())
 
     def _layout(self) -> str:
         if self.layout not in _LAYOUTS:
@@ -628,8 +713,9 @@ class PSOMRegressorCV(_PSOMEstimator):
     cv_results_ : dict
         The search's table, as `GridSearchCV.cv_results_`.
     model_ : PSOM
-        Refitted on all rows over the components [X columns, y columns].
-    n_features_in_, n_outputs_, layout_
+        Refitted on all rows over the components [X columns, y columns], named as in
+        [`PSOMRegressor`][psom.sklearn.PSOMRegressor].
+    n_features_in_, feature_names_in_, n_outputs_, layout_
         As in [`PSOMRegressor`][psom.sklearn.PSOMRegressor].
 
     Examples
@@ -700,6 +786,6 @@ class PSOMRegressorCV(_PSOMEstimator):
         self.best_score_ = float(np.nanmax(scores))
         self.cv_results_ = search.cv_results_
         self.model_ = _scattered_model(X, np.concatenate([X, Y], axis=1), (self.n_nodes_,) * m,
-                                       self.nodes, self.smoothing_)
+                                       self.nodes, self.smoothing_, self._component_names())
         self.layout_ = "scattered"
         return self
