@@ -24,7 +24,19 @@ from .meta import FactorizedMetaPSOM, MetaPSOM
 from .tbox import FunctionTBox, PSOMTBox, TBox
 from .search import Completion, SearchOptions, Status
 
-__version__ = "0.1.0"
+
+def __version_from_metadata() -> str:
+    # one version, written once in pyproject.toml, read from the installed metadata
+    from importlib import metadata
+
+    try:
+        return metadata.version("psom")
+    except metadata.PackageNotFoundError:  # pragma: no cover - a source tree never installed
+        return "0+unknown"
+
+
+__version__ = __version_from_metadata()
+del __version_from_metadata
 
 __all__ = [
     "PSOM", "LocalPSOM", "Mapping", "Completion", "SearchOptions", "Status", "LagrangeBasis",
@@ -38,3 +50,20 @@ __all__ = [
     "topographic_product", "quantization_error", "topographic_error", "fold_fraction",
     "MetaPSOM", "FactorizedMetaPSOM", "TBox", "PSOMTBox", "FunctionTBox",
 ]
+
+
+
+def __getattr__(name: str) -> object:
+    """Load a public submodule on first access (``psom.plot.lattice(...)`` after ``import
+    psom``), so ``import psom`` itself pulls in neither matplotlib, scikit-learn nor dask.
+
+    The public submodules beyond the names in ``__all__``: baselines, dask, errors,
+    kinematics, modulation, multistart, nodes, persistence, plot, reproduce, robotics,
+    sklearn, tasks.
+    """
+    if name in ("baselines", "dask", "errors", "kinematics", "modulation", "multistart", "nodes",
+                "persistence", "plot", "reproduce", "robotics", "sklearn", "tasks"):
+        import importlib
+
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'psom' has no attribute {name!r}")

@@ -1,0 +1,76 @@
+"""The top-level namespace is the public API: ``__all__``, the dunders and the public
+submodules; the version is written once (pyproject.toml) and read from the metadata."""
+
+import importlib
+import importlib.metadata
+import json
+import subprocess
+import sys
+import tomllib
+import types
+from pathlib import Path
+
+import pytest
+
+import psom
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: The submodules that are public API beyond ``__all__`` (the rest are internal).
+PUBLIC_SUBMODULES = {"baselines", "dask", "errors", "kinematics", "modulation", "multistart",
+                     "nodes", "persistence", "plot", "reproduce", "robotics", "sklearn", "tasks"}
+
+
+def _fresh_namespace() -> list[str]:
+    """``dir(psom)`` right after ``import psom`` in a new interpreter (this process has
+    imported more submodules by now), from the same source tree as this test's psom."""
+    src = str(Path(psom.__file__).resolve().parents[1])
+    code = f"import sys, json; sys.path.insert(0, {src!r}); import psom; " \
+           "print(json.dumps(dir(psom)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    return json.loads(out.stdout)
+
+
+def _dunder(name: str) -> bool:
+    return name.startswith("__") and name.endswith("__")
+
+
+def test_version_is_the_installed_metadata_and_pyproject_s():
+    declared = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    assert psom.__version__ == importlib.metadata.version("psom") == declared
+
+
+def test_all_lists_every_public_name_and_each_resolves():
+    names = _fresh_namespace()
+    public = {n for n in names if not n.startswith("_")
+              and not isinstance(getattr(psom, n), types.ModuleType)}
+    assert public <= set(psom.__all__), sorted(public - set(psom.__all__))
+    assert len(psom.__all__) == len(set(psom.__all__))
+    for name in psom.__all__:
+        assert getattr(psom, name) is not None
+
+
+@pytest.mark.parametrize("name", sorted(PUBLIC_SUBMODULES))
+def test_public_submodules_import_by_name_and_as_attributes(name):
+    optional = {"plot": "matplotlib", "sklearn": "sklearn", "dask": "dask",
+                "robotics": "roboticstoolbox"}
+    if name in optional:
+        pytest.importorskip(optional[name])
+    module = importlib.import_module(f"psom.{name}")
+    assert getattr(psom, name) is module
+    assert module.__doc__, f"psom.{name} has no module docstring"
+
+
+def test_unknown_attributes_raise_attribute_error():
+    with pytest.raises(AttributeError, match="no attribute 'nonexistent'"):
+        psom.nonexistent  # noqa: B018
+
+
+@pytest.mark.xfail(strict=True, reason="module renames pending: the internal modules "
+                                       "(search, manifold, rules, ...) are still bound as "
+                                       "attributes of psom until they are renamed _search ...")
+def test_dir_is_all_plus_dunders_plus_public_submodules():
+    names = set(_fresh_namespace())
+    extra = {n for n in names - set(psom.__all__) if not _dunder(n)}
+    assert extra <= PUBLIC_SUBMODULES, sorted(extra - PUBLIC_SUBMODULES)
