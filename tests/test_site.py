@@ -12,7 +12,8 @@ pytest.importorskip("mkdocs")
 pytest.importorskip("mkdocstrings")
 
 ROOT = Path(__file__).resolve().parents[1]
-SPHINX_ROLE = re.compile(r":(?:py:)?(?:func|meth|class|mod|attr|data|obj|exc|const):`")
+# in the source a role precedes a backtick; on a built page the backticks became <code>
+SPHINX_ROLE = re.compile(r":(?:py:)?(?:func|meth|class|mod|attr|data|obj|exc|const):(?:`|<code>)")
 
 
 @pytest.fixture(scope="module")
@@ -39,6 +40,15 @@ def test_api_pages_show_no_sphinx_roles_and_link_their_references(site):
     core = (site / "api" / "core" / "index.html").read_text()
     # a docstring reference became a link to its target's anchor
     assert re.search(r'<a class="autorefs[^"]*"[^>]* href="#psom\.PSOM\.complete"', core)
+
+
+def test_no_docstring_or_page_uses_a_sphinx_role():
+    """mkdocstrings renders Sphinx roles as text: cross-references are written
+    [`name`][] (or [`text`][target]) instead, in every module, rendered or not yet."""
+    sources = sorted((ROOT / "src" / "psom").rglob("*.py")) + sorted((ROOT / "docs").rglob("*.md"))
+    found = [f"{path.relative_to(ROOT)}:{n}" for path in sources
+             for n, line in enumerate(path.read_text().splitlines(), 1) if SPHINX_ROLE.search(line)]
+    assert not found, found
 
 
 def test_every_gallery_figure_has_a_title(site):

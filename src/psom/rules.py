@@ -1,6 +1,6 @@
 """The rules of the best-match search, shared by both engines.
 
-The NumPy engine (:mod:`psom.search`) and the compiled one (:mod:`psom.compiled`)
+The NumPy engine (`psom.search`) and the compiled one (`psom.compiled`)
 run the same Levenberg-Marquardt search; every constant and every decision rule that
 they share lives here, so that they cannot drift apart. The compiled kernels read the
 float constants below as compile-time globals; numba's on-disk cache keys on the source
@@ -11,12 +11,12 @@ Every threshold is relative to the query's own scale, so that a uniform rescalin
 the metric, or of the components and the data together, changes no decision:
 
 - costs are compared with the query's own cost scale sum_k p_k x_k^2
-  (:data:`COST_ROUNDING`, :data:`EXACT_START`);
+  (`COST_ROUNDING`, `EXACT_START`);
 - the damping is a multiple of the diagonal of the normal matrix (Marquardt's
   scaling), and its floor a fraction of the largest diagonal entry
-  (:data:`DAMPING_FLOOR`); lambda itself is dimensionless;
+  (`DAMPING_FLOOR`); lambda itself is dimensionless;
 - the metric of each query is rescaled by a power of two (exact) before the search,
-  :func:`metric_scale`, so that the search sees the same numbers at any metric scale;
+  [`metric_scale`][psom.rules.metric_scale], so that the search sees the same numbers at any metric scale;
 - step lengths are fractions of the node spans (``SearchOptions.xtol``).
 """
 

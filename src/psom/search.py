@@ -379,7 +379,7 @@ def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray
         Metric weights (0 for the components not given).
     reference : ndarray, shape (d,)
         The model's default metric (span^-2 per component, Eq. 8.3): the residual is
-        measured in fractions of the component spans (:func:`psom.rules.residuals`).
+        measured in fractions of the component spans ([`psom.rules.residuals`][]).
     domain : ndarray, shape (m, 2)
         The model's working range.
     residual_tol : float
@@ -504,10 +504,10 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
 def _rank_far_targets(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: int,
                       engine: str, far: np.ndarray,
                       f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`ranked_nodes` for a batch with targets whose squared distances overflow.
+    """`ranked_nodes` for a batch with targets whose squared distances overflow.
 
     Those (rare) queries are ranked in both engines alike: distances summed directly in
-    the metric p / f^2 (:func:`psom.rules.distance_scale`), equal ones in index order.
+    the metric p / f^2 ([`psom.rules.distance_scale`][]), equal ones in index order.
     """
     index = np.empty((x.shape[0], count), dtype=np.intp)
     dist = np.empty((x.shape[0], count))
@@ -551,7 +551,7 @@ def levenberg_marquardt(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarr
         searched ones).
     reference : ndarray, shape (k,), optional
         The model's default metric of the searched components: each query's metric is
-        divided by the power of two :func:`psom.rules.metric_scale` before the search (so
+        divided by the power of two [`psom.rules.metric_scale`][] before the search (so
         that no decision depends on the metric's scale) and the cost multiplied back.
         Default: the largest weight of each query.
 
@@ -574,7 +574,7 @@ def levenberg_marquardt(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarr
 def _numpy_search(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarray, s0: np.ndarray,
                   spans: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                   options: SearchOptions, output: ManifoldEvaluator | None) -> SearchResult:
-    """The batched NumPy engine behind :func:`levenberg_marquardt`."""
+    """The batched NumPy engine behind `levenberg_marquardt`."""
     B, m = s0.shape
     full = options.hessian == "full"
     out = _Results(np.clip(s0, lower, upper))
@@ -795,7 +795,7 @@ def _lm_step(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray, s: 
     """Solve (A + lambda max(|diag A|, floor)) delta = g for a stack of queries (Eq. 4.13).
 
     An axis that lies on a face of the search box and whose step points out of it is held
-    on the face (:func:`psom.rules.held_axes`): the step is solved again without it.
+    on the face ([`psom.rules.held_axes`][]): the step is solved again without it.
     """
     delta = _damped_solve(A, g, lam, eye)
     held = held_axes(s, delta, lower, upper)
