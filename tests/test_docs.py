@@ -8,6 +8,9 @@ import pytest
 
 import psom
 
+# the examples use no deprecated API (see test_deprecations.py)
+pytestmark = pytest.mark.filterwarnings("error::DeprecationWarning")
+
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 

@@ -9,6 +9,9 @@ import pytest
 
 import psom
 
+# the examples use no deprecated API (see test_deprecations.py)
+pytestmark = pytest.mark.filterwarnings("error::DeprecationWarning")
+
 OPTIONAL = {"psom.dask": "dask", "psom.sklearn": "sklearn", "psom.robotics": "roboticstoolbox"}
 
 
