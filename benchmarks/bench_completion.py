@@ -187,8 +187,9 @@ def main() -> None:
         ik = model.mapping(problem.feature_names, problem.angle_names, engine=engine)
         ik(V[0])
         model.complete(X[0], engine=engine)
-        latency[engine] = (median_latency(lambda b: model.complete(X[b], engine=engine), count),
-                           median_latency(lambda b: ik(V[b]), count))
+        latency[engine] = (median_latency(lambda b, e=engine: model.complete(X[b], engine=e),
+                                          count),
+                           median_latency(lambda b, f=ik: f(V[b]), count))
     toolbox = toolbox_ik(problem, min(args.singles, 300), np.random.default_rng(1))
 
     t = time.perf_counter()

@@ -49,7 +49,8 @@ def main() -> None:
     _naive_adapt(b, X, 0.3)
     print(f"adapt, 3x3x3 barrel, {len(X)} steps: {1e3 * t_fast / len(X):.3f} ms/step; naive "
           f"complete+install loop {1e3 * t_naive / len(X):.3f} ms/step; ratio "
-          f"{t_naive / t_fast:.2f}; max weight difference {np.abs(a.weights - b.weights).max():.1e}")
+          f"{t_naive / t_fast:.2f}; max weight difference "
+          f"{np.abs(a.weights - b.weights).max():.1e}")
 
     data = rng.uniform(-1, 1, (2000, 2))
     t_batch = _time(lambda: self_organize(data, (10, 10), method="batch", steps=60, random_state=0))

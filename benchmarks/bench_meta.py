@@ -41,8 +41,8 @@ def main() -> None:
         omegas = rng.normal(size=(3, 3, p))
         meta = MetaPSOM.invest(contexts, omegas)
         meta.predict(queries[0])
-        t1 = _best(lambda: meta.predict(queries[0]), 50)
-        tb = _best(lambda: meta.predict(queries), 5)
+        t1 = _best(lambda m=meta: m.predict(queries[0]), 50)
+        tb = _best(lambda m=meta: m.predict(queries), 5)
         base.setdefault("1", t1)
         base.setdefault("b", tb)
         print(f"{p:8d} {1e3 * t1:12.3f} {t1 / base['1']:6.2f} {1e3 * tb:16.2f} "

@@ -10,7 +10,7 @@ from psom import PSOM
 from psom.search import SearchOptions, ranked_nodes
 
 numba = pytest.importorskip("numba")
-from psom import compiled  # after the importorskip: needs numba
+from psom import compiled  # noqa: E402 - after the importorskip: needs numba
 
 
 def agree(model, X, weights=None, rtol=1e-9, **options):

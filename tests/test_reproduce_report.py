@@ -14,7 +14,8 @@ def test_report_has_summary_tables_ratios_and_failures(tmp_path):
     runs = [Run(exps["fig-4.5"], res, 1.25), Run(exps["fig-4.6"], None, 0.1, "needs sklearn")]
     md, page = write_report(runs, tmp_path, command="psom reproduce --all")
     text = md.read_text()
-    assert "| fig-4.5 | 4.2 | 2 | 1 | 1.2 | ok |" in text or "| fig-4.5 | 4.2 | 2 | 1 | 1.3 | ok |" in text
+    assert ("| fig-4.5 | 4.2 | 2 | 1 | 1.2 | ok |" in text
+            or "| fig-4.5 | 4.2 | 2 | 1 | 1.3 | ok |" in text)
     assert "| row a | RMS | 2 | 1 | 0.5 | mm |" in text
     assert "failed: needs sklearn" in text and "- a note" in text
     assert "![fig-9.9](figures/fig-9.9.png)" in text

@@ -269,8 +269,8 @@ def test_goal_frames_are_checked_to_be_rigid(monkeypatch, compiled, ur5):
             robotics._rigid(frames, "T")
             assert len(robotics.ik(ur5[1], ur5[0], frames, refine=False)) == 3
         else:
-            for check in (lambda: robotics._rigid(frames, "T"),
-                          lambda: robotics.ik(ur5[1], ur5[0], frames)):
+            for check in (lambda T=frames: robotics._rigid(T, "T"),
+                          lambda T=frames: robotics.ik(ur5[1], ur5[0], T)):
                 with pytest.raises(error, match=r"T\[2\] is not|transform 2"):
                     check()
 

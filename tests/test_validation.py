@@ -417,7 +417,7 @@ def _cell(text: str) -> str:
 def render_table() -> str:
     """The bad-input table, its message column produced by running every case."""
     rows = ["| Input | Error | Message |", "| --- | --- | --- |"]
-    for label, call, error, _ in CASES:
+    for label, call, _, _ in CASES:
         try:
             call()
         except PSOMError as exc:

@@ -149,9 +149,10 @@ def completion_summary(result: Completion) -> Summary:
     from .search import Status
 
     if _lazy(result):
-        shape = tuple(result.x.shape)
+        lazy: Any = result.x  # a dask array (typed as the ndarray of a computed result)
+        shape = tuple(lazy.shape)
         return (f"Completion of {shape[0]} queries (lazy dask arrays; compute the fields "
-                "you need)", [("x", f"{shape}, chunks {getattr(result.x, 'chunksize')}")])
+                "you need)", [("x", f"{shape}, chunks {lazy.chunksize}")])
     if np.ndim(result.status) == 0:
         status = Status(int(result.status))
         head = (f"Completion of one query: {status.name.lower().replace('_', ' ')}, "

@@ -343,7 +343,7 @@ def adapt(model: PSOM, x: ArrayLike, metric: ArrayLike | None = None, *, rate: A
 
 
 def _adapt_locked(model: PSOM, x: Any, metric: Any, rate: Any, rule: str, progress: bool,
-                  options: dict) -> "Adaptation":
+                  options: dict) -> Adaptation:
     X, P, single = model._query(x, metric)
     B, d = X.shape
     R = _rates(rate, B, d)

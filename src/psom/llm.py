@@ -98,7 +98,7 @@ class LocalLinearMap:
             raise NonFiniteError(f"{name} holds NaN or infinity")
         return X
 
-    def fit(self, X: ArrayLike, Y: ArrayLike) -> "LocalLinearMap":
+    def fit(self, X: ArrayLike, Y: ArrayLike) -> LocalLinearMap:
         """Learn prototypes, outputs and Jacobians from inputs X (N, p) and targets Y (N, q)."""
         X = self._check(X, "X")
         Y = self._check(Y, "Y")

@@ -96,7 +96,7 @@ class LocalPSOM(PSOM):
                       ranges: ArrayLike, shape: Sequence[int], *,
                       subgrid: int | Sequence[int] = 3, selection: str = "auto",
                       spacing: str = "equidistant",
-                      names: Sequence[str] | None = None) -> "LocalPSOM":
+                      names: Sequence[str] | None = None) -> LocalPSOM:
         """Sample ``f`` on a grid (see [`psom.PSOM.from_function`][]) and wrap it as a Local-PSOM.
 
         Examples
@@ -164,7 +164,7 @@ class LocalPSOM(PSOM):
     # ------------------------------------------------------------------ evaluation
     # the window evaluator stands in for a ManifoldEvaluator wherever LocalPSOM evaluates
     def _evaluator(self,  # type: ignore[override]
-                   columns: Sequence[int] | np.ndarray) -> "_LocalEvaluator":
+                   columns: Sequence[int] | np.ndarray) -> _LocalEvaluator:
         key = tuple(int(c) for c in columns)
         ev = self._evaluators.get(key)
         if ev is None:

@@ -247,7 +247,7 @@ class PSOM:
     def _prepared(self) -> dict:
         return self._state.prepared
 
-    def _snapshot(self) -> "PSOM":
+    def _snapshot(self) -> PSOM:
         """A view of this model that keeps its current weights while the model's change.
 
         A completion runs on a snapshot, so every evaluator, start table and node ranking
@@ -269,7 +269,7 @@ class PSOM:
     @classmethod
     def from_function(cls, f: Callable[[np.ndarray], np.ndarray],
                       ranges: ArrayLike, shape: Sequence[int], *,
-                      spacing: str = "equidistant", names: Sequence[str] | None = None) -> "PSOM":
+                      spacing: str = "equidistant", names: Sequence[str] | None = None) -> PSOM:
         """Build a PSOM by active sampling of ``f`` on a parameter grid.
 
         Parameters
@@ -687,7 +687,7 @@ class PSOM:
         return prepared
 
     def mapping(self, inputs: Sequence[str], outputs: Sequence[str], *, strict: bool = False,
-                **options: Any) -> "PreparedMapping":
+                **options: Any) -> PreparedMapping:
         """A prepared mapping from values of ``inputs`` to ``outputs``: a [`psom.Mapping`][].
 
         It completes with the default metric on ``inputs``, the search options validated

@@ -105,7 +105,7 @@ class MetaPSOM:
     @classmethod
     def invest(cls, contexts: ArrayLike, tboxes: Sequence[TBox] | ArrayLike, *,
                shape: Sequence[int] | None = None,
-               nodes: str | Sequence[ArrayLike] | None = None) -> "MetaPSOM":
+               nodes: str | Sequence[ArrayLike] | None = None) -> MetaPSOM:
         """Investment phase: build the Meta-PSOM from prototype contexts and their T-Boxes.
 
         Parameters
@@ -271,7 +271,7 @@ class MetaPSOM:
         return {"n_context": self.n_context, "shape": list(self.shape)}, arrays
 
     @classmethod
-    def from_state(cls, state: dict[str, Any], arrays: dict[str, np.ndarray]) -> "MetaPSOM":
+    def from_state(cls, state: dict[str, Any], arrays: dict[str, np.ndarray]) -> MetaPSOM:
         """Rebuild from [`to_state`][psom.meta.MetaPSOM.to_state] output (validated like a fresh
         construction)."""
         W = np.asarray(arrays["weights"], dtype=float)

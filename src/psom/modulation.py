@@ -120,7 +120,7 @@ class WeightSchedule:
         self.factors = tuple(float(v) for v in f)
 
     @classmethod
-    def geometric(cls, stages: int = 8, ratio: float = 0.5) -> "WeightSchedule":
+    def geometric(cls, stages: int = 8, ratio: float = 0.5) -> WeightSchedule:
         """1, ratio, ratio^2, ... for ``stages - 1`` stages, then 0."""
         if int(stages) != stages or stages < 2:
             raise PSOMError(f"stages must be an integer >= 2, got {stages!r}")

@@ -97,7 +97,8 @@ def _label(ax: Axes, cols: list[int], names: Sequence[str] | None) -> None:
     ax.set_xlabel(labels[0])
     ax.set_ylabel(labels[1])
     if len(cols) == 3:
-        getattr(ax, "set_zlabel")(labels[2])
+        axes3d: Any = ax  # 3-D axes (Axes3D), typed as the Axes they extend
+        axes3d.set_zlabel(labels[2])
 
 
 def lattice(model: PSOM, components: Sequence[Component], ax: Axes | None = None, *,
@@ -164,7 +165,8 @@ def lattice(model: PSOM, components: Sequence[Component], ax: Axes | None = None
     if three_d:
         # mplot3d sorts artists by depth, which buries nodes under curves in front of
         # them: draw in zorder instead, so the nodes always lie on top
-        setattr(ax, "computed_zorder", False)
+        axes3d: Any = ax  # Axes3D, typed as the Axes it extends
+        axes3d.computed_zorder = False
     # in 3-D many curves overlap in projection: thinner and lighter, so the nodes and the
     # shape stay readable
     thin = {"lw": 0.5, "alpha": 0.6} if three_d else {"lw": 0.8}
@@ -232,8 +234,9 @@ def completions(result: Completion, components: Sequence[Component],
     -------
     Axes
         One scatter collection per status present, labelled "matched (n)" and so on,
-        then the truth segments (one collection) and the truth points; the legend lies outside the axes, to
-        the right, clear of the data (save with ``bbox_inches="tight"`` to keep it).
+        then the truth segments (one collection) and the truth points; the legend lies
+        outside the axes, to the right, clear of the data (save with
+        ``bbox_inches="tight"`` to keep it).
 
     Examples
     --------

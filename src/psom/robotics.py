@@ -464,7 +464,7 @@ class IKResult:
             self._completion = self._completion()
         return self._completion
 
-    def single(self) -> "IKResult":
+    def single(self) -> IKResult:
         fields = {name: getattr(self, name)[0] for name in ("q", "success", "position_error",
                                                             "orientation_error", "iterations")}
         completion = self.completion.single()

@@ -16,7 +16,8 @@ the metric, or of the components and the data together, changes no decision:
   scaling), and its floor a fraction of the largest diagonal entry
   (`DAMPING_FLOOR`); lambda itself is dimensionless;
 - the metric of each query is rescaled by a power of two (exact) before the search,
-  [`metric_scale`][psom.rules.metric_scale], so that the search sees the same numbers at any metric scale;
+  [`metric_scale`][psom.rules.metric_scale], so that the search sees the same numbers at
+  any metric scale;
 - step lengths are fractions of the node spans (``SearchOptions.xtol``).
 """
 

@@ -175,7 +175,7 @@ class SearchOptions:
         check_keywords(options, _OPTION_NAMES, caller)
         return cls(**options).validate()
 
-    def validate(self) -> "SearchOptions":
+    def validate(self) -> SearchOptions:
         """Check every field (raising `psom.errors.OptionError`) and return self, normalised."""
         self.hessian = check.choice(self.hessian, "hessian", ("gauss-newton", "full"))
         self.engine = check.choice(self.engine, "engine", ("auto", "numpy", "compiled"))
@@ -255,7 +255,7 @@ class Completion:
     def __len__(self) -> int:
         return 1 if np.ndim(self.cost) == 0 else len(self.cost)
 
-    def single(self) -> "Completion":
+    def single(self) -> Completion:
         """The same fields for a batch of one, without the batch axis."""
         fields = {f: getattr(self, f)[0] for f in self.field_names}
         fields["status"] = Status(int(fields["status"]))
@@ -271,24 +271,24 @@ class Completion:
         status = np.atleast_1d(self.status)
         return {st: int(np.count_nonzero(status == st)) for st in Status}
 
-    def __getitem__(self, index: Any) -> "Completion":
+    def __getitem__(self, index: Any) -> Completion:
         """Select queries: ``result[mask]`` or ``result[3:7]``."""
         return Completion(**{f: getattr(self, f)[index] for f in self.field_names},
                           names=self.names)
 
-    def assign(self, index: Any, other: "Completion") -> None:
+    def assign(self, index: Any, other: Completion) -> None:
         """Overwrite the queries ``index`` of this batch with ``other`` (in place)."""
         for f in self.field_names:
             getattr(self, f)[index] = getattr(other, f)
 
     @classmethod
-    def concatenate(cls, parts: "list[Completion]") -> "Completion":
+    def concatenate(cls, parts: list[Completion]) -> Completion:
         """Join batched results in order (the names of the first part)."""
         return cls(**{f: np.concatenate([getattr(p, f) for p in parts]) for f in cls.field_names},
                    names=parts[0].names if parts else None)
 
     @classmethod
-    def lowest_cost(cls, runs: "list[Completion]") -> "Completion":
+    def lowest_cost(cls, runs: list[Completion]) -> Completion:
         """Per query the run of lowest cost (the earlier run on ties): the best-of-runs merge
         of multi-start searches. ``iterations`` is that run's own count."""
         pick = np.argmin(np.stack([r.cost for r in runs]), axis=0)

@@ -37,7 +37,7 @@ from __future__ import annotations
 import re
 import warnings
 from collections.abc import Sequence
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -78,7 +78,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data  # noqa: E40
 __all__ = ["PSOMRegressor", "PSOMRegressorCV"]
 
 #: The ``nodes`` argument: "auto", a spacing name, or one array of node values per axis.
-NodesLike = Union[str, Sequence[ArrayLike]]
+NodesLike = str | Sequence[ArrayLike]
 _LAYOUTS = ("auto", "grid", "scattered", "self-organize")
 _EXTRAPOLATION = ("warn", "raise", "ignore")
 #: Above this many nodes a lattice is refused: PSOMs are for low-dimensional manifolds, and
@@ -525,7 +525,7 @@ class PSOMRegressor(_PSOMEstimator):
         self.random_state = random_state
 
     # ------------------------------------------------------------------ fitting
-    def fit(self, X: ArrayLike, y: ArrayLike) -> "PSOMRegressor":
+    def fit(self, X: ArrayLike, y: ArrayLike) -> PSOMRegressor:
         """Build the PSOM from training rows.
 
         Parameters
@@ -584,7 +584,7 @@ class PSOMRegressor(_PSOMEstimator):
                   for v, n in zip(values, shape)] if auto else self.nodes)
         return fit(X, data, shape, nodes, smoothing=self.smoothing, names=names)
 
-    def partial_fit(self, X: ArrayLike, y: ArrayLike) -> "PSOMRegressor":
+    def partial_fit(self, X: ArrayLike, y: ArrayLike) -> PSOMRegressor:
         """On-line adaptation (Eq. 4.14) to a batch of examples, applied in order.
 
         On the first call, the lattice (``grid_shape``, default ``n_nodes`` per feature)
@@ -744,7 +744,7 @@ class PSOMRegressorCV(_PSOMEstimator):
         self.n_jobs = n_jobs
         self.random_state = random_state
 
-    def fit(self, X: ArrayLike, y: ArrayLike) -> "PSOMRegressorCV":
+    def fit(self, X: ArrayLike, y: ArrayLike) -> PSOMRegressorCV:
         """Cross-validate every candidate, then refit the best on all rows.
 
         Parameters

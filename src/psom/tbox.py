@@ -113,7 +113,7 @@ class PSOMTBox:
 
     def fine_tune(self, x: ArrayLike, metric: ArrayLike | None = None, *, rate: ArrayLike,
                   rule: str = "walter", weights: ArrayLike | None = None,
-                  **options: Any) -> "Adaptation":
+                  **options: Any) -> Adaptation:
         """On-line fine-tuning of omega with further observations (Eq. 4.14), in place.
 
         After one-shot adaptation ([`psom.MetaPSOM.adapt`][psom.meta.MetaPSOM.adapt]) the T-PSOM
@@ -172,7 +172,7 @@ class PSOMTBox:
             x = X
         return self.psom.adapt(x, metric, rate=R * mask, rule=rule, **options)
 
-    def part(self, components: Sequence[int | str]) -> "PSOMTBox":
+    def part(self, components: Sequence[int | str]) -> PSOMTBox:
         """A T-Box over some components of the same PSOM (one factor of omega)."""
         return PSOMTBox(self.psom, components)
 

@@ -161,7 +161,7 @@ def format_result(exp: Experiment, result: Result, *, seconds: float | None = No
     body = [(r.label, r.quantity, format_value(r.book), format_value(r.measured), r.unit)
             for r in result.rows]
     widths = [max(len(str(c)) for c in col) for col in zip(header, *body)]
-    line = "  ".join("{:<%d}" % w for w in widths)
+    line = "  ".join(f"{{:<{w}}}" for w in widths)
     if seconds is None:
         out = [f"{exp.name}: {exp.title} (Sect. {exp.section})"]
     else:

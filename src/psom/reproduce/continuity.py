@@ -214,7 +214,7 @@ def fig_5_9(ctx: Context) -> Result:
             ax.plot([x1[i], W[i, 0]], [h, W[i, 1]], "-", color="C1", lw=0.5)
         ax.set_title(f"(a) inputs on x2 = {h:g} and their best matches")
         ax.set_aspect("equal")
-        for hh, (comp, best) in sweeps.items():
+        for hh, (_, best) in sweeps.items():
             ax2.plot(x1, best, "-", label=f"x2 = {hh:g}")
         ax2.set_xlabel("input x1")
         ax2.set_ylabel("s* (global best match)")
@@ -342,7 +342,7 @@ def fig_5_10(ctx: Context) -> Result:
             ax.plot(x1, model(s[:, None], [1])[:, 0], ".", ms=2, color="C3", label="x1 -> x2")
             ax.set_title(f"shift {shift:.2f}")
             ax.set_aspect("equal")
-        for shift, (model, responses) in curves.items():
+        for shift, (_, responses) in curves.items():
             axes[-1].plot(x1, responses["continuation (previous s* first)"], lw=0.8,
                           color=plt.cm.viridis(shift))
         axes[-1].set_xlabel("input x1")

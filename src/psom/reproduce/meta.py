@@ -367,13 +367,13 @@ def _monocular_setups(res: Result, ctx: Context,
             errors.append(_t_psom_errors(tbox.psom, X, U_seen, U_seen))
             targets["ux"].append(X[:, :2])
             targets["xu"].append(cam.project(X))
-        for j, (direction, what, _) in enumerate(directions):
+        for j, (direction, _, _) in enumerate(directions):
             delta = np.concatenate([e[j] for e in errors])
             target = np.concatenate(targets[direction])
             values.setdefault((direction, "mean"), []).append(
                 np.linalg.norm(delta, axis=1).mean())
             values.setdefault((direction, "NRMS"), []).append(nrms(target + delta, target))
-    for j, (direction, what, unit) in enumerate(directions):
+    for direction, what, unit in directions:
         for k, kind in enumerate(("mean", "NRMS")):
             ref = book[("meta", direction)][k]
             assert ref is not None  # the Meta-PSOM rows all have book values

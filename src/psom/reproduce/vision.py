@@ -83,7 +83,9 @@ def _cube_model(shape: tuple[int, ...], span_deg: float, z_range: tuple[float, f
         ranges.append(z_range)
         return PSOM.from_function(lambda p: cube.embedding(p)[:, 4:], ranges, shape,
                                   spacing=spacing)
-    f = lambda p: cube.embedding(np.c_[p, np.full(len(p), fixed_z)])[:, 4:]
+    def f(p: np.ndarray) -> np.ndarray:
+        return cube.embedding(np.c_[p, np.full(len(p), fixed_z)])[:, 4:]
+
     rot = PSOM.from_function(f, ranges, shape, spacing=spacing)
     W = rot.weights
     # Keep the 26-column layout with a constant depth column, so every model reads alike.

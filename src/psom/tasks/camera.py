@@ -222,7 +222,7 @@ class PinholeCamera:
     @classmethod
     def aimed(cls, position: ArrayLike, target: ArrayLike, *, focal: float = 1.0,
               center: ArrayLike = (0.0, 0.0), up: ArrayLike = (0.0, 0.0, 1.0),
-              roll: float = 0.0) -> "PinholeCamera":
+              roll: float = 0.0) -> PinholeCamera:
         """A camera at ``position``, its optical axis through ``target`` (see `look_at`)."""
         return cls(np.asarray(position, dtype=float), look_at(position, target, up, roll),
                    focal, np.asarray(center, dtype=float))
