@@ -3,7 +3,7 @@
 import numpy as np
 
 
-def arm(q):
-    """(N, 2) joint angles to (N, 2) tool positions."""
+def arm(q, second=0.8):
+    """(N, 2) joint angles to (N, 2) tool positions; ``second``: the second link's length."""
     a, b = q[:, 0], q[:, 0] + q[:, 1]
-    return np.c_[np.cos(a) + 0.8 * np.cos(b), np.sin(a) + 0.8 * np.sin(b)]
+    return np.c_[np.cos(a) + second * np.cos(b), np.sin(a) + second * np.sin(b)]

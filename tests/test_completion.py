@@ -14,14 +14,6 @@ def smooth_map(q):
                      np.exp(0.5 * q[:, 2]) + 0.1 * q[:, 0]], axis=1)
 
 
-@pytest.fixture(scope="module", params=["numpy", "compiled"])
-def engine(request):
-    """Both search engines; the compiled one needs the optional numba."""
-    if request.param == "compiled":
-        pytest.importorskip("numba")
-    return request.param
-
-
 @pytest.fixture(scope="module")
 def model():
     return PSOM.from_function(smooth_map, [(0, 1)] * 3, (5, 5, 5), spacing="chebyshev",

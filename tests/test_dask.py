@@ -6,16 +6,14 @@ dask = pytest.importorskip("dask")
 distributed = pytest.importorskip("distributed")
 
 import psom.dask  # noqa: E402
-from psom import PSOM, ShapeError  # noqa: E402
-from planar_arm import arm  # noqa: E402
+from psom import ShapeError  # noqa: E402
 
 FIELDS = ("x", "s", "w", "cost", "iterations", "converged", "extrapolated")
 
 
 @pytest.fixture(scope="module")
-def model():
-    return PSOM.from_function(arm, [(0.0, 1.5), (0.3, 2.0)], (4, 4), spacing="chebyshev",
-                              names=["q1", "q2", "x", "y"])
+def model(arm_model):
+    return arm_model
 
 
 @pytest.fixture(scope="module")

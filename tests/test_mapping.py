@@ -8,14 +8,9 @@ import pytest
 import psom
 from psom import CompletionError, ConvergenceWarning, Mapping, PSOM, Status
 from psom.errors import NameMismatchError
+from planar_arm import arm
 
 ENGINES = ["numpy"] + (["compiled"] if psom.search._compiled_module("auto") else [])
-
-
-def arm(q):
-    """A planar two-link arm: joint angles to the hand position."""
-    return np.stack([np.cos(q[:, 0]) + 0.8 * np.cos(q[:, 0] + q[:, 1]),
-                     np.sin(q[:, 0]) + 0.8 * np.sin(q[:, 0] + q[:, 1])], axis=1)
 
 
 @pytest.fixture

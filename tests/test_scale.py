@@ -5,14 +5,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from planar_arm import arm
 from psom import PSOM, Status
 
 ENGINES = ["numpy", "compiled"]
-
-
-def arm(q):
-    a, b = q[:, 0], q[:, 0] + q[:, 1]
-    return np.c_[np.cos(a) + 0.8 * np.cos(b), np.sin(a) + 0.8 * np.sin(b)]
 
 
 MODEL = PSOM.from_function(arm, [(0.0, 1.5), (0.3, 2.0)], (4, 4), spacing="chebyshev")

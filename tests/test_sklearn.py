@@ -22,6 +22,7 @@ from psom.errors import (CompletionError, ConvergenceWarning,  # noqa: E402
                          ExtrapolationWarning)
 from psom.sklearn import (AUTO_MAX_NODES_PER_AXIS, MIN_SKLEARN_VERSION,  # noqa: E402
                           PSOMRegressor, PSOMRegressorCV)
+import planar_arm  # noqa: E402
 
 _MANY_FEATURES = ("the check's data have 10 features: a lattice over them has more reference "
                   "vectors than the check's samples determine (or than MAX_NODES allows); a "
@@ -61,8 +62,7 @@ def test_sklearn_estimator_checks(estimator, check):
 
 
 def arm(q):
-    a, b = q[:, 0], q[:, 0] + q[:, 1]
-    return np.c_[np.cos(a) + 0.7 * np.cos(b), np.sin(a) + 0.7 * np.sin(b)]
+    return planar_arm.arm(q, second=0.7)
 
 
 RANGES = np.array([[0.2, 1.4], [0.4, 1.8]])

@@ -13,21 +13,8 @@ from planar_arm import arm
 ENGINES = ["numpy", "compiled"]
 
 
-@pytest.fixture(params=ENGINES)
-def engine(request):
-    if request.param == "compiled":
-        pytest.importorskip("numba")
-    return request.param
-
-
 def parabola(**kw):
     return PSOM.from_function(lambda q: q ** 2, [(0.0, 2.0)], [5], **kw)
-
-
-@pytest.fixture(scope="module")
-def arm_model():
-    return PSOM.from_function(arm, [(0.0, 1.5), (0.3, 2.0)], (4, 4), spacing="chebyshev",
-                              names=["q1", "q2", "x", "y"])
 
 
 def test_domain_defaults_to_the_node_box_and_from_function_uses_its_ranges():

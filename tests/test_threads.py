@@ -9,13 +9,6 @@ import pytest
 from psom import PSOM
 
 
-@pytest.fixture(params=["numpy", "compiled"])
-def engine(request):
-    if request.param == "compiled":
-        pytest.importorskip("numba")
-    return request.param
-
-
 def _model():
     return PSOM.from_function(lambda q: np.c_[np.sin(2 * q), q ** 2], [(0.0, 1.5)], [6])
 
