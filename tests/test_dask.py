@@ -101,6 +101,7 @@ def test_per_call_options_of_complete_pass_through(model, queries):
     assert_lazy_equal(lazy, ref)
 
 
+@pytest.mark.slow  # starts a local cluster of two worker processes: about 10 s
 def test_two_worker_processes_equal_in_process(model, queries):
     ref = model.complete(queries)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,

@@ -31,6 +31,7 @@ def _run(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, env=env, timeout=timeout, cwd=ROOT)
 
 
+@pytest.mark.slow  # all 40 reproductions, quick configurations: about 15 s
 def test_every_quick_reproduction_runs_with_deprecation_warnings_as_errors():
     done = _run("-m", "psom", "reproduce", "--all", "--quick", "--json", "--no-progress")
     assert done.returncode == 0, done.stderr[-3000:]

@@ -105,6 +105,7 @@ def test_refined_ik_is_exact_and_inside_the_limits(ur5):
             result.status, model.complete(X, bounds=robot.qlim.T, xtol=xtol).status)
 
 
+@pytest.mark.slow  # every goal form against the toolbox's own ik: about 25 s
 def test_single_target_forms(ur5):
     robot, model = ur5
     T, _ = targets(model, robot, 1, seed=3)

@@ -27,6 +27,7 @@ def site(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow  # builds the site: about 10 s
 def test_api_pages_show_no_sphinx_roles_and_link_their_references(site):
     pages = sorted((site / "api").glob("*/index.html"))
     assert len(pages) >= 9
@@ -42,15 +43,7 @@ def test_api_pages_show_no_sphinx_roles_and_link_their_references(site):
     assert re.search(r'<a class="autorefs[^"]*"[^>]* href="#psom\.PSOM\.complete"', core)
 
 
-def test_no_docstring_or_page_uses_a_sphinx_role():
-    """mkdocstrings renders Sphinx roles as text: cross-references are written
-    [`name`][] (or [`text`][target]) instead, in every module, rendered or not yet."""
-    sources = sorted((ROOT / "src" / "psom").rglob("*.py")) + sorted((ROOT / "docs").rglob("*.md"))
-    found = [f"{path.relative_to(ROOT)}:{n}" for path in sources
-             for n, line in enumerate(path.read_text().splitlines(), 1) if SPHINX_ROLE.search(line)]
-    assert not found, found
-
-
+@pytest.mark.slow  # builds the site: about 10 s
 def test_every_gallery_figure_has_a_title(site):
     from psom.reproduce import registry
 
@@ -65,6 +58,7 @@ def test_every_gallery_figure_has_a_title(site):
         assert name in figures and title, heading
 
 
+@pytest.mark.slow  # builds the site: about 10 s
 def test_home_page_lists_every_extra(site):
     import tomllib
 

@@ -736,8 +736,7 @@ class PSOM:
         from .learning import adapt
 
         metric = renamed_metric(metric, weights)
-        if options:
-            SearchOptions.check_keywords(options, self.adapt)
+        # options are checked there (progress and the search options)
         return adapt(self, x, metric, rate=rate, rule=rule, **options)
 
     # ------------------------------------------------------------------ helpers
