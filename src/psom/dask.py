@@ -210,4 +210,4 @@ def complete(model: Any, X: Any, metric: Any = None, *,
     return Completion(parts[0], parts[1], parts[2], parts[3][:, 0],
                       parts[4][:, 0].astype(np.int64), parts[5][:, 0].astype(bool),
                       parts[6][:, 0].astype(bool), parts[7][:, 0],
-                      parts[8][:, 0].astype(np.int8))
+                      parts[8][:, 0].astype(np.int8), names=model.names)

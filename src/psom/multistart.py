@@ -206,6 +206,7 @@ def solutions(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
     pick = np.argsort(dist, axis=1, kind="stable")[:, :S]  # (B, S)
     s0 = cand[pick].reshape(B * S, model.m)
     run = model._search(np.repeat(X, S, axis=0), np.repeat(P, S, axis=0), s0, opts, False)
+    run.names = model.names
     cost = run.cost.reshape(B, S)
     order = np.argsort(np.where(cost <= tol, cost, np.inf), axis=1, kind="stable")
     rows = np.arange(B)[:, None] * S + order  # flat run indices, best first

@@ -692,7 +692,7 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     if not _ik_compiled(kernels, plan, mapping, prepared, metric, goals, tol, steps, out):
         _rigid(T, "T")  # raises, naming the failing transform
         raise AssertionError("a goal frame the compiled check refused passed _rigid")
-    return _result(out, prepared, plan.template.size, refine, single)
+    return _result(out, prepared, plan.template.size, refine, single, mapping.model.names)
 
 
 def _ik_separately(plan: _Plan, mapping: Mapping, T: Any, refine: bool, tol: float,
@@ -712,10 +712,17 @@ def _ik_separately(plan: _Plan, mapping: Mapping, T: Any, refine: bool, tol: flo
     return result.single() if single else result
 
 
-def _result(out: np.ndarray, prepared: Any, n: int, refine: bool, single: bool) -> IKResult:
-    """The IKResult of `psom._robotics_compiled.ik`'s rows ``out`` (robot of n joints)."""
+def _result(out: np.ndarray, prepared: Any, n: int, refine: bool, single: bool,
+            names: tuple[str, ...] | None) -> IKResult:
+    """The IKResult of `psom._robotics_compiled.ik`'s rows ``out`` (robot of n joints);
+    ``names``: the model's component names, for its Completion."""
     W = prepared.width
-    made = functools.partial(prepared.completion, out[:, :W], single)
+
+    def made() -> Completion:  # built when first read
+        completion: Completion = prepared.completion(out[:, :W], single)
+        completion.names = names
+        return completion
+
     if single:  # the control loop's case: as few array operations as will do
         row = out[0]
         its, code = int(row[W - 5]), int(row[W - 1])
