@@ -235,5 +235,7 @@ def test_3d_lattice_draws_thin_curves_under_the_nodes():
     assert ax.computed_zorder is False          # zorder decides, not mplot3d's depth sort
     assert all(c.get_zorder() < nodes.get_zorder() for c in curves)
     assert all(c.get_linewidth() <= 0.5 and c.get_alpha() < 1 for c in curves)
+    bare = plot.lattice(model, ["a", "b", "y"], nodes=None)     # no nodes: no need to fade
+    assert all(c.get_linewidth() <= 0.5 and c.get_alpha() is None for c in bare.lines)
     flat = plot.lattice(saddle(), ["a", "c"])
     assert flat.lines[0].get_linewidth() == 0.8  # 2-D keeps the book's line weight

@@ -133,10 +133,10 @@ def lattice(model: PSOM, components: Sequence[Component], ax: Axes | None = None
     node_style : dict, optional
         Passed to ``ax.plot`` for the reference vectors (default: small black dots).
     **style
-        Passed to ``ax.plot`` for the grid curves (default: thin, colour "C0"; thinner
-        and half transparent on 3-D axes, where the reference vectors are drawn on top
-        of every curve); a ``label`` goes on the first curve only, so a legend lists the
-        grid once.
+        Passed to ``ax.plot`` for the grid curves (default: thin, colour "C0"; on 3-D
+        axes thinner, and lighter where the reference vectors are drawn, on top of every
+        curve); a ``label`` goes on the first curve only, so a legend lists the grid
+        once.
 
     Returns
     -------
@@ -167,9 +167,10 @@ def lattice(model: PSOM, components: Sequence[Component], ax: Axes | None = None
         # them: draw in zorder instead, so the nodes always lie on top
         axes3d: Any = ax  # Axes3D, typed as the Axes it extends
         axes3d.computed_zorder = False
-    # in 3-D many curves overlap in projection: thinner and lighter, so the nodes and the
-    # shape stay readable
-    thin = {"lw": 0.5, "alpha": 0.6} if three_d else {"lw": 0.8}
+    # in 3-D many curves overlap in projection: thinner, and lighter under the nodes, so
+    # the nodes and the shape stay readable
+    thin = {"lw": 0.8} if not three_d else {"lw": 0.5} if nodes is None else \
+        {"lw": 0.5, "alpha": 0.6}
     style = {"color": "C0", "zorder": 1, **thin, **style}
     label = style.pop("label", None)
     lower = np.array([a[0] for a in model.nodes])
