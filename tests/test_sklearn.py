@@ -342,14 +342,18 @@ def test_scikit_learn_floor_matches_pyproject_and_is_checked():
 def test_api_page_examples_run_and_do_what_they_say():
     page = (Path(__file__).parents[1] / "docs" / "api" / "sklearn.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", page, flags=re.S)
-    assert len(blocks) == 2
+    assert len(blocks) == 3
     ns: dict = {}
-    for code in blocks:
+    for code in blocks[:2]:
         exec(compile(code, "sklearn.md", "exec"), ns)
     search, x = ns["search"], ns["x"]
     assert all(np.all(np.isfinite(search.cv_results_[f"split{i}_test_score"])) for i in range(5))
     assert x[0, 1] == pytest.approx(0.5)
     assert np.sin(2.0 * x[0, 0]) * np.cos(x[0, 1]) == pytest.approx(0.4, abs=0.01)
+    pytest.importorskip("pandas")   # the third: names from DataFrames
+    exec(compile(blocks[2], "sklearn.md", "exec"), ns)
+    assert list(ns["named"].get_feature_names_out()) == ["w", "zeta"]
+    np.testing.assert_allclose(ns["w_zeta"], ns["y"].iloc[:3].to_numpy(), atol=1e-9)
 
 
 def _named_frame():
