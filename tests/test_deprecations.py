@@ -13,7 +13,6 @@ import json
 import os
 import subprocess
 import sys
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -50,15 +49,13 @@ def test_the_cli_and_import_raise_no_deprecation_warning():
 
 
 def test_the_suite_turns_psom_s_own_deprecation_warnings_into_errors():
-    """The filter of pyproject.toml: a deprecated call made from a psom module fails the
-    test that ran it, while a test calling deprecated API on purpose only sees a warning."""
+    """pyproject's filter is active in every test: a deprecated call made from a psom
+    module fails the test that ran it, while a test calling deprecated API on purpose only
+    sees a warning."""
     model = psom.PSOM([[0.0, 0.0], [1.0, 1.0]])
     with pytest.warns(DeprecationWarning):
         model.complete([np.nan, 0.5], weights=[0.0, 1.0])  # from this test: a warning
     code = compile("model.complete([float('nan'), 0.5], weights=[0.0, 1.0])",
                    "<psom code>", "exec")
-    with warnings.catch_warnings():
-        # the filter pyproject installs, applied to code whose module is psom's
-        warnings.filterwarnings("error", category=DeprecationWarning, module="psom")
-        with pytest.raises(DeprecationWarning):
-            exec(code, {"__name__": "psom.example", "model": model})
+    with pytest.raises(DeprecationWarning, match="use metric="):
+        exec(code, {"__name__": "psom.example", "model": model})  # as if from psom: an error
