@@ -1,8 +1,8 @@
 """Every default the docs quote is the code's default.
 
-The pages and the README quote defaults in three forms, each parsed here from the text:
-"`name` (..., default 0.1)", "`tol` (1e-9 m and rad by default)" and "`refine=True`
-(the default)". Each quoted value is compared with the default of that parameter in the
+The pages and the README quote defaults in these forms, each parsed here from the text:
+"`name` (..., default 0.1)", "`tol` (1e-9 m and rad by default)", "`refine=True`
+(the default)" and "**`workers=`** (...): ... the default `-1`". Each quoted value is compared with the default of that parameter in the
 code: the `SearchOptions` fields and the parameters of every public function and class.
 Where a parameter has different defaults in different places, the sentence must say
 which (a link such as [`SearchOptions`][psom.SearchOptions], or a page about one module).
@@ -20,7 +20,7 @@ import pytest
 import psom
 
 ROOT = Path(__file__).resolve().parents[1]
-PAGES = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
+PAGES = sorted((ROOT / "docs").rglob("*.md")) + [ROOT / "README.md"]
 
 VALUE = r"`?(?P<value>-?[0-9][0-9.e+-]*|True|False|None|\"[^\"]*\"|'[^']*')`?"
 PATTERNS = [
@@ -31,8 +31,9 @@ PATTERNS = [
     re.compile(r"`(?P<name>\w+)=`(?P<context>(?:(?!`\w+=`)[^\n]){0,300}?)\bthe default " + VALUE),
     # `name` (1e-9 m and rad by default)
     re.compile(r"`(?P<name>\w+)`\s*\((?P<context>)" + VALUE + r"[^)]*\bby default\)"),
-    # `name=True` (the default)
-    re.compile(r"`(?P<name>\w+)=" + VALUE.strip("`?") + r"`\s*\((?P<context>)the default\)"),
+    # `name=True` (the default)  /  `name="auto"` (the default of [`PSOMRegressor`][...])
+    re.compile(r"`(?P<name>\w+)=" + VALUE.strip("`?")
+               + r"`\s*\((?P<context>)the default(?: of [^)]*)?\)"),
 ]
 # pages about one module: their unqualified parameters are that module's
 PAGE_MODULES = {"robotics.md": "psom.robotics", "parallelism.md": None}
