@@ -2,8 +2,9 @@
 
 The pages and the README quote defaults in these forms, each parsed here from the text:
 "`name` (..., default 0.1)", "`tol` (1e-9 m and rad by default)", "`refine=True`
-(the default)" and "**`workers=`** (...): ... the default `-1`". Each quoted value is compared with the default of that parameter in the
-code: the `SearchOptions` fields and the parameters of every public function and class.
+(the default)" and "**`workers=`** (...): ... the default `-1`". Each quoted value is
+compared with the default of that parameter in the code: the `SearchOptions` fields and
+the parameters of every public function and class.
 Where a parameter has different defaults in different places, the sentence must say
 which (a link such as [`SearchOptions`][psom.SearchOptions], or a page about one module).
 """

@@ -51,6 +51,10 @@ def test_all_lists_every_public_name_and_each_resolves():
         assert getattr(psom, name) is not None
 
 
+def test_every_error_and_warning_type_is_at_the_top_level():
+    assert set(psom.errors.__all__) <= set(psom.__all__)
+
+
 @pytest.mark.parametrize("name", sorted(PUBLIC_SUBMODULES))
 def test_public_submodules_import_by_name_and_as_attributes(name):
     optional = {"plot": "matplotlib", "sklearn": "sklearn", "dask": "dask",

@@ -8,9 +8,10 @@ subset of known components (Walter & Ritter; J. Walter, *Rapid Learning in Robot
 from . import nodes
 from .basis import LagrangeBasis, lagrange_basis
 from ._validation import memory_limit, set_memory_limit
-from .errors import (CompletionError, ConvergenceWarning, DTypeError, MetricError,
-                     ModelFileError, ModelTypeError, NameMismatchError, NodeSetError,
-                     NonFiniteError, OptionError, PSOMError, ResourceError, ShapeError)
+from .errors import (CompletionError, ConvergenceWarning, DTypeError, ExtrapolationWarning,
+                     MetricError, ModelFileError, ModelTypeError, NameMismatchError,
+                     NodeSetError, NonFiniteError, OptionError, PSOMError, ResourceError,
+                     ShapeError)
 from .manifold import PSOM
 from .local import LocalPSOM
 from .mapping import Mapping
@@ -43,7 +44,8 @@ __all__ = [
     "lagrange_basis", "nodes",
     "PSOMError", "ShapeError", "NonFiniteError", "NodeSetError", "MetricError",
     "NameMismatchError", "ModelFileError", "DTypeError", "OptionError", "ResourceError",
-    "ModelTypeError", "CompletionError", "ConvergenceWarning", "set_memory_limit",
+    "ModelTypeError", "CompletionError", "ConvergenceWarning", "ExtrapolationWarning",
+    "set_memory_limit",
     "memory_limit",
     "load", "save",
     "self_organize", "SelfOrganized", "adapt", "Adaptation", "fit", "LocalLinearMap",
