@@ -17,6 +17,8 @@ import os
 import sys
 import tempfile
 import traceback
+import tracemalloc
+import warnings
 from collections import Counter
 from pathlib import Path
 
@@ -24,8 +26,11 @@ import numpy as np
 import pytest
 
 import psom
-from psom import PSOM, LocalPSOM, PSOMError, SearchOptions
+from psom import (PSOM, CompletionError, ConvergenceWarning, LocalPSOM, NameMismatchError,
+                  NodeSetError, NonFiniteError, OptionError, PSOMError, ResourceError,
+                  SearchOptions, ShapeError, Status)
 from psom.meta import MetaPSOM
+from psom.tbox import FunctionTBox
 
 PACKAGE = str(Path(psom.__file__).resolve().parent)
 NAN, INF = np.nan, np.inf
@@ -255,3 +260,298 @@ if __name__ == "__main__":
     for verdict, label, detail in notable:
         print(f"  {verdict:6} {label}: {detail}")
     sys.exit(0 if not notable else 1)
+
+
+# ====================================================================== audit, round two
+# Issue 22: silently wrong results, misleading fates, resource guards, one bounds parser,
+# raw errors, silent coercions and numeric limits. Each test fails on the code before it.
+
+
+def _roundtrip(model, tmp_path, name="m.npz"):
+    return psom.load(psom.save(model, tmp_path / name))
+
+
+# ---------------------------------------------------------------- silently wrong results
+def test_adapt_on_a_local_psom_adapts_its_windows():
+    """A Local-PSOM is adapted through its own windows (the local manifold's gradient
+    with respect to the window's nodes), not as one high-degree polynomial."""
+    L = LocalPSOM.from_function(lambda q: np.sin(3 * q), [(-1, 1)], [11], subgrid=3)
+    q = np.random.default_rng(0).uniform(-1, 1, 100)
+    grid = np.linspace(-1, 1, 201)[:, None]
+    before = np.abs(L(grid)[:, 1] - np.sin(3 * grid[:, 0]))
+    res = psom.adapt(L, np.c_[q, np.sin(3 * q)], [1.0, 0.0], rate=0.3)
+    after = np.abs(L(grid)[:, 1] - np.sin(3 * grid[:, 0]))
+    assert before.max() < 0.02 and after.max() < 0.02    # was 6.6e11
+    assert np.sqrt(np.mean(after ** 2)) < np.sqrt(np.mean(before ** 2))
+    assert np.all(res.error_after <= res.error + 1e-12)
+    # and it learns the outputs from scratch, window by window
+    blank = LocalPSOM.from_function(lambda q: 0 * q, [(-1, 1)], [11], subgrid=3)
+    q = np.random.default_rng(1).uniform(-1, 1, 2000)
+    psom.adapt(blank, np.c_[q, np.sin(3 * q)], [1.0, 0.0], rate=0.3)
+    assert np.abs(blank(grid)[:, 1] - np.sin(3 * grid[:, 0])).max() < 0.03
+    # one sample moves only the nodes of its window (3 of 11), by the window basis
+    L2 = LocalPSOM.from_function(lambda q: np.sin(3 * q), [(-1, 1)], [11], subgrid=3)
+    W0 = L2.weights.copy()
+    psom.adapt(L2, [[-0.75, 0.0]], [1.0, 0.0], rate=1.0)
+    res2 = psom.adapt(L2, [[-0.75, 0.0]], [1.0, 0.0], rate=1.0)
+    changed = np.flatnonzero(np.any(L2.weights != W0, axis=1))
+    assert changed.tolist() == [0, 1, 2]                # nearest node -0.8: window 0..2
+    # the error after the step is the adapted model's own error at s*
+    assert np.isclose(res2.error_after[0], abs(float(L2(res2.s[0], [1])[0])), atol=1e-12)
+
+
+def test_redundant_query_keeps_the_free_parameter_where_the_search_started():
+    """Book Sect. 6.2: components independent of a parameter leave it free; every engine
+    and batching ends MATCHED with it at its start."""
+    def f(q):
+        return np.c_[np.cos(q[:, 0]) + q[:, 1], np.sin(q[:, 0]) * q[:, 1]]
+
+    model = PSOM.from_function(lambda q: np.c_[f(q), 0 * q[:, 2]], [(0, 1), (0.5, 1.5), (0, 1)],
+                               [4, 4, 4])
+    q = np.random.default_rng(3).uniform([0, 0.5, 0], [1, 1.5, 1], (300, 3))
+    X = np.full((300, 6), NAN)
+    X[:, 3:5] = f(q)
+    s0 = np.c_[q[:, :2], np.linspace(0.1, 0.9, 300)]
+    for engine in ("numpy", "compiled"):
+        for rows in (slice(0, 1), slice(0, 40), slice(0, 300)):
+            r = model.complete(X[rows], s0=s0[rows], engine=engine)
+            assert np.all(r.status == Status.MATCHED), (engine, rows, r.status_counts())
+            assert np.allclose(r.s[:, 2], s0[rows, 2], atol=1e-6), engine
+
+
+def test_restarts_report_the_status_of_the_kept_run():
+    model = PSOM.from_function(lambda q: np.c_[np.sin(3 * q[:, 0]) * q[:, 1], np.cos(2 * q[:, 1])],
+                               [(0, 1), (0, 1)], [5, 5])
+    q = np.random.default_rng(1).uniform(0, 1, (200, 2))
+    X = np.c_[np.full((200, 2), NAN), model(q)[:, 2:] + 0.003]  # near, not on, the manifold
+    r = model.complete(X, restarts=2)
+    assert np.any(r.status == Status.MATCHED)
+    assert np.all((r.status == Status.NOT_CONVERGED) == ~r.converged | ~np.isfinite(r.cost))
+    assert np.all(r.converged[r.status == Status.MATCHED])
+
+
+def test_pandas_frames_and_series_are_read_by_column_name():
+    pd = pytest.importorskip("pandas")
+    model = PSOM.from_function(lambda q: np.c_[q[:, 0] + 2 * q[:, 1], q[:, 0] * q[:, 1]],
+                               [(0, 1), (0, 1)], [4, 4], names=["a", "b", "y", "z"])
+    X = np.array([[NAN, NAN, 1.5, 0.25], [NAN, NAN, 1.0, 0.1]])
+    frame = pd.DataFrame(X, columns=["a", "b", "y", "z"])
+    plain = model.complete(X)
+    reordered = model.complete(frame[["z", "y", "b", "a"]])
+    assert np.allclose(reordered.x, plain.x) and np.array_equal(reordered.status, plain.status)
+    series = pd.Series({"z": 0.25, "y": 1.5})      # missing components are unknown
+    assert np.allclose(model.complete(series).x, plain.x[0])
+    with pytest.raises(NameMismatchError, match="'zz'"):
+        model.complete(frame.rename(columns={"z": "zz"}))
+    with pytest.raises(NameMismatchError, match="'zz'"):
+        model.complete(pd.Series({"zz": 1.0, "y": 1.0}))
+    # a frame without names (default integer columns) is read by position
+    assert np.allclose(model.complete(pd.DataFrame(X)).x, plain.x)
+    unnamed = PSOM(model.weights, model.nodes)
+    assert np.allclose(unnamed.complete(pd.DataFrame(X)).x, plain.x)
+    with pytest.raises(NameMismatchError, match="no component names"):
+        unnamed.complete(frame)
+    with pytest.raises(NameMismatchError):
+        unnamed.complete(pd.DataFrame(X, columns=[3, 2, 1, 0]))
+
+
+def test_meta_psom_adapt_warns_or_raises_unless_matched():
+    c = np.linspace(0.0, 2.0, 5)[:, None]
+    meta = MetaPSOM.invest(c, np.hstack([c, c ** 2]))
+    line = FunctionTBox(lambda x, w: w[0] * x + w[1], [0.0, 0.0])
+    with pytest.warns(ConvergenceWarning, match="NEAREST|EXTRAPOLATED"):
+        result = meta.adapt(line, [50.0])
+    assert result.status != Status.MATCHED
+    line.set_omega([0.0, 0.0])
+    with pytest.raises(CompletionError, match="context"):
+        meta.adapt(line, [50.0], strict=True)
+    assert np.array_equal(line.omega, [0.0, 0.0])   # nothing installed
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert meta.adapt(line, [0.7], strict=True).status == Status.MATCHED
+
+
+def test_save_load_round_trips_names_metadata_and_options(tmp_path):
+    meta_data = {"unit": "mm", "n": 3, "x": 1.5, "ok": True, "none": None,
+                 "list": [1, "a", [2.0]], "nested": {"k": [1, 2]}}
+    model = PSOM.from_function(lambda q: q ** 2, [(0, 2)], [5], names=["q", "y"])
+    model.metadata = meta_data
+    back = _roundtrip(model, tmp_path)
+    assert back.names == model.names and back.metadata == meta_data
+    assert type(back.metadata["n"]) is int and type(back.metadata["list"]) is list
+    local = LocalPSOM(model.weights, model.nodes, subgrid=2, names=["q", "y"], domain=[[0, 2]])
+    local.metadata = {"a": 1}
+    back = _roundtrip(local, tmp_path, "l.npz")
+    assert (back.subgrid, back.selection, back.names, back.metadata) == \
+        ((2,), "shift", ("q", "y"), {"a": 1})
+    assert np.array_equal(back.domain, local.domain)
+    inner = PSOM(np.arange(9.0).reshape(3, 3), names=["c", "o1", "o2"])
+    inner.metadata = {"made": "here"}
+    back = _roundtrip(MetaPSOM(inner, 1), tmp_path, "meta.npz")
+    assert back.psom.names == ("c", "o1", "o2") and back.psom.metadata == {"made": "here"}
+    # what JSON cannot hold equal is refused when saving, not lost or failing on load
+    for bad in ([1, 2], "text", {1: "int key"}, {"t": (1, 2)}, {"f": float("nan")},
+                {"o": object()}):
+        model.metadata = bad
+        with pytest.raises(OptionError, match="metadata"):
+            psom.save(model, tmp_path / "bad.npz")
+    assert not (tmp_path / "bad.npz").exists()
+
+
+# ---------------------------------------------------------------- misleading fates
+def test_nearest_is_retried_from_the_next_ranked_starts():
+    curve = PSOM([[0.0, 0.0], [2.0, 1.0], [1.0, 2.0], [3.0, 3.0]])  # Fig. 6.1's S-curve
+    trapped = curve.complete([0.7, NAN], retries=0)
+    assert trapped.status == Status.NEAREST and trapped.starts == 1
+    r = curve.complete([0.7, NAN])
+    assert r.status == Status.MATCHED and 1 < r.starts <= 1 + SearchOptions().retries
+    off = curve.complete([10.0, NAN])                  # unreachable: every start tried
+    assert off.status == Status.NEAREST and off.starts == 1 + SearchOptions().retries
+    batch = curve.complete([[0.7, NAN], [1.5, NAN], [10.0, NAN]])
+    assert batch.starts[1] == 1                         # matched queries are not retried
+    assert np.array_equal(batch.status, [Status.MATCHED, Status.MATCHED, Status.NEAREST])
+    with pytest.raises(OptionError, match="retries"):
+        curve.complete([0.7, NAN], retries=-1)
+
+
+def test_solutions_count_by_the_rule_of_complete():
+    model = PSOM.from_function(lambda q: np.c_[np.sin(3 * q[:, 0]) * q[:, 1], np.cos(2 * q[:, 1])],
+                               [(0, 1), (0, 1)], [5, 5])
+    q = np.random.default_rng(2).uniform(0, 1, (40, 2))
+    X = np.c_[np.full((40, 2), NAN), model(q)[:, 2:] + 0.002]
+    matched = model.complete(X).status == Status.MATCHED
+    found = model.solutions(X)
+    assert matched.any()
+    for b in np.flatnonzero(matched):
+        assert len(found[b]) >= 1
+    for sols in found:
+        assert np.all(np.isin(sols.status, [Status.MATCHED, Status.EXTRAPOLATED]))
+
+
+def test_local_psom_w_is_the_manifold_at_s():
+    L = LocalPSOM.from_function(lambda q: np.c_[np.sin(2 * q[:, 0]) * np.cos(q[:, 1])],
+                                [(0, 3), (0, 3)], [9, 9], subgrid=3)
+    q = np.random.default_rng(4).uniform(0, 3, (800, 2))
+    X = np.c_[np.full((800, 2), NAN), L(q)[:, 2:] + np.array([0.0])]
+    X[:, 0] = q[:, 0]
+    for engine in ("numpy", "compiled"):
+        r = L.complete(X, engine=engine)
+        assert np.allclose(r.w, L(r.s), rtol=0, atol=1e-12), engine
+
+
+# ---------------------------------------------------------------- resource guards
+def test_workers_are_bounded_by_the_cores_and_the_batch():
+    import time
+    X = np.c_[np.full(64, NAN), np.linspace(0.0, 4.0, 64)]
+    start = time.perf_counter()
+    r = MODEL.complete(X, workers=10 ** 6, chunk_size=2)
+    assert time.perf_counter() - start < 5.0
+    assert np.allclose(r.x, MODEL.complete(X, workers=1).x)
+    from psom.search import worker_count
+    assert worker_count(10 ** 6) <= (os.cpu_count() or 1)
+    assert worker_count(10 ** 6, batch=6) <= 3
+
+
+def test_restarts_are_bounded_by_the_lattice():
+    import time
+    model = PSOM.from_function(lambda q: np.c_[np.sin(3 * q[:, 0]) * q[:, 1]], [(0, 1), (0, 1)],
+                               [80, 80])                  # 0.15 MB of reference vectors
+    tracemalloc.start()
+    start = time.perf_counter()
+    try:
+        r = model.complete([NAN, NAN, 5.0], restarts=10 ** 6)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert time.perf_counter() - start < 30.0 and peak < 2 ** 28
+    # each distinct start at most once: the shifted and plain nodes, at most 2N
+    assert 1 < r.starts <= 2 * 80 * 80
+
+
+def test_self_organize_refuses_schedules_beyond_the_memory_limit():
+    with pytest.raises(ResourceError, match="steps"):
+        psom.self_organize(X2, (4,), method="online", steps=10 ** 10)
+    with pytest.raises(ResourceError, match="steps"):
+        psom.self_organize(X2, (4,), steps=10 ** 10)
+
+
+# ---------------------------------------------------------------- one bounds parser
+def test_bounds_are_parsed_alike_everywhere():
+    def fresh():
+        return PSOM.from_function(lambda q: q ** 2, [(0, 2)], [5], names=["q", "y"])
+
+    for bounds in ([[0.0, 2.0]], {"q": (0.0, 2.0)}, np.array([[0.0, 2.0]])):
+        psom.adapt(fresh(), [[1.0, 1.0]], rate=0.5, bounds=bounds)
+        assert len(MODEL.solutions([NAN, 1.0], bounds=bounds)) == 1
+        assert MODEL.complete([NAN, 1.0], bounds=bounds).status == Status.MATCHED
+    two = PSOM.from_function(lambda q: q[:, :1] * q[:, 1:], [(0, 2), (0, 2)], [3, 3],
+                             names=["a", "b", "y"])
+    for call in (lambda b: two.complete([NAN, NAN, 1.0], bounds=b),
+                 lambda b: two.solutions([NAN, NAN, 1.0], bounds=b),
+                 lambda b: psom.adapt(two, [[1.0, 1.0, 1.0]], rate=0.5, bounds=b),
+                 lambda b: two.search_box(SearchOptions(bounds=b).validate())):
+        with pytest.raises(ShapeError, match="bounds"):
+            call([[0.0, 1.0]])                        # (1, 2) for 2 axes: not broadcast
+    pytest.importorskip("dask.array")
+    r = _dask(X=np.array([[NAN, 1.0]]), bounds={"q": (0.0, 2.0)})
+    assert r.status.compute()[0] == Status.MATCHED
+    with pytest.raises(ShapeError, match="bounds"):
+        _dask(model=two, X=np.array([[NAN, NAN, 1.0]]), bounds=[[0.0, 1.0]])
+
+
+# ---------------------------------------------------------------- raw errors
+def test_raw_errors_are_typed():
+    with pytest.raises(ShapeError, match="x"):
+        MODEL.complete({"q": [1.0, 2.0], "y": [1.0, 2.0, 3.0]})
+    for engine in ("numpy", "compiled"):
+        with pytest.raises(OptionError, match="max_iter"):
+            MODEL.complete(QUERY, max_iter=2 ** 64, engine=engine)
+    for bad in ("a", -1, NAN, INF, True):
+        with pytest.raises(OptionError, match="merge_tol"):
+            MODEL.solutions(QUERY, merge_tol=bad)
+
+
+def test_cli_refuses_a_negative_seed(capsys):
+    from psom.cli import main
+    with pytest.raises(SystemExit) as info:
+        main(["reproduce", "fig-4.8", "--seed", "-1"])
+    assert info.value.code == 2
+    assert "--seed" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- silent coercions
+def test_silent_coercions_are_refused():
+    model = PSOM(np.zeros((3, 2)))
+    for bad in (True, np.bool_(True)):
+        with pytest.raises(OptionError, match="rate"):
+            psom.adapt(model, [[0.5, 0.0]], rate=bad)
+    with pytest.raises(OptionError, match="progress"):
+        psom.adapt(model, [[0.5, 0.0]], rate=0.5, progress="yes")
+
+
+def test_robot_options_are_not_coerced():
+    rtb = pytest.importorskip("roboticstoolbox")
+    from psom import robotics
+    robot = rtb.models.DH.Planar2()
+    for bad in (2.7, "3", True):
+        with pytest.raises((OptionError, ShapeError), match="shape"):
+            robotics.from_robot(robot, bad, outputs="position")
+    model = robotics.from_robot(robot, 3, outputs="position")
+    with pytest.raises(OptionError, match="refine"):
+        robotics.ik(model, robot, np.eye(4), refine="no")
+
+
+# ---------------------------------------------------------------- numeric limits
+def test_unrepresentable_numbers_are_refused_with_the_reason():
+    with pytest.raises(NonFiniteError, match="span"):
+        PSOM([[0.0, 0.0], [1.0, 1e155]])
+    with pytest.raises(NonFiniteError, match="span"):
+        PSOM([[0.0, 0.0], [1.0, 1e-156]])
+    with pytest.raises(NodeSetError, match="node axis 0"):
+        PSOM(np.zeros((3, 2)), [[0.0, 5e-324, 1.0]])
+    far = PSOM.from_function(lambda q: q[:, :1] * q[:, 1:], [(0, 1), (0, 1)], [4, 4])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(NonFiniteError, match="not finite"):
+            far([1e200, 1e200])
+        assert np.all(np.isfinite(far([1e3, 1e3])))

@@ -4,7 +4,7 @@ import pytest
 from psom import PSOM
 from psom.errors import PSOMError
 from psom.multistart import _restart_sequence
-from psom.search import SearchOptions
+from psom.search import SearchOptions, Status
 
 # Fig. 5.10 / 6.1: the middle reference vectors of a straight 4-node line shifted in
 # opposite directions past the vertical tangent -> an S-curve with three branches.
@@ -19,7 +19,7 @@ def _queries(x1):
 def test_single_start_is_trapped_and_multistart_completes_every_input(border_shift):
     curve = PSOM(S_CURVE)
     X = _queries(np.linspace(0.0, 3.0, 31))
-    single = curve.complete(X, border_shift=border_shift)
+    single = curve.complete(X, border_shift=border_shift, retries=0)  # one start each
     assert np.sum(single.cost > 1e-4) >= 6  # trapped near the turning points
     multi = curve.complete(X, restarts=3, border_shift=border_shift)
     assert multi.converged.all()
@@ -58,7 +58,8 @@ def test_warm_start_is_tried_first():
 def test_no_satisfying_solution_returns_best_unconverged():
     curve = PSOM(S_CURVE)
     r = curve.complete([10.0, 1.0], metric=[1.0, 1.0], restarts=3, margin=0.0)
-    assert not r.converged
+    # converged is the kept search's own flag (issue 22): the fate is in the status
+    assert r.status == Status.NEAREST and r.starts == 4
     assert r.cost > 1.0
 
 

@@ -98,7 +98,7 @@ def test_bounds_as_array_and_by_name(arm_model, engine):
 
 def test_status_survives_restarts_and_matches_the_unrestarted_rule():
     curve = PSOM([[0.0, 0.0], [2.0, 1.0], [1.0, 2.0], [3.0, 3.0]])
-    trapped = curve.complete([0.7, np.nan])
+    trapped = curve.complete([0.7, np.nan], retries=0)  # from the nearest node alone
     assert trapped.status == Status.NEAREST
     assert curve.complete([0.7, np.nan], restarts=3).status == Status.MATCHED
 

@@ -54,9 +54,9 @@ def _adapt_while_answering(model, engine, answer):
     return states, answers
 
 
-def _answers_of(model, states, X, engine):
+def _answers_of(model, states, X, engine, **options):
     """s* of the queries X on a fresh model with each of the weight sets."""
-    return [PSOM(W, model.nodes, domain=model.domain).complete(X, engine=engine).s
+    return [PSOM(W, model.nodes, domain=model.domain).complete(X, engine=engine, **options).s
             for W in states]
 
 
@@ -110,7 +110,9 @@ def test_a_mapping_used_during_adaptation_answers_with_one_set_of_weights(engine
     values = _queries()[:, 1:]
     states, answers = _adapt_while_answering(
         model, engine, lambda: inverse(values, full_output=True)[1].s)
-    expected = _answers_of(model, states, np.c_[np.full(len(values), np.nan), values], engine)
+    # a prepared mapping does not retry NEAREST queries (SearchOptions.retries)
+    expected = _answers_of(model, states, np.c_[np.full(len(values), np.nan), values], engine,
+                           retries=0)
     for s in answers:
         assert any(np.array_equal(s, e) for e in expected)
     np.testing.assert_array_equal(inverse(values, full_output=True)[1].s, expected[-1])

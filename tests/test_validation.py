@@ -21,10 +21,11 @@ import numpy as np
 import pytest
 
 import psom
-from psom import (PSOM, DTypeError, LocalPSOM, MetricError, ModelFileError, ModelTypeError,
-                  NameMismatchError, NodeSetError, OptionError, PSOMError, ResourceError,
-                  SearchOptions, ShapeError)
+from psom import (PSOM, CompletionError, DTypeError, LocalPSOM, MetricError, ModelFileError,
+                  ModelTypeError, NameMismatchError, NodeSetError, NonFiniteError, OptionError,
+                  PSOMError, ResourceError, SearchOptions, ShapeError)
 from psom.meta import MetaPSOM
+from psom.tbox import FunctionTBox
 from test_persistence import archive, members
 
 DOCS_PAGE = Path(__file__).resolve().parents[1] / "docs" / "bad-input.md"
@@ -32,6 +33,8 @@ NAN = np.nan
 
 M = PSOM.from_function(lambda q: q ** 2, [(0, 2)], [5], names=["q", "y"])
 META = MetaPSOM.invest([[0.0], [1.0], [2.0]], [[1.0, 0.0], [2.0, 1.0], [3.0, 4.0]])
+TWO = PSOM.from_function(lambda q: q[:, :1] * q[:, 1:], [(0, 1), (0, 1)], [4, 4],
+                         names=["a", "b", "y"])
 RNG = np.random.default_rng(0)
 DATA = RNG.uniform(size=(30, 2))
 DATA3 = RNG.uniform(size=(30, 3))
@@ -93,6 +96,13 @@ def _meta_file_with(n_context) -> bytes:
     np.save(buf, np.frombuffer(json.dumps(header).encode(), np.uint8))
     parts["header.npy"] = buf.getvalue()
     return archive(parts)
+
+
+def _save_with_metadata(metadata):
+    model = PSOM(np.zeros((3, 2)))
+    model.metadata = metadata
+    with tempfile.TemporaryDirectory() as tmp:
+        return psom.save(model, Path(tmp) / "m.npz")
 
 
 # ------------------------------------------------------------------ the cases
@@ -301,6 +311,53 @@ CASES = [
     ("load(member larger than its .npy header declares)",
      lambda: _load_bytes("oversized.npz", _oversized_member()), ModelFileError,
      "larger than its header declares"),
+    # audit, round two (issue 22); ``two`` is a model with two parameter axes
+    ('complete({"q": [1, 2], "y": [1, 2, 3]})',
+     lambda: M.complete({"q": [1.0, 2.0], "y": [1.0, 2.0, 3.0]}), ShapeError, "x"),
+    ("complete(x, max_iter=2 ** 64)", lambda: M.complete([1.0, NAN], max_iter=2 ** 64),
+     OptionError, "max_iter"),
+    ("complete(x, retries=-1)", lambda: M.complete([1.0, NAN], retries=-1), OptionError,
+     "retries"),
+    ("two.complete(x, bounds=[[0, 1]])  # one pair for two axes",
+     lambda: TWO.complete([NAN, NAN, 1.0], bounds=[[0.0, 1.0]]), ShapeError, "bounds"),
+    ('SearchOptions(bounds={"q": (0, 1)}).validate()',
+     lambda: SearchOptions(bounds={"q": (0.0, 1.0)}).validate(), OptionError, "bounds"),
+    ('solutions(x, merge_tol="a")', lambda: M.solutions([NAN, 1.0], merge_tol="a"),
+     OptionError, "merge_tol"),
+    ("solutions(x, merge_tol=-1)", lambda: M.solutions([NAN, 1.0], merge_tol=-1),
+     OptionError, "merge_tol"),
+    ("two.solutions(x, bounds=[[0, 1]])",
+     lambda: TWO.solutions([NAN, NAN, 1.0], bounds=[[0.0, 1.0]]), ShapeError, "bounds"),
+    ("adapt(model, x, rate=True)",
+     lambda: psom.adapt(PSOM(np.zeros((3, 2))), [[0.5, 0.0]], rate=True), OptionError, "rate"),
+    ('adapt(model, x, rate=0.5, progress="yes")',
+     lambda: psom.adapt(PSOM(np.zeros((3, 2))), [[0.5, 0.0]], rate=0.5, progress="yes"),
+     OptionError, "progress"),
+    ("adapt(two, x, rate=0.5, bounds=[[0, 1]])",
+     lambda: psom.adapt(TWO, [[0.5, 0.5, 0.25]], rate=0.5, bounds=[[0.0, 1.0]]), ShapeError,
+     "bounds"),
+    ('self_organize(X, (4,), method="online", steps=10 ** 10)',
+     lambda: psom.self_organize(DATA, (4,), method="online", steps=10 ** 10), ResourceError,
+     "steps"),
+    ("PSOM([[0, 0], [1, 1e155]])  # span^2 overflows",
+     lambda: PSOM([[0.0, 0.0], [1.0, 1e155]]), NonFiniteError, "component 1"),
+    ("PSOM([[0, 0], [1, 1e-156]])  # 1 / span^2 overflows",
+     lambda: PSOM([[0.0, 0.0], [1.0, 1e-156]]), NonFiniteError, "component 1"),
+    ("PSOM(weights, nodes=[[0, 5e-324, 1]])",
+     lambda: PSOM(np.zeros((3, 2)), [[0.0, 5e-324, 1.0]]), NodeSetError, "node axis 0"),
+    ("two([1e200, 1e200])", lambda: TWO([1e200, 1e200]), NonFiniteError, "w(s)"),
+    ("save(model with metadata [1, 2])", lambda: _save_with_metadata([1, 2]), OptionError,
+     "metadata"),
+    ('save(model with metadata {1: "a"})', lambda: _save_with_metadata({1: "a"}),
+     OptionError, "metadata"),
+    ('save(model with metadata {"t": (1, 2)})', lambda: _save_with_metadata({"t": (1, 2)}),
+     OptionError, "metadata"),
+    ("MetaPSOM.adapt(tbox, [50.0], strict=True)  # context far outside",
+     lambda: META.adapt(FunctionTBox(lambda x, w: w[0] * x + w[1], [0.0, 0.0]), [50.0],
+                        strict=True), CompletionError, "context"),
+    ("psom.dask.complete(two, X, bounds=[[0, 1]])",
+     lambda: _dask_complete(TWO, [[NAN, NAN, 1.0]], bounds=[[0.0, 1.0]]), ShapeError,
+     "bounds"),
 ]
 
 NEEDS = {"psom.dask": "dask", "load(a FIFO)": "mkfifo"}

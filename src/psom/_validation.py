@@ -232,11 +232,11 @@ def memory_limit() -> int | None:
     return _memory_limit
 
 
-def check_memory(nbytes: float, what: str) -> None:
+def check_memory(nbytes: float, what: str, remedy: str = "use a smaller lattice") -> None:
     """Raise ResourceError when an allocation of ``nbytes`` would exceed the limit."""
     if _memory_limit is not None and nbytes > _memory_limit:
         raise ResourceError(f"{what} would take {_gib(nbytes)} GiB, above the memory limit "
-                            f"of {_gib(_memory_limit)} GiB; use a smaller lattice or raise the "
+                            f"of {_gib(_memory_limit)} GiB; {remedy} or raise the "
                             "limit with psom.set_memory_limit")
 
 

@@ -154,6 +154,17 @@ def _reproduce(args: argparse.Namespace, argv: list[str]) -> int:
     return 1 if any(r.result is None for r in runs) else 0
 
 
+def _seed(text: str) -> int:
+    """``--seed``: an integer >= 0 (numpy's generators take no negative seed)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="psom", description="Parameterized Self-Organizing Maps")
@@ -173,7 +184,8 @@ def main(argv: list[str] | None = None) -> int:
                      help="print each experiment's notes (wrapped to the terminal width)")
     rep.add_argument("--no-progress", action="store_true",
                      help="no progress bar over several experiments (tqdm when installed)")
-    rep.add_argument("--seed", type=int, default=0, help="base random seed (default 0)")
+    rep.add_argument("--seed", type=_seed, default=0,
+                     help="base random seed, an integer >= 0 (default 0)")
     args = parser.parse_args(argv)
     if args.command == "reproduce":
         return _reproduce(args, argv[1:])

@@ -56,12 +56,12 @@ def _model_from(payload: tuple[str, str, dict, dict]) -> Any:
 
 def _complete_block(X: np.ndarray, P: np.ndarray | None, payload: tuple[str, str, dict, dict],
                     options: dict[str, Any]) -> np.ndarray:
-    """Complete one chunk and pack every field into one float64 block (B, d + m + d + 6)."""
+    """Complete one chunk and pack every field into one float64 block (B, d + m + d + 7)."""
     model = _model_from(payload)
     # Dask runs the blocks in parallel already: one thread per block unless asked otherwise
     r = model.complete(X, P, **{"workers": 1, **options})
     cols = [r.x, r.s, r.w, r.cost[:, None], r.iterations[:, None], r.converged[:, None],
-            r.extrapolated[:, None], r.residual[:, None], r.status[:, None]]
+            r.extrapolated[:, None], r.residual[:, None], r.status[:, None], r.starts[:, None]]
     return np.concatenate([np.asarray(c, dtype=float) for c in cols], axis=1)
 
 
@@ -96,15 +96,20 @@ def _persist_with_progress(dask: Any, packed: Any) -> Any:
 def _check_options(model: Any, options: dict) -> None:
     """Fail now, not on a worker: search and multi-start options are validated, other
     keywords must be per-call options of ``model.complete`` (``s0`` is per query and so not
-    supported)."""
+    supported). ``bounds`` is replaced by its parsed (m, 2) array, in place."""
     search = {f.name for f in fields(SearchOptions)}
     accepted = set(inspect.signature(model.complete).parameters) - {"x", "metric", "weights", "s0"}
     unknown = sorted(set(options) - search - accepted)
     if unknown:
         raise TypeError(f"unsupported options {unknown}; expected SearchOptions fields or "
                         f"{sorted(accepted - {'options'})}")
-    SearchOptions(**{k: v for k, v in options.items() if k in search}).validate()
+    given = {k: v for k, v in options.items() if k in search}
+    # the bounds parser of complete: a mapping by name, the shape checked against the model
+    opts = model.search_options(**given)
+    model.search_box(opts)
     check.restart_options(options.get("restarts", 0), options.get("restart_tol", 0.0))
+    if opts.bounds is not None:
+        options["bounds"] = opts.bounds  # parsed once: the chunks get the (m, 2) array
 
 
 def _real_dask_array(A: Any, name: str) -> Any:
@@ -180,7 +185,7 @@ def complete(model: Any, X: Any, metric: Any = None, *,
     cls = type(model).__name__
     token = dask.base.tokenize(cls, state, arrays)
     payload = dask.delayed((token, cls, state, arrays), pure=True)
-    width = 2 * model.d + model.m + 6
+    width = 2 * model.d + model.m + 7
     meta = np.empty((0, width))
     chunks = (X.chunks[0], (width,))
     if metric is not None and not isinstance(metric, da.Array):
@@ -203,9 +208,9 @@ def complete(model: Any, X: Any, metric: Any = None, *,
     if progress:
         packed = _persist_with_progress(dask, packed)
     d, m = model.d, model.m
-    edges = np.cumsum([0, d, m, d, 1, 1, 1, 1, 1, 1])
-    parts = [packed[:, edges[i]:edges[i + 1]] for i in range(9)]
+    edges = np.cumsum([0, d, m, d, 1, 1, 1, 1, 1, 1, 1])
+    parts = [packed[:, edges[i]:edges[i + 1]] for i in range(10)]
     return Completion(parts[0], parts[1], parts[2], parts[3][:, 0],
                       parts[4][:, 0].astype(np.int64), parts[5][:, 0].astype(bool),
                       parts[6][:, 0].astype(bool), parts[7][:, 0],
-                      parts[8][:, 0].astype(np.int8))
+                      parts[8][:, 0].astype(np.int8), parts[9][:, 0].astype(np.intp))

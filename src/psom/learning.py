@@ -27,7 +27,7 @@ from .errors import NonFiniteError, OptionError, PSOMError, ShapeError
 from .evaluation import ManifoldEvaluator
 from .manifold import PSOM
 from .nodes import resolve_nodes
-from .search import SearchOptions, levenberg_marquardt, searched_components, start_points
+from .search import levenberg_marquardt, searched_components, start_points
 from .utils import lattice_coordinates, squared_distances, tensor_basis
 
 __all__ = ["SelfOrganized", "Adaptation", "self_organize", "adapt", "lattice_coordinates",
@@ -181,6 +181,10 @@ def self_organize(X: ArrayLike, shape: int | Sequence[int], *,
         steps = 60 if method == "batch" else 50 * X.shape[0]
     steps = check.integer(steps, "steps", minimum=1)
     progress = check.boolean(progress, "progress")
+    # the schedules (sigma, the rate) and the online sample order hold one value per step
+    check.check_memory(8.0 * steps * (3 if method == "online" else 1),
+                       f"the schedules of self_organize over steps={steps}",
+                       "use fewer steps")
     nodes_count = np.prod(shape, dtype=float)
     # lattice distances (N, N), sample-node distances and neighbourhoods (N_samples, N) x 2
     check.check_memory(8.0 * nodes_count * (nodes_count + 2 * X.shape[0] + X.shape[1]),
@@ -260,6 +264,9 @@ class Adaptation:
 
 def _rates(rate: ArrayLike, B: int, d: int) -> NDArray[np.float64]:
     """Learning rates as a (B, d) array: scalar, per-component (d,), or per step (B, 1)/(B, d)."""
+    if isinstance(rate, (bool, np.bool_)) or np.asarray(rate).dtype.kind == "b":
+        raise OptionError(f"rate must be a number in (0, 1] (or an array of them), got "
+                          f"{rate!r}: True is no learning rate")
     R = check.real_array(rate, "rate")
     if R.ndim == 0:
         if not (np.isfinite(R) and 0.0 < R <= 1.0):
@@ -332,6 +339,7 @@ def adapt(model: PSOM, x: ArrayLike, weights: ArrayLike | None = None, *, rate: 
     array([1., 0., 1.])
     """
     check.choice(rule, "rule", ("walter", "ritter"))
+    progress = check.boolean(progress, "progress")
     with model._update_lock:  # concurrent adaptations of one model apply one after another
         return _adapt_locked(model, x, weights, rate, rule, progress, options)
 
@@ -341,7 +349,7 @@ def _adapt_locked(model: PSOM, x: Any, weights: Any, rate: Any, rule: str, progr
     X, P, single = model._query(x, weights)
     B, d = X.shape
     R = _rates(rate, B, d)
-    opts = SearchOptions(**options).validate()
+    opts = model.search_options(**options)
     known = ~np.isnan(X)
     Xz = np.where(known, X, 0.0)
     inputs = searched_components(P)
@@ -354,25 +362,37 @@ def _adapt_locked(model: PSOM, x: Any, weights: Any, rate: Any, rule: str, progr
     err = np.empty(B)
     err_after = np.empty(B)
     conv = np.empty(B, dtype=bool)
+    # A model with its own manifold (LocalPSOM: each point on the window it selects) is
+    # searched by its own rule and adapted through its basis at s*, the nodes w(s*)
+    # depends on (Eq. 4.14 is the gradient step of |x - w(s*)|^2 in those nodes).
+    local = type(model)._basis_at is not PSOM._basis_at
     bar = progress_bar(B, enabled=progress, desc="adapt", unit="sample")
     for t in range(B):
         xt, pt = Xz[t:t + 1, inputs], Pin[t:t + 1]
-        ev = ManifoldEvaluator(model.bases, W.reshape(grid_shape), inputs)
-        s0 = start_points(W[:, inputs], xt, pt, model.nodes, border_shift=opts.border_shift,
-                          engine=opts.engine)
-        found = levenberg_marquardt(ev, xt, pt, s0, spans, lower, upper, opts,
-                                    reference=model.metric_weights[inputs])
-        s, ok = found.s, found.converged
-        h = tensor_basis(model.bases, s)[0]
-        r = np.where(known[t], Xz[t] - h @ W, 0.0)
+        if local:
+            view = model._snapshot()
+            view._set_weights(W.reshape(grid_shape))
+            found = view._search(X[t:t + 1], P[t:t + 1], None, opts, False)
+            s, ok = found.s, found.converged
+            nodes, h = view._basis_at(s[0])
+        else:
+            ev = ManifoldEvaluator(model.bases, W.reshape(grid_shape), inputs)
+            s0 = start_points(W[:, inputs], xt, pt, model.nodes, border_shift=opts.border_shift,
+                              engine=opts.engine)
+            found_lm = levenberg_marquardt(ev, xt, pt, s0, spans, lower, upper, opts,
+                                           reference=model.metric_weights[inputs])
+            s, ok = found_lm.s, found_lm.converged
+            nodes, h = slice(None), tensor_basis(model.bases, s)[0]
+        Wn = W[nodes]
+        r = np.where(known[t], Xz[t] - h @ Wn, 0.0)
         step = R[t] * r
         if rule == "walter":
-            W += np.outer(h, step)
+            W[nodes] = Wn + np.outer(h, step)
             # w(s*) moves by step * sum_a H_a^2, so the new residual is known in closed form.
             r_after = r - step * (h @ h)
         else:
-            W += h[:, None] * (R[t] * np.where(known[t], Xz[t] - W, 0.0))
-            r_after = np.where(known[t], Xz[t] - h @ W, 0.0)
+            W[nodes] = Wn + h[:, None] * (R[t] * np.where(known[t], Xz[t] - Wn, 0.0))
+            r_after = np.where(known[t], Xz[t] - h @ W[nodes], 0.0)
         S[t], conv[t] = s[0], ok[0]
         err[t] = np.sqrt(r @ r)
         err_after[t] = np.sqrt(r_after @ r_after)

@@ -161,6 +161,24 @@ class LocalPSOM(PSOM):
         flat = self._nearest_nodes(np.nan_to_num(X[:, inputs]), P[:, inputs], inputs, rank)
         return self._node_coordinates(flat)[0]
 
+    def _basis_at(self, s: np.ndarray) -> tuple[Any, np.ndarray]:
+        """The window nodes that s (m,) selects and their basis values: model(s) is
+        H @ flat_weights[nodes]."""
+        start = self._windows_from_s(s[None, :])[0]
+        h = np.ones(1)
+        for v, basis in enumerate(self._window_bases):
+            h = np.multiply.outer(h, basis(s[v:v + 1], start[v:v + 1], 0)[0][0]).ravel()
+        return start @ self._strides + self._window_offsets, h
+
+    def _ranked_start_table(self, X: np.ndarray, P: np.ndarray, ranks: int,
+                            opts: SearchOptions) -> np.ndarray:
+        """``_ranked_starts`` of ranks 0 to ``ranks`` - 1, (B, ranks, m), from one ranking."""
+        inputs = searched_components(P)
+        index, _ = ranked_nodes(self._flat[:, inputs], np.nan_to_num(X[:, inputs]),
+                                P[:, inputs], ranks)
+        B = index.shape[0]
+        return self._node_coordinates(index.ravel())[0].reshape(B, ranks, self.m)
+
     # ------------------------------------------------------------------ evaluation
     # the window evaluator stands in for a ManifoldEvaluator wherever LocalPSOM evaluates
     def _evaluator(self,  # type: ignore[override]
@@ -175,10 +193,11 @@ class LocalPSOM(PSOM):
 
     def _search(self, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
                 opts: SearchOptions, single: bool) -> Completion:
-        """Batched search on per-query windows; interval rules re-select and continue."""
+        """Batched search on per-query windows; the windows are re-selected at s* and the
+        search continues until they hold it (every rule), so that the answer lies on the
+        manifold ``model(s)`` defines: w(s*) is always ``model(s*)``."""
         inputs = searched_components(P)
         Xin, Pin = np.nan_to_num(X[:, inputs]), P[:, inputs]
-        B, m = X.shape[0], self.m
         if start is None:
             s, index = self._node_coordinates(self._nearest_nodes(Xin, Pin, inputs))
             windows = self._windows_from_nodes(index)
@@ -188,14 +207,37 @@ class LocalPSOM(PSOM):
         spans = self._upper - self._lower
         lower, upper = self.search_box(opts)
         # A window move is followed by a new search; the window walks at most across the grid.
-        rounds = 1 if self.selection == "centred" else max(self.shape) + 1
+        rounds = max(self.shape) + 1
         compiled = compiled_module(opts)
-        if compiled is not None:
+        if compiled is not None and self.selection != "centred":
             s, windows, cost, its, conv, w = compiled.local_search(
                 self._flat[:, inputs], self._flat, self._window_bases, self._window_offsets,
                 self._strides, self.selection, rounds, Xin, Pin, s, windows, spans, lower, upper,
                 opts, self.metric_weights[inputs])
-            return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
+        else:
+            s, windows, cost, its, conv = self._window_rounds(
+                compiled, inputs, Xin, Pin, s, windows, spans, lower, upper, opts, rounds)
+            w = self._evaluator(np.arange(self.d)).value(s, windows)
+        # One manifold: where the rule selects another window at s* than the search ended
+        # in (a centred window whose s* came nearer another node and kept moving, an
+        # unsettled interval rule), w and the cost are those of model(s*), the window s*
+        # selects, and the status follows from them.
+        final = self._windows_from_s(s)
+        other = np.flatnonzero(np.any(final != windows, axis=1))
+        if other.size:
+            w[other] = self._evaluator(np.arange(self.d)).value(s[other], final[other])
+            r = Xin[other] - w[other][:, inputs]
+            cost[other] = 0.5 * np.sum(Pin[other] * r * r, axis=1)
+        return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
+
+    def _window_rounds(self, compiled: Any, inputs: np.ndarray, Xin: np.ndarray,
+                       Pin: np.ndarray, s: np.ndarray, windows: np.ndarray, spans: np.ndarray,
+                       lower: np.ndarray, upper: np.ndarray, opts: SearchOptions,
+                       rounds: int) -> tuple[np.ndarray, ...]:
+        """Search in the windows, re-select them at s* and search again where they moved
+        (one node per round), up to ``rounds`` searches per query: the NumPy loop, and
+        the centred rule's loop around single compiled rounds."""
+        B, m = s.shape
         last_start = np.array(self.shape) - np.array(self.subgrid)
         # The window starts are frozen coordinates: zero derivative, unit "span".
         lower2, upper2 = np.concatenate([lower, np.zeros(m)]), np.concatenate([upper, last_start])
@@ -206,14 +248,18 @@ class LocalPSOM(PSOM):
         active = np.arange(B)
         for _ in range(rounds):
             a = active
-            s2 = np.concatenate([s[a], windows[a].astype(float)], axis=1)
-            found = levenberg_marquardt(framed, Xin[a], Pin[a], s2, spans2, lower2, upper2, opts,
-                                        reference=self.metric_weights[inputs])
-            cost[a], conv[a] = found.cost, found.converged
-            s[a], its[a] = found.s[:, :m], its[a] + found.iterations
-            if self.selection == "centred":
-                active = a[:0]
-                break
+            if compiled is not None:  # the centred rule: one compiled round at a time
+                s[a], _, cost[a], found_its, conv[a], _ = compiled.local_search(
+                    self._flat[:, inputs], self._flat[:, inputs], self._window_bases,
+                    self._window_offsets, self._strides, self.selection, 1, Xin[a], Pin[a],
+                    s[a], windows[a], spans, lower, upper, opts, self.metric_weights[inputs])
+                its[a] += found_its
+            else:
+                s2 = np.concatenate([s[a], windows[a].astype(float)], axis=1)
+                found = levenberg_marquardt(framed, Xin[a], Pin[a], s2, spans2, lower2, upper2,
+                                            opts, reference=self.metric_weights[inputs])
+                cost[a], conv[a] = found.cost, found.converged
+                s[a], its[a] = found.s[:, :m], its[a] + found.iterations
             new = self._windows_from_s(s[a])
             moved = np.any(new != windows[a], axis=1)
             # Walk one node per round towards s* and continue from s* clipped into the new
@@ -224,10 +270,12 @@ class LocalPSOM(PSOM):
             active = idx
             if active.size == 0:
                 break
-        # Queries whose window still moved after the last round never settled.
-        conv[active] = False
-        w = self._evaluator(np.arange(self.d)).value(s, windows)
-        return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
+        if self.selection != "centred":
+            # Queries whose window still moved after the last round never settled. (A
+            # centred window can alternate between two nodes where the piecewise manifold
+            # jumps: there the answer is model(s*) and its residual decides.)
+            conv[active] = False
+        return s, windows, cost, its, conv
 
 
 class _LocalEvaluator:

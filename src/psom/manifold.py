@@ -18,8 +18,9 @@ from .basis import LagrangeBasis
 from .errors import MetricError, NameMismatchError, NonFiniteError, OptionError, ShapeError
 from .evaluation import ManifoldEvaluator
 from .nodes import chebyshev, equidistant, resolve_nodes
-from .search import (Completion, SearchOptions, assess, compiled_engine, levenberg_marquardt,
-                     pinned_at_bounds, renamed_metric, searched_components, start_points,
+from .search import (Completion, SearchOptions, Status, assess, compiled_engine, levenberg_marquardt,
+                     pinned_at_bounds, ranked_start_table, renamed_metric, searched_components,
+                     start_points,
                      worker_count)
 from ._typing import Components
 from .utils import single_threaded_blas
@@ -56,6 +57,25 @@ def _check_domain(domain: ArrayLike | None, lower: np.ndarray, upper: np.ndarray
     return box
 
 
+def _finite(values: np.ndarray, points: np.ndarray, domain: np.ndarray, what: str) -> np.ndarray:
+    """``values`` (one row per point), or NonFiniteError naming the first point where the
+    polynomial overflowed (far outside the domain float64 holds it there)."""
+    bad = ~np.isfinite(values.reshape(values.shape[0], -1)).all(axis=1)
+    if bad.any():
+        b = int(np.argmax(bad))
+        raise NonFiniteError(f"{what} is not finite at {int(bad.sum())} of {bad.size} points "
+                             f"(first: s = {points[b].tolist()}): the polynomial overflows "
+                             f"float64 so far outside the domain {domain.tolist()}")
+    return values
+
+
+def _is_pandas(x: object) -> bool:
+    """A pandas DataFrame or Series (without importing pandas)."""
+    module = type(x).__module__
+    return (module.startswith("pandas") and hasattr(x, "to_numpy")
+            and getattr(x, "ndim", 0) in (1, 2))
+
+
 class _WeightState:
     """Reference vectors and what derives from them, replaced as a whole (never mutated)."""
 
@@ -68,8 +88,10 @@ class _WeightState:
         self.evaluators: dict[tuple[int, ...], ManifoldEvaluator] = {}
         #: PreparedCompletion per component set and options (PSOM.compiled_completion)
         self.prepared: dict[tuple, object] = {}
-        span = self.flat.max(axis=0) - self.flat.min(axis=0)
-        self.metric_weights = np.where(span > 0, 1.0 / np.where(span > 0, span, 1.0) ** 2, 1.0)
+        with np.errstate(over="ignore"):  # unrepresentable spans are refused by _set_weights
+            span = self.flat.max(axis=0) - self.flat.min(axis=0)
+            self.metric_weights = np.where(span > 0,
+                                           1.0 / np.where(span > 0, span, 1.0) ** 2, 1.0)
         self.metric_weights.setflags(write=False)
 
 
@@ -201,7 +223,16 @@ class PSOM:
         if W.size and not (np.isfinite(W.min()) and np.isfinite(W.max())):
             raise NonFiniteError("weights hold NaN or infinity; every reference vector must be "
                                  "finite")
-        self._state = _WeightState(W, self.d)
+        state = _WeightState(W, self.d)
+        if not np.all(np.isfinite(state.metric_weights) & (state.metric_weights > 0)):
+            k = int(np.argmax(~np.isfinite(state.metric_weights) | (state.metric_weights <= 0)))
+            lo, hi = float(state.flat[:, k].min()), float(state.flat[:, k].max())
+            raise NonFiniteError(
+                f"weights: component {k} spans {lo!r} to {hi!r}; its default metric weight "
+                "1 / span^2 (Eq. 8.3) is not representable in float64, nor are the residuals "
+                "measured in its span: rescale the component (spans from about 1e-150 to "
+                "1e150)")
+        self._state = state
 
     @property
     def weights(self) -> np.ndarray:
@@ -367,7 +398,9 @@ class PSOM:
         cols = self._columns(components)
         if pts.shape[0] == 0 or cols.size == 0:
             return np.zeros(lead + (cols.size,))
-        return self._evaluator(cols).value(pts).reshape(lead + (cols.size,))
+        with np.errstate(over="ignore", invalid="ignore"):  # refused below, with the reason
+            out = self._evaluator(cols).value(pts)
+        return _finite(out, pts, self.domain, "w(s)").reshape(lead + (cols.size,))
 
     def jacobian(self, s: ArrayLike, components: Components = None) -> np.ndarray:
         """dw/ds: ``s`` of shape (..., m) to (..., k, m)."""
@@ -375,7 +408,9 @@ class PSOM:
         cols = self._columns(components)
         if pts.shape[0] == 0 or cols.size == 0:
             return np.zeros(lead + (cols.size, self.m))
-        return self._evaluator(cols).value_and_jacobian(pts)[1].reshape(lead + (cols.size, self.m))
+        with np.errstate(over="ignore", invalid="ignore"):
+            J = self._evaluator(cols).value_and_jacobian(pts)[1]
+        return _finite(J, pts, self.domain, "dw/ds").reshape(lead + (cols.size, self.m))
 
     def hessian(self, s: ArrayLike, components: Components = None) -> np.ndarray:
         """d^2 w / ds ds: ``s`` of shape (..., m) to (..., k, m, m)."""
@@ -383,14 +418,18 @@ class PSOM:
         cols = self._columns(components)
         if pts.shape[0] == 0 or cols.size == 0:
             return np.zeros(lead + (cols.size, self.m, self.m))
-        H = self._evaluator(cols).value_jacobian_hessian(pts)[2]
-        return H.reshape(lead + (cols.size, self.m, self.m))
+        with np.errstate(over="ignore", invalid="ignore"):
+            H = self._evaluator(cols).value_jacobian_hessian(pts)[2]
+        return _finite(H, pts, self.domain, "d^2 w / ds ds").reshape(
+            lead + (cols.size, self.m, self.m))
 
     # ------------------------------------------------------------------ completion
     def _query(self, x: ArrayLike | Mapping[str, ArrayLike],
                weights: ArrayLike | None) -> tuple[np.ndarray, np.ndarray, bool]:
         if isinstance(x, Mapping):
             x = self._from_mapping(x)
+        elif _is_pandas(x):
+            x = self._from_pandas(x)
         x = np.array(check.real_array(x, "x"))
         single = x.ndim == 1
         X = x.reshape(1, -1) if single else x
@@ -429,13 +468,46 @@ class PSOM:
         arrays = {k: check.real_array(v, f"x[{k!r}]") for k, v in values.items()}
         if not arrays:
             raise MetricError("no known component given")
-        lead = np.broadcast_shapes(*(a.shape for a in arrays.values()))
+        try:
+            lead = np.broadcast_shapes(*(a.shape for a in arrays.values()))
+        except ValueError as exc:
+            shapes = {k: a.shape for k, a in arrays.items()}
+            raise ShapeError(f"x: the values of a mapping query must be scalars or 1-D arrays "
+                             f"of one length, got shapes {shapes}") from exc
         if len(lead) > 1:
             raise ShapeError(f"mapping values must be scalars or 1-D arrays, got shape {lead}")
         x = np.full(lead + (self.d,), np.nan)
         for k, a in arrays.items():
             x[..., self.names.index(k)] = a
         return x
+
+    def _from_pandas(self, x: Any) -> np.ndarray:
+        """A DataFrame (B queries) or Series (one query) aligned with the components by
+        label: its columns (a Series' index) name components, in any order; components it
+        does not name are unknown (NaN). Labels that are the default 0, 1, ..., d - 1 (a
+        frame built from a bare array) carry no names: such a frame is read by position."""
+        frame = x.ndim == 2
+        labels = list(x.columns if frame else x.index)
+        values = x.to_numpy() if frame else x.to_numpy()[None, :]
+        if labels == list(range(len(labels))):  # no names: by position, as an array
+            out = values
+        else:
+            if self.names is None:
+                raise NameMismatchError(
+                    f"x: this model has no component names, so the labels {labels[:8]} of "
+                    f"the {'DataFrame' if frame else 'Series'} cannot be matched; give it "
+                    "names=... or pass x.to_numpy() (read by position)")
+            unknown = [k for k in labels if k not in self.names]
+            if unknown:
+                raise NameMismatchError(f"x: unknown component names {unknown}; known: "
+                                        f"{list(self.names)}")
+            repeated = sorted({str(k) for k in labels if labels.count(k) > 1})
+            if repeated:
+                raise NameMismatchError(f"x: components named more than once: {repeated}")
+            check.real_array(values, "x")  # strings, objects: refused before the copy
+            out = np.full((values.shape[0], self.d), np.nan)
+            out[:, [self.names.index(k) for k in labels]] = values
+        return out if frame else out[0]
 
     def complete(self, x: ArrayLike | Mapping[str, ArrayLike], metric: ArrayLike | None = None,
                  *, s0: ArrayLike | None = None,
@@ -506,7 +578,12 @@ class PSOM:
             from .multistart import complete_with_restarts
 
             return complete_with_restarts(self, X, P, start, opts, single, restarts, restart_tol)
-        return self._search(X, P, start, opts, single)
+        result = self._search(X, P, start, opts, False)
+        if opts.retries and np.any(result.status == Status.NEAREST):
+            from .multistart import retry_nearest
+
+            result = retry_nearest(self, X, P, start, opts, result)
+        return result.single() if single else result
 
     def _bounds_array(self, bounds: ArrayLike | Mapping[str, tuple[float, float]]) -> np.ndarray:
         """``bounds`` as an (m, 2) array; a mapping names parameter components."""
@@ -518,8 +595,11 @@ class PSOM:
                     raise NameMismatchError(
                         f"bounds: component {name!r} is not a parameter of this model; "
                         f"parameter components: {self._parameter_names()}")
-                array[self.parameter_components.index(k)] = check.real_array(limits,
-                                                                             f"bounds[{name!r}]")
+                pair = check.real_array(limits, f"bounds[{name!r}]")
+                if pair.shape != (2,):
+                    raise ShapeError(f"bounds[{name!r}] must be one (lo, hi) pair, got shape "
+                                     f"{pair.shape}")
+                array[self.parameter_components.index(k)] = pair
             return array
         array = np.array(check.real_array(bounds, "bounds"))
         if array.shape != (self.m, 2):
@@ -541,6 +621,11 @@ class PSOM:
             lower = self.domain[:, 0] - options.margin * span
             upper = self.domain[:, 1] + options.margin * span
         if options.bounds is not None:
+            if np.shape(options.bounds) != (self.m, 2):
+                # (1, 2) would broadcast to every axis: one (lo, hi) per axis is required
+                raise ShapeError(f"bounds must have shape ({self.m}, 2), one (lo, hi) per "
+                                 f"parameter axis, or be a mapping {{name: (lo, hi)}}, got shape "
+                                 f"{np.shape(options.bounds)}")
             lower = np.maximum(lower, options.bounds[:, 0])
             upper = np.minimum(upper, options.bounds[:, 1])
             if np.any(lower > upper):
@@ -586,8 +671,23 @@ class PSOM:
                             self.nodes, border_shift=opts.border_shift, rank=rank,
                             engine=opts.engine)
 
+    def _basis_at(self, s: np.ndarray) -> tuple[Any, np.ndarray]:
+        """The nodes w(s) depends on and their basis values H(a, s) at one point s (m,):
+        w(s) = H @ flat_weights[nodes] (`psom.learning.adapt`; a slice for all nodes)."""
+        from .utils import tensor_basis
+
+        return slice(None), tensor_basis(self._bases, s[None, :])[0]
+
+    def _ranked_start_table(self, X: np.ndarray, P: np.ndarray, ranks: int,
+                            opts: SearchOptions) -> np.ndarray:
+        """``_ranked_starts`` of ranks 0 to ``ranks`` - 1, (B, ranks, m), from one ranking."""
+        inputs = searched_components(P)
+        return ranked_start_table(self._flat[:, inputs], np.nan_to_num(X[:, inputs]),
+                                  P[:, inputs], self.nodes, ranks,
+                                  border_shift=opts.border_shift, engine=opts.engine)
+
     def solutions(self, x: ArrayLike | Mapping[str, ArrayLike], weights: ArrayLike | None = None,
-                  *, max_solutions: int | None = None, tol: float = 1e-6,
+                  *, max_solutions: int | None = None, tol: float | None = None,
                   **options: Any) -> Any:
         """All distinct compatible solutions of each query; see `psom.multistart.solutions`.
 
@@ -606,7 +706,7 @@ class PSOM:
                 opts: SearchOptions, single: bool) -> Completion:
         """Start nodes (unless given), LM on the input columns, then all of w(s*)."""
         large = X.shape[0] >= 2 * opts.chunk_size
-        workers = worker_count(opts.workers) if large else 1
+        workers = worker_count(opts.workers, X.shape[0]) if large else 1
         inputs = searched_components(P)
         prepared = None if start is not None else self.compiled_completion(inputs, opts,
                                                                             X.shape[0])

@@ -146,7 +146,8 @@ class Mapping:
         if prepared is None:
             X = np.full((V.shape[0], self.model.d), np.nan)
             X[:, self._in] = V
-            result = self.model.complete(X, **self._options)
+            # a mapping answers from the nearest start in every engine (no retries)
+            result = self.model.complete(X, **{**self._options, "retries": 0})
             out = np.ascontiguousarray(result.x[:, self._out])
             status = result.status
         else:

@@ -34,10 +34,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _summary
 from . import _validation as check
-from .errors import ConvergenceWarning, ModelTypeError, ShapeError
+from .errors import CompletionError, ConvergenceWarning, ModelTypeError, ShapeError
 from .manifold import PSOM
-from .persistence import register
-from .search import Completion
+from .persistence import loaded_metadata, register, saved_metadata
+from .search import Completion, Status
 from .tbox import TBox, as_omega
 
 __all__ = ["MetaPSOM", "FactorizedMetaPSOM"]
@@ -193,8 +193,8 @@ class MetaPSOM:
         result = self.psom.complete(X, P, **options)
         return result.x[..., self.n_context:], result
 
-    def adapt(self, tbox: TBox, context: ArrayLike, weights: ArrayLike | None = None,
-              **options: Any) -> Completion:
+    def adapt(self, tbox: TBox, context: ArrayLike, weights: ArrayLike | None = None, *,
+              strict: bool = False, **options: Any) -> Completion:
         """One-shot adaptation: re-parameterize ``tbox`` in place for one observed context.
 
         Parameters
@@ -205,18 +205,24 @@ class MetaPSOM:
             The single observation of the new context (NaN: unavailable).
         weights, **options
             As for [`predict`][psom.meta.MetaPSOM.predict].
+        strict : bool
+            Raise [`psom.errors.CompletionError`][] instead of installing an omega whose
+            search did not match.
 
         Returns
         -------
         Completion
-            The Meta-PSOM's single-query completion. A
-            [`ConvergenceWarning`][psom.ConvergenceWarning] is issued when it did not converge
-            (omega is installed all the same).
+            The Meta-PSOM's single-query completion. Unless its status is ``MATCHED`` (a
+            context off the prototypes' manifold, outside their range, or a search that did
+            not converge) a [`ConvergenceWarning`][psom.ConvergenceWarning] names the
+            status and omega is installed all the same, or with ``strict=True``
+            CompletionError is raised and the T-Box is left as it was.
 
         See Also
         --------
         psom.PSOMTBox.fine_tune : refine the adapted T-PSOM with further observations.
         """
+        strict = check.boolean(strict, "strict")
         c = check.real_array(context, "context")
         if c.shape != (self.n_context,):
             raise ShapeError(f"adapt takes one context observation of shape ({self.n_context},), "
@@ -226,9 +232,7 @@ class MetaPSOM:
             raise ShapeError(f"the T-Box has {size} parameters but this Meta-PSOM supplies "
                              f"{self.n_omega}")
         omega, result = self.predict(c, weights, **options)
-        if not result.converged:
-            warnings.warn("the Meta-PSOM search did not converge for this context; omega may be "
-                          "poor (see the returned Completion)", ConvergenceWarning, stacklevel=2)
+        _report_unmatched([result], strict, "the Meta-PSOM search for this context")
         tbox.set_omega(as_omega(omega, self.n_omega))
         return result
 
@@ -257,7 +261,14 @@ class MetaPSOM:
         """
         arrays = {"weights": np.asarray(self.psom.weights), "domain": self.psom.domain}
         arrays.update({f"node{v}": axis for v, axis in enumerate(self.psom.nodes)})
-        return {"n_context": self.n_context, "shape": list(self.shape)}, arrays
+        state: dict[str, Any] = {"n_context": self.n_context, "shape": list(self.shape)}
+        # the inner PSOM's names and metadata travel too (files without them load as before)
+        if self.psom.names is not None:
+            state["names"] = list(self.psom.names)
+        metadata = saved_metadata(self.psom.metadata, "MetaPSOM.psom.metadata")
+        if metadata:
+            state["metadata"] = metadata
+        return state, arrays
 
     @classmethod
     def from_state(cls, state: dict[str, Any], arrays: dict[str, np.ndarray]) -> "MetaPSOM":
@@ -267,7 +278,13 @@ class MetaPSOM:
         if list(W.shape[:-1]) != list(state["shape"]):
             raise ShapeError(f"weights of shape {W.shape} do not match lattice {state['shape']}")
         nodes = [arrays[f"node{v}"] for v in range(W.ndim - 1)]
-        return cls(PSOM(W, nodes, domain=arrays["domain"]), state["n_context"])
+        names = state.get("names")
+        if names is not None and not (isinstance(names, list)
+                                      and all(isinstance(n, str) for n in names)):
+            raise ShapeError(f"the inner PSOM's names must be a list of strings, got {names!r}")
+        inner = PSOM(W, nodes, names=names, domain=arrays["domain"])
+        inner.metadata = loaded_metadata(state)
+        return cls(inner, state["n_context"])
 
     def __repr__(self) -> str:
         return _summary.text(*_summary.meta_summary(self))
@@ -324,9 +341,12 @@ class FactorizedMetaPSOM:
         out = [p.predict(c, **options) for p, c in zip(self.parts, contexts)]
         return np.concatenate([o for o, _ in out], axis=-1), [r for _, r in out]
 
-    def adapt(self, tbox: TBox, contexts: Sequence[ArrayLike], **options: Any
-              ) -> list[Completion]:
-        """One-shot adaptation of ``tbox`` whose omega is the concatenation of the parts."""
+    def adapt(self, tbox: TBox, contexts: Sequence[ArrayLike], *, strict: bool = False,
+              **options: Any) -> list[Completion]:
+        """One-shot adaptation of ``tbox`` whose omega is the concatenation of the parts
+        (a warning, or with ``strict`` an error, unless every part's search is MATCHED, as
+        in [`MetaPSOM.adapt`][psom.meta.MetaPSOM.adapt])."""
+        strict = check.boolean(strict, "strict")
         size = np.size(tbox.omega)
         if size != self.n_omega:
             raise ShapeError(f"the T-Box has {size} parameters but the factorized Meta-PSOM "
@@ -335,9 +355,7 @@ class FactorizedMetaPSOM:
             raise ShapeError("adapt takes one context observation per part; use predict for "
                              "batches")
         omega, results = self.predict(contexts, **options)
-        if not all(bool(r.converged) for r in results):
-            warnings.warn("a Meta-PSOM part did not converge for its context; omega may be poor",
-                          ConvergenceWarning, stacklevel=2)
+        _report_unmatched(results, strict, "a Meta-PSOM part's search for its context")
         tbox.set_omega(as_omega(omega, self.n_omega))
         return results
 
@@ -346,6 +364,19 @@ class FactorizedMetaPSOM:
 
     def _repr_html_(self) -> str:
         return _summary.html_table(*_summary.factorized_summary(self))
+
+
+def _report_unmatched(results: Sequence[Completion], strict: bool, what: str) -> None:
+    """Warn (or raise, if strict) unless every result's status is MATCHED."""
+    statuses = [Status(int(r.status)) for r in results]
+    failed = [st.name for st in statuses if st != Status.MATCHED]
+    if not failed:
+        return
+    message = (f"{what} ended {', '.join(failed)}, not MATCHED: the omega it gives may be "
+               "poor (see the returned Completion)")
+    if strict:
+        raise CompletionError(message + "; nothing was installed")
+    warnings.warn(message + "; it was installed all the same", ConvergenceWarning, stacklevel=3)
 
 
 register(MetaPSOM, MetaPSOM.to_state, MetaPSOM.from_state)

@@ -22,19 +22,19 @@ searching from many start points at once and merging duplicates.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _validation as check
-from .search import Completion, SearchOptions, searched_components
+from .search import Completion, SearchOptions, Status, searched_components
 
 if TYPE_CHECKING:
     from .manifold import PSOM
 
-__all__ = ["complete_with_restarts", "solutions"]
+__all__ = ["complete_with_restarts", "retry_nearest", "solutions"]
 
 
 
@@ -65,8 +65,10 @@ def complete_with_restarts(model: PSOM, X: np.ndarray, P: np.ndarray, start: np.
     Returns
     -------
     Completion
-        Per query the lowest-cost trial; ``iterations`` counts all trials, and
-        ``converged`` is False where no trial reached ``restart_tol``.
+        Per query the lowest-cost trial with that trial's own ``converged`` and ``status``
+        (one fate for the answer it reports); ``iterations`` counts all trials and
+        ``starts`` the trials run. A query still above ``restart_tol`` after every trial is
+        one whose ``cost`` exceeds it.
 
     Examples
     --------
@@ -74,7 +76,7 @@ def complete_with_restarts(model: PSOM, X: np.ndarray, P: np.ndarray, start: np.
 
     >>> from psom import PSOM
     >>> curve = PSOM([[0.0, 0.0], [2.0, 1.0], [1.0, 2.0], [3.0, 3.0]])
-    >>> float(curve.complete([0.7, np.nan]).cost) > 1e-3
+    >>> float(curve.complete([0.7, np.nan], retries=0).cost) > 1e-3
     True
     >>> r = curve.complete([0.7, np.nan], restarts=3)
     >>> bool(r.converged), float(r.cost) < 1e-12
@@ -82,23 +84,44 @@ def complete_with_restarts(model: PSOM, X: np.ndarray, P: np.ndarray, start: np.
     """
     restarts, tol = check.restart_options(restarts, restart_tol)
     first = model._search(X, P, start, opts, False)
-    todo = np.flatnonzero(first.cost > tol)
-    if restarts == 0 or todo.size == 0:
-        return first.single() if single else first
+    best = _retry(model, X, P, start, opts, first, restarts,
+                  lambda trial: trial.cost > tol)
+    return best.single() if single else best
+
+
+def retry_nearest(model: PSOM, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
+                  opts: SearchOptions, first: Completion) -> Completion:
+    """``first`` with its ``NEAREST`` queries searched again from the next
+    ``opts.retries`` starts of their restart sequence (each until one matches); per query
+    the lowest-cost search is kept (`SearchOptions.retries`)."""
+    return _retry(model, X, P, start, opts, first, opts.retries,
+                  lambda trial: trial.status == Status.NEAREST)
+
+
+def _retry(model: PSOM, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
+           opts: SearchOptions, first: Completion, trials: int,
+           unsatisfied: Callable[[Completion], np.ndarray]) -> Completion:
+    """Search the ``unsatisfied`` queries of ``first`` again from their restart sequence,
+    up to ``trials`` further starts each, keeping per query the lowest-cost search."""
+    todo = np.flatnonzero(unsatisfied(first))
+    if trials == 0 or todo.size == 0:
+        return first
     seq, valid = _restart_sequence(model, X[todo], P[todo],
-                                   None if start is None else start[todo], opts, restarts)
+                                   None if start is None else start[todo], opts, trials)
     best = first  # the better trials overwrite its queries in place
+    waiting = np.ones(todo.size, dtype=bool)
     for k in range(seq.shape[1]):
-        run = valid[:, k] & (best.cost[todo] > tol)
+        run = valid[:, k] & waiting
         if not run.any():
             break
         idx = todo[run]
         trial = model._search(X[idx], P[idx], seq[run, k], opts, False)
         merged = Completion.lowest_cost([best[idx], trial])
         merged.iterations = best.iterations[idx] + trial.iterations
+        merged.starts = best.starts[idx] + 1
         best.assign(idx, merged)
-    best.converged &= best.cost <= tol
-    return best.single() if single else best
+        waiting[run] = unsatisfied(best[idx])
+    return best
 
 
 def _restart_sequence(model: PSOM, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
@@ -115,15 +138,48 @@ def _restart_sequence(model: PSOM, X: np.ndarray, P: np.ndarray, start: np.ndarr
     """
     plain = dataclasses.replace(opts, border_shift=False)
     ranks = min(restarts + 1, int(np.prod(model.shape)))
-    found = [model._ranked_starts(X, P, 0, opts) if start is None else np.asarray(start)]
+    if ranks <= 32:  # one ranking per rank, as ever (ties break alike in every batch)
+        def ranked(r: int, o: SearchOptions) -> np.ndarray:
+            return model._ranked_starts(X, P, r, o)
+    else:  # a long sequence: rank the nodes once
+        tables = {o.border_shift: model._ranked_start_table(X, P, ranks, o)
+                  for o in {opts.border_shift: opts, False: plain}.values()}
+
+        def ranked(r: int, o: SearchOptions) -> np.ndarray:
+            return tables[o.border_shift][:, r]
+    found = [ranked(0, opts) if start is None else np.asarray(start)]
     for r in range(ranks):
         if r or start is not None:
-            found.append(model._ranked_starts(X, P, r, opts))
+            found.append(ranked(r, opts))
         if opts.border_shift:
-            found.append(model._ranked_starts(X, P, r, plain))
+            found.append(ranked(r, plain))
     cand = np.stack(found, axis=1)  # (B, C, m), column 0 = the first trial's start
-    tol = 1e-9 * model.node_spans
+    fresh = _fresh(cand, 1e-9 * model.node_spans)
+    fresh[:, 0] = False
+    # a query has at most C - 1 further distinct starts: more restarts are no more trials
+    order = np.argsort(~fresh, axis=1, kind="stable")[:, :min(restarts, cand.shape[1] - 1)]
+    seq = np.take_along_axis(cand, order[:, :, None], axis=1)
+    return seq, np.take_along_axis(fresh, order, axis=1)
+
+
+def _fresh(cand: np.ndarray, tol: np.ndarray) -> np.ndarray:
+    """(B, C): whether each candidate start differs (by more than ``tol`` on some axis)
+    from every earlier one of its query."""
     B, C, m = cand.shape
+    if C > 64:
+        # C^2 comparisons would take gigabytes on a large lattice (restarts run up to
+        # 2N): sort the starts of each query on a grid of ``tol`` instead, where equal
+        # starts lie next to each other, the earliest of them first
+        key = np.round(cand / tol)
+        keys = [np.broadcast_to(np.arange(C), (B, C))] + [key[:, :, v] for v in
+                                                          reversed(range(m))]
+        order = np.lexsort(keys, axis=-1)
+        ranked = np.take_along_axis(key, order[:, :, None], axis=1)
+        repeat = np.zeros((B, C), dtype=bool)
+        repeat[:, 1:] = np.all(ranked[:, 1:] == ranked[:, :-1], axis=2)
+        fresh = np.empty((B, C), dtype=bool)
+        np.put_along_axis(fresh, order, ~repeat, axis=1)
+        return fresh
     fresh = np.empty((B, C), dtype=bool)
     earlier = np.tril(np.ones((C, C), dtype=bool), k=-1)
     step = max(1, 2 ** 22 // (C * C * m))  # bounds the (chunk, C, C, m) comparison
@@ -131,10 +187,7 @@ def _restart_sequence(model: PSOM, X: np.ndarray, P: np.ndarray, start: np.ndarr
         c = cand[lo:lo + step]
         same = np.all(np.abs(c[:, :, None, :] - c[:, None, :, :]) <= tol, axis=3)
         fresh[lo:lo + step] = ~np.any(same & earlier, axis=2)  # unlike every earlier one
-    fresh[:, 0] = False
-    order = np.argsort(~fresh, axis=1, kind="stable")[:, :restarts]
-    seq = np.take_along_axis(cand, order[:, :, None], axis=1)
-    return seq, np.take_along_axis(fresh, order, axis=1)
+    return fresh
 
 
 def _candidate_starts(model: PSOM) -> np.ndarray:
@@ -150,7 +203,7 @@ def _candidate_starts(model: PSOM) -> np.ndarray:
 
 def solutions(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
               weights: ArrayLike | None = None, *, max_solutions: int | None = None,
-              tol: float = 1e-6, starts: int = 64, merge_tol: float = 1e-3,
+              tol: float | None = None, starts: int = 64, merge_tol: float = 1e-3,
               **options: Any) -> Any:
     """All distinct compatible solutions s* of each query (Sect. 6.1, Fig. 6.1b).
 
@@ -163,14 +216,19 @@ def solutions(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
         Metric diagonal, as for [`psom.PSOM.complete`][].
     max_solutions : int, optional
         Keep at most this many (lowest cost first); None keeps all.
-    tol : float
-        A search result is a solution when its cost E(s*) <= tol.
+    tol : float, optional
+        None (the default): a search result is a solution when it matches by the rule of
+        `psom.PSOM.complete`, status ``MATCHED`` or ``EXTRAPOLATED`` (converged, residual
+        within ``residual_tol``, not stopped by the search box), so that a query
+        ``complete`` reports ``MATCHED`` has a solution here too. A number: instead every
+        search whose cost E(s*) <= tol (a large ``tol`` lists the local minima of an
+        over-specified query, Fig. 5.9).
     starts : int
         Start points per query: the nodes and the midpoints between neighbouring
         nodes whose manifold points lie nearest to the query (in its metric).
     merge_tol : float
         Solutions whose s* differ by less than this fraction of every axis span are
-        one solution (the lowest-cost one is kept).
+        one solution (the lowest-cost one is kept); a finite number >= 0.
     **options
         Fields of [`psom.search.SearchOptions`][].
 
@@ -188,11 +246,12 @@ def solutions(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
     3
     """
     X, P, single = model._query(x, weights)
-    opts = SearchOptions(**options).validate()
+    opts = model.search_options(**options)
     if max_solutions is not None:
         max_solutions = check.integer(max_solutions, "max_solutions", minimum=1)
-    tol = check.real_number(tol, "tol", minimum=0)
+    limit = None if tol is None else check.real_number(tol, "tol", minimum=0)
     starts = check.integer(starts, "starts", minimum=1)
+    merge_tol = check.real_number(merge_tol, "merge_tol", minimum=0)
     B = X.shape[0]
     cand = _candidate_starts(model)
     S = min(int(starts), cand.shape[0])
@@ -204,9 +263,13 @@ def solutions(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
     s0 = cand[pick].reshape(B * S, model.m)
     run = model._search(np.repeat(X, S, axis=0), np.repeat(P, S, axis=0), s0, opts, False)
     cost = run.cost.reshape(B, S)
-    order = np.argsort(np.where(cost <= tol, cost, np.inf), axis=1, kind="stable")
+    if limit is None:  # the rule of complete: a search that matched
+        matched = np.isin(run.status, (Status.MATCHED, Status.EXTRAPOLATED)).reshape(B, S)
+    else:
+        matched = cost <= limit
+    order = np.argsort(np.where(matched, cost, np.inf), axis=1, kind="stable")
     rows = np.arange(B)[:, None] * S + order  # flat run indices, best first
-    ok = np.take_along_axis(cost, order, axis=1) <= tol
+    ok = np.take_along_axis(matched, order, axis=1)
     spans = model.node_spans
     s = run.s[rows]  # (B, S, m)
     close = np.all(np.abs(s[:, :, None, :] - s[:, None, :, :]) < merge_tol * spans, axis=3)

@@ -93,6 +93,19 @@ def as_axis(values: ArrayLike, name: str = "axis") -> NDArray[np.float64]:
     if not np.isfinite(span):
         raise NodeSetError(f"{name} spans {float(arr[0])!r} to {float(arr[-1])!r}; the span "
                            "overflows, expected a finite span (rescale the parameter axis)")
+    # The Lagrange basis divides by products of node distances (scaled as in LagrangeBasis):
+    # nodes that close (5e-324 apart on a unit span) make those weights overflow, and the
+    # basis would evaluate to NaN or 0 everywhere.
+    diff = arr[:, None] - arr[None, :]
+    np.fill_diagonal(diff, 1.0)
+    with np.errstate(over="ignore", under="ignore", divide="ignore"):
+        weights = 1.0 / np.prod(diff * (4.0 / span), axis=1)
+        ratio = np.max(np.abs(weights)) / np.min(np.abs(weights))
+    if not (np.all(np.isfinite(weights)) and np.isfinite(ratio) and np.all(weights != 0)):
+        close = int(np.argmin(steps))
+        raise NodeSetError(f"{name}: nodes {close} and {close + 1} are {float(steps[close])!r} "
+                           f"apart on a span of {float(span)!r}; the Lagrange basis weights of "
+                           "so close nodes are not representable in float64 (spread the nodes)")
     return arr
 
 

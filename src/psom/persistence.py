@@ -45,7 +45,7 @@ from typing import IO, TYPE_CHECKING, Any, BinaryIO
 import numpy as np
 
 from ._validation import check_memory
-from .errors import ModelFileError, ModelTypeError, ResourceError
+from .errors import ModelFileError, ModelTypeError, OptionError, ResourceError
 from .local import LocalPSOM
 from .manifold import PSOM
 
@@ -121,13 +121,56 @@ def _psom_to_state(model: PSOM) -> State:
     arrays.update({f"node{v}": axis for v, axis in enumerate(model.nodes)})
     state = {"m": model.m, "d": model.d,
              "names": None if model.names is None else list(model.names)}
-    if model.metadata:
-        try:
-            state["metadata"] = json.loads(json.dumps(model.metadata, allow_nan=False))
-        except (TypeError, ValueError) as exc:
-            raise TypeError(f"model.metadata must be a JSON-serialisable dict, got "
-                            f"{model.metadata!r} ({exc})") from exc
+    metadata = saved_metadata(model.metadata)
+    if metadata:
+        state["metadata"] = metadata
     return state, arrays
+
+
+def saved_metadata(metadata: object, name: str = "model.metadata") -> dict:
+    """``metadata`` as it is saved, checked to load back equal: a dict with str keys of
+    None, bool, int, finite float, str, list and such dicts (JSON's own types).
+
+    Anything JSON would change on the way (an int key becomes a str, a tuple a list, NaN
+    is no JSON) or cannot hold (objects, arrays) is refused with
+    `psom.errors.OptionError` naming where it sits: saving refuses what could not load
+    equal, rather than losing it or writing a file that fails to load.
+    """
+    if not isinstance(metadata, dict):
+        raise OptionError(f"{name} must be a dict (JSON object) with str keys, got "
+                          f"{type(metadata).__name__} {_short(metadata)}")
+    _check_json(metadata, name)
+    return json.loads(json.dumps(metadata, allow_nan=False))
+
+
+def _check_json(value: object, where: str) -> None:
+    if value is None or isinstance(value, (bool, str)):
+        return
+    if isinstance(value, (int, float)) and type(value) in (int, float):
+        if isinstance(value, float) and not np.isfinite(value):
+            raise OptionError(f"{where} is {value!r}; JSON holds finite numbers only")
+        return
+    if isinstance(value, list):
+        for i, item in enumerate(value):
+            _check_json(item, f"{where}[{i}]")
+        return
+    if isinstance(value, dict):
+        for key, item in value.items():
+            if not isinstance(key, str):
+                raise OptionError(f"{where} has the key {key!r} ({type(key).__name__}); JSON "
+                                  f"object keys are strings, so it would load as "
+                                  f"{str(key)!r}: use str keys")
+            _check_json(item, f"{where}[{key!r}]")
+        return
+    hint = " (a tuple would load as a list: use a list)" if isinstance(value, tuple) else ""
+    raise OptionError(f"{where} is a {type(value).__name__} {_short(value)}{hint}; metadata "
+                      "holds None, bool, int, float, str, list and dict only (what JSON loads "
+                      "back equal)")
+
+
+def _short(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _psom_args(state: dict, arrays: dict[str, np.ndarray]) -> tuple:
@@ -140,6 +183,11 @@ def _psom_args(state: dict, arrays: dict[str, np.ndarray]) -> tuple:
                                   and all(isinstance(n, str) for n in names)):
         raise ModelFileError("component names must be a list of strings or null")
     return W, [arrays[f"node{v}"] for v in range(m)], names, arrays["domain"]
+
+
+def loaded_metadata(state: dict) -> dict:
+    """The ``metadata`` of a loaded state ({} when the file has none)."""
+    return _metadata(state)
 
 
 def _metadata(state: dict) -> dict:

@@ -59,6 +59,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
     raise ImportError("psom.robotics needs the Robotics Toolbox for Python; install the extra: "
                       "pip install 'psom[robotics]'") from exc
 
+from . import _validation as check
 from .errors import NameMismatchError, NonFiniteError, PSOMError, ShapeError
 from .kinematics import DHChain, pose_vectors
 from .manifold import PSOM
@@ -409,7 +410,12 @@ def from_robot(robot: Any, shape: int | ArrayLike, *, joints: ArrayLike | None =
                    fixed={int(j): float(v) for j, v in zip(others, values)}, outputs=outputs,
                    tool=tool_T)
     chain = _chain(robot, {}, tool_T)
-    shape = tuple(np.broadcast_to(np.asarray(shape, dtype=int), (idx.size,)))
+    # the checked integers (2.7, "3" and True are no node counts), one for every joint
+    sizes = check.lattice_shape(shape)
+    if len(sizes) not in (1, idx.size):
+        raise ShapeError(f"shape must be one int or {idx.size} ints (one per model joint), got "
+                         f"{len(sizes)}")
+    shape = sizes * idx.size if len(sizes) == 1 else sizes
 
     def features(q_model: np.ndarray) -> np.ndarray:
         # One compiled call for the whole grid: the toolbox evaluates the batch in C++.
@@ -671,6 +677,7 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     >>> bool(plain.position_error < 0.01), bool(exact.position_error < 1e-9)
     (True, True)
     """
+    refine = check.boolean(refine, "refine")
     plan = _plan(model, robot, bounds)
     _check_solver_options(tol, max_iter)
     steps = max_iter if refine else 0
@@ -916,6 +923,7 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
     IKResult
         One entry per path frame.
     """
+    refine = check.boolean(refine, "refine")
     plan = _plan(model, robot, bounds)
     found, limits = plan.found, plan.limits
     goals = _rigid(path, "path")

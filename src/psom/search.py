@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from enum import IntEnum
@@ -32,8 +32,8 @@ from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START,
 
 __all__ = ["Completion", "SearchOptions", "SearchResult", "Status", "assess", "border_shifts",
            "compiled_engine", "compiled_module", "levenberg_marquardt", "pinned_at_bounds",
-           "ranked_nodes", "renamed_metric", "searched_components", "split_batch",
-           "start_points", "worker_count"]
+           "ranked_nodes", "ranked_start_table", "renamed_metric", "searched_components",
+           "split_batch", "start_points", "worker_count"]
 
 
 class SearchedEvaluator(Protocol):
@@ -68,14 +68,19 @@ class Status(IntEnum):
 
     MATCHED
         The search stopped with a residual within ``residual_tol`` and s* inside the domain:
-        the given components are reproduced and the completed ones interpolate the samples.
+        the given components are reproduced by the model (to ``residual_tol``, a fraction
+        of their spans) and the completed ones interpolate the samples. It says the model
+        matches, not that the model is accurate: how well it reproduces the world is the
+        model's interpolation error.
     EXTRAPOLATED
         Matched, but s* lies outside the domain (by more than ``DOMAIN_TOLERANCE`` of a
         span): the answer extrapolates the sampled ranges and may be far off.
     NEAREST
-        The search stopped with a residual above ``residual_tol``: the target is off the
-        manifold (unreachable, or out of the search box or bounds), and x is the nearest
-        point of the manifold that the search found (the book's closest-approach answer).
+        The search stopped with a residual above ``residual_tol`` from every start point it
+        was given (``Completion.starts``; see ``SearchOptions.retries``): the target is
+        off the manifold (unreachable, or out of the search box or bounds), or in a basin
+        none of those starts reached, and w is the nearest point of the manifold that the
+        search found (the book's closest-approach answer).
     NOT_CONVERGED
         No stopping rule fired within ``max_iter`` trial steps, or the cost is not finite.
     """
@@ -84,6 +89,11 @@ class Status(IntEnum):
     EXTRAPOLATED = 1
     NEAREST = 2
     NOT_CONVERGED = 3
+
+
+#: Largest ``max_iter``: far beyond any search's need, and a count the compiled engine's
+#: int64 loop holds (2 ** 64 would overflow there).
+MAX_ITERATIONS = 10 ** 9
 
 
 @dataclass
@@ -145,6 +155,13 @@ class SearchOptions:
         "numpy" is the batched NumPy implementation in this module. "auto" picks
         "compiled" when numba is installed and the search is Gauss-Newton on a plain
         PSOM. The two agree to rounding: same steps, same convergence decisions.
+    retries : int
+        A query of `psom.PSOM.complete` that ends ``NEAREST`` is searched again from the
+        next ``retries`` start points of its restart sequence (the next nodes in distance
+        rank, Sect. 6.1; only those queries, each until one start matches), and the
+        lowest-cost search is kept: ``NEAREST`` then means "no match from
+        ``Completion.starts`` start points", at most ``1 + retries``. 0 reports the search
+        from the nearest node alone. Prepared mappings (`psom.PSOM.mapping`) do not retry.
     """
 
     max_iter: int = 50
@@ -159,6 +176,7 @@ class SearchOptions:
     chunk_size: int = 1024
     workers: int = -1
     engine: str = "auto"
+    retries: int = 3
 
     def validate(self) -> "SearchOptions":
         """Check every field (raising `psom.errors.OptionError`) and return self, normalised."""
@@ -168,19 +186,26 @@ class SearchOptions:
             raise OptionError("engine='compiled' implements the Gauss-Newton search only, got "
                               "hessian='full'; use engine='numpy' (or 'auto') with "
                               "hessian='full'")
-        self.max_iter = check.integer(self.max_iter, "max_iter", minimum=1)
+        self.max_iter = check.integer(self.max_iter, "max_iter", minimum=1,
+                                      maximum=MAX_ITERATIONS)
         for name in ("xtol", "ftol", "lambda0", "residual_tol"):
             setattr(self, name, check.real_number(getattr(self, name), name, positive=True))
         if self.margin is not None:
             self.margin = check.real_number(self.margin, "margin", minimum=0)
         if self.bounds is not None:
+            if isinstance(self.bounds, Mapping):
+                raise OptionError("SearchOptions(bounds=...) takes an (m, 2) array; a mapping "
+                                  "{name: (lo, hi)} needs the model's names: pass it to "
+                                  "complete, solutions, adapt or model.search_options")
             b = check.real_array(self.bounds, "bounds")
             if b.ndim != 2 or b.shape[1] != 2 or np.any(np.isnan(b)) or np.any(b[:, 0] > b[:, 1]):
                 raise OptionError("bounds must be an (m, 2) array of (lo, hi) with lo <= hi, no "
                                   f"NaN (use -inf / inf for no limit), got {self.bounds!r}")
+            self.bounds = np.array(b)  # one parsed array: every engine reads the same
         self.border_shift = check.boolean(self.border_shift, "border_shift")
         self.chunk_size = check.integer(self.chunk_size, "chunk_size", minimum=1)
         self.workers = check.integer(self.workers, "workers", minimum=1, allowed=(-1,))
+        self.retries = check.integer(self.retries, "retries", minimum=0)
         return self
 
 
@@ -213,7 +238,19 @@ class Completion:
     status : ndarray of int, shape (B,), or Status
         The fate of each query, a [`Status`][psom.Status] value. A search stopped by a face of
         the search box (the margin around the domain, or ``bounds``) while the cost
-        still falls beyond it is ``NEAREST`` whatever its residual.
+        still falls beyond it is ``NEAREST`` whatever its residual. ``MATCHED`` says that
+        the given components are reproduced by the *model* within ``residual_tol``, not
+        that the model is right about the world.
+    starts : ndarray of int, shape (B,) or scalar
+        How many start points the query was searched from: 1, more where a ``NEAREST``
+        search was retried (``SearchOptions.retries``) or ``restarts`` ran. A ``NEAREST``
+        query found no match from any of them.
+
+    Notes
+    -----
+    ``x`` repeats the given components as given; the model's own values there, w(s*),
+    are in ``w`` (``x - w`` on the given components is the mismatch the residual
+    measures).
     """
 
     x: np.ndarray
@@ -225,9 +262,14 @@ class Completion:
     extrapolated: np.ndarray
     residual: np.ndarray
     status: np.ndarray
+    starts: Any = None
     #: Field names in order, as for a named tuple.
     field_names: ClassVar[tuple[str, ...]] = ("x", "s", "w", "cost", "iterations", "converged",
-                                              "extrapolated", "residual", "status")
+                                              "extrapolated", "residual", "status", "starts")
+
+    def __post_init__(self) -> None:
+        if self.starts is None:  # built by an engine: one start per query
+            self.starts = np.ones(np.shape(self.cost), dtype=np.intp)
 
     def __len__(self) -> int:
         return 1 if np.ndim(self.cost) == 0 else len(self.cost)
@@ -415,11 +457,28 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
     ndarray, shape (B, m)
     """
     index, dist = ranked_nodes(node_weights, x, p, rank + 1, engine=engine)
-    best = index[:, rank]
+    return _shifted_starts(index[:, rank], dist[:, rank], x, p, axes, border_shift)
+
+
+def ranked_start_table(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
+                       axes: tuple[np.ndarray, ...] | list[np.ndarray], ranks: int, *,
+                       border_shift: bool = True, engine: str = "numpy") -> np.ndarray:
+    """`start_points` of ranks 0 to ``ranks`` - 1 at once, shape (B, ranks, m): one node
+    ranking instead of one per rank (the long restart sequences of `psom.multistart`)."""
+    index, dist = ranked_nodes(node_weights, x, p, ranks, engine=engine)
+    return np.stack([_shifted_starts(index[:, r], dist[:, r], x, p, axes, border_shift)
+                     for r in range(ranks)], axis=1)
+
+
+def _shifted_starts(best: np.ndarray, dist: np.ndarray, x: np.ndarray, p: np.ndarray,
+                    axes: tuple[np.ndarray, ...] | list[np.ndarray],
+                    border_shift: bool) -> np.ndarray:
+    """The parameter points of the nodes ``best`` (B,), shifted inward by Eq. 5.2 unless
+    their weighted squared distance ``dist`` says they match their query exactly."""
     # A query that matches a node exactly starts there: shifting it would only cost iterations.
     f = distance_scale(x, p)[:, None]
-    exact = dist[:, rank:rank + 1] / f / f <= EXACT_START * np.sum(p / f / f * x * x, axis=1,
-                                                                  keepdims=True)
+    exact = dist[:, None] / f / f <= EXACT_START * np.sum(p / f / f * x * x, axis=1,
+                                                          keepdims=True)
     exact = exact[:, 0]
     shape = tuple(a.size for a in axes)
     lattice_index = np.unravel_index(best, shape)
@@ -638,14 +697,21 @@ def split_batch(B: int, workers: int, part: Callable[[int, int], None]) -> None:
         list(pool.map(lambda i: part(int(bounds[i]), int(bounds[i + 1])), range(workers)))
 
 
-def worker_count(workers: int) -> int:
-    """Threads for ``SearchOptions.workers``: -1 is every CPU core this process may use."""
-    if workers != -1:
-        return int(workers)
+def worker_count(workers: int, batch: int | None = None) -> int:
+    """Threads for ``SearchOptions.workers``: -1 is every CPU core this process may use.
+
+    Never more than those cores (a thread beyond them only adds start-up and switching;
+    ``workers=10**6`` must not start a million threads), nor, given the ``batch`` size,
+    more than one per two queries (`split_batch`'s rule).
+    """
     try:
-        return len(os.sched_getaffinity(0))
+        cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not on every platform
-        return os.cpu_count() or 1
+        cores = os.cpu_count() or 1
+    count = cores if workers == -1 else min(int(workers), cores)
+    if batch is not None:
+        count = min(count, max(1, int(batch) // 2))
+    return max(1, count)
 
 
 def _compiled_module(engine: str) -> ModuleType | None:

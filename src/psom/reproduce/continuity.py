@@ -175,7 +175,8 @@ def fig_5_9(ctx: Context) -> Result:
     sweeps = {}
     for h in heights:
         X = np.c_[x1, np.full(n, h), np.full(n, np.nan)]
-        comp = model.complete(X, ARCH_METRIC, margin=0.5)
+        # the standard search from the nearest node alone (no NEAREST retries)
+        comp = model.complete(X, ARCH_METRIC, margin=0.5, retries=0)
         best = _global_best(model, X, 0.5)[:, 0]
         label = f"sweep x2 = {h:g}"
         for kind, s in (("nearest-node start", comp.s[:, 0]), ("global best match", best)):
@@ -362,7 +363,7 @@ def fig_6_1(ctx: Context) -> Result:
     n = 25 if ctx.quick else 200
     x1 = np.linspace(0.0, 3.0, n)
     X = np.c_[x1, np.full(n, np.nan)]
-    single = model.complete(X, margin=0.5)
+    single = model.complete(X, margin=0.5, retries=0)  # one start: no NEAREST retries
     res.add("single start (nearest node)", "share of the sweep answered exactly", None,
             np.mean(single.cost < EXACT_COST), "fraction")
     for restarts in (1, 3, 7):

@@ -6,6 +6,7 @@ the notes of each experiment say what differs from the book's real set-up.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -13,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..baselines import BASELINES, baseline_predictions, nrms
+from ..errors import ConvergenceWarning
 from ..manifold import PSOM
 from ..meta import FactorizedMetaPSOM, MetaPSOM
 from ..nodes import chebyshev
@@ -36,7 +38,7 @@ _DEPTH = (2.0, 4.0)
 #: The test contexts lie inside the prototype lattice; depth is weakly determined by the
 #: corner images, and a search free to leave the lattice by half a span (the default)
 #: trades depth for a slightly lower context cost. 10 % keeps it near the lattice.
-_SEARCH = {"margin": 0.1, "max_iter": 200}
+_SEARCH: dict[str, Any] = {"margin": 0.1, "max_iter": 200}
 
 
 def _chain(x2: np.ndarray, omega: np.ndarray) -> NDArray[np.float64]:
@@ -72,7 +74,11 @@ def _table_9_1_rows(res: Result,
                                nodes=axes)
         errors, converged = [], 0
         for params, c in zip(test, observed):
-            result = meta.adapt(tbox, c, **_SEARCH)
+            with warnings.catch_warnings():
+                # the test contexts include some outside the prototypes' range (EXTRAPOLATED):
+                # the book adapts to them all the same, and the row counts the fates
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                result = meta.adapt(tbox, c, **_SEARCH)
             converged += bool(result.converged)
             if isinstance(tbox, PSOMTBox):
                 x1 = tbox.psom.complete(np.column_stack([x2, _nan(n_points, 3)])).x[:, 3:]
