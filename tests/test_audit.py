@@ -26,9 +26,21 @@ import numpy as np
 import pytest
 
 import psom
-from psom import (PSOM, CompletionError, ConvergenceWarning, LocalPSOM, NameMismatchError,
-                  NodeSetError, NonFiniteError, OptionError, PSOMError, ResourceError,
-                  SearchOptions, ShapeError, Status)
+from psom import (
+    PSOM,
+    CompletionError,
+    ConvergenceWarning,
+    LocalPSOM,
+    NameMismatchError,
+    NodeSetError,
+    NonFiniteError,
+    OptionError,
+    PSOMError,
+    ResourceError,
+    SearchOptions,
+    ShapeError,
+    Status,
+)
 from psom.meta import MetaPSOM
 from psom.tbox import FunctionTBox
 
@@ -353,6 +365,14 @@ def test_pandas_frames_and_series_are_read_by_column_name():
         unnamed.complete(frame)
     with pytest.raises(NameMismatchError):
         unnamed.complete(pd.DataFrame(X, columns=[3, 2, 1, 0]))
+    # a prepared mapping reads its inputs by name too
+    inverse = model.mapping(["y", "z"], ["a", "b"])
+    want = inverse(X[:, 2:])
+    assert np.array_equal(inverse(frame[["z", "y"]]), want)
+    assert np.array_equal(inverse(frame[["z", "y"]].iloc[0]), want[0])
+    assert np.array_equal(inverse(pd.DataFrame(X[:, 2:])), want)
+    with pytest.raises(NameMismatchError, match="'a'"):
+        inverse(frame[["a", "y"]])
 
 
 def test_meta_psom_adapt_warns_or_raises_unless_matched():

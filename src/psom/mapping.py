@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike
 from . import _validation as check
 from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMismatchError,
                      NonFiniteError, ShapeError)
+from .manifold import _is_pandas
 from .search import Completion, Status, worker_count
 
 if TYPE_CHECKING:
@@ -132,6 +133,8 @@ class Mapping:
                  full_output: bool = False) -> np.ndarray | tuple[np.ndarray, Completion]:
         if type(values) is np.ndarray and values.dtype == np.float64:
             V = values  # the control loop's case: no conversion to check
+        elif _is_pandas(values):
+            V = self._from_pandas(values)
         else:
             V = check.real_array(values, "mapping inputs")
         single = V.ndim == 1
@@ -163,6 +166,22 @@ class Mapping:
             return (out[0], prepared.completion(rows, True)) if single else \
                 (out, prepared.completion(rows, False))
         return (out[0], result.single()) if single else (out, result)
+
+    def _from_pandas(self, values: Any) -> np.ndarray:
+        """A DataFrame or Series of inputs, its columns (index) aligned with ``inputs`` by
+        name; default integer labels (no names) are read by position."""
+        labels = list(values.columns if values.ndim == 2 else values.index)
+        V = check.real_array(values.to_numpy(), "mapping inputs")
+        if labels == list(range(len(labels))):
+            return V
+        missing = [n for n in self.inputs if n not in labels]
+        unknown = [n for n in labels if n not in self.inputs]
+        if missing or unknown or len(set(labels)) != len(labels):
+            raise NameMismatchError(f"mapping inputs: the labels {labels} must name the inputs "
+                                    f"{list(self.inputs)} once each (unknown: {unknown}, "
+                                    f"missing: {missing})")
+        order = [labels.index(n) for n in self.inputs]
+        return np.ascontiguousarray(V[:, order] if V.ndim == 2 else V[order])
 
     def _report(self, status: np.ndarray) -> None:
         """Warn (or raise, if strict) with the count of each status but MATCHED."""
