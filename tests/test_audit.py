@@ -329,6 +329,18 @@ def test_redundant_query_keeps_the_free_parameter_where_the_search_started():
             r = model.complete(X[rows], s0=s0[rows], engine=engine)
             assert np.all(r.status == Status.MATCHED), (engine, rows, r.status_counts())
             assert np.allclose(r.s[:, 2], s0[rows, 2], atol=1e-6), engine
+            # from the nearest node: c stays at that node's coordinate (its start)
+            r = model.complete(X[rows], engine=engine, retries=0)
+            assert np.all(r.status == Status.MATCHED), (engine, rows, r.status_counts())
+            gap = np.abs(r.s[:, 2, None] - model.nodes[2][None, :]).min(axis=1)
+            assert np.all(gap < 1e-3 * np.ptp(model.nodes[2])), engine
+            # an auxiliary component of the metric puts it where that component says
+            P = np.zeros((len(r), 6))
+            P[:, 3:5], P[:, 2] = 1.0, 1e-3
+            Xa = X[rows].copy()
+            Xa[:, 2] = 0.37
+            r = model.complete(Xa, P, engine=engine)
+            assert np.all(r.status == Status.MATCHED) and np.allclose(r.s[:, 2], 0.37, atol=1e-6)
 
 
 def test_restarts_report_the_status_of_the_kept_run():
