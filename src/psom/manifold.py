@@ -578,12 +578,16 @@ class PSOM:
             from .multistart import complete_with_restarts
 
             return complete_with_restarts(self, X, P, start, opts, single, restarts, restart_tol)
-        result = self._search(X, P, start, opts, False)
-        if opts.retries and np.any(result.status == Status.NEAREST):
+        result = self._search(X, P, start, opts, single)
+        nearest = result.status == Status.NEAREST
+        if opts.retries and (nearest if single else nearest.any()):
             from .multistart import retry_nearest
 
-            result = retry_nearest(self, X, P, start, opts, result)
-        return result.single() if single else result
+            # (a single query's fields are scalars: search it again as a batch of one)
+            first = self._search(X, P, start, opts, False) if single else result
+            result = retry_nearest(self, X, P, start, opts, first)
+            return result.single() if single else result
+        return result
 
     def _bounds_array(self, bounds: ArrayLike | Mapping[str, tuple[float, float]]) -> np.ndarray:
         """``bounds`` as an (m, 2) array; a mapping names parameter components."""

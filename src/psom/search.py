@@ -209,6 +209,10 @@ class SearchOptions:
         return self
 
 
+#: ``Completion.starts`` of a single query searched once.
+_ONE_START = np.intp(1)
+
+
 @dataclass
 class Completion:
     """The outcome of an associative completion, one entry per query.
@@ -269,7 +273,10 @@ class Completion:
 
     def __post_init__(self) -> None:
         if self.starts is None:  # built by an engine: one start per query
-            self.starts = np.ones(np.shape(self.cost), dtype=np.intp)
+            cost = self.cost
+            # (cheap checks first: a single query's completion is on the hot path)
+            self.starts = _ONE_START if not isinstance(cost, np.ndarray) or cost.ndim == 0 \
+                else np.ones(cost.shape, dtype=np.intp)
 
     def __len__(self) -> int:
         return 1 if np.ndim(self.cost) == 0 else len(self.cost)
