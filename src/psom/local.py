@@ -9,8 +9,13 @@ tree when all queries share one metric).
 
 Window selection (per axis, ``selection``):
 
-* ``"centred"`` (odd n', Fig. 6.4a): the window is centred on a* and fixed during
-  the search; the mapping jumps where the nearest node changes.
+* ``"centred"`` (odd n', Fig. 6.4a): the window is centred on a* for the search;
+  when s* lies nearer another node, the window moves one node towards it and the
+  search continues, until the window is centred on the node nearest s* (the window
+  ``model(s)`` uses at s*, so that ``w`` is always ``model(s*)``); the mapping jumps
+  where the nearest node changes. Where two windows send s* to each other (a target
+  in the jump) the last round's s* is answered on its own window, and the residual
+  there decides its status.
 * ``"shift"`` (even n', Fig. 6.3d): the window is centred on the node interval
   that holds s*; when s* ends outside that interval the window moves one node
   towards it and the search continues from s* (clipped into the new window),

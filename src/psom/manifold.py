@@ -519,7 +519,10 @@ class PSOM:
         Parameters
         ----------
         x : array_like, shape (d,) or (B, d), or mapping {name: value(s)}
-            Queries; NaN marks an unknown component.
+            Queries; NaN marks an unknown component. A pandas DataFrame (B queries) or
+            Series (one) is aligned with the components by its column names (index), in
+            any order, components it does not name unknown; default integer labels are
+            read by position.
         metric : array_like, shape (d,) or (B, d), optional
             Diagonal of the metric P. None: p_k of Eq. 8.3 on the known components
             and 0 elsewhere. Components with positive weight must be known.
@@ -532,12 +535,17 @@ class PSOM:
         restarts : int, optional
             Multi-start (Sect. 6.1): queries whose cost stays above ``restart_tol``
             are re-run from the next nodes of the distance-ranked list, up to
-            ``restarts`` extra trials (see `psom.multistart`).
+            ``restarts`` extra trials (see `psom.multistart`); at most the lattice's
+            distinct starts are tried. Each query keeps its lowest-cost trial with that
+            trial's ``converged`` and ``status``. Without restarts, a query that ends
+            ``NEAREST`` is retried from ``SearchOptions.retries`` further starts
+            (``Completion.starts`` counts the starts each query used).
         restart_tol : float, optional
             The cost E(s*) that satisfies a query when ``restarts`` > 0.
         **options
             Fields of [`psom.search.SearchOptions`][] (``max_iter``, ``xtol``,
             ``ftol``, ``lambda0``, ``hessian``, ``margin``, ``border_shift``, ``chunk_size``,
+            ``retries``,
             ``workers``).
 
         weights : array_like, optional
