@@ -401,6 +401,16 @@ def test_meta_psom_adapt_warns_or_raises_unless_matched():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert meta.adapt(line, [0.7], strict=True).status == Status.MATCHED
+    # a factorized Meta-PSOM: every part must match
+    from psom.meta import FactorizedMetaPSOM
+    both = FactorizedMetaPSOM([meta, meta])
+    four = FunctionTBox(lambda x, w: w[0] * x + w[1] + w[2] + w[3], [0.0] * 4)
+    with pytest.warns(ConvergenceWarning, match="part"):
+        both.adapt(four, [[0.7], [50.0]])
+    four.set_omega([0.0] * 4)
+    with pytest.raises(CompletionError, match="part"):
+        both.adapt(four, [[0.7], [50.0]], strict=True)
+    assert np.array_equal(four.omega, [0.0] * 4)
 
 
 def test_save_load_round_trips_names_metadata_and_options(tmp_path):
