@@ -30,6 +30,7 @@ from psom import (
     PSOM,
     CompletionError,
     ConvergenceWarning,
+    DTypeError,
     LocalPSOM,
     NameMismatchError,
     NodeSetError,
@@ -597,3 +598,26 @@ def test_unrepresentable_numbers_are_refused_with_the_reason():
         with pytest.raises(NonFiniteError, match="not finite"):
             far([1e200, 1e200])
         assert np.all(np.isfinite(far([1e3, 1e3])))
+
+
+def test_sklearn_inverse_refuses_what_a_float_conversion_would_reinterpret():
+    pytest.importorskip("sklearn")
+    from psom.sklearn import PSOMRegressor
+    g = np.linspace(1.0, 2.0, 4)
+    X = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
+    reg = PSOMRegressor(grid_shape=(4, 4)).fit(X, X[:, 0] * X[:, 1])
+    with pytest.raises(DTypeError, match="y .*complex"):
+        reg.inverse([2.0 + 1.0j])  # was: the imaginary part dropped
+    with pytest.raises(DTypeError, match="y .*string"):
+        reg.inverse(["3"])  # was: read as 3.0
+    with pytest.raises(DTypeError, match="y .*bool"):
+        reg.inverse([True])  # was: read as 1.0
+    with pytest.raises(DTypeError, match="X .*complex"):
+        reg.inverse([2.0], X=[[1.5 + 0j, np.nan]])
+    with pytest.raises(ShapeError, match=r"X must have shape \(1, 2\)"):
+        reg.inverse([2.0], X=[[0.5]])  # was: broadcast to both features
+    with pytest.raises(ShapeError, match=r"X must have shape \(2, 2\)"):
+        reg.inverse([2.0, 3.0], X=[[1.5, np.nan]])  # one row of X per row of y
+    # what is well formed still answers: x2 = 2 / 1.5
+    np.testing.assert_allclose(reg.inverse([2.0], X=[[1.5, np.nan]]), [[1.5, 2.0 / 1.5]],
+                               rtol=1e-3)

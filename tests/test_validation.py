@@ -105,6 +105,13 @@ def _save_with_metadata(metadata):
         return psom.save(model, Path(tmp) / "m.npz")
 
 
+def _regressor():
+    from psom.sklearn import PSOMRegressor
+    g = np.linspace(1.0, 2.0, 3)
+    X = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
+    return PSOMRegressor(grid_shape=(3, 3)).fit(X, X[:, 0] * X[:, 1])
+
+
 # ------------------------------------------------------------------ the cases
 #: (input as shown in the docs, call, expected error, text the message must contain:
 #: the parameter's name).
@@ -359,6 +366,11 @@ CASES = [
     ("MetaPSOM.adapt(tbox, [50.0], strict=True)  # context far outside",
      lambda: META.adapt(FunctionTBox(lambda x, w: w[0] * x + w[1], [0.0, 0.0]), [50.0],
                         strict=True), CompletionError, "context"),
+    ("PSOMRegressor.inverse([2 + 1j])", lambda: _regressor().inverse([2.0 + 1.0j]), DTypeError,
+     "y"),
+    ('PSOMRegressor.inverse(["3"])', lambda: _regressor().inverse(["3"]), DTypeError, "y"),
+    ("PSOMRegressor.inverse([2.0], X=[[0.5]])  # two features",
+     lambda: _regressor().inverse([2.0], X=[[0.5]]), ShapeError, "X"),
     ("psom.dask.complete(two, X, bounds=[[0, 1]])",
      lambda: _dask_complete(TWO, [[NAN, NAN, 1.0]], bounds=[[0.0, 1.0]]), ShapeError,
      "bounds"),

@@ -42,7 +42,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import (CompletionError, ConvergenceWarning, ExtrapolationWarning,
+from . import _validation as check
+from .errors import (CompletionError, ConvergenceWarning, DTypeError, ExtrapolationWarning,
                      NameMismatchError, PSOMError, ShapeError)
 from .fitting import fit
 from .learning import self_organize
@@ -257,14 +258,20 @@ class _PSOMEstimator(RegressorMixin, BaseEstimator):
         array([[1.5, 2. ]])
         """
         check_is_fitted(self)
-        Y = np.asarray(y, dtype=float)
+        Y = _numeric_values(y, "y")
         Y = Y.reshape(-1, 1) if Y.ndim == 1 and self.n_outputs_ == 1 else np.atleast_2d(Y)
         if Y.ndim != 2 or Y.shape[1] != self.n_outputs_:
             raise ShapeError(f"y must have shape (N, {self.n_outputs_}), got {np.shape(y)}")
         full = np.full((Y.shape[0], self.model_.d), np.nan)
         full[:, self.n_features_in_:] = Y
         if X is not None:
-            full[:, :self.n_features_in_] = np.asarray(X, dtype=float)
+            # no broadcasting: one row of known inputs per target, every feature given or NaN
+            known = _numeric_values(X, "X")
+            expected = (Y.shape[0], self.n_features_in_)
+            if known.shape != expected:
+                raise ShapeError(f"X must have shape {expected} (one row per row of y, NaN for "
+                                 f"the unknown features), got {known.shape}")
+            full[:, :self.n_features_in_] = known
         result = self.model_.complete(full, **self._options())
         self._check_status(result)
         return result.x[:, :self.n_features_in_]
@@ -789,3 +796,12 @@ class PSOMRegressorCV(_PSOMEstimator):
                                        self.nodes, self.smoothing_, self._component_names())
         self.layout_ = "scattered"
         return self
+
+
+def _numeric_values(value: ArrayLike, name: str) -> np.ndarray:
+    """``value`` as float64, refusing what a float conversion would silently reinterpret:
+    complex (its imaginary part dropped), strings ("3" read as 3) and booleans."""
+    values = check.real_array(value, name)
+    if np.asarray(value).dtype.kind == "b":
+        raise DTypeError(f"{name} must hold real numbers, got booleans (dtype bool)")
+    return values
