@@ -1,0 +1,545 @@
+// psom/robotics.hpp: exact inverse kinematics of a serial revolute chain, refined from a
+// PSOM's answer. Header-only C++17, no Python, no allocation per target.
+//
+// A chain (`Chain`) is a sequence of constant rigid transforms between joint rotations:
+//     T(q) = C_0 R_0(s_0 q_0) C_1 R_1(s_1 q_1) ... C_n,
+// R_i a rotation about the x, y or z axis of its frame, s_i = -1 for a flipped joint. Every
+// Robotics Toolbox ETS of revolute joints (fixed joints frozen into the constants) has this
+// form; `Chain::standard_dh` / `Chain::modified_dh` build it from DH tables.
+//
+// `solve` is the Levenberg-Marquardt iteration of the toolbox's `ETS.ik_LM` (the same
+// error vector, the damping rules "chan" and "wampler", the same whole-turn wrapping into
+// the limits) from one start; `ik` completes a batch of goal frames with a PSOM (any
+// callable with the completion's row contract, see `ik`) and refines each answer.
+// The operation order follows psom's former numba kernels, so the answers agree with
+// them, and with ik_LM, to rounding.
+#ifndef PSOM_ROBOTICS_HPP
+#define PSOM_ROBOTICS_HPP
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "linalg.hpp"
+
+namespace psom {
+namespace robotics {
+
+/// Below this norm of the rotation error's skew part the angle-axis formula is
+/// ill-conditioned; the toolbox switches there too (to an eigen-decomposition).
+constexpr double SKEW_SMALL = 1e-6;
+
+/// A whole turn (2 pi, the double nearest; M_PI is not standard C++).
+constexpr double TURN = 6.283185307179586;
+
+/// A rigid transform, row-major 4 x 4.
+using Transform = std::array<double, 16>;
+
+namespace detail {
+
+inline double& at(double* T, int r, int c) { return T[4 * r + c]; }
+inline double at(const double* T, int r, int c) { return T[4 * r + c]; }
+
+/// T := T C for rigid transforms (the bottom row stays [0 0 0 1]).
+inline void times(double* T, const double* C) {
+    double s[12];
+    for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 4; ++c)
+            s[4 * r + c] = at(T, r, 0) * at(C, 0, c) + at(T, r, 1) * at(C, 1, c) +
+                           at(T, r, 2) * at(C, 2, c);
+        s[4 * r + 3] += at(T, r, 3);
+    }
+    for (int i = 0; i < 12; ++i) T[i] = s[i];
+}
+
+/// T := T R_axis(angle): two of T's rotation columns turn in their plane.
+inline void rotate(double* T, int axis, double angle) {
+    const int a = axis == 0 ? 1 : (axis == 1 ? 2 : 0);
+    const int b = axis == 0 ? 2 : (axis == 1 ? 0 : 1);
+    const double c = std::cos(angle), s = std::sin(angle);
+    for (int r = 0; r < 3; ++r) {
+        const double ta = at(T, r, a), tb = at(T, r, b);
+        at(T, r, a) = c * ta + s * tb;
+        at(T, r, b) = c * tb - s * ta;
+    }
+}
+
+inline Transform identity() {
+    return {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+}
+
+inline Transform product(const Transform& A, const Transform& B) {
+    Transform out{};
+    for (int r = 0; r < 4; ++r)
+        for (int c = 0; c < 4; ++c) {
+            double acc = 0.0;
+            for (int k = 0; k < 4; ++k) acc += A[4 * r + k] * B[4 * k + c];
+            out[4 * r + c] = acc;
+        }
+    return out;
+}
+
+inline Transform elementary(int kind, double value) {
+    // kind 0..2: rotation about x, y, z; 3..5: translation along x, y, z
+    Transform T = identity();
+    if (kind < 3) {
+        rotate(T.data(), kind, value);
+    } else {
+        T[4 * (kind - 3) + 3] = value;
+    }
+    return T;
+}
+
+}  // namespace detail
+
+/// The toolbox's error vector of frame T against goal G (both 4 x 4 row-major): the
+/// position difference G_p - T_p and the angle-axis vector of G_R T_R^T.
+inline void error_vector(const double* T, const double* G, double* e) {
+    using detail::at;
+    double R[3][3];
+    for (int r = 0; r < 3; ++r) {
+        e[r] = at(G, r, 3) - at(T, r, 3);
+        for (int c = 0; c < 3; ++c)
+            R[r][c] = at(G, r, 0) * at(T, c, 0) + at(G, r, 1) * at(T, c, 1) +
+                      at(G, r, 2) * at(T, c, 2);
+    }
+    const double lx = R[2][1] - R[1][2], ly = R[0][2] - R[2][0], lz = R[1][0] - R[0][1];
+    const double norm = std::sqrt(lx * lx + ly * ly + lz * lz);
+    const double trace = R[0][0] + R[1][1] + R[2][2];
+    if (norm >= SKEW_SMALL) {
+        const double scale = std::atan2(norm, trace - 1.0) / norm;
+        e[3] = scale * lx;
+        e[4] = scale * ly;
+        e[5] = scale * lz;
+    } else if (trace > 0.0) {
+        // near the identity the angle-axis vector is half the skew part
+        e[3] = 0.5 * lx;
+        e[4] = 0.5 * ly;
+        e[5] = 0.5 * lz;
+    } else {
+        // near a half turn: the axis is the longest column of R + I
+        double best = -1.0;
+        int col = 0;
+        for (int c = 0; c < 3; ++c) {
+            const double x = R[0][c] + (c == 0), y = R[1][c] + (c == 1), z = R[2][c] + (c == 2);
+            const double length = x * x + y * y + z * z;
+            if (length > best) {
+                best = length;
+                col = c;
+            }
+        }
+        const double scale = std::atan2(norm, trace - 1.0) / std::sqrt(best);
+        for (int r = 0; r < 3; ++r) e[3 + r] = scale * (R[r][col] + (r == col));
+    }
+}
+
+/// Position distance and rotation angle between frames T and G (as psom.robotics
+/// reports a result's errors).
+struct FrameError {
+    double position;
+    double angle;
+};
+
+inline FrameError frame_error(const double* T, const double* G) {
+    using detail::at;
+    const double dx = at(T, 0, 3) - at(G, 0, 3), dy = at(T, 1, 3) - at(G, 1, 3),
+                 dz = at(T, 2, 3) - at(G, 2, 3);
+    double R[3][3];
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c)
+            R[r][c] = at(G, 0, r) * at(T, 0, c) + at(G, 1, r) * at(T, 1, c) +
+                      at(G, 2, r) * at(T, 2, c);
+    const double sx = R[2][1] - R[1][2], sy = R[0][2] - R[2][0], sz = R[1][0] - R[0][1];
+    // atan2 of sine and cosine stays accurate for small angles, where acos does not
+    const double angle = std::atan2(0.5 * std::sqrt(sx * sx + sy * sy + sz * sz),
+                                    0.5 * (R[0][0] + R[1][1] + R[2][2] - 1.0));
+    return {std::sqrt(dx * dx + dy * dy + dz * dz), angle};
+}
+
+/// True if the transform (4 x 4 row-major) is finite, with |R^T R - I| and
+/// |bottom row - [0 0 0 1]| at most `tol` element-wise and det R >= 0.
+inline bool rigid(const double* A, double tol) {
+    using detail::at;
+    for (int i = 0; i < 16; ++i)
+        if (!std::isfinite(A[i])) return false;
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) {
+            const double dot =
+                at(A, 0, r) * at(A, 0, c) + at(A, 1, r) * at(A, 1, c) + at(A, 2, r) * at(A, 2, c);
+            if (std::abs(dot - (r == c)) > tol) return false;
+        }
+    for (int c = 0; c < 4; ++c)
+        if (std::abs(at(A, 3, c) - (c == 3)) > tol) return false;
+    const double det = at(A, 0, 0) * (at(A, 1, 1) * at(A, 2, 2) - at(A, 1, 2) * at(A, 2, 1)) -
+                       at(A, 0, 1) * (at(A, 1, 0) * at(A, 2, 2) - at(A, 1, 2) * at(A, 2, 0)) +
+                       at(A, 0, 2) * (at(A, 1, 0) * at(A, 2, 1) - at(A, 1, 1) * at(A, 2, 0));
+    return det >= 0.0;
+}
+
+/// Index of the first of `count` transforms (contiguous, 16 doubles each) that is not
+/// rigid to `tol`, or -1 if all are.
+inline index_t first_non_rigid(const double* A, index_t count, double tol) {
+    for (index_t b = 0; b < count; ++b)
+        if (!rigid(A + 16 * b, tol)) return b;
+    return -1;
+}
+
+/// A serial revolute chain T(q) = C_0 R_0(s_0 q_0) C_1 ... C_n (see the file comment).
+class Chain {
+public:
+    Chain() : consts_{detail::identity()} {}
+
+    /// From n + 1 constant transforms (row-major 4 x 4 each, contiguous), n axis codes
+    /// (0, 1, 2 for x, y, z) and n signs (+1 or -1). Throws std::invalid_argument for a
+    /// code or sign out of range or a non-finite constant.
+    Chain(const double* consts, const std::int64_t* axes, const double* signs, index_t n) {
+        if (n < 0) throw std::invalid_argument("Chain: the number of joints must be >= 0");
+        consts_.resize(static_cast<std::size_t>(n + 1));
+        for (index_t i = 0; i <= n; ++i)
+            for (int k = 0; k < 16; ++k) {
+                const double v = consts[16 * i + k];
+                if (!std::isfinite(v))
+                    throw std::invalid_argument("Chain: constant transform " + std::to_string(i) +
+                                                " holds NaN or infinity");
+                consts_[static_cast<std::size_t>(i)][static_cast<std::size_t>(k)] = v;
+            }
+        for (index_t i = 0; i < n; ++i) {
+            if (axes[i] < 0 || axes[i] > 2)
+                throw std::invalid_argument("Chain: axis code of joint " + std::to_string(i) +
+                                            " must be 0, 1 or 2 (x, y, z), got " +
+                                            std::to_string(axes[i]));
+            if (signs[i] != 1.0 && signs[i] != -1.0)
+                throw std::invalid_argument("Chain: sign of joint " + std::to_string(i) +
+                                            " must be +1 or -1");
+            axes_.push_back(static_cast<int>(axes[i]));
+            signs_.push_back(signs[i]);
+        }
+    }
+
+    /// Standard DH (the toolbox's RevoluteDH): link i is Rz(q_i + offset_i) Tz(d_i)
+    /// Tx(a_i) Rx(alpha_i); `base` and `tool` (row-major 4 x 4, or null for the identity)
+    /// go before and after.
+    static Chain standard_dh(const double* a, const double* d, const double* alpha,
+                             const double* offset, index_t n, const double* base = nullptr,
+                             const double* tool = nullptr) {
+        std::vector<double> consts(static_cast<std::size_t>(16 * (n + 1)));
+        std::vector<std::int64_t> axes(static_cast<std::size_t>(n), 2);
+        std::vector<double> signs(static_cast<std::size_t>(n), 1.0);
+        Transform C = base ? copy(base) : detail::identity();
+        for (index_t i = 0; i < n; ++i) {
+            C = detail::product(C, detail::elementary(2, offset[i]));
+            store(C, consts.data() + 16 * i);
+            C = detail::product(detail::elementary(5, d[i]), detail::elementary(3, a[i]));
+            C = detail::product(C, detail::elementary(0, alpha[i]));
+        }
+        if (tool) C = detail::product(C, copy(tool));
+        store(C, consts.data() + 16 * n);
+        return Chain(consts.data(), axes.data(), signs.data(), n);
+    }
+
+    /// Modified DH (the toolbox's RevoluteMDH): link i is Rx(alpha_i) Tx(a_i)
+    /// Rz(q_i + offset_i) Tz(d_i).
+    static Chain modified_dh(const double* a, const double* d, const double* alpha,
+                             const double* offset, index_t n, const double* base = nullptr,
+                             const double* tool = nullptr) {
+        std::vector<double> consts(static_cast<std::size_t>(16 * (n + 1)));
+        std::vector<std::int64_t> axes(static_cast<std::size_t>(n), 2);
+        std::vector<double> signs(static_cast<std::size_t>(n), 1.0);
+        Transform C = base ? copy(base) : detail::identity();
+        for (index_t i = 0; i < n; ++i) {
+            C = detail::product(C, detail::elementary(0, alpha[i]));
+            C = detail::product(C, detail::elementary(3, a[i]));
+            C = detail::product(C, detail::elementary(2, offset[i]));
+            store(C, consts.data() + 16 * i);
+            C = detail::elementary(5, d[i]);
+        }
+        if (tool) C = detail::product(C, copy(tool));
+        store(C, consts.data() + 16 * n);
+        return Chain(consts.data(), axes.data(), signs.data(), n);
+    }
+
+    index_t size() const { return static_cast<index_t>(axes_.size()); }
+    const Transform& constant(index_t i) const { return consts_[static_cast<std::size_t>(i)]; }
+    int axis(index_t i) const { return axes_[static_cast<std::size_t>(i)]; }
+    double sign(index_t i) const { return signs_[static_cast<std::size_t>(i)]; }
+
+    /// The tool frame T (16, row-major) at q (n).
+    void forward(const double* q, double* T) const {
+        const Transform& C0 = consts_[0];
+        for (int k = 0; k < 16; ++k) T[k] = C0[static_cast<std::size_t>(k)];
+        for (std::size_t i = 0; i < axes_.size(); ++i) {
+            detail::rotate(T, axes_[i], signs_[i] * q[i]);
+            detail::times(T, consts_[i + 1].data());
+        }
+    }
+
+    /// The tool frame T (16) at q and the base-frame Jacobian J (6 x n, row-major,
+    /// rows: d position, then angular velocity).
+    void forward(const double* q, double* T, double* J) const {
+        const index_t n = size();
+        const Transform& C0 = consts_[0];
+        for (int k = 0; k < 16; ++k) T[k] = C0[static_cast<std::size_t>(k)];
+        for (index_t i = 0; i < n; ++i) {
+            const std::size_t u = static_cast<std::size_t>(i);
+            // joint i turns about its frame's axis: keep axis and origin, cross them below
+            for (int r = 0; r < 3; ++r) {
+                J[(3 + r) * n + i] = signs_[u] * detail::at(T, r, axes_[u]);
+                J[r * n + i] = detail::at(T, r, 3);
+            }
+            detail::rotate(T, axes_[u], signs_[u] * q[i]);
+            detail::times(T, consts_[u + 1].data());
+        }
+        for (index_t i = 0; i < n; ++i) {
+            const double dx = T[3] - J[i], dy = T[7] - J[n + i], dz = T[11] - J[2 * n + i];
+            const double wx = J[3 * n + i], wy = J[4 * n + i], wz = J[5 * n + i];
+            J[i] = wy * dz - wz * dy;
+            J[n + i] = wz * dx - wx * dz;
+            J[2 * n + i] = wx * dy - wy * dx;
+        }
+    }
+
+private:
+    static Transform copy(const double* T) {
+        Transform out{};
+        for (int k = 0; k < 16; ++k) out[static_cast<std::size_t>(k)] = T[k];
+        return out;
+    }
+    static void store(const Transform& T, double* out) {
+        for (int k = 0; k < 16; ++k) out[k] = T[static_cast<std::size_t>(k)];
+    }
+
+    std::vector<Transform> consts_;
+    std::vector<int> axes_;
+    std::vector<double> signs_;
+};
+
+/// Move revolute angles outside their limits by whole turns where that brings them inside
+/// (the pose is unchanged).
+inline void wrap(double* q, const double* lower, const double* upper, index_t n) {
+    const double turn = TURN;
+    for (index_t j = 0; j < n; ++j) {
+        double angle = q[j];
+        if (angle < lower[j])
+            angle += turn * std::ceil((lower[j] - angle) / turn);
+        else if (angle > upper[j])
+            angle -= turn * std::ceil((angle - upper[j]) / turn);
+        if (lower[j] <= angle && angle <= upper[j]) q[j] = angle;
+    }
+}
+
+/// The damping rule of the refinement (the toolbox's ik_LM `method`).
+enum class Damping {
+    chan,     ///< lambda = k E: vanishes at the solution (non-redundant arms)
+    wampler,  ///< lambda = k: constant (redundant arms, whose J^T J is singular there)
+};
+
+/// A robot arm as the refinement sees it: the chain of the joints it moves, their limits,
+/// the error weights and damping, and where the chain's joints sit in the whole robot's
+/// configuration (the other joints fixed at `configuration`'s values).
+struct Arm {
+    Chain chain;
+    std::vector<double> lower, upper;            ///< limits of the chain joints (n each)
+    std::array<double, 6> weights{{1, 1, 1, 1, 1, 1}};  ///< of e (position, rotation)
+    Damping method = Damping::chan;
+    double damping = 1.0;                         ///< ik_LM's k
+    std::vector<double> configuration;            ///< a whole-robot configuration template
+    std::vector<index_t> columns;                 ///< robot joint of each chain joint
+
+    Arm() = default;
+    /// An arm whose configuration is the chain's own joints (no fixed joints), limits
+    /// [lower, upper] (n each; null: unbounded).
+    explicit Arm(Chain c, const double* lo = nullptr, const double* hi = nullptr)
+        : chain(std::move(c)) {
+        const index_t n = chain.size();
+        for (index_t j = 0; j < n; ++j) {
+            lower.push_back(lo ? lo[j] : -std::numeric_limits<double>::infinity());
+            upper.push_back(hi ? hi[j] : std::numeric_limits<double>::infinity());
+            configuration.push_back(0.0);
+            columns.push_back(j);
+        }
+    }
+
+    index_t joints() const { return chain.size(); }
+    index_t robot_joints() const { return static_cast<index_t>(configuration.size()); }
+
+    /// Throws std::invalid_argument unless the sizes agree, lower <= upper, the weights
+    /// are finite and >= 0 and the damping finite and >= 0.
+    void validate() const {
+        const std::size_t n = static_cast<std::size_t>(chain.size());
+        if (lower.size() != n || upper.size() != n || columns.size() != n)
+            throw std::invalid_argument("Arm: lower, upper and columns need one entry per "
+                                        "chain joint (" + std::to_string(n) + ")");
+        for (std::size_t j = 0; j < n; ++j) {
+            if (std::isnan(lower[j]) || std::isnan(upper[j]) || lower[j] > upper[j])
+                throw std::invalid_argument("Arm: limits of chain joint " + std::to_string(j) +
+                                            " need lower <= upper");
+            if (columns[j] < 0 || columns[j] >= robot_joints())
+                throw std::invalid_argument("Arm: column of chain joint " + std::to_string(j) +
+                                            " outside the configuration");
+        }
+        for (double w : weights)
+            if (!(std::isfinite(w) && w >= 0.0))
+                throw std::invalid_argument("Arm: weights must be finite and >= 0");
+        if (!(std::isfinite(damping) && damping >= 0.0))
+            throw std::invalid_argument("Arm: damping must be finite and >= 0");
+    }
+};
+
+/// Stopping rules of the refinement.
+struct SolveOptions {
+    double residual_tol = 0.125e-18;  ///< stop when E = 1/2 e^T W e falls below this
+    int max_iter = 100;               ///< evaluations of E (0: the start's errors only)
+    double tol = 1e-9;                ///< success: position (and rotation) error <= tol
+
+    /// The residual threshold psom.robotics uses for a tolerance: |e| <= tol / 2 leaves
+    /// room for rounding in the check after the search.
+    static SolveOptions for_tolerance(double tol, int max_iter = 100) {
+        return {0.125 * tol * tol, max_iter, tol};
+    }
+};
+
+/// One refinement's outcome.
+struct SolveResult {
+    bool success = false;   ///< solved, with the errors within tol
+    bool solved = false;    ///< E fell below residual_tol with the answer inside the limits
+    int evaluations = 0;    ///< error evaluations
+    double position = 0.0;  ///< position error of the answer
+    double angle = 0.0;     ///< rotation angle of the answer's error
+};
+
+/// Work arrays of `solve` for a chain of n joints: allocated once (per thread), reused
+/// for every target.
+class Workspace {
+public:
+    Workspace() = default;
+    explicit Workspace(index_t n) { reserve(n); }
+    void reserve(index_t n) {
+        if (n <= n_) return;
+        n_ = n;
+        const std::size_t s = static_cast<std::size_t>(n);
+        J_.assign(6 * s, 0.0);
+        A_.assign(s * s, 0.0);
+        g_.assign(s, 0.0);
+        q_.assign(s, 0.0);
+        answer_.assign(s, 0.0);
+    }
+    index_t capacity() const { return n_; }
+
+private:
+    friend SolveResult solve(const Arm&, const double*, const double*, const SolveOptions&,
+                             Workspace&, double*);
+    index_t n_ = 0;
+    std::vector<double> J_, A_, g_, q_, answer_;
+};
+
+/// Refine `start` (the arm's n chain joints) towards the goal frame `goal` (4 x 4
+/// row-major) and write the whole-robot answer `q_robot` (arm.robot_joints()).
+///
+/// From the start clipped to the limits: up to max_iter evaluations of
+/// E = 1/2 e^T W e; E < residual_tol ends the search, which is solved if the answer,
+/// wrapped by whole turns, lies inside the limits; otherwise a step
+/// q += (J^T W J + lambda I)^-1 J^T W e, lambda = damping E ("chan") or damping
+/// ("wampler"). A step that is not finite, or a singular damped matrix, ends the search
+/// unsolved. q_robot is the configuration template with the chain joints set to the
+/// refined answer where solved, else to the clipped start; the errors are the answer's.
+/// `ws` must have capacity >= n (the arm's joints); nothing is allocated.
+inline SolveResult solve(const Arm& arm, const double* goal, const double* start,
+                         const SolveOptions& options, Workspace& ws, double* q_robot) {
+    const index_t n = arm.chain.size();
+    const double* lower = arm.lower.data();
+    const double* upper = arm.upper.data();
+    const double* W = arm.weights.data();
+    double* J = ws.J_.data();
+    double* A = ws.A_.data();
+    double* g = ws.g_.data();
+    double* q = ws.q_.data();
+    double* answer = ws.answer_.data();
+    double T[16], e[6];
+    SolveResult result;
+    for (index_t j = 0; j < n; ++j) {
+        answer[j] = std::min(std::max(start[j], lower[j]), upper[j]);
+        q[j] = answer[j];
+    }
+    const bool proportional = arm.method == Damping::chan;
+    for (int it = 1; it <= options.max_iter; ++it) {
+        arm.chain.forward(q, T, J);
+        error_vector(T, goal, e);
+        double E = 0.0;
+        for (int r = 0; r < 6; ++r) E += 0.5 * W[r] * e[r] * e[r];
+        result.evaluations = it;
+        if (E < options.residual_tol) {
+            wrap(q, lower, upper, n);
+            result.solved = true;
+            for (index_t j = 0; j < n; ++j)
+                result.solved = result.solved && lower[j] <= q[j] && q[j] <= upper[j];
+            break;
+        }
+        const double lam = proportional ? arm.damping * E : arm.damping;
+        column_normal_equations(ConstMatrixRef(J, 6, n), W, e, MatrixRef(A, n, n), g);
+        for (index_t i = 0; i < n; ++i) A[i * n + i] += lam;
+        bool finite = pivoted_solve(MatrixRef(A, n, n), g);  // g becomes the step
+        for (index_t j = 0; j < n; ++j) {
+            q[j] += g[j];
+            finite = finite && std::isfinite(q[j]);
+        }
+        if (!finite) break;
+    }
+    if (result.solved)
+        for (index_t j = 0; j < n; ++j) answer[j] = q[j];
+    arm.chain.forward(answer, T);
+    const FrameError err = frame_error(T, goal);
+    result.position = err.position;
+    result.angle = err.angle;
+    result.success = result.solved && err.position <= options.tol &&
+                     (W[3] == 0.0 || err.angle <= options.tol);
+    const index_t robot = arm.robot_joints();
+    for (index_t j = 0; j < robot; ++j) q_robot[j] = arm.configuration[static_cast<std::size_t>(j)];
+    for (index_t j = 0; j < n; ++j) q_robot[arm.columns[static_cast<std::size_t>(j)]] = answer[j];
+    return result;
+}
+
+/// Calls part(lo, hi) on `workers` contiguous slices of [0, B), each on its own thread
+/// (the calling thread takes the first), or once on all of it when B < 2 workers: the
+/// slice bounds are floor(i B / workers), so a batch's partition depends on B and
+/// `workers` only and each answer's bits on neither.
+template <class Part>
+void split_batch(index_t B, int workers, Part&& part) {
+    if (workers <= 1 || B < 2 * static_cast<index_t>(workers)) {
+        part(index_t{0}, B);
+        return;
+    }
+    std::vector<std::thread> threads;
+    threads.reserve(static_cast<std::size_t>(workers - 1));
+    const auto bound = [&](int i) { return B * i / workers; };
+    for (int i = 1; i < workers; ++i)
+        threads.emplace_back([&, i] { part(bound(i), bound(i + 1)); });
+    part(bound(0), bound(1));
+    for (auto& t : threads) t.join();
+}
+
+/// `solve` for B targets: goals (B x 16), starts (B x n, row stride ld_start), answers
+/// into q_robot (B x arm.robot_joints()) and results (B), over `workers` threads (one
+/// workspace each).
+inline void solve_batch(const Arm& arm, const double* goals, const double* starts,
+                        index_t ld_start, index_t B, const SolveOptions& options,
+                        double* q_robot, SolveResult* results, int workers = 1) {
+    const index_t robot = arm.robot_joints();
+    split_batch(B, workers, [&](index_t lo, index_t hi) {
+        Workspace ws(arm.joints());
+        for (index_t b = lo; b < hi; ++b)
+            results[b] = solve(arm, goals + 16 * b, starts + ld_start * b, options, ws,
+                               q_robot + robot * b);
+    });
+}
+
+}  // namespace robotics
+}  // namespace psom
+
+#endif  // PSOM_ROBOTICS_HPP

@@ -1,0 +1,177 @@
+// Python bindings of psom/robotics.hpp (psom._core.robotics_*): the chain, the arm and its
+// exact refinement, the rigid-frame check. psom.robotics validates what users pass; these
+// functions check only shapes and dtypes (a wrong one raises TypeError from nanobind) and
+// release the GIL around every batch.
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
+
+#include <psom/robotics.hpp>
+
+#include "bindings.hpp"
+
+namespace nb = nanobind;
+namespace rb = psom::robotics;
+using psom::index_t;
+
+namespace {
+
+template <class T, std::ptrdiff_t... Shape>
+using In = nb::ndarray<const T, nb::numpy, nb::c_contig, nb::device::cpu, nb::shape<Shape...>>;
+template <class T, std::ptrdiff_t... Shape>
+using Out = nb::ndarray<T, nb::numpy, nb::c_contig, nb::device::cpu, nb::shape<Shape...>>;
+
+using Frames = In<double, -1, 4, 4>;
+
+void require(bool ok, const std::string& what) {
+    if (!ok) throw nb::value_error(what.c_str());
+}
+
+rb::Chain make_chain(In<double, -1, 4, 4> consts, In<std::int64_t, -1> axes,
+                     In<double, -1> signs) {
+    const index_t n = static_cast<index_t>(axes.shape(0));
+    require(static_cast<index_t>(consts.shape(0)) == n + 1 &&
+                static_cast<index_t>(signs.shape(0)) == n,
+            "Chain: consts must have shape (n + 1, 4, 4) and signs (n,) for n axes");
+    try {
+        return rb::Chain(consts.data(), axes.data(), signs.data(), n);
+    } catch (const std::invalid_argument& e) {
+        throw nb::value_error(e.what());
+    }
+}
+
+rb::Arm make_arm(const rb::Chain& chain, In<double, -1> lower, In<double, -1> upper,
+                 In<double, 6> weights, bool proportional, double damping,
+                 In<double, -1> configuration, In<std::int64_t, -1> columns) {
+    rb::Arm arm;
+    arm.chain = chain;
+    arm.lower.assign(lower.data(), lower.data() + lower.shape(0));
+    arm.upper.assign(upper.data(), upper.data() + upper.shape(0));
+    for (std::size_t r = 0; r < 6; ++r) arm.weights[r] = weights.data()[r];
+    arm.method = proportional ? rb::Damping::chan : rb::Damping::wampler;
+    arm.damping = damping;
+    arm.configuration.assign(configuration.data(), configuration.data() + configuration.shape(0));
+    for (std::size_t j = 0; j < columns.shape(0); ++j)
+        arm.columns.push_back(static_cast<index_t>(columns.data()[j]));
+    try {
+        arm.validate();
+    } catch (const std::invalid_argument& e) {
+        throw nb::value_error(e.what());
+    }
+    return arm;
+}
+
+/// Arm.solve: refine starts (B, n) towards goals (B, 4, 4) into the given outputs.
+void arm_solve(const rb::Arm& arm, Frames goals, In<double, -1, -1> start, double residual_tol,
+               int max_iter, double tol, Out<double, -1, -1> q, Out<bool, -1> success,
+               Out<std::int64_t, -1> evaluations, Out<double, -1> position, Out<double, -1> angle,
+               int workers) {
+    const index_t B = static_cast<index_t>(goals.shape(0));
+    const index_t n = arm.joints(), robot = arm.robot_joints();
+    require(static_cast<index_t>(start.shape(0)) == B && static_cast<index_t>(start.shape(1)) == n,
+            "Arm.solve: start must have shape (B, n) for B goals and the arm's n joints");
+    require(static_cast<index_t>(q.shape(0)) == B && static_cast<index_t>(q.shape(1)) == robot &&
+                static_cast<index_t>(success.shape(0)) == B &&
+                static_cast<index_t>(evaluations.shape(0)) == B &&
+                static_cast<index_t>(position.shape(0)) == B &&
+                static_cast<index_t>(angle.shape(0)) == B,
+            "Arm.solve: outputs must have B rows (q: (B, robot joints))");
+    const rb::SolveOptions options{residual_tol, max_iter, tol};
+    const double* G = goals.data();
+    const double* S = start.data();
+    double* Q = q.data();
+    bool* ok = success.data();
+    std::int64_t* evals = evaluations.data();
+    double* pos = position.data();
+    double* ang = angle.data();
+    nb::gil_scoped_release release;
+    rb::split_batch(B, workers, [&](index_t lo, index_t hi) {
+        rb::Workspace ws(n);
+        for (index_t b = lo; b < hi; ++b) {
+            const rb::SolveResult r = rb::solve(arm, G + 16 * b, S + n * b, options, ws, Q + robot * b);
+            ok[b] = r.success;
+            evals[b] = r.evaluations;
+            pos[b] = r.position;
+            ang[b] = r.angle;
+        }
+    });
+}
+
+}  // namespace
+
+void bind_robotics(nb::module_& m) {
+    nb::class_<rb::Chain>(m, "RobotChain",
+                          "A serial revolute chain T(q) = C_0 R_0(s_0 q_0) C_1 ... C_n "
+                          "(psom/robotics.hpp).")
+        .def(nb::new_(&make_chain), nb::arg("consts"), nb::arg("axes"), nb::arg("signs"))
+        .def_prop_ro("n", &rb::Chain::size)
+        .def(
+            "forward",
+            [](const rb::Chain& chain, In<double, -1> q) {
+                const index_t n = chain.size();
+                require(static_cast<index_t>(q.shape(0)) == n, "RobotChain.forward: q must have shape (n,)");
+                double* T = new double[16];
+                double* J = new double[static_cast<std::size_t>(6 * n)];
+                chain.forward(q.data(), T, J);
+                nb::capsule own_T(T, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+                nb::capsule own_J(J, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+                return nb::make_tuple(
+                    nb::ndarray<nb::numpy, double, nb::ndim<2>>(T, {4, 4}, own_T),
+                    nb::ndarray<nb::numpy, double, nb::ndim<2>>(J, {6, static_cast<std::size_t>(n)}, own_J));
+            },
+            nb::arg("q"), "The tool frame (4, 4) at q and the base-frame Jacobian (6, n).")
+        .def(
+            "frame_errors",
+            [](const rb::Chain& chain, Frames goals, In<double, -1, -1> q, Out<double, -1> position,
+               Out<double, -1> angle) {
+                const index_t B = static_cast<index_t>(goals.shape(0)), n = chain.size();
+                require(static_cast<index_t>(q.shape(0)) == B && static_cast<index_t>(q.shape(1)) == n &&
+                            static_cast<index_t>(position.shape(0)) == B &&
+                            static_cast<index_t>(angle.shape(0)) == B,
+                        "RobotChain.frame_errors: q (B, n), position and angle (B,)");
+                const double* G = goals.data();
+                const double* Q = q.data();
+                double* pos = position.data();
+                double* ang = angle.data();
+                nb::gil_scoped_release release;
+                double T[16];
+                for (index_t b = 0; b < B; ++b) {
+                    chain.forward(Q + n * b, T);
+                    const rb::FrameError e = rb::frame_error(T, G + 16 * b);
+                    pos[b] = e.position;
+                    ang[b] = e.angle;
+                }
+            },
+            nb::arg("goals"), nb::arg("q"), nb::arg("position"), nb::arg("angle"),
+            "Position distance and rotation angle between the frames at q (B, n) and goals.");
+
+    nb::class_<rb::Arm>(m, "RobotArm",
+                        "A chain with limits, error weights, damping and its place in the "
+                        "whole robot's configuration (psom/robotics.hpp).")
+        .def(nb::new_(&make_arm), nb::arg("chain"), nb::arg("lower"), nb::arg("upper"),
+             nb::arg("weights"), nb::arg("proportional"), nb::arg("damping"),
+             nb::arg("configuration"), nb::arg("columns"))
+        .def_prop_ro("n", &rb::Arm::joints)
+        .def_prop_ro("robot_joints", &rb::Arm::robot_joints)
+        .def("solve", &arm_solve, nb::arg("goals"), nb::arg("start"), nb::arg("residual_tol"),
+             nb::arg("max_iter"), nb::arg("tol"), nb::arg("q"), nb::arg("success"),
+             nb::arg("evaluations"), nb::arg("position"), nb::arg("angle"),
+             nb::arg("workers") = 1,
+             "The exact refinement of starts (B, n) towards goals (B, 4, 4) into the outputs.");
+
+    m.def(
+        "robotics_first_non_rigid",
+        [](Frames frames, double tol) {
+            const double* A = frames.data();
+            const index_t B = static_cast<index_t>(frames.shape(0));
+            nb::gil_scoped_release release;
+            return rb::first_non_rigid(A, B, tol);
+        },
+        nb::arg("frames"), nb::arg("tol"),
+        "Index of the first transform (B, 4, 4) that is not rigid to tol, or -1.");
+}
