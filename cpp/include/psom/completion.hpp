@@ -1,0 +1,580 @@
+// psom/completion.hpp: the PSOM completion (best-match search) in C++17, header-only.
+//
+// A PreparedCompletion holds everything of a completion that does not depend on the
+// query: the evaluator of the searched (given) components, the evaluator of the output
+// components, the start-point rule (nearest node, Eq. 4.7, shifted inward by Eq. 5.2), the
+// search box, the domain and the options. complete() answers one query without allocating
+// (all scratch lives in a Workspace the caller keeps); complete_batch() answers many,
+// over std::thread with a deterministic partition.
+//
+// Each query is searched on its own (no arithmetic is shared between queries), so its
+// answer is the same bits whatever batch it is in, with any number of workers.
+//
+// The rules (psom.rules, mirrored in rules.hpp; psom.search.levenberg_marquardt):
+//  - the metric is divided by rules::metric_scale (a power of two: exact);
+//  - Levenberg-Marquardt on E(s) = 1/2 sum_k p_k (x_k - w_k(s))^2 with Gauss-Newton normal
+//    equations, damping lam max(|A_uu|, DAMPING_FLOOR max_v |A_vv|) (Marquardt), lam / 10
+//    after an accepted step (not below LAMBDA_MIN), * 10 after a rejected one;
+//  - axes on a face of the search box whose step points out are held on the face;
+//  - converged: cost <= COST_ROUNDING sum p x^2, a step below xtol (of the node span), a
+//    gain <= ftol * cost, or lam > LAMBDA_MAX; a lightly damped step below xtol is valued
+//    in the outputs (values only) and taken if it does not raise the cost;
+//  - status (psom.search.assess): NOT_CONVERGED unless converged with a finite cost and s;
+//    NEAREST if the residual sqrt(E / sum_k p_k / reference_k) exceeds residual_tol, or if
+//    a box face stopped the search (psom.search.pinned_at_bounds); EXTRAPOLATED if s*
+//    lies outside the domain by more than DOMAIN_TOLERANCE of a span; else MATCHED.
+//
+// A parameter that the given components do not determine (a zero column of the Jacobian)
+// gets no step: its normal-matrix row is zero but for the damping floor and its gradient
+// entry is zero, so the solve leaves it exactly where the search started (least norm).
+#ifndef PSOM_COMPLETION_HPP
+#define PSOM_COMPLETION_HPP
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <stdexcept>
+#include <utility>
+#include <vector>
+
+#include "evaluation.hpp"
+#include "linalg.hpp"
+#include "rules.hpp"
+#include "threads.hpp"
+
+namespace psom {
+
+/// The fate of one query (psom.Status; the same codes).
+enum class Status : int { matched = 0, extrapolated = 1, nearest = 2, not_converged = 3 };
+
+/// The search options that reach the engine (psom.SearchOptions; the same defaults).
+struct CompletionOptions {
+    int max_iter = 50;           ///< trial steps at most
+    double xtol = 1e-4;          ///< step tolerance, a fraction of each axis' node span
+    double ftol = 1e-10;         ///< relative cost-gain tolerance
+    double lambda0 = 1e-2;       ///< initial damping
+    double residual_tol = 0.02;  ///< largest residual of a match
+    bool border_shift = true;    ///< Eq. 5.2: move a start on a border node inward
+};
+
+/// Everything a PreparedCompletion is built from. The pointers are copied from; nothing
+/// is referenced after the constructor returns except the two evaluators (shared).
+struct CompletionSpec {
+    /// w of the k searched components (the given ones), with Jacobian.
+    std::shared_ptr<const Evaluator> search;
+    /// w of the output components that are evaluated (``evaluated``, in that order);
+    /// may be the same object as ``search`` when those are exactly the searched ones.
+    std::shared_ptr<const Evaluator> output;
+    index_t d = 0;                    ///< components of a result row's x and w
+    std::vector<index_t> position;    ///< per searched component, its column (< d)
+    std::vector<index_t> evaluated;   ///< the columns that ``output`` evaluates
+    /// per column j < d: the axis whose coordinate it is at every node (a parameter
+    /// component: w_j(s) = s_v exactly, copied), or -1 (evaluated)
+    std::vector<index_t> parameter;
+    std::vector<std::vector<double>> axes;  ///< node coordinates per axis (start points)
+    /// node weights of the searched components (N x k, lattice in C order) for the
+    /// nearest-node start; empty: the caller gives each query's start point
+    std::vector<double> node_weights;
+    std::vector<double> spans;         ///< node span per axis (step tolerance)
+    std::vector<double> lower, upper;  ///< the search box per axis (may be infinite)
+    std::vector<double> domain_lo, domain_hi;  ///< the domain per axis
+    /// the model's default metric of the searched components (span^-2, Eq. 8.3); empty:
+    /// the metric is used as given (no scaling; residual and status then not meaningful)
+    std::vector<double> reference;
+    CompletionOptions options;
+};
+
+/// One query's answer, the layout of a result row (width() doubles):
+/// x (d; the given value where p > 0, else w), s* (m), w(s*) (d), cost, iterations,
+/// converged, extrapolated, residual, status.
+struct RowLayout {
+    index_t d, m;
+    index_t x() const { return 0; }
+    index_t s() const { return d; }
+    index_t w() const { return d + m; }
+    index_t stats() const { return 2 * d + m; }
+    index_t width() const { return 2 * d + m + 6; }
+};
+
+/// Per-thread scratch of a PreparedCompletion (make one with PreparedCompletion::workspace()).
+struct Workspace {
+    std::vector<double> data;
+};
+
+class PreparedCompletion {
+ public:
+    explicit PreparedCompletion(CompletionSpec spec);
+
+    index_t dims() const { return m_; }                ///< m
+    index_t searched() const { return k_; }            ///< k (given components)
+    index_t components() const { return spec_.d; }     ///< d
+    RowLayout layout() const { return {spec_.d, m_}; }
+    index_t width() const { return layout().width(); }
+    const CompletionSpec& spec() const { return spec_; }
+
+    /// Scratch for complete() (allocate once per thread, reuse for every query).
+    Workspace workspace() const { return Workspace{std::vector<double>(work_size_)}; }
+
+    /// Complete one query: x (k, finite where p > 0), metric p (k, >= 0) of the searched
+    /// components; writes one result row (width() doubles). With no node weights in the
+    /// spec the start point is read from the row's s slot. Allocation-free.
+    void complete(const double* x, const double* p, double* row, Workspace& ws) const;
+
+    /// Complete B queries X (B x k) with metrics P (B x k, or 1 x k shared by all when
+    /// ``shared_metric``) into rows R (B x width()), over ``workers`` threads (contiguous
+    /// equal slices; each query's answer does not depend on the partition).
+    void complete_batch(index_t B, const double* X, const double* P, bool shared_metric,
+                        double* R, int workers = 1) const;
+
+ private:
+    double start_point(const double* x, const double* p, double* s, double* dist,
+                       double* pf) const;
+    void outputs(const double* s, double* w_full, double* work) const;
+    bool pinned(const double* x, const double* p, const double* s, const double* w_full,
+                const double* Jt) const;
+    void lm_step(const double* A, const double* g, double lam, double* M, double* delta) const;
+
+    CompletionSpec spec_;
+    index_t m_ = 0, k_ = 0, d_out_ = 0, N_ = 0;
+    std::vector<double> low_, high_;  // Eq. 5.2 shifts per axis
+    std::vector<double> WT_;          // node weights, component-major (k x N)
+    std::size_t work_size_ = 0;
+};
+
+
+/// A PSOM model as C++ callers hold it (psom.PSOM's state): the node axes, the lattice
+/// weights (N x d, nodes in C order over the axes) and the domain. prepare() builds the
+/// PreparedCompletion from chosen given components exactly as psom.PSOM.mapping /
+/// PSOM.complete prepare it (default metric span^-2 per component, Eq. 8.3; the margin
+/// box around the domain, optionally intersected with bounds; parameter components copied).
+class Manifold {
+ public:
+    /// ``axes``: node coordinates per axis (each strictly increasing); ``weights``: N x d;
+    /// ``domain_lo`` / ``domain_hi``: the domain per axis (empty: the node box).
+    Manifold(std::vector<std::vector<double>> axes, std::vector<double> weights, index_t d,
+             std::vector<double> domain_lo = {}, std::vector<double> domain_hi = {});
+
+    index_t dims() const { return static_cast<index_t>(axes_.size()); }
+    index_t components() const { return d_; }
+    const std::vector<std::vector<double>>& axes() const { return axes_; }
+    const std::vector<double>& weights() const { return weights_; }
+    /// The default metric (Eq. 8.3): 1 / span^2 of each component over the nodes (1 where
+    /// the component is constant).
+    const std::vector<double>& metric_weights() const { return metric_; }
+
+    /// The completion from the given components ``inputs`` (column indices < d).
+    /// ``margin`` < 0: no margin box (unbounded search); ``bounds_lo`` / ``bounds_hi``
+    /// (empty or one per axis) intersect the box.
+    PreparedCompletion prepare(const std::vector<index_t>& inputs,
+                               const CompletionOptions& options = {}, double margin = 0.1,
+                               const std::vector<double>& bounds_lo = {},
+                               const std::vector<double>& bounds_hi = {}) const;
+
+ private:
+    std::vector<std::vector<double>> axes_;
+    std::vector<LagrangeAxis> bases_;
+    std::vector<double> weights_, metric_, dom_lo_, dom_hi_;
+    index_t d_ = 0;
+};
+
+// ------------------------------------------------------------------ implementation
+
+inline PreparedCompletion::PreparedCompletion(CompletionSpec spec) : spec_(std::move(spec)) {
+    if (!spec_.search) throw std::invalid_argument("CompletionSpec.search is required");
+    if (!spec_.output) spec_.output = spec_.search;
+    m_ = spec_.search->dims();
+    k_ = spec_.search->components();
+    d_out_ = static_cast<index_t>(spec_.evaluated.size());
+    const index_t d = spec_.d;
+    auto need = [](bool ok, const char* what) {
+        if (!ok) throw std::invalid_argument(what);
+    };
+    need(spec_.output->dims() == m_, "output evaluator: dims differ from the search's");
+    need(spec_.output->components() == d_out_, "output evaluator: components != evaluated");
+    need(static_cast<index_t>(spec_.position.size()) == k_, "position: one per searched component");
+    need(static_cast<index_t>(spec_.parameter.size()) == d, "parameter: one per component");
+    need(static_cast<index_t>(spec_.axes.size()) == m_, "axes: one per dimension");
+    for (auto* v : {&spec_.spans, &spec_.lower, &spec_.upper, &spec_.domain_lo, &spec_.domain_hi})
+        need(static_cast<index_t>(v->size()) == m_, "spans / box / domain: one per dimension");
+    for (index_t c : spec_.position) need(c >= 0 && c < d, "position out of range");
+    for (index_t c : spec_.evaluated) need(c >= 0 && c < d, "evaluated out of range");
+    for (index_t a : spec_.parameter) need(a >= -1 && a < m_, "parameter axis out of range");
+    need(spec_.reference.empty() || static_cast<index_t>(spec_.reference.size()) == k_,
+         "reference: one per searched component");
+    index_t N = 1;
+    for (const auto& a : spec_.axes) N *= static_cast<index_t>(a.size());
+    N_ = spec_.node_weights.empty() ? 0 : N;
+    need(spec_.node_weights.empty() || static_cast<index_t>(spec_.node_weights.size()) == N * k_,
+         "node_weights: N x k");
+    WT_.resize(N_ * k_);
+    for (index_t a = 0; a < N_; ++a)
+        for (index_t kk = 0; kk < k_; ++kk) WT_[kk * N_ + a] = spec_.node_weights[a * k_ + kk];
+    low_.resize(m_);
+    high_.resize(m_);
+    for (index_t v = 0; v < m_; ++v)
+        rules::border_shifts(spec_.axes[v].data(), static_cast<index_t>(spec_.axes[v].size()),
+                             low_[v], high_[v]);
+    const std::size_t eval = std::max(spec_.search->work_size(), spec_.output->work_size());
+    // s, trial, ps, w, Jt, A, g, M, delta, A_free, g_free, w_full, w_out, dist, pf, eval
+    work_size_ = static_cast<std::size_t>(3 * m_ + k_ + m_ * k_ + 2 * m_ * m_ + 2 * m_ +
+                                          m_ * m_ + m_ + d + d_out_ + N_ + k_) + eval;
+}
+
+inline double PreparedCompletion::start_point(const double* x, const double* p, double* s,
+                                              double* dist, double* pf) const {
+    // The nearest node (ties to the lower index), shifted off the border unless the query
+    // matches it, in the search box (psom.search.start_points). A target whose squared
+    // distances would overflow is ranked in the metric p / f^2 (rules::distance_scale).
+    const double f = rules::distance_scale(x, p, k_);
+    for (index_t kk = 0; kk < k_; ++kk) pf[kk] = p[kk] / f / f;
+    for (index_t a = 0; a < N_; ++a) dist[a] = 0.0;
+    for (index_t kk = 0; kk < k_; ++kk) {  // summed directly, in component order
+        const double xk = x[kk], pk = pf[kk];
+        const double* row = WT_.data() + kk * N_;
+        for (index_t a = 0; a < N_; ++a) {
+            const double r = xk - row[a];
+            dist[a] += pk * r * r;
+        }
+    }
+    index_t best = 0;
+    for (index_t a = 1; a < N_; ++a)
+        if (dist[a] < dist[best]) best = a;
+    double total = 0.0;
+    for (index_t kk = 0; kk < k_; ++kk) total += pf[kk] * x[kk] * x[kk];
+    const bool exact = dist[best] * f * f / f / f <= rules::EXACT_START * total;
+    index_t rest = best;
+    const bool shift = spec_.options.border_shift && !exact;
+    for (index_t v = m_ - 1; v >= 0; --v) {
+        const index_t n = static_cast<index_t>(spec_.axes[v].size());
+        const index_t digit = rest % n;
+        rest /= n;
+        double t = spec_.axes[v][digit];
+        if (shift && n > 1) {
+            if (digit == 0) t += low_[v];
+            if (digit == n - 1) t -= high_[v];
+        }
+        s[v] = std::min(std::max(t, spec_.lower[v]), spec_.upper[v]);
+    }
+    return dist[best];
+}
+
+inline void PreparedCompletion::outputs(const double* s, double* w_full, double* work) const {
+    // the evaluated columns from the output evaluator, each parameter component copied
+    // from its axis' coordinate (it interpolates that coordinate exactly)
+    double* w_out = work;
+    if (d_out_ > 0) spec_.output->evaluate(s, w_out, nullptr, work + d_out_);
+    for (index_t j = 0; j < d_out_; ++j) w_full[spec_.evaluated[j]] = w_out[j];
+    for (index_t j = 0; j < spec_.d; ++j)
+        if (spec_.parameter[j] >= 0) w_full[j] = s[spec_.parameter[j]];
+}
+
+inline void PreparedCompletion::lm_step(const double* A, const double* g, double lam, double* M,
+                                        double* delta) const {
+    // (A + lam max(|diag A|, floor)) delta = g by LU with partial pivoting
+    double largest = 0.0;
+    for (index_t u = 0; u < m_; ++u) largest = std::max(largest, std::abs(A[u * m_ + u]));
+    damped(ConstMatrixRef(A, m_, m_), lam, rules::DAMPING_FLOOR * largest, MatrixRef(M, m_, m_));
+    copy_vector(g, delta, m_);
+    pivoted_solve(M, delta, m_);
+}
+
+inline bool PreparedCompletion::pinned(const double* x, const double* p, const double* s,
+                                       const double* w_full, const double* Jt) const {
+    // whether a face of the search box stopped the search (psom.search.pinned_at_bounds):
+    // the one-axis Gauss-Newton step at s* points out of the face by more than xtol
+    for (index_t v = 0; v < m_; ++v) {
+        double descent = 0.0, curvature = 0.0;
+        for (index_t kk = 0; kk < k_; ++kk) {
+            const double Jp = Jt[v * k_ + kk] * p[kk];
+            descent += Jp * (x[kk] - w_full[spec_.position[kk]]);
+            curvature += Jp * Jt[v * k_ + kk];
+        }
+        double step;
+        if (curvature != 0.0)
+            step = descent / curvature;
+        else if (descent != 0.0)
+            step = descent > 0.0 ? std::numeric_limits<double>::infinity()
+                                 : -std::numeric_limits<double>::infinity();
+        else
+            continue;  // 0 / 0: no direction
+        const double span = spec_.upper[v] - spec_.lower[v];
+        const double reach = spec_.options.xtol * (std::isfinite(span) ? span : 1.0);
+        if ((s[v] <= spec_.lower[v] && step < -reach) || (s[v] >= spec_.upper[v] && step > reach))
+            return true;
+    }
+    return false;
+}
+
+inline void PreparedCompletion::complete(const double* x, const double* p, double* row,
+                                         Workspace& ws) const {
+    if (ws.data.size() < work_size_) ws.data.resize(work_size_);
+    const index_t m = m_, k = k_, d = spec_.d;
+    const CompletionOptions& o = spec_.options;
+    double* s = ws.data.data();
+    double* trial = s + m;
+    double* ps = trial + m;
+    double* w = ps + k;
+    double* Jt = w + k;
+    double* A = Jt + m * k;
+    double* g = A + m * m;
+    double* M = g + m;
+    double* delta = M + m * m;
+    double* A_free = delta + m;
+    double* g_free = A_free + m * m;
+    double* w_full = g_free + m;
+    double* w_out = w_full + d;  // + d_out, then the evaluators' scratch
+    double* dist = w_out + d_out_;
+    double* pf = dist + N_;
+    double* work = pf + k;
+    // outputs() writes w_out and uses what follows it (dist, pf, work) as its scratch:
+    // the start ranking and the search's evaluation are not live then
+    double* search_work = work;
+    const RowLayout L = layout();
+
+    // the search sees the metric divided by a power of two (rules::metric_scale)
+    const bool scale_metric = !spec_.reference.empty();
+    const double scale = scale_metric ? rules::metric_scale(p, spec_.reference.data(), k) : 1.0;
+    for (index_t kk = 0; kk < k; ++kk) ps[kk] = p[kk] / scale;
+    if (N_ == 0) {  // no node weights: the start point is given in the row
+        for (index_t v = 0; v < m; ++v)
+            s[v] = std::min(std::max(row[L.s() + v], spec_.lower[v]), spec_.upper[v]);
+    } else {
+        start_point(x, p, s, dist, pf);
+    }
+
+    auto cost_of = [&](const double* wv, const index_t* where) {
+        double total = 0.0;
+        for (index_t kk = 0; kk < k; ++kk) {
+            const double r = x[kk] - wv[where ? where[kk] : kk];
+            total += ps[kk] * r * r;
+        }
+        return 0.5 * total;
+    };
+    auto normal_equations = [&]() {
+        for (index_t u = 0; u < m; ++u) {
+            double acc = 0.0;
+            for (index_t kk = 0; kk < k; ++kk) acc += Jt[u * k + kk] * ps[kk] * (x[kk] - w[kk]);
+            g[u] = acc;
+            for (index_t v = 0; v <= u; ++v) {
+                double a = 0.0;
+                for (index_t kk = 0; kk < k; ++kk) a += Jt[u * k + kk] * ps[kk] * Jt[v * k + kk];
+                A[u * m + v] = a;
+                A[v * m + u] = a;
+            }
+        }
+    };
+
+    double exact = 0.0;
+    for (index_t kk = 0; kk < k; ++kk) exact += ps[kk] * x[kk] * x[kk];
+    exact *= rules::COST_ROUNDING;
+    double lam = o.lambda0;
+    int its = 0;
+    bool converged = false, ready = false;
+
+    spec_.search->evaluate(s, w, Jt, search_work);
+    double cost = cost_of(w, nullptr);
+    normal_equations();
+    converged = std::isfinite(cost) && cost <= exact;
+    // a start whose cost overflows: nothing to descend from, the query stops there
+    bool done = converged || !std::isfinite(cost);
+    while (!done && its < o.max_iter) {
+        // the damped step from s into trial (in the box), axes on a face held there
+        lm_step(A, g, lam, M, delta);
+        bool any_held = false;
+        for (index_t v = 0; v < m; ++v)
+            any_held = any_held ||
+                       rules::held_axis(s[v], delta[v], spec_.lower[v], spec_.upper[v]);
+        if (any_held) {
+            // The step again with those axes held on their face: their rows and columns
+            // of the normal matrix decoupled, their gradient entries zero (rather than
+            // clipping a step whose other components were computed for the move across
+            // the face). ``trial`` holds the held mask until the step is known.
+            for (index_t u = 0; u < m; ++u) {
+                const bool hu = rules::held_axis(s[u], delta[u], spec_.lower[u], spec_.upper[u]);
+                g_free[u] = hu ? 0.0 : g[u];
+                trial[u] = hu ? 1.0 : 0.0;
+            }
+            for (index_t u = 0; u < m; ++u)
+                for (index_t v = 0; v < m; ++v)
+                    A_free[u * m + v] =
+                        (u != v && (trial[u] != 0.0 || trial[v] != 0.0)) ? 0.0 : A[u * m + v];
+            lm_step(A_free, g_free, lam, M, delta);
+        }
+        double moved = 0.0;
+        for (index_t v = 0; v < m; ++v) {
+            trial[v] = std::min(std::max(s[v] + delta[v], spec_.lower[v]), spec_.upper[v]);
+            moved = std::max(moved, std::abs(trial[v] - s[v]) / spec_.spans[v]);
+        }
+        if (moved < o.xtol && lam <= o.lambda0) {
+            // Converged: a lightly damped step below the tolerance. Take it if it does not
+            // raise the cost, valued in the outputs (values only: then the output is ready).
+            outputs(trial, w_full, w_out);
+            const double new_cost = cost_of(w_full, spec_.position.data());
+            if (new_cost <= cost) {
+                copy_vector(trial, s, m);
+                cost = new_cost;
+                ready = true;
+            }
+            converged = true;
+            break;
+        }
+        spec_.search->evaluate(trial, w, Jt, search_work);
+        const double trial_cost = cost_of(w, nullptr);
+        ++its;
+        if (trial_cost < cost) {
+            const double gain = cost - trial_cost;
+            copy_vector(trial, s, m);
+            cost = trial_cost;
+            normal_equations();
+            lam = std::max(lam / rules::LAMBDA_FACTOR, rules::LAMBDA_MIN);
+            converged = cost <= exact || moved < o.xtol || gain <= o.ftol * trial_cost;
+        } else {
+            lam *= rules::LAMBDA_FACTOR;
+            // the damping has turned the step into a vanishing gradient step
+            converged = lam > rules::LAMBDA_MAX;
+        }
+        done = converged;
+    }
+    if (!ready) outputs(s, w_full, w_out);
+
+    // the fate (psom.search.assess, psom.rules.residuals)
+    double weight = 0.0;
+    for (index_t kk = 0; kk < k; ++kk)
+        weight += ps[kk] / (scale_metric ? spec_.reference[kk] : 1.0);
+    const double residual = std::sqrt(cost / weight);
+    bool extrapolated = false, on_face = false, finite = true;
+    for (index_t v = 0; v < m; ++v) {
+        const double tol = rules::DOMAIN_TOLERANCE * (spec_.domain_hi[v] - spec_.domain_lo[v]);
+        if (s[v] < spec_.domain_lo[v] - tol || s[v] > spec_.domain_hi[v] + tol) extrapolated = true;
+        if (s[v] <= spec_.lower[v] || s[v] >= spec_.upper[v]) on_face = true;
+        if (!std::isfinite(s[v])) finite = false;
+    }
+    Status status = extrapolated ? Status::extrapolated : Status::matched;
+    if (!(residual <= o.residual_tol)) status = Status::nearest;
+    if (!converged || !std::isfinite(cost) || !finite) {
+        status = Status::not_converged;
+    } else if (on_face && status != Status::nearest) {
+        // the face rule can only turn a match into NEAREST; the Jacobian at s* decides
+        spec_.search->evaluate(s, w, Jt, search_work);
+        if (pinned(x, p, s, w_full, Jt)) status = Status::nearest;
+    }
+
+    // the row: x (given where p > 0, else w), s*, w(s*), the fate
+    for (index_t j = 0; j < d; ++j) {
+        row[L.x() + j] = w_full[j];
+        row[L.w() + j] = w_full[j];
+    }
+    for (index_t kk = 0; kk < k; ++kk)
+        if (p[kk] > 0.0) row[L.x() + spec_.position[kk]] = x[kk];
+    for (index_t v = 0; v < m; ++v) row[L.s() + v] = s[v];
+    double* stats = row + L.stats();
+    stats[0] = cost * scale;
+    stats[1] = its;
+    stats[2] = converged ? 1.0 : 0.0;
+    stats[3] = extrapolated ? 1.0 : 0.0;
+    stats[4] = residual;
+    stats[5] = static_cast<double>(static_cast<int>(status));
+}
+
+inline void PreparedCompletion::complete_batch(index_t B, const double* X, const double* P,
+                                               bool shared_metric, double* R, int workers) const {
+    const index_t k = k_, width = this->width();
+    parallel_slices(B, workers, [&](index_t lo, index_t hi) {
+        Workspace ws = workspace();
+        for (index_t b = lo; b < hi; ++b)
+            complete(X + b * k, shared_metric ? P : P + b * k, R + b * width, ws);
+    });
+}
+
+
+inline Manifold::Manifold(std::vector<std::vector<double>> axes, std::vector<double> weights,
+                          index_t d, std::vector<double> domain_lo, std::vector<double> domain_hi)
+    : axes_(std::move(axes)), weights_(std::move(weights)), dom_lo_(std::move(domain_lo)),
+      dom_hi_(std::move(domain_hi)), d_(d) {
+    if (axes_.empty()) throw std::invalid_argument("axes: at least one node axis");
+    if (d_ < 1) throw std::invalid_argument("d: at least one component");
+    index_t N = 1;
+    for (const auto& a : axes_) {
+        bases_.push_back(LagrangeAxis::from_nodes(a.data(), static_cast<index_t>(a.size())));
+        N *= static_cast<index_t>(a.size());
+    }
+    if (static_cast<index_t>(weights_.size()) != N * d_)
+        throw std::invalid_argument("weights: N x d values (N = product of the axis sizes)");
+    const index_t m = dims();
+    if (dom_lo_.empty()) {
+        for (const auto& a : axes_) {
+            dom_lo_.push_back(a.front());
+            dom_hi_.push_back(a.back());
+        }
+    }
+    if (static_cast<index_t>(dom_lo_.size()) != m || static_cast<index_t>(dom_hi_.size()) != m)
+        throw std::invalid_argument("domain: one (lo, hi) per axis");
+    metric_.assign(d_, 1.0);
+    for (index_t j = 0; j < d_; ++j) {
+        double lo = weights_[j], hi = weights_[j];
+        for (index_t a = 1; a < N; ++a) {
+            lo = std::min(lo, weights_[a * d_ + j]);
+            hi = std::max(hi, weights_[a * d_ + j]);
+        }
+        const double span = hi - lo;
+        if (span > 0) metric_[j] = 1.0 / (span * span);
+    }
+}
+
+inline PreparedCompletion Manifold::prepare(const std::vector<index_t>& inputs,
+                                            const CompletionOptions& options, double margin,
+                                            const std::vector<double>& bounds_lo,
+                                            const std::vector<double>& bounds_hi) const {
+    const index_t m = dims(), k = static_cast<index_t>(inputs.size());
+    index_t N = 1;
+    for (const auto& a : axes_) N *= static_cast<index_t>(a.size());
+    CompletionSpec spec;
+    spec.d = d_;
+    spec.position = inputs;
+    spec.axes = axes_;
+    spec.options = options;
+    for (index_t c : inputs)
+        if (c < 0 || c >= d_) throw std::out_of_range("inputs: a component index < d");
+    // parameter components: the node coordinate of one axis at every node
+    spec.parameter.assign(d_, -1);
+    for (index_t j = 0; j < d_; ++j)
+        for (index_t v = 0; v < m && spec.parameter[j] < 0; ++v) {
+            bool same = true;
+            index_t stride = 1;
+            for (index_t u = m - 1; u > v; --u) stride *= static_cast<index_t>(axes_[u].size());
+            const index_t n = static_cast<index_t>(axes_[v].size());
+            for (index_t a = 0; a < N && same; ++a)
+                same = weights_[a * d_ + j] == axes_[v][(a / stride) % n];
+            if (same) spec.parameter[j] = v;
+        }
+    for (index_t j = 0; j < d_; ++j)
+        if (spec.parameter[j] < 0) spec.evaluated.push_back(j);
+    spec.search = std::make_shared<TensorEvaluator>(
+        TensorEvaluator::from_lattice(bases_, weights_.data(), d_, inputs));
+    spec.output = std::make_shared<TensorEvaluator>(
+        TensorEvaluator::from_lattice(bases_, weights_.data(), d_, spec.evaluated));
+    spec.node_weights.resize(N * k);
+    for (index_t a = 0; a < N; ++a)
+        for (index_t kk = 0; kk < k; ++kk) spec.node_weights[a * k + kk] = weights_[a * d_ + inputs[kk]];
+    const double inf = std::numeric_limits<double>::infinity();
+    for (index_t v = 0; v < m; ++v) {
+        spec.spans.push_back(axes_[v].back() - axes_[v].front());
+        const double span = dom_hi_[v] - dom_lo_[v];
+        double lo = margin < 0 ? -inf : dom_lo_[v] - margin * span;
+        double hi = margin < 0 ? inf : dom_hi_[v] + margin * span;
+        if (!bounds_lo.empty()) lo = std::max(lo, bounds_lo.at(v));
+        if (!bounds_hi.empty()) hi = std::min(hi, bounds_hi.at(v));
+        if (lo > hi) throw std::invalid_argument("bounds do not overlap the search box");
+        spec.lower.push_back(lo);
+        spec.upper.push_back(hi);
+    }
+    spec.domain_lo = dom_lo_;
+    spec.domain_hi = dom_hi_;
+    for (index_t c : inputs) spec.reference.push_back(metric_[c]);
+    return PreparedCompletion(std::move(spec));
+}
+
+}  // namespace psom
+
+#endif  // PSOM_COMPLETION_HPP
