@@ -1,0 +1,613 @@
+// psom C++ API: load a model that Python trained and saved with psom.save.
+//
+//     psom::Model model = psom::load_model("arm.npz");
+//
+// The file format (src/psom/persistence.py): a zip archive of uncompressed
+// .npy members, `header.npy` holding UTF-8 JSON {"format": "psom-model",
+// "version", "class", "state", "arrays": {name: {dtype, shape, sha256}}}, and
+// one member per listed array (weights, node0..node{m-1}, domain).
+//
+// Loading validates the file the way psom.load does, so a file Python refuses
+// is refused here as well: a regular file holding exactly one zip archive and
+// nothing else; exactly the members the header lists, each of its declared
+// dtype (plain numeric only) and shape; sizes checked against the member
+// before anything is allocated; every member's CRC-32 and every array's
+// SHA-256; then the model class's own checks (strictly increasing finite node
+// axes, finite weights, distinct names, a valid domain, the Local-PSOM window
+// rule). Any failure throws psom::ModelFileError naming the file and what is
+// wrong (psom::ResourceError for an array above the memory limit). Nothing in
+// the file is executed. The checksums detect corruption, not tampering: load
+// only files from sources you trust.
+//
+// Loading allocates (it is not for the real-time loop); the loaded Model is
+// immutable data that the completion engine reads.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "detail/checksum.hpp"
+#include "detail/json.hpp"
+#include "detail/npy.hpp"
+#include "detail/zip.hpp"
+#include "errors.hpp"
+
+namespace psom {
+
+/// The model file format this loader reads (psom.persistence.FORMAT / FORMAT_VERSION).
+inline constexpr const char* model_format = "psom-model";
+inline constexpr int model_format_version = 2;
+
+struct LoadOptions {
+    /// Largest array (in bytes, as stored and as float64) the loader allocates;
+    /// psom's default memory limit (psom.set_memory_limit). nullopt: no limit.
+    std::optional<std::uint64_t> memory_limit = std::uint64_t(4) << 30;
+};
+
+/// A PSOM or Local-PSOM as saved by Python: plain data, validated.
+struct Model {
+    /// "PSOM" or "LocalPSOM" (the Python class that saved it).
+    std::string class_name;
+    /// Format version of the file (1 or 2; version 1 files get the node box as domain).
+    int format_version = 0;
+    /// Parameter manifold dimension m and embedding dimension d.
+    std::size_t m = 0, d = 0;
+    /// Lattice shape (n_1, ..., n_m).
+    std::vector<std::size_t> shape;
+    /// Reference vectors, (n_1 * ... * n_m) x d, row-major, lattice in C order
+    /// (the last axis fastest): weights[(flat node index) * d + k].
+    std::vector<double> weights;
+    /// Node positions per axis, each strictly increasing, n_v of them.
+    std::vector<std::vector<double>> nodes;
+    /// Working range per axis, m x 2 row-major: (lo, hi) of axis v at [2v], [2v+1].
+    std::vector<double> domain;
+    /// Component names (d of them), or empty when the model has none.
+    std::vector<std::string> names;
+    /// Per axis the first component whose reference values are that axis' node
+    /// coordinates (psom.PSOM.parameter_components), or -1.
+    std::vector<std::ptrdiff_t> parameter_components;
+    /// The model's metadata dict as its JSON text ("{}" when it has none).
+    std::string metadata_json = "{}";
+    /// Local-PSOM only (empty for a PSOM): sub-grid size per axis, and the
+    /// window rule ("centred", "shift", "lower" or "upper"; "auto" is resolved).
+    std::vector<std::size_t> subgrid;
+    std::string selection;
+
+    bool is_local() const { return class_name == "LocalPSOM"; }
+    bool has_names() const { return !names.empty(); }
+    std::size_t node_count() const { return d ? weights.size() / d : 0; }
+
+    /// Index of the component called `name`; throws psom::Error if there is none.
+    std::size_t component(std::string_view name) const {
+        for (std::size_t k = 0; k < names.size(); ++k)
+            if (names[k] == name) return k;
+        std::string known;
+        for (const auto& n : names) known += (known.empty() ? "" : ", ") + n;
+        throw Error("no component named '" + std::string(name) + "'; the model's components are " +
+                    (names.empty() ? std::string("unnamed") : "[" + known + "]"));
+    }
+};
+
+namespace detail {
+
+inline bool little_endian() {
+    const std::uint16_t one = 1;
+    unsigned char b;
+    std::memcpy(&b, &one, 1);
+    return b == 1;
+}
+
+/// One array member as read: converted to float64 (as psom's real_array does).
+struct LoadedArray {
+    std::vector<std::uint64_t> shape;
+    std::vector<double> values;
+};
+
+struct ArraySpec {
+    std::string name;
+    std::string dtype;
+    std::vector<std::uint64_t> shape;
+    bool big = false;  // a dimension beyond 64 bits (never equal to a real shape)
+    std::string sha256;
+};
+
+inline std::string show_shape(const std::vector<std::uint64_t>& s) {
+    std::string out = "(";
+    for (std::size_t i = 0; i < s.size(); ++i) out += (i ? ", " : "") + std::to_string(s[i]);
+    if (s.size() == 1) out += ",";
+    return out + ")";
+}
+
+class ModelLoader {
+public:
+    ModelLoader(const std::string& path, const LoadOptions& options)
+        : file_(path), where_(path), options_(options) {}
+
+    Model load() {
+        ZipArchive archive(file_);
+        const ZipMember* header_member = nullptr;
+        std::vector<const ZipMember*> members;
+        for (const ZipMember& m : archive.members()) {
+            if (m.name.size() < 4 || m.name.compare(m.name.size() - 4, 4, ".npy") != 0)
+                throw ModelFileError(where_ + ": unexpected archive member '" + m.name + "'");
+            if (m.method != 0 || m.size > file_.size() || m.compressed != m.size)
+                throw ModelFileError(where_ + ": member '" + m.name + "' is compressed or larger "
+                                     "than the file; psom writes stored members only");
+            for (const ZipMember* seen : members)
+                if (seen->name == m.name)
+                    throw ModelFileError(where_ + ": archive member '" + m.name +
+                                         "' appears twice");
+            members.push_back(&m);
+            if (m.name == "header.npy") header_member = &m;
+        }
+        if (!header_member)
+            throw ModelFileError(where_ + " is not a psom model file (no header member)");
+        header_source_ = read_header_member(*header_member);
+        const Json header = JsonParser::parse(header_source_, where_ + ": the header");
+        std::vector<ArraySpec> table = check_header(header);
+
+        std::vector<std::string> missing, extra;
+        for (const ArraySpec& spec : table) {
+            bool found = false;
+            for (const ZipMember* m : members) found = found || m->name == spec.name + ".npy";
+            if (!found) missing.push_back(spec.name);
+        }
+        for (const ZipMember* m : members) {
+            const std::string stem = m->name.substr(0, m->name.size() - 4);
+            if (stem == "header") continue;
+            bool listed = false;
+            for (const ArraySpec& spec : table) listed = listed || spec.name == stem;
+            if (!listed) extra.push_back(stem);
+        }
+        if (!missing.empty() || !extra.empty())
+            throw ModelFileError(where_ + ": archive members do not match the header (missing " +
+                                 list(missing) + ", unexpected " + list(extra) + ")");
+        for (const ArraySpec& spec : table) {
+            const ZipMember* member = nullptr;
+            for (const ZipMember* m : members)
+                if (m->name == spec.name + ".npy") member = m;
+            arrays_.emplace_back(spec.name, read_array(*member, spec));
+        }
+        return build(header);
+    }
+
+private:
+    static std::string list(std::vector<std::string> items) {
+        std::sort(items.begin(), items.end());
+        std::string out = "[";
+        for (std::size_t i = 0; i < items.size(); ++i) out += (i ? ", '" : "'") + items[i] + "'";
+        return out + "]";
+    }
+
+    void check_memory(std::uint64_t nbytes, const std::string& what) const {
+        if (options_.memory_limit && nbytes > *options_.memory_limit)
+            throw ResourceError(what + " would take " + std::to_string(nbytes) +
+                                " bytes, above the memory limit of " +
+                                std::to_string(*options_.memory_limit) +
+                                " bytes (LoadOptions::memory_limit)");
+    }
+
+    // Bytes the member's data must hold, or throws when the product overflows.
+    std::uint64_t data_bytes(const std::vector<std::uint64_t>& shape, std::uint64_t itemsize,
+                             const ZipMember& m, std::uint64_t held) const {
+        std::uint64_t count = 1;
+        bool overflow = false;
+        for (std::uint64_t n : shape) {
+            if (n != 0 && count > std::numeric_limits<std::uint64_t>::max() / n) overflow = true;
+            else count *= n;
+        }
+        if (!overflow && count > std::numeric_limits<std::uint64_t>::max() / itemsize)
+            overflow = true;
+        for (std::uint64_t n : shape)
+            if (n == 0) overflow = false;  // an empty array holds nothing, however long its axes
+        if (overflow)
+            throw ModelFileError(where_ + ": member '" + m.name + "' declares more than 2^64 "
+                                 "bytes of data but holds " + std::to_string(held) +
+                                 " (truncated)");
+        return count * itemsize;
+    }
+
+    void check_held(const ZipMember& m, std::uint64_t nbytes, std::uint64_t held) const {
+        if (nbytes != held)
+            throw ModelFileError(where_ + ": member '" + m.name + "' declares " +
+                                 std::to_string(nbytes) + " bytes of data but holds " +
+                                 std::to_string(held) + " (" +
+                                 (held > nbytes ? "larger than its header declares" : "truncated") +
+                                 ")");
+    }
+
+    std::string read_header_member(const ZipMember& m) {
+        ZipArchive::Reader in(file_, m);
+        const NpyHeader h = NpyHeaderParser::read(in, where_, m.name);
+        if (h.descr != "|u1" || h.fortran)
+            throw ModelFileError(where_ + ": member '" + m.name + "' has dtype " + h.descr +
+                                 " (fortran=" + (h.fortran ? "True" : "False") +
+                                 "); expected C-ordered uint8");
+        if (h.shape.size() != 1 || h.shape[0] > (1u << 20))
+            throw ModelFileError(where_ + ": header member has shape " + show_shape(h.shape));
+        check_held(m, h.shape[0], in.remaining());
+        std::string text(static_cast<std::size_t>(h.shape[0]), '\0');
+        if (!text.empty()) in.read(text.data(), text.size());
+        return text;
+    }
+
+    [[noreturn]] void malformed(const std::string& name) const {
+        throw ModelFileError(where_ + ": malformed header entry for array '" + name + "'");
+    }
+
+    std::vector<ArraySpec> check_header(const Json& header) {
+        const Json* format = header.find("format");
+        if (header.type != Json::Type::Object || !format || format->type != Json::Type::String ||
+            format->string != model_format)
+            throw ModelFileError(where_ + " is not a psom model file (header format is not '" +
+                                 model_format + "')");
+        const Json* version = header.find("version");
+        if (!version || !version->is_int() || (!version->big && version->integer < 1) ||
+            (version->big && text_at(*version).front() == '-'))
+            throw ModelFileError(where_ + ": invalid format version " +
+                                 (version ? std::string(text_at(*version)) : "None"));
+        if (version->big || version->integer > model_format_version)
+            throw ModelFileError(where_ + " uses format version " +
+                                 std::string(version->big ? "(a huge number)"
+                                                          : std::to_string(version->integer)) +
+                                 ", newer than this psom reads (" +
+                                 std::to_string(model_format_version) +
+                                 "); upgrade psom to load it");
+        version_ = static_cast<int>(version->integer);
+        const Json* cls = header.find("class");
+        if (!cls || cls->type != Json::Type::String ||
+            (cls->string != "PSOM" && cls->string != "LocalPSOM" && cls->string != "MetaPSOM"))
+            throw ModelFileError(where_ + ": unknown model class " +
+                                 (cls && cls->type == Json::Type::String ? "'" + cls->string + "'"
+                                                                         : std::string("(not a string)")) +
+                                 "; known: ['LocalPSOM', 'MetaPSOM', 'PSOM']");
+        if (cls->string == "MetaPSOM")
+            throw ModelFileError(where_ + " holds a MetaPSOM; the C++ API loads PSOM and "
+                                 "LocalPSOM models (complete a MetaPSOM's inner PSOM from "
+                                 "Python, or save `meta.psom` on its own)");
+        class_name_ = cls->string;
+        const Json* state = header.find("state");
+        const Json* arrays = header.find("arrays");
+        if (!state || state->type != Json::Type::Object || !arrays ||
+            arrays->type != Json::Type::Object)
+            throw ModelFileError(where_ + ": header lacks the 'state' or 'arrays' table");
+        std::vector<ArraySpec> table;
+        for (const auto& [name, spec] : arrays->object) {
+            if (name == "header" || spec.type != Json::Type::Object) malformed(name);
+            const Json* dtype = spec.find("dtype");
+            const Json* shape = spec.find("shape");
+            const Json* sha = spec.find("sha256");
+            if (!dtype || dtype->type != Json::Type::String ||
+                (dtype->string != "<f8" && dtype->string != "<i8" && dtype->string != "|b1") ||
+                !shape || shape->type != Json::Type::Array || shape->array.size() > 32 || !sha ||
+                sha->type != Json::Type::String)
+                malformed(name);
+            ArraySpec s{name, dtype->string, {}, false, sha->string};
+            for (const Json& n : shape->array) {
+                if (!n.is_int()) malformed(name);
+                if (n.big) {
+                    // a literal beyond int64: negative ones are malformed, positive ones
+                    // can never match a real member's shape
+                    if (text_at(n).front() == '-') malformed(name);
+                    s.big = true;
+                    s.shape.push_back(0);
+                } else {
+                    if (n.integer < 0) malformed(name);
+                    s.shape.push_back(static_cast<std::uint64_t>(n.integer));
+                }
+            }
+            table.push_back(std::move(s));
+        }
+        return table;
+    }
+
+    std::string_view text_at(const Json& v) const {
+        return std::string_view(header_source_).substr(v.begin, v.end - v.begin);
+    }
+
+    LoadedArray read_array(const ZipMember& m, const ArraySpec& spec) {
+        ZipArchive::Reader in(file_, m);
+        const NpyHeader h = NpyHeaderParser::read(in, where_, m.name);
+        if (h.descr != spec.dtype || h.fortran)
+            throw ModelFileError(where_ + ": member '" + m.name + "' has dtype " + h.descr +
+                                 " (fortran=" + (h.fortran ? "True" : "False") +
+                                 "); expected C-ordered " + spec.dtype);
+        if (spec.big || h.shape != spec.shape)
+            throw ModelFileError(where_ + ": member '" + m.name + "' has shape " +
+                                 show_shape(h.shape) + ", the header says " +
+                                 (spec.big ? std::string("a dimension beyond 2^63")
+                                           : show_shape(spec.shape)));
+        const std::uint64_t itemsize = spec.dtype == "|b1" ? 1 : 8;
+        const std::uint64_t held = in.remaining();
+        const std::uint64_t nbytes = data_bytes(h.shape, itemsize, m, held);
+        check_held(m, nbytes, held);
+        const std::string what = "array '" + spec.name + "' of " + where_;
+        check_memory(nbytes, what);
+        const std::uint64_t count = nbytes / itemsize;
+        check_memory(count * 8, what + " (as float64)");
+
+        LoadedArray out;
+        out.shape = h.shape;
+        out.values.resize(static_cast<std::size_t>(count));
+        Sha256 sha;
+        // read in slices straight into the array (float64) or through a small
+        // buffer (int64, bool): never a second copy of the whole member
+        constexpr std::size_t chunk = std::size_t(1) << 20;
+        std::vector<unsigned char> buf;
+        const bool swap = !little_endian();
+        std::uint64_t done = 0;  // elements
+        while (done < count) {
+            const std::size_t n = static_cast<std::size_t>(
+                std::min<std::uint64_t>(count - done, chunk / itemsize));
+            unsigned char* raw;
+            if (spec.dtype == "<f8" && !swap) {
+                raw = reinterpret_cast<unsigned char*>(out.values.data() + done);
+            } else {
+                buf.resize(n * itemsize);
+                raw = buf.data();
+            }
+            in.read(raw, n * itemsize);
+            sha.update(raw, n * itemsize);
+            if (raw == buf.data()) convert(spec.dtype, raw, n, out.values.data() + done);
+            done += n;
+        }
+        if (sha.hexdigest() != spec.sha256)
+            throw ModelFileError(where_ + ": array '" + spec.name +
+                                 "' does not match its checksum (corrupt)");
+        return out;
+    }
+
+    static void convert(const std::string& dtype, const unsigned char* raw, std::size_t n,
+                        double* out) {
+        for (std::size_t i = 0; i < n; ++i) {
+            const unsigned char* p = raw + i * (dtype == "|b1" ? 1 : 8);
+            if (dtype == "|b1") {
+                out[i] = p[0] != 0 ? 1.0 : 0.0;
+            } else {
+                const std::uint64_t bits = le64(p);
+                if (dtype == "<f8") {
+                    std::memcpy(out + i, &bits, 8);
+                } else {
+                    std::int64_t v;
+                    std::memcpy(&v, &bits, 8);
+                    out[i] = static_cast<double>(v);
+                }
+            }
+        }
+    }
+
+    // ------------------------------------------------------------ the class's checks
+    const LoadedArray* array(const std::string& name) const {
+        for (const auto& [n, a] : arrays_)
+            if (n == name) return &a;
+        return nullptr;
+    }
+    const LoadedArray& need(const std::string& name) const {
+        const LoadedArray* a = array(name);
+        if (!a) inconsistent("KeyError: '" + name + "'");
+        return *a;
+    }
+    [[noreturn]] void inconsistent(const std::string& why) const {
+        throw ModelFileError(where_ + " holds an inconsistent " + class_name_ + " (" + why + ")");
+    }
+    const Json& state_item(const Json& state, const char* key) const {
+        const Json* v = state.find(key);
+        if (!v) inconsistent(std::string("KeyError: '") + key + "'");
+        return *v;
+    }
+    std::size_t non_negative(const Json& v, const std::string& what) const {
+        if (!v.is_int() || v.big || v.integer < 0)
+            throw ModelFileError(where_ + ": " + what + " must be a non-negative integer, got " +
+                                 std::string(text_at(v)));
+        return static_cast<std::size_t>(v.integer);
+    }
+
+    Model build(const Json& header) {
+        const Json& state = *header.find("state");
+        Model model;
+        model.class_name = class_name_;
+        model.format_version = version_;
+        // version 1 -> 2: the domain is the node box of the consecutive node axes
+        std::vector<double> v1_domain;
+        if (version_ == 1) {
+            for (std::size_t v = 0;; ++v) {
+                const LoadedArray* axis = array("node" + std::to_string(v));
+                if (!axis) break;
+                if (axis->shape.size() != 1 || axis->values.empty())
+                    inconsistent("IndexError: node axis " + std::to_string(v) +
+                                 " of a version 1 file is not a non-empty 1-D array");
+                v1_domain.push_back(axis->values.front());
+                v1_domain.push_back(axis->values.back());
+            }
+        }
+        const std::size_t m = non_negative(state_item(state, "m"), "m");
+        const std::size_t d = non_negative(state_item(state, "d"), "d");
+        const LoadedArray& W = need("weights");
+        if (W.shape.size() != m + 1 || W.shape.back() != d)
+            throw ModelFileError(where_ + ": weights of shape " + show_shape(W.shape) +
+                                 " do not match m = " + std::to_string(m) +
+                                 ", d = " + std::to_string(d));
+        const Json& names = state_item(state, "names");
+        if (names.type != Json::Type::Null) {
+            bool ok = names.type == Json::Type::Array;
+            for (const Json& n : names.array) ok = ok && n.type == Json::Type::String;
+            if (!ok)
+                throw ModelFileError(where_ + ": component names must be a list of strings or "
+                                     "null");
+        }
+        std::vector<const LoadedArray*> axes;
+        for (std::size_t v = 0; v < m; ++v) axes.push_back(&need("node" + std::to_string(v)));
+        const std::vector<double>* domain = nullptr;
+        std::vector<std::uint64_t> domain_shape;
+        if (version_ == 1) {
+            domain = &v1_domain;
+            domain_shape = {v1_domain.size() / 2, 2};
+        } else {
+            const LoadedArray& D = need("domain");
+            domain = &D.values;
+            domain_shape = D.shape;
+        }
+        // PSOM.__init__
+        if (m < 1 || d < 1)
+            inconsistent("ShapeError: weights must have shape (n_1, ..., n_m, d) with m >= 1 and "
+                         "d >= 1, got shape " + show_shape(W.shape));
+        if (m > 32)
+            inconsistent("ShapeError: weights have " + std::to_string(m) +
+                         " lattice axes; a PSOM has at most 32");
+        check_memory(8 * W.values.size(), "the reference vectors (weights)");
+        for (std::size_t v = 0; v < m; ++v) {
+            const LoadedArray& a = *axes[v];
+            const std::string name = "node axis " + std::to_string(v);
+            if (a.shape.size() != 1)
+                inconsistent("NodeSetError: " + name + " must be a 1-D array of node positions, "
+                             "got shape " + show_shape(a.shape));
+            if (a.values.size() < 2)
+                inconsistent("NodeSetError: " + name + " needs at least 2 nodes, got " +
+                             std::to_string(a.values.size()));
+            for (double x : a.values)
+                if (!std::isfinite(x)) inconsistent("NodeSetError: " + name + " holds NaN or infinity");
+            for (std::size_t i = 0; i + 1 < a.values.size(); ++i)
+                if (!(a.values[i + 1] - a.values[i] > 0))
+                    inconsistent("NodeSetError: " + name + " must be strictly increasing; nodes " +
+                                 std::to_string(i) + " and " + std::to_string(i + 1) +
+                                 " are repeated or decreasing");
+            if (!std::isfinite(a.values.back() - a.values.front()))
+                inconsistent("NodeSetError: " + name + " has a span that overflows");
+            if (a.values.size() != W.shape[v])
+                inconsistent("NodeSetError: " + name + " has " + std::to_string(a.values.size()) +
+                             " nodes but the weights have " + std::to_string(W.shape[v]) +
+                             " along that axis");
+        }
+        if (names.type == Json::Type::Array) {
+            if (names.array.size() != d)
+                inconsistent("NameMismatchError: got " + std::to_string(names.array.size()) +
+                             " names for " + std::to_string(d) + " components; expected " +
+                             std::to_string(d));
+            for (std::size_t i = 0; i < d; ++i)
+                for (std::size_t j = 0; j < i; ++j)
+                    if (names.array[i].string == names.array[j].string)
+                        inconsistent("NameMismatchError: names must be unique; repeated: '" +
+                                     names.array[i].string + "'");
+        }
+        if (domain_shape != std::vector<std::uint64_t>{m, 2})
+            inconsistent("ShapeError: domain must have shape (" + std::to_string(m) +
+                         ", 2), one (lo, hi) per axis, got shape " + show_shape(domain_shape));
+        for (std::size_t v = 0; v < m; ++v) {
+            const double span = (*domain)[2 * v + 1] - (*domain)[2 * v];
+            if (!std::isfinite(span) || !(span > 0))
+                inconsistent("ShapeError: domain must hold finite (lo, hi) pairs with lo < hi and "
+                             "a finite span (axis " + std::to_string(v) + ")");
+        }
+        for (double w : W.values)
+            if (!std::isfinite(w))
+                inconsistent("NonFiniteError: weights hold NaN or infinity; every reference "
+                             "vector must be finite");
+        if (const Json* meta = state.find("metadata")) {
+            if (meta->type != Json::Type::Object)
+                throw ModelFileError(where_ + ": metadata must be a JSON object, got " +
+                                     std::string(text_at(*meta)));
+            model.metadata_json = std::string(text_at(*meta));
+        }
+
+        model.m = m;
+        model.d = d;
+        for (std::size_t v = 0; v < m; ++v) model.shape.push_back(W.shape[v]);
+        model.weights = W.values;
+        for (const LoadedArray* a : axes) model.nodes.push_back(a->values);
+        model.domain = *domain;
+        for (const Json& n : names.array) model.names.push_back(n.string);
+        model.parameter_components = find_parameter_components(model);
+        if (class_name_ == "LocalPSOM") local_checks(state, model);
+        return model;
+    }
+
+    // PSOM._find_parameter_components: the first component equal to the node
+    // coordinate of every node, exactly
+    static std::vector<std::ptrdiff_t> find_parameter_components(const Model& model) {
+        std::vector<std::ptrdiff_t> found(model.m, -1);
+        const std::size_t N = model.node_count();
+        for (std::size_t v = 0; v < model.m; ++v) {
+            std::size_t stride = 1;
+            for (std::size_t u = v + 1; u < model.m; ++u) stride *= model.shape[u];
+            for (std::size_t k = 0; k < model.d && found[v] < 0; ++k) {
+                bool equal = true;
+                for (std::size_t a = 0; a < N && equal; ++a)
+                    equal = model.weights[a * model.d + k] ==
+                            model.nodes[v][(a / stride) % model.shape[v]];
+                if (equal) found[v] = static_cast<std::ptrdiff_t>(k);
+            }
+        }
+        return found;
+    }
+
+    void local_checks(const Json& state, Model& model) const {
+        const Json& subgrid = state_item(state, "subgrid");
+        if (subgrid.type != Json::Type::Array)
+            inconsistent("TypeError: subgrid must be a list of sizes, got " +
+                         std::string(text_at(subgrid)));
+        std::vector<std::size_t> sizes;
+        for (const Json& n : subgrid.array) sizes.push_back(non_negative(n, "subgrid size"));
+        const Json& selection = state_item(state, "selection");
+        if (selection.type != Json::Type::String)
+            throw ModelFileError(where_ + ": selection must be a string, got " +
+                                 std::string(text_at(selection)));
+        if (sizes.size() != 1 && sizes.size() != model.m)
+            inconsistent("NodeSetError: subgrid must be an int or " + std::to_string(model.m) +
+                         " ints, got " + std::string(text_at(subgrid)));
+        if (sizes.size() == 1) sizes.assign(model.m, sizes[0]);
+        for (std::size_t v = 0; v < model.m; ++v)
+            if (sizes[v] < 2 || sizes[v] > model.shape[v])
+                inconsistent("NodeSetError: subgrid size " + std::to_string(sizes[v]) +
+                             " on axis " + std::to_string(v) + " must lie in [2, " +
+                             std::to_string(model.shape[v]) + "]");
+        std::string rule = selection.string;
+        if (rule != "auto" && rule != "centred" && rule != "shift" && rule != "lower" &&
+            rule != "upper")
+            inconsistent("OptionError: selection must be one of 'auto', 'centred', 'shift', "
+                         "'lower', 'upper', got '" + rule + "'");
+        bool any_odd = false, any_even = false;
+        for (std::size_t w : sizes) (w % 2 ? any_odd : any_even) = true;
+        if (rule == "auto") {
+            if (any_odd && any_even)
+                inconsistent("NodeSetError: subgrid mixes odd and even sizes; 'auto' needs one "
+                             "parity");
+            rule = any_odd ? "centred" : "shift";
+        } else if (rule == "shift" && any_odd) {
+            inconsistent("NodeSetError: selection 'shift' needs even subgrid sizes");
+        } else if (rule != "shift" && any_even) {
+            inconsistent("NodeSetError: selection '" + rule + "' needs odd subgrid sizes");
+        }
+        model.subgrid = sizes;
+        model.selection = rule;
+    }
+
+    RegularFile file_;
+    std::string where_;
+    LoadOptions options_;
+    std::string header_source_;
+    std::string class_name_;
+    int version_ = 0;
+    std::vector<std::pair<std::string, LoadedArray>> arrays_;
+};
+
+}  // namespace detail
+
+/// Load a PSOM or Local-PSOM saved by Python (psom.save / model.save).
+///
+/// Throws psom::ModelFileError (not a regular file, not a psom model, corrupt,
+/// truncated, newer format version, inconsistent content, or a class other
+/// than PSOM/LocalPSOM) or psom::ResourceError (an array above
+/// options.memory_limit); the message names the file and the problem.
+inline Model load_model(const std::string& path, const LoadOptions& options = {}) {
+    return detail::ModelLoader(path, options).load();
+}
+
+}  // namespace psom

@@ -1,0 +1,384 @@
+"""The C++ API: psom::load_model reads what Python saved, and refuses what Python refuses.
+
+A small probe program (tests/cpp/model_probe.cpp) is compiled against the public headers
+(cpp/include) with the machine's C++ compiler; it loads model files and prints what it
+read (doubles as the hex of their bytes, compared exactly: the loader copies bytes, it
+computes nothing) or the exception it threw. The tests are skipped, with the reason,
+only when no C++17 compiler is found.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import psom
+from psom import PSOM, LocalPSOM, ModelFileError, ResourceError
+
+ROOT = Path(__file__).resolve().parents[1]
+INCLUDE = ROOT / "cpp" / "include"
+DATA = Path(__file__).parent / "data"
+
+
+def _compiler() -> str | None:
+    for name in (os.environ.get("CXX"), "c++", "g++", "clang++"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+@pytest.fixture(scope="module")
+def probe(tmp_path_factory) -> Path:
+    cxx = _compiler()
+    if cxx is None:
+        pytest.skip("no C++ compiler found (set CXX or install g++/clang++) to build the "
+                    "C++ API's test probe")
+    exe = tmp_path_factory.mktemp("probe") / "model_probe"
+    cmd = [cxx, "-std=c++17", "-O1", "-Wall", "-Wextra", "-Werror", f"-I{INCLUDE}",
+           str(Path(__file__).parent / "cpp" / "model_probe.cpp"), "-o", str(exe)]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    return exe
+
+
+def cpp_load(probe: Path, paths: list[Path], memory_limit: int | None = None) -> list[dict]:
+    args = [str(probe)] + ([] if memory_limit is None else ["--memory-limit", str(memory_limit)])
+    done = subprocess.run(args + [str(p) for p in paths], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    assert len(lines) == len(paths), done.stdout + done.stderr
+    return [json.loads(line) for line in lines]
+
+
+def f8(hexed: str) -> np.ndarray:
+    return np.frombuffer(bytes.fromhex(hexed), dtype="<f8")
+
+
+def assert_same(got: dict, model: PSOM) -> None:
+    """The C++ model equals the Python one bit for bit (the loader copies, never computes)."""
+    assert got["ok"], got
+    assert got["class"] == type(model).__name__
+    assert (got["m"], got["d"]) == (model.m, model.d)
+    assert tuple(got["shape"]) == model.shape
+    assert f8(got["weights"]).tobytes() == model.weights.tobytes()
+    assert len(got["nodes"]) == model.m
+    for hexed, axis in zip(got["nodes"], model.nodes):
+        assert f8(hexed).tobytes() == axis.tobytes()
+    assert f8(got["domain"]).tobytes() == np.ascontiguousarray(model.domain).tobytes()
+    assert got["names"] == (None if model.names is None else list(model.names))
+    assert got["parameter_components"] == [-1 if c is None else c
+                                           for c in model.parameter_components]
+    assert got["metadata"] == model.metadata
+    if isinstance(model, LocalPSOM):
+        assert tuple(got["subgrid"]) == model.subgrid and got["selection"] == model.selection
+    else:
+        assert got["subgrid"] == [] and got["selection"] == ""
+
+
+# ---------------------------------------------------------------------- models Python saved
+def _models() -> dict[str, PSOM]:
+    two = PSOM.from_function(lambda q: np.c_[np.sin(q[:, 0]) * q[:, 1], np.exp(q[:, 1])],
+                             [(0.0, 1.0), (-0.5, 2.0)], (3, 4), spacing="chebyshev",
+                             names=["a", "b", "y1", "y2"])
+    two.metadata = {"units": "rad", "built from": ["sin", "exp"], "n": 3, "nested": {"ok": True}}
+    unnamed = PSOM([[0.0, 1.0], [1.0, 3.0], [2.0, 2.0]], nodes=[[0.0, 0.25, 1.0]])
+    domain = PSOM.from_function(np.sin, [(0.0, 2.0)], [4], spacing="chebyshev")
+    local = LocalPSOM.from_function(lambda q: np.c_[np.sin(q[:, 0]) + q[:, 1] ** 2],
+                                    [(0.0, 3.0), (-1.0, 1.0)], (6, 5), subgrid=(4, 2),
+                                    selection="shift", spacing="chebyshev",
+                                    names=["a", "b", "y"])
+    centred = LocalPSOM.from_function(lambda q: np.c_[q[:, 0] ** 3], [(-1.0, 1.0)], [7],
+                                      subgrid=3, names=["s", "y"])
+    three = PSOM(np.random.default_rng(5).normal(size=(2, 3, 4, 5)),
+                 domain=[(-0.9, 0.9), (-2.0, 1.5), (-1.0, 0.5)])
+    return {"two": two, "unnamed": unnamed, "domain": domain, "local": local,
+            "centred": centred, "three": three}
+
+
+def test_cpp_loads_every_model_python_saved_exactly(probe, tmp_path):
+    models = _models()
+    paths = [psom.save(model, tmp_path / f"{key}.npz") for key, model in models.items()]
+    for got, key in zip(cpp_load(probe, paths), models):
+        assert_same(got, models[key])
+        assert got["version"] == 2
+
+
+@pytest.mark.parametrize("name", ["model_v1.npz", "local_v1.npz"])
+def test_cpp_loads_version_1_files_with_the_node_box_as_domain(probe, name):
+    (got,) = cpp_load(probe, [DATA / name])
+    assert got["version"] == 1
+    assert_same(got, psom.load(DATA / name))
+
+
+def test_meta_psom_is_refused_with_the_reason(probe, tmp_path):
+    from psom.meta import MetaPSOM
+
+    c = np.array([[0.0], [1.0], [2.0]])
+    path = psom.save(MetaPSOM.invest(c, np.hstack([1 + c, c ** 2])), tmp_path / "meta.npz")
+    (got,) = cpp_load(probe, [path])
+    assert got["type"] == "ModelFileError" and "holds a MetaPSOM" in got["message"]
+    assert "PSOM and LocalPSOM" in got["message"]
+
+
+# ---------------------------------------------------------------------- hostile files
+# the helpers of tests/test_persistence.py: rebuild archives member by member
+def members(data: bytes) -> dict[str, bytes]:
+    with zipfile.ZipFile(io.BytesIO(data)) as z:
+        return {n: z.read(n) for n in z.namelist()}
+
+
+def archive(parts: dict[str, bytes]) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
+        for name, raw in parts.items():
+            z.writestr(name, raw)
+    return buf.getvalue()
+
+
+def npy(arr) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, arr, allow_pickle=True)
+    return buf.getvalue()
+
+
+def header_of(data: bytes) -> dict:
+    return json.loads(np.load(io.BytesIO(members(data)["header.npy"])).tobytes())
+
+
+def with_header(data: bytes, header: dict) -> bytes:
+    parts = members(data)
+    parts["header.npy"] = npy(np.frombuffer(json.dumps(header).encode(), dtype=np.uint8))
+    return archive(parts)
+
+
+@pytest.fixture(scope="module")
+def model() -> PSOM:
+    return _models()["two"]
+
+
+@pytest.fixture(scope="module")
+def blob(model, tmp_path_factory) -> bytes:
+    return psom.save(model, tmp_path_factory.mktemp("m") / "model.npz").read_bytes()
+
+
+def _hostile(blob: bytes) -> dict[str, tuple[bytes, str]]:
+    """name -> (file bytes, a phrase both loaders' messages contain)."""
+    cases: dict[str, tuple[bytes, str]] = {
+        "empty": (b"", "not a psom model file"),
+        "text": (b"hello world, not a zip archive", "not a psom model file"),
+        "no header": (archive({"weights.npy": npy(np.zeros((2, 2)))}), "no header member"),
+        "other format": (archive({"header.npy": npy(np.frombuffer(b'{"format": "other"}',
+                                                                  np.uint8))}), "header format"),
+        "bad utf-8": (archive({"header.npy": npy(np.frombuffer(b"\xff\xfe{", np.uint8))}),
+                      "not valid JSON"),
+        "text member": (archive({"notes.txt": b"hi"}), "unexpected archive member"),
+        "appended junk": (blob + b"junk", "data follows the end of the zip archive"),
+    }
+    head = header_of(blob)
+    head["version"] = psom.persistence.FORMAT_VERSION + 1
+    cases["future version"] = (with_header(blob, head), "newer than this psom reads")
+    head = header_of(blob)
+    head["class"] = "os.system"
+    cases["unknown class"] = (with_header(blob, head), "unknown model class")
+
+    parts = members(blob)
+    W = np.load(io.BytesIO(parts["weights.npy"])).copy()
+    W[0, 0, 2] += 1e-12
+    parts["weights.npy"] = npy(W)
+    cases["stale sha256"] = (archive(parts), "checksum")
+
+    head = header_of(blob)
+    head["arrays"]["weights"]["shape"] = [10**9, 10**9, 4]
+    cases["absurd header shape"] = (with_header(blob, head), "shape")
+    head = header_of(blob)
+    head["arrays"]["weights"]["shape"] = [10**30, 4, 4]
+    cases["beyond int64 shape"] = (with_header(blob, head), "shape")
+    parts = members(blob)
+    big = np.lib.format.header_data_from_array_1_0(np.zeros((3, 4, 4)))
+    big["shape"] = (10**6, 10**6, 4)
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, big)
+    parts["weights.npy"] = buf.getvalue() + b"\0" * 64
+    head = header_of(blob)
+    head["arrays"]["weights"]["shape"] = [10**6, 10**6, 4]
+    parts["header.npy"] = npy(np.frombuffer(json.dumps(head).encode(), np.uint8))
+    cases["forged npy size"] = (archive(parts), "declares")
+
+    parts = members(blob)
+    parts["weights.npy"] = npy(np.array([{"evil": 1}], dtype=object))
+    cases["object array"] = (archive(parts), "dtype")
+
+    parts = members(blob)
+    bad = np.array([0.0, 1.0, 0.5, 2.0])
+    parts["node1.npy"] = npy(bad)
+    head = header_of(blob)
+    head["arrays"]["node1"]["sha256"] = hashlib.sha256(bad.tobytes()).hexdigest()
+    parts["header.npy"] = npy(np.frombuffer(json.dumps(head).encode(), np.uint8))
+    cases["decreasing nodes"] = (archive(parts), "inconsistent PSOM")
+    head = header_of(blob)
+    head["state"]["names"] = ["a", "b"]
+    cases["names of the wrong count"] = (with_header(blob, head), "inconsistent PSOM")
+    head = header_of(blob)
+    head["state"]["names"] = ["a", "a", "b", "c"]
+    cases["repeated names"] = (with_header(blob, head), "inconsistent PSOM")
+    head = header_of(blob)
+    head["state"]["m"] = 3
+    cases["m disagrees with the weights"] = (with_header(blob, head), "do not match")
+    head = header_of(blob)
+    head["state"]["m"] = True
+    cases["m is a boolean"] = (with_header(blob, head), "non-negative integer")
+
+    parts = members(blob)
+    del parts["domain.npy"]
+    head = header_of(blob)
+    del head["arrays"]["domain"]
+    parts["header.npy"] = npy(np.frombuffer(json.dumps(head).encode(), np.uint8))
+    cases["version 2 without domain"] = (archive(parts), "domain")
+
+    parts = members(blob)
+    dom = np.array([[1.0, 0.0], [-0.5, 2.0]])  # lo > hi
+    parts["domain.npy"] = npy(dom)
+    head = header_of(blob)
+    head["arrays"]["domain"]["sha256"] = hashlib.sha256(dom.tobytes()).hexdigest()
+    parts["header.npy"] = npy(np.frombuffer(json.dumps(head).encode(), np.uint8))
+    cases["empty domain"] = (archive(parts), "inconsistent PSOM")
+
+    parts = members(blob)
+    W = np.load(io.BytesIO(parts["weights.npy"])).copy()
+    W[1, 1, 3] = np.nan
+    parts["weights.npy"] = npy(W)
+    head = header_of(blob)
+    head["arrays"]["weights"]["sha256"] = hashlib.sha256(W.tobytes()).hexdigest()
+    parts["header.npy"] = npy(np.frombuffer(json.dumps(head).encode(), np.uint8))
+    cases["NaN weight"] = (archive(parts), "inconsistent PSOM")
+
+    parts = members(blob)
+    parts["extra.npy"] = npy(np.zeros(3))
+    cases["unlisted member"] = (archive(parts), "do not match the header")
+    parts = members(blob)
+    del parts["node0.npy"]
+    cases["missing member"] = (archive(parts), "do not match the header")
+
+    # a gap between two members of an otherwise consistent zip
+    parts = members(blob)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
+        for i, (name, raw) in enumerate(parts.items()):
+            if i == 1:
+                buf.write(b"junk")
+                z.start_dir = buf.tell()
+            z.writestr(name, raw)
+    cases["junk between members"] = (buf.getvalue(), "unexpected data at byte")
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, raw in members(blob).items():
+            z.writestr(name, raw)
+    cases["deflated members"] = (buf.getvalue(), "compressed")
+    return cases
+
+
+def test_hostile_files_are_refused_like_python_refuses_them(probe, blob, tmp_path):
+    cases = _hostile(blob)
+    paths = []
+    for i, (data, _) in enumerate(cases.values()):
+        paths.append(tmp_path / f"case{i}.npz")
+        paths[-1].write_bytes(data)
+    for got, path, (name, (_, phrase)) in zip(cpp_load(probe, paths), paths, cases.items()):
+        with pytest.raises(ModelFileError, match=phrase):  # the case is hostile to Python too
+            psom.load(path)
+        assert not got["ok"], name
+        assert got["type"] == "ModelFileError", (name, got)
+        assert phrase in got["message"], (name, got["message"])
+        assert str(path) in got["message"], (name, got["message"])
+
+
+def test_non_regular_files_are_refused(probe, tmp_path):
+    paths = [tmp_path, tmp_path / "missing.npz"]
+    if hasattr(os, "mkfifo"):
+        os.mkfifo(tmp_path / "fifo")
+        paths.append(tmp_path / "fifo")  # must not block waiting for a writer
+    got = cpp_load(probe, paths)
+    assert "is a directory" in got[0]["message"]
+    assert "no such model file" in got[1]["message"]
+    if len(got) > 2:
+        assert "is a FIFO" in got[2]["message"]
+    assert all(g["type"] == "ModelFileError" for g in got)
+
+
+def test_memory_limit_refuses_before_allocating(probe, model, tmp_path):
+    path = psom.save(model, tmp_path / "m.npz")
+    (got,) = cpp_load(probe, [path], memory_limit=100)
+    assert got["type"] == "ResourceError" and "memory limit" in got["message"]
+    previous = psom.set_memory_limit(100)
+    try:
+        with pytest.raises(ResourceError):
+            psom.load(path)
+    finally:
+        psom.set_memory_limit(previous)
+    assert cpp_load(probe, [path], memory_limit=10**6)[0]["ok"]
+
+
+@pytest.mark.skipif(os.name != "posix", reason="needs sparse files")
+def test_big_sparse_prefix_is_refused_without_reading_it(probe, blob, tmp_path):
+    path = tmp_path / "sparse.npz"
+    with open(path, "wb") as fh:
+        fh.truncate(3 * 2 ** 30)
+        fh.seek(0, 2)
+        fh.write(blob)
+    (got,) = cpp_load(probe, [path])
+    assert got["type"] == "ModelFileError" and "does not span" in got["message"]
+
+
+def _python_outcome(path: Path, reference: PSOM) -> str:
+    try:
+        back = psom.load(path)
+    except ModelFileError:
+        return "refused"
+    same = (type(back) is type(reference) and back.weights.tobytes() == reference.weights.tobytes()
+            and back.names == reference.names
+            and all(a.tobytes() == b.tobytes() for a, b in zip(back.nodes, reference.nodes))
+            and back.domain.tobytes() == reference.domain.tobytes())
+    return "same" if same else "altered"
+
+
+@pytest.mark.parametrize("kind", ["flip", "truncate", "insert"])
+def test_damaged_files_agree_with_python(probe, model, blob, tmp_path, kind):
+    """Seeded random damage: the C++ loader refuses exactly what Python refuses, and what
+    it loads is the undamaged model (bytes no reader uses, such as timestamps, may change)."""
+    rng = np.random.default_rng({"flip": 1, "truncate": 2, "insert": 3}[kind])
+    paths = []
+    for i in range(150):
+        raw = bytearray(blob)
+        if kind == "flip":
+            for _ in range(int(rng.integers(1, 5))):
+                raw[int(rng.integers(len(raw)))] ^= int(rng.integers(1, 256))
+        elif kind == "truncate":
+            raw = raw[:int(rng.integers(len(raw)))]
+        else:
+            at = int(rng.integers(len(raw) + 1))
+            raw[at:at] = rng.bytes(int(rng.integers(1, 17)))
+        paths.append(tmp_path / f"{kind}{i}.npz")
+        paths[-1].write_bytes(bytes(raw))
+    disagree, loaded = [], 0
+    for got, path in zip(cpp_load(probe, paths), paths):
+        python = _python_outcome(path, model)
+        assert python != "altered"
+        if got["ok"]:
+            assert_same(got, model)
+            loaded += 1
+        if got["ok"] != (python == "same"):
+            disagree.append((path.name, python, got))
+    assert not disagree, disagree[:5]
+    if kind == "flip":  # some flips hit bytes no reader uses: both loaders must accept those
+        assert 0 < loaded < len(paths)
