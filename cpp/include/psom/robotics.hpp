@@ -24,10 +24,11 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
-#include <thread>
 #include <vector>
 
+#include "completion.hpp"
 #include "linalg.hpp"
+#include "threads.hpp"
 
 namespace psom {
 namespace robotics {
@@ -416,10 +417,10 @@ struct SolveResult {
 
 /// Work arrays of `solve` for a chain of n joints: allocated once (per thread), reused
 /// for every target.
-class Workspace {
+class SolveWorkspace {
 public:
-    Workspace() = default;
-    explicit Workspace(index_t n) { reserve(n); }
+    SolveWorkspace() = default;
+    explicit SolveWorkspace(index_t n) { reserve(n); }
     void reserve(index_t n) {
         if (n <= n_) return;
         n_ = n;
@@ -434,7 +435,7 @@ public:
 
 private:
     friend SolveResult solve(const Arm&, const double*, const double*, const SolveOptions&,
-                             Workspace&, double*);
+                             SolveWorkspace&, double*);
     index_t n_ = 0;
     std::vector<double> J_, A_, g_, q_, answer_;
 };
@@ -451,7 +452,7 @@ private:
 /// refined answer where solved, else to the clipped start; the errors are the answer's.
 /// `ws` must have capacity >= n (the arm's joints); nothing is allocated.
 inline SolveResult solve(const Arm& arm, const double* goal, const double* start,
-                         const SolveOptions& options, Workspace& ws, double* q_robot) {
+                         const SolveOptions& options, SolveWorkspace& ws, double* q_robot) {
     const index_t n = arm.chain.size();
     const double* lower = arm.lower.data();
     const double* upper = arm.upper.data();
@@ -505,25 +506,6 @@ inline SolveResult solve(const Arm& arm, const double* goal, const double* start
     return result;
 }
 
-/// Calls part(lo, hi) on `workers` contiguous slices of [0, B), each on its own thread
-/// (the calling thread takes the first), or once on all of it when B < 2 workers: the
-/// slice bounds are floor(i B / workers), so a batch's partition depends on B and
-/// `workers` only and each answer's bits on neither.
-template <class Part>
-void split_batch(index_t B, int workers, Part&& part) {
-    if (workers <= 1 || B < 2 * static_cast<index_t>(workers)) {
-        part(index_t{0}, B);
-        return;
-    }
-    std::vector<std::thread> threads;
-    threads.reserve(static_cast<std::size_t>(workers - 1));
-    const auto bound = [&](int i) { return B * i / workers; };
-    for (int i = 1; i < workers; ++i)
-        threads.emplace_back([&, i] { part(bound(i), bound(i + 1)); });
-    part(bound(0), bound(1));
-    for (auto& t : threads) t.join();
-}
-
 /// `solve` for B targets: goals (B x 16), starts (B x n, row stride ld_start), answers
 /// into q_robot (B x arm.robot_joints()) and results (B), over `workers` threads (one
 /// workspace each).
@@ -531,13 +513,152 @@ inline void solve_batch(const Arm& arm, const double* goals, const double* start
                         index_t ld_start, index_t B, const SolveOptions& options,
                         double* q_robot, SolveResult* results, int workers = 1) {
     const index_t robot = arm.robot_joints();
-    split_batch(B, workers, [&](index_t lo, index_t hi) {
-        Workspace ws(arm.joints());
+    parallel_slices(B, workers, [&](index_t lo, index_t hi) {
+        SolveWorkspace ws(arm.joints());
         for (index_t b = lo; b < hi; ++b)
             results[b] = solve(arm, goals + 16 * b, starts + ld_start * b, options, ws,
                                q_robot + robot * b);
     });
 }
+
+/// Where a goal frame's pose components go in a PSOM query, and where a completion row
+/// holds the start of each chain joint.
+struct PoseInputs {
+    /// For pose component f (x y z, then approach ax ay az, then normal nx ny nz, as
+    /// psom.kinematics.pose_vectors orders them; 3 or 9 of them): its slot in the query of
+    /// the completion's searched components.
+    std::vector<index_t> slots;
+    /// For each chain joint: the column of a completion row's x part that holds its answer.
+    std::vector<index_t> joints;
+};
+
+/// Pose component f of frame G (row-major 4 x 4): position (column 3), approach (column
+/// 2), normal (column 0), the book's pose space (Sect. 8.2).
+inline double pose_component(const double* G, index_t f) {
+    const index_t group = f / 3;
+    const index_t column = group == 0 ? 3 : (group == 1 ? 2 : 0);
+    return G[4 * (f % 3) + column];
+}
+
+/// Per-thread scratch of `InverseKinematics` (make it with its workspace()).
+struct IKWorkspace {
+    psom::Workspace completion;
+    SolveWorkspace refine;
+    std::vector<double> x, start;
+};
+
+/// One target's answer besides the arrays `InverseKinematics::solve` writes.
+struct IKAnswer {
+    SolveResult refined;  ///< the refinement's outcome (max_iter 0: the PSOM answer's errors)
+    Status status = Status::not_converged;  ///< the PSOM completion's fate
+    int search_iterations = 0;              ///< the PSOM search's steps
+};
+
+/// PSOM completion of goal frames to joint angles, then the exact refinement (`solve`) from
+/// the PSOM's answer: psom.robotics.ik without Python. Immutable once built and
+/// thread-safe; every call works in the caller's IKWorkspace and allocates nothing.
+class InverseKinematics {
+public:
+    /// ``completion``: the prepared completion of the model joints from the pose
+    /// components; ``metric``: its metric of the searched components (k); ``arm``: the
+    /// refining chain; ``pose``: how the two connect. Throws std::invalid_argument if they
+    /// do not fit together.
+    InverseKinematics(PreparedCompletion completion, std::vector<double> metric, Arm arm,
+                      PoseInputs pose)
+        : completion_(std::move(completion)), metric_(std::move(metric)), arm_(std::move(arm)),
+          pose_(std::move(pose)) {
+        arm_.validate();
+        const index_t k = completion_.searched(), d = completion_.components();
+        const index_t f = static_cast<index_t>(pose_.slots.size());
+        auto need = [](bool ok, const std::string& what) {
+            if (!ok) throw std::invalid_argument("InverseKinematics: " + what);
+        };
+        need(f == 3 || f == 9, "pose slots: 3 (position) or 9 (pose) components");
+        need(k == f, "the completion searches " + std::to_string(k) +
+                         " components, the pose gives " + std::to_string(f));
+        need(static_cast<index_t>(metric_.size()) == k, "metric: one weight per searched component");
+        std::vector<bool> taken(static_cast<std::size_t>(k), false);
+        for (index_t slot : pose_.slots) {
+            need(slot >= 0 && slot < k && !taken[static_cast<std::size_t>(slot)],
+                 "pose slots: a permutation of the query's slots");
+            taken[static_cast<std::size_t>(slot)] = true;
+        }
+        for (double p : metric_) need(std::isfinite(p) && p >= 0.0, "metric: finite and >= 0");
+        need(static_cast<index_t>(pose_.joints.size()) == arm_.joints(),
+             "joints: one row column per chain joint");
+        for (index_t c : pose_.joints) need(c >= 0 && c < d, "joints: a column of the row's x part");
+        // pose models fix the rotation: weights of the rotation error and a 9-component pose
+        // go together, but a caller may weigh as it likes, so this is not enforced
+    }
+
+    const PreparedCompletion& completion() const { return completion_; }
+    const Arm& arm() const { return arm_; }
+    const PoseInputs& pose() const { return pose_; }
+    /// Doubles of one completion row.
+    index_t width() const { return completion_.width(); }
+    /// Doubles of one `solve_batch` output row: the completion row, the whole-robot answer,
+    /// position and rotation error, success (1 or 0), the refinement's evaluations.
+    index_t row_width() const { return width() + arm_.robot_joints() + 4; }
+
+    IKWorkspace workspace() const {
+        IKWorkspace ws;
+        ws.completion = completion_.workspace();
+        ws.refine.reserve(arm_.joints());
+        ws.x.assign(static_cast<std::size_t>(completion_.searched()), 0.0);
+        ws.start.assign(static_cast<std::size_t>(arm_.joints()), 0.0);
+        return ws;
+    }
+
+    /// One goal frame G (row-major 4 x 4, a rigid transform: check it with `rigid`):
+    /// writes the completion row (width()) and the whole-robot answer q_robot
+    /// (arm().robot_joints()). ``options.max_iter`` 0: the PSOM's answer, unrefined.
+    IKAnswer solve(const double* G, const SolveOptions& options, IKWorkspace& ws, double* row,
+                   double* q_robot) const {
+        const index_t f = static_cast<index_t>(pose_.slots.size());
+        for (index_t i = 0; i < f; ++i)
+            ws.x[static_cast<std::size_t>(pose_.slots[static_cast<std::size_t>(i)])] =
+                pose_component(G, i);
+        completion_.complete(ws.x.data(), metric_.data(), row, ws.completion);
+        const index_t n = arm_.joints();
+        for (index_t j = 0; j < n; ++j)
+            ws.start[static_cast<std::size_t>(j)] = row[pose_.joints[static_cast<std::size_t>(j)]];
+        IKAnswer answer;
+        answer.refined = robotics::solve(arm_, G, ws.start.data(), options, ws.refine, q_robot);
+        const double* stats = row + completion_.layout().stats();
+        answer.search_iterations = static_cast<int>(stats[1]);
+        answer.status = static_cast<Status>(static_cast<int>(stats[5]));
+        return answer;
+    }
+
+    /// B goal frames (B x 16): rows of out (B x row_width()) over `workers` threads
+    /// (psom::parallel_slices; each answer is the same bits in any batch). Returns -1, or
+    /// the index of the first goal that is not rigid to ``rigid_tol`` (then nothing is
+    /// done).
+    index_t solve_batch(const double* goals, index_t B, const SolveOptions& options,
+                        double rigid_tol, double* out, int workers = 1) const {
+        const index_t bad = first_non_rigid(goals, B, rigid_tol);
+        if (bad >= 0) return bad;
+        const index_t W = width(), robot = arm_.robot_joints(), stride = row_width();
+        parallel_slices(B, workers, [&](index_t lo, index_t hi) {
+            IKWorkspace ws = workspace();
+            for (index_t b = lo; b < hi; ++b) {
+                double* row = out + stride * b;
+                const IKAnswer a = solve(goals + 16 * b, options, ws, row, row + W);
+                row[W + robot] = a.refined.position;
+                row[W + robot + 1] = a.refined.angle;
+                row[W + robot + 2] = a.refined.success ? 1.0 : 0.0;
+                row[W + robot + 3] = a.refined.evaluations;
+            }
+        });
+        return -1;
+    }
+
+private:
+    PreparedCompletion completion_;
+    std::vector<double> metric_;
+    Arm arm_;
+    PoseInputs pose_;
+};
 
 }  // namespace robotics
 }  // namespace psom

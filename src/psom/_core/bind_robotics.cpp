@@ -5,6 +5,8 @@
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
@@ -90,8 +92,8 @@ void arm_solve(const rb::Arm& arm, Frames goals, In<double, -1, -1> start, doubl
     double* pos = position.data();
     double* ang = angle.data();
     nb::gil_scoped_release release;
-    rb::split_batch(B, workers, [&](index_t lo, index_t hi) {
-        rb::Workspace ws(n);
+    psom::parallel_slices(B, workers, [&](index_t lo, index_t hi) {
+        rb::SolveWorkspace ws(n);
         for (index_t b = lo; b < hi; ++b) {
             const rb::SolveResult r = rb::solve(arm, G + 16 * b, S + n * b, options, ws, Q + robot * b);
             ok[b] = r.success;
@@ -100,6 +102,39 @@ void arm_solve(const rb::Arm& arm, Frames goals, In<double, -1, -1> start, doubl
             ang[b] = r.angle;
         }
     });
+}
+
+rb::InverseKinematics make_ik(const psom::PreparedCompletion& completion, In<double, -1> metric,
+                              const rb::Arm& arm, In<std::int64_t, -1> slots,
+                              In<std::int64_t, -1> joints) {
+    rb::PoseInputs pose;
+    for (std::size_t i = 0; i < slots.shape(0); ++i)
+        pose.slots.push_back(static_cast<index_t>(slots.data()[i]));
+    for (std::size_t i = 0; i < joints.shape(0); ++i)
+        pose.joints.push_back(static_cast<index_t>(joints.data()[i]));
+    try {
+        return rb::InverseKinematics(completion,
+                                     std::vector<double>(metric.data(), metric.data() + metric.shape(0)),
+                                     arm, std::move(pose));
+    } catch (const std::invalid_argument& e) {
+        throw nb::value_error(e.what());
+    }
+}
+
+/// RobotIK.run: complete and refine goals (B, 4, 4) into out (B, row_width); the index of
+/// the first goal that is not rigid to rigid_tol (nothing done then), else -1.
+index_t ik_run(const rb::InverseKinematics& ik, Frames goals, double rigid_tol,
+               double residual_tol, int max_iter, double tol, Out<double, -1, -1> out,
+               int workers) {
+    const index_t B = static_cast<index_t>(goals.shape(0));
+    require(static_cast<index_t>(out.shape(0)) == B &&
+                static_cast<index_t>(out.shape(1)) == ik.row_width(),
+            "RobotIK.run: out must have shape (B, row_width)");
+    const rb::SolveOptions options{residual_tol, max_iter, tol};
+    const double* G = goals.data();
+    double* O = out.data();
+    nb::gil_scoped_release release;
+    return ik.solve_batch(G, B, options, rigid_tol, O, workers);
 }
 
 }  // namespace
@@ -163,6 +198,16 @@ void bind_robotics(nb::module_& m) {
              nb::arg("evaluations"), nb::arg("position"), nb::arg("angle"),
              nb::arg("workers") = 1,
              "The exact refinement of starts (B, n) towards goals (B, 4, 4) into the outputs.");
+
+    nb::class_<rb::InverseKinematics>(m, "RobotIK",
+                                      "PSOM completion of goal frames, then the exact refinement "
+                                      "(psom::robotics::InverseKinematics).")
+        .def(nb::new_(&make_ik), nb::arg("completion"), nb::arg("metric"), nb::arg("arm"),
+             nb::arg("slots"), nb::arg("joints"))
+        .def_prop_ro("width", &rb::InverseKinematics::width)
+        .def_prop_ro("row_width", &rb::InverseKinematics::row_width)
+        .def("run", &ik_run, nb::arg("goals"), nb::arg("rigid_tol"), nb::arg("residual_tol"),
+             nb::arg("max_iter"), nb::arg("tol"), nb::arg("out"), nb::arg("workers") = 1);
 
     m.def(
         "robotics_first_non_rigid",
