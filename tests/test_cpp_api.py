@@ -15,6 +15,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -382,3 +383,75 @@ def test_damaged_files_agree_with_python(probe, model, blob, tmp_path, kind):
     assert not disagree, disagree[:5]
     if kind == "flip":  # some flips hit bytes no reader uses: both loaders must accept those
         assert 0 < loaded < len(paths)
+
+
+# ---------------------------------------------------------------------- the example (examples/cpp)
+EXAMPLE = ROOT / "examples" / "cpp"
+
+
+@pytest.fixture(scope="module")
+def control_loop(tmp_path_factory) -> tuple[Path, Path, PSOM]:
+    """examples/cpp configured with psom's CMake package, built, and the model it loads."""
+    cmake = shutil.which("cmake")
+    if cmake is None or _compiler() is None:
+        pytest.skip("building examples/cpp needs cmake and a C++17 compiler; found "
+                    f"cmake={cmake}, compiler={_compiler()}")
+    from psom._cmake import get_cmake_dir
+
+    tmp = tmp_path_factory.mktemp("example")
+    done = subprocess.run([sys.executable, str(EXAMPLE / "make_model.py"), str(tmp / "puma.npz")],
+                          capture_output=True, text=True, cwd=tmp)
+    assert done.returncode == 0, done.stderr
+    build = tmp / "build"
+    for cmd in ([cmake, "-S", str(EXAMPLE), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release",
+                 f"-Dpsom_DIR={get_cmake_dir()}"],
+                [cmake, "--build", str(build)]):
+        done = subprocess.run(cmd, capture_output=True, text=True)
+        assert done.returncode == 0, done.stdout + done.stderr
+    return build / "psom_control_loop", tmp / "puma.npz", psom.load(tmp / "puma.npz")
+
+
+def test_control_loop_answers_as_python_does(control_loop, tmp_path):
+    """The example solves each target as Python's model.complete does (s to rounding,
+    the same status), and prints its latency percentiles and accuracy."""
+    exe, path, model = control_loop
+    answers = tmp_path / "answers.txt"
+    done = subprocess.run([str(exe), str(path), "--cycles", "300", "--warmup", "10", "--seed",
+                           "7", "--answers", str(answers)], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    out = done.stdout
+    assert "given 9 components" in out and "cycles: 300" in out
+    for word in ("p50", "p90", "p99", "max"):
+        assert f" {word} " in out.split("latency us:")[1].splitlines()[0]
+    rows = np.loadtxt(answers)
+    m, k = model.m, 9
+    assert rows.shape == (300, 2 * m + k + 2)
+    s_true, x, s_cpp, status = rows[:, :m], rows[:, m:m + k], rows[:, m + k:2 * m + k], rows[:, -2]
+    # the targets are the model's forward map at s_true, in the domain
+    lo, hi = model.domain[:, 0], model.domain[:, 1]
+    assert np.all((s_true >= lo) & (s_true <= hi))
+    span = np.ptp(model.flat_weights[:, m:], axis=0)
+    assert np.all(np.abs(x - model(s_true)[:, m:]) <= 1e-9 * span)
+    query = np.full((len(rows), model.d), np.nan)
+    query[:, m:] = x
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the status warning of an unmatched target
+        python = model.complete(query)
+    np.testing.assert_array_equal(status, python.status)
+    assert np.all(np.abs(s_cpp - python.s) <= 1e-9 * (hi - lo))
+    # and they are answers: matched targets recover the drawn joint angles
+    matched = status == int(psom.Status.MATCHED)
+    assert matched.mean() > 0.95
+    assert np.median(np.abs(s_cpp - s_true)[matched] / (hi - lo)) < 1e-2
+
+
+def test_control_loop_refuses_a_bad_model_file(control_loop, tmp_path):
+    exe, _, _ = control_loop
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a model")
+    done = subprocess.run([str(exe), str(bad)], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 1
+    assert "not a psom model file" in done.stderr

@@ -2,7 +2,7 @@
 // command line with the C++ API (psom::load_model) and print one JSON line per
 // file: what was loaded (doubles as the hex of their little-endian bytes, so
 // Python compares them exactly), or the exception's type and message.
-#include <psom/model.hpp>
+#include <psom/psom.hpp>
 
 #include <cstdint>
 #include <cstdio>

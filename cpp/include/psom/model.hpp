@@ -34,6 +34,7 @@
 #include <utility>
 #include <vector>
 
+#include "completion.hpp"
 #include "detail/checksum.hpp"
 #include "detail/json.hpp"
 #include "detail/npy.hpp"
@@ -84,6 +85,32 @@ struct Model {
     bool is_local() const { return class_name == "LocalPSOM"; }
     bool has_names() const { return !names.empty(); }
     std::size_t node_count() const { return d ? weights.size() / d : 0; }
+
+    /// The lattice as the completion engine's Manifold (PSOM models; the default
+    /// metric, margin box and parameter components as psom.PSOM prepares them):
+    ///     auto ik = model.manifold().prepare(model.columns({"rx", "ry", "rz"}));
+    /// A Local-PSOM searches windows of its lattice, which a Manifold does not:
+    /// for one this throws psom::Error rather than answer differently from Python.
+    Manifold manifold() const {
+        if (is_local())
+            throw Error("this model is a LocalPSOM; the C++ API has no Local-PSOM "
+                        "completion yet (psom::Model::manifold would search the whole "
+                        "lattice and answer differently from Python)");
+        std::vector<double> lo(m), hi(m);
+        for (std::size_t v = 0; v < m; ++v) {
+            lo[v] = domain[2 * v];
+            hi[v] = domain[2 * v + 1];
+        }
+        return Manifold(nodes, weights, static_cast<index_t>(d), std::move(lo), std::move(hi));
+    }
+
+    /// Column indices of the named components, in the order given (for
+    /// Manifold::prepare); throws psom::Error naming an unknown one.
+    std::vector<index_t> columns(const std::vector<std::string>& which) const {
+        std::vector<index_t> out;
+        for (const auto& name : which) out.push_back(static_cast<index_t>(component(name)));
+        return out;
+    }
 
     /// Index of the component called `name`; throws psom::Error if there is none.
     std::size_t component(std::string_view name) const {
