@@ -455,3 +455,30 @@ def test_control_loop_refuses_a_bad_model_file(control_loop, tmp_path):
     done = subprocess.run([str(exe), str(bad)], capture_output=True, text=True, timeout=60)
     assert done.returncode == 1
     assert "not a psom model file" in done.stderr
+
+
+def test_the_cpp_page_examples_run_as_written(probe, tmp_path):
+    """docs/cpp.md: its Python block saves the model its C++ block loads and completes."""
+    import re
+
+    page = (ROOT / "docs" / "cpp.md").read_text()
+    (python_code,) = re.findall(r"```python\n(.*?)```", page, flags=re.S)
+    (cpp_code,) = re.findall(r"```cpp\n(.*?)```", page, flags=re.S)
+    cwd = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        exec(compile(python_code, "cpp.md", "exec"), {})
+    finally:
+        os.chdir(cwd)
+    (tmp_path / "controller.cpp").write_text(cpp_code)
+    done = subprocess.run([_compiler(), "-std=c++17", "-O2", "-Wall", "-Wextra", "-Werror",
+                           f"-I{INCLUDE}", "controller.cpp", "-o", "controller", "-pthread"],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    done = subprocess.run(["./controller"], capture_output=True, text=True, cwd=tmp_path,
+                          timeout=60)
+    assert done.returncode == 0, done.stdout + done.stderr  # 0: the target was matched
+    model = psom.load(tmp_path / "puma_pose.npz")
+    x = [80.0, 333.0, -264.6, 0.273, -0.317, -0.908, 0.920, 0.362, 0.150]
+    q1 = model.complete(dict(zip(model.names[6:], x))).x[0]
+    assert done.stdout.strip() == f"q1 = {q1:.4f} rad, status 0"
