@@ -1,4 +1,4 @@
-"""The compiled (numba) search engine against the NumPy engine it must reproduce."""
+"""The compiled search engine (psom's C++ core) against the NumPy engine it must reproduce."""
 
 import sys
 
@@ -9,8 +9,7 @@ import psom
 from psom import PSOM
 from psom.search import SearchOptions, ranked_nodes
 
-numba = pytest.importorskip("numba")
-from psom import compiled  # after the importorskip: needs numba
+from psom import compiled
 
 
 def agree(model, X, weights=None, rtol=1e-9, **options):
@@ -64,7 +63,7 @@ def test_engines_agree_on_random_manifolds_with_per_query_inputs(shape):
     assert a.converged.mean() > 0.9
 
 
-def test_engines_agree_on_the_puma_6dof_with_and_without_the_start_table():
+def test_engines_agree_on_the_puma_6dof_in_small_and_large_batches():
     from psom.tasks.puma import inverse_6dof_problem
 
     model, problem = inverse_6dof_problem(3, "equidistant")
@@ -74,10 +73,8 @@ def test_engines_agree_on_the_puma_6dof_with_and_without_the_start_table():
     # from the NumPy ranking's default start points.
     s0 = model._ranked_starts(X, np.where(np.isnan(X), 0.0, model.metric_weights), 0,
                               SearchOptions(engine="numpy"))
-    small = model.complete(X[:40], s0=s0[:40], engine="compiled")  # fewer than 729: no table
-    a, b = agree(model, X, s0=s0)  # 800 >= 729 queries: first evaluations from the table
-    searched = model._evaluator(np.flatnonzero(~np.isnan(X[0])))
-    assert True in compiled._start_tables[searched]
+    small = model.complete(X[:40], s0=s0[:40], engine="compiled")
+    a, b = agree(model, X, s0=s0)
     same_to_rounding(b[:40], small)
     assert not a.converged.all()  # the theta5 = 0 border: some queries hit max_iter
 
@@ -184,8 +181,10 @@ def test_ranked_nodes_match_the_numpy_ranking_and_break_ties_by_index():
 def test_singular_step_is_the_minimum_norm_solution(A, g):
     from psom.search import _damped_solve
 
+    from psom import _core
+
     delta = np.empty(3)
-    compiled._lm_step(A, g, 1e-15, np.empty((3, 3)), delta)
+    _core.damped_step(A, g, 1e-15, delta)
     want = _damped_solve(A[None], g[None], np.array([1e-15]), np.eye(3))[0]  # NumPy: pinv
     np.testing.assert_allclose(delta, want, rtol=1e-12, atol=0)
 
@@ -215,7 +214,7 @@ def test_engines_agree_on_local_psoms(subgrid, selection):
     agree(local, X[:40], s0=S[:40] + 0.05, rtol=1e-8)  # windows selected from s0
 
 
-def test_auto_falls_back_to_numpy_without_numba(monkeypatch):
+def test_auto_falls_back_to_numpy_without_the_compiled_core(monkeypatch):
     model = random_model((4, 4), 3, seed=3)
     x = np.array([np.nan, np.nan, 0.3])
     want = model.complete(x, engine="numpy")
@@ -223,5 +222,5 @@ def test_auto_falls_back_to_numpy_without_numba(monkeypatch):
     monkeypatch.delattr(psom, "compiled")
     got = model.complete(x)
     np.testing.assert_array_equal(got.s, want.s)
-    with pytest.raises(ImportError, match=r"psom\[fast\]"):
+    with pytest.raises(ImportError, match=r"compiled core"):
         model.complete(x, engine="compiled")

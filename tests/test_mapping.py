@@ -45,7 +45,12 @@ def test_mapping_answers_what_complete_answers(model, engine):
     single, one = ik(xy[7], full_output=True)
     np.testing.assert_array_equal(single, values[7])
     assert single.shape == (3,) and one.status is Status.MATCHED
-    assert float(one.cost) == result.cost[7]
+    # to rounding, not bit for bit: the batch's arithmetic may be grouped otherwise (BLAS
+    # blocking, another CPU); the cost of an exact match is itself rounding (~1e-17), so
+    # it is compared on the scale of the query's own cost (sum_k p_k x_k^2 ~ 1, times the
+    # relative precision of the residual, ~1e-8 x 1e-16)
+    np.testing.assert_allclose(float(one.cost), result.cost[7], rtol=1e-6, atol=1e-22)
+    np.testing.assert_allclose(one.s, result.s[7], rtol=1e-12, atol=1e-14)
 
 
 @pytest.mark.parametrize("engine", ENGINES)

@@ -648,7 +648,7 @@ class PSOM:
 
         A `psom.compiled.PreparedCompletion` (cached per component set and options
         until the weights change), or None where the compiled engine does not run this
-        search (``engine="numpy"``, numba missing, ``hessian="full"``, a subclass with its
+        search (``engine="numpy"``, no compiled core, ``hessian="full"``, a subclass with its
         own evaluation). ``batch``: the number of queries it is about to answer; from as
         many queries as the lattice has nodes on it tabulates the first evaluation of every
         default start (a one-off cost of one evaluation per node). Part of the internal

@@ -66,10 +66,10 @@ class Mapping:
 
     Notes
     -----
-    With the compiled engine (numba installed, a plain PSOM, Gauss-Newton) a call is
-    one compiled pass over the queries, threads sharing large batches (``workers``);
-    the queries of a block share their GEMMs, so an answer depends on the batch around it
-    by rounding only (the same batch gives the same bits every time).
+    With the compiled engine (a plain PSOM, Gauss-Newton) a call is one pass of the C++
+    core over the queries, threads sharing large batches (``workers``); every query is
+    searched on its own, so its answer is the same bits in any batch, with any
+    ``workers``, on one machine.
     Otherwise each call runs `psom.PSOM.complete`.
 
     Examples

@@ -2,10 +2,10 @@
 
 The NumPy engine (:mod:`psom.search`) and the compiled one (:mod:`psom.compiled`)
 run the same Levenberg-Marquardt search; every constant and every decision rule that
-they share lives here, so that they cannot drift apart. The compiled kernels read the
-float constants below as compile-time globals; numba's on-disk cache keys on the source
-of `psom.compiled` only, so a changed constant needs that cache cleared (or the module
-touched) before it reaches the compiled engine.
+they share lives here, so that they cannot drift apart. The C++ core mirrors the
+constants in ``cpp/include/psom/rules.hpp`` (compiled at install time, for C++ callers
+without Python too); tests/test_core.py checks that every constant there equals the one
+here, so a change here fails the tests until the header follows.
 
 Every threshold is relative to the query's own scale, so that a uniform rescaling of
 the metric, or of the components and the data together, changes no decision:
@@ -24,9 +24,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["COST_ROUNDING", "DAMPING_FLOOR", "DOMAIN_TOLERANCE", "EXACT_START", "LAMBDA_FACTOR",
-           "LAMBDA_MAX", "LAMBDA_MIN", "border_shifts", "distance_scale", "held_axes",
-           "metric_scale", "residuals"]
+__all__ = ["COST_ROUNDING", "DAMPING_FLOOR", "DOMAIN_TOLERANCE", "EXACT_START", "FREE_AXIS",
+           "LAMBDA_FACTOR", "LAMBDA_MAX", "LAMBDA_MIN", "border_shifts", "distance_scale",
+           "free_axes", "held_axes", "metric_scale", "residuals"]
 
 #: A cost E(s) <= COST_ROUNDING * sum_k p_k x_k^2 is an exact match to rounding (the squared
 #: relative precision of the targets is about 5e-32): the search stops there.
@@ -51,6 +51,15 @@ LAMBDA_MAX = 1e12
 #: The damping of an axis is lambda max(|A_uu|, DAMPING_FLOOR max_v |A_vv|): an axis that
 #: barely moves the searched components still gets a finite, scale-free damping.
 DAMPING_FLOOR = 1e-12
+
+#: An axis whose normal-matrix diagonal A_uu = sum_k p_k (dw_k/ds_u)^2 is at most FREE_AXIS
+#: times the largest one is free: the given components do not depend on s_u beyond the
+#: rounding of the interpolation (its Jacobian column is below 1e-10 of the largest, and
+#: rounding leaves ~1e-14). The step leaves a free axis where it is (its row and column of
+#: the normal matrix decoupled, its gradient entry zero: the least-norm step), so a parameter
+#: that the given components do not determine stays where the search started, in every
+#: batching and in both engines, instead of following the rounding of its derivative.
+FREE_AXIS = 1e-20
 
 #: How far (a fraction of the domain span) s* may lie outside the domain and still count as
 #: inside: the search stops within its step tolerance of a target on the domain border.
@@ -118,6 +127,22 @@ def held_axes(s: np.ndarray, delta: np.ndarray, lower: np.ndarray,
     lower, upper : ndarray, shape (m,)
     """
     return ((s <= lower) & (delta < 0.0)) | ((s >= upper) & (delta > 0.0))
+
+
+def free_axes(A: np.ndarray) -> np.ndarray:
+    """Axes that the given components do not determine (:data:`FREE_AXIS`).
+
+    Parameters
+    ----------
+    A : ndarray, shape (..., m, m)
+        Normal matrices.
+
+    Returns
+    -------
+    ndarray of bool, shape (..., m)
+    """
+    diag = np.abs(np.diagonal(A, axis1=-2, axis2=-1))
+    return diag <= FREE_AXIS * diag.max(axis=-1, keepdims=True)
 
 
 def residuals(cost: np.ndarray, p: np.ndarray, reference: np.ndarray) -> np.ndarray:

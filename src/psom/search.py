@@ -27,7 +27,7 @@ from . import _validation as check
 from .errors import MetricError, OptionError
 from .evaluation import ManifoldEvaluator
 from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
-                    LAMBDA_MAX, LAMBDA_MIN, border_shifts, distance_scale, held_axes,
+                    LAMBDA_MAX, LAMBDA_MIN, border_shifts, distance_scale, free_axes, held_axes,
                     metric_scale, residuals)
 
 __all__ = ["Completion", "SearchOptions", "SearchResult", "Status", "assess", "border_shifts",
@@ -140,11 +140,11 @@ class SearchOptions:
         depend on its shape); the same batch with the same ``workers`` gives the same
         bits every time.
     engine : {"auto", "numpy", "compiled"}
-        "compiled" runs each query's whole search as one fused loop compiled with
-        numba (optional extra ``psom[fast]``; Gauss-Newton only, several times faster);
+        "compiled" runs each query's whole search in psom's C++ core (`psom.compiled`,
+        built when the package is installed; Gauss-Newton only, many times faster);
         "numpy" is the batched NumPy implementation in this module. "auto" picks
-        "compiled" when numba is installed and the search is Gauss-Newton on a plain
-        PSOM. The two agree to rounding: same steps, same convergence decisions.
+        "compiled" where it applies (Gauss-Newton on a plain PSOM or a LocalPSOM). The
+        two agree to rounding: same steps, same convergence decisions.
     """
 
     max_iter: int = 50
@@ -649,14 +649,16 @@ def worker_count(workers: int) -> int:
 
 
 def _compiled_module(engine: str) -> ModuleType | None:
-    """`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) numba is missing."""
+    """`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) the compiled core
+    (psom._core) is missing, as in a source tree that was never built."""
     if engine == "numpy":
         return None
     try:
         from . import compiled
     except ImportError as exc:
         if engine == "compiled":
-            raise ImportError("engine='compiled' needs numba: pip install 'psom[fast]'") from exc
+            raise ImportError("engine='compiled' needs psom's compiled core (psom._core), "
+                              "built when the package is installed: pip install .") from exc
         return None
     return compiled
 
@@ -665,7 +667,8 @@ def compiled_module(options: SearchOptions) -> ModuleType | None:
     """`psom.compiled` when the options ask for a compiled search it implements
     (Gauss-Newton), else None; for searches that bring their own evaluation (LocalPSOM).
 
-    Raises ImportError when ``options.engine == "compiled"`` and numba is missing.
+    Raises ImportError when ``options.engine == "compiled"`` and the compiled core is
+    missing.
     """
     if options.hessian != "gauss-newton":
         return None
@@ -796,6 +799,10 @@ def _lm_step(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray, s: 
 
 
 def _damped_solve(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray) -> np.ndarray:
+    free = free_axes(A)
+    if free.any():  # no step along a free axis (psom.rules.FREE_AXIS): decoupled, g_u = 0
+        coupled = ~(free[:, :, None] | free[:, None, :]) | eye.astype(bool)
+        A, g = np.where(coupled, A, 0.0), np.where(free, 0.0, g)
     diag = np.abs(np.diagonal(A, axis1=1, axis2=2))
     floor = DAMPING_FLOOR * diag.max(axis=1, keepdims=True)
     M = A + (lam[:, None] * np.maximum(diag, floor))[:, :, None] * eye

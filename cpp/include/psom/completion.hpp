@@ -32,6 +32,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <memory>
 #include <stdexcept>
@@ -102,6 +103,187 @@ struct Workspace {
     std::vector<double> data;
 };
 
+/// The outcome of one Levenberg-Marquardt search (levenberg_marquardt).
+struct SearchOutcome {
+    double cost;     ///< E(s*) in the metric the search saw
+    int iterations;  ///< trial steps taken
+    bool converged;  ///< a stopping rule fired
+    bool ready;      ///< the last check valued s* in the outputs already (check() below)
+};
+
+/// The Levenberg-Marquardt step: solve (A + lam max(|A_uu|, DAMPING_FLOOR max_v |A_vv|)) delta
+/// = g (A: m x m) by LU with partial pivoting; M (m x m) is scratch. A free axis
+/// (|A_uu| <= FREE_AXIS max_v |A_vv|: the given components do not depend on s_u beyond
+/// rounding) is decoupled with g_u = 0, so it gets no step, exactly: the least-norm step.
+inline void damped_step(const double* A, const double* g, double lam, index_t m, double* M,
+                        double* delta) {
+    double largest = 0.0;
+    for (index_t u = 0; u < m; ++u) largest = std::max(largest, std::abs(A[u * m + u]));
+    const double floor = rules::DAMPING_FLOOR * largest, free = rules::FREE_AXIS * largest;
+    for (index_t u = 0; u < m; ++u) {
+        const bool fu = std::abs(A[u * m + u]) <= free;
+        for (index_t v = 0; v < m; ++v)
+            M[u * m + v] = (u != v && (fu || std::abs(A[v * m + v]) <= free)) ? 0.0 : A[u * m + v];
+        M[u * m + u] += lam * std::max(std::abs(A[u * m + u]), floor);
+        delta[u] = fu ? 0.0 : g[u];
+    }
+    pivoted_solve(M, delta, m);
+}
+
+/// Doubles of scratch levenberg_marquardt needs besides the evaluator's own.
+inline std::size_t search_scratch(index_t m, index_t k) {
+    // trial, w, Jt, A, g, M, delta, A_free, g_free
+    return static_cast<std::size_t>(m + k + m * k + 3 * m * m + 3 * m);
+}
+
+/// One query's Levenberg-Marquardt search from s (m, inside the box [lower, upper]) on
+/// E(s) = 1/2 sum_k p_k (x_k - w_k(s))^2, with the rules above; s becomes s*.
+///
+/// ``check(trial, cost_out)`` values a lightly damped step below the tolerance (values
+/// only) in whatever the caller evaluates last (the output components); it returns the
+/// cost there, and the step is taken if that does not raise the cost (then ``ready``: the
+/// caller's outputs hold w(s*)). ``scratch``: search_scratch(m, k) doubles, ``work`` the
+/// evaluator's work_size(). Allocation-free. On return w / Jt (the first m k + k doubles
+/// after the trial point in ``scratch``) hold the last evaluation, not necessarily at s*.
+template <class Check>
+SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, const double* p,
+                                  double* s, const double* lower, const double* upper,
+                                  const double* spans, const CompletionOptions& o,
+                                  double* scratch, double* work, Check&& check) {
+    const index_t m = search.dims(), k = search.components();
+    double* trial = scratch;
+    double* w = trial + m;
+    double* Jt = w + k;
+    double* A = Jt + m * k;
+    double* g = A + m * m;
+    double* M = g + m;
+    double* delta = M + m * m;
+    double* A_free = delta + m;
+    double* g_free = A_free + m * m;
+    auto cost_of = [&]() {
+        double total = 0.0;
+        for (index_t kk = 0; kk < k; ++kk) {
+            const double r = x[kk] - w[kk];
+            total += p[kk] * r * r;
+        }
+        return 0.5 * total;
+    };
+    auto normal_equations = [&]() {  // g = J^T P r, A = J^T P J
+        for (index_t u = 0; u < m; ++u) {
+            double acc = 0.0;
+            for (index_t kk = 0; kk < k; ++kk) acc += Jt[u * k + kk] * p[kk] * (x[kk] - w[kk]);
+            g[u] = acc;
+            for (index_t v = 0; v <= u; ++v) {
+                double a = 0.0;
+                for (index_t kk = 0; kk < k; ++kk) a += Jt[u * k + kk] * p[kk] * Jt[v * k + kk];
+                A[u * m + v] = a;
+                A[v * m + u] = a;
+            }
+        }
+    };
+    double exact = 0.0;
+    for (index_t kk = 0; kk < k; ++kk) exact += p[kk] * x[kk] * x[kk];
+    exact *= rules::COST_ROUNDING;
+    double lam = o.lambda0;
+    SearchOutcome out{0.0, 0, false, false};
+
+    search.evaluate(s, w, Jt, work);
+    double cost = cost_of();
+    normal_equations();
+    out.converged = std::isfinite(cost) && cost <= exact;
+    // a start whose cost overflows: nothing to descend from, the query stops there
+    bool done = out.converged || !std::isfinite(cost);
+    while (!done && out.iterations < o.max_iter) {
+        damped_step(A, g, lam, m, M, delta);
+        bool any_held = false;
+        for (index_t v = 0; v < m; ++v)
+            any_held = any_held || rules::held_axis(s[v], delta[v], lower[v], upper[v]);
+        if (any_held) {
+            // The step again with those axes held on their face: their rows and columns
+            // of the normal matrix decoupled, their gradient entries zero (rather than
+            // clipping a step whose other components were computed for the move across
+            // the face). ``trial`` holds the held mask until the step is known.
+            for (index_t u = 0; u < m; ++u) {
+                const bool hu = rules::held_axis(s[u], delta[u], lower[u], upper[u]);
+                g_free[u] = hu ? 0.0 : g[u];
+                trial[u] = hu ? 1.0 : 0.0;
+            }
+            for (index_t u = 0; u < m; ++u)
+                for (index_t v = 0; v < m; ++v)
+                    A_free[u * m + v] =
+                        (u != v && (trial[u] != 0.0 || trial[v] != 0.0)) ? 0.0 : A[u * m + v];
+            damped_step(A_free, g_free, lam, m, M, delta);
+        }
+        double moved = 0.0;
+        for (index_t v = 0; v < m; ++v) {
+            trial[v] = std::min(std::max(s[v] + delta[v], lower[v]), upper[v]);
+            moved = std::max(moved, std::abs(trial[v] - s[v]) / spans[v]);
+        }
+        if (moved < o.xtol && lam <= o.lambda0) {
+            // Converged: a lightly damped step below the tolerance. Take it if it does not
+            // raise the cost, valued in the outputs (values only).
+            const double new_cost = check(static_cast<const double*>(trial));
+            if (new_cost <= cost) {
+                copy_vector(trial, s, m);
+                cost = new_cost;
+                out.ready = true;
+            }
+            out.converged = true;
+            break;
+        }
+        search.evaluate(trial, w, Jt, work);
+        const double trial_cost = cost_of();
+        ++out.iterations;
+        if (trial_cost < cost) {
+            const double gain = cost - trial_cost;
+            copy_vector(trial, s, m);
+            cost = trial_cost;
+            normal_equations();
+            lam = std::max(lam / rules::LAMBDA_FACTOR, rules::LAMBDA_MIN);
+            out.converged = cost <= exact || moved < o.xtol || gain <= o.ftol * trial_cost;
+        } else {
+            lam *= rules::LAMBDA_FACTOR;
+            // the damping has turned the step into a vanishing gradient step
+            out.converged = lam > rules::LAMBDA_MAX;
+        }
+        done = out.converged;
+    }
+    out.cost = cost;
+    return out;
+}
+
+/// The ``count`` nodes nearest to x in the metric p (distances over the N node weights WT,
+/// component-major k x N, summed directly in component order), nearest first; of equally
+/// distant nodes the lower index first. ``dist`` is scratch of N doubles.
+inline void nearest_nodes(const double* WT, index_t k, index_t N, const double* x,
+                          const double* p, double* dist, index_t count, std::int64_t* index,
+                          double* dist_out) {
+    for (index_t a = 0; a < N; ++a) dist[a] = 0.0;
+    for (index_t kk = 0; kk < k; ++kk) {
+        const double xk = x[kk], pk = p[kk];
+        const double* row = WT + kk * N;
+        for (index_t a = 0; a < N; ++a) {
+            const double r = xk - row[a];
+            dist[a] += pk * r * r;
+        }
+    }
+    // insertion into the sorted list of the best `count` so far; strict < keeps ties in
+    // index order
+    index_t filled = 0;
+    for (index_t a = 0; a < N; ++a) {
+        if (filled == count && dist[a] >= dist_out[count - 1]) continue;
+        index_t c = std::min(filled, count - 1);
+        while (c > 0 && dist[a] < dist_out[c - 1]) {
+            dist_out[c] = dist_out[c - 1];
+            index[c] = index[c - 1];
+            --c;
+        }
+        dist_out[c] = dist[a];
+        index[c] = a;
+        filled = std::min(filled + 1, count);
+    }
+}
+
 class PreparedCompletion {
  public:
     explicit PreparedCompletion(CompletionSpec spec);
@@ -133,7 +315,6 @@ class PreparedCompletion {
     void outputs(const double* s, double* w_full, double* work) const;
     bool pinned(const double* x, const double* p, const double* s, const double* w_full,
                 const double* Jt) const;
-    void lm_step(const double* A, const double* g, double lam, double* M, double* delta) const;
 
     CompletionSpec spec_;
     index_t m_ = 0, k_ = 0, d_out_ = 0, N_ = 0;
@@ -216,9 +397,9 @@ inline PreparedCompletion::PreparedCompletion(CompletionSpec spec) : spec_(std::
         rules::border_shifts(spec_.axes[v].data(), static_cast<index_t>(spec_.axes[v].size()),
                              low_[v], high_[v]);
     const std::size_t eval = std::max(spec_.search->work_size(), spec_.output->work_size());
-    // s, trial, ps, w, Jt, A, g, M, delta, A_free, g_free, w_full, w_out, dist, pf, eval
-    work_size_ = static_cast<std::size_t>(3 * m_ + k_ + m_ * k_ + 2 * m_ * m_ + 2 * m_ +
-                                          m_ * m_ + m_ + d + d_out_ + N_ + k_) + eval;
+    // s, ps, the search's scratch, w_full, w_out, dist, pf, the evaluators' scratch
+    work_size_ = static_cast<std::size_t>(m_ + k_ + d + d_out_ + N_ + k_) +
+                 search_scratch(m_, k_) + eval;
 }
 
 inline double PreparedCompletion::start_point(const double* x, const double* p, double* s,
@@ -269,16 +450,6 @@ inline void PreparedCompletion::outputs(const double* s, double* w_full, double*
         if (spec_.parameter[j] >= 0) w_full[j] = s[spec_.parameter[j]];
 }
 
-inline void PreparedCompletion::lm_step(const double* A, const double* g, double lam, double* M,
-                                        double* delta) const {
-    // (A + lam max(|diag A|, floor)) delta = g by LU with partial pivoting
-    double largest = 0.0;
-    for (index_t u = 0; u < m_; ++u) largest = std::max(largest, std::abs(A[u * m_ + u]));
-    damped(ConstMatrixRef(A, m_, m_), lam, rules::DAMPING_FLOOR * largest, MatrixRef(M, m_, m_));
-    copy_vector(g, delta, m_);
-    pivoted_solve(M, delta, m_);
-}
-
 inline bool PreparedCompletion::pinned(const double* x, const double* p, const double* s,
                                        const double* w_full, const double* Jt) const {
     // whether a face of the search box stopped the search (psom.search.pinned_at_bounds):
@@ -312,24 +483,15 @@ inline void PreparedCompletion::complete(const double* x, const double* p, doubl
     const index_t m = m_, k = k_, d = spec_.d;
     const CompletionOptions& o = spec_.options;
     double* s = ws.data.data();
-    double* trial = s + m;
-    double* ps = trial + m;
-    double* w = ps + k;
-    double* Jt = w + k;
-    double* A = Jt + m * k;
-    double* g = A + m * m;
-    double* M = g + m;
-    double* delta = M + m * m;
-    double* A_free = delta + m;
-    double* g_free = A_free + m * m;
-    double* w_full = g_free + m;
-    double* w_out = w_full + d;  // + d_out, then the evaluators' scratch
+    double* ps = s + m;
+    double* scratch = ps + k;  // search_scratch(m, k): trial, w, Jt, ...
+    double* w_full = scratch + search_scratch(m, k);
+    // outputs() writes w_out and uses what follows it (dist, pf, work) as its scratch:
+    // the start ranking and the search's evaluation are not live then
+    double* w_out = w_full + d;
     double* dist = w_out + d_out_;
     double* pf = dist + N_;
     double* work = pf + k;
-    // outputs() writes w_out and uses what follows it (dist, pf, work) as its scratch:
-    // the start ranking and the search's evaluation are not live then
-    double* search_work = work;
     const RowLayout L = layout();
 
     // the search sees the metric divided by a power of two (rules::metric_scale)
@@ -342,101 +504,20 @@ inline void PreparedCompletion::complete(const double* x, const double* p, doubl
     } else {
         start_point(x, p, s, dist, pf);
     }
-
-    auto cost_of = [&](const double* wv, const index_t* where) {
-        double total = 0.0;
-        for (index_t kk = 0; kk < k; ++kk) {
-            const double r = x[kk] - wv[where ? where[kk] : kk];
-            total += ps[kk] * r * r;
-        }
-        return 0.5 * total;
-    };
-    auto normal_equations = [&]() {
-        for (index_t u = 0; u < m; ++u) {
-            double acc = 0.0;
-            for (index_t kk = 0; kk < k; ++kk) acc += Jt[u * k + kk] * ps[kk] * (x[kk] - w[kk]);
-            g[u] = acc;
-            for (index_t v = 0; v <= u; ++v) {
-                double a = 0.0;
-                for (index_t kk = 0; kk < k; ++kk) a += Jt[u * k + kk] * ps[kk] * Jt[v * k + kk];
-                A[u * m + v] = a;
-                A[v * m + u] = a;
-            }
-        }
-    };
-
-    double exact = 0.0;
-    for (index_t kk = 0; kk < k; ++kk) exact += ps[kk] * x[kk] * x[kk];
-    exact *= rules::COST_ROUNDING;
-    double lam = o.lambda0;
-    int its = 0;
-    bool converged = false, ready = false;
-
-    spec_.search->evaluate(s, w, Jt, search_work);
-    double cost = cost_of(w, nullptr);
-    normal_equations();
-    converged = std::isfinite(cost) && cost <= exact;
-    // a start whose cost overflows: nothing to descend from, the query stops there
-    bool done = converged || !std::isfinite(cost);
-    while (!done && its < o.max_iter) {
-        // the damped step from s into trial (in the box), axes on a face held there
-        lm_step(A, g, lam, M, delta);
-        bool any_held = false;
-        for (index_t v = 0; v < m; ++v)
-            any_held = any_held ||
-                       rules::held_axis(s[v], delta[v], spec_.lower[v], spec_.upper[v]);
-        if (any_held) {
-            // The step again with those axes held on their face: their rows and columns
-            // of the normal matrix decoupled, their gradient entries zero (rather than
-            // clipping a step whose other components were computed for the move across
-            // the face). ``trial`` holds the held mask until the step is known.
-            for (index_t u = 0; u < m; ++u) {
-                const bool hu = rules::held_axis(s[u], delta[u], spec_.lower[u], spec_.upper[u]);
-                g_free[u] = hu ? 0.0 : g[u];
-                trial[u] = hu ? 1.0 : 0.0;
-            }
-            for (index_t u = 0; u < m; ++u)
-                for (index_t v = 0; v < m; ++v)
-                    A_free[u * m + v] =
-                        (u != v && (trial[u] != 0.0 || trial[v] != 0.0)) ? 0.0 : A[u * m + v];
-            lm_step(A_free, g_free, lam, M, delta);
-        }
-        double moved = 0.0;
-        for (index_t v = 0; v < m; ++v) {
-            trial[v] = std::min(std::max(s[v] + delta[v], spec_.lower[v]), spec_.upper[v]);
-            moved = std::max(moved, std::abs(trial[v] - s[v]) / spec_.spans[v]);
-        }
-        if (moved < o.xtol && lam <= o.lambda0) {
-            // Converged: a lightly damped step below the tolerance. Take it if it does not
-            // raise the cost, valued in the outputs (values only: then the output is ready).
+    const SearchOutcome found = levenberg_marquardt(
+        *spec_.search, x, ps, s, spec_.lower.data(), spec_.upper.data(), spec_.spans.data(), o,
+        scratch, work, [&](const double* trial) {
             outputs(trial, w_full, w_out);
-            const double new_cost = cost_of(w_full, spec_.position.data());
-            if (new_cost <= cost) {
-                copy_vector(trial, s, m);
-                cost = new_cost;
-                ready = true;
+            double total = 0.0;
+            for (index_t kk = 0; kk < k; ++kk) {
+                const double r = x[kk] - w_full[spec_.position[kk]];
+                total += ps[kk] * r * r;
             }
-            converged = true;
-            break;
-        }
-        spec_.search->evaluate(trial, w, Jt, search_work);
-        const double trial_cost = cost_of(w, nullptr);
-        ++its;
-        if (trial_cost < cost) {
-            const double gain = cost - trial_cost;
-            copy_vector(trial, s, m);
-            cost = trial_cost;
-            normal_equations();
-            lam = std::max(lam / rules::LAMBDA_FACTOR, rules::LAMBDA_MIN);
-            converged = cost <= exact || moved < o.xtol || gain <= o.ftol * trial_cost;
-        } else {
-            lam *= rules::LAMBDA_FACTOR;
-            // the damping has turned the step into a vanishing gradient step
-            converged = lam > rules::LAMBDA_MAX;
-        }
-        done = converged;
-    }
-    if (!ready) outputs(s, w_full, w_out);
+            return 0.5 * total;
+        });
+    const double cost = found.cost;
+    const bool converged = found.converged;
+    if (!found.ready) outputs(s, w_full, w_out);
 
     // the fate (psom.search.assess, psom.rules.residuals)
     double weight = 0.0;
@@ -456,7 +537,9 @@ inline void PreparedCompletion::complete(const double* x, const double* p, doubl
         status = Status::not_converged;
     } else if (on_face && status != Status::nearest) {
         // the face rule can only turn a match into NEAREST; the Jacobian at s* decides
-        spec_.search->evaluate(s, w, Jt, search_work);
+        double* w = scratch + m;
+        double* Jt = w + k;
+        spec_.search->evaluate(s, w, Jt, work);
         if (pinned(x, p, s, w_full, Jt)) status = Status::nearest;
     }
 
@@ -470,7 +553,7 @@ inline void PreparedCompletion::complete(const double* x, const double* p, doubl
     for (index_t v = 0; v < m; ++v) row[L.s() + v] = s[v];
     double* stats = row + L.stats();
     stats[0] = cost * scale;
-    stats[1] = its;
+    stats[1] = found.iterations;
     stats[2] = converged ? 1.0 : 0.0;
     stats[3] = extrapolated ? 1.0 : 0.0;
     stats[4] = residual;

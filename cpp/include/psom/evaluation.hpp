@@ -38,23 +38,145 @@ class Evaluator {
     virtual void evaluate(const double* s, double* w, double* Jt, double* work) const = 0;
 };
 
-/// The PSOM manifold w(s) = sum_a prod_v l_{a_v}(s_v) w_a on a tensor-product lattice
-/// (psom.evaluation.ManifoldEvaluator), for k chosen components.
+/// The shape of a tensor-product lattice as the contraction reads it.
+struct TensorShape {
+    index_t m = 0;      ///< axes
+    index_t split = 0;  ///< axes of group 1: the first (m + 1) / 2
+    index_t N1 = 1;     ///< nodes of group 1
+    index_t N2 = 1;     ///< nodes of group 2
+    index_t n_max = 0;  ///< most nodes on one axis
+
+    template <class Axes>
+    static TensorShape of(const Axes& axes, index_t m) {
+        TensorShape t;
+        t.m = m;
+        t.split = (m + 1) / 2;
+        for (index_t v = 0; v < m; ++v) {
+            const index_t n = axes[v]->size();
+            (v < t.split ? t.N1 : t.N2) *= n;
+            t.n_max = std::max(t.n_max, n);
+        }
+        return t;
+    }
+    /// Doubles of scratch of tensor_evaluate for k components.
+    std::size_t work_size(index_t k) const {
+        // values, slopes (m x n_max), U1 (C1 x N1), U2 (C2 x N2), R (C2 x k N1)
+        return static_cast<std::size_t>(2 * m * n_max + (1 + split) * N1 +
+                                        (1 + m - split) * (N2 + k * N1));
+    }
+};
+
+namespace detail {
+
+// U[0, a] = H(a) over axes first .. first + count - 1 (C order), U[1 + u, a] = dH/ds_u;
+// grown axis by axis as an outer product in place (backwards: no unread entry is
+// overwritten). Row stride ld.
+inline void group_stack(const LagrangeAxis* const* axes, index_t first, index_t count,
+                        index_t n_max, const double* values, const double* slopes, double* U,
+                        index_t ld, bool derivatives) {
+    U[0] = 1.0;
+    index_t size = 1;
+    for (index_t i = 0; i < count; ++i) {
+        const index_t v = first + i;
+        const index_t n = axes[v]->size();
+        const double* val = values + v * n_max;
+        const double* slo = slopes + v * n_max;
+        for (index_t a = size - 1; a >= 0; --a) {
+            const index_t base = a * n;
+            const double x0 = U[a];
+            if (derivatives) {
+                for (index_t u = 0; u < i; ++u) {
+                    const double x = U[(1 + u) * ld + a];
+                    for (index_t j = 0; j < n; ++j) U[(1 + u) * ld + base + j] = x * val[j];
+                }
+                for (index_t j = 0; j < n; ++j) U[(1 + i) * ld + base + j] = x0 * slo[j];
+            }
+            for (index_t j = 0; j < n; ++j) U[base + j] = x0 * val[j];
+        }
+        size *= n;
+    }
+}
+
+}  // namespace detail
+
+/// w (k) at s and, unless Jt is null, Jt (m x k) of the tensor-product manifold with the
+/// axes' bases ``axes`` (m pointers) and packed weights W (N2 x k N1: W[a2, kk N1 + a1]).
+/// ``work``: shape.work_size(k) doubles. Allocation-free.
 ///
 /// The axes split into group 1 (the first (m + 1) / 2) and group 2 (the rest); with U_g
 /// the group's tensor basis and its first derivatives,
 ///     R[c2, (kk, a1)] = sum_a2 U2[c2, a2] W[a2, (kk, a1)]   (one small GEMM),
 ///     w_kk = sum_a1 R[0, kk, a1] U1[0, a1], a derivative swapping in one derivative row.
-/// The weights are packed as ManifoldEvaluator.packed_weights: W[a2, kk * N1 + a1].
+inline void tensor_evaluate(const LagrangeAxis* const* axes, const TensorShape& shape,
+                            const double* W, index_t k, const double* s, double* w, double* Jt,
+                            double* work) {
+    const index_t m = shape.m, split = shape.split, N1 = shape.N1, N2 = shape.N2;
+    const index_t n_max = shape.n_max;
+    const bool derivatives = Jt != nullptr;
+    const index_t C1 = derivatives ? 1 + split : 1;
+    const index_t C2 = derivatives ? 1 + m - split : 1;
+    double* values = work;
+    double* slopes = values + m * n_max;
+    double* U1 = slopes + m * n_max;
+    double* U2 = U1 + (1 + split) * N1;
+    double* R = U2 + (1 + m - split) * N2;
+    for (index_t v = 0; v < m; ++v)
+        axes[v]->evaluate(s[v], values + v * n_max, derivatives ? slopes + v * n_max : nullptr);
+    detail::group_stack(axes, split, m - split, n_max, values, slopes, U2, N2, derivatives);
+    detail::group_stack(axes, 0, split, n_max, values, slopes, U1, N1, derivatives);
+    // R[:C2] = U2[:C2] W, the inner loop over W's contiguous rows
+    const index_t cols = k * N1;
+    for (index_t c = 0; c < C2; ++c) {
+        double* Rc = R + c * cols;
+        for (index_t j = 0; j < cols; ++j) Rc[j] = 0.0;
+        for (index_t a = 0; a < N2; ++a) {
+            const double u = U2[c * N2 + a];
+            const double* Wa = W + a * cols;
+            for (index_t j = 0; j < cols; ++j) Rc[j] += u * Wa[j];
+        }
+    }
+    for (index_t kk = 0; kk < k; ++kk) {
+        const double* R0 = R + kk * N1;
+        w[kk] = dot(R0, U1, N1);
+        for (index_t c = 1; c < C1; ++c) Jt[(c - 1) * k + kk] = dot(R0, U1 + c * N1, N1);
+        for (index_t c2 = 1; c2 < C2; ++c2)
+            Jt[(split + c2 - 1) * k + kk] = dot(R + c2 * cols + kk * N1, U1, N1);
+    }
+}
+
+/// The PSOM manifold w(s) = sum_a prod_v l_{a_v}(s_v) w_a on a tensor-product lattice
+/// (psom.evaluation.ManifoldEvaluator) for k chosen components: tensor_evaluate on its own
+/// bases and weights.
 class TensorEvaluator final : public Evaluator {
  public:
     TensorEvaluator() = default;
+    // copies and moves re-point the axis pointers at their own axes
+    TensorEvaluator(const TensorEvaluator& o) : axes_(o.axes_), W_(o.W_), k_(o.k_) { rebind(); }
+    TensorEvaluator(TensorEvaluator&& o) noexcept
+        : axes_(std::move(o.axes_)), W_(std::move(o.W_)), k_(o.k_) {
+        rebind();
+    }
+    TensorEvaluator& operator=(TensorEvaluator o) noexcept {
+        axes_.swap(o.axes_);
+        W_.swap(o.W_);
+        k_ = o.k_;
+        rebind();
+        return *this;
+    }
 
-    /// From the axes' bases and packed weights (N2 x k N1, as ManifoldEvaluator packs them).
+    /// From the axes' bases and packed weights (N2 x k N1, as ManifoldEvaluator packs
+    /// them: packed_size(axes, k) doubles).
     TensorEvaluator(std::vector<LagrangeAxis> axes, const double* packed, index_t k)
         : axes_(std::move(axes)), k_(k) {
         init();
-        W_.assign(packed, packed + N2_ * k_ * N1_);
+        W_.assign(packed, packed + shape_.N2 * k_ * shape_.N1);
+    }
+
+    /// Doubles of the packed weights of k components on these axes.
+    static index_t packed_size(const std::vector<LagrangeAxis>& axes, index_t k) {
+        index_t N = 1;
+        for (const auto& a : axes) N *= a.size();
+        return N * k;
     }
 
     /// From lattice weights (N x d, nodes in C order over the axes) and the components to
@@ -65,107 +187,44 @@ class TensorEvaluator final : public Evaluator {
         e.axes_ = std::move(axes);
         e.k_ = static_cast<index_t>(columns.size());
         e.init();
-        e.W_.assign(e.N2_ * e.k_ * e.N1_, 0.0);
-        for (index_t a1 = 0; a1 < e.N1_; ++a1)
-            for (index_t a2 = 0; a2 < e.N2_; ++a2)
-                for (index_t kk = 0; kk < e.k_; ++kk) {
-                    if (columns[kk] < 0 || columns[kk] >= d)
-                        throw std::out_of_range("component index out of range");
-                    e.W_[a2 * e.k_ * e.N1_ + kk * e.N1_ + a1] =
-                        weights[(a1 * e.N2_ + a2) * d + columns[kk]];
-                }
+        const index_t N1 = e.shape_.N1, N2 = e.shape_.N2, k = e.k_;
+        for (index_t c : columns)
+            if (c < 0 || c >= d) throw std::out_of_range("component index out of range");
+        e.W_.assign(N2 * k * N1, 0.0);
+        for (index_t a1 = 0; a1 < N1; ++a1)
+            for (index_t a2 = 0; a2 < N2; ++a2)
+                for (index_t kk = 0; kk < k; ++kk)
+                    e.W_[a2 * k * N1 + kk * N1 + a1] = weights[(a1 * N2 + a2) * d + columns[kk]];
         return e;
     }
 
-    index_t dims() const override { return m_; }
+    index_t dims() const override { return shape_.m; }
     index_t components() const override { return k_; }
-    std::size_t work_size() const override {
-        // values, slopes (m x n_max), U1 (C1 x N1), U2 (C2 x N2), R (C2 x k N1)
-        return static_cast<std::size_t>(2 * m_ * n_max_ + (1 + split_) * N1_ +
-                                        (1 + m_ - split_) * (N2_ + k_ * N1_));
-    }
+    std::size_t work_size() const override { return shape_.work_size(k_); }
     const std::vector<LagrangeAxis>& axes() const { return axes_; }
-    index_t split() const { return split_; }
+    const TensorShape& shape() const { return shape_; }
     const std::vector<double>& packed_weights() const { return W_; }
 
     void evaluate(const double* s, double* w, double* Jt, double* work) const override {
-        const bool derivatives = Jt != nullptr;
-        const index_t C1 = derivatives ? 1 + split_ : 1;
-        const index_t C2 = derivatives ? 1 + m_ - split_ : 1;
-        double* values = work;
-        double* slopes = values + m_ * n_max_;
-        double* U1 = slopes + m_ * n_max_;
-        double* U2 = U1 + (1 + split_) * N1_;
-        double* R = U2 + (1 + m_ - split_) * N2_;
-        for (index_t v = 0; v < m_; ++v)
-            axes_[v].evaluate(s[v], values + v * n_max_, derivatives ? slopes + v * n_max_ : nullptr);
-        stack(split_, m_ - split_, values, slopes, U2, N2_, derivatives);
-        stack(0, split_, values, slopes, U1, N1_, derivatives);
-        // R[:C2] = U2[:C2] W, the inner loop over W's contiguous rows
-        const index_t cols = k_ * N1_;
-        for (index_t c = 0; c < C2; ++c) {
-            double* Rc = R + c * cols;
-            for (index_t j = 0; j < cols; ++j) Rc[j] = 0.0;
-            for (index_t a = 0; a < N2_; ++a) {
-                const double u = U2[c * N2_ + a];
-                const double* Wa = W_.data() + a * cols;
-                for (index_t j = 0; j < cols; ++j) Rc[j] += u * Wa[j];
-            }
-        }
-        for (index_t kk = 0; kk < k_; ++kk) {
-            const double* R0 = R + kk * N1_;
-            w[kk] = dot(R0, U1, N1_);
-            for (index_t c = 1; c < C1; ++c) Jt[(c - 1) * k_ + kk] = dot(R0, U1 + c * N1_, N1_);
-            for (index_t c2 = 1; c2 < C2; ++c2)
-                Jt[(split_ + c2 - 1) * k_ + kk] = dot(R + c2 * cols + kk * N1_, U1, N1_);
-        }
+        tensor_evaluate(pointers_.data(), shape_, W_.data(), k_, s, w, Jt, work);
     }
 
  private:
     void init() {
-        m_ = static_cast<index_t>(axes_.size());
-        if (m_ < 1) throw std::invalid_argument("a manifold needs at least one axis");
-        split_ = (m_ + 1) / 2;
-        N1_ = N2_ = 1;
-        n_max_ = 0;
-        for (index_t v = 0; v < m_; ++v) {
-            const index_t n = axes_[v].size();
-            (v < split_ ? N1_ : N2_) *= n;
-            n_max_ = std::max(n_max_, n);
-        }
+        if (axes_.empty()) throw std::invalid_argument("a manifold needs at least one axis");
+        rebind();
     }
-
-    // U[0, a] = H(a) over axes first .. first + count - 1 (C order), U[1 + u, a] = dH/ds_u;
-    // grown axis by axis as an outer product in place (backwards: no unread entry is
-    // overwritten). Row stride ``ld``.
-    void stack(index_t first, index_t count, const double* values, const double* slopes,
-               double* U, index_t ld, bool derivatives) const {
-        U[0] = 1.0;
-        index_t size = 1;
-        for (index_t i = 0; i < count; ++i) {
-            const index_t v = first + i;
-            const index_t n = axes_[v].size();
-            const double* val = values + v * n_max_;
-            const double* slo = slopes + v * n_max_;
-            for (index_t a = size - 1; a >= 0; --a) {
-                const index_t base = a * n;
-                const double x0 = U[a];
-                if (derivatives) {
-                    for (index_t u = 0; u < i; ++u) {
-                        const double x = U[(1 + u) * ld + a];
-                        for (index_t j = 0; j < n; ++j) U[(1 + u) * ld + base + j] = x * val[j];
-                    }
-                    for (index_t j = 0; j < n; ++j) U[(1 + i) * ld + base + j] = x0 * slo[j];
-                }
-                for (index_t j = 0; j < n; ++j) U[base + j] = x0 * val[j];
-            }
-            size *= n;
-        }
+    void rebind() noexcept {
+        pointers_.clear();
+        for (const auto& a : axes_) pointers_.push_back(&a);
+        shape_ = TensorShape::of(pointers_, static_cast<index_t>(axes_.size()));
     }
 
     std::vector<LagrangeAxis> axes_;
+    std::vector<const LagrangeAxis*> pointers_;
     std::vector<double> W_;
-    index_t m_ = 0, k_ = 0, split_ = 0, N1_ = 1, N2_ = 1, n_max_ = 0;
+    TensorShape shape_;
+    index_t k_ = 0;
 };
 
 }  // namespace psom

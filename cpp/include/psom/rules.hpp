@@ -24,6 +24,9 @@ constexpr double LAMBDA_MIN = 1e-15;
 constexpr double LAMBDA_MAX = 1e12;
 /// The damping of axis u is lambda max(|A_uu|, DAMPING_FLOOR max_v |A_vv|).
 constexpr double DAMPING_FLOOR = 1e-12;
+/// An axis with A_uu <= FREE_AXIS max_v A_vv is free: the given components do not depend on
+/// it beyond rounding, and the step leaves it where it is (least norm).
+constexpr double FREE_AXIS = 1e-20;
 /// How far (a fraction of the domain span) s* may lie outside the domain and count as inside.
 constexpr double DOMAIN_TOLERANCE = 0.05;
 

@@ -1,3 +1,347 @@
+// Python bindings of psom/completion.hpp and psom/local.hpp (psom._core.PreparedCompletion,
+// ranked_nodes, local_search, rules). psom.compiled validates what users pass and builds
+// the tables; these functions check shapes (a wrong dtype or layout raises TypeError from
+// nanobind) and release the GIL around every batch.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+
+#include <cstdint>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <psom/completion.hpp>
+#include <psom/local.hpp>
+#include <psom/rules.hpp>
+
 #include "bindings.hpp"
 
-void bind_completion(nanobind::module_&) {}
+namespace nb = nanobind;
+using psom::index_t;
+
+using CArray1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using CArray2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using CArray3 = nb::ndarray<const double, nb::ndim<3>, nb::c_contig, nb::device::cpu>;
+using Array1 = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Array2 = nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using IArray1 = nb::ndarray<const std::int64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using IArray2 = nb::ndarray<std::int64_t, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using CIArray2 = nb::ndarray<const std::int64_t, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+
+namespace {
+
+std::vector<double> vec(const CArray1& a) { return {a.data(), a.data() + a.shape(0)}; }
+std::vector<index_t> ivec(const IArray1& a) { return {a.data(), a.data() + a.shape(0)}; }
+
+void require(bool ok, const std::string& what) {
+    if (!ok) throw std::invalid_argument(what);
+}
+
+// The axes' bases from psom.basis.LagrangeBasis tables: nodes, bary (m, n_max), diff
+// (m, n_max, n_max), counts (m): bit-identical to the Python bases.
+std::vector<psom::LagrangeAxis> axes_from(const CArray2& nodes, const CArray2& bary,
+                                          const CArray3& diff, const IArray1& counts) {
+    const index_t m = counts.shape(0), n_max = nodes.shape(1);
+    require(nodes.shape(0) == static_cast<size_t>(m) && bary.shape(0) == nodes.shape(0) &&
+                bary.shape(1) == nodes.shape(1) && diff.shape(0) == nodes.shape(0) &&
+                diff.shape(1) == nodes.shape(1) && diff.shape(2) == nodes.shape(1),
+            "basis tables: nodes, bary (m, n_max), diff (m, n_max, n_max)");
+    std::vector<psom::LagrangeAxis> axes;
+    for (index_t v = 0; v < m; ++v) {
+        const index_t n = counts.data()[v];
+        require(n >= 1 && n <= n_max, "basis tables: a count in 1..n_max");
+        std::vector<double> D(n * n);
+        for (index_t i = 0; i < n; ++i)
+            for (index_t j = 0; j < n; ++j) D[i * n + j] = diff.data()[(v * n_max + i) * n_max + j];
+        axes.push_back(psom::LagrangeAxis::from_tables(nodes.data() + v * n_max,
+                                                       bary.data() + v * n_max, D.data(),
+                                                       nullptr, n));
+    }
+    return axes;
+}
+
+// psom.compiled.PreparedCompletion's compiled half: the spec from the Python tables
+// (ManifoldEvaluator.packed_weights and the bases' own arrays: the same numbers as the
+// NumPy engine's evaluation).
+psom::CompletionSpec make_spec(const CArray2& nodes, const CArray2& bary, const CArray3& diff,
+                               const IArray1& counts, const CArray2& search_packed, index_t k,
+                               const CArray2& output_packed, bool same, index_t d,
+                               const IArray1& position, const IArray1& evaluated,
+                               const IArray1& parameter, const CArray2& node_weights,
+                               const CArray1& spans, const CArray1& lower, const CArray1& upper,
+                               const CArray1& dom_lo, const CArray1& dom_hi,
+                               const CArray1& reference, int max_iter, double xtol, double ftol,
+                               double lambda0, double residual_tol, bool border_shift) {
+    auto axes = axes_from(nodes, bary, diff, counts);
+    psom::CompletionSpec spec;
+    for (const auto& a : axes) spec.axes.push_back(a.nodes);
+    const index_t packed = psom::TensorEvaluator::packed_size(axes, k);
+    require(search_packed.size() == static_cast<size_t>(packed), "search weights: N2 x k N1");
+    auto search = std::make_shared<psom::TensorEvaluator>(axes, search_packed.data(), k);
+    spec.search = search;
+    spec.evaluated = ivec(evaluated);
+    const auto d_out = static_cast<index_t>(spec.evaluated.size());
+    require(same || output_packed.size() ==
+                        static_cast<size_t>(psom::TensorEvaluator::packed_size(axes, d_out)),
+            "output weights: N2 x d_out N1");
+    if (same)
+        spec.output = search;
+    else
+        spec.output = std::make_shared<psom::TensorEvaluator>(axes, output_packed.data(), d_out);
+    spec.d = d;
+    spec.position = ivec(position);
+    spec.parameter = ivec(parameter);
+    if (node_weights.shape(0) > 0) {
+        require(node_weights.shape(1) == static_cast<size_t>(k), "node_weights: (N, k)");
+        spec.node_weights.assign(node_weights.data(), node_weights.data() + node_weights.size());
+    }
+    spec.spans = vec(spans);
+    spec.lower = vec(lower);
+    spec.upper = vec(upper);
+    spec.domain_lo = vec(dom_lo);
+    spec.domain_hi = vec(dom_hi);
+    spec.reference = vec(reference);
+    spec.options = {max_iter, xtol, ftol, lambda0, residual_tol, border_shift};
+    return spec;
+}
+
+void run(const psom::PreparedCompletion& prepared, const CArray2& X, const CArray2& P,
+         Array2& R, int workers) {
+    const index_t B = X.shape(0), k = prepared.searched();
+    require(X.shape(1) == static_cast<size_t>(k), "x: (B, k)");
+    require(P.shape(1) == static_cast<size_t>(k) && (P.shape(0) == X.shape(0) || P.shape(0) == 1),
+            "p: (B, k) or (1, k)");
+    require(R.shape(0) == X.shape(0) && R.shape(1) == static_cast<size_t>(prepared.width()),
+            "out: (B, width)");
+    const double *x = X.data(), *p = P.data();
+    double* r = R.data();
+    nb::gil_scoped_release release;
+    prepared.complete_batch(B, x, p, P.shape(0) == 1, r, workers);
+}
+
+using CArray4 = nb::ndarray<const double, nb::ndim<4>, nb::c_contig, nb::device::cpu>;
+using BArray1 = nb::ndarray<bool, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using IArray1w = nb::ndarray<std::int64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+
+// The sliding windows of a Local-PSOM's axes (psom.basis.SlidingLagrangeBasis tables,
+// padded): built once per model, they do not change with the weights.
+struct PyWindows {
+    PyWindows(const CArray3& win_nodes, const CArray3& win_bary, const CArray4& win_diff,
+              const CArray2& axes, const IArray1& sizes, const IArray1& widths) {
+        const index_t m = sizes.shape(0), c_max = win_nodes.shape(1), n_max = win_nodes.shape(2);
+        require(win_nodes.shape(0) == static_cast<size_t>(m) && axes.shape(0) == win_nodes.shape(0) &&
+                    win_bary.shape(0) == win_nodes.shape(0) && win_bary.shape(1) == win_nodes.shape(1) &&
+                    win_bary.shape(2) == win_nodes.shape(2) && win_diff.shape(0) == win_nodes.shape(0) &&
+                    win_diff.shape(1) == win_nodes.shape(1) && win_diff.shape(2) == win_nodes.shape(2) &&
+                    win_diff.shape(3) == win_nodes.shape(2) && widths.shape(0) == sizes.shape(0),
+                "window tables: (m, c_max, n_max[, n_max]), axes (m, size_max)");
+        for (index_t v = 0; v < m; ++v) {
+            psom::SlidingAxis a;
+            const index_t size = sizes.data()[v], n = widths.data()[v];
+            require(size >= n && n >= 1 && n <= n_max && size - n + 1 <= c_max &&
+                        size <= static_cast<index_t>(axes.shape(1)),
+                    "window tables: sizes / widths");
+            a.nodes.assign(axes.data() + v * axes.shape(1), axes.data() + v * axes.shape(1) + size);
+            a.width = n;
+            std::vector<double> D(n * n);
+            for (index_t c = 0; c < size - n + 1; ++c) {
+                for (index_t i = 0; i < n; ++i)
+                    for (index_t j = 0; j < n; ++j)
+                        D[i * n + j] = win_diff.data()[((v * c_max + c) * n_max + i) * n_max + j];
+                a.windows.push_back(psom::LagrangeAxis::from_tables(
+                    win_nodes.data() + (v * c_max + c) * n_max,
+                    win_bary.data() + (v * c_max + c) * n_max, D.data(), nullptr, n));
+            }
+            axes_.push_back(std::move(a));
+        }
+    }
+    std::vector<psom::SlidingAxis> axes_;
+};
+
+void local_search(const PyWindows& windows, const IArray1& strides, const IArray1& offsets2,
+                  int rule, int rounds, const CArray2& flat, const CArray2& flat_out,
+                  const CArray2& X, const CArray2& P, const CArray1& reference, Array2& S,
+                  IArray2& W0, const CArray1& spans, const CArray1& lower, const CArray1& upper,
+                  int max_iter, double xtol, double ftol, double lambda0, Array1& cost,
+                  IArray1w& iterations, BArray1& converged, Array2& w_out) {
+    psom::LocalSearch ls;
+    ls.axes = windows.axes_.data();
+    ls.m = static_cast<index_t>(windows.axes_.size());
+    const index_t m = ls.m, B = X.shape(0), k = X.shape(1), d = flat_out.shape(1);
+    index_t N = 1, window_nodes = 1;
+    for (const auto& a : windows.axes_) {
+        N *= static_cast<index_t>(a.nodes.size());
+        window_nodes *= a.width;
+    }
+    require(rule >= 0 && rule <= 3 && rounds >= 1, "rule in 0..3, rounds >= 1");
+    require(strides.shape(0) == static_cast<size_t>(m) && offsets2.shape(0) == static_cast<size_t>(window_nodes),
+            "strides (m), offsets (n'^m)");
+    require(flat.shape(0) == static_cast<size_t>(N) && flat.shape(1) == static_cast<size_t>(k) &&
+                flat_out.shape(0) == static_cast<size_t>(N),
+            "node weights: (N, k), (N, d)");
+    require(P.shape(0) == X.shape(0) && P.shape(1) == X.shape(1) && reference.shape(0) == X.shape(1),
+            "x, p (B, k), reference (k)");
+    require(S.shape(0) == X.shape(0) && S.shape(1) == static_cast<size_t>(m) &&
+                W0.shape(0) == X.shape(0) && W0.shape(1) == static_cast<size_t>(m),
+            "s, windows: (B, m)");
+    require(spans.shape(0) == static_cast<size_t>(m) && lower.shape(0) == spans.shape(0) &&
+                upper.shape(0) == spans.shape(0),
+            "spans, lower, upper: (m)");
+    require(cost.shape(0) == X.shape(0) && iterations.shape(0) == X.shape(0) &&
+                converged.shape(0) == X.shape(0) && w_out.shape(0) == X.shape(0) &&
+                w_out.shape(1) == flat_out.shape(1),
+            "outputs: (B), (B, d)");
+    for (index_t v = 0; v < m; ++v)
+        for (index_t b = 0; b < B; ++b) {
+            const std::int64_t c = W0.data()[b * m + v];
+            require(c >= 0 && c < windows.axes_[v].count(), "windows: a window start per axis");
+        }
+    for (index_t i = 0; i < window_nodes; ++i)
+        require(offsets2.data()[i] >= 0 && offsets2.data()[i] < N, "offsets within the lattice");
+    ls.strides = strides.data();
+    ls.offsets2 = offsets2.data();
+    ls.rule = static_cast<psom::WindowRule>(rule);
+    ls.rounds = rounds;
+    ls.weights = flat.data();
+    ls.k = k;
+    ls.output_weights = flat_out.data();
+    ls.d = d;
+    ls.spans = spans.data();
+    ls.lower = lower.data();
+    ls.upper = upper.data();
+    ls.reference = reference.data();
+    ls.options.max_iter = max_iter;
+    ls.options.xtol = xtol;
+    ls.options.ftol = ftol;
+    ls.options.lambda0 = lambda0;
+    nb::gil_scoped_release release;
+    std::vector<double> work(ls.work_size());
+    for (index_t b = 0; b < B; ++b) {
+        const psom::SearchOutcome found =
+            ls.search(X.data() + b * k, P.data() + b * k, S.data() + b * m, W0.data() + b * m,
+                      w_out.data() + b * d, work.data());
+        cost.data()[b] = found.cost;
+        iterations.data()[b] = found.iterations;
+        converged.data()[b] = found.converged;
+    }
+}
+
+void bind_local(nb::module_& m) {
+    nb::class_<PyWindows>(m, "LocalWindows")
+        .def(nb::init<const CArray3&, const CArray3&, const CArray4&, const CArray2&,
+                      const IArray1&, const IArray1&>());
+    m.def("local_search", &local_search, nb::arg("windows"), nb::arg("strides"),
+          nb::arg("offsets2"), nb::arg("rule"), nb::arg("rounds"), nb::arg("flat"),
+          nb::arg("flat_out"), nb::arg("x"), nb::arg("p"), nb::arg("reference"),
+          nb::arg("s").noconvert(), nb::arg("window_starts").noconvert(), nb::arg("spans"),
+          nb::arg("lower"), nb::arg("upper"), nb::arg("max_iter"), nb::arg("xtol"),
+          nb::arg("ftol"), nb::arg("lambda0"), nb::arg("cost").noconvert(),
+          nb::arg("iterations").noconvert(), nb::arg("converged").noconvert(),
+          nb::arg("w").noconvert(),
+          "The Local-PSOM search of every query (psom.compiled.local_search), in place.");
+}
+
+}  // namespace
+
+void bind_completion(nb::module_& m) {
+    nb::dict rules;
+    rules["COST_ROUNDING"] = psom::rules::COST_ROUNDING;
+    rules["EXACT_START"] = psom::rules::EXACT_START;
+    rules["LAMBDA_FACTOR"] = psom::rules::LAMBDA_FACTOR;
+    rules["LAMBDA_MIN"] = psom::rules::LAMBDA_MIN;
+    rules["LAMBDA_MAX"] = psom::rules::LAMBDA_MAX;
+    rules["DAMPING_FLOOR"] = psom::rules::DAMPING_FLOOR;
+    rules["DOMAIN_TOLERANCE"] = psom::rules::DOMAIN_TOLERANCE;
+    rules["FREE_AXIS"] = psom::rules::FREE_AXIS;
+    m.attr("rules") = rules;
+
+    nb::class_<psom::PreparedCompletion>(m, "PreparedCompletion")
+        .def("__init__",
+             [](psom::PreparedCompletion* self, const CArray2& nodes, const CArray2& bary,
+                const CArray3& diff, const IArray1& counts, const CArray2& search_packed,
+                index_t k, const CArray2& output_packed, bool same, index_t d,
+                const IArray1& position, const IArray1& evaluated, const IArray1& parameter,
+                const CArray2& node_weights, const CArray1& spans, const CArray1& lower,
+                const CArray1& upper, const CArray1& dom_lo, const CArray1& dom_hi,
+                const CArray1& reference, int max_iter, double xtol, double ftol,
+                double lambda0, double residual_tol, bool border_shift) {
+                 new (self) psom::PreparedCompletion(make_spec(
+                     nodes, bary, diff, counts, search_packed, k, output_packed, same, d,
+                     position, evaluated, parameter, node_weights, spans, lower, upper, dom_lo,
+                     dom_hi, reference, max_iter, xtol, ftol, lambda0, residual_tol,
+                     border_shift));
+             })
+        .def_prop_ro("width", &psom::PreparedCompletion::width)
+        .def_prop_ro("m", &psom::PreparedCompletion::dims)
+        .def_prop_ro("k", &psom::PreparedCompletion::searched)
+        .def_prop_ro("d", &psom::PreparedCompletion::components)
+        // outputs are taken as they are (noconvert): a converted copy would take the results
+        .def("run", &run, nb::arg("x"), nb::arg("p"), nb::arg("out").noconvert(),
+             nb::arg("workers") = 1,
+             "Complete the queries x (B, k) with metric p (B, k) or (1, k) into out "
+             "(B, width), over `workers` threads with the GIL released.");
+
+    m.def(
+        "ranked_nodes",
+        [](const CArray2& WT, const CArray2& X, const CArray2& P, IArray2& index, Array2& dist) {
+            const index_t k = WT.shape(0), N = WT.shape(1), B = X.shape(0);
+            const index_t count = index.shape(1);
+            require(X.shape(1) == static_cast<size_t>(k) && P.shape(0) == X.shape(0) &&
+                        P.shape(1) == X.shape(1),
+                    "x, p: (B, k)");
+            require(index.shape(0) == X.shape(0) && dist.shape(0) == X.shape(0) &&
+                        dist.shape(1) == index.shape(1) && count >= 1 && count <= N,
+                    "index, dist: (B, count), count in 1..N");
+            const double *w = WT.data(), *x = X.data(), *p = P.data();
+            std::int64_t* idx = index.data();
+            double* out = dist.data();
+            nb::gil_scoped_release release;
+            std::vector<double> d(N);
+            for (index_t b = 0; b < B; ++b)
+                psom::nearest_nodes(w, k, N, x + b * k, p + b * k, d.data(), count,
+                                    idx + b * count, out + b * count);
+        },
+        nb::arg("WT"), nb::arg("x"), nb::arg("p"), nb::arg("index").noconvert(),
+        nb::arg("dist").noconvert(),
+        "The count nodes nearest to each query (distances summed directly, ties to the lower "
+        "index), nearest first.");
+
+    m.def(
+        "damped_step",
+        [](const CArray2& A, const CArray1& g, double lam, Array1& delta) {
+            const index_t n = g.shape(0);
+            require(A.shape(0) == g.shape(0) && A.shape(1) == g.shape(0) &&
+                        delta.shape(0) == g.shape(0),
+                    "A (m, m), g (m), delta (m)");
+            std::vector<double> M(n * n);
+            psom::damped_step(A.data(), g.data(), lam, n, M.data(), delta.data());
+        },
+        nb::arg("A"), nb::arg("g"), nb::arg("lam"), nb::arg("delta").noconvert(),
+        "The search's damped Levenberg-Marquardt step (psom::damped_step) into delta.");
+
+    m.def(
+        "evaluate",
+        [](const CArray2& nodes, const CArray2& bary, const CArray3& diff, const IArray1& counts,
+           const CArray2& packed, index_t k, const CArray2& S, Array2& w, Array2& Jt) {
+            const psom::TensorEvaluator ev(axes_from(nodes, bary, diff, counts), packed.data(), k);
+            const index_t B = S.shape(0), mm = ev.dims();
+            require(packed.size() == static_cast<size_t>(psom::TensorEvaluator::packed_size(ev.axes(), k)),
+                    "packed weights: N2 x k N1");
+            require(S.shape(1) == static_cast<size_t>(mm) && w.shape(0) == S.shape(0) &&
+                        w.shape(1) == static_cast<size_t>(k) && Jt.shape(0) == S.shape(0) &&
+                        Jt.shape(1) == static_cast<size_t>(mm * k),
+                    "s (B, m), w (B, k), Jt (B, m k)");
+            std::vector<double> work(ev.work_size());
+            for (index_t b = 0; b < B; ++b)
+                ev.evaluate(S.data() + b * mm, w.data() + b * k, Jt.data() + b * mm * k, work.data());
+        },
+        nb::arg("nodes"), nb::arg("bary"), nb::arg("diff"), nb::arg("counts"), nb::arg("packed"),
+        nb::arg("k"), nb::arg("s"), nb::arg("w").noconvert(), nb::arg("Jt").noconvert(),
+        "w(s) (B, k) and the transposed Jacobian (B, m k) of the tensor-product manifold "
+        "(psom::TensorEvaluator), for tests.");
+
+    bind_local(m);
+}

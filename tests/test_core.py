@@ -1,0 +1,120 @@
+"""psom's C++ core (psom._core, cpp/include/psom): its rules, its evaluation, and the
+determinism of its batches."""
+
+import numpy as np
+import pytest
+
+import psom
+from psom import PSOM, Status, _core, rules
+from psom.compiled import _basis_tables
+
+
+def test_the_header_mirrors_every_constant_of_psom_rules():
+    names = [n for n in rules.__all__ if n.isupper()]
+    assert sorted(names) == sorted(_core.rules)
+    for name in names:
+        assert _core.rules[name] == getattr(rules, name), name
+
+
+def random_model(shape, d, seed):
+    rng = np.random.default_rng(seed)
+    axes = [psom.nodes.chebyshev(n) if i % 2 else psom.nodes.equidistant(n, 0.0, 2.0)
+            for i, n in enumerate(shape)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+    W = np.tanh(grid @ rng.normal(size=(len(shape), d))) + 0.1 * rng.normal(
+        size=tuple(shape) + (d,))
+    return PSOM(W, axes)
+
+
+def core_evaluate(evaluator, S):
+    nodes, bary, diff, counts = _basis_tables(evaluator)
+    B, m, k = S.shape[0], S.shape[1], evaluator.k
+    w, Jt = np.empty((B, k)), np.empty((B, m * k))
+    _core.evaluate(nodes, bary, diff, counts, np.ascontiguousarray(evaluator.packed_weights), k,
+                   np.ascontiguousarray(S), w, Jt)
+    return w, Jt.reshape(B, m, k).transpose(0, 2, 1)  # J (B, k, m)
+
+
+@pytest.mark.parametrize("shape", [(5,), (4, 6), (3, 4, 5), (3, 3, 2, 4)])
+def test_evaluation_equals_the_numpy_evaluator_and_its_derivatives_finite_differences(shape):
+    model = random_model(shape, 4, seed=len(shape))
+    ev = model._evaluator(np.arange(model.d))
+    rng = np.random.default_rng(1)
+    # inside the node box, on nodes, and outside it (the product form)
+    S = np.stack([rng.uniform(a[0] - 0.3, a[-1] + 0.3, 40) for a in model.nodes], axis=1)
+    S[:5] = [[a[i % a.size] for a in model.nodes] for i in range(5)]
+    w, J = core_evaluate(ev, S)
+    want_w, want_J = ev.value_and_jacobian(S)
+    np.testing.assert_allclose(w, want_w, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(J, want_J, rtol=1e-10, atol=1e-10)
+    # central differences, step h: error O(h^2 w''') + O(eps / h)
+    h = 1e-6
+    for v in range(S.shape[1]):
+        up, down = S.copy(), S.copy()
+        up[:, v] += h
+        down[:, v] -= h
+        fd = (core_evaluate(ev, up)[0] - core_evaluate(ev, down)[0]) / (2 * h)
+        np.testing.assert_allclose(J[:, :, v], fd, rtol=1e-5, atol=1e-6)
+
+
+def free_parameter_model():
+    """y depends on q1 only: given y, q2 is free (every q2 fits equally well)."""
+    return PSOM.from_function(lambda q: np.sin(q[..., :1]) + 0.3 * q[..., :1] ** 2,
+                              [(0.0, 1.5), (-1.0, 1.0)], [5, 4], names=["q1", "q2", "y"])
+
+
+def test_a_free_parameter_stays_where_the_search_started_and_the_query_matches():
+    model = free_parameter_model()
+    rng = np.random.default_rng(2)
+    q1 = rng.uniform(0.05, 1.45, 300)
+    y = model(np.c_[q1, np.zeros(300)])[:, 2]
+    X = np.c_[np.full((300, 2), np.nan), y]
+    got = model.complete(X, engine="compiled")
+    assert (got.status == Status.MATCHED).all()
+    np.testing.assert_allclose(got.s[:, 0], q1, atol=1e-6)
+    # the start: of the equally near nodes along q2 the first (ties to the lower index),
+    # moved inward by Eq. 5.2; no step ever moves q2 (a zero column of the Jacobian gets
+    # no step: least norm), so q2 is exactly that start
+    a = model.nodes[1]
+    assert np.all(got.s[:, 1] == a[0] + rules.border_shifts(a)[0])
+    # identically in every batching and with any workers
+    for chunk in (1, 7, 64):
+        parts = [model.complete(X[i:i + chunk], engine="compiled")
+                 for i in range(0, 300, chunk)]
+        np.testing.assert_array_equal(np.concatenate([p.status for p in parts]), got.status)
+        np.testing.assert_array_equal(np.concatenate([p.s[:, 1] for p in parts]), got.s[:, 1])
+    many = model.mapping(["y"], ["q1", "q2"], workers=2, chunk_size=8)
+    values, result = many(y[:, None], full_output=True)
+    np.testing.assert_array_equal(result.status, got.status)
+    np.testing.assert_array_equal(values[:, 1], got.s[:, 1])
+
+
+def test_the_same_batch_with_the_same_workers_gives_the_same_bits_and_batchings_agree():
+    model = random_model((4, 5, 3), 6, seed=3)
+    rng = np.random.default_rng(4)
+    S = np.stack([rng.uniform(a[0], a[-1], 400) for a in model.nodes], axis=1)
+    X = np.concatenate([np.full((400, 3), np.nan), model(S)[:, 3:]], axis=1)
+    inverse = model.mapping([3, 4, 5], [0, 1, 2], workers=3, chunk_size=16)
+    inputs = np.ascontiguousarray(X[:, 3:])
+    first, r1 = inverse(inputs, full_output=True)
+    again, r2 = inverse(inputs, full_output=True)
+    np.testing.assert_array_equal(first, again)
+    np.testing.assert_array_equal(r1.cost, r2.cost)
+    single = np.array([inverse(row, full_output=True)[0] for row in inputs[:50]])
+    np.testing.assert_allclose(single, first[:50], rtol=1e-12, atol=1e-14)
+    serial = model.mapping([3, 4, 5], [0, 1, 2], workers=1)
+    values, r3 = serial(inputs, full_output=True)
+    np.testing.assert_array_equal(r3.status, r1.status)
+    np.testing.assert_allclose(values, first, rtol=1e-12, atol=1e-14)
+
+
+def test_the_core_refuses_tables_of_the_wrong_shape():
+    model = random_model((4, 4), 3, seed=5)
+    ev = model._evaluator([0, 1])
+    nodes, bary, diff, counts = _basis_tables(ev)
+    w, Jt = np.empty((1, 2)), np.empty((1, 4))
+    with pytest.raises(ValueError, match="packed weights"):
+        _core.evaluate(nodes, bary, diff, counts, np.zeros((2, 2)), 2, np.zeros((1, 2)), w, Jt)
+    with pytest.raises(TypeError):  # an output array must be float64 as it is: no copy
+        _core.evaluate(nodes, bary, diff, counts, np.ascontiguousarray(ev.packed_weights), 2,
+                       np.zeros((1, 2)), w.astype(np.float32), Jt)
