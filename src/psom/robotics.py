@@ -12,9 +12,11 @@ model stay at fixed values; the model remembers which joints it covers in its
 joint limits, and (``refine=True``) finishes with the Levenberg-Marquardt iteration of the
 toolbox's ``ETS.ik_LM`` started from the PSOM's answer: a few exact iterations instead of
 the tens of a cold start, and the same pose always gives the same arm configuration.
-With numba installed the PSOM search and that iteration run as one compiled call on
-the robot's chain (the same steps as ``ik_LM``, without the toolbox's per-call
-overhead); otherwise each target is one ``ik_LM`` call. A single target is cheap: the
+The PSOM search and that iteration run as one call into psom's C++ core on the robot's
+chain (``psom/robotics.hpp``: the same steps as ``ik_LM``, without the toolbox's per-call
+overhead; a C++ program calls the same code); a chain the core does not take (joints
+other than rotations about x, y or z in joint order) refines with one ``ik_LM`` call
+per target. A single target is cheap: the
 validated layout, the prepared searches (`psom.Mapping`) and the chain are kept per
 (model, robot, bounds).
 `ik_path` follows a Cartesian path with a redundant arm, warm-starting each step from
@@ -64,7 +66,7 @@ from .kinematics import DHChain, pose_vectors
 from .manifold import PSOM
 from .mapping import Mapping
 from .modulation import WeightSchedule, augment, complete_modulated, discomfort
-from .search import Completion, Status, split_batch
+from .search import Completion, Status
 
 __all__ = ["IKResult", "Layout", "dh_robot", "from_robot", "ik", "ik_path", "layout"]
 
@@ -179,7 +181,8 @@ def _check_rigid(A: np.ndarray, what: str) -> None:
 
 @functools.cache
 def _compiled_module() -> ModuleType | None:
-    """`psom._robotics_compiled`, or None without numba (the toolbox and NumPy then)."""
+    """`psom._robotics_compiled` (the C++ core's robot kernels), or None where the core is
+    not built (a source tree run without installing: the toolbox and NumPy then)."""
     try:
         from . import _robotics_compiled
     except ImportError:
@@ -548,9 +551,16 @@ class _Plan:
     joints: np.ndarray
     #: the chain for `psom._robotics_compiled`, None for the toolbox's ik_LM
     tables: _ChainTables | None
-    #: the chain and the solve's settings packed for `psom._robotics_compiled.ik` (None
-    #: with ``tables``)
-    packed: tuple[np.ndarray, np.ndarray] | None
+    #: the refining arm in the C++ core (``psom._core.RobotArm``: chain, limits, error
+    #: weights, damping, template and columns; None with ``tables``)
+    arm: Any
+    #: the query slot of each pose component and the row column of each chain joint's
+    #: PSOM answer, for `psom._robotics_compiled.inverse_kinematics`
+    features: np.ndarray
+    rows: np.ndarray
+    #: per refine flag, (the prepared completion, its ``psom._core.RobotIK``) last made:
+    #: remade when the Mapping prepares anew (after the model's weights changed)
+    solvers: dict = field(default_factory=dict, compare=False)
 
     @property
     def pose(self) -> bool:
@@ -593,19 +603,21 @@ def _plan(model: Any, robot: Any, bounds: ArrayLike | None) -> _Plan:
     template = found.configuration(np.full(order.size, np.nan))
     columns = np.sort(found.joints)
     tables = _compiled_chain(robot, found)
+    searched = np.array([model.component_index(n) for n in inputs])
+    # the prepared completion's queries hold the inputs in increasing component order
+    features = np.argsort(np.argsort(searched))
+    rows = np.array([model.component_index(outputs[v]) for v in order])
     plan = _Plan(robot, found, model.metadata.get(METADATA_KEY), limits,
                  model.mapping(inputs, outputs, bounds=limits),
                  model.mapping(inputs, outputs, bounds=limits, xtol=SEED_XTOL),
-                 order, lower, upper, template, columns, np.array(found.joints), tables, None)
+                 order, lower, upper, template, columns, np.array(found.joints), tables, None,
+                 features, rows)
     if tables is not None:
         kernels = _compiled_module()
         assert kernels is not None
-        searched = np.array([model.component_index(n) for n in inputs])
-        packed = kernels.pack(
-            tables, lower, upper, _MASKS[plan.pose], plan.damping, not plan.redundant, template,
-            columns, np.argsort(np.argsort(searched)),
-            np.array([model.component_index(outputs[v]) for v in order]))
-        plan = dataclasses.replace(plan, packed=packed)
+        arm = kernels.arm(kernels.chain(tables), lower, upper, _MASKS[plan.pose], plan.damping,
+                          not plan.redundant, template, columns)
+        plan = dataclasses.replace(plan, arm=arm)
     with _PLANS_LOCK:
         _PLANS.pop(key, None)
         _PLANS[key] = plan
@@ -640,8 +652,8 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         Goal tool frames (rigid transforms, checked to 1e-6).
     refine : bool
         True: finish with the exact Levenberg-Marquardt iteration of the toolbox's
-        ``ETS.ik_LM`` (one search, no random restarts; compiled by psom when numba is
-        installed) from the PSOM's answer, rejecting answers outside the joint limits.
+        ``ETS.ik_LM`` (one search, no random restarts; run by psom's C++ core) from the
+        PSOM's answer, rejecting answers outside the joint limits.
         The PSOM search then stops at the step tolerance `SEED_XTOL` (a tenth of each
         joint's span), enough to start the exact iteration in its basin; ``status``
         and ``completion`` are that search's. False: the PSOM's answer as it is, searched
@@ -677,7 +689,7 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     mapping = plan.seeding if refine else plan.mapping
     prepared, metric = mapping.prepared()
     kernels = _compiled_module()
-    if prepared is None or plan.packed is None or kernels is None:
+    if prepared is None or plan.arm is None or kernels is None:
         return _ik_separately(plan, mapping, T, refine, tol, steps)
     # A control loop's (4, 4) float64 array goes to the compiled call as it is, which
     # checks it; any other input is converted and checked here.
@@ -689,7 +701,8 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
         goals = _rigid(T, "T")
     out = np.empty((goals.shape[0], prepared.width + plan.template.size + 4))
-    if not _ik_compiled(kernels, plan, mapping, prepared, metric, goals, tol, steps, out):
+    if not _ik_compiled(kernels, plan, mapping, prepared, metric, goals, tol, steps, refine,
+                        out):
         _rigid(T, "T")  # raises, naming the failing transform
         raise AssertionError("a goal frame the compiled check refused passed _rigid")
     return _result(out, prepared, plan.template.size, refine, single)
@@ -697,8 +710,8 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
 
 def _ik_separately(plan: _Plan, mapping: Mapping, T: Any, refine: bool, tol: float,
                    steps: int) -> IKResult:
-    """`ik` as a PSOM completion, then the refinement: without numba, for a chain the
-    compiled refinement does not take, or for a model the compiled engine does not run."""
+    """`ik` as a PSOM completion, then the refinement: without the C++ core, for a chain
+    the core's refinement does not take, or for a model the compiled engine does not run."""
     single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
     goals = _rigid(T, "T")
     _, completion = mapping(_features(plan.found, goals), full_output=True)
@@ -713,7 +726,7 @@ def _ik_separately(plan: _Plan, mapping: Mapping, T: Any, refine: bool, tol: flo
 
 
 def _result(out: np.ndarray, prepared: Any, n: int, refine: bool, single: bool) -> IKResult:
-    """The IKResult of `psom._robotics_compiled.ik`'s rows ``out`` (robot of n joints)."""
+    """The IKResult of the rows ``out`` of ``RobotIK.run`` (robot of n joints)."""
     W = prepared.width
     made = functools.partial(prepared.completion, out[:, :W], single)
     if single:  # the control loop's case: as few array operations as will do
@@ -734,26 +747,19 @@ def _result(out: np.ndarray, prepared: Any, n: int, refine: bool, single: bool) 
 
 
 def _ik_compiled(kernels: ModuleType, plan: _Plan, mapping: Mapping, prepared: Any,
-                 metric: np.ndarray, goals: np.ndarray, tol: float, steps: int,
+                 metric: np.ndarray, goals: np.ndarray, tol: float, steps: int, refine: bool,
                  out: np.ndarray) -> bool:
-    """`psom._robotics_compiled.ik` over the goal frames into ``out``, threads sharing a
-    large batch; False if a goal is not a rigid transform."""
-    packed = plan.packed
-    assert packed is not None
-    n = goals.shape[0]
-    residual_tol = _residual_tol(tol)
-    workers = mapping.workers_for(n)
-    if workers == 1:
-        return bool(kernels.ik(*prepared.buffers, metric, *packed, goals, RIGID_TOL,
-                               residual_tol, steps, tol, out))
-    parts: list[bool] = []
-
-    def part(lo: int, hi: int) -> None:
-        parts.append(kernels.ik(*prepared.buffers, metric, *packed, goals[lo:hi], RIGID_TOL,
-                                residual_tol, steps, tol, out[lo:hi]))
-
-    split_batch(n, workers, part)
-    return all(parts)
+    """The C++ core's completion and refinement of the goal frames into ``out``, its
+    threads sharing a large batch; False (nothing done) if a goal is not a rigid
+    transform."""
+    cached = plan.solvers.get(refine)
+    if cached is None or cached[0] is not prepared:
+        cached = (prepared, kernels.inverse_kinematics(prepared, metric, plan.arm,
+                                                       plan.features, plan.rows))
+        plan.solvers[refine] = cached
+    bad = cached[1].run(goals, RIGID_TOL, _residual_tol(tol), steps, tol, out,
+                        mapping.workers_for(goals.shape[0]))
+    return bool(bad < 0)
 
 
 def _check_solver_options(tol: float, max_iter: int) -> None:
@@ -780,12 +786,12 @@ def _solve(plan: _Plan, goals: np.ndarray, start: np.ndarray, tol: float,
     residual inside the limits, else the clipped start), success (that, and the answer's
     errors within ``tol``), the iterations, and the answers' position and rotation errors
     on the robot's own kinematics. ``max_iter`` 0: no refinement (no success), errors only.
-    With numba installed one compiled call does it all; otherwise one toolbox ``ik_LM``
-    per target (bench_robotics measures both).
+    One call into the C++ core does it all; for a chain it does not take, one toolbox
+    ``ik_LM`` per target (bench_robotics measures both).
     """
     residual_tol = _residual_tol(tol)
     kernels = _compiled_module()
-    if plan.tables is None or kernels is None:
+    if plan.arm is None or kernels is None:
         start = np.minimum(np.maximum(start, plan.lower), plan.upper)
         q_chain, success, steps = _refine_toolbox(plan, goals, start, residual_tol, max_iter)
         found = plan.found
@@ -803,10 +809,8 @@ def _solve(plan: _Plan, goals: np.ndarray, start: np.ndarray, tol: float,
     success = np.empty(n, dtype=np.bool_)
     steps = np.empty(n, dtype=np.int64)
     position, angle = np.empty(n), np.empty(n)
-    kernels.solve(*plan.tables, goals, start, plan.lower, plan.upper, _MASKS[plan.pose],
-                  plan.damping, not plan.redundant,
-                  residual_tol, max_iter, tol, plan.template, plan.columns, q, success, steps,
-                  position, angle)
+    plan.arm.solve(goals, np.ascontiguousarray(start, dtype=np.float64), residual_tol,
+                   max_iter, tol, q, success, steps, position, angle)
     return q, success, steps, position, angle
 
 
@@ -817,7 +821,7 @@ _MASKS = {True: np.ones(6), False: np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])}
 
 def _compiled_chain(robot: Any, found: Layout) -> _ChainTables | None:
     """The refining chain as `psom._robotics_compiled` reads it (cached), or None
-    without numba or for a chain that is not a sequence of constant transforms and
+    without the C++ core or for a chain that is not a sequence of constant transforms and
     revolute joints about x, y or z in joint order.
 
     (C_0 .. C_n, axis codes, signs): T(q) = C_0 R_0(s_0 q_0) C_1 ... C_n. A joint's

@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "completion.hpp"
+#include "errors.hpp"
 #include "linalg.hpp"
 #include "threads.hpp"
 
@@ -39,6 +40,13 @@ constexpr double SKEW_SMALL = 1e-6;
 
 /// A whole turn (2 pi, the double nearest; M_PI is not standard C++).
 constexpr double TURN = 6.283185307179586;
+
+/// A chain, arm or pairing that does not fit together (a psom::Error: what() names the
+/// offending part).
+class RoboticsError : public Error {
+public:
+    explicit RoboticsError(const std::string& what) : Error(what) {}
+};
 
 /// A rigid transform, row-major 4 x 4.
 using Transform = std::array<double, 16>;
@@ -198,26 +206,26 @@ public:
     Chain() : consts_{detail::identity()} {}
 
     /// From n + 1 constant transforms (row-major 4 x 4 each, contiguous), n axis codes
-    /// (0, 1, 2 for x, y, z) and n signs (+1 or -1). Throws std::invalid_argument for a
+    /// (0, 1, 2 for x, y, z) and n signs (+1 or -1). Throws RoboticsError for a
     /// code or sign out of range or a non-finite constant.
     Chain(const double* consts, const std::int64_t* axes, const double* signs, index_t n) {
-        if (n < 0) throw std::invalid_argument("Chain: the number of joints must be >= 0");
+        if (n < 0) throw RoboticsError("Chain: the number of joints must be >= 0");
         consts_.resize(static_cast<std::size_t>(n + 1));
         for (index_t i = 0; i <= n; ++i)
             for (int k = 0; k < 16; ++k) {
                 const double v = consts[16 * i + k];
                 if (!std::isfinite(v))
-                    throw std::invalid_argument("Chain: constant transform " + std::to_string(i) +
+                    throw RoboticsError("Chain: constant transform " + std::to_string(i) +
                                                 " holds NaN or infinity");
                 consts_[static_cast<std::size_t>(i)][static_cast<std::size_t>(k)] = v;
             }
         for (index_t i = 0; i < n; ++i) {
             if (axes[i] < 0 || axes[i] > 2)
-                throw std::invalid_argument("Chain: axis code of joint " + std::to_string(i) +
+                throw RoboticsError("Chain: axis code of joint " + std::to_string(i) +
                                             " must be 0, 1 or 2 (x, y, z), got " +
                                             std::to_string(axes[i]));
             if (signs[i] != 1.0 && signs[i] != -1.0)
-                throw std::invalid_argument("Chain: sign of joint " + std::to_string(i) +
+                throw RoboticsError("Chain: sign of joint " + std::to_string(i) +
                                             " must be +1 or -1");
             axes_.push_back(static_cast<int>(axes[i]));
             signs_.push_back(signs[i]);
@@ -370,26 +378,26 @@ struct Arm {
     index_t joints() const { return chain.size(); }
     index_t robot_joints() const { return static_cast<index_t>(configuration.size()); }
 
-    /// Throws std::invalid_argument unless the sizes agree, lower <= upper, the weights
+    /// Throws RoboticsError unless the sizes agree, lower <= upper, the weights
     /// are finite and >= 0 and the damping finite and >= 0.
     void validate() const {
         const std::size_t n = static_cast<std::size_t>(chain.size());
         if (lower.size() != n || upper.size() != n || columns.size() != n)
-            throw std::invalid_argument("Arm: lower, upper and columns need one entry per "
+            throw RoboticsError("Arm: lower, upper and columns need one entry per "
                                         "chain joint (" + std::to_string(n) + ")");
         for (std::size_t j = 0; j < n; ++j) {
             if (std::isnan(lower[j]) || std::isnan(upper[j]) || lower[j] > upper[j])
-                throw std::invalid_argument("Arm: limits of chain joint " + std::to_string(j) +
+                throw RoboticsError("Arm: limits of chain joint " + std::to_string(j) +
                                             " need lower <= upper");
             if (columns[j] < 0 || columns[j] >= robot_joints())
-                throw std::invalid_argument("Arm: column of chain joint " + std::to_string(j) +
+                throw RoboticsError("Arm: column of chain joint " + std::to_string(j) +
                                             " outside the configuration");
         }
         for (double w : weights)
             if (!(std::isfinite(w) && w >= 0.0))
-                throw std::invalid_argument("Arm: weights must be finite and >= 0");
+                throw RoboticsError("Arm: weights must be finite and >= 0");
         if (!(std::isfinite(damping) && damping >= 0.0))
-            throw std::invalid_argument("Arm: damping must be finite and >= 0");
+            throw RoboticsError("Arm: damping must be finite and >= 0");
     }
 };
 
@@ -561,7 +569,7 @@ class InverseKinematics {
 public:
     /// ``completion``: the prepared completion of the model joints from the pose
     /// components; ``metric``: its metric of the searched components (k); ``arm``: the
-    /// refining chain; ``pose``: how the two connect. Throws std::invalid_argument if they
+    /// refining chain; ``pose``: how the two connect. Throws RoboticsError if they
     /// do not fit together.
     InverseKinematics(PreparedCompletion completion, std::vector<double> metric, Arm arm,
                       PoseInputs pose)
@@ -571,7 +579,7 @@ public:
         const index_t k = completion_.searched(), d = completion_.components();
         const index_t f = static_cast<index_t>(pose_.slots.size());
         auto need = [](bool ok, const std::string& what) {
-            if (!ok) throw std::invalid_argument("InverseKinematics: " + what);
+            if (!ok) throw RoboticsError("InverseKinematics: " + what);
         };
         need(f == 3 || f == 9, "pose slots: 3 (position) or 9 (pose) components");
         need(k == f, "the completion searches " + std::to_string(k) +

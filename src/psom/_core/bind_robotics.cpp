@@ -42,7 +42,24 @@ rb::Chain make_chain(In<double, -1, 4, 4> consts, In<std::int64_t, -1> axes,
             "Chain: consts must have shape (n + 1, 4, 4) and signs (n,) for n axes");
     try {
         return rb::Chain(consts.data(), axes.data(), signs.data(), n);
-    } catch (const std::invalid_argument& e) {
+    } catch (const rb::RoboticsError& e) {
+        throw nb::value_error(e.what());
+    }
+}
+
+template <bool Modified>
+rb::Chain dh_chain(In<double, -1> a, In<double, -1> d, In<double, -1> alpha, In<double, -1> offset,
+                   In<double, 4, 4> base, In<double, 4, 4> tool) {
+    const index_t n = static_cast<index_t>(a.shape(0));
+    require(static_cast<index_t>(d.shape(0)) == n && static_cast<index_t>(alpha.shape(0)) == n &&
+                static_cast<index_t>(offset.shape(0)) == n,
+            "RobotChain DH: a, d, alpha and offset need one entry per link");
+    try {
+        return Modified ? rb::Chain::modified_dh(a.data(), d.data(), alpha.data(), offset.data(), n,
+                                                 base.data(), tool.data())
+                        : rb::Chain::standard_dh(a.data(), d.data(), alpha.data(), offset.data(), n,
+                                                 base.data(), tool.data());
+    } catch (const rb::RoboticsError& e) {
         throw nb::value_error(e.what());
     }
 }
@@ -62,7 +79,7 @@ rb::Arm make_arm(const rb::Chain& chain, In<double, -1> lower, In<double, -1> up
         arm.columns.push_back(static_cast<index_t>(columns.data()[j]));
     try {
         arm.validate();
-    } catch (const std::invalid_argument& e) {
+    } catch (const rb::RoboticsError& e) {
         throw nb::value_error(e.what());
     }
     return arm;
@@ -116,7 +133,7 @@ rb::InverseKinematics make_ik(const psom::PreparedCompletion& completion, In<dou
         return rb::InverseKinematics(completion,
                                      std::vector<double>(metric.data(), metric.data() + metric.shape(0)),
                                      arm, std::move(pose));
-    } catch (const std::invalid_argument& e) {
+    } catch (const rb::RoboticsError& e) {
         throw nb::value_error(e.what());
     }
 }
@@ -145,6 +162,12 @@ void bind_robotics(nb::module_& m) {
                           "(psom/robotics.hpp).")
         .def(nb::new_(&make_chain), nb::arg("consts"), nb::arg("axes"), nb::arg("signs"))
         .def_prop_ro("n", &rb::Chain::size)
+        .def_static("standard_dh", &dh_chain<false>, nb::arg("a"), nb::arg("d"), nb::arg("alpha"),
+                    nb::arg("offset"), nb::arg("base"), nb::arg("tool"),
+                    "The chain of standard DH links Rz(q + offset) Tz(d) Tx(a) Rx(alpha).")
+        .def_static("modified_dh", &dh_chain<true>, nb::arg("a"), nb::arg("d"), nb::arg("alpha"),
+                    nb::arg("offset"), nb::arg("base"), nb::arg("tool"),
+                    "The chain of modified DH links Rx(alpha) Tx(a) Rz(q + offset) Tz(d).")
         .def(
             "forward",
             [](const rb::Chain& chain, In<double, -1> q) {
