@@ -2,10 +2,13 @@
 # library (cpp/include/psom, CMake target psom::psom). Built by scikit-build-core at install
 # time (pyproject.toml); CMake, Ninja and nanobind come from the package index then.
 cmake_minimum_required(VERSION 3.18...3.31)
-project(psom LANGUAGES CXX VERSION ${SKBUILD_PROJECT_VERSION})
-if(NOT PROJECT_VERSION)
-  set(PROJECT_VERSION 0.1.0)
+# the version of pyproject.toml when scikit-build-core configures, else the fallback
+if(DEFINED SKBUILD_PROJECT_VERSION AND NOT SKBUILD_PROJECT_VERSION STREQUAL "")
+  set(PSOM_VERSION ${SKBUILD_PROJECT_VERSION})
+else()
+  set(PSOM_VERSION 0.1.0)
 endif()
+project(psom LANGUAGES CXX VERSION ${PSOM_VERSION})
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -36,7 +39,13 @@ if(SKBUILD)
     target_compile_options(_core PRIVATE -O3 -fno-math-errno -ffp-contract=off)
   endif()
   install(TARGETS _core LIBRARY DESTINATION psom)
-  # The headers and the CMake package, inside the Python package (psom.get_include(),
-  # psom.get_cmake_dir()).
-  install(DIRECTORY cpp/include/ DESTINATION psom/include)
+  # The headers and the CMake package inside the Python package, site-packages/psom/{include,
+  # cmake} (psom.get_include(), psom.get_cmake_dir()): the same relative layout as cpp/ in
+  # the source tree, so the one relocatable psomConfig.cmake serves both.
+  include(CMakePackageConfigHelpers)
+  install(DIRECTORY cpp/include/psom DESTINATION psom/include FILES_MATCHING PATTERN "*.hpp")
+  write_basic_package_version_file("${CMAKE_CURRENT_BINARY_DIR}/psomConfigVersion.cmake"
+    VERSION "${PROJECT_VERSION}" COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
+  install(FILES cpp/cmake/psomConfig.cmake "${CMAKE_CURRENT_BINARY_DIR}/psomConfigVersion.cmake"
+          DESTINATION psom/cmake)
 endif()

@@ -23,6 +23,7 @@ from .persistence import load, save
 from .meta import FactorizedMetaPSOM, MetaPSOM
 from .tbox import FunctionTBox, PSOMTBox, TBox
 from .search import Completion, SearchOptions, Status
+from ._cmake import get_cmake_dir, get_include
 
 __version__ = "0.1.0"
 
@@ -37,4 +38,5 @@ __all__ = [
     "self_organize", "SelfOrganized", "adapt", "Adaptation", "fit", "LocalLinearMap",
     "topographic_product", "quantization_error", "topographic_error", "fold_fraction",
     "MetaPSOM", "FactorizedMetaPSOM", "TBox", "PSOMTBox", "FunctionTBox",
+    "get_include", "get_cmake_dir",
 ]
