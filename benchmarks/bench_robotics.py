@@ -17,11 +17,13 @@ at the coarser step tolerance ``SEED_XTOL``, enough to start the exact solve), t
 error <= 1e-9 rad, every joint inside its limit (the PSOM alone: its status MATCHED).
 Times: per single target (one call per target, best of REPEATS over SINGLE targets) and
 per target of one batch call over all 1000, the methods' repeats interleaved so that a
-change of the machine's load hits them alike. Ratios printed against ik_LM cold. With
-numba installed ``ik`` refines in compiled code; "ik_LM from the PSOM" is the refinement
-by the toolbox's solver instead (PSOM alone plus one ik_LM call per target).
+change of the machine's load hits them alike. Ratios printed against ik_LM cold. ``ik``
+runs its PSOM search and the exact refinement in one call into psom's C++ core
+(``psom/robotics.hpp``); "ik_LM from the PSOM" is the refinement by the toolbox's solver
+instead (PSOM alone plus one ik_LM call per target). The last lines repeat the issue's
+figure: single-target refined ``ik`` over the toolbox's cold ``ik_LM``, per robot and shape.
 
-Run: python benchmarks/bench_robotics.py [shape ...]   (default: 3 4)
+Run: python benchmarks/bench_robotics.py [--targets N] [shape ...]   (default: 1000; 3 4)
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ SINGLE = 200
 REPEATS = 5
 SHAPES = (3, 4)
 TOL = 1e-9
+#: (robot, shape, refined single / cold single, the two times in us) of every bench run
+SUMMARY: list = []
 
 
 def robots():
@@ -142,6 +146,7 @@ def bench(label, robot, options, shape) -> None:
                                               ("plain", "refined", "cold", "warm"))
     t_plain_b, t_ref_b, t_cold_b = (batch[k] / N_TARGETS for k in ("plain", "refined", "cold"))
     t_warm_b = t_plain_b + batch["warm"] / N_TARGETS
+    SUMMARY.append((label, shape, t_ref_1 / t_cold_1, 1e6 * t_ref_1, 1e6 * t_cold_1))
 
     print(f"{label}: {robot.name}, {shape}^{model.m} Chebyshev PSOM over joints "
           f"{list(lay.joints)}, fixed {lay.fixed}, {N_TARGETS} in-range targets")
@@ -167,14 +172,23 @@ def bench(label, robot, options, shape) -> None:
 
 
 def main() -> None:
+    global N_TARGETS, SINGLE
     warnings.filterwarnings("ignore", message="multiple end-effectors")
+    args = sys.argv[1:]
+    if args[:1] == ["--targets"]:
+        N_TARGETS = int(args[1])
+        SINGLE = min(SINGLE, N_TARGETS)
+        args = args[2:]
     print(f"psom.robotics vs roboticstoolbox {rtb.__version__} ik_LM; tol {TOL:g} (m, rad); "
           f"single: best of {REPEATS} over {SINGLE} targets; batch: one call, {N_TARGETS} "
           "targets")
-    shapes = [int(a) for a in sys.argv[1:]] or SHAPES
+    shapes = [int(a) for a in args] or SHAPES
     for shape in shapes:
         for label, robot, options in robots():
             bench(label, robot, options, shape)
+    print("single target, refined ik / cold ik_LM (the issue's target: <= 0.25):")
+    for label, shape, ratio, ours, theirs in SUMMARY:
+        print(f"  {label:24s} {shape}^6  {ratio:5.2f}x  ({ours:6.1f} us vs {theirs:6.1f} us)")
 
 
 if __name__ == "__main__":
