@@ -411,41 +411,82 @@ def control_loop(tmp_path_factory) -> tuple[Path, Path, PSOM]:
     return build / "psom_control_loop", tmp / "puma.npz", psom.load(tmp / "puma.npz")
 
 
-def test_control_loop_answers_as_python_does(control_loop, tmp_path):
-    """The example solves each target as Python's model.complete does (s to rounding,
-    the same status), and prints its latency percentiles and accuracy."""
-    exe, path, model = control_loop
-    answers = tmp_path / "answers.txt"
-    done = subprocess.run([str(exe), str(path), "--cycles", "300", "--warmup", "10", "--seed",
-                           "7", "--answers", str(answers)], capture_output=True, text=True,
-                          timeout=120)
+def _run_loop(exe: Path, path: Path, answers: Path, cycles: int = 300) -> str:
+    done = subprocess.run([str(exe), str(path), "--cycles", str(cycles), "--warmup", "10",
+                           "--seed", "7", "--answers", str(answers)], capture_output=True,
+                          text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     out = done.stdout
-    assert "given 9 components" in out and "cycles: 300" in out
+    assert "given 9 components" in out and f"cycles: {cycles}" in out
+    line = out.split("latency us (PSOM completion):")[1].splitlines()[0]
     for word in ("p50", "p90", "p99", "max"):
-        assert f" {word} " in out.split("latency us:")[1].splitlines()[0]
-    rows = np.loadtxt(answers)
-    m, k = model.m, 9
-    assert rows.shape == (300, 2 * m + k + 2)
-    s_true, x, s_cpp, status = rows[:, :m], rows[:, m:m + k], rows[:, m + k:2 * m + k], rows[:, -2]
-    # the targets are the model's forward map at s_true, in the domain
-    lo, hi = model.domain[:, 0], model.domain[:, 1]
-    assert np.all((s_true >= lo) & (s_true <= hi))
-    span = np.ptp(model.flat_weights[:, m:], axis=0)
-    assert np.all(np.abs(x - model(s_true)[:, m:]) <= 1e-9 * span)
-    query = np.full((len(rows), model.d), np.nan)
-    query[:, m:] = x
+        assert f" {word} " in line
+    return out
+
+
+def _check_psom_answers(model: PSOM, rows: np.ndarray) -> np.ndarray:
+    """The C++ PSOM answers are Python's model.complete answers (s to rounding, the same
+    status) for the same targets; returns the matched mask."""
     import warnings
 
+    m, k = model.m, 9
+    q, x, s_cpp, status = rows[:, :m], rows[:, m:m + k], rows[:, m + k:2 * m + k], rows[:, 2 * m + k]
+    lo, hi = model.domain[:, 0], model.domain[:, 1]
+    assert np.all((q >= lo) & (q <= hi))
+    query = np.full((len(rows), model.d), np.nan)
+    query[:, m:] = x
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the status warning of an unmatched target
         python = model.complete(query)
     np.testing.assert_array_equal(status, python.status)
     assert np.all(np.abs(s_cpp - python.s) <= 1e-9 * (hi - lo))
-    # and they are answers: matched targets recover the drawn joint angles
     matched = status == int(psom.Status.MATCHED)
     assert matched.mean() > 0.95
-    assert np.median(np.abs(s_cpp - s_true)[matched] / (hi - lo)) < 1e-2
+    return matched
+
+
+def test_control_loop_on_the_arm_answers_as_python_and_refines_exactly(control_loop, tmp_path):
+    """Robot mode (the arm's DH parameters in the model's metadata): targets are the arm's
+    exact poses; the PSOM answers are Python's, and the refinement solves every target."""
+    from psom.tasks.puma import inverse_6dof_problem
+
+    exe, path, model = control_loop
+    out = _run_loop(exe, path, tmp_path / "answers.txt")
+    assert "robot: standard DH from the metadata" in out
+    assert "latency us (completion + refinement):" in out
+    rows = np.loadtxt(tmp_path / "answers.txt")
+    m, k = model.m, 9
+    assert rows.shape == (300, 2 * m + k + 2 + m + 3)
+    q, x = rows[:, :m], rows[:, m:m + k]
+    _, problem = inverse_6dof_problem(3, "chebyshev")
+    pose_span = np.ptp(model.flat_weights[:, m:], axis=0)
+    # the C++ chain (Chain::standard_dh from the metadata) is the arm Python trained on
+    assert np.all(np.abs(x - problem.features(q)) <= 1e-9 * pose_span)
+    _check_psom_answers(model, rows)
+    refined, success = rows[:, 2 * m + k + 2:3 * m + k + 2], rows[:, 3 * m + k + 2]
+    position, angle = rows[:, -2], rows[:, -1]
+    assert success.all() and position.max() <= 1e-9 and angle.max() <= 1e-9
+    assert np.all(np.abs(problem.features(refined) - x) <= 1e-9 * pose_span)
+
+
+def test_control_loop_on_the_forward_map_answers_as_python(control_loop, tmp_path):
+    """Without a robot in the metadata, the targets are the model's own forward map."""
+    exe, _, model = control_loop
+    plain = PSOM(model.weights, model.nodes, names=model.names, domain=model.domain)
+    path = psom.save(plain, tmp_path / "plain.npz")
+    out = _run_loop(exe, path, tmp_path / "answers.txt", cycles=200)
+    assert "robot" not in out
+    rows = np.loadtxt(tmp_path / "answers.txt")
+    m, k = model.m, 9
+    assert rows.shape == (200, 2 * m + k + 2)
+    q, x = rows[:, :m], rows[:, m:m + k]
+    span = np.ptp(model.flat_weights[:, m:], axis=0)
+    assert np.all(np.abs(x - model(q)[:, m:]) <= 1e-9 * span)
+    matched = _check_psom_answers(model, rows)
+    # and they are answers: matched targets recover the drawn joint angles
+    s_cpp = rows[:, m + k:2 * m + k]
+    lo, hi = model.domain[:, 0], model.domain[:, 1]
+    assert np.median(np.abs(s_cpp - q)[matched] / (hi - lo)) < 1e-2
 
 
 def test_control_loop_refuses_a_bad_model_file(control_loop, tmp_path):

@@ -43,6 +43,11 @@
 
 namespace psom {
 
+/// A parsed JSON value (the model's metadata): type, boolean, integer (with `big` when
+/// beyond int64), real, string, array, object (in file order); `find(key)` looks up a
+/// member of an object (nullptr when absent).
+using Json = detail::Json;
+
 /// The model file format this loader reads (psom.persistence.FORMAT / FORMAT_VERSION).
 inline constexpr const char* model_format = "psom-model";
 inline constexpr int model_format_version = 2;
@@ -83,6 +88,8 @@ struct Model {
     std::string selection;
 
     bool is_local() const { return class_name == "LocalPSOM"; }
+    /// The metadata parsed (an object; its members as Python's model.metadata holds them).
+    Json metadata() const { return detail::JsonParser::parse(metadata_json, "the model's metadata"); }
     bool has_names() const { return !names.empty(); }
     std::size_t node_count() const { return d ? weights.size() / d : 0; }
 
