@@ -523,3 +523,65 @@ def test_the_cpp_page_examples_run_as_written(probe, tmp_path):
     x = [80.0, 333.0, -264.6, 0.273, -0.317, -0.908, 0.920, 0.362, 0.150]
     q1 = model.complete(dict(zip(model.names[6:], x))).x[0]
     assert done.stdout.strip() == f"q1 = {q1:.4f} rad, status 0"
+
+
+# ---------------------------------------------------------------------- finding the C++ API
+def test_get_include_and_get_cmake_dir_find_the_source_tree():
+    from psom._cmake import get_cmake_dir, get_include
+
+    assert (Path(get_include()) / "psom" / "psom.hpp").is_file()
+    assert (Path(get_cmake_dir()) / "psomConfig.cmake").is_file()
+    assert Path(get_include()).is_absolute() and Path(get_cmake_dir()).is_absolute()
+
+
+def test_installed_layout_is_preferred_and_a_missing_one_is_reported(tmp_path, monkeypatch):
+    from psom import _cmake
+
+    installed = tmp_path / "site-packages" / "psom"
+    shutil.copytree(INCLUDE, installed / "include")
+    shutil.copytree(ROOT / "cpp" / "cmake", installed / "cmake")
+    monkeypatch.setattr(_cmake, "_PACKAGE", installed)  # as in a regular (wheel) install
+    assert _cmake.get_include() == str(installed / "include")
+    assert _cmake.get_cmake_dir() == str(installed / "cmake")
+    monkeypatch.setattr(_cmake, "_PACKAGE", tmp_path / "nowhere" / "psom")
+    with pytest.raises(FileNotFoundError, match="psom's C\\+\\+ include folder was not found"):
+        _cmake.get_include()
+
+
+def _configure(tmp_path: Path, psom_dir: Path) -> subprocess.CompletedProcess:
+    cmake = shutil.which("cmake")
+    if cmake is None or _compiler() is None:
+        pytest.skip("needs cmake and a C++17 compiler")
+    src = tmp_path / "user"
+    src.mkdir()
+    (src / "CMakeLists.txt").write_text(
+        "cmake_minimum_required(VERSION 3.15)\nproject(user LANGUAGES CXX)\n"
+        "find_package(psom CONFIG REQUIRED)\nadd_executable(user main.cpp)\n"
+        "target_link_libraries(user PRIVATE psom::psom)\n")
+    (src / "main.cpp").write_text(
+        "#include <psom/psom.hpp>\nint main() { return psom::model_format_version == 2 ? 0 : 1; }\n")
+    return subprocess.run([cmake, "-S", str(src), "-B", str(tmp_path / "build"),
+                           f"-Dpsom_DIR={psom_dir}"], capture_output=True, text=True)
+
+
+def test_cmake_package_is_relocatable(tmp_path):
+    """The installed tree (psom/include next to psom/cmake) works like the source tree."""
+    installed = tmp_path / "site-packages" / "psom"
+    shutil.copytree(INCLUDE, installed / "include")
+    shutil.copytree(ROOT / "cpp" / "cmake", installed / "cmake")
+    done = _configure(tmp_path, installed / "cmake")
+    assert done.returncode == 0, done.stdout + done.stderr
+    built = subprocess.run([shutil.which("cmake"), "--build", str(tmp_path / "build")],
+                           capture_output=True, text=True)
+    assert built.returncode == 0, built.stdout + built.stderr
+    exe = next(p for p in (tmp_path / "build").rglob("user*") if p.is_file()
+               and os.access(p, os.X_OK))
+    assert subprocess.run([str(exe)]).returncode == 0
+
+
+def test_cmake_package_without_headers_says_so(tmp_path):
+    lonely = tmp_path / "psom" / "cmake"
+    shutil.copytree(ROOT / "cpp" / "cmake", lonely)
+    done = _configure(tmp_path, lonely)
+    assert done.returncode != 0
+    assert "psom's headers are not at" in done.stdout + done.stderr
