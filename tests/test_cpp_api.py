@@ -396,15 +396,13 @@ def control_loop(tmp_path_factory) -> tuple[Path, Path, PSOM]:
     if cmake is None or _compiler() is None:
         pytest.skip("building examples/cpp needs cmake and a C++17 compiler; found "
                     f"cmake={cmake}, compiler={_compiler()}")
-    from psom._cmake import get_cmake_dir
-
     tmp = tmp_path_factory.mktemp("example")
     done = subprocess.run([sys.executable, str(EXAMPLE / "make_model.py"), str(tmp / "puma.npz")],
                           capture_output=True, text=True, cwd=tmp)
     assert done.returncode == 0, done.stderr
     build = tmp / "build"
     for cmd in ([cmake, "-S", str(EXAMPLE), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release",
-                 f"-Dpsom_DIR={get_cmake_dir()}"],
+                 f"-Dpsom_DIR={psom.get_cmake_dir()}"],
                 [cmake, "--build", str(build)]):
         done = subprocess.run(cmd, capture_output=True, text=True)
         assert done.returncode == 0, done.stdout + done.stderr
@@ -526,12 +524,29 @@ def test_the_cpp_page_examples_run_as_written(probe, tmp_path):
 
 
 # ---------------------------------------------------------------------- finding the C++ API
-def test_get_include_and_get_cmake_dir_find_the_source_tree():
-    from psom._cmake import get_cmake_dir, get_include
+def test_get_include_and_get_cmake_dir_are_public_and_find_the_headers():
+    include, cmake_dir = Path(psom.get_include()), Path(psom.get_cmake_dir())
+    assert (include / "psom" / "psom.hpp").is_file() and (cmake_dir / "psomConfig.cmake").is_file()
+    assert include.is_absolute() and cmake_dir.is_absolute()
+    assert "get_include" in psom.__all__ and "get_cmake_dir" in psom.__all__
 
-    assert (Path(get_include()) / "psom" / "psom.hpp").is_file()
-    assert (Path(get_cmake_dir()) / "psomConfig.cmake").is_file()
-    assert Path(get_include()).is_absolute() and Path(get_cmake_dir()).is_absolute()
+
+def test_the_install_carries_the_headers_and_the_cmake_package():
+    """Where psom is installed (site-packages/psom, regular or editable), the install
+    carries every public header of this tree and the CMake package with its version file."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("psom._core")
+    if spec is None or spec.origin is None:
+        pytest.skip("psom is not built here (no psom._core): no installed headers to compare")
+    installed = Path(spec.origin).parent
+    if not (installed / "include").is_dir():
+        pytest.skip(f"no installed headers next to {spec.origin}")
+    for header in INCLUDE.rglob("*.hpp"):
+        copy = installed / "include" / header.relative_to(INCLUDE)
+        assert copy.is_file(), copy
+    assert (installed / "cmake" / "psomConfig.cmake").is_file()
+    assert (installed / "cmake" / "psomConfigVersion.cmake").is_file()
 
 
 def test_installed_layout_is_preferred_and_a_missing_one_is_reported(tmp_path, monkeypatch):

@@ -48,9 +48,8 @@ def get_include() -> str:
 
     Examples
     --------
-    >>> import os
-    >>> from psom._cmake import get_include  # public as psom.get_include
-    >>> os.path.isfile(os.path.join(get_include(), "psom", "psom.hpp"))
+    >>> import os, psom
+    >>> os.path.isfile(os.path.join(psom.get_include(), "psom", "psom.hpp"))
     True
     """
     return str(_find("include", "psom/psom.hpp"))
@@ -71,9 +70,8 @@ def get_cmake_dir() -> str:
 
     Examples
     --------
-    >>> import os
-    >>> from psom._cmake import get_cmake_dir  # public as psom.get_cmake_dir
-    >>> os.path.isfile(os.path.join(get_cmake_dir(), "psomConfig.cmake"))
+    >>> import os, psom
+    >>> os.path.isfile(os.path.join(psom.get_cmake_dir(), "psomConfig.cmake"))
     True
     """
     return str(_find("cmake", "psomConfig.cmake"))

@@ -20,6 +20,7 @@
 #include "errors.hpp"
 #include "evaluation.hpp"
 #include "linalg.hpp"
+#include "local.hpp"
 #include "model.hpp"
 #include "robotics.hpp"
 #include "rules.hpp"
