@@ -728,15 +728,16 @@ def _ik_separately(plan: _Plan, mapping: Mapping, T: Any, refine: bool, tol: flo
 def _result(out: np.ndarray, prepared: Any, n: int, refine: bool, single: bool) -> IKResult:
     """The IKResult of the rows ``out`` of ``RobotIK.run`` (robot of n joints)."""
     W = prepared.width
-    made = functools.partial(prepared.completion, out[:, :W], single)
+    made = functools.partial(_completion_of, prepared, out, W, single)
     if single:  # the control loop's case: as few array operations as will do
         row = out[0]
-        its, code = int(row[W - 5]), int(row[W - 1])
-        position, angle, solved, evaluations = row[W + n:].tolist()
-        state = _STATUSES[code]
+        # iterations ... status, then q, position, angle, success, evaluations: one list
+        tail = row[W - 5:].tolist()
+        position, angle, solved, evaluations = tail[-4:]
+        state = _STATUSES[int(tail[4])]
         return IKResult(row[W:W + n],
                         np.bool_(solved != 0.0 if refine else state == Status.MATCHED),
-                        np.float64(position), np.float64(angle), its + int(evaluations),
+                        np.float64(position), np.float64(angle), int(tail[0]) + int(evaluations),
                         state, made)
     status = out[:, W - 1].astype(np.int8)
     success = out[:, W + n + 2] != 0.0 if refine else status == Status.MATCHED
@@ -744,6 +745,11 @@ def _result(out: np.ndarray, prepared: Any, n: int, refine: bool, single: bool) 
                     out[:, W + n + 1].copy(),
                     out[:, W - 5].astype(np.intp) + out[:, W + n + 3].astype(np.intp), status,
                     made)
+
+
+def _completion_of(prepared: Any, out: np.ndarray, W: int, single: bool) -> Completion:
+    """The Completion of the completion rows in ``out`` (made only when read)."""
+    return prepared.completion(out[:, :W], single)
 
 
 def _ik_compiled(kernels: ModuleType, plan: _Plan, mapping: Mapping, prepared: Any,
