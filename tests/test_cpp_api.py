@@ -600,3 +600,99 @@ def test_cmake_package_without_headers_says_so(tmp_path):
     done = _configure(tmp_path, lonely)
     assert done.returncode != 0
     assert "psom's headers are not at" in done.stdout + done.stderr
+
+
+# ---------------------------------------------------------------------- more of the format
+def _replace_array(blob: bytes, name: str, arr: np.ndarray, *, fortran: bool = False) -> bytes:
+    """The archive with array ``name`` replaced, its header entry (dtype, shape, sha256) made
+    consistent, so that only the class's own checks (or the npy layout) can object."""
+    parts = members(blob)
+    buf = io.BytesIO()
+    np.save(buf, np.asfortranarray(arr) if fortran else arr)
+    parts[f"{name}.npy"] = buf.getvalue()
+    head = header_of(blob)
+    head["arrays"][name] = {"dtype": arr.dtype.str, "shape": list(arr.shape),
+                            "sha256": hashlib.sha256(np.ascontiguousarray(arr).tobytes()).hexdigest()}
+    parts["header.npy"] = npy(np.frombuffer(json.dumps(head).encode(), np.uint8))
+    return archive(parts)
+
+
+def test_integer_and_boolean_arrays_load_as_python_converts_them(probe, tmp_path):
+    """psom.load accepts <i8 and |b1 arrays (the class converts them to float64): so does C++."""
+    base = PSOM(np.array([[0.0, 1.0], [1.0, 3.0], [2.0, 2.0]]), nodes=[[0.0, 1.0, 2.0]])
+    blob = psom.save(base, tmp_path / "base.npz").read_bytes()
+    data = _replace_array(blob, "weights", np.array([[0, 1], [1, 3], [2, 2]], dtype="<i8"))
+    data = _replace_array(data, "node0", np.array([0, 1, 2], dtype="<i8"))
+    (tmp_path / "ints.npz").write_bytes(data)
+    flags = _replace_array(blob, "weights", np.array([[False, True], [True, True], [True, False]]))
+    (tmp_path / "bools.npz").write_bytes(flags)
+    for name in ("ints.npz", "bools.npz"):
+        (got,) = cpp_load(probe, [tmp_path / name])
+        assert_same(got, psom.load(tmp_path / name))
+
+
+def _local_blob(tmp_path: Path) -> bytes:
+    m = LocalPSOM.from_function(lambda q: np.c_[np.sin(q[:, 0]) + q[:, 1] ** 2],
+                                [(0.0, 3.0), (-1.0, 1.0)], (6, 5), subgrid=(4, 2),
+                                selection="shift", names=["a", "b", "y"])
+    return psom.save(m, tmp_path / "local.npz").read_bytes()
+
+
+def test_more_hostile_files_are_refused_like_python_refuses_them(probe, blob, tmp_path):
+    local = _local_blob(tmp_path)
+    cases: dict[str, tuple[bytes, str]] = {}
+    W = np.load(io.BytesIO(members(blob)["weights.npy"]))
+    cases["fortran order"] = (_replace_array(blob, "weights", W, fortran=True), "fortran")
+    cases["2-D node axis"] = (_replace_array(blob, "node0", np.zeros((3, 1))), "inconsistent PSOM")
+    cases["one node"] = (_replace_array(blob, "node0", np.zeros(1)), "inconsistent PSOM")
+    cases["infinite node"] = (_replace_array(blob, "node0", np.array([0.0, 1.0, np.inf])),
+                              "inconsistent PSOM")
+    cases["domain of the wrong shape"] = (_replace_array(blob, "domain", np.zeros((3, 2))),
+                                          "inconsistent PSOM")
+    for key, value, phrase in [("subgrid", [7, 2], "inconsistent LocalPSOM"),
+                               ("subgrid", [1], "inconsistent LocalPSOM"),
+                               ("subgrid", [4, 2, 2], "inconsistent LocalPSOM"),
+                               ("subgrid", 4, "inconsistent LocalPSOM"),
+                               ("selection", "centred", "inconsistent LocalPSOM"),
+                               ("selection", "sideways", "inconsistent LocalPSOM"),
+                               ("selection", 3, "selection must be a string")]:
+        head = header_of(local)
+        head["state"][key] = value
+        cases[f"{key} {value!r}"] = (with_header(local, head), phrase)
+    head = header_of(blob)
+    head["state"]["metadata"] = ["not", "a", "dict"]
+    cases["metadata not an object"] = (with_header(blob, head), "metadata must be a JSON object")
+    raw = json.dumps(header_of(blob)).replace('"state": {', '"state": {"deep": ' + "[" * 5000
+                                              + "]" * 5000 + ", ", 1)
+    parts = members(blob)
+    parts["header.npy"] = npy(np.frombuffer(raw.encode(), np.uint8))
+    cases["nested 5000 deep"] = (archive(parts), "not valid JSON")
+    parts = members(blob)
+    parts["header.npy"] = npy(np.frombuffer(b'{"format": "psom-model", "version": 2,', np.uint8))
+    cases["truncated JSON"] = (archive(parts), "not valid JSON")
+    paths = []
+    for i, (data, _) in enumerate(cases.values()):
+        paths.append(tmp_path / f"more{i}.npz")
+        paths[-1].write_bytes(data)
+    for got, path, (name, (_, phrase)) in zip(cpp_load(probe, paths), paths, cases.items()):
+        with pytest.raises(ModelFileError, match=phrase):
+            psom.load(path)
+        assert got.get("type") == "ModelFileError", (name, got)
+        assert phrase in got["message"], (name, got["message"])
+
+
+def test_cpp_reads_strict_json_only(probe, blob, tmp_path):
+    """Where the C++ loader is stricter than Python's json module: JSON that json.dumps never
+    writes (NaN, repeated keys) is refused, with the reason."""
+    text = json.dumps(header_of(blob))
+    nan = text.replace('"state": {', '"state": {"x": NaN, ', 1)
+    repeated = text.replace('"state": {', '"state": {"m": 1, ', 1)
+    paths = []
+    for i, raw in enumerate([nan, repeated]):
+        parts = members(blob)
+        parts["header.npy"] = npy(np.frombuffer(raw.encode(), np.uint8))
+        paths.append(tmp_path / f"json{i}.npz")
+        paths[-1].write_bytes(archive(parts))
+    got = cpp_load(probe, paths)
+    assert "not valid JSON (unexpected character" in got[0]["message"]
+    assert 'duplicate key "m"' in got[1]["message"]
