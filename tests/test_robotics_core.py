@@ -290,3 +290,24 @@ def test_ik_is_the_same_bits_in_any_batch_and_with_threads():
     assert not out.any()                                        # nothing done
     result = robotics.ik(model, robot, goals)
     np.testing.assert_array_equal(result.q, one[:, solver.width:solver.width + 6])
+
+
+def test_outputs_are_never_silently_converted():
+    """An output array of the wrong dtype or layout raises instead of receiving a converted
+    copy that would take the answers and be dropped; inputs are converted."""
+    robot = rtb.models.DH.UR5()
+    _, chain, _ = whole_chain(robot)
+    goals, start, lo, hi = problem(robot, 4, seed=13)
+    arm = kernels.arm(chain, lo, hi, np.ones(6), 1.0, True, np.zeros(6), np.arange(6))
+    q, success, evaluations, position, angle = solve(arm, goals, start)
+    strided = np.ascontiguousarray(np.repeat(start, 2, axis=0))[::2]
+    again = solve(arm, goals, strided)
+    np.testing.assert_array_equal(again[0], q)
+    for bad in ({"position": np.empty(8)[::2]}, {"evaluations": np.empty(4, dtype=np.int32)},
+                {"q": np.asfortranarray(np.empty((4, 6)))}):
+        outs = {"q": np.empty((4, 6)), "success": np.empty(4, dtype=bool),
+                "evaluations": np.empty(4, dtype=np.int64), "position": np.empty(4),
+                "angle": np.empty(4)} | bad
+        with pytest.raises(TypeError):
+            arm.solve(goals, start, RESIDUAL, 100, TOL, outs["q"], outs["success"],
+                      outs["evaluations"], outs["position"], outs["angle"])

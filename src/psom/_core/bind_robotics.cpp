@@ -205,7 +205,8 @@ void bind_robotics(nb::module_& m) {
                     ang[b] = e.angle;
                 }
             },
-            nb::arg("goals"), nb::arg("q"), nb::arg("position"), nb::arg("angle"),
+            nb::arg("goals"), nb::arg("q"), nb::arg("position").noconvert(),
+            nb::arg("angle").noconvert(),
             "Position distance and rotation angle between the frames at q (B, n) and goals.");
 
     nb::class_<rb::Arm>(m, "RobotArm",
@@ -216,9 +217,11 @@ void bind_robotics(nb::module_& m) {
              nb::arg("configuration"), nb::arg("columns"))
         .def_prop_ro("n", &rb::Arm::joints)
         .def_prop_ro("robot_joints", &rb::Arm::robot_joints)
+        // outputs .noconvert(): a converted copy would take the answers and be dropped
         .def("solve", &arm_solve, nb::arg("goals"), nb::arg("start"), nb::arg("residual_tol"),
-             nb::arg("max_iter"), nb::arg("tol"), nb::arg("q"), nb::arg("success"),
-             nb::arg("evaluations"), nb::arg("position"), nb::arg("angle"),
+             nb::arg("max_iter"), nb::arg("tol"), nb::arg("q").noconvert(),
+             nb::arg("success").noconvert(), nb::arg("evaluations").noconvert(),
+             nb::arg("position").noconvert(), nb::arg("angle").noconvert(),
              nb::arg("workers") = 1,
              "The exact refinement of starts (B, n) towards goals (B, 4, 4) into the outputs.");
 
@@ -230,7 +233,8 @@ void bind_robotics(nb::module_& m) {
         .def_prop_ro("width", &rb::InverseKinematics::width)
         .def_prop_ro("row_width", &rb::InverseKinematics::row_width)
         .def("run", &ik_run, nb::arg("goals"), nb::arg("rigid_tol"), nb::arg("residual_tol"),
-             nb::arg("max_iter"), nb::arg("tol"), nb::arg("out"), nb::arg("workers") = 1);
+             nb::arg("max_iter"), nb::arg("tol"), nb::arg("out").noconvert(),
+             nb::arg("workers") = 1);
 
     m.def(
         "robotics_first_non_rigid",
