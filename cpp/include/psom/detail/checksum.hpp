@@ -63,8 +63,8 @@ public:
         for (int i = 0; i < 8; ++i) len[i] = static_cast<unsigned char>(bits >> (56 - 8 * i));
         update(len, 8);
         std::array<unsigned char, 32> out{};
-        for (int i = 0; i < 8; ++i)
-            for (int b = 0; b < 4; ++b)
+        for (std::size_t i = 0; i < 8; ++i)
+            for (std::size_t b = 0; b < 4; ++b)
                 out[4 * i + b] = static_cast<unsigned char>(h_[i] >> (24 - 8 * b));
         return out;
     }

@@ -275,8 +275,8 @@ private:
             m.name.assign(reinterpret_cast<const char*>(c + 46), name_len);
             // psom writes ASCII names; other bytes would decode differently under the
             // zip's two name encodings (cp437 or, with flag 0x800, UTF-8)
-            for (unsigned char ch : m.name)
-                if (ch < 0x20 || ch >= 0x7F)
+            for (char byte : m.name)
+                if (const auto ch = static_cast<unsigned char>(byte); ch < 0x20 || ch >= 0x7F)
                     throw ModelFileError(file_.where() + ": archive member name is not ASCII");
             decode_extra(m, c + 46 + name_len, extra_len);
             members_.push_back(std::move(m));
