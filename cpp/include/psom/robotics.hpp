@@ -9,10 +9,10 @@
 //
 // `solve` is the Levenberg-Marquardt iteration of the toolbox's `ETS.ik_LM` (the same
 // error vector, the damping rules "chan" and "wampler", the same whole-turn wrapping into
-// the limits) from one start; `ik` completes a batch of goal frames with a PSOM (any
-// callable with the completion's row contract, see `ik`) and refines each answer.
-// The operation order follows psom's former numba kernels, so the answers agree with
-// them, and with ik_LM, to rounding.
+// the limits) from one start; `InverseKinematics` completes goal frames with a PSOM
+// (psom::PreparedCompletion, completion.hpp) and refines each answer: psom.robotics.ik
+// without Python. The operation order is that of psom's former numba kernels (the same
+// bits) and of ik_LM's iteration (the same steps, to rounding).
 #ifndef PSOM_ROBOTICS_HPP
 #define PSOM_ROBOTICS_HPP
 
@@ -217,17 +217,17 @@ public:
                 const double v = consts[16 * i + k];
                 if (!std::isfinite(v))
                     throw RoboticsError("Chain: constant transform " + std::to_string(i) +
-                                                " holds NaN or infinity");
+                                        " holds NaN or infinity");
                 consts_[static_cast<std::size_t>(i)][static_cast<std::size_t>(k)] = v;
             }
         for (index_t i = 0; i < n; ++i) {
             if (axes[i] < 0 || axes[i] > 2)
                 throw RoboticsError("Chain: axis code of joint " + std::to_string(i) +
-                                            " must be 0, 1 or 2 (x, y, z), got " +
+                                    " must be 0, 1 or 2 (x, y, z), got " +
                                             std::to_string(axes[i]));
             if (signs[i] != 1.0 && signs[i] != -1.0)
                 throw RoboticsError("Chain: sign of joint " + std::to_string(i) +
-                                            " must be +1 or -1");
+                                    " must be +1 or -1");
             axes_.push_back(static_cast<int>(axes[i]));
             signs_.push_back(signs[i]);
         }
@@ -385,14 +385,14 @@ struct Arm {
         const std::size_t n = static_cast<std::size_t>(chain.size());
         if (lower.size() != n || upper.size() != n || columns.size() != n)
             throw RoboticsError("Arm: lower, upper and columns need one entry per "
-                                        "chain joint (" + std::to_string(n) + ")");
+                                "chain joint (" + std::to_string(n) + ")");
         for (std::size_t j = 0; j < n; ++j) {
             if (std::isnan(lower[j]) || std::isnan(upper[j]) || lower[j] > upper[j])
                 throw RoboticsError("Arm: limits of chain joint " + std::to_string(j) +
-                                            " need lower <= upper");
+                                    " need lower <= upper");
             if (columns[j] < 0 || columns[j] >= robot_joints())
                 throw RoboticsError("Arm: column of chain joint " + std::to_string(j) +
-                                            " outside the configuration");
+                                    " outside the configuration");
         }
         for (double w : weights)
             if (!(std::isfinite(w) && w >= 0.0))
@@ -585,7 +585,8 @@ public:
         need(f == 3 || f == 9, "pose slots: 3 (position) or 9 (pose) components");
         need(k == f, "the completion searches " + std::to_string(k) +
                          " components, the pose gives " + std::to_string(f));
-        need(static_cast<index_t>(metric_.size()) == k, "metric: one weight per searched component");
+        need(static_cast<index_t>(metric_.size()) == k,
+             "metric: one weight per searched component");
         std::vector<bool> taken(static_cast<std::size_t>(k), false);
         for (index_t slot : pose_.slots) {
             need(slot >= 0 && slot < k && !taken[static_cast<std::size_t>(slot)],
@@ -595,7 +596,8 @@ public:
         for (double p : metric_) need(std::isfinite(p) && p >= 0.0, "metric: finite and >= 0");
         need(static_cast<index_t>(pose_.joints.size()) == arm_.joints(),
              "joints: one row column per chain joint");
-        for (index_t c : pose_.joints) need(c >= 0 && c < d, "joints: a column of the row's x part");
+        for (index_t c : pose_.joints)
+            need(c >= 0 && c < d, "joints: a column of the row's x part");
         // pose models fix the rotation: weights of the rotation error and a 9-component pose
         // go together, but a caller may weigh as it likes, so this is not enforced
     }

@@ -93,13 +93,13 @@ void arm_solve(const rb::Arm& arm, Frames goals, In<double, -1, -1> start, doubl
     const index_t B = static_cast<index_t>(goals.shape(0));
     const index_t n = arm.joints(), robot = arm.robot_joints();
     require(static_cast<index_t>(start.shape(0)) == B && static_cast<index_t>(start.shape(1)) == n,
-            "Arm.solve: start must have shape (B, n) for B goals and the arm's n joints");
+            "RobotArm.solve: start must have shape (B, n) for B goals and the arm's n joints");
     require(static_cast<index_t>(q.shape(0)) == B && static_cast<index_t>(q.shape(1)) == robot &&
                 static_cast<index_t>(success.shape(0)) == B &&
                 static_cast<index_t>(evaluations.shape(0)) == B &&
                 static_cast<index_t>(position.shape(0)) == B &&
                 static_cast<index_t>(angle.shape(0)) == B,
-            "Arm.solve: outputs must have B rows (q: (B, robot joints))");
+            "RobotArm.solve: outputs must have B rows (q: (B, robot joints))");
     const rb::SolveOptions options{residual_tol, max_iter, tol};
     const double* G = goals.data();
     const double* S = start.data();
@@ -112,7 +112,8 @@ void arm_solve(const rb::Arm& arm, Frames goals, In<double, -1, -1> start, doubl
     psom::parallel_slices(B, workers, [&](index_t lo, index_t hi) {
         rb::SolveWorkspace ws(n);
         for (index_t b = lo; b < hi; ++b) {
-            const rb::SolveResult r = rb::solve(arm, G + 16 * b, S + n * b, options, ws, Q + robot * b);
+            const rb::SolveResult r =
+                rb::solve(arm, G + 16 * b, S + n * b, options, ws, Q + robot * b);
             ok[b] = r.success;
             evals[b] = r.evaluations;
             pos[b] = r.position;
@@ -130,9 +131,8 @@ rb::InverseKinematics make_ik(const psom::PreparedCompletion& completion, In<dou
     for (std::size_t i = 0; i < joints.shape(0); ++i)
         pose.joints.push_back(static_cast<index_t>(joints.data()[i]));
     try {
-        return rb::InverseKinematics(completion,
-                                     std::vector<double>(metric.data(), metric.data() + metric.shape(0)),
-                                     arm, std::move(pose));
+        std::vector<double> p(metric.data(), metric.data() + metric.shape(0));
+        return rb::InverseKinematics(completion, std::move(p), arm, std::move(pose));
     } catch (const rb::RoboticsError& e) {
         throw nb::value_error(e.what());
     }
@@ -172,7 +172,8 @@ void bind_robotics(nb::module_& m) {
             "forward",
             [](const rb::Chain& chain, In<double, -1> q) {
                 const index_t n = chain.size();
-                require(static_cast<index_t>(q.shape(0)) == n, "RobotChain.forward: q must have shape (n,)");
+                require(static_cast<index_t>(q.shape(0)) == n,
+                        "RobotChain.forward: q must have shape (n,)");
                 double* T = new double[16];
                 double* J = new double[static_cast<std::size_t>(6 * n)];
                 chain.forward(q.data(), T, J);
@@ -180,7 +181,8 @@ void bind_robotics(nb::module_& m) {
                 nb::capsule own_J(J, [](void* p) noexcept { delete[] static_cast<double*>(p); });
                 return nb::make_tuple(
                     nb::ndarray<nb::numpy, double, nb::ndim<2>>(T, {4, 4}, own_T),
-                    nb::ndarray<nb::numpy, double, nb::ndim<2>>(J, {6, static_cast<std::size_t>(n)}, own_J));
+                    nb::ndarray<nb::numpy, double, nb::ndim<2>>(
+                        J, {6, static_cast<std::size_t>(n)}, own_J));
             },
             nb::arg("q"), "The tool frame (4, 4) at q and the base-frame Jacobian (6, n).")
         .def(
@@ -188,7 +190,8 @@ void bind_robotics(nb::module_& m) {
             [](const rb::Chain& chain, Frames goals, In<double, -1, -1> q, Out<double, -1> position,
                Out<double, -1> angle) {
                 const index_t B = static_cast<index_t>(goals.shape(0)), n = chain.size();
-                require(static_cast<index_t>(q.shape(0)) == B && static_cast<index_t>(q.shape(1)) == n &&
+                require(static_cast<index_t>(q.shape(0)) == B &&
+                            static_cast<index_t>(q.shape(1)) == n &&
                             static_cast<index_t>(position.shape(0)) == B &&
                             static_cast<index_t>(angle.shape(0)) == B,
                         "RobotChain.frame_errors: q (B, n), position and angle (B,)");
