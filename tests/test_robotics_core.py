@@ -311,3 +311,25 @@ def test_outputs_are_never_silently_converted():
         with pytest.raises(TypeError):
             arm.solve(goals, start, RESIDUAL, 100, TOL, outs["q"], outs["success"],
                       outs["evaluations"], outs["position"], outs["angle"])
+
+
+def test_ik_refines_flipped_offset_and_x_y_joints_exactly():
+    """The robot whose joints turn about x, y and z, one flipped and one with an offset
+    (which the toolbox's compiled ik_LM refuses): the C++ chain is its exact kinematics,
+    and ik's refinement on it reaches the goals."""
+    robot = odd_robot()
+    model = robotics.from_robot(robot, 3, joints=range(6), ranges=[[-0.4, 0.4]] * 6, fixed=[0.2])
+    plan = robotics._plan(model, robot, None)
+    assert plan.arm is not None
+    np.testing.assert_array_equal(plan.tables[1], [2, 1, 0, 2, 1, 0])
+    np.testing.assert_array_equal(plan.tables[2], [1, -1, 1, 1, 1, 1])
+    rng = np.random.default_rng(14)
+    q_model = rng.uniform(model.domain[:, 0], model.domain[:, 1], (50, 6))
+    layout = robotics.layout(model)
+    T = robot.ets().eval(layout.configuration(q_model)).reshape(-1, 4, 4)
+    r = robotics.ik(model, robot, T)
+    assert r.success.mean() >= 0.98
+    assert r.position_error[r.success].max() <= TOL
+    assert r.orientation_error[r.success].max() <= TOL
+    np.testing.assert_allclose(robot.ets().eval(r.q).reshape(-1, 4, 4)[r.success], T[r.success],
+                               rtol=0, atol=1e-8)
