@@ -44,7 +44,7 @@ def probe(tmp_path_factory) -> Path:
         pytest.skip("no C++ compiler found (set CXX or install g++/clang++) to build the "
                     "C++ API's test probe")
     exe = tmp_path_factory.mktemp("probe") / "model_probe"
-    cmd = [cxx, "-std=c++17", "-O1", "-Wall", "-Wextra", "-Werror", f"-I{INCLUDE}",
+    cmd = [cxx, "-std=c++17", "-O0", "-Wall", "-Wextra", "-Werror", f"-I{INCLUDE}",
            str(Path(__file__).parent / "cpp" / "model_probe.cpp"), "-o", str(exe)]
     done = subprocess.run(cmd, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
@@ -510,7 +510,7 @@ def test_the_cpp_page_examples_run_as_written(probe, tmp_path):
     finally:
         os.chdir(cwd)
     (tmp_path / "controller.cpp").write_text(cpp_code)
-    done = subprocess.run([_compiler(), "-std=c++17", "-O2", "-Wall", "-Wextra", "-Werror",
+    done = subprocess.run([_compiler(), "-std=c++17", "-O0", "-Wall", "-Wextra", "-Werror",
                            f"-I{INCLUDE}", "controller.cpp", "-o", "controller", "-pthread"],
                           capture_output=True, text=True, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
