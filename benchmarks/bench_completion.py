@@ -1,6 +1,6 @@
 """Completion speed on the 6-DOF Puma 3^6 Chebyshev PSOM (issue 15), side by side in one run.
 
-Prints, for the NumPy engine and (when numba is installed) the compiled engine:
+Prints, for the NumPy engine and the compiled engine (psom's C++ core):
 - completions per second for a batch of inverse-kinematics queries (9 input components:
   position, approach and normal vectors) with ``workers=1`` and with the default (every
   core), the mean LM iterations, the share of matched queries and the position error
@@ -11,7 +11,9 @@ Prints, for the NumPy engine and (when numba is installed) the compiled engine:
   ``model.mapping`` (median over queries);
 - the Robotics Toolbox's compiled ``ETS.ik_LM`` on Puma 560 poses (its own model, cold
   start), when roboticstoolbox is installed: latency, iterations, success, error;
-- the speed-up over a naive per-query ``scipy.optimize.least_squares`` completion.
+- the speed-up over a naive per-query ``scipy.optimize.least_squares`` completion;
+- fresh processes: ``import psom`` against ``import numpy, scipy.linalg``, and the first
+  completion of a process (nothing compiles at run time).
 
 Timings on a shared machine are noisy: compare the ratios printed from one run, and run
 it several times. Run: ``python benchmarks/bench_completion.py [--batch 10000] [--repeat 3]``
@@ -126,16 +128,21 @@ model.complete(x, engine="compiled")
 print(t2 - t1, time.perf_counter() - t2, t1 - t0)
 """
 
+_IMPORT = "import time; t = time.perf_counter(); import {}; print(time.perf_counter() - t)"
 
-def cold_start() -> tuple[list[float], list[float]]:
-    """Seconds of the first compiled completion in fresh processes: with an empty numba cache
-    (the compilation), then twice with the cache it wrote (the first call of a process)."""
-    with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        runs = [subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, check=True,
-                               capture_output=True, text=True).stdout.split()
-                for _ in range(3)]
-    return [float(r[0]) for r in runs[:1]], [float(r[0]) for r in runs[1:]]
+
+def _fresh(code: str) -> list[str]:
+    return subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                          text=True).stdout.split()
+
+
+def cold_start(runs: int = 3) -> tuple[list[float], list[float], list[float]]:
+    """Fresh processes: seconds of ``import psom``, of ``import numpy, scipy.linalg``, and of
+    the first compiled completion of a process (after building the model)."""
+    psom_s = [float(_fresh(_IMPORT.format("psom"))[0]) for _ in range(runs)]
+    base_s = [float(_fresh(_IMPORT.format("numpy, scipy.linalg"))[0]) for _ in range(runs)]
+    first_s = [float(_fresh(_FIRST_CALL)[0]) for _ in range(runs)]
+    return psom_s, base_s, first_s
 
 
 def accuracy(problem, result, X) -> str:
@@ -162,12 +169,7 @@ def main() -> None:
     inputs = np.flatnonzero(P[0] > 0)
     V = np.ascontiguousarray(X[:, inputs])
 
-    try:
-        import numba  # noqa: F401
-
-        engines = ["numpy", "compiled"]
-    except ImportError:
-        engines = ["numpy"]
+    engines = ["numpy", "compiled"]
     cores = worker_count(-1)
     runs = [(engine, workers) for engine in engines for workers in (1, -1)]
     times: dict = {run: [] for run in runs}
@@ -221,10 +223,11 @@ def main() -> None:
         ratio = min(times["numpy", 1]) / min(times["compiled", 1])
         print(f"compiled / numpy engine, workers=1: {ratio:.2f}x")
     if "compiled" in engines and not args.no_cold:
-        compile_s, first_s = cold_start()
-        print(f"cold start (fresh processes): first compiled completion with an empty numba "
-              f"cache {compile_s[0]:.2f} s (compilation); with the cache "
-              f"{', '.join(f'{t:.3f}' for t in first_s)} s")
+        psom_s, base_s, first_s = cold_start()
+        print(f"fresh processes: import psom {', '.join(f'{t:.3f}' for t in psom_s)} s, "
+              f"import numpy, scipy.linalg {', '.join(f'{t:.3f}' for t in base_s)} s "
+              f"(difference of the medians {np.median(psom_s) - np.median(base_s):+.3f} s); "
+              f"first completion {', '.join(f'{t * 1e3:.1f}' for t in first_s)} ms")
     if toolbox is None:
         print("roboticstoolbox not installed: no ik_LM comparison")
     else:

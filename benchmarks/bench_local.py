@@ -2,7 +2,7 @@
 
 The L-PSOM's search runs on a 3^3 sub-grid whatever n is; only the nearest-node
 look-up grows with the n^3 nodes. Prints microseconds per completion for the NumPy
-engine and (with numba) the compiled engine, measured side by side, their ratio, the
+engine and the compiled engine (psom's C++ core), measured side by side, their ratio, the
 ratio to n = 5 (target: flat within 1.5x), and the largest difference of the answers
 (the engines agree to rounding). Run: python benchmarks/bench_local.py
 """
@@ -35,12 +35,7 @@ def per_query_us(model, X: np.ndarray, engine: str):
 
 
 def main() -> None:
-    try:
-        import numba  # noqa: F401
-
-        engines = ["numpy", "compiled"]
-    except ImportError:
-        engines = ["numpy"]
+    engines = ["numpy", "compiled"]
     rng = np.random.default_rng(0)
     q = rng.uniform(-0.95, 0.95, (B, 3))
     X = np.c_[np.full((B, 3), np.nan), target(q)]

@@ -16,9 +16,7 @@ def smooth_map(q):
 
 @pytest.fixture(scope="module", params=["numpy", "compiled"])
 def engine(request):
-    """Both search engines; the compiled one needs the optional numba."""
-    if request.param == "compiled":
-        pytest.importorskip("numba")
+    """Both search engines (the compiled one is psom's C++ core)."""
     return request.param
 
 

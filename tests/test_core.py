@@ -118,3 +118,17 @@ def test_the_core_refuses_tables_of_the_wrong_shape():
     with pytest.raises(TypeError):  # an output array must be float64 as it is: no copy
         _core.evaluate(nodes, bary, diff, counts, np.ascontiguousarray(ev.packed_weights), 2,
                        np.zeros((1, 2)), w.astype(np.float32), Jt)
+
+
+def test_the_type_stub_names_everything_the_module_binds():
+    """src/psom/_core.pyi (for mypy; regenerate it with
+    ``python -m nanobind.stubgen -m psom._core -o src/psom/_core.pyi``) is complete."""
+    import ast
+    from pathlib import Path
+
+    stub = ast.parse((Path(psom.__file__).parent / "_core.pyi").read_text())
+    names = {node.name for node in stub.body if isinstance(node, (ast.FunctionDef, ast.ClassDef))}
+    names |= {target.id for node in stub.body if isinstance(node, (ast.Assign, ast.AnnAssign))
+              for target in (node.targets if isinstance(node, ast.Assign) else [node.target])
+              if isinstance(target, ast.Name)}
+    assert {n for n in dir(_core) if not n.startswith("_")} <= names

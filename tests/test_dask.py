@@ -68,8 +68,6 @@ def test_per_query_weights_are_chunked_like_x(model, queries):
 def test_any_chunking_and_worker_count_equals_in_process(model, queries, engine, chunks,
                                                           workers):
     """Either engine to rounding (BLAS blocking, GEMMs over other rows), same decisions."""
-    if engine == "compiled":
-        pytest.importorskip("numba")
     X = queries[:120] if chunks == 1 else queries
     ref = model.complete(X, engine=engine)
     lazy = psom.dask.complete(model, da.from_array(X, chunks=(chunks, 4)), engine=engine)

@@ -34,7 +34,6 @@ def _same_search(a, b):
 @settings(max_examples=25, deadline=None)
 @given(exponent=st.floats(-200.0, 200.0))
 def test_rescaled_metric_changes_no_decision(engine, exponent):
-    pytest.importorskip("numba") if engine == "compiled" else None
     c = 10.0 ** exponent
     P = np.where(np.isnan(QUERIES), 0.0, MODEL.metric_weights)
     ref = MODEL.complete(QUERIES, P, engine=engine)
@@ -54,7 +53,6 @@ def test_rescaled_components_and_data_change_no_decision(engine, exponent):
     The range stops at 1e+-150: beyond it the default metric span^-2 (Eq. 8.3) is not a
     normal double.
     """
-    pytest.importorskip("numba") if engine == "compiled" else None
     c = 10.0 ** exponent
     model = PSOM(MODEL.weights * c, MODEL.nodes, domain=MODEL.domain)
     ref = MODEL.complete(QUERIES, engine=engine)
@@ -66,7 +64,6 @@ def test_rescaled_components_and_data_change_no_decision(engine, exponent):
 @pytest.mark.parametrize("engine", ENGINES)
 def test_tiny_metric_still_searches(engine):
     """Issue 11: an absolute cost floor stopped this search at its start (x2 = 2.25)."""
-    pytest.importorskip("numba") if engine == "compiled" else None
     m = PSOM.from_function(lambda q: q ** 2, [(0, 2)], [5])
     r = m.complete([1.3, np.nan], [1e-300, 0], engine=engine)
     assert r.iterations > 0 and r.status == Status.MATCHED
@@ -75,7 +72,6 @@ def test_tiny_metric_still_searches(engine):
 
 @pytest.mark.parametrize("engine", ENGINES)
 def test_overflowing_target_is_not_converged_at_its_start_in_both_engines(engine):
-    pytest.importorskip("numba") if engine == "compiled" else None
     m = PSOM.from_function(lambda q: q ** 2, [(0, 2)], [5])
     r = m.complete([[np.nan, 1e160], [np.nan, 1.69]], engine=engine)
     assert list(r.status) == [Status.NOT_CONVERGED, Status.MATCHED]
@@ -87,7 +83,6 @@ def test_overflowing_target_is_not_converged_at_its_start_in_both_engines(engine
 @pytest.mark.parametrize("engine", ENGINES)
 def test_far_target_unbounded_matches_its_parameter(engine):
     """Issue 11: s = 330033 with x[0] = 2.0 before (the basis cancelled far outside)."""
-    pytest.importorskip("numba") if engine == "compiled" else None
     m = PSOM.from_function(lambda q: q ** 2, [(0, 2)], [5])
     r = m.complete([np.nan, 1e6], margin=None, engine=engine)
     assert r.status == Status.EXTRAPOLATED

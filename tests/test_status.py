@@ -15,8 +15,6 @@ ENGINES = ["numpy", "compiled"]
 
 @pytest.fixture(params=ENGINES)
 def engine(request):
-    if request.param == "compiled":
-        pytest.importorskip("numba")
     return request.param
 
 

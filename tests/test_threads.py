@@ -11,8 +11,6 @@ from psom import PSOM
 
 @pytest.fixture(params=["numpy", "compiled"])
 def engine(request):
-    if request.param == "compiled":
-        pytest.importorskip("numba")
     return request.param
 
 

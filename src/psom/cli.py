@@ -28,7 +28,7 @@ __all__ = ["main"]
 
 # Optional extras an experiment may import, and what to install for them.
 _EXTRAS = {"matplotlib": "plots", "sklearn": "sklearn", "dask": "dask", "distributed": "dask",
-           "roboticstoolbox": "robotics", "numba": "numba"}
+           "roboticstoolbox": "robotics"}
 
 
 def _err(message: str) -> None:

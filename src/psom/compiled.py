@@ -140,7 +140,6 @@ class PreparedCompletion:
         same = bool(np.array_equal(output.columns[evaluated], search.columns))
         output_weights = np.empty((0, 0)) if same else np.ascontiguousarray(
             output.packed_weights.reshape(N2, self.d, N1)[:, evaluated].reshape(N2, -1))
-        self._args = (search, output, node_weights, spans, box, domain, options, reference)
         #: the C++ psom::PreparedCompletion (psom._core.PreparedCompletion)
         self.core: Any = _core.PreparedCompletion(
             nodes, bary, diff, counts, _c(search.packed_weights), self.k, output_weights, same,
@@ -149,20 +148,6 @@ class PreparedCompletion:
             np.empty(0) if reference is None else _c(reference), int(options.max_iter),
             float(options.xtol), float(options.ftol), float(options.lambda0),
             float(options.residual_tol), bool(options.border_shift))
-        self._buffers: tuple[np.ndarray, np.ndarray] | None = None
-
-    @property
-    def buffers(self) -> tuple[np.ndarray, np.ndarray]:
-        """(floats, ints) of the previous numba engine (`psom._numba_engine`) for callers
-        that have not moved to `core` yet (psom._robotics_compiled); built when first read."""
-        if self._buffers is None:
-            from . import _numba_engine
-
-            search, output, node_weights, spans, box, domain, options, reference = self._args
-            self._buffers = _numba_engine.PreparedCompletion(
-                search, output, node_weights, spans, box, domain, options, False,
-                reference).buffers
-        return self._buffers
 
     @property
     def width(self) -> int:
@@ -335,12 +320,3 @@ def _basis_tables(evaluator: ManifoldEvaluator
     counts = np.array([b.n for b in bases], dtype=np.int64)
     return nodes, bary, diff, counts
 
-
-def __getattr__(name: str) -> Any:
-    # complete_rows and pivoted_solve: the numba kernels that psom._robotics_compiled still
-    # calls, imported (with numba) only when asked for
-    if name in ("complete_rows", "pivoted_solve"):
-        from . import _numba_engine
-
-        return getattr(_numba_engine, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -20,7 +20,6 @@ from typing import Any, ClassVar, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.spatial import cKDTree
 
 from . import _summary
 from . import _validation as check
@@ -470,6 +469,8 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
     if compiled is not None:
         return compiled.ranked_nodes(node_weights, x, p, count)
     if x.shape[0] * N > 50_000 and np.all(p == p[:1]):
+        from scipy.spatial import cKDTree  # here: scipy.spatial costs import psom 0.2 s
+
         root = np.sqrt(p[0])
         tree = cKDTree(node_weights * root)
         dist, index = tree.query(x * root, k=count)

@@ -97,6 +97,45 @@ inline void group_stack(const LagrangeAxis* const* axes, index_t first, index_t 
     }
 }
 
+// R (rows x cols) = U (rows x n) W (n x cols), all row-major and contiguous. Each entry
+// sums over a = 0 .. n - 1 in order (the same bits as the plain triple loop); blocks of up
+// to 4 rows x 8 columns are accumulated in registers, so W streams from cache once per 4
+// rows instead of once per row.
+template <int Rows>
+inline void gemm_rows(const double* U, index_t n, const double* W, index_t cols, double* R) {
+    index_t j = 0;
+    for (; j + 8 <= cols; j += 8) {
+        double acc[Rows][8] = {};
+        for (index_t a = 0; a < n; ++a) {
+            const double* Wa = W + a * cols + j;
+            for (int r = 0; r < Rows; ++r) {
+                const double u = U[r * n + a];
+                for (int c = 0; c < 8; ++c) acc[r][c] += u * Wa[c];
+            }
+        }
+        for (int r = 0; r < Rows; ++r)
+            for (int c = 0; c < 8; ++c) R[r * cols + j + c] = acc[r][c];
+    }
+    for (; j < cols; ++j) {
+        double acc[Rows] = {};
+        for (index_t a = 0; a < n; ++a)
+            for (int r = 0; r < Rows; ++r) acc[r] += U[r * n + a] * W[a * cols + j];
+        for (int r = 0; r < Rows; ++r) R[r * cols + j] = acc[r];
+    }
+}
+
+inline void small_gemm(const double* U, index_t rows, index_t n, const double* W, index_t cols,
+                       double* R) {
+    index_t r = 0;
+    for (; r + 4 <= rows; r += 4) gemm_rows<4>(U + r * n, n, W, cols, R + r * cols);
+    switch (rows - r) {
+        case 3: gemm_rows<3>(U + r * n, n, W, cols, R + r * cols); break;
+        case 2: gemm_rows<2>(U + r * n, n, W, cols, R + r * cols); break;
+        case 1: gemm_rows<1>(U + r * n, n, W, cols, R + r * cols); break;
+        default: break;
+    }
+}
+
 }  // namespace detail
 
 /// w (k) at s and, unless Jt is null, Jt (m x k) of the tensor-product manifold with the
@@ -124,17 +163,9 @@ inline void tensor_evaluate(const LagrangeAxis* const* axes, const TensorShape& 
         axes[v]->evaluate(s[v], values + v * n_max, derivatives ? slopes + v * n_max : nullptr);
     detail::group_stack(axes, split, m - split, n_max, values, slopes, U2, N2, derivatives);
     detail::group_stack(axes, 0, split, n_max, values, slopes, U1, N1, derivatives);
-    // R[:C2] = U2[:C2] W, the inner loop over W's contiguous rows
+    // R[:C2] = U2[:C2] W
     const index_t cols = k * N1;
-    for (index_t c = 0; c < C2; ++c) {
-        double* Rc = R + c * cols;
-        for (index_t j = 0; j < cols; ++j) Rc[j] = 0.0;
-        for (index_t a = 0; a < N2; ++a) {
-            const double u = U2[c * N2 + a];
-            const double* Wa = W + a * cols;
-            for (index_t j = 0; j < cols; ++j) Rc[j] += u * Wa[j];
-        }
-    }
+    detail::small_gemm(U2, C2, N2, W, cols, R);
     for (index_t kk = 0; kk < k; ++kk) {
         const double* R0 = R + kk * N1;
         w[kk] = dot(R0, U1, N1);

@@ -1,0 +1,120 @@
+"""
+psom's compiled core: evaluation, Levenberg-Marquardt completion, robot chains
+"""
+
+from typing import Annotated
+
+import numpy
+from numpy.typing import NDArray
+
+
+abi: int = 1
+
+rules: dict = ...
+
+class PreparedCompletion:
+    def __init__(self, arg0: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], arg1: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], arg2: Annotated[NDArray[numpy.float64], dict(shape=(None, None, None), order='C', device='cpu', writable=False)], arg3: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], arg4: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], arg5: int, arg6: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], arg7: bool, arg8: int, arg9: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], arg10: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], arg11: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], arg12: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], arg13: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], arg14: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], arg15: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], arg16: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], arg17: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], arg18: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], arg19: int, arg20: float, arg21: float, arg22: float, arg23: float, arg24: bool, /) -> None: ...
+
+    @property
+    def width(self) -> int: ...
+
+    @property
+    def m(self) -> int: ...
+
+    @property
+    def k(self) -> int: ...
+
+    @property
+    def d(self) -> int: ...
+
+    def run(self, x: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], p: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], workers: int = 1) -> None:
+        """
+        Complete the queries x (B, k) with metric p (B, k) or (1, k) into out (B, width), over `workers` threads with the GIL released.
+        """
+
+def ranked_nodes(WT: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], x: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], p: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], index: Annotated[NDArray[numpy.int64], dict(shape=(None, None), order='C', device='cpu')], dist: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')]) -> None:
+    """
+    The count nodes nearest to each query (distances summed directly, ties to the lower index), nearest first.
+    """
+
+def damped_step(A: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], g: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], lam: float, delta: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu')]) -> None:
+    """
+    The search's damped Levenberg-Marquardt step (psom::damped_step) into delta.
+    """
+
+def evaluate(nodes: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], bary: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], diff: Annotated[NDArray[numpy.float64], dict(shape=(None, None, None), order='C', device='cpu', writable=False)], counts: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], packed: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], k: int, s: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], w: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], Jt: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')]) -> None:
+    """
+    w(s) (B, k) and the transposed Jacobian (B, m k) of the tensor-product manifold (psom::TensorEvaluator), for tests.
+    """
+
+class LocalWindows:
+    def __init__(self, arg0: Annotated[NDArray[numpy.float64], dict(shape=(None, None, None), order='C', device='cpu', writable=False)], arg1: Annotated[NDArray[numpy.float64], dict(shape=(None, None, None), order='C', device='cpu', writable=False)], arg2: Annotated[NDArray[numpy.float64], dict(shape=(None, None, None, None), order='C', device='cpu', writable=False)], arg3: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], arg4: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], arg5: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], /) -> None: ...
+
+def local_search(windows: LocalWindows, strides: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], offsets2: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], rule: int, rounds: int, flat: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], flat_out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], x: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], p: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], reference: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], s: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], window_starts: Annotated[NDArray[numpy.int64], dict(shape=(None, None), order='C', device='cpu')], spans: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], lower: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], upper: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], max_iter: int, xtol: float, ftol: float, lambda0: float, cost: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu')], iterations: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu')], converged: Annotated[NDArray[numpy.bool_], dict(shape=(None,), order='C', device='cpu')], w: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')]) -> None:
+    """
+    The Local-PSOM search of every query (psom.compiled.local_search), in place.
+    """
+
+class RobotChain:
+    """
+    A serial revolute chain T(q) = C_0 R_0(s_0 q_0) C_1 ... C_n (psom/robotics.hpp).
+    """
+
+    def __init__(self, consts: Annotated[NDArray[numpy.float64], dict(shape=(None, 4, 4), order='C', device='cpu', writable=False)], axes: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], signs: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)]) -> None: ...
+
+    @property
+    def n(self) -> int: ...
+
+    @staticmethod
+    def standard_dh(a: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], d: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], alpha: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], offset: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], base: Annotated[NDArray[numpy.float64], dict(shape=(4, 4), order='C', device='cpu', writable=False)], tool: Annotated[NDArray[numpy.float64], dict(shape=(4, 4), order='C', device='cpu', writable=False)]) -> RobotChain:
+        """The chain of standard DH links Rz(q + offset) Tz(d) Tx(a) Rx(alpha)."""
+
+    @staticmethod
+    def modified_dh(a: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], d: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], alpha: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], offset: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], base: Annotated[NDArray[numpy.float64], dict(shape=(4, 4), order='C', device='cpu', writable=False)], tool: Annotated[NDArray[numpy.float64], dict(shape=(4, 4), order='C', device='cpu', writable=False)]) -> RobotChain:
+        """The chain of modified DH links Rx(alpha) Tx(a) Rz(q + offset) Tz(d)."""
+
+    def forward(self, q: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)]) -> tuple:
+        """The tool frame (4, 4) at q and the base-frame Jacobian (6, n)."""
+
+    def frame_errors(self, goals: Annotated[NDArray[numpy.float64], dict(shape=(None, 4, 4), order='C', device='cpu', writable=False)], q: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], position: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu')], angle: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu')]) -> None:
+        """
+        Position distance and rotation angle between the frames at q (B, n) and goals.
+        """
+
+class RobotArm:
+    """
+    A chain with limits, error weights, damping and its place in the whole robot's configuration (psom/robotics.hpp).
+    """
+
+    def __init__(self, chain: RobotChain, lower: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], upper: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], weights: Annotated[NDArray[numpy.float64], dict(shape=(6), order='C', device='cpu', writable=False)], proportional: bool, damping: float, configuration: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], columns: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)]) -> None: ...
+
+    @property
+    def n(self) -> int: ...
+
+    @property
+    def robot_joints(self) -> int: ...
+
+    def solve(self, goals: Annotated[NDArray[numpy.float64], dict(shape=(None, 4, 4), order='C', device='cpu', writable=False)], start: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], residual_tol: float, max_iter: int, tol: float, q: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], success: Annotated[NDArray[numpy.bool_], dict(shape=(None,), order='C', device='cpu')], evaluations: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu')], position: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu')], angle: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu')], workers: int = 1) -> None:
+        """
+        The exact refinement of starts (B, n) towards goals (B, 4, 4) into the outputs.
+        """
+
+class RobotIK:
+    """
+    PSOM completion of goal frames, then the exact refinement (psom::robotics::InverseKinematics).
+    """
+
+    def __init__(self, completion: PreparedCompletion, metric: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], arm: RobotArm, slots: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], joints: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)]) -> None: ...
+
+    @property
+    def width(self) -> int: ...
+
+    @property
+    def row_width(self) -> int: ...
+
+    def run(self, goals: Annotated[NDArray[numpy.float64], dict(shape=(None, 4, 4), order='C', device='cpu', writable=False)], rigid_tol: float, residual_tol: float, max_iter: int, tol: float, out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], workers: int = 1) -> int: ...
+
+def robotics_first_non_rigid(frames: Annotated[NDArray[numpy.float64], dict(shape=(None, 4, 4), order='C', device='cpu', writable=False)], tol: float) -> int:
+    """
+    Index of the first transform (B, 4, 4) that is not rigid to tol, or -1.
+    """
