@@ -696,3 +696,26 @@ def test_cpp_reads_strict_json_only(probe, blob, tmp_path):
     got = cpp_load(probe, paths)
     assert "not valid JSON (unexpected character" in got[0]["message"]
     assert 'duplicate key "m"' in got[1]["message"]
+
+
+def test_big_header_and_directory_cost_no_quadratic_time(probe, model, blob, tmp_path):
+    """A header of 40k state keys (Python ignores them: the model loads) and a directory of
+    15k members (refused): both answered in well under a second of C++ time each."""
+    import time
+
+    text = json.dumps(header_of(blob))
+    extra = ", ".join(f'"k{i}": {i}' for i in range(40_000))
+    parts = members(blob)
+    parts["header.npy"] = npy(np.frombuffer(
+        text.replace('"state": {', '"state": {' + extra + ", ", 1).encode(), np.uint8))
+    (tmp_path / "keys.npz").write_bytes(archive(parts))
+    parts = members(blob)
+    parts.update({f"x{i}.npy": b"" for i in range(15_000)})
+    (tmp_path / "members.npz").write_bytes(archive(parts))
+    start = time.perf_counter()
+    keys, many = cpp_load(probe, [tmp_path / "keys.npz", tmp_path / "members.npz"])
+    assert time.perf_counter() - start < 5.0  # a quadratic scan would take minutes
+    assert_same(keys, psom.load(tmp_path / "keys.npz"))
+    assert many["type"] == "ModelFileError" and "do not match the header" in many["message"]
+    with pytest.raises(ModelFileError, match="do not match the header"):
+        psom.load(tmp_path / "members.npz")

@@ -28,7 +28,9 @@
 #include <cstdint>
 #include <cstring>
 #include <limits>
+#include <map>
 #include <optional>
+#include <set>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -167,49 +169,39 @@ public:
 
     Model load() {
         ZipArchive archive(file_);
-        const ZipMember* header_member = nullptr;
-        std::vector<const ZipMember*> members;
+        // members by stem (name without ".npy"): lookups stay O(log n) however many
+        // members a hostile directory lists (up to ~20k fit its 1 MiB)
+        std::map<std::string, const ZipMember*> members;
         for (const ZipMember& m : archive.members()) {
             if (m.name.size() < 4 || m.name.compare(m.name.size() - 4, 4, ".npy") != 0)
                 throw ModelFileError(where_ + ": unexpected archive member '" + m.name + "'");
             if (m.method != 0 || m.size > file_.size() || m.compressed != m.size)
                 throw ModelFileError(where_ + ": member '" + m.name + "' is compressed or larger "
                                      "than the file; psom writes stored members only");
-            for (const ZipMember* seen : members)
-                if (seen->name == m.name)
-                    throw ModelFileError(where_ + ": archive member '" + m.name +
-                                         "' appears twice");
-            members.push_back(&m);
-            if (m.name == "header.npy") header_member = &m;
+            if (!members.emplace(m.name.substr(0, m.name.size() - 4), &m).second)
+                throw ModelFileError(where_ + ": archive member '" + m.name + "' appears twice");
         }
-        if (!header_member)
+        const auto header_member = members.find("header");
+        if (header_member == members.end())
             throw ModelFileError(where_ + " is not a psom model file (no header member)");
-        header_source_ = read_header_member(*header_member);
+        header_source_ = read_header_member(*header_member->second);
         const Json header = JsonParser::parse(header_source_, where_ + ": the header");
         std::vector<ArraySpec> table = check_header(header);
 
         std::vector<std::string> missing, extra;
+        std::set<std::string> listed;
         for (const ArraySpec& spec : table) {
-            bool found = false;
-            for (const ZipMember* m : members) found = found || m->name == spec.name + ".npy";
-            if (!found) missing.push_back(spec.name);
+            listed.insert(spec.name);
+            if (members.count(spec.name) == 0) missing.push_back(spec.name);
         }
-        for (const ZipMember* m : members) {
-            const std::string stem = m->name.substr(0, m->name.size() - 4);
-            if (stem == "header") continue;
-            bool listed = false;
-            for (const ArraySpec& spec : table) listed = listed || spec.name == stem;
-            if (!listed) extra.push_back(stem);
-        }
+        for (const auto& entry : members)
+            if (entry.first != "header" && listed.count(entry.first) == 0)
+                extra.push_back(entry.first);
         if (!missing.empty() || !extra.empty())
             throw ModelFileError(where_ + ": archive members do not match the header (missing " +
                                  list(missing) + ", unexpected " + list(extra) + ")");
-        for (const ArraySpec& spec : table) {
-            const ZipMember* member = nullptr;
-            for (const ZipMember* m : members)
-                if (m->name == spec.name + ".npy") member = m;
-            arrays_.emplace_back(spec.name, read_array(*member, spec));
-        }
+        for (const ArraySpec& spec : table)
+            arrays_.emplace(spec.name, read_array(*members.at(spec.name), spec));
         return build(header);
     }
 
@@ -419,13 +411,12 @@ private:
     }
 
     // ------------------------------------------------------------ the class's checks
-    const LoadedArray* array(const std::string& name) const {
-        for (const auto& [n, a] : arrays_)
-            if (n == name) return &a;
-        return nullptr;
+    LoadedArray* array(const std::string& name) {
+        const auto found = arrays_.find(name);
+        return found == arrays_.end() ? nullptr : &found->second;
     }
-    const LoadedArray& need(const std::string& name) const {
-        const LoadedArray* a = array(name);
+    LoadedArray& need(const std::string& name) {
+        LoadedArray* a = array(name);
         if (!a) inconsistent("KeyError: '" + name + "'");
         return *a;
     }
@@ -464,7 +455,7 @@ private:
         }
         const std::size_t m = non_negative(state_item(state, "m"), "m");
         const std::size_t d = non_negative(state_item(state, "d"), "d");
-        const LoadedArray& W = need("weights");
+        LoadedArray& W = need("weights");
         if (W.shape.size() != m + 1 || W.shape.back() != d)
             throw ModelFileError(where_ + ": weights of shape " + show_shape(W.shape) +
                                  " do not match m = " + std::to_string(m) +
@@ -554,7 +545,7 @@ private:
         model.m = m;
         model.d = d;
         for (std::size_t v = 0; v < m; ++v) model.shape.push_back(W.shape[v]);
-        model.weights = W.values;
+        model.weights = std::move(W.values);  // not a second copy of the largest array
         for (const LoadedArray* a : axes) model.nodes.push_back(a->values);
         model.domain = *domain;
         for (const Json& n : names.array) model.names.push_back(n.string);
@@ -629,7 +620,7 @@ private:
     std::string header_source_;
     std::string class_name_;
     int version_ = 0;
-    std::vector<std::pair<std::string, LoadedArray>> arrays_;
+    std::map<std::string, LoadedArray> arrays_;
 };
 
 }  // namespace detail

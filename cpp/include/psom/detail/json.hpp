@@ -10,6 +10,7 @@
 #include <charconv>
 #include <cstddef>
 #include <cstdint>
+#include <set>
 #include <string>
 #include <string_view>
 #include <system_error>
@@ -133,6 +134,7 @@ private:
         const char c = s_[pos_];
         if (c == '{') {
             v.type = Json::Type::Object;
+            std::set<std::string> keys;  // repeated keys: O(log n) each, however many
             ++pos_;
             skip_ws();
             if (pos_ < s_.size() && s_[pos_] == '}') {
@@ -142,8 +144,7 @@ private:
                     skip_ws();
                     if (pos_ >= s_.size() || s_[pos_] != '"') fail("expected a string key");
                     std::string key = string();
-                    for (const auto& kv : v.object)
-                        if (kv.first == key) fail("duplicate key \"" + key + "\"");
+                    if (!keys.insert(key).second) fail("duplicate key \"" + key + "\"");
                     skip_ws();
                     if (pos_ >= s_.size() || s_[pos_] != ':') fail("expected ':'");
                     ++pos_;
