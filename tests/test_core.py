@@ -132,3 +132,19 @@ def test_the_type_stub_names_everything_the_module_binds():
               for target in (node.targets if isinstance(node, ast.Assign) else [node.target])
               if isinstance(target, ast.Name)}
     assert {n for n in dir(_core) if not n.startswith("_")} <= names
+
+
+@pytest.mark.parametrize("border_shift", [True, False])
+def test_the_start_table_changes_no_bit(border_shift):
+    """The tabulated first evaluation of the default starts is the evaluation itself."""
+    model = random_model((4, 3, 5), 5, seed=6)
+    rng = np.random.default_rng(7)
+    S = np.stack([rng.uniform(a[0], a[-1], 200) for a in model.nodes], axis=1)
+    S[:20] = [[a[i % a.size] for a in model.nodes] for i in range(20)]  # node hits: exact
+    X = np.ascontiguousarray(model(S)[:, 2:])
+    opts = model.search_options(border_shift=border_shift)
+    plain = model.compiled_completion([2, 3, 4], opts, batch=1)
+    tabled = model.compiled_completion([2, 3, 4], opts, batch=np.inf)
+    assert not plain.start_table and tabled.start_table
+    metric = np.ascontiguousarray(model.metric_weights[[2, 3, 4]][None, :])
+    np.testing.assert_array_equal(tabled.run(X, metric), plain.run(X, metric))

@@ -113,8 +113,9 @@ class PreparedCompletion:
     domain : ndarray, shape (m, 2)
     options : SearchOptions
     start_table : bool
-        Accepted for compatibility; the C++ engine evaluates every start itself (the
-        results are the same either way).
+        Tabulate w and the Jacobian at every node's default start point (Eq. 5.2 shift
+        included): the first evaluation of most searches is then a look-up (a one-off cost
+        of one evaluation per node; results are identical either way).
     reference : ndarray, shape (k,), or None
         The model's default metric of the searched components (Eq. 8.3): each query's
         metric is divided by the power of two `psom.rules.metric_scale` for the
@@ -131,7 +132,6 @@ class PreparedCompletion:
         position = np.array([where[int(c)] for c in search.columns], dtype=np.int64)
         self.m, self.k, self.d = counts.size, search.k, output.k
         self.columns = search.columns
-        self.start_table = False
         parameter = _parameter_axes(output, nodes, counts)
         evaluated = np.flatnonzero(parameter < 0).astype(np.int64)
         N1, N2 = search.g1.size, search.g2.size
@@ -148,6 +148,9 @@ class PreparedCompletion:
             np.empty(0) if reference is None else _c(reference), int(options.max_iter),
             float(options.xtol), float(options.ftol), float(options.lambda0),
             float(options.residual_tol), bool(options.border_shift))
+        if start_table:
+            self.core.tabulate_starts()
+        self.start_table = bool(self.core.has_start_table)
 
     @property
     def width(self) -> int:

@@ -139,6 +139,8 @@ inline std::size_t search_scratch(index_t m, index_t k) {
 /// One query's Levenberg-Marquardt search from s (m, inside the box [lower, upper]) on
 /// E(s) = 1/2 sum_k p_k (x_k - w_k(s))^2, with the rules above; s becomes s*.
 ///
+/// ``start_w`` / ``start_Jt`` (optional): w and Jt at the start s, when the caller has them
+/// (a table of the default starts); the first evaluation is then skipped, with the same result.
 /// ``check(trial, cost_out)`` values a lightly damped step below the tolerance (values
 /// only) in whatever the caller evaluates last (the output components); it returns the
 /// cost there, and the step is taken if that does not raise the cost (then ``ready``: the
@@ -149,7 +151,9 @@ template <class Check>
 SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, const double* p,
                                   double* s, const double* lower, const double* upper,
                                   const double* spans, const CompletionOptions& o,
-                                  double* scratch, double* work, Check&& check) {
+                                  double* scratch, double* work, Check&& check,
+                                  const double* start_w = nullptr,
+                                  const double* start_Jt = nullptr) {
     const index_t m = search.dims(), k = search.components();
     double* trial = scratch;
     double* w = trial + m;
@@ -187,7 +191,12 @@ SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, cons
     double lam = o.lambda0;
     SearchOutcome out{0.0, 0, false, false};
 
-    search.evaluate(s, w, Jt, work);
+    if (start_w != nullptr) {  // the first evaluation looked up (w and Jt at s, tabulated)
+        copy_vector(start_w, w, k);
+        copy_vector(start_Jt, Jt, m * k);
+    } else {
+        search.evaluate(s, w, Jt, work);
+    }
     double cost = cost_of();
     normal_equations();
     out.converged = std::isfinite(cost) && cost <= exact;
@@ -303,6 +312,13 @@ class PreparedCompletion {
     /// spec the start point is read from the row's s slot. Allocation-free.
     void complete(const double* x, const double* p, double* row, Workspace& ws) const;
 
+    /// Tabulate w and the Jacobian at every node's default start point (Eq. 5.2 shift
+    /// included): most searches start there, and their first evaluation becomes a look-up
+    /// (the same numbers). One evaluation per node, N (k + m k) doubles; call it before the
+    /// completion is shared between threads. Without node weights it does nothing.
+    void tabulate_starts();
+    bool has_start_table() const { return !table_w_.empty(); }
+
     /// Complete B queries X (B x k) with metrics P (B x k, or 1 x k shared by all when
     /// ``shared_metric``) into rows R (B x width()), over ``workers`` threads (contiguous
     /// equal slices; each query's answer does not depend on the partition).
@@ -310,8 +326,9 @@ class PreparedCompletion {
                         double* R, int workers = 1) const;
 
  private:
-    double start_point(const double* x, const double* p, double* s, double* dist,
-                       double* pf) const;
+    index_t start_point(const double* x, const double* p, double* s, double* dist,
+                        double* pf) const;
+    void node_start(index_t node, bool shift, double* s) const;
     void outputs(const double* s, double* w_full, double* work) const;
     bool pinned(const double* x, const double* p, const double* s, const double* w_full,
                 const double* Jt) const;
@@ -320,6 +337,7 @@ class PreparedCompletion {
     index_t m_ = 0, k_ = 0, d_out_ = 0, N_ = 0;
     std::vector<double> low_, high_;  // Eq. 5.2 shifts per axis
     std::vector<double> WT_;          // node weights, component-major (k x N)
+    std::vector<double> table_w_, table_Jt_;  // tabulate_starts(): N x k, N x m x k
     std::size_t work_size_ = 0;
 };
 
@@ -402,7 +420,7 @@ inline PreparedCompletion::PreparedCompletion(CompletionSpec spec) : spec_(std::
                  search_scratch(m_, k_) + eval;
 }
 
-inline double PreparedCompletion::start_point(const double* x, const double* p, double* s,
+inline index_t PreparedCompletion::start_point(const double* x, const double* p, double* s,
                                               double* dist, double* pf) const {
     // The nearest node (ties to the lower index), shifted off the border unless the query
     // matches it, in the search box (psom.search.start_points). A target whose squared
@@ -424,8 +442,24 @@ inline double PreparedCompletion::start_point(const double* x, const double* p, 
     double total = 0.0;
     for (index_t kk = 0; kk < k_; ++kk) total += pf[kk] * x[kk] * x[kk];
     const bool exact = dist[best] * f * f / f / f <= rules::EXACT_START * total;
-    index_t rest = best;
     const bool shift = spec_.options.border_shift && !exact;
+    node_start(best, shift, s);
+    if (table_w_.empty()) return -1;
+    if (shift == spec_.options.border_shift) return best;  // the tabulated start
+    // an exact match starts on its node unshifted: tabulated only if no digit is a border
+    index_t rest = best;
+    for (index_t v = m_ - 1; v >= 0; --v) {
+        const index_t n = static_cast<index_t>(spec_.axes[v].size());
+        const index_t digit = rest % n;
+        rest /= n;
+        if (n > 1 && (digit == 0 || digit == n - 1)) return -1;
+    }
+    return best;
+}
+
+inline void PreparedCompletion::node_start(index_t node, bool shift, double* s) const {
+    // node (C order) -> its coordinates, moved inward by Eq. 5.2 on a border, in the box
+    index_t rest = node;
     for (index_t v = m_ - 1; v >= 0; --v) {
         const index_t n = static_cast<index_t>(spec_.axes[v].size());
         const index_t digit = rest % n;
@@ -437,7 +471,17 @@ inline double PreparedCompletion::start_point(const double* x, const double* p, 
         }
         s[v] = std::min(std::max(t, spec_.lower[v]), spec_.upper[v]);
     }
-    return dist[best];
+}
+
+inline void PreparedCompletion::tabulate_starts() {
+    if (N_ == 0 || !table_w_.empty()) return;
+    std::vector<double> w(N_ * k_), Jt(N_ * m_ * k_), s(m_), work(spec_.search->work_size());
+    for (index_t a = 0; a < N_; ++a) {
+        node_start(a, spec_.options.border_shift, s.data());
+        spec_.search->evaluate(s.data(), w.data() + a * k_, Jt.data() + a * m_ * k_, work.data());
+    }
+    table_w_ = std::move(w);
+    table_Jt_ = std::move(Jt);
 }
 
 inline void PreparedCompletion::outputs(const double* s, double* w_full, double* work) const {
@@ -498,11 +542,12 @@ inline void PreparedCompletion::complete(const double* x, const double* p, doubl
     const bool scale_metric = !spec_.reference.empty();
     const double scale = scale_metric ? rules::metric_scale(p, spec_.reference.data(), k) : 1.0;
     for (index_t kk = 0; kk < k; ++kk) ps[kk] = p[kk] / scale;
+    index_t table_row = -1;
     if (N_ == 0) {  // no node weights: the start point is given in the row
         for (index_t v = 0; v < m; ++v)
             s[v] = std::min(std::max(row[L.s() + v], spec_.lower[v]), spec_.upper[v]);
     } else {
-        start_point(x, p, s, dist, pf);
+        table_row = start_point(x, p, s, dist, pf);
     }
     const SearchOutcome found = levenberg_marquardt(
         *spec_.search, x, ps, s, spec_.lower.data(), spec_.upper.data(), spec_.spans.data(), o,
@@ -514,7 +559,9 @@ inline void PreparedCompletion::complete(const double* x, const double* p, doubl
                 total += ps[kk] * r * r;
             }
             return 0.5 * total;
-        });
+        },
+        table_row >= 0 ? table_w_.data() + table_row * k : nullptr,
+        table_row >= 0 ? table_Jt_.data() + table_row * m * k : nullptr);
     const double cost = found.cost;
     const bool converged = found.converged;
     if (!found.ready) outputs(s, w_full, w_out);

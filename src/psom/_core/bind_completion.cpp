@@ -274,6 +274,10 @@ void bind_completion(nb::module_& m) {
                      dom_hi, reference, max_iter, xtol, ftol, lambda0, residual_tol,
                      border_shift));
              })
+        .def("tabulate_starts", &psom::PreparedCompletion::tabulate_starts,
+             nb::call_guard<nb::gil_scoped_release>(),
+             "Tabulate w and the Jacobian at every default start (psom::PreparedCompletion).")
+        .def_prop_ro("has_start_table", &psom::PreparedCompletion::has_start_table)
         .def_prop_ro("width", &psom::PreparedCompletion::width)
         .def_prop_ro("m", &psom::PreparedCompletion::dims)
         .def_prop_ro("k", &psom::PreparedCompletion::searched)
