@@ -18,6 +18,8 @@
 // coordinate, e.g. the 9 pose components of the Puma pose model. --answers writes
 // one line per cycle (%.17g): q drawn (m), target x (k), PSOM answer s* (m),
 // status, iterations [, refined q (n), success, position error, rotation error].
+// Exit status: 0 when at least 99 % of the targets were matched (and, with an arm,
+// solved), 3 otherwise, 1 for a model it cannot use, 2 for bad options.
 #include <psom/psom.hpp>
 
 #include <algorithm>
@@ -314,6 +316,18 @@ int main(int argc, char** argv) {
                     solved, cycles, worst_position, worst_angle);
     }
 
+    // the exit status says whether the loop did its job (CI runs this program): at least 99 %
+    // of the targets matched by the PSOM, and with an arm, solved by the refinement
+    const double matched_share = static_cast<double>(counts[0]) / static_cast<double>(cycles);
+    const double solved_share = static_cast<double>(solved) / static_cast<double>(cycles);
+    const bool ok = matched_share >= 0.99 && (!arm || solved_share >= 0.99);
+    if (!ok) {
+        char solved_text[64] = "";
+        if (arm) std::snprintf(solved_text, sizeof solved_text, ", %.1f %% solved", 100.0 * solved_share);
+        std::fprintf(stderr, "FAILED: %.1f %% matched%s (at least 99 %% expected)\n",
+                     100.0 * matched_share, solved_text);
+    }
+
     if (!answers_path.empty()) {
         std::FILE* out = std::fopen(answers_path.c_str(), "w");
         if (!out) {
@@ -340,5 +354,5 @@ int main(int argc, char** argv) {
         }
         std::fclose(out);
     }
-    return 0;
+    return ok ? 0 : 3;
 }
