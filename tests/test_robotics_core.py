@@ -274,7 +274,7 @@ def test_ik_is_the_same_bits_in_any_batch_and_with_threads():
     solver = robotics._plan(model, robot, None).solvers[True][1]
 
     def run(frames, workers):
-        out = np.empty((len(frames), solver.row_width))
+        out = np.empty((1 if frames.ndim == 2 else len(frames), solver.row_width))
         assert solver.run(frames, robotics.RIGID_TOL, RESIDUAL, 100, TOL, out, workers) == -1
         return out
 
@@ -283,6 +283,7 @@ def test_ik_is_the_same_bits_in_any_batch_and_with_threads():
     np.testing.assert_array_equal(run(goals, 3), one)
     for b in (0, 21, 39):
         np.testing.assert_array_equal(run(goals[b:b + 1], 1)[0], one[b])
+        np.testing.assert_array_equal(run(goals[b], 1)[0], one[b])      # one (4, 4) frame
     bad = goals.copy()
     bad[5, 0, 0] = 2.0
     out = np.zeros((len(bad), solver.row_width))

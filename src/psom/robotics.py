@@ -684,7 +684,8 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     (True, True)
     """
     plan = _plan(model, robot, bounds)
-    _check_solver_options(tol, max_iter)
+    if not (type(max_iter) is int and max_iter >= 1 and 0.0 < tol < math.inf):
+        _check_solver_options(tol, max_iter)  # the uncommon cases, checked in full
     steps = max_iter if refine else 0
     mapping = plan.seeding if refine else plan.mapping
     prepared, metric = mapping.prepared()
@@ -696,11 +697,12 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     if type(T) is np.ndarray and T.dtype is _FLOAT64 and T.shape[-2:] == (4, 4) \
             and T.ndim in (2, 3) and T.size:
         single = T.ndim == 2
-        goals = np.ascontiguousarray(T[None] if single else T)
+        goals = np.ascontiguousarray(T)   # (4, 4) or (N, 4, 4): the core takes either
     else:
         single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
         goals = _rigid(T, "T")
-    out = np.empty((goals.shape[0], prepared.width + plan.template.size + 4))
+    count = 1 if goals.ndim == 2 else goals.shape[0]
+    out = np.empty((count, prepared.width + plan.template.size + 4))
     if not _ik_compiled(kernels, plan, mapping, prepared, metric, goals, tol, steps, refine,
                         out):
         _rigid(T, "T")  # raises, naming the failing transform
@@ -755,16 +757,16 @@ def _completion_of(prepared: Any, out: np.ndarray, W: int, single: bool) -> Comp
 def _ik_compiled(kernels: ModuleType, plan: _Plan, mapping: Mapping, prepared: Any,
                  metric: np.ndarray, goals: np.ndarray, tol: float, steps: int, refine: bool,
                  out: np.ndarray) -> bool:
-    """The C++ core's completion and refinement of the goal frames into ``out``, its
-    threads sharing a large batch; False (nothing done) if a goal is not a rigid
-    transform."""
+    """The C++ core's completion and refinement of the goal frames (N, 4, 4), or of one
+    (4, 4), into ``out``, its threads sharing a large batch; False (nothing done) if a
+    goal is not a rigid transform."""
     cached = plan.solvers.get(refine)
     if cached is None or cached[0] is not prepared:
         cached = (prepared, kernels.inverse_kinematics(prepared, metric, plan.arm,
                                                        plan.features, plan.rows))
         plan.solvers[refine] = cached
     bad = cached[1].run(goals, RIGID_TOL, _residual_tol(tol), steps, tol, out,
-                        mapping.workers_for(goals.shape[0]))
+                        mapping.workers_for(out.shape[0]))
     return bool(bad < 0)
 
 

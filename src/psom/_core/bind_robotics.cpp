@@ -138,12 +138,17 @@ rb::InverseKinematics make_ik(const psom::PreparedCompletion& completion, In<dou
     }
 }
 
-/// RobotIK.run: complete and refine goals (B, 4, 4) into out (B, row_width); the index of
+/// RobotIK.run: complete and refine goals (B, 4, 4) or (4, 4) into out (B, row_width); the index of
 /// the first goal that is not rigid to rigid_tol (nothing done then), else -1.
-index_t ik_run(const rb::InverseKinematics& ik, Frames goals, double rigid_tol,
-               double residual_tol, int max_iter, double tol, Out<double, -1, -1> out,
-               int workers) {
-    const index_t B = static_cast<index_t>(goals.shape(0));
+index_t ik_run(const rb::InverseKinematics& ik,
+               nb::ndarray<const double, nb::numpy, nb::c_contig, nb::device::cpu> goals,
+               double rigid_tol, double residual_tol, int max_iter, double tol,
+               Out<double, -1, -1> out, int workers) {
+    // (B, 4, 4), or one (4, 4) frame: a control loop's goal goes in without a reshape
+    const bool one = goals.ndim() == 2 && goals.shape(0) == 4 && goals.shape(1) == 4;
+    require(one || (goals.ndim() == 3 && goals.shape(1) == 4 && goals.shape(2) == 4),
+            "RobotIK.run: goals must have shape (B, 4, 4) or (4, 4)");
+    const index_t B = one ? 1 : static_cast<index_t>(goals.shape(0));
     require(static_cast<index_t>(out.shape(0)) == B &&
                 static_cast<index_t>(out.shape(1)) == ik.row_width(),
             "RobotIK.run: out must have shape (B, row_width)");
