@@ -181,7 +181,8 @@ int main(int argc, char** argv) {
     }
     const std::size_t k = columns.size();
     const psom::Manifold manifold = model.manifold();
-    const psom::PreparedCompletion completion = manifold.prepare(columns);  // Python's defaults
+    psom::PreparedCompletion completion = manifold.prepare(columns);  // Python's defaults
+    completion.tabulate_starts();  // w and Jacobian at every start node: a first look-up
     std::vector<double> p(k);  // the default metric of the given components (Eq. 8.3)
     for (std::size_t kk = 0; kk < k; ++kk) p[kk] = manifold.metric_weights()[columns[kk]];
     const psom::RowLayout L = completion.layout();
@@ -217,7 +218,9 @@ int main(int argc, char** argv) {
         for (std::size_t j = 0; j < m; ++j) pose.joints.push_back(model.parameter_components[j]);
         psom::CompletionOptions seed_options;
         seed_options.xtol = 0.1;  // psom.robotics.SEED_XTOL: the refinement finishes the job
-        ik.emplace(manifold.prepare(columns, seed_options), p, *arm, pose);
+        psom::PreparedCompletion seeding = manifold.prepare(columns, seed_options);
+        seeding.tabulate_starts();
+        ik.emplace(std::move(seeding), p, *arm, pose);
         iws = ik->workspace();
     }
 
