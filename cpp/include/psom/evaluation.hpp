@@ -68,6 +68,10 @@ struct TensorShape {
 
 namespace detail {
 
+// the value and the m first derivatives are contracted together (tensor_evaluate): a
+// manifold has at most MAX_DOTS - 1 axes
+constexpr index_t MAX_DOTS = 33;
+
 // U[0, a] = H(a) over axes first .. first + count - 1 (C order), U[1 + u, a] = dH/ds_u;
 // grown axis by axis as an outer product in place (backwards: no unread entry is
 // overwritten). Row stride ld.
@@ -166,12 +170,24 @@ inline void tensor_evaluate(const LagrangeAxis* const* axes, const TensorShape& 
     // R[:C2] = U2[:C2] W
     const index_t cols = k * N1;
     detail::small_gemm(U2, C2, N2, W, cols, R);
+    if (!derivatives) {
+        for (index_t kk = 0; kk < k; ++kk) w[kk] = dot(R + kk * N1, U1, N1);
+        return;
+    }
+    // w_kk and its m derivatives: 1 + m dot products over a1, each summed in order (the
+    // bits of one dot at a time), side by side so that their additions overlap instead of
+    // waiting on one another
     for (index_t kk = 0; kk < k; ++kk) {
         const double* R0 = R + kk * N1;
-        w[kk] = dot(R0, U1, N1);
-        for (index_t c = 1; c < C1; ++c) Jt[(c - 1) * k + kk] = dot(R0, U1 + c * N1, N1);
-        for (index_t c2 = 1; c2 < C2; ++c2)
-            Jt[(split + c2 - 1) * k + kk] = dot(R + c2 * cols + kk * N1, U1, N1);
+        double acc[detail::MAX_DOTS] = {};
+        for (index_t a = 0; a < N1; ++a) {
+            const double r0 = R0[a], u0 = U1[a];
+            acc[0] += r0 * u0;
+            for (index_t c = 1; c < C1; ++c) acc[c] += r0 * U1[c * N1 + a];
+            for (index_t c2 = 1; c2 < C2; ++c2) acc[C1 + c2 - 1] += R[c2 * cols + kk * N1 + a] * u0;
+        }
+        w[kk] = acc[0];
+        for (index_t u = 0; u < m; ++u) Jt[u * k + kk] = acc[1 + u];
     }
 }
 
@@ -243,6 +259,8 @@ class TensorEvaluator final : public Evaluator {
  private:
     void init() {
         if (axes_.empty()) throw std::invalid_argument("a manifold needs at least one axis");
+        if (static_cast<index_t>(axes_.size()) >= detail::MAX_DOTS)
+            throw std::invalid_argument("a manifold has at most 32 axes");
         rebind();
     }
     void rebind() noexcept {
