@@ -40,7 +40,7 @@ from psom.robotics import SEED_XTOL, dh_robot, from_robot, ik, layout
 
 N_TARGETS = 1000
 SINGLE = 200
-REPEATS = 5
+REPEATS = 15  # best of: the shared machines here vary 2-3x in load within a second
 SHAPES = (3, 4)
 TOL = 1e-9
 #: (robot, shape, refined single / cold single, the two times in us) of every bench run
