@@ -192,13 +192,28 @@ def test_singular_step_is_the_minimum_norm_solution(A, g):
 def test_engine_option_is_validated():
     with pytest.raises(ValueError, match="engine must be"):
         SearchOptions(engine="fortran").validate()
-    with pytest.raises(ValueError, match="Gauss-Newton search only"):
-        SearchOptions(engine="compiled", hessian="full").validate()
-    model = random_model((4, 4), 3, seed=1)
+    base = random_model((5, 4), 3, seed=1)
+    local = psom.LocalPSOM(base.weights, base.nodes, subgrid=3)
     x = np.array([0.5, 0.5, np.nan])
+    with pytest.raises(ValueError, match="gauss-newton' only"):
+        local.complete(x, engine="compiled", hessian="full")
     # "auto" falls back to NumPy where the compiled engine does not apply
-    np.testing.assert_array_equal(model.complete(x, hessian="full").s,
-                                  model.complete(x, hessian="full", engine="numpy").s)
+    np.testing.assert_array_equal(local.complete(x, hessian="full").s,
+                                  local.complete(x, hessian="full", engine="numpy").s)
+
+
+@pytest.mark.parametrize("shape", [(5,), (4, 6), (3, 4, 5), (3, 3, 2, 4)])
+def test_engines_agree_with_the_full_hessian(shape):
+    d = len(shape) + 2
+    model = random_model(shape, d, seed=20 + len(shape))
+    rng = np.random.default_rng(21)
+    S = np.stack([rng.uniform(a[0], a[-1], 80) for a in model.nodes], axis=1)
+    X = np.concatenate([np.full((80, len(shape)), np.nan), model(S)[:, len(shape):]], axis=1)
+    X[:, len(shape):] += 0.02 * rng.normal(size=(80, d - len(shape)))  # off the manifold
+    # the same steps and decisions; values to rounding, amplified where the full Hessian
+    # (which need not be positive definite) is nearly singular: rtol 1e-8 as for Local-PSOMs
+    a, b = agree(model, X, rtol=1e-8, hessian="full")
+    assert a.converged.mean() > 0.9
 
 
 @pytest.mark.parametrize("subgrid, selection", [(3, "centred"), (2, "shift"), (4, "shift"),

@@ -27,7 +27,7 @@ def random_model(shape, d, seed):
 
 
 def core_evaluate(evaluator, S):
-    nodes, bary, diff, counts = _basis_tables(evaluator)
+    nodes, bary, diff, _, counts = _basis_tables(evaluator)
     B, m, k = S.shape[0], S.shape[1], evaluator.k
     w, Jt = np.empty((B, k)), np.empty((B, m * k))
     _core.evaluate(nodes, bary, diff, counts, np.ascontiguousarray(evaluator.packed_weights), k,
@@ -55,6 +55,33 @@ def test_evaluation_equals_the_numpy_evaluator_and_its_derivatives_finite_differ
         down[:, v] -= h
         fd = (core_evaluate(ev, up)[0] - core_evaluate(ev, down)[0]) / (2 * h)
         np.testing.assert_allclose(J[:, :, v], fd, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("shape", [(5,), (4, 6), (3, 4, 5), (3, 3, 2, 4)])
+def test_second_derivatives_equal_the_numpy_evaluator_and_finite_differences(shape):
+    model = random_model(shape, 3, seed=10 + len(shape))
+    ev = model._evaluator(np.arange(model.d))
+    rng = np.random.default_rng(11)
+    S = np.stack([rng.uniform(a[0] - 0.3, a[-1] + 0.3, 30) for a in model.nodes], axis=1)
+    S[:4] = [[a[i % a.size] for a in model.nodes] for i in range(4)]
+    nodes, bary, diff, diff2, counts = _basis_tables(ev)
+    B, m, k = S.shape[0], S.shape[1], ev.k
+    w, Jt, H = np.empty((B, k)), np.empty((B, m * k)), np.empty((B, m * m * k))
+    _core.evaluate_hessian(nodes, bary, diff, diff2, counts,
+                           np.ascontiguousarray(ev.packed_weights), k, S, w, Jt, H)
+    H = H.reshape(B, m, m, k).transpose(0, 3, 1, 2)  # (B, k, m, m)
+    want_w, want_J, want_H = ev.value_jacobian_hessian(S)
+    np.testing.assert_allclose(w, want_w, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(Jt.reshape(B, m, k).transpose(0, 2, 1), want_J, rtol=1e-10,
+                               atol=1e-10)
+    np.testing.assert_allclose(H, want_H, rtol=1e-9, atol=1e-9)
+    h = 1e-5  # central differences of the Jacobian
+    for v in range(m):
+        up, down = S.copy(), S.copy()
+        up[:, v] += h
+        down[:, v] -= h
+        fd = (core_evaluate(ev, up)[1] - core_evaluate(ev, down)[1]) / (2 * h)  # (B, k, m)
+        np.testing.assert_allclose(H[:, :, :, v], fd, rtol=1e-5, atol=1e-5)
 
 
 def free_parameter_model():
@@ -111,7 +138,7 @@ def test_the_same_batch_with_the_same_workers_gives_the_same_bits_and_batchings_
 def test_the_core_refuses_tables_of_the_wrong_shape():
     model = random_model((4, 4), 3, seed=5)
     ev = model._evaluator([0, 1])
-    nodes, bary, diff, counts = _basis_tables(ev)
+    nodes, bary, diff, _, counts = _basis_tables(ev)
     w, Jt = np.empty((1, 2)), np.empty((1, 4))
     with pytest.raises(ValueError, match="packed weights"):
         _core.evaluate(nodes, bary, diff, counts, np.zeros((2, 2)), 2, np.zeros((1, 2)), w, Jt)

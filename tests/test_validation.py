@@ -204,9 +204,9 @@ CASES = [
      OptionError, "hessian"),
     ('complete(x, engine="gpu")', lambda: M.complete([1.0, NAN], engine="gpu"), OptionError,
      "engine"),
-    ('SearchOptions(engine="compiled", hessian="full").validate()',
-     lambda: SearchOptions(engine="compiled", hessian="full").validate(), OptionError,
-     "engine"),
+    ('LocalPSOM.complete(x, engine="compiled", hessian="full")',
+     lambda: LocalPSOM(np.linspace(0.0, 1.0, 10)[:, None] * [1.0, 2.0]).complete(
+         [0.5, NAN], engine="compiled", hessian="full"), OptionError, "engine"),
     # mappings and solutions
     ('mapping(["q", "q"], ["y"])', lambda: M.mapping(["q", "q"], ["y"]), NameMismatchError,
      "mapping inputs"),

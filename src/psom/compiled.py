@@ -37,8 +37,9 @@ __all__ = ["PreparedCompletion", "levenberg_marquardt", "local_search", "ranked_
 
 
 def supports(evaluator: object, options: SearchOptions) -> bool:
-    """Whether this engine can run the search (Gauss-Newton on a plain manifold evaluator)."""
-    return type(evaluator) is ManifoldEvaluator and options.hessian == "gauss-newton"
+    """Whether this engine can run the search: a plain manifold evaluator (Gauss-Newton or
+    full Hessian)."""
+    return type(evaluator) is ManifoldEvaluator
 
 
 def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
@@ -58,12 +59,13 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
                         s0: np.ndarray, spans: np.ndarray, lower: np.ndarray,
                         upper: np.ndarray, options: SearchOptions,
                         output: ManifoldEvaluator | None = None) -> SearchResult:
-    """Same contract as `psom.search.levenberg_marquardt` (Gauss-Newton only)."""
+    """Same contract as `psom.search.levenberg_marquardt` (Gauss-Newton or full Hessian)."""
     if output is not None and not set(evaluator.columns.tolist()) <= set(output.columns.tolist()):
         raise ValueError("the output components must include the searched ones")
     key = (None if output is None else id(output), _c(spans).tobytes(), _c(lower).tobytes(),
            _c(upper).tobytes(), int(options.max_iter), float(options.xtol),
-           float(options.ftol), float(options.lambda0), bool(options.border_shift))
+           float(options.ftol), float(options.lambda0), bool(options.border_shift),
+           options.hessian)
     searches = _prepared_searches.setdefault(evaluator, {})
     found = searches.get(key)
     if found is None or found[0] is not output:
@@ -127,7 +129,7 @@ class PreparedCompletion:
                  node_weights: np.ndarray, spans: np.ndarray,
                  box: tuple[np.ndarray, np.ndarray], domain: np.ndarray, options: SearchOptions,
                  start_table: bool, reference: np.ndarray | None) -> None:
-        nodes, bary, diff, counts = _basis_tables(search)
+        nodes, bary, diff, diff2, counts = _basis_tables(search)
         where = {int(c): i for i, c in enumerate(output.columns)}
         position = np.array([where[int(c)] for c in search.columns], dtype=np.int64)
         self.m, self.k, self.d = counts.size, search.k, output.k
@@ -141,13 +143,15 @@ class PreparedCompletion:
         output_weights = np.empty((0, 0)) if same else np.ascontiguousarray(
             output.packed_weights.reshape(N2, self.d, N1)[:, evaluated].reshape(N2, -1))
         #: the C++ psom::PreparedCompletion (psom._core.PreparedCompletion)
+        full = options.hessian == "full"
         self.core: Any = _core.PreparedCompletion(
-            nodes, bary, diff, counts, _c(search.packed_weights), self.k, output_weights, same,
+            nodes, bary, diff, diff2 if full else np.empty((0, 0, 0)), counts,
+            _c(search.packed_weights), self.k, output_weights, same,
             self.d, position, evaluated, parameter, _c(node_weights), _c(spans), _c(box[0]),
             _c(box[1]), _c(domain[:, 0]), _c(domain[:, 1]),
             np.empty(0) if reference is None else _c(reference), int(options.max_iter),
             float(options.xtol), float(options.ftol), float(options.lambda0),
-            float(options.residual_tol), bool(options.border_shift))
+            float(options.residual_tol), bool(options.border_shift), full)
         if start_table:
             self.core.tabulate_starts()
         self.start_table = bool(self.core.has_start_table)
@@ -309,17 +313,19 @@ def _c(a: np.ndarray) -> np.ndarray:
 
 
 def _basis_tables(evaluator: ManifoldEvaluator
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per-axis nodes, barycentric weights and differentiation matrices, padded."""
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per-axis nodes, barycentric weights, differentiation matrices D and D^2, padded."""
     bases = evaluator.g1.bases + evaluator.g2.bases
     n_max = max(b.n for b in bases)
     m = len(bases)
     nodes = np.zeros((m, n_max))
     bary = np.zeros((m, n_max))
     diff = np.zeros((m, n_max, n_max))
+    diff2 = np.zeros((m, n_max, n_max))
     for v, b in enumerate(bases):
         nodes[v, :b.n], bary[v, :b.n] = b.nodes, b.bary_weights
         diff[v, :b.n, :b.n] = b.derivative_maps[0]
+        diff2[v, :b.n, :b.n] = b.derivative_maps[1]
     counts = np.array([b.n for b in bases], dtype=np.int64)
-    return nodes, bary, diff, counts
+    return nodes, bary, diff, diff2, counts
 

@@ -140,10 +140,10 @@ class SearchOptions:
         bits every time.
     engine : {"auto", "numpy", "compiled"}
         "compiled" runs each query's whole search in psom's C++ core (`psom.compiled`,
-        built when the package is installed; Gauss-Newton only, many times faster);
-        "numpy" is the batched NumPy implementation in this module. "auto" picks
-        "compiled" where it applies (Gauss-Newton on a plain PSOM or a LocalPSOM). The
-        two agree to rounding: same steps, same convergence decisions.
+        built when the package is installed; many times faster); "numpy" is the batched
+        NumPy implementation in this module. "auto" picks "compiled" where it applies (a
+        plain PSOM with either ``hessian``, a LocalPSOM with Gauss-Newton). The two agree
+        to rounding: same steps, same convergence decisions.
     """
 
     max_iter: int = 50
@@ -163,10 +163,6 @@ class SearchOptions:
         """Check every field (raising `psom.errors.OptionError`) and return self, normalised."""
         self.hessian = check.choice(self.hessian, "hessian", ("gauss-newton", "full"))
         self.engine = check.choice(self.engine, "engine", ("auto", "numpy", "compiled"))
-        if self.engine == "compiled" and self.hessian != "gauss-newton":
-            raise OptionError("engine='compiled' implements the Gauss-Newton search only, got "
-                              "hessian='full'; use engine='numpy' (or 'auto') with "
-                              "hessian='full'")
         self.max_iter = check.integer(self.max_iter, "max_iter", minimum=1)
         for name in ("xtol", "ftol", "lambda0", "residual_tol"):
             setattr(self, name, check.real_number(getattr(self, name), name, positive=True))
@@ -669,9 +665,13 @@ def compiled_module(options: SearchOptions) -> ModuleType | None:
     (Gauss-Newton), else None; for searches that bring their own evaluation (LocalPSOM).
 
     Raises ImportError when ``options.engine == "compiled"`` and the compiled core is
-    missing.
+    missing, OptionError when it asks for the full Hessian (these searches run it in NumPy).
     """
     if options.hessian != "gauss-newton":
+        if options.engine == "compiled":
+            raise OptionError("engine='compiled' runs this model's search with "
+                              "hessian='gauss-newton' only, got hessian='full'; use "
+                              "engine='numpy' (or 'auto') with hessian='full'")
         return None
     return _compiled_module(options.engine)
 

@@ -57,6 +57,9 @@ struct CompletionOptions {
     double lambda0 = 1e-2;       ///< initial damping
     double residual_tol = 0.02;  ///< largest residual of a match
     bool border_shift = true;    ///< Eq. 5.2: move a start on a border node inward
+    /// the full Hessian J^T P J - sum_k p_k r_k H_k instead of Gauss-Newton's J^T P J (the
+    /// search evaluator must have second derivatives: Evaluator::has_hessian)
+    bool full_hessian = false;
 };
 
 /// Everything a PreparedCompletion is built from. The pointers are copied from; nothing
@@ -132,8 +135,13 @@ inline void damped_step(const double* A, const double* g, double lam, index_t m,
 
 /// Doubles of scratch levenberg_marquardt needs besides the evaluator's own.
 inline std::size_t search_scratch(index_t m, index_t k) {
-    // trial, w, Jt, A, g, M, delta, A_free, g_free
-    return static_cast<std::size_t>(m + k + m * k + 3 * m * m + 3 * m);
+    // trial, w, Jt, A, g, M, delta, A_free, g_free, H (full Hessian)
+    return static_cast<std::size_t>(m + k + m * k + 3 * m * m + 3 * m + m * m * k);
+}
+
+/// Doubles of scratch the evaluator needs in a search with these options.
+inline std::size_t evaluator_scratch(const Evaluator& e, const CompletionOptions& o) {
+    return o.full_hessian ? std::max(e.work_size(), e.hessian_work_size()) : e.work_size();
 }
 
 /// One query's Levenberg-Marquardt search from s (m, inside the box [lower, upper]) on
@@ -164,6 +172,16 @@ SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, cons
     double* delta = M + m * m;
     double* A_free = delta + m;
     double* g_free = A_free + m * m;
+    double* H = g_free + m;
+    const bool full = o.full_hessian;
+    if (full && !search.has_hessian())
+        throw std::invalid_argument("full_hessian: the search evaluator has no second derivatives");
+    auto derivatives = [&](const double* at) {
+        if (full)
+            search.evaluate_hessian(at, w, Jt, H, work);
+        else
+            search.evaluate(at, w, Jt, work);
+    };
     auto cost_of = [&]() {
         double total = 0.0;
         for (index_t kk = 0; kk < k; ++kk) {
@@ -184,6 +202,15 @@ SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, cons
                 A[v * m + u] = a;
             }
         }
+        if (full) {  // the full Hessian of E: minus sum_k p_k r_k d2w_k/ds_u ds_v
+            for (index_t u = 0; u < m; ++u)
+                for (index_t v = 0; v < m; ++v) {
+                    double c = 0.0;
+                    for (index_t kk = 0; kk < k; ++kk)
+                        c += p[kk] * (x[kk] - w[kk]) * H[(u * m + v) * k + kk];
+                    A[u * m + v] -= c;
+                }
+        }
     };
     double exact = 0.0;
     for (index_t kk = 0; kk < k; ++kk) exact += p[kk] * x[kk] * x[kk];
@@ -191,11 +218,11 @@ SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, cons
     double lam = o.lambda0;
     SearchOutcome out{0.0, 0, false, false};
 
-    if (start_w != nullptr) {  // the first evaluation looked up (w and Jt at s, tabulated)
+    if (start_w != nullptr && !full) {  // the first evaluation looked up (tabulated)
         copy_vector(start_w, w, k);
         copy_vector(start_Jt, Jt, m * k);
     } else {
-        search.evaluate(s, w, Jt, work);
+        derivatives(s);
     }
     double cost = cost_of();
     normal_equations();
@@ -240,7 +267,7 @@ SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, cons
             out.converged = true;
             break;
         }
-        search.evaluate(trial, w, Jt, work);
+        derivatives(trial);
         const double trial_cost = cost_of();
         ++out.iterations;
         if (trial_cost < cost) {
@@ -414,7 +441,10 @@ inline PreparedCompletion::PreparedCompletion(CompletionSpec spec) : spec_(std::
     for (index_t v = 0; v < m_; ++v)
         rules::border_shifts(spec_.axes[v].data(), static_cast<index_t>(spec_.axes[v].size()),
                              low_[v], high_[v]);
-    const std::size_t eval = std::max(spec_.search->work_size(), spec_.output->work_size());
+    const std::size_t eval =
+        std::max(evaluator_scratch(*spec_.search, spec_.options), spec_.output->work_size());
+    need(!spec_.options.full_hessian || spec_.search->has_hessian(),
+         "full_hessian: the search evaluator has no second derivatives");
     // s, ps, the search's scratch, w_full, w_out, dist, pf, the evaluators' scratch
     work_size_ = static_cast<std::size_t>(m_ + k_ + d + d_out_ + N_ + k_) +
                  search_scratch(m_, k_) + eval;
@@ -474,7 +504,8 @@ inline void PreparedCompletion::node_start(index_t node, bool shift, double* s) 
 }
 
 inline void PreparedCompletion::tabulate_starts() {
-    if (N_ == 0 || !table_w_.empty()) return;
+    // (a full-Hessian search evaluates its second derivatives at the start too: no table)
+    if (N_ == 0 || !table_w_.empty() || spec_.options.full_hessian) return;
     std::vector<double> w(N_ * k_), Jt(N_ * m_ * k_), s(m_), work(spec_.search->work_size());
     for (index_t a = 0; a < N_; ++a) {
         node_start(a, spec_.options.border_shift, s.data());

@@ -36,6 +36,18 @@ class Evaluator {
     /// w (k) at s (m) and, unless Jt is null, the transposed Jacobian Jt (m x k, row u =
     /// dw/ds_u). Allocation-free.
     virtual void evaluate(const double* s, double* w, double* Jt, double* work) const = 0;
+
+    /// Whether evaluate_hessian is implemented (the full-Hessian search needs it).
+    virtual bool has_hessian() const { return false; }
+    /// Doubles of scratch one evaluate_hessian() call needs.
+    virtual std::size_t hessian_work_size() const { return 0; }
+    /// w, Jt and the second derivatives H (m x m x k: H[(u m + v) k + kk] =
+    /// d2 w_kk / ds_u ds_v, symmetric). Allocation-free.
+    virtual void evaluate_hessian(const double* s, double* w, double* Jt, double* H,
+                                  double* work) const {
+        (void)s, (void)w, (void)Jt, (void)H, (void)work;
+        throw std::logic_error("this Evaluator has no second derivatives");
+    }
 };
 
 /// The shape of a tensor-product lattice as the contraction reads it.
@@ -57,6 +69,14 @@ struct TensorShape {
             t.n_max = std::max(t.n_max, n);
         }
         return t;
+    }
+    /// Rows of a group's stack with second derivatives: value, p first, p (p + 1) / 2 second.
+    static index_t combos2(index_t p) { return 1 + p + p * (p + 1) / 2; }
+    /// Doubles of scratch of tensor_evaluate_hessian for k components.
+    std::size_t hessian_work_size(index_t k) const {
+        // values, slopes, second (m x n_max), U1 (C1 x N1), U2 (C2 x N2), R (C2 x k N1)
+        const index_t C1 = combos2(split), C2 = combos2(m - split);
+        return static_cast<std::size_t>(3 * m * n_max + C1 * N1 + C2 * (N2 + k * N1));
     }
     /// Doubles of scratch of tensor_evaluate for k components.
     std::size_t work_size(index_t k) const {
@@ -191,6 +211,97 @@ inline void tensor_evaluate(const LagrangeAxis* const* axes, const TensorShape& 
     }
 }
 
+namespace detail {
+
+// Row ``combo`` of a group's stack with second derivatives: the tensor product over the
+// group's axes of each axis' values, or its slopes / second derivatives along the axes
+// that the combination differentiates (combination order: value, d/ds_i, then
+// d2/ds_i ds_j for i <= j, as psom.evaluation.multi_indices).
+inline void combo_stack(const LagrangeAxis* const* axes, index_t first, index_t count,
+                        index_t n_max, const double* values, const double* slopes,
+                        const double* second, index_t i, index_t j, double* U) {
+    // i, j: the differentiated axes of the group (-1: none)
+    U[0] = 1.0;
+    index_t size = 1;
+    for (index_t l = 0; l < count; ++l) {
+        const index_t v = first + l;
+        const index_t n = axes[v]->size();
+        const int order = (l == i) + (l == j);
+        const double* f = (order == 0 ? values : order == 1 ? slopes : second) + v * n_max;
+        for (index_t a = size - 1; a >= 0; --a) {
+            const double x0 = U[a];
+            for (index_t c = 0; c < n; ++c) U[a * n + c] = x0 * f[c];
+        }
+        size *= n;
+    }
+}
+
+// Every row of a group's stack with second derivatives (row stride ld).
+inline void hessian_stack(const LagrangeAxis* const* axes, index_t first, index_t count,
+                          index_t n_max, const double* values, const double* slopes,
+                          const double* second, double* U, index_t ld) {
+    index_t row = 0;
+    combo_stack(axes, first, count, n_max, values, slopes, second, -1, -1, U + ld * row++);
+    for (index_t i = 0; i < count; ++i)
+        combo_stack(axes, first, count, n_max, values, slopes, second, i, -1, U + ld * row++);
+    for (index_t i = 0; i < count; ++i)
+        for (index_t j = i; j < count; ++j)
+            combo_stack(axes, first, count, n_max, values, slopes, second, i, j, U + ld * row++);
+}
+
+// Row of the pair (i <= j) among p axes in a stack with second derivatives.
+inline index_t pair_row(index_t i, index_t j, index_t p) {
+    return 1 + p + i * p - i * (i - 1) / 2 + (j - i);
+}
+
+}  // namespace detail
+
+/// tensor_evaluate with the second derivatives too: w (k), Jt (m x k) and H (m x m x k,
+/// H[(u m + v) k + kk]). ``work``: shape.hessian_work_size(k) doubles. Allocation-free.
+/// Group 1 (p axes) and group 2 (q axes) stacks hold the value, the first and the second
+/// derivatives; a mixed derivative across the groups is the product of a first-derivative
+/// row of each.
+inline void tensor_evaluate_hessian(const LagrangeAxis* const* axes, const TensorShape& shape,
+                                    const double* W, index_t k, const double* s, double* w,
+                                    double* Jt, double* H, double* work) {
+    const index_t m = shape.m, p = shape.split, q = m - p, N1 = shape.N1, N2 = shape.N2;
+    const index_t n_max = shape.n_max;
+    const index_t C1 = TensorShape::combos2(p), C2 = TensorShape::combos2(q);
+    double* values = work;
+    double* slopes = values + m * n_max;
+    double* second = slopes + m * n_max;
+    double* U1 = second + m * n_max;
+    double* U2 = U1 + C1 * N1;
+    double* R = U2 + C2 * N2;
+    for (index_t v = 0; v < m; ++v)
+        axes[v]->evaluate(s[v], values + v * n_max, slopes + v * n_max, second + v * n_max);
+    detail::hessian_stack(axes, p, q, n_max, values, slopes, second, U2, N2);
+    detail::hessian_stack(axes, 0, p, n_max, values, slopes, second, U1, N1);
+    const index_t cols = k * N1;
+    detail::small_gemm(U2, C2, N2, W, cols, R);
+    // entry (c2, c1) of component kk: sum_a1 R[c2, kk, a1] U1[c1, a1]
+    auto entry = [&](index_t c2, index_t c1, index_t kk) {
+        return dot(R + c2 * cols + kk * N1, U1 + c1 * N1, N1);
+    };
+    for (index_t kk = 0; kk < k; ++kk) {
+        w[kk] = entry(0, 0, kk);
+        for (index_t i = 0; i < p; ++i) Jt[i * k + kk] = entry(0, 1 + i, kk);
+        for (index_t j = 0; j < q; ++j) Jt[(p + j) * k + kk] = entry(1 + j, 0, kk);
+        for (index_t u = 0; u < m; ++u)
+            for (index_t v = u; v < m; ++v) {
+                double h;
+                if (v < p)
+                    h = entry(0, detail::pair_row(u, v, p), kk);
+                else if (u >= p)
+                    h = entry(detail::pair_row(u - p, v - p, q), 0, kk);
+                else
+                    h = entry(1 + (v - p), 1 + u, kk);
+                H[(u * m + v) * k + kk] = h;
+                H[(v * m + u) * k + kk] = h;
+            }
+    }
+}
+
 /// The PSOM manifold w(s) = sum_a prod_v l_{a_v}(s_v) w_a on a tensor-product lattice
 /// (psom.evaluation.ManifoldEvaluator) for k chosen components: tensor_evaluate on its own
 /// bases and weights.
@@ -254,6 +365,17 @@ class TensorEvaluator final : public Evaluator {
 
     void evaluate(const double* s, double* w, double* Jt, double* work) const override {
         tensor_evaluate(pointers_.data(), shape_, W_.data(), k_, s, w, Jt, work);
+    }
+    /// Second derivatives need every axis' D^2 table (LagrangeAxis::diff2).
+    bool has_hessian() const override {
+        for (const auto& a : axes_)
+            if (a.diff2.size() != static_cast<std::size_t>(a.size() * a.size())) return false;
+        return true;
+    }
+    std::size_t hessian_work_size() const override { return shape_.hessian_work_size(k_); }
+    void evaluate_hessian(const double* s, double* w, double* Jt, double* H,
+                          double* work) const override {
+        tensor_evaluate_hessian(pointers_.data(), shape_, W_.data(), k_, s, w, Jt, H, work);
     }
 
  private:

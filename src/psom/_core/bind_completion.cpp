@@ -43,8 +43,12 @@ void require(bool ok, const std::string& what) {
 // The axes' bases from psom.basis.LagrangeBasis tables: nodes, bary (m, n_max), diff
 // (m, n_max, n_max), counts (m): bit-identical to the Python bases.
 std::vector<psom::LagrangeAxis> axes_from(const CArray2& nodes, const CArray2& bary,
-                                          const CArray3& diff, const IArray1& counts) {
+                                          const CArray3& diff, const IArray1& counts,
+                                          const CArray3* diff2 = nullptr) {
     const index_t m = counts.shape(0), n_max = nodes.shape(1);
+    require(diff2 == nullptr || (diff2->shape(0) == diff.shape(0) && diff2->shape(1) == diff.shape(1) &&
+                                 diff2->shape(2) == diff.shape(2)),
+            "basis tables: diff2 (m, n_max, n_max)");
     require(nodes.shape(0) == static_cast<size_t>(m) && bary.shape(0) == nodes.shape(0) &&
                 bary.shape(1) == nodes.shape(1) && diff.shape(0) == nodes.shape(0) &&
                 diff.shape(1) == nodes.shape(1) && diff.shape(2) == nodes.shape(1),
@@ -53,12 +57,15 @@ std::vector<psom::LagrangeAxis> axes_from(const CArray2& nodes, const CArray2& b
     for (index_t v = 0; v < m; ++v) {
         const index_t n = counts.data()[v];
         require(n >= 1 && n <= n_max, "basis tables: a count in 1..n_max");
-        std::vector<double> D(n * n);
+        std::vector<double> D(n * n), D2(n * n);
         for (index_t i = 0; i < n; ++i)
-            for (index_t j = 0; j < n; ++j) D[i * n + j] = diff.data()[(v * n_max + i) * n_max + j];
+            for (index_t j = 0; j < n; ++j) {
+                D[i * n + j] = diff.data()[(v * n_max + i) * n_max + j];
+                if (diff2 != nullptr) D2[i * n + j] = diff2->data()[(v * n_max + i) * n_max + j];
+            }
         axes.push_back(psom::LagrangeAxis::from_tables(nodes.data() + v * n_max,
                                                        bary.data() + v * n_max, D.data(),
-                                                       nullptr, n));
+                                                       diff2 != nullptr ? D2.data() : nullptr, n));
     }
     return axes;
 }
@@ -67,15 +74,18 @@ std::vector<psom::LagrangeAxis> axes_from(const CArray2& nodes, const CArray2& b
 // (ManifoldEvaluator.packed_weights and the bases' own arrays: the same numbers as the
 // NumPy engine's evaluation).
 psom::CompletionSpec make_spec(const CArray2& nodes, const CArray2& bary, const CArray3& diff,
-                               const IArray1& counts, const CArray2& search_packed, index_t k,
+                               const CArray3& diff2, const IArray1& counts,
+                               const CArray2& search_packed, index_t k,
                                const CArray2& output_packed, bool same, index_t d,
                                const IArray1& position, const IArray1& evaluated,
                                const IArray1& parameter, const CArray2& node_weights,
                                const CArray1& spans, const CArray1& lower, const CArray1& upper,
                                const CArray1& dom_lo, const CArray1& dom_hi,
                                const CArray1& reference, int max_iter, double xtol, double ftol,
-                               double lambda0, double residual_tol, bool border_shift) {
-    auto axes = axes_from(nodes, bary, diff, counts);
+                               double lambda0, double residual_tol, bool border_shift,
+                               bool full_hessian) {
+    // the D^2 tables (empty: none) serve the full-Hessian search
+    auto axes = axes_from(nodes, bary, diff, counts, diff2.size() > 0 ? &diff2 : nullptr);
     psom::CompletionSpec spec;
     for (const auto& a : axes) spec.axes.push_back(a.nodes);
     const index_t packed = psom::TensorEvaluator::packed_size(axes, k);
@@ -104,7 +114,7 @@ psom::CompletionSpec make_spec(const CArray2& nodes, const CArray2& bary, const 
     spec.domain_lo = vec(dom_lo);
     spec.domain_hi = vec(dom_hi);
     spec.reference = vec(reference);
-    spec.options = {max_iter, xtol, ftol, lambda0, residual_tol, border_shift};
+    spec.options = {max_iter, xtol, ftol, lambda0, residual_tol, border_shift, full_hessian};
     return spec;
 }
 
@@ -261,18 +271,19 @@ void bind_completion(nb::module_& m) {
     nb::class_<psom::PreparedCompletion>(m, "PreparedCompletion")
         .def("__init__",
              [](psom::PreparedCompletion* self, const CArray2& nodes, const CArray2& bary,
-                const CArray3& diff, const IArray1& counts, const CArray2& search_packed,
+                const CArray3& diff, const CArray3& diff2, const IArray1& counts,
+                const CArray2& search_packed,
                 index_t k, const CArray2& output_packed, bool same, index_t d,
                 const IArray1& position, const IArray1& evaluated, const IArray1& parameter,
                 const CArray2& node_weights, const CArray1& spans, const CArray1& lower,
                 const CArray1& upper, const CArray1& dom_lo, const CArray1& dom_hi,
                 const CArray1& reference, int max_iter, double xtol, double ftol,
-                double lambda0, double residual_tol, bool border_shift) {
+                double lambda0, double residual_tol, bool border_shift, bool full_hessian) {
                  new (self) psom::PreparedCompletion(make_spec(
-                     nodes, bary, diff, counts, search_packed, k, output_packed, same, d,
+                     nodes, bary, diff, diff2, counts, search_packed, k, output_packed, same, d,
                      position, evaluated, parameter, node_weights, spans, lower, upper, dom_lo,
                      dom_hi, reference, max_iter, xtol, ftol, lambda0, residual_tol,
-                     border_shift));
+                     border_shift, full_hessian));
              })
         .def("tabulate_starts", &psom::PreparedCompletion::tabulate_starts,
              nb::call_guard<nb::gil_scoped_release>(),
@@ -346,6 +357,31 @@ void bind_completion(nb::module_& m) {
         nb::arg("k"), nb::arg("s"), nb::arg("w").noconvert(), nb::arg("Jt").noconvert(),
         "w(s) (B, k) and the transposed Jacobian (B, m k) of the tensor-product manifold "
         "(psom::TensorEvaluator), for tests.");
+
+    m.def(
+        "evaluate_hessian",
+        [](const CArray2& nodes, const CArray2& bary, const CArray3& diff, const CArray3& diff2,
+           const IArray1& counts, const CArray2& packed, index_t k, const CArray2& S, Array2& w,
+           Array2& Jt, Array2& H) {
+            const psom::TensorEvaluator ev(axes_from(nodes, bary, diff, counts, &diff2),
+                                           packed.data(), k);
+            const index_t B = S.shape(0), mm = ev.dims();
+            require(packed.size() == static_cast<size_t>(psom::TensorEvaluator::packed_size(ev.axes(), k)),
+                    "packed weights: N2 x k N1");
+            require(S.shape(1) == static_cast<size_t>(mm) && w.shape(0) == S.shape(0) &&
+                        w.shape(1) == static_cast<size_t>(k) && Jt.shape(0) == S.shape(0) &&
+                        Jt.shape(1) == static_cast<size_t>(mm * k) && H.shape(0) == S.shape(0) &&
+                        H.shape(1) == static_cast<size_t>(mm * mm * k),
+                    "s (B, m), w (B, k), Jt (B, m k), H (B, m m k)");
+            std::vector<double> work(ev.hessian_work_size());
+            for (index_t b = 0; b < B; ++b)
+                ev.evaluate_hessian(S.data() + b * mm, w.data() + b * k, Jt.data() + b * mm * k,
+                                    H.data() + b * mm * mm * k, work.data());
+        },
+        nb::arg("nodes"), nb::arg("bary"), nb::arg("diff"), nb::arg("diff2"), nb::arg("counts"),
+        nb::arg("packed"), nb::arg("k"), nb::arg("s"), nb::arg("w").noconvert(),
+        nb::arg("Jt").noconvert(), nb::arg("H").noconvert(),
+        "w, Jt and the second derivatives (B, m m k) of the tensor-product manifold, for tests.");
 
     bind_local(m);
 }
