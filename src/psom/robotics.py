@@ -703,11 +703,19 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         goals = _rigid(T, "T")
     count = 1 if goals.ndim == 2 else goals.shape[0]
     out = np.empty((count, prepared.width + plan.template.size + 4))
-    if not _ik_compiled(kernels, plan, mapping, prepared, metric, goals, tol, steps, refine,
-                        out):
+    solver = _solver(kernels, plan, prepared, metric, refine)
+    if single:  # the control loop's case: one call, its scalars in one tuple
+        answer = solver.run_one(goals.reshape(4, 4), RIGID_TOL, _residual_tol(tol), steps,
+                                tol, out)
+        if answer is None:
+            _rigid(T, "T")  # raises, naming the failing transform
+            raise AssertionError("a goal frame the compiled check refused passed _rigid")
+        return _single_result(out, prepared, plan.template.size, refine, answer)
+    if solver.run(goals, RIGID_TOL, _residual_tol(tol), steps, tol, out,
+                  mapping.workers_for(count)) >= 0:
         _rigid(T, "T")  # raises, naming the failing transform
         raise AssertionError("a goal frame the compiled check refused passed _rigid")
-    return _result(out, prepared, plan.template.size, refine, single)
+    return _result(out, prepared, plan.template.size, refine, False)
 
 
 def _ik_separately(plan: _Plan, mapping: Mapping, T: Any, refine: bool, tol: float,
@@ -727,20 +735,21 @@ def _ik_separately(plan: _Plan, mapping: Mapping, T: Any, refine: bool, tol: flo
     return result.single() if single else result
 
 
+def _single_result(out: np.ndarray, prepared: Any, n: int, refine: bool,
+                   answer: tuple[float, float, bool, int, int]) -> IKResult:
+    """The single-target IKResult of ``RobotIK.run_one``'s row ``out`` and scalars."""
+    W = prepared.width
+    position, angle, solved, iterations, code = answer
+    state = _STATUSES[code]
+    return IKResult(out[0, W:W + n], np.bool_(solved if refine else state == Status.MATCHED),
+                    np.float64(position), np.float64(angle), iterations, state,
+                    functools.partial(_completion_of, prepared, out, W, True))
+
+
 def _result(out: np.ndarray, prepared: Any, n: int, refine: bool, single: bool) -> IKResult:
     """The IKResult of the rows ``out`` of ``RobotIK.run`` (robot of n joints)."""
     W = prepared.width
     made = functools.partial(_completion_of, prepared, out, W, single)
-    if single:  # the control loop's case: as few array operations as will do
-        row = out[0]
-        # iterations ... status, then q, position, angle, success, evaluations: one list
-        tail = row[W - 5:].tolist()
-        position, angle, solved, evaluations = tail[-4:]
-        state = _STATUSES[int(tail[4])]
-        return IKResult(row[W:W + n],
-                        np.bool_(solved != 0.0 if refine else state == Status.MATCHED),
-                        np.float64(position), np.float64(angle), int(tail[0]) + int(evaluations),
-                        state, made)
     status = out[:, W - 1].astype(np.int8)
     success = out[:, W + n + 2] != 0.0 if refine else status == Status.MATCHED
     return IKResult(np.ascontiguousarray(out[:, W:W + n]), success, out[:, W + n].copy(),
@@ -754,20 +763,17 @@ def _completion_of(prepared: Any, out: np.ndarray, W: int, single: bool) -> Comp
     return prepared.completion(out[:, :W], single)
 
 
-def _ik_compiled(kernels: ModuleType, plan: _Plan, mapping: Mapping, prepared: Any,
-                 metric: np.ndarray, goals: np.ndarray, tol: float, steps: int, refine: bool,
-                 out: np.ndarray) -> bool:
-    """The C++ core's completion and refinement of the goal frames (N, 4, 4), or of one
-    (4, 4), into ``out``, its threads sharing a large batch; False (nothing done) if a
-    goal is not a rigid transform."""
+def _solver(kernels: ModuleType, plan: _Plan, prepared: Any, metric: np.ndarray,
+            refine: bool) -> Any:
+    """The C++ core's completion and refinement (``psom._core.RobotIK``) of the plan for
+    ``prepared``: made once per prepared completion (anew after the model's weights
+    changed)."""
     cached = plan.solvers.get(refine)
     if cached is None or cached[0] is not prepared:
         cached = (prepared, kernels.inverse_kinematics(prepared, metric, plan.arm,
                                                        plan.features, plan.rows))
         plan.solvers[refine] = cached
-    bad = cached[1].run(goals, RIGID_TOL, _residual_tol(tol), steps, tol, out,
-                        mapping.workers_for(out.shape[0]))
-    return bool(bad < 0)
+    return cached[1]
 
 
 def _check_solver_options(tol: float, max_iter: int) -> None:

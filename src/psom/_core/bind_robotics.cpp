@@ -159,6 +159,35 @@ index_t ik_run(const rb::InverseKinematics& ik,
     return ik.solve_batch(G, B, options, rigid_tol, O, workers);
 }
 
+/// RobotIK.run_one: RobotIK.run for one goal frame (4, 4) into out (1, row_width), and the
+/// answer's scalars as one tuple (position, angle, success, search steps + refinement
+/// evaluations, status code), or None if the goal is not rigid to rigid_tol: a single
+/// target's result without reading them back one by one in Python.
+nb::object ik_run_one(const rb::InverseKinematics& ik,
+                      nb::ndarray<const double, nb::numpy, nb::c_contig, nb::device::cpu> goal,
+                      double rigid_tol, double residual_tol, int max_iter, double tol,
+                      Out<double, -1, -1> out) {
+    require(goal.ndim() == 2 && goal.shape(0) == 4 && goal.shape(1) == 4,
+            "RobotIK.run_one: goal must have shape (4, 4)");
+    require(out.shape(0) == 1 && static_cast<index_t>(out.shape(1)) == ik.row_width(),
+            "RobotIK.run_one: out must have shape (1, row_width)");
+    const rb::SolveOptions options{residual_tol, max_iter, tol};
+    const double* G = goal.data();
+    double* O = out.data();
+    index_t bad;
+    {
+        nb::gil_scoped_release release;
+        bad = ik.solve_batch(G, 1, options, rigid_tol, O, 1);
+    }
+    if (bad >= 0) return nb::none();
+    const index_t robot = ik.arm().robot_joints();
+    const double* stats = O + ik.completion().layout().stats();
+    const double* tail = O + ik.width() + robot;  // position, angle, success, evaluations
+    return nb::make_tuple(tail[0], tail[1], tail[2] != 0.0,
+                          static_cast<long>(stats[1]) + static_cast<long>(tail[3]),
+                          static_cast<int>(stats[5]));
+}
+
 }  // namespace
 
 void bind_robotics(nb::module_& m) {
@@ -242,7 +271,10 @@ void bind_robotics(nb::module_& m) {
         .def_prop_ro("row_width", &rb::InverseKinematics::row_width)
         .def("run", &ik_run, nb::arg("goals"), nb::arg("rigid_tol"), nb::arg("residual_tol"),
              nb::arg("max_iter"), nb::arg("tol"), nb::arg("out").noconvert(),
-             nb::arg("workers") = 1);
+             nb::arg("workers") = 1)
+        .def("run_one", &ik_run_one, nb::arg("goal"), nb::arg("rigid_tol"),
+             nb::arg("residual_tol"), nb::arg("max_iter"), nb::arg("tol"),
+             nb::arg("out").noconvert());
 
     m.def(
         "robotics_first_non_rigid",
