@@ -284,6 +284,15 @@ def test_ik_is_the_same_bits_in_any_batch_and_with_threads():
     for b in (0, 21, 39):
         np.testing.assert_array_equal(run(goals[b:b + 1], 1)[0], one[b])
         np.testing.assert_array_equal(run(goals[b], 1)[0], one[b])      # one (4, 4) frame
+    W, n = solver.width, 6
+    for b in (0, 21):                       # run_one: the same row, its scalars as a tuple
+        row = np.empty((1, solver.row_width))
+        answer = solver.run_one(goals[b], robotics.RIGID_TOL, RESIDUAL, 100, TOL, row)
+        np.testing.assert_array_equal(row[0], one[b])
+        assert answer == (one[b, W + n], one[b, W + n + 1], bool(one[b, W + n + 2]),
+                          int(one[b, W - 5] + one[b, W + n + 3]), int(one[b, W - 1]))
+    assert solver.run_one(np.diag([2.0, 1.0, 1.0, 1.0]), robotics.RIGID_TOL, RESIDUAL, 100, TOL,
+                          np.empty((1, solver.row_width))) is None
     bad = goals.copy()
     bad[5, 0, 0] = 2.0
     out = np.zeros((len(bad), solver.row_width))
