@@ -226,7 +226,6 @@ def test_bad_input_raises_typed_errors(ur5, monkeypatch, compiled, call, error, 
 def test_flipped_joints_offsets_and_x_y_axes_refine_exactly():
     """An ETS arm with joints about x, y and z, a flipped joint and a joint offset (which
     the toolbox's compiled ik_LM refuses): the compiled chain is its exact kinematics."""
-    pytest.importorskip("numba")
     ET, lim = rtb.ET, [-2.5, 2.5]
     flipped, offset = ET.Ry(flip=True, qlim=lim), ET.Rz(qlim=lim)
     offset.offset = 0.4

@@ -127,6 +127,8 @@ class RobotIK:
 
     def run(self, goals: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], rigid_tol: float, residual_tol: float, max_iter: int, tol: float, out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], workers: int = 1) -> int: ...
 
+    def run_one(self, goal: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], rigid_tol: float, residual_tol: float, max_iter: int, tol: float, out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')]) -> object: ...
+
 def robotics_first_non_rigid(frames: Annotated[NDArray[numpy.float64], dict(shape=(None, 4, 4), order='C', device='cpu', writable=False)], tol: float) -> int:
     """
     Index of the first transform (B, 4, 4) that is not rigid to tol, or -1.
