@@ -13,7 +13,7 @@
 // The rules (psom.rules, mirrored in rules.hpp; psom.search.levenberg_marquardt):
 //  - the metric is divided by rules::metric_scale (a power of two: exact);
 //  - Levenberg-Marquardt on E(s) = 1/2 sum_k p_k (x_k - w_k(s))^2 with Gauss-Newton normal
-//    equations, damping lam max(|A_uu|, DAMPING_FLOOR max_v |A_vv|) (Marquardt), lam / 10
+//    equations (or the full Hessian, CompletionOptions::full_hessian), damping lam max(|A_uu|, DAMPING_FLOOR max_v |A_vv|) (Marquardt), lam / 10
 //    after an accepted step (not below LAMBDA_MIN), * 10 after a rejected one;
 //  - axes on a face of the search box whose step points out are held on the face;
 //  - converged: cost <= COST_ROUNDING sum p x^2, a step below xtol (of the node span), a
@@ -24,9 +24,11 @@
 //    a box face stopped the search (psom.search.pinned_at_bounds); EXTRAPOLATED if s*
 //    lies outside the domain by more than DOMAIN_TOLERANCE of a span; else MATCHED.
 //
-// A parameter that the given components do not determine (a zero column of the Jacobian)
-// gets no step: its normal-matrix row is zero but for the damping floor and its gradient
-// entry is zero, so the solve leaves it exactly where the search started (least norm).
+// A parameter that the given components do not determine (a free axis: its normal-matrix
+// diagonal at most rules::FREE_AXIS times the largest, a Jacobian column at the rounding
+// level) gets no step: damped_step decouples it and zeroes its gradient entry, so it stays
+// exactly where the search started (the least-norm step). A direction that is free only
+// as a combination of several axes is not detected.
 #ifndef PSOM_COMPLETION_HPP
 #define PSOM_COMPLETION_HPP
 
