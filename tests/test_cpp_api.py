@@ -341,6 +341,25 @@ def test_big_sparse_prefix_is_refused_without_reading_it(probe, blob, tmp_path):
     assert got["type"] == "ModelFileError" and "does not span" in got["message"]
 
 
+#: Where the C++ reader refuses a damaged file that Python's zipfile still reads: it also
+#: checks bookkeeping that zipfile ignores (the end records' member counts and disk numbers,
+#: directory entries that run past the directory). The model such a file holds is intact;
+#: refusing a file whose archive is inconsistent is the stricter, truthful answer.
+STRICTER = ("Truncated central directory", "bad zip64 end record", "the directory holds",
+            "span several disks")
+
+
+def _agrees(got: dict, path: Path, model: PSOM) -> bool:
+    """C++ loads the intact model where Python does, refuses where Python refuses, and
+    refuses more only for the bookkeeping in STRICTER (never an altered model)."""
+    python = _python_outcome(path, model)
+    assert python != "altered", path.name
+    if got["ok"]:
+        assert_same(got, model)
+        return python == "same"  # never more lenient than Python
+    return python == "refused" or any(phrase in got["message"] for phrase in STRICTER)
+
+
 def _python_outcome(path: Path, reference: PSOM) -> str:
     try:
         back = psom.load(path)
@@ -355,8 +374,9 @@ def _python_outcome(path: Path, reference: PSOM) -> str:
 
 @pytest.mark.parametrize("kind", ["flip", "truncate", "insert"])
 def test_damaged_files_agree_with_python(probe, model, blob, tmp_path, kind):
-    """Seeded random damage: the C++ loader refuses exactly what Python refuses, and what
-    it loads is the undamaged model (bytes no reader uses, such as timestamps, may change)."""
+    """Seeded random damage: the C++ loader refuses what Python refuses (and more only for
+    STRICTER's bookkeeping), and what it loads is the undamaged model (bytes no reader uses,
+    such as timestamps, may change)."""
     rng = np.random.default_rng({"flip": 1, "truncate": 2, "insert": 3}[kind])
     paths = []
     for i in range(150):
@@ -371,16 +391,10 @@ def test_damaged_files_agree_with_python(probe, model, blob, tmp_path, kind):
             raw[at:at] = rng.bytes(int(rng.integers(1, 17)))
         paths.append(tmp_path / f"{kind}{i}.npz")
         paths[-1].write_bytes(bytes(raw))
-    disagree, loaded = [], 0
-    for got, path in zip(cpp_load(probe, paths), paths):
-        python = _python_outcome(path, model)
-        assert python != "altered"
-        if got["ok"]:
-            assert_same(got, model)
-            loaded += 1
-        if got["ok"] != (python == "same"):
-            disagree.append((path.name, python, got))
+    got = cpp_load(probe, paths)
+    disagree = [(p.name, g) for g, p in zip(got, paths) if not _agrees(g, p, model)]
     assert not disagree, disagree[:5]
+    loaded = sum(g["ok"] for g in got)
     if kind == "flip":  # some flips hit bytes no reader uses: both loaders must accept those
         assert 0 < loaded < len(paths)
 
@@ -719,3 +733,60 @@ def test_big_header_and_directory_cost_no_quadratic_time(probe, model, blob, tmp
     assert many["type"] == "ModelFileError" and "do not match the header" in many["message"]
     with pytest.raises(ModelFileError, match="do not match the header"):
         psom.load(tmp_path / "members.npz")
+
+
+def _zip64_blob(blob: bytes) -> bytes:
+    """The model rewritten with zip64 records (as zipfile writes them beyond 4 GiB): zip64
+    extras in the directory for every size and offset, a zip64 end record and locator, and
+    the classic end record's fields maxed out so that readers must follow the zip64 ones."""
+    import struct
+
+    parts = members(blob)
+    limits = zipfile.ZIP64_LIMIT, zipfile.ZIP_FILECOUNT_LIMIT
+    zipfile.ZIP64_LIMIT, zipfile.ZIP_FILECOUNT_LIMIT = 100, 2  # every field "too large"
+    try:
+        raw = bytearray(archive(parts))
+    finally:
+        zipfile.ZIP64_LIMIT, zipfile.ZIP_FILECOUNT_LIMIT = limits
+    end = len(raw) - 22
+    sig, disk, cd_disk, _, _, _, _, comment = struct.unpack("<4s4H2LH", raw[end:])
+    raw[end:] = struct.pack("<4s4H2LH", sig, disk, cd_disk, 0xFFFF, 0xFFFF, 0xFFFFFFFF,
+                            0xFFFFFFFF, comment)
+    return bytes(raw)
+
+
+def test_zip64_archives_load_and_their_damage_agrees_with_python(probe, model, blob, tmp_path):
+    data = _zip64_blob(blob)
+    assert data[-98:-94] == b"PK\x06\x06" and data[-42:-38] == b"PK\x06\x07"
+    paths = [tmp_path / "zip64.npz"]
+    paths[0].write_bytes(data)
+    # every byte of the directory and the three end records, flipped (two ways)
+    cd_start = data.index(b"PK\x01\x02")
+    for i, pos in enumerate(range(cd_start, len(data))):
+        for xor in (0x01, 0x80):
+            raw = bytearray(data)
+            raw[pos] ^= xor
+            paths.append(tmp_path / f"z{i}_{xor}.npz")
+            paths[-1].write_bytes(bytes(raw))
+    got = cpp_load(probe, paths)
+    assert_same(got[0], model)
+    disagree = [(p.name, g) for g, p in zip(got[1:], paths[1:]) if not _agrees(g, p, model)]
+    assert not disagree, disagree[:3]
+    assert sum(g["ok"] for g in got[1:]) > 0  # flips of bytes no reader uses (timestamps)
+
+
+def test_every_single_byte_flip_agrees_with_python(probe, model, blob, tmp_path):
+    """Exhaustively: every byte of a saved model flipped (low and high bit), each file
+    loaded by both; the C++ answer agrees with Python's (see _agrees)."""
+    paths = []
+    for pos in range(len(blob)):
+        for xor in (0x01, 0x80):
+            raw = bytearray(blob)
+            raw[pos] ^= xor
+            paths.append(tmp_path / f"f{pos}_{xor}.npz")
+            paths[-1].write_bytes(bytes(raw))
+    got = cpp_load(probe, paths)
+    disagree = [(p.name, g) for g, p in zip(got, paths) if not _agrees(g, p, model)]
+    assert not disagree, disagree[:3]
+    loaded = sum(g["ok"] for g in got)
+    assert 0 < loaded < len(paths) // 4  # timestamps and the like: few bytes nobody reads

@@ -258,7 +258,9 @@ private:
             if (std::memcmp(c, "PK\x01\x02", 4) != 0)
                 bad_directory("Bad magic number for central directory");
             ZipMember m;
-            const std::uint16_t version_needed = le16(c + 6);
+            // "version needed to extract": one byte (the next one is the host system,
+            // which readers ignore)
+            const unsigned version_needed = c[6];
             m.flags = le16(c + 8);
             m.method = le16(c + 10);
             m.crc = le32(c + 16);
