@@ -343,3 +343,21 @@ def test_ik_refines_flipped_offset_and_x_y_joints_exactly():
     assert r.orientation_error[r.success].max() <= TOL
     np.testing.assert_allclose(robot.ets().eval(r.q).reshape(-1, 4, 4)[r.success], T[r.success],
                                rtol=0, atol=1e-8)
+
+
+def test_one_thread_workspace_serves_solvers_of_any_size():
+    """Single targets of two models of different sizes, alternated on one thread (whose
+    workspace the core keeps and fits to each solver): each answer is its batch row's."""
+    robot = rtb.models.DH.UR5()
+    big = robotics.from_robot(robot, 3)
+    small = robotics.from_robot(robot, 2, joints=[0, 1, 2], outputs="position")
+    rng = np.random.default_rng(15)
+    q = rng.uniform(-1.0, 1.0, (6, 6))
+    goals = np.ascontiguousarray(robot.ets().eval(q).reshape(-1, 4, 4))
+    batch = {id(m): robotics.ik(m, robot, goals) for m in (big, small)}
+    for b in range(len(goals)):
+        for m in (small, big, small):
+            one = robotics.ik(m, robot, goals[b])
+            np.testing.assert_array_equal(one.q, batch[id(m)].q[b])
+            assert one.iterations == batch[id(m)].iterations[b]
+            assert one.position_error == batch[id(m)].position_error[b]

@@ -641,30 +641,57 @@ public:
         return answer;
     }
 
+    /// Grows ``ws`` to fit this solver; nothing is allocated when it already fits, so one
+    /// workspace a thread keeps serves every solver it calls.
+    void fit(IKWorkspace& ws) const {
+        ws.refine.reserve(arm_.joints());
+        const std::size_t k = static_cast<std::size_t>(completion_.searched());
+        const std::size_t n = static_cast<std::size_t>(arm_.joints());
+        if (ws.x.size() < k) ws.x.resize(k);
+        if (ws.start.size() < n) ws.start.resize(n);
+        // (PreparedCompletion::complete grows ws.completion itself)
+    }
+
     /// B goal frames (B x 16): rows of out (B x row_width()) over `workers` threads
-    /// (psom::parallel_slices; each answer is the same bits in any batch). Returns -1, or
-    /// the index of the first goal that is not rigid to ``rigid_tol`` (then nothing is
-    /// done).
+    /// (psom::parallel_slices, a workspace each; each answer is the same bits in any
+    /// batch). Returns -1, or the index of the first goal that is not rigid to
+    /// ``rigid_tol`` (then nothing is done).
     index_t solve_batch(const double* goals, index_t B, const SolveOptions& options,
                         double rigid_tol, double* out, int workers = 1) const {
         const index_t bad = first_non_rigid(goals, B, rigid_tol);
         if (bad >= 0) return bad;
-        const index_t W = width(), robot = arm_.robot_joints(), stride = row_width();
         parallel_slices(B, workers, [&](index_t lo, index_t hi) {
             IKWorkspace ws = workspace();
-            for (index_t b = lo; b < hi; ++b) {
-                double* row = out + stride * b;
-                const IKAnswer a = solve(goals + 16 * b, options, ws, row, row + W);
-                row[W + robot] = a.refined.position;
-                row[W + robot + 1] = a.refined.angle;
-                row[W + robot + 2] = a.refined.success ? 1.0 : 0.0;
-                row[W + robot + 3] = a.refined.evaluations;
-            }
+            solve_rows(goals, lo, hi, options, out, ws);
         });
         return -1;
     }
 
+    /// The same on the calling thread in the caller's workspace (fitted first; then
+    /// allocation-free): a control loop's call.
+    index_t solve_batch(const double* goals, index_t B, const SolveOptions& options,
+                        double rigid_tol, double* out, IKWorkspace& ws) const {
+        const index_t bad = first_non_rigid(goals, B, rigid_tol);
+        if (bad >= 0) return bad;
+        fit(ws);
+        solve_rows(goals, 0, B, options, out, ws);
+        return -1;
+    }
+
 private:
+    void solve_rows(const double* goals, index_t lo, index_t hi, const SolveOptions& options,
+                    double* out, IKWorkspace& ws) const {
+        const index_t W = width(), robot = arm_.robot_joints(), stride = row_width();
+        for (index_t b = lo; b < hi; ++b) {
+            double* row = out + stride * b;
+            const IKAnswer a = solve(goals + 16 * b, options, ws, row, row + W);
+            row[W + robot] = a.refined.position;
+            row[W + robot + 1] = a.refined.angle;
+            row[W + robot + 2] = a.refined.success ? 1.0 : 0.0;
+            row[W + robot + 3] = a.refined.evaluations;
+        }
+    }
+
     PreparedCompletion completion_;
     std::vector<double> metric_;
     Arm arm_;

@@ -138,6 +138,14 @@ rb::InverseKinematics make_ik(const psom::PreparedCompletion& completion, In<dou
     }
 }
 
+/// The calling thread's workspace for single-threaded calls: kept across calls (and
+/// fitted to each solver by InverseKinematics::fit), so a control loop's call allocates
+/// nothing.
+rb::IKWorkspace& thread_workspace() {
+    thread_local rb::IKWorkspace ws;
+    return ws;
+}
+
 /// RobotIK.run: complete and refine goals (B, 4, 4) or (4, 4) into out (B, row_width); the index of
 /// the first goal that is not rigid to rigid_tol (nothing done then), else -1.
 index_t ik_run(const rb::InverseKinematics& ik,
@@ -156,6 +164,8 @@ index_t ik_run(const rb::InverseKinematics& ik,
     const double* G = goals.data();
     double* O = out.data();
     nb::gil_scoped_release release;
+    if (workers <= 1 || B < 2 * static_cast<index_t>(workers))  // one thread: parallel_slices' rule
+        return ik.solve_batch(G, B, options, rigid_tol, O, thread_workspace());
     return ik.solve_batch(G, B, options, rigid_tol, O, workers);
 }
 
@@ -177,7 +187,7 @@ nb::object ik_run_one(const rb::InverseKinematics& ik,
     index_t bad;
     {
         nb::gil_scoped_release release;
-        bad = ik.solve_batch(G, 1, options, rigid_tol, O, 1);
+        bad = ik.solve_batch(G, 1, options, rigid_tol, O, thread_workspace());
     }
     if (bad >= 0) return nb::none();
     const index_t robot = ik.arm().robot_joints();
