@@ -406,7 +406,10 @@ EXAMPLE = ROOT / "examples" / "cpp"
 @pytest.fixture(scope="module")
 def control_loop(tmp_path_factory) -> tuple[Path, Path, PSOM]:
     """examples/cpp configured with psom's CMake package, built, and the model it loads."""
-    cmake = shutil.which("cmake")
+    # a venv's cmake and ninja (the test extra) sit beside its python, maybe not on PATH
+    here = str(Path(sys.executable).parent)
+    cmake = shutil.which("cmake") or shutil.which("cmake", path=here)
+    ninja = shutil.which("ninja") or shutil.which("ninja", path=here)
     if cmake is None or _compiler() is None:
         pytest.skip("building examples/cpp needs cmake and a C++17 compiler; found "
                     f"cmake={cmake}, compiler={_compiler()}")
@@ -415,8 +418,9 @@ def control_loop(tmp_path_factory) -> tuple[Path, Path, PSOM]:
                           capture_output=True, text=True, cwd=tmp)
     assert done.returncode == 0, done.stderr
     build = tmp / "build"
+    generator = ["-G", "Ninja", f"-DCMAKE_MAKE_PROGRAM={ninja}"] if ninja else []
     for cmd in ([cmake, "-S", str(EXAMPLE), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release",
-                 f"-Dpsom_DIR={psom.get_cmake_dir()}"],
+                 f"-Dpsom_DIR={psom.get_cmake_dir()}", *generator],
                 [cmake, "--build", str(build)]):
         done = subprocess.run(cmd, capture_output=True, text=True)
         assert done.returncode == 0, done.stdout + done.stderr
@@ -578,7 +582,10 @@ def test_installed_layout_is_preferred_and_a_missing_one_is_reported(tmp_path, m
 
 
 def _configure(tmp_path: Path, psom_dir: Path) -> subprocess.CompletedProcess:
-    cmake = shutil.which("cmake")
+    # a venv's cmake and ninja (the test extra) sit beside its python, maybe not on PATH
+    here = str(Path(sys.executable).parent)
+    cmake = shutil.which("cmake") or shutil.which("cmake", path=here)
+    ninja = shutil.which("ninja") or shutil.which("ninja", path=here)
     if cmake is None or _compiler() is None:
         pytest.skip("needs cmake and a C++17 compiler")
     src = tmp_path / "user"
