@@ -322,6 +322,93 @@ inline void nearest_nodes(const double* WT, index_t k, index_t N, const double* 
     }
 }
 
+/// The fate of a finished search (psom.search.assess, psom.rules.residuals), but the box-face
+/// rule, which needs the Jacobian at s* (pinned_at_bounds): ``check_faces`` says whether it
+/// must still be applied (s* on a face of the box and a match so far).
+struct Fate {
+    Status status;
+    double residual;
+    bool extrapolated;
+    bool check_faces;
+};
+
+/// ``cost`` and ``ps`` in the metric the search saw (k searched components), ``reference``
+/// their default metric (null: 1); s* (m) against the box and the domain.
+inline Fate assess(const double* ps, const double* reference, index_t k, double cost,
+                   bool converged, const double* s, index_t m, const double* lower,
+                   const double* upper, const double* dom_lo, const double* dom_hi,
+                   double residual_tol) {
+    double weight = 0.0;
+    for (index_t kk = 0; kk < k; ++kk) weight += ps[kk] / (reference ? reference[kk] : 1.0);
+    Fate f{Status::matched, std::sqrt(cost / weight), false, false};
+    bool on_face = false, finite = true;
+    for (index_t v = 0; v < m; ++v) {
+        const double tol = rules::DOMAIN_TOLERANCE * (dom_hi[v] - dom_lo[v]);
+        if (s[v] < dom_lo[v] - tol || s[v] > dom_hi[v] + tol) f.extrapolated = true;
+        if (s[v] <= lower[v] || s[v] >= upper[v]) on_face = true;
+        if (!std::isfinite(s[v])) finite = false;
+    }
+    f.status = f.extrapolated ? Status::extrapolated : Status::matched;
+    if (!(f.residual <= residual_tol)) f.status = Status::nearest;
+    if (!converged || !std::isfinite(cost) || !finite)
+        f.status = Status::not_converged;
+    else  // the face rule can only turn a match into NEAREST
+        f.check_faces = on_face && f.status != Status::nearest;
+    return f;
+}
+
+/// Whether a face of the search box stopped the search (psom.search.pinned_at_bounds): the
+/// one-axis Gauss-Newton step at s* points out of a face it lies on by more than xtol of the
+/// box span. x, p (k), w (the k searched components at s*, ``w[position[kk]]``; position null:
+/// w[kk]), Jt (m x k) at s*.
+inline bool pinned_at_bounds(const double* x, const double* p, const double* w,
+                             const index_t* position, const double* Jt, index_t k,
+                             const double* s, index_t m, const double* lower,
+                             const double* upper, double xtol) {
+    for (index_t v = 0; v < m; ++v) {
+        double descent = 0.0, curvature = 0.0;
+        for (index_t kk = 0; kk < k; ++kk) {
+            const double Jp = Jt[v * k + kk] * p[kk];
+            descent += Jp * (x[kk] - w[position ? position[kk] : kk]);
+            curvature += Jp * Jt[v * k + kk];
+        }
+        double step;
+        if (curvature != 0.0)
+            step = descent / curvature;
+        else if (descent != 0.0)
+            step = descent > 0.0 ? std::numeric_limits<double>::infinity()
+                                 : -std::numeric_limits<double>::infinity();
+        else
+            continue;  // 0 / 0: no direction
+        const double span = upper[v] - lower[v];
+        const double reach = xtol * (std::isfinite(span) ? span : 1.0);
+        if ((s[v] <= lower[v] && step < -reach) || (s[v] >= upper[v] && step > reach)) return true;
+    }
+    return false;
+}
+
+/// A result row (RowLayout): x (given where p > 0, else w), s*, w(s*) (d), then cost (in the
+/// caller's metric), iterations, converged, extrapolated, residual, status.
+inline void write_row(double* row, const RowLayout& L, const double* x, const double* p,
+                      const index_t* position, index_t k, const double* s,
+                      const double* w_full, double cost, int iterations, bool converged,
+                      const Fate& f) {
+    for (index_t j = 0; j < L.d; ++j) {
+        row[L.x() + j] = w_full[j];
+        row[L.w() + j] = w_full[j];
+    }
+    for (index_t kk = 0; kk < k; ++kk)
+        if (p[kk] > 0.0) row[L.x() + position[kk]] = x[kk];
+    for (index_t v = 0; v < L.m; ++v) row[L.s() + v] = s[v];
+    double* stats = row + L.stats();
+    stats[0] = cost;
+    stats[1] = iterations;
+    stats[2] = converged ? 1.0 : 0.0;
+    stats[3] = f.extrapolated ? 1.0 : 0.0;
+    stats[4] = f.residual;
+    stats[5] = static_cast<double>(static_cast<int>(f.status));
+}
+
 class PreparedCompletion {
  public:
     explicit PreparedCompletion(CompletionSpec spec);
@@ -359,8 +446,6 @@ class PreparedCompletion {
                         double* pf) const;
     void node_start(index_t node, bool shift, double* s) const;
     void outputs(const double* s, double* w_full, double* work) const;
-    bool pinned(const double* x, const double* p, const double* s, const double* w_full,
-                const double* Jt) const;
 
     CompletionSpec spec_;
     index_t m_ = 0, k_ = 0, d_out_ = 0, N_ = 0;
@@ -527,33 +612,6 @@ inline void PreparedCompletion::outputs(const double* s, double* w_full, double*
         if (spec_.parameter[j] >= 0) w_full[j] = s[spec_.parameter[j]];
 }
 
-inline bool PreparedCompletion::pinned(const double* x, const double* p, const double* s,
-                                       const double* w_full, const double* Jt) const {
-    // whether a face of the search box stopped the search (psom.search.pinned_at_bounds):
-    // the one-axis Gauss-Newton step at s* points out of the face by more than xtol
-    for (index_t v = 0; v < m_; ++v) {
-        double descent = 0.0, curvature = 0.0;
-        for (index_t kk = 0; kk < k_; ++kk) {
-            const double Jp = Jt[v * k_ + kk] * p[kk];
-            descent += Jp * (x[kk] - w_full[spec_.position[kk]]);
-            curvature += Jp * Jt[v * k_ + kk];
-        }
-        double step;
-        if (curvature != 0.0)
-            step = descent / curvature;
-        else if (descent != 0.0)
-            step = descent > 0.0 ? std::numeric_limits<double>::infinity()
-                                 : -std::numeric_limits<double>::infinity();
-        else
-            continue;  // 0 / 0: no direction
-        const double span = spec_.upper[v] - spec_.lower[v];
-        const double reach = spec_.options.xtol * (std::isfinite(span) ? span : 1.0);
-        if ((s[v] <= spec_.lower[v] && step < -reach) || (s[v] >= spec_.upper[v] && step > reach))
-            return true;
-    }
-    return false;
-}
-
 inline void PreparedCompletion::complete(const double* x, const double* p, double* row,
                                          Workspace& ws) const {
     if (ws.data.size() < work_size_) ws.data.resize(work_size_);
@@ -599,45 +657,19 @@ inline void PreparedCompletion::complete(const double* x, const double* p, doubl
     const bool converged = found.converged;
     if (!found.ready) outputs(s, w_full, w_out);
 
-    // the fate (psom.search.assess, psom.rules.residuals)
-    double weight = 0.0;
-    for (index_t kk = 0; kk < k; ++kk)
-        weight += ps[kk] / (scale_metric ? spec_.reference[kk] : 1.0);
-    const double residual = std::sqrt(cost / weight);
-    bool extrapolated = false, on_face = false, finite = true;
-    for (index_t v = 0; v < m; ++v) {
-        const double tol = rules::DOMAIN_TOLERANCE * (spec_.domain_hi[v] - spec_.domain_lo[v]);
-        if (s[v] < spec_.domain_lo[v] - tol || s[v] > spec_.domain_hi[v] + tol) extrapolated = true;
-        if (s[v] <= spec_.lower[v] || s[v] >= spec_.upper[v]) on_face = true;
-        if (!std::isfinite(s[v])) finite = false;
-    }
-    Status status = extrapolated ? Status::extrapolated : Status::matched;
-    if (!(residual <= o.residual_tol)) status = Status::nearest;
-    if (!converged || !std::isfinite(cost) || !finite) {
-        status = Status::not_converged;
-    } else if (on_face && status != Status::nearest) {
-        // the face rule can only turn a match into NEAREST; the Jacobian at s* decides
+    Fate fate = assess(ps, scale_metric ? spec_.reference.data() : nullptr, k, cost, converged, s,
+                       m, spec_.lower.data(), spec_.upper.data(), spec_.domain_lo.data(),
+                       spec_.domain_hi.data(), o.residual_tol);
+    if (fate.check_faces) {  // the Jacobian at s* decides
         double* w = scratch + m;
         double* Jt = w + k;
         spec_.search->evaluate(s, w, Jt, work);
-        if (pinned(x, p, s, w_full, Jt)) status = Status::nearest;
+        if (pinned_at_bounds(x, p, w_full, spec_.position.data(), Jt, k, s, m, spec_.lower.data(),
+                             spec_.upper.data(), o.xtol))
+            fate.status = Status::nearest;
     }
-
-    // the row: x (given where p > 0, else w), s*, w(s*), the fate
-    for (index_t j = 0; j < d; ++j) {
-        row[L.x() + j] = w_full[j];
-        row[L.w() + j] = w_full[j];
-    }
-    for (index_t kk = 0; kk < k; ++kk)
-        if (p[kk] > 0.0) row[L.x() + spec_.position[kk]] = x[kk];
-    for (index_t v = 0; v < m; ++v) row[L.s() + v] = s[v];
-    double* stats = row + L.stats();
-    stats[0] = cost * scale;
-    stats[1] = found.iterations;
-    stats[2] = converged ? 1.0 : 0.0;
-    stats[3] = extrapolated ? 1.0 : 0.0;
-    stats[4] = residual;
-    stats[5] = static_cast<double>(static_cast<int>(status));
+    write_row(row, L, x, p, spec_.position.data(), k, s, w_full, cost * scale, found.iterations,
+              converged, fate);
 }
 
 inline void PreparedCompletion::complete_batch(index_t B, const double* X, const double* P,
