@@ -175,3 +175,43 @@ def test_the_start_table_changes_no_bit(border_shift):
     assert not plain.start_table and tabled.start_table
     metric = np.ascontiguousarray(model.metric_weights[[2, 3, 4]][None, :])
     np.testing.assert_array_equal(tabled.run(X, metric), plain.run(X, metric))
+
+
+@pytest.mark.parametrize("subgrid, selection", [(3, "centred"), (2, "shift"), (4, "shift"),
+                                                (3, "lower"), (3, "upper")])
+def test_the_cpp_local_completion_answers_as_local_psom_complete(subgrid, selection):
+    """psom::LocalCompletion (for C++ callers: plain arrays in, bases built in C++) gives
+    LocalPSOM.complete's statuses and iterations, and its values to rounding."""
+    base = random_model((7, 6, 5), 6, seed=13)
+    local = psom.LocalPSOM(base.weights, base.nodes, subgrid=subgrid, selection=selection)
+    rng = np.random.default_rng(14)
+    S = np.stack([rng.uniform(a[0], a[-1], 150) for a in local.nodes], axis=1)
+    X = np.concatenate([np.full((150, 3), np.nan), base(S)[:, 3:]], axis=1)
+    want = local.complete(X, engine="compiled")
+    opts = local.search_options()
+    lower, upper = local.search_box(opts)
+    n_max = max(a.size for a in local.nodes)
+    nodes = np.zeros((3, n_max))
+    for v, a in enumerate(local.nodes):
+        nodes[v, :a.size] = a
+    inputs = np.array([3, 4, 5], dtype=np.int64)
+    core = _core.LocalCompletion(
+        nodes, np.array([a.size for a in local.nodes], dtype=np.int64),
+        np.array(local.subgrid, dtype=np.int64), {"centred": 0, "shift": 1, "lower": 2,
+                                                  "upper": 3}[selection],
+        np.ascontiguousarray(local.weights.reshape(-1, local.d)), inputs,
+        np.ascontiguousarray(local.domain[:, 0]), np.ascontiguousarray(local.domain[:, 1]),
+        lower, upper, np.ascontiguousarray(local.metric_weights[inputs]), opts.max_iter,
+        opts.xtol, opts.ftol, opts.lambda0, opts.residual_tol)
+    rows = np.empty((150, core.width))
+    core.run(np.ascontiguousarray(X[:, 3:]), np.ascontiguousarray(
+        np.broadcast_to(local.metric_weights[inputs], (150, 3))), rows)
+    d, m = local.d, local.m
+    stats = rows[:, 2 * d + m:]
+    np.testing.assert_array_equal(stats[:, 5], want.status)
+    np.testing.assert_array_equal(stats[:, 1], want.iterations)
+    np.testing.assert_array_equal(stats[:, 2] != 0, want.converged)
+    np.testing.assert_allclose(rows[:, d:d + m], want.s, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(rows[:, :d], want.x, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(stats[:, 4], want.residual, rtol=1e-6, atol=1e-12)
+    assert (want.status == Status.MATCHED).sum() >= 30

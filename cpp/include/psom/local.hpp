@@ -15,6 +15,7 @@
 #include "evaluation.hpp"
 #include "linalg.hpp"
 #include "rules.hpp"
+#include "threads.hpp"
 
 namespace psom {
 
@@ -169,6 +170,23 @@ struct LocalSearch {
         return total;
     }
 
+    /// w and Jt (m x k) of the searched components at s on the windows that the rule
+    /// selects for s itself (LocalPSOM's evaluator without explicit windows: the
+    /// piecewise-polynomial L-PSOM manifold). ``work``: work_size() doubles.
+    void evaluate_at(const double* s, double* w, double* Jt, double* work) const {
+        std::int64_t window[32];
+        const LagrangeAxis* bases[32];
+        for (index_t v = 0; v < m; ++v) {
+            const SlidingAxis& a = axes[v];
+            window[v] = window_start(s[v], a.nodes.data(), static_cast<index_t>(a.nodes.size()),
+                                     a.width, rule);
+        }
+        const TensorShape shape = window_shape();
+        double* W = work;
+        load(window, weights, k, W, bases);
+        WindowEvaluator(bases, shape, W, k).evaluate(s, w, Jt, W + shape.N2 * k * shape.N1);
+    }
+
  private:
     // The window's bases and its weights W (N2 x c N1, packed as ManifoldEvaluator packs).
     void load(const std::int64_t* window, const double* flat, index_t c, double* W,
@@ -203,6 +221,176 @@ struct LocalSearch {
         const double* W;
         index_t k;
     };
+};
+
+
+/// A Local-PSOM completion from plain arrays, owning its tables: psom.LocalPSOM.complete with
+/// its default starts (the nearest node, unshifted; the window centred on it), the windowed
+/// search with the selection rule's walk, w(s*) on the final windows and the fate
+/// (psom::assess; the box-face rule with the Jacobian on the windows s* selects).
+class LocalCompletion {
+ public:
+    /// ``axes``: node coordinates per axis; ``subgrid``: window width n' per axis (2 <= n' <=
+    /// nodes); ``weights``: N x d (lattice in C order); ``inputs``: the given components;
+    /// ``lower`` / ``upper``: the search box; ``reference``: the default metric of the inputs.
+    LocalCompletion(std::vector<std::vector<double>> axes, const std::vector<index_t>& subgrid,
+                    WindowRule rule, std::vector<double> weights, index_t d,
+                    std::vector<index_t> inputs, std::vector<double> domain_lo,
+                    std::vector<double> domain_hi, std::vector<double> lower,
+                    std::vector<double> upper, std::vector<double> reference,
+                    CompletionOptions options)
+        : weights_(std::move(weights)), position_(std::move(inputs)),
+          dom_lo_(std::move(domain_lo)), dom_hi_(std::move(domain_hi)), lower_(std::move(lower)),
+          upper_(std::move(upper)), reference_(std::move(reference)), d_(d) {
+        m_ = static_cast<index_t>(axes.size());
+        k_ = static_cast<index_t>(position_.size());
+        auto need = [](bool ok, const char* what) {
+            if (!ok) throw std::invalid_argument(what);
+        };
+        need(m_ >= 1 && m_ < 32, "axes: 1 to 31 node axes");
+        need(static_cast<index_t>(subgrid.size()) == m_, "subgrid: one width per axis");
+        for (auto* v : {&dom_lo_, &dom_hi_, &lower_, &upper_})
+            need(static_cast<index_t>(v->size()) == m_, "domain / box: one per axis");
+        need(static_cast<index_t>(reference_.size()) == k_, "reference: one per input");
+        need(options.full_hessian == false, "the Local-PSOM search is Gauss-Newton");
+        N_ = 1;
+        for (index_t v = 0; v < m_; ++v) N_ *= static_cast<index_t>(axes[v].size());
+        need(static_cast<index_t>(weights_.size()) == N_ * d_, "weights: N x d");
+        for (index_t c : position_) need(c >= 0 && c < d_, "inputs: component indices < d");
+        index_t longest = 0;
+        for (index_t v = 0; v < m_; ++v) {
+            const index_t n = static_cast<index_t>(axes[v].size()), w = subgrid[v];
+            need(w >= 2 && w <= n, "subgrid: 2 <= n' <= nodes on every axis");
+            SlidingAxis a;
+            a.nodes = axes[v];
+            a.width = w;
+            for (index_t c = 0; c + w <= n; ++c)
+                a.windows.push_back(LagrangeAxis::from_nodes(a.nodes.data() + c, w));
+            axes_.push_back(std::move(a));
+            spans_.push_back(axes[v].back() - axes[v].front());
+            longest = std::max(longest, n);
+        }
+        rule_ = rule;
+        rounds_ = rule == WindowRule::centred ? 1 : static_cast<int>(longest) + 1;
+        options_ = options;
+        strides_.assign(m_, 1);
+        for (index_t v = m_ - 2; v >= 0; --v)
+            strides_[v] = strides_[v + 1] * static_cast<index_t>(axes_[v + 1].nodes.size());
+        // offsets2[a2 N1 + a1]: the window node (a1 of group 1, a2 of group 2), C order each
+        const index_t split = (m_ + 1) / 2;
+        index_t N1 = 1, N2 = 1;
+        for (index_t v = 0; v < m_; ++v) (v < split ? N1 : N2) *= axes_[v].width;
+        offsets2_.assign(N1 * N2, 0);
+        for (index_t flat = 0; flat < N1 * N2; ++flat) {  // flat = a1 N2 + a2, C order
+            index_t rest = flat, offset = 0;
+            for (index_t v = m_ - 1; v >= 0; --v) {
+                offset += (rest % axes_[v].width) * strides_[v];
+                rest /= axes_[v].width;
+            }
+            offsets2_[(flat % N2) * N1 + flat / N2] = offset;
+        }
+        searched_.resize(N_ * k_);
+        WT_.resize(k_ * N_);
+        for (index_t a = 0; a < N_; ++a)
+            for (index_t kk = 0; kk < k_; ++kk) {
+                searched_[a * k_ + kk] = weights_[a * d_ + position_[kk]];
+                WT_[kk * N_ + a] = searched_[a * k_ + kk];
+            }
+    }
+
+    index_t dims() const { return m_; }
+    index_t components() const { return d_; }
+    index_t searched() const { return k_; }
+    RowLayout layout() const { return {d_, m_}; }
+    index_t width() const { return layout().width(); }
+
+    /// Scratch for complete() (allocate once per thread).
+    Workspace workspace() const {
+        return Workspace{std::vector<double>(view().work_size() + N_ + 2 * m_ + k_ + d_ + m_ * k_)};
+    }
+
+    /// One query (x, p: k values of the inputs) into one result row (width() doubles).
+    void complete(const double* x, const double* p, double* row, Workspace& ws) const {
+        const LocalSearch ls = view();
+        const std::size_t need = ls.work_size() + N_ + 2 * m_ + k_ + d_ + m_ * k_;
+        if (ws.data.size() < need) ws.data.resize(need);
+        double* work = ws.data.data();
+        double* dist = work + ls.work_size();
+        double* s = dist + N_;
+        double* ps = s + m_;
+        double* w_full = ps + k_;
+        double* Jt = w_full + d_;
+        double* w = s + m_;  // (ps is not live when the Jacobian's values are written)
+        std::int64_t window[32];
+        // the nearest node (distances summed directly, ties to the lower index), unshifted
+        std::int64_t best = 0;
+        double best_dist = 0.0;
+        nearest_nodes(WT_.data(), k_, N_, x, p, dist, 1, &best, &best_dist);
+        index_t rest = static_cast<index_t>(best);
+        for (index_t v = m_ - 1; v >= 0; --v) {
+            const SlidingAxis& a = axes_[v];
+            const index_t n = static_cast<index_t>(a.nodes.size());
+            const index_t digit = rest % n;
+            rest /= n;
+            s[v] = a.nodes[digit];
+            window[v] = std::min(std::max(digit - (a.width - 1) / 2, index_t(0)), n - a.width);
+        }
+        const SearchOutcome found = ls.search(x, p, s, window, w_full, work);
+        const double scale = rules::metric_scale(p, reference_.data(), k_);
+        for (index_t kk = 0; kk < k_; ++kk) ps[kk] = p[kk] / scale;
+        Fate fate = assess(ps, reference_.data(), k_, found.cost / scale, found.converged, s,
+                           m_, lower_.data(), upper_.data(), dom_lo_.data(), dom_hi_.data(),
+                           options_.residual_tol);
+        if (fate.check_faces) {
+            ls.evaluate_at(s, w, Jt, work);
+            if (pinned_at_bounds(x, p, w_full, position_.data(), Jt, k_, s, m_, lower_.data(),
+                                 upper_.data(), options_.xtol))
+                fate.status = Status::nearest;
+        }
+        write_row(row, layout(), x, p, position_.data(), k_, s, w_full, found.cost,
+                  found.iterations, found.converged, fate);
+    }
+
+    /// B queries over ``workers`` threads (as PreparedCompletion::complete_batch).
+    void complete_batch(index_t B, const double* X, const double* P, bool shared_metric,
+                        double* R, int workers = 1) const {
+        parallel_slices(B, workers, [&](index_t lo, index_t hi) {
+            Workspace ws = workspace();
+            for (index_t b = lo; b < hi; ++b)
+                complete(X + b * k_, shared_metric ? P : P + b * k_, R + b * width(), ws);
+        });
+    }
+
+ private:
+    LocalSearch view() const {
+        LocalSearch ls;
+        ls.axes = axes_.data();
+        ls.m = m_;
+        ls.strides = strides_.data();
+        ls.offsets2 = offsets2_.data();
+        ls.rule = rule_;
+        ls.rounds = rounds_;
+        ls.weights = searched_.data();
+        ls.k = k_;
+        ls.output_weights = weights_.data();
+        ls.d = d_;
+        ls.spans = spans_.data();
+        ls.lower = lower_.data();
+        ls.upper = upper_.data();
+        ls.reference = reference_.data();
+        ls.options = options_;
+        return ls;
+    }
+
+    std::vector<SlidingAxis> axes_;
+    std::vector<std::int64_t> strides_, offsets2_;
+    std::vector<double> weights_, searched_, WT_;
+    std::vector<index_t> position_;
+    std::vector<double> dom_lo_, dom_hi_, lower_, upper_, reference_, spans_;
+    WindowRule rule_ = WindowRule::centred;
+    int rounds_ = 1;
+    CompletionOptions options_;
+    index_t m_ = 0, k_ = 0, d_ = 0, N_ = 0;
 };
 
 }  // namespace psom

@@ -240,6 +240,54 @@ void local_search(const PyWindows& windows, const IArray1& strides, const IArray
 }
 
 void bind_local(nb::module_& m) {
+    nb::class_<psom::LocalCompletion>(m, "LocalCompletion")
+        .def("__init__",
+             [](psom::LocalCompletion* self, const CArray2& nodes, const IArray1& counts,
+                const IArray1& subgrid, int rule, const CArray2& weights, const IArray1& inputs,
+                const CArray1& dom_lo, const CArray1& dom_hi, const CArray1& lower,
+                const CArray1& upper, const CArray1& reference, int max_iter, double xtol,
+                double ftol, double lambda0, double residual_tol) {
+                 require(rule >= 0 && rule <= 3, "rule in 0..3");
+                 const index_t m = counts.shape(0);
+                 require(nodes.shape(0) == counts.shape(0), "nodes (m, n_max), counts (m)");
+                 std::vector<std::vector<double>> axes;
+                 for (index_t v = 0; v < m; ++v) {
+                     const index_t n = counts.data()[v];
+                     require(n >= 1 && n <= static_cast<index_t>(nodes.shape(1)), "counts");
+                     axes.emplace_back(nodes.data() + v * nodes.shape(1),
+                                       nodes.data() + v * nodes.shape(1) + n);
+                 }
+                 psom::CompletionOptions o;
+                 o.max_iter = max_iter;
+                 o.xtol = xtol;
+                 o.ftol = ftol;
+                 o.lambda0 = lambda0;
+                 o.residual_tol = residual_tol;
+                 new (self) psom::LocalCompletion(
+                     std::move(axes), ivec(subgrid), static_cast<psom::WindowRule>(rule),
+                     {weights.data(), weights.data() + weights.size()},
+                     static_cast<index_t>(weights.shape(1)), ivec(inputs), vec(dom_lo), vec(dom_hi),
+                     vec(lower), vec(upper), vec(reference), o);
+             })
+        .def_prop_ro("width", &psom::LocalCompletion::width)
+        .def(
+            "run",
+            [](const psom::LocalCompletion& c, const CArray2& X, const CArray2& P, Array2& R,
+               int workers) {
+                const index_t B = X.shape(0), k = c.searched();
+                require(X.shape(1) == static_cast<size_t>(k) && P.shape(1) == X.shape(1) &&
+                            (P.shape(0) == X.shape(0) || P.shape(0) == 1),
+                        "x (B, k), p (B, k) or (1, k)");
+                require(R.shape(0) == X.shape(0) && R.shape(1) == static_cast<size_t>(c.width()),
+                        "out: (B, width)");
+                const double *x = X.data(), *p = P.data();
+                double* r = R.data();
+                nb::gil_scoped_release release;
+                c.complete_batch(B, x, p, P.shape(0) == 1, r, workers);
+            },
+            nb::arg("x"), nb::arg("p"), nb::arg("out").noconvert(), nb::arg("workers") = 1,
+            "Complete the queries into rows as PreparedCompletion.run does.");
+
     nb::class_<PyWindows>(m, "LocalWindows")
         .def(nb::init<const CArray3&, const CArray3&, const CArray4&, const CArray2&,
                       const IArray1&, const IArray1&>());
