@@ -75,6 +75,14 @@ def test_second_derivatives_equal_the_numpy_evaluator_and_finite_differences(sha
     np.testing.assert_allclose(Jt.reshape(B, m, k).transpose(0, 2, 1), want_J, rtol=1e-10,
                                atol=1e-10)
     np.testing.assert_allclose(H, want_H, rtol=1e-9, atol=1e-9)
+    # the value is the same sum in the same order whatever else is evaluated: the same bits
+    # with derivatives, with the Hessian and alone (the completion relies on it when it
+    # takes w(s*) from the search's last evaluation)
+    np.testing.assert_array_equal(w, core_evaluate(ev, S)[0])
+    alone = np.empty((B, k))
+    _core.evaluate(nodes, bary, diff, counts, np.ascontiguousarray(ev.packed_weights), k, S,
+                   alone, np.empty((B, 0)))
+    np.testing.assert_array_equal(alone, w)
     h = 1e-5  # central differences of the Jacobian
     for v in range(m):
         up, down = S.copy(), S.copy()

@@ -114,6 +114,8 @@ struct SearchOutcome {
     int iterations;  ///< trial steps taken
     bool converged;  ///< a stopping rule fired
     bool ready;      ///< the last check valued s* in the outputs already (check() below)
+    /// the search's last evaluation (w, Jt in the scratch) was at s*: its values are w(s*)
+    bool evaluated_at_s;
 };
 
 /// The Levenberg-Marquardt step: solve (A + lam max(|A_uu|, DAMPING_FLOOR max_v |A_vv|)) delta
@@ -218,7 +220,7 @@ SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, cons
     for (index_t kk = 0; kk < k; ++kk) exact += p[kk] * x[kk] * x[kk];
     exact *= rules::COST_ROUNDING;
     double lam = o.lambda0;
-    SearchOutcome out{0.0, 0, false, false};
+    SearchOutcome out{0.0, 0, false, false, true};
 
     if (start_w != nullptr && !full) {  // the first evaluation looked up (tabulated)
         copy_vector(start_w, w, k);
@@ -272,6 +274,7 @@ SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, cons
         derivatives(trial);
         const double trial_cost = cost_of();
         ++out.iterations;
+        out.evaluated_at_s = trial_cost < cost;  // accepted: s becomes the trial
         if (trial_cost < cost) {
             const double gain = cost - trial_cost;
             copy_vector(trial, s, m);
@@ -655,7 +658,19 @@ inline void PreparedCompletion::complete(const double* x, const double* p, doubl
         table_row >= 0 ? table_Jt_.data() + table_row * m * k : nullptr);
     const double cost = found.cost;
     const bool converged = found.converged;
-    if (!found.ready) outputs(s, w_full, w_out);
+    if (!found.ready) {
+        if (found.evaluated_at_s && spec_.output == spec_.search) {
+            // the output components are the searched ones and the search's last evaluation
+            // was at s*: its values are w(s*), the same bits as a values-only evaluation
+            // (every sum runs in the same order with or without the derivative rows)
+            const double* w_search = scratch + m;
+            for (index_t j = 0; j < d_out_; ++j) w_full[spec_.evaluated[j]] = w_search[j];
+            for (index_t j = 0; j < spec_.d; ++j)
+                if (spec_.parameter[j] >= 0) w_full[j] = s[spec_.parameter[j]];
+        } else {
+            outputs(s, w_full, w_out);
+        }
+    }
 
     Fate fate = assess(ps, scale_metric ? spec_.reference.data() : nullptr, k, cost, converged, s,
                        m, spec_.lower.data(), spec_.upper.data(), spec_.domain_lo.data(),

@@ -116,7 +116,7 @@ struct LocalSearch {
 
         const double scale = rules::metric_scale(p, reference, k);
         for (index_t kk = 0; kk < k; ++kk) ps[kk] = p[kk] / scale;
-        SearchOutcome total{std::numeric_limits<double>::infinity(), 0, false, false};
+        SearchOutcome total{std::numeric_limits<double>::infinity(), 0, false, false, false};
         bool settled = false;
         for (int round = 0; round < rounds; ++round) {
             load(window, weights, k, W, bases);

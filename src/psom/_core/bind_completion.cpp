@@ -393,18 +393,20 @@ void bind_completion(nb::module_& m) {
             const index_t B = S.shape(0), mm = ev.dims();
             require(packed.size() == static_cast<size_t>(psom::TensorEvaluator::packed_size(ev.axes(), k)),
                     "packed weights: N2 x k N1");
+            const bool values_only = Jt.shape(1) == 0;  // Jt (B, 0): w alone
             require(S.shape(1) == static_cast<size_t>(mm) && w.shape(0) == S.shape(0) &&
                         w.shape(1) == static_cast<size_t>(k) && Jt.shape(0) == S.shape(0) &&
-                        Jt.shape(1) == static_cast<size_t>(mm * k),
-                    "s (B, m), w (B, k), Jt (B, m k)");
+                        (values_only || Jt.shape(1) == static_cast<size_t>(mm * k)),
+                    "s (B, m), w (B, k), Jt (B, m k) or (B, 0)");
             std::vector<double> work(ev.work_size());
             for (index_t b = 0; b < B; ++b)
-                ev.evaluate(S.data() + b * mm, w.data() + b * k, Jt.data() + b * mm * k, work.data());
+                ev.evaluate(S.data() + b * mm, w.data() + b * k,
+                            values_only ? nullptr : Jt.data() + b * mm * k, work.data());
         },
         nb::arg("nodes"), nb::arg("bary"), nb::arg("diff"), nb::arg("counts"), nb::arg("packed"),
         nb::arg("k"), nb::arg("s"), nb::arg("w").noconvert(), nb::arg("Jt").noconvert(),
-        "w(s) (B, k) and the transposed Jacobian (B, m k) of the tensor-product manifold "
-        "(psom::TensorEvaluator), for tests.");
+        "w(s) (B, k) and the transposed Jacobian (B, m k; a (B, 0) Jt: values only) of the "
+        "tensor-product manifold (psom::TensorEvaluator), for tests.");
 
     m.def(
         "evaluate_hessian",
