@@ -1,6 +1,8 @@
 """psom's C++ core (psom._core, cpp/include/psom): its rules, its evaluation, and the
 determinism of its batches."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -223,3 +225,27 @@ def test_the_cpp_local_completion_answers_as_local_psom_complete(subgrid, select
     np.testing.assert_allclose(rows[:, :d], want.x, rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(stats[:, 4], want.residual, rtol=1e-6, atol=1e-12)
     assert (want.status == Status.MATCHED).sum() >= 30
+
+
+def test_the_evaluation_gives_the_same_bits_with_and_without_avx2_and_optimisation(tmp_path):
+    """The AVX2 GEMM (chosen at run time) rounds every product and sum as the baseline code
+    does: C++ programs built with it and without it (at another optimisation level) agree bit
+    for bit."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++") or \
+        shutil.which("clang++")
+    if cxx is None:
+        pytest.skip("no C++ compiler (set CXX) to build tests/cpp/evaluation_bits.cpp")
+    source = Path(__file__).parent / "cpp" / "evaluation_bits.cpp"
+    hashes = []
+    for flags in (["-O2"], ["-O1", "-DPSOM_NO_AVX2"]):
+        exe = tmp_path / ("bits" + "".join(flags).replace("-", "_"))
+        subprocess.run([cxx, "-std=c++17", "-ffp-contract=off", *flags, "-I",
+                        psom.get_include(), str(source), "-o", str(exe)], check=True,
+                       capture_output=True)
+        hashes.append(subprocess.run([str(exe)], check=True, capture_output=True,
+                                     text=True).stdout.strip())
+    assert len(set(hashes)) == 1, hashes

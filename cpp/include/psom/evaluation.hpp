@@ -14,6 +14,10 @@
 #include <utility>
 #include <vector>
 
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#endif
+
 #include "basis.hpp"
 #include "linalg.hpp"
 
@@ -148,8 +152,63 @@ inline void gemm_rows(const double* U, index_t n, const double* W, index_t cols,
     }
 }
 
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(PSOM_NO_AVX2)
+#define PSOM_AVX2_GEMM 1
+// The same blocks with AVX2 registers, for CPUs that have them (chosen at run time, so the
+// package needs no -march). Every entry is still 0 + u_0 w_0 + u_1 w_1 + ... in order, each
+// product rounded and then added (separate multiply and add, never a fused one): the same
+// bits as gemm_rows on any CPU.
+template <int Rows>
+__attribute__((target("avx2"))) inline void gemm_rows_avx2(const double* U, index_t n,
+                                                            const double* W, index_t cols,
+                                                            double* R) {
+    index_t j = 0;
+    for (; j + 8 <= cols; j += 8) {
+        __m256d lo[Rows], hi[Rows];
+        for (int r = 0; r < Rows; ++r) lo[r] = hi[r] = _mm256_setzero_pd();
+        for (index_t a = 0; a < n; ++a) {
+            const double* Wa = W + a * cols + j;
+            const __m256d w0 = _mm256_loadu_pd(Wa), w1 = _mm256_loadu_pd(Wa + 4);
+            for (int r = 0; r < Rows; ++r) {
+                const __m256d u = _mm256_set1_pd(U[r * n + a]);
+                lo[r] = _mm256_add_pd(lo[r], _mm256_mul_pd(u, w0));
+                hi[r] = _mm256_add_pd(hi[r], _mm256_mul_pd(u, w1));
+            }
+        }
+        for (int r = 0; r < Rows; ++r) {
+            _mm256_storeu_pd(R + r * cols + j, lo[r]);
+            _mm256_storeu_pd(R + r * cols + j + 4, hi[r]);
+        }
+    }
+    for (; j < cols; ++j) {
+        double acc[Rows] = {};
+        for (index_t a = 0; a < n; ++a)
+            for (int r = 0; r < Rows; ++r) acc[r] += U[r * n + a] * W[a * cols + j];
+        for (int r = 0; r < Rows; ++r) R[r * cols + j] = acc[r];
+    }
+}
+
+inline bool has_avx2() {
+    static const bool yes = __builtin_cpu_supports("avx2");
+    return yes;
+}
+#endif
+
 inline void small_gemm(const double* U, index_t rows, index_t n, const double* W, index_t cols,
                        double* R) {
+#ifdef PSOM_AVX2_GEMM
+    if (has_avx2()) {
+        index_t r = 0;
+        for (; r + 4 <= rows; r += 4) gemm_rows_avx2<4>(U + r * n, n, W, cols, R + r * cols);
+        switch (rows - r) {
+            case 3: gemm_rows_avx2<3>(U + r * n, n, W, cols, R + r * cols); break;
+            case 2: gemm_rows_avx2<2>(U + r * n, n, W, cols, R + r * cols); break;
+            case 1: gemm_rows_avx2<1>(U + r * n, n, W, cols, R + r * cols); break;
+            default: break;
+        }
+        return;
+    }
+#endif
     index_t r = 0;
     for (; r + 4 <= rows; r += 4) gemm_rows<4>(U + r * n, n, W, cols, R + r * cols);
     switch (rows - r) {
