@@ -222,13 +222,14 @@ inline void small_gemm(const double* U, index_t rows, index_t n, const double* W
 }  // namespace detail
 
 /// w (k) at s and, unless Jt is null, Jt (m x k) of the tensor-product manifold with the
-/// axes' bases ``axes`` (m pointers) and packed weights W (N2 x k N1: W[a2, kk N1 + a1]).
+/// axes' bases ``axes`` (m pointers) and weights W (N2 x N1 k, components fastest:
+/// W[a2, a1 k + kk], TensorEvaluator's layout).
 /// ``work``: shape.work_size(k) doubles. Allocation-free.
 ///
 /// The axes split into group 1 (the first (m + 1) / 2) and group 2 (the rest); with U_g
 /// the group's tensor basis and its first derivatives,
-///     R[c2, (kk, a1)] = sum_a2 U2[c2, a2] W[a2, (kk, a1)]   (one small GEMM),
-///     w_kk = sum_a1 R[0, kk, a1] U1[0, a1], a derivative swapping in one derivative row.
+///     R[c2, (a1, kk)] = sum_a2 U2[c2, a2] W[a2, (a1, kk)]   (one small GEMM),
+///     w_kk = sum_a1 R[0, a1, kk] U1[0, a1], a derivative swapping in one derivative row.
 inline void tensor_evaluate(const LagrangeAxis* const* axes, const TensorShape& shape,
                             const double* W, index_t k, const double* s, double* w, double* Jt,
                             double* work) {
@@ -249,24 +250,28 @@ inline void tensor_evaluate(const LagrangeAxis* const* axes, const TensorShape& 
     // R[:C2] = U2[:C2] W
     const index_t cols = k * N1;
     detail::small_gemm(U2, C2, N2, W, cols, R);
-    if (!derivatives) {
-        for (index_t kk = 0; kk < k; ++kk) w[kk] = dot(R + kk * N1, U1, N1);
-        return;
-    }
-    // w_kk and its m derivatives: 1 + m dot products over a1, each summed in order (the
-    // bits of one dot at a time), side by side so that their additions overlap instead of
-    // waiting on one another
-    for (index_t kk = 0; kk < k; ++kk) {
-        const double* R0 = R + kk * N1;
-        double acc[detail::MAX_DOTS] = {};
-        for (index_t a = 0; a < N1; ++a) {
-            const double r0 = R0[a], u0 = U1[a];
-            acc[0] += r0 * u0;
-            for (index_t c = 1; c < C1; ++c) acc[c] += r0 * U1[c * N1 + a];
-            for (index_t c2 = 1; c2 < C2; ++c2) acc[C1 + c2 - 1] += R[c2 * cols + kk * N1 + a] * u0;
+    // w_kk = sum_a1 R[0, a1, kk] U1[0, a1] and its m derivatives, each summed over a1 in
+    // order; R holds the components fastest (W's layout), so each step over a1 updates all
+    // k components of a row at once (vectorised across components, the order of every sum
+    // unchanged)
+    for (index_t kk = 0; kk < k; ++kk) w[kk] = 0.0;
+    if (derivatives)
+        for (index_t i = 0; i < m * k; ++i) Jt[i] = 0.0;
+    for (index_t a = 0; a < N1; ++a) {
+        const double* R0 = R + a * k;
+        const double u0 = U1[a];
+        for (index_t kk = 0; kk < k; ++kk) w[kk] += R0[kk] * u0;
+        if (!derivatives) continue;
+        for (index_t c = 1; c < C1; ++c) {  // d/ds_u, u in group 1: a derivative row of U1
+            const double uc = U1[c * N1 + a];
+            double* J = Jt + (c - 1) * k;
+            for (index_t kk = 0; kk < k; ++kk) J[kk] += R0[kk] * uc;
         }
-        w[kk] = acc[0];
-        for (index_t u = 0; u < m; ++u) Jt[u * k + kk] = acc[1 + u];
+        for (index_t c2 = 1; c2 < C2; ++c2) {  // u in group 2: a derivative row of R
+            const double* Rc = R + c2 * cols + a * k;
+            double* J = Jt + (split + c2 - 1) * k;
+            for (index_t kk = 0; kk < k; ++kk) J[kk] += Rc[kk] * u0;
+        }
     }
 }
 
@@ -338,9 +343,13 @@ inline void tensor_evaluate_hessian(const LagrangeAxis* const* axes, const Tenso
     detail::hessian_stack(axes, 0, p, n_max, values, slopes, second, U1, N1);
     const index_t cols = k * N1;
     detail::small_gemm(U2, C2, N2, W, cols, R);
-    // entry (c2, c1) of component kk: sum_a1 R[c2, kk, a1] U1[c1, a1]
+    // entry (c2, c1) of component kk: sum_a1 R[c2, a1, kk] U1[c1, a1], in order over a1
     auto entry = [&](index_t c2, index_t c1, index_t kk) {
-        return dot(R + c2 * cols + kk * N1, U1 + c1 * N1, N1);
+        const double* Rc = R + c2 * cols + kk;
+        const double* Uc = U1 + c1 * N1;
+        double acc = 0.0;
+        for (index_t a = 0; a < N1; ++a) acc += Rc[a * k] * Uc[a];
+        return acc;
     };
     for (index_t kk = 0; kk < k; ++kk) {
         w[kk] = entry(0, 0, kk);
@@ -382,11 +391,16 @@ class TensorEvaluator final : public Evaluator {
     }
 
     /// From the axes' bases and packed weights (N2 x k N1, as ManifoldEvaluator packs
-    /// them: packed_size(axes, k) doubles).
+    /// them: packed[a2, kk N1 + a1], packed_size(axes, k) doubles); held components fastest.
     TensorEvaluator(std::vector<LagrangeAxis> axes, const double* packed, index_t k)
         : axes_(std::move(axes)), k_(k) {
         init();
-        W_.assign(packed, packed + shape_.N2 * k_ * shape_.N1);
+        const index_t N1 = shape_.N1, N2 = shape_.N2;
+        W_.assign(N2 * k_ * N1, 0.0);
+        for (index_t a2 = 0; a2 < N2; ++a2)
+            for (index_t kk = 0; kk < k_; ++kk)
+                for (index_t a1 = 0; a1 < N1; ++a1)
+                    W_[(a2 * N1 + a1) * k_ + kk] = packed[(a2 * k_ + kk) * N1 + a1];
     }
 
     /// Doubles of the packed weights of k components on these axes.
@@ -411,7 +425,7 @@ class TensorEvaluator final : public Evaluator {
         for (index_t a1 = 0; a1 < N1; ++a1)
             for (index_t a2 = 0; a2 < N2; ++a2)
                 for (index_t kk = 0; kk < k; ++kk)
-                    e.W_[a2 * k * N1 + kk * N1 + a1] = weights[(a1 * N2 + a2) * d + columns[kk]];
+                    e.W_[(a2 * N1 + a1) * k + kk] = weights[(a1 * N2 + a2) * d + columns[kk]];
         return e;
     }
 
@@ -420,7 +434,8 @@ class TensorEvaluator final : public Evaluator {
     std::size_t work_size() const override { return shape_.work_size(k_); }
     const std::vector<LagrangeAxis>& axes() const { return axes_; }
     const TensorShape& shape() const { return shape_; }
-    const std::vector<double>& packed_weights() const { return W_; }
+    /// The weights as tensor_evaluate reads them: W[a2, a1 k + kk] (N2 x N1 k).
+    const std::vector<double>& weights() const { return W_; }
 
     void evaluate(const double* s, double* w, double* Jt, double* work) const override {
         tensor_evaluate(pointers_.data(), shape_, W_.data(), k_, s, w, Jt, work);

@@ -188,7 +188,8 @@ struct LocalSearch {
     }
 
  private:
-    // The window's bases and its weights W (N2 x c N1, packed as ManifoldEvaluator packs).
+    // The window's bases and its weights W (N2 x N1 c, components fastest, as
+    // tensor_evaluate reads them).
     void load(const std::int64_t* window, const double* flat, index_t c, double* W,
               const LagrangeAxis** bases) const {
         const index_t m = dims();
@@ -202,7 +203,7 @@ struct LocalSearch {
         for (index_t a2 = 0; a2 < N2; ++a2)
             for (index_t kk = 0; kk < c; ++kk)
                 for (index_t a1 = 0; a1 < N1; ++a1)
-                    W[a2 * c * N1 + kk * N1 + a1] = flat[(first + offsets2[a2 * N1 + a1]) * c + kk];
+                    W[(a2 * N1 + a1) * c + kk] = flat[(first + offsets2[a2 * N1 + a1]) * c + kk];
     }
 
     // tensor_evaluate on one window's bases and weights, as an Evaluator for the search
