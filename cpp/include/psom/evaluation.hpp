@@ -188,8 +188,12 @@ __attribute__((target("avx2"))) inline void gemm_rows_avx2(const double* U, inde
     }
 }
 
+// whether this CPU (and the OS, which must save the AVX registers) runs AVX2; asked once
 inline bool has_avx2() {
-    static const bool yes = __builtin_cpu_supports("avx2");
+    static const bool yes = [] {
+        __builtin_cpu_init();  // (needed only before static constructors have run)
+        return __builtin_cpu_supports("avx2") != 0;
+    }();
     return yes;
 }
 #endif
