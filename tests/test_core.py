@@ -249,3 +249,28 @@ def test_the_evaluation_gives_the_same_bits_with_and_without_avx2_and_optimisati
         hashes.append(subprocess.run([str(exe)], check=True, capture_output=True,
                                      text=True).stdout.strip())
     assert len(set(hashes)) == 1, hashes
+
+
+def test_a_mapping_call_gives_the_full_outputs_values_and_reports_the_unmatched():
+    """The values-only call (one compiled call into the output columns) answers as the
+    full-output call does, bit for bit on one machine, and falls back to it to report."""
+    from psom import ConvergenceWarning
+    from psom.errors import NonFiniteError
+
+    model = random_model((4, 5, 3), 6, seed=8)
+    rng = np.random.default_rng(9)
+    S = np.stack([rng.uniform(a[0], a[-1], 64) for a in model.nodes], axis=1)
+    inputs = np.ascontiguousarray(model(S)[:, [5, 3, 4]])  # not in component order
+    inverse = model.mapping([5, 3, 4], [2, 0, 1])
+    values, result = inverse(inputs, full_output=True)
+    matched = result.status == Status.MATCHED
+    assert matched.sum() >= 40 and not matched.all()
+    with pytest.warns(ConvergenceWarning, match="did not match"):
+        np.testing.assert_array_equal(inverse(inputs), values)
+    np.testing.assert_array_equal(inverse(inputs[matched]), values[matched])
+    one = int(np.flatnonzero(matched)[0])
+    np.testing.assert_array_equal(inverse(inputs[one]), values[one])
+    bad = inputs.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(NonFiniteError, match="mapping inputs"):
+        inverse(bad)

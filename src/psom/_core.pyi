@@ -35,6 +35,11 @@ class PreparedCompletion:
     @property
     def d(self) -> int: ...
 
+    def run_columns(self, values: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], p: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], order: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], columns: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], workers: int = 1) -> int:
+        """
+        psom.Mapping's call: chosen columns of the result rows into out; the number of queries not MATCHED, or -1 (nothing done) for non-finite values.
+        """
+
     def run(self, x: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], p: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], workers: int = 1) -> None:
         """
         Complete the queries x (B, k) with metric p (B, k) or (1, k) into out (B, width), over `workers` threads with the GIL released.

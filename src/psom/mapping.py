@@ -101,6 +101,9 @@ class Mapping:
         # the prepared completion searches the inputs in component order
         self._order = np.argsort(self._in, kind="stable")
         self._sorted = not np.any(np.diff(self._in) < 0)
+        # the same for the compiled call (int64, as it reads them)
+        self._order64 = self._order.astype(np.int64)
+        self._out64 = self._out.astype(np.int64)
         #: (weights, prepared completion, metric) of the weights last seen, replaced whole
         self._cache: tuple | None = None
 
@@ -139,10 +142,21 @@ class Mapping:
         if V.ndim not in (1, 2) or V.shape[-1] != k:
             raise ShapeError(f"expected shape (B, {k}) or ({k},) for inputs {list(self.inputs)}, "
                              f"got {np.shape(values)}")
-        if not np.isfinite(V).all():
-            raise NonFiniteError("mapping inputs hold NaN or infinity")
         V = V.reshape(-1, k)
         prepared, metric = self.prepared()
+        if prepared is not None and not full_output:
+            # one compiled call straight into the output columns; it checks the values
+            out = np.empty((V.shape[0], self._out.size))
+            failed = prepared.core.run_columns(np.ascontiguousarray(V), metric, self._order64,
+                                               self._out64, out, self.workers_for(V.shape[0]))
+            if failed == 0:
+                return out[0] if single else out
+            if failed < 0:
+                raise NonFiniteError("mapping inputs hold NaN or infinity")
+            # some queries did not match: their rows again (the same answers: each query's
+            # search is its own) for the report
+        if not np.isfinite(V).all():
+            raise NonFiniteError("mapping inputs hold NaN or infinity")
         if prepared is None:
             X = np.full((V.shape[0], self.model.d), np.nan)
             X[:, self._in] = V

@@ -7,6 +7,8 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <atomic>
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <stdexcept>
@@ -116,6 +118,44 @@ psom::CompletionSpec make_spec(const CArray2& nodes, const CArray2& bary, const 
     spec.reference = vec(reference);
     spec.options = {max_iter, xtol, ftol, lambda0, residual_tol, border_shift, full_hessian};
     return spec;
+}
+
+// psom.Mapping's call: the queries V (B x k) with their inputs in the caller's order (column
+// order[kk] of V is searched component kk), the columns ``columns`` of each result row into
+// out (B x len(columns)). Returns the number of queries whose status is not MATCHED, or -1
+// (nothing computed) if V holds NaN or infinity.
+long run_columns(const psom::PreparedCompletion& prepared, const CArray2& V, const CArray2& P,
+                 const IArray1& order, const IArray1& columns, Array2& out, int workers) {
+    const index_t B = V.shape(0), k = prepared.searched(), width = prepared.width();
+    const index_t c = columns.shape(0);
+    require(V.shape(1) == static_cast<size_t>(k) && order.shape(0) == static_cast<size_t>(k),
+            "values (B, k), order (k)");
+    require(P.shape(1) == static_cast<size_t>(k) && P.shape(0) == 1, "p: (1, k)");
+    require(out.shape(0) == V.shape(0) && out.shape(1) == static_cast<size_t>(c), "out: (B, c)");
+    for (index_t j = 0; j < c; ++j)
+        require(columns.data()[j] >= 0 && columns.data()[j] < width, "columns: row columns");
+    for (index_t kk = 0; kk < k; ++kk)
+        require(order.data()[kk] >= 0 && order.data()[kk] < k, "order: a permutation of 0..k-1");
+    const double *v = V.data(), *p = P.data();
+    const std::int64_t *ord = order.data(), *col = columns.data();
+    double* o = out.data();
+    nb::gil_scoped_release release;
+    for (index_t i = 0; i < B * k; ++i)
+        if (!std::isfinite(v[i])) return -1;
+    std::atomic<long> failed{0};
+    psom::parallel_slices(B, workers, [&](index_t lo, index_t hi) {
+        psom::Workspace ws = prepared.workspace();
+        std::vector<double> x(k), row(width);
+        long bad = 0;
+        for (index_t b = lo; b < hi; ++b) {
+            for (index_t kk = 0; kk < k; ++kk) x[kk] = v[b * k + ord[kk]];
+            prepared.complete(x.data(), p, row.data(), ws);
+            for (index_t j = 0; j < c; ++j) o[b * c + j] = row[col[j]];
+            bad += row[width - 1] != 0.0;
+        }
+        failed += bad;
+    });
+    return failed.load();
 }
 
 void run(const psom::PreparedCompletion& prepared, const CArray2& X, const CArray2& P,
@@ -342,6 +382,10 @@ void bind_completion(nb::module_& m) {
         .def_prop_ro("k", &psom::PreparedCompletion::searched)
         .def_prop_ro("d", &psom::PreparedCompletion::components)
         // outputs are taken as they are (noconvert): a converted copy would take the results
+        .def("run_columns", &run_columns, nb::arg("values"), nb::arg("p"), nb::arg("order"),
+             nb::arg("columns"), nb::arg("out").noconvert(), nb::arg("workers") = 1,
+             "psom.Mapping's call: chosen columns of the result rows into out; the number of "
+             "queries not MATCHED, or -1 (nothing done) for non-finite values.")
         .def("run", &run, nb::arg("x"), nb::arg("p"), nb::arg("out").noconvert(),
              nb::arg("workers") = 1,
              "Complete the queries x (B, k) with metric p (B, k) or (1, k) into out "
