@@ -274,3 +274,39 @@ def test_a_mapping_call_gives_the_full_outputs_values_and_reports_the_unmatched(
     bad[3, 1] = np.nan
     with pytest.raises(NonFiniteError, match="mapping inputs"):
         inverse(bad)
+
+
+@pytest.mark.parametrize("selection", ["centred", "lower"])
+def test_a_local_psom_saved_by_python_completes_in_cpp_as_in_python(tmp_path, selection):
+    """psom::Model::local_completion on a LocalPSOM file: LocalPSOM.complete's statuses and
+    iterations, its values to rounding (the C++ builds the window bases from the nodes)."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++") or \
+        shutil.which("clang++")
+    if cxx is None:
+        pytest.skip("no C++ compiler (set CXX) to build tests/cpp/local_probe.cpp")
+    base = random_model((6, 5, 4), 6, seed=15)
+    local = psom.LocalPSOM(base.weights, base.nodes, subgrid=3, selection=selection)
+    psom.save(local, tmp_path / "local.npz")
+    rng = np.random.default_rng(16)
+    S = np.stack([rng.uniform(a[0], a[-1], 60) for a in local.nodes], axis=1)
+    X = np.concatenate([np.full((60, 3), np.nan), base(S)[:, 3:]], axis=1)
+    want = local.complete(X, engine="compiled")
+    exe = tmp_path / "local_probe"
+    subprocess.run([cxx, "-std=c++17", "-O1", "-ffp-contract=off", "-I", psom.get_include(),
+                    str(Path(__file__).parent / "cpp" / "local_probe.cpp"), "-o", str(exe)],
+                   check=True, capture_output=True)
+    text = "\n".join(" ".join(repr(float(v)) for v in row) for row in X[:, 3:])
+    done = subprocess.run([str(exe), str(tmp_path / "local.npz"), "3", "3", "4", "5"],
+                          input=text, capture_output=True, text=True, check=True)
+    rows = np.array([[float(v) for v in line.split()] for line in done.stdout.splitlines()])
+    d, m = local.d, local.m
+    stats = rows[:, 2 * d + m:]
+    np.testing.assert_array_equal(stats[:, 5], want.status)
+    np.testing.assert_array_equal(stats[:, 1], want.iterations)
+    np.testing.assert_allclose(rows[:, d:d + m], want.s, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(rows[:, :d], want.x, rtol=1e-8, atol=1e-10)
+    assert (want.status == Status.MATCHED).sum() >= 20

@@ -89,7 +89,7 @@ struct LocalSearch {
 
     /// Doubles of scratch of one search().
     std::size_t work_size() const {
-        const index_t m = dims();
+
         const TensorShape t = window_shape();
         // W, W_out, ps, the search's scratch, the evaluation's, the check's values
         return static_cast<std::size_t>(t.N2 * t.N1 * (k + d) + 2 * k) +
@@ -102,7 +102,7 @@ struct LocalSearch {
     /// the last round). ``work``: work_size() doubles. Allocation-free.
     SearchOutcome search(const double* x, const double* p, double* s, std::int64_t* window,
                          double* w_out, double* work) const {
-        const index_t m = dims();
+
         const TensorShape shape = window_shape();
         const index_t N1 = shape.N1, N2 = shape.N2;
         double* W = work;
@@ -192,7 +192,7 @@ struct LocalSearch {
     // tensor_evaluate reads them).
     void load(const std::int64_t* window, const double* flat, index_t c, double* W,
               const LagrangeAxis** bases) const {
-        const index_t m = dims();
+
         index_t first = 0;
         for (index_t v = 0; v < m; ++v) {
             first += window[v] * strides[v];

@@ -42,6 +42,7 @@
 #include "detail/npy.hpp"
 #include "detail/zip.hpp"
 #include "errors.hpp"
+#include "local.hpp"
 
 namespace psom {
 
@@ -99,12 +100,50 @@ struct Model {
     /// metric, margin box and parameter components as psom.PSOM prepares them):
     ///     auto ik = model.manifold().prepare(model.columns({"rx", "ry", "rz"}));
     /// A Local-PSOM searches windows of its lattice, which a Manifold does not:
-    /// for one this throws psom::Error rather than answer differently from Python.
+    /// for one this throws psom::Error (use local_completion) rather than answer
+    /// differently from Python.
     Manifold manifold() const {
         if (is_local())
-            throw Error("this model is a LocalPSOM; the C++ API has no Local-PSOM "
-                        "completion yet (psom::Model::manifold would search the whole "
-                        "lattice and answer differently from Python)");
+            throw Error("this model is a LocalPSOM: complete it with "
+                        "psom::Model::local_completion (psom::Model::manifold would search "
+                        "the whole lattice and answer differently from Python)");
+        return whole_lattice();
+    }
+
+    /// A Local-PSOM's completion from the given components ``inputs`` (as
+    /// psom.LocalPSOM.complete with its default starts: the default metric, the margin box
+    /// around the domain, ``margin`` < 0 for none); throws psom::Error for a PSOM.
+    LocalCompletion local_completion(const std::vector<index_t>& inputs,
+                                     const CompletionOptions& options = {},
+                                     double margin = 0.1) const {
+        if (!is_local())
+            throw Error("this model is a PSOM: complete it with psom::Model::manifold");
+        const WindowRule rule = selection == "centred" ? WindowRule::centred
+                                : selection == "shift" ? WindowRule::shift
+                                : selection == "lower" ? WindowRule::lower
+                                                       : WindowRule::upper;
+        const Manifold lattice = whole_lattice();  // for the default metric
+        std::vector<double> lo(m), hi(m), lower(m), upper(m), reference;
+        const double inf = std::numeric_limits<double>::infinity();
+        for (std::size_t v = 0; v < m; ++v) {
+            lo[v] = domain[2 * v];
+            hi[v] = domain[2 * v + 1];
+            lower[v] = margin < 0 ? -inf : lo[v] - margin * (hi[v] - lo[v]);
+            upper[v] = margin < 0 ? inf : hi[v] + margin * (hi[v] - lo[v]);
+        }
+        for (index_t c : inputs) {
+            if (c < 0 || static_cast<std::size_t>(c) >= d)
+                throw Error("inputs: component indices below d = " + std::to_string(d));
+            reference.push_back(lattice.metric_weights()[static_cast<std::size_t>(c)]);
+        }
+        std::vector<index_t> widths(subgrid.begin(), subgrid.end());
+        return LocalCompletion(nodes, widths, rule, weights, static_cast<index_t>(d), inputs,
+                               std::move(lo), std::move(hi), std::move(lower), std::move(upper),
+                               std::move(reference), options);
+    }
+
+ private:
+    Manifold whole_lattice() const {
         std::vector<double> lo(m), hi(m);
         for (std::size_t v = 0; v < m; ++v) {
             lo[v] = domain[2 * v];
@@ -113,6 +152,7 @@ struct Model {
         return Manifold(nodes, weights, static_cast<index_t>(d), std::move(lo), std::move(hi));
     }
 
+ public:
     /// Column indices of the named components, in the order given (for
     /// Manifold::prepare); throws psom::Error naming an unknown one.
     std::vector<index_t> columns(const std::vector<std::string>& which) const {
