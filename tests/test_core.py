@@ -276,10 +276,9 @@ def test_a_mapping_call_gives_the_full_outputs_values_and_reports_the_unmatched(
         inverse(bad)
 
 
-@pytest.mark.parametrize("selection", ["centred", "lower"])
-def test_a_local_psom_saved_by_python_completes_in_cpp_as_in_python(tmp_path, selection):
-    """psom::Model::local_completion on a LocalPSOM file: LocalPSOM.complete's statuses and
-    iterations, its values to rounding (the C++ builds the window bases from the nodes)."""
+@pytest.fixture(scope="module")
+def local_probe(tmp_path_factory):
+    """tests/cpp/local_probe.cpp built against the installed headers (once)."""
     import shutil
     import subprocess
     from pathlib import Path
@@ -288,6 +287,20 @@ def test_a_local_psom_saved_by_python_completes_in_cpp_as_in_python(tmp_path, se
         shutil.which("clang++")
     if cxx is None:
         pytest.skip("no C++ compiler (set CXX) to build tests/cpp/local_probe.cpp")
+    exe = tmp_path_factory.mktemp("local_probe") / "local_probe"
+    subprocess.run([cxx, "-std=c++17", "-O1", "-ffp-contract=off", "-I", psom.get_include(),
+                    str(Path(__file__).parent / "cpp" / "local_probe.cpp"), "-o", str(exe)],
+                   check=True, capture_output=True)
+    return exe
+
+
+@pytest.mark.parametrize("selection", ["centred", "lower"])
+def test_a_local_psom_saved_by_python_completes_in_cpp_as_in_python(tmp_path, selection,
+                                                                    local_probe):
+    """psom::Model::local_completion on a LocalPSOM file: LocalPSOM.complete's statuses and
+    iterations, its values to rounding (the C++ builds the window bases from the nodes)."""
+    import subprocess
+
     base = random_model((6, 5, 4), 6, seed=15)
     local = psom.LocalPSOM(base.weights, base.nodes, subgrid=3, selection=selection)
     psom.save(local, tmp_path / "local.npz")
@@ -295,12 +308,8 @@ def test_a_local_psom_saved_by_python_completes_in_cpp_as_in_python(tmp_path, se
     S = np.stack([rng.uniform(a[0], a[-1], 60) for a in local.nodes], axis=1)
     X = np.concatenate([np.full((60, 3), np.nan), base(S)[:, 3:]], axis=1)
     want = local.complete(X, engine="compiled")
-    exe = tmp_path / "local_probe"
-    subprocess.run([cxx, "-std=c++17", "-O1", "-ffp-contract=off", "-I", psom.get_include(),
-                    str(Path(__file__).parent / "cpp" / "local_probe.cpp"), "-o", str(exe)],
-                   check=True, capture_output=True)
     text = "\n".join(" ".join(repr(float(v)) for v in row) for row in X[:, 3:])
-    done = subprocess.run([str(exe), str(tmp_path / "local.npz"), "3", "3", "4", "5"],
+    done = subprocess.run([str(local_probe), str(tmp_path / "local.npz"), "3", "3", "4", "5"],
                           input=text, capture_output=True, text=True, check=True)
     rows = np.array([[float(v) for v in line.split()] for line in done.stdout.splitlines()])
     d, m = local.d, local.m
