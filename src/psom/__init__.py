@@ -24,6 +24,7 @@ from .persistence import load, save
 from .meta import FactorizedMetaPSOM, MetaPSOM
 from .tbox import FunctionTBox, PSOMTBox, TBox
 from .search import Completion, SearchOptions, Status
+from ._cmake import get_cmake_dir, get_include
 
 
 def __version_from_metadata() -> str:
@@ -51,6 +52,7 @@ __all__ = [
     "self_organize", "SelfOrganized", "adapt", "Adaptation", "fit", "LocalLinearMap",
     "topographic_product", "quantization_error", "topographic_error", "fold_fraction",
     "MetaPSOM", "FactorizedMetaPSOM", "TBox", "PSOMTBox", "FunctionTBox",
+    "get_include", "get_cmake_dir",
 ]
 
 

@@ -18,7 +18,6 @@ from types import ModuleType
 from typing import Any, ClassVar, NamedTuple, Protocol
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from . import _summary
 from . import _validation as check
@@ -26,7 +25,7 @@ from ._options import check_keywords, renamed_metric
 from .errors import OptionError
 from .evaluation import ManifoldEvaluator
 from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
-                    LAMBDA_MAX, LAMBDA_MIN, border_shifts, distance_scale, held_axes,
+                    LAMBDA_MAX, LAMBDA_MIN, border_shifts, distance_scale, free_axes, held_axes,
                     metric_scale, residuals)
 
 __all__ = ["Completion", "SearchOptions", "SearchResult", "Status", "assess", "border_shifts",
@@ -149,11 +148,11 @@ class SearchOptions:
         depend on its shape); the same batch with the same ``workers`` gives the same
         bits every time.
     engine : {"auto", "numpy", "compiled"}
-        "compiled" runs each query's whole search as one fused loop compiled with
-        numba (optional extra ``psom[fast]``; Gauss-Newton only, several times faster);
-        "numpy" is the batched NumPy implementation in this module. "auto" picks
-        "compiled" when numba is installed and the search is Gauss-Newton on a plain
-        PSOM. The two agree to rounding: same steps, same convergence decisions.
+        "compiled" runs each query's whole search in psom's C++ core (`psom.compiled`,
+        built when the package is installed; many times faster); "numpy" is the batched
+        NumPy implementation in this module. "auto" picks "compiled" where it applies (a
+        plain PSOM with either ``hessian``, a LocalPSOM with Gauss-Newton). The two agree
+        to rounding: same steps, same convergence decisions.
     retries : int
         A query of `psom.PSOM.complete` that ends ``NEAREST`` is searched again from the
         next ``retries`` start points of its restart sequence (the next nodes in distance
@@ -197,10 +196,6 @@ class SearchOptions:
         """Check every field (raising `psom.errors.OptionError`) and return self, normalised."""
         self.hessian = check.choice(self.hessian, "hessian", ("gauss-newton", "full"))
         self.engine = check.choice(self.engine, "engine", ("auto", "numpy", "compiled"))
-        if self.engine == "compiled" and self.hessian != "gauss-newton":
-            raise OptionError("engine='compiled' implements the Gauss-Newton search only, got "
-                              "hessian='full'; use engine='numpy' (or 'auto') with "
-                              "hessian='full'")
         self.max_iter = check.integer(self.max_iter, "max_iter", minimum=1,
                                       maximum=MAX_ITERATIONS)
         for name in ("xtol", "ftol", "lambda0", "residual_tol"):
@@ -549,6 +544,8 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
     if compiled is not None:
         return compiled.ranked_nodes(node_weights, x, p, count)
     if x.shape[0] * N > 50_000 and np.all(p == p[:1]):
+        from scipy.spatial import cKDTree  # here: scipy.spatial costs import psom 0.2 s
+
         root = np.sqrt(p[0])
         tree = cKDTree(node_weights * root)
         dist, index = tree.query(x * root, k=count)
@@ -735,14 +732,16 @@ def worker_count(workers: int, batch: int | None = None) -> int:
 
 
 def _compiled_module(engine: str) -> ModuleType | None:
-    """`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) numba is missing."""
+    """`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) the compiled core
+    (psom._core) is missing, as in a source tree that was never built."""
     if engine == "numpy":
         return None
     try:
         from . import compiled
     except ImportError as exc:
         if engine == "compiled":
-            raise ImportError("engine='compiled' needs numba: pip install 'psom[fast]'") from exc
+            raise ImportError("engine='compiled' needs psom's compiled core (psom._core), "
+                              "built when the package is installed: pip install .") from exc
         return None
     return compiled
 
@@ -751,9 +750,14 @@ def compiled_module(options: SearchOptions) -> ModuleType | None:
     """`psom.compiled` when the options ask for a compiled search it implements
     (Gauss-Newton), else None; for searches that bring their own evaluation (LocalPSOM).
 
-    Raises ImportError when ``options.engine == "compiled"`` and numba is missing.
+    Raises ImportError when ``options.engine == "compiled"`` and the compiled core is
+    missing, OptionError when it asks for the full Hessian (these searches run it in NumPy).
     """
     if options.hessian != "gauss-newton":
+        if options.engine == "compiled":
+            raise OptionError("engine='compiled' runs this model's search with "
+                              "hessian='gauss-newton' only, got hessian='full'; use "
+                              "engine='numpy' (or 'auto') with hessian='full'")
         return None
     return _compiled_module(options.engine)
 
@@ -882,6 +886,10 @@ def _lm_step(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray, s: 
 
 
 def _damped_solve(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray) -> np.ndarray:
+    free = free_axes(A)
+    if free.any():  # no step along a free axis (psom.rules.FREE_AXIS): decoupled, g_u = 0
+        coupled = ~(free[:, :, None] | free[:, None, :]) | eye.astype(bool)
+        A, g = np.where(coupled, A, 0.0), np.where(free, 0.0, g)
     diag = np.abs(np.diagonal(A, axis1=1, axis2=2))
     floor = DAMPING_FLOOR * diag.max(axis=1, keepdims=True)
     M = A + (lam[:, None] * np.maximum(diag, floor))[:, :, None] * eye

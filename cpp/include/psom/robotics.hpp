@@ -1,0 +1,704 @@
+// psom/robotics.hpp: exact inverse kinematics of a serial revolute chain, refined from a
+// PSOM's answer. Header-only C++17, no Python, no allocation per target.
+//
+// A chain (`Chain`) is a sequence of constant rigid transforms between joint rotations:
+//     T(q) = C_0 R_0(s_0 q_0) C_1 R_1(s_1 q_1) ... C_n,
+// R_i a rotation about the x, y or z axis of its frame, s_i = -1 for a flipped joint. Every
+// Robotics Toolbox ETS of revolute joints (fixed joints frozen into the constants) has this
+// form; `Chain::standard_dh` / `Chain::modified_dh` build it from DH tables.
+//
+// `solve` is the Levenberg-Marquardt iteration of the toolbox's `ETS.ik_LM` (the same
+// error vector, the damping rules "chan" and "wampler", the same whole-turn wrapping into
+// the limits) from one start; `InverseKinematics` completes goal frames with a PSOM
+// (psom::PreparedCompletion, completion.hpp) and refines each answer: psom.robotics.ik
+// without Python. The operation order is that of psom's former numba kernels (the same
+// bits) and of ik_LM's iteration (the same steps, to rounding).
+#ifndef PSOM_ROBOTICS_HPP
+#define PSOM_ROBOTICS_HPP
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "completion.hpp"
+#include "errors.hpp"
+#include "linalg.hpp"
+#include "threads.hpp"
+
+namespace psom {
+namespace robotics {
+
+/// Below this norm of the rotation error's skew part the angle-axis formula is
+/// ill-conditioned; the toolbox switches there too (to an eigen-decomposition).
+constexpr double SKEW_SMALL = 1e-6;
+
+/// A whole turn (2 pi, the double nearest; M_PI is not standard C++).
+constexpr double TURN = 6.283185307179586;
+
+/// A chain, arm or pairing that does not fit together (a psom::Error: what() names the
+/// offending part).
+class RoboticsError : public Error {
+public:
+    explicit RoboticsError(const std::string& what) : Error(what) {}
+};
+
+/// A rigid transform, row-major 4 x 4.
+using Transform = std::array<double, 16>;
+
+namespace detail {
+
+inline double& at(double* T, int r, int c) { return T[4 * r + c]; }
+inline double at(const double* T, int r, int c) { return T[4 * r + c]; }
+
+/// T := T C for rigid transforms (the bottom row stays [0 0 0 1]).
+inline void times(double* T, const double* C) {
+    double s[12];
+    for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 4; ++c)
+            s[4 * r + c] = at(T, r, 0) * at(C, 0, c) + at(T, r, 1) * at(C, 1, c) +
+                           at(T, r, 2) * at(C, 2, c);
+        s[4 * r + 3] += at(T, r, 3);
+    }
+    for (int i = 0; i < 12; ++i) T[i] = s[i];
+}
+
+/// T := T R_axis(angle): two of T's rotation columns turn in their plane.
+inline void rotate(double* T, int axis, double angle) {
+    const int a = axis == 0 ? 1 : (axis == 1 ? 2 : 0);
+    const int b = axis == 0 ? 2 : (axis == 1 ? 0 : 1);
+    const double c = std::cos(angle), s = std::sin(angle);
+    for (int r = 0; r < 3; ++r) {
+        const double ta = at(T, r, a), tb = at(T, r, b);
+        at(T, r, a) = c * ta + s * tb;
+        at(T, r, b) = c * tb - s * ta;
+    }
+}
+
+inline Transform identity() {
+    return {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+}
+
+inline Transform product(const Transform& A, const Transform& B) {
+    Transform out{};
+    for (int r = 0; r < 4; ++r)
+        for (int c = 0; c < 4; ++c) {
+            double acc = 0.0;
+            for (int k = 0; k < 4; ++k) acc += A[4 * r + k] * B[4 * k + c];
+            out[4 * r + c] = acc;
+        }
+    return out;
+}
+
+inline Transform elementary(int kind, double value) {
+    // kind 0..2: rotation about x, y, z; 3..5: translation along x, y, z
+    Transform T = identity();
+    if (kind < 3) {
+        rotate(T.data(), kind, value);
+    } else {
+        T[4 * (kind - 3) + 3] = value;
+    }
+    return T;
+}
+
+}  // namespace detail
+
+/// The toolbox's error vector of frame T against goal G (both 4 x 4 row-major): the
+/// position difference G_p - T_p and the angle-axis vector of G_R T_R^T.
+inline void error_vector(const double* T, const double* G, double* e) {
+    using detail::at;
+    double R[3][3];
+    for (int r = 0; r < 3; ++r) {
+        e[r] = at(G, r, 3) - at(T, r, 3);
+        for (int c = 0; c < 3; ++c)
+            R[r][c] = at(G, r, 0) * at(T, c, 0) + at(G, r, 1) * at(T, c, 1) +
+                      at(G, r, 2) * at(T, c, 2);
+    }
+    const double lx = R[2][1] - R[1][2], ly = R[0][2] - R[2][0], lz = R[1][0] - R[0][1];
+    const double norm = std::sqrt(lx * lx + ly * ly + lz * lz);
+    const double trace = R[0][0] + R[1][1] + R[2][2];
+    if (norm >= SKEW_SMALL) {
+        const double scale = std::atan2(norm, trace - 1.0) / norm;
+        e[3] = scale * lx;
+        e[4] = scale * ly;
+        e[5] = scale * lz;
+    } else if (trace > 0.0) {
+        // near the identity the angle-axis vector is half the skew part
+        e[3] = 0.5 * lx;
+        e[4] = 0.5 * ly;
+        e[5] = 0.5 * lz;
+    } else {
+        // near a half turn: the axis is the longest column of R + I
+        double best = -1.0;
+        int col = 0;
+        for (int c = 0; c < 3; ++c) {
+            const double x = R[0][c] + (c == 0), y = R[1][c] + (c == 1), z = R[2][c] + (c == 2);
+            const double length = x * x + y * y + z * z;
+            if (length > best) {
+                best = length;
+                col = c;
+            }
+        }
+        const double scale = std::atan2(norm, trace - 1.0) / std::sqrt(best);
+        for (int r = 0; r < 3; ++r) e[3 + r] = scale * (R[r][col] + (r == col));
+    }
+}
+
+/// Position distance and rotation angle between frames T and G (as psom.robotics
+/// reports a result's errors).
+struct FrameError {
+    double position;
+    double angle;
+};
+
+inline FrameError frame_error(const double* T, const double* G) {
+    using detail::at;
+    const double dx = at(T, 0, 3) - at(G, 0, 3), dy = at(T, 1, 3) - at(G, 1, 3),
+                 dz = at(T, 2, 3) - at(G, 2, 3);
+    double R[3][3];
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c)
+            R[r][c] = at(G, 0, r) * at(T, 0, c) + at(G, 1, r) * at(T, 1, c) +
+                      at(G, 2, r) * at(T, 2, c);
+    const double sx = R[2][1] - R[1][2], sy = R[0][2] - R[2][0], sz = R[1][0] - R[0][1];
+    // atan2 of sine and cosine stays accurate for small angles, where acos does not
+    const double angle = std::atan2(0.5 * std::sqrt(sx * sx + sy * sy + sz * sz),
+                                    0.5 * (R[0][0] + R[1][1] + R[2][2] - 1.0));
+    return {std::sqrt(dx * dx + dy * dy + dz * dz), angle};
+}
+
+/// True if the transform (4 x 4 row-major) is finite, with |R^T R - I| and
+/// |bottom row - [0 0 0 1]| at most `tol` element-wise and det R >= 0.
+inline bool rigid(const double* A, double tol) {
+    using detail::at;
+    for (int i = 0; i < 16; ++i)
+        if (!std::isfinite(A[i])) return false;
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) {
+            const double dot =
+                at(A, 0, r) * at(A, 0, c) + at(A, 1, r) * at(A, 1, c) + at(A, 2, r) * at(A, 2, c);
+            if (std::abs(dot - (r == c)) > tol) return false;
+        }
+    for (int c = 0; c < 4; ++c)
+        if (std::abs(at(A, 3, c) - (c == 3)) > tol) return false;
+    const double det = at(A, 0, 0) * (at(A, 1, 1) * at(A, 2, 2) - at(A, 1, 2) * at(A, 2, 1)) -
+                       at(A, 0, 1) * (at(A, 1, 0) * at(A, 2, 2) - at(A, 1, 2) * at(A, 2, 0)) +
+                       at(A, 0, 2) * (at(A, 1, 0) * at(A, 2, 1) - at(A, 1, 1) * at(A, 2, 0));
+    return det >= 0.0;
+}
+
+/// Index of the first of `count` transforms (contiguous, 16 doubles each) that is not
+/// rigid to `tol`, or -1 if all are.
+inline index_t first_non_rigid(const double* A, index_t count, double tol) {
+    for (index_t b = 0; b < count; ++b)
+        if (!rigid(A + 16 * b, tol)) return b;
+    return -1;
+}
+
+/// A serial revolute chain T(q) = C_0 R_0(s_0 q_0) C_1 ... C_n (see the file comment).
+class Chain {
+public:
+    Chain() : consts_{detail::identity()} {}
+
+    /// From n + 1 constant transforms (row-major 4 x 4 each, contiguous), n axis codes
+    /// (0, 1, 2 for x, y, z) and n signs (+1 or -1). Throws RoboticsError for a
+    /// code or sign out of range or a non-finite constant.
+    Chain(const double* consts, const std::int64_t* axes, const double* signs, index_t n) {
+        if (n < 0) throw RoboticsError("Chain: the number of joints must be >= 0");
+        consts_.resize(static_cast<std::size_t>(n + 1));
+        for (index_t i = 0; i <= n; ++i)
+            for (int k = 0; k < 16; ++k) {
+                const double v = consts[16 * i + k];
+                if (!std::isfinite(v))
+                    throw RoboticsError("Chain: constant transform " + std::to_string(i) +
+                                        " holds NaN or infinity");
+                consts_[static_cast<std::size_t>(i)][static_cast<std::size_t>(k)] = v;
+            }
+        for (index_t i = 0; i < n; ++i) {
+            if (axes[i] < 0 || axes[i] > 2)
+                throw RoboticsError("Chain: axis code of joint " + std::to_string(i) +
+                                    " must be 0, 1 or 2 (x, y, z), got " +
+                                            std::to_string(axes[i]));
+            if (signs[i] != 1.0 && signs[i] != -1.0)
+                throw RoboticsError("Chain: sign of joint " + std::to_string(i) +
+                                    " must be +1 or -1");
+            axes_.push_back(static_cast<int>(axes[i]));
+            signs_.push_back(signs[i]);
+        }
+    }
+
+    /// Standard DH (the toolbox's RevoluteDH): link i is Rz(q_i + offset_i) Tz(d_i)
+    /// Tx(a_i) Rx(alpha_i); `base` and `tool` (row-major 4 x 4, or null for the identity)
+    /// go before and after.
+    static Chain standard_dh(const double* a, const double* d, const double* alpha,
+                             const double* offset, index_t n, const double* base = nullptr,
+                             const double* tool = nullptr) {
+        std::vector<double> consts(static_cast<std::size_t>(16 * (n + 1)));
+        std::vector<std::int64_t> axes(static_cast<std::size_t>(n), 2);
+        std::vector<double> signs(static_cast<std::size_t>(n), 1.0);
+        Transform C = base ? copy(base) : detail::identity();
+        for (index_t i = 0; i < n; ++i) {
+            C = detail::product(C, detail::elementary(2, offset[i]));
+            store(C, consts.data() + 16 * i);
+            C = detail::product(detail::elementary(5, d[i]), detail::elementary(3, a[i]));
+            C = detail::product(C, detail::elementary(0, alpha[i]));
+        }
+        if (tool) C = detail::product(C, copy(tool));
+        store(C, consts.data() + 16 * n);
+        return Chain(consts.data(), axes.data(), signs.data(), n);
+    }
+
+    /// Modified DH (the toolbox's RevoluteMDH): link i is Rx(alpha_i) Tx(a_i)
+    /// Rz(q_i + offset_i) Tz(d_i).
+    static Chain modified_dh(const double* a, const double* d, const double* alpha,
+                             const double* offset, index_t n, const double* base = nullptr,
+                             const double* tool = nullptr) {
+        std::vector<double> consts(static_cast<std::size_t>(16 * (n + 1)));
+        std::vector<std::int64_t> axes(static_cast<std::size_t>(n), 2);
+        std::vector<double> signs(static_cast<std::size_t>(n), 1.0);
+        Transform C = base ? copy(base) : detail::identity();
+        for (index_t i = 0; i < n; ++i) {
+            C = detail::product(C, detail::elementary(0, alpha[i]));
+            C = detail::product(C, detail::elementary(3, a[i]));
+            C = detail::product(C, detail::elementary(2, offset[i]));
+            store(C, consts.data() + 16 * i);
+            C = detail::elementary(5, d[i]);
+        }
+        if (tool) C = detail::product(C, copy(tool));
+        store(C, consts.data() + 16 * n);
+        return Chain(consts.data(), axes.data(), signs.data(), n);
+    }
+
+    index_t size() const { return static_cast<index_t>(axes_.size()); }
+    const Transform& constant(index_t i) const { return consts_[static_cast<std::size_t>(i)]; }
+    int axis(index_t i) const { return axes_[static_cast<std::size_t>(i)]; }
+    double sign(index_t i) const { return signs_[static_cast<std::size_t>(i)]; }
+
+    /// The tool frame T (16, row-major) at q (n).
+    void forward(const double* q, double* T) const {
+        const Transform& C0 = consts_[0];
+        for (int k = 0; k < 16; ++k) T[k] = C0[static_cast<std::size_t>(k)];
+        for (std::size_t i = 0; i < axes_.size(); ++i) {
+            detail::rotate(T, axes_[i], signs_[i] * q[i]);
+            detail::times(T, consts_[i + 1].data());
+        }
+    }
+
+    /// The tool frame T (16) at q and the base-frame Jacobian J (6 x n, row-major,
+    /// rows: d position, then angular velocity).
+    void forward(const double* q, double* T, double* J) const {
+        const index_t n = size();
+        const Transform& C0 = consts_[0];
+        for (int k = 0; k < 16; ++k) T[k] = C0[static_cast<std::size_t>(k)];
+        for (index_t i = 0; i < n; ++i) {
+            const std::size_t u = static_cast<std::size_t>(i);
+            // joint i turns about its frame's axis: keep axis and origin, cross them below
+            for (int r = 0; r < 3; ++r) {
+                J[(3 + r) * n + i] = signs_[u] * detail::at(T, r, axes_[u]);
+                J[r * n + i] = detail::at(T, r, 3);
+            }
+            detail::rotate(T, axes_[u], signs_[u] * q[i]);
+            detail::times(T, consts_[u + 1].data());
+        }
+        for (index_t i = 0; i < n; ++i) {
+            const double dx = T[3] - J[i], dy = T[7] - J[n + i], dz = T[11] - J[2 * n + i];
+            const double wx = J[3 * n + i], wy = J[4 * n + i], wz = J[5 * n + i];
+            J[i] = wy * dz - wz * dy;
+            J[n + i] = wz * dx - wx * dz;
+            J[2 * n + i] = wx * dy - wy * dx;
+        }
+    }
+
+private:
+    static Transform copy(const double* T) {
+        Transform out{};
+        for (int k = 0; k < 16; ++k) out[static_cast<std::size_t>(k)] = T[k];
+        return out;
+    }
+    static void store(const Transform& T, double* out) {
+        for (int k = 0; k < 16; ++k) out[k] = T[static_cast<std::size_t>(k)];
+    }
+
+    std::vector<Transform> consts_;
+    std::vector<int> axes_;
+    std::vector<double> signs_;
+};
+
+/// Move revolute angles outside their limits by whole turns where that brings them inside
+/// (the pose is unchanged).
+inline void wrap(double* q, const double* lower, const double* upper, index_t n) {
+    const double turn = TURN;
+    for (index_t j = 0; j < n; ++j) {
+        double angle = q[j];
+        if (angle < lower[j])
+            angle += turn * std::ceil((lower[j] - angle) / turn);
+        else if (angle > upper[j])
+            angle -= turn * std::ceil((angle - upper[j]) / turn);
+        if (lower[j] <= angle && angle <= upper[j]) q[j] = angle;
+    }
+}
+
+/// The damping rule of the refinement (the toolbox's ik_LM `method`).
+enum class Damping {
+    chan,     ///< lambda = k E: vanishes at the solution (non-redundant arms)
+    wampler,  ///< lambda = k: constant (redundant arms, whose J^T J is singular there)
+};
+
+/// A robot arm as the refinement sees it: the chain of the joints it moves, their limits,
+/// the error weights and damping, and where the chain's joints sit in the whole robot's
+/// configuration (the other joints fixed at `configuration`'s values).
+struct Arm {
+    Chain chain;
+    std::vector<double> lower, upper;            ///< limits of the chain joints (n each)
+    std::array<double, 6> weights{{1, 1, 1, 1, 1, 1}};  ///< of e (position, rotation)
+    Damping method = Damping::chan;
+    double damping = 1.0;                         ///< ik_LM's k
+    std::vector<double> configuration;            ///< a whole-robot configuration template
+    std::vector<index_t> columns;                 ///< robot joint of each chain joint
+
+    Arm() = default;
+    /// An arm whose configuration is the chain's own joints (no fixed joints), limits
+    /// [lower, upper] (n each; null: unbounded).
+    explicit Arm(Chain c, const double* lo = nullptr, const double* hi = nullptr)
+        : chain(std::move(c)) {
+        const index_t n = chain.size();
+        for (index_t j = 0; j < n; ++j) {
+            lower.push_back(lo ? lo[j] : -std::numeric_limits<double>::infinity());
+            upper.push_back(hi ? hi[j] : std::numeric_limits<double>::infinity());
+            configuration.push_back(0.0);
+            columns.push_back(j);
+        }
+    }
+
+    index_t joints() const { return chain.size(); }
+    index_t robot_joints() const { return static_cast<index_t>(configuration.size()); }
+
+    /// Throws RoboticsError unless the sizes agree, lower <= upper, the weights
+    /// are finite and >= 0 and the damping finite and >= 0.
+    void validate() const {
+        const std::size_t n = static_cast<std::size_t>(chain.size());
+        if (lower.size() != n || upper.size() != n || columns.size() != n)
+            throw RoboticsError("Arm: lower, upper and columns need one entry per "
+                                "chain joint (" + std::to_string(n) + ")");
+        for (std::size_t j = 0; j < n; ++j) {
+            if (std::isnan(lower[j]) || std::isnan(upper[j]) || lower[j] > upper[j])
+                throw RoboticsError("Arm: limits of chain joint " + std::to_string(j) +
+                                    " need lower <= upper");
+            if (columns[j] < 0 || columns[j] >= robot_joints())
+                throw RoboticsError("Arm: column of chain joint " + std::to_string(j) +
+                                    " outside the configuration");
+        }
+        for (double w : weights)
+            if (!(std::isfinite(w) && w >= 0.0))
+                throw RoboticsError("Arm: weights must be finite and >= 0");
+        if (!(std::isfinite(damping) && damping >= 0.0))
+            throw RoboticsError("Arm: damping must be finite and >= 0");
+    }
+};
+
+/// Stopping rules of the refinement.
+struct SolveOptions {
+    double residual_tol = 0.125e-18;  ///< stop when E = 1/2 e^T W e falls below this
+    int max_iter = 100;               ///< evaluations of E (0: the start's errors only)
+    double tol = 1e-9;                ///< success: position (and rotation) error <= tol
+
+    /// The residual threshold psom.robotics uses for a tolerance: |e| <= tol / 2 leaves
+    /// room for rounding in the check after the search.
+    static SolveOptions for_tolerance(double tol, int max_iter = 100) {
+        return {0.125 * tol * tol, max_iter, tol};
+    }
+};
+
+/// One refinement's outcome.
+struct SolveResult {
+    bool success = false;   ///< solved, with the errors within tol
+    bool solved = false;    ///< E fell below residual_tol with the answer inside the limits
+    int evaluations = 0;    ///< error evaluations
+    double position = 0.0;  ///< position error of the answer
+    double angle = 0.0;     ///< rotation angle of the answer's error
+};
+
+/// Work arrays of `solve` for a chain of n joints: allocated once (per thread), reused
+/// for every target.
+class SolveWorkspace {
+public:
+    SolveWorkspace() = default;
+    explicit SolveWorkspace(index_t n) { reserve(n); }
+    void reserve(index_t n) {
+        if (n <= n_) return;
+        n_ = n;
+        const std::size_t s = static_cast<std::size_t>(n);
+        J_.assign(6 * s, 0.0);
+        A_.assign(s * s, 0.0);
+        g_.assign(s, 0.0);
+        q_.assign(s, 0.0);
+        answer_.assign(s, 0.0);
+    }
+    index_t capacity() const { return n_; }
+
+private:
+    friend SolveResult solve(const Arm&, const double*, const double*, const SolveOptions&,
+                             SolveWorkspace&, double*);
+    index_t n_ = 0;
+    std::vector<double> J_, A_, g_, q_, answer_;
+};
+
+/// Refine `start` (the arm's n chain joints) towards the goal frame `goal` (4 x 4
+/// row-major) and write the whole-robot answer `q_robot` (arm.robot_joints()).
+///
+/// From the start clipped to the limits: up to max_iter evaluations of
+/// E = 1/2 e^T W e; E < residual_tol ends the search, which is solved if the answer,
+/// wrapped by whole turns, lies inside the limits; otherwise a step
+/// q += (J^T W J + lambda I)^-1 J^T W e, lambda = damping E ("chan") or damping
+/// ("wampler"). A step that is not finite, or a singular damped matrix, ends the search
+/// unsolved. q_robot is the configuration template with the chain joints set to the
+/// refined answer where solved, else to the clipped start; the errors are the answer's.
+/// `ws` must have capacity >= n (the arm's joints); nothing is allocated.
+inline SolveResult solve(const Arm& arm, const double* goal, const double* start,
+                         const SolveOptions& options, SolveWorkspace& ws, double* q_robot) {
+    const index_t n = arm.chain.size();
+    const double* lower = arm.lower.data();
+    const double* upper = arm.upper.data();
+    const double* W = arm.weights.data();
+    double* J = ws.J_.data();
+    double* A = ws.A_.data();
+    double* g = ws.g_.data();
+    double* q = ws.q_.data();
+    double* answer = ws.answer_.data();
+    double T[16], e[6];
+    SolveResult result;
+    for (index_t j = 0; j < n; ++j) {
+        answer[j] = std::min(std::max(start[j], lower[j]), upper[j]);
+        q[j] = answer[j];
+    }
+    const bool proportional = arm.method == Damping::chan;
+    for (int it = 1; it <= options.max_iter; ++it) {
+        arm.chain.forward(q, T, J);
+        error_vector(T, goal, e);
+        double E = 0.0;
+        for (int r = 0; r < 6; ++r) E += 0.5 * W[r] * e[r] * e[r];
+        result.evaluations = it;
+        if (E < options.residual_tol) {
+            wrap(q, lower, upper, n);
+            result.solved = true;
+            for (index_t j = 0; j < n; ++j)
+                result.solved = result.solved && lower[j] <= q[j] && q[j] <= upper[j];
+            break;
+        }
+        const double lam = proportional ? arm.damping * E : arm.damping;
+        column_normal_equations(ConstMatrixRef(J, 6, n), W, e, MatrixRef(A, n, n), g);
+        for (index_t i = 0; i < n; ++i) A[i * n + i] += lam;
+        bool finite = pivoted_solve(MatrixRef(A, n, n), g);  // g becomes the step
+        for (index_t j = 0; j < n; ++j) {
+            q[j] += g[j];
+            finite = finite && std::isfinite(q[j]);
+        }
+        if (!finite) break;
+    }
+    if (result.solved)
+        for (index_t j = 0; j < n; ++j) answer[j] = q[j];
+    arm.chain.forward(answer, T);
+    const FrameError err = frame_error(T, goal);
+    result.position = err.position;
+    result.angle = err.angle;
+    result.success = result.solved && err.position <= options.tol &&
+                     (W[3] == 0.0 || err.angle <= options.tol);
+    const index_t robot = arm.robot_joints();
+    for (index_t j = 0; j < robot; ++j) q_robot[j] = arm.configuration[static_cast<std::size_t>(j)];
+    for (index_t j = 0; j < n; ++j) q_robot[arm.columns[static_cast<std::size_t>(j)]] = answer[j];
+    return result;
+}
+
+/// `solve` for B targets: goals (B x 16), starts (B x n, row stride ld_start), answers
+/// into q_robot (B x arm.robot_joints()) and results (B), over `workers` threads (one
+/// workspace each).
+inline void solve_batch(const Arm& arm, const double* goals, const double* starts,
+                        index_t ld_start, index_t B, const SolveOptions& options,
+                        double* q_robot, SolveResult* results, int workers = 1) {
+    const index_t robot = arm.robot_joints();
+    parallel_slices(B, workers, [&](index_t lo, index_t hi) {
+        SolveWorkspace ws(arm.joints());
+        for (index_t b = lo; b < hi; ++b)
+            results[b] = solve(arm, goals + 16 * b, starts + ld_start * b, options, ws,
+                               q_robot + robot * b);
+    });
+}
+
+/// Where a goal frame's pose components go in a PSOM query, and where a completion row
+/// holds the start of each chain joint.
+struct PoseInputs {
+    /// For pose component f (x y z, then approach ax ay az, then normal nx ny nz, as
+    /// psom.kinematics.pose_vectors orders them; 3 or 9 of them): its slot in the query of
+    /// the completion's searched components.
+    std::vector<index_t> slots;
+    /// For each chain joint: the column of a completion row's x part that holds its answer.
+    std::vector<index_t> joints;
+};
+
+/// Pose component f of frame G (row-major 4 x 4): position (column 3), approach (column
+/// 2), normal (column 0), the book's pose space (Sect. 8.2).
+inline double pose_component(const double* G, index_t f) {
+    const index_t group = f / 3;
+    const index_t column = group == 0 ? 3 : (group == 1 ? 2 : 0);
+    return G[4 * (f % 3) + column];
+}
+
+/// Per-thread scratch of `InverseKinematics` (make it with its workspace()).
+struct IKWorkspace {
+    psom::Workspace completion;
+    SolveWorkspace refine;
+    std::vector<double> x, start;
+};
+
+/// One target's answer besides the arrays `InverseKinematics::solve` writes.
+struct IKAnswer {
+    SolveResult refined;  ///< the refinement's outcome (max_iter 0: the PSOM answer's errors)
+    Status status = Status::not_converged;  ///< the PSOM completion's fate
+    int search_iterations = 0;              ///< the PSOM search's steps
+};
+
+/// PSOM completion of goal frames to joint angles, then the exact refinement (`solve`) from
+/// the PSOM's answer: psom.robotics.ik without Python. Immutable once built and
+/// thread-safe; every call works in the caller's IKWorkspace and allocates nothing.
+class InverseKinematics {
+public:
+    /// ``completion``: the prepared completion of the model joints from the pose
+    /// components; ``metric``: its metric of the searched components (k); ``arm``: the
+    /// refining chain; ``pose``: how the two connect. Throws RoboticsError if they
+    /// do not fit together.
+    InverseKinematics(PreparedCompletion completion, std::vector<double> metric, Arm arm,
+                      PoseInputs pose)
+        : completion_(std::move(completion)), metric_(std::move(metric)), arm_(std::move(arm)),
+          pose_(std::move(pose)) {
+        arm_.validate();
+        const index_t k = completion_.searched(), d = completion_.components();
+        const index_t f = static_cast<index_t>(pose_.slots.size());
+        auto need = [](bool ok, const std::string& what) {
+            if (!ok) throw RoboticsError("InverseKinematics: " + what);
+        };
+        need(f == 3 || f == 9, "pose slots: 3 (position) or 9 (pose) components");
+        need(k == f, "the completion searches " + std::to_string(k) +
+                         " components, the pose gives " + std::to_string(f));
+        need(static_cast<index_t>(metric_.size()) == k,
+             "metric: one weight per searched component");
+        std::vector<bool> taken(static_cast<std::size_t>(k), false);
+        for (index_t slot : pose_.slots) {
+            need(slot >= 0 && slot < k && !taken[static_cast<std::size_t>(slot)],
+                 "pose slots: a permutation of the query's slots");
+            taken[static_cast<std::size_t>(slot)] = true;
+        }
+        for (double p : metric_) need(std::isfinite(p) && p >= 0.0, "metric: finite and >= 0");
+        need(static_cast<index_t>(pose_.joints.size()) == arm_.joints(),
+             "joints: one row column per chain joint");
+        for (index_t c : pose_.joints)
+            need(c >= 0 && c < d, "joints: a column of the row's x part");
+        // pose models fix the rotation: weights of the rotation error and a 9-component pose
+        // go together, but a caller may weigh as it likes, so this is not enforced
+    }
+
+    const PreparedCompletion& completion() const { return completion_; }
+    const Arm& arm() const { return arm_; }
+    const PoseInputs& pose() const { return pose_; }
+    /// Doubles of one completion row.
+    index_t width() const { return completion_.width(); }
+    /// Doubles of one `solve_batch` output row: the completion row, the whole-robot answer,
+    /// position and rotation error, success (1 or 0), the refinement's evaluations.
+    index_t row_width() const { return width() + arm_.robot_joints() + 4; }
+
+    IKWorkspace workspace() const {
+        IKWorkspace ws;
+        ws.completion = completion_.workspace();
+        ws.refine.reserve(arm_.joints());
+        ws.x.assign(static_cast<std::size_t>(completion_.searched()), 0.0);
+        ws.start.assign(static_cast<std::size_t>(arm_.joints()), 0.0);
+        return ws;
+    }
+
+    /// One goal frame G (row-major 4 x 4, a rigid transform: check it with `rigid`):
+    /// writes the completion row (width()) and the whole-robot answer q_robot
+    /// (arm().robot_joints()). ``options.max_iter`` 0: the PSOM's answer, unrefined.
+    IKAnswer solve(const double* G, const SolveOptions& options, IKWorkspace& ws, double* row,
+                   double* q_robot) const {
+        const index_t f = static_cast<index_t>(pose_.slots.size());
+        for (index_t i = 0; i < f; ++i)
+            ws.x[static_cast<std::size_t>(pose_.slots[static_cast<std::size_t>(i)])] =
+                pose_component(G, i);
+        completion_.complete(ws.x.data(), metric_.data(), row, ws.completion);
+        const index_t n = arm_.joints();
+        for (index_t j = 0; j < n; ++j)
+            ws.start[static_cast<std::size_t>(j)] = row[pose_.joints[static_cast<std::size_t>(j)]];
+        IKAnswer answer;
+        answer.refined = robotics::solve(arm_, G, ws.start.data(), options, ws.refine, q_robot);
+        const double* stats = row + completion_.layout().stats();
+        answer.search_iterations = static_cast<int>(stats[1]);
+        answer.status = static_cast<Status>(static_cast<int>(stats[5]));
+        return answer;
+    }
+
+    /// Grows ``ws`` to fit this solver; nothing is allocated when it already fits, so one
+    /// workspace a thread keeps serves every solver it calls.
+    void fit(IKWorkspace& ws) const {
+        ws.refine.reserve(arm_.joints());
+        const std::size_t k = static_cast<std::size_t>(completion_.searched());
+        const std::size_t n = static_cast<std::size_t>(arm_.joints());
+        if (ws.x.size() < k) ws.x.resize(k);
+        if (ws.start.size() < n) ws.start.resize(n);
+        // (PreparedCompletion::complete grows ws.completion itself)
+    }
+
+    /// B goal frames (B x 16): rows of out (B x row_width()) over `workers` threads
+    /// (psom::parallel_slices, a workspace each; each answer is the same bits in any
+    /// batch). Returns -1, or the index of the first goal that is not rigid to
+    /// ``rigid_tol`` (then nothing is done).
+    index_t solve_batch(const double* goals, index_t B, const SolveOptions& options,
+                        double rigid_tol, double* out, int workers = 1) const {
+        const index_t bad = first_non_rigid(goals, B, rigid_tol);
+        if (bad >= 0) return bad;
+        parallel_slices(B, workers, [&](index_t lo, index_t hi) {
+            IKWorkspace ws = workspace();
+            solve_rows(goals, lo, hi, options, out, ws);
+        });
+        return -1;
+    }
+
+    /// The same on the calling thread in the caller's workspace (fitted first; then
+    /// allocation-free): a control loop's call.
+    index_t solve_batch(const double* goals, index_t B, const SolveOptions& options,
+                        double rigid_tol, double* out, IKWorkspace& ws) const {
+        const index_t bad = first_non_rigid(goals, B, rigid_tol);
+        if (bad >= 0) return bad;
+        fit(ws);
+        solve_rows(goals, 0, B, options, out, ws);
+        return -1;
+    }
+
+private:
+    void solve_rows(const double* goals, index_t lo, index_t hi, const SolveOptions& options,
+                    double* out, IKWorkspace& ws) const {
+        const index_t W = width(), robot = arm_.robot_joints(), stride = row_width();
+        for (index_t b = lo; b < hi; ++b) {
+            double* row = out + stride * b;
+            const IKAnswer a = solve(goals + 16 * b, options, ws, row, row + W);
+            row[W + robot] = a.refined.position;
+            row[W + robot + 1] = a.refined.angle;
+            row[W + robot + 2] = a.refined.success ? 1.0 : 0.0;
+            row[W + robot + 3] = a.refined.evaluations;
+        }
+    }
+
+    PreparedCompletion completion_;
+    std::vector<double> metric_;
+    Arm arm_;
+    PoseInputs pose_;
+};
+
+}  // namespace robotics
+}  // namespace psom
+
+#endif  // PSOM_ROBOTICS_HPP
