@@ -20,6 +20,7 @@ from .llm import LocalLinearMap
 from .topology import (fold_fraction, quantization_error, topographic_error,
                        topographic_product)
 from .persistence import load, save
+from .kernel import KernelPSOM
 from .meta import FactorizedMetaPSOM, MetaPSOM
 from .tbox import FunctionTBox, PSOMTBox, TBox
 from .search import Completion, SearchOptions, Status
@@ -28,7 +29,7 @@ from ._cmake import get_cmake_dir, get_include
 __version__ = "0.1.0"
 
 __all__ = [
-    "PSOM", "LocalPSOM", "Mapping", "Completion", "SearchOptions", "Status", "LagrangeBasis",
+    "PSOM", "LocalPSOM", "KernelPSOM", "Mapping", "Completion", "SearchOptions", "Status", "LagrangeBasis",
     "lagrange_basis", "nodes",
     "PSOMError", "ShapeError", "NonFiniteError", "NodeSetError", "MetricError",
     "NameMismatchError", "ModelFileError", "DTypeError", "OptionError", "ResourceError",

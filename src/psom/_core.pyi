@@ -120,9 +120,34 @@ class RobotIK:
     @property
     def row_width(self) -> int: ...
 
-    def run(self, goals: Annotated[NDArray[numpy.float64], dict(shape=(None, 4, 4), order='C', device='cpu', writable=False)], rigid_tol: float, residual_tol: float, max_iter: int, tol: float, out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], workers: int = 1) -> int: ...
+    def run(self, goals: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], rigid_tol: float, residual_tol: float, max_iter: int, tol: float, out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], workers: int = 1) -> int: ...
 
 def robotics_first_non_rigid(frames: Annotated[NDArray[numpy.float64], dict(shape=(None, 4, 4), order='C', device='cpu', writable=False)], tol: float) -> int:
     """
     Index of the first transform (B, 4, 4) that is not rigid to tol, or -1.
+    """
+
+class KernelEvaluator:
+    @property
+    def m(self) -> int: ...
+
+    @property
+    def k(self) -> int: ...
+
+    @property
+    def centres(self) -> int: ...
+
+def kernel_evaluator(family: int, centres: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], scales: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], coefficients: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], poly: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], offset: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], half: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], axis_of: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)]) -> KernelEvaluator:
+    """
+    A psom::KernelEvaluator: centres (N, m), scales (m,), coefficients (N, k), poly (q, k) with q in {0, 1, 1 + m}, offset and half (m,), axis_of (k,).
+    """
+
+def kernel_evaluate(evaluator: KernelEvaluator, s: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], w: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], jacobian: Annotated[NDArray[numpy.float64], dict(shape=(None, None, None), order='C', device='cpu')], workers: int = 1) -> None:
+    """
+    w (B, k) and the Jacobian (B, k, m; or shape (0, k, m): none) at s (B, m).
+    """
+
+def kernel_completion(search: KernelEvaluator, output: KernelEvaluator, d: int, position: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], evaluated: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], parameter: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], spans: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], lower: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], upper: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], domain_lo: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], domain_hi: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], reference: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], max_iter: int, xtol: float, ftol: float, lambda0: float, residual_tol: float) -> PreparedCompletion:
+    """
+    A psom._core.PreparedCompletion over kernel evaluators; its run() reads each query's start point from the row's s slot.
     """

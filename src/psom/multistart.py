@@ -194,7 +194,9 @@ def solutions(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
     tol = check.real_number(tol, "tol", minimum=0)
     starts = check.integer(starts, "starts", minimum=1)
     B = X.shape[0]
-    cand = _candidate_starts(model)
+    # a model without a lattice (psom.KernelPSOM) names its own candidates
+    starts_of = getattr(model, "candidate_starts", None)
+    cand = starts_of() if starts_of is not None else _candidate_starts(model)
     S = min(int(starts), cand.shape[0])
     inputs = searched_components(P)
     w_cand = model(cand, inputs)

@@ -7,3 +7,4 @@
 void bind_completion(nanobind::module_& m);
 void bind_robotics(nanobind::module_& m);
 void bind_model(nanobind::module_& m);
+void bind_kernel(nanobind::module_& m);  // bind_kernel.cpp: the kernel manifold (issue 21)

@@ -8,4 +8,5 @@ NB_MODULE(_core, m) {
     bind_completion(m);
     bind_robotics(m);
     bind_model(m);
+    bind_kernel(m);
 }

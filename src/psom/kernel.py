@@ -1,0 +1,686 @@
+"""A kernel manifold: w(s) = sum_i c_i k(s, s_i) + a polynomial of degree <= 1 (beyond the book).
+
+A lattice PSOM interpolates its nodes with a tensor product of Lagrange polynomials. From
+the same samples, on a lattice or scattered, a radial-basis (kernel) expansion whose shape
+is chosen from the data is often more accurate. [`KernelPSOM`][psom.KernelPSOM] fits
+
+    w(s) = sum_i c_i phi(r_i(s)) + b_0 + sum_v b_v t_v,   r_i(s)^2 = sum_v ((s_v - s_iv) / l_v)^2
+
+to samples (s_i, w_i), with t_v = (s_v - o_v) / h_v the parameter scaled to [-1, 1] over
+the samples' box, and solves the saddle system
+
+    [K + lambda I   P] [c]   [W]
+    [P^T            0] [b] = [0]
+
+(K_ij = phi(r_i(s_j)), P the monomials at the samples). The radial family (Gaussian,
+Matern 3/2 and 5/2, cubic and thin-plate polyharmonic), the per-axis length scales l and
+optionally the nugget lambda are chosen by the model: by the closed-form leave-one-out
+error of Rippa (1999), e_i = c_i / (A^-1)_ii for the saddle matrix A, or by the restricted
+Gaussian-process likelihood (positive definite families).
+
+The model answers like a PSOM: `complete`, `mapping`, restarts, `solutions`, bounds,
+metric, status and residual all run through the same compiled search (the C++
+``psom::KernelEvaluator`` of ``cpp/include/psom/kernel.hpp`` is another
+``psom::Evaluator``). Its domain is the samples' box, so an answer beyond it is
+``EXTRAPOLATED``, never ``MATCHED``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike
+
+from . import _core
+from . import _validation as check
+from .compiled import PreparedCompletion
+from .errors import NonFiniteError, OptionError, PSOMError, ShapeError
+from .manifold import PSOM, _check_domain
+from .nodes import chebyshev, equidistant
+from .search import Completion, SearchOptions, searched_components
+
+__all__ = ["FAMILIES", "KernelPSOM", "KernelChoice"]
+
+#: The radial families by name, with their codes in psom::KernelFamily.
+FAMILIES = {"gaussian": 0, "matern32": 1, "matern52": 2, "cubic": 3, "thin_plate": 4}
+#: Positive definite families (a Gaussian-process covariance); the others are
+#: conditionally positive definite of order 2 and need the linear polynomial.
+POSITIVE_DEFINITE = ("gaussian", "matern32", "matern52")
+#: Length scales tried for the positive definite families, in units of the mean sample
+#: spacing per axis.
+_SCALE_GRID = np.geomspace(0.5, 24.0, 12)
+#: Per-axis factors of the anisotropy sweeps.
+_AXIS_FACTORS = (0.5, 0.7, 1.4, 2.0)
+#: Nuggets tried by noise="auto", relative to phi(0) (positive definite) or mean |K|.
+_NOISE_GRID = (0.0, 1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 1e-1)
+#: Relative jitter on the diagonal of a positive definite kernel matrix: a Gaussian with a
+#: long length scale is numerically singular (its eigenvalues fall below rounding).
+_JITTER = 1e-12
+#: Largest residual of the solved system on the samples, relative to each component's
+#: spread, for a choice to count as solvable.
+_SOLVE_TOL = 1e-9
+
+
+def _radial(family: str, r2: np.ndarray) -> np.ndarray:
+    """phi(r) from r^2 (psom::kernel_radial; the same formulas)."""
+    if family == "gaussian":
+        return np.exp(-0.5 * r2)
+    if family == "matern32":
+        a = np.sqrt(3.0 * r2)
+        return (1.0 + a) * np.exp(-a)
+    if family == "matern52":
+        a = np.sqrt(5.0 * r2)
+        return (1.0 + a + (5.0 / 3.0) * r2) * np.exp(-a)
+    if family == "cubic":
+        return r2 * np.sqrt(r2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(r2 > 0, 0.5 * r2 * np.log(np.where(r2 > 0, r2, 1.0)), 0.0)
+
+
+def _sq_dist(A: np.ndarray, B: np.ndarray, inv_l: np.ndarray) -> np.ndarray:
+    """Squared scaled distances (len(A), len(B)), never negative."""
+    a, b = A * inv_l, B * inv_l
+    r2 = (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2.0 * a @ b.T
+    return np.maximum(r2, 0.0)
+
+
+@dataclass(frozen=True)
+class KernelChoice:
+    """The kernel a `KernelPSOM` chose, and why.
+
+    Attributes
+    ----------
+    family : str
+        One of `FAMILIES`.
+    scales : tuple of float
+        Length scale per axis, in parameter units.
+    noise : float
+        The nugget lambda added to the kernel matrix's diagonal (0: interpolation).
+    degree : int
+        Degree of the polynomial part (0: a constant, 1: linear).
+    criterion : str
+        "loo" or "likelihood": how the choice was made ("given" if nothing was chosen).
+    score : float
+        The leave-one-out RMS error relative to each component's spread, averaged over the
+        fitted components (for any criterion: comparable between models).
+    """
+
+    family: str
+    scales: tuple[float, ...]
+    noise: float
+    degree: int
+    criterion: str
+    score: float
+
+
+class _Solved:
+    """One solve of the saddle system with everything derived from it."""
+
+    def __init__(self, family: str, U: np.ndarray, Y: np.ndarray, inv_l: np.ndarray,
+                 noise: float, degree: int) -> None:
+        N, m = U.shape
+        K = _radial(family, _sq_dist(U, U, inv_l))
+        positive = family in POSITIVE_DEFINITE
+        diag = 1.0 if positive else max(float(np.abs(K).mean()), 1e-300)
+        K[np.diag_indices(N)] += (noise + (_JITTER if positive else 0.0)) * diag
+        P = _monomials(U, degree)
+        q = P.shape[1]
+        A = np.zeros((N + q, N + q))
+        A[:N, :N], A[:N, N:], A[N:, :N] = K, P, P.T
+        self.ok = False
+        try:
+            with np.errstate(all="ignore"):
+                lu = scipy.linalg.lu_factor(A, check_finite=False)
+                Ainv = scipy.linalg.lu_solve(lu, np.eye(N + q), check_finite=False)
+        except (np.linalg.LinAlgError, ValueError):
+            return
+        Ainv = 0.5 * (Ainv + Ainv.T)
+        rhs = np.zeros((N + q, Y.shape[1]))
+        rhs[:N] = Y
+        coef = scipy.linalg.lu_solve(lu, rhs, check_finite=False)
+        dA = np.diag(Ainv)[:N]
+        if not (np.all(np.isfinite(coef)) and np.all(dA > 0)):
+            return
+        # a system too ill-conditioned to reproduce its own right-hand side (a Gaussian
+        # with a long length scale) is not a model: its expansion cancels in rounding
+        spread = Y.std(axis=0)
+        spread = np.where(spread > 0, spread, 1.0)
+        if np.max(np.abs(A @ coef - rhs)[:N] / spread) > _SOLVE_TOL:
+            return
+        self.ok = True
+        self.Ainv, self.coef, self.q = Ainv, coef, q
+        #: leave-one-out residuals (N, k) and their predictive variances' factor 1 / (A^-1)_ii
+        self.loo = coef[:N] / dA[:, None]
+        self.loo_var = 1.0 / dA
+        self.score = float(np.mean(np.sqrt(np.mean(self.loo ** 2, axis=0)) / spread))
+        if not math.isfinite(self.score):
+            self.ok = False
+            return
+        # the process variance per component, calibrated on the leave-one-out residuals:
+        # E[e_i^2] = sigma^2 / (A^-1)_ii for a Gaussian process, so its mean ratio is sigma^2
+        self.sigma2 = np.mean(self.loo ** 2 * dA[:, None], axis=0)
+        self.K_diag = diag
+
+
+def _monomials(U: np.ndarray, degree: int) -> np.ndarray:
+    """The polynomial block: 1 and (for degree 1) t_v = 2 u_v - 1 (u in the unit box)."""
+    if degree < 0:
+        return np.zeros((U.shape[0], 0))
+    cols = [np.ones((U.shape[0], 1))]
+    if degree >= 1:
+        cols.append(2.0 * U - 1.0)
+    return np.concatenate(cols, axis=1)
+
+
+def _restricted_nll(family: str, U: np.ndarray, Y: np.ndarray, inv_l: np.ndarray,
+                    noise: float, degree: int) -> float:
+    """Restricted negative log likelihood of a Gaussian process with a polynomial mean,
+    the process variance profiled out per component (summed over components)."""
+    N = U.shape[0]
+    K = _radial(family, _sq_dist(U, U, inv_l))
+    K[np.diag_indices(N)] += noise + _JITTER
+    try:
+        L = scipy.linalg.cholesky(K, lower=True, check_finite=False)
+    except (np.linalg.LinAlgError, ValueError):
+        return math.inf
+    P = _monomials(U, degree)
+    q = P.shape[1]
+    Ki = scipy.linalg.cho_solve((L, True), np.concatenate([Y, P], axis=1), check_finite=False)
+    KiY, KiP = Ki[:, :Y.shape[1]], Ki[:, Y.shape[1]:]
+    G = P.T @ KiP
+    try:
+        Lg = scipy.linalg.cholesky(G, lower=True, check_finite=False)
+    except (np.linalg.LinAlgError, ValueError):
+        return math.inf
+    beta = scipy.linalg.cho_solve((Lg, True), P.T @ KiY, check_finite=False)
+    quad = np.sum(Y * (KiY - KiP @ beta), axis=0)  # y^T Pi y per component
+    dof = N - q
+    if dof <= 0 or np.any(quad <= 0):
+        return math.inf
+    logdet = 2.0 * np.log(np.diag(L)).sum() + 2.0 * np.log(np.diag(Lg)).sum()
+    return float(np.sum(0.5 * dof * np.log(quad / dof)) + 0.5 * Y.shape[1] * logdet)
+
+
+class KernelPSOM(PSOM):
+    """A kernel manifold through samples (s_i, w_i), with the whole PSOM completion.
+
+    Parameters
+    ----------
+    S : array_like, shape (N, m)
+        Parameter location of each sample (a lattice or scattered).
+    X : array_like, shape (N, d)
+        The samples in the embedding space. A column equal to a parameter coordinate
+        (``S[:, v]``) is a parameter component: w(s) gives s_v there exactly.
+    family : str or sequence of str, optional
+        The radial family, or the families to choose from (default: all of `FAMILIES`).
+    scales : float or sequence of m float, optional
+        Length scales in parameter units; default: chosen by ``criterion``.
+    noise : float or "auto", optional
+        Nugget lambda relative to phi(0) (0: interpolate the samples); "auto" chooses it
+        by ``criterion`` from a grid.
+    degree : {0, 1, None}, optional
+        Degree of the polynomial part; None: linear when N >= 2 (m + 1), else a constant
+        (the polyharmonic families always take the linear part).
+    criterion : {"loo", "likelihood"}
+        Closed-form leave-one-out error (Rippa) or the restricted GP likelihood (only for
+        the positive definite families; polyharmonic ones are then left out).
+    names : sequence of d str, optional
+    domain : array_like, shape (m, 2), optional
+        Default: the samples' box.
+    max_selection : int
+        The hyperparameters are chosen on at most this many samples (an evenly spread
+        subset: each try solves an (N + q)-square system); the model is then fitted to all.
+
+    Attributes
+    ----------
+    centres : ndarray, shape (N, m)
+        The sample locations (read-only).
+    choice : KernelChoice
+        The family, scales, nugget and degree in use, and how they were chosen.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from psom import KernelPSOM
+    >>> s = np.linspace(0.0, 1.5, 7)[:, None]
+    >>> model = KernelPSOM(s, np.hstack([s, np.sin(s)]), names=["q", "y"])
+    >>> r = model.complete({"y": 0.5})
+    >>> r.status.name, round(float(r.x[0]), 4)
+    ('MATCHED', 0.5236)
+    """
+
+    def __init__(self, S: ArrayLike, X: ArrayLike, *,
+                 family: str | Sequence[str] | None = None,
+                 scales: ArrayLike | None = None,
+                 noise: float | str = 0.0, degree: int | None = None,
+                 criterion: str = "loo", names: Sequence[str] | None = None,
+                 domain: ArrayLike | None = None, max_selection: int = 600) -> None:
+        S = np.array(check.real_array(S, "S"), dtype=float)
+        X = np.array(check.real_array(X, "X"), dtype=float)
+        if S.ndim != 2 or S.shape[0] < 2 or S.shape[1] < 1:
+            raise ShapeError(f"S must have shape (N, m) with N >= 2 and m >= 1, got {S.shape}")
+        if S.shape[1] > check.MAX_AXES:
+            raise ShapeError(f"S has {S.shape[1]} axes; a PSOM has at most {check.MAX_AXES}")
+        if X.ndim != 2 or X.shape[0] != S.shape[0] or X.shape[1] < 1:
+            raise ShapeError(f"X must have shape ({S.shape[0]}, d) with d >= 1, one row per "
+                             f"sample, got {X.shape}")
+        if not (np.all(np.isfinite(S)) and np.all(np.isfinite(X))):
+            raise NonFiniteError("S and X must be finite (no NaN or infinity)")
+        N, m = S.shape
+        check.check_memory(8.0 * (N + m + 1) ** 2 * 3, "the kernel matrix and its inverse")
+        lo, hi = S.min(axis=0), S.max(axis=0)
+        if np.any(hi <= lo):
+            v = int(np.argmax(hi <= lo))
+            raise ShapeError(f"S: axis {v} has a single value {lo[v]}; the samples must "
+                             f"spread over every axis")
+        if np.unique(S, axis=0).shape[0] < N:
+            raise ShapeError("S holds repeated parameter locations; an interpolating kernel "
+                             "needs distinct samples (average repeated measurements first)")
+        families = self._families(family, criterion)
+        criterion = check.choice(criterion, "criterion", ("loo", "likelihood"))
+        max_selection = check.integer(max_selection, "max_selection", minimum=2)
+        if degree is not None and degree not in (0, 1):
+            raise OptionError(f"degree must be 0, 1 or None, got {degree!r}")
+        if isinstance(noise, str):
+            if noise != "auto":
+                raise OptionError(f"noise must be a float >= 0 or 'auto', got {noise!r}")
+        else:
+            noise = check.real_number(noise, "noise", minimum=0)
+        self.m, self.d = m, X.shape[1]
+        self.names = check.names(names, "names", self.d)
+        self._lower, self._upper = lo, hi
+        self.domain = _check_domain(domain, lo, hi)
+        self.metadata: dict = {}
+        import threading
+
+        self._update_lock = threading.RLock()
+        S.setflags(write=False)
+        self.centres = S
+        self.shape = (N,)
+        self._set_weights(X)
+        self.parameter_components = tuple(
+            next((k for k in range(self.d) if np.array_equal(X[:, k], S[:, v])), None)
+            for v in range(m))
+        self._axis_of = np.full(self.d, -1, dtype=np.int64)
+        for v, k in enumerate(self.parameter_components):
+            if k is not None:
+                self._axis_of[k] = v
+        self._fitted = np.flatnonzero(self._axis_of < 0)
+        if self._fitted.size == 0:
+            raise ShapeError("X holds only parameter components; there is nothing to fit")
+        self._offset, self._half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        U = (S - lo) / (hi - lo)
+        Y = X[:, self._fitted]
+        given_scales = None
+        if scales is not None:
+            arr = np.broadcast_to(check.real_array(scales, "scales"), (m,)).astype(float)
+            if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+                raise OptionError(f"scales must be finite and > 0, got {arr.tolist()}")
+            given_scales = arr / (hi - lo)
+        self._choose(U, Y, families, given_scales, noise, degree, criterion, max_selection)
+
+    # ------------------------------------------------------------------ fitting
+    @staticmethod
+    def _families(family: str | Sequence[str] | None, criterion: str) -> tuple[str, ...]:
+        if family is None:
+            names: tuple[str, ...] = tuple(FAMILIES)
+        elif isinstance(family, str):
+            names = (family,)
+        else:
+            names = tuple(family)
+        for f in names:
+            if f not in FAMILIES:
+                raise OptionError(f"family must be one of {sorted(FAMILIES)}, got {f!r}")
+        if not names:
+            raise OptionError("family: give at least one kernel family")
+        if criterion == "likelihood":
+            names = tuple(f for f in names if f in POSITIVE_DEFINITE)
+            if not names:
+                raise OptionError("criterion='likelihood' needs a positive definite family "
+                                  f"({', '.join(POSITIVE_DEFINITE)})")
+        return names
+
+    def _choose(self, U: np.ndarray, Y: np.ndarray, families: tuple[str, ...],
+                given_scales: np.ndarray | None, noise: float | str, degree: int | None,
+                criterion: str, max_selection: int) -> None:
+        N, m = U.shape
+        sub = np.arange(N)
+        if N > max_selection:  # an evenly spread subset: every (N / max_selection)-th sample
+            sub = np.unique(np.linspace(0, N - 1, max_selection).round().astype(int))
+        Us, Ys = U[sub], Y[sub]
+        spacing = len(sub) ** (-1.0 / m)  # mean sample spacing in the unit box
+        best: tuple[float, str, np.ndarray, float, int] | None = None
+        for family in families:
+            positive = family in POSITIVE_DEFINITE
+            deg = 1 if not positive else (degree if degree is not None else
+                                          (1 if N >= 2 * (m + 1) else 0))
+            if not positive and N < m + 2:
+                continue
+            lam0 = 0.0 if noise == "auto" else float(noise)
+
+            def score(inv_l: np.ndarray, lam: float, fam: str = family, dg: int = deg) -> float:
+                if criterion == "likelihood":
+                    return _restricted_nll(fam, Us, Ys, inv_l, lam, dg)
+                solved = _Solved(fam, Us, Ys, inv_l, lam, dg)
+                return solved.score if solved.ok else math.inf
+
+            if given_scales is not None:
+                inv_l = 1.0 / given_scales
+                value = score(inv_l, lam0)
+            else:
+                grid = _SCALE_GRID if positive else np.array([1.0])
+                tries = [(score(np.full(m, 1.0 / (g * spacing)), lam0), g) for g in grid]
+                value, g = min(tries, key=lambda t: (t[0], t[1]))
+                inv_l = np.full(m, 1.0 / (g * spacing))
+                if m > 1 and math.isfinite(value):
+                    for _ in range(2):  # anisotropy: per-axis sweeps
+                        improved = False
+                        for v in range(m):
+                            for f in _AXIS_FACTORS:
+                                trial = inv_l.copy()
+                                trial[v] /= f
+                                t = score(trial, lam0)
+                                if t < value * (1 - 1e-9):
+                                    value, inv_l, improved = t, trial, True
+                        if not improved:
+                            break
+            lam = lam0
+            if noise == "auto" and math.isfinite(value):
+                for cand in _NOISE_GRID[1:]:
+                    t = score(inv_l, cand)
+                    if t < value:
+                        value, lam = t, cand
+            if math.isfinite(value) and (best is None or value < best[0]):
+                best = (value, family, inv_l, lam, deg)
+        if best is None:
+            raise PSOMError("no kernel family gives a solvable system for these samples "
+                            "(too few samples, or samples in degenerate position)")
+        _, family, inv_l, lam, deg = best
+        solved = _Solved(family, U, Y, inv_l, lam, deg)
+        if not solved.ok:
+            raise PSOMError(f"the {family} kernel system of all {N} samples is singular")
+        span = self._upper - self._lower
+        self._solved, self._family, self._inv_l = solved, family, inv_l
+        crit = "given" if given_scales is not None and noise != "auto" and \
+            len(families) == 1 else criterion
+        self.choice = KernelChoice(family, tuple(float(x) for x in span / inv_l), float(lam),
+                                   int(deg), crit, solved.score)
+        # the C++ evaluator's tables, per component: kernel coefficients (N, d) and the
+        # polynomial block (q, d) in the t_v = (s_v - o_v) / h_v monomials (parameter
+        # components: zero, they are evaluated as s_v)
+        C = np.zeros((N, self.d))
+        B = np.zeros((solved.q, self.d))
+        C[:, self._fitted] = solved.coef[:N]
+        B[:, self._fitted] = solved.coef[N:]
+        self._C, self._B = C, B
+        self._evaluator_cache: dict[tuple[int, ...], _KernelColumns] = {}
+        self._completions: dict[tuple, _KernelCompletion] = {}
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_function(cls, f: Callable[[np.ndarray], np.ndarray],  # type: ignore[override]
+                      ranges: ArrayLike, shape: Sequence[int], *,
+                      spacing: str = "equidistant", names: Sequence[str] | None = None,
+                      **kernel: Any) -> "KernelPSOM":
+        """A kernel manifold through samples of ``f`` on a grid (as `PSOM.from_function`).
+
+        The parameters are the first m components; ``kernel``: the keywords of
+        `KernelPSOM` (``family``, ``scales``, ``noise``, ``degree``, ``criterion``).
+
+        Examples
+        --------
+        >>> model = KernelPSOM.from_function(lambda q: q ** 2, [(0.0, 2.0)], [5])
+        >>> round(float(model([1.5])[1]), 4)
+        2.25
+        """
+        shape = check.lattice_shape(shape)
+        ranges = check.real_array(ranges, "ranges")
+        if ranges.shape != (len(shape), 2):
+            raise ShapeError(f"ranges must have shape ({len(shape)}, 2) for shape {shape}, "
+                             f"got {ranges.shape}")
+        make = {"equidistant": equidistant, "chebyshev": chebyshev}[
+            check.choice(spacing, "spacing", ("equidistant", "chebyshev"))]
+        if not callable(f):
+            raise OptionError(f"f must be a callable, got {type(f).__name__}")
+        axes = [make(n, lo, hi) for n, (lo, hi) in zip(shape, ranges)]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(shape))
+        values = check.real_array(f(grid), "the values returned by f")
+        if values.ndim == 1:
+            values = values[:, None]
+        if values.ndim != 2 or values.shape[0] != grid.shape[0]:
+            raise ShapeError(f"f returned an array of shape {values.shape} for "
+                             f"{grid.shape[0]} parameter points; expected one row per point, "
+                             f"shape ({grid.shape[0]}, k) or ({grid.shape[0]},)")
+        return cls(grid, np.concatenate([grid, values], axis=1), names=names, domain=ranges,
+                   **kernel)
+
+    @property
+    def _config(self) -> dict:
+        c = self.choice
+        return {"family": c.family, "scales": list(c.scales), "noise": c.noise,
+                "degree": c.degree, "domain": self.domain}
+
+    # ------------------------------------------------------------------ evaluation
+    def _evaluator(self, columns: Sequence[int] | np.ndarray  # type: ignore[override]
+                   ) -> "_KernelColumns":
+        key = tuple(int(c) for c in columns)
+        ev = self._evaluator_cache.get(key)
+        if ev is None:
+            if len(self._evaluator_cache) > 64:
+                self._evaluator_cache.clear()
+            ev = self._evaluator_cache[key] = _KernelColumns(self, key)
+        return ev
+
+    @property
+    def nodes(self) -> tuple[np.ndarray, ...]:  # type: ignore[override]
+        """The samples' distinct coordinates per axis (sorted)."""
+        return tuple(np.unique(self.centres[:, v]) for v in range(self.m))
+
+    @property
+    def bases(self) -> list:
+        raise PSOMError("a KernelPSOM has no Lagrange bases (it is not a lattice PSOM)")
+
+    def node_points(self) -> np.ndarray:
+        """The centres (N, m): the sample locations."""
+        return self.centres
+
+    def hessian(self, s: ArrayLike, components: Any = None) -> np.ndarray:
+        raise PSOMError("KernelPSOM has no Hessian; use the Gauss-Newton search")
+
+    def adapt(self, *args: Any, **kwargs: Any) -> Any:
+        raise PSOMError("KernelPSOM does not adapt on-line; refit it with the new samples")
+
+    def candidate_starts(self) -> np.ndarray:
+        """The start points `psom.multistart.solutions` tries: the centres."""
+        return self.centres
+
+    # ------------------------------------------------------------------ search
+    def _ranked_starts(self, X: np.ndarray, P: np.ndarray, rank: int,
+                       opts: SearchOptions) -> np.ndarray:
+        """The rank-th nearest sample (in the query's metric on its given components)."""
+        inputs = searched_components(P)
+        index, _ = _ranked(self._flat[:, inputs], np.nan_to_num(X[:, inputs]), P[:, inputs],
+                           rank + 1)
+        lower, upper = self.search_box(opts)
+        return np.clip(self.centres[index[:, rank]], lower, upper)
+
+    def _search(self, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
+                opts: SearchOptions, single: bool) -> Completion:
+        if opts.hessian != "gauss-newton":
+            raise OptionError("KernelPSOM searches with hessian='gauss-newton' only")
+        inputs = searched_components(P)
+        prepared = self.compiled_completion(inputs, opts)
+        Pin = np.ascontiguousarray(P[:, inputs])
+        Xin = np.where(Pin > 0, X[:, inputs], 0.0)
+        workers = 1
+        if X.shape[0] >= 2 * opts.chunk_size:
+            from .search import worker_count
+
+            workers = worker_count(opts.workers)
+        rows = prepared.run(Xin, Pin, workers, s0=start)
+        return prepared.completion(rows, single)
+
+    def compiled_completion(self, inputs: Sequence[int] | np.ndarray,  # type: ignore[override]
+                            options: SearchOptions, batch: float = 1) -> "_KernelCompletion":
+        """The completion from ``inputs`` prepared for the compiled engine (cached)."""
+        inputs = tuple(np.asarray(inputs).tolist())
+        bounds = None if options.bounds is None else np.asarray(options.bounds, float).tobytes()
+        key = (inputs, options.max_iter, options.xtol, options.ftol, options.lambda0,
+               options.margin, bounds, options.residual_tol)
+        found = self._completions.get(key)
+        if found is None:
+            if len(self._completions) > 64:
+                self._completions.clear()
+            found = self._completions[key] = _KernelCompletion(self, inputs, options)
+        return found
+
+    def __repr__(self) -> str:
+        c = self.choice
+        scales = ", ".join(f"{x:.4g}" for x in c.scales)
+        return (f"KernelPSOM: {self.centres.shape[0]} centres in m = {self.m}, d = {self.d}"
+                f"{'' if self.names is None else ' ' + str(list(self.names))}\n"
+                f"  kernel {c.family}, scales ({scales}), noise {c.noise:g}, polynomial "
+                f"degree {c.degree}\n"
+                f"  chosen by {c.criterion}; leave-one-out error {c.score:.3g} of the "
+                f"components' spread\n"
+                f"  domain {self.domain.tolist()} (the samples' box)")
+
+    def _repr_html_(self) -> str:
+        return "<pre>" + self.__repr__() + "</pre>"
+
+
+def _ranked(W: np.ndarray, X: np.ndarray, P: np.ndarray, count: int) -> tuple[np.ndarray,
+                                                                               np.ndarray]:
+    index = np.empty((X.shape[0], count), dtype=np.int64)
+    dist = np.empty((X.shape[0], count))
+    _core.ranked_nodes(np.ascontiguousarray(W.T, dtype=float), np.ascontiguousarray(X, float),
+                       np.ascontiguousarray(np.broadcast_to(P, X.shape), float), index, dist)
+    return index, dist
+
+
+class _KernelColumns:
+    """The compiled evaluator of some components of a KernelPSOM (psom::KernelEvaluator)."""
+
+    def __init__(self, model: KernelPSOM, columns: tuple[int, ...]) -> None:
+        cols = np.asarray(columns, dtype=np.intp)
+        self.columns, self.k, self.m = cols, cols.size, model.m
+        c = model.choice
+        self.core = _core.kernel_evaluator(
+            FAMILIES[c.family], np.ascontiguousarray(model.centres),
+            np.ascontiguousarray(c.scales, dtype=float),
+            np.ascontiguousarray(model._C[:, cols]), np.ascontiguousarray(model._B[:, cols]),
+            np.ascontiguousarray(model._offset), np.ascontiguousarray(model._half),
+            np.ascontiguousarray(model._axis_of[cols]))
+
+    def value(self, s: np.ndarray) -> np.ndarray:
+        W = np.empty((s.shape[0], self.k))
+        _core.kernel_evaluate(self.core, np.ascontiguousarray(s, float), W,
+                              np.empty((0, self.k, self.m)))
+        return W
+
+    def value_and_jacobian(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        W = np.empty((s.shape[0], self.k))
+        J = np.empty((s.shape[0], self.k, self.m))
+        _core.kernel_evaluate(self.core, np.ascontiguousarray(s, float), W, J)
+        return W, J
+
+
+class _KernelCompletion(PreparedCompletion):
+    """psom.compiled.PreparedCompletion over the kernel evaluators: the same C++ search,
+    the start points ranked among the samples (their w_i are exact on the manifold)."""
+
+    def __init__(self, model: KernelPSOM, inputs: tuple[int, ...],  # noqa: D107
+                 options: SearchOptions) -> None:
+        self.m, self.k, self.d = model.m, len(inputs), model.d
+        self.columns = np.asarray(inputs, dtype=np.intp)
+        evaluated = np.flatnonzero(model._axis_of < 0).astype(np.int64)
+        lower, upper = model.search_box(options)
+        self._W = np.ascontiguousarray(model._flat[:, list(inputs)].T)
+        self._centres = model.centres
+        self._box = (lower, upper)
+        self.core: Any = _core.kernel_completion(
+            model._evaluator(inputs).core, model._evaluator(evaluated).core, self.d,
+            np.asarray(inputs, dtype=np.int64),
+            evaluated, model._axis_of.copy(), np.ascontiguousarray(model.node_spans, float),
+            np.ascontiguousarray(lower, float), np.ascontiguousarray(upper, float),
+            np.ascontiguousarray(model.domain[:, 0]), np.ascontiguousarray(model.domain[:, 1]),
+            np.ascontiguousarray(model.metric_weights[list(inputs)]), int(options.max_iter),
+            float(options.xtol), float(options.ftol), float(options.lambda0),
+            float(options.residual_tol))
+        self.start_table = False
+
+    def run(self, x: np.ndarray, p: np.ndarray, workers: int = 1,
+            s0: np.ndarray | None = None) -> np.ndarray:
+        if s0 is None:  # the nearest sample in the query's metric
+            index = np.empty((x.shape[0], 1), dtype=np.int64)
+            dist = np.empty((x.shape[0], 1))
+            _core.ranked_nodes(self._W, x, np.ascontiguousarray(np.broadcast_to(p, x.shape)),
+                               index, dist)
+            s0 = np.clip(self._centres[index[:, 0]], self._box[0], self._box[1])
+        return super().run(x, p, workers, s0)
+
+
+# ---------------------------------------------------------------------- persistence
+def _to_state(model: KernelPSOM) -> tuple[dict, dict[str, np.ndarray]]:
+    import json
+
+    c = model.choice
+    state: dict = {"m": model.m, "d": model.d,
+                   "names": None if model.names is None else list(model.names),
+                   "family": c.family, "noise": c.noise, "degree": c.degree,
+                   "criterion": c.criterion}
+    if model.metadata:
+        state["metadata"] = json.loads(json.dumps(model.metadata, allow_nan=False))
+    arrays = {"centres": np.asarray(model.centres), "samples": np.asarray(model.weights),
+              "scales": np.asarray(c.scales, dtype=float), "domain": np.asarray(model.domain)}
+    return state, arrays
+
+
+def _from_state(state: dict, arrays: dict[str, np.ndarray]) -> KernelPSOM:
+    from .errors import ModelFileError
+
+    family = state["family"]
+    if not isinstance(family, str) or family not in FAMILIES:
+        raise ModelFileError(f"unknown kernel family {family!r}; known: {sorted(FAMILIES)}")
+    degree = state["degree"]
+    if degree not in (0, 1) or isinstance(degree, bool):
+        raise ModelFileError(f"kernel degree must be 0 or 1, got {degree!r}")
+    noise = state["noise"]
+    if isinstance(noise, bool) or not isinstance(noise, (int, float)):
+        raise ModelFileError(f"kernel noise must be a number, got {noise!r}")
+    names = state["names"]
+    if names is not None and not (isinstance(names, list)
+                                  and all(isinstance(n, str) for n in names)):
+        raise ModelFileError("component names must be a list of strings or null")
+    S, X = arrays["centres"], arrays["samples"]
+    if S.ndim != 2 or S.shape[1] != state["m"] or X.ndim != 2 or X.shape[1] != state["d"]:
+        raise ModelFileError(f"centres {S.shape} / samples {X.shape} do not match "
+                             f"m = {state['m']}, d = {state['d']}")
+    # the coefficients are solved again from the stored samples and hyperparameters (a
+    # fresh, validated construction; nothing is chosen, so the same model comes back)
+    model = KernelPSOM(S, X, family=family, scales=arrays["scales"], noise=float(noise),
+                       degree=degree, names=names, domain=arrays["domain"])
+    object.__setattr__(model, "choice", KernelChoice(
+        model.choice.family, model.choice.scales, model.choice.noise, model.choice.degree,
+        str(state.get("criterion", "given")), model.choice.score))
+    metadata = state.get("metadata", {})
+    if not isinstance(metadata, dict):
+        raise ModelFileError(f"metadata must be a JSON object, got {metadata!r}")
+    model.metadata = metadata
+    return model
+
+
+def _register() -> None:
+    from .persistence import register
+
+    register(KernelPSOM, _to_state, _from_state)
+
+
+_register()
+# the mapping type is imported for the annotations of the inherited API only
+_ = Mapping

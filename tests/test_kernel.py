@@ -1,0 +1,218 @@
+"""psom.KernelPSOM: the kernel manifold, its C++ evaluation and the PSOM API on it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import psom
+from psom import KernelPSOM, Status
+from psom.errors import ModelFileError, NonFiniteError, OptionError, ShapeError
+from psom.kernel import FAMILIES
+
+
+def arm(q: np.ndarray) -> np.ndarray:
+    """A planar 3-link arm: the tool position (x, y) and orientation angle."""
+    a = np.cumsum(q, axis=1)
+    x = np.cos(a[:, 0]) + 0.8 * np.cos(a[:, 1]) + 0.5 * np.cos(a[:, 2])
+    y = np.sin(a[:, 0]) + 0.8 * np.sin(a[:, 1]) + 0.5 * np.sin(a[:, 2])
+    return np.stack([x, y, a[:, 2]], axis=1)
+
+
+RANGES = [(0.0, 1.2), (0.3, 1.5), (0.2, 1.0)]
+
+
+@pytest.fixture(scope="module")
+def arm_model() -> KernelPSOM:
+    return KernelPSOM.from_function(arm, RANGES, [5, 5, 5], names=["q1", "q2", "q3", "x", "y", "a"])
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_jacobian_matches_finite_differences(family: str) -> None:
+    rng = np.random.default_rng(3)
+    S = rng.uniform(-1, 2, size=(40, 3))
+    X = np.column_stack([S[:, 1], np.sin(S).sum(1), S.prod(1)])
+    model = KernelPSOM(S, X, family=family, scales=[0.9, 1.3, 0.7])
+    pts = rng.uniform(-0.8, 1.8, size=(25, 3))
+    J = model.jacobian(pts)
+    h = 1e-6
+    for v in range(3):
+        e = np.zeros(3)
+        e[v] = h
+        fd = (model(pts + e) - model(pts - e)) / (2 * h)
+        scale = np.abs(J).max()
+        np.testing.assert_allclose(J[:, :, v], fd, atol=2e-7 * scale, rtol=1e-6)
+    # component 0 is the parameter s_1: copied, exactly
+    np.testing.assert_array_equal(model(pts)[:, 0], pts[:, 1])
+    assert model.parameter_components == (None, 0, None)
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_interpolates_the_samples_and_matches_numpy(family: str) -> None:
+    rng = np.random.default_rng(4)
+    S = rng.uniform(size=(30, 2))
+    X = np.column_stack([np.cos(3 * S[:, 0]) * S[:, 1], S[:, 0] ** 2])
+    model = KernelPSOM(S, X, family=family)
+    # the expansion in NumPy, from the model's own coefficients
+    from psom.kernel import _monomials, _radial, _sq_dist
+
+    lo, hi = S.min(0), S.max(0)
+    U = (S - lo) / (hi - lo)
+    pts = rng.uniform(size=(9, 2))
+    V = (pts - lo) / (hi - lo)
+    inv_l = (hi - lo) / np.array(model.choice.scales)
+    ref = _radial(family, _sq_dist(V, U, inv_l)) @ model._C + _monomials(V, model.choice.degree) @ model._B
+    np.testing.assert_allclose(model(pts), ref, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(model(S), X, atol=1e-6 * np.abs(X).max())
+
+
+def test_loo_choice_beats_a_fixed_shape_on_held_out_points() -> None:
+    rng = np.random.default_rng(5)
+    S = rng.uniform(size=(60, 2))
+    f = lambda s: np.exp(-s[:, 0]) * np.sin(2.0 * s[:, 1])  # noqa: E731
+    chosen = KernelPSOM(S, f(S)[:, None])
+    fixed = KernelPSOM(S, f(S)[:, None], family="gaussian", scales=0.02)
+    T = rng.uniform(0.1, 0.9, size=(500, 2))
+    err_chosen = np.abs(chosen(T)[:, 0] - f(T)).max()
+    err_fixed = np.abs(fixed(T)[:, 0] - f(T)).max()
+    assert err_chosen < 1e-3 < err_fixed
+    assert chosen.choice.criterion == "loo"
+    assert "chosen by loo" in repr(chosen)
+
+
+def test_likelihood_criterion_and_noise() -> None:
+    rng = np.random.default_rng(6)
+    S = rng.uniform(size=(80, 1))
+    clean = np.sin(4 * S[:, 0])
+    noisy = clean + rng.normal(scale=0.05, size=80)
+    smooth = KernelPSOM(S, noisy[:, None], criterion="likelihood", noise="auto")
+    assert smooth.choice.family in ("gaussian", "matern32", "matern52")
+    assert smooth.choice.noise > 0
+    T = np.linspace(0.05, 0.95, 200)[:, None]
+    interp = KernelPSOM(S, noisy[:, None], family="matern52", noise=0.0)
+    e_smooth = np.abs(smooth(T)[:, 0] - np.sin(4 * T[:, 0])).mean()
+    e_interp = np.abs(interp(T)[:, 0] - np.sin(4 * T[:, 0])).mean()
+    assert e_smooth < e_interp
+
+
+def test_forward_and_inverse_completion(arm_model: KernelPSOM) -> None:
+    rng = np.random.default_rng(7)
+    lo, hi = np.array(RANGES).T
+    q = rng.uniform(lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo), size=(200, 3))
+    truth = arm(q)
+    # forward
+    fwd = arm_model.complete(np.column_stack([q, np.full((200, 3), np.nan)]))
+    assert np.all(fwd.status == Status.MATCHED)
+    assert np.abs(fwd.x[:, 3:] - truth).max() < 2e-3
+    # inverse: the pose gives the joints (a well-determined 3 x 3 problem)
+    inv = arm_model.complete(np.column_stack([np.full((200, 3), np.nan), truth]))
+    ok = inv.status == Status.MATCHED
+    assert ok.mean() > 0.95
+    assert np.abs(inv.x[ok, :3] - q[ok]).max() < 5e-3
+    # the same answers through a prepared mapping, and one query alone
+    mapped = arm_model.mapping(["x", "y", "a"], ["q1", "q2", "q3"])(truth)
+    np.testing.assert_allclose(mapped[ok], inv.x[ok, :3], rtol=0, atol=1e-12)
+    one = arm_model.complete(np.r_[np.full(3, np.nan), truth[0]])
+    np.testing.assert_array_equal(one.x, inv.x[0])
+    assert isinstance(one.status, Status)
+
+
+def test_beyond_the_samples_box_is_extrapolated_never_matched(arm_model: KernelPSOM) -> None:
+    # the domain is the samples' box; a forward query beyond it (inside the search margin)
+    q = np.array([[1.2 + 0.1, 0.8, 0.5], [0.5, 0.8, 0.2 - 0.07]])
+    r = arm_model.complete(np.column_stack([q, np.full((2, 3), np.nan)]))
+    assert np.all(r.status == Status.EXTRAPOLATED)
+    np.testing.assert_array_equal(arm_model.domain, np.array(RANGES))
+    # scattered samples: the domain is their bounding box
+    rng = np.random.default_rng(8)
+    S = rng.uniform(size=(40, 2))
+    model = KernelPSOM(S, np.column_stack([S, S.sum(1)]))
+    np.testing.assert_array_equal(model.domain, np.stack([S.min(0), S.max(0)], axis=1))
+    beyond = model.complete([S[:, 0].max() + 0.08, 0.5, np.nan])
+    assert beyond.status == Status.EXTRAPOLATED
+
+
+def test_bounds_restarts_and_solutions() -> None:
+    # y = (s - 0.5)^2 has two pre-images of y = 0.04: s = 0.3 and s = 0.7
+    s = np.linspace(0, 1, 11)[:, None]
+    model = KernelPSOM(s, np.hstack([s, (s - 0.5) ** 2]), names=["s", "y"])
+    both = model.solutions([np.nan, 0.04])
+    assert sorted(np.round(both.x[:, 0], 4).tolist()) == [0.3, 0.7]
+    right = model.complete([np.nan, 0.04], bounds={"s": (0.55, 1.0)})
+    assert abs(right.x[0] - 0.7) < 1e-4 and right.status == Status.MATCHED
+    left = model.complete([np.nan, 0.04], bounds=[[0.0, 0.45]])
+    assert abs(left.x[0] - 0.3) < 1e-4
+    # a restart from the next samples finds a zero-cost answer where the first start fails
+    r = model.complete([np.nan, 0.04], s0=[0.5], restarts=3)
+    assert r.cost < 1e-12
+    with pytest.raises(OptionError):
+        model.complete([np.nan, 0.04], hessian="full")
+
+
+def test_save_and_load_round_trip(tmp_path, arm_model: KernelPSOM) -> None:
+    path = psom.save(arm_model, tmp_path / "kernel.npz")
+    back = psom.load(path)
+    assert isinstance(back, KernelPSOM)
+    assert back.choice.family == arm_model.choice.family
+    assert back.names == arm_model.names
+    pts = np.random.default_rng(9).uniform(0.3, 0.9, size=(50, 3))
+    np.testing.assert_allclose(back(pts), arm_model(pts), rtol=1e-9, atol=1e-12)
+
+
+def test_load_rejects_a_tampered_family(tmp_path) -> None:
+    import io
+    import json
+    import zipfile
+
+    s = np.linspace(0, 1, 6)[:, None]
+    path = psom.save(KernelPSOM(s, np.hstack([s, s ** 3])), tmp_path / "k.npz")
+    with zipfile.ZipFile(path) as z:
+        parts = {n: z.read(n) for n in z.namelist()}
+    head = json.loads(np.load(io.BytesIO(parts["header.npy"])).tobytes())
+    text = json.dumps(head)
+    assert '"family"' in text
+    bad = json.loads(text.replace(f'"{head_family(head)}"', '"os.system"'))
+    buf = io.BytesIO()
+    np.save(buf, np.frombuffer(json.dumps(bad).encode(), dtype=np.uint8))
+    parts["header.npy"] = buf.getvalue()
+    with zipfile.ZipFile(tmp_path / "bad.npz", "w", zipfile.ZIP_STORED) as z:
+        for n, b in parts.items():
+            z.writestr(n, b)
+    with pytest.raises(ModelFileError, match="kernel family"):
+        psom.load(tmp_path / "bad.npz")
+
+
+def head_family(head: dict) -> str:
+    """The family in a saved header, wherever the file format nests the state."""
+    if "family" in head:
+        return str(head["family"])
+    return next(head_family(v) for v in head.values() if isinstance(v, dict) and
+                "family" in json_text(v))
+
+
+def json_text(d: dict) -> str:
+    import json
+
+    return json.dumps(d)
+
+
+def test_bad_input_is_typed() -> None:
+    S = np.random.default_rng(1).uniform(size=(10, 2))
+    with pytest.raises(ShapeError, match="S must have shape"):
+        KernelPSOM(S[:, :, None], S)
+    with pytest.raises(ShapeError, match="one row per"):
+        KernelPSOM(S, S[:5])
+    with pytest.raises(NonFiniteError):
+        KernelPSOM(S, np.where(S > 0.5, np.nan, S))
+    with pytest.raises(ShapeError, match="repeated"):
+        KernelPSOM(np.vstack([S, S[:1]]), np.vstack([S, S[:1]]).sum(1, keepdims=True))
+    with pytest.raises(ShapeError, match="single value"):
+        KernelPSOM(np.column_stack([S[:, 0], np.ones(10)]), S)
+    with pytest.raises(OptionError, match="family"):
+        KernelPSOM(S, S, family="bessel")
+    with pytest.raises(OptionError, match="noise"):
+        KernelPSOM(S, S.sum(1, keepdims=True), noise="some")
+    with pytest.raises(OptionError, match="scales"):
+        KernelPSOM(S, S.sum(1, keepdims=True), scales=[1.0, -1.0])
+    with pytest.raises(ShapeError, match="only parameter"):
+        KernelPSOM(S, S)
