@@ -61,7 +61,8 @@ def test_interpolates_the_samples_and_matches_numpy(family: str) -> None:
     pts = rng.uniform(size=(9, 2))
     V = (pts - lo) / (hi - lo)
     inv_l = (hi - lo) / np.array(model.choice.scales)
-    ref = _radial(family, _sq_dist(V, U, inv_l)) @ model._C + _monomials(V, model.choice.degree) @ model._B
+    ref = (_radial(family, _sq_dist(V, U, inv_l)) @ model._C
+           + _monomials(V, model.choice.degree) @ model._B)
     np.testing.assert_allclose(model(pts), ref, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(model(S), X, atol=1e-6 * np.abs(X).max())
 
@@ -216,3 +217,86 @@ def test_bad_input_is_typed() -> None:
         KernelPSOM(S, S.sum(1, keepdims=True), scales=[1.0, -1.0])
     with pytest.raises(ShapeError, match="only parameter"):
         KernelPSOM(S, S)
+
+
+def test_error_vanishes_at_the_samples_and_grows_beyond_them() -> None:
+    rng = np.random.default_rng(12)
+    S = rng.uniform(size=(30, 2))
+    # (a Matern kernel: a nearly flat Gaussian's posterior variance is below rounding
+    # everywhere, at the samples as between them)
+    model = KernelPSOM(S, np.column_stack([S, np.sin(3 * S[:, 0]) + S[:, 1] ** 2]),
+                       family="matern52")
+    at = model.error(S)
+    assert np.all(at[:, :2] == 0.0)  # parameter components are exact
+    between = model.error(rng.uniform(0.2, 0.8, size=(50, 2)))[:, 2]
+    assert np.all(at[:, 2] < 1e-2 * np.median(between))  # the jitter (1e-12) sets a floor
+    beyond = model.error(np.array([[1.5, 0.5], [0.5, -0.6], [1.6, 1.6]]))[:, 2]
+    assert np.all(between > 0) and beyond.min() > np.median(between)
+
+
+def test_inverse_error_is_the_forward_error_through_the_implicit_function() -> None:
+    # a square inverse problem: (y1, y2) given, (s1, s2) completed; the reported error of
+    # s* must be the model's errors at s* carried by ds/dy, measured here by finite
+    # differences of the completion itself
+    rng = np.random.default_rng(13)
+    S = rng.uniform(size=(40, 2))
+    Y = np.column_stack([S[:, 0] + 0.3 * np.sin(2 * S[:, 1]), S[:, 1] + 0.2 * S[:, 0] ** 2])
+    model = KernelPSOM(S, np.column_stack([S, Y]))
+    s_true = np.array([0.45, 0.55])
+    y = model([s_true])[0, 2:]
+    r = model.complete(np.r_[np.nan, np.nan, y], xtol=1e-10, ftol=1e-15)
+    assert r.status == Status.MATCHED
+    h = 1e-6
+    D = np.empty((2, 2))  # ds / dy
+    for g in range(2):
+        e = np.zeros(2)
+        e[g] = h
+        up = model.complete(np.r_[np.nan, np.nan, y + e], xtol=1e-10, ftol=1e-15).s
+        dn = model.complete(np.r_[np.nan, np.nan, y - e], xtol=1e-10, ftol=1e-15).s
+        D[:, g] = (up - dn) / (2 * h)
+    sigma_y = model.error(r.s)[2:]
+    expected = np.sqrt((D ** 2) @ sigma_y ** 2)
+    np.testing.assert_allclose(r.error[:2], expected, rtol=1e-4)
+    assert np.all(r.error[2:] == 0.0)  # the given components
+
+
+def test_every_answer_carries_an_error_through_batches_and_restarts() -> None:
+    s = np.linspace(0, 1, 9)[:, None]
+    model = KernelPSOM(s, np.hstack([s, np.sin(3 * s)]))
+    X = np.column_stack([np.full(5, np.nan), np.linspace(0.1, 0.9, 5)])
+    batch = model.complete(X)
+    assert batch.error.shape == (5, 2) and np.all(np.isfinite(batch.error))
+    one = model.complete(X[2])
+    np.testing.assert_array_equal(one.s, batch.s[2])
+    # the variance is a difference of near-equal terms summed by BLAS in batch-dependent
+    # order: equal to rounding of the terms (phi(0) = 1 times the scale)
+    scale = np.sqrt(model._solved.sigma2[0])
+    np.testing.assert_allclose(one.error, batch.error[2], rtol=0, atol=1e-6 * scale)
+    again = model.complete(X, restarts=2)
+    assert again.error.shape == (5, 2)
+    assert batch[1:3].error.shape == (2, 2)
+
+
+def franke(s: np.ndarray) -> np.ndarray:
+    x, y = 9 * s[:, 0], 9 * s[:, 1]
+    return (0.75 * np.exp(-((x - 2) ** 2 + (y - 2) ** 2) / 4)
+            + 0.75 * np.exp(-(x + 1) ** 2 / 49 - (y + 1) / 10)
+            + 0.5 * np.exp(-((x - 7) ** 2 + (y - 3) ** 2) / 4)
+            - 0.2 * np.exp(-(x - 4) ** 2 - (y - 7) ** 2))
+
+
+@pytest.mark.parametrize("n", [60, 150])
+def test_error_bars_are_calibrated_on_scattered_samples_of_an_unseen_map(n: int) -> None:
+    """The issue's coverage target on a map nothing here was tuned on (Franke's function):
+    |true error| <= 2 sigma for 90-98 % of forward answers, and the median sigma at least
+    0.5x the median |true error| (not overconfident). The issue's upper bound on that
+    ratio (3x) is NOT met: measured 2.6-9.2 for 60-300 samples (the errors are heavier
+    tailed than Gaussian, so a sigma that covers them is wide in the median)."""
+    rng = np.random.default_rng(14 + n)
+    S = rng.uniform(size=(n, 2))
+    model = KernelPSOM(S, franke(S)[:, None])
+    T = rng.uniform(S.min(0), S.max(0), size=(4000, 2))
+    err = np.abs(model(T)[:, 0] - franke(T))
+    sigma = model.error(T)[:, 0]
+    assert 0.90 <= np.mean(err <= 2 * sigma) <= 0.98
+    assert 0.5 <= np.median(sigma) / np.median(err)

@@ -163,8 +163,52 @@ class _Solved:
             return
         # the process variance per component, calibrated on the leave-one-out residuals:
         # E[e_i^2] = sigma^2 / (A^-1)_ii for a Gaussian process, so its mean ratio is sigma^2
-        self.sigma2 = np.mean(self.loo ** 2 * dA[:, None], axis=0)
+        z2 = self.loo ** 2 * dA[:, None]
+        self.sigma2 = np.mean(z2, axis=0)
         self.K_diag = diag
+        #: phi(0) as the kernel matrix holds it (without the nugget: the variance of the
+        #: noise-free manifold)
+        self.k0 = float(_radial(family, np.zeros(1))[0])
+        self.family, self.U, self.inv_l, self.degree = family, U, inv_l, degree
+        self.lu = lu
+        self.chol: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        if positive:
+            # the variance from triangular solves (k0 - |L^-1 k|^2 plus the polynomial's
+            # term), not from the explicit inverse: k0 - v^T A^-1 v cancels to rounding
+            # noise times cond(A) for a long Gaussian, the triangular form to about its root
+            try:
+                L = scipy.linalg.cholesky(K, lower=True, check_finite=False)
+                Bm = scipy.linalg.solve_triangular(L, P, lower=True, check_finite=False)
+                R = np.asarray(np.linalg.qr(Bm, mode="r")) if q else np.zeros((0, 0))
+                self.chol = (L, Bm, R)
+            except (np.linalg.LinAlgError, ValueError):
+                self.chol = None
+
+    def unit_variance(self, V: np.ndarray) -> np.ndarray:
+        """The posterior variance over sigma^2 at unit-box points V (B, m): phi(0) minus
+        v^T A^-1 v with v = [phi(r_i), p(V)] (the kriging variance; for the polyharmonic
+        families the power function). Never negative (rounding can make it so near a
+        sample). Chunked: B x (N + q) doubles at a time at most ~ 2^22."""
+        out = np.empty(V.shape[0])
+        step = max(1, (1 << 22) // (self.Ainv.shape[0]))
+        for lo in range(0, V.shape[0], step):
+            Vb = V[lo:lo + step]
+            k = _radial(self.family, _sq_dist(Vb, self.U, self.inv_l))
+            p = _monomials(Vb, self.degree)
+            if self.chol is not None:
+                L, Bm, R = self.chol
+                a = scipy.linalg.solve_triangular(L, k.T, lower=True, check_finite=False)
+                var = self.k0 - np.einsum("ib,ib->b", a, a)
+                if R.size:
+                    c = scipy.linalg.solve_triangular(R, (p - (Bm.T @ a).T).T, trans="T",
+                                                      check_finite=False)
+                    var = var + np.einsum("ib,ib->b", c, c)
+            else:
+                v = np.concatenate([k, p], axis=1)
+                z = scipy.linalg.lu_solve(self.lu, v.T, check_finite=False)
+                var = self.k0 - np.einsum("ib,ib->b", v.T, z)
+            out[lo:lo + step] = var
+        return np.maximum(out, 0.0)
 
 
 def _monomials(U: np.ndarray, degree: int) -> np.ndarray:
@@ -495,6 +539,73 @@ class KernelPSOM(PSOM):
     def adapt(self, *args: Any, **kwargs: Any) -> Any:
         raise PSOMError("KernelPSOM does not adapt on-line; refit it with the new samples")
 
+    def error(self, s: ArrayLike, components: Any = None) -> np.ndarray:
+        """One standard deviation of w(s) per component, in data units: ``s`` (..., m) to
+        (..., k).
+
+        The Gaussian-process posterior standard deviation of the expansion (for the
+        polyharmonic families the power function, the same formula), its scale per
+        component calibrated on the leave-one-out residuals of the samples (for a Gaussian
+        process, e_i^2 (A^-1)_ii has mean sigma^2). It vanishes at the samples and grows
+        between and beyond them. Parameter components are exact: 0.
+
+        Examples
+        --------
+        >>> s = np.linspace(0.0, 1.0, 6)[:, None]
+        >>> model = KernelPSOM(s, np.hstack([s, np.exp(s)]), family="matern52")
+        >>> at_sample, between = model.error([[0.4], [0.5]])[:, 1]
+        >>> bool(at_sample < 0.01 * between)
+        True
+        """
+        pts, lead = self._points(s)
+        cols = self._columns(components)
+        return self._error(pts, cols).reshape(lead + (cols.size,))
+
+    def _error(self, pts: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """sigma (B, len(cols)) at pts (B, m)."""
+        sol = self._solved
+        unit = sol.unit_variance((pts - self._lower) / (self._upper - self._lower))
+        sigma2 = np.zeros(self.d)
+        sigma2[self._fitted] = sol.sigma2
+        return np.sqrt(unit[:, None] * sigma2[cols][None, :])
+
+    def _answer_error(self, result: Completion, P: np.ndarray) -> np.ndarray:
+        """One standard deviation per component of each answer x (B, d).
+
+        The given components (weight > 0) are as given: 0. A completed component j at s*
+        moves with the model's own error there, sigma_j(s*), and with s*: the given
+        components' model errors move s* as the implicit function theorem says,
+        ds = -(J^T P J)^+ J^T P dw over the given rows, so Var(s*) = G diag(sigma_g^2) G^T
+        with G = (J^T P J)^+ J^T P, and var_j = sigma_j^2 + J_j Var(s*) J_j^T (the components'
+        errors independent, as the model treats them). A parameter that the given
+        components leave undetermined (a free axis of J^T P J) leaves the answer without an
+        error estimate: NaN in the components that depend on it.
+        """
+        s = np.atleast_2d(result.s)
+        B = s.shape[0]
+        sigma = self._error(s, np.arange(self.d))  # (B, d)
+        _, J = self._evaluator(np.arange(self.d)).value_and_jacobian(s)  # (B, d, m)
+        given = P > 0
+        err = np.zeros((B, self.d))
+        Pg = np.where(given, P, 0.0)
+        JtP = np.transpose(J, (0, 2, 1)) * Pg[:, None, :]  # (B, m, d)
+        A = JtP @ J  # (B, m, m)
+        for b in range(B):
+            Ab = A[b]
+            w, Q = np.linalg.eigh(Ab)
+            big = w > 1e-12 * max(float(w.max()), 1e-300)
+            Ainv = (Q[:, big] / w[big]) @ Q[:, big].T
+            G = Ainv @ JtP[b]  # (m, d): ds per given dw
+            cov_s = (G * (sigma[b] ** 2)[None, :]) @ G.T
+            var = sigma[b] ** 2 + np.einsum("jm,mn,jn->j", J[b], cov_s, J[b])
+            e = np.sqrt(np.maximum(var, 0.0))
+            if not big.all():  # free directions: components that move along them
+                free = Q[:, ~big]
+                moves = np.abs(J[b] @ free).max(axis=1) > 1e-9 * (np.abs(J[b]).max() + 1e-300)
+                e = np.where(moves, np.nan, e)
+            err[b] = np.where(given[b], 0.0, e)
+        return err
+
     def candidate_starts(self) -> np.ndarray:
         """The start points `psom.multistart.solutions` tries: the centres."""
         return self.centres
@@ -523,7 +634,9 @@ class KernelPSOM(PSOM):
 
             workers = worker_count(opts.workers)
         rows = prepared.run(Xin, Pin, workers, s0=start)
-        return prepared.completion(rows, single)
+        result = prepared.completion(rows, False)
+        result.error = self._answer_error(result, P)
+        return result.single() if single else result
 
     def compiled_completion(self, inputs: Sequence[int] | np.ndarray,  # type: ignore[override]
                             options: SearchOptions, batch: float = 1) -> "_KernelCompletion":

@@ -224,6 +224,9 @@ class Completion:
     extrapolated: np.ndarray
     residual: np.ndarray
     status: np.ndarray
+    #: One standard deviation per component of x (B, d) or (d,), in data units, where the
+    #: model estimates its error (`psom.KernelPSOM`); None where it does not.
+    error: Any = None
     #: Field names in order, as for a named tuple.
     field_names: ClassVar[tuple[str, ...]] = ("x", "s", "w", "cost", "iterations", "converged",
                                               "extrapolated", "residual", "status")
@@ -235,7 +238,7 @@ class Completion:
         """The same fields for a batch of one, without the batch axis."""
         fields = {f: getattr(self, f)[0] for f in self.field_names}
         fields["status"] = Status(int(fields["status"]))
-        return Completion(**fields)
+        return Completion(**fields, error=None if self.error is None else self.error[0])
 
     @property
     def success(self) -> Any:
@@ -249,17 +252,23 @@ class Completion:
 
     def __getitem__(self, index: Any) -> "Completion":
         """Select queries: ``result[mask]`` or ``result[3:7]``."""
-        return Completion(*(getattr(self, f)[index] for f in self.field_names))
+        return Completion(**{f: getattr(self, f)[index] for f in self.field_names},
+                          error=None if self.error is None else self.error[index])
 
     def assign(self, index: Any, other: "Completion") -> None:
         """Overwrite the queries ``index`` of this batch with ``other`` (in place)."""
         for f in self.field_names:
             getattr(self, f)[index] = getattr(other, f)
+        if self.error is not None:
+            self.error[index] = np.nan if other.error is None else other.error
 
     @classmethod
     def concatenate(cls, parts: "list[Completion]") -> "Completion":
         """Join batched results in order."""
-        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in cls.field_names))
+        error = None if any(p.error is None for p in parts) else \
+            np.concatenate([p.error for p in parts])
+        return cls(**{f: np.concatenate([getattr(p, f) for p in parts])
+                      for f in cls.field_names}, error=error)
 
     @classmethod
     def lowest_cost(cls, runs: "list[Completion]") -> "Completion":
@@ -267,8 +276,10 @@ class Completion:
         of multi-start searches. ``iterations`` is that run's own count."""
         pick = np.argmin(np.stack([r.cost for r in runs]), axis=0)
         rows = np.arange(pick.size)
-        return cls(*(np.stack([getattr(r, f) for r in runs])[pick, rows]
-                     for f in cls.field_names))
+        error = None if any(r.error is None for r in runs) else \
+            np.stack([r.error for r in runs])[pick, rows]
+        return cls(**{f: np.stack([getattr(r, f) for r in runs])[pick, rows]
+                      for f in cls.field_names}, error=error)
 
     @property
     def all_converged(self) -> bool:
