@@ -27,7 +27,7 @@ def random_model(shape, d, seed):
 
 
 def core_evaluate(evaluator, S):
-    nodes, bary, diff, counts = _basis_tables(evaluator)
+    nodes, bary, diff, _, counts = _basis_tables(evaluator)
     B, m, k = S.shape[0], S.shape[1], evaluator.k
     w, Jt = np.empty((B, k)), np.empty((B, m * k))
     _core.evaluate(nodes, bary, diff, counts, np.ascontiguousarray(evaluator.packed_weights), k,
@@ -55,6 +55,41 @@ def test_evaluation_equals_the_numpy_evaluator_and_its_derivatives_finite_differ
         down[:, v] -= h
         fd = (core_evaluate(ev, up)[0] - core_evaluate(ev, down)[0]) / (2 * h)
         np.testing.assert_allclose(J[:, :, v], fd, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("shape", [(5,), (4, 6), (3, 4, 5), (3, 3, 2, 4)])
+def test_second_derivatives_equal_the_numpy_evaluator_and_finite_differences(shape):
+    model = random_model(shape, 3, seed=10 + len(shape))
+    ev = model._evaluator(np.arange(model.d))
+    rng = np.random.default_rng(11)
+    S = np.stack([rng.uniform(a[0] - 0.3, a[-1] + 0.3, 30) for a in model.nodes], axis=1)
+    S[:4] = [[a[i % a.size] for a in model.nodes] for i in range(4)]
+    nodes, bary, diff, diff2, counts = _basis_tables(ev)
+    B, m, k = S.shape[0], S.shape[1], ev.k
+    w, Jt, H = np.empty((B, k)), np.empty((B, m * k)), np.empty((B, m * m * k))
+    _core.evaluate_hessian(nodes, bary, diff, diff2, counts,
+                           np.ascontiguousarray(ev.packed_weights), k, S, w, Jt, H)
+    H = H.reshape(B, m, m, k).transpose(0, 3, 1, 2)  # (B, k, m, m)
+    want_w, want_J, want_H = ev.value_jacobian_hessian(S)
+    np.testing.assert_allclose(w, want_w, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(Jt.reshape(B, m, k).transpose(0, 2, 1), want_J, rtol=1e-10,
+                               atol=1e-10)
+    np.testing.assert_allclose(H, want_H, rtol=1e-9, atol=1e-9)
+    # the value is the same sum in the same order whatever else is evaluated: the same bits
+    # with derivatives, with the Hessian and alone (the completion relies on it when it
+    # takes w(s*) from the search's last evaluation)
+    np.testing.assert_array_equal(w, core_evaluate(ev, S)[0])
+    alone = np.empty((B, k))
+    _core.evaluate(nodes, bary, diff, counts, np.ascontiguousarray(ev.packed_weights), k, S,
+                   alone, np.empty((B, 0)))
+    np.testing.assert_array_equal(alone, w)
+    h = 1e-5  # central differences of the Jacobian
+    for v in range(m):
+        up, down = S.copy(), S.copy()
+        up[:, v] += h
+        down[:, v] -= h
+        fd = (core_evaluate(ev, up)[1] - core_evaluate(ev, down)[1]) / (2 * h)  # (B, k, m)
+        np.testing.assert_allclose(H[:, :, :, v], fd, rtol=1e-5, atol=1e-5)
 
 
 def free_parameter_model():
@@ -111,7 +146,7 @@ def test_the_same_batch_with_the_same_workers_gives_the_same_bits_and_batchings_
 def test_the_core_refuses_tables_of_the_wrong_shape():
     model = random_model((4, 4), 3, seed=5)
     ev = model._evaluator([0, 1])
-    nodes, bary, diff, counts = _basis_tables(ev)
+    nodes, bary, diff, _, counts = _basis_tables(ev)
     w, Jt = np.empty((1, 2)), np.empty((1, 4))
     with pytest.raises(ValueError, match="packed weights"):
         _core.evaluate(nodes, bary, diff, counts, np.zeros((2, 2)), 2, np.zeros((1, 2)), w, Jt)
@@ -148,3 +183,43 @@ def test_the_start_table_changes_no_bit(border_shift):
     assert not plain.start_table and tabled.start_table
     metric = np.ascontiguousarray(model.metric_weights[[2, 3, 4]][None, :])
     np.testing.assert_array_equal(tabled.run(X, metric), plain.run(X, metric))
+
+
+@pytest.mark.parametrize("subgrid, selection", [(3, "centred"), (2, "shift"), (4, "shift"),
+                                                (3, "lower"), (3, "upper")])
+def test_the_cpp_local_completion_answers_as_local_psom_complete(subgrid, selection):
+    """psom::LocalCompletion (for C++ callers: plain arrays in, bases built in C++) gives
+    LocalPSOM.complete's statuses and iterations, and its values to rounding."""
+    base = random_model((7, 6, 5), 6, seed=13)
+    local = psom.LocalPSOM(base.weights, base.nodes, subgrid=subgrid, selection=selection)
+    rng = np.random.default_rng(14)
+    S = np.stack([rng.uniform(a[0], a[-1], 150) for a in local.nodes], axis=1)
+    X = np.concatenate([np.full((150, 3), np.nan), base(S)[:, 3:]], axis=1)
+    want = local.complete(X, engine="compiled")
+    opts = local.search_options()
+    lower, upper = local.search_box(opts)
+    n_max = max(a.size for a in local.nodes)
+    nodes = np.zeros((3, n_max))
+    for v, a in enumerate(local.nodes):
+        nodes[v, :a.size] = a
+    inputs = np.array([3, 4, 5], dtype=np.int64)
+    core = _core.LocalCompletion(
+        nodes, np.array([a.size for a in local.nodes], dtype=np.int64),
+        np.array(local.subgrid, dtype=np.int64), {"centred": 0, "shift": 1, "lower": 2,
+                                                  "upper": 3}[selection],
+        np.ascontiguousarray(local.weights.reshape(-1, local.d)), inputs,
+        np.ascontiguousarray(local.domain[:, 0]), np.ascontiguousarray(local.domain[:, 1]),
+        lower, upper, np.ascontiguousarray(local.metric_weights[inputs]), opts.max_iter,
+        opts.xtol, opts.ftol, opts.lambda0, opts.residual_tol)
+    rows = np.empty((150, core.width))
+    core.run(np.ascontiguousarray(X[:, 3:]), np.ascontiguousarray(
+        np.broadcast_to(local.metric_weights[inputs], (150, 3))), rows)
+    d, m = local.d, local.m
+    stats = rows[:, 2 * d + m:]
+    np.testing.assert_array_equal(stats[:, 5], want.status)
+    np.testing.assert_array_equal(stats[:, 1], want.iterations)
+    np.testing.assert_array_equal(stats[:, 2] != 0, want.converged)
+    np.testing.assert_allclose(rows[:, d:d + m], want.s, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(rows[:, :d], want.x, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(stats[:, 4], want.residual, rtol=1e-6, atol=1e-12)
+    assert (want.status == Status.MATCHED).sum() >= 30

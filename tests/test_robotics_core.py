@@ -284,6 +284,15 @@ def test_ik_is_the_same_bits_in_any_batch_and_with_threads():
     for b in (0, 21, 39):
         np.testing.assert_array_equal(run(goals[b:b + 1], 1)[0], one[b])
         np.testing.assert_array_equal(run(goals[b], 1)[0], one[b])      # one (4, 4) frame
+    W, n = solver.width, 6
+    for b in (0, 21):                       # run_one: the same row, its scalars as a tuple
+        row = np.empty((1, solver.row_width))
+        answer = solver.run_one(goals[b], robotics.RIGID_TOL, RESIDUAL, 100, TOL, row)
+        np.testing.assert_array_equal(row[0], one[b])
+        assert answer == (one[b, W + n], one[b, W + n + 1], bool(one[b, W + n + 2]),
+                          int(one[b, W - 5] + one[b, W + n + 3]), int(one[b, W - 1]))
+    assert solver.run_one(np.diag([2.0, 1.0, 1.0, 1.0]), robotics.RIGID_TOL, RESIDUAL, 100, TOL,
+                          np.empty((1, solver.row_width))) is None
     bad = goals.copy()
     bad[5, 0, 0] = 2.0
     out = np.zeros((len(bad), solver.row_width))
@@ -334,3 +343,21 @@ def test_ik_refines_flipped_offset_and_x_y_joints_exactly():
     assert r.orientation_error[r.success].max() <= TOL
     np.testing.assert_allclose(robot.ets().eval(r.q).reshape(-1, 4, 4)[r.success], T[r.success],
                                rtol=0, atol=1e-8)
+
+
+def test_one_thread_workspace_serves_solvers_of_any_size():
+    """Single targets of two models of different sizes, alternated on one thread (whose
+    workspace the core keeps and fits to each solver): each answer is its batch row's."""
+    robot = rtb.models.DH.UR5()
+    big = robotics.from_robot(robot, 3)
+    small = robotics.from_robot(robot, 2, joints=[0, 1, 2], outputs="position")
+    rng = np.random.default_rng(15)
+    q = rng.uniform(-1.0, 1.0, (6, 6))
+    goals = np.ascontiguousarray(robot.ets().eval(q).reshape(-1, 4, 4))
+    batch = {id(m): robotics.ik(m, robot, goals) for m in (big, small)}
+    for b in range(len(goals)):
+        for m in (small, big, small):
+            one = robotics.ik(m, robot, goals[b])
+            np.testing.assert_array_equal(one.q, batch[id(m)].q[b])
+            assert one.iterations == batch[id(m)].iterations[b]
+            assert one.position_error == batch[id(m)].position_error[b]

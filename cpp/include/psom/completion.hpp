@@ -13,7 +13,7 @@
 // The rules (psom.rules, mirrored in rules.hpp; psom.search.levenberg_marquardt):
 //  - the metric is divided by rules::metric_scale (a power of two: exact);
 //  - Levenberg-Marquardt on E(s) = 1/2 sum_k p_k (x_k - w_k(s))^2 with Gauss-Newton normal
-//    equations, damping lam max(|A_uu|, DAMPING_FLOOR max_v |A_vv|) (Marquardt), lam / 10
+//    equations (or the full Hessian, CompletionOptions::full_hessian), damping lam max(|A_uu|, DAMPING_FLOOR max_v |A_vv|) (Marquardt), lam / 10
 //    after an accepted step (not below LAMBDA_MIN), * 10 after a rejected one;
 //  - axes on a face of the search box whose step points out are held on the face;
 //  - converged: cost <= COST_ROUNDING sum p x^2, a step below xtol (of the node span), a
@@ -24,9 +24,11 @@
 //    a box face stopped the search (psom.search.pinned_at_bounds); EXTRAPOLATED if s*
 //    lies outside the domain by more than DOMAIN_TOLERANCE of a span; else MATCHED.
 //
-// A parameter that the given components do not determine (a zero column of the Jacobian)
-// gets no step: its normal-matrix row is zero but for the damping floor and its gradient
-// entry is zero, so the solve leaves it exactly where the search started (least norm).
+// A parameter that the given components do not determine (a free axis: its normal-matrix
+// diagonal at most rules::FREE_AXIS times the largest, a Jacobian column at the rounding
+// level) gets no step: damped_step decouples it and zeroes its gradient entry, so it stays
+// exactly where the search started (the least-norm step). A direction that is free only
+// as a combination of several axes is not detected.
 #ifndef PSOM_COMPLETION_HPP
 #define PSOM_COMPLETION_HPP
 
@@ -57,6 +59,9 @@ struct CompletionOptions {
     double lambda0 = 1e-2;       ///< initial damping
     double residual_tol = 0.02;  ///< largest residual of a match
     bool border_shift = true;    ///< Eq. 5.2: move a start on a border node inward
+    /// the full Hessian J^T P J - sum_k p_k r_k H_k instead of Gauss-Newton's J^T P J (the
+    /// search evaluator must have second derivatives: Evaluator::has_hessian)
+    bool full_hessian = false;
 };
 
 /// Everything a PreparedCompletion is built from. The pointers are copied from; nothing
@@ -109,6 +114,8 @@ struct SearchOutcome {
     int iterations;  ///< trial steps taken
     bool converged;  ///< a stopping rule fired
     bool ready;      ///< the last check valued s* in the outputs already (check() below)
+    /// the search's last evaluation (w, Jt in the scratch) was at s*: its values are w(s*)
+    bool evaluated_at_s;
 };
 
 /// The Levenberg-Marquardt step: solve (A + lam max(|A_uu|, DAMPING_FLOOR max_v |A_vv|)) delta
@@ -132,8 +139,13 @@ inline void damped_step(const double* A, const double* g, double lam, index_t m,
 
 /// Doubles of scratch levenberg_marquardt needs besides the evaluator's own.
 inline std::size_t search_scratch(index_t m, index_t k) {
-    // trial, w, Jt, A, g, M, delta, A_free, g_free
-    return static_cast<std::size_t>(m + k + m * k + 3 * m * m + 3 * m);
+    // trial, w, Jt, A, g, M, delta, A_free, g_free, H (full Hessian)
+    return static_cast<std::size_t>(m + k + m * k + 3 * m * m + 3 * m + m * m * k);
+}
+
+/// Doubles of scratch the evaluator needs in a search with these options.
+inline std::size_t evaluator_scratch(const Evaluator& e, const CompletionOptions& o) {
+    return o.full_hessian ? std::max(e.work_size(), e.hessian_work_size()) : e.work_size();
 }
 
 /// One query's Levenberg-Marquardt search from s (m, inside the box [lower, upper]) on
@@ -164,6 +176,16 @@ SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, cons
     double* delta = M + m * m;
     double* A_free = delta + m;
     double* g_free = A_free + m * m;
+    double* H = g_free + m;
+    const bool full = o.full_hessian;
+    if (full && !search.has_hessian())
+        throw std::invalid_argument("full_hessian: the search evaluator has no second derivatives");
+    auto derivatives = [&](const double* at) {
+        if (full)
+            search.evaluate_hessian(at, w, Jt, H, work);
+        else
+            search.evaluate(at, w, Jt, work);
+    };
     auto cost_of = [&]() {
         double total = 0.0;
         for (index_t kk = 0; kk < k; ++kk) {
@@ -184,18 +206,27 @@ SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, cons
                 A[v * m + u] = a;
             }
         }
+        if (full) {  // the full Hessian of E: minus sum_k p_k r_k d2w_k/ds_u ds_v
+            for (index_t u = 0; u < m; ++u)
+                for (index_t v = 0; v < m; ++v) {
+                    double c = 0.0;
+                    for (index_t kk = 0; kk < k; ++kk)
+                        c += p[kk] * (x[kk] - w[kk]) * H[(u * m + v) * k + kk];
+                    A[u * m + v] -= c;
+                }
+        }
     };
     double exact = 0.0;
     for (index_t kk = 0; kk < k; ++kk) exact += p[kk] * x[kk] * x[kk];
     exact *= rules::COST_ROUNDING;
     double lam = o.lambda0;
-    SearchOutcome out{0.0, 0, false, false};
+    SearchOutcome out{0.0, 0, false, false, true};
 
-    if (start_w != nullptr) {  // the first evaluation looked up (w and Jt at s, tabulated)
+    if (start_w != nullptr && !full) {  // the first evaluation looked up (tabulated)
         copy_vector(start_w, w, k);
         copy_vector(start_Jt, Jt, m * k);
     } else {
-        search.evaluate(s, w, Jt, work);
+        derivatives(s);
     }
     double cost = cost_of();
     normal_equations();
@@ -240,9 +271,10 @@ SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, cons
             out.converged = true;
             break;
         }
-        search.evaluate(trial, w, Jt, work);
+        derivatives(trial);
         const double trial_cost = cost_of();
         ++out.iterations;
+        out.evaluated_at_s = trial_cost < cost;  // accepted: s becomes the trial
         if (trial_cost < cost) {
             const double gain = cost - trial_cost;
             copy_vector(trial, s, m);
@@ -293,6 +325,93 @@ inline void nearest_nodes(const double* WT, index_t k, index_t N, const double* 
     }
 }
 
+/// The fate of a finished search (psom.search.assess, psom.rules.residuals), but the box-face
+/// rule, which needs the Jacobian at s* (pinned_at_bounds): ``check_faces`` says whether it
+/// must still be applied (s* on a face of the box and a match so far).
+struct Fate {
+    Status status;
+    double residual;
+    bool extrapolated;
+    bool check_faces;
+};
+
+/// ``cost`` and ``ps`` in the metric the search saw (k searched components), ``reference``
+/// their default metric (null: 1); s* (m) against the box and the domain.
+inline Fate assess(const double* ps, const double* reference, index_t k, double cost,
+                   bool converged, const double* s, index_t m, const double* lower,
+                   const double* upper, const double* dom_lo, const double* dom_hi,
+                   double residual_tol) {
+    double weight = 0.0;
+    for (index_t kk = 0; kk < k; ++kk) weight += ps[kk] / (reference ? reference[kk] : 1.0);
+    Fate f{Status::matched, std::sqrt(cost / weight), false, false};
+    bool on_face = false, finite = true;
+    for (index_t v = 0; v < m; ++v) {
+        const double tol = rules::DOMAIN_TOLERANCE * (dom_hi[v] - dom_lo[v]);
+        if (s[v] < dom_lo[v] - tol || s[v] > dom_hi[v] + tol) f.extrapolated = true;
+        if (s[v] <= lower[v] || s[v] >= upper[v]) on_face = true;
+        if (!std::isfinite(s[v])) finite = false;
+    }
+    f.status = f.extrapolated ? Status::extrapolated : Status::matched;
+    if (!(f.residual <= residual_tol)) f.status = Status::nearest;
+    if (!converged || !std::isfinite(cost) || !finite)
+        f.status = Status::not_converged;
+    else  // the face rule can only turn a match into NEAREST
+        f.check_faces = on_face && f.status != Status::nearest;
+    return f;
+}
+
+/// Whether a face of the search box stopped the search (psom.search.pinned_at_bounds): the
+/// one-axis Gauss-Newton step at s* points out of a face it lies on by more than xtol of the
+/// box span. x, p (k), w (the k searched components at s*, ``w[position[kk]]``; position null:
+/// w[kk]), Jt (m x k) at s*.
+inline bool pinned_at_bounds(const double* x, const double* p, const double* w,
+                             const index_t* position, const double* Jt, index_t k,
+                             const double* s, index_t m, const double* lower,
+                             const double* upper, double xtol) {
+    for (index_t v = 0; v < m; ++v) {
+        double descent = 0.0, curvature = 0.0;
+        for (index_t kk = 0; kk < k; ++kk) {
+            const double Jp = Jt[v * k + kk] * p[kk];
+            descent += Jp * (x[kk] - w[position ? position[kk] : kk]);
+            curvature += Jp * Jt[v * k + kk];
+        }
+        double step;
+        if (curvature != 0.0)
+            step = descent / curvature;
+        else if (descent != 0.0)
+            step = descent > 0.0 ? std::numeric_limits<double>::infinity()
+                                 : -std::numeric_limits<double>::infinity();
+        else
+            continue;  // 0 / 0: no direction
+        const double span = upper[v] - lower[v];
+        const double reach = xtol * (std::isfinite(span) ? span : 1.0);
+        if ((s[v] <= lower[v] && step < -reach) || (s[v] >= upper[v] && step > reach)) return true;
+    }
+    return false;
+}
+
+/// A result row (RowLayout): x (given where p > 0, else w), s*, w(s*) (d), then cost (in the
+/// caller's metric), iterations, converged, extrapolated, residual, status.
+inline void write_row(double* row, const RowLayout& L, const double* x, const double* p,
+                      const index_t* position, index_t k, const double* s,
+                      const double* w_full, double cost, int iterations, bool converged,
+                      const Fate& f) {
+    for (index_t j = 0; j < L.d; ++j) {
+        row[L.x() + j] = w_full[j];
+        row[L.w() + j] = w_full[j];
+    }
+    for (index_t kk = 0; kk < k; ++kk)
+        if (p[kk] > 0.0) row[L.x() + position[kk]] = x[kk];
+    for (index_t v = 0; v < L.m; ++v) row[L.s() + v] = s[v];
+    double* stats = row + L.stats();
+    stats[0] = cost;
+    stats[1] = iterations;
+    stats[2] = converged ? 1.0 : 0.0;
+    stats[3] = f.extrapolated ? 1.0 : 0.0;
+    stats[4] = f.residual;
+    stats[5] = static_cast<double>(static_cast<int>(f.status));
+}
+
 class PreparedCompletion {
  public:
     explicit PreparedCompletion(CompletionSpec spec);
@@ -330,8 +449,6 @@ class PreparedCompletion {
                         double* pf) const;
     void node_start(index_t node, bool shift, double* s) const;
     void outputs(const double* s, double* w_full, double* work) const;
-    bool pinned(const double* x, const double* p, const double* s, const double* w_full,
-                const double* Jt) const;
 
     CompletionSpec spec_;
     index_t m_ = 0, k_ = 0, d_out_ = 0, N_ = 0;
@@ -414,7 +531,10 @@ inline PreparedCompletion::PreparedCompletion(CompletionSpec spec) : spec_(std::
     for (index_t v = 0; v < m_; ++v)
         rules::border_shifts(spec_.axes[v].data(), static_cast<index_t>(spec_.axes[v].size()),
                              low_[v], high_[v]);
-    const std::size_t eval = std::max(spec_.search->work_size(), spec_.output->work_size());
+    const std::size_t eval =
+        std::max(evaluator_scratch(*spec_.search, spec_.options), spec_.output->work_size());
+    need(!spec_.options.full_hessian || spec_.search->has_hessian(),
+         "full_hessian: the search evaluator has no second derivatives");
     // s, ps, the search's scratch, w_full, w_out, dist, pf, the evaluators' scratch
     work_size_ = static_cast<std::size_t>(m_ + k_ + d + d_out_ + N_ + k_) +
                  search_scratch(m_, k_) + eval;
@@ -474,7 +594,8 @@ inline void PreparedCompletion::node_start(index_t node, bool shift, double* s) 
 }
 
 inline void PreparedCompletion::tabulate_starts() {
-    if (N_ == 0 || !table_w_.empty()) return;
+    // (a full-Hessian search evaluates its second derivatives at the start too: no table)
+    if (N_ == 0 || !table_w_.empty() || spec_.options.full_hessian) return;
     std::vector<double> w(N_ * k_), Jt(N_ * m_ * k_), s(m_), work(spec_.search->work_size());
     for (index_t a = 0; a < N_; ++a) {
         node_start(a, spec_.options.border_shift, s.data());
@@ -492,33 +613,6 @@ inline void PreparedCompletion::outputs(const double* s, double* w_full, double*
     for (index_t j = 0; j < d_out_; ++j) w_full[spec_.evaluated[j]] = w_out[j];
     for (index_t j = 0; j < spec_.d; ++j)
         if (spec_.parameter[j] >= 0) w_full[j] = s[spec_.parameter[j]];
-}
-
-inline bool PreparedCompletion::pinned(const double* x, const double* p, const double* s,
-                                       const double* w_full, const double* Jt) const {
-    // whether a face of the search box stopped the search (psom.search.pinned_at_bounds):
-    // the one-axis Gauss-Newton step at s* points out of the face by more than xtol
-    for (index_t v = 0; v < m_; ++v) {
-        double descent = 0.0, curvature = 0.0;
-        for (index_t kk = 0; kk < k_; ++kk) {
-            const double Jp = Jt[v * k_ + kk] * p[kk];
-            descent += Jp * (x[kk] - w_full[spec_.position[kk]]);
-            curvature += Jp * Jt[v * k_ + kk];
-        }
-        double step;
-        if (curvature != 0.0)
-            step = descent / curvature;
-        else if (descent != 0.0)
-            step = descent > 0.0 ? std::numeric_limits<double>::infinity()
-                                 : -std::numeric_limits<double>::infinity();
-        else
-            continue;  // 0 / 0: no direction
-        const double span = spec_.upper[v] - spec_.lower[v];
-        const double reach = spec_.options.xtol * (std::isfinite(span) ? span : 1.0);
-        if ((s[v] <= spec_.lower[v] && step < -reach) || (s[v] >= spec_.upper[v] && step > reach))
-            return true;
-    }
-    return false;
 }
 
 inline void PreparedCompletion::complete(const double* x, const double* p, double* row,
@@ -564,47 +658,33 @@ inline void PreparedCompletion::complete(const double* x, const double* p, doubl
         table_row >= 0 ? table_Jt_.data() + table_row * m * k : nullptr);
     const double cost = found.cost;
     const bool converged = found.converged;
-    if (!found.ready) outputs(s, w_full, w_out);
-
-    // the fate (psom.search.assess, psom.rules.residuals)
-    double weight = 0.0;
-    for (index_t kk = 0; kk < k; ++kk)
-        weight += ps[kk] / (scale_metric ? spec_.reference[kk] : 1.0);
-    const double residual = std::sqrt(cost / weight);
-    bool extrapolated = false, on_face = false, finite = true;
-    for (index_t v = 0; v < m; ++v) {
-        const double tol = rules::DOMAIN_TOLERANCE * (spec_.domain_hi[v] - spec_.domain_lo[v]);
-        if (s[v] < spec_.domain_lo[v] - tol || s[v] > spec_.domain_hi[v] + tol) extrapolated = true;
-        if (s[v] <= spec_.lower[v] || s[v] >= spec_.upper[v]) on_face = true;
-        if (!std::isfinite(s[v])) finite = false;
+    if (!found.ready) {
+        if (found.evaluated_at_s && spec_.output == spec_.search) {
+            // the output components are the searched ones and the search's last evaluation
+            // was at s*: its values are w(s*), the same bits as a values-only evaluation
+            // (every sum runs in the same order with or without the derivative rows)
+            const double* w_search = scratch + m;
+            for (index_t j = 0; j < d_out_; ++j) w_full[spec_.evaluated[j]] = w_search[j];
+            for (index_t j = 0; j < spec_.d; ++j)
+                if (spec_.parameter[j] >= 0) w_full[j] = s[spec_.parameter[j]];
+        } else {
+            outputs(s, w_full, w_out);
+        }
     }
-    Status status = extrapolated ? Status::extrapolated : Status::matched;
-    if (!(residual <= o.residual_tol)) status = Status::nearest;
-    if (!converged || !std::isfinite(cost) || !finite) {
-        status = Status::not_converged;
-    } else if (on_face && status != Status::nearest) {
-        // the face rule can only turn a match into NEAREST; the Jacobian at s* decides
+
+    Fate fate = assess(ps, scale_metric ? spec_.reference.data() : nullptr, k, cost, converged, s,
+                       m, spec_.lower.data(), spec_.upper.data(), spec_.domain_lo.data(),
+                       spec_.domain_hi.data(), o.residual_tol);
+    if (fate.check_faces) {  // the Jacobian at s* decides
         double* w = scratch + m;
         double* Jt = w + k;
         spec_.search->evaluate(s, w, Jt, work);
-        if (pinned(x, p, s, w_full, Jt)) status = Status::nearest;
+        if (pinned_at_bounds(x, p, w_full, spec_.position.data(), Jt, k, s, m, spec_.lower.data(),
+                             spec_.upper.data(), o.xtol))
+            fate.status = Status::nearest;
     }
-
-    // the row: x (given where p > 0, else w), s*, w(s*), the fate
-    for (index_t j = 0; j < d; ++j) {
-        row[L.x() + j] = w_full[j];
-        row[L.w() + j] = w_full[j];
-    }
-    for (index_t kk = 0; kk < k; ++kk)
-        if (p[kk] > 0.0) row[L.x() + spec_.position[kk]] = x[kk];
-    for (index_t v = 0; v < m; ++v) row[L.s() + v] = s[v];
-    double* stats = row + L.stats();
-    stats[0] = cost * scale;
-    stats[1] = found.iterations;
-    stats[2] = converged ? 1.0 : 0.0;
-    stats[3] = extrapolated ? 1.0 : 0.0;
-    stats[4] = residual;
-    stats[5] = static_cast<double>(static_cast<int>(status));
+    write_row(row, L, x, p, spec_.position.data(), k, s, w_full, cost * scale, found.iterations,
+              converged, fate);
 }
 
 inline void PreparedCompletion::complete_batch(index_t B, const double* X, const double* P,
