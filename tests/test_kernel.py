@@ -300,3 +300,30 @@ def test_error_bars_are_calibrated_on_scattered_samples_of_an_unseen_map(n: int)
     sigma = model.error(T)[:, 0]
     assert 0.90 <= np.mean(err <= 2 * sigma) <= 0.98
     assert 0.5 <= np.median(sigma) / np.median(err)
+
+
+def test_fit_auto_chooses_by_cross_validation_and_says_why() -> None:
+    rng = np.random.default_rng(15)
+    # scattered samples of a smooth map: the kernel manifold should cross-validate best
+    S = rng.uniform(size=(80, 2))
+    X = np.column_stack([S, np.sin(2 * S[:, 0]) * np.cos(S[:, 1])])
+    model = psom.fit(S, X)
+    info = model.metadata["fit"]
+    assert set(info["scores"]) == {"smoothed", "kernel"}  # no lattice among scattered samples
+    assert info["method"] == min(info["scores"], key=info["scores"].get)
+    assert "cross-validated" in info["reason"] and info["method"] in repr(model)
+    # a lattice: the interpolating PSOM is a candidate
+    ax = np.linspace(0, 1, 4)
+    G = np.stack(np.meshgrid(ax, ax, indexing="ij"), -1).reshape(-1, 2)[::-1]
+    grid = psom.fit(G, np.column_stack([G, G[:, 0] ** 3 - G[:, 1] ** 2]), method="auto")
+    assert "lattice" in grid.metadata["fit"]["scores"]
+    assert "fit" in repr(grid)
+    if grid.metadata["fit"]["method"] == "lattice":  # through the samples, in any row order
+        np.testing.assert_allclose(grid(G), np.column_stack([G, G[:, 0] ** 3 - G[:, 1] ** 2]),
+                                   atol=1e-12)
+    # the old call keeps its meaning
+    old = psom.fit(S, X, (3, 3))
+    assert type(old) is psom.PSOM and "fit" not in old.metadata
+    assert type(psom.fit(S, X, method="kernel")) is KernelPSOM
+    with pytest.raises(OptionError):
+        psom.fit(S, X, method="best")

@@ -96,6 +96,9 @@ def _model_fields(model: PSOM) -> list[tuple[str, str]]:
     if isinstance(model, LocalPSOM):
         fields.append(("local", f"sub-grid {' x '.join(map(str, model.subgrid))}, selection "
                                 f"{model.selection!r}"))
+    chosen = model.metadata.get("fit") if isinstance(model.metadata, dict) else None
+    if isinstance(chosen, dict) and "method" in chosen:  # psom.fit(method="auto")
+        fields.append(("fit", f"{chosen['method']}: {chosen.get('reason', '')}"))
     return fields
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -27,7 +28,7 @@ from .utils import tensor_basis
 from .manifold import PSOM
 from .nodes import chebyshev, equidistant, resolve_nodes
 
-__all__ = ["fit", "second_difference_matrix"]
+__all__ = ["fit", "fit_auto", "lattice_fit", "second_difference_matrix"]
 
 
 def _axis_second_differences(axis: np.ndarray) -> NDArray[np.float64]:
@@ -92,9 +93,154 @@ def _resolve(nodes: str | Sequence[ArrayLike] | None, S: NDArray[np.float64],
     return resolve_nodes(nodes, shape)
 
 
-def fit(S: ArrayLike, X: ArrayLike, shape: int | Sequence[int],
+def fit(S: ArrayLike, X: ArrayLike, shape: int | Sequence[int] | str = "auto",
         nodes: str | Sequence[ArrayLike] | None = None, *, smoothing: float = 0.0,
-        names: Sequence[str] | None = None) -> PSOM:
+        names: Sequence[str] | None = None, method: str | None = None) -> PSOM:
+    """A PSOM from samples at known parameter locations: a lattice fit, a kernel manifold,
+    or whichever of them cross-validates best.
+
+    ``method``: "lattice" (the least-squares lattice fit of `lattice_fit` on a lattice of
+    ``shape``; the default when a shape is given), "kernel" (a
+    [`KernelPSOM`][psom.KernelPSOM] through the samples) or "auto" (the default with
+    ``shape="auto"``, and then the smoothed candidate's lattice is chosen too): the candidates are compared by 5-fold
+    cross-validation on the samples and the best is refitted to all of them; see
+    [`fit_auto`][psom.fitting.fit_auto]. The model's ``metadata["fit"]`` (and its summary)
+    says which was chosen and why.
+    """
+    auto_shape = isinstance(shape, str) and shape == "auto"
+    if method is None:
+        method = "auto" if auto_shape else "lattice"
+    method = check.choice(method, "method", ("lattice", "kernel", "auto"))
+    if method == "lattice":
+        if auto_shape:
+            raise ShapeError("fit(method='lattice') needs the lattice shape, a sequence of m "
+                             "int")
+        return lattice_fit(S, X, shape, nodes,  # type: ignore[arg-type]
+                           smoothing=smoothing, names=names)
+    if method == "kernel":
+        from .kernel import KernelPSOM
+
+        return KernelPSOM(S, X, names=names)
+    return fit_auto(S, X, names=names)
+
+
+def _is_lattice(S: np.ndarray) -> tuple[np.ndarray, ...] | None:
+    """The axes of S when its rows are a complete lattice (each point once), else None."""
+    axes = tuple(np.unique(S[:, v]) for v in range(S.shape[1]))
+    if math.prod(a.size for a in axes) != S.shape[0] or any(a.size < 2 for a in axes):
+        return None
+    if np.unique(S, axis=0).shape[0] != S.shape[0]:
+        return None
+    return axes
+
+
+def _lattice_psom(S: np.ndarray, X: np.ndarray, axes: tuple[np.ndarray, ...],
+                  names: Sequence[str] | None) -> PSOM:
+    """The interpolating PSOM through lattice samples (rows in any order)."""
+    idx = [np.searchsorted(a, S[:, v]) for v, a in enumerate(axes)]
+    W = np.empty(tuple(a.size for a in axes) + (X.shape[1],))
+    W[tuple(idx)] = X
+    return PSOM(W, list(axes), names=names)
+
+
+#: Cross-validation folds of fit_auto.
+_FOLDS = 5
+#: The smoothed lattice fit's penalty weight (second differences) among fit_auto's candidates.
+_AUTO_SMOOTHING = 1e-3
+
+
+def _smoothed_shape(S: np.ndarray, N: int) -> tuple[int, ...]:
+    """A lattice with about as many nodes as samples, at most the distinct values per axis."""
+    m = S.shape[1]
+    n = max(2, int(round(N ** (1.0 / m))))
+    return tuple(min(n, int(np.unique(S[:, v]).size)) for v in range(m))
+
+
+def fit_auto(S: ArrayLike, X: ArrayLike, *, names: Sequence[str] | None = None) -> PSOM:
+    """The most accurate of the lattice PSOM (when S is a lattice), the smoothed lattice
+    fit and the kernel manifold, by 5-fold cross-validation on the samples.
+
+    Each candidate is fitted to four fifths of the samples and scored on the fifth left out
+    (the RMS error of each component that is not a parameter, relative to its spread,
+    averaged); the lowest mean score wins and is refitted to all samples. The lattice PSOM
+    cannot be fitted to a lattice with holes, so its folds use the lattice fit with a tiny
+    penalty (1e-8) on the same nodes. ``metadata["fit"]`` records the method, every
+    candidate's score and the reason.
+
+    Examples
+    --------
+    >>> s = np.linspace(0.0, 1.0, 12)[:, None]
+    >>> model = fit_auto(s, np.hstack([s, np.sin(3 * s)]))
+    >>> model.metadata["fit"]["method"] in ("lattice", "smoothed", "kernel")
+    True
+    """
+    from .kernel import KernelPSOM
+
+    S = np.array(check.real_array(S, "S"), dtype=float)
+    X = np.array(check.real_array(X, "X"), dtype=float)
+    if S.ndim == 1:
+        S = S[:, None]
+    if S.ndim != 2 or X.ndim != 2 or X.shape[0] != S.shape[0]:
+        raise ShapeError(f"S (N, m) and X (N, d) must have one row per sample, got {S.shape} "
+                         f"and {X.shape}")
+    if not (np.all(np.isfinite(S)) and np.all(np.isfinite(X))):
+        raise NonFiniteError("S and X must be finite; drop or impute samples with NaN or infinity")
+    N, m = S.shape
+    if N < 2 * _FOLDS:
+        raise ShapeError(f"fit_auto needs at least {2 * _FOLDS} samples to cross-validate, "
+                         f"got {N}")
+    params = [k for k in range(X.shape[1])
+              if any(np.array_equal(X[:, k], S[:, v]) for v in range(m))]
+    scored = [k for k in range(X.shape[1]) if k not in params] or list(range(X.shape[1]))
+    spread = X[:, scored].std(axis=0)
+    spread = np.where(spread > 0, spread, 1.0)
+    axes = _is_lattice(S)
+    smooth_shape = _smoothed_shape(S, N)
+    candidates: dict[str, Any] = {}
+    if axes is not None:
+        candidates["lattice"] = lambda s, x: lattice_fit(s, x, tuple(a.size for a in axes),
+                                                         list(axes), smoothing=1e-8)
+    candidates["smoothed"] = lambda s, x: lattice_fit(
+        s, x, smooth_shape, "chebyshev" if axes is None else None, smoothing=_AUTO_SMOOTHING)
+    candidates["kernel"] = lambda s, x: KernelPSOM(s, x)
+    order = np.random.default_rng(0).permutation(N)
+    folds = [order[i::_FOLDS] for i in range(_FOLDS)]
+    scores: dict[str, float] = {}
+    for name, make in candidates.items():
+        errs = []
+        try:
+            for test in folds:
+                train = np.setdiff1d(order, test)
+                model = make(S[train], X[train])
+                pred = model(S[test])[:, scored]
+                errs.append(np.mean((pred - X[test][:, scored]) ** 2, axis=0) / spread ** 2)
+            scores[name] = float(np.mean(np.sqrt(np.mean(errs, axis=0))))
+        except PSOMError:  # the candidate cannot be fitted to these folds
+            scores[name] = math.inf
+    best = min(scores, key=lambda k: scores[k])
+    if not math.isfinite(scores[best]):
+        raise PSOMError("no candidate of fit_auto can be fitted to these samples")
+    if best == "lattice":
+        assert axes is not None
+        chosen: PSOM = _lattice_psom(S, X, axes, names)
+    elif best == "smoothed":
+        chosen = lattice_fit(S, X, smooth_shape, "chebyshev" if axes is None else None,
+                             smoothing=_AUTO_SMOOTHING, names=names)
+    else:
+        chosen = KernelPSOM(S, X, names=names)
+    ranked = sorted(scores, key=lambda k: scores[k])
+    runner = next((k for k in ranked if k != best), None)
+    why = f"lowest {_FOLDS}-fold cross-validated error ({scores[best]:.3g} of the spread"
+    why += f"; next {runner} {scores[runner]:.3g})" if runner is not None else ")"
+    chosen.metadata["fit"] = {"method": best, "scores": {k: (v if math.isfinite(v) else None)
+                                                         for k, v in scores.items()},
+                              "reason": why}
+    return chosen
+
+
+def lattice_fit(S: ArrayLike, X: ArrayLike, shape: int | Sequence[int],
+                nodes: str | Sequence[ArrayLike] | None = None, *, smoothing: float = 0.0,
+                names: Sequence[str] | None = None) -> PSOM:
     """Least-squares PSOM from scattered samples at known parameter locations.
 
     Parameters

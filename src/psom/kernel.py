@@ -661,7 +661,9 @@ class KernelPSOM(PSOM):
                 f"degree {c.degree}\n"
                 f"  chosen by {c.criterion}; leave-one-out error {c.score:.3g} of the "
                 f"components' spread\n"
-                f"  domain {self.domain.tolist()} (the samples' box)")
+                f"  domain {self.domain.tolist()} (the samples' box)"
+                + (f"\n  fit: {self.metadata['fit']['method']}, {self.metadata['fit']['reason']}"
+                   if isinstance(self.metadata.get("fit"), dict) else ""))
 
     def _repr_html_(self) -> str:
         return "<pre>" + self.__repr__() + "</pre>"
