@@ -157,7 +157,8 @@ def test_save_and_load_round_trip(tmp_path, arm_model: KernelPSOM) -> None:
     assert back.choice.family == arm_model.choice.family
     assert back.names == arm_model.names
     pts = np.random.default_rng(9).uniform(0.3, 0.9, size=(50, 3))
-    np.testing.assert_allclose(back(pts), arm_model(pts), rtol=1e-9, atol=1e-12)
+    # the same hyperparameters, the same system, the same solve: the same model
+    np.testing.assert_array_equal(back(pts), arm_model(pts))
 
 
 def test_load_rejects_a_tampered_family(tmp_path) -> None:

@@ -54,6 +54,13 @@ POSITIVE_DEFINITE = ("gaussian", "matern32", "matern52")
 #: Length scales tried for the positive definite families, in units of the mean sample
 #: spacing per axis.
 _SCALE_GRID = np.geomspace(0.5, 24.0, 12)
+#: Longest length scale tried for a positive definite family, in widths of the samples'
+#: box. Longer ones approach the flat limit, where the interpolant's coefficients grow
+#: without bound and cancel at the samples: the leave-one-out error can stay small while
+#: the expansion strays between the samples (measured: a 3^3 grid of an arm map, a
+#: Gaussian of 7.6 box widths along one axis: LOO 2 mm, 290 mm RMS between the samples;
+#: capped at 1 width: 6.9 mm).
+_MAX_SCALE = 1.0
 #: Per-axis factors of the anisotropy sweeps.
 _AXIS_FACTORS = (0.5, 0.7, 1.4, 2.0)
 #: Nuggets tried by noise="auto", relative to phi(0) (positive definite) or mean |K|.
@@ -64,6 +71,9 @@ _JITTER = 1e-12
 #: Largest residual of the solved system on the samples, relative to each component's
 #: spread, for a choice to count as solvable.
 _SOLVE_TOL = 1e-9
+#: Largest cancellation sum_i |c_i phi_i| / spread of an expansion (about 1e8 * 2.2e-16:
+#: a few 1e-8 of the spread lost to rounding at most).
+_GROWTH_MAX = 1e8
 
 
 def _radial(family: str, r2: np.ndarray) -> np.ndarray:
@@ -151,6 +161,12 @@ class _Solved:
         spread = Y.std(axis=0)
         spread = np.where(spread > 0, spread, 1.0)
         if np.max(np.abs(A @ coef - rhs)[:N] / spread) > _SOLVE_TOL:
+            return
+        # nor is one whose expansion cancels: sum_i |c_i phi_i| far above the values loses
+        # that factor of digits in any evaluation order (the residual above, computed in
+        # the solver's own order, does not show it)
+        growth = (np.abs(A[:N]) @ np.abs(coef)) / spread
+        if float(growth.max()) > _GROWTH_MAX:
             return
         self.ok = True
         self.Ainv, self.coef, self.q = Ainv, coef, q
@@ -303,7 +319,8 @@ class KernelPSOM(PSOM):
                  scales: ArrayLike | None = None,
                  noise: float | str = 0.0, degree: int | None = None,
                  criterion: str = "loo", names: Sequence[str] | None = None,
-                 domain: ArrayLike | None = None, max_selection: int = 600) -> None:
+                 domain: ArrayLike | None = None, max_selection: int = 600,
+                 _unit_inverse_scales: np.ndarray | None = None) -> None:
         S = np.array(check.real_array(S, "S"), dtype=float)
         X = np.array(check.real_array(X, "X"), dtype=float)
         if S.ndim != 2 or S.shape[0] < 2 or S.shape[1] < 1:
@@ -366,6 +383,12 @@ class KernelPSOM(PSOM):
             if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
                 raise OptionError(f"scales must be finite and > 0, got {arr.tolist()}")
             given_scales = arr / (hi - lo)
+        if _unit_inverse_scales is not None:  # psom.load: the numbers the saved model used
+            given_scales = 1.0 / np.asarray(_unit_inverse_scales, dtype=float)
+            if given_scales.shape != (m,) or not np.all(given_scales > 0) or \
+                    not np.all(np.isfinite(given_scales)):
+                raise OptionError(f"unit inverse scales must be {m} finite values > 0")
+            self._exact_inverse = np.asarray(_unit_inverse_scales, dtype=float)
         self._choose(U, Y, families, given_scales, noise, degree, criterion, max_selection)
 
     # ------------------------------------------------------------------ fitting
@@ -414,10 +437,14 @@ class KernelPSOM(PSOM):
                 return solved.score if solved.ok else math.inf
 
             if given_scales is not None:
-                inv_l = 1.0 / given_scales
+                inv_l = getattr(self, "_exact_inverse", None)
+                if inv_l is None:
+                    inv_l = 1.0 / given_scales
                 value = score(inv_l, lam0)
             else:
                 grid = _SCALE_GRID if positive else np.array([1.0])
+                if positive:  # at most _MAX_SCALE box widths (see there)
+                    grid = grid[grid * spacing <= _MAX_SCALE]
                 tries = [(score(np.full(m, 1.0 / (g * spacing)), lam0), g) for g in grid]
                 value, g = min(tries, key=lambda t: (t[0], t[1]))
                 inv_l = np.full(m, 1.0 / (g * spacing))
@@ -428,6 +455,8 @@ class KernelPSOM(PSOM):
                             for f in _AXIS_FACTORS:
                                 trial = inv_l.copy()
                                 trial[v] /= f
+                                if positive and trial[v] < 1.0 / _MAX_SCALE:
+                                    continue
                                 t = score(trial, lam0)
                                 if t < value * (1 - 1e-9):
                                     value, inv_l, improved = t, trial, True
@@ -752,7 +781,8 @@ def _to_state(model: KernelPSOM) -> tuple[dict, dict[str, np.ndarray]]:
     if model.metadata:
         state["metadata"] = json.loads(json.dumps(model.metadata, allow_nan=False))
     arrays = {"centres": np.asarray(model.centres), "samples": np.asarray(model.weights),
-              "scales": np.asarray(c.scales, dtype=float), "domain": np.asarray(model.domain)}
+              "scales": np.asarray(c.scales, dtype=float), "domain": np.asarray(model.domain),
+              "unit_inverse_scales": np.asarray(model._inv_l, dtype=float)}
     return state, arrays
 
 
@@ -779,7 +809,8 @@ def _from_state(state: dict, arrays: dict[str, np.ndarray]) -> KernelPSOM:
     # the coefficients are solved again from the stored samples and hyperparameters (a
     # fresh, validated construction; nothing is chosen, so the same model comes back)
     model = KernelPSOM(S, X, family=family, scales=arrays["scales"], noise=float(noise),
-                       degree=degree, names=names, domain=arrays["domain"])
+                       degree=degree, names=names, domain=arrays["domain"],
+                       _unit_inverse_scales=arrays.get("unit_inverse_scales"))
     object.__setattr__(model, "choice", KernelChoice(
         model.choice.family, model.choice.scales, model.choice.noise, model.choice.degree,
         str(state.get("criterion", "given")), model.choice.score))
