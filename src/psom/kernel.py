@@ -54,13 +54,16 @@ POSITIVE_DEFINITE = ("gaussian", "matern32", "matern52")
 #: Length scales tried for the positive definite families, in units of the mean sample
 #: spacing per axis.
 _SCALE_GRID = np.geomspace(0.5, 24.0, 12)
-#: Longest length scale tried for a positive definite family, in widths of the samples'
-#: box. Longer ones approach the flat limit, where the interpolant's coefficients grow
-#: without bound and cancel at the samples: the leave-one-out error can stay small while
-#: the expansion strays between the samples (measured: a 3^3 grid of an arm map, a
-#: Gaussian of 7.6 box widths along one axis: LOO 2 mm, 290 mm RMS between the samples;
-#: capped at 1 width: 6.9 mm).
-_MAX_SCALE = 1.0
+#: Longest isotropic length scale tried for a positive definite family, in widths of the
+#: samples' box. Towards the flat limit the interpolant's coefficients grow and cancel at
+#: the samples, and the leave-one-out error can stay small while the expansion strays
+#: between them; the per-axis sweeps below went there (measured: a 3^3 grid of an arm map,
+#: one axis swept to 7.6 box widths: LOO 2 mm, 290 mm RMS between the samples; with the
+#: sweep limit: 6.9 mm).
+_MAX_SCALE = 8.0
+#: ... and for the per-axis sweeps: no axis longer than the isotropic choice or one box
+#: width, whichever is longer (see the measurement above).
+_SWEEP_SCALE = 1.0
 #: Per-axis factors of the anisotropy sweeps.
 _AXIS_FACTORS = (0.5, 0.7, 1.4, 2.0)
 #: Nuggets tried by noise="auto", relative to phi(0) (positive definite) or mean |K|.
@@ -70,10 +73,10 @@ _NOISE_GRID = (0.0, 1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 1e-1)
 _JITTER = 1e-12
 #: Largest residual of the solved system on the samples, relative to each component's
 #: spread, for a choice to count as solvable.
-_SOLVE_TOL = 1e-9
-#: Largest cancellation sum_i |c_i phi_i| / spread of an expansion (about 1e8 * 2.2e-16:
-#: a few 1e-8 of the spread lost to rounding at most).
-_GROWTH_MAX = 1e8
+_SOLVE_TOL = 1e-7
+#: Largest cancellation sum_i |c_i phi_i| / spread of an expansion (1e10 * 2.2e-16: a few
+#: 1e-6 of the spread lost to rounding at most).
+_GROWTH_MAX = 1e10
 
 
 def _radial(family: str, r2: np.ndarray) -> np.ndarray:
@@ -448,6 +451,7 @@ class KernelPSOM(PSOM):
                 tries = [(score(np.full(m, 1.0 / (g * spacing)), lam0), g) for g in grid]
                 value, g = min(tries, key=lambda t: (t[0], t[1]))
                 inv_l = np.full(m, 1.0 / (g * spacing))
+                iso = float(inv_l[0])
                 if m > 1 and math.isfinite(value):
                     for _ in range(2):  # anisotropy: per-axis sweeps
                         improved = False
@@ -455,7 +459,7 @@ class KernelPSOM(PSOM):
                             for f in _AXIS_FACTORS:
                                 trial = inv_l.copy()
                                 trial[v] /= f
-                                if positive and trial[v] < 1.0 / _MAX_SCALE:
+                                if positive and trial[v] < min(iso, 1.0 / _SWEEP_SCALE):
                                     continue
                                 t = score(trial, lam0)
                                 if t < value * (1 - 1e-9):
