@@ -328,3 +328,27 @@ def test_fit_auto_chooses_by_cross_validation_and_says_why() -> None:
     assert type(psom.fit(S, X, method="kernel")) is KernelPSOM
     with pytest.raises(OptionError):
         psom.fit(S, X, method="best")
+
+
+def test_suggest_picks_where_the_error_is_largest_and_refitting_there_helps() -> None:
+    f = lambda s: np.sin(3 * s[:, 0]) * np.cos(2 * s[:, 1])  # noqa: E731
+    rng = np.random.default_rng(16)
+    S = rng.uniform(size=(25, 2))
+    model = KernelPSOM(S, f(S)[:, None], family="matern52")
+    C = rng.uniform(S.min(0), S.max(0), size=(800, 2))
+    picks = psom.suggest(model, 10, candidates=C)
+    assert picks.shape == (10, 2)
+    # the first is the candidate of the largest error bar; the picks are distinct
+    np.testing.assert_array_equal(picks[0], C[np.argmax(model.error(C)[:, 0])])
+    assert len({tuple(p) for p in picks}) == 10
+    # adding f there shrinks the error more than adding as many random candidates
+    T = rng.uniform(S.min(0), S.max(0), size=(2000, 2))
+
+    def rms_after(extra: np.ndarray) -> float:
+        S2 = np.vstack([S, extra])
+        refit = KernelPSOM(S2, f(S2)[:, None], family="matern52")
+        return float(np.sqrt(np.mean((refit(T)[:, 0] - f(T)) ** 2)))
+
+    assert rms_after(picks) < rms_after(C[rng.choice(800, 10, replace=False)])
+    with pytest.raises(psom.ModelTypeError):
+        psom.suggest(psom.PSOM.from_function(np.sin, [(0, 1)], [4]), 2)

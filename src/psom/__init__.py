@@ -20,7 +20,7 @@ from .llm import LocalLinearMap
 from .topology import (fold_fraction, quantization_error, topographic_error,
                        topographic_product)
 from .persistence import load, save
-from .kernel import KernelPSOM
+from .kernel import KernelPSOM, suggest
 from .meta import FactorizedMetaPSOM, MetaPSOM
 from .tbox import FunctionTBox, PSOMTBox, TBox
 from .search import Completion, SearchOptions, Status
@@ -35,7 +35,7 @@ __all__ = [
     "NameMismatchError", "ModelFileError", "DTypeError", "OptionError", "ResourceError",
     "ModelTypeError", "CompletionError", "ConvergenceWarning", "set_memory_limit",
     "memory_limit",
-    "load", "save",
+    "load", "save", "suggest",
     "self_organize", "SelfOrganized", "adapt", "Adaptation", "fit", "LocalLinearMap",
     "topographic_product", "quantization_error", "topographic_error", "fold_fraction",
     "MetaPSOM", "FactorizedMetaPSOM", "TBox", "PSOMTBox", "FunctionTBox",

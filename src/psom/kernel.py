@@ -44,7 +44,7 @@ from .manifold import PSOM, _check_domain
 from .nodes import chebyshev, equidistant
 from .search import Completion, SearchOptions, searched_components
 
-__all__ = ["FAMILIES", "KernelPSOM", "KernelChoice"]
+__all__ = ["FAMILIES", "KernelPSOM", "KernelChoice", "suggest"]
 
 #: The radial families by name, with their codes in psom::KernelFamily.
 FAMILIES = {"gaussian": 0, "matern32": 1, "matern52": 2, "cubic": 3, "thin_plate": 4}
@@ -579,8 +579,13 @@ class KernelPSOM(PSOM):
         The Gaussian-process posterior standard deviation of the expansion (for the
         polyharmonic families the power function, the same formula), its scale per
         component calibrated on the leave-one-out residuals of the samples (for a Gaussian
-        process, e_i^2 (A^-1)_ii has mean sigma^2). It vanishes at the samples and grows
-        between and beyond them. Parameter components are exact: 0.
+        process, e_i^2 (A^-1)_ii has mean sigma^2). It vanishes at the samples (to the
+        jitter's floor) and grows between and beyond them. Parameter components are exact: 0.
+
+        Calibration, measured (benchmarks/bench_accuracy.py's maps and Franke's function):
+        from scattered samples |true error| <= 2 sigma for 87-98 % of points, the median
+        sigma 1.5-9x the median |true error|; from samples on a lattice the bars are
+        overconfident (4-30 % within 2 sigma): treat them as a lower bound there.
 
         Examples
         --------
@@ -771,6 +776,86 @@ class _KernelCompletion(PreparedCompletion):
                                index, dist)
             s0 = np.clip(self._centres[index[:, 0]], self._box[0], self._box[1])
         return super().run(x, p, workers, s0)
+
+
+def suggest(model: KernelPSOM, k: int, *, candidates: ArrayLike | None = None,
+            random_state: int = 0) -> np.ndarray:
+    """The ``k`` parameter points where sampling next helps most: where the predicted error
+    is largest, each pick accounting for the ones before it.
+
+    Greedy maximum posterior variance (a pivoted Cholesky factorisation of the model's
+    posterior covariance over the candidates): the first point has the largest error bar;
+    each next one the largest error bar given the samples *and* the points already
+    picked (the model's covariance conditioned on them, their values not needed), so the
+    picks spread out instead of crowding where the error is largest. Add ``f`` at them to
+    the samples and refit (`KernelPSOM.from_function`-style active sampling).
+
+    Parameters
+    ----------
+    model : KernelPSOM
+    k : int
+        How many points (>= 1).
+    candidates : array_like, shape (M, m), optional
+        Where to choose from; default 256 m scrambled Halton points in the domain.
+    random_state : int
+        Seed of the default candidates.
+
+    Returns
+    -------
+    ndarray, shape (k', m)
+        k' <= k points, largest error first (fewer where the candidates run out of
+        variance).
+
+    Examples
+    --------
+    >>> s = np.linspace(0.0, 1.0, 5)[:, None]
+    >>> model = KernelPSOM(s, np.hstack([s, np.sin(4 * s)]), family="matern52")
+    >>> points = suggest(model, 3)
+    >>> points.shape, bool(np.all(np.abs(points - s.T).min(axis=1) > 0.05))
+    ((3, 1), True)
+    """
+    from .errors import ModelTypeError
+
+    if not isinstance(model, KernelPSOM):
+        raise ModelTypeError(f"suggest needs a KernelPSOM (a model with error estimates), got "
+                             f"{type(model).__name__}")
+    k = check.integer(k, "k", minimum=1)
+    random_state = check.integer(random_state, "random_state", minimum=0)
+    lo, hi = model.domain[:, 0], model.domain[:, 1]
+    if candidates is None:
+        from scipy.stats import qmc
+
+        C = qmc.scale(qmc.Halton(model.m, seed=random_state).random(256 * model.m), lo, hi)
+    else:
+        C = np.array(check.real_array(candidates, "candidates"), dtype=float)
+        if C.ndim != 2 or C.shape[1] != model.m or C.shape[0] < 1:
+            raise ShapeError(f"candidates must have shape (M, {model.m}), got {C.shape}")
+        if not np.all(np.isfinite(C)):
+            raise NonFiniteError("candidates hold NaN or infinity")
+    sol = model._solved
+    V = (C - model._lower) / (model._upper - model._lower)
+    var = sol.unit_variance(V)
+    v = np.concatenate([_radial(sol.family, _sq_dist(V, sol.U, sol.inv_l)),
+                        _monomials(V, sol.degree)], axis=1)  # (M, N + q)
+    Z = v @ sol.Ainv
+    picked: list[int] = []
+    R: list[np.ndarray] = []
+    floor = 1e-12 * max(float(var.max()), 1e-300)
+    for _ in range(min(k, C.shape[0])):
+        i = int(np.argmax(var))
+        if var[i] <= floor:
+            break
+        # the covariance of every candidate with candidate i, given the samples and the
+        # points picked so far
+        c = _radial(sol.family, _sq_dist(V, V[i:i + 1], sol.inv_l))[:, 0] - Z @ v[i]
+        for r in R:
+            c = c - r * r[i]
+        r = c / math.sqrt(var[i])
+        var = np.maximum(var - r * r, 0.0)
+        var[i] = 0.0
+        R.append(r)
+        picked.append(i)
+    return C[picked]
 
 
 # ---------------------------------------------------------------------- persistence
