@@ -1,6 +1,8 @@
 """psom's C++ core (psom._core, cpp/include/psom): its rules, its evaluation, and the
 determinism of its batches."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -223,3 +225,97 @@ def test_the_cpp_local_completion_answers_as_local_psom_complete(subgrid, select
     np.testing.assert_allclose(rows[:, :d], want.x, rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(stats[:, 4], want.residual, rtol=1e-6, atol=1e-12)
     assert (want.status == Status.MATCHED).sum() >= 30
+
+
+def test_the_evaluation_gives_the_same_bits_with_and_without_avx2_and_optimisation(tmp_path):
+    """The AVX2 GEMM (chosen at run time) rounds every product and sum as the baseline code
+    does: C++ programs built with it and without it (at another optimisation level) agree bit
+    for bit."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++") or \
+        shutil.which("clang++")
+    if cxx is None:
+        pytest.skip("no C++ compiler (set CXX) to build tests/cpp/evaluation_bits.cpp")
+    source = Path(__file__).parent / "cpp" / "evaluation_bits.cpp"
+    hashes = []
+    for flags in (["-O2"], ["-O1", "-DPSOM_NO_AVX2"]):
+        exe = tmp_path / ("bits" + "".join(flags).replace("-", "_"))
+        subprocess.run([cxx, "-std=c++17", "-ffp-contract=off", *flags, "-I",
+                        psom.get_include(), str(source), "-o", str(exe)], check=True,
+                       capture_output=True)
+        hashes.append(subprocess.run([str(exe)], check=True, capture_output=True,
+                                     text=True).stdout.strip())
+    assert len(set(hashes)) == 1, hashes
+
+
+def test_a_mapping_call_gives_the_full_outputs_values_and_reports_the_unmatched():
+    """The values-only call (one compiled call into the output columns) answers as the
+    full-output call does, bit for bit on one machine, and falls back to it to report."""
+    from psom import ConvergenceWarning
+    from psom.errors import NonFiniteError
+
+    model = random_model((4, 5, 3), 6, seed=8)
+    rng = np.random.default_rng(9)
+    S = np.stack([rng.uniform(a[0], a[-1], 64) for a in model.nodes], axis=1)
+    inputs = np.ascontiguousarray(model(S)[:, [5, 3, 4]])  # not in component order
+    inverse = model.mapping([5, 3, 4], [2, 0, 1])
+    values, result = inverse(inputs, full_output=True)
+    matched = result.status == Status.MATCHED
+    assert matched.sum() >= 40 and not matched.all()
+    with pytest.warns(ConvergenceWarning, match="did not match"):
+        np.testing.assert_array_equal(inverse(inputs), values)
+    np.testing.assert_array_equal(inverse(inputs[matched]), values[matched])
+    one = int(np.flatnonzero(matched)[0])
+    np.testing.assert_array_equal(inverse(inputs[one]), values[one])
+    bad = inputs.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(NonFiniteError, match="mapping inputs"):
+        inverse(bad)
+
+
+@pytest.fixture(scope="module")
+def local_probe(tmp_path_factory):
+    """tests/cpp/local_probe.cpp built against the installed headers (once)."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++") or \
+        shutil.which("clang++")
+    if cxx is None:
+        pytest.skip("no C++ compiler (set CXX) to build tests/cpp/local_probe.cpp")
+    exe = tmp_path_factory.mktemp("local_probe") / "local_probe"
+    subprocess.run([cxx, "-std=c++17", "-O1", "-ffp-contract=off", "-I", psom.get_include(),
+                    str(Path(__file__).parent / "cpp" / "local_probe.cpp"), "-o", str(exe)],
+                   check=True, capture_output=True)
+    return exe
+
+
+@pytest.mark.parametrize("selection", ["centred", "lower"])
+def test_a_local_psom_saved_by_python_completes_in_cpp_as_in_python(tmp_path, selection,
+                                                                    local_probe):
+    """psom::Model::local_completion on a LocalPSOM file: LocalPSOM.complete's statuses and
+    iterations, its values to rounding (the C++ builds the window bases from the nodes)."""
+    import subprocess
+
+    base = random_model((6, 5, 4), 6, seed=15)
+    local = psom.LocalPSOM(base.weights, base.nodes, subgrid=3, selection=selection)
+    psom.save(local, tmp_path / "local.npz")
+    rng = np.random.default_rng(16)
+    S = np.stack([rng.uniform(a[0], a[-1], 60) for a in local.nodes], axis=1)
+    X = np.concatenate([np.full((60, 3), np.nan), base(S)[:, 3:]], axis=1)
+    want = local.complete(X, engine="compiled")
+    text = "\n".join(" ".join(repr(float(v)) for v in row) for row in X[:, 3:])
+    done = subprocess.run([str(local_probe), str(tmp_path / "local.npz"), "3", "3", "4", "5"],
+                          input=text, capture_output=True, text=True, check=True)
+    rows = np.array([[float(v) for v in line.split()] for line in done.stdout.splitlines()])
+    d, m = local.d, local.m
+    stats = rows[:, 2 * d + m:]
+    np.testing.assert_array_equal(stats[:, 5], want.status)
+    np.testing.assert_array_equal(stats[:, 1], want.iterations)
+    np.testing.assert_allclose(rows[:, d:d + m], want.s, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(rows[:, :d], want.x, rtol=1e-8, atol=1e-10)
+    assert (want.status == Status.MATCHED).sum() >= 20
