@@ -756,7 +756,7 @@ class _KernelCompletion(PreparedCompletion):
         self._W = np.ascontiguousarray(model._flat[:, list(inputs)].T)
         self._centres = model.centres
         self._box = (lower, upper)
-        self.core: Any = _core.kernel_completion(
+        self.core: Any = _KernelCore(self, _core.kernel_completion(
             model._evaluator(inputs).core, model._evaluator(evaluated).core, self.d,
             np.asarray(inputs, dtype=np.int64),
             evaluated, model._axis_of.copy(), np.ascontiguousarray(model.node_spans, float),
@@ -764,7 +764,7 @@ class _KernelCompletion(PreparedCompletion):
             np.ascontiguousarray(model.domain[:, 0]), np.ascontiguousarray(model.domain[:, 1]),
             np.ascontiguousarray(model.metric_weights[list(inputs)]), int(options.max_iter),
             float(options.xtol), float(options.ftol), float(options.lambda0),
-            float(options.residual_tol))
+            float(options.residual_tol)))
         self.start_table = False
 
     def run(self, x: np.ndarray, p: np.ndarray, workers: int = 1,
@@ -856,6 +856,28 @@ def suggest(model: KernelPSOM, k: int, *, candidates: ArrayLike | None = None,
         R.append(r)
         picked.append(i)
     return C[picked]
+
+
+class _KernelCore:
+    """The C++ psom._core.PreparedCompletion of a kernel manifold, behind the calls
+    `psom.Mapping` makes on ``PreparedCompletion.core``: the engine reads a kernel query's
+    start point from its row, so every call goes through `_KernelCompletion.run`, which
+    ranks the samples first (calling the C++ run_columns directly would start each search
+    from whatever its row held)."""
+
+    def __init__(self, owner: "_KernelCompletion", cpp: Any) -> None:
+        self._owner, self._cpp = owner, cpp
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._cpp, name)
+
+    def run_columns(self, values: np.ndarray, p: np.ndarray, order: np.ndarray,
+                    columns: np.ndarray, out: np.ndarray, workers: int = 1) -> int:
+        if not np.isfinite(values).all():
+            return -1
+        rows = self._owner.run(np.ascontiguousarray(values[:, order]), p, workers)
+        out[...] = rows[:, columns]
+        return int(np.count_nonzero(rows[:, -1] != 0))
 
 
 # ---------------------------------------------------------------------- persistence
