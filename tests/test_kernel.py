@@ -352,3 +352,17 @@ def test_suggest_picks_where_the_error_is_largest_and_refitting_there_helps() ->
     assert rms_after(picks) < rms_after(C[rng.choice(800, 10, replace=False)])
     with pytest.raises(psom.ModelTypeError):
         psom.suggest(psom.PSOM.from_function(np.sin, [(0, 1)], [4]), 2)
+
+
+def test_dask_completes_a_kernel_manifold_as_complete_does() -> None:
+    da = pytest.importorskip("dask.array")
+    import psom.dask
+
+    s = np.linspace(0, 1, 8)[:, None]
+    model = KernelPSOM(s, np.hstack([s, np.sin(3 * s)]))
+    X = np.column_stack([np.full(20, np.nan), np.linspace(0.1, 0.9, 20)])
+    result = psom.dask.complete(model, da.from_array(X, chunks=5))
+    result = result.compute() if hasattr(result, "compute") else result
+    direct = model.complete(X)
+    np.testing.assert_array_equal(np.asarray(result.x), direct.x)
+    np.testing.assert_array_equal(np.asarray(result.status), direct.status)
