@@ -18,6 +18,7 @@ nav:
   - 5-minute tutorial: tutorial.md
   - Example gallery: gallery.md
   - Choosing and tuning: choosing.md
+  - Kernel manifolds and error bars: kernel.md
   - Parallelism: parallelism.md
   - Learned IK for your robot: robotics.md
   - C++ API: cpp.md
@@ -27,6 +28,7 @@ nav:
   - API reference:
       - Core (PSOM, completion): api/core.md
       - Learning and fitting: api/learning.md
+      - Kernel manifold: api/kernel.md
       - Local-PSOM and search extensions: api/local.md
       - Investment learning (Meta-PSOM): api/meta.md
       - Persistence: api/persistence.md

@@ -366,3 +366,17 @@ def test_dask_completes_a_kernel_manifold_as_complete_does() -> None:
     direct = model.complete(X)
     np.testing.assert_array_equal(np.asarray(result.x), direct.x)
     np.testing.assert_array_equal(np.asarray(result.status), direct.status)
+
+
+def test_the_docs_page_runs_and_shows_what_it_says(capsys) -> None:
+    import re
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "kernel.md").read_text()
+    (code,) = re.findall(r"```python\n(.*?)```", page, flags=re.S)
+    ns: dict = {}
+    exec(compile(code, "kernel.md", "exec"), ns)
+    r = ns["r"]
+    assert r.status == Status.MATCHED
+    assert np.all(np.abs(r.x[:2] - [0.6, 0.9]) <= 3 * r.error[:2])  # here within 1.5 sigma
+    assert "loo" in capsys.readouterr().out
