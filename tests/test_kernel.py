@@ -380,3 +380,21 @@ def test_the_docs_page_runs_and_shows_what_it_says(capsys) -> None:
     assert r.status == Status.MATCHED
     assert np.all(np.abs(r.x[:2] - [0.6, 0.9]) <= 3 * r.error[:2])  # here within 1.5 sigma
     assert "loo" in capsys.readouterr().out
+
+
+def test_psom_regressor_with_a_kernel_or_the_best_layout() -> None:
+    from psom.sklearn import PSOMRegressor
+
+    rng = np.random.default_rng(17)
+    X = rng.uniform(size=(60, 2))
+    y = np.sin(3 * X[:, 0]) + X[:, 1] ** 2
+    T = rng.uniform(0.1, 0.9, size=(300, 2))
+    truth = np.sin(3 * T[:, 0]) + T[:, 1] ** 2
+    kernel = PSOMRegressor(layout="kernel").fit(X, y)
+    assert isinstance(kernel.model_, KernelPSOM)
+    best = PSOMRegressor(layout="best").fit(X, y)
+    assert best.model_.metadata["fit"]["method"] in ("smoothed", "kernel")
+    lattice = PSOMRegressor().fit(X, y)
+    err = {name: np.sqrt(np.mean((reg.predict(T) - truth) ** 2))
+           for name, reg in (("kernel", kernel), ("best", best), ("lattice", lattice))}
+    assert err["kernel"] < err["lattice"] and err["best"] <= 1.5 * min(err.values())

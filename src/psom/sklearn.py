@@ -79,7 +79,7 @@ __all__ = ["PSOMRegressor", "PSOMRegressorCV"]
 
 #: The ``nodes`` argument: "auto", a spacing name, or one array of node values per axis.
 NodesLike = Union[str, Sequence[ArrayLike]]
-_LAYOUTS = ("auto", "grid", "scattered", "self-organize")
+_LAYOUTS = ("auto", "grid", "scattered", "self-organize", "kernel", "best")
 _EXTRAPOLATION = ("warn", "raise", "ignore")
 #: Above this many nodes a lattice is refused: PSOMs are for low-dimensional manifolds, and
 #: the default lattice (``n_nodes`` per feature) grows as n_nodes ** n_features.
@@ -353,9 +353,13 @@ class PSOMRegressor(_PSOMEstimator):
     ----------
     grid_shape : tuple of int, optional
         Lattice shape (n_1, ..., n_m). Default: ``n_nodes`` nodes per input feature.
-    layout : {"auto", "grid", "scattered", "self-organize"}
+    layout : {"auto", "grid", "scattered", "self-organize", "kernel", "best"}
         How the training rows define the lattice (see the module docs); "auto" is
-        "grid" when ``grid_shape`` is given and "scattered" otherwise.
+        "grid" when ``grid_shape`` is given and "scattered" otherwise. "kernel": a
+        [`psom.KernelPSOM`][psom.KernelPSOM] through the rows (no lattice; ``grid_shape``,
+        ``nodes``, ``n_nodes`` and ``smoothing`` unused); "best": [`psom.fit`][psom.fit]'s
+        ``method="auto"``, the lattice, smoothed fit or kernel manifold that
+        cross-validates best on the rows (``model_.metadata["fit"]`` says which).
     nodes : "auto", "equidistant", "chebyshev" or sequence of m arrays
         Node axes. "auto": for "grid" with one feature per lattice axis, the values
         the features take (equidistant over their range along an axis where the
@@ -465,9 +469,14 @@ class PSOMRegressor(_PSOMEstimator):
         X, Y = self._validate(X, y, reset=True)
         self._extrapolation_policy()
         layout = self._layout()
-        shape = self._shape(X)
+        shape = self._shape(X) if layout not in ("kernel", "best") else (0,)
         data = np.concatenate([X, Y], axis=1)
-        if layout == "grid":
+        if layout in ("kernel", "best"):
+            from .fitting import fit_auto
+            from .kernel import KernelPSOM
+
+            model = KernelPSOM(X, data) if layout == "kernel" else fit_auto(X, data)
+        elif layout == "grid":
             model = self._grid_model(X, data, shape)
         elif layout == "scattered":
             model = _scattered_model(X, data, shape, self.nodes, self.smoothing)
