@@ -143,9 +143,11 @@ def test_bounds_restarts_and_solutions() -> None:
     assert abs(right.x[0] - 0.7) < 1e-4 and right.status == Status.MATCHED
     left = model.complete([np.nan, 0.04], bounds=[[0.0, 0.45]])
     assert abs(left.x[0] - 0.3) < 1e-4
-    # a restart from the next samples finds a zero-cost answer where the first start fails
-    r = model.complete([np.nan, 0.04], s0=[0.5], restarts=3)
-    assert r.cost < 1e-12
+    # from the vertex (s0 = 0.5, dy/ds = 0) the first search stops short of a tight
+    # restart_tol; restarts from the next samples reach it
+    first = model.complete([np.nan, 0.04], s0=[0.5])
+    r = model.complete([np.nan, 0.04], s0=[0.5], restarts=3, restart_tol=1e-14)
+    assert first.cost > 1e-14 >= r.cost
     with pytest.raises(OptionError):
         model.complete([np.nan, 0.04], hessian="full")
 

@@ -32,6 +32,23 @@ enum class KernelFamily : int {
     thin_plate = 4,  ///< r^2 log r (polyharmonic, order 2)
 };
 
+namespace detail {
+// sum_i a_i b_i in four interleaved partial sums (i mod 4), added in a fixed order: the
+// same bits on every machine, and four independent chains instead of one latency-bound one
+inline double kernel_dot(const double* a, const double* b, index_t n) {
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+    index_t i = 0;
+    for (; i + 4 <= n; i += 4) {
+        s0 += a[i] * b[i];
+        s1 += a[i + 1] * b[i + 1];
+        s2 += a[i + 2] * b[i + 2];
+        s3 += a[i + 3] * b[i + 3];
+    }
+    for (; i < n; ++i) s0 += a[i] * b[i];
+    return (s0 + s1) + (s2 + s3);
+}
+}  // namespace detail
+
 /// phi(r) and psi(r) = phi'(r) / r from r^2 (psi's limit at r = 0 where it has one; the
 /// thin plate's psi = 2 log r + 1 diverges there, but psi (s_v - z_v) -> 0, so 0 is used).
 inline void kernel_radial(KernelFamily f, double r2, double& phi, double& psi) {
@@ -87,7 +104,7 @@ class KernelEvaluator final : public Evaluator {
                     const index_t* axis_of)
         : family_(family), N_(N), m_(m), k_(k), q_(q),
           centres_(centres, centres + N * m),
-          inv_l2_(m), C_(coefficients, coefficients + N * k), B_(poly, poly + q * k),
+          inv_l2_(m), CT_(N * k), B_(poly, poly + q * k),
           offset_(offset, offset + m), inv_h_(m), axis_of_(axis_of, axis_of + k) {
         if (N < 1 || m < 1 || k < 1)
             throw std::invalid_argument("KernelEvaluator: N, m, k must be >= 1");
@@ -102,35 +119,36 @@ class KernelEvaluator final : public Evaluator {
         for (index_t j = 0; j < k; ++j)
             if (axis_of_[j] < -1 || axis_of_[j] >= m)
                 throw std::invalid_argument("KernelEvaluator: axis_of must be -1 or an axis");
+        // component-major (k x N): every sum below is a contiguous dot product over centres
+        for (index_t i = 0; i < N; ++i)
+            for (index_t j = 0; j < k; ++j) CT_[j * N + i] = coefficients[i * k + j];
     }
 
     index_t dims() const override { return m_; }
     index_t components() const override { return k_; }
     index_t centres() const { return N_; }
     KernelFamily family() const { return family_; }
-    /// phi (N) and psi (N)
-    std::size_t work_size() const override { return static_cast<std::size_t>(2 * N_); }
+    /// phi (N) and G (m x N): G[u, i] = dphi_i / ds_u
+    std::size_t work_size() const override { return static_cast<std::size_t>((1 + m_) * N_); }
 
     void evaluate(const double* s, double* w, double* Jt, double* work) const override {
+        const index_t N = N_, m = m_, k = k_;
         double* phi = work;
-        double* psi = work + N_;
-        const index_t m = m_, k = k_;
-        for (index_t i = 0; i < N_; ++i) {
+        double* G = work + N;
+        for (index_t i = 0; i < N; ++i) {
             const double* z = centres_.data() + i * m;
             double r2 = 0.0;
             for (index_t v = 0; v < m; ++v) {
                 const double dv = s[v] - z[v];
                 r2 += dv * dv * inv_l2_[v];
             }
-            kernel_radial(family_, r2, phi[i], psi[i]);
+            double psi;
+            kernel_radial(family_, r2, phi[i], psi);
+            if (Jt != nullptr)
+                for (index_t u = 0; u < m; ++u) G[u * N + i] = psi * (s[u] - z[u]) * inv_l2_[u];
         }
-        // w = C^T phi + B^T p(s); each sum in index order
-        for (index_t j = 0; j < k; ++j) w[j] = 0.0;
-        for (index_t i = 0; i < N_; ++i) {
-            const double f = phi[i];
-            const double* c = C_.data() + i * k;
-            for (index_t j = 0; j < k; ++j) w[j] += f * c[j];
-        }
+        // w_j = sum_i C[i, j] phi_i + the polynomial
+        for (index_t j = 0; j < k; ++j) w[j] = detail::kernel_dot(CT_.data() + j * N, phi, N);
         if (q_ > 0) {
             for (index_t j = 0; j < k; ++j) w[j] += B_[j];
             if (q_ > 1)
@@ -141,22 +159,14 @@ class KernelEvaluator final : public Evaluator {
                 }
         }
         if (Jt != nullptr) {
-            for (index_t x = 0; x < m * k; ++x) Jt[x] = 0.0;
-            for (index_t i = 0; i < N_; ++i) {
-                const double* z = centres_.data() + i * m;
-                const double* c = C_.data() + i * k;
-                for (index_t u = 0; u < m; ++u) {
-                    const double g = psi[i] * (s[u] - z[u]) * inv_l2_[u];
-                    double* row = Jt + u * k;
-                    for (index_t j = 0; j < k; ++j) row[j] += g * c[j];
-                }
-            }
-            if (q_ > 1)
-                for (index_t u = 0; u < m; ++u) {
+            for (index_t u = 0; u < m; ++u) {
+                double* row = Jt + u * k;
+                for (index_t j = 0; j < k; ++j) row[j] = detail::kernel_dot(G + u * N, CT_.data() + j * N, N);
+                if (q_ > 1) {
                     const double* b = B_.data() + (1 + u) * k;
-                    double* row = Jt + u * k;
                     for (index_t j = 0; j < k; ++j) row[j] += inv_h_[u] * b[j];
                 }
+            }
         }
         for (index_t j = 0; j < k; ++j) {  // parameter components: s_v exactly
             const index_t v = axis_of_[j];
@@ -170,7 +180,7 @@ class KernelEvaluator final : public Evaluator {
  private:
     KernelFamily family_;
     index_t N_, m_, k_, q_;
-    std::vector<double> centres_, inv_l2_, C_, B_, offset_, inv_h_;
+    std::vector<double> centres_, inv_l2_, CT_, B_, offset_, inv_h_;
     std::vector<index_t> axis_of_;
 };
 
