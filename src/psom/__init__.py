@@ -29,8 +29,8 @@ from ._cmake import get_cmake_dir, get_include
 __version__ = "0.1.0"
 
 __all__ = [
-    "PSOM", "LocalPSOM", "KernelPSOM", "Mapping", "Completion", "SearchOptions", "Status", "LagrangeBasis",
-    "lagrange_basis", "nodes",
+    "PSOM", "LocalPSOM", "KernelPSOM", "Mapping", "Completion", "SearchOptions", "Status",
+    "LagrangeBasis", "lagrange_basis", "nodes",
     "PSOMError", "ShapeError", "NonFiniteError", "NodeSetError", "MetricError",
     "NameMismatchError", "ModelFileError", "DTypeError", "OptionError", "ResourceError",
     "ModelTypeError", "CompletionError", "ConvergenceWarning", "set_memory_limit",
