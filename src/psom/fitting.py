@@ -102,8 +102,9 @@ def fit(S: ArrayLike, X: ArrayLike, shape: int | Sequence[int] | str = "auto",
     ``method``: "lattice" (the least-squares lattice fit of `lattice_fit` on a lattice of
     ``shape``; the default when a shape is given), "kernel" (a
     [`KernelPSOM`][psom.KernelPSOM] through the samples) or "auto" (the default with
-    ``shape="auto"``, and then the smoothed candidate's lattice is chosen too): the candidates are compared by 5-fold
-    cross-validation on the samples and the best is refitted to all of them; see
+    ``shape="auto"``, and then the smoothed candidate's lattice is chosen too): the
+    candidates are compared by 5-fold cross-validation on the samples and the best is
+    refitted to all of them; see
     [`fit_auto`][psom.fitting.fit_auto]. The model's ``metadata["fit"]`` (and its summary)
     says which was chosen and why.
     """
