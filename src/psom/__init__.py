@@ -21,6 +21,7 @@ from .llm import LocalLinearMap
 from .topology import (fold_fraction, quantization_error, topographic_error,
                        topographic_product)
 from .persistence import load, save
+from .kernel import KernelPSOM, suggest
 from .meta import FactorizedMetaPSOM, MetaPSOM
 from .tbox import FunctionTBox, PSOMTBox, TBox
 from .search import Completion, SearchOptions, Status
@@ -41,14 +42,14 @@ __version__ = __version_from_metadata()
 del __version_from_metadata
 
 __all__ = [
-    "PSOM", "LocalPSOM", "Mapping", "Completion", "SearchOptions", "Status", "LagrangeBasis",
-    "lagrange_basis", "nodes",
+    "PSOM", "LocalPSOM", "KernelPSOM", "Mapping", "Completion", "SearchOptions", "Status",
+    "LagrangeBasis", "lagrange_basis", "nodes",
     "PSOMError", "ShapeError", "NonFiniteError", "NodeSetError", "MetricError",
     "NameMismatchError", "ModelFileError", "DTypeError", "OptionError", "ResourceError",
     "ModelTypeError", "CompletionError", "ConvergenceWarning", "ExtrapolationWarning",
     "set_memory_limit",
     "memory_limit",
-    "load", "save",
+    "load", "save", "suggest",
     "self_organize", "SelfOrganized", "adapt", "Adaptation", "fit", "LocalLinearMap",
     "topographic_product", "quantization_error", "topographic_error", "fold_fraction",
     "MetaPSOM", "FactorizedMetaPSOM", "TBox", "PSOMTBox", "FunctionTBox",

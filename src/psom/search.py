@@ -285,6 +285,9 @@ class Completion:
     status: np.ndarray
     starts: Any = None
     names: tuple[str, ...] | None = None
+    #: One standard deviation per component of x (B, d) or (d,), in data units, where the
+    #: model estimates its error (`psom.KernelPSOM`); None where it does not.
+    error: Any = None
     #: Field names in order, as for a named tuple.
     field_names: ClassVar[tuple[str, ...]] = ("x", "s", "w", "cost", "iterations", "converged",
                                               "extrapolated", "residual", "status", "starts")
@@ -303,7 +306,8 @@ class Completion:
         """The same fields for a batch of one, without the batch axis."""
         fields = {f: getattr(self, f)[0] for f in self.field_names}
         fields["status"] = Status(int(fields["status"]))
-        return Completion(**fields, names=self.names)
+        return Completion(**fields, names=self.names,
+                          error=None if self.error is None else self.error[0])
 
     @property
     def success(self) -> Any:
@@ -318,18 +322,23 @@ class Completion:
     def __getitem__(self, index: Any) -> Completion:
         """Select queries: ``result[mask]`` or ``result[3:7]``."""
         return Completion(**{f: getattr(self, f)[index] for f in self.field_names},
-                          names=self.names)
+                          names=self.names,
+                          error=None if self.error is None else self.error[index])
 
     def assign(self, index: Any, other: Completion) -> None:
         """Overwrite the queries ``index`` of this batch with ``other`` (in place)."""
         for f in self.field_names:
             getattr(self, f)[index] = getattr(other, f)
+        if self.error is not None:
+            self.error[index] = np.nan if other.error is None else other.error
 
     @classmethod
     def concatenate(cls, parts: list[Completion]) -> Completion:
         """Join batched results in order (the names of the first part)."""
+        error = None if any(p.error is None for p in parts) else \
+            np.concatenate([p.error for p in parts])
         return cls(**{f: np.concatenate([getattr(p, f) for p in parts]) for f in cls.field_names},
-                   names=parts[0].names if parts else None)
+                   names=parts[0].names if parts else None, error=error)
 
     @classmethod
     def lowest_cost(cls, runs: list[Completion]) -> Completion:
@@ -337,8 +346,10 @@ class Completion:
         of multi-start searches. ``iterations`` is that run's own count."""
         pick = np.argmin(np.stack([r.cost for r in runs]), axis=0)
         rows = np.arange(pick.size)
+        error = None if any(r.error is None for r in runs) else \
+            np.stack([r.error for r in runs])[pick, rows]
         return cls(**{f: np.stack([getattr(r, f) for r in runs])[pick, rows]
-                      for f in cls.field_names}, names=runs[0].names)
+                      for f in cls.field_names}, names=runs[0].names, error=error)
 
     @property
     def all_converged(self) -> bool:
