@@ -96,13 +96,15 @@ def test_refined_ik_is_exact_and_inside_the_limits(ur5):
     plain = robotics.ik(model, robot, T, refine=False)
     # The PSOM alone: cm-level answers from 729 samples, refined to exact in a few steps.
     assert 1e-4 < np.median(plain.position_error) < 0.05
-    # Each reports its own search's status: the refinement starts from a search to the
-    # coarser step tolerance SEED_XTOL.
+    # Each reports its own search's status (the seed's): the refinement starts from a search
+    # to the coarser step tolerance SEED_XTOL.
     X = np.full((len(T), model.d), np.nan)
     X[:, 6:] = pose_vectors(T)
     for result, xtol in ((r, robotics.SEED_XTOL), (plain, psom.SearchOptions.xtol)):
         np.testing.assert_array_equal(
-            result.status, model.complete(X, bounds=robot.qlim.T, xtol=xtol).status)
+            result.seed_status, model.complete(X, bounds=robot.qlim.T, xtol=xtol).status)
+    # the refined fate is the answer's own
+    np.testing.assert_array_equal(r.status == psom.Status.MATCHED, r.success)
 
 
 def test_single_target_forms(ur5):
@@ -115,11 +117,97 @@ def test_single_target_forms(ur5):
         one = robotics.ik(model, robot, T[:1])
         np.testing.assert_array_equal(r.q, one.q[0])
         assert (r.iterations, r.position_error) == (one.iterations[0], one.position_error[0])
-        assert isinstance(r.status, psom.Status) and r.status == r.completion.status
+        assert isinstance(r.seed_status, psom.Status) and r.seed_status == r.completion.status
+        assert r.status == psom.Status.MATCHED and r.attempts == one.attempts[0]
         np.testing.assert_array_equal(r.completion.x, one.completion.x[0])
     batch = robotics.ik(model, robot, SE3(np.stack([T[0], T[0]])))
     assert batch.q.shape == (2, 6)
     np.testing.assert_array_equal(batch.q[0], batch.q[1])      # repeatable
+
+
+def own_errors(robot, q, T):
+    """Position and rotation errors of configurations q (N, n) against frames T, by the
+    toolbox's own forward kinematics (not psom's chain)."""
+    frames = robot.ets().eval(q).reshape(-1, 4, 4)
+    position = np.linalg.norm(frames[:, :3, 3] - T[:, :3, 3], axis=1)
+    R = np.swapaxes(T[:, :3, :3], 1, 2) @ frames[:, :3, :3]
+    skew = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
+    return position, np.arctan2(0.5 * np.linalg.norm(skew, axis=1),
+                                0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0))
+
+
+def check_fate(robot, r, T, bounds=None):
+    """status / success describe the returned q on the exact model."""
+    lo, hi = robot.qlim if bounds is None else np.asarray(bounds).T
+    inside = np.all((r.q >= lo - 1e-12) & (r.q <= hi + 1e-12), axis=1)
+    assert inside.all()                                  # every answer inside the limits
+    position, angle = own_errors(robot, r.q, T)
+    exact = (position <= 1e-9 + 1e-15) & (angle <= 1e-9 + 1e-15)    # to rounding
+    np.testing.assert_array_equal(r.success, r.status == psom.Status.MATCHED)
+    assert np.all(exact[r.success])
+    assert not np.any((position[~r.success] <= 1e-9 - 1e-15) & (angle[~r.success] <= 1e-9 - 1e-15))
+    np.testing.assert_allclose(r.position_error, position, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r.orientation_error, angle, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("make", [rtb.models.DH.UR5, rtb.models.DH.Puma560])
+def test_the_fate_is_the_answers_not_the_seeds(make):
+    """Issue 23: elbow-down poses were `success` with `status` NEAREST (the seed's fate);
+    targets with a joint just past the model's range MATCHED but 1 cm off. Now the status is
+    the returned q's own, measured here by the toolbox's forward kinematics."""
+    robot = make()
+    lo, hi = robot.qlim
+    mid, half = 0.5 * (lo + hi), 0.25 * (hi - lo)
+    ranges = np.stack([mid - half, mid + half], axis=1)
+    ranges[1:3] = np.sort(np.stack([mid[1:3], mid[1:3] + np.sign(hi[1:3]) * 2 * half[1:3]], 1))
+    model = robotics.from_robot(robot, 3, ranges=ranges)
+    rng = np.random.default_rng(4)
+    ets = robot.ets()
+    q = rng.uniform(ranges[:, 0], ranges[:, 1], (200, robot.n))
+    q[:, 2] = np.clip(2 * mid[2] - q[:, 2], lo[2], hi[2])     # the other elbow
+    T = np.ascontiguousarray(ets.eval(q).reshape(-1, 4, 4))
+    r = robotics.ik(model, robot, T)
+    check_fate(robot, r, T)
+    assert r.success.mean() >= 0.99
+    # the seeds there are not exact, so their searches end anywhere
+    assert np.any(r.seed_status[r.success] != psom.Status.MATCHED)
+    # a joint just past the model's range (inside the robot's limits)
+    q = rng.uniform(ranges[:, 0], ranges[:, 1], (200, robot.n))
+    j = rng.integers(0, robot.n, 200)
+    q[np.arange(200), j] = np.minimum(ranges[j, 1] + 0.2, hi[j])
+    T = np.ascontiguousarray(ets.eval(q).reshape(-1, 4, 4))
+    for attempts in (1, robotics.ATTEMPTS):
+        r = robotics.ik(model, robot, T, attempts=attempts)
+        check_fate(robot, r, T)
+        assert np.all(r.attempts <= attempts)
+    assert r.success.mean() >= 0.99
+
+
+@pytest.mark.parametrize("make", [rtb.models.DH.UR5, rtb.models.ETS.Panda])
+def test_out_of_reach_targets_are_nearest_inside_the_limits(make):
+    """Goals beyond the arm's reach: never a success, NEAREST (a local minimum of the
+    error) for almost all, and the answer is the nearest point the refinements found
+    inside the limits: closer than the PSOM's own answer."""
+    robot = make()
+    lo, hi = robot.qlim
+    rng = np.random.default_rng(8)
+    model = robotics.from_robot(robot, 3, joints=range(6), fixed=[0.5] if robot.n == 7 else None)
+    q = rng.uniform(lo, hi, (100, robot.n))
+    if robot.n == 7:
+        q[:, 6] = 0.5
+    T = np.ascontiguousarray(robot.ets().eval(q).reshape(-1, 4, 4))
+    reach = np.linalg.norm(T[:, :3, 3], axis=1).max()
+    direction = T[:, :3, 3] / np.linalg.norm(T[:, :3, 3], axis=1, keepdims=True)
+    T[:, :3, 3] = direction * 2.0 * reach                # twice as far as any sample
+    r = robotics.ik(model, robot, T)
+    check_fate(robot, r, T)
+    assert not r.success.any()
+    assert np.mean(r.status == psom.Status.NEAREST) >= 0.9
+    assert np.all(r.attempts == robotics.ATTEMPTS)
+    first = robotics.ik(model, robot, T, attempts=1)
+    assert np.all(first.attempts == 1) and not first.success.any()
+    score = r.position_error ** 2 + r.orientation_error ** 2
+    assert np.all(score <= first.position_error ** 2 + first.orientation_error ** 2 + 1e-12)
 
 
 def test_unreachable_target_is_never_a_plain_success(ur5):
@@ -319,17 +407,26 @@ def test_compiled_refinement_agrees_with_the_toolbox_solver(monkeypatch, make, j
     model = robotics.from_robot(robot, 3, joints=joints, ranges=ranges, outputs=outputs)
     T, _ = targets(model, robot, 60, seed=10)
     assert robotics._plan(model, robot, None).tables is not None
-    fast = robotics.ik(model, robot, T)
+    fast = robotics.ik(model, robot, T, attempts=1)    # the PSOM's answer only
+    fallback = robotics.ik(model, robot, T)
     plain = robotics.ik(model, robot, T, refine=False)
     monkeypatch.setattr(robotics, "_compiled_module", lambda: None)
     slow = robotics.ik(model, robot, T)
     slow_plain = robotics.ik(model, robot, T, refine=False)
     assert fast.success.mean() >= 0.95
     np.testing.assert_array_equal(fast.success, slow.success)
+    ok = fast.success
     # (a solve that runs out of iterations: ik_LM counts one more than it made)
-    np.testing.assert_array_equal(fast.iterations[fast.success], slow.iterations[slow.success])
-    np.testing.assert_allclose(fast.q, slow.q, atol=1e-9)
-    np.testing.assert_allclose(fast.position_error, slow.position_error, atol=1e-12)
+    np.testing.assert_array_equal(fast.iterations[ok], slow.iterations[ok])
+    np.testing.assert_allclose(fast.q[ok], slow.q[ok], atol=1e-9)
+    np.testing.assert_allclose(fast.position_error[ok], slow.position_error[ok], atol=1e-12)
+    # a failure's answer is the refinement's nearest point inside the limits: never worse
+    # than the start the toolbox path returns
+    assert np.all(fast.position_error[~ok] <= slow.position_error[~ok] + 1e-12)
+    # the fallback keeps every first-attempt answer and adds its own successes
+    assert np.all(fallback.success[ok]) and np.all(fallback.attempts[ok] == 1)
+    np.testing.assert_array_equal(fallback.q[ok], fast.q[ok])
+    assert np.all(fallback.attempts[~ok] > 1)
     np.testing.assert_allclose(plain.position_error, slow_plain.position_error, atol=1e-12)
     np.testing.assert_allclose(plain.orientation_error, slow_plain.orientation_error, atol=1e-9)
     np.testing.assert_array_equal(plain.success, slow_plain.success)

@@ -289,8 +289,10 @@ def test_ik_is_the_same_bits_in_any_batch_and_with_threads():
         row = np.empty((1, solver.row_width))
         answer = solver.run_one(goals[b], robotics.RIGID_TOL, RESIDUAL, 100, TOL, row)
         np.testing.assert_array_equal(row[0], one[b])
-        assert answer == (one[b, W + n], one[b, W + n + 1], bool(one[b, W + n + 2]),
-                          int(one[b, W - 5] + one[b, W + n + 3]), int(one[b, W - 1]))
+        tail = one[b, W + n:]    # errors, success, evaluations, fate, attempts, seed, steps
+        assert answer == (tail[0], tail[1], bool(tail[2]), int(tail[7] + tail[3]), int(tail[4]),
+                          int(tail[6]), int(tail[5]))
+        assert tail[6] == one[b, W - 1] and tail[7] == one[b, W - 5]   # the search's stats
     assert solver.run_one(np.diag([2.0, 1.0, 1.0, 1.0]), robotics.RIGID_TOL, RESIDUAL, 100, TOL,
                           np.empty((1, solver.row_width))) is None
     bad = goals.copy()

@@ -125,9 +125,17 @@ class RobotIK:
     @property
     def row_width(self) -> int: ...
 
-    def run(self, goals: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], rigid_tol: float, residual_tol: float, max_iter: int, tol: float, out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], workers: int = 1) -> int: ...
+    @property
+    def seed_count(self) -> int: ...
 
-    def run_one(self, goal: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], rigid_tol: float, residual_tol: float, max_iter: int, tol: float, out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')]) -> object: ...
+    def seeds(self, features: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], joints: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)]) -> None:
+        """
+        The fallback's seeds: configurations (count, n) in chain order and their pose components (count, 3 or 9).
+        """
+
+    def run(self, goals: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], rigid_tol: float, residual_tol: float, max_iter: int, tol: float, out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], workers: int = 1, q0: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)] | None = None, lower: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)] | None = None, upper: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)] | None = None, attempts: int = 8, separation: float = 0.5, jump: float = 0.5) -> int: ...
+
+    def run_one(self, goal: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], rigid_tol: float, residual_tol: float, max_iter: int, tol: float, out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], q0: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)] | None = None, lower: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)] | None = None, upper: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)] | None = None, attempts: int = 8, separation: float = 0.5, jump: float = 0.5) -> object: ...
 
 def robotics_first_non_rigid(frames: Annotated[NDArray[numpy.float64], dict(shape=(None, 4, 4), order='C', device='cpu', writable=False)], tol: float) -> int:
     """

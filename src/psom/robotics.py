@@ -94,6 +94,14 @@ _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 #: EXTRAPOLATED; at 0.3 about 5 % of the searches stop with a residual above
 #: ``residual_tol`` (NEAREST), which would misreport reachable targets.
 SEED_XTOL = 0.1
+#: Default most refinements per target of `ik` (the C++ core's DEFAULT_ATTEMPTS): the
+#: warm start, the PSOM's answer, then the model nodes nearest the goal's pose.
+ATTEMPTS = 8
+#: Radians: a fallback seed closer than this in every joint to a tried one is skipped.
+SEPARATION = 0.5
+#: Radians: a warm start's answer that moved a joint further than this from ``q0`` jumped
+#: to another branch (a control loop's consecutive goals are close), so the PSOM seeds.
+WARM_JUMP = 0.5
 #: Prepared calls (search, limits, refining chain) of `ik` kept, the last ones made.
 PLANS_KEPT = 8
 _STATUSES = tuple(sorted(Status))
@@ -435,9 +443,10 @@ class IKResult:
     q : ndarray, shape (N, robot.n) or (robot.n,)
         Whole-robot configurations (fixed joints filled in).
     success : ndarray of bool, shape (N,) or scalar
-        Refined: the exact solve met ``tol`` in position (m) and, for pose models,
-        orientation (rad), inside the joint limits. Unrefined: the PSOM's status is
-        MATCHED (converged on the manifold, inside its domain).
+        Refined: the returned ``q`` meets ``tol`` in position (m) and, for pose models,
+        orientation (rad), on the robot's exact kinematics, inside the joint limits (and
+        ``bounds``). Unrefined: the PSOM's status is MATCHED (converged on the manifold,
+        inside its domain).
     position_error : ndarray, shape (N,) or scalar
         |r(q) - r_goal| in metres, after the robot's own forward kinematics.
     orientation_error : ndarray, shape (N,) or scalar
@@ -445,9 +454,20 @@ class IKResult:
     iterations : ndarray of int, shape (N,) or scalar
         PSOM search steps plus refinement iterations.
     status : ndarray of int, shape (N,), or Status
-        The PSOM completion's own status (see ``psom.Status``).
+        The fate of the returned ``q`` on the exact model (refined): MATCHED exactly where
+        ``success``; otherwise ``q`` is the least-error point inside the limits the attempts
+        found, NEAREST where its attempt ended on a local minimum of the error above ``tol``
+        or reached the goal only outside the limits (an out-of-reach goal), NOT_CONVERGED
+        where an iteration limit or a non-finite step ended it. Unrefined: the PSOM's status.
+    seed_status : ndarray of int, shape (N,), or Status or None
+        The seeding PSOM search's own status (``psom.Status``); -1 (None for a single
+        target) where a warm start ``q0`` answered without asking the PSOM.
+    attempts : ndarray of int, shape (N,) or scalar
+        Refinements run per target: the warm start, the PSOM's answer, then the fallback's
+        seeds (see `ik`'s ``attempts``).
     completion : Completion
-        The PSOM completion the answer started from (made when first read).
+        The PSOM completion the answer started from (made when first read; rows of NaN
+        where a warm start answered).
     """
 
     q: np.ndarray
@@ -457,6 +477,8 @@ class IKResult:
     orientation_error: Any
     iterations: Any
     status: Any
+    seed_status: Any
+    attempts: Any
     #: the completion, or the function that makes it: a single target's answer does not
     #: wait for a Completion object that few callers read
     _completion: Completion | Callable[[], Completion] = field(repr=False, compare=False)
@@ -469,9 +491,13 @@ class IKResult:
 
     def single(self) -> "IKResult":
         fields = {name: getattr(self, name)[0] for name in ("q", "success", "position_error",
-                                                            "orientation_error", "iterations")}
+                                                            "orientation_error", "iterations",
+                                                            "attempts")}
         completion = self.completion.single()
-        return IKResult(**fields, status=completion.status, _completion=completion)
+        seed = int(self.seed_status[0])
+        return IKResult(**fields, status=Status(int(self.status[0])),
+                        seed_status=None if seed < 0 else Status(seed),
+                        _completion=completion)
 
     def __len__(self) -> int:
         return int(np.shape(self.success)[0]) if np.ndim(self.success) else 1
@@ -561,6 +587,9 @@ class _Plan:
     #: per refine flag, (the prepared completion, its ``psom._core.RobotIK``) last made:
     #: remade when the Mapping prepares anew (after the model's weights changed)
     solvers: dict = field(default_factory=dict, compare=False)
+    #: the model (a weak reference: the plan cache must not keep it alive), whose nodes
+    #: seed the fallback
+    model: Callable[[], Any] = field(default=lambda: None, compare=False)
 
     @property
     def pose(self) -> bool:
@@ -611,7 +640,7 @@ def _plan(model: Any, robot: Any, bounds: ArrayLike | None) -> _Plan:
                  model.mapping(inputs, outputs, bounds=limits),
                  model.mapping(inputs, outputs, bounds=limits, xtol=SEED_XTOL),
                  order, lower, upper, template, columns, np.array(found.joints), tables, None,
-                 features, rows)
+                 features, rows, model=weakref.ref(model))
     if tables is not None:
         kernels = _compiled_module()
         assert kernels is not None
@@ -639,7 +668,8 @@ def _queries(model: PSOM, found: Layout, goals: np.ndarray) -> np.ndarray:
 
 
 def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-9,
-       max_iter: int = 100, bounds: ArrayLike | None = None) -> IKResult:
+       max_iter: int = 100, bounds: ArrayLike | None = None, q0: ArrayLike | None = None,
+       attempts: int = ATTEMPTS) -> IKResult:
     """Inverse kinematics: joint angles that put the tool at the goal frames ``T``.
 
     Parameters
@@ -652,20 +682,35 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         Goal tool frames (rigid transforms, checked to 1e-6).
     refine : bool
         True: finish with the exact Levenberg-Marquardt iteration of the toolbox's
-        ``ETS.ik_LM`` (one search, no random restarts; run by psom's C++ core) from the
-        PSOM's answer, rejecting answers outside the joint limits.
+        ``ETS.ik_LM`` (run by psom's C++ core) from the PSOM's answer, rejecting answers
+        outside the joint limits; where that fails, from further seeds (``attempts``).
         The PSOM search then stops at the step tolerance `SEED_XTOL` (a tenth of each
-        joint's span), enough to start the exact iteration in its basin; ``status``
-        and ``completion`` are that search's. False: the PSOM's answer as it is, searched
-        to the default tolerance.
+        joint's span), enough to start the exact iteration in its basin; ``seed_status``
+        and ``completion`` are that search's, ``status`` the returned answer's fate.
+        False: the PSOM's answer as it is, searched to the default tolerance.
     tol : float
         Success of a refined answer: position error (m) and, for pose models, orientation
-        error (rad) at most ``tol``.
+        error (rad) at most ``tol``. (The toolbox's ``ik_LM`` ``tol`` bounds the squared
+        error E = 1/2 |e|^2 instead, e the 6-vector of position and angle-axis errors: its
+        1e-6 admits |e| up to 1.4e-3. psom stops at E < tol^2 / 8, |e| <= tol / 2, and then
+        checks the errors on the robot's own kinematics.)
     max_iter : int
-        Iteration limit of the refinement.
+        Iteration limit of each refinement.
     bounds : array_like, shape (len(joints), 2), optional
-        Limits of the model joints for the search and the answer; default and outermost
-        the robot's ``qlim``.
+        Limits of the model joints for the answer (and the fallback's seeds); default and
+        outermost the robot's ``qlim``. With the C++ core a new ``bounds`` costs nothing
+        extra (the PSOM's search keeps the robot's limits, its answer is clipped into them).
+    q0 : array_like, shape (robot.n,) or (N, robot.n), optional
+        Warm start (a control loop's previous answer), whole-robot configuration(s): the
+        refinement from q0 comes first and answers if it succeeds without moving any model
+        joint further than `WARM_JUMP` (a jump to another branch); the PSOM seeds otherwise
+        (a jumped success is kept if no attempt nearer q0 succeeds). Needs the C++ core.
+    attempts : int
+        Most refinements per target (>= 1; `ATTEMPTS` by default): the warm start, the
+        PSOM's answer, then the model's nodes nearest the goal's pose components (the
+        metric of the search), each at least `SEPARATION` radians from every seed tried in
+        some joint. The first success ends them; ``attempts`` in the result counts them.
+        Needs the C++ core (without it: one refinement from the PSOM's answer).
 
     Returns
     -------
@@ -683,15 +728,24 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     >>> bool(plain.position_error < 0.01), bool(exact.position_error < 1e-9)
     (True, True)
     """
-    plan = _plan(model, robot, bounds)
+    plan = _plan(model, robot, None)
     if not (type(max_iter) is int and max_iter >= 1 and 0.0 < tol < math.inf):
         _check_solver_options(tol, max_iter)  # the uncommon cases, checked in full
+    if type(attempts) is not int or attempts < 1:
+        raise PSOMError(f"attempts must be a positive integer, got {attempts!r}")
     steps = max_iter if refine else 0
     mapping = plan.seeding if refine else plan.mapping
     prepared, metric = mapping.prepared()
     kernels = _compiled_module()
     if prepared is None or plan.arm is None or kernels is None:
+        if q0 is not None:
+            raise PSOMError("q0 (a warm start) needs psom's C++ core and a chain it takes "
+                            "(revolute joints about x, y or z)")
+        if bounds is not None:
+            plan = _plan(model, robot, bounds)
+            mapping = plan.seeding if refine else plan.mapping
         return _ik_separately(plan, mapping, T, refine, tol, steps)
+    lower, upper = _NO_BOUNDS if bounds is None else _call_bounds(plan, bounds)
     # A control loop's (4, 4) float64 array goes to the compiled call as it is, which
     # checks it; any other input is converted and checked here.
     if type(T) is np.ndarray and T.dtype is _FLOAT64 and T.shape[-2:] == (4, 4) \
@@ -702,47 +756,99 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
         goals = _rigid(T, "T")
     count = 1 if goals.ndim == 2 else goals.shape[0]
-    out = np.empty((count, prepared.width + plan.template.size + 4))
+    n = plan.template.size
+    warm = None if q0 is None else _warm_start(q0, count, n)
+    out = np.empty((count, prepared.width + n + _TAIL))
     solver = _solver(kernels, plan, prepared, metric, refine)
     if single:  # the control loop's case: one call, its scalars in one tuple
         answer = solver.run_one(goals.reshape(4, 4), RIGID_TOL, _residual_tol(tol), steps,
-                                tol, out)
+                                tol, out, warm, lower, upper, attempts, SEPARATION, WARM_JUMP)
         if answer is None:
             _rigid(T, "T")  # raises, naming the failing transform
             raise AssertionError("a goal frame the compiled check refused passed _rigid")
-        return _single_result(out, prepared, plan.template.size, refine, answer)
+        return _single_result(out, prepared, n, refine, answer)
     if solver.run(goals, RIGID_TOL, _residual_tol(tol), steps, tol, out,
-                  mapping.workers_for(count)) >= 0:
+                  mapping.workers_for(count), warm, lower, upper, attempts, SEPARATION,
+                  WARM_JUMP) >= 0:
         _rigid(T, "T")  # raises, naming the failing transform
         raise AssertionError("a goal frame the compiled check refused passed _rigid")
-    return _result(out, prepared, plan.template.size, refine, False)
+    return _result(out, prepared, n, refine, False)
+
+
+#: Doubles after the whole-robot answer in a ``RobotIK`` row (see RobotIK.row_width).
+_TAIL = 8
+_NO_BOUNDS = (None, None)
+#: Validated per-call bounds as the core takes them (chain order), per plan and bounds.
+_BOUNDS: dict[tuple, tuple[Any, Any]] = {}
+BOUNDS_KEPT = 64
+
+
+def _call_bounds(plan: _Plan, bounds: ArrayLike) -> tuple[Any, Any]:
+    """``bounds`` (k, 2) in model order as the core's (lower, upper) in chain order: checked
+    against the robot's limits when first seen (then looked up: a control loop that changes
+    its bounds per call pays a dictionary look-up, not a new plan)."""
+    b = bounds if type(bounds) is np.ndarray and bounds.dtype is _FLOAT64 \
+        else np.asarray(bounds, dtype=float)
+    key = (id(plan), b.shape, b.tobytes())
+    found = _BOUNDS.get(key)
+    if found is None:
+        limits = _joint_ranges(b, plan.limits, "bounds")
+        found = (np.ascontiguousarray(limits[plan.order, 0]),
+                 np.ascontiguousarray(limits[plan.order, 1]))
+        with _PLANS_LOCK:
+            _BOUNDS[key] = found
+            while len(_BOUNDS) > BOUNDS_KEPT:
+                del _BOUNDS[next(iter(_BOUNDS))]
+    return found
+
+
+def _warm_start(q0: ArrayLike, count: int, n: int) -> np.ndarray:
+    """``q0`` as the core's (count, n) C-contiguous float64 warm starts, checked."""
+    q = np.asarray(q0, dtype=float)
+    if q.ndim == 1:
+        q = q[None]
+    if q.shape != (count, n):
+        raise ShapeError(f"q0 must have shape ({n},) or ({count}, {n}) (whole-robot "
+                         f"configurations, one per target), got {np.shape(q0)}")
+    if not np.isfinite(q).all():
+        raise NonFiniteError("q0 holds NaN or infinity")
+    return np.ascontiguousarray(q)
 
 
 def _ik_separately(plan: _Plan, mapping: Mapping, T: Any, refine: bool, tol: float,
                    steps: int) -> IKResult:
     """`ik` as a PSOM completion, then the refinement: without the C++ core, for a chain
-    the core's refinement does not take, or for a model the compiled engine does not run."""
+    the core's refinement does not take, or for a model the compiled engine does not run.
+    One refinement per target (no fallback); a failure is NOT_CONVERGED."""
     single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
     goals = _rigid(T, "T")
     _, completion = mapping(_features(plan.found, goals), full_output=True)
     # C-contiguous rows: ik_LM misreads strided q0 views
     start = np.ascontiguousarray(completion.x[:, plan.order])
     q, success, evaluations, position, angle = _solve(plan, goals, start, tol, steps)
-    if not refine:
-        success = completion.status == Status.MATCHED
+    seed = np.asarray(completion.status, dtype=np.int8)
+    if refine:
+        status = np.where(success, Status.MATCHED, Status.NOT_CONVERGED).astype(np.int8)
+    else:
+        success, status = seed == Status.MATCHED, seed
     result = IKResult(q, success, position, angle, completion.iterations + evaluations,
-                      completion.status, completion)
+                      status, seed, np.ones(len(goals), dtype=np.intp), completion)
     return result.single() if single else result
 
 
 def _single_result(out: np.ndarray, prepared: Any, n: int, refine: bool,
-                   answer: tuple[float, float, bool, int, int]) -> IKResult:
+                   answer: tuple[float, float, bool, int, int, int, int]) -> IKResult:
     """The single-target IKResult of ``RobotIK.run_one``'s row ``out`` and scalars."""
     W = prepared.width
-    position, angle, solved, iterations, code = answer
-    state = _STATUSES[code]
-    return IKResult(out[0, W:W + n], np.bool_(solved if refine else state == Status.MATCHED),
-                    np.float64(position), np.float64(angle), iterations, state,
+    position, angle, solved, iterations, fate, seed, attempts = answer
+    seed_state = None if seed < 0 else _STATUSES[seed]
+    state: Status | None
+    if refine:
+        state, success = _STATUSES[fate], solved
+    else:
+        state, success = seed_state, seed_state == Status.MATCHED
+    return IKResult(out[0, W:W + n], np.bool_(success), np.float64(position),
+                    np.float64(angle), iterations, state, seed_state, attempts,
                     functools.partial(_completion_of, prepared, out, W, True))
 
 
@@ -750,12 +856,15 @@ def _result(out: np.ndarray, prepared: Any, n: int, refine: bool, single: bool) 
     """The IKResult of the rows ``out`` of ``RobotIK.run`` (robot of n joints)."""
     W = prepared.width
     made = functools.partial(_completion_of, prepared, out, W, single)
-    status = out[:, W - 1].astype(np.int8)
-    success = out[:, W + n + 2] != 0.0 if refine else status == Status.MATCHED
-    return IKResult(np.ascontiguousarray(out[:, W:W + n]), success, out[:, W + n].copy(),
-                    out[:, W + n + 1].copy(),
-                    out[:, W - 5].astype(np.intp) + out[:, W + n + 3].astype(np.intp), status,
-                    made)
+    tail = out[:, W + n:]
+    seed = tail[:, 6].astype(np.int8)
+    if refine:
+        status, success = tail[:, 4].astype(np.int8), tail[:, 2] != 0.0
+    else:
+        status, success = seed, seed == Status.MATCHED
+    return IKResult(np.ascontiguousarray(out[:, W:W + n]), success, tail[:, 0].copy(),
+                    tail[:, 1].copy(), tail[:, 7].astype(np.intp) + tail[:, 3].astype(np.intp),
+                    status, seed, tail[:, 5].astype(np.intp), made)
 
 
 def _completion_of(prepared: Any, out: np.ndarray, W: int, single: bool) -> Completion:
@@ -766,12 +875,19 @@ def _completion_of(prepared: Any, out: np.ndarray, W: int, single: bool) -> Comp
 def _solver(kernels: ModuleType, plan: _Plan, prepared: Any, metric: np.ndarray,
             refine: bool) -> Any:
     """The C++ core's completion and refinement (``psom._core.RobotIK``) of the plan for
-    ``prepared``: made once per prepared completion (anew after the model's weights
-    changed)."""
+    ``prepared``, with the model's nodes as the fallback's seeds: made once per prepared
+    completion (anew after the model's weights changed)."""
     cached = plan.solvers.get(refine)
     if cached is None or cached[0] is not prepared:
-        cached = (prepared, kernels.inverse_kinematics(prepared, metric, plan.arm,
-                                                       plan.features, plan.rows))
+        solver = kernels.inverse_kinematics(prepared, metric, plan.arm, plan.features,
+                                            plan.rows)
+        model = plan.model()
+        if refine and model is not None:
+            W = np.asarray(model.weights, dtype=float).reshape(-1, model.d)
+            feats = [model.component_index(c) for c in plan.found.feature_names]
+            joints = [model.component_index(f"q{j}") for j in plan.joints[plan.order]]
+            solver.seeds(np.ascontiguousarray(W[:, feats]), np.ascontiguousarray(W[:, joints]))
+        cached = (prepared, solver)
         plan.solvers[refine] = cached
     return cached[1]
 
@@ -980,9 +1096,14 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
         completions.append(step)
         answers.append(q[0])
     completion = Completion.concatenate(completions)
-    success = solved if refine else completion.status == Status.MATCHED
-    return IKResult(np.array(answers), success, position, angle, iterations, completion.status,
-                    completion)
+    seed = np.asarray(completion.status, dtype=np.int8)
+    if refine:
+        success = solved
+        status = np.where(solved, Status.MATCHED, Status.NOT_CONVERGED).astype(np.int8)
+    else:
+        success, status = seed == Status.MATCHED, seed
+    return IKResult(np.array(answers), success, position, angle, iterations, status, seed,
+                    np.ones(goals.shape[0], dtype=np.intp), completion)
 
 
 def _discomfort_of(axis: int, limit: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:

@@ -415,10 +415,24 @@ struct SolveOptions {
     }
 };
 
+/// Iterations over which a refinement whose residual has stopped changing is declared
+/// stalled, and the relative change of E below which it counts as unchanged. ik_LM accepts
+/// every step, so E may rise as well as fall; only a plateau (|E - E_window_ago| below the
+/// fraction of E_window_ago) is taken as a stationary point, a local minimum of the error
+/// above the threshold (an out-of-reach goal). Reaching residual_tol (~1e-19) from such a
+/// plateau would take far more than max_iter iterations at that rate. Measured on a UR5 with
+/// pose goals three times its reach: E creeps along a flat valley by 1e-6 relative per
+/// iteration for hundreds of iterations (so a 1e-9 plateau test never fired), while a
+/// converging refinement's E falls by orders of magnitude per step.
+constexpr int STALL_WINDOW = 8;
+constexpr double STALL_CHANGE = 1e-3;
+
 /// One refinement's outcome.
 struct SolveResult {
-    bool success = false;   ///< solved, with the errors within tol
+    bool success = false;   ///< the answer's errors within tol (it lies inside the limits)
     bool solved = false;    ///< E fell below residual_tol with the answer inside the limits
+    bool stalled = false;   ///< ended on a plateau of E above residual_tol (a local minimum)
+    bool outside = false;   ///< E fell below residual_tol, but only outside the limits
     int evaluations = 0;    ///< error evaluations
     double position = 0.0;  ///< position error of the answer
     double angle = 0.0;     ///< rotation angle of the answer's error
@@ -439,14 +453,15 @@ public:
         g_.assign(s, 0.0);
         q_.assign(s, 0.0);
         answer_.assign(s, 0.0);
+        trial_.assign(s, 0.0);
     }
     index_t capacity() const { return n_; }
 
 private:
     friend SolveResult solve(const Arm&, const double*, const double*, const SolveOptions&,
-                             SolveWorkspace&, double*);
+                             SolveWorkspace&, double*, const double*, const double*);
     index_t n_ = 0;
-    std::vector<double> J_, A_, g_, q_, answer_;
+    std::vector<double> J_, A_, g_, q_, answer_, trial_;
 };
 
 /// Refine `start` (the arm's n chain joints) towards the goal frame `goal` (4 x 4
@@ -454,29 +469,36 @@ private:
 ///
 /// From the start clipped to the limits: up to max_iter evaluations of
 /// E = 1/2 e^T W e; E < residual_tol ends the search, which is solved if the answer,
-/// wrapped by whole turns, lies inside the limits; otherwise a step
+/// wrapped by whole turns, lies inside the limits (else `outside`); otherwise a step
 /// q += (J^T W J + lambda I)^-1 J^T W e, lambda = damping E ("chan") or damping
 /// ("wampler"). A step that is not finite, or a singular damped matrix, ends the search
-/// unsolved. q_robot is the configuration template with the chain joints set to the
-/// refined answer where solved, else to the clipped start; the errors are the answer's.
-/// `ws` must have capacity >= n (the arm's joints); nothing is allocated.
+/// unsolved; so does a plateau of E (`stalled`, see STALL_WINDOW). q_robot is the
+/// configuration template with the chain joints set to the refined answer where solved,
+/// else to the iterate of least E that lies inside the limits (wrapped; at worst the
+/// clipped start): the nearest the search came without leaving them. The errors are the
+/// answer's. ``lower`` / ``upper`` (n each, or null: the arm's) replace the arm's limits for
+/// this call. `ws` must have capacity >= n (the arm's joints); nothing is allocated.
 inline SolveResult solve(const Arm& arm, const double* goal, const double* start,
-                         const SolveOptions& options, SolveWorkspace& ws, double* q_robot) {
+                         const SolveOptions& options, SolveWorkspace& ws, double* q_robot,
+                         const double* lower = nullptr, const double* upper = nullptr) {
     const index_t n = arm.chain.size();
-    const double* lower = arm.lower.data();
-    const double* upper = arm.upper.data();
+    if (lower == nullptr) lower = arm.lower.data();
+    if (upper == nullptr) upper = arm.upper.data();
     const double* W = arm.weights.data();
     double* J = ws.J_.data();
     double* A = ws.A_.data();
     double* g = ws.g_.data();
     double* q = ws.q_.data();
     double* answer = ws.answer_.data();
+    double* trial = ws.trial_.data();
     double T[16], e[6];
+    double history[STALL_WINDOW];
     SolveResult result;
     for (index_t j = 0; j < n; ++j) {
         answer[j] = std::min(std::max(start[j], lower[j]), upper[j]);
         q[j] = answer[j];
     }
+    double best = std::numeric_limits<double>::infinity();  // E of `answer` (unsolved case)
     const bool proportional = arm.method == Damping::chan;
     for (int it = 1; it <= options.max_iter; ++it) {
         arm.chain.forward(q, T, J);
@@ -489,8 +511,25 @@ inline SolveResult solve(const Arm& arm, const double* goal, const double* start
             result.solved = true;
             for (index_t j = 0; j < n; ++j)
                 result.solved = result.solved && lower[j] <= q[j] && q[j] <= upper[j];
+            result.outside = !result.solved;
             break;
         }
+        if (E < best) {  // the nearest iterate inside the limits so far
+            bool inside = true;
+            for (index_t j = 0; j < n; ++j) trial[j] = q[j];
+            wrap(trial, lower, upper, n);
+            for (index_t j = 0; j < n; ++j) inside = inside && lower[j] <= trial[j] && trial[j] <= upper[j];
+            if (inside) {
+                best = E;
+                for (index_t j = 0; j < n; ++j) answer[j] = trial[j];
+            }
+        }
+        const int slot = (it - 1) % STALL_WINDOW;
+        if (it > STALL_WINDOW && std::abs(E - history[slot]) <= STALL_CHANGE * history[slot]) {
+            result.stalled = true;
+            break;
+        }
+        history[slot] = E;
         const double lam = proportional ? arm.damping * E : arm.damping;
         column_normal_equations(ConstMatrixRef(J, 6, n), W, e, MatrixRef(A, n, n), g);
         for (index_t i = 0; i < n; ++i) A[i * n + i] += lam;
@@ -507,7 +546,10 @@ inline SolveResult solve(const Arm& arm, const double* goal, const double* start
     const FrameError err = frame_error(T, goal);
     result.position = err.position;
     result.angle = err.angle;
-    result.success = result.solved && err.position <= options.tol &&
+    // the answer lies inside the limits in every case, so its errors decide: an unsolved
+    // search's nearest inside point may still be within tol (a solution on a limit, whose
+    // last step left it by a rounding: measured on a Puma 560, 9e-10 m)
+    result.success = (result.solved || options.max_iter > 0) && err.position <= options.tol &&
                      (W[3] == 0.0 || err.angle <= options.tol);
     const index_t robot = arm.robot_joints();
     for (index_t j = 0; j < robot; ++j) q_robot[j] = arm.configuration[static_cast<std::size_t>(j)];
@@ -549,23 +591,73 @@ inline double pose_component(const double* G, index_t f) {
     return G[4 * (f % 3) + column];
 }
 
+/// Refinements one target may take by default: the warm start (if any), the PSOM's answer,
+/// then the nearest model nodes (see `IKRequest::attempts`). Measured on 3^6 and 4^6 pose
+/// models of the UR5, Puma 560 and Panda over their full joint limits: the PSOM's answer
+/// alone fails on a few percent of the targets, and the nodes nearest in pose space (one per
+/// region of joint space, `IKRequest::separation`) find a solution inside the limits for all
+/// but about one target in a thousand within this budget.
+constexpr int DEFAULT_ATTEMPTS = 8;
+/// Default `IKRequest::separation` (radians): fallback seeds closer than this to a tried one
+/// in every joint would most likely refine to the same answer.
+constexpr double DEFAULT_SEPARATION = 0.5;
+/// Default `IKRequest::jump` (radians): a warm start's answer that moved a joint further than
+/// this from q0 has left its branch (a control loop's consecutive goals are close).
+constexpr double DEFAULT_JUMP = 0.5;
+
+/// Per-call choices of `InverseKinematics::solve`.
+struct IKRequest {
+    /// Most refinements for one target (>= 1): the warm start, the PSOM's answer, then the
+    /// model nodes nearest the goal's pose (with `InverseKinematics::seeds` set), each at
+    /// least `separation` from every seed tried in some joint.
+    int attempts = DEFAULT_ATTEMPTS;
+    double separation = DEFAULT_SEPARATION;
+    double jump = DEFAULT_JUMP;
+    /// Warm start: a whole-robot configuration per target (robot_joints() doubles, row
+    /// stride robot_joints() in a batch) or null. The refinement from it comes first; the
+    /// PSOM is asked only when it fails or moves a joint further than `jump`.
+    const double* q0 = nullptr;
+    /// Limits of the chain joints for this call (n each, chain order), or null: the arm's.
+    /// The PSOM's search keeps its prepared box; its answer is clipped into these.
+    const double* lower = nullptr;
+    const double* upper = nullptr;
+};
+
 /// Per-thread scratch of `InverseKinematics` (make it with its workspace()).
 struct IKWorkspace {
     psom::Workspace completion;
     SolveWorkspace refine;
     std::vector<double> x, start;
+    // the fallback's node ranking, its tried seeds, the best failure and a jumped warm answer
+    std::vector<double> distance, tried, best, jumped;
+    std::vector<index_t> order;
+};
+
+/// The final fate of a target's answer (the same codes as psom::Status).
+enum class Fate : int {
+    matched = 0,       ///< the returned q reaches the goal within tol inside the limits
+    nearest = 2,       ///< no attempt reached it inside the limits, and the one of least error
+                       ///< (whose answer is returned) ended on a local minimum of the error or
+                       ///< reached the goal only outside the limits: an out-of-reach goal
+    not_converged = 3  ///< no attempt reached it; the least-error one ended otherwise
+                       ///< (iteration limit, non-finite step)
 };
 
 /// One target's answer besides the arrays `InverseKinematics::solve` writes.
 struct IKAnswer {
-    SolveResult refined;  ///< the refinement's outcome (max_iter 0: the PSOM answer's errors)
-    Status status = Status::not_converged;  ///< the PSOM completion's fate
+    SolveResult refined;  ///< the returned answer's refinement (max_iter 0: the PSOM answer's)
+    Status status = Status::not_converged;  ///< the PSOM completion's fate (the seed's)
+    bool searched = false;                  ///< the PSOM was asked (false: warm answer)
     int search_iterations = 0;              ///< the PSOM search's steps
+    Fate fate = Fate::not_converged;        ///< the returned answer's fate
+    int attempts = 0;                       ///< refinements run
+    int evaluations = 0;                    ///< error evaluations of all of them
 };
 
 /// PSOM completion of goal frames to joint angles, then the exact refinement (`solve`) from
-/// the PSOM's answer: psom.robotics.ik without Python. Immutable once built and
-/// thread-safe; every call works in the caller's IKWorkspace and allocates nothing.
+/// the PSOM's answer, with a warm start and a fallback over further seeds (`IKRequest`):
+/// psom.robotics.ik without Python. Immutable once built and thread-safe; every call works
+/// in the caller's IKWorkspace and allocates nothing once the workspace fits.
 class InverseKinematics {
 public:
     /// ``completion``: the prepared completion of the model joints from the pose
@@ -579,9 +671,6 @@ public:
         arm_.validate();
         const index_t k = completion_.searched(), d = completion_.components();
         const index_t f = static_cast<index_t>(pose_.slots.size());
-        auto need = [](bool ok, const std::string& what) {
-            if (!ok) throw RoboticsError("InverseKinematics: " + what);
-        };
         need(f == 3 || f == 9, "pose slots: 3 (position) or 9 (pose) components");
         need(k == f, "the completion searches " + std::to_string(k) +
                          " components, the pose gives " + std::to_string(f));
@@ -602,54 +691,152 @@ public:
         // go together, but a caller may weigh as it likes, so this is not enforced
     }
 
+    /// The fallback's seeds: ``count`` configurations (count x n, chain order, e.g. the model's
+    /// nodes) with their pose components (count x f, in pose-component order), ranked per
+    /// target by the metric distance of those to the goal's. Throws RoboticsError for a
+    /// non-finite entry.
+    void seeds(const double* features, const double* joints, index_t count) {
+        const index_t f = static_cast<index_t>(pose_.slots.size()), n = arm_.joints();
+        need(count >= 0, "seeds: count >= 0");
+        seed_features_.assign(features, features + count * f);
+        seed_joints_.assign(joints, joints + count * n);
+        for (double v : seed_features_) need(std::isfinite(v), "seeds: finite pose components");
+        for (double v : seed_joints_) need(std::isfinite(v), "seeds: finite joint values");
+        seed_count_ = count;
+    }
+    index_t seed_count() const { return seed_count_; }
+
     const PreparedCompletion& completion() const { return completion_; }
     const Arm& arm() const { return arm_; }
     const PoseInputs& pose() const { return pose_; }
     /// Doubles of one completion row.
     index_t width() const { return completion_.width(); }
     /// Doubles of one `solve_batch` output row: the completion row, the whole-robot answer,
-    /// position and rotation error, success (1 or 0), the refinement's evaluations.
-    index_t row_width() const { return width() + arm_.robot_joints() + 4; }
+    /// then position and rotation error, success (1 or 0), the refinements' evaluations, the
+    /// fate's code, the attempts, the seed's status code (-1: not searched, a warm answer) and
+    /// the PSOM search's steps.
+    index_t row_width() const { return width() + arm_.robot_joints() + TAIL; }
+    static constexpr index_t TAIL = 8;
 
     IKWorkspace workspace() const {
         IKWorkspace ws;
-        ws.completion = completion_.workspace();
-        ws.refine.reserve(arm_.joints());
-        ws.x.assign(static_cast<std::size_t>(completion_.searched()), 0.0);
-        ws.start.assign(static_cast<std::size_t>(arm_.joints()), 0.0);
+        fit(ws);
         return ws;
     }
 
-    /// One goal frame G (row-major 4 x 4, a rigid transform: check it with `rigid`):
-    /// writes the completion row (width()) and the whole-robot answer q_robot
-    /// (arm().robot_joints()). ``options.max_iter`` 0: the PSOM's answer, unrefined.
-    IKAnswer solve(const double* G, const SolveOptions& options, IKWorkspace& ws, double* row,
-                   double* q_robot) const {
-        const index_t f = static_cast<index_t>(pose_.slots.size());
-        for (index_t i = 0; i < f; ++i)
-            ws.x[static_cast<std::size_t>(pose_.slots[static_cast<std::size_t>(i)])] =
-                pose_component(G, i);
-        completion_.complete(ws.x.data(), metric_.data(), row, ws.completion);
-        const index_t n = arm_.joints();
-        for (index_t j = 0; j < n; ++j)
-            ws.start[static_cast<std::size_t>(j)] = row[pose_.joints[static_cast<std::size_t>(j)]];
-        IKAnswer answer;
-        answer.refined = robotics::solve(arm_, G, ws.start.data(), options, ws.refine, q_robot);
-        const double* stats = row + completion_.layout().stats();
-        answer.search_iterations = static_cast<int>(stats[1]);
-        answer.status = static_cast<Status>(static_cast<int>(stats[5]));
-        return answer;
-    }
-
-    /// Grows ``ws`` to fit this solver; nothing is allocated when it already fits, so one
-    /// workspace a thread keeps serves every solver it calls.
-    void fit(IKWorkspace& ws) const {
+    /// Grows ``ws`` to fit this solver and ``attempts``; nothing is allocated when it already
+    /// fits, so one workspace a thread keeps serves every solver it calls.
+    void fit(IKWorkspace& ws, int attempts = DEFAULT_ATTEMPTS) const {
         ws.refine.reserve(arm_.joints());
         const std::size_t k = static_cast<std::size_t>(completion_.searched());
         const std::size_t n = static_cast<std::size_t>(arm_.joints());
+        const std::size_t robot = static_cast<std::size_t>(arm_.robot_joints());
+        const std::size_t N = static_cast<std::size_t>(seed_count_);
+        const std::size_t a = static_cast<std::size_t>(std::max(attempts, 1));
         if (ws.x.size() < k) ws.x.resize(k);
         if (ws.start.size() < n) ws.start.resize(n);
+        if (ws.distance.size() < N) ws.distance.resize(N);
+        if (ws.order.size() < N) ws.order.resize(N);
+        if (ws.tried.size() < a * n) ws.tried.resize(a * n);
+        if (ws.best.size() < robot) ws.best.resize(robot);
+        if (ws.jumped.size() < robot) ws.jumped.resize(robot);
         // (PreparedCompletion::complete grows ws.completion itself)
+    }
+
+    /// One goal frame G (row-major 4 x 4, a rigid transform: check it with `rigid`):
+    /// writes the completion row (width(); NaN where the PSOM was not asked) and the
+    /// whole-robot answer q_robot (arm().robot_joints()). ``options.max_iter`` 0: the PSOM's
+    /// answer, unrefined (no warm start, no fallback). ``ws`` must fit (`fit`) the request's
+    /// attempts.
+    ///
+    /// Order: the warm start (request.q0), accepted if it succeeds within `jump`; the PSOM's
+    /// answer; the seeds nearest the goal. The first success ends it (with a jumped warm
+    /// success too: the one nearer q0). Without a success the answer is the attempt's
+    /// nearest point inside the limits with the least error.
+    IKAnswer solve(const double* G, const SolveOptions& options, IKWorkspace& ws, double* row,
+                   double* q_robot, const IKRequest& request = IKRequest()) const {
+        const index_t n = arm_.joints(), robot = arm_.robot_joints();
+        const int budget = options.max_iter == 0 ? 1 : std::max(request.attempts, 1);
+        IKAnswer answer;
+        bool have_best = false, have_jumped = false;
+        double best_score = std::numeric_limits<double>::infinity(), jumped_distance = 0.0;
+        SolveResult best_result, jumped_result;
+        const double rotation = arm_.weights[3] == 0.0 ? 0.0 : 1.0;
+        // one attempt from `start` (chain order): true if it ends the search
+        auto attempt = [&](const double* start) {
+            for (index_t j = 0; j < n; ++j) ws.tried[static_cast<std::size_t>(answer.attempts * n + j)] = start[j];
+            const SolveResult r = robotics::solve(arm_, G, start, options, ws.refine, q_robot,
+                                                  request.lower, request.upper);
+            ++answer.attempts;
+            answer.evaluations += r.evaluations;
+            if (r.success) {
+                answer.refined = r;
+                return true;
+            }
+            const double score = r.position * r.position + rotation * r.angle * r.angle;
+            if (!have_best || score < best_score) {
+                have_best = true;
+                best_score = score;
+                best_result = r;
+                for (index_t j = 0; j < robot; ++j) ws.best[static_cast<std::size_t>(j)] = q_robot[j];
+            }
+            return false;
+        };
+        auto distance_to_q0 = [&](const double* q) {
+            double far = 0.0;
+            for (index_t j = 0; j < n; ++j) {
+                const index_t c = arm_.columns[static_cast<std::size_t>(j)];
+                far = std::max(far, std::abs(q[c] - request.q0[c]));
+            }
+            return far;
+        };
+        bool done = false;
+        if (request.q0 != nullptr && options.max_iter > 0) {
+            for (index_t j = 0; j < n; ++j)
+                ws.start[static_cast<std::size_t>(j)] = request.q0[arm_.columns[static_cast<std::size_t>(j)]];
+            if (attempt(ws.start.data())) {
+                const double far = distance_to_q0(q_robot);
+                if (far <= request.jump) {
+                    done = true;
+                } else {  // a success on another branch: kept, but the PSOM is asked
+                    have_jumped = true;
+                    jumped_distance = far;
+                    jumped_result = answer.refined;
+                    for (index_t j = 0; j < robot; ++j) ws.jumped[static_cast<std::size_t>(j)] = q_robot[j];
+                }
+            }
+        }
+        if (done) {
+            for (index_t i = 0; i < width(); ++i) row[i] = std::numeric_limits<double>::quiet_NaN();
+        } else {
+            const index_t f = static_cast<index_t>(pose_.slots.size());
+            for (index_t i = 0; i < f; ++i)
+                ws.x[static_cast<std::size_t>(pose_.slots[static_cast<std::size_t>(i)])] =
+                    pose_component(G, i);
+            completion_.complete(ws.x.data(), metric_.data(), row, ws.completion);
+            for (index_t j = 0; j < n; ++j)
+                ws.start[static_cast<std::size_t>(j)] = row[pose_.joints[static_cast<std::size_t>(j)]];
+            const double* stats = row + completion_.layout().stats();
+            answer.searched = true;
+            answer.search_iterations = static_cast<int>(stats[1]);
+            answer.status = static_cast<Status>(static_cast<int>(stats[5]));
+            done = answer.attempts < budget && attempt(ws.start.data());
+            if (!done && answer.attempts < budget && seed_count_ > 0) done = fall_back(G, ws, request, budget, answer.attempts, attempt);
+        }
+        if (have_jumped && (!done || distance_to_q0(q_robot) > jumped_distance)) {
+            for (index_t j = 0; j < robot; ++j) q_robot[j] = ws.jumped[static_cast<std::size_t>(j)];
+            answer.refined = jumped_result;
+            done = true;
+        }
+        if (done) {
+            answer.fate = Fate::matched;
+        } else {
+            for (index_t j = 0; j < robot; ++j) q_robot[j] = ws.best[static_cast<std::size_t>(j)];
+            answer.refined = best_result;
+            answer.fate = best_result.stalled || best_result.outside ? Fate::nearest
+                                                                     : Fate::not_converged;
+        }
+        return answer;
     }
 
     /// B goal frames (B x 16): rows of out (B x row_width()) over `workers` threads
@@ -657,12 +844,14 @@ public:
     /// batch). Returns -1, or the index of the first goal that is not rigid to
     /// ``rigid_tol`` (then nothing is done).
     index_t solve_batch(const double* goals, index_t B, const SolveOptions& options,
-                        double rigid_tol, double* out, int workers = 1) const {
+                        double rigid_tol, double* out, int workers = 1,
+                        const IKRequest& request = IKRequest()) const {
         const index_t bad = first_non_rigid(goals, B, rigid_tol);
         if (bad >= 0) return bad;
         parallel_slices(B, workers, [&](index_t lo, index_t hi) {
-            IKWorkspace ws = workspace();
-            solve_rows(goals, lo, hi, options, out, ws);
+            IKWorkspace ws;
+            fit(ws, request.attempts);
+            solve_rows(goals, lo, hi, options, out, ws, request);
         });
         return -1;
     }
@@ -670,25 +859,81 @@ public:
     /// The same on the calling thread in the caller's workspace (fitted first; then
     /// allocation-free): a control loop's call.
     index_t solve_batch(const double* goals, index_t B, const SolveOptions& options,
-                        double rigid_tol, double* out, IKWorkspace& ws) const {
+                        double rigid_tol, double* out, IKWorkspace& ws,
+                        const IKRequest& request = IKRequest()) const {
         const index_t bad = first_non_rigid(goals, B, rigid_tol);
         if (bad >= 0) return bad;
-        fit(ws);
-        solve_rows(goals, 0, B, options, out, ws);
+        fit(ws, request.attempts);
+        solve_rows(goals, 0, B, options, out, ws, request);
         return -1;
     }
 
 private:
+    static void need(bool ok, const std::string& what) {
+        if (!ok) throw RoboticsError("InverseKinematics: " + what);
+    }
+
+    /// The fallback: refine from the seeds nearest the goal's pose (metric distance of their
+    /// pose components), skipping those within `separation` of a tried seed in every joint,
+    /// until one succeeds or `budget` attempts are spent.
+    template <class Attempt>
+    bool fall_back(const double* G, IKWorkspace& ws, const IKRequest& request, int budget,
+                   const int& attempts, Attempt& attempt) const {
+        const index_t f = static_cast<index_t>(pose_.slots.size()), n = arm_.joints();
+        double goal[9];
+        for (index_t i = 0; i < f; ++i) goal[i] = pose_component(G, i);
+        double* dist = ws.distance.data();
+        index_t* order = ws.order.data();
+        for (index_t a = 0; a < seed_count_; ++a) {
+            const double* x = seed_features_.data() + a * f;
+            double acc = 0.0;
+            for (index_t i = 0; i < f; ++i) {
+                const double r = x[i] - goal[i];
+                acc += metric_[static_cast<std::size_t>(pose_.slots[static_cast<std::size_t>(i)])] * r * r;
+            }
+            dist[a] = acc;
+            order[a] = a;
+        }
+        // ties broken by index: the same seeds in any batch and on any thread
+        std::sort(order, order + seed_count_, [dist](index_t a, index_t b) {
+            return dist[a] < dist[b] || (dist[a] == dist[b] && a < b);
+        });
+        for (index_t r = 0; r < seed_count_ && attempts < budget; ++r) {
+            const double* seed = seed_joints_.data() + order[r] * n;
+            bool near = false;
+            for (int t = 0; t < attempts && !near; ++t) {
+                const double* tried = ws.tried.data() + static_cast<std::size_t>(t) * static_cast<std::size_t>(n);
+                double far = 0.0;
+                for (index_t j = 0; j < n; ++j) {
+                    // clipped as the refinement clips it
+                    const double lo = request.lower ? request.lower[j] : arm_.lower[static_cast<std::size_t>(j)];
+                    const double hi = request.upper ? request.upper[j] : arm_.upper[static_cast<std::size_t>(j)];
+                    far = std::max(far, std::abs(std::min(std::max(seed[j], lo), hi) - std::min(std::max(tried[j], lo), hi)));
+                }
+                near = far < request.separation;
+            }
+            if (!near && attempt(seed)) return true;
+        }
+        return false;
+    }
+
     void solve_rows(const double* goals, index_t lo, index_t hi, const SolveOptions& options,
-                    double* out, IKWorkspace& ws) const {
+                    double* out, IKWorkspace& ws, const IKRequest& request) const {
         const index_t W = width(), robot = arm_.robot_joints(), stride = row_width();
+        IKRequest one = request;
         for (index_t b = lo; b < hi; ++b) {
             double* row = out + stride * b;
-            const IKAnswer a = solve(goals + 16 * b, options, ws, row, row + W);
-            row[W + robot] = a.refined.position;
-            row[W + robot + 1] = a.refined.angle;
-            row[W + robot + 2] = a.refined.success ? 1.0 : 0.0;
-            row[W + robot + 3] = a.refined.evaluations;
+            if (request.q0 != nullptr) one.q0 = request.q0 + robot * b;
+            const IKAnswer a = solve(goals + 16 * b, options, ws, row, row + W, one);
+            double* tail = row + W + robot;
+            tail[0] = a.refined.position;
+            tail[1] = a.refined.angle;
+            tail[2] = a.fate == Fate::matched ? 1.0 : 0.0;
+            tail[3] = a.evaluations;
+            tail[4] = static_cast<double>(static_cast<int>(a.fate));
+            tail[5] = a.attempts;
+            tail[6] = a.searched ? static_cast<double>(static_cast<int>(a.status)) : -1.0;
+            tail[7] = a.search_iterations;
         }
     }
 
@@ -696,6 +941,8 @@ private:
     std::vector<double> metric_;
     Arm arm_;
     PoseInputs pose_;
+    index_t seed_count_ = 0;
+    std::vector<double> seed_features_, seed_joints_;
 };
 
 }  // namespace robotics

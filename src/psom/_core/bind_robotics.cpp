@@ -146,12 +146,41 @@ rb::IKWorkspace& thread_workspace() {
     return ws;
 }
 
+/// The per-call request of RobotIK.run / run_one: q0 (B, robot joints) or None, lower and
+/// upper (n,) each or None (the arm's limits).
+rb::IKRequest make_request(const rb::InverseKinematics& ik, index_t B, int attempts,
+                           double separation, double jump, In<double, -1, -1> q0,
+                           In<double, -1> lower, In<double, -1> upper) {
+    const index_t n = ik.arm().joints(), robot = ik.arm().robot_joints();
+    require(attempts >= 1, "RobotIK: attempts must be >= 1");
+    const bool warm = q0.is_valid() && q0.shape(0) != 0;
+    const bool bounded = lower.is_valid() || upper.is_valid();
+    require(!warm || (static_cast<index_t>(q0.shape(0)) == B &&
+                      static_cast<index_t>(q0.shape(1)) == robot),
+            "RobotIK: q0 must have shape (B, robot joints), or be None");
+    require(!bounded || (lower.is_valid() && upper.is_valid() &&
+                         static_cast<index_t>(lower.shape(0)) == n &&
+                         static_cast<index_t>(upper.shape(0)) == n),
+            "RobotIK: lower and upper must both have shape (n,) for the arm's n joints, or "
+            "both be None");
+    rb::IKRequest request;
+    request.attempts = attempts;
+    request.separation = separation;
+    request.jump = jump;
+    request.q0 = warm ? q0.data() : nullptr;
+    request.lower = bounded ? lower.data() : nullptr;
+    request.upper = bounded ? upper.data() : nullptr;
+    return request;
+}
+
 /// RobotIK.run: complete and refine goals (B, 4, 4) or (4, 4) into out (B, row_width); the index of
 /// the first goal that is not rigid to rigid_tol (nothing done then), else -1.
 index_t ik_run(const rb::InverseKinematics& ik,
                nb::ndarray<const double, nb::numpy, nb::c_contig, nb::device::cpu> goals,
                double rigid_tol, double residual_tol, int max_iter, double tol,
-               Out<double, -1, -1> out, int workers) {
+               Out<double, -1, -1> out, int workers, In<double, -1, -1> q0,
+               In<double, -1> lower, In<double, -1> upper, int attempts, double separation,
+               double jump) {
     // (B, 4, 4), or one (4, 4) frame: a control loop's goal goes in without a reshape
     const bool one = goals.ndim() == 2 && goals.shape(0) == 4 && goals.shape(1) == 4;
     require(one || (goals.ndim() == 3 && goals.shape(1) == 4 && goals.shape(2) == 4),
@@ -160,42 +189,58 @@ index_t ik_run(const rb::InverseKinematics& ik,
     require(static_cast<index_t>(out.shape(0)) == B &&
                 static_cast<index_t>(out.shape(1)) == ik.row_width(),
             "RobotIK.run: out must have shape (B, row_width)");
+    const rb::IKRequest request = make_request(ik, B, attempts, separation, jump, q0, lower, upper);
     const rb::SolveOptions options{residual_tol, max_iter, tol};
     const double* G = goals.data();
     double* O = out.data();
     nb::gil_scoped_release release;
     if (workers <= 1 || B < 2 * static_cast<index_t>(workers))  // one thread: parallel_slices' rule
-        return ik.solve_batch(G, B, options, rigid_tol, O, thread_workspace());
-    return ik.solve_batch(G, B, options, rigid_tol, O, workers);
+        return ik.solve_batch(G, B, options, rigid_tol, O, thread_workspace(), request);
+    return ik.solve_batch(G, B, options, rigid_tol, O, workers, request);
 }
 
 /// RobotIK.run_one: RobotIK.run for one goal frame (4, 4) into out (1, row_width), and the
 /// answer's scalars as one tuple (position, angle, success, search steps + refinement
-/// evaluations, status code), or None if the goal is not rigid to rigid_tol: a single
-/// target's result without reading them back one by one in Python.
+/// evaluations, fate code, seed status code (-1: not searched), attempts), or None if the
+/// goal is not rigid to rigid_tol: a single target's result without reading them back one
+/// by one in Python.
 nb::object ik_run_one(const rb::InverseKinematics& ik,
                       nb::ndarray<const double, nb::numpy, nb::c_contig, nb::device::cpu> goal,
                       double rigid_tol, double residual_tol, int max_iter, double tol,
-                      Out<double, -1, -1> out) {
+                      Out<double, -1, -1> out, In<double, -1, -1> q0, In<double, -1> lower,
+                      In<double, -1> upper, int attempts, double separation, double jump) {
     require(goal.ndim() == 2 && goal.shape(0) == 4 && goal.shape(1) == 4,
             "RobotIK.run_one: goal must have shape (4, 4)");
     require(out.shape(0) == 1 && static_cast<index_t>(out.shape(1)) == ik.row_width(),
             "RobotIK.run_one: out must have shape (1, row_width)");
+    const rb::IKRequest request = make_request(ik, 1, attempts, separation, jump, q0, lower, upper);
     const rb::SolveOptions options{residual_tol, max_iter, tol};
     const double* G = goal.data();
     double* O = out.data();
     index_t bad;
     {
         nb::gil_scoped_release release;
-        bad = ik.solve_batch(G, 1, options, rigid_tol, O, thread_workspace());
+        bad = ik.solve_batch(G, 1, options, rigid_tol, O, thread_workspace(), request);
     }
     if (bad >= 0) return nb::none();
-    const index_t robot = ik.arm().robot_joints();
-    const double* stats = O + ik.completion().layout().stats();
-    const double* tail = O + ik.width() + robot;  // position, angle, success, evaluations
+    const double* tail = O + ik.width() + ik.arm().robot_joints();
     return nb::make_tuple(tail[0], tail[1], tail[2] != 0.0,
-                          static_cast<long>(stats[1]) + static_cast<long>(tail[3]),
-                          static_cast<int>(stats[5]));
+                          static_cast<long>(tail[7]) + static_cast<long>(tail[3]),
+                          static_cast<int>(tail[4]), static_cast<int>(tail[6]),
+                          static_cast<int>(tail[5]));
+}
+
+void ik_seeds(rb::InverseKinematics& ik, In<double, -1, -1> features, In<double, -1, -1> joints) {
+    const index_t count = static_cast<index_t>(features.shape(0));
+    require(static_cast<index_t>(features.shape(1)) == static_cast<index_t>(ik.pose().slots.size()) &&
+                static_cast<index_t>(joints.shape(0)) == count &&
+                static_cast<index_t>(joints.shape(1)) == ik.arm().joints(),
+            "RobotIK.seeds: features (count, pose components) and joints (count, n)");
+    try {
+        ik.seeds(features.data(), joints.data(), count);
+    } catch (const rb::RoboticsError& e) {
+        throw nb::value_error(e.what());
+    }
 }
 
 }  // namespace
@@ -279,12 +324,22 @@ void bind_robotics(nb::module_& m) {
              nb::arg("slots"), nb::arg("joints"))
         .def_prop_ro("width", &rb::InverseKinematics::width)
         .def_prop_ro("row_width", &rb::InverseKinematics::row_width)
+        .def_prop_ro("seed_count", &rb::InverseKinematics::seed_count)
+        .def("seeds", &ik_seeds, nb::arg("features"), nb::arg("joints"),
+             "The fallback's seeds: configurations (count, n) in chain order and their pose "
+             "components (count, 3 or 9).")
         .def("run", &ik_run, nb::arg("goals"), nb::arg("rigid_tol"), nb::arg("residual_tol"),
              nb::arg("max_iter"), nb::arg("tol"), nb::arg("out").noconvert(),
-             nb::arg("workers") = 1)
+             nb::arg("workers") = 1, nb::arg("q0").none() = nb::none(),
+             nb::arg("lower").none() = nb::none(), nb::arg("upper").none() = nb::none(),
+             nb::arg("attempts") = rb::DEFAULT_ATTEMPTS,
+             nb::arg("separation") = rb::DEFAULT_SEPARATION, nb::arg("jump") = rb::DEFAULT_JUMP)
         .def("run_one", &ik_run_one, nb::arg("goal"), nb::arg("rigid_tol"),
              nb::arg("residual_tol"), nb::arg("max_iter"), nb::arg("tol"),
-             nb::arg("out").noconvert());
+             nb::arg("out").noconvert(), nb::arg("q0").none() = nb::none(),
+             nb::arg("lower").none() = nb::none(), nb::arg("upper").none() = nb::none(),
+             nb::arg("attempts") = rb::DEFAULT_ATTEMPTS,
+             nb::arg("separation") = rb::DEFAULT_SEPARATION, nb::arg("jump") = rb::DEFAULT_JUMP);
 
     m.def(
         "robotics_first_non_rigid",
