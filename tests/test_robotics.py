@@ -228,6 +228,74 @@ def test_user_bounds_narrow_the_joint_limits(ur5):
     assert r.success.mean() >= 0.95
 
 
+@pytest.mark.parametrize("make", [rtb.models.DH.UR5, rtb.models.DH.Puma560])
+def test_warm_start_answers_from_q0_on_its_branch(make):
+    """q0 near the answer (2 degrees off, a control loop's previous answer): the refinement
+    from q0 answers alone (no PSOM search: seed_status -1) on q0's branch. q0 on the other
+    elbow: a success that jumped is not taken before the PSOM was asked."""
+    robot = make()
+    lo, hi = robot.qlim
+    model = robotics.from_robot(robot, 3)
+    rng = np.random.default_rng(21)
+    q = rng.uniform(lo + 0.1, hi - 0.1, (100, robot.n))
+    T = np.ascontiguousarray(robot.ets().eval(q).reshape(-1, 4, 4))
+    q0 = q + np.radians(2.0) * rng.choice([-1.0, 1.0], q.shape)
+    r = robotics.ik(model, robot, T, q0=q0)
+    check_fate(robot, r, T)
+    assert r.success.all() and np.all(r.attempts == 1) and np.all(r.seed_status == -1)
+    np.testing.assert_allclose(r.q, q, atol=1e-6)        # q0's branch: the drawn solution
+    for b in (0, 57):                                   # single targets: the same answers
+        one = robotics.ik(model, robot, T[b], q0=q0[b])
+        np.testing.assert_array_equal(one.q, r.q[b])
+        assert one.seed_status is None and one.status == psom.Status.MATCHED
+    far = q.copy()
+    far[:, 2] = np.clip(-q[:, 2], lo[2], hi[2])          # the other elbow, the same wrist
+    r = robotics.ik(model, robot, T, q0=far)
+    check_fate(robot, r, T)
+    assert r.success.mean() >= 0.99
+    jumped = np.abs(r.q - far).max(axis=1) > robotics.WARM_JUMP
+    assert jumped.any()
+    assert np.all(r.seed_status[jumped] >= 0)           # the PSOM was asked there
+
+
+def test_per_call_bounds_need_no_new_plan(ur5):
+    """bounds change per call without a new prepared plan; answers inside them; the robot's
+    own limits as bounds give the answers of no bounds; bad ones raise typed errors."""
+    robot, model = ur5
+    T, q = targets(model, robot, 40, seed=6)
+    free = robotics.ik(model, robot, T)
+    plans = dict(robotics._PLANS)
+    same = robotics.ik(model, robot, T, bounds=robot.qlim.T)
+    np.testing.assert_array_equal(free.q, same.q)
+    for shift in (0.0, 0.05, 0.1):
+        bounds = np.array(UR5_RANGES) + [[-shift, shift]]
+        r = robotics.ik(model, robot, T, bounds=bounds)
+        check_fate(robot, r, T, bounds)
+        assert r.success.mean() >= 0.95
+        one = robotics.ik(model, robot, T[3], bounds=bounds)
+        np.testing.assert_array_equal(one.q, r.q[3])
+    assert robotics._PLANS == plans                      # no plan made for bounds
+    bad = np.array(UR5_RANGES)
+    for value, error in ((np.nan, NonFiniteError), (9.0, PSOMError)):
+        b = bad.copy()
+        b[2, 1] = value
+        for goal in (T, T[0]):
+            with pytest.raises(error, match="bounds"):
+                robotics.ik(model, robot, goal, bounds=b)
+    with pytest.raises(PSOMError, match="lo < hi"):
+        robotics.ik(model, robot, T[0], bounds=bad[:, ::-1])
+    with pytest.raises(ShapeError, match="bounds"):
+        robotics.ik(model, robot, T[0], bounds=bad[:3])
+    with pytest.raises(NonFiniteError, match="q0"):
+        robotics.ik(model, robot, T[0], q0=np.full(6, np.nan))
+    with pytest.raises(NonFiniteError, match="q0"):
+        robotics.ik(model, robot, T[:2], q0=np.full((2, 6), np.inf))
+    with pytest.raises(ShapeError, match="q0"):
+        robotics.ik(model, robot, T[:2], q0=np.zeros((3, 6)))
+    with pytest.raises(PSOMError, match="attempts"):
+        robotics.ik(model, robot, T[0], attempts=0)
+
+
 def test_six_of_seven_joints_keep_the_fixed_joint():
     robot = rtb.models.ETS.Panda()
     model = robotics.from_robot(robot, 3, joints=range(6), ranges=PANDA_RANGES[:6], fixed=[0.7])

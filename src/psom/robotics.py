@@ -590,6 +590,8 @@ class _Plan:
     #: the model (a weak reference: the plan cache must not keep it alive), whose nodes
     #: seed the fallback
     model: Callable[[], Any] = field(default=lambda: None, compare=False)
+    #: the model axes are in chain (robot joint) order
+    in_order: bool = False
 
     @property
     def pose(self) -> bool:
@@ -640,7 +642,8 @@ def _plan(model: Any, robot: Any, bounds: ArrayLike | None) -> _Plan:
                  model.mapping(inputs, outputs, bounds=limits),
                  model.mapping(inputs, outputs, bounds=limits, xtol=SEED_XTOL),
                  order, lower, upper, template, columns, np.array(found.joints), tables, None,
-                 features, rows, model=weakref.ref(model))
+                 features, rows, model=weakref.ref(model),
+                 in_order=bool(np.array_equal(order, np.arange(order.size))))
     if tables is not None:
         kernels = _compiled_module()
         assert kernels is not None
@@ -745,7 +748,7 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
             plan = _plan(model, robot, bounds)
             mapping = plan.seeding if refine else plan.mapping
         return _ik_separately(plan, mapping, T, refine, tol, steps)
-    lower, upper = _NO_BOUNDS if bounds is None else _call_bounds(plan, bounds)
+    limits = None if bounds is None else _call_bounds(plan, bounds)
     # A control loop's (4, 4) float64 array goes to the compiled call as it is, which
     # checks it; any other input is converted and checked here.
     if type(T) is np.ndarray and T.dtype is _FLOAT64 and T.shape[-2:] == (4, 4) \
@@ -757,19 +760,37 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         goals = _rigid(T, "T")
     count = 1 if goals.ndim == 2 else goals.shape[0]
     n = plan.template.size
-    warm = None if q0 is None else _warm_start(q0, count, n)
+    if q0 is None:
+        warm = None
+    elif type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (n,) and count == 1:
+        warm = q0.reshape(1, n)     # the control loop's case: the core checks it is finite
+    else:
+        warm = _warm_start(q0, count, n)
     out = np.empty((count, prepared.width + n + _TAIL))
     solver = _solver(kernels, plan, prepared, metric, refine)
     if single:  # the control loop's case: one call, its scalars in one tuple
-        answer = solver.run_one(goals.reshape(4, 4), RIGID_TOL, _residual_tol(tol), steps,
-                                tol, out, warm, lower, upper, attempts, SEPARATION, WARM_JUMP)
+        try:
+            answer = solver.run_one(goals.reshape(4, 4), RIGID_TOL, _residual_tol(tol), steps,
+                                    tol, out, warm, limits, attempts, SEPARATION, WARM_JUMP)
+        except ValueError:
+            if q0 is not None:
+                _warm_start(q0, count, n)   # raises the typed error of a bad q0
+            if bounds is not None:
+                _refused_bounds(plan, bounds)
+            raise
         if answer is None:
             _rigid(T, "T")  # raises, naming the failing transform
             raise AssertionError("a goal frame the compiled check refused passed _rigid")
         return _single_result(out, prepared, n, refine, answer)
-    if solver.run(goals, RIGID_TOL, _residual_tol(tol), steps, tol, out,
-                  mapping.workers_for(count), warm, lower, upper, attempts, SEPARATION,
-                  WARM_JUMP) >= 0:
+    try:
+        bad = solver.run(goals, RIGID_TOL, _residual_tol(tol), steps, tol, out,
+                         mapping.workers_for(count), warm, limits, attempts, SEPARATION,
+                         WARM_JUMP)
+    except ValueError:
+        if bounds is not None:
+            _refused_bounds(plan, bounds)
+        raise
+    if bad >= 0:
         _rigid(T, "T")  # raises, naming the failing transform
         raise AssertionError("a goal frame the compiled check refused passed _rigid")
     return _result(out, prepared, n, refine, False)
@@ -777,29 +798,22 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
 
 #: Doubles after the whole-robot answer in a ``RobotIK`` row (see RobotIK.row_width).
 _TAIL = 8
-_NO_BOUNDS = (None, None)
-#: Validated per-call bounds as the core takes them (chain order), per plan and bounds.
-_BOUNDS: dict[tuple, tuple[Any, Any]] = {}
-BOUNDS_KEPT = 64
-
-
-def _call_bounds(plan: _Plan, bounds: ArrayLike) -> tuple[Any, Any]:
-    """``bounds`` (k, 2) in model order as the core's (lower, upper) in chain order: checked
-    against the robot's limits when first seen (then looked up: a control loop that changes
-    its bounds per call pays a dictionary look-up, not a new plan)."""
+def _call_bounds(plan: _Plan, bounds: ArrayLike) -> np.ndarray:
+    """``bounds`` (k, 2) in model order as the core takes them: (n, 2) in chain order. The
+    core checks them (finite, lo < hi, inside the limits) in the call itself, so a control
+    loop that changes its bounds per call pays no NumPy checks here; a refused one is
+    named by `_joint_ranges` (see `_refused_bounds`)."""
     b = bounds if type(bounds) is np.ndarray and bounds.dtype is _FLOAT64 \
         else np.asarray(bounds, dtype=float)
-    key = (id(plan), b.shape, b.tobytes())
-    found = _BOUNDS.get(key)
-    if found is None:
-        limits = _joint_ranges(b, plan.limits, "bounds")
-        found = (np.ascontiguousarray(limits[plan.order, 0]),
-                 np.ascontiguousarray(limits[plan.order, 1]))
-        with _PLANS_LOCK:
-            _BOUNDS[key] = found
-            while len(_BOUNDS) > BOUNDS_KEPT:
-                del _BOUNDS[next(iter(_BOUNDS))]
-    return found
+    if b.shape != plan.limits.shape:
+        _joint_ranges(b, plan.limits, "bounds")     # raises the ShapeError
+    return b if plan.in_order else b[plan.order]
+
+
+def _refused_bounds(plan: _Plan, bounds: ArrayLike) -> None:
+    """Raise the typed error of bounds the core refused."""
+    _joint_ranges(np.asarray(bounds, dtype=float), plan.limits, "bounds")
+    raise AssertionError("bounds the core refused passed _joint_ranges")
 
 
 def _warm_start(q0: ArrayLike, count: int, n: int) -> np.ndarray:

@@ -2,6 +2,7 @@
 // exact refinement, the rigid-frame check. psom.robotics validates what users pass; these
 // functions check only shapes and dtypes (a wrong one raises TypeError from nanobind) and
 // release the GIL around every batch.
+#include <cmath>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -146,30 +147,50 @@ rb::IKWorkspace& thread_workspace() {
     return ws;
 }
 
-/// The per-call request of RobotIK.run / run_one: q0 (B, robot joints) or None, lower and
-/// upper (n,) each or None (the arm's limits).
+/// The per-call request of RobotIK.run / run_one: q0 (B, robot joints) or None; bounds
+/// (n, 2) in chain order or None (the arm's limits), checked to be finite with lo < hi inside
+/// the arm's limits (a ValueError otherwise: psom.robotics then names the problem). The
+/// bounds are copied into the calling thread's arrays (no allocation once they fit).
 rb::IKRequest make_request(const rb::InverseKinematics& ik, index_t B, int attempts,
                            double separation, double jump, In<double, -1, -1> q0,
-                           In<double, -1> lower, In<double, -1> upper) {
-    const index_t n = ik.arm().joints(), robot = ik.arm().robot_joints();
+                           In<double, -1, 2> bounds) {
+    const rb::Arm& arm = ik.arm();
+    const index_t n = arm.joints(), robot = arm.robot_joints();
     require(attempts >= 1, "RobotIK: attempts must be >= 1");
-    const bool warm = q0.is_valid() && q0.shape(0) != 0;
-    const bool bounded = lower.is_valid() || upper.is_valid();
+    const bool warm = q0.is_valid();
     require(!warm || (static_cast<index_t>(q0.shape(0)) == B &&
                       static_cast<index_t>(q0.shape(1)) == robot),
             "RobotIK: q0 must have shape (B, robot joints), or be None");
-    require(!bounded || (lower.is_valid() && upper.is_valid() &&
-                         static_cast<index_t>(lower.shape(0)) == n &&
-                         static_cast<index_t>(upper.shape(0)) == n),
-            "RobotIK: lower and upper must both have shape (n,) for the arm's n joints, or "
-            "both be None");
     rb::IKRequest request;
     request.attempts = attempts;
     request.separation = separation;
     request.jump = jump;
     request.q0 = warm ? q0.data() : nullptr;
-    request.lower = bounded ? lower.data() : nullptr;
-    request.upper = bounded ? upper.data() : nullptr;
+    if (warm) {
+        const double* q = q0.data();
+        for (index_t i = 0; i < B * robot; ++i)
+            require(std::isfinite(q[i]), "RobotIK: q0 holds NaN or infinity");
+    }
+    if (bounds.is_valid()) {
+        require(static_cast<index_t>(bounds.shape(0)) == n,
+                "RobotIK: bounds must have shape (n, 2) for the arm's n joints, or be None");
+        thread_local std::vector<double> lower, upper;
+        lower.resize(static_cast<std::size_t>(n));
+        upper.resize(static_cast<std::size_t>(n));
+        const double* b = bounds.data();
+        for (index_t j = 0; j < n; ++j) {
+            const std::size_t u = static_cast<std::size_t>(j);
+            // the slack of psom.robotics._joint_ranges; NaN fails every comparison
+            require(arm.lower[u] - 1e-12 <= b[2 * j] && b[2 * j] < b[2 * j + 1] &&
+                        b[2 * j + 1] <= arm.upper[u] + 1e-12,
+                    "RobotIK: bounds row " + std::to_string(j) +
+                        " must be finite with lo < hi inside the arm's limits");
+            lower[u] = b[2 * j];
+            upper[u] = b[2 * j + 1];
+        }
+        request.lower = lower.data();
+        request.upper = upper.data();
+    }
     return request;
 }
 
@@ -179,8 +200,7 @@ index_t ik_run(const rb::InverseKinematics& ik,
                nb::ndarray<const double, nb::numpy, nb::c_contig, nb::device::cpu> goals,
                double rigid_tol, double residual_tol, int max_iter, double tol,
                Out<double, -1, -1> out, int workers, In<double, -1, -1> q0,
-               In<double, -1> lower, In<double, -1> upper, int attempts, double separation,
-               double jump) {
+               In<double, -1, 2> bounds, int attempts, double separation, double jump) {
     // (B, 4, 4), or one (4, 4) frame: a control loop's goal goes in without a reshape
     const bool one = goals.ndim() == 2 && goals.shape(0) == 4 && goals.shape(1) == 4;
     require(one || (goals.ndim() == 3 && goals.shape(1) == 4 && goals.shape(2) == 4),
@@ -189,7 +209,7 @@ index_t ik_run(const rb::InverseKinematics& ik,
     require(static_cast<index_t>(out.shape(0)) == B &&
                 static_cast<index_t>(out.shape(1)) == ik.row_width(),
             "RobotIK.run: out must have shape (B, row_width)");
-    const rb::IKRequest request = make_request(ik, B, attempts, separation, jump, q0, lower, upper);
+    const rb::IKRequest request = make_request(ik, B, attempts, separation, jump, q0, bounds);
     const rb::SolveOptions options{residual_tol, max_iter, tol};
     const double* G = goals.data();
     double* O = out.data();
@@ -207,13 +227,13 @@ index_t ik_run(const rb::InverseKinematics& ik,
 nb::object ik_run_one(const rb::InverseKinematics& ik,
                       nb::ndarray<const double, nb::numpy, nb::c_contig, nb::device::cpu> goal,
                       double rigid_tol, double residual_tol, int max_iter, double tol,
-                      Out<double, -1, -1> out, In<double, -1, -1> q0, In<double, -1> lower,
-                      In<double, -1> upper, int attempts, double separation, double jump) {
+                      Out<double, -1, -1> out, In<double, -1, -1> q0, In<double, -1, 2> bounds,
+                      int attempts, double separation, double jump) {
     require(goal.ndim() == 2 && goal.shape(0) == 4 && goal.shape(1) == 4,
             "RobotIK.run_one: goal must have shape (4, 4)");
     require(out.shape(0) == 1 && static_cast<index_t>(out.shape(1)) == ik.row_width(),
             "RobotIK.run_one: out must have shape (1, row_width)");
-    const rb::IKRequest request = make_request(ik, 1, attempts, separation, jump, q0, lower, upper);
+    const rb::IKRequest request = make_request(ik, 1, attempts, separation, jump, q0, bounds);
     const rb::SolveOptions options{residual_tol, max_iter, tol};
     const double* G = goal.data();
     double* O = out.data();
@@ -331,13 +351,13 @@ void bind_robotics(nb::module_& m) {
         .def("run", &ik_run, nb::arg("goals"), nb::arg("rigid_tol"), nb::arg("residual_tol"),
              nb::arg("max_iter"), nb::arg("tol"), nb::arg("out").noconvert(),
              nb::arg("workers") = 1, nb::arg("q0").none() = nb::none(),
-             nb::arg("lower").none() = nb::none(), nb::arg("upper").none() = nb::none(),
+             nb::arg("bounds").none() = nb::none(),
              nb::arg("attempts") = rb::DEFAULT_ATTEMPTS,
              nb::arg("separation") = rb::DEFAULT_SEPARATION, nb::arg("jump") = rb::DEFAULT_JUMP)
         .def("run_one", &ik_run_one, nb::arg("goal"), nb::arg("rigid_tol"),
              nb::arg("residual_tol"), nb::arg("max_iter"), nb::arg("tol"),
              nb::arg("out").noconvert(), nb::arg("q0").none() = nb::none(),
-             nb::arg("lower").none() = nb::none(), nb::arg("upper").none() = nb::none(),
+             nb::arg("bounds").none() = nb::none(),
              nb::arg("attempts") = rb::DEFAULT_ATTEMPTS,
              nb::arg("separation") = rb::DEFAULT_SEPARATION, nb::arg("jump") = rb::DEFAULT_JUMP);
 
