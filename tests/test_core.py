@@ -1,6 +1,8 @@
 """psom's C++ core (psom._core, cpp/include/psom): its rules, its evaluation, and the
 determinism of its batches."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -75,6 +77,14 @@ def test_second_derivatives_equal_the_numpy_evaluator_and_finite_differences(sha
     np.testing.assert_allclose(Jt.reshape(B, m, k).transpose(0, 2, 1), want_J, rtol=1e-10,
                                atol=1e-10)
     np.testing.assert_allclose(H, want_H, rtol=1e-9, atol=1e-9)
+    # the value is the same sum in the same order whatever else is evaluated: the same bits
+    # with derivatives, with the Hessian and alone (the completion relies on it when it
+    # takes w(s*) from the search's last evaluation)
+    np.testing.assert_array_equal(w, core_evaluate(ev, S)[0])
+    alone = np.empty((B, k))
+    _core.evaluate(nodes, bary, diff, counts, np.ascontiguousarray(ev.packed_weights), k, S,
+                   alone, np.empty((B, 0)))
+    np.testing.assert_array_equal(alone, w)
     h = 1e-5  # central differences of the Jacobian
     for v in range(m):
         up, down = S.copy(), S.copy()
@@ -175,3 +185,92 @@ def test_the_start_table_changes_no_bit(border_shift):
     assert not plain.start_table and tabled.start_table
     metric = np.ascontiguousarray(model.metric_weights[[2, 3, 4]][None, :])
     np.testing.assert_array_equal(tabled.run(X, metric), plain.run(X, metric))
+
+
+@pytest.mark.parametrize("subgrid, selection", [(3, "centred"), (2, "shift"), (4, "shift"),
+                                                (3, "lower"), (3, "upper")])
+def test_the_cpp_local_completion_answers_as_local_psom_complete(subgrid, selection):
+    """psom::LocalCompletion (for C++ callers: plain arrays in, bases built in C++) gives
+    LocalPSOM.complete's statuses and iterations, and its values to rounding."""
+    base = random_model((7, 6, 5), 6, seed=13)
+    local = psom.LocalPSOM(base.weights, base.nodes, subgrid=subgrid, selection=selection)
+    rng = np.random.default_rng(14)
+    S = np.stack([rng.uniform(a[0], a[-1], 150) for a in local.nodes], axis=1)
+    X = np.concatenate([np.full((150, 3), np.nan), base(S)[:, 3:]], axis=1)
+    want = local.complete(X, engine="compiled")
+    opts = local.search_options()
+    lower, upper = local.search_box(opts)
+    n_max = max(a.size for a in local.nodes)
+    nodes = np.zeros((3, n_max))
+    for v, a in enumerate(local.nodes):
+        nodes[v, :a.size] = a
+    inputs = np.array([3, 4, 5], dtype=np.int64)
+    core = _core.LocalCompletion(
+        nodes, np.array([a.size for a in local.nodes], dtype=np.int64),
+        np.array(local.subgrid, dtype=np.int64), {"centred": 0, "shift": 1, "lower": 2,
+                                                  "upper": 3}[selection],
+        np.ascontiguousarray(local.weights.reshape(-1, local.d)), inputs,
+        np.ascontiguousarray(local.domain[:, 0]), np.ascontiguousarray(local.domain[:, 1]),
+        lower, upper, np.ascontiguousarray(local.metric_weights[inputs]), opts.max_iter,
+        opts.xtol, opts.ftol, opts.lambda0, opts.residual_tol)
+    rows = np.empty((150, core.width))
+    core.run(np.ascontiguousarray(X[:, 3:]), np.ascontiguousarray(
+        np.broadcast_to(local.metric_weights[inputs], (150, 3))), rows)
+    d, m = local.d, local.m
+    stats = rows[:, 2 * d + m:]
+    np.testing.assert_array_equal(stats[:, 5], want.status)
+    np.testing.assert_array_equal(stats[:, 1], want.iterations)
+    np.testing.assert_array_equal(stats[:, 2] != 0, want.converged)
+    np.testing.assert_allclose(rows[:, d:d + m], want.s, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(rows[:, :d], want.x, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(stats[:, 4], want.residual, rtol=1e-6, atol=1e-12)
+    assert (want.status == Status.MATCHED).sum() >= 30
+
+
+def test_the_evaluation_gives_the_same_bits_with_and_without_avx2_and_optimisation(tmp_path):
+    """The AVX2 GEMM (chosen at run time) rounds every product and sum as the baseline code
+    does: C++ programs built with it and without it (at another optimisation level) agree bit
+    for bit."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++") or \
+        shutil.which("clang++")
+    if cxx is None:
+        pytest.skip("no C++ compiler (set CXX) to build tests/cpp/evaluation_bits.cpp")
+    source = Path(__file__).parent / "cpp" / "evaluation_bits.cpp"
+    hashes = []
+    for flags in (["-O2"], ["-O1", "-DPSOM_NO_AVX2"]):
+        exe = tmp_path / ("bits" + "".join(flags).replace("-", "_"))
+        subprocess.run([cxx, "-std=c++17", "-ffp-contract=off", *flags, "-I",
+                        psom.get_include(), str(source), "-o", str(exe)], check=True,
+                       capture_output=True)
+        hashes.append(subprocess.run([str(exe)], check=True, capture_output=True,
+                                     text=True).stdout.strip())
+    assert len(set(hashes)) == 1, hashes
+
+
+def test_a_mapping_call_gives_the_full_outputs_values_and_reports_the_unmatched():
+    """The values-only call (one compiled call into the output columns) answers as the
+    full-output call does, bit for bit on one machine, and falls back to it to report."""
+    from psom import ConvergenceWarning
+    from psom.errors import NonFiniteError
+
+    model = random_model((4, 5, 3), 6, seed=8)
+    rng = np.random.default_rng(9)
+    S = np.stack([rng.uniform(a[0], a[-1], 64) for a in model.nodes], axis=1)
+    inputs = np.ascontiguousarray(model(S)[:, [5, 3, 4]])  # not in component order
+    inverse = model.mapping([5, 3, 4], [2, 0, 1])
+    values, result = inverse(inputs, full_output=True)
+    matched = result.status == Status.MATCHED
+    assert matched.sum() >= 40 and not matched.all()
+    with pytest.warns(ConvergenceWarning, match="did not match"):
+        np.testing.assert_array_equal(inverse(inputs), values)
+    np.testing.assert_array_equal(inverse(inputs[matched]), values[matched])
+    one = int(np.flatnonzero(matched)[0])
+    np.testing.assert_array_equal(inverse(inputs[one]), values[one])
+    bad = inputs.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(NonFiniteError, match="mapping inputs"):
+        inverse(bad)

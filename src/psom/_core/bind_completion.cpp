@@ -7,6 +7,8 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <atomic>
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <stdexcept>
@@ -116,6 +118,44 @@ psom::CompletionSpec make_spec(const CArray2& nodes, const CArray2& bary, const 
     spec.reference = vec(reference);
     spec.options = {max_iter, xtol, ftol, lambda0, residual_tol, border_shift, full_hessian};
     return spec;
+}
+
+// psom.Mapping's call: the queries V (B x k) with their inputs in the caller's order (column
+// order[kk] of V is searched component kk), the columns ``columns`` of each result row into
+// out (B x len(columns)). Returns the number of queries whose status is not MATCHED, or -1
+// (nothing computed) if V holds NaN or infinity.
+long run_columns(const psom::PreparedCompletion& prepared, const CArray2& V, const CArray2& P,
+                 const IArray1& order, const IArray1& columns, Array2& out, int workers) {
+    const index_t B = V.shape(0), k = prepared.searched(), width = prepared.width();
+    const index_t c = columns.shape(0);
+    require(V.shape(1) == static_cast<size_t>(k) && order.shape(0) == static_cast<size_t>(k),
+            "values (B, k), order (k)");
+    require(P.shape(1) == static_cast<size_t>(k) && P.shape(0) == 1, "p: (1, k)");
+    require(out.shape(0) == V.shape(0) && out.shape(1) == static_cast<size_t>(c), "out: (B, c)");
+    for (index_t j = 0; j < c; ++j)
+        require(columns.data()[j] >= 0 && columns.data()[j] < width, "columns: row columns");
+    for (index_t kk = 0; kk < k; ++kk)
+        require(order.data()[kk] >= 0 && order.data()[kk] < k, "order: a permutation of 0..k-1");
+    const double *v = V.data(), *p = P.data();
+    const std::int64_t *ord = order.data(), *col = columns.data();
+    double* o = out.data();
+    nb::gil_scoped_release release;
+    for (index_t i = 0; i < B * k; ++i)
+        if (!std::isfinite(v[i])) return -1;
+    std::atomic<long> failed{0};
+    psom::parallel_slices(B, workers, [&](index_t lo, index_t hi) {
+        psom::Workspace ws = prepared.workspace();
+        std::vector<double> x(k), row(width);
+        long bad = 0;
+        for (index_t b = lo; b < hi; ++b) {
+            for (index_t kk = 0; kk < k; ++kk) x[kk] = v[b * k + ord[kk]];
+            prepared.complete(x.data(), p, row.data(), ws);
+            for (index_t j = 0; j < c; ++j) o[b * c + j] = row[col[j]];
+            bad += row[width - 1] != 0.0;
+        }
+        failed += bad;
+    });
+    return failed.load();
 }
 
 void run(const psom::PreparedCompletion& prepared, const CArray2& X, const CArray2& P,
@@ -240,6 +280,54 @@ void local_search(const PyWindows& windows, const IArray1& strides, const IArray
 }
 
 void bind_local(nb::module_& m) {
+    nb::class_<psom::LocalCompletion>(m, "LocalCompletion")
+        .def("__init__",
+             [](psom::LocalCompletion* self, const CArray2& nodes, const IArray1& counts,
+                const IArray1& subgrid, int rule, const CArray2& weights, const IArray1& inputs,
+                const CArray1& dom_lo, const CArray1& dom_hi, const CArray1& lower,
+                const CArray1& upper, const CArray1& reference, int max_iter, double xtol,
+                double ftol, double lambda0, double residual_tol) {
+                 require(rule >= 0 && rule <= 3, "rule in 0..3");
+                 const index_t m = counts.shape(0);
+                 require(nodes.shape(0) == counts.shape(0), "nodes (m, n_max), counts (m)");
+                 std::vector<std::vector<double>> axes;
+                 for (index_t v = 0; v < m; ++v) {
+                     const index_t n = counts.data()[v];
+                     require(n >= 1 && n <= static_cast<index_t>(nodes.shape(1)), "counts");
+                     axes.emplace_back(nodes.data() + v * nodes.shape(1),
+                                       nodes.data() + v * nodes.shape(1) + n);
+                 }
+                 psom::CompletionOptions o;
+                 o.max_iter = max_iter;
+                 o.xtol = xtol;
+                 o.ftol = ftol;
+                 o.lambda0 = lambda0;
+                 o.residual_tol = residual_tol;
+                 new (self) psom::LocalCompletion(
+                     std::move(axes), ivec(subgrid), static_cast<psom::WindowRule>(rule),
+                     {weights.data(), weights.data() + weights.size()},
+                     static_cast<index_t>(weights.shape(1)), ivec(inputs), vec(dom_lo), vec(dom_hi),
+                     vec(lower), vec(upper), vec(reference), o);
+             })
+        .def_prop_ro("width", &psom::LocalCompletion::width)
+        .def(
+            "run",
+            [](const psom::LocalCompletion& c, const CArray2& X, const CArray2& P, Array2& R,
+               int workers) {
+                const index_t B = X.shape(0), k = c.searched();
+                require(X.shape(1) == static_cast<size_t>(k) && P.shape(1) == X.shape(1) &&
+                            (P.shape(0) == X.shape(0) || P.shape(0) == 1),
+                        "x (B, k), p (B, k) or (1, k)");
+                require(R.shape(0) == X.shape(0) && R.shape(1) == static_cast<size_t>(c.width()),
+                        "out: (B, width)");
+                const double *x = X.data(), *p = P.data();
+                double* r = R.data();
+                nb::gil_scoped_release release;
+                c.complete_batch(B, x, p, P.shape(0) == 1, r, workers);
+            },
+            nb::arg("x"), nb::arg("p"), nb::arg("out").noconvert(), nb::arg("workers") = 1,
+            "Complete the queries into rows as PreparedCompletion.run does.");
+
     nb::class_<PyWindows>(m, "LocalWindows")
         .def(nb::init<const CArray3&, const CArray3&, const CArray4&, const CArray2&,
                       const IArray1&, const IArray1&>());
@@ -294,6 +382,10 @@ void bind_completion(nb::module_& m) {
         .def_prop_ro("k", &psom::PreparedCompletion::searched)
         .def_prop_ro("d", &psom::PreparedCompletion::components)
         // outputs are taken as they are (noconvert): a converted copy would take the results
+        .def("run_columns", &run_columns, nb::arg("values"), nb::arg("p"), nb::arg("order"),
+             nb::arg("columns"), nb::arg("out").noconvert(), nb::arg("workers") = 1,
+             "psom.Mapping's call: chosen columns of the result rows into out; the number of "
+             "queries not MATCHED, or -1 (nothing done) for non-finite values.")
         .def("run", &run, nb::arg("x"), nb::arg("p"), nb::arg("out").noconvert(),
              nb::arg("workers") = 1,
              "Complete the queries x (B, k) with metric p (B, k) or (1, k) into out "
@@ -345,18 +437,20 @@ void bind_completion(nb::module_& m) {
             const index_t B = S.shape(0), mm = ev.dims();
             require(packed.size() == static_cast<size_t>(psom::TensorEvaluator::packed_size(ev.axes(), k)),
                     "packed weights: N2 x k N1");
+            const bool values_only = Jt.shape(1) == 0;  // Jt (B, 0): w alone
             require(S.shape(1) == static_cast<size_t>(mm) && w.shape(0) == S.shape(0) &&
                         w.shape(1) == static_cast<size_t>(k) && Jt.shape(0) == S.shape(0) &&
-                        Jt.shape(1) == static_cast<size_t>(mm * k),
-                    "s (B, m), w (B, k), Jt (B, m k)");
+                        (values_only || Jt.shape(1) == static_cast<size_t>(mm * k)),
+                    "s (B, m), w (B, k), Jt (B, m k) or (B, 0)");
             std::vector<double> work(ev.work_size());
             for (index_t b = 0; b < B; ++b)
-                ev.evaluate(S.data() + b * mm, w.data() + b * k, Jt.data() + b * mm * k, work.data());
+                ev.evaluate(S.data() + b * mm, w.data() + b * k,
+                            values_only ? nullptr : Jt.data() + b * mm * k, work.data());
         },
         nb::arg("nodes"), nb::arg("bary"), nb::arg("diff"), nb::arg("counts"), nb::arg("packed"),
         nb::arg("k"), nb::arg("s"), nb::arg("w").noconvert(), nb::arg("Jt").noconvert(),
-        "w(s) (B, k) and the transposed Jacobian (B, m k) of the tensor-product manifold "
-        "(psom::TensorEvaluator), for tests.");
+        "w(s) (B, k) and the transposed Jacobian (B, m k; a (B, 0) Jt: values only) of the "
+        "tensor-product manifold (psom::TensorEvaluator), for tests.");
 
     m.def(
         "evaluate_hessian",
