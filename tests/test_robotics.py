@@ -296,6 +296,37 @@ def test_per_call_bounds_need_no_new_plan(ur5):
         robotics.ik(model, robot, T[0], attempts=0)
 
 
+@pytest.mark.parametrize("make, q_mid", [
+    (rtb.models.DH.UR5, [0.2, -1.0, 1.2, -1.5, -1.5, 0.3]),
+    (rtb.models.DH.Puma560, [0.3, 0.5, -2.4, 0.2, 0.7, 0.4]),
+])
+def test_a_six_joint_path_follows_one_branch_with_warm_starts(make, q_mid):
+    """ik_path of a non-redundant arm: one C++ call, each step warm-started from the last
+    (the PSOM only for the first): exact, on one branch, each step the answer of `ik` with
+    q0 = the previous answer."""
+    robot = make()
+    model = robotics.from_robot(robot, 3)
+    T0 = robot.fkine(q_mid)
+    u = np.linspace(0.0, 1.0, 120)
+    path = np.stack([(T0 * SE3.Trans(0.1 * np.cos(2 * np.pi * v) - 0.1,
+                                     0.1 * np.sin(2 * np.pi * v),
+                                     0.03 * np.sin(4 * np.pi * v))).A for v in u])
+    r = robotics.ik_path(model, robot, path)
+    check_fate(robot, r, path)
+    assert r.success.all()
+    assert np.abs(np.diff(r.q, axis=0)).max() < 0.05          # no branch flip
+    assert r.seed_status[0] >= 0 and np.all(r.seed_status[1:] == -1)
+    for b in (1, 60, 119):
+        step = robotics.ik(model, robot, path[b], q0=r.q[b - 1])
+        np.testing.assert_array_equal(step.q, r.q[b])
+    # from a given start on the other elbow: that branch is kept
+    first = robotics.ik(model, robot, path[0])
+    other = robotics.ik(model, robot, path[0], q0=first.q * [1, 1, -1, 1, 1, 1], attempts=1)
+    if other.success and np.abs(other.q - first.q).max() > 1.0:
+        r2 = robotics.ik_path(model, robot, path, q_start=other.q)
+        assert r2.success.all() and np.abs(r2.q[0] - other.q).max() < 0.05
+
+
 def test_six_of_seven_joints_keep_the_fixed_joint():
     robot = rtb.models.ETS.Panda()
     model = robotics.from_robot(robot, 3, joints=range(6), ranges=PANDA_RANGES[:6], fixed=[0.7])

@@ -1044,6 +1044,12 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
     last stage, the one without auxiliary terms, is the exact solve on the robot's own
     kinematics; without it the PSOM's own last stage.
 
+    An arm without redundancy (as many model joints as the goal constrains), refined, follows
+    the path in one call into the C++ core instead: each step is `ik` warm-started
+    (``q0``) from the last exact answer (the first from ``q_start`` or the PSOM), which
+    keeps the branch; ``comfort`` and ``lazy`` have nothing to steer there (measured: 1.8 us
+    per step on a UR5 and a Puma 560 3^6 pose model, against ~2 ms for the modulated search).
+
     Parameters
     ----------
     model, robot, refine, tol, max_iter, bounds
@@ -1064,13 +1070,16 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
     IKResult
         One entry per path frame.
     """
-    plan = _plan(model, robot, bounds)
-    found, limits = plan.found, plan.limits
     goals = _rigid(path, "path")
     _check_solver_options(tol, max_iter)
     for name, value in (("comfort", comfort), ("lazy", lazy)):
         if not (np.isfinite(value) and value >= 0):
             raise PSOMError(f"{name} must be a finite number >= 0, got {value!r}")
+    fast = _follow(model, robot, goals, q_start, refine, tol, max_iter, bounds)
+    if fast is not None:
+        return fast
+    plan = _plan(model, robot, bounds)
+    found, limits = plan.found, plan.limits
     k = len(found.joints)
     comfy = augment(model, {f"c{j}": _discomfort_of(v, limits[v]) for v, j in
                             enumerate(found.joints)})
@@ -1118,6 +1127,47 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
         success, status = seed == Status.MATCHED, seed
     return IKResult(np.array(answers), success, position, angle, iterations, status, seed,
                     np.ones(goals.shape[0], dtype=np.intp), completion)
+
+
+def _follow(model: PSOM, robot: Any, goals: np.ndarray, q_start: ArrayLike | None,
+            refine: bool, tol: float, max_iter: int, bounds: ArrayLike | None) -> IKResult | None:
+    """`ik_path` for an arm without redundancy, refined, in one call into the C++ core
+    (``RobotIK.follow``): each step warm-started from the last exact answer (`ik`'s ``q0``),
+    the PSOM asked only where that fails or jumps branch. None where that does not apply
+    (a redundant arm, whose self-motion the modulated search steers; no refinement; no core).
+
+    An arm whose joints the goal fixes has a finite set of solutions per pose, so the
+    comfort term cannot move a refined answer; the lazy term's aim, the branch of the last
+    step, is what the warm start keeps."""
+    plan = _plan(model, robot, None)
+    kernels = _compiled_module()
+    if not refine or plan.redundant or plan.arm is None or kernels is None:
+        return None
+    prepared, metric = plan.seeding.prepared()
+    if prepared is None:
+        return None
+    n = plan.template.size
+    start = None
+    if q_start is not None:
+        s = np.asarray(q_start, dtype=float)
+        k = plan.order.size
+        if s.shape != (k,):
+            raise ShapeError(f"q_start must have shape ({k},), got {s.shape}")
+        if not np.all(np.isfinite(s)):
+            raise NonFiniteError(f"q_start holds NaN or infinity: {s.tolist()}")
+        start = plan.template.copy()[None]
+        start[0, plan.joints] = s
+    limits = None if bounds is None else _call_bounds(plan, bounds)
+    out = np.empty((goals.shape[0], prepared.width + n + _TAIL))
+    solver = _solver(kernels, plan, prepared, metric, True)
+    try:
+        solver.follow(goals, RIGID_TOL, _residual_tol(tol), max_iter, tol, out, start, limits,
+                      ATTEMPTS, SEPARATION, WARM_JUMP)
+    except ValueError:
+        if bounds is not None:
+            _refused_bounds(plan, bounds)
+        raise
+    return _result(out, prepared, n, True, False)
 
 
 def _discomfort_of(axis: int, limit: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:

@@ -868,6 +868,28 @@ public:
         return -1;
     }
 
+    /// Follow a path of B goal frames on the calling thread: each goal warm-started
+    /// (`IKRequest::q0`) from the last successful answer before it (the first from
+    /// ``q_start``, a whole-robot configuration, or the PSOM if null), so consecutive answers
+    /// stay on one branch. Rows as `solve_batch`; returns -1 or the first non-rigid goal.
+    index_t follow(const double* goals, index_t B, const SolveOptions& options, double rigid_tol,
+                   double* out, IKWorkspace& ws, const IKRequest& request,
+                   const double* q_start) const {
+        const index_t bad = first_non_rigid(goals, B, rigid_tol);
+        if (bad >= 0) return bad;
+        fit(ws, request.attempts);
+        const index_t W = width(), robot = arm_.robot_joints(), stride = row_width();
+        IKRequest one = request;
+        one.q0 = q_start;
+        for (index_t b = 0; b < B; ++b) {
+            solve_rows(goals, b, b + 1, options, out, ws, one, false);
+            const double* row = out + stride * b;
+            // a failed step does not become the next start: it is off the path
+            if (row[W + robot + 2] != 0.0) one.q0 = row + W;
+        }
+        return -1;
+    }
+
 private:
     static void need(bool ok, const std::string& what) {
         if (!ok) throw RoboticsError("InverseKinematics: " + what);
@@ -918,12 +940,13 @@ private:
     }
 
     void solve_rows(const double* goals, index_t lo, index_t hi, const SolveOptions& options,
-                    double* out, IKWorkspace& ws, const IKRequest& request) const {
+                    double* out, IKWorkspace& ws, const IKRequest& request,
+                    bool q0_per_row = true) const {
         const index_t W = width(), robot = arm_.robot_joints(), stride = row_width();
         IKRequest one = request;
         for (index_t b = lo; b < hi; ++b) {
             double* row = out + stride * b;
-            if (request.q0 != nullptr) one.q0 = request.q0 + robot * b;
+            if (request.q0 != nullptr && q0_per_row) one.q0 = request.q0 + robot * b;
             const IKAnswer a = solve(goals + 16 * b, options, ws, row, row + W, one);
             double* tail = row + W + robot;
             tail[0] = a.refined.position;

@@ -250,6 +250,26 @@ nb::object ik_run_one(const rb::InverseKinematics& ik,
                           static_cast<int>(tail[5]));
 }
 
+/// RobotIK.follow: a path of goals (B, 4, 4), each warm-started from the last successful
+/// answer before it (the first from q_start (1, robot joints), or the PSOM if None), bounds as
+/// for RobotIK.run, on the calling thread; the index of the first non-rigid goal (nothing done then), else -1.
+index_t ik_follow(const rb::InverseKinematics& ik, Frames goals, double rigid_tol,
+                  double residual_tol, int max_iter, double tol, Out<double, -1, -1> out,
+                  In<double, -1, -1> q_start, In<double, -1, 2> bounds, int attempts,
+                  double separation, double jump) {
+    const index_t B = static_cast<index_t>(goals.shape(0));
+    require(static_cast<index_t>(out.shape(0)) == B &&
+                static_cast<index_t>(out.shape(1)) == ik.row_width(),
+            "RobotIK.follow: out must have shape (B, row_width)");
+    const rb::IKRequest request = make_request(ik, 1, attempts, separation, jump, q_start, bounds);
+    const rb::SolveOptions options{residual_tol, max_iter, tol};
+    const double* G = goals.data();
+    double* O = out.data();
+    nb::gil_scoped_release release;
+    return ik.follow(G, B, options, rigid_tol, O, thread_workspace(), rb::IKRequest(request),
+                     request.q0);
+}
+
 void ik_seeds(rb::InverseKinematics& ik, In<double, -1, -1> features, In<double, -1, -1> joints) {
     const index_t count = static_cast<index_t>(features.shape(0));
     require(static_cast<index_t>(features.shape(1)) == static_cast<index_t>(ik.pose().slots.size()) &&
@@ -353,6 +373,11 @@ void bind_robotics(nb::module_& m) {
              nb::arg("workers") = 1, nb::arg("q0").none() = nb::none(),
              nb::arg("bounds").none() = nb::none(),
              nb::arg("attempts") = rb::DEFAULT_ATTEMPTS,
+             nb::arg("separation") = rb::DEFAULT_SEPARATION, nb::arg("jump") = rb::DEFAULT_JUMP)
+        .def("follow", &ik_follow, nb::arg("goals"), nb::arg("rigid_tol"),
+             nb::arg("residual_tol"), nb::arg("max_iter"), nb::arg("tol"),
+             nb::arg("out").noconvert(), nb::arg("q_start").none() = nb::none(),
+             nb::arg("bounds").none() = nb::none(), nb::arg("attempts") = rb::DEFAULT_ATTEMPTS,
              nb::arg("separation") = rb::DEFAULT_SEPARATION, nb::arg("jump") = rb::DEFAULT_JUMP)
         .def("run_one", &ik_run_one, nb::arg("goal"), nb::arg("rigid_tol"),
              nb::arg("residual_tol"), nb::arg("max_iter"), nb::arg("tol"),
