@@ -327,6 +327,80 @@ def test_a_six_joint_path_follows_one_branch_with_warm_starts(make, q_mid):
         assert r2.success.all() and np.abs(r2.q[0] - other.q).max() < 0.05
 
 
+ANALYTIC_CONFIGS = ("lun", "lud", "lfn", "lfd", "run", "rud", "rfn", "rfd")
+
+
+def _turns(a, b):
+    """Joint-wise distance modulo whole turns."""
+    return np.abs((a - b + np.pi) % (2 * np.pi) - np.pi)
+
+
+def test_workspace_finds_the_analytic_puma_solutions():
+    """Issue 23's target: solutions="all" on a workspace finds >= 99 % of the toolbox's
+    analytic Puma 560 solutions (ikine_a, up to 8 configurations) that lie inside the joint
+    limits, each exact and inside the limits, sorted by distance to q0."""
+    puma = rtb.models.DH.Puma560()
+    ws = robotics.workspace(puma)
+    lo, hi = puma.qlim
+    rng = np.random.default_rng(31)
+    q = rng.uniform(lo, hi, (120, 6))
+    T = np.ascontiguousarray(puma.ets().eval(q).reshape(-1, 4, 4))
+    every = robotics.ik(ws, puma, T, solutions="all", q0=q)
+    total = hit = 0
+    for b in range(len(T)):
+        found = every[b]
+        assert found.ndim == 2 and found.shape[1] == 6 and len(found) >= 1
+        assert np.all((found >= lo - 1e-12) & (found <= hi + 1e-12))
+        position, angle = own_errors(puma, found, np.repeat(T[b:b + 1], len(found), 0))
+        assert position.max() <= 1e-9 and angle.max() <= 1e-9
+        distance = np.linalg.norm(found - q[b], axis=1)
+        assert np.all(np.diff(distance) >= 0)                     # sorted by distance to q0
+        assert np.all(np.abs(found[:, None] - found[None]).max(axis=2)[~np.eye(len(found), dtype=bool)] > robotics.DISTINCT)
+        for config in ANALYTIC_CONFIGS:
+            sol = puma.ikine_a(T[b], config=config)
+            if not sol.success:
+                continue
+            qa = np.asarray(sol.q)
+            inside = all(np.any((qa[j] + 2 * np.pi * np.arange(-2, 3) >= lo[j]) &
+                                (qa[j] + 2 * np.pi * np.arange(-2, 3) <= hi[j])) for j in range(6))
+            if not inside or np.abs(puma.fkine(qa).A - T[b]).max() > 1e-6:
+                continue
+            total += 1
+            hit += bool(np.any(np.all(_turns(found, qa) < 1e-6, axis=1)))
+    assert total > 500
+    assert hit / total >= 0.99, (hit, total)
+    one = robotics.ik(ws, puma, T[0], solutions="all")
+    assert one.ndim == 2 and len(one) == len(every[0])
+
+
+@pytest.mark.parametrize("make", [rtb.models.DH.Puma560, rtb.models.DH.UR5])
+def test_workspace_solves_the_whole_joint_range(make, tmp_path):
+    """Targets drawn over the full joint limits: success >= 99.9 % (each checked by the
+    toolbox's kinematics); the workspace saves and loads like a model (the same answers)."""
+    robot = make()
+    ws = robotics.workspace(robot)
+    lo, hi = robot.qlim
+    q = np.random.default_rng(32).uniform(lo, hi, (1000, robot.n))
+    T = np.ascontiguousarray(robot.ets().eval(q).reshape(-1, 4, 4))
+    r = robotics.ik(ws, robot, T)
+    check_fate(robot, r, T)
+    assert r.success.mean() >= 0.999
+    psom.save(ws, tmp_path / "ws.psom")
+    back = psom.load(tmp_path / "ws.psom")
+    again = robotics.ik(back, robot, T[:100])
+    np.testing.assert_array_equal(again.q, r.q[:100])
+    assert back.metadata == ws.metadata
+
+
+def test_workspace_bad_input():
+    puma = rtb.models.DH.Puma560()
+    with pytest.raises(PSOMError, match="seeds"):
+        robotics.workspace(puma, seeds=0)
+    ws = robotics.workspace(puma, seeds=2)
+    with pytest.raises(PSOMError, match="solutions"):
+        robotics.ik(ws, puma, np.eye(4), solutions="every")
+
+
 def test_six_of_seven_joints_keep_the_fixed_joint():
     robot = rtb.models.ETS.Panda()
     model = robotics.from_robot(robot, 3, joints=range(6), ranges=PANDA_RANGES[:6], fixed=[0.7])

@@ -68,7 +68,8 @@ from .mapping import Mapping
 from .modulation import WeightSchedule, augment, complete_modulated, discomfort
 from .search import Completion, Status
 
-__all__ = ["IKResult", "Layout", "dh_robot", "from_robot", "ik", "ik_path", "layout"]
+__all__ = ["IKResult", "Layout", "dh_robot", "from_robot", "ik", "ik_path", "layout",
+           "workspace"]
 
 POSITION_NAMES = ("x", "y", "z")
 #: Position, approach vector, normal vector: the pose space of Sect. 8.2.
@@ -95,8 +96,17 @@ _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 #: ``residual_tol`` (NEAREST), which would misreport reachable targets.
 SEED_XTOL = 0.1
 #: Default most refinements per target of `ik` (the C++ core's DEFAULT_ATTEMPTS): the
-#: warm start, the PSOM's answer, then the model nodes nearest the goal's pose.
-ATTEMPTS = 8
+#: warm start, the PSOM's answer, then the seeds nearest the goal's pose (the model's nodes;
+#: for a `workspace`, its seed grid first). Measured over the full joint limits (2000
+#: targets each, `workspace` 3^6 / 4^6 seeds): success 99.85 % (Puma 560, UR5) within 8,
+#: 100 % within 24 (KR5 99.05 %, IRB 140 99.95 %); the mean is 1.2 - 2.4 attempts.
+ATTEMPTS = 24
+#: Default refinements per target of ``ik(..., solutions="all")`` (no early stop).
+ALL_ATTEMPTS = 64
+#: Most solutions ``solutions="all"`` returns per target.
+ALL_CAPACITY = 64
+#: Radians: two solutions are distinct when some joint differs by more than this.
+DISTINCT = 1e-6
 #: Radians: a fallback seed closer than this in every joint to a tried one is skipped.
 SEPARATION = 0.5
 #: Radians: a warm start's answer that moved a joint further than this from ``q0`` jumped
@@ -433,6 +443,81 @@ def from_robot(robot: Any, shape: int | ArrayLike, *, joints: ArrayLike | None =
     return model
 
 
+#: The metadata key (inside the robot layout's entry) of a `workspace` model: its seed grid.
+WORKSPACE_KEY = "workspace"
+
+
+def workspace(robot: Any, *, joints: ArrayLike | None = None, fixed: ArrayLike | None = None,
+              tool: Any = None, shape: int | ArrayLike = 3, seeds: int = 4,
+              outputs: str = "pose") -> PSOM:
+    """A model of the robot's whole workspace: its full joint limits and all IK branches.
+
+    A PSOM over the full joint limits (`from_robot` with ``ranges`` the robot's ``qlim``),
+    plus a seed grid: ``seeds`` equidistant joint values per model joint (the centres of
+    ``seeds`` equal cells of each limit) whose poses `ik` ranks against each goal's (the
+    metric of the search) to seed its fallback and ``solutions="all"``: each IK branch's
+    solutions lie in some cells, and the cells' centres nearest the goal in pose space start
+    the exact refinement in their basins. The grid is recorded in the model's metadata and
+    rebuilt from the robot's own kinematics when first used (a file stores the PSOM only:
+    it saves and loads with `psom.save` / `psom.load` like any model).
+
+    Parameters
+    ----------
+    robot, joints, fixed, tool, outputs
+        As for `from_robot`.
+    shape : int or sequence of int
+        Nodes per model joint of the PSOM (over the full limits).
+    seeds : int
+        Seed-grid points per model joint (>= 1); seeds ** len(joints) configurations.
+        Measured on a Puma 560 (200 targets over the full limits, 64 attempts): 4 per joint
+        found 99.9 % of the analytic solutions (``ikine_a``) inside the limits, 5 per joint
+        99.5 %.
+
+    Examples
+    --------
+    >>> import roboticstoolbox as rtb
+    >>> puma = rtb.models.DH.Puma560()
+    >>> ws = workspace(puma)
+    >>> T = puma.fkine([0.3, 0.5, -0.4, 0.2, 0.6, 0.1])
+    >>> every = ik(ws, puma, T, solutions="all")
+    >>> every.shape[1], bool(len(every) >= 4)
+    (6, True)
+    """
+    if isinstance(seeds, bool) or not isinstance(seeds, (int, np.integer)) or seeds < 1:
+        raise PSOMError(f"seeds must be a positive integer, got {seeds!r}")
+    model = from_robot(robot, shape, joints=joints, fixed=fixed, tool=tool, outputs=outputs)
+    entry = dict(model.metadata[METADATA_KEY])
+    entry[WORKSPACE_KEY] = {"seeds": int(seeds)}
+    model.metadata = {METADATA_KEY: entry}
+    return model
+
+
+def _seed_grid(model: Any, plan: "_Plan") -> tuple[np.ndarray, np.ndarray] | None:
+    """A workspace model's seed grid: pose components (S, f) and chain-order joint values
+    (S, n), from the robot's own kinematics; None for a plain model."""
+    entry = model.metadata.get(METADATA_KEY, {})
+    spec = entry.get(WORKSPACE_KEY) if isinstance(entry, dict) else None
+    if spec is None:
+        return None
+    try:
+        count = int(spec["seeds"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise PSOMError(f"model.metadata[{METADATA_KEY!r}][{WORKSPACE_KEY!r}] is malformed: "
+                        f"{exc}") from exc
+    if count < 1:
+        raise PSOMError(f"a workspace's seed grid needs seeds >= 1, got {count}")
+    limits = plan.limits[plan.order]             # chain order
+    cells = (np.arange(count) + 0.5) / count
+    axes = [lo + cells * (hi - lo) for lo, hi in limits]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, limits.shape[0])
+    full = np.empty((grid.shape[0], plan.template.size))
+    full[:] = plan.template
+    full[:, plan.columns] = grid
+    frames = _chain(plan.robot, {}, plan.found.tool).eval(np.ascontiguousarray(full))
+    feats = _features(plan.found, frames.reshape(-1, 4, 4))
+    return np.ascontiguousarray(feats), np.ascontiguousarray(grid)
+
+
 # ---------------------------------------------------------------------- solving
 @dataclass
 class IKResult:
@@ -672,7 +757,7 @@ def _queries(model: PSOM, found: Layout, goals: np.ndarray) -> np.ndarray:
 
 def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-9,
        max_iter: int = 100, bounds: ArrayLike | None = None, q0: ArrayLike | None = None,
-       attempts: int = ATTEMPTS) -> IKResult:
+       attempts: int | None = None, solutions: str = "best") -> Any:
     """Inverse kinematics: joint angles that put the tool at the goal frames ``T``.
 
     Parameters
@@ -713,7 +798,14 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         PSOM's answer, then the model's nodes nearest the goal's pose components (the
         metric of the search), each at least `SEPARATION` radians from every seed tried in
         some joint. The first success ends them; ``attempts`` in the result counts them.
-        Needs the C++ core (without it: one refinement from the PSOM's answer).
+        Needs the C++ core (without it: one refinement from the PSOM's answer). Default
+        `ATTEMPTS`, with ``solutions="all"`` `ALL_ATTEMPTS`.
+    solutions : {"best", "all"}
+        "best": an `IKResult` (the first solution found, on q0's branch with ``q0``). "all":
+        every distinct solution inside the limits (and ``bounds``) that ``attempts``
+        refinements find (no early stop; best with a `workspace` model, whose seed grid
+        covers every branch), as an array (S, robot.n) sorted by distance to ``q0`` (else
+        in the order found), or a list of them for a batch. Needs the C++ core.
 
     Returns
     -------
@@ -734,8 +826,14 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     plan = _plan(model, robot, None)
     if not (type(max_iter) is int and max_iter >= 1 and 0.0 < tol < math.inf):
         _check_solver_options(tol, max_iter)  # the uncommon cases, checked in full
+    if solutions not in ("best", "all"):
+        raise PSOMError(f"solutions must be 'best' or 'all', got {solutions!r}")
+    if attempts is None:
+        attempts = ATTEMPTS if solutions == "best" else ALL_ATTEMPTS
     if type(attempts) is not int or attempts < 1:
         raise PSOMError(f"attempts must be a positive integer, got {attempts!r}")
+    if solutions == "all":
+        return _ik_all(plan, T, tol, max_iter, bounds, q0, attempts)
     steps = max_iter if refine else 0
     mapping = plan.seeding if refine else plan.mapping
     prepared, metric = mapping.prepared()
@@ -794,6 +892,35 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         _rigid(T, "T")  # raises, naming the failing transform
         raise AssertionError("a goal frame the compiled check refused passed _rigid")
     return _result(out, prepared, n, refine, False)
+
+
+def _ik_all(plan: _Plan, T: Any, tol: float, max_iter: int, bounds: ArrayLike | None,
+           q0: ArrayLike | None, attempts: int) -> Any:
+    """`ik`'s ``solutions="all"``: one call into the core (``RobotIK.run_all``)."""
+    kernels = _compiled_module()
+    prepared, metric = plan.seeding.prepared()
+    if prepared is None or plan.arm is None or kernels is None:
+        raise PSOMError('solutions="all" needs psom\'s C++ core and a chain it takes '
+                        "(revolute joints about x, y or z)")
+    single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
+    goals = _rigid(T, "T")
+    count, n = goals.shape[0], plan.template.size
+    warm = None if q0 is None else _warm_start(q0, count, n)
+    limits = None if bounds is None else _call_bounds(plan, bounds)
+    found = np.empty((count, ALL_CAPACITY, n))
+    counts = np.empty(count, dtype=np.int64)
+    solver = _solver(kernels, plan, prepared, metric, True)
+    try:
+        solver.run_all(goals, RIGID_TOL, _residual_tol(tol), max_iter, tol, found, counts,
+                       DISTINCT, plan.seeding.workers_for(count), warm, limits, attempts,
+                       SEPARATION)
+    except ValueError:
+        if bounds is not None:
+            _refused_bounds(plan, bounds)
+        raise
+    if single:
+        return found[0, :counts[0]].copy()
+    return [found[b, :counts[b]].copy() for b in range(count)]
 
 
 #: Doubles after the whole-robot answer in a ``RobotIK`` row (see RobotIK.row_width).
@@ -900,7 +1027,12 @@ def _solver(kernels: ModuleType, plan: _Plan, prepared: Any, metric: np.ndarray,
             W = np.asarray(model.weights, dtype=float).reshape(-1, model.d)
             feats = [model.component_index(c) for c in plan.found.feature_names]
             joints = [model.component_index(f"q{j}") for j in plan.joints[plan.order]]
-            solver.seeds(np.ascontiguousarray(W[:, feats]), np.ascontiguousarray(W[:, joints]))
+            seed_f, seed_q = W[:, feats], W[:, joints]
+            grid = _seed_grid(model, plan)
+            if grid is not None:        # a workspace: its grid, then the PSOM's nodes
+                seed_f = np.concatenate([grid[0], seed_f])
+                seed_q = np.concatenate([grid[1], seed_q])
+            solver.seeds(np.ascontiguousarray(seed_f), np.ascontiguousarray(seed_q))
         cached = (prepared, solver)
         plan.solvers[refine] = cached
     return cached[1]

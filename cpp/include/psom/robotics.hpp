@@ -592,12 +592,12 @@ inline double pose_component(const double* G, index_t f) {
 }
 
 /// Refinements one target may take by default: the warm start (if any), the PSOM's answer,
-/// then the nearest model nodes (see `IKRequest::attempts`). Measured on 3^6 and 4^6 pose
-/// models of the UR5, Puma 560 and Panda over their full joint limits: the PSOM's answer
-/// alone fails on a few percent of the targets, and the nodes nearest in pose space (one per
-/// region of joint space, `IKRequest::separation`) find a solution inside the limits for all
-/// but about one target in a thousand within this budget.
-constexpr int DEFAULT_ATTEMPTS = 8;
+/// then the seeds nearest the goal in pose space (see `IKRequest::attempts`). Measured on
+/// 2000 targets drawn over the full joint limits of each of a Puma 560, UR5, KR5 and
+/// IRB 140 with psom.robotics.workspace (3^6 PSOM, 4^6 seed grid): success 99.85 / 99.85 /
+/// 93.9 / 99.1 % within 8 attempts, 100 / 100 / 99.05 / 99.95 % within 24; most targets
+/// take one (mean 1.2 - 2.4), so the budget costs only where the first refinement fails.
+constexpr int DEFAULT_ATTEMPTS = 24;
 /// Default `IKRequest::separation` (radians): fallback seeds closer than this to a tried one
 /// in every joint would most likely refine to the same answer.
 constexpr double DEFAULT_SEPARATION = 0.5;
@@ -868,6 +868,56 @@ public:
         return -1;
     }
 
+    /// Every distinct solution of goal G inside the limits that `attempts` refinements find
+    /// (the PSOM's answer, then the seeds nearest the goal; no early stop): at most
+    /// ``capacity`` whole-robot configurations into ``solutions`` (capacity x robot_joints()),
+    /// two being distinct when some joint differs by more than ``distinct`` (radians), sorted
+    /// by Euclidean distance to request.q0 when given (else in the order found). Returns
+    /// their number. ``ws`` must fit the request's attempts.
+    index_t solve_all(const double* G, const SolveOptions& options, IKWorkspace& ws,
+                      double* row, double* solutions, index_t capacity, double distinct,
+                      const IKRequest& request) const {
+        const index_t n = arm_.joints(), robot = arm_.robot_joints();
+        const int budget = std::max(request.attempts, 1);
+        index_t found = 0;
+        int attempts = 0;
+        double* q_robot = ws.best.data();
+        auto attempt = [&](const double* start) {
+            for (index_t j = 0; j < n; ++j) ws.tried[static_cast<std::size_t>(attempts * n + j)] = start[j];
+            const SolveResult r = robotics::solve(arm_, G, start, options, ws.refine, q_robot,
+                                                  request.lower, request.upper);
+            ++attempts;
+            if (!r.success || found >= capacity) return r.success;
+            for (index_t s = 0; s < found; ++s) {
+                double far = 0.0;
+                for (index_t j = 0; j < robot; ++j) far = std::max(far, std::abs(solutions[s * robot + j] - q_robot[j]));
+                if (far <= distinct) return true;   // found before
+            }
+            for (index_t j = 0; j < robot; ++j) solutions[found * robot + j] = q_robot[j];
+            ++found;
+            return true;
+        };
+        const index_t f = static_cast<index_t>(pose_.slots.size());
+        for (index_t i = 0; i < f; ++i)
+            ws.x[static_cast<std::size_t>(pose_.slots[static_cast<std::size_t>(i)])] = pose_component(G, i);
+        completion_.complete(ws.x.data(), metric_.data(), row, ws.completion);
+        for (index_t j = 0; j < n; ++j)
+            ws.start[static_cast<std::size_t>(j)] = row[pose_.joints[static_cast<std::size_t>(j)]];
+        attempt(ws.start.data());
+        if (attempts < budget && seed_count_ > 0) fall_back(G, ws, request, budget, attempts, attempt, true);
+        if (request.q0 != nullptr) {  // insertion sort by distance to q0 (a few solutions)
+            auto d2 = [&](const double* q) {
+                double acc = 0.0;
+                for (index_t j = 0; j < robot; ++j) acc += (q[j] - request.q0[j]) * (q[j] - request.q0[j]);
+                return acc;
+            };
+            for (index_t a = 1; a < found; ++a)
+                for (index_t b = a; b > 0 && d2(solutions + b * robot) < d2(solutions + (b - 1) * robot); --b)
+                    for (index_t j = 0; j < robot; ++j) std::swap(solutions[b * robot + j], solutions[(b - 1) * robot + j]);
+        }
+        return found;
+    }
+
     /// Follow a path of B goal frames on the calling thread: each goal warm-started
     /// (`IKRequest::q0`) from the last successful answer before it (the first from
     /// ``q_start``, a whole-robot configuration, or the PSOM if null), so consecutive answers
@@ -900,7 +950,7 @@ private:
     /// until one succeeds or `budget` attempts are spent.
     template <class Attempt>
     bool fall_back(const double* G, IKWorkspace& ws, const IKRequest& request, int budget,
-                   const int& attempts, Attempt& attempt) const {
+                   const int& attempts, Attempt& attempt, bool all = false) const {
         const index_t f = static_cast<index_t>(pose_.slots.size()), n = arm_.joints();
         double goal[9];
         for (index_t i = 0; i < f; ++i) goal[i] = pose_component(G, i);
@@ -916,11 +966,14 @@ private:
             dist[a] = acc;
             order[a] = a;
         }
-        // ties broken by index: the same seeds in any batch and on any thread
-        std::sort(order, order + seed_count_, [dist](index_t a, index_t b) {
+        // ties broken by index: the same seeds in any batch and on any thread. Only the
+        // nearest few can be tried: a partial sort (seed tables of 10^4 - 10^5 entries)
+        auto nearer = [dist](index_t a, index_t b) {
             return dist[a] < dist[b] || (dist[a] == dist[b] && a < b);
-        });
-        for (index_t r = 0; r < seed_count_ && attempts < budget; ++r) {
+        };
+        const index_t ranked = std::min<index_t>(seed_count_, 16 * static_cast<index_t>(budget));
+        std::partial_sort(order, order + ranked, order + seed_count_, nearer);
+        for (index_t r = 0; r < ranked && attempts < budget; ++r) {
             const double* seed = seed_joints_.data() + order[r] * n;
             bool near = false;
             for (int t = 0; t < attempts && !near; ++t) {
@@ -934,7 +987,7 @@ private:
                 }
                 near = far < request.separation;
             }
-            if (!near && attempt(seed)) return true;
+            if (!near && attempt(seed) && !all) return true;
         }
         return false;
     }

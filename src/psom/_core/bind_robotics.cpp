@@ -270,6 +270,43 @@ index_t ik_follow(const rb::InverseKinematics& ik, Frames goals, double rigid_to
                      request.q0);
 }
 
+/// RobotIK.run_all: every distinct solution (RobotIK::solve_all) of goals (B, 4, 4) into
+/// solutions (B, capacity, robot joints) and counts (B,), over threads; q0 (B, robot joints)
+/// or None orders them. Returns -1 or the first non-rigid goal (nothing done then).
+index_t ik_run_all(const rb::InverseKinematics& ik, Frames goals, double rigid_tol,
+                   double residual_tol, int max_iter, double tol,
+                   nb::ndarray<double, nb::numpy, nb::c_contig, nb::device::cpu, nb::ndim<3>> solutions,
+                   Out<std::int64_t, -1> counts, double distinct, int workers,
+                   In<double, -1, -1> q0, In<double, -1, 2> bounds, int attempts,
+                   double separation) {
+    const index_t B = static_cast<index_t>(goals.shape(0)), robot = ik.arm().robot_joints();
+    require(static_cast<index_t>(solutions.shape(0)) == B &&
+                static_cast<index_t>(solutions.shape(2)) == robot &&
+                static_cast<index_t>(counts.shape(0)) == B,
+            "RobotIK.run_all: solutions (B, capacity, robot joints) and counts (B,)");
+    const index_t capacity = static_cast<index_t>(solutions.shape(1));
+    const rb::IKRequest request = make_request(ik, B, attempts, separation, 0.0, q0, bounds);
+    const rb::SolveOptions options{residual_tol, max_iter, tol};
+    const double* G = goals.data();
+    double* S = solutions.data();
+    std::int64_t* C = counts.data();
+    nb::gil_scoped_release release;
+    const index_t bad = rb::first_non_rigid(G, B, rigid_tol);
+    if (bad >= 0) return bad;
+    psom::parallel_slices(B, workers, [&](index_t lo, index_t hi) {
+        rb::IKWorkspace ws;
+        ik.fit(ws, request.attempts);
+        std::vector<double> row(static_cast<std::size_t>(ik.width()));
+        rb::IKRequest one = request;
+        for (index_t b = lo; b < hi; ++b) {
+            if (request.q0 != nullptr) one.q0 = request.q0 + robot * b;
+            C[b] = ik.solve_all(G + 16 * b, options, ws, row.data(), S + b * capacity * robot,
+                                capacity, distinct, one);
+        }
+    });
+    return -1;
+}
+
 void ik_seeds(rb::InverseKinematics& ik, In<double, -1, -1> features, In<double, -1, -1> joints) {
     const index_t count = static_cast<index_t>(features.shape(0));
     require(static_cast<index_t>(features.shape(1)) == static_cast<index_t>(ik.pose().slots.size()) &&
@@ -379,6 +416,12 @@ void bind_robotics(nb::module_& m) {
              nb::arg("out").noconvert(), nb::arg("q_start").none() = nb::none(),
              nb::arg("bounds").none() = nb::none(), nb::arg("attempts") = rb::DEFAULT_ATTEMPTS,
              nb::arg("separation") = rb::DEFAULT_SEPARATION, nb::arg("jump") = rb::DEFAULT_JUMP)
+        .def("run_all", &ik_run_all, nb::arg("goals"), nb::arg("rigid_tol"),
+             nb::arg("residual_tol"), nb::arg("max_iter"), nb::arg("tol"),
+             nb::arg("solutions").noconvert(), nb::arg("counts").noconvert(),
+             nb::arg("distinct"), nb::arg("workers") = 1, nb::arg("q0").none() = nb::none(),
+             nb::arg("bounds").none() = nb::none(), nb::arg("attempts") = rb::DEFAULT_ATTEMPTS,
+             nb::arg("separation") = rb::DEFAULT_SEPARATION)
         .def("run_one", &ik_run_one, nb::arg("goal"), nb::arg("rigid_tol"),
              nb::arg("residual_tol"), nb::arg("max_iter"), nb::arg("tol"),
              nb::arg("out").noconvert(), nb::arg("q0").none() = nb::none(),
