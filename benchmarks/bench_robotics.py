@@ -24,6 +24,8 @@ instead (PSOM alone plus one ik_LM call per target). The last lines repeat the i
 figure: single-target refined ``ik`` over the toolbox's cold ``ik_LM``, per robot and shape.
 
 Run: python benchmarks/bench_robotics.py [--targets N] [shape ...]   (default: 1000; 3 4)
+     python benchmarks/bench_robotics.py --workspace [--targets N]   (the whole-workspace
+     table, `workspace_table`: default 300 targets per robot)
 """
 
 from __future__ import annotations
@@ -171,10 +173,88 @@ def bench(label, robot, options, shape) -> None:
           f"the limits: {bool(inside(refined.q, qlim).all())}")
 
 
+ANALYTIC_CONFIGS = ("lun", "lud", "lfn", "lfd", "run", "rud", "rfn", "rfd")
+
+
+def _timed(run, repeats=3):
+    best, out = np.inf, None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = run()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def workspace_table(n_targets: int = 300) -> None:
+    """The whole-workspace table (issue 23): targets from joint values drawn uniformly inside
+    the full joint limits; psom.robotics.workspace against the toolbox's ik_LM with its random
+    restarts (defaults: up to 100 searches) and, for the Puma 560, its analytic ikine_a."""
+    from psom.robotics import workspace
+
+    us = 1e6 / n_targets
+    print(f"whole workspace: {n_targets} targets over the full joint limits; tol {TOL:g}; "
+          "single = one call per target (best of 3), warm = q0 the truth +- 2 degrees")
+    print(f"  {'robot':12s} {'build s':>7s} {'success':>8s} {'ik_LM':>8s} "
+          f"{'single us':>9s} {'ik_LM us':>8s} {'ratio':>5s} {'warm us':>7s} {'LM warm':>7s} "
+          f"{'ratio':>5s}")
+    for make in (rtb.models.DH.Puma560, rtb.models.DH.UR5, rtb.models.DH.IRB140,
+                 rtb.models.DH.KR5):
+        robot = make()
+        ets = robot.ets()
+        lo, hi = robot.qlim
+        rng = np.random.default_rng(23)
+        q = rng.uniform(lo, hi, (n_targets, robot.n))
+        T = np.ascontiguousarray(ets.eval(q).reshape(-1, 4, 4))
+        q0 = q + np.radians(2.0) * rng.choice([-1.0, 1.0], q.shape)
+        t0 = time.perf_counter()
+        ws = workspace(robot)
+        ik(ws, robot, T[0])                          # builds the seed grid and the solver
+        build = time.perf_counter() - t0
+        t_one, _ = _timed(lambda: [ik(ws, robot, T[i]) for i in range(n_targets)])
+        r = ik(ws, robot, T)
+        t_warm, _ = _timed(lambda: [ik(ws, robot, T[i], q0=q0[i]) for i in range(n_targets)])
+        t_lm, sols = _timed(lambda: [ets.ik_LM(T[i], joint_limits=True, tol=TOL ** 2 / 8)
+                                     for i in range(n_targets)], repeats=1)
+        q_lm = np.array([sol.q for sol in sols])
+        pos, ang = frame_errors(ets, q_lm, T)
+        within = np.all((q_lm >= lo) & (q_lm <= hi), axis=1)
+        lm_ok = np.array([bool(sol.success) for sol in sols]) & (pos <= TOL) & (ang <= TOL) & \
+            within
+        t_lmw, _ = _timed(lambda: [ets.ik_LM(T[i], q0=q0[i], slimit=1, joint_limits=True,
+                                             tol=TOL ** 2 / 8) for i in range(n_targets)])
+        print(f"  {robot.name:12s} {build:7.2f} {r.success.mean():8.4f} {lm_ok.mean():8.4f} "
+              f"{us * t_one:9.1f} {us * t_lm:8.1f} {t_one / t_lm:5.2f} {us * t_warm:7.1f} "
+              f"{us * t_lmw:7.1f} {t_warm / t_lmw:5.2f}")
+        if robot.name != "Puma 560":
+            continue
+        t_all, every = _timed(lambda: ik(ws, robot, T, solutions="all"), repeats=1)
+        t_a, analytic = _timed(lambda: [[robot.ikine_a(T[i], config=c) for c in ANALYTIC_CONFIGS]
+                                        for i in range(n_targets)], repeats=1)
+        total = hit = 0
+        for b in range(n_targets):
+            for sol in analytic[b]:
+                qa = np.asarray(sol.q)
+                if not sol.success or np.abs(robot.fkine(qa).A - T[b]).max() > 1e-6:
+                    continue
+                turns = qa[:, None] + 2 * np.pi * np.arange(-2, 3)
+                if not np.all(np.any((turns >= lo[:, None]) & (turns <= hi[:, None]), axis=1)):
+                    continue
+                total += 1
+                near = np.abs((every[b] - qa + np.pi) % (2 * np.pi) - np.pi)
+                hit += bool(len(every[b]) and np.any(np.all(near < 1e-6, axis=1)))
+        print(f"  Puma 560 solutions='all': {hit}/{total} = {hit / total:.4f} of ikine_a's "
+              f"solutions inside the limits, {np.mean([len(e) for e in every]):.2f} per target; "
+              f"{us * t_all:.0f} us per target (one batch call) vs ikine_a {us * t_a:.0f} us "
+              "(8 configurations)")
+
+
 def main() -> None:
     global N_TARGETS, SINGLE
     warnings.filterwarnings("ignore", message="multiple end-effectors")
     args = sys.argv[1:]
+    if args[:1] == ["--workspace"]:
+        workspace_table(int(args[2]) if args[1:2] == ["--targets"] else 300)
+        return
     if args[:1] == ["--targets"]:
         N_TARGETS = int(args[1])
         SINGLE = min(SINGLE, N_TARGETS)
