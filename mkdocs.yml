@@ -20,6 +20,7 @@ nav:
   - Choosing and tuning: choosing.md
   - Parallelism: parallelism.md
   - Learned IK for your robot: robotics.md
+  - IK for the whole workspace: robotics-workspace.md
   - C++ API: cpp.md
   - Reproduction report: reproduction.md
   - Architecture: architecture.md

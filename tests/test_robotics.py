@@ -618,3 +618,12 @@ def test_docs_page_runs():
     for code in re.findall(r"```python\n(.*?)```", page, flags=re.S):
         exec(compile(code, "robotics.md", "exec"), ns)
     assert ns["result"].success.all()
+
+
+def test_workspace_docs_page_runs():
+    page = (Path(__file__).resolve().parents[1] / "docs" / "robotics-workspace.md").read_text()
+    ns: dict = {}
+    for code in re.findall(r"```python\n(.*?)```", page, flags=re.S):
+        exec(compile(code, "robotics-workspace.md", "exec"), ns)
+    assert ns["best"].success and ns["result"].success and len(ns["every"]) >= 4
+    ns["plt"].close("all")
