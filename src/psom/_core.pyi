@@ -142,9 +142,9 @@ class RobotIK:
     @property
     def seed_count(self) -> int: ...
 
-    def seeds(self, features: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], joints: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)]) -> None:
+    def seeds(self, features: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], joints: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], first: bool = False) -> None:
         """
-        The fallback's seeds: configurations (count, n) in chain order and their pose components (count, 3 or 9).
+        The fallback's seeds: configurations (count, n) in chain order and their pose components (count, 3 or 9); first: tried before the PSOM.
         """
 
     def run(self, goals: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], rigid_tol: float, residual_tol: float, max_iter: int, tol: float, out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], workers: int = 1, q0: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)] | None = None, bounds: Annotated[NDArray[numpy.float64], dict(shape=(None, 2), order='C', device='cpu', writable=False)] | None = None, attempts: int = 24, separation: float = 0.5, jump: float = 0.5) -> int: ...

@@ -98,8 +98,8 @@ SEED_XTOL = 0.1
 #: Default most refinements per target of `ik` (the C++ core's DEFAULT_ATTEMPTS): the
 #: warm start, the PSOM's answer, then the seeds nearest the goal's pose (the model's nodes;
 #: for a `workspace`, its seed grid first). Measured over the full joint limits (2000
-#: targets each, `workspace` 3^6 / 4^6 seeds): success 99.85 % (Puma 560, UR5) within 8,
-#: 100 % within 24 (KR5 99.05 %, IRB 140 99.95 %); the mean is 1.2 - 2.4 attempts.
+#: targets each, `workspace` 3^6 PSOM with a 4^6 grid): success 99.85 % (Puma 560, UR5)
+#: within 8, 100 % within 24 (KR5 99.05 %, IRB 140 99.95 %); the mean is 1.2 - 2.4.
 ATTEMPTS = 24
 #: Default refinements per target of ``ik(..., solutions="all")`` (no early stop).
 ALL_ATTEMPTS = 64
@@ -448,7 +448,7 @@ WORKSPACE_KEY = "workspace"
 
 
 def workspace(robot: Any, *, joints: ArrayLike | None = None, fixed: ArrayLike | None = None,
-              tool: Any = None, shape: int | ArrayLike = 3, seeds: int = 4,
+              tool: Any = None, shape: int | ArrayLike = 3, seeds: int = 3,
               outputs: str = "pose") -> PSOM:
     """A model of the robot's whole workspace: its full joint limits and all IK branches.
 
@@ -461,6 +461,12 @@ def workspace(robot: Any, *, joints: ArrayLike | None = None, fixed: ArrayLike |
     rebuilt from the robot's own kinematics when first used (a file stores the PSOM only:
     it saves and loads with `psom.save` / `psom.load` like any model).
 
+    `ik` on a workspace refines from the grid's entries nearest the goal first and asks the
+    PSOM last: over the full limits a coarse PSOM's search takes ~20 steps and its answer
+    starts a successful refinement for ~73 % of the targets, the nearest entry of a 4^6 grid
+    for ~88 % at a linear scan's cost (measured on a Puma 560, 300 targets, 3^6 PSOM).
+    The answers' ``seed_status`` is then -1 (no search ran) unless the PSOM was reached.
+
     Parameters
     ----------
     robot, joints, fixed, tool, outputs
@@ -469,9 +475,12 @@ def workspace(robot: Any, *, joints: ArrayLike | None = None, fixed: ArrayLike |
         Nodes per model joint of the PSOM (over the full limits).
     seeds : int
         Seed-grid points per model joint (>= 1); seeds ** len(joints) configurations.
-        Measured on a Puma 560 (200 targets over the full limits, 64 attempts): 4 per joint
-        found 99.9 % of the analytic solutions (``ikine_a``) inside the limits, 5 per joint
-        99.5 %.
+        Measured on a Puma 560 (200 targets over the full limits, 64 attempts): 3, 4 and 5
+        per joint found 99.8, 99.9 and 99.5 % of the analytic solutions (``ikine_a``) inside
+        the limits. The ranking scans the whole grid per target (~40 us for 4^6 + 3^6
+        entries), so 3 (with the PSOM's 3^6 nodes, 1458 entries) is the default: success
+        99.95-100 % over the full limits of a Puma 560, UR5, KR5 and IRB 140 (2000 targets
+        each), 35-40 us a target in a batch.
 
     Examples
     --------
@@ -1032,7 +1041,9 @@ def _solver(kernels: ModuleType, plan: _Plan, prepared: Any, metric: np.ndarray,
             if grid is not None:        # a workspace: its grid, then the PSOM's nodes
                 seed_f = np.concatenate([grid[0], seed_f])
                 seed_q = np.concatenate([grid[1], seed_q])
-            solver.seeds(np.ascontiguousarray(seed_f), np.ascontiguousarray(seed_q))
+            # a workspace's grid is tried before its PSOM (see `workspace`)
+            solver.seeds(np.ascontiguousarray(seed_f), np.ascontiguousarray(seed_q),
+                         grid is not None)
         cached = (prepared, solver)
         plan.solvers[refine] = cached
     return cached[1]

@@ -693,9 +693,13 @@ public:
 
     /// The fallback's seeds: ``count`` configurations (count x n, chain order, e.g. the model's
     /// nodes) with their pose components (count x f, in pose-component order), ranked per
-    /// target by the metric distance of those to the goal's. Throws RoboticsError for a
-    /// non-finite entry.
-    void seeds(const double* features, const double* joints, index_t count) {
+    /// target by the metric distance of those to the goal's. ``first``: try them before the
+    /// PSOM (a seed table that covers the joint space densely, as a workspace's grid: its
+    /// nearest entry starts the refinement in the right basin more often than a coarse
+    /// PSOM's search over the full limits, at a fraction of the search's cost), the PSOM's
+    /// answer then being the last attempt. Throws RoboticsError for a non-finite entry.
+    void seeds(const double* features, const double* joints, index_t count, bool first = false) {
+        seeds_first_ = first;
         const index_t f = static_cast<index_t>(pose_.slots.size()), n = arm_.joints();
         need(count >= 0, "seeds: count >= 0");
         seed_features_.assign(features, features + count * f);
@@ -806,6 +810,9 @@ public:
                 }
             }
         }
+        if (!done && seeds_first_ && seed_count_ > 0 && options.max_iter > 0 &&
+            answer.attempts < budget - 1)
+            done = fall_back(G, ws, request, budget - 1, answer.attempts, attempt);
         if (done) {
             for (index_t i = 0; i < width(); ++i) row[i] = std::numeric_limits<double>::quiet_NaN();
         } else {
@@ -956,12 +963,15 @@ private:
         for (index_t i = 0; i < f; ++i) goal[i] = pose_component(G, i);
         double* dist = ws.distance.data();
         index_t* order = ws.order.data();
-        for (index_t a = 0; a < seed_count_; ++a) {
-            const double* x = seed_features_.data() + a * f;
+        double p[9];
+        for (index_t i = 0; i < f; ++i)
+            p[i] = metric_[static_cast<std::size_t>(pose_.slots[static_cast<std::size_t>(i)])];
+        const double* x = seed_features_.data();
+        for (index_t a = 0; a < seed_count_; ++a, x += f) {
             double acc = 0.0;
             for (index_t i = 0; i < f; ++i) {
                 const double r = x[i] - goal[i];
-                acc += metric_[static_cast<std::size_t>(pose_.slots[static_cast<std::size_t>(i)])] * r * r;
+                acc += p[i] * r * r;
             }
             dist[a] = acc;
             order[a] = a;
@@ -1037,6 +1047,7 @@ private:
     Arm arm_;
     PoseInputs pose_;
     index_t seed_count_ = 0;
+    bool seeds_first_ = false;
     std::vector<double> seed_features_, seed_joints_;
 };
 

@@ -307,14 +307,15 @@ index_t ik_run_all(const rb::InverseKinematics& ik, Frames goals, double rigid_t
     return -1;
 }
 
-void ik_seeds(rb::InverseKinematics& ik, In<double, -1, -1> features, In<double, -1, -1> joints) {
+void ik_seeds(rb::InverseKinematics& ik, In<double, -1, -1> features, In<double, -1, -1> joints,
+              bool first) {
     const index_t count = static_cast<index_t>(features.shape(0));
     require(static_cast<index_t>(features.shape(1)) == static_cast<index_t>(ik.pose().slots.size()) &&
                 static_cast<index_t>(joints.shape(0)) == count &&
                 static_cast<index_t>(joints.shape(1)) == ik.arm().joints(),
             "RobotIK.seeds: features (count, pose components) and joints (count, n)");
     try {
-        ik.seeds(features.data(), joints.data(), count);
+        ik.seeds(features.data(), joints.data(), count, first);
     } catch (const rb::RoboticsError& e) {
         throw nb::value_error(e.what());
     }
@@ -403,8 +404,9 @@ void bind_robotics(nb::module_& m) {
         .def_prop_ro("row_width", &rb::InverseKinematics::row_width)
         .def_prop_ro("seed_count", &rb::InverseKinematics::seed_count)
         .def("seeds", &ik_seeds, nb::arg("features"), nb::arg("joints"),
+             nb::arg("first") = false,
              "The fallback's seeds: configurations (count, n) in chain order and their pose "
-             "components (count, 3 or 9).")
+             "components (count, 3 or 9); first: tried before the PSOM.")
         .def("run", &ik_run, nb::arg("goals"), nb::arg("rigid_tol"), nb::arg("residual_tol"),
              nb::arg("max_iter"), nb::arg("tol"), nb::arg("out").noconvert(),
              nb::arg("workers") = 1, nb::arg("q0").none() = nb::none(),
