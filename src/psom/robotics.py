@@ -814,7 +814,10 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         every distinct solution inside the limits (and ``bounds``) that ``attempts``
         refinements find (no early stop; best with a `workspace` model, whose seed grid
         covers every branch), as an array (S, robot.n) sorted by distance to ``q0`` (else
-        in the order found), or a list of them for a batch. Needs the C++ core.
+        in the order found), or a list of them for a batch. A refinement's answer outside
+        the limits moves into them by the fewest whole turns, so for a joint
+        whose limits span more than a turn (the UR5's +-2 pi) the other turns of one
+        solution are not listed separately. Needs the C++ core.
 
     Returns
     -------
