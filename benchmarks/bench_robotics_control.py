@@ -65,12 +65,15 @@ def main() -> None:
                                          0.1 * np.sin(2 * np.pi * v),
                                          0.03 * np.sin(4 * np.pi * v))).A for v in u])
         robotics.ik_path(path_model, robot, path[:3])
-        t_path = min(_time(lambda: robotics.ik_path(path_model, robot, path)) for _ in range(5))
-        r = robotics.ik_path(path_model, robot, path)
-        chain = robot.ets()
+        def follow(path_model=path_model, robot=robot, path=path):
+            return robotics.ik_path(path_model, robot, path)
 
-        def lm_path():
-            q = r.q[0]
+        t_path = min(_time(follow) for _ in range(5))
+        r = follow()
+
+        ets = robot.ets()
+
+        def lm_path(q=r.q[0], path=path, chain=ets):
             for goal in path:
                 q = chain.ik_LM(goal, q0=q, slimit=1, joint_limits=True).q
 

@@ -262,7 +262,7 @@ def test_per_call_bounds_need_no_new_plan(ur5):
     """bounds change per call without a new prepared plan; answers inside them; the robot's
     own limits as bounds give the answers of no bounds; bad ones raise typed errors."""
     robot, model = ur5
-    T, q = targets(model, robot, 40, seed=6)
+    T, _ = targets(model, robot, 40, seed=6)
     free = robotics.ik(model, robot, T)
     plans = dict(robotics._PLANS)
     same = robotics.ik(model, robot, T, bounds=robot.qlim.T)

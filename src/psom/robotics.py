@@ -501,7 +501,7 @@ def workspace(robot: Any, *, joints: ArrayLike | None = None, fixed: ArrayLike |
     return model
 
 
-def _seed_grid(model: Any, plan: "_Plan") -> tuple[np.ndarray, np.ndarray] | None:
+def _seed_grid(model: Any, plan: _Plan) -> tuple[np.ndarray, np.ndarray] | None:
     """A workspace model's seed grid: pose components (S, f) and chain-order joint values
     (S, n), from the robot's own kinematics; None for a plain model."""
     entry = model.metadata.get(METADATA_KEY, {})
