@@ -21,6 +21,7 @@ nav:
   - Kernel manifolds and error bars: kernel.md
   - Parallelism: parallelism.md
   - Learned IK for your robot: robotics.md
+  - IK for the whole workspace: robotics-workspace.md
   - C++ API: cpp.md
   - Reproduction report: reproduction.md
   - Architecture: architecture.md

@@ -96,13 +96,15 @@ def test_refined_ik_is_exact_and_inside_the_limits(ur5):
     plain = robotics.ik(model, robot, T, refine=False)
     # The PSOM alone: cm-level answers from 729 samples, refined to exact in a few steps.
     assert 1e-4 < np.median(plain.position_error) < 0.05
-    # Each reports its own search's status: the refinement starts from a search to the
-    # coarser step tolerance SEED_XTOL.
+    # Each reports its own search's status (the seed's): the refinement starts from a search
+    # to the coarser step tolerance SEED_XTOL.
     X = np.full((len(T), model.d), np.nan)
     X[:, 6:] = pose_vectors(T)
     for result, xtol in ((r, robotics.SEED_XTOL), (plain, psom.SearchOptions.xtol)):
         np.testing.assert_array_equal(
-            result.status, model.complete(X, bounds=robot.qlim.T, xtol=xtol).status)
+            result.seed_status, model.complete(X, bounds=robot.qlim.T, xtol=xtol).status)
+    # the refined fate is the answer's own
+    np.testing.assert_array_equal(r.status == psom.Status.MATCHED, r.success)
 
 
 @pytest.mark.slow  # every goal form against the toolbox's own ik: about 25 s
@@ -116,11 +118,97 @@ def test_single_target_forms(ur5):
         one = robotics.ik(model, robot, T[:1])
         np.testing.assert_array_equal(r.q, one.q[0])
         assert (r.iterations, r.position_error) == (one.iterations[0], one.position_error[0])
-        assert isinstance(r.status, psom.Status) and r.status == r.completion.status
+        assert isinstance(r.seed_status, psom.Status) and r.seed_status == r.completion.status
+        assert r.status == psom.Status.MATCHED and r.attempts == one.attempts[0]
         np.testing.assert_array_equal(r.completion.x, one.completion.x[0])
     batch = robotics.ik(model, robot, SE3(np.stack([T[0], T[0]])))
     assert batch.q.shape == (2, 6)
     np.testing.assert_array_equal(batch.q[0], batch.q[1])      # repeatable
+
+
+def own_errors(robot, q, T):
+    """Position and rotation errors of configurations q (N, n) against frames T, by the
+    toolbox's own forward kinematics (not psom's chain)."""
+    frames = robot.ets().eval(q).reshape(-1, 4, 4)
+    position = np.linalg.norm(frames[:, :3, 3] - T[:, :3, 3], axis=1)
+    R = np.swapaxes(T[:, :3, :3], 1, 2) @ frames[:, :3, :3]
+    skew = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
+    return position, np.arctan2(0.5 * np.linalg.norm(skew, axis=1),
+                                0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0))
+
+
+def check_fate(robot, r, T, bounds=None):
+    """status / success describe the returned q on the exact model."""
+    lo, hi = robot.qlim if bounds is None else np.asarray(bounds).T
+    inside = np.all((r.q >= lo - 1e-12) & (r.q <= hi + 1e-12), axis=1)
+    assert inside.all()                                  # every answer inside the limits
+    position, angle = own_errors(robot, r.q, T)
+    exact = (position <= 1e-9 + 1e-15) & (angle <= 1e-9 + 1e-15)    # to rounding
+    np.testing.assert_array_equal(r.success, r.status == psom.Status.MATCHED)
+    assert np.all(exact[r.success])
+    assert not np.any((position[~r.success] <= 1e-9 - 1e-15) & (angle[~r.success] <= 1e-9 - 1e-15))
+    np.testing.assert_allclose(r.position_error, position, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r.orientation_error, angle, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("make", [rtb.models.DH.UR5, rtb.models.DH.Puma560])
+def test_the_fate_is_the_answers_not_the_seeds(make):
+    """Issue 23: elbow-down poses were `success` with `status` NEAREST (the seed's fate);
+    targets with a joint just past the model's range MATCHED but 1 cm off. Now the status is
+    the returned q's own, measured here by the toolbox's forward kinematics."""
+    robot = make()
+    lo, hi = robot.qlim
+    mid, half = 0.5 * (lo + hi), 0.25 * (hi - lo)
+    ranges = np.stack([mid - half, mid + half], axis=1)
+    ranges[1:3] = np.sort(np.stack([mid[1:3], mid[1:3] + np.sign(hi[1:3]) * 2 * half[1:3]], 1))
+    model = robotics.from_robot(robot, 3, ranges=ranges)
+    rng = np.random.default_rng(4)
+    ets = robot.ets()
+    q = rng.uniform(ranges[:, 0], ranges[:, 1], (200, robot.n))
+    q[:, 2] = np.clip(2 * mid[2] - q[:, 2], lo[2], hi[2])     # the other elbow
+    T = np.ascontiguousarray(ets.eval(q).reshape(-1, 4, 4))
+    r = robotics.ik(model, robot, T)
+    check_fate(robot, r, T)
+    assert r.success.mean() >= 0.99
+    # the seeds there are not exact, so their searches end anywhere
+    assert np.any(r.seed_status[r.success] != psom.Status.MATCHED)
+    # a joint just past the model's range (inside the robot's limits)
+    q = rng.uniform(ranges[:, 0], ranges[:, 1], (200, robot.n))
+    j = rng.integers(0, robot.n, 200)
+    q[np.arange(200), j] = np.minimum(ranges[j, 1] + 0.2, hi[j])
+    T = np.ascontiguousarray(ets.eval(q).reshape(-1, 4, 4))
+    for attempts in (1, robotics.ATTEMPTS):
+        r = robotics.ik(model, robot, T, attempts=attempts)
+        check_fate(robot, r, T)
+        assert np.all(r.attempts <= attempts)
+    assert r.success.mean() >= 0.99
+
+
+@pytest.mark.parametrize("make", [rtb.models.DH.UR5, rtb.models.ETS.Panda])
+def test_out_of_reach_targets_are_nearest_inside_the_limits(make):
+    """Goals beyond the arm's reach: never a success, NEAREST (a local minimum of the
+    error) for almost all, and the answer is the nearest point the refinements found
+    inside the limits: closer than the PSOM's own answer."""
+    robot = make()
+    lo, hi = robot.qlim
+    rng = np.random.default_rng(8)
+    model = robotics.from_robot(robot, 3, joints=range(6), fixed=[0.5] if robot.n == 7 else None)
+    q = rng.uniform(lo, hi, (100, robot.n))
+    if robot.n == 7:
+        q[:, 6] = 0.5
+    T = np.ascontiguousarray(robot.ets().eval(q).reshape(-1, 4, 4))
+    reach = np.linalg.norm(T[:, :3, 3], axis=1).max()
+    direction = T[:, :3, 3] / np.linalg.norm(T[:, :3, 3], axis=1, keepdims=True)
+    T[:, :3, 3] = direction * 2.0 * reach                # twice as far as any sample
+    r = robotics.ik(model, robot, T)
+    check_fate(robot, r, T)
+    assert not r.success.any()
+    assert np.mean(r.status == psom.Status.NEAREST) >= 0.9
+    assert np.all(r.attempts == robotics.ATTEMPTS)
+    first = robotics.ik(model, robot, T, attempts=1)
+    assert np.all(first.attempts == 1) and not first.success.any()
+    score = r.position_error ** 2 + r.orientation_error ** 2
+    assert np.all(score <= first.position_error ** 2 + first.orientation_error ** 2 + 1e-12)
 
 
 def test_unreachable_target_is_never_a_plain_success(ur5):
@@ -139,6 +227,180 @@ def test_user_bounds_narrow_the_joint_limits(ur5):
     r = robotics.ik(model, robot, T, bounds=bounds)
     assert np.all((r.q >= bounds[:, 0] - 1e-12) & (r.q <= bounds[:, 1] + 1e-12))
     assert r.success.mean() >= 0.95
+
+
+@pytest.mark.parametrize("make", [rtb.models.DH.UR5, rtb.models.DH.Puma560])
+def test_warm_start_answers_from_q0_on_its_branch(make):
+    """q0 near the answer (2 degrees off, a control loop's previous answer): the refinement
+    from q0 answers alone (no PSOM search: seed_status -1) on q0's branch. q0 on the other
+    elbow: a success that jumped is not taken before the PSOM was asked."""
+    robot = make()
+    lo, hi = robot.qlim
+    model = robotics.from_robot(robot, 3)
+    rng = np.random.default_rng(21)
+    q = rng.uniform(lo + 0.1, hi - 0.1, (100, robot.n))
+    T = np.ascontiguousarray(robot.ets().eval(q).reshape(-1, 4, 4))
+    q0 = q + np.radians(2.0) * rng.choice([-1.0, 1.0], q.shape)
+    r = robotics.ik(model, robot, T, q0=q0)
+    check_fate(robot, r, T)
+    assert r.success.all() and np.all(r.attempts == 1) and np.all(r.seed_status == -1)
+    np.testing.assert_allclose(r.q, q, atol=1e-6)        # q0's branch: the drawn solution
+    for b in (0, 57):                                   # single targets: the same answers
+        one = robotics.ik(model, robot, T[b], q0=q0[b])
+        np.testing.assert_array_equal(one.q, r.q[b])
+        assert one.seed_status is None and one.status == psom.Status.MATCHED
+    far = q.copy()
+    far[:, 2] = np.clip(-q[:, 2], lo[2], hi[2])          # the other elbow, the same wrist
+    r = robotics.ik(model, robot, T, q0=far)
+    check_fate(robot, r, T)
+    assert r.success.mean() >= 0.99
+    jumped = np.abs(r.q - far).max(axis=1) > robotics.WARM_JUMP
+    assert jumped.any()
+    assert np.all(r.seed_status[jumped] >= 0)           # the PSOM was asked there
+
+
+def test_per_call_bounds_need_no_new_plan(ur5):
+    """bounds change per call without a new prepared plan; answers inside them; the robot's
+    own limits as bounds give the answers of no bounds; bad ones raise typed errors."""
+    robot, model = ur5
+    T, _ = targets(model, robot, 40, seed=6)
+    free = robotics.ik(model, robot, T)
+    plans = dict(robotics._PLANS)
+    same = robotics.ik(model, robot, T, bounds=robot.qlim.T)
+    np.testing.assert_array_equal(free.q, same.q)
+    for shift in (0.0, 0.05, 0.1):
+        bounds = np.array(UR5_RANGES) + [[-shift, shift]]
+        r = robotics.ik(model, robot, T, bounds=bounds)
+        check_fate(robot, r, T, bounds)
+        assert r.success.mean() >= 0.95
+        one = robotics.ik(model, robot, T[3], bounds=bounds)
+        np.testing.assert_array_equal(one.q, r.q[3])
+    assert robotics._PLANS == plans                      # no plan made for bounds
+    bad = np.array(UR5_RANGES)
+    for value, error in ((np.nan, NonFiniteError), (9.0, PSOMError)):
+        b = bad.copy()
+        b[2, 1] = value
+        for goal in (T, T[0]):
+            with pytest.raises(error, match="bounds"):
+                robotics.ik(model, robot, goal, bounds=b)
+    with pytest.raises(PSOMError, match="lo < hi"):
+        robotics.ik(model, robot, T[0], bounds=bad[:, ::-1])
+    with pytest.raises(ShapeError, match="bounds"):
+        robotics.ik(model, robot, T[0], bounds=bad[:3])
+    with pytest.raises(NonFiniteError, match="q0"):
+        robotics.ik(model, robot, T[0], q0=np.full(6, np.nan))
+    with pytest.raises(NonFiniteError, match="q0"):
+        robotics.ik(model, robot, T[:2], q0=np.full((2, 6), np.inf))
+    with pytest.raises(ShapeError, match="q0"):
+        robotics.ik(model, robot, T[:2], q0=np.zeros((3, 6)))
+    with pytest.raises(PSOMError, match="attempts"):
+        robotics.ik(model, robot, T[0], attempts=0)
+
+
+@pytest.mark.parametrize("make, q_mid", [
+    (rtb.models.DH.UR5, [0.2, -1.0, 1.2, -1.5, -1.5, 0.3]),
+    (rtb.models.DH.Puma560, [0.3, 0.5, -2.4, 0.2, 0.7, 0.4]),
+])
+def test_a_six_joint_path_follows_one_branch_with_warm_starts(make, q_mid):
+    """ik_path of a non-redundant arm: one C++ call, each step warm-started from the last
+    (the PSOM only for the first): exact, on one branch, each step the answer of `ik` with
+    q0 = the previous answer."""
+    robot = make()
+    model = robotics.from_robot(robot, 3)
+    T0 = robot.fkine(q_mid)
+    u = np.linspace(0.0, 1.0, 120)
+    path = np.stack([(T0 * SE3.Trans(0.1 * np.cos(2 * np.pi * v) - 0.1,
+                                     0.1 * np.sin(2 * np.pi * v),
+                                     0.03 * np.sin(4 * np.pi * v))).A for v in u])
+    r = robotics.ik_path(model, robot, path)
+    check_fate(robot, r, path)
+    assert r.success.all()
+    assert np.abs(np.diff(r.q, axis=0)).max() < 0.05          # no branch flip
+    assert r.seed_status[0] >= 0 and np.all(r.seed_status[1:] == -1)
+    for b in (1, 60, 119):
+        step = robotics.ik(model, robot, path[b], q0=r.q[b - 1])
+        np.testing.assert_array_equal(step.q, r.q[b])
+    # from a given start on the other elbow: that branch is kept
+    first = robotics.ik(model, robot, path[0])
+    other = robotics.ik(model, robot, path[0], q0=first.q * [1, 1, -1, 1, 1, 1], attempts=1)
+    if other.success and np.abs(other.q - first.q).max() > 1.0:
+        r2 = robotics.ik_path(model, robot, path, q_start=other.q)
+        assert r2.success.all() and np.abs(r2.q[0] - other.q).max() < 0.05
+
+
+ANALYTIC_CONFIGS = ("lun", "lud", "lfn", "lfd", "run", "rud", "rfn", "rfd")
+
+
+def _turns(a, b):
+    """Joint-wise distance modulo whole turns."""
+    return np.abs((a - b + np.pi) % (2 * np.pi) - np.pi)
+
+
+def test_workspace_finds_the_analytic_puma_solutions():
+    """Issue 23's target: solutions="all" on a workspace finds >= 99 % of the toolbox's
+    analytic Puma 560 solutions (ikine_a, up to 8 configurations) that lie inside the joint
+    limits, each exact and inside the limits, sorted by distance to q0."""
+    puma = rtb.models.DH.Puma560()
+    ws = robotics.workspace(puma)
+    lo, hi = puma.qlim
+    rng = np.random.default_rng(31)
+    q = rng.uniform(lo, hi, (120, 6))
+    T = np.ascontiguousarray(puma.ets().eval(q).reshape(-1, 4, 4))
+    every = robotics.ik(ws, puma, T, solutions="all", q0=q)
+    total = hit = 0
+    for b in range(len(T)):
+        found = every[b]
+        assert found.ndim == 2 and found.shape[1] == 6 and len(found) >= 1
+        assert np.all((found >= lo - 1e-12) & (found <= hi + 1e-12))
+        position, angle = own_errors(puma, found, np.repeat(T[b:b + 1], len(found), 0))
+        assert position.max() <= 1e-9 and angle.max() <= 1e-9
+        distance = np.linalg.norm(found - q[b], axis=1)
+        assert np.all(np.diff(distance) >= 0)                     # sorted by distance to q0
+        apart = np.abs(found[:, None] - found[None]).max(axis=2)
+        assert np.all(apart[~np.eye(len(found), dtype=bool)] > robotics.DISTINCT)
+        for config in ANALYTIC_CONFIGS:
+            sol = puma.ikine_a(T[b], config=config)
+            if not sol.success:
+                continue
+            qa = np.asarray(sol.q)
+            inside = all(np.any((qa[j] + 2 * np.pi * np.arange(-2, 3) >= lo[j]) &
+                                (qa[j] + 2 * np.pi * np.arange(-2, 3) <= hi[j])) for j in range(6))
+            if not inside or np.abs(puma.fkine(qa).A - T[b]).max() > 1e-6:
+                continue
+            total += 1
+            hit += bool(np.any(np.all(_turns(found, qa) < 1e-6, axis=1)))
+    assert total > 500
+    assert hit / total >= 0.99, (hit, total)
+    one = robotics.ik(ws, puma, T[0], solutions="all")
+    assert one.ndim == 2 and len(one) == len(every[0])
+
+
+@pytest.mark.parametrize("make", [rtb.models.DH.Puma560, rtb.models.DH.UR5])
+def test_workspace_solves_the_whole_joint_range(make, tmp_path):
+    """Targets drawn over the full joint limits: success >= 99.9 % (each checked by the
+    toolbox's kinematics); the workspace saves and loads like a model (the same answers)."""
+    robot = make()
+    ws = robotics.workspace(robot)
+    lo, hi = robot.qlim
+    q = np.random.default_rng(32).uniform(lo, hi, (1000, robot.n))
+    T = np.ascontiguousarray(robot.ets().eval(q).reshape(-1, 4, 4))
+    r = robotics.ik(ws, robot, T)
+    check_fate(robot, r, T)
+    assert r.success.mean() >= 0.999
+    psom.save(ws, tmp_path / "ws.psom")
+    back = psom.load(tmp_path / "ws.psom")
+    again = robotics.ik(back, robot, T[:100])
+    np.testing.assert_array_equal(again.q, r.q[:100])
+    assert back.metadata == ws.metadata
+
+
+def test_workspace_bad_input():
+    puma = rtb.models.DH.Puma560()
+    with pytest.raises(PSOMError, match="seeds"):
+        robotics.workspace(puma, seeds=0)
+    ws = robotics.workspace(puma, seeds=2)
+    with pytest.raises(PSOMError, match="solutions"):
+        robotics.ik(ws, puma, np.eye(4), solutions="every")
 
 
 def test_six_of_seven_joints_keep_the_fixed_joint():
@@ -320,17 +582,26 @@ def test_compiled_refinement_agrees_with_the_toolbox_solver(monkeypatch, make, j
     model = robotics.from_robot(robot, 3, joints=joints, ranges=ranges, outputs=outputs)
     T, _ = targets(model, robot, 60, seed=10)
     assert robotics._plan(model, robot, None).tables is not None
-    fast = robotics.ik(model, robot, T)
+    fast = robotics.ik(model, robot, T, attempts=1)    # the PSOM's answer only
+    fallback = robotics.ik(model, robot, T)
     plain = robotics.ik(model, robot, T, refine=False)
     monkeypatch.setattr(robotics, "_compiled_module", lambda: None)
     slow = robotics.ik(model, robot, T)
     slow_plain = robotics.ik(model, robot, T, refine=False)
     assert fast.success.mean() >= 0.95
     np.testing.assert_array_equal(fast.success, slow.success)
+    ok = fast.success
     # (a solve that runs out of iterations: ik_LM counts one more than it made)
-    np.testing.assert_array_equal(fast.iterations[fast.success], slow.iterations[slow.success])
-    np.testing.assert_allclose(fast.q, slow.q, atol=1e-9)
-    np.testing.assert_allclose(fast.position_error, slow.position_error, atol=1e-12)
+    np.testing.assert_array_equal(fast.iterations[ok], slow.iterations[ok])
+    np.testing.assert_allclose(fast.q[ok], slow.q[ok], atol=1e-9)
+    np.testing.assert_allclose(fast.position_error[ok], slow.position_error[ok], atol=1e-12)
+    # a failure's answer is the refinement's nearest point inside the limits: never worse
+    # than the start the toolbox path returns
+    assert np.all(fast.position_error[~ok] <= slow.position_error[~ok] + 1e-12)
+    # the fallback keeps every first-attempt answer and adds its own successes
+    assert np.all(fallback.success[ok]) and np.all(fallback.attempts[ok] == 1)
+    np.testing.assert_array_equal(fallback.q[ok], fast.q[ok])
+    assert np.all(fallback.attempts[~ok] > 1)
     np.testing.assert_allclose(plain.position_error, slow_plain.position_error, atol=1e-12)
     np.testing.assert_allclose(plain.orientation_error, slow_plain.orientation_error, atol=1e-9)
     np.testing.assert_array_equal(plain.success, slow_plain.success)
@@ -349,3 +620,12 @@ def test_docs_page_runs():
     for code in re.findall(r"```python\n(.*?)```", page, flags=re.S):
         exec(compile(code, "robotics.md", "exec"), ns)
     assert ns["result"].success.all()
+
+
+def test_workspace_docs_page_runs():
+    page = (Path(__file__).resolve().parents[1] / "docs" / "robotics-workspace.md").read_text()
+    ns: dict = {}
+    for code in re.findall(r"```python\n(.*?)```", page, flags=re.S):
+        exec(compile(code, "robotics-workspace.md", "exec"), ns)
+    assert ns["best"].success and ns["result"].success and len(ns["every"]) >= 4
+    ns["plt"].close("all")

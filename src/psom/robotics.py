@@ -69,7 +69,8 @@ from .mapping import Mapping
 from .modulation import WeightSchedule, augment, complete_modulated, discomfort
 from .search import Completion, Status
 
-__all__ = ["IKResult", "Layout", "dh_robot", "from_robot", "ik", "ik_path", "layout"]
+__all__ = ["IKResult", "Layout", "dh_robot", "from_robot", "ik", "ik_path", "layout",
+           "workspace"]
 
 POSITION_NAMES = ("x", "y", "z")
 #: Position, approach vector, normal vector: the pose space of Sect. 8.2.
@@ -95,6 +96,23 @@ _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 #: EXTRAPOLATED; at 0.3 about 5 % of the searches stop with a residual above
 #: ``residual_tol`` (NEAREST), which would misreport reachable targets.
 SEED_XTOL = 0.1
+#: Default most refinements per target of `ik` (the C++ core's DEFAULT_ATTEMPTS): the
+#: warm start, the PSOM's answer, then the seeds nearest the goal's pose (the model's nodes;
+#: for a `workspace`, its seed grid first). Measured over the full joint limits (2000
+#: targets each, `workspace` 3^6 PSOM with a 4^6 grid): success 99.85 % (Puma 560, UR5)
+#: within 8, 100 % within 24 (KR5 99.05 %, IRB 140 99.95 %); the mean is 1.2 - 2.4.
+ATTEMPTS = 24
+#: Default refinements per target of ``ik(..., solutions="all")`` (no early stop).
+ALL_ATTEMPTS = 64
+#: Most solutions ``solutions="all"`` returns per target.
+ALL_CAPACITY = 64
+#: Radians: two solutions are distinct when some joint differs by more than this.
+DISTINCT = 1e-6
+#: Radians: a fallback seed closer than this in every joint to a tried one is skipped.
+SEPARATION = 0.5
+#: Radians: a warm start's answer that moved a joint further than this from ``q0`` jumped
+#: to another branch (a control loop's consecutive goals are close), so the PSOM seeds.
+WARM_JUMP = 0.5
 #: Prepared calls (search, limits, refining chain) of `ik` kept, the last ones made.
 PLANS_KEPT = 8
 _STATUSES = tuple(sorted(Status))
@@ -431,6 +449,90 @@ def from_robot(robot: Any, shape: int | ArrayLike, *, joints: ArrayLike | None =
     return model
 
 
+#: The metadata key (inside the robot layout's entry) of a `workspace` model: its seed grid.
+WORKSPACE_KEY = "workspace"
+
+
+def workspace(robot: Any, *, joints: ArrayLike | None = None, fixed: ArrayLike | None = None,
+              tool: Any = None, shape: int | ArrayLike = 3, seeds: int = 3,
+              outputs: str = "pose") -> PSOM:
+    """A model of the robot's whole workspace: its full joint limits and all IK branches.
+
+    A PSOM over the full joint limits (`from_robot` with ``ranges`` the robot's ``qlim``),
+    plus a seed grid: ``seeds`` equidistant joint values per model joint (the centres of
+    ``seeds`` equal cells of each limit) whose poses `ik` ranks against each goal's (the
+    metric of the search) to seed its fallback and ``solutions="all"``: each IK branch's
+    solutions lie in some cells, and the cells' centres nearest the goal in pose space start
+    the exact refinement in their basins. The grid is recorded in the model's metadata and
+    rebuilt from the robot's own kinematics when first used (a file stores the PSOM only:
+    it saves and loads with `psom.save` / `psom.load` like any model).
+
+    `ik` on a workspace refines from the grid's entries nearest the goal first and asks the
+    PSOM last: over the full limits a coarse PSOM's search takes ~20 steps and its answer
+    starts a successful refinement for ~73 % of the targets, the nearest entry of a 4^6 grid
+    for ~88 % at a linear scan's cost (measured on a Puma 560, 300 targets, 3^6 PSOM).
+    The answers' ``seed_status`` is then -1 (no search ran) unless the PSOM was reached.
+
+    Parameters
+    ----------
+    robot, joints, fixed, tool, outputs
+        As for `from_robot`.
+    shape : int or sequence of int
+        Nodes per model joint of the PSOM (over the full limits).
+    seeds : int
+        Seed-grid points per model joint (>= 1); seeds ** len(joints) configurations.
+        Measured on a Puma 560 (200 targets over the full limits, 64 attempts): 3, 4 and 5
+        per joint found 99.8, 99.9 and 99.5 % of the analytic solutions (``ikine_a``) inside
+        the limits. The ranking scans the whole grid per target (~40 us for 4^6 + 3^6
+        entries), so 3 (with the PSOM's 3^6 nodes, 1458 entries) is the default: success
+        99.95-100 % over the full limits of a Puma 560, UR5, KR5 and IRB 140 (2000 targets
+        each), 35-40 us a target in a batch.
+
+    Examples
+    --------
+    >>> import roboticstoolbox as rtb
+    >>> puma = rtb.models.DH.Puma560()
+    >>> ws = workspace(puma)
+    >>> T = puma.fkine([0.3, 0.5, -0.4, 0.2, 0.6, 0.1])
+    >>> every = ik(ws, puma, T, solutions="all")
+    >>> every.shape[1], bool(len(every) >= 4)
+    (6, True)
+    """
+    if isinstance(seeds, bool) or not isinstance(seeds, (int, np.integer)) or seeds < 1:
+        raise PSOMError(f"seeds must be a positive integer, got {seeds!r}")
+    model = from_robot(robot, shape, joints=joints, fixed=fixed, tool=tool, outputs=outputs)
+    entry = dict(model.metadata[METADATA_KEY])
+    entry[WORKSPACE_KEY] = {"seeds": int(seeds)}
+    model.metadata = {METADATA_KEY: entry}
+    return model
+
+
+def _seed_grid(model: Any, plan: _Plan) -> tuple[np.ndarray, np.ndarray] | None:
+    """A workspace model's seed grid: pose components (S, f) and chain-order joint values
+    (S, n), from the robot's own kinematics; None for a plain model."""
+    entry = model.metadata.get(METADATA_KEY, {})
+    spec = entry.get(WORKSPACE_KEY) if isinstance(entry, dict) else None
+    if spec is None:
+        return None
+    try:
+        count = int(spec["seeds"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise PSOMError(f"model.metadata[{METADATA_KEY!r}][{WORKSPACE_KEY!r}] is malformed: "
+                        f"{exc}") from exc
+    if count < 1:
+        raise PSOMError(f"a workspace's seed grid needs seeds >= 1, got {count}")
+    limits = plan.limits[plan.order]             # chain order
+    cells = (np.arange(count) + 0.5) / count
+    axes = [lo + cells * (hi - lo) for lo, hi in limits]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, limits.shape[0])
+    full = np.empty((grid.shape[0], plan.template.size))
+    full[:] = plan.template
+    full[:, plan.columns] = grid
+    frames = _chain(plan.robot, {}, plan.found.tool).eval(np.ascontiguousarray(full))
+    feats = _features(plan.found, frames.reshape(-1, 4, 4))
+    return np.ascontiguousarray(feats), np.ascontiguousarray(grid)
+
+
 # ---------------------------------------------------------------------- solving
 @dataclass
 class IKResult:
@@ -441,9 +543,10 @@ class IKResult:
     q : ndarray, shape (N, robot.n) or (robot.n,)
         Whole-robot configurations (fixed joints filled in).
     success : ndarray of bool, shape (N,) or scalar
-        Refined: the exact solve met ``tol`` in position (m) and, for pose models,
-        orientation (rad), inside the joint limits. Unrefined: the PSOM's status is
-        MATCHED (converged on the manifold, inside its domain).
+        Refined: the returned ``q`` meets ``tol`` in position (m) and, for pose models,
+        orientation (rad), on the robot's exact kinematics, inside the joint limits (and
+        ``bounds``). Unrefined: the PSOM's status is MATCHED (converged on the manifold,
+        inside its domain).
     position_error : ndarray, shape (N,) or scalar
         |r(q) - r_goal| in metres, after the robot's own forward kinematics.
     orientation_error : ndarray, shape (N,) or scalar
@@ -451,9 +554,20 @@ class IKResult:
     iterations : ndarray of int, shape (N,) or scalar
         PSOM search steps plus refinement iterations.
     status : ndarray of int, shape (N,), or Status
-        The PSOM completion's own status (see ``psom.Status``).
+        The fate of the returned ``q`` on the exact model (refined): MATCHED exactly where
+        ``success``; otherwise ``q`` is the least-error point inside the limits the attempts
+        found, NEAREST where its attempt ended on a local minimum of the error above ``tol``
+        or reached the goal only outside the limits (an out-of-reach goal), NOT_CONVERGED
+        where an iteration limit or a non-finite step ended it. Unrefined: the PSOM's status.
+    seed_status : ndarray of int, shape (N,), or Status or None
+        The seeding PSOM search's own status (``psom.Status``); -1 (None for a single
+        target) where a warm start ``q0`` answered without asking the PSOM.
+    attempts : ndarray of int, shape (N,) or scalar
+        Refinements run per target: the warm start, the PSOM's answer, then the fallback's
+        seeds (see `ik`'s ``attempts``).
     completion : Completion
-        The PSOM completion the answer started from (made when first read).
+        The PSOM completion the answer started from (made when first read; rows of NaN
+        where a warm start answered).
     """
 
     q: np.ndarray
@@ -463,6 +577,8 @@ class IKResult:
     orientation_error: Any
     iterations: Any
     status: Any
+    seed_status: Any
+    attempts: Any
     #: the completion, or the function that makes it: a single target's answer does not
     #: wait for a Completion object that few callers read
     _completion: Completion | Callable[[], Completion] = field(repr=False, compare=False)
@@ -475,9 +591,13 @@ class IKResult:
 
     def single(self) -> IKResult:
         fields = {name: getattr(self, name)[0] for name in ("q", "success", "position_error",
-                                                            "orientation_error", "iterations")}
+                                                            "orientation_error", "iterations",
+                                                            "attempts")}
         completion = self.completion.single()
-        return IKResult(**fields, status=completion.status, _completion=completion)
+        seed = int(self.seed_status[0])
+        return IKResult(**fields, status=Status(int(self.status[0])),
+                        seed_status=None if seed < 0 else Status(seed),
+                        _completion=completion)
 
     def __len__(self) -> int:
         return int(np.shape(self.success)[0]) if np.ndim(self.success) else 1
@@ -567,6 +687,11 @@ class _Plan:
     #: per refine flag, (the prepared completion, its ``psom._core.RobotIK``) last made:
     #: remade when the Mapping prepares anew (after the model's weights changed)
     solvers: dict = field(default_factory=dict, compare=False)
+    #: the model (a weak reference: the plan cache must not keep it alive), whose nodes
+    #: seed the fallback
+    model: Callable[[], Any] = field(default=lambda: None, compare=False)
+    #: the model axes are in chain (robot joint) order
+    in_order: bool = False
 
     @property
     def pose(self) -> bool:
@@ -617,7 +742,8 @@ def _plan(model: Any, robot: Any, bounds: ArrayLike | None) -> _Plan:
                  model.mapping(inputs, outputs, bounds=limits),
                  model.mapping(inputs, outputs, bounds=limits, xtol=SEED_XTOL),
                  order, lower, upper, template, columns, np.array(found.joints), tables, None,
-                 features, rows)
+                 features, rows, model=weakref.ref(model),
+                 in_order=bool(np.array_equal(order, np.arange(order.size))))
     if tables is not None:
         kernels = _compiled_module()
         assert kernels is not None
@@ -645,7 +771,8 @@ def _queries(model: PSOM, found: Layout, goals: np.ndarray) -> np.ndarray:
 
 
 def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-9,
-       max_iter: int = 100, bounds: ArrayLike | None = None) -> IKResult:
+       max_iter: int = 100, bounds: ArrayLike | None = None, q0: ArrayLike | None = None,
+       attempts: int | None = None, solutions: str = "best") -> Any:
     """Inverse kinematics: joint angles that put the tool at the goal frames ``T``.
 
     Parameters
@@ -658,20 +785,45 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         Goal tool frames (rigid transforms, checked to 1e-6).
     refine : bool
         True: finish with the exact Levenberg-Marquardt iteration of the toolbox's
-        ``ETS.ik_LM`` (one search, no random restarts; run by psom's C++ core) from the
-        PSOM's answer, rejecting answers outside the joint limits.
+        ``ETS.ik_LM`` (run by psom's C++ core) from the PSOM's answer, rejecting answers
+        outside the joint limits; where that fails, from further seeds (``attempts``).
         The PSOM search then stops at the step tolerance `SEED_XTOL` (a tenth of each
-        joint's span), enough to start the exact iteration in its basin; ``status``
-        and ``completion`` are that search's. False: the PSOM's answer as it is, searched
-        to the default tolerance.
+        joint's span), enough to start the exact iteration in its basin; ``seed_status``
+        and ``completion`` are that search's, ``status`` the returned answer's fate.
+        False: the PSOM's answer as it is, searched to the default tolerance.
     tol : float
         Success of a refined answer: position error (m) and, for pose models, orientation
-        error (rad) at most ``tol``.
+        error (rad) at most ``tol``. (The toolbox's ``ik_LM`` ``tol`` bounds the squared
+        error E = 1/2 |e|^2 instead, e the 6-vector of position and angle-axis errors: its
+        1e-6 admits |e| up to 1.4e-3. psom stops at E < tol^2 / 8, |e| <= tol / 2, and then
+        checks the errors on the robot's own kinematics.)
     max_iter : int
-        Iteration limit of the refinement.
+        Iteration limit of each refinement.
     bounds : array_like, shape (len(joints), 2), optional
-        Limits of the model joints for the search and the answer; default and outermost
-        the robot's ``qlim``.
+        Limits of the model joints for the answer (and the fallback's seeds); default and
+        outermost the robot's ``qlim``. With the C++ core a new ``bounds`` costs nothing
+        extra (the PSOM's search keeps the robot's limits, its answer is clipped into them).
+    q0 : array_like, shape (robot.n,) or (N, robot.n), optional
+        Warm start (a control loop's previous answer), whole-robot configuration(s): the
+        refinement from q0 comes first and answers if it succeeds without moving any model
+        joint further than `WARM_JUMP` (a jump to another branch); the PSOM seeds otherwise
+        (a jumped success is kept if no attempt nearer q0 succeeds). Needs the C++ core.
+    attempts : int
+        Most refinements per target (>= 1; `ATTEMPTS` by default): the warm start, the
+        PSOM's answer, then the model's nodes nearest the goal's pose components (the
+        metric of the search), each at least `SEPARATION` radians from every seed tried in
+        some joint. The first success ends them; ``attempts`` in the result counts them.
+        Needs the C++ core (without it: one refinement from the PSOM's answer). Default
+        `ATTEMPTS`, with ``solutions="all"`` `ALL_ATTEMPTS`.
+    solutions : {"best", "all"}
+        "best": an `IKResult` (the first solution found, on q0's branch with ``q0``). "all":
+        every distinct solution inside the limits (and ``bounds``) that ``attempts``
+        refinements find (no early stop; best with a `workspace` model, whose seed grid
+        covers every branch), as an array (S, robot.n) sorted by distance to ``q0`` (else
+        in the order found), or a list of them for a batch. A refinement's answer outside
+        the limits moves into them by the fewest whole turns, so for a joint
+        whose limits span more than a turn (the UR5's +-2 pi) the other turns of one
+        solution are not listed separately. Needs the C++ core.
 
     Returns
     -------
@@ -690,15 +842,30 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     (True, True)
     """
     refine = check.boolean(refine, "refine")
-    plan = _plan(model, robot, bounds)
+    plan = _plan(model, robot, None)
     if not (type(max_iter) is int and max_iter >= 1 and 0.0 < tol < math.inf):
         _check_solver_options(tol, max_iter)  # the uncommon cases, checked in full
+    if solutions not in ("best", "all"):
+        raise PSOMError(f"solutions must be 'best' or 'all', got {solutions!r}")
+    if attempts is None:
+        attempts = ATTEMPTS if solutions == "best" else ALL_ATTEMPTS
+    if type(attempts) is not int or attempts < 1:
+        raise PSOMError(f"attempts must be a positive integer, got {attempts!r}")
+    if solutions == "all":
+        return _ik_all(plan, T, tol, max_iter, bounds, q0, attempts)
     steps = max_iter if refine else 0
     mapping = plan.seeding if refine else plan.mapping
     prepared, metric = mapping.prepared()
     kernels = _compiled_module()
     if prepared is None or plan.arm is None or kernels is None:
+        if q0 is not None:
+            raise PSOMError("q0 (a warm start) needs psom's C++ core and a chain it takes "
+                            "(revolute joints about x, y or z)")
+        if bounds is not None:
+            plan = _plan(model, robot, bounds)
+            mapping = plan.seeding if refine else plan.mapping
         return _ik_separately(plan, mapping, T, refine, tol, steps)
+    limits = None if bounds is None else _call_bounds(plan, bounds)
     # A control loop's (4, 4) float64 array goes to the compiled call as it is, which
     # checks it; any other input is converted and checked here.
     if type(T) is np.ndarray and T.dtype is _FLOAT64 and T.shape[-2:] == (4, 4) \
@@ -709,49 +876,142 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
         goals = _rigid(T, "T")
     count = 1 if goals.ndim == 2 else goals.shape[0]
-    out = np.empty((count, prepared.width + plan.template.size + 4))
+    n = plan.template.size
+    if q0 is None:
+        warm = None
+    elif type(q0) is np.ndarray and q0.dtype is _FLOAT64 and q0.shape == (n,) and count == 1:
+        warm = q0.reshape(1, n)     # the control loop's case: the core checks it is finite
+    else:
+        warm = _warm_start(q0, count, n)
+    out = np.empty((count, prepared.width + n + _TAIL))
     solver = _solver(kernels, plan, prepared, metric, refine)
     if single:  # the control loop's case: one call, its scalars in one tuple
-        answer = solver.run_one(goals.reshape(4, 4), RIGID_TOL, _residual_tol(tol), steps,
-                                tol, out)
+        try:
+            answer = solver.run_one(goals.reshape(4, 4), RIGID_TOL, _residual_tol(tol), steps,
+                                    tol, out, warm, limits, attempts, SEPARATION, WARM_JUMP)
+        except ValueError:
+            if q0 is not None:
+                _warm_start(q0, count, n)   # raises the typed error of a bad q0
+            if bounds is not None:
+                _refused_bounds(plan, bounds)
+            raise
         if answer is None:
             _rigid(T, "T")  # raises, naming the failing transform
             raise AssertionError("a goal frame the compiled check refused passed _rigid")
-        return _single_result(out, prepared, plan.template.size, refine, answer,
-                              mapping.model.names)
-    if solver.run(goals, RIGID_TOL, _residual_tol(tol), steps, tol, out,
-                  mapping.workers_for(count)) >= 0:
+        return _single_result(out, prepared, n, refine, answer, mapping.model.names)
+    try:
+        bad = solver.run(goals, RIGID_TOL, _residual_tol(tol), steps, tol, out,
+                         mapping.workers_for(count), warm, limits, attempts, SEPARATION,
+                         WARM_JUMP)
+    except ValueError:
+        if bounds is not None:
+            _refused_bounds(plan, bounds)
+        raise
+    if bad >= 0:
         _rigid(T, "T")  # raises, naming the failing transform
         raise AssertionError("a goal frame the compiled check refused passed _rigid")
-    return _result(out, prepared, plan.template.size, refine, False, mapping.model.names)
+    return _result(out, prepared, n, refine, False, mapping.model.names)
+
+
+def _ik_all(plan: _Plan, T: Any, tol: float, max_iter: int, bounds: ArrayLike | None,
+           q0: ArrayLike | None, attempts: int) -> Any:
+    """`ik`'s ``solutions="all"``: one call into the core (``RobotIK.run_all``)."""
+    kernels = _compiled_module()
+    prepared, metric = plan.seeding.prepared()
+    if prepared is None or plan.arm is None or kernels is None:
+        raise PSOMError('solutions="all" needs psom\'s C++ core and a chain it takes '
+                        "(revolute joints about x, y or z)")
+    single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
+    goals = _rigid(T, "T")
+    count, n = goals.shape[0], plan.template.size
+    warm = None if q0 is None else _warm_start(q0, count, n)
+    limits = None if bounds is None else _call_bounds(plan, bounds)
+    found = np.empty((count, ALL_CAPACITY, n))
+    counts = np.empty(count, dtype=np.int64)
+    solver = _solver(kernels, plan, prepared, metric, True)
+    try:
+        solver.run_all(goals, RIGID_TOL, _residual_tol(tol), max_iter, tol, found, counts,
+                       DISTINCT, plan.seeding.workers_for(count), warm, limits, attempts,
+                       SEPARATION)
+    except ValueError:
+        if bounds is not None:
+            _refused_bounds(plan, bounds)
+        raise
+    if single:
+        return found[0, :counts[0]].copy()
+    return [found[b, :counts[b]].copy() for b in range(count)]
+
+
+#: Doubles after the whole-robot answer in a ``RobotIK`` row (see RobotIK.row_width).
+_TAIL = 8
+
+
+def _call_bounds(plan: _Plan, bounds: ArrayLike) -> np.ndarray:
+    """``bounds`` (k, 2) in model order as the core takes them: (n, 2) in chain order. The
+    core checks them (finite, lo < hi, inside the limits) in the call itself, so a control
+    loop that changes its bounds per call pays no NumPy checks here; a refused one is
+    named by `_joint_ranges` (see `_refused_bounds`)."""
+    b = bounds if type(bounds) is np.ndarray and bounds.dtype is _FLOAT64 \
+        else np.asarray(bounds, dtype=float)
+    if b.shape != plan.limits.shape:
+        _joint_ranges(b, plan.limits, "bounds")     # raises the ShapeError
+    return b if plan.in_order else b[plan.order]
+
+
+def _refused_bounds(plan: _Plan, bounds: ArrayLike) -> None:
+    """Raise the typed error of bounds the core refused."""
+    _joint_ranges(np.asarray(bounds, dtype=float), plan.limits, "bounds")
+    raise AssertionError("bounds the core refused passed _joint_ranges")
+
+
+def _warm_start(q0: ArrayLike, count: int, n: int) -> np.ndarray:
+    """``q0`` as the core's (count, n) C-contiguous float64 warm starts, checked."""
+    q = np.asarray(q0, dtype=float)
+    if q.ndim == 1:
+        q = q[None]
+    if q.shape != (count, n):
+        raise ShapeError(f"q0 must have shape ({n},) or ({count}, {n}) (whole-robot "
+                         f"configurations, one per target), got {np.shape(q0)}")
+    if not np.isfinite(q).all():
+        raise NonFiniteError("q0 holds NaN or infinity")
+    return np.ascontiguousarray(q)
 
 
 def _ik_separately(plan: _Plan, mapping: Mapping, T: Any, refine: bool, tol: float,
                    steps: int) -> IKResult:
     """`ik` as a PSOM completion, then the refinement: without the C++ core, for a chain
-    the core's refinement does not take, or for a model the compiled engine does not run."""
+    the core's refinement does not take, or for a model the compiled engine does not run.
+    One refinement per target (no fallback); a failure is NOT_CONVERGED."""
     single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
     goals = _rigid(T, "T")
     _, completion = mapping(_features(plan.found, goals), full_output=True)
     # C-contiguous rows: ik_LM misreads strided q0 views
     start = np.ascontiguousarray(completion.x[:, plan.order])
     q, success, evaluations, position, angle = _solve(plan, goals, start, tol, steps)
-    if not refine:
-        success = completion.status == Status.MATCHED
+    seed = np.asarray(completion.status, dtype=np.int8)
+    if refine:
+        status = np.where(success, Status.MATCHED, Status.NOT_CONVERGED).astype(np.int8)
+    else:
+        success, status = seed == Status.MATCHED, seed
     result = IKResult(q, success, position, angle, completion.iterations + evaluations,
-                      completion.status, completion)
+                      status, seed, np.ones(len(goals), dtype=np.intp), completion)
     return result.single() if single else result
 
 
 def _single_result(out: np.ndarray, prepared: Any, n: int, refine: bool,
-                   answer: tuple[float, float, bool, int, int],
+                   answer: tuple[float, float, bool, int, int, int, int],
                    names: tuple[str, ...] | None) -> IKResult:
     """The single-target IKResult of ``RobotIK.run_one``'s row ``out`` and scalars."""
     W = prepared.width
-    position, angle, solved, iterations, code = answer
-    state = _STATUSES[code]
-    return IKResult(out[0, W:W + n], np.bool_(solved if refine else state == Status.MATCHED),
-                    np.float64(position), np.float64(angle), iterations, state,
+    position, angle, solved, iterations, fate, seed, attempts = answer
+    seed_state = None if seed < 0 else _STATUSES[seed]
+    state: Status | None
+    if refine:
+        state, success = _STATUSES[fate], solved
+    else:
+        state, success = seed_state, seed_state == Status.MATCHED
+    return IKResult(out[0, W:W + n], np.bool_(success), np.float64(position),
+                    np.float64(angle), iterations, state, seed_state, attempts,
                     functools.partial(_completion_of, prepared, out, W, True, names))
 
 
@@ -761,12 +1021,15 @@ def _result(out: np.ndarray, prepared: Any, n: int, refine: bool, single: bool,
     the model's component names, for its Completion."""
     W = prepared.width
     made = functools.partial(_completion_of, prepared, out, W, single, names)
-    status = out[:, W - 1].astype(np.int8)
-    success = out[:, W + n + 2] != 0.0 if refine else status == Status.MATCHED
-    return IKResult(np.ascontiguousarray(out[:, W:W + n]), success, out[:, W + n].copy(),
-                    out[:, W + n + 1].copy(),
-                    out[:, W - 5].astype(np.intp) + out[:, W + n + 3].astype(np.intp), status,
-                    made)
+    tail = out[:, W + n:]
+    seed = tail[:, 6].astype(np.int8)
+    if refine:
+        status, success = tail[:, 4].astype(np.int8), tail[:, 2] != 0.0
+    else:
+        status, success = seed, seed == Status.MATCHED
+    return IKResult(np.ascontiguousarray(out[:, W:W + n]), success, tail[:, 0].copy(),
+                    tail[:, 1].copy(), tail[:, 7].astype(np.intp) + tail[:, 3].astype(np.intp),
+                    status, seed, tail[:, 5].astype(np.intp), made)
 
 
 def _completion_of(prepared: Any, out: np.ndarray, W: int, single: bool,
@@ -781,12 +1044,26 @@ def _completion_of(prepared: Any, out: np.ndarray, W: int, single: bool,
 def _solver(kernels: ModuleType, plan: _Plan, prepared: Any, metric: np.ndarray,
             refine: bool) -> Any:
     """The C++ core's completion and refinement (``psom._core.RobotIK``) of the plan for
-    ``prepared``: made once per prepared completion (anew after the model's weights
-    changed)."""
+    ``prepared``, with the model's nodes as the fallback's seeds: made once per prepared
+    completion (anew after the model's weights changed)."""
     cached = plan.solvers.get(refine)
     if cached is None or cached[0] is not prepared:
-        cached = (prepared, kernels.inverse_kinematics(prepared, metric, plan.arm,
-                                                       plan.features, plan.rows))
+        solver = kernels.inverse_kinematics(prepared, metric, plan.arm, plan.features,
+                                            plan.rows)
+        model = plan.model()
+        if refine and model is not None:
+            W = np.asarray(model.weights, dtype=float).reshape(-1, model.d)
+            feats = [model.component_index(c) for c in plan.found.feature_names]
+            joints = [model.component_index(f"q{j}") for j in plan.joints[plan.order]]
+            seed_f, seed_q = W[:, feats], W[:, joints]
+            grid = _seed_grid(model, plan)
+            if grid is not None:        # a workspace: its grid, then the PSOM's nodes
+                seed_f = np.concatenate([grid[0], seed_f])
+                seed_q = np.concatenate([grid[1], seed_q])
+            # a workspace's grid is tried before its PSOM (see `workspace`)
+            solver.seeds(np.ascontiguousarray(seed_f), np.ascontiguousarray(seed_q),
+                         grid is not None)
+        cached = (prepared, solver)
         plan.solvers[refine] = cached
     return cached[1]
 
@@ -929,6 +1206,12 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
     last stage, the one without auxiliary terms, is the exact solve on the robot's own
     kinematics; without it the PSOM's own last stage.
 
+    An arm without redundancy (as many model joints as the goal constrains), refined, follows
+    the path in one call into the C++ core instead: each step is `ik` warm-started
+    (``q0``) from the last exact answer (the first from ``q_start`` or the PSOM), which
+    keeps the branch; ``comfort`` and ``lazy`` have nothing to steer there (measured: 1.8 us
+    per step on a UR5 and a Puma 560 3^6 pose model, against ~2 ms for the modulated search).
+
     Parameters
     ----------
     model, robot, refine, tol, max_iter, bounds
@@ -950,13 +1233,16 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
         One entry per path frame.
     """
     refine = check.boolean(refine, "refine")
-    plan = _plan(model, robot, bounds)
-    found, limits = plan.found, plan.limits
     goals = _rigid(path, "path")
     _check_solver_options(tol, max_iter)
     for name, value in (("comfort", comfort), ("lazy", lazy)):
         if not (np.isfinite(value) and value >= 0):
             raise PSOMError(f"{name} must be a finite number >= 0, got {value!r}")
+    fast = _follow(model, robot, goals, q_start, refine, tol, max_iter, bounds)
+    if fast is not None:
+        return fast
+    plan = _plan(model, robot, bounds)
+    found, limits = plan.found, plan.limits
     k = len(found.joints)
     comfy = augment(model, {f"c{j}": _discomfort_of(v, limits[v]) for v, j in
                             enumerate(found.joints)})
@@ -996,9 +1282,55 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
         completions.append(step)
         answers.append(q[0])
     completion = Completion.concatenate(completions)
-    success = solved if refine else completion.status == Status.MATCHED
-    return IKResult(np.array(answers), success, position, angle, iterations, completion.status,
-                    completion)
+    seed = np.asarray(completion.status, dtype=np.int8)
+    if refine:
+        success = solved
+        status = np.where(solved, Status.MATCHED, Status.NOT_CONVERGED).astype(np.int8)
+    else:
+        success, status = seed == Status.MATCHED, seed
+    return IKResult(np.array(answers), success, position, angle, iterations, status, seed,
+                    np.ones(goals.shape[0], dtype=np.intp), completion)
+
+
+def _follow(model: PSOM, robot: Any, goals: np.ndarray, q_start: ArrayLike | None,
+            refine: bool, tol: float, max_iter: int, bounds: ArrayLike | None) -> IKResult | None:
+    """`ik_path` for an arm without redundancy, refined, in one call into the C++ core
+    (``RobotIK.follow``): each step warm-started from the last exact answer (`ik`'s ``q0``),
+    the PSOM asked only where that fails or jumps branch. None where that does not apply
+    (a redundant arm, whose self-motion the modulated search steers; no refinement; no core).
+
+    An arm whose joints the goal fixes has a finite set of solutions per pose, so the
+    comfort term cannot move a refined answer; the lazy term's aim, the branch of the last
+    step, is what the warm start keeps."""
+    plan = _plan(model, robot, None)
+    kernels = _compiled_module()
+    if not refine or plan.redundant or plan.arm is None or kernels is None:
+        return None
+    prepared, metric = plan.seeding.prepared()
+    if prepared is None:
+        return None
+    n = plan.template.size
+    start = None
+    if q_start is not None:
+        s = np.asarray(q_start, dtype=float)
+        k = plan.order.size
+        if s.shape != (k,):
+            raise ShapeError(f"q_start must have shape ({k},), got {s.shape}")
+        if not np.all(np.isfinite(s)):
+            raise NonFiniteError(f"q_start holds NaN or infinity: {s.tolist()}")
+        start = plan.template.copy()[None]
+        start[0, plan.joints] = s
+    limits = None if bounds is None else _call_bounds(plan, bounds)
+    out = np.empty((goals.shape[0], prepared.width + n + _TAIL))
+    solver = _solver(kernels, plan, prepared, metric, True)
+    try:
+        solver.follow(goals, RIGID_TOL, _residual_tol(tol), max_iter, tol, out, start, limits,
+                      ATTEMPTS, SEPARATION, WARM_JUMP)
+    except ValueError:
+        if bounds is not None:
+            _refused_bounds(plan, bounds)
+        raise
+    return _result(out, prepared, n, True, False, model.names)
 
 
 def _discomfort_of(axis: int, limit: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
