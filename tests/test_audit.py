@@ -496,19 +496,20 @@ def test_workers_are_bounded_by_the_cores_and_the_batch():
 
 
 def test_restarts_are_bounded_by_the_lattice():
-    import time
+    # an unreachable target keeps every restart going: 10**6 of them took 70 s and 3.2 GB on
+    # an 80 x 80 lattice; now each distinct start runs at most once (work, not seconds, is
+    # what is asserted: timing belongs in the benchmarks)
     model = PSOM.from_function(lambda q: np.c_[np.sin(3 * q[:, 0]) * q[:, 1]], [(0, 1), (0, 1)],
-                               [80, 80])                  # 0.15 MB of reference vectors
+                               [30, 30])
     tracemalloc.start()
-    start = time.perf_counter()
     try:
         r = model.complete([NAN, NAN, 5.0], restarts=10 ** 6)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert time.perf_counter() - start < 30.0 and peak < 2 ** 28
+    assert peak < 2 ** 26
     # each distinct start at most once: the shifted and plain nodes, at most 2N
-    assert 1 < r.starts <= 2 * 80 * 80
+    assert 1 < r.starts <= 2 * 30 * 30
 
 
 def test_self_organize_refuses_schedules_beyond_the_memory_limit():
