@@ -227,6 +227,34 @@ def test_the_cpp_local_completion_answers_as_local_psom_complete(subgrid, select
     assert (want.status == Status.MATCHED).sum() >= 30
 
 
+@pytest.mark.parametrize("subgrid, selection", [(3, "centred"), (2, "shift"), (3, "lower"),
+                                                (3, "upper")])
+def test_the_compiled_local_psom_walks_its_windows_in_one_cpp_call(monkeypatch, subgrid,
+                                                                   selection):
+    """LocalPSOM.complete(engine="compiled") hands every query and every round of the window
+    walk to C++ at once (no Python loop over rounds, for the centred rule too), and the
+    window C++ answers on is the one s* selects: w is model(s*)."""
+    base = random_model((7, 6, 5), 6, seed=13)
+    local = psom.LocalPSOM(base.weights, base.nodes, subgrid=subgrid, selection=selection)
+    rng = np.random.default_rng(17)
+    S = np.stack([rng.uniform(a[0], a[-1], 120) for a in local.nodes], axis=1)
+    X = np.concatenate([np.full((120, 3), np.nan), base(S)[:, 3:]], axis=1)
+    calls = []
+    search = _core.local_search
+
+    def counted(*args, **kwargs):
+        search(*args, **kwargs)
+        calls.append((args[10].copy(), args[11].copy()))  # s*, the answer's windows
+
+    monkeypatch.setattr(_core, "local_search", counted)
+    r = local.complete(X, engine="compiled", retries=0)
+    assert len(calls) == 1
+    s, windows = calls[0]
+    np.testing.assert_array_equal(windows, local._windows_from_s(s))
+    np.testing.assert_array_equal(r.s, s)
+    np.testing.assert_allclose(r.w, local(r.s), rtol=0, atol=1e-12)
+
+
 def test_the_evaluation_gives_the_same_bits_with_and_without_avx2_and_optimisation(tmp_path):
     """The AVX2 GEMM (chosen at run time) rounds every product and sum as the baseline code
     does: C++ programs built with it and without it (at another optimisation level) agree bit

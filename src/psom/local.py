@@ -214,19 +214,20 @@ class LocalPSOM(PSOM):
         # A window move is followed by a new search; the window walks at most across the grid.
         rounds = max(self.shape) + 1
         compiled = compiled_module(opts)
-        if compiled is not None and self.selection != "centred":
-            s, windows, cost, its, conv, w = compiled.local_search(
+        if compiled is not None:
+            # the one rule in C++ (psom::LocalSearch::search): the walk, and w(s*) with its
+            # cost on the window s* selects, every query in one call
+            s, _, cost, its, conv, w = compiled.local_search(
                 self._flat[:, inputs], self._flat, self._window_bases, self._window_offsets,
                 self._strides, self.selection, rounds, Xin, Pin, s, windows, spans, lower, upper,
                 opts, self.metric_weights[inputs])
-        else:
-            s, windows, cost, its, conv = self._window_rounds(
-                compiled, inputs, Xin, Pin, s, windows, spans, lower, upper, opts, rounds)
-            w = self._evaluator(np.arange(self.d)).value(s, windows)
+            return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
+        s, windows, cost, its, conv = self._window_rounds(
+            inputs, Xin, Pin, s, windows, spans, lower, upper, opts, rounds)
+        w = self._evaluator(np.arange(self.d)).value(s, windows)
         # One manifold: where the rule selects another window at s* than the search ended
-        # in (a centred window whose s* came nearer another node and kept moving, an
-        # unsettled interval rule), w and the cost are those of model(s*), the window s*
-        # selects, and the status follows from them.
+        # in (the window still moved after the last round), w and the cost are those of
+        # model(s*), the window s* selects, and the status follows from them.
         final = self._windows_from_s(s)
         other = np.flatnonzero(np.any(final != windows, axis=1))
         if other.size:
@@ -235,13 +236,13 @@ class LocalPSOM(PSOM):
             cost[other] = 0.5 * np.sum(Pin[other] * r * r, axis=1)
         return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
 
-    def _window_rounds(self, compiled: Any, inputs: np.ndarray, Xin: np.ndarray,
-                       Pin: np.ndarray, s: np.ndarray, windows: np.ndarray, spans: np.ndarray,
+    def _window_rounds(self, inputs: np.ndarray, Xin: np.ndarray, Pin: np.ndarray,
+                       s: np.ndarray, windows: np.ndarray, spans: np.ndarray,
                        lower: np.ndarray, upper: np.ndarray, opts: SearchOptions,
                        rounds: int) -> tuple[np.ndarray, ...]:
         """Search in the windows, re-select them at s* and search again where they moved
-        (one node per round), up to ``rounds`` searches per query: the NumPy loop, and
-        the centred rule's loop around single compiled rounds."""
+        (one node per round), up to ``rounds`` searches per query: the NumPy reference of
+        psom::LocalSearch::search (rounds batched over the queries still moving)."""
         B, m = s.shape
         last_start = np.array(self.shape) - np.array(self.subgrid)
         # The window starts are frozen coordinates: zero derivative, unit "span".
@@ -253,18 +254,11 @@ class LocalPSOM(PSOM):
         active = np.arange(B)
         for _ in range(rounds):
             a = active
-            if compiled is not None:  # the centred rule: one compiled round at a time
-                s[a], _, cost[a], found_its, conv[a], _ = compiled.local_search(
-                    self._flat[:, inputs], self._flat[:, inputs], self._window_bases,
-                    self._window_offsets, self._strides, self.selection, 1, Xin[a], Pin[a],
-                    s[a], windows[a], spans, lower, upper, opts, self.metric_weights[inputs])
-                its[a] += found_its
-            else:
-                s2 = np.concatenate([s[a], windows[a].astype(float)], axis=1)
-                found = levenberg_marquardt(framed, Xin[a], Pin[a], s2, spans2, lower2, upper2,
-                                            opts, reference=self.metric_weights[inputs])
-                cost[a], conv[a] = found.cost, found.converged
-                s[a], its[a] = found.s[:, :m], its[a] + found.iterations
+            s2 = np.concatenate([s[a], windows[a].astype(float)], axis=1)
+            found = levenberg_marquardt(framed, Xin[a], Pin[a], s2, spans2, lower2, upper2,
+                                        opts, reference=self.metric_weights[inputs])
+            cost[a], conv[a] = found.cost, found.converged
+            s[a], its[a] = found.s[:, :m], its[a] + found.iterations
             new = self._windows_from_s(s[a])
             moved = np.any(new != windows[a], axis=1)
             # Walk one node per round towards s* and continue from s* clipped into the new

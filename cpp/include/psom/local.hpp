@@ -1,6 +1,8 @@
 // psom/local.hpp: the Local-PSOM search (psom.local.LocalPSOM): each query's search runs on
-// a window of n' consecutive nodes per axis, and the interval rules move the window one node
-// towards s* and search again until the window holds s*. Header-only, C++17.
+// a window of n' consecutive nodes per axis; under every selection rule the window is
+// re-selected at s*, moves one node towards the window s* selects and the search goes on,
+// and the answer is w(s*) on the window s* selects (the one manifold model(s) defines).
+// Header-only, C++17.
 #ifndef PSOM_LOCAL_HPP
 #define PSOM_LOCAL_HPP
 
@@ -97,9 +99,13 @@ struct LocalSearch {
     }
 
     /// One query: x, p (k), s (m: its start, then s*), window (m: its first node per axis,
-    /// then the final one); w_out (d) = w(s*) on the final window. Returns the outcome
-    /// (cost in the caller's metric; converged is false where the window still moved after
-    /// the last round). ``work``: work_size() doubles. Allocation-free.
+    /// then the window s* selects); w_out (d) = w(s*) on that window, model(s*). Returns the
+    /// outcome: the cost in the caller's metric, of w(s*) on that window; converged is the
+    /// last search's, and false for an interval rule whose window still moved after the last
+    /// round (a centred window can alternate between two nodes where the piecewise manifold
+    /// jumps: there the residual of model(s*) decides). ``work``: work_size() doubles.
+    /// Allocation-free. This is the one Local-PSOM rule: psom.LocalPSOM's compiled engine and
+    /// LocalCompletion run it, and LocalPSOM's NumPy loop is its reference.
     SearchOutcome search(const double* x, const double* p, double* s, std::int64_t* window,
                          double* w_out, double* work) const {
 
@@ -134,13 +140,9 @@ struct LocalSearch {
                     }
                     return 0.5 * c;
                 });
-            total.cost = found.cost;
+            total.cost = found.cost * scale;
             total.converged = found.converged;
             total.iterations += found.iterations;
-            if (rule == WindowRule::centred) {
-                settled = true;
-                break;
-            }
             bool moved = false;
             for (index_t v = 0; v < m; ++v) {
                 const SlidingAxis& a = axes[v];
@@ -162,11 +164,31 @@ struct LocalSearch {
                 s[v] = std::min(std::max(s[v], a.nodes[window[v]]), a.nodes[window[v] + a.width - 1]);
             }
         }
+        // One manifold: where s* selects another window than the walk ended in (the window
+        // still moved after the last round), the answer and its cost are those of model(s*),
+        // on the window s* selects.
+        bool other = false;
+        for (index_t v = 0; v < m; ++v) {
+            const SlidingAxis& a = axes[v];
+            const index_t target = window_start(s[v], a.nodes.data(),
+                                                static_cast<index_t>(a.nodes.size()), a.width, rule);
+            other = other || target != window[v];
+            window[v] = target;
+        }
+        if (other) {
+            load(window, weights, k, W, bases);
+            WindowEvaluator(bases, shape, W, k).evaluate(s, values, nullptr, ework);
+            double c = 0.0;
+            for (index_t kk = 0; kk < k; ++kk) {
+                const double r = x[kk] - values[kk];
+                c += p[kk] * r * r;
+            }
+            total.cost = 0.5 * c;
+        }
         load(window, output_weights, d, W_out, bases);
         WindowEvaluator out(bases, shape, W_out, d);
         out.evaluate(s, w_out, nullptr, ework);
-        total.cost *= scale;
-        total.converged = total.converged && settled;
+        total.converged = total.converged && (settled || rule == WindowRule::centred);
         return total;
     }
 
@@ -272,7 +294,8 @@ class LocalCompletion {
             longest = std::max(longest, n);
         }
         rule_ = rule;
-        rounds_ = rule == WindowRule::centred ? 1 : static_cast<int>(longest) + 1;
+        // a window move is followed by a new search; the window walks at most across the grid
+        rounds_ = static_cast<int>(longest) + 1;
         options_ = options;
         strides_.assign(m_, 1);
         for (index_t v = m_ - 2; v >= 0; --v)
