@@ -111,3 +111,24 @@ def test_bad_input():
         LocalPSOM(W, subgrid=3, selection="shift")
     with pytest.raises(ValueError, match="selection"):
         LocalPSOM(W, subgrid=3, selection="middle")
+
+
+@pytest.mark.parametrize("subgrid, selection", [(3, "centred"), (2, "shift"), (3, "lower")])
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+def test_the_cost_and_status_are_those_of_the_answer(engine, subgrid, selection):
+    """Where the window still moved after the last round (a centred window alternating
+    across a jump of the piecewise manifold, an unsettled interval rule), the answer is
+    model(s*) on the window s* selects, and its cost (hence residual and status) is that of
+    this answer, not the last search's on the window before."""
+    rng = np.random.default_rng(1)
+    axes = [np.linspace(0.0, 2.0, n) for n in (7, 6, 5)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+    W = np.tanh(grid @ rng.normal(size=(3, 6))) + 0.1 * rng.normal(size=(7, 6, 5, 6))
+    local = LocalPSOM(W, axes, subgrid=subgrid, selection=selection)
+    S = np.stack([rng.uniform(a[0], a[-1], 400) for a in axes], axis=1)
+    X = np.c_[np.full((400, 3), np.nan), PSOM(W, axes)(S)[:, 3:]]
+    r = local.complete(X, engine=engine, retries=0)
+    np.testing.assert_allclose(r.w, local(r.s), rtol=0, atol=1e-12)
+    p = local.metric_weights[3:]
+    cost = 0.5 * np.sum(p * (X[:, 3:] - r.w[:, 3:]) ** 2, axis=1)
+    np.testing.assert_allclose(r.cost, cost, rtol=1e-9, atol=1e-15)

@@ -222,18 +222,15 @@ class LocalPSOM(PSOM):
                 self._strides, self.selection, rounds, Xin, Pin, s, windows, spans, lower, upper,
                 opts, self.metric_weights[inputs])
             return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
-        s, windows, cost, its, conv = self._window_rounds(
+        s, windows, cost, its, conv, moving = self._window_rounds(
             inputs, Xin, Pin, s, windows, spans, lower, upper, opts, rounds)
+        # One manifold: where the window still moved after the last round, the answer is
+        # model(s*), w(s*) on the window s* selects, and the cost is that of this w (not the
+        # last search's, on the window before): the residual there decides the status.
+        windows[moving] = self._windows_from_s(s[moving])
         w = self._evaluator(np.arange(self.d)).value(s, windows)
-        # One manifold: where the rule selects another window at s* than the search ended
-        # in (the window still moved after the last round), w and the cost are those of
-        # model(s*), the window s* selects, and the status follows from them.
-        final = self._windows_from_s(s)
-        other = np.flatnonzero(np.any(final != windows, axis=1))
-        if other.size:
-            w[other] = self._evaluator(np.arange(self.d)).value(s[other], final[other])
-            r = Xin[other] - w[other][:, inputs]
-            cost[other] = 0.5 * np.sum(Pin[other] * r * r, axis=1)
+        r = Xin[moving] - w[moving][:, inputs]
+        cost[moving] = 0.5 * np.sum(Pin[moving] * r * r, axis=1)
         return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
 
     def _window_rounds(self, inputs: np.ndarray, Xin: np.ndarray, Pin: np.ndarray,
@@ -274,7 +271,7 @@ class LocalPSOM(PSOM):
             # centred window can alternate between two nodes where the piecewise manifold
             # jumps: there the answer is model(s*) and its residual decides.)
             conv[active] = False
-        return s, windows, cost, its, conv
+        return s, windows, cost, its, conv, active
 
 
 class _LocalEvaluator:

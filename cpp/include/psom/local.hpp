@@ -100,7 +100,7 @@ struct LocalSearch {
 
     /// One query: x, p (k), s (m: its start, then s*), window (m: its first node per axis,
     /// then the window s* selects); w_out (d) = w(s*) on that window, model(s*). Returns the
-    /// outcome: the cost in the caller's metric, of w(s*) on that window; converged is the
+    /// outcome: the cost in the caller's metric, of w_out; converged is the
     /// last search's, and false for an interval rule whose window still moved after the last
     /// round (a centred window can alternate between two nodes where the piecewise manifold
     /// jumps: there the residual of model(s*) decides). ``work``: work_size() doubles.
@@ -164,18 +164,15 @@ struct LocalSearch {
                 s[v] = std::min(std::max(s[v], a.nodes[window[v]]), a.nodes[window[v] + a.width - 1]);
             }
         }
-        // One manifold: where s* selects another window than the walk ended in (the window
-        // still moved after the last round), the answer and its cost are those of model(s*),
-        // on the window s* selects.
-        bool other = false;
-        for (index_t v = 0; v < m; ++v) {
-            const SlidingAxis& a = axes[v];
-            const index_t target = window_start(s[v], a.nodes.data(),
-                                                static_cast<index_t>(a.nodes.size()), a.width, rule);
-            other = other || target != window[v];
-            window[v] = target;
-        }
-        if (other) {
+        // One manifold: where the window still moved after the last round, the answer is
+        // model(s*), w(s*) on the window s* selects, and its cost is that of this w (not the
+        // last search's, on the window before): the residual there decides the status.
+        if (!settled) {
+            for (index_t v = 0; v < m; ++v) {
+                const SlidingAxis& a = axes[v];
+                window[v] = window_start(s[v], a.nodes.data(),
+                                         static_cast<index_t>(a.nodes.size()), a.width, rule);
+            }
             load(window, weights, k, W, bases);
             WindowEvaluator(bases, shape, W, k).evaluate(s, values, nullptr, ework);
             double c = 0.0;
