@@ -198,29 +198,43 @@ inline bool has_avx2() {
 }
 #endif
 
+// R = U W over rows: blocks of four rows, then the 1 to 3 left over, each block by the row
+// kernel Kernel<Rows> (Kernel::template run<Rows>(U, n, W, cols, R)).
+template <class Kernel>
+inline void gemm_row_blocks(const double* U, index_t rows, index_t n, const double* W,
+                            index_t cols, double* R) {
+    index_t r = 0;
+    for (; r + 4 <= rows; r += 4) Kernel::template run<4>(U + r * n, n, W, cols, R + r * cols);
+    switch (rows - r) {
+        case 3: Kernel::template run<3>(U + r * n, n, W, cols, R + r * cols); break;
+        case 2: Kernel::template run<2>(U + r * n, n, W, cols, R + r * cols); break;
+        case 1: Kernel::template run<1>(U + r * n, n, W, cols, R + r * cols); break;
+        default: break;
+    }
+}
+
+struct PlainRows {
+    template <int Rows>
+    static void run(const double* U, index_t n, const double* W, index_t cols, double* R) {
+        gemm_rows<Rows>(U, n, W, cols, R);
+    }
+};
+
+#ifdef PSOM_AVX2_GEMM
+struct Avx2Rows {
+    template <int Rows>
+    static void run(const double* U, index_t n, const double* W, index_t cols, double* R) {
+        gemm_rows_avx2<Rows>(U, n, W, cols, R);
+    }
+};
+#endif
+
 inline void small_gemm(const double* U, index_t rows, index_t n, const double* W, index_t cols,
                        double* R) {
 #ifdef PSOM_AVX2_GEMM
-    if (has_avx2()) {
-        index_t r = 0;
-        for (; r + 4 <= rows; r += 4) gemm_rows_avx2<4>(U + r * n, n, W, cols, R + r * cols);
-        switch (rows - r) {
-            case 3: gemm_rows_avx2<3>(U + r * n, n, W, cols, R + r * cols); break;
-            case 2: gemm_rows_avx2<2>(U + r * n, n, W, cols, R + r * cols); break;
-            case 1: gemm_rows_avx2<1>(U + r * n, n, W, cols, R + r * cols); break;
-            default: break;
-        }
-        return;
-    }
+    if (has_avx2()) return gemm_row_blocks<Avx2Rows>(U, rows, n, W, cols, R);
 #endif
-    index_t r = 0;
-    for (; r + 4 <= rows; r += 4) gemm_rows<4>(U + r * n, n, W, cols, R + r * cols);
-    switch (rows - r) {
-        case 3: gemm_rows<3>(U + r * n, n, W, cols, R + r * cols); break;
-        case 2: gemm_rows<2>(U + r * n, n, W, cols, R + r * cols); break;
-        case 1: gemm_rows<1>(U + r * n, n, W, cols, R + r * cols); break;
-        default: break;
-    }
+    gemm_row_blocks<PlainRows>(U, rows, n, W, cols, R);
 }
 
 }  // namespace detail

@@ -75,6 +75,32 @@ struct LocalSearch {
     const double* reference = nullptr;  ///< k: the default metric of the searched components
     CompletionOptions options;
 
+    /// The search over these (borrowed) arrays, each field as named above.
+    static LocalSearch over(const SlidingAxis* axes, index_t m, const std::int64_t* strides,
+                            const std::int64_t* offsets2, WindowRule rule, int rounds,
+                            const double* weights, index_t k, const double* output_weights,
+                            index_t d, const double* spans, const double* lower,
+                            const double* upper, const double* reference,
+                            const CompletionOptions& options) {
+        LocalSearch ls;
+        ls.axes = axes;
+        ls.m = m;
+        ls.strides = strides;
+        ls.offsets2 = offsets2;
+        ls.rule = rule;
+        ls.rounds = rounds;
+        ls.weights = weights;
+        ls.k = k;
+        ls.output_weights = output_weights;
+        ls.d = d;
+        ls.spans = spans;
+        ls.lower = lower;
+        ls.upper = upper;
+        ls.reference = reference;
+        ls.options = options;
+        return ls;
+    }
+
     index_t dims() const { return m; }
 
     /// The shape of every window (n' nodes per axis).
@@ -384,23 +410,10 @@ class LocalCompletion {
 
  private:
     LocalSearch view() const {
-        LocalSearch ls;
-        ls.axes = axes_.data();
-        ls.m = m_;
-        ls.strides = strides_.data();
-        ls.offsets2 = offsets2_.data();
-        ls.rule = rule_;
-        ls.rounds = rounds_;
-        ls.weights = searched_.data();
-        ls.k = k_;
-        ls.output_weights = weights_.data();
-        ls.d = d_;
-        ls.spans = spans_.data();
-        ls.lower = lower_.data();
-        ls.upper = upper_.data();
-        ls.reference = reference_.data();
-        ls.options = options_;
-        return ls;
+        return LocalSearch::over(axes_.data(), m_, strides_.data(), offsets2_.data(), rule_,
+                                 rounds_, searched_.data(), k_, weights_.data(), d_,
+                                 spans_.data(), lower_.data(), upper_.data(),
+                                 reference_.data(), options_);
     }
 
     std::vector<SlidingAxis> axes_;

@@ -239,19 +239,16 @@ public:
     static Chain standard_dh(const double* a, const double* d, const double* alpha,
                              const double* offset, index_t n, const double* base = nullptr,
                              const double* tool = nullptr) {
-        std::vector<double> consts(static_cast<std::size_t>(16 * (n + 1)));
-        std::vector<std::int64_t> axes(static_cast<std::size_t>(n), 2);
-        std::vector<double> signs(static_cast<std::size_t>(n), 1.0);
-        Transform C = base ? copy(base) : detail::identity();
-        for (index_t i = 0; i < n; ++i) {
-            C = detail::product(C, detail::elementary(2, offset[i]));
-            store(C, consts.data() + 16 * i);
-            C = detail::product(detail::elementary(5, d[i]), detail::elementary(3, a[i]));
-            C = detail::product(C, detail::elementary(0, alpha[i]));
-        }
-        if (tool) C = detail::product(C, copy(tool));
-        store(C, consts.data() + 16 * n);
-        return Chain(consts.data(), axes.data(), signs.data(), n);
+        return from_links(
+            n, base, tool,
+            [&](index_t i, const Transform& C) {
+                return detail::product(C, detail::elementary(2, offset[i]));
+            },
+            [&](index_t i) {
+                return detail::product(
+                    detail::product(detail::elementary(5, d[i]), detail::elementary(3, a[i])),
+                    detail::elementary(0, alpha[i]));
+            });
     }
 
     /// Modified DH (the toolbox's RevoluteMDH): link i is Rx(alpha_i) Tx(a_i)
@@ -259,20 +256,14 @@ public:
     static Chain modified_dh(const double* a, const double* d, const double* alpha,
                              const double* offset, index_t n, const double* base = nullptr,
                              const double* tool = nullptr) {
-        std::vector<double> consts(static_cast<std::size_t>(16 * (n + 1)));
-        std::vector<std::int64_t> axes(static_cast<std::size_t>(n), 2);
-        std::vector<double> signs(static_cast<std::size_t>(n), 1.0);
-        Transform C = base ? copy(base) : detail::identity();
-        for (index_t i = 0; i < n; ++i) {
-            C = detail::product(C, detail::elementary(0, alpha[i]));
-            C = detail::product(C, detail::elementary(3, a[i]));
-            C = detail::product(C, detail::elementary(2, offset[i]));
-            store(C, consts.data() + 16 * i);
-            C = detail::elementary(5, d[i]);
-        }
-        if (tool) C = detail::product(C, copy(tool));
-        store(C, consts.data() + 16 * n);
-        return Chain(consts.data(), axes.data(), signs.data(), n);
+        return from_links(
+            n, base, tool,
+            [&](index_t i, const Transform& C) {
+                Transform T = detail::product(C, detail::elementary(0, alpha[i]));
+                T = detail::product(T, detail::elementary(3, a[i]));
+                return detail::product(T, detail::elementary(2, offset[i]));
+            },
+            [&](index_t i) { return detail::elementary(5, d[i]); });
     }
 
     index_t size() const { return static_cast<index_t>(axes_.size()); }
@@ -316,6 +307,27 @@ public:
     }
 
 private:
+    /// n revolute z joints (sign +1) with the DH link transforms in their order:
+    /// ``before(i, C)`` is C times what precedes joint i's rotation (C_i, stored),
+    /// ``after(i)`` what follows it (the start of C_{i+1}); `base` and `tool` (or null)
+    /// go before and after the chain.
+    template <class Before, class After>
+    static Chain from_links(index_t n, const double* base, const double* tool, Before before,
+                            After after) {
+        std::vector<double> consts(static_cast<std::size_t>(16 * (n + 1)));
+        std::vector<std::int64_t> axes(static_cast<std::size_t>(n), 2);
+        std::vector<double> signs(static_cast<std::size_t>(n), 1.0);
+        Transform C = base ? copy(base) : detail::identity();
+        for (index_t i = 0; i < n; ++i) {
+            C = before(i, C);
+            store(C, consts.data() + 16 * i);
+            C = after(i);
+        }
+        if (tool) C = detail::product(C, copy(tool));
+        store(C, consts.data() + 16 * n);
+        return Chain(consts.data(), axes.data(), signs.data(), n);
+    }
+
     static Transform copy(const double* T) {
         Transform out{};
         for (int k = 0; k < 16; ++k) out[static_cast<std::size_t>(k)] = T[k];

@@ -110,13 +110,9 @@ psom::CompletionSpec make_spec(const CArray2& nodes, const CArray2& bary, const 
         require(node_weights.shape(1) == static_cast<size_t>(k), "node_weights: (N, k)");
         spec.node_weights.assign(node_weights.data(), node_weights.data() + node_weights.size());
     }
-    spec.spans = vec(spans);
-    spec.lower = vec(lower);
-    spec.upper = vec(upper);
-    spec.domain_lo = vec(dom_lo);
-    spec.domain_hi = vec(dom_hi);
-    spec.reference = vec(reference);
-    spec.options = {max_iter, xtol, ftol, lambda0, residual_tol, border_shift, full_hessian};
+    psom_bind::set_box(spec, spans, lower, upper, dom_lo, dom_hi, reference,
+                        psom::CompletionOptions{max_iter, xtol, ftol, lambda0, residual_tol,
+                                                border_shift, full_hessian});
     return spec;
 }
 
@@ -217,10 +213,7 @@ void local_search(const PyWindows& windows, const IArray1& strides, const IArray
                   IArray2& W0, const CArray1& spans, const CArray1& lower, const CArray1& upper,
                   int max_iter, double xtol, double ftol, double lambda0, Array1& cost,
                   IArray1w& iterations, BArray1& converged, Array2& w_out) {
-    psom::LocalSearch ls;
-    ls.axes = windows.axes_.data();
-    ls.m = static_cast<index_t>(windows.axes_.size());
-    const index_t m = ls.m, B = X.shape(0), k = X.shape(1), d = flat_out.shape(1);
+    const index_t m = static_cast<index_t>(windows.axes_.size()), B = X.shape(0), k = X.shape(1), d = flat_out.shape(1);
     index_t N = 1, window_nodes = 1;
     for (const auto& a : windows.axes_) {
         N *= static_cast<index_t>(a.nodes.size());
@@ -251,22 +244,15 @@ void local_search(const PyWindows& windows, const IArray1& strides, const IArray
         }
     for (index_t i = 0; i < window_nodes; ++i)
         require(offsets2.data()[i] >= 0 && offsets2.data()[i] < N, "offsets within the lattice");
-    ls.strides = strides.data();
-    ls.offsets2 = offsets2.data();
-    ls.rule = static_cast<psom::WindowRule>(rule);
-    ls.rounds = rounds;
-    ls.weights = flat.data();
-    ls.k = k;
-    ls.output_weights = flat_out.data();
-    ls.d = d;
-    ls.spans = spans.data();
-    ls.lower = lower.data();
-    ls.upper = upper.data();
-    ls.reference = reference.data();
-    ls.options.max_iter = max_iter;
-    ls.options.xtol = xtol;
-    ls.options.ftol = ftol;
-    ls.options.lambda0 = lambda0;
+    psom::CompletionOptions options;
+    options.max_iter = max_iter;
+    options.xtol = xtol;
+    options.ftol = ftol;
+    options.lambda0 = lambda0;
+    const psom::LocalSearch ls = psom::LocalSearch::over(
+        windows.axes_.data(), m, strides.data(), offsets2.data(),
+        static_cast<psom::WindowRule>(rule), rounds, flat.data(), k, flat_out.data(), d,
+        spans.data(), lower.data(), upper.data(), reference.data(), options);
     nb::gil_scoped_release release;
     std::vector<double> work(ls.work_size());
     for (index_t b = 0; b < B; ++b) {

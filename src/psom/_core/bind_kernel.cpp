@@ -33,7 +33,6 @@ void require(bool ok, const std::string& what) {
     if (!ok) throw std::invalid_argument(what);
 }
 
-std::vector<double> vec(const CArray1& a) { return {a.data(), a.data() + a.shape(0)}; }
 std::vector<index_t> ivec(const IArray1& a) { return {a.data(), a.data() + a.shape(0)}; }
 
 using KernelPtr = std::shared_ptr<const psom::KernelEvaluator>;
@@ -115,13 +114,9 @@ void bind_kernel(nb::module_& m) {
             // ranks the centres); the axes only give the (unused) border shifts
             for (size_t v = 0; v < dom_lo.shape(0); ++v)
                 spec.axes.push_back({dom_lo.data()[v], dom_hi.data()[v]});
-            spec.spans = vec(spans);
-            spec.lower = vec(lower);
-            spec.upper = vec(upper);
-            spec.domain_lo = vec(dom_lo);
-            spec.domain_hi = vec(dom_hi);
-            spec.reference = vec(reference);
-            spec.options = {max_iter, xtol, ftol, lambda0, residual_tol, false};
+            psom_bind::set_box(spec, spans, lower, upper, dom_lo, dom_hi, reference,
+                                psom::CompletionOptions{max_iter, xtol, ftol, lambda0,
+                                                        residual_tol, false});
             return psom::PreparedCompletion(std::move(spec));
         },
         nb::arg("search"), nb::arg("output"), nb::arg("d"), nb::arg("position"),
