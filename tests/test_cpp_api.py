@@ -24,6 +24,7 @@ import pytest
 
 import psom
 from psom import PSOM, LocalPSOM, ModelFileError, ResourceError
+from test_persistence import archive, header_of, members, npy, with_header
 
 ROOT = Path(__file__).resolve().parents[1]
 INCLUDE = ROOT / "cpp" / "include"
@@ -132,36 +133,7 @@ def test_meta_psom_is_refused_with_the_reason(probe, tmp_path):
 
 
 # ---------------------------------------------------------------------- hostile files
-# the helpers of tests/test_persistence.py: rebuild archives member by member
-def members(data: bytes) -> dict[str, bytes]:
-    with zipfile.ZipFile(io.BytesIO(data)) as z:
-        return {n: z.read(n) for n in z.namelist()}
-
-
-def archive(parts: dict[str, bytes]) -> bytes:
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
-        for name, raw in parts.items():
-            z.writestr(name, raw)
-    return buf.getvalue()
-
-
-def npy(arr) -> bytes:
-    buf = io.BytesIO()
-    np.save(buf, arr, allow_pickle=True)
-    return buf.getvalue()
-
-
-def header_of(data: bytes) -> dict:
-    return json.loads(np.load(io.BytesIO(members(data)["header.npy"])).tobytes())
-
-
-def with_header(data: bytes, header: dict) -> bytes:
-    parts = members(data)
-    parts["header.npy"] = npy(np.frombuffer(json.dumps(header).encode(), dtype=np.uint8))
-    return archive(parts)
-
-
+# the helpers of tests/test_persistence.py rebuild archives member by member
 @pytest.fixture(scope="module")
 def model() -> PSOM:
     return _models()["two"]

@@ -40,8 +40,7 @@ from . import _core
 from . import _validation as check
 from .compiled import PreparedCompletion
 from .errors import NonFiniteError, OptionError, PSOMError, ShapeError
-from .manifold import PSOM, _check_domain
-from .nodes import chebyshev, equidistant
+from .manifold import PSOM, _check_domain, _sample_function
 from .search import Completion, SearchOptions, searched_components
 
 __all__ = ["FAMILIES", "KernelPSOM", "KernelChoice", "suggest"]
@@ -515,24 +514,7 @@ class KernelPSOM(PSOM):
         >>> round(float(model([1.5])[1]), 4)
         2.25
         """
-        shape = check.lattice_shape(shape)
-        ranges = check.real_array(ranges, "ranges")
-        if ranges.shape != (len(shape), 2):
-            raise ShapeError(f"ranges must have shape ({len(shape)}, 2) for shape {shape}, "
-                             f"got {ranges.shape}")
-        make = {"equidistant": equidistant, "chebyshev": chebyshev}[
-            check.choice(spacing, "spacing", ("equidistant", "chebyshev"))]
-        if not callable(f):
-            raise OptionError(f"f must be a callable, got {type(f).__name__}")
-        axes = [make(n, lo, hi) for n, (lo, hi) in zip(shape, ranges)]
-        grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(shape))
-        values = check.real_array(f(grid), "the values returned by f")
-        if values.ndim == 1:
-            values = values[:, None]
-        if values.ndim != 2 or values.shape[0] != grid.shape[0]:
-            raise ShapeError(f"f returned an array of shape {values.shape} for "
-                             f"{grid.shape[0]} parameter points; expected one row per point, "
-                             f"shape ({grid.shape[0]}, k) or ({grid.shape[0]},)")
+        _, ranges, _, grid, values = _sample_function(f, ranges, shape, spacing)
         return cls(grid, np.concatenate([grid, values], axis=1), names=names, domain=ranges,
                    **kernel)
 

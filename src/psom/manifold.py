@@ -37,6 +37,37 @@ __all__ = ["PSOM"]
 _DEFAULT_OPTIONS = SearchOptions().validate()
 
 
+def _sample_function(f: Callable[[np.ndarray], np.ndarray], ranges: ArrayLike,
+                     shape: Sequence[int], spacing: str
+                     ) -> tuple[tuple[int, ...], np.ndarray, list[np.ndarray], np.ndarray,
+                                np.ndarray]:
+    """``from_function``'s checks and samples (`PSOM` and `KernelPSOM` alike): the checked
+    shape and ranges, the nodes per axis, the (N, m) lattice points in C order and f's
+    (N, k) values there."""
+    shape = check.lattice_shape(shape)
+    ranges = check.real_array(ranges, "ranges")
+    if ranges.shape != (len(shape), 2):
+        raise ShapeError(f"ranges must have shape ({len(shape)}, 2) for shape {shape}, "
+                         f"got {ranges.shape}")
+    make = {"equidistant": equidistant, "chebyshev": chebyshev}[
+        check.choice(spacing, "spacing", ("equidistant", "chebyshev"))]
+    if not callable(f):
+        raise OptionError(f"f must be a callable, got {type(f).__name__}")
+    # meshgrid and stack hold two copies of the (N, m) grid at once
+    check.check_memory(2 * 8.0 * np.prod(shape, dtype=float) * len(shape),
+                       "the parameter grid of from_function")
+    axes = [make(n, lo, hi) for n, (lo, hi) in zip(shape, ranges)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(shape))
+    values = check.real_array(f(grid), "the values returned by f")
+    if values.ndim == 1:
+        values = values[:, None]
+    if values.ndim != 2 or values.shape[0] != grid.shape[0]:
+        raise ShapeError(f"f returned an array of shape {values.shape} for "
+                         f"{grid.shape[0]} parameter points; expected one row per point, "
+                         f"shape ({grid.shape[0]}, k) or ({grid.shape[0]},)")
+    return shape, ranges, axes, grid, values
+
+
 def _check_domain(domain: ArrayLike | None, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """The (m, 2) working range, read-only; default the node box."""
     if domain is None:
@@ -327,27 +358,7 @@ class PSOM:
         >>> model.weights[:, 1]
         array([0., 1., 4.])
         """
-        shape = check.lattice_shape(shape)
-        ranges = check.real_array(ranges, "ranges")
-        if ranges.shape != (len(shape), 2):
-            raise ShapeError(f"ranges must have shape ({len(shape)}, 2) for shape {shape}, "
-                             f"got {ranges.shape}")
-        make = {"equidistant": equidistant, "chebyshev": chebyshev}[
-            check.choice(spacing, "spacing", ("equidistant", "chebyshev"))]
-        if not callable(f):
-            raise OptionError(f"f must be a callable, got {type(f).__name__}")
-        # meshgrid and stack hold two copies of the (N, m) grid at once
-        check.check_memory(2 * 8.0 * np.prod(shape, dtype=float) * len(shape),
-                           "the parameter grid of from_function")
-        axes = [make(n, lo, hi) for n, (lo, hi) in zip(shape, ranges)]
-        grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(shape))
-        values = check.real_array(f(grid), "the values returned by f")
-        if values.ndim == 1:
-            values = values[:, None]
-        if values.ndim != 2 or values.shape[0] != grid.shape[0]:
-            raise ShapeError(f"f returned an array of shape {values.shape} for "
-                             f"{grid.shape[0]} parameter points; expected one row per point, "
-                             f"shape ({grid.shape[0]}, k) or ({grid.shape[0]},)")
+        shape, ranges, axes, grid, values = _sample_function(f, ranges, shape, spacing)
         W = np.concatenate([grid, values], axis=1).reshape(shape + (-1,))
         return cls(W, axes, names=names, domain=ranges)
 
