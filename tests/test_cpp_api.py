@@ -24,7 +24,7 @@ import pytest
 
 import psom
 from psom import PSOM, LocalPSOM, ModelFileError, ResourceError
-from test_persistence import archive, header_of, members, npy, with_header
+from test_persistence import archive, forged_npy_size, header_of, members, npy, with_header
 
 ROOT = Path(__file__).resolve().parents[1]
 INCLUDE = ROOT / "cpp" / "include"
@@ -176,16 +176,7 @@ def _hostile(blob: bytes) -> dict[str, tuple[bytes, str]]:
     head = header_of(blob)
     head["arrays"]["weights"]["shape"] = [10**30, 4, 4]
     cases["beyond int64 shape"] = (with_header(blob, head), "shape")
-    parts = members(blob)
-    big = np.lib.format.header_data_from_array_1_0(np.zeros((3, 4, 4)))
-    big["shape"] = (10**6, 10**6, 4)
-    buf = io.BytesIO()
-    np.lib.format.write_array_header_1_0(buf, big)
-    parts["weights.npy"] = buf.getvalue() + b"\0" * 64
-    head = header_of(blob)
-    head["arrays"]["weights"]["shape"] = [10**6, 10**6, 4]
-    parts["header.npy"] = npy(np.frombuffer(json.dumps(head).encode(), np.uint8))
-    cases["forged npy size"] = (archive(parts), "declares")
+    cases["forged npy size"] = (forged_npy_size(blob), "declares")
 
     parts = members(blob)
     parts["weights.npy"] = npy(np.array([{"evil": 1}], dtype=object))

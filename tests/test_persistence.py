@@ -68,6 +68,21 @@ def with_header(data: bytes, header: dict) -> bytes:
     return archive(parts)
 
 
+def forged_npy_size(blob: bytes) -> bytes:
+    """The model file ``blob`` with a forged weights.npy header (and header entry) claiming
+    a (10**6, 10**6, 4) array inside a small member."""
+    parts = members(blob)
+    big = np.lib.format.header_data_from_array_1_0(np.zeros((3, 4, 4)))
+    big["shape"] = (10**6, 10**6, 4)
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, big)
+    parts["weights.npy"] = buf.getvalue() + b"\0" * 64
+    head = header_of(blob)
+    head["arrays"]["weights"]["shape"] = [10**6, 10**6, 4]
+    parts["header.npy"] = npy(np.frombuffer(json.dumps(head).encode(), np.uint8))
+    return archive(parts)
+
+
 def test_round_trip_is_bit_exact(model, tmp_path):
     path = psom.save(model, tmp_path / "m.npz")
     back = psom.load(path)
@@ -176,18 +191,8 @@ def test_absurd_shape_in_header_allocates_nothing(blob, tmp_path):
     head["arrays"]["weights"]["shape"] = [10**9, 10**9, 4]
     with pytest.raises(ModelFileError, match="shape"):
         load_bytes(with_header(blob, head), tmp_path)
-    parts = members(blob)
-    # a forged .npy header claiming a huge array inside a small member
-    big = np.lib.format.header_data_from_array_1_0(np.zeros((3, 4, 4)))
-    big["shape"] = (10**6, 10**6, 4)
-    buf = io.BytesIO()
-    np.lib.format.write_array_header_1_0(buf, big)
-    parts["weights.npy"] = buf.getvalue() + b"\0" * 64
-    head = header_of(blob)
-    head["arrays"]["weights"]["shape"] = [10**6, 10**6, 4]
-    parts["header.npy"] = npy(np.frombuffer(json.dumps(head).encode(), np.uint8))
     with pytest.raises(ModelFileError, match="declares"):
-        load_bytes(archive(parts), tmp_path)
+        load_bytes(forged_npy_size(blob), tmp_path)
 
 
 def test_object_array_member_is_rejected_without_unpickling(blob, tmp_path):
