@@ -24,7 +24,8 @@ import pytest
 
 import psom
 from psom import PSOM, LocalPSOM, ModelFileError, ResourceError
-from test_persistence import archive, forged_npy_size, header_of, members, npy, with_header
+from test_persistence import (archive, forged_npy_size, header_of, junk_between_members,
+                              members, npy, with_header)
 
 ROOT = Path(__file__).resolve().parents[1]
 INCLUDE = ROOT / "cpp" / "include"
@@ -234,15 +235,7 @@ def _hostile(blob: bytes) -> dict[str, tuple[bytes, str]]:
     cases["missing member"] = (archive(parts), "do not match the header")
 
     # a gap between two members of an otherwise consistent zip
-    parts = members(blob)
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
-        for i, (name, raw) in enumerate(parts.items()):
-            if i == 1:
-                buf.write(b"junk")
-                z.start_dir = buf.tell()
-            z.writestr(name, raw)
-    cases["junk between members"] = (buf.getvalue(), "unexpected data at byte")
+    cases["junk between members"] = (junk_between_members(blob), "unexpected data at byte")
 
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:

@@ -83,6 +83,20 @@ def forged_npy_size(blob: bytes) -> bytes:
     return archive(parts)
 
 
+def junk_between_members(blob: bytes) -> bytes:
+    """The model file ``blob`` rebuilt with four junk bytes between its first two members
+    (an otherwise consistent zip: its directory knows)."""
+    parts = members(blob)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
+        for i, (name, raw) in enumerate(parts.items()):
+            if i == 1:
+                buf.write(b"junk")
+                z.start_dir = buf.tell()  # the next member starts after the junk
+            z.writestr(name, raw)
+    return buf.getvalue()
+
+
 def test_round_trip_is_bit_exact(model, tmp_path):
     path = psom.save(model, tmp_path / "m.npz")
     back = psom.load(path)
@@ -312,17 +326,10 @@ def test_version_2_file_without_domain_is_refused(blob, tmp_path):
 # ---------------------------------------------------------------------- what is read
 def test_junk_between_members_is_refused(blob, tmp_path):
     """A gap between two members of an otherwise consistent zip (its directory knows)."""
-    parts = members(blob)
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
-        for i, (name, raw) in enumerate(parts.items()):
-            if i == 1:
-                buf.write(b"junk")
-                z.start_dir = buf.tell()  # the next member starts after the junk
-            z.writestr(name, raw)
-    assert members(buf.getvalue()) == parts
+    data = junk_between_members(blob)
+    assert members(data) == members(blob)
     with pytest.raises(ModelFileError, match="unexpected data at byte"):
-        load_bytes(buf.getvalue(), tmp_path)
+        load_bytes(data, tmp_path)
 
 
 @pytest.mark.skipif(os.name != "posix", reason="needs sparse files")
