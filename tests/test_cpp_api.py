@@ -24,6 +24,8 @@ import pytest
 
 import psom
 from psom import PSOM, LocalPSOM, ModelFileError, ResourceError
+from test_persistence import (archive, forged_npy_size, header_of, junk_between_members,
+                              members, npy, with_header)
 
 ROOT = Path(__file__).resolve().parents[1]
 INCLUDE = ROOT / "cpp" / "include"
@@ -132,36 +134,7 @@ def test_meta_psom_is_refused_with_the_reason(probe, tmp_path):
 
 
 # ---------------------------------------------------------------------- hostile files
-# the helpers of tests/test_persistence.py: rebuild archives member by member
-def members(data: bytes) -> dict[str, bytes]:
-    with zipfile.ZipFile(io.BytesIO(data)) as z:
-        return {n: z.read(n) for n in z.namelist()}
-
-
-def archive(parts: dict[str, bytes]) -> bytes:
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
-        for name, raw in parts.items():
-            z.writestr(name, raw)
-    return buf.getvalue()
-
-
-def npy(arr) -> bytes:
-    buf = io.BytesIO()
-    np.save(buf, arr, allow_pickle=True)
-    return buf.getvalue()
-
-
-def header_of(data: bytes) -> dict:
-    return json.loads(np.load(io.BytesIO(members(data)["header.npy"])).tobytes())
-
-
-def with_header(data: bytes, header: dict) -> bytes:
-    parts = members(data)
-    parts["header.npy"] = npy(np.frombuffer(json.dumps(header).encode(), dtype=np.uint8))
-    return archive(parts)
-
-
+# the helpers of tests/test_persistence.py rebuild archives member by member
 @pytest.fixture(scope="module")
 def model() -> PSOM:
     return _models()["two"]
@@ -204,16 +177,7 @@ def _hostile(blob: bytes) -> dict[str, tuple[bytes, str]]:
     head = header_of(blob)
     head["arrays"]["weights"]["shape"] = [10**30, 4, 4]
     cases["beyond int64 shape"] = (with_header(blob, head), "shape")
-    parts = members(blob)
-    big = np.lib.format.header_data_from_array_1_0(np.zeros((3, 4, 4)))
-    big["shape"] = (10**6, 10**6, 4)
-    buf = io.BytesIO()
-    np.lib.format.write_array_header_1_0(buf, big)
-    parts["weights.npy"] = buf.getvalue() + b"\0" * 64
-    head = header_of(blob)
-    head["arrays"]["weights"]["shape"] = [10**6, 10**6, 4]
-    parts["header.npy"] = npy(np.frombuffer(json.dumps(head).encode(), np.uint8))
-    cases["forged npy size"] = (archive(parts), "declares")
+    cases["forged npy size"] = (forged_npy_size(blob), "declares")
 
     parts = members(blob)
     parts["weights.npy"] = npy(np.array([{"evil": 1}], dtype=object))
@@ -271,15 +235,7 @@ def _hostile(blob: bytes) -> dict[str, tuple[bytes, str]]:
     cases["missing member"] = (archive(parts), "do not match the header")
 
     # a gap between two members of an otherwise consistent zip
-    parts = members(blob)
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
-        for i, (name, raw) in enumerate(parts.items()):
-            if i == 1:
-                buf.write(b"junk")
-                z.start_dir = buf.tell()
-            z.writestr(name, raw)
-    cases["junk between members"] = (buf.getvalue(), "unexpected data at byte")
+    cases["junk between members"] = (junk_between_members(blob), "unexpected data at byte")
 
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
