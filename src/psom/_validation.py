@@ -36,6 +36,13 @@ def _show(value: Any) -> str:
 
 
 # ---------------------------------------------------------------------- arrays
+def is_pandas(x: object) -> bool:
+    """A pandas DataFrame or Series (without importing pandas)."""
+    module = type(x).__module__
+    return (module.startswith("pandas") and hasattr(x, "to_numpy")
+            and getattr(x, "ndim", 0) in (1, 2))
+
+
 def real_array(value: Any, name: str, *, budget: str | None = None) -> np.ndarray:
     """``value`` as a float64 array; complex, datetime, object and string data are refused.
 

@@ -602,28 +602,28 @@ class KernelPSOM(PSOM):
         error estimate: NaN in the components that depend on it.
         """
         s = np.atleast_2d(result.s)
-        B = s.shape[0]
         sigma = self._error(s, np.arange(self.d))  # (B, d)
         _, J = self._evaluator(np.arange(self.d)).value_and_jacobian(s)  # (B, d, m)
         given = P > 0
-        err = np.zeros((B, self.d))
         Pg = np.where(given, P, 0.0)
         JtP = np.transpose(J, (0, 2, 1)) * Pg[:, None, :]  # (B, m, d)
         A = JtP @ J  # (B, m, m)
-        for b in range(B):
-            Ab = A[b]
-            w, Q = np.linalg.eigh(Ab)
-            big = w > 1e-12 * max(float(w.max()), 1e-300)
-            Ainv = (Q[:, big] / w[big]) @ Q[:, big].T
-            G = Ainv @ JtP[b]  # (m, d): ds per given dw
-            cov_s = (G * (sigma[b] ** 2)[None, :]) @ G.T
-            var = sigma[b] ** 2 + np.einsum("jm,mn,jn->j", J[b], cov_s, J[b])
-            e = np.sqrt(np.maximum(var, 0.0))
-            if not big.all():  # free directions: components that move along them
-                free = Q[:, ~big]
-                moves = np.abs(J[b] @ free).max(axis=1) > 1e-9 * (np.abs(J[b]).max() + 1e-300)
-                e = np.where(moves, np.nan, e)
-            err[b] = np.where(given[b], 0.0, e)
+        # every query at once: a pseudo-inverse of each (m, m) A from its eigenpairs
+        w, Q = np.linalg.eigh(A)  # (B, m), (B, m, m)
+        big = w > 1e-12 * np.maximum(w.max(axis=1), 1e-300)[:, None]
+        inverse_w = np.where(big, 1.0 / np.where(big, w, 1.0), 0.0)
+        Ainv = (Q * inverse_w[:, None, :]) @ np.transpose(Q, (0, 2, 1))
+        G = Ainv @ JtP  # (B, m, d): ds per given dw
+        cov_s = (G * (sigma ** 2)[:, None, :]) @ np.transpose(G, (0, 2, 1))
+        var = sigma ** 2 + np.einsum("bjm,bmn,bjn->bj", J, cov_s, J)
+        e = np.sqrt(np.maximum(var, 0.0))
+        # free directions (the columns of Q that are not big): components that move along
+        # them have no error estimate
+        free = Q * (~big)[:, None, :]
+        scale = np.abs(J).max(axis=(1, 2)) + 1e-300
+        moves = np.abs(J @ free).max(axis=2) > 1e-9 * scale[:, None]
+        e = np.where(moves, np.nan, e)
+        err = np.where(given, 0.0, e)
         return err
 
     def candidate_starts(self) -> np.ndarray:

@@ -18,7 +18,7 @@ from .basis import LagrangeBasis
 from .errors import MetricError, NameMismatchError, NonFiniteError, OptionError, ShapeError
 from .evaluation import ManifoldEvaluator
 from .nodes import chebyshev, equidistant, resolve_nodes
-from .search import (Completion, SearchOptions, Status, assess, compiled_engine,
+from .search import (Completion, SearchOptions, assess, compiled_engine,
                      levenberg_marquardt, pinned_at_bounds, ranked_start_table, renamed_metric,
                      searched_components, start_points, worker_count)
 from ._typing import Components
@@ -97,13 +97,6 @@ def _finite(values: np.ndarray, points: np.ndarray, domain: np.ndarray, what: st
                              f"(first: s = {points[b].tolist()}): the polynomial overflows "
                              f"float64 so far outside the domain {domain.tolist()}")
     return values
-
-
-def _is_pandas(x: object) -> bool:
-    """A pandas DataFrame or Series (without importing pandas)."""
-    module = type(x).__module__
-    return (module.startswith("pandas") and hasattr(x, "to_numpy")
-            and getattr(x, "ndim", 0) in (1, 2))
 
 
 class _WeightState:
@@ -438,7 +431,7 @@ class PSOM:
                weights: ArrayLike | None) -> tuple[np.ndarray, np.ndarray, bool]:
         if isinstance(x, Mapping):
             x = self._from_mapping(x)
-        elif _is_pandas(x):
+        elif check.is_pandas(x):
             x = self._from_pandas(x)
         x = np.array(check.real_array(x, "x"))
         single = x.ndim == 1
@@ -601,16 +594,14 @@ class PSOM:
             from .multistart import complete_with_restarts
 
             return complete_with_restarts(self, X, P, start, opts, single, restarts, restart_tol)
-        result = self._search(X, P, start, opts, single)
-        nearest = result.status == Status.NEAREST
-        if opts.retries and (nearest if single else nearest.any()):
-            from .multistart import retry_nearest
+        if not opts.retries:
+            return self._search(X, P, start, opts, single)
+        from .multistart import retry_nearest
 
-            # (a single query's fields are scalars: search it again as a batch of one)
-            first = self._search(X, P, start, opts, False) if single else result
-            result = retry_nearest(self, X, P, start, opts, first)
-            return result.single() if single else result
-        return result
+        # searched as a batch (of one for a single query), so that the NEAREST rows can be
+        # retried in place without searching the query again
+        result = retry_nearest(self, X, P, start, opts, self._search(X, P, start, opts, False))
+        return result.single() if single else result
 
     def _bounds_array(self, bounds: ArrayLike | Mapping[str, tuple[float, float]]) -> np.ndarray:
         """``bounds`` as an (m, 2) array; a mapping names parameter components."""

@@ -21,7 +21,6 @@ from numpy.typing import ArrayLike
 from . import _validation as check
 from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMismatchError,
                      NonFiniteError, ShapeError)
-from .manifold import _is_pandas
 from .search import Completion, SearchOptions, Status, worker_count
 
 if TYPE_CHECKING:
@@ -137,7 +136,7 @@ class Mapping:
                  full_output: bool = False) -> np.ndarray | tuple[np.ndarray, Completion]:
         if type(values) is np.ndarray and values.dtype == np.float64:
             V = values  # the control loop's case: no conversion to check
-        elif _is_pandas(values):
+        elif check.is_pandas(values):
             V = self._from_pandas(values)
         else:
             V = check.real_array(values, "mapping inputs")
