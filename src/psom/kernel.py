@@ -589,43 +589,6 @@ class KernelPSOM(PSOM):
         sigma2[self._fitted] = sol.sigma2
         return np.sqrt(unit[:, None] * sigma2[cols][None, :])
 
-    def _answer_error(self, result: Completion, P: np.ndarray) -> np.ndarray:
-        """One standard deviation per component of each answer x (B, d).
-
-        The given components (weight > 0) are as given: 0. A completed component j at s*
-        moves with the model's own error there, sigma_j(s*), and with s*: the given
-        components' model errors move s* as the implicit function theorem says,
-        ds = -(J^T P J)^+ J^T P dw over the given rows, so Var(s*) = G diag(sigma_g^2) G^T
-        with G = (J^T P J)^+ J^T P, and var_j = sigma_j^2 + J_j Var(s*) J_j^T (the components'
-        errors independent, as the model treats them). A parameter that the given
-        components leave undetermined (a free axis of J^T P J) leaves the answer without an
-        error estimate: NaN in the components that depend on it.
-        """
-        s = np.atleast_2d(result.s)
-        sigma = self._error(s, np.arange(self.d))  # (B, d)
-        _, J = self._evaluator(np.arange(self.d)).value_and_jacobian(s)  # (B, d, m)
-        given = P > 0
-        Pg = np.where(given, P, 0.0)
-        JtP = np.transpose(J, (0, 2, 1)) * Pg[:, None, :]  # (B, m, d)
-        A = JtP @ J  # (B, m, m)
-        # every query at once: a pseudo-inverse of each (m, m) A from its eigenpairs
-        w, Q = np.linalg.eigh(A)  # (B, m), (B, m, m)
-        big = w > 1e-12 * np.maximum(w.max(axis=1), 1e-300)[:, None]
-        inverse_w = np.where(big, 1.0 / np.where(big, w, 1.0), 0.0)
-        Ainv = (Q * inverse_w[:, None, :]) @ np.transpose(Q, (0, 2, 1))
-        G = Ainv @ JtP  # (B, m, d): ds per given dw
-        cov_s = (G * (sigma ** 2)[:, None, :]) @ np.transpose(G, (0, 2, 1))
-        var = sigma ** 2 + np.einsum("bjm,bmn,bjn->bj", J, cov_s, J)
-        e = np.sqrt(np.maximum(var, 0.0))
-        # free directions (the columns of Q that are not big): components that move along
-        # them have no error estimate
-        free = Q * (~big)[:, None, :]
-        scale = np.abs(J).max(axis=(1, 2)) + 1e-300
-        moves = np.abs(J @ free).max(axis=2) > 1e-9 * scale[:, None]
-        e = np.where(moves, np.nan, e)
-        err = np.where(given, 0.0, e)
-        return err
-
     def candidate_starts(self) -> np.ndarray:
         """The start points `psom.multistart.solutions` tries: the centres."""
         return self.centres

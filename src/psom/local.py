@@ -166,6 +166,15 @@ class LocalPSOM(PSOM):
         flat = self._nearest_nodes(np.nan_to_num(X[:, inputs]), P[:, inputs], inputs, rank)
         return self._node_coordinates(flat)[0]
 
+    def error(self, s: ArrayLike, components: Any = None) -> np.ndarray:
+        """Not available for a Local-PSOM: its windows' error bars are not estimated
+        (`PSOM.error` would describe the global interpolant, not the windows'), so
+        ``Completion.error`` is None here. Raises `psom.errors.PSOMError`."""
+        from .errors import PSOMError
+
+        raise PSOMError("LocalPSOM gives no error bars (the estimate of PSOM.error is for "
+                        "the whole lattice's interpolant, not a window's)")
+
     def _basis_at(self, s: np.ndarray) -> tuple[Any, np.ndarray]:
         """The window nodes that s (m,) selects and their basis values: model(s) is
         H @ flat_weights[nodes]."""

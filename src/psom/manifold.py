@@ -102,7 +102,7 @@ def _finite(values: np.ndarray, points: np.ndarray, domain: np.ndarray, what: st
 class _WeightState:
     """Reference vectors and what derives from them, replaced as a whole (never mutated)."""
 
-    __slots__ = ("weights", "flat", "metric_weights", "evaluators", "prepared")
+    __slots__ = ("weights", "flat", "metric_weights", "evaluators", "prepared", "truncation")
 
     def __init__(self, W: np.ndarray, d: int) -> None:
         W.setflags(write=False)
@@ -111,6 +111,8 @@ class _WeightState:
         self.evaluators: dict[tuple[int, ...], ManifoldEvaluator] = {}
         #: PreparedCompletion per component set and options (PSOM.compiled_completion)
         self.prepared: dict[tuple, object] = {}
+        #: the error bars' tables (psom._error_bars.truncation_table), built on first use
+        self.truncation: Any = None
         with np.errstate(over="ignore"):  # unrepresentable spans are refused by _set_weights
             span = self.flat.max(axis=0) - self.flat.min(axis=0)
             self.metric_weights = np.where(span > 0,
@@ -426,6 +428,49 @@ class PSOM:
         return _finite(H, pts, self.domain, "d^2 w / ds ds").reshape(
             lead + (cols.size, self.m, self.m))
 
+    def error(self, s: ArrayLike, components: Components = None) -> np.ndarray:
+        """One standard deviation of w(s) per component, in data units: ``s`` (..., m) to
+        (..., k).
+
+        The estimated interpolation error of the lattice: per axis, the first Chebyshev
+        coefficient the nodes cannot hold, predicted from the decay of those they do
+        (``psom._error_bars``), shaped by the node polynomial prod_j (s_v - a_j), so
+        that it vanishes at the nodes and grows between them and beyond the node box.
+        Parameter components are exact: 0. It estimates the truncation error of a
+        smooth map sampled without noise; docs/error-bars.md shows how well it is
+        calibrated.
+
+        Examples
+        --------
+        >>> model = PSOM.from_function(np.exp, [(0.0, 1.0)], [4])
+        >>> at_node, between = model.error([[1 / 3], [0.5]])[:, 1]
+        >>> float(at_node), bool(between > abs(float(model([0.5])[1]) - np.exp(0.5)) / 3)
+        (0.0, True)
+        """
+        pts, lead = self._points(s)
+        cols = self._columns(components)
+        return self._error(pts, cols).reshape(lead + (cols.size,))
+
+    def _error(self, pts: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """sigma (B, len(cols)) at pts (B, m): the internal form of `error`."""
+        from . import _error_bars
+
+        state = self._state
+        if state.truncation is None:  # once per weight set (replaced with the weights)
+            state.truncation = _error_bars.truncation_table(self.nodes, state.weights,
+                                                            self.parameter_components)
+        return _error_bars.truncation_sigma(state.truncation, pts, cols)
+
+    def _answer_error(self, result: Completion, P: np.ndarray) -> Any:
+        """One standard deviation per component of each answer (B, d): 0 for the given
+        components, the forward error bar carried into s* by the implicit function
+        theorem for the completed ones (`psom._error_bars.answer_error`)."""
+        from ._error_bars import answer_error
+        from .search import DeferredError
+
+        # computed when read (Completion.error): the snapshot's weights, these s*
+        return DeferredError(lambda: answer_error(self, result, P))
+
     # ------------------------------------------------------------------ completion
     def _query(self, x: ArrayLike | Mapping[str, ArrayLike],
                weights: ArrayLike | None) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -734,7 +779,9 @@ class PSOM:
         if prepared is not None:
             Pin = np.ascontiguousarray(P[:, inputs])
             Xin = np.where(Pin > 0, X[:, inputs], 0.0)  # NaN only where the weight is 0
-            return prepared.completion(prepared.run(Xin, Pin, workers), single)
+            result = prepared.completion(prepared.run(Xin, Pin, workers), False)
+            result.error = self._answer_error(result, P)
+            return result.single() if single else result
         if workers > 1:
             parts = np.array_split(np.arange(X.shape[0]), workers)
             serial = dataclasses.replace(opts, workers=1)
@@ -760,8 +807,10 @@ class PSOM:
         found = levenberg_marquardt(search_ev, Xin, Pin, start, spans, lower, upper, opts,
                                     output_ev, self.metric_weights[inputs])
         assert found.w is not None  # the search had an output evaluator
-        return self._result(X, P, found.s, found.cost, found.iterations, found.converged,
-                            found.w, opts, single, (lower, upper))
+        result = self._result(X, P, found.s, found.cost, found.iterations, found.converged,
+                              found.w, opts, False, (lower, upper))
+        result.error = self._answer_error(result, P)
+        return result.single() if single else result
 
     def compiled_completion(self, inputs: Sequence[int] | np.ndarray, options: SearchOptions,
                             batch: float = 1) -> PreparedCompletion | None:

@@ -286,7 +286,9 @@ class Completion:
     starts: Any = None
     names: tuple[str, ...] | None = None
     #: One standard deviation per component of x (B, d) or (d,), in data units, where the
-    #: model estimates its error (`psom.KernelPSOM`); None where it does not.
+    #: model estimates its error (`psom.PSOM`, `psom.KernelPSOM`); None where it does not.
+    #: Computed on first access (the implicit-function-theorem propagation costs several
+    #: times a completion, so an answer nobody asks the error bar of does not pay it).
     error: Any = None
     #: Field names in order, as for a named tuple.
     field_names: ClassVar[tuple[str, ...]] = ("x", "s", "w", "cost", "iterations", "converged",
@@ -306,8 +308,7 @@ class Completion:
         """The same fields for a batch of one, without the batch axis."""
         fields = {f: getattr(self, f)[0] for f in self.field_names}
         fields["status"] = Status(int(fields["status"]))
-        return Completion(**fields, names=self.names,
-                          error=None if self.error is None else self.error[0])
+        return Completion(**fields, names=self.names, error=self._error_part(0))
 
     @property
     def success(self) -> Any:
@@ -322,8 +323,14 @@ class Completion:
     def __getitem__(self, index: Any) -> Completion:
         """Select queries: ``result[mask]`` or ``result[3:7]``."""
         return Completion(**{f: getattr(self, f)[index] for f in self.field_names},
-                          names=self.names,
-                          error=None if self.error is None else self.error[index])
+                          names=self.names, error=self._error_part(index))
+
+    def _error_part(self, index: Any) -> Any:
+        """The error of the queries ``index``, still deferred where it is."""
+        error = self.__dict__.get("_error")
+        if isinstance(error, DeferredError):
+            return DeferredError(lambda: error()[index])
+        return None if error is None else error[index]
 
     def assign(self, index: Any, other: Completion) -> None:
         """Overwrite the queries ``index`` of this batch with ``other`` (in place)."""
@@ -787,6 +794,34 @@ def compiled_engine(evaluator: object, options: SearchOptions) -> ModuleType | N
         raise ValueError(f"the compiled engine does not handle {type(evaluator).__name__} "
                          "searches; use engine='numpy' or 'auto'")
     return None
+
+
+class DeferredError:
+    """A `Completion.error` computed on first access: ``compute()`` gives the array."""
+
+    __slots__ = ("compute",)
+
+    def __init__(self, compute: Callable[[], np.ndarray]) -> None:
+        self.compute = compute
+
+    def __call__(self) -> np.ndarray:
+        return self.compute()
+
+
+def _get_error(self: Completion) -> Any:
+    error = self.__dict__.get("_error")
+    if isinstance(error, DeferredError):
+        error = self.__dict__["_error"] = error()
+    return error
+
+
+def _set_error(self: Completion, value: Any) -> None:
+    self.__dict__["_error"] = value
+
+
+# a property over the dataclass field: __init__ (and every assignment) stores through the
+# setter, reading resolves a DeferredError once
+Completion.error = property(_get_error, _set_error)  # type: ignore[assignment]
 
 
 class _Results:

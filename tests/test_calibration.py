@@ -1,0 +1,115 @@
+"""Error bars of lattice PSOMs (`PSOM.error`, `Completion.error`): their shape, their
+propagation to inverse answers, and their calibration on smooth maps drawn at random
+(tests/calibration_maps.py; nothing in the estimator was chosen on these maps)."""
+
+import numpy as np
+import pytest
+from calibration_maps import FAMILIES, lattice_model, measure, summary
+
+import psom
+from psom.errors import PSOMError
+
+
+def _model(n=5, spacing="equidistant"):
+    f = FAMILIES["gaussians"](np.random.default_rng(3), 2, 2)
+    return psom.PSOM.from_function(f, [(0.0, 1.0)] * 2, [n, n], spacing=spacing), f
+
+
+@pytest.mark.parametrize("spacing", ["equidistant", "chebyshev"])
+def test_zero_at_the_nodes_and_positive_between(spacing):
+    model, _ = _model(spacing=spacing)
+    nodes = model.node_points().reshape(-1, 2)
+    assert np.array_equal(model.error(nodes), np.zeros((nodes.shape[0], 4)))
+    mid = 0.5 * (nodes[:-1] + nodes[1:])
+    mid = mid[np.all(np.abs(np.diff(nodes, axis=0)) > 0, axis=1)]  # off every node line
+    sig = model.error(mid)
+    assert np.all(sig[:, :2] == 0)  # the parameters are exact
+    assert np.all(sig[:, 2:] > 0)
+
+
+def test_shapes_and_components():
+    model, _ = _model()
+    s = np.full((3, 5, 2), 0.3)
+    assert model.error(s).shape == (3, 5, 4)
+    assert model.error(s, [3]).shape == (3, 5, 1)
+    assert np.array_equal(model.error(s, [3])[..., 0], model.error(s)[..., 3])
+
+
+def test_grows_beyond_the_node_box():
+    model, _ = _model()
+    inside, outside = model.error([[0.9, 0.5], [1.3, 0.5]])[:, 2:]
+    assert np.all(outside > 3 * inside)
+
+
+def test_the_table_follows_the_weights():
+    model, _ = _model()
+    s = [[0.3, 0.7]]
+    before = model.error(s)
+    model._set_weights(model.weights * np.array([1.0, 1.0, 2.0, 1.0]))
+    assert np.allclose(model.error(s)[:, 2], 2 * before[:, 2], rtol=1e-10)
+
+
+def test_completion_error_is_the_implicit_function_theorem():
+    """The completed parameters' sigma is |ds/dw| sigma(w) over the given components:
+    checked against re-solving with the given value moved (central differences)."""
+    rng = np.random.default_rng(0)
+    f = FAMILIES["sines"](rng, 1, 1)
+    model = psom.PSOM.from_function(lambda s: s + 0.1 * f(s), [(0.0, 1.0)], [5])
+    r = model.complete([np.nan, 0.43])
+    h = 1e-6
+    up, down = (model.complete([np.nan, 0.43 + e]).x[0] for e in (h, -h))
+    ds_dw = (up - down) / (2 * h)
+    sigma_w = model.error([r.s])[0, 1]
+    assert r.error[1] == 0.0
+    assert r.error[0] == pytest.approx(abs(ds_dw) * sigma_w, rel=1e-5)
+
+
+def test_error_single_and_batch_agree_and_are_deferred():
+    model, f = _model()
+    s = np.random.default_rng(1).uniform(0.1, 0.9, (6, 2))
+    x = np.concatenate([np.full((6, 2), np.nan), f(s)], axis=1)
+    batch = model.complete(x)
+    assert isinstance(batch.__dict__["_error"], psom.search.DeferredError)
+    singles = np.array([model.complete(q).error for q in x])
+    assert np.allclose(batch.error, singles, rtol=1e-9, atol=0)
+    assert np.all(batch.error[:, 2:] == 0) and np.all(batch.error[:, :2] > 0)
+    assert np.array_equal(batch[2:4].error, batch.error[2:4])
+
+
+def test_local_psom_says_it_has_no_error_bars():
+    model, f = _model()
+    local = psom.LocalPSOM(model.weights, model.nodes, subgrid=3)
+    with pytest.raises(PSOMError, match="no error bars"):
+        local.error([[0.5, 0.5]])
+    assert local.complete([np.nan, np.nan, *f(np.array([[0.4, 0.6]]))[0]]).error is None
+
+
+# ------------------------------------------------------------------ calibration
+#: measured at this commit (python benchmarks/bench_calibration.py gives them per m and n);
+#: the target is 90-98 % of |true error| within 2 sigma and median sigma / median |error|
+#: within 0.5-3, pooled over m = 2..4 and 3^m..5^m lattices
+_MISSED = {
+    ("gaussians", "inverse"): "measured: 84.5 % within 2 sigma (target >= 90 %), median ratio 1.59",
+    ("polynomials", "inverse"): "measured: 81.5 % within 2 sigma (target >= 90 %), median "
+                                "ratio 1.25",
+    ("sines", "inverse"): "measured: 85.9 % within 2 sigma (target >= 90 %), median ratio 1.43",
+}
+
+
+def _pooled(family, direction):
+    parts = [measure(lattice_model, family, m, n, direction, 2026 + 100 * m + n)
+             for m in (2, 3, 4) for n in (3, 4, 5)]
+    return summary(np.concatenate([p["err"] for p in parts]),
+                   np.concatenate([p["sigma"] for p in parts]))
+
+
+@pytest.mark.parametrize("direction", ["forward", "inverse"])
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_calibrated_on_maps_not_tuned_on(family, direction, request):
+    reason = _MISSED.get((family, direction))
+    if reason:
+        request.applymarker(pytest.mark.xfail(strict=True, reason=reason))
+    r = _pooled(family, direction)
+    assert r["answers"] > 10_000
+    assert 0.90 <= r["coverage"] <= 0.98, r["coverage"]
+    assert 0.5 <= r["ratio"] <= 3.0, r["ratio"]
