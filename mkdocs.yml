@@ -19,6 +19,7 @@ nav:
   - Example gallery: gallery.md
   - Choosing and tuning: choosing.md
   - Kernel manifolds and error bars: kernel.md
+  - Error bars and calibration: error-bars.md
   - Parallelism: parallelism.md
   - Learned IK for your robot: robotics.md
   - IK for the whole workspace: robotics-workspace.md
