@@ -1,7 +1,8 @@
 """Error-bar calibration of lattice and kernel PSOMs on smooth maps drawn at random.
 
 For each family of tests/calibration_maps.py (sums of sines, of Gaussian bumps, random
-polynomials), m = 2..4 inputs and n = 3..5 nodes per axis, it prints the share of answers
+polynomials; the planar arm and the Puma 560's position), m = 2..4 inputs and n = 3..5
+nodes per axis, it prints the share of answers
 whose true error lies within two sigma (the target: 90-98 %) and the median sigma over the
 median true error (target: 0.5-3), forward (w(s) at random s) and inverse (the
 parameters completed from given outputs of an invertible map), for the lattice PSOM's
@@ -20,7 +21,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from calibration_maps import FAMILIES, kernel_model, lattice_model, measure  # noqa: E402
+from calibration_maps import (FAMILIES, KINEMATIC, kernel_model, lattice_model,  # noqa: E402
+                              measure)
 
 
 def main() -> None:
@@ -37,16 +39,20 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|")
     start = time.perf_counter()
     for name, model_of in models:
-        for family in FAMILIES:
-            for m in args.m:
-                for n in (3, 4, 5):
-                    cells = []
-                    for direction in ("forward", "inverse"):
-                        r = measure(model_of, family, m, n, direction, args.seed + 100 * m + n,
-                                    args.maps, args.points)
-                        cells += [f"{100 * r['coverage']:.0f} %", f"{r['ratio']:.2f}"]
-                    print(f"| {name} | {family} | {m} | {n} | " + " | ".join(cells) + " |",
-                          flush=True)
+        # the random families at every m asked for; the kinematic maps (one fixed map
+        # each, as tests/test_calibration.py measures them) at their own m
+        cases = [(family, m, args.seed + 100 * m, args.maps, args.points)
+                 for family in FAMILIES for m in args.m]
+        cases += [(family, m, 7, 1, 3000) for family, (_, m) in KINEMATIC.items()
+                  if m in args.m]
+        for family, m, seed, maps, points in cases:
+            for n in (3, 4, 5):
+                cells = []
+                for direction in ("forward", "inverse"):
+                    r = measure(model_of, family, m, n, direction, seed + n, maps, points)
+                    cells += [f"{100 * r['coverage']:.0f} %", f"{r['ratio']:.2f}"]
+                print(f"| {name} | {family} | {m} | {n} | " + " | ".join(cells) + " |",
+                      flush=True)
     print(f"\n({time.perf_counter() - start:.0f} s)")
 
 

@@ -49,6 +49,42 @@ FAMILIES: dict[str, Callable[[np.random.Generator, int, int], Map]] = {
     "sines": sines, "gaussians": gaussians, "polynomials": polynomials}
 
 
+def planar_arm(rng: np.random.Generator, m: int, k: int) -> Map:
+    """The two-link planar arm (links 1 and 0.8), q in [0, 1.2] x [0.3, 1.5] (elbow bent
+    one way: the inverse is unique), s in [0, 1]^2 scaled to that box; ``rng``, ``m`` and
+    ``k`` unused (a fixed map)."""
+    lo, span = np.array([0.0, 0.3]), np.array([1.2, 1.2])
+
+    def f(s: np.ndarray) -> np.ndarray:
+        q = lo + span * s
+        a, b = q[:, 0], q[:, 0] + q[:, 1]
+        return np.c_[np.cos(a) + 0.8 * np.cos(b), np.sin(a) + 0.8 * np.sin(b)]
+
+    return f
+
+
+def puma_position(rng: np.random.Generator, m: int, k: int) -> Map:
+    """The Puma 560's wrist-centre position over its first three joints, each within the
+    book's ranges (`psom.kinematics.PUMA_BOOK_RANGES_DEG`), the wrist joints at 0;
+    s in [0, 1]^3 scaled to the ranges; ``rng``, ``m`` and ``k`` unused (a fixed map)."""
+    from psom.kinematics import PUMA_BOOK_RANGES_DEG, puma560
+
+    ranges = np.deg2rad(PUMA_BOOK_RANGES_DEG[:3])
+    chain = puma560()
+
+    def f(s: np.ndarray) -> np.ndarray:
+        q = np.zeros((s.shape[0], 6))
+        q[:, :3] = ranges[:, 0] + (ranges[:, 1] - ranges[:, 0]) * s
+        return chain.position(q)
+
+    return f
+
+
+#: Fixed kinematic maps: name -> (map maker, m); their inverse is the map's own.
+KINEMATIC: dict[str, tuple[Callable[[np.random.Generator, int, int], Map], int]] = {
+    "planar_arm": (planar_arm, 2), "puma_position": (puma_position, 3)}
+
+
 def near_identity(family: Callable[[np.random.Generator, int, int], Map],
                   rng: np.random.Generator, m: int) -> Map:
     """s + 0.15 g(s) / max |dg/ds| (sampled): an invertible map of the box with ``family``'s
@@ -68,7 +104,9 @@ def measure(model_of: Callable[[Map, int, int], psom.PSOM], family: str, m: int,
     rng = np.random.default_rng(seed)
     errs, sigmas = [], []
     for _ in range(maps):
-        if direction == "forward":
+        if family in KINEMATIC:
+            f = KINEMATIC[family][0](rng, m, m)
+        elif direction == "forward":
             f = FAMILIES[family](rng, m, 2)
         else:
             f = near_identity(FAMILIES[family], rng, m)

@@ -12,10 +12,14 @@ reproduces every lower degree). omega is zero at the nodes and grows between the
 beyond the box, which is where interpolation error lives. The unknown a_n is predicted
 from the decay of the coefficients the lattice does hold: per axis and component, the
 root mean square over the other axes' nodes of the interpolant's Chebyshev coefficients
-a_1 .. a_(n-1) (a_0 is the mean and says nothing about the decay) is fitted by a geometric
-decay a_j ~ A rho^j in the least-squares sense on log |a_j|, extrapolated one degree, and
-the tail beyond a_n added in quadrature (a_n^2 / (1 - rho^2), rho capped at 0.9 where the
-coefficients do not decay). The axes' contributions add in quadrature. Everything but
+a_1 .. a_(n-1) of the map less its least-squares affine part over the nodes (a_0 is the
+mean, and the affine part is interpolated exactly: neither says anything about the error)
+is fitted by a geometric decay a_j ~ A rho^j in the least-squares sense on log |a_j|
+(rho <= 1) and extrapolated one degree. The axes' contributions add in quadrature.
+(Two choices were made on maps of other families than the tests' -- exp of quadratics,
+rational bumps, tanh and log-cosh ridges -- by coverage there: the affine part removed,
+0.78-0.89 -> 0.96 of errors within 2 sigma, and no tail sum beyond a_n, the same
+coverage with 10 % narrower bars.) Everything but
 omega is fixed by the weights, so it is tabulated once per weight set; a batch of
 queries is m products over the nodes, array operations without a loop over queries.
 
@@ -33,11 +37,6 @@ import numpy as np
 if TYPE_CHECKING:
     from .manifold import PSOM
     from .search import Completion
-
-#: Largest decay ratio rho used for the tail sum a_n^2 / (1 - rho^2): coefficients that do
-#: not decay (an unresolved axis) get a factor 1 / sqrt(1 - 0.81) = 2.3, not infinity.
-_RHO_MAX = 0.9
-
 
 class TruncationTable:
     """Per axis: the nodes mapped to [-1, 1] and the amplitude a_n 2^(n-1) per component."""
@@ -65,23 +64,33 @@ def truncation_table(nodes: tuple[np.ndarray, ...], weights: np.ndarray,
     t_nodes, offset, half = [], np.empty(m), np.empty(m)
     # a coefficient below rounding of the component's scale counts as zero (floor of the logs)
     floor = 1e-15 * np.maximum(np.abs(weights.reshape(-1, d)).max(axis=0), 1e-300)
+    # the affine part of the map is reproduced exactly by any lattice interpolant, so it
+    # says nothing about the error; left in, a large linear trend (a near-identity map, a
+    # kinematic chain's first-order term) would make a_1 dwarf a_2 .. a_(n-1) and the
+    # coefficients look as if they decayed fast (measured: bars 2-3x too small)
+    grid = np.stack(np.meshgrid(*nodes, indexing="ij"), axis=-1).reshape(-1, m)
+    design = np.concatenate([np.ones((grid.shape[0], 1)), grid], axis=1)
+    flat = weights.reshape(-1, d)
+    beta = np.linalg.lstsq(design, flat, rcond=None)[0]
+    nonaffine = (flat - design @ beta).reshape(weights.shape)
     for v, x in enumerate(nodes):
         n = x.size
         offset[v], half[v] = 0.5 * (x[0] + x[-1]), 0.5 * (x[-1] - x[0])
         t = (x - offset[v]) / half[v]
         t_nodes.append(t)
-        a = _chebyshev_coefficients(t, np.moveaxis(weights, v, 0))  # (n, ..., d)
+        a = _chebyshev_coefficients(t, np.moveaxis(nonaffine, v, 0))  # (n, ..., d)
         rms = np.sqrt(np.mean(a.reshape(n, -1, d) ** 2, axis=1))  # (n, d)
         if n >= 3:
             j = np.arange(1, n, dtype=float)
             logs = np.log(np.maximum(rms[1:], floor))
             jc = j - j.mean()
             slope = (jc[:, None] * (logs - logs.mean(axis=0))).sum(axis=0) / (jc ** 2).sum()
-            rho = np.exp(slope)
+            # growing coefficients (an unresolved axis) are taken as not decaying: the
+            # next one as large as the last one held, not extrapolated upwards
+            rho = np.minimum(np.exp(slope), 1.0)
         else:  # two nodes: no decay to measure; a_2 is taken as large as a_1
             rho = np.ones(d)
-        rho_tail = np.minimum(rho, _RHO_MAX)
-        amplitude[v] = rms[n - 1] * rho * 2.0 ** (n - 1) / np.sqrt(1.0 - rho_tail ** 2)
+        amplitude[v] = rms[n - 1] * rho * 2.0 ** (n - 1)
         amplitude[v] = np.where(rms[n - 1] > floor, amplitude[v], 0.0)
     for k in exact:
         if k is not None:
