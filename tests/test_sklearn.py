@@ -435,3 +435,33 @@ def test_cv_model_maps_by_the_dataframe_names():
     assert cv.model_.names == ("A", "phi", "w", "zeta")
     out = cv.model_.mapping(["A", "phi"], ["w", "zeta"])([[0.2, -0.4]])
     np.testing.assert_allclose(out, [[0.0, -0.08]], atol=1e-6)
+
+
+def test_regressor_cv_auto_lets_the_kernel_manifold_compete():
+    """method="auto": the kernel manifold is one more candidate in the same folds; the
+    winner is the candidate with the best mean score of an independent search."""
+    rng = np.random.default_rng(11)
+    X = rng.uniform(-1.0, 1.0, (60, 2))
+    y = np.sin(2.0 * X[:, 0]) * np.cos(1.5 * X[:, 1])
+    folds = KFold(4, shuffle=True, random_state=2)
+    reg = PSOMRegressorCV(n_nodes=(3, 5), smoothing=(1e-6, 1e-2), cv=folds,
+                          method="auto").fit(X, y)
+    kernel = GridSearchCV(PSOMRegressor(layout="kernel", extrapolation="ignore"), {"layout":
+                          ["kernel"]}, cv=folds).fit(X, y).best_score_
+    lattice = GridSearchCV(PSOMRegressor(layout="scattered", extrapolation="ignore"),
+                           {"n_nodes": [3, 5], "smoothing": [1e-6, 1e-2]}, cv=folds).fit(X, y)
+    assert reg.best_score_ == pytest.approx(max(kernel, lattice.best_score_))
+    assert reg.layout_ == ("kernel" if kernel > lattice.best_score_ else "scattered")
+    assert reg.layout_ == "kernel"  # on these smooth scattered samples the kernel wins
+    assert isinstance(reg.model_, psom.KernelPSOM)
+    assert (reg.n_nodes_, reg.smoothing_) == (None, None)
+    assert reg.model_.metadata["fit"]["method"] == "kernel"
+    T = rng.uniform(-0.9, 0.9, (200, 2))
+    assert np.sqrt(np.mean((reg.predict(T) - np.sin(2 * T[:, 0]) * np.cos(1.5 * T[:, 1])) ** 2)) \
+        < np.sqrt(np.mean((lattice.best_estimator_.predict(T)
+                           - np.sin(2 * T[:, 0]) * np.cos(1.5 * T[:, 1])) ** 2))
+    lattice_only = PSOMRegressorCV(n_nodes=(3, 5), smoothing=(1e-6, 1e-2), cv=folds).fit(X, y)
+    assert lattice_only.layout_ == "scattered"
+    assert lattice_only.best_score_ == pytest.approx(lattice.best_score_)
+    with pytest.raises(psom.errors.OptionError, match="method"):
+        PSOMRegressorCV(method="best").fit(X, y)

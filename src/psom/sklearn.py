@@ -718,21 +718,28 @@ class PSOMRegressorCV(_PSOMEstimator):
         Parallel fits of the search.
     random_state : None or int
         Seed of the default folds.
+    method : {"lattice", "auto"}
+        "lattice": the candidates are the lattice fits above. "auto": the kernel manifold
+        (`psom.KernelPSOM`, the third candidate of `psom.fit` with ``method="auto"``)
+        competes in the same folds and scoring, and wins where it scores best.
 
     Attributes
     ----------
-    n_nodes_ : int
-        The chosen nodes per feature.
-    smoothing_ : float
-        The chosen penalty.
+    n_nodes_ : int or None
+        The chosen nodes per feature (None when the kernel manifold won).
+    smoothing_ : float or None
+        The chosen penalty (None when the kernel manifold won).
     best_score_ : float
         Its mean cross-validated score.
     cv_results_ : dict
         The search's table, as `GridSearchCV.cv_results_`.
     model_ : PSOM
         Refitted on all rows over the components [X columns, y columns], named as in
-        [`PSOMRegressor`][psom.sklearn.PSOMRegressor].
-    n_features_in_, feature_names_in_, n_outputs_, layout_
+        [`PSOMRegressor`][psom.sklearn.PSOMRegressor]; its ``metadata["fit"]`` says which
+        candidate won and why.
+    layout_ : str
+        "scattered" (a lattice fit won) or "kernel".
+    n_features_in_, feature_names_in_, n_outputs_
         As in [`PSOMRegressor`][psom.sklearn.PSOMRegressor].
 
     Examples
@@ -749,7 +756,8 @@ class PSOMRegressorCV(_PSOMEstimator):
                  smoothing: Sequence[float] = (1e-8, 1e-6, 1e-4, 1e-2, 1.0), *, cv: Any = None,
                  scoring: Any = None, nodes: NodesLike = "auto", max_search_iter: int = 50,
                  margin: float | None = 0.5, extrapolation: str = "warn",
-                 n_jobs: int | None = None, random_state: int | None = None) -> None:
+                 n_jobs: int | None = None, random_state: int | None = None,
+                 method: str = "lattice") -> None:
         self.n_nodes = n_nodes
         self.smoothing = smoothing
         self.cv = cv
@@ -760,6 +768,7 @@ class PSOMRegressorCV(_PSOMEstimator):
         self.extrapolation = extrapolation
         self.n_jobs = n_jobs
         self.random_state = random_state
+        self.method = method
 
     def fit(self, X: ArrayLike, y: ArrayLike) -> PSOMRegressorCV:
         """Cross-validate every candidate, then refit the best on all rows.
@@ -773,6 +782,7 @@ class PSOMRegressorCV(_PSOMEstimator):
         -------
         self
         """
+        method = check.choice(self.method, "method", ("lattice", "auto"))
         X, Y = self._validate(X, y, reset=True)
         self._extrapolation_policy()
         m = X.shape[1]
@@ -791,20 +801,37 @@ class PSOMRegressorCV(_PSOMEstimator):
         candidate = PSOMRegressor(layout="scattered", nodes=self.nodes,
                                   max_search_iter=self.max_search_iter, margin=self.margin,
                                   extrapolation="ignore")
-        search = GridSearchCV(candidate, {"n_nodes": counts, "smoothing": list(penalties)},
-                              scoring=self.scoring, cv=folds, n_jobs=self.n_jobs, refit=False,
-                              error_score=np.nan)
+        grid: list[dict[str, list]] = [{"layout": ["scattered"], "n_nodes": counts,
+                                        "smoothing": list(penalties)}]
+        if method == "auto":  # the kernel manifold in the same folds, by the same scoring
+            grid.append({"layout": ["kernel"]})
+        search = GridSearchCV(candidate, grid, scoring=self.scoring, cv=folds,
+                              n_jobs=self.n_jobs, refit=False, error_score=np.nan)
         search.fit(X, Y[:, 0] if self._y_1d else Y)
         # GridSearchCV itself raises when every fit failed, so some score is finite
         scores = search.cv_results_["mean_test_score"]
-        best = search.cv_results_["params"][int(np.nanargmax(scores))]
-        self.n_nodes_ = int(best["n_nodes"])
-        self.smoothing_ = float(best["smoothing"])
+        index = int(np.nanargmax(scores))
+        best = search.cv_results_["params"][index]
         self.best_score_ = float(np.nanmax(scores))
         self.cv_results_ = search.cv_results_
-        self.model_ = _scattered_model(X, np.concatenate([X, Y], axis=1), (self.n_nodes_,) * m,
-                                       self.nodes, self.smoothing_, self._component_names())
-        self.layout_ = "scattered"
+        data = np.concatenate([X, Y], axis=1)
+        if best["layout"] == "kernel":
+            from .kernel import KernelPSOM
+
+            self.n_nodes_, self.smoothing_ = None, None
+            self.model_: PSOM = KernelPSOM(X, data, names=self._component_names())
+            what = "kernel manifold"
+        else:
+            self.n_nodes_ = int(best["n_nodes"])
+            self.smoothing_ = float(best["smoothing"])
+            self.model_ = _scattered_model(X, data, (self.n_nodes_,) * m, self.nodes,
+                                           self.smoothing_, self._component_names())
+            what = f"lattice fit {self.n_nodes_}^{m}, smoothing {self.smoothing_:g}"
+        self.layout_ = str(best["layout"])
+        self.model_.metadata["fit"] = {
+            "method": "kernel" if self.layout_ == "kernel" else "smoothed",
+            "reason": f"best mean cross-validated score of {len(scores)} candidates: {what} "
+                      f"({self.best_score_:.6g})"}
         return self
 
 
