@@ -135,3 +135,19 @@ def test_never_overconfident_pooled():
     for family in sorted(FAMILIES) + sorted(KINEMATIC):
         for direction in ("forward", "inverse"):
             assert _pooled(family, direction)["coverage"] >= 0.90, (family, direction)
+
+
+def test_a_deferred_error_survives_pickling_and_the_batch_merges():
+    import pickle
+
+    model, f = _model()
+    s = np.random.default_rng(2).uniform(0.1, 0.9, (20, 2))
+    x = np.concatenate([np.full((20, 2), np.nan), f(s)], axis=1)
+    plain = model.complete(x)
+    back = pickle.loads(pickle.dumps(model.complete(x)))
+    assert np.array_equal(back.error, plain.error)
+    # multi-start (lowest_cost) and the split NumPy batch (concatenate) keep it deferred
+    for other in (model.complete(x, restarts=2),
+                  model.complete(x, engine="numpy", workers=2, chunk_size=4)):
+        assert isinstance(other.__dict__["_error"], psom.search.DeferredError)
+        np.testing.assert_allclose(other.error, plain.error, rtol=1e-6, atol=1e-12)

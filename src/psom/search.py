@@ -304,6 +304,14 @@ class Completion:
     def __len__(self) -> int:
         return 1 if np.ndim(self.cost) == 0 else len(self.cost)
 
+    def __getstate__(self) -> dict:
+        # pickling (processes, dask) and copying resolve a deferred error bar: its closure
+        # holds the model and is not picklable
+        state = dict(self.__dict__)
+        if isinstance(state.get("_error"), DeferredError):
+            state["_error"] = state["_error"]()
+        return state
+
     def single(self) -> Completion:
         """The same fields for a batch of one, without the batch axis."""
         fields = {f: getattr(self, f)[0] for f in self.field_names}
@@ -342,8 +350,9 @@ class Completion:
     @classmethod
     def concatenate(cls, parts: list[Completion]) -> Completion:
         """Join batched results in order (the names of the first part)."""
-        error = None if any(p.error is None for p in parts) else \
-            np.concatenate([p.error for p in parts])
+        errors = [p.__dict__.get("_error") for p in parts]
+        error = None if any(e is None for e in errors) else DeferredError(
+            lambda: np.concatenate([p.error for p in parts]))  # still unread: not computed
         return cls(**{f: np.concatenate([getattr(p, f) for p in parts]) for f in cls.field_names},
                    names=parts[0].names if parts else None, error=error)
 
@@ -353,8 +362,9 @@ class Completion:
         of multi-start searches. ``iterations`` is that run's own count."""
         pick = np.argmin(np.stack([r.cost for r in runs]), axis=0)
         rows = np.arange(pick.size)
-        error = None if any(r.error is None for r in runs) else \
-            np.stack([r.error for r in runs])[pick, rows]
+        errors = [r.__dict__.get("_error") for r in runs]
+        error = None if any(e is None for e in errors) else DeferredError(
+            lambda: np.stack([r.error for r in runs])[pick, rows])
         return cls(**{f: np.stack([getattr(r, f) for r in runs])[pick, rows]
                       for f in cls.field_names}, names=runs[0].names, error=error)
 
