@@ -7,9 +7,10 @@ whose true error lies within two sigma (the target: 90-98 %) and the median sigm
 median true error (target: 0.5-3), forward (w(s) at random s) and inverse (the
 parameters completed from given outputs of an invertible map), for the lattice PSOM's
 truncation estimate (`PSOM.error`) and, with --kernel, the KernelPSOM's posterior
-standard deviation on the same samples. docs/error-bars.md shows its output.
+standard deviation on the same samples, and with --local a LocalPSOM's (n^m windows of an
+(n + 3)^m lattice). docs/error-bars.md shows its output.
 
-    python benchmarks/bench_calibration.py [--kernel] [--maps 4] [--points 400]
+    python benchmarks/bench_calibration.py [--kernel] [--local] [--maps 4] [--points 400]
 """
 
 from __future__ import annotations
@@ -22,18 +23,21 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from calibration_maps import (FAMILIES, KINEMATIC, kernel_model, lattice_model,  # noqa: E402
-                              measure)
+                              local_model, measure)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--kernel", action="store_true", help="also the KernelPSOM")
+    parser.add_argument("--local", action="store_true",
+                        help="also a LocalPSOM: n^m windows of an (n + 3)^m lattice")
     parser.add_argument("--maps", type=int, default=4)
     parser.add_argument("--points", type=int, default=400)
     parser.add_argument("--seed", type=int, default=2026)
     parser.add_argument("--m", type=int, nargs="*", default=[2, 3, 4])
     args = parser.parse_args()
-    models = [("lattice", lattice_model)] + ([("kernel", kernel_model)] if args.kernel else [])
+    models = [("lattice", lattice_model)] + ([("kernel", kernel_model)] if args.kernel else []) \
+        + ([("local", local_model)] if args.local else [])
     print("| model | family | m | n | forward within 2 sigma | forward median ratio "
           "| inverse within 2 sigma | inverse median ratio |")
     print("|---|---|---|---|---|---|---|---|")

@@ -142,3 +142,8 @@ def lattice_model(f: Map, m: int, n: int, spacing: str = "equidistant") -> psom.
 def kernel_model(f: Map, m: int, n: int) -> psom.PSOM:
     """A KernelPSOM through the same n^m lattice samples."""
     return psom.KernelPSOM.from_function(f, [(0.0, 1.0)] * m, [n] * m)
+
+
+def local_model(f: Map, m: int, n: int) -> psom.PSOM:
+    """A Local-PSOM of f on an (n + 3)^m lattice with n^m windows."""
+    return psom.LocalPSOM.from_function(f, [(0.0, 1.0)] * m, [n + 3] * m, subgrid=n)

@@ -9,7 +9,6 @@ import pytest
 from calibration_maps import FAMILIES, KINEMATIC, lattice_model, measure, summary
 
 import psom
-from psom.errors import PSOMError
 
 
 def _model(n=5, spacing="equidistant"):
@@ -78,12 +77,22 @@ def test_error_single_and_batch_agree_and_are_deferred():
     assert np.array_equal(batch[2:4].error, batch.error[2:4])
 
 
-def test_local_psom_says_it_has_no_error_bars():
-    model, f = _model()
-    local = psom.LocalPSOM(model.weights, model.nodes, subgrid=3)
-    with pytest.raises(PSOMError, match="no error bars"):
-        local.error([[0.5, 0.5]])
-    assert local.complete([np.nan, np.nan, *f(np.array([[0.4, 0.6]]))[0]]).error is None
+def test_local_psom_error_bars_are_its_windows():
+    """A Local-PSOM's sigma is the lattice estimate of the window each point selects: 0 at
+    the nodes, > 0 between, equal to a PSOM built on that window alone; its inverse
+    answers carry it through the implicit function theorem."""
+    f = FAMILIES["gaussians"](np.random.default_rng(5), 2, 2)
+    local = psom.LocalPSOM.from_function(f, [(0.0, 1.0)] * 2, [7, 7], subgrid=4)
+    nodes = local.node_points().reshape(-1, 2)
+    assert np.array_equal(local.error(nodes), np.zeros((nodes.shape[0], 4)))
+    s = np.array([[0.37, 0.61]])
+    start = local._windows_from_s(s)[0]
+    window = psom.PSOM(local.weights[start[0]:start[0] + 4, start[1]:start[1] + 4],
+                       [a[q:q + 4] for a, q in zip(local.nodes, start)])
+    np.testing.assert_allclose(local.error(s), window.error(s), rtol=1e-12)
+    assert np.all(local.error(s)[:, 2:] > 0)
+    r = local.complete([np.nan, np.nan, *f(s)[0]])
+    assert np.all(np.isfinite(r.error[:2]) & (r.error[:2] > 0)) and np.all(r.error[2:] == 0)
 
 
 # ------------------------------------------------------------------ calibration

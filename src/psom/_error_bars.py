@@ -109,6 +109,58 @@ def truncation_sigma(table: TruncationTable, s: np.ndarray, cols: np.ndarray) ->
     return np.sqrt(var)
 
 
+class WindowTable:
+    """`TruncationTable`s of every window of a Local-PSOM, gathered per query."""
+
+    __slots__ = ("offset", "half", "t_nodes", "amplitude")
+
+    def __init__(self, offset: list[np.ndarray], half: list[np.ndarray],
+                 t_nodes: list[np.ndarray], amplitude: np.ndarray) -> None:
+        #: per axis v, indexed by the window start on v: (W_v,), (W_v,), (W_v, n'_v)
+        self.offset, self.half, self.t_nodes = offset, half, t_nodes
+        #: (W_1, ..., W_m, m, d)
+        self.amplitude = amplitude
+
+
+def window_table(nodes: tuple[np.ndarray, ...], weights: np.ndarray,
+                 subgrid: tuple[int, ...], exact: tuple[int | None, ...]) -> WindowTable:
+    """The truncation tables of every n'_1 x ... x n'_m window of the lattice.
+
+    Built once per weight set with one `truncation_table` per window (a loop over the
+    windows, not over queries: a 10^3 lattice with 3^3 windows takes 512 small tables);
+    the queries then gather their window's row (`window_sigma`)."""
+    import itertools
+
+    m, d = len(nodes), weights.shape[-1]
+    counts = [a.size - w + 1 for a, w in zip(nodes, subgrid)]
+    amplitude = np.zeros((*counts, m, d))
+    offset, half, t_nodes = [], [], []
+    for v, (a, w) in enumerate(zip(nodes, subgrid)):
+        starts = np.arange(counts[v])
+        window = a[starts[:, None] + np.arange(w)[None, :]]  # (W_v, n'_v)
+        offset.append(0.5 * (window[:, 0] + window[:, -1]))
+        half.append(0.5 * (window[:, -1] - window[:, 0]))
+        t_nodes.append((window - offset[v][:, None]) / half[v][:, None])
+    for p in itertools.product(*(range(c) for c in counts)):
+        sub = tuple(a[q:q + w] for a, q, w in zip(nodes, p, subgrid))
+        block = weights[tuple(slice(q, q + w) for q, w in zip(p, subgrid))]
+        amplitude[p] = truncation_table(sub, block, exact).amplitude
+    return WindowTable(offset, half, t_nodes, amplitude)
+
+
+def window_sigma(table: WindowTable, s: np.ndarray, starts: np.ndarray,
+                 cols: np.ndarray) -> np.ndarray:
+    """sigma (B, len(cols)) at s (B, m) on the windows with the given starts (B, m)."""
+    amp = table.amplitude[tuple(starts.T)][:, :, cols]  # (B, m, k)
+    var = np.zeros((s.shape[0], cols.size))
+    for v in range(s.shape[1]):  # m axes; each a (B, n'_v) product
+        j = starts[:, v]
+        t = (s[:, v] - table.offset[v][j]) / table.half[v][j]
+        omega = np.abs(np.prod(t[:, None] - table.t_nodes[v][j], axis=1))
+        var += (omega[:, None] * amp[:, v, :]) ** 2
+    return np.sqrt(var)
+
+
 def answer_error(model: PSOM, result: Completion, P: np.ndarray) -> np.ndarray:
     """One standard deviation per component of each answer x (B, d).
 

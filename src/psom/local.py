@@ -166,14 +166,16 @@ class LocalPSOM(PSOM):
         flat = self._nearest_nodes(np.nan_to_num(X[:, inputs]), P[:, inputs], inputs, rank)
         return self._node_coordinates(flat)[0]
 
-    def error(self, s: ArrayLike, components: Any = None) -> np.ndarray:
-        """Not available for a Local-PSOM: its windows' error bars are not estimated
-        (`PSOM.error` would describe the global interpolant, not the windows'), so
-        ``Completion.error`` is None here. Raises `psom.errors.PSOMError`."""
-        from .errors import PSOMError
+    def _error(self, pts: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """sigma (B, len(cols)) at pts (B, m): `PSOM.error`'s estimate on the window each
+        point selects (the window ``model(s)`` is evaluated on), tabulated per window."""
+        from ._error_bars import window_sigma, window_table
 
-        raise PSOMError("LocalPSOM gives no error bars (the estimate of PSOM.error is for "
-                        "the whole lattice's interpolant, not a window's)")
+        state = self._state
+        if state.truncation is None:  # once per weight set (replaced with the weights)
+            state.truncation = window_table(self.nodes, state.weights, self.subgrid,
+                                            self.parameter_components)
+        return window_sigma(state.truncation, pts, self._windows_from_s(pts), cols)
 
     def _basis_at(self, s: np.ndarray) -> tuple[Any, np.ndarray]:
         """The window nodes that s (m,) selects and their basis values: model(s) is
@@ -230,7 +232,9 @@ class LocalPSOM(PSOM):
                 self._flat[:, inputs], self._flat, self._window_bases, self._window_offsets,
                 self._strides, self.selection, rounds, Xin, Pin, s, windows, spans, lower, upper,
                 opts, self.metric_weights[inputs])
-            return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
+            result = self._result(X, P, s, cost, its, conv, w, opts, False, (lower, upper))
+            result.error = self._answer_error(result, P)
+            return result.single() if single else result
         s, windows, cost, its, conv, moving = self._window_rounds(
             inputs, Xin, Pin, s, windows, spans, lower, upper, opts, rounds)
         # One manifold: where the window still moved after the last round, the answer is
@@ -240,7 +244,9 @@ class LocalPSOM(PSOM):
         w = self._evaluator(np.arange(self.d)).value(s, windows)
         r = Xin[moving] - w[moving][:, inputs]
         cost[moving] = 0.5 * np.sum(Pin[moving] * r * r, axis=1)
-        return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
+        result = self._result(X, P, s, cost, its, conv, w, opts, False, (lower, upper))
+        result.error = self._answer_error(result, P)
+        return result.single() if single else result
 
     def _window_rounds(self, inputs: np.ndarray, Xin: np.ndarray, Pin: np.ndarray,
                        s: np.ndarray, windows: np.ndarray, spans: np.ndarray,
