@@ -11,6 +11,10 @@ standard deviation on the same samples, and with --local a LocalPSOM's (n^m wind
 (n + 3)^m lattice). docs/error-bars.md shows its output.
 
     python benchmarks/bench_calibration.py [--kernel] [--local] [--maps 4] [--points 400]
+
+The lattice rows take about 10 s. --kernel is slow beyond m = 3 (each KernelPSOM chooses
+its kernel by leave-one-out over several families and scales: minutes at 5^4 samples);
+docs/error-bars.md uses --kernel --m 2 3 --maps 2 --points 300 (about 45 s).
 """
 
 from __future__ import annotations
