@@ -68,7 +68,8 @@ def flops_needed(model, result, inputs: int) -> float:
 def naive_completion(model, x, p, inputs):
     """Per-query scipy least_squares from the same start node: the baseline."""
     root = np.sqrt(p[inputs])
-    s0 = start_points(model._flat[:, inputs], x[None, inputs], p[None, inputs], model.nodes)[0]
+    s0 = start_points(model.flat_weights[:, inputs], x[None, inputs], p[None, inputs],
+                      model.nodes)[0]
 
     def residual(s):
         return root * (model(s, components=inputs) - x[inputs])

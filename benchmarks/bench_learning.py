@@ -24,8 +24,8 @@ def _naive_adapt(model: PSOM, X: np.ndarray, rate: float) -> None:
     for x in X:
         r = model.complete(x)
         h = tensor_basis(model._bases, r.s[None, :])[0]
-        W = model._flat + rate * np.outer(h, x - r.w)
-        model._set_weights(W.reshape(model.weights.shape))
+        W = model.flat_weights + rate * np.outer(h, x - r.w)
+        model.set_weights(W.reshape(model.weights.shape))
 
 
 def _time(fn, repeat: int = 3) -> float:

@@ -71,8 +71,8 @@ def test_engines_agree_on_the_puma_6dof_in_small_and_large_batches():
     # The bounded Puma lattice has equidistant twin nodes (theta5 = 0 makes theta4 and theta6
     # interchangeable), which the two rankings may break differently: start both engines
     # from the NumPy ranking's default start points.
-    s0 = model._ranked_starts(X, np.where(np.isnan(X), 0.0, model.metric_weights), 0,
-                              SearchOptions(engine="numpy"))
+    s0 = model.ranked_starts(X, np.where(np.isnan(X), 0.0, model.metric_weights), 0,
+                             SearchOptions(engine="numpy"))
     small = model.complete(X[:40], s0=s0[:40], engine="compiled")
     a, b = agree(model, X, s0=s0)
     same_to_rounding(b[:40], small)
@@ -127,11 +127,11 @@ def test_parameter_components_are_copied_from_s_only_where_the_weights_hold_them
 
 def test_exact_node_queries_stop_at_their_node():
     model = random_model((3, 4, 5), 5, seed=2)
-    X = model._flat.copy()
+    X = model.flat_weights.copy()
     X[:, :3] = np.nan
     r = model.complete(X, engine="compiled")
     assert r.converged.all() and (r.iterations == 0).all()
-    np.testing.assert_allclose(r.w, model._flat, atol=1e-12)
+    np.testing.assert_allclose(r.w, model.flat_weights, atol=1e-12)
 
 
 def test_threads_and_batches_change_results_by_rounding_only():

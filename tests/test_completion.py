@@ -37,7 +37,7 @@ def test_forward_then_inverse_round_trip(model, engine):
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 124), st.sampled_from([(3, 4, 5), (0, 1, 2), (0, 4, 5), (1, 3, 5)]))
 def test_node_inputs_complete_to_the_exact_reference_vector(model, engine, node, inputs):
-    w = model._flat[node]
+    w = model.flat_weights[node]
     x = np.full(6, np.nan)
     x[list(inputs)] = w[list(inputs)]
     r = model.complete(x, engine=engine)

@@ -83,7 +83,7 @@ def test_tensor_basis_matches_the_manifold():
     model = PSOM(W, nodes)
     s = np.random.default_rng(0).uniform(-1, 1, (20, 3))
     H = tensor_basis(model._bases, s)
-    np.testing.assert_allclose(H @ model._flat, model(s), atol=1e-12)
+    np.testing.assert_allclose(H @ model.flat_weights, model(s), atol=1e-12)
     np.testing.assert_allclose(H.sum(axis=1), 1.0, atol=1e-12)
     assert lattice_coordinates((3, 3, 3)).shape == (27, 3)
 

@@ -36,9 +36,9 @@ def test_restart_sequence_tries_the_unshifted_border_node_and_skips_repeats():
     # the shifted starts alone are {inner nodes}; the unshifted border nodes must follow.
     curve = PSOM(S_CURVE)
     X = _queries([0.2])  # nearest node w1 (border), then w3, w2, w4
-    X, P, _ = curve._query(X, None)
+    X, P, _ = curve.query_arrays(X, None)
     opts = SearchOptions().validate()
-    first = curve._ranked_starts(X, P, 0, opts)
+    first = curve.ranked_starts(X, P, 0, opts)
     seq, valid = _restart_sequence(curve, X, P, None, opts, 5)
     a = curve.nodes[0]
     np.testing.assert_allclose(first[:, 0], [a[1]])  # w1 shifted onto the node of w2

@@ -96,8 +96,8 @@ def _pairs(model):
         ("PSOM.complete", lambda **k: model.complete(x, **k).x),
         ("PSOM.solutions", lambda **k: model.solutions(x[0], **k).x),
         ("multistart.solutions", lambda **k: solutions(model, x[0], **k).x),
-        ("PSOM.adapt", lambda **k: model._snapshot().adapt(train, rate=0.5, **k).s),
-        ("psom.adapt", lambda **k: psom.adapt(model._snapshot(), train, rate=0.5, **k).s),
+        ("PSOM.adapt", lambda **k: model.snapshot().adapt(train, rate=0.5, **k).s),
+        ("psom.adapt", lambda **k: psom.adapt(model.snapshot(), train, rate=0.5, **k).s),
         ("MetaPSOM.predict", lambda **k: meta.predict([[0.5], [1.5]], **k)[0]),
     ], p
 

@@ -91,11 +91,10 @@ def _model_fields(model: PSOM) -> list[tuple[str, str]]:
     marked = [f"{n}*" if k in params else n for k, n in enumerate(labels)]
     legend = " (* holds a parameter)" if params else " (none holds a parameter)"
     fields.append(("components", f"{model.d}: " + _elide(marked) + legend))
-    from .local import LocalPSOM
-
-    if isinstance(model, LocalPSOM):
-        fields.append(("local", f"sub-grid {' x '.join(map(str, model.subgrid))}, selection "
-                                f"{model.selection!r}"))
+    config = model.config
+    if "subgrid" in config:  # a LocalPSOM (read through the model protocol: no import)
+        fields.append(("local", f"sub-grid {' x '.join(map(str, config['subgrid']))}, "
+                                f"selection {config['selection']!r}"))
     chosen = model.metadata.get("fit") if isinstance(model.metadata, dict) else None
     if isinstance(chosen, dict) and "method" in chosen:  # psom.fit(method="auto")
         fields.append(("fit", f"{chosen['method']}: {chosen.get('reason', '')}"))
@@ -149,21 +148,21 @@ def _vector(values: ArrayLike) -> str:
 
 def completion_summary(result: Completion) -> Summary:
     """Head line and (label, text) lines of a Completion: counts, never the arrays."""
-    from .search import Status
-
     if _lazy(result):
         lazy: Any = result.x  # a dask array (typed as the ndarray of a computed result)
         shape = tuple(lazy.shape)
         return (f"Completion of {shape[0]} queries (lazy dask arrays; compute the fields "
                 "you need)", [("x", f"{shape}, chunks {lazy.chunksize}")])
+    # the statuses through the result's own counts (no import of psom.search, which
+    # imports this module for the reprs)
+    counts = result.status_counts()
     if np.ndim(result.status) == 0:
-        status = Status(int(result.status))
+        status = next(st for st, n in counts.items() if n)
         head = (f"Completion of one query: {status.name.lower().replace('_', ' ')}, "
                 f"residual {_g(result.residual)}, {int(result.iterations)} iterations")
         return head, [("x", _vector(result.x)), ("s", _vector(result.s))]
-    counts = result.status_counts()
     total = sum(counts.values())
-    matched = counts[Status.MATCHED]
+    matched = counts[type(next(iter(counts))).MATCHED]
     share = f" ({100.0 * matched / total:.1f} %)" if total else ""
     head = f"Completion of {total} queries: {matched}/{total} matched{share}"
     if not total:

@@ -241,7 +241,7 @@ def local_search(node_weights: np.ndarray, output_weights: np.ndarray,
     Returns
     -------
     s (B, m), windows (B, m), cost (B,), iterations (B,), converged (B,), w (B, d): as the
-    NumPy reference in ``LocalPSOM._search`` (psom::LocalSearch::search, every rule): the
+    NumPy reference in ``LocalPSOM.search`` (psom::LocalSearch::search, every rule): the
     window is re-selected at s* and the search continues; w = w(s*) on the window s*
     selects (returned in ``windows``), so w is ``model(s*)``, and the cost is that of w
     where the walk ended elsewhere; converged is False where an interval rule's window

@@ -40,7 +40,7 @@ from . import _core
 from . import _validation as check
 from .compiled import PreparedCompletion
 from .errors import NonFiniteError, OptionError, PSOMError, ShapeError
-from .manifold import PSOM, _check_domain, _sample_function
+from .manifold import PSOM, check_domain, sample_function
 from .search import Completion, SearchOptions, searched_components
 
 __all__ = ["FAMILIES", "KernelPSOM", "KernelChoice", "suggest"]
@@ -357,7 +357,7 @@ class KernelPSOM(PSOM):
         self.m, self.d = m, X.shape[1]
         self.names = check.names(names, "names", self.d)
         self._lower, self._upper = lo, hi
-        self.domain = _check_domain(domain, lo, hi)
+        self.domain = check_domain(domain, lo, hi)
         self.metadata: dict = {}
         import threading
 
@@ -365,7 +365,7 @@ class KernelPSOM(PSOM):
         S.setflags(write=False)
         self.centres = S
         self.shape = (N,)
-        self._set_weights(X)
+        self.set_weights(X)
         self.parameter_components = tuple(
             next((k for k in range(self.d) if np.array_equal(X[:, k], S[:, v])), None)
             for v in range(m))
@@ -514,12 +514,14 @@ class KernelPSOM(PSOM):
         >>> round(float(model([1.5])[1]), 4)
         2.25
         """
-        _, ranges, _, grid, values = _sample_function(f, ranges, shape, spacing)
+        _, ranges, _, grid, values = sample_function(f, ranges, shape, spacing)
         return cls(grid, np.concatenate([grid, values], axis=1), names=names, domain=ranges,
                    **kernel)
 
     @property
-    def _config(self) -> dict:
+    def config(self) -> dict:
+        """Constructor keywords beyond the samples and names: the chosen kernel, its
+        scales, noise and degree, and the domain."""
         c = self.choice
         return {"family": c.family, "scales": list(c.scales), "noise": c.noise,
                 "degree": c.degree, "domain": self.domain}
@@ -578,7 +580,7 @@ class KernelPSOM(PSOM):
         True
         """
         pts, lead = self._points(s)
-        cols = self._columns(components)
+        cols = self.component_indices(components)
         return self._error(pts, cols).reshape(lead + (cols.size,))
 
     def _error(self, pts: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -631,17 +633,19 @@ class KernelPSOM(PSOM):
         return self.centres
 
     # ------------------------------------------------------------------ search
-    def _ranked_starts(self, X: np.ndarray, P: np.ndarray, rank: int,
-                       opts: SearchOptions) -> np.ndarray:
+    def ranked_starts(self, X: np.ndarray, P: np.ndarray, rank: int,
+                      opts: SearchOptions) -> np.ndarray:
         """The rank-th nearest sample (in the query's metric on its given components)."""
         inputs = searched_components(P)
-        index, _ = _ranked(self._flat[:, inputs], np.nan_to_num(X[:, inputs]), P[:, inputs],
+        index, _ = _ranked(self.flat_weights[:, inputs], np.nan_to_num(X[:, inputs]), P[:, inputs],
                            rank + 1)
         lower, upper = self.search_box(opts)
         return np.clip(self.centres[index[:, rank]], lower, upper)
 
-    def _search(self, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
-                opts: SearchOptions, single: bool) -> Completion:
+    def search(self, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
+               opts: SearchOptions, single: bool) -> Completion:
+        """The compiled search on the kernel manifold (Gauss-Newton only), each answer with
+        its error bar; starts ranked among the samples unless given."""
         if opts.hessian != "gauss-newton":
             raise OptionError("KernelPSOM searches with hessian='gauss-newton' only")
         inputs = searched_components(P)
@@ -735,7 +739,7 @@ class _KernelCompletion(PreparedCompletion):
         self.columns = np.asarray(inputs, dtype=np.intp)
         evaluated = np.flatnonzero(model._axis_of < 0).astype(np.int64)
         lower, upper = model.search_box(options)
-        self._W = np.ascontiguousarray(model._flat[:, list(inputs)].T)
+        self._W = np.ascontiguousarray(model.flat_weights[:, list(inputs)].T)
         self._centres = model.centres
         self._box = (lower, upper)
         self.core: Any = _KernelCore(self, _core.kernel_completion(

@@ -304,7 +304,7 @@ def adapt(model: PSOM, x: ArrayLike, metric: ArrayLike | None = None, *, rate: A
     Parameters
     ----------
     model : PSOM
-        Adapted in place (the new weights are installed with ``model._set_weights``).
+        Adapted in place (the new weights are installed with ``model.set_weights``).
     x : array_like, shape (d,) or (B, d)
         Training vectors, applied in order. NaN marks a component not measured in that
         example: it is neither used in the search nor adapted.
@@ -346,13 +346,13 @@ def adapt(model: PSOM, x: ArrayLike, metric: ArrayLike | None = None, *, rate: A
     check.choice(rule, "rule", ("walter", "ritter"))
     SearchOptions.check_keywords(options, adapt)
     progress = check.boolean(progress, "progress")
-    with model._update_lock:  # concurrent adaptations of one model apply one after another
+    with model.update_lock:  # concurrent adaptations of one model apply one after another
         return _adapt_locked(model, x, metric, rate, rule, progress, options)
 
 
 def _adapt_locked(model: PSOM, x: Any, metric: Any, rate: Any, rule: str, progress: bool,
                   options: dict) -> Adaptation:
-    X, P, single = model._query(x, metric)
+    X, P, single = model.query_arrays(x, metric)
     B, d = X.shape
     R = _rates(rate, B, d)
     opts = model.search_options(**options)
@@ -371,16 +371,16 @@ def _adapt_locked(model: PSOM, x: Any, metric: Any, rate: Any, rule: str, progre
     # A model with its own manifold (LocalPSOM: each point on the window it selects) is
     # searched by its own rule and adapted through its basis at s*, the nodes w(s*)
     # depends on (Eq. 4.14 is the gradient step of |x - w(s*)|^2 in those nodes).
-    local = type(model)._basis_at is not PSOM._basis_at
+    local = type(model).basis_at is not PSOM.basis_at
     bar = progress_bar(B, enabled=progress, desc="adapt", unit="sample")
     for t in range(B):
         xt, pt = Xz[t:t + 1, inputs], Pin[t:t + 1]
         if local:
-            view = model._snapshot()
-            view._set_weights(W.reshape(grid_shape))
-            found = view._search(X[t:t + 1], P[t:t + 1], None, opts, False)
+            view = model.snapshot()
+            view.set_weights(W.reshape(grid_shape))
+            found = view.search(X[t:t + 1], P[t:t + 1], None, opts, False)
             s, ok = found.s, found.converged
-            nodes, h = view._basis_at(s[0])
+            nodes, h = view.basis_at(s[0])
         else:
             ev = ManifoldEvaluator(model.bases, W.reshape(grid_shape), inputs)
             s0 = start_points(W[:, inputs], xt, pt, model.nodes, border_shift=opts.border_shift,
@@ -404,5 +404,5 @@ def _adapt_locked(model: PSOM, x: Any, metric: Any, rate: Any, rule: str, progre
         err_after[t] = np.sqrt(r_after @ r_after)
         bar.update()
     bar.close()
-    model._set_weights(W.reshape(grid_shape))
+    model.set_weights(W.reshape(grid_shape))
     return Adaptation(S, err, err_after, conv)

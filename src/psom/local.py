@@ -114,9 +114,9 @@ class LocalPSOM(PSOM):
                    names=base.names, domain=base.domain)
 
     @property
-    def _config(self) -> dict:
+    def config(self) -> dict:
         """Constructor keywords beyond weights, nodes and names (to rebuild a variant)."""
-        return {**super()._config, "subgrid": self.subgrid, "selection": self.selection}
+        return {**super().config, "subgrid": self.subgrid, "selection": self.selection}
 
     # ------------------------------------------------------------------ windows
     def _windows_from_nodes(self, index: np.ndarray) -> np.ndarray:
@@ -151,7 +151,7 @@ class LocalPSOM(PSOM):
     def _nearest_nodes(self, Xin: np.ndarray, Pin: np.ndarray, inputs: np.ndarray,
                        rank: int = 0) -> np.ndarray:
         """Flat index (B,) of the rank-th nearest reference vector in the weighted input metric."""
-        index, _ = ranked_nodes(self._flat[:, inputs], Xin, Pin, rank + 1)
+        index, _ = ranked_nodes(self.flat_weights[:, inputs], Xin, Pin, rank + 1)
         return index[:, rank]
 
     def _node_coordinates(self, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -159,14 +159,14 @@ class LocalPSOM(PSOM):
         s = np.stack([a[i] for a, i in zip(self.nodes, index.T)], axis=1)
         return s, index
 
-    def _ranked_starts(self, X: np.ndarray, P: np.ndarray, rank: int,
-                       opts: SearchOptions) -> np.ndarray:
+    def ranked_starts(self, X: np.ndarray, P: np.ndarray, rank: int,
+                      opts: SearchOptions) -> np.ndarray:
         """Multi-start hook: the rank-th nearest node itself (the window is centred on it)."""
         inputs = searched_components(P)
         flat = self._nearest_nodes(np.nan_to_num(X[:, inputs]), P[:, inputs], inputs, rank)
         return self._node_coordinates(flat)[0]
 
-    def _basis_at(self, s: np.ndarray) -> tuple[Any, np.ndarray]:
+    def basis_at(self, s: np.ndarray) -> tuple[Any, np.ndarray]:
         """The window nodes that s (m,) selects and their basis values: model(s) is
         H @ flat_weights[nodes]."""
         start = self._windows_from_s(s[None, :])[0]
@@ -175,11 +175,11 @@ class LocalPSOM(PSOM):
             h = np.multiply.outer(h, basis(s[v:v + 1], start[v:v + 1], 0)[0][0]).ravel()
         return start @ self._strides + self._window_offsets, h
 
-    def _ranked_start_table(self, X: np.ndarray, P: np.ndarray, ranks: int,
-                            opts: SearchOptions) -> np.ndarray:
-        """``_ranked_starts`` of ranks 0 to ``ranks`` - 1, (B, ranks, m), from one ranking."""
+    def ranked_start_table(self, X: np.ndarray, P: np.ndarray, ranks: int,
+                           opts: SearchOptions) -> np.ndarray:
+        """``ranked_starts`` of ranks 0 to ``ranks`` - 1, (B, ranks, m), from one ranking."""
         inputs = searched_components(P)
-        index, _ = ranked_nodes(self._flat[:, inputs], np.nan_to_num(X[:, inputs]),
+        index, _ = ranked_nodes(self.flat_weights[:, inputs], np.nan_to_num(X[:, inputs]),
                                 P[:, inputs], ranks)
         B = index.shape[0]
         return self._node_coordinates(index.ravel())[0].reshape(B, ranks, self.m)
@@ -196,8 +196,8 @@ class LocalPSOM(PSOM):
             ev = self._evaluators[key] = _LocalEvaluator(self, key)
         return ev
 
-    def _search(self, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
-                opts: SearchOptions, single: bool) -> Completion:
+    def search(self, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
+               opts: SearchOptions, single: bool) -> Completion:
         """Batched search on per-query windows; the windows are re-selected at s* and the
         search continues until they hold it (every rule), so that the answer lies on the
         manifold ``model(s)`` defines: w(s*) is always ``model(s*)``."""
@@ -218,7 +218,8 @@ class LocalPSOM(PSOM):
             # the one rule in C++ (psom::LocalSearch::search): the walk, and w(s*) with its
             # cost on the window s* selects, every query in one call
             s, _, cost, its, conv, w = compiled.local_search(
-                self._flat[:, inputs], self._flat, self._window_bases, self._window_offsets,
+                self.flat_weights[:, inputs], self.flat_weights, self._window_bases,
+                self._window_offsets,
                 self._strides, self.selection, rounds, Xin, Pin, s, windows, spans, lower, upper,
                 opts, self.metric_weights[inputs])
             return self._result(X, P, s, cost, its, conv, w, opts, single, (lower, upper))
@@ -285,7 +286,7 @@ class _LocalEvaluator:
         self.columns = np.asarray(columns, dtype=np.intp)
         self.k = self.columns.size
         self.m = model.m
-        self._flat = np.ascontiguousarray(model._flat[:, self.columns])
+        self.flat_weights = np.ascontiguousarray(model.flat_weights[:, self.columns])
         self._bases = model._window_bases
         self._strides = model._strides
         self._offsets = model._window_offsets
@@ -307,7 +308,7 @@ class _LocalEvaluator:
             factor = factor.transpose(1, 0, 2).reshape(shape)
             U = factor if U is None else U * factor
         first = starts @ self._strides
-        Wb = self._flat[first[:, None] + self._offsets[None, :]]  # (B, n'^m, k)
+        Wb = self.flat_weights[first[:, None] + self._offsets[None, :]]  # (B, n'^m, k)
         return np.matmul(U.reshape(B, C, self._size), Wb)
 
     def value(self, s: np.ndarray, starts: np.ndarray | None = None) -> np.ndarray:

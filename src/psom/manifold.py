@@ -37,7 +37,7 @@ __all__ = ["PSOM"]
 _DEFAULT_OPTIONS = SearchOptions().validate()
 
 
-def _sample_function(f: Callable[[np.ndarray], np.ndarray], ranges: ArrayLike,
+def sample_function(f: Callable[[np.ndarray], np.ndarray], ranges: ArrayLike,
                      shape: Sequence[int], spacing: str
                      ) -> tuple[tuple[int, ...], np.ndarray, list[np.ndarray], np.ndarray,
                                 np.ndarray]:
@@ -68,7 +68,7 @@ def _sample_function(f: Callable[[np.ndarray], np.ndarray], ranges: ArrayLike,
     return shape, ranges, axes, grid, values
 
 
-def _check_domain(domain: ArrayLike | None, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+def check_domain(domain: ArrayLike | None, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """The (m, 2) working range, read-only; default the node box."""
     if domain is None:
         box = np.stack([lower, upper], axis=1)
@@ -162,23 +162,36 @@ class PSOM:
 
     Notes
     -----
-    The internal protocol. `LocalPSOM` overrides ``_evaluator``, ``_ranked_starts`` and
-    ``_search``; `psom.multistart`, `psom.modulation`, `psom.learning`, `psom.tbox` and
-    the tasks use only these members besides the public ones:
+    **Protocol and subclass hooks.** What `psom.multistart`, `psom.modulation`,
+    `psom.learning`, the T-PSOMs (`psom.TBox`), the topology measures, `psom.Mapping` and
+    `psom.tasks` need from a model is this public protocol; none of them touches a private
+    member, so a subclass (`LocalPSOM`, `KernelPSOM`) that keeps it works with all of them.
 
-    - ``_query(x, metric) -> (X, P, single)``: validated (B, d) queries and metric;
-    - ``_search(X, P, start, options, single) -> Completion``: one search from the given
-      (or the default) starts, the statuses assessed;
-    - ``_ranked_starts(X, P, rank, options)``: start points at the rank-th nearest node;
-    - ``_start_points(s0, B)``: validated user start points;
-    - ``_snapshot()``: a view that keeps the current weights (one call, one weight set);
-    - ``_set_weights(W)`` under ``_update_lock``: install new reference vectors;
-    - ``_columns(components)``: component indices from names or indices (one component:
-      the public `component_index`);
-    - ``_config``: the constructor keywords beyond weights, nodes and names (to rebuild).
+    - [`query_arrays(x, metric)`][psom.manifold.PSOM.query_arrays] ``-> (X, P, single)``:
+      validated (B, d) queries and metric diagonal;
+    - [`search(X, P, start, options, single)`][psom.manifold.PSOM.search]
+      ``-> Completion``: one search from the given (or the default) starts, every status
+      assessed (hook: `LocalPSOM` and `KernelPSOM` search by their own manifold);
+    - [`ranked_starts(X, P, rank, options)`][psom.manifold.PSOM.ranked_starts] and
+      [`ranked_start_table(X, P, ranks, options)`][psom.manifold.PSOM.ranked_start_table]:
+      start points at the rank-th nearest node (hooks);
+    - [`check_starts(s0, batch)`][psom.manifold.PSOM.check_starts]: validated user
+      start points as (B, m);
+    - [`basis_at(s)`][psom.manifold.PSOM.basis_at]: the nodes w(s) depends on and their
+      basis values (hook: a Local-PSOM's window);
+    - [`snapshot()`][psom.manifold.PSOM.snapshot]: a view that keeps the current weights
+      (one call, one weight set);
+    - [`set_weights(W)`][psom.manifold.PSOM.set_weights] under
+      [`update_lock`][psom.manifold.PSOM.update_lock]: install new reference vectors;
+    - [`component_indices(components)`][psom.manifold.PSOM.component_indices]: indices
+      from names or indices (one component: `component_index`);
+    - [`config`][psom.manifold.PSOM.config]: the constructor keywords beyond weights,
+      nodes and names, so ``type(model)(W, model.nodes, names=..., **model.config)``
+      rebuilds a variant (hook: a subclass adds its own).
 
-    The read-only `flat_weights`, `node_box`, `node_spans`, `bases`, `metric_weights`
-    and `search_box` give the rest.
+    The read-only `flat_weights`, `node_box`, `node_spans`, `bases`, `metric_weights`,
+    `search_box` and `compiled_completion` give the rest. The evaluators (``_evaluator``)
+    stay private: a subclass overrides them, no other module calls them.
 
     Examples
     --------
@@ -207,15 +220,17 @@ class PSOM:
         self._bases = [LagrangeBasis(a) for a in self.nodes]
         self._lower = np.array([a[0] for a in self.nodes])
         self._upper = np.array([a[-1] for a in self.nodes])
-        self.domain = _check_domain(domain, self._lower, self._upper)
+        self.domain = check_domain(domain, self._lower, self._upper)
         self._update_lock = threading.RLock()
         self.metadata: dict = {}
-        self._set_weights(W)
+        self.set_weights(W)
         self.parameter_components = self._find_parameter_components()
 
     @property
-    def _config(self) -> dict:
-        """Constructor keywords beyond weights, nodes and names (to rebuild a variant)."""
+    def config(self) -> dict:
+        """Constructor keywords beyond weights, nodes and names: ``type(model)(W,
+        model.nodes, names=model.names, **model.config)`` rebuilds a variant of the model
+        on other weights (`psom.modulation` adds components that way)."""
         return {"domain": self.domain}
 
     def _find_parameter_components(self) -> tuple[int | None, ...]:
@@ -230,14 +245,14 @@ class PSOM:
                                if np.array_equal(self.weights[..., k], coordinate)), None))
         return tuple(found)
 
-    def _set_weights(self, W: np.ndarray) -> None:
+    def set_weights(self, W: np.ndarray) -> None:
         """Install new reference vectors (same shape) and drop everything derived from the old ones.
 
         Learning rules call this instead of writing into ``weights``, which is read-only so
         that cached evaluators can never go stale. The weights and everything derived from
         them (the evaluator cache, the default metric) form one immutable state that is
         swapped in one assignment, so a concurrent completion sees the old or the new
-        weights, never a mix; read-modify-write updates hold ``_update_lock``.
+        weights, never a mix; read-modify-write updates hold `update_lock`.
         """
         W = np.array(check.real_array(W, "weights"), dtype=float)
         if hasattr(self, "_state") and W.shape != self.weights.shape:
@@ -290,10 +305,6 @@ class PSOM:
         return self._upper - self._lower
 
     @property
-    def _flat(self) -> np.ndarray:
-        return self._state.flat
-
-    @property
     def _evaluators(self) -> dict:
         return self._state.evaluators
 
@@ -301,11 +312,20 @@ class PSOM:
     def _prepared(self) -> dict:
         return self._state.prepared
 
-    def _snapshot(self) -> PSOM:
+    @property
+    def update_lock(self) -> threading.RLock:
+        """The re-entrant lock that read-modify-write updates of the weights hold (read
+        ``weights``, compute, `set_weights`), so concurrent adaptations apply one after
+        another; completions need not hold it (they run on a `snapshot`)."""
+        return self._update_lock
+
+    def snapshot(self) -> PSOM:
         """A view of this model that keeps its current weights while the model's change.
 
         A completion runs on a snapshot, so every evaluator, start table and node ranking
-        of one call comes from one set of weights even while another thread adapts.
+        of one call comes from one set of weights even while another thread adapts;
+        `set_weights` on the view changes the view only (`psom.learning` tries new
+        weights that way).
         """
         view = object.__new__(type(self))
         view.__dict__.update(self.__dict__)
@@ -351,7 +371,7 @@ class PSOM:
         >>> model.weights[:, 1]
         array([0., 1., 4.])
         """
-        shape, ranges, axes, grid, values = _sample_function(f, ranges, shape, spacing)
+        shape, ranges, axes, grid, values = sample_function(f, ranges, shape, spacing)
         W = np.concatenate([grid, values], axis=1).reshape(shape + (-1,))
         return cls(W, axes, names=names, domain=ranges)
 
@@ -365,7 +385,9 @@ class PSOM:
             ev = self._evaluators[key] = ManifoldEvaluator(self._bases, self.weights, key)
         return ev
 
-    def _columns(self, components: Components) -> np.ndarray:
+    def component_indices(self, components: Components) -> np.ndarray:
+        """The indices (k,) of ``components``: one or a sequence of names or indices, each
+        checked as by `component_index`; None: all d components."""
         if components is None:
             return np.arange(self.d)
         items: list[Any] = [components] if isinstance(components, str) or np.ndim(components) == 0 \
@@ -398,7 +420,7 @@ class PSOM:
     def __call__(self, s: ArrayLike, components: Components = None) -> np.ndarray:
         """w(s): ``s`` (..., m) to (..., k) for the requested components (all d by default)."""
         pts, lead = self._points(s)
-        cols = self._columns(components)
+        cols = self.component_indices(components)
         if pts.shape[0] == 0 or cols.size == 0:
             return np.zeros(lead + (cols.size,))
         with np.errstate(over="ignore", invalid="ignore"):  # refused below, with the reason
@@ -408,7 +430,7 @@ class PSOM:
     def jacobian(self, s: ArrayLike, components: Components = None) -> np.ndarray:
         """dw/ds: ``s`` of shape (..., m) to (..., k, m)."""
         pts, lead = self._points(s)
-        cols = self._columns(components)
+        cols = self.component_indices(components)
         if pts.shape[0] == 0 or cols.size == 0:
             return np.zeros(lead + (cols.size, self.m))
         with np.errstate(over="ignore", invalid="ignore"):
@@ -418,7 +440,7 @@ class PSOM:
     def hessian(self, s: ArrayLike, components: Components = None) -> np.ndarray:
         """d^2 w / ds ds: ``s`` of shape (..., m) to (..., k, m, m)."""
         pts, lead = self._points(s)
-        cols = self._columns(components)
+        cols = self.component_indices(components)
         if pts.shape[0] == 0 or cols.size == 0:
             return np.zeros(lead + (cols.size, self.m, self.m))
         with np.errstate(over="ignore", invalid="ignore"):
@@ -427,8 +449,14 @@ class PSOM:
             lead + (cols.size, self.m, self.m))
 
     # ------------------------------------------------------------------ completion
-    def _query(self, x: ArrayLike | Mapping[str, ArrayLike],
-               weights: ArrayLike | None) -> tuple[np.ndarray, np.ndarray, bool]:
+    def query_arrays(self, x: ArrayLike | Mapping[str, ArrayLike],
+                     metric: ArrayLike | None) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Queries and metric as `complete` reads them, validated: ``(X, P, single)``.
+
+        ``X`` (B, d) with NaN for the unknown components, ``P`` (B, d) the metric diagonal
+        (the default of Eq. 8.3 on the known components when ``metric`` is None), ``single``
+        whether ``x`` was one query. Raises the typed errors of `complete`.
+        """
         if isinstance(x, Mapping):
             x = self._from_mapping(x)
         elif check.is_pandas(x):
@@ -441,10 +469,10 @@ class PSOM:
         if np.isinf(X).any():
             raise NonFiniteError("x holds infinity; mark unknown components with NaN")
         known = X == X  # not NaN
-        if weights is None:
+        if metric is None:
             P = np.where(known, self.metric_weights, 0.0)
         else:
-            P = np.array(check.real_array(weights, "metric weights"))
+            P = np.array(check.real_array(metric, "metric weights"))
             if P.ndim not in (1, 2) or P.shape[-1] != self.d or (P.ndim == 2 and
                                                                  P.shape[0] != X.shape[0]):
                 raise ShapeError(f"metric must have shape ({self.d},) or ({X.shape[0]}, "
@@ -572,7 +600,7 @@ class PSOM:
         metric = renamed_metric(metric, weights)
         if options:
             SearchOptions.check_keywords(options, self.complete)
-        result = self._snapshot()._complete(x, metric, s0, bounds, restarts, restart_tol,
+        result = self.snapshot()._complete(x, metric, s0, bounds, restarts, restart_tol,
                                             options)
         result.names = self.names
         return result
@@ -581,7 +609,7 @@ class PSOM:
                   s0: ArrayLike | None,
                   bounds: ArrayLike | Mapping[str, tuple[float, float]] | None,
                   restarts: int, restart_tol: float, options: dict[str, Any]) -> Completion:
-        X, P, single = self._query(x, metric)
+        X, P, single = self.query_arrays(x, metric)
         # the default options, validated once (a single query would spend a third of its
         # time validating them)
         opts = _DEFAULT_OPTIONS if not options and bounds is None else \
@@ -589,18 +617,18 @@ class PSOM:
         if type(restarts) is not int or restarts != 0 or type(restart_tol) is not float \
                 or restart_tol != 1e-6:  # not the defaults
             restarts, restart_tol = check.restart_options(restarts, restart_tol)
-        start = None if s0 is None else self._start_points(s0, X.shape[0])
+        start = None if s0 is None else self.check_starts(s0, X.shape[0])
         if restarts != 0:
             from .multistart import complete_with_restarts
 
             return complete_with_restarts(self, X, P, start, opts, single, restarts, restart_tol)
         if not opts.retries:
-            return self._search(X, P, start, opts, single)
+            return self.search(X, P, start, opts, single)
         from .multistart import retry_nearest
 
         # searched as a batch (of one for a single query), so that the NEAREST rows can be
         # retried in place without searching the query again
-        result = retry_nearest(self, X, P, start, opts, self._search(X, P, start, opts, False))
+        result = retry_nearest(self, X, P, start, opts, self.search(X, P, start, opts, False))
         return result.single() if single else result
 
     def _bounds_array(self, bounds: ArrayLike | Mapping[str, tuple[float, float]]) -> np.ndarray:
@@ -672,8 +700,10 @@ class PSOM:
         result = Completion(xout, s, w, cost, its, conv, extrap, residual, status)
         return result.single() if single else result
 
-    def _start_points(self, s0: ArrayLike, B: int) -> np.ndarray:
-        """Validate user start points of shape (m,) or (B, m); return them as (B, m)."""
+    def check_starts(self, s0: ArrayLike, batch: int) -> np.ndarray:
+        """Validate user start points of shape (m,) or (batch, m); return them as
+        (batch, m)."""
+        B = batch
         s0 = check.real_array(s0, "s0")
         if s0.shape not in ((self.m,), (B, self.m)):
             raise ShapeError(f"s0 must have shape ({self.m},) or ({B}, {self.m}), got {s0.shape}")
@@ -681,26 +711,28 @@ class PSOM:
             raise NonFiniteError("s0 holds NaN or infinity")
         return np.array(np.broadcast_to(s0, (B, self.m)))
 
-    def _ranked_starts(self, X: np.ndarray, P: np.ndarray, rank: int,
-                       opts: SearchOptions) -> np.ndarray:
-        """Start points at the rank-th nearest node, shifted inward (multi-start hook)."""
+    def ranked_starts(self, X: np.ndarray, P: np.ndarray, rank: int,
+                      opts: SearchOptions) -> np.ndarray:
+        """Start points (B, m) at the rank-th nearest node to each query in the metric P,
+        shifted inward from the border (Eq. 5.2) as ``options.border_shift`` says
+        (multi-start hook: `LocalPSOM` and `KernelPSOM` rank their own candidates)."""
         inputs = searched_components(P)
-        return start_points(self._flat[:, inputs], np.nan_to_num(X[:, inputs]), P[:, inputs],
+        return start_points(self.flat_weights[:, inputs], np.nan_to_num(X[:, inputs]), P[:, inputs],
                             self.nodes, border_shift=opts.border_shift, rank=rank,
                             engine=opts.engine)
 
-    def _basis_at(self, s: np.ndarray) -> tuple[Any, np.ndarray]:
+    def basis_at(self, s: np.ndarray) -> tuple[Any, np.ndarray]:
         """The nodes w(s) depends on and their basis values H(a, s) at one point s (m,):
         w(s) = H @ flat_weights[nodes] (`psom.learning.adapt`; a slice for all nodes)."""
         from .utils import tensor_basis
 
         return slice(None), tensor_basis(self._bases, s[None, :])[0]
 
-    def _ranked_start_table(self, X: np.ndarray, P: np.ndarray, ranks: int,
-                            opts: SearchOptions) -> np.ndarray:
-        """``_ranked_starts`` of ranks 0 to ``ranks`` - 1, (B, ranks, m), from one ranking."""
+    def ranked_start_table(self, X: np.ndarray, P: np.ndarray, ranks: int,
+                           opts: SearchOptions) -> np.ndarray:
+        """``ranked_starts`` of ranks 0 to ``ranks`` - 1, (B, ranks, m), from one ranking."""
         inputs = searched_components(P)
-        return ranked_start_table(self._flat[:, inputs], np.nan_to_num(X[:, inputs]),
+        return ranked_start_table(self.flat_weights[:, inputs], np.nan_to_num(X[:, inputs]),
                                   P[:, inputs], self.nodes, ranks,
                                   border_shift=opts.border_shift, engine=opts.engine)
 
@@ -720,12 +752,16 @@ class PSOM:
 
         metric = renamed_metric(metric, weights)
         # options are checked there (starts, merge_tol and the search options)
-        return solutions(self._snapshot(), x, metric, max_solutions=max_solutions, tol=tol,
+        return solutions(self.snapshot(), x, metric, max_solutions=max_solutions, tol=tol,
                          **options)
 
-    def _search(self, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
-                opts: SearchOptions, single: bool) -> Completion:
-        """Start nodes (unless given), LM on the input columns, then all of w(s*)."""
+    def search(self, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
+               opts: SearchOptions, single: bool) -> Completion:
+        """One search of the validated queries (`query_arrays`): ``start`` (B, m) or None
+        for the default starts (the nearest nodes, `ranked_starts` rank 0), Levenberg-
+        Marquardt on the known components, then all of w(s*) with each query's status; a
+        single-query `Completion` when ``single``. The hook a subclass with its own manifold
+        overrides (`psom.multistart` and `psom.learning` call it)."""
         large = X.shape[0] >= 2 * opts.chunk_size
         workers = worker_count(opts.workers, X.shape[0]) if large else 1
         inputs = searched_components(P)
@@ -740,15 +776,15 @@ class PSOM:
             serial = dataclasses.replace(opts, workers=1)
 
             def run(i: np.ndarray) -> Completion:
-                return self._search(X[i], P[i], None if start is None else start[i], serial,
-                                    False)
+                return self.search(X[i], P[i], None if start is None else start[i], serial,
+                                   False)
 
             with single_threaded_blas(), ThreadPoolExecutor(workers) as pool:
                 return Completion.concatenate(list(pool.map(run, parts)))
         spans = self._upper - self._lower
         lower, upper = self.search_box(opts)
         search_ev, output_ev = self._evaluator(inputs), self._evaluator(np.arange(self.d))
-        node_in = self._flat[:, inputs]
+        node_in = self.flat_weights[:, inputs]
         B = X.shape[0]
         Xin, Pin = np.nan_to_num(X[:, inputs]), P[:, inputs]
         if start is None:
@@ -782,8 +818,8 @@ class PSOM:
                options.border_shift, options.engine)
         found = self._prepared.get(key)
         # the table holds N (m + 1) k values: only for lattices of modest size
-        table = batch >= self._flat.shape[0] and self._flat.shape[0] * (self.m + 1) * len(
-            inputs) <= 2_000_000
+        nodes = self.flat_weights.shape[0]
+        table = batch >= nodes and nodes * (self.m + 1) * len(inputs) <= 2_000_000
         if key in self._prepared and (found is None or found.start_table or not table):
             return found
         search_ev = self._evaluator(inputs)
@@ -791,7 +827,7 @@ class PSOM:
         prepared = None
         if compiled is not None:
             prepared = compiled.PreparedCompletion(
-                search_ev, self._evaluator(np.arange(self.d)), self._flat[:, list(inputs)],
+                search_ev, self._evaluator(np.arange(self.d)), self.flat_weights[:, list(inputs)],
                 self._upper - self._lower, self.search_box(options), self.domain, options,
                 table, self.metric_weights[list(inputs)])
         if len(self._prepared) > 64:

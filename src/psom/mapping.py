@@ -119,7 +119,7 @@ class Mapping:
         # exactly these (or is made now from a snapshot that holds them), even while the
         # model adapts in another thread.
         if cache is None or cache[0] is not self.model.weights:
-            model = self.model._snapshot()
+            model = self.model.snapshot()
             columns = np.array(self._in)[self._order]
             # answering many queries: tabulate the first evaluation of each start
             prepared = model.compiled_completion(columns, self._opts, batch=np.inf)

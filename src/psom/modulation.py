@@ -90,7 +90,7 @@ def augment(model: PSOM, functions: Mapping[str, Callable[[np.ndarray], np.ndarr
                              f"values, one per training vector, got shape {values.shape}")
         extra.append(values.reshape(-1))
     W = np.concatenate([flat, np.stack(extra, axis=1)], axis=1).reshape(model.shape + (-1,))
-    return type(model)(W, model.nodes, names=model.names + tuple(new), **model._config)
+    return type(model)(W, model.nodes, names=model.names + tuple(new), **model.config)
 
 
 class WeightSchedule:
@@ -215,8 +215,8 @@ def complete_modulated(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
         raise PSOMError(f"stage_iter must be an integer >= 1, got {stage_iter!r}")
     metric = renamed_metric(metric, weights)
     SearchOptions.check_keywords(options, complete_modulated)
-    model = model._snapshot()  # every stage on the same weights
-    X, P, single = model._query(x, metric)
+    model = model.snapshot()  # every stage on the same weights
+    X, P, single = model.query_arrays(x, metric)
     q = _auxiliary_weights(model, auxiliary, X)
     if metric is None:
         P = np.where(q > 0, 0.0, P)
@@ -228,9 +228,9 @@ def complete_modulated(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
         raise MetricError("every query needs a primary input component besides the auxiliary ones")
     if s0 is None:
         opts = SearchOptions(**options).validate()
-        s = model._ranked_starts(X, P + schedule.factors[0] * q, 0, opts)
+        s = model.ranked_starts(X, P + schedule.factors[0] * q, 0, opts)
     else:
-        s = model._start_points(s0, X.shape[0])
+        s = model.check_starts(s0, X.shape[0])
     steps = [s]
     its = np.zeros(X.shape[0], dtype=np.intp)
     for t, factor in enumerate(schedule.factors):

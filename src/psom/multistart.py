@@ -84,7 +84,7 @@ def complete_with_restarts(model: PSOM, X: np.ndarray, P: np.ndarray, start: np.
     (True, True)
     """
     restarts, tol = check.restart_options(restarts, restart_tol)
-    first = model._search(X, P, start, opts, False)
+    first = model.search(X, P, start, opts, False)
     best = _retry(model, X, P, start, opts, first, restarts,
                   lambda trial: trial.cost > tol)
     return best.single() if single else best
@@ -116,7 +116,7 @@ def _retry(model: PSOM, X: np.ndarray, P: np.ndarray, start: np.ndarray | None,
         if not run.any():
             break
         idx = todo[run]
-        trial = model._search(X[idx], P[idx], seq[run, k], opts, False)
+        trial = model.search(X[idx], P[idx], seq[run, k], opts, False)
         merged = Completion.lowest_cost([best[idx], trial])
         merged.iterations = best.iterations[idx] + trial.iterations
         merged.starts = best.starts[idx] + 1
@@ -141,9 +141,9 @@ def _restart_sequence(model: PSOM, X: np.ndarray, P: np.ndarray, start: np.ndarr
     ranks = min(restarts + 1, int(np.prod(model.shape)))
     if ranks <= 32:  # one ranking per rank, as ever (ties break alike in every batch)
         def ranked(r: int, o: SearchOptions) -> np.ndarray:
-            return model._ranked_starts(X, P, r, o)
+            return model.ranked_starts(X, P, r, o)
     else:  # a long sequence: rank the nodes once
-        tables = {o.border_shift: model._ranked_start_table(X, P, ranks, o)
+        tables = {o.border_shift: model.ranked_start_table(X, P, ranks, o)
                   for o in {opts.border_shift: opts, False: plain}.values()}
 
         def ranked(r: int, o: SearchOptions) -> np.ndarray:
@@ -248,7 +248,7 @@ def solutions(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
     >>> len(curve.solutions([1.5, np.nan]))
     3
     """
-    X, P, single = model._query(x, renamed_metric(metric, weights))
+    X, P, single = model.query_arrays(x, renamed_metric(metric, weights))
     SearchOptions.check_keywords(options, solutions)
     opts = model.search_options(**options)
     if max_solutions is not None:
@@ -267,7 +267,7 @@ def solutions(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
     dist = (Pin[:, None, :] * (w_cand[None, :, :] - Xin[:, None, :]) ** 2).sum(axis=2)
     pick = np.argsort(dist, axis=1, kind="stable")[:, :S]  # (B, S)
     s0 = cand[pick].reshape(B * S, model.m)
-    run = model._search(np.repeat(X, S, axis=0), np.repeat(P, S, axis=0), s0, opts, False)
+    run = model.search(np.repeat(X, S, axis=0), np.repeat(P, S, axis=0), s0, opts, False)
     run.names = model.names
     cost = run.cost.reshape(B, S)
     if limit is None:  # the rule of complete: a search that matched

@@ -65,7 +65,7 @@ class PSOMTBox:
     Parameters
     ----------
     psom : PSOM
-        The T-PSOM. It is re-parameterized in place (through ``PSOM._set_weights``), so
+        The T-PSOM. It is re-parameterized in place (through ``PSOM.set_weights``), so
         every mapping obtained from it afterwards uses the new weights.
     components : sequence of int or str, optional
         The components that form omega (all d by default). The others (e.g. robot
@@ -91,7 +91,7 @@ class PSOMTBox:
         if not isinstance(psom, PSOM):
             raise TypeError(f"PSOMTBox needs a PSOM, got {type(psom).__name__}")
         self.psom = psom
-        self.components = psom._columns(components)
+        self.components = psom.component_indices(components)
         if len(set(self.components.tolist())) != self.components.size:
             raise ShapeError(f"components repeat: {self.components.tolist()}")
         self.n_nodes = int(np.prod(psom.shape))
@@ -106,10 +106,10 @@ class PSOMTBox:
 
     def set_omega(self, omega: ArrayLike) -> None:
         w = as_omega(omega, self.n_omega)
-        with self.psom._update_lock:
+        with self.psom.update_lock:
             flat = self.psom.flat_weights.copy()
             flat[:, self.components] = w.reshape(self.components.size, self.n_nodes).T
-            self.psom._set_weights(flat.reshape(self.psom.weights.shape))
+            self.psom.set_weights(flat.reshape(self.psom.weights.shape))
 
     def fine_tune(self, x: ArrayLike, metric: ArrayLike | None = None, *, rate: ArrayLike,
                   rule: str = "walter", weights: ArrayLike | None = None,
@@ -167,7 +167,7 @@ class PSOMTBox:
         mask = np.zeros(d)
         mask[self.components] = 1.0
         if metric is None and self.components.size < d:
-            X, P, _ = self.psom._query(x, None)
+            X, P, _ = self.psom.query_arrays(x, None)
             metric = np.where(mask > 0, 0.0, P)
             x = X
         return self.psom.adapt(x, metric, rate=R * mask, rule=rule, **options)

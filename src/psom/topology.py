@@ -35,7 +35,7 @@ def _grid(weights: PSOM | ArrayLike, components: Components = None
     """Flat (N, k) reference vectors and the lattice shape."""
     if isinstance(weights, PSOM):
         W = weights.weights
-        cols = weights._columns(components)
+        cols = weights.component_indices(components)
     else:
         W = np.asarray(weights, dtype=float)
         if W.ndim < 2:
@@ -195,7 +195,7 @@ def fold_fraction(model: PSOM, components: Components, points_per_axis: int = 15
     """
     if not isinstance(model, PSOM):
         raise TypeError(f"fold_fraction needs a PSOM, got {type(model).__name__}")
-    cols = model._columns(components)
+    cols = model.component_indices(components)
     if cols.size != model.m:
         raise ShapeError(f"fold_fraction projects onto m = {model.m} components, got {cols.size}")
     n = int(points_per_axis)

@@ -263,6 +263,6 @@ def best_of_starts(model: PSOM, x: ArrayLike, n_starts: int, **options: Any
     opts = SearchOptions.from_keywords(options, best_of_starts)
     runs = []
     for rank in range(int(n_starts)):
-        s0 = model._ranked_starts(X, P, rank, opts)
+        s0 = model.ranked_starts(X, P, rank, opts)
         runs.append(model.complete(X, s0=s0, **options))
     return Completion.lowest_cost(runs), np.stack([r.cost for r in runs])
