@@ -30,6 +30,7 @@ import warnings
 import numpy as np
 from scipy.optimize import least_squares
 
+from psom.evaluation import ManifoldEvaluator
 from psom.search import start_points, worker_count
 from psom.tasks.puma import inverse_6dof_problem
 
@@ -49,7 +50,7 @@ def _timed(f) -> float:
 
 def flops_per_evaluation(model, columns: int, order: int) -> float:
     """Multiply-adds x 2 of the two-group contraction for one query (see psom.evaluation)."""
-    ev = model._evaluator(np.arange(columns))
+    ev = ManifoldEvaluator(model.bases, model.weights, tuple(range(columns)))
     p = len(ev.g1.axes)
     c1 = 1 + p if order else 1
     c2 = 1 + (model.m - p) if order else 1

@@ -16,14 +16,13 @@ import time
 import numpy as np
 
 from psom import PSOM, self_organize
-from psom.learning import tensor_basis
 from psom.tasks.barrel import barrel, barrel_grid
 
 
 def _naive_adapt(model: PSOM, X: np.ndarray, rate: float) -> None:
     for x in X:
         r = model.complete(x)
-        h = tensor_basis(model._bases, r.s[None, :])[0]
+        _, h = model.basis_at(r.s)
         W = model.flat_weights + rate * np.outer(h, x - r.w)
         model.set_weights(W.reshape(model.weights.shape))
 
