@@ -31,11 +31,9 @@ SRC = Path(psom.__file__).resolve().parent
 NAMEDTUPLE_API = {"_replace", "_asdict", "_fields", "_make", "_field_defaults"}
 
 #: Functions whose lazy import may point back at a module that imports their own: the
-#: model's conveniences (``model.adapt(...)`` is ``psom.adapt(model, ...)``), and the
-#: NumPy engine's probe for the compiled core (psom.compiled builds on the result types
-#: of psom.search; the probe tolerates a source tree whose core was never built).
-CONVENIENCES = {("manifold", "PSOM.adapt"), ("manifold", "PSOM.save"),
-                ("search", "_compiled_module")}
+#: model's conveniences (``model.adapt(...)`` is ``psom.adapt(model, ...)``). Nothing in
+#: the completion, search or evaluation path is here.
+CONVENIENCES = {("manifold", "PSOM.adapt"), ("manifold", "PSOM.save")}
 
 
 def _modules() -> dict[str, Path]:
@@ -245,3 +243,13 @@ def test_the_model_protocol_is_public_and_documented():
             assert member.__doc__, f"{cls.__name__}.{name} has no docstring"
     for name in protocol:
         assert f"`{name}" in PSOM.__doc__, f"PSOM's protocol section omits {name}"
+
+
+def test_each_convenience_exists_and_closes_a_circle():
+    # the exceptions above are not stale: without each, the lazy graph has a circle
+    for entry in sorted(CONVENIENCES):
+        CONVENIENCES.discard(entry)
+        try:
+            assert _cycle(lazy=True) is not None, f"{entry} is no longer needed"
+        finally:
+            CONVENIENCES.add(entry)

@@ -14,7 +14,7 @@ from .nodes import chebyshev, equidistant
 if TYPE_CHECKING:
     from .manifold import PSOM
     from .meta import FactorizedMetaPSOM, MetaPSOM
-    from .search import Completion
+    from ._completion import Completion
 
 #: A head line and (label, value) lines.
 Summary = tuple[str, list[tuple[str, str]]]

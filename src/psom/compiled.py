@@ -26,7 +26,7 @@ import numpy as np
 
 from . import _core
 from .evaluation import ManifoldEvaluator
-from .search import Completion, SearchResult, Status
+from ._completion import Completion, SearchResult, Status
 
 if TYPE_CHECKING:
     from .basis import SlidingLagrangeBasis
