@@ -134,7 +134,7 @@ def psom_models(S, Y, ranges, n, grid, f):
     if grid:
         model, t = timed(lambda: psom.PSOM.from_function(f, ranges, [n] * m, spacing="chebyshev"))
         out["psom lattice (chebyshev)"] = (lambda T, p=model: p(T)[:, m:], t)
-    model, t = timed(lambda: psom.fitting.lattice_fit(S, X, [n] * m, "chebyshev",
+    model, t = timed(lambda: psom._fitting.lattice_fit(S, X, [n] * m, "chebyshev",
                                                       smoothing=1e-3))
     out["psom fit (smoothed)"] = (lambda T, p=model: p(T)[:, m:], t)
     model, t = timed(lambda: psom.KernelPSOM(S, X))

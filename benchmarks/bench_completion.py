@@ -30,8 +30,8 @@ import warnings
 import numpy as np
 from scipy.optimize import least_squares
 
-from psom.evaluation import ManifoldEvaluator
-from psom.search import start_points, worker_count
+from psom._evaluation import ManifoldEvaluator
+from psom._search import start_points, worker_count
 from psom.tasks.puma import inverse_6dof_problem
 
 
@@ -49,7 +49,7 @@ def _timed(f) -> float:
 
 
 def flops_per_evaluation(model, columns: int, order: int) -> float:
-    """Multiply-adds x 2 of the two-group contraction for one query (see psom.evaluation)."""
+    """Multiply-adds x 2 of the two-group contraction for one query (see psom._evaluation)."""
     ev = ManifoldEvaluator(model.bases, model.weights, tuple(range(columns)))
     p = len(ev.g1.axes)
     c1 = 1 + p if order else 1

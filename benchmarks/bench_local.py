@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from psom.local import LocalPSOM
+from psom._local import LocalPSOM
 
 B = 4000
 REPEATS = 3

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from psom.meta import MetaPSOM
+from psom._meta import MetaPSOM
 
 
 def _best(f, repeat: int) -> float:

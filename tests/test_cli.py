@@ -3,7 +3,7 @@ import sys
 
 import pytest
 
-from psom import cli
+from psom import _cli as cli
 
 
 def test_list_names_every_experiment(capsys):

@@ -7,9 +7,9 @@ import pytest
 
 import psom
 from psom import PSOM
-from psom.search import SearchOptions, ranked_nodes
+from psom._search import SearchOptions, ranked_nodes
 
-from psom import compiled
+from psom import _compiled as compiled
 
 
 def agree(model, X, weights=None, rtol=1e-9, **options):
@@ -179,7 +179,7 @@ def test_ranked_nodes_match_the_numpy_ranking_and_break_ties_by_index():
     (1e-300 * np.array([[2.0, 1.0, 0.0], [1.0, 3.0, 0.0], [0.0, 0.0, 0.0]]),
      1e-300 * np.array([1.0, 2.0, 0.0]))])
 def test_singular_step_is_the_minimum_norm_solution(A, g):
-    from psom.search import _damped_solve
+    from psom._search import _damped_solve
 
     from psom import _core
 
@@ -233,8 +233,8 @@ def test_auto_falls_back_to_numpy_without_the_compiled_core(monkeypatch):
     model = random_model((4, 4), 3, seed=3)
     x = np.array([np.nan, np.nan, 0.3])
     want = model.complete(x, engine="numpy")
-    monkeypatch.setitem(sys.modules, "psom.compiled", None)  # import now fails
-    monkeypatch.delattr(psom, "compiled")
+    monkeypatch.setitem(sys.modules, "psom._compiled", None)  # import now fails
+    monkeypatch.delattr(psom, "_compiled")
     got = model.complete(x)
     np.testing.assert_array_equal(got.s, want.s)
     with pytest.raises(ImportError, match=r"compiled core"):

@@ -116,7 +116,7 @@ def test_unreachable_query_is_flagged_not_hidden(model, engine):
 
 
 def test_border_shift_moves_the_start_inside():
-    from psom.search import start_points
+    from psom._search import start_points
     axes = [np.array([-1.0, 0.0, 1.0])] * 2
     nodes = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 2)
     x = np.array([[0.9, -0.95], [0.1, 0.0], [0.2, 1.0], [1.0, -1.0]])
@@ -129,7 +129,7 @@ def test_border_shift_moves_the_start_inside():
 
 
 def test_ranked_nodes_agree_between_shared_and_per_query_metrics():
-    from psom.search import ranked_nodes
+    from psom._search import ranked_nodes
     rng = np.random.default_rng(4)
     nodes, x = rng.normal(size=(60, 4)), rng.normal(size=(9, 4))
     p = np.tile(rng.uniform(0.5, 2.0, 4), (9, 1))

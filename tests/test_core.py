@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 import psom
-from psom import PSOM, Status, _core, rules
-from psom.compiled import _basis_tables
+from psom import PSOM, Status, _core
+from psom import _rules as rules
+from psom._compiled import _basis_tables
 
 
 def test_the_header_mirrors_every_constant_of_psom_rules():

@@ -124,7 +124,7 @@ def test_cpp_loads_version_1_files_with_the_node_box_as_domain(probe, name):
 
 
 def test_meta_psom_is_refused_with_the_reason(probe, tmp_path):
-    from psom.meta import MetaPSOM
+    from psom._meta import MetaPSOM
 
     c = np.array([[0.0], [1.0], [2.0]])
     path = psom.save(MetaPSOM.invest(c, np.hstack([1 + c, c ** 2])), tmp_path / "meta.npz")

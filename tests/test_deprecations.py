@@ -43,7 +43,7 @@ def test_every_quick_reproduction_runs_with_deprecation_warnings_as_errors():
 def test_the_cli_and_import_raise_no_deprecation_warning():
     done = _run("-c", "import psom, psom.plot, psom.sklearn, psom.dask, psom.kinematics, "
                       "psom.tasks, psom.reproduce, psom.modulation, psom.multistart, "
-                      "psom.baselines, psom.persistence; from psom.cli import main; "
+                      "psom.baselines, psom.persistence; from psom._cli import main; "
                       "main(['reproduce', '--list'])", timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
 

@@ -39,8 +39,8 @@ PATTERNS = [
 # pages about one module: their unqualified parameters are that module's
 PAGE_MODULES = {"robotics.md": "psom.robotics", "parallelism.md": None}
 MODULES = ["psom", "psom.robotics", "psom.sklearn", "psom.dask", "psom.plot", "psom.multistart",
-           "psom.modulation", "psom.kinematics", "psom.baselines", "psom.meta", "psom.tbox",
-           "psom.learning", "psom.fitting", "psom.local"]
+           "psom.modulation", "psom.kinematics", "psom.baselines", "psom._meta", "psom._tbox",
+           "psom._learning", "psom._fitting", "psom._local"]
 
 
 def _callables():
@@ -68,7 +68,7 @@ def _defaults():
     """parameter name -> {where: default}."""
     table: dict[str, dict[str, object]] = {}
     for field in dataclasses.fields(psom.SearchOptions):
-        table.setdefault(field.name, {})["psom.search.SearchOptions"] = field.default
+        table.setdefault(field.name, {})["psom.SearchOptions"] = field.default
     for where, obj in _callables():
         try:
             params = inspect.signature(obj).parameters.values()

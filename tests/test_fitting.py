@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from psom import PSOM, NonFiniteError, PSOMError, ShapeError, fit
-from psom.fitting import second_difference_matrix
+from psom._fitting import second_difference_matrix
 from psom.tasks.barrel import barrel, barrel_grid, barrel_samples
 
 

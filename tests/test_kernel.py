@@ -8,7 +8,7 @@ import pytest
 import psom
 from psom import KernelPSOM, Status
 from psom.errors import ModelFileError, NonFiniteError, OptionError, ShapeError
-from psom.kernel import FAMILIES
+from psom._kernel import FAMILIES
 
 
 def arm(q: np.ndarray) -> np.ndarray:
@@ -54,7 +54,7 @@ def test_interpolates_the_samples_and_matches_numpy(family: str) -> None:
     X = np.column_stack([np.cos(3 * S[:, 0]) * S[:, 1], S[:, 0] ** 2])
     model = KernelPSOM(S, X, family=family)
     # the expansion in NumPy, from the model's own coefficients
-    from psom.kernel import _monomials, _radial, _sq_dist
+    from psom._kernel import _monomials, _radial, _sq_dist
 
     lo, hi = S.min(0), S.max(0)
     U = (S - lo) / (hi - lo)

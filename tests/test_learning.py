@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from psom import PSOM, PSOMError, ShapeError, NonFiniteError, MetricError, self_organize
-from psom.learning import lattice_coordinates, tensor_basis
+from psom._learning import lattice_coordinates, tensor_basis
 from psom.tasks.barrel import barrel, barrel_grid
 
 

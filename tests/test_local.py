@@ -3,7 +3,7 @@ import pytest
 
 from psom import PSOM
 from psom.errors import NodeSetError
-from psom.local import LocalPSOM
+from psom._local import LocalPSOM
 from psom.nodes import chebyshev
 from psom.tasks import bell
 

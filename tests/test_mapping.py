@@ -10,7 +10,7 @@ from psom import CompletionError, ConvergenceWarning, Mapping, PSOM, Status
 from psom.errors import NameMismatchError
 from planar_arm import arm
 
-ENGINES = ["numpy"] + (["compiled"] if psom.search._compiled_module("auto") else [])
+ENGINES = ["numpy"] + (["compiled"] if psom._search._compiled_module("auto") else [])
 
 
 @pytest.fixture

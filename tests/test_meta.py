@@ -3,9 +3,9 @@ import pytest
 
 from psom import PSOM
 from psom.errors import NonFiniteError, ShapeError
-from psom.meta import FactorizedMetaPSOM, MetaPSOM
+from psom._meta import FactorizedMetaPSOM, MetaPSOM
 from psom.tasks.visuomotor import MonocularSetup
-from psom.tbox import FunctionTBox, PSOMTBox, TBox
+from psom._tbox import FunctionTBox, PSOMTBox, TBox
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,7 @@ import pytest
 
 from psom import PSOM
 from psom.errors import MetricError, NameMismatchError, PSOMError
-from psom.local import LocalPSOM
+from psom._local import LocalPSOM
 from psom.modulation import WeightSchedule, augment, complete_modulated, discomfort
 
 

@@ -4,7 +4,7 @@ import pytest
 from psom import PSOM
 from psom.errors import PSOMError
 from psom.multistart import _restart_sequence
-from psom.search import SearchOptions, Status
+from psom._search import SearchOptions, Status
 
 # Fig. 5.10 / 6.1: the middle reference vectors of a straight 4-node line shifted in
 # opposite directions past the vertical tangent -> an S-curve with three branches.

@@ -78,3 +78,40 @@ def test_dir_is_all_plus_dunders_plus_public_submodules():
     names = set(_fresh_namespace())
     extra = {n for n in names - set(psom.__all__) if not _dunder(n)}
     assert extra <= PUBLIC_SUBMODULES, sorted(extra - PUBLIC_SUBMODULES)
+
+
+#: The internal modules that had public names before they were made private.
+RENAMED = ["basis", "cli", "compiled", "evaluation", "fitting", "kernel", "learning", "llm",
+           "local", "manifold", "mapping", "meta", "rules", "search", "tbox", "topology",
+           "utils"]
+
+
+def test_internal_modules_are_private_and_every_other_module_is_public():
+    src = Path(psom.__file__).resolve().parent
+    modules = {p.stem for p in src.glob("*.py") if p.stem != "__init__"} \
+        | {p.name for p in src.iterdir() if (p / "__init__.py").exists()}
+    public = {m for m in modules if not m.startswith("_")}
+    assert public == PUBLIC_SUBMODULES
+    assert {f"_{m}" for m in RENAMED} <= modules
+
+
+@pytest.mark.parametrize("name", RENAMED)
+def test_the_old_module_names_still_import_with_a_deprecation_warning(name):
+    # one program, so that the old name is not yet imported: `import psom.search` and
+    # `psom.search` each warn, and bind the private module itself (one module object)
+    src = str(Path(psom.__file__).resolve().parents[1])
+    code = (f"import sys, warnings; sys.path.insert(0, {src!r}); import psom\n"
+            "with warnings.catch_warnings(record=True) as seen:\n"
+            "    warnings.simplefilter('always')\n"
+            f"    import psom.{name} as old\n"
+            f"    assert old is sys.modules['psom._{name}'] is psom._{name}, old\n"
+            f"    assert old.__spec__.name == 'psom._{name}', old.__spec__\n"
+            f"    assert psom.{name} is old\n"
+            "assert [w.category for w in seen] == [DeprecationWarning], seen\n"
+            f"assert 'psom._{name}' in str(seen[0].message) and seen[0].filename == '<string>'\n"
+            "del sys.modules[old.__name__.replace('_', '', 1)], psom.__dict__[" f"{name!r}]\n"
+            "with warnings.catch_warnings(record=True) as seen:\n"
+            "    warnings.simplefilter('always')\n"
+            f"    assert psom.{name} is old\n"
+            "assert [w.category for w in seen] == [DeprecationWarning], seen\n")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)

@@ -11,7 +11,7 @@ import psom
 from psom import PSOM, LocalPSOM, MetaPSOM, OptionError
 from psom.modulation import augment, complete_modulated
 from psom.multistart import solutions
-from psom.tbox import PSOMTBox
+from psom._tbox import PSOMTBox
 
 NAN = np.nan
 

@@ -113,7 +113,7 @@ def test_round_trip_without_names_and_one_axis(tmp_path):
 
 
 def test_local_psom_round_trip_keeps_its_window_rule(tmp_path):
-    from psom.local import LocalPSOM
+    from psom._local import LocalPSOM
 
     m = LocalPSOM.from_function(lambda q: np.c_[np.sin(q[:, 0]) + q[:, 1] ** 2],
                                 [(0.0, 3.0), (-1.0, 1.0)], (6, 5), subgrid=(4, 2),
@@ -126,7 +126,7 @@ def test_local_psom_round_trip_keeps_its_window_rule(tmp_path):
 
 
 def test_meta_psom_round_trip(tmp_path):
-    from psom.meta import MetaPSOM
+    from psom._meta import MetaPSOM
 
     c = np.array([[0.0], [1.0], [2.0]])
     meta = MetaPSOM.invest(c, np.hstack([1 + c, c ** 2]))
@@ -286,7 +286,7 @@ def test_domain_is_persisted(tmp_path):
 
 
 def test_meta_psom_keeps_the_domain_of_its_psom(tmp_path):
-    from psom.meta import MetaPSOM
+    from psom._meta import MetaPSOM
 
     inner = PSOM([[0.0, 1.0], [1.0, 2.0], [2.0, 5.0]], domain=[(-0.5, 0.5)])
     back = psom.load(psom.save(MetaPSOM(inner, 1), tmp_path / "meta.npz"))

@@ -11,7 +11,7 @@ code path it is on:
   ``psom._validation`` are internal and fine: what they export has public names);
 - the imports at module level form a DAG, and so do all imports, the ones inside
   functions included, apart from the model's conveniences that hand over to a module
-  built on the model (``PSOM.adapt`` -> psom.learning, ``PSOM.save`` -> psom.persistence:
+  built on the model (``PSOM.adapt`` -> psom._learning, ``PSOM.save`` -> psom.persistence:
   the import circle of issue 20 ran through lazy imports in the library's core).
 """
 
@@ -33,7 +33,7 @@ NAMEDTUPLE_API = {"_replace", "_asdict", "_fields", "_make", "_field_defaults"}
 #: Functions whose lazy import may point back at a module that imports their own: the
 #: model's conveniences (``model.adapt(...)`` is ``psom.adapt(model, ...)``). Nothing in
 #: the completion, search or evaluation path is here.
-CONVENIENCES = {("manifold", "PSOM.adapt"), ("manifold", "PSOM.save")}
+CONVENIENCES = {("_manifold", "PSOM.adapt"), ("_manifold", "PSOM.save")}
 
 
 def _modules() -> dict[str, Path]:
@@ -140,7 +140,7 @@ def test_no_module_reaches_a_private_member_of_another(module):
 
 def test_the_checker_sees_a_reach():
     # the test above would pass on a checker that finds nothing: it must see these
-    code = ("from .manifold import _check\n"
+    code = ("from ._manifold import _check\n"
             "class A:\n    def f(self, model):\n        self._ok = 1\n"
             "        return model._ok, model._query(1), getattr(model, '_lock'), "
             "super()._config, self._x, model._replace()\n")
@@ -155,7 +155,7 @@ def test_the_checker_sees_a_reach():
         path.unlink()
         del MODULES["_probe_not_a_module"]
     assert sorted(f.split(": ", 1)[1] for f in found) == [
-        "from psom.manifold import _check", "getattr(model, '_lock')", "model._query"]
+        "from psom._manifold import _check", "getattr(model, '_lock')", "model._query"]
 
 
 def _imports(module: str, *, lazy: bool) -> dict[str, set[str]]:

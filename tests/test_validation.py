@@ -24,8 +24,8 @@ import psom
 from psom import (PSOM, CompletionError, DTypeError, LocalPSOM, MetricError, ModelFileError,
                   ModelTypeError, NameMismatchError, NodeSetError, NonFiniteError, OptionError,
                   PSOMError, ResourceError, SearchOptions, ShapeError)
-from psom.meta import MetaPSOM
-from psom.tbox import FunctionTBox
+from psom._meta import MetaPSOM
+from psom._tbox import FunctionTBox
 from test_persistence import archive, members
 
 DOCS_PAGE = Path(__file__).resolve().parents[1] / "docs" / "bad-input.md"

@@ -5,26 +5,32 @@ reference vectors, used as a continuous associative memory that completes any
 subset of known components (Walter & Ritter; J. Walter, *Rapid Learning in Robotics*).
 """
 
+import importlib as _importlib
+import importlib.abc as _importlib_abc
+import sys as _sys
+import typing as _std_typing
+from importlib.machinery import ModuleSpec as _ModuleSpec
+
 from . import nodes
-from .basis import LagrangeBasis, lagrange_basis
+from ._basis import LagrangeBasis, lagrange_basis
 from ._validation import memory_limit, set_memory_limit
 from .errors import (CompletionError, ConvergenceWarning, DTypeError, ExtrapolationWarning,
                      MetricError, ModelFileError, ModelTypeError, NameMismatchError,
                      NodeSetError, NonFiniteError, OptionError, PSOMError, ResourceError,
                      ShapeError)
-from .manifold import PSOM
-from .local import LocalPSOM
-from .mapping import Mapping
-from .fitting import fit
-from .learning import Adaptation, SelfOrganized, adapt, self_organize
-from .llm import LocalLinearMap
-from .topology import (fold_fraction, quantization_error, topographic_error,
-                       topographic_product)
+from ._manifold import PSOM
+from ._local import LocalPSOM
+from ._mapping import Mapping
+from ._fitting import fit
+from ._learning import Adaptation, SelfOrganized, adapt, self_organize
+from ._llm import LocalLinearMap
+from ._topology import (fold_fraction, quantization_error, topographic_error,
+                        topographic_product)
 from .persistence import load, save
-from .kernel import KernelPSOM, suggest
-from .meta import FactorizedMetaPSOM, MetaPSOM
-from .tbox import FunctionTBox, PSOMTBox, TBox
-from .search import Completion, SearchOptions, Status
+from ._kernel import KernelPSOM, suggest
+from ._meta import FactorizedMetaPSOM, MetaPSOM
+from ._tbox import FunctionTBox, PSOMTBox, TBox
+from ._search import Completion, SearchOptions, Status
 from ._cmake import get_cmake_dir, get_include
 
 
@@ -58,17 +64,73 @@ __all__ = [
 
 
 
+#: The public submodules beyond the names in ``__all__`` (loaded on first access).
+_SUBMODULES = ("baselines", "dask", "errors", "kinematics", "modulation", "multistart",
+               "nodes", "persistence", "plot", "reproduce", "robotics", "sklearn", "tasks")
+
+#: The internal modules that had public names until 0.x (issue 24 made them private,
+#: ``psom.search`` -> ``psom._search``): the old names still import, with a
+#: DeprecationWarning that names the public home of what they held.
+_RENAMED = frozenset({"basis", "cli", "compiled", "evaluation", "fitting", "kernel",
+                      "learning", "llm", "local", "manifold", "mapping", "meta", "rules",
+                      "search", "tbox", "topology", "utils"})
+
+
+def _warn_renamed(name: str, stacklevel: int) -> None:
+    import warnings
+
+    warnings.warn(f"psom.{name} is internal and was renamed psom._{name}; import the public "
+                  f"names from psom itself (e.g. psom.PSOM, psom.Completion, psom.adapt) or "
+                  f"from its public submodules", DeprecationWarning, stacklevel=stacklevel)
+
+
+class _RenamedModules(_importlib_abc.MetaPathFinder, _importlib_abc.Loader):
+    """The import hook behind `_RENAMED`: ``import psom.search`` binds the module
+    ``psom._search`` itself (one module object, not a copy), after a DeprecationWarning."""
+
+    def __init__(self) -> None:
+        self._specs: dict[int, _ModuleSpec | None] = {}
+
+    def find_spec(self, fullname: str, path: _std_typing.Sequence[str] | None = None,
+                  target: _std_typing.Any = None) -> _ModuleSpec | None:
+        package, _, name = fullname.partition(".")
+        if package != __name__ or name not in _RENAMED:
+            return None
+        return _ModuleSpec(fullname, self)
+
+    def create_module(self, spec: _ModuleSpec) -> _std_typing.Any:
+        name = spec.name.partition(".")[2]
+        # attributed to the import statement: warnings skips the import system's frames
+        _warn_renamed(name, stacklevel=3)
+        module = _importlib.import_module(f"{__name__}._{name}")
+        self._specs[id(module)] = module.__spec__
+        return module
+
+    def exec_module(self, module: _std_typing.Any) -> None:
+        # the import system stamped the alias spec on the module: give it its own back
+        module.__spec__ = self._specs.pop(id(module))
+
+
+if not any(isinstance(finder, _RenamedModules) for finder in _sys.meta_path):
+    _sys.meta_path.append(_RenamedModules())
+
+
 def __getattr__(name: str) -> object:
     """Load a public submodule on first access (``psom.plot.lattice(...)`` after ``import
     psom``), so ``import psom`` itself pulls in neither matplotlib, scikit-learn nor dask.
 
     The public submodules beyond the names in ``__all__``: baselines, dask, errors,
     kinematics, modulation, multistart, nodes, persistence, plot, reproduce, robotics,
-    sklearn, tasks.
+    sklearn, tasks. The old names of the internal modules (``psom.search``) still resolve,
+    with a DeprecationWarning.
     """
-    if name in ("baselines", "dask", "errors", "kinematics", "modulation", "multistart", "nodes",
-                "persistence", "plot", "reproduce", "robotics", "sklearn", "tasks"):
-        import importlib
+    if name in _SUBMODULES:
+        return _importlib.import_module(f".{name}", __name__)
+    if name in _RENAMED:  # ``psom.search`` without an import: warn here, for the caller
+        import warnings
 
-        return importlib.import_module(f".{name}", __name__)
+        _warn_renamed(name, stacklevel=3)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            return _importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'psom' has no attribute {name!r}")

@@ -2,7 +2,7 @@
 
 import sys
 
-from .cli import main
+from ._cli import main
 
 if __name__ == "__main__":      # not on import (the docstring tests import every module)
     sys.exit(main())

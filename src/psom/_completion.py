@@ -1,7 +1,7 @@
 """The results of a completion: `Status`, `Completion` and the engines' `SearchResult`.
 
 Apart from the search (psom._search) so that every engine (the NumPy search and the
-compiled one, psom.compiled) builds on them without importing the other.
+compiled one, psom._compiled) builds on them without importing the other.
 """
 
 from __future__ import annotations

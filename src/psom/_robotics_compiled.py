@@ -12,7 +12,7 @@ answer's position and rotation errors on the same forward kinematics. From a PSO
 it takes one to three steps, a few microseconds, where a call into the toolbox costs tens
 (its Python wrapper).
 
-`inverse_kinematics` binds a PSOM's prepared completion (`psom.compiled.PreparedCompletion`)
+`inverse_kinematics` binds a PSOM's prepared completion (`psom._compiled.PreparedCompletion`)
 and an arm into one ``RobotIK``, whose ``run`` completes and refines a batch of goal frames
 in one call, the C++ API's `psom::robotics::InverseKinematics`.
 """
@@ -71,7 +71,7 @@ def arm(robot_chain: Any, lower: NDArray[np.float64], upper: NDArray[np.float64]
 
 def inverse_kinematics(prepared: Any, metric: NDArray[np.float64], robot_arm: Any,
                        features: NDArray[Any], joints: NDArray[Any]) -> Any:
-    """``psom._core.RobotIK``: the completion ``prepared`` (a `psom.compiled.PreparedCompletion`)
+    """``psom._core.RobotIK``: the completion ``prepared`` (a `psom._compiled.PreparedCompletion`)
     with its metric (k,) or (1, k), then the refinement on ``robot_arm``.
 
     ``features``: the query slot of each pose component (position, approach, normal, as

@@ -12,8 +12,8 @@ from numpy.typing import ArrayLike
 from .nodes import chebyshev, equidistant
 
 if TYPE_CHECKING:
-    from .manifold import PSOM
-    from .meta import FactorizedMetaPSOM, MetaPSOM
+    from ._manifold import PSOM
+    from ._meta import FactorizedMetaPSOM, MetaPSOM
     from ._completion import Completion
 
 #: A head line and (label, value) lines.
@@ -153,7 +153,7 @@ def completion_summary(result: Completion) -> Summary:
         shape = tuple(lazy.shape)
         return (f"Completion of {shape[0]} queries (lazy dask arrays; compute the fields "
                 "you need)", [("x", f"{shape}, chunks {lazy.chunksize}")])
-    # the statuses through the result's own counts (no import of psom.search, which
+    # the statuses through the result's own counts (no import of psom._search, which
     # imports this module for the reprs)
     counts = result.status_counts()
     if np.ndim(result.status) == 0:

@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ShapeError
-from .utils import single_threaded_blas
+from ._utils import single_threaded_blas
 
 __all__ = ["BASELINES", "baseline_predictions", "nrms", "spread"]
 

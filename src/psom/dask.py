@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike
 from . import _validation as check
 from ._options import check_keywords
 from .errors import DTypeError, MetricError, ModelTypeError, OptionError, ShapeError
-from .search import Completion, SearchOptions, renamed_metric
+from ._search import Completion, SearchOptions, renamed_metric
 
 __all__ = ["complete"]
 
@@ -138,7 +138,7 @@ def complete(model: Any, X: Any, metric: Any = None, *,
     weights : optional
         Deprecated name of ``metric``.
     **options
-        Fields of [`psom.search.SearchOptions`][] and the other keywords of
+        Fields of [`psom.SearchOptions`][] and the other keywords of
         ``model.complete`` (e.g. ``restarts``), validated here, before any work is sent.
     progress : bool
         Run the completion now (``persist``, on the current ``distributed`` client if one

@@ -23,10 +23,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import MetricError, NameMismatchError, PSOMError, ShapeError
-from .search import SearchOptions, renamed_metric
+from ._search import SearchOptions, renamed_metric
 
 if TYPE_CHECKING:
-    from .manifold import PSOM
+    from ._manifold import PSOM
 
 __all__ = ["discomfort", "augment", "WeightSchedule", "complete_modulated"]
 
@@ -185,7 +185,7 @@ def complete_modulated(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
     return_path : bool
         Also return s after each stage.
     **options
-        Fields of [`psom.search.SearchOptions`][].
+        Fields of [`psom.SearchOptions`][].
 
     Returns
     -------

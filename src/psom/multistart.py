@@ -30,10 +30,10 @@ from numpy.typing import ArrayLike
 
 from . import _validation as check
 from ._options import renamed_metric
-from .search import Completion, SearchOptions, Status, searched_components
+from ._search import Completion, SearchOptions, Status, searched_components
 
 if TYPE_CHECKING:
-    from .manifold import PSOM
+    from ._manifold import PSOM
 
 __all__ = ["complete_with_restarts", "retry_nearest", "solutions"]
 
@@ -231,7 +231,7 @@ def solutions(model: PSOM, x: ArrayLike | Mapping[str, ArrayLike],
         Solutions whose s* differ by less than this fraction of every axis span are
         one solution (the lowest-cost one is kept); a finite number >= 0.
     **options
-        Fields of [`psom.search.SearchOptions`][].
+        Fields of [`psom.SearchOptions`][].
     weights : array_like, optional
         Deprecated name of ``metric``.
 

@@ -46,11 +46,11 @@ import numpy as np
 
 from ._validation import check_memory
 from .errors import ModelFileError, ModelTypeError, OptionError, ResourceError
-from .local import LocalPSOM
-from .manifold import PSOM
+from ._local import LocalPSOM
+from ._manifold import PSOM
 
 if TYPE_CHECKING:
-    from .meta import MetaPSOM
+    from ._meta import MetaPSOM
 
 __all__ = ["save", "load", "register", "CODECS", "FORMAT", "FORMAT_VERSION"]
 

@@ -38,9 +38,9 @@ from .errors import PSOMError, ShapeError
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from .learning import Adaptation, SelfOrganized
-    from .manifold import PSOM
-    from .search import Completion
+    from ._learning import Adaptation, SelfOrganized
+    from ._manifold import PSOM
+    from ._search import Completion
 
 #: A component given by name or by index.
 Component = str | int
@@ -251,7 +251,7 @@ def completions(result: Completion, components: Sequence[Component],
     >>> [t.get_text() for t in ax.get_legend().get_texts()]
     ['matched (3)', 'answer - truth', 'truth']
     """
-    from .search import Status
+    from ._search import Status
 
     x = np.atleast_2d(result.x)
     given = getattr(result, "names", None)
@@ -327,7 +327,7 @@ def residuals(result: Completion, ax: Axes | None = None, *, residual_tol: float
     Axes
         Residuals of exactly zero are counted in the lowest bin.
     """
-    from .search import SearchOptions
+    from ._search import SearchOptions
 
     if residual_tol is None:
         residual_tol = SearchOptions().residual_tol
@@ -368,7 +368,7 @@ def history(record: Adaptation | SelfOrganized | ArrayLike, ax: Axes | None = No
     Axes
         Log-scaled y axis.
     """
-    from .learning import Adaptation, SelfOrganized
+    from ._learning import Adaptation, SelfOrganized
 
     ax = _axes(ax, 2)
     if isinstance(record, Adaptation):

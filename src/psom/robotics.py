@@ -64,10 +64,10 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
 from . import _validation as check
 from .errors import NameMismatchError, NonFiniteError, PSOMError, ShapeError
 from .kinematics import DHChain, pose_vectors
-from .manifold import PSOM
-from .mapping import Mapping
+from ._manifold import PSOM
+from ._mapping import Mapping
 from .modulation import WeightSchedule, augment, complete_modulated, discomfort
-from .search import Completion, Status
+from ._search import Completion, Status
 
 __all__ = ["IKResult", "Layout", "dh_robot", "from_robot", "ik", "ik_path", "layout",
            "workspace"]

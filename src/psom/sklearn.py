@@ -13,18 +13,18 @@ Three ways to build the lattice (``layout``):
     reference vectors of a ``grid_shape`` lattice, in any order (the book's
     actively sampled training sets: 27 samples for a 3x3x3 PSOM). Rows that miss
     some nodes, as a cross-validation fold does, are fitted by the smoothed least
-    squares of [`psom.fitting.fit`][] on the same lattice; rows that lie on no lattice
+    squares of [`psom.fit`][] on the same lattice; rows that lie on no lattice
     of that shape are refused. With fewer features than lattice axes the
     parameters are latent and the rows must be one per node in C order.
 ``"scattered"``
     The rows are scattered samples and X holds their parameter locations: the
-    reference vectors come from the least-squares fit [`psom.fitting.fit`][], with
+    reference vectors come from the least-squares fit [`psom.fit`][], with
     an optional second-difference penalty (``smoothing``).
     [`PSOMRegressorCV`][psom.sklearn.PSOMRegressorCV] chooses the lattice size and the
     penalty by cross-validation.
 ``"self-organize"``
     The rows are unordered and their parameter locations unknown: Kohonen's rule
-    ([`psom.learning.self_organize`][]) orders the lattice first.
+    ([`psom.self_organize`][]) orders the lattice first.
 
 [`predict`][psom.sklearn.PSOMRegressor.predict] and
 [`inverse`][psom.sklearn.PSOMRegressor.inverse] flag answers outside the training domain (an
@@ -45,11 +45,11 @@ from numpy.typing import ArrayLike
 from . import _validation as check
 from .errors import (CompletionError, ConvergenceWarning, DTypeError, ExtrapolationWarning,
                      NameMismatchError, PSOMError, ShapeError)
-from .fitting import fit
-from .learning import self_organize
-from .manifold import PSOM
+from ._fitting import fit
+from ._learning import self_organize
+from ._manifold import PSOM
 from .nodes import equidistant
-from .search import Completion, Status
+from ._search import Completion, Status
 
 #: The oldest scikit-learn this module runs on (``validate_data`` and ``__sklearn_tags__``
 #: arrived in 1.6); the ``sklearn`` extra of pyproject.toml asks for the same.
@@ -467,7 +467,7 @@ class PSOMRegressor(_PSOMEstimator):
         [`partial_fit`][psom.sklearn.PSOMRegressor.partial_fit].
     max_search_iter : int
         Largest number of Levenberg-Marquardt steps per completion (``max_iter`` of
-        [`psom.search.SearchOptions`][]; named apart from a fitting iteration count).
+        [`psom.SearchOptions`][]; named apart from a fitting iteration count).
     margin : float or None
         How far (fraction of each axis span) a best match may leave the node box.
     extrapolation : {"warn", "raise", "ignore"}
@@ -562,8 +562,8 @@ class PSOMRegressor(_PSOMEstimator):
         data = np.concatenate([X, Y], axis=1)
         names = self._component_names()
         if layout in ("kernel", "best"):
-            from .fitting import fit_auto
-            from .kernel import KernelPSOM
+            from ._fitting import fit_auto
+            from ._kernel import KernelPSOM
 
             model = (KernelPSOM(X, data, names=names) if layout == "kernel"
                      else fit_auto(X, data, names=names))

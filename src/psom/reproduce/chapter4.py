@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..manifold import PSOM
-from ..search import Completion
+from .._manifold import PSOM
+from .._search import Completion
 from ..tasks import surfaces
 from . import Context, Result, experiment
 from ._common import add_baselines, plt_or_none

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from ..manifold import PSOM
+from .._manifold import PSOM
 from ..tasks import toymaps
 from . import Context, Result, experiment
 from ._common import add_baselines, plt_or_none

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..manifold import PSOM
+from .._manifold import PSOM
 from . import Context, Result, experiment
 from ._common import plt_or_none
 

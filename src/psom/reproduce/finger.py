@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..baselines import baseline_predictions, nrms
-from ..manifold import PSOM
+from .._manifold import PSOM
 from ..tasks import finger
 from . import Context, Result, experiment
 from ._common import add_range, plt_or_none

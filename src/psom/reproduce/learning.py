@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..fitting import fit
-from ..manifold import PSOM
+from .._fitting import fit
+from .._manifold import PSOM
 from ..tasks.barrel import barrel, barrel_grid, barrel_samples
 from ..tasks.puma import PumaProblem, puma_problem
 from . import Context, Result, experiment

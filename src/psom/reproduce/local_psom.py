@@ -15,9 +15,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..baselines import BASELINES, nrms
-from ..llm import LocalLinearMap
-from ..local import LocalPSOM
-from ..manifold import PSOM
+from .._llm import LocalLinearMap
+from .._local import LocalPSOM
+from .._manifold import PSOM
 from ..nodes import chebyshev, equidistant
 from ..tasks import bell, rlc
 from . import Context, Result, experiment

@@ -15,13 +15,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..baselines import BASELINES, baseline_predictions, nrms
 from ..errors import ConvergenceWarning
-from ..manifold import PSOM
-from ..meta import FactorizedMetaPSOM, MetaPSOM
+from .._manifold import PSOM
+from .._meta import FactorizedMetaPSOM, MetaPSOM
 from ..nodes import chebyshev
 from ..tasks import cube
 from ..tasks.camera import pose, transform
 from ..tasks.visuomotor import MonocularSetup, StereoSetup, observe
-from ..tbox import FunctionTBox, PSOMTBox
+from .._tbox import FunctionTBox, PSOMTBox
 from . import Context, Result, experiment
 from ._common import add_range
 from ._common import rng as seeded_rng

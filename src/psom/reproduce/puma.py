@@ -21,9 +21,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..baselines import baseline_predictions, nrms, spread
-from ..local import LocalPSOM
-from ..manifold import PSOM
-from ..search import Completion
+from .._local import LocalPSOM
+from .._manifold import PSOM
+from .._search import Completion
 from ..tasks import puma
 from ..tasks.puma import PumaProblem
 from . import Context, Result, experiment

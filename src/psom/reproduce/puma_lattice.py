@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull
 
-from ..manifold import PSOM
+from .._manifold import PSOM
 from ..tasks import puma
 from . import Context, Result, experiment
 from ._common import plt_or_none, rng

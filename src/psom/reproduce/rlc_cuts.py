@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..manifold import PSOM
+from .._manifold import PSOM
 
 from ..tasks import rlc
 from . import Context, Result, experiment

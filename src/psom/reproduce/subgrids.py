@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..local import LocalPSOM
-from ..manifold import PSOM
-from ..search import Completion, ranked_nodes
+from .._local import LocalPSOM
+from .._manifold import PSOM
+from .._search import Completion, ranked_nodes
 from ..tasks import bell, surfaces
 from . import Context, Result, experiment
 from ._common import plt_or_none, rng
@@ -96,7 +96,7 @@ def fig_6_2(ctx: Context) -> Result:
         "Inputs (x1, x3), output x2, as in fig-4.5: on our plane x2 = 1 - x3, so the book's "
         "inputs (x2, x3) would leave x1 undetermined.",
         "Start node a*: the nearest reference vector in the input metric (Eq. 8.3 weights), "
-        "found by psom.search.ranked_nodes; the sub-grid indices are the window centred on it "
+        "found by psom._search.ranked_nodes; the sub-grid indices are the window centred on it "
         "and clipped into the lattice. The plane is linear in s, so every sub-grid represents "
         "it exactly: the errors are the search tolerance.",
     ]
@@ -223,7 +223,7 @@ def fig_6_3(ctx: Context) -> Result:
     return res
 
 
-#: Fig. 6.4: the three selection rules of an odd sub-grid (psom.local.SELECTIONS).
+#: Fig. 6.4: the three selection rules of an odd sub-grid (psom._local.SELECTIONS).
 SELECTION_RULES = {"centred (a)": "centred", "lower (b)": "lower", "upper (c)": "upper"}
 
 

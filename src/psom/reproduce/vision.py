@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..baselines import nrms
-from ..manifold import PSOM
+from .._manifold import PSOM
 from ..tasks import bigdipper, cube, hand
 from . import Context, Result, experiment
 from ._common import add_baselines, add_range, mean_norm, plt_or_none

@@ -35,8 +35,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import PSOMError, ShapeError
 from ..kinematics import PUMA_BOOK_RANGES_DEG, DHChain, puma560
-from ..manifold import PSOM
-from ..search import Completion, SearchOptions
+from .._manifold import PSOM
+from .._search import Completion, SearchOptions
 
 __all__ = ["ANGLE_NAMES", "POSE_NAMES", "PumaProblem", "best_of_starts", "inverse_3dof_problem",
            "inverse_6dof_problem", "puma_problem"]
@@ -249,7 +249,7 @@ def best_of_starts(model: PSOM, x: ArrayLike, n_starts: int, **options: Any
     n_starts : int
         Start from the nearest, second nearest, ... node (each shifted inward, Eq. 5.2).
     **options
-        Fields of [`psom.search.SearchOptions`][].
+        Fields of [`psom.SearchOptions`][].
 
     Returns
     -------

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import PSOMError
-from ..manifold import PSOM
+from .._manifold import PSOM
 from .camera import PinholeCamera
 
 if TYPE_CHECKING:

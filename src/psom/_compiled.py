@@ -3,16 +3,16 @@
 The engine is the header-only C++17 library in ``cpp/include/psom`` (``completion.hpp``:
 start point, Levenberg-Marquardt search, output evaluation and each query's fate;
 ``local.hpp``: the Local-PSOM windows), compiled when the package is installed and bound
-with nanobind. Its rules are those of `psom.rules` (``psom/rules.hpp`` mirrors the
+with nanobind. Its rules are those of `psom._rules` (``psom/rules.hpp`` mirrors the
 constants, and tests/test_core.py checks that they agree) and of the NumPy engine
-(`psom.search`), so the two agree to rounding.
+(`psom._search`), so the two agree to rounding.
 
 Each query is searched on its own (the batch shares no arithmetic between queries), so a
 query's answer is the same bits in any batch, with any ``workers``; the loops release the
 GIL and run on C++ threads.
 
 This module prepares the tables (the bases' own arrays and
-`psom.evaluation.ManifoldEvaluator.packed_weights`, so the C++ evaluates the very numbers
+`psom._evaluation.ManifoldEvaluator.packed_weights`, so the C++ evaluates the very numbers
 the NumPy engine does) and converts the results.
 """
 
@@ -25,12 +25,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import _core
-from .evaluation import ManifoldEvaluator
+from ._evaluation import ManifoldEvaluator
 from ._completion import Completion, SearchResult, Status
 
 if TYPE_CHECKING:
-    from .basis import SlidingLagrangeBasis
-    from .search import SearchOptions
+    from ._basis import SlidingLagrangeBasis
+    from ._search import SearchOptions
 
 __all__ = ["PreparedCompletion", "levenberg_marquardt", "local_search", "ranked_nodes",
            "supports"]
@@ -44,7 +44,7 @@ def supports(evaluator: object, options: SearchOptions) -> bool:
 
 def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
                  count: int) -> tuple[np.ndarray, np.ndarray]:
-    """The compiled ranking behind `psom.search.ranked_nodes` (which validates count).
+    """The compiled ranking behind `psom._search.ranked_nodes` (which validates count).
 
     Distances are summed directly (no |x|^2 - 2 x.w + |w|^2 cancellation), and of
     equally distant nodes the lower index ranks first.
@@ -59,7 +59,7 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
                         s0: np.ndarray, spans: np.ndarray, lower: np.ndarray,
                         upper: np.ndarray, options: SearchOptions,
                         output: ManifoldEvaluator | None = None) -> SearchResult:
-    """Same contract as `psom.search.levenberg_marquardt` (Gauss-Newton or full Hessian)."""
+    """Same contract as `psom._search.levenberg_marquardt` (Gauss-Newton or full Hessian)."""
     if output is not None and not set(evaluator.columns.tolist()) <= set(output.columns.tolist()):
         raise ValueError("the output components must include the searched ones")
     key = (None if output is None else id(output), _c(spans).tobytes(), _c(lower).tobytes(),
@@ -72,7 +72,7 @@ def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarr
         if len(searches) > 16:
             searches.clear()
         box = (_c(lower), _c(upper))
-        # the caller (psom.search.levenberg_marquardt) has scaled the metric: reference None
+        # the caller (psom._search.levenberg_marquardt) has scaled the metric: reference None
         found = output, PreparedCompletion(evaluator, evaluator if output is None else output,
                                            np.empty((0, evaluator.k)), _c(spans), box,
                                            np.stack(box, axis=1), options, False, None)
@@ -97,8 +97,8 @@ class PreparedCompletion:
     evaluators, the start-point rule (nearest node, Eq. 4.7, shifted inward by Eq. 5.2),
     the search box, the domain and the options, so that `run` answers a batch, or one
     query, with one compiled call: start, Levenberg-Marquardt search, w(s*) in all
-    components, and each query's fate by the rules of `psom.search.assess` and
-    `psom.search.pinned_at_bounds`. Every query is searched on its own: its row is the
+    components, and each query's fate by the rules of `psom._search.assess` and
+    `psom._search.pinned_at_bounds`. Every query is searched on its own: its row is the
     same bits in any batch and with any number of threads.
 
     Parameters
@@ -120,8 +120,8 @@ class PreparedCompletion:
         of one evaluation per node; results are identical either way).
     reference : ndarray, shape (k,), or None
         The model's default metric of the searched components (Eq. 8.3): each query's
-        metric is divided by the power of two `psom.rules.metric_scale` for the
-        search, and the residual is `psom.rules.residuals`. None: the caller has
+        metric is divided by the power of two `psom._rules.metric_scale` for the
+        search, and the residual is `psom._rules.residuals`. None: the caller has
         scaled the metric already (the residual and status are then not meaningful).
     """
 
@@ -198,7 +198,7 @@ class PreparedCompletion:
                           stats[:, 4].copy(), stats[:, 5].astype(np.int8))
 
 
-#: Window selection rules of psom.local as codes of the compiled search (psom::WindowRule).
+#: Window selection rules of psom._local as codes of the compiled search (psom::WindowRule).
 _SELECTIONS = {"centred": 0, "shift": 1, "lower": 2, "upper": 3}
 
 #: The C++ window tables per tuple of SlidingLagrangeBasis (they do not change with the
@@ -213,7 +213,7 @@ def local_search(node_weights: np.ndarray, output_weights: np.ndarray,
                  spans: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                  options: SearchOptions, reference: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The Local-PSOM search (psom.local) compiled: each query's window, LM and re-selection.
+    """The Local-PSOM search (psom._local) compiled: each query's window, LM and re-selection.
 
     Parameters
     ----------
@@ -236,7 +236,7 @@ def local_search(node_weights: np.ndarray, output_weights: np.ndarray,
     options : SearchOptions
     reference : ndarray, shape (k,)
         The default metric of the searched components: each query's metric is divided by
-        `psom.rules.metric_scale` for the search, as in `psom.search.levenberg_marquardt`.
+        `psom._rules.metric_scale` for the search, as in `psom._search.levenberg_marquardt`.
 
     Returns
     -------
@@ -252,7 +252,7 @@ def local_search(node_weights: np.ndarray, output_weights: np.ndarray,
     if tables is None or tables[0] != tuple(id(b) for b in window_bases):
         tables = (tuple(id(b) for b in window_bases), _windows(window_bases))
         _window_tables[window_bases[0]] = tables
-    split = (m + 1) // 2  # the axis groups of psom.evaluation
+    split = (m + 1) // 2  # the axis groups of psom._evaluation
     N1 = int(np.prod([b.n for b in window_bases[:split]]))
     # offsets2[a2, a1]: group-2 node a2 and group-1 node a1 of the window (C order each)
     offsets2 = np.ascontiguousarray(np.reshape(window_offsets, (N1, -1)).T, dtype=np.int64)

@@ -4,7 +4,7 @@ The sub-grid of a query is a window of n' consecutive nodes per axis. It is
 chosen around the node a* whose reference vector is nearest to the input (the
 "primary start node"), and the search runs on the low-degree PSOM of that window
 only, so a completion costs the same for any lattice size; only the nearest-node
-look-up grows with the number of nodes (`psom.search.ranked_nodes`, a k-d
+look-up grows with the number of nodes (`psom._search.ranked_nodes`, a k-d
 tree when all queries share one metric).
 
 Window selection (per axis, ``selection``):
@@ -27,7 +27,7 @@ Window selection (per axis, ``selection``):
 
 Different queries use different windows in one batched search: the weights of
 each query's window are gathered into a (B, n'^m, k) stack and evaluated with the
-per-query 1-D bases of `psom.basis.SlidingLagrangeBasis`. The window starts
+per-query 1-D bases of `psom._basis.SlidingLagrangeBasis`. The window starts
 ride through the shared Levenberg-Marquardt loop as m extra coordinates with zero
 derivative, which that loop therefore never moves.
 """
@@ -41,11 +41,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _validation as check
-from .basis import SlidingLagrangeBasis
+from ._basis import SlidingLagrangeBasis
 from .errors import NodeSetError
-from .evaluation import multi_indices
-from .manifold import PSOM
-from .search import (Completion, SearchOptions, compiled_module, levenberg_marquardt,
+from ._evaluation import multi_indices
+from ._manifold import PSOM
+from ._search import (Completion, SearchOptions, compiled_module, levenberg_marquardt,
                      ranked_nodes, searched_components)
 
 __all__ = ["LocalPSOM", "SELECTIONS"]

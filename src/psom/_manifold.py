@@ -14,22 +14,22 @@ from numpy.typing import ArrayLike
 
 from . import _validation as check
 from . import _summary
-from .basis import LagrangeBasis
+from ._basis import LagrangeBasis
 from .errors import MetricError, NameMismatchError, NonFiniteError, OptionError, ShapeError
-from .evaluation import ManifoldEvaluator
+from ._evaluation import ManifoldEvaluator
 from .nodes import chebyshev, equidistant, resolve_nodes
-from .search import (Completion, SearchOptions, assess, compiled_engine,
+from ._search import (Completion, SearchOptions, assess, compiled_engine,
                      levenberg_marquardt, pinned_at_bounds, ranked_start_table, renamed_metric,
                      searched_components, start_points, worker_count)
 from ._typing import Components
-from .utils import single_threaded_blas
+from ._utils import single_threaded_blas
 
 if TYPE_CHECKING:
     import os
 
-    from .compiled import PreparedCompletion
-    from .learning import Adaptation
-    from .mapping import Mapping as PreparedMapping
+    from ._compiled import PreparedCompletion
+    from ._learning import Adaptation
+    from ._mapping import Mapping as PreparedMapping
 
 __all__ = ["PSOM"]
 
@@ -129,14 +129,14 @@ class PSOM:
         Node positions per axis (see [`psom.nodes.resolve_nodes`][]); None means
         equidistant on [-1, 1].
     names : sequence of d str, optional
-        Component names, for [`complete`][psom.manifold.PSOM.complete] with mappings and
-        [`mapping`][psom.manifold.PSOM.mapping].
+        Component names, for [`complete`][psom.PSOM.complete] with mappings and
+        [`mapping`][psom.PSOM.mapping].
     domain : array_like, shape (m, 2), optional
         The working range of each parameter axis, (lo, hi): where the model is meant to
         answer. Queries whose best match lies outside it are reported
         ``Status.EXTRAPOLATED``, and the search box is the domain widened by
         ``SearchOptions.margin``. Default: the node box (first to last node per axis);
-        [`from_function`][psom.manifold.PSOM.from_function] uses its sampling ``ranges``.
+        [`from_function`][psom.PSOM.from_function] uses its sampling ``ranges``.
 
     Attributes
     ----------
@@ -154,7 +154,7 @@ class PSOM:
         Read-only working range per axis.
     parameter_components : tuple of m (int or None)
         For each axis the component whose reference values are that axis' node coordinates
-        (the parameter itself, as in every [`from_function`][psom.manifold.PSOM.from_function]
+        (the parameter itself, as in every [`from_function`][psom.PSOM.from_function]
         model), or None.
     metadata : dict
         Free-form JSON-serialisable facts about the model (what it was built from, units),
@@ -163,29 +163,29 @@ class PSOM:
     Notes
     -----
     **Protocol and subclass hooks.** What `psom.multistart`, `psom.modulation`,
-    `psom.learning`, the T-PSOMs (`psom.TBox`), the topology measures, `psom.Mapping` and
+    `psom._learning`, the T-PSOMs (`psom.TBox`), the topology measures, `psom.Mapping` and
     `psom.tasks` need from a model is this public protocol; none of them touches a private
     member, so a subclass (`LocalPSOM`, `KernelPSOM`) that keeps it works with all of them.
 
-    - [`query_arrays(x, metric)`][psom.manifold.PSOM.query_arrays] ``-> (X, P, single)``:
+    - [`query_arrays(x, metric)`][psom.PSOM.query_arrays] ``-> (X, P, single)``:
       validated (B, d) queries and metric diagonal;
-    - [`search(X, P, start, options, single)`][psom.manifold.PSOM.search]
+    - [`search(X, P, start, options, single)`][psom.PSOM.search]
       ``-> Completion``: one search from the given (or the default) starts, every status
       assessed (hook: `LocalPSOM` and `KernelPSOM` search by their own manifold);
-    - [`ranked_starts(X, P, rank, options)`][psom.manifold.PSOM.ranked_starts] and
-      [`ranked_start_table(X, P, ranks, options)`][psom.manifold.PSOM.ranked_start_table]:
+    - [`ranked_starts(X, P, rank, options)`][psom.PSOM.ranked_starts] and
+      [`ranked_start_table(X, P, ranks, options)`][psom.PSOM.ranked_start_table]:
       start points at the rank-th nearest node (hooks);
-    - [`check_starts(s0, batch)`][psom.manifold.PSOM.check_starts]: validated user
+    - [`check_starts(s0, batch)`][psom.PSOM.check_starts]: validated user
       start points as (B, m);
-    - [`basis_at(s)`][psom.manifold.PSOM.basis_at]: the nodes w(s) depends on and their
+    - [`basis_at(s)`][psom.PSOM.basis_at]: the nodes w(s) depends on and their
       basis values (hook: a Local-PSOM's window);
-    - [`snapshot()`][psom.manifold.PSOM.snapshot]: a view that keeps the current weights
+    - [`snapshot()`][psom.PSOM.snapshot]: a view that keeps the current weights
       (one call, one weight set);
-    - [`set_weights(W)`][psom.manifold.PSOM.set_weights] under
-      [`update_lock`][psom.manifold.PSOM.update_lock]: install new reference vectors;
-    - [`component_indices(components)`][psom.manifold.PSOM.component_indices]: indices
+    - [`set_weights(W)`][psom.PSOM.set_weights] under
+      [`update_lock`][psom.PSOM.update_lock]: install new reference vectors;
+    - [`component_indices(components)`][psom.PSOM.component_indices]: indices
       from names or indices (one component: `component_index`);
-    - [`config`][psom.manifold.PSOM.config]: the constructor keywords beyond weights,
+    - [`config`][psom.PSOM.config]: the constructor keywords beyond weights,
       nodes and names, so ``type(model)(W, model.nodes, names=..., **model.config)``
       rebuilds a variant (hook: a subclass adds its own).
 
@@ -296,7 +296,7 @@ class PSOM:
 
     @property
     def bases(self) -> list[LagrangeBasis]:
-        """The 1-D Lagrange bases of the axes (`psom.basis.LagrangeBasis`), a new list."""
+        """The 1-D Lagrange bases of the axes (`psom.LagrangeBasis`), a new list."""
         return list(self._bases)
 
     @property
@@ -324,7 +324,7 @@ class PSOM:
 
         A completion runs on a snapshot, so every evaluator, start table and node ranking
         of one call comes from one set of weights even while another thread adapts;
-        `set_weights` on the view changes the view only (`psom.learning` tries new
+        `set_weights` on the view changes the view only (`psom._learning` tries new
         weights that way).
         """
         view = object.__new__(type(self))
@@ -574,7 +574,7 @@ class PSOM:
         restart_tol : float, optional
             The cost E(s*) that satisfies a query when ``restarts`` > 0.
         **options
-            Fields of [`psom.search.SearchOptions`][] (``max_iter``, ``xtol``,
+            Fields of [`psom.SearchOptions`][] (``max_iter``, ``xtol``,
             ``ftol``, ``lambda0``, ``hessian``, ``margin``, ``border_shift``, ``chunk_size``,
             ``retries``,
             ``workers``).
@@ -723,8 +723,8 @@ class PSOM:
 
     def basis_at(self, s: np.ndarray) -> tuple[Any, np.ndarray]:
         """The nodes w(s) depends on and their basis values H(a, s) at one point s (m,):
-        w(s) = H @ flat_weights[nodes] (`psom.learning.adapt`; a slice for all nodes)."""
-        from .utils import tensor_basis
+        w(s) = H @ flat_weights[nodes] (`psom.adapt`; a slice for all nodes)."""
+        from ._utils import tensor_basis
 
         return slice(None), tensor_basis(self._bases, s[None, :])[0]
 
@@ -761,7 +761,7 @@ class PSOM:
         for the default starts (the nearest nodes, `ranked_starts` rank 0), Levenberg-
         Marquardt on the known components, then all of w(s*) with each query's status; a
         single-query `Completion` when ``single``. The hook a subclass with its own manifold
-        overrides (`psom.multistart` and `psom.learning` call it)."""
+        overrides (`psom.multistart` and `psom._learning` call it)."""
         large = X.shape[0] >= 2 * opts.chunk_size
         workers = worker_count(opts.workers, X.shape[0]) if large else 1
         inputs = searched_components(P)
@@ -803,7 +803,7 @@ class PSOM:
                             batch: float = 1) -> PreparedCompletion | None:
         """The completion from the components ``inputs`` prepared for the compiled engine.
 
-        A `psom.compiled.PreparedCompletion` (cached per component set and options
+        A `psom._compiled.PreparedCompletion` (cached per component set and options
         until the weights change), or None where the compiled engine does not run this
         search (``engine="numpy"``, no compiled core, ``hessian="full"``, a subclass with its
         own evaluation). ``batch``: the number of queries it is about to answer; from as
@@ -855,7 +855,7 @@ class PSOM:
         >>> inverse([[1.0]])
         array([[0.5]])
         """
-        from .mapping import Mapping as PreparedMapping
+        from ._mapping import Mapping as PreparedMapping
 
         if options:
             SearchOptions.check_keywords(options, self.mapping)
@@ -872,7 +872,7 @@ class PSOM:
     def adapt(self, x: ArrayLike, metric: ArrayLike | None = None, *, rate: ArrayLike,
               rule: str = "walter", weights: ArrayLike | None = None,
               **options: Any) -> Adaptation:
-        """On-line supervised adaptation (Eq. 4.14), in place; see [`psom.learning.adapt`][]
+        """On-line supervised adaptation (Eq. 4.14), in place; see [`psom.adapt`][]
         (``weights=`` is the deprecated name of ``metric``).
 
         Examples
@@ -882,7 +882,7 @@ class PSOM:
         >>> bool(np.allclose(model.weights[:, 1], [0.0, 0.0, 1.0], atol=1e-6))
         True
         """
-        from .learning import adapt
+        from ._learning import adapt
 
         metric = renamed_metric(metric, weights)
         # options are checked there (progress and the search options)

@@ -25,11 +25,11 @@ from ._options import renamed_metric
 from ._progress import progress_bar
 from ._typing import Seed
 from .errors import NonFiniteError, OptionError, PSOMError, ShapeError
-from .evaluation import ManifoldEvaluator
-from .manifold import PSOM
+from ._evaluation import ManifoldEvaluator
+from ._manifold import PSOM
 from .nodes import resolve_nodes
-from .search import SearchOptions, levenberg_marquardt, searched_components, start_points
-from .utils import lattice_coordinates, squared_distances, tensor_basis
+from ._search import SearchOptions, levenberg_marquardt, searched_components, start_points
+from ._utils import lattice_coordinates, squared_distances, tensor_basis
 
 __all__ = ["SelfOrganized", "Adaptation", "self_organize", "adapt", "lattice_coordinates",
            "tensor_basis"]
@@ -323,7 +323,7 @@ def adapt(model: PSOM, x: ArrayLike, metric: ArrayLike | None = None, *, rate: A
         Show a progress bar over the training vectors (needs tqdm, the ``[progress]``
         extra; silent without it).
     **options
-        [`psom.search.SearchOptions`][] fields for the best-match search.
+        [`psom.SearchOptions`][] fields for the best-match search.
     weights : array_like, optional
         Deprecated name of ``metric``.
 

@@ -8,7 +8,7 @@ the input distance |x - w_a| ("input"). Only the input-space blend is continuous
 lattice blend still jumps wherever the winner changes, as the plain LLM does.
 
 Training, in batch form: the prototypes self-organise on the inputs
-([`psom.learning.self_organize`][]); then (y_a, B_a) solve, for every node at once,
+([`psom.self_organize`][]); then (y_a, B_a) solve, for every node at once,
 the least-squares problem weighted by the lattice neighbourhood of each sample's
 winner, the fixed point of the on-line LLM output rule of Ritter, Martinetz &
 Schulten (1989).
@@ -26,8 +26,8 @@ from numpy.typing import ArrayLike, NDArray
 from ._options import check_keywords
 from ._typing import Seed
 from .errors import NonFiniteError, PSOMError, ShapeError
-from .learning import self_organize
-from .utils import lattice_coordinates, squared_distances
+from ._learning import self_organize
+from ._utils import lattice_coordinates, squared_distances
 
 __all__ = ["LocalLinearMap"]
 
@@ -50,7 +50,7 @@ class LocalLinearMap:
     ridge : float
         Tikhonov term on the B_a (keeps units with few samples well-posed).
     **som_options
-        Passed to [`psom.learning.self_organize`][] (``steps``, ``sigma``, ``init``, ...).
+        Passed to [`psom.self_organize`][] (``steps``, ``sigma``, ``init``, ...).
 
     Examples
     --------

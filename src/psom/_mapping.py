@@ -21,11 +21,11 @@ from numpy.typing import ArrayLike
 from . import _validation as check
 from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMismatchError,
                      NonFiniteError, ShapeError)
-from .search import Completion, SearchOptions, Status, worker_count
+from ._search import Completion, SearchOptions, Status, worker_count
 
 if TYPE_CHECKING:
-    from .compiled import PreparedCompletion
-    from .manifold import PSOM
+    from ._compiled import PreparedCompletion
+    from ._manifold import PSOM
 
 __all__ = ["Mapping"]
 

@@ -38,10 +38,10 @@ from numpy.typing import ArrayLike
 
 from . import _core
 from . import _validation as check
-from .compiled import PreparedCompletion
+from ._compiled import PreparedCompletion
 from .errors import NonFiniteError, OptionError, PSOMError, ShapeError
-from .manifold import PSOM, check_domain, sample_function
-from .search import Completion, SearchOptions, searched_components
+from ._manifold import PSOM, check_domain, sample_function
+from ._search import Completion, SearchOptions, searched_components
 
 __all__ = ["FAMILIES", "KernelPSOM", "KernelChoice", "suggest"]
 
@@ -654,7 +654,7 @@ class KernelPSOM(PSOM):
         Xin = np.where(Pin > 0, X[:, inputs], 0.0)
         workers = 1
         if X.shape[0] >= 2 * opts.chunk_size:
-            from .search import worker_count
+            from ._search import worker_count
 
             workers = worker_count(opts.workers)
         rows = prepared.run(Xin, Pin, workers, s0=start)
@@ -730,7 +730,7 @@ class _KernelColumns:
 
 
 class _KernelCompletion(PreparedCompletion):
-    """psom.compiled.PreparedCompletion over the kernel evaluators: the same C++ search,
+    """psom._compiled.PreparedCompletion over the kernel evaluators: the same C++ search,
     the start points ranked among the samples (their w_i are exact on the manifold)."""
 
     def __init__(self, model: KernelPSOM, inputs: tuple[int, ...],  # noqa: D107

@@ -1,6 +1,6 @@
 """The rules of the best-match search, shared by both engines.
 
-The NumPy engine (`psom.search`) and the compiled one (`psom.compiled`)
+The NumPy engine (`psom._search`) and the compiled one (`psom._compiled`)
 run the same Levenberg-Marquardt search; every constant and every decision rule that
 they share lives here, so that they cannot drift apart. The C++ core mirrors the
 constants in ``cpp/include/psom/rules.hpp`` (compiled at install time, for C++ callers
@@ -16,7 +16,7 @@ the metric, or of the components and the data together, changes no decision:
   scaling), and its floor a fraction of the largest diagonal entry
   (`DAMPING_FLOOR`); lambda itself is dimensionless;
 - the metric of each query is rescaled by a power of two (exact) before the search,
-  [`metric_scale`][psom.rules.metric_scale], so that the search sees the same numbers at
+  [`metric_scale`][psom._rules.metric_scale], so that the search sees the same numbers at
   any metric scale;
 - step lengths are fractions of the node spans (``SearchOptions.xtol``).
 """

@@ -22,10 +22,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _validation as check
-from .basis import LagrangeBasis
+from ._basis import LagrangeBasis
 from .errors import NodeSetError, NonFiniteError, PSOMError, ShapeError
-from .utils import tensor_basis
-from .manifold import PSOM
+from ._utils import tensor_basis
+from ._manifold import PSOM
 from .nodes import chebyshev, equidistant, resolve_nodes
 
 __all__ = ["fit", "fit_auto", "lattice_fit", "second_difference_matrix"]
@@ -105,7 +105,7 @@ def fit(S: ArrayLike, X: ArrayLike, shape: int | Sequence[int] | str = "auto",
     ``shape="auto"``, and then the smoothed candidate's lattice is chosen too): the
     candidates are compared by 5-fold cross-validation on the samples and the best is
     refitted to all of them; see
-    [`fit_auto`][psom.fitting.fit_auto]. The model's ``metadata["fit"]`` (and its summary)
+    [`fit_auto`][psom._fitting.fit_auto]. The model's ``metadata["fit"]`` (and its summary)
     says which was chosen and why.
     """
     auto_shape = isinstance(shape, str) and shape == "auto"
@@ -119,7 +119,7 @@ def fit(S: ArrayLike, X: ArrayLike, shape: int | Sequence[int] | str = "auto",
         return lattice_fit(S, X, shape, nodes,  # type: ignore[arg-type]
                            smoothing=smoothing, names=names)
     if method == "kernel":
-        from .kernel import KernelPSOM
+        from ._kernel import KernelPSOM
 
         return KernelPSOM(S, X, names=names)
     return fit_auto(S, X, names=names)
@@ -175,7 +175,7 @@ def fit_auto(S: ArrayLike, X: ArrayLike, *, names: Sequence[str] | None = None) 
     >>> model.metadata["fit"]["method"] in ("lattice", "smoothed", "kernel")
     True
     """
-    from .kernel import KernelPSOM
+    from ._kernel import KernelPSOM
 
     S = np.array(check.real_array(S, "S"), dtype=float)
     X = np.array(check.real_array(X, "X"), dtype=float)

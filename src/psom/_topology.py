@@ -24,8 +24,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._typing import Components
 from .errors import NonFiniteError, ShapeError
-from .utils import lattice_coordinates
-from .manifold import PSOM
+from ._utils import lattice_coordinates
+from ._manifold import PSOM
 
 __all__ = ["topographic_product", "quantization_error", "topographic_error", "fold_fraction"]
 

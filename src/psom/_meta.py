@@ -2,11 +2,11 @@
 
 Two phases (Sect. 9.2):
 
-1. **Investment** ([`MetaPSOM.invest`][psom.meta.MetaPSOM.invest]): in each of a lattice of
-   prototypical contexts j a T-Box ([`psom.tbox`][]) has been trained; its parameters omega_j and
+1. **Investment** ([`MetaPSOM.invest`][psom.MetaPSOM.invest]): in each of a lattice of
+   prototypical contexts j a T-Box ([`psom._tbox`][]) has been trained; its parameters omega_j and
    the context observation c_j form the reference vector [c_j, omega_j] of one node
    of the Meta-PSOM.
-2. **One-shot adaptation** ([`MetaPSOM.adapt`][psom.meta.MetaPSOM.adapt]): one observation c_new of
+2. **One-shot adaptation** ([`MetaPSOM.adapt`][psom.MetaPSOM.adapt]): one observation c_new of
    a new context is completed to omega_new = w_omega(s*) (Eq. 9.3, 9.7) and installed in
    the T-Box, which then maps in every direction it supports (Eq. 9.1-9.2, 9.4-9.6).
 
@@ -16,8 +16,8 @@ parts that depend on independent contexts (two independently placed cameras),
 [`FactorizedMetaPSOM`][psom.FactorizedMetaPSOM] learns each part by its own Meta-PSOM (Sect. 9.3.3).
 
 After the one-shot step a T-PSOM keeps learning from further observations of the
-same context: [`psom.PSOMTBox.fine_tune`][psom.tbox.PSOMTBox.fine_tune] applies the on-line
-rule Eq. 4.14 ([`psom.learning.adapt`][]) to the omega components only::
+same context: [`psom.PSOMTBox.fine_tune`][psom.PSOMTBox.fine_tune] applies the on-line
+rule Eq. 4.14 ([`psom.adapt`][]) to the omega components only::
 
     meta.adapt(tbox, c_new)                        # one shot
     tbox.fine_tune(observations, rate=0.3)         # then on-line, (B, d) observations
@@ -35,11 +35,11 @@ from numpy.typing import ArrayLike, NDArray
 from . import _summary
 from . import _validation as check
 from .errors import CompletionError, ConvergenceWarning, ModelTypeError, ShapeError
-from .manifold import PSOM
+from ._manifold import PSOM
 from ._options import renamed_metric
 from .persistence import loaded_metadata, register, saved_metadata
-from .search import Completion, SearchOptions, Status
-from .tbox import TBox, as_omega
+from ._search import Completion, SearchOptions, Status
+from ._tbox import TBox, as_omega
 
 __all__ = ["MetaPSOM", "FactorizedMetaPSOM"]
 
@@ -212,7 +212,7 @@ class MetaPSOM:
         context : array_like, shape (n_context,)
             The single observation of the new context (NaN: unavailable).
         metric, **options
-            As for [`predict`][psom.meta.MetaPSOM.predict] (``weights=``: the deprecated
+            As for [`predict`][psom.MetaPSOM.predict] (``weights=``: the deprecated
             name of ``metric``).
         strict : bool
             Raise [`psom.errors.CompletionError`][] instead of installing an omega whose
@@ -284,7 +284,7 @@ class MetaPSOM:
 
     @classmethod
     def from_state(cls, state: dict[str, Any], arrays: dict[str, np.ndarray]) -> MetaPSOM:
-        """Rebuild from [`to_state`][psom.meta.MetaPSOM.to_state] output (validated like a fresh
+        """Rebuild from [`to_state`][psom.MetaPSOM.to_state] output (validated like a fresh
         construction)."""
         W = np.asarray(arrays["weights"], dtype=float)
         if list(W.shape[:-1]) != list(state["shape"]):
@@ -359,7 +359,7 @@ class FactorizedMetaPSOM:
               **options: Any) -> list[Completion]:
         """One-shot adaptation of ``tbox`` whose omega is the concatenation of the parts
         (a warning, or with ``strict`` an error, unless every part's search is MATCHED, as
-        in [`MetaPSOM.adapt`][psom.meta.MetaPSOM.adapt])."""
+        in [`MetaPSOM.adapt`][psom.MetaPSOM.adapt])."""
         strict = check.boolean(strict, "strict")
         size = np.size(tbox.omega)
         if size != self.n_omega:

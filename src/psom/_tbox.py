@@ -1,13 +1,13 @@
 """Transformation boxes (T-Boxes, Sect. 9.1): mappings whose parameter vector omega is exposed.
 
 A T-Box is anything with a flat parameter vector ``omega`` that can be read and
-replaced from outside ([`TBox`][psom.TBox]). The Meta-PSOM of `psom.meta` learns
+replaced from outside ([`TBox`][psom.TBox]). The Meta-PSOM of `psom._meta` learns
 omega as a function of the context and re-parameterizes a T-Box in place.
 
 - [`PSOMTBox`][psom.PSOMTBox]: a PSOM (the "T-PSOM") whose reference vectors, or a chosen
   subset of their components, are omega. After re-parameterization it maps in
   every direction the PSOM allows (``tbox.psom.complete`` / ``mapping``), and
-  [`PSOMTBox.fine_tune`][psom.tbox.PSOMTBox.fine_tune] refines omega on-line with further
+  [`PSOMTBox.fine_tune`][psom.PSOMTBox.fine_tune] refines omega on-line with further
   observations.
 - [`FunctionTBox`][psom.FunctionTBox]: a user-supplied parametric function ``f(x, omega)``, e.g. a
   chain of homogeneous transforms.
@@ -24,11 +24,11 @@ from numpy.typing import ArrayLike, NDArray
 from . import _summary
 from ._options import renamed_metric
 from .errors import NonFiniteError, ShapeError
-from .manifold import PSOM
-from .search import SearchOptions
+from ._manifold import PSOM
+from ._search import SearchOptions
 
 if TYPE_CHECKING:
-    from .learning import Adaptation
+    from ._learning import Adaptation
 
 __all__ = ["TBox", "PSOMTBox", "FunctionTBox", "as_omega"]
 
@@ -116,10 +116,10 @@ class PSOMTBox:
                   **options: Any) -> Adaptation:
         """On-line fine-tuning of omega with further observations (Eq. 4.14), in place.
 
-        After one-shot adaptation ([`psom.MetaPSOM.adapt`][psom.meta.MetaPSOM.adapt]) the T-PSOM
+        After one-shot adaptation ([`psom.MetaPSOM.adapt`][psom.MetaPSOM.adapt]) the T-PSOM
         keeps learning from each new observation of the same context: find the best match
         s* and move every reference vector by ``eps H(a, s*) (x - w(s*))``
-        ([`psom.learning.adapt`][]), but only in the omega components; the others
+        ([`psom.adapt`][]), but only in the omega components; the others
         (e.g. the robot positions shared by every context) stay fixed.
 
         Parameters
@@ -143,7 +143,7 @@ class PSOMTBox:
 
         Returns
         -------
-        psom.learning.Adaptation
+        psom.Adaptation
             Per observation: best match, error before and after its step.
 
         Examples

@@ -22,8 +22,8 @@ from . import _validation as check
 from ._completion import Completion, SearchResult, Status
 from ._options import check_keywords, renamed_metric
 from .errors import OptionError
-from .evaluation import ManifoldEvaluator
-from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
+from ._evaluation import ManifoldEvaluator
+from ._rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
                     LAMBDA_MAX, LAMBDA_MIN, border_shifts, distance_scale, free_axes, held_axes,
                     metric_scale, residuals)
 
@@ -35,7 +35,7 @@ __all__ = ["Completion", "SearchOptions", "SearchResult", "Status", "assess", "b
 
 class SearchedEvaluator(Protocol):
     """What the NumPy search needs of the searched components' evaluator: a
-    `psom.evaluation.ManifoldEvaluator`, or LocalPSOM's window evaluator."""
+    `psom._evaluation.ManifoldEvaluator`, or LocalPSOM's window evaluator."""
 
     def value(self, s: np.ndarray) -> np.ndarray: ...
 
@@ -104,7 +104,7 @@ class SearchOptions:
         depend on its shape); the same batch with the same ``workers`` gives the same
         bits every time.
     engine : {"auto", "numpy", "compiled"}
-        "compiled" runs each query's whole search in psom's C++ core (`psom.compiled`,
+        "compiled" runs each query's whole search in psom's C++ core (`psom._compiled`,
         built when the package is installed; many times faster); "numpy" is the batched
         NumPy implementation in this module. "auto" picks "compiled" where it applies (a
         plain PSOM with either ``hessian``, a LocalPSOM with Gauss-Newton). The two agree
@@ -233,7 +233,7 @@ def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray
         Metric weights (0 for the components not given).
     reference : ndarray, shape (d,)
         The model's default metric (span^-2 per component, Eq. 8.3): the residual is
-        measured in fractions of the component spans ([`psom.rules.residuals`][]).
+        measured in fractions of the component spans ([`psom._rules.residuals`][]).
     domain : ndarray, shape (m, 2)
         The model's working range.
     residual_tol : float
@@ -380,7 +380,7 @@ def _rank_far_targets(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, co
     """`ranked_nodes` for a batch with targets whose squared distances overflow.
 
     Those (rare) queries are ranked in both engines alike: distances summed directly in
-    the metric p / f^2 ([`psom.rules.distance_scale`][]), equal ones in index order.
+    the metric p / f^2 ([`psom._rules.distance_scale`][]), equal ones in index order.
     """
     index = np.empty((x.shape[0], count), dtype=np.intp)
     dist = np.empty((x.shape[0], count))
@@ -424,7 +424,7 @@ def levenberg_marquardt(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarr
         searched ones).
     reference : ndarray, shape (k,), optional
         The model's default metric of the searched components: each query's metric is
-        divided by the power of two [`psom.rules.metric_scale`][] before the search (so
+        divided by the power of two [`psom._rules.metric_scale`][] before the search (so
         that no decision depends on the metric's scale) and the cost multiplied back.
         Default: the largest weight of each query.
 
@@ -542,12 +542,12 @@ def worker_count(workers: int, batch: int | None = None) -> int:
 
 
 def _compiled_module(engine: str) -> ModuleType | None:
-    """`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) the compiled core
+    """`psom._compiled` unless ``engine`` is "numpy" or ("auto" and) the compiled core
     (psom._core) is missing, as in a source tree that was never built."""
     if engine == "numpy":
         return None
     try:
-        from . import compiled
+        from . import _compiled as compiled
     except ImportError as exc:
         if engine == "compiled":
             raise ImportError("engine='compiled' needs psom's compiled core (psom._core), "
@@ -557,7 +557,7 @@ def _compiled_module(engine: str) -> ModuleType | None:
 
 
 def compiled_module(options: SearchOptions) -> ModuleType | None:
-    """`psom.compiled` when the options ask for a compiled search it implements
+    """`psom._compiled` when the options ask for a compiled search it implements
     (Gauss-Newton), else None; for searches that bring their own evaluation (LocalPSOM).
 
     Raises ImportError when ``options.engine == "compiled"`` and the compiled core is
@@ -573,7 +573,7 @@ def compiled_module(options: SearchOptions) -> ModuleType | None:
 
 
 def compiled_engine(evaluator: object, options: SearchOptions) -> ModuleType | None:
-    """The `psom.compiled` module when it should run this search, else None.
+    """The `psom._compiled` module when it should run this search, else None.
 
     Raises ImportError or ValueError when ``options.engine == "compiled"`` cannot be met.
     """
@@ -682,7 +682,7 @@ def _lm_step(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray, s: 
     """Solve (A + lambda max(|diag A|, floor)) delta = g for a stack of queries (Eq. 4.13).
 
     An axis that lies on a face of the search box and whose step points out of it is held
-    on the face ([`psom.rules.held_axes`][]): the step is solved again without it.
+    on the face ([`psom._rules.held_axes`][]): the step is solved again without it.
     """
     delta = _damped_solve(A, g, lam, eye)
     held = held_axes(s, delta, lower, upper)
@@ -697,7 +697,7 @@ def _lm_step(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray, s: 
 
 def _damped_solve(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray) -> np.ndarray:
     free = free_axes(A)
-    if free.any():  # no step along a free axis (psom.rules.FREE_AXIS): decoupled, g_u = 0
+    if free.any():  # no step along a free axis (psom._rules.FREE_AXIS): decoupled, g_u = 0
         coupled = ~(free[:, :, None] | free[:, None, :]) | eye.astype(bool)
         A, g = np.where(coupled, A, 0.0), np.where(free, 0.0, g)
     diag = np.abs(np.diagonal(A, axis1=1, axis2=2))
