@@ -71,13 +71,16 @@ def test_unknown_attributes_raise_attribute_error():
         psom.nonexistent  # noqa: B018
 
 
-@pytest.mark.xfail(strict=True, reason="module renames pending: the internal modules "
-                                       "(search, manifold, rules, ...) are still bound as "
-                                       "attributes of psom until they are renamed _search ...")
 def test_dir_is_all_plus_dunders_plus_public_submodules():
     names = set(_fresh_namespace())
     extra = {n for n in names - set(psom.__all__) if not _dunder(n)}
-    assert extra <= PUBLIC_SUBMODULES, sorted(extra - PUBLIC_SUBMODULES)
+    assert extra == PUBLIC_SUBMODULES - set(psom.__all__), sorted(extra ^ PUBLIC_SUBMODULES)
+    # and so it stays in this process, after psom's internals and an old name were imported
+    importlib.import_module("psom._search")
+    with pytest.warns(DeprecationWarning):
+        importlib.import_module("psom.rules")
+    assert set(dir(psom)) == set(psom.__all__) | PUBLIC_SUBMODULES | {
+        n for n in vars(psom) if _dunder(n)}
 
 
 #: The internal modules that had public names before they were made private.

@@ -134,3 +134,10 @@ def __getattr__(name: str) -> object:
             warnings.simplefilter("ignore", DeprecationWarning)
             return _importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'psom' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    """The public namespace: ``__all__``, the public submodules (loaded or not) and the
+    dunders; not the internal modules (``psom._search`` ...) nor the deprecated aliases."""
+    return sorted(set(__all__) | set(_SUBMODULES)
+                  | {n for n in globals() if n.startswith("__") and n.endswith("__")})
