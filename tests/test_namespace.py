@@ -118,3 +118,19 @@ def test_the_old_module_names_still_import_with_a_deprecation_warning(name):
             f"    assert psom.{name} is old\n"
             "assert [w.category for w in seen] == [DeprecationWarning], seen\n")
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+
+
+def test_a_model_pickled_under_the_old_module_name_still_loads(monkeypatch):
+    import pickle
+
+    # as in a fresh process (another test may have imported the old name already)
+    monkeypatch.delitem(sys.modules, "psom.manifold", raising=False)
+    monkeypatch.delattr(psom, "manifold", raising=False)
+    model = psom.PSOM.from_function(lambda q: q ** 2, [(0.0, 1.0)], [3], names=["q", "y"])
+    # protocol 2 names classes as text ("c<module>\n<name>\n"): the module path of main
+    old = pickle.dumps(model, protocol=2).replace(b"psom._manifold\n", b"psom.manifold\n")
+    assert b"psom.manifold\n" in old
+    with pytest.warns(DeprecationWarning, match="psom._manifold"):
+        back = pickle.loads(old)
+    assert type(back) is psom.PSOM
+    assert back.complete({"y": 0.25}).x[0] == pytest.approx(0.5, abs=1e-6)
