@@ -125,7 +125,7 @@ def test_a_model_pickled_under_the_old_module_name_still_loads(monkeypatch):
 
     # as in a fresh process (another test may have imported the old name already)
     monkeypatch.delitem(sys.modules, "psom.manifold", raising=False)
-    monkeypatch.delattr(psom, "manifold", raising=False)
+    monkeypatch.delitem(vars(psom), "manifold", raising=False)  # (hasattr would import it)
     model = psom.PSOM.from_function(lambda q: q ** 2, [(0.0, 1.0)], [3], names=["q", "y"])
     # protocol 2 names classes as text ("c<module>\n<name>\n"): the module path of main
     old = pickle.dumps(model, protocol=2).replace(b"psom._manifold\n", b"psom.manifold\n")
