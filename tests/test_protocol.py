@@ -111,31 +111,32 @@ def _import_targets(module: str, node: ast.ImportFrom | ast.Import) -> list[tupl
     return out
 
 
-def _reaches(module: str, path: Path) -> list[str]:
-    tree = ast.parse(path.read_text(), str(path))
+def _reaches(module: str, source: str, filename: str) -> list[str]:
+    tree = ast.parse(source, filename)
     own = _defined_privates(tree)
     found = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Attribute) and _private(node.attr) \
                 and node.attr not in NAMEDTUPLE_API and node.attr not in own \
                 and not _own_object(node.value):
-            found.append(f"{path.name}:{node.lineno}: {ast.unparse(node)}")
+            found.append(f"{filename}:{node.lineno}: {ast.unparse(node)}")
         elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name) \
                 and node.func.id in ("getattr", "setattr", "hasattr", "delattr") \
                 and len(node.args) >= 2 and isinstance(node.args[1], ast.Constant) \
                 and isinstance(node.args[1].value, str) and _private(node.args[1].value) \
                 and node.args[1].value not in own and not _own_object(node.args[0]):
-            found.append(f"{path.name}:{node.lineno}: {ast.unparse(node)}")
+            found.append(f"{filename}:{node.lineno}: {ast.unparse(node)}")
         elif isinstance(node, (ast.ImportFrom, ast.Import)):
             for target, name in _import_targets(module, node):
                 if name and _private(name):
-                    found.append(f"{path.name}:{node.lineno}: from psom.{target} import {name}")
+                    found.append(f"{filename}:{node.lineno}: from psom.{target} import {name}")
     return found
 
 
 @pytest.mark.parametrize("module", sorted(MODULES))
 def test_no_module_reaches_a_private_member_of_another(module):
-    assert _reaches(module, MODULES[module]) == []
+    path = MODULES[module]
+    assert _reaches(module, path.read_text(), path.name) == []
 
 
 def test_the_checker_sees_a_reach():
@@ -144,16 +145,8 @@ def test_the_checker_sees_a_reach():
             "class A:\n    def f(self, model):\n        self._ok = 1\n"
             "        return model._ok, model._query(1), getattr(model, '_lock'), "
             "super()._config, self._x, model._replace()\n")
-    path = SRC / "_probe_not_a_module.py"
-    tree = ast.parse(code)
-    assert _defined_privates(tree) == {"_ok"}
-    MODULES["_probe_not_a_module"] = path
-    try:
-        path.write_text(code)
-        found = _reaches("_probe_not_a_module", path)
-    finally:
-        path.unlink()
-        del MODULES["_probe_not_a_module"]
+    assert _defined_privates(ast.parse(code)) == {"_ok"}
+    found = _reaches("_summary", code, "probe.py")  # as if it were a module of psom
     assert sorted(f.split(": ", 1)[1] for f in found) == [
         "from psom._manifold import _check", "getattr(model, '_lock')", "model._query"]
 
