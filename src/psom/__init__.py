@@ -68,9 +68,9 @@ __all__ = [
 _SUBMODULES = ("baselines", "dask", "errors", "kinematics", "modulation", "multistart",
                "nodes", "persistence", "plot", "reproduce", "robotics", "sklearn", "tasks")
 
-#: The internal modules that had public names until 0.x (issue 24 made them private,
-#: ``psom.search`` -> ``psom._search``): the old names still import, with a
-#: DeprecationWarning that names the public home of what they held.
+#: The internal modules that had public names before they were made private
+#: (``psom.search`` -> ``psom._search``): the old names still import, with a
+#: DeprecationWarning that says where their public names are.
 _RENAMED = frozenset({"basis", "cli", "compiled", "evaluation", "fitting", "kernel",
                       "learning", "llm", "local", "manifold", "mapping", "meta", "rules",
                       "search", "tbox", "topology", "utils"})
@@ -127,12 +127,11 @@ def __getattr__(name: str) -> object:
     if name in _SUBMODULES:
         return _importlib.import_module(f".{name}", __name__)
     if name in _RENAMED:  # ``psom.search`` without an import: warn here, for the caller
-        import warnings
-
         _warn_renamed(name, stacklevel=3)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DeprecationWarning)
-            return _importlib.import_module(f".{name}", __name__)
+        module = _importlib.import_module(f"{__name__}._{name}")
+        # not bound as an attribute, so each use goes through here (and warns)
+        _sys.modules.setdefault(f"{__name__}.{name}", module)
+        return module
     raise AttributeError(f"module 'psom' has no attribute {name!r}")
 
 
