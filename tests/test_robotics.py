@@ -375,18 +375,26 @@ def test_workspace_finds_the_analytic_puma_solutions():
     assert one.ndim == 2 and len(one) == len(every[0])
 
 
-@pytest.mark.parametrize("make", [rtb.models.DH.Puma560, rtb.models.DH.UR5])
-def test_workspace_solves_the_whole_joint_range(make, tmp_path):
-    """Targets drawn over the full joint limits: success >= 99.9 % (each checked by the
-    toolbox's kinematics); the workspace saves and loads like a model (the same answers)."""
+@pytest.mark.parametrize("make", [rtb.models.DH.Puma560, rtb.models.DH.UR5,
+                                  rtb.models.DH.Panda, rtb.models.URDF.LBR])
+@pytest.mark.parametrize("kind", ["workspace", "from_robot"])
+def test_workspace_solves_the_whole_joint_range(make, kind, tmp_path):
+    """Targets drawn over the full joint limits, on 6- and 7-joint arms: success >= 99.9 %
+    (at most 1 of 1000; each checked by the toolbox's kinematics), with a workspace and with a
+    plain 3^n model over the limits (its fallback: nearest nodes, then random restarts). Before
+    the redundant arms' row-space refinement with held limits and the random restarts, the
+    7-joint Panda and LBR workspaces missed 0.4-0.9 % (limits, the LBR's straight elbow). The
+    workspace saves and loads like a model (the same answers)."""
     robot = make()
-    ws = robotics.workspace(robot)
+    ws = robotics.workspace(robot) if kind == "workspace" else robotics.from_robot(robot, 3)
     lo, hi = robot.qlim
     q = np.random.default_rng(32).uniform(lo, hi, (1000, robot.n))
     T = np.ascontiguousarray(robot.ets().eval(q).reshape(-1, 4, 4))
     r = robotics.ik(ws, robot, T)
     check_fate(robot, r, T)
     assert r.success.mean() >= 0.999
+    if kind != "workspace" or robot.n != 6:
+        return
     psom.save(ws, tmp_path / "ws.psom")
     back = psom.load(tmp_path / "ws.psom")
     again = robotics.ik(back, robot, T[:100])
@@ -567,7 +575,6 @@ def test_prepared_calls_are_kept_for_a_few_models_only(ur5):
 @pytest.mark.parametrize("make, joints, outputs", [
     (rtb.models.DH.UR5, range(6), "pose"),
     (rtb.models.DH.Panda, range(6), "pose"),            # modified DH, a fixed joint
-    (rtb.models.ETS.Panda, range(7), "pose"),           # redundant: constant damping
     (rtb.models.URDF.Panda, [0, 1, 3], "position"),     # a position mask, fixed joints between
     (rtb.models.ETS.Puma560, [2, 0, 1], "position"),    # model axes out of robot order
 ])

@@ -27,7 +27,7 @@ def odd_robot():
                      * ET.Rx(qlim=lim) * ET.tx(0.1) * ET.Rz(qlim=lim) * ET.tz(0.05), name="odd")
 
 
-ROBOTS = {"puma": rtb.models.DH.Puma560, "ur5": rtb.models.DH.UR5,
+ROBOTS = {"puma": rtb.models.DH.Puma560, "ur5": rtb.models.DH.UR5, "lbr": rtb.models.URDF.LBR,
           "puma_ets": rtb.models.ETS.Puma560,
           "panda_ets": rtb.models.ETS.Panda, "panda_mdh": rtb.models.DH.Panda, "odd": odd_robot}
 
@@ -120,7 +120,7 @@ def test_refinement_is_the_toolbox_ik_lm(name, outputs):
             np.testing.assert_allclose(q[b], sol.q, rtol=0, atol=1e-12)
 
 
-def test_redundant_refinement_uses_constant_damping():
+def test_constant_damping_is_the_toolbox_wampler_method():
     """A 7-joint Panda with "wampler" damping (the toolbox's method, k = 1e-4): the same
     iterations as ik_LM from the same starts where both solve (rounding grows along the
     self-motion of the redundant arm, so the answers agree to a looser tolerance)."""
@@ -139,6 +139,90 @@ def test_redundant_refinement_uses_constant_damping():
             same += sol.iterations == evaluations[b]
             np.testing.assert_allclose(ets.eval(q[b]), goals[b], rtol=0, atol=1e-8)
     assert same >= 0.8 * success.sum()
+
+
+def _error_vector(T, G):
+    """The toolbox's error vector (position, angle-axis of G_R T_R^T) in NumPy."""
+    e = np.empty(6)
+    e[:3] = G[:3, 3] - T[:3, 3]
+    R = G[:3, :3] @ T[:3, :3].T
+    skew = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    norm = np.linalg.norm(skew)
+    e[3:] = np.arctan2(norm, np.trace(R) - 1.0) / norm * skew   # (no goal near a half turn)
+    return e
+
+
+def _redundant_reference(ets, goal, start, lo, hi, max_iter=100):
+    """The row-space "chan" iteration with the limits as an active set, written out in NumPy
+    from its definition: step J^T (J_free J_free^T + E I)^-1 e over the joints not held, a
+    joint held where the step would carry it past its limit. (success, iterations, q)."""
+    q = np.clip(start, lo, hi)
+    for it in range(1, max_iter + 1):
+        e = _error_vector(ets.eval(q), goal)
+        E = 0.5 * e @ e
+        if E < RESIDUAL:
+            return bool(np.all((q >= lo) & (q <= hi))), it, q
+        J = ets.jacob0(q)
+        held = np.zeros(q.size, dtype=bool)
+        for _ in range(q.size):
+            Jf = J * ~held
+            step = Jf.T @ np.linalg.solve(Jf @ Jf.T + E * np.eye(6), e)
+            past = ~held & ((q + step < lo) | (q + step > hi))
+            if not past.any():
+                break
+            held |= past
+        q = q + step
+    return False, max_iter, q
+
+
+@pytest.mark.parametrize("name", ["panda_ets", "lbr"])
+def test_redundant_refinement_is_the_row_space_step_with_held_limits(name):
+    """A 7-joint arm refines with "chan" damping in the row space (psom/robotics.hpp,
+    Damping) and holds joints at their limits: the same successes, iterations and answers
+    (to rounding) as the NumPy reference of that iteration, from starts near the goals and
+    on goals with a joint near its limit (where the active set acts)."""
+    robot = rtb.models.ETS.Panda() if name == "panda_ets" else rtb.models.URDF.LBR()
+    _, chain, ets = whole_chain(robot)
+    goals, start, lo, hi = problem(robot, 40, seed=16, spread=0.3)
+    rng = np.random.default_rng(17)
+    near = rng.uniform(lo, hi, (20, robot.n))
+    edge = rng.integers(0, robot.n, 20)
+    near[np.arange(20), edge] = np.where(rng.random(20) < 0.5, lo[edge] + 0.02, hi[edge] - 0.02)
+    goals = np.concatenate([goals, np.ascontiguousarray(ets.eval(near).reshape(-1, 4, 4))])
+    start = np.ascontiguousarray(np.concatenate(
+        [start, np.clip(near + rng.normal(0.0, 0.3, near.shape), lo, hi)]))
+    arm = kernels.arm(chain, lo, hi, np.ones(6), 1.0, True, np.zeros(robot.n),
+                      np.arange(robot.n))
+    q, success, evaluations, position, angle = solve(arm, goals, start)
+    assert success.mean() >= 0.9
+    same = 0
+    for b in range(len(goals)):
+        ok, iterations, q_ref = _redundant_reference(ets, goals[b], start[b], lo, hi)
+        assert success[b] == ok, b
+        if ok:
+            same += iterations == evaluations[b]
+            np.testing.assert_allclose(q[b], q_ref, rtol=0, atol=1e-7)
+    assert same >= 0.95 * success.sum()
+
+
+def test_redundant_refinement_converges_near_a_singularity():
+    """The failures of the former constant damping ("wampler", k = 1e-4) on a 7-joint LBR:
+    goals with the elbow nearly straight (q3 ~ 0, J's smallest singular value ~ 1e-2), where
+    constant damping converges only linearly; the row-space "chan" step converges."""
+    robot = rtb.models.URDF.LBR()
+    _, chain, ets = whole_chain(robot)
+    rng = np.random.default_rng(18)
+    lo, hi = np.asarray(robot.qlim, dtype=float)
+    q = rng.uniform(0.5 * lo, 0.5 * hi, (40, robot.n))
+    q[:, 3] = rng.uniform(-0.03, 0.03, 40)
+    goals = np.ascontiguousarray(ets.eval(q).reshape(-1, 4, 4))
+    start = np.ascontiguousarray(np.clip(q + rng.normal(0.0, 0.2, q.shape), lo, hi))
+    rates = {}
+    for proportional, k in ((True, 1.0), (False, robotics.REDUNDANT_DAMPING)):
+        arm = kernels.arm(chain, lo, hi, np.ones(6), k, proportional, np.zeros(robot.n),
+                          np.arange(robot.n))
+        rates[proportional] = solve(arm, goals, start)[1].mean()
+    assert rates[True] >= 0.8 and rates[False] <= 0.5, rates
 
 
 def test_solve_is_the_same_bits_in_any_batch_and_with_threads():

@@ -79,11 +79,14 @@ POSE_NAMES = POSITION_NAMES + ("ax", "ay", "az", "nx", "ny", "nz")
 METADATA_KEY = "psom.robotics"
 #: Tolerance of the rigid-transform check of goal frames and tools.
 RIGID_TOL = 1e-6
-#: Constant damping of the refinement of a redundant arm (ik_LM's "wampler" method). The
-#: default ("chan") damping, proportional to the error, vanishes near the solution, where
-#: J^T J of a redundant arm is singular: its steps then amplify rounding along the
-#: self-motion, and the solve ends in NaN or a jump (measured on a 7-joint Panda at tol
-#: 1e-9). For non-redundant arms "chan" converged in fewer iterations.
+#: Constant damping of the toolbox's refinement of a redundant arm (ik_LM's "wampler"
+#: method), for a chain the C++ core does not take. The default ("chan") damping,
+#: proportional to the error, vanishes near the solution, where J^T J of a redundant arm is
+#: singular: ik_LM's steps then amplify rounding along the self-motion, and the solve ends in
+#: NaN or a jump (measured on a 7-joint Panda at tol 1e-9). The C++ core takes the "chan"
+#: step of a redundant arm in the row space instead (psom/robotics.hpp, `Damping`), which
+#: stays well conditioned there and converges where constant damping crawls (near
+#: singularities).
 REDUNDANT_DAMPING = 1e-4
 _EYE3 = np.eye(3)
 _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
@@ -98,9 +101,11 @@ _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 SEED_XTOL = 0.1
 #: Default most refinements per target of `ik` (the C++ core's DEFAULT_ATTEMPTS): the
 #: warm start, the PSOM's answer, then the seeds nearest the goal's pose (the model's nodes;
-#: for a `workspace`, its seed grid first). Measured over the full joint limits (2000
-#: targets each, `workspace` 3^6 PSOM with a 4^6 grid): success 99.85 % (Puma 560, UR5)
-#: within 8, 100 % within 24 (KR5 99.05 %, IRB 140 99.95 %); the mean is 1.2 - 2.4.
+#: for a `workspace`, its seed grid first), after 4 of them alternating with random restarts
+#: drawn uniformly inside the limits (seeded by the goal: the same for a goal in any batch).
+#: Measured over the full joint limits (5000 targets each, tol 1e-9): success 99.98-100 %
+#: on a Puma 560, UR5, 7-joint Panda and LBR, with a `workspace` and with a plain 3^n
+#: `from_robot` model; the mean is 1.2 - 1.9 attempts.
 ATTEMPTS = 24
 #: Default refinements per target of ``ik(..., solutions="all")`` (no early stop).
 ALL_ATTEMPTS = 64
@@ -701,9 +706,6 @@ class _Plan:
     def redundant(self) -> bool:
         return self.order.size > (6 if self.pose else 3)
 
-    @property
-    def damping(self) -> float:
-        return REDUNDANT_DAMPING if self.redundant else 1.0
 
 
 _PLANS: dict[tuple, _Plan] = {}
@@ -747,8 +749,9 @@ def _plan(model: Any, robot: Any, bounds: ArrayLike | None) -> _Plan:
     if tables is not None:
         kernels = _compiled_module()
         assert kernels is not None
-        arm = kernels.arm(kernels.chain(tables), lower, upper, _MASKS[plan.pose], plan.damping,
-                          not plan.redundant, template, columns)
+        # "chan" damping with ik_LM's default k = 1 (row space on a redundant arm)
+        arm = kernels.arm(kernels.chain(tables), lower, upper, _MASKS[plan.pose], 1.0, True,
+                          template, columns)
         plan = dataclasses.replace(plan, arm=arm)
     with _PLANS_LOCK:
         _PLANS.pop(key, None)
@@ -811,8 +814,9 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     attempts : int
         Most refinements per target (>= 1; `ATTEMPTS` by default): the warm start, the
         PSOM's answer, then the model's nodes nearest the goal's pose components (the
-        metric of the search), each at least `SEPARATION` radians from every seed tried in
-        some joint. The first success ends them; ``attempts`` in the result counts them.
+        metric of the search), after four of them alternating with random restarts inside
+        the limits (drawn from a generator seeded by the goal's bits), each at least
+        `SEPARATION` radians from every seed tried in some joint. The first success ends them; ``attempts`` in the result counts them.
         Needs the C++ core (without it: one refinement from the PSOM's answer). Default
         `ATTEMPTS`, with ``solutions="all"`` `ALL_ATTEMPTS`.
     solutions : {"best", "all"}

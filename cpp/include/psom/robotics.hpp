@@ -21,6 +21,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -357,9 +358,19 @@ inline void wrap(double* q, const double* lower, const double* upper, index_t n)
 }
 
 /// The damping rule of the refinement (the toolbox's ik_LM `method`).
+///
+/// "chan" on a redundant arm (more chain joints than weighted error rows, m) takes the same
+/// step in the row space: (J^T W J + lambda I)^-1 J^T W e = J^T S (S J J^T S + lambda I)^-1 S e
+/// (S = W^1/2 over the m weighted rows, the push-through identity). The n x n form is singular
+/// along the arm's self-motion as lambda = k E vanishes, so its steps amplify rounding there
+/// (NaN or a jump, measured on a 7-joint Panda at tol 1e-9); the m x m form stays as well
+/// conditioned as J's rows, and its step is the least-norm one (no motion along the self-
+/// motion). Measured on 108 starts near the targets that a 7-joint LBR's workspace missed
+/// (elbow nearly straight, q3 ~ 0): "wampler" with k = 1e-4 solved 1, row-space "chan" 91
+/// (constant damping converges only linearly where J's smallest singular value^2 ~ k).
 enum class Damping {
-    chan,     ///< lambda = k E: vanishes at the solution (non-redundant arms)
-    wampler,  ///< lambda = k: constant (redundant arms, whose J^T J is singular there)
+    chan,     ///< lambda = k E: vanishes at the solution (row space on a redundant arm)
+    wampler,  ///< lambda = k: constant
 };
 
 /// A robot arm as the refinement sees it: the chain of the joints it moves, their limits,
@@ -466,6 +477,7 @@ public:
         q_.assign(s, 0.0);
         answer_.assign(s, 0.0);
         trial_.assign(s, 0.0);
+        held_.assign(s, 0);
     }
     index_t capacity() const { return n_; }
 
@@ -474,6 +486,7 @@ private:
                              SolveWorkspace&, double*, const double*, const double*);
     index_t n_ = 0;
     std::vector<double> J_, A_, g_, q_, answer_, trial_;
+    std::vector<unsigned char> held_;
 };
 
 /// Refine `start` (the arm's n chain joints) towards the goal frame `goal` (4 x 4
@@ -503,6 +516,7 @@ inline SolveResult solve(const Arm& arm, const double* goal, const double* start
     double* q = ws.q_.data();
     double* answer = ws.answer_.data();
     double* trial = ws.trial_.data();
+    unsigned char* held = ws.held_.data();
     double T[16], e[6];
     double history[STALL_WINDOW];
     SolveResult result;
@@ -512,6 +526,16 @@ inline SolveResult solve(const Arm& arm, const double* goal, const double* start
     }
     double best = std::numeric_limits<double>::infinity();  // E of `answer` (unsolved case)
     const bool proportional = arm.method == Damping::chan;
+    // the weighted error rows and their square-root weights (the row-space step's S)
+    int rows[6];
+    double root[6];
+    int m = 0;
+    for (int r = 0; r < 6; ++r)
+        if (W[r] > 0.0) {
+            rows[m] = r;
+            root[m++] = std::sqrt(W[r]);
+        }
+    const bool row_space = proportional && n > m;
     for (int it = 1; it <= options.max_iter; ++it) {
         arm.chain.forward(q, T, J);
         error_vector(T, goal, e);
@@ -543,9 +567,55 @@ inline SolveResult solve(const Arm& arm, const double* goal, const double* start
         }
         history[slot] = E;
         const double lam = proportional ? arm.damping * E : arm.damping;
-        column_normal_equations(ConstMatrixRef(J, 6, n), W, e, MatrixRef(A, n, n), g);
-        for (index_t i = 0; i < n; ++i) A[i * n + i] += lam;
-        bool finite = pivoted_solve(MatrixRef(A, n, n), g);  // g becomes the step
+        bool finite;
+        if (row_space) {
+            // g = J^T S (S J J^T S + lam I)^-1 S e (see Damping) over the joints not held.
+            // The limits as an active set: a joint the step would carry past its limit is
+            // held where it is and the step taken anew by the others, whose self-motion
+            // makes up for it. Without this a redundant arm whose goal needs a joint near
+            // its limit converges outside the limits from most starts (measured on the
+            // 7-joint Panda targets its workspace missed: from 400 random starts each, 0-17 %
+            // reached them inside the limits, 70-100 % outside); with it from 30 random
+            // starts each 1-15 succeed where 0-4 did, and from starts near the goal in as
+            // many iterations as without.
+            for (index_t j = 0; j < n; ++j) held[j] = 0;
+            finite = false;
+            for (index_t pass = 0; pass < n; ++pass) {
+                double M[36], y[6];
+                for (int a = 0; a < m; ++a) {
+                    const double* ja = J + rows[a] * n;
+                    y[a] = root[a] * e[rows[a]];
+                    for (int b = 0; b <= a; ++b) {
+                        const double* jb = J + rows[b] * n;
+                        double acc = 0.0;
+                        for (index_t j = 0; j < n; ++j)
+                            if (!held[j]) acc += ja[j] * jb[j];
+                        const double v = root[a] * root[b] * acc;
+                        M[a * m + b] = v;
+                        M[b * m + a] = v;
+                    }
+                    M[a * m + a] += lam;
+                }
+                finite = pivoted_solve(M, y, m);
+                bool past = false;
+                for (index_t j = 0; j < n; ++j) {
+                    double acc = 0.0;
+                    if (!held[j])
+                        for (int a = 0; a < m; ++a) acc += J[rows[a] * n + j] * root[a] * y[a];
+                    g[j] = acc;
+                }
+                for (index_t j = 0; j < n; ++j)
+                    if (!held[j] && !(lower[j] <= q[j] + g[j] && q[j] + g[j] <= upper[j])) {
+                        held[j] = 1;
+                        past = true;
+                    }
+                if (!past || !finite) break;
+            }
+        } else {
+            column_normal_equations(ConstMatrixRef(J, 6, n), W, e, MatrixRef(A, n, n), g);
+            for (index_t i = 0; i < n; ++i) A[i * n + i] += lam;
+            finite = pivoted_solve(MatrixRef(A, n, n), g);  // g becomes the step
+        }
         for (index_t j = 0; j < n; ++j) {
             q[j] += g[j];
             finite = finite && std::isfinite(q[j]);
@@ -610,6 +680,12 @@ inline double pose_component(const double* G, index_t f) {
 /// 93.9 / 99.1 % within 8 attempts, 100 / 100 / 99.05 / 99.95 % within 24; most targets
 /// take one (mean 1.2 - 2.4), so the budget costs only where the first refinement fails.
 constexpr int DEFAULT_ATTEMPTS = 24;
+/// Fallback attempts from the seeds nearest the goal's pose before random restarts join them
+/// (then every other fallback attempt starts at a point drawn uniformly inside the limits).
+/// The nearest seeds of a target lie in few basins: on the targets over the full limits that
+/// 24 nearest seeds missed (Puma 560, UR5, Panda, 2-6 in 5000 each), 15-49 % of random
+/// starts inside the limits reached the goal, the next 40 nearest seeds only after many.
+constexpr int NEAREST_FIRST = 4;
 /// Default `IKRequest::separation` (radians): fallback seeds closer than this to a tried one
 /// in every joint would most likely refine to the same answer.
 constexpr double DEFAULT_SEPARATION = 0.5;
@@ -620,7 +696,8 @@ constexpr double DEFAULT_JUMP = 0.5;
 /// Per-call choices of `InverseKinematics::solve`.
 struct IKRequest {
     /// Most refinements for one target (>= 1): the warm start, the PSOM's answer, then the
-    /// model nodes nearest the goal's pose (with `InverseKinematics::seeds` set), each at
+    /// model nodes nearest the goal's pose (with `InverseKinematics::seeds` set), after
+    /// NEAREST_FIRST of them alternating with random restarts inside the limits, each at
     /// least `separation` from every seed tried in some joint.
     int attempts = DEFAULT_ATTEMPTS;
     double separation = DEFAULT_SEPARATION;
@@ -639,7 +716,11 @@ struct IKRequest {
 struct IKWorkspace {
     psom::Workspace completion;
     SolveWorkspace refine;
-    std::vector<double> x, start;
+    std::vector<double> x, start, restart;
+    /// the fallback's state for the current target: its random restarts' generator and the
+    /// nearest seeds it has tried
+    std::uint64_t draws = 0;
+    int nearest = 0;
     // the fallback's node ranking, its tried seeds, the best failure and a jumped warm answer
     std::vector<double> distance, tried, best, jumped;
     std::vector<index_t> order;
@@ -751,6 +832,7 @@ public:
         const std::size_t a = static_cast<std::size_t>(std::max(attempts, 1));
         if (ws.x.size() < k) ws.x.resize(k);
         if (ws.start.size() < n) ws.start.resize(n);
+        if (ws.restart.size() < n) ws.restart.resize(n);
         if (ws.distance.size() < N) ws.distance.resize(N);
         if (ws.order.size() < N) ws.order.resize(N);
         if (ws.tried.size() < a * n) ws.tried.resize(a * n);
@@ -774,6 +856,7 @@ public:
         const index_t n = arm_.joints(), robot = arm_.robot_joints();
         const int budget = options.max_iter == 0 ? 1 : std::max(request.attempts, 1);
         IKAnswer answer;
+        start_fallback(G, ws);
         bool have_best = false, have_jumped = false;
         double best_score = std::numeric_limits<double>::infinity(), jumped_distance = 0.0;
         SolveResult best_result, jumped_result;
@@ -900,6 +983,7 @@ public:
         const int budget = std::max(request.attempts, 1);
         index_t found = 0;
         int attempts = 0;
+        start_fallback(G, ws);
         double* q_robot = ws.best.data();
         auto attempt = [&](const double* start) {
             for (index_t j = 0; j < n; ++j) ws.tried[static_cast<std::size_t>(attempts * n + j)] = start[j];
@@ -964,9 +1048,39 @@ private:
         if (!ok) throw RoboticsError("InverseKinematics: " + what);
     }
 
+    /// The fallback's state for goal G: no nearest seed tried yet, and the random restarts'
+    /// generator seeded by G's bits (the same restarts for a goal in any batch, on any thread
+    /// and machine: integer arithmetic only).
+    static void start_fallback(const double* G, IKWorkspace& ws) {
+        std::uint64_t h = 0x9E3779B97F4A7C15ull;
+        for (int i = 0; i < 12; ++i) {
+            std::uint64_t bits;
+            std::memcpy(&bits, G + i, sizeof bits);
+            h = mix(h ^ bits);
+        }
+        ws.draws = h;
+        ws.nearest = 0;
+    }
+
+    /// splitmix64's finaliser: a well-mixed 64-bit hash of x.
+    static std::uint64_t mix(std::uint64_t x) {
+        x ^= x >> 30;
+        x *= 0xBF58476D1CE4E5B9ull;
+        x ^= x >> 27;
+        x *= 0x94D049BB133111EBull;
+        return x ^ (x >> 31);
+    }
+
+    /// The next of a splitmix64 sequence as a double in [0, 1) (53 random bits).
+    static double uniform(std::uint64_t& state) {
+        state += 0x9E3779B97F4A7C15ull;
+        return static_cast<double>(mix(state) >> 11) * 0x1.0p-53;
+    }
+
     /// The fallback: refine from the seeds nearest the goal's pose (metric distance of their
-    /// pose components), skipping those within `separation` of a tried seed in every joint,
-    /// until one succeeds or `budget` attempts are spent.
+    /// pose components), after NEAREST_FIRST of them every other attempt from a random point
+    /// inside the limits (`start_fallback`'s generator), skipping seeds within `separation` of
+    /// a tried one in every joint, until one succeeds or `budget` attempts are spent.
     template <class Attempt>
     bool fall_back(const double* G, IKWorkspace& ws, const IKRequest& request, int budget,
                    const int& attempts, Attempt& attempt, bool all = false) const {
@@ -1016,9 +1130,21 @@ private:
         // The nearest unused seed by a linear scan per pick (ties to the lower index: the same
         // seeds in any batch and on any thread): most fallbacks take one or two picks, where
         // sorting a seed table of 10^3 - 10^4 entries cost more than the refinements
-        // (measured: a partial sort of 4825 seeds to 384 took ~40 us a target).
+        // (measured: a partial sort of 4825 seeds to 384 took ~40 us a target). After
+        // NEAREST_FIRST of them every other attempt is a random restart.
         const double taken = std::numeric_limits<double>::infinity();
         for (int pick = 0; pick < 4 * budget && attempts < budget; ++pick) {
+            if (ws.nearest >= NEAREST_FIRST && (ws.nearest - NEAREST_FIRST) % 2 == 0) {
+                ++ws.nearest;   // (counts the restart's turn)
+                double* r = ws.restart.data();
+                for (index_t j = 0; j < n; ++j) {
+                    const double lo = request.lower ? request.lower[j] : arm_.lower[static_cast<std::size_t>(j)];
+                    const double hi = request.upper ? request.upper[j] : arm_.upper[static_cast<std::size_t>(j)];
+                    r[j] = lo + uniform(ws.draws) * (hi - lo);
+                }
+                if (try_seed(r)) return true;
+                continue;
+            }
             index_t at = -1;
             double least = taken;
             for (index_t a = 0; a < seed_count_; ++a)
@@ -1028,6 +1154,7 @@ private:
                 }
             if (at < 0) break;
             dist[at] = taken;
+            ++ws.nearest;
             if (try_seed(seed_joints_.data() + at * n)) return true;
         }
         return false;
