@@ -56,7 +56,8 @@ def main() -> None:
     print(f"  bounds extra: {best['ik, bounds (same array)'] - best['ik']:.2f} us (same), "
           f"{best['ik, bounds (new array)'] - best['ik']:.2f} us (new)")
     for make, q_mid in ((rtb.models.DH.UR5, [0.2, -1.0, 1.2, -1.5, -1.5, 0.3]),
-                        (rtb.models.DH.Puma560, [0.3, 0.5, -2.4, 0.2, 0.7, 0.4])):
+                        (rtb.models.DH.Puma560, [0.3, 0.5, -2.4, 0.2, 0.7, 0.4]),
+                        (rtb.models.DH.Panda, [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])):
         robot = make()
         path_model = robotics.from_robot(robot, 3)
         T0 = robot.fkine(q_mid)
@@ -78,9 +79,16 @@ def main() -> None:
                 q = chain.ik_LM(goal, q0=q, slimit=1, joint_limits=True).q
 
         t_lm = min(_time(lm_path) for _ in range(3))
+        extra = ""
+        if robot.n > 6:     # redundant: the modulated PSOM search, the former refined path's
+            def modulated(path_model=path_model, robot=robot, path=path):
+                return robotics.ik_path(path_model, robot, path[:50], refine=False)
+
+            t_mod = min(_time(modulated) for _ in range(2))
+            extra = f"; modulated search (refine=False) {t_mod / 50 * 1e6:.0f} us/step"
         print(f"{robot.name}: ik_path {t_path / len(path) * 1e6:.1f} us/step (success "
               f"{r.success.mean():.3f}, largest joint step {np.abs(np.diff(r.q, axis=0)).max():.4f}"
-              f" rad); warm ik_LM per step {t_lm / len(path) * 1e6:.1f} us")
+              f" rad); warm ik_LM per step {t_lm / len(path) * 1e6:.1f} us{extra}")
 
 
 def _time(run) -> float:

@@ -447,7 +447,10 @@ def test_table_8_2_through_from_robot_equals_the_task_layer():
 
 
 def test_redundant_arm_moves_smoothly_along_a_path():
-    """All 7 Panda joints in the model: cost modulation keeps one consistent solution."""
+    """All 7 Panda joints in the model: one consistent solution along the path, in one C++
+    call: each step `ik` warm-started from the last exact answer (the PSOM only for the
+    first), exact and inside the limits, moving less per step than the modulated PSOM search
+    (``refine=False``)."""
     robot = rtb.models.DH.Panda()
     model = robotics.from_robot(robot, 3, ranges=PANDA_RANGES)
     T0 = robot.fkine(PANDA_RANGES.mean(axis=1))
@@ -456,7 +459,7 @@ def test_redundant_arm_moves_smoothly_along_a_path():
                                      0.15 * np.sin(2 * np.pi * u),
                                      0.05 * np.sin(4 * np.pi * u))).A for u in t])
     r = robotics.ik_path(model, robot, path)
-    assert r.success.mean() >= 0.95
+    assert r.success.all()
     ok = np.flatnonzero(r.success[:-1] & r.success[1:])
     jumps = np.abs(np.diff(r.q, axis=0))[ok].max(axis=1)
     step = np.linalg.norm(np.diff(path[:, :3, 3], axis=0), axis=1).max()   # about 2 cm
@@ -464,6 +467,15 @@ def test_redundant_arm_moves_smoothly_along_a_path():
     cold_jump = np.abs(np.diff(cold, axis=0)).max()
     # No branch flip: every joint moves by less than 10x the step in metres (radians).
     assert jumps.max() < 10 * step < cold_jump
+    check_fate(robot, r, path)
+    assert r.seed_status[0] >= 0 and np.all(r.seed_status[1:] == -1)
+    for b in (1, 30, 59):
+        np.testing.assert_array_equal(robotics.ik(model, robot, path[b], q0=r.q[b - 1]).q, r.q[b])
+    # the least-norm warm steps move the joints less than the modulated search's steps
+    modulated = robotics.ik_path(model, robot, path, refine=False)
+    both = np.flatnonzero(modulated.success[:-1] & modulated.success[1:])
+    assert len(both) > 40
+    assert jumps.max() < np.abs(np.diff(modulated.q, axis=0))[both].max()
 
 
 @pytest.mark.parametrize("call, error, match", [

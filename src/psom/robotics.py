@@ -19,8 +19,9 @@ other than rotations about x, y or z in joint order) refines with one ``ik_LM`` 
 per target. A single target is cheap: the
 validated layout, the prepared searches (`psom.Mapping`) and the chain are kept per
 (model, robot, bounds).
-`ik_path` follows a Cartesian path with a redundant arm, warm-starting each step from
-the last and pulling the free joints towards mid range by the book's cost-function
+`ik_path` follows a Cartesian path, warm-starting each step's exact refinement from the
+last answer in one call into the C++ core (on a redundant arm with least-norm steps); the
+PSOM-only path (``refine=False``) steers a redundant arm by the book's cost-function
 modulation (Sect. 6.2, 8.4).
 
 The toolbox is the optional extra ``robotics`` (``pip install 'psom[robotics]'``).
@@ -816,7 +817,8 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         PSOM's answer, then the model's nodes nearest the goal's pose components (the
         metric of the search), after four of them alternating with random restarts inside
         the limits (drawn from a generator seeded by the goal's bits), each at least
-        `SEPARATION` radians from every seed tried in some joint. The first success ends them; ``attempts`` in the result counts them.
+        `SEPARATION` radians from every seed tried in some joint. The first success ends
+        them; ``attempts`` in the result counts them.
         Needs the C++ core (without it: one refinement from the PSOM's answer). Default
         `ATTEMPTS`, with ``solutions="all"`` `ALL_ATTEMPTS`.
     solutions : {"best", "all"}
@@ -1198,23 +1200,25 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
             max_iter: int = 100, bounds: ArrayLike | None = None) -> IKResult:
     """Follow a Cartesian path with one consistent arm configuration (Sect. 6.2, 8.4).
 
-    For a redundant arm (more model joints than the goal constrains) the solutions of
-    one pose form a continuous family, along which the PSOM's approximate cost is almost
-    flat: a plain search slides far along it, and neighbouring path points can get
-    configurations far apart. Each step here modulates the cost (Sect. 6.2) with two
-    auxiliary goals whose weights decay over the search stages: the "lazy robot" (the
-    joint angles of the previous step, weight ``lazy`` times their Eq. 8.3 weight) and the
-    "comfortable configuration" (the book's discomfort terms
-    c_j = (2 (q_j - mid_j) / (hi_j - lo_j))^2 with target 0, weight ``comfort`` relative to
-    the pose components), and starts where the previous step ended. With ``refine`` the
-    last stage, the one without auxiliary terms, is the exact solve on the robot's own
-    kinematics; without it the PSOM's own last stage.
+    Refined (``refine=True``, with the C++ core), the path runs in one call into the core:
+    each step is `ik` warm-started (``q0``) from the last exact answer (the first from
+    ``q_start`` or the PSOM), the PSOM asked only where that fails or jumps branch, with
+    `ik`'s fate rules. That keeps the branch of a 6-joint arm; on a redundant arm (more
+    model joints than the goal constrains) the refinement's row-space step is the least-norm
+    one, so each step moves the joints as little as the goal allows (the "lazy robot" of
+    Sect. 8.4) and joints reaching a limit are held there while the others make up for it.
+    Measured on 500-step circles: 1.9 - 2.4 us per step on a UR5, Puma 560 and 7-joint
+    Panda (3^n pose models), where the modulated search below took ~2 - 3 ms per step.
 
-    An arm without redundancy (as many model joints as the goal constrains), refined, follows
-    the path in one call into the C++ core instead: each step is `ik` warm-started
-    (``q0``) from the last exact answer (the first from ``q_start`` or the PSOM), which
-    keeps the branch; ``comfort`` and ``lazy`` have nothing to steer there (measured: 1.8 us
-    per step on a UR5 and a Puma 560 3^6 pose model, against ~2 ms for the modulated search).
+    Unrefined, each step is the PSOM's search with the cost modulated (Sect. 6.2): for a
+    redundant arm the solutions of one pose form a continuous family, along which the
+    PSOM's approximate cost is almost flat, so a plain search slides far along it. Two
+    auxiliary goals, whose weights decay over the search stages, steer it: the "lazy robot"
+    (the joint angles of the previous step, weight ``lazy`` times their Eq. 8.3 weight) and
+    the "comfortable configuration" (the book's discomfort terms
+    c_j = (2 (q_j - mid_j) / (hi_j - lo_j))^2 with target 0, weight ``comfort`` relative to
+    the pose components); each step starts where the previous one ended. (Without the core,
+    refined: the same, the last stage replaced by the exact solve.)
 
     Parameters
     ----------
@@ -1224,9 +1228,10 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
         Goal frames along the path, in order.
     comfort : float
         Initial weight of each discomfort term relative to the largest Eq. 8.3 weight of a
-        pose component (the book used 0.5 %).
+        pose component (the book used 0.5 %); the modulated search only.
     lazy : float
-        Initial weight of the previous joint angles relative to their Eq. 8.3 weights.
+        Initial weight of the previous joint angles relative to their Eq. 8.3 weights; the
+        modulated search only.
     q_start : array_like, shape (len(joints),), optional
         Model-joint angles of the arm before the path; default the PSOM's answer for the
         first frame.
@@ -1298,17 +1303,18 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
 
 def _follow(model: PSOM, robot: Any, goals: np.ndarray, q_start: ArrayLike | None,
             refine: bool, tol: float, max_iter: int, bounds: ArrayLike | None) -> IKResult | None:
-    """`ik_path` for an arm without redundancy, refined, in one call into the C++ core
-    (``RobotIK.follow``): each step warm-started from the last exact answer (`ik`'s ``q0``),
-    the PSOM asked only where that fails or jumps branch. None where that does not apply
-    (a redundant arm, whose self-motion the modulated search steers; no refinement; no core).
+    """`ik_path` refined, in one call into the C++ core (``RobotIK.follow``): each step
+    warm-started from the last exact answer (`ik`'s ``q0``), the PSOM asked only where that
+    fails or jumps branch. None where that does not apply (no refinement, no core, a chain
+    the core does not take): the modulated search then.
 
     An arm whose joints the goal fixes has a finite set of solutions per pose, so the
     comfort term cannot move a refined answer; the lazy term's aim, the branch of the last
-    step, is what the warm start keeps."""
+    step, is what the warm start keeps. On a redundant arm the warm refinement's least-norm
+    steps keep the joints' motion least."""
     plan = _plan(model, robot, None)
     kernels = _compiled_module()
-    if not refine or plan.redundant or plan.arm is None or kernels is None:
+    if not refine or plan.arm is None or kernels is None:
         return None
     prepared, metric = plan.seeding.prepared()
     if prepared is None:
