@@ -10,8 +10,8 @@ working ranges (every target reachable inside the joint limits):
 
 Each robot gets a 3^6 and a 4^6 Chebyshev PSOM in the pose space (position, approach,
 normal): 729 samples suffice for the refined answer, 4096 give the better answer alone.
-Methods: the PSOM alone (``ik(refine=False)``), PSOM + refine (``ik``: its PSOM search stops
-at the coarser step tolerance ``SEED_XTOL``, enough to start the exact solve), the toolbox's
+Methods: the PSOM alone (``ik(refine=False)``), PSOM + refine (``ik``: its PSOM search takes
+``SEED_STEPS`` step(s), enough to start the exact solve), the toolbox's
 ``ETS.ik_LM`` from a cold start (its defaults: random restarts, up to 100 searches) and
 ``ik_LM`` started from the PSOM's answer. Success: position error <= 1e-9 m, orientation
 error <= 1e-9 rad, every joint inside its limit (the PSOM alone: its status MATCHED).
@@ -38,7 +38,7 @@ import numpy as np
 import roboticstoolbox as rtb
 
 from psom.kinematics import PUMA_BOOK_RANGES_DEG, puma560
-from psom.robotics import SEED_XTOL, dh_robot, from_robot, ik, layout
+from psom.robotics import SEED_STEPS, dh_robot, from_robot, ik, layout
 
 N_TARGETS = 1000
 SINGLE = 200
@@ -168,7 +168,7 @@ def bench(label, robot, options, shape) -> None:
     seeding = refined.completion.iterations
     iters = refined.iterations - seeding
     print(f"  PSOM search steps mean {plain.iterations.mean():.2f} alone, {seeding.mean():.2f} "
-          f"as the refinement's start (step tolerance SEED_XTOL = {SEED_XTOL:g}); refinement "
+          f"as the refinement's start (SEED_STEPS = {SEED_STEPS}); refinement "
           f"iterations mean {iters.mean():.2f}, max {iters.max()}; refined joints all inside "
           f"the limits: {bool(inside(refined.q, qlim).all())}")
 

@@ -97,12 +97,13 @@ def test_refined_ik_is_exact_and_inside_the_limits(ur5):
     # The PSOM alone: cm-level answers from 729 samples, refined to exact in a few steps.
     assert 1e-4 < np.median(plain.position_error) < 0.05
     # Each reports its own search's status (the seed's): the refinement starts from a search
-    # to the coarser step tolerance SEED_XTOL.
+    # of SEED_STEPS steps to the coarser step tolerance SEED_XTOL.
     X = np.full((len(T), model.d), np.nan)
     X[:, 6:] = pose_vectors(T)
-    for result, xtol in ((r, robotics.SEED_XTOL), (plain, psom.SearchOptions.xtol)):
+    seeding = dict(xtol=robotics.SEED_XTOL, max_iter=robotics.SEED_STEPS)
+    for result, options in ((r, seeding), (plain, {})):
         np.testing.assert_array_equal(
-            result.seed_status, model.complete(X, bounds=robot.qlim.T, xtol=xtol).status)
+            result.seed_status, model.complete(X, bounds=robot.qlim.T, **options).status)
     # the refined fate is the answer's own
     np.testing.assert_array_equal(r.status == psom.Status.MATCHED, r.success)
 
@@ -304,9 +305,13 @@ def test_per_call_bounds_need_no_new_plan(ur5):
 def test_a_six_joint_path_follows_one_branch_with_warm_starts(make, q_mid):
     """ik_path of a non-redundant arm: one C++ call, each step warm-started from the last
     (the PSOM only for the first): exact, on one branch, each step the answer of `ik` with
-    q0 = the previous answer."""
+    q0 = the previous answer. The model covers a working range around the path's start (one
+    branch; over the full limits the PSOM's first answer may lie on any branch, some of
+    which meet a wrist singularity along this path)."""
     robot = make()
-    model = robotics.from_robot(robot, 3)
+    lo, hi = robot.qlim
+    model = robotics.from_robot(robot, 3, ranges=np.stack(
+        [np.maximum(lo, np.array(q_mid) - 0.6), np.minimum(hi, np.array(q_mid) + 0.6)], 1))
     T0 = robot.fkine(q_mid)
     u = np.linspace(0.0, 1.0, 120)
     path = np.stack([(T0 * SE3.Trans(0.1 * np.cos(2 * np.pi * v) - 0.1,

@@ -198,7 +198,7 @@ int main(int argc, char** argv) {
         bases, model.weights.data(), static_cast<psom::index_t>(model.d), columns);
     std::vector<double> fwork(forward.work_size());
 
-    // the refinement on the arm: PSOM completion (search to psom.robotics' SEED_XTOL), then
+    // the refinement on the arm: PSOM completion (one step, psom.robotics' SEED_STEPS), then
     // the exact ik_LM-style solve; pose component f of a goal frame goes to the query slot
     // of the component named like psom.kinematics.pose_vectors orders them
     std::optional<psom::robotics::InverseKinematics> ik;
@@ -217,7 +217,8 @@ int main(int argc, char** argv) {
         }
         for (std::size_t j = 0; j < m; ++j) pose.joints.push_back(model.parameter_components[j]);
         psom::CompletionOptions seed_options;
-        seed_options.xtol = 0.1;  // psom.robotics.SEED_XTOL: the refinement finishes the job
+        seed_options.xtol = 0.1;   // psom.robotics.SEED_XTOL and SEED_STEPS: the refinement
+        seed_options.max_iter = 1; // finishes the job
         psom::PreparedCompletion seeding = manifold.prepare(columns, seed_options);
         seeding.tabulate_starts();
         ik.emplace(std::move(seeding), p, *arm, pose);

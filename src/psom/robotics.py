@@ -91,15 +91,21 @@ RIGID_TOL = 1e-6
 REDUNDANT_DAMPING = 1e-4
 _EYE3 = np.eye(3)
 _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
-#: Step tolerance (a fraction of each axis' span, ``SearchOptions.xtol``) of the PSOM
-#: search that starts the exact refinement: its answer only has to lie in the refinement's
-#: basin, and a PSOM step costs several refinement steps. Measured on 1000 in-range
-#: targets each of a 3^6 Puma, UR5 and Panda (bench_robotics): from the default 1e-4 to
-#: 0.1 the refinement's mean iterations stay at 4.07-4.09 / 4.07-4.08 / 4.54-4.58 and the
-#: PSOM steps fall from 4.6 / 4.5 / 8.4 to 2.0 / 1.9 / 2.6, every search ending MATCHED or
-#: EXTRAPOLATED; at 0.3 about 5 % of the searches stop with a residual above
-#: ``residual_tol`` (NEAREST), which would misreport reachable targets.
+#: Step tolerance (a fraction of each axis' span, ``SearchOptions.xtol``) and step budget
+#: (``max_iter``) of the PSOM search that starts the exact refinement: its answer only has
+#: to lie in the refinement's basin, and a PSOM step on a 3^6 pose model costs several
+#: refinement steps. Measured on 1000 in-range targets each of a 3^6 Puma 560, UR5 and
+#: Panda (bench_robotics): from the default 1e-4 to 0.1 the refinement's mean iterations
+#: stay at 4.07-4.09 / 4.07-4.08 / 4.54-4.58 and the PSOM steps fall from 4.6 / 4.5 / 8.4
+#: to 2.0 / 1.9 / 2.6; one step (``SEED_STEPS``) instead leaves 5.2 / 5.2 / 6.4 refinement
+#: iterations, the same successes (100 %) and answers (99.8-100 % the same q), and takes
+#: the single-target ``ik`` from 21.5 - 22.2 us to 15.3 - 16.8 us (one run, side by side);
+#: over the full joint limits (plain 3^n models, 5000 targets) the mean attempts fell
+#: (Puma 560 1.89 -> 1.72). Its ``seed_status`` is then NOT_CONVERGED (the budget ended the
+#: search), where a larger ``xtol`` would stop it as NEAREST with a residual above the
+#: manifold's tolerance and so misreport reachable targets.
 SEED_XTOL = 0.1
+SEED_STEPS = 1
 #: Default most refinements per target of `ik` (the C++ core's DEFAULT_ATTEMPTS): the
 #: warm start, the PSOM's answer, then the seeds nearest the goal's pose (the model's nodes;
 #: for a `workspace`, its seed grid first), after 4 of them alternating with random restarts
@@ -743,7 +749,8 @@ def _plan(model: Any, robot: Any, bounds: ArrayLike | None) -> _Plan:
     rows = np.array([model.component_index(outputs[v]) for v in order])
     plan = _Plan(robot, found, model.metadata.get(METADATA_KEY), limits,
                  model.mapping(inputs, outputs, bounds=limits),
-                 model.mapping(inputs, outputs, bounds=limits, xtol=SEED_XTOL),
+                 model.mapping(inputs, outputs, bounds=limits, xtol=SEED_XTOL,
+                               max_iter=SEED_STEPS),
                  order, lower, upper, template, columns, np.array(found.joints), tables, None,
                  features, rows, model=weakref.ref(model),
                  in_order=bool(np.array_equal(order, np.arange(order.size))))
@@ -791,9 +798,10 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         True: finish with the exact Levenberg-Marquardt iteration of the toolbox's
         ``ETS.ik_LM`` (run by psom's C++ core) from the PSOM's answer, rejecting answers
         outside the joint limits; where that fails, from further seeds (``attempts``).
-        The PSOM search then stops at the step tolerance `SEED_XTOL` (a tenth of each
-        joint's span), enough to start the exact iteration in its basin; ``seed_status``
-        and ``completion`` are that search's, ``status`` the returned answer's fate.
+        The PSOM search then takes one step (`SEED_STEPS`) from its best node, enough to
+        start the exact iteration in its basin; ``seed_status`` and ``completion`` are that
+        search's (NOT_CONVERGED where the step budget ended it), ``status`` the returned
+        answer's fate.
         False: the PSOM's answer as it is, searched to the default tolerance.
     tol : float
         Success of a refined answer: position error (m) and, for pose models, orientation
