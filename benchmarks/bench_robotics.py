@@ -194,11 +194,13 @@ def workspace_table(n_targets: int = 300) -> None:
     us = 1e6 / n_targets
     print(f"whole workspace: {n_targets} targets over the full joint limits; tol {TOL:g}; "
           "single = one call per target (best of 3), warm = q0 the truth +- 2 degrees")
-    print(f"  {'robot':12s} {'build s':>7s} {'success':>8s} {'ik_LM':>8s} "
+    print("  success: the workspace's, a plain 3^n from_robot model's over the limits "
+          "('plain'), the toolbox's ik_LM with its restarts (same targets)")
+    print(f"  {'robot':12s} {'build s':>7s} {'success':>8s} {'plain':>8s} {'ik_LM':>8s} "
           f"{'single us':>9s} {'ik_LM us':>8s} {'ratio':>5s} {'warm us':>7s} {'LM warm':>7s} "
           f"{'ratio':>5s}")
     for make in (rtb.models.DH.Puma560, rtb.models.DH.UR5, rtb.models.DH.IRB140,
-                 rtb.models.DH.KR5):
+                 rtb.models.DH.KR5, rtb.models.DH.Panda, rtb.models.URDF.LBR):
         robot = make()
         ets = robot.ets()
         lo, hi = robot.qlim
@@ -212,6 +214,7 @@ def workspace_table(n_targets: int = 300) -> None:
         build = time.perf_counter() - t0
         t_one, _ = _timed(lambda: [ik(ws, robot, T[i]) for i in range(n_targets)])
         r = ik(ws, robot, T)
+        plain = ik(from_robot(robot, 3), robot, T)
         t_warm, _ = _timed(lambda: [ik(ws, robot, T[i], q0=q0[i]) for i in range(n_targets)])
         t_lm, sols = _timed(lambda: [ets.ik_LM(T[i], joint_limits=True, tol=TOL ** 2 / 8)
                                      for i in range(n_targets)], repeats=1)
@@ -222,7 +225,8 @@ def workspace_table(n_targets: int = 300) -> None:
             within
         t_lmw, _ = _timed(lambda: [ets.ik_LM(T[i], q0=q0[i], slimit=1, joint_limits=True,
                                              tol=TOL ** 2 / 8) for i in range(n_targets)])
-        print(f"  {robot.name:12s} {build:7.2f} {r.success.mean():8.4f} {lm_ok.mean():8.4f} "
+        print(f"  {robot.name[:12]:12s} {build:7.2f} {r.success.mean():8.4f} "
+              f"{plain.success.mean():8.4f} {lm_ok.mean():8.4f} "
               f"{us * t_one:9.1f} {us * t_lm:8.1f} {t_one / t_lm:5.2f} {us * t_warm:7.1f} "
               f"{us * t_lmw:7.1f} {t_warm / t_lmw:5.2f}")
         if robot.name != "Puma 560":

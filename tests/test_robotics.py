@@ -380,8 +380,9 @@ def test_workspace_finds_the_analytic_puma_solutions():
     assert one.ndim == 2 and len(one) == len(every[0])
 
 
-@pytest.mark.parametrize("make", [rtb.models.DH.Puma560, rtb.models.DH.UR5,
-                                  rtb.models.DH.Panda, rtb.models.URDF.LBR])
+@pytest.mark.parametrize("make", [rtb.models.DH.Puma560, rtb.models.DH.UR5, rtb.models.DH.KR5,
+                                  rtb.models.DH.IRB140, rtb.models.DH.Panda,
+                                  rtb.models.URDF.LBR])
 @pytest.mark.parametrize("kind", ["workspace", "from_robot"])
 def test_workspace_solves_the_whole_joint_range(make, kind, tmp_path):
     """Targets drawn over the full joint limits, on 6- and 7-joint arms: success >= 99.9 %
@@ -405,6 +406,26 @@ def test_workspace_solves_the_whole_joint_range(make, kind, tmp_path):
     again = robotics.ik(back, robot, T[:100])
     np.testing.assert_array_equal(again.q, r.q[:100])
     assert back.metadata == ws.metadata
+
+
+def test_random_restarts_are_the_same_for_a_goal_in_any_batch():
+    """The fallback's random restarts (after NEAREST_FIRST nearest seeds) are drawn from a
+    generator seeded by the goal itself: a target that needs them gets the same answer alone
+    and in a batch (on the batch's threads) or a batch of other targets."""
+    robot = rtb.models.DH.Puma560()
+    model = robotics.from_robot(robot, 3)
+    lo, hi = robot.qlim
+    q = np.random.default_rng(33).uniform(lo, hi, (1000, 6))
+    T = np.ascontiguousarray(robot.ets().eval(q).reshape(-1, 4, 4))
+    batch = robotics.ik(model, robot, T)
+    deep = np.flatnonzero(batch.attempts > 6)
+    assert len(deep) >= 3 and batch.success[deep].all()
+    for b in deep[:5]:
+        alone = robotics.ik(model, robot, T[b])
+        np.testing.assert_array_equal(alone.q, batch.q[b])
+        assert alone.attempts == batch.attempts[b]
+    again = robotics.ik(model, robot, T[deep])
+    np.testing.assert_array_equal(again.q, batch.q[deep])
 
 
 def test_workspace_bad_input():

@@ -110,10 +110,11 @@ SEED_STEPS = 1
 #: warm start, the PSOM's answer, then the seeds nearest the goal's pose (the model's nodes;
 #: for a `workspace`, its seed grid first), after 4 of them alternating with random restarts
 #: drawn uniformly inside the limits (seeded by the goal: the same for a goal in any batch).
-#: Measured over the full joint limits (5000 targets each, tol 1e-9): success 99.98-100 %
-#: on a Puma 560, UR5, 7-joint Panda and LBR, with a `workspace` and with a plain 3^n
-#: `from_robot` model; the mean is 1.2 - 1.9 attempts.
-ATTEMPTS = 24
+#: Measured over the full joint limits (5000 targets each, tol 1e-9) on a Puma 560, UR5,
+#: KR5, IRB 140, 7-joint Panda and LBR, with a `workspace` and with a plain 3^n
+#: `from_robot` model: success 99.86-100 % within 24 attempts, 99.96-100 % within 32; the
+#: mean is 1.2 - 2.1 attempts. An out-of-reach goal takes all of them (UR5: ~0.9 ms).
+ATTEMPTS = 32
 #: Default refinements per target of ``ik(..., solutions="all")`` (no early stop).
 ALL_ATTEMPTS = 64
 #: Most solutions ``solutions="all"`` returns per target.

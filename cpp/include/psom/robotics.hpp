@@ -496,7 +496,9 @@ private:
 /// E = 1/2 e^T W e; E < residual_tol ends the search, which is solved if the answer,
 /// wrapped by whole turns, lies inside the limits (else `outside`); otherwise a step
 /// q += (J^T W J + lambda I)^-1 J^T W e, lambda = damping E ("chan") or damping
-/// ("wampler"). A step that is not finite, or a singular damped matrix, ends the search
+/// ("wampler"); "chan" on a redundant arm takes it in the row space, holding joints the step
+/// would carry past their limits (see Damping and the step below), so its iterates stay
+/// inside the limits. A step that is not finite, or a singular damped matrix, ends the search
 /// unsolved; so does a plateau of E (`stalled`, see STALL_WINDOW). q_robot is the
 /// configuration template with the chain joints set to the refined answer where solved,
 /// else to the iterate of least E that lies inside the limits (wrapped; at worst the
@@ -674,12 +676,14 @@ inline double pose_component(const double* G, index_t f) {
 }
 
 /// Refinements one target may take by default: the warm start (if any), the PSOM's answer,
-/// then the seeds nearest the goal in pose space (see `IKRequest::attempts`). Measured on
-/// 2000 targets drawn over the full joint limits of each of a Puma 560, UR5, KR5 and
-/// IRB 140 with psom.robotics.workspace (3^6 PSOM, 4^6 seed grid): success 99.85 / 99.85 /
-/// 93.9 / 99.1 % within 8 attempts, 100 / 100 / 99.05 / 99.95 % within 24; most targets
-/// take one (mean 1.2 - 2.4), so the budget costs only where the first refinement fails.
-constexpr int DEFAULT_ATTEMPTS = 24;
+/// then the seeds nearest the goal in pose space, after NEAREST_FIRST of them alternating
+/// with random restarts (see `IKRequest::attempts`). Measured on 5000 targets drawn over
+/// the full joint limits of each of a Puma 560, UR5, KR5, IRB 140, 7-joint Panda and LBR,
+/// with psom.robotics.workspace and with a plain 3^n model: success 99.86-100 % within 24
+/// attempts, 99.96-100 % within 32 (IRB 140, plain model: 99.86 / 99.96 %). Most targets
+/// take one or two (mean 1.2 - 2.1), so the budget costs where the first refinements fail:
+/// an out-of-reach goal takes all 32 (UR5: ~0.9 ms against ~0.7 ms for 24).
+constexpr int DEFAULT_ATTEMPTS = 32;
 /// Fallback attempts from the seeds nearest the goal's pose before random restarts join them
 /// (then every other fallback attempt starts at a point drawn uniformly inside the limits).
 /// The nearest seeds of a target lie in few basins: on the targets over the full limits that
