@@ -171,7 +171,7 @@ def _redundant_reference(ets, goal, start, lo, hi, max_iter=100):
             if not past.any():
                 break
             held |= past
-        q = q + step
+        q = q + np.where(held, 0.0, step)
     return False, max_iter, q
 
 

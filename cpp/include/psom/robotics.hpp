@@ -613,6 +613,9 @@ inline SolveResult solve(const Arm& arm, const double* goal, const double* start
                     }
                 if (!past || !finite) break;
             }
+            // (a joint held in the last pass keeps its place: the iterates stay inside)
+            for (index_t j = 0; j < n; ++j)
+                if (held[j]) g[j] = 0.0;
         } else {
             column_normal_equations(ConstMatrixRef(J, 6, n), W, e, MatrixRef(A, n, n), g);
             for (index_t i = 0; i < n; ++i) A[i * n + i] += lam;
