@@ -30,7 +30,8 @@ import warnings
 import numpy as np
 from scipy.optimize import least_squares
 
-from psom.search import start_points, worker_count
+from psom._evaluation import ManifoldEvaluator
+from psom._search import start_points, worker_count
 from psom.tasks.puma import inverse_6dof_problem
 
 
@@ -48,8 +49,8 @@ def _timed(f) -> float:
 
 
 def flops_per_evaluation(model, columns: int, order: int) -> float:
-    """Multiply-adds x 2 of the two-group contraction for one query (see psom.evaluation)."""
-    ev = model._evaluator(np.arange(columns))
+    """Multiply-adds x 2 of the two-group contraction for one query (see psom._evaluation)."""
+    ev = ManifoldEvaluator(model.bases, model.weights, tuple(range(columns)))
     p = len(ev.g1.axes)
     c1 = 1 + p if order else 1
     c2 = 1 + (model.m - p) if order else 1
@@ -68,7 +69,8 @@ def flops_needed(model, result, inputs: int) -> float:
 def naive_completion(model, x, p, inputs):
     """Per-query scipy least_squares from the same start node: the baseline."""
     root = np.sqrt(p[inputs])
-    s0 = start_points(model._flat[:, inputs], x[None, inputs], p[None, inputs], model.nodes)[0]
+    s0 = start_points(model.flat_weights[:, inputs], x[None, inputs], p[None, inputs],
+                      model.nodes)[0]
 
     def residual(s):
         return root * (model(s, components=inputs) - x[inputs])

@@ -46,7 +46,7 @@ def test_the_table_follows_the_weights():
     model, _ = _model()
     s = [[0.3, 0.7]]
     before = model.error(s)
-    model._set_weights(model.weights * np.array([1.0, 1.0, 2.0, 1.0]))
+    model.set_weights(model.weights * np.array([1.0, 1.0, 2.0, 1.0]))
     assert np.allclose(model.error(s)[:, 2], 2 * before[:, 2], rtol=1e-10)
 
 
@@ -70,7 +70,7 @@ def test_error_single_and_batch_agree_and_are_deferred():
     s = np.random.default_rng(1).uniform(0.1, 0.9, (6, 2))
     x = np.concatenate([np.full((6, 2), np.nan), f(s)], axis=1)
     batch = model.complete(x)
-    assert isinstance(batch.__dict__["_error"], psom.search.DeferredError)
+    assert isinstance(batch.__dict__["_error"], psom._completion.DeferredError)
     singles = np.array([model.complete(q).error for q in x])
     assert np.allclose(batch.error, singles, rtol=1e-9, atol=0)
     assert np.all(batch.error[:, 2:] == 0) and np.all(batch.error[:, :2] > 0)
@@ -158,5 +158,5 @@ def test_a_deferred_error_survives_pickling_and_the_batch_merges():
     # multi-start (lowest_cost) and the split NumPy batch (concatenate) keep it deferred
     for other in (model.complete(x, restarts=2),
                   model.complete(x, engine="numpy", workers=2, chunk_size=4)):
-        assert isinstance(other.__dict__["_error"], psom.search.DeferredError)
+        assert isinstance(other.__dict__["_error"], psom._completion.DeferredError)
         np.testing.assert_allclose(other.error, plain.error, rtol=1e-6, atol=1e-12)

@@ -7,9 +7,9 @@ import pytest
 
 import psom
 from psom import PSOM
-from psom.search import SearchOptions, ranked_nodes
+from psom._search import SearchOptions, ranked_nodes
 
-from psom import compiled
+from psom import _compiled as compiled
 
 
 def agree(model, X, weights=None, rtol=1e-9, **options):
@@ -71,8 +71,8 @@ def test_engines_agree_on_the_puma_6dof_in_small_and_large_batches():
     # The bounded Puma lattice has equidistant twin nodes (theta5 = 0 makes theta4 and theta6
     # interchangeable), which the two rankings may break differently: start both engines
     # from the NumPy ranking's default start points.
-    s0 = model._ranked_starts(X, np.where(np.isnan(X), 0.0, model.metric_weights), 0,
-                              SearchOptions(engine="numpy"))
+    s0 = model.ranked_starts(X, np.where(np.isnan(X), 0.0, model.metric_weights), 0,
+                             SearchOptions(engine="numpy"))
     small = model.complete(X[:40], s0=s0[:40], engine="compiled")
     a, b = agree(model, X, s0=s0)
     same_to_rounding(b[:40], small)
@@ -127,11 +127,11 @@ def test_parameter_components_are_copied_from_s_only_where_the_weights_hold_them
 
 def test_exact_node_queries_stop_at_their_node():
     model = random_model((3, 4, 5), 5, seed=2)
-    X = model._flat.copy()
+    X = model.flat_weights.copy()
     X[:, :3] = np.nan
     r = model.complete(X, engine="compiled")
     assert r.converged.all() and (r.iterations == 0).all()
-    np.testing.assert_allclose(r.w, model._flat, atol=1e-12)
+    np.testing.assert_allclose(r.w, model.flat_weights, atol=1e-12)
 
 
 def test_threads_and_batches_change_results_by_rounding_only():
@@ -179,7 +179,7 @@ def test_ranked_nodes_match_the_numpy_ranking_and_break_ties_by_index():
     (1e-300 * np.array([[2.0, 1.0, 0.0], [1.0, 3.0, 0.0], [0.0, 0.0, 0.0]]),
      1e-300 * np.array([1.0, 2.0, 0.0]))])
 def test_singular_step_is_the_minimum_norm_solution(A, g):
-    from psom.search import _damped_solve
+    from psom._search import _damped_solve
 
     from psom import _core
 
@@ -233,8 +233,8 @@ def test_auto_falls_back_to_numpy_without_the_compiled_core(monkeypatch):
     model = random_model((4, 4), 3, seed=3)
     x = np.array([np.nan, np.nan, 0.3])
     want = model.complete(x, engine="numpy")
-    monkeypatch.setitem(sys.modules, "psom.compiled", None)  # import now fails
-    monkeypatch.delattr(psom, "compiled")
+    monkeypatch.setitem(sys.modules, "psom._compiled", None)  # import now fails
+    monkeypatch.delattr(psom, "_compiled")
     got = model.complete(x)
     np.testing.assert_array_equal(got.s, want.s)
     with pytest.raises(ImportError, match=r"compiled core"):

@@ -30,13 +30,7 @@ rows; a completed component j then carries Var(w_j(s*)) + J_j Var(s*) J_j^T.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
-
-if TYPE_CHECKING:
-    from .manifold import PSOM
-    from .search import Completion
 
 class TruncationTable:
     """Per axis: the nodes mapped to [-1, 1] and the amplitude a_n 2^(n-1) per component."""
@@ -161,8 +155,9 @@ def window_sigma(table: WindowTable, s: np.ndarray, starts: np.ndarray,
     return np.sqrt(var)
 
 
-def answer_error(model: PSOM, result: Completion, P: np.ndarray) -> np.ndarray:
-    """One standard deviation per component of each answer x (B, d).
+def answer_error(sigma: np.ndarray, J: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """One standard deviation per component of each answer x (B, d), from the model's
+    forward sigma (B, d) and Jacobian J (B, d, m) at the answers' s* and the metric P (B, d).
 
     The given components (weight > 0) are as given: 0. A completed component j at s*
     moves with the model's own error there, sigma_j(s*), and with s*: the given
@@ -173,9 +168,6 @@ def answer_error(model: PSOM, result: Completion, P: np.ndarray) -> np.ndarray:
     components leave undetermined (a free axis of J^T P J) leaves the answer without an
     error estimate: NaN in the components that depend on it.
     """
-    s = np.atleast_2d(result.s)
-    sigma = model._error(s, np.arange(model.d))  # (B, d)
-    _, J = model._evaluator(np.arange(model.d)).value_and_jacobian(s)  # (B, d, m)
     given = P > 0
     Pg = np.where(given, P, 0.0)
     JtP = np.transpose(J, (0, 2, 1)) * Pg[:, None, :]  # (B, m, d)

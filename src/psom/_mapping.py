@@ -21,11 +21,11 @@ from numpy.typing import ArrayLike
 from . import _validation as check
 from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMismatchError,
                      NonFiniteError, ShapeError)
-from .search import Completion, SearchOptions, Status, worker_count
+from ._search import Completion, SearchOptions, Status, worker_count
 
 if TYPE_CHECKING:
-    from .compiled import PreparedCompletion
-    from .manifold import PSOM
+    from ._compiled import PreparedCompletion
+    from ._manifold import PSOM
 
 __all__ = ["Mapping"]
 
@@ -119,7 +119,7 @@ class Mapping:
         # exactly these (or is made now from a snapshot that holds them), even while the
         # model adapts in another thread.
         if cache is None or cache[0] is not self.model.weights:
-            model = self.model._snapshot()
+            model = self.model.snapshot()
             columns = np.array(self._in)[self._order]
             # answering many queries: tabulate the first evaluation of each start
             prepared = model.compiled_completion(columns, self._opts, batch=np.inf)

@@ -1,13 +1,13 @@
 """Transformation boxes (T-Boxes, Sect. 9.1): mappings whose parameter vector omega is exposed.
 
 A T-Box is anything with a flat parameter vector ``omega`` that can be read and
-replaced from outside ([`TBox`][psom.TBox]). The Meta-PSOM of `psom.meta` learns
+replaced from outside ([`TBox`][psom.TBox]). The Meta-PSOM of `psom._meta` learns
 omega as a function of the context and re-parameterizes a T-Box in place.
 
 - [`PSOMTBox`][psom.PSOMTBox]: a PSOM (the "T-PSOM") whose reference vectors, or a chosen
   subset of their components, are omega. After re-parameterization it maps in
   every direction the PSOM allows (``tbox.psom.complete`` / ``mapping``), and
-  [`PSOMTBox.fine_tune`][psom.tbox.PSOMTBox.fine_tune] refines omega on-line with further
+  [`PSOMTBox.fine_tune`][psom.PSOMTBox.fine_tune] refines omega on-line with further
   observations.
 - [`FunctionTBox`][psom.FunctionTBox]: a user-supplied parametric function ``f(x, omega)``, e.g. a
   chain of homogeneous transforms.
@@ -24,11 +24,11 @@ from numpy.typing import ArrayLike, NDArray
 from . import _summary
 from ._options import renamed_metric
 from .errors import NonFiniteError, ShapeError
-from .manifold import PSOM
-from .search import SearchOptions
+from ._manifold import PSOM
+from ._search import SearchOptions
 
 if TYPE_CHECKING:
-    from .learning import Adaptation
+    from ._learning import Adaptation
 
 __all__ = ["TBox", "PSOMTBox", "FunctionTBox", "as_omega"]
 
@@ -65,7 +65,7 @@ class PSOMTBox:
     Parameters
     ----------
     psom : PSOM
-        The T-PSOM. It is re-parameterized in place (through ``PSOM._set_weights``), so
+        The T-PSOM. It is re-parameterized in place (through ``PSOM.set_weights``), so
         every mapping obtained from it afterwards uses the new weights.
     components : sequence of int or str, optional
         The components that form omega (all d by default). The others (e.g. robot
@@ -91,7 +91,7 @@ class PSOMTBox:
         if not isinstance(psom, PSOM):
             raise TypeError(f"PSOMTBox needs a PSOM, got {type(psom).__name__}")
         self.psom = psom
-        self.components = psom._columns(components)
+        self.components = psom.component_indices(components)
         if len(set(self.components.tolist())) != self.components.size:
             raise ShapeError(f"components repeat: {self.components.tolist()}")
         self.n_nodes = int(np.prod(psom.shape))
@@ -106,20 +106,20 @@ class PSOMTBox:
 
     def set_omega(self, omega: ArrayLike) -> None:
         w = as_omega(omega, self.n_omega)
-        with self.psom._update_lock:
+        with self.psom.update_lock:
             flat = self.psom.flat_weights.copy()
             flat[:, self.components] = w.reshape(self.components.size, self.n_nodes).T
-            self.psom._set_weights(flat.reshape(self.psom.weights.shape))
+            self.psom.set_weights(flat.reshape(self.psom.weights.shape))
 
     def fine_tune(self, x: ArrayLike, metric: ArrayLike | None = None, *, rate: ArrayLike,
                   rule: str = "walter", weights: ArrayLike | None = None,
                   **options: Any) -> Adaptation:
         """On-line fine-tuning of omega with further observations (Eq. 4.14), in place.
 
-        After one-shot adaptation ([`psom.MetaPSOM.adapt`][psom.meta.MetaPSOM.adapt]) the T-PSOM
+        After one-shot adaptation ([`psom.MetaPSOM.adapt`][psom.MetaPSOM.adapt]) the T-PSOM
         keeps learning from each new observation of the same context: find the best match
         s* and move every reference vector by ``eps H(a, s*) (x - w(s*))``
-        ([`psom.learning.adapt`][]), but only in the omega components; the others
+        ([`psom.adapt`][]), but only in the omega components; the others
         (e.g. the robot positions shared by every context) stay fixed.
 
         Parameters
@@ -143,7 +143,7 @@ class PSOMTBox:
 
         Returns
         -------
-        psom.learning.Adaptation
+        psom.Adaptation
             Per observation: best match, error before and after its step.
 
         Examples
@@ -167,7 +167,7 @@ class PSOMTBox:
         mask = np.zeros(d)
         mask[self.components] = 1.0
         if metric is None and self.components.size < d:
-            X, P, _ = self.psom._query(x, None)
+            X, P, _ = self.psom.query_arrays(x, None)
             metric = np.where(mask > 0, 0.0, P)
             x = X
         return self.psom.adapt(x, metric, rate=R * mask, rule=rule, **options)

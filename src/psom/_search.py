@@ -13,18 +13,17 @@ import os
 from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields
-from enum import IntEnum
 from types import ModuleType
-from typing import Any, ClassVar, NamedTuple, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
-from . import _summary
 from . import _validation as check
+from ._completion import Completion, SearchResult, Status
 from ._options import check_keywords, renamed_metric
 from .errors import OptionError
-from .evaluation import ManifoldEvaluator
-from .rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
+from ._evaluation import ManifoldEvaluator
+from ._rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
                     LAMBDA_MAX, LAMBDA_MIN, border_shifts, distance_scale, free_axes, held_axes,
                     metric_scale, residuals)
 
@@ -36,7 +35,7 @@ __all__ = ["Completion", "SearchOptions", "SearchResult", "Status", "assess", "b
 
 class SearchedEvaluator(Protocol):
     """What the NumPy search needs of the searched components' evaluator: a
-    `psom.evaluation.ManifoldEvaluator`, or LocalPSOM's window evaluator."""
+    `psom._evaluation.ManifoldEvaluator`, or LocalPSOM's window evaluator."""
 
     def value(self, s: np.ndarray) -> np.ndarray: ...
 
@@ -44,49 +43,6 @@ class SearchedEvaluator(Protocol):
 
     def value_jacobian_hessian(self,
                                s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
-
-
-class SearchResult(NamedTuple):
-    """What a search engine returns for a batch: one row per query."""
-
-    #: Best-match parameters s*, shape (B, m).
-    s: np.ndarray
-    #: E(s*) in the metric given to the search, shape (B,).
-    cost: np.ndarray
-    #: Levenberg-Marquardt trial steps, shape (B,) int.
-    iterations: np.ndarray
-    #: Whether a stopping rule fired, shape (B,) bool.
-    converged: np.ndarray
-    #: w(s*) in the output components, shape (B, k_out), or None without an output.
-    w: np.ndarray | None
-
-
-class Status(IntEnum):
-    """The fate of one query of a completion.
-
-    MATCHED
-        The search stopped with a residual within ``residual_tol`` and s* inside the domain:
-        the given components are reproduced by the model (to ``residual_tol``, a fraction
-        of their spans) and the completed ones interpolate the samples. It says the model
-        matches, not that the model is accurate: how well it reproduces the world is the
-        model's interpolation error.
-    EXTRAPOLATED
-        Matched, but s* lies outside the domain (by more than ``DOMAIN_TOLERANCE`` of a
-        span): the answer extrapolates the sampled ranges and may be far off.
-    NEAREST
-        The search stopped with a residual above ``residual_tol`` from every start point it
-        was given (``Completion.starts``; see ``SearchOptions.retries``): the target is
-        off the manifold (unreachable, or out of the search box or bounds), or in a basin
-        none of those starts reached, and w is the nearest point of the manifold that the
-        search found (the book's closest-approach answer).
-    NOT_CONVERGED
-        No stopping rule fired within ``max_iter`` trial steps, or the cost is not finite.
-    """
-
-    MATCHED = 0
-    EXTRAPOLATED = 1
-    NEAREST = 2
-    NOT_CONVERGED = 3
 
 
 #: Largest ``max_iter``: far beyond any search's need, and a count the compiled engine's
@@ -148,7 +104,7 @@ class SearchOptions:
         depend on its shape); the same batch with the same ``workers`` gives the same
         bits every time.
     engine : {"auto", "numpy", "compiled"}
-        "compiled" runs each query's whole search in psom's C++ core (`psom.compiled`,
+        "compiled" runs each query's whole search in psom's C++ core (`psom._compiled`,
         built when the package is installed; many times faster); "numpy" is the batched
         NumPy implementation in this module. "auto" picks "compiled" where it applies (a
         plain PSOM with either ``hessian``, a LocalPSOM with Gauss-Newton). The two agree
@@ -222,180 +178,6 @@ class SearchOptions:
 # the fields of SearchOptions: the names **options accepts
 _OPTION_NAMES = frozenset(f.name for f in fields(SearchOptions))
 
-#: ``Completion.starts`` of a single query searched once.
-_ONE_START = np.intp(1)
-
-
-@dataclass
-class Completion:
-    """The outcome of an associative completion, one entry per query.
-
-    Attributes
-    ----------
-    x : ndarray, shape (B, d) or (d,)
-        Completed vectors: input components (weight > 0) as given, the others w(s*).
-    s : ndarray, shape (B, m) or (m,)
-        Best-match parameters s*.
-    w : ndarray, shape (B, d) or (d,)
-        The manifold point w(s*) in all components.
-    cost : ndarray, shape (B,) or scalar
-        ``E(s*) = 1/2 sum_k p_k (x_k - w_k(s*))^2``.
-    iterations : ndarray of int, shape (B,) or scalar
-        Levenberg-Marquardt trial steps taken.
-    converged : ndarray of bool, shape (B,) or scalar
-        True where a stopping rule fired within ``max_iter`` (the search settled). It says
-        nothing about the quality of the answer: see ``status``.
-    extrapolated : ndarray of bool, shape (B,) or scalar
-        True where s* lies outside the domain (by more than ``DOMAIN_TOLERANCE`` of a span).
-    residual : ndarray, shape (B,) or scalar
-        sqrt(E(s*) / sum_k p_k span_k^2): the mismatch of the given components as a
-        fraction of their spans, weighted by the metric (for the default metric the RMS
-        relative mismatch over sqrt 2). Unchanged when the metric, or the components and
-        the data together, are rescaled.
-    status : ndarray of int, shape (B,), or Status
-        The fate of each query, a [`Status`][psom.Status] value. A search stopped by a face of
-        the search box (the margin around the domain, or ``bounds``) while the cost
-        still falls beyond it is ``NEAREST`` whatever its residual. ``MATCHED`` says that
-        the given components are reproduced by the *model* within ``residual_tol``, not
-        that the model is right about the world.
-    starts : ndarray of int, shape (B,) or scalar
-        How many start points the query was searched from: 1, more where a ``NEAREST``
-        search was retried (``SearchOptions.retries``) or ``restarts`` ran. A ``NEAREST``
-        query found no match from any of them.
-
-    Notes
-    -----
-    ``x`` repeats the given components as given; the model's own values there, w(s*),
-    are in ``w`` (``x - w`` on the given components is the mismatch the residual
-    measures).
-        still falls beyond it is ``NEAREST`` whatever its residual.
-    names : tuple of str or None
-        The component names of the model that answered (the columns of ``x`` and ``w``),
-        or None for a model without names; [`psom.plot.completions`][] reads them.
-    """
-
-    x: np.ndarray
-    s: np.ndarray
-    w: np.ndarray
-    cost: np.ndarray
-    iterations: np.ndarray
-    converged: np.ndarray
-    extrapolated: np.ndarray
-    residual: np.ndarray
-    status: np.ndarray
-    starts: Any = None
-    names: tuple[str, ...] | None = None
-    #: One standard deviation per component of x (B, d) or (d,), in data units, where the
-    #: model estimates its error (`psom.PSOM`, `psom.KernelPSOM`); None where it does not.
-    #: Computed on first access (the implicit-function-theorem propagation costs several
-    #: times a completion, so an answer nobody asks the error bar of does not pay it).
-    error: Any = None
-    #: Field names in order, as for a named tuple.
-    field_names: ClassVar[tuple[str, ...]] = ("x", "s", "w", "cost", "iterations", "converged",
-                                              "extrapolated", "residual", "status", "starts")
-
-    def __post_init__(self) -> None:
-        if self.starts is None:  # built by an engine: one start per query
-            cost = self.cost
-            # (cheap checks first: a single query's completion is on the hot path)
-            self.starts = _ONE_START if not isinstance(cost, np.ndarray) or cost.ndim == 0 \
-                else np.ones(cost.shape, dtype=np.intp)
-
-    def __len__(self) -> int:
-        return 1 if np.ndim(self.cost) == 0 else len(self.cost)
-
-    def __getstate__(self) -> dict:
-        # pickling (processes, dask) and copying resolve a deferred error bar: its closure
-        # holds the model and is not picklable
-        state = dict(self.__dict__)
-        if isinstance(state.get("_error"), DeferredError):
-            state["_error"] = state["_error"]()
-        return state
-
-    def single(self) -> Completion:
-        """The same fields for a batch of one, without the batch axis."""
-        fields = {f: getattr(self, f)[0] for f in self.field_names}
-        fields["status"] = Status(int(fields["status"]))
-        return Completion(**fields, names=self.names, error=self._error_part(0))
-
-    @property
-    def success(self) -> Any:
-        """True where the query matched: ``status == Status.MATCHED``."""
-        return self.status == Status.MATCHED
-
-    def status_counts(self) -> dict[Status, int]:
-        """How many queries ended in each status (all four keys)."""
-        status = np.atleast_1d(self.status)
-        return {st: int(np.count_nonzero(status == st)) for st in Status}
-
-    def __getitem__(self, index: Any) -> Completion:
-        """Select queries: ``result[mask]`` or ``result[3:7]``."""
-        return Completion(**{f: getattr(self, f)[index] for f in self.field_names},
-                          names=self.names, error=self._error_part(index))
-
-    def _error_part(self, index: Any) -> Any:
-        """The error of the queries ``index``, still deferred where it is."""
-        error = self.__dict__.get("_error")
-        if isinstance(error, DeferredError):
-            return DeferredError(lambda: error()[index])
-        return None if error is None else error[index]
-
-    def assign(self, index: Any, other: Completion) -> None:
-        """Overwrite the queries ``index`` of this batch with ``other`` (in place)."""
-        for f in self.field_names:
-            getattr(self, f)[index] = getattr(other, f)
-        if self.error is not None:
-            self.error[index] = np.nan if other.error is None else other.error
-
-    @classmethod
-    def concatenate(cls, parts: list[Completion]) -> Completion:
-        """Join batched results in order (the names of the first part)."""
-        errors = [p.__dict__.get("_error") for p in parts]
-        error = None if any(e is None for e in errors) else DeferredError(
-            lambda: np.concatenate([p.error for p in parts]))  # still unread: not computed
-        return cls(**{f: np.concatenate([getattr(p, f) for p in parts]) for f in cls.field_names},
-                   names=parts[0].names if parts else None, error=error)
-
-    @classmethod
-    def lowest_cost(cls, runs: list[Completion]) -> Completion:
-        """Per query the run of lowest cost (the earlier run on ties): the best-of-runs merge
-        of multi-start searches. ``iterations`` is that run's own count."""
-        pick = np.argmin(np.stack([r.cost for r in runs]), axis=0)
-        rows = np.arange(pick.size)
-        errors = [r.__dict__.get("_error") for r in runs]
-        error = None if any(e is None for e in errors) else DeferredError(
-            lambda: np.stack([r.error for r in runs])[pick, rows])
-        return cls(**{f: np.stack([getattr(r, f) for r in runs])[pick, rows]
-                      for f in cls.field_names}, names=runs[0].names, error=error)
-
-    @property
-    def all_converged(self) -> bool:
-        return bool(np.all(self.converged))
-
-    def summary(self) -> str:
-        """A few lines, whatever the batch size: matched share, the count of each status,
-        iterations and residual percentiles (for one query: its status, x and s).
-
-        Examples
-        --------
-        >>> from psom import PSOM
-        >>> model = PSOM.from_function(np.sin, [(0.0, 1.5)], [5])
-        >>> print(model.complete([[np.nan, 0.5], [np.nan, 0.9], [np.nan, 3.0]]).summary())
-        Completion of 3 queries: 2/3 matched (66.7 %)
-          status      matched 2, extrapolated 0, nearest 1, not converged 0
-          iterations  mean ...
-          residual    median ...
-          shapes      x (3, 2), s (3, 1)
-        """
-        return _summary.text(*_summary.completion_summary(self))
-
-    def __repr__(self) -> str:
-        return self.summary()
-
-    def _repr_html_(self) -> str:
-        return _summary.html_table(*_summary.completion_summary(self))
-
-
 def searched_components(P: np.ndarray) -> np.ndarray:
     """Indices of the components that some query gives with positive weight: the columns
     the search reads (the others have weight 0 in every query)."""
@@ -451,7 +233,7 @@ def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray
         Metric weights (0 for the components not given).
     reference : ndarray, shape (d,)
         The model's default metric (span^-2 per component, Eq. 8.3): the residual is
-        measured in fractions of the component spans ([`psom.rules.residuals`][]).
+        measured in fractions of the component spans ([`psom._rules.residuals`][]).
     domain : ndarray, shape (m, 2)
         The model's working range.
     residual_tol : float
@@ -598,7 +380,7 @@ def _rank_far_targets(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, co
     """`ranked_nodes` for a batch with targets whose squared distances overflow.
 
     Those (rare) queries are ranked in both engines alike: distances summed directly in
-    the metric p / f^2 ([`psom.rules.distance_scale`][]), equal ones in index order.
+    the metric p / f^2 ([`psom._rules.distance_scale`][]), equal ones in index order.
     """
     index = np.empty((x.shape[0], count), dtype=np.intp)
     dist = np.empty((x.shape[0], count))
@@ -642,7 +424,7 @@ def levenberg_marquardt(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarr
         searched ones).
     reference : ndarray, shape (k,), optional
         The model's default metric of the searched components: each query's metric is
-        divided by the power of two [`psom.rules.metric_scale`][] before the search (so
+        divided by the power of two [`psom._rules.metric_scale`][] before the search (so
         that no decision depends on the metric's scale) and the cost multiplied back.
         Default: the largest weight of each query.
 
@@ -760,12 +542,12 @@ def worker_count(workers: int, batch: int | None = None) -> int:
 
 
 def _compiled_module(engine: str) -> ModuleType | None:
-    """`psom.compiled` unless ``engine`` is "numpy" or ("auto" and) the compiled core
+    """`psom._compiled` unless ``engine`` is "numpy" or ("auto" and) the compiled core
     (psom._core) is missing, as in a source tree that was never built."""
     if engine == "numpy":
         return None
     try:
-        from . import compiled
+        from . import _compiled as compiled
     except ImportError as exc:
         if engine == "compiled":
             raise ImportError("engine='compiled' needs psom's compiled core (psom._core), "
@@ -775,7 +557,7 @@ def _compiled_module(engine: str) -> ModuleType | None:
 
 
 def compiled_module(options: SearchOptions) -> ModuleType | None:
-    """`psom.compiled` when the options ask for a compiled search it implements
+    """`psom._compiled` when the options ask for a compiled search it implements
     (Gauss-Newton), else None; for searches that bring their own evaluation (LocalPSOM).
 
     Raises ImportError when ``options.engine == "compiled"`` and the compiled core is
@@ -791,7 +573,7 @@ def compiled_module(options: SearchOptions) -> ModuleType | None:
 
 
 def compiled_engine(evaluator: object, options: SearchOptions) -> ModuleType | None:
-    """The `psom.compiled` module when it should run this search, else None.
+    """The `psom._compiled` module when it should run this search, else None.
 
     Raises ImportError or ValueError when ``options.engine == "compiled"`` cannot be met.
     """
@@ -804,34 +586,6 @@ def compiled_engine(evaluator: object, options: SearchOptions) -> ModuleType | N
         raise ValueError(f"the compiled engine does not handle {type(evaluator).__name__} "
                          "searches; use engine='numpy' or 'auto'")
     return None
-
-
-class DeferredError:
-    """A `Completion.error` computed on first access: ``compute()`` gives the array."""
-
-    __slots__ = ("compute",)
-
-    def __init__(self, compute: Callable[[], np.ndarray]) -> None:
-        self.compute = compute
-
-    def __call__(self) -> np.ndarray:
-        return self.compute()
-
-
-def _get_error(self: Completion) -> Any:
-    error = self.__dict__.get("_error")
-    if isinstance(error, DeferredError):
-        error = self.__dict__["_error"] = error()
-    return error
-
-
-def _set_error(self: Completion, value: Any) -> None:
-    self.__dict__["_error"] = value
-
-
-# a property over the dataclass field: __init__ (and every assignment) stores through the
-# setter, reading resolves a DeferredError once
-Completion.error = property(_get_error, _set_error)  # type: ignore[assignment]
 
 
 class _Results:
@@ -928,7 +682,7 @@ def _lm_step(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray, s: 
     """Solve (A + lambda max(|diag A|, floor)) delta = g for a stack of queries (Eq. 4.13).
 
     An axis that lies on a face of the search box and whose step points out of it is held
-    on the face ([`psom.rules.held_axes`][]): the step is solved again without it.
+    on the face ([`psom._rules.held_axes`][]): the step is solved again without it.
     """
     delta = _damped_solve(A, g, lam, eye)
     held = held_axes(s, delta, lower, upper)
@@ -943,7 +697,7 @@ def _lm_step(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray, s: 
 
 def _damped_solve(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray) -> np.ndarray:
     free = free_axes(A)
-    if free.any():  # no step along a free axis (psom.rules.FREE_AXIS): decoupled, g_u = 0
+    if free.any():  # no step along a free axis (psom._rules.FREE_AXIS): decoupled, g_u = 0
         coupled = ~(free[:, :, None] | free[:, None, :]) | eye.astype(bool)
         A, g = np.where(coupled, A, 0.0), np.where(free, 0.0, g)
     diag = np.abs(np.diagonal(A, axis1=1, axis2=2))
