@@ -93,6 +93,33 @@ def test_status_counts_warn_and_strict_raises(model):
         model.mapping(["x", "y"], ["q1", "q2"], strict=True)(xy)
 
 
+def test_unmatched_queries_are_reported_from_the_one_pass(model, monkeypatch):
+    # the statuses come back with the values: a batch with some unmatched queries is not
+    # searched a second time for its report (that doubled the cost of such a batch)
+    _, xy = queries(200, seed=7)
+    xy[::50] = [5.0, 0.0]  # out of reach: NEAREST
+    ik = model.mapping(["x", "y"], ["q1", "q2"])
+    values, result = ik(xy, full_output=True)
+    assert list(np.flatnonzero(result.status)) == [0, 50, 100, 150]
+    prepared, _ = ik.prepared()
+
+    def searched_again(*args, **kwargs):
+        raise AssertionError("the batch was searched a second time")
+
+    monkeypatch.setattr(type(prepared), "run", searched_again)
+    with pytest.warns(ConvergenceWarning, match="4 of 200 queries did not match .4 NEAREST"):
+        got = ik(xy)
+    np.testing.assert_array_equal(got, values)
+    with pytest.warns(ConvergenceWarning, match="1 of 1 queries did not match .1 NEAREST"):
+        np.testing.assert_array_equal(ik(xy[50]), values[50])
+    strict = model.mapping(["x", "y"], ["q1", "q2"], strict=True)
+    with pytest.raises(CompletionError, match="4 of 200 queries did not match .4 NEAREST"):
+        strict(xy)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_array_equal(ik(xy[1:50]), values[1:50])  # all matched: no report
+
+
 def test_local_psom_mappings_run_its_own_search():
     local = psom.LocalPSOM.from_function(arm, [(0.2, 1.4), (0.5, 2.0)], [7, 7], subgrid=3,
                                          names=["q1", "q2", "x", "y"])

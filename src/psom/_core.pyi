@@ -35,9 +35,9 @@ class PreparedCompletion:
     @property
     def d(self) -> int: ...
 
-    def run_columns(self, values: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], p: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], order: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], columns: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], workers: int = 1) -> int:
+    def run_columns(self, values: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], p: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], order: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], columns: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], workers: int = 1, status: Annotated[NDArray[numpy.int8], dict(shape=(None,), order='C', device='cpu')] | None = None) -> int:
         """
-        psom.Mapping's call: chosen columns of the result rows into out; the number of queries not MATCHED, or -1 (nothing done) for non-finite values.
+        psom.Mapping's call: chosen columns of the result rows into out (and each query's status code into status, int8 (B,), unless None); the number of queries not MATCHED, or -1 (nothing done) for non-finite values.
         """
 
     def run(self, x: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], p: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], workers: int = 1) -> None:

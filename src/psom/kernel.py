@@ -854,11 +854,14 @@ class _KernelCore:
         return getattr(self._cpp, name)
 
     def run_columns(self, values: np.ndarray, p: np.ndarray, order: np.ndarray,
-                    columns: np.ndarray, out: np.ndarray, workers: int = 1) -> int:
+                    columns: np.ndarray, out: np.ndarray, workers: int = 1,
+                    status: np.ndarray | None = None) -> int:
         if not np.isfinite(values).all():
             return -1
         rows = self._owner.run(np.ascontiguousarray(values[:, order]), p, workers)
         out[...] = rows[:, columns]
+        if status is not None:
+            status[...] = rows[:, -1]
         return int(np.count_nonzero(rows[:, -1] != 0))
 
 

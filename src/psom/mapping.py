@@ -148,16 +148,18 @@ class Mapping:
         V = V.reshape(-1, k)
         prepared, metric = self.prepared()
         if prepared is not None and not full_output:
-            # one compiled call straight into the output columns; it checks the values
+            # one compiled call straight into the output columns, with each query's status
+            # for the report (nothing is searched twice); it checks the values
             out = np.empty((V.shape[0], self._out.size))
+            codes = np.empty(V.shape[0], dtype=np.int8)
             failed = prepared.core.run_columns(np.ascontiguousarray(V), metric, self._order64,
-                                               self._out64, out, self.workers_for(V.shape[0]))
-            if failed == 0:
-                return out[0] if single else out
+                                               self._out64, out, self.workers_for(V.shape[0]),
+                                               codes)
             if failed < 0:
                 raise NonFiniteError("mapping inputs hold NaN or infinity")
-            # some queries did not match: their rows again (the same answers: each query's
-            # search is its own) for the report
+            if failed > 0:
+                self._report(codes)
+            return out[0] if single else out
         if not np.isfinite(V).all():
             raise NonFiniteError("mapping inputs hold NaN or infinity")
         if prepared is None:

@@ -116,18 +116,24 @@ psom::CompletionSpec make_spec(const CArray2& nodes, const CArray2& bary, const 
     return spec;
 }
 
+using SArray1 = nb::ndarray<std::int8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+
 // psom.Mapping's call: the queries V (B x k) with their inputs in the caller's order (column
 // order[kk] of V is searched component kk), the columns ``columns`` of each result row into
-// out (B x len(columns)). Returns the number of queries whose status is not MATCHED, or -1
-// (nothing computed) if V holds NaN or infinity.
+// out (B x len(columns)) and, unless ``status`` is None, each query's status code into
+// status (B): the caller can report the queries that did not match without searching them
+// again. Returns the number of queries whose status is not MATCHED, or -1 (nothing
+// computed) if V holds NaN or infinity.
 long run_columns(const psom::PreparedCompletion& prepared, const CArray2& V, const CArray2& P,
-                 const IArray1& order, const IArray1& columns, Array2& out, int workers) {
+                 const IArray1& order, const IArray1& columns, Array2& out, int workers,
+                 SArray1 status) {
     const index_t B = V.shape(0), k = prepared.searched(), width = prepared.width();
     const index_t c = columns.shape(0);
     require(V.shape(1) == static_cast<size_t>(k) && order.shape(0) == static_cast<size_t>(k),
             "values (B, k), order (k)");
     require(P.shape(1) == static_cast<size_t>(k) && P.shape(0) == 1, "p: (1, k)");
     require(out.shape(0) == V.shape(0) && out.shape(1) == static_cast<size_t>(c), "out: (B, c)");
+    require(!status.is_valid() || status.shape(0) == V.shape(0), "status: (B)");
     for (index_t j = 0; j < c; ++j)
         require(columns.data()[j] >= 0 && columns.data()[j] < width, "columns: row columns");
     for (index_t kk = 0; kk < k; ++kk)
@@ -135,6 +141,7 @@ long run_columns(const psom::PreparedCompletion& prepared, const CArray2& V, con
     const double *v = V.data(), *p = P.data();
     const std::int64_t *ord = order.data(), *col = columns.data();
     double* o = out.data();
+    std::int8_t* st = status.is_valid() ? status.data() : nullptr;
     nb::gil_scoped_release release;
     for (index_t i = 0; i < B * k; ++i)
         if (!std::isfinite(v[i])) return -1;
@@ -148,6 +155,7 @@ long run_columns(const psom::PreparedCompletion& prepared, const CArray2& V, con
             prepared.complete(x.data(), p, row.data(), ws);
             for (index_t j = 0; j < c; ++j) o[b * c + j] = row[col[j]];
             bad += row[width - 1] != 0.0;
+            if (st != nullptr) st[b] = static_cast<std::int8_t>(row[width - 1]);
         }
         failed += bad;
     });
@@ -370,7 +378,9 @@ void bind_completion(nb::module_& m) {
         // outputs are taken as they are (noconvert): a converted copy would take the results
         .def("run_columns", &run_columns, nb::arg("values"), nb::arg("p"), nb::arg("order"),
              nb::arg("columns"), nb::arg("out").noconvert(), nb::arg("workers") = 1,
-             "psom.Mapping's call: chosen columns of the result rows into out; the number of "
+             nb::arg("status").noconvert().none() = nb::none(),
+             "psom.Mapping's call: chosen columns of the result rows into out (and each "
+             "query's status code into status, int8 (B,), unless None); the number of "
              "queries not MATCHED, or -1 (nothing done) for non-finite values.")
         .def("run", &run, nb::arg("x"), nb::arg("p"), nb::arg("out").noconvert(),
              nb::arg("workers") = 1,
