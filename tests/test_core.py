@@ -255,10 +255,13 @@ def test_the_compiled_local_psom_walks_its_windows_in_one_cpp_call(monkeypatch, 
     np.testing.assert_allclose(r.w, local(r.s), rtol=0, atol=1e-12)
 
 
-def test_the_evaluation_gives_the_same_bits_with_and_without_avx2_and_optimisation(tmp_path):
-    """The AVX2 GEMM (chosen at run time) rounds every product and sum as the baseline code
-    does: C++ programs built with it and without it (at another optimisation level) agree bit
-    for bit."""
+def test_the_evaluation_has_the_same_bits_on_one_cpu_and_agrees_across_kernels(tmp_path):
+    """The kernels are chosen once per process (AVX2 with fused multiply-adds where the CPU
+    has them, else portable loops): built at two optimisation levels, the programs give the
+    same bits; within each, a values-only evaluation, one with the Jacobian and one with the
+    Hessian agree bit for bit on what they share (the program checks). The portable kernels
+    round each product before adding it, the fused ones do not: the two agree to rounding,
+    not bit for bit (as two CPUs do)."""
     import shutil
     import subprocess
     from pathlib import Path
@@ -268,15 +271,31 @@ def test_the_evaluation_gives_the_same_bits_with_and_without_avx2_and_optimisati
     if cxx is None:
         pytest.skip("no C++ compiler (set CXX) to build tests/cpp/evaluation_bits.cpp")
     source = Path(__file__).parent / "cpp" / "evaluation_bits.cpp"
-    hashes = []
-    for flags in (["-O2"], ["-O1", "-DPSOM_NO_AVX2"]):
-        exe = tmp_path / ("bits" + "".join(flags).replace("-", "_"))
+    printed, numbers = [], []
+    for flags in (["-O2"], ["-O1"], ["-O1", "-DPSOM_NO_AVX2"]):
+        name = "bits" + "".join(flags).replace("-", "_")
+        exe, data = tmp_path / name, tmp_path / (name + ".bin")
         subprocess.run([cxx, "-std=c++17", "-ffp-contract=off", *flags, "-I",
                         psom.get_include(), str(source), "-o", str(exe)], check=True,
                        capture_output=True)
-        hashes.append(subprocess.run([str(exe)], check=True, capture_output=True,
-                                     text=True).stdout.strip())
-    assert len(set(hashes)) == 1, hashes
+        printed.append(subprocess.run([str(exe), str(data)], check=True, capture_output=True,
+                                      text=True).stdout.split())
+        numbers.append(np.fromfile(data).reshape(-1, 2))
+    (chosen, bits), (chosen_o1, bits_o1), (portable, _) = printed
+    assert portable == "portable" and chosen == chosen_o1
+    assert bits == bits_o1  # one CPU, one kernel: the same bits at any optimisation level
+    np.testing.assert_array_equal(numbers[0], numbers[1])
+    fast, plain = numbers[0], numbers[2]
+    np.testing.assert_array_equal(fast[:, 1] == 0, plain[:, 1] == 0)
+    # to rounding (here at most 1.5e-15 of the largest value of its kind): each entry sums
+    # at most a few hundred products; a wrong term or index would differ on the scale of
+    # the values themselves
+    error = np.abs(fast[:, 0] - plain[:, 0])
+    assert np.all(error <= 1e-13 * fast[:, 1]), error.max()
+    if chosen == "portable":  # no AVX2 / FMA here: the same code
+        np.testing.assert_array_equal(fast, plain)
+    else:
+        assert np.any(error > 0)  # the fused kernels did run
 
 
 def test_a_mapping_call_gives_the_full_outputs_values_and_reports_the_unmatched():

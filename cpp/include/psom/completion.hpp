@@ -293,12 +293,15 @@ SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, cons
     return out;
 }
 
-/// The ``count`` nodes nearest to x in the metric p (distances over the N node weights WT,
-/// component-major k x N, summed directly in component order), nearest first; of equally
-/// distant nodes the lower index first. ``dist`` is scratch of N doubles.
-inline void nearest_nodes(const double* WT, index_t k, index_t N, const double* x,
-                          const double* p, double* dist, index_t count, std::int64_t* index,
-                          double* dist_out) {
+namespace detail {
+
+// dist[a] = sum_kk p_kk (x_kk - WT[kk N + a])^2 over the N node weights WT (component-major,
+// k x N): summed directly over kk in order, each term (p r) r rounded as written (no
+// |x|^2 - 2 x.w + |w|^2 cancellation); the AVX2 version does the same operations on four
+// nodes at a time (no fused multiply-add): the same bits on every CPU, so every CPU picks
+// the same start node.
+inline void node_distances_plain(const double* WT, index_t k, index_t N, const double* x,
+                                 const double* p, double* dist) {
     for (index_t a = 0; a < N; ++a) dist[a] = 0.0;
     for (index_t kk = 0; kk < k; ++kk) {
         const double xk = x[kk], pk = p[kk];
@@ -308,6 +311,61 @@ inline void nearest_nodes(const double* WT, index_t k, index_t N, const double* 
             dist[a] += pk * r * r;
         }
     }
+}
+
+#ifdef PSOM_FMA_KERNELS
+__attribute__((target("avx2"))) inline void node_distances_avx2(const double* WT, index_t k,
+                                                                index_t N, const double* x,
+                                                                const double* p, double* dist) {
+    index_t a = 0;
+    // 16 nodes at a time, their sums in registers while the components stream by
+    for (; a + 16 <= N; a += 16) {
+        __m256d acc0 = _mm256_setzero_pd(), acc1 = acc0, acc2 = acc0, acc3 = acc0;
+        for (index_t kk = 0; kk < k; ++kk) {
+            const __m256d xk = _mm256_set1_pd(x[kk]), pk = _mm256_set1_pd(p[kk]);
+            const double* row = WT + kk * N + a;
+            const __m256d r0 = _mm256_sub_pd(xk, _mm256_loadu_pd(row));
+            const __m256d r1 = _mm256_sub_pd(xk, _mm256_loadu_pd(row + 4));
+            const __m256d r2 = _mm256_sub_pd(xk, _mm256_loadu_pd(row + 8));
+            const __m256d r3 = _mm256_sub_pd(xk, _mm256_loadu_pd(row + 12));
+            acc0 = _mm256_add_pd(acc0, _mm256_mul_pd(_mm256_mul_pd(pk, r0), r0));
+            acc1 = _mm256_add_pd(acc1, _mm256_mul_pd(_mm256_mul_pd(pk, r1), r1));
+            acc2 = _mm256_add_pd(acc2, _mm256_mul_pd(_mm256_mul_pd(pk, r2), r2));
+            acc3 = _mm256_add_pd(acc3, _mm256_mul_pd(_mm256_mul_pd(pk, r3), r3));
+        }
+        _mm256_storeu_pd(dist + a, acc0);
+        _mm256_storeu_pd(dist + a + 4, acc1);
+        _mm256_storeu_pd(dist + a + 8, acc2);
+        _mm256_storeu_pd(dist + a + 12, acc3);
+    }
+    for (; a < N; ++a) {
+        double acc = 0.0;
+        for (index_t kk = 0; kk < k; ++kk) {
+            const double r = x[kk] - WT[kk * N + a];
+            acc += p[kk] * r * r;
+        }
+        dist[a] = acc;
+    }
+}
+#endif
+
+inline void node_distances(const double* WT, index_t k, index_t N, const double* x,
+                           const double* p, double* dist) {
+#ifdef PSOM_FMA_KERNELS
+    if (fused()) return node_distances_avx2(WT, k, N, x, p, dist);
+#endif
+    node_distances_plain(WT, k, N, x, p, dist);
+}
+
+}  // namespace detail
+
+/// The ``count`` nodes nearest to x in the metric p (distances over the N node weights WT,
+/// component-major k x N, summed directly in component order), nearest first; of equally
+/// distant nodes the lower index first. ``dist`` is scratch of N doubles.
+inline void nearest_nodes(const double* WT, index_t k, index_t N, const double* x,
+                          const double* p, double* dist, index_t count, std::int64_t* index,
+                          double* dist_out) {
+    detail::node_distances(WT, k, N, x, p, dist);
     // insertion into the sorted list of the best `count` so far; strict < keeps ties in
     // index order
     index_t filled = 0;
@@ -547,18 +605,11 @@ inline index_t PreparedCompletion::start_point(const double* x, const double* p,
     // distances would overflow is ranked in the metric p / f^2 (rules::distance_scale).
     const double f = rules::distance_scale(x, p, k_);
     for (index_t kk = 0; kk < k_; ++kk) pf[kk] = p[kk] / f / f;
-    for (index_t a = 0; a < N_; ++a) dist[a] = 0.0;
-    for (index_t kk = 0; kk < k_; ++kk) {  // summed directly, in component order
-        const double xk = x[kk], pk = pf[kk];
-        const double* row = WT_.data() + kk * N_;
-        for (index_t a = 0; a < N_; ++a) {
-            const double r = xk - row[a];
-            dist[a] += pk * r * r;
-        }
-    }
+    detail::node_distances(WT_.data(), k_, N_, x, pf, dist);  // summed directly
     index_t best = 0;
+    double nearest = dist[0];  // dist[best], held in a register (no load in the chain)
     for (index_t a = 1; a < N_; ++a)
-        if (dist[a] < dist[best]) best = a;
+        if (dist[a] < nearest) nearest = dist[a], best = a;
     double total = 0.0;
     for (index_t kk = 0; kk < k_; ++kk) total += pf[kk] * x[kk] * x[kk];
     const bool exact = dist[best] * f * f / f / f <= rules::EXACT_START * total;

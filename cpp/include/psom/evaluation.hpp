@@ -9,6 +9,7 @@
 #ifndef PSOM_EVALUATION_HPP
 #define PSOM_EVALUATION_HPP
 
+#include <algorithm>
 #include <cstddef>
 #include <stdexcept>
 #include <utility>
@@ -96,9 +97,45 @@ namespace detail {
 // manifold has at most MAX_DOTS - 1 axes
 constexpr index_t MAX_DOTS = 33;
 
-// U[0, a] = H(a) over axes first .. first + count - 1 (C order), U[1 + u, a] = dH/ds_u;
-// grown axis by axis as an outer product in place (backwards: no unread entry is
-// overwritten). Row stride ld.
+// row[a n + j] = row[a] f[j] for a < S, j < n: one more axis of an outer product, in place
+// (backwards: no unread entry is overwritten). N > 0: n == N known when compiled (the
+// common small axes: the loop over j unrolled, f in registers).
+template <int N = 0>
+inline void expand(double* __restrict row, index_t S, const double* __restrict f, index_t n) {
+    if (N > 0) n = N;
+    for (index_t a = S - 1; a >= 0; --a) {
+        const double x = row[a];
+        double* out = row + a * n;
+        for (index_t j = n - 1; j >= 0; --j) out[j] = x * f[j];
+    }
+}
+
+// out[a n + j] = row[a] f[j] for a < S, j < n
+template <int N = 0>
+inline void outer(double* __restrict out, const double* __restrict row, index_t S,
+                  const double* __restrict f, index_t n) {
+    if (N > 0) n = N;
+    for (index_t a = 0; a < S; ++a) {
+        const double x = row[a];
+        for (index_t j = 0; j < n; ++j) out[a * n + j] = x * f[j];
+    }
+}
+
+// one axis of the group's stack (group_stack below), n nodes
+template <int N>
+inline void stack_axis(double* U, index_t ld, index_t i, index_t size, const double* val,
+                       const double* slo, index_t n, bool derivatives) {
+    if (derivatives) {
+        for (index_t u = 0; u < i; ++u) expand<N>(U + (1 + u) * ld, size, val, n);
+        outer<N>(U + (1 + i) * ld, U, size, slo, n);
+    }
+    expand<N>(U, size, val, n);
+}
+
+// U[0, a] = H(a) over axes first .. first + count - 1 (C order), U[1 + u, a] = dH/ds_u (row
+// stride ld). Every row is the outer product of one factor per axis (its values, or its
+// slopes along the row's derivative), multiplied from the first axis on, grown axis by
+// axis; the row of d/ds_i starts as the value row's prefix before axis i.
 inline void group_stack(const LagrangeAxis* const* axes, index_t first, index_t count,
                         index_t n_max, const double* values, const double* slopes, double* U,
                         index_t ld, bool derivatives) {
@@ -109,26 +146,35 @@ inline void group_stack(const LagrangeAxis* const* axes, index_t first, index_t 
         const index_t n = axes[v]->size();
         const double* val = values + v * n_max;
         const double* slo = slopes + v * n_max;
-        for (index_t a = size - 1; a >= 0; --a) {
-            const index_t base = a * n;
-            const double x0 = U[a];
-            if (derivatives) {
-                for (index_t u = 0; u < i; ++u) {
-                    const double x = U[(1 + u) * ld + a];
-                    for (index_t j = 0; j < n; ++j) U[(1 + u) * ld + base + j] = x * val[j];
-                }
-                for (index_t j = 0; j < n; ++j) U[(1 + i) * ld + base + j] = x0 * slo[j];
-            }
-            for (index_t j = 0; j < n; ++j) U[base + j] = x0 * val[j];
+        switch (n) {
+            case 2: stack_axis<2>(U, ld, i, size, val, slo, n, derivatives); break;
+            case 3: stack_axis<3>(U, ld, i, size, val, slo, n, derivatives); break;
+            case 4: stack_axis<4>(U, ld, i, size, val, slo, n, derivatives); break;
+            case 5: stack_axis<5>(U, ld, i, size, val, slo, n, derivatives); break;
+            default: stack_axis<0>(U, ld, i, size, val, slo, n, derivatives); break;
         }
         size *= n;
     }
 }
 
-// R (rows x cols) = U (rows x n) W (n x cols), all row-major and contiguous. Each entry
-// sums over a = 0 .. n - 1 in order (the same bits as the plain triple loop); blocks of up
-// to 4 rows x 8 columns are accumulated in registers, so W streams from cache once per 4
-// rows instead of once per row.
+// ---------------------------------------------------------------- the two small kernels
+//
+// The contraction is two kernels: a small GEMM, R = U W, and "dots", rows of k sums
+// out[kk] = sum_a R[a k + kk] U[a]. Each comes twice, chosen once per process at run time
+// (fused()): on x86-64 CPUs with AVX2 and FMA, AVX2 registers and fused multiply-adds;
+// elsewhere (or built with PSOM_NO_AVX2) portable loops with separate multiply and add.
+//
+// Either way every entry is one chain over the summation index in order, 0 + u_0 w_0 +
+// u_1 w_1 + ..., each step fused (one rounding) or not (two), whatever the call around it:
+// how many rows are evaluated together, which register block or SIMD lane the entry falls
+// in, the masked tail. So on one CPU an entry has the same bits in every call (the values of
+// a values-only evaluation are those of an evaluation with the Jacobian or the Hessian, and
+// a query's answer does not depend on its batch), and two CPUs, or the two kernels, agree to
+// rounding.
+
+// R (rows x cols) = U (rows x n) W (n x cols), all row-major and contiguous; portable:
+// blocks of up to 4 rows x 8 columns accumulated in registers, so W streams from cache once
+// per 4 rows instead of once per row.
 template <int Rows>
 inline void gemm_rows(const double* U, index_t n, const double* W, index_t cols, double* R) {
     index_t j = 0;
@@ -152,89 +198,204 @@ inline void gemm_rows(const double* U, index_t n, const double* W, index_t cols,
     }
 }
 
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(PSOM_NO_AVX2)
-#define PSOM_AVX2_GEMM 1
-// The same blocks with AVX2 registers, for CPUs that have them (chosen at run time, so the
-// package needs no -march). Every entry is still 0 + u_0 w_0 + u_1 w_1 + ... in order, each
-// product rounded and then added (separate multiply and add, never a fused one): the same
-// bits as gemm_rows on any CPU.
-template <int Rows>
-__attribute__((target("avx2"))) inline void gemm_rows_avx2(const double* U, index_t n,
-                                                            const double* W, index_t cols,
-                                                            double* R) {
-    index_t j = 0;
-    for (; j + 8 <= cols; j += 8) {
-        __m256d lo[Rows], hi[Rows];
-        for (int r = 0; r < Rows; ++r) lo[r] = hi[r] = _mm256_setzero_pd();
-        for (index_t a = 0; a < n; ++a) {
-            const double* Wa = W + a * cols + j;
-            const __m256d w0 = _mm256_loadu_pd(Wa), w1 = _mm256_loadu_pd(Wa + 4);
-            for (int r = 0; r < Rows; ++r) {
-                const __m256d u = _mm256_set1_pd(U[r * n + a]);
-                lo[r] = _mm256_add_pd(lo[r], _mm256_mul_pd(u, w0));
-                hi[r] = _mm256_add_pd(hi[r], _mm256_mul_pd(u, w1));
-            }
-        }
-        for (int r = 0; r < Rows; ++r) {
-            _mm256_storeu_pd(R + r * cols + j, lo[r]);
-            _mm256_storeu_pd(R + r * cols + j + 4, hi[r]);
-        }
-    }
-    for (; j < cols; ++j) {
-        double acc[Rows] = {};
-        for (index_t a = 0; a < n; ++a)
-            for (int r = 0; r < Rows; ++r) acc[r] += U[r * n + a] * W[a * cols + j];
-        for (int r = 0; r < Rows; ++r) R[r * cols + j] = acc[r];
-    }
-}
-
-// whether this CPU (and the OS, which must save the AVX registers) runs AVX2; asked once
-inline bool has_avx2() {
-    static const bool yes = [] {
-        __builtin_cpu_init();  // (needed only before static constructors have run)
-        return __builtin_cpu_supports("avx2") != 0;
-    }();
-    return yes;
-}
-#endif
-
-// R = U W over rows: blocks of four rows, then the 1 to 3 left over, each block by the row
-// kernel Kernel<Rows> (Kernel::template run<Rows>(U, n, W, cols, R)).
-template <class Kernel>
-inline void gemm_row_blocks(const double* U, index_t rows, index_t n, const double* W,
-                            index_t cols, double* R) {
+inline void gemm_plain(const double* U, index_t rows, index_t n, const double* W, index_t cols,
+                       double* R) {
     index_t r = 0;
-    for (; r + 4 <= rows; r += 4) Kernel::template run<4>(U + r * n, n, W, cols, R + r * cols);
+    for (; r + 4 <= rows; r += 4) gemm_rows<4>(U + r * n, n, W, cols, R + r * cols);
     switch (rows - r) {
-        case 3: Kernel::template run<3>(U + r * n, n, W, cols, R + r * cols); break;
-        case 2: Kernel::template run<2>(U + r * n, n, W, cols, R + r * cols); break;
-        case 1: Kernel::template run<1>(U + r * n, n, W, cols, R + r * cols); break;
+        case 3: gemm_rows<3>(U + r * n, n, W, cols, R + r * cols); break;
+        case 2: gemm_rows<2>(U + r * n, n, W, cols, R + r * cols); break;
+        case 1: gemm_rows<1>(U + r * n, n, W, cols, R + r * cols); break;
         default: break;
     }
 }
 
-struct PlainRows {
-    template <int Rows>
-    static void run(const double* U, index_t n, const double* W, index_t cols, double* R) {
-        gemm_rows<Rows>(U, n, W, cols, R);
-    }
+/// One row of dots: out[kk] = sum_a R[a * k + kk] U[a] for kk < k, a = 0 .. n - 1 in order.
+struct Dot {
+    const double* R;
+    const double* U;
+    double* out;
 };
 
-#ifdef PSOM_AVX2_GEMM
-struct Avx2Rows {
-    template <int Rows>
-    static void run(const double* U, index_t n, const double* W, index_t cols, double* R) {
-        gemm_rows_avx2<Rows>(U, n, W, cols, R);
+inline void dots_plain(const Dot* dots, index_t count, index_t n, index_t k) {
+    for (index_t t = 0; t < count; ++t) {
+        const Dot& d = dots[t];
+        for (index_t kk = 0; kk < k; ++kk) {
+            double acc = 0.0;
+            for (index_t a = 0; a < n; ++a) acc += d.R[a * k + kk] * d.U[a];
+            d.out[kk] = acc;
+        }
     }
-};
+}
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(PSOM_NO_AVX2)
+#define PSOM_FMA_KERNELS 1
+#define PSOM_FMA_TARGET __attribute__((target("avx2,fma")))
+// every loop over a register block is unrolled: an accumulator array indexed by a loop
+// variable would live in memory (GCC 12 otherwise keeps some blocks' arrays on the stack,
+// storing every accumulator at every step: half the speed)
+#define PSOM_UNROLL _Pragma("GCC unroll 16")
+
+// whether this CPU (and the OS, which must save the AVX registers) runs AVX2 and FMA; asked
+// once per process, so every evaluation of a process takes the same kernels
+inline bool fused() {
+    static const bool yes = [] {
+        __builtin_cpu_init();  // (needed only before static constructors have run)
+        return __builtin_cpu_supports("avx2") != 0 && __builtin_cpu_supports("fma") != 0;
+    }();
+    return yes;
+}
+
+// the first ``valid`` (1..4) lanes of a vector
+PSOM_FMA_TARGET inline __m256i lanes(index_t valid) {
+    return _mm256_cmpgt_epi64(_mm256_set1_epi64x(valid), _mm256_setr_epi64x(0, 1, 2, 3));
+}
+
+// R[:Rows, 0 .. 4 V) = U[:Rows] W[:, 0 .. 4 V), the last vector's lanes ``last`` only when
+// Masked (no read or write beyond them). Rows x V accumulators stay in registers while W
+// streams through once.
+template <int Rows, int V, bool Masked>
+PSOM_FMA_TARGET inline void fma_block(const double* U, index_t n, const double* W, index_t cols,
+                                      double* R, __m256i last) {
+    __m256d acc[Rows][V];
+    PSOM_UNROLL for (int r = 0; r < Rows; ++r)
+        PSOM_UNROLL for (int v = 0; v < V; ++v) acc[r][v] = _mm256_setzero_pd();
+    for (index_t a = 0; a < n; ++a) {
+        const double* Wa = W + a * cols;
+        __m256d w[V];
+        PSOM_UNROLL for (int v = 0; v < V; ++v)
+            w[v] = (Masked && v == V - 1) ? _mm256_maskload_pd(Wa + 4 * v, last)
+                                          : _mm256_loadu_pd(Wa + 4 * v);
+        PSOM_UNROLL for (int r = 0; r < Rows; ++r) {
+            const __m256d u = _mm256_broadcast_sd(U + r * n + a);
+            PSOM_UNROLL for (int v = 0; v < V; ++v) acc[r][v] = _mm256_fmadd_pd(u, w[v], acc[r][v]);
+        }
+    }
+    PSOM_UNROLL for (int r = 0; r < Rows; ++r)
+        PSOM_UNROLL for (int v = 0; v < V; ++v) {
+            if (Masked && v == V - 1)
+                _mm256_maskstore_pd(R + r * cols + 4 * v, last, acc[r][v]);
+            else
+                _mm256_storeu_pd(R + r * cols + 4 * v, acc[r][v]);
+        }
+}
+
+// Rows rows of R: blocks of V vectors (Rows V accumulators: enough independent chains to
+// hide the FMA latency), then single vectors, then the masked tail
+template <int Rows, int V>
+PSOM_FMA_TARGET inline void fma_rows(const double* U, index_t n, const double* W, index_t cols,
+                                     double* R) {
+    const __m256i all = _mm256_set1_epi64x(-1);
+    index_t j = 0;
+    for (; j + 4 * V <= cols; j += 4 * V) fma_block<Rows, V, false>(U, n, W + j, cols, R + j, all);
+    if (V > 2)
+        for (; j + 8 <= cols; j += 8) fma_block<Rows, 2, false>(U, n, W + j, cols, R + j, all);
+    for (; j + 4 <= cols; j += 4) fma_block<Rows, 1, false>(U, n, W + j, cols, R + j, all);
+    if (j < cols) fma_block<Rows, 1, true>(U, n, W + j, cols, R + j, lanes(cols - j));
+}
+
+PSOM_FMA_TARGET inline void gemm_fma(const double* U, index_t rows, index_t n, const double* W,
+                                     index_t cols, double* R) {
+    index_t r = 0;
+    for (; r + 4 <= rows; r += 4) fma_rows<4, 3>(U + r * n, n, W, cols, R + r * cols);
+    switch (rows - r) {
+        case 3: fma_rows<3, 4>(U + r * n, n, W, cols, R + r * cols); break;
+        case 2: fma_rows<2, 6>(U + r * n, n, W, cols, R + r * cols); break;
+        case 1: fma_rows<1, 8>(U + r * n, n, W, cols, R + r * cols); break;
+        default: break;
+    }
+}
+
+// G dots at once over components kk0 .. kk0 + 4 V (the last vector's lanes ``last`` only
+// when Masked): G V chains, each summing over a in order
+template <int G, int V, bool Masked>
+PSOM_FMA_TARGET inline void fma_dots_block(const Dot* dots, index_t n, index_t k, index_t kk0,
+                                           __m256i last) {
+    __m256d acc[G][V];
+    PSOM_UNROLL for (int g = 0; g < G; ++g)
+        PSOM_UNROLL for (int v = 0; v < V; ++v) acc[g][v] = _mm256_setzero_pd();
+    for (index_t a = 0; a < n; ++a)
+        PSOM_UNROLL for (int g = 0; g < G; ++g) {
+            const __m256d u = _mm256_broadcast_sd(dots[g].U + a);
+            const double* Ra = dots[g].R + a * k + kk0;
+            PSOM_UNROLL for (int v = 0; v < V; ++v) {
+                const __m256d x = (Masked && v == V - 1) ? _mm256_maskload_pd(Ra + 4 * v, last)
+                                                         : _mm256_loadu_pd(Ra + 4 * v);
+                acc[g][v] = _mm256_fmadd_pd(x, u, acc[g][v]);
+            }
+        }
+    PSOM_UNROLL for (int g = 0; g < G; ++g)
+        PSOM_UNROLL for (int v = 0; v < V; ++v) {
+            double* out = dots[g].out + kk0 + 4 * v;
+            if (Masked && v == V - 1)
+                _mm256_maskstore_pd(out, last, acc[g][v]);
+            else
+                _mm256_storeu_pd(out, acc[g][v]);
+        }
+}
+
+template <int G, int V>
+PSOM_FMA_TARGET inline void fma_dots_group(const Dot* dots, index_t n, index_t k, index_t kk0,
+                                           bool masked, __m256i last) {
+    if (masked)
+        fma_dots_block<G, V, true>(dots, n, k, kk0, last);
+    else
+        fma_dots_block<G, V, false>(dots, n, k, kk0, last);
+}
+
+template <int G>
+PSOM_FMA_TARGET inline void fma_dots_group(const Dot* dots, index_t n, index_t k, index_t kk0,
+                                           index_t vectors, bool masked, __m256i last) {
+    switch (vectors) {
+        case 1: fma_dots_group<G, 1>(dots, n, k, kk0, masked, last); break;
+        case 2: fma_dots_group<G, 2>(dots, n, k, kk0, masked, last); break;
+        default: fma_dots_group<G, 3>(dots, n, k, kk0, masked, last); break;
+    }
+}
+
+// the dots in groups of up to 4, over the components in slices of up to 12 (at most 12
+// accumulators in registers)
+PSOM_FMA_TARGET inline void dots_fma(const Dot* dots, index_t count, index_t n, index_t k) {
+    for (index_t kk0 = 0; kk0 < k; kk0 += 12) {
+        const index_t width = std::min<index_t>(12, k - kk0);
+        const index_t vectors = (width + 3) / 4;
+        const bool masked = width % 4 != 0;
+        const __m256i last = lanes(width - 4 * (vectors - 1));
+        index_t t = 0;
+        for (; t + 4 <= count; t += 4) fma_dots_group<4>(dots + t, n, k, kk0, vectors, masked, last);
+        switch (count - t) {
+            case 3: fma_dots_group<3>(dots + t, n, k, kk0, vectors, masked, last); break;
+            case 2: fma_dots_group<2>(dots + t, n, k, kk0, vectors, masked, last); break;
+            case 1: fma_dots_group<1>(dots + t, n, k, kk0, vectors, masked, last); break;
+            default: break;
+        }
+    }
+}
 #endif
 
+/// R (rows x cols) = U (rows x n) W (n x cols), row-major and contiguous.
 inline void small_gemm(const double* U, index_t rows, index_t n, const double* W, index_t cols,
                        double* R) {
-#ifdef PSOM_AVX2_GEMM
-    if (has_avx2()) return gemm_row_blocks<Avx2Rows>(U, rows, n, W, cols, R);
+#ifdef PSOM_FMA_KERNELS
+    if (fused()) return gemm_fma(U, rows, n, W, cols, R);
 #endif
-    gemm_row_blocks<PlainRows>(U, rows, n, W, cols, R);
+    gemm_plain(U, rows, n, W, cols, R);
+}
+
+/// Every dot (count of them) over a = 0 .. n - 1, k components each.
+inline void contract_dots(const Dot* dots, index_t count, index_t n, index_t k) {
+#ifdef PSOM_FMA_KERNELS
+    if (fused()) return dots_fma(dots, count, n, k);
+#endif
+    dots_plain(dots, count, n, k);
+}
+
+/// The name of the kernels this process runs ("avx2-fma" or "portable").
+inline const char* kernels() {
+#ifdef PSOM_FMA_KERNELS
+    if (fused()) return "avx2-fma";
+#endif
+    return "portable";
 }
 
 }  // namespace detail
@@ -268,29 +429,17 @@ inline void tensor_evaluate(const LagrangeAxis* const* axes, const TensorShape& 
     // R[:C2] = U2[:C2] W
     const index_t cols = k * N1;
     detail::small_gemm(U2, C2, N2, W, cols, R);
-    // w_kk = sum_a1 R[0, a1, kk] U1[0, a1] and its m derivatives, each summed over a1 in
-    // order; R holds the components fastest (W's layout), so each step over a1 updates all
-    // k components of a row at once (vectorised across components, the order of every sum
-    // unchanged)
-    for (index_t kk = 0; kk < k; ++kk) w[kk] = 0.0;
-    if (derivatives)
-        for (index_t i = 0; i < m * k; ++i) Jt[i] = 0.0;
-    for (index_t a = 0; a < N1; ++a) {
-        const double* R0 = R + a * k;
-        const double u0 = U1[a];
-        for (index_t kk = 0; kk < k; ++kk) w[kk] += R0[kk] * u0;
-        if (!derivatives) continue;
-        for (index_t c = 1; c < C1; ++c) {  // d/ds_u, u in group 1: a derivative row of U1
-            const double uc = U1[c * N1 + a];
-            double* J = Jt + (c - 1) * k;
-            for (index_t kk = 0; kk < k; ++kk) J[kk] += R0[kk] * uc;
-        }
-        for (index_t c2 = 1; c2 < C2; ++c2) {  // u in group 2: a derivative row of R
-            const double* Rc = R + c2 * cols + a * k;
-            double* J = Jt + (split + c2 - 1) * k;
-            for (index_t kk = 0; kk < k; ++kk) J[kk] += Rc[kk] * u0;
-        }
-    }
+    // w_kk = sum_a1 R[0, a1, kk] U1[0, a1] and its m derivatives, each a row of dots over a1
+    // (R holds the components fastest, W's layout: one step over a1 updates all k
+    // components of a row at once)
+    detail::Dot dots[detail::MAX_DOTS];
+    index_t count = 0;
+    dots[count++] = {R, U1, w};
+    for (index_t c = 1; c < C1; ++c)  // d/ds_u, u in group 1: a derivative row of U1
+        dots[count++] = {R, U1 + c * N1, Jt + (c - 1) * k};
+    for (index_t c2 = 1; c2 < C2; ++c2)  // u in group 2: a derivative row of R
+        dots[count++] = {R + c2 * cols, U1, Jt + (split + c2 - 1) * k};
+    detail::contract_dots(dots, count, N1, k);
 }
 
 namespace detail {
@@ -361,31 +510,32 @@ inline void tensor_evaluate_hessian(const LagrangeAxis* const* axes, const Tenso
     detail::hessian_stack(axes, 0, p, n_max, values, slopes, second, U1, N1);
     const index_t cols = k * N1;
     detail::small_gemm(U2, C2, N2, W, cols, R);
-    // entry (c2, c1) of component kk: sum_a1 R[c2, a1, kk] U1[c1, a1], in order over a1
-    auto entry = [&](index_t c2, index_t c1, index_t kk) {
-        const double* Rc = R + c2 * cols + kk;
-        const double* Uc = U1 + c1 * N1;
-        double acc = 0.0;
-        for (index_t a = 0; a < N1; ++a) acc += Rc[a * k] * Uc[a];
-        return acc;
+    // entry (c2, c1): the row of dots sum_a1 R[c2, a1, kk] U1[c1, a1] over kk; H for u <= v
+    // (each into H[u, v]), then mirrored
+    // (contracted 64 rows at a time: no allocation for any m)
+    detail::Dot dots[64];
+    index_t t = 0;
+    auto entry = [&](index_t c2, index_t c1, double* out) {
+        dots[t++] = {R + c2 * cols, U1 + c1 * N1, out};
+        if (t == 64) detail::contract_dots(dots, t, N1, k), t = 0;
     };
-    for (index_t kk = 0; kk < k; ++kk) {
-        w[kk] = entry(0, 0, kk);
-        for (index_t i = 0; i < p; ++i) Jt[i * k + kk] = entry(0, 1 + i, kk);
-        for (index_t j = 0; j < q; ++j) Jt[(p + j) * k + kk] = entry(1 + j, 0, kk);
-        for (index_t u = 0; u < m; ++u)
-            for (index_t v = u; v < m; ++v) {
-                double h;
-                if (v < p)
-                    h = entry(0, detail::pair_row(u, v, p), kk);
-                else if (u >= p)
-                    h = entry(detail::pair_row(u - p, v - p, q), 0, kk);
-                else
-                    h = entry(1 + (v - p), 1 + u, kk);
-                H[(u * m + v) * k + kk] = h;
-                H[(v * m + u) * k + kk] = h;
-            }
-    }
+    entry(0, 0, w);
+    for (index_t i = 0; i < p; ++i) entry(0, 1 + i, Jt + i * k);
+    for (index_t j = 0; j < q; ++j) entry(1 + j, 0, Jt + (p + j) * k);
+    for (index_t u = 0; u < m; ++u)
+        for (index_t v = u; v < m; ++v) {
+            double* h = H + (u * m + v) * k;
+            if (v < p)
+                entry(0, detail::pair_row(u, v, p), h);
+            else if (u >= p)
+                entry(detail::pair_row(u - p, v - p, q), 0, h);
+            else
+                entry(1 + (v - p), 1 + u, h);
+        }
+    detail::contract_dots(dots, t, N1, k);
+    for (index_t u = 0; u < m; ++u)
+        for (index_t v = u + 1; v < m; ++v)
+            for (index_t kk = 0; kk < k; ++kk) H[(v * m + u) * k + kk] = H[(u * m + v) * k + kk];
 }
 
 /// The PSOM manifold w(s) = sum_a prod_v l_{a_v}(s_v) w_a on a tensor-product lattice
