@@ -7,6 +7,7 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstdint>
@@ -118,6 +119,20 @@ psom::CompletionSpec make_spec(const CArray2& nodes, const CArray2& bary, const 
 
 using SArray1 = nb::ndarray<std::int8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 
+// Each thread's scratch for run_columns, kept between calls: a control loop's single query
+// no longer allocates and zeroes a fresh workspace (some 30 KB for the 3^6 Puma model) per
+// call. PreparedCompletion::complete sizes the workspace itself and reads nothing it has not
+// written in the same query, so what an earlier call left there cannot change an answer.
+struct ColumnScratch {
+    psom::Workspace ws;
+    std::vector<double> x, row;
+};
+
+ColumnScratch& column_scratch() {
+    thread_local ColumnScratch scratch;
+    return scratch;
+}
+
 // psom.Mapping's call: the queries V (B x k) with their inputs in the caller's order (column
 // order[kk] of V is searched component kk), the columns ``columns`` of each result row into
 // out (B x len(columns)) and, unless ``status`` is None, each query's status code into
@@ -147,12 +162,17 @@ long run_columns(const psom::PreparedCompletion& prepared, const CArray2& V, con
         if (!std::isfinite(v[i])) return -1;
     std::atomic<long> failed{0};
     psom::parallel_slices(B, workers, [&](index_t lo, index_t hi) {
-        psom::Workspace ws = prepared.workspace();
-        std::vector<double> x(k), row(width);
+        ColumnScratch& scratch = column_scratch();
+        std::vector<double>& x = scratch.x;
+        std::vector<double>& row = scratch.row;
+        x.resize(k);
+        row.resize(width);
         long bad = 0;
         for (index_t b = lo; b < hi; ++b) {
             for (index_t kk = 0; kk < k; ++kk) x[kk] = v[b * k + ord[kk]];
-            prepared.complete(x.data(), p, row.data(), ws);
+            // (a completion without node weights reads its start from the row: 0 as before)
+            std::fill(row.begin(), row.end(), 0.0);
+            prepared.complete(x.data(), p, row.data(), scratch.ws);
             for (index_t j = 0; j < c; ++j) o[b * c + j] = row[col[j]];
             bad += row[width - 1] != 0.0;
             if (st != nullptr) st[b] = static_cast<std::int8_t>(row[width - 1]);
