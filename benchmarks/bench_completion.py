@@ -171,14 +171,19 @@ def main() -> None:
     cores = worker_count(-1)
     runs = [(engine, workers) for engine in engines for workers in (1, -1)]
     times: dict = {run: [] for run in runs}
+    # process CPU time of the workers=1 runs: other jobs on a shared machine disturb it less
+    # than the wall clock (which counts the time this process waits for a core)
+    cpu: dict = {engine: [] for engine in engines}
     results = {}
     for engine in engines:
         model.complete(X[:3000], engine=engine)  # warm caches (and the compiled kernels)
     for _ in range(args.repeat):
         for engine, workers in runs:
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             results[engine] = model.complete(X, engine=engine, workers=workers)
             times[engine, workers].append(time.perf_counter() - t)
+            if workers == 1:
+                cpu[engine].append(time.process_time() - c)
     peak = gemm_rate()
 
     latency = {}
@@ -215,6 +220,9 @@ def main() -> None:
                   f"({', '.join(f'{args.batch / t:,.0f}' for t in times[engine, workers])}), "
                   f"{flops / best / 1e9:.1f} GFLOP/s = {flops / best / peak:.1%} of GEMM, "
                   f"{rate / naive_rate:,.0f}x naive")
+        print(f"  workers=1, process CPU time: {min(cpu[engine]) / args.batch * 1e6:.1f} us per "
+              f"completion, {flops * len(cpu[engine]) / sum(cpu[engine]) / 1e9:.1f} GFLOP/s "
+              "per core (mean)")
         single, mapped = latency[engine]
         print(f"  single query (median): complete {single * 1e6:.1f} us, "
               f"prepared mapping {mapped * 1e6:.1f} us")
