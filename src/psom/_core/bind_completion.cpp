@@ -7,6 +7,7 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstdint>
@@ -116,18 +117,38 @@ psom::CompletionSpec make_spec(const CArray2& nodes, const CArray2& bary, const 
     return spec;
 }
 
+using SArray1 = nb::ndarray<std::int8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+
+// Each thread's scratch for run_columns, kept between calls: a control loop's single query
+// no longer allocates and zeroes a fresh workspace (some 30 KB for the 3^6 Puma model) per
+// call. PreparedCompletion::complete sizes the workspace itself and reads nothing it has not
+// written in the same query, so what an earlier call left there cannot change an answer.
+struct ColumnScratch {
+    psom::Workspace ws;
+    std::vector<double> x, row;
+};
+
+ColumnScratch& column_scratch() {
+    thread_local ColumnScratch scratch;
+    return scratch;
+}
+
 // psom.Mapping's call: the queries V (B x k) with their inputs in the caller's order (column
 // order[kk] of V is searched component kk), the columns ``columns`` of each result row into
-// out (B x len(columns)). Returns the number of queries whose status is not MATCHED, or -1
-// (nothing computed) if V holds NaN or infinity.
+// out (B x len(columns)) and, unless ``status`` is None, each query's status code into
+// status (B): the caller can report the queries that did not match without searching them
+// again. Returns the number of queries whose status is not MATCHED, or -1 (nothing
+// computed) if V holds NaN or infinity.
 long run_columns(const psom::PreparedCompletion& prepared, const CArray2& V, const CArray2& P,
-                 const IArray1& order, const IArray1& columns, Array2& out, int workers) {
+                 const IArray1& order, const IArray1& columns, Array2& out, int workers,
+                 SArray1 status) {
     const index_t B = V.shape(0), k = prepared.searched(), width = prepared.width();
     const index_t c = columns.shape(0);
     require(V.shape(1) == static_cast<size_t>(k) && order.shape(0) == static_cast<size_t>(k),
             "values (B, k), order (k)");
     require(P.shape(1) == static_cast<size_t>(k) && P.shape(0) == 1, "p: (1, k)");
     require(out.shape(0) == V.shape(0) && out.shape(1) == static_cast<size_t>(c), "out: (B, c)");
+    require(!status.is_valid() || status.shape(0) == V.shape(0), "status: (B)");
     for (index_t j = 0; j < c; ++j)
         require(columns.data()[j] >= 0 && columns.data()[j] < width, "columns: row columns");
     for (index_t kk = 0; kk < k; ++kk)
@@ -135,19 +156,26 @@ long run_columns(const psom::PreparedCompletion& prepared, const CArray2& V, con
     const double *v = V.data(), *p = P.data();
     const std::int64_t *ord = order.data(), *col = columns.data();
     double* o = out.data();
+    std::int8_t* st = status.is_valid() ? status.data() : nullptr;
     nb::gil_scoped_release release;
     for (index_t i = 0; i < B * k; ++i)
         if (!std::isfinite(v[i])) return -1;
     std::atomic<long> failed{0};
     psom::parallel_slices(B, workers, [&](index_t lo, index_t hi) {
-        psom::Workspace ws = prepared.workspace();
-        std::vector<double> x(k), row(width);
+        ColumnScratch& scratch = column_scratch();
+        std::vector<double>& x = scratch.x;
+        std::vector<double>& row = scratch.row;
+        x.resize(k);
+        row.resize(width);
         long bad = 0;
         for (index_t b = lo; b < hi; ++b) {
             for (index_t kk = 0; kk < k; ++kk) x[kk] = v[b * k + ord[kk]];
-            prepared.complete(x.data(), p, row.data(), ws);
+            // (a completion without node weights reads its start from the row: 0 as before)
+            std::fill(row.begin(), row.end(), 0.0);
+            prepared.complete(x.data(), p, row.data(), scratch.ws);
             for (index_t j = 0; j < c; ++j) o[b * c + j] = row[col[j]];
             bad += row[width - 1] != 0.0;
+            if (st != nullptr) st[b] = static_cast<std::int8_t>(row[width - 1]);
         }
         failed += bad;
     });
@@ -370,7 +398,9 @@ void bind_completion(nb::module_& m) {
         // outputs are taken as they are (noconvert): a converted copy would take the results
         .def("run_columns", &run_columns, nb::arg("values"), nb::arg("p"), nb::arg("order"),
              nb::arg("columns"), nb::arg("out").noconvert(), nb::arg("workers") = 1,
-             "psom.Mapping's call: chosen columns of the result rows into out; the number of "
+             nb::arg("status").noconvert().none() = nb::none(),
+             "psom.Mapping's call: chosen columns of the result rows into out (and each "
+             "query's status code into status, int8 (B,), unless None); the number of "
              "queries not MATCHED, or -1 (nothing done) for non-finite values.")
         .def("run", &run, nb::arg("x"), nb::arg("p"), nb::arg("out").noconvert(),
              nb::arg("workers") = 1,
