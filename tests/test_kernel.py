@@ -118,6 +118,31 @@ def test_forward_and_inverse_completion(arm_model: KernelPSOM) -> None:
     assert isinstance(one.status, Status)
 
 
+def test_the_compiled_start_is_the_nearest_sample_as_a_given_start_would_be(
+        arm_model: KernelPSOM) -> None:
+    """The C++ ranks the centres (the nearest sample in the query's metric, ties to the
+    lower index, clipped to the search box): the same rows, bit for bit, as a search told to
+    start there, and with the tabulated first evaluation (a mapping's) as without it."""
+    from psom.kernel import _ranked
+    from psom.search import SearchOptions
+
+    rng = np.random.default_rng(11)
+    lo, hi = np.array(RANGES).T
+    x = arm(rng.uniform(lo, hi, size=(150, 3)))
+    opts = SearchOptions(bounds=np.array([[0.1, 1.1], [0.3, 1.5], [0.25, 0.9]]))
+    p = np.broadcast_to(arm_model.metric_weights[3:], x.shape).copy()
+    plain = arm_model.compiled_completion([3, 4, 5], opts)
+    assert not plain.start_table
+    index, _ = _ranked(arm_model._flat[:, 3:], x, p, 1)
+    lower, upper = arm_model.search_box(opts)
+    told = plain.run(x, p, s0=np.clip(arm_model.centres[index[:, 0]], lower, upper))
+    ranked = plain.run(x, p)
+    np.testing.assert_array_equal(ranked, told)
+    tabulated = arm_model.compiled_completion([3, 4, 5], opts, batch=np.inf)
+    assert tabulated.start_table
+    np.testing.assert_array_equal(tabulated.run(x, p, workers=2), told)
+
+
 def test_beyond_the_samples_box_is_extrapolated_never_matched(arm_model: KernelPSOM) -> None:
     # the domain is the samples' box; a forward query beyond it (inside the search margin)
     q = np.array([[1.2 + 0.1, 0.8, 0.5], [0.5, 0.8, 0.2 - 0.07]])
@@ -400,3 +425,30 @@ def test_psom_regressor_with_a_kernel_or_the_best_layout() -> None:
     err = {name: np.sqrt(np.mean((reg.predict(T) - truth) ** 2))
            for name, reg in (("kernel", kernel), ("best", best), ("lattice", lattice))}
     assert err["kernel"] < err["lattice"] and err["best"] <= 1.5 * min(err.values())
+
+
+def test_the_kernel_evaluation_gives_the_same_bits_with_and_without_avx2(tmp_path) -> None:
+    """psom::KernelEvaluator's AVX2 passes (chosen at run time) round every operation as the
+    portable code does, its own exponential included: C++ programs built with and without
+    them, at other optimisation levels, agree bit for bit; that exponential is within 2 ulp
+    of libm's over the normal range."""
+    import os
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++") or \
+        shutil.which("clang++")
+    if cxx is None:
+        pytest.skip("no C++ compiler (set CXX) to build tests/cpp/kernel_bits.cpp")
+    source = Path(__file__).parent / "cpp" / "kernel_bits.cpp"
+    outputs = []
+    for flags in (["-O2"], ["-O1", "-DPSOM_NO_AVX2"]):
+        exe = tmp_path / ("bits" + "".join(flags).replace("-", "_"))
+        subprocess.run([cxx, "-std=c++17", "-ffp-contract=off", *flags, "-I",
+                        psom.get_include(), str(source), "-o", str(exe)], check=True,
+                       capture_output=True)
+        outputs.append(subprocess.run([str(exe)], check=True, capture_output=True,
+                                      text=True).stdout.split())
+    assert outputs[0][0] == outputs[1][0], outputs
+    assert float(outputs[0][1]) <= 2.0

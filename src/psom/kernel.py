@@ -666,10 +666,14 @@ class KernelPSOM(PSOM):
         key = (inputs, options.max_iter, options.xtol, options.ftol, options.lambda0,
                options.margin, bounds, options.residual_tol)
         found = self._completions.get(key)
-        if found is None:
+        # as PSOM.compiled_completion: from as many queries as there are centres, the first
+        # evaluation of every start is tabulated (N (m + 1) k values, for modest N)
+        table = batch >= self.centres.shape[0] and \
+            self.centres.shape[0] * (self.m + 1) * len(inputs) <= 2_000_000
+        if found is None or (table and not found.start_table):
             if len(self._completions) > 64:
                 self._completions.clear()
-            found = self._completions[key] = _KernelCompletion(self, inputs, options)
+            found = self._completions[key] = _KernelCompletion(self, inputs, options, table)
         return found
 
     def __repr__(self) -> str:
@@ -727,37 +731,44 @@ class _KernelColumns:
 
 class _KernelCompletion(PreparedCompletion):
     """psom.compiled.PreparedCompletion over the kernel evaluators: the same C++ search,
-    the start points ranked among the samples (their w_i are exact on the manifold)."""
+    started from the nearest sample in the query's metric (ranked in C++ among the
+    centres, whose w_i are exact on the manifold), or from given start points."""
 
     def __init__(self, model: KernelPSOM, inputs: tuple[int, ...],  # noqa: D107
-                 options: SearchOptions) -> None:
+                 options: SearchOptions, table: bool = False) -> None:
         self.m, self.k, self.d = model.m, len(inputs), model.d
         self.columns = np.asarray(inputs, dtype=np.intp)
         evaluated = np.flatnonzero(model._axis_of < 0).astype(np.int64)
         lower, upper = model.search_box(options)
-        self._W = np.ascontiguousarray(model._flat[:, list(inputs)].T)
-        self._centres = model.centres
-        self._box = (lower, upper)
-        self.core: Any = _KernelCore(self, _core.kernel_completion(
-            model._evaluator(inputs).core, model._evaluator(evaluated).core, self.d,
-            np.asarray(inputs, dtype=np.int64),
-            evaluated, model._axis_of.copy(), np.ascontiguousarray(model.node_spans, float),
-            np.ascontiguousarray(lower, float), np.ascontiguousarray(upper, float),
-            np.ascontiguousarray(model.domain[:, 0]), np.ascontiguousarray(model.domain[:, 1]),
-            np.ascontiguousarray(model.metric_weights[list(inputs)]), int(options.max_iter),
-            float(options.xtol), float(options.ftol), float(options.lambda0),
-            float(options.residual_tol)))
-        self.start_table = False
+        spec = (model._evaluator(inputs).core, model._evaluator(evaluated).core, self.d,
+                np.asarray(inputs, dtype=np.int64), evaluated, model._axis_of.copy(),
+                np.ascontiguousarray(model.node_spans, float),
+                np.ascontiguousarray(lower, float), np.ascontiguousarray(upper, float),
+                np.ascontiguousarray(model.domain[:, 0]), np.ascontiguousarray(model.domain[:, 1]),
+                np.ascontiguousarray(model.metric_weights[list(inputs)]))
+        tail = (int(options.max_iter), float(options.xtol), float(options.ftol),
+                float(options.lambda0), float(options.residual_tol))
+        #: the C++ completion that starts from the nearest centre (psom.Mapping and
+        #: psom.robotics call it directly)
+        self.core: Any = _core.kernel_completion(
+            *spec, np.ascontiguousarray(model._flat[:, list(inputs)]),
+            np.ascontiguousarray(model.centres), *tail)
+        if table:
+            self.core.tabulate_starts()
+        self.start_table = bool(self.core.has_start_table)
+        # ... and the one that starts where it is told (restarts from ranked samples)
+        self._given = _core.kernel_completion(*spec, np.empty((0, self.k)),
+                                              np.empty((0, self.m)), *tail)
 
     def run(self, x: np.ndarray, p: np.ndarray, workers: int = 1,
             s0: np.ndarray | None = None) -> np.ndarray:
-        if s0 is None:  # the nearest sample in the query's metric
-            index = np.empty((x.shape[0], 1), dtype=np.int64)
-            dist = np.empty((x.shape[0], 1))
-            _core.ranked_nodes(self._W, x, np.ascontiguousarray(np.broadcast_to(p, x.shape)),
-                               index, dist)
-            s0 = np.clip(self._centres[index[:, 0]], self._box[0], self._box[1])
-        return super().run(x, p, workers, s0)
+        out = np.empty((x.shape[0], self.width))
+        if s0 is None:
+            self.core.run(x, p, out, max(int(workers), 1))
+        else:
+            out[:, self.d:self.d + self.m] = s0
+            self._given.run(x, p, out, max(int(workers), 1))
+        return out
 
 
 def suggest(model: KernelPSOM, k: int, *, candidates: ArrayLike | None = None,
@@ -838,28 +849,6 @@ def suggest(model: KernelPSOM, k: int, *, candidates: ArrayLike | None = None,
         R.append(r)
         picked.append(i)
     return C[picked]
-
-
-class _KernelCore:
-    """The C++ psom._core.PreparedCompletion of a kernel manifold, behind the calls
-    `psom.Mapping` makes on ``PreparedCompletion.core``: the engine reads a kernel query's
-    start point from its row, so every call goes through `_KernelCompletion.run`, which
-    ranks the samples first (calling the C++ run_columns directly would start each search
-    from whatever its row held)."""
-
-    def __init__(self, owner: _KernelCompletion, cpp: Any) -> None:
-        self._owner, self._cpp = owner, cpp
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._cpp, name)
-
-    def run_columns(self, values: np.ndarray, p: np.ndarray, order: np.ndarray,
-                    columns: np.ndarray, out: np.ndarray, workers: int = 1) -> int:
-        if not np.isfinite(values).all():
-            return -1
-        rows = self._owner.run(np.ascontiguousarray(values[:, order]), p, workers)
-        out[...] = rows[:, columns]
-        return int(np.count_nonzero(rows[:, -1] != 0))
 
 
 # ---------------------------------------------------------------------- persistence

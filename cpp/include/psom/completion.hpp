@@ -82,6 +82,10 @@ struct CompletionSpec {
     /// node weights of the searched components (N x k, lattice in C order) for the
     /// nearest-node start; empty: the caller gives each query's start point
     std::vector<double> node_weights;
+    /// the nodes' coordinates (N x m) when they are not the lattice of ``axes`` (a kernel
+    /// manifold's scattered centres): a start is then the nearest node's coordinates, in
+    /// the box, never shifted (Eq. 5.2 is a lattice rule); empty: the lattice of ``axes``
+    std::vector<double> start_nodes;
     std::vector<double> spans;         ///< node span per axis (step tolerance)
     std::vector<double> lower, upper;  ///< the search box per axis (may be infinite)
     std::vector<double> domain_lo, domain_hi;  ///< the domain per axis
@@ -520,6 +524,11 @@ inline PreparedCompletion::PreparedCompletion(CompletionSpec spec) : spec_(std::
          "reference: one per searched component");
     index_t N = 1;
     for (const auto& a : spec_.axes) N *= static_cast<index_t>(a.size());
+    if (!spec_.start_nodes.empty()) {  // scattered nodes: their own count, no border shift
+        N = static_cast<index_t>(spec_.start_nodes.size()) / std::max<index_t>(m_, 1);
+        need(N * m_ == static_cast<index_t>(spec_.start_nodes.size()), "start_nodes: N x m");
+        spec_.options.border_shift = false;
+    }
     N_ = spec_.node_weights.empty() ? 0 : N;
     need(spec_.node_weights.empty() || static_cast<index_t>(spec_.node_weights.size()) == N * k_,
          "node_weights: N x k");
@@ -578,6 +587,12 @@ inline index_t PreparedCompletion::start_point(const double* x, const double* p,
 }
 
 inline void PreparedCompletion::node_start(index_t node, bool shift, double* s) const {
+    if (!spec_.start_nodes.empty()) {  // a scattered node: its coordinates, in the box
+        for (index_t v = 0; v < m_; ++v)
+            s[v] = std::min(std::max(spec_.start_nodes[node * m_ + v], spec_.lower[v]),
+                            spec_.upper[v]);
+        return;
+    }
     // node (C order) -> its coordinates, moved inward by Eq. 5.2 on a border, in the box
     index_t rest = node;
     for (index_t v = m_ - 1; v >= 0; --v) {

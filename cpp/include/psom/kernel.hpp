@@ -15,6 +15,8 @@
 
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
+#include <cstring>
 #include <stdexcept>
 #include <vector>
 
@@ -35,6 +37,7 @@ enum class KernelFamily : int {
 namespace detail {
 // sum_i a_i b_i in four interleaved partial sums (i mod 4), added in a fixed order: the
 // same bits on every machine, and four independent chains instead of one latency-bound one
+// (the AVX2 contraction below keeps exactly these four sums, one per lane)
 inline double kernel_dot(const double* a, const double* b, index_t n) {
     double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
     index_t i = 0;
@@ -47,25 +50,71 @@ inline double kernel_dot(const double* a, const double* b, index_t n) {
     for (; i < n; ++i) s0 += a[i] * b[i];
     return (s0 + s1) + (s2 + s3);
 }
+
+// exp(x) for x <= 0 (NaN stays NaN), in operations the AVX2 lanes below repeat one for one
+// (separate multiplies and adds, no libm), so both give the same bits: x = n ln2 + r with
+// |r| <= ln2 / 2 (Cody-Waite, ln2 in two parts), exp(r) by its Taylor polynomial of
+// degree 13 (truncation below 5e-18 relative) in Estrin's scheme (a dependency chain of
+// four multiply-adds instead of Horner's thirteen: the evaluation is latency-bound), times
+// 2^n as two powers of two (each a normal number down to n = -1076, so the subnormal
+// results round once more; below about -745 the product is 0). Within 2 ulp of the
+// correctly rounded value where the result is normal (tests/cpp/kernel_bits.cpp checks).
+constexpr double kExpLog2e = 1.4426950408889634074;
+constexpr double kExpLn2Hi = 6.93147180369123816490e-01;  // 32 significant bits: n ln2_hi exact
+constexpr double kExpLn2Lo = 1.90821492927058770002e-10;
+constexpr double kExpFloor = -746.0;                        // exp(-746) = 0 in double
+constexpr double kExpShift = 4503599627370496.0;            // 2^52: integer bits of e + 2^52
+// 1 / j!, j = 0 .. 13
+constexpr double kExpCoef[14] = {1.0, 1.0, 0.5, 1.0 / 6.0, 1.0 / 24.0, 1.0 / 120.0,
+                                 1.0 / 720.0, 1.0 / 5040.0, 1.0 / 40320.0, 1.0 / 362880.0,
+                                 1.0 / 3628800.0, 1.0 / 39916800.0, 1.0 / 479001600.0,
+                                 1.0 / 6227020800.0};
+
+inline double pow2_of_integral(double e_biased) {  // 2^(e - 1023) for integral e in [1, 2046]
+    const double t = e_biased + kExpShift;
+    std::uint64_t bits;
+    std::memcpy(&bits, &t, 8);
+    bits <<= 52;
+    double out;
+    std::memcpy(&out, &bits, 8);
+    return out;
+}
+
+inline double exp_nonpositive(double x) {
+    x = kExpFloor > x ? kExpFloor : x;  // NaN passes (as _mm256_max_pd(floor, x) lets it)
+    const double n = std::nearbyint(x * kExpLog2e);
+    const double r = (x - n * kExpLn2Hi) - n * kExpLn2Lo;
+    const double* c = kExpCoef;
+    const double r2 = r * r, r4 = r2 * r2, r8 = r4 * r4;
+    const double a0 = c[0] + r * c[1], a1 = c[2] + r * c[3], a2 = c[4] + r * c[5],
+                 a3 = c[6] + r * c[7], a4 = c[8] + r * c[9], a5 = c[10] + r * c[11],
+                 a6 = c[12] + r * c[13];
+    const double b0 = a0 + r2 * a1, b1 = a2 + r2 * a3, b2 = a4 + r2 * a5;
+    const double p = (b0 + r4 * b1) + r8 * (b2 + r4 * a6);
+    const double n1 = std::trunc(n * 0.5), n2 = n - n1;
+    return (p * pow2_of_integral(n1 + 1023.0)) * pow2_of_integral(n2 + 1023.0);
+}
+
 }  // namespace detail
 
 /// phi(r) and psi(r) = phi'(r) / r from r^2 (psi's limit at r = 0 where it has one; the
 /// thin plate's psi = 2 log r + 1 diverges there, but psi (s_v - z_v) -> 0, so 0 is used).
+/// The exponentials are detail::exp_nonpositive's (the AVX2 path computes the same bits).
 inline void kernel_radial(KernelFamily f, double r2, double& phi, double& psi) {
     switch (f) {
         case KernelFamily::gaussian: {
-            phi = std::exp(-0.5 * r2);
+            phi = detail::exp_nonpositive(-0.5 * r2);
             psi = -phi;
             return;
         }
         case KernelFamily::matern32: {
-            const double a = std::sqrt(3.0 * r2), e = std::exp(-a);
+            const double a = std::sqrt(3.0 * r2), e = detail::exp_nonpositive(-a);
             phi = (1.0 + a) * e;
             psi = -3.0 * e;
             return;
         }
         case KernelFamily::matern52: {
-            const double a = std::sqrt(5.0 * r2), e = std::exp(-a);
+            const double a = std::sqrt(5.0 * r2), e = detail::exp_nonpositive(-a);
             phi = (1.0 + a + (5.0 / 3.0) * r2) * e;
             psi = -(5.0 / 3.0) * (1.0 + a) * e;
             return;
@@ -91,6 +140,219 @@ inline void kernel_radial(KernelFamily f, double r2, double& phi, double& psi) {
     throw std::invalid_argument("psom::kernel_radial: unknown kernel family");
 }
 
+namespace detail {
+
+// One evaluation in two passes over the centres, each the same arithmetic in the portable
+// code and in the AVX2 code (chosen at run time; four centres per register, lane l doing
+// what the portable code does for centre i = l mod 4):
+//  1. per centre i: r2 (axes in order), phi_i and, with the Jacobian, the rows
+//     G[u, i] = psi_i (s_u - z_ui) / l_u^2 (centres axis-major, so both are contiguous);
+//  2. the contraction: w_j = phi . c_j and Jt[u, j] = G_u . c_j (c_j: component j's
+//     coefficients, contiguous), each dot in kernel_dot's four partial sums.
+// No fused multiply-add anywhere (the generic build of the package has none), so the
+// answers do not depend on the CPU. Pass 2 is (1 + m) k N multiply-adds, the bulk of it.
+struct KernelTables {
+    KernelFamily family;
+    index_t N, m, k;
+    const double* Z;      // m x N, axis-major
+    const double* inv_l2; // m
+    const double* CE;     // k x N (the expanded components)
+};
+
+inline void radial_pass_portable(const KernelTables& t, const double* s, double* phi,
+                                 double* G) {
+    const index_t N = t.N, m = t.m;
+    for (index_t i = 0; i < N; ++i) {
+        double r2 = 0.0;
+        for (index_t v = 0; v < m; ++v) {
+            const double dv = s[v] - t.Z[v * N + i];
+            r2 += dv * dv * t.inv_l2[v];
+        }
+        double psi;
+        kernel_radial(t.family, r2, phi[i], psi);
+        if (G != nullptr)
+            for (index_t u = 0; u < m; ++u)
+                G[u * N + i] = psi * (s[u] - t.Z[u * N + i]) * t.inv_l2[u];
+    }
+}
+
+// out[r * ldo + j] = rows_r . CT_j for r < R rows (each N long, row stride N), j < k
+inline void contract_portable(const double* rows, index_t R, const double* CT, index_t N,
+                              index_t k, double* out, index_t ldo) {
+    for (index_t r = 0; r < R; ++r)
+        for (index_t j = 0; j < k; ++j) out[r * ldo + j] = kernel_dot(rows + r * N, CT + j * N, N);
+}
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(PSOM_NO_AVX2)
+#define PSOM_AVX2_KERNEL 1
+
+// a + b c, rounded twice (no fused multiply-add), and the same with constants a, c
+__attribute__((target("avx2"))) inline __m256d madd(__m256d a, __m256d b, __m256d c) {
+    return _mm256_add_pd(a, _mm256_mul_pd(b, c));
+}
+__attribute__((target("avx2"))) inline __m256d madd_c(double a, __m256d b, double c) {
+    return _mm256_add_pd(_mm256_set1_pd(a), _mm256_mul_pd(b, _mm256_set1_pd(c)));
+}
+
+__attribute__((target("avx2"))) inline __m256d exp_nonpositive_avx2(__m256d x) {
+    x = _mm256_max_pd(_mm256_set1_pd(kExpFloor), x);  // floor > x ? floor : x; NaN passes
+    const __m256d n = _mm256_round_pd(_mm256_mul_pd(x, _mm256_set1_pd(kExpLog2e)),
+                                      _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    const __m256d r = _mm256_sub_pd(_mm256_sub_pd(x, _mm256_mul_pd(n, _mm256_set1_pd(kExpLn2Hi))),
+                                    _mm256_mul_pd(n, _mm256_set1_pd(kExpLn2Lo)));
+    auto C = [](int j) { return kExpCoef[j]; };
+    const __m256d r2 = _mm256_mul_pd(r, r), r4 = _mm256_mul_pd(r2, r2), r8 = _mm256_mul_pd(r4, r4);
+    const __m256d a0 = madd_c(C(0), r, C(1)), a1 = madd_c(C(2), r, C(3)), a2 = madd_c(C(4), r, C(5)),
+                  a3 = madd_c(C(6), r, C(7)), a4 = madd_c(C(8), r, C(9)),
+                  a5 = madd_c(C(10), r, C(11)), a6 = madd_c(C(12), r, C(13));
+    const __m256d b0 = madd(a0, r2, a1), b1 = madd(a2, r2, a3), b2 = madd(a4, r2, a5);
+    const __m256d p = madd(madd(b0, r4, b1), r8, madd(b2, r4, a6));
+    const __m256d n1 = _mm256_round_pd(_mm256_mul_pd(n, _mm256_set1_pd(0.5)),
+                                       _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC);
+    const __m256d n2 = _mm256_sub_pd(n, n1);
+    const __m256d bias = _mm256_set1_pd(1023.0), shift = _mm256_set1_pd(kExpShift);
+    const __m256d p1 = _mm256_castsi256_pd(_mm256_slli_epi64(
+        _mm256_castpd_si256(_mm256_add_pd(_mm256_add_pd(n1, bias), shift)), 52));
+    const __m256d p2 = _mm256_castsi256_pd(_mm256_slli_epi64(
+        _mm256_castpd_si256(_mm256_add_pd(_mm256_add_pd(n2, bias), shift)), 52));
+    return _mm256_mul_pd(_mm256_mul_pd(p, p1), p2);
+}
+
+// pass 1, four centres at a time (the thin plate's logarithm stays libm's, lane by lane
+// through kernel_radial, as the portable code computes it); the last N mod 4 centres as
+// the portable code does
+__attribute__((target("avx2"))) inline void radial_pass_avx2(const KernelTables& t,
+                                                             const double* s, double* phi,
+                                                             double* G) {
+    const index_t N = t.N, m = t.m;
+    index_t i = 0;
+    for (; i + 4 <= N; i += 4) {
+        __m256d r2 = _mm256_setzero_pd();
+        for (index_t v = 0; v < m; ++v) {
+            const __m256d dv = _mm256_sub_pd(_mm256_set1_pd(s[v]), _mm256_loadu_pd(t.Z + v * N + i));
+            r2 = _mm256_add_pd(r2, _mm256_mul_pd(_mm256_mul_pd(dv, dv), _mm256_set1_pd(t.inv_l2[v])));
+        }
+        __m256d ph, ps;
+        switch (t.family) {
+            case KernelFamily::gaussian:
+                ph = exp_nonpositive_avx2(_mm256_mul_pd(_mm256_set1_pd(-0.5), r2));
+                ps = _mm256_sub_pd(_mm256_setzero_pd(), ph);
+                break;
+            case KernelFamily::matern32: {
+                const __m256d a = _mm256_sqrt_pd(_mm256_mul_pd(_mm256_set1_pd(3.0), r2));
+                const __m256d e = exp_nonpositive_avx2(_mm256_sub_pd(_mm256_setzero_pd(), a));
+                ph = _mm256_mul_pd(_mm256_add_pd(_mm256_set1_pd(1.0), a), e);
+                ps = _mm256_mul_pd(_mm256_set1_pd(-3.0), e);
+                break;
+            }
+            case KernelFamily::matern52: {
+                const __m256d a = _mm256_sqrt_pd(_mm256_mul_pd(_mm256_set1_pd(5.0), r2));
+                const __m256d e = exp_nonpositive_avx2(_mm256_sub_pd(_mm256_setzero_pd(), a));
+                const __m256d one = _mm256_set1_pd(1.0);
+                ph = _mm256_mul_pd(_mm256_add_pd(_mm256_add_pd(one, a),
+                                                 _mm256_mul_pd(_mm256_set1_pd(5.0 / 3.0), r2)), e);
+                ps = _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(-(5.0 / 3.0)),
+                                                 _mm256_add_pd(one, a)), e);
+                break;
+            }
+            case KernelFamily::cubic: {
+                const __m256d r = _mm256_sqrt_pd(r2);
+                ph = _mm256_mul_pd(r2, r);
+                ps = _mm256_mul_pd(_mm256_set1_pd(3.0), r);
+                break;
+            }
+            default: {
+                alignas(32) double q[4], a[4], b[4];
+                _mm256_store_pd(q, r2);
+                for (int l = 0; l < 4; ++l) kernel_radial(t.family, q[l], a[l], b[l]);
+                ph = _mm256_load_pd(a);
+                ps = _mm256_load_pd(b);
+            }
+        }
+        _mm256_storeu_pd(phi + i, ph);
+        if (G != nullptr)
+            for (index_t u = 0; u < m; ++u) {
+                const __m256d du = _mm256_sub_pd(_mm256_set1_pd(s[u]), _mm256_loadu_pd(t.Z + u * N + i));
+                _mm256_storeu_pd(G + u * N + i,
+                                 _mm256_mul_pd(_mm256_mul_pd(ps, du), _mm256_set1_pd(t.inv_l2[u])));
+            }
+    }
+    for (; i < N; ++i) {
+        double r2 = 0.0;
+        for (index_t v = 0; v < m; ++v) {
+            const double dv = s[v] - t.Z[v * N + i];
+            r2 += dv * dv * t.inv_l2[v];
+        }
+        double psi;
+        kernel_radial(t.family, r2, phi[i], psi);
+        if (G != nullptr)
+            for (index_t u = 0; u < m; ++u)
+                G[u * N + i] = psi * (s[u] - t.Z[u * N + i]) * t.inv_l2[u];
+    }
+}
+
+// R rows x J components of the contraction at once (R J accumulators of four lanes, the
+// rows and coefficients loaded once per block of four centres)
+template <int R, int J>
+__attribute__((target("avx2"))) inline void contract_block_avx2(const double* rows,
+                                                                const double* CT, index_t N,
+                                                                double* out, index_t ldo) {
+    __m256d acc[R][J];
+    for (int r = 0; r < R; ++r)
+        for (int j = 0; j < J; ++j) acc[r][j] = _mm256_setzero_pd();
+    index_t i = 0;
+    for (; i + 4 <= N; i += 4) {
+        __m256d c[J];
+        for (int j = 0; j < J; ++j) c[j] = _mm256_loadu_pd(CT + j * N + i);
+        for (int r = 0; r < R; ++r) {
+            const __m256d a = _mm256_loadu_pd(rows + r * N + i);
+            for (int j = 0; j < J; ++j) acc[r][j] = _mm256_add_pd(acc[r][j], _mm256_mul_pd(a, c[j]));
+        }
+    }
+    for (int r = 0; r < R; ++r)
+        for (int j = 0; j < J; ++j) {
+            alignas(32) double lane[4];
+            _mm256_store_pd(lane, acc[r][j]);
+            for (index_t t = i; t < N; ++t) lane[0] += rows[r * N + t] * CT[j * N + t];
+            out[r * ldo + j] = (lane[0] + lane[1]) + (lane[2] + lane[3]);
+        }
+}
+
+template <int R>
+__attribute__((target("avx2"))) inline void contract_rows_avx2(const double* rows,
+                                                               const double* CT, index_t N,
+                                                               index_t k, double* out,
+                                                               index_t ldo) {
+    index_t j = 0;
+    for (; j + 2 <= k; j += 2) contract_block_avx2<R, 2>(rows, CT + j * N, N, out + j, ldo);
+    if (j < k) contract_block_avx2<R, 1>(rows, CT + j * N, N, out + j, ldo);
+}
+
+__attribute__((target("avx2"))) inline void contract_avx2(const double* rows, index_t R,
+                                                          const double* CT, index_t N,
+                                                          index_t k, double* out, index_t ldo) {
+    index_t r = 0;
+    for (; r + 4 <= R; r += 4) contract_rows_avx2<4>(rows + r * N, CT, N, k, out + r * ldo, ldo);
+    switch (R - r) {
+        case 3: contract_rows_avx2<3>(rows + r * N, CT, N, k, out + r * ldo, ldo); break;
+        case 2: contract_rows_avx2<2>(rows + r * N, CT, N, k, out + r * ldo, ldo); break;
+        case 1: contract_rows_avx2<1>(rows + r * N, CT, N, k, out + r * ldo, ldo); break;
+        default: break;
+    }
+}
+
+// whether this CPU (and the OS) runs AVX2; asked once
+inline bool kernel_avx2() {
+    static const bool yes = [] {
+        __builtin_cpu_init();
+        return __builtin_cpu_supports("avx2") != 0;
+    }();
+    return yes;
+}
+#endif
+
+}  // namespace detail
+
 /// The kernel manifold's evaluation (immutable, thread-safe, allocation-free).
 class KernelEvaluator final : public Evaluator {
  public:
@@ -102,14 +364,19 @@ class KernelEvaluator final : public Evaluator {
                     const double* scales, const double* coefficients, index_t q,
                     const double* poly, const double* offset, const double* half,
                     const index_t* axis_of)
-        : family_(family), N_(N), m_(m), k_(k), q_(q),
-          centres_(centres, centres + N * m),
-          inv_l2_(m), CT_(N * k), B_(poly, poly + q * k),
-          offset_(offset, offset + m), inv_h_(m), axis_of_(axis_of, axis_of + k) {
+        : family_(family), N_(N), m_(m), k_(k), q_(q) {
         if (N < 1 || m < 1 || k < 1)
             throw std::invalid_argument("KernelEvaluator: N, m, k must be >= 1");
         if (q != 0 && q != 1 && q != 1 + m)
             throw std::invalid_argument("KernelEvaluator: q must be 0, 1 or 1 + m");
+        if (static_cast<int>(family) < 0 || static_cast<int>(family) > 4)
+            throw std::invalid_argument("KernelEvaluator: unknown kernel family");
+        Z_.resize(static_cast<std::size_t>(N * m));
+        inv_l2_.resize(m);
+        B_.assign(poly, poly + q * k);
+        offset_.assign(offset, offset + m);
+        inv_h_.resize(m);
+        axis_of_.assign(axis_of, axis_of + k);
         for (index_t v = 0; v < m; ++v) {
             if (!(scales[v] > 0.0) || !std::isfinite(scales[v]) || !(half[v] > 0.0))
                 throw std::invalid_argument("KernelEvaluator: scales and half-widths must be > 0");
@@ -119,55 +386,65 @@ class KernelEvaluator final : public Evaluator {
         for (index_t j = 0; j < k; ++j)
             if (axis_of_[j] < -1 || axis_of_[j] >= m)
                 throw std::invalid_argument("KernelEvaluator: axis_of must be -1 or an axis");
-        // component-major (k x N): every sum below is a contiguous dot product over centres
+        // axis-major centres and component-major coefficients: every loop over the centres
+        // below reads contiguous memory
         for (index_t i = 0; i < N; ++i)
-            for (index_t j = 0; j < k; ++j) CT_[j * N + i] = coefficients[i * k + j];
+            for (index_t v = 0; v < m; ++v) Z_[v * N + i] = centres[i * m + v];
+        // the expansion's components (the parameter ones are copies of s, never summed)
+        for (index_t j = 0; j < k; ++j)
+            if (axis_of_[j] < 0) expanded_.push_back(j);
+        ke_ = static_cast<index_t>(expanded_.size());
+        CE_.resize(static_cast<std::size_t>(ke_ * N));
+        for (index_t e = 0; e < ke_; ++e)
+            for (index_t i = 0; i < N; ++i) CE_[e * N + i] = coefficients[i * k + expanded_[e]];
     }
 
     index_t dims() const override { return m_; }
     index_t components() const override { return k_; }
     index_t centres() const { return N_; }
     KernelFamily family() const { return family_; }
-    /// phi (N) and G (m x N): G[u, i] = dphi_i / ds_u
-    std::size_t work_size() const override { return static_cast<std::size_t>((1 + m_) * N_); }
+    /// phi (N), G (m x N): G[u, i] = dphi_i / ds_u, and the contraction's (1 + m) x k
+    std::size_t work_size() const override {
+        return static_cast<std::size_t>((1 + m_) * N_ + (1 + m_) * k_);
+    }
 
     void evaluate(const double* s, double* w, double* Jt, double* work) const override {
-        const index_t N = N_, m = m_, k = k_;
+        const index_t N = N_, m = m_, k = k_, ke = ke_;
         double* phi = work;
-        double* G = work + N;
-        for (index_t i = 0; i < N; ++i) {
-            const double* z = centres_.data() + i * m;
-            double r2 = 0.0;
-            for (index_t v = 0; v < m; ++v) {
-                const double dv = s[v] - z[v];
-                r2 += dv * dv * inv_l2_[v];
-            }
-            double psi;
-            kernel_radial(family_, r2, phi[i], psi);
-            if (Jt != nullptr)
-                for (index_t u = 0; u < m; ++u) G[u * N + i] = psi * (s[u] - z[u]) * inv_l2_[u];
+        double* G = Jt != nullptr ? work + N : nullptr;
+        double* R = work + (1 + m) * N;  // (1 + m) x ke: row 0 the values, row 1 + u dw/ds_u
+        const detail::KernelTables t{family_, N, m, ke, Z_.data(), inv_l2_.data(), CE_.data()};
+        const index_t rows = Jt != nullptr ? 1 + m : 1;
+        // phi and G are rows 0 .. m of work (G follows phi): one contraction for all
+#ifdef PSOM_AVX2_KERNEL
+        if (detail::kernel_avx2()) {
+            detail::radial_pass_avx2(t, s, phi, G);
+            if (ke > 0) detail::contract_avx2(work, rows, CE_.data(), N, ke, R, ke);
+        } else
+#endif
+        {
+            detail::radial_pass_portable(t, s, phi, G);
+            if (ke > 0) detail::contract_portable(work, rows, CE_.data(), N, ke, R, ke);
         }
-        // w_j = sum_i C[i, j] phi_i + the polynomial
-        for (index_t j = 0; j < k; ++j) w[j] = detail::kernel_dot(CT_.data() + j * N, phi, N);
+        for (index_t e = 0; e < ke; ++e) w[expanded_[e]] = R[e];
+        if (Jt != nullptr)
+            for (index_t u = 0; u < m; ++u)
+                for (index_t e = 0; e < ke; ++e) Jt[u * k + expanded_[e]] = R[(1 + u) * ke + e];
+        // the polynomial: w_j += b_0j + sum_v t_v b_vj, t_v = (s_v - o_v) / h_v
         if (q_ > 0) {
-            for (index_t j = 0; j < k; ++j) w[j] += B_[j];
+            for (index_t e = 0; e < ke; ++e) w[expanded_[e]] += B_[expanded_[e]];
             if (q_ > 1)
                 for (index_t v = 0; v < m; ++v) {
-                    const double t = (s[v] - offset_[v]) * inv_h_[v];
+                    const double tv = (s[v] - offset_[v]) * inv_h_[v];
                     const double* b = B_.data() + (1 + v) * k;
-                    for (index_t j = 0; j < k; ++j) w[j] += t * b[j];
+                    for (index_t e = 0; e < ke; ++e) w[expanded_[e]] += tv * b[expanded_[e]];
                 }
         }
-        if (Jt != nullptr) {
+        if (Jt != nullptr && q_ > 1)
             for (index_t u = 0; u < m; ++u) {
-                double* row = Jt + u * k;
-                for (index_t j = 0; j < k; ++j) row[j] = detail::kernel_dot(G + u * N, CT_.data() + j * N, N);
-                if (q_ > 1) {
-                    const double* b = B_.data() + (1 + u) * k;
-                    for (index_t j = 0; j < k; ++j) row[j] += inv_h_[u] * b[j];
-                }
+                const double* b = B_.data() + (1 + u) * k;
+                for (index_t e = 0; e < ke; ++e) Jt[u * k + expanded_[e]] += inv_h_[u] * b[expanded_[e]];
             }
-        }
         for (index_t j = 0; j < k; ++j) {  // parameter components: s_v exactly
             const index_t v = axis_of_[j];
             if (v < 0) continue;
@@ -179,9 +456,9 @@ class KernelEvaluator final : public Evaluator {
 
  private:
     KernelFamily family_;
-    index_t N_, m_, k_, q_;
-    std::vector<double> centres_, inv_l2_, CT_, B_, offset_, inv_h_;
-    std::vector<index_t> axis_of_;
+    index_t N_, m_, k_, q_, ke_ = 0;
+    std::vector<double> Z_, inv_l2_, B_, offset_, inv_h_, CE_;  // CE_: ke x N
+    std::vector<index_t> axis_of_, expanded_;
 };
 
 }  // namespace psom

@@ -101,8 +101,9 @@ void bind_kernel(nb::module_& m) {
         [](const KernelPtr& search, const KernelPtr& output, index_t d, const IArray1& position,
            const IArray1& evaluated, const IArray1& parameter, const CArray1& spans,
            const CArray1& lower, const CArray1& upper, const CArray1& dom_lo,
-           const CArray1& dom_hi, const CArray1& reference, int max_iter, double xtol,
-           double ftol, double lambda0, double residual_tol) {
+           const CArray1& dom_hi, const CArray1& reference, const CArray2& node_weights,
+           const CArray2& start_nodes, int max_iter, double xtol, double ftol, double lambda0,
+           double residual_tol) {
             psom::CompletionSpec spec;
             spec.search = search;
             spec.output = output;
@@ -110,10 +111,19 @@ void bind_kernel(nb::module_& m) {
             spec.position = ivec(position);
             spec.evaluated = ivec(evaluated);
             spec.parameter = ivec(parameter);
-            // no node lattice: each query's start point is given in its row (psom.kernel
-            // ranks the centres); the axes only give the (unused) border shifts
+            // no node lattice: the axes only give the (unused) border shifts. The start is
+            // the nearest centre (node_weights: the centres' samples of the searched
+            // components, start_nodes: the centres), or, with no centres given, the point
+            // in each query's row (psom.kernel's restarts)
             for (size_t v = 0; v < dom_lo.shape(0); ++v)
                 spec.axes.push_back({dom_lo.data()[v], dom_hi.data()[v]});
+            const index_t k = search->components(), m = search->dims();
+            require(node_weights.shape(0) == start_nodes.shape(0) &&
+                        node_weights.shape(1) == static_cast<size_t>(k) &&
+                        start_nodes.shape(1) == static_cast<size_t>(m),
+                    "node_weights (N, k) and start_nodes (N, m), N = 0 for given starts");
+            spec.node_weights.assign(node_weights.data(), node_weights.data() + node_weights.size());
+            spec.start_nodes.assign(start_nodes.data(), start_nodes.data() + start_nodes.size());
             psom_bind::set_box(spec, spans, lower, upper, dom_lo, dom_hi, reference,
                                 psom::CompletionOptions{max_iter, xtol, ftol, lambda0,
                                                         residual_tol, false});
@@ -122,8 +132,9 @@ void bind_kernel(nb::module_& m) {
         nb::arg("search"), nb::arg("output"), nb::arg("d"), nb::arg("position"),
         nb::arg("evaluated"), nb::arg("parameter"), nb::arg("spans"), nb::arg("lower"),
         nb::arg("upper"), nb::arg("domain_lo"), nb::arg("domain_hi"), nb::arg("reference"),
-        nb::arg("max_iter"), nb::arg("xtol"), nb::arg("ftol"), nb::arg("lambda0"),
+        nb::arg("node_weights"), nb::arg("start_nodes"), nb::arg("max_iter"), nb::arg("xtol"), nb::arg("ftol"), nb::arg("lambda0"),
         nb::arg("residual_tol"),
-        "A psom._core.PreparedCompletion over kernel evaluators; its run() reads each "
-        "query's start point from the row's s slot.");
+        "A psom._core.PreparedCompletion over kernel evaluators, starting from the nearest "
+        "of the start_nodes (N, m) by their node_weights (N, k); with N = 0 its run() reads "
+        "each query's start point from the row's s slot.");
 }
