@@ -359,7 +359,8 @@ def layout(model: Any) -> Layout:
 # ---------------------------------------------------------------------- building
 def from_robot(robot: Any, shape: int | ArrayLike, *, joints: ArrayLike | None = None,
                ranges: ArrayLike | None = None, fixed: ArrayLike | None = None,
-               outputs: str = "pose", spacing: str = "chebyshev", tool: Any = None) -> PSOM:
+               outputs: str = "pose", spacing: str = "chebyshev", tool: Any = None,
+               manifold: str = "lattice") -> PSOM:
     """A PSOM of a robot's kinematics, sampled on a joint-angle grid (Sect. 8.2).
 
     Parameters
@@ -386,12 +387,17 @@ def from_robot(robot: Any, shape: int | ArrayLike, *, joints: ArrayLike | None =
         or border-inclusive equidistant samples.
     tool : SE3 or array_like (4, 4), optional
         A tool frame appended to the robot's end effector (its own ``tool`` is already in).
+    manifold : {"lattice", "kernel"}
+        "lattice": the PSOM of the grid; "kernel": a `psom.KernelPSOM` through the same
+        joint samples (its kernel family and length scales chosen by leave-one-out), which
+        `ik` seeds and refines exactly as it does a lattice (its own ``complete`` answers
+        carry error bars, ``Completion.error``).
 
     Returns
     -------
     PSOM
-        Components ``q<j>`` for the model joints, then ``x y z [ax ay az nx ny nz]``;
-        ``model.metadata`` records the `Layout`.
+        A `psom.PSOM` (or `psom.KernelPSOM`): components ``q<j>`` for the model joints,
+        then ``x y z [ax ay az nx ny nz]``; ``model.metadata`` records the `Layout`.
 
     Examples
     --------
@@ -426,6 +432,7 @@ def from_robot(robot: Any, shape: int | ArrayLike, *, joints: ArrayLike | None =
                             f"outside its limit qlim = {qlim[j].tolist()}")
     if outputs not in ("pose", "position"):
         raise PSOMError(f"outputs must be 'pose' or 'position', got {outputs!r}")
+    manifold = check.choice(manifold, "manifold", ("lattice", "kernel"))
     tool_T = np.eye(4) if tool is None else _rigid(tool, "tool")[0]
     found = Layout(robot=str(robot.name), n=n, joints=tuple(int(j) for j in idx),
                    fixed={int(j): float(v) for j, v in zip(others, values)}, outputs=outputs,
@@ -444,7 +451,13 @@ def from_robot(robot: Any, shape: int | ArrayLike, *, joints: ArrayLike | None =
         feats = pose_vectors(frames.reshape(-1, 4, 4))
         return feats if outputs == "pose" else feats[:, :3]
 
-    model = PSOM.from_function(features, work, shape, spacing=spacing, names=found.names)
+    if manifold == "kernel":
+        from .kernel import KernelPSOM
+
+        model: PSOM = KernelPSOM.from_function(features, work, shape, spacing=spacing,
+                                               names=found.names)
+    else:
+        model = PSOM.from_function(features, work, shape, spacing=spacing, names=found.names)
     model.metadata = {METADATA_KEY: found.to_metadata()}
     return model
 
