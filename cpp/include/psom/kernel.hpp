@@ -13,11 +13,13 @@
 #ifndef PSOM_KERNEL_HPP
 #define PSOM_KERNEL_HPP
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "evaluation.hpp"
@@ -460,6 +462,165 @@ class KernelEvaluator final : public Evaluator {
     std::vector<double> Z_, inv_l2_, B_, offset_, inv_h_, CE_;  // CE_: ke x N
     std::vector<index_t> axis_of_, expanded_;
 };
+
+/// Whether a family is positive definite (a Gaussian-process covariance: psom.kernel's
+/// POSITIVE_DEFINITE); the others need the linear polynomial.
+inline bool kernel_positive_definite(KernelFamily f) {
+    return f == KernelFamily::gaussian || f == KernelFamily::matern32 ||
+           f == KernelFamily::matern52;
+}
+
+/// psom.kernel's selection limits that decide whether a solved system is a model
+/// (_JITTER, _SOLVE_TOL, _GROWTH_MAX; tests/test_kernel.py checks they agree).
+namespace kernel_rules {
+constexpr double JITTER = 1e-12;
+constexpr double SOLVE_TOL = 1e-7;
+constexpr double GROWTH_MAX = 1e10;
+}  // namespace kernel_rules
+
+/// The expansion of samples (psom.kernel._Solved, the same formulas, its checks): the saddle
+/// system [K + lambda I, P; P^T, 0] [c; b] = [Y; 0] over the samples' unit-box coordinates,
+/// solved by LU with partial pivoting. A C++ program that loads a KernelPSOM file
+/// (psom::load_model) solves it again from the stored samples, as psom.load does.
+struct KernelFit {
+    bool ok = false;
+    std::string why;          ///< why not, when not ok
+    index_t q = 0;            ///< polynomial terms: 1 or 1 + m
+    std::vector<double> C;    ///< N x k kernel coefficients of the fitted columns
+    std::vector<double> B;    ///< q x k polynomial coefficients
+};
+
+/// ``U`` (N x m) the samples in the unit box, ``Y`` (N x k) the fitted components' values,
+/// ``inv_l`` (m) inverse length scales in unit-box widths, ``noise`` the nugget (relative
+/// to phi(0) or mean |K|), ``degree`` 0 or 1 (polyharmonic families: always 1).
+/// O((N + q)^3); allocates (a load-time computation).
+inline KernelFit fit_kernel(KernelFamily family, index_t N, index_t m, index_t k,
+                            const double* U, const double* Y, const double* inv_l, double noise,
+                            int degree) {
+    KernelFit fit;
+    const bool positive = kernel_positive_definite(family);
+    const int deg = positive ? degree : 1;
+    const index_t q = deg >= 1 ? 1 + m : 1, n = N + q;
+    std::vector<double> A(static_cast<std::size_t>(n * n), 0.0);
+    double mean_abs = 0.0;
+    for (index_t i = 0; i < N; ++i)
+        for (index_t j = 0; j < N; ++j) {
+            double r2 = 0.0;
+            for (index_t v = 0; v < m; ++v) {
+                const double t = (U[i * m + v] - U[j * m + v]) * inv_l[v];
+                r2 += t * t;
+            }
+            double phi, psi;
+            kernel_radial(family, r2, phi, psi);
+            A[i * n + j] = phi;
+            mean_abs += std::abs(phi);
+        }
+    mean_abs /= static_cast<double>(N) * static_cast<double>(N);
+    const double diag = positive ? 1.0 : std::max(mean_abs, 1e-300);
+    for (index_t i = 0; i < N; ++i)
+        A[i * n + i] += (noise + (positive ? kernel_rules::JITTER : 0.0)) * diag;
+    for (index_t i = 0; i < N; ++i) {  // the monomials 1 and t_v = 2 u_v - 1
+        A[i * n + N] = A[N * n + i] = 1.0;
+        if (deg >= 1)
+            for (index_t v = 0; v < m; ++v)
+                A[i * n + N + 1 + v] = A[(N + 1 + v) * n + i] = 2.0 * U[i * m + v] - 1.0;
+    }
+    // LU with partial pivoting, L and U in place, the row order in perm
+    std::vector<double> LU(A);
+    std::vector<index_t> perm(static_cast<std::size_t>(n));
+    for (index_t i = 0; i < n; ++i) perm[i] = i;
+    for (index_t c = 0; c < n; ++c) {
+        index_t p = c;
+        for (index_t r = c + 1; r < n; ++r)
+            if (std::abs(LU[r * n + c]) > std::abs(LU[p * n + c])) p = r;
+        if (!(LU[p * n + c] != 0.0) || !std::isfinite(LU[p * n + c])) {
+            fit.why = "the kernel system is singular";
+            return fit;
+        }
+        if (p != c) {
+            for (index_t j = 0; j < n; ++j) std::swap(LU[c * n + j], LU[p * n + j]);
+            std::swap(perm[c], perm[p]);
+        }
+        const double inv = 1.0 / LU[c * n + c];
+        for (index_t r = c + 1; r < n; ++r) {
+            const double f = LU[r * n + c] * inv;
+            LU[r * n + c] = f;
+            if (f == 0.0) continue;
+            for (index_t j = c + 1; j < n; ++j) LU[r * n + j] -= f * LU[c * n + j];
+        }
+    }
+    auto solve = [&](double* x) {  // x := A^-1 x (one right-hand side)
+        std::vector<double> y(static_cast<std::size_t>(n));
+        for (index_t i = 0; i < n; ++i) y[i] = x[perm[i]];
+        for (index_t i = 0; i < n; ++i)
+            for (index_t j = 0; j < i; ++j) y[i] -= LU[i * n + j] * y[j];
+        for (index_t i = n - 1; i >= 0; --i) {
+            for (index_t j = i + 1; j < n; ++j) y[i] -= LU[i * n + j] * y[j];
+            y[i] /= LU[i * n + i];
+        }
+        for (index_t i = 0; i < n; ++i) x[i] = y[i];
+    };
+    std::vector<double> coef(static_cast<std::size_t>(n * k)), col(static_cast<std::size_t>(n));
+    std::vector<double> spread(static_cast<std::size_t>(k));
+    for (index_t j = 0; j < k; ++j) {
+        double mean = 0.0, var = 0.0;
+        for (index_t i = 0; i < N; ++i) mean += Y[i * k + j];
+        mean /= static_cast<double>(N);
+        for (index_t i = 0; i < N; ++i) var += (Y[i * k + j] - mean) * (Y[i * k + j] - mean);
+        const double sd = std::sqrt(var / static_cast<double>(N));
+        spread[j] = sd > 0 ? sd : 1.0;
+        for (index_t i = 0; i < n; ++i) col[i] = i < N ? Y[i * k + j] : 0.0;
+        solve(col.data());
+        for (index_t i = 0; i < n; ++i) {
+            if (!std::isfinite(col[i])) {
+                fit.why = "the kernel system's solution is not finite";
+                return fit;
+            }
+            coef[i * k + j] = col[i];
+        }
+    }
+    // the diagonal of A^-1 over the samples: positive for a model (the leave-one-out
+    // variances 1 / (A^-1)_ii, psom.kernel._Solved)
+    std::vector<double> e(static_cast<std::size_t>(n));
+    double worst_loo = 0.0;
+    for (index_t i = 0; i < N; ++i) {
+        std::fill(e.begin(), e.end(), 0.0);
+        e[i] = 1.0;
+        solve(e.data());
+        if (!(e[i] > 0.0)) {
+            fit.why = "the kernel system has no leave-one-out variance at sample " +
+                      std::to_string(i);
+            return fit;
+        }
+        for (index_t j = 0; j < k; ++j) worst_loo = std::max(worst_loo, std::abs(coef[i * k + j] / e[i]));
+    }
+    if (!std::isfinite(worst_loo)) {
+        fit.why = "the kernel system's leave-one-out errors are not finite";
+        return fit;
+    }
+    // a system too ill-conditioned to reproduce its samples, or whose expansion cancels
+    for (index_t i = 0; i < N; ++i)
+        for (index_t j = 0; j < k; ++j) {
+            double r = -Y[i * k + j], g = 0.0;
+            for (index_t c = 0; c < n; ++c) {
+                r += A[i * n + c] * coef[c * k + j];
+                g += std::abs(A[i * n + c]) * std::abs(coef[c * k + j]);
+            }
+            if (!(std::abs(r) / spread[j] <= kernel_rules::SOLVE_TOL)) {
+                fit.why = "the kernel system does not reproduce its samples (too ill-conditioned)";
+                return fit;
+            }
+            if (!(g / spread[j] <= kernel_rules::GROWTH_MAX)) {
+                fit.why = "the kernel expansion cancels beyond rounding (coefficient growth)";
+                return fit;
+            }
+        }
+    fit.ok = true;
+    fit.q = q;
+    fit.C.assign(coef.begin(), coef.begin() + N * k);
+    fit.B.assign(coef.begin() + N * k, coef.end());
+    return fit;
+}
 
 }  // namespace psom
 

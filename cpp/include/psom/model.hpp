@@ -5,7 +5,8 @@
 // The file format (src/psom/persistence.py): a zip archive of uncompressed
 // .npy members, `header.npy` holding UTF-8 JSON {"format": "psom-model",
 // "version", "class", "state", "arrays": {name: {dtype, shape, sha256}}}, and
-// one member per listed array (weights, node0..node{m-1}, domain).
+// one member per listed array (weights, node0..node{m-1}, domain; a KernelPSOM: centres,
+// samples, scales, unit_inverse_scales, domain).
 //
 // Loading validates the file the way psom.load does, so a file Python refuses
 // is refused here as well: a regular file holding exactly one zip archive and
@@ -14,7 +15,9 @@
 // before anything is allocated; every member's CRC-32 and every array's
 // SHA-256; then the model class's own checks (strictly increasing finite node
 // axes, finite weights, distinct names, a valid domain, the Local-PSOM window
-// rule). Any failure throws psom::ModelFileError naming the file and what is
+// rule; a KernelPSOM's distinct finite samples spread over every axis, its family,
+// scales, nugget and degree, and the kernel system solved again from the samples, with
+// psom.load's solvability checks). Any failure throws psom::ModelFileError naming the file and what is
 // wrong (psom::ResourceError for an array above the memory limit). Nothing in
 // the file is executed. The checksums detect corruption, not tampering: load
 // only files from sources you trust.
@@ -42,6 +45,7 @@
 #include "detail/npy.hpp"
 #include "detail/zip.hpp"
 #include "errors.hpp"
+#include "kernel.hpp"
 #include "local.hpp"
 
 namespace psom {
@@ -61,20 +65,23 @@ struct LoadOptions {
     std::optional<std::uint64_t> memory_limit = std::uint64_t(4) << 30;
 };
 
-/// A PSOM or Local-PSOM as saved by Python: plain data, validated.
+/// A PSOM, Local-PSOM or kernel manifold (KernelPSOM) as saved by Python: plain data,
+/// validated.
 struct Model {
-    /// "PSOM" or "LocalPSOM" (the Python class that saved it).
+    /// "PSOM", "LocalPSOM" or "KernelPSOM" (the Python class that saved it).
     std::string class_name;
     /// Format version of the file (1 or 2; version 1 files get the node box as domain).
     int format_version = 0;
     /// Parameter manifold dimension m and embedding dimension d.
     std::size_t m = 0, d = 0;
-    /// Lattice shape (n_1, ..., n_m).
+    /// Lattice shape (n_1, ..., n_m); a KernelPSOM: (N), its number of samples.
     std::vector<std::size_t> shape;
     /// Reference vectors, (n_1 * ... * n_m) x d, row-major, lattice in C order
-    /// (the last axis fastest): weights[(flat node index) * d + k].
+    /// (the last axis fastest): weights[(flat node index) * d + k]. A KernelPSOM: its
+    /// samples, N x d, in the file's order.
     std::vector<double> weights;
-    /// Node positions per axis, each strictly increasing, n_v of them.
+    /// Node positions per axis, each strictly increasing, n_v of them (empty for a
+    /// KernelPSOM: its centres are scattered).
     std::vector<std::vector<double>> nodes;
     /// Working range per axis, m x 2 row-major: (lo, hi) of axis v at [2v], [2v+1].
     std::vector<double> domain;
@@ -89,8 +96,22 @@ struct Model {
     /// window rule ("centred", "shift", "lower" or "upper"; "auto" is resolved).
     std::vector<std::size_t> subgrid;
     std::string selection;
+    /// KernelPSOM only (empty otherwise): the samples' locations (the centres, N x m), the
+    /// radial family, length scales per axis (parameter units, as psom's evaluator uses
+    /// them), the nugget and polynomial degree, and the expansion solved at load from the
+    /// samples as psom.load solves it: kernel coefficients (N x d) and polynomial (q x d),
+    /// zero in the parameter components; the samples' box (the monomials' scaling).
+    std::vector<double> centres;
+    KernelFamily family = KernelFamily::gaussian;
+    std::vector<double> scales;
+    double noise = 0.0;
+    int degree = 0;
+    std::vector<double> coefficients, polynomial;
+    std::size_t polynomial_terms = 0;
+    std::vector<double> sample_lo, sample_hi;
 
     bool is_local() const { return class_name == "LocalPSOM"; }
+    bool is_kernel() const { return class_name == "KernelPSOM"; }
     /// The metadata parsed (an object; its members as Python's model.metadata holds them).
     Json metadata() const { return detail::JsonParser::parse(metadata_json, "the model's metadata"); }
     bool has_names() const { return !names.empty(); }
@@ -103,6 +124,9 @@ struct Model {
     /// for one this throws psom::Error (use local_completion) rather than answer
     /// differently from Python.
     Manifold manifold() const {
+        if (is_kernel())
+            throw Error("this model is a KernelPSOM: complete it with "
+                        "psom::Model::kernel_completion");
         if (is_local())
             throw Error("this model is a LocalPSOM: complete it with "
                         "psom::Model::local_completion (psom::Model::manifold would search "
@@ -117,7 +141,10 @@ struct Model {
                                      const CompletionOptions& options = {},
                                      double margin = 0.1) const {
         if (!is_local())
-            throw Error("this model is a PSOM: complete it with psom::Model::manifold");
+            throw Error(is_kernel() ? "this model is a KernelPSOM: complete it with "
+                                      "psom::Model::kernel_completion"
+                                    : "this model is a PSOM: complete it with "
+                                      "psom::Model::manifold");
         const WindowRule rule = selection == "centred" ? WindowRule::centred
                                 : selection == "shift" ? WindowRule::shift
                                 : selection == "lower" ? WindowRule::lower
@@ -142,7 +169,95 @@ struct Model {
                                std::move(reference), options);
     }
 
+    /// A KernelPSOM's completion from the given components ``inputs`` (as
+    /// psom.KernelPSOM.complete with its default start, retries=0: the nearest sample in
+    /// the default metric, 1 / span^2 per component; the margin box around the domain,
+    /// ``margin`` < 0 for none, intersected with ``bounds_lo`` / ``bounds_hi`` (empty or
+    /// one per axis); parameter components copied). Throws psom::Error for a lattice.
+    PreparedCompletion kernel_completion(const std::vector<index_t>& inputs,
+                                         const CompletionOptions& options = {},
+                                         double margin = 0.1,
+                                         const std::vector<double>& bounds_lo = {},
+                                         const std::vector<double>& bounds_hi = {}) const {
+        if (!is_kernel())
+            throw Error("this model is a " + class_name + ": complete it with " +
+                        (is_local() ? "psom::Model::local_completion"
+                                    : "psom::Model::manifold"));
+        const index_t N = static_cast<index_t>(shape.at(0)), mm = static_cast<index_t>(m),
+                      dd = static_cast<index_t>(d), q = static_cast<index_t>(polynomial_terms);
+        for (index_t c : inputs)
+            if (c < 0 || c >= dd) throw Error("inputs: component indices below d = " + std::to_string(d));
+        if (inputs.empty()) throw Error("inputs: at least one given component");
+        std::vector<index_t> axis_of(static_cast<std::size_t>(dd), -1);
+        for (std::size_t v = 0; v < m; ++v)
+            if (parameter_components[v] >= 0) axis_of[static_cast<std::size_t>(parameter_components[v])] = static_cast<index_t>(v);
+        std::vector<double> offset(m), half(m);
+        for (std::size_t v = 0; v < m; ++v) {
+            offset[v] = 0.5 * (sample_lo[v] + sample_hi[v]);
+            half[v] = 0.5 * (sample_hi[v] - sample_lo[v]);
+        }
+        auto evaluator = [&](const std::vector<index_t>& cols) {
+            const index_t kk = static_cast<index_t>(cols.size());
+            std::vector<double> C(static_cast<std::size_t>(N * kk)), B(static_cast<std::size_t>(q * kk));
+            std::vector<index_t> axes(static_cast<std::size_t>(kk));
+            for (index_t j = 0; j < kk; ++j) {
+                const index_t c = cols[static_cast<std::size_t>(j)];
+                for (index_t i = 0; i < N; ++i) C[i * kk + j] = coefficients[i * dd + c];
+                for (index_t t = 0; t < q; ++t) B[t * kk + j] = polynomial[t * dd + c];
+                axes[j] = axis_of[static_cast<std::size_t>(c)];
+            }
+            return std::make_shared<const KernelEvaluator>(
+                family, N, mm, kk, centres.data(), scales.data(), C.data(), q, B.data(),
+                offset.data(), half.data(), axes.data());
+        };
+        CompletionSpec spec;
+        spec.d = dd;
+        spec.position = inputs;
+        spec.parameter = axis_of;
+        for (index_t j = 0; j < dd; ++j)
+            if (axis_of[static_cast<std::size_t>(j)] < 0) spec.evaluated.push_back(j);
+        spec.search = evaluator(inputs);
+        spec.output = spec.evaluated == inputs ? spec.search : evaluator(spec.evaluated);
+        spec.options = options;
+        spec.options.border_shift = false;
+        const Manifold metric_source = kernel_metric_source();
+        const double inf = std::numeric_limits<double>::infinity();
+        for (std::size_t v = 0; v < m; ++v) {
+            const double lo = domain[2 * v], hi = domain[2 * v + 1];
+            spec.axes.push_back({lo, hi});  // no lattice: only the (unused) border shifts
+            spec.domain_lo.push_back(lo);
+            spec.domain_hi.push_back(hi);
+            spec.spans.push_back(sample_hi[v] - sample_lo[v]);
+            double lower = margin < 0 ? -inf : lo - margin * (hi - lo);
+            double upper = margin < 0 ? inf : hi + margin * (hi - lo);
+            if (!bounds_lo.empty()) lower = std::max(lower, bounds_lo.at(v));
+            if (!bounds_hi.empty()) upper = std::min(upper, bounds_hi.at(v));
+            if (lower > upper) throw Error("bounds do not overlap the search box");
+            spec.lower.push_back(lower);
+            spec.upper.push_back(upper);
+        }
+        // start from the nearest sample (scattered start nodes, ranked on the inputs)
+        spec.start_nodes = centres;
+        for (index_t i = 0; i < N; ++i)
+            for (index_t c : inputs) spec.node_weights.push_back(weights[i * dd + c]);
+        for (index_t c : inputs) spec.reference.push_back(metric_source.metric_weights()[static_cast<std::size_t>(c)]);
+        return PreparedCompletion(std::move(spec));
+    }
+
+    /// The default metric of every component (1 / span^2 over the nodes or samples, 1
+    /// where constant; Eq. 8.3), as Python's model.metric_weights.
+    std::vector<double> metric_weights() const {
+        return is_kernel() ? kernel_metric_source().metric_weights() : whole_lattice().metric_weights();
+    }
+
  private:
+    // the samples as a one-axis "lattice" of N nodes: only its metric is used
+    Manifold kernel_metric_source() const {
+        std::vector<double> axis(shape.at(0));
+        for (std::size_t i = 0; i < axis.size(); ++i) axis[i] = static_cast<double>(i);
+        return Manifold({axis}, weights, static_cast<index_t>(d));
+    }
+
     Manifold whole_lattice() const {
         std::vector<double> lo(m), hi(m);
         for (std::size_t v = 0; v < m; ++v) {
@@ -330,15 +445,16 @@ private:
         version_ = static_cast<int>(version->integer);
         const Json* cls = header.find("class");
         if (!cls || cls->type != Json::Type::String ||
-            (cls->string != "PSOM" && cls->string != "LocalPSOM" && cls->string != "MetaPSOM"))
+            (cls->string != "PSOM" && cls->string != "LocalPSOM" && cls->string != "MetaPSOM" &&
+             cls->string != "KernelPSOM"))
             throw ModelFileError(where_ + ": unknown model class " +
                                  (cls && cls->type == Json::Type::String ? "'" + cls->string + "'"
                                                                          : std::string("(not a string)")) +
-                                 "; known: ['LocalPSOM', 'MetaPSOM', 'PSOM']");
+                                 "; known: ['KernelPSOM', 'LocalPSOM', 'MetaPSOM', 'PSOM']");
         if (cls->string == "MetaPSOM")
             throw ModelFileError(where_ + " holds a MetaPSOM; the C++ API loads PSOM and "
-                                 "LocalPSOM models (complete a MetaPSOM's inner PSOM from "
-                                 "Python, or save `meta.psom` on its own)");
+                                 "LocalPSOM models and KernelPSOM ones (complete a MetaPSOM's "
+                                 "inner PSOM from Python, or save `meta.psom` on its own)");
         class_name_ = cls->string;
         const Json* state = header.find("state");
         const Json* arrays = header.find("arrays");
@@ -477,6 +593,7 @@ private:
 
     Model build(const Json& header) {
         const Json& state = *header.find("state");
+        if (class_name_ == "KernelPSOM") return build_kernel(state);
         Model model;
         model.class_name = class_name_;
         model.format_version = version_;
@@ -593,6 +710,244 @@ private:
         if (class_name_ == "LocalPSOM") local_checks(state, model);
         return model;
     }
+
+    // psom.kernel._from_state and KernelPSOM.__init__: the same checks, then the kernel
+    // system solved again from the samples (nothing derived is stored in the file)
+    Model build_kernel(const Json& state) {
+        Model model;
+        model.class_name = class_name_;
+        model.format_version = version_;
+        const Json& family = state_item(state, "family");
+        static const char* families[] = {"gaussian", "matern32", "matern52", "cubic", "thin_plate"};
+        int code = -1;
+        if (family.type == Json::Type::String)
+            for (int f = 0; f < 5; ++f)
+                if (family.string == families[f]) code = f;
+        if (code < 0)
+            throw ModelFileError(where_ + ": unknown kernel family " + std::string(text_at(family)) +
+                                 "; known: ['cubic', 'gaussian', 'matern32', 'matern52', "
+                                 "'thin_plate']");
+        const Json& degree = state_item(state, "degree");
+        // (a real 0.0 or 1.0 is the same degree to Python's `degree in (0, 1)`)
+        const bool int_degree = degree.is_int() && !degree.big &&
+                                (degree.integer == 0 || degree.integer == 1);
+        const bool real_degree = degree.type == Json::Type::Real &&
+                                 (degree.real == 0.0 || degree.real == 1.0);
+        if (!int_degree && !real_degree)
+            throw ModelFileError(where_ + ": kernel degree must be 0 or 1, got " +
+                                 std::string(text_at(degree)));
+        const Json& noise = state_item(state, "noise");
+        if (!noise.is_int() && noise.type != Json::Type::Real)
+            throw ModelFileError(where_ + ": kernel noise must be a number, got " +
+                                 std::string(text_at(noise)));
+        const double nugget = noise.type == Json::Type::Real ? noise.real
+                                                              : static_cast<double>(noise.integer);
+        const Json& names = state_item(state, "names");
+        if (names.type != Json::Type::Null) {
+            bool ok = names.type == Json::Type::Array;
+            for (const Json& n : names.array) ok = ok && n.type == Json::Type::String;
+            if (!ok)
+                throw ModelFileError(where_ + ": component names must be a list of strings or "
+                                     "null");
+        }
+        LoadedArray& S = need("centres");
+        LoadedArray& X = need("samples");
+        const std::size_t m = non_negative(state_item(state, "m"), "m");
+        const std::size_t d = non_negative(state_item(state, "d"), "d");
+        if (S.shape.size() != 2 || S.shape[1] != m || X.shape.size() != 2 || X.shape[1] != d)
+            throw ModelFileError(where_ + ": centres " + show_shape(S.shape) + " / samples " +
+                                 show_shape(X.shape) + " do not match m = " + std::to_string(m) +
+                                 ", d = " + std::to_string(d));
+        const LoadedArray& scales = need("scales");
+        const LoadedArray& D = need("domain");
+        const LoadedArray* unit = array("unit_inverse_scales");
+        const std::size_t N = static_cast<std::size_t>(S.shape[0]);
+        // KernelPSOM.__init__
+        if (N < 2 || m < 1)
+            inconsistent("ShapeError: S must have shape (N, m) with N >= 2 and m >= 1, got " +
+                         show_shape(S.shape));
+        if (m > 32)
+            inconsistent("ShapeError: S has " + std::to_string(m) + " axes; a PSOM has at most 32");
+        if (X.shape[0] != N || d < 1)
+            inconsistent("ShapeError: X must have shape (" + std::to_string(N) +
+                         ", d) with d >= 1, one row per sample, got " + show_shape(X.shape));
+        for (double x : S.values)
+            if (!std::isfinite(x)) inconsistent("NonFiniteError: S and X must be finite");
+        for (double x : X.values)
+            if (!std::isfinite(x)) inconsistent("NonFiniteError: S and X must be finite");
+        const std::uint64_t side = static_cast<std::uint64_t>(N + m + 1);
+        check_memory(8 * side * side * 3, "the kernel matrix and its inverse");
+        std::vector<double> lo(m), hi(m);
+        for (std::size_t v = 0; v < m; ++v) {
+            lo[v] = hi[v] = S.values[v];
+            for (std::size_t i = 1; i < N; ++i) {
+                lo[v] = std::min(lo[v], S.values[i * m + v]);
+                hi[v] = std::max(hi[v], S.values[i * m + v]);
+            }
+            if (!(hi[v] > lo[v]))
+                inconsistent("ShapeError: S: axis " + std::to_string(v) +
+                             " has a single value; the samples must spread over every axis");
+        }
+        {  // distinct locations (np.unique over the rows)
+            std::vector<std::size_t> order(N);
+            for (std::size_t i = 0; i < N; ++i) order[i] = i;
+            auto row = [&](std::size_t i) { return S.values.data() + i * m; };
+            std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+                return std::lexicographical_compare(row(a), row(a) + m, row(b), row(b) + m);
+            });
+            for (std::size_t i = 1; i < N; ++i)
+                if (std::equal(row(order[i - 1]), row(order[i - 1]) + m, row(order[i])))
+                    inconsistent("ShapeError: S holds repeated parameter locations");
+        }
+        if (!std::isfinite(nugget) || nugget < 0)
+            inconsistent("OptionError: noise must be a finite number >= 0, got " +
+                         std::string(text_at(noise)));
+        if (names.type == Json::Type::Array) {
+            if (names.array.size() != d)
+                inconsistent("NameMismatchError: got " + std::to_string(names.array.size()) +
+                             " names for " + std::to_string(d) + " components; expected " +
+                             std::to_string(d));
+            for (std::size_t i = 0; i < d; ++i)
+                for (std::size_t j = 0; j < i; ++j)
+                    if (names.array[i].string == names.array[j].string)
+                        inconsistent("NameMismatchError: names must be unique; repeated: '" +
+                                     names.array[i].string + "'");
+        }
+        if (D.shape != std::vector<std::uint64_t>{m, 2})
+            inconsistent("ShapeError: domain must have shape (" + std::to_string(m) +
+                         ", 2), one (lo, hi) per axis, got shape " + show_shape(D.shape));
+        for (std::size_t v = 0; v < m; ++v) {
+            const double span = D.values[2 * v + 1] - D.values[2 * v];
+            if (!std::isfinite(span) || !(span > 0))
+                inconsistent("ShapeError: domain must hold finite (lo, hi) pairs with lo < hi "
+                             "and a finite span (axis " + std::to_string(v) + ")");
+        }
+        for (std::size_t j = 0; j < d; ++j) {  // the default metric must be representable
+            double a = X.values[j], b = X.values[j];
+            for (std::size_t i = 1; i < N; ++i) {
+                a = std::min(a, X.values[i * d + j]);
+                b = std::max(b, X.values[i * d + j]);
+            }
+            const double span = b - a;
+            if (span > 0 && !(std::isfinite(1.0 / (span * span)) && 1.0 / (span * span) > 0))
+                inconsistent("NonFiniteError: weights: component " + std::to_string(j) +
+                             " spans beyond what the default metric 1 / span^2 represents");
+        }
+        // parameter components: the first column equal to an axis' coordinates, exactly
+        std::vector<std::ptrdiff_t> parameter(m, -1);
+        std::vector<index_t> axis_of(d, -1);
+        for (std::size_t v = 0; v < m; ++v)
+            for (std::size_t k = 0; k < d && parameter[v] < 0; ++k) {
+                bool equal = true;
+                for (std::size_t i = 0; i < N && equal; ++i)
+                    equal = X.values[i * d + k] == S.values[i * m + v];
+                if (equal) parameter[v] = static_cast<std::ptrdiff_t>(k);
+            }
+        for (std::size_t v = 0; v < m; ++v)
+            if (parameter[v] >= 0) axis_of[static_cast<std::size_t>(parameter[v])] = static_cast<index_t>(v);
+        std::vector<std::size_t> fitted;
+        for (std::size_t k = 0; k < d; ++k)
+            if (axis_of[k] < 0) fitted.push_back(k);
+        if (fitted.empty())
+            inconsistent("ShapeError: X holds only parameter components; there is nothing to fit");
+        if (!(scales.shape.empty() || (scales.shape.size() == 1 &&
+                                       (scales.shape[0] == 1 || scales.shape[0] == m))))
+            inconsistent("ValueError: scales of shape " + show_shape(scales.shape) +
+                         " do not broadcast to (" + std::to_string(m) + ",)");
+        std::vector<double> given(m);
+        for (std::size_t v = 0; v < m; ++v) {
+            given[v] = scales.values[scales.values.size() == 1 ? 0 : v];
+            if (!std::isfinite(given[v]) || !(given[v] > 0))
+                inconsistent("OptionError: scales must be finite and > 0");
+        }
+        std::vector<double> inv_l(m);  // inverse length scales in unit-box widths
+        if (unit != nullptr) {
+            if (unit->shape != std::vector<std::uint64_t>{m})
+                inconsistent("OptionError: unit inverse scales must be " + std::to_string(m) +
+                             " finite values > 0");
+            for (std::size_t v = 0; v < m; ++v) {
+                // psom.kernel: 1 / (1 / x) must stay finite and positive too
+                const double x = unit->values[v];
+                if (!(x > 0) || !std::isfinite(x) || !std::isfinite(1.0 / x) || !(1.0 / x > 0))
+                    inconsistent("OptionError: unit inverse scales must be " +
+                                 std::to_string(m) + " finite values > 0");
+                inv_l[v] = x;
+            }
+        } else {
+            for (std::size_t v = 0; v < m; ++v) inv_l[v] = 1.0 / (given[v] / (hi[v] - lo[v]));
+        }
+        // the unit-box samples and the fitted columns
+        std::vector<double> U(N * m), Y(N * fitted.size());
+        for (std::size_t i = 0; i < N; ++i) {
+            for (std::size_t v = 0; v < m; ++v)
+                U[i * m + v] = (S.values[i * m + v] - lo[v]) / (hi[v] - lo[v]);
+            for (std::size_t j = 0; j < fitted.size(); ++j) Y[i * fitted.size() + j] = X.values[i * d + fitted[j]];
+        }
+        const KernelFamily f = static_cast<KernelFamily>(code);
+        const index_t kf = static_cast<index_t>(fitted.size()), mi = static_cast<index_t>(m);
+        const int deg = int_degree ? static_cast<int>(degree.integer) : static_cast<int>(degree.real);
+        if (N > kernel_selection) {
+            // psom.load first scores the stored choice on its evenly spread subset of the
+            // samples (KernelPSOM's max_selection), which must be solvable as well:
+            // np.unique(np.linspace(0, N - 1, 600).round())
+            std::vector<std::size_t> sub;
+            const double step = static_cast<double>(N - 1) / static_cast<double>(kernel_selection - 1);
+            for (std::size_t t = 0; t < kernel_selection; ++t) {
+                const double x = t + 1 == kernel_selection ? static_cast<double>(N - 1)
+                                                           : static_cast<double>(t) * step;
+                const std::size_t i = static_cast<std::size_t>(std::nearbyint(x));
+                if (sub.empty() || sub.back() != i) sub.push_back(i);
+            }
+            std::vector<double> Us, Ys;
+            for (std::size_t i : sub) {
+                Us.insert(Us.end(), U.begin() + static_cast<std::ptrdiff_t>(i * m),
+                          U.begin() + static_cast<std::ptrdiff_t>((i + 1) * m));
+                Ys.insert(Ys.end(), Y.begin() + static_cast<std::ptrdiff_t>(i * fitted.size()),
+                          Y.begin() + static_cast<std::ptrdiff_t>((i + 1) * fitted.size()));
+            }
+            const KernelFit trial = fit_kernel(f, static_cast<index_t>(sub.size()), mi, kf,
+                                               Us.data(), Ys.data(), inv_l.data(), nugget, deg);
+            if (!trial.ok)
+                inconsistent("PSOMError: no kernel family gives a solvable system for these "
+                             "samples (" + trial.why + ")");
+        }
+        const KernelFit fit = fit_kernel(f, static_cast<index_t>(N), mi, kf, U.data(), Y.data(),
+                                         inv_l.data(), nugget, deg);
+        if (!fit.ok) inconsistent("PSOMError: " + fit.why);
+        if (const Json* meta = state.find("metadata")) {
+            if (meta->type != Json::Type::Object)
+                throw ModelFileError(where_ + ": metadata must be a JSON object, got " +
+                                     std::string(text_at(*meta)));
+            model.metadata_json = std::string(text_at(*meta));
+        }
+        model.m = m;
+        model.d = d;
+        model.shape = {N};
+        model.centres = std::move(S.values);
+        model.weights = std::move(X.values);
+        model.domain = D.values;
+        for (const Json& n : names.array) model.names.push_back(n.string);
+        model.parameter_components = parameter;
+        model.family = f;
+        model.noise = nugget;
+        model.degree = kernel_positive_definite(f) ? deg : 1;
+        for (std::size_t v = 0; v < m; ++v) model.scales.push_back((hi[v] - lo[v]) / inv_l[v]);
+        model.polynomial_terms = static_cast<std::size_t>(fit.q);
+        model.coefficients.assign(N * d, 0.0);
+        model.polynomial.assign(static_cast<std::size_t>(fit.q) * d, 0.0);
+        for (std::size_t j = 0; j < fitted.size(); ++j) {
+            for (std::size_t i = 0; i < N; ++i)
+                model.coefficients[i * d + fitted[j]] = fit.C[i * fitted.size() + j];
+            for (std::size_t t = 0; t < static_cast<std::size_t>(fit.q); ++t)
+                model.polynomial[t * d + fitted[j]] = fit.B[t * fitted.size() + j];
+        }
+        model.sample_lo = lo;
+        model.sample_hi = hi;
+        return model;
+    }
+
+    //: KernelPSOM's max_selection default (the samples its choice is scored on)
+    static constexpr std::size_t kernel_selection = 600;
 
     // PSOM._find_parameter_components: the first component equal to the node
     // coordinate of every node, exactly
