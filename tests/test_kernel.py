@@ -452,3 +452,12 @@ def test_the_kernel_evaluation_gives_the_same_bits_with_and_without_avx2(tmp_pat
                                       text=True).stdout.split())
     assert outputs[0][0] == outputs[1][0], outputs
     assert float(outputs[0][1]) <= 2.0
+
+
+def test_the_cpp_kernel_rules_are_psom_kernels() -> None:
+    """psom::kernel_rules (psom::load_model's checks of a kernel file) mirror the limits
+    psom.kernel fits with, constant by constant."""
+    from psom import _core, kernel
+
+    assert _core.kernel_rules == {"JITTER": kernel._JITTER, "SOLVE_TOL": kernel._SOLVE_TOL,
+                                  "GROWTH_MAX": kernel._GROWTH_MAX}

@@ -160,6 +160,8 @@ def robotics_first_non_rigid(frames: Annotated[NDArray[numpy.float64], dict(shap
     Index of the first transform (B, 4, 4) that is not rigid to tol, or -1.
     """
 
+kernel_rules: dict = ...
+
 class KernelEvaluator:
     @property
     def m(self) -> int: ...

@@ -84,6 +84,12 @@ void evaluate(const KernelPtr& ev, const CArray2& S, Array2& W, Array3& J, int w
 }  // namespace
 
 void bind_kernel(nb::module_& m) {
+    // psom::kernel_rules (the C++ loader's solvability checks), mirrored from psom.kernel
+    nb::dict rules;
+    rules["JITTER"] = psom::kernel_rules::JITTER;
+    rules["SOLVE_TOL"] = psom::kernel_rules::SOLVE_TOL;
+    rules["GROWTH_MAX"] = psom::kernel_rules::GROWTH_MAX;
+    m.attr("kernel_rules") = rules;
     nb::class_<psom::KernelEvaluator>(m, "KernelEvaluator")
         .def_prop_ro("m", &psom::KernelEvaluator::dims)
         .def_prop_ro("k", &psom::KernelEvaluator::components)
