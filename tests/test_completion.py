@@ -37,7 +37,7 @@ def test_forward_then_inverse_round_trip(model, engine):
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 124), st.sampled_from([(3, 4, 5), (0, 1, 2), (0, 4, 5), (1, 3, 5)]))
 def test_node_inputs_complete_to_the_exact_reference_vector(model, engine, node, inputs):
-    w = model._flat[node]
+    w = model.flat_weights[node]
     x = np.full(6, np.nan)
     x[list(inputs)] = w[list(inputs)]
     r = model.complete(x, engine=engine)
@@ -116,7 +116,7 @@ def test_unreachable_query_is_flagged_not_hidden(model, engine):
 
 
 def test_border_shift_moves_the_start_inside():
-    from psom.search import start_points
+    from psom._search import start_points
     axes = [np.array([-1.0, 0.0, 1.0])] * 2
     nodes = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 2)
     x = np.array([[0.9, -0.95], [0.1, 0.0], [0.2, 1.0], [1.0, -1.0]])
@@ -129,7 +129,7 @@ def test_border_shift_moves_the_start_inside():
 
 
 def test_ranked_nodes_agree_between_shared_and_per_query_metrics():
-    from psom.search import ranked_nodes
+    from psom._search import ranked_nodes
     rng = np.random.default_rng(4)
     nodes, x = rng.normal(size=(60, 4)), rng.normal(size=(9, 4))
     p = np.tile(rng.uniform(0.5, 2.0, 4), (9, 1))

@@ -8,7 +8,7 @@ import pytest
 import psom
 from psom import KernelPSOM, Status
 from psom.errors import ModelFileError, NonFiniteError, OptionError, ShapeError
-from psom.kernel import FAMILIES
+from psom._kernel import FAMILIES
 
 
 def arm(q: np.ndarray) -> np.ndarray:
@@ -54,7 +54,7 @@ def test_interpolates_the_samples_and_matches_numpy(family: str) -> None:
     X = np.column_stack([np.cos(3 * S[:, 0]) * S[:, 1], S[:, 0] ** 2])
     model = KernelPSOM(S, X, family=family)
     # the expansion in NumPy, from the model's own coefficients
-    from psom.kernel import _monomials, _radial, _sq_dist
+    from psom._kernel import _monomials, _radial, _sq_dist
 
     lo, hi = S.min(0), S.max(0)
     U = (S - lo) / (hi - lo)
@@ -123,8 +123,8 @@ def test_the_compiled_start_is_the_nearest_sample_as_a_given_start_would_be(
     """The C++ ranks the centres (the nearest sample in the query's metric, ties to the
     lower index, clipped to the search box): the same rows, bit for bit, as a search told to
     start there, and with the tabulated first evaluation (a mapping's) as without it."""
-    from psom.kernel import _ranked
-    from psom.search import SearchOptions
+    from psom import SearchOptions
+    from psom._kernel import _ranked
 
     rng = np.random.default_rng(11)
     lo, hi = np.array(RANGES).T
@@ -133,7 +133,7 @@ def test_the_compiled_start_is_the_nearest_sample_as_a_given_start_would_be(
     p = np.broadcast_to(arm_model.metric_weights[3:], x.shape).copy()
     plain = arm_model.compiled_completion([3, 4, 5], opts)
     assert not plain.start_table
-    index, _ = _ranked(arm_model._flat[:, 3:], x, p, 1)
+    index, _ = _ranked(arm_model.flat_weights[:, 3:], x, p, 1)
     lower, upper = arm_model.search_box(opts)
     told = plain.run(x, p, s0=np.clip(arm_model.centres[index[:, 0]], lower, upper))
     ranked = plain.run(x, p)
@@ -456,8 +456,9 @@ def test_the_kernel_evaluation_gives_the_same_bits_with_and_without_avx2(tmp_pat
 
 def test_the_cpp_kernel_rules_are_psom_kernels() -> None:
     """psom::kernel_rules (psom::load_model's checks of a kernel file) mirror the limits
-    psom.kernel fits with, constant by constant."""
-    from psom import _core, kernel
+    psom._kernel fits with, constant by constant."""
+    from psom import _core
+    from psom import _kernel as kernel
 
     assert _core.kernel_rules == {"JITTER": kernel._JITTER, "SOLVE_TOL": kernel._SOLVE_TOL,
                                   "GROWTH_MAX": kernel._GROWTH_MAX}

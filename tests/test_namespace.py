@@ -71,10 +71,66 @@ def test_unknown_attributes_raise_attribute_error():
         psom.nonexistent  # noqa: B018
 
 
-@pytest.mark.xfail(strict=True, reason="module renames pending: the internal modules "
-                                       "(search, manifold, rules, ...) are still bound as "
-                                       "attributes of psom until they are renamed _search ...")
 def test_dir_is_all_plus_dunders_plus_public_submodules():
     names = set(_fresh_namespace())
     extra = {n for n in names - set(psom.__all__) if not _dunder(n)}
-    assert extra <= PUBLIC_SUBMODULES, sorted(extra - PUBLIC_SUBMODULES)
+    assert extra == PUBLIC_SUBMODULES - set(psom.__all__), sorted(extra ^ PUBLIC_SUBMODULES)
+    # and so it stays in this process, after psom's internals and an old name were imported
+    importlib.import_module("psom._search")
+    with pytest.warns(DeprecationWarning):
+        importlib.import_module("psom.rules")
+    assert set(dir(psom)) == set(psom.__all__) | PUBLIC_SUBMODULES | {
+        n for n in vars(psom) if _dunder(n)}
+
+
+#: The internal modules that had public names before they were made private.
+RENAMED = ["basis", "cli", "compiled", "evaluation", "fitting", "kernel", "learning", "llm",
+           "local", "manifold", "mapping", "meta", "rules", "search", "tbox", "topology",
+           "utils"]
+
+
+def test_internal_modules_are_private_and_every_other_module_is_public():
+    src = Path(psom.__file__).resolve().parent
+    modules = {p.stem for p in src.glob("*.py") if p.stem != "__init__"} \
+        | {p.name for p in src.iterdir() if (p / "__init__.py").exists()}
+    public = {m for m in modules if not m.startswith("_")}
+    assert public == PUBLIC_SUBMODULES
+    assert {f"_{m}" for m in RENAMED} <= modules
+
+
+@pytest.mark.parametrize("name", RENAMED)
+def test_the_old_module_names_still_import_with_a_deprecation_warning(name):
+    # one program, so that the old name is not yet imported: `import psom.search` and
+    # `psom.search` each warn, and bind the private module itself (one module object)
+    src = str(Path(psom.__file__).resolve().parents[1])
+    code = (f"import sys, warnings; sys.path.insert(0, {src!r}); import psom\n"
+            "with warnings.catch_warnings(record=True) as seen:\n"
+            "    warnings.simplefilter('always')\n"
+            f"    import psom.{name} as old\n"
+            f"    assert old is sys.modules['psom._{name}'] is psom._{name}, old\n"
+            f"    assert old.__spec__.name == 'psom._{name}', old.__spec__\n"
+            f"    assert psom.{name} is old\n"
+            "assert [w.category for w in seen] == [DeprecationWarning], seen\n"
+            f"assert 'psom._{name}' in str(seen[0].message) and seen[0].filename == '<string>'\n"
+            "del sys.modules[old.__name__.replace('_', '', 1)], psom.__dict__[" f"{name!r}]\n"
+            "with warnings.catch_warnings(record=True) as seen:\n"
+            "    warnings.simplefilter('always')\n"
+            f"    assert psom.{name} is old\n"
+            "assert [w.category for w in seen] == [DeprecationWarning], seen\n")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+
+
+def test_a_model_pickled_under_the_old_module_name_still_loads(monkeypatch):
+    import pickle
+
+    # as in a fresh process (another test may have imported the old name already)
+    monkeypatch.delitem(sys.modules, "psom.manifold", raising=False)
+    monkeypatch.delitem(vars(psom), "manifold", raising=False)  # (hasattr would import it)
+    model = psom.PSOM.from_function(lambda q: q ** 2, [(0.0, 1.0)], [3], names=["q", "y"])
+    # protocol 2 names classes as text ("c<module>\n<name>\n"): the module path of main
+    old = pickle.dumps(model, protocol=2).replace(b"psom._manifold\n", b"psom.manifold\n")
+    assert b"psom.manifold\n" in old
+    with pytest.warns(DeprecationWarning, match="psom._manifold"):
+        back = pickle.loads(old)
+    assert type(back) is psom.PSOM
+    assert back.complete({"y": 0.25}).x[0] == pytest.approx(0.5, abs=1e-6)

@@ -97,12 +97,13 @@ def test_refined_ik_is_exact_and_inside_the_limits(ur5):
     # The PSOM alone: cm-level answers from 729 samples, refined to exact in a few steps.
     assert 1e-4 < np.median(plain.position_error) < 0.05
     # Each reports its own search's status (the seed's): the refinement starts from a search
-    # to the coarser step tolerance SEED_XTOL.
+    # of SEED_STEPS steps to the coarser step tolerance SEED_XTOL.
     X = np.full((len(T), model.d), np.nan)
     X[:, 6:] = pose_vectors(T)
-    for result, xtol in ((r, robotics.SEED_XTOL), (plain, psom.SearchOptions.xtol)):
+    seeding = dict(xtol=robotics.SEED_XTOL, max_iter=robotics.SEED_STEPS)
+    for result, options in ((r, seeding), (plain, {})):
         np.testing.assert_array_equal(
-            result.seed_status, model.complete(X, bounds=robot.qlim.T, xtol=xtol).status)
+            result.seed_status, model.complete(X, bounds=robot.qlim.T, **options).status)
     # the refined fate is the answer's own
     np.testing.assert_array_equal(r.status == psom.Status.MATCHED, r.success)
 
@@ -304,9 +305,13 @@ def test_per_call_bounds_need_no_new_plan(ur5):
 def test_a_six_joint_path_follows_one_branch_with_warm_starts(make, q_mid):
     """ik_path of a non-redundant arm: one C++ call, each step warm-started from the last
     (the PSOM only for the first): exact, on one branch, each step the answer of `ik` with
-    q0 = the previous answer."""
+    q0 = the previous answer. The model covers a working range around the path's start (one
+    branch; over the full limits the PSOM's first answer may lie on any branch, some of
+    which meet a wrist singularity along this path)."""
     robot = make()
-    model = robotics.from_robot(robot, 3)
+    lo, hi = robot.qlim
+    model = robotics.from_robot(robot, 3, ranges=np.stack(
+        [np.maximum(lo, np.array(q_mid) - 0.6), np.minimum(hi, np.array(q_mid) + 0.6)], 1))
     T0 = robot.fkine(q_mid)
     u = np.linspace(0.0, 1.0, 120)
     path = np.stack([(T0 * SE3.Trans(0.1 * np.cos(2 * np.pi * v) - 0.1,
@@ -375,23 +380,52 @@ def test_workspace_finds_the_analytic_puma_solutions():
     assert one.ndim == 2 and len(one) == len(every[0])
 
 
-@pytest.mark.parametrize("make", [rtb.models.DH.Puma560, rtb.models.DH.UR5])
-def test_workspace_solves_the_whole_joint_range(make, tmp_path):
-    """Targets drawn over the full joint limits: success >= 99.9 % (each checked by the
-    toolbox's kinematics); the workspace saves and loads like a model (the same answers)."""
+@pytest.mark.parametrize("make", [rtb.models.DH.Puma560, rtb.models.DH.UR5, rtb.models.DH.KR5,
+                                  rtb.models.DH.IRB140, rtb.models.DH.Panda,
+                                  rtb.models.URDF.LBR])
+@pytest.mark.parametrize("kind", ["workspace", "from_robot"])
+def test_workspace_solves_the_whole_joint_range(make, kind, tmp_path):
+    """Targets drawn over the full joint limits, on 6- and 7-joint arms: success >= 99.9 %
+    (at most 1 of 1000; each checked by the toolbox's kinematics), with a workspace and with a
+    plain 3^n model over the limits (its fallback: nearest nodes, then random restarts). Before
+    the redundant arms' row-space refinement with held limits and the random restarts, the
+    7-joint Panda and LBR workspaces missed 0.4-0.9 % (limits, the LBR's straight elbow). The
+    workspace saves and loads like a model (the same answers)."""
     robot = make()
-    ws = robotics.workspace(robot)
+    ws = robotics.workspace(robot) if kind == "workspace" else robotics.from_robot(robot, 3)
     lo, hi = robot.qlim
     q = np.random.default_rng(32).uniform(lo, hi, (1000, robot.n))
     T = np.ascontiguousarray(robot.ets().eval(q).reshape(-1, 4, 4))
     r = robotics.ik(ws, robot, T)
     check_fate(robot, r, T)
     assert r.success.mean() >= 0.999
+    if kind != "workspace" or robot.n != 6:
+        return
     psom.save(ws, tmp_path / "ws.psom")
     back = psom.load(tmp_path / "ws.psom")
     again = robotics.ik(back, robot, T[:100])
     np.testing.assert_array_equal(again.q, r.q[:100])
     assert back.metadata == ws.metadata
+
+
+def test_random_restarts_are_the_same_for_a_goal_in_any_batch():
+    """The fallback's random restarts (after NEAREST_FIRST nearest seeds) are drawn from a
+    generator seeded by the goal itself: a target that needs them gets the same answer alone
+    and in a batch (on the batch's threads) or a batch of other targets."""
+    robot = rtb.models.DH.Puma560()
+    model = robotics.from_robot(robot, 3)
+    lo, hi = robot.qlim
+    q = np.random.default_rng(33).uniform(lo, hi, (1000, 6))
+    T = np.ascontiguousarray(robot.ets().eval(q).reshape(-1, 4, 4))
+    batch = robotics.ik(model, robot, T)
+    deep = np.flatnonzero(batch.attempts > 6)
+    assert len(deep) >= 3 and batch.success[deep].all()
+    for b in deep[:5]:
+        alone = robotics.ik(model, robot, T[b])
+        np.testing.assert_array_equal(alone.q, batch.q[b])
+        assert alone.attempts == batch.attempts[b]
+    again = robotics.ik(model, robot, T[deep])
+    np.testing.assert_array_equal(again.q, batch.q[deep])
 
 
 def test_workspace_bad_input():
@@ -439,7 +473,10 @@ def test_table_8_2_through_from_robot_equals_the_task_layer():
 
 
 def test_redundant_arm_moves_smoothly_along_a_path():
-    """All 7 Panda joints in the model: cost modulation keeps one consistent solution."""
+    """All 7 Panda joints in the model: one consistent solution along the path, in one C++
+    call: each step `ik` warm-started from the last exact answer (the PSOM only for the
+    first), exact and inside the limits, moving less per step than the modulated PSOM search
+    (``refine=False``)."""
     robot = rtb.models.DH.Panda()
     model = robotics.from_robot(robot, 3, ranges=PANDA_RANGES)
     T0 = robot.fkine(PANDA_RANGES.mean(axis=1))
@@ -448,7 +485,7 @@ def test_redundant_arm_moves_smoothly_along_a_path():
                                      0.15 * np.sin(2 * np.pi * u),
                                      0.05 * np.sin(4 * np.pi * u))).A for u in t])
     r = robotics.ik_path(model, robot, path)
-    assert r.success.mean() >= 0.95
+    assert r.success.all()
     ok = np.flatnonzero(r.success[:-1] & r.success[1:])
     jumps = np.abs(np.diff(r.q, axis=0))[ok].max(axis=1)
     step = np.linalg.norm(np.diff(path[:, :3, 3], axis=0), axis=1).max()   # about 2 cm
@@ -456,6 +493,15 @@ def test_redundant_arm_moves_smoothly_along_a_path():
     cold_jump = np.abs(np.diff(cold, axis=0)).max()
     # No branch flip: every joint moves by less than 10x the step in metres (radians).
     assert jumps.max() < 10 * step < cold_jump
+    check_fate(robot, r, path)
+    assert r.seed_status[0] >= 0 and np.all(r.seed_status[1:] == -1)
+    for b in (1, 30, 59):
+        np.testing.assert_array_equal(robotics.ik(model, robot, path[b], q0=r.q[b - 1]).q, r.q[b])
+    # the least-norm warm steps move the joints less than the modulated search's steps
+    modulated = robotics.ik_path(model, robot, path, refine=False)
+    both = np.flatnonzero(modulated.success[:-1] & modulated.success[1:])
+    assert len(both) > 40
+    assert jumps.max() < np.abs(np.diff(modulated.q, axis=0))[both].max()
 
 
 @pytest.mark.parametrize("call, error, match", [
@@ -567,7 +613,6 @@ def test_prepared_calls_are_kept_for_a_few_models_only(ur5):
 @pytest.mark.parametrize("make, joints, outputs", [
     (rtb.models.DH.UR5, range(6), "pose"),
     (rtb.models.DH.Panda, range(6), "pose"),            # modified DH, a fixed joint
-    (rtb.models.ETS.Panda, range(7), "pose"),           # redundant: constant damping
     (rtb.models.URDF.Panda, [0, 1, 3], "position"),     # a position mask, fixed joints between
     (rtb.models.ETS.Puma560, [2, 0, 1], "position"),    # model axes out of robot order
 ])

@@ -19,8 +19,9 @@ other than rotations about x, y or z in joint order) refines with one ``ik_LM`` 
 per target. A single target is cheap: the
 validated layout, the prepared searches (`psom.Mapping`) and the chain are kept per
 (model, robot, bounds).
-`ik_path` follows a Cartesian path with a redundant arm, warm-starting each step from
-the last and pulling the free joints towards mid range by the book's cost-function
+`ik_path` follows a Cartesian path, warm-starting each step's exact refinement from the
+last answer in one call into the C++ core (on a redundant arm with least-norm steps); the
+PSOM-only path (``refine=False``) steers a redundant arm by the book's cost-function
 modulation (Sect. 6.2, 8.4).
 
 The toolbox is the optional extra ``robotics`` (``pip install 'psom[robotics]'``).
@@ -64,10 +65,10 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
 from . import _validation as check
 from .errors import NameMismatchError, NonFiniteError, PSOMError, ShapeError
 from .kinematics import DHChain, pose_vectors
-from .manifold import PSOM
-from .mapping import Mapping
+from ._manifold import PSOM
+from ._mapping import Mapping
 from .modulation import WeightSchedule, augment, complete_modulated, discomfort
-from .search import Completion, Status
+from ._search import Completion, Status
 
 __all__ = ["IKResult", "Layout", "dh_robot", "from_robot", "ik", "ik_path", "layout",
            "workspace"]
@@ -79,29 +80,41 @@ POSE_NAMES = POSITION_NAMES + ("ax", "ay", "az", "nx", "ny", "nz")
 METADATA_KEY = "psom.robotics"
 #: Tolerance of the rigid-transform check of goal frames and tools.
 RIGID_TOL = 1e-6
-#: Constant damping of the refinement of a redundant arm (ik_LM's "wampler" method). The
-#: default ("chan") damping, proportional to the error, vanishes near the solution, where
-#: J^T J of a redundant arm is singular: its steps then amplify rounding along the
-#: self-motion, and the solve ends in NaN or a jump (measured on a 7-joint Panda at tol
-#: 1e-9). For non-redundant arms "chan" converged in fewer iterations.
+#: Constant damping of the toolbox's refinement of a redundant arm (ik_LM's "wampler"
+#: method), for a chain the C++ core does not take. The default ("chan") damping,
+#: proportional to the error, vanishes near the solution, where J^T J of a redundant arm is
+#: singular: ik_LM's steps then amplify rounding along the self-motion, and the solve ends in
+#: NaN or a jump (measured on a 7-joint Panda at tol 1e-9). The C++ core takes the "chan"
+#: step of a redundant arm in the row space instead (psom/robotics.hpp, `Damping`), which
+#: stays well conditioned there and converges where constant damping crawls (near
+#: singularities).
 REDUNDANT_DAMPING = 1e-4
 _EYE3 = np.eye(3)
 _BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
-#: Step tolerance (a fraction of each axis' span, ``SearchOptions.xtol``) of the PSOM
-#: search that starts the exact refinement: its answer only has to lie in the refinement's
-#: basin, and a PSOM step costs several refinement steps. Measured on 1000 in-range
-#: targets each of a 3^6 Puma, UR5 and Panda (bench_robotics): from the default 1e-4 to
-#: 0.1 the refinement's mean iterations stay at 4.07-4.09 / 4.07-4.08 / 4.54-4.58 and the
-#: PSOM steps fall from 4.6 / 4.5 / 8.4 to 2.0 / 1.9 / 2.6, every search ending MATCHED or
-#: EXTRAPOLATED; at 0.3 about 5 % of the searches stop with a residual above
-#: ``residual_tol`` (NEAREST), which would misreport reachable targets.
+#: Step tolerance (a fraction of each axis' span, ``SearchOptions.xtol``) and step budget
+#: (``max_iter``) of the PSOM search that starts the exact refinement: its answer only has
+#: to lie in the refinement's basin, and a PSOM step on a 3^6 pose model costs several
+#: refinement steps. Measured on 1000 in-range targets each of a 3^6 Puma 560, UR5 and
+#: Panda (bench_robotics): from the default 1e-4 to 0.1 the refinement's mean iterations
+#: stay at 4.07-4.09 / 4.07-4.08 / 4.54-4.58 and the PSOM steps fall from 4.6 / 4.5 / 8.4
+#: to 2.0 / 1.9 / 2.6; one step (``SEED_STEPS``) instead leaves 5.2 / 5.2 / 6.4 refinement
+#: iterations, the same successes (100 %) and answers (99.8-100 % the same q), and takes
+#: the single-target ``ik`` from 21.5 - 22.2 us to 15.3 - 16.8 us (one run, side by side);
+#: over the full joint limits (plain 3^n models, 5000 targets) the mean attempts fell
+#: (Puma 560 1.89 -> 1.72). Its ``seed_status`` is then NOT_CONVERGED (the budget ended the
+#: search), where a larger ``xtol`` would stop it as NEAREST with a residual above the
+#: manifold's tolerance and so misreport reachable targets.
 SEED_XTOL = 0.1
+SEED_STEPS = 1
 #: Default most refinements per target of `ik` (the C++ core's DEFAULT_ATTEMPTS): the
 #: warm start, the PSOM's answer, then the seeds nearest the goal's pose (the model's nodes;
-#: for a `workspace`, its seed grid first). Measured over the full joint limits (2000
-#: targets each, `workspace` 3^6 PSOM with a 4^6 grid): success 99.85 % (Puma 560, UR5)
-#: within 8, 100 % within 24 (KR5 99.05 %, IRB 140 99.95 %); the mean is 1.2 - 2.4.
-ATTEMPTS = 24
+#: for a `workspace`, its seed grid first), after 4 of them alternating with random restarts
+#: drawn uniformly inside the limits (seeded by the goal: the same for a goal in any batch).
+#: Measured over the full joint limits (5000 targets each, tol 1e-9) on a Puma 560, UR5,
+#: KR5, IRB 140, 7-joint Panda and LBR, with a `workspace` and with a plain 3^n
+#: `from_robot` model: success 99.86-100 % within 24 attempts, 99.96-100 % within 32; the
+#: mean is 1.2 - 2.1 attempts. An out-of-reach goal takes all of them (UR5: ~0.9 ms).
+ATTEMPTS = 32
 #: Default refinements per target of ``ik(..., solutions="all")`` (no early stop).
 ALL_ATTEMPTS = 64
 #: Most solutions ``solutions="all"`` returns per target.
@@ -452,7 +465,7 @@ def from_robot(robot: Any, shape: int | ArrayLike, *, joints: ArrayLike | None =
         return feats if outputs == "pose" else feats[:, :3]
 
     if manifold == "kernel":
-        from .kernel import KernelPSOM
+        from ._kernel import KernelPSOM
 
         model: PSOM = KernelPSOM.from_function(features, work, shape, spacing=spacing,
                                                names=found.names)
@@ -714,9 +727,6 @@ class _Plan:
     def redundant(self) -> bool:
         return self.order.size > (6 if self.pose else 3)
 
-    @property
-    def damping(self) -> float:
-        return REDUNDANT_DAMPING if self.redundant else 1.0
 
 
 _PLANS: dict[tuple, _Plan] = {}
@@ -753,15 +763,17 @@ def _plan(model: Any, robot: Any, bounds: ArrayLike | None) -> _Plan:
     rows = np.array([model.component_index(outputs[v]) for v in order])
     plan = _Plan(robot, found, model.metadata.get(METADATA_KEY), limits,
                  model.mapping(inputs, outputs, bounds=limits),
-                 model.mapping(inputs, outputs, bounds=limits, xtol=SEED_XTOL),
+                 model.mapping(inputs, outputs, bounds=limits, xtol=SEED_XTOL,
+                               max_iter=SEED_STEPS),
                  order, lower, upper, template, columns, np.array(found.joints), tables, None,
                  features, rows, model=weakref.ref(model),
                  in_order=bool(np.array_equal(order, np.arange(order.size))))
     if tables is not None:
         kernels = _compiled_module()
         assert kernels is not None
-        arm = kernels.arm(kernels.chain(tables), lower, upper, _MASKS[plan.pose], plan.damping,
-                          not plan.redundant, template, columns)
+        # "chan" damping with ik_LM's default k = 1 (row space on a redundant arm)
+        arm = kernels.arm(kernels.chain(tables), lower, upper, _MASKS[plan.pose], 1.0, True,
+                          template, columns)
         plan = dataclasses.replace(plan, arm=arm)
     with _PLANS_LOCK:
         _PLANS.pop(key, None)
@@ -800,9 +812,10 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         True: finish with the exact Levenberg-Marquardt iteration of the toolbox's
         ``ETS.ik_LM`` (run by psom's C++ core) from the PSOM's answer, rejecting answers
         outside the joint limits; where that fails, from further seeds (``attempts``).
-        The PSOM search then stops at the step tolerance `SEED_XTOL` (a tenth of each
-        joint's span), enough to start the exact iteration in its basin; ``seed_status``
-        and ``completion`` are that search's, ``status`` the returned answer's fate.
+        The PSOM search then takes one step (`SEED_STEPS`) from its best node, enough to
+        start the exact iteration in its basin; ``seed_status`` and ``completion`` are that
+        search's (NOT_CONVERGED where the step budget ended it), ``status`` the returned
+        answer's fate.
         False: the PSOM's answer as it is, searched to the default tolerance.
     tol : float
         Success of a refined answer: position error (m) and, for pose models, orientation
@@ -824,8 +837,10 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     attempts : int
         Most refinements per target (>= 1; `ATTEMPTS` by default): the warm start, the
         PSOM's answer, then the model's nodes nearest the goal's pose components (the
-        metric of the search), each at least `SEPARATION` radians from every seed tried in
-        some joint. The first success ends them; ``attempts`` in the result counts them.
+        metric of the search), after four of them alternating with random restarts inside
+        the limits (drawn from a generator seeded by the goal's bits), each at least
+        `SEPARATION` radians from every seed tried in some joint. The first success ends
+        them; ``attempts`` in the result counts them.
         Needs the C++ core (without it: one refinement from the PSOM's answer). Default
         `ATTEMPTS`, with ``solutions="all"`` `ALL_ATTEMPTS`.
     solutions : {"best", "all"}
@@ -1207,23 +1222,25 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
             max_iter: int = 100, bounds: ArrayLike | None = None) -> IKResult:
     """Follow a Cartesian path with one consistent arm configuration (Sect. 6.2, 8.4).
 
-    For a redundant arm (more model joints than the goal constrains) the solutions of
-    one pose form a continuous family, along which the PSOM's approximate cost is almost
-    flat: a plain search slides far along it, and neighbouring path points can get
-    configurations far apart. Each step here modulates the cost (Sect. 6.2) with two
-    auxiliary goals whose weights decay over the search stages: the "lazy robot" (the
-    joint angles of the previous step, weight ``lazy`` times their Eq. 8.3 weight) and the
-    "comfortable configuration" (the book's discomfort terms
-    c_j = (2 (q_j - mid_j) / (hi_j - lo_j))^2 with target 0, weight ``comfort`` relative to
-    the pose components), and starts where the previous step ended. With ``refine`` the
-    last stage, the one without auxiliary terms, is the exact solve on the robot's own
-    kinematics; without it the PSOM's own last stage.
+    Refined (``refine=True``, with the C++ core), the path runs in one call into the core:
+    each step is `ik` warm-started (``q0``) from the last exact answer (the first from
+    ``q_start`` or the PSOM), the PSOM asked only where that fails or jumps branch, with
+    `ik`'s fate rules. That keeps the branch of a 6-joint arm; on a redundant arm (more
+    model joints than the goal constrains) the refinement's row-space step is the least-norm
+    one, so each step moves the joints as little as the goal allows (the "lazy robot" of
+    Sect. 8.4) and joints reaching a limit are held there while the others make up for it.
+    Measured on 500-step circles: 1.9 - 2.4 us per step on a UR5, Puma 560 and 7-joint
+    Panda (3^n pose models), where the modulated search below took ~2 - 3 ms per step.
 
-    An arm without redundancy (as many model joints as the goal constrains), refined, follows
-    the path in one call into the C++ core instead: each step is `ik` warm-started
-    (``q0``) from the last exact answer (the first from ``q_start`` or the PSOM), which
-    keeps the branch; ``comfort`` and ``lazy`` have nothing to steer there (measured: 1.8 us
-    per step on a UR5 and a Puma 560 3^6 pose model, against ~2 ms for the modulated search).
+    Unrefined, each step is the PSOM's search with the cost modulated (Sect. 6.2): for a
+    redundant arm the solutions of one pose form a continuous family, along which the
+    PSOM's approximate cost is almost flat, so a plain search slides far along it. Two
+    auxiliary goals, whose weights decay over the search stages, steer it: the "lazy robot"
+    (the joint angles of the previous step, weight ``lazy`` times their Eq. 8.3 weight) and
+    the "comfortable configuration" (the book's discomfort terms
+    c_j = (2 (q_j - mid_j) / (hi_j - lo_j))^2 with target 0, weight ``comfort`` relative to
+    the pose components); each step starts where the previous one ended. (Without the core,
+    refined: the same, the last stage replaced by the exact solve.)
 
     Parameters
     ----------
@@ -1233,9 +1250,10 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
         Goal frames along the path, in order.
     comfort : float
         Initial weight of each discomfort term relative to the largest Eq. 8.3 weight of a
-        pose component (the book used 0.5 %).
+        pose component (the book used 0.5 %); the modulated search only.
     lazy : float
-        Initial weight of the previous joint angles relative to their Eq. 8.3 weights.
+        Initial weight of the previous joint angles relative to their Eq. 8.3 weights; the
+        modulated search only.
     q_start : array_like, shape (len(joints),), optional
         Model-joint angles of the arm before the path; default the PSOM's answer for the
         first frame.
@@ -1307,17 +1325,18 @@ def ik_path(model: PSOM, robot: Any, path: Any, *, comfort: float = 0.005, lazy:
 
 def _follow(model: PSOM, robot: Any, goals: np.ndarray, q_start: ArrayLike | None,
             refine: bool, tol: float, max_iter: int, bounds: ArrayLike | None) -> IKResult | None:
-    """`ik_path` for an arm without redundancy, refined, in one call into the C++ core
-    (``RobotIK.follow``): each step warm-started from the last exact answer (`ik`'s ``q0``),
-    the PSOM asked only where that fails or jumps branch. None where that does not apply
-    (a redundant arm, whose self-motion the modulated search steers; no refinement; no core).
+    """`ik_path` refined, in one call into the C++ core (``RobotIK.follow``): each step
+    warm-started from the last exact answer (`ik`'s ``q0``), the PSOM asked only where that
+    fails or jumps branch. None where that does not apply (no refinement, no core, a chain
+    the core does not take): the modulated search then.
 
     An arm whose joints the goal fixes has a finite set of solutions per pose, so the
     comfort term cannot move a refined answer; the lazy term's aim, the branch of the last
-    step, is what the warm start keeps."""
+    step, is what the warm start keeps. On a redundant arm the warm refinement's least-norm
+    steps keep the joints' motion least."""
     plan = _plan(model, robot, None)
     kernels = _compiled_module()
-    if not refine or plan.redundant or plan.arm is None or kernels is None:
+    if not refine or plan.arm is None or kernels is None:
         return None
     prepared, metric = plan.seeding.prepared()
     if prepared is None:

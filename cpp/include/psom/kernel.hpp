@@ -27,7 +27,7 @@
 
 namespace psom {
 
-/// The radial functions (psom.kernel.FAMILIES: the same codes).
+/// The radial functions (psom._kernel.FAMILIES: the same codes).
 enum class KernelFamily : int {
     gaussian = 0,    ///< exp(-r^2 / 2)
     matern32 = 1,    ///< (1 + sqrt3 r) exp(-sqrt3 r)
@@ -463,14 +463,14 @@ class KernelEvaluator final : public Evaluator {
     std::vector<index_t> axis_of_, expanded_;
 };
 
-/// Whether a family is positive definite (a Gaussian-process covariance: psom.kernel's
+/// Whether a family is positive definite (a Gaussian-process covariance: psom._kernel's
 /// POSITIVE_DEFINITE); the others need the linear polynomial.
 inline bool kernel_positive_definite(KernelFamily f) {
     return f == KernelFamily::gaussian || f == KernelFamily::matern32 ||
            f == KernelFamily::matern52;
 }
 
-/// psom.kernel's selection limits that decide whether a solved system is a model
+/// psom._kernel's selection limits that decide whether a solved system is a model
 /// (_JITTER, _SOLVE_TOL, _GROWTH_MAX; tests/test_kernel.py checks they agree).
 namespace kernel_rules {
 constexpr double JITTER = 1e-12;
@@ -478,7 +478,7 @@ constexpr double SOLVE_TOL = 1e-7;
 constexpr double GROWTH_MAX = 1e10;
 }  // namespace kernel_rules
 
-/// The expansion of samples (psom.kernel._Solved, the same formulas, its checks): the saddle
+/// The expansion of samples (psom._kernel._Solved, the same formulas, its checks): the saddle
 /// system [K + lambda I, P; P^T, 0] [c; b] = [Y; 0] over the samples' unit-box coordinates,
 /// solved by LU with partial pivoting. A C++ program that loads a KernelPSOM file
 /// (psom::load_model) solves it again from the stored samples, as psom.load does.
@@ -580,7 +580,7 @@ inline KernelFit fit_kernel(KernelFamily family, index_t N, index_t m, index_t k
         }
     }
     // the diagonal of A^-1 over the samples: positive for a model (the leave-one-out
-    // variances 1 / (A^-1)_ii, psom.kernel._Solved)
+    // variances 1 / (A^-1)_ii, psom._kernel._Solved)
     std::vector<double> e(static_cast<std::size_t>(n));
     double worst_loo = 0.0;
     for (index_t i = 0; i < N; ++i) {

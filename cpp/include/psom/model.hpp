@@ -711,7 +711,7 @@ private:
         return model;
     }
 
-    // psom.kernel._from_state and KernelPSOM.__init__: the same checks, then the kernel
+    // psom._kernel._from_state and KernelPSOM.__init__: the same checks, then the kernel
     // system solved again from the samples (nothing derived is stored in the file)
     Model build_kernel(const Json& state) {
         Model model;
@@ -866,7 +866,7 @@ private:
                 inconsistent("OptionError: unit inverse scales must be " + std::to_string(m) +
                              " finite values > 0");
             for (std::size_t v = 0; v < m; ++v) {
-                // psom.kernel: 1 / (1 / x) must stay finite and positive too
+                // psom._kernel: 1 / (1 / x) must stay finite and positive too
                 const double x = unit->values[v];
                 if (!(x > 0) || !std::isfinite(x) || !std::isfinite(1.0 / x) || !(1.0 / x > 0))
                     inconsistent("OptionError: unit inverse scales must be " +

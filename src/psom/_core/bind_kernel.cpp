@@ -1,6 +1,6 @@
 // Python bindings of psom/kernel.hpp (psom._core.KernelEvaluator, kernel_completion):
-// the kernel manifold of psom.kernel evaluated and searched by the same C++ engine as a
-// lattice PSOM. psom.kernel validates what users pass; these check shapes and release the
+// the kernel manifold of psom._kernel evaluated and searched by the same C++ engine as a
+// lattice PSOM. psom._kernel validates what users pass; these check shapes and release the
 // GIL around every batch.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
@@ -84,7 +84,7 @@ void evaluate(const KernelPtr& ev, const CArray2& S, Array2& W, Array3& J, int w
 }  // namespace
 
 void bind_kernel(nb::module_& m) {
-    // psom::kernel_rules (the C++ loader's solvability checks), mirrored from psom.kernel
+    // psom::kernel_rules (the C++ loader's solvability checks), mirrored from psom._kernel
     nb::dict rules;
     rules["JITTER"] = psom::kernel_rules::JITTER;
     rules["SOLVE_TOL"] = psom::kernel_rules::SOLVE_TOL;
@@ -120,7 +120,7 @@ void bind_kernel(nb::module_& m) {
             // no node lattice: the axes only give the (unused) border shifts. The start is
             // the nearest centre (node_weights: the centres' samples of the searched
             // components, start_nodes: the centres), or, with no centres given, the point
-            // in each query's row (psom.kernel's restarts)
+            // in each query's row (psom._kernel's restarts)
             for (size_t v = 0; v < dom_lo.shape(0); ++v)
                 spec.axes.push_back({dom_lo.data()[v], dom_hi.data()[v]});
             const index_t k = search->components(), m = search->dims();
