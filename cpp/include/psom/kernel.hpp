@@ -417,16 +417,19 @@ class KernelEvaluator final : public Evaluator {
         double* R = work + (1 + m) * N;  // (1 + m) x ke: row 0 the values, row 1 + u dw/ds_u
         const detail::KernelTables t{family_, N, m, ke, Z_.data(), inv_l2_.data(), CE_.data()};
         const index_t rows = Jt != nullptr ? 1 + m : 1;
-        // phi and G are rows 0 .. m of work (G follows phi): one contraction for all
+        // phi and G are rows 0 .. m of work (G follows phi): one contraction for all.
+        // Only parameter components (a forward query's search): no expansion to evaluate
+        if (ke > 0) {
 #ifdef PSOM_AVX2_KERNEL
-        if (detail::kernel_avx2()) {
-            detail::radial_pass_avx2(t, s, phi, G);
-            if (ke > 0) detail::contract_avx2(work, rows, CE_.data(), N, ke, R, ke);
-        } else
+            if (detail::kernel_avx2()) {
+                detail::radial_pass_avx2(t, s, phi, G);
+                detail::contract_avx2(work, rows, CE_.data(), N, ke, R, ke);
+            } else
 #endif
-        {
-            detail::radial_pass_portable(t, s, phi, G);
-            if (ke > 0) detail::contract_portable(work, rows, CE_.data(), N, ke, R, ke);
+            {
+                detail::radial_pass_portable(t, s, phi, G);
+                detail::contract_portable(work, rows, CE_.data(), N, ke, R, ke);
+            }
         }
         for (index_t e = 0; e < ke; ++e) w[expanded_[e]] = R[e];
         if (Jt != nullptr)
