@@ -138,3 +138,30 @@ def test_options_and_components_are_checked_once(model):
     _, xy = queries(10, seed=6)
     values, result = bounded(xy, full_output=True)
     assert np.all(values[:, 0] <= 0.5) and np.any(result.status == Status.NEAREST)
+
+
+def test_a_single_query_on_the_prepared_path_keeps_every_check(model):
+    # the control loop's call (one float64 query, the weights seen before) is one compiled
+    # call: it must answer as the batch does, follow new weights, and keep every error
+    q, xy = queries(20, seed=8)
+    ik = model.mapping(["y", "x"], ["q2", "x", "q1"])
+    batch = ik(xy[:, ::-1])
+    for b in range(3):  # the first call prepares, the later ones take the fast path
+        np.testing.assert_allclose(ik(np.ascontiguousarray(xy[b, ::-1])), batch[b],
+                                   rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(ik(xy[3, ::-1]), batch[3], rtol=1e-12, atol=1e-14)  # strided
+    for bad in (np.nan, np.inf):
+        with pytest.raises(psom.errors.NonFiniteError, match="NaN or infinity"):
+            ik(np.array([bad, 1.0]))
+    with pytest.raises(psom.errors.ShapeError, match=r"\(2,\)"):
+        ik(np.array([1.0, 1.0, 1.0]))
+    with pytest.warns(ConvergenceWarning, match="1 of 1 queries did not match .1 NEAREST") \
+            as caught:
+        ik(np.array([0.0, 5.0]))
+    assert caught[0].filename == __file__  # the warning names the caller's line
+    with pytest.raises(CompletionError, match="1 NEAREST"):
+        model.mapping(["y", "x"], ["q1"], strict=True)(np.array([0.0, 5.0]))
+    model.adapt(np.c_[q, 1.1 * xy], rate=0.5)
+    fresh = model.mapping(["y", "x"], ["q2", "x", "q1"])
+    np.testing.assert_array_equal(ik(xy[0, ::-1].copy()), fresh(xy[0, ::-1].copy()))
+    assert not np.allclose(ik(xy[0, ::-1].copy()), batch[0], rtol=1e-6, atol=0)

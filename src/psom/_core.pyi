@@ -35,15 +35,29 @@ class PreparedCompletion:
     @property
     def d(self) -> int: ...
 
-    def run_columns(self, values: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], p: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], order: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], columns: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], workers: int = 1, status: Annotated[NDArray[numpy.int8], dict(shape=(None,), order='C', device='cpu')] | None = None) -> int:
-        """
-        psom.Mapping's call: chosen columns of the result rows into out (and each query's status code into status, int8 (B,), unless None); the number of queries not MATCHED, or -1 (nothing done) for non-finite values.
-        """
-
     def run(self, x: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], p: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], workers: int = 1) -> None:
         """
         Complete the queries x (B, k) with metric p (B, k) or (1, k) into out (B, width), over `workers` threads with the GIL released.
         """
+
+class MappingRunner:
+    def __init__(self, prepared: object, p: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], order: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], columns: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], workers: int = 1, parallel_from: int = 1) -> None:
+        """
+        psom.Mapping's prepared call on a PreparedCompletion: metric p (k), order (query column of each searched component), the result columns returned, and the threads (workers) of batches of at least parallel_from queries.
+        """
+
+    def one(self, values: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], out: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu')]) -> int:
+        """
+        One query (k,) into out (len(columns),): its status code (0: MATCHED), or -1 (nothing done) for non-finite values.
+        """
+
+    def many(self, values: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], out: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')], status: Annotated[NDArray[numpy.int8], dict(shape=(None,), order='C', device='cpu')] | None = None) -> int:
+        """
+        Queries (B, k) into out (B, len(columns)) (and each status code into status, int8 (B,), unless None): the number not MATCHED, or -1 (nothing done) for non-finite values.
+        """
+
+    @property
+    def prepared(self) -> object: ...
 
 def ranked_nodes(WT: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], x: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], p: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], index: Annotated[NDArray[numpy.int64], dict(shape=(None, None), order='C', device='cpu')], dist: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')]) -> None:
     """

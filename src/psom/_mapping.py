@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import _core
 from . import _validation as check
 from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMismatchError,
                      NonFiniteError, ShapeError)
@@ -28,6 +29,8 @@ if TYPE_CHECKING:
     from ._manifold import PSOM
 
 __all__ = ["Mapping"]
+
+_FLOAT64 = np.dtype(np.float64)
 
 
 def _check_components(model: PSOM, names: Sequence[str | int], role: str) -> list[int]:
@@ -87,6 +90,7 @@ class Mapping:
                  strict: bool = False, **options: Any) -> None:
         self.model = model
         self._in = _check_components(model, inputs, "inputs")
+        self._k = len(self._in)
         if isinstance(outputs, (str, bytes)) or np.ndim(outputs) != 1:
             raise NameMismatchError(f"mapping outputs must be a sequence of component names "
                                     f"or indices, got {outputs!r}")
@@ -102,10 +106,13 @@ class Mapping:
         # the prepared completion searches the inputs in component order
         self._order = np.argsort(self._in, kind="stable")
         self._sorted = not np.any(np.diff(self._in) < 0)
-        # the same for the compiled call (int64, as it reads them)
+        # the compiled call's column tables (int64, as it reads them): query column of each
+        # searched component (in component order), result-row column of each output
         self._order64 = self._order.astype(np.int64)
         self._out64 = self._out.astype(np.int64)
-        #: (weights, prepared completion, metric) of the weights last seen, replaced whole
+        #: (weights, prepared completion, metric, runner) of the weights last seen, replaced
+        #: whole; runner: the compiled call with the metric and columns bound (None without
+        #: a prepared completion)
         self._cache: tuple | None = None
 
     def prepared(self) -> tuple[PreparedCompletion | None, np.ndarray]:
@@ -114,6 +121,12 @@ class Mapping:
         code): its queries hold the inputs in increasing component order, the order of
         ``PreparedCompletion.columns``. None instead of the completion where calls run
         `psom.PSOM.complete` (no compiled engine for this model or these options)."""
+        cache = self._prepare()
+        return cache[1], cache[2]
+
+    def _prepare(self) -> tuple:
+        """The cache entry (weights, prepared, metric, runner) for the model's current
+        weights, made anew when they changed."""
         cache = self._cache
         # One read of the weights: the prepared completion in the cache was made from
         # exactly these (or is made now from a snapshot that holds them), even while the
@@ -124,8 +137,11 @@ class Mapping:
             # answering many queries: tabulate the first evaluation of each start
             prepared = model.compiled_completion(columns, self._opts, batch=np.inf)
             metric = np.ascontiguousarray(model.metric_weights[columns][None, :])
-            cache = self._cache = (model.weights, prepared, metric)
-        return cache[1], cache[2]
+            runner = None if prepared is None else _core.MappingRunner(
+                prepared.core, metric[0], self._order64, self._out64, self._workers,
+                2 * self._opts.chunk_size)
+            cache = self._cache = (model.weights, prepared, metric, runner)
+        return cache
 
     def workers_for(self, batch: int) -> int:
         """Threads that share a call with ``batch`` queries: ``workers`` from a batch of
@@ -134,32 +150,47 @@ class Mapping:
 
     def __call__(self, values: ArrayLike,
                  full_output: bool = False) -> np.ndarray | tuple[np.ndarray, Completion]:
+        cache = self._cache
+        # The control loop's case, one float64 query of the current weights: one compiled
+        # call, which checks the values are finite; everything else takes the path below.
+        if type(values) is np.ndarray and values.dtype is _FLOAT64 and values.ndim == 1 \
+                and cache is not None and cache[3] is not None and not full_output \
+                and values.shape[0] == self._k and cache[0] is self.model.weights:
+            out = np.empty(self._out.size)
+            code = cache[3].one(values, out)
+            if code:
+                self._failed_one(code)
+            return out
         if type(values) is np.ndarray and values.dtype == np.float64:
-            V = values  # the control loop's case: no conversion to check
+            V = values  # no conversion to check
         elif check.is_pandas(values):
             V = self._from_pandas(values)
         else:
             V = check.real_array(values, "mapping inputs")
         single = V.ndim == 1
-        k = len(self._in)
+        k = self._k
         if V.ndim not in (1, 2) or V.shape[-1] != k:
             raise ShapeError(f"expected shape (B, {k}) or ({k},) for inputs {list(self.inputs)}, "
                              f"got {np.shape(values)}")
         V = V.reshape(-1, k)
-        prepared, metric = self.prepared()
-        if prepared is not None and not full_output:
+        _, prepared, metric, runner = self._prepare()
+        if runner is not None and not full_output:
             # one compiled call straight into the output columns, with each query's status
             # for the report (nothing is searched twice); it checks the values
+            if single:
+                out = np.empty(self._out.size)
+                code = runner.one(V[0], out)
+                if code:
+                    self._failed_one(code)
+                return out
             out = np.empty((V.shape[0], self._out.size))
             codes = np.empty(V.shape[0], dtype=np.int8)
-            failed = prepared.core.run_columns(np.ascontiguousarray(V), metric, self._order64,
-                                               self._out64, out, self.workers_for(V.shape[0]),
-                                               codes)
+            failed = runner.many(V, out, codes)
             if failed < 0:
                 raise NonFiniteError("mapping inputs hold NaN or infinity")
             if failed > 0:
                 self._report(codes)
-            return out[0] if single else out
+            return out
         if not np.isfinite(V).all():
             raise NonFiniteError("mapping inputs hold NaN or infinity")
         if prepared is None:
@@ -184,6 +215,13 @@ class Mapping:
             return (out[0], result) if single else (out, result)
         return (out[0], result.single()) if single else (out, result)
 
+    def _failed_one(self, code: int) -> None:
+        """A single query's fate other than MATCHED: -1 (non-finite input) raises, a
+        status code is reported as for a batch."""
+        if code < 0:
+            raise NonFiniteError("mapping inputs hold NaN or infinity")
+        self._report(np.array([code], dtype=np.int8), stacklevel=4)
+
     def _from_pandas(self, values: Any) -> np.ndarray:
         """A DataFrame or Series of inputs, its columns (index) aligned with ``inputs`` by
         name; default integer labels (no names) are read by position."""
@@ -200,7 +238,7 @@ class Mapping:
         order = [labels.index(n) for n in self.inputs]
         return np.ascontiguousarray(V[:, order] if V.ndim == 2 else V[order])
 
-    def _report(self, status: np.ndarray) -> None:
+    def _report(self, status: np.ndarray, stacklevel: int = 3) -> None:
         """Warn (or raise, if strict) with the count of each status but MATCHED."""
         counts = np.bincount(status.astype(np.intp), minlength=len(Status))
         failed = {st.name: int(counts[st]) for st in Status if st != Status.MATCHED and counts[st]}
@@ -209,7 +247,8 @@ class Mapping:
                    + "); call with full_output=True to inspect their status")
         if self.strict:
             raise CompletionError(message)
-        warnings.warn(message, ConvergenceWarning, stacklevel=3)
+        # (the frame of the caller of __call__)
+        warnings.warn(message, ConvergenceWarning, stacklevel=stacklevel)
 
     @property
     def __name__(self) -> str:

@@ -119,7 +119,7 @@ psom::CompletionSpec make_spec(const CArray2& nodes, const CArray2& bary, const 
 
 using SArray1 = nb::ndarray<std::int8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 
-// Each thread's scratch for run_columns, kept between calls: a control loop's single query
+// Each thread's scratch for MappingRunner, kept between calls: a control loop's single query
 // no longer allocates and zeroes a fresh workspace (some 30 KB for the 3^6 Puma model) per
 // call. PreparedCompletion::complete sizes the workspace itself and reads nothing it has not
 // written in the same query, so what an earlier call left there cannot change an answer.
@@ -133,54 +133,100 @@ ColumnScratch& column_scratch() {
     return scratch;
 }
 
-// psom.Mapping's call: the queries V (B x k) with their inputs in the caller's order (column
-// order[kk] of V is searched component kk), the columns ``columns`` of each result row into
-// out (B x len(columns)) and, unless ``status`` is None, each query's status code into
-// status (B): the caller can report the queries that did not match without searching them
-// again. Returns the number of queries whose status is not MATCHED, or -1 (nothing
-// computed) if V holds NaN or infinity.
-long run_columns(const psom::PreparedCompletion& prepared, const CArray2& V, const CArray2& P,
-                 const IArray1& order, const IArray1& columns, Array2& out, int workers,
-                 SArray1 status) {
-    const index_t B = V.shape(0), k = prepared.searched(), width = prepared.width();
-    const index_t c = columns.shape(0);
-    require(V.shape(1) == static_cast<size_t>(k) && order.shape(0) == static_cast<size_t>(k),
-            "values (B, k), order (k)");
-    require(P.shape(1) == static_cast<size_t>(k) && P.shape(0) == 1, "p: (1, k)");
-    require(out.shape(0) == V.shape(0) && out.shape(1) == static_cast<size_t>(c), "out: (B, c)");
-    require(!status.is_valid() || status.shape(0) == V.shape(0), "status: (B)");
-    for (index_t j = 0; j < c; ++j)
-        require(columns.data()[j] >= 0 && columns.data()[j] < width, "columns: row columns");
-    for (index_t kk = 0; kk < k; ++kk)
-        require(order.data()[kk] >= 0 && order.data()[kk] < k, "order: a permutation of 0..k-1");
-    const double *v = V.data(), *p = P.data();
-    const std::int64_t *ord = order.data(), *col = columns.data();
-    double* o = out.data();
-    std::int8_t* st = status.is_valid() ? status.data() : nullptr;
-    nb::gil_scoped_release release;
-    for (index_t i = 0; i < B * k; ++i)
-        if (!std::isfinite(v[i])) return -1;
-    std::atomic<long> failed{0};
-    psom::parallel_slices(B, workers, [&](index_t lo, index_t hi) {
-        ColumnScratch& scratch = column_scratch();
-        std::vector<double>& x = scratch.x;
-        std::vector<double>& row = scratch.row;
-        x.resize(k);
-        row.resize(width);
-        long bad = 0;
-        for (index_t b = lo; b < hi; ++b) {
-            for (index_t kk = 0; kk < k; ++kk) x[kk] = v[b * k + ord[kk]];
-            // (a completion without node weights reads its start from the row: 0 as before)
-            std::fill(row.begin(), row.end(), 0.0);
-            prepared.complete(x.data(), p, row.data(), scratch.ws);
-            for (index_t j = 0; j < c; ++j) o[b * c + j] = row[col[j]];
-            bad += row[width - 1] != 0.0;
-            if (st != nullptr) st[b] = static_cast<std::int8_t>(row[width - 1]);
+// psom.Mapping's prepared call (psom._core.MappingRunner): a prepared completion with
+// everything a Mapping fixes once (the metric, which query column each searched component
+// reads, the result columns returned, the threads for large batches), so that a query is
+// one call with the input and output arrays alone. nanobind converts each ndarray argument
+// on every call (about 0.2 us each), which is most of a single query's binding cost.
+class MappingRunner {
+public:
+    MappingRunner(nb::object prepared, const CArray1& p, const IArray1& order,
+                  const IArray1& columns, int workers, index_t parallel_from)
+        : owner_(std::move(prepared)), prepared_(nb::cast<const psom::PreparedCompletion*>(owner_)),
+          p_(vec(p)), order_(ivec(order)), columns_(ivec(columns)), workers_(workers),
+          parallel_from_(parallel_from) {
+        const index_t k = prepared_->searched(), width = prepared_->width();
+        require(p_.size() == static_cast<size_t>(k) && order_.size() == static_cast<size_t>(k),
+                "p (k), order (k)");
+        std::vector<bool> seen(k, false);
+        for (index_t o : order_) {
+            require(o >= 0 && o < k && !seen[o], "order: a permutation of 0..k-1");
+            seen[o] = true;
         }
-        failed += bad;
-    });
-    return failed.load();
-}
+        for (index_t c : columns_) require(c >= 0 && c < width, "columns: row columns");
+        require(workers_ >= 1, "workers >= 1");
+    }
+
+    // One query v (k) into out (len(columns)): its status code (0: MATCHED), or -1
+    // (nothing computed) if v holds NaN or infinity.
+    int one(const CArray1& v, Array1& out) const {
+        const index_t k = prepared_->searched();
+        require(v.shape(0) == static_cast<size_t>(k), "values (k)");
+        require(out.shape(0) == columns_.size(), "out (len(columns))");
+        const double* x = v.data();
+        double* o = out.data();
+        nb::gil_scoped_release release;
+        for (index_t i = 0; i < k; ++i)
+            if (!std::isfinite(x[i])) return -1;
+        ColumnScratch& scratch = column_scratch();
+        return query(x, o, scratch);
+    }
+
+    // Queries V (B x k) into out (B x len(columns)), each query's status code into status
+    // (B) unless None: the number of queries not MATCHED, or -1 (nothing computed) if V
+    // holds NaN or infinity. Threads share the batch from ``parallel_from`` queries on.
+    long many(const CArray2& V, Array2& out, SArray1 status) const {
+        const index_t B = V.shape(0), k = prepared_->searched();
+        const index_t c = static_cast<index_t>(columns_.size());
+        require(V.shape(1) == static_cast<size_t>(k), "values (B, k)");
+        require(out.shape(0) == V.shape(0) && out.shape(1) == static_cast<size_t>(c),
+                "out: (B, len(columns))");
+        require(!status.is_valid() || status.shape(0) == V.shape(0), "status: (B)");
+        const double* v = V.data();
+        double* o = out.data();
+        std::int8_t* st = status.is_valid() ? status.data() : nullptr;
+        const int workers = B >= parallel_from_ ? workers_ : 1;
+        nb::gil_scoped_release release;
+        for (index_t i = 0; i < B * k; ++i)
+            if (!std::isfinite(v[i])) return -1;
+        std::atomic<long> failed{0};
+        psom::parallel_slices(B, workers, [&](index_t lo, index_t hi) {
+            ColumnScratch& scratch = column_scratch();
+            long bad = 0;
+            for (index_t b = lo; b < hi; ++b) {
+                const int code = query(v + b * k, o + b * c, scratch);
+                bad += code != 0;
+                if (st != nullptr) st[b] = static_cast<std::int8_t>(code);
+            }
+            failed += bad;
+        });
+        return failed.load();
+    }
+
+    nb::object prepared() const { return owner_; }
+
+private:
+    // One query of the caller's columns v into o: gathered into component order, completed,
+    // the chosen columns of its row copied out; returns the status code.
+    int query(const double* v, double* o, ColumnScratch& scratch) const {
+        const index_t k = prepared_->searched(), width = prepared_->width();
+        scratch.x.resize(k);
+        scratch.row.resize(width);
+        for (index_t kk = 0; kk < k; ++kk) scratch.x[kk] = v[order_[kk]];
+        // (a completion without node weights reads its start from the row: 0 as before)
+        std::fill(scratch.row.begin(), scratch.row.end(), 0.0);
+        prepared_->complete(scratch.x.data(), p_.data(), scratch.row.data(), scratch.ws);
+        for (size_t j = 0; j < columns_.size(); ++j) o[j] = scratch.row[columns_[j]];
+        return static_cast<int>(scratch.row[width - 1]);
+    }
+
+    nb::object owner_;  // keeps the Python PreparedCompletion (and so prepared_) alive
+    const psom::PreparedCompletion* prepared_;
+    std::vector<double> p_;
+    std::vector<index_t> order_, columns_;
+    int workers_;
+    index_t parallel_from_;
+};
 
 void run(const psom::PreparedCompletion& prepared, const CArray2& X, const CArray2& P,
          Array2& R, int workers) {
@@ -396,16 +442,27 @@ void bind_completion(nb::module_& m) {
         .def_prop_ro("k", &psom::PreparedCompletion::searched)
         .def_prop_ro("d", &psom::PreparedCompletion::components)
         // outputs are taken as they are (noconvert): a converted copy would take the results
-        .def("run_columns", &run_columns, nb::arg("values"), nb::arg("p"), nb::arg("order"),
-             nb::arg("columns"), nb::arg("out").noconvert(), nb::arg("workers") = 1,
-             nb::arg("status").noconvert().none() = nb::none(),
-             "psom.Mapping's call: chosen columns of the result rows into out (and each "
-             "query's status code into status, int8 (B,), unless None); the number of "
-             "queries not MATCHED, or -1 (nothing done) for non-finite values.")
         .def("run", &run, nb::arg("x"), nb::arg("p"), nb::arg("out").noconvert(),
              nb::arg("workers") = 1,
              "Complete the queries x (B, k) with metric p (B, k) or (1, k) into out "
              "(B, width), over `workers` threads with the GIL released.");
+
+    nb::class_<MappingRunner>(m, "MappingRunner")
+        .def(nb::init<nb::object, const CArray1&, const IArray1&, const IArray1&, int, index_t>(),
+             nb::arg("prepared"), nb::arg("p"), nb::arg("order"), nb::arg("columns"),
+             nb::arg("workers") = 1, nb::arg("parallel_from") = 1,
+             "psom.Mapping's prepared call on a PreparedCompletion: metric p (k), order (query "
+             "column of each searched component), the result columns returned, and the "
+             "threads (workers) of batches of at least parallel_from queries.")
+        .def("one", &MappingRunner::one, nb::arg("values"), nb::arg("out").noconvert(),
+             "One query (k,) into out (len(columns),): its status code (0: MATCHED), or -1 "
+             "(nothing done) for non-finite values.")
+        .def("many", &MappingRunner::many, nb::arg("values"), nb::arg("out").noconvert(),
+             nb::arg("status").noconvert().none() = nb::none(),
+             "Queries (B, k) into out (B, len(columns)) (and each status code into status, "
+             "int8 (B,), unless None): the number not MATCHED, or -1 (nothing done) for "
+             "non-finite values.")
+        .def_prop_ro("prepared", &MappingRunner::prepared);
 
     m.def(
         "ranked_nodes",
