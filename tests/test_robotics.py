@@ -674,3 +674,44 @@ def test_workspace_docs_page_runs():
         exec(compile(code, "robotics-workspace.md", "exec"), ns)
     assert ns["best"].success and ns["result"].success and len(ns["every"]) >= 4
     ns["plt"].close("all")
+
+
+def test_a_repeated_single_target_call_keeps_every_check(ur5):
+    """The control loop's call (one (4, 4) goal to a model and robot seen before) reuses
+    the prepared solver: it answers as the batch does, follows new weights, and every bad
+    goal, q0, bounds or option still raises its typed error."""
+    robot, _ = ur5
+    model = robotics.from_robot(robot, 3, ranges=UR5_RANGES)  # its own: it learns below
+    T, _ = targets(model, robot, 6, seed=9)
+    batch = robotics.ik(model, robot, T)
+    plain = robotics.ik(model, robot, T, refine=False)
+    for b in range(3):  # the first call prepares, the later ones reuse it
+        one = robotics.ik(model, robot, T[b])
+        np.testing.assert_array_equal(one.q, batch.q[b])
+        assert one.success == batch.success[b] and one.status == batch.status[b]
+        np.testing.assert_array_equal(robotics.ik(model, robot, T[b], refine=False).q,
+                                      plain.q[b])
+    assert robotics.ik(model, robot, T[0], q0=batch.q[0]).attempts == 1  # the warm start
+    with pytest.raises(PSOMError, match="T\\[0\\] is not a rigid"):
+        robotics.ik(model, robot, np.diag([2.0, 1.0, 1.0, 1.0]))
+    with pytest.raises(NonFiniteError, match="T holds NaN"):
+        robotics.ik(model, robot, np.full((4, 4), np.nan))
+    with pytest.raises(NonFiniteError, match="q0"):
+        robotics.ik(model, robot, T[0], q0=np.full(6, np.nan))
+    bad = np.array(UR5_RANGES)
+    bad[2, 1] = 9.0
+    with pytest.raises(PSOMError, match="bounds"):
+        robotics.ik(model, robot, T[0], bounds=bad)
+    with pytest.raises(ShapeError, match="bounds"):
+        robotics.ik(model, robot, T[0], bounds=bad[:3])
+    for options, match in (({"tol": 0.0}, "tol"), ({"max_iter": 0}, "max_iter"),
+                           ({"attempts": 0}, "attempts"), ({"refine": 1}, "refine")):
+        with pytest.raises(PSOMError, match=match):
+            robotics.ik(model, robot, T[0], **options)
+    # new weights: the next single call prepares anew (the PSOM's own answer moves)
+    before = robotics.ik(model, robot, T[0], refine=False).q
+    X = model.weights.reshape(-1, model.d)
+    model.adapt(X + 0.01 * np.abs(X).max(axis=0), rate=0.5)
+    after = robotics.ik(model, robot, T[0], refine=False).q
+    assert not np.array_equal(after, before)
+    np.testing.assert_array_equal(after, robotics.ik(model, robot, T[:1], refine=False).q[0])

@@ -718,6 +718,10 @@ class _Plan:
     model: Callable[[], Any] = field(default=lambda: None, compare=False)
     #: the model axes are in chain (robot joint) order
     in_order: bool = False
+    #: per refine flag, what `ik`'s single-target call needs once the plan, the prepared
+    #: completion and its solver exist: (the model's weights they were made for, the
+    #: ``RobotIK``, the prepared completion, the model's names, robot joints, row width)
+    fast: dict = field(default_factory=dict, compare=False)
 
     @property
     def pose(self) -> bool:
@@ -869,6 +873,35 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     >>> bool(plain.position_error < 0.01), bool(exact.position_error < 1e-9)
     (True, True)
     """
+    # The control loop's call, one (4, 4) float64 goal to a model and robot seen before:
+    # the plan, prepared completion and solver of the last such call, valid while the
+    # model's weights and layout are those they were made for, and one compiled call,
+    # which checks the goal, q0 and bounds. Anything it refuses, and every other call,
+    # takes the full path below (which names the problem).
+    if type(T) is np.ndarray and T.dtype is _FLOAT64 and T.shape == (4, 4) \
+            and (refine is True or refine is False) and solutions == "best":
+        kept = _PLANS.get((id(model), id(robot)))
+        fast = None if kept is None else kept.fast.get(refine)
+        if kept is not None and fast is not None and fast[0] is model.weights \
+                and model.metadata.get(METADATA_KEY) is kept.entry \
+                and type(max_iter) is int and max_iter >= 1 and 0.0 < tol < math.inf \
+                and (attempts is None or (type(attempts) is int and attempts >= 1)) \
+                and (q0 is None or (type(q0) is np.ndarray and q0.dtype is _FLOAT64
+                                    and q0.shape == (fast[4],))) \
+                and _compiled_module() is not None:
+            _, solver, prepared, names, n, width = fast
+            limits = None if bounds is None else _call_bounds(kept, bounds)
+            out = np.empty((1, width))
+            try:
+                answer = solver.run_one(T, RIGID_TOL, _residual_tol(tol),
+                                        max_iter if refine else 0, tol, out,
+                                        None if q0 is None else q0.reshape(1, n), limits,
+                                        ATTEMPTS if attempts is None else attempts,
+                                        SEPARATION, WARM_JUMP)
+            except ValueError:
+                answer = None
+            if answer is not None:
+                return _single_result(out, prepared, n, refine, answer, names)
     refine = check.boolean(refine, "refine")
     plan = _plan(model, robot, None)
     if not (type(max_iter) is int and max_iter >= 1 and 0.0 < tol < math.inf):
@@ -883,6 +916,8 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
         return _ik_all(plan, T, tol, max_iter, bounds, q0, attempts)
     steps = max_iter if refine else 0
     mapping = plan.seeding if refine else plan.mapping
+    # (read before preparing: if they change meanwhile, the fast path just misses)
+    weights = model.weights
     prepared, metric = mapping.prepared()
     kernels = _compiled_module()
     if prepared is None or plan.arm is None or kernels is None:
@@ -914,6 +949,7 @@ def ik(model: PSOM, robot: Any, T: Any, *, refine: bool = True, tol: float = 1e-
     out = np.empty((count, prepared.width + n + _TAIL))
     solver = _solver(kernels, plan, prepared, metric, refine)
     if single:  # the control loop's case: one call, its scalars in one tuple
+        plan.fast[refine] = (weights, solver, prepared, mapping.model.names, n, out.shape[1])
         try:
             answer = solver.run_one(goals.reshape(4, 4), RIGID_TOL, _residual_tol(tol), steps,
                                     tol, out, warm, limits, attempts, SEPARATION, WARM_JUMP)
