@@ -239,3 +239,43 @@ def test_3d_lattice_draws_thin_curves_under_the_nodes():
     assert all(c.get_linewidth() <= 0.5 and c.get_alpha() is None for c in bare.lines)
     flat = plot.lattice(saddle(), ["a", "c"])
     assert flat.lines[0].get_linewidth() == 0.8  # 2-D keeps the book's line weight
+
+
+def test_arm_draws_every_ik_solution_of_a_goal_through_the_robots_own_frames():
+    rtb = pytest.importorskip("roboticstoolbox")
+    from psom import robotics
+
+    puma = rtb.models.DH.Puma560()
+    ws = robotics.workspace(puma)
+    q_true = np.array([0.3, -0.5, 0.4, 0.2, 0.6, -0.1])
+    T = puma.fkine(q_true)
+    every = robotics.ik(ws, puma, T, solutions="all", q0=q_true)
+    assert len(every) >= 2  # a Puma pose has several configurations inside its limits
+    ax = plot.arm(puma, every, target=T)
+    assert len(ax.lines) == len(every)
+    for line, q in zip(ax.lines, every):
+        x, y, z = line.get_data_3d()
+        tip = np.array([x[-1], y[-1], z[-1]])
+        # each chain ends at the tool frame of its configuration, which reaches the goal
+        np.testing.assert_allclose(tip, puma.fkine(q).t, atol=1e-12)
+        np.testing.assert_allclose(tip, T.t, atol=1e-6)
+    assert [t.get_text() for t in ax.get_legend().get_texts()][-1] == "goal"
+    result = robotics.ik(ws, puma, T)
+    assert len(plot.arm(puma, result).lines) == 1  # an IKResult draws its q
+    plt.close("all")
+
+
+def test_arm_refuses_wrong_shapes_non_finite_angles_and_non_robots():
+    rtb = pytest.importorskip("roboticstoolbox")
+    puma = rtb.models.DH.Puma560()
+    with pytest.raises(ShapeError, match=r"\(6,\) or \(S, 6\)"):
+        plot.arm(puma, np.zeros(5))
+    with pytest.raises(psom.NonFiniteError):
+        plot.arm(puma, [0.0, np.nan, 0, 0, 0, 0])
+    with pytest.raises(ShapeError, match="labels"):
+        plot.arm(puma, np.zeros((2, 6)), labels=["only one"])
+    with pytest.raises(ShapeError, match="target"):
+        plot.arm(puma, np.zeros(6), target=[1.0, 2.0])
+    with pytest.raises(PSOMError, match="Robotics Toolbox robot"):
+        plot.arm(object(), np.zeros(6))
+    plt.close("all")

@@ -673,4 +673,7 @@ def test_workspace_docs_page_runs():
     for code in re.findall(r"```python\n(.*?)```", page, flags=re.S):
         exec(compile(code, "robotics-workspace.md", "exec"), ns)
     assert ns["best"].success and ns["result"].success and len(ns["every"]) >= 4
-    ns["plt"].close("all")
+    assert len(ns["ax"].lines) == len(ns["every"])  # one chain per solution
+    import matplotlib.pyplot as plt
+
+    plt.close("all")

@@ -12,6 +12,9 @@ components) and returns the axes, so figures compose with ordinary matplotlib co
   ``residual_tol`` marked.
 * [`history`][psom.plot.history]: the errors recorded by [`psom.adapt`][] or the
   quantization errors recorded by [`psom.self_organize`][].
+* [`arm`][psom.plot.arm]: configurations of a Robotics Toolbox robot (say every inverse
+  kinematics solution of [`psom.robotics.ik`][] with ``solutions="all"``), drawn as the
+  chains of their joint positions, with the goal.
 
 Examples
 --------
@@ -45,7 +48,7 @@ if TYPE_CHECKING:
 #: A component given by name or by index.
 Component = str | int
 
-__all__ = ["lattice", "completions", "residuals", "history", "STATUS_COLORS"]
+__all__ = ["lattice", "completions", "residuals", "history", "arm", "STATUS_COLORS"]
 
 #: Colour of each completion status (by ``Status`` value): matched, extrapolated, nearest
 #: point of the manifold, not converged.
@@ -391,4 +394,69 @@ def history(record: Adaptation | SelfOrganized | ArrayLike, ax: Axes | None = No
                              f"array, got shape {values.shape}")
         ax.plot(np.arange(1, values.size + 1), values, **style)
     ax.set_yscale("log")
+    return ax
+
+
+def arm(robot: Any, q: Any, ax: Axes | None = None, *, target: Any = None,
+        labels: Sequence[str] | None = None, **style: Any) -> Axes:
+    """Draw arm configurations in 3-D: each one the chain of its frames' origins (base,
+    joints, tool), its joints as markers.
+
+    Parameters
+    ----------
+    robot : Robotics Toolbox robot
+        Anything with ``n`` joints and ``fkine_all(q)`` (DHRobot, ERobot / URDF Robot).
+    q : array_like (robot.n,) or (S, robot.n), a list of such, or an IKResult
+        The configurations: one, a stack, the list that ``ik(..., solutions="all")``
+        returns for one goal, or the result of `psom.robotics.ik` (its ``q``).
+    ax : 3-D matplotlib Axes, optional
+    target : array_like (3,) or (4, 4) or SE3, optional
+        The goal: its position is marked (a black star).
+    labels : sequence of str, optional
+        One legend entry per configuration (default ``"q1"``, ``"q2"``, ...); the legend
+        lies outside the axes.
+    **style
+        Passed to ``ax.plot`` of every chain (``lw``, ``alpha``, ...).
+
+    Returns
+    -------
+    Axes
+        The chains are ``ax.lines`` in the order of ``q``.
+    """
+    from .errors import NonFiniteError
+
+    n = getattr(robot, "n", None)
+    if not isinstance(n, int) or not callable(getattr(robot, "fkine_all", None)):
+        raise PSOMError(f"robot must be a Robotics Toolbox robot (n joints and fkine_all), got "
+                        f"{type(robot).__name__}")
+    if hasattr(q, "q") and hasattr(q, "status"):  # an IKResult
+        q = q.q
+    if isinstance(q, (list, tuple)) and q and all(np.ndim(a) >= 1 for a in q):
+        q = np.concatenate([np.atleast_2d(np.asarray(a, dtype=float)) for a in q], axis=0)
+    Q = np.atleast_2d(np.asarray(q, dtype=float))
+    if Q.ndim != 2 or Q.shape[1] != n or Q.shape[0] == 0:
+        raise ShapeError(f"arm: q must have shape ({n},) or (S, {n}) for robot "
+                         f"{getattr(robot, 'name', '?')!r}, got {np.shape(q)}")
+    if not np.isfinite(Q).all():
+        raise NonFiniteError("arm: q holds NaN or infinity")
+    if labels is not None and len(labels) != Q.shape[0]:
+        raise ShapeError(f"arm: {Q.shape[0]} configurations need as many labels, got "
+                         f"{len(labels)}")
+    ax = _axes(ax, 3)
+    for i, qi in enumerate(Q):
+        points = np.array([frame.t for frame in robot.fkine_all(qi)])
+        label = labels[i] if labels is not None else f"q{i + 1}"
+        ax.plot(*points.T, **{"marker": "o", "ms": 3, "lw": 1.5, "label": label, **style})
+    if target is not None:
+        T = np.asarray(getattr(target, "A", target), dtype=float)
+        goal = T[:3, 3] if T.shape == (4, 4) else T
+        if goal.shape != (3,) or not np.isfinite(goal).all():
+            raise ShapeError(f"arm: target must be a finite position (3,) or frame (4, 4), "
+                             f"got shape {T.shape}")
+        ax.scatter(goal[0], goal[1], goal[2], color="k", marker="*", s=80,  # type: ignore[misc]
+                   label="goal", zorder=5)
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_zlabel("z")  # type: ignore[attr-defined]  # (3-D axes)
+    _legend_outside(ax)
     return ax
