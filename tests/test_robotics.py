@@ -673,7 +673,10 @@ def test_workspace_docs_page_runs():
     for code in re.findall(r"```python\n(.*?)```", page, flags=re.S):
         exec(compile(code, "robotics-workspace.md", "exec"), ns)
     assert ns["best"].success and ns["result"].success and len(ns["every"]) >= 4
-    ns["plt"].close("all")
+    assert len(ns["ax"].lines) == len(ns["every"])  # one chain per solution
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
 
 
 def test_a_repeated_single_target_call_keeps_every_check(ur5):
