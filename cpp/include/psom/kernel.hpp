@@ -161,21 +161,26 @@ struct KernelTables {
     const double* CE;     // k x N (the expanded components)
 };
 
+// phi_i = phi(r_i) of centre i at s and, unless G is null, its gradient entries
+// G[u, i] = psi(r_i) (s_u - z_ui) / l_u^2: the portable pass, and the AVX2 pass's tail
+inline void radial_entry(const KernelTables& t, const double* s, index_t i, double* phi,
+                         double* G) {
+    const index_t N = t.N, m = t.m;
+    double r2 = 0.0;
+    for (index_t v = 0; v < m; ++v) {
+        const double dv = s[v] - t.Z[v * N + i];
+        r2 += dv * dv * t.inv_l2[v];
+    }
+    double psi;
+    kernel_radial(t.family, r2, phi[i], psi);
+    if (G != nullptr)
+        for (index_t u = 0; u < m; ++u)
+            G[u * N + i] = psi * (s[u] - t.Z[u * N + i]) * t.inv_l2[u];
+}
+
 inline void radial_pass_portable(const KernelTables& t, const double* s, double* phi,
                                  double* G) {
-    const index_t N = t.N, m = t.m;
-    for (index_t i = 0; i < N; ++i) {
-        double r2 = 0.0;
-        for (index_t v = 0; v < m; ++v) {
-            const double dv = s[v] - t.Z[v * N + i];
-            r2 += dv * dv * t.inv_l2[v];
-        }
-        double psi;
-        kernel_radial(t.family, r2, phi[i], psi);
-        if (G != nullptr)
-            for (index_t u = 0; u < m; ++u)
-                G[u * N + i] = psi * (s[u] - t.Z[u * N + i]) * t.inv_l2[u];
-    }
+    for (index_t i = 0; i < t.N; ++i) radial_entry(t, s, i, phi, G);
 }
 
 // out[r * ldo + j] = rows_r . CT_j for r < R rows (each N long, row stride N), j < k
@@ -279,18 +284,7 @@ __attribute__((target("avx2"))) inline void radial_pass_avx2(const KernelTables&
                                  _mm256_mul_pd(_mm256_mul_pd(ps, du), _mm256_set1_pd(t.inv_l2[u])));
             }
     }
-    for (; i < N; ++i) {
-        double r2 = 0.0;
-        for (index_t v = 0; v < m; ++v) {
-            const double dv = s[v] - t.Z[v * N + i];
-            r2 += dv * dv * t.inv_l2[v];
-        }
-        double psi;
-        kernel_radial(t.family, r2, phi[i], psi);
-        if (G != nullptr)
-            for (index_t u = 0; u < m; ++u)
-                G[u * N + i] = psi * (s[u] - t.Z[u * N + i]) * t.inv_l2[u];
-    }
+    for (; i < N; ++i) radial_entry(t, s, i, phi, G);
 }
 
 // R rows x J components of the contraction at once (R J accumulators of four lanes, the

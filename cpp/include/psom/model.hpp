@@ -579,6 +579,31 @@ private:
     [[noreturn]] void inconsistent(const std::string& why) const {
         throw ModelFileError(where_ + " holds an inconsistent " + class_name_ + " (" + why + ")");
     }
+    // the checks psom.load makes on every model class's names and domain
+    void check_names(const Json& names, std::size_t d) const {
+        if (names.type != Json::Type::Array) return;
+        if (names.array.size() != d)
+            inconsistent("NameMismatchError: got " + std::to_string(names.array.size()) +
+                         " names for " + std::to_string(d) + " components; expected " +
+                         std::to_string(d));
+        for (std::size_t i = 0; i < d; ++i)
+            for (std::size_t j = 0; j < i; ++j)
+                if (names.array[i].string == names.array[j].string)
+                    inconsistent("NameMismatchError: names must be unique; repeated: '" +
+                                 names.array[i].string + "'");
+    }
+    void check_domain(const std::vector<std::uint64_t>& shape, const double* lo_hi,
+                      std::size_t m) const {
+        if (shape != std::vector<std::uint64_t>{m, 2})
+            inconsistent("ShapeError: domain must have shape (" + std::to_string(m) +
+                         ", 2), one (lo, hi) per axis, got shape " + show_shape(shape));
+        for (std::size_t v = 0; v < m; ++v) {
+            const double span = lo_hi[2 * v + 1] - lo_hi[2 * v];
+            if (!std::isfinite(span) || !(span > 0))
+                inconsistent("ShapeError: domain must hold finite (lo, hi) pairs with lo < hi and "
+                             "a finite span (axis " + std::to_string(v) + ")");
+        }
+    }
     const Json& state_item(const Json& state, const char* key) const {
         const Json* v = state.find(key);
         if (!v) inconsistent(std::string("KeyError: '") + key + "'");
@@ -668,26 +693,8 @@ private:
                              " nodes but the weights have " + std::to_string(W.shape[v]) +
                              " along that axis");
         }
-        if (names.type == Json::Type::Array) {
-            if (names.array.size() != d)
-                inconsistent("NameMismatchError: got " + std::to_string(names.array.size()) +
-                             " names for " + std::to_string(d) + " components; expected " +
-                             std::to_string(d));
-            for (std::size_t i = 0; i < d; ++i)
-                for (std::size_t j = 0; j < i; ++j)
-                    if (names.array[i].string == names.array[j].string)
-                        inconsistent("NameMismatchError: names must be unique; repeated: '" +
-                                     names.array[i].string + "'");
-        }
-        if (domain_shape != std::vector<std::uint64_t>{m, 2})
-            inconsistent("ShapeError: domain must have shape (" + std::to_string(m) +
-                         ", 2), one (lo, hi) per axis, got shape " + show_shape(domain_shape));
-        for (std::size_t v = 0; v < m; ++v) {
-            const double span = (*domain)[2 * v + 1] - (*domain)[2 * v];
-            if (!std::isfinite(span) || !(span > 0))
-                inconsistent("ShapeError: domain must hold finite (lo, hi) pairs with lo < hi and "
-                             "a finite span (axis " + std::to_string(v) + ")");
-        }
+        check_names(names, d);
+        check_domain(domain_shape, domain->data(), m);
         for (double w : W.values)
             if (!std::isfinite(w))
                 inconsistent("NonFiniteError: weights hold NaN or infinity; every reference "
@@ -802,26 +809,8 @@ private:
         if (!std::isfinite(nugget) || nugget < 0)
             inconsistent("OptionError: noise must be a finite number >= 0, got " +
                          std::string(text_at(noise)));
-        if (names.type == Json::Type::Array) {
-            if (names.array.size() != d)
-                inconsistent("NameMismatchError: got " + std::to_string(names.array.size()) +
-                             " names for " + std::to_string(d) + " components; expected " +
-                             std::to_string(d));
-            for (std::size_t i = 0; i < d; ++i)
-                for (std::size_t j = 0; j < i; ++j)
-                    if (names.array[i].string == names.array[j].string)
-                        inconsistent("NameMismatchError: names must be unique; repeated: '" +
-                                     names.array[i].string + "'");
-        }
-        if (D.shape != std::vector<std::uint64_t>{m, 2})
-            inconsistent("ShapeError: domain must have shape (" + std::to_string(m) +
-                         ", 2), one (lo, hi) per axis, got shape " + show_shape(D.shape));
-        for (std::size_t v = 0; v < m; ++v) {
-            const double span = D.values[2 * v + 1] - D.values[2 * v];
-            if (!std::isfinite(span) || !(span > 0))
-                inconsistent("ShapeError: domain must hold finite (lo, hi) pairs with lo < hi "
-                             "and a finite span (axis " + std::to_string(v) + ")");
-        }
+        check_names(names, d);
+        check_domain(D.shape, D.values.data(), m);
         for (std::size_t j = 0; j < d; ++j) {  // the default metric must be representable
             double a = X.values[j], b = X.values[j];
             for (std::size_t i = 1; i < N; ++i) {
