@@ -195,11 +195,9 @@ def test_engine_option_is_validated():
     base = random_model((5, 4), 3, seed=1)
     local = psom.LocalPSOM(base.weights, base.nodes, subgrid=3)
     x = np.array([0.5, 0.5, np.nan])
-    with pytest.raises(ValueError, match="gauss-newton' only"):
-        local.complete(x, engine="compiled", hessian="full")
-    # "auto" falls back to NumPy where the compiled engine does not apply
+    # a Local-PSOM's full-Hessian search is compiled too: "compiled" runs it, "auto" picks it
     np.testing.assert_array_equal(local.complete(x, hessian="full").s,
-                                  local.complete(x, hessian="full", engine="numpy").s)
+                                  local.complete(x, hessian="full", engine="compiled").s)
 
 
 @pytest.mark.parametrize("shape", [(5,), (4, 6), (3, 4, 5), (3, 3, 2, 4)])
@@ -227,6 +225,45 @@ def test_engines_agree_on_local_psoms(subgrid, selection):
     a, b = agree(local, X, rtol=1e-8)
     assert a.success.sum() >= 30  # the comparison covers matched answers
     agree(local, X[:40], s0=S[:40] + 0.05, rtol=1e-8)  # windows selected from s0
+
+
+@pytest.mark.parametrize("subgrid, selection", [(3, "centred"), (2, "shift"), (4, "shift"),
+                                                (3, "lower"), (3, "upper")])
+def test_engines_agree_on_local_psoms_with_the_full_hessian(monkeypatch, subgrid, selection):
+    """LocalPSOM.complete(hessian="full") runs in C++ (psom::LocalSearch with the full-Hessian
+    rule of psom::levenberg_marquardt) and takes the NumPy reference's steps and decisions."""
+    from psom import _core
+
+    base = random_model((7, 6, 5), 6, seed=13)
+    local = psom.LocalPSOM(base.weights, base.nodes, subgrid=subgrid, selection=selection)
+    rng = np.random.default_rng(14)
+    S = np.stack([rng.uniform(a[0], a[-1], 150) for a in local.nodes], axis=1)
+    X = np.concatenate([np.full((150, 3), np.nan), base(S)[:, 3:]], axis=1)
+    calls = []
+    search = _core.local_search
+
+    def counted(*args, **kwargs):
+        calls.append(args[19])  # full_hessian
+        search(*args, **kwargs)
+
+    monkeypatch.setattr(_core, "local_search", counted)
+    a = local.complete(X, engine="numpy", hessian="full")
+    assert calls == []
+    b = local.complete(X, engine="compiled", hessian="full")
+    assert calls and all(calls)  # the compiled window search, with the full Hessian
+    gauss_newton = local.complete(X, engine="compiled")
+    assert (gauss_newton.iterations != b.iterations).mean() > 0.5  # another rule ran
+    for field in ("iterations", "converged", "extrapolated", "status"):
+        np.testing.assert_array_equal(getattr(b, field), getattr(a, field))
+    # determined queries (matched: the inputs fix s* on the manifold) to rounding
+    ok = a.status == psom.Status.MATCHED
+    assert ok.sum() >= 30
+    np.testing.assert_allclose(b.s[ok], a.s[ok], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(b.w[ok], a.w[ok], rtol=1e-10, atol=1e-12)
+    # the others stop at a residual minimum, where the full Hessian (not positive definite)
+    # is nearly singular and the same steps' rounding is amplified (seen: 2e-9 in s ~ 1)
+    np.testing.assert_allclose(b.s, a.s, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(b.residual, a.residual, rtol=1e-6, atol=1e-12)
 
 
 def test_auto_falls_back_to_numpy_without_the_compiled_core(monkeypatch):

@@ -188,18 +188,21 @@ def test_the_start_table_changes_no_bit(border_shift):
     np.testing.assert_array_equal(tabled.run(X, metric), plain.run(X, metric))
 
 
-@pytest.mark.parametrize("subgrid, selection", [(3, "centred"), (2, "shift"), (4, "shift"),
-                                                (3, "lower"), (3, "upper")])
-def test_the_cpp_local_completion_answers_as_local_psom_complete(subgrid, selection):
+@pytest.mark.parametrize("subgrid, selection, hessian", [
+    (3, "centred", "gauss-newton"), (2, "shift", "gauss-newton"), (4, "shift", "gauss-newton"),
+    (3, "lower", "gauss-newton"), (3, "upper", "gauss-newton"), (3, "centred", "full"),
+    (2, "shift", "full"), (3, "upper", "full")])
+def test_the_cpp_local_completion_answers_as_local_psom_complete(subgrid, selection, hessian):
     """psom::LocalCompletion (for C++ callers: plain arrays in, bases built in C++) gives
-    LocalPSOM.complete's statuses and iterations, and its values to rounding."""
+    LocalPSOM.complete's statuses and iterations, and its values to rounding, with either
+    Hessian."""
     base = random_model((7, 6, 5), 6, seed=13)
     local = psom.LocalPSOM(base.weights, base.nodes, subgrid=subgrid, selection=selection)
     rng = np.random.default_rng(14)
     S = np.stack([rng.uniform(a[0], a[-1], 150) for a in local.nodes], axis=1)
     X = np.concatenate([np.full((150, 3), np.nan), base(S)[:, 3:]], axis=1)
-    want = local.complete(X, engine="compiled", retries=0)  # the C++ loop: one start
-    opts = local.search_options()
+    want = local.complete(X, engine="compiled", retries=0, hessian=hessian)  # one start
+    opts = local.search_options(hessian=hessian)
     lower, upper = local.search_box(opts)
     n_max = max(a.size for a in local.nodes)
     nodes = np.zeros((3, n_max))
@@ -213,7 +216,7 @@ def test_the_cpp_local_completion_answers_as_local_psom_complete(subgrid, select
         np.ascontiguousarray(local.weights.reshape(-1, local.d)), inputs,
         np.ascontiguousarray(local.domain[:, 0]), np.ascontiguousarray(local.domain[:, 1]),
         lower, upper, np.ascontiguousarray(local.metric_weights[inputs]), opts.max_iter,
-        opts.xtol, opts.ftol, opts.lambda0, opts.residual_tol)
+        opts.xtol, opts.ftol, opts.lambda0, opts.residual_tol, hessian == "full")
     rows = np.empty((150, core.width))
     core.run(np.ascontiguousarray(X[:, 3:]), np.ascontiguousarray(
         np.broadcast_to(local.metric_weights[inputs], (150, 3))), rows)

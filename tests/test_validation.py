@@ -225,9 +225,6 @@ CASES = [
      "did you mean 'max_iter'"),
     ('mapping(["y"], ["q"], stict=True)', lambda: M.mapping(["y"], ["q"], stict=True),
      OptionError, "did you mean 'strict'"),
-    ('LocalPSOM.complete(x, engine="compiled", hessian="full")',
-     lambda: LocalPSOM(np.linspace(0.0, 1.0, 10)[:, None] * [1.0, 2.0]).complete(
-         [0.5, NAN], engine="compiled", hessian="full"), OptionError, "engine"),
     # mappings and solutions
     ('mapping(["q", "q"], ["y"])', lambda: M.mapping(["q", "q"], ["y"]), NameMismatchError,
      "mapping inputs"),

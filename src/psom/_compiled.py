@@ -234,6 +234,8 @@ def local_search(node_weights: np.ndarray, output_weights: np.ndarray,
         First node of each query's window per axis.
     spans, lower, upper : ndarray, shape (m,)
     options : SearchOptions
+        ``hessian="full"`` runs the full-Hessian rule of `levenberg_marquardt` (the same C++
+        code as the plain PSOM's) on each window.
     reference : ndarray, shape (k,)
         The default metric of the searched components: each query's metric is divided by
         `psom._rules.metric_scale` for the search, as in `psom._search.levenberg_marquardt`.
@@ -267,8 +269,8 @@ def local_search(node_weights: np.ndarray, output_weights: np.ndarray,
                        offsets2.reshape(-1), _SELECTIONS[selection], int(rounds),
                        _c(node_weights), _c(output_weights), _c(x), _c(p), _c(reference), s,
                        windows, _c(spans), _c(lower), _c(upper), int(options.max_iter),
-                       float(options.xtol), float(options.ftol), float(options.lambda0), cost,
-                       iterations, converged, w)
+                       float(options.xtol), float(options.ftol), float(options.lambda0),
+                       options.hessian == "full", cost, iterations, converged, w)
     return s, windows.astype(np.intp), cost, iterations.astype(np.intp), converged, w
 
 
@@ -279,15 +281,17 @@ def _windows(window_bases: Sequence[SlidingLagrangeBasis]) -> Any:
     win_nodes = np.zeros((m, c_max, n_max))
     win_bary = np.zeros((m, c_max, n_max))
     win_diff = np.zeros((m, c_max, n_max, n_max))
+    win_diff2 = np.zeros((m, c_max, n_max, n_max))  # D^2: the full-Hessian search
     axes = np.full((m, max(b.nodes.size for b in window_bases)), np.inf)
     for v, b in enumerate(window_bases):
         win_nodes[v, :b.count, :b.n] = b.window_nodes
         win_bary[v, :b.count, :b.n] = b.bary_weights
         win_diff[v, :b.count, :b.n, :b.n] = b.derivative_maps[0]
+        win_diff2[v, :b.count, :b.n, :b.n] = b.derivative_maps[1]
         axes[v, :b.nodes.size] = b.nodes
     sizes = np.array([b.nodes.size for b in window_bases], dtype=np.int64)
     widths = np.array([b.n for b in window_bases], dtype=np.int64)
-    return _core.LocalWindows(win_nodes, win_bary, win_diff, axes, sizes, widths)
+    return _core.LocalWindows(win_nodes, win_bary, win_diff, win_diff2, axes, sizes, widths)
 
 
 def _parameter_axes(output: ManifoldEvaluator, nodes: np.ndarray,

@@ -557,18 +557,13 @@ def _compiled_module(engine: str) -> ModuleType | None:
 
 
 def compiled_module(options: SearchOptions) -> ModuleType | None:
-    """`psom._compiled` when the options ask for a compiled search it implements
-    (Gauss-Newton), else None; for searches that bring their own evaluation (LocalPSOM).
+    """`psom._compiled` when the options ask for a compiled search, else None; for searches
+    that bring their own evaluation (LocalPSOM, whose C++ window search runs Gauss-Newton
+    and the full Hessian alike).
 
     Raises ImportError when ``options.engine == "compiled"`` and the compiled core is
-    missing, OptionError when it asks for the full Hessian (these searches run it in NumPy).
+    missing.
     """
-    if options.hessian != "gauss-newton":
-        if options.engine == "compiled":
-            raise OptionError("engine='compiled' runs this model's search with "
-                              "hessian='gauss-newton' only, got hessian='full'; use "
-                              "engine='numpy' (or 'auto') with hessian='full'")
-        return None
     return _compiled_module(options.engine)
 
 

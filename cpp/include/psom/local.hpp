@@ -119,9 +119,14 @@ struct LocalSearch {
     std::size_t work_size() const {
 
         const TensorShape t = window_shape();
-        // W, W_out, ps, the search's scratch, the evaluation's, the check's values
+        // W, W_out, ps, the search's scratch, the evaluation's (with second derivatives
+        // for the full Hessian), the check's values
+        const std::size_t eval = std::max(
+            options.full_hessian ? std::max(t.work_size(k), t.hessian_work_size(k))
+                                 : t.work_size(k),
+            t.work_size(d));
         return static_cast<std::size_t>(t.N2 * t.N1 * (k + d) + 2 * k) +
-               search_scratch(m, k) + std::max(t.work_size(k), t.work_size(d));
+               search_scratch(m, k) + eval;
     }
 
     /// One query: x, p (k), s (m: its start, then s*), window (m: its first node per axis,
@@ -251,7 +256,10 @@ struct LocalSearch {
                     W[(a2 * N1 + a1) * c + kk] = flat[(first + offsets2[a2 * N1 + a1]) * c + kk];
     }
 
-    // tensor_evaluate on one window's bases and weights, as an Evaluator for the search
+    // tensor_evaluate on one window's bases and weights, as an Evaluator for the search;
+    // with every window basis' D^2 table also tensor_evaluate_hessian, so that
+    // levenberg_marquardt runs its full-Hessian rule (CompletionOptions::full_hessian) on
+    // the window exactly as PreparedCompletion does on the whole lattice
     struct WindowEvaluator final : Evaluator {
         WindowEvaluator(const LagrangeAxis* const* b, const TensorShape& s, const double* w,
                         index_t c)
@@ -261,6 +269,17 @@ struct LocalSearch {
         std::size_t work_size() const override { return shape.work_size(k); }
         void evaluate(const double* s, double* w, double* Jt, double* work) const override {
             tensor_evaluate(bases, shape, W, k, s, w, Jt, work);
+        }
+        bool has_hessian() const override {
+            for (index_t v = 0; v < shape.m; ++v)
+                if (bases[v]->diff2.size() != static_cast<std::size_t>(bases[v]->size() * bases[v]->size()))
+                    return false;
+            return true;
+        }
+        std::size_t hessian_work_size() const override { return shape.hessian_work_size(k); }
+        void evaluate_hessian(const double* s, double* w, double* Jt, double* H,
+                              double* work) const override {
+            tensor_evaluate_hessian(bases, shape, W, k, s, w, Jt, H, work);
         }
         const LagrangeAxis* const* bases;
         TensorShape shape;
@@ -298,7 +317,6 @@ class LocalCompletion {
         for (auto* v : {&dom_lo_, &dom_hi_, &lower_, &upper_})
             need(static_cast<index_t>(v->size()) == m_, "domain / box: one per axis");
         need(static_cast<index_t>(reference_.size()) == k_, "reference: one per input");
-        need(options.full_hessian == false, "the Local-PSOM search is Gauss-Newton");
         N_ = 1;
         for (index_t v = 0; v < m_; ++v) N_ *= static_cast<index_t>(axes[v].size());
         need(static_cast<index_t>(weights_.size()) == N_ * d_, "weights: N x d");

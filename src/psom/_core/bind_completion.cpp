@@ -250,13 +250,16 @@ using IArray1w = nb::ndarray<std::int64_t, nb::ndim<1>, nb::c_contig, nb::device
 // padded): built once per model, they do not change with the weights.
 struct PyWindows {
     PyWindows(const CArray3& win_nodes, const CArray3& win_bary, const CArray4& win_diff,
-              const CArray2& axes, const IArray1& sizes, const IArray1& widths) {
+              const CArray4& win_diff2, const CArray2& axes, const IArray1& sizes,
+              const IArray1& widths) {
         const index_t m = sizes.shape(0), c_max = win_nodes.shape(1), n_max = win_nodes.shape(2);
         require(win_nodes.shape(0) == static_cast<size_t>(m) && axes.shape(0) == win_nodes.shape(0) &&
                     win_bary.shape(0) == win_nodes.shape(0) && win_bary.shape(1) == win_nodes.shape(1) &&
                     win_bary.shape(2) == win_nodes.shape(2) && win_diff.shape(0) == win_nodes.shape(0) &&
                     win_diff.shape(1) == win_nodes.shape(1) && win_diff.shape(2) == win_nodes.shape(2) &&
-                    win_diff.shape(3) == win_nodes.shape(2) && widths.shape(0) == sizes.shape(0),
+                    win_diff.shape(3) == win_nodes.shape(2) && widths.shape(0) == sizes.shape(0) &&
+                    win_diff2.shape(0) == win_diff.shape(0) && win_diff2.shape(1) == win_diff.shape(1) &&
+                    win_diff2.shape(2) == win_diff.shape(2) && win_diff2.shape(3) == win_diff.shape(3),
                 "window tables: (m, c_max, n_max[, n_max]), axes (m, size_max)");
         for (index_t v = 0; v < m; ++v) {
             psom::SlidingAxis a;
@@ -266,14 +269,17 @@ struct PyWindows {
                     "window tables: sizes / widths");
             a.nodes.assign(axes.data() + v * axes.shape(1), axes.data() + v * axes.shape(1) + size);
             a.width = n;
-            std::vector<double> D(n * n);
+            std::vector<double> D(n * n), D2(n * n);
             for (index_t c = 0; c < size - n + 1; ++c) {
                 for (index_t i = 0; i < n; ++i)
-                    for (index_t j = 0; j < n; ++j)
-                        D[i * n + j] = win_diff.data()[((v * c_max + c) * n_max + i) * n_max + j];
+                    for (index_t j = 0; j < n; ++j) {
+                        const auto at = ((v * c_max + c) * n_max + i) * n_max + j;
+                        D[i * n + j] = win_diff.data()[at];
+                        D2[i * n + j] = win_diff2.data()[at];  // the full-Hessian search
+                    }
                 a.windows.push_back(psom::LagrangeAxis::from_tables(
                     win_nodes.data() + (v * c_max + c) * n_max,
-                    win_bary.data() + (v * c_max + c) * n_max, D.data(), nullptr, n));
+                    win_bary.data() + (v * c_max + c) * n_max, D.data(), D2.data(), n));
             }
             axes_.push_back(std::move(a));
         }
@@ -285,8 +291,8 @@ void local_search(const PyWindows& windows, const IArray1& strides, const IArray
                   int rule, int rounds, const CArray2& flat, const CArray2& flat_out,
                   const CArray2& X, const CArray2& P, const CArray1& reference, Array2& S,
                   IArray2& W0, const CArray1& spans, const CArray1& lower, const CArray1& upper,
-                  int max_iter, double xtol, double ftol, double lambda0, Array1& cost,
-                  IArray1w& iterations, BArray1& converged, Array2& w_out) {
+                  int max_iter, double xtol, double ftol, double lambda0, bool full_hessian,
+                  Array1& cost, IArray1w& iterations, BArray1& converged, Array2& w_out) {
     const index_t m = static_cast<index_t>(windows.axes_.size()), B = X.shape(0), k = X.shape(1), d = flat_out.shape(1);
     index_t N = 1, window_nodes = 1;
     for (const auto& a : windows.axes_) {
@@ -323,6 +329,7 @@ void local_search(const PyWindows& windows, const IArray1& strides, const IArray
     options.xtol = xtol;
     options.ftol = ftol;
     options.lambda0 = lambda0;
+    options.full_hessian = full_hessian;
     const psom::LocalSearch ls = psom::LocalSearch::over(
         windows.axes_.data(), m, strides.data(), offsets2.data(),
         static_cast<psom::WindowRule>(rule), rounds, flat.data(), k, flat_out.data(), d,
@@ -346,7 +353,7 @@ void bind_local(nb::module_& m) {
                 const IArray1& subgrid, int rule, const CArray2& weights, const IArray1& inputs,
                 const CArray1& dom_lo, const CArray1& dom_hi, const CArray1& lower,
                 const CArray1& upper, const CArray1& reference, int max_iter, double xtol,
-                double ftol, double lambda0, double residual_tol) {
+                double ftol, double lambda0, double residual_tol, bool full_hessian) {
                  require(rule >= 0 && rule <= 3, "rule in 0..3");
                  const index_t m = counts.shape(0);
                  require(nodes.shape(0) == counts.shape(0), "nodes (m, n_max), counts (m)");
@@ -363,6 +370,7 @@ void bind_local(nb::module_& m) {
                  o.ftol = ftol;
                  o.lambda0 = lambda0;
                  o.residual_tol = residual_tol;
+                 o.full_hessian = full_hessian;
                  new (self) psom::LocalCompletion(
                      std::move(axes), ivec(subgrid), static_cast<psom::WindowRule>(rule),
                      {weights.data(), weights.data() + weights.size()},
@@ -389,14 +397,14 @@ void bind_local(nb::module_& m) {
             "Complete the queries into rows as PreparedCompletion.run does.");
 
     nb::class_<PyWindows>(m, "LocalWindows")
-        .def(nb::init<const CArray3&, const CArray3&, const CArray4&, const CArray2&,
-                      const IArray1&, const IArray1&>());
+        .def(nb::init<const CArray3&, const CArray3&, const CArray4&, const CArray4&,
+                      const CArray2&, const IArray1&, const IArray1&>());
     m.def("local_search", &local_search, nb::arg("windows"), nb::arg("strides"),
           nb::arg("offsets2"), nb::arg("rule"), nb::arg("rounds"), nb::arg("flat"),
           nb::arg("flat_out"), nb::arg("x"), nb::arg("p"), nb::arg("reference"),
           nb::arg("s").noconvert(), nb::arg("window_starts").noconvert(), nb::arg("spans"),
           nb::arg("lower"), nb::arg("upper"), nb::arg("max_iter"), nb::arg("xtol"),
-          nb::arg("ftol"), nb::arg("lambda0"), nb::arg("cost").noconvert(),
+          nb::arg("ftol"), nb::arg("lambda0"), nb::arg("full_hessian"), nb::arg("cost").noconvert(),
           nb::arg("iterations").noconvert(), nb::arg("converged").noconvert(),
           nb::arg("w").noconvert(),
           "The Local-PSOM search of every query (psom.compiled.local_search), in place.");
