@@ -67,3 +67,24 @@ def test_home_page_lists_every_extra(site):
     home = (site / "index.html").read_text()
     for extra in set(extras) - {"all", "test"}:
         assert f"<code>{extra}</code>" in home, extra
+
+
+def test_api_pages_with_a_member_list_list_every_public_function_and_class():
+    # a page that names its members explicitly must not silently drop a new public one
+    import importlib
+    import inspect
+    import re
+
+    pages = Path(__file__).resolve().parents[1] / "docs" / "api"
+    checked = 0
+    for page in sorted(pages.glob("*.md")):
+        text = page.read_text()
+        for module, members in re.findall(r"^::: (psom[\w.]*)\n(?:\s+.*\n)*?\s+members: \[(.*?)\]",
+                                          text, flags=re.M):
+            listed = {m.strip() for m in members.split(",")}
+            mod = importlib.import_module(module)
+            public = {n for n in getattr(mod, "__all__", ())
+                      if inspect.isfunction(getattr(mod, n)) or inspect.isclass(getattr(mod, n))}
+            assert public <= listed, f"{page.name}: {module} does not show {public - listed}"
+            checked += 1
+    assert checked >= 4  # dask, persistence, plot, sklearn
