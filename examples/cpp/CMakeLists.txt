@@ -21,10 +21,11 @@ target_link_libraries(psom_control_loop PRIVATE psom::psom)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(psom_control_loop PRIVATE -ffp-contract=off)
 endif()
-# A control loop is built for the machine it runs on: the evaluation vectorises with the
-# CPU's full instruction set (about 2x faster on AVX2). Without contraction or fast-math
-# this changes no result, only the speed.
-option(PSOM_EXAMPLE_NATIVE "compile for this machine's CPU (-march=native)" ON)
+# The evaluation picks its AVX2/FMA kernels at run time, so a portable build is already
+# vectorised; -march=native (off by default) measured slower here: completion p50 14.3-14.5 us
+# against 11.0-11.1 us portable (3^6 Puma model, 2-core AMD EPYC, same session). It changes
+# no result beyond rounding, only the speed.
+option(PSOM_EXAMPLE_NATIVE "compile for this machine's CPU (-march=native)" OFF)
 if(PSOM_EXAMPLE_NATIVE)
   include(CheckCXXCompilerFlag)
   check_cxx_compiler_flag(-march=native PSOM_HAS_MARCH_NATIVE)
