@@ -29,14 +29,7 @@ import numpy as np
 import psom
 from psom.tasks.puma import inverse_6dof_problem
 
-
-def median_latency(f, count: int) -> float:
-    times = []
-    for b in range(count):
-        t = time.perf_counter()
-        f(b)
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
+from bench_completion import median_latency  # the same single-query timing
 
 
 def main() -> None:

@@ -11,19 +11,9 @@ rtb = pytest.importorskip("roboticstoolbox")
 import psom  # noqa: E402
 from psom import KernelPSOM, Status, robotics  # noqa: E402
 from psom.errors import OptionError  # noqa: E402
+from test_robotics import own_errors  # noqa: E402
 
 warnings.filterwarnings("ignore", message="multiple end-effectors")
-
-
-def own_errors(robot, q, T):
-    """Position and rotation errors of q (N, n) against frames T by the toolbox's own
-    forward kinematics (not psom's chain)."""
-    frames = robot.ets().eval(q).reshape(-1, 4, 4)
-    position = np.linalg.norm(frames[:, :3, 3] - T[:, :3, 3], axis=1)
-    R = np.swapaxes(T[:, :3, :3], 1, 2) @ frames[:, :3, :3]
-    skew = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
-    return position, np.arctan2(0.5 * np.linalg.norm(skew, axis=1),
-                                0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0))
 
 
 @pytest.mark.parametrize("make", [rtb.models.DH.UR5, rtb.models.DH.Puma560])

@@ -579,6 +579,15 @@ private:
     [[noreturn]] void inconsistent(const std::string& why) const {
         throw ModelFileError(where_ + " holds an inconsistent " + class_name_ + " (" + why + ")");
     }
+    // the model's metadata as JSON text ("{}" without any), refused unless an object
+    std::string metadata_of(const Json& state) const {
+        const Json* meta = state.find("metadata");
+        if (!meta) return "{}";
+        if (meta->type != Json::Type::Object)
+            throw ModelFileError(where_ + ": metadata must be a JSON object, got " +
+                                 std::string(text_at(*meta)));
+        return std::string(text_at(*meta));
+    }
     // the checks psom.load makes on every model class's names and domain
     void check_names(const Json& names, std::size_t d) const {
         if (names.type != Json::Type::Array) return;
@@ -699,12 +708,7 @@ private:
             if (!std::isfinite(w))
                 inconsistent("NonFiniteError: weights hold NaN or infinity; every reference "
                              "vector must be finite");
-        if (const Json* meta = state.find("metadata")) {
-            if (meta->type != Json::Type::Object)
-                throw ModelFileError(where_ + ": metadata must be a JSON object, got " +
-                                     std::string(text_at(*meta)));
-            model.metadata_json = std::string(text_at(*meta));
-        }
+        model.metadata_json = metadata_of(state);
 
         model.m = m;
         model.d = d;
@@ -903,12 +907,7 @@ private:
         const KernelFit fit = fit_kernel(f, static_cast<index_t>(N), mi, kf, U.data(), Y.data(),
                                          inv_l.data(), nugget, deg);
         if (!fit.ok) inconsistent("PSOMError: " + fit.why);
-        if (const Json* meta = state.find("metadata")) {
-            if (meta->type != Json::Type::Object)
-                throw ModelFileError(where_ + ": metadata must be a JSON object, got " +
-                                     std::string(text_at(*meta)));
-            model.metadata_json = std::string(text_at(*meta));
-        }
+        model.metadata_json = metadata_of(state);
         model.m = m;
         model.d = d;
         model.shape = {N};
