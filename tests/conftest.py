@@ -11,12 +11,6 @@ from planar_arm import arm
 from psom import PSOM
 
 
-@pytest.fixture(scope="module", params=["numpy", "compiled"])
-def engine(request):
-    """Both search engines (the compiled one is psom's C++ core)."""
-    return request.param
-
-
 @pytest.fixture(scope="module")
 def arm_model():
     """The planar arm as a 4x4 Chebyshev PSOM over (q1, q2, x, y), q1 in [0, 1.5] and q2

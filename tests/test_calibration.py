@@ -155,8 +155,9 @@ def test_a_deferred_error_survives_pickling_and_the_batch_merges():
     plain = model.complete(x)
     back = pickle.loads(pickle.dumps(model.complete(x)))
     assert np.array_equal(back.error, plain.error)
-    # multi-start (lowest_cost) and the split NumPy batch (concatenate) keep it deferred
+    # multi-start (lowest_cost) and a batch split over threads from given starts
+    # (concatenate) keep it deferred
     for other in (model.complete(x, restarts=2),
-                  model.complete(x, engine="numpy", workers=2, chunk_size=4)):
+                  model.complete(x, s0=plain.s, workers=2, chunk_size=4)):
         assert isinstance(other.__dict__["_error"], psom._completion.DeferredError)
         np.testing.assert_allclose(other.error, plain.error, rtol=1e-6, atol=1e-12)

@@ -107,7 +107,7 @@ def test_a_free_parameter_stays_where_the_search_started_and_the_query_matches()
     q1 = rng.uniform(0.05, 1.45, 300)
     y = model(np.c_[q1, np.zeros(300)])[:, 2]
     X = np.c_[np.full((300, 2), np.nan), y]
-    got = model.complete(X, engine="compiled")
+    got = model.complete(X)
     assert (got.status == Status.MATCHED).all()
     np.testing.assert_allclose(got.s[:, 0], q1, atol=1e-6)
     # the start: of the equally near nodes along q2 the first (ties to the lower index),
@@ -117,7 +117,7 @@ def test_a_free_parameter_stays_where_the_search_started_and_the_query_matches()
     assert np.all(got.s[:, 1] == a[0] + rules.border_shifts(a)[0])
     # identically in every batching and with any workers
     for chunk in (1, 7, 64):
-        parts = [model.complete(X[i:i + chunk], engine="compiled")
+        parts = [model.complete(X[i:i + chunk])
                  for i in range(0, 300, chunk)]
         np.testing.assert_array_equal(np.concatenate([p.status for p in parts]), got.status)
         np.testing.assert_array_equal(np.concatenate([p.s[:, 1] for p in parts]), got.s[:, 1])
@@ -201,7 +201,7 @@ def test_the_cpp_local_completion_answers_as_local_psom_complete(subgrid, select
     rng = np.random.default_rng(14)
     S = np.stack([rng.uniform(a[0], a[-1], 150) for a in local.nodes], axis=1)
     X = np.concatenate([np.full((150, 3), np.nan), base(S)[:, 3:]], axis=1)
-    want = local.complete(X, engine="compiled", retries=0, hessian=hessian)  # one start
+    want = local.complete(X, retries=0, hessian=hessian)  # one start
     opts = local.search_options(hessian=hessian)
     lower, upper = local.search_box(opts)
     n_max = max(a.size for a in local.nodes)
@@ -235,7 +235,7 @@ def test_the_cpp_local_completion_answers_as_local_psom_complete(subgrid, select
                                                 (3, "upper")])
 def test_the_compiled_local_psom_walks_its_windows_in_one_cpp_call(monkeypatch, subgrid,
                                                                    selection):
-    """LocalPSOM.complete(engine="compiled") hands every query and every round of the window
+    """LocalPSOM.complete hands every query and every round of the window
     walk to C++ at once (no Python loop over rounds, for the centred rule too), and the
     window C++ answers on is the one s* selects: w is model(s*)."""
     base = random_model((7, 6, 5), 6, seed=13)
@@ -251,7 +251,7 @@ def test_the_compiled_local_psom_walks_its_windows_in_one_cpp_call(monkeypatch, 
         calls.append((args[10].copy(), args[11].copy()))  # s*, the answer's windows
 
     monkeypatch.setattr(_core, "local_search", counted)
-    r = local.complete(X, engine="compiled", retries=0)
+    r = local.complete(X, retries=0)
     assert len(calls) == 1
     s, windows = calls[0]
     np.testing.assert_array_equal(windows, local._windows_from_s(s))
@@ -358,7 +358,7 @@ def test_a_local_psom_saved_by_python_completes_in_cpp_as_in_python(tmp_path, se
     rng = np.random.default_rng(16)
     S = np.stack([rng.uniform(a[0], a[-1], 60) for a in local.nodes], axis=1)
     X = np.concatenate([np.full((60, 3), np.nan), base(S)[:, 3:]], axis=1)
-    want = local.complete(X, engine="compiled", retries=0)  # one start, as in C++
+    want = local.complete(X, retries=0)  # one start, as in C++
     text = "\n".join(" ".join(repr(float(v)) for v in row) for row in X[:, 3:])
     done = subprocess.run([str(local_probe), str(tmp_path / "local.npz"), "3", "3", "4", "5"],
                           input=text, capture_output=True, text=True, check=True)

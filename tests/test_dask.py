@@ -61,14 +61,14 @@ def test_per_query_weights_are_chunked_like_x(model, queries):
     assert_lazy_equal(old, ref)
 
 
-@pytest.mark.parametrize("engine", ["numpy", "compiled"])
 @pytest.mark.parametrize("chunks, workers", [(1, 1), (37, 3), (600, 2)])
-def test_any_chunking_and_worker_count_equals_in_process(model, queries, engine, chunks,
+def test_any_chunking_and_worker_count_equals_in_process(model, queries, chunks,
                                                           workers):
-    """Either engine to rounding (BLAS blocking, GEMMs over other rows), same decisions."""
+    """Equal to rounding (the same bits on one machine: each query searched on its own),
+    same decisions."""
     X = queries[:120] if chunks == 1 else queries
-    ref = model.complete(X, engine=engine)
-    lazy = psom.dask.complete(model, da.from_array(X, chunks=(chunks, 4)), engine=engine)
+    ref = model.complete(X)
+    lazy = psom.dask.complete(model, da.from_array(X, chunks=(chunks, 4)))
     got = dict(zip(FIELDS + ("status",), dask.compute(
         *(getattr(lazy, f) for f in FIELDS + ("status",)), scheduler="threads",
         num_workers=workers)))

@@ -114,8 +114,7 @@ def test_bad_input():
 
 
 @pytest.mark.parametrize("subgrid, selection", [(3, "centred"), (2, "shift"), (3, "lower")])
-@pytest.mark.parametrize("engine", ["numpy", "compiled"])
-def test_the_cost_and_status_are_those_of_the_answer(engine, subgrid, selection):
+def test_the_cost_and_status_are_those_of_the_answer(subgrid, selection):
     """Where the window still moved after the last round (a centred window alternating
     across a jump of the piecewise manifold, an unsettled interval rule), the answer is
     model(s*) on the window s* selects, and its cost (hence residual and status) is that of
@@ -127,7 +126,7 @@ def test_the_cost_and_status_are_those_of_the_answer(engine, subgrid, selection)
     local = LocalPSOM(W, axes, subgrid=subgrid, selection=selection)
     S = np.stack([rng.uniform(a[0], a[-1], 400) for a in axes], axis=1)
     X = np.c_[np.full((400, 3), np.nan), PSOM(W, axes)(S)[:, 3:]]
-    r = local.complete(X, engine=engine, retries=0)
+    r = local.complete(X, retries=0)
     np.testing.assert_allclose(r.w, local(r.s), rtol=0, atol=1e-12)
     p = local.metric_weights[3:]
     cost = 0.5 * np.sum(p * (X[:, 3:] - r.w[:, 3:]) ** 2, axis=1)

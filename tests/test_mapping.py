@@ -10,8 +10,6 @@ from psom import CompletionError, ConvergenceWarning, Mapping, PSOM, Status
 from psom.errors import NameMismatchError
 from planar_arm import arm
 
-ENGINES = ["numpy"] + (["compiled"] if psom._search._compiled_module("auto") else [])
-
 
 @pytest.fixture
 def model():
@@ -25,13 +23,12 @@ def queries(n, seed=0):
     return q, arm(q)
 
 
-@pytest.mark.parametrize("engine", ENGINES)
-def test_mapping_answers_what_complete_answers(model, engine):
+def test_mapping_answers_what_complete_answers(model):
     q, xy = queries(300)
-    ik = model.mapping(["x", "y"], ["q2", "q1", "x"], engine=engine)
+    ik = model.mapping(["x", "y"], ["q2", "q1", "x"])
     assert isinstance(ik, Mapping)
     values, result = ik(xy, full_output=True)
-    want = model.complete(np.c_[np.full((300, 2), np.nan), xy], engine=engine)
+    want = model.complete(np.c_[np.full((300, 2), np.nan), xy])
     np.testing.assert_array_equal(values, want.x[:, [1, 0, 2]])
     for field in want.field_names:
         np.testing.assert_array_equal(getattr(result, field), getattr(want, field))
@@ -48,11 +45,10 @@ def test_mapping_answers_what_complete_answers(model, engine):
     np.testing.assert_allclose(one.s, result.s[7], rtol=1e-12, atol=1e-14)
 
 
-@pytest.mark.parametrize("engine", ENGINES)
-def test_inputs_in_any_order(model, engine):
+def test_inputs_in_any_order(model):
     _, xy = queries(50, seed=1)
-    forward = model.mapping(["x", "y"], ["q1", "q2"], engine=engine)(xy)
-    backward = model.mapping(["y", "x"], ["q1", "q2"], engine=engine)(xy[:, ::-1])
+    forward = model.mapping(["x", "y"], ["q1", "q2"])(xy)
+    backward = model.mapping(["y", "x"], ["q1", "q2"])(xy[:, ::-1])
     np.testing.assert_array_equal(backward, forward)
 
 

@@ -1,5 +1,5 @@
 """Component names carry through to every Completion a named model returns, whatever
-path answered (engine, single or batch, restarts, mappings, Local-PSOM, Dask, robotics)."""
+path answered (single or batch, restarts, mappings, Local-PSOM, Dask, robotics)."""
 
 import numpy as np
 import pytest
@@ -16,25 +16,24 @@ def _queries(model, n=6):
     return np.c_[np.full((n, 2), np.nan), model(q)[:, 2:]]
 
 
-def test_every_completion_path_carries_the_names(arm_model, engine):
+def test_every_completion_path_carries_the_names(arm_model):
     X = _queries(arm_model)
     results = {
-        "batch": arm_model.complete(X, engine=engine),
-        "single": arm_model.complete(X[0], engine=engine),
-        "restarts": arm_model.complete(X, restarts=2, engine=engine),
-        "s0": arm_model.complete(X, s0=[0.7, 1.1], engine=engine),
-        "workers": arm_model.complete(np.repeat(X, 400, axis=0), workers=2, chunk_size=512,
-                                      engine=engine),
-        "indexed": arm_model.complete(X, engine=engine)[1:3],
-        "concatenated": psom.Completion.concatenate([arm_model.complete(X[:2], engine=engine),
-                                                     arm_model.complete(X[2:], engine=engine)]),
-        "mapping": arm_model.mapping(["x", "y"], ["q1", "q2"], engine=engine)(
+        "batch": arm_model.complete(X),
+        "single": arm_model.complete(X[0]),
+        "restarts": arm_model.complete(X, restarts=2),
+        "s0": arm_model.complete(X, s0=[0.7, 1.1]),
+        "workers": arm_model.complete(np.repeat(X, 400, axis=0), workers=2, chunk_size=512),
+        "indexed": arm_model.complete(X)[1:3],
+        "concatenated": psom.Completion.concatenate([arm_model.complete(X[:2]),
+                                                     arm_model.complete(X[2:])]),
+        "mapping": arm_model.mapping(["x", "y"], ["q1", "q2"])(
             X[:, 2:], full_output=True)[1],
-        "mapping single": arm_model.mapping(["x", "y"], ["q1", "q2"], engine=engine)(
+        "mapping single": arm_model.mapping(["x", "y"], ["q1", "q2"])(
             X[0, 2:], full_output=True)[1],
-        "solutions": arm_model.solutions(X[0], engine=engine),
+        "solutions": arm_model.solutions(X[0]),
         "local": LocalPSOM(arm_model.weights, arm_model.nodes, subgrid=3,
-                           names=NAMES).complete(X, engine=engine),
+                           names=NAMES).complete(X),
     }
     for path, result in results.items():
         assert result.names == NAMES, path

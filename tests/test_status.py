@@ -10,8 +10,6 @@ from psom import PSOM, Status
 from psom.errors import CompletionError, ConvergenceWarning, NameMismatchError, ShapeError
 from planar_arm import arm
 
-ENGINES = ["numpy", "compiled"]
-
 
 def parabola(**kw):
     return PSOM.from_function(lambda q: q ** 2, [(0.0, 2.0)], [5], **kw)
@@ -34,13 +32,13 @@ def test_a_bad_domain_is_refused(domain):
         PSOM([[0.0, 1.0], [2.0, 3.0]], domain=domain)
 
 
-def test_statuses_of_the_four_fates(engine):
+def test_statuses_of_the_four_fates():
     model = parabola()
     X = np.array([[np.nan, 1.69],     # inside: q = 1.3
                   [np.nan, 4.6],      # q = 2.14: beyond the domain, inside the 10 % margin
                   [np.nan, 9.0],      # q = 3: out of the search box, nearest point at 2.2
                   [np.nan, -1.0]])    # no real square root: off the manifold
-    r = model.complete(X, engine=engine)
+    r = model.complete(X)
     assert list(r.status) == [Status.MATCHED, Status.EXTRAPOLATED, Status.NEAREST,
                               Status.NEAREST]
     assert list(r.success) == [True, False, False, False]
@@ -49,28 +47,28 @@ def test_statuses_of_the_four_fates(engine):
     np.testing.assert_allclose(r.s[2], 2.2)  # pinned at the search-box face
     # one given component with the default metric: p span^2 = 1, residual = sqrt(E)
     np.testing.assert_allclose(r.residual, np.sqrt(r.cost))
-    capped = model.complete([np.nan, 1.69], engine=engine, max_iter=1, s0=[0.1])
+    capped = model.complete([np.nan, 1.69], max_iter=1, s0=[0.1])
     assert capped.status == Status.NOT_CONVERGED and not capped.converged
 
 
-def test_unreachable_arm_target_is_not_a_match(arm_model, engine):
-    r = arm_model.complete({"x": 5.0, "y": 0.0}, engine=engine)
+def test_unreachable_arm_target_is_not_a_match(arm_model):
+    r = arm_model.complete({"x": 5.0, "y": 0.0})
     assert r.converged and r.status == Status.NEAREST and r.residual > 0.5
 
 
-def test_margin_none_is_unbounded_and_extrapolation_is_reported(engine):
-    r = parabola().complete([np.nan, 16.0], engine=engine, margin=None)
+def test_margin_none_is_unbounded_and_extrapolation_is_reported():
+    r = parabola().complete([np.nan, 16.0], margin=None)
     assert r.status == Status.EXTRAPOLATED
     np.testing.assert_allclose(r.s, 4.0, rtol=1e-6)
 
 
-def test_bounds_as_array_and_by_name(arm_model, engine):
+def test_bounds_as_array_and_by_name(arm_model):
     rng = np.random.default_rng(3)
     q = rng.uniform([0.2, 0.5], [1.3, 1.8], (50, 2))
     X = np.c_[np.full((50, 2), np.nan), arm(q)]
     limits = {"q1": (0.0, 0.8)}
-    r = arm_model.complete(X, bounds=limits, engine=engine)
-    same = arm_model.complete(X, bounds=[(0.0, 0.8), (-np.inf, np.inf)], engine=engine)
+    r = arm_model.complete(X, bounds=limits)
+    same = arm_model.complete(X, bounds=[(0.0, 0.8), (-np.inf, np.inf)])
     np.testing.assert_array_equal(r.s, same.s)
     assert np.all(r.s[:, 0] <= 0.8)
     inside = q[:, 0] < 0.75

@@ -1,11 +1,12 @@
-"""The compiled best-match search: Python front of the C++ core (`psom._core`).
+"""The best-match search: Python front of the C++ core (`psom._core`).
 
-The engine is the header-only C++17 library in ``cpp/include/psom`` (``completion.hpp``:
+The search is the header-only C++17 library in ``cpp/include/psom`` (``completion.hpp``:
 start point, Levenberg-Marquardt search, output evaluation and each query's fate;
 ``local.hpp``: the Local-PSOM windows), compiled when the package is installed and bound
-with nanobind. Its rules are those of `psom._rules` (``psom/rules.hpp`` mirrors the
-constants, and tests/test_core.py checks that they agree) and of the NumPy engine
-(`psom._search`), so the two agree to rounding.
+with nanobind: the one implementation of every rule of the search, for every model and
+option. Its constants are those of `psom._rules` (``psom/rules.hpp`` mirrors them, and
+tests/test_core.py checks that they agree); the parity tests compare it with a NumPy
+statement of the same rules kept in the test suite (tests/reference_engine.py).
 
 Each query is searched on its own (the batch shares no arithmetic between queries), so a
 query's answer is the same bits in any batch, with any ``workers``; the loops release the
@@ -13,7 +14,7 @@ GIL and run on C++ threads.
 
 This module prepares the tables (the bases' own arrays and
 `psom._evaluation.ManifoldEvaluator.packed_weights`, so the C++ evaluates the very numbers
-the NumPy engine does) and converts the results.
+that ``model(s)`` does) and converts the results.
 """
 
 from __future__ import annotations
@@ -37,8 +38,8 @@ __all__ = ["PreparedCompletion", "levenberg_marquardt", "local_search", "ranked_
 
 
 def supports(evaluator: object, options: SearchOptions) -> bool:
-    """Whether this engine can run the search: a plain manifold evaluator (Gauss-Newton or
-    full Hessian)."""
+    """Whether the core's plain search takes this evaluator: a lattice manifold's
+    (Gauss-Newton or full Hessian); a model with another evaluator runs its own search."""
     return type(evaluator) is ManifoldEvaluator
 
 

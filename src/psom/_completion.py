@@ -1,7 +1,7 @@
-"""The results of a completion: `Status`, `Completion` and the engines' `SearchResult`.
+"""The results of a completion: `Status`, `Completion` and the search's `SearchResult`.
 
-Apart from the search (psom._search) so that every engine (the NumPy search and the
-compiled one, psom._compiled) builds on them without importing the other.
+Apart from the search (psom._search) so that the search's front (psom._compiled) and the
+modules above it build on them without importing one another.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ __all__ = ["Completion", "DeferredError", "SearchResult", "Status"]
 
 
 class SearchResult(NamedTuple):
-    """What a search engine returns for a batch: one row per query."""
+    """What the search returns for a batch: one row per query."""
 
     #: Best-match parameters s*, shape (B, m).
     s: np.ndarray
@@ -133,7 +133,7 @@ class Completion:
                                               "extrapolated", "residual", "status", "starts")
 
     def __post_init__(self) -> None:
-        if self.starts is None:  # built by an engine: one start per query
+        if self.starts is None:  # built by the search: one start per query
             cost = self.cost
             # (cheap checks first: a single query's completion is on the hot path)
             self.starts = _ONE_START if not isinstance(cost, np.ndarray) or cost.ndim == 0 \

@@ -114,7 +114,7 @@ class ManifoldEvaluator:
         """The weights as the contraction reads them (read-only), shape (N2, k N1):
         ``packed_weights[a2, kk * N1 + a1]`` is component ``columns[kk]`` of the node with
         group indices (a1, a2) (group 1 = the first ``len(g1.axes)`` axes, C order).
-        Other engines (`psom._compiled`) contract with this same layout."""
+        The C++ core (`psom._compiled`) contracts with this same layout."""
         return self._w2
 
     def _contract(self, s: np.ndarray, order: int) -> NDArray[np.float64]:

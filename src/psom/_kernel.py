@@ -627,7 +627,7 @@ class KernelPSOM(PSOM):
 
     def compiled_completion(self, inputs: Sequence[int] | np.ndarray,  # type: ignore[override]
                             options: SearchOptions, batch: float = 1) -> _KernelCompletion:
-        """The completion from ``inputs`` prepared for the compiled engine (cached)."""
+        """The completion from ``inputs`` prepared for the C++ core (cached)."""
         inputs = tuple(np.asarray(inputs).tolist())
         bounds = None if options.bounds is None else np.asarray(options.bounds, float).tobytes()
         key = (inputs, options.max_iter, options.xtol, options.ftol, options.lambda0,

@@ -383,8 +383,7 @@ def _adapt_locked(model: PSOM, x: Any, metric: Any, rate: Any, rule: str, progre
             nodes, h = view.basis_at(s[0])
         else:
             ev = ManifoldEvaluator(model.bases, W.reshape(grid_shape), inputs)
-            s0 = start_points(W[:, inputs], xt, pt, model.nodes, border_shift=opts.border_shift,
-                              engine=opts.engine)
+            s0 = start_points(W[:, inputs], xt, pt, model.nodes, border_shift=opts.border_shift)
             found_lm = levenberg_marquardt(ev, xt, pt, s0, spans, lower, upper, opts,
                                            reference=model.metric_weights[inputs])
             s, ok = found_lm.s, found_lm.converged

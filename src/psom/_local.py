@@ -4,8 +4,8 @@ The sub-grid of a query is a window of n' consecutive nodes per axis. It is
 chosen around the node a* whose reference vector is nearest to the input (the
 "primary start node"), and the search runs on the low-degree PSOM of that window
 only, so a completion costs the same for any lattice size; only the nearest-node
-look-up grows with the number of nodes (`psom._search.ranked_nodes`, a k-d
-tree when all queries share one metric).
+look-up grows with the number of nodes (`psom._search.ranked_nodes`, the core's
+ranking: ties to the lower node index, as in every other start of a search).
 
 Window selection (per axis, ``selection``):
 
@@ -25,11 +25,13 @@ Window selection (per axis, ``selection``):
   reaches one node further below s*) or in the lower one ("upper"). Both are
   continuous, with selection changes on the node lines, and mirror each other.
 
-Different queries use different windows in one batched search: the weights of
-each query's window are gathered into a (B, n'^m, k) stack and evaluated with the
-per-query 1-D bases of `psom._basis.SlidingLagrangeBasis`. The window starts
-ride through the shared Levenberg-Marquardt loop as m extra coordinates with zero
-derivative, which that loop therefore never moves.
+The search runs in psom's C++ core (psom::LocalSearch in ``cpp/include/psom/local.hpp``,
+through `psom._compiled.local_search`): each query on its own window, with the
+Levenberg-Marquardt rule of the plain PSOM's search (Gauss-Newton or the full Hessian),
+the window re-selected at s* and the walk continued, every rule above written once there.
+Evaluating the model (``model(s)``, `jacobian`, `hessian`) gathers the weights of each
+point's window into a (B, n'^m, k) stack, evaluated with the per-query 1-D bases of
+`psom._basis.SlidingLagrangeBasis`.
 """
 
 from __future__ import annotations
@@ -45,8 +47,8 @@ from ._basis import SlidingLagrangeBasis
 from .errors import NodeSetError
 from ._evaluation import multi_indices
 from ._manifold import PSOM
-from ._search import (Completion, SearchOptions, compiled_module, levenberg_marquardt,
-                     ranked_nodes, searched_components)
+from ._compiled import local_search
+from ._search import Completion, SearchOptions, ranked_nodes, searched_components
 
 __all__ = ["LocalPSOM", "SELECTIONS"]
 
@@ -224,70 +226,15 @@ class LocalPSOM(PSOM):
         lower, upper = self.search_box(opts)
         # A window move is followed by a new search; the window walks at most across the grid.
         rounds = max(self.shape) + 1
-        compiled = compiled_module(opts)
-        if compiled is not None:
-            # the one rule in C++ (psom::LocalSearch::search): the walk, and w(s*) with its
-            # cost on the window s* selects, every query in one call
-            s, _, cost, its, conv, w = compiled.local_search(
-                self.flat_weights[:, inputs], self.flat_weights, self._window_bases,
-                self._window_offsets,
-                self._strides, self.selection, rounds, Xin, Pin, s, windows, spans, lower, upper,
-                opts, self.metric_weights[inputs])
-            result = self._result(X, P, s, cost, its, conv, w, opts, False, (lower, upper))
-            result.error = self._answer_error(result, P)
-            return result.single() if single else result
-        s, windows, cost, its, conv, moving = self._window_rounds(
-            inputs, Xin, Pin, s, windows, spans, lower, upper, opts, rounds)
-        # One manifold: where the window still moved after the last round, the answer is
-        # model(s*), w(s*) on the window s* selects, and the cost is that of this w (not the
-        # last search's, on the window before): the residual there decides the status.
-        windows[moving] = self._windows_from_s(s[moving])
-        w = self._evaluator(np.arange(self.d)).value(s, windows)
-        r = Xin[moving] - w[moving][:, inputs]
-        cost[moving] = 0.5 * np.sum(Pin[moving] * r * r, axis=1)
+        # the one rule in C++ (psom::LocalSearch::search): the walk, and w(s*) with its
+        # cost on the window s* selects, every query in one call
+        s, _, cost, its, conv, w = local_search(
+            self.flat_weights[:, inputs], self.flat_weights, self._window_bases,
+            self._window_offsets, self._strides, self.selection, rounds, Xin, Pin, s, windows,
+            spans, lower, upper, opts, self.metric_weights[inputs])
         result = self._result(X, P, s, cost, its, conv, w, opts, False, (lower, upper))
         result.error = self._answer_error(result, P)
         return result.single() if single else result
-
-    def _window_rounds(self, inputs: np.ndarray, Xin: np.ndarray, Pin: np.ndarray,
-                       s: np.ndarray, windows: np.ndarray, spans: np.ndarray,
-                       lower: np.ndarray, upper: np.ndarray, opts: SearchOptions,
-                       rounds: int) -> tuple[np.ndarray, ...]:
-        """Search in the windows, re-select them at s* and search again where they moved
-        (one node per round), up to ``rounds`` searches per query: the NumPy reference of
-        psom::LocalSearch::search (rounds batched over the queries still moving)."""
-        B, m = s.shape
-        last_start = np.array(self.shape) - np.array(self.subgrid)
-        # The window starts are frozen coordinates: zero derivative, unit "span".
-        lower2, upper2 = np.concatenate([lower, np.zeros(m)]), np.concatenate([upper, last_start])
-        spans2 = np.concatenate([spans, np.ones(m)])
-        framed = _FrozenWindows(self._evaluator(inputs))
-        cost, its = np.empty(B), np.zeros(B, dtype=np.intp)
-        conv = np.zeros(B, dtype=bool)
-        active = np.arange(B)
-        for _ in range(rounds):
-            a = active
-            s2 = np.concatenate([s[a], windows[a].astype(float)], axis=1)
-            found = levenberg_marquardt(framed, Xin[a], Pin[a], s2, spans2, lower2, upper2,
-                                        opts, reference=self.metric_weights[inputs])
-            cost[a], conv[a] = found.cost, found.converged
-            s[a], its[a] = found.s[:, :m], its[a] + found.iterations
-            new = self._windows_from_s(s[a])
-            moved = np.any(new != windows[a], axis=1)
-            # Walk one node per round towards s* and continue from s* clipped into the new
-            # window: a far extrapolation of one window must not decide the next one.
-            idx = a[moved]
-            windows[idx] += np.clip(new[moved] - windows[idx], -1, 1)
-            s[idx] = np.clip(s[idx], *self._window_box(windows[idx]))
-            active = idx
-            if active.size == 0:
-                break
-        if self.selection != "centred":
-            # Queries whose window still moved after the last round never settled. (A
-            # centred window can alternate between two nodes where the piecewise manifold
-            # jumps: there the answer is model(s*) and its residual decides.)
-            conv[active] = False
-        return s, windows, cost, its, conv, active
 
 
 class _LocalEvaluator:
@@ -347,40 +294,6 @@ class _LocalEvaluator:
             for v in range(u, m):
                 H[:, :, u, v] = H[:, :, v, u] = out[:, pos[(u, v)], :]
         return out[:, 0, :], out[:, 1:m + 1, :].transpose(0, 2, 1), H
-
-
-class _FrozenWindows:
-    """The evaluator seen by the LM loop: s = (parameters, window starts), shape (B, 2m).
-
-    The start columns have zero Jacobian (and Hessian) entries, so the LM normal
-    equations decouple them and every step leaves them exactly where they are.
-    """
-
-    def __init__(self, local: _LocalEvaluator) -> None:
-        self.local = local
-        self.m = local.m
-
-    def _split(self, s2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return s2[:, :self.m], np.rint(s2[:, self.m:]).astype(np.intp)
-
-    def value(self, s2: np.ndarray) -> np.ndarray:
-        return self.local.value(*self._split(s2))
-
-    def value_and_jacobian(self, s2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        w, J = self.local.value_and_jacobian(*self._split(s2))
-        J2 = np.zeros(J.shape[:2] + (2 * self.m,))
-        J2[:, :, :self.m] = J
-        return w, J2
-
-    def value_jacobian_hessian(self,
-                               s2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        w, J, H = self.local.value_jacobian_hessian(*self._split(s2))
-        m = self.m
-        J2 = np.zeros(J.shape[:2] + (2 * m,))
-        J2[:, :, :m] = J
-        H2 = np.zeros(H.shape[:2] + (2 * m, 2 * m))
-        H2[:, :, :m, :m] = H
-        return w, J2, H2
 
 
 def _check_subgrid(subgrid: int | Sequence[int], shape: tuple[int, ...]) -> tuple[int, ...]:

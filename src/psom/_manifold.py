@@ -767,8 +767,7 @@ class PSOM:
         (multi-start hook: `LocalPSOM` and `KernelPSOM` rank their own candidates)."""
         inputs = searched_components(P)
         return start_points(self.flat_weights[:, inputs], np.nan_to_num(X[:, inputs]), P[:, inputs],
-                            self.nodes, border_shift=opts.border_shift, rank=rank,
-                            engine=opts.engine)
+                            self.nodes, border_shift=opts.border_shift, rank=rank)
 
     def basis_at(self, s: np.ndarray) -> tuple[Any, np.ndarray]:
         """The nodes w(s) depends on and their basis values H(a, s) at one point s (m,):
@@ -783,7 +782,7 @@ class PSOM:
         inputs = searched_components(P)
         return ranked_start_table(self.flat_weights[:, inputs], np.nan_to_num(X[:, inputs]),
                                   P[:, inputs], self.nodes, ranks,
-                                  border_shift=opts.border_shift, engine=opts.engine)
+                                  border_shift=opts.border_shift)
 
     def solutions(self, x: ArrayLike | Mapping[str, ArrayLike], metric: ArrayLike | None = None,
                   *, max_solutions: int | None = None, tol: float | None = None,
@@ -843,7 +842,7 @@ class PSOM:
             for lo in range(0, B, opts.chunk_size):
                 sl = slice(lo, lo + opts.chunk_size)
                 start[sl] = start_points(node_in, Xin[sl], Pin[sl], self.nodes,
-                                         border_shift=opts.border_shift, engine=opts.engine)
+                                         border_shift=opts.border_shift)
         found = levenberg_marquardt(search_ev, Xin, Pin, start, spans, lower, upper, opts,
                                     output_ev, self.metric_weights[inputs])
         assert found.w is not None  # the search had an output evaluator
@@ -854,12 +853,12 @@ class PSOM:
 
     def compiled_completion(self, inputs: Sequence[int] | np.ndarray, options: SearchOptions,
                             batch: float = 1) -> PreparedCompletion | None:
-        """The completion from the components ``inputs`` prepared for the compiled engine.
+        """The completion from the components ``inputs`` prepared for the C++ core.
 
         A `psom._compiled.PreparedCompletion` (cached per component set and options
-        until the weights change), or None where the compiled engine does not run this
-        search (``engine="numpy"``, no compiled core, ``hessian="full"``, a subclass with its
-        own evaluation). ``batch``: the number of queries it is about to answer; from as
+        until the weights change), or None for a subclass with its own evaluation
+        (`LocalPSOM`: its `search` runs its own compiled window search). ``batch``: the
+        number of queries it is about to answer; from as
         many queries as the lattice has nodes on it tabulates the first evaluation of every
         default start (a one-off cost of one evaluation per node). Part of the internal
         protocol: `complete` and `psom.Mapping` use it.
@@ -868,7 +867,7 @@ class PSOM:
         bounds = None if options.bounds is None else np.asarray(options.bounds, float).tobytes()
         key = (inputs, options.max_iter, options.xtol, options.ftol, options.lambda0,
                options.hessian, options.margin, bounds, options.residual_tol,
-               options.border_shift, options.engine)
+               options.border_shift)
         found = self._prepared.get(key)
         # the table holds N (m + 1) k values: only for lattices of modest size
         nodes = self.flat_weights.shape[0]

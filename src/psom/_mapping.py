@@ -65,15 +65,15 @@ class Mapping:
         Raise instead of warning when a query does not match.
     **options
         Search options as for `psom.PSOM.complete` (``bounds``, ``max_iter``,
-        ``engine``, ``workers``, ...), validated here once.
+        ``workers``, ...), validated here once.
 
     Notes
     -----
-    With the compiled engine (a plain PSOM, Gauss-Newton) a call is one pass of the C++
-    core over the queries, threads sharing large batches (``workers``); every query is
+    For a lattice PSOM (either ``hessian``) a call is one pass of the C++ core over the
+    queries, threads sharing large batches (``workers``); every query is
     searched on its own, so its answer is the same bits in any batch, with any
     ``workers``, on one machine.
-    Otherwise each call runs `psom.PSOM.complete`.
+    For a model with its own search (`psom.LocalPSOM`) each call runs `psom.PSOM.complete`.
 
     Examples
     --------
@@ -100,8 +100,8 @@ class Mapping:
             raise MetricError("a mapping needs at least one input component")
         self.strict = check.boolean(strict, "strict")
         SearchOptions.check_keywords(options, type(self))
-        self._options = options
-        self._opts = model.search_options(**options)
+        self._opts = model.search_options(**options)  # warns once for a deprecated engine=
+        self._options = {k: v for k, v in options.items() if k != "engine"}
         self._workers = worker_count(self._opts.workers)
         # the prepared completion searches the inputs in component order
         self._order = np.argsort(self._in, kind="stable")
@@ -120,7 +120,7 @@ class Mapping:
         of the inputs, for callers that run it themselves (`psom.robotics` in compiled
         code): its queries hold the inputs in increasing component order, the order of
         ``PreparedCompletion.columns``. None instead of the completion where calls run
-        `psom.PSOM.complete` (no compiled engine for this model or these options)."""
+        `psom.PSOM.complete` (a model with its own search, `psom.LocalPSOM`)."""
         cache = self._prepare()
         return cache[1], cache[2]
 
@@ -196,7 +196,7 @@ class Mapping:
         if prepared is None:
             X = np.full((V.shape[0], self.model.d), np.nan)
             X[:, self._in] = V
-            # a mapping answers from the nearest start in every engine (no retries)
+            # a mapping answers from the nearest start, as the compiled path does (no retries)
             result = self.model.complete(X, **{**self._options, "retries": 0})
             out = np.ascontiguousarray(result.x[:, self._out])
             status = result.status

@@ -1,11 +1,12 @@
-"""The rules of the best-match search, shared by both engines.
+"""The constants and scale rules of the best-match search.
 
-The NumPy engine (`psom._search`) and the compiled one (`psom._compiled`)
-run the same Levenberg-Marquardt search; every constant and every decision rule that
-they share lives here, so that they cannot drift apart. The C++ core mirrors the
-constants in ``cpp/include/psom/rules.hpp`` (compiled at install time, for C++ callers
-without Python too); tests/test_core.py checks that every constant there equals the one
-here, so a change here fails the tests until the header follows.
+The search runs in psom's C++ core (`psom._compiled`, ``cpp/include/psom/completion.hpp``),
+the one implementation of its decisions. Its constants live here and in
+``cpp/include/psom/rules.hpp`` (compiled at install time, for C++ callers without Python
+too); tests/test_core.py checks that every constant there equals the one here, so a
+change here fails the tests until the header follows. The scale rules that the Python
+side applies before or after the core's search (the metric scale, the distance scale of
+the start ranking, the Eq. 5.2 start shift, the residual) are the functions below.
 
 Every threshold is relative to the query's own scale, so that a uniform rescaling of
 the metric, or of the components and the data together, changes no decision:
@@ -19,6 +20,13 @@ the metric, or of the components and the data together, changes no decision:
   [`metric_scale`][psom._rules.metric_scale], so that the search sees the same numbers at
   any metric scale;
 - step lengths are fractions of the node spans (``SearchOptions.xtol``).
+
+Two decisions of the damped step have no constant of their own: an axis that lies on a
+face of the search box while its step points out of it is held on the face (the step is
+solved again with its row and column of the normal matrix decoupled and its gradient
+entry zero, instead of clipping a step whose other components were computed for the move
+across the face), and an axis the given components do not determine (`FREE_AXIS`) is
+decoupled the same way, so it stays where the search started (the least-norm step).
 """
 
 from __future__ import annotations
@@ -27,7 +35,7 @@ import numpy as np
 
 __all__ = ["COST_ROUNDING", "DAMPING_FLOOR", "DOMAIN_TOLERANCE", "EXACT_START", "FREE_AXIS",
            "LAMBDA_FACTOR", "LAMBDA_MAX", "LAMBDA_MIN", "border_shifts", "distance_scale",
-           "free_axes", "held_axes", "metric_scale", "residuals"]
+           "metric_scale", "residuals"]
 
 #: A cost E(s) <= COST_ROUNDING * sum_k p_k x_k^2 is an exact match to rounding (the squared
 #: relative precision of the targets is about 5e-32): the search stops there.
@@ -59,7 +67,7 @@ DAMPING_FLOOR = 1e-12
 #: rounding leaves ~1e-14). The step leaves a free axis where it is (its row and column of
 #: the normal matrix decoupled, its gradient entry zero: the least-norm step), so a parameter
 #: that the given components do not determine stays where the search started, in every
-#: batching and in both engines, instead of following the rounding of its derivative.
+#: batching, instead of following the rounding of its derivative.
 FREE_AXIS = 1e-20
 
 #: How far (a fraction of the domain span) s* may lie outside the domain and still count as
@@ -110,40 +118,6 @@ def distance_scale(x: np.ndarray, p: np.ndarray) -> np.ndarray:
     exponent = np.frexp(size)[1]
     exponent[~(np.isfinite(size) & (exponent > 500))] = 0
     return np.ldexp(1.0, exponent)
-
-
-def held_axes(s: np.ndarray, delta: np.ndarray, lower: np.ndarray,
-              upper: np.ndarray) -> np.ndarray:
-    """Axes that lie on a face of the search box while their step points out of it.
-
-    Both engines then solve the damped step again with those axes held on the face (their
-    rows and columns of the normal matrix decoupled, their gradient entries zero), instead
-    of clipping a step whose other components were computed for the move across the face.
-    The search then settles on the face as fast as inside the box.
-
-    Parameters
-    ----------
-    s, delta : ndarray, shape (..., m)
-        Current points and their unconstrained steps.
-    lower, upper : ndarray, shape (m,)
-    """
-    return ((s <= lower) & (delta < 0.0)) | ((s >= upper) & (delta > 0.0))
-
-
-def free_axes(A: np.ndarray) -> np.ndarray:
-    """Axes that the given components do not determine (`FREE_AXIS`).
-
-    Parameters
-    ----------
-    A : ndarray, shape (..., m, m)
-        Normal matrices.
-
-    Returns
-    -------
-    ndarray of bool, shape (..., m)
-    """
-    diag = np.abs(np.diagonal(A, axis1=-2, axis2=-1))
-    return diag <= FREE_AXIS * diag.max(axis=-1, keepdims=True)
 
 
 def residuals(cost: np.ndarray, p: np.ndarray, reference: np.ndarray) -> np.ndarray:

@@ -1,51 +1,48 @@
-"""Best-match search: batched Levenberg-Marquardt minimisation of Eq. 4.10.
+"""Best-match search: Levenberg-Marquardt minimisation of Eq. 4.10, its options and rules.
 
-E(s) = 1/2 sum_k p_k (x_k - w_k(s))^2 is minimised for B queries at once, each
-with its own metric p, damping lambda and convergence state (Eq. 4.13: lambda
-starts at 1e-2, is divided by 10 after a successful step and multiplied by 10
-after a failed one). Converged queries leave the working set, so late
-iterations cost only what the slow queries need.
+E(s) = 1/2 sum_k p_k (x_k - w_k(s))^2 is minimised for each query with its own metric p,
+damping lambda and convergence state (Eq. 4.13: lambda starts at 1e-2, is divided by 10
+after a successful step and multiplied by 10 after a failed one). The search itself runs
+in psom's C++ core (`psom._compiled`, ``cpp/include/psom/completion.hpp``), the one
+implementation of every rule; this module holds its options (`SearchOptions`), the start
+points, the status rule (`assess`) and the batch helpers. (The NumPy search that the
+parity tests compare the core with lives in the test suite, tests/reference_engine.py.)
 """
 
 from __future__ import annotations
 
+import inspect
 import os
+import warnings
 from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields
+from pathlib import Path
 from types import ModuleType
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
+from . import _compiled
 from . import _validation as check
 from ._completion import Completion, SearchResult, Status
 from ._options import check_keywords, renamed_metric
-from .errors import OptionError
+from .errors import ModelTypeError, OptionError
 from ._evaluation import ManifoldEvaluator
-from ._rules import (COST_ROUNDING, DAMPING_FLOOR, DOMAIN_TOLERANCE, EXACT_START, LAMBDA_FACTOR,
-                    LAMBDA_MAX, LAMBDA_MIN, border_shifts, distance_scale, free_axes, held_axes,
-                    metric_scale, residuals)
+from ._rules import (DOMAIN_TOLERANCE, EXACT_START, border_shifts, distance_scale, metric_scale,
+                    residuals)
 
 __all__ = ["Completion", "SearchOptions", "SearchResult", "Status", "assess", "border_shifts",
-           "compiled_engine", "compiled_module", "levenberg_marquardt", "pinned_at_bounds",
+           "compiled_engine", "levenberg_marquardt", "pinned_at_bounds",
            "ranked_nodes", "ranked_start_table", "renamed_metric", "searched_components",
            "split_batch", "start_points", "worker_count"]
 
 
-class SearchedEvaluator(Protocol):
-    """What the NumPy search needs of the searched components' evaluator: a
-    `psom._evaluation.ManifoldEvaluator`, or LocalPSOM's window evaluator."""
+#: The values the deprecated ``engine`` option took (each warns and is ignored; others are
+#: refused, as before).
+ENGINES = ("auto", "numpy", "compiled")
 
-    def value(self, s: np.ndarray) -> np.ndarray: ...
-
-    def value_and_jacobian(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
-
-    def value_jacobian_hessian(self,
-                               s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
-
-
-#: Largest ``max_iter``: far beyond any search's need, and a count the compiled engine's
+#: Largest ``max_iter``: far beyond any search's need, and a count the C++ search's
 #: int64 loop holds (2 ** 64 would overflow there).
 MAX_ITERATIONS = 10 ** 9
 
@@ -96,19 +93,14 @@ class SearchOptions:
     workers : int
         Threads that share a batch of at least ``2 * chunk_size`` queries; -1 (the
         default): one per CPU core this process may use. Pass 1 where the caller
-        parallelises itself (one completion per process or thread, Dask). Both engines
-        release the GIL (NumPy in its array work, the compiled engine throughout); with
-        threadpoolctl installed, BLAS is kept single-threaded inside each worker. Results
-        depend on ``workers`` and on the batch around a query by rounding only (both
-        engines evaluate several queries with one matrix product, whose rounding may
-        depend on its shape); the same batch with the same ``workers`` gives the same
-        bits every time.
-    engine : {"auto", "numpy", "compiled"}
-        "compiled" runs each query's whole search in psom's C++ core (`psom._compiled`,
-        built when the package is installed; many times faster); "numpy" is the batched
-        NumPy implementation in this module. "auto" picks "compiled" where it applies (a
-        plain PSOM with either ``hessian``, a LocalPSOM with Gauss-Newton). The two agree
-        to rounding: same steps, same convergence decisions.
+        parallelises itself (one completion per process or thread, Dask). The C++ core
+        searches each query on its own with the GIL released, so a query's answer is the
+        same bits in any batch and with any ``workers`` on one machine.
+    engine : None
+        Deprecated and ignored: every search runs in psom's C++ core (`psom._compiled`,
+        built when the package is installed). Passing any value warns with a
+        `DeprecationWarning`; a value other than "auto", "numpy" or "compiled" is still
+        refused with `psom.errors.OptionError`.
     retries : int
         A query of `psom.PSOM.complete` that ends ``NEAREST`` is searched again from the
         next ``retries`` start points of its restart sequence (the next nodes in distance
@@ -129,7 +121,7 @@ class SearchOptions:
     border_shift: bool = True
     chunk_size: int = 1024
     workers: int = -1
-    engine: str = "auto"
+    engine: str | None = None
     retries: int = 3
 
     @classmethod
@@ -146,12 +138,18 @@ class SearchOptions:
         """Validated options from the ``**options`` of ``caller`` (unknown names refused as
         by `check_keywords`)."""
         check_keywords(options, _OPTION_NAMES, caller)
+        if "engine" in options:  # given: one of the old choices (None is the unset default)
+            check.choice(options["engine"], "engine", ENGINES)
         return cls(**options).validate()
 
     def validate(self) -> SearchOptions:
         """Check every field (raising `psom.errors.OptionError`) and return self, normalised."""
         self.hessian = check.choice(self.hessian, "hessian", ("gauss-newton", "full"))
-        self.engine = check.choice(self.engine, "engine", ("auto", "numpy", "compiled"))
+        if self.engine is not None:
+            check.choice(self.engine, "engine", ENGINES)
+            warnings.warn("the engine option is deprecated and ignored: every search runs in "
+                          "psom's C++ core", DeprecationWarning, stacklevel=_caller_level())
+            self.engine = None  # warned once: a copy of these options does not warn again
         self.max_iter = check.integer(self.max_iter, "max_iter", minimum=1,
                                       maximum=MAX_ITERATIONS)
         for name in ("xtol", "ftol", "lambda0", "residual_tol"):
@@ -167,7 +165,7 @@ class SearchOptions:
             if b.ndim != 2 or b.shape[1] != 2 or np.any(np.isnan(b)) or np.any(b[:, 0] > b[:, 1]):
                 raise OptionError("bounds must be an (m, 2) array of (lo, hi) with lo <= hi, no "
                                   f"NaN (use -inf / inf for no limit), got {self.bounds!r}")
-            self.bounds = np.array(b)  # one parsed array: every engine reads the same
+            self.bounds = np.array(b)  # one parsed array, as the core reads it
         self.border_shift = check.boolean(self.border_shift, "border_shift")
         self.chunk_size = check.integer(self.chunk_size, "chunk_size", minimum=1)
         self.workers = check.integer(self.workers, "workers", minimum=1, allowed=(-1,))
@@ -177,6 +175,22 @@ class SearchOptions:
 
 # the fields of SearchOptions: the names **options accepts
 _OPTION_NAMES = frozenset(f.name for f in fields(SearchOptions))
+
+#: psom's own source directory: frames there are not the caller a warning points at
+_PACKAGE = str(Path(__file__).resolve().parent) + os.sep
+
+
+def _caller_level() -> int:
+    """The ``stacklevel`` of the first frame outside psom, for a warning raised in the
+    caller of this function: options reach `SearchOptions.validate` through any number of
+    psom's own frames (complete, mapping, dask, the estimators), and the warning must name
+    the user's line, not psom's."""
+    frame = inspect.currentframe()
+    frame = frame.f_back if frame is not None else None  # the function that warns: level 1
+    level = 1
+    while frame is not None and frame.f_code.co_filename.startswith(_PACKAGE):
+        frame, level = frame.f_back, level + 1
+    return level
 
 def searched_components(P: np.ndarray) -> np.ndarray:
     """Indices of the components that some query gives with positive weight: the columns
@@ -259,7 +273,7 @@ def assess(s: np.ndarray, cost: np.ndarray, converged: np.ndarray, p: np.ndarray
 
 def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
                  axes: tuple[np.ndarray, ...] | list[np.ndarray], *,
-                 border_shift: bool = True, rank: int = 0, engine: str = "numpy") -> np.ndarray:
+                 border_shift: bool = True, rank: int = 0) -> np.ndarray:
     """Start locations: the node nearest in the weighted metric (Eq. 4.7), shifted inward.
 
     Parameters
@@ -274,23 +288,21 @@ def start_points(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
         `border_shifts`. A query that matches its start node exactly is not shifted.
     rank : int
         0 for the nearest node, 1 for the second nearest, and so on (multi-start).
-    engine : {"numpy", "auto", "compiled"}
-        Passed to `ranked_nodes`.
 
     Returns
     -------
     ndarray, shape (B, m)
     """
-    index, dist = ranked_nodes(node_weights, x, p, rank + 1, engine=engine)
+    index, dist = ranked_nodes(node_weights, x, p, rank + 1)
     return _shifted_starts(index[:, rank], dist[:, rank], x, p, axes, border_shift)
 
 
 def ranked_start_table(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
                        axes: tuple[np.ndarray, ...] | list[np.ndarray], ranks: int, *,
-                       border_shift: bool = True, engine: str = "numpy") -> np.ndarray:
+                       border_shift: bool = True) -> np.ndarray:
     """`start_points` of ranks 0 to ``ranks`` - 1 at once, shape (B, ranks, m): one node
     ranking instead of one per rank (the long restart sequences of `psom.multistart`)."""
-    index, dist = ranked_nodes(node_weights, x, p, ranks, engine=engine)
+    index, dist = ranked_nodes(node_weights, x, p, ranks)
     return np.stack([_shifted_starts(index[:, r], dist[:, r], x, p, axes, border_shift)
                      for r in range(ranks)], axis=1)
 
@@ -316,19 +328,21 @@ def _shifted_starts(best: np.ndarray, dist: np.ndarray, x: np.ndarray, p: np.nda
     return s0
 
 
-def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: int, *,
-                 engine: str = "numpy") -> tuple[np.ndarray, np.ndarray]:
+def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray,
+                 count: int) -> tuple[np.ndarray, np.ndarray]:
     """Indices of the ``count`` nodes nearest to each query in the weighted metric (Eq. 4.7).
+
+    The core's ranking (psom::nearest_nodes, the one the compiled completion starts
+    from): distances summed directly (no |x|^2 - 2 x.w + |w|^2 cancellation), of equally
+    distant nodes the lower index first. A target whose squared distances would overflow
+    is ranked in the metric p / f^2 ([`psom._rules.distance_scale`][]; f = 1 for every
+    ordinary query), its distances reported in the metric p.
 
     Parameters
     ----------
     node_weights : ndarray, shape (N, k)
     x, p : ndarray, shape (B, k)
     count : int
-    engine : {"numpy", "auto", "compiled"}
-        As in [`SearchOptions`][psom.SearchOptions]: the compiled ranking sums the distances
-        directly and ranks equally distant nodes by index; the NumPy one breaks exact ties by
-        roundoff.
 
     Returns
     -------
@@ -336,83 +350,34 @@ def ranked_nodes(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: 
         Node indices, nearest first.
     dist : ndarray, shape (B, count)
         Their weighted squared distances.
-
-    Notes
-    -----
-    For large batches sharing one metric (the usual case) the nodes are scaled by
-    sqrt(p) once and a k-d tree answers the queries; small batches and per-query
-    metrics use a dense (B, N) distance table from two GEMMs.
     """
     N = node_weights.shape[0]
     if not 1 <= count <= N:
         raise ValueError(f"count must be between 1 and the number of nodes {N}, got {count}")
-    f = distance_scale(x, p)
-    far = f != 1.0
-    if far.any():
-        return _rank_far_targets(node_weights, x, p, count, engine, far, f)
-    compiled = _compiled_module(engine)
-    if compiled is not None:
-        return compiled.ranked_nodes(node_weights, x, p, count)
-    if x.shape[0] * N > 50_000 and np.all(p == p[:1]):
-        from scipy.spatial import cKDTree  # here: scipy.spatial costs import psom 0.2 s
-
-        root = np.sqrt(p[0])
-        tree = cKDTree(node_weights * root)
-        dist, index = tree.query(x * root, k=count)
-        B = x.shape[0]
-        return index.reshape(B, count), dist.reshape(B, count) ** 2
-    # sum_k p_bk (x_bk - w_ak)^2 up to the per-query constant sum_k p_bk x_bk^2
-    dist = (p * x) @ (-2.0 * node_weights.T)
-    dist += p @ (node_weights * node_weights).T
-    if count == 1:
-        index = np.argmin(dist, axis=1)[:, None]
-    else:
-        part = np.argpartition(dist, count - 1, axis=1)[:, :count]
-        order = np.argsort(np.take_along_axis(dist, part, axis=1), axis=1)
-        index = np.take_along_axis(part, order, axis=1)
-    nearest = np.take_along_axis(dist, index, axis=1) + np.sum(p * x * x, axis=1)[:, None]
-    return index, np.maximum(nearest, 0.0)
-
-
-def _rank_far_targets(node_weights: np.ndarray, x: np.ndarray, p: np.ndarray, count: int,
-                      engine: str, far: np.ndarray,
-                      f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """`ranked_nodes` for a batch with targets whose squared distances overflow.
-
-    Those (rare) queries are ranked in both engines alike: distances summed directly in
-    the metric p / f^2 ([`psom._rules.distance_scale`][]), equal ones in index order.
-    """
-    index = np.empty((x.shape[0], count), dtype=np.intp)
-    dist = np.empty((x.shape[0], count))
-    if not far.all():
-        index[~far], dist[~far] = ranked_nodes(node_weights, x[~far], p[~far], count,
-                                               engine=engine)
-    pf = (p[far] / f[far, None] / f[far, None])[:, None, :]
-    r = x[far][:, None, :] - node_weights[None]
-    table = np.sum(pf * r * r, axis=2)
-    order = np.argsort(table, axis=1, kind="stable")[:, :count]
-    index[far] = order
+    f = distance_scale(x, p)[:, None]
+    index, dist = _compiled.ranked_nodes(node_weights, x, p / f / f, count)
     with np.errstate(over="ignore"):
-        dist[far] = np.take_along_axis(table, order, axis=1) * f[far, None] * f[far, None]
-    return index, dist
+        return index, dist * f * f
 
 
-def levenberg_marquardt(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarray,
+def levenberg_marquardt(evaluator: ManifoldEvaluator, x: np.ndarray, p: np.ndarray,
                         s0: np.ndarray, spans: np.ndarray, lower: np.ndarray,
                         upper: np.ndarray, options: SearchOptions,
                         output: ManifoldEvaluator | None = None,
                         reference: np.ndarray | None = None) -> SearchResult:
-    """Minimise E(s) for a batch of queries.
+    """Minimise E(s) for a batch of queries from given start points, in the C++ core.
 
-    Queries stream through a working set of ``options.chunk_size`` slots: a query
-    that converges (or exhausts ``max_iter``) leaves, and the next waiting query takes
-    its slot. Every iteration is therefore one evaluation of a full working set, and
-    a few slow queries never cost a run of nearly empty iterations.
+    Each query is searched on its own (`psom._compiled.levenberg_marquardt`, Gauss-Newton
+    or the full Hessian as ``options.hessian`` says), so its answer does not depend on the
+    batch around it.
 
     Parameters
     ----------
     evaluator : ManifoldEvaluator
-        Evaluates the k searched components.
+        Evaluates the k searched components: a lattice manifold's evaluator, whose tables
+        the core reads. Any other evaluator raises `psom.errors.ModelTypeError` (a model
+        with its own manifold searches it itself, overriding `psom.PSOM.search`, as
+        `psom.LocalPSOM` and `psom.KernelPSOM` do).
     x, p : ndarray, shape (B, k)
         Targets and metric weights of the searched components.
     s0 : ndarray, shape (B, m)
@@ -436,80 +401,17 @@ def levenberg_marquardt(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarr
         ``output``). A query whose cost is not finite at its start stops there, not
         converged.
     """
+    compiled = compiled_engine(evaluator, options)
+    if compiled is None:
+        raise ModelTypeError(
+            f"the search runs on a lattice manifold's evaluator (ManifoldEvaluator), got "
+            f"{type(evaluator).__name__}: a model with its own evaluation overrides "
+            "PSOM.search (as LocalPSOM and KernelPSOM do)")
     scale = metric_scale(p, np.ones(p.shape[1]) if reference is None else reference)
     p = p / scale[:, None]
-    compiled = compiled_engine(evaluator, options)
-    engine = _numpy_search if compiled is None else compiled.levenberg_marquardt
-    result = engine(evaluator, x, p, s0, spans, lower, upper, options, output)
+    result = compiled.levenberg_marquardt(evaluator, x, p, s0, spans, lower, upper, options,
+                                          output)
     return result._replace(cost=result.cost * scale)
-
-
-def _numpy_search(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarray, s0: np.ndarray,
-                  spans: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                  options: SearchOptions, output: ManifoldEvaluator | None) -> SearchResult:
-    """The batched NumPy engine behind `levenberg_marquardt`."""
-    B, m = s0.shape
-    full = options.hessian == "full"
-    out = _Results(np.clip(s0, lower, upper))
-    ws = _WorkingSet(x, p, out, min(B, options.chunk_size), options.lambda0)
-    eye = np.eye(m)
-    while ws.size:
-        stepping = np.isfinite(ws.cost)  # False in slots just (re)filled
-        trial = ws.s.copy()
-        if stepping.any():
-            at = ws.s[stepping]
-            trial[stepping] = np.clip(
-                at + _lm_step(ws.A[stepping], ws.g[stepping], ws.lam[stepping], eye, at, lower,
-                              upper), lower, upper)
-            # A lightly damped step that moves less than xtol: take it, and leave its
-            # Jacobian unevaluated; only the cost there is computed, after the loop, in one
-            # cheap value-only pass (saves about one full evaluation per query).
-            settled = stepping & (np.max(np.abs(trial - ws.s) / spans, axis=1) < options.xtol)
-            settled &= ws.lam <= options.lambda0
-            if settled.any():
-                out.converged[ws.q[settled]] = True
-                out.final_step[ws.q[settled]] = trial[settled] - ws.s[settled]
-                trial = ws.replace(settled, trial)
-                if not ws.size:
-                    break
-                stepping = np.isfinite(ws.cost)
-        w_t, J_t, H_t = _derivatives(evaluator, trial, full)
-        r_t = ws.x - w_t
-        with np.errstate(over="ignore", invalid="ignore"):
-            cost_t = 0.5 * np.sum(ws.p * r_t * r_t, axis=1)
-        ws.iterations += stepping
-        ok = cost_t < ws.cost
-        # a start whose cost overflows: nothing to descend from, the query stops there
-        blown = ~stepping & ~np.isfinite(cost_t)
-        if blown.any():
-            ws.s[blown], ws.cost[blown] = trial[blown], cost_t[blown]
-        A_t, g_t = _normal_equations(J_t, H_t, r_t, ws.p)
-        moved = np.max(np.abs(trial - ws.s) / spans, axis=1)
-        with np.errstate(invalid="ignore"):
-            gain = ws.cost - cost_t
-        if ok.all():
-            ws.A, ws.g, ws.s, ws.cost = A_t, g_t, trial, cost_t
-        else:
-            ws.A[ok], ws.g[ok], ws.s[ok], ws.cost[ok] = A_t[ok], g_t[ok], trial[ok], cost_t[ok]
-        stepped_ok = ok & stepping
-        ws.lam = np.where(stepped_ok, np.maximum(ws.lam / LAMBDA_FACTOR, LAMBDA_MIN),
-                          np.where(ok, ws.lam, ws.lam * LAMBDA_FACTOR))
-        done = (ws.cost <= ws.exact) & ~blown
-        done |= stepped_ok & ((moved < options.xtol) | (gain <= options.ftol * cost_t))
-        # A failed step can only keep failing once the damping has turned it into a
-        # vanishing gradient step: a minimum to working precision.
-        done |= ~ok & (ws.lam > LAMBDA_MAX)
-        out.converged[ws.q[done]] = True
-        done |= (ws.iterations >= options.max_iter) | blown
-        if done.any():
-            ws.replace(done)
-    _take_final_steps(evaluator, x, p, out, options.chunk_size)
-    w = None
-    if output is not None:
-        w = np.empty((B, output.k))
-        for lo in range(0, B, options.chunk_size):
-            w[lo:lo + options.chunk_size] = output.value(out.s[lo:lo + options.chunk_size])
-    return SearchResult(out.s, out.cost, out.iterations, out.converged, w)
 
 
 def split_batch(B: int, workers: int, part: Callable[[int, int], None]) -> None:
@@ -541,183 +443,8 @@ def worker_count(workers: int, batch: int | None = None) -> int:
     return max(1, count)
 
 
-def _compiled_module(engine: str) -> ModuleType | None:
-    """`psom._compiled` unless ``engine`` is "numpy" or ("auto" and) the compiled core
-    (psom._core) is missing, as in a source tree that was never built."""
-    if engine == "numpy":
-        return None
-    try:
-        from . import _compiled as compiled
-    except ImportError as exc:
-        if engine == "compiled":
-            raise ImportError("engine='compiled' needs psom's compiled core (psom._core), "
-                              "built when the package is installed: pip install .") from exc
-        return None
-    return compiled
-
-
-def compiled_module(options: SearchOptions) -> ModuleType | None:
-    """`psom._compiled` when the options ask for a compiled search, else None; for searches
-    that bring their own evaluation (LocalPSOM, whose C++ window search runs Gauss-Newton
-    and the full Hessian alike).
-
-    Raises ImportError when ``options.engine == "compiled"`` and the compiled core is
-    missing.
-    """
-    return _compiled_module(options.engine)
-
-
 def compiled_engine(evaluator: object, options: SearchOptions) -> ModuleType | None:
-    """The `psom._compiled` module when it should run this search, else None.
-
-    Raises ImportError or ValueError when ``options.engine == "compiled"`` cannot be met.
-    """
-    compiled = _compiled_module(options.engine)
-    if compiled is None:
-        return None
-    if compiled.supports(evaluator, options):
-        return compiled
-    if options.engine == "compiled":
-        raise ValueError(f"the compiled engine does not handle {type(evaluator).__name__} "
-                         "searches; use engine='numpy' or 'auto'")
-    return None
-
-
-class _Results:
-    """Per-query outcome of the search, written as queries leave the working set."""
-
-    def __init__(self, s0: np.ndarray) -> None:
-        B, m = s0.shape
-        self.s = s0
-        self.cost = np.full(B, np.inf)
-        self.iterations = np.zeros(B, dtype=np.intp)
-        self.converged = np.zeros(B, dtype=bool)
-        self.final_step = np.zeros((B, m))
-
-
-class _WorkingSet:
-    """The queries under search, one slot each, with their LM state held contiguously.
-
-    Keeping the state in slots (instead of indexing full-batch arrays every iteration)
-    means an iteration touches only the working set; finished queries are swapped out
-    for waiting ones in `replace`.
-    """
-
-    _STATE = ("q", "x", "p", "exact", "s", "cost", "lam", "A", "g", "iterations")
-
-    def __init__(self, x: np.ndarray, p: np.ndarray, results: _Results, capacity: int,
-                 lambda0: float) -> None:
-        self._x, self._p, self._out, self._lambda0 = x, p, results, float(lambda0)
-        with np.errstate(over="ignore"):  # cost at rounding level
-            self._exact = COST_ROUNDING * np.sum(p * x * x, axis=1)
-        self._next = capacity
-        m = results.s.shape[1]
-        self.q = np.arange(capacity)
-        self.x, self.p = x[:capacity].copy(), p[:capacity].copy()
-        self.exact = self._exact[:capacity].copy()
-        self.s = results.s[:capacity].copy()
-        self.cost = np.full(capacity, np.inf)  # a fresh query accepts its start point
-        self.lam = np.full(capacity, self._lambda0)
-        self.A = np.zeros((capacity, m, m))
-        self.g = np.zeros((capacity, m))
-        self.iterations = np.zeros(capacity, dtype=np.intp)
-
-    @property
-    def size(self) -> int:
-        return self.q.size
-
-    def replace(self, leaving: np.ndarray,
-                trial: np.ndarray | None = None) -> np.ndarray | None:
-        """Record the queries in the ``leaving`` slots and refill them with waiting ones.
-
-        Slots that find no waiting query are dropped. ``trial`` (points about to be
-        evaluated) is returned rearranged the same way, refilled slots at their start.
-        """
-        out, q = self._out, self.q[leaving]
-        out.s[q], out.cost[q] = self.s[leaving], self.cost[leaving]
-        out.iterations[q] = self.iterations[leaving]
-        slots = np.flatnonzero(leaving)
-        new = np.arange(self._next, min(self._x.shape[0], self._next + slots.size))
-        self._next += new.size
-        fill, drop = slots[:new.size], slots[new.size:]
-        if fill.size:
-            self.q[fill] = new
-            self.x[fill], self.p[fill] = self._x[new], self._p[new]
-            self.exact[fill], self.s[fill] = self._exact[new], out.s[new]
-            self.cost[fill], self.lam[fill], self.iterations[fill] = np.inf, self._lambda0, 0
-            self.A[fill], self.g[fill] = 0.0, 0.0
-            if trial is not None:
-                trial[fill] = out.s[new]
-        if drop.size:
-            keep = np.ones(self.q.size, dtype=bool)
-            keep[drop] = False
-            for name in self._STATE:
-                setattr(self, name, getattr(self, name)[keep])
-            if trial is not None:
-                trial = trial[keep]
-        return trial
-
-
-def _take_final_steps(evaluator: SearchedEvaluator, x: np.ndarray, p: np.ndarray, out: _Results,
-                      chunk_size: int) -> None:
-    """Apply the unevaluated last steps where they do not raise the cost (in place)."""
-    idx = np.flatnonzero(np.any(out.final_step != 0.0, axis=1))
-    for lo in range(0, idx.size, chunk_size):
-        i = idx[lo:lo + chunk_size]
-        trial = out.s[i] + out.final_step[i]
-        r = x[i] - evaluator.value(trial)
-        new_cost = 0.5 * np.sum(p[i] * r * r, axis=1)
-        better = new_cost <= out.cost[i]
-        out.s[i[better]] = trial[better]
-        out.cost[i[better]] = new_cost[better]
-
-
-def _lm_step(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray, s: np.ndarray,
-             lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """Solve (A + lambda max(|diag A|, floor)) delta = g for a stack of queries (Eq. 4.13).
-
-    An axis that lies on a face of the search box and whose step points out of it is held
-    on the face ([`psom._rules.held_axes`][]): the step is solved again without it.
-    """
-    delta = _damped_solve(A, g, lam, eye)
-    held = held_axes(s, delta, lower, upper)
-    again = np.flatnonzero(held.any(axis=1))
-    if again.size:
-        h = held[again]
-        coupled = (h[:, :, None] | h[:, None, :]) & ~eye.astype(bool)
-        A_free = np.where(coupled, 0.0, A[again])
-        delta[again] = _damped_solve(A_free, np.where(h, 0.0, g[again]), lam[again], eye)
-    return delta
-
-
-def _damped_solve(A: np.ndarray, g: np.ndarray, lam: np.ndarray, eye: np.ndarray) -> np.ndarray:
-    free = free_axes(A)
-    if free.any():  # no step along a free axis (psom._rules.FREE_AXIS): decoupled, g_u = 0
-        coupled = ~(free[:, :, None] | free[:, None, :]) | eye.astype(bool)
-        A, g = np.where(coupled, A, 0.0), np.where(free, 0.0, g)
-    diag = np.abs(np.diagonal(A, axis1=1, axis2=2))
-    floor = DAMPING_FLOOR * diag.max(axis=1, keepdims=True)
-    M = A + (lam[:, None] * np.maximum(diag, floor))[:, :, None] * eye
-    try:
-        return np.linalg.solve(M, g[:, :, None])[:, :, 0]
-    except np.linalg.LinAlgError:
-        return np.einsum("buv,bv->bu", np.linalg.pinv(M), g)
-
-
-def _derivatives(evaluator: SearchedEvaluator, s: np.ndarray,
-                 full: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    if full:
-        return evaluator.value_jacobian_hessian(s)
-    w, J = evaluator.value_and_jacobian(s)
-    return w, J, None
-
-
-def _normal_equations(J: np.ndarray, H: np.ndarray | None, r: np.ndarray,
-                      p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Gradient-side vector g = J^T P r and the (Gauss-Newton or full) Hessian A of E."""
-    Jp = J * p[:, :, None]
-    g = np.einsum("bkm,bk->bm", Jp, r)
-    A = np.matmul(Jp.transpose(0, 2, 1), J)
-    if H is not None:
-        A -= np.einsum("bk,bkuv->buv", p * r, H)
-    return A, g
+    """The `psom._compiled` module when the core searches with ``evaluator`` (a lattice
+    manifold's `psom._evaluation.ManifoldEvaluator`, either ``hessian``), else None: a
+    model with another evaluator (LocalPSOM's windows) runs its own search."""
+    return _compiled if _compiled.supports(evaluator, options) else None

@@ -2,10 +2,9 @@
 
 The queries are a ``dask.array`` of shape (B, d) chunked along the rows; every chunk
 is completed independently with [`PSOM.complete`][psom.PSOM.complete]. The result equals an
-in-process completion to rounding, for any chunking and worker count: both engines
-evaluate several queries with one matrix product (BLAS), whose rounding may differ for
-different batch shapes, a few ulps in s (measured: up to 9e-15 on a 2-axis arm with
-chunks of one query); the decisions (iterations, statuses) are the same. The model travels
+in-process completion for any chunking and worker count: psom's C++ core searches each
+query on its own, so the decisions (iterations, statuses) are the same and the values
+agree to rounding (on one machine, the same bits). The model travels
 as its persistence state (JSON-able dict plus numeric arrays, see [`psom.persistence`][]):
 one graph key
 that every chunk depends on, so the scheduler ships it to each worker once rather
@@ -112,6 +111,7 @@ def _check_options(model: Any, options: dict) -> None:
     check.restart_options(options.get("restarts", 0), options.get("restart_tol", 0.0))
     if opts.bounds is not None:
         options["bounds"] = opts.bounds  # parsed once: the chunks get the (m, 2) array
+    options.pop("engine", None)  # deprecated and ignored: warned above, not once per chunk
 
 
 def _real_dask_array(A: Any, name: str) -> Any:

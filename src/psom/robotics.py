@@ -1044,7 +1044,8 @@ def _warm_start(q0: ArrayLike, count: int, n: int) -> np.ndarray:
 def _ik_separately(plan: _Plan, mapping: Mapping, T: Any, refine: bool, tol: float,
                    steps: int) -> IKResult:
     """`ik` as a PSOM completion, then the refinement: without the C++ core, for a chain
-    the core's refinement does not take, or for a model the compiled engine does not run.
+    the core's refinement does not take, or for a model without a prepared completion
+    (a LocalPSOM, which runs its own search).
     One refinement per target (no fallback); a failure is NOT_CONVERGED."""
     single = len(T) == 1 if isinstance(T, SE3) else np.ndim(T) == 2
     goals = _rigid(T, "T")
