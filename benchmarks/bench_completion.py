@@ -1,6 +1,6 @@
 """Completion speed on the 6-DOF Puma 3^6 Chebyshev PSOM (issue 15), side by side in one run.
 
-Prints, for the NumPy engine and the compiled engine (psom's C++ core):
+Prints, for psom's search (its C++ core, the only one: the NumPy engine left psom):
 - completions per second for a batch of inverse-kinematics queries (9 input components:
   position, approach and normal vectors) with ``workers=1`` and with the default (every
   core), the mean LM iterations, the share of matched queries and the position error
@@ -122,9 +122,9 @@ from psom.tasks.puma import inverse_6dof_problem
 model, problem = inverse_6dof_problem(3, "chebyshev")
 x = problem.queries(problem.sample_angles(1, np.random.default_rng(0)))[0]
 t1 = time.perf_counter()
-model.complete(x, engine="compiled")
+model.complete(x)
 t2 = time.perf_counter()
-model.complete(x, engine="compiled")
+model.complete(x)
 print(t2 - t1, time.perf_counter() - t2, t1 - t0)
 """
 
@@ -169,7 +169,7 @@ def main() -> None:
     inputs = np.flatnonzero(P[0] > 0)
     V = np.ascontiguousarray(X[:, inputs])
 
-    engines = ["numpy", "compiled"]
+    engines = ["core"]  # psom's one search (the C++ core)
     cores = worker_count(-1)
     runs = [(engine, workers) for engine in engines for workers in (1, -1)]
     times: dict = {run: [] for run in runs}
@@ -177,12 +177,11 @@ def main() -> None:
     # than the wall clock (which counts the time this process waits for a core)
     cpu: dict = {engine: [] for engine in engines}
     results = {}
-    for engine in engines:
-        model.complete(X[:3000], engine=engine)  # warm caches (and the compiled kernels)
+    model.complete(X[:3000])  # warm caches
     for _ in range(args.repeat):
         for engine, workers in runs:
             t, c = time.perf_counter(), time.process_time()
-            results[engine] = model.complete(X, engine=engine, workers=workers)
+            results[engine] = model.complete(X, workers=workers)
             times[engine, workers].append(time.perf_counter() - t)
             if workers == 1:
                 cpu[engine].append(time.process_time() - c)
@@ -190,12 +189,11 @@ def main() -> None:
 
     latency = {}
     for engine in engines:
-        count = args.singles if engine == "compiled" else args.singles // 5
-        ik = model.mapping(problem.feature_names, problem.angle_names, engine=engine)
+        count = args.singles
+        ik = model.mapping(problem.feature_names, problem.angle_names)
         ik(V[0])
-        model.complete(X[0], engine=engine)
-        latency[engine] = (median_latency(lambda b, e=engine: model.complete(X[b], engine=e),
-                                          count),
+        model.complete(X[0])
+        latency[engine] = (median_latency(lambda b: model.complete(X[b]), count),
                            median_latency(lambda b, f=ik: f(V[b]), count))
     toolbox = toolbox_ik(problem, min(args.singles, 300), np.random.default_rng(1))
 
@@ -211,7 +209,7 @@ def main() -> None:
         result = results[engine]
         flops = flops_needed(model, result, inputs.size)
         agree = np.abs(naive_s - result.s[:args.naive]).max()
-        print(f"{engine} engine: mean LM iterations {result.iterations.mean():.2f}, "
+        print(f"psom's C++ core: mean LM iterations {result.iterations.mean():.2f}, "
               f"{accuracy(problem, result, X)}, {flops / args.batch / 1e6:.3f} MFLOP per "
               f"completion, max |s - s_naive| {agree:.1e}")
         for workers in (1, -1):
@@ -228,10 +226,7 @@ def main() -> None:
         single, mapped = latency[engine]
         print(f"  single query (median): complete {single * 1e6:.1f} us, "
               f"prepared mapping {mapped * 1e6:.1f} us")
-    if len(engines) == 2:
-        ratio = min(times["numpy", 1]) / min(times["compiled", 1])
-        print(f"compiled / numpy engine, workers=1: {ratio:.2f}x")
-    if "compiled" in engines and not args.no_cold:
+    if not args.no_cold:
         psom_s, base_s, first_s = cold_start()
         print(f"fresh processes: import psom {', '.join(f'{t:.3f}' for t in psom_s)} s, "
               f"import numpy, scipy.linalg {', '.join(f'{t:.3f}' for t in base_s)} s "
