@@ -270,6 +270,12 @@ def test_psom_holds_one_search_the_reference_is_in_the_tests():
                        "def _window_rounds", 'engine == "numpy"'):
             assert marker not in text, (path, marker)
     assert "def _numpy_search" in Path(reference.__file__).read_text()
+    # the reference reads psom through its public protocol only (test_protocol's checker:
+    # no private member of psom's objects, no private name imported)
+    from test_protocol import _reaches
+
+    path = Path(reference.__file__)
+    assert _reaches("_search", path.read_text(), path.name) == []
     with pytest.raises(ModelTypeError, match="overrides PSOM.search"):
         psom._search.levenberg_marquardt(object(), np.zeros((1, 1)), np.ones((1, 1)),
                                          np.zeros((1, 1)), np.ones(1), -np.ones(1), np.ones(1),

@@ -62,7 +62,8 @@ inline void border_shifts(const double* axis, index_t n, double& low, double& hi
     high = std::min(span / 3.0, axis[n - 1] - axis[n - 2]);
 }
 
-/// psom.rules.held_axes for one axis: on a face of the box with a step out of it.
+/// The held-axes rule (psom._rules notes; tests/reference_engine.py held_axes) for one axis:
+/// on a face of the box with a step out of it.
 inline bool held_axis(double s, double delta, double lower, double upper) {
     return (s <= lower && delta < 0.0) || (s >= upper && delta > 0.0);
 }

@@ -74,8 +74,8 @@ std::vector<psom::LagrangeAxis> axes_from(const CArray2& nodes, const CArray2& b
 }
 
 // psom.compiled.PreparedCompletion's compiled half: the spec from the Python tables
-// (ManifoldEvaluator.packed_weights and the bases' own arrays: the same numbers as the
-// NumPy engine's evaluation).
+// (ManifoldEvaluator.packed_weights and the bases' own arrays: the same numbers as
+// model(s) evaluates in Python).
 psom::CompletionSpec make_spec(const CArray2& nodes, const CArray2& bary, const CArray3& diff,
                                const CArray3& diff2, const IArray1& counts,
                                const CArray2& search_packed, index_t k,
