@@ -160,3 +160,23 @@ def test_a_deferred_error_survives_pickling_and_the_batch_merges():
                   model.complete(x, engine="numpy", workers=2, chunk_size=4)):
         assert isinstance(other.__dict__["_error"], psom._completion.DeferredError)
         np.testing.assert_allclose(other.error, plain.error, rtol=1e-6, atol=1e-12)
+
+
+def test_the_window_table_is_every_windows_own_table():
+    """The Local-PSOM table is built for all windows at once (array operations); each
+    window's row is the lattice table of that window alone, on an uneven lattice too."""
+    from psom._error_bars import truncation_table, window_table
+
+    rng = np.random.default_rng(4)
+    shape, sub = (6, 7, 5), (3, 4, 3)
+    nodes = tuple(np.sort(rng.uniform(0, 1, n)) for n in shape)
+    weights = rng.normal(size=shape + (4,))
+    table = window_table(nodes, weights, sub, (0, None))
+    for start in [(0, 0, 0), (3, 2, 1), (1, 3, 2)]:
+        block = weights[tuple(slice(q, q + w) for q, w in zip(start, sub))]
+        own = truncation_table(tuple(a[q:q + w] for a, q, w in zip(nodes, start, sub)),
+                               block, (0, None))
+        np.testing.assert_allclose(table.amplitude[start], own.amplitude, rtol=1e-12)
+        for v, q in enumerate(start):
+            np.testing.assert_allclose(table.t_nodes[v][q], own.t_nodes[v], rtol=1e-12)
+    assert np.all(table.amplitude[..., 0] == 0)

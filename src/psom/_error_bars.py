@@ -42,54 +42,84 @@ class TruncationTable:
         self.offset, self.half, self.t_nodes, self.amplitude = offset, half, t_nodes, amplitude
 
 
-def _chebyshev_coefficients(t: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Coefficients (n, ...) of the polynomial through (t_j, values[j, ...]) in T_0..T_(n-1)."""
-    V = np.polynomial.chebyshev.chebvander(t, t.size - 1)
-    flat = values.reshape(t.size, -1)
-    return np.linalg.solve(V, flat).reshape(values.shape)
+def _node_maps(nodes: np.ndarray) -> tuple[np.ndarray, ...]:
+    """For node sets (W, n) (the windows of a Local-PSOM along one axis; a lattice: W = 1):
+    offset (W,), half width (W,), the nodes on [-1, 1] (W, n) and the inverse
+    Chebyshev-Vandermonde matrices (W, n, n), values at the nodes to coefficients."""
+    offset = 0.5 * (nodes[:, 0] + nodes[:, -1])
+    half = 0.5 * (nodes[:, -1] - nodes[:, 0])
+    t = (nodes - offset[:, None]) / half[:, None]
+    vander = np.polynomial.chebyshev.chebvander(t, nodes.shape[1] - 1)  # (W, n, n)
+    return offset, half, t, np.linalg.inv(vander)
+
+
+def _amplitudes(nodes: list[np.ndarray], inverse: list[np.ndarray],
+                values: np.ndarray) -> np.ndarray:
+    """The amplitudes a_n 2^(n-1) (W_1, ..., W_m, m, d) of every window and component.
+
+    ``values`` (W_1, ..., W_m, n_1, ..., n_m, d): each window's node values (a lattice: one
+    window); ``nodes[v]`` (W_v, n_v) the windows' nodes on axis v and ``inverse[v]``
+    (W_v, n_v, n_v) their inverse Vandermonde matrices. Array operations over all windows
+    and components at once: the loops run over the m axes.
+    """
+    m = len(nodes)
+    W, ns, d = values.shape[:m], values.shape[m:2 * m], values.shape[-1]
+    N = int(np.prod(ns))
+    flat = values.reshape(W + (N, d))
+    # a coefficient below rounding of the window's component scale counts as zero (floor
+    # of the logs)
+    floor = 1e-15 * np.maximum(np.abs(flat).max(axis=-2), 1e-300)  # (W.., d)
+    # the affine part of the map is reproduced exactly by any lattice interpolant, so it
+    # says nothing about the error; left in, a large linear trend (a near-identity map, a
+    # kinematic chain's first-order term) would make a_1 dwarf a_2 .. a_(n-1) and the
+    # coefficients look as if they decayed fast (measured: bars 2-3x too small). Removed
+    # by least squares over each window's nodes: one batched pseudo-inverse
+    design = np.ones(W + ns + (m + 1,))
+    for v in range(m):
+        shape = [1] * (2 * m)
+        shape[v], shape[m + v] = W[v], ns[v]
+        design[..., v + 1] = nodes[v].reshape(shape)
+    design = design.reshape(W + (N, m + 1))
+    beta = np.linalg.pinv(design) @ flat  # (W.., m + 1, d)
+    nonaffine = (flat - design @ beta).reshape(values.shape)
+    amplitude = np.zeros(W + (m, d))
+    for v in range(m):
+        n = ns[v]
+        # the Chebyshev coefficients along v of every line of nodes, (W_v, ..., n_v) last
+        x = np.moveaxis(nonaffine, (v, m + v), (0, 2 * m))
+        a = np.einsum("w...j,wkj->w...k", x, inverse[v])
+        a = np.moveaxis(a, (0, 2 * m), (v, 2 * m))  # (W.., other n's.., d, n_v)
+        others = tuple(range(m, 2 * m - 1))
+        rms = np.sqrt(np.mean(a * a, axis=others))  # (W.., d, n)
+        if n >= 3:
+            j = np.arange(1, n, dtype=float)
+            logs = np.log(np.maximum(rms[..., 1:], floor[..., None]))
+            jc = j - j.mean()
+            slope = ((logs - logs.mean(axis=-1, keepdims=True)) @ jc) / (jc ** 2).sum()
+            # growing coefficients (an unresolved axis) are taken as not decaying: the
+            # next one as large as the last one held, not extrapolated upwards
+            rho = np.minimum(np.exp(slope), 1.0)
+        else:  # two nodes: no decay to measure; a_2 is taken as large as a_1
+            rho = np.ones(rms.shape[:-1])
+        last = rms[..., n - 1]
+        amplitude[..., v, :] = np.where(last > floor, last * rho * 2.0 ** (n - 1), 0.0)
+    return amplitude
 
 
 def truncation_table(nodes: tuple[np.ndarray, ...], weights: np.ndarray,
                      exact: tuple[int | None, ...]) -> TruncationTable:
     """The tables of `truncation_sigma` for a lattice of ``nodes`` and ``weights``
     (n_1, ..., n_m, d); the components ``exact`` (parameter components) get amplitude 0."""
-    m, d = len(nodes), weights.shape[-1]
-    amplitude = np.zeros((m, d))
-    t_nodes, offset, half = [], np.empty(m), np.empty(m)
-    # a coefficient below rounding of the component's scale counts as zero (floor of the logs)
-    floor = 1e-15 * np.maximum(np.abs(weights.reshape(-1, d)).max(axis=0), 1e-300)
-    # the affine part of the map is reproduced exactly by any lattice interpolant, so it
-    # says nothing about the error; left in, a large linear trend (a near-identity map, a
-    # kinematic chain's first-order term) would make a_1 dwarf a_2 .. a_(n-1) and the
-    # coefficients look as if they decayed fast (measured: bars 2-3x too small)
-    grid = np.stack(np.meshgrid(*nodes, indexing="ij"), axis=-1).reshape(-1, m)
-    design = np.concatenate([np.ones((grid.shape[0], 1)), grid], axis=1)
-    flat = weights.reshape(-1, d)
-    beta = np.linalg.lstsq(design, flat, rcond=None)[0]
-    nonaffine = (flat - design @ beta).reshape(weights.shape)
-    for v, x in enumerate(nodes):
-        n = x.size
-        offset[v], half[v] = 0.5 * (x[0] + x[-1]), 0.5 * (x[-1] - x[0])
-        t = (x - offset[v]) / half[v]
-        t_nodes.append(t)
-        a = _chebyshev_coefficients(t, np.moveaxis(nonaffine, v, 0))  # (n, ..., d)
-        rms = np.sqrt(np.mean(a.reshape(n, -1, d) ** 2, axis=1))  # (n, d)
-        if n >= 3:
-            j = np.arange(1, n, dtype=float)
-            logs = np.log(np.maximum(rms[1:], floor))
-            jc = j - j.mean()
-            slope = (jc[:, None] * (logs - logs.mean(axis=0))).sum(axis=0) / (jc ** 2).sum()
-            # growing coefficients (an unresolved axis) are taken as not decaying: the
-            # next one as large as the last one held, not extrapolated upwards
-            rho = np.minimum(np.exp(slope), 1.0)
-        else:  # two nodes: no decay to measure; a_2 is taken as large as a_1
-            rho = np.ones(d)
-        amplitude[v] = rms[n - 1] * rho * 2.0 ** (n - 1)
-        amplitude[v] = np.where(rms[n - 1] > floor, amplitude[v], 0.0)
+    m = len(nodes)
+    maps = [_node_maps(np.asarray(x, dtype=float)[None, :]) for x in nodes]
+    amplitude = _amplitudes([np.asarray(x, dtype=float)[None, :] for x in nodes],
+                            [mp[3] for mp in maps], weights[(None,) * m])[(0,) * m]
     for k in exact:
         if k is not None:
             amplitude[:, k] = 0.0
-    return TruncationTable(offset, half, t_nodes, amplitude)
+    return TruncationTable(np.array([mp[0][0] for mp in maps]),
+                           np.array([mp[1][0] for mp in maps]),
+                           [mp[2][0] for mp in maps], amplitude)
 
 
 def truncation_sigma(table: TruncationTable, s: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -120,25 +150,29 @@ def window_table(nodes: tuple[np.ndarray, ...], weights: np.ndarray,
                  subgrid: tuple[int, ...], exact: tuple[int | None, ...]) -> WindowTable:
     """The truncation tables of every n'_1 x ... x n'_m window of the lattice.
 
-    Built once per weight set with one `truncation_table` per window (a loop over the
-    windows, not over queries: a 10^3 lattice with 3^3 windows takes 512 small tables);
-    the queries then gather their window's row (`window_sigma`)."""
-    import itertools
-
-    m, d = len(nodes), weights.shape[-1]
+    Built once per weight set for all windows at once (`_amplitudes` on the stacked
+    windows: array operations, no loop over windows or queries; the same numbers as one
+    `truncation_table` per window); the queries then gather their window's row
+    (`window_sigma`)."""
+    m = len(nodes)
     counts = [a.size - w + 1 for a, w in zip(nodes, subgrid)]
-    amplitude = np.zeros((*counts, m, d))
-    offset, half, t_nodes = [], [], []
+    windows, offset, half, t_nodes, inverse = [], [], [], [], []
     for v, (a, w) in enumerate(zip(nodes, subgrid)):
-        starts = np.arange(counts[v])
-        window = a[starts[:, None] + np.arange(w)[None, :]]  # (W_v, n'_v)
-        offset.append(0.5 * (window[:, 0] + window[:, -1]))
-        half.append(0.5 * (window[:, -1] - window[:, 0]))
-        t_nodes.append((window - offset[v][:, None]) / half[v][:, None])
-    for p in itertools.product(*(range(c) for c in counts)):
-        sub = tuple(a[q:q + w] for a, q, w in zip(nodes, p, subgrid))
-        block = weights[tuple(slice(q, q + w) for q, w in zip(p, subgrid))]
-        amplitude[p] = truncation_table(sub, block, exact).amplitude
+        window = np.asarray(a, dtype=float)[np.arange(counts[v])[:, None] + np.arange(w)]
+        o, h, t, inv = _node_maps(window)  # (W_v,), (W_v,), (W_v, n'_v), (W_v, n'_v, n'_v)
+        windows.append(window)
+        offset.append(o)
+        half.append(h)
+        t_nodes.append(t)
+        inverse.append(inv)
+    # (W_1, ..., W_m, n'_1, ..., n'_m, d): every window's node values (a strided view)
+    values = np.lib.stride_tricks.sliding_window_view(weights, tuple(subgrid),
+                                                      axis=tuple(range(m)))
+    values = np.moveaxis(values, m, -1)
+    amplitude = _amplitudes(windows, inverse, values)
+    for k in exact:
+        if k is not None:
+            amplitude[..., k] = 0.0
     return WindowTable(offset, half, t_nodes, amplitude)
 
 
