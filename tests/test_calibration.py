@@ -180,3 +180,71 @@ def test_the_window_table_is_every_windows_own_table():
         for v, q in enumerate(start):
             np.testing.assert_allclose(table.t_nodes[v][q], own.t_nodes[v], rtol=1e-12)
     assert np.all(table.amplitude[..., 0] == 0)
+
+
+# ------------------------------------------------- error bars wherever answers come out
+def _arm_models():
+    f = KINEMATIC["planar_arm"][0](None, 2, 2)
+    box = [(0.0, 1.0)] * 2
+    return f, [psom.PSOM.from_function(f, box, [5, 5], names=["a", "b", "x", "y"]),
+               psom.LocalPSOM.from_function(f, box, [7, 7], subgrid=4,
+                                            names=["a", "b", "x", "y"])]
+
+
+@pytest.mark.parametrize("which", [0, 1], ids=["PSOM", "LocalPSOM"])
+def test_a_mapping_gives_the_error_bars_complete_gives(which):
+    f, models = _arm_models()
+    model = models[which]
+    s = np.random.default_rng(6).uniform(0.05, 0.95, (50, 2))
+    V = f(s)
+    reference = model.complete(np.concatenate([np.full((50, 2), np.nan), V], axis=1))
+    inverse = model.mapping(["x", "y"], ["b", "a"])
+    out, sigma = inverse(V, error=True)
+    assert sigma.shape == (50, 2) and np.all(sigma > 0)
+    np.testing.assert_allclose(out, reference.x[:, [1, 0]], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(sigma, reference.error[:, [1, 0]], rtol=1e-9, atol=0)
+    one, one_sigma = inverse(V[3], error=True)
+    assert one_sigma.shape == (2,)
+    np.testing.assert_allclose(one_sigma, sigma[3], rtol=1e-9, atol=0)
+    _, result = inverse(V, full_output=True)  # the Completion carries them too
+    np.testing.assert_allclose(result.error, reference.error, rtol=1e-9, atol=0)
+    out3, sigma3, result3 = inverse(V, full_output=True, error=True)
+    assert np.array_equal(sigma3, sigma) and np.array_equal(result3.error[:, [1, 0]], sigma)
+    forward = model.mapping(["a", "b"], ["x"])
+    _, fsigma, fresult = forward(s, error=True, full_output=True)
+    # a forward query completes the outputs at s* = s (to the search's tolerance): the
+    # forward error bar there
+    np.testing.assert_allclose(fsigma[:, 0], model.error(fresult.s)[:, 2], rtol=1e-9, atol=0)
+    np.testing.assert_allclose(fsigma[:, 0], model.error(s)[:, 2], rtol=1e-4)
+
+
+def test_a_mapping_with_error_reports_what_did_not_match():
+    _, (model, _) = _arm_models()
+    inverse = model.mapping(["x", "y"], ["a", "b"])
+    with pytest.warns(psom.errors.ConvergenceWarning, match="did not match"):
+        inverse([[5.0, 5.0]], error=True)  # far outside the arm's reach
+    with pytest.raises(psom.errors.CompletionError):
+        model.mapping(["x", "y"], ["a", "b"], strict=True)([[5.0, 5.0]], error=True)
+    with pytest.raises(psom.errors.OptionError, match="error"):
+        inverse([[1.0, 1.0]], error="yes")
+
+
+@pytest.mark.parametrize("which", [0, 1], ids=["PSOM", "LocalPSOM"])
+def test_dask_gives_the_error_bars_complete_gives(which):
+    dask = pytest.importorskip("dask")
+    import dask.array as da
+
+    import psom.dask
+
+    f, models = _arm_models()
+    model = models[which]
+    s = np.random.default_rng(7).uniform(0.05, 0.95, (60, 2))
+    X = np.concatenate([np.full((60, 2), np.nan), f(s)], axis=1)
+    reference = model.complete(X)
+    lazy = psom.dask.complete(model, da.from_array(X, chunks=(20, 4)), error=True)
+    x, error = dask.compute(lazy.x, lazy.error)
+    np.testing.assert_allclose(x, reference.x, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(error, reference.error, rtol=1e-9, atol=0)
+    assert psom.dask.complete(model, X).error is None  # opt-in
+    with pytest.raises(psom.errors.OptionError, match="error"):
+        psom.dask.complete(model, X, error=1)

@@ -54,7 +54,12 @@ class Mapping:
     When some queries do not match (any status but ``Status.MATCHED``) a call warns
     once with `psom.errors.ConvergenceWarning`, giving the count of each
     status, or raises [`psom.errors.CompletionError`][] with ``strict=True``;
-    ``full_output=True`` returns ``(values, Completion)`` instead (no warning then).
+    ``full_output=True`` returns ``(values, Completion)`` instead (no warning then); the
+    Completion's ``error`` is the answers' error bars, as ``model.complete`` gives them.
+    ``error=True`` returns ``(values, sigma)``: one standard deviation per output
+    (B, len(outputs)) in data units, the outputs' columns of ``Completion.error`` (opt-in:
+    it takes the Completion path and the implicit-function-theorem propagation);
+    with ``full_output=True`` too, ``(values, sigma, Completion)``.
 
     Parameters
     ----------
@@ -84,6 +89,9 @@ class Mapping:
     array([[0.5]])
     >>> inverse([1.5])
     array([0.75])
+    >>> values, sigma = inverse([[1.0]], error=True)  # a linear map: no truncation error
+    >>> float(sigma[0, 0])
+    0.0
     """
 
     def __init__(self, model: PSOM, inputs: Sequence[str | int], outputs: Sequence[str | int], *,
@@ -148,8 +156,10 @@ class Mapping:
         two working sets (``chunk_size``) on, else 1."""
         return self._workers if batch >= 2 * self._opts.chunk_size else 1
 
-    def __call__(self, values: ArrayLike,
-                 full_output: bool = False) -> np.ndarray | tuple[np.ndarray, Completion]:
+    def __call__(self, values: ArrayLike, full_output: bool = False,
+                 error: bool = False) -> Any:
+        if error is not False:
+            return self._with_error(values, full_output, error)
         cache = self._cache
         # The control loop's case, one float64 query of the current weights: one compiled
         # call, which checks the values are finite; everything else takes the path below.
@@ -210,10 +220,39 @@ class Mapping:
         if not full_output:
             return out[0] if single else out
         if prepared is not None:  # the compiled path: no result yet
-            result = prepared.completion(rows, single)
+            result = prepared.completion(rows, False)
             result.names = self.model.names
-            return (out[0], result) if single else (out, result)
+            # the error bars as model.complete attaches them (computed when read)
+            result.error = self._snapshot_error(result, V.shape[0])
+            return (out[0], result.single()) if single else (out, result)
         return (out[0], result.single()) if single else (out, result)
+
+    def _snapshot_error(self, result: Completion, batch: int) -> Any:
+        """``Completion.error`` of a compiled call's result: the model's `_answer_error`
+        under the mapping's metric (the inputs' default weights, 0 elsewhere), on a
+        snapshot of the weights the call used; None for a model without error bars."""
+        answer_error = getattr(self.model, "_answer_error", None)
+        if answer_error is None:
+            return None
+        cache = self._prepare()
+        P = np.zeros((batch, self.model.d))
+        P[:, np.array(self._in)[self._order]] = cache[2][0]
+        model = self.model.snapshot()
+        return model._answer_error(result, P) if model.weights is cache[0] else None
+
+    def _with_error(self, values: ArrayLike, full_output: bool, error: Any = True) -> Any:
+        """``__call__(values, full_output, error=True)``: the values with their error
+        bars (the outputs' columns of the Completion's)."""
+        check.boolean(error, "error")
+        check.boolean(full_output, "full_output")
+        out, result = self(values, full_output=True)  # (raises if strict and one failed)
+        status = np.atleast_1d(result.status)
+        if not full_output and np.any(status != Status.MATCHED):
+            self._report(status.astype(np.int8), stacklevel=4)  # warns as a plain call
+        error = result.error
+        sigma = np.full(np.shape(out), np.nan) if error is None else \
+            np.ascontiguousarray(np.asarray(error)[..., self._out])
+        return (out, sigma, result) if full_output else (out, sigma)
 
     def _failed_one(self, code: int) -> None:
         """A single query's fate other than MATCHED: -1 (non-finite input) raises, a

@@ -56,13 +56,16 @@ def _model_from(payload: tuple[str, str, dict, dict]) -> Any:
 
 
 def _complete_block(X: np.ndarray, P: np.ndarray | None, payload: tuple[str, str, dict, dict],
-                    options: dict[str, Any]) -> np.ndarray:
-    """Complete one chunk and pack every field into one float64 block (B, d + m + d + 7)."""
+                    options: dict[str, Any], error: bool = False) -> np.ndarray:
+    """Complete one chunk and pack every field into one float64 block (B, d + m + d + 7),
+    with ``error`` the answers' error bars in d more columns (NaN where the model has none)."""
     model = _model_from(payload)
     # Dask runs the blocks in parallel already: one thread per block unless asked otherwise
     r = model.complete(X, P, **{"workers": 1, **options})
     cols = [r.x, r.s, r.w, r.cost[:, None], r.iterations[:, None], r.converged[:, None],
             r.extrapolated[:, None], r.residual[:, None], r.status[:, None], r.starts[:, None]]
+    if error:
+        cols.append(np.full(r.x.shape, np.nan) if r.error is None else r.error)
     return np.concatenate([np.asarray(c, dtype=float) for c in cols], axis=1)
 
 
@@ -122,7 +125,7 @@ def _real_dask_array(A: Any, name: str) -> Any:
 
 
 def complete(model: Any, X: Any, metric: Any = None, *,
-             weights: ArrayLike | None = None, progress: bool = False,
+             weights: ArrayLike | None = None, progress: bool = False, error: bool = False,
              **options: Any) -> Completion:
     """Lazily complete a Dask array of queries, chunk by chunk.
 
@@ -146,6 +149,12 @@ def complete(model: Any, X: Any, metric: Any = None, *,
         they finish (tqdm, the ``[progress]`` extra; silent without it). The fields are
         still dask arrays, backed by the finished chunks. Default: lazy, nothing runs
         until the fields are computed.
+    error : bool
+        Also the answers' error bars: ``Completion.error``, a lazy (B, d) dask array, the
+        same numbers as ``model.complete(...).error`` for the same queries (NaN where the
+        model estimates none). Opt-in: each chunk then computes them with its completion
+        (the implicit-function-theorem propagation costs about two completions); without
+        it ``error`` is None.
 
     Returns
     -------
@@ -177,6 +186,7 @@ def complete(model: Any, X: Any, metric: Any = None, *,
                              f"{sorted(CODECS)}), got a value of type {type(model).__name__}")
     _check_options(model, options)
     check.boolean(progress, "progress")
+    check.boolean(error, "error")
     if not isinstance(X, da.Array):
         X = check.real_array(X, "X")
     X = da.asarray(X)
@@ -187,7 +197,7 @@ def complete(model: Any, X: Any, metric: Any = None, *,
     cls = type(model).__name__
     token = dask.base.tokenize(cls, state, arrays)
     payload = dask.delayed((token, cls, state, arrays), pure=True)
-    width = 2 * model.d + model.m + 7
+    width = 2 * model.d + model.m + 7 + (model.d if error else 0)
     meta = np.empty((0, width))
     chunks = (X.chunks[0], (width,))
     if metric is not None and not isinstance(metric, da.Array):
@@ -205,8 +215,8 @@ def complete(model: Any, X: Any, metric: Any = None, *,
                               or np.any(P < 0)):
             raise MetricError(f"metric must be finite, >= 0 and of shape ({model.d},) or "
                               f"{X.shape}, got {np.array2string(np.asarray(P), threshold=8)}")
-    packed = da.map_blocks(_complete_block, X, P, payload, options, chunks=chunks, meta=meta,
-                           dtype=float)
+    packed = da.map_blocks(_complete_block, X, P, payload, options, bool(error), chunks=chunks,
+                           meta=meta, dtype=float)
     if progress:
         packed = _persist_with_progress(dask, packed)
     d, m = model.d, model.m
@@ -216,4 +226,4 @@ def complete(model: Any, X: Any, metric: Any = None, *,
                       parts[4][:, 0].astype(np.int64), parts[5][:, 0].astype(bool),
                       parts[6][:, 0].astype(bool), parts[7][:, 0],
                       parts[8][:, 0].astype(np.int8), parts[9][:, 0].astype(np.intp),
-                      names=model.names)
+                      names=model.names, error=packed[:, edges[10]:] if error else None)
