@@ -101,15 +101,11 @@ def test_local_psom_error_bars_are_its_windows():
 #: sigma / median |error| within 0.5-3, pooled over m = 2..4 (the kinematic maps: their own
 #: m) and 3^m..5^m lattices. Every miss is on the cautious side (bars too wide).
 _MISSED = {
-    ("gaussians", "forward"): "measured: 97.2 % within 2 sigma, median ratio 3.11 (> 3)",
-    ("gaussians", "inverse"): "measured: 94.8 % within 2 sigma, median ratio 3.30 (> 3)",
-    ("sines", "forward"): "measured: 98.3 % within 2 sigma (> 98 %), median ratio 2.52",
-    ("sines", "inverse"): "measured: 99.6 % within 2 sigma (> 98 %), median ratio 3.08 (> 3)",
-    ("planar_arm", "forward"): "measured: 100 % within 2 sigma, median ratio 4.78 (> 3)",
-    ("planar_arm", "inverse"): "measured: 100 % within 2 sigma, median ratio 4.13 (> 3)",
-    ("puma_position", "forward"): "measured: 98.1 % within 2 sigma (> 98 %), median ratio "
-                                  "5.6 (> 3)",
-    ("puma_position", "inverse"): "measured: 100 % within 2 sigma, median ratio 4.72 (> 3)",
+    ("sines", "inverse"): "measured: 98.5 % within 2 sigma (> 98 %), median ratio 2.82",
+    ("planar_arm", "forward"): "measured: 100 % within 2 sigma, median ratio 4.58 (> 3)",
+    ("planar_arm", "inverse"): "measured: 100 % within 2 sigma, median ratio 3.72 (> 3)",
+    ("puma_position", "forward"): "measured: 96.1 % within 2 sigma, median ratio 5.14 (> 3)",
+    ("puma_position", "inverse"): "measured: 100 % within 2 sigma, median ratio 4.54 (> 3)",
 }
 
 
@@ -248,3 +244,21 @@ def test_dask_gives_the_error_bars_complete_gives(which):
     assert psom.dask.complete(model, X).error is None  # opt-in
     with pytest.raises(psom.errors.OptionError, match="error"):
         psom.dask.complete(model, X, error=1)
+
+
+def test_the_bars_follow_where_the_error_lives_along_the_other_axes():
+    """f = s_2 sin(3 s_1): the interpolation error along s_1 is proportional to s_2, and so
+    is sigma (multilinear between the nodes); the pooled amplitude is kept (the shape has
+    root mean square 1 over the other axes' nodes)."""
+    def f(s):
+        return (s[:, 1] * np.sin(3 * s[:, 0]))[:, None]
+
+    model = psom.PSOM.from_function(f, [(0.0, 1.0)] * 2, [5, 5])
+    s = np.array([[0.37, 0.05], [0.37, 0.5], [0.37, 0.95]])
+    true = np.abs(model(s)[:, 2] - f(s)[:, 0])
+    sigma = model.error(s)[:, 2]
+    assert sigma[2] / sigma[0] > 0.5 * true[2] / true[0] > 5
+    assert np.all(np.diff(sigma) > 0)
+    table = model._state.truncation.windows
+    for v in range(2):
+        np.testing.assert_allclose(np.sqrt(np.mean(table.shapes[v][0, 0, :, 2] ** 2)), 1.0)

@@ -15,13 +15,20 @@ root mean square over the other axes' nodes of the interpolant's Chebyshev coeff
 a_1 .. a_(n-1) of the map less its least-squares affine part over the nodes (a_0 is the
 mean, and the affine part is interpolated exactly: neither says anything about the error)
 is fitted by a geometric decay a_j ~ A rho^j in the least-squares sense on log |a_j|
-(rho <= 1) and extrapolated one degree. The axes' contributions add in quadrature.
+(rho <= 1) and extrapolated one degree. That amplitude is spread over the other axes as
+the lines of nodes along v carry it: each line's own coefficients of degree >= 2 give its
+share (root mean square 1 over the lines), interpolated multilinearly between the nodes,
+so sigma grows where the map's error along v does (a kinematic chain's error along one
+joint grows with the reach another sets). The axes' contributions add in quadrature.
 (Two choices were made on maps of other families than the tests' -- exp of quadratics,
 rational bumps, tanh and log-cosh ridges -- by coverage there: the affine part removed,
 0.78-0.89 -> 0.96 of errors within 2 sigma, and no tail sum beyond a_n, the same
-coverage with 10 % narrower bars.) Everything but
-omega is fixed by the weights, so it is tabulated once per weight set; a batch of
-queries is m products over the nodes, array operations without a loop over queries.
+coverage with 10 % narrower bars.) The spread was
+chosen on other maps again (benchmarks/design_calibration.py), where it lowered the median
+sigma / |error| at the same or higher coverage. Everything but omega and the
+interpolation is fixed by the weights, so it is tabulated once per weight set (all the
+windows of a Local-PSOM at once); a batch of queries is m products over the nodes and
+2^(m-1) gathers per axis, array operations without a loop over queries.
 
 Inverse answers (`answer_error`): the given components' model errors at s* move the
 solution as the implicit function theorem says, ds = -(J^T P J)^+ J^T P dw over the given
@@ -33,13 +40,16 @@ from __future__ import annotations
 import numpy as np
 
 class TruncationTable:
-    """Per axis: the nodes mapped to [-1, 1] and the amplitude a_n 2^(n-1) per component."""
+    """Per axis: the nodes mapped to [-1, 1] and the amplitude a_n 2^(n-1) per component
+    (m, d); ``windows`` the same as the `WindowTable` of one window (with the amplitude's
+    shape over the other axes), which `truncation_sigma` evaluates."""
 
-    __slots__ = ("offset", "half", "t_nodes", "amplitude")
+    __slots__ = ("offset", "half", "t_nodes", "amplitude", "windows")
 
     def __init__(self, offset: np.ndarray, half: np.ndarray, t_nodes: list[np.ndarray],
-                 amplitude: np.ndarray) -> None:
+                 amplitude: np.ndarray, windows: WindowTable) -> None:
         self.offset, self.half, self.t_nodes, self.amplitude = offset, half, t_nodes, amplitude
+        self.windows = windows
 
 
 def _node_maps(nodes: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -54,8 +64,10 @@ def _node_maps(nodes: np.ndarray) -> tuple[np.ndarray, ...]:
 
 
 def _amplitudes(nodes: list[np.ndarray], inverse: list[np.ndarray],
-                values: np.ndarray) -> np.ndarray:
-    """The amplitudes a_n 2^(n-1) (W_1, ..., W_m, m, d) of every window and component.
+                values: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The amplitudes a_n 2^(n-1) (W_1, ..., W_m, m, d) of every window and component, and
+    per axis v their shape over the other axes' nodes (W_1, ..., W_m, n_u (u != v) ..., d),
+    root mean square 1 over those nodes.
 
     ``values`` (W_1, ..., W_m, n_1, ..., n_m, d): each window's node values (a lattice: one
     window); ``nodes[v]`` (W_v, n_v) the windows' nodes on axis v and ``inverse[v]``
@@ -83,6 +95,7 @@ def _amplitudes(nodes: list[np.ndarray], inverse: list[np.ndarray],
     beta = np.linalg.pinv(design) @ flat  # (W.., m + 1, d)
     nonaffine = (flat - design @ beta).reshape(values.shape)
     amplitude = np.zeros(W + (m, d))
+    shapes = []
     for v in range(m):
         n = ns[v]
         # the Chebyshev coefficients along v of every line of nodes, (W_v, ..., n_v) last
@@ -103,7 +116,24 @@ def _amplitudes(nodes: list[np.ndarray], inverse: list[np.ndarray],
             rho = np.ones(rms.shape[:-1])
         last = rms[..., n - 1]
         amplitude[..., v, :] = np.where(last > floor, last * rho * 2.0 ** (n - 1), 0.0)
-    return amplitude
+        # Where along the other axes the error lives: the next coefficient of each line of
+        # nodes along v, from that line's own coefficients of degree >= 2 (their envelope
+        # carried to degree n - 1 at the axis' rate, so that one vanishing coefficient does
+        # not zero a line), relative to their root mean square over the lines. The
+        # amplitude above stays the pooled estimate; this distributes it over the other
+        # axes (a kinematic chain's error along one joint grows with the arm's reach along
+        # another). Measured on the design maps (benchmarks/design_calibration.py): the
+        # median sigma / |error| 2.06-4.29 -> 1.91-3.36 at the same or higher coverage.
+        j = np.arange(2, n)
+        if j.size:
+            decay = rho[(slice(None),) * len(W) + (None,) * (m - 1) + (slice(None), None)]
+            env = (np.abs(a[..., 2:]) * decay ** (n - 1 - j)).max(axis=-1)  # (W.., others.., d)
+            norm = np.sqrt(np.mean(env * env, axis=others, keepdims=True))
+            spread = np.where(norm > 0, env / np.where(norm > 0, norm, 1.0), 1.0)
+        else:  # two nodes: no coefficient beyond the affine part; evenly
+            spread = np.ones(a.shape[:-1])
+        shapes.append(spread)
+    return amplitude, shapes
 
 
 def truncation_table(nodes: tuple[np.ndarray, ...], weights: np.ndarray,
@@ -111,39 +141,34 @@ def truncation_table(nodes: tuple[np.ndarray, ...], weights: np.ndarray,
     """The tables of `truncation_sigma` for a lattice of ``nodes`` and ``weights``
     (n_1, ..., n_m, d); the components ``exact`` (parameter components) get amplitude 0."""
     m = len(nodes)
-    maps = [_node_maps(np.asarray(x, dtype=float)[None, :]) for x in nodes]
-    amplitude = _amplitudes([np.asarray(x, dtype=float)[None, :] for x in nodes],
-                            [mp[3] for mp in maps], weights[(None,) * m])[(0,) * m]
-    for k in exact:
-        if k is not None:
-            amplitude[:, k] = 0.0
-    return TruncationTable(np.array([mp[0][0] for mp in maps]),
-                           np.array([mp[1][0] for mp in maps]),
-                           [mp[2][0] for mp in maps], amplitude)
+    windows = window_table(tuple(np.asarray(x, dtype=float) for x in nodes), weights,
+                           tuple(np.size(x) for x in nodes), exact)  # one window
+    return TruncationTable(np.array([o[0] for o in windows.offset]),
+                           np.array([h[0] for h in windows.half]),
+                           [t[0] for t in windows.t_nodes], windows.amplitude[(0,) * m],
+                           windows)
 
 
 def truncation_sigma(table: TruncationTable, s: np.ndarray, cols: np.ndarray) -> np.ndarray:
     """sigma (B, len(cols)) at parameter points s (B, m)."""
-    var = np.zeros((s.shape[0], cols.size))
-    amp = table.amplitude[:, cols]
-    for v, tn in enumerate(table.t_nodes):  # m axes; each a (B, n) product
-        t = (s[:, v] - table.offset[v]) / table.half[v]
-        omega = np.abs(np.prod(t[:, None] - tn[None, :], axis=1))
-        var += (omega[:, None] * amp[v][None, :]) ** 2
-    return np.sqrt(var)
+    return window_sigma(table.windows, s, np.zeros(s.shape, dtype=np.intp), cols)
 
 
 class WindowTable:
     """`TruncationTable`s of every window of a Local-PSOM, gathered per query."""
 
-    __slots__ = ("offset", "half", "t_nodes", "amplitude")
+    __slots__ = ("offset", "half", "t_nodes", "amplitude", "shapes")
 
     def __init__(self, offset: list[np.ndarray], half: list[np.ndarray],
-                 t_nodes: list[np.ndarray], amplitude: np.ndarray) -> None:
+                 t_nodes: list[np.ndarray], amplitude: np.ndarray,
+                 shapes: list[np.ndarray]) -> None:
         #: per axis v, indexed by the window start on v: (W_v,), (W_v,), (W_v, n'_v)
         self.offset, self.half, self.t_nodes = offset, half, t_nodes
         #: (W_1, ..., W_m, m, d)
         self.amplitude = amplitude
+        #: per axis v: the amplitude's shape over the other axes' nodes
+        #: (W_1, ..., W_m, n'_u (u != v) ..., d), interpolated multilinearly
+        self.shapes = shapes
 
 
 def window_table(nodes: tuple[np.ndarray, ...], weights: np.ndarray,
@@ -169,23 +194,53 @@ def window_table(nodes: tuple[np.ndarray, ...], weights: np.ndarray,
     values = np.lib.stride_tricks.sliding_window_view(weights, tuple(subgrid),
                                                       axis=tuple(range(m)))
     values = np.moveaxis(values, m, -1)
-    amplitude = _amplitudes(windows, inverse, values)
+    amplitude, shapes = _amplitudes(windows, inverse, values)
     for k in exact:
         if k is not None:
             amplitude[..., k] = 0.0
-    return WindowTable(offset, half, t_nodes, amplitude)
+    return WindowTable(offset, half, t_nodes, amplitude, shapes)
 
 
 def window_sigma(table: WindowTable, s: np.ndarray, starts: np.ndarray,
                  cols: np.ndarray) -> np.ndarray:
-    """sigma (B, len(cols)) at s (B, m) on the windows with the given starts (B, m)."""
+    """sigma (B, len(cols)) at s (B, m) on the windows with the given starts (B, m).
+
+    Per axis v: |omega_v(t_v)| times the amplitude times its shape at the other axes'
+    coordinates (multilinear between the window's nodes, constant beyond them); the axes
+    add in quadrature. Array operations over the queries: the loops run over the m axes
+    and the 2^(m-1) corners of a cell."""
+    import itertools
+
+    B, m = s.shape
     amp = table.amplitude[tuple(starts.T)][:, :, cols]  # (B, m, k)
-    var = np.zeros((s.shape[0], cols.size))
-    for v in range(s.shape[1]):  # m axes; each a (B, n'_v) product
+    t, tn, cell, frac = [], [], [], []
+    for v in range(m):
         j = starts[:, v]
-        t = (s[:, v] - table.offset[v][j]) / table.half[v][j]
-        omega = np.abs(np.prod(t[:, None] - table.t_nodes[v][j], axis=1))
-        var += (omega[:, None] * amp[:, v, :]) ** 2
+        tv = (s[:, v] - table.offset[v][j]) / table.half[v][j]
+        nodes = table.t_nodes[v][j]  # (B, n'_v), increasing
+        n = nodes.shape[1]
+        clamped = np.clip(tv, nodes[:, 0], nodes[:, -1])
+        i = np.clip((nodes < clamped[:, None]).sum(axis=1) - 1, 0, n - 2)
+        lo = np.take_along_axis(nodes, i[:, None], 1)[:, 0]
+        hi = np.take_along_axis(nodes, i[:, None] + 1, 1)[:, 0]
+        t.append(tv)
+        tn.append(nodes)
+        cell.append(i)
+        frac.append((clamped - lo) / (hi - lo))
+    var = np.zeros((B, cols.size))
+    window = tuple(starts.T)
+    for v in range(m):
+        omega = np.abs(np.prod(t[v][:, None] - tn[v], axis=1))
+        others = [u for u in range(m) if u != v]
+        shape = np.zeros((B, cols.size))
+        for corner in itertools.product((0, 1), repeat=len(others)):
+            weight = np.ones(B)
+            index = []
+            for u, c in zip(others, corner):
+                weight = weight * (frac[u] if c else 1.0 - frac[u])
+                index.append(cell[u] + c)
+            shape += weight[:, None] * table.shapes[v][window + tuple(index)][:, cols]
+        var += (omega[:, None] * amp[:, v, :] * shape) ** 2
     return np.sqrt(var)
 
 
