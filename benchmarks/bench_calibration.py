@@ -26,8 +26,49 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+import numpy as np  # noqa: E402
 from calibration_maps import (FAMILIES, KINEMATIC, kernel_model, lattice_model,  # noqa: E402
-                              local_model, measure)
+                              local_model, measure, summary)
+
+
+def speed(batch: int = 2000, repeats: int = 9) -> None:
+    """Wall times (the fastest of a few runs): a batch completion, reading its Completion.error, model.error at
+    the same points, and building the tables once (a lattice, a Local-PSOM's windows)."""
+    import psom
+    from psom import _error_bars
+
+    def best(f):  # the fastest of a few runs (the machine is shared: the least disturbed)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            f()
+            times.append(time.perf_counter() - t0)
+        return min(times)
+
+    f = KINEMATIC["puma_position"][0](np.random.default_rng(0), 3, 3)
+    rng = np.random.default_rng(1)
+    s = rng.uniform(0.05, 0.95, (batch, 3))
+    X = np.concatenate([np.full((batch, 3), np.nan), f(s)], axis=1)
+    print(f"| model | batch completion (us/query) | + Completion.error (us/query) "
+          f"| model.error (us/point) | tables (ms) |\n|---|---|---|---|---|")
+    for name, model in [
+            ("PSOM 5^3 (Puma position)", lattice_model(f, 3, 5)),
+            ("LocalPSOM 10^3, 4^3 windows", psom.LocalPSOM.from_function(
+                f, [(0.0, 1.0)] * 3, [10] * 3, subgrid=4))]:
+        model.complete(X)
+        complete = best(lambda: model.complete(X))
+        error = best(lambda: model.complete(X).error) - complete
+        forward = best(lambda: model.error(s))
+        if isinstance(model, psom.LocalPSOM):
+            def build():
+                _error_bars.window_table(model.nodes, model.weights, model.subgrid,
+                                         model.parameter_components)
+        else:
+            def build():
+                _error_bars.truncation_table(model.nodes, model.weights,
+                                             model.parameter_components)
+        print(f"| {name} | {1e6 * complete / batch:.1f} | {1e6 * error / batch:.1f} "
+              f"| {1e6 * forward / batch:.1f} | {1e3 * best(build):.1f} |")
 
 
 def main() -> None:
@@ -39,13 +80,19 @@ def main() -> None:
     parser.add_argument("--points", type=int, default=400)
     parser.add_argument("--seed", type=int, default=2026)
     parser.add_argument("--m", type=int, nargs="*", default=[2, 3, 4])
+    parser.add_argument("--speed", action="store_true",
+                        help="only what the error bars cost: per query in a batch, and the "
+                             "tables (lattice and Local-PSOM)")
     args = parser.parse_args()
+    if args.speed:
+        return speed()
     models = [("lattice", lattice_model)] + ([("kernel", kernel_model)] if args.kernel else []) \
         + ([("local", local_model)] if args.local else [])
     print("| model | family | m | n | forward within 2 sigma | forward median ratio "
           "| inverse within 2 sigma | inverse median ratio |")
     print("|---|---|---|---|---|---|---|---|")
     start = time.perf_counter()
+    pooled: dict[tuple[str, str, str], list[dict]] = {}
     for name, model_of in models:
         # the random families at every m asked for; the kinematic maps (one fixed map
         # each, as tests/test_calibration.py measures them) at their own m
@@ -59,8 +106,22 @@ def main() -> None:
                 for direction in ("forward", "inverse"):
                     r = measure(model_of, family, m, n, direction, seed + n, maps, points)
                     cells += [f"{100 * r['coverage']:.0f} %", f"{r['ratio']:.2f}"]
+                    pooled.setdefault((name, family, direction), []).append(r)
                 print(f"| {name} | {family} | {m} | {n} | " + " | ".join(cells) + " |",
                       flush=True)
+    # pooled over m and n, as tests/test_calibration.py pools them (with the defaults)
+    print("\n| model | map | forward within 2 sigma | forward median ratio "
+          "| inverse within 2 sigma | inverse median ratio |")
+    print("|---|---|---|---|---|---|")
+    for name, _ in models:
+        for family in list(FAMILIES) + [f for f, (_, m) in KINEMATIC.items() if m in args.m]:
+            cells = []
+            for direction in ("forward", "inverse"):
+                parts = pooled[name, family, direction]
+                r = summary(np.concatenate([p["err"] for p in parts]),
+                            np.concatenate([p["sigma"] for p in parts]))
+                cells += [f"{100 * r['coverage']:.1f} %", f"{r['ratio']:.2f}"]
+            print(f"| {name} | {family} | " + " | ".join(cells) + " |")
     print(f"\n({time.perf_counter() - start:.0f} s)")
 
 

@@ -244,6 +244,37 @@ def window_sigma(table: WindowTable, s: np.ndarray, starts: np.ndarray,
     return np.sqrt(var)
 
 
+def _pseudo_inverse(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For symmetric positive semi-definite A (B, m, m): the pseudo-inverse (B, m, m) and
+    the free directions (B, m, m: the eigenvectors of the eigenvalues at most 1e-12 of the
+    largest as columns, zero columns elsewhere), every query at once.
+
+    The rows that are well conditioned (Frobenius condition below 1e12, which bounds the
+    2-norm one, so none of their eigenvalues is that small) take the batched inverse; the
+    rest the eigendecomposition (25x slower per matrix measured: 0.4 against 9.5 us at
+    m = 3), so a batch pays it only where a parameter is undetermined."""
+    B = A.shape[0]
+    Ainv = np.zeros_like(A)
+    free = np.zeros_like(A)
+    ok = np.zeros(B, dtype=bool)
+    try:
+        inverse = np.linalg.inv(A)
+        with np.errstate(over="ignore", invalid="ignore"):
+            condition = np.linalg.norm(A, axis=(1, 2)) * np.linalg.norm(inverse, axis=(1, 2))
+        ok = np.isfinite(condition) & (condition < 1e12)
+        Ainv[ok] = inverse[ok]
+    except np.linalg.LinAlgError:  # an exactly singular A in the batch: all by eigenpairs
+        pass
+    rest = np.flatnonzero(~ok)
+    if rest.size:
+        w, Q = np.linalg.eigh(A[rest])  # (R, m), (R, m, m)
+        big = w > 1e-12 * np.maximum(w.max(axis=1), 1e-300)[:, None]
+        inverse_w = np.where(big, 1.0 / np.where(big, w, 1.0), 0.0)
+        Ainv[rest] = (Q * inverse_w[:, None, :]) @ np.transpose(Q, (0, 2, 1))
+        free[rest] = Q * (~big)[:, None, :]
+    return Ainv, free
+
+
 def answer_error(sigma: np.ndarray, J: np.ndarray, P: np.ndarray) -> np.ndarray:
     """One standard deviation per component of each answer x (B, d), from the model's
     forward sigma (B, d) and Jacobian J (B, d, m) at the answers' s* and the metric P (B, d).
@@ -261,19 +292,13 @@ def answer_error(sigma: np.ndarray, J: np.ndarray, P: np.ndarray) -> np.ndarray:
     Pg = np.where(given, P, 0.0)
     JtP = np.transpose(J, (0, 2, 1)) * Pg[:, None, :]  # (B, m, d)
     A = JtP @ J  # (B, m, m)
-    # every query at once: a pseudo-inverse of each (m, m) A from its eigenpairs
-    w, Q = np.linalg.eigh(A)  # (B, m), (B, m, m)
-    big = w > 1e-12 * np.maximum(w.max(axis=1), 1e-300)[:, None]
-    inverse_w = np.where(big, 1.0 / np.where(big, w, 1.0), 0.0)
-    Ainv = (Q * inverse_w[:, None, :]) @ np.transpose(Q, (0, 2, 1))
+    Ainv, free = _pseudo_inverse(A)
     G = Ainv @ JtP  # (B, m, d): ds per given dw
     cov_s = (G * (sigma ** 2)[:, None, :]) @ np.transpose(G, (0, 2, 1))
     var = sigma ** 2 + np.einsum("bjm,bmn,bjn->bj", J, cov_s, J)
     e = np.sqrt(np.maximum(var, 0.0))
-    # free directions (the columns of Q that are not big): components that move along
-    # them have no error estimate
-    free = Q * (~big)[:, None, :]
-    scale = np.abs(J).max(axis=(1, 2)) + 1e-300
+    # components that move along a free direction have no error estimate
+    scale = np.abs(J).reshape(J.shape[0], -1).max(axis=1) + 1e-300
     moves = np.abs(J @ free).max(axis=2) > 1e-9 * scale[:, None]
     e = np.where(moves, np.nan, e)
     return np.where(given, 0.0, e)
