@@ -32,8 +32,9 @@ from calibration_maps import (FAMILIES, KINEMATIC, kernel_model, lattice_model, 
 
 
 def speed(batch: int = 2000, repeats: int = 9) -> None:
-    """Wall times (the fastest of a few runs): a batch completion, reading its Completion.error, model.error at
-    the same points, and building the tables once (a lattice, a Local-PSOM's windows)."""
+    """Wall times (the fastest of a few runs): a batch completion, reading its
+    Completion.error, model.error at the same points, and building the tables once (a
+    lattice, a Local-PSOM's windows)."""
     import psom
     from psom import _error_bars
 
@@ -49,8 +50,8 @@ def speed(batch: int = 2000, repeats: int = 9) -> None:
     rng = np.random.default_rng(1)
     s = rng.uniform(0.05, 0.95, (batch, 3))
     X = np.concatenate([np.full((batch, 3), np.nan), f(s)], axis=1)
-    print(f"| model | batch completion (us/query) | + Completion.error (us/query) "
-          f"| model.error (us/point) | tables (ms) |\n|---|---|---|---|---|")
+    print("| model | batch completion (us/query) | + Completion.error (us/query) "
+          "| model.error (us/point) | tables (ms) |\n|---|---|---|---|---|")
     for name, model in [
             ("PSOM 5^3 (Puma position)", lattice_model(f, 3, 5)),
             ("LocalPSOM 10^3, 4^3 windows", psom.LocalPSOM.from_function(
