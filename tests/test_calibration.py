@@ -262,3 +262,14 @@ def test_the_bars_follow_where_the_error_lives_along_the_other_axes():
     table = model._state.truncation.windows
     for v in range(2):
         np.testing.assert_allclose(np.sqrt(np.mean(table.shapes[v][0, 0, :, 2] ** 2)), 1.0)
+
+
+def test_the_error_bars_page_examples_hold():
+    """docs/error-bars.md's examples run and print what the page says."""
+    import doctest
+    from pathlib import Path
+
+    page = Path(__file__).resolve().parents[1] / "docs" / "error-bars.md"
+    result = doctest.testfile(str(page), module_relative=False,
+                              optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted >= 8 and result.failed == 0
