@@ -273,3 +273,16 @@ def test_the_error_bars_page_examples_hold():
     result = doctest.testfile(str(page), module_relative=False,
                               optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert result.attempted >= 8 and result.failed == 0
+
+
+def test_answer_error_is_what_completion_error_holds_and_checks_its_input():
+    model, f = _model()
+    s = np.random.default_rng(8).uniform(0.1, 0.9, (5, 2))
+    x = np.concatenate([np.full((5, 2), np.nan), f(s)], axis=1)
+    r = model.complete(x)
+    P = np.where(np.isnan(x), 0.0, 1.0) * model.metric_weights
+    np.testing.assert_allclose(model.answer_error(r, P), r.error, rtol=1e-12, atol=0)
+    with pytest.raises(psom.errors.ShapeError, match="metric"):
+        model.answer_error(r, P[:3])
+    with pytest.raises(psom.errors.OptionError, match="result"):
+        model.answer_error(r.x, P)

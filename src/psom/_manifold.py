@@ -497,6 +497,20 @@ class PSOM:
 
         return DeferredError(compute)
 
+    def answer_error(self, result: Completion, metric: ArrayLike) -> np.ndarray:
+        """The error bars of the answers ``result`` found under ``metric`` (B, d): one
+        standard deviation per component (B, d), what ``Completion.error`` holds (0 for
+        the given components, weight > 0; the implicit function theorem for the others).
+        For callers that run a prepared completion themselves (`psom.Mapping`)."""
+        if not isinstance(result, Completion):
+            raise OptionError(f"result must be a psom.Completion, got "
+                              f"{type(result).__name__}")
+        P = check.real_array(metric, "metric")
+        if P.shape != (len(result), self.d):
+            raise ShapeError(f"metric must have shape ({len(result)}, {self.d}) for "
+                             f"{len(result)} answers, got {P.shape}")
+        return np.asarray(self._answer_error(result, P)()).reshape(np.shape(result.x))
+
     # ------------------------------------------------------------------ completion
     def query_arrays(self, x: ArrayLike | Mapping[str, ArrayLike],
                      metric: ArrayLike | None) -> tuple[np.ndarray, np.ndarray, bool]:

@@ -22,6 +22,7 @@ from . import _core
 from . import _validation as check
 from .errors import (CompletionError, ConvergenceWarning, MetricError, NameMismatchError,
                      NonFiniteError, ShapeError)
+from ._completion import DeferredError
 from ._search import Completion, SearchOptions, Status, worker_count
 
 if TYPE_CHECKING:
@@ -228,17 +229,16 @@ class Mapping:
         return (out[0], result.single()) if single else (out, result)
 
     def _snapshot_error(self, result: Completion, batch: int) -> Any:
-        """``Completion.error`` of a compiled call's result: the model's `_answer_error`
-        under the mapping's metric (the inputs' default weights, 0 elsewhere), on a
-        snapshot of the weights the call used; None for a model without error bars."""
-        answer_error = getattr(self.model, "_answer_error", None)
-        if answer_error is None:
-            return None
+        """``Completion.error`` of a compiled call's result, computed when read: the
+        model's `psom.PSOM.answer_error` under the mapping's metric (the inputs' default
+        weights, 0 elsewhere), on a snapshot of the weights the call used."""
         cache = self._prepare()
+        model = self.model.snapshot()
+        if model.weights is not cache[0]:  # the weights changed since the call: no estimate
+            return None
         P = np.zeros((batch, self.model.d))
         P[:, np.array(self._in)[self._order]] = cache[2][0]
-        model = self.model.snapshot()
-        return model._answer_error(result, P) if model.weights is cache[0] else None
+        return DeferredError(lambda: model.answer_error(result, P))
 
     def _with_error(self, values: ArrayLike, full_output: bool, error: Any = True) -> Any:
         """``__call__(values, full_output, error=True)``: the values with their error
