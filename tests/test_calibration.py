@@ -286,3 +286,16 @@ def test_answer_error_is_what_completion_error_holds_and_checks_its_input():
         model.answer_error(r, P[:3])
     with pytest.raises(psom.errors.OptionError, match="result"):
         model.answer_error(r.x, P)
+
+
+def test_a_kernel_mapping_gives_the_error_bars_complete_gives():
+    def f(s):
+        return np.c_[np.sin(2 * s[:, 0]) + s[:, 0]]
+
+    model = psom.KernelPSOM.from_function(f, [(0.0, 1.0)], [6])
+    V = f(np.array([[0.2], [0.5], [0.7]]))
+    out, sigma = model.mapping([1], [0])(V, error=True)
+    reference = model.complete(np.concatenate([np.full((3, 1), np.nan), V], axis=1))
+    np.testing.assert_allclose(out[:, 0], reference.x[:, 0], rtol=1e-9)
+    np.testing.assert_allclose(sigma[:, 0], reference.error[:, 0], rtol=1e-9, atol=0)
+    assert np.all(sigma > 0)
