@@ -101,15 +101,11 @@ def test_local_psom_error_bars_are_its_windows():
 #: sigma / median |error| within 0.5-3, pooled over m = 2..4 (the kinematic maps: their own
 #: m) and 3^m..5^m lattices. Every miss is on the cautious side (bars too wide).
 _MISSED = {
-    ("gaussians", "forward"): "measured: 97.2 % within 2 sigma, median ratio 3.11 (> 3)",
-    ("gaussians", "inverse"): "measured: 94.8 % within 2 sigma, median ratio 3.30 (> 3)",
-    ("sines", "forward"): "measured: 98.3 % within 2 sigma (> 98 %), median ratio 2.52",
-    ("sines", "inverse"): "measured: 99.6 % within 2 sigma (> 98 %), median ratio 3.08 (> 3)",
-    ("planar_arm", "forward"): "measured: 100 % within 2 sigma, median ratio 4.78 (> 3)",
-    ("planar_arm", "inverse"): "measured: 100 % within 2 sigma, median ratio 4.13 (> 3)",
-    ("puma_position", "forward"): "measured: 98.1 % within 2 sigma (> 98 %), median ratio "
-                                  "5.6 (> 3)",
-    ("puma_position", "inverse"): "measured: 100 % within 2 sigma, median ratio 4.72 (> 3)",
+    ("sines", "inverse"): "measured: 98.5 % within 2 sigma (> 98 %), median ratio 2.82",
+    ("planar_arm", "forward"): "measured: 100 % within 2 sigma, median ratio 4.58 (> 3)",
+    ("planar_arm", "inverse"): "measured: 100 % within 2 sigma, median ratio 3.72 (> 3)",
+    ("puma_position", "forward"): "measured: 96.1 % within 2 sigma, median ratio 5.14 (> 3)",
+    ("puma_position", "inverse"): "measured: 100 % within 2 sigma, median ratio 4.54 (> 3)",
 }
 
 
@@ -161,3 +157,146 @@ def test_a_deferred_error_survives_pickling_and_the_batch_merges():
                   model.complete(x, s0=plain.s, workers=2, chunk_size=4)):
         assert isinstance(other.__dict__["_error"], psom._completion.DeferredError)
         np.testing.assert_allclose(other.error, plain.error, rtol=1e-6, atol=1e-12)
+
+
+def test_the_window_table_is_every_windows_own_table():
+    """The Local-PSOM table is built for all windows at once (array operations); each
+    window's row is the lattice table of that window alone, on an uneven lattice too."""
+    from psom._error_bars import truncation_table, window_table
+
+    rng = np.random.default_rng(4)
+    shape, sub = (6, 7, 5), (3, 4, 3)
+    nodes = tuple(np.sort(rng.uniform(0, 1, n)) for n in shape)
+    weights = rng.normal(size=shape + (4,))
+    table = window_table(nodes, weights, sub, (0, None))
+    for start in [(0, 0, 0), (3, 2, 1), (1, 3, 2)]:
+        block = weights[tuple(slice(q, q + w) for q, w in zip(start, sub))]
+        own = truncation_table(tuple(a[q:q + w] for a, q, w in zip(nodes, start, sub)),
+                               block, (0, None))
+        np.testing.assert_allclose(table.amplitude[start], own.amplitude, rtol=1e-12)
+        for v, q in enumerate(start):
+            np.testing.assert_allclose(table.t_nodes[v][q], own.t_nodes[v], rtol=1e-12)
+    assert np.all(table.amplitude[..., 0] == 0)
+
+
+# ------------------------------------------------- error bars wherever answers come out
+def _arm_models():
+    f = KINEMATIC["planar_arm"][0](None, 2, 2)
+    box = [(0.0, 1.0)] * 2
+    return f, [psom.PSOM.from_function(f, box, [5, 5], names=["a", "b", "x", "y"]),
+               psom.LocalPSOM.from_function(f, box, [7, 7], subgrid=4,
+                                            names=["a", "b", "x", "y"])]
+
+
+@pytest.mark.parametrize("which", [0, 1], ids=["PSOM", "LocalPSOM"])
+def test_a_mapping_gives_the_error_bars_complete_gives(which):
+    f, models = _arm_models()
+    model = models[which]
+    s = np.random.default_rng(6).uniform(0.05, 0.95, (50, 2))
+    V = f(s)
+    reference = model.complete(np.concatenate([np.full((50, 2), np.nan), V], axis=1))
+    inverse = model.mapping(["x", "y"], ["b", "a"])
+    out, sigma = inverse(V, error=True)
+    assert sigma.shape == (50, 2) and np.all(sigma > 0)
+    np.testing.assert_allclose(out, reference.x[:, [1, 0]], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(sigma, reference.error[:, [1, 0]], rtol=1e-9, atol=0)
+    one, one_sigma = inverse(V[3], error=True)
+    assert one_sigma.shape == (2,)
+    np.testing.assert_allclose(one_sigma, sigma[3], rtol=1e-9, atol=0)
+    _, result = inverse(V, full_output=True)  # the Completion carries them too
+    np.testing.assert_allclose(result.error, reference.error, rtol=1e-9, atol=0)
+    out3, sigma3, result3 = inverse(V, full_output=True, error=True)
+    assert np.array_equal(sigma3, sigma) and np.array_equal(result3.error[:, [1, 0]], sigma)
+    forward = model.mapping(["a", "b"], ["x"])
+    _, fsigma, fresult = forward(s, error=True, full_output=True)
+    # a forward query completes the outputs at s* = s (to the search's tolerance): the
+    # forward error bar there
+    np.testing.assert_allclose(fsigma[:, 0], model.error(fresult.s)[:, 2], rtol=1e-9, atol=0)
+    np.testing.assert_allclose(fsigma[:, 0], model.error(s)[:, 2], rtol=1e-4)
+
+
+def test_a_mapping_with_error_reports_what_did_not_match():
+    _, (model, _) = _arm_models()
+    inverse = model.mapping(["x", "y"], ["a", "b"])
+    with pytest.warns(psom.errors.ConvergenceWarning, match="did not match"):
+        inverse([[5.0, 5.0]], error=True)  # far outside the arm's reach
+    with pytest.raises(psom.errors.CompletionError):
+        model.mapping(["x", "y"], ["a", "b"], strict=True)([[5.0, 5.0]], error=True)
+    with pytest.raises(psom.errors.OptionError, match="error"):
+        inverse([[1.0, 1.0]], error="yes")
+
+
+@pytest.mark.parametrize("which", [0, 1], ids=["PSOM", "LocalPSOM"])
+def test_dask_gives_the_error_bars_complete_gives(which):
+    dask = pytest.importorskip("dask")
+    import dask.array as da
+
+    import psom.dask
+
+    f, models = _arm_models()
+    model = models[which]
+    s = np.random.default_rng(7).uniform(0.05, 0.95, (60, 2))
+    X = np.concatenate([np.full((60, 2), np.nan), f(s)], axis=1)
+    reference = model.complete(X)
+    lazy = psom.dask.complete(model, da.from_array(X, chunks=(20, 4)), error=True)
+    x, error = dask.compute(lazy.x, lazy.error)
+    np.testing.assert_allclose(x, reference.x, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(error, reference.error, rtol=1e-9, atol=0)
+    assert psom.dask.complete(model, X).error is None  # opt-in
+    with pytest.raises(psom.errors.OptionError, match="error"):
+        psom.dask.complete(model, X, error=1)
+
+
+def test_the_bars_follow_where_the_error_lives_along_the_other_axes():
+    """f = s_2 sin(3 s_1): the interpolation error along s_1 is proportional to s_2, and so
+    is sigma (multilinear between the nodes); the pooled amplitude is kept (the shape has
+    root mean square 1 over the other axes' nodes)."""
+    def f(s):
+        return (s[:, 1] * np.sin(3 * s[:, 0]))[:, None]
+
+    model = psom.PSOM.from_function(f, [(0.0, 1.0)] * 2, [5, 5])
+    s = np.array([[0.37, 0.05], [0.37, 0.5], [0.37, 0.95]])
+    true = np.abs(model(s)[:, 2] - f(s)[:, 0])
+    sigma = model.error(s)[:, 2]
+    assert sigma[2] / sigma[0] > 0.5 * true[2] / true[0] > 5
+    assert np.all(np.diff(sigma) > 0)
+    table = model._state.truncation.windows
+    for v in range(2):
+        np.testing.assert_allclose(np.sqrt(np.mean(table.shapes[v][0, 0, :, 2] ** 2)), 1.0)
+
+
+def test_the_error_bars_page_examples_hold():
+    """docs/error-bars.md's examples run and print what the page says."""
+    import doctest
+    from pathlib import Path
+
+    page = Path(__file__).resolve().parents[1] / "docs" / "error-bars.md"
+    result = doctest.testfile(str(page), module_relative=False,
+                              optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted >= 8 and result.failed == 0
+
+
+def test_answer_error_is_what_completion_error_holds_and_checks_its_input():
+    model, f = _model()
+    s = np.random.default_rng(8).uniform(0.1, 0.9, (5, 2))
+    x = np.concatenate([np.full((5, 2), np.nan), f(s)], axis=1)
+    r = model.complete(x)
+    P = np.where(np.isnan(x), 0.0, 1.0) * model.metric_weights
+    np.testing.assert_allclose(model.answer_error(r, P), r.error, rtol=1e-12, atol=0)
+    with pytest.raises(psom.errors.ShapeError, match="metric"):
+        model.answer_error(r, P[:3])
+    with pytest.raises(psom.errors.OptionError, match="result"):
+        model.answer_error(r.x, P)
+
+
+def test_a_kernel_mapping_gives_the_error_bars_complete_gives():
+    def f(s):
+        return np.c_[np.sin(2 * s[:, 0]) + s[:, 0]]
+
+    model = psom.KernelPSOM.from_function(f, [(0.0, 1.0)], [6])
+    V = f(np.array([[0.2], [0.5], [0.7]]))
+    out, sigma = model.mapping([1], [0])(V, error=True)
+    reference = model.complete(np.concatenate([np.full((3, 1), np.nan), V], axis=1))
+    np.testing.assert_allclose(out[:, 0], reference.x[:, 0], rtol=1e-9)
+    np.testing.assert_allclose(sigma[:, 0], reference.error[:, 0], rtol=1e-9, atol=0)
+    assert np.all(sigma > 0)
