@@ -14,7 +14,8 @@
 //  - the metric is divided by rules::metric_scale (a power of two: exact);
 //  - Levenberg-Marquardt on E(s) = 1/2 sum_k p_k (x_k - w_k(s))^2 with Gauss-Newton normal
 //    equations (or the full Hessian, CompletionOptions::full_hessian), damping lam max(|A_uu|, DAMPING_FLOOR max_v |A_vv|) (Marquardt), lam / 10
-//    after an accepted step (not below LAMBDA_MIN), * 10 after a rejected one;
+//    after an accepted step (not below LAMBDA_MIN), * 10 after a rejected one (or, with
+//    CompletionOptions::gain_ratio, the kernel manifold's gain-ratio update);
 //  - axes on a face of the search box whose step points out are held on the face;
 //  - converged: cost <= COST_ROUNDING sum p x^2, a step below xtol (of the node span), a
 //    gain <= ftol * cost, or lam > LAMBDA_MAX; a lightly damped step below xtol is valued
@@ -62,6 +63,15 @@ struct CompletionOptions {
     /// the full Hessian J^T P J - sum_k p_k r_k H_k instead of Gauss-Newton's J^T P J (the
     /// search evaluator must have second derivatives: Evaluator::has_hessian)
     bool full_hessian = false;
+    /// how lambda moves between steps: false, the psom.rules factor (/ LAMBDA_FACTOR after an
+    /// accepted step, * LAMBDA_FACTOR after a rejected one; the lattice PSOM and the book's
+    /// runs); true, the gain ratio rho = actual / predicted reduction (Nielsen 1999: lam *=
+    /// max(1/3, 1 - (2 rho - 1)^3) after an accepted step, * nu after a rejected one, nu
+    /// doubling per rejection in a row). On an ill-conditioned map the factor rule
+    /// alternates accepted steps at lam and rejected ones at lam / 10 in a curved valley
+    /// (half the steps wasted); the ratio settles lam where the model holds. The kernel
+    /// manifold's search (kernel_completion) uses it.
+    bool gain_ratio = false;
 };
 
 /// Everything a PreparedCompletion is built from. The pointers are copied from; nothing
@@ -224,6 +234,7 @@ SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, cons
     for (index_t kk = 0; kk < k; ++kk) exact += p[kk] * x[kk] * x[kk];
     exact *= rules::COST_ROUNDING;
     double lam = o.lambda0;
+    double nu = 2.0;  // gain_ratio: the growth of lam per rejected step
     SearchOutcome out{0.0, 0, false, false, true};
 
     if (start_w != nullptr && !full) {  // the first evaluation looked up (tabulated)
@@ -281,11 +292,32 @@ SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, cons
         out.evaluated_at_s = trial_cost < cost;  // accepted: s becomes the trial
         if (trial_cost < cost) {
             const double gain = cost - trial_cost;
+            // (the factor rule divides: lam / 10, not lam * 0.1, whose bits differ)
+            double next = lam / rules::LAMBDA_FACTOR;
+            if (o.gain_ratio) {
+                // the quadratic model's reduction g.d - d.A d / 2 for the step d taken
+                // (clipped to the box), A and g still those of s
+                double predicted = 0.0;
+                for (index_t u = 0; u < m; ++u) {
+                    const double du = trial[u] - s[u];
+                    double Ad = 0.0;
+                    for (index_t v = 0; v < m; ++v) Ad += A[u * m + v] * (trial[v] - s[v]);
+                    predicted += du * (g[u] - 0.5 * Ad);
+                }
+                const double rho = predicted > 0.0 ? gain / predicted : 0.0;
+                const double t = 2.0 * rho - 1.0;
+                next = lam * std::max(1.0 / 3.0, 1.0 - t * t * t);
+                nu = 2.0;
+            }
             copy_vector(trial, s, m);
             cost = trial_cost;
             normal_equations();
-            lam = std::max(lam / rules::LAMBDA_FACTOR, rules::LAMBDA_MIN);
+            lam = std::max(next, rules::LAMBDA_MIN);
             out.converged = cost <= exact || moved < o.xtol || gain <= o.ftol * trial_cost;
+        } else if (o.gain_ratio) {
+            lam *= nu;
+            nu *= 2.0;
+            out.converged = lam > rules::LAMBDA_MAX;
         } else {
             lam *= rules::LAMBDA_FACTOR;
             // the damping has turned the step into a vanishing gradient step
