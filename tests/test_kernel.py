@@ -168,11 +168,13 @@ def test_bounds_restarts_and_solutions() -> None:
     assert abs(right.x[0] - 0.7) < 1e-4 and right.status == Status.MATCHED
     left = model.complete([np.nan, 0.04], bounds=[[0.0, 0.45]])
     assert abs(left.x[0] - 0.3) < 1e-4
-    # from the vertex (s0 = 0.5, dy/ds = 0) the first search stops short of a tight
-    # restart_tol; restarts from the next samples reach it
-    first = model.complete([np.nan, 0.04], s0=[0.5])
-    r = model.complete([np.nan, 0.04], s0=[0.5], restarts=3, restart_tol=1e-14)
-    assert first.cost > 1e-14 >= r.cost
+    # from the vertex (s0 = 0.5, dy/ds = 0) three steps do not reach a tight restart_tol
+    # (the search escapes the vertex only once the damping has grown); restarts from the
+    # next samples, with the same budget, reach it
+    first = model.complete([np.nan, 0.04], s0=[0.5], max_iter=3)
+    r = model.complete([np.nan, 0.04], s0=[0.5], max_iter=3, restarts=3, restart_tol=1e-14)
+    assert first.status == Status.NOT_CONVERGED and first.cost > 1e-14 >= r.cost
+    assert r.status == Status.MATCHED and abs(r.x[0] - 0.3) < 1e-4
     with pytest.raises(OptionError):
         model.complete([np.nan, 0.04], hessian="full")
 

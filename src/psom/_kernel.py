@@ -702,7 +702,9 @@ class _KernelCompletion(PreparedCompletion):
     centres, whose w_i are exact on the manifold), or from given start points."""
 
     def __init__(self, model: KernelPSOM, inputs: tuple[int, ...],  # noqa: D107
-                 options: SearchOptions, table: bool = False) -> None:
+                 options: SearchOptions, table: bool = False, gain_ratio: bool = True) -> None:
+        # gain_ratio: the kernel search's damping (psom::CompletionOptions::gain_ratio);
+        # False gives the lattice PSOM's factor rule (for comparisons)
         self.m, self.k, self.d = model.m, len(inputs), model.d
         self.columns = np.asarray(inputs, dtype=np.intp)
         evaluated = np.flatnonzero(model._axis_of < 0).astype(np.int64)
@@ -714,7 +716,7 @@ class _KernelCompletion(PreparedCompletion):
                 np.ascontiguousarray(model.domain[:, 0]), np.ascontiguousarray(model.domain[:, 1]),
                 np.ascontiguousarray(model.metric_weights[list(inputs)]))
         tail = (int(options.max_iter), float(options.xtol), float(options.ftol),
-                float(options.lambda0), float(options.residual_tol))
+                float(options.lambda0), float(options.residual_tol), bool(gain_ratio))
         #: the C++ completion that starts from the nearest centre (psom.Mapping and
         #: psom.robotics call it directly)
         self.core: Any = _core.kernel_completion(

@@ -347,6 +347,166 @@ inline bool kernel_avx2() {
 }
 #endif
 
+// The tensor form's first contraction (kernel_lattice_evaluate), each entry one chain over
+// the summation index in order, 0 + u_0 w_0 + u_1 w_1 + ..., every product and sum rounded
+// on its own (no fused multiply-add): the portable loops and the AVX2 ones (four entries
+// per register, chosen at run time) give the same bits.
+//
+// R (rows x cols) = U (rows x n) W (n x cols), row-major; blocks of up to 4 rows
+template <int Rows>
+inline void kernel_gemm_rows(const double* U, index_t n, const double* W, index_t cols,
+                             double* R, index_t j0) {
+    for (index_t j = j0; j < cols; ++j) {
+        double acc[Rows] = {};
+        for (index_t a = 0; a < n; ++a)
+            for (int r = 0; r < Rows; ++r) acc[r] += U[r * n + a] * W[a * cols + j];
+        for (int r = 0; r < Rows; ++r) R[r * cols + j] = acc[r];
+    }
+}
+
+#ifdef PSOM_AVX2_KERNEL
+// Rows x 2 vectors of R's columns j .. j + 8, the accumulators in registers while W streams
+template <int Rows, int V>
+__attribute__((target("avx2"))) inline void kernel_gemm_block_avx2(const double* U, index_t n,
+                                                                   const double* W, index_t cols,
+                                                                   double* R, index_t j) {
+    // (every loop over the register block unrolled: GCC keeps an accumulator array indexed
+    // by a rolled loop in memory)
+    __m256d acc[Rows][V];
+    _Pragma("GCC unroll 16") for (int r = 0; r < Rows; ++r)
+        _Pragma("GCC unroll 16") for (int v = 0; v < V; ++v) acc[r][v] = _mm256_setzero_pd();
+    for (index_t a = 0; a < n; ++a) {
+        __m256d w[V];
+        _Pragma("GCC unroll 16") for (int v = 0; v < V; ++v)
+            w[v] = _mm256_loadu_pd(W + a * cols + j + 4 * v);
+        _Pragma("GCC unroll 16") for (int r = 0; r < Rows; ++r) {
+            const __m256d x = _mm256_broadcast_sd(U + r * n + a);
+            _Pragma("GCC unroll 16") for (int v = 0; v < V; ++v)
+                acc[r][v] = _mm256_add_pd(acc[r][v], _mm256_mul_pd(x, w[v]));
+        }
+    }
+    _Pragma("GCC unroll 16") for (int r = 0; r < Rows; ++r)
+        _Pragma("GCC unroll 16") for (int v = 0; v < V; ++v)
+            _mm256_storeu_pd(R + r * cols + j + 4 * v, acc[r][v]);
+}
+
+template <int Rows>
+__attribute__((target("avx2"))) inline void kernel_gemm_rows_avx2(const double* U, index_t n,
+                                                                  const double* W, index_t cols,
+                                                                  double* R) {
+    index_t j = 0;
+    for (; j + 8 <= cols; j += 8) kernel_gemm_block_avx2<Rows, 2>(U, n, W, cols, R, j);
+    for (; j + 4 <= cols; j += 4) kernel_gemm_block_avx2<Rows, 1>(U, n, W, cols, R, j);
+    kernel_gemm_rows<Rows>(U, n, W, cols, R, j);  // the last cols mod 4 columns
+}
+
+#endif
+
+inline void kernel_gemm(const double* U, index_t rows, index_t n, const double* W, index_t cols,
+                        double* R) {
+    index_t r = 0;
+#ifdef PSOM_AVX2_KERNEL
+    if (kernel_avx2()) {
+        for (; r + 4 <= rows; r += 4) kernel_gemm_rows_avx2<4>(U + r * n, n, W, cols, R + r * cols);
+        switch (rows - r) {
+            case 3: kernel_gemm_rows_avx2<3>(U + r * n, n, W, cols, R + r * cols); break;
+            case 2: kernel_gemm_rows_avx2<2>(U + r * n, n, W, cols, R + r * cols); break;
+            case 1: kernel_gemm_rows_avx2<1>(U + r * n, n, W, cols, R + r * cols); break;
+            default: break;
+        }
+        return;
+    }
+#endif
+    for (; r + 4 <= rows; r += 4) kernel_gemm_rows<4>(U + r * n, n, W, cols, R + r * cols, 0);
+    switch (rows - r) {
+        case 3: kernel_gemm_rows<3>(U + r * n, n, W, cols, R + r * cols, 0); break;
+        case 2: kernel_gemm_rows<2>(U + r * n, n, W, cols, R + r * cols, 0); break;
+        case 1: kernel_gemm_rows<1>(U + r * n, n, W, cols, R + r * cols, 0); break;
+        default: break;
+    }
+}
+
+// out[r * ldo + j] = rows_r . CT_j (kernel_dot's four partial sums; contract_avx2 where the
+// CPU has AVX2: the same bits)
+inline void kernel_contract(const double* rows, index_t R, const double* CT, index_t N,
+                            index_t k, double* out, index_t ldo) {
+#ifdef PSOM_AVX2_KERNEL
+    if (kernel_avx2()) return contract_avx2(rows, R, CT, N, k, out, ldo);
+#endif
+    contract_portable(rows, R, CT, N, k, out, ldo);
+}
+
+// The tensor form of a Gaussian over a lattice of centres (KernelEvaluator's lattice mode).
+// exp(-r^2 / 2) = prod_v exp(-(s_v - z_v)^2 / (2 l_v^2)), so on centres that form a full
+// lattice (z_i = (x_{1 a_1}, ..., x_{m a_m})) the expansion is a tensor-product contraction,
+// the lattice PSOM's with 1-D factors e_vj(s_v) = exp(-(s_v - x_vj)^2 / (2 l_v^2)) for the
+// Lagrange polynomials and the coefficients for the weights: sum_v n_v exponentials
+// instead of N, and about (1 + m - split) k N multiply-adds instead of (1 + m) k N plus
+// the radial pass. The axes split into group 1 (the first ``split``, N1 nodes) and group 2
+// (N2); with U_g the group's tensor factors and their first derivatives
+//     T[c2, (e, a1)] = sum_a2 U2[c2, a2] W[a2, (e, a1)]   (kernel_gemm: one chain each),
+//     w_e = U1[0] . T[0, e]                             (kernel_dot's partial sums),
+// a derivative swapping in one derivative row of U1 or T.
+struct KernelLattice {
+    index_t split = 0, N1 = 1, N2 = 1, n_max = 0;
+    std::vector<index_t> n;       // nodes per axis
+    std::vector<double> x;        // node coordinates, axis v at x[v * n_max ..]
+    std::vector<double> W;        // N2 x ke x N1: W[(a2 ke + e) N1 + a1]
+    /// doubles of scratch for ke components: values, slopes (m x n_max), U1, U2, T
+    std::size_t work_size(index_t m, index_t ke) const {
+        return static_cast<std::size_t>(2 * m * n_max + (1 + split) * N1 +
+                                        (1 + m - split) * (N2 + ke * N1));
+    }
+};
+
+// rows of a group's tensor factors (axes first .. first + count - 1, C order; row stride
+// ld): row 0 the product of the values, row 1 + u the same with axis u's slopes
+inline void kernel_stack(const KernelLattice& L, const double* values, const double* slopes,
+                         index_t first, index_t count, bool derivatives, double* U, index_t ld) {
+    const index_t rows = derivatives ? 1 + count : 1;
+    for (index_t r = 0; r < rows; ++r) {
+        double* row = U + r * ld;
+        row[0] = 1.0;
+        index_t size = 1;
+        for (index_t l = 0; l < count; ++l) {
+            const index_t v = first + l, n = L.n[v];
+            const double* f = (r == 1 + l ? slopes : values) + v * L.n_max;
+            for (index_t a = size - 1; a >= 0; --a) {  // backwards: in place
+                const double x0 = row[a];
+                for (index_t j = n - 1; j >= 0; --j) row[a * n + j] = x0 * f[j];
+            }
+            size *= n;
+        }
+    }
+}
+
+// R (1 + m) x ke: row 0 the expansion's values, row 1 + u its derivatives along s_u
+inline void kernel_lattice_evaluate(const KernelLattice& L, index_t m, index_t ke,
+                                    const double* inv_l2, const double* s, bool derivatives,
+                                    double* R, double* work) {
+    const index_t split = L.split, N1 = L.N1, N2 = L.N2, n_max = L.n_max;
+    double* values = work;
+    double* slopes = values + m * n_max;
+    double* U1 = slopes + m * n_max;
+    double* U2 = U1 + (1 + split) * N1;
+    double* T = U2 + (1 + m - split) * N2;  // (1 + m - split) x ke x N1
+    for (index_t v = 0; v < m; ++v)
+        for (index_t j = 0; j < L.n[v]; ++j) {
+            const double d = s[v] - L.x[v * n_max + j];
+            const double e = exp_nonpositive(-0.5 * (d * d * inv_l2[v]));
+            values[v * n_max + j] = e;
+            slopes[v * n_max + j] = -(d * inv_l2[v]) * e;
+        }
+    kernel_stack(L, values, slopes, split, m - split, derivatives, U2, N2);
+    kernel_stack(L, values, slopes, 0, split, derivatives, U1, N1);
+    const index_t C2 = derivatives ? 1 + m - split : 1, cols = ke * N1;
+    kernel_gemm(U2, C2, N2, L.W.data(), cols, T);
+    // w and the derivatives along group 1's axes: U1's rows against T[0]
+    kernel_contract(U1, derivatives ? 1 + split : 1, T, N1, ke, R, ke);
+    for (index_t c2 = 1; c2 < C2; ++c2)  // along group 2's: U1's value row against T[c2]
+        kernel_contract(U1, 1, T + c2 * cols, N1, ke, R + (split + c2) * ke, ke);
+}
+
 }  // namespace detail
 
 /// The kernel manifold's evaluation (immutable, thread-safe, allocation-free).
@@ -356,10 +516,12 @@ class KernelEvaluator final : public Evaluator {
     /// of every component), ``poly`` B (q x k, q = 0, 1 or 1 + m: none, constant, linear)
     /// with the monomials' offset o and half-width h (m each), ``axis_of`` (k): the axis
     /// a parameter component copies, or -1 (the expansion). All row-major, copied.
+    /// ``tensor``: evaluate a Gaussian over a lattice of centres in tensor form (lattice());
+    /// false: always summed over the centres (the reference the tests compare it with).
     KernelEvaluator(KernelFamily family, index_t N, index_t m, index_t k, const double* centres,
                     const double* scales, const double* coefficients, index_t q,
                     const double* poly, const double* offset, const double* half,
-                    const index_t* axis_of)
+                    const index_t* axis_of, bool tensor = true)
         : family_(family), N_(N), m_(m), k_(k), q_(q) {
         if (N < 1 || m < 1 || k < 1)
             throw std::invalid_argument("KernelEvaluator: N, m, k must be >= 1");
@@ -393,27 +555,46 @@ class KernelEvaluator final : public Evaluator {
         CE_.resize(static_cast<std::size_t>(ke_ * N));
         for (index_t e = 0; e < ke_; ++e)
             for (index_t i = 0; i < N; ++i) CE_[e * N + i] = coefficients[i * k + expanded_[e]];
+        if (tensor && family == KernelFamily::gaussian && ke_ > 0) detect_lattice(centres);
     }
 
     index_t dims() const override { return m_; }
     index_t components() const override { return k_; }
     index_t centres() const { return N_; }
     KernelFamily family() const { return family_; }
-    /// phi (N), G (m x N): G[u, i] = dphi_i / ds_u, and the contraction's (1 + m) x k
+    /// Whether the centres form a full lattice and the family is separable (the Gaussian),
+    /// so the expansion is evaluated in tensor form (detail::KernelLattice): the same
+    /// function, to rounding, at a fraction of the cost.
+    bool lattice() const { return lattice_; }
+    /// phi (N), G (m x N): G[u, i] = dphi_i / ds_u, or the tensor form's scratch, and the
+    /// contraction's (1 + m) x k
     std::size_t work_size() const override {
-        return static_cast<std::size_t>((1 + m_) * N_ + (1 + m_) * k_);
+        const std::size_t direct = static_cast<std::size_t>((1 + m_) * N_);
+        return (lattice_ ? L_.work_size(m_, ke_) : direct) + static_cast<std::size_t>((1 + m_) * k_);
     }
 
     void evaluate(const double* s, double* w, double* Jt, double* work) const override {
-        const index_t N = N_, m = m_, k = k_, ke = ke_;
+        const index_t N = N_, m = m_, ke = ke_;
+        // R: (1 + m) x ke, row 0 the values, row 1 + u dw/ds_u
+        double* R = work + (lattice_ ? L_.work_size(m, ke) : static_cast<std::size_t>((1 + m) * N));
+        if (lattice_) {
+            detail::kernel_lattice_evaluate(L_, m, ke, inv_l2_.data(), s, Jt != nullptr, R, work);
+        } else if (ke > 0) {
+            direct(s, Jt != nullptr, R, work);
+        }
+        finish(s, w, Jt, R);
+    }
+
+ private:
+    // the expansion summed over the centres (every family, any centres)
+    void direct(const double* s, bool derivatives, double* R, double* work) const {
+        const index_t N = N_, m = m_, ke = ke_;
         double* phi = work;
-        double* G = Jt != nullptr ? work + N : nullptr;
-        double* R = work + (1 + m) * N;  // (1 + m) x ke: row 0 the values, row 1 + u dw/ds_u
+        double* G = derivatives ? work + N : nullptr;
         const detail::KernelTables t{family_, N, m, ke, Z_.data(), inv_l2_.data(), CE_.data()};
-        const index_t rows = Jt != nullptr ? 1 + m : 1;
-        // phi and G are rows 0 .. m of work (G follows phi): one contraction for all.
-        // Only parameter components (a forward query's search): no expansion to evaluate
-        if (ke > 0) {
+        const index_t rows = derivatives ? 1 + m : 1;
+        // phi and G are rows 0 .. m of work (G follows phi): one contraction for all
+        {
 #ifdef PSOM_AVX2_KERNEL
             if (detail::kernel_avx2()) {
                 detail::radial_pass_avx2(t, s, phi, G);
@@ -425,6 +606,11 @@ class KernelEvaluator final : public Evaluator {
                 detail::contract_portable(work, rows, CE_.data(), N, ke, R, ke);
             }
         }
+    }
+
+    // w and Jt from the expansion's R, plus the polynomial, and the parameter components
+    void finish(const double* s, double* w, double* Jt, const double* R) const {
+        const index_t m = m_, k = k_, ke = ke_;
         for (index_t e = 0; e < ke; ++e) w[expanded_[e]] = R[e];
         if (Jt != nullptr)
             for (index_t u = 0; u < m; ++u)
@@ -453,11 +639,72 @@ class KernelEvaluator final : public Evaluator {
         }
     }
 
- private:
+    // The tensor form when the centres (N x m, row-major) are a full lattice of at least
+    // two nodes on every axis in some order and it saves work (sum_v n_v < N: always for
+    // m >= 2), else nothing changes. The nodes of axis v are the distinct values of the
+    // centres' coordinate v; every centre must be a distinct lattice point.
+    void detect_lattice(const double* centres) {
+        const index_t N = N_, m = m_;
+        if (m >= 33) return;
+        detail::KernelLattice L;
+        std::vector<std::vector<double>> axes(m);
+        index_t product = 1, total = 0;
+        for (index_t v = 0; v < m; ++v) {
+            std::vector<double>& a = axes[v];
+            for (index_t i = 0; i < N; ++i) a.push_back(centres[i * m + v]);
+            std::sort(a.begin(), a.end());
+            a.erase(std::unique(a.begin(), a.end()), a.end());
+            const index_t n = static_cast<index_t>(a.size());
+            if (n < 2 || product > N / n) return;  // not a lattice (or one axis' worth)
+            product *= n;
+            total += n;
+            L.n.push_back(n);
+            L.n_max = std::max(L.n_max, n);
+        }
+        if (product != N || total >= N) return;
+        // the split that needs the fewest multiply-adds: (1 + m - split) k N in the first
+        // contraction, (1 + m) k N1 in the second
+        index_t best = 0;
+        double cost = 0.0;
+        for (index_t split = 1; split < m; ++split) {
+            index_t N1 = 1;
+            for (index_t v = 0; v < split; ++v) N1 *= L.n[v];
+            const double c = static_cast<double>(1 + m - split) * static_cast<double>(N) +
+                             static_cast<double>(1 + m) * static_cast<double>(N1);
+            if (best == 0 || c < cost) best = split, cost = c;
+        }
+        L.split = best;
+        for (index_t v = 0; v < m; ++v) (v < best ? L.N1 : L.N2) *= L.n[v];
+        L.x.assign(static_cast<std::size_t>(m * L.n_max), 0.0);
+        for (index_t v = 0; v < m; ++v) std::copy(axes[v].begin(), axes[v].end(), L.x.begin() + v * L.n_max);
+        // each centre's lattice position (C order), all distinct
+        std::vector<index_t> at(static_cast<std::size_t>(N), -1);
+        for (index_t i = 0; i < N; ++i) {
+            index_t flat = 0;
+            for (index_t v = 0; v < m; ++v) {
+                const auto& a = axes[v];
+                const index_t digit = static_cast<index_t>(
+                    std::lower_bound(a.begin(), a.end(), centres[i * m + v]) - a.begin());
+                flat = flat * L.n[v] + digit;
+            }
+            if (at[flat] >= 0) return;  // a repeated lattice point: not a full lattice
+            at[flat] = i;
+        }
+        L.W.assign(static_cast<std::size_t>(ke_ * N), 0.0);
+        for (index_t e = 0; e < ke_; ++e)
+            for (index_t a1 = 0; a1 < L.N1; ++a1)
+                for (index_t a2 = 0; a2 < L.N2; ++a2)
+                    L.W[(a2 * ke_ + e) * L.N1 + a1] = CE_[e * N + at[a1 * L.N2 + a2]];
+        L_ = std::move(L);
+        lattice_ = true;
+    }
+
     KernelFamily family_;
     index_t N_, m_, k_, q_, ke_ = 0;
     std::vector<double> Z_, inv_l2_, B_, offset_, inv_h_, CE_;  // CE_: ke x N
     std::vector<index_t> axis_of_, expanded_;
+    bool lattice_ = false;
+    detail::KernelLattice L_;
 };
 
 /// Whether a family is positive definite (a Gaussian-process covariance: psom._kernel's

@@ -220,6 +220,7 @@ struct Model {
         spec.output = spec.evaluated == inputs ? spec.search : evaluator(spec.evaluated);
         spec.options = options;
         spec.options.border_shift = false;
+        spec.options.gain_ratio = true;  // the kernel search's damping (as psom._kernel's)
         const Manifold metric_source = kernel_metric_source();
         const double inf = std::numeric_limits<double>::infinity();
         for (std::size_t v = 0; v < m; ++v) {

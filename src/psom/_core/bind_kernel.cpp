@@ -39,7 +39,7 @@ using KernelPtr = std::shared_ptr<const psom::KernelEvaluator>;
 
 KernelPtr make_kernel(int family, const CArray2& centres, const CArray1& scales,
                       const CArray2& coefficients, const CArray2& poly, const CArray1& offset,
-                      const CArray1& half, const IArray1& axis_of) {
+                      const CArray1& half, const IArray1& axis_of, bool tensor) {
     require(family >= 0 && family <= 4, "family: a code 0..4");
     const index_t N = centres.shape(0), m = centres.shape(1), k = coefficients.shape(1);
     const index_t q = poly.shape(0);
@@ -53,7 +53,7 @@ KernelPtr make_kernel(int family, const CArray2& centres, const CArray1& scales,
     return std::make_shared<const psom::KernelEvaluator>(
         static_cast<psom::KernelFamily>(family), N, m, k, centres.data(), scales.data(),
         coefficients.data(), q, q == 0 ? nullptr : poly.data(), offset.data(), half.data(),
-        axes.data());
+        axes.data(), tensor);
 }
 
 // w (B, k) and, unless J has no rows, the Jacobian J (B, k, m) at the points S (B, m)
@@ -93,12 +93,15 @@ void bind_kernel(nb::module_& m) {
     nb::class_<psom::KernelEvaluator>(m, "KernelEvaluator")
         .def_prop_ro("m", &psom::KernelEvaluator::dims)
         .def_prop_ro("k", &psom::KernelEvaluator::components)
-        .def_prop_ro("centres", &psom::KernelEvaluator::centres);
+        .def_prop_ro("centres", &psom::KernelEvaluator::centres)
+        .def_prop_ro("lattice", &psom::KernelEvaluator::lattice,
+                     "Whether it evaluates in tensor form (a Gaussian over a lattice of centres).");
     m.def("kernel_evaluator", &make_kernel, nb::arg("family"), nb::arg("centres"),
           nb::arg("scales"), nb::arg("coefficients"), nb::arg("poly"), nb::arg("offset"),
-          nb::arg("half"), nb::arg("axis_of"),
+          nb::arg("half"), nb::arg("axis_of"), nb::arg("tensor") = true,
           "A psom::KernelEvaluator: centres (N, m), scales (m,), coefficients (N, k), "
-          "poly (q, k) with q in {0, 1, 1 + m}, offset and half (m,), axis_of (k,).");
+          "poly (q, k) with q in {0, 1, 1 + m}, offset and half (m,), axis_of (k,); "
+          "tensor=False: summed over the centres even where they form a lattice.");
     m.def("kernel_evaluate", &evaluate, nb::arg("evaluator"), nb::arg("s"),
           nb::arg("w").noconvert(), nb::arg("jacobian").noconvert(), nb::arg("workers") = 1,
           "w (B, k) and the Jacobian (B, k, m; or shape (0, k, m): none) at s (B, m).");
@@ -109,7 +112,7 @@ void bind_kernel(nb::module_& m) {
            const CArray1& lower, const CArray1& upper, const CArray1& dom_lo,
            const CArray1& dom_hi, const CArray1& reference, const CArray2& node_weights,
            const CArray2& start_nodes, int max_iter, double xtol, double ftol, double lambda0,
-           double residual_tol) {
+           double residual_tol, bool gain_ratio) {
             psom::CompletionSpec spec;
             spec.search = search;
             spec.output = output;
@@ -132,15 +135,17 @@ void bind_kernel(nb::module_& m) {
             spec.start_nodes.assign(start_nodes.data(), start_nodes.data() + start_nodes.size());
             psom_bind::set_box(spec, spans, lower, upper, dom_lo, dom_hi, reference,
                                 psom::CompletionOptions{max_iter, xtol, ftol, lambda0,
-                                                        residual_tol, false});
+                                                        residual_tol, false, false,
+                                                        gain_ratio});
             return psom::PreparedCompletion(std::move(spec));
         },
         nb::arg("search"), nb::arg("output"), nb::arg("d"), nb::arg("position"),
         nb::arg("evaluated"), nb::arg("parameter"), nb::arg("spans"), nb::arg("lower"),
         nb::arg("upper"), nb::arg("domain_lo"), nb::arg("domain_hi"), nb::arg("reference"),
         nb::arg("node_weights"), nb::arg("start_nodes"), nb::arg("max_iter"), nb::arg("xtol"), nb::arg("ftol"), nb::arg("lambda0"),
-        nb::arg("residual_tol"),
+        nb::arg("residual_tol"), nb::arg("gain_ratio") = true,
         "A psom._core.PreparedCompletion over kernel evaluators, starting from the nearest "
         "of the start_nodes (N, m) by their node_weights (N, k); with N = 0 its run() reads "
-        "each query's start point from the row's s slot.");
+        "each query's start point from the row's s slot. gain_ratio: the kernel search's "
+        "damping update (CompletionOptions::gain_ratio); False: the lattice's factor rule.");
 }
