@@ -145,12 +145,16 @@ def psom_models(S, Y, ranges, n, grid, f):
     return out, kernel_family
 
 
+def SMOOTH6(q: np.ndarray) -> np.ndarray:
+    """The smooth 6-input map of the inverse timing (bench_kernel.py --map smooth6 too)."""
+    return np.column_stack([np.sin(q).sum(1), np.cos(q).prod(1), (q ** 2).sum(1),
+                            q[:, 0] * q[:, 1] + q[:, 2], q[:, 3] - q[:, 4] * q[:, 5],
+                            np.sin(q[:, 0] + q[:, 5])])
+
+
 def inverse_latency() -> None:
     """Single inverse queries through a prepared mapping: kernel (729 centres) vs lattice."""
-    def f6(q):
-        return np.column_stack([np.sin(q).sum(1), np.cos(q).prod(1), (q ** 2).sum(1),
-                                q[:, 0] * q[:, 1] + q[:, 2], q[:, 3] - q[:, 4] * q[:, 5],
-                                np.sin(q[:, 0] + q[:, 5])])
+    f6 = SMOOTH6
     ranges = [(0.0, 1.0)] * 6
     names = [f"q{i}" for i in range(6)] + [f"y{i}" for i in range(6)]
     rng = np.random.default_rng(1)
