@@ -41,9 +41,9 @@ class PreparedCompletion:
         """
 
 class MappingRunner:
-    def __init__(self, prepared: object, p: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], order: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], columns: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], workers: int = 1, parallel_from: int = 1) -> None:
+    def __init__(self, prepared: object, p: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], order: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], columns: Annotated[NDArray[numpy.int64], dict(shape=(None,), order='C', device='cpu', writable=False)], workers: int = 1, parallel_from: int = 1, query_width: int = -1) -> None:
         """
-        psom.Mapping's prepared call on a PreparedCompletion: metric p (k), order (query column of each searched component), the result columns returned, and the threads (workers) of batches of at least parallel_from queries.
+        psom.Mapping's prepared call on a PreparedCompletion: metric p (k), order (query column of each searched component), the result columns returned, the threads (workers) of batches of at least parallel_from queries, and the columns of a query (query_width; -1: k).
         """
 
     def one(self, values: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu', writable=False)], out: Annotated[NDArray[numpy.float64], dict(shape=(None,), order='C', device='cpu')]) -> int:
@@ -58,6 +58,9 @@ class MappingRunner:
 
     @property
     def prepared(self) -> object: ...
+
+    @property
+    def query_width(self) -> int: ...
 
 def ranked_nodes(WT: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], x: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], p: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu', writable=False)], index: Annotated[NDArray[numpy.int64], dict(shape=(None, None), order='C', device='cpu')], dist: Annotated[NDArray[numpy.float64], dict(shape=(None, None), order='C', device='cpu')]) -> None:
     """

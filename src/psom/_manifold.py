@@ -12,10 +12,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import _core
 from . import _validation as check
 from . import _summary
 from ._basis import LagrangeBasis
-from .errors import MetricError, NameMismatchError, NonFiniteError, OptionError, ShapeError
+from .errors import (MetricError, NameMismatchError, NonFiniteError, OptionError, PSOMError,
+                     ShapeError)
+from ._completion import DeferredError, Status
 from ._evaluation import ManifoldEvaluator
 from .nodes import chebyshev, equidistant, resolve_nodes
 from ._search import (Completion, SearchOptions, assess, compiled_engine,
@@ -35,6 +38,53 @@ __all__ = ["PSOM"]
 
 #: The search options of a completion called without any (read only: shared by all).
 _DEFAULT_OPTIONS = SearchOptions().validate()
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _option_key(options: dict[str, Any]) -> tuple | None:
+    """A hashable key of ``complete``'s keyword options, or None if a value is not hashable.
+    Each value's type is part of the key: ``max_iter=True`` must not find the validated
+    ``max_iter=1`` (1 == True, and they hash alike)."""
+    try:
+        key = tuple((name, type(value), value) for name, value in options.items())
+        hash(key)
+    except TypeError:
+        return None
+    return key
+
+
+_STATUSES = tuple(Status)
+_ONE_START = np.intp(1)
+
+
+def _row_completion(row: np.ndarray, d: int, m: int) -> Completion:
+    """One query's `Completion` from its compiled result row (x d | s m | w d | cost,
+    iterations, converged, extrapolated, residual, status): the fields as
+    `Completion.single` gives them (views of the row, NumPy scalars, a `Status`)."""
+    t = 2 * d + m
+    return Completion(row[:d], row[d:d + m], row[d + m:t], row[t], np.intp(row[t + 1]),
+                      row[t + 2] != 0, row[t + 3] != 0, row[t + 4],
+                      _STATUSES[int(row[t + 5])], _ONE_START)  # type: ignore[arg-type]
+
+
+class _SingleQuery:
+    """What `PSOM.complete` reuses for one query with these known components and options
+    (`PSOM._single`): the snapshot of one weight set, the validated options, the default
+    metric P (1, d), the searched components, their prepared completion and the compiled
+    runner that reads them out of a d-vector and writes the whole result row."""
+
+    __slots__ = ("view", "opts", "P", "inputs", "prepared", "runner", "calls")
+
+    def __init__(self, view: PSOM, opts: SearchOptions, P: np.ndarray, batch: float) -> None:
+        self.view, self.opts, self.P = view, opts, P
+        self.inputs = searched_components(P)
+        #: quick calls answered; -1 once prepared with the start table
+        self.calls = 0 if batch == 1 else -1
+        self.prepared = view.compiled_completion(self.inputs, opts, batch)
+        self.runner: Any = None if self.prepared is None else _core.MappingRunner(
+            self.prepared.core, np.ascontiguousarray(P[0, self.inputs]),
+            self.inputs.astype(np.int64), np.arange(self.prepared.width, dtype=np.int64), 1, 1,
+            view.d)
 
 
 def sample_function(f: Callable[[np.ndarray], np.ndarray], ranges: ArrayLike,
@@ -102,7 +152,8 @@ def _finite(values: np.ndarray, points: np.ndarray, domain: np.ndarray, what: st
 class _WeightState:
     """Reference vectors and what derives from them, replaced as a whole (never mutated)."""
 
-    __slots__ = ("weights", "flat", "metric_weights", "evaluators", "prepared", "truncation")
+    __slots__ = ("weights", "flat", "metric_weights", "evaluators", "prepared", "truncation",
+                 "singles")
 
     def __init__(self, W: np.ndarray, d: int) -> None:
         W.setflags(write=False)
@@ -111,6 +162,8 @@ class _WeightState:
         self.evaluators: dict[tuple[int, ...], ManifoldEvaluator] = {}
         #: PreparedCompletion per component set and options (PSOM.compiled_completion)
         self.prepared: dict[tuple, object] = {}
+        #: _SingleQuery per known-component mask and options (PSOM._single)
+        self.singles: dict[tuple, Any] = {}
         #: the error bars' tables (psom._error_bars.truncation_table), built on first use
         self.truncation: Any = None
         with np.errstate(over="ignore"):  # unrepresentable spans are refused by _set_weights
@@ -487,10 +540,9 @@ class PSOM:
         """One standard deviation per component of each answer (B, d): 0 for the given
         components, the forward error bar carried into s* by the implicit function
         theorem for the completed ones (`psom._error_bars.answer_error`)."""
-        from ._error_bars import answer_error
-        from ._completion import DeferredError
-
         def compute() -> np.ndarray:  # when read (Completion.error): the snapshot's weights
+            from ._error_bars import answer_error
+
             s = np.atleast_2d(result.s)
             J = self._evaluator(np.arange(self.d)).value_and_jacobian(s)[1]  # (B, d, m)
             return answer_error(self._error(s, np.arange(self.d)), J, P)
@@ -649,8 +701,83 @@ class PSOM:
         metric = renamed_metric(metric, weights)
         if options:
             SearchOptions.check_keywords(options, self.complete)
+        if metric is None and s0 is None and bounds is None and type(restarts) is int \
+                and restarts == 0 and type(restart_tol) is float and restart_tol == 1e-6:
+            # one plain query (the control loop's case): the quick path, or None
+            found = self._single(x, options)
+            if found is not None:
+                return found
         result = self.snapshot()._complete(x, metric, s0, bounds, restarts, restart_tol,
                                             options)
+        result.names = self.names
+        return result
+
+    def _single(self, x: Any, options: dict[str, Any]) -> Completion | None:
+        """`complete` of one query x (d,) with the default metric, no start and no restarts,
+        or None where the general path must answer (another kind of query, a model with
+        its own search, input it must refuse with its typed error, a search it prepares
+        otherwise).
+
+        The same search and result as the general path (the same compiled call, so the
+        same bits), without repeating its per-call work: the options are validated once
+        per option set and the metric, searched components, prepared completion and
+        compiled runner are kept per set of known components, all with the weights they
+        were made from (replaced with them). After as many such calls as the lattice has
+        nodes, the completion is prepared again with its start table (each search's first
+        evaluation a look-up, the same numbers), as `psom.Mapping` prepares it at once.
+        """
+        if type(x) is not np.ndarray:
+            if type(x) is not list:
+                return None
+            x = check.real_array(x, "x")  # the general path's own conversion and errors
+        if x.dtype is not _FLOAT64 or x.ndim != 1 or x.shape[0] != self.d \
+                or type(self).search is not PSOM.search:
+            return None
+        key = _option_key(options) if options else ()
+        if key is None:
+            return None
+        known = x == x  # not NaN
+        key = (known.tobytes(), key)
+        state = self._state
+        entry = state.singles.get(key)
+        if entry is None or entry.calls == state.flat.shape[0]:  # (never again once tabulated)
+            if not known.any():
+                return None  # nothing to complete from: the general path refuses it
+            try:
+                opts = _DEFAULT_OPTIONS if not options else self.search_options(**options)
+            except PSOMError:  # the general path raises it
+                return None
+            view = self.snapshot()
+            if view._state is not state:
+                return None  # the weights changed meanwhile
+            P = np.where(known, state.metric_weights, 0.0)[None, :]
+            P.setflags(write=False)
+            entry = _SingleQuery(view, opts, P, 1 if entry is None else np.inf)
+            if len(state.singles) > 64:
+                state.singles.clear()
+            state.singles[key] = entry
+        prepared = entry.prepared
+        if prepared is None:
+            return None
+        if entry.calls >= 0:
+            entry.calls += 1
+        rows = np.empty((1, prepared.width))
+        code = entry.runner.one(x, rows[0])
+        if code < 0:
+            return None  # infinity in x: the general path raises NonFiniteError
+        view = entry.view
+        if code == Status.NEAREST and entry.opts.retries:
+            from .multistart import retry_nearest
+
+            # as the general path: retried in place from the next ranked starts
+            first = prepared.completion(rows, False)
+            first.error = view._answer_error(first, entry.P)
+            result = retry_nearest(view, np.array(x)[None, :], np.array(entry.P), None,
+                                   entry.opts, first).single()
+        else:
+            result = _row_completion(rows[0], self.d, self.m)
+            error = view._answer_error(result, entry.P)  # (1, d) when read
+            result.error = DeferredError(lambda: error()[0])
         result.names = self.names
         return result
 

@@ -140,45 +140,50 @@ ColumnScratch& column_scratch() {
 // on every call (about 0.2 us each), which is most of a single query's binding cost.
 class MappingRunner {
 public:
+    // ``order``: the query column of each searched component, in search order; a query has
+    // ``query_width`` columns (-1: k, a Mapping's inputs), so a runner may also read the
+    // searched components out of a full d-vector (psom.PSOM.complete's single query, whose
+    // unknown components are NaN and are not read).
     MappingRunner(nb::object prepared, const CArray1& p, const IArray1& order,
-                  const IArray1& columns, int workers, index_t parallel_from)
+                  const IArray1& columns, int workers, index_t parallel_from,
+                  index_t query_width)
         : owner_(std::move(prepared)), prepared_(nb::cast<const psom::PreparedCompletion*>(owner_)),
           p_(vec(p)), order_(ivec(order)), columns_(ivec(columns)), workers_(workers),
           parallel_from_(parallel_from) {
         const index_t k = prepared_->searched(), width = prepared_->width();
+        q_ = query_width < 0 ? k : query_width;
         require(p_.size() == static_cast<size_t>(k) && order_.size() == static_cast<size_t>(k),
                 "p (k), order (k)");
-        std::vector<bool> seen(k, false);
+        std::vector<bool> seen(q_, false);
         for (index_t o : order_) {
-            require(o >= 0 && o < k && !seen[o], "order: a permutation of 0..k-1");
+            require(o >= 0 && o < q_ && !seen[o], "order: distinct query columns < query_width");
             seen[o] = true;
         }
         for (index_t c : columns_) require(c >= 0 && c < width, "columns: row columns");
         require(workers_ >= 1, "workers >= 1");
     }
 
-    // One query v (k) into out (len(columns)): its status code (0: MATCHED), or -1
-    // (nothing computed) if v holds NaN or infinity.
+    // One query v (query_width) into out (len(columns)): its status code (0: MATCHED), or
+    // -1 (nothing computed) if a searched component of v is NaN or infinite.
     int one(const CArray1& v, Array1& out) const {
-        const index_t k = prepared_->searched();
-        require(v.shape(0) == static_cast<size_t>(k), "values (k)");
+        require(v.shape(0) == static_cast<size_t>(q_), "values (query_width)");
         require(out.shape(0) == columns_.size(), "out (len(columns))");
         const double* x = v.data();
         double* o = out.data();
         nb::gil_scoped_release release;
-        for (index_t i = 0; i < k; ++i)
-            if (!std::isfinite(x[i])) return -1;
+        if (!finite(x)) return -1;
         ColumnScratch& scratch = column_scratch();
         return query(x, o, scratch);
     }
 
-    // Queries V (B x k) into out (B x len(columns)), each query's status code into status
-    // (B) unless None: the number of queries not MATCHED, or -1 (nothing computed) if V
-    // holds NaN or infinity. Threads share the batch from ``parallel_from`` queries on.
+    // Queries V (B x query_width) into out (B x len(columns)), each query's status code into
+    // status (B) unless None: the number of queries not MATCHED, or -1 (nothing computed) if
+    // a searched component of V is NaN or infinite. Threads share the batch from
+    // ``parallel_from`` queries on.
     long many(const CArray2& V, Array2& out, SArray1 status) const {
-        const index_t B = V.shape(0), k = prepared_->searched();
+        const index_t B = V.shape(0), q = q_;
         const index_t c = static_cast<index_t>(columns_.size());
-        require(V.shape(1) == static_cast<size_t>(k), "values (B, k)");
+        require(V.shape(1) == static_cast<size_t>(q), "values (B, query_width)");
         require(out.shape(0) == V.shape(0) && out.shape(1) == static_cast<size_t>(c),
                 "out: (B, len(columns))");
         require(!status.is_valid() || status.shape(0) == V.shape(0), "status: (B)");
@@ -187,14 +192,14 @@ public:
         std::int8_t* st = status.is_valid() ? status.data() : nullptr;
         const int workers = B >= parallel_from_ ? workers_ : 1;
         nb::gil_scoped_release release;
-        for (index_t i = 0; i < B * k; ++i)
-            if (!std::isfinite(v[i])) return -1;
+        for (index_t b = 0; b < B; ++b)
+            if (!finite(v + b * q)) return -1;
         std::atomic<long> failed{0};
         psom::parallel_slices(B, workers, [&](index_t lo, index_t hi) {
             ColumnScratch& scratch = column_scratch();
             long bad = 0;
             for (index_t b = lo; b < hi; ++b) {
-                const int code = query(v + b * k, o + b * c, scratch);
+                const int code = query(v + b * q, o + b * c, scratch);
                 bad += code != 0;
                 if (st != nullptr) st[b] = static_cast<std::int8_t>(code);
             }
@@ -203,9 +208,18 @@ public:
         return failed.load();
     }
 
+    index_t query_width() const { return q_; }
+
     nb::object prepared() const { return owner_; }
 
 private:
+    // whether every searched component of the query v is finite
+    bool finite(const double* v) const {
+        for (index_t o : order_)
+            if (!std::isfinite(v[o])) return false;
+        return true;
+    }
+
     // One query of the caller's columns v into o: gathered into component order, completed,
     // the chosen columns of its row copied out; returns the status code.
     int query(const double* v, double* o, ColumnScratch& scratch) const {
@@ -226,6 +240,7 @@ private:
     std::vector<index_t> order_, columns_;
     int workers_;
     index_t parallel_from_;
+    index_t q_ = 0;  // columns of a query
 };
 
 void run(const psom::PreparedCompletion& prepared, const CArray2& X, const CArray2& P,
@@ -456,12 +471,14 @@ void bind_completion(nb::module_& m) {
              "(B, width), over `workers` threads with the GIL released.");
 
     nb::class_<MappingRunner>(m, "MappingRunner")
-        .def(nb::init<nb::object, const CArray1&, const IArray1&, const IArray1&, int, index_t>(),
+        .def(nb::init<nb::object, const CArray1&, const IArray1&, const IArray1&, int, index_t,
+                      index_t>(),
              nb::arg("prepared"), nb::arg("p"), nb::arg("order"), nb::arg("columns"),
-             nb::arg("workers") = 1, nb::arg("parallel_from") = 1,
+             nb::arg("workers") = 1, nb::arg("parallel_from") = 1, nb::arg("query_width") = -1,
              "psom.Mapping's prepared call on a PreparedCompletion: metric p (k), order (query "
-             "column of each searched component), the result columns returned, and the "
-             "threads (workers) of batches of at least parallel_from queries.")
+             "column of each searched component), the result columns returned, the threads "
+             "(workers) of batches of at least parallel_from queries, and the columns of a "
+             "query (query_width; -1: k).")
         .def("one", &MappingRunner::one, nb::arg("values"), nb::arg("out").noconvert(),
              "One query (k,) into out (len(columns),): its status code (0: MATCHED), or -1 "
              "(nothing done) for non-finite values.")
@@ -470,7 +487,8 @@ void bind_completion(nb::module_& m) {
              "Queries (B, k) into out (B, len(columns)) (and each status code into status, "
              "int8 (B,), unless None): the number not MATCHED, or -1 (nothing done) for "
              "non-finite values.")
-        .def_prop_ro("prepared", &MappingRunner::prepared);
+        .def_prop_ro("prepared", &MappingRunner::prepared)
+        .def_prop_ro("query_width", &MappingRunner::query_width);
 
     m.def(
         "ranked_nodes",
