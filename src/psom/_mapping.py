@@ -31,6 +31,7 @@ if TYPE_CHECKING:
 __all__ = ["Mapping"]
 
 _FLOAT64 = np.dtype(np.float64)
+_empty = np.empty  # (one attribute look-up less on the single query's path)
 
 
 def _check_components(model: PSOM, names: Sequence[str | int], role: str) -> list[int]:
@@ -96,6 +97,7 @@ class Mapping:
                                     f"or indices, got {outputs!r}")
         self.inputs, self.outputs = tuple(inputs), tuple(outputs)
         self._out = np.array([model.component_index(n) for n in self.outputs], dtype=np.intp)
+        self._width = int(self._out.size)
         if not self._in:
             raise MetricError("a mapping needs at least one input component")
         self.strict = check.boolean(strict, "strict")
@@ -156,7 +158,7 @@ class Mapping:
         if type(values) is np.ndarray and values.dtype is _FLOAT64 and values.ndim == 1 \
                 and cache is not None and cache[3] is not None and not full_output \
                 and values.shape[0] == self._k and cache[0] is self.model.weights:
-            out = np.empty(self._out.size)
+            out = _empty(self._width)
             code = cache[3].one(values, out)
             if code:
                 self._failed_one(code)
