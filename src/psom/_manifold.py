@@ -747,6 +747,8 @@ class PSOM:
         if x.dtype is not _FLOAT64 or x.ndim != 1 or x.shape[0] != self.d \
                 or type(self).search is not PSOM.search:
             return None
+        if "engine" in options:
+            return None  # deprecated: the general path warns on every call
         key = _option_key(options) if options else ()
         if key is None:
             return None
