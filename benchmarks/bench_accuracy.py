@@ -107,7 +107,7 @@ def peers(S, Y, grid_axes, mlp):
         k = ConstantKernel() * Matern(length_scale=np.ones(S.shape[1]), nu=2.5)
         mu, sd = Y.mean(0), Y.std(0)
         g = GaussianProcessRegressor(k, alpha=1e-10, normalize_y=False,
-                                     n_restarts_optimizer=1, random_state=0)
+                                     n_restarts_optimizer=3, random_state=0)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             g.fit(S / scale, (Y - mu) / sd)

@@ -19,12 +19,13 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from . import _validation as check
 from ._basis import LagrangeBasis
 from .errors import NodeSetError, NonFiniteError, PSOMError, ShapeError
-from ._utils import tensor_basis
+from ._utils import single_threaded_blas, tensor_basis
 from ._manifold import PSOM
 from .nodes import chebyshev, equidistant, resolve_nodes
 
@@ -161,12 +162,17 @@ def fit_auto(S: ArrayLike, X: ArrayLike, *, names: Sequence[str] | None = None) 
     """The most accurate of the lattice PSOM (when S is a lattice), the smoothed lattice
     fit and the kernel manifold, by 5-fold cross-validation on the samples.
 
-    Each candidate is fitted to four fifths of the samples and scored on the fifth left out
-    (the RMS error of each component that is not a parameter, relative to its spread,
-    averaged); the lowest mean score wins and is refitted to all samples. The lattice PSOM
-    cannot be fitted to a lattice with holes, so its folds use the lattice fit with a tiny
-    penalty (1e-8) on the same nodes. ``metadata["fit"]`` records the method, every
-    candidate's score and the reason.
+    Every candidate is scored on the same five folds: its prediction of each fold from
+    the other four fifths (the RMS error of each component that is not a parameter,
+    relative to its spread, averaged); the lowest mean score wins. No candidate is refitted
+    per fold: the kernel manifold is fitted once to all samples (its hyperparameters by
+    its own likelihood) and each fold's prediction is the block form of Rippa's
+    leave-one-out formula with those hyperparameters held (so its score is slightly
+    optimistic: the hyperparameters saw the fold); the lattice PSOM's left-out nodes get
+    the values of least second differences given the others (the lattice fit's limit of
+    a vanishing penalty, which is how a lattice with holes is fitted); the smoothed fit
+    solves its normal equations per fold. ``metadata["fit"]`` records the method, every
+    candidate's score and the reason (the summary shows it).
 
     Examples
     --------
@@ -197,27 +203,44 @@ def fit_auto(S: ArrayLike, X: ArrayLike, *, names: Sequence[str] | None = None) 
     spread = np.where(spread > 0, spread, 1.0)
     axes = _is_lattice(S)
     smooth_shape = _smoothed_shape(S, N)
-    candidates: dict[str, Any] = {}
-    if axes is not None:
-        candidates["lattice"] = lambda s, x: lattice_fit(s, x, tuple(a.size for a in axes),
-                                                         list(axes), smoothing=1e-8)
-    candidates["smoothed"] = lambda s, x: lattice_fit(
-        s, x, smooth_shape, "chebyshev" if axes is None else None, smoothing=_AUTO_SMOOTHING)
-    candidates["kernel"] = lambda s, x: KernelPSOM(s, x)
     order = np.random.default_rng(0).permutation(N)
     folds = [order[i::_FOLDS] for i in range(_FOLDS)]
+    # every candidate is scored on the same folds; each fold's prediction comes from a
+    # solve that leaves the fold out, in closed form where one exists (no refit)
+    residuals: dict[str, Any] = {}
+    kernel: KernelPSOM | None = None
+    try:
+        kernel = KernelPSOM(S, X, names=names)
+        residuals["kernel"] = lambda test: kernel._fold_residuals(test, scored)
+    except PSOMError:
+        pass
+    Phi_s = tensor_basis([LagrangeBasis(a) for a in _resolve(
+        "chebyshev" if axes is None else None, S, smooth_shape)], S)
+    D_s = second_difference_matrix(_resolve("chebyshev" if axes is None else None, S,
+                                            smooth_shape))
+    residuals["smoothed"] = lambda test: _penalised_fold(Phi_s, D_s, _AUTO_SMOOTHING, X[:, scored],
+                                                         test)
+    if axes is not None:
+        # the lattice PSOM's fold: its nodes are the samples, so leaving a fold out leaves
+        # holes; they are filled by the values of least second differences given the rest
+        # (the lattice fit's limit of a vanishing penalty), which is its prediction there
+        rank = np.ravel_multi_index(tuple(np.searchsorted(a, S[:, v])
+                                          for v, a in enumerate(axes)),
+                                    tuple(a.size for a in axes))
+        D_l = second_difference_matrix(axes)[:, rank]  # columns in sample order
+        residuals["lattice"] = lambda test: _hole_fill_fold(D_l, X[:, scored], test)
     scores: dict[str, float] = {}
-    for name, make in candidates.items():
-        errs = []
-        try:
-            for test in folds:
-                train = np.setdiff1d(order, test)
-                model = make(S[train], X[train])
-                pred = model(S[test])[:, scored]
-                errs.append(np.mean((pred - X[test][:, scored]) ** 2, axis=0) / spread ** 2)
-            scores[name] = float(np.mean(np.sqrt(np.mean(errs, axis=0))))
-        except PSOMError:  # the candidate cannot be fitted to these folds
-            scores[name] = math.inf
+    # a few solves of at most N rows each: BLAS threads contend more than they help
+    with single_threaded_blas():
+        for name, fold_residual in residuals.items():
+            try:
+                errs = [np.mean(fold_residual(test) ** 2, axis=0) / spread ** 2
+                        for test in folds]
+                value = float(np.mean(np.sqrt(np.mean(errs, axis=0))))
+            except (PSOMError, np.linalg.LinAlgError):  # cannot be fitted to these folds
+                value = math.inf
+            scores[name] = value if math.isfinite(value) else math.inf
+    scores.setdefault("kernel", math.inf)
     best = min(scores, key=lambda k: scores[k])
     if not math.isfinite(scores[best]):
         raise PSOMError("no candidate of fit_auto can be fitted to these samples")
@@ -228,7 +251,8 @@ def fit_auto(S: ArrayLike, X: ArrayLike, *, names: Sequence[str] | None = None) 
         chosen = lattice_fit(S, X, smooth_shape, "chebyshev" if axes is None else None,
                              smoothing=_AUTO_SMOOTHING, names=names)
     else:
-        chosen = KernelPSOM(S, X, names=names)
+        assert kernel is not None
+        chosen = kernel
     ranked = sorted(scores, key=lambda k: scores[k])
     runner = next((k for k in ranked if k != best), None)
     why = f"lowest {_FOLDS}-fold cross-validated error ({scores[best]:.3g} of the spread"
@@ -237,6 +261,29 @@ def fit_auto(S: ArrayLike, X: ArrayLike, *, names: Sequence[str] | None = None) 
                                                          for k, v in scores.items()},
                               "reason": why}
     return chosen
+
+
+def _penalised_fold(Phi: np.ndarray, D: np.ndarray, smoothing: float, Y: np.ndarray,
+                    test: np.ndarray) -> np.ndarray:
+    """Residuals at the samples ``test`` of the penalised lattice fit to the other samples
+    (the normal equations (Phi^T Phi + smoothing D^T D) W = Phi^T Y, positive definite for
+    smoothing > 0 where the samples fix the penalty's null space)."""
+    train = np.ones(Phi.shape[0], dtype=bool)
+    train[test] = False
+    A = Phi[train].T @ Phi[train] + smoothing * (D.T @ D)
+    W = scipy.linalg.solve(A, Phi[train].T @ Y[train], assume_a="pos", check_finite=False)
+    return Phi[test] @ W - Y[test]
+
+
+def _hole_fill_fold(D: np.ndarray, Y: np.ndarray, test: np.ndarray) -> np.ndarray:
+    """Residuals at the lattice nodes ``test`` (sample order) when their values are those of
+    least second differences given all other nodes: min |D_h w_h + D_k y_k|."""
+    known = np.ones(D.shape[1], dtype=bool)
+    known[test] = False
+    W, _, rank, _ = np.linalg.lstsq(D[:, test], -D[:, known] @ Y[known], rcond=None)
+    if rank < test.size:
+        raise PSOMError("the second differences do not determine the left-out nodes")
+    return W - Y[test]
 
 
 def lattice_fit(S: ArrayLike, X: ArrayLike, shape: int | Sequence[int],

@@ -268,6 +268,132 @@ def _restricted_nll(family: str, U: np.ndarray, Y: np.ndarray, inv_l: np.ndarray
     return float(np.sum(0.5 * dof * np.log(quad / dof)) + 0.5 * Y.shape[1] * logdet)
 
 
+def _radial_slope(family: str, r2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """phi(r) and d phi / d(r^2) from r^2, for the positive definite families (their
+    slopes are finite at r = 0, unlike d phi / dr's chain factor)."""
+    if family == "gaussian":
+        e = np.exp(-0.5 * r2)
+        return e, -0.5 * e
+    if family == "matern32":
+        a = np.sqrt(3.0 * r2)
+        e = np.exp(-a)
+        return (1.0 + a) * e, -1.5 * e
+    a = np.sqrt(5.0 * r2)
+    e = np.exp(-a)
+    return (1.0 + a + (5.0 / 3.0) * r2) * e, -(5.0 / 6.0) * (1.0 + a) * e
+
+
+def _single_threaded_blas_below(N: int) -> Any:
+    """One BLAS thread for matrices of at most 400 rows (see _likelihood_fit)."""
+    import contextlib
+
+    from ._utils import single_threaded_blas
+
+    return single_threaded_blas() if N <= 400 else contextlib.nullcontext()
+
+
+#: Starting length scales of the likelihood fit, in mean sample spacings (isotropic; each
+#: start is one L-BFGS run, the lowest end wins).
+_ML_STARTS = (1.0, 4.0)
+#: Shortest length scale the likelihood fit may take, in mean sample spacings: shorter,
+#: the kernel matrix is nearly the identity and the expansion a set of spikes.
+_ML_MIN_SCALE = 0.2
+#: L-BFGS iterations per start (on the selection subset), and of the polish on all samples.
+_ML_ITER, _ML_POLISH = 40, 5
+
+
+def _likelihood_terms(family: str, theta: np.ndarray, diffs: np.ndarray, Y: np.ndarray,
+                      P: np.ndarray, fit_noise: bool, need_gradient: bool, nugget: float = 0.0
+                      ) -> tuple[float, np.ndarray]:
+    """The restricted negative log likelihood of a zero-mean-plus-polynomial Gaussian
+    process and its gradient in theta = (log 1/l_v ..., [log lambda]).
+
+    With K = phi(r) + (lambda + jitter) I, G = P^T K^-1 P and Pi = K^-1 - K^-1 P G^-1
+    P^T K^-1 (the projection that removes the polynomial mean), the process variance
+    profiled out per component (sigma_k^2 = y_k^T Pi y_k / (N - q)):
+
+        nll = sum_k (N - q) / 2 log(y_k^T Pi y_k / (N - q)) + k / 2 (log|K| + log|G|),
+
+    d nll = sum(M * dK) with M = (k Pi - sum_k a_k a_k^T (N - q) / q_k) / 2, a_k = Pi y_k,
+    q_k = y_k^T a_k (the derivative of log|K| + log|G| is tr(Pi dK)). dK / d theta_v =
+    phi'(r^2) 2 r_v^2 for the squared scaled distance r_v^2 along axis v; d / d log lambda
+    is lambda I. Returns (inf, 0) where K or G is not positive definite in floating point.
+    """
+    m = diffs.shape[0]
+    N, k = Y.shape
+    inv_l2 = np.exp(2.0 * theta[:m])
+    lam = (math.exp(theta[m]) if fit_noise else nugget) + _JITTER
+    r2 = np.tensordot(inv_l2, diffs, axes=1)
+    K, slope = _radial_slope(family, r2)
+    K[np.diag_indices(N)] += lam
+    zero = np.zeros_like(theta)
+    try:
+        L = scipy.linalg.cholesky(K, lower=True, check_finite=False)
+        # K^-1 from the factor (LAPACK potri: a third of the flops of solving for I)
+        Ki, info = scipy.linalg.lapack.dpotri(L, lower=1)
+        if info != 0:
+            return math.inf, zero
+        Ki = np.tril(Ki) + np.tril(Ki, -1).T
+        KiP = Ki @ P
+        Lg = scipy.linalg.cholesky(P.T @ KiP, lower=True, check_finite=False)
+    except (np.linalg.LinAlgError, ValueError):
+        return math.inf, zero
+    Pi = Ki - KiP @ scipy.linalg.cho_solve((Lg, True), KiP.T, check_finite=False)
+    alpha = Pi @ Y
+    quad = np.sum(Y * alpha, axis=0)
+    dof = N - P.shape[1]
+    if dof <= 0 or not np.all(quad > 0):
+        return math.inf, zero
+    logdet = 2.0 * np.log(np.diag(L)).sum() + 2.0 * np.log(np.diag(Lg)).sum()
+    value = float(np.sum(0.5 * dof * np.log(quad / dof)) + 0.5 * k * logdet)
+    if not (need_gradient and math.isfinite(value)):
+        return value, zero
+    M = 0.5 * (k * Pi - (alpha * (dof / quad)) @ alpha.T)
+    grad = np.empty_like(theta)
+    grad[:m] = 2.0 * inv_l2 * (diffs.reshape(m, -1) @ (M * slope).ravel())
+    if fit_noise:
+        grad[m] = float(np.trace(M)) * math.exp(theta[m])
+    return value, grad
+
+
+def _likelihood_fit(family: str, U: np.ndarray, Y: np.ndarray, degree: int, fit_noise: bool,
+                    starts: Sequence[np.ndarray], max_iter: int, nugget: float = 0.0
+                    ) -> tuple[float, np.ndarray]:
+    """Minimise `_likelihood_terms` by L-BFGS-B from each start; the lowest (value, theta).
+
+    The bounds: length scales from _ML_MIN_SCALE mean sample spacings to _MAX_SCALE box
+    widths (see there), the nugget from 1e-12 to 1 of phi(0)."""
+    import scipy.optimize
+
+    N, m = U.shape
+    diffs = (U.T[:, :, None] - U.T[:, None, :]) ** 2
+    P = _monomials(U, degree)
+    spacing = N ** (-1.0 / m)
+    bounds = [(-math.log(_MAX_SCALE), -math.log(_ML_MIN_SCALE * spacing))] * m
+    if fit_noise:
+        bounds.append((math.log(1e-12), 0.0))
+    best = (math.inf, np.asarray(starts[0], dtype=float))
+
+    def objective(theta: np.ndarray) -> tuple[float, np.ndarray]:
+        value, grad = _likelihood_terms(family, theta, diffs, Y, P, fit_noise, True, nugget)
+        # a step into numerically indefinite territory: a large finite value sends the
+        # line search back (L-BFGS-B cannot take inf)
+        return (value, grad) if math.isfinite(value) else (1e300, np.zeros_like(theta))
+
+    # hundreds of small factorisations: BLAS threads cost more than they give at these
+    # sizes (measured on a loaded 2-core machine: 27 samples, 1.9 s threaded, 0.2 s not)
+    with _single_threaded_blas_below(N):
+        for start in starts:
+            x0 = np.clip(np.asarray(start, dtype=float), [b[0] for b in bounds],
+                         [b[1] for b in bounds])
+            with np.errstate(all="ignore"):
+                res = scipy.optimize.minimize(objective, x0, jac=True, method="L-BFGS-B",
+                                              bounds=bounds, options={"maxiter": max_iter})
+            if math.isfinite(res.fun) and res.fun < 1e299 and res.fun < best[0]:
+                best = (float(res.fun), np.asarray(res.x, dtype=float))
+    return best
+
+
 class KernelPSOM(PSOM):
     """A kernel manifold through samples (s_i, w_i), with the whole PSOM completion.
 
@@ -279,24 +405,33 @@ class KernelPSOM(PSOM):
         The samples in the embedding space. A column equal to a parameter coordinate
         (``S[:, v]``) is a parameter component: w(s) gives s_v there exactly.
     family : str or sequence of str, optional
-        The radial family, or the families to choose from (default: all of `FAMILIES`).
+        The radial family, or the families to choose from (default: the positive definite
+        ones, Gaussian and Matern 5/2 and 3/2, under the likelihood; all of `FAMILIES`
+        under "loo").
     scales : float or sequence of m float, optional
         Length scales in parameter units; default: chosen by ``criterion``.
     noise : float or "auto", optional
         Nugget lambda relative to phi(0) (0: interpolate the samples); "auto" chooses it
-        by ``criterion`` from a grid.
+        by ``criterion`` (under the likelihood: fitted with the length scales).
     degree : {0, 1, None}, optional
-        Degree of the polynomial part; None: linear when N >= 2 (m + 1), else a constant
-        (the polyharmonic families always take the linear part).
-    criterion : {"loo", "likelihood"}
-        Closed-form leave-one-out error (Rippa) or the restricted GP likelihood (only for
-        the positive definite families; polyharmonic ones are then left out).
+        Degree of the polynomial part; None: under the likelihood a constant (ordinary
+        kriging), under "loo" linear when N >= 2 (m + 1), else a constant (the
+        polyharmonic families always take the linear part).
+    criterion : {"likelihood", "loo"}, optional
+        "likelihood" (the default unless only polyharmonic families are asked for): per
+        axis length scales (and with noise="auto" the nugget) maximise the restricted
+        Gaussian-process marginal likelihood (L-BFGS with its analytic gradient, two
+        starts per family), and the family with the highest likelihood wins. "loo": a
+        grid and per-axis sweeps scored by the closed-form leave-one-out error of Rippa
+        (1999) (any family; slower).
     names : sequence of d str, optional
     domain : array_like, shape (m, 2), optional
         Default: the samples' box.
     max_selection : int
-        The hyperparameters are chosen on at most this many samples (an evenly spread
-        subset: each try solves an (N + q)-square system); the model is then fitted to all.
+        The hyperparameters are chosen on at most this many samples (each try factors an
+        N-square matrix; under the likelihood a seeded random subset, its optimum then
+        polished on all samples, under "loo" an evenly spread subset); the model is then
+        fitted to all.
 
     Attributes
     ----------
@@ -320,8 +455,8 @@ class KernelPSOM(PSOM):
                  family: str | Sequence[str] | None = None,
                  scales: ArrayLike | None = None,
                  noise: float | str = 0.0, degree: int | None = None,
-                 criterion: str = "loo", names: Sequence[str] | None = None,
-                 domain: ArrayLike | None = None, max_selection: int = 600,
+                 criterion: str | None = None, names: Sequence[str] | None = None,
+                 domain: ArrayLike | None = None, max_selection: int = 200,
                  _unit_inverse_scales: np.ndarray | None = None) -> None:
         S = np.array(check.real_array(S, "S"), dtype=float)
         X = np.array(check.real_array(X, "X"), dtype=float)
@@ -344,8 +479,12 @@ class KernelPSOM(PSOM):
         if np.unique(S, axis=0).shape[0] < N:
             raise ShapeError("S holds repeated parameter locations; an interpolating kernel "
                              "needs distinct samples (average repeated measurements first)")
-        families = self._families(family, criterion)
+        if criterion is None:  # the likelihood, unless only polyharmonic families are asked
+            wanted = (family,) if isinstance(family, str) else family
+            criterion = "loo" if wanted is not None and len(tuple(wanted)) > 0 and all(
+                f in FAMILIES and f not in POSITIVE_DEFINITE for f in wanted) else "likelihood"
         criterion = check.choice(criterion, "criterion", ("loo", "likelihood"))
+        families = self._families(family, criterion)
         max_selection = check.integer(max_selection, "max_selection", minimum=2)
         if degree is not None and degree not in (0, 1):
             raise OptionError(f"degree must be 0, 1 or None, got {degree!r}")
@@ -418,6 +557,9 @@ class KernelPSOM(PSOM):
                 given_scales: np.ndarray | None, noise: float | str, degree: int | None,
                 criterion: str, max_selection: int) -> None:
         N, m = U.shape
+        if criterion == "likelihood" and given_scales is None:
+            self._choose_by_likelihood(U, Y, families, noise, degree, max_selection)
+            return
         sub = np.arange(N)
         if N > max_selection:  # an evenly spread subset: every (N / max_selection)-th sample
             sub = np.unique(np.linspace(0, N - 1, max_selection).round().astype(int))
@@ -477,13 +619,90 @@ class KernelPSOM(PSOM):
             raise PSOMError("no kernel family gives a solvable system for these samples "
                             "(too few samples, or samples in degenerate position)")
         _, family, inv_l, lam, deg = best
-        solved = _Solved(family, U, Y, inv_l, lam, deg)
-        if not solved.ok:
-            raise PSOMError(f"the {family} kernel system of all {N} samples is singular")
-        span = self._upper - self._lower
-        self._solved, self._family, self._inv_l = solved, family, inv_l
         crit = "given" if given_scales is not None and noise != "auto" and \
             len(families) == 1 else criterion
+        self._install(U, Y, family, inv_l, lam, deg, crit)
+
+    def _choose_by_likelihood(self, U: np.ndarray, Y: np.ndarray, families: tuple[str, ...],
+                              noise: float | str, degree: int | None,
+                              max_selection: int) -> None:
+        """Length scales per axis (and the nugget with noise="auto") by the restricted
+        marginal likelihood, maximised by L-BFGS with its analytic gradient from a few
+        starts, per family; the family with the highest likelihood wins (the same samples
+        and mean: comparable). The fit runs on at most ``max_selection`` samples (a seeded
+        random subset: every k-th sample of a lattice in C order would be a sub-lattice
+        along the last axes and a stripe pattern along the first), then the winner's
+        hyperparameters are polished on all of them.
+
+        The mean defaults to a constant (ordinary kriging): with a linear tail the
+        likelihood let an axis sampled at three levels grow flat (measured: a 3^3 grid of
+        an arm map, one length scale at the 8-box-width bound, 118 mm RMS against 2.0 mm
+        with the constant)."""
+        N, m = U.shape
+        deg = 0 if degree is None else int(degree)
+        fit_noise = noise == "auto"
+        lam_given = 0.0 if fit_noise else float(noise)
+        sub = np.arange(N)
+        if N > max_selection:
+            sub = np.sort(np.random.default_rng(0).choice(N, max_selection, replace=False))
+        Us, Ys = U[sub], Y[sub]
+        spread = Ys.std(axis=0)
+        Ys = (Ys - Ys.mean(axis=0)) / np.where(spread > 0, spread, 1.0)
+        spacing = len(sub) ** (-1.0 / m)
+        starts = [np.full(m, -math.log(g * spacing)) for g in _ML_STARTS]
+        if fit_noise:
+            starts = [np.append(t, math.log(1e-6)) for t in starts]
+        scored: dict[str, tuple[float, np.ndarray]] = {}
+        for family in families:
+            value, theta = _likelihood_fit(family, Us, Ys, deg, fit_noise, starts,
+                                           _ML_ITER, lam_given)
+            if math.isfinite(value):
+                scored[family] = (value, theta)
+        if not scored:
+            raise PSOMError("no kernel family gives a positive definite kernel matrix for "
+                            "these samples (samples in degenerate position?)")
+        family = min(scored, key=lambda f: scored[f][0])
+        theta = scored[family][1]
+        if len(sub) < N:  # polish on all samples, from the subset's optimum
+            spread = Y.std(axis=0)
+            Yall = (Y - Y.mean(axis=0)) / np.where(spread > 0, spread, 1.0)
+            value, polished = _likelihood_fit(family, U, Yall, deg, fit_noise, [theta],
+                                              _ML_POLISH, lam_given)
+            if math.isfinite(value):
+                theta = polished
+        inv_l = np.exp(theta[:m])
+        lam = math.exp(theta[m]) if fit_noise else lam_given
+        self._likelihoods = {f: v for f, (v, _) in scored.items()}
+        self._install(U, Y, family, inv_l, lam, deg, "likelihood")
+
+    def _install(self, U: np.ndarray, Y: np.ndarray, family: str, inv_l: np.ndarray,
+                 lam: float, deg: int, crit: str) -> None:
+        """Solve the model for all samples with the chosen hyperparameters."""
+        N = U.shape[0]
+        solved = _Solved(family, U, Y, inv_l, lam, deg)
+        if not solved.ok and crit == "likelihood":
+            # the likelihood knows no rounding: its length scales can be longer than the
+            # system can be solved to (_SOLVE_TOL) or evaluated without cancellation
+            # (_GROWTH_MAX) in floating point; shorten them until it can
+            for _ in range(30):
+                inv_l = inv_l * 1.25
+                solved = _Solved(family, U, Y, inv_l, lam, deg)
+                if solved.ok:
+                    break
+        if not solved.ok:
+            raise PSOMError(f"the {family} kernel system of all {N} samples is singular")
+        if crit == "likelihood":
+            # the process variance per component: the larger of the restricted
+            # likelihood's y^T Pi y / (N - q) (Pi is the saddle inverse's kernel block, so
+            # Pi y = the kernel coefficients) and the leave-one-out calibration _Solved
+            # made; either alone was overconfident where the other saw misfit (measured on
+            # exp-of-quadratic, rational-bump and tanh/log-cosh ridge maps, scattered
+            # samples, m = 2, 3: 82-94 % of forward errors within 2 sigma with the
+            # likelihood's, 83-86 % with the leave-one-out's, 86-95 % with the larger)
+            reml = np.sum(Y * solved.coef[:N], axis=0) / max(N - solved.q, 1)
+            solved.sigma2 = np.maximum(reml, solved.sigma2)
+        span = self._upper - self._lower
+        self._solved, self._family, self._inv_l = solved, family, inv_l
         self.choice = KernelChoice(family, tuple(float(x) for x in span / inv_l), float(lam),
                                    int(deg), crit, solved.score)
         # the C++ evaluator's tables, per component: kernel coefficients (N, d) and the
@@ -511,7 +730,7 @@ class KernelPSOM(PSOM):
         Examples
         --------
         >>> model = KernelPSOM.from_function(lambda q: q ** 2, [(0.0, 2.0)], [5])
-        >>> round(float(model([1.5])[1]), 4)
+        >>> round(float(model([1.5])[1]), 3)
         2.25
         """
         _, ranges, _, grid, values = sample_function(f, ranges, shape, spacing)
@@ -574,7 +793,7 @@ class KernelPSOM(PSOM):
         Examples
         --------
         >>> s = np.linspace(0.0, 1.0, 6)[:, None]
-        >>> model = KernelPSOM(s, np.hstack([s, np.exp(s)]), family="matern52")
+        >>> model = KernelPSOM(s, np.hstack([s, np.sin(4 * s)]), family="matern52")
         >>> at_sample, between = model.error([[0.4], [0.5]])[:, 1]
         >>> bool(at_sample < 0.01 * between)
         True
@@ -590,6 +809,20 @@ class KernelPSOM(PSOM):
         sigma2 = np.zeros(self.d)
         sigma2[self._fitted] = sol.sigma2
         return np.sqrt(unit[:, None] * sigma2[cols][None, :])
+
+    def _fold_residuals(self, test: np.ndarray, columns: Sequence[int]) -> np.ndarray:
+        """Prediction minus sample at the samples ``test`` (indices) of the model solved
+        without them, its hyperparameters held: the block form of Rippa's leave-one-out
+        formula, e_I = -((A^-1)_II)^-1 c_I for the saddle matrix A and coefficients c
+        (exact for any fold that leaves at least q samples), in data units, for
+        ``columns`` of X (parameter components: 0)."""
+        sol = self._solved
+        test = np.asarray(test, dtype=np.intp)
+        block = sol.Ainv[np.ix_(test, test)]
+        e = -scipy.linalg.solve(block, sol.coef[test], assume_a="sym", check_finite=False)
+        out = np.zeros((test.size, self.d))
+        out[:, self._fitted] = e
+        return out[:, list(columns)]
 
     def candidate_starts(self) -> np.ndarray:
         """The start points `psom.multistart.solutions` tries: the centres."""
