@@ -85,3 +85,59 @@ def test_fit_bad_input():
     S2 = np.c_[S[:, 0], np.where(S[:, 1] > 0, 1.0, -1.0)]
     with pytest.raises(PSOMError, match="determine only"):
         fit(S2, X, (3, 3))
+
+
+def test_fit_auto_folds_in_closed_form_equal_refits():
+    """fit_auto scores its candidates without refitting them per fold; each closed form
+    equals the refit it stands for: the kernel's block leave-fold-out formula a model
+    solved without the fold (hyperparameters held), the lattice's hole filling the lattice
+    fit with a vanishing penalty on the same nodes, the smoothed fit's normal equations
+    the penalised least-squares fit."""
+    from psom import KernelPSOM
+    from psom._fitting import (_AUTO_SMOOTHING, _hole_fill_fold, _penalised_fold,
+                               lattice_fit)
+
+    rng = np.random.default_rng(31)
+    S = rng.uniform(size=(40, 2))
+    X = np.column_stack([S, np.sin(3 * S[:, 0]) * S[:, 1], np.exp(S[:, 1])])
+    # (a Matern kernel: well conditioned, so the identity shows to many digits; a long
+    # Gaussian agrees only to its condition number times rounding)
+    model = KernelPSOM(S, X, family="matern52")
+    test = np.array([3, 7, 19, 30, 38])
+    keep = np.setdiff1d(np.arange(40), test)
+    c = model.choice
+    refit = KernelPSOM(S[keep], X[keep], family=c.family, degree=c.degree, noise=c.noise,
+                       scales=c.scales, domain=model.domain,
+                       _unit_inverse_scales=model._inv_l * (S[keep].max(0) - S[keep].min(0))
+                       / (S.max(0) - S.min(0)))
+    np.testing.assert_allclose(model.fold_residuals(test, [2, 3]),
+                               refit(S[test])[:, 2:] - X[test][:, 2:], rtol=1e-5, atol=1e-9)
+    # the lattice PSOM's fold: holes filled by least second differences
+    ax = np.linspace(0.0, 1.0, 5)
+    G = np.stack(np.meshgrid(ax, ax, indexing="ij"), -1).reshape(-1, 2)
+    Y = np.column_stack([np.cos(2 * G[:, 0]) + G[:, 1] ** 3])
+    holes = np.array([6, 12, 18])
+    D = second_difference_matrix([ax, ax])
+    known = np.setdiff1d(np.arange(25), holes)
+    tiny = lattice_fit(G[known], Y[known], (5, 5), [ax, ax], smoothing=1e-9)
+    np.testing.assert_allclose(_hole_fill_fold(D, Y, holes), tiny(G[holes]) - Y[holes],
+                               atol=1e-6)
+    # the smoothed fit's fold
+    from psom._basis import LagrangeBasis
+    from psom._utils import tensor_basis
+
+    nodes = [np.linspace(S[:, v].min(), S[:, v].max(), 4) for v in range(2)]
+    Phi = tensor_basis([LagrangeBasis(a) for a in nodes], S)
+    Ds = second_difference_matrix(nodes)
+    smooth = lattice_fit(S[keep], X[keep, 2:], (4, 4), nodes, smoothing=_AUTO_SMOOTHING)
+    np.testing.assert_allclose(_penalised_fold(Phi, Ds, _AUTO_SMOOTHING, X[:, 2:], test),
+                               smooth(S[test]) - X[test, 2:], rtol=1e-6, atol=1e-9)
+    # bad folds get typed errors naming the parameter
+    from psom import OptionError
+
+    with pytest.raises(ShapeError, match="test"):
+        model.fold_residuals([[1, 2]], [2])
+    with pytest.raises(OptionError, match="distinct sample indices"):
+        model.fold_residuals([1, 1], [2])
+    with pytest.raises(OptionError, match="leaves"):
+        model.fold_residuals(np.arange(40), [2])

@@ -211,7 +211,7 @@ def fit_auto(S: ArrayLike, X: ArrayLike, *, names: Sequence[str] | None = None) 
     kernel: KernelPSOM | None = None
     try:
         kernel = KernelPSOM(S, X, names=names)
-        residuals["kernel"] = lambda test: kernel._fold_residuals(test, scored)
+        residuals["kernel"] = lambda test: kernel.fold_residuals(test, scored)
     except PSOMError:
         pass
     Phi_s = tensor_basis([LagrangeBasis(a) for a in _resolve(

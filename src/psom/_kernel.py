@@ -810,19 +810,39 @@ class KernelPSOM(PSOM):
         sigma2[self._fitted] = sol.sigma2
         return np.sqrt(unit[:, None] * sigma2[cols][None, :])
 
-    def _fold_residuals(self, test: np.ndarray, columns: Sequence[int]) -> np.ndarray:
+    def fold_residuals(self, test: ArrayLike, columns: Any = None) -> np.ndarray:
         """Prediction minus sample at the samples ``test`` (indices) of the model solved
         without them, its hyperparameters held: the block form of Rippa's leave-one-out
         formula, e_I = -((A^-1)_II)^-1 c_I for the saddle matrix A and coefficients c
         (exact for any fold that leaves at least q samples), in data units, for
-        ``columns`` of X (parameter components: 0)."""
+        ``columns`` of X (parameter components: 0); psom.fit(method="auto") scores the
+        kernel manifold with it.
+
+        Examples
+        --------
+        >>> s = np.linspace(0.0, 1.0, 9)[:, None]
+        >>> model = KernelPSOM(s, np.hstack([s, np.sin(3 * s)]), family="matern52")
+        >>> model.fold_residuals([2, 5], [1]).shape
+        (2, 1)
+        """
         sol = self._solved
-        test = np.asarray(test, dtype=np.intp)
+        N = self.centres.shape[0]
+        raw = np.asarray(test)
+        if raw.ndim != 1 or raw.size < 1 or not np.issubdtype(raw.dtype, np.integer):
+            raise ShapeError(f"test must be a 1-D array of sample indices, got {raw!r}")
+        test = raw.astype(np.intp)
+        if np.any(test < 0) or np.any(test >= N) or np.unique(test).size != test.size:
+            raise OptionError(f"test must hold distinct sample indices in [0, {N}), got "
+                              f"{test.tolist()}")
+        if N - test.size < sol.q + 1:
+            raise OptionError(f"test leaves {N - test.size} samples; the polynomial part needs "
+                              f"at least {sol.q + 1}")
+        columns = self.component_indices(columns)
         block = sol.Ainv[np.ix_(test, test)]
         e = -scipy.linalg.solve(block, sol.coef[test], assume_a="sym", check_finite=False)
         out = np.zeros((test.size, self.d))
         out[:, self._fitted] = e
-        return out[:, list(columns)]
+        return out[:, columns]
 
     def candidate_starts(self) -> np.ndarray:
         """The start points `psom.multistart.solutions` tries: the centres."""
