@@ -325,7 +325,9 @@ def test_inverse_error_is_the_forward_error_through_the_implicit_function() -> N
     y = model([s_true])[0, 2:]
     r = model.complete(np.r_[np.nan, np.nan, y], xtol=1e-10, ftol=1e-15)
     assert r.status == Status.MATCHED
-    h = 1e-6
+    # (h = 1e-4: the completions stop within xtol = 1e-10, so central differences with
+    # h = 1e-6 carry ~1e-4 of noise; their truncation is ~h^2: measured 2e-7 here)
+    h = 1e-4
     D = np.empty((2, 2))  # ds / dy
     for g in range(2):
         e = np.zeros(2)
@@ -335,7 +337,7 @@ def test_inverse_error_is_the_forward_error_through_the_implicit_function() -> N
         D[:, g] = (up - dn) / (2 * h)
     sigma_y = model.error(r.s)[2:]
     expected = np.sqrt((D ** 2) @ sigma_y ** 2)
-    np.testing.assert_allclose(r.error[:2], expected, rtol=1e-4)
+    np.testing.assert_allclose(r.error[:2], expected, rtol=1e-5)
     assert np.all(r.error[2:] == 0.0)  # the given components
 
 

@@ -284,12 +284,15 @@ def _radial_slope(family: str, r2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _single_threaded_blas_below(N: int) -> Any:
-    """One BLAS thread for matrices of at most 400 rows (see _likelihood_fit)."""
+    """One BLAS thread for matrices of at most 1000 rows: the likelihood fit factors
+    hundreds of them, where threads cost more than they give (measured on a loaded 2-core
+    machine: 27 samples 1.9 s threaded, 0.2 s not; 729 samples, the whole fit 9-13 s
+    threaded, 1.9-3.6 s not)."""
     import contextlib
 
     from ._utils import single_threaded_blas
 
-    return single_threaded_blas() if N <= 400 else contextlib.nullcontext()
+    return single_threaded_blas() if N <= 1000 else contextlib.nullcontext()
 
 
 #: Starting length scales of the likelihood fit, in mean sample spacings (isotropic; each
@@ -380,9 +383,7 @@ def _likelihood_fit(family: str, U: np.ndarray, Y: np.ndarray, degree: int, fit_
         # line search back (L-BFGS-B cannot take inf)
         return (value, grad) if math.isfinite(value) else (1e300, np.zeros_like(theta))
 
-    # hundreds of small factorisations: BLAS threads cost more than they give at these
-    # sizes (measured on a loaded 2-core machine: 27 samples, 1.9 s threaded, 0.2 s not)
-    with _single_threaded_blas_below(N):
+    with _single_threaded_blas_below(N):  # (see there)
         for start in starts:
             x0 = np.clip(np.asarray(start, dtype=float), [b[0] for b in bounds],
                          [b[1] for b in bounds])
@@ -558,7 +559,8 @@ class KernelPSOM(PSOM):
                 criterion: str, max_selection: int) -> None:
         N, m = U.shape
         if criterion == "likelihood" and given_scales is None:
-            self._choose_by_likelihood(U, Y, families, noise, degree, max_selection)
+            with _single_threaded_blas_below(N):
+                self._choose_by_likelihood(U, Y, families, noise, degree, max_selection)
             return
         sub = np.arange(N)
         if N > max_selection:  # an evenly spread subset: every (N / max_selection)-th sample
