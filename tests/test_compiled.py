@@ -189,6 +189,33 @@ def test_ranked_nodes_are_the_cores_ranking_and_break_ties_by_index():
         ranked_nodes(nodes, x, p, 61)
 
 
+@pytest.mark.parametrize("count", [1, 3, 17, 40])
+def test_ranked_nodes_on_many_nodes_with_ties_are_the_brute_force_ranking(count):
+    """The one-pass ranking (distances compared as they are formed, blocks of nodes skipped
+    where none may enter) chooses what a full stable sort of every distance chooses: on a
+    lattice of small integers most distances are exactly equal, across block boundaries
+    and in the tail, and the lower index ranks first; in the overflow metric too."""
+    rng = np.random.default_rng(21)
+    nodes = rng.integers(-2, 3, (1037, 3)).astype(float)  # 1037 = 64 blocks of 16 + 13
+    nodes[[15, 16, 1030]] = nodes[3]  # twins of node 3 across a block border and in the tail
+    x = np.vstack([nodes[[3, 1036]], rng.integers(-2, 3, (30, 3)) + rng.choice([0.0, 0.5], (30, 3))])
+    p = rng.choice([0.5, 1.0, 2.0], x.shape)  # every distance exact: ties are exact ties
+    table = np.sum(p[:, None, :] * (x[:, None, :] - nodes[None]) ** 2, axis=2)
+    index, dist = ranked_nodes(nodes, x, p, count)
+    np.testing.assert_array_equal(index, np.argsort(table, axis=1, kind="stable")[:, :count])
+    np.testing.assert_array_equal(dist, np.sort(table, axis=1)[:, :count])
+    twins = np.flatnonzero((nodes == nodes[3]).all(axis=1))  # distance 0 to query 0
+    assert {3, 15, 16, 1030} <= set(twins.tolist())
+    n = min(count, twins.size)
+    np.testing.assert_array_equal(index[0, :n], twins[:n])
+    big, far = nodes * 1e152, x * 1e154  # distances overflow in p: ranked in p / f^2
+    index, _ = ranked_nodes(big, far, p, count)
+    f = psom._rules.distance_scale(far, p)[:, None, None]
+    r = far[:, None, :] - big[None]
+    scaled = np.sum(p[:, None, :] / f / f * r * r, axis=2)
+    np.testing.assert_array_equal(index, np.argsort(scaled, axis=1, kind="stable")[:, :count])
+
+
 @pytest.mark.parametrize("A, g", [
     (np.zeros((3, 3)), np.array([1.0, -2.0, 0.5])),  # nothing depends on s
     # s_2 moves nothing and the damping of its zero row underflows

@@ -231,6 +231,39 @@ def test_the_cpp_local_completion_answers_as_local_psom_complete(subgrid, select
     assert (want.status == Status.MATCHED).sum() >= 30
 
 
+def test_the_cpp_local_completion_starts_on_the_node_ranked_in_the_overflow_metric():
+    """psom::LocalCompletion starts from the node psom._search.ranked_nodes ranks first (the
+    one rule of every start): for targets whose squared distances overflow, the node nearest
+    in p / f^2, not the first of equally infinite distances."""
+    from psom._search import ranked_nodes
+
+    base = random_model((7, 6, 5), 6, seed=13)
+    local = psom.LocalPSOM(base.weights * 1e152, base.nodes, subgrid=3)
+    rng = np.random.default_rng(3)
+    X = rng.choice([-1.5e154, 1.5e154], (40, 3))  # every squared distance overflows in p
+    P = np.ones((40, 3))
+    inputs = np.array([3, 4, 5], dtype=np.int64)
+    opts = local.search_options()
+    lower, upper = local.search_box(opts)
+    nodes = np.zeros((3, max(a.size for a in local.nodes)))
+    for v, a in enumerate(local.nodes):
+        nodes[v, :a.size] = a
+    core = _core.LocalCompletion(
+        nodes, np.array([a.size for a in local.nodes], dtype=np.int64),
+        np.array(local.subgrid, dtype=np.int64), 0,
+        np.ascontiguousarray(local.weights.reshape(-1, local.d)), inputs,
+        np.ascontiguousarray(local.domain[:, 0]), np.ascontiguousarray(local.domain[:, 1]),
+        lower, upper, np.ones(3), 0, opts.xtol, opts.ftol, opts.lambda0, opts.residual_tol,
+        False)  # max_iter 0: the row's s is the start
+    rows = np.empty((40, core.width))
+    core.run(np.ascontiguousarray(X), P, rows)
+    first, _ = ranked_nodes(local.flat_weights[:, inputs], X, P, 1)
+    want = np.stack([a[i] for a, i in zip(local.nodes, np.unravel_index(first[:, 0],
+                                                                          local.shape))], axis=1)
+    assert np.unique(first).size > 5  # distinct starts, not node 0 everywhere
+    np.testing.assert_array_equal(rows[:, local.d:local.d + local.m], want)
+
+
 @pytest.mark.parametrize("subgrid, selection", [(3, "centred"), (2, "shift"), (3, "lower"),
                                                 (3, "upper")])
 def test_the_compiled_local_psom_walks_its_windows_in_one_cpp_call(monkeypatch, subgrid,

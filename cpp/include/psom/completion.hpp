@@ -361,30 +361,117 @@ inline void node_distances(const double* WT, index_t k, index_t N, const double*
     node_distances_plain(WT, k, N, x, p, dist);
 }
 
-}  // namespace detail
-
-/// The ``count`` nodes nearest to x in the metric p (distances over the N node weights WT,
-/// component-major k x N, summed directly in component order), nearest first; of equally
-/// distant nodes the lower index first. ``dist`` is scratch of N doubles.
-inline void nearest_nodes(const double* WT, index_t k, index_t N, const double* x,
-                          const double* p, double* dist, index_t count, std::int64_t* index,
-                          double* dist_out) {
-    detail::node_distances(WT, k, N, x, p, dist);
-    // insertion into the sorted list of the best `count` so far; strict < keeps ties in
-    // index order
+// The running list of the best ``count`` nodes (nearest first, equal distances in index
+// order) that the ranking offers each candidate to; ``last`` is its worst distance once full.
+struct NearestList {
+    index_t count;
+    std::int64_t* index;
+    double* dist;
     index_t filled = 0;
-    for (index_t a = 0; a < N; ++a) {
-        if (filled == count && dist[a] >= dist_out[count - 1]) continue;
+    // whether node distance d may enter: while not full any may; then only one not
+    // >= the worst kept (strict, so a tie keeps the lower index already there)
+    bool wants(double d) const { return filled < count || !(d >= dist[count - 1]); }
+    void offer(index_t a, double d) {
+        if (!wants(d)) return;
         index_t c = std::min(filled, count - 1);
-        while (c > 0 && dist[a] < dist_out[c - 1]) {
-            dist_out[c] = dist_out[c - 1];
+        while (c > 0 && d < dist[c - 1]) {  // insertion: strict < keeps ties in index order
+            dist[c] = dist[c - 1];
             index[c] = index[c - 1];
             --c;
         }
-        dist_out[c] = dist[a];
+        dist[c] = d;
         index[c] = a;
         filled = std::min(filled + 1, count);
     }
+};
+
+// The ranking in one pass over the nodes: the distances of a block of nodes are formed in
+// registers (the operations of node_distances, so the same bits) and the block is offered
+// node by node only where one of them may enter the list: O(N k) with no store of N
+// distances and no per-node branch once the list is full (it rarely changes after that).
+inline void rank_plain(const double* WT, index_t k, index_t N, const double* x,
+                       const double* p, NearestList& list) {
+    constexpr index_t block = 16;
+    double d[block];
+    for (index_t a0 = 0; a0 < N; a0 += block) {
+        const index_t len = std::min(block, N - a0);
+        for (index_t j = 0; j < len; ++j) d[j] = 0.0;
+        for (index_t kk = 0; kk < k; ++kk) {
+            const double xk = x[kk], pk = p[kk];
+            const double* row = WT + kk * N + a0;
+            for (index_t j = 0; j < len; ++j) {
+                const double r = xk - row[j];
+                d[j] += pk * r * r;
+            }
+        }
+        bool any = false;
+        for (index_t j = 0; j < len; ++j) any |= list.wants(d[j]);
+        if (any)
+            for (index_t j = 0; j < len; ++j) list.offer(a0 + j, d[j]);
+    }
+}
+
+#ifdef PSOM_FMA_KERNELS
+__attribute__((target("avx2"))) inline void rank_avx2(const double* WT, index_t k, index_t N,
+                                                      const double* x, const double* p,
+                                                      NearestList& list) {
+    index_t a = 0;
+    alignas(32) double d[16];
+    for (; a + 16 <= N; a += 16) {  // node_distances_avx2's block, its sums compared in place
+        __m256d acc0 = _mm256_setzero_pd(), acc1 = acc0, acc2 = acc0, acc3 = acc0;
+        for (index_t kk = 0; kk < k; ++kk) {
+            const __m256d xk = _mm256_set1_pd(x[kk]), pk = _mm256_set1_pd(p[kk]);
+            const double* row = WT + kk * N + a;
+            const __m256d r0 = _mm256_sub_pd(xk, _mm256_loadu_pd(row));
+            const __m256d r1 = _mm256_sub_pd(xk, _mm256_loadu_pd(row + 4));
+            const __m256d r2 = _mm256_sub_pd(xk, _mm256_loadu_pd(row + 8));
+            const __m256d r3 = _mm256_sub_pd(xk, _mm256_loadu_pd(row + 12));
+            acc0 = _mm256_add_pd(acc0, _mm256_mul_pd(_mm256_mul_pd(pk, r0), r0));
+            acc1 = _mm256_add_pd(acc1, _mm256_mul_pd(_mm256_mul_pd(pk, r1), r1));
+            acc2 = _mm256_add_pd(acc2, _mm256_mul_pd(_mm256_mul_pd(pk, r2), r2));
+            acc3 = _mm256_add_pd(acc3, _mm256_mul_pd(_mm256_mul_pd(pk, r3), r3));
+        }
+        if (list.filled == list.count) {
+            // wants(): not >= the worst kept (unordered counts as "may enter", as there)
+            const __m256d worst = _mm256_set1_pd(list.dist[list.count - 1]);
+            const __m256d enter = _mm256_or_pd(
+                _mm256_or_pd(_mm256_cmp_pd(acc0, worst, _CMP_NGE_UQ),
+                             _mm256_cmp_pd(acc1, worst, _CMP_NGE_UQ)),
+                _mm256_or_pd(_mm256_cmp_pd(acc2, worst, _CMP_NGE_UQ),
+                             _mm256_cmp_pd(acc3, worst, _CMP_NGE_UQ)));
+            if (_mm256_movemask_pd(enter) == 0) continue;
+        }
+        _mm256_store_pd(d, acc0);
+        _mm256_store_pd(d + 4, acc1);
+        _mm256_store_pd(d + 8, acc2);
+        _mm256_store_pd(d + 12, acc3);
+        for (index_t j = 0; j < 16; ++j) list.offer(a + j, d[j]);
+    }
+    for (; a < N; ++a) {  // the tail as node_distances_avx2's
+        double acc = 0.0;
+        for (index_t kk = 0; kk < k; ++kk) {
+            const double r = x[kk] - WT[kk * N + a];
+            acc += p[kk] * r * r;
+        }
+        list.offer(a, acc);
+    }
+}
+#endif
+
+}  // namespace detail
+
+/// The ``count`` nodes nearest to x in the metric p (distances over the N node weights WT,
+/// component-major k x N, summed directly in component order, the bits of node_distances),
+/// nearest first; of equally distant nodes the lower index first. One pass, O(N k), no
+/// scratch: the distances are compared as they are formed.
+inline void nearest_nodes(const double* WT, index_t k, index_t N, const double* x,
+                          const double* p, index_t count, std::int64_t* index,
+                          double* dist_out) {
+    detail::NearestList list{count, index, dist_out};
+#ifdef PSOM_FMA_KERNELS
+    if (detail::fused()) return detail::rank_avx2(WT, k, N, x, p, list);
+#endif
+    detail::rank_plain(WT, k, N, x, p, list);
 }
 
 /// The fate of a finished search (psom.search.assess, psom.rules.residuals), but the box-face

@@ -371,26 +371,30 @@ class LocalCompletion {
 
     /// Scratch for complete() (allocate once per thread).
     Workspace workspace() const {
-        return Workspace{std::vector<double>(view().work_size() + N_ + 2 * m_ + k_ + d_ + m_ * k_)};
+        return Workspace{std::vector<double>(view().work_size() + 2 * m_ + 2 * k_ + d_ + m_ * k_)};
     }
 
     /// One query (x, p: k values of the inputs) into one result row (width() doubles).
     void complete(const double* x, const double* p, double* row, Workspace& ws) const {
         const LocalSearch ls = view();
-        const std::size_t need = ls.work_size() + N_ + 2 * m_ + k_ + d_ + m_ * k_;
+        const std::size_t need = ls.work_size() + 2 * m_ + 2 * k_ + d_ + m_ * k_;
         if (ws.data.size() < need) ws.data.resize(need);
         double* work = ws.data.data();
-        double* dist = work + ls.work_size();
-        double* s = dist + N_;
+        double* pf = work + ls.work_size();
+        double* s = pf + k_;
         double* ps = s + m_;
         double* w_full = ps + k_;
         double* Jt = w_full + d_;
         double* w = s + m_;  // (ps is not live when the Jacobian's values are written)
         std::int64_t window[32];
-        // the nearest node (distances summed directly, ties to the lower index), unshifted
+        // the nearest node, unshifted: the ranking of every other start (PreparedCompletion,
+        // psom._search.ranked_nodes): distances summed directly, ties to the lower index, a
+        // target whose squared distances would overflow ranked in p / f^2
+        const double f = rules::distance_scale(x, p, k_);
+        for (index_t kk = 0; kk < k_; ++kk) pf[kk] = p[kk] / f / f;
         std::int64_t best = 0;
         double best_dist = 0.0;
-        nearest_nodes(WT_.data(), k_, N_, x, p, dist, 1, &best, &best_dist);
+        nearest_nodes(WT_.data(), k_, N_, x, pf, 1, &best, &best_dist);
         index_t rest = static_cast<index_t>(best);
         for (index_t v = m_ - 1; v >= 0; --v) {
             const SlidingAxis& a = axes_[v];

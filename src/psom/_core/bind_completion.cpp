@@ -487,10 +487,9 @@ void bind_completion(nb::module_& m) {
             std::int64_t* idx = index.data();
             double* out = dist.data();
             nb::gil_scoped_release release;
-            std::vector<double> d(N);
             for (index_t b = 0; b < B; ++b)
-                psom::nearest_nodes(w, k, N, x + b * k, p + b * k, d.data(), count,
-                                    idx + b * count, out + b * count);
+                psom::nearest_nodes(w, k, N, x + b * k, p + b * k, count, idx + b * count,
+                                    out + b * count);
         },
         nb::arg("WT"), nb::arg("x"), nb::arg("p"), nb::arg("index").noconvert(),
         nb::arg("dist").noconvert(),
