@@ -198,7 +198,8 @@ def test_ranked_nodes_on_many_nodes_with_ties_are_the_brute_force_ranking(count)
     rng = np.random.default_rng(21)
     nodes = rng.integers(-2, 3, (1037, 3)).astype(float)  # 1037 = 64 blocks of 16 + 13
     nodes[[15, 16, 1030]] = nodes[3]  # twins of node 3 across a block border and in the tail
-    x = np.vstack([nodes[[3, 1036]], rng.integers(-2, 3, (30, 3)) + rng.choice([0.0, 0.5], (30, 3))])
+    halves = rng.integers(-2, 3, (30, 3)) + rng.choice([0.0, 0.5], (30, 3))
+    x = np.vstack([nodes[[3, 1036]], halves])
     p = rng.choice([0.5, 1.0, 2.0], x.shape)  # every distance exact: ties are exact ties
     table = np.sum(p[:, None, :] * (x[:, None, :] - nodes[None]) ** 2, axis=2)
     index, dist = ranked_nodes(nodes, x, p, count)
