@@ -1,7 +1,6 @@
 """psom's C++ core (psom._core, cpp/include/psom): its rules, its evaluation, and the
 determinism of its batches."""
 
-import os
 
 import numpy as np
 import pytest
@@ -259,29 +258,21 @@ def test_the_compiled_local_psom_walks_its_windows_in_one_cpp_call(monkeypatch, 
     np.testing.assert_allclose(r.w, local(r.s), rtol=0, atol=1e-12)
 
 
-def test_the_evaluation_has_the_same_bits_on_one_cpu_and_agrees_across_kernels(tmp_path):
+def test_the_evaluation_has_the_same_bits_on_one_cpu_and_agrees_across_kernels(tmp_path,
+                                                                               cpp_build):
     """The kernels are chosen once per process (AVX2 with fused multiply-adds where the CPU
     has them, else portable loops): built at two optimisation levels, the programs give the
     same bits; within each, a values-only evaluation, one with the Jacobian and one with the
     Hessian agree bit for bit on what they share (the program checks). The portable kernels
     round each product before adding it, the fused ones do not: the two agree to rounding,
     not bit for bit (as two CPUs do)."""
-    import shutil
     import subprocess
-    from pathlib import Path
 
-    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++") or \
-        shutil.which("clang++")
-    if cxx is None:
-        pytest.skip("no C++ compiler (set CXX) to build tests/cpp/evaluation_bits.cpp")
-    source = Path(__file__).parent / "cpp" / "evaluation_bits.cpp"
+    # tests/cpp/evaluation_bits.cpp built -O2, -O1 and -O1 -DPSOM_NO_AVX2, each with
+    # -ffp-contract=off (tests/cpp/CMakeLists.txt)
     printed, numbers = [], []
-    for flags in (["-O2"], ["-O1"], ["-O1", "-DPSOM_NO_AVX2"]):
-        name = "bits" + "".join(flags).replace("-", "_")
-        exe, data = tmp_path / name, tmp_path / (name + ".bin")
-        subprocess.run([cxx, "-std=c++17", "-ffp-contract=off", *flags, "-I",
-                        psom.get_include(), str(source), "-o", str(exe)], check=True,
-                       capture_output=True)
+    for name in ("evaluation_bits_O2", "evaluation_bits_O1", "evaluation_bits_O1_portable"):
+        exe, data = cpp_build.program(name), tmp_path / (name + ".bin")
         printed.append(subprocess.run([str(exe), str(data)], check=True, capture_output=True,
                                       text=True).stdout.split())
         numbers.append(np.fromfile(data).reshape(-1, 2))
@@ -328,21 +319,9 @@ def test_a_mapping_call_gives_the_full_outputs_values_and_reports_the_unmatched(
 
 
 @pytest.fixture(scope="module")
-def local_probe(tmp_path_factory):
-    """tests/cpp/local_probe.cpp built against the installed headers (once)."""
-    import shutil
-    import subprocess
-    from pathlib import Path
-
-    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++") or \
-        shutil.which("clang++")
-    if cxx is None:
-        pytest.skip("no C++ compiler (set CXX) to build tests/cpp/local_probe.cpp")
-    exe = tmp_path_factory.mktemp("local_probe") / "local_probe"
-    subprocess.run([cxx, "-std=c++17", "-O1", "-ffp-contract=off", "-I", psom.get_include(),
-                    str(Path(__file__).parent / "cpp" / "local_probe.cpp"), "-o", str(exe)],
-                   check=True, capture_output=True)
-    return exe
+def local_probe(cpp_build) -> list[str]:
+    """tests/cpp/completion_probe.cpp in its Local-PSOM mode (tests/cpp/CMakeLists.txt)."""
+    return [str(cpp_build.program("completion_probe")), "local"]
 
 
 @pytest.mark.parametrize("selection", ["centred", "lower"])
@@ -360,7 +339,7 @@ def test_a_local_psom_saved_by_python_completes_in_cpp_as_in_python(tmp_path, se
     X = np.concatenate([np.full((60, 3), np.nan), base(S)[:, 3:]], axis=1)
     want = local.complete(X, engine="compiled", retries=0)  # one start, as in C++
     text = "\n".join(" ".join(repr(float(v)) for v in row) for row in X[:, 3:])
-    done = subprocess.run([str(local_probe), str(tmp_path / "local.npz"), "3", "3", "4", "5"],
+    done = subprocess.run([*local_probe, str(tmp_path / "local.npz"), "3", "3", "4", "5"],
                           input=text, capture_output=True, text=True, check=True)
     rows = np.array([[float(v) for v in line.split()] for line in done.stdout.splitlines()])
     d, m = local.d, local.m

@@ -40,17 +40,9 @@ def _compiler() -> str | None:
 
 
 @pytest.fixture(scope="module")
-def probe(tmp_path_factory) -> Path:
-    cxx = _compiler()
-    if cxx is None:
-        pytest.skip("no C++ compiler found (set CXX or install g++/clang++) to build the "
-                    "C++ API's test probe")
-    exe = tmp_path_factory.mktemp("probe") / "model_probe"
-    cmd = [cxx, "-std=c++17", "-O0", "-Wall", "-Wextra", "-Werror", f"-I{INCLUDE}",
-           str(Path(__file__).parent / "cpp" / "model_probe.cpp"), "-o", str(exe)]
-    done = subprocess.run(cmd, capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    return exe
+def probe(cpp_build) -> Path:
+    """tests/cpp/model_probe.cpp built -O1 -Wall -Wextra -Werror (tests/cpp/CMakeLists.txt)."""
+    return cpp_build.program("model_probe")
 
 
 def cpp_load(probe: Path, paths: list[Path], memory_limit: int | None = None) -> list[dict]:
@@ -360,27 +352,15 @@ EXAMPLE = ROOT / "examples" / "cpp"
 
 
 @pytest.fixture(scope="module")
-def control_loop(tmp_path_factory) -> tuple[Path, Path, PSOM]:
-    """examples/cpp configured with psom's CMake package, built, and the model it loads."""
-    # a venv's cmake and ninja (the test extra) sit beside its python, maybe not on PATH
-    here = str(Path(sys.executable).parent)
-    cmake = shutil.which("cmake") or shutil.which("cmake", path=here)
-    ninja = shutil.which("ninja") or shutil.which("ninja", path=here)
-    if cmake is None or _compiler() is None:
-        pytest.skip("building examples/cpp needs cmake and a C++17 compiler; found "
-                    f"cmake={cmake}, compiler={_compiler()}")
+def control_loop(cpp_build, tmp_path_factory) -> tuple[Path, Path, PSOM]:
+    """examples/cpp configured with psom's CMake package and built as its CMakeLists.txt
+    says (Release; a subdirectory of the tests' C++ build), and the model it loads."""
     tmp = tmp_path_factory.mktemp("example")
     done = subprocess.run([sys.executable, str(EXAMPLE / "make_model.py"), str(tmp / "puma.npz")],
                           capture_output=True, text=True, cwd=tmp)
     assert done.returncode == 0, done.stderr
-    build = tmp / "build"
-    generator = ["-G", "Ninja", f"-DCMAKE_MAKE_PROGRAM={ninja}"] if ninja else []
-    for cmd in ([cmake, "-S", str(EXAMPLE), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release",
-                 f"-Dpsom_DIR={psom.get_cmake_dir()}", *generator],
-                [cmake, "--build", str(build)]):
-        done = subprocess.run(cmd, capture_output=True, text=True)
-        assert done.returncode == 0, done.stdout + done.stderr
-    return build / "psom_control_loop", tmp / "puma.npz", psom.load(tmp / "puma.npz")
+    exe = cpp_build.program("psom_control_loop")
+    return exe, tmp / "puma.npz", psom.load(tmp / "puma.npz")
 
 
 def _run_loop(exe: Path, path: Path, answers: Path, cycles: int = 300) -> str:

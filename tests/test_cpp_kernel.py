@@ -17,22 +17,14 @@ import pytest
 
 import psom
 from psom import KernelPSOM, ModelFileError, Status
-from test_cpp_api import INCLUDE, _compiler, _replace_array, cpp_load, f8, probe  # noqa: F401
+from test_cpp_api import _replace_array, cpp_load, f8, probe  # noqa: F401
 from test_persistence import header_of, members, with_header
 
 
 @pytest.fixture(scope="module")
-def kernel_probe(tmp_path_factory) -> Path:
-    cxx = _compiler()
-    if cxx is None:
-        pytest.skip("no C++ compiler found (set CXX) to build tests/cpp/kernel_probe.cpp")
-    exe = tmp_path_factory.mktemp("kernel_probe") / "kernel_probe"
-    done = subprocess.run([cxx, "-std=c++17", "-O1", "-ffp-contract=off", "-Wall", "-Wextra",
-                           "-Werror", f"-I{INCLUDE}",
-                           str(Path(__file__).parent / "cpp" / "kernel_probe.cpp"), "-o",
-                           str(exe)], capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    return exe
+def kernel_probe(cpp_build) -> list[str]:
+    """tests/cpp/completion_probe.cpp in its KernelPSOM mode (tests/cpp/CMakeLists.txt)."""
+    return [str(cpp_build.program("completion_probe")), "kernel"]
 
 
 def arm(q: np.ndarray) -> np.ndarray:
@@ -98,7 +90,7 @@ def test_a_kernel_model_saved_by_python_completes_in_cpp_as_in_python(kernels, k
     X[:, inputs] = model(S)[:, inputs]
     want = model.complete(X, retries=0)
     text = "\n".join(" ".join(repr(float(v)) for v in row) for row in X[:, inputs])
-    done = subprocess.run([str(kernel_probe), str(path), str(len(inputs)),
+    done = subprocess.run([*kernel_probe, str(path), str(len(inputs)),
                            *[str(c) for c in inputs]], input=text, capture_output=True,
                           text=True, check=True, timeout=300)
     rows = np.array([[float(v) for v in line.split()] for line in done.stdout.splitlines()])

@@ -427,29 +427,19 @@ def test_psom_regressor_with_a_kernel_or_the_best_layout() -> None:
     assert err["kernel"] < err["lattice"] and err["best"] <= 1.5 * min(err.values())
 
 
-def test_the_kernel_evaluation_gives_the_same_bits_with_and_without_avx2(tmp_path) -> None:
+def test_the_kernel_evaluation_gives_the_same_bits_with_and_without_avx2(cpp_build) -> None:
     """psom::KernelEvaluator's AVX2 passes (chosen at run time) round every operation as the
     portable code does, its own exponential included: C++ programs built with and without
     them, at other optimisation levels, agree bit for bit; that exponential is within 2 ulp
     of libm's over the normal range."""
-    import os
-    import shutil
     import subprocess
-    from pathlib import Path
 
-    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++") or \
-        shutil.which("clang++")
-    if cxx is None:
-        pytest.skip("no C++ compiler (set CXX) to build tests/cpp/kernel_bits.cpp")
-    source = Path(__file__).parent / "cpp" / "kernel_bits.cpp"
+    # tests/cpp/kernel_bits.cpp built -O2 and -O1 -DPSOM_NO_AVX2, each with -ffp-contract=off
+    # (tests/cpp/CMakeLists.txt)
     outputs = []
-    for flags in (["-O2"], ["-O1", "-DPSOM_NO_AVX2"]):
-        exe = tmp_path / ("bits" + "".join(flags).replace("-", "_"))
-        subprocess.run([cxx, "-std=c++17", "-ffp-contract=off", *flags, "-I",
-                        psom.get_include(), str(source), "-o", str(exe)], check=True,
-                       capture_output=True)
-        outputs.append(subprocess.run([str(exe)], check=True, capture_output=True,
-                                      text=True).stdout.split())
+    for name in ("kernel_bits_O2", "kernel_bits_O1_portable"):
+        outputs.append(subprocess.run([str(cpp_build.program(name))], check=True,
+                                      capture_output=True, text=True).stdout.split())
     assert outputs[0][0] == outputs[1][0], outputs
     assert float(outputs[0][1]) <= 2.0
 

@@ -1199,14 +1199,15 @@ def _compiled_chain(robot: Any, found: Layout) -> _ChainTables | None:
     tables are checked once against the toolbox's own forward kinematics.
     """
     chain = _chain(robot, found.fixed, found.tool)
+    kernels = _compiled_module()
+    if kernels is None:
+        # not cached: the answer is the process's, not the robot's (a None kept here would
+        # outlive a test that hides the core and refuse the robot's warm starts after it)
+        return None
     per_robot = _CHAINS[robot]
     key = ("compiled",) + _chain_key(found.fixed, found.tool)
     if key in per_robot:
         return per_robot[key]
-    kernels = _compiled_module()
-    if kernels is None:
-        per_robot[key] = None
-        return None
     consts: list[np.ndarray] = [np.eye(4)]
     axes: list[int] = []
     signs: list[float] = []
