@@ -30,12 +30,20 @@ def _run(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, env=env, timeout=timeout, cwd=ROOT)
 
 
-@pytest.mark.slow  # all 40 reproductions, quick configurations: about 15 s
-def test_every_quick_reproduction_runs_with_deprecation_warnings_as_errors():
-    done = _run("-m", "psom", "reproduce", "--all", "--quick", "--json", "--no-progress")
+@pytest.mark.slow  # all 40 reproductions, quick configurations: about 15 s in all
+@pytest.mark.parametrize("half", [0, 1])
+def test_every_quick_reproduction_runs_with_deprecation_warnings_as_errors(half):
+    """Every second experiment of the registry per run (both halves: every experiment),
+    so that pytest-xdist's workers share them."""
+    from psom.reproduce import load_all
+
+    every = sorted(load_all())
+    assert len(every) >= 40
+    names = every[half::2]
+    done = _run("-m", "psom", "reproduce", *names, "--quick", "--json", "--no-progress")
     assert done.returncode == 0, done.stderr[-3000:]
     experiments = json.loads(done.stdout)["experiments"]
-    assert len(experiments) >= 40
+    assert sorted(e["name"] for e in experiments) == names
     failed = {e["name"]: e["error"] for e in experiments if e["error"]}
     assert not failed, failed
 
