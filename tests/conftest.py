@@ -189,6 +189,7 @@ def cpp_build() -> CppBuild:
     return _CPP_BUILD
 
 
+@pytest.hookimpl(trylast=True)  # after -k / -m deselected theirs: build only what is run
 def pytest_collection_modifyitems(session, config, items) -> None:
     """Modules with a test that runs a C++ program go last (whole modules, in their own
     order, so that no module fixture is set up twice), and the build starts now."""
