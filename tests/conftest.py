@@ -91,8 +91,14 @@ class CppBuild:
         self._lock = threading.Lock()
         self._proc: subprocess.Popen | None = None
         self._stopping = False
+        self._folder: Path | None = None
 
     def folder(self) -> Path:
+        if self._folder is None:
+            self._folder = self._key_folder()
+        return self._folder
+
+    def _key_folder(self) -> Path:
         import psom
 
         version = subprocess.run([self.cxx, "--version"], capture_output=True, text=True).stdout
