@@ -98,12 +98,10 @@ def test_internal_modules_are_private_and_every_other_module_is_public():
     assert {f"_{m}" for m in RENAMED} <= modules
 
 
-@pytest.mark.parametrize("name", RENAMED)
-def test_the_old_module_names_still_import_with_a_deprecation_warning(name):
-    # one program, so that the old name is not yet imported: `import psom.search` and
-    # `psom.search` each warn, and bind the private module itself (one module object)
-    src = str(Path(psom.__file__).resolve().parents[1])
-    code = (f"import sys, warnings; sys.path.insert(0, {src!r}); import psom\n"
+def _old_name_check(name: str) -> str:
+    # `import psom.<name>` and `psom.<name>` each warn, and bind the private module itself
+    # (one module object)
+    return ("import sys, warnings\n"
             "with warnings.catch_warnings(record=True) as seen:\n"
             "    warnings.simplefilter('always')\n"
             f"    import psom.{name} as old\n"
@@ -117,7 +115,32 @@ def test_the_old_module_names_still_import_with_a_deprecation_warning(name):
             "    warnings.simplefilter('always')\n"
             f"    assert psom.{name} is old\n"
             "assert [w.category for w in seen] == [DeprecationWarning], seen\n")
-    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def old_names() -> dict[str, str]:
+    """Every old name's check, each in turn in one fresh program (so that no old name is
+    imported before its own check: psom's code uses none of them): name -> "" when it
+    passed, else its traceback. One interpreter for all of them instead of one each."""
+    src = str(Path(psom.__file__).resolve().parents[1])
+    code = (f"import json, sys, traceback; sys.path.insert(0, {src!r}); import psom\n"
+            "results = {}\n"
+            "for name, check in json.loads(sys.stdin.read()).items():\n"
+            "    try:\n"
+            "        exec(compile(check, '<string>', 'exec'), {'psom': psom})\n"
+            "        results[name] = ''\n"
+            "    except BaseException:\n"
+            "        results[name] = traceback.format_exc()\n"
+            "print(json.dumps(results))\n")
+    checks = {name: _old_name_check(name) for name in RENAMED}
+    done = subprocess.run([sys.executable, "-c", code], input=json.dumps(checks),
+                          check=True, capture_output=True, text=True)
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+@pytest.mark.parametrize("name", RENAMED)
+def test_the_old_module_names_still_import_with_a_deprecation_warning(name, old_names):
+    assert old_names[name] == "", old_names[name]
 
 
 def test_a_model_pickled_under_the_old_module_name_still_loads(monkeypatch):
