@@ -300,3 +300,64 @@ def test_a_kernel_mapping_gives_the_error_bars_complete_gives():
     np.testing.assert_allclose(out[:, 0], reference.x[:, 0], rtol=1e-9)
     np.testing.assert_allclose(sigma[:, 0], reference.error[:, 0], rtol=1e-9, atol=0)
     assert np.all(sigma > 0)
+
+
+def _random_lattice(rng, shape, d):
+    """Random weights on unequal node sets per axis (equidistant and Chebyshev mixed)."""
+    axes = [np.sort(rng.uniform(-1.0, 2.0, n)) if v % 2 else
+            psom.nodes.chebyshev(n) for v, n in enumerate(shape)]
+    return rng.normal(size=tuple(shape) + (d,)), axes
+
+
+@pytest.mark.parametrize("kind, shape, subgrid", [
+    ("psom", (4, 5, 3), None), ("psom", (3, 6), None), ("psom", (3, 3, 4, 2), None),
+    ("local", (7, 6, 5), 3), ("local", (8, 6, 5), 4), ("local", (6, 9), (3, 5))])
+def test_compiled_jacobian_at_s_equals_the_numpy_evaluator(kind, shape, subgrid):
+    # Completion.error takes dw/ds at s* from one compiled batched call; the NumPy
+    # evaluators (model(s)'s own) are the reference, on random manifolds, at points inside
+    # and beyond the node box (a Local-PSOM: each point on the window it selects)
+    rng = np.random.default_rng(len(shape) + sum(shape))
+    W, axes = _random_lattice(rng, shape, 5)
+    if kind == "local":
+        model = psom.LocalPSOM(W, axes, subgrid=subgrid,
+                               selection="centred" if np.all(np.array(subgrid) % 2) else "shift")
+    else:
+        model = psom.PSOM(W, axes)
+    lo = np.array([a.min() for a in model.nodes])
+    hi = np.array([a.max() for a in model.nodes])
+    s = rng.uniform(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo), (300, len(shape)))
+    J = model._jacobian_at(s)
+    J_ref = model._evaluator(np.arange(model.d)).value_and_jacobian(s)[1]
+    assert J.shape == J_ref.shape == (300, model.d, len(shape))
+    scale = np.abs(J_ref).max()
+    np.testing.assert_allclose(J, J_ref, rtol=1e-12, atol=1e-12 * scale)
+
+
+@pytest.mark.parametrize("local", [False, True])
+def test_completion_error_equals_the_numpy_evaluator_path(local):
+    # the whole error bar, with the Jacobian through the NumPy evaluator as before
+    from psom._error_bars import answer_error
+
+    rng = np.random.default_rng(7)
+    f = FAMILIES["gaussians"](np.random.default_rng(5), 3, 3)
+    if local:
+        model = psom.LocalPSOM.from_function(f, [(0.0, 1.0)] * 3, [7] * 3, subgrid=3)
+    else:
+        model = psom.PSOM.from_function(f, [(0.0, 1.0)] * 3, [5] * 3)
+    s = rng.uniform(0.05, 0.95, (200, 3))
+    X = np.concatenate([np.full((200, 3), np.nan), f(s)], axis=1)
+    result = model.complete(X)
+    P = np.where(np.isnan(X), 0.0, model.metric_weights)
+    J_ref = model._evaluator(np.arange(model.d)).value_and_jacobian(result.s)[1]
+    ref = answer_error(model._error(result.s, np.arange(model.d)), J_ref, P)
+    e = np.asarray(result.error)
+    assert np.isfinite(e[:, :3]).all() and (e[:, :3] > 0).any()
+    # rounding in J is carried through (J^T P J)^+: each query to its own condition
+    # number (where s* is nearly undetermined the bars are large and that sensitive)
+    A = np.einsum("bjm,bj,bjn->bmn", J_ref, P, J_ref)
+    condition = np.linalg.cond(A)
+    tol = 1e-13 * condition[:, None] + 1e-12
+    assert np.all(np.abs(e - ref) <= tol * np.abs(ref))
+    well = condition < 1e3
+    assert well.sum() > 100  # most queries: to rounding
+    np.testing.assert_allclose(e[well], ref[well], rtol=1e-10, atol=0.0)

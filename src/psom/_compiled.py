@@ -33,8 +33,8 @@ if TYPE_CHECKING:
     from ._basis import SlidingLagrangeBasis
     from ._search import SearchOptions
 
-__all__ = ["PreparedCompletion", "levenberg_marquardt", "local_search", "ranked_nodes",
-           "supports"]
+__all__ = ["PreparedCompletion", "levenberg_marquardt", "local_evaluate", "local_search",
+           "ranked_nodes", "supports", "tensor_evaluate"]
 
 
 def supports(evaluator: object, options: SearchOptions) -> bool:
@@ -250,15 +250,7 @@ def local_search(node_weights: np.ndarray, output_weights: np.ndarray,
     where the walk ended elsewhere; converged is False where an interval rule's window
     still moved after the last round.
     """
-    m = len(window_bases)
-    tables = _window_tables.get(window_bases[0])
-    if tables is None or tables[0] != tuple(id(b) for b in window_bases):
-        tables = (tuple(id(b) for b in window_bases), _windows(window_bases))
-        _window_tables[window_bases[0]] = tables
-    split = (m + 1) // 2  # the axis groups of psom._evaluation
-    N1 = int(np.prod([b.n for b in window_bases[:split]]))
-    # offsets2[a2, a1]: group-2 node a2 and group-1 node a1 of the window (C order each)
-    offsets2 = np.ascontiguousarray(np.reshape(window_offsets, (N1, -1)).T, dtype=np.int64)
+    tables, offsets2 = _window_layout(window_bases, window_offsets)
     s = np.array(s0, dtype=float)
     windows = np.array(windows, dtype=np.int64)
     B = s.shape[0]
@@ -266,13 +258,60 @@ def local_search(node_weights: np.ndarray, output_weights: np.ndarray,
     iterations = np.zeros(B, dtype=np.int64)
     converged = np.zeros(B, dtype=np.bool_)
     w = np.empty((B, output_weights.shape[1]))
-    _core.local_search(tables[1], np.ascontiguousarray(strides, dtype=np.int64),
+    _core.local_search(tables, np.ascontiguousarray(strides, dtype=np.int64),
                        offsets2.reshape(-1), _SELECTIONS[selection], int(rounds),
                        _c(node_weights), _c(output_weights), _c(x), _c(p), _c(reference), s,
                        windows, _c(spans), _c(lower), _c(upper), int(options.max_iter),
                        float(options.xtol), float(options.ftol), float(options.lambda0),
                        options.hessian == "full", cost, iterations, converged, w)
     return s, windows.astype(np.intp), cost, iterations.astype(np.intp), converged, w
+
+
+def _window_layout(window_bases: Sequence[SlidingLagrangeBasis],
+                   window_offsets: np.ndarray) -> tuple[Any, np.ndarray]:
+    """The windows' C++ tables (cached per basis set: they do not change with the
+    weights) and offsets2[a2, a1] (flat, int64): the offset of the window node with group-2
+    index a2 and group-1 index a1 (C order each) from the window's first node."""
+    m = len(window_bases)
+    tables = _window_tables.get(window_bases[0])
+    if tables is None or tables[0] != tuple(id(b) for b in window_bases):
+        tables = (tuple(id(b) for b in window_bases), _windows(window_bases))
+        _window_tables[window_bases[0]] = tables
+    split = (m + 1) // 2  # the axis groups of psom._evaluation
+    N1 = int(np.prod([b.n for b in window_bases[:split]]))
+    offsets2 = np.ascontiguousarray(np.reshape(window_offsets, (N1, -1)).T, dtype=np.int64)
+    return tables[1], offsets2.reshape(-1)
+
+
+def local_evaluate(node_weights: np.ndarray, window_bases: Sequence[SlidingLagrangeBasis],
+                   window_offsets: np.ndarray, strides: np.ndarray, s: np.ndarray,
+                   windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """w(s) (B, k) and the Jacobian dw/ds (B, k, m) of a Local-PSOM's components
+    ``node_weights`` (N, k) at each s (B, m) on its window ``windows`` (B, m: the first node
+    per axis), every query in one compiled call (psom::LocalSearch::evaluate_on): the same
+    numbers as `psom._local._LocalEvaluator.value_and_jacobian` to rounding."""
+    tables, offsets2 = _window_layout(window_bases, window_offsets)
+    B, m = s.shape
+    k = node_weights.shape[1]
+    w, Jt = np.empty((B, k)), np.empty((B, m * k))
+    _core.local_evaluate(tables, np.ascontiguousarray(strides, dtype=np.int64), offsets2,
+                         _c(node_weights), _c(s), np.ascontiguousarray(windows, dtype=np.int64),
+                         w, Jt)
+    return w, Jt.reshape(B, m, k).transpose(0, 2, 1)
+
+
+def tensor_evaluate(evaluator: ManifoldEvaluator, s: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """w(s) (B, k) and the Jacobian dw/ds (B, k, m) of a lattice manifold's evaluator at
+    s (B, m), every point in one compiled call (psom::TensorEvaluator, from the same tables
+    as `levenberg_marquardt`): the same numbers as ``evaluator.value_and_jacobian`` to
+    rounding."""
+    nodes, bary, diff, _, counts = _basis_tables(evaluator)
+    B, m = s.shape
+    k = evaluator.k
+    w, Jt = np.empty((B, k)), np.empty((B, m * k))
+    _core.evaluate(nodes, bary, diff, counts, _c(evaluator.packed_weights), k, _c(s), w, Jt)
+    return w, Jt.reshape(B, m, k).transpose(0, 2, 1)
 
 
 def _windows(window_bases: Sequence[SlidingLagrangeBasis]) -> Any:

@@ -47,7 +47,7 @@ from ._basis import SlidingLagrangeBasis
 from .errors import NodeSetError
 from ._evaluation import multi_indices
 from ._manifold import PSOM
-from ._compiled import local_search
+from ._compiled import local_evaluate, local_search
 from ._search import Completion, SearchOptions, ranked_nodes, searched_components
 
 __all__ = ["LocalPSOM", "SELECTIONS"]
@@ -178,6 +178,12 @@ class LocalPSOM(PSOM):
             state.truncation = window_table(self.nodes, state.weights, self.subgrid,
                                             self.parameter_components)
         return window_sigma(state.truncation, pts, self._windows_from_s(pts), cols)
+
+    def _jacobian_at(self, s: np.ndarray) -> np.ndarray:
+        """dw/ds (B, d, m) at s (B, m) on the window each point selects (the one `_error`
+        reads its sigma on), every query in one compiled call."""
+        return local_evaluate(self.flat_weights, self._window_bases, self._window_offsets,
+                              self._strides, s, self._windows_from_s(s))[1]
 
     def basis_at(self, s: np.ndarray) -> tuple[Any, np.ndarray]:
         """The window nodes that s (m,) selects and their basis values: model(s) is

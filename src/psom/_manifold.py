@@ -491,11 +491,22 @@ class PSOM:
         from ._completion import DeferredError
 
         def compute() -> np.ndarray:  # when read (Completion.error): the snapshot's weights
-            s = np.atleast_2d(result.s)
-            J = self._evaluator(np.arange(self.d)).value_and_jacobian(s)[1]  # (B, d, m)
+            s = np.ascontiguousarray(np.atleast_2d(result.s), dtype=float)
+            J = self._jacobian_at(s)  # (B, d, m)
             return answer_error(self._error(s, np.arange(self.d)), J, P)
 
         return DeferredError(compute)
+
+    def _jacobian_at(self, s: np.ndarray) -> np.ndarray:
+        """dw/ds (B, d, m) of every component at s (B, m), for the error bars: a lattice
+        manifold's in one compiled call (the NumPy evaluator's basis products cost 4-5x
+        the completion itself per query); a subclass's own evaluator otherwise."""
+        ev = self._evaluator(np.arange(self.d))
+        if type(ev) is ManifoldEvaluator:
+            from ._compiled import tensor_evaluate
+
+            return tensor_evaluate(ev, s)[1]
+        return ev.value_and_jacobian(s)[1]
 
     def answer_error(self, result: Completion, metric: ArrayLike) -> np.ndarray:
         """The error bars of the answers ``result`` found under ``metric`` (B, d): one

@@ -237,6 +237,21 @@ struct LocalSearch {
         WindowEvaluator(bases, shape, W, k).evaluate(s, w, Jt, W + shape.N2 * k * shape.N1);
     }
 
+    /// w and Jt (m x k; null: values only) of the searched components at s on the given
+    /// window (m: its first node per axis), the window a caller already holds (the one the
+    /// search settled on, or that the error bars' sigma table was read on), so that the
+    /// values and the sigma come from one window. ``work``: work_size() doubles.
+    /// Allocation-free.
+    void evaluate_on(const std::int64_t* window, const double* s, double* w, double* Jt,
+                     double* work) const {
+        const LagrangeAxis* bases[32];
+        if (m > 32) throw std::invalid_argument("LocalSearch: at most 32 axes");
+        const TensorShape shape = window_shape();
+        double* W = work;
+        load(window, weights, k, W, bases);
+        WindowEvaluator(bases, shape, W, k).evaluate(s, w, Jt, W + shape.N2 * k * shape.N1);
+    }
+
  private:
     // The window's bases and its weights W (N2 x N1 c, components fastest, as
     // tensor_evaluate reads them).

@@ -346,6 +346,47 @@ void local_search(const PyWindows& windows, const IArray1& strides, const IArray
     }
 }
 
+// w and Jt of the lattice's components at each s on its own given window (psom::LocalSearch::
+// evaluate_on): Completion.error's values and Jacobians at s* on a Local-PSOM, every query in
+// one call with the GIL released.
+void local_evaluate(const PyWindows& windows, const IArray1& strides, const IArray1& offsets2,
+                    const CArray2& flat, const CArray2& S, const CIArray2& starts, Array2& w,
+                    Array2& Jt) {
+    const index_t m = static_cast<index_t>(windows.axes_.size()), B = S.shape(0),
+                  k = flat.shape(1);
+    index_t N = 1, window_nodes = 1;
+    for (const auto& a : windows.axes_) {
+        N *= static_cast<index_t>(a.nodes.size());
+        window_nodes *= a.width;
+    }
+    require(strides.shape(0) == static_cast<size_t>(m) &&
+                offsets2.shape(0) == static_cast<size_t>(window_nodes),
+            "strides (m), offsets (n'^m)");
+    require(flat.shape(0) == static_cast<size_t>(N), "node weights: (N, k)");
+    const bool values_only = Jt.shape(1) == 0;
+    require(S.shape(1) == static_cast<size_t>(m) && starts.shape(0) == S.shape(0) &&
+                starts.shape(1) == S.shape(1) && w.shape(0) == S.shape(0) &&
+                w.shape(1) == static_cast<size_t>(k) && Jt.shape(0) == S.shape(0) &&
+                (values_only || Jt.shape(1) == static_cast<size_t>(m * k)),
+            "s, window_starts (B, m), w (B, k), Jt (B, m k) or (B, 0)");
+    for (index_t v = 0; v < m; ++v)
+        for (index_t b = 0; b < B; ++b) {
+            const std::int64_t c = starts.data()[b * m + v];
+            require(c >= 0 && c < windows.axes_[v].count(), "windows: a window start per axis");
+        }
+    for (index_t i = 0; i < window_nodes; ++i)
+        require(offsets2.data()[i] >= 0 && offsets2.data()[i] < N, "offsets within the lattice");
+    const psom::LocalSearch ls = psom::LocalSearch::over(
+        windows.axes_.data(), m, strides.data(), offsets2.data(), psom::WindowRule::centred, 1,
+        flat.data(), k, flat.data(), k, nullptr, nullptr, nullptr, nullptr,
+        psom::CompletionOptions{});
+    nb::gil_scoped_release release;
+    std::vector<double> work(ls.work_size());  // once per batch, none per query
+    for (index_t b = 0; b < B; ++b)
+        ls.evaluate_on(starts.data() + b * m, S.data() + b * m, w.data() + b * k,
+                       values_only ? nullptr : Jt.data() + b * m * k, work.data());
+}
+
 void bind_local(nb::module_& m) {
     nb::class_<psom::LocalCompletion>(m, "LocalCompletion")
         .def("__init__",
@@ -408,6 +449,13 @@ void bind_local(nb::module_& m) {
           nb::arg("iterations").noconvert(), nb::arg("converged").noconvert(),
           nb::arg("w").noconvert(),
           "The Local-PSOM search of every query (psom.compiled.local_search), in place.");
+    m.def("local_evaluate", &local_evaluate, nb::arg("windows"), nb::arg("strides"),
+          nb::arg("offsets2"), nb::arg("flat"), nb::arg("s"), nb::arg("window_starts"),
+          nb::arg("w").noconvert(), nb::arg("Jt").noconvert(),
+          "w(s) (B, k) and the transposed Jacobian (B, m k; a (B, 0) Jt: values only) of a "
+          "Local-PSOM's components flat (N, k) at each s (B, m) on its window (B, m: the first "
+          "node per axis), every query in one call with the GIL released "
+          "(psom::LocalSearch::evaluate_on; psom.compiled.local_evaluate).");
 }
 
 }  // namespace
@@ -523,6 +571,9 @@ void bind_completion(nb::module_& m) {
                         w.shape(1) == static_cast<size_t>(k) && Jt.shape(0) == S.shape(0) &&
                         (values_only || Jt.shape(1) == static_cast<size_t>(mm * k)),
                     "s (B, m), w (B, k), Jt (B, m k) or (B, 0)");
+            // a batch in one call with the GIL released: Completion.error's values and
+            // Jacobians at s* (PSOM._value_and_jacobian), and the tests' reference
+            nb::gil_scoped_release release;
             std::vector<double> work(ev.work_size());
             for (index_t b = 0; b < B; ++b)
                 ev.evaluate(S.data() + b * mm, w.data() + b * k,
@@ -531,7 +582,8 @@ void bind_completion(nb::module_& m) {
         nb::arg("nodes"), nb::arg("bary"), nb::arg("diff"), nb::arg("counts"), nb::arg("packed"),
         nb::arg("k"), nb::arg("s"), nb::arg("w").noconvert(), nb::arg("Jt").noconvert(),
         "w(s) (B, k) and the transposed Jacobian (B, m k; a (B, 0) Jt: values only) of the "
-        "tensor-product manifold (psom::TensorEvaluator), for tests.");
+        "tensor-product manifold (psom::TensorEvaluator), every point in one call with the "
+        "GIL released (PSOM._value_and_jacobian: Completion.error's Jacobians at s*).");
 
     m.def(
         "evaluate_hessian",
