@@ -51,7 +51,8 @@ def speed(batch: int = 2000, repeats: int = 9) -> None:
     s = rng.uniform(0.05, 0.95, (batch, 3))
     X = np.concatenate([np.full((batch, 3), np.nan), f(s)], axis=1)
     print("| model | batch completion (us/query) | + Completion.error (us/query) "
-          "| model.error (us/point) | tables (ms) |\n|---|---|---|---|---|")
+          "| + the NumPy path's (us/query) | model.error (us/point) | tables (ms) |\n"
+          "|---|---|---|---|---|---|")
     for name, model in [
             ("PSOM 5^3 (Puma position)", lattice_model(f, 3, 5)),
             ("LocalPSOM 10^3, 4^3 windows", psom.LocalPSOM.from_function(
@@ -59,6 +60,16 @@ def speed(batch: int = 2000, repeats: int = 9) -> None:
         model.complete(X)
         complete = best(lambda: model.complete(X))
         error = best(lambda: model.complete(X).error) - complete
+        # the same error bars through the NumPy evaluator's Jacobian and the NumPy
+        # propagation (the path before the compiled one; the test's reference), side by side
+        P = np.where(np.isnan(X), 0.0, model.metric_weights)
+
+        def numpy_path():
+            r = model.complete(X)
+            J = model._evaluator(np.arange(model.d)).value_and_jacobian(r.s)[1]
+            return _error_bars.propagate(model._error(r.s, np.arange(model.d)), J, P)
+
+        reference = best(numpy_path) - complete
         forward = best(lambda: model.error(s))
         if isinstance(model, psom.LocalPSOM):
             def build():
@@ -69,6 +80,7 @@ def speed(batch: int = 2000, repeats: int = 9) -> None:
                 _error_bars.truncation_table(model.nodes, model.weights,
                                              model.parameter_components)
         print(f"| {name} | {1e6 * complete / batch:.1f} | {1e6 * error / batch:.1f} "
+              f"| {1e6 * reference / batch:.1f} "
               f"| {1e6 * forward / batch:.1f} | {1e3 * best(build):.1f} |")
 
 

@@ -335,8 +335,9 @@ def test_compiled_jacobian_at_s_equals_the_numpy_evaluator(kind, shape, subgrid)
 
 @pytest.mark.parametrize("local", [False, True])
 def test_completion_error_equals_the_numpy_evaluator_path(local):
-    # the whole error bar, with the Jacobian through the NumPy evaluator as before
-    from psom._error_bars import answer_error
+    # the whole error bar, with the Jacobian through the NumPy evaluator and the
+    # propagation in NumPy as before
+    from psom._error_bars import propagate
 
     rng = np.random.default_rng(7)
     f = FAMILIES["gaussians"](np.random.default_rng(5), 3, 3)
@@ -349,7 +350,7 @@ def test_completion_error_equals_the_numpy_evaluator_path(local):
     result = model.complete(X)
     P = np.where(np.isnan(X), 0.0, model.metric_weights)
     J_ref = model._evaluator(np.arange(model.d)).value_and_jacobian(result.s)[1]
-    ref = answer_error(model._error(result.s, np.arange(model.d)), J_ref, P)
+    ref = propagate(model._error(result.s, np.arange(model.d)), J_ref, P)
     e = np.asarray(result.error)
     assert np.isfinite(e[:, :3]).all() and (e[:, :3] > 0).any()
     # rounding in J is carried through (J^T P J)^+: each query to its own condition
@@ -361,3 +362,29 @@ def test_completion_error_equals_the_numpy_evaluator_path(local):
     well = condition < 1e3
     assert well.sum() > 100  # most queries: to rounding
     np.testing.assert_allclose(e[well], ref[well], rtol=1e-10, atol=0.0)
+
+
+def test_compiled_propagation_equals_numpy_and_hands_singular_rows_over():
+    # psom::answer_error against the NumPy statement on random Jacobians, with rows whose
+    # J^T P J is singular (a parameter the given components do not see: NaN where it
+    # moves a completed component) or ill-conditioned, which the NumPy path must take
+    from psom._error_bars import answer_error, propagate
+
+    rng = np.random.default_rng(11)
+    B, d, m = 400, 6, 3
+    J = rng.normal(size=(B, d, m))
+    sigma = np.abs(rng.normal(size=(B, d)))
+    P = np.where(rng.uniform(size=(B, d)) < 0.5, rng.uniform(0.5, 2.0, (B, d)), 0.0)
+    P[:, :3] = np.maximum(P[:, :3], 1.0)  # at least three given components per query
+    # the third parameter unseen by the given components, seen by the completed ones:
+    # exactly singular, and undetermined where it moves a completed one
+    J[:20, :, 2] *= P[:20] == 0
+    J[20:40, :, 2] = J[20:40, :, 1] * (1 + 1e-9)  # nearly dependent: ill-conditioned
+    e, ref = answer_error(sigma, J, P), propagate(sigma, J, P)
+    assert np.array_equal(np.isnan(e), np.isnan(ref))
+    assert np.isnan(e[:20]).any()  # the singular rows marked as propagate marks them
+    A = np.einsum("bjm,bj,bjn->bmn", J, P, J)
+    condition = np.linalg.cond(A[40:])
+    assert np.all(condition < 1e6)
+    np.testing.assert_allclose(e[40:], ref[40:], rtol=1e-12 * condition.max(), atol=0.0)
+    np.testing.assert_array_equal(e[:40], ref[:40])  # taken by propagate itself

@@ -276,6 +276,26 @@ def _pseudo_inverse(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def answer_error(sigma: np.ndarray, J: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """`propagate` (the statement below), every query in one compiled call
+    (psom::answer_error) but those whose J^T P J is singular or ill-conditioned, which
+    `propagate` takes (its pseudo-inverse and the NaN of what a free direction moves).
+    The same numbers as `propagate` alone to rounding (carried through (J^T P J)^-1)."""
+    from . import _core
+
+    B, d, m = J.shape
+    e = np.empty((B, d))
+    ok = np.zeros(B, dtype=np.bool_)
+    # J is usually the transposed view of the core's Jt (B, m, d): no copy
+    Jt = np.ascontiguousarray(np.transpose(J, (0, 2, 1)), dtype=float).reshape(B, m * d)
+    _core.answer_error(np.ascontiguousarray(sigma, dtype=float), Jt,
+                       np.ascontiguousarray(P, dtype=float), m, e, ok)
+    rest = np.flatnonzero(~ok)
+    if rest.size:
+        e[rest] = propagate(sigma[rest], J[rest], P[rest])
+    return e
+
+
+def propagate(sigma: np.ndarray, J: np.ndarray, P: np.ndarray) -> np.ndarray:
     """One standard deviation per component of each answer x (B, d), from the model's
     forward sigma (B, d) and Jacobian J (B, d, m) at the answers' s* and the metric P (B, d).
 

@@ -17,6 +17,7 @@
 
 #include "basis.hpp"
 #include "completion.hpp"
+#include "error_bars.hpp"
 #include "errors.hpp"
 #include "evaluation.hpp"
 #include "linalg.hpp"

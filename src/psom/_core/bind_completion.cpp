@@ -17,6 +17,7 @@
 #include <vector>
 
 #include <psom/completion.hpp>
+#include <psom/error_bars.hpp>
 #include <psom/local.hpp>
 #include <psom/rules.hpp>
 
@@ -584,6 +585,31 @@ void bind_completion(nb::module_& m) {
         "w(s) (B, k) and the transposed Jacobian (B, m k; a (B, 0) Jt: values only) of the "
         "tensor-product manifold (psom::TensorEvaluator), every point in one call with the "
         "GIL released (PSOM._value_and_jacobian: Completion.error's Jacobians at s*).");
+
+    m.def(
+        "answer_error",
+        [](const CArray2& sigma, const CArray2& Jt, const CArray2& P, index_t mm, Array2& e,
+           BArray1& ok) {
+            const index_t B = sigma.shape(0), d = sigma.shape(1);
+            require(mm >= 1 && Jt.shape(0) == sigma.shape(0) &&
+                        Jt.shape(1) == static_cast<size_t>(mm * d) && P.shape(0) == sigma.shape(0) &&
+                        P.shape(1) == sigma.shape(1) && e.shape(0) == sigma.shape(0) &&
+                        e.shape(1) == sigma.shape(1) && ok.shape(0) == sigma.shape(0),
+                    "sigma, p, e (B, d), Jt (B, m d), ok (B)");
+            nb::gil_scoped_release release;
+            std::vector<double> work(psom::answer_error_work(mm, d));  // once per batch
+            for (index_t b = 0; b < B; ++b)
+                ok.data()[b] = psom::answer_error(mm, d, sigma.data() + b * d,
+                                                  Jt.data() + b * mm * d, P.data() + b * d,
+                                                  e.data() + b * d, work.data());
+        },
+        nb::arg("sigma"), nb::arg("Jt"), nb::arg("p"), nb::arg("m"), nb::arg("e").noconvert(),
+        nb::arg("ok").noconvert(),
+        "The error bars e (B, d) of inverse answers from the forward sigma (B, d), the "
+        "transposed Jacobian Jt (B, m d) at s* and the metric p (B, d) "
+        "(psom::answer_error: the implicit function theorem), every query in one call with "
+        "the GIL released; ok[b] is False (row b untouched) where J^T P J is singular or "
+        "ill-conditioned (psom._error_bars.answer_error's pseudo-inverse takes those).");
 
     m.def(
         "evaluate_hessian",
