@@ -124,7 +124,9 @@ class Completion:
     starts: Any = None
     names: tuple[str, ...] | None = None
     #: One standard deviation per component of x (B, d) or (d,), in data units, where the
-    #: model estimates its error (`psom.PSOM`, `psom.KernelPSOM`); None where it does not.
+    #: model estimates its error (`psom.PSOM`, `psom.KernelPSOM`); None where it does not,
+    #: NaN in a completed component that a parameter the given components leave
+    #: undetermined moves (no estimate, never a small one).
     #: Computed on first access (the implicit-function-theorem propagation costs several
     #: times a completion, so an answer nobody asks the error bar of does not pay it).
     error: Any = None
