@@ -15,6 +15,22 @@ int main() {
   std::mt19937 g(7); std::uniform_real_distribution<double> u(-1, 1);
   unsigned long long h = 1469598103934665603ULL;
   auto mix = [&](double x) { unsigned long long b; std::memcpy(&b, &x, 8); h = (h ^ b) * 1099511628211ULL; };
+  // w and the Jacobian (and w alone) at 40 points: on a centre, near one, or anywhere (up to
+  // far away), all mixed into the hash
+  auto hash_points = [&](const psom::KernelEvaluator& ev, const std::vector<double>& Z, int N,
+                         int m, int k) {
+    std::vector<double> work(ev.work_size()), w(k), Jt(m * k), s(m);
+    for (int t = 0; t < 40; ++t) {
+      const int near = t % N;
+      for (int v = 0; v < m; ++v)
+        s[v] = t % 5 == 0 ? Z[near * m + v] : t % 5 == 1 ? Z[near * m + v] + 1e-3 * u(g) : (1 + t) * u(g);
+      ev.evaluate(s.data(), w.data(), Jt.data(), work.data());
+      for (double x : w) mix(x);
+      for (double x : Jt) mix(x);
+      ev.evaluate(s.data(), w.data(), nullptr, work.data());
+      for (double x : w) mix(x);
+    }
+  };
   for (int family = 0; family <= 4; ++family)
     for (int m = 1; m <= 7; ++m)
       for (int k : {1, 3, 9})
@@ -29,17 +45,7 @@ int main() {
           for (int v = 0; v < m; ++v) { sc[v] = 0.3 + std::abs(u(g)); off[v] = 0.1 * u(g); half[v] = 1 + 0.5 * u(g); }
           psom::KernelEvaluator ev(static_cast<psom::KernelFamily>(family), N, m, k, Z.data(), sc.data(),
                                    C.data(), q, B.data(), off.data(), half.data(), axis.data());
-          std::vector<double> work(ev.work_size()), w(k), Jt(m * k), s(m);
-          for (int t = 0; t < 40; ++t) {
-            const int near = t % N;
-            for (int v = 0; v < m; ++v)  // on a centre, near one, or anywhere (up to far away)
-              s[v] = t % 5 == 0 ? Z[near * m + v] : t % 5 == 1 ? Z[near * m + v] + 1e-3 * u(g) : (1 + t) * u(g);
-            ev.evaluate(s.data(), w.data(), Jt.data(), work.data());
-            for (double x : w) mix(x);
-            for (double x : Jt) mix(x);
-            ev.evaluate(s.data(), w.data(), nullptr, work.data());
-            for (double x : w) mix(x);
-          }
+          hash_points(ev, Z, N, m, k);
         }
   // Gaussians over lattices of centres (the tensor form, KernelEvaluator::lattice()): 2-5
   // axes of 2-5 nodes (so the register blocks and their tails both run), centres in a
@@ -70,17 +76,7 @@ int main() {
       psom::KernelEvaluator ev(psom::KernelFamily::gaussian, N, m, k, Z.data(), sc.data(),
                                C.data(), 1 + m, B.data(), off.data(), half.data(), axis.data());
       if (!ev.lattice()) { std::printf("not a lattice\n"); return 1; }
-      std::vector<double> work(ev.work_size()), w(k), Jt(m * k), s(m);
-      for (int t = 0; t < 40; ++t) {
-        const int near = t % N;
-        for (int v = 0; v < m; ++v)
-          s[v] = t % 5 == 0 ? Z[near * m + v] : t % 5 == 1 ? Z[near * m + v] + 1e-3 * u(g) : (1 + t) * u(g);
-        ev.evaluate(s.data(), w.data(), Jt.data(), work.data());
-        for (double x : w) mix(x);
-        for (double x : Jt) mix(x);
-        ev.evaluate(s.data(), w.data(), nullptr, work.data());
-        for (double x : w) mix(x);
-      }
+      hash_points(ev, Z, N, m, k);
     }
   double worst = 0.0;
   for (int i = 0; i <= 2000000; ++i) {

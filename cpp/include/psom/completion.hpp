@@ -350,12 +350,15 @@ inline void node_distances_plain(const double* WT, index_t k, index_t N, const d
 }
 
 #ifdef PSOM_FMA_KERNELS
-__attribute__((target("avx2"))) inline void node_distances_avx2(const double* WT, index_t k,
+// The distances of the 16 nodes a..a+15 (sum over the components in order of p r^2, the
+// bits of node_distances_plain), in four registers: the block both AVX2 passes share.
+struct Block16 {
+    __m256d acc0, acc1, acc2, acc3;
+};
+
+__attribute__((target("avx2"))) inline Block16 distance_block16(const double* WT, index_t k,
                                                                 index_t N, const double* x,
-                                                                const double* p, double* dist) {
-    index_t a = 0;
-    // 16 nodes at a time, their sums in registers while the components stream by
-    for (; a + 16 <= N; a += 16) {
+                                                                const double* p, index_t a) {
         __m256d acc0 = _mm256_setzero_pd(), acc1 = acc0, acc2 = acc0, acc3 = acc0;
         for (index_t kk = 0; kk < k; ++kk) {
             const __m256d xk = _mm256_set1_pd(x[kk]), pk = _mm256_set1_pd(p[kk]);
@@ -369,6 +372,17 @@ __attribute__((target("avx2"))) inline void node_distances_avx2(const double* WT
             acc2 = _mm256_add_pd(acc2, _mm256_mul_pd(_mm256_mul_pd(pk, r2), r2));
             acc3 = _mm256_add_pd(acc3, _mm256_mul_pd(_mm256_mul_pd(pk, r3), r3));
         }
+        return {acc0, acc1, acc2, acc3};
+}
+
+__attribute__((target("avx2"))) inline void node_distances_avx2(const double* WT, index_t k,
+                                                                index_t N, const double* x,
+                                                                const double* p, double* dist) {
+    index_t a = 0;
+    // 16 nodes at a time, their sums in registers while the components stream by
+    for (; a + 16 <= N; a += 16) {
+        const Block16 b = distance_block16(WT, k, N, x, p, a);
+        const __m256d acc0 = b.acc0, acc1 = b.acc1, acc2 = b.acc2, acc3 = b.acc3;
         _mm256_storeu_pd(dist + a, acc0);
         _mm256_storeu_pd(dist + a + 4, acc1);
         _mm256_storeu_pd(dist + a + 8, acc2);
@@ -450,19 +464,8 @@ __attribute__((target("avx2"))) inline void rank_avx2(const double* WT, index_t 
     index_t a = 0;
     alignas(32) double d[16];
     for (; a + 16 <= N; a += 16) {  // node_distances_avx2's block, its sums compared in place
-        __m256d acc0 = _mm256_setzero_pd(), acc1 = acc0, acc2 = acc0, acc3 = acc0;
-        for (index_t kk = 0; kk < k; ++kk) {
-            const __m256d xk = _mm256_set1_pd(x[kk]), pk = _mm256_set1_pd(p[kk]);
-            const double* row = WT + kk * N + a;
-            const __m256d r0 = _mm256_sub_pd(xk, _mm256_loadu_pd(row));
-            const __m256d r1 = _mm256_sub_pd(xk, _mm256_loadu_pd(row + 4));
-            const __m256d r2 = _mm256_sub_pd(xk, _mm256_loadu_pd(row + 8));
-            const __m256d r3 = _mm256_sub_pd(xk, _mm256_loadu_pd(row + 12));
-            acc0 = _mm256_add_pd(acc0, _mm256_mul_pd(_mm256_mul_pd(pk, r0), r0));
-            acc1 = _mm256_add_pd(acc1, _mm256_mul_pd(_mm256_mul_pd(pk, r1), r1));
-            acc2 = _mm256_add_pd(acc2, _mm256_mul_pd(_mm256_mul_pd(pk, r2), r2));
-            acc3 = _mm256_add_pd(acc3, _mm256_mul_pd(_mm256_mul_pd(pk, r3), r3));
-        }
+        const Block16 b = distance_block16(WT, k, N, x, p, a);
+        const __m256d acc0 = b.acc0, acc1 = b.acc1, acc2 = b.acc2, acc3 = b.acc3;
         if (list.filled == list.count) {
             // wants(): not >= the worst kept (unordered counts as "may enter", as there)
             const __m256d worst = _mm256_set1_pd(list.dist[list.count - 1]);
