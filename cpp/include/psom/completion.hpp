@@ -331,82 +331,12 @@ SearchOutcome levenberg_marquardt(const Evaluator& search, const double* x, cons
 
 namespace detail {
 
-// dist[a] = sum_kk p_kk (x_kk - WT[kk N + a])^2 over the N node weights WT (component-major,
-// k x N): summed directly over kk in order, each term (p r) r rounded as written (no
-// |x|^2 - 2 x.w + |w|^2 cancellation); the AVX2 version does the same operations on four
-// nodes at a time (no fused multiply-add): the same bits on every CPU, so every CPU picks
-// the same start node.
-inline void node_distances_plain(const double* WT, index_t k, index_t N, const double* x,
-                                 const double* p, double* dist) {
-    for (index_t a = 0; a < N; ++a) dist[a] = 0.0;
-    for (index_t kk = 0; kk < k; ++kk) {
-        const double xk = x[kk], pk = p[kk];
-        const double* row = WT + kk * N;
-        for (index_t a = 0; a < N; ++a) {
-            const double r = xk - row[a];
-            dist[a] += pk * r * r;
-        }
-    }
-}
-
-#ifdef PSOM_FMA_KERNELS
-// The distances of the 16 nodes a..a+15 (sum over the components in order of p r^2, the
-// bits of node_distances_plain), in four registers: the block both AVX2 passes share.
-struct Block16 {
-    __m256d acc0, acc1, acc2, acc3;
-};
-
-__attribute__((target("avx2"))) inline Block16 distance_block16(const double* WT, index_t k,
-                                                                index_t N, const double* x,
-                                                                const double* p, index_t a) {
-        __m256d acc0 = _mm256_setzero_pd(), acc1 = acc0, acc2 = acc0, acc3 = acc0;
-        for (index_t kk = 0; kk < k; ++kk) {
-            const __m256d xk = _mm256_set1_pd(x[kk]), pk = _mm256_set1_pd(p[kk]);
-            const double* row = WT + kk * N + a;
-            const __m256d r0 = _mm256_sub_pd(xk, _mm256_loadu_pd(row));
-            const __m256d r1 = _mm256_sub_pd(xk, _mm256_loadu_pd(row + 4));
-            const __m256d r2 = _mm256_sub_pd(xk, _mm256_loadu_pd(row + 8));
-            const __m256d r3 = _mm256_sub_pd(xk, _mm256_loadu_pd(row + 12));
-            acc0 = _mm256_add_pd(acc0, _mm256_mul_pd(_mm256_mul_pd(pk, r0), r0));
-            acc1 = _mm256_add_pd(acc1, _mm256_mul_pd(_mm256_mul_pd(pk, r1), r1));
-            acc2 = _mm256_add_pd(acc2, _mm256_mul_pd(_mm256_mul_pd(pk, r2), r2));
-            acc3 = _mm256_add_pd(acc3, _mm256_mul_pd(_mm256_mul_pd(pk, r3), r3));
-        }
-        return {acc0, acc1, acc2, acc3};
-}
-
-__attribute__((target("avx2"))) inline void node_distances_avx2(const double* WT, index_t k,
-                                                                index_t N, const double* x,
-                                                                const double* p, double* dist) {
-    index_t a = 0;
-    // 16 nodes at a time, their sums in registers while the components stream by
-    for (; a + 16 <= N; a += 16) {
-        const Block16 b = distance_block16(WT, k, N, x, p, a);
-        const __m256d acc0 = b.acc0, acc1 = b.acc1, acc2 = b.acc2, acc3 = b.acc3;
-        _mm256_storeu_pd(dist + a, acc0);
-        _mm256_storeu_pd(dist + a + 4, acc1);
-        _mm256_storeu_pd(dist + a + 8, acc2);
-        _mm256_storeu_pd(dist + a + 12, acc3);
-    }
-    for (; a < N; ++a) {
-        double acc = 0.0;
-        for (index_t kk = 0; kk < k; ++kk) {
-            const double r = x[kk] - WT[kk * N + a];
-            acc += p[kk] * r * r;
-        }
-        dist[a] = acc;
-    }
-}
-#endif
-
-inline void node_distances(const double* WT, index_t k, index_t N, const double* x,
-                           const double* p, double* dist) {
-#ifdef PSOM_FMA_KERNELS
-    if (fused()) return node_distances_avx2(WT, k, N, x, p, dist);
-#endif
-    node_distances_plain(WT, k, N, x, p, dist);
-}
-
+// A node's distance to x: sum_kk p_kk (x_kk - WT[kk N + a])^2 over the N node weights WT
+// (component-major, k x N), summed directly over kk in order, each term (p r) r rounded as
+// written (no |x|^2 - 2 x.w + |w|^2 cancellation); the AVX2 pass does the same operations on
+// four nodes at a time (no fused multiply-add): the same bits on every CPU, so every CPU
+// picks the same start node.
+//
 // The running list of the best ``count`` nodes (nearest first, equal distances in index
 // order) that the ranking offers each candidate to; ``last`` is its worst distance once full.
 struct NearestList {
@@ -432,7 +362,7 @@ struct NearestList {
 };
 
 // The ranking in one pass over the nodes: the distances of a block of nodes are formed in
-// registers (the operations of node_distances, so the same bits) and the block is offered
+// registers (the same operations in both passes, so the same bits) and the block is offered
 // node by node only where one of them may enter the list: O(N k) with no store of N
 // distances and no per-node branch once the list is full (it rarely changes after that).
 inline void rank_plain(const double* WT, index_t k, index_t N, const double* x,
@@ -463,9 +393,20 @@ __attribute__((target("avx2"))) inline void rank_avx2(const double* WT, index_t 
                                                       NearestList& list) {
     index_t a = 0;
     alignas(32) double d[16];
-    for (; a + 16 <= N; a += 16) {  // node_distances_avx2's block, its sums compared in place
-        const Block16 b = distance_block16(WT, k, N, x, p, a);
-        const __m256d acc0 = b.acc0, acc1 = b.acc1, acc2 = b.acc2, acc3 = b.acc3;
+    for (; a + 16 <= N; a += 16) {  // a block's sums compared in place
+        __m256d acc0 = _mm256_setzero_pd(), acc1 = acc0, acc2 = acc0, acc3 = acc0;
+        for (index_t kk = 0; kk < k; ++kk) {
+            const __m256d xk = _mm256_set1_pd(x[kk]), pk = _mm256_set1_pd(p[kk]);
+            const double* row = WT + kk * N + a;
+            const __m256d r0 = _mm256_sub_pd(xk, _mm256_loadu_pd(row));
+            const __m256d r1 = _mm256_sub_pd(xk, _mm256_loadu_pd(row + 4));
+            const __m256d r2 = _mm256_sub_pd(xk, _mm256_loadu_pd(row + 8));
+            const __m256d r3 = _mm256_sub_pd(xk, _mm256_loadu_pd(row + 12));
+            acc0 = _mm256_add_pd(acc0, _mm256_mul_pd(_mm256_mul_pd(pk, r0), r0));
+            acc1 = _mm256_add_pd(acc1, _mm256_mul_pd(_mm256_mul_pd(pk, r1), r1));
+            acc2 = _mm256_add_pd(acc2, _mm256_mul_pd(_mm256_mul_pd(pk, r2), r2));
+            acc3 = _mm256_add_pd(acc3, _mm256_mul_pd(_mm256_mul_pd(pk, r3), r3));
+        }
         if (list.filled == list.count) {
             // wants(): not >= the worst kept (unordered counts as "may enter", as there)
             const __m256d worst = _mm256_set1_pd(list.dist[list.count - 1]);
@@ -482,7 +423,7 @@ __attribute__((target("avx2"))) inline void rank_avx2(const double* WT, index_t 
         _mm256_store_pd(d + 12, acc3);
         for (index_t j = 0; j < 16; ++j) list.offer(a + j, d[j]);
     }
-    for (; a < N; ++a) {  // the tail as node_distances_avx2's
+    for (; a < N; ++a) {  // the tail as rank_plain's
         double acc = 0.0;
         for (index_t kk = 0; kk < k; ++kk) {
             const double r = x[kk] - WT[kk * N + a];
@@ -496,7 +437,7 @@ __attribute__((target("avx2"))) inline void rank_avx2(const double* WT, index_t 
 }  // namespace detail
 
 /// The ``count`` nodes nearest to x in the metric p (distances over the N node weights WT,
-/// component-major k x N, summed directly in component order, the bits of node_distances),
+/// component-major k x N, summed directly in component order, the same bits on every CPU),
 /// nearest first; of equally distant nodes the lower index first. One pass, O(N k), no
 /// scratch: the distances are compared as they are formed.
 inline void nearest_nodes(const double* WT, index_t k, index_t N, const double* x,
@@ -629,8 +570,7 @@ class PreparedCompletion {
                         double* R, int workers = 1) const;
 
  private:
-    index_t start_point(const double* x, const double* p, double* s, double* dist,
-                        double* pf) const;
+    index_t start_point(const double* x, const double* p, double* s, double* pf) const;
     void node_start(index_t node, bool shift, double* s) const;
     void outputs(const double* s, double* w_full, double* work) const;
 
@@ -730,20 +670,19 @@ inline PreparedCompletion::PreparedCompletion(CompletionSpec spec) : spec_(std::
 }
 
 inline index_t PreparedCompletion::start_point(const double* x, const double* p, double* s,
-                                              double* dist, double* pf) const {
+                                              double* pf) const {
     // The nearest node (ties to the lower index), shifted off the border unless the query
     // matches it, in the search box (psom.search.start_points). A target whose squared
     // distances would overflow is ranked in the metric p / f^2 (rules::distance_scale).
     const double f = rules::distance_scale(x, p, k_);
     for (index_t kk = 0; kk < k_; ++kk) pf[kk] = p[kk] / f / f;
-    detail::node_distances(WT_.data(), k_, N_, x, pf, dist);  // summed directly
-    index_t best = 0;
-    double nearest = dist[0];  // dist[best], held in a register (no load in the chain)
-    for (index_t a = 1; a < N_; ++a)
-        if (dist[a] < nearest) nearest = dist[a], best = a;
+    std::int64_t nearest_index = 0;
+    double nearest = 0.0;
+    nearest_nodes(WT_.data(), k_, N_, x, pf, 1, &nearest_index, &nearest);  // the one ranking
+    const index_t best = static_cast<index_t>(nearest_index);
     double total = 0.0;
     for (index_t kk = 0; kk < k_; ++kk) total += pf[kk] * x[kk] * x[kk];
-    const bool exact = dist[best] * f * f / f / f <= rules::EXACT_START * total;
+    const bool exact = nearest * f * f / f / f <= rules::EXACT_START * total;
     const bool shift = spec_.options.border_shift && !exact;
     node_start(best, shift, s);
     if (table_w_.empty()) return -1;
@@ -812,11 +751,10 @@ inline void PreparedCompletion::complete(const double* x, const double* p, doubl
     double* ps = s + m;
     double* scratch = ps + k;  // search_scratch(m, k): trial, w, Jt, ...
     double* w_full = scratch + search_scratch(m, k);
-    // outputs() writes w_out and uses what follows it (dist, pf, work) as its scratch:
-    // the start ranking and the search's evaluation are not live then
+    // outputs() writes w_out and uses what follows it (N_ doubles, pf, work) as its
+    // scratch: the start ranking and the search's evaluation are not live then
     double* w_out = w_full + d;
-    double* dist = w_out + d_out_;
-    double* pf = dist + N_;
+    double* pf = w_out + d_out_ + N_;
     double* work = pf + k;
     const RowLayout L = layout();
 
@@ -829,7 +767,7 @@ inline void PreparedCompletion::complete(const double* x, const double* p, doubl
         for (index_t v = 0; v < m; ++v)
             s[v] = std::min(std::max(row[L.s() + v], spec_.lower[v]), spec_.upper[v]);
     } else {
-        table_row = start_point(x, p, s, dist, pf);
+        table_row = start_point(x, p, s, pf);
     }
     const SearchOutcome found = levenberg_marquardt(
         *spec_.search, x, ps, s, spec_.lower.data(), spec_.upper.data(), spec_.spans.data(), o,
