@@ -130,6 +130,39 @@ def test_likelihood_choice_is_accurate_per_axis_and_says_so() -> None:
     assert rms["likelihood"] < rms["loo"], rms
 
 
+def test_default_choice_generalises_on_a_coarse_lattice() -> None:
+    """On a lattice of three levels per axis the likelihood of a deterministic map can run
+    towards the flat limit along the weakly coupled axes, where every leave-one-out
+    residual is small and the expansion strays between the samples (a 5-joint arm's
+    position map, the trailing joints moving the tool little). The default choice's error
+    at random points between the samples stays within 1.5x of the best isotropic Gaussian's
+    (chosen by its leave-one-out error among a few scales), and the summary says what the
+    check decided. Before the check: 8x the isotropic choice's error."""
+    import itertools
+
+    def f(S: np.ndarray) -> np.ndarray:
+        a, b, c, d, e = S.T
+        r = np.cos(b) + 0.6 * np.cos(b + c) + 0.1 * np.cos(b + c + d) * np.cos(e)
+        return np.stack([np.cos(a) * r, np.sin(a) * r,
+                         np.sin(b) + 0.6 * np.sin(b + c) + 0.1 * np.sin(b + c + d),
+                         np.cos(d) * np.sin(e)], axis=1)
+
+    S = np.array(list(itertools.product(*[np.linspace(-1.0, 1.0, 3)] * 5)))
+    X = f(S)
+    T = np.random.default_rng(5).uniform(-1.0, 1.0, size=(2000, 5))
+    spread = X.std(axis=0)
+
+    def error(model: KernelPSOM) -> float:
+        return float(np.mean(np.sqrt(np.mean((model(T) - f(T)) ** 2, axis=0)) / spread))
+
+    chosen = KernelPSOM(S, X)
+    iso = min((KernelPSOM(S, X, family="gaussian", scales=2.0 * w, degree=0)
+               for w in (0.35, 0.5, 0.7, 1.0)), key=lambda m: m.choice.score)
+    assert error(chosen) <= 1.5 * error(iso), (error(chosen), error(iso), chosen.choice)
+    assert "two-fold cross-validation" in chosen.choice.reason
+    assert chosen.choice.reason in repr(chosen)
+
+
 def test_likelihood_criterion_and_noise() -> None:
     rng = np.random.default_rng(6)
     S = rng.uniform(size=(80, 1))

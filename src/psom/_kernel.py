@@ -65,6 +65,22 @@ _MAX_SCALE = 8.0
 _SWEEP_SCALE = 1.0
 #: Per-axis factors of the anisotropy sweeps.
 _AXIS_FACTORS = (0.5, 0.7, 1.4, 2.0)
+#: The likelihood's check against its flat limit: where an axis's length scale comes out
+#: longer than `_SWEEP_SCALE` box widths, the likelihood is fitted again with every scale
+#: bounded by that, and the two are scored by a two-fold cross-validation (the block form of
+#: Rippa's formula on seeded random halves of the samples); the bounded fit replaces the
+#: free one only if its error is below `_CHECK_MARGIN` times the free one's. The likelihood
+#: of a deterministic map sampled at few levels per axis can keep growing towards the
+#: flat limit, where the expansion strays between the samples while every leave-one-out
+#: residual stays small (measured: Puma 3^6 inverse, free scales 0.7-6.4 box widths,
+#: leave-one-out error 1.1e-4, forward error between the samples 3.6e-2 of the spread,
+#: median inverse error 15.7 mm; bounded: 1.1e-2 and 5.8 mm; the leave-one-out error
+#: ranked the free fit first, the two-fold one the bounded). Halves, not single samples:
+#: a held-out half leaves gaps of the size the answers between the samples have to bridge.
+_CHECK_MARGIN = 0.95
+#: The check scores on all samples up to this count (one N-square factorisation per
+#: candidate), above it on the likelihood's selection subset.
+_CHECK_MAX = 1500
 #: Nuggets tried by noise="auto", relative to phi(0) (positive definite) or mean |K|.
 _NOISE_GRID = (0.0, 1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 1e-1)
 #: Relative jitter on the diagonal of a positive definite kernel matrix: a Gaussian with a
@@ -120,6 +136,9 @@ class KernelChoice:
     score : float
         The leave-one-out RMS error relative to each component's spread, averaged over the
         fitted components (for any criterion: comparable between models).
+    reason : str
+        Under the likelihood: the outcome of its check against the flat limit (see
+        `KernelPSOM`), "" where none ran.
     """
 
     family: str
@@ -128,6 +147,7 @@ class KernelChoice:
     degree: int
     criterion: str
     score: float
+    reason: str = ""
 
 
 class _Solved:
@@ -360,19 +380,19 @@ def _likelihood_terms(family: str, theta: np.ndarray, diffs: np.ndarray, Y: np.n
 
 
 def _likelihood_fit(family: str, U: np.ndarray, Y: np.ndarray, degree: int, fit_noise: bool,
-                    starts: Sequence[np.ndarray], max_iter: int, nugget: float = 0.0
-                    ) -> tuple[float, np.ndarray]:
+                    starts: Sequence[np.ndarray], max_iter: int, nugget: float = 0.0,
+                    max_scale: float = _MAX_SCALE) -> tuple[float, np.ndarray]:
     """Minimise `_likelihood_terms` by L-BFGS-B from each start; the lowest (value, theta).
 
-    The bounds: length scales from _ML_MIN_SCALE mean sample spacings to _MAX_SCALE box
-    widths (see there), the nugget from 1e-12 to 1 of phi(0)."""
+    The bounds: length scales from _ML_MIN_SCALE mean sample spacings to ``max_scale`` box
+    widths (default _MAX_SCALE, see there), the nugget from 1e-12 to 1 of phi(0)."""
     import scipy.optimize
 
     N, m = U.shape
     diffs = (U.T[:, :, None] - U.T[:, None, :]) ** 2
     P = _monomials(U, degree)
     spacing = N ** (-1.0 / m)
-    bounds = [(-math.log(_MAX_SCALE), -math.log(_ML_MIN_SCALE * spacing))] * m
+    bounds = [(-math.log(max_scale), -math.log(_ML_MIN_SCALE * spacing))] * m
     if fit_noise:
         bounds.append((math.log(1e-12), 0.0))
     best = (math.inf, np.asarray(starts[0], dtype=float))
@@ -393,6 +413,42 @@ def _likelihood_fit(family: str, U: np.ndarray, Y: np.ndarray, degree: int, fit_
             if math.isfinite(res.fun) and res.fun < 1e299 and res.fun < best[0]:
                 best = (float(res.fun), np.asarray(res.x, dtype=float))
     return best
+
+
+def _two_fold_error(family: str, U: np.ndarray, Y: np.ndarray, theta: np.ndarray, deg: int,
+                    fit_noise: bool, nugget: float) -> tuple[float, np.ndarray]:
+    """Two-fold cross-validation error of the hyperparameters ``theta`` (log inverse scales,
+    with fit_noise the log nugget): each of two seeded random halves predicted by the
+    model of the other, through the block form of Rippa's formula e_I = -((A^-1)_II)^-1 c_I
+    (one factorisation); the RMS relative to each component's spread, averaged over the
+    components (as `_Solved.score`), and theta, its scales shortened as `KernelPSOM._install`
+    does until the system is solvable in floating point (inf where it never is)."""
+    N, m = U.shape
+    lam = math.exp(theta[m]) if fit_noise else nugget
+    theta = np.array(theta, dtype=float)
+    solved = _Solved(family, U, Y, np.exp(theta[:m]), lam, deg)
+    for _ in range(30):
+        if solved.ok:
+            break
+        theta[:m] += math.log(1.25)
+        solved = _Solved(family, U, Y, np.exp(theta[:m]), lam, deg)
+    if not solved.ok:
+        return math.inf, theta
+    half = np.random.default_rng(0).permutation(N)
+    spread = Y.std(axis=0)
+    spread = np.where(spread > 0, spread, 1.0)
+    sq = np.zeros(Y.shape[1])
+    for fold in (np.sort(half[: N // 2]), np.sort(half[N // 2:])):
+        if N - fold.size < solved.q + 1:
+            return math.inf, theta
+        try:
+            e = scipy.linalg.solve(solved.Ainv[np.ix_(fold, fold)], solved.coef[fold],
+                                   assume_a="sym", check_finite=False)
+        except (np.linalg.LinAlgError, ValueError):
+            return math.inf, theta
+        sq += np.sum(e ** 2, axis=0)
+    value = float(np.mean(np.sqrt(sq / N) / spread))
+    return (value if math.isfinite(value) else math.inf), theta
 
 
 class KernelPSOM(PSOM):
@@ -665,20 +721,52 @@ class KernelPSOM(PSOM):
                             "these samples (samples in degenerate position?)")
         family = min(scored, key=lambda f: scored[f][0])
         theta = scored[family][1]
-        if len(sub) < N:  # polish on all samples, from the subset's optimum
-            spread = Y.std(axis=0)
-            Yall = (Y - Y.mean(axis=0)) / np.where(spread > 0, spread, 1.0)
-            value, polished = _likelihood_fit(family, U, Yall, deg, fit_noise, [theta],
-                                              _ML_POLISH, lam_given)
+        spread = Y.std(axis=0)
+        Yall = (Y - Y.mean(axis=0)) / np.where(spread > 0, spread, 1.0)
+
+        def polish(theta: np.ndarray, max_scale: float) -> np.ndarray:
+            if len(sub) < N:  # polish on all samples, from the subset's optimum
+                value, polished = _likelihood_fit(family, U, Yall, deg, fit_noise, [theta],
+                                                  _ML_POLISH, lam_given, max_scale)
+                if math.isfinite(value):
+                    return polished
+            return theta
+
+        theta = polish(theta, _MAX_SCALE)
+        self._likelihoods = {f: v for f, (v, _) in scored.items()}
+        reason = ""
+        if np.any(theta[:m] < -math.log(_SWEEP_SCALE) - 1e-9):
+            # an axis longer than _SWEEP_SCALE box widths: the check against the flat
+            # limit (see _CHECK_MARGIN)
+            cap = -math.log(_SWEEP_SCALE)
+            start = theta.copy()
+            start[:m] = np.maximum(start[:m], cap)
+            value, bounded = _likelihood_fit(family, Us, Ys, deg, fit_noise, [start],
+                                             _ML_ITER, lam_given, _SWEEP_SCALE)
             if math.isfinite(value):
-                theta = polished
+                bounded = polish(bounded, _SWEEP_SCALE)
+                idx = np.arange(N) if N <= _CHECK_MAX else sub
+                free_cv, free = _two_fold_error(family, U[idx], Y[idx], theta, deg,
+                                                fit_noise, lam_given)
+                bounded_cv, bounded = _two_fold_error(family, U[idx], Y[idx], bounded, deg,
+                                                      fit_noise, lam_given)
+                theta = free
+                longest = float(np.exp(-theta[:m].min()))
+                if bounded_cv < _CHECK_MARGIN * free_cv:
+                    reason = (f"scales bounded by {_SWEEP_SCALE:g} box width: the free "
+                              f"likelihood's reach {longest:.3g} box widths, two-fold "
+                              f"cross-validation error {bounded_cv:.3g} against {free_cv:.3g}")
+                    theta = bounded
+                else:
+                    reason = (f"free likelihood scales kept (up to {longest:.3g} box widths): "
+                              f"two-fold cross-validation error {free_cv:.3g}, bounded by "
+                              f"{_SWEEP_SCALE:g} box width {bounded_cv:.3g}")
         inv_l = np.exp(theta[:m])
         lam = math.exp(theta[m]) if fit_noise else lam_given
-        self._likelihoods = {f: v for f, (v, _) in scored.items()}
-        self._install(U, Y, family, inv_l, lam, deg, "likelihood")
+        self._install(U, Y, family, inv_l, lam, deg, "likelihood", reason)
 
     def _install(self, U: np.ndarray, Y: np.ndarray, family: str, inv_l: np.ndarray,
-                 lam: float, deg: int, crit: str) -> None:
+                 lam: float, deg: int, crit: str, reason: str = "") -> None:
         """Solve the model for all samples with the chosen hyperparameters."""
         N = U.shape[0]
         solved = _Solved(family, U, Y, inv_l, lam, deg)
@@ -706,7 +794,7 @@ class KernelPSOM(PSOM):
         span = self._upper - self._lower
         self._solved, self._family, self._inv_l = solved, family, inv_l
         self.choice = KernelChoice(family, tuple(float(x) for x in span / inv_l), float(lam),
-                                   int(deg), crit, solved.score)
+                                   int(deg), crit, solved.score, reason)
         # the C++ evaluator's tables, per component: kernel coefficients (N, d) and the
         # polynomial block (q, d) in the t_v = (s_v - o_v) / h_v monomials (parameter
         # components: zero, they are evaluated as s_v)
@@ -907,6 +995,7 @@ class KernelPSOM(PSOM):
                 f"degree {c.degree}\n"
                 f"  chosen by {c.criterion}; leave-one-out error {c.score:.3g} of the "
                 f"components' spread\n"
+                + (f"  {c.reason}\n" if c.reason else "") +
                 f"  domain {self.domain.tolist()} (the samples' box)"
                 + (f"\n  fit: {self.metadata['fit']['method']}, {self.metadata['fit']['reason']}"
                    if isinstance(self.metadata.get("fit"), dict) else ""))
@@ -1083,7 +1172,7 @@ def _to_state(model: KernelPSOM) -> tuple[dict, dict[str, np.ndarray]]:
     state: dict = {"m": model.m, "d": model.d,
                    "names": None if model.names is None else list(model.names),
                    "family": c.family, "noise": c.noise, "degree": c.degree,
-                   "criterion": c.criterion}
+                   "criterion": c.criterion, "reason": c.reason}
     if model.metadata:
         state["metadata"] = json.loads(json.dumps(model.metadata, allow_nan=False))
     arrays = {"centres": np.asarray(model.centres), "samples": np.asarray(model.weights),
@@ -1119,7 +1208,8 @@ def _from_state(state: dict, arrays: dict[str, np.ndarray]) -> KernelPSOM:
                        _unit_inverse_scales=arrays.get("unit_inverse_scales"))
     object.__setattr__(model, "choice", KernelChoice(
         model.choice.family, model.choice.scales, model.choice.noise, model.choice.degree,
-        str(state.get("criterion", "given")), model.choice.score))
+        str(state.get("criterion", "given")), model.choice.score,
+        str(state.get("reason", ""))))
     metadata = state.get("metadata", {})
     if not isinstance(metadata, dict):
         raise ModelFileError(f"metadata must be a JSON object, got {metadata!r}")
