@@ -582,9 +582,13 @@ class KernelPSOM(PSOM):
                 raise OptionError(f"scales must be finite and > 0, got {arr.tolist()}")
             given_scales = arr / (hi - lo)
         if _unit_inverse_scales is not None:  # psom.load: the numbers the saved model used
-            given_scales = 1.0 / np.asarray(_unit_inverse_scales, dtype=float)
-            if given_scales.shape != (m,) or not np.all(given_scales > 0) or \
-                    not np.all(np.isfinite(given_scales)):
+            inverse = np.asarray(_unit_inverse_scales, dtype=float)
+            # checked before dividing: a file's 0 is refused, not turned into inf
+            if inverse.shape != (m,) or not np.all(np.isfinite(inverse)) or \
+                    not np.all(inverse > 0):
+                raise OptionError(f"unit inverse scales must be {m} finite values > 0")
+            given_scales = 1.0 / inverse
+            if not np.all(np.isfinite(given_scales)):  # a subnormal inverse scale
                 raise OptionError(f"unit inverse scales must be {m} finite values > 0")
             self._exact_inverse = np.asarray(_unit_inverse_scales, dtype=float)
         self._choose(U, Y, families, given_scales, noise, degree, criterion, max_selection)
