@@ -7,7 +7,7 @@ import pytest
 
 import psom
 from psom import KernelPSOM, Status
-from psom.errors import ModelFileError, NonFiniteError, OptionError, ShapeError
+from psom.errors import ModelFileError, NonFiniteError, OptionError, PSOMError, ShapeError
 from psom._kernel import FAMILIES
 
 
@@ -161,6 +161,32 @@ def test_default_choice_generalises_on_a_coarse_lattice() -> None:
     assert error(chosen) <= 1.5 * error(iso), (error(chosen), error(iso), chosen.choice)
     assert "two-fold cross-validation" in chosen.choice.reason
     assert chosen.choice.reason in repr(chosen)
+
+
+def test_leave_one_out_scales_chosen_on_a_subset_are_shortened_until_all_samples_solve() -> None:
+    """criterion="loo" picks its scales on at most max_selection samples; where the system
+    of all samples cannot be solved with them (a 3^5 lattice, 243 samples, of a 5-joint
+    arm's position map: it used to raise "singular"), the scales are shortened as the
+    likelihood's are, and the model still interpolates its samples and generalises."""
+    import itertools
+
+    def f(S: np.ndarray) -> np.ndarray:
+        a, b, c, d, e = S.T
+        r = np.cos(b) + 0.6 * np.cos(b + c) + 0.1 * np.cos(b + c + d) * np.cos(e)
+        return np.stack([np.cos(a) * r, np.sin(a) * r,
+                         np.sin(b) + 0.6 * np.sin(b + c) + 0.1 * np.sin(b + c + d),
+                         np.cos(d) * np.sin(e)], axis=1)
+
+    S = np.array(list(itertools.product(*[np.linspace(-1.0, 1.0, 3)] * 5)))
+    X = f(S)
+    model = KernelPSOM(S, X, criterion="loo")
+    assert model.choice.criterion == "loo"
+    np.testing.assert_allclose(model(S), X, atol=1e-6 * np.ptp(X))
+    T = np.random.default_rng(5).uniform(-1.0, 1.0, size=(2000, 5))
+    rms = np.sqrt(np.mean((model(T) - f(T)) ** 2, axis=0)) / X.std(axis=0)
+    assert np.all(rms < 0.2), rms
+    with pytest.raises(PSOMError, match="singular"):  # scales the caller gives are kept
+        KernelPSOM(S, X, family="gaussian", scales=1e3, degree=0)
 
 
 def test_likelihood_criterion_and_noise() -> None:

@@ -774,10 +774,12 @@ class KernelPSOM(PSOM):
         """Solve the model for all samples with the chosen hyperparameters."""
         N = U.shape[0]
         solved = _Solved(family, U, Y, inv_l, lam, deg)
-        if not solved.ok and crit == "likelihood":
-            # the likelihood knows no rounding: its length scales can be longer than the
-            # system can be solved to (_SOLVE_TOL) or evaluated without cancellation
-            # (_GROWTH_MAX) in floating point; shorten them until it can
+        if not solved.ok and crit != "given":
+            # neither criterion knows rounding at all samples: the likelihood's length
+            # scales, or those leave-one-out chose on a subset (max_selection), can be
+            # longer than the system of every sample can be solved to (_SOLVE_TOL) or
+            # evaluated without cancellation (_GROWTH_MAX) in floating point; shorten them
+            # until it can (scales the caller or a model file gave are kept, or refused)
             for _ in range(30):
                 inv_l = inv_l * 1.25
                 solved = _Solved(family, U, Y, inv_l, lam, deg)
