@@ -130,6 +130,23 @@ def test_likelihood_choice_is_accurate_per_axis_and_says_so() -> None:
     assert rms["likelihood"] < rms["loo"], rms
 
 
+def _arm5_position(S: np.ndarray) -> np.ndarray:
+    """A 5-joint arm's tool position and one orientation term, the trailing joints moving
+    the tool little (the coarse-lattice tests' map)."""
+    a, b, c, d, e = S.T
+    r = np.cos(b) + 0.6 * np.cos(b + c) + 0.1 * np.cos(b + c + d) * np.cos(e)
+    return np.stack([np.cos(a) * r, np.sin(a) * r,
+                     np.sin(b) + 0.6 * np.sin(b + c) + 0.1 * np.sin(b + c + d),
+                     np.cos(d) * np.sin(e)], axis=1)
+
+
+def _lattice(m: int, n: int) -> np.ndarray:
+    """The n^m lattice of [-1, 1]^m, first axis slowest."""
+    import itertools
+
+    return np.array(list(itertools.product(*[np.linspace(-1.0, 1.0, n)] * m)))
+
+
 def test_default_choice_generalises_on_a_coarse_lattice() -> None:
     """On a lattice of three levels per axis the likelihood of a deterministic map can run
     towards the flat limit along the weakly coupled axes, where every leave-one-out
@@ -138,16 +155,8 @@ def test_default_choice_generalises_on_a_coarse_lattice() -> None:
     at random points between the samples stays within 1.5x of the best isotropic Gaussian's
     (chosen by its leave-one-out error among a few scales), and the summary says what the
     check decided. Before the check: 8x the isotropic choice's error."""
-    import itertools
-
-    def f(S: np.ndarray) -> np.ndarray:
-        a, b, c, d, e = S.T
-        r = np.cos(b) + 0.6 * np.cos(b + c) + 0.1 * np.cos(b + c + d) * np.cos(e)
-        return np.stack([np.cos(a) * r, np.sin(a) * r,
-                         np.sin(b) + 0.6 * np.sin(b + c) + 0.1 * np.sin(b + c + d),
-                         np.cos(d) * np.sin(e)], axis=1)
-
-    S = np.array(list(itertools.product(*[np.linspace(-1.0, 1.0, 3)] * 5)))
+    f = _arm5_position
+    S = _lattice(5, 3)
     X = f(S)
     T = np.random.default_rng(5).uniform(-1.0, 1.0, size=(2000, 5))
     spread = X.std(axis=0)
@@ -168,16 +177,8 @@ def test_leave_one_out_scales_chosen_on_a_subset_are_shortened_until_all_samples
     of all samples cannot be solved with them (a 3^5 lattice, 243 samples, of a 5-joint
     arm's position map: it used to raise "singular"), the scales are shortened as the
     likelihood's are, and the model still interpolates its samples and generalises."""
-    import itertools
-
-    def f(S: np.ndarray) -> np.ndarray:
-        a, b, c, d, e = S.T
-        r = np.cos(b) + 0.6 * np.cos(b + c) + 0.1 * np.cos(b + c + d) * np.cos(e)
-        return np.stack([np.cos(a) * r, np.sin(a) * r,
-                         np.sin(b) + 0.6 * np.sin(b + c) + 0.1 * np.sin(b + c + d),
-                         np.cos(d) * np.sin(e)], axis=1)
-
-    S = np.array(list(itertools.product(*[np.linspace(-1.0, 1.0, 3)] * 5)))
+    f = _arm5_position
+    S = _lattice(5, 3)
     X = f(S)
     model = KernelPSOM(S, X, criterion="loo")
     assert model.choice.criterion == "loo"
