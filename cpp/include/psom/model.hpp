@@ -589,6 +589,19 @@ private:
                                  std::string(text_at(*meta)));
         return std::string(text_at(*meta));
     }
+    // the state's "names": a list of strings or null (the file's form; check_names then
+    // checks them against the model)
+    const Json& names_item(const Json& state) const {
+        const Json& names = state_item(state, "names");
+        if (names.type != Json::Type::Null) {
+            bool ok = names.type == Json::Type::Array;
+            for (const Json& n : names.array) ok = ok && n.type == Json::Type::String;
+            if (!ok)
+                throw ModelFileError(where_ + ": component names must be a list of strings or "
+                                     "null");
+        }
+        return names;
+    }
     // the checks psom.load makes on every model class's names and domain
     void check_names(const Json& names, std::size_t d) const {
         if (names.type != Json::Type::Array) return;
@@ -652,14 +665,7 @@ private:
             throw ModelFileError(where_ + ": weights of shape " + show_shape(W.shape) +
                                  " do not match m = " + std::to_string(m) +
                                  ", d = " + std::to_string(d));
-        const Json& names = state_item(state, "names");
-        if (names.type != Json::Type::Null) {
-            bool ok = names.type == Json::Type::Array;
-            for (const Json& n : names.array) ok = ok && n.type == Json::Type::String;
-            if (!ok)
-                throw ModelFileError(where_ + ": component names must be a list of strings or "
-                                     "null");
-        }
+        const Json& names = names_item(state);
         std::vector<const LoadedArray*> axes;
         for (std::size_t v = 0; v < m; ++v) axes.push_back(&need("node" + std::to_string(v)));
         const std::vector<double>* domain = nullptr;
@@ -754,14 +760,7 @@ private:
                                  std::string(text_at(noise)));
         const double nugget = noise.type == Json::Type::Real ? noise.real
                                                               : static_cast<double>(noise.integer);
-        const Json& names = state_item(state, "names");
-        if (names.type != Json::Type::Null) {
-            bool ok = names.type == Json::Type::Array;
-            for (const Json& n : names.array) ok = ok && n.type == Json::Type::String;
-            if (!ok)
-                throw ModelFileError(where_ + ": component names must be a list of strings or "
-                                     "null");
-        }
+        const Json& names = names_item(state);
         LoadedArray& S = need("centres");
         LoadedArray& X = need("samples");
         const std::size_t m = non_negative(state_item(state, "m"), "m");
